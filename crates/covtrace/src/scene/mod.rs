@@ -1,0 +1,2 @@
+//! Scene loading: Mitsuba XML to a located property tree, then to render objects.
+pub mod props;
