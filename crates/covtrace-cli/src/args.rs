@@ -1,0 +1,132 @@
+//! Command-line arguments, parsed by hand so that every mistake gets a precise message.
+use std::path::PathBuf;
+
+pub const USAGE: &str = "usage:
+  covtrace render SCENE.xml [-o OUT.exr|OUT.png] [--spp N] [--time SECONDS] [--threads N]
+                  [--seed N] [-D name=value]... [--json STATS.json] [--quiet]
+  covtrace info SCENE.xml [-D name=value]...
+  covtrace help";
+
+#[derive(Debug, Default, PartialEq)]
+pub struct RenderArgs {
+    pub scene: PathBuf,
+    pub output: Option<PathBuf>,
+    pub spp: Option<u32>,
+    pub time: Option<f64>,
+    pub threads: usize,
+    pub seed: u64,
+    pub defines: Vec<(String, String)>,
+    pub json: Option<PathBuf>,
+    pub quiet: bool,
+}
+
+#[derive(Debug, PartialEq)]
+pub enum Command {
+    Render(RenderArgs),
+    Info { scene: PathBuf, defines: Vec<(String, String)> },
+    Help,
+}
+
+fn value<'a>(it: &mut impl Iterator<Item = &'a String>, flag: &str) -> Result<&'a str, String> {
+    it.next().map(|s| s.as_str()).ok_or_else(|| format!("{} needs a value", flag))
+}
+
+fn number<T: std::str::FromStr>(s: &str, flag: &str, what: &str) -> Result<T, String> {
+    s.parse().map_err(|_| format!("{} expects {}, got '{}'", flag, what, s))
+}
+
+fn define(s: &str) -> Result<(String, String), String> {
+    match s.split_once('=') {
+        Some((k, v)) if !k.is_empty() => Ok((k.to_string(), v.to_string())),
+        _ => Err(format!("-D expects name=value, got '{}'", s)),
+    }
+}
+
+pub fn parse(argv: &[String]) -> Result<Command, String> {
+    let mut it = argv.iter();
+    let Some(cmd) = it.next() else { return Err("no command given".into()) };
+    match cmd.as_str() {
+        "help" | "--help" | "-h" => Ok(Command::Help),
+        "render" => {
+            let mut a = RenderArgs::default();
+            let mut scene = None;
+            while let Some(arg) = it.next() {
+                match arg.as_str() {
+                    "-o" | "--output" => a.output = Some(PathBuf::from(value(&mut it, arg)?)),
+                    "--spp" => {
+                        let n: u32 = number(value(&mut it, arg)?, arg, "a positive integer")?;
+                        if n == 0 {
+                            return Err("--spp must be at least 1".into());
+                        }
+                        a.spp = Some(n);
+                    }
+                    "--time" => {
+                        let t: f64 = number(value(&mut it, arg)?, arg, "seconds")?;
+                        if !(t > 0.0 && t.is_finite()) {
+                            return Err(format!("--time must be a positive number of seconds, got {}", t));
+                        }
+                        a.time = Some(t);
+                    }
+                    "--threads" => a.threads = number(value(&mut it, arg)?, arg, "a thread count")?,
+                    "--seed" => a.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
+                    "-D" => a.defines.push(define(value(&mut it, arg)?)?),
+                    "--json" => a.json = Some(PathBuf::from(value(&mut it, arg)?)),
+                    "--quiet" | "-q" => a.quiet = true,
+                    s if s.starts_with("-D") && s.len() > 2 => a.defines.push(define(&s[2..])?),
+                    s if s.starts_with('-') => return Err(format!("unknown option '{}'", s)),
+                    s => {
+                        if scene.is_some() {
+                            return Err(format!("more than one scene given ('{}')", s));
+                        }
+                        scene = Some(PathBuf::from(s));
+                    }
+                }
+            }
+            a.scene = scene.ok_or("render needs a scene file")?;
+            Ok(Command::Render(a))
+        }
+        "info" => {
+            let mut scene = None;
+            let mut defines = Vec::new();
+            while let Some(arg) = it.next() {
+                match arg.as_str() {
+                    "-D" => defines.push(define(value(&mut it, arg)?)?),
+                    s if s.starts_with("-D") && s.len() > 2 => defines.push(define(&s[2..])?),
+                    s if s.starts_with('-') => return Err(format!("unknown option '{}'", s)),
+                    s => scene = Some(PathBuf::from(s)),
+                }
+            }
+            Ok(Command::Info { scene: scene.ok_or("info needs a scene file")?, defines })
+        }
+        other => Err(format!("unknown command '{}'", other)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    fn v(s: &str) -> Vec<String> {
+        s.split_whitespace().map(String::from).collect()
+    }
+    #[test]
+    fn render_arguments() {
+        let Command::Render(a) = parse(&v("render s.xml -o x.png --spp 8 --threads 2 --seed 3 -D a=1 -Db=2 --json j --quiet")).unwrap()
+        else {
+            panic!()
+        };
+        assert_eq!(a.scene, PathBuf::from("s.xml"));
+        assert_eq!(a.output, Some(PathBuf::from("x.png")));
+        assert_eq!((a.spp, a.threads, a.seed, a.quiet), (Some(8), 2, 3, true));
+        assert_eq!(a.defines, vec![("a".into(), "1".into()), ("b".into(), "2".into())]);
+    }
+    #[test]
+    fn bad_arguments_are_explained() {
+        assert!(parse(&v("render s.xml --spp 0")).unwrap_err().contains("at least 1"));
+        assert!(parse(&v("render s.xml --spp x")).unwrap_err().contains("positive integer"));
+        assert!(parse(&v("render s.xml --time -1")).unwrap_err().contains("positive"));
+        assert!(parse(&v("render s.xml -D novalue")).unwrap_err().contains("name=value"));
+        assert!(parse(&v("render")).unwrap_err().contains("scene"));
+        assert!(parse(&v("render a.xml --bogus")).unwrap_err().contains("--bogus"));
+        assert!(parse(&v("frobnicate")).unwrap_err().contains("frobnicate"));
+    }
+}

@@ -1,0 +1,161 @@
+//! End-to-end tests of the `covtrace` binary: real renders, outputs, and how bad input fails.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn exe() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_covtrace"))
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("covtrace-cli-{}-{}", name, std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// A small scene: a diffuse floor lit by a point light, seen from above.
+const FLOOR: &str = r#"<scene version="3.0.0">
+    <integrator type="direct"/>
+    <sensor type="perspective">
+        <float name="fov" value="45"/>
+        <transform name="to_world"><lookat origin="0,0,3" target="0,0,0" up="0,1,0"/></transform>
+        <sampler type="independent"><integer name="sample_count" value="4"/></sampler>
+        <film type="hdrfilm"><integer name="width" value="$w"/><integer name="height" value="24"/></film>
+    </sensor>
+    <shape type="rectangle"/>
+    <emitter type="point"><point name="position" x="0" y="0" z="1"/><rgb name="intensity" value="2"/></emitter>
+    <default name="w" value="32"/>
+</scene>"#;
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn run(args: &[&str]) -> (bool, String) {
+    let out = exe().args(args).output().unwrap();
+    (out.status.success(), String::from_utf8_lossy(&out.stderr).to_string())
+}
+
+#[test]
+fn renders_exr_png_and_json_stats() {
+    let d = tmpdir("render");
+    let scene = write(&d, "floor.xml", FLOOR);
+    let exr = d.join("out.exr");
+    let json = d.join("stats.json");
+    let (ok, err) = run(&[
+        "render",
+        scene.to_str().unwrap(),
+        "-o",
+        exr.to_str().unwrap(),
+        "--spp",
+        "3",
+        "--json",
+        json.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(ok, "{}", err);
+    let stats: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(stats["spp"], 3);
+    assert_eq!(stats["width"], 32);
+    assert_eq!(stats["rejected_samples"], 0);
+    assert!(stats["rays"].as_u64().unwrap() >= 32 * 24 * 3, "at least one camera ray per sample");
+    let img = covtrace::film::image_io::read_image(&exr).unwrap();
+    assert_eq!((img.width, img.height), (32, 24));
+    // The centre looks straight down at the floor under the light: E = I / 1², L = ρ E / π.
+    let c = img.pixel(16, 12);
+    let expect = 0.5 * 2.0 / std::f32::consts::PI;
+    assert!((c[0] - expect).abs() < 0.03 * expect, "centre radiance {} vs {}", c[0], expect);
+
+    let png = d.join("out.png");
+    let (ok, err) = run(&["render", scene.to_str().unwrap(), "-o", png.to_str().unwrap(), "--spp", "1", "-D", "w=16", "--quiet"]);
+    assert!(ok, "{}", err);
+    let img = covtrace::film::image_io::read_image(&png).unwrap();
+    assert_eq!((img.width, img.height), (16, 24), "-D overrides the scene's default");
+}
+
+#[test]
+fn same_seed_same_image_whatever_the_thread_count() {
+    let d = tmpdir("determinism");
+    let scene = write(&d, "floor.xml", FLOOR);
+    let mut images = Vec::new();
+    for threads in ["1", "2", "3"] {
+        let out = d.join(format!("t{}.exr", threads));
+        let (ok, err) = run(&["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--threads", threads, "--seed", "7", "--quiet"]);
+        assert!(ok, "{}", err);
+        images.push(covtrace::film::image_io::read_image(&out).unwrap().data);
+    }
+    assert_eq!(images[0], images[1]);
+    assert_eq!(images[0], images[2]);
+    let out = d.join("other.exr");
+    run(&["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--seed", "8", "--quiet"]);
+    assert_ne!(images[0], covtrace::film::image_io::read_image(&out).unwrap().data, "another seed gives other noise");
+}
+
+#[test]
+fn time_budget_renders_progressively() {
+    let d = tmpdir("time");
+    let scene = write(&d, "floor.xml", FLOOR);
+    let out = d.join("t.exr");
+    let json = d.join("t.json");
+    let (ok, err) = run(&["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--time", "0.5", "--json", json.to_str().unwrap(), "--quiet"]);
+    assert!(ok, "{}", err);
+    let stats: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(stats["spp"].as_u64().unwrap() > 4, "a tiny scene reaches more than the scene's 4 spp in 0.5 s: {}", stats);
+    assert!(stats["wall_seconds"].as_f64().unwrap() < 2.0);
+}
+
+/// Each bad input fails with a non-zero exit, a message naming the place and what was
+/// expected, and leaves no output file behind.
+#[test]
+fn bad_inputs_fail_cleanly() {
+    let d = tmpdir("bad");
+    let cases: Vec<(&str, String, &[&str])> = vec![
+        ("truncated.xml", FLOOR[..FLOOR.len() / 2].to_string(), &["truncated.xml:"]),
+        ("wrongtype.xml", FLOOR.replace(r#"<float name="fov" value="45"/>"#, r#"<float name="fov" value="wide"/>"#), &["wrongtype.xml:3", "wide"]),
+        ("unknown.xml", FLOOR.replace(r#"<shape type="rectangle"/>"#, r#"<shape type="teapot_of_doom"/>"#), &["unknown.xml:9", "teapot_of_doom"]),
+        ("negres.xml", FLOOR.replace(r#"value="$w""#, r#"value="-5""#), &["negres.xml:7", "width"]),
+        (
+            "missingmesh.xml",
+            FLOOR.replace(r#"<shape type="rectangle"/>"#, r#"<shape type="ply"><string name="filename" value="nowhere.ply"/></shape>"#),
+            &["missingmesh.xml:9", "nowhere.ply"],
+        ),
+        (
+            "corruptply.xml",
+            FLOOR.replace(r#"<shape type="rectangle"/>"#, r#"<shape type="ply"><string name="filename" value="corrupt.ply"/></shape>"#),
+            &["corrupt.ply"],
+        ),
+        ("badparam.xml", FLOOR.replace(r#"<integrator type="direct"/>"#, r#"<integrator type="direct"><integer name="bogus_samples" value="3"/></integrator>"#), &["badparam.xml:2", "bogus_samples"]),
+    ];
+    std::fs::write(d.join("corrupt.ply"), b"ply\nformat binary_little_endian 1.0\nelement vertex 100\nproperty float x\nproperty float y\nproperty float z\nelement face 50\nproperty list uchar int vertex_indices\nend_header\n\x01\x02\x03").unwrap();
+    for (name, text, needles) in cases {
+        let scene = write(&d, name, &text);
+        let out = d.join(format!("{}.exr", name));
+        let output = exe().args(["render", scene.to_str().unwrap(), "-o", out.to_str().unwrap(), "--quiet"]).output().unwrap();
+        let err = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{}: should fail", name);
+        assert_eq!(output.status.code(), Some(1), "{}: exit code 1, not a panic (101): {}", name, err);
+        for n in needles {
+            assert!(err.contains(n), "{}: message should mention '{}': {}", name, n, err);
+        }
+        assert!(!out.exists(), "{}: no output written", name);
+        let leftovers: Vec<_> = std::fs::read_dir(&d).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".tmp")).collect();
+        assert!(leftovers.is_empty(), "{}: temporary files left: {:?}", name, leftovers);
+    }
+    let (ok, err) = run(&["render", d.join("absent.xml").to_str().unwrap()]);
+    assert!(!ok && err.contains("absent.xml"), "{}", err);
+}
+
+#[test]
+fn info_reports_the_default_scene() {
+    let out = exe().args(["info", repo().join("scenes/cornell-box.xml").to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("shapes       9"), "{}", text);
+    assert!(text.contains("emitters     1"), "{}", text);
+}

@@ -1,0 +1,70 @@
+//! `area`: diffuse emission from the front side of its shape. Parameters: `radiance`
+//! (color or texture, required).
+use super::{DirectionSample, Emitter, RefPoint};
+use crate::geometry::{Geometry, SurfaceInteraction};
+use crate::math::{Color, Vec2};
+use crate::textures::ColorParam;
+use std::f32::consts::PI;
+
+#[derive(Debug)]
+pub struct AreaLight {
+    pub radiance: ColorParam,
+    pub shape: u32,
+}
+
+impl AreaLight {
+    fn radiance_at(&self, p: crate::math::Vec3, n: crate::math::Vec3, uv: Vec2, time: f32) -> Color {
+        match &self.radiance {
+            ColorParam::Constant(c) => *c,
+            ColorParam::Texture(t) => t.eval(&SurfaceInteraction::at_point(p, n, uv, time, self.shape)),
+        }
+    }
+}
+
+impl Emitter for AreaLight {
+    fn sample_direction(&self, geom: &Geometry, r: &RefPoint, u: Vec2) -> Option<(DirectionSample, Color)> {
+        let ps = geom.sample_position(self.shape, r.time, u);
+        let to = ps.p - r.p;
+        let dist2 = to.length_squared();
+        if !(dist2 > 0.0) {
+            return None;
+        }
+        let dist = dist2.sqrt();
+        let d = to / dist;
+        let cos_e = -d.dot(ps.n);
+        if cos_e <= 0.0 || ps.pdf <= 0.0 {
+            return None;
+        }
+        let pdf = ps.pdf * dist2 / cos_e;
+        let ds = DirectionSample { p: ps.p, n: ps.n, uv: ps.uv, d, dist, pdf, delta: false };
+        let l = self.radiance_at(ps.p, ps.n, ps.uv, r.time);
+        Some((ds, l / pdf))
+    }
+    fn pdf_direction(&self, geom: &Geometry, r: &RefPoint, ds: &DirectionSample) -> f32 {
+        let cos_e = -ds.d.dot(ds.n);
+        if cos_e <= 0.0 {
+            return 0.0;
+        }
+        let area = geom.surface_area(self.shape, r.time);
+        if area <= 0.0 {
+            return 0.0;
+        }
+        ds.dist * ds.dist / (area * cos_e)
+    }
+    fn eval(&self, si: &SurfaceInteraction) -> Color {
+        if si.ng.dot(si.wi_world) <= 0.0 {
+            return Color::BLACK;
+        }
+        self.radiance.eval(si)
+    }
+    fn is_delta(&self) -> bool {
+        false
+    }
+    fn shape(&self) -> Option<u32> {
+        Some(self.shape)
+    }
+    fn power(&self, geom: &Geometry) -> f32 {
+        PI * geom.surface_area(self.shape, 0.0) * self.radiance.mean().mean()
+    }
+}
+

@@ -1,0 +1,37 @@
+//! `point`: isotropic point light. Parameters: `intensity` (color, W/sr, 1), `position`
+//! (point) or `to_world` (its translation is the position).
+use super::{DirectionSample, Emitter, RefPoint};
+use crate::geometry::{Geometry, SurfaceInteraction};
+use crate::math::{Color, Vec2, Vec3};
+use std::f32::consts::PI;
+
+#[derive(Debug)]
+pub struct PointLight {
+    pub intensity: Color,
+    pub position: Vec3,
+}
+
+impl Emitter for PointLight {
+    fn sample_direction(&self, _: &Geometry, r: &RefPoint, _: Vec2) -> Option<(DirectionSample, Color)> {
+        let to = self.position - r.p;
+        let dist2 = to.length_squared();
+        if !(dist2 > 0.0) {
+            return None;
+        }
+        let dist = dist2.sqrt();
+        let ds = DirectionSample { p: self.position, n: Vec3::ZERO, uv: Vec2::default(), d: to / dist, dist, pdf: 1.0, delta: true };
+        Some((ds, self.intensity / dist2))
+    }
+    fn pdf_direction(&self, _: &Geometry, _: &RefPoint, _: &DirectionSample) -> f32 {
+        0.0
+    }
+    fn eval(&self, _: &SurfaceInteraction) -> Color {
+        Color::BLACK
+    }
+    fn is_delta(&self) -> bool {
+        true
+    }
+    fn power(&self, _: &Geometry) -> f32 {
+        4.0 * PI * self.intensity.mean()
+    }
+}

@@ -1,0 +1,84 @@
+//! Integrators. Sampling integrators estimate radiance along one camera ray at a time and
+//! share the block-parallel render loop of `render.rs`; others (light tracing, photon
+//! methods) implement `Integrator::render` themselves.
+pub mod aov;
+pub mod direct;
+pub mod path;
+
+use crate::error::Result;
+use crate::film::Image;
+use crate::math::Color;
+use crate::samplers::Sampler;
+use crate::scene::Scene;
+use crate::sensors::SensorRay;
+
+/// Counters a worker thread keeps while rendering (merged per block).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RayStats {
+    pub rays: u64,
+}
+
+/// Options that the caller (CLI, Python) chooses, as opposed to the scene file.
+#[derive(Clone, Debug, Default)]
+pub struct RenderOptions {
+    /// Samples per pixel; overrides the scene's sampler. With `time_budget`, an upper bound.
+    pub spp: Option<u32>,
+    /// Wall-clock budget in seconds: render progressively in passes until spent.
+    pub time_budget: Option<f64>,
+    /// Worker threads (0: all cores).
+    pub threads: usize,
+    pub seed: u64,
+}
+
+/// Observes progress; the library never prints.
+pub trait Progress: Sync {
+    /// Work units are samples (pixel samples for sampling integrators).
+    fn start(&self, total_samples: Option<u64>);
+    fn advance(&self, samples: u64);
+    fn finish(&self);
+}
+
+/// A progress observer that ignores everything.
+pub struct NoProgress;
+impl Progress for NoProgress {
+    fn start(&self, _: Option<u64>) {}
+    fn advance(&self, _: u64) {}
+    fn finish(&self) {}
+}
+
+#[derive(Clone, Debug)]
+pub struct RenderResult {
+    pub image: Image,
+    /// Samples per pixel reached.
+    pub spp: u32,
+    pub seconds: f64,
+    pub rays: u64,
+    pub samples: u64,
+    /// Samples rejected for NaN / Inf values (never written to the film).
+    pub rejected: u64,
+}
+
+pub trait Integrator: Send + Sync + std::fmt::Debug {
+    fn render(&self, scene: &Scene, opts: &RenderOptions, progress: &dyn Progress) -> Result<RenderResult>;
+}
+
+/// Radiance along one camera ray; `aovs` has one slot per name of `aov_names`.
+pub trait SamplingIntegrator: Send + Sync + std::fmt::Debug {
+    fn aov_names(&self) -> Vec<String> {
+        Vec::new()
+    }
+    fn li(&self, scene: &Scene, ray: &SensorRay, sampler: &mut Sampler, stats: &mut RayStats, aovs: &mut [f32]) -> Color;
+}
+
+/// A sampling integrator rendered with the shared loop.
+#[derive(Debug)]
+pub struct Sampling(pub Box<dyn SamplingIntegrator>);
+
+impl Integrator for Sampling {
+    fn render(&self, scene: &Scene, opts: &RenderOptions, progress: &dyn Progress) -> Result<RenderResult> {
+        crate::render::render_sampling(scene, &*self.0, opts, progress)
+    }
+}
+
+/// Integrator plugin types, for messages.
+pub const SUPPORTED: &[&str] = &["path", "direct", "aov", "moment"];

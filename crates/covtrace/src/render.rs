@@ -1,0 +1,150 @@
+//! The block-parallel render loop shared by sampling integrators: passes over the image,
+//! each pass a fixed number of samples per pixel in every block, blocks merged into the film
+//! in a fixed order so that the image depends only on the seed, never on the thread count.
+use crate::error::{Error, Result};
+use crate::integrators::{Progress, RayStats, RenderOptions, RenderResult, SamplingIntegrator};
+use crate::math::{vec2, Color};
+use crate::scene::Scene;
+use rayon::prelude::*;
+use std::time::Instant;
+
+pub const BLOCK_SIZE: u32 = 32;
+
+/// Blocks covering the film's crop window, in scanline order.
+pub fn blocks(crop_size: [u32; 2]) -> Vec<([u32; 2], [u32; 2])> {
+    let mut out = Vec::new();
+    let mut y = 0;
+    while y < crop_size[1] {
+        let mut x = 0;
+        while x < crop_size[0] {
+            out.push(([x, y], [BLOCK_SIZE.min(crop_size[0] - x), BLOCK_SIZE.min(crop_size[1] - y)]));
+            x += BLOCK_SIZE;
+        }
+        y += BLOCK_SIZE;
+    }
+    out
+}
+
+/// Run `f` on a pool of `threads` workers (0: all cores).
+pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> Result<R> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::new(format!("cannot start {} worker threads: {}", threads, e)))?;
+    Ok(pool.install(f))
+}
+
+pub fn render_sampling(
+    scene: &Scene,
+    integrator: &dyn SamplingIntegrator,
+    opts: &RenderOptions,
+    progress: &dyn Progress,
+) -> Result<RenderResult> {
+    let start = Instant::now();
+    let film = &scene.film;
+    film.clear();
+    let aov_names = integrator.aov_names();
+    let mut film_local = film.clone();
+    film_local.set_extra_channels(aov_names.clone());
+    let film = &film_local;
+    let scene_spp = scene.sampler.sample_count().max(1);
+    let target_spp = match (opts.spp, opts.time_budget) {
+        (Some(s), _) => s,
+        (None, Some(_)) => u32::MAX,
+        (None, None) => scene_spp,
+    };
+    if target_spp == 0 {
+        return Err(Error::new("spp must be at least 1"));
+    }
+    let pixels = film.crop_size[0] as u64 * film.crop_size[1] as u64;
+    progress.start(if opts.time_budget.is_none() { Some(pixels * target_spp as u64) } else { None });
+    let blocks = blocks(film.crop_size);
+    let mut sampler = scene.sampler.clone();
+    sampler.set_seed(opts.seed);
+    if opts.spp.is_some() {
+        sampler.set_sample_count(target_spp);
+    }
+    let mut done_spp = 0u32;
+    let mut rays = 0u64;
+    let n_aov = aov_names.len();
+
+    with_threads(opts.threads, || {
+        while done_spp < target_spp {
+            // Pass size: everything at once for a fixed count; for a time budget, start with
+            // one sample and size later passes to a quarter of the remaining time.
+            let pass = match opts.time_budget {
+                None => target_spp - done_spp,
+                Some(budget) => {
+                    let elapsed = start.elapsed().as_secs_f64();
+                    if done_spp == 0 {
+                        1
+                    } else {
+                        let per_spp = elapsed / done_spp as f64;
+                        let remaining = budget - elapsed;
+                        if remaining < per_spp {
+                            break;
+                        }
+                        ((remaining * 0.25 / per_spp).floor() as u32).clamp(1, target_spp - done_spp)
+                    }
+                }
+            };
+            let s0 = done_spp;
+            let results: Vec<_> = blocks
+                .par_iter()
+                .map(|&(offset, size)| {
+                    let mut block = film.block(offset, size);
+                    let mut sampler = sampler.clone();
+                    let mut stats = RayStats::default();
+                    let mut aovs = vec![0.0f32; n_aov];
+                    for y in 0..size[1] {
+                        for x in 0..size[0] {
+                            let px = [film.crop_offset[0] + offset[0] + x, film.crop_offset[1] + offset[1] + y];
+                            for s in s0..s0 + pass {
+                                sampler.start_pixel_sample(px, s);
+                                let value = sample_pixel(scene, integrator, &mut sampler, px, &mut stats, &mut aovs);
+                                block.put(value.0, value.1, &aovs);
+                            }
+                        }
+                    }
+                    progress.advance(size[0] as u64 * size[1] as u64 * pass as u64);
+                    (block, stats.rays)
+                })
+                .collect();
+            for (block, r) in &results {
+                film.put_block(block);
+                rays += r;
+            }
+            done_spp += pass;
+        }
+    })?;
+    progress.finish();
+    let image = film.develop();
+    Ok(RenderResult {
+        image,
+        spp: done_spp,
+        seconds: start.elapsed().as_secs_f64(),
+        rays,
+        samples: pixels * done_spp as u64,
+        rejected: film.rejected_samples(),
+    })
+}
+
+/// One camera sample: film position within the pixel, time, aperture; returns where it lands
+/// on the film and its radiance.
+#[inline]
+fn sample_pixel(
+    scene: &Scene,
+    integrator: &dyn SamplingIntegrator,
+    sampler: &mut crate::samplers::Sampler,
+    px: [u32; 2],
+    stats: &mut RayStats,
+    aovs: &mut [f32],
+) -> (crate::math::Vec2, Color) {
+    let u = sampler.next_2d();
+    let pos = vec2(px[0] as f32 + u.x, px[1] as f32 + u.y);
+    let time = scene.sensor.sample_time(sampler.next_1d());
+    let u_lens = if scene.sensor.needs_aperture_sample() { sampler.next_2d() } else { vec2(0.5, 0.5) };
+    let sray = scene.sensor.sample_ray(pos, u_lens, time);
+    let l = integrator.li(scene, &sray, sampler, stats, aovs) * sray.weight;
+    (pos, l)
+}

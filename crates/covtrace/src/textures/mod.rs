@@ -1,0 +1,124 @@
+//! Textures: spatially varying colors looked up at a surface point. One file per type.
+pub mod bitmap;
+pub mod checkerboard;
+
+use crate::error::{Error, Result};
+use crate::geometry::SurfaceInteraction;
+use crate::math::{rgb, Color, Transform, Vec2};
+use crate::scene::props::Node;
+use std::sync::Arc;
+
+pub trait Texture: Send + Sync + std::fmt::Debug {
+    fn eval(&self, si: &SurfaceInteraction) -> Color;
+    /// Mean value over the texture's domain (for emitter power, albedo estimates).
+    fn mean(&self) -> Color;
+}
+
+/// A color parameter: a constant or a texture (constants skip the virtual call).
+#[derive(Clone, Debug)]
+pub enum ColorParam {
+    Constant(Color),
+    Texture(Arc<dyn Texture>),
+}
+
+impl ColorParam {
+    #[inline]
+    pub fn eval(&self, si: &SurfaceInteraction) -> Color {
+        match self {
+            ColorParam::Constant(c) => *c,
+            ColorParam::Texture(t) => t.eval(si),
+        }
+    }
+    pub fn mean(&self) -> Color {
+        match self {
+            ColorParam::Constant(c) => *c,
+            ColorParam::Texture(t) => t.mean(),
+        }
+    }
+    pub fn is_constant(&self) -> bool {
+        matches!(self, ColorParam::Constant(_))
+    }
+}
+
+/// The 2D affine part of a `to_uv` transform (Mitsuba takes rows and columns 0, 1 and 3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UvTransform(pub [[f32; 3]; 2]);
+
+impl UvTransform {
+    pub const IDENTITY: UvTransform = UvTransform([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]);
+    pub fn from_transform(t: &Transform) -> UvTransform {
+        let m = &t.m;
+        UvTransform([[m[0][0] as f32, m[0][1] as f32, m[0][3] as f32], [m[1][0] as f32, m[1][1] as f32, m[1][3] as f32]])
+    }
+    #[inline]
+    pub fn apply(&self, uv: Vec2) -> Vec2 {
+        let m = &self.0;
+        Vec2 { x: m[0][0] * uv.x + m[0][1] * uv.y + m[0][2], y: m[1][0] * uv.x + m[1][1] * uv.y + m[1][2] }
+    }
+    pub fn load(node: &Node) -> Result<UvTransform> {
+        Ok(node.transform_opt("to_uv")?.map(|t| UvTransform::from_transform(&t)).unwrap_or(UvTransform::IDENTITY))
+    }
+}
+
+/// Supported texture plugin types, for messages.
+pub const SUPPORTED: &[&str] = &["bitmap", "checkerboard"];
+
+fn color(c: [f64; 3]) -> Color {
+    rgb(c[0] as f32, c[1] as f32, c[2] as f32)
+}
+
+/// Build a texture plugin node (tag "texture").
+pub fn load_texture(node: &Node) -> Result<Arc<dyn Texture>> {
+    match node.plugin.as_str() {
+        "checkerboard" => {
+            let color0 = color(node.color_opt("color0")?.unwrap_or([0.4; 3]));
+            let color1 = color(node.color_opt("color1")?.unwrap_or([0.2; 3]));
+            let to_uv = UvTransform::load(node)?;
+            node.check_all_used(&["color0", "color1", "to_uv"])?;
+            Ok(Arc::new(checkerboard::Checkerboard { color0, color1, to_uv }))
+        }
+        "bitmap" => {
+            let filename = node.string_req("filename")?;
+            let path = node.resolve_path(&filename, "filename")?;
+            let raw = node.boolean("raw", false)?;
+            let filter = match node.string("filter_type", "bilinear")?.as_str() {
+                "bilinear" => bitmap::FilterType::Bilinear,
+                "nearest" => bitmap::FilterType::Nearest,
+                other => {
+                    return Err(Error::at(&node.loc, format!("bitmap: filter_type '{}' unknown; expected bilinear or nearest", other)))
+                }
+            };
+            let wrap = match node.string("wrap_mode", "repeat")?.as_str() {
+                "repeat" => bitmap::WrapMode::Repeat,
+                "mirror" => bitmap::WrapMode::Mirror,
+                "clamp" => bitmap::WrapMode::Clamp,
+                other => {
+                    return Err(Error::at(&node.loc, format!("bitmap: wrap_mode '{}' unknown; expected repeat, mirror or clamp", other)))
+                }
+            };
+            let to_uv = UvTransform::load(node)?;
+            node.check_all_used(&["filename", "raw", "filter_type", "wrap_mode", "to_uv"])?;
+            let mut img = crate::film::read_image(&path).map_err(|e| e.with_loc(&node.loc))?;
+            if !raw {
+                img.linearize_srgb();
+            }
+            let texels = image_texels(&img);
+            Ok(Arc::new(bitmap::Bitmap::new(img.width, img.height, texels, filter, wrap, to_uv)))
+        }
+        _ => Err(crate::scene::unsupported(node, SUPPORTED)),
+    }
+}
+
+/// RGB texels of an image: R, G, B channels, or a single channel broadcast to grey.
+fn image_texels(img: &crate::film::Image) -> Vec<Color> {
+    let idx = |n: &str| img.channel_index(n);
+    let n = img.num_channels();
+    let (r, g, b) = match (idx("R"), idx("G"), idx("B")) {
+        (Some(r), Some(g), Some(b)) => (r, g, b),
+        _ => {
+            let y = idx("Y").unwrap_or(0);
+            (y, y, y)
+        }
+    };
+    img.data.chunks_exact(n).map(|p| rgb(p[r], p[g], p[b])).collect()
+}
