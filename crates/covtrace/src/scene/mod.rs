@@ -1,2 +1,10 @@
 //! Scene loading: Mitsuba XML to a located property tree, then to render objects.
 pub mod props;
+pub mod spectrum;
+pub mod upgrade;
+pub mod xml;
+
+pub use xml::{parse_file, parse_str};
+
+#[cfg(test)]
+mod tests;
