@@ -2,6 +2,12 @@
 //! loaded scene that integrators query.
 pub mod builder;
 pub mod props;
+pub mod spectrum;
+pub mod upgrade;
+pub mod xml;
+
+#[cfg(test)]
+mod tests;
 
 use crate::bsdfs::Bsdf;
 use crate::emitters::{DirectionSample, Emitter, RefPoint};
@@ -17,6 +23,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 pub use builder::{load_file, load_str};
+pub use xml::{parse_file, parse_str};
 
 /// What a shape carries besides its geometry.
 #[derive(Clone, Copy, Debug, Default)]
