@@ -2,6 +2,7 @@
 //! (L. Belcour, *Frequency Analysis of Light Transport*, 2012).
 pub mod error;
 pub mod math;
+pub mod samplers;
 pub mod scene;
 
 pub use error::{Error, Result};

@@ -1,0 +1,79 @@
+//! Counter-based hashing and index permutations shared by the samplers.
+
+/// SplitMix64's output function: a bijective 64-bit mixer with full avalanche.
+#[inline]
+pub fn mix64(mut x: u64) -> u64 {
+    x = (x ^ (x >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94d049bb133111eb);
+    x ^ (x >> 31)
+}
+
+/// Key of one pixel under one seed.
+#[inline]
+pub fn pixel_key(seed: u64, pixel: [u32; 2]) -> u64 {
+    mix64(mix64(seed ^ 0x9e3779b97f4a7c15) ^ ((pixel[0] as u64) << 32 | pixel[1] as u64))
+}
+
+/// Key of one (pixel, a, b) tuple, e.g. (dimension, round).
+#[inline]
+pub fn key(pixel_key: u64, a: u32, b: u32) -> u64 {
+    mix64(pixel_key ^ mix64(((a as u64) << 32 | b as u64).wrapping_add(0x632be59bd9b4e019)))
+}
+
+/// The top 24 bits as a float in [0, 1).
+#[inline]
+pub fn to_unit(bits: u32) -> f32 {
+    (bits >> 8) as f32 * (1.0 / 16777216.0)
+}
+
+/// A bijection of the `bits`-bit integers chosen by `key` (mask = 2^bits - 1). Every step is
+/// invertible modulo 2^bits: xor/add of a constant, multiplication by an odd number, and
+/// xor with a right-shifted copy of the masked value (shifts of several sizes so that high
+/// bits reach low ones even for small domains).
+#[inline]
+fn scramble_masked(mut i: u32, mask: u32, half: u32, key: u64) -> u32 {
+    let k0 = key as u32;
+    let k1 = (key >> 32) as u32;
+    i ^= k0;
+    i = i.wrapping_mul(0xe170893d);
+    i ^= (i & mask) >> half;
+    i ^= k1;
+    i ^= (i & mask) >> 1;
+    i = i.wrapping_mul(0x0929eb3f);
+    i ^= (i & mask) >> half;
+    i = i.wrapping_add(k0.rotate_right(11));
+    i ^= (i & mask) >> 2;
+    i = i.wrapping_mul(1 | k1 << 1);
+    i ^= (i & mask) >> 1;
+    i = i.wrapping_mul(0x6935fa69);
+    i ^= (i & mask) >> half;
+    i ^= k1.rotate_right(17);
+    i ^= (i & mask) >> 3;
+    i = i.wrapping_mul(0x74dcb303);
+    i ^= (i & mask) >> 1;
+    i = i.wrapping_mul(0x9e501cc3);
+    i ^= (i & mask) >> half;
+    i & mask
+}
+
+/// Element `i` of a pseudo-random permutation of 0..n selected by `key` (cycle walking over
+/// the next power of two, so fewer than two rounds on average). Requires i < n.
+#[inline]
+pub fn permute(i: u32, n: u32, key: u64) -> u32 {
+    debug_assert!(i < n);
+    if n <= 1 {
+        return 0;
+    }
+    let bits = 32 - (n - 1).leading_zeros();
+    let mask = if bits >= 32 { u32::MAX } else { (1u32 << bits) - 1 };
+    let half = (bits / 2).max(1);
+    let mut x = i;
+    loop {
+        x = scramble_masked(x, mask, half, key);
+        if x < n {
+            // A key-chosen rotation on top; still a bijection of 0..n.
+            let r = ((key >> 40) as u32) % n;
+            return if x >= n - r { x - (n - r) } else { x + r };
+        }
+    }
+}

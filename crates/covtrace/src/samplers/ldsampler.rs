@@ -1,0 +1,75 @@
+//! `ldsampler`: Owen-scrambled (0,2)-sequences padded per dimension, as Mitsuba's
+//! `ldsampler` and pbrt-v4's `PaddedSobolSampler` do. Every request draws from the first two
+//! Sobol dimensions (van der Corput and its (0,2) companion) at an index shuffled per
+//! (pixel, dimension), with a per-(pixel, dimension) nested uniform (Owen) scramble. Each
+//! round of `sample_count` consecutive indices is an aligned block of the sequence, hence a
+//! (0, m, 2)-net: stratified in every elementary interval of area 1/sample_count.
+//!
+//! XML parameters: `sample_count` (integer, 4; rounded up to a power of two), `seed` (integer, 0).
+use super::hash::{key, mix64, permute, to_unit};
+
+/// Columns of the generator matrix of the second Sobol dimension (Pascal's triangle mod 2).
+const SOBOL1: [u32; 32] = {
+    let mut v = [0u32; 32];
+    v[0] = 1 << 31;
+    let mut i = 1;
+    while i < 32 {
+        v[i] = v[i - 1] ^ (v[i - 1] >> 1);
+        i += 1;
+    }
+    v
+};
+
+/// Second Sobol dimension of index `i`, as a 0.32 fixed-point number.
+#[inline]
+pub fn sobol1(mut i: u32) -> u32 {
+    let mut r = 0;
+    let mut c = 0;
+    while i != 0 {
+        if i & 1 != 0 {
+            r ^= SOBOL1[c];
+        }
+        i >>= 1;
+        c += 1;
+    }
+    r
+}
+
+/// Nested uniform scramble of a 0.32 fixed-point value: each bit is flipped by a pseudo-random
+/// function of `seed` and the more significant bits only. After reversal, the most significant
+/// digit is bit 0, and every step below changes bit k only as a function of bits below k.
+#[inline]
+pub fn owen_scramble(v: u32, seed: u32) -> u32 {
+    let mut x = v.reverse_bits();
+    x = x.wrapping_add(seed);
+    x ^= x.wrapping_mul(0x6c50b47c);
+    x = x.wrapping_mul((seed >> 15) | 1);
+    x ^= x.wrapping_mul(0xb82f1e52);
+    x = x.wrapping_add(seed.rotate_left(13));
+    x ^= x.wrapping_mul(0xc7afe638);
+    x ^= x.wrapping_mul(0x8d22f6e6);
+    x.reverse_bits()
+}
+
+/// Sequence index of this sample in dimension `dim`: the round's aligned block, with the
+/// position inside the block shuffled by a per-(pixel, dimension) pseudo-random permutation.
+#[inline]
+fn index(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> (u32, u64) {
+    let k = key(pixel_key, dim, 0x1d5c4b3a);
+    let mask = spp - 1;
+    ((sample_index & !mask) | permute(sample_index & mask, spp, k), k)
+}
+
+#[inline]
+pub fn sample_1d(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> f32 {
+    let (i, k) = index(pixel_key, sample_index, dim, spp);
+    to_unit(owen_scramble(i.reverse_bits(), mix64(k) as u32))
+}
+
+#[inline]
+pub fn sample_2d(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> [f32; 2] {
+    let (i, k) = index(pixel_key, sample_index, dim, spp);
+    // Scrambling seeds independent of the shuffle's key bits.
+    let s = mix64(k);
+    [to_unit(owen_scramble(i.reverse_bits(), s as u32)), to_unit(owen_scramble(sobol1(i), (s >> 32) as u32))]
+}

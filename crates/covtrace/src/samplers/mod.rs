@@ -1,0 +1,179 @@
+//! Samplers: deterministic sample values for each (seed, pixel, sample index, dimension).
+//!
+//! Every value is a pure function of that tuple (no state carried between samples other than
+//! the dimension counter), so an image does not depend on the thread count or the tile order.
+//! One file per XML type; `Sampler` dispatches with a `match`, never a trait object.
+pub mod hash;
+pub mod independent;
+pub mod ldsampler;
+pub mod multijitter;
+pub mod stratified;
+
+use crate::error::{Error, Result};
+use crate::math::{vec2, Vec2};
+use crate::scene::props::Node;
+
+/// Largest f32 below 1.
+pub const ONE_MINUS_EPSILON: f32 = 1.0 - f32::EPSILON / 2.0;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SamplerKind {
+    Independent,
+    Stratified { jitter: bool },
+    MultiJitter { jitter: bool },
+    LowDiscrepancy,
+}
+
+impl SamplerKind {
+    pub fn name(&self) -> &'static str {
+        match self {
+            SamplerKind::Independent => "independent",
+            SamplerKind::Stratified { .. } => "stratified",
+            SamplerKind::MultiJitter { .. } => "multijitter",
+            SamplerKind::LowDiscrepancy => "ldsampler",
+        }
+    }
+}
+
+pub const SUPPORTED: &[&str] = &["independent", "stratified", "multijitter", "ldsampler"];
+
+#[derive(Clone, Debug)]
+pub struct Sampler {
+    kind: SamplerKind,
+    /// Effective samples per pixel (some kinds round the requested count up).
+    sample_count: u32,
+    /// Stratification grid (stratified, multijitter); [spp, 1] otherwise.
+    res: [u32; 2],
+    seed: u64,
+    pixel_key: u64,
+    sample_index: u32,
+    dim: u32,
+}
+
+impl Sampler {
+    pub fn new(kind: SamplerKind, sample_count: u32) -> Sampler {
+        let mut s = Sampler { kind, sample_count: 1, res: [1, 1], seed: 0, pixel_key: 0, sample_index: 0, dim: 0 };
+        s.set_sample_count(sample_count);
+        s.start_pixel_sample([0, 0], 0);
+        s
+    }
+
+    /// `<sampler type="...">` with `sample_count` (default 4), `seed` (default 0) and, for
+    /// stratified and multijitter, `jitter` (default true).
+    pub fn from_node(node: &Node) -> Result<Sampler> {
+        if node.tag != "sampler" {
+            return Err(Error::at(&node.loc, format!("expected a <sampler>, found <{}>", node.tag)));
+        }
+        let kind = match node.plugin.as_str() {
+            "independent" => SamplerKind::Independent,
+            "stratified" => SamplerKind::Stratified { jitter: node.boolean("jitter", true)? },
+            "multijitter" => SamplerKind::MultiJitter { jitter: node.boolean("jitter", true)? },
+            "ldsampler" => SamplerKind::LowDiscrepancy,
+            other => {
+                return Err(Error::at(
+                    &node.loc,
+                    format!("unsupported sampler type '{}'; supported: {}", other, SUPPORTED.join(", ")),
+                ))
+            }
+        };
+        let count = node.integer("sample_count", 4)?;
+        if !(1..=(1 << 24)).contains(&count) {
+            let loc = node.get("sample_count").map(|p| p.loc.clone()).unwrap_or_else(|| node.loc.clone());
+            return Err(Error::at(
+                &loc,
+                format!("{}: sample_count must be in [1, 2^24], got {}", node.describe(), count),
+            ));
+        }
+        let seed = node.integer("seed", 0)?;
+        let params: &[&str] = match kind {
+            SamplerKind::Stratified { .. } | SamplerKind::MultiJitter { .. } => &["sample_count", "seed", "jitter"],
+            _ => &["sample_count", "seed"],
+        };
+        node.check_all_used(params)?;
+        let mut s = Sampler::new(kind, count as u32);
+        s.set_seed(seed as u64);
+        Ok(s)
+    }
+
+    pub fn kind(&self) -> SamplerKind {
+        self.kind
+    }
+
+    pub fn sample_count(&self) -> u32 {
+        self.sample_count
+    }
+
+    /// Sets the samples per pixel, rounded up as Mitsuba 3 does: stratified to a square,
+    /// multijitter to a near-square grid, ldsampler to a power of two.
+    pub fn set_sample_count(&mut self, n: u32) {
+        let n = n.max(1);
+        self.res = match self.kind {
+            SamplerKind::Independent => [n, 1],
+            SamplerKind::Stratified { .. } => stratified::grid(n),
+            SamplerKind::MultiJitter { .. } => multijitter::grid(n),
+            SamplerKind::LowDiscrepancy => [n.next_power_of_two(), 1],
+        };
+        self.sample_count = self.res[0] * self.res[1];
+    }
+
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Takes effect from the next `start_pixel_sample`.
+    pub fn set_seed(&mut self, seed: u64) {
+        self.seed = seed;
+    }
+
+    /// Begin sample `sample_index` of `pixel`; the dimension counter restarts at 0.
+    /// Indices past `sample_count` start further independent rounds of the pattern.
+    #[inline]
+    pub fn start_pixel_sample(&mut self, pixel: [u32; 2], sample_index: u32) {
+        self.pixel_key = hash::pixel_key(self.seed, pixel);
+        self.sample_index = sample_index;
+        self.dim = 0;
+    }
+
+    /// The dimension the next `next_1d`/`next_2d` call will use.
+    pub fn dimension(&self) -> u32 {
+        self.dim
+    }
+
+    #[inline]
+    pub fn next_1d(&mut self) -> f32 {
+        let d = self.dim;
+        self.dim += 1;
+        let v = match self.kind {
+            SamplerKind::Independent => independent::sample_1d(self.pixel_key, self.sample_index, d),
+            SamplerKind::Stratified { jitter } | SamplerKind::MultiJitter { jitter } => {
+                stratified::sample_1d(self.pixel_key, self.sample_index, d, self.sample_count, jitter)
+            }
+            SamplerKind::LowDiscrepancy => {
+                ldsampler::sample_1d(self.pixel_key, self.sample_index, d, self.sample_count)
+            }
+        };
+        v.min(ONE_MINUS_EPSILON)
+    }
+
+    #[inline]
+    pub fn next_2d(&mut self) -> Vec2 {
+        let d = self.dim;
+        self.dim += 1;
+        let [x, y] = match self.kind {
+            SamplerKind::Independent => independent::sample_2d(self.pixel_key, self.sample_index, d),
+            SamplerKind::Stratified { jitter } => {
+                stratified::sample_2d(self.pixel_key, self.sample_index, d, self.res[0], jitter)
+            }
+            SamplerKind::MultiJitter { jitter } => {
+                multijitter::sample_2d(self.pixel_key, self.sample_index, d, self.res, jitter)
+            }
+            SamplerKind::LowDiscrepancy => {
+                ldsampler::sample_2d(self.pixel_key, self.sample_index, d, self.sample_count)
+            }
+        };
+        vec2(x.min(ONE_MINUS_EPSILON), y.min(ONE_MINUS_EPSILON))
+    }
+}
+
+#[cfg(test)]
+mod tests;

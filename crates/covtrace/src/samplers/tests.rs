@@ -1,0 +1,343 @@
+use super::*;
+use crate::error::SourceLoc;
+use crate::scene::props::{Prop, Value};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+const ALL: [SamplerKind; 6] = [
+    SamplerKind::Independent,
+    SamplerKind::Stratified { jitter: true },
+    SamplerKind::Stratified { jitter: false },
+    SamplerKind::MultiJitter { jitter: true },
+    SamplerKind::MultiJitter { jitter: false },
+    SamplerKind::LowDiscrepancy,
+];
+
+fn loc(line: u32) -> SourceLoc {
+    SourceLoc { file: Arc::new(PathBuf::from("scene.xml")), line, col: 5 }
+}
+
+fn node(plugin: &str, props: Vec<(&str, Value)>) -> Node {
+    let mut n = Node::new("sampler", plugin, loc(3));
+    for (i, (k, v)) in props.into_iter().enumerate() {
+        n.props.push(Prop::new(k, v, loc(4 + i as u32)));
+    }
+    n
+}
+
+/// Values of dims 0..ndim (alternating 1D and 2D requests) for one sample.
+fn draw(s: &mut Sampler, pixel: [u32; 2], index: u32, ndim: usize) -> Vec<f32> {
+    s.start_pixel_sample(pixel, index);
+    let mut v = Vec::new();
+    for d in 0..ndim {
+        if d % 2 == 0 {
+            v.push(s.next_1d());
+        } else {
+            let p = s.next_2d();
+            v.push(p.x);
+            v.push(p.y);
+        }
+    }
+    v
+}
+
+#[test]
+fn values_in_unit_interval() {
+    for kind in ALL {
+        for spp in [1, 3, 4, 16, 37] {
+            let mut s = Sampler::new(kind, spp);
+            for px in 0..8 {
+                for i in 0..3 * s.sample_count() {
+                    for v in draw(&mut s, [px, 7 * px], i, 9) {
+                        assert!((0.0..1.0).contains(&v), "{:?} spp {} gave {}", kind, spp, v);
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn deterministic_whatever_the_order() {
+    for kind in ALL {
+        let mut a = Sampler::new(kind, 16);
+        a.set_seed(42);
+        let mut b = a.clone();
+        let mut order: Vec<([u32; 2], u32)> = Vec::new();
+        for y in 0..4 {
+            for x in 0..4 {
+                for i in 0..40 {
+                    order.push(([x, y], i));
+                }
+            }
+        }
+        let first: Vec<Vec<f32>> = order.iter().map(|&(p, i)| draw(&mut a, p, i, 6)).collect();
+        // Reverse order, with an interleaved unrelated sample between each (a different tile).
+        for (k, &(p, i)) in order.iter().enumerate().rev() {
+            draw(&mut b, [p[0] + 100, p[1]], i, 3);
+            assert_eq!(draw(&mut b, p, i, 6), first[k], "{:?}", kind);
+        }
+        let mut c = Sampler::new(kind, 16);
+        c.set_seed(43);
+        let differ = order.iter().enumerate().filter(|(k, &(p, i))| draw(&mut c, p, i, 6) != first[*k]).count();
+        assert!(differ > order.len() * 9 / 10, "{:?}: seed barely changes values", kind);
+    }
+}
+
+#[test]
+fn sample_count_rounding() {
+    assert_eq!(Sampler::new(SamplerKind::Independent, 5).sample_count(), 5);
+    assert_eq!(Sampler::new(SamplerKind::Stratified { jitter: true }, 5).sample_count(), 9);
+    assert_eq!(Sampler::new(SamplerKind::Stratified { jitter: true }, 16).sample_count(), 16);
+    assert_eq!(Sampler::new(SamplerKind::MultiJitter { jitter: true }, 5).sample_count(), 6);
+    assert_eq!(Sampler::new(SamplerKind::MultiJitter { jitter: true }, 12).sample_count(), 12);
+    assert_eq!(Sampler::new(SamplerKind::LowDiscrepancy, 5).sample_count(), 8);
+    let mut s = Sampler::new(SamplerKind::LowDiscrepancy, 4);
+    s.set_sample_count(64);
+    assert_eq!(s.sample_count(), 64);
+}
+
+/// Asserts `cells` (one per sample) is a permutation of 0..n.
+fn assert_permutation(cells: &[usize], n: usize, what: &str) {
+    let mut seen = vec![0u32; n];
+    for &c in cells {
+        seen[c] += 1;
+    }
+    assert!(seen.iter().all(|&k| k == 1), "{}: strata counts {:?}", what, seen);
+}
+
+#[test]
+fn stratified_each_stratum_once_per_round() {
+    for jitter in [true, false] {
+        let mut s = Sampler::new(SamplerKind::Stratified { jitter }, 16);
+        let n = 16;
+        for px in 0..5 {
+            for round in 0..3 {
+                let samples: Vec<Vec<f32>> = (0..n).map(|i| draw(&mut s, [px, 1], round * n + i, 4)).collect();
+                // dims: 0 = 1D, 1 = 2D (v[1], v[2]), 2 = 1D (v[3]), 3 = 2D (v[4], v[5])
+                for c in [0, 3] {
+                    let cells: Vec<usize> = samples.iter().map(|v| (v[c] * 16.0) as usize).collect();
+                    assert_permutation(&cells, 16, "stratified 1D");
+                }
+                for c in [1, 4] {
+                    let cells: Vec<usize> =
+                        samples.iter().map(|v| (v[c] * 4.0) as usize + 4 * (v[c + 1] * 4.0) as usize).collect();
+                    assert_permutation(&cells, 16, "stratified 2D");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn multijitter_stratified_in_2d_and_both_projections() {
+    for spp in [16, 12, 30] {
+        let mut s = Sampler::new(SamplerKind::MultiJitter { jitter: true }, spp);
+        let n = s.sample_count() as usize;
+        let [m, rows] = multijitter::grid(spp);
+        assert_eq!(m as usize * rows as usize, n);
+        for px in 0..5 {
+            for round in 0..2 {
+                let samples: Vec<Vec<f32>> =
+                    (0..n as u32).map(|i| draw(&mut s, [px, 2], round * n as u32 + i, 4)).collect();
+                for c in [0, 3] {
+                    let cells: Vec<usize> = samples.iter().map(|v| (v[c] * n as f32) as usize).collect();
+                    assert_permutation(&cells, n, "multijitter 1D");
+                }
+                for c in [1, 4] {
+                    let grid: Vec<usize> = samples
+                        .iter()
+                        .map(|v| (v[c] * m as f32) as usize + m as usize * (v[c + 1] * rows as f32) as usize)
+                        .collect();
+                    assert_permutation(&grid, n, "multijitter 2D grid");
+                    let xs: Vec<usize> = samples.iter().map(|v| (v[c] * n as f32) as usize).collect();
+                    assert_permutation(&xs, n, "multijitter x projection");
+                    let ys: Vec<usize> = samples.iter().map(|v| (v[c + 1] * n as f32) as usize).collect();
+                    assert_permutation(&ys, n, "multijitter y projection");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn ldsampler_rounds_are_02_nets() {
+    for spp in [1u32, 2, 16, 64, 256] {
+        let mut s = Sampler::new(SamplerKind::LowDiscrepancy, spp);
+        let m = spp.trailing_zeros();
+        for px in 0..4 {
+            for round in 0..3 {
+                let samples: Vec<Vec<f32>> = (0..spp).map(|i| draw(&mut s, [px, 9], round * spp + i, 6)).collect();
+                for c in [0, 3, 6] {
+                    let cells: Vec<usize> = samples.iter().map(|v| (v[c] * spp as f32) as usize).collect();
+                    assert_permutation(&cells, spp as usize, "ldsampler 1D");
+                }
+                for c in [1, 4, 7] {
+                    // Every elementary interval of area 1/spp: 2^a by 2^(m-a) boxes.
+                    for a in 0..=m {
+                        let (nx, ny) = (1u32 << a, 1u32 << (m - a));
+                        let cells: Vec<usize> = samples
+                            .iter()
+                            .map(|v| (v[c] * nx as f32) as usize + nx as usize * (v[c + 1] * ny as f32) as usize)
+                            .collect();
+                        assert_permutation(&cells, spp as usize, &format!("ldsampler 2D {}x{}", nx, ny));
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A later round must not repeat the first one.
+#[test]
+fn rounds_differ() {
+    for kind in &ALL[1..] {
+        if matches!(kind, SamplerKind::Stratified { jitter: false } | SamplerKind::MultiJitter { jitter: false }) {
+            continue;
+        }
+        let mut s = Sampler::new(*kind, 16);
+        let r0: Vec<Vec<f32>> = (0..16).map(|i| draw(&mut s, [3, 3], i, 4)).collect();
+        let r1: Vec<Vec<f32>> = (16..32).map(|i| draw(&mut s, [3, 3], i, 4)).collect();
+        assert!(r0.iter().zip(&r1).filter(|(a, b)| a == b).count() == 0, "{:?}", kind);
+    }
+}
+
+/// f(x, y) = e^x sin(pi y / 2) with known integral and variance.
+fn integrand(x: f32, y: f32) -> f64 {
+    (x as f64).exp() * (std::f64::consts::FRAC_PI_2 * y as f64).sin()
+}
+
+/// Mean squared error over `pixels` per-pixel estimates of the integral of `integrand`,
+/// sampling it with the 2D request made after one 1D request (a padded dimension).
+fn integration_mse(kind: SamplerKind, spp: u32, pixels: u32) -> f64 {
+    let e = std::f64::consts::E;
+    let exact = (e - 1.0) * 2.0 / std::f64::consts::PI;
+    let mut s = Sampler::new(kind, spp);
+    let n = s.sample_count();
+    let mut se = 0.0;
+    for p in 0..pixels {
+        let mut sum = 0.0;
+        for i in 0..n {
+            s.start_pixel_sample([p % 64, p / 64], i);
+            s.next_1d();
+            let u = s.next_2d();
+            sum += integrand(u.x, u.y);
+        }
+        se += (sum / n as f64 - exact).powi(2);
+    }
+    se / pixels as f64
+}
+
+#[test]
+fn stratified_kinds_integrate_smooth_functions_faster() {
+    let e = std::f64::consts::E;
+    let exact = (e - 1.0) * 2.0 / std::f64::consts::PI;
+    let variance = (e * e - 1.0) / 4.0 - exact * exact;
+    let pixels = 4000;
+    let indep = integration_mse(SamplerKind::Independent, 64, pixels);
+    // The independent estimator's MSE is variance/64; with 4000 pixels the relative standard
+    // error of the measured MSE is about sqrt(2/4000) = 2.2% (f is bounded, near-Gaussian
+    // means), so a 12% band is over 5 sigma (confidence > 99.9999%).
+    let expected = variance / 64.0;
+    assert!((indep / expected - 1.0).abs() < 0.12, "independent mse {} vs {}", indep, expected);
+    for kind in [SamplerKind::Stratified { jitter: true }, SamplerKind::MultiJitter { jitter: true }, SamplerKind::LowDiscrepancy]
+    {
+        let mse = integration_mse(kind, 64, pixels);
+        // Jittered strata on a smooth integrand give MSE O(N^-2) times the independent one
+        // (about 1/64 here); requiring < 1/8 leaves a wide margin above the 2-3% sampling
+        // error of both measurements, i.e. fails only if stratification is broken.
+        assert!(mse < indep / 8.0, "{:?}: mse {} not well below independent {}", kind, mse, indep);
+    }
+    // Low discrepancy converges faster with more samples: 256 spp must beat 64 spp by more
+    // than the independent 4x (Owen scrambled nets: ~N^-3 for smooth f, so ~64x).
+    let ld64 = integration_mse(SamplerKind::LowDiscrepancy, 64, 2000);
+    let ld256 = integration_mse(SamplerKind::LowDiscrepancy, 256, 2000);
+    assert!(ld256 < ld64 / 8.0, "ldsampler 64 spp {} vs 256 spp {}", ld64, ld256);
+}
+
+fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let mut sab = 0.0;
+    let mut saa = 0.0;
+    let mut sbb = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    sab / (saa * sbb).sqrt()
+}
+
+#[test]
+fn dimensions_are_uncorrelated() {
+    let (spp, pixels, ndim) = (16u32, 600u32, 8usize);
+    for kind in ALL {
+        let mut s = Sampler::new(kind, spp);
+        let n = s.sample_count();
+        // columns[c][pixel * n + i]: component c (1D values and 2D x/y, dims 0..ndim).
+        let mut columns: Vec<Vec<f64>> = Vec::new();
+        for p in 0..pixels {
+            for i in 0..n {
+                let v = draw(&mut s, [p, 0], i, ndim);
+                if columns.is_empty() {
+                    columns = vec![Vec::new(); v.len()];
+                }
+                for (c, x) in v.iter().enumerate() {
+                    columns[c].push(*x as f64);
+                }
+            }
+        }
+        let total = columns[0].len();
+        for a in 0..columns.len() {
+            for b in a + 1..columns.len() {
+                // Pooled: under independence r ~ N(0, 1/total); 4.5 sigma bounds the chance of
+                // any of the ~66 pairs x 6 kinds failing by accident below 0.03%.
+                let r = pearson(&columns[a], &columns[b]);
+                assert!(r.abs() < 4.5 / (total as f64).sqrt(), "{:?}: components {} {} pooled r = {}", kind, a, b, r);
+                // Within a pixel: E[r^2] = 1/(n-1) for independent orderings; the mean over 600
+                // pixels has relative standard error ~6%, so 1.5/(n-1) is an ~8 sigma bound that
+                // catches a shared stratum order between dimensions (r^2 near 1).
+                let mut r2 = 0.0;
+                for p in 0..pixels as usize {
+                    let rg = p * n as usize..(p + 1) * n as usize;
+                    r2 += pearson(&columns[a][rg.clone()], &columns[b][rg]).powi(2);
+                }
+                r2 /= pixels as f64;
+                if n > 1 {
+                    assert!(r2 < 1.5 / (n - 1) as f64, "{:?}: components {} {} mean r^2 {}", kind, a, b, r2);
+                }
+            }
+        }
+        // Neighbouring pixels, same sample and dimension: independent patterns.
+        let r = pearson(&columns[0][..total - n as usize], &columns[0][n as usize..]);
+        assert!(r.abs() < 4.5 / (total as f64).sqrt(), "{:?}: neighbouring pixels r = {}", kind, r);
+    }
+}
+
+#[test]
+fn from_node_reads_parameters() {
+    let s = Sampler::from_node(&node("independent", vec![("sample_count", Value::Integer(7))])).unwrap();
+    assert_eq!((s.kind(), s.sample_count(), s.seed()), (SamplerKind::Independent, 7, 0));
+    let s = Sampler::from_node(&node("stratified", vec![("jitter", Value::Boolean(false)), ("seed", Value::Integer(3))]))
+        .unwrap();
+    assert_eq!((s.kind(), s.sample_count(), s.seed()), (SamplerKind::Stratified { jitter: false }, 4, 3));
+    let s = Sampler::from_node(&node("multijitter", vec![])).unwrap();
+    assert_eq!(s.kind(), SamplerKind::MultiJitter { jitter: true });
+    let s = Sampler::from_node(&node("ldsampler", vec![("sample_count", Value::Integer(100))])).unwrap();
+    assert_eq!((s.kind(), s.sample_count()), (SamplerKind::LowDiscrepancy, 128));
+}
+
+#[test]
+fn from_node_errors() {
+    let e = Sampler::from_node(&node("sobol", vec![])).unwrap_err();
+    assert_eq!(e.loc.as_ref().map(|l| l.line), Some(3));
+    assert!(e.msg.contains("sobol") && e.msg.contains("independent, stratified, multijitter, ldsampler"), "{}", e);
+    let e = Sampler::from_node(&node("ldsampler", vec![("jitter", Value::Boolean(true))])).unwrap_err();
+    assert_eq!(e.loc.as_ref().map(|l| l.line), Some(4));
+    assert!(e.msg.contains("jitter"), "{}", e);
+    let e = Sampler::from_node(&node("independent", vec![("sample_count", Value::Integer(0))])).unwrap_err();
+    assert!(e.msg.contains("sample_count"), "{}", e);
+    let e = Sampler::from_node(&node("independent", vec![("sample_count", Value::Float(2.5))])).unwrap_err();
+    assert!(e.msg.contains("integer"), "{}", e);
+}
