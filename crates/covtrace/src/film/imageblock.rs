@@ -1,0 +1,139 @@
+//! A tile of the film that one thread accumulates filtered samples into, merged into the
+//! film once at the end (no per-sample locking).
+use super::RFilter;
+use crate::math::{Color, Vec2};
+
+/// Storage per pixel: R, G, B, A, the extra channels, then the sum of filter weights.
+#[derive(Clone, Debug)]
+pub struct ImageBlock {
+    /// Full-film coordinates of the first interior pixel and the interior size.
+    pub offset: [u32; 2],
+    pub size: [u32; 2],
+    /// Extra pixels kept on every side for filter footprints crossing the tile edge.
+    pub border: u32,
+    /// Pixels whose centres the renderer should sample: the interior, extended into the border
+    /// on sides that lie on the crop edge when the film's `sample_border` is set.
+    pub sample_offset: [i64; 2],
+    pub sample_size: [u32; 2],
+    pub(super) filter: RFilter,
+    pub(super) n_extra: usize,
+    /// Storage width and height (interior plus border on each side).
+    pub(super) stored: [u32; 2],
+    pub(super) data: Vec<f32>,
+    rejected: u64,
+    /// Scratch filter weights along x and y (no allocation per sample).
+    wx: Vec<f32>,
+    wy: Vec<f32>,
+}
+
+impl ImageBlock {
+    pub fn new(offset: [u32; 2], size: [u32; 2], filter: RFilter, n_extra: usize) -> ImageBlock {
+        let border = (filter.radius() - 0.5).max(0.0).ceil() as u32;
+        let stored = [size[0] + 2 * border, size[1] + 2 * border];
+        let taps = (2.0 * filter.radius()).ceil() as usize + 2;
+        ImageBlock {
+            offset,
+            size,
+            border,
+            sample_offset: [offset[0] as i64, offset[1] as i64],
+            sample_size: size,
+            filter,
+            n_extra,
+            stored,
+            data: vec![0.0; stored[0] as usize * stored[1] as usize * (5 + n_extra)],
+            rejected: 0,
+            wx: vec![0.0; taps],
+            wy: vec![0.0; taps],
+        }
+    }
+
+    /// Values per stored pixel.
+    #[inline]
+    pub(super) fn stride(&self) -> usize {
+        5 + self.n_extra
+    }
+
+    pub fn extra_channels(&self) -> usize {
+        self.n_extra
+    }
+
+    /// Samples refused because a value was NaN or infinite.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
+    pub fn clear(&mut self) {
+        self.data.fill(0.0);
+        self.rejected = 0;
+    }
+
+    /// Splat a sample of opaque radiance `rgb` (alpha 1) at continuous film position `pos`
+    /// (pixel (i, j) covers [i, i+1) x [j, j+1) of the full film). See `put_alpha`.
+    #[inline]
+    pub fn put(&mut self, pos: Vec2, rgb: Color, extra: &[f32]) -> bool {
+        self.put_alpha(pos, rgb, 1.0, extra)
+    }
+
+    /// Splat a sample with the filter's weight into every pixel whose centre lies within the
+    /// filter radius (half-open, so a box of radius 1/2 hits exactly the pixel containing
+    /// `pos`). Returns false, counting the sample as rejected and storing nothing, if any
+    /// value or the position is NaN or infinite. `extra` must have one value per extra channel.
+    pub fn put_alpha(&mut self, pos: Vec2, rgb: Color, alpha: f32, extra: &[f32]) -> bool {
+        assert_eq!(extra.len(), self.n_extra, "ImageBlock::put: wrong number of extra channel values");
+        let finite = pos.x.is_finite()
+            && pos.y.is_finite()
+            && rgb.is_finite()
+            && alpha.is_finite()
+            && extra.iter().all(|v| v.is_finite());
+        if !finite {
+            self.rejected += 1;
+            return false;
+        }
+        let r = self.filter.radius();
+        // Position relative to the first stored pixel.
+        let px = pos.x as f64 - (self.offset[0] as f64 - self.border as f64);
+        let py = pos.y as f64 - (self.offset[1] as f64 - self.border as f64);
+        let x0 = ((px - r as f64 - 0.5).floor() + 1.0).max(0.0);
+        let x1 = (px + r as f64 - 0.5).floor().min(self.stored[0] as f64 - 1.0);
+        let y0 = ((py - r as f64 - 0.5).floor() + 1.0).max(0.0);
+        let y1 = (py + r as f64 - 0.5).floor().min(self.stored[1] as f64 - 1.0);
+        if x0 > x1 || y0 > y1 {
+            return true;
+        }
+        let (x0, x1, y0, y1) = (x0 as usize, x1 as usize, y0 as usize, y1 as usize);
+        let (nx, ny) = (x1 - x0 + 1, y1 - y0 + 1);
+        let (nx, ny) = (nx.min(self.wx.len()), ny.min(self.wy.len()));
+        for k in 0..nx {
+            self.wx[k] = self.filter.eval(((x0 + k) as f64 + 0.5 - px) as f32);
+        }
+        for k in 0..ny {
+            self.wy[k] = self.filter.eval(((y0 + k) as f64 + 0.5 - py) as f32);
+        }
+        let stride = self.stride();
+        let w_stored = self.stored[0] as usize;
+        for j in 0..ny {
+            let wy = self.wy[j];
+            if wy == 0.0 {
+                continue;
+            }
+            let row = (y0 + j) * w_stored;
+            for i in 0..nx {
+                let w = self.wx[i] * wy;
+                if w == 0.0 {
+                    continue;
+                }
+                let base = (row + x0 + i) * stride;
+                let p = &mut self.data[base..base + stride];
+                p[0] += rgb.r * w;
+                p[1] += rgb.g * w;
+                p[2] += rgb.b * w;
+                p[3] += alpha * w;
+                for (d, e) in p[4..4 + extra.len()].iter_mut().zip(extra) {
+                    *d += e * w;
+                }
+                p[stride - 1] += w;
+            }
+        }
+        true
+    }
+}

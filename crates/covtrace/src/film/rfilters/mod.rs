@@ -1,0 +1,102 @@
+//! Reconstruction filters (XML tag `rfilter`), one file per type. Each is separable: the 2D
+//! weight of a sample at offset (dx, dy) from a pixel centre is `eval(dx) * eval(dy)`.
+#[path = "box.rs"]
+pub mod box_filter;
+pub mod gaussian;
+pub mod mitchell;
+pub mod tent;
+
+use crate::error::{Error, Result};
+use crate::scene::props::Node;
+
+pub const SUPPORTED: &[&str] = &["box", "tent", "gaussian", "mitchell"];
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RFilter {
+    Box { radius: f32 },
+    Tent { radius: f32 },
+    Gaussian { stddev: f32, radius: f32 },
+    Mitchell { b: f32, c: f32, radius: f32 },
+}
+
+impl Default for RFilter {
+    /// Mitsuba's default: a Gaussian of standard deviation 0.5.
+    fn default() -> RFilter {
+        gaussian::new(0.5)
+    }
+}
+
+impl RFilter {
+    pub fn from_node(node: &Node) -> Result<RFilter> {
+        if node.tag != "rfilter" {
+            return Err(Error::at(&node.loc, format!("expected an <rfilter>, found <{}>", node.tag)));
+        }
+        let f = match node.plugin.as_str() {
+            "box" => box_filter::from_node(node)?,
+            "tent" => tent::from_node(node)?,
+            "gaussian" => gaussian::from_node(node)?,
+            "mitchell" => mitchell::from_node(node)?,
+            other => {
+                return Err(Error::at(
+                    &node.loc,
+                    format!("unsupported rfilter type '{}'; supported: {}", other, SUPPORTED.join(", ")),
+                ))
+            }
+        };
+        Ok(f)
+    }
+
+    /// Half-width of the support, in pixels.
+    #[inline]
+    pub fn radius(&self) -> f32 {
+        match *self {
+            RFilter::Box { radius } | RFilter::Tent { radius } => radius,
+            RFilter::Gaussian { radius, .. } | RFilter::Mitchell { radius, .. } => radius,
+        }
+    }
+
+    /// The 1D filter at offset `x` (unnormalised, as Mitsuba defines it; zero outside the radius).
+    #[inline]
+    pub fn eval(&self, x: f32) -> f32 {
+        match *self {
+            RFilter::Box { radius } => box_filter::eval(x, radius),
+            RFilter::Tent { radius } => tent::eval(x, radius),
+            RFilter::Gaussian { stddev, radius } => gaussian::eval(x, stddev, radius),
+            RFilter::Mitchell { b, c, radius } => mitchell::eval(x, b, c, radius),
+        }
+    }
+
+    /// Integral of `eval` over its support (composite Simpson rule on 4096 intervals, exact
+    /// for the piecewise polynomials up to the kinks, < 1e-6 relative error otherwise).
+    pub fn integral(&self) -> f64 {
+        let r = self.radius() as f64;
+        match *self {
+            RFilter::Box { radius } => 2.0 * radius as f64,
+            _ => {
+                let n = 4096;
+                let h = 2.0 * r / n as f64;
+                let mut s = 0.0;
+                for i in 0..=n {
+                    let w = if i == 0 || i == n { 1.0 } else if i % 2 == 1 { 4.0 } else { 2.0 };
+                    s += w * self.eval((-r + i as f64 * h) as f32) as f64;
+                }
+                s * h / 3.0
+            }
+        }
+    }
+
+    /// `eval` scaled to unit integral.
+    pub fn eval_normalized(&self, x: f32) -> f32 {
+        (self.eval(x) as f64 / self.integral()) as f32
+    }
+}
+
+/// Reads the `radius` parameter, checking it is positive and at most 16 pixels.
+pub(crate) fn radius_param(node: &Node, name: &str, default: f64) -> Result<f32> {
+    let v = node.float(name, default)?;
+    if !(v > 0.0 && v <= 16.0) {
+        let loc = node.get(name).map(|p| p.loc.clone()).unwrap_or_else(|| node.loc.clone());
+        return Err(Error::at(&loc, format!("{}: '{}' must be in (0, 16] pixels, got {}", node.describe(), name, v)));
+    }
+    Ok(v as f32)
+}
