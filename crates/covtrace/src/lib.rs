@@ -6,9 +6,11 @@
 pub mod bsdfs;
 pub mod emitters;
 pub mod error;
+pub mod film;
 pub mod integrators;
 pub mod math;
 pub mod render;
+pub mod samplers;
 pub mod scene;
 pub mod sensors;
 pub mod testing;
