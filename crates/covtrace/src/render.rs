@@ -10,21 +10,6 @@ use std::time::Instant;
 
 pub const BLOCK_SIZE: u32 = 32;
 
-/// Blocks covering the film's crop window, in scanline order.
-pub fn blocks(crop_size: [u32; 2]) -> Vec<([u32; 2], [u32; 2])> {
-    let mut out = Vec::new();
-    let mut y = 0;
-    while y < crop_size[1] {
-        let mut x = 0;
-        while x < crop_size[0] {
-            out.push(([x, y], [BLOCK_SIZE.min(crop_size[0] - x), BLOCK_SIZE.min(crop_size[1] - y)]));
-            x += BLOCK_SIZE;
-        }
-        y += BLOCK_SIZE;
-    }
-    out
-}
-
 /// Run `f` on a pool of `threads` workers (0: all cores).
 pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> Result<R> {
     let pool = rayon::ThreadPoolBuilder::new()
@@ -41,11 +26,8 @@ pub fn render_sampling(
     progress: &dyn Progress,
 ) -> Result<RenderResult> {
     let start = Instant::now();
-    let film = &scene.film;
-    film.clear();
     let aov_names = integrator.aov_names();
-    let mut film_local = film.clone();
-    film_local.set_extra_channels(aov_names.clone());
+    let film_local = scene.film.fresh(aov_names.clone());
     let film = &film_local;
     let scene_spp = scene.sampler.sample_count().max(1);
     let target_spp = match (opts.spp, opts.time_budget) {
@@ -58,7 +40,7 @@ pub fn render_sampling(
     }
     let pixels = film.crop_size[0] as u64 * film.crop_size[1] as u64;
     progress.start(if opts.time_budget.is_none() { Some(pixels * target_spp as u64) } else { None });
-    let blocks = blocks(film.crop_size);
+    let blocks = film.tiles(BLOCK_SIZE);
     let mut sampler = scene.sampler.clone();
     sampler.set_seed(opts.seed);
     if opts.spp.is_some() {
@@ -96,11 +78,13 @@ pub fn render_sampling(
                     let mut sampler = sampler.clone();
                     let mut stats = RayStats::default();
                     let mut aovs = vec![0.0f32; n_aov];
-                    for y in 0..size[1] {
-                        for x in 0..size[0] {
-                            let px = [film.crop_offset[0] + offset[0] + x, film.crop_offset[1] + offset[1] + y];
+                    let (so, ss) = (block.sample_offset, block.sample_size);
+                    for y in 0..ss[1] as i64 {
+                        for x in 0..ss[0] as i64 {
+                            let px = [so[0] + x, so[1] + y];
                             for s in s0..s0 + pass {
-                                sampler.start_pixel_sample(px, s);
+                                // Border pixels (sample_border) may be negative: wrap for the seed.
+                                sampler.start_pixel_sample([px[0] as u32, px[1] as u32], s);
                                 let value = sample_pixel(scene, integrator, &mut sampler, px, &mut stats, &mut aovs);
                                 block.put(value.0, value.1, &aovs);
                             }
@@ -136,7 +120,7 @@ fn sample_pixel(
     scene: &Scene,
     integrator: &dyn SamplingIntegrator,
     sampler: &mut crate::samplers::Sampler,
-    px: [u32; 2],
+    px: [i64; 2],
     stats: &mut RayStats,
     aovs: &mut [f32],
 ) -> (crate::math::Vec2, Color) {

@@ -1,7 +1,10 @@
 //! Emitters. Direction sampling is "from a reference point": pick a point on (or direction
 //! toward) the emitter and return the radiance arriving at the reference divided by the pdf.
 pub mod area;
+pub mod constant;
+pub mod directional;
 pub mod point;
+pub mod spot;
 
 use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::{Color, Vec2, Vec3};
@@ -56,4 +59,4 @@ pub trait Emitter: Send + Sync + std::fmt::Debug {
 }
 
 /// Supported emitter plugin types, for messages.
-pub const SUPPORTED: &[&str] = &["area", "point"];
+pub const SUPPORTED: &[&str] = &["area", "point", "spot", "directional", "constant"];

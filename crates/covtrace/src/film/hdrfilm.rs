@@ -208,6 +208,26 @@ impl Film {
         self.reallocate();
     }
 
+    /// An empty film with the same settings and these extra channels.
+    pub fn fresh(&self, extra: Vec<String>) -> Film {
+        let mut f = Film {
+            width: self.width,
+            height: self.height,
+            crop_offset: self.crop_offset,
+            crop_size: self.crop_size,
+            filter: self.filter,
+            pixel_format: self.pixel_format,
+            component_format: self.component_format,
+            file_format: self.file_format.clone(),
+            sample_border: self.sample_border,
+            extra,
+            storage: Mutex::new(Vec::new()),
+            rejected: AtomicU64::new(0),
+        };
+        f.reallocate();
+        f
+    }
+
     /// Names of the extra channels (AOVs) developed after the colour channels; clears the film.
     pub fn set_extra_channels(&mut self, names: Vec<String>) {
         self.extra = names;

@@ -46,6 +46,31 @@ pub fn write_image_as(path: &Path, img: &Image, format: ComponentFormat) -> Resu
     Ok(())
 }
 
+/// Fail early (before rendering) if `path` cannot take an image: unknown extension or
+/// missing folder.
+pub fn check_output_path(path: &Path) -> Result<()> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
+    if !matches!(ext.as_str(), "exr" | "png") {
+        return Err(Error::new(format!("{}: unsupported output image extension '{}'; supported: exr, png", path.display(), ext)));
+    }
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if !dir.is_dir() {
+        return Err(Error::new(format!("{}: output folder {} does not exist", path.display(), dir.display())));
+    }
+    Ok(())
+}
+
+/// Write bytes to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = temp_path(path);
+    let result = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::new(format!("{}: cannot write: {}", path.display(), e)));
+    }
+    Ok(())
+}
+
 fn check_layout(img: &Image) -> std::result::Result<(), String> {
     if img.width == 0 || img.height == 0 || img.channels.is_empty() {
         return Err(format!("empty image ({}x{}, {} channels)", img.width, img.height, img.channels.len()));

@@ -3,6 +3,9 @@
 use super::props::{Child, Node};
 use super::{unsupported, Scene, ShapeInfo};
 use crate::bsdfs::{self, diffuse::Diffuse, Bsdf};
+use crate::emitters::constant::ConstantLight;
+use crate::emitters::directional::DirectionalLight;
+use crate::emitters::spot::SpotLight;
 use crate::emitters::{self, area::AreaLight, point::PointLight, Emitter};
 use crate::error::{Error, Result};
 use crate::film::Film;
@@ -315,6 +318,44 @@ impl Builder {
                 };
                 node.check_all_used(&["intensity", "position", "to_world"])?;
                 Arc::new(PointLight { intensity, position })
+            }
+            "spot" => {
+                let intensity = color(node.color_opt("intensity")?.unwrap_or([1.0; 3]));
+                let to_world = node.transform_opt("to_world")?.unwrap_or_default();
+                let cutoff = node.float("cutoff_angle", 20.0)? as f32;
+                let beam = node.float("beam_width", cutoff as f64 * 0.75)? as f32;
+                if !(cutoff > 0.0 && cutoff <= 180.0 && beam >= 0.0 && beam <= cutoff) {
+                    return Err(Error::at(
+                        &node.loc,
+                        format!("spot: need 0 < beam_width ≤ cutoff_angle ≤ 180 degrees, got {} and {}", beam, cutoff),
+                    ));
+                }
+                node.check_all_used(&["intensity", "to_world", "cutoff_angle", "beam_width"])?;
+                let frame = crate::math::Frame::from_z(to_world.vector(vec3(0.0, 0.0, 1.0)).normalize());
+                Arc::new(SpotLight {
+                    intensity,
+                    position: to_world.point(vec3(0.0, 0.0, 0.0)),
+                    frame,
+                    cutoff: cutoff.to_radians(),
+                    beam_width: beam.to_radians(),
+                })
+            }
+            "directional" => {
+                let irradiance = color(node.color_opt("irradiance")?.unwrap_or([1.0; 3]));
+                let d = match node.vector3_opt("direction")? {
+                    Some(d) => vec3(d[0] as f32, d[1] as f32, d[2] as f32),
+                    None => node.transform_opt("to_world")?.unwrap_or_default().vector(vec3(0.0, 0.0, 1.0)),
+                };
+                if !(d.length() > 0.0) {
+                    return Err(Error::at(&node.loc, "directional: direction must be a non-zero vector"));
+                }
+                node.check_all_used(&["irradiance", "direction", "to_world"])?;
+                Arc::new(DirectionalLight { irradiance, direction: d.normalize() })
+            }
+            "constant" => {
+                let radiance = color(node.color_opt("radiance")?.unwrap_or([1.0; 3]));
+                node.check_all_used(&["radiance"])?;
+                Arc::new(ConstantLight { radiance })
             }
             _ => return Err(unsupported(node, emitters::SUPPORTED)),
         };

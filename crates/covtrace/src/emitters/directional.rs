@@ -1,0 +1,38 @@
+//! `directional`: a distant light arriving from one direction. Parameters: `irradiance`
+//! (color, 1; W/m² on a surface facing the light), `direction` (the direction light
+//! travels) or `to_world` (light travels along its +z).
+use super::constant::point_at_infinity;
+use super::{DirectionSample, Emitter, RefPoint};
+use crate::geometry::{Geometry, SurfaceInteraction};
+use crate::math::{Color, Vec2, Vec3};
+use std::f32::consts::PI;
+
+#[derive(Debug)]
+pub struct DirectionalLight {
+    pub irradiance: Color,
+    /// Unit direction of propagation.
+    pub direction: Vec3,
+}
+
+impl Emitter for DirectionalLight {
+    fn sample_direction(&self, geom: &Geometry, r: &RefPoint, _: Vec2) -> Option<(DirectionSample, Color)> {
+        let d = -self.direction;
+        let (p, dist) = point_at_infinity(geom, r.p, d);
+        let ds = DirectionSample { p, n: Vec3::ZERO, uv: Vec2::default(), d, dist, pdf: 1.0, delta: true };
+        Some((ds, self.irradiance))
+    }
+    fn pdf_direction(&self, _: &Geometry, _: &RefPoint, _: &DirectionSample) -> f32 {
+        0.0
+    }
+    fn eval(&self, _: &SurfaceInteraction) -> Color {
+        Color::BLACK
+    }
+    fn is_delta(&self) -> bool {
+        true
+    }
+    fn power(&self, geom: &Geometry) -> f32 {
+        let b = geom.bbox();
+        let r = if b.is_valid() { b.extent().length() * 0.5 } else { 1.0 };
+        PI * r * r * self.irradiance.mean()
+    }
+}

@@ -1,0 +1,65 @@
+//! `spot`: a point light emitting in a cone along its +z, full intensity inside
+//! `beam_width` and falling off linearly in angle to zero at `cutoff_angle`, as Mitsuba's
+//! `spot`. Parameters: `intensity` (color, 1), `cutoff_angle` (degrees, 20), `beam_width`
+//! (degrees, 3/4 of the cutoff), `to_world`.
+use super::{DirectionSample, Emitter, RefPoint};
+use crate::geometry::{Geometry, SurfaceInteraction};
+use crate::math::{Color, Frame, Vec2, Vec3};
+use std::f32::consts::PI;
+
+#[derive(Debug)]
+pub struct SpotLight {
+    pub intensity: Color,
+    pub position: Vec3,
+    pub frame: Frame,
+    pub cutoff: f32,
+    pub beam_width: f32,
+}
+
+impl SpotLight {
+    /// The angular falloff for a unit direction leaving the light (world space).
+    pub fn falloff(&self, d: Vec3) -> f32 {
+        let cos_t = self.frame.to_local(d).z;
+        let (cos_cut, cos_beam) = (self.cutoff.cos(), self.beam_width.cos());
+        if cos_t <= cos_cut {
+            0.0
+        } else if cos_t >= cos_beam {
+            1.0
+        } else {
+            ((self.cutoff - cos_t.clamp(-1.0, 1.0).acos()) / (self.cutoff - self.beam_width)).clamp(0.0, 1.0)
+        }
+    }
+}
+
+impl Emitter for SpotLight {
+    fn sample_direction(&self, _: &Geometry, r: &RefPoint, _: Vec2) -> Option<(DirectionSample, Color)> {
+        let to = self.position - r.p;
+        let dist2 = to.length_squared();
+        if !(dist2 > 0.0) {
+            return None;
+        }
+        let dist = dist2.sqrt();
+        let d = to / dist;
+        let f = self.falloff(-d);
+        if f <= 0.0 {
+            return None;
+        }
+        let ds = DirectionSample { p: self.position, n: Vec3::ZERO, uv: Vec2::default(), d, dist, pdf: 1.0, delta: true };
+        Some((ds, self.intensity * (f / dist2)))
+    }
+    fn pdf_direction(&self, _: &Geometry, _: &RefPoint, _: &DirectionSample) -> f32 {
+        0.0
+    }
+    fn eval(&self, _: &SurfaceInteraction) -> Color {
+        Color::BLACK
+    }
+    fn is_delta(&self) -> bool {
+        true
+    }
+    fn power(&self, _: &Geometry) -> f32 {
+        // Full intensity over the inner cone, the linear ramp approximated at half intensity.
+        let inner = 2.0 * PI * (1.0 - self.beam_width.cos());
+        let ramp = 2.0 * PI * (self.beam_width.cos() - self.cutoff.cos());
+        self.intensity.mean() * (inner + 0.5 * ramp)
+    }
+}
