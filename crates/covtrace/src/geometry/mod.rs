@@ -1,0 +1,814 @@
+//! Scene geometry: meshes and analytic shapes, a two-level BVH, ray queries and surface data.
+//!
+//! Structure: a top-level BVH holds world-space triangles, analytic shapes with fixed
+//! transforms, and *objects*. An object is an object-space BVH plus a transform: one per
+//! instance (sharing its shapegroup's BVH) and one per shape with an animated `to_world`.
+//! Object transforms are evaluated at `ray.time`; their top-level bounds cover the shutter.
+//!
+//! Spawning rays (no self-intersection): start a ray leaving a surface at
+//! `offset_ray_origin(si.p, si.ng, w)` (w = the new direction), and a shadow ray toward a point
+//! `q` that itself lies on a surface at `offset_ray_origin(q, n_q, -w)` with `t_max` = the
+//! distance times `(1 - 1e-4)` (or offset both ends and keep the direction unnormalised with
+//! t_max = 1 - 1e-4). Intersections report only t in (0, t_max).
+pub mod analytic;
+pub mod bvh;
+pub mod triangle;
+#[cfg(test)]
+mod tests;
+
+use crate::math::{vec2, AnimatedTransform, Bbox3, Frame, Ray, Transform, Vec2, Vec3};
+use analytic::{Affine, Analytic, Kind};
+use bvh::Node;
+use rayon::prelude::*;
+use std::sync::Arc;
+use triangle::RayPrep;
+
+/// A named per-vertex or per-face attribute (`dim` floats per element), e.g. "vertex_color".
+#[derive(Clone, Debug, PartialEq)]
+pub struct Attribute {
+    pub name: String,
+    pub dim: u32,
+    pub data: Vec<f32>,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct Mesh {
+    pub positions: Vec<Vec3>,
+    /// Empty or one unit normal per vertex.
+    pub normals: Vec<Vec3>,
+    /// Empty or one per vertex.
+    pub uvs: Vec<Vec2>,
+    pub indices: Vec<[u32; 3]>,
+    pub vertex_attributes: Vec<Attribute>,
+    pub face_attributes: Vec<Attribute>,
+}
+
+impl Mesh {
+    #[inline]
+    pub fn vertices(&self, i: usize) -> [Vec3; 3] {
+        let [a, b, c] = self.indices[i];
+        [self.positions[a as usize], self.positions[b as usize], self.positions[c as usize]]
+    }
+    pub fn triangle_area(&self, i: usize) -> f32 {
+        let [a, b, c] = self.vertices(i);
+        0.5 * (b - a).cross(c - a).length()
+    }
+    pub fn surface_area(&self) -> f32 {
+        (0..self.indices.len()).map(|i| self.triangle_area(i) as f64).sum::<f64>() as f32
+    }
+    pub fn bbox(&self) -> Bbox3 {
+        let mut b = Bbox3::EMPTY;
+        for p in &self.positions {
+            b.expand(*p);
+        }
+        b
+    }
+    /// Applies a transform to positions and normals (normals by the inverse transpose).
+    pub fn transform(&mut self, t: &Transform) {
+        for p in &mut self.positions {
+            *p = t.point(*p);
+        }
+        for n in &mut self.normals {
+            let m = t.normal(*n);
+            let l = m.length();
+            *n = if l > 0.0 { m / l } else { m };
+        }
+    }
+    /// Consistency of sizes and indices; `what` names the source for the message.
+    pub fn validate(&self, what: &str) -> crate::Result<()> {
+        let nv = self.positions.len();
+        if !self.normals.is_empty() && self.normals.len() != nv {
+            crate::bail!("{what}: {} normals for {} vertices", self.normals.len(), nv);
+        }
+        if !self.uvs.is_empty() && self.uvs.len() != nv {
+            crate::bail!("{what}: {} texture coordinates for {} vertices", self.uvs.len(), nv);
+        }
+        if let Some((f, idx)) = self.indices.iter().enumerate().find(|(_, t)| t.iter().any(|&i| i as usize >= nv)) {
+            crate::bail!("{what}: face {f} references vertex {:?} but there are only {nv} vertices", idx);
+        }
+        if let Some(i) = self.positions.iter().position(|p| !p.is_finite()) {
+            crate::bail!("{what}: vertex {i} has a non-finite position");
+        }
+        for a in &self.vertex_attributes {
+            if a.data.len() != nv * a.dim as usize {
+                crate::bail!("{what}: vertex attribute '{}' has {} values, expected {}", a.name, a.data.len(), nv * a.dim as usize);
+            }
+        }
+        for a in &self.face_attributes {
+            let nf = self.indices.len() * a.dim as usize;
+            if a.data.len() != nf {
+                crate::bail!("{what}: face attribute '{}' has {} values, expected {nf}", a.name, a.data.len());
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Shape geometry in object space, as Mitsuba 3 defines each plugin.
+#[derive(Clone, Debug)]
+pub enum ShapeKind {
+    Mesh(Arc<Mesh>),
+    Sphere { center: Vec3, radius: f32 },
+    /// Radius 1 at z = 0, facing +z.
+    Disk,
+    /// [-1,1]^2 at z = 0, facing +z.
+    Rectangle,
+    /// From p0 to p1, open (no caps).
+    Cylinder { p0: Vec3, p1: Vec3, radius: f32 },
+}
+
+#[derive(Clone, Debug)]
+pub struct ShapeDesc {
+    pub kind: ShapeKind,
+    pub to_world: AnimatedTransform,
+    pub flip_normals: bool,
+    pub face_normals: bool,
+}
+
+/// A ray hit: for triangles u, v are the barycentrics of the second and third vertex.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub t: f32,
+    pub u: f32,
+    pub v: f32,
+    pub shape: u32,
+    pub prim: u32,
+    /// Index into the instance list of `Geometry::build`, or `u32::MAX`.
+    pub instance: u32,
+}
+
+pub const NO_INSTANCE: u32 = u32::MAX;
+
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceInteraction {
+    pub p: Vec3,
+    pub t: f32,
+    pub time: f32,
+    /// Geometric normal, unit, after flip_normals; not flipped toward the ray.
+    pub ng: Vec3,
+    /// Shading frame; `n` is the shading normal.
+    pub sh_frame: Frame,
+    pub uv: Vec2,
+    pub dp_du: Vec3,
+    pub dp_dv: Vec3,
+    /// Shading normal derivatives (curvature).
+    pub dn_du: Vec3,
+    pub dn_dv: Vec3,
+    pub shape: u32,
+    pub prim: u32,
+    /// -ray.d
+    pub wi_world: Vec3,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct PositionSample {
+    pub p: Vec3,
+    pub n: Vec3,
+    pub uv: Vec2,
+    /// Per unit area.
+    pub pdf: f32,
+}
+
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct GeometryStats {
+    pub shapes: usize,
+    pub triangles: usize,
+    pub bvh_nodes: usize,
+    pub memory_bytes: usize,
+    pub build_seconds: f64,
+}
+
+const KIND_TRIANGLE: u32 = 0;
+const KIND_ANALYTIC: u32 = 1;
+const KIND_OBJECT: u32 = 2;
+
+/// A leaf-ordered primitive: a triangle's vertices, or a reference to an analytic shape or
+/// object (then `prim` indexes the analytic or object table).
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+struct Prim {
+    v0: [f32; 3],
+    shape: u32,
+    v1: [f32; 3],
+    prim: u32,
+    v2: [f32; 3],
+    kind: u32,
+}
+
+#[derive(Default)]
+struct Bvh {
+    nodes: Vec<Node>,
+    prims: Vec<Prim>,
+}
+
+impl Bvh {
+    fn build(prims: Vec<Prim>, bounds: &[Bbox3]) -> Bvh {
+        let (nodes, order) = bvh::build(bounds);
+        let prims = order.iter().map(|&i| prims[i as usize]).collect();
+        Bvh { nodes, prims }
+    }
+    fn bbox(&self) -> Bbox3 {
+        self.nodes.first().map(|n| n.bbox()).unwrap_or(Bbox3::EMPTY)
+    }
+    fn memory(&self) -> usize {
+        self.nodes.capacity() * std::mem::size_of::<Node>() + self.prims.capacity() * std::mem::size_of::<Prim>()
+    }
+}
+
+/// An object-space BVH placed in the world by a (possibly animated) transform.
+struct Object {
+    blas: u32,
+    to_world: AnimatedTransform,
+    /// World to object, when the transform is fixed.
+    fixed_to_object: Option<Affine>,
+    instance: u32,
+}
+
+impl Object {
+    #[inline]
+    fn to_object(&self, time: f32) -> Affine {
+        match &self.fixed_to_object {
+            Some(a) => *a,
+            None => Affine::from_mat(&self.to_world.eval(time).inv),
+        }
+    }
+}
+
+/// Where a shape's geometry lives.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Placement {
+    /// Baked in world space.
+    World,
+    /// Object space of its own object (animated `to_world`).
+    Animated,
+    /// Group space of a shapegroup, reachable only through instances.
+    Grouped,
+}
+
+struct ShapeInfo {
+    placement: Placement,
+    /// Meshes: running sum of triangle areas (BVH space) for area sampling.
+    area_cdf: Vec<f32>,
+    /// Analytic shapes: index into the analytic table.
+    analytic: u32,
+}
+
+pub struct Geometry {
+    shapes: Vec<ShapeDesc>,
+    info: Vec<ShapeInfo>,
+    top: Bvh,
+    blases: Vec<Bvh>,
+    objects: Vec<Object>,
+    analytic: Vec<Analytic>,
+    instances: Vec<(u32, AnimatedTransform)>,
+    shutter: (f32, f32),
+    stats: GeometryStats,
+}
+
+fn tri_prim(shape: u32, prim: u32, v: [Vec3; 3]) -> Prim {
+    Prim { v0: v[0].to_array(), shape, v1: v[1].to_array(), prim, v2: v[2].to_array(), kind: KIND_TRIANGLE }
+}
+
+fn ref_prim(shape: u32, index: u32, kind: u32) -> Prim {
+    Prim { v0: [0.0; 3], shape, v1: [0.0; 3], prim: index, v2: [0.0; 3], kind }
+}
+
+/// The canonical-to-object transform of an analytic shape (Mitsuba 3's placement).
+fn canonical_transform(kind: &ShapeKind) -> Option<(Kind, Transform)> {
+    let v = |p: Vec3| [p.x as f64, p.y as f64, p.z as f64];
+    match kind {
+        ShapeKind::Mesh(_) => None,
+        ShapeKind::Sphere { center, radius } => {
+            let r = radius.abs().max(f32::MIN_POSITIVE) as f64;
+            let s = Transform::scale([r, r, r]).unwrap_or(Transform::IDENTITY);
+            Some((Kind::Sphere, Transform::translate(v(*center)).compose(&s)))
+        }
+        ShapeKind::Disk => Some((Kind::Disk, Transform::IDENTITY)),
+        ShapeKind::Rectangle => Some((Kind::Rectangle, Transform::IDENTITY)),
+        ShapeKind::Cylinder { p0, p1, radius } => {
+            let axis = *p1 - *p0;
+            let len = axis.length().max(f32::MIN_POSITIVE) as f64;
+            let f = Frame::from_z(if axis.length() > 0.0 { axis.normalize() } else { Vec3::Z });
+            let mut m = crate::math::transform::IDENTITY4;
+            for i in 0..3 {
+                m[i][0] = f.s[i] as f64;
+                m[i][1] = f.t[i] as f64;
+                m[i][2] = f.n[i] as f64;
+            }
+            let frame = Transform::from_matrix(m).unwrap_or(Transform::IDENTITY);
+            let r = radius.abs().max(f32::MIN_POSITIVE) as f64;
+            let s = Transform::scale([r, r, len]).unwrap_or(Transform::IDENTITY);
+            Some((Kind::Cylinder, Transform::translate(v(*p0)).compose(&frame).compose(&s)))
+        }
+    }
+}
+
+fn cdf_of(mesh: &Mesh) -> Vec<f32> {
+    let mut acc = 0.0f64;
+    (0..mesh.indices.len())
+        .map(|i| {
+            acc += mesh.triangle_area(i) as f64;
+            acc as f32
+        })
+        .collect()
+}
+
+impl Geometry {
+    /// `shapes`: all shapes (global indices); `groups`: shapegroups as lists of shape indices
+    /// (shapes in a group are only reachable through instances); `instances`: (group index,
+    /// to_world); `shutter`: (open, close) for motion bounds.
+    ///
+    /// Meshes with a fixed non-identity `to_world` are baked into world space here (their
+    /// descriptor then reports the identity). Shapes inside groups use their transform at
+    /// shutter open (Mitsuba does not animate shapes inside groups either). Out-of-range
+    /// group or instance references are ignored.
+    pub fn build(
+        mut shapes: Vec<ShapeDesc>,
+        groups: Vec<Vec<u32>>,
+        instances: Vec<(u32, AnimatedTransform)>,
+        shutter: (f32, f32),
+    ) -> Geometry {
+        let start = std::time::Instant::now();
+        let n = shapes.len();
+        let mut grouped = vec![false; n];
+        for g in &groups {
+            for &s in g {
+                if (s as usize) < n {
+                    grouped[s as usize] = true;
+                }
+            }
+        }
+        // Bake fixed transforms.
+        shapes.par_iter_mut().enumerate().for_each(|(i, s)| {
+            if s.to_world.is_animated() && !grouped[i] {
+                return;
+            }
+            let t = s.to_world.eval(shutter.0);
+            if let ShapeKind::Mesh(m) = &s.kind {
+                if !t.is_identity() {
+                    let mut m = (**m).clone();
+                    m.transform(&t);
+                    s.kind = ShapeKind::Mesh(Arc::new(m));
+                }
+                s.to_world = AnimatedTransform::fixed(Transform::IDENTITY);
+            } else if !s.to_world.is_animated() || grouped[i] {
+                s.to_world = AnimatedTransform::fixed(t);
+            }
+        });
+        let mut analytic = Vec::new();
+        let info: Vec<ShapeInfo> = shapes
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let placement = if grouped[i] {
+                    Placement::Grouped
+                } else if s.to_world.is_animated() {
+                    Placement::Animated
+                } else {
+                    Placement::World
+                };
+                let mut a = u32::MAX;
+                if let Some((kind, canon)) = canonical_transform(&s.kind) {
+                    let local = if placement == Placement::Animated { canon } else { s.to_world.eval(shutter.0).compose(&canon) };
+                    a = analytic.len() as u32;
+                    analytic.push(Analytic::new(i as u32, kind, local));
+                }
+                let area_cdf = match &s.kind {
+                    ShapeKind::Mesh(m) => cdf_of(m),
+                    _ => Vec::new(),
+                };
+                ShapeInfo { placement, area_cdf, analytic: a }
+            })
+            .collect();
+
+        // Primitive lists of one BVH: the given shapes' triangles and analytic references.
+        let collect = |members: &[u32]| -> (Vec<Prim>, Vec<Bbox3>) {
+            let mut prims = Vec::new();
+            let mut bounds = Vec::new();
+            for &s in members {
+                match &shapes[s as usize].kind {
+                    ShapeKind::Mesh(m) => {
+                        prims.reserve(m.indices.len());
+                        bounds.reserve(m.indices.len());
+                        for t in 0..m.indices.len() {
+                            let v = m.vertices(t);
+                            prims.push(tri_prim(s, t as u32, v));
+                            let mut b = Bbox3::from_point(v[0]);
+                            b.expand(v[1]);
+                            b.expand(v[2]);
+                            bounds.push(b);
+                        }
+                    }
+                    _ => {
+                        let a = info[s as usize].analytic;
+                        prims.push(ref_prim(s, a, KIND_ANALYTIC));
+                        bounds.push(analytic[a as usize].bbox());
+                    }
+                }
+            }
+            (prims, bounds)
+        };
+
+        // Object-level BVHs: shapegroups first, then one per animated shape.
+        let mut blas_members: Vec<Vec<u32>> =
+            groups.iter().map(|g| g.iter().copied().filter(|&s| (s as usize) < n).collect()).collect();
+        let animated: Vec<u32> = (0..n as u32).filter(|&s| info[s as usize].placement == Placement::Animated).collect();
+        blas_members.extend(animated.iter().map(|&s| vec![s]));
+        let blases: Vec<Bvh> = blas_members
+            .par_iter()
+            .map(|m| {
+                let (p, b) = collect(m);
+                Bvh::build(p, &b)
+            })
+            .collect();
+
+        let mut objects = Vec::new();
+        for (i, (g, xf)) in instances.iter().enumerate() {
+            if (*g as usize) < groups.len() {
+                objects.push(Object { blas: *g, to_world: xf.clone(), fixed_to_object: None, instance: i as u32 });
+            }
+        }
+        for (k, &s) in animated.iter().enumerate() {
+            let xf = shapes[s as usize].to_world.clone();
+            objects.push(Object { blas: (groups.len() + k) as u32, to_world: xf, fixed_to_object: None, instance: NO_INSTANCE });
+        }
+        for o in &mut objects {
+            if !o.to_world.is_animated() {
+                o.fixed_to_object = Some(Affine::from_mat(&o.to_world.eval(shutter.0).inv));
+            }
+        }
+
+        let world: Vec<u32> = (0..n as u32).filter(|&s| info[s as usize].placement == Placement::World).collect();
+        let (mut prims, mut bounds) = collect(&world);
+        for (i, o) in objects.iter().enumerate() {
+            let b = blases[o.blas as usize].bbox();
+            if b.is_valid() {
+                prims.push(ref_prim(u32::MAX, i as u32, KIND_OBJECT));
+                bounds.push(o.to_world.motion_bounds(&b, shutter.0, shutter.1));
+            }
+        }
+        let top = Bvh::build(prims, &bounds);
+
+        let triangles = shapes
+            .iter()
+            .map(|s| match &s.kind {
+                ShapeKind::Mesh(m) => m.indices.len(),
+                _ => 0,
+            })
+            .sum();
+        let memory_bytes = top.memory()
+            + blases.iter().map(|b| b.memory()).sum::<usize>()
+            + info.iter().map(|i| i.area_cdf.capacity() * 4).sum::<usize>()
+            + shapes
+                .iter()
+                .map(|s| match &s.kind {
+                    ShapeKind::Mesh(m) => {
+                        (m.positions.capacity() + m.normals.capacity()) * 12 + m.uvs.capacity() * 8 + m.indices.capacity() * 12
+                    }
+                    _ => 0,
+                })
+                .sum::<usize>();
+        let stats = GeometryStats {
+            shapes: n,
+            triangles,
+            bvh_nodes: top.nodes.len() + blases.iter().map(|b| b.nodes.len()).sum::<usize>(),
+            memory_bytes,
+            build_seconds: 0.0,
+        };
+        let mut g = Geometry { shapes, info, top, blases, objects, analytic, instances, shutter, stats };
+        g.stats.build_seconds = start.elapsed().as_secs_f64();
+        g
+    }
+
+    pub fn shape(&self, i: u32) -> &ShapeDesc {
+        &self.shapes[i as usize]
+    }
+    pub fn shape_count(&self) -> usize {
+        self.shapes.len()
+    }
+    /// World bounds over the shutter.
+    pub fn bbox(&self) -> Bbox3 {
+        self.top.bbox()
+    }
+    pub fn stats(&self) -> GeometryStats {
+        self.stats
+    }
+    pub fn shutter(&self) -> (f32, f32) {
+        self.shutter
+    }
+
+    /// Closest hit with t in (0, ray.t_max).
+    pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        let mut hit = Hit { t: ray.t_max, u: 0.0, v: 0.0, shape: u32::MAX, prim: 0, instance: NO_INSTANCE };
+        let r = RayPrep::from_ray(ray);
+        if self.traverse::<false>(&self.top, &r, ray.time, &mut hit, NO_INSTANCE) { Some(hit) } else { None }
+    }
+
+    /// Whether anything lies at t in (0, ray.t_max); stops at the first hit found.
+    pub fn occluded(&self, ray: &Ray) -> bool {
+        let mut hit = Hit { t: ray.t_max, u: 0.0, v: 0.0, shape: u32::MAX, prim: 0, instance: NO_INSTANCE };
+        let r = RayPrep::from_ray(ray);
+        self.traverse::<true>(&self.top, &r, ray.time, &mut hit, NO_INSTANCE)
+    }
+
+    #[inline(always)]
+    fn leaf<const ANY: bool>(&self, prims: &[Prim], r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
+        let mut found = false;
+        for p in prims {
+            match p.kind {
+                KIND_TRIANGLE => {
+                    if let Some((t, u, v)) = triangle::intersect(&p.v0, &p.v1, &p.v2, r, hit.t) {
+                        *hit = Hit { t, u, v, shape: p.shape, prim: p.prim, instance };
+                        if ANY {
+                            return true;
+                        }
+                        found = true;
+                    }
+                }
+                KIND_ANALYTIC => {
+                    if let Some(h) = self.analytic[p.prim as usize].intersect(r.o, r.d, hit.t) {
+                        *hit = Hit { t: h.t, u: 0.0, v: 0.0, shape: p.shape, prim: 0, instance };
+                        if ANY {
+                            return true;
+                        }
+                        found = true;
+                    }
+                }
+                _ => {
+                    let o = &self.objects[p.prim as usize];
+                    let m = o.to_object(time);
+                    let lr = RayPrep::new(m.point(r.o), m.vector(r.d));
+                    if self.traverse::<ANY>(&self.blases[o.blas as usize], &lr, time, hit, o.instance) {
+                        if ANY {
+                            return true;
+                        }
+                        found = true;
+                    }
+                }
+            }
+        }
+        found
+    }
+
+    /// Stack-based traversal: both children's boxes are tested at their parent, the nearer is
+    /// visited first and the farther pushed with its entry distance (skipped once a closer
+    /// hit is known).
+    fn traverse<const ANY: bool>(&self, bvh: &Bvh, r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
+        let nodes = &bvh.nodes[..];
+        let Some(root) = nodes.first() else { return false };
+        if box_entry(root, r, hit.t).is_none() {
+            return false;
+        }
+        let mut stack = [(0u32, 0.0f32); bvh::MAX_DEPTH + 2];
+        let mut sp = 0usize;
+        let mut idx = 0usize;
+        let mut found = false;
+        loop {
+            let node = &nodes[idx];
+            if node.is_leaf() {
+                let (a, b) = (node.offset as usize, (node.offset + node.count) as usize);
+                if self.leaf::<ANY>(&bvh.prims[a..b], r, time, hit, instance) {
+                    if ANY {
+                        return true;
+                    }
+                    found = true;
+                }
+            } else {
+                let (c0, c1) = (idx + 1, node.offset as usize);
+                let h0 = box_entry(&nodes[c0], r, hit.t);
+                let h1 = box_entry(&nodes[c1], r, hit.t);
+                match (h0, h1) {
+                    (Some(t0), Some(t1)) => {
+                        let (near, far, tf) = if t0 <= t1 { (c0, c1, t1) } else { (c1, c0, t0) };
+                        stack[sp] = (far as u32, tf);
+                        sp += 1;
+                        idx = near;
+                        continue;
+                    }
+                    (Some(_), None) => {
+                        idx = c0;
+                        continue;
+                    }
+                    (None, Some(_)) => {
+                        idx = c1;
+                        continue;
+                    }
+                    (None, None) => {}
+                }
+            }
+            // Pop the next node still in range.
+            loop {
+                if sp == 0 {
+                    return found;
+                }
+                sp -= 1;
+                let (i, t) = stack[sp];
+                if t <= hit.t {
+                    idx = i as usize;
+                    break;
+                }
+            }
+        }
+    }
+
+    /// The transform from the hit's BVH space to world at `time`.
+    fn hit_to_world(&self, hit: &Hit, time: f32) -> Option<Transform> {
+        if hit.instance != NO_INSTANCE {
+            return Some(self.instances[hit.instance as usize].1.eval(time));
+        }
+        if self.info[hit.shape as usize].placement == Placement::Animated {
+            return Some(self.shapes[hit.shape as usize].to_world.eval(time));
+        }
+        None
+    }
+
+    /// Full surface data at a hit returned by `intersect` for this ray.
+    pub fn interaction(&self, ray: &Ray, hit: &Hit) -> SurfaceInteraction {
+        let s = hit.shape as usize;
+        let desc = &self.shapes[s];
+        let xf = self.hit_to_world(hit, ray.time);
+        let (o, d) = match &xf {
+            Some(x) => (x.inverse_point(ray.o), x.inverse_vector(ray.d)),
+            None => (ray.o, ray.d),
+        };
+        let mut ls = match &desc.kind {
+            ShapeKind::Mesh(m) => mesh_surface(m, hit.prim as usize, hit.u, hit.v, desc.face_normals),
+            _ => {
+                let a = &self.analytic[self.info[s].analytic as usize];
+                let l = a.surface(o, d, hit.t);
+                MeshSurface { p: l.p, ng: l.n, ns: l.n, uv: l.uv, dp_du: l.dp_du, dp_dv: l.dp_dv, dn_du: l.dn_du, dn_dv: l.dn_dv }
+            }
+        };
+        if let Some(x) = &xf {
+            ls.p = x.point(ls.p);
+            ls.ng = x.normal(ls.ng).normalize();
+            let ns = x.normal(ls.ns);
+            let inv_len = 1.0 / ns.length();
+            ls.ns = ns * inv_len;
+            ls.dp_du = x.vector(ls.dp_du);
+            ls.dp_dv = x.vector(ls.dp_dv);
+            // d(normalize(N n))/du for the world normal, from the object-space derivative.
+            let tr = |dn: Vec3| {
+                let w = x.normal(dn) * inv_len;
+                w - ls.ns * ls.ns.dot(w)
+            };
+            ls.dn_du = tr(ls.dn_du);
+            ls.dn_dv = tr(ls.dn_dv);
+        }
+        if desc.flip_normals {
+            ls.ng = -ls.ng;
+            ls.ns = -ls.ns;
+            ls.dn_du = -ls.dn_du;
+            ls.dn_dv = -ls.dn_dv;
+        }
+        SurfaceInteraction {
+            p: ls.p,
+            t: hit.t,
+            time: ray.time,
+            ng: ls.ng,
+            sh_frame: Frame::from_normal_tangent(ls.ns, ls.dp_du),
+            uv: ls.uv,
+            dp_du: ls.dp_du,
+            dp_dv: ls.dp_dv,
+            dn_du: ls.dn_du,
+            dn_dv: ls.dn_dv,
+            shape: hit.shape,
+            prim: hit.prim,
+            wi_world: -ray.d,
+        }
+    }
+
+    /// Surface area at `time` (world space; for shapes inside groups, group space).
+    pub fn surface_area(&self, shape: u32, time: f32) -> f32 {
+        let s = shape as usize;
+        let info = &self.info[s];
+        match &self.shapes[s].kind {
+            ShapeKind::Mesh(m) => {
+                if info.placement == Placement::Animated {
+                    let x = self.shapes[s].to_world.eval(time);
+                    (0..m.indices.len())
+                        .map(|i| {
+                            let [a, b, c] = m.vertices(i).map(|p| x.point(p));
+                            0.5 * (b - a).cross(c - a).length() as f64
+                        })
+                        .sum::<f64>() as f32
+                } else {
+                    info.area_cdf.last().copied().unwrap_or(0.0)
+                }
+            }
+            _ => {
+                let a = &self.analytic[info.analytic as usize];
+                if info.placement == Placement::Animated {
+                    Analytic::new(a.shape, a.kind, self.shapes[s].to_world.eval(time).compose(&a.local)).area()
+                } else {
+                    a.area()
+                }
+            }
+        }
+    }
+
+    /// A point uniformly distributed by area on the shape at `time`. Animated meshes pick
+    /// triangles by object-space area (exact for rigid motion and uniform scaling).
+    pub fn sample_position(&self, shape: u32, time: f32, u: Vec2) -> PositionSample {
+        let s = shape as usize;
+        let desc = &self.shapes[s];
+        let info = &self.info[s];
+        let mut ls = match &desc.kind {
+            ShapeKind::Mesh(m) => {
+                let cdf = &info.area_cdf;
+                let total = cdf.last().copied().unwrap_or(0.0);
+                if m.indices.is_empty() || !(total > 0.0) {
+                    return PositionSample { p: Vec3::ZERO, n: Vec3::Z, uv: Vec2::default(), pdf: 0.0 };
+                }
+                let target = u.x * total;
+                let i = cdf.partition_point(|&c| c <= target).min(cdf.len() - 1);
+                let lo = if i == 0 { 0.0 } else { cdf[i - 1] };
+                let w = cdf[i] - lo;
+                let ux = if w > 0.0 { ((target - lo) / w).clamp(0.0, 1.0 - f32::EPSILON) } else { 0.5 };
+                let b = crate::math::warp::square_to_uniform_triangle(vec2(ux, u.y));
+                mesh_surface(m, i, b.x, b.y, desc.face_normals)
+            }
+            _ => {
+                let l = self.analytic[info.analytic as usize].sample(u);
+                MeshSurface { p: l.p, ng: l.n, ns: l.n, uv: l.uv, dp_du: l.dp_du, dp_dv: l.dp_dv, dn_du: l.dn_du, dn_dv: l.dn_dv }
+            }
+        };
+        if info.placement == Placement::Animated {
+            let x = desc.to_world.eval(time);
+            ls.p = x.point(ls.p);
+            ls.ng = x.normal(ls.ng).normalize();
+        }
+        if desc.flip_normals {
+            ls.ng = -ls.ng;
+        }
+        let area = self.surface_area(shape, time);
+        PositionSample { p: ls.p, n: ls.ng, uv: ls.uv, pdf: if area > 0.0 { 1.0 / area } else { 0.0 } }
+    }
+}
+
+#[inline(always)]
+fn box_entry(n: &Node, r: &RayPrep, t_max: f32) -> Option<f32> {
+    triangle::box_hit(&n.min, &n.max, r, t_max)
+}
+
+struct MeshSurface {
+    p: Vec3,
+    ng: Vec3,
+    ns: Vec3,
+    uv: Vec2,
+    dp_du: Vec3,
+    dp_dv: Vec3,
+    dn_du: Vec3,
+    dn_dv: Vec3,
+}
+
+/// Surface data of triangle `i` at barycentrics (b1, b2) of its second and third vertex.
+fn mesh_surface(m: &Mesh, i: usize, b1: f32, b2: f32, face_normals: bool) -> MeshSurface {
+    let idx = m.indices[i].map(|k| k as usize);
+    let [p0, p1, p2] = idx.map(|k| m.positions[k]);
+    let b0 = 1.0 - b1 - b2;
+    let p = p0 * b0 + p1 * b1 + p2 * b2;
+    let (e1, e2) = (p1 - p0, p2 - p0);
+    let c = e1.cross(e2);
+    let ng = if c.length_squared() > 0.0 { c.normalize() } else { Vec3::Z };
+    let (uv0, uv1, uv2) = if m.uvs.is_empty() {
+        (vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(0.0, 1.0))
+    } else {
+        (m.uvs[idx[0]], m.uvs[idx[1]], m.uvs[idx[2]])
+    };
+    let uv = uv0 * b0 + uv1 * b1 + uv2 * b2;
+    let (du1, du2) = (uv1 - uv0, uv2 - uv0);
+    let det = du1.x * du2.y - du1.y * du2.x;
+    // (db1, db2) per unit (u, v): the inverse of the uv Jacobian [du1 du2].
+    let (db_du, db_dv, ok) = if det.abs() > 1e-20 {
+        let inv = 1.0 / det;
+        ((du2.y * inv, -du1.y * inv), (-du2.x * inv, du1.x * inv), true)
+    } else {
+        ((1.0, 0.0), (0.0, 1.0), false)
+    };
+    let (mut dp_du, mut dp_dv) = (e1 * db_du.0 + e2 * db_du.1, e1 * db_dv.0 + e2 * db_dv.1);
+    if !ok || dp_du.cross(dp_dv).length_squared() == 0.0 {
+        let f = Frame::from_z(ng);
+        dp_du = f.s;
+        dp_dv = f.t;
+    }
+    if face_normals || m.normals.is_empty() {
+        return MeshSurface { p, ng, ns: ng, uv, dp_du, dp_dv, dn_du: Vec3::ZERO, dn_dv: Vec3::ZERO };
+    }
+    let [n0, n1, n2] = idx.map(|k| m.normals[k]);
+    let nn = n0 * b0 + n1 * b1 + n2 * b2;
+    let len = nn.length();
+    if !(len > 0.0) {
+        return MeshSurface { p, ng, ns: ng, uv, dp_du, dp_dv, dn_du: Vec3::ZERO, dn_dv: Vec3::ZERO };
+    }
+    let ns = nn / len;
+    // d normalize(N)/db = (dN/db - n (n . dN/db)) / |N|
+    let dn = |d: Vec3| (d - ns * ns.dot(d)) / len;
+    let (dn_db1, dn_db2) = (dn(n1 - n0), dn(n2 - n0));
+    let (dn_du, dn_dv) = if ok {
+        (dn_db1 * db_du.0 + dn_db2 * db_du.1, dn_db1 * db_dv.0 + dn_db2 * db_dv.1)
+    } else {
+        (Vec3::ZERO, Vec3::ZERO)
+    };
+    MeshSurface { p, ng, ns, uv, dp_du, dp_dv, dn_du, dn_dv }
+}

@@ -1,0 +1,381 @@
+use super::*;
+use crate::math::{vec3, warp};
+use crate::shapes::test_util::shared_file;
+use std::f32::consts::PI;
+
+struct Rng(u64);
+impl Rng {
+    fn f(&mut self) -> f32 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((self.0 >> 40) as f32) / (1u64 << 24) as f32
+    }
+    fn v2(&mut self) -> Vec2 {
+        vec2(self.f(), self.f())
+    }
+}
+
+fn fixed(t: Transform) -> AnimatedTransform {
+    AnimatedTransform::fixed(t)
+}
+
+fn desc(kind: ShapeKind, t: Transform) -> ShapeDesc {
+    ShapeDesc { kind, to_world: fixed(t), flip_normals: false, face_normals: false }
+}
+
+fn mesh_desc(m: Mesh) -> ShapeDesc {
+    desc(ShapeKind::Mesh(Arc::new(m)), Transform::IDENTITY)
+}
+
+fn bunny() -> Option<Mesh> {
+    let p = shared_file("scenes/mitsuba-data/common/meshes/bunny.ply")?;
+    Some(crate::shapes::ply::read(&p, false).unwrap())
+}
+
+/// Closest hit over all triangles, without any acceleration structure.
+fn brute_force(m: &Mesh, ray: &Ray) -> Option<(f32, u32)> {
+    let r = RayPrep::from_ray(ray);
+    let mut best: Option<(f32, u32)> = None;
+    for i in 0..m.indices.len() {
+        let [a, b, c] = m.vertices(i).map(|v| v.to_array());
+        let tmax = best.map_or(ray.t_max, |b| b.0);
+        if let Some((t, _, _)) = triangle::intersect(&a, &b, &c, &r, tmax) {
+            best = Some((t, i as u32));
+        }
+    }
+    best
+}
+
+fn random_ray_at(rng: &mut Rng, b: &Bbox3) -> Ray {
+    let c = b.center();
+    let r = b.extent().length();
+    let o = c + warp::square_to_uniform_sphere(rng.v2()) * r;
+    let target = b.min + b.extent().mul_elem(vec3(rng.f(), rng.f(), rng.f()));
+    Ray::new(o, (target - o).normalize(), 0.0)
+}
+
+#[test]
+fn bunny_bvh_matches_brute_force_and_any_hit_agrees() {
+    let Some(m) = bunny() else { return };
+    let m2 = m.clone();
+    let g = Geometry::build(vec![mesh_desc(m)], vec![], vec![], (0.0, 1.0));
+    assert_eq!(g.stats().triangles, 69451);
+    let mut rng = Rng(7);
+    let b = g.bbox();
+    let (mut hits, mut n) = (0, 0);
+    while n < 400 {
+        let mut ray = random_ray_at(&mut rng, &b);
+        // Also short rays that stop inside the model.
+        if n % 3 == 0 {
+            ray.t_max = b.extent().length() * rng.f();
+        }
+        let got = g.intersect(&ray);
+        let want = brute_force(&m2, &ray);
+        match (got, want) {
+            (None, None) => {}
+            (Some(h), Some((t, prim))) => {
+                assert_eq!(h.t, t, "same closest distance");
+                if h.prim != prim {
+                    // Only acceptable for coincident distances (shared edge/vertex).
+                    let r = RayPrep::from_ray(&ray);
+                    let [a, b, c] = m2.vertices(h.prim as usize).map(|v| v.to_array());
+                    assert_eq!(triangle::intersect(&a, &b, &c, &r, f32::INFINITY).map(|x| x.0), Some(t));
+                }
+                hits += 1;
+                assert!(g.occluded(&ray), "any-hit agrees with closest hit");
+                let mut short = ray;
+                short.t_max = t * 0.999;
+                assert!(!g.occluded(&short), "nothing before the closest hit");
+            }
+            (a, b) => panic!("BVH {:?} vs brute force {:?} for {:?}", a, b, ray),
+        }
+        if got.is_none() {
+            assert!(!g.occluded(&ray));
+        }
+        n += 1;
+    }
+    assert!(hits > 100, "the test aims at the model: {hits} hits");
+}
+
+/// A closed icosphere-like mesh: an octahedron subdivided `levels` times, projected to the unit
+/// sphere (shared vertices deduplicated so edges are exactly shared).
+fn closed_sphere(levels: u32) -> Mesh {
+    let mut pos = vec![Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z];
+    let mut tris: Vec<[u32; 3]> =
+        vec![[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
+    for _ in 0..levels {
+        let mut mid = std::collections::HashMap::new();
+        let mut next = Vec::new();
+        let mut m = |a: u32, b: u32, pos: &mut Vec<Vec3>| {
+            *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                pos.push(((pos[a as usize] + pos[b as usize]) * 0.5).normalize());
+                pos.len() as u32 - 1
+            })
+        };
+        for [a, b, c] in tris {
+            let (ab, bc, ca) = (m(a, b, &mut pos), m(b, c, &mut pos), m(c, a, &mut pos));
+            next.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+        }
+        tris = next;
+    }
+    let normals = pos.clone();
+    Mesh { positions: pos, normals, indices: tris, ..Default::default() }
+}
+
+#[test]
+fn closed_mesh_is_watertight_at_vertices_and_edges() {
+    let m = closed_sphere(4);
+    let shift = vec3(0.3, -0.2, 0.1);
+    let g = Geometry::build(vec![desc(ShapeKind::Mesh(Arc::new(m.clone())), Transform::translate([0.3, -0.2, 0.1]))], vec![], vec![], (0.0, 1.0));
+    let mut rng = Rng(3);
+    let mut count = 0;
+    for (i, t) in m.indices.iter().enumerate() {
+        let [a, b, c] = m.vertices(i).map(|p| p + shift);
+        // Aim exactly at a vertex and at edge midpoints, from inside and from several origins.
+        for target in [a, (a + b) * 0.5, (b + c) * 0.5, (c + a) * 0.5] {
+            for o in [shift + vec3(rng.f(), rng.f(), rng.f()) * 0.5 - Vec3::splat(0.25), shift] {
+                let ray = Ray::new(o, (target - o).normalize(), 0.0);
+                assert!(g.intersect(&ray).is_some(), "ray from inside escaped through {:?} (tri {i} {:?})", target, t);
+                count += 1;
+            }
+        }
+    }
+    assert!(count > 10000);
+}
+
+fn moving_sphere_geometry() -> Geometry {
+    let keys = vec![(0.0, Transform::IDENTITY), (1.0, Transform::translate([10.0, 0.0, 0.0]))];
+    let s = ShapeDesc {
+        kind: ShapeKind::Sphere { center: Vec3::ZERO, radius: 1.0 },
+        to_world: AnimatedTransform::new(keys),
+        flip_normals: false,
+        face_normals: false,
+    };
+    Geometry::build(vec![s], vec![], vec![], (0.0, 1.0))
+}
+
+#[test]
+fn moving_sphere_hit_and_miss_by_time() {
+    let g = moving_sphere_geometry();
+    let down = |x: f32, time: f32| Ray::new(vec3(x, 0.0, 5.0), -Vec3::Z, time);
+    assert!(g.intersect(&down(5.0, 0.5)).is_some(), "center passes x = 5 at t = 0.5");
+    assert!(g.intersect(&down(5.0, 0.0)).is_none());
+    assert!(g.intersect(&down(5.0, 1.0)).is_none());
+    assert!(g.occluded(&down(10.0, 1.0)) && !g.occluded(&down(10.0, 0.7)));
+    let r = down(5.5, 0.5);
+    let h = g.intersect(&r).unwrap();
+    let si = g.interaction(&r, &h);
+    // Sphere center at (5,0,0): hit point z = sqrt(1 - 0.25).
+    assert!((si.p - vec3(5.5, 0.0, 0.75f32.sqrt())).length() < 1e-5, "{:?}", si.p);
+    assert!((si.ng - (si.p - vec3(5.0, 0.0, 0.0))).length() < 1e-5);
+    assert!((g.surface_area(0, 0.3) - 4.0 * PI).abs() < 1e-4);
+    let ps = g.sample_position(0, 0.25, vec2(0.3, 0.6));
+    assert!(((ps.p - vec3(2.5, 0.0, 0.0)).length() - 1.0).abs() < 1e-5, "sample on the sphere at its time");
+}
+
+#[test]
+fn instances_of_a_group_are_hit_with_their_transforms() {
+    // Group: a triangle mesh cube and a sphere next to it; shape 2 is an ordinary world shape.
+    let cube = crate::shapes::cube::mesh();
+    let shapes = vec![
+        mesh_desc(cube),
+        desc(ShapeKind::Sphere { center: vec3(3.0, 0.0, 0.0), radius: 0.5 }, Transform::IDENTITY),
+        desc(ShapeKind::Rectangle, Transform::translate([0.0, 0.0, -10.0])),
+    ];
+    let inst = vec![
+        (0, fixed(Transform::translate([0.0, 20.0, 0.0]))),
+        (0, fixed(Transform::translate([0.0, -20.0, 0.0]).compose(&Transform::scale([2.0, 2.0, 2.0]).unwrap()))),
+    ];
+    let g = Geometry::build(shapes, vec![vec![0, 1]], inst, (0.0, 1.0));
+    let down = |x: f32, y: f32| Ray::new(vec3(x, y, 50.0), -Vec3::Z, 0.0);
+    // The group itself at the origin is not visible: the ray reaches the rectangle.
+    let h = g.intersect(&down(0.0, 0.0)).unwrap();
+    assert_eq!((h.shape, h.instance), (2, NO_INSTANCE));
+    let h = g.intersect(&down(0.0, 20.0)).unwrap();
+    assert_eq!((h.shape, h.instance), (0, 0));
+    assert!((h.t - 49.0).abs() < 1e-4);
+    let r = down(0.5, -20.5);
+    let h = g.intersect(&r).unwrap();
+    assert_eq!((h.shape, h.instance), (0, 1));
+    assert!((h.t - 48.0).abs() < 1e-4, "scaled cube top at z = 2");
+    let si = g.interaction(&r, &h);
+    assert!((si.p - r.at(h.t)).length() < 1e-4 && (si.ng - Vec3::Z).length() < 1e-5);
+    let r = down(6.0, -20.0);
+    let h = g.intersect(&r).unwrap();
+    assert_eq!((h.shape, h.instance), (1, 1), "sphere scaled to radius 1 at x = 6");
+    assert!((h.t - 49.0).abs() < 1e-4);
+    let si = g.interaction(&r, &h);
+    assert!((si.ng - Vec3::Z).length() < 1e-4);
+    assert!(g.occluded(&down(3.0, 20.0)) && !g.occluded(&down(3.0, 21.0)));
+}
+
+/// Every analytic kind and a transformed mesh: closed-form areas, samples on the surface and
+/// reachable by rays, uniformity, and dp_du/dp_dv against finite differences.
+#[test]
+fn area_sampling_and_surface_derivatives() {
+    let rot = Transform::rotate([0.3, 1.0, 0.2], 40.0).unwrap();
+    // Shapes 10 apart so that rays toward one never meet another.
+    let at = |i: f64| Transform::translate([1.0 + 10.0 * i, 2.0, -1.0]).compose(&rot);
+    let cube = crate::shapes::cube::mesh();
+    let shapes = vec![
+        desc(ShapeKind::Sphere { center: vec3(0.5, 0.0, 0.0), radius: 0.7 }, at(0.0)),
+        desc(ShapeKind::Disk, at(1.0).compose(&Transform::scale([2.0, 2.0, 1.0]).unwrap())),
+        desc(ShapeKind::Rectangle, at(2.0).compose(&Transform::scale([3.0, 0.5, 1.0]).unwrap())),
+        desc(ShapeKind::Cylinder { p0: vec3(0.0, 0.0, 0.0), p1: vec3(0.0, 1.0, 2.0), radius: 0.4 }, at(3.0)),
+        desc(ShapeKind::Mesh(Arc::new(cube)), at(4.0).compose(&Transform::scale([0.5, 0.5, 0.5]).unwrap())),
+    ];
+    let expect = [4.0 * PI * 0.49, PI * 4.0, 4.0 * 3.0 * 0.5, 2.0 * PI * 0.4 * 5.0f32.sqrt(), 6.0];
+    let g = Geometry::build(shapes, vec![], vec![], (0.0, 1.0));
+    let mut rng = Rng(11);
+    for (s, want) in expect.iter().enumerate() {
+        let s = s as u32;
+        let area = g.surface_area(s, 0.0);
+        assert!((area - want).abs() < 1e-4 * want, "shape {s}: area {area} vs {want}");
+        // Uniformity: the fraction of samples on the +s side of a plane through the bounding
+        // box center vs the fraction of the area there, estimated by a fine stratified grid
+        // (independent of the random stream).
+        let grid = 300;
+        let gp = |i: usize, j: usize| vec2((i as f32 + 0.5) / grid as f32, (j as f32 + 0.5) / grid as f32);
+        let mut c = Vec3::ZERO;
+        for i in 0..grid {
+            for j in 0..grid {
+                c += g.sample_position(s, 0.0, gp(i, j)).p / (grid * grid) as f32;
+            }
+        }
+        let axis = vec3(0.6, -0.3, 0.74).normalize();
+        let side = |p: Vec3| (p - c).dot(axis) > 0.0;
+        let n = 20000;
+        let mut inside = 0;
+        for _ in 0..n {
+            let ps = g.sample_position(s, 0.0, rng.v2());
+            assert!((ps.pdf * area - 1.0).abs() < 1e-5);
+            // A ray toward the sample from outside along its normal must hit there.
+            let o = ps.p + ps.n * 0.01;
+            let ray = Ray::segment(o, -ps.n, 0.02, 0.0);
+            let h = g.intersect(&ray).expect("sampled point lies on the surface");
+            assert_eq!(h.shape, s);
+            assert!((ray.at(h.t) - ps.p).length() < 1e-4);
+            inside += side(ps.p) as u32;
+        }
+        let mut w_in = 0.0f64;
+        let mut w = 0.0f64;
+        for i in 0..grid {
+            for j in 0..grid {
+                // Stratified points mapped by the same warp; each cell carries equal area only if
+                // the warp is uniform, so weight by the Jacobian estimated from the cell corners.
+                let u = gp(i, j);
+                let p = g.sample_position(s, 0.0, u).p;
+                let du = g.sample_position(s, 0.0, u + vec2(0.2 / grid as f32, 0.0)).p - p;
+                let dv = g.sample_position(s, 0.0, u + vec2(0.0, 0.2 / grid as f32)).p - p;
+                let jac = du.cross(dv).length() as f64;
+                w += jac;
+                if side(p) {
+                    w_in += jac;
+                }
+            }
+        }
+        let frac = w_in / w;
+        let got = inside as f64 / n as f64;
+        // Binomial standard deviation sqrt(f(1-f)/n) <= 0.0036; 5 sigma (p < 1e-6) plus the
+        // grid quadrature error.
+        assert!((got - frac).abs() < 0.018 + 0.01, "shape {s}: {got} of samples vs {frac} of area on one side");
+    }
+    // Derivatives: hits at nearby points differ by dp_du du + dp_dv dv to first order.
+    for s in 0..5u32 {
+        for _ in 0..50 {
+            let ps = g.sample_position(s, 0.0, vec2(0.05 + 0.9 * rng.f(), 0.05 + 0.9 * rng.f()));
+            let ray = Ray::segment(ps.p + ps.n * 0.01, -ps.n, 0.02, 0.0);
+            let Some(h) = g.intersect(&ray) else { continue };
+            let si = g.interaction(&ray, &h);
+            let f = Frame::from_z(si.ng);
+            let off = f.s * 1e-3 + f.t * 0.5e-3;
+            let ray2 = Ray::segment(ps.p + off + ps.n * 0.01, -ps.n, 0.02, 0.0);
+            let Some(h2) = g.intersect(&ray2) else { continue };
+            if h2.prim != h.prim {
+                continue;
+            }
+            let si2 = g.interaction(&ray2, &h2);
+            let duv = si2.uv - si.uv;
+            if duv.x.abs() > 0.25 {
+                continue; // wrapped around the u seam
+            }
+            let pred = si.dp_du * duv.x + si.dp_dv * duv.y;
+            let dp = si2.p - si.p;
+            assert!((pred - dp).length() < 0.02 * dp.length() + 1e-6, "shape {s}: {:?} vs {:?}", pred, dp);
+            if (1..=3).contains(&s) {
+                // Disk, rectangle, cylinder: (dp_du, dp_dv, n) right-handed (Mitsuba's sphere is not).
+                assert!(si.dp_du.cross(si.dp_dv).dot(si.ng) > 0.0, "shape {s}: uv frame agrees with the normal");
+            }
+        }
+    }
+}
+
+#[test]
+fn curvature_of_sphere_and_smooth_mesh() {
+    let shapes = vec![
+        desc(ShapeKind::Sphere { center: Vec3::ZERO, radius: 2.0 }, Transform::IDENTITY),
+        desc(ShapeKind::Mesh(Arc::new(closed_sphere(3))), Transform::translate([10.0, 0.0, 0.0])),
+        ShapeDesc { flip_normals: true, ..desc(ShapeKind::Sphere { center: vec3(0.0, 10.0, 0.0), radius: 1.0 }, Transform::IDENTITY) },
+    ];
+    let g = Geometry::build(shapes, vec![], vec![], (0.0, 1.0));
+    let r = Ray::new(vec3(0.3, 0.4, 10.0), -Vec3::Z, 0.0);
+    let si = g.interaction(&r, &g.intersect(&r).unwrap());
+    assert!((si.dn_du - si.dp_du / 2.0).length() < 1e-5 && (si.dn_dv - si.dp_dv / 2.0).length() < 1e-5);
+    assert!((si.sh_frame.n - si.p / 2.0).length() < 1e-5);
+    // Mitsuba's sphere uv at the +z cap region: theta small, so v near 0.
+    assert!(si.uv.y < 0.1);
+    let r = Ray::new(vec3(0.0, 10.0, 10.0), -Vec3::Z, 0.0);
+    let si = g.interaction(&r, &g.intersect(&r).unwrap());
+    assert!((si.ng + Vec3::Z).length() < 1e-5, "flip_normals points inward");
+    assert!((si.dn_du + si.dp_du).length() < 1e-5);
+    // Mesh: finite differences of the interpolated, normalised vertex normal over uv.
+    let m = closed_sphere(3);
+    for k in 0..20 {
+        let (x, y) = (0.1 + 0.03 * k as f32, 0.2 - 0.02 * k as f32);
+        let r = Ray::new(vec3(10.0 + x, y, 10.0), -Vec3::Z, 0.0);
+        let h = g.intersect(&r).unwrap();
+        let si = g.interaction(&r, &h);
+        let idx = m.indices[h.prim as usize];
+        let n_at = |b1: f32, b2: f32| {
+            let [n0, n1, n2] = idx.map(|i| m.normals[i as usize]);
+            (n0 * (1.0 - b1 - b2) + n1 * b1 + n2 * b2).normalize()
+        };
+        // Without uvs, (u, v) are the barycentrics (b1, b2).
+        let e = 1e-3;
+        let fd_u = (n_at(h.u + e, h.v) - n_at(h.u - e, h.v)) / (2.0 * e);
+        let fd_v = (n_at(h.u, h.v + e) - n_at(h.u, h.v - e)) / (2.0 * e);
+        assert!((fd_u - si.dn_du).length() < 1e-2 * fd_u.length().max(1e-3), "{:?} {:?}", fd_u, si.dn_du);
+        assert!((fd_v - si.dn_dv).length() < 1e-2 * fd_v.length().max(1e-3));
+        assert!(si.dn_du.length() > 0.0, "smooth normals curve");
+    }
+    let flat = ShapeDesc { face_normals: true, ..mesh_desc(closed_sphere(2)) };
+    let g = Geometry::build(vec![flat], vec![], vec![], (0.0, 1.0));
+    let r = Ray::new(vec3(0.1, 0.2, 10.0), -Vec3::Z, 0.0);
+    let si = g.interaction(&r, &g.intersect(&r).unwrap());
+    assert_eq!((si.dn_du, si.dn_dv), (Vec3::ZERO, Vec3::ZERO));
+    assert!((si.sh_frame.n - si.ng).length() < 1e-6);
+}
+
+#[test]
+fn spawned_rays_do_not_self_intersect() {
+    let Some(m) = bunny() else { return };
+    let g = Geometry::build(vec![mesh_desc(m), desc(ShapeKind::Sphere { center: vec3(0.0, 0.0, -3.0), radius: 1.0 }, Transform::IDENTITY)], vec![], vec![], (0.0, 1.0));
+    let mut rng = Rng(5);
+    let b = g.bbox();
+    let mut tested = 0;
+    for _ in 0..3000 {
+        let ray = random_ray_at(&mut rng, &b);
+        let Some(h) = g.intersect(&ray) else { continue };
+        let si = g.interaction(&ray, &h);
+        // Leave on the side the ray came from, into the hemisphere of ng facing it.
+        let n = if si.ng.dot(si.wi_world) > 0.0 { si.ng } else { -si.ng };
+        let f = Frame::from_z(n);
+        let w = f.to_world(warp::square_to_cosine_hemisphere(rng.v2()));
+        let o = crate::math::offset_ray_origin(si.p, si.ng, w);
+        let r2 = Ray::new(o, w, 0.0);
+        if let Some(h2) = g.intersect(&r2) {
+            assert!(!(h2.shape == h.shape && h2.prim == h.prim), "re-hit its own triangle at t = {}", h2.t);
+        }
+        tested += 1;
+    }
+    assert!(tested > 500);
+}
