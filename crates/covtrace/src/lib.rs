@@ -7,12 +7,14 @@ pub mod bsdfs;
 pub mod emitters;
 pub mod error;
 pub mod film;
+pub mod geometry;
 pub mod integrators;
 pub mod math;
 pub mod render;
 pub mod samplers;
 pub mod scene;
 pub mod sensors;
+pub mod shapes;
 pub mod testing;
 pub mod textures;
 
