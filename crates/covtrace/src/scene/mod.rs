@@ -32,7 +32,6 @@ pub struct ShapeInfo {
     pub emitter: Option<u32>,
 }
 
-#[derive(Debug)]
 pub struct Scene {
     pub geometry: Geometry,
     /// Indexed by the geometry's global shape index.
@@ -47,6 +46,18 @@ pub struct Scene {
     pub integrator: Arc<dyn Integrator>,
     pub source: PathBuf,
     pub load_seconds: f64,
+}
+
+impl std::fmt::Debug for Scene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Scene")
+            .field("source", &self.source)
+            .field("shapes", &self.shape_info.len())
+            .field("bsdfs", &self.bsdfs.len())
+            .field("emitters", &self.emitters.len())
+            .field("integrator", &self.integrator)
+            .finish()
+    }
 }
 
 /// Relative shortening of shadow rays so they stop before the emitter's own surface.

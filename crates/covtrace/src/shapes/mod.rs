@@ -20,6 +20,10 @@ use std::sync::Arc;
 
 pub const SUPPORTED: &[&str] = &["obj", "ply", "serialized", "rectangle", "disk", "cube", "sphere", "cylinder"];
 
+/// Every geometric parameter some shape type reads, for messages about unknown ones.
+pub const PARAMETERS: &[&str] =
+    &["to_world", "filename", "center", "radius", "p0", "p1", "face_normals", "flip_normals", "flip_tex_coords", "shape_index"];
+
 /// Builds the geometric description of a `<shape>` node.
 pub fn load_shape(node: &Node) -> Result<ShapeDesc> {
     match node.plugin.as_str() {
@@ -31,10 +35,7 @@ pub fn load_shape(node: &Node) -> Result<ShapeDesc> {
         "cube" => cube::load(node),
         "sphere" => sphere::load(node),
         "cylinder" => cylinder::load(node),
-        other => Err(Error::at(
-            &node.loc,
-            format!("unknown shape type '{}'; supported: {}", other, SUPPORTED.join(", ")),
-        )),
+        _ => Err(crate::scene::unsupported(node, SUPPORTED)),
     }
 }
 
