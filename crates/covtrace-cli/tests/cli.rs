@@ -19,6 +19,7 @@ fn repo() -> PathBuf {
 
 /// A small scene: a diffuse floor lit by a point light, seen from above.
 const FLOOR: &str = r#"<scene version="3.0.0">
+    <default name="w" value="32"/>
     <integrator type="direct"/>
     <sensor type="perspective">
         <float name="fov" value="45"/>
@@ -28,7 +29,6 @@ const FLOOR: &str = r#"<scene version="3.0.0">
     </sensor>
     <shape type="rectangle"/>
     <emitter type="point"><point name="position" x="0" y="0" z="1"/><rgb name="intensity" value="2"/></emitter>
-    <default name="w" value="32"/>
 </scene>"#;
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -117,20 +117,20 @@ fn bad_inputs_fail_cleanly() {
     let d = tmpdir("bad");
     let cases: Vec<(&str, String, &[&str])> = vec![
         ("truncated.xml", FLOOR[..FLOOR.len() / 2].to_string(), &["truncated.xml:"]),
-        ("wrongtype.xml", FLOOR.replace(r#"<float name="fov" value="45"/>"#, r#"<float name="fov" value="wide"/>"#), &["wrongtype.xml:3", "wide"]),
-        ("unknown.xml", FLOOR.replace(r#"<shape type="rectangle"/>"#, r#"<shape type="teapot_of_doom"/>"#), &["unknown.xml:9", "teapot_of_doom"]),
-        ("negres.xml", FLOOR.replace(r#"value="$w""#, r#"value="-5""#), &["negres.xml:7", "width"]),
+        ("wrongtype.xml", FLOOR.replace(r#"<float name="fov" value="45"/>"#, r#"<float name="fov" value="wide"/>"#), &["wrongtype.xml:5", "wide"]),
+        ("unknown.xml", FLOOR.replace(r#"<shape type="rectangle"/>"#, r#"<shape type="teapot_of_doom"/>"#), &["unknown.xml:10", "teapot_of_doom"]),
+        ("negres.xml", FLOOR.replace(r#"value="$w""#, r#"value="-5""#), &["negres.xml:8", "width"]),
         (
             "missingmesh.xml",
             FLOOR.replace(r#"<shape type="rectangle"/>"#, r#"<shape type="ply"><string name="filename" value="nowhere.ply"/></shape>"#),
-            &["missingmesh.xml:9", "nowhere.ply"],
+            &["missingmesh.xml:10", "nowhere.ply"],
         ),
         (
             "corruptply.xml",
             FLOOR.replace(r#"<shape type="rectangle"/>"#, r#"<shape type="ply"><string name="filename" value="corrupt.ply"/></shape>"#),
             &["corrupt.ply"],
         ),
-        ("badparam.xml", FLOOR.replace(r#"<integrator type="direct"/>"#, r#"<integrator type="direct"><integer name="bogus_samples" value="3"/></integrator>"#), &["badparam.xml:2", "bogus_samples"]),
+        ("badparam.xml", FLOOR.replace(r#"<integrator type="direct"/>"#, r#"<integrator type="direct"><integer name="bogus_samples" value="3"/></integrator>"#), &["badparam.xml:3", "bogus_samples"]),
     ];
     std::fs::write(d.join("corrupt.ply"), b"ply\nformat binary_little_endian 1.0\nelement vertex 100\nproperty float x\nproperty float y\nproperty float z\nelement face 50\nproperty list uchar int vertex_indices\nend_header\n\x01\x02\x03").unwrap();
     for (name, text, needles) in cases {

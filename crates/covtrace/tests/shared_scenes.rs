@@ -18,6 +18,26 @@ fn xml_files(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
+/// A "file not found" error for a file that exists nowhere in the shared collection (Mitsuba's
+/// data repository was copied without some meshes): the scene's data is missing, not covtrace.
+fn missing_from_collection(msg: &str, shared: &Path) -> Option<String> {
+    let start = msg.find("file '")? + 6;
+    let end = start + msg[start..].find("' not found")?;
+    let name = Path::new(&msg[start..end]).file_name()?.to_str()?.to_string();
+    let mut stack = vec![shared.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).ok()?.filter_map(|e| e.ok()) {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.file_name().and_then(|n| n.to_str()) == Some(name.as_str()) {
+                return None;
+            }
+        }
+    }
+    Some(name)
+}
+
 #[test]
 fn shared_scenes_load_or_report_unsupported() {
     let Some(shared) = covtrace::testing::shared_dir("shared scene collections") else { return };
@@ -38,6 +58,10 @@ fn shared_scenes_load_or_report_unsupported() {
             }
             Err(e) => {
                 let msg = e.to_string();
+                if let Some(name) = missing_from_collection(&msg, &shared) {
+                    println!("data missing {}  [{} is not in the shared collection]", rel, name);
+                    continue;
+                }
                 match msg.find("unsupported: ") {
                     Some(i) => {
                         let what = msg[i + 13..].split(" (").next().unwrap_or("").to_string();

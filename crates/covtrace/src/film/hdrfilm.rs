@@ -156,6 +156,8 @@ impl Film {
             }
         };
         let sample_border = node.boolean("sample_border", false)?;
+        // Mitsuba 0.x drew a logo banner into the image; there is nothing to draw here.
+        let _ = node.boolean("banner", false)?;
         let mut filters = node.children_with_tag("rfilter");
         let filter = match filters.next() {
             None => RFilter::default(),

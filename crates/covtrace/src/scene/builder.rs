@@ -78,6 +78,8 @@ pub fn build(root: &Node) -> Result<Scene> {
                 sensor = Some(load_sensor(node)?);
             }
             "shape" => b.top_level_shape(node)?,
+            // An area emitter declared at the top level is a template that shapes <ref>erence.
+            "emitter" if node.plugin == "area" && node.id.is_some() => {}
             "emitter" => {
                 let e = b.load_emitter(node, None)?;
                 b.push_emitter(e);

@@ -22,7 +22,7 @@ pub const SUPPORTED: &[&str] = &["obj", "ply", "serialized", "rectangle", "disk"
 
 /// Every geometric parameter some shape type reads, for messages about unknown ones.
 pub const PARAMETERS: &[&str] =
-    &["to_world", "filename", "center", "radius", "p0", "p1", "face_normals", "flip_normals", "flip_tex_coords", "shape_index"];
+    &["to_world", "filename", "max_smooth_angle", "center", "radius", "p0", "p1", "face_normals", "flip_normals", "flip_tex_coords", "shape_index"];
 
 /// Builds the geometric description of a `<shape>` node.
 pub fn load_shape(node: &Node) -> Result<ShapeDesc> {
@@ -48,6 +48,12 @@ pub(crate) fn common(node: &Node) -> Result<(AnimatedTransform, bool)> {
 /// holds the identity); an animated one stays with the descriptor, the mesh in object space.
 pub(crate) fn mesh_shape(node: &Node, mut mesh: Mesh, face_normals: bool) -> Result<ShapeDesc> {
     let (to_world, flip_normals) = common(node)?;
+    if let Some(angle) = node.float_opt("max_smooth_angle")? {
+        if !(angle >= 0.0 && angle <= 180.0) {
+            return Err(Error::at(&node.loc, format!("{}: max_smooth_angle must be in [0, 180] degrees, got {}", node.describe(), angle)));
+        }
+        mesh = smooth_normals(&mesh, angle as f32);
+    }
     let to_world = if to_world.is_animated() {
         to_world
     } else {
@@ -58,6 +64,79 @@ pub(crate) fn mesh_shape(node: &Node, mut mesh: Mesh, face_normals: bool) -> Res
         AnimatedTransform::fixed(Transform::IDENTITY)
     };
     Ok(ShapeDesc { kind: ShapeKind::Mesh(Arc::new(mesh)), to_world, flip_normals, face_normals })
+}
+
+/// Rebuild vertex normals, keeping creases: each triangle corner gets the mean of the normals
+/// of the triangles around its vertex, weighted by their angle at the vertex (Thürmer and
+/// Wüthrich), over the triangles that are within `max_angle_deg` of its
+/// own; vertices are split where corners disagree (Mitsuba 0.x's `maxSmoothAngle`).
+pub fn smooth_normals(mesh: &Mesh, max_angle_deg: f32) -> Mesh {
+    use crate::math::{Vec2, Vec3};
+    let cos_max = max_angle_deg.to_radians().cos();
+    let nv = mesh.positions.len();
+    // Area-weighted face normals (length = 2 * area) and unit ones.
+    let fnorm: Vec<Vec3> = mesh
+        .indices
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
+            (b - a).cross(c - a)
+        })
+        .collect();
+    let unit = |v: Vec3| if v.length_squared() > 0.0 { v.normalize() } else { Vec3::ZERO };
+    let mut incident: Vec<Vec<u32>> = vec![Vec::new(); nv];
+    for (f, t) in mesh.indices.iter().enumerate() {
+        for &i in t {
+            incident[i as usize].push(f as u32);
+        }
+    }
+    let mut out = Mesh { positions: Vec::new(), normals: Vec::new(), uvs: Vec::new(), indices: Vec::new(), ..mesh.clone() };
+    out.vertex_attributes.iter_mut().for_each(|a| a.data.clear());
+    let mut map: std::collections::HashMap<(u32, [u32; 3]), u32> = std::collections::HashMap::new();
+    for (f, t) in mesh.indices.iter().enumerate() {
+        let nf = unit(fnorm[f]);
+        let mut tri = [0u32; 3];
+        for (k, &v) in t.iter().enumerate() {
+            let mut sum = Vec3::ZERO;
+            for &g in &incident[v as usize] {
+                let ng = unit(fnorm[g as usize]);
+                if ng.dot(nf) >= cos_max {
+                    sum += ng * corner_angle(mesh, g as usize, v);
+                }
+            }
+            let n = if sum.length_squared() > 0.0 { sum.normalize() } else { nf };
+            let key = (v, [n.x.to_bits(), n.y.to_bits(), n.z.to_bits()]);
+            tri[k] = *map.entry(key).or_insert_with(|| {
+                let i = out.positions.len() as u32;
+                out.positions.push(mesh.positions[v as usize]);
+                out.normals.push(n);
+                if !mesh.uvs.is_empty() {
+                    out.uvs.push(mesh.uvs.get(v as usize).copied().unwrap_or(Vec2::default()));
+                }
+                for (dst, src) in out.vertex_attributes.iter_mut().zip(&mesh.vertex_attributes) {
+                    let d = src.dim as usize;
+                    dst.data.extend_from_slice(&src.data[v as usize * d..v as usize * d + d]);
+                }
+                i
+            });
+        }
+        out.indices.push(tri);
+    }
+    out
+}
+
+/// Interior angle of triangle `f` at its vertex `v`.
+fn corner_angle(mesh: &Mesh, f: usize, v: u32) -> f32 {
+    let t = mesh.indices[f];
+    let k = t.iter().position(|&i| i == v).unwrap_or(0);
+    let p = |i: usize| mesh.positions[t[i % 3] as usize];
+    let (e1, e2) = (p(k + 1) - p(k), p(k + 2) - p(k));
+    let d = e1.length() * e2.length();
+    if d > 0.0 {
+        (e1.dot(e2) / d).clamp(-1.0, 1.0).acos()
+    } else {
+        0.0
+    }
 }
 
 /// The mesh file a node names, resolved against its search paths.
@@ -124,5 +203,43 @@ mod tests {
         let e = load_shape(&node("teapotahedron", vec![])).unwrap_err();
         let s = e.to_string();
         assert!(s.contains("/tmp/test.xml:7:3") && s.contains("teapotahedron") && s.contains("serialized"), "{s}");
+    }
+}
+
+#[cfg(test)]
+mod smooth_tests {
+    use super::smooth_normals;
+    use crate::geometry::Mesh;
+    use crate::math::vec3;
+
+    /// A unit cube as 12 triangles over 8 shared corners, outward winding.
+    fn cube() -> Mesh {
+        let p = (0..8).map(|i| vec3((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32)).collect();
+        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+        let indices = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
+        Mesh { positions: p, indices, ..Default::default() }
+    }
+
+    #[test]
+    fn creases_sharper_than_the_angle_stay_sharp() {
+        let m = smooth_normals(&cube(), 30.0);
+        assert_eq!(m.positions.len(), 24, "each corner splits into one vertex per face");
+        for (f, t) in m.indices.iter().enumerate() {
+            let [a, b, c] = t.map(|i| m.positions[i as usize]);
+            let n = (b - a).cross(c - a).normalize();
+            for &i in t {
+                assert!((m.normals[i as usize] - n).length() < 1e-6, "face {} keeps its flat normal", f);
+            }
+        }
+    }
+
+    #[test]
+    fn creases_within_the_angle_are_smoothed() {
+        let m = smooth_normals(&cube(), 100.0);
+        assert_eq!(m.positions.len(), 8, "all faces at a corner are within 100 degrees: no split");
+        for (p, n) in m.positions.iter().zip(&m.normals) {
+            let outward = (*p - vec3(0.5, 0.5, 0.5)).normalize();
+            assert!((*n - outward).length() < 1e-5, "corner normal points along the diagonal: {:?} vs {:?}", n, outward);
+        }
     }
 }
