@@ -88,11 +88,23 @@ fn loc_at(doc: &roxmltree::Document, file: &Arc<PathBuf>, pos: usize) -> SourceL
     SourceLoc { file: file.clone(), line: p.row, col: p.col }
 }
 
+/// 1-based line and column just after the last character.
+fn end_position(text: &str) -> (u32, u32) {
+    let line = 1 + text.matches('\n').count() as u32;
+    let col = 1 + text.rsplit('\n').next().map(|l| l.chars().count()).unwrap_or(0) as u32;
+    (line, col)
+}
+
 /// Parse XML text into an owned element tree; malformed XML is reported at the parser's position.
 fn load_tree(xml: &str, file: &Arc<PathBuf>) -> Result<XElem> {
     let doc = roxmltree::Document::parse(xml).map_err(|e| {
         let pos = e.pos();
-        let loc = SourceLoc { file: file.clone(), line: pos.row, col: pos.col };
+        let (line, col) = match e {
+            // Truncated input: point at its end rather than at the unclosed root.
+            roxmltree::Error::UnexpectedEndOfStream | roxmltree::Error::UnclosedRootNode => end_position(xml),
+            _ => (pos.row, pos.col),
+        };
+        let loc = SourceLoc { file: file.clone(), line, col };
         Error::at(&loc, format!("malformed XML: {}", e))
     })?;
     fn convert(doc: &roxmltree::Document, file: &Arc<PathBuf>, n: roxmltree::Node) -> Result<XElem> {
