@@ -541,3 +541,36 @@ fn malformed_and_invalid_input() {
     // A self-containing reference cycle cannot become a tree.
     assert_error("<scene version=\"3.0.0\">\n<bsdf type=\"twosided\" id=\"a\">\n<ref id=\"a\"/></bsdf></scene>", 3, "reference cycle");
 }
+
+/// Independent oracle for the spectrum rule: Mitsuba 3's own rgb-variant rendering of
+/// `bsdf_spheres/test_arealight_path.xml`, whose only light is the spectral list
+/// `400:0, 500:8, 600:15.6, 700:18.4`. Its brightest pixels see that light reflected by a grey
+/// BSDF, so their colour ratios g/r and b/r are those of the emitter's RGB. Across the six
+/// brightest pixels these ratios vary by < 3e-4 relative (Monte Carlo noise), hence the 2e-3
+/// tolerance. (The hand-made `cbox-rgb.xml` equivalent (18.387, 10.9873, 2.75357) would be off
+/// by 14 % in g/r: those numbers come from an older conversion.)
+#[test]
+fn spectral_emitter_matches_mitsuba_rgb_reference() {
+    let dir = shared_dir().join("scenes/mitsuba-data/tests/scenes/bsdf_spheres");
+    let (scene, reference) = (dir.join("test_arealight_path.xml"), dir.join("refs/test_arealight_ref_rgb.exr"));
+    if !scene.is_file() || !reference.is_file() {
+        println!("SKIPPED: {} or its reference not found", scene.display());
+        return;
+    }
+    let root = parse_file(&scene, &[]).unwrap_or_else(|e| panic!("{}", e));
+    let light = root.children.iter().find(|c| c.node.children.iter().any(|e| e.node.tag == "emitter")).expect("light");
+    let emitter = &light.node.children.iter().find(|c| c.node.tag == "emitter").unwrap().node;
+    let rgb = emitter.color_opt("radiance").unwrap().expect("radiance");
+    let img = exr::prelude::read_first_rgba_layer_from_file(
+        &reference,
+        |res, _| (res.width(), vec![[0f32; 3]; res.width() * res.height()]),
+        |(w, px): &mut (usize, Vec<[f32; 3]>), pos, (r, g, b, _a): (f32, f32, f32, f32)| px[pos.y() * *w + pos.x()] = [r, g, b],
+    )
+    .expect("reference image");
+    let pixels = &img.layer_data.channel_data.pixels.1;
+    let best = pixels.iter().max_by(|a, b| (a[0] + a[1] + a[2]).total_cmp(&(b[0] + b[1] + b[2]))).unwrap();
+    let (ref_g, ref_b) = (best[1] as f64 / best[0] as f64, best[2] as f64 / best[0] as f64);
+    let (our_g, our_b) = (rgb[1] / rgb[0], rgb[2] / rgb[0]);
+    assert!((our_g / ref_g - 1.0).abs() < 2e-3, "g/r: ours {} ({:?}) vs Mitsuba {} ({:?})", our_g, rgb, ref_g, best);
+    assert!((our_b / ref_b - 1.0).abs() < 2e-3, "b/r: ours {} ({:?}) vs Mitsuba {} ({:?})", our_b, rgb, ref_b, best);
+}
