@@ -574,3 +574,19 @@ fn spectral_emitter_matches_mitsuba_rgb_reference() {
     assert!((our_g / ref_g - 1.0).abs() < 2e-3, "g/r: ours {} ({:?}) vs Mitsuba {} ({:?})", our_g, rgb, ref_g, best);
     assert!((our_b / ref_b - 1.0).abs() < 2e-3, "b/r: ours {} ({:?}) vs Mitsuba {} ({:?})", our_b, rgb, ref_b, best);
 }
+
+#[test]
+fn duplicate_parameters_are_errors() {
+    assert_error(
+        "<scene version=\"3.0.0\">\n<bsdf type=\"diffuse\">\n<rgb name=\"reflectance\" value=\"1\"/>\n<rgb name=\"reflectance\" value=\"0.5\"/></bsdf></scene>",
+        4,
+        "parameter 'reflectance' of bsdf 'diffuse' is given twice (first at /virtual/dir/test.xml:3:1)",
+    );
+    assert_error(
+        "<scene version=\"3.0.0\">\n<bsdf type=\"diffuse\">\n<rgb name=\"reflectance\" value=\"1\"/>\n<texture type=\"bitmap\" name=\"reflectance\"/></bsdf></scene>",
+        4,
+        "given twice",
+    );
+    // Unnamed nested plugins never clash.
+    parse("<scene version=\"3.0.0\"><shape type=\"obj\"><bsdf type=\"diffuse\"/><emitter type=\"area\"/></shape></scene>");
+}

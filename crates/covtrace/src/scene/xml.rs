@@ -208,9 +208,9 @@ fn canonical(p: &Path) -> PathBuf {
     std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf())
 }
 
-/// Mitsuba's tokenizer: whitespace, commas and semicolons separate.
+/// Mitsuba's tokenizer: spaces and commas separate (XML turns tabs and newlines in attribute values into spaces).
 fn tokens(s: &str) -> Vec<&str> {
-    s.split(|c: char| c.is_whitespace() || c == ',' || c == ';').filter(|t| !t.is_empty()).collect()
+    s.split(|c: char| c.is_whitespace() || c == ',').filter(|t| !t.is_empty()).collect()
 }
 
 fn parse_version(e: &XElem) -> Result<Version> {
@@ -417,11 +417,33 @@ impl Parser {
         Ok(())
     }
 
-    fn add_prop(&mut self, parent: usize, name: String, value: Value, loc: SourceLoc) {
-        let props = &mut self.nodes[parent].props;
-        // A parameter given twice: the later one wins, as in Mitsuba.
-        props.retain(|p| p.name != name);
-        props.push(Prop::new(name, value, loc));
+    /// A parameter name may occur once per plugin, among properties and named nested plugins
+    /// (Mitsuba 3: "Property ... was specified multiple times").
+    fn check_unique(&self, parent: usize, name: &str, loc: &SourceLoc) -> Result<()> {
+        let n = &self.nodes[parent];
+        let prev = n.props.iter().find(|p| p.name == name).map(|p| &p.loc);
+        let prev = prev.or_else(|| n.children.iter().find(|c| c.name.as_deref() == Some(name)).map(|c| &c.loc));
+        match prev {
+            Some(first) => Err(Error::at(
+                loc,
+                format!("parameter '{}' of {} '{}' is given twice (first at {})", name, n.tag, n.plugin, first),
+            )),
+            None => Ok(()),
+        }
+    }
+
+    fn add_prop(&mut self, parent: usize, name: String, value: Value, loc: SourceLoc) -> Result<()> {
+        self.check_unique(parent, &name, &loc)?;
+        self.nodes[parent].props.push(Prop::new(name, value, loc));
+        Ok(())
+    }
+
+    fn add_child(&mut self, parent: usize, child: PChild) -> Result<()> {
+        if let Some(n) = &child.name {
+            self.check_unique(parent, n, &child.loc)?;
+        }
+        self.nodes[parent].children.push(child);
+        Ok(())
     }
 
     /// Visit one element whose parent node is `parent` (`depth` 1 = child of the root scene).
@@ -442,8 +464,7 @@ impl Parser {
                 let pname = e.attr_value("name").map(|s| s.to_string());
                 check_name(e, pname.as_deref())?;
                 let id = e.attr_value("id").unwrap_or_default().to_string();
-                self.nodes[parent].children.push(PChild { name: pname, target: Target::Ref(id), loc: e.loc.clone() });
-                Ok(())
+                self.add_child(parent, PChild { name: pname, target: Target::Ref(id), loc: e.loc.clone() })
             }
             "alias" => {
                 check_attrs(e, &["id", "as"], &["id", "as"])?;
@@ -533,8 +554,7 @@ impl Parser {
         for ch in e.children.iter_mut() {
             self.element(ch, idx, ctx, depth + 1, within)?;
         }
-        self.nodes[parent].children.push(PChild { name, target: Target::Inline(idx), loc: e.loc.clone() });
-        Ok(())
+        self.add_child(parent, PChild { name, target: Target::Inline(idx), loc: e.loc.clone() })
     }
 
     fn include(&mut self, e: &mut XElem, parent: usize, ctx: &FileCtx, depth: usize) -> Result<()> {
@@ -633,14 +653,14 @@ impl Parser {
                     },
                     _ => Value::String(raw),
                 };
-                self.add_prop(parent, name, value, loc);
+                self.add_prop(parent, name, value, loc)?;
             }
             "point" | "vector" => {
                 check_attrs(e, &["name", "value", "x", "y", "z"], &["name"])?;
                 let name = name_of(e)?;
                 let v = xyz(e, 0.0, true)?;
                 let value = if kind == "point" { Value::Point(v) } else { Value::Vector(v) };
-                self.add_prop(parent, name, value, loc);
+                self.add_prop(parent, name, value, loc)?;
             }
             "rgb" => {
                 check_attrs(e, &["name", "value"], &["name", "value"])?;
@@ -659,25 +679,25 @@ impl Parser {
                 };
                 // Inside a spectrum plugin Mitsuba passes the colour as its 'color' parameter.
                 let name = if within.spectrum { "color".to_string() } else { name };
-                self.add_prop(parent, name, Value::Color(c), loc);
+                self.add_prop(parent, name, Value::Color(c), loc)?;
             }
             "spectrum" => {
                 check_attrs(e, &["name", "value", "filename"], &["name"])?;
                 let name = name_of(e)?;
                 let value = self.spectrum(e, &name, ctx, within)?;
-                self.add_prop(parent, name, value, loc);
+                self.add_prop(parent, name, value, loc)?;
             }
             "transform" => {
                 check_attrs(e, &["name"], &["name"])?;
                 let name = name_of(e)?;
                 let t = transform_ops(e)?;
-                self.add_prop(parent, name, Value::Transform(t), loc);
+                self.add_prop(parent, name, Value::Transform(t), loc)?;
             }
             _ => {
                 check_attrs(e, &["name"], &["name"])?;
                 let name = name_of(e)?;
                 let keys = animation(e)?;
-                self.add_prop(parent, name, Value::Animation(keys), loc);
+                self.add_prop(parent, name, Value::Animation(keys), loc)?;
             }
         }
         Ok(())
