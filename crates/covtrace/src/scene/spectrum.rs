@@ -259,9 +259,7 @@ mod tests {
     fn wide_box_matches_trapezoid_integral() {
         let rgb = spectrum_list_to_srgb(&[450.0, 650.0], &[1.0, 1.0], false);
         let (i0, i1) = (18, 58); // 450 nm and 650 nm rows
-        let trap = |t: &[f32; CIE_SAMPLES]| {
-            (i0..i1).map(|i| 0.5 * 5.0 * (t[i] as f64 + t[i + 1] as f64)).sum::<f64>()
-        };
+        let trap = |t: &[f32; CIE_SAMPLES]| (i0..i1).map(|i| 0.5 * 5.0 * (t[i] as f64 + t[i + 1] as f64)).sum::<f64>();
         let expect = xyz_to_linear_srgb([trap(&CIE_X), trap(&CIE_Y), trap(&CIE_Z)]);
         for k in 0..3 {
             assert!(expect[k] > 0.0);

@@ -473,7 +473,8 @@ fn spectrum_file_and_path_and_include() {
     assert!(Arc::ptr_eq(&cube.children[0].node, b));
 
     // Include errors: missing file, cycle.
-    std::fs::write(d.join("missing.xml"), "<scene version=\"3.0.0\">\n  <include filename=\"nope.xml\"/>\n</scene>").unwrap();
+    std::fs::write(d.join("missing.xml"), "<scene version=\"3.0.0\">\n  <include filename=\"nope.xml\"/>\n</scene>")
+        .unwrap();
     let e = parse_file(&d.join("missing.xml"), &[]).unwrap_err().to_string();
     assert!(e.contains("missing.xml:2:3") && e.contains("'nope.xml' not found"), "{}", e);
     std::fs::write(d.join("a.xml"), "<scene version=\"3.0.0\"><include filename=\"b.xml\"/></scene>").unwrap();
@@ -481,8 +482,13 @@ fn spectrum_file_and_path_and_include() {
     let e = parse_file(&d.join("a.xml"), &[]).unwrap_err().to_string();
     assert!(e.contains("include cycle") && e.contains("b.xml:2:1"), "{}", e);
     // An error inside an included file names that file and where it was included.
-    std::fs::write(d.join("bad.xml"), "<scene version=\"3.0.0\">\n\n<float name=\"x\" value=\"abc\"/></scene>").unwrap();
-    std::fs::write(d.join("top.xml"), "<scene version=\"3.0.0\"><shape type=\"cube\"><include filename=\"bad.xml\"/></shape></scene>").unwrap();
+    std::fs::write(d.join("bad.xml"), "<scene version=\"3.0.0\">\n\n<float name=\"x\" value=\"abc\"/></scene>")
+        .unwrap();
+    std::fs::write(
+        d.join("top.xml"),
+        "<scene version=\"3.0.0\"><shape type=\"cube\"><include filename=\"bad.xml\"/></shape></scene>",
+    )
+    .unwrap();
     let e = parse_file(&d.join("top.xml"), &[]).unwrap_err().to_string();
     assert!(e.contains("bad.xml:3:") && e.contains("is not a number") && e.contains("top.xml:1:"), "{}", e);
     // Missing <path> folder.
@@ -512,34 +518,82 @@ fn malformed_and_invalid_input() {
         3,
         "value 'abc' of <float name='x'> is not a number",
     );
-    assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\"><integer name=\"n\" value=\"1.5\"/></shape></scene>", 2, "is not an integer");
-    assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\"><boolean name=\"b\" value=\"yes\"/></shape></scene>", 2, "must be true or false");
-    assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\"><rgb name=\"c\" value=\"1 2\"/></shape></scene>", 2, "1 or 3 numbers");
-    assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\"><point name=\"p\" x=\"1\"/></shape></scene>", 2, "'y' is missing");
-    assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\"><spectrum name=\"s\" value=\"500:1, 400:2\"/></shape></scene>", 2, "strictly increasing");
-    assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\"><spectrum name=\"s\" value=\"500-1, 600:2\"/></shape></scene>", 2, "wavelength:value");
+    assert_error(
+        "<scene version=\"3.0.0\">\n<shape type=\"a\"><integer name=\"n\" value=\"1.5\"/></shape></scene>",
+        2,
+        "is not an integer",
+    );
+    assert_error(
+        "<scene version=\"3.0.0\">\n<shape type=\"a\"><boolean name=\"b\" value=\"yes\"/></shape></scene>",
+        2,
+        "must be true or false",
+    );
+    assert_error(
+        "<scene version=\"3.0.0\">\n<shape type=\"a\"><rgb name=\"c\" value=\"1 2\"/></shape></scene>",
+        2,
+        "1 or 3 numbers",
+    );
+    assert_error(
+        "<scene version=\"3.0.0\">\n<shape type=\"a\"><point name=\"p\" x=\"1\"/></shape></scene>",
+        2,
+        "'y' is missing",
+    );
+    assert_error(
+        "<scene version=\"3.0.0\">\n<shape type=\"a\"><spectrum name=\"s\" value=\"500:1, 400:2\"/></shape></scene>",
+        2,
+        "strictly increasing",
+    );
+    assert_error(
+        "<scene version=\"3.0.0\">\n<shape type=\"a\"><spectrum name=\"s\" value=\"500-1, 600:2\"/></shape></scene>",
+        2,
+        "wavelength:value",
+    );
     assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\"><transform name=\"t\"><scale x=\"0\"/></transform></shape></scene>", 2, "singular");
     assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\"><transform name=\"t\"><matrix value=\"1 2 3\"/></transform></shape></scene>", 2, "16 (or 9) numbers");
     assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\"><transform name=\"t\"><lookat origin=\"0 0 0\" target=\"0 0 0\"/></transform></shape></scene>", 2, "invalid <lookat>");
     // Unknown element, unknown attribute, misplaced operations, missing type.
     assert_error("<scene version=\"3.0.0\">\n\n<shap type=\"cube\"/></scene>", 3, "unknown element <shap>");
-    assert_error("<scene version=\"3.0.0\">\n<shape type=\"cube\" typo=\"1\"/></scene>", 2, "unexpected attribute 'typo'");
-    assert_error("<scene version=\"3.0.0\">\n<shape type=\"cube\"><translate x=\"1\"/></shape></scene>", 2, "only occur inside <transform>");
+    assert_error(
+        "<scene version=\"3.0.0\">\n<shape type=\"cube\" typo=\"1\"/></scene>",
+        2,
+        "unexpected attribute 'typo'",
+    );
+    assert_error(
+        "<scene version=\"3.0.0\">\n<shape type=\"cube\"><translate x=\"1\"/></shape></scene>",
+        2,
+        "only occur inside <transform>",
+    );
     assert_error("<scene version=\"3.0.0\">\n<shape type=\"cube\"><transform name=\"t\"><float name=\"x\" value=\"1\"/></transform></shape></scene>", 2, "cannot occur inside <transform>");
     assert_error("<scene version=\"3.0.0\">\n<bsdf id=\"x\"/></scene>", 2, "<bsdf> needs a type=\"...\" attribute");
     assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\"><float name=\"x\" value=\"1\"><rgb name=\"c\" value=\"1\"/></float></shape></scene>", 2, "cannot occur inside the property");
     // References and ids.
     assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\">\n<ref id=\"nothing\"/></shape><bsdf type=\"diffuse\" id=\"x\"/></scene>", 3, "<ref id='nothing'>: no object has this id (ids defined: x)");
-    assert_error("<scene version=\"3.0.0\">\n<bsdf type=\"diffuse\" id=\"x\"/>\n<bsdf type=\"diffuse\" id=\"x\"/></scene>", 3, "duplicate id 'x' (first defined at /virtual/dir/test.xml:2:1)");
-    assert_error("<scene version=\"3.0.0\">\n<bsdf type=\"diffuse\" id=\"_x\"/></scene>", 2, "leading underscores are reserved");
-    assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\"><string name=\"f\" value=\"$nope\"/></shape></scene>", 2, "unknown parameter '$nope'");
+    assert_error(
+        "<scene version=\"3.0.0\">\n<bsdf type=\"diffuse\" id=\"x\"/>\n<bsdf type=\"diffuse\" id=\"x\"/></scene>",
+        3,
+        "duplicate id 'x' (first defined at /virtual/dir/test.xml:2:1)",
+    );
+    assert_error(
+        "<scene version=\"3.0.0\">\n<bsdf type=\"diffuse\" id=\"_x\"/></scene>",
+        2,
+        "leading underscores are reserved",
+    );
+    assert_error(
+        "<scene version=\"3.0.0\">\n<shape type=\"a\"><string name=\"f\" value=\"$nope\"/></shape></scene>",
+        2,
+        "unknown parameter '$nope'",
+    );
     // Root and version.
     assert_error("<shape type=\"cube\"/>", 1, "root element must be <scene>");
     assert_error("<scene>\n</scene>", 1, "missing its 'version' attribute");
     assert_error("<scene version=\"3\">\n</scene>", 1, "could not parse version '3'");
     assert_error("<scene version=\"3.0.0\">\n<shape type=\"a\">text</shape></scene>", 2, "unexpected text 'text'");
     // A self-containing reference cycle cannot become a tree.
-    assert_error("<scene version=\"3.0.0\">\n<bsdf type=\"twosided\" id=\"a\">\n<ref id=\"a\"/></bsdf></scene>", 3, "reference cycle");
+    assert_error(
+        "<scene version=\"3.0.0\">\n<bsdf type=\"twosided\" id=\"a\">\n<ref id=\"a\"/></bsdf></scene>",
+        3,
+        "reference cycle",
+    );
 }
 
 /// Independent oracle for the spectrum rule: Mitsuba 3's own rgb-variant rendering of
@@ -564,7 +618,9 @@ fn spectral_emitter_matches_mitsuba_rgb_reference() {
     let img = exr::prelude::read_first_rgba_layer_from_file(
         &reference,
         |res, _| (res.width(), vec![[0f32; 3]; res.width() * res.height()]),
-        |(w, px): &mut (usize, Vec<[f32; 3]>), pos, (r, g, b, _a): (f32, f32, f32, f32)| px[pos.y() * *w + pos.x()] = [r, g, b],
+        |(w, px): &mut (usize, Vec<[f32; 3]>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
+            px[pos.y() * *w + pos.x()] = [r, g, b]
+        },
     )
     .expect("reference image");
     let pixels = &img.layer_data.channel_data.pixels.1;
@@ -588,5 +644,7 @@ fn duplicate_parameters_are_errors() {
         "given twice",
     );
     // Unnamed nested plugins never clash.
-    parse("<scene version=\"3.0.0\"><shape type=\"obj\"><bsdf type=\"diffuse\"/><emitter type=\"area\"/></shape></scene>");
+    parse(
+        "<scene version=\"3.0.0\"><shape type=\"obj\"><bsdf type=\"diffuse\"/><emitter type=\"area\"/></shape></scene>",
+    );
 }

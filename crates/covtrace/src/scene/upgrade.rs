@@ -101,9 +101,10 @@ fn move_uv_params(e: &mut XElem, _parent: Option<&str>) -> Result<()> {
         }
         let name = c.attr_value("name").unwrap_or_default().to_string();
         let raw = c.attr_value("value").unwrap_or_default();
-        let v: f64 = raw.trim().parse().map_err(|_| {
-            Error::at(&c.loc, format!("value '{}' of <float name='{}'> is not a number", raw, name))
-        })?;
+        let v: f64 = raw
+            .trim()
+            .parse()
+            .map_err(|_| Error::at(&c.loc, format!("value '{}' of <float name='{}'> is not a number", raw, name)))?;
         match name.as_str() {
             "uoffset" => offset[0] = v,
             "voffset" => offset[1] = v,

@@ -110,7 +110,11 @@ fn load_tree(xml: &str, file: &Arc<PathBuf>) -> Result<XElem> {
     fn convert(doc: &roxmltree::Document, file: &Arc<PathBuf>, n: roxmltree::Node) -> Result<XElem> {
         let mut e = XElem::new(n.tag_name().name(), loc_at(doc, file, n.range().start));
         for a in n.attributes() {
-            e.attrs.push(XAttr { name: a.name().to_string(), value: a.value().to_string(), loc: loc_at(doc, file, a.range().start) });
+            e.attrs.push(XAttr {
+                name: a.name().to_string(),
+                value: a.value().to_string(),
+                loc: loc_at(doc, file, a.range().start),
+            });
         }
         for c in n.children() {
             if c.is_element() {
@@ -170,8 +174,20 @@ impl PNode {
 }
 
 /// Element names that create plugin nodes (as Mitsuba 3's object tags).
-const OBJECT_TAGS: [&str; 12] =
-    ["shape", "bsdf", "emitter", "sensor", "film", "sampler", "rfilter", "integrator", "texture", "medium", "phase", "volume"];
+const OBJECT_TAGS: [&str; 12] = [
+    "shape",
+    "bsdf",
+    "emitter",
+    "sensor",
+    "film",
+    "sampler",
+    "rfilter",
+    "integrator",
+    "texture",
+    "medium",
+    "phase",
+    "volume",
+];
 const PROPERTY_TAGS: [&str; 10] =
     ["integer", "float", "boolean", "string", "point", "vector", "rgb", "spectrum", "transform", "animation"];
 const TRANSFORM_OPS: [&str; 5] = ["translate", "rotate", "scale", "lookat", "matrix"];
@@ -287,7 +303,10 @@ fn xyz(e: &XElem, default: f64, all: bool) -> Result<[f64; 3]> {
                 Ok([x; 3])
             }
             3 => Ok([parse_f64(e, v, t[0])?, parse_f64(e, v, t[1])?, parse_f64(e, v, t[2])?]),
-            _ => Err(Error::at(&v.loc, format!("'value' of {} must have 1 or 3 numbers, found '{}'", describe(e), v.value))),
+            _ => Err(Error::at(
+                &v.loc,
+                format!("'value' of {} must have 1 or 3 numbers, found '{}'", describe(e), v.value),
+            )),
         };
     }
     let mut r = [default; 3];
@@ -299,7 +318,10 @@ fn xyz(e: &XElem, default: f64, all: bool) -> Result<[f64; 3]> {
                 any = true;
             }
             None if all => {
-                return Err(Error::at(&e.loc, format!("{} needs x, y and z (or value) attributes; '{}' is missing", describe(e), c)))
+                return Err(Error::at(
+                    &e.loc,
+                    format!("{} needs x, y and z (or value) attributes; '{}' is missing", describe(e), c),
+                ))
             }
             None => {}
         }
@@ -363,7 +385,11 @@ impl Parser {
                 out.push_str(&rest[..i]);
                 let after = &rest[i + 1..];
                 // The longest parameter name that the text continues with, as Mitsuba does.
-                let best = self.params.iter().filter(|(k, _)| !k.is_empty() && after.starts_with(k.as_str())).max_by_key(|(k, _)| k.len());
+                let best = self
+                    .params
+                    .iter()
+                    .filter(|(k, _)| !k.is_empty() && after.starts_with(k.as_str()))
+                    .max_by_key(|(k, _)| k.len());
                 match best {
                     Some((k, v)) => {
                         out.push_str(v);
@@ -533,10 +559,7 @@ impl Parser {
         let plugin = match e.attr_value("type") {
             Some(t) if !t.is_empty() => t.to_string(),
             _ => {
-                return Err(Error::at(
-                    &e.loc,
-                    format!("<{}> needs a type=\"...\" attribute naming its plugin", e.name),
-                ))
+                return Err(Error::at(&e.loc, format!("<{}> needs a type=\"...\" attribute naming its plugin", e.name)))
             }
         };
         // A spectrum plugin is a texture in Mitsuba 3.
@@ -571,11 +594,22 @@ impl Parser {
             cands.iter().map(|d| d.join(p)).find(|c| c.is_file())
         };
         let path = found.ok_or_else(|| {
-            Error::at(&e.loc, format!("included file '{}' not found (searched {} and the scene's search paths)", fname, ctx.dir.display()))
+            Error::at(
+                &e.loc,
+                format!(
+                    "included file '{}' not found (searched {} and the scene's search paths)",
+                    fname,
+                    ctx.dir.display()
+                ),
+            )
         })?;
         let canon = canonical(&path);
         if let Some(i) = self.include_stack.iter().position(|f| *f == canon) {
-            let chain: Vec<String> = self.include_stack[i..].iter().chain(std::iter::once(&canon)).map(|f| f.display().to_string()).collect();
+            let chain: Vec<String> = self.include_stack[i..]
+                .iter()
+                .chain(std::iter::once(&canon))
+                .map(|f| f.display().to_string())
+                .collect();
             return Err(Error::at(&e.loc, format!("include cycle: {}", chain.join(" -> "))));
         }
         if self.include_stack.len() > INCLUDE_MAX_DEPTH {
@@ -616,7 +650,10 @@ impl Parser {
         let kind = e.name.clone();
         if kind != "transform" && kind != "animation" {
             if let Some(c) = e.children.first() {
-                return Err(Error::at(&c.loc, format!("<{}> cannot occur inside the property {}", c.name, describe(e))));
+                return Err(Error::at(
+                    &c.loc,
+                    format!("<{}> cannot occur inside the property {}", c.name, describe(e)),
+                ));
             }
         }
         if kind == "transform" || kind == "animation" {
@@ -825,7 +862,8 @@ fn transform_ops(e: &XElem) -> Result<Transform> {
             "scale" => {
                 check_attrs(op, &["x", "y", "z", "value"], &[])?;
                 let s = xyz(op, 1.0, false)?;
-                Transform::scale(s).ok_or_else(|| Error::at(&op.loc, format!("<scale> by {:?} is singular (a zero factor)", s)))?
+                Transform::scale(s)
+                    .ok_or_else(|| Error::at(&op.loc, format!("<scale> by {:?} is singular (a zero factor)", s)))?
             }
             "rotate" => {
                 check_attrs(op, &["x", "y", "z", "value", "angle"], &["angle"])?;
@@ -848,7 +886,10 @@ fn transform_ops(e: &XElem) -> Result<Transform> {
                     up = any_orthogonal([d[0] / dl, d[1] / dl, d[2] / dl]);
                 }
                 Transform::look_at(origin, target, up).ok_or_else(|| {
-                    Error::at(&op.loc, "invalid <lookat>: origin equals target, or up is parallel to the view direction")
+                    Error::at(
+                        &op.loc,
+                        "invalid <lookat>: origin equals target, or up is parallel to the view direction",
+                    )
                 })?
             }
             "matrix" => {
@@ -874,7 +915,10 @@ fn transform_ops(e: &XElem) -> Result<Transform> {
             other => {
                 return Err(Error::at(
                     &op.loc,
-                    format!("<{}> cannot occur inside <transform>; expected translate, rotate, scale, lookat or matrix", other),
+                    format!(
+                        "<{}> cannot occur inside <transform>; expected translate, rotate, scale, lookat or matrix",
+                        other
+                    ),
                 ))
             }
         };
@@ -888,19 +932,28 @@ fn animation(e: &XElem) -> Result<Vec<(f64, Transform)>> {
     let mut keys: Vec<(f64, Transform)> = Vec::new();
     for k in &e.children {
         if k.name != "transform" {
-            return Err(Error::at(&k.loc, format!("<{}> cannot occur inside <animation>; expected <transform time=\"...\">", k.name)));
+            return Err(Error::at(
+                &k.loc,
+                format!("<{}> cannot occur inside <animation>; expected <transform time=\"...\">", k.name),
+            ));
         }
         check_attrs(k, &["time"], &["time"])?;
         let time = float_attr(k, "time")?;
         if let Some((prev, _)) = keys.last() {
             if !(time > *prev) {
-                return Err(Error::at(&k.loc, format!("animation keyframe times must increase: {} after {}", time, prev)));
+                return Err(Error::at(
+                    &k.loc,
+                    format!("animation keyframe times must increase: {} after {}", time, prev),
+                ));
             }
         }
         keys.push((time, transform_ops(k)?));
     }
     if keys.len() < 2 {
-        return Err(Error::at(&e.loc, format!("{} needs at least two <transform time=...> keyframes, found {}", describe(e), keys.len())));
+        return Err(Error::at(
+            &e.loc,
+            format!("{} needs at least two <transform time=...> keyframes, found {}", describe(e), keys.len()),
+        ));
     }
     Ok(keys)
 }
