@@ -4,7 +4,7 @@ pub mod spectrum;
 pub mod upgrade;
 pub mod xml;
 
-pub use xml::{parse_file, parse_str};
+pub use xml::{dump_tree, parse_file, parse_str};
 
 #[cfg(test)]
 mod tests;

@@ -648,3 +648,76 @@ fn duplicate_parameters_are_errors() {
         "<scene version=\"3.0.0\"><shape type=\"obj\"><bsdf type=\"diffuse\"/><emitter type=\"area\"/></shape></scene>",
     );
 }
+
+#[test]
+fn included_plugin_roots_and_old_includes() {
+    let d = temp_dir("incroot");
+    std::fs::write(d.join("mat.xml"), r#"<bsdf version="3.0.0" type="diffuse" id="m"><rgb name="reflectance" value="0.3"/></bsdf>"#)
+        .unwrap();
+    std::fs::write(
+        d.join("old.xml"),
+        r#"<scene version="0.5.0"><bsdf type="plastic" id="o"><float name="intIOR" value="1.4"/></bsdf></scene>"#,
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("main.xml"),
+        r#"<scene version="3.0.0">
+            <shape type="sphere"><include filename="mat.xml"/></shape>
+            <include filename="old.xml"/>
+            <shape type="cube"><ref id="m"/><ref id="o" name="second"/></shape>
+        </scene>"#,
+    )
+    .unwrap();
+    let root = parse_file(&d.join("main.xml"), &[]).unwrap_or_else(|e| panic!("{}", e));
+    let sphere = first(&root, "shape");
+    // A file whose root is a plugin becomes a nested plugin of the including element.
+    let m = &sphere.children[0].node;
+    assert_eq!((m.tag.as_str(), m.plugin.as_str(), m.id.as_deref()), ("bsdf", "diffuse", Some("m")));
+    // An included 0.5 file is upgraded on its own version (the main file is 3.0).
+    let o = root.children.iter().map(|c| &c.node).find(|n| n.id.as_deref() == Some("o")).unwrap();
+    assert!(matches!(value(o, "int_ior"), Value::Float(v) if *v == 1.4));
+    let cube = root.children.iter().map(|c| &c.node).find(|n| n.plugin == "cube").unwrap();
+    assert!(Arc::ptr_eq(&cube.children[0].node, m));
+    assert!(Arc::ptr_eq(&cube.child_named("second").unwrap().node, o));
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn rgb_inside_a_spectrum_plugin_is_its_color() {
+    // Mitsuba passes an <rgb> nested in <spectrum type=...> as the plugin's 'color'.
+    let root = parse(
+        r#"<scene version="3.0.0"><emitter type="point">
+            <spectrum type="srgb" name="intensity"><rgb name="value" value="1, 2, 3"/></spectrum>
+        </emitter></scene>"#,
+    );
+    let s = &first(&root, "emitter").child_named("intensity").unwrap().node;
+    assert_eq!(s.tag, "texture");
+    assert!(matches!(value(s, "color"), Value::Color(v) if *v == [1.0, 2.0, 3.0]));
+}
+
+#[test]
+fn dump_shows_structure_once_per_shared_node() {
+    let root = parse(
+        r#"<scene version="3.0.0"><bsdf type="diffuse" id="m"><float name="x" value="0.5"/></bsdf>
+            <shape type="sphere"><ref id="m" name="bsdf"/></shape></scene>"#,
+    );
+    let d = super::xml::dump_tree(&root);
+    let lines: Vec<&str> = d.lines().collect();
+    assert_eq!(lines.len(), 5, "{}", d);
+    assert!(lines[1].starts_with("  bsdf 'diffuse' id=m  [/virtual/dir/test.xml:1:"), "{}", d);
+    assert_eq!(lines[2], "    float x = 0.5");
+    assert_eq!(lines[4], "    bsdf 'diffuse' id=m name=bsdf (shared, shown above)");
+}
+
+/// Not a check: prints the tree of one 0.5 scene for eyeballing (`--nocapture`).
+#[test]
+fn dump_lajolla_matpreview() {
+    let f = shared_dir().join("scenes/lajolla/matpreview/matpreview.xml");
+    if !f.is_file() {
+        println!("SKIPPED: {} not found", f.display());
+        return;
+    }
+    let root = parse_file(&f, &[]).unwrap_or_else(|e| panic!("{}", e));
+    assert!(root.children.len() > 3);
+    println!("{}", super::xml::dump_tree(&root));
+}

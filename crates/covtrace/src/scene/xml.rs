@@ -957,3 +957,39 @@ fn animation(e: &XElem) -> Result<Vec<(f64, Transform)>> {
     }
     Ok(keys)
 }
+
+/// A readable outline of a parsed tree (one line per node and property), for debugging and
+/// `covtrace --dump`-style tools. Nodes reached again through a reference are shown once.
+pub fn dump_tree(root: &Node) -> String {
+    fn fmt_value(v: &Value) -> String {
+        match v {
+            Value::Integer(i) => i.to_string(),
+            Value::Float(f) => f.to_string(),
+            Value::Boolean(b) => b.to_string(),
+            Value::String(s) => format!("{:?}", s),
+            Value::Point(p) | Value::Vector(p) | Value::Color(p) => format!("{:?}", p),
+            Value::Transform(t) => format!("{:?}", t.m),
+            Value::Animation(k) => format!("{} keys at {:?}", k.len(), k.iter().map(|(t, _)| *t).collect::<Vec<_>>()),
+        }
+    }
+    fn walk(n: &Node, name: Option<&str>, depth: usize, seen: &mut Vec<*const Node>, out: &mut String) {
+        let pad = "  ".repeat(depth);
+        let label = name.map(|s| format!(" name={}", s)).unwrap_or_default();
+        let id = n.id.as_ref().map(|s| format!(" id={}", s)).unwrap_or_default();
+        if seen.contains(&(n as *const Node)) {
+            out.push_str(&format!("{}{} '{}'{}{} (shared, shown above)\n", pad, n.tag, n.plugin, id, label));
+            return;
+        }
+        seen.push(n as *const Node);
+        out.push_str(&format!("{}{} '{}'{}{}  [{}]\n", pad, n.tag, n.plugin, id, label, n.loc));
+        for p in &n.props {
+            out.push_str(&format!("{}  {} {} = {}\n", pad, p.value.type_name(), p.name, fmt_value(&p.value)));
+        }
+        for c in &n.children {
+            walk(&c.node, c.name.as_deref(), depth + 1, seen, out);
+        }
+    }
+    let mut out = String::new();
+    walk(root, None, 0, &mut Vec::new(), &mut out);
+    out
+}
