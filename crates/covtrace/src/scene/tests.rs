@@ -721,3 +721,43 @@ fn dump_lajolla_matpreview() {
     assert!(root.children.len() > 3);
     println!("{}", super::xml::dump_tree(&root));
 }
+
+/// Every truncation and many single-byte corruptions of a feature-rich scene give an error or a
+/// tree, never a panic; truncations before the closing tag are always errors.
+#[test]
+fn damaged_input_never_panics() {
+    let xml = r#"<scene version="0.5.0">
+    <default name="spp" value="4"/>
+    <integrator type="path"><integer name="maxDepth" value="$spp"/></integrator>
+    <bsdf type="diffuse" id="_m"><spectrum name="diffuseReflectance" value="400:0.5, 700:0.25"/></bsdf>
+    <shape type="obj"><string name="filename" value="x.obj"/><ref id="_m"/>
+        <transform name="toWorld"><lookAt origin="0,0,0" target="0,0,1"/><rotate x="1" angle="3"/>
+        <matrix value="1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1"/><scale value="2"/></transform>
+        <emitter type="area"><rgb name="radiance" value="1, 2, 3"/></emitter>
+    </shape>
+    <sensor type="perspective"><animation name="toWorld">
+        <transform time="0"><translate x="1"/></transform><transform time="1"><translate y="1"/></transform>
+    </animation><float name="uscale" value="2"/></sensor>
+</scene>"#;
+    parse(xml);
+    let end = xml.rfind("</scene>").unwrap();
+    for cut in 0..xml.len() {
+        if !xml.is_char_boundary(cut) {
+            continue;
+        }
+        let r = parse_str(&xml[..cut], Path::new(V), &[]);
+        if cut <= end {
+            assert!(r.is_err(), "truncation at {} parsed", cut);
+        }
+    }
+    let bytes = xml.as_bytes();
+    for i in (0..bytes.len()).step_by(3) {
+        for rep in [b'<', b'"', b'$', b'x', b':', b' ', b'_', b'A', b'/', b'9'] {
+            let mut b = bytes.to_vec();
+            b[i] = rep;
+            if let Ok(s) = std::str::from_utf8(&b) {
+                let _ = parse_str(s, Path::new(V), &[]);
+            }
+        }
+    }
+}

@@ -334,7 +334,7 @@ fn xyz(e: &XElem, default: f64, all: bool) -> Result<[f64; 3]> {
 
 /// A unit vector orthogonal to `n` (the first of Duff et al.'s 2017 orthonormal basis).
 fn any_orthogonal(n: [f64; 3]) -> [f64; 3] {
-    let sign = 1f64.copysign(n[2]);
+    let sign = if n[2] >= 0.0 { 1.0 } else { -1.0 }; // Dr.Jit's sign(): +1 for ±0
     let a = -1.0 / (sign + n[2]);
     let b = n[0] * n[1] * a;
     [1.0 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]]
