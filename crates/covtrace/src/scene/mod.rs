@@ -23,7 +23,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 pub use builder::{load_file, load_str};
-pub use xml::{parse_file, parse_str};
+pub use xml::{dump_tree, parse_file, parse_str};
 
 /// What a shape carries besides its geometry.
 #[derive(Clone, Copy, Debug, Default)]

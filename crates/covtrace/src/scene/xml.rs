@@ -88,17 +88,33 @@ fn loc_at(doc: &roxmltree::Document, file: &Arc<PathBuf>, pos: usize) -> SourceL
     SourceLoc { file: file.clone(), line: p.row, col: p.col }
 }
 
+/// 1-based line and column just after the last character.
+fn end_position(text: &str) -> (u32, u32) {
+    let line = 1 + text.matches('\n').count() as u32;
+    let col = 1 + text.rsplit('\n').next().map(|l| l.chars().count()).unwrap_or(0) as u32;
+    (line, col)
+}
+
 /// Parse XML text into an owned element tree; malformed XML is reported at the parser's position.
 fn load_tree(xml: &str, file: &Arc<PathBuf>) -> Result<XElem> {
     let doc = roxmltree::Document::parse(xml).map_err(|e| {
         let pos = e.pos();
-        let loc = SourceLoc { file: file.clone(), line: pos.row, col: pos.col };
+        let (line, col) = match e {
+            // Truncated input: point at its end rather than at the unclosed root.
+            roxmltree::Error::UnexpectedEndOfStream | roxmltree::Error::UnclosedRootNode => end_position(xml),
+            _ => (pos.row, pos.col),
+        };
+        let loc = SourceLoc { file: file.clone(), line, col };
         Error::at(&loc, format!("malformed XML: {}", e))
     })?;
     fn convert(doc: &roxmltree::Document, file: &Arc<PathBuf>, n: roxmltree::Node) -> Result<XElem> {
         let mut e = XElem::new(n.tag_name().name(), loc_at(doc, file, n.range().start));
         for a in n.attributes() {
-            e.attrs.push(XAttr { name: a.name().to_string(), value: a.value().to_string(), loc: loc_at(doc, file, a.range().start) });
+            e.attrs.push(XAttr {
+                name: a.name().to_string(),
+                value: a.value().to_string(),
+                loc: loc_at(doc, file, a.range().start),
+            });
         }
         for c in n.children() {
             if c.is_element() {
@@ -158,8 +174,20 @@ impl PNode {
 }
 
 /// Element names that create plugin nodes (as Mitsuba 3's object tags).
-const OBJECT_TAGS: [&str; 12] =
-    ["shape", "bsdf", "emitter", "sensor", "film", "sampler", "rfilter", "integrator", "texture", "medium", "phase", "volume"];
+const OBJECT_TAGS: [&str; 12] = [
+    "shape",
+    "bsdf",
+    "emitter",
+    "sensor",
+    "film",
+    "sampler",
+    "rfilter",
+    "integrator",
+    "texture",
+    "medium",
+    "phase",
+    "volume",
+];
 const PROPERTY_TAGS: [&str; 10] =
     ["integer", "float", "boolean", "string", "point", "vector", "rgb", "spectrum", "transform", "animation"];
 const TRANSFORM_OPS: [&str; 5] = ["translate", "rotate", "scale", "lookat", "matrix"];
@@ -196,9 +224,9 @@ fn canonical(p: &Path) -> PathBuf {
     std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf())
 }
 
-/// Mitsuba's tokenizer: whitespace, commas and semicolons separate.
+/// Mitsuba's tokenizer: spaces and commas separate (XML turns tabs and newlines in attribute values into spaces).
 fn tokens(s: &str) -> Vec<&str> {
-    s.split(|c: char| c.is_whitespace() || c == ',' || c == ';').filter(|t| !t.is_empty()).collect()
+    s.split(|c: char| c.is_whitespace() || c == ',').filter(|t| !t.is_empty()).collect()
 }
 
 fn parse_version(e: &XElem) -> Result<Version> {
@@ -275,7 +303,10 @@ fn xyz(e: &XElem, default: f64, all: bool) -> Result<[f64; 3]> {
                 Ok([x; 3])
             }
             3 => Ok([parse_f64(e, v, t[0])?, parse_f64(e, v, t[1])?, parse_f64(e, v, t[2])?]),
-            _ => Err(Error::at(&v.loc, format!("'value' of {} must have 1 or 3 numbers, found '{}'", describe(e), v.value))),
+            _ => Err(Error::at(
+                &v.loc,
+                format!("'value' of {} must have 1 or 3 numbers, found '{}'", describe(e), v.value),
+            )),
         };
     }
     let mut r = [default; 3];
@@ -287,7 +318,10 @@ fn xyz(e: &XElem, default: f64, all: bool) -> Result<[f64; 3]> {
                 any = true;
             }
             None if all => {
-                return Err(Error::at(&e.loc, format!("{} needs x, y and z (or value) attributes; '{}' is missing", describe(e), c)))
+                return Err(Error::at(
+                    &e.loc,
+                    format!("{} needs x, y and z (or value) attributes; '{}' is missing", describe(e), c),
+                ))
             }
             None => {}
         }
@@ -300,7 +334,7 @@ fn xyz(e: &XElem, default: f64, all: bool) -> Result<[f64; 3]> {
 
 /// A unit vector orthogonal to `n` (the first of Duff et al.'s 2017 orthonormal basis).
 fn any_orthogonal(n: [f64; 3]) -> [f64; 3] {
-    let sign = 1f64.copysign(n[2]);
+    let sign = if n[2] >= 0.0 { 1.0 } else { -1.0 }; // Dr.Jit's sign(): +1 for ±0
     let a = -1.0 / (sign + n[2]);
     let b = n[0] * n[1] * a;
     [1.0 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]]
@@ -351,7 +385,11 @@ impl Parser {
                 out.push_str(&rest[..i]);
                 let after = &rest[i + 1..];
                 // The longest parameter name that the text continues with, as Mitsuba does.
-                let best = self.params.iter().filter(|(k, _)| !k.is_empty() && after.starts_with(k.as_str())).max_by_key(|(k, _)| k.len());
+                let best = self
+                    .params
+                    .iter()
+                    .filter(|(k, _)| !k.is_empty() && after.starts_with(k.as_str()))
+                    .max_by_key(|(k, _)| k.len());
                 match best {
                     Some((k, v)) => {
                         out.push_str(v);
@@ -405,11 +443,33 @@ impl Parser {
         Ok(())
     }
 
-    fn add_prop(&mut self, parent: usize, name: String, value: Value, loc: SourceLoc) {
-        let props = &mut self.nodes[parent].props;
-        // A parameter given twice: the later one wins, as in Mitsuba.
-        props.retain(|p| p.name != name);
-        props.push(Prop::new(name, value, loc));
+    /// A parameter name may occur once per plugin, among properties and named nested plugins
+    /// (Mitsuba 3: "Property ... was specified multiple times").
+    fn check_unique(&self, parent: usize, name: &str, loc: &SourceLoc) -> Result<()> {
+        let n = &self.nodes[parent];
+        let prev = n.props.iter().find(|p| p.name == name).map(|p| &p.loc);
+        let prev = prev.or_else(|| n.children.iter().find(|c| c.name.as_deref() == Some(name)).map(|c| &c.loc));
+        match prev {
+            Some(first) => Err(Error::at(
+                loc,
+                format!("parameter '{}' of {} '{}' is given twice (first at {})", name, n.tag, n.plugin, first),
+            )),
+            None => Ok(()),
+        }
+    }
+
+    fn add_prop(&mut self, parent: usize, name: String, value: Value, loc: SourceLoc) -> Result<()> {
+        self.check_unique(parent, &name, &loc)?;
+        self.nodes[parent].props.push(Prop::new(name, value, loc));
+        Ok(())
+    }
+
+    fn add_child(&mut self, parent: usize, child: PChild) -> Result<()> {
+        if let Some(n) = &child.name {
+            self.check_unique(parent, n, &child.loc)?;
+        }
+        self.nodes[parent].children.push(child);
+        Ok(())
     }
 
     /// Visit one element whose parent node is `parent` (`depth` 1 = child of the root scene).
@@ -430,8 +490,7 @@ impl Parser {
                 let pname = e.attr_value("name").map(|s| s.to_string());
                 check_name(e, pname.as_deref())?;
                 let id = e.attr_value("id").unwrap_or_default().to_string();
-                self.nodes[parent].children.push(PChild { name: pname, target: Target::Ref(id), loc: e.loc.clone() });
-                Ok(())
+                self.add_child(parent, PChild { name: pname, target: Target::Ref(id), loc: e.loc.clone() })
             }
             "alias" => {
                 check_attrs(e, &["id", "as"], &["id", "as"])?;
@@ -500,10 +559,7 @@ impl Parser {
         let plugin = match e.attr_value("type") {
             Some(t) if !t.is_empty() => t.to_string(),
             _ => {
-                return Err(Error::at(
-                    &e.loc,
-                    format!("<{}> needs a type=\"...\" attribute naming its plugin", e.name),
-                ))
+                return Err(Error::at(&e.loc, format!("<{}> needs a type=\"...\" attribute naming its plugin", e.name)))
             }
         };
         // A spectrum plugin is a texture in Mitsuba 3.
@@ -521,8 +577,7 @@ impl Parser {
         for ch in e.children.iter_mut() {
             self.element(ch, idx, ctx, depth + 1, within)?;
         }
-        self.nodes[parent].children.push(PChild { name, target: Target::Inline(idx), loc: e.loc.clone() });
-        Ok(())
+        self.add_child(parent, PChild { name, target: Target::Inline(idx), loc: e.loc.clone() })
     }
 
     fn include(&mut self, e: &mut XElem, parent: usize, ctx: &FileCtx, depth: usize) -> Result<()> {
@@ -539,11 +594,22 @@ impl Parser {
             cands.iter().map(|d| d.join(p)).find(|c| c.is_file())
         };
         let path = found.ok_or_else(|| {
-            Error::at(&e.loc, format!("included file '{}' not found (searched {} and the scene's search paths)", fname, ctx.dir.display()))
+            Error::at(
+                &e.loc,
+                format!(
+                    "included file '{}' not found (searched {} and the scene's search paths)",
+                    fname,
+                    ctx.dir.display()
+                ),
+            )
         })?;
         let canon = canonical(&path);
         if let Some(i) = self.include_stack.iter().position(|f| *f == canon) {
-            let chain: Vec<String> = self.include_stack[i..].iter().chain(std::iter::once(&canon)).map(|f| f.display().to_string()).collect();
+            let chain: Vec<String> = self.include_stack[i..]
+                .iter()
+                .chain(std::iter::once(&canon))
+                .map(|f| f.display().to_string())
+                .collect();
             return Err(Error::at(&e.loc, format!("include cycle: {}", chain.join(" -> "))));
         }
         if self.include_stack.len() > INCLUDE_MAX_DEPTH {
@@ -584,7 +650,10 @@ impl Parser {
         let kind = e.name.clone();
         if kind != "transform" && kind != "animation" {
             if let Some(c) = e.children.first() {
-                return Err(Error::at(&c.loc, format!("<{}> cannot occur inside the property {}", c.name, describe(e))));
+                return Err(Error::at(
+                    &c.loc,
+                    format!("<{}> cannot occur inside the property {}", c.name, describe(e)),
+                ));
             }
         }
         if kind == "transform" || kind == "animation" {
@@ -621,14 +690,14 @@ impl Parser {
                     },
                     _ => Value::String(raw),
                 };
-                self.add_prop(parent, name, value, loc);
+                self.add_prop(parent, name, value, loc)?;
             }
             "point" | "vector" => {
                 check_attrs(e, &["name", "value", "x", "y", "z"], &["name"])?;
                 let name = name_of(e)?;
                 let v = xyz(e, 0.0, true)?;
                 let value = if kind == "point" { Value::Point(v) } else { Value::Vector(v) };
-                self.add_prop(parent, name, value, loc);
+                self.add_prop(parent, name, value, loc)?;
             }
             "rgb" => {
                 check_attrs(e, &["name", "value"], &["name", "value"])?;
@@ -647,25 +716,25 @@ impl Parser {
                 };
                 // Inside a spectrum plugin Mitsuba passes the colour as its 'color' parameter.
                 let name = if within.spectrum { "color".to_string() } else { name };
-                self.add_prop(parent, name, Value::Color(c), loc);
+                self.add_prop(parent, name, Value::Color(c), loc)?;
             }
             "spectrum" => {
                 check_attrs(e, &["name", "value", "filename"], &["name"])?;
                 let name = name_of(e)?;
                 let value = self.spectrum(e, &name, ctx, within)?;
-                self.add_prop(parent, name, value, loc);
+                self.add_prop(parent, name, value, loc)?;
             }
             "transform" => {
                 check_attrs(e, &["name"], &["name"])?;
                 let name = name_of(e)?;
                 let t = transform_ops(e)?;
-                self.add_prop(parent, name, Value::Transform(t), loc);
+                self.add_prop(parent, name, Value::Transform(t), loc)?;
             }
             _ => {
                 check_attrs(e, &["name"], &["name"])?;
                 let name = name_of(e)?;
                 let keys = animation(e)?;
-                self.add_prop(parent, name, Value::Animation(keys), loc);
+                self.add_prop(parent, name, Value::Animation(keys), loc)?;
             }
         }
         Ok(())
@@ -793,7 +862,8 @@ fn transform_ops(e: &XElem) -> Result<Transform> {
             "scale" => {
                 check_attrs(op, &["x", "y", "z", "value"], &[])?;
                 let s = xyz(op, 1.0, false)?;
-                Transform::scale(s).ok_or_else(|| Error::at(&op.loc, format!("<scale> by {:?} is singular (a zero factor)", s)))?
+                Transform::scale(s)
+                    .ok_or_else(|| Error::at(&op.loc, format!("<scale> by {:?} is singular (a zero factor)", s)))?
             }
             "rotate" => {
                 check_attrs(op, &["x", "y", "z", "value", "angle"], &["angle"])?;
@@ -816,7 +886,10 @@ fn transform_ops(e: &XElem) -> Result<Transform> {
                     up = any_orthogonal([d[0] / dl, d[1] / dl, d[2] / dl]);
                 }
                 Transform::look_at(origin, target, up).ok_or_else(|| {
-                    Error::at(&op.loc, "invalid <lookat>: origin equals target, or up is parallel to the view direction")
+                    Error::at(
+                        &op.loc,
+                        "invalid <lookat>: origin equals target, or up is parallel to the view direction",
+                    )
                 })?
             }
             "matrix" => {
@@ -842,7 +915,10 @@ fn transform_ops(e: &XElem) -> Result<Transform> {
             other => {
                 return Err(Error::at(
                     &op.loc,
-                    format!("<{}> cannot occur inside <transform>; expected translate, rotate, scale, lookat or matrix", other),
+                    format!(
+                        "<{}> cannot occur inside <transform>; expected translate, rotate, scale, lookat or matrix",
+                        other
+                    ),
                 ))
             }
         };
@@ -856,19 +932,64 @@ fn animation(e: &XElem) -> Result<Vec<(f64, Transform)>> {
     let mut keys: Vec<(f64, Transform)> = Vec::new();
     for k in &e.children {
         if k.name != "transform" {
-            return Err(Error::at(&k.loc, format!("<{}> cannot occur inside <animation>; expected <transform time=\"...\">", k.name)));
+            return Err(Error::at(
+                &k.loc,
+                format!("<{}> cannot occur inside <animation>; expected <transform time=\"...\">", k.name),
+            ));
         }
         check_attrs(k, &["time"], &["time"])?;
         let time = float_attr(k, "time")?;
         if let Some((prev, _)) = keys.last() {
             if !(time > *prev) {
-                return Err(Error::at(&k.loc, format!("animation keyframe times must increase: {} after {}", time, prev)));
+                return Err(Error::at(
+                    &k.loc,
+                    format!("animation keyframe times must increase: {} after {}", time, prev),
+                ));
             }
         }
         keys.push((time, transform_ops(k)?));
     }
     if keys.len() < 2 {
-        return Err(Error::at(&e.loc, format!("{} needs at least two <transform time=...> keyframes, found {}", describe(e), keys.len())));
+        return Err(Error::at(
+            &e.loc,
+            format!("{} needs at least two <transform time=...> keyframes, found {}", describe(e), keys.len()),
+        ));
     }
     Ok(keys)
+}
+
+/// A readable outline of a parsed tree (one line per node and property), for debugging and
+/// `covtrace --dump`-style tools. Nodes reached again through a reference are shown once.
+pub fn dump_tree(root: &Node) -> String {
+    fn fmt_value(v: &Value) -> String {
+        match v {
+            Value::Integer(i) => i.to_string(),
+            Value::Float(f) => f.to_string(),
+            Value::Boolean(b) => b.to_string(),
+            Value::String(s) => format!("{:?}", s),
+            Value::Point(p) | Value::Vector(p) | Value::Color(p) => format!("{:?}", p),
+            Value::Transform(t) => format!("{:?}", t.m),
+            Value::Animation(k) => format!("{} keys at {:?}", k.len(), k.iter().map(|(t, _)| *t).collect::<Vec<_>>()),
+        }
+    }
+    fn walk(n: &Node, name: Option<&str>, depth: usize, seen: &mut Vec<*const Node>, out: &mut String) {
+        let pad = "  ".repeat(depth);
+        let label = name.map(|s| format!(" name={}", s)).unwrap_or_default();
+        let id = n.id.as_ref().map(|s| format!(" id={}", s)).unwrap_or_default();
+        if seen.contains(&(n as *const Node)) {
+            out.push_str(&format!("{}{} '{}'{}{} (shared, shown above)\n", pad, n.tag, n.plugin, id, label));
+            return;
+        }
+        seen.push(n as *const Node);
+        out.push_str(&format!("{}{} '{}'{}{}  [{}]\n", pad, n.tag, n.plugin, id, label, n.loc));
+        for p in &n.props {
+            out.push_str(&format!("{}  {} {} = {}\n", pad, p.value.type_name(), p.name, fmt_value(&p.value)));
+        }
+        for c in &n.children {
+            walk(&c.node, c.name.as_deref(), depth + 1, seen, out);
+        }
+    }
+    let mut out = String::new();
+    walk(root, None, 0, &mut Vec::new(), &mut out);
+    out
 }
