@@ -126,15 +126,11 @@ impl Film {
                 return Err(bad(name, format!("'{}' = {} is outside [{}, {}]", name, v, lo, full)));
             }
         }
-        if ox + cw > width || oy + ch > height {
-            let which = if ox + cw > width { "crop_width" } else { "crop_height" };
-            return Err(bad(
-                which,
-                format!(
-                    "crop window offset ({}, {}) size ({}, {}) exceeds the film size ({}, {})",
-                    ox, oy, cw, ch, width, height
-                ),
-            ));
+        if ox + cw > width {
+            return Err(bad("crop_width", format!("crop_offset_x + crop_width = {} + {} exceeds width {}", ox, cw, width)));
+        }
+        if oy + ch > height {
+            return Err(bad("crop_height", format!("crop_offset_y + crop_height = {} + {} exceeds height {}", oy, ch, height)));
         }
         let file_format = node.string("file_format", "openexr")?;
         if file_format != "openexr" && file_format != "exr" {
