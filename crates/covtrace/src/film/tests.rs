@@ -93,10 +93,11 @@ fn filter_integrals_match_closed_forms() {
             }
         };
         assert!((f.integral() / expected - 1.0).abs() < 1e-5, "{:?}: {} vs {}", f, f.integral(), expected);
-        // Normalised filter: midpoint rule on 200k cells over a range wider than the support.
+        // Normalised by the closed form, eval integrates to one (midpoint rule on 200k cells over
+        // a range wider than the support).
         let (r, n) = (f.radius() as f64 + 0.25, 200_000);
         let h = 2.0 * r / n as f64;
-        let s: f64 = (0..n).map(|i| f.eval_normalized((-r + (i as f64 + 0.5) * h) as f32) as f64 * h).sum();
+        let s: f64 = (0..n).map(|i| f.eval((-r + (i as f64 + 0.5) * h) as f32) as f64 * h).sum::<f64>() / expected;
         assert!((s - 1.0).abs() < 1e-4, "{:?}: normalised integral {}", f, s);
         assert_eq!(f.eval(f.radius() + 1e-3), 0.0, "{:?} nonzero outside its radius", f);
     }

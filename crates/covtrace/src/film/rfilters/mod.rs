@@ -84,11 +84,6 @@ impl RFilter {
             }
         }
     }
-
-    /// `eval` scaled to unit integral.
-    pub fn eval_normalized(&self, x: f32) -> f32 {
-        (self.eval(x) as f64 / self.integral()) as f32
-    }
 }
 
 /// Reads the `radius` parameter, checking it is positive and at most 16 pixels.
