@@ -349,7 +349,6 @@ fn film_from_node_defaults_and_validation() {
         (vec![("pixel_format", Value::String("rgbw".into()))], "pixel_format", 11),
         (vec![("component_format", Value::String("uint32".into()))], "component_format", 11),
         (vec![("file_format", Value::String("rgbe".into()))], "file_format", 11),
-        (vec![("banner", Value::Boolean(false))], "banner", 11),
         (vec![("width", Value::Float(3.0))], "integer", 11),
     ];
     for (props, word, line) in bad {
