@@ -1,7 +1,8 @@
 //! `spot`: a point light emitting in a cone along its +z, full intensity inside
 //! `beam_width` and falling off linearly in angle to zero at `cutoff_angle`, as Mitsuba's
 //! `spot`. Parameters: `intensity` (color, 1), `cutoff_angle` (degrees, 20), `beam_width`
-//! (degrees, 3/4 of the cutoff), `to_world`.
+//! (degrees, 3/4 of the cutoff), `texture` (projected over the cutoff cone, u along local
+//! x and v along local y, as Mitsuba), `to_world`.
 use super::{DirectionSample, Emitter, RefPoint};
 use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::{Color, Frame, Vec2, Vec3};
@@ -14,19 +15,29 @@ pub struct SpotLight {
     pub frame: Frame,
     pub cutoff: f32,
     pub beam_width: f32,
+    pub texture: Option<std::sync::Arc<dyn crate::textures::Texture>>,
 }
 
 impl SpotLight {
-    /// The angular falloff for a unit direction leaving the light (world space).
-    pub fn falloff(&self, d: Vec3) -> f32 {
-        let cos_t = self.frame.to_local(d).z;
+    /// Intensity toward a unit direction leaving the light (world space): texture times the
+    /// angular falloff.
+    pub fn falloff(&self, d: Vec3) -> Color {
+        let l = self.frame.to_local(d);
+        let cos_t = l.z;
         let (cos_cut, cos_beam) = (self.cutoff.cos(), self.beam_width.cos());
         if cos_t <= cos_cut {
-            0.0
-        } else if cos_t >= cos_beam {
-            1.0
+            return Color::BLACK;
+        }
+        let mut c = self.intensity;
+        if let Some(t) = &self.texture {
+            let k = 0.5 / (cos_t * self.cutoff.tan());
+            let uv = Vec2 { x: 0.5 + l.x * k, y: 0.5 + l.y * k };
+            c *= t.eval(&SurfaceInteraction::at_point(self.position, d, uv, 0.0, 0));
+        }
+        if cos_t >= cos_beam {
+            c
         } else {
-            ((self.cutoff - cos_t.clamp(-1.0, 1.0).acos()) / (self.cutoff - self.beam_width)).clamp(0.0, 1.0)
+            c * ((self.cutoff - cos_t.clamp(-1.0, 1.0).acos()) / (self.cutoff - self.beam_width)).clamp(0.0, 1.0)
         }
     }
 }
@@ -41,11 +52,11 @@ impl Emitter for SpotLight {
         let dist = dist2.sqrt();
         let d = to / dist;
         let f = self.falloff(-d);
-        if f <= 0.0 {
+        if f.is_black() {
             return None;
         }
         let ds = DirectionSample { p: self.position, n: Vec3::ZERO, uv: Vec2::default(), d, dist, pdf: 1.0, delta: true };
-        Some((ds, self.intensity * (f / dist2)))
+        Some((ds, f / dist2))
     }
     fn pdf_direction(&self, _: &Geometry, _: &RefPoint, _: &DirectionSample) -> f32 {
         0.0
@@ -60,6 +71,7 @@ impl Emitter for SpotLight {
         // Full intensity over the inner cone, the linear ramp approximated at half intensity.
         let inner = 2.0 * PI * (1.0 - self.beam_width.cos());
         let ramp = 2.0 * PI * (self.beam_width.cos() - self.cutoff.cos());
-        self.intensity.mean() * (inner + 0.5 * ramp)
+        let tex = self.texture.as_ref().map(|t| t.mean().mean()).unwrap_or(1.0);
+        self.intensity.mean() * tex * (inner + 0.5 * ramp)
     }
 }

@@ -332,7 +332,12 @@ impl Builder {
                         format!("spot: need 0 < beam_width ≤ cutoff_angle ≤ 180 degrees, got {} and {}", beam, cutoff),
                     ));
                 }
-                node.check_all_used(&["intensity", "to_world", "cutoff_angle", "beam_width"])?;
+                let texture = match node.child_named("texture") {
+                    Some(c) if c.node.tag == "texture" => Some(self.texture(&c.node.clone())?),
+                    Some(c) => return Err(Error::at(&c.loc, "spot: 'texture' must be a texture")),
+                    None => None,
+                };
+                node.check_all_used(&["intensity", "to_world", "cutoff_angle", "beam_width", "texture"])?;
                 let frame = crate::math::Frame::from_z(to_world.vector(vec3(0.0, 0.0, 1.0)).normalize());
                 Arc::new(SpotLight {
                     intensity,
@@ -340,6 +345,7 @@ impl Builder {
                     frame,
                     cutoff: cutoff.to_radians(),
                     beam_width: beam.to_radians(),
+                    texture,
                 })
             }
             "directional" => {
