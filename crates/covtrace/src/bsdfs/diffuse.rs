@@ -3,8 +3,18 @@ use super::{Bsdf, BsdfFlags, BsdfSample, LobeSpectrum, TransportMode};
 use crate::geometry::SurfaceInteraction;
 use crate::math::warp::{square_to_cosine_hemisphere, square_to_cosine_hemisphere_pdf};
 use crate::math::{Color, Vec2, Vec3};
+use crate::error::Result;
+use crate::scene::loader::PluginLoader;
+use crate::scene::props::Node;
 use crate::textures::ColorParam;
+use std::sync::Arc;
 use std::f32::consts::FRAC_1_PI;
+
+pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Bsdf>> {
+    let reflectance = loader.color_param(node, "reflectance", Some(Color::splat(0.5)))?.unwrap();
+    node.check_all_used(&["reflectance"])?;
+    Ok(Arc::new(Diffuse { reflectance }))
+}
 
 #[derive(Debug)]
 pub struct Diffuse {

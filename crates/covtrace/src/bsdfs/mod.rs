@@ -2,8 +2,12 @@
 //! viewer (the side the path came from), `wo` sampled; `eval` includes the cosine |wo.z|.
 pub mod diffuse;
 
+use crate::error::Result;
 use crate::geometry::SurfaceInteraction;
 use crate::math::{Color, Vec2, Vec3};
+use crate::scene::loader::PluginLoader;
+use crate::scene::props::Node;
+use std::sync::Arc;
 
 /// Which way importance flows, for non-symmetric BSDFs (refraction scales radiance by η²).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -79,3 +83,12 @@ pub trait Bsdf: Send + Sync + std::fmt::Debug {
 
 /// Supported BSDF plugin types, for messages.
 pub const SUPPORTED: &[&str] = &["diffuse"];
+
+/// Build a BSDF plugin node (tag "bsdf"); nested BSDFs and textures come through `loader`.
+pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Bsdf>> {
+    let bsdf: Arc<dyn Bsdf> = match node.plugin.as_str() {
+        "diffuse" => diffuse::load(node, loader)?,
+        _ => return Err(crate::scene::unsupported(node, SUPPORTED)),
+    };
+    Ok(bsdf)
+}

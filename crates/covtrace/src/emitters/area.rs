@@ -5,6 +5,21 @@ use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::{Color, Vec2};
 use crate::textures::ColorParam;
 use std::f32::consts::PI;
+use crate::error::{Error, Result};
+use crate::scene::loader::PluginLoader;
+use crate::scene::props::Node;
+use std::sync::Arc;
+
+/// Build from a node nested in shape `shape`.
+pub fn load<L: PluginLoader + ?Sized>(node: &Node, shape: Option<u32>, loader: &mut L) -> Result<Arc<dyn Emitter>> {
+    let Some(shape) = shape else {
+        return Err(Error::at(&node.loc, "emitter 'area' must be nested inside a shape"));
+    };
+    let radiance =
+        loader.color_param(node, "radiance", None)?.ok_or_else(|| Error::at(&node.loc, "emitter 'area': missing 'radiance'"))?;
+    node.check_all_used(&["radiance"])?;
+    Ok(Arc::new(AreaLight { radiance, shape }))
+}
 
 #[derive(Debug)]
 pub struct AreaLight {

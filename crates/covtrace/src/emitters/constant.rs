@@ -5,6 +5,16 @@ use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::warp::{square_to_uniform_sphere, UNIFORM_SPHERE_PDF};
 use crate::math::{Color, Vec2, Vec3};
 use std::f32::consts::PI;
+use crate::error::Result;
+use crate::scene::loader::color;
+use crate::scene::props::Node;
+use std::sync::Arc;
+
+pub fn load(node: &Node) -> Result<Arc<dyn Emitter>> {
+    let radiance = color(node.color_opt("radiance")?.unwrap_or([1.0; 3]));
+    node.check_all_used(&["radiance"])?;
+    Ok(Arc::new(ConstantLight { radiance }))
+}
 
 #[derive(Debug)]
 pub struct ConstantLight {

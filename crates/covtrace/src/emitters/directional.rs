@@ -6,6 +6,23 @@ use super::{DirectionSample, Emitter, RefPoint};
 use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::{Color, Vec2, Vec3};
 use std::f32::consts::PI;
+use crate::error::{Error, Result};
+use crate::scene::loader::color;
+use crate::scene::props::Node;
+use std::sync::Arc;
+
+pub fn load(node: &Node) -> Result<Arc<dyn Emitter>> {
+    let irradiance = color(node.color_opt("irradiance")?.unwrap_or([1.0; 3]));
+    let d = match node.vector3_opt("direction")? {
+        Some(d) => Vec3 { x: d[0] as f32, y: d[1] as f32, z: d[2] as f32 },
+        None => node.transform_opt("to_world")?.unwrap_or_default().vector(Vec3::Z),
+    };
+    if !(d.length() > 0.0 && d.is_finite()) {
+        return Err(Error::at(&node.loc, "directional: direction must be a non-zero vector"));
+    }
+    node.check_all_used(&["irradiance", "direction", "to_world"])?;
+    Ok(Arc::new(DirectionalLight { irradiance, direction: d.normalize() }))
+}
 
 #[derive(Debug)]
 pub struct DirectionalLight {

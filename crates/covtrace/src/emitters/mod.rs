@@ -6,7 +6,11 @@ pub mod directional;
 pub mod point;
 pub mod spot;
 
+use crate::error::{Error, Result};
 use crate::geometry::{Geometry, SurfaceInteraction};
+use crate::scene::loader::PluginLoader;
+use crate::scene::props::Node;
+use std::sync::Arc;
 use crate::math::{Color, Vec2, Vec3};
 
 /// The point that emitter sampling is done from.
@@ -56,6 +60,22 @@ pub trait Emitter: Send + Sync + std::fmt::Debug {
     }
     /// Total emitted power estimate (W), for power-proportional selection.
     fn power(&self, geom: &Geometry) -> f32;
+}
+
+/// Build an emitter plugin node; `shape` is the shape it is nested in (area lights).
+pub fn load<L: PluginLoader + ?Sized>(node: &Node, shape: Option<u32>, loader: &mut L) -> Result<Arc<dyn Emitter>> {
+    let e = match node.plugin.as_str() {
+        "area" => area::load(node, shape, loader)?,
+        "point" => point::load(node)?,
+        "spot" => spot::load(node, loader)?,
+        "directional" => directional::load(node)?,
+        "constant" => constant::load(node)?,
+        _ => return Err(crate::scene::unsupported(node, SUPPORTED)),
+    };
+    if shape.is_none() && e.shape().is_some() {
+        return Err(Error::at(&node.loc, format!("{} must be nested inside a shape", node.describe())));
+    }
+    Ok(e)
 }
 
 /// Supported emitter plugin types, for messages.

@@ -4,6 +4,20 @@ use super::{DirectionSample, Emitter, RefPoint};
 use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::{Color, Vec2, Vec3};
 use std::f32::consts::PI;
+use crate::error::Result;
+use crate::scene::loader::color;
+use crate::scene::props::Node;
+use std::sync::Arc;
+
+pub fn load(node: &Node) -> Result<Arc<dyn Emitter>> {
+    let intensity = color(node.color_opt("intensity")?.unwrap_or([1.0; 3]));
+    let position = match node.vector3_opt("position")? {
+        Some(p) => Vec3 { x: p[0] as f32, y: p[1] as f32, z: p[2] as f32 },
+        None => node.transform_opt("to_world")?.map(|t| t.point(Vec3::ZERO)).unwrap_or_default(),
+    };
+    node.check_all_used(&["intensity", "position", "to_world"])?;
+    Ok(Arc::new(PointLight { intensity, position }))
+}
 
 #[derive(Debug)]
 pub struct PointLight {

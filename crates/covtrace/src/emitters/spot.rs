@@ -7,6 +7,40 @@ use super::{DirectionSample, Emitter, RefPoint};
 use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::{Color, Frame, Vec2, Vec3};
 use std::f32::consts::PI;
+use crate::error::{Error, Result};
+use crate::scene::loader::{color, PluginLoader};
+use crate::scene::props::Node;
+use std::sync::Arc;
+
+pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Emitter>> {
+    let intensity = color(node.color_opt("intensity")?.unwrap_or([1.0; 3]));
+    let to_world = node.transform_opt("to_world")?.unwrap_or_default();
+    let cutoff = node.float("cutoff_angle", 20.0)? as f32;
+    let beam = node.float("beam_width", cutoff as f64 * 0.75)? as f32;
+    if !(cutoff > 0.0 && cutoff <= 180.0 && beam >= 0.0 && beam <= cutoff) {
+        return Err(Error::at(
+            &node.loc,
+            format!("spot: need 0 < beam_width ≤ cutoff_angle ≤ 180 degrees, got {} and {}", beam, cutoff),
+        ));
+    }
+    let texture = match loader.color_param(node, "texture", None)? {
+        Some(crate::textures::ColorParam::Texture(t)) => Some(t),
+        Some(crate::textures::ColorParam::Constant(c)) => {
+            return Err(Error::at(&node.loc, format!("spot: 'texture' must be a texture, got the constant {:?}", c)))
+        }
+        None => None,
+    };
+    node.check_all_used(&["intensity", "to_world", "cutoff_angle", "beam_width", "texture"])?;
+    let frame = Frame::from_z(to_world.vector(Vec3::Z).normalize());
+    Ok(Arc::new(SpotLight {
+        intensity,
+        position: to_world.point(Vec3::ZERO),
+        frame,
+        cutoff: cutoff.to_radians(),
+        beam_width: beam.to_radians(),
+        texture,
+    }))
+}
 
 #[derive(Debug)]
 pub struct SpotLight {

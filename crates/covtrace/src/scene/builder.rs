@@ -1,20 +1,18 @@
 //! From the property tree to a `Scene`: dispatch on each node's tag and type to the plugin
 //! that understands it, share referenced plugins, and reject anything unused or unknown.
+use super::loader::{LoaderCache, PluginLoader};
 use super::props::{Child, Node};
 use super::{unsupported, Scene, ShapeInfo};
-use crate::bsdfs::{self, diffuse::Diffuse, Bsdf};
-use crate::emitters::constant::ConstantLight;
-use crate::emitters::directional::DirectionalLight;
-use crate::emitters::spot::SpotLight;
-use crate::emitters::{self, area::AreaLight, point::PointLight, Emitter};
+use crate::bsdfs::{diffuse::Diffuse, Bsdf};
+use crate::emitters::{self, Emitter};
 use crate::error::{Error, Result};
 use crate::film::Film;
 use crate::geometry::{Geometry, ShapeDesc};
 use crate::integrators::{self, aov::Aov, direct::Direct, path::Path, Integrator, Sampling, SamplingIntegrator};
-use crate::math::{rgb, vec3, Color, Vec2};
+use crate::math::{Color, Vec2};
 use crate::samplers::Sampler;
 use crate::sensors::{self, Orthographic, Perspective, Projection, Sensor, ThinLens};
-use crate::textures::{self, ColorParam};
+use crate::textures::ColorParam;
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::time::Instant;
@@ -35,15 +33,11 @@ pub fn load_str(xml: &str, base: &std::path::Path, defines: &[(String, String)])
     build(&root)
 }
 
-fn color(c: [f64; 3]) -> Color {
-    rgb(c[0] as f32, c[1] as f32, c[2] as f32)
-}
-
 #[derive(Default)]
 struct Builder {
     bsdfs: Vec<Arc<dyn Bsdf>>,
-    bsdf_cache: HashMap<*const Node, u32>,
-    textures: HashMap<*const Node, Arc<dyn textures::Texture>>,
+    bsdf_index: HashMap<*const Node, u32>,
+    cache: LoaderCache,
     emitters: Vec<Arc<dyn Emitter>>,
     environment: Vec<u32>,
     shapes: Vec<ShapeDesc>,
@@ -247,47 +241,23 @@ fn load_sampling_integrator(node: &Node) -> Result<Box<dyn SamplingIntegrator>> 
     Ok(integ)
 }
 
-/// A color parameter: rgb/spectrum/float, or a nested or referenced texture of that name.
-fn color_param(b: &mut Builder, node: &Node, name: &str, default: Option<Color>) -> Result<Option<ColorParam>> {
-    if let Some(c) = node.color_opt(name)? {
-        return Ok(Some(ColorParam::Constant(color(c))));
+impl PluginLoader for Builder {
+    fn cache(&mut self) -> &mut LoaderCache {
+        &mut self.cache
     }
-    if let Some(child) = node.child_named(name) {
-        if child.node.tag != "texture" {
-            return Err(Error::at(&child.loc, format!("{}: '{}' must be a texture, found {}", node.describe(), name, child.node.describe())));
-        }
-        return Ok(Some(ColorParam::Texture(b.texture(&child.node)?)));
-    }
-    Ok(default.map(ColorParam::Constant))
 }
 
 impl Builder {
-    fn texture(&mut self, node: &Node) -> Result<Arc<dyn textures::Texture>> {
+    /// A BSDF referenced by a shape: its index in the scene's table.
+    fn bsdf_index(&mut self, node: &Node) -> Result<u32> {
         let key = node as *const Node;
-        if let Some(t) = self.textures.get(&key) {
-            return Ok(t.clone());
-        }
-        let t = textures::load_texture(node)?;
-        self.textures.insert(key, t.clone());
-        Ok(t)
-    }
-
-    fn bsdf(&mut self, node: &Node) -> Result<u32> {
-        let key = node as *const Node;
-        if let Some(&i) = self.bsdf_cache.get(&key) {
+        if let Some(&i) = self.bsdf_index.get(&key) {
             return Ok(i);
         }
-        let bsdf: Arc<dyn Bsdf> = match node.plugin.as_str() {
-            "diffuse" => {
-                let reflectance = color_param(self, node, "reflectance", Some(Color::splat(0.5)))?.unwrap();
-                node.check_all_used(&["reflectance"])?;
-                Arc::new(Diffuse { reflectance })
-            }
-            _ => return Err(unsupported(node, bsdfs::SUPPORTED)),
-        };
+        let b = self.bsdf(node)?;
         let i = self.bsdfs.len() as u32;
-        self.bsdfs.push(bsdf);
-        self.bsdf_cache.insert(key, i);
+        self.bsdfs.push(b);
+        self.bsdf_index.insert(key, i);
         Ok(i)
     }
 
@@ -302,75 +272,7 @@ impl Builder {
 
     /// An emitter node; `shape` is the shape it is nested in (area lights).
     fn load_emitter(&mut self, node: &Node, shape: Option<u32>) -> Result<Arc<dyn Emitter>> {
-        let e: Arc<dyn Emitter> = match node.plugin.as_str() {
-            "area" => {
-                let Some(shape) = shape else {
-                    return Err(Error::at(&node.loc, "emitter 'area' must be nested inside a shape"));
-                };
-                let radiance = color_param(self, node, "radiance", None)?
-                    .ok_or_else(|| Error::at(&node.loc, "emitter 'area': missing 'radiance'"))?;
-                node.check_all_used(&["radiance"])?;
-                Arc::new(AreaLight { radiance, shape })
-            }
-            "point" => {
-                let intensity = color(node.color_opt("intensity")?.unwrap_or([1.0; 3]));
-                let position = match node.vector3_opt("position")? {
-                    Some(p) => vec3(p[0] as f32, p[1] as f32, p[2] as f32),
-                    None => node.transform_opt("to_world")?.map(|t| t.point(vec3(0.0, 0.0, 0.0))).unwrap_or_default(),
-                };
-                node.check_all_used(&["intensity", "position", "to_world"])?;
-                Arc::new(PointLight { intensity, position })
-            }
-            "spot" => {
-                let intensity = color(node.color_opt("intensity")?.unwrap_or([1.0; 3]));
-                let to_world = node.transform_opt("to_world")?.unwrap_or_default();
-                let cutoff = node.float("cutoff_angle", 20.0)? as f32;
-                let beam = node.float("beam_width", cutoff as f64 * 0.75)? as f32;
-                if !(cutoff > 0.0 && cutoff <= 180.0 && beam >= 0.0 && beam <= cutoff) {
-                    return Err(Error::at(
-                        &node.loc,
-                        format!("spot: need 0 < beam_width ≤ cutoff_angle ≤ 180 degrees, got {} and {}", beam, cutoff),
-                    ));
-                }
-                let texture = match node.child_named("texture") {
-                    Some(c) if c.node.tag == "texture" => Some(self.texture(&c.node.clone())?),
-                    Some(c) => return Err(Error::at(&c.loc, "spot: 'texture' must be a texture")),
-                    None => None,
-                };
-                node.check_all_used(&["intensity", "to_world", "cutoff_angle", "beam_width", "texture"])?;
-                let frame = crate::math::Frame::from_z(to_world.vector(vec3(0.0, 0.0, 1.0)).normalize());
-                Arc::new(SpotLight {
-                    intensity,
-                    position: to_world.point(vec3(0.0, 0.0, 0.0)),
-                    frame,
-                    cutoff: cutoff.to_radians(),
-                    beam_width: beam.to_radians(),
-                    texture,
-                })
-            }
-            "directional" => {
-                let irradiance = color(node.color_opt("irradiance")?.unwrap_or([1.0; 3]));
-                let d = match node.vector3_opt("direction")? {
-                    Some(d) => vec3(d[0] as f32, d[1] as f32, d[2] as f32),
-                    None => node.transform_opt("to_world")?.unwrap_or_default().vector(vec3(0.0, 0.0, 1.0)),
-                };
-                if !(d.length() > 0.0) {
-                    return Err(Error::at(&node.loc, "directional: direction must be a non-zero vector"));
-                }
-                node.check_all_used(&["irradiance", "direction", "to_world"])?;
-                Arc::new(DirectionalLight { irradiance, direction: d.normalize() })
-            }
-            "constant" => {
-                let radiance = color(node.color_opt("radiance")?.unwrap_or([1.0; 3]));
-                node.check_all_used(&["radiance"])?;
-                Arc::new(ConstantLight { radiance })
-            }
-            _ => return Err(unsupported(node, emitters::SUPPORTED)),
-        };
-        if shape.is_none() && e.shape().is_some() {
-            return Err(Error::at(&node.loc, format!("{} must be nested inside a shape", node.describe())));
-        }
-        Ok(e)
+        emitters::load(node, shape, self)
     }
 
     fn top_level_shape(&mut self, node: &Node) -> Result<()> {
@@ -421,7 +323,7 @@ impl Builder {
         let idx = self.shapes.len() as u32;
         let bsdf = match node.children_with_tag("bsdf").collect::<Vec<_>>().as_slice() {
             [] => None,
-            [one] => Some(self.bsdf(&one.node.clone())?),
+            [one] => Some(self.bsdf_index(&one.node.clone())?),
             _ => return Err(Error::at(&node.loc, format!("{}: more than one bsdf", node.describe()))),
         };
         let bsdf = match bsdf {

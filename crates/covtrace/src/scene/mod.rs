@@ -1,6 +1,7 @@
 //! Scene loading (Mitsuba XML to a located property tree, then to render objects) and the
 //! loaded scene that integrators query.
 pub mod builder;
+pub mod loader;
 pub mod props;
 pub mod spectrum;
 pub mod upgrade;

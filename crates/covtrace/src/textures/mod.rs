@@ -5,6 +5,7 @@ pub mod checkerboard;
 use crate::error::{Error, Result};
 use crate::geometry::SurfaceInteraction;
 use crate::math::{rgb, Color, Transform, Vec2};
+use crate::scene::loader::PluginLoader;
 use crate::scene::props::Node;
 use std::sync::Arc;
 
@@ -40,6 +41,29 @@ impl ColorParam {
     }
 }
 
+/// A scalar parameter: a constant or the first channel of a texture.
+#[derive(Clone, Debug)]
+pub enum FloatParam {
+    Constant(f32),
+    Texture(Arc<dyn Texture>),
+}
+
+impl FloatParam {
+    #[inline]
+    pub fn eval(&self, si: &SurfaceInteraction) -> f32 {
+        match self {
+            FloatParam::Constant(c) => *c,
+            FloatParam::Texture(t) => t.eval(si).r,
+        }
+    }
+    pub fn mean(&self) -> f32 {
+        match self {
+            FloatParam::Constant(c) => *c,
+            FloatParam::Texture(t) => t.mean().r,
+        }
+    }
+}
+
 /// The 2D affine part of a `to_uv` transform (Mitsuba takes rows and columns 0, 1 and 3).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UvTransform(pub [[f32; 3]; 2]);
@@ -68,7 +92,7 @@ fn color(c: [f64; 3]) -> Color {
 }
 
 /// Build a texture plugin node (tag "texture").
-pub fn load_texture(node: &Node) -> Result<Arc<dyn Texture>> {
+pub fn load<L: PluginLoader + ?Sized>(node: &Node, _loader: &mut L) -> Result<Arc<dyn Texture>> {
     match node.plugin.as_str() {
         "checkerboard" => {
             let color0 = color(node.color_opt("color0")?.unwrap_or([0.4; 3]));
