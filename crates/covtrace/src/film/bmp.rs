@@ -8,7 +8,9 @@ fn u16_at(b: &[u8], o: usize) -> R<u16> {
     b.get(o..o + 2).map(|s| u16::from_le_bytes([s[0], s[1]])).ok_or_else(|| "truncated BMP header".to_string())
 }
 fn u32_at(b: &[u8], o: usize) -> R<u32> {
-    b.get(o..o + 4).map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]])).ok_or_else(|| "truncated BMP header".to_string())
+    b.get(o..o + 4)
+        .map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]]))
+        .ok_or_else(|| "truncated BMP header".to_string())
 }
 
 /// A channel stored under a bit mask: shift and maximum value.
@@ -41,9 +43,14 @@ pub fn decode(b: &[u8]) -> R<Image> {
     let dib = u32_at(b, 14)? as usize;
     let (width, height, bpp, compression, colours_used, palette_entry) = match dib {
         12 => (u16_at(b, 18)? as i64, u16_at(b, 20)? as i16 as i64, u16_at(b, 24)?, 0, 0, 3usize),
-        40 | 52 | 56 | 64 | 108 | 124 => {
-            (u32_at(b, 18)? as i32 as i64, u32_at(b, 22)? as i32 as i64, u16_at(b, 28)?, u32_at(b, 30)?, u32_at(b, 46)?, 4)
-        }
+        40 | 52 | 56 | 64 | 108 | 124 => (
+            u32_at(b, 18)? as i32 as i64,
+            u32_at(b, 22)? as i32 as i64,
+            u16_at(b, 28)?,
+            u32_at(b, 30)?,
+            u32_at(b, 46)?,
+            4,
+        ),
         n => return Err(format!("unsupported BMP header size {}", n)),
     };
     if width <= 0 || height == 0 || width > 1 << 16 || height.abs() > 1 << 16 {
@@ -66,7 +73,15 @@ pub fn decode(b: &[u8]) -> R<Image> {
         1 | 2 => return Err("RLE-compressed BMP images are not supported".into()),
         c => return Err(format!("unsupported BMP compression {} for {} bits per pixel", c, bpp)),
     };
-    let palette_at = 14 + dib + if dib == 40 && compression == 3 { 12 } else if dib == 40 && compression == 6 { 16 } else { 0 };
+    let palette_at = 14
+        + dib
+        + if dib == 40 && compression == 3 {
+            12
+        } else if dib == 40 && compression == 6 {
+            16
+        } else {
+            0
+        };
     let palette: Vec<[f32; 3]> = if bpp <= 8 {
         if !matches!(bpp, 1 | 4 | 8) {
             return Err(format!("unsupported BMP bit depth {}", bpp));

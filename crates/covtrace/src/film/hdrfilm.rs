@@ -7,7 +7,7 @@
 //! "luminance", "luminance_alpha", "xyz", "xyza"), `component_format` (string, "float16";
 //! also "float32"), `sample_border` (boolean, false), and a nested `<rfilter>` (default
 //! gaussian).
-use super::{ImageBlock, Image, RFilter};
+use super::{Image, ImageBlock, RFilter};
 use crate::error::{Error, Result};
 use crate::scene::props::Node;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -72,8 +72,11 @@ pub struct Film {
     /// pixels receive the same filter support as interior ones (see `ImageBlock::sample_offset`).
     pub sample_border: bool,
     extra: Vec<String>,
-    /// Crop-sized accumulation buffer in `ImageBlock`'s per-pixel layout.
-    storage: Mutex<Vec<f32>>,
+    /// Crop-sized accumulation buffer in `ImageBlock`'s per-pixel layout, in f64 so that the
+    /// sum of the (f32) blocks overlapping a pixel does not depend on the order blocks arrive
+    /// in once rounded back to f32 (same image whatever the thread count), and so long
+    /// progressive renders do not lose precision.
+    storage: Mutex<Vec<f64>>,
     rejected: AtomicU64,
 }
 
@@ -119,26 +122,41 @@ impl Film {
         let oy = node.integer("crop_offset_y", 0)?;
         let cw = node.integer("crop_width", width)?;
         let ch = node.integer("crop_height", height)?;
-        for (name, v, lo, full) in
-            [("crop_offset_x", ox, 0, width), ("crop_offset_y", oy, 0, height), ("crop_width", cw, 1, width), ("crop_height", ch, 1, height)]
-        {
+        for (name, v, lo, full) in [
+            ("crop_offset_x", ox, 0, width),
+            ("crop_offset_y", oy, 0, height),
+            ("crop_width", cw, 1, width),
+            ("crop_height", ch, 1, height),
+        ] {
             if v < lo || v > full {
                 return Err(bad(name, format!("'{}' = {} is outside [{}, {}]", name, v, lo, full)));
             }
         }
         if ox + cw > width {
-            return Err(bad("crop_width", format!("crop_offset_x + crop_width = {} + {} exceeds width {}", ox, cw, width)));
+            return Err(bad(
+                "crop_width",
+                format!("crop_offset_x + crop_width = {} + {} exceeds width {}", ox, cw, width),
+            ));
         }
         if oy + ch > height {
-            return Err(bad("crop_height", format!("crop_offset_y + crop_height = {} + {} exceeds height {}", oy, ch, height)));
+            return Err(bad(
+                "crop_height",
+                format!("crop_offset_y + crop_height = {} + {} exceeds height {}", oy, ch, height),
+            ));
         }
         let file_format = node.string("file_format", "openexr")?;
         if file_format != "openexr" && file_format != "exr" {
-            return Err(bad("file_format", format!("unsupported file_format '{}'; supported: openexr, exr", file_format)));
+            return Err(bad(
+                "file_format",
+                format!("unsupported file_format '{}'; supported: openexr, exr", file_format),
+            ));
         }
         let pf = node.string("pixel_format", "rgba")?;
         let pixel_format = PixelFormat::parse(&pf).ok_or_else(|| {
-            bad("pixel_format", format!("unsupported pixel_format '{}'; supported: {}", pf, PixelFormat::NAMES.join(", ")))
+            bad(
+                "pixel_format",
+                format!("unsupported pixel_format '{}'; supported: {}", pf, PixelFormat::NAMES.join(", ")),
+            )
         })?;
         let cf = node.string("component_format", "float16")?;
         let component_format = match cf.as_str() {
@@ -198,7 +216,9 @@ impl Film {
 
     /// Set the crop window (full-film coordinates); clears the film. Panics if it does not fit.
     pub fn set_crop_window(&mut self, offset: [u32; 2], size: [u32; 2]) {
-        assert!(size[0] >= 1 && size[1] >= 1 && offset[0] + size[0] <= self.width && offset[1] + size[1] <= self.height);
+        assert!(
+            size[0] >= 1 && size[1] >= 1 && offset[0] + size[0] <= self.width && offset[1] + size[1] <= self.height
+        );
         self.crop_offset = offset;
         self.crop_size = size;
         self.reallocate();
@@ -271,7 +291,7 @@ impl Film {
                 let dst = ((y * self.crop_size[0] as i64 + x0) as usize) * stride;
                 let n = (x1 - x0) as usize * stride;
                 for (d, s) in data[dst..dst + n].iter_mut().zip(&b.data[src..src + n]) {
-                    *d += *s;
+                    *d += *s as f64;
                 }
             }
         }
@@ -305,7 +325,8 @@ impl Film {
         for (src, dst) in data.chunks_exact(stride).zip(img.data.chunks_exact_mut(nc)) {
             let w = src[stride - 1];
             let inv = if w != 0.0 { 1.0 / w } else { 0.0 };
-            let (r, g, b, a) = (src[0] * inv, src[1] * inv, src[2] * inv, src[3] * inv);
+            let (r, g, b, a) =
+                ((src[0] * inv) as f32, (src[1] * inv) as f32, (src[2] * inv) as f32, (src[3] * inv) as f32);
             let colour = match self.pixel_format {
                 PixelFormat::Rgb | PixelFormat::Rgba => {
                     dst[..3].copy_from_slice(&[r, g, b]);
@@ -320,15 +341,15 @@ impl Film {
                     3
                 }
             };
-            let colour = if matches!(self.pixel_format, PixelFormat::Rgba | PixelFormat::LuminanceAlpha | PixelFormat::Xyza)
-            {
-                dst[colour] = a;
-                colour + 1
-            } else {
-                colour
-            };
+            let colour =
+                if matches!(self.pixel_format, PixelFormat::Rgba | PixelFormat::LuminanceAlpha | PixelFormat::Xyza) {
+                    dst[colour] = a;
+                    colour + 1
+                } else {
+                    colour
+                };
             for (d, s) in dst[colour..].iter_mut().zip(&src[4..stride - 1]) {
-                *d = s * inv;
+                *d = (s * inv) as f32;
             }
         }
         img

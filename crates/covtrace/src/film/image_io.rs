@@ -18,17 +18,18 @@ pub fn write_image(path: &Path, img: &Image) -> Result<()> {
 pub fn write_image_as(path: &Path, img: &Image, format: ComponentFormat) -> Result<()> {
     check_layout(img).map_err(|m| Error::new(format!("{}: cannot write image: {}", path.display(), m)))?;
     let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
-    let encode: fn(&mut BufWriter<File>, &Image, ComponentFormat) -> std::result::Result<(), String> = match ext.as_str() {
-        "exr" => encode_exr,
-        "png" => encode_png,
-        _ => {
-            return Err(Error::new(format!(
-                "{}: unsupported output image extension '{}'; supported: exr, png",
-                path.display(),
-                ext
-            )))
-        }
-    };
+    let encode: fn(&mut BufWriter<File>, &Image, ComponentFormat) -> std::result::Result<(), String> =
+        match ext.as_str() {
+            "exr" => encode_exr,
+            "png" => encode_png,
+            _ => {
+                return Err(Error::new(format!(
+                    "{}: unsupported output image extension '{}'; supported: exr, png",
+                    path.display(),
+                    ext
+                )))
+            }
+        };
     let tmp = temp_path(path);
     let result = (|| {
         let file = File::create(&tmp).map_err(|e| e.to_string())?;
@@ -241,4 +242,3 @@ fn decode_jpeg(bytes: &[u8]) -> std::result::Result<Image, String> {
     }
     Ok(Image { width: w, height: h, channels: channels.iter().map(|s| s.to_string()).collect(), data, srgb: true })
 }
-

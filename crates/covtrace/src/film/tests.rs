@@ -1,6 +1,6 @@
+use super::image_io::encode_srgb8;
 use super::*;
 use crate::error::SourceLoc;
-use super::image_io::encode_srgb8;
 use crate::math::{rgb, vec2, Color};
 use crate::scene::props::{Child, Node, Prop, Value};
 use std::path::{Path, PathBuf};
@@ -89,7 +89,8 @@ fn filter_integrals_match_closed_forms() {
             RFilter::Mitchell { radius, .. } => radius as f64 / 2.0,
             RFilter::Gaussian { stddev, radius } => {
                 let (s, r) = (stddev as f64, radius as f64);
-                s * (2.0 * std::f64::consts::PI).sqrt() * erf(r / (s * 2f64.sqrt())) - 2.0 * r * (-r * r / (2.0 * s * s)).exp()
+                s * (2.0 * std::f64::consts::PI).sqrt() * erf(r / (s * 2f64.sqrt()))
+                    - 2.0 * r * (-r * r / (2.0 * s * s)).exp()
             }
         };
         assert!((f.integral() / expected - 1.0).abs() < 1e-5, "{:?}: {} vs {}", f, f.integral(), expected);
@@ -111,7 +112,9 @@ fn filter_shapes() {
     assert!((m.eval(0.0) - 8.0 / 9.0).abs() < 1e-6);
     let x = 1.5f64;
     let (b, c) = (1.0 / 3.0, 1.0 / 3.0);
-    let lobe = ((-b - 6.0 * c) * x * x * x + (6.0 * b + 30.0 * c) * x * x + (-12.0 * b - 48.0 * c) * x + 8.0 * b + 24.0 * c) / 6.0;
+    let lobe =
+        ((-b - 6.0 * c) * x * x * x + (6.0 * b + 30.0 * c) * x * x + (-12.0 * b - 48.0 * c) * x + 8.0 * b + 24.0 * c)
+            / 6.0;
     assert!(lobe < 0.0);
     assert!((m.eval(1.5) as f64 - lobe).abs() < 1e-6 && (m.eval(-1.5) as f64 - lobe).abs() < 1e-6);
     // Gaussian: Mitsuba's windowed form, radius 4 stddev.
@@ -144,7 +147,7 @@ fn rfilter_from_node_defaults_and_errors() {
 
 /// Puts (pos, value) samples through blocks of `tile` pixels, each sample into the block whose
 /// interior contains it, and develops.
-fn splat(film: &Film, samples: &[(Vec2f, Color, Vec<f32>)], tile: u32) -> Image {
+fn splat(film: &Film, samples: &[Sample], tile: u32) -> Image {
     for (off, size) in film.tiles(tile) {
         let mut b = film.block(off, size);
         let (x0, y0) = (b.offset[0] as f32, b.offset[1] as f32);
@@ -160,6 +163,7 @@ fn splat(film: &Film, samples: &[(Vec2f, Color, Vec<f32>)], tile: u32) -> Image 
 }
 
 type Vec2f = crate::math::Vec2;
+type Sample = (Vec2f, Color, Vec<f32>);
 
 #[test]
 fn box_filter_develops_to_the_pixel_average() {
@@ -338,13 +342,25 @@ fn film_from_node_defaults_and_validation() {
     let f = Film::from_node(&node("film", "hdrfilm", vec![])).unwrap();
     assert_eq!((f.width, f.height, f.crop_size), (768, 576, [768, 576]));
     assert_eq!(f.filter, RFilter::Gaussian { stddev: 0.5, radius: 2.0 });
-    assert_eq!((f.pixel_format, f.component_format, f.sample_border), (PixelFormat::Rgba, ComponentFormat::Float16, false));
+    assert_eq!(
+        (f.pixel_format, f.component_format, f.sample_border),
+        (PixelFormat::Rgba, ComponentFormat::Float16, false)
+    );
     assert_eq!(f.channel_names(), vec!["R", "G", "B", "A"]);
-    let bad: Vec<(Vec<(&str, Value)>, &str, u32)> = vec![
+    type Case<'a> = (Vec<(&'a str, Value)>, &'a str, u32);
+    let bad: Vec<Case> = vec![
         (vec![("width", Value::Integer(0))], "width", 11),
         (vec![("height", Value::Integer(70000))], "height", 11),
         (vec![("width", Value::Integer(10)), ("crop_width", Value::Integer(11))], "crop_width", 12),
-        (vec![("width", Value::Integer(10)), ("crop_offset_x", Value::Integer(6)), ("crop_width", Value::Integer(5))], "crop_width", 13),
+        (
+            vec![
+                ("width", Value::Integer(10)),
+                ("crop_offset_x", Value::Integer(6)),
+                ("crop_width", Value::Integer(5)),
+            ],
+            "crop_width",
+            13,
+        ),
         (vec![("crop_offset_y", Value::Integer(-1))], "crop_offset_y", 11),
         (vec![("pixel_format", Value::String("rgbw".into()))], "pixel_format", 11),
         (vec![("component_format", Value::String("uint32".into()))], "component_format", 11),
@@ -471,7 +487,9 @@ fn reads_the_shared_textures() {
     // flower.bmp: 100x67, 24-bit, bottom-up; values from a hand parse of the file.
     let img = read_image(&t.join("flower.bmp")).unwrap();
     assert_eq!((img.width, img.height, img.channels.clone()), (100, 67, vec!["R".to_string(), "G".into(), "B".into()]));
-    for ((x, y), c) in [((0, 0), [146, 168, 98]), ((99, 0), [110, 124, 71]), ((0, 66), [133, 153, 96]), ((50, 33), [252, 226, 184])] {
+    for ((x, y), c) in
+        [((0, 0), [146, 168, 98]), ((99, 0), [110, 124, 71]), ((0, 66), [133, 153, 96]), ((50, 33), [252, 226, 184])]
+    {
         assert_eq!(img.pixel(x, y), &c.map(|v| v as f32 / 255.0), "flower ({}, {})", x, y);
     }
     // wood.jpg: 2048x1571 RGB; compare with jpeg-decoder used directly.
@@ -632,4 +650,40 @@ fn corrupt_and_truncated_files_give_errors() {
     std::fs::write(&p, &bmp).unwrap();
     assert!(read_image(&p).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn developed_image_independent_of_block_order_and_threads() {
+    use rayon::prelude::*;
+    let mut rng = Rng(5);
+    let samples: Vec<Sample> = (0..20000)
+        .map(|_| {
+            let p = vec2((rng.next() * 40.0) as f32, (rng.next() * 24.0) as f32);
+            let v = (rng.next() * 10.0).exp() as f32;
+            (p, rgb(v, 0.1 * v, 1.0 / v), vec![rng.next() as f32])
+        })
+        .collect();
+    let run = |threads: usize, reverse: bool| {
+        let mut film = Film::new(40, 24, RFilter::Mitchell { b: 1.0 / 3.0, c: 1.0 / 3.0, radius: 2.0 });
+        film.set_extra_channels(vec!["depth".into()]);
+        let mut tiles = film.tiles(8);
+        if reverse {
+            tiles.reverse();
+        }
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            tiles.par_iter().for_each(|&(off, size)| {
+                let mut b = film.block(off, size);
+                let (x0, y0) = (b.offset[0] as f32, b.offset[1] as f32);
+                for (p, c, e) in &samples {
+                    if p.x >= x0 && p.x < x0 + b.size[0] as f32 && p.y >= y0 && p.y < y0 + b.size[1] as f32 {
+                        b.put(*p, *c, e);
+                    }
+                }
+                film.put_block(&b);
+            })
+        });
+        film.develop().data.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()
+    };
+    assert_eq!(run(1, false), run(3, true));
 }

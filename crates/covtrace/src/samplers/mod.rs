@@ -103,10 +103,10 @@ impl Sampler {
         self.sample_count
     }
 
-    /// Sets the samples per pixel, rounded up as Mitsuba 3 does: stratified to a square,
-    /// multijitter to a near-square grid, ldsampler to a power of two.
+    /// Sets the samples per pixel (clamped to [1, 2^24]), rounded up as Mitsuba 3 does:
+    /// stratified to a square, multijitter to a near-square grid, ldsampler to a power of two.
     pub fn set_sample_count(&mut self, n: u32) {
-        let n = n.max(1);
+        let n = n.clamp(1, 1 << 24);
         self.res = match self.kind {
             SamplerKind::Independent => [n, 1],
             SamplerKind::Stratified { .. } => stratified::grid(n),

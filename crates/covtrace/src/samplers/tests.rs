@@ -240,8 +240,11 @@ fn stratified_kinds_integrate_smooth_functions_faster() {
     // means), so a 12% band is over 5 sigma (confidence > 99.9999%).
     let expected = variance / 64.0;
     assert!((indep / expected - 1.0).abs() < 0.12, "independent mse {} vs {}", indep, expected);
-    for kind in [SamplerKind::Stratified { jitter: true }, SamplerKind::MultiJitter { jitter: true }, SamplerKind::LowDiscrepancy]
-    {
+    for kind in [
+        SamplerKind::Stratified { jitter: true },
+        SamplerKind::MultiJitter { jitter: true },
+        SamplerKind::LowDiscrepancy,
+    ] {
         let mse = integration_mse(kind, 64, pixels);
         // Jittered strata on a smooth integrand give MSE O(N^-2) times the independent one
         // (about 1/64 here); requiring < 1/8 leaves a wide margin above the 2-3% sampling
@@ -319,8 +322,9 @@ fn dimensions_are_uncorrelated() {
 fn from_node_reads_parameters() {
     let s = Sampler::from_node(&node("independent", vec![("sample_count", Value::Integer(7))])).unwrap();
     assert_eq!((s.kind(), s.sample_count(), s.seed()), (SamplerKind::Independent, 7, 0));
-    let s = Sampler::from_node(&node("stratified", vec![("jitter", Value::Boolean(false)), ("seed", Value::Integer(3))]))
-        .unwrap();
+    let s =
+        Sampler::from_node(&node("stratified", vec![("jitter", Value::Boolean(false)), ("seed", Value::Integer(3))]))
+            .unwrap();
     assert_eq!((s.kind(), s.sample_count(), s.seed()), (SamplerKind::Stratified { jitter: false }, 4, 3));
     let s = Sampler::from_node(&node("multijitter", vec![])).unwrap();
     assert_eq!(s.kind(), SamplerKind::MultiJitter { jitter: true });
@@ -340,4 +344,47 @@ fn from_node_errors() {
     assert!(e.msg.contains("sample_count"), "{}", e);
     let e = Sampler::from_node(&node("independent", vec![("sample_count", Value::Float(2.5))])).unwrap_err();
     assert!(e.msg.contains("integer"), "{}", e);
+}
+
+/// Per-pixel sums of every sample value, computed on `threads` threads with tiles in the
+/// given order.
+fn render(kind: SamplerKind, threads: usize, reverse: bool) -> Vec<u32> {
+    use rayon::prelude::*;
+    let (w, h, tile) = (24u32, 16u32, 8u32);
+    let mut tiles: Vec<(u32, u32)> = (0..h / tile).flat_map(|ty| (0..w / tile).map(move |tx| (tx, ty))).collect();
+    if reverse {
+        tiles.reverse();
+    }
+    let proto = Sampler::new(kind, 16);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let mut out: Vec<(u32, u32, u32)> = pool.install(|| {
+        tiles
+            .par_iter()
+            .flat_map_iter(|&(tx, ty)| {
+                let mut s = proto.clone();
+                let mut v = Vec::new();
+                for y in ty * tile..(ty + 1) * tile {
+                    for x in tx * tile..(tx + 1) * tile {
+                        let mut acc = 0f32;
+                        for i in 0..s.sample_count() {
+                            s.start_pixel_sample([x, y], i);
+                            acc += s.next_1d() + s.next_2d().x * 3.0 + s.next_2d().y * 7.0;
+                        }
+                        v.push((x, y, acc.to_bits()));
+                    }
+                }
+                v
+            })
+            .collect()
+    });
+    out.sort();
+    out.into_iter().map(|t| t.2).collect()
+}
+
+#[test]
+fn same_values_whatever_the_thread_count_and_tile_order() {
+    for kind in ALL {
+        let a = render(kind, 1, false);
+        assert_eq!(a, render(kind, 3, true), "{:?}", kind);
+    }
 }

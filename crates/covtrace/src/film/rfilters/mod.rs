@@ -77,7 +77,13 @@ impl RFilter {
                 let h = 2.0 * r / n as f64;
                 let mut s = 0.0;
                 for i in 0..=n {
-                    let w = if i == 0 || i == n { 1.0 } else if i % 2 == 1 { 4.0 } else { 2.0 };
+                    let w = if i == 0 || i == n {
+                        1.0
+                    } else if i % 2 == 1 {
+                        4.0
+                    } else {
+                        2.0
+                    };
                     s += w * self.eval((-r + i as f64 * h) as f32) as f64;
                 }
                 s * h / 3.0
