@@ -86,7 +86,7 @@ impl Sensor {
         // Clip distances are measured along camera z; the camera-space direction is not unit.
         let (t_min, t_max) = match &self.projection {
             Projection::Orthographic(_) => (self.near_clip * len, self.far_clip * len),
-            _ => (self.near_clip / d.z * len / d.length(), self.far_clip / d.z * len / d.length()),
+            _ => (self.near_clip / d.z * len, self.far_clip / d.z * len),
         };
         let mut ray = Ray::new(to_world.point(o), dw, time);
         ray.t_max = t_max;
@@ -148,3 +148,86 @@ pub fn fov_x(node: &Node, aspect: f32) -> Result<f32> {
 
 /// Sensor plugin types, for messages.
 pub const SUPPORTED: &[&str] = &["perspective", "thinlens", "orthographic"];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::{vec2, vec3, Transform};
+
+    fn sensor(projection: Projection, w: u32, h: u32) -> Sensor {
+        let to_world = Transform::look_at([0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]).unwrap();
+        Sensor {
+            projection,
+            to_world: AnimatedTransform::fixed(to_world),
+            near_clip: 0.1,
+            far_clip: 100.0,
+            shutter_open: 0.0,
+            shutter_close: 0.0,
+            film_size: [w, h],
+        }
+    }
+
+    #[test]
+    fn perspective_fov_spans_the_film_width() {
+        let s = sensor(Projection::Perspective(Perspective::new(90.0, Vec2::default())), 200, 100);
+        // Left edge of the image looks 45° to camera +x (Mitsuba: +x is the image's left).
+        let r = s.sample_ray(vec2(0.0, 50.0), vec2(0.5, 0.5), 0.0).ray;
+        assert!((r.d - vec3(1.0, 0.0, 1.0).normalize()).length() < 1e-5, "{:?}", r.d);
+        let r = s.sample_ray(vec2(200.0, 50.0), vec2(0.5, 0.5), 0.0).ray;
+        assert!((r.d - vec3(-1.0, 0.0, 1.0).normalize()).length() < 1e-5);
+        // Top edge: half the width's tangent because the aspect is 2.
+        let r = s.sample_ray(vec2(100.0, 0.0), vec2(0.5, 0.5), 0.0).ray;
+        assert!((r.d - vec3(0.0, 0.5, 1.0).normalize()).length() < 1e-5);
+    }
+
+    #[test]
+    fn near_clip_is_measured_along_the_optical_axis() {
+        let s = sensor(Projection::Perspective(Perspective::new(90.0, Vec2::default())), 200, 100);
+        let sr = s.sample_ray(vec2(0.0, 50.0), vec2(0.5, 0.5), 0.0);
+        let start = sr.ray.at(sr.t_min);
+        assert!((start.z - 0.1).abs() < 1e-6, "the ray starts on the plane z = near_clip: {:?}", start);
+        let end = sr.ray.at(sr.ray.t_max);
+        assert!((end.z - 100.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn thin_lens_focuses_on_the_focus_plane() {
+        let lens = ThinLens { pinhole: Perspective::new(40.0, Vec2::default()), aperture_radius: 0.2, focus_distance: 3.0 };
+        let s = sensor(Projection::ThinLens(lens), 64, 64);
+        let pin = sensor(Projection::Perspective(Perspective::new(40.0, Vec2::default())), 64, 64);
+        let film = vec2(10.3, 50.7);
+        let target = {
+            let r = pin.sample_ray(film, vec2(0.5, 0.5), 0.0).ray;
+            r.at(3.0 / r.d.z)
+        };
+        let mut spread = 0.0f32;
+        for i in 0..16 {
+            let u = vec2((i % 4) as f32 / 4.0 + 0.1, (i / 4) as f32 / 4.0 + 0.1);
+            let r = s.sample_ray(film, u, 0.0).ray;
+            assert!(r.o.length() <= 0.2 + 1e-6 && r.o.z.abs() < 1e-6, "origins lie on the aperture disk");
+            spread = spread.max(r.o.length());
+            let p = r.at((3.0 - r.o.z) / r.d.z);
+            assert!((p - target).length() < 1e-4, "every lens sample meets the pinhole ray on the focus plane");
+        }
+        assert!(spread > 0.1, "the aperture is actually sampled");
+    }
+
+    #[test]
+    fn orthographic_rays_are_parallel_over_the_unit_square() {
+        let s = sensor(Projection::Orthographic(Orthographic), 100, 50);
+        let a = s.sample_ray(vec2(0.0, 0.0), vec2(0.5, 0.5), 0.0).ray;
+        let b = s.sample_ray(vec2(100.0, 50.0), vec2(0.5, 0.5), 0.0).ray;
+        assert_eq!(a.d, b.d);
+        assert!((a.o - vec3(1.0, 0.5, 0.0)).length() < 1e-6, "{:?}", a.o);
+        assert!((b.o - vec3(-1.0, -0.5, 0.0)).length() < 1e-6, "{:?}", b.o);
+    }
+
+    #[test]
+    fn shutter_times_span_the_interval() {
+        let mut s = sensor(Projection::Orthographic(Orthographic), 4, 4);
+        s.shutter_open = 2.0;
+        s.shutter_close = 3.0;
+        assert_eq!(s.sample_time(0.0), 2.0);
+        assert_eq!(s.sample_time(0.5), 2.5);
+    }
+}
