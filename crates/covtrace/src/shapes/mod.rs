@@ -118,6 +118,61 @@ mod tests {
     use super::test_util::*;
     use super::*;
 
+    /// Parses `data` as the given format with every panic caught and reported.
+    fn parse_as(kind: &str, data: &[u8]) -> std::thread::Result<Result<()>> {
+        std::panic::catch_unwind(|| match kind {
+            "ply" => ply::parse(data, "fuzz.ply", false).map(|_| ()),
+            "obj" => obj::parse(&String::from_utf8_lossy(data), "fuzz.obj", true).map(|_| ()),
+            _ => {
+                let n = serialized::offsets(data, "fuzz.serialized")?.len();
+                for i in 0..n.min(4) {
+                    serialized::parse(data, "fuzz.serialized", i)?;
+                }
+                Ok(())
+            }
+        })
+    }
+
+    /// Real files truncated at many lengths and with flipped bytes: binary formats must fail with
+    /// an error naming the file; nothing may panic.
+    #[test]
+    fn truncated_and_corrupted_files_give_errors_not_panics() {
+        let files = [
+            ("ply", "scenes/mitsuba-data/common/meshes/bunny.ply"),
+            ("ply", "scenes/mitsuba-data/common/meshes/teapot.ply"),
+            ("obj", "scenes/mitsuba-data/common/meshes/rectangle.obj"),
+            ("serialized", "scenes/mitsuba-data/common/meshes/matpreview.serialized"),
+            ("serialized", "scenes/lajolla/sponza/sponza.serialized"),
+        ];
+        for (kind, rel) in files {
+            let Some(p) = shared_file(rel) else { continue };
+            let data = std::fs::read(&p).unwrap();
+            assert!(matches!(parse_as(kind, &data), Ok(Ok(()))), "{rel} parses intact");
+            let n = data.len();
+            let mut cuts: Vec<usize> = (0..24).map(|k| n * k / 24).collect();
+            cuts.extend([1, 3, 5, 9, n - 1, n - 5]);
+            for cut in cuts {
+                let r = parse_as(kind, &data[..cut]);
+                let r = r.unwrap_or_else(|_| panic!("{rel} truncated to {cut} bytes panicked"));
+                let binary = kind != "obj" && !rel.ends_with("teapot.ply");
+                if binary {
+                    let e = r.expect_err(&format!("{rel} truncated to {cut} bytes must fail")).to_string();
+                    assert!(e.contains("fuzz."), "error names the file: {e}");
+                }
+            }
+            let mut rng = 0x9e3779b97f4a7c15u64;
+            for k in 0..40 {
+                rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let mut bad = data.clone();
+                // Half the flips in the first 600 bytes (headers, counts), half anywhere.
+                let pos = if k % 2 == 0 { (rng >> 33) as usize % n.min(600) } else { (rng >> 33) as usize % n };
+                bad[pos] ^= 1 << ((rng >> 20) % 8);
+                bad[(pos + 1) % n] ^= 0xff;
+                assert!(parse_as(kind, &bad).is_ok(), "{rel} with bytes flipped at {pos} panicked");
+            }
+        }
+    }
+
     #[test]
     fn unknown_type_names_location_and_supported_types() {
         let e = load_shape(&node("teapotahedron", vec![])).unwrap_err();

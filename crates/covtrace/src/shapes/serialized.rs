@@ -56,7 +56,7 @@ pub fn offsets(data: &[u8], name: &str) -> Result<Vec<usize>> {
     let mut offs = Vec::with_capacity(count);
     for i in 0..count {
         let o = if version == 4 { t.u64("offset table")? as usize } else { t.u32("offset table")? as usize };
-        if o + 4 > data.len() - 4 - table {
+        if o.checked_add(4).map_or(true, |end| end > data.len() - 4 - table) {
             return Err(Error::new(format!("{name}: mesh {i} offset {o} lies outside the data (truncated?)")));
         }
         offs.push(o);
