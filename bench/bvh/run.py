@@ -10,7 +10,8 @@ writes bench/bvh/results.json.
 
 Embree through embreex traces one ray per rtcIntersect1/rtcOccluded1 call in a Cython loop that
 holds the GIL, so its 2-worker numbers use two forked processes (started together after a
-barrier; the slower one's time counts).
+barrier; the slower one's time counts). One-thread rates are measured in thread CPU time on both
+sides (the machine may be shared), two-thread rates in wall time (noisy under load).
 
 Setup (once): python3 -m venv bench/bvh/.venv && bench/bvh/.venv/bin/pip install embreex numpy
 Run:          bench/bvh/.venv/bin/python bench/bvh/run.py [--width 512] [--reps 3]
@@ -68,9 +69,10 @@ def build_embree(v, i):
 
 
 def timed(scene, o, d, query):
-    t = time.perf_counter()
+    # Thread CPU time: robust when other processes share the machine (as on the Rust side).
+    t = time.thread_time()
     r = scene.run(o, d, query=query)
-    return time.perf_counter() - t, r
+    return time.thread_time() - t, r
 
 
 def _worker(scene, o, d, query, barrier, q):
@@ -96,7 +98,7 @@ def timed_2proc(scene, o, d, query):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--width", type=int, default=512, help="primary rays: width x width pixels")
-    ap.add_argument("--reps", type=int, default=3, help="best of this many runs")
+    ap.add_argument("--reps", type=int, default=5, help="best of this many runs")
     ap.add_argument("--no-build", action="store_true", help="skip cargo build")
     args = ap.parse_args()
     env = dict(os.environ)
@@ -105,7 +107,7 @@ def main():
         subprocess.run(["cargo", "build", "--release", "-p", "covtrace", "--example", "bench_bvh"], cwd=ROOT, env=env, check=True)
     exe = os.path.join(target, "release", "examples", "bench_bvh")
     work = tempfile.mkdtemp(prefix="bvhbench")
-    ours = json.loads(subprocess.run([exe, shared_dir(), work, str(args.width)], check=True, capture_output=True, text=True).stdout)
+    ours = json.loads(subprocess.run([exe, shared_dir(), work, str(args.width), str(args.reps)], check=True, capture_output=True, text=True).stdout)
 
     results = {"machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count()},
                "width": args.width, "reps": args.reps, "scenes": []}

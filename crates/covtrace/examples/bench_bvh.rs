@@ -3,7 +3,8 @@
 //! cosine-distributed diffuse bounces from the primary hits) as binary files for the Embree
 //! side, and measures build time and rays/s with 1 and 2 threads. Prints one JSON object.
 //!
-//! usage: bench_bvh <shared dir> <out dir> [width]
+//! usage: bench_bvh <shared dir> <out dir> [width [reps]]
+//! One-thread rates are measured in thread CPU time, two-thread rates in wall time.
 use covtrace::geometry::{Geometry, Mesh, ShapeDesc, ShapeKind};
 use covtrace::math::{offset_ray_origin, vec2, vec3, AnimatedTransform, Frame, Ray, Transform, Vec3};
 use covtrace::shapes::{ply, serialized};
@@ -145,11 +146,38 @@ fn write_mesh(path: &Path, meshes: &[Mesh]) {
     }
 }
 
-/// Best-of-`reps` rays/s for a query over all rays on a pool of `threads`.
+#[cfg(target_os = "linux")]
+fn thread_cpu_seconds() -> f64 {
+    #[repr(C)]
+    struct Timespec {
+        sec: i64,
+        nsec: i64,
+    }
+    extern "C" {
+        fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+    }
+    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+    let mut ts = Timespec { sec: 0, nsec: 0 };
+    // SAFETY: plain libc call writing into a properly laid out timespec.
+    unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.sec as f64 + ts.nsec as f64 * 1e-9
+}
+
+/// Best-of-`reps` rays/s for a query over all rays. One thread: measured in this thread's CPU
+/// time (robust when other processes share the machine); more: wall time on the pool.
 fn measure(pool: &rayon::ThreadPool, rays: &[Ray], reps: usize, f: &(dyn Fn(&Ray) -> f32 + Sync)) -> (f64, Vec<f32>) {
     let mut best = f64::INFINITY;
     let mut out = vec![0.0f32; rays.len()];
     for _ in 0..reps {
+        #[cfg(target_os = "linux")]
+        if pool.current_num_threads() == 1 {
+            let t = thread_cpu_seconds();
+            for (o, r) in out.iter_mut().zip(rays) {
+                *o = f(r);
+            }
+            best = best.min(thread_cpu_seconds() - t);
+            continue;
+        }
         let t = Instant::now();
         pool.install(|| {
             out.par_chunks_mut(1024).zip(rays.par_chunks(1024)).for_each(|(o, r)| {
@@ -172,6 +200,7 @@ fn main() {
     let shared = PathBuf::from(&args[1]);
     let out = PathBuf::from(&args[2]);
     let width: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(512);
+    let reps: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(5);
     std::fs::create_dir_all(&out).expect("out dir");
     let pools: Vec<(usize, rayon::ThreadPool)> =
         [1, 2].iter().map(|&n| (n, rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap())).collect();
@@ -198,8 +227,8 @@ fn main() {
             let mut entry = serde_json::Map::new();
             entry.insert("rays".into(), rays.len().into());
             for (n, pool) in &pools {
-                let (closest, t) = measure(pool, rays, 3, &|r| g.intersect(r).map_or(-1.0, |h| h.t));
-                let (any, _) = measure(pool, rays, 3, &|r| if g.occluded(r) { 1.0 } else { 0.0 });
+                let (closest, t) = measure(pool, rays, reps, &|r| g.intersect(r).map_or(-1.0, |h| h.t));
+                let (any, _) = measure(pool, rays, reps, &|r| if g.occluded(r) { 1.0 } else { 0.0 });
                 entry.insert(format!("intersect_rays_per_s_{n}t"), closest.into());
                 entry.insert(format!("occluded_rays_per_s_{n}t"), any.into());
                 if *n == 1 {

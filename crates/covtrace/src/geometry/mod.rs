@@ -12,13 +12,14 @@
 //! t_max = 1 - 1e-4). Intersections report only t in (0, t_max).
 pub mod analytic;
 pub mod bvh;
+pub mod bvh4;
 pub mod triangle;
 #[cfg(test)]
 mod tests;
 
 use crate::math::{vec2, AnimatedTransform, Bbox3, Frame, Ray, Transform, Vec2, Vec3};
 use analytic::{Affine, Analytic, Kind};
-use bvh::Node;
+use bvh4::{Node4, Prep4, EMPTY, LEAF};
 use rayon::prelude::*;
 use std::sync::Arc;
 use triangle::RayPrep;
@@ -197,21 +198,21 @@ struct Prim {
 
 #[derive(Default)]
 struct Bvh {
-    nodes: Vec<Node>,
+    nodes: Vec<Node4>,
     prims: Vec<Prim>,
 }
 
 impl Bvh {
     fn build(prims: Vec<Prim>, bounds: &[Bbox3]) -> Bvh {
-        let (nodes, order) = bvh::build(bounds);
+        let (bin, order) = bvh::build(bounds);
         let prims = order.iter().map(|&i| prims[i as usize]).collect();
-        Bvh { nodes, prims }
+        Bvh { nodes: bvh4::collapse(&bin), prims }
     }
     fn bbox(&self) -> Bbox3 {
         self.nodes.first().map(|n| n.bbox()).unwrap_or(Bbox3::EMPTY)
     }
     fn memory(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node>() + self.prims.capacity() * std::mem::size_of::<Prim>()
+        self.nodes.capacity() * std::mem::size_of::<Node4>() + self.prims.capacity() * std::mem::size_of::<Prim>()
     }
 }
 
@@ -550,61 +551,75 @@ impl Geometry {
         found
     }
 
-    /// Stack-based traversal: both children's boxes are tested at their parent, the nearer is
-    /// visited first and the farther pushed with its entry distance (skipped once a closer
-    /// hit is known).
+    /// Stack-based traversal of the 4-wide BVH: all four child boxes are tested at once, the
+    /// nearest hit child is visited next and the others are pushed farthest first with their
+    /// entry distances (skipped when popped behind a closer hit).
     fn traverse<const ANY: bool>(&self, bvh: &Bvh, r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
         let nodes = &bvh.nodes[..];
-        let Some(root) = nodes.first() else { return false };
-        if box_entry(root, r, hit.t).is_none() {
+        if nodes.is_empty() {
             return false;
         }
-        let mut stack = [(0u32, 0.0f32); bvh::MAX_DEPTH + 2];
+        let p4 = Prep4::new(r);
+        // (child code, primitive count, entry distance)
+        let mut stack = [(0u32, 0u32, 0.0f32); 3 * bvh::MAX_DEPTH + 8];
         let mut sp = 0usize;
-        let mut idx = 0usize;
+        let (mut code, mut count) = (0u32, 0u32);
         let mut found = false;
         loop {
-            let node = &nodes[idx];
-            if node.is_leaf() {
-                let (a, b) = (node.offset as usize, (node.offset + node.count) as usize);
-                if self.leaf::<ANY>(&bvh.prims[a..b], r, time, hit, instance) {
+            if code & LEAF == 0 {
+                let n = &nodes[code as usize];
+                let (mask, t) = bvh4::hit4(n, &p4, hit.t);
+                if mask != 0 {
+                    let first = mask.trailing_zeros() as usize;
+                    if mask & (mask - 1) == 0 {
+                        code = n.child[first];
+                        count = n.count[first];
+                        continue;
+                    }
+                    // Two or more: sort the hit children by entry distance, push all but the nearest.
+                    let mut hits = [(0u32, 0u32, 0.0f32); 4];
+                    let mut k = 0;
+                    let mut m = mask;
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        let e = (n.child[i], n.count[i], t[i]);
+                        let mut j = k;
+                        while j > 0 && hits[j - 1].2 < e.2 {
+                            hits[j] = hits[j - 1];
+                            j -= 1;
+                        }
+                        hits[j] = e;
+                        k += 1;
+                    }
+                    // hits is sorted farthest first; the last is the nearest.
+                    for e in &hits[..k - 1] {
+                        stack[sp] = *e;
+                        sp += 1;
+                    }
+                    code = hits[k - 1].0;
+                    count = hits[k - 1].1;
+                    continue;
+                }
+            } else if code != EMPTY {
+                let a = (code & !LEAF) as usize;
+                if self.leaf::<ANY>(&bvh.prims[a..a + count as usize], r, time, hit, instance) {
                     if ANY {
                         return true;
                     }
                     found = true;
                 }
-            } else {
-                let (c0, c1) = (idx + 1, node.offset as usize);
-                let h0 = box_entry(&nodes[c0], r, hit.t);
-                let h1 = box_entry(&nodes[c1], r, hit.t);
-                match (h0, h1) {
-                    (Some(t0), Some(t1)) => {
-                        let (near, far, tf) = if t0 <= t1 { (c0, c1, t1) } else { (c1, c0, t0) };
-                        stack[sp] = (far as u32, tf);
-                        sp += 1;
-                        idx = near;
-                        continue;
-                    }
-                    (Some(_), None) => {
-                        idx = c0;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        idx = c1;
-                        continue;
-                    }
-                    (None, None) => {}
-                }
             }
-            // Pop the next node still in range.
+            // Pop the next entry still in range.
             loop {
                 if sp == 0 {
                     return found;
                 }
                 sp -= 1;
-                let (i, t) = stack[sp];
+                let (c, n, t) = stack[sp];
                 if t <= hit.t {
-                    idx = i as usize;
+                    code = c;
+                    count = n;
                     break;
                 }
             }
@@ -744,11 +759,6 @@ impl Geometry {
         let area = self.surface_area(shape, time);
         PositionSample { p: ls.p, n: ls.ng, uv: ls.uv, pdf: if area > 0.0 { 1.0 / area } else { 0.0 } }
     }
-}
-
-#[inline(always)]
-fn box_entry(n: &Node, r: &RayPrep, t_max: f32) -> Option<f32> {
-    triangle::box_hit(&n.min, &n.max, r, t_max)
 }
 
 struct MeshSurface {

@@ -26,6 +26,9 @@ impl RayPrep {
         let s = Vec3 { x: d[kx] / d[kz], y: d[ky] / d[kz], z: 1.0 / d[kz] };
         // The sign bit, not `< 0`: a -0.0 component has an inverse of -inf.
         let neg = [d.x.is_sign_negative(), d.y.is_sign_negative(), d.z.is_sign_negative()];
+        // A zero component gives an infinite inverse; an origin on that slab plane then yields
+        // 0 * inf = NaN. The box tests' max/min trees are arranged so that a NaN can only drop
+        // constraints, never make the result NaN: boxes are then kept, never wrongly culled.
         RayPrep { o, d, inv_d: d.recip(), neg, k: [kx, ky, kz], s }
     }
     #[inline]
