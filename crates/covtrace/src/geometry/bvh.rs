@@ -31,7 +31,15 @@ pub const MAX_LEAF: usize = 8;
 /// Maximum tree depth; traversal stacks are sized from it.
 pub const MAX_DEPTH: usize = 60;
 const TRAVERSAL_COST: f32 = 1.0;
+/// Cost of one leaf packet (four primitives tested at once), relative to a node visit.
 const INTERSECT_COST: f32 = 1.0;
+/// Primitives per leaf packet: the SAH counts leaf cost in whole packets.
+const BLOCK: u32 = 4;
+
+#[inline]
+fn blocks(n: u32) -> f32 {
+    n.div_ceil(BLOCK) as f32
+}
 const PARALLEL_THRESHOLD: usize = 8192;
 
 #[derive(Clone, Copy)]
@@ -206,7 +214,7 @@ fn build_rec(items: &mut [Item], start: u32, depth: usize) -> BuildNode {
                 if cnt == 0 || right_count[i] == 0 {
                     continue;
                 }
-                let cost = acc.surface_area() * cnt as f32 + right_area[i] * right_count[i] as f32;
+                let cost = acc.surface_area() * blocks(cnt) + right_area[i] * blocks(right_count[i]);
                 if cost < best.0 {
                     best = (cost, a, i);
                 }
@@ -215,7 +223,7 @@ fn build_rec(items: &mut [Item], start: u32, depth: usize) -> BuildNode {
         if best.0.is_finite() {
             let area = bbox.surface_area();
             let split_cost = TRAVERSAL_COST + INTERSECT_COST * best.0 / area.max(f32::MIN_POSITIVE);
-            let leaf_cost = INTERSECT_COST * n as f32;
+            let leaf_cost = INTERSECT_COST * blocks(n as u32);
             if n <= MAX_LEAF && leaf_cost <= split_cost {
                 return leaf;
             }

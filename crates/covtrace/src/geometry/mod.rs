@@ -13,6 +13,7 @@
 pub mod analytic;
 pub mod bvh;
 pub mod bvh4;
+pub mod packet;
 pub mod triangle;
 #[cfg(test)]
 mod tests;
@@ -20,6 +21,7 @@ mod tests;
 use crate::math::{vec2, AnimatedTransform, Bbox3, Frame, Ray, Transform, Vec2, Vec3};
 use analytic::{Affine, Analytic, Kind};
 use bvh4::{Node4, Prep4, EMPTY, LEAF};
+use packet::{Packet, Prim, KIND_ANALYTIC, KIND_OBJECT, KIND_TRIANGLE};
 use rayon::prelude::*;
 use std::sync::Arc;
 use triangle::RayPrep;
@@ -179,40 +181,44 @@ pub struct GeometryStats {
     pub build_seconds: f64,
 }
 
-const KIND_TRIANGLE: u32 = 0;
-const KIND_ANALYTIC: u32 = 1;
-const KIND_OBJECT: u32 = 2;
-
-/// A leaf-ordered primitive: a triangle's vertices, or a reference to an analytic shape or
-/// object (then `prim` indexes the analytic or object table).
-#[derive(Clone, Copy, Debug)]
-#[repr(C, align(16))]
-struct Prim {
-    v0: [f32; 3],
-    shape: u32,
-    v1: [f32; 3],
-    prim: u32,
-    v2: [f32; 3],
-    kind: u32,
-}
+/// Traversal stack entries: each 4-wide node pushes at most 3, one per level of the tree.
+const STACK: usize = 3 * bvh::MAX_DEPTH + 8;
 
 #[derive(Default)]
 struct Bvh {
     nodes: Vec<Node4>,
-    prims: Vec<Prim>,
+    packets: Vec<Packet>,
 }
 
 impl Bvh {
     fn build(prims: Vec<Prim>, bounds: &[Bbox3]) -> Bvh {
         let (bin, order) = bvh::build(bounds);
-        let prims = order.iter().map(|&i| prims[i as usize]).collect();
-        Bvh { nodes: bvh4::collapse(&bin), prims }
+        let mut nodes = bvh4::collapse(&bin);
+        // Leaf slots now reference leaf-order primitive ranges; repack them into packets.
+        let mut packets = Vec::with_capacity(prims.len() / 3 + 1);
+        let mut leaf: Vec<Prim> = Vec::new();
+        for n in nodes.iter_mut() {
+            for s in 0..4 {
+                let c = n.child[s];
+                if c == EMPTY || c & LEAF == 0 {
+                    continue;
+                }
+                let first = (c & !LEAF) as usize;
+                leaf.clear();
+                leaf.extend(order[first..first + n.count[s] as usize].iter().map(|&i| prims[i as usize]));
+                let start = packets.len();
+                packet::pack(&leaf, &mut packets);
+                n.child[s] = LEAF | start as u32;
+                n.count[s] = (packets.len() - start) as u32;
+            }
+        }
+        Bvh { nodes, packets }
     }
     fn bbox(&self) -> Bbox3 {
         self.nodes.first().map(|n| n.bbox()).unwrap_or(Bbox3::EMPTY)
     }
     fn memory(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node4>() + self.prims.capacity() * std::mem::size_of::<Prim>()
+        self.nodes.capacity() * std::mem::size_of::<Node4>() + self.packets.capacity() * std::mem::size_of::<Packet>()
     }
 }
 
@@ -267,11 +273,11 @@ pub struct Geometry {
 }
 
 fn tri_prim(shape: u32, prim: u32, v: [Vec3; 3]) -> Prim {
-    Prim { v0: v[0].to_array(), shape, v1: v[1].to_array(), prim, v2: v[2].to_array(), kind: KIND_TRIANGLE }
+    Prim { v: v.map(|p| p.to_array()), shape, prim, kind: KIND_TRIANGLE }
 }
 
 fn ref_prim(shape: u32, index: u32, kind: u32) -> Prim {
-    Prim { v0: [0.0; 3], shape, v1: [0.0; 3], prim: index, v2: [0.0; 3], kind }
+    Prim { v: [[0.0; 3]; 3], shape, prim: index, kind }
 }
 
 /// The canonical-to-object transform of an analytic shape (Mitsuba 3's placement).
@@ -513,38 +519,42 @@ impl Geometry {
     }
 
     #[inline(always)]
-    fn leaf<const ANY: bool>(&self, prims: &[Prim], r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
+    fn leaf<const ANY: bool>(&self, packets: &[Packet], r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
         let mut found = false;
-        for p in prims {
-            match p.kind {
-                KIND_TRIANGLE => {
-                    if let Some((t, u, v)) = triangle::intersect(&p.v0, &p.v1, &p.v2, r, hit.t) {
-                        *hit = Hit { t, u, v, shape: p.shape, prim: p.prim, instance };
-                        if ANY {
-                            return true;
-                        }
-                        found = true;
+        for pk in packets {
+            if pk.triangles != 0 {
+                if let Some((l, t, u, v)) = packet::intersect4::<ANY>(pk, r, hit.t) {
+                    *hit = Hit { t, u, v, shape: pk.shape[l], prim: pk.prim[l], instance };
+                    if ANY {
+                        return true;
                     }
+                    found = true;
                 }
-                KIND_ANALYTIC => {
-                    if let Some(h) = self.analytic[p.prim as usize].intersect(r.o, r.d, hit.t) {
-                        *hit = Hit { t: h.t, u: 0.0, v: 0.0, shape: p.shape, prim: 0, instance };
-                        if ANY {
-                            return true;
+                continue;
+            }
+            for l in 0..4 {
+                match pk.kind[l] {
+                    KIND_ANALYTIC => {
+                        if let Some(h) = self.analytic[pk.prim[l] as usize].intersect(r.o, r.d, hit.t) {
+                            *hit = Hit { t: h.t, u: 0.0, v: 0.0, shape: pk.shape[l], prim: 0, instance };
+                            if ANY {
+                                return true;
+                            }
+                            found = true;
                         }
-                        found = true;
                     }
-                }
-                _ => {
-                    let o = &self.objects[p.prim as usize];
-                    let m = o.to_object(time);
-                    let lr = RayPrep::new(m.point(r.o), m.vector(r.d));
-                    if self.traverse::<ANY>(&self.blases[o.blas as usize], &lr, time, hit, o.instance) {
-                        if ANY {
-                            return true;
+                    KIND_OBJECT => {
+                        let o = &self.objects[pk.prim[l] as usize];
+                        let m = o.to_object(time);
+                        let lr = RayPrep::new(m.point(r.o), m.vector(r.d));
+                        if self.traverse::<ANY>(&self.blases[o.blas as usize], &lr, time, hit, o.instance) {
+                            if ANY {
+                                return true;
+                            }
+                            found = true;
                         }
-                        found = true;
                     }
+                    _ => {}
                 }
             }
         }
@@ -560,8 +570,9 @@ impl Geometry {
             return false;
         }
         let p4 = Prep4::new(r);
-        // (child code, primitive count, entry distance)
-        let mut stack = [(0u32, 0u32, 0.0f32); 3 * bvh::MAX_DEPTH + 8];
+        // (child code, primitive count, entry distance); left uninitialised: zeroing 2 KB per
+        // ray showed up in profiles. Only entries below `sp` are ever read.
+        let mut stack: [std::mem::MaybeUninit<(u32, u32, f32)>; STACK] = [std::mem::MaybeUninit::uninit(); STACK];
         let mut sp = 0usize;
         let (mut code, mut count) = (0u32, 0u32);
         let mut found = false;
@@ -572,6 +583,19 @@ impl Geometry {
                 if mask != 0 {
                     let first = mask.trailing_zeros() as usize;
                     if mask & (mask - 1) == 0 {
+                        code = n.child[first];
+                        count = n.count[first];
+                        continue;
+                    }
+                    if ANY {
+                        // Any hit ends the query: order does not matter, push all but the first.
+                        let mut m = mask & (mask - 1);
+                        while m != 0 {
+                            let i = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            stack[sp] = std::mem::MaybeUninit::new((n.child[i], n.count[i], t[i]));
+                            sp += 1;
+                        }
                         code = n.child[first];
                         count = n.count[first];
                         continue;
@@ -594,7 +618,7 @@ impl Geometry {
                     }
                     // hits is sorted farthest first; the last is the nearest.
                     for e in &hits[..k - 1] {
-                        stack[sp] = *e;
+                        stack[sp] = std::mem::MaybeUninit::new(*e);
                         sp += 1;
                     }
                     code = hits[k - 1].0;
@@ -603,7 +627,7 @@ impl Geometry {
                 }
             } else if code != EMPTY {
                 let a = (code & !LEAF) as usize;
-                if self.leaf::<ANY>(&bvh.prims[a..a + count as usize], r, time, hit, instance) {
+                if self.leaf::<ANY>(&bvh.packets[a..a + count as usize], r, time, hit, instance) {
                     if ANY {
                         return true;
                     }
@@ -616,7 +640,8 @@ impl Geometry {
                     return found;
                 }
                 sp -= 1;
-                let (c, n, t) = stack[sp];
+                // SAFETY: every slot below the stack pointer was written by a push.
+                let (c, n, t) = unsafe { stack[sp].assume_init() };
                 if t <= hit.t {
                     code = c;
                     count = n;

@@ -98,11 +98,12 @@ pub fn intersect(v0: &[f32; 3], v1: &[f32; 3], v2: &[f32; 3], r: &RayPrep, t_max
     } else if t_scaled >= 0.0 || t_scaled <= t_max * det {
         return None;
     }
-    let inv = 1.0 / det;
-    let t = t_scaled * inv;
+    // Division (not t_scaled * (1/det)) so the 4-wide test gives bit-identical distances.
+    let t = t_scaled / det;
     if !(t > 0.0) {
         return None;
     }
+    let inv = 1.0 / det;
     Some((t, v * inv, w * inv))
 }
 
