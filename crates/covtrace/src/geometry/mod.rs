@@ -565,6 +565,23 @@ impl Geometry {
     /// nearest hit child is visited next and the others are pushed farthest first with their
     /// entry distances (skipped when popped behind a closer hit).
     fn traverse<const ANY: bool>(&self, bvh: &Bvh, r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked above).
+            return unsafe { self.traverse_avx2::<ANY>(bvh, r, time, hit, instance) };
+        }
+        self.traverse_impl::<ANY>(bvh, r, time, hit, instance)
+    }
+
+    /// The same traversal compiled with AVX2 (VEX-encoded SSE: fewer register copies).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn traverse_avx2<const ANY: bool>(&self, bvh: &Bvh, r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
+        self.traverse_impl::<ANY>(bvh, r, time, hit, instance)
+    }
+
+    #[inline(always)]
+    fn traverse_impl<const ANY: bool>(&self, bvh: &Bvh, r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
         let nodes = &bvh.nodes[..];
         if nodes.is_empty() {
             return false;
