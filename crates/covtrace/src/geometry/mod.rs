@@ -605,16 +605,18 @@ impl Geometry {
                         continue;
                     }
                     if ANY {
-                        // Any hit ends the query: order does not matter, push all but the first.
+                        // Any hit ends the query: visit the nearest child, push the rest unsorted.
+                        let mut near = first;
                         let mut m = mask & (mask - 1);
                         while m != 0 {
                             let i = m.trailing_zeros() as usize;
                             m &= m - 1;
-                            stack[sp] = std::mem::MaybeUninit::new((n.child[i], n.count[i], t[i]));
+                            let far = if t[i] < t[near] { std::mem::replace(&mut near, i) } else { i };
+                            stack[sp] = std::mem::MaybeUninit::new((n.child[far], n.count[far], t[far]));
                             sp += 1;
                         }
-                        code = n.child[first];
-                        count = n.count[first];
+                        code = n.child[near];
+                        count = n.count[near];
                         continue;
                     }
                     // Two or more: sort the hit children by entry distance, push all but the nearest.

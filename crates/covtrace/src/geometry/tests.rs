@@ -208,6 +208,25 @@ fn instances_of_a_group_are_hit_with_their_transforms() {
     assert!(g.occluded(&down(3.0, 20.0)) && !g.occluded(&down(3.0, 21.0)));
 }
 
+#[test]
+fn moving_instance_is_hit_where_it_is_at_the_ray_time() {
+    let keys = vec![(0.0, Transform::IDENTITY), (1.0, Transform::translate([0.0, 0.0, -4.0]))];
+    let shapes = vec![mesh_desc(crate::shapes::cube::mesh())];
+    let g = Geometry::build(shapes, vec![vec![0]], vec![(0, AnimatedTransform::new(keys))], (0.0, 1.0));
+    for (time, top) in [(0.0f32, 1.0f32), (0.5, -1.0), (1.0, -3.0)] {
+        let r = Ray::new(vec3(0.2, 0.3, 10.0), -Vec3::Z, time);
+        let h = g.intersect(&r).expect("the moving cube is always below the ray");
+        assert_eq!(h.instance, 0);
+        assert!((h.t - (10.0 - top)).abs() < 1e-4, "time {time}: t {}", h.t);
+        let si = g.interaction(&r, &h);
+        assert!((si.p.z - top).abs() < 1e-4 && (si.ng - Vec3::Z).length() < 1e-5);
+    }
+    // Segments ending above the cube at its time miss, though the swept bounds are crossed.
+    assert!(!g.occluded(&Ray::segment(vec3(0.2, 0.3, 10.0), -Vec3::Z, 8.5, 0.0)), "top at z = 1 is 9 away");
+    assert!(!g.occluded(&Ray::segment(vec3(0.2, 0.3, 10.0), -Vec3::Z, 8.5, 1.0)));
+    assert!(g.occluded(&Ray::segment(vec3(0.2, 0.3, 10.0), -Vec3::Z, 9.5, 0.0)));
+}
+
 /// Every analytic kind and a transformed mesh: closed-form areas, samples on the surface and
 /// reachable by rays, uniformity, and dp_du/dp_dv against finite differences.
 #[test]

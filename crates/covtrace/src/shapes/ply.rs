@@ -5,8 +5,8 @@
 //! or face property becomes "vertex_<name>" / "face_<name>" (one float per element).
 //!
 //! XML parameters: `filename` (string), `to_world` (transform or animation),
-//! `face_normals` (bool, false), `flip_normals` (bool, false),
-//! `flip_tex_coords` (bool, false: v becomes 1 - v).
+//! `face_normals` (bool, false), `flip_normals` (bool, false). (Unlike `obj`, no
+//! `flip_tex_coords`, as in Mitsuba 3.)
 use super::reader::Reader;
 use crate::error::{Error, Result};
 use crate::geometry::{Attribute, Mesh, ShapeDesc};
@@ -17,8 +17,7 @@ use std::path::Path;
 pub fn load(node: &Node) -> Result<ShapeDesc> {
     let path = super::mesh_file(node)?;
     let face_normals = node.boolean("face_normals", false)?;
-    let flip_tex = node.boolean("flip_tex_coords", false)?;
-    let mesh = read(&path, flip_tex).map_err(|e| e.with_loc(&node.loc))?;
+    let mesh = read(&path, false).map_err(|e| e.with_loc(&node.loc))?;
     super::mesh_shape(node, mesh, face_normals)
 }
 
