@@ -12,7 +12,7 @@
 //! t_max = 1 - 1e-4). Intersections report only t in (0, t_max).
 pub mod analytic;
 pub mod bvh;
-pub mod bvh4;
+pub mod bvh8;
 pub mod packet;
 pub mod triangle;
 #[cfg(test)]
@@ -20,7 +20,7 @@ mod tests;
 
 use crate::math::{vec2, AnimatedTransform, Bbox3, Frame, Ray, Transform, Vec2, Vec3};
 use analytic::{Affine, Analytic, Kind};
-use bvh4::{Node4, Prep4, EMPTY, LEAF};
+use bvh8::{Node8, Prep8, EMPTY, LEAF};
 use packet::{Packet, Prim, KIND_ANALYTIC, KIND_OBJECT, KIND_TRIANGLE};
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -181,24 +181,25 @@ pub struct GeometryStats {
     pub build_seconds: f64,
 }
 
-/// Traversal stack entries: each 4-wide node pushes at most 3, one per level of the tree.
-const STACK: usize = 3 * bvh::MAX_DEPTH + 8;
+/// Traversal stack entries: each 8-wide node pushes at most 7, one per level of the tree
+/// (a level of the 8-wide tree spans at least one of the binary tree).
+const STACK: usize = (bvh8::W - 1) * bvh::MAX_DEPTH + 8;
 
 #[derive(Default)]
 struct Bvh {
-    nodes: Vec<Node4>,
+    nodes: Vec<Node8>,
     packets: Vec<Packet>,
 }
 
 impl Bvh {
     fn build(prims: Vec<Prim>, bounds: &[Bbox3]) -> Bvh {
         let (bin, order) = bvh::build(bounds);
-        let mut nodes = bvh4::collapse(&bin);
+        let mut nodes = bvh8::collapse(&bin);
         // Leaf slots now reference leaf-order primitive ranges; repack them into packets.
         let mut packets = Vec::with_capacity(prims.len() / 3 + 1);
         let mut leaf: Vec<Prim> = Vec::new();
         for n in nodes.iter_mut() {
-            for s in 0..4 {
+            for s in 0..bvh8::W {
                 let c = n.child[s];
                 if c == EMPTY || c & LEAF == 0 {
                     continue;
@@ -218,7 +219,7 @@ impl Bvh {
         self.nodes.first().map(|n| n.bbox()).unwrap_or(Bbox3::EMPTY)
     }
     fn memory(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node4>() + self.packets.capacity() * std::mem::size_of::<Packet>()
+        self.nodes.capacity() * std::mem::size_of::<Node8>() + self.packets.capacity() * std::mem::size_of::<Packet>()
     }
 }
 
@@ -570,23 +571,30 @@ impl Geometry {
             // SAFETY: the CPU supports AVX2 (checked above).
             return unsafe { self.traverse_avx2::<ANY>(bvh, r, time, hit, instance) };
         }
-        self.traverse_impl::<ANY>(bvh, r, time, hit, instance)
+        self.traverse_impl::<ANY, false>(bvh, r, time, hit, instance)
     }
 
-    /// The same traversal compiled with AVX2 (VEX-encoded SSE: fewer register copies).
+    /// The same traversal compiled with AVX2: 8-wide box tests in one instruction each.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn traverse_avx2<const ANY: bool>(&self, bvh: &Bvh, r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
-        self.traverse_impl::<ANY>(bvh, r, time, hit, instance)
+        self.traverse_impl::<ANY, true>(bvh, r, time, hit, instance)
     }
 
     #[inline(always)]
-    fn traverse_impl<const ANY: bool>(&self, bvh: &Bvh, r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
+    fn traverse_impl<const ANY: bool, const AVX: bool>(
+        &self,
+        bvh: &Bvh,
+        r: &RayPrep,
+        time: f32,
+        hit: &mut Hit,
+        instance: u32,
+    ) -> bool {
         let nodes = &bvh.nodes[..];
         if nodes.is_empty() {
             return false;
         }
-        let p4 = Prep4::new(r);
+        let p8 = Prep8::new(r);
         // (child code, primitive count, entry distance); left uninitialised: zeroing 2 KB per
         // ray showed up in profiles. Only entries below `sp` are ever read.
         let mut stack: [std::mem::MaybeUninit<(u32, u32, f32)>; STACK] = [std::mem::MaybeUninit::uninit(); STACK];
@@ -596,7 +604,7 @@ impl Geometry {
         loop {
             if code & LEAF == 0 {
                 let n = &nodes[code as usize];
-                let (mask, t) = bvh4::hit4(n, &p4, hit.t);
+                let (mask, t) = box_test::<AVX>(n, &p8, hit.t);
                 if mask != 0 {
                     let first = mask.trailing_zeros() as usize;
                     if mask & (mask - 1) == 0 {
@@ -620,7 +628,7 @@ impl Geometry {
                         continue;
                     }
                     // Two or more: sort the hit children by entry distance, push all but the nearest.
-                    let mut hits = [(0u32, 0u32, 0.0f32); 4];
+                    let mut hits = [(0u32, 0u32, 0.0f32); bvh8::W];
                     let mut k = 0;
                     let mut m = mask;
                     while m != 0 {
@@ -802,6 +810,25 @@ impl Geometry {
         }
         let area = self.surface_area(shape, time);
         PositionSample { p: ls.p, n: ls.ng, uv: ls.uv, pdf: if area > 0.0 { 1.0 / area } else { 0.0 } }
+    }
+}
+
+/// The 8-wide slab test: AVX when the caller was compiled for it, else SSE or scalar.
+#[inline(always)]
+fn box_test<const AVX: bool>(n: &Node8, p: &Prep8, t_max: f32) -> (u32, [f32; bvh8::W]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if AVX {
+            // SAFETY: AVX is only requested from the AVX2-compiled traversal, chosen at run time
+            // after checking the CPU.
+            return unsafe { bvh8::hit8_avx(n, p, t_max) };
+        }
+        bvh8::hit8_sse(n, p, t_max)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = AVX;
+        bvh8::hit8_scalar(n, p, t_max)
     }
 }
 
