@@ -1,0 +1,12 @@
+//! Frequency analysis of light transport (Belcour 2012, chapters 3–5.1): the covariance of the local
+//! light-field spectrum, its operators and image-space use. Independent of the renderer (std only).
+//! Conventions (frames, units, matrix sides, 0 and ∞): `docs/frequency-conventions.md`.
+pub mod covariance;
+pub mod image_space;
+pub mod linalg;
+pub mod operators;
+
+#[cfg(test)]
+mod validation;
+
+pub use covariance::{Covariance, CovarianceAccumulator, Ellipse, LocalFrame, MAX_VARIANCE, T, U, V, X, Y};
