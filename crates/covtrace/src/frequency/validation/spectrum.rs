@@ -90,10 +90,16 @@ pub fn amplitude<const D: usize>(grid: &Grid<D>, data: &[f64]) -> Vec<f64> {
 /// border or the spectrum is not resolved (energy in the outer eighth of the band), since the
 /// measurement would then be meaningless.
 pub fn measure_with<const D: usize>(grid: &Grid<D>, data: &[f64], power: bool) -> Mat<D> {
+    measure_opts(grid, data, power, [true; D])
+}
+
+/// [`measure_with`] where the border check is skipped on axes with `check_border[i] == false` (a signal
+/// exactly constant along an axis is periodic there and needs no decay).
+pub fn measure_opts<const D: usize>(grid: &Grid<D>, data: &[f64], power: bool, check_border: [bool; D]) -> Mat<D> {
     let peak = data.iter().fold(0.0f64, |a, v| a.max(v.abs()));
     for (k, v) in data.iter().enumerate() {
         let idx = grid.index(k);
-        if (0..D).any(|i| idx[i] == 0) {
+        if (0..D).any(|i| check_border[i] && idx[i] == 0) {
             assert!(v.abs() <= 2e-3 * peak, "primal signal truncated at the grid border ({} of peak)", v.abs() / peak);
         }
     }
