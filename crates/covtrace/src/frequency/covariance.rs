@@ -197,8 +197,18 @@ impl Covariance {
     /// `Σ' = (Σ⁻¹ + P)⁻¹` with `P = s⁻¹` on `dims` and 0 elsewhere (eq. 4.23 with the correct meaning of
     /// 0), evaluated by Woodbury's identity without inverting `Σ`:
     /// `Σ' = Σ − Σ_{:,d} (Σ_dd + s)⁺ Σ_{d,:}`.
+    /// A kernel with a NaN entry carries no information and is ignored.
     pub fn product_with_spectrum<const K: usize>(&mut self, dims: [usize; K], s: &Mat<K>) {
-        let mut g: Mat<K> = *s;
+        if s.iter().flatten().any(|v| v.is_nan()) {
+            return;
+        }
+        let mut s = *s;
+        for row in s.iter_mut() {
+            for v in row.iter_mut() {
+                *v = v.clamp(-MAX_VARIANCE, MAX_VARIANCE);
+            }
+        }
+        let mut g: Mat<K> = s;
         for a in 0..K {
             for b in 0..K {
                 g[a][b] += self.m[dims[a]][dims[b]];

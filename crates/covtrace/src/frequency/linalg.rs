@@ -215,6 +215,18 @@ pub fn sym_pinv<const N: usize>(m: &Mat<N>, rel_tol: f64) -> Mat<N> {
 
 /// Projects a symmetric matrix onto the positive semi-definite cone (negative eigenvalues → 0).
 pub fn psd_clamp<const N: usize>(m: &Mat<N>) -> Mat<N> {
+    // Fast path: positive definite up to a round-off shift, nothing to clamp (no eigen-decomposition).
+    let mut shifted = *m;
+    symmetrize(&mut shifted);
+    let eps = 1e-12 * trace(&shifted).abs() + 1e-300;
+    for i in 0..N {
+        shifted[i][i] += eps;
+    }
+    if cholesky(&shifted).is_some() {
+        let mut c = *m;
+        symmetrize(&mut c);
+        return c;
+    }
     let (l, v) = sym_eigen(m);
     if l.iter().all(|&x| x >= 0.0) {
         let mut c = *m;

@@ -28,16 +28,23 @@ impl Covariance {
     }
 
     /// Scattering with a Henyey–Greenstein phase function, eqs. 4.30–4.31 (B.2 corrected, see
-    /// [`BrdfSpectrum::henyey_greenstein`]) and 3.74–3.77, after equator alignment with the outgoing
-    /// direction. `sin_alpha` is the sine of the scattering angle.
+    /// [`BrdfSpectrum::henyey_greenstein`]); see [`Covariance::scatter`].
+    pub fn scatter_henyey_greenstein(&mut self, g: f64, sin_alpha: f64) {
+        self.scatter(BrdfSpectrum::henyey_greenstein(g), sin_alpha);
+    }
+
+    /// Scattering by a phase function whose spectrum (as a function of the scattering angle) has
+    /// variance `phase_var`, eqs. 3.72–3.77, after equator alignment with the outgoing direction.
+    /// `sin_alpha` is the sine of the scattering angle.
     /// * planar (|sin α| < [`PLANAR_SCATTERING_SIN`], 3.74–3.75): product with the phase spectrum on both
     ///   angles (the lobe is isotropic about the incident direction there);
     /// * non-planar (3.76–3.77): the outgoing ray crosses the beam obliquely and integrates it along its
     ///   depth, so the outgoing light field no longer varies along the in-plane position: `l̂(0, Ω_y, …)`,
-    ///   i.e. the product with a Dirac on `Ω_x`; then the phase product on the in-plane angle only (its
-    ///   across-plane curvature vanishes to first order).
-    pub fn scatter_henyey_greenstein(&mut self, g: f64, sin_alpha: f64) {
-        let c = BrdfSpectrum::henyey_greenstein(g);
+    ///   i.e. the product with a Dirac on `Ω_x` (the slice of the input at `Ω_x = 0`), then the phase
+    ///   product on the in-plane angle only (its across-plane curvature vanishes to first order).
+    ///   Measured: `oblique_scattering_integrates_the_beam`.
+    pub fn scatter(&mut self, phase_var: f64, sin_alpha: f64) {
+        let c = phase_var;
         if sin_alpha.abs() < PLANAR_SCATTERING_SIN {
             self.product_with_spectrum([U, V], &[[c, 0.0], [0.0, c]]);
         } else {

@@ -648,3 +648,49 @@ fn five_dimensional_chain_matches_measured() {
     c.curvature(&kappa);
     check("5D chain", &g, &m_out, &c.m, EXACT, &[("input", m_in)]);
 }
+
+#[test]
+fn oblique_scattering_integrates_the_beam() {
+    // Flatland beam l_i(x, θ) propagating along +y, scattered towards the direction at α = 60° by a
+    // phase function ρ of the signed scattering angle (a Gaussian lobe, so that the spectrum product is
+    // exact and the test isolates the geometry of 3.73–3.77). The outgoing light field is computed by
+    // brute force: for an outgoing local ray (x_o, θ_o), integrate along it (s) the radiance scattered
+    // at each point P towards it, ∫ l_i(P_x − P_y θ_i, θ_i) ρ(∠out − ∠in) dθ_i, using the exact crossing
+    // of each incident ray with the beam's reference plane.
+    let ci = inv(&[[0.01, 0.002], [0.002, 0.008]]);
+    let li = |x: f64, t: f64| gaussian(&ci, &[x, t]);
+    let sp = 0.08f64;
+    let rho = |a: f64| (-a * a / (2.0 * sp * sp)).exp();
+    let alpha = 60f64.to_radians();
+    let (sa, ca) = alpha.sin_cos();
+    let gin = Grid::new([64, 64], [0.5, 0.5]);
+    let m_in = measure(&gin, &gin.sample(|p| li(p[0], p[1])));
+    let g = Grid::new([32, 64], [0.5, 0.6]);
+    let n_s = 96;
+    let n_t = 96;
+    let out = g.sample(|p| {
+        let (xo, to) = (p[0], p[1]);
+        let w = normalize([sa + to * ca, ca - to * sa, 0.0]);
+        let ang_out = w[0].atan2(w[1]);
+        let p0 = [xo * ca, -xo * sa];
+        let mut acc = 0.0;
+        for i in 0..n_s {
+            let s = -0.8 + 1.6 * (i as f64 + 0.5) / n_s as f64;
+            let px = p0[0] + s * w[0];
+            let py = p0[1] + s * w[1];
+            for j in 0..n_t {
+                let ti = -0.5 + (j as f64 + 0.5) / n_t as f64;
+                acc += li(px - py * ti, ti) * rho(ang_out - alpha - ti.atan());
+            }
+        }
+        acc
+    });
+    // The output is (nearly) constant along x_o: no border check on that axis.
+    let m_out = super::spectrum::measure_opts(&g, &out, false, [false, true]);
+    let mut c = cov(&m_in, [X, U]);
+    c.scatter(1.0 / (4.0 * PI * PI * sp * sp), sa);
+    let mut planar = cov(&m_in, [X, U]);
+    planar.scatter(1.0 / (4.0 * PI * PI * sp * sp), 0.0);
+    // Tolerance 2%: the exact crossing P_x − P_y θ_i and atan are second order over the beam.
+    check("oblique scattering", &g, &m_out, &extract(&c.m, [X, U]), 0.02, &[("planar formula", extract(&planar.m, [X, U]))]);
+}
