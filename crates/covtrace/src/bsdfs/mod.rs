@@ -1,5 +1,7 @@
 //! BSDFs, in Mitsuba's convention: directions in the local shading frame, `wi` toward the
 //! viewer (the side the path came from), `wo` sampled; `eval` includes the cosine |wo.z|.
+#[cfg(test)]
+pub(crate) mod chi2;
 pub mod diffuse;
 
 use crate::error::Result;
