@@ -72,7 +72,7 @@ pub fn permute(i: u32, n: u32, key: u64) -> u32 {
         x = scramble_masked(x, mask, half, key);
         if x < n {
             // A key-chosen rotation on top; still a bijection of 0..n.
-            let r = ((key >> 40) as u32) % n;
+            let r = (((key >> 40) * n as u64) >> 24) as u32;
             return if x >= n - r { x - (n - r) } else { x + r };
         }
     }

@@ -388,3 +388,48 @@ fn same_values_whatever_the_thread_count_and_tile_order() {
         assert_eq!(a, render(kind, 3, true), "{:?}", kind);
     }
 }
+
+#[test]
+fn marginals_are_uniform() {
+    // Chi-square over 128 bins of 65536 values per component; 127 degrees of freedom, whose
+    // 99.99th percentile is about 190, so a correct sampler fails with probability < 1e-4 per
+    // check (stratified ones score far lower).
+    // Without jitter, stratified values sit at stratum centres by design: not uniform.
+    for kind in ALL.into_iter().filter(|k| {
+        !matches!(k, SamplerKind::Stratified { jitter: false } | SamplerKind::MultiJitter { jitter: false })
+    }) {
+        let mut s = Sampler::new(kind, 16);
+        let mut bins = vec![[0u32; 128]; 5];
+        for p in 0..4096u32 {
+            for i in 0..16 {
+                for (c, v) in draw(&mut s, [p % 64, p / 64], i, 4).iter().enumerate().take(5) {
+                    bins[c][(v * 128.0) as usize] += 1;
+                }
+            }
+        }
+        for (c, b) in bins.iter().enumerate() {
+            let e = 65536.0 / 128.0;
+            let chi2: f64 = b.iter().map(|&n| (n as f64 - e).powi(2) / e).sum();
+            assert!(chi2 < 190.0, "{:?} component {}: chi2 = {}", kind, c, chi2);
+        }
+    }
+}
+
+/// Rough cost per 2D sample (run with `--release --ignored --nocapture`).
+#[test]
+#[ignore]
+fn bench_next_2d() {
+    for kind in ALL {
+        let mut s = Sampler::new(kind, 64);
+        let t = std::time::Instant::now();
+        let mut acc = 0f32;
+        let n = 4_000_000u32;
+        for k in 0..n / 8 {
+            s.start_pixel_sample([k % 512, k / 512], k % 64);
+            for _ in 0..8 {
+                acc += s.next_2d().x;
+            }
+        }
+        println!("{:?}: {:.1} ns per next_2d ({})", kind, t.elapsed().as_nanos() as f64 / n as f64, acc);
+    }
+}
