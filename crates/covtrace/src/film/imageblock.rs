@@ -89,25 +89,37 @@ impl ImageBlock {
             self.rejected += 1;
             return false;
         }
+        // Position relative to the first stored pixel (exact in f32: the origin is an integer).
+        let px = pos.x - (self.offset[0] as f32 - self.border as f32);
+        let py = pos.y - (self.offset[1] as f32 - self.border as f32);
+        if let RFilter::Box { radius } = self.filter {
+            if radius == 0.5 {
+                // The one pixel containing the sample.
+                let (fx, fy) = (floor_i(px), floor_i(py));
+                if fx >= 0 && fy >= 0 && fx < self.stored[0] as i32 && fy < self.stored[1] as i32 {
+                    let base = (fy as usize * self.stored[0] as usize + fx as usize) * self.stride();
+                    accumulate(&mut self.data[base..base + 5 + extra.len()], rgb, alpha, extra, 1.0);
+                }
+                return true;
+            }
+        }
         let r = self.filter.radius();
-        // Position relative to the first stored pixel.
-        let px = pos.x as f64 - (self.offset[0] as f64 - self.border as f64);
-        let py = pos.y as f64 - (self.offset[1] as f64 - self.border as f64);
-        let x0 = ((px - r as f64 - 0.5).floor() + 1.0).max(0.0);
-        let x1 = (px + r as f64 - 0.5).floor().min(self.stored[0] as f64 - 1.0);
-        let y0 = ((py - r as f64 - 0.5).floor() + 1.0).max(0.0);
-        let y1 = (py + r as f64 - 0.5).floor().min(self.stored[1] as f64 - 1.0);
+        // Pixels whose centre c satisfies c - r <= p < c + r.
+        let x0 = (floor_i(px - r - 0.5) + 1).max(0);
+        let x1 = floor_i(px + r - 0.5).min(self.stored[0] as i32 - 1);
+        let y0 = (floor_i(py - r - 0.5) + 1).max(0);
+        let y1 = floor_i(py + r - 0.5).min(self.stored[1] as i32 - 1);
         if x0 > x1 || y0 > y1 {
             return true;
         }
-        let (x0, x1, y0, y1) = (x0 as usize, x1 as usize, y0 as usize, y1 as usize);
-        let (nx, ny) = (x1 - x0 + 1, y1 - y0 + 1);
-        let (nx, ny) = (nx.min(self.wx.len()), ny.min(self.wy.len()));
+        let (x0, y0) = (x0 as usize, y0 as usize);
+        let nx = (x1 as usize + 1 - x0).min(self.wx.len());
+        let ny = (y1 as usize + 1 - y0).min(self.wy.len());
         for k in 0..nx {
-            self.wx[k] = self.filter.eval(((x0 + k) as f64 + 0.5 - px) as f32);
+            self.wx[k] = self.filter.eval((x0 + k) as f32 + 0.5 - px);
         }
         for k in 0..ny {
-            self.wy[k] = self.filter.eval(((y0 + k) as f64 + 0.5 - py) as f32);
+            self.wy[k] = self.filter.eval((y0 + k) as f32 + 0.5 - py);
         }
         let stride = self.stride();
         let w_stored = self.stored[0] as usize;
@@ -116,24 +128,35 @@ impl ImageBlock {
             if wy == 0.0 {
                 continue;
             }
-            let row = (y0 + j) * w_stored;
-            for i in 0..nx {
-                let w = self.wx[i] * wy;
-                if w == 0.0 {
-                    continue;
+            let row = &mut self.data[((y0 + j) * w_stored + x0) * stride..((y0 + j) * w_stored + x0 + nx) * stride];
+            for (p, &wx) in row.chunks_exact_mut(stride).zip(&self.wx[..nx]) {
+                let w = wx * wy;
+                if w != 0.0 {
+                    accumulate(p, rgb, alpha, extra, w);
                 }
-                let base = (row + x0 + i) * stride;
-                let p = &mut self.data[base..base + stride];
-                p[0] += rgb.r * w;
-                p[1] += rgb.g * w;
-                p[2] += rgb.b * w;
-                p[3] += alpha * w;
-                for (d, e) in p[4..4 + extra.len()].iter_mut().zip(extra) {
-                    *d += e * w;
-                }
-                p[stride - 1] += w;
             }
         }
         true
     }
+}
+
+/// Add a weighted sample to one stored pixel `p` (R, G, B, A, extras, weight).
+#[inline(always)]
+fn accumulate(p: &mut [f32], rgb: Color, alpha: f32, extra: &[f32], w: f32) {
+    let n = p.len();
+    p[0] += rgb.r * w;
+    p[1] += rgb.g * w;
+    p[2] += rgb.b * w;
+    p[3] += alpha * w;
+    for (d, e) in p[4..n - 1].iter_mut().zip(extra) {
+        *d += e * w;
+    }
+    p[n - 1] += w;
+}
+
+/// floor() as an integer without a libm call (valid for |v| < 2^31).
+#[inline(always)]
+fn floor_i(v: f32) -> i32 {
+    let i = v as i32;
+    i - (v < i as f32) as i32
 }

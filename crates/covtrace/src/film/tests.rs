@@ -687,3 +687,26 @@ fn developed_image_independent_of_block_order_and_threads() {
     };
     assert_eq!(run(1, false), run(3, true));
 }
+
+/// Rough cost per splat (run with `--release --ignored --nocapture`).
+#[test]
+#[ignore]
+fn bench_put() {
+    for f in [
+        RFilter::Box { radius: 0.5 },
+        RFilter::Tent { radius: 1.0 },
+        RFilter::default(),
+        RFilter::Mitchell { b: 1.0 / 3.0, c: 1.0 / 3.0, radius: 2.0 },
+    ] {
+        let film = Film::new(64, 64, f);
+        let mut b = film.block([0, 0], [64, 64]);
+        let mut rng = Rng(1);
+        let pts: Vec<Vec2f> = (0..4096).map(|_| vec2((rng.next() * 64.0) as f32, (rng.next() * 64.0) as f32)).collect();
+        let t = std::time::Instant::now();
+        let n = 2_000_000;
+        for k in 0..n {
+            b.put(pts[k & 4095], rgb(1.0, 0.5, 0.25), &[]);
+        }
+        println!("{:?}: {:.1} ns per put", f, t.elapsed().as_nanos() as f64 / n as f64);
+    }
+}
