@@ -214,14 +214,19 @@ impl Film {
         self.rejected.store(0, Ordering::Relaxed);
     }
 
-    /// Set the crop window (full-film coordinates); clears the film. Panics if it does not fit.
-    pub fn set_crop_window(&mut self, offset: [u32; 2], size: [u32; 2]) {
-        assert!(
-            size[0] >= 1 && size[1] >= 1 && offset[0] + size[0] <= self.width && offset[1] + size[1] <= self.height
-        );
+    /// Set the crop window (full-film coordinates); clears the film.
+    pub fn set_crop_window(&mut self, offset: [u32; 2], size: [u32; 2]) -> Result<()> {
+        let fits = |a: usize| size[a] >= 1 && offset[a] as u64 + size[a] as u64 <= [self.width, self.height][a] as u64;
+        if !(fits(0) && fits(1)) {
+            return Err(Error::new(format!(
+                "crop window offset {:?} size {:?} does not fit in the {}x{} film",
+                offset, size, self.width, self.height
+            )));
+        }
         self.crop_offset = offset;
         self.crop_size = size;
         self.reallocate();
+        Ok(())
     }
 
     /// Names of the extra channels (AOVs) developed after the colour channels; clears the film.

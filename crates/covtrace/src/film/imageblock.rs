@@ -92,6 +92,10 @@ impl ImageBlock {
         // Position relative to the first stored pixel (exact in f32: the origin is an integer).
         let px = pos.x - (self.offset[0] as f32 - self.border as f32);
         let py = pos.y - (self.offset[1] as f32 - self.border as f32);
+        let reach = self.filter.radius() + 1.0;
+        if !(px > -reach && py > -reach && px < self.stored[0] as f32 + reach && py < self.stored[1] as f32 + reach) {
+            return true; // finite but nowhere near this block
+        }
         if let RFilter::Box { radius } = self.filter {
             if radius == 0.5 {
                 // The one pixel containing the sample.

@@ -270,6 +270,10 @@ fn non_finite_samples_are_rejected_and_counted() {
     assert!(!b.put_alpha(vec2(2.5, 1.5), rgb(0.0, 0.0, 1.0), f32::NAN, &[1.0]));
     // Negative finite values are legitimate (e.g. normals in AOVs).
     assert!(b.put(vec2(2.5, 2.5), rgb(-1.0, 0.0, 0.0), &[-3.0]));
+    // Finite positions far off the block store nothing and are not errors.
+    assert!(b.put(vec2(3e9, 1.0), rgb(5.0, 5.0, 5.0), &[1.0]));
+    assert!(b.put(vec2(1.0, -1e30), rgb(5.0, 5.0, 5.0), &[1.0]));
+    assert!(b.put(vec2(-1e30, f32::MAX), rgb(5.0, 5.0, 5.0), &[1.0]));
     assert_eq!(b.rejected(), 5);
     film.put_block(&b);
     assert_eq!(film.rejected_samples(), 5);
@@ -322,6 +326,10 @@ fn crop_window_and_block_geometry() {
     let b = g.block([8, 8], [4, 4]);
     assert_eq!((b.offset, b.size, b.border), ([8, 8], [2, 2], 2));
     assert_eq!(g.tiles(4).len(), 9);
+    let mut g = g;
+    assert!(g.set_crop_window([8, 0], [3, 10]).is_err());
+    g.set_crop_window([8, 1], [2, 9]).unwrap();
+    assert_eq!((g.crop_offset, g.crop_size, g.develop().width), ([8, 1], [2, 9], 2));
 }
 
 #[test]
