@@ -369,3 +369,19 @@ pub fn linear_srgb_to_xyz(c: [f32; 3]) -> [f32; 3] {
         0.019334 * c[0] + 0.119193 * c[1] + 0.950227 * c[2],
     ]
 }
+
+impl std::fmt::Debug for Film {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Film")
+            .field("width", &self.width)
+            .field("height", &self.height)
+            .field("crop_offset", &self.crop_offset)
+            .field("crop_size", &self.crop_size)
+            .field("filter", &self.filter)
+            .field("pixel_format", &self.pixel_format)
+            .field("component_format", &self.component_format)
+            .field("sample_border", &self.sample_border)
+            .field("extra", &self.extra)
+            .finish()
+    }
+}

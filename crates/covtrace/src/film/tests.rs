@@ -718,3 +718,84 @@ fn bench_put() {
         println!("{:?}: {:.1} ns per put", f, t.elapsed().as_nanos() as f64 / n as f64);
     }
 }
+
+/// BMP file from a DIB header, palette/masks and pixel rows (already padded).
+fn bmp_file(dib: &[u8], extra: &[u8], rows: &[u8]) -> Vec<u8> {
+    let off = 14 + dib.len() + extra.len();
+    let mut b = b"BM".to_vec();
+    b.extend(((off + rows.len()) as u32).to_le_bytes());
+    b.extend([0u8; 4]);
+    b.extend((off as u32).to_le_bytes());
+    b.extend(dib);
+    b.extend(extra);
+    b.extend(rows);
+    b
+}
+
+fn info_header(w: i32, h: i32, bpp: u16, compression: u32, colours: u32) -> Vec<u8> {
+    let mut d = 40u32.to_le_bytes().to_vec();
+    d.extend(w.to_le_bytes());
+    d.extend(h.to_le_bytes());
+    d.extend(1u16.to_le_bytes());
+    d.extend(bpp.to_le_bytes());
+    d.extend(compression.to_le_bytes());
+    d.extend([0u8; 12]);
+    d.extend(colours.to_le_bytes());
+    d.extend(0u32.to_le_bytes());
+    d
+}
+
+#[test]
+fn bmp_palette_bitfield_and_top_down_variants() {
+    let dir = scratch("bmpvar");
+    let p = dir.join("t.bmp");
+    // 8-bit palette, 2 colours used, 3x1 top-down (negative height); row padded to 4 bytes.
+    let palette = [10u8, 20, 30, 0, 200, 100, 50, 0]; // B, G, R, reserved
+    std::fs::write(&p, bmp_file(&info_header(3, -1, 8, 0, 2), &palette, &[1, 0, 1, 0])).unwrap();
+    let img = read_image(&p).unwrap();
+    assert_eq!(img.data, [50, 100, 200, 30, 20, 10, 50, 100, 200].map(|v| v as f32 / 255.0).to_vec());
+    // 1-bit palette, 10x2 bottom-up: bits are read most significant first.
+    let palette = [0u8, 0, 0, 0, 255, 255, 255, 0];
+    let rows = [0b1000_0000, 0b0100_0000, 0, 0, 0b0000_0000, 0b0000_0000, 0, 0];
+    std::fs::write(&p, bmp_file(&info_header(10, 2, 1, 0, 0), &palette, &rows)).unwrap();
+    let img = read_image(&p).unwrap();
+    assert_eq!(img.pixel(0, 1), &[1.0, 1.0, 1.0]); // file row 0 = bottom image row
+    assert_eq!(img.pixel(9, 1), &[1.0, 1.0, 1.0]);
+    assert_eq!(img.pixel(1, 1), &[0.0, 0.0, 0.0]);
+    assert_eq!(img.pixel(0, 0), &[0.0, 0.0, 0.0]);
+    // 32-bit BI_BITFIELDS with masks R=0xff000000, G=0x00ff0000, B=0x0000ff00 after the header.
+    let mut masks = Vec::new();
+    for m in [0xff000000u32, 0x00ff0000, 0x0000ff00] {
+        masks.extend(m.to_le_bytes());
+    }
+    let px = 0x11223344u32.to_le_bytes();
+    std::fs::write(&p, bmp_file(&info_header(1, 1, 32, 3, 0), &masks, &px)).unwrap();
+    let img = read_image(&p).unwrap();
+    assert_eq!(img.data, vec![0x11 as f32 / 255.0, 0x22 as f32 / 255.0, 0x33 as f32 / 255.0]);
+    // 16-bit default 5-5-5: 0x7c00 is pure red.
+    std::fs::write(&p, bmp_file(&info_header(1, 1, 16, 0, 0), &[], &[0x00, 0x7c, 0, 0])).unwrap();
+    assert_eq!(read_image(&p).unwrap().data, vec![1.0, 0.0, 0.0]);
+    // RLE is refused with a clear message.
+    std::fs::write(&p, bmp_file(&info_header(1, 1, 8, 1, 0), &[0; 1024], &[0, 0, 0, 0])).unwrap();
+    assert!(read_image(&p).unwrap_err().msg.contains("RLE"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn png_palette_is_expanded() {
+    let dir = scratch("pngpal");
+    let p = dir.join("pal.png");
+    {
+        let f = std::fs::File::create(&p).unwrap();
+        let mut e = png::Encoder::new(std::io::BufWriter::new(f), 2, 1);
+        e.set_color(png::ColorType::Indexed);
+        e.set_depth(png::BitDepth::Eight);
+        e.set_palette(vec![255, 0, 0, 0, 0, 255]);
+        let mut w = e.write_header().unwrap();
+        w.write_image_data(&[1, 0]).unwrap();
+    }
+    let img = read_image(&p).unwrap();
+    assert_eq!(img.channels, vec!["R", "G", "B"]);
+    assert_eq!(img.data, vec![0.0, 0.0, 1.0, 1.0, 0.0, 0.0]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
