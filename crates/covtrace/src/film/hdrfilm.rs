@@ -216,14 +216,19 @@ impl Film {
         self.rejected.store(0, Ordering::Relaxed);
     }
 
-    /// Set the crop window (full-film coordinates); clears the film. Panics if it does not fit.
-    pub fn set_crop_window(&mut self, offset: [u32; 2], size: [u32; 2]) {
-        assert!(
-            size[0] >= 1 && size[1] >= 1 && offset[0] + size[0] <= self.width && offset[1] + size[1] <= self.height
-        );
+    /// Set the crop window (full-film coordinates); clears the film.
+    pub fn set_crop_window(&mut self, offset: [u32; 2], size: [u32; 2]) -> Result<()> {
+        let fits = |a: usize| size[a] >= 1 && offset[a] as u64 + size[a] as u64 <= [self.width, self.height][a] as u64;
+        if !(fits(0) && fits(1)) {
+            return Err(Error::new(format!(
+                "crop window offset {:?} size {:?} does not fit in the {}x{} film",
+                offset, size, self.width, self.height
+            )));
+        }
         self.crop_offset = offset;
         self.crop_size = size;
         self.reallocate();
+        Ok(())
     }
 
     /// An empty film with the same settings and these extra channels.
@@ -385,4 +390,20 @@ pub fn linear_srgb_to_xyz(c: [f32; 3]) -> [f32; 3] {
         0.212671 * c[0] + 0.715160 * c[1] + 0.072169 * c[2],
         0.019334 * c[0] + 0.119193 * c[1] + 0.950227 * c[2],
     ]
+}
+
+impl std::fmt::Debug for Film {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Film")
+            .field("width", &self.width)
+            .field("height", &self.height)
+            .field("crop_offset", &self.crop_offset)
+            .field("crop_size", &self.crop_size)
+            .field("filter", &self.filter)
+            .field("pixel_format", &self.pixel_format)
+            .field("component_format", &self.component_format)
+            .field("sample_border", &self.sample_border)
+            .field("extra", &self.extra)
+            .finish()
+    }
 }
