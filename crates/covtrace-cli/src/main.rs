@@ -44,7 +44,7 @@ fn render(a: &RenderArgs) -> Result<(), String> {
     let opts = RenderOptions { spp: a.spp, time_budget: a.time, threads: a.threads, seed: a.seed };
     let bar = progress::Bar::new(!a.quiet, a.time);
     let res = scene.integrator.render(&scene, &opts, &bar).map_err(|e| e.to_string())?;
-    covtrace::film::image_io::write_image(&out, &res.image).map_err(|e| e.to_string())?;
+    covtrace::film::image_io::write_image_as(&out, &res.image, scene.film.component_format).map_err(|e| e.to_string())?;
     if !a.quiet {
         eprintln!(
             "covtrace: wrote {} ({}x{}, {} spp, {:.2} s, {:.2} Msamples/s, {} rejected samples)",
