@@ -566,6 +566,10 @@ impl Geometry {
     /// nearest hit child is visited next and the others are pushed farthest first with their
     /// entry distances (skipped when popped behind a closer hit).
     fn traverse<const ANY: bool>(&self, bvh: &Bvh, r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
+        #[cfg(all(target_arch = "x86_64", test))]
+        if tests::FORCE_BASELINE.with(|f| f.get()) {
+            return self.traverse_impl::<ANY, false>(bvh, r, time, hit, instance);
+        }
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked above).

@@ -3,6 +3,11 @@ use crate::math::{vec3, warp};
 use crate::shapes::test_util::shared_file;
 use std::f32::consts::PI;
 
+thread_local! {
+    /// Makes this thread's traversals take the baseline (SSE) path even on AVX2 machines.
+    pub static FORCE_BASELINE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
 struct Rng(u64);
 impl Rng {
     fn f(&mut self) -> f32 {
@@ -55,6 +60,16 @@ fn random_ray_at(rng: &mut Rng, b: &Bbox3) -> Ray {
 
 #[test]
 fn bunny_bvh_matches_brute_force_and_any_hit_agrees() {
+    bunny_vs_brute_force();
+}
+
+#[test]
+fn baseline_traversal_matches_brute_force_too() {
+    FORCE_BASELINE.with(|f| f.set(true));
+    bunny_vs_brute_force();
+}
+
+fn bunny_vs_brute_force() {
     let Some(m) = bunny() else { return };
     let m2 = m.clone();
     let g = Geometry::build(vec![mesh_desc(m)], vec![], vec![], (0.0, 1.0));
