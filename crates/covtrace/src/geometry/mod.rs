@@ -523,7 +523,7 @@ impl Geometry {
     fn leaf<const ANY: bool>(&self, packets: &[Packet], r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
         let mut found = false;
         for pk in packets {
-            if pk.triangles != 0 {
+            if pk.is_triangles() {
                 if let Some((l, t, u, v)) = packet::intersect4::<ANY>(pk, r, hit.t) {
                     *hit = Hit { t, u, v, shape: pk.shape[l], prim: pk.prim[l], instance };
                     if ANY {

@@ -17,13 +17,11 @@ pub struct Packet {
     pub shape: [u32; 4],
     /// Triangle index, or the analytic/object table index for references.
     pub prim: [u32; 4],
+    /// Lane kinds; lane 0 is always used, so `kind[0]` tells a triangle packet.
     pub kind: [u32; 4],
-    /// Whether this is a triangle packet.
-    pub triangles: u32,
-    _pad: [u32; 3],
 }
 
-const _: () = assert!(std::mem::size_of::<Packet>() == 256);
+const _: () = assert!(std::mem::size_of::<Packet>() == 192);
 
 impl Packet {
     pub const EMPTY: Packet = Packet {
@@ -31,9 +29,11 @@ impl Packet {
         shape: [u32::MAX; 4],
         prim: [0; 4],
         kind: [KIND_EMPTY; 4],
-        triangles: 0,
-        _pad: [0; 3],
     };
+    #[inline(always)]
+    pub fn is_triangles(&self) -> bool {
+        self.kind[0] == KIND_TRIANGLE
+    }
     #[inline]
     pub fn vertex(&self, lane: usize, k: usize) -> [f32; 3] {
         [self.v[3 * k][lane], self.v[3 * k + 1][lane], self.v[3 * k + 2][lane]]
@@ -54,7 +54,7 @@ pub fn pack(prims: &[Prim], out: &mut Vec<Packet>) {
     let tris: Vec<&Prim> = prims.iter().filter(|p| p.kind == KIND_TRIANGLE).collect();
     let refs: Vec<&Prim> = prims.iter().filter(|p| p.kind != KIND_TRIANGLE).collect();
     for chunk in tris.chunks(4) {
-        let mut pk = Packet { triangles: 1, ..Packet::EMPTY };
+        let mut pk = Packet::EMPTY;
         for (l, p) in chunk.iter().enumerate() {
             for k in 0..3 {
                 for a in 0..3 {
