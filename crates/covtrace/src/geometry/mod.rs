@@ -4,12 +4,17 @@
 //! transforms, and *objects*. An object is an object-space BVH plus a transform: one per
 //! instance (sharing its shapegroup's BVH) and one per shape with an animated `to_world`.
 //! Object transforms are evaluated at `ray.time`; their top-level bounds cover the shutter.
+//! Every BVH is built by binned SAH (32 bins, rayon-parallel, leaf cost counted in packets of
+//! four), collapsed to 8-wide nodes (one AVX slab test per node), with leaves stored as
+//! packets of four triangles tested at once by the watertight test.
 //!
-//! Spawning rays (no self-intersection): start a ray leaving a surface at
-//! `offset_ray_origin(si.p, si.ng, w)` (w = the new direction), and a shadow ray toward a point
-//! `q` that itself lies on a surface at `offset_ray_origin(q, n_q, -w)` with `t_max` = the
-//! distance times `(1 - 1e-4)` (or offset both ends and keep the direction unnormalised with
-//! t_max = 1 - 1e-4). Intersections report only t in (0, t_max).
+//! Spawning rays (no self-intersection; intersections only report t in (0, t_max)):
+//! - leaving a surface point `si` in direction `w`: origin `offset_ray_origin(si.p, si.ng, w)`;
+//! - shadow ray toward a point `q` on another surface with geometric normal `n_q`: origin `o`
+//!   as above, target `q' = offset_ray_origin(q, n_q, o - q)`, direction `q' - o` (not
+//!   normalised) and `t_max = 1 - 1e-4`; toward a light at infinity, `t_max = inf`.
+//!
+//! The offset scales with the coordinates' magnitude (see `math::ray::RAY_EPSILON`).
 pub mod analytic;
 pub mod bvh;
 pub mod bvh8;

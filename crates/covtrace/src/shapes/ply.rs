@@ -187,11 +187,8 @@ pub fn parse(bytes: &[u8], name: &str, flip_tex_coords: bool) -> Result<Mesh> {
     let body_len = bytes.len() - body;
     let mut mesh = Mesh::default();
     for el in &elements {
-        let min_size: usize = if format == Format::Ascii {
-            2 * el.props.len()
-        } else {
-            el.props.iter().map(|p| if p.list.is_some() { 1 } else { 1 }).sum()
-        };
+        // At least one byte per property in binary, a digit and a separator in ascii.
+        let min_size: usize = if format == Format::Ascii { 2 * el.props.len() } else { el.props.len() };
         if el.count.saturating_mul(min_size.max(1)) > body_len + 1 {
             return Err(Error::new(format!(
                 "{name}: element '{}' claims {} entries but the file body has only {} bytes",
