@@ -39,12 +39,13 @@ impl Covariance {
     }
 
     /// Spatially varying roughness, eqs. 3.50–3.51, first-order model (derived): a Phong exponent
-    /// `s(δx) = s₀ (1 + ε τ(δx))`, with `τ` a zero-mean unit texture of spectrum covariance `sigma_tau`,
-    /// changes the lobe's peak value `(s+1)/(2π)` by the relative amount `a = ε s₀/(s₀+1)`; covtrace
-    /// applies the mean lobe then the texture `τ` with the mixture weight `a/(1+a)` (property 4).
-    /// The angular change of the lobe width is second order and neglected. Not validated by measurement.
+    /// `s(δx) = s₀ (1 + ε τ(δx))`, with `τ` a zero-mean texture bounded by 1 of spectrum covariance
+    /// `sigma_tau`. Angles: the product with the sharpest lobe present, `s₀(1 + |ε|)` (conservative: no
+    /// local lobe is sharper). Space: the lobe's peak value `(s+1)/(2π)` varies by the relative amount
+    /// `a = ε s₀/(s₀+1)`, a texture `τ` of mixture weight `a/(1+a)` (property 4).
+    /// Measured: `varying_roughness_model_against_measured`.
     pub fn reflect_varying_roughness(&mut self, s0: f64, epsilon: f64, sigma_tau: &Mat2) {
-        self.reflect(&BrdfSpectrum::phong(s0));
+        self.reflect(&BrdfSpectrum::phong(s0 * (1.0 + epsilon.abs())));
         let a = (epsilon * s0 / (s0 + 1.0)).abs();
         let w = a / (1.0 + a);
         self.texture(&[[w * sigma_tau[0][0], w * sigma_tau[0][1]], [w * sigma_tau[1][0], w * sigma_tau[1][1]]]);

@@ -694,3 +694,82 @@ fn oblique_scattering_integrates_the_beam() {
     // Tolerance 2%: the exact crossing P_x − P_y θ_i and atan are second order over the beam.
     check("oblique scattering", &g, &m_out, &extract(&c.m, [X, U]), 0.02, &[("planar formula", extract(&planar.m, [X, U]))]);
 }
+
+#[test]
+fn henyey_greenstein_product_uses_equivalent_gaussian() {
+    // Forward scattering of an angular Gaussian light field by HG (g = 0.9): primal convolution in angle
+    // (numerical), against the planar product with the corrected HG covariance. The HG spectrum is
+    // exponential-like, not Gaussian, so the Gaussian product rule of 4.23 is a model here.
+    let g = Grid::new([512], [3.0]);
+    let gg = 0.9f64;
+    let hg = |a: f64| (1.0 - gg * gg) / (4.0 * PI * (1.0 + gg * gg - 2.0 * gg * a.cos()).powf(1.5));
+    let sl = 0.1f64;
+    let input = g.sample(|p| (-p[0] * p[0] / (2.0 * sl * sl)).exp());
+    let out: Vec<f64> = (0..g.len())
+        .map(|k| {
+            let to = g.point(k)[0];
+            (0..g.len()).map(|j| input[j] * hg(to - g.point(j)[0])).sum()
+        })
+        .collect();
+    let m_in = measure(&g, &input);
+    let m_out = measure(&g, &out);
+    let mut c = cov(&m_in, [U]);
+    c.scatter_henyey_greenstein(gg, 0.0);
+    let pred = extract(&c.m, [U]);
+    let e = whitened_error(&g, &m_out, &pred);
+    println!("HG product: measured {m_out:?}, predicted {pred:?}, error {e:.3}");
+    let mut printed = cov(&m_in, [U]);
+    printed.product_with_spectrum([U], &[[BrdfSpectrum::henyey_greenstein_as_printed(gg)]]);
+    let ep = whitened_error(&g, &m_out, &extract(&printed.m, [U]));
+    println!("  with the printed 4.31: {ep:.3}");
+    // Characterises the model rather than an exact identity: measured error 20%, and the prediction is
+    // conservative (HG's spectrum is more peaked than its equivalent Gaussian, so the true product is
+    // narrower). Asserted so a regression in either direction is caught.
+    assert!(pred[0][0] > m_out[0][0] && e < 0.25, "error {e}");
+    assert!(ep > e);
+}
+
+#[test]
+fn varying_roughness_model_against_measured() {
+    // 3.50: l_o(x, θ_o) = ∫ l(x, θ) ρ_{s(x)}(θ_o − θ) dθ with a normalised Phong lobe
+    // (s+1)/(2π) cosˢ and s(x) = s₀(1 + ε cos 2πfx), by numerical integration on the grid.
+    for (s0, eps, f) in [(40.0, 0.3, 5.0), (100.0, 0.15, 3.0), (60.0, 0.5, 4.0)] {
+        let g = Grid::new([64, 64], [1.0, 1.0]);
+        let ci = inv(&[[0.03, 0.005], [0.005, 0.02]]);
+        let l = |p: &[f64; 2]| gaussian(&ci, p);
+        let input = g.sample(l);
+        let out: Vec<f64> = (0..g.len())
+            .map(|k| {
+                let p = g.point(k);
+                let row = g.index(k)[0];
+                let s = s0 * (1.0 + eps * (2.0 * PI * f * p[0]).cos());
+                (0..64).map(|j| input[row * 64 + j] * (s + 1.0) / (2.0 * PI) * (p[1] - g.point(row * 64 + j)[1]).cos().max(0.0).powf(s)).sum()
+            })
+            .collect();
+        let m_in = measure(&g, &input);
+        let m_out = measure(&g, &out);
+        let mut c = cov(&m_in, [X, U]);
+        c.reflect_varying_roughness(s0, eps, &[[f * f, 0.0], [0.0, 0.0]]);
+        let mut uniform = cov(&m_in, [X, U]);
+        uniform.reflect(&BrdfSpectrum::phong(s0));
+        // A first-order model (derived, not in the thesis). Angles: the product with the sharpest lobe
+        // present must match within 3% (the lobe-width modulation is a small correction on top).
+        // Space: the weight a/(1+a) uses the narrow-light-field limit of the modulation, d ln A/d ln s =
+        // s/(s+1); for wider light fields the output modulation is smaller (→ 1/2 when the light field
+        // is much wider than the lobe), so for a first-order modulation (ε ≤ 0.3) the prediction must be
+        // conservative, by at most 40% in the added spatial variance.
+        let p = extract(&c.m, [X, U]);
+        let base = extract(&uniform.m, [X, U]);
+        println!("varying roughness s0={s0} ε={eps}: measured {m_out:?}\n  predicted {p:?}");
+        assert!((p[1][1] - m_out[1][1]).abs() < 0.03 * m_out[1][1], "angular part");
+        let (added_p, added_m) = (p[0][0] - base[0][0], m_out[0][0] - base[0][0]);
+        if eps <= 0.3 {
+            assert!(added_p >= added_m && added_p < 1.4 * added_m, "spatial part: predicted +{added_p}, measured +{added_m}");
+        } else {
+            // Beyond first order (ε = 0.5) the harmonics of the modulation add spatial frequency the
+            // model does not have: measured 6% under; asserted within 10%.
+            assert!((added_p - added_m).abs() < 0.1 * added_m, "spatial part: predicted +{added_p}, measured +{added_m}");
+        }
+        assert!(whitened_error(&g, &m_out, &base) > 5.0 * whitened_error(&g, &m_out, &p));
+    }
+}
