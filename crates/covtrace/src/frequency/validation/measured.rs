@@ -773,3 +773,105 @@ fn varying_roughness_model_against_measured() {
         assert!(whitened_error(&g, &m_out, &base) > 5.0 * whitened_error(&g, &m_out, &p));
     }
 }
+
+#[test]
+fn depth_of_field_through_sample_space_matches_lens_integration() {
+    // Flatland thin-lens camera, covariance on the lens plane. A plane at distance D (focus distance F)
+    // carries T(X) = e^{−X²/2σ²}(1 + b cos 2πfX); the light arriving at lens offset x with direction θ
+    // left the plane at X = x − Dθ. The aperture is a Gaussian window of std R_w in x (part of the signal,
+    // so no extra lens window is added). Image: I(p) = ∫ l(x = R l, θ = p/f_px + R l/F) dl, numerically.
+    // Predicted: the measured (x, θ) spectrum → SampleSpace::thin_lens → 5.3 slice over the lens.
+    let (fpx, r, focus, dist) = (100.0, 0.05, 1.0, 2.0);
+    let rw = 0.03;
+    for b in [0.0, 0.4] {
+        // Plane features of 0.03 (1.5 px in the image) against a defocus blur of f_px·R_w·|1/D − 1/F| = 1.5 px.
+        let tex = |xp: f64| (-xp * xp / (2.0 * 0.0009)).exp() * (1.0 + b * (2.0 * PI * 20.0 * xp).cos());
+        let l = |x: f64, t: f64| tex(x - dist * t) * (-x * x / (2.0 * rw * rw)).exp();
+        let g = Grid::new([64, 256], [0.14, 0.3]);
+        let m_lf = measure(&g, &g.sample(|p| l(p[0], p[1])));
+        let gi = Grid::new([128], [16.0]);
+        let n_l = 400;
+        let img = gi.sample(|p| {
+            (0..n_l)
+                .map(|i| {
+                    let lu = -3.0 + 6.0 * (i as f64 + 0.5) / n_l as f64;
+                    l(r * lu, p[0] / fpx + r * lu / focus)
+                })
+                .sum()
+        });
+        let m_img = measure(&gi, &img);
+        let ss = image_space::SampleSpace::thin_lens([fpx, fpx], r, focus, 1.0).expect("valid camera");
+        let sigma_s = ss.to_samples(&cov(&m_lf, [X, U]));
+        let pred = image_space::image_covariance_with_windows(&sigma_s, 0.0, 0.0);
+        // Pinhole rival: the same light field seen through a pinhole at the lens centre (no defocus blur).
+        let pin = image_space::SampleSpace::thin_lens([fpx, fpx], 0.0, focus, 1.0).expect("valid camera");
+        let pred_pin = image_space::image_covariance_with_windows(&pin.to_samples(&cov(&m_lf, [X, U])), 0.0, 0.0);
+        if b == 0.0 {
+            // Gaussian spectrum: the whole chain (travel shear, sample-space map, slice) is exact.
+            check("depth of field", &gi, &m_img, &[[pred[0][0]]], EXACT, &[("pinhole", [[pred_pin[0][0]]])]);
+        } else {
+            // Textured plane: the defocus blur (1.5 px) wipes out the texture lobes (0.4 cycles/px), but
+            // the single equivalent Gaussian of the three-lobe spectrum, once sliced, keeps part of their
+            // variance (the mono-modal limit of §4.4). Measured: prediction 55% above the measured image
+            // variance, i.e. conservative (filters smaller than needed, never blurring the texture).
+            println!("textured depth of field: measured {:?}, predicted {:?}", m_img[0][0], pred[0][0]);
+            assert!(pred[0][0] > m_img[0][0] && pred[0][0] < 2.0 * m_img[0][0]);
+        }
+    }
+}
+
+#[test]
+fn frames_follow_the_operators() {
+    // Frame bookkeeping (no spectrum): rotation, alignment, symmetry and projections keep orthonormal
+    // right-handed frames with the documented axes.
+    let mut c = Covariance::zero(LocalFrame::from_z_x([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]));
+    c.rotate_frame(0.3);
+    assert!((c.frame.x[0] - 0.3f64.cos()).abs() < 1e-12 && (c.frame.x[1] - 0.3f64.sin()).abs() < 1e-12);
+    // A world-fixed point at old coordinates (1, 0) has new coordinates Rᵀ(1, 0) = (cos, −sin).
+    assert!((crate::frequency::covariance::dot([1.0, 0.0, 0.0], c.frame.y) + 0.3f64.sin()).abs() < 1e-12);
+    let o = normalize([0.2, 0.7, 0.5]);
+    c.align_equator(o);
+    let ot = normalize([o[0], o[1], 0.0]);
+    assert!((crate::frequency::covariance::dot(c.frame.x, ot) - 1.0).abs() < 1e-12);
+    let n = normalize([0.1, -0.3, 1.0]);
+    let mut d = Covariance::zero(LocalFrame::from_z(normalize([0.3, 0.2, -1.0])));
+    d.project_on_surface(n);
+    assert!(crate::frequency::covariance::dot(d.frame.x, n).abs() < 1e-12);
+    assert!((crate::frequency::covariance::dot(d.frame.z, n) + 1.0).abs() < 1e-12);
+    d.symmetry();
+    assert!((crate::frequency::covariance::dot(d.frame.z, n) - 1.0).abs() < 1e-12);
+    let out = normalize([-0.4, 0.1, 1.0]);
+    d.project_from_surface(out);
+    assert!((crate::frequency::covariance::dot(d.frame.z, out) - 1.0).abs() < 1e-12);
+    for f in [c.frame, d.frame] {
+        let cr = crate::frequency::covariance::cross(f.x, f.y);
+        for k in 0..3 {
+            assert!((cr[k] - f.z[k]).abs() < 1e-12);
+        }
+    }
+}
+
+#[test]
+fn windows_are_finite_and_only_where_they_apply() {
+    let fr = frame();
+    // Critical angle: only from the denser side, growing as the incidence approaches θ_c.
+    let mut a = Covariance::zero(fr);
+    a.refract_specular(1.0, 1.5, 0.8, 0.9);
+    assert_eq!(a.m[U][U], 0.0);
+    let theta_c = (1.0f64 / 1.5).asin();
+    let mut far = Covariance::zero(fr);
+    far.refract_specular(1.5, 1.0, (theta_c - 0.3).cos(), 0.5);
+    let mut near = Covariance::zero(fr);
+    near.refract_specular(1.5, 1.0, (theta_c - 0.01).cos(), 0.5);
+    assert!(near.m[U][U] > 10.0 * far.m[U][U] && far.m[U][U] > 0.0);
+    let mut at = Covariance::zero(fr);
+    at.refract_specular(1.5, 1.0, theta_c.cos(), 0.0);
+    assert!(at.m.iter().flatten().all(|v| v.is_finite()));
+    // Cosine at grazing incidence: the horizon window dominates, finite.
+    let mut g = Covariance::zero(fr);
+    g.cosine(1e-9);
+    let mut n0 = Covariance::zero(fr);
+    n0.cosine(1.0);
+    assert!(g.m[U][U].is_finite() && g.m[U][U] > 100.0 * n0.m[U][U]);
+    assert!((n0.m[V][V] - 1.0 / (4.0 * PI * PI)).abs() < 1e-15);
+}
