@@ -1,6 +1,18 @@
 //! BSDFs, in Mitsuba's convention: directions in the local shading frame, `wi` toward the
 //! viewer (the side the path came from), `wo` sampled; `eval` includes the cosine |wo.z|.
+pub mod conductor;
+pub mod dielectric;
 pub mod diffuse;
+pub mod fresnel;
+pub mod ior;
+pub mod microfacet;
+pub mod plastic;
+pub mod roughconductor;
+pub mod roughdielectric;
+pub mod roughplastic;
+pub mod thindielectric;
+#[cfg(test)]
+mod tests_micro;
 
 use crate::error::Result;
 use crate::geometry::SurfaceInteraction;
@@ -82,12 +94,28 @@ pub trait Bsdf: Send + Sync + std::fmt::Debug {
 }
 
 /// Supported BSDF plugin types, for messages.
-pub const SUPPORTED: &[&str] = &["diffuse"];
+pub const SUPPORTED: &[&str] = &[
+    "diffuse",
+    "conductor",
+    "roughconductor",
+    "dielectric",
+    "thindielectric",
+    "roughdielectric",
+    "plastic",
+    "roughplastic",
+];
 
 /// Build a BSDF plugin node (tag "bsdf"); nested BSDFs and textures come through `loader`.
 pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Bsdf>> {
     let bsdf: Arc<dyn Bsdf> = match node.plugin.as_str() {
         "diffuse" => diffuse::load(node, loader)?,
+        "conductor" => conductor::load(node, loader)?,
+        "roughconductor" => roughconductor::load(node, loader)?,
+        "dielectric" => dielectric::load(node, loader)?,
+        "thindielectric" => thindielectric::load(node, loader)?,
+        "roughdielectric" => roughdielectric::load(node, loader)?,
+        "plastic" => plastic::load(node, loader)?,
+        "roughplastic" => roughplastic::load(node, loader)?,
         _ => return Err(crate::scene::unsupported(node, SUPPORTED)),
     };
     Ok(bsdf)

@@ -1,0 +1,217 @@
+//! `roughplastic`: a diffuse base under a rough dielectric coating, Mitsuba 3's model: the
+//! glossy term is a microfacet dielectric reflection, the diffuse term is
+//! ρ/(1 - Fdr_int) (or ρ/(1 - ρ·Fdr_int) with `nonlinear`) · T(cos θi) T(cos θo) / (π η²), where
+//! T is the rough interface's directional transmittance tabulated at 64 cosines and Fdr_int
+//! the hemispherical average of its internal reflectance (both integrated numerically when
+//! the plugin loads, as Mitsuba does, and cached per (distribution, alpha, eta)). One-sided,
+//! isotropic only. Parameters: `distribution` ("beckmann" default, "ggx"), `alpha` (float,
+//! 0.1; `alpha_u`/`alpha_v` only if equal), `sample_visible` (true), `int_ior`
+//! ("polypropylene"), `ext_ior` ("air"), `diffuse_reflectance` (color or texture, 0.5),
+//! `specular_reflectance` (color or texture, 1), `nonlinear` (false).
+use super::dielectric::opt_eval;
+use super::fresnel::{fresnel_dielectric, reflect_about};
+use super::microfacet::{eval_reflectance, eval_transmittance, load_distribution, Microfacet, MicrofacetType};
+use super::plastic::{coating_eta, specular_sampling_weight};
+use super::{Bsdf, BsdfFlags, BsdfSample, LobeSpectrum, TransportMode};
+use crate::error::{Error, Result};
+use crate::geometry::SurfaceInteraction;
+use crate::math::warp::{square_to_cosine_hemisphere, square_to_cosine_hemisphere_pdf};
+use crate::math::{vec3, Color, Vec2, Vec3};
+use crate::scene::loader::PluginLoader;
+use crate::scene::props::Node;
+use crate::textures::ColorParam;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+
+/// Resolution of the transmittance table over cos θ ∈ [0, 1] (Mitsuba's value).
+pub const TRANSMITTANCE_RES: usize = 64;
+
+/// The rough interface's precomputed terms.
+#[derive(Debug)]
+pub struct CoatingTables {
+    /// T(μ) at μ = i/63 (μ = 1e-6 for i = 0).
+    pub external_transmittance: [f32; TRANSMITTANCE_RES],
+    /// 2 · mean over the same μ of R_int(μ)·μ (Mitsuba's estimate of Fdr from inside).
+    pub internal_reflectance: f32,
+}
+
+impl CoatingTables {
+    pub fn compute(ty: MicrofacetType, alpha: f32, eta: f32) -> CoatingTables {
+        let distr = Microfacet::new(ty, alpha, alpha, true);
+        let mut external_transmittance = [0.0; TRANSMITTANCE_RES];
+        let mut internal = 0.0f64;
+        for (i, t) in external_transmittance.iter_mut().enumerate() {
+            let mu = (i as f32 / (TRANSMITTANCE_RES - 1) as f32).max(1e-6);
+            let wi = vec3((1.0 - mu * mu).sqrt(), 0.0, mu);
+            *t = eval_transmittance(&distr, wi, eta);
+            internal += (eval_reflectance(&distr, wi, 1.0 / eta) * mu) as f64;
+        }
+        CoatingTables { external_transmittance, internal_reflectance: (2.0 * internal / TRANSMITTANCE_RES as f64) as f32 }
+    }
+
+    /// Shared tables, computed once per (distribution, alpha, eta).
+    pub fn cached(ty: MicrofacetType, alpha: f32, eta: f32) -> Arc<CoatingTables> {
+        static CACHE: OnceLock<Mutex<HashMap<(MicrofacetType, u32, u32), Arc<CoatingTables>>>> = OnceLock::new();
+        let key = (ty, alpha.to_bits(), eta.to_bits());
+        let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+        if let Some(t) = cache.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
+            return t.clone();
+        }
+        let t = Arc::new(CoatingTables::compute(ty, alpha, eta));
+        cache.lock().unwrap_or_else(|e| e.into_inner()).insert(key, t.clone());
+        t
+    }
+
+    /// Linear interpolation in the table (Mitsuba's `lerp_gather`).
+    #[inline]
+    pub fn transmittance(&self, cos_theta: f32) -> f32 {
+        let x = cos_theta.clamp(0.0, 1.0) * (TRANSMITTANCE_RES - 1) as f32;
+        let i = (x as usize).min(TRANSMITTANCE_RES - 2);
+        let w1 = x - i as f32;
+        (1.0 - w1) * self.external_transmittance[i] + w1 * self.external_transmittance[i + 1]
+    }
+}
+
+pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Bsdf>> {
+    let eta = coating_eta(node)?;
+    let ty = load_distribution(node)?;
+    let alpha = match (node.float_opt("alpha")?, node.float_opt("alpha_u")?, node.float_opt("alpha_v")?) {
+        (Some(a), None, None) => a as f32,
+        (None, None, None) => 0.1,
+        (None, Some(u), Some(v)) if u == v => u as f32,
+        (None, Some(_), Some(_)) => {
+            return Err(Error::at(&node.loc, format!("{}: anisotropic roughness is not supported by roughplastic", node.describe())))
+        }
+        (Some(_), _, _) => {
+            return Err(Error::at(&node.loc, format!("{}: specify either 'alpha' or 'alpha_u'/'alpha_v'", node.describe())))
+        }
+        _ => return Err(Error::at(&node.loc, format!("{}: both 'alpha_u' and 'alpha_v' must be specified", node.describe()))),
+    };
+    let sample_visible = node.boolean("sample_visible", true)?;
+    let diffuse_reflectance =
+        loader.color_param(node, "diffuse_reflectance", Some(Color::splat(0.5)))?.unwrap_or(ColorParam::Constant(Color::splat(0.5)));
+    let specular_reflectance = loader.color_param(node, "specular_reflectance", None)?;
+    let nonlinear = node.boolean("nonlinear", false)?;
+    node.check_all_used(&[
+        "diffuse_reflectance",
+        "specular_reflectance",
+        "int_ior",
+        "ext_ior",
+        "nonlinear",
+        "distribution",
+        "alpha",
+        "sample_visible",
+    ])?;
+    Ok(Arc::new(RoughPlastic::new(ty, alpha, sample_visible, eta, diffuse_reflectance, specular_reflectance, nonlinear)))
+}
+
+#[derive(Debug)]
+pub struct RoughPlastic {
+    pub distr: Microfacet,
+    pub eta: f32,
+    pub diffuse_reflectance: ColorParam,
+    pub specular_reflectance: Option<ColorParam>,
+    pub nonlinear: bool,
+    pub tables: Arc<CoatingTables>,
+    inv_eta2: f32,
+    specular_sampling_weight: f32,
+}
+
+impl RoughPlastic {
+    pub fn new(
+        ty: MicrofacetType,
+        alpha: f32,
+        sample_visible: bool,
+        eta: f32,
+        diffuse_reflectance: ColorParam,
+        specular_reflectance: Option<ColorParam>,
+        nonlinear: bool,
+    ) -> RoughPlastic {
+        let distr = Microfacet::new(ty, alpha, alpha, sample_visible);
+        // The tables use the clamped roughness and visible sampling, like Mitsuba's.
+        let tables = CoatingTables::cached(ty, distr.alpha_u, eta);
+        let specular_sampling_weight = specular_sampling_weight(&diffuse_reflectance, &specular_reflectance);
+        RoughPlastic {
+            distr,
+            eta,
+            diffuse_reflectance,
+            specular_reflectance,
+            nonlinear,
+            tables,
+            inv_eta2: 1.0 / (eta * eta),
+            specular_sampling_weight,
+        }
+    }
+
+    #[inline]
+    fn prob_specular(&self, cos_theta_i: f32) -> f32 {
+        let t_i = self.tables.transmittance(cos_theta_i);
+        let ps = (1.0 - t_i) * self.specular_sampling_weight;
+        let pd = t_i * (1.0 - self.specular_sampling_weight);
+        ps / (ps + pd)
+    }
+}
+
+impl Bsdf for RoughPlastic {
+    fn flags(&self) -> BsdfFlags {
+        BsdfFlags::GLOSSY_REFLECTION.union(BsdfFlags::DIFFUSE_REFLECTION)
+    }
+    fn eval(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, _: TransportMode) -> Color {
+        if wi.z <= 0.0 || wo.z <= 0.0 {
+            return Color::BLACK;
+        }
+        let h = (wo + wi).normalize();
+        let d = self.distr.eval(h);
+        let f = fresnel_dielectric(wi.dot(h), self.eta).0;
+        let g = self.distr.g(wi, wo, h);
+        let spec = opt_eval(&self.specular_reflectance, si) * (f * d * g / (4.0 * wi.z));
+        let t_i = self.tables.transmittance(wi.z);
+        let t_o = self.tables.transmittance(wo.z);
+        let rho = self.diffuse_reflectance.eval(si);
+        let fdr = self.tables.internal_reflectance;
+        let diff = if self.nonlinear {
+            Color::from_array([rho.r / (1.0 - rho.r * fdr), rho.g / (1.0 - rho.g * fdr), rho.b / (1.0 - rho.b * fdr)])
+        } else {
+            rho / (1.0 - fdr)
+        };
+        spec + diff * (std::f32::consts::FRAC_1_PI * self.inv_eta2 * wo.z * t_i * t_o)
+    }
+    fn pdf(&self, _: &SurfaceInteraction, wi: Vec3, wo: Vec3, _: TransportMode) -> f32 {
+        if wi.z <= 0.0 || wo.z <= 0.0 {
+            return 0.0;
+        }
+        let ps = self.prob_specular(wi.z);
+        let h = (wo + wi).normalize();
+        let p_spec = if self.distr.sample_visible {
+            self.distr.eval(h) * self.distr.g1(wi, h) / (4.0 * wi.z)
+        } else {
+            self.distr.pdf(wi, h) / (4.0 * wo.dot(h))
+        };
+        ps * p_spec + (1.0 - ps) * square_to_cosine_hemisphere_pdf(wo)
+    }
+    fn sample(&self, si: &SurfaceInteraction, wi: Vec3, u1: f32, u2: Vec2, mode: TransportMode) -> Option<BsdfSample> {
+        if wi.z <= 0.0 {
+            return None;
+        }
+        let ps = self.prob_specular(wi.z);
+        let (wo, lobe) = if u1 < ps {
+            let (m, _) = self.distr.sample(wi, u2);
+            (reflect_about(wi, m), BsdfFlags::GLOSSY_REFLECTION)
+        } else {
+            (square_to_cosine_hemisphere(u2), BsdfFlags::DIFFUSE_REFLECTION)
+        };
+        let pdf = self.pdf(si, wi, wo, mode);
+        if !(pdf > 0.0) || !pdf.is_finite() {
+            return None;
+        }
+        let weight = self.eval(si, wi, wo, mode) / pdf;
+        Some(BsdfSample { wo, pdf, weight, lobe, eta: 1.0 })
+    }
+    fn albedo(&self, si: &SurfaceInteraction) -> Color {
+        self.diffuse_reflectance.eval(si)
+    }
+    /// The glossy coating is the sharper of the two lobes: the conservative choice.
+    fn lobe_spectrum(&self, _: &SurfaceInteraction) -> LobeSpectrum {
+        LobeSpectrum::Microfacet { alpha_u: self.distr.alpha_u, alpha_v: self.distr.alpha_v }
+    }
+}
