@@ -1,7 +1,7 @@
 //! Chi-square goodness-of-fit test of a BSDF's sampling routine against its own `pdf`, in the
 //! manner of Mitsuba's chi2 tests: sampled directions are histogrammed over the sphere in
 //! equal-solid-angle cells (cos θ ∈ [-1, 1] × φ ∈ [0, 2π)), expected counts come from the `pdf`
-//! integrated over each cell by composite Simpson quadrature, cells expecting fewer than 5
+//! integrated over each cell by adaptive Simpson quadrature, cells expecting fewer than 5
 //! samples are pooled, and Pearson's statistic gives a p-value. The null hypothesis ("the
 //! sampler draws from `pdf`") is rejected at significance α = 0.01, Šidák-corrected for the
 //! number of tests run. Along the way each sample is checked for weight == eval / pdf and
@@ -130,14 +130,16 @@ pub(crate) struct Chi2Config {
     /// Cells along cos θ (even, so z = 0 is a cell edge) and along φ.
     pub res_cos: usize,
     pub res_phi: usize,
-    /// Simpson sub-intervals per cell and dimension (even).
+    /// Initial Simpson pieces per cell and dimension before adaptive refinement.
     pub simpson: usize,
+    /// Target quadrature error of each cell's expected count.
+    pub eps: f64,
     pub seed: u64,
 }
 
 impl Default for Chi2Config {
     fn default() -> Chi2Config {
-        Chi2Config { samples: 200_000, res_cos: 20, res_phi: 40, simpson: 12, seed: 7 }
+        Chi2Config { samples: 200_000, res_cos: 20, res_phi: 40, simpson: 4, eps: 0.05, seed: 7 }
     }
 }
 
@@ -169,14 +171,32 @@ fn cell_of(w: Vec3, cfg: &Chi2Config) -> usize {
     iz * cfg.res_phi + ip
 }
 
-fn simpson_weight(i: usize, n: usize) -> f64 {
-    if i == 0 || i == n {
-        1.0
-    } else if i % 2 == 1 {
-        4.0
-    } else {
-        2.0
+/// ∫_a^b f by adaptive Simpson on `pieces` initial sub-intervals (so narrow peaks are not
+/// missed), to absolute error about `eps`.
+fn integrate(f: &mut dyn FnMut(f64) -> f64, a: f64, b: f64, eps: f64, pieces: usize) -> f64 {
+    let h = (b - a) / pieces as f64;
+    let mut sum = 0.0;
+    for i in 0..pieces {
+        let (x0, x1) = (a + h * i as f64, a + h * (i + 1) as f64);
+        let (f0, fm, f1) = (f(x0), f(0.5 * (x0 + x1)), f(x1));
+        let whole = (x1 - x0) / 6.0 * (f0 + 4.0 * fm + f1);
+        sum += simpson_rec(f, x0, x1, f0, fm, f1, whole, eps / pieces as f64, 6);
     }
+    sum
+}
+
+#[allow(clippy::too_many_arguments)]
+fn simpson_rec(f: &mut dyn FnMut(f64) -> f64, a: f64, b: f64, fa: f64, fm: f64, fb: f64, whole: f64, eps: f64, depth: u32) -> f64 {
+    let m = 0.5 * (a + b);
+    let (lm, rm) = (0.5 * (a + m), 0.5 * (m + b));
+    let (flm, frm) = (f(lm), f(rm));
+    let left = (m - a) / 6.0 * (fa + 4.0 * flm + fm);
+    let right = (b - m) / 6.0 * (fm + 4.0 * frm + fb);
+    let delta = left + right - whole;
+    if depth == 0 || delta.abs() <= 15.0 * eps {
+        return left + right + delta / 15.0;
+    }
+    simpson_rec(f, a, m, fa, flm, fm, left, 0.5 * eps, depth - 1) + simpson_rec(f, m, b, fm, frm, fb, right, 0.5 * eps, depth - 1)
 }
 
 fn rel_close(a: f32, b: f32, tol: f32) -> bool {
@@ -191,7 +211,7 @@ pub(crate) fn chi2_test(
     mode: TransportMode,
     cfg: &Chi2Config,
 ) -> Chi2Result {
-    assert!(cfg.res_cos % 2 == 0 && cfg.simpson % 2 == 0 && cfg.res_phi > 0);
+    assert!(cfg.res_cos % 2 == 0 && cfg.simpson > 0 && cfg.res_phi > 0);
     let cells = cfg.res_cos * cfg.res_phi;
     let mut observed = vec![0u64; cells];
     let mut rng = Pcg32::new(cfg.seed, 0x9e37_79b9);
@@ -230,24 +250,22 @@ pub(crate) fn chi2_test(
         }
     }
 
-    // Expected counts: N ∫_cell pdf dω, with dω = dz dφ.
-    let n = cfg.simpson;
+    // Expected counts: N ∫_cell pdf dω, with dω = dz dφ (nested adaptive Simpson).
     let (dz, dphi) = (2.0 / cfg.res_cos as f64, 2.0 * PI / cfg.res_phi as f64);
     let mut expected = vec![0f64; cells];
     let mut integral = 0.0;
+    let pdf_at = |z: f64, phi: f64| {
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        let w = vec3((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32);
+        bsdf.pdf(si, wi, w, mode) as f64
+    };
+    let eps = cfg.eps / cfg.samples as f64;
     for iz in 0..cfg.res_cos {
+        let (z0, z1) = (-1.0 + dz * iz as f64, -1.0 + dz * (iz + 1) as f64);
         for ip in 0..cfg.res_phi {
-            let mut acc = 0.0;
-            for a in 0..=n {
-                let z = -1.0 + dz * (iz as f64 + a as f64 / n as f64);
-                let r = (1.0 - z * z).max(0.0).sqrt();
-                for b in 0..=n {
-                    let phi = dphi * (ip as f64 + b as f64 / n as f64);
-                    let w = vec3((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32);
-                    acc += simpson_weight(a, n) * simpson_weight(b, n) * bsdf.pdf(si, wi, w, mode) as f64;
-                }
-            }
-            let cell_integral = acc * (dz / n as f64 / 3.0) * (dphi / n as f64 / 3.0);
+            let (p0, p1) = (dphi * ip as f64, dphi * (ip + 1) as f64);
+            let mut row = |z: f64| integrate(&mut |phi| pdf_at(z, phi), p0, p1, eps / (z1 - z0), cfg.simpson);
+            let cell_integral = integrate(&mut row, z0, z1, eps, cfg.simpson);
             integral += cell_integral;
             expected[iz * cfg.res_phi + ip] = cell_integral * cfg.samples as f64;
         }
@@ -314,6 +332,7 @@ pub(crate) fn assert_bsdf_sampling_consistent(
     let r = chi2_test(bsdf, si, wi, mode, &Chi2Config::default());
     let level = sidak(ALPHA, tests);
     assert!(r.accepted > 0, "{bsdf:?} wi={wi:?}: no sample succeeded");
+    assert!(!r.impossible_samples, "{bsdf:?} wi={wi:?}: samples where the pdf is zero: {:?}", r.messages);
     assert!(r.inconsistent == 0, "{bsdf:?} wi={wi:?}: {} inconsistent samples: {:?}", r.inconsistent, r.messages);
     assert!(r.pdf_integral <= 1.0 + 1e-3, "{bsdf:?} wi={wi:?}: ∫pdf = {} > 1", r.pdf_integral);
     assert!(

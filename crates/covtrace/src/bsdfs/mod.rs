@@ -3,6 +3,7 @@
 #[cfg(test)]
 pub(crate) mod chi2;
 pub mod diffuse;
+pub mod phong;
 
 use crate::error::Result;
 use crate::geometry::SurfaceInteraction;
@@ -84,12 +85,13 @@ pub trait Bsdf: Send + Sync + std::fmt::Debug {
 }
 
 /// Supported BSDF plugin types, for messages.
-pub const SUPPORTED: &[&str] = &["diffuse"];
+pub const SUPPORTED: &[&str] = &["diffuse", "phong"];
 
 /// Build a BSDF plugin node (tag "bsdf"); nested BSDFs and textures come through `loader`.
 pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Bsdf>> {
     let bsdf: Arc<dyn Bsdf> = match node.plugin.as_str() {
         "diffuse" => diffuse::load(node, loader)?,
+        "phong" => phong::load(node, loader)?,
         _ => return Err(crate::scene::unsupported(node, SUPPORTED)),
     };
     Ok(bsdf)
