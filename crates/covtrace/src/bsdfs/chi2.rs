@@ -6,7 +6,7 @@
 //! sampler draws from `pdf`") is rejected at significance α = 0.01, Šidák-corrected for the
 //! number of tests run. Along the way each sample is checked for weight == eval / pdf and
 //! pdf == `pdf(wo)`, and ∫pdf over the sphere must not exceed 1.
-use super::{Bsdf, TransportMode};
+use super::{Bsdf, BsdfFlags, TransportMode};
 use crate::geometry::SurfaceInteraction;
 use crate::math::{vec2, vec3, Vec3};
 use std::f64::consts::PI;
@@ -150,8 +150,10 @@ pub(crate) struct Chi2Result {
     pub dof: usize,
     /// ∫ pdf over the sphere.
     pub pdf_integral: f64,
-    /// Samples that returned a direction.
+    /// Samples that returned a direction in a smooth lobe.
     pub accepted: usize,
+    /// Samples of delta lobes (not histogrammed: the pdf covers the smooth lobes only).
+    pub delta_samples: usize,
     /// Samples whose weight differs from eval / pdf (relative 1e-3), whose pdf differs from
     /// `pdf(wo)`, or whose direction is not unit length; first few described.
     pub inconsistent: usize,
@@ -215,12 +217,16 @@ pub(crate) fn chi2_test(
     let cells = cfg.res_cos * cfg.res_phi;
     let mut observed = vec![0u64; cells];
     let mut rng = Pcg32::new(cfg.seed, 0x9e37_79b9);
-    let (mut accepted, mut inconsistent) = (0usize, 0usize);
+    let (mut accepted, mut inconsistent, mut delta_samples) = (0usize, 0usize, 0usize);
     let mut messages = Vec::new();
     for _ in 0..cfg.samples {
         let u1 = rng.next_f32();
         let u2 = vec2(rng.next_f32(), rng.next_f32());
         let Some(s) = bsdf.sample(si, wi, u1, u2, mode) else { continue };
+        if s.lobe.has(BsdfFlags::DELTA) {
+            delta_samples += 1;
+            continue;
+        }
         if s.weight.is_black() && s.pdf == 0.0 {
             continue;
         }
@@ -313,6 +319,7 @@ pub(crate) fn chi2_test(
         dof,
         pdf_integral: integral,
         accepted,
+        delta_samples,
         inconsistent,
         messages,
         impossible_samples: impossible,
@@ -361,7 +368,7 @@ pub(crate) fn test_directions() -> [Vec3; 3] {
 mod tests {
     use super::*;
     use crate::bsdfs::diffuse::Diffuse;
-    use crate::bsdfs::{BsdfFlags, BsdfSample, LobeSpectrum};
+    use crate::bsdfs::{BsdfSample, LobeSpectrum};
     use crate::math::warp::{square_to_cosine_hemisphere_pdf, square_to_uniform_sphere};
     use crate::math::{Color, Vec2};
     use crate::textures::ColorParam;

@@ -2,8 +2,14 @@
 //! viewer (the side the path came from), `wo` sampled; `eval` includes the cosine |wo.z|.
 #[cfg(test)]
 pub(crate) mod chi2;
+pub mod blendbsdf;
+pub mod bumpmap;
 pub mod diffuse;
+pub mod mask;
+pub mod normalmap;
+pub mod null;
 pub mod phong;
+pub mod twosided;
 
 use crate::error::Result;
 use crate::geometry::SurfaceInteraction;
@@ -32,6 +38,10 @@ impl BsdfFlags {
     pub const DELTA_TRANSMISSION: BsdfFlags = BsdfFlags(32);
     /// Evaluated on both sides of the surface.
     pub const TWO_SIDED: BsdfFlags = BsdfFlags(64);
+    /// Straight pass-through (null, mask): wo = -wi, eta 1, weight 1. Always sampled together
+    /// with DELTA_TRANSMISSION, so integrators treat it as a delta lobe; they may also skip
+    /// such surfaces for shadow rays and emitter hits as Mitsuba 3's null interfaces.
+    pub const NULL: BsdfFlags = BsdfFlags(128);
     pub const DELTA: BsdfFlags = BsdfFlags(4 | 32);
     pub const SMOOTH: BsdfFlags = BsdfFlags(1 | 2 | 8 | 16);
 
@@ -85,13 +95,19 @@ pub trait Bsdf: Send + Sync + std::fmt::Debug {
 }
 
 /// Supported BSDF plugin types, for messages.
-pub const SUPPORTED: &[&str] = &["diffuse", "phong"];
+pub const SUPPORTED: &[&str] = &["blendbsdf", "bumpmap", "diffuse", "mask", "normalmap", "null", "phong", "twosided"];
 
 /// Build a BSDF plugin node (tag "bsdf"); nested BSDFs and textures come through `loader`.
 pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Bsdf>> {
     let bsdf: Arc<dyn Bsdf> = match node.plugin.as_str() {
         "diffuse" => diffuse::load(node, loader)?,
         "phong" => phong::load(node, loader)?,
+        "twosided" => twosided::load(node, loader)?,
+        "mask" => mask::load(node, loader)?,
+        "blendbsdf" => blendbsdf::load(node, loader)?,
+        "null" => null::load(node, loader)?,
+        "bumpmap" => bumpmap::load(node, loader)?,
+        "normalmap" => normalmap::load(node, loader)?,
         _ => return Err(crate::scene::unsupported(node, SUPPORTED)),
     };
     Ok(bsdf)
