@@ -2,17 +2,24 @@
 //! viewer (the side the path came from), `wo` sampled; `eval` includes the cosine |wo.z|.
 #[cfg(test)]
 pub(crate) mod chi2;
+pub mod blendbsdf;
+pub mod bumpmap;
 pub mod conductor;
 pub mod dielectric;
 pub mod diffuse;
 pub mod fresnel;
 pub mod ior;
+pub mod mask;
 pub mod microfacet;
+pub mod normalmap;
+pub mod null;
+pub mod phong;
 pub mod plastic;
 pub mod roughconductor;
 pub mod roughdielectric;
 pub mod roughplastic;
 pub mod thindielectric;
+pub mod twosided;
 #[cfg(test)]
 mod tests_micro;
 
@@ -43,6 +50,10 @@ impl BsdfFlags {
     pub const DELTA_TRANSMISSION: BsdfFlags = BsdfFlags(32);
     /// Evaluated on both sides of the surface.
     pub const TWO_SIDED: BsdfFlags = BsdfFlags(64);
+    /// Straight pass-through (null, mask): wo = -wi, eta 1, weight 1. Always sampled together
+    /// with DELTA_TRANSMISSION, so integrators treat it as a delta lobe; they may also skip
+    /// such surfaces for shadow rays and emitter hits as Mitsuba 3's null interfaces.
+    pub const NULL: BsdfFlags = BsdfFlags(128);
     pub const DELTA: BsdfFlags = BsdfFlags(4 | 32);
     pub const SMOOTH: BsdfFlags = BsdfFlags(1 | 2 | 8 | 16);
 
@@ -105,6 +116,13 @@ pub const SUPPORTED: &[&str] = &[
     "roughdielectric",
     "plastic",
     "roughplastic",
+    "phong",
+    "twosided",
+    "mask",
+    "blendbsdf",
+    "null",
+    "bumpmap",
+    "normalmap",
 ];
 
 /// Build a BSDF plugin node (tag "bsdf"); nested BSDFs and textures come through `loader`.
@@ -118,6 +136,13 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc
         "roughdielectric" => roughdielectric::load(node, loader)?,
         "plastic" => plastic::load(node, loader)?,
         "roughplastic" => roughplastic::load(node, loader)?,
+        "phong" => phong::load(node, loader)?,
+        "twosided" => twosided::load(node, loader)?,
+        "mask" => mask::load(node, loader)?,
+        "blendbsdf" => blendbsdf::load(node, loader)?,
+        "null" => null::load(node, loader)?,
+        "bumpmap" => bumpmap::load(node, loader)?,
+        "normalmap" => normalmap::load(node, loader)?,
         _ => return Err(crate::scene::unsupported(node, SUPPORTED)),
     };
     Ok(bsdf)
