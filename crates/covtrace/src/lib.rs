@@ -8,6 +8,7 @@ pub mod emitters;
 pub mod error;
 pub mod film;
 pub mod geometry;
+pub mod frequency;
 pub mod integrators;
 pub mod math;
 pub mod render;

@@ -12,13 +12,16 @@
 //! t_max = 1 - 1e-4). Intersections report only t in (0, t_max).
 pub mod analytic;
 pub mod bvh;
+pub mod bvh8;
+pub mod packet;
 pub mod triangle;
 #[cfg(test)]
 mod tests;
 
 use crate::math::{vec2, AnimatedTransform, Bbox3, Frame, Ray, Transform, Vec2, Vec3};
 use analytic::{Affine, Analytic, Kind};
-use bvh::Node;
+use bvh8::{Node8, Prep8, EMPTY, LEAF};
+use packet::{Packet, Prim, KIND_ANALYTIC, KIND_OBJECT, KIND_TRIANGLE};
 use rayon::prelude::*;
 use std::sync::Arc;
 use triangle::RayPrep;
@@ -178,40 +181,45 @@ pub struct GeometryStats {
     pub build_seconds: f64,
 }
 
-const KIND_TRIANGLE: u32 = 0;
-const KIND_ANALYTIC: u32 = 1;
-const KIND_OBJECT: u32 = 2;
-
-/// A leaf-ordered primitive: a triangle's vertices, or a reference to an analytic shape or
-/// object (then `prim` indexes the analytic or object table).
-#[derive(Clone, Copy, Debug)]
-#[repr(C, align(16))]
-struct Prim {
-    v0: [f32; 3],
-    shape: u32,
-    v1: [f32; 3],
-    prim: u32,
-    v2: [f32; 3],
-    kind: u32,
-}
+/// Traversal stack entries: each 8-wide node pushes at most 7, one per level of the tree
+/// (a level of the 8-wide tree spans at least one of the binary tree).
+const STACK: usize = (bvh8::W - 1) * bvh::MAX_DEPTH + 8;
 
 #[derive(Default)]
 struct Bvh {
-    nodes: Vec<Node>,
-    prims: Vec<Prim>,
+    nodes: Vec<Node8>,
+    packets: Vec<Packet>,
 }
 
 impl Bvh {
     fn build(prims: Vec<Prim>, bounds: &[Bbox3]) -> Bvh {
-        let (nodes, order) = bvh::build(bounds);
-        let prims = order.iter().map(|&i| prims[i as usize]).collect();
-        Bvh { nodes, prims }
+        let (bin, order) = bvh::build(bounds);
+        let mut nodes = bvh8::collapse(&bin);
+        // Leaf slots now reference leaf-order primitive ranges; repack them into packets.
+        let mut packets = Vec::with_capacity(prims.len() / 3 + 1);
+        let mut leaf: Vec<Prim> = Vec::new();
+        for n in nodes.iter_mut() {
+            for s in 0..bvh8::W {
+                let c = n.child[s];
+                if c == EMPTY || c & LEAF == 0 {
+                    continue;
+                }
+                let first = (c & !LEAF) as usize;
+                leaf.clear();
+                leaf.extend(order[first..first + n.count[s] as usize].iter().map(|&i| prims[i as usize]));
+                let start = packets.len();
+                packet::pack(&leaf, &mut packets);
+                n.child[s] = LEAF | start as u32;
+                n.count[s] = (packets.len() - start) as u32;
+            }
+        }
+        Bvh { nodes, packets }
     }
     fn bbox(&self) -> Bbox3 {
         self.nodes.first().map(|n| n.bbox()).unwrap_or(Bbox3::EMPTY)
     }
     fn memory(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node>() + self.prims.capacity() * std::mem::size_of::<Prim>()
+        self.nodes.capacity() * std::mem::size_of::<Node8>() + self.packets.capacity() * std::mem::size_of::<Packet>()
     }
 }
 
@@ -266,11 +274,11 @@ pub struct Geometry {
 }
 
 fn tri_prim(shape: u32, prim: u32, v: [Vec3; 3]) -> Prim {
-    Prim { v0: v[0].to_array(), shape, v1: v[1].to_array(), prim, v2: v[2].to_array(), kind: KIND_TRIANGLE }
+    Prim { v: v.map(|p| p.to_array()), shape, prim, kind: KIND_TRIANGLE }
 }
 
 fn ref_prim(shape: u32, index: u32, kind: u32) -> Prim {
-    Prim { v0: [0.0; 3], shape, v1: [0.0; 3], prim: index, v2: [0.0; 3], kind }
+    Prim { v: [[0.0; 3]; 3], shape, prim: index, kind }
 }
 
 /// The canonical-to-object transform of an analytic shape (Mitsuba 3's placement).
@@ -512,99 +520,158 @@ impl Geometry {
     }
 
     #[inline(always)]
-    fn leaf<const ANY: bool>(&self, prims: &[Prim], r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
+    fn leaf<const ANY: bool>(&self, packets: &[Packet], r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
         let mut found = false;
-        for p in prims {
-            match p.kind {
-                KIND_TRIANGLE => {
-                    if let Some((t, u, v)) = triangle::intersect(&p.v0, &p.v1, &p.v2, r, hit.t) {
-                        *hit = Hit { t, u, v, shape: p.shape, prim: p.prim, instance };
-                        if ANY {
-                            return true;
-                        }
-                        found = true;
+        for pk in packets {
+            if pk.triangles != 0 {
+                if let Some((l, t, u, v)) = packet::intersect4::<ANY>(pk, r, hit.t) {
+                    *hit = Hit { t, u, v, shape: pk.shape[l], prim: pk.prim[l], instance };
+                    if ANY {
+                        return true;
                     }
+                    found = true;
                 }
-                KIND_ANALYTIC => {
-                    if let Some(h) = self.analytic[p.prim as usize].intersect(r.o, r.d, hit.t) {
-                        *hit = Hit { t: h.t, u: 0.0, v: 0.0, shape: p.shape, prim: 0, instance };
-                        if ANY {
-                            return true;
+                continue;
+            }
+            for l in 0..4 {
+                match pk.kind[l] {
+                    KIND_ANALYTIC => {
+                        if let Some(h) = self.analytic[pk.prim[l] as usize].intersect(r.o, r.d, hit.t) {
+                            *hit = Hit { t: h.t, u: 0.0, v: 0.0, shape: pk.shape[l], prim: 0, instance };
+                            if ANY {
+                                return true;
+                            }
+                            found = true;
                         }
-                        found = true;
                     }
-                }
-                _ => {
-                    let o = &self.objects[p.prim as usize];
-                    let m = o.to_object(time);
-                    let lr = RayPrep::new(m.point(r.o), m.vector(r.d));
-                    if self.traverse::<ANY>(&self.blases[o.blas as usize], &lr, time, hit, o.instance) {
-                        if ANY {
-                            return true;
+                    KIND_OBJECT => {
+                        let o = &self.objects[pk.prim[l] as usize];
+                        let m = o.to_object(time);
+                        let lr = RayPrep::new(m.point(r.o), m.vector(r.d));
+                        if self.traverse::<ANY>(&self.blases[o.blas as usize], &lr, time, hit, o.instance) {
+                            if ANY {
+                                return true;
+                            }
+                            found = true;
                         }
-                        found = true;
                     }
+                    _ => {}
                 }
             }
         }
         found
     }
 
-    /// Stack-based traversal: both children's boxes are tested at their parent, the nearer is
-    /// visited first and the farther pushed with its entry distance (skipped once a closer
-    /// hit is known).
+    /// Stack-based traversal of the 4-wide BVH: all four child boxes are tested at once, the
+    /// nearest hit child is visited next and the others are pushed farthest first with their
+    /// entry distances (skipped when popped behind a closer hit).
     fn traverse<const ANY: bool>(&self, bvh: &Bvh, r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked above).
+            return unsafe { self.traverse_avx2::<ANY>(bvh, r, time, hit, instance) };
+        }
+        self.traverse_impl::<ANY, false>(bvh, r, time, hit, instance)
+    }
+
+    /// The same traversal compiled with AVX2: 8-wide box tests in one instruction each.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn traverse_avx2<const ANY: bool>(&self, bvh: &Bvh, r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
+        self.traverse_impl::<ANY, true>(bvh, r, time, hit, instance)
+    }
+
+    #[inline(always)]
+    fn traverse_impl<const ANY: bool, const AVX: bool>(
+        &self,
+        bvh: &Bvh,
+        r: &RayPrep,
+        time: f32,
+        hit: &mut Hit,
+        instance: u32,
+    ) -> bool {
         let nodes = &bvh.nodes[..];
-        let Some(root) = nodes.first() else { return false };
-        if box_entry(root, r, hit.t).is_none() {
+        if nodes.is_empty() {
             return false;
         }
-        let mut stack = [(0u32, 0.0f32); bvh::MAX_DEPTH + 2];
+        let p8 = Prep8::new(r);
+        // (child code, primitive count, entry distance); left uninitialised: zeroing 2 KB per
+        // ray showed up in profiles. Only entries below `sp` are ever read.
+        let mut stack: [std::mem::MaybeUninit<(u32, u32, f32)>; STACK] = [std::mem::MaybeUninit::uninit(); STACK];
         let mut sp = 0usize;
-        let mut idx = 0usize;
+        let (mut code, mut count) = (0u32, 0u32);
         let mut found = false;
         loop {
-            let node = &nodes[idx];
-            if node.is_leaf() {
-                let (a, b) = (node.offset as usize, (node.offset + node.count) as usize);
-                if self.leaf::<ANY>(&bvh.prims[a..b], r, time, hit, instance) {
+            if code & LEAF == 0 {
+                let n = &nodes[code as usize];
+                let (mask, t) = box_test::<AVX>(n, &p8, hit.t);
+                if mask != 0 {
+                    let first = mask.trailing_zeros() as usize;
+                    if mask & (mask - 1) == 0 {
+                        code = n.child[first];
+                        count = n.count[first];
+                        continue;
+                    }
+                    if ANY {
+                        // Any hit ends the query: visit the nearest child, push the rest unsorted.
+                        let mut near = first;
+                        let mut m = mask & (mask - 1);
+                        while m != 0 {
+                            let i = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            let far = if t[i] < t[near] { std::mem::replace(&mut near, i) } else { i };
+                            stack[sp] = std::mem::MaybeUninit::new((n.child[far], n.count[far], t[far]));
+                            sp += 1;
+                        }
+                        code = n.child[near];
+                        count = n.count[near];
+                        continue;
+                    }
+                    // Two or more: sort the hit children by entry distance, push all but the nearest.
+                    let mut hits = [(0u32, 0u32, 0.0f32); bvh8::W];
+                    let mut k = 0;
+                    let mut m = mask;
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        let e = (n.child[i], n.count[i], t[i]);
+                        let mut j = k;
+                        while j > 0 && hits[j - 1].2 < e.2 {
+                            hits[j] = hits[j - 1];
+                            j -= 1;
+                        }
+                        hits[j] = e;
+                        k += 1;
+                    }
+                    // hits is sorted farthest first; the last is the nearest.
+                    for e in &hits[..k - 1] {
+                        stack[sp] = std::mem::MaybeUninit::new(*e);
+                        sp += 1;
+                    }
+                    code = hits[k - 1].0;
+                    count = hits[k - 1].1;
+                    continue;
+                }
+            } else if code != EMPTY {
+                let a = (code & !LEAF) as usize;
+                if self.leaf::<ANY>(&bvh.packets[a..a + count as usize], r, time, hit, instance) {
                     if ANY {
                         return true;
                     }
                     found = true;
                 }
-            } else {
-                let (c0, c1) = (idx + 1, node.offset as usize);
-                let h0 = box_entry(&nodes[c0], r, hit.t);
-                let h1 = box_entry(&nodes[c1], r, hit.t);
-                match (h0, h1) {
-                    (Some(t0), Some(t1)) => {
-                        let (near, far, tf) = if t0 <= t1 { (c0, c1, t1) } else { (c1, c0, t0) };
-                        stack[sp] = (far as u32, tf);
-                        sp += 1;
-                        idx = near;
-                        continue;
-                    }
-                    (Some(_), None) => {
-                        idx = c0;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        idx = c1;
-                        continue;
-                    }
-                    (None, None) => {}
-                }
             }
-            // Pop the next node still in range.
+            // Pop the next entry still in range.
             loop {
                 if sp == 0 {
                     return found;
                 }
                 sp -= 1;
-                let (i, t) = stack[sp];
+                // SAFETY: every slot below the stack pointer was written by a push.
+                let (c, n, t) = unsafe { stack[sp].assume_init() };
                 if t <= hit.t {
-                    idx = i as usize;
+                    code = c;
+                    count = n;
                     break;
                 }
             }
@@ -746,9 +813,23 @@ impl Geometry {
     }
 }
 
+/// The 8-wide slab test: AVX when the caller was compiled for it, else SSE or scalar.
 #[inline(always)]
-fn box_entry(n: &Node, r: &RayPrep, t_max: f32) -> Option<f32> {
-    triangle::box_hit(&n.min, &n.max, r, t_max)
+fn box_test<const AVX: bool>(n: &Node8, p: &Prep8, t_max: f32) -> (u32, [f32; bvh8::W]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if AVX {
+            // SAFETY: AVX is only requested from the AVX2-compiled traversal, chosen at run time
+            // after checking the CPU.
+            return unsafe { bvh8::hit8_avx(n, p, t_max) };
+        }
+        bvh8::hit8_sse(n, p, t_max)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = AVX;
+        bvh8::hit8_scalar(n, p, t_max)
+    }
 }
 
 struct MeshSurface {
