@@ -11,6 +11,7 @@ pub mod geometry;
 pub mod frequency;
 pub mod integrators;
 pub mod math;
+pub mod probe;
 pub mod render;
 pub mod samplers;
 pub mod scene;

@@ -60,6 +60,10 @@ pub struct RenderResult {
 
 pub trait Integrator: Send + Sync + std::fmt::Debug {
     fn render(&self, scene: &Scene, opts: &RenderOptions, progress: &dyn Progress) -> Result<RenderResult>;
+    /// The per-ray radiance estimator, for integrators that have one (used by the light-field probe).
+    fn sampling(&self) -> Option<&dyn SamplingIntegrator> {
+        None
+    }
 }
 
 /// Radiance along one camera ray; `aovs` has one slot per name of `aov_names`.
@@ -77,6 +81,9 @@ pub struct Sampling(pub Box<dyn SamplingIntegrator>);
 impl Integrator for Sampling {
     fn render(&self, scene: &Scene, opts: &RenderOptions, progress: &dyn Progress) -> Result<RenderResult> {
         crate::render::render_sampling(scene, &*self.0, opts, progress)
+    }
+    fn sampling(&self) -> Option<&dyn SamplingIntegrator> {
+        Some(&*self.0)
     }
 }
 

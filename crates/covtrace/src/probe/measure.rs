@@ -1,0 +1,315 @@
+//! Measurement of the covariance of a sampled light field's amplitude spectrum (thesis eq. 4.4 with
+//! B.1's normalisation): the samples on a regular grid in 1–5 of the local dimensions are Fourier
+//! transformed (rustfft, one axis at a time) and the second moments of the normalised amplitude `|L̂|`
+//! are taken in cycles per unit from the discrete frequencies `k/(n h)`. Shared by the operator tests
+//! (`frequency/validation`) and the light-field probe.
+use crate::frequency::linalg::{Mat, Mat5};
+use rustfft::num_complex::Complex;
+use rustfft::FftPlanner;
+
+/// A regular grid of `n[i]` points over `[−half[i], half[i])` on each axis (point `k` at
+/// `(k − n/2)·step`, so the centre `0` is a grid point).
+#[derive(Clone, Copy, Debug)]
+pub struct Grid<const D: usize> {
+    pub n: [usize; D],
+    pub half: [f64; D],
+}
+
+impl<const D: usize> Grid<D> {
+    pub fn new(n: [usize; D], half: [f64; D]) -> Grid<D> {
+        Grid { n, half }
+    }
+
+    pub fn step(&self, i: usize) -> f64 {
+        2.0 * self.half[i] / self.n[i] as f64
+    }
+
+    pub fn len(&self) -> usize {
+        self.n.iter().product()
+    }
+
+    /// Multi-index of a flat index (last dimension fastest).
+    pub fn index(&self, mut flat: usize) -> [usize; D] {
+        let mut idx = [0usize; D];
+        for i in (0..D).rev() {
+            idx[i] = flat % self.n[i];
+            flat /= self.n[i];
+        }
+        idx
+    }
+
+    pub fn point(&self, flat: usize) -> [f64; D] {
+        let idx = self.index(flat);
+        let mut p = [0.0; D];
+        for i in 0..D {
+            p[i] = (idx[i] as f64 - (self.n[i] / 2) as f64) * self.step(i);
+        }
+        p
+    }
+
+    pub fn sample(&self, f: impl Fn(&[f64; D]) -> f64) -> Vec<f64> {
+        (0..self.len()).map(|k| f(&self.point(k))).collect()
+    }
+
+    /// Frequency (cycles per unit) of FFT bin `k` along axis `i`.
+    pub fn freq(&self, i: usize, k: usize) -> f64 {
+        let n = self.n[i];
+        let kk = if k < n / 2 { k as f64 } else { k as f64 - n as f64 };
+        kk / (n as f64 * self.step(i))
+    }
+
+    /// Nyquist frequency of axis `i` (cycles per unit).
+    pub fn nyquist(&self, i: usize) -> f64 {
+        0.5 / self.step(i)
+    }
+}
+
+/// `|FFT|` of real samples, same layout (bins in FFT order).
+pub fn amplitude<const D: usize>(grid: &Grid<D>, data: &[f64]) -> Vec<f64> {
+    let mut buf: Vec<Complex<f64>> = data.iter().map(|&v| Complex::new(v, 0.0)).collect();
+    let mut planner = FftPlanner::<f64>::new();
+    let mut stride = 1usize;
+    for axis in (0..D).rev() {
+        let n = grid.n[axis];
+        let fft = planner.plan_fft_forward(n);
+        let mut line = vec![Complex::new(0.0, 0.0); n];
+        let outer = grid.len() / (n * stride);
+        for o in 0..outer {
+            for s in 0..stride {
+                let base = o * n * stride + s;
+                for k in 0..n {
+                    line[k] = buf[base + k * stride];
+                }
+                fft.process(&mut line);
+                for k in 0..n {
+                    buf[base + k * stride] = line[k];
+                }
+            }
+        }
+        stride *= n;
+    }
+    buf.iter().map(|c| c.norm()).collect()
+}
+
+/// Largest `|value|` on the lower grid border of the axes with `axes[i] == true`, relative to the peak:
+/// how much of the primal signal is cut off by the grid.
+pub fn border_fraction<const D: usize>(grid: &Grid<D>, data: &[f64], axes: [bool; D]) -> f64 {
+    let peak = data.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let mut worst = 0.0f64;
+    for (k, v) in data.iter().enumerate() {
+        let idx = grid.index(k);
+        if (0..D).any(|i| axes[i] && idx[i] == 0) {
+            worst = worst.max(v.abs());
+        }
+    }
+    if peak > 0.0 {
+        worst / peak
+    } else {
+        0.0
+    }
+}
+
+/// Second moments of a spectrum.
+#[derive(Clone, Copy, Debug)]
+pub struct SpectrumMoments<const D: usize> {
+    /// Covariance of the normalised weight (cycles² per unit²).
+    pub cov: Mat<D>,
+    /// Total weight.
+    pub total: f64,
+    /// Fraction of the weight in bins beyond 7/8 of the Nyquist frequency on some axis: a spectrum not
+    /// resolved by the grid has a large value.
+    pub near_nyquist: f64,
+}
+
+/// Moments of `w(Ω) = |L̂|` (`power = false`, the thesis's definition) or `|L̂|²` (`power = true`) given the
+/// amplitudes `amp` of [`amplitude`], after subtracting the constant `floor` from every bin's weight (a
+/// flat noise pedestal; bins are not clamped, so a pure pedestal cancels exactly in expectation).
+pub fn spectrum_moments<const D: usize>(grid: &Grid<D>, amp: &[f64], power: bool, floor: f64) -> SpectrumMoments<D> {
+    let mut m = [[0.0; D]; D];
+    let mut total = 0.0;
+    let mut outer = 0.0;
+    let mut f = [0.0; D];
+    for (k, &a) in amp.iter().enumerate() {
+        let w = if power { a * a } else { a } - floor;
+        let idx = grid.index(k);
+        let mut border = false;
+        for i in 0..D {
+            f[i] = grid.freq(i, idx[i]);
+            if grid.n[i] > 1 && f[i].abs() > 0.875 * grid.nyquist(i) {
+                border = true;
+            }
+        }
+        total += w;
+        if border {
+            outer += w;
+        }
+        for i in 0..D {
+            for j in 0..D {
+                m[i][j] += f[i] * f[j] * w;
+            }
+        }
+    }
+    if total != 0.0 {
+        for row in m.iter_mut() {
+            for v in row.iter_mut() {
+                *v /= total;
+            }
+        }
+    }
+    SpectrumMoments { cov: m, total, near_nyquist: if total != 0.0 { outer / total } else { 0.0 } }
+}
+
+/// Relative error of a prediction in whitened coordinates: `‖D(Σ_m − Σ_p)D‖_F / ‖D Σ_p D‖_F` with
+/// `D = diag(1/sqrt(max(Σ_p,ii, floor_i)))`, `floor_i` the squared frequency step of the grid (so a
+/// Dirac dimension is compared at the grid's resolution). Unlike the plain relative Frobenius error it is
+/// not dominated by the dimension with the largest units.
+pub fn whitened_error<const D: usize>(grid: &Grid<D>, measured: &Mat<D>, predicted: &Mat<D>) -> f64 {
+    let mut d = [0.0; D];
+    for i in 0..D {
+        let df = 1.0 / (grid.n[i] as f64 * grid.step(i));
+        d[i] = 1.0 / predicted[i][i].max(df * df).sqrt();
+    }
+    let mut num = 0.0;
+    let mut den = 0.0;
+    for i in 0..D {
+        for j in 0..D {
+            let e = d[i] * d[j] * (measured[i][j] - predicted[i][j]);
+            let p = d[i] * d[j] * predicted[i][j];
+            num += e * e;
+            den += p * p;
+        }
+    }
+    (num / den).sqrt()
+}
+
+/// Plain relative Frobenius error `‖Σ_m − Σ_p‖_F / ‖Σ_p‖_F`.
+pub fn relative_frobenius<const D: usize>(measured: &Mat<D>, predicted: &Mat<D>) -> f64 {
+    let mut num = 0.0;
+    let mut den = 0.0;
+    for i in 0..D {
+        for j in 0..D {
+            num += (measured[i][j] - predicted[i][j]).powi(2);
+            den += predicted[i][j].powi(2);
+        }
+    }
+    (num / den).sqrt()
+}
+
+/// Embeds a `D×D` measured covariance on the 5D axes `dims` (zero elsewhere: the light field is constant
+/// along the other axes, a Dirac spectrum there).
+pub fn embed<const D: usize>(m: &Mat<D>, dims: [usize; D]) -> Mat5 {
+    let mut out = [[0.0; 5]; 5];
+    for a in 0..D {
+        for b in 0..D {
+            out[dims[a]][dims[b]] = m[a][b];
+        }
+    }
+    out
+}
+
+pub fn extract<const D: usize>(m: &Mat5, dims: [usize; D]) -> Mat<D> {
+    let mut out = [[0.0; D]; D];
+    for a in 0..D {
+        for b in 0..D {
+            out[a][b] = m[dims[a]][dims[b]];
+        }
+    }
+    out
+}
+
+/// The probe's window: the Gaussian of standard deviation `half/WINDOW_SIGMAS` on each sampled axis, so
+/// that it is below `e^{−WINDOW_SIGMAS²/2} ≈ 2e-3` at the grid border (as the operator tests' signals).
+pub const WINDOW_SIGMAS: f64 = 3.5;
+
+/// Light-field spectrum measurement.
+#[derive(Clone, Debug)]
+pub struct Measurement {
+    /// Covariance of the light field's amplitude spectrum, window removed (see [`measure_light_field`]).
+    pub cov: Mat5,
+    /// Covariance of the windowed light field's spectrum, noise floor removed, before the window is removed.
+    pub windowed: Mat5,
+    /// Covariance of the window's own spectrum on the same grid.
+    pub window: Mat5,
+    /// Noise floor: mean amplitude in the high-frequency shell, subtracted from every bin.
+    pub noise_floor: f64,
+    /// Fraction of the spectrum's weight beyond 7/8 of Nyquist (a large value: not resolved by the grid).
+    pub near_nyquist: f64,
+    /// Axes along which the sampled light field is constant (their rows and columns are exactly 0).
+    pub constant_axes: [bool; 5],
+    /// Amplitude spectrum of the windowed light field (FFT bin order), noise floor not removed.
+    pub amplitude: Vec<f64>,
+}
+
+fn window<const D: usize>(grid: &Grid<D>, p: &[f64; D]) -> f64 {
+    let mut q = 0.0;
+    for i in 0..D {
+        if grid.n[i] > 1 {
+            let s = grid.half[i] / WINDOW_SIGMAS;
+            q += (p[i] / s).powi(2);
+        }
+    }
+    (-0.5 * q).exp()
+}
+
+/// Is `data` constant along `axis` (to a relative 1e-9 of its peak)?
+fn constant_along(grid: &Grid<5>, data: &[f64], axis: usize) -> bool {
+    if grid.n[axis] < 2 {
+        return true;
+    }
+    let peak = data.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let stride: usize = grid.n[axis + 1..].iter().product();
+    (0..data.len()).all(|k| {
+        let i = grid.index(k)[axis];
+        let base = k - i * stride;
+        (data[k] - data[base]).abs() <= 1e-9 * peak
+    })
+}
+
+/// Measures the covariance of the amplitude spectrum of `data` sampled on `grid`:
+/// 1. the samples are multiplied by the Gaussian window (standard deviation `half/3.5` per sampled axis);
+/// 2. the amplitude spectrum is computed; the noise floor is the mean amplitude over the high-frequency
+///    shell, the bins whose frequency is at least 3/4 of Nyquist on every axis with ≥ 4 samples (where a
+///    band-limited signal has nearly nothing and white noise has its mean amplitude), and is subtracted
+///    from every bin (not clamped, so a flat pedestal cancels exactly);
+/// 3. the window's own spectrum covariance, measured on the same grid, is subtracted (deconvolution of
+///    the window, exact for Gaussian spectra: a product in the primal adds the covariances);
+/// 4. axes along which the samples are constant have their rows and columns set to exactly 0.
+pub fn measure_light_field(grid: &Grid<5>, data: &[f64]) -> Measurement {
+    let windowed: Vec<f64> = (0..grid.len()).map(|k| data[k] * window(grid, &grid.point(k))).collect();
+    let amp = amplitude(grid, &windowed);
+    let shell_axes: Vec<usize> = (0..5).filter(|&i| grid.n[i] >= 4).collect();
+    let mut floor = 0.0;
+    if !shell_axes.is_empty() {
+        let (mut sum, mut count) = (0.0, 0usize);
+        for (k, a) in amp.iter().enumerate() {
+            let idx = grid.index(k);
+            if shell_axes.iter().all(|&i| grid.freq(i, idx[i]).abs() >= 0.75 * grid.nyquist(i)) {
+                sum += a;
+                count += 1;
+            }
+        }
+        if count > 0 {
+            floor = sum / count as f64;
+        }
+    }
+    let m = spectrum_moments(grid, &amp, false, floor);
+    let w = spectrum_moments(grid, &amplitude(grid, &grid.sample(|p| window(grid, p))), false, 0.0);
+    let mut cov = [[0.0; 5]; 5];
+    let constant_axes: [bool; 5] = std::array::from_fn(|i| constant_along(grid, data, i));
+    for i in 0..5 {
+        for j in 0..5 {
+            if !constant_axes[i] && !constant_axes[j] {
+                cov[i][j] = m.cov[i][j] - w.cov[i][j];
+            }
+        }
+    }
+    Measurement {
+        cov,
+        windowed: m.cov,
+        window: w.cov,
+        noise_floor: floor,
+        near_nyquist: m.near_nyquist,
+        constant_axes,
+        amplitude: amp,
+    }
+}
