@@ -42,7 +42,8 @@ pub fn render_sampling(
     progress.start(if opts.time_budget.is_none() { Some(pixels * target_spp as u64) } else { None });
     let blocks = film.tiles(BLOCK_SIZE);
     let mut sampler = scene.sampler.clone();
-    sampler.set_seed(opts.seed);
+    // The scene's `seed` and the caller's combine, so either changes the noise.
+    sampler.set_seed(scene.sampler.seed().wrapping_add(opts.seed));
     if opts.spp.is_some() {
         sampler.set_sample_count(target_spp);
     }

@@ -68,13 +68,17 @@ impl Sampler {
             "independent" => SamplerKind::Independent,
             "stratified" => SamplerKind::Stratified { jitter: node.boolean("jitter", true)? },
             "multijitter" => SamplerKind::MultiJitter { jitter: node.boolean("jitter", true)? },
-            "ldsampler" => SamplerKind::LowDiscrepancy,
-            other => {
-                return Err(Error::at(
-                    &node.loc,
-                    format!("unsupported sampler type '{}'; supported: {}", other, SUPPORTED.join(", ")),
-                ))
+            "ldsampler" => {
+                // Mitsuba 0.x's ldsampler took the number of dimensions to precompute; padded
+                // (0,2)-sequences cover every dimension, so it has no effect here.
+                if let Some(d) = node.integer_opt("dimension")? {
+                    if d < 1 {
+                        return Err(Error::at(&node.loc, format!("ldsampler: dimension must be ≥ 1, got {}", d)));
+                    }
+                }
+                SamplerKind::LowDiscrepancy
             }
+            _ => return Err(crate::scene::unsupported(node, SUPPORTED)),
         };
         let count = node.integer("sample_count", 4)?;
         if !(1..=(1 << 24)).contains(&count) {
@@ -87,6 +91,7 @@ impl Sampler {
         let seed = node.integer("seed", 0)?;
         let params: &[&str] = match kind {
             SamplerKind::Stratified { .. } | SamplerKind::MultiJitter { .. } => &["sample_count", "seed", "jitter"],
+            SamplerKind::LowDiscrepancy => &["sample_count", "seed", "dimension"],
             _ => &["sample_count", "seed"],
         };
         node.check_all_used(params)?;
