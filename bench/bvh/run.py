@@ -150,7 +150,13 @@ def main():
         results["scenes"].append(entry)
 
     ratios = [r[2] / r[3] for r in rows if "Mrays" in r[1]]
+    ratios_1t = [r[2] / r[3] for r in rows if "Mrays/s 1t" in r[1]]
     results["geomean_speed_ratio_ours_over_embree"] = float(np.exp(np.mean(np.log(ratios))))
+    results["geomean_speed_ratio_1t_cpu_time"] = float(np.exp(np.mean(np.log(ratios_1t))))
+    try:
+        results["machine"]["load_average"] = list(os.getloadavg())
+    except OSError:
+        pass
     print(f"{'scene':8} {'measure':34} {'ours':>10} {'embree':>10} {'ours/embree':>12}")
     for name, what, a, b in rows:
         print(f"{name:8} {what:34} {a:10.3f} {b:10.3f} {a / b:12.2f}")
@@ -158,6 +164,7 @@ def main():
         for s, e in sc["embree"]["sets"].items():
             print(f"{sc['scene']:8} {s:8} hit agreement with Embree: {100 * e['agreement']:.3f}% of rays")
     print(f"geometric mean speed ratio ours/embree: {results['geomean_speed_ratio_ours_over_embree']:.2f} (target >= 0.7)")
+    print(f"  one thread only (CPU time, robust to other load): {results['geomean_speed_ratio_1t_cpu_time']:.2f}")
     with open(os.path.join(HERE, "results.json"), "w") as f:
         json.dump(results, f, indent=2)
 
