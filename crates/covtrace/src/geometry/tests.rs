@@ -391,8 +391,26 @@ fn curvature_of_sphere_and_smooth_mesh() {
 
 #[test]
 fn spawned_rays_do_not_self_intersect() {
+    spawn_test(Transform::IDENTITY, 1.0);
+}
+
+/// Far from the origin the offset grows with the coordinates; it must still suffice.
+#[test]
+fn spawned_rays_do_not_self_intersect_far_from_the_origin() {
+    let far = Transform::translate([3000.0, -1000.0, 2000.0]).compose(&Transform::scale([20.0, 20.0, 20.0]).unwrap());
+    spawn_test(far, 500.0);
+}
+
+fn spawn_test(place: Transform, sphere_radius: f32) {
     let Some(m) = bunny() else { return };
-    let g = Geometry::build(vec![mesh_desc(m), desc(ShapeKind::Sphere { center: vec3(0.0, 0.0, -3.0), radius: 1.0 }, Transform::IDENTITY)], vec![], vec![], (0.0, 1.0));
+    // A sphere just below the model, in world units.
+    let c = place.point(vec3(0.0, 0.0, -0.2)) - vec3(0.0, 0.0, sphere_radius);
+    let shapes = vec![
+        desc(ShapeKind::Mesh(Arc::new(m)), place),
+        desc(ShapeKind::Sphere { center: c, radius: sphere_radius }, Transform::IDENTITY),
+        desc(ShapeKind::Disk, place.compose(&Transform::translate([0.0, 0.0, 0.5]))),
+    ];
+    let g = Geometry::build(shapes, vec![], vec![], (0.0, 1.0));
     let mut rng = Rng(5);
     let b = g.bbox();
     let mut tested = 0;
@@ -407,7 +425,9 @@ fn spawned_rays_do_not_self_intersect() {
         let o = crate::math::offset_ray_origin(si.p, si.ng, w);
         let r2 = Ray::new(o, w, 0.0);
         if let Some(h2) = g.intersect(&r2) {
-            assert!(!(h2.shape == h.shape && h2.prim == h.prim), "re-hit its own triangle at t = {}", h2.t);
+            // A sphere may be re-hit legitimately on its far side (from inside), never nearby.
+            let own = h2.shape == h.shape && h2.prim == h.prim;
+            assert!(!own || (h.shape == 1 && h2.t > sphere_radius * 0.01), "shape {} re-hit itself at t = {}", h.shape, h2.t);
         }
         tested += 1;
     }
