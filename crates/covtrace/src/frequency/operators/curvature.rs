@@ -24,6 +24,19 @@ impl Covariance {
     }
 }
 
+impl Covariance {
+    /// Curvature for a light field projected on the surface at incidence `cos_theta` (frame from
+    /// [`Covariance::project_on_surface`]: `x` across the plane of incidence, `y` along the surface in it).
+    /// A normal tilt `δn` turns the reflected direction by `2δn` in the plane of incidence but by
+    /// `2 cos θ δn` across it (`r' = d − 2(d·m)m`, first order), so each of the two curvature steps of
+    /// the reflection chain uses `diag(cos θ, 1)·kappa`. 3.36 (no cosine) is exact at normal incidence
+    /// only; measured: `oblique_curved_mirror_needs_the_incidence_cosine`.
+    pub fn curvature_at_incidence(&mut self, kappa: &Mat2, cos_theta: f64) {
+        let c = cos_theta.abs();
+        self.curvature(&[[c * kappa[0][0], c * kappa[0][1]], [kappa[1][0], kappa[1][1]]]);
+    }
+}
+
 /// `kappa` expressed in the frame flipped by [`Covariance::symmetry`] (`x → −x`).
 pub fn curvature_after_symmetry(kappa: &Mat2) -> Mat2 {
     [[kappa[0][0], -kappa[0][1]], [-kappa[1][0], kappa[1][1]]]

@@ -24,7 +24,8 @@ impl Covariance {
             let theta_c = (eta_t / eta_i).min(1.0).asin();
             let theta_i = ci.min(1.0).acos();
             let mut w = linalg::zero::<5>();
-            w[U][U] = window_variance(theta_c - theta_i);
+            // Beyond θ_c (total internal reflection) the window is closed: the floor of window_variance.
+            w[U][U] = window_variance((theta_c - theta_i).max(0.0));
             self.convolve(&w);
         }
         let mut a = linalg::identity::<5>();

@@ -875,3 +875,76 @@ fn windows_are_finite_and_only_where_they_apply() {
     assert!(g.m[U][U].is_finite() && g.m[U][U] > 100.0 * n0.m[U][U]);
     assert!((n0.m[V][V] - 1.0 / (4.0 * PI * PI)).abs() < 1e-15);
 }
+
+#[test]
+fn oblique_curved_mirror_needs_the_incidence_cosine() {
+    // 4D (x, y, θ, φ), 32 samples per axis. Convex spherical mirror (radius 1/κ, top at the origin,
+    // normal +z), incoming central ray at θ_i = 50° in the (y, z) plane. The outgoing field, in the frame
+    // the chain ends with, is traced exactly: each outgoing ray is intersected with the sphere, reflected
+    // about the true normal, and its incoming coordinates are read on the plane ⊥ d through the origin.
+    // Predicted: project → curvature_at_incidence → symmetry → curvature_at_incidence → back-project.
+    let kappa = 1.0;
+    let rs = 1.0 / kappa;
+    let th = 50f64.to_radians();
+    let (st, ct) = th.sin_cos();
+    let d = [0.0, st, -ct];
+    let xr = [1.0, 0.0, 0.0];
+    let yr = crate::frequency::covariance::cross(d, xr);
+    let refl = [0.0, st, ct];
+    let dot = crate::frequency::covariance::dot;
+    // The field must be small against the mirror radius (first order): with twice these standard
+    // deviations the in-plane second-order terms (travel between the tangent planes and the surface,
+    // sag of the sphere) already reach 7% of Σ_yy, and 39% at four times.
+    let g_in = Grid::new([32, 32, 32, 32], [0.09, 0.09, 0.15, 0.15]);
+    let ci = inv(&[[0.0003, 0.0, 0.0001, 0.0], [0.0, 0.0003, 0.0, -0.0001], [0.0001, 0.0, 0.0009, 0.0], [0.0, -0.0001, 0.0, 0.0009]]);
+    let l = |p: &[f64; 4]| gaussian(&ci, p);
+    let m_in = measure(&g_in, &g_in.sample(l));
+    let run = |with_cos: bool| {
+        let mut c = Covariance::from_matrix(embed(&m_in, [X, Y, U, V]), LocalFrame { x: xr, y: yr, z: d });
+        let n = [0.0, 0.0, 1.0];
+        let cos_i = c.project_on_surface(n);
+        let k = [[kappa, 0.0], [0.0, kappa]];
+        let cf = if with_cos { cos_i } else { 1.0 };
+        c.curvature_at_incidence(&k, cf);
+        c.symmetry();
+        c.curvature_at_incidence(&curvature_after_symmetry(&k), cf);
+        c.project_from_surface(refl);
+        c
+    };
+    let c = run(true);
+    let fr = c.frame;
+    // Grid extents: 5 standard deviations of the predicted primal field (the guards in `measure` check
+    // that this is enough; the choice does not bias the measurement).
+    let pc: Mat<4> = inv(&linalg::scale(&extract(&c.m, [X, Y, U, V]), 4.0 * PI * PI));
+    let half = [0, 1, 2, 3].map(|i| 5.0 * pc[i][i].sqrt());
+    println!("output grid half-widths {half:?}");
+    let g = Grid::new([32, 32, 32, 32], half);
+    let traced = |p: &[f64; 4]| {
+        let o = [p[0] * fr.x[0] + p[1] * fr.y[0], p[0] * fr.x[1] + p[1] * fr.y[1], p[0] * fr.x[2] + p[1] * fr.y[2]];
+        let w = normalize([fr.z[0] + p[2] * fr.x[0] + p[3] * fr.y[0], fr.z[1] + p[2] * fr.x[1] + p[3] * fr.y[1], fr.z[2] + p[2] * fr.x[2] + p[3] * fr.y[2]]);
+        // Sphere centre (0, 0, −rs): |o + s w − c|² = rs², root nearest to s = 0.
+        let oc = [o[0], o[1], o[2] + rs];
+        let b = dot(oc, w);
+        let cc = dot(oc, oc) - rs * rs;
+        let disc = b * b - cc;
+        if disc < 0.0 {
+            return 0.0;
+        }
+        let s1 = -b + disc.sqrt();
+        let s2 = -b - disc.sqrt();
+        let s = if s1.abs() < s2.abs() { s1 } else { s2 };
+        let pt = [o[0] + s * w[0], o[1] + s * w[1], o[2] + s * w[2]];
+        let m = normalize([pt[0], pt[1], pt[2] + rs]);
+        let k2 = 2.0 * dot(w, m);
+        let wi = [w[0] - k2 * m[0], w[1] - k2 * m[1], w[2] - k2 * m[2]];
+        let si = -dot(pt, d) / dot(wi, d);
+        let q = [pt[0] + si * wi[0], pt[1] + si * wi[1], pt[2] + si * wi[2]];
+        let wd = dot(wi, d);
+        l(&[dot(q, xr), dot(q, yr), dot(wi, xr) / wd, dot(wi, yr) / wd])
+    };
+    let m_out = measure(&g, &g.sample(traced));
+    let dims = [X, Y, U, V];
+    let literal = run(false);
+    // Tolerance 3%: exact sphere geometry vs first order over the ±4σ support (|δx|·κ ≤ 0.1, |δθ| ≤ 0.12).
+    check("oblique curved mirror", &g, &m_out, &extract(&c.m, dims), 0.03, &[("3.36 without the cosine", extract(&literal.m, dims))]);
+}
