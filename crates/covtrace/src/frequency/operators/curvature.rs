@@ -10,7 +10,8 @@ impl Covariance {
     /// measured from the local normal instead of the tangent-plane normal).
     ///
     /// Reflection uses the same call before and after [`Covariance::symmetry`] (with `kappa` re-expressed
-    /// in the flipped axes, i.e. the sign of its off-diagonal terms changed). §3.3.4 says the final step is
+    /// in the flipped axes, i.e. the sign of its off-diagonal terms changed); at oblique incidence use
+    /// [`Covariance::curvature_at_incidence`]. §3.3.4 says the final step is
     /// "the first curvature operation with the opposite curvature argument"; read literally that cancels
     /// the curvature and a curved mirror would not focus. The measured test
     /// `curved_mirror_chain_focuses_by_twice_the_curvature` shows the same argument is right.

@@ -396,6 +396,12 @@ fn rigid_body_velocity_is_the_hit_points() {
     assert!((m.v[0] - fd[0]).abs() < 1e-5 && (m.v[1] - fd[1]).abs() < 1e-5, "{:?} vs {fd:?}", m.v);
     // The centre's velocity alone (0.1, 0) would be wrong here: ω × arm = (−1, 0).
     assert!((m.v[0] + 0.9).abs() < 1e-9);
+    // Directions attached to the body: rotating about y by ω dt turns z = (0, 0, 1) into
+    // (sin ω dt, 0, cos ω dt), tangent coordinates (ω dt, 0): r = (ω, 0).
+    let m2 = RigidMotion::of_rigid_body([0.0; 3], [0.0, 0.7, 0.0], center, p, &fr);
+    let (s2, c2) = (0.7f64 * dt).sin_cos();
+    let tc = fr.tangent_coords([s2, 0.0, c2]);
+    assert!((m2.r[0] - tc[0] / dt).abs() < 1e-6 && (m2.r[1] - tc[1] / dt).abs() < 1e-6, "{:?}", m2.r);
 }
 
 #[test]
