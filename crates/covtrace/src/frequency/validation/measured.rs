@@ -954,3 +954,29 @@ fn oblique_curved_mirror_needs_the_incidence_cosine() {
     // Tolerance 3%: exact sphere geometry vs first order over the ±4σ support (|δx|·κ ≤ 0.1, |δθ| ≤ 0.12).
     check("oblique curved mirror", &g, &m_out, &extract(&c.m, dims), 0.03, &[("3.36 without the cosine", extract(&literal.m, dims))]);
 }
+
+#[test]
+fn rough_transmission_lobe_matches_measured_at_normal_incidence() {
+    // In-plane, normal incidence from air (η_i = 1) into glass (η_o = 1.5): the BTDF lobe seen on the
+    // transmitted tangent coordinate u is D(tan θ_h) with the exact generalised half vector
+    // h ∝ −(η_i ω_i + η_o ω_o) (Walter et al. 2007); the Jacobian and Fresnel factors vary slowly and
+    // are not part of the equivalent lobe. Predicted: microfacet_transmission with
+    // scale = η_o/|η_i ω_i + η_o ω_o| = η_o/(η_o − η_i) = 3. Tolerance 2% (lobe truncation, as for
+    // reflection).
+    let (eta_i, eta_o) = (1.0f64, 1.5f64);
+    for alpha in [0.03f64, 0.06] {
+        let grid = Grid::new([4096], [30.0 * alpha]);
+        let tan_h = |u: f64| {
+            let wo = normalize([u, 0.0, -1.0]);
+            let h = [-(eta_o * wo[0]), 0.0, -(eta_i + eta_o * wo[2])];
+            (h[0] / h[2]).abs()
+        };
+        let beck = grid.sample(|p| (-(tan_h(p[0]) / alpha).powi(2)).exp());
+        let m = measure(&grid, &beck)[0][0];
+        let pred = BrdfSpectrum::microfacet_transmission(alpha, false, eta_o / (eta_o - eta_i)).cov[0][0];
+        let reflection_like = BrdfSpectrum::beckmann(alpha, alpha, 1.0).cov[0][0];
+        println!("rough transmission alpha {alpha}: measured {m}, predicted {pred}, reflection's 1/2 scale {reflection_like}");
+        assert!((m - pred).abs() < 0.02 * pred);
+        assert!((m - reflection_like).abs() > 0.5 * m);
+    }
+}
