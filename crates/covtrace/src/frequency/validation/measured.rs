@@ -396,6 +396,12 @@ fn rigid_body_velocity_is_the_hit_points() {
     assert!((m.v[0] - fd[0]).abs() < 1e-5 && (m.v[1] - fd[1]).abs() < 1e-5, "{:?} vs {fd:?}", m.v);
     // The centre's velocity alone (0.1, 0) would be wrong here: ω × arm = (−1, 0).
     assert!((m.v[0] + 0.9).abs() < 1e-9);
+    // Directions attached to the body: rotating about y by ω dt turns z = (0, 0, 1) into
+    // (sin ω dt, 0, cos ω dt), tangent coordinates (ω dt, 0): r = (ω, 0).
+    let m2 = RigidMotion::of_rigid_body([0.0; 3], [0.0, 0.7, 0.0], center, p, &fr);
+    let (s2, c2) = (0.7f64 * dt).sin_cos();
+    let tc = fr.tangent_coords([s2, 0.0, c2]);
+    assert!((m2.r[0] - tc[0] / dt).abs() < 1e-6 && (m2.r[1] - tc[1] / dt).abs() < 1e-6, "{:?}", m2.r);
 }
 
 #[test]
@@ -874,4 +880,103 @@ fn windows_are_finite_and_only_where_they_apply() {
     n0.cosine(1.0);
     assert!(g.m[U][U].is_finite() && g.m[U][U] > 100.0 * n0.m[U][U]);
     assert!((n0.m[V][V] - 1.0 / (4.0 * PI * PI)).abs() < 1e-15);
+}
+
+#[test]
+fn oblique_curved_mirror_needs_the_incidence_cosine() {
+    // 4D (x, y, θ, φ), 32 samples per axis. Convex spherical mirror (radius 1/κ, top at the origin,
+    // normal +z), incoming central ray at θ_i = 50° in the (y, z) plane. The outgoing field, in the frame
+    // the chain ends with, is traced exactly: each outgoing ray is intersected with the sphere, reflected
+    // about the true normal, and its incoming coordinates are read on the plane ⊥ d through the origin.
+    // Predicted: project → curvature_at_incidence → symmetry → curvature_at_incidence → back-project.
+    let kappa = 1.0;
+    let rs = 1.0 / kappa;
+    let th = 50f64.to_radians();
+    let (st, ct) = th.sin_cos();
+    let d = [0.0, st, -ct];
+    let xr = [1.0, 0.0, 0.0];
+    let yr = crate::frequency::covariance::cross(d, xr);
+    let refl = [0.0, st, ct];
+    let dot = crate::frequency::covariance::dot;
+    // The field must be small against the mirror radius (first order): with twice these standard
+    // deviations the in-plane second-order terms (travel between the tangent planes and the surface,
+    // sag of the sphere) already reach 7% of Σ_yy, and 39% at four times.
+    let g_in = Grid::new([32, 32, 32, 32], [0.09, 0.09, 0.15, 0.15]);
+    let ci = inv(&[[0.0003, 0.0, 0.0001, 0.0], [0.0, 0.0003, 0.0, -0.0001], [0.0001, 0.0, 0.0009, 0.0], [0.0, -0.0001, 0.0, 0.0009]]);
+    let l = |p: &[f64; 4]| gaussian(&ci, p);
+    let m_in = measure(&g_in, &g_in.sample(l));
+    let run = |with_cos: bool| {
+        let mut c = Covariance::from_matrix(embed(&m_in, [X, Y, U, V]), LocalFrame { x: xr, y: yr, z: d });
+        let n = [0.0, 0.0, 1.0];
+        let cos_i = c.project_on_surface(n);
+        let k = [[kappa, 0.0], [0.0, kappa]];
+        let cf = if with_cos { cos_i } else { 1.0 };
+        c.curvature_at_incidence(&k, cf);
+        c.symmetry();
+        c.curvature_at_incidence(&curvature_after_symmetry(&k), cf);
+        c.project_from_surface(refl);
+        c
+    };
+    let c = run(true);
+    let fr = c.frame;
+    // Grid extents: 5 standard deviations of the predicted primal field (the guards in `measure` check
+    // that this is enough; the choice does not bias the measurement).
+    let pc: Mat<4> = inv(&linalg::scale(&extract(&c.m, [X, Y, U, V]), 4.0 * PI * PI));
+    let half = [0, 1, 2, 3].map(|i| 5.0 * pc[i][i].sqrt());
+    println!("output grid half-widths {half:?}");
+    let g = Grid::new([32, 32, 32, 32], half);
+    let traced = |p: &[f64; 4]| {
+        let o = [p[0] * fr.x[0] + p[1] * fr.y[0], p[0] * fr.x[1] + p[1] * fr.y[1], p[0] * fr.x[2] + p[1] * fr.y[2]];
+        let w = normalize([fr.z[0] + p[2] * fr.x[0] + p[3] * fr.y[0], fr.z[1] + p[2] * fr.x[1] + p[3] * fr.y[1], fr.z[2] + p[2] * fr.x[2] + p[3] * fr.y[2]]);
+        // Sphere centre (0, 0, −rs): |o + s w − c|² = rs², root nearest to s = 0.
+        let oc = [o[0], o[1], o[2] + rs];
+        let b = dot(oc, w);
+        let cc = dot(oc, oc) - rs * rs;
+        let disc = b * b - cc;
+        if disc < 0.0 {
+            return 0.0;
+        }
+        let s1 = -b + disc.sqrt();
+        let s2 = -b - disc.sqrt();
+        let s = if s1.abs() < s2.abs() { s1 } else { s2 };
+        let pt = [o[0] + s * w[0], o[1] + s * w[1], o[2] + s * w[2]];
+        let m = normalize([pt[0], pt[1], pt[2] + rs]);
+        let k2 = 2.0 * dot(w, m);
+        let wi = [w[0] - k2 * m[0], w[1] - k2 * m[1], w[2] - k2 * m[2]];
+        let si = -dot(pt, d) / dot(wi, d);
+        let q = [pt[0] + si * wi[0], pt[1] + si * wi[1], pt[2] + si * wi[2]];
+        let wd = dot(wi, d);
+        l(&[dot(q, xr), dot(q, yr), dot(wi, xr) / wd, dot(wi, yr) / wd])
+    };
+    let m_out = measure(&g, &g.sample(traced));
+    let dims = [X, Y, U, V];
+    let literal = run(false);
+    // Tolerance 3%: exact sphere geometry vs first order over the ±4σ support (|δx|·κ ≤ 0.1, |δθ| ≤ 0.12).
+    check("oblique curved mirror", &g, &m_out, &extract(&c.m, dims), 0.03, &[("3.36 without the cosine", extract(&literal.m, dims))]);
+}
+
+#[test]
+fn rough_transmission_lobe_matches_measured_at_normal_incidence() {
+    // In-plane, normal incidence from air (η_i = 1) into glass (η_o = 1.5): the BTDF lobe seen on the
+    // transmitted tangent coordinate u is D(tan θ_h) with the exact generalised half vector
+    // h ∝ −(η_i ω_i + η_o ω_o) (Walter et al. 2007); the Jacobian and Fresnel factors vary slowly and
+    // are not part of the equivalent lobe. Predicted: microfacet_transmission with
+    // scale = η_o/|η_i ω_i + η_o ω_o| = η_o/(η_o − η_i) = 3. Tolerance 2% (lobe truncation, as for
+    // reflection).
+    let (eta_i, eta_o) = (1.0f64, 1.5f64);
+    for alpha in [0.03f64, 0.06] {
+        let grid = Grid::new([4096], [30.0 * alpha]);
+        let tan_h = |u: f64| {
+            let wo = normalize([u, 0.0, -1.0]);
+            let h = [-(eta_o * wo[0]), 0.0, -(eta_i + eta_o * wo[2])];
+            (h[0] / h[2]).abs()
+        };
+        let beck = grid.sample(|p| (-(tan_h(p[0]) / alpha).powi(2)).exp());
+        let m = measure(&grid, &beck)[0][0];
+        let pred = BrdfSpectrum::microfacet_transmission(alpha, false, eta_o / (eta_o - eta_i)).cov[0][0];
+        let reflection_like = BrdfSpectrum::beckmann(alpha, alpha, 1.0).cov[0][0];
+        println!("rough transmission alpha {alpha}: measured {m}, predicted {pred}, reflection's 1/2 scale {reflection_like}");
+        assert!((m - pred).abs() < 0.02 * pred);
+        assert!((m - reflection_like).abs() > 0.5 * m);
+    }
 }
