@@ -1,7 +1,7 @@
 //! Microfacet normal distributions as Mitsuba 3 defines them: Beckmann (the default) and
 //! GGX/Trowbridge–Reitz, isotropic or anisotropic (`alpha_u` along the shading tangent s,
 //! `alpha_v` along t), roughness clamped to at least 1e-4, Smith's separable masking
-//! (Beckmann through the usual rational fit), and visible-normal sampling (Heitz 2018 for GGX;
+//! (the exact Smith form for Beckmann, see [`Microfacet::g1`]), and visible-normal sampling (Heitz 2018 for GGX;
 //! Beckmann by inverting the slope CDF numerically, as in Jakob 2014). With
 //! `sample_visible = false` the normals are drawn from D(m) cos θm.
 use super::fresnel::{fresnel_dielectric, reflect_about, refract_about};
@@ -74,11 +74,15 @@ impl Microfacet {
         let tan2 = xy2 / (v.z * v.z);
         match self.ty {
             MicrofacetType::Beckmann => {
+                // The exact Smith form 1/(1 + Λ), Λ = (erf(a) - 1)/2 + exp(-a²)/(2a√π).
+                // Mitsuba uses Walter's rational fit (< 0.35% off); the exact form keeps the
+                // visible-normal density normalised, so sampling matches pdf exactly.
                 let a = 1.0 / tan2.sqrt();
-                if a >= 1.6 {
+                if a > 6.0 {
                     1.0
                 } else {
-                    (3.535 * a + 2.181 * a * a) / (1.0 + 2.276 * a + 2.577 * a * a)
+                    let lambda = 0.5 * (erf_f32(a) - 1.0) + (-a * a).exp() / (2.0 * a * std::f32::consts::PI.sqrt());
+                    1.0 / (1.0 + lambda)
                 }
             }
             MicrofacetType::Ggx => 2.0 / (1.0 + (1.0 + tan2).sqrt()),
@@ -200,6 +204,20 @@ fn beckmann_slopes_11(cos_theta: f64, u: Vec2) -> (f64, f64) {
     }
     let b = b.clamp(-1.0 + 1e-15, 1.0 - 1e-15);
     (erfinv(b), erfinv(2.0 * uy - 1.0))
+}
+
+/// Single-precision erf (Abramowitz & Stegun 7.1.26, |error| < 1.5e-7).
+#[inline]
+pub fn erf_f32(x: f32) -> f32 {
+    let a = x.abs();
+    let t = 1.0 / (1.0 + 0.3275911 * a);
+    let poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))));
+    let r = 1.0 - poly * (-a * a).exp();
+    if x < 0.0 {
+        -r
+    } else {
+        r
+    }
 }
 
 /// The error function, to double precision (Taylor series below 2.5, continued fraction for

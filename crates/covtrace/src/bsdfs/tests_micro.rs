@@ -1,1 +1,690 @@
-//! tests
+//! Tests of the microfacet, conductor, dielectric and plastic families: χ² goodness of fit of
+//! sampling against pdf (with sample weight = eval/pdf checked on every sample), energy
+//! conservation, reciprocity, pdf normalisation, and Fresnel against hand values.
+use super::conductor::Conductor;
+use super::dielectric::Dielectric;
+use super::fresnel::*;
+use super::ior::{conductor_preset, lookup_ior};
+use super::microfacet::*;
+use super::plastic::Plastic;
+use super::roughconductor::RoughConductor;
+use super::roughdielectric::RoughDielectric;
+use super::roughplastic::{CoatingTables, RoughPlastic};
+use super::thindielectric::ThinDielectric;
+use super::{Bsdf, BsdfFlags, TransportMode};
+use crate::geometry::SurfaceInteraction;
+use crate::math::{vec3, Color, Frame, Vec2, Vec3};
+use crate::scene::loader::{LoaderCache, PluginLoader};
+use crate::textures::{ColorParam, FloatParam};
+use std::f64::consts::PI;
+
+fn si() -> SurfaceInteraction {
+    SurfaceInteraction {
+        p: Vec3::ZERO,
+        t: 1.0,
+        time: 0.0,
+        ng: Vec3::Z,
+        sh_frame: Frame { s: Vec3::X, t: Vec3::Y, n: Vec3::Z },
+        uv: Vec2 { x: 0.0, y: 0.0 },
+        dp_du: Vec3::X,
+        dp_dv: Vec3::Y,
+        dn_du: Vec3::ZERO,
+        dn_dv: Vec3::ZERO,
+        shape: 0,
+        prim: 0,
+        wi_world: Vec3::Z,
+    }
+}
+
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f32 {
+        // splitmix64
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^= z >> 31;
+        ((z >> 40) as f32) / (1u64 << 24) as f32
+    }
+}
+
+fn dir(theta_deg: f32, phi_deg: f32) -> Vec3 {
+    let (t, p) = (theta_deg.to_radians(), phi_deg.to_radians());
+    vec3(t.sin() * p.cos(), t.sin() * p.sin(), t.cos())
+}
+
+fn c(v: f32) -> ColorParam {
+    ColorParam::Constant(Color::splat(v))
+}
+
+fn rough_conductor(ty: MicrofacetType, au: f32, av: f32, visible: bool) -> RoughConductor {
+    RoughConductor {
+        ty,
+        alpha_u: FloatParam::Constant(au),
+        alpha_v: FloatParam::Constant(av),
+        sample_visible: visible,
+        eta: ColorParam::Constant(Color::from_array([0.2, 0.92, 1.1])),
+        k: ColorParam::Constant(Color::from_array([3.9, 2.45, 2.14])),
+        specular_reflectance: None,
+    }
+}
+
+fn rough_dielectric(ty: MicrofacetType, au: f32, av: f32, visible: bool, eta: f32) -> RoughDielectric {
+    RoughDielectric {
+        eta,
+        ty,
+        alpha_u: FloatParam::Constant(au),
+        alpha_v: FloatParam::Constant(av),
+        sample_visible: visible,
+        specular_reflectance: None,
+        specular_transmittance: None,
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// χ² test of sampling (after Mitsuba's chi2 tests).
+//
+// Directions are binned in N_COS × N_PHI cells of (cos θ, φ) over the whole sphere; one extra
+// bin collects samples that are invalid or land on a delta lobe, expected n·(1 - ∫pdf). The
+// expected counts integrate pdf over each cell (dω = dcos θ dφ) by Gauss–Legendre quadrature.
+// Cells expecting fewer than 5 samples are pooled (with the extra bin) until the pool expects
+// at least 5. The Pearson statistic is compared with the χ² law of (bins - 1) degrees of
+// freedom through the Wilson–Hilferty normal approximation (accurate to ~1e-3 in p for the
+// hundreds of degrees of freedom here). Significance: α = 0.01 for the whole family of
+// CHI2_TESTS tests, Šidák-corrected to 1 - (1 - 0.01)^(1/CHI2_TESTS) per test.
+// ---------------------------------------------------------------------------------------------
+const CHI2_TESTS: usize = 13;
+const N_COS: usize = 60;
+const N_PHI: usize = 120;
+const N_SAMPLES: usize = 1_000_000;
+
+fn chi2_p_value(chi2: f64, dof: f64) -> f64 {
+    let h = 2.0 / (9.0 * dof);
+    let z = ((chi2 / dof).powf(1.0 / 3.0) - (1.0 - h)) / h.sqrt();
+    0.5 * (1.0 - erf(z / 2f64.sqrt()))
+}
+
+fn cell_of(w: Vec3) -> usize {
+    let ct = (w.z as f64).clamp(-1.0, 1.0);
+    let i = (((ct + 1.0) * 0.5 * N_COS as f64) as usize).min(N_COS - 1);
+    let mut phi = (w.y as f64).atan2(w.x as f64);
+    if phi < 0.0 {
+        phi += 2.0 * PI;
+    }
+    let j = ((phi / (2.0 * PI) * N_PHI as f64) as usize).min(N_PHI - 1);
+    i * N_PHI + j
+}
+
+fn chi2_test(name: &str, bsdf: &dyn Bsdf, wi: Vec3, mode: TransportMode) {
+    let si = si();
+    let mut rng = Rng(0x1234_5678 ^ name.len() as u64 * 7919);
+    let n_cells = N_COS * N_PHI;
+    let mut observed = vec![0.0f64; n_cells + 1];
+    let mut bad_weights = 0usize;
+    for _ in 0..N_SAMPLES {
+        let (u1, u2) = (rng.next(), Vec2 { x: rng.next(), y: rng.next() });
+        match bsdf.sample(&si, wi, u1, u2, mode) {
+            Some(s) if !s.lobe.has(BsdfFlags::DELTA) => {
+                let pdf = bsdf.pdf(&si, wi, s.wo, mode);
+                let f = bsdf.eval(&si, wi, s.wo, mode);
+                let ok_pdf = (pdf - s.pdf).abs() <= 2e-3 * pdf.max(1e-3);
+                let ok_w = (0..3).all(|k| (f[k] / pdf - s.weight[k]).abs() <= 2e-3 * (f[k] / pdf).abs().max(1e-2));
+                if !(ok_pdf && ok_w) {
+                    if bad_weights < 5 {
+                        eprintln!("{}: wo {:?} pdf {} vs {}, eval/pdf {:?} vs weight {:?}", name, s.wo, s.pdf, pdf, f / pdf, s.weight);
+                    }
+                    bad_weights += 1;
+                }
+                observed[cell_of(s.wo)] += 1.0;
+            }
+            _ => observed[n_cells] += 1.0,
+        }
+    }
+    assert!(bad_weights * 10_000 <= N_SAMPLES, "{}: {} samples disagree with eval/pdf", name, bad_weights);
+
+    let (gx, gw) = gauss_legendre(8);
+    let mut expected = vec![0.0f64; n_cells + 1];
+    let mut total = 0.0;
+    for i in 0..N_COS {
+        let (c0, c1) = (-1.0 + 2.0 * i as f64 / N_COS as f64, -1.0 + 2.0 * (i + 1) as f64 / N_COS as f64);
+        for j in 0..N_PHI {
+            let (p0, p1) = (2.0 * PI * j as f64 / N_PHI as f64, 2.0 * PI * (j + 1) as f64 / N_PHI as f64);
+            let mut sum = 0.0;
+            for (a, wa) in gx.iter().zip(&gw) {
+                let ct = 0.5 * (c0 + c1) + 0.5 * (c1 - c0) * a;
+                let st = (1.0 - ct * ct).max(0.0).sqrt();
+                for (b, wb) in gx.iter().zip(&gw) {
+                    let ph = 0.5 * (p0 + p1) + 0.5 * (p1 - p0) * b;
+                    let w = vec3((st * ph.cos()) as f32, (st * ph.sin()) as f32, ct as f32);
+                    sum += wa * wb * bsdf.pdf(&si, wi, w, mode) as f64;
+                }
+            }
+            let e = sum * 0.25 * (c1 - c0) * (p1 - p0);
+            expected[i * N_PHI + j] = e * N_SAMPLES as f64;
+            total += e;
+        }
+    }
+    assert!(total <= 1.0 + 2e-3, "{}: pdf integrates to {}", name, total);
+    expected[n_cells] = ((1.0 - total) * N_SAMPLES as f64).max(0.0);
+
+    // Pool the low-expectation cells (and the extra bin).
+    let mut order: Vec<usize> = (0..=n_cells).collect();
+    order.sort_by(|&a, &b| expected[a].partial_cmp(&expected[b]).unwrap());
+    let (mut pool_o, mut pool_e) = (0.0, 0.0);
+    let (mut chi2, mut bins) = (0.0, 0usize);
+    for &k in &order {
+        if pool_e < 5.0 {
+            pool_o += observed[k];
+            pool_e += expected[k];
+            continue;
+        }
+        if expected[k] < 5.0 {
+            pool_o += observed[k];
+            pool_e += expected[k];
+        } else {
+            chi2 += (observed[k] - expected[k]).powi(2) / expected[k];
+            bins += 1;
+        }
+    }
+    let mut worst: Vec<usize> = (0..n_cells).filter(|&k| expected[k] >= 5.0).collect();
+    worst.sort_by(|&a, &b| {
+        let ca = (observed[a] - expected[a]).powi(2) / expected[a];
+        let cb = (observed[b] - expected[b]).powi(2) / expected[b];
+        cb.partial_cmp(&ca).unwrap()
+    });
+    for &k in worst.iter().take(6) {
+        let (i, j) = (k / N_PHI, k % N_PHI);
+        eprintln!(
+            "  {}: cell cos [{:.3}, {:.3}] phi {:.1}°: observed {} expected {:.1}",
+            name,
+            -1.0 + 2.0 * i as f64 / N_COS as f64,
+            -1.0 + 2.0 * (i + 1) as f64 / N_COS as f64,
+            (j as f64 + 0.5) * 360.0 / N_PHI as f64,
+            observed[k],
+            expected[k]
+        );
+    }
+    eprintln!("  {}: pooled observed {} expected {:.1}; extra bin observed {} expected {:.1}", name, pool_o, pool_e, observed[n_cells], expected[n_cells]);
+    if pool_e > 0.0 {
+        chi2 += (pool_o - pool_e).powi(2) / pool_e;
+        bins += 1;
+    } else {
+        assert!(pool_o == 0.0, "{}: {} samples where pdf is zero", name, pool_o);
+    }
+    let dof = (bins - 1) as f64;
+    let p = chi2_p_value(chi2, dof);
+    let alpha = 1.0 - (1.0f64 - 0.01).powf(1.0 / CHI2_TESTS as f64);
+    eprintln!("{}: chi2 {:.1}, dof {}, p {:.4} (∫pdf {:.5})", name, chi2, dof, p, total);
+    assert!(p > alpha, "{}: sampling does not follow pdf: chi2 = {:.1} for {} dof, p = {:.2e} < {:.2e}", name, chi2, dof, p, alpha);
+}
+
+#[test]
+fn chi2_roughconductor() {
+    use MicrofacetType::*;
+    let r = TransportMode::Radiance;
+    chi2_test("rc beckmann iso vis", &rough_conductor(Beckmann, 0.3, 0.3, true), dir(40.0, 10.0), r);
+    chi2_test("rc ggx aniso vis", &rough_conductor(Ggx, 0.2, 0.5, true), dir(60.0, 30.0), r);
+    chi2_test("rc beckmann aniso vis", &rough_conductor(Beckmann, 0.15, 0.4, true), dir(70.0, 200.0), r);
+    chi2_test("rc ggx iso all", &rough_conductor(Ggx, 0.3, 0.3, false), dir(30.0, 0.0), r);
+    chi2_test("rc beckmann aniso all", &rough_conductor(Beckmann, 0.2, 0.4, false), dir(50.0, 120.0), r);
+}
+
+#[test]
+fn chi2_roughdielectric() {
+    use MicrofacetType::*;
+    let (r, i) = (TransportMode::Radiance, TransportMode::Importance);
+    chi2_test("rd beckmann out", &rough_dielectric(Beckmann, 0.3, 0.3, true, 1.5), dir(30.0, 0.0), r);
+    chi2_test("rd ggx in", &rough_dielectric(Ggx, 0.4, 0.4, true, 1.5), -dir(50.0, 45.0), i);
+    chi2_test("rd ggx all out", &rough_dielectric(Ggx, 0.3, 0.3, false, 1.33), dir(60.0, 90.0), r);
+    chi2_test("rd beckmann aniso in tir", &rough_dielectric(Beckmann, 0.2, 0.35, true, 1.5), -dir(70.0, 300.0), r);
+}
+
+#[test]
+fn chi2_plastics() {
+    use MicrofacetType::*;
+    let r = TransportMode::Radiance;
+    let rp = RoughPlastic::new(Beckmann, 0.2, true, 1.49, c(0.5), None, false);
+    chi2_test("roughplastic beckmann", &rp, dir(30.0, 0.0), r);
+    let rp = RoughPlastic::new(Ggx, 0.4, false, 1.6, ColorParam::Constant(Color::from_array([0.8, 0.2, 0.1])), None, true);
+    chi2_test("roughplastic ggx all", &rp, dir(70.0, 60.0), r);
+    let p = Plastic::new(1.49, c(0.3), None, false);
+    chi2_test("plastic", &p, dir(45.0, 0.0), r);
+    let p = Plastic::new(1.8, c(0.9), Some(c(0.5)), true);
+    chi2_test("plastic nonlinear", &p, dir(80.0, 0.0), r);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Energy, reciprocity, normalisation.
+// ---------------------------------------------------------------------------------------------
+
+/// ∫ g(ω) dω over the sphere with an (θ, φ) Gauss grid, fine enough for alpha ≥ 0.1 lobes.
+fn sphere_integral(g: impl Fn(Vec3) -> f64) -> f64 {
+    sphere_integral_n(200, g)
+}
+
+fn sphere_integral_n(np: usize, g: impl Fn(Vec3) -> f64) -> f64 {
+    let nt = 400;
+    let (gx, gw) = gauss_legendre(4);
+    let mut sum = 0.0;
+    for i in 0..nt {
+        let (t0, t1) = (PI * i as f64 / nt as f64, PI * (i + 1) as f64 / nt as f64);
+        for (a, wa) in gx.iter().zip(&gw) {
+            let th = 0.5 * (t0 + t1) + 0.5 * (t1 - t0) * a;
+            let wt = wa * 0.5 * (t1 - t0) * th.sin();
+            for j in 0..np {
+                let ph = 2.0 * PI * (j as f64 + 0.5) / np as f64;
+                let w = vec3((th.sin() * ph.cos()) as f32, (th.sin() * ph.sin()) as f32, th.cos() as f32);
+                sum += wt * (2.0 * PI / np as f64) * g(w);
+            }
+        }
+    }
+    sum
+}
+
+#[test]
+fn white_furnace_conductors() {
+    let si = si();
+    // eta = 0, k = 1 is a perfect reflector (|F| = 1): what remains is masking loss only.
+    let smooth = Conductor { eta: c(0.0), k: c(1.0), specular_reflectance: None };
+    for th in [0.0f32, 30.0, 60.0, 85.0] {
+        let s = smooth.sample(&si, dir(th, 10.0), 0.5, Vec2 { x: 0.5, y: 0.5 }, TransportMode::Radiance).unwrap();
+        assert!((s.weight.r - 1.0).abs() < 1e-6 && (s.weight.b - 1.0).abs() < 1e-6, "{:?}", s.weight);
+        assert!((s.wo - vec3(-dir(th, 10.0).x, -dir(th, 10.0).y, dir(th, 10.0).z)).length() < 1e-6);
+    }
+    for ty in [MicrofacetType::Beckmann, MicrofacetType::Ggx] {
+        for (alpha, th) in [(0.1f32, 0.0f32), (0.3, 45.0), (0.6, 70.0), (0.05, 80.0)] {
+            let mut b = rough_conductor(ty, alpha, alpha, true);
+            b.eta = c(0.0);
+            b.k = c(1.0);
+            let wi = dir(th, 0.0);
+            // Grazing narrow lobes are thin in φ: a fine azimuthal grid.
+            let albedo = sphere_integral_n(3000, |w| b.eval(&si, wi, w, TransportMode::Radiance).r as f64);
+            assert!(albedo <= 1.0 + 2e-3, "{:?} α {} θ {}: albedo {}", ty, alpha, th, albedo);
+            if alpha <= 0.1 && th == 0.0 {
+                assert!(albedo > 0.98, "{:?} α {}: albedo {}", ty, alpha, albedo);
+            }
+            // The sampling estimate agrees with the quadrature.
+            let mut rng = Rng(42);
+            let n = 200_000;
+            let mut sum = 0.0f64;
+            let mut sum2 = 0.0f64;
+            for _ in 0..n {
+                if let Some(s) = b.sample(&si, wi, rng.next(), Vec2 { x: rng.next(), y: rng.next() }, TransportMode::Radiance) {
+                    sum += s.weight.r as f64;
+                    sum2 += (s.weight.r as f64).powi(2);
+                }
+            }
+            let mean = sum / n as f64;
+            let sigma = ((sum2 / n as f64 - mean * mean) / n as f64).sqrt();
+            // 5σ: a false failure has probability ~6e-7.
+            assert!((mean - albedo).abs() < 5.0 * sigma + 2e-3, "{:?} α {} θ {}: MC {} vs quadrature {}", ty, alpha, th, mean, albedo);
+        }
+    }
+}
+
+#[test]
+fn reciprocity() {
+    let si = si();
+    let mut rng = Rng(7);
+    let rc = rough_conductor(MicrofacetType::Ggx, 0.2, 0.45, true);
+    let rp = RoughPlastic::new(MicrofacetType::Beckmann, 0.25, true, 1.5, c(0.6), None, true);
+    let rd = rough_dielectric(MicrofacetType::Beckmann, 0.3, 0.2, true, 1.5);
+    let mut checked = 0;
+    for _ in 0..2000 {
+        let a = dir(rng.next() * 89.0, rng.next() * 360.0);
+        let b = dir(rng.next() * 89.0, rng.next() * 360.0);
+        let imp = TransportMode::Importance;
+        for bsdf in [&rc as &dyn Bsdf, &rp, &rd] {
+            let f_ab = bsdf.eval(&si, a, b, imp).g / b.z;
+            let f_ba = bsdf.eval(&si, b, a, imp).g / a.z;
+            assert!((f_ab - f_ba).abs() <= 1e-4 * f_ab.abs().max(1e-2), "{:?}: {} vs {}", bsdf, f_ab, f_ba);
+        }
+        // Transmission: radiance-mode f(a → b) equals importance-mode f(b → a).
+        let bt = -b;
+        let f_rad = rd.eval(&si, a, bt, TransportMode::Radiance).g / bt.z.abs();
+        let f_imp = rd.eval(&si, bt, a, imp).g / a.z.abs();
+        assert!((f_rad - f_imp).abs() <= 1e-4 * f_rad.abs().max(1e-2), "{} vs {} at {:?} {:?}", f_rad, f_imp, a, bt);
+        if f_rad > 0.0 {
+            checked += 1;
+        }
+    }
+    // About a fifth of random (upper, lower) pairs admit a refraction half vector.
+    assert!(checked > 200, "too few transmission pairs with a nonzero value: {}", checked);
+}
+
+#[test]
+fn pdfs_integrate_to_at_most_one() {
+    let si = si();
+    let r = TransportMode::Radiance;
+    let rc = rough_conductor(MicrofacetType::Beckmann, 0.2, 0.2, true);
+    let rd = rough_dielectric(MicrofacetType::Ggx, 0.3, 0.3, true, 1.5);
+    let rp = RoughPlastic::new(MicrofacetType::Ggx, 0.2, true, 1.5, c(0.5), None, false);
+    let p = Plastic::new(1.5, c(0.5), None, false);
+    for th in [0.0f32, 40.0, 75.0] {
+        let wi = dir(th, 20.0);
+        let i_rc = sphere_integral(|w| rc.pdf(&si, wi, w, r) as f64);
+        let i_rd = sphere_integral(|w| rd.pdf(&si, wi, w, r) as f64);
+        let i_rd_in = sphere_integral(|w| rd.pdf(&si, -wi, w, r) as f64);
+        let i_rp = sphere_integral(|w| rp.pdf(&si, wi, w, r) as f64);
+        let i_p = sphere_integral(|w| p.pdf(&si, wi, w, r) as f64);
+        for (name, v) in [("rc", i_rc), ("rd", i_rd), ("rd in", i_rd_in), ("rp", i_rp), ("plastic", i_p)] {
+            assert!(v <= 1.0 + 2e-3, "{} θ {}: ∫pdf = {}", name, th, v);
+        }
+        if th == 0.0 {
+            assert!(i_rc > 0.99 && i_rd > 0.99 && i_rp > 0.99, "{} {} {}", i_rc, i_rd, i_rp);
+        }
+        // Plastic's smooth part has the diffuse-selection probability as its mass.
+        let t_i = 1.0 - fresnel_dielectric(wi.z, 1.5).0 as f64;
+        let w = 1.0 / 1.5; // specular sampling weight: 1 / (0.5 + 1)
+        let pd = t_i * (1.0 - w) / (t_i * (1.0 - w) + (1.0 - t_i) * w);
+        assert!((i_p - pd).abs() < 1e-3, "plastic ∫pdf {} vs {}", i_p, pd);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Smooth dielectrics.
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn dielectric_weights_and_directions() {
+    let si = si();
+    let d = Dielectric { eta: 1.5, specular_reflectance: None, specular_transmittance: None };
+    for &(th, sign) in &[(0.0f32, 1.0f32), (30.0, 1.0), (60.0, 1.0), (20.0, -1.0), (40.0, -1.0), (50.0, -1.0)] {
+        let wi = dir(th, 30.0) * sign;
+        let (f, ..) = fresnel_dielectric(wi.z, 1.5);
+        let eps = 1e-4;
+        let refl = d.sample(&si, wi, (f - eps).max(0.0), Vec2 { x: 0.5, y: 0.5 }, TransportMode::Importance).unwrap();
+        assert_eq!(refl.lobe, BsdfFlags::DELTA_REFLECTION);
+        assert!((refl.wo - vec3(-wi.x, -wi.y, wi.z)).length() < 1e-6);
+        assert_eq!(refl.weight.r, 1.0);
+        if f < 1.0 - eps {
+            let tr = d.sample(&si, wi, f + eps, Vec2 { x: 0.5, y: 0.5 }, TransportMode::Importance).unwrap();
+            assert_eq!(tr.lobe, BsdfFlags::DELTA_TRANSMISSION);
+            // Importance: weights are 1 for both lobes, so F·1 + (1-F)·1 = 1.
+            assert_eq!(tr.weight.r, 1.0);
+            // Snell: n_i sin θi = n_t sin θt, the transmitted ray on the other side.
+            let (ni, nt) = if wi.z > 0.0 { (1.0, 1.5) } else { (1.5, 1.0) };
+            let sin_i = (1.0 - wi.z * wi.z).sqrt();
+            let sin_t = (1.0 - tr.wo.z * tr.wo.z).sqrt();
+            assert!((ni * sin_i - nt * sin_t).abs() < 1e-5, "{} {}", ni * sin_i, nt * sin_t);
+            assert!(tr.wo.z * wi.z < 0.0 && (tr.wo.length() - 1.0).abs() < 1e-5);
+            assert!((tr.eta - nt / ni).abs() < 1e-6);
+            // Radiance: scaled by (n_i / n_t)².
+            let trr = d.sample(&si, wi, f + eps, Vec2 { x: 0.5, y: 0.5 }, TransportMode::Radiance).unwrap();
+            assert!((trr.weight.r - (ni / nt) * (ni / nt)).abs() < 1e-6);
+        } else {
+            assert!(wi.z < 0.0, "total internal reflection only from inside");
+        }
+    }
+    // Reflection is chosen with probability F.
+    let wi = dir(50.0, 0.0);
+    let f = fresnel_dielectric(wi.z, 1.5).0;
+    let n = 100_000;
+    let refl = (0..n)
+        .filter(|&i| {
+            let s = d.sample(&si, wi, (i as f32 + 0.5) / n as f32, Vec2 { x: 0.5, y: 0.5 }, TransportMode::Radiance).unwrap();
+            s.lobe == BsdfFlags::DELTA_REFLECTION
+        })
+        .count();
+    assert!((refl as f32 / n as f32 - f).abs() < 2e-5);
+}
+
+#[test]
+fn thin_dielectric_sums_internal_reflections() {
+    let si = si();
+    let t = ThinDielectric { eta: 1.5, specular_reflectance: None, specular_transmittance: None };
+    let r = 0.04f32; // ((1.5-1)/(1.5+1))²
+    // R + T R T + T R R R T + ... = R + T² R / (1 - R²)
+    let expected = r + (1.0 - r) * (1.0 - r) * r / (1.0 - r * r);
+    assert!((t.reflectance(1.0) - expected).abs() < 1e-6);
+    let s = t.sample(&si, Vec3::Z, 0.5, Vec2 { x: 0.5, y: 0.5 }, TransportMode::Radiance).unwrap();
+    assert_eq!(s.lobe, BsdfFlags::DELTA_TRANSMISSION);
+    assert!((s.wo + Vec3::Z).length() < 1e-6 && s.weight.r == 1.0);
+    let wi = -dir(35.0, 10.0);
+    let s = t.sample(&si, wi, 0.0, Vec2 { x: 0.5, y: 0.5 }, TransportMode::Radiance).unwrap();
+    assert_eq!(s.lobe, BsdfFlags::DELTA_REFLECTION);
+    assert!((s.wo - vec3(-wi.x, -wi.y, wi.z)).length() < 1e-6);
+}
+
+#[test]
+fn fresnel_hand_values() {
+    // Normal incidence: ((n-1)/(n+1))² from both sides.
+    assert!((fresnel_dielectric(1.0, 1.5).0 - 0.04).abs() < 1e-6);
+    assert!((fresnel_dielectric(-1.0, 1.5).0 - 0.04).abs() < 1e-6);
+    assert!((fresnel_dielectric(1.0, 1.333).0 - (0.333f32 / 2.333).powi(2)).abs() < 1e-6);
+    // 45° into n = 1.5, by hand: rs = -0.30335, rp = 0.09204 → 0.050247.
+    let c45 = std::f32::consts::FRAC_1_SQRT_2;
+    let (r, ct, eta_it, eta_ti) = fresnel_dielectric(c45, 1.5);
+    assert!((r - 0.050247).abs() < 2e-5, "{}", r);
+    assert!((ct + 0.881917).abs() < 1e-5 && eta_it == 1.5 && (eta_ti - 1.0 / 1.5).abs() < 1e-7);
+    // Critical angle asin(1/1.5) = 41.81°: total internal reflection beyond it.
+    assert_eq!(fresnel_dielectric(-(50f32.to_radians().cos()), 1.5).0, 1.0);
+    assert_eq!(fresnel_dielectric(-(42f32.to_radians().cos()), 1.5).0, 1.0);
+    let below = fresnel_dielectric(-(41.5f32.to_radians().cos()), 1.5);
+    assert!(below.0 < 1.0 && below.1 > 0.0);
+    assert_eq!(fresnel_dielectric(0.3, 1.0).0, 0.0);
+    assert_eq!(fresnel_dielectric(0.0, 1.5).0, 1.0);
+}
+
+/// Moeller's closed form of the unpolarised conductor reflectance (an independent oracle).
+fn conductor_oracle(ci: f64, n: f64, k: f64) -> f64 {
+    let (c2, s2) = (ci * ci, 1.0 - ci * ci);
+    let t1 = n * n - k * k - s2;
+    let a2b2 = (t1 * t1 + 4.0 * n * n * k * k).sqrt();
+    let a = (0.5 * (a2b2 + t1)).max(0.0).sqrt();
+    let rs = (a2b2 + c2 - 2.0 * ci * a) / (a2b2 + c2 + 2.0 * ci * a);
+    let t3 = a2b2 * c2 + s2 * s2;
+    let t4 = 2.0 * ci * a * s2;
+    let rp = rs * (t3 - t4) / (t3 + t4);
+    0.5 * (rs + rp)
+}
+
+#[test]
+fn conductor_fresnel() {
+    for &(n, k) in &[(0.2f32, 3.9f32), (1.66, 9.2), (0.14, 1.6), (4.37, 5.2), (1.5, 0.0), (0.0, 1.0)] {
+        // Normal incidence: ((n-1)² + k²)/((n+1)² + k²).
+        let r0 = ((n - 1.0).powi(2) + k * k) / ((n + 1.0).powi(2) + k * k);
+        assert!((fresnel_conductor(1.0, n, k) - r0).abs() < 1e-5, "{} {}", n, k);
+        for i in 0..=20 {
+            let ci = i as f32 / 20.0;
+            let v = fresnel_conductor(ci, n, k);
+            let o = conductor_oracle(ci as f64, n as f64, k as f64) as f32;
+            assert!((v - o).abs() < 1e-5, "n {} k {} cos {}: {} vs {}", n, k, ci, v, o);
+            if k == 0.0 {
+                assert!((v - fresnel_dielectric(ci.max(1e-6), n).0).abs() < 1e-5);
+            }
+            if n == 0.0 && k == 1.0 {
+                assert!((v - 1.0).abs() < 1e-6);
+            }
+        }
+    }
+}
+
+#[test]
+fn diffuse_fresnel_fits_match_integral() {
+    for eta in [1.2f32, 1.33, 1.5, 2.0, 2.4] {
+        for e in [eta, 1.0 / eta] {
+            // 2 ∫ F(μ) μ dμ by the midpoint rule.
+            let n = 200_000;
+            let integral: f64 = (0..n)
+                .map(|i| {
+                    let mu = (i as f64 + 0.5) / n as f64;
+                    fresnel_dielectric(mu as f32, e).0 as f64 * mu
+                })
+                .sum::<f64>()
+                * 2.0
+                / n as f64;
+            let fit = fresnel_diffuse_reflectance(e) as f64;
+            assert!((fit - integral).abs() < 6e-3, "eta {}: fit {} vs integral {}", e, fit, integral);
+        }
+    }
+}
+
+#[test]
+fn erf_and_quadrature() {
+    for &(x, v) in &[(0.5, 0.5204998778130465), (1.0, 0.8427007929497149), (2.0, 0.9953222650189527), (3.0, 0.9999779095030014)] {
+        assert!((erf(x) - v).abs() < 1e-13, "erf({}) = {}", x, erf(x));
+        assert!((erf(-x) + v).abs() < 1e-13);
+        assert!((erfinv(v) - x).abs() < 1e-9 * x.max(1.0), "erfinv({}) = {}", v, erfinv(v));
+    }
+    for n in [3usize, 8, 32, 128] {
+        let (x, w) = gauss_legendre(n);
+        let s: f64 = w.iter().sum();
+        let m4: f64 = x.iter().zip(&w).map(|(x, w)| w * x.powi(4)).sum();
+        let e: f64 = x.iter().zip(&w).map(|(x, w)| w * x.exp()).sum();
+        assert!((s - 2.0).abs() < 1e-12 && (m4 - 0.4).abs() < 1e-12, "n {}: {} {}", n, s, m4);
+        // exp is no polynomial: from 8 nodes on the rule is exact to rounding.
+        if n >= 8 {
+            assert!((e - (1f64.exp() - (-1f64).exp())).abs() < 1e-12, "n {}: {}", n, e);
+        }
+    }
+}
+
+#[test]
+fn microfacet_normalisation() {
+    // ∫ D(m) cos θm dm = 1, and the visible-normal pdf integrates to 1 over the hemisphere.
+    for ty in [MicrofacetType::Beckmann, MicrofacetType::Ggx] {
+        for (au, av) in [(0.1f32, 0.1f32), (0.3, 0.7), (1.0, 1.0)] {
+            let d = Microfacet::new(ty, au, av, true);
+            let proj = sphere_integral(|m| (d.eval(m) * m.z.max(0.0)) as f64);
+            assert!((proj - 1.0).abs() < 3e-3, "{:?} {} {}: {}", ty, au, av, proj);
+            let wi = dir(55.0, 20.0);
+            let vis = sphere_integral(|m| if m.z > 0.0 { d.pdf(wi, m) as f64 } else { 0.0 });
+            // Smith's G1 normalises the visible distribution exactly (both distributions).
+            assert!((vis - 1.0).abs() < 2e-3, "{:?} {} {}: {}", ty, au, av, vis);
+        }
+    }
+}
+
+#[test]
+fn roughplastic_tables_reduce_to_smooth_fresnel() {
+    // With a nearly smooth coating the transmittance is 1 - F and the internal reflectance
+    // Mitsuba's 64-point estimate 2·mean(R(μ) μ) of the smooth internal Fresnel.
+    let eta = 1.5f32;
+    let t = CoatingTables::compute(MicrofacetType::Ggx, 1e-4, eta);
+    for i in [16usize, 32, 48, 63] {
+        let mu = i as f32 / 63.0;
+        let smooth = 1.0 - fresnel_dielectric(mu, eta).0;
+        assert!((t.external_transmittance[i] - smooth).abs() < 2e-3, "μ {}: {} vs {}", mu, t.external_transmittance[i], smooth);
+    }
+    let est: f64 = (0..64)
+        .map(|i| {
+            let mu = (i as f32 / 63.0).max(1e-6);
+            fresnel_dielectric(mu, 1.0 / eta).0 as f64 * mu as f64
+        })
+        .sum::<f64>()
+        * 2.0
+        / 64.0;
+    assert!((t.internal_reflectance as f64 - est).abs() < 5e-3, "{} vs {}", t.internal_reflectance, est);
+    // Roughness lowers the transmittance at grazing angles, not above 1 anywhere.
+    let r = CoatingTables::compute(MicrofacetType::Beckmann, 0.3, eta);
+    assert!(r.external_transmittance.iter().all(|&v| (0.0..=1.0 + 1e-4).contains(&v)));
+    assert!(r.internal_reflectance > 0.3 && r.internal_reflectance < 1.0);
+}
+
+#[test]
+fn ior_presets() {
+    assert_eq!(lookup_ior("bk7"), Some(1.5046));
+    assert_eq!(lookup_ior("BK7"), Some(1.5046));
+    assert_eq!(lookup_ior("water"), Some(1.333));
+    assert_eq!(lookup_ior("air"), Some(1.000277));
+    assert_eq!(lookup_ior("unobtainium"), None);
+    let (e, k) = conductor_preset("none").unwrap();
+    assert_eq!((e.r, k.r), (0.0, 1.0));
+    assert!(conductor_preset("Au").is_some() && conductor_preset("au").is_none());
+    // Gold reflects red more than blue; silver is nearly neutral and bright.
+    let (e, k) = conductor_preset("Au").unwrap();
+    let f = fresnel_conductor_rgb(1.0, e, k);
+    assert!(f.r > 0.9 && f.b < 0.5, "{:?}", f);
+    let (e, k) = conductor_preset("Ag").unwrap();
+    let f = fresnel_conductor_rgb(1.0, e, k);
+    assert!(f.min_c() > 0.9, "{:?}", f);
+}
+
+trait MinC {
+    fn min_c(&self) -> f32;
+}
+impl MinC for Color {
+    fn min_c(&self) -> f32 {
+        self.r.min(self.g).min(self.b)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Loading from XML.
+// ---------------------------------------------------------------------------------------------
+
+#[derive(Default)]
+struct TestLoader {
+    cache: LoaderCache,
+}
+impl PluginLoader for TestLoader {
+    fn cache(&mut self) -> &mut LoaderCache {
+        &mut self.cache
+    }
+}
+
+fn load_bsdf(body: &str) -> crate::error::Result<std::sync::Arc<dyn Bsdf>> {
+    let xml = format!("<scene version=\"3.0.0\">{}</scene>", body);
+    let root = crate::scene::xml::parse_str(&xml, std::path::Path::new("test.xml"), &[])?;
+    let node = root.children.iter().find(|c| c.node.tag == "bsdf").expect("a bsdf").node.clone();
+    super::load(&node, &mut TestLoader::default())
+}
+
+#[test]
+fn load_plugins() {
+    let ok = [
+        r#"<bsdf type="conductor"/>"#,
+        r#"<bsdf type="conductor"><string name="material" value="Au"/></bsdf>"#,
+        r#"<bsdf type="roughconductor"><float name="alpha_u" value="0.1"/><float name="alpha_v" value="0.3"/><string name="distribution" value="GGX"/></bsdf>"#,
+        r#"<bsdf type="roughconductor"><rgb name="eta" value="0.2, 0.9, 1.1"/><rgb name="k" value="3.9, 2.4, 2.1"/></bsdf>"#,
+        r#"<bsdf type="dielectric"><string name="int_ior" value="water"/><float name="ext_ior" value="1.0"/></bsdf>"#,
+        r#"<bsdf type="thindielectric"/>"#,
+        r#"<bsdf type="roughdielectric"><float name="alpha" value="0.2"/><boolean name="sample_visible" value="false"/></bsdf>"#,
+        r#"<bsdf type="plastic"><rgb name="diffuse_reflectance" value="0.1, 0.2, 0.3"/><boolean name="nonlinear" value="true"/></bsdf>"#,
+        r#"<bsdf type="roughplastic"><string name="distribution" value="ggx"/><float name="alpha" value="0.3"/></bsdf>"#,
+    ];
+    for x in ok {
+        if let Err(e) = load_bsdf(x) {
+            panic!("{}: {}", x, e);
+        }
+    }
+    let b = load_bsdf(r#"<bsdf type="dielectric"><string name="int_ior" value="water"/><float name="ext_ior" value="1.0"/></bsdf>"#).unwrap();
+    let s = b.sample(&si(), Vec3::Z, 0.0, Vec2 { x: 0.5, y: 0.5 }, TransportMode::Radiance).unwrap();
+    assert!((b.albedo(&si()).r - ((1.0 - (0.333f32 / 2.333).powi(2)) + (0.333f32 / 2.333).powi(2))).abs() < 1e-5);
+    assert_eq!(s.lobe, BsdfFlags::DELTA_REFLECTION);
+
+    let bad = [
+        (r#"<bsdf type="conductor"><string name="material" value="Unobtainium"/></bsdf>"#, "Unobtainium"),
+        (r#"<bsdf type="conductor"><string name="material" value="Au"/><rgb name="eta" value="1,1,1"/></bsdf>"#, "not both"),
+        (r#"<bsdf type="roughconductor"><float name="alpha" value="0.1"/><float name="alpha_u" value="0.1"/><float name="alpha_v" value="0.1"/></bsdf>"#, "either"),
+        (r#"<bsdf type="roughconductor"><float name="alpha_u" value="0.1"/></bsdf>"#, "both"),
+        (r#"<bsdf type="roughconductor"><string name="distribution" value="phong"/></bsdf>"#, "phong"),
+        (r#"<bsdf type="dielectric"><string name="int_ior" value="glass"/></bsdf>"#, "glass"),
+        (r#"<bsdf type="dielectric"><float name="int_ior" value="-1"/></bsdf>"#, "positive"),
+        (r#"<bsdf type="plastic"><float name="int_ior" value="1.000277"/></bsdf>"#, "differ"),
+        (r#"<bsdf type="roughplastic"><float name="alpha_u" value="0.1"/><float name="alpha_v" value="0.2"/></bsdf>"#, "anisotropic"),
+        (r#"<bsdf type="roughdielectric"><float name="roughness" value="0.1"/></bsdf>"#, "roughness"),
+    ];
+    for (x, needle) in bad {
+        match load_bsdf(x) {
+            Ok(_) => panic!("{} loaded", x),
+            Err(e) => {
+                let msg = e.to_string();
+                assert!(msg.contains(needle) && msg.contains("test.xml"), "{}: {}", x, msg);
+            }
+        }
+    }
+}
+
+#[test]
+fn lobe_spectra() {
+    let s = si();
+    let rc = rough_conductor(MicrofacetType::Ggx, 0.2, 0.4, true);
+    assert_eq!(rc.lobe_spectrum(&s), super::LobeSpectrum::Microfacet { alpha_u: 0.2, alpha_v: 0.4 });
+    let rd = rough_dielectric(MicrofacetType::Ggx, 0.0, 0.0, true, 1.5);
+    assert_eq!(rd.lobe_spectrum(&s), super::LobeSpectrum::Microfacet { alpha_u: 1e-4, alpha_v: 1e-4 });
+    let d = Dielectric { eta: 1.5, specular_reflectance: None, specular_transmittance: None };
+    assert_eq!(d.lobe_spectrum(&s), super::LobeSpectrum::Specular);
+}
