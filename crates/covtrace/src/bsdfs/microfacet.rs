@@ -162,8 +162,7 @@ impl Microfacet {
         let w = vec3(self.alpha_u * wi.x, self.alpha_v * wi.y, wi.z).normalize();
         let r = (w.x * w.x + w.y * w.y).sqrt();
         let (sin_phi, cos_phi) = if r > 0.0 { (w.y / r, w.x / r) } else { (0.0, 1.0) };
-        let (sx, sy) = beckmann_slopes_11(w.z.clamp(-1.0, 1.0) as f64, u);
-        let (sx, sy) = (sx as f32, sy as f32);
+        let (sx, sy) = beckmann_slopes_11(w.z.clamp(-1.0, 1.0), u);
         let slope_x = (cos_phi * sx - sin_phi * sy) * self.alpha_u;
         let slope_y = (sin_phi * sx + cos_phi * sy) * self.alpha_v;
         vec3(-slope_x, -slope_y, 1.0).normalize()
@@ -172,22 +171,27 @@ impl Microfacet {
 
 /// Slopes of visible normals for the unit-roughness Beckmann distribution seen at cos θ: the x
 /// slope inverts the CDF C(b) ∝ 1 + b + tanθ/√π exp(-erfinv(b)²) over b = erf(x) ∈ [-1, erf(cot θ)]
-/// (safeguarded Newton), the y slope is an independent unit Gaussian (scaled by 1/√2).
-fn beckmann_slopes_11(cos_theta: f64, u: Vec2) -> (f64, f64) {
-    let ux = (u.x as f64).clamp(1e-6, 1.0 - 1e-6);
-    let uy = (u.y as f64).clamp(1e-6, 1.0 - 1e-6);
+/// (Newton safeguarded by bisection), the y slope is an independent Gaussian of variance 1/2.
+/// Single precision throughout (CDF error ~1e-6, far below what sampling can resolve).
+fn beckmann_slopes_11(cos_theta: f32, u: Vec2) -> (f32, f32) {
+    let ux = u.x.clamp(1e-6, 1.0 - 1e-6);
+    let uy = u.y.clamp(1e-6, 1.0 - 1e-6);
     let sin_theta = (1.0 - cos_theta * cos_theta).max(0.0).sqrt();
     let tan = sin_theta / cos_theta;
-    let inv_sqrt_pi = 1.0 / std::f64::consts::PI.sqrt();
-    let hi0 = if tan > 0.0 { erf(1.0 / tan) } else { 1.0 };
-    let tail = if tan > 0.0 { tan * inv_sqrt_pi * (-1.0 / (tan * tan)).exp() } else { 0.0 };
+    let inv_sqrt_pi = 1.0 / std::f32::consts::PI.sqrt();
+    let (hi0, tail) = if tan > 1e-7 {
+        let cot = 1.0 / tan;
+        (erf_f32(cot), tan * inv_sqrt_pi * (-cot * cot).exp())
+    } else {
+        (1.0, 0.0)
+    };
     let target = ux * (1.0 + hi0 + tail);
-    let (mut lo, mut hi) = (-1.0f64, hi0);
+    let (mut lo, mut hi) = (-1.0f32, hi0);
     let mut b = -1.0 + ux * (1.0 + hi0);
-    for _ in 0..40 {
-        let x = erfinv(b);
+    for _ in 0..24 {
+        let x = erfinv_f32(b);
         let f = 1.0 + b + tan * inv_sqrt_pi * (-x * x).exp() - target;
-        if f.abs() < 1e-10 {
+        if f.abs() < 1e-6 {
             break;
         }
         if f > 0.0 {
@@ -195,15 +199,34 @@ fn beckmann_slopes_11(cos_theta: f64, u: Vec2) -> (f64, f64) {
         } else {
             lo = b;
         }
-        let d = 1.0 - x * tan;
-        let mut nb = b - f / d;
+        let mut nb = b - f / (1.0 - x * tan);
         if !(nb > lo && nb < hi) {
             nb = 0.5 * (lo + hi);
         }
         b = nb;
     }
-    let b = b.clamp(-1.0 + 1e-15, 1.0 - 1e-15);
-    (erfinv(b), erfinv(2.0 * uy - 1.0))
+    (erfinv_f32(b.clamp(-1.0 + 1e-7, 1.0 - 1e-7)), erfinv_f32(2.0 * uy - 1.0))
+}
+
+/// Giles' single-precision inverse error function ("Approximating the erfinv function", 2010).
+#[inline]
+pub fn erfinv_f32(y: f32) -> f32 {
+    let w = -((1.0 - y) * (1.0 + y)).ln();
+    if w < 5.0 {
+        let w = w - 2.5;
+        let mut p = 2.81022636e-08f32;
+        for c in [3.43273939e-07, -3.5233877e-06, -4.39150654e-06, 0.00021858087, -0.00125372503, -0.00417768164, 0.246640727, 1.50140941] {
+            p = c + p * w;
+        }
+        p * y
+    } else {
+        let w = w.sqrt() - 3.0;
+        let mut p = -0.000200214257f32;
+        for c in [0.000100950558, 0.00134934322, -0.00367342844, 0.00573950773, -0.0076224613, 0.00943887047, 1.00167406, 2.83297682] {
+            p = c + p * w;
+        }
+        p * y
+    }
 }
 
 /// Single-precision erf (Abramowitz & Stegun 7.1.26, |error| < 1.5e-7).
@@ -264,22 +287,7 @@ pub fn erfinv(y: f64) -> f64 {
     if y >= 1.0 {
         return f64::INFINITY;
     }
-    let w = -((1.0 - y) * (1.0 + y)).ln();
-    let mut x = if w < 5.0 {
-        let w = w - 2.5;
-        let mut p = 2.81022636e-08;
-        for c in [3.43273939e-07, -3.5233877e-06, -4.39150654e-06, 0.00021858087, -0.00125372503, -0.00417768164, 0.246640727, 1.50140941] {
-            p = c + p * w;
-        }
-        p * y
-    } else {
-        let w = w.sqrt() - 3.0;
-        let mut p = -0.000200214257;
-        for c in [0.000100950558, 0.00134934322, -0.00367342844, 0.00573950773, -0.0076224613, 0.00943887047, 1.00167406, 2.83297682] {
-            p = c + p * w;
-        }
-        p * y
-    };
+    let mut x = erfinv_f32(y as f32) as f64;
     let k = 2.0 / std::f64::consts::PI.sqrt();
     for _ in 0..3 {
         let d = k * (-x * x).exp();

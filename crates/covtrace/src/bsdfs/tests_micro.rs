@@ -94,7 +94,7 @@ fn rough_dielectric(ty: MicrofacetType, au: f32, av: f32, visible: bool, eta: f3
 // hundreds of degrees of freedom here). Significance: α = 0.01 for the whole family of
 // CHI2_TESTS tests, Šidák-corrected to 1 - (1 - 0.01)^(1/CHI2_TESTS) per test.
 // ---------------------------------------------------------------------------------------------
-const CHI2_TESTS: usize = 13;
+const CHI2_TESTS: usize = 15;
 const N_COS: usize = 60;
 const N_PHI: usize = 120;
 const N_SAMPLES: usize = 1_000_000;
@@ -228,6 +228,9 @@ fn chi2_roughconductor() {
     chi2_test("rc beckmann aniso vis", &rough_conductor(Beckmann, 0.15, 0.4, true), dir(70.0, 200.0), r);
     chi2_test("rc ggx iso all", &rough_conductor(Ggx, 0.3, 0.3, false), dir(30.0, 0.0), r);
     chi2_test("rc beckmann aniso all", &rough_conductor(Beckmann, 0.2, 0.4, false), dir(50.0, 120.0), r);
+    // The Beckmann slope inversion at its extremes: normal and grazing incidence.
+    chi2_test("rc beckmann normal", &rough_conductor(Beckmann, 0.25, 0.25, true), dir(0.0, 0.0), r);
+    chi2_test("rc beckmann grazing", &rough_conductor(Beckmann, 0.5, 0.3, true), dir(86.0, 45.0), r);
 }
 
 #[test]
@@ -688,3 +691,4 @@ fn lobe_spectra() {
     let d = Dielectric { eta: 1.5, specular_reflectance: None, specular_transmittance: None };
     assert_eq!(d.lobe_spectrum(&s), super::LobeSpectrum::Specular);
 }
+
