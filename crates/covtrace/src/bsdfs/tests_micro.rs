@@ -11,29 +11,15 @@ use super::roughconductor::RoughConductor;
 use super::roughdielectric::RoughDielectric;
 use super::roughplastic::{CoatingTables, RoughPlastic};
 use super::thindielectric::ThinDielectric;
-use super::{Bsdf, BsdfFlags, TransportMode};
+use super::{chi2, Bsdf, BsdfFlags, TransportMode};
 use crate::geometry::SurfaceInteraction;
-use crate::math::{vec3, Color, Frame, Vec2, Vec3};
+use crate::math::{vec3, Color, Vec2, Vec3};
 use crate::scene::loader::{LoaderCache, PluginLoader};
 use crate::textures::{ColorParam, FloatParam};
 use std::f64::consts::PI;
 
 fn si() -> SurfaceInteraction {
-    SurfaceInteraction {
-        p: Vec3::ZERO,
-        t: 1.0,
-        time: 0.0,
-        ng: Vec3::Z,
-        sh_frame: Frame { s: Vec3::X, t: Vec3::Y, n: Vec3::Z },
-        uv: Vec2 { x: 0.0, y: 0.0 },
-        dp_du: Vec3::X,
-        dp_dv: Vec3::Y,
-        dn_du: Vec3::ZERO,
-        dn_dv: Vec3::ZERO,
-        shape: 0,
-        prim: 0,
-        wi_world: Vec3::Z,
-    }
+    chi2::test_si()
 }
 
 struct Rng(u64);
@@ -83,140 +69,68 @@ fn rough_dielectric(ty: MicrofacetType, au: f32, av: f32, visible: bool, eta: f3
 }
 
 // ---------------------------------------------------------------------------------------------
-// χ² test of sampling (after Mitsuba's chi2 tests).
+// χ² test of sampling, with the shared framework (`super::chi2`, after Mitsuba's chi2 tests):
+// directions binned in (cos θ, φ) cells over the sphere, pdf integrated per cell by Simpson's
+// rule, low-expectation cells pooled, Pearson's statistic. Finer than its defaults here (10⁶
+// samples, 60 × 120 cells) to resolve lobes down to alpha 0.15. Significance: α = 0.01 for the
+// whole family of CHI2_TESTS tests, Šidák-corrected to 1 - (1 - 0.01)^(1/CHI2_TESTS) per test.
 //
-// Directions are binned in N_COS × N_PHI cells of (cos θ, φ) over the whole sphere; one extra
-// bin collects samples that are invalid or land on a delta lobe, expected n·(1 - ∫pdf). The
-// expected counts integrate pdf over each cell (dω = dcos θ dφ) by Gauss–Legendre quadrature.
-// Cells expecting fewer than 5 samples are pooled (with the extra bin) until the pool expects
-// at least 5. The Pearson statistic is compared with the χ² law of (bins - 1) degrees of
-// freedom through the Wilson–Hilferty normal approximation (accurate to ~1e-3 in p for the
-// hundreds of degrees of freedom here). Significance: α = 0.01 for the whole family of
-// CHI2_TESTS tests, Šidák-corrected to 1 - (1 - 0.01)^(1/CHI2_TESTS) per test.
+// Two checks are added to the framework's: the number of samples returned must match
+// N·∫pdf (the mass of invalid or below-horizon directions is part of the distribution; 5σ
+// plus 5e-4·N for the quadrature), and up to 1e-4·N samples may miss weight = eval/pdf at
+// the framework's 1e-3: for refraction the half vector rebuilt from (wi, wo) in single
+// precision loses digits near grazing angles.
 // ---------------------------------------------------------------------------------------------
 const CHI2_TESTS: usize = 15;
-const N_COS: usize = 60;
-const N_PHI: usize = 120;
-const N_SAMPLES: usize = 1_000_000;
 
-fn chi2_p_value(chi2: f64, dof: f64) -> f64 {
-    let h = 2.0 / (9.0 * dof);
-    let z = ((chi2 / dof).powf(1.0 / 3.0) - (1.0 - h)) / h.sqrt();
-    0.5 * (1.0 - erf(z / 2f64.sqrt()))
-}
-
-fn cell_of(w: Vec3) -> usize {
-    let ct = (w.z as f64).clamp(-1.0, 1.0);
-    let i = (((ct + 1.0) * 0.5 * N_COS as f64) as usize).min(N_COS - 1);
-    let mut phi = (w.y as f64).atan2(w.x as f64);
-    if phi < 0.0 {
-        phi += 2.0 * PI;
+/// Delta lobes are no part of a density: they are dropped from the sampler under test.
+#[derive(Debug)]
+struct SmoothPart<'a>(&'a dyn Bsdf);
+impl Bsdf for SmoothPart<'_> {
+    fn flags(&self) -> BsdfFlags {
+        self.0.flags()
     }
-    let j = ((phi / (2.0 * PI) * N_PHI as f64) as usize).min(N_PHI - 1);
-    i * N_PHI + j
+    fn eval(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, mode: TransportMode) -> Color {
+        self.0.eval(si, wi, wo, mode)
+    }
+    fn pdf(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, mode: TransportMode) -> f32 {
+        self.0.pdf(si, wi, wo, mode)
+    }
+    fn sample(&self, si: &SurfaceInteraction, wi: Vec3, u1: f32, u2: Vec2, mode: TransportMode) -> Option<super::BsdfSample> {
+        self.0.sample(si, wi, u1, u2, mode).filter(|s| !s.lobe.has(BsdfFlags::DELTA))
+    }
+    fn albedo(&self, si: &SurfaceInteraction) -> Color {
+        self.0.albedo(si)
+    }
+    fn lobe_spectrum(&self, si: &SurfaceInteraction) -> super::LobeSpectrum {
+        self.0.lobe_spectrum(si)
+    }
 }
 
 fn chi2_test(name: &str, bsdf: &dyn Bsdf, wi: Vec3, mode: TransportMode) {
-    let si = si();
-    let mut rng = Rng(0x1234_5678 ^ name.len() as u64 * 7919);
-    let n_cells = N_COS * N_PHI;
-    let mut observed = vec![0.0f64; n_cells + 1];
-    let mut bad_weights = 0usize;
-    for _ in 0..N_SAMPLES {
-        let (u1, u2) = (rng.next(), Vec2 { x: rng.next(), y: rng.next() });
-        match bsdf.sample(&si, wi, u1, u2, mode) {
-            Some(s) if !s.lobe.has(BsdfFlags::DELTA) => {
-                let pdf = bsdf.pdf(&si, wi, s.wo, mode);
-                let f = bsdf.eval(&si, wi, s.wo, mode);
-                let ok_pdf = (pdf - s.pdf).abs() <= 2e-3 * pdf.max(1e-3);
-                let ok_w = (0..3).all(|k| (f[k] / pdf - s.weight[k]).abs() <= 2e-3 * (f[k] / pdf).abs().max(1e-2));
-                if !(ok_pdf && ok_w) {
-                    if bad_weights < 5 {
-                        eprintln!("{}: wo {:?} pdf {} vs {}, eval/pdf {:?} vs weight {:?}", name, s.wo, s.pdf, pdf, f / pdf, s.weight);
-                    }
-                    bad_weights += 1;
-                }
-                observed[cell_of(s.wo)] += 1.0;
-            }
-            _ => observed[n_cells] += 1.0,
-        }
-    }
-    assert!(bad_weights * 10_000 <= N_SAMPLES, "{}: {} samples disagree with eval/pdf", name, bad_weights);
-
-    let (gx, gw) = gauss_legendre(8);
-    let mut expected = vec![0.0f64; n_cells + 1];
-    let mut total = 0.0;
-    for i in 0..N_COS {
-        let (c0, c1) = (-1.0 + 2.0 * i as f64 / N_COS as f64, -1.0 + 2.0 * (i + 1) as f64 / N_COS as f64);
-        for j in 0..N_PHI {
-            let (p0, p1) = (2.0 * PI * j as f64 / N_PHI as f64, 2.0 * PI * (j + 1) as f64 / N_PHI as f64);
-            let mut sum = 0.0;
-            for (a, wa) in gx.iter().zip(&gw) {
-                let ct = 0.5 * (c0 + c1) + 0.5 * (c1 - c0) * a;
-                let st = (1.0 - ct * ct).max(0.0).sqrt();
-                for (b, wb) in gx.iter().zip(&gw) {
-                    let ph = 0.5 * (p0 + p1) + 0.5 * (p1 - p0) * b;
-                    let w = vec3((st * ph.cos()) as f32, (st * ph.sin()) as f32, ct as f32);
-                    sum += wa * wb * bsdf.pdf(&si, wi, w, mode) as f64;
-                }
-            }
-            let e = sum * 0.25 * (c1 - c0) * (p1 - p0);
-            expected[i * N_PHI + j] = e * N_SAMPLES as f64;
-            total += e;
-        }
-    }
-    assert!(total <= 1.0 + 2e-3, "{}: pdf integrates to {}", name, total);
-    expected[n_cells] = ((1.0 - total) * N_SAMPLES as f64).max(0.0);
-
-    // Pool the low-expectation cells (and the extra bin).
-    let mut order: Vec<usize> = (0..=n_cells).collect();
-    order.sort_by(|&a, &b| expected[a].partial_cmp(&expected[b]).unwrap());
-    let (mut pool_o, mut pool_e) = (0.0, 0.0);
-    let (mut chi2, mut bins) = (0.0, 0usize);
-    for &k in &order {
-        if pool_e < 5.0 {
-            pool_o += observed[k];
-            pool_e += expected[k];
-            continue;
-        }
-        if expected[k] < 5.0 {
-            pool_o += observed[k];
-            pool_e += expected[k];
-        } else {
-            chi2 += (observed[k] - expected[k]).powi(2) / expected[k];
-            bins += 1;
-        }
-    }
-    let mut worst: Vec<usize> = (0..n_cells).filter(|&k| expected[k] >= 5.0).collect();
-    worst.sort_by(|&a, &b| {
-        let ca = (observed[a] - expected[a]).powi(2) / expected[a];
-        let cb = (observed[b] - expected[b]).powi(2) / expected[b];
-        cb.partial_cmp(&ca).unwrap()
-    });
-    for &k in worst.iter().take(6) {
-        let (i, j) = (k / N_PHI, k % N_PHI);
-        eprintln!(
-            "  {}: cell cos [{:.3}, {:.3}] phi {:.1}°: observed {} expected {:.1}",
-            name,
-            -1.0 + 2.0 * i as f64 / N_COS as f64,
-            -1.0 + 2.0 * (i + 1) as f64 / N_COS as f64,
-            (j as f64 + 0.5) * 360.0 / N_PHI as f64,
-            observed[k],
-            expected[k]
-        );
-    }
-    eprintln!("  {}: pooled observed {} expected {:.1}; extra bin observed {} expected {:.1}", name, pool_o, pool_e, observed[n_cells], expected[n_cells]);
-    if pool_e > 0.0 {
-        chi2 += (pool_o - pool_e).powi(2) / pool_e;
-        bins += 1;
-    } else {
-        assert!(pool_o == 0.0, "{}: {} samples where pdf is zero", name, pool_o);
-    }
-    let dof = (bins - 1) as f64;
-    let p = chi2_p_value(chi2, dof);
-    let alpha = 1.0 - (1.0f64 - 0.01).powf(1.0 / CHI2_TESTS as f64);
-    eprintln!("{}: chi2 {:.1}, dof {}, p {:.4} (∫pdf {:.5})", name, chi2, dof, p, total);
-    assert!(p > alpha, "{}: sampling does not follow pdf: chi2 = {:.1} for {} dof, p = {:.2e} < {:.2e}", name, chi2, dof, p, alpha);
+    let seed = name.bytes().fold(1469598103934665603u64, |h, b| (h ^ b as u64).wrapping_mul(1099511628211));
+    let cfg = chi2::Chi2Config { samples: 1_000_000, res_cos: 60, res_phi: 120, simpson: 8, seed };
+    let adapter = SmoothPart(bsdf);
+    let r = chi2::chi2_test(&adapter, &si(), wi, mode, &cfg);
+    let n = cfg.samples as f64;
+    eprintln!(
+        "{}: chi2 {:.1}, dof {}, p {:.4}, ∫pdf {:.5}, accepted {} ({} inconsistent)",
+        name, r.chi2, r.dof, r.p_value, r.pdf_integral, r.accepted, r.inconsistent
+    );
+    assert!(r.inconsistent as f64 <= 1e-4 * n, "{}: {} samples disagree with eval/pdf: {:?}", name, r.inconsistent, r.messages);
+    assert!(!r.impossible_samples, "{}: samples where pdf is zero: {:?}", name, r.messages);
+    assert!(r.pdf_integral <= 1.0 + 2e-3, "{}: pdf integrates to {}", name, r.pdf_integral);
+    let i = r.pdf_integral.min(1.0);
+    let sigma = (n * i * (1.0 - i)).sqrt();
+    assert!(
+        (r.accepted as f64 - n * i).abs() <= 5.0 * sigma + 5e-4 * n,
+        "{}: {} samples returned, pdf predicts {:.0}",
+        name,
+        r.accepted,
+        n * i
+    );
+    let level = chi2::sidak(chi2::ALPHA, CHI2_TESTS);
+    assert!(r.p_value > level, "{}: sampling does not follow pdf: chi2 = {:.1} for {} dof, p = {:.2e} < {:.2e}", name, r.chi2, r.dof, r.p_value, level);
 }
 
 #[test]
