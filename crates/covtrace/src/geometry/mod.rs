@@ -11,6 +11,7 @@
 //! distance times `(1 - 1e-4)` (or offset both ends and keep the direction unnormalised with
 //! t_max = 1 - 1e-4). Intersections report only t in (0, t_max).
 pub mod analytic;
+pub mod attributes;
 pub mod bvh;
 pub mod triangle;
 #[cfg(test)]

@@ -1,6 +1,7 @@
 //! Textures: spatially varying colors looked up at a surface point. One file per type.
 pub mod bitmap;
 pub mod checkerboard;
+pub mod mesh_attribute;
 
 use crate::error::{Error, Result};
 use crate::geometry::SurfaceInteraction;
@@ -13,6 +14,11 @@ pub trait Texture: Send + Sync + std::fmt::Debug {
     fn eval(&self, si: &SurfaceInteraction) -> Color;
     /// Mean value over the texture's domain (for emitter power, albedo estimates).
     fn mean(&self) -> Color;
+    /// Called by the scene builder once the geometry exists, for textures that read mesh data
+    /// (`mesh_attribute`); others ignore it.
+    fn bind_geometry(&self, _geometry: &crate::geometry::Geometry) -> Result<()> {
+        Ok(())
+    }
 }
 
 /// A color parameter: a constant or a texture (constants skip the virtual call).
@@ -85,7 +91,7 @@ impl UvTransform {
 }
 
 /// Supported texture plugin types, for messages.
-pub const SUPPORTED: &[&str] = &["bitmap", "checkerboard"];
+pub const SUPPORTED: &[&str] = &["bitmap", "checkerboard", "mesh_attribute"];
 
 fn color(c: [f64; 3]) -> Color {
     rgb(c[0] as f32, c[1] as f32, c[2] as f32)
@@ -129,6 +135,7 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, _loader: &mut L) -> Result<Ar
             let texels = image_texels(&img);
             Ok(Arc::new(bitmap::Bitmap::new(img.width, img.height, texels, filter, wrap, to_uv)))
         }
+        "mesh_attribute" => mesh_attribute::load(node),
         _ => Err(crate::scene::unsupported(node, SUPPORTED)),
     }
 }
