@@ -478,3 +478,24 @@ mod tests {
         assert!(r.inconsistent > 900, "{}", r.inconsistent);
     }
 }
+
+/// Loads plugins outside a scene, for tests of `load` functions.
+#[derive(Default)]
+pub(crate) struct TestLoader {
+    cache: crate::scene::loader::LoaderCache,
+}
+
+impl crate::scene::loader::PluginLoader for TestLoader {
+    fn cache(&mut self) -> &mut crate::scene::loader::LoaderCache {
+        &mut self.cache
+    }
+}
+
+/// The BSDF that is the last top-level element of `body`, written inside a scene of `version`.
+pub(crate) fn load_bsdf_xml(version: &str, body: &str) -> crate::error::Result<std::sync::Arc<dyn Bsdf>> {
+    use crate::scene::loader::PluginLoader;
+    let xml = format!("<scene version=\"{version}\">\n{body}\n</scene>");
+    let root = crate::scene::parse_str(&xml, std::path::Path::new("/virtual/test.xml"), &[])?;
+    let node = root.children.iter().rev().find(|c| c.node.tag == "bsdf").expect("a bsdf").node.clone();
+    TestLoader::default().bsdf(&node)
+}

@@ -10,6 +10,8 @@ pub mod normalmap;
 pub mod null;
 pub mod phong;
 pub mod twosided;
+#[cfg(test)]
+mod tests;
 
 use crate::error::Result;
 use crate::geometry::SurfaceInteraction;
