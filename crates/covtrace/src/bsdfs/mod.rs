@@ -21,6 +21,8 @@ pub mod roughplastic;
 pub mod thindielectric;
 pub mod twosided;
 #[cfg(test)]
+mod tests;
+#[cfg(test)]
 mod tests_micro;
 
 use crate::error::Result;

@@ -16,6 +16,7 @@
 //!
 //! The offset scales with the coordinates' magnitude (see `math::ray::RAY_EPSILON`).
 pub mod analytic;
+pub mod attributes;
 pub mod bvh;
 pub mod bvh8;
 pub mod packet;
