@@ -1,6 +1,7 @@
 //! Math: vectors, frames, rays, bounds, transforms, colors and sample warps.
 pub mod bbox;
 pub mod color;
+pub mod distribution;
 pub mod frame;
 pub mod ray;
 pub mod transform;
