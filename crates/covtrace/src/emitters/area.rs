@@ -1,6 +1,9 @@
 //! `area`: diffuse emission from the front side of its shape. Parameters: `radiance`
 //! (color or texture, required).
-use super::{DirectionSample, Emitter, RefPoint};
+use super::{DirectionSample, Emitter, EmitterRay, RefPoint};
+use crate::geometry::PositionSample;
+use crate::math::warp::square_to_cosine_hemisphere;
+use crate::math::{offset_ray_origin, Frame, Ray};
 use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::{Color, Vec2};
 use crate::textures::ColorParam;
@@ -80,6 +83,24 @@ impl Emitter for AreaLight {
     }
     fn power(&self, geom: &Geometry) -> f32 {
         PI * geom.surface_area(self.shape, 0.0) * self.radiance.mean().mean()
+    }
+    fn sample_ray(&self, geom: &Geometry, time: f32, u_pos: Vec2, u_dir: Vec2) -> Option<EmitterRay> {
+        let ps = geom.sample_position(self.shape, time, u_pos);
+        if !(ps.pdf > 0.0) {
+            return None;
+        }
+        // Cosine-weighted direction: Le cos / (pdf_A cos / pi).
+        let d = Frame::from_z(ps.n).to_world(square_to_cosine_hemisphere(u_dir));
+        let le = self.radiance_at(ps.p, ps.n, ps.uv, time);
+        let weight = le * (PI / ps.pdf);
+        if weight.is_black() {
+            return None;
+        }
+        Some(EmitterRay { ray: Ray::new(offset_ray_origin(ps.p, ps.n, d), d, time), weight })
+    }
+    fn sample_position(&self, geom: &Geometry, time: f32, u: Vec2) -> Option<PositionSample> {
+        let ps = geom.sample_position(self.shape, time, u);
+        if ps.pdf > 0.0 { Some(ps) } else { None }
     }
 }
 

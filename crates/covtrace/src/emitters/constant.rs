@@ -1,6 +1,6 @@
 //! `constant`: uniform radiance from every direction at infinity. Parameters: `radiance`
 //! (color, 1).
-use super::{DirectionSample, Emitter, RefPoint};
+use super::{ray_from_bounding_disk, DirectionSample, Emitter, EmitterRay, RefPoint};
 use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::warp::{square_to_uniform_sphere, UNIFORM_SPHERE_PDF};
 use crate::math::{Color, Vec2, Vec3};
@@ -55,5 +55,11 @@ impl Emitter for ConstantLight {
         let b = geom.bbox();
         let r = if b.is_valid() { b.extent().length() * 0.5 } else { 1.0 };
         PI * r * r * 4.0 * PI * self.radiance.mean()
+    }
+    fn sample_ray(&self, geom: &Geometry, time: f32, u_pos: Vec2, u_dir: Vec2) -> Option<EmitterRay> {
+        // Light arrives from direction v, so it travels along -v.
+        let v = square_to_uniform_sphere(u_dir);
+        let (ray, area) = ray_from_bounding_disk(geom, -v, u_pos, time);
+        Some(EmitterRay { ray, weight: self.radiance * (area / UNIFORM_SPHERE_PDF) })
     }
 }

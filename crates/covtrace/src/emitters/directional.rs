@@ -2,7 +2,7 @@
 //! (color, 1; W/m² on a surface facing the light), `direction` (the direction light
 //! travels) or `to_world` (light travels along its +z).
 use super::constant::point_at_infinity;
-use super::{DirectionSample, Emitter, RefPoint};
+use super::{ray_from_bounding_disk, DirectionSample, Emitter, EmitterRay, RefPoint};
 use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::{Color, Vec2, Vec3};
 use std::f32::consts::PI;
@@ -51,5 +51,9 @@ impl Emitter for DirectionalLight {
         let b = geom.bbox();
         let r = if b.is_valid() { b.extent().length() * 0.5 } else { 1.0 };
         PI * r * r * self.irradiance.mean()
+    }
+    fn sample_ray(&self, geom: &Geometry, time: f32, u_pos: Vec2, _: Vec2) -> Option<EmitterRay> {
+        let (ray, area) = ray_from_bounding_disk(geom, self.direction, u_pos, time);
+        Some(EmitterRay { ray, weight: self.irradiance * area })
     }
 }

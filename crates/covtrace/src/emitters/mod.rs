@@ -3,11 +3,15 @@
 pub mod area;
 pub mod constant;
 pub mod directional;
+pub mod envmap;
 pub mod point;
+pub mod projector;
 pub mod spot;
 
 use crate::error::{Error, Result};
-use crate::geometry::{Geometry, SurfaceInteraction};
+use crate::geometry::{Geometry, PositionSample, SurfaceInteraction};
+use crate::math::{Frame, Ray};
+use crate::math::warp::square_to_uniform_disk_concentric;
 use crate::scene::loader::PluginLoader;
 use crate::scene::props::Node;
 use std::sync::Arc;
@@ -38,6 +42,37 @@ pub struct DirectionSample {
     pub delta: bool,
 }
 
+/// A ray leaving an emitter (light tracing).
+#[derive(Clone, Copy, Debug)]
+pub struct EmitterRay {
+    /// Origin already offset off the emitter's surface.
+    pub ray: Ray,
+    /// Emitted radiance times the cosine at the origin over the joint position-direction
+    /// density (the power carried by the ray).
+    pub weight: Color,
+}
+
+/// The scene's bounding sphere (center, radius), slightly enlarged as Mitsuba's, for
+/// emitters at infinity.
+pub fn scene_sphere(geom: &Geometry) -> (Vec3, f32) {
+    let b = geom.bbox();
+    if b.is_valid() {
+        (b.center(), (b.extent().length() * 0.5 * (1.0 + 1e-4)).max(1e-4))
+    } else {
+        (Vec3::ZERO, 1e-4)
+    }
+}
+
+/// A ray travelling along `d` that enters the scene's bounding sphere from a uniformly
+/// sampled point of the disk facing `d`; returns it and the disk area.
+pub fn ray_from_bounding_disk(geom: &Geometry, d: Vec3, u: Vec2, time: f32) -> (Ray, f32) {
+    let (c, r) = scene_sphere(geom);
+    let o = square_to_uniform_disk_concentric(u);
+    let f = Frame::from_z(d);
+    let origin = c + (f.to_world(Vec3 { x: o.x, y: o.y, z: 0.0 }) - d) * r;
+    (Ray::new(origin, d, time), std::f32::consts::PI * r * r)
+}
+
 pub trait Emitter: Send + Sync + std::fmt::Debug {
     /// Sample a direction from `r`; returns the sample and radiance / pdf (zero if it does not
     /// reach `r`), without any visibility test.
@@ -60,6 +95,12 @@ pub trait Emitter: Send + Sync + std::fmt::Debug {
     }
     /// Total emitted power estimate (W), for power-proportional selection.
     fn power(&self, geom: &Geometry) -> f32;
+    /// Sample a ray leaving the emitter: position from `u_pos`, direction from `u_dir`.
+    fn sample_ray(&self, geom: &Geometry, time: f32, u_pos: Vec2, u_dir: Vec2) -> Option<EmitterRay>;
+    /// A point on a surface emitter, uniform by area (None for emitters without a surface).
+    fn sample_position(&self, _geom: &Geometry, _time: f32, _u: Vec2) -> Option<PositionSample> {
+        None
+    }
 }
 
 /// Build an emitter plugin node; `shape` is the shape it is nested in (area lights).
@@ -70,6 +111,8 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, shape: Option<u32>, loader: &
         "spot" => spot::load(node, loader)?,
         "directional" => directional::load(node)?,
         "constant" => constant::load(node)?,
+        "envmap" => envmap::load(node)?,
+        "projector" => projector::load(node, loader)?,
         _ => return Err(crate::scene::unsupported(node, SUPPORTED)),
     };
     if shape.is_none() && e.shape().is_some() {
@@ -79,4 +122,4 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, shape: Option<u32>, loader: &
 }
 
 /// Supported emitter plugin types, for messages.
-pub const SUPPORTED: &[&str] = &["area", "point", "spot", "directional", "constant"];
+pub const SUPPORTED: &[&str] = &["area", "point", "spot", "directional", "constant", "envmap", "projector"];

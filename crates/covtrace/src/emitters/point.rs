@@ -1,6 +1,8 @@
 //! `point`: isotropic point light. Parameters: `intensity` (color, W/sr, 1), `position`
 //! (point) or `to_world` (its translation is the position).
-use super::{DirectionSample, Emitter, RefPoint};
+use super::{DirectionSample, Emitter, EmitterRay, RefPoint};
+use crate::math::warp::square_to_uniform_sphere;
+use crate::math::Ray;
 use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::{Color, Vec2, Vec3};
 use std::f32::consts::PI;
@@ -47,5 +49,9 @@ impl Emitter for PointLight {
     }
     fn power(&self, _: &Geometry) -> f32 {
         4.0 * PI * self.intensity.mean()
+    }
+    fn sample_ray(&self, _: &Geometry, time: f32, _: Vec2, u_dir: Vec2) -> Option<EmitterRay> {
+        let d = square_to_uniform_sphere(u_dir);
+        Some(EmitterRay { ray: Ray::new(self.position, d, time), weight: self.intensity * (4.0 * PI) })
     }
 }

@@ -3,7 +3,9 @@
 //! `spot`. Parameters: `intensity` (color, 1), `cutoff_angle` (degrees, 20), `beam_width`
 //! (degrees, 3/4 of the cutoff), `texture` (projected over the cutoff cone, u along local
 //! x and v along local y, as Mitsuba), `to_world`.
-use super::{DirectionSample, Emitter, RefPoint};
+use super::{DirectionSample, Emitter, EmitterRay, RefPoint};
+use crate::math::warp::{square_to_uniform_cone, square_to_uniform_cone_pdf};
+use crate::math::Ray;
 use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::{Color, Frame, Vec2, Vec3};
 use std::f32::consts::PI;
@@ -107,5 +109,14 @@ impl Emitter for SpotLight {
         let ramp = 2.0 * PI * (self.beam_width.cos() - self.cutoff.cos());
         let tex = self.texture.as_ref().map(|t| t.mean().mean()).unwrap_or(1.0);
         self.intensity.mean() * tex * (inner + 0.5 * ramp)
+    }
+    fn sample_ray(&self, _: &Geometry, time: f32, _: Vec2, u_dir: Vec2) -> Option<EmitterRay> {
+        let cos_cut = self.cutoff.cos();
+        let d = self.frame.to_world(square_to_uniform_cone(u_dir, cos_cut));
+        let weight = self.falloff(d) / square_to_uniform_cone_pdf(cos_cut);
+        if weight.is_black() {
+            return None;
+        }
+        Some(EmitterRay { ray: Ray::new(self.position, d, time), weight })
     }
 }

@@ -4,6 +4,7 @@
 pub mod aov;
 pub mod direct;
 pub mod path;
+pub mod ptracer;
 
 use crate::error::Result;
 use crate::film::Image;
@@ -81,4 +82,4 @@ impl Integrator for Sampling {
 }
 
 /// Integrator plugin types, for messages.
-pub const SUPPORTED: &[&str] = &["path", "direct", "aov", "moment"];
+pub const SUPPORTED: &[&str] = &["path", "direct", "aov", "moment", "ptracer"];

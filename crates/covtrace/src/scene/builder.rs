@@ -99,8 +99,10 @@ pub fn build(root: &Node) -> Result<Scene> {
     };
     let shutter = (sensor.shutter_open, sensor.shutter_close);
     let geometry = Geometry::build(b.shapes, b.groups, b.instances, shutter);
+    let emitter_distr = Scene::emitter_selection(&b.emitters, &geometry);
     Ok(Scene {
         geometry,
+        emitter_distr,
         shape_info: b.shape_info,
         bsdfs: b.bsdfs,
         emitters: b.emitters,
@@ -186,6 +188,9 @@ fn load_sensor(node: &Node) -> Result<(Sensor, Film, Sampler)> {
 }
 
 fn load_integrator(node: &Node) -> Result<Arc<dyn Integrator>> {
+    if node.plugin == "ptracer" {
+        return integrators::ptracer::load(node);
+    }
     Ok(Arc::new(Sampling(load_sampling_integrator(node)?)))
 }
 

@@ -16,6 +16,7 @@ use crate::error::Error;
 use crate::film::Film;
 use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::integrators::{Integrator, RayStats};
+use crate::math::distribution::Distribution1D;
 use crate::math::{offset_ray_origin, Color, Ray, Vec2, Vec3};
 use crate::samplers::Sampler;
 use crate::sensors::Sensor;
@@ -39,6 +40,8 @@ pub struct Scene {
     pub shape_info: Vec<ShapeInfo>,
     pub bsdfs: Vec<Arc<dyn Bsdf>>,
     pub emitters: Vec<Arc<dyn Emitter>>,
+    /// Emitter selection probabilities, proportional to `Emitter::power`.
+    pub emitter_distr: Distribution1D,
     /// Emitters reached by escaping rays.
     pub environment: Vec<u32>,
     pub sensor: Sensor,
@@ -125,11 +128,31 @@ impl Scene {
         c
     }
 
-    fn emitter_pmf(&self) -> f32 {
-        1.0 / self.emitters.len() as f32
+    /// Selection probabilities proportional to each emitter's power estimate; emitters
+    /// with a zero, negative or non-finite estimate are never picked, unless none is
+    /// positive (then uniform).
+    pub fn emitter_selection(emitters: &[Arc<dyn Emitter>], geom: &Geometry) -> Distribution1D {
+        let p: Vec<f32> = emitters.iter().map(|e| e.power(geom)).collect();
+        Distribution1D::new(&p)
     }
 
-    /// Pick an emitter (uniformly), sample a direction toward it from `r`, and test
+    /// Probability that emitter `e` is selected.
+    #[inline]
+    pub fn emitter_pmf(&self, e: u32) -> f32 {
+        self.emitter_distr.pmf(e as usize)
+    }
+
+    /// Pick an emitter by power: (index, probability, u rescaled to [0,1)).
+    #[inline]
+    pub fn sample_emitter(&self, u: f32) -> Option<(u32, f32, f32)> {
+        if self.emitters.is_empty() {
+            return None;
+        }
+        let (i, pmf, r) = self.emitter_distr.sample_discrete(u);
+        if pmf > 0.0 { Some((i as u32, pmf, r)) } else { None }
+    }
+
+    /// Pick an emitter (by power), sample a direction toward it from `r`, and test
     /// visibility. Returns the sample, radiance / (pdf · selection pmf), and the emitter.
     pub fn sample_emitter_direction(
         &self,
@@ -138,20 +161,14 @@ impl Scene {
         si: &SurfaceInteraction,
         stats: &mut RayStats,
     ) -> Option<(DirectionSample, Color, u32)> {
-        let n = self.emitters.len();
-        if n == 0 {
-            return None;
-        }
-        let x = u.x * n as f32;
-        let idx = (x as usize).min(n - 1);
-        let u = Vec2 { x: (x - idx as f32).min(1.0 - f32::EPSILON), y: u.y };
-        let (mut ds, w) = self.emitters[idx].sample_direction(&self.geometry, r, u)?;
+        let (idx, pmf, ux) = self.sample_emitter(u.x)?;
+        let u = Vec2 { x: ux, y: u.y };
+        let (mut ds, w) = self.emitters[idx as usize].sample_direction(&self.geometry, r, u)?;
         if w.is_black() || self.occluded(si.p, si.ng, &ds, r.time, stats) {
             return None;
         }
-        let pmf = self.emitter_pmf();
         ds.pdf *= pmf;
-        Some((ds, w / pmf, idx as u32))
+        Some((ds, w / pmf, idx))
     }
 
     /// Emitted radiance at a surface hit by a BSDF-sampled ray from `r`, and the solid-angle
@@ -165,7 +182,7 @@ impl Scene {
         let to = hit.p - r.p;
         let dist = to.length();
         let ds = DirectionSample { p: hit.p, n: hit.ng, uv: hit.uv, d: to / dist, dist, pdf: 0.0, delta: false };
-        let pdf = self.emitters[e as usize].pdf_direction(&self.geometry, r, &ds) * self.emitter_pmf();
+        let pdf = self.emitters[e as usize].pdf_direction(&self.geometry, r, &ds) * self.emitter_pmf(e);
         Some((le, pdf))
     }
 
@@ -177,7 +194,7 @@ impl Scene {
             let em = &self.emitters[e as usize];
             le += em.eval_environment(d);
             let ds = DirectionSample { p: r.p + d, n: Vec3::ZERO, uv: Vec2::default(), d, dist: f32::INFINITY, pdf: 0.0, delta: false };
-            pdf += em.pdf_direction(&self.geometry, r, &ds) * self.emitter_pmf();
+            pdf += em.pdf_direction(&self.geometry, r, &ds) * self.emitter_pmf(e);
         }
         if le.is_black() { None } else { Some((le, pdf)) }
     }
@@ -221,4 +238,73 @@ pub fn unsupported(node: &Node, supported: &[&str]) -> Error {
         &node.loc,
         format!("unsupported: {} (supported {} types: {})", node.describe(), node.tag, supported.join(", ")),
     )
+}
+
+#[cfg(test)]
+mod emitter_selection_tests {
+    use std::f32::consts::PI;
+
+    /// Two emitters of hand-computed power: a 0.5 x 0.5 area light of radiance (3, 3, 3)
+    /// (power π · 0.25 · 3) and a point light of intensity 1 (power 4π). Selection follows
+    /// power, the pmf sums to one, sampling frequencies agree (200k picks, binomial
+    /// standard error ~0.001; tolerance 0.005), and the MIS density includes the pmf.
+    #[test]
+    fn selection_is_proportional_to_power() {
+        let xml = r#"<scene version="3.0.0">
+            <shape type="rectangle">
+                <transform name="to_world"><scale value="0.25"/><rotate x="1" angle="90"/><translate y="2"/></transform>
+                <emitter type="area"><rgb name="radiance" value="3"/></emitter>
+            </shape>
+            <shape type="rectangle"><transform name="to_world"><rotate x="1" angle="-90"/></transform></shape>
+            <emitter type="point"><point name="position" x="0" y="1" z="0"/><rgb name="intensity" value="1"/></emitter>
+        </scene>"#;
+        let scene = super::load_str(xml, std::path::Path::new("t.xml"), &[]).unwrap();
+        assert_eq!(scene.emitters.len(), 2);
+        let pa = PI * 0.25 * 3.0;
+        let pp = 4.0 * PI;
+        let (ea, ep) = if scene.emitters[0].shape().is_some() { (0u32, 1u32) } else { (1, 0) };
+        assert!((scene.emitter_pmf(ea) - pa / (pa + pp)).abs() < 1e-5, "{}", scene.emitter_pmf(ea));
+        assert!((scene.emitter_pmf(ea) + scene.emitter_pmf(ep) - 1.0).abs() < 1e-6);
+        let n = 200_000u64;
+        let mut count = 0u64;
+        for k in 0..n {
+            let u = crate::samplers::hash::to_unit(crate::samplers::hash::mix64(k) as u32);
+            let (i, pmf, r) = scene.sample_emitter(u).unwrap();
+            assert!((0.0..1.0).contains(&r));
+            assert_eq!(pmf, scene.emitter_pmf(i));
+            if i == ea {
+                count += 1;
+            }
+        }
+        let f = count as f64 / n as f64;
+        assert!((f - (pa / (pa + pp)) as f64).abs() < 0.005, "frequency {}", f);
+
+        // From a point below the light, the emitter-sampling density of a direction hitting
+        // the area light is pdf_area · dist² / cos · pmf.
+        let r = crate::emitters::RefPoint { p: crate::math::vec3(0.0, 1.0, 0.0), n: crate::math::Vec3::Y, time: 0.0 };
+        let ray = crate::math::Ray::new(r.p, crate::math::Vec3::Y, 0.0);
+        let hit = scene.intersect(&ray, 0.0, &mut crate::integrators::RayStats::default()).unwrap();
+        let (le, pdf) = scene.emitted_with_pdf(&hit, &r).unwrap();
+        assert!((le.r - 3.0).abs() < 1e-6);
+        let expect = (1.0 / 0.25) * 1.0 / 1.0 * scene.emitter_pmf(ea);
+        assert!((pdf - expect).abs() < 1e-3 * expect, "{} vs {}", pdf, expect);
+    }
+
+    /// Emitters with no power are never picked; with none positive, selection is uniform.
+    #[test]
+    fn zero_power_emitters() {
+        let xml = r#"<scene version="3.0.0">
+            <emitter type="point"><point name="position" x="0" y="1" z="0"/><rgb name="intensity" value="0"/></emitter>
+            <emitter type="point"><point name="position" x="0" y="1" z="0"/><rgb name="intensity" value="2"/></emitter>
+        </scene>"#;
+        let scene = super::load_str(xml, std::path::Path::new("t.xml"), &[]).unwrap();
+        assert_eq!(scene.emitter_pmf(0), 0.0);
+        assert_eq!(scene.emitter_pmf(1), 1.0);
+        for k in 0..100 {
+            assert_eq!(scene.sample_emitter(k as f32 / 100.0).unwrap().0, 1);
+        }
+        let xml = xml.replace("value=\"2\"", "value=\"0\"");
+        let scene = super::load_str(&xml, std::path::Path::new("t.xml"), &[]).unwrap();
+        assert_eq!(scene.emitter_pmf(0), 0.5);
+    }
 }

@@ -1,5 +1,6 @@
 //! Sensors: generate primary rays from a film position, an aperture sample and a time sample.
 //! Camera space as in Mitsuba: +z forward, +y up, +x toward the image's left.
+pub mod importance;
 pub mod orthographic;
 pub mod perspective;
 pub mod thinlens;

@@ -98,6 +98,9 @@ impl Texture for Bitmap {
     fn mean(&self) -> Color {
         self.mean
     }
+    fn resolution(&self) -> [u32; 2] {
+        [self.width, self.height]
+    }
 }
 
 #[cfg(test)]

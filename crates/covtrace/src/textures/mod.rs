@@ -13,6 +13,11 @@ pub trait Texture: Send + Sync + std::fmt::Debug {
     fn eval(&self, si: &SurfaceInteraction) -> Color;
     /// Mean value over the texture's domain (for emitter power, albedo estimates).
     fn mean(&self) -> Color;
+    /// Resolution in texels ([1, 1] for procedural textures, as Mitsuba), e.g. for the
+    /// aspect ratio of a projector.
+    fn resolution(&self) -> [u32; 2] {
+        [1, 1]
+    }
 }
 
 /// A color parameter: a constant or a texture (constants skip the virtual call).
