@@ -19,6 +19,11 @@ pub trait Texture: Send + Sync + std::fmt::Debug {
     fn bind_geometry(&self, _geometry: &crate::geometry::Geometry) -> Result<()> {
         Ok(())
     }
+    /// Resolution in texels ([1, 1] for procedural textures, as Mitsuba), e.g. for the
+    /// aspect ratio of a projector.
+    fn resolution(&self) -> [u32; 2] {
+        [1, 1]
+    }
 }
 
 /// A color parameter: a constant or a texture (constants skip the virtual call).
