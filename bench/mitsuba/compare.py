@@ -14,8 +14,10 @@ is timed --repeats times and the fastest run counts (the machine may be shared);
 average is recorded.
 
 Agreement: relative MSE mean((a - b)^2 / (b^2 + 1e-2)) over pixels and RGB channels between
-covtrace and Mitsuba (llvm_ad_rgb) at the same spp; the same measure between two Mitsuba renders
-with different seeds is the noise floor it should match when both converge to the same image.
+covtrace and Mitsuba (llvm_ad_rgb) at the same spp. The same measure between two renders with
+different seeds, of Mitsuba and of covtrace, gives each renderer's noise floor: unbiased
+renderers give relMSE(covtrace, Mitsuba) near the mean of the two floors. The ratio of mean
+RGB (covtrace / Mitsuba) shows colour or brightness offsets.
 
 Writes bench/mitsuba/results.json and prints a table. Run with the venv from
 scripts/bench-venv.sh:  .venv/bin/python bench/mitsuba/compare.py [--quick] [--scenes a,b]
@@ -128,7 +130,7 @@ def run_covtrace(binary, scene, spp, out_dir, seed=0):
     if p.returncode != 0:
         msg = (p.stderr or p.stdout).strip().splitlines()
         msg = msg[-1] if msg else "exit status %d" % p.returncode
-        return None, msg
+        return None, msg.replace(os.path.dirname(scene) + os.sep, "")
     with open(stats) as f:
         s = json.load(f)
     return {"image": exr, "seconds": s["wall_seconds"], "samples": s["samples"], "spp": s["spp"]}, None
@@ -210,13 +212,18 @@ def main():
             if cov is None:
                 row["covtrace"] = {"status": "cannot render: " + err}
             else:
+                # Repeats use other seeds: their spread is covtrace's own noise floor.
                 times = [cov["seconds"]]
-                for _ in range(args.repeats - 1):
-                    again, err = run_covtrace(args.binary, scene, spp, tmp, seed=0)
-                    times.append(again["seconds"] if again else float("inf"))
-                row["covtrace"] = {"status": "ok", "seconds": min(times), "all_seconds": times,
-                                   "samples_per_second": cov["samples"] / min(times)}
                 cov_img = read_exr(cov["image"])
+                cov_noise = None
+                for k in range(1, args.repeats):
+                    again, err = run_covtrace(args.binary, scene, spp, tmp, seed=k)
+                    times.append(again["seconds"] if again else float("inf"))
+                    if again and k == 1:
+                        cov_noise = rel_mse(read_exr(again["image"]), cov_img)
+                row["covtrace"] = {"status": "ok", "seconds": min(times), "all_seconds": times,
+                                   "samples_per_second": cov["samples"] / min(times),
+                                   "rel_mse_noise_floor": cov_noise}
             for variant in VARIANTS:
                 seeds = [1, 2] if variant == "llvm_ad_rgb" else [1]
                 m, err = run_mitsuba(variant, scene, spp, tmp, seeds, args.repeats)
@@ -233,6 +240,7 @@ def main():
                         entry["note"] = "image sizes differ: %s vs %s" % (m["images"][1].shape, cov_img.shape)
                     else:
                         entry["rel_mse_covtrace"] = rel_mse(cov_img, m["images"][1])
+                        entry["mean_rgb_ratio_covtrace"] = (cov_img.mean((0, 1)) / m["images"][1].mean((0, 1))).tolist()
                 if 2 in m["images"]:
                     entry["rel_mse_noise_floor"] = rel_mse(m["images"][2], m["images"][1])
                 row[variant] = entry
@@ -266,20 +274,23 @@ def print_row(row):
 
 def print_table(results):
     print()
-    print("%-11s %9s %5s | %-26s | %12s %12s | %12s %12s | %10s %10s" % (
-        "scene", "size", "spp", "covtrace", "scalar Ms/s", "llvm Ms/s", "ratio scal", "ratio llvm",
-        "relMSE", "noise"))
+    print("%-11s %9s %5s | %-12s | %11s %11s | %10s %10s | %9s %9s %9s | %s" % (
+        "scene", "size", "spp", "covtrace", "scalar", "llvm", "ratio/scal", "ratio/llvm",
+        "relMSE", "noise mi", "noise cov", "mean RGB covtrace/Mitsuba"))
     for r in results:
         c = r.get("covtrace", {})
         s = r.get("scalar_rgb", {})
         l = r.get("llvm_ad_rgb", {})
-        cstat = "%.3f Ms/s" % (c["samples_per_second"] / 1e6) if c.get("status") == "ok" else c.get("status", r.get("status", "-"))
-        print("%-11s %9s %5d | %-26s | %12s %12s | %12s %12s | %10s %10s" % (
-            r["scene"], "%dx%d" % (r["width"], r["height"]), r["spp"], cstat[:26],
-            fmt(s.get("samples_per_second", 0) / 1e6 if "samples_per_second" in s else None, ".3f"),
-            fmt(l.get("samples_per_second", 0) / 1e6 if "samples_per_second" in l else None, ".3f"),
+        ok = c.get("status") == "ok"
+        cstat = "%.3f Ms/s" % (c["samples_per_second"] / 1e6) if ok else "unsupported"
+        ms = lambda d: "%.3f Ms/s" % (d["samples_per_second"] / 1e6) if "samples_per_second" in d else "-"
+        ratio = l.get("mean_rgb_ratio_covtrace")
+        print("%-11s %9s %5d | %-12s | %11s %11s | %10s %10s | %9s %9s %9s | %s" % (
+            r["scene"], "%dx%d" % (r["width"], r["height"]), r["spp"], cstat, ms(s), ms(l),
             fmt(s.get("throughput_ratio"), ".2f"), fmt(l.get("throughput_ratio"), ".2f"),
-            fmt(l.get("rel_mse_covtrace"), ".2e"), fmt(l.get("rel_mse_noise_floor"), ".2e")))
+            fmt(l.get("rel_mse_covtrace"), ".2e"), fmt(l.get("rel_mse_noise_floor"), ".2e"),
+            fmt(c.get("rel_mse_noise_floor"), ".2e"),
+            " ".join("%.3f" % v for v in ratio) if ratio else "-"))
     for r in results:
         for k in ("covtrace", "scalar_rgb", "llvm_ad_rgb"):
             st = r.get(k, {}).get("status", "")
