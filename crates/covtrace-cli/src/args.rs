@@ -5,7 +5,98 @@ pub const USAGE: &str = "usage:
   covtrace render SCENE.xml [-o OUT.exr|OUT.png] [--spp N] [--time SECONDS] [--threads N]
                   [--seed N] [-D name=value]... [--json STATS.json] [--quiet]
   covtrace info SCENE.xml [-D name=value]...
+  covtrace probe SCENE.xml --pixel X,Y [--json OUT.json] [--png OUT.png] [-D name=value]...
+                 [--grid N | --grid Nx,Ny,Ntheta,Nphi,Nt] [--spp N] [--seed N]
+                 [--extent hx,hy,htheta,hphi,ht] [--threads N]
   covtrace help";
+
+#[derive(Debug, PartialEq)]
+pub struct ProbeArgs {
+    pub scene: PathBuf,
+    pub pixel: [u32; 2],
+    pub json: Option<PathBuf>,
+    pub png: Option<PathBuf>,
+    pub defines: Vec<(String, String)>,
+    pub grid: [usize; 5],
+    pub extent: Option<[f64; 5]>,
+    pub spp: u32,
+    pub seed: u64,
+    pub threads: usize,
+}
+
+fn list<T: std::str::FromStr + Copy, const N: usize>(s: &str, flag: &str, what: &str) -> Result<[T; N], String> {
+    let parts: Vec<&str> = s.split(',').map(|p| p.trim()).collect();
+    if parts.len() != N {
+        return Err(format!("{} expects {} comma-separated {}, got '{}'", flag, N, what, s));
+    }
+    let mut out = Vec::with_capacity(N);
+    for p in parts {
+        out.push(number::<T>(p, flag, what)?);
+    }
+    out.try_into().map_err(|_| format!("{} expects {} values", flag, N))
+}
+
+fn parse_probe<'a>(mut it: impl Iterator<Item = &'a String>) -> Result<ProbeArgs, String> {
+    let mut scene = None;
+    let mut pixel = None;
+    let mut a = ProbeArgs {
+        scene: PathBuf::new(),
+        pixel: [0, 0],
+        json: None,
+        png: None,
+        defines: Vec::new(),
+        grid: [8; 5],
+        extent: None,
+        spp: 4,
+        seed: 0,
+        threads: 0,
+    };
+    while let Some(arg) = it.next() {
+        match arg.as_str() {
+            "--pixel" => pixel = Some(list::<u32, 2>(value(&mut it, arg)?, arg, "pixel coordinates X,Y")?),
+            "--json" => a.json = Some(PathBuf::from(value(&mut it, arg)?)),
+            "--png" => a.png = Some(PathBuf::from(value(&mut it, arg)?)),
+            "--grid" => {
+                let v = value(&mut it, arg)?;
+                a.grid = if v.contains(',') {
+                    list::<usize, 5>(v, arg, "grid sizes")?
+                } else {
+                    [number::<usize>(v, arg, "a grid size")?; 5]
+                };
+                if a.grid.iter().any(|&n| n == 0) {
+                    return Err("--grid sizes must be at least 1".into());
+                }
+            }
+            "--extent" => {
+                let e = list::<f64, 5>(value(&mut it, arg)?, arg, "half extents")?;
+                if e.iter().any(|h| !(h.is_finite() && *h > 0.0)) {
+                    return Err(format!("--extent half extents must be positive, got {:?}", e));
+                }
+                a.extent = Some(e);
+            }
+            "--spp" => {
+                a.spp = number(value(&mut it, arg)?, arg, "a positive integer")?;
+                if a.spp == 0 {
+                    return Err("--spp must be at least 1".into());
+                }
+            }
+            "--seed" => a.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
+            "--threads" => a.threads = number(value(&mut it, arg)?, arg, "a thread count")?,
+            "-D" => a.defines.push(define(value(&mut it, arg)?)?),
+            s if s.starts_with("-D") && s.len() > 2 => a.defines.push(define(&s[2..])?),
+            s if s.starts_with('-') => return Err(format!("unknown option '{}'", s)),
+            s => {
+                if scene.is_some() {
+                    return Err(format!("more than one scene given ('{}')", s));
+                }
+                scene = Some(PathBuf::from(s));
+            }
+        }
+    }
+    a.scene = scene.ok_or("probe needs a scene file")?;
+    a.pixel = pixel.ok_or("probe needs --pixel X,Y")?;
+    Ok(a)
+}
 
 #[derive(Debug, Default, PartialEq)]
 pub struct RenderArgs {
@@ -24,6 +115,7 @@ pub struct RenderArgs {
 pub enum Command {
     Render(RenderArgs),
     Info { scene: PathBuf, defines: Vec<(String, String)> },
+    Probe(ProbeArgs),
     Help,
 }
 
@@ -98,6 +190,7 @@ pub fn parse(argv: &[String]) -> Result<Command, String> {
             }
             Ok(Command::Info { scene: scene.ok_or("info needs a scene file")?, defines })
         }
+        "probe" => Ok(Command::Probe(parse_probe(it)?)),
         other => Err(format!("unknown command '{}'", other)),
     }
 }
@@ -128,5 +221,20 @@ mod tests {
         assert!(parse(&v("render")).unwrap_err().contains("scene"));
         assert!(parse(&v("render a.xml --bogus")).unwrap_err().contains("--bogus"));
         assert!(parse(&v("frobnicate")).unwrap_err().contains("frobnicate"));
+    }
+    #[test]
+    fn probe_arguments() {
+        let Command::Probe(a) = parse(&v("probe s.xml --pixel 3,4 --grid 16,1,16,1,8 --spp 2 --json j --png p -D a=1")).unwrap()
+        else {
+            panic!()
+        };
+        assert_eq!((a.pixel, a.grid, a.spp), ([3, 4], [16, 1, 16, 1, 8], 2));
+        assert_eq!((a.json, a.png), (Some(PathBuf::from("j")), Some(PathBuf::from("p"))));
+        let Command::Probe(b) = parse(&v("probe s.xml --pixel 0,0 --grid 8 --extent 1,1,0.1,0.1,0.5")).unwrap() else { panic!() };
+        assert_eq!((b.grid, b.extent), ([8; 5], Some([1.0, 1.0, 0.1, 0.1, 0.5])));
+        assert!(parse(&v("probe s.xml")).unwrap_err().contains("--pixel"));
+        assert!(parse(&v("probe s.xml --pixel 3")).unwrap_err().contains("X,Y"));
+        assert!(parse(&v("probe s.xml --pixel 1,2 --grid 0")).unwrap_err().contains("at least 1"));
+        assert!(parse(&v("probe s.xml --pixel 1,2 --extent 1,1,1,1,-1")).unwrap_err().contains("positive"));
     }
 }

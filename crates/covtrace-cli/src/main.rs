@@ -24,6 +24,7 @@ fn main() -> ExitCode {
         }
         Command::Render(a) => render(&a),
         Command::Info { scene, defines } => info(&scene, &defines),
+        Command::Probe(a) => probe(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -73,6 +74,26 @@ fn render(a: &RenderArgs) -> Result<(), String> {
         });
         let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
         covtrace::film::image_io::write_atomic(json, text.as_bytes()).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn probe(a: &args::ProbeArgs) -> Result<(), String> {
+    let scene = covtrace::scene::load_file(&a.scene, &a.defines).map_err(|e| e.to_string())?;
+    if let Some(p) = &a.png {
+        covtrace::film::image_io::check_output_path(p).map_err(|e| e.to_string())?;
+    }
+    let opts = covtrace::probe::ProbeOptions { pixel: a.pixel, grid: a.grid, half_extent: a.extent, spp: a.spp, seed: a.seed };
+    let res = covtrace::render::with_threads(a.threads, || covtrace::probe::probe(&scene, &opts))
+        .map_err(|e| e.to_string())?
+        .map_err(|e| e.to_string())?;
+    print!("{}", res.report());
+    if let Some(json) = &a.json {
+        let text = serde_json::to_string_pretty(&res.to_json()).map_err(|e| e.to_string())?;
+        covtrace::film::image_io::write_atomic(json, text.as_bytes()).map_err(|e| e.to_string())?;
+    }
+    if let Some(png) = &a.png {
+        covtrace::probe::picture::write_spectrum_picture(png, &res).map_err(|e| e.to_string())?;
     }
     Ok(())
 }
