@@ -509,7 +509,7 @@ fn ior_presets() {
     assert_eq!(lookup_ior("unobtainium"), None);
     let (e, k) = conductor_preset("none").unwrap();
     assert_eq!((e.r, k.r), (0.0, 1.0));
-    assert!(conductor_preset("Au").is_some() && conductor_preset("au").is_none());
+    assert!(conductor_preset("Au").is_some() && conductor_preset("au").is_none() && conductor_preset("a-C").is_some());
     // Gold reflects red more than blue; silver is nearly neutral and bright.
     let (e, k) = conductor_preset("Au").unwrap();
     let f = fresnel_conductor_rgb(1.0, e, k);
