@@ -127,7 +127,12 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, _loader: &mut L) -> Result<Ar
                 }
             };
             let to_uv = UvTransform::load(node)?;
-            node.check_all_used(&["filename", "raw", "filter_type", "wrap_mode", "to_uv"])?;
+            // Mitsuba 3's storage precision choice; texels are f32 here either way.
+            match node.string("format", "variant")?.as_str() {
+                "variant" | "fixed" => {}
+                other => return Err(Error::at(&node.loc, format!("bitmap: format '{}' unknown; expected variant or fixed", other))),
+            }
+            node.check_all_used(&["filename", "raw", "filter_type", "wrap_mode", "to_uv", "format"])?;
             let mut img = crate::film::read_image(&path).map_err(|e| e.with_loc(&node.loc))?;
             if !raw {
                 img.linearize_srgb();
