@@ -133,7 +133,7 @@ impl Bsdf for Phong {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bsdfs::chi2::{assert_bsdf_sampling_consistent, test_directions, test_si};
+    use crate::bsdfs::chi2::{assert_bsdf_sampling_consistent, chi2_test, sidak, test_directions, test_si, Chi2Config, ALPHA};
     use crate::math::rgb;
 
     // Chi-square tests in this module: 3 directions × 3 parameter sets.
@@ -150,6 +150,42 @@ mod tests {
                 assert_bsdf_sampling_consistent(&b, &test_si(), wi, TransportMode::Radiance, TESTS);
             }
         }
+    }
+
+    /// Draws from a Phong lobe of exponent 25 but reports exponent 30's pdf and weight:
+    /// consistent per sample, so only the chi-square statistic can catch it.
+    #[derive(Debug)]
+    struct NearMiss(Phong, Phong);
+    impl Bsdf for NearMiss {
+        fn flags(&self) -> BsdfFlags {
+            self.0.flags()
+        }
+        fn eval(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, m: TransportMode) -> Color {
+            self.0.eval(si, wi, wo, m)
+        }
+        fn pdf(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, m: TransportMode) -> f32 {
+            self.0.pdf(si, wi, wo, m)
+        }
+        fn sample(&self, si: &SurfaceInteraction, wi: Vec3, u1: f32, u2: Vec2, m: TransportMode) -> Option<BsdfSample> {
+            let mut s = self.1.sample(si, wi, u1, u2, m)?;
+            s.pdf = self.0.pdf(si, wi, s.wo, m);
+            s.weight = self.0.eval(si, wi, s.wo, m) / s.pdf;
+            Some(s)
+        }
+        fn albedo(&self, si: &SurfaceInteraction) -> Color {
+            self.0.albedo(si)
+        }
+        fn lobe_spectrum(&self, si: &SurfaceInteraction) -> LobeSpectrum {
+            self.0.lobe_spectrum(si)
+        }
+    }
+
+    #[test]
+    fn chi2_catches_a_slightly_wrong_exponent() {
+        let b = NearMiss(phong(30.0, 1.0, 0.0), phong(25.0, 1.0, 0.0));
+        let r = chi2_test(&b, &test_si(), test_directions()[1], TransportMode::Radiance, &Chi2Config::default());
+        assert_eq!(r.inconsistent, 0);
+        assert!(r.p_value < sidak(ALPHA, TESTS), "p = {}", r.p_value);
     }
 
     #[test]
