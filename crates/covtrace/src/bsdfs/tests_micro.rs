@@ -109,7 +109,7 @@ impl Bsdf for SmoothPart<'_> {
 
 fn chi2_test(name: &str, bsdf: &dyn Bsdf, wi: Vec3, mode: TransportMode) {
     let seed = name.bytes().fold(1469598103934665603u64, |h, b| (h ^ b as u64).wrapping_mul(1099511628211));
-    let cfg = chi2::Chi2Config { samples: 1_000_000, res_cos: 60, res_phi: 120, simpson: 8, seed };
+    let cfg = chi2::Chi2Config { samples: 1_000_000, res_cos: 60, res_phi: 120, simpson: 8, seed, ..Default::default() };
     let adapter = SmoothPart(bsdf);
     let r = chi2::chi2_test(&adapter, &si(), wi, mode, &cfg);
     let n = cfg.samples as f64;
