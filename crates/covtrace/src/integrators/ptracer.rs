@@ -501,4 +501,142 @@ mod tests {
         let e = ok(r#"<integrator type="ptracer"><float name="bogus" value="1"/></integrator>"#).unwrap_err();
         assert!(e.to_string().contains("bogus"), "{}", e);
     }
+
+    /// An environment-lit scene (Mitsuba's museum.exr, rotated, scaled; a diffuse sphere on
+    /// a plane; plus a directional light and a constant fill, so every infinite emitter's
+    /// `sample_ray` runs): light tracing against path tracing, both ours, 8x8 blocks, 16
+    /// runs each, 6 combined standard errors (Student t, 15 dof: p < 1e-4 per block).
+    #[test]
+    fn envmap_scene_ptracer_matches_path() {
+        let Some(shared) = crate::testing::shared_dir("envmap scene") else { return };
+        let exr = shared.join("scenes/mitsuba-data/common/textures/museum.exr");
+        let xml = format!(
+            r#"<scene version="3.0.0">
+            <sensor type="perspective">
+                <float name="fov" value="45"/>
+                <transform name="to_world"><lookat origin="0, 1.5, 4" target="0, 0.4, 0" up="0, 1, 0"/></transform>
+                <film type="hdrfilm"><integer name="width" value="32"/><integer name="height" value="32"/>
+                    <rfilter type="box"/></film>
+            </sensor>
+            <bsdf type="diffuse" id="w"><rgb name="reflectance" value="0.7, 0.6, 0.5"/></bsdf>
+            <shape type="sphere"><point name="center" x="0" y="0.5" z="0"/><float name="radius" value="0.5"/><ref id="w"/></shape>
+            <shape type="rectangle"><transform name="to_world"><scale value="2"/><rotate x="1" angle="-90"/></transform><ref id="w"/></shape>
+            <emitter type="envmap"><string name="filename" value="{}"/><float name="scale" value="0.5"/>
+                <transform name="to_world"><rotate y="1" angle="60"/></transform></emitter>
+            <emitter type="directional"><vector name="direction" x="0.3" y="-1" z="-0.2"/><rgb name="irradiance" value="0.8"/></emitter>
+            <emitter type="constant"><rgb name="radiance" value="0.05"/></emitter>
+            </scene>"#,
+            exr.display()
+        );
+        let scene = crate::scene::load_str(&xml, std::path::Path::new("env.xml"), &[]).expect("loads");
+        let path = Sampling(Box::new(Path { max_depth: 3, rr_depth: 5, hide_emitters: false }));
+        let pt = PTracer { max_depth: 3, rr_depth: 5, hide_emitters: false, samples_per_pass: None };
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for s in 0..16 {
+            a.push(block_means(&path.render(&scene, &opts(32, 300 + s, 0), &NoProgress).unwrap().image));
+            b.push(block_means(&pt.render(&scene, &opts(32, 400 + s, 0), &NoProgress).unwrap().image));
+        }
+        let mut worst = 0.0f64;
+        for (i, (x, y)) in stats(&a).iter().zip(&stats(&b)).enumerate() {
+            let z = (x.0 - y.0) / (x.1 * x.1 + y.1 * y.1).sqrt();
+            eprintln!("env block {:2}: path {:.5} ± {:.5}  ptracer {:.5} ± {:.5}  z {:+.2}", i, x.0, x.1, y.0, y.1, z);
+            worst = worst.max(z.abs());
+        }
+        assert!(worst < 6.0, "a block differs by {} standard errors", worst);
+    }
+}
+
+/// Renders of Mitsuba 3's regression scenes against Mitsuba's reference images.
+#[cfg(test)]
+mod reference_tests {
+    use crate::integrators::{NoProgress, RenderOptions};
+
+    /// Render `scene` (relative to the shared tests folder) `runs` times with different
+    /// seeds and compare region means (`block` x `block` pixels, luminance) with Mitsuba's
+    /// reference. The reference's own noise is taken as 1% relative (its `_var` files hold
+    /// per-sample variances of an unknown sample count); our standard error comes from the
+    /// runs. |ours - ref| must be within `k` combined standard errors on every block whose
+    /// reference value is at least 5% of the brightest block's (dimmer blocks are filter
+    /// spill around hard edges, see the report).
+    fn compare(rel: &str, reference: &str, defs: &[(&str, &str)], spp: u32, runs: u64, block: u32, k: f64) {
+        let Some(shared) = crate::testing::shared_dir(rel) else { return };
+        let dir = shared.join("scenes/mitsuba-data/tests/scenes");
+        let defs: Vec<(String, String)> = defs.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect();
+        let scene = crate::scene::load_file(&dir.join(rel), &defs).expect("scene loads");
+        let r = crate::film::read_image(&dir.join(reference)).expect("reference");
+        let lum = |p: &[f32]| 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
+        let (bw, bh) = (r.width / block, r.height / block);
+        let nb = (bw * bh) as usize;
+        let means = |img: &crate::film::Image| {
+            assert_eq!((img.width, img.height), (r.width, r.height), "resolution differs from the reference");
+            let mut m = vec![0.0f64; nb];
+            for y in 0..bh * block {
+                for x in 0..bw * block {
+                    m[((y / block) * bw + x / block) as usize] += lum(img.pixel(x, y)) / (block * block) as f64;
+                }
+            }
+            m
+        };
+        let rm = means(&r);
+        let brightest = rm.iter().cloned().fold(0.0f64, f64::max);
+        let all: Vec<Vec<f64>> = (0..runs)
+            .map(|s| {
+                let o = RenderOptions { spp: Some(spp), time_budget: None, threads: 0, seed: 1000 + s };
+                means(&scene.integrator.render(&scene, &o, &NoProgress).expect("render").image)
+            })
+            .collect();
+        let mut worst = (0.0f64, 0usize);
+        let mut compared = 0;
+        for b in 0..nb {
+            if rm[b] < 0.05 * brightest {
+                continue;
+            }
+            compared += 1;
+            let m = all.iter().map(|r| r[b]).sum::<f64>() / runs as f64;
+            let v = all.iter().map(|r| (r[b] - m).powi(2)).sum::<f64>() / (runs as f64 - 1.0) / runs as f64;
+            let se = (v + (0.01 * rm[b]).powi(2)).sqrt();
+            let z = (m - rm[b]) / se;
+            eprintln!("{} block {:3}: ours {:.5} ± {:.5}  ref {:.5}  z {:+.2}", rel, b, m, v.sqrt(), rm[b], z);
+            if z.abs() > worst.0 {
+                worst = (z.abs(), b);
+            }
+        }
+        assert!(compared * 3 >= nb, "{}: only {} of {} blocks compared", rel, compared, nb);
+        assert!(worst.0 < k, "{}: block {} differs by {:.1} standard errors", rel, worst.1, worst.0);
+    }
+
+    /// Mitsuba's `ptracer` regression scene: area lights (textured, meshes), spots (one
+    /// textured), a projector and a point light, light traced. 32x32 blocks, 8 runs:
+    /// 6 standard errors (Student t, 7 dof: two-sided p ≈ 5e-4 per block, 32 blocks; the
+    /// 1% reference term makes it more lenient still).
+    #[test]
+    fn various_emitters_ptracer_matches_mitsuba() {
+        compare("various_emitters/test_various_emitters_ptracer.xml", "various_emitters/refs/test_various_emitters_ref_rgb.exr", &[], 32, 8, 32, 6.0);
+    }
+
+    /// The same scene through the path tracer (checks sampling from a reference point).
+    #[test]
+    fn various_emitters_path_matches_mitsuba() {
+        compare(
+            "various_emitters/test_various_emitters_ptracer.xml",
+            "various_emitters/refs/test_various_emitters_ref_rgb.exr",
+            &[("integrator", "path")],
+            32,
+            8,
+            32,
+            6.0,
+        );
+    }
+
+    /// Mitsuba's projector scenes (direct illumination, 8x8 blocks, 8 runs, 6 σ as above):
+    /// the constant one checks the π normalisation (a white diffuse plane reads exactly 1).
+    #[test]
+    fn projector_constant_matches_mitsuba() {
+        compare("projector/test_projector_constant_direct.xml", "projector/refs/test_projector_constant_ref_rgb.exr", &[], 16, 8, 8, 6.0);
+    }
+
+    #[test]
+    fn projector_textured_matches_mitsuba() {
+        compare("projector/test_projector_textured_direct.xml", "projector/refs/test_projector_textured_ref_rgb.exr", &[], 16, 8, 8, 6.0);
+    }
 }
