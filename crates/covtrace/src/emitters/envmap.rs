@@ -383,4 +383,35 @@ mod tests {
             assert!(!le.is_black() && pdf > 0.0, "sampled a black direction");
         }
     }
+
+    /// Bad input gives errors naming the problem, never a panic.
+    #[test]
+    fn load_errors() {
+        let dir = std::env::temp_dir().join(format!("covtrace-envmap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let small = dir.join("small.exr");
+        let img = crate::film::Image { width: 2, height: 2, channels: vec!["R".into(), "G".into(), "B".into()], data: vec![1.0; 12], srgb: false };
+        crate::film::write_image(&small, &img).unwrap();
+        let ok = dir.join("ok.exr");
+        let img = crate::film::Image { width: 4, height: 3, channels: vec!["R".into(), "G".into(), "B".into()], data: vec![0.5; 36], srgb: false };
+        crate::film::write_image(&ok, &img).unwrap();
+        let load = |inner: &str| {
+            let xml = format!(r#"<scene version="3.0.0"><emitter type="envmap">{}</emitter></scene>"#, inner);
+            crate::scene::load_str(&xml, &dir.join("s.xml"), &[])
+        };
+        let e = load("").unwrap_err().to_string();
+        assert!(e.contains("filename"), "{}", e);
+        let e = load(r#"<string name="filename" value="small.exr"/>"#).unwrap_err().to_string();
+        assert!(e.contains("2x3"), "{}", e);
+        let e = load(r#"<string name="filename" value="missing.exr"/>"#).unwrap_err().to_string();
+        assert!(e.contains("missing.exr"), "{}", e);
+        let e = load(r#"<string name="filename" value="ok.exr"/><float name="bogus" value="1"/>"#).unwrap_err().to_string();
+        assert!(e.contains("bogus"), "{}", e);
+        let s = load(r#"<string name="filename" value="ok.exr"/><float name="scale" value="2"/>"#).unwrap();
+        assert_eq!(s.environment.len(), 1);
+        // A constant 0.5 map scaled by 2 reads 1 everywhere.
+        let c = s.eval_environment(crate::math::vec3(0.3, -0.5, 0.8).normalize());
+        assert!((c.r - 1.0).abs() < 1e-6 && (c.b - 1.0).abs() < 1e-6, "{:?}", c);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -188,4 +188,20 @@ mod tests {
         let e_plane = e.r as f64 * ds.d.z as f64;
         assert!((e_mc - e_plane).abs() < 0.06 * e_plane, "{} vs {}", e_mc, e_plane);
     }
+
+    #[test]
+    fn load_errors_and_aspect() {
+        let load = |inner: &str| {
+            let xml = format!(r#"<scene version="3.0.0"><emitter type="projector">{}</emitter></scene>"#, inner);
+            crate::scene::load_str(&xml, std::path::Path::new("p.xml"), &[])
+        };
+        let e = load(r#"<float name="fov" value="40"/>"#).unwrap_err().to_string();
+        assert!(e.contains("irradiance"), "{}", e);
+        let e = load(r#"<rgb name="irradiance" value="1"/><float name="fov" value="200"/>"#).unwrap_err().to_string();
+        assert!(e.contains("fov"), "{}", e);
+        let s = load(r#"<rgb name="irradiance" value="1"/><float name="fov" value="90"/><float name="scale" value="2"/>"#).unwrap();
+        // Constant irradiance: a square frustum (aspect 1), power π · 2 · 1 · (2 tan 45°)².
+        let p = s.emitters[0].power(&s.geometry);
+        assert!((p - PI * 2.0 * 4.0).abs() < 1e-3, "{}", p);
+    }
 }

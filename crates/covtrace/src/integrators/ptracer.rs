@@ -502,6 +502,38 @@ mod tests {
         assert!(e.to_string().contains("bogus"), "{}", e);
     }
 
+    /// Thin lens and orthographic sensors: light tracing against path tracing on the Cornell
+    /// box (8x8 blocks, 12 runs each, 6 combined standard errors; Student t with 11+ dof,
+    /// p < 2e-4 per block).
+    #[test]
+    fn ptracer_matches_path_with_thinlens_and_orthographic() {
+        use crate::sensors::{Orthographic, Projection, ThinLens};
+        let Some(base) = cornell(32, "") else { return };
+        let Projection::Perspective(pinhole) = base.sensor.projection.clone() else { panic!("perspective expected") };
+        let variants = [
+            Projection::ThinLens(ThinLens { pinhole, aperture_radius: 0.08, focus_distance: 3.0 }),
+            Projection::Orthographic(Orthographic),
+        ];
+        for proj in variants {
+            let mut scene = cornell(32, "").unwrap();
+            scene.sensor.projection = proj.clone();
+            let path = Sampling(Box::new(Path { max_depth: 4, rr_depth: 5, hide_emitters: false }));
+            let pt = PTracer { max_depth: 4, rr_depth: 5, hide_emitters: false, samples_per_pass: None };
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for s in 0..12 {
+                a.push(block_means(&path.render(&scene, &opts(32, 500 + s, 0), &NoProgress).unwrap().image));
+                b.push(block_means(&pt.render(&scene, &opts(32, 600 + s, 0), &NoProgress).unwrap().image));
+            }
+            let mut worst = 0.0f64;
+            for (x, y) in stats(&a).iter().zip(&stats(&b)) {
+                let z = (x.0 - y.0) / (x.1 * x.1 + y.1 * y.1).sqrt().max(1e-12);
+                worst = worst.max(z.abs());
+            }
+            assert!(worst < 6.0, "{:?}: a block differs by {} standard errors", proj, worst);
+            assert!(stats(&b).iter().map(|v| v.0).sum::<f64>() > 0.5, "{:?}: the image is lit", proj);
+        }
+    }
+
     /// An environment-lit scene (Mitsuba's museum.exr, rotated, scaled; a diffuse sphere on
     /// a plane; plus a directional light and a constant fill, so every infinite emitter's
     /// `sample_ray` runs): light tracing against path tracing, both ours, 8x8 blocks, 16
