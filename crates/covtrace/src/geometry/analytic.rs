@@ -54,6 +54,11 @@ pub struct Analytic {
     /// as Mitsuba 3 does, from the length of the transformed x axis).
     center: Vec3,
     radius: f32,
+    /// Cached per-shape constants of `local` (the same f64 expressions, evaluated once):
+    /// unit normal of the z = 0 plane, the rectangle's dp/du and dp/dv, and the area.
+    plane_n: Vec3,
+    rect_dp: [Vec3; 2],
+    area: f32,
 }
 
 /// What the closest-hit query keeps of an analytic hit: enough to rebuild the point exactly.
@@ -76,7 +81,21 @@ impl Analytic {
     pub fn new(shape: u32, kind: Kind, local: Transform) -> Analytic {
         let center = local.point(Vec3::ZERO);
         let radius = local.vector(Vec3::X).length();
-        Analytic { shape, kind, local, to_object: Affine::from_mat(&local.inv), center, radius }
+        let plane_n = local.normal(Vec3::Z).normalize();
+        let rect_dp = [local.vector(vec3(2.0, 0.0, 0.0)), local.vector(vec3(0.0, 2.0, 0.0))];
+        let mut a = Analytic {
+            shape,
+            kind,
+            local,
+            to_object: Affine::from_mat(&local.inv),
+            center,
+            radius,
+            plane_n,
+            rect_dp,
+            area: 0.0,
+        };
+        a.area = a.compute_area();
+        a
     }
 
     pub fn bbox(&self) -> Bbox3 {
@@ -166,10 +185,10 @@ impl Analytic {
         match self.kind {
             Kind::Rectangle => LocalSurface {
                 p: l.point(vec3(lo.x, lo.y, 0.0)),
-                n: l.normal(Vec3::Z).normalize(),
+                n: self.plane_n,
                 uv: vec2(0.5 * lo.x + 0.5, 0.5 * lo.y + 0.5),
-                dp_du: l.vector(vec3(2.0, 0.0, 0.0)),
-                dp_dv: l.vector(vec3(0.0, 2.0, 0.0)),
+                dp_du: self.rect_dp[0],
+                dp_dv: self.rect_dp[1],
                 dn_du: Vec3::ZERO,
                 dn_dv: Vec3::ZERO,
             },
@@ -182,7 +201,7 @@ impl Analytic {
                 let (s, c) = phi.sin_cos();
                 LocalSurface {
                     p: l.point(vec3(lo.x, lo.y, 0.0)),
-                    n: l.normal(Vec3::Z).normalize(),
+                    n: self.plane_n,
                     uv: vec2(r, phi / (2.0 * PI)),
                     dp_du: l.vector(vec3(c, s, 0.0)),
                     dp_dv: l.vector(vec3(-s * r, c * r, 0.0) * (2.0 * PI)),
@@ -215,7 +234,12 @@ impl Analytic {
     }
 
     /// Surface area in BVH space (cylinders: radius from the transformed x axis, as Mitsuba 3).
+    #[inline]
     pub fn area(&self) -> f32 {
+        self.area
+    }
+
+    fn compute_area(&self) -> f32 {
         let l = &self.local;
         match self.kind {
             Kind::Sphere => 4.0 * PI * self.radius * self.radius,
