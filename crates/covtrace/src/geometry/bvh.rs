@@ -34,7 +34,7 @@ const TRAVERSAL_COST: f32 = 1.0;
 /// Cost of one leaf packet (four primitives tested at once), relative to a node visit.
 const INTERSECT_COST: f32 = 1.0;
 /// Primitives per leaf packet: the SAH counts leaf cost in whole packets.
-const BLOCK: u32 = 4;
+pub const BLOCK: u32 = 4;
 
 #[inline]
 fn blocks(n: u32) -> f32 {
@@ -47,6 +47,8 @@ struct Item {
     bbox: Bbox3,
     centroid: Vec3,
     index: u32,
+    /// Intersection cost in lanes of a leaf packet (see `build_weighted`).
+    weight: u32,
 }
 
 enum BuildNode {
@@ -67,18 +69,26 @@ impl BuildNode {
 struct Bin {
     bbox: Bbox3,
     count: u32,
+    weight: u32,
 }
 
-const EMPTY_BIN: Bin = Bin { bbox: Bbox3::EMPTY, count: 0 };
+const EMPTY_BIN: Bin = Bin { bbox: Bbox3::EMPTY, count: 0, weight: 0 };
 
 /// Builds a BVH over primitive bounds. Returns the nodes and, for each leaf slot, the index of
 /// the input primitive stored there (leaf order). Primitives with invalid bounds are dropped.
 pub fn build(bounds: &[Bbox3]) -> (Vec<Node>, Vec<u32>) {
+    build_weighted(bounds, &[])
+}
+
+/// As `build`, with each primitive's intersection cost in packet lanes (`weights[i]`, 1 when
+/// `weights` is empty): a triangle costs one lane of a four-wide test, a primitive tested on
+/// its own (analytic shape, instance) costs a whole packet, `BLOCK`.
+pub fn build_weighted(bounds: &[Bbox3], weights: &[u32]) -> (Vec<Node>, Vec<u32>) {
     let mut items: Vec<Item> = bounds
         .iter()
         .enumerate()
         .filter(|(_, b)| b.is_valid() && b.min.is_finite() && b.max.is_finite())
-        .map(|(i, b)| Item { bbox: *b, centroid: b.center(), index: i as u32 })
+        .map(|(i, b)| Item { bbox: *b, centroid: b.center(), index: i as u32, weight: weights.get(i).copied().unwrap_or(1) })
         .collect();
     if items.is_empty() {
         return (Vec::new(), Vec::new());
@@ -140,6 +150,7 @@ fn fill_bins(items: &[Item], cb: &Bbox3) -> [[Bin; BINS]; 3] {
             for a in 0..3 {
                 let b = &mut bins[a][bin_of(it.centroid[a], cb.min[a], scale[a])];
                 b.count += 1;
+                b.weight += it.weight;
                 b.bbox = b.bbox.union(&it.bbox);
             }
         }
@@ -153,6 +164,7 @@ fn fill_bins(items: &[Item], cb: &Bbox3) -> [[Bin; BINS]; 3] {
                 for ax in 0..3 {
                     for i in 0..BINS {
                         a[ax][i].count += b[ax][i].count;
+                        a[ax][i].weight += b[ax][i].weight;
                         a[ax][i].bbox = a[ax][i].bbox.union(&b[ax][i].bbox);
                     }
                 }
@@ -198,23 +210,27 @@ fn build_rec(items: &mut [Item], start: u32, depth: usize) -> BuildNode {
             }
             let mut right_area = [0.0f32; BINS];
             let mut right_count = [0u32; BINS];
+            let mut right_weight = [0u32; BINS];
             let mut acc = Bbox3::EMPTY;
-            let mut cnt = 0;
+            let (mut cnt, mut wt) = (0, 0);
             for i in (1..BINS).rev() {
                 acc = acc.union(&bins[i].bbox);
                 cnt += bins[i].count;
+                wt += bins[i].weight;
                 right_area[i] = acc.surface_area();
                 right_count[i] = cnt;
+                right_weight[i] = wt;
             }
             let mut acc = Bbox3::EMPTY;
-            let mut cnt = 0;
+            let (mut cnt, mut wt) = (0, 0);
             for i in 1..BINS {
                 acc = acc.union(&bins[i - 1].bbox);
                 cnt += bins[i - 1].count;
+                wt += bins[i - 1].weight;
                 if cnt == 0 || right_count[i] == 0 {
                     continue;
                 }
-                let cost = acc.surface_area() * blocks(cnt) + right_area[i] * blocks(right_count[i]);
+                let cost = acc.surface_area() * blocks(wt) + right_area[i] * blocks(right_weight[i]);
                 if cost < best.0 {
                     best = (cost, a, i);
                 }
@@ -223,7 +239,7 @@ fn build_rec(items: &mut [Item], start: u32, depth: usize) -> BuildNode {
         if best.0.is_finite() {
             let area = bbox.surface_area();
             let split_cost = TRAVERSAL_COST + INTERSECT_COST * best.0 / area.max(f32::MIN_POSITIVE);
-            let leaf_cost = INTERSECT_COST * blocks(n as u32);
+            let leaf_cost = INTERSECT_COST * blocks(items.iter().map(|it| it.weight).sum());
             if n <= MAX_LEAF && leaf_cost <= split_cost {
                 return leaf;
             }

@@ -198,7 +198,8 @@ struct Bvh {
 
 impl Bvh {
     fn build(prims: Vec<Prim>, bounds: &[Bbox3]) -> Bvh {
-        let (bin, order) = bvh::build(bounds);
+        let weights: Vec<u32> = prims.iter().map(|p| if p.kind == KIND_TRIANGLE { 1 } else { bvh::BLOCK }).collect();
+        let (bin, order) = bvh::build_weighted(bounds, &weights);
         let mut nodes = bvh8::collapse(&bin);
         // Leaf slots now reference leaf-order primitive ranges; repack them into packets.
         let mut packets = Vec::with_capacity(prims.len() / 3 + 1);
