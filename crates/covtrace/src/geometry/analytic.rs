@@ -109,7 +109,7 @@ impl Analytic {
     }
 
     /// Closest intersection with t in (0, t_max).
-    #[inline]
+    #[inline(always)]
     pub fn intersect(&self, o: Vec3, d: Vec3, t_max: f32) -> Option<LocalHit> {
         match self.kind {
             Kind::Sphere => {
