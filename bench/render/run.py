@@ -37,7 +37,9 @@ def shared_dir():
     sys.exit("shared scenes not found; set COVTRACE_SHARED")
 
 
-def covtrace_binary():
+def covtrace_binary(explicit):
+    if explicit:
+        return explicit
     target = os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target"))
     b = os.path.join(target, "release", "covtrace")
     if not os.path.exists(b):
@@ -91,6 +93,9 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--no-mitsuba", action="store_true")
+    # The shared target dir's release binary may be overwritten by another worktree's build:
+    # copy yours somewhere and pass it here.
+    ap.add_argument("--binary", help="covtrace binary (default: $CARGO_TARGET_DIR/release/covtrace)")
     args = ap.parse_args()
 
     shared = shared_dir()
@@ -99,14 +104,14 @@ def main():
         "mitsuba-cbox": (os.path.join(shared, "scenes", "mitsuba-data", "scenes", "cbox", "cbox.xml"),
                          {"res": 256, "max_depth": 6}),
     }
-    binary = covtrace_binary()
+    binary = covtrace_binary(args.binary)
     mi = dr = None
     if not args.no_mitsuba:
         import drjit as dr
         import mitsuba as mi
         mi.set_variant("llvm_ad_rgb")
 
-    results = {"spp": args.spp, "threads": args.threads, "reps": args.reps,
+    results = {"binary": binary, "spp": args.spp, "threads": args.threads, "reps": args.reps,
                "machine": {"cpus": os.cpu_count(), "load_avg": os.getloadavg(), "platform": platform.platform()},
                "scenes": {}}
     for name, (path, defines) in scenes.items():
