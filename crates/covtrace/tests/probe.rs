@@ -2,7 +2,7 @@
 //! composing the frequency operators by hand along the light path, for the scenes of figs. 4.9 and 4.10
 //! (scenes/fig4_9_moving_checkerboard.xml, scenes/fig4_10_tilted_blocker.xml). The probe is the
 //! oracle for covariance tracing; these tests check the oracle against an independent prediction.
-use covtrace::frequency::covariance::{cross, dot, Covariance, LocalFrame, Vec3d, MAX_VARIANCE, T, U, V, X, Y};
+use covtrace::frequency::covariance::{cross, dot, Covariance, LocalFrame, Vec3d, T, U, V, X, Y};
 use covtrace::frequency::linalg::{self, Mat5};
 use covtrace::frequency::operators::reflection::texture_cosine_covariance;
 use covtrace::frequency::operators::{BrdfSpectrum, RigidMotion};
@@ -94,10 +94,14 @@ fn fig49_prediction(frame: &ProbeFrame, velocity: f64) -> Covariance {
     assert!((dot(c.frame.x, [1.0, 0.0, 0.0]) - 1.0).abs() < 1e-12);
     let a = 2f64.sqrt() * 0.3 / 0.5;
     c.texture(&texture_cosine_covariance(a, [f, 0.0]));
+    // Outward directions (3.38) before the BRDF; without it project_from_surface re-reads y with the
+    // opposite sign (the fig. 4.10 test caught that in this chain).
+    c.symmetry();
     c.cosine(1.0);
     c.reflect(&BrdfSpectrum::diffuse());
-    // Back to the world frame: l(ξ, t) = l_r(ξ − v t).
-    c.motion(&m);
+    // Back to the world frame: l(ξ, t) = l_r(ξ − v t), with the velocity in the (flipped) outgoing frame.
+    let m_out = RigidMotion::of_rigid_body([velocity, 0.0, 0.0], [0.0; 3], [0.0; 3], [0.0; 3], &c.frame);
+    c.motion(&m_out);
     c.project_from_surface(up);
     c.travel(frame.hit_distance);
     c
@@ -172,9 +176,120 @@ fn gaussian_spot_texture_is_the_documented_profile() {
     }
 }
 
-#[allow(dead_code)]
-fn unused(_: Vec3d) -> Vec3d {
-    cross([1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+// ---------------------------------------------------------------------------------------------------
+// Fig. 4.10: soft shadow of a tilted square blocker (geometry in the XML's comment).
+// Chain (light to camera): emission of the square light (window model of its half-size a) → travel d1
+// to the blocker edge → occlusion by the edge, which passes through the central ray (window of width 0:
+// a hard edge across the edge normal in the transverse plane) → travel d2 → projection on the receiver →
+// equator alignment with the plane of incidence → symmetry → cosine → diffuse reflection → projection towards the camera
+// → travel → probe frame. The hard edges of the light and the blocker are modelled by Gaussian windows
+// (operators::window_variance), which is a model: the amplitude covariance of a hard-edged penumbra
+// grows with the grid's band. What the thesis claims for this figure is the orientation ("the resulting
+// spectrum exhibits the same orientation"), which does not depend on the band.
+// ---------------------------------------------------------------------------------------------------
+
+fn v_add(a: Vec3d, b: Vec3d) -> Vec3d {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }
-#[allow(dead_code)]
-const _M: f64 = MAX_VARIANCE;
+fn v_scale(s: f64, a: Vec3d) -> Vec3d {
+    [s * a[0], s * a[1], s * a[2]]
+}
+
+fn fig410_prediction(frame: &ProbeFrame) -> Covariance {
+    let inc = 60f64.to_radians();
+    let (d, d2, a) = (1.5, 0.25, 0.25);
+    let (gamma, tau) = (30f64.to_radians(), 30f64.to_radians());
+    let w: Vec3d = [inc.sin(), inc.cos(), 0.0];
+    let z: Vec3d = [0.0, 0.0, 1.0];
+    let t2 = cross(z, w);
+    let e1 = v_add(v_scale(gamma.cos(), z), v_scale(gamma.sin(), t2));
+    let _ = tau; // the tilt of the blocker's plane does not move its edge
+    let up: Vec3d = [0.0, 1.0, 0.0];
+    let toward_p0 = v_scale(-1.0, w);
+    // The light's sides run along z and t2; its square window of half-size a on both.
+    let wl = covtrace::frequency::operators::window_variance(a);
+    let mut c = Covariance::diagonal([wl, wl, 0.0, 0.0, 0.0], LocalFrame::from_z_x(toward_p0, z));
+    c.travel(d - d2);
+    // The edge direction e1 is orthogonal to w: in the transverse plane its normal is w × e1.
+    let en = cross(toward_p0, e1);
+    let e = [dot(en, c.frame.x), dot(en, c.frame.y)];
+    let wb = covtrace::frequency::operators::window_variance(0.0);
+    c.occlude_planar(&[[wb * e[0] * e[0], wb * e[0] * e[1]], [wb * e[1] * e[0], wb * e[1] * e[1]]]);
+    c.travel(d2);
+    let cos_in = c.project_on_surface(up);
+    // δθ in the plane of incidence (TRAP 7), then outward directions (3.38) before the BRDF.
+    c.align_equator(w);
+    c.symmetry();
+    c.cosine(cos_in);
+    c.reflect(&BrdfSpectrum::diffuse());
+    c.project_from_surface(up);
+    c.travel(frame.hit_distance);
+    c
+}
+
+/// Angle (degrees) between the principal axes of two 2×2 covariances.
+fn principal_angle(a: &linalg::Mat2, b: &linalg::Mat2) -> f64 {
+    let axis = |m: &linalg::Mat2| {
+        let (l, v) = linalg::sym_eigen(m);
+        let k = if l[0] >= l[1] { 0 } else { 1 };
+        [v[0][k], v[1][k]]
+    };
+    let (p, q) = (axis(a), axis(b));
+    (p[0] * q[0] + p[1] * q[1]).abs().min(1.0).acos().to_degrees()
+}
+
+fn block(m: &Mat5, i: usize, j: usize) -> linalg::Mat2 {
+    [[m[i][i], m[i][j]], [m[j][i], m[j][j]]]
+}
+
+const FIG410_OPTS: ProbeOptions = ProbeOptions { pixel: [32, 32], grid: [16, 16, 16, 16, 1], half_extent: None, spp: 16, seed: 0 };
+
+/// Orientation tolerance (degrees) for the spatial (x, y) block: the shadow edge's normal on the receiver.
+/// The prediction's direction is exact geometry (the edge's shadow from the light's centre); the
+/// measured one is shifted by the parts of the spectrum the model leaves out — the light's own edges
+/// (its window is isotropic in the model), the receiver's smooth 1/r² and cosine falloff and the
+/// stair-case of the 16 light samples. 5° is the error a 10% isotropic part of the spectrum would cause
+/// at the measured anisotropy.
+const FIG410_ANGLE_TOL: f64 = 5.0;
+
+#[test]
+fn fig4_10_soft_shadow_orientation_matches_the_operator_chain() {
+    let r = run("fig4_10_tilted_blocker.xml", &[], &FIG410_OPTS);
+    let pred = to_probe(&fig410_prediction(&r.frame), &r.frame);
+    let m = &r.measurement.cov;
+    print("measured", m);
+    print("predicted", &pred);
+    let angle = principal_angle(&block(m, X, Y), &block(&pred, X, Y));
+    println!("spatial orientation: measured vs predicted principal axes {angle:.2}°");
+    println!(
+        "magnitude along the edge normal: measured/predicted = {:.3}",
+        linalg::trace(&block(m, X, Y)) / linalg::trace(&block(&pred, X, Y))
+    );
+    println!("whitened error over (x, y, θ, φ): {:.3}", whitened_error(&r.grid, m, &pred));
+    assert!(angle < FIG410_ANGLE_TOL, "orientation of the soft shadow's spectrum: {angle}°");
+    // Travel to the camera: every (x, θ) and (y, φ) block lies on the line Ω_θ = D Ω_x in both.
+    for (i, j) in [(X, U), (Y, V)] {
+        let ratio = m[i][j] / m[i][i];
+        println!("Σ_{i}{j}/Σ_{i}{i}: measured {ratio:.3}, predicted {:.3}", pred[i][j] / pred[i][i]);
+    }
+    // The scene is static and the camera too: exactly no time frequency.
+    assert!(m[T].iter().all(|&v| v == 0.0));
+}
+
+/// Travel to the camera makes the light field a function of `x + Dθ`, `y + Dφ` (diffuse receiver), so
+/// `Σ_xθ = D Σ_xx` exactly; the probe gets 1.48 D/2 at this grid (and 2.64/2 D on a 16×1×16×1 grid,
+/// 2.03/2 D on 32×1×32×1), because removing the window by subtracting its covariance assumes additive
+/// covariances, which a hard-edged penumbra's spectrum does not satisfy at 16 points per axis. Kept as a
+/// known failure of the measurement (not of the operators) until the window handling is fixed.
+#[test]
+#[ignore = "known probe limitation: window deconvolution of hard-edged spectra (see doc comment)"]
+fn fig4_10_travel_coupling_is_exact() {
+    let r = run("fig4_10_tilted_blocker.xml", &[], &FIG410_OPTS);
+    let m = &r.measurement.cov;
+    let d = r.frame.hit_distance;
+    for (i, j) in [(X, U), (Y, V)] {
+        let ratio = m[i][j] / (d * m[i][i]);
+        assert!((ratio - 1.0).abs() < 0.02, "Σ_{i}{j} / (D Σ_{i}{i}) = {ratio}");
+    }
+}
+

@@ -230,7 +230,7 @@ pub struct Measurement {
     pub windowed: Mat5,
     /// Covariance of the window's own spectrum on the same grid.
     pub window: Mat5,
-    /// Noise floor: mean amplitude in the high-frequency shell, subtracted from every bin.
+    /// Noise floor ([`noise_floor`]), subtracted from every bin.
     pub noise_floor: f64,
     /// Fraction of the spectrum's weight beyond 7/8 of Nyquist (a large value: not resolved by the grid).
     pub near_nyquist: f64,
@@ -251,6 +251,25 @@ fn window<const D: usize>(grid: &Grid<D>, p: &[f64; D]) -> f64 {
     (-0.5 * q).exp()
 }
 
+/// Ratio of the mean to the median of a Rayleigh distribution, `sqrt(π/2) / sqrt(2 ln 2)`: the amplitude
+/// of white noise in one FFT bin is Rayleigh distributed.
+const RAYLEIGH_MEAN_OVER_MEDIAN: f64 = 1.064_467_019_4;
+
+/// Mean amplitude of the white-noise pedestal of a spectrum, estimated as the median bin amplitude times
+/// the Rayleigh mean-to-median ratio. The signal of a local light field occupies few bins (a Gaussian
+/// blob, lines and planes sheared by travel), so the median bin is a noise bin; a high-frequency shell
+/// is not safe: a travel-sheared spectrum runs along the diagonal of the (x, θ) band into the corner.
+/// An exactly band-limited, noiseless field gets a floor at rounding level.
+pub fn noise_floor(amp: &[f64]) -> f64 {
+    if amp.is_empty() {
+        return 0.0;
+    }
+    let mut v = amp.to_vec();
+    let mid = v.len() / 2;
+    let (_, median, _) = v.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    *median * RAYLEIGH_MEAN_OVER_MEDIAN
+}
+
 /// Is `data` constant along `axis` (to a relative 1e-9 of its peak)?
 fn constant_along(grid: &Grid<5>, data: &[f64], axis: usize) -> bool {
     if grid.n[axis] < 2 {
@@ -267,31 +286,15 @@ fn constant_along(grid: &Grid<5>, data: &[f64], axis: usize) -> bool {
 
 /// Measures the covariance of the amplitude spectrum of `data` sampled on `grid`:
 /// 1. the samples are multiplied by the Gaussian window (standard deviation `half/3.5` per sampled axis);
-/// 2. the amplitude spectrum is computed; the noise floor is the mean amplitude over the high-frequency
-///    shell, the bins whose frequency is at least 3/4 of Nyquist on every axis with ≥ 4 samples (where a
-///    band-limited signal has nearly nothing and white noise has its mean amplitude), and is subtracted
-///    from every bin (not clamped, so a flat pedestal cancels exactly);
+/// 2. the amplitude spectrum is computed and the noise floor ([`noise_floor`]) is subtracted from every
+///    bin (not clamped, so a flat pedestal cancels exactly);
 /// 3. the window's own spectrum covariance, measured on the same grid, is subtracted (deconvolution of
 ///    the window, exact for Gaussian spectra: a product in the primal adds the covariances);
 /// 4. axes along which the samples are constant have their rows and columns set to exactly 0.
 pub fn measure_light_field(grid: &Grid<5>, data: &[f64]) -> Measurement {
     let windowed: Vec<f64> = (0..grid.len()).map(|k| data[k] * window(grid, &grid.point(k))).collect();
     let amp = amplitude(grid, &windowed);
-    let shell_axes: Vec<usize> = (0..5).filter(|&i| grid.n[i] >= 4).collect();
-    let mut floor = 0.0;
-    if !shell_axes.is_empty() {
-        let (mut sum, mut count) = (0.0, 0usize);
-        for (k, a) in amp.iter().enumerate() {
-            let idx = grid.index(k);
-            if shell_axes.iter().all(|&i| grid.freq(i, idx[i]).abs() >= 0.75 * grid.nyquist(i)) {
-                sum += a;
-                count += 1;
-            }
-        }
-        if count > 0 {
-            floor = sum / count as f64;
-        }
-    }
+    let floor = noise_floor(&amp);
     let m = spectrum_moments(grid, &amp, false, floor);
     let w = spectrum_moments(grid, &amplitude(grid, &grid.sample(|p| window(grid, p))), false, 0.0);
     let mut cov = [[0.0; 5]; 5];
