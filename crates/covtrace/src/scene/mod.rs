@@ -131,9 +131,22 @@ impl Scene {
     /// Selection probabilities proportional to each emitter's power estimate; emitters
     /// with a zero, negative or non-finite estimate are never picked, unless none is
     /// positive (then uniform).
+    ///
+    /// Half of the probability follows power and half is spread evenly over the emitters
+    /// that emit: a power estimate says little about what reaches a given point (an
+    /// environment's power is that of the whole bounding sphere, dwarfing a spot light that
+    /// lights everything visible), and the even half bounds the variance that a poor
+    /// estimate can cause to twice that of uniform selection.
     pub fn emitter_selection(emitters: &[Arc<dyn Emitter>], geom: &Geometry) -> Distribution1D {
-        let p: Vec<f32> = emitters.iter().map(|e| e.power(geom)).collect();
-        Distribution1D::new(&p)
+        let p: Vec<f32> = emitters.iter().map(|e| e.power(geom)).map(|w| if w.is_finite() && w > 0.0 { w } else { 0.0 }).collect();
+        let total: f32 = p.iter().sum();
+        let n = p.iter().filter(|&&w| w > 0.0).count();
+        if total > 0.0 {
+            let mixed: Vec<f32> = p.iter().map(|&w| if w > 0.0 { 0.5 * w / total + 0.5 / n as f32 } else { 0.0 }).collect();
+            Distribution1D::new(&mixed)
+        } else {
+            Distribution1D::new(&p)
+        }
     }
 
     /// Probability that emitter `e` is selected.
@@ -245,8 +258,8 @@ mod emitter_selection_tests {
     use std::f32::consts::PI;
 
     /// Two emitters of hand-computed power: a 0.5 x 0.5 area light of radiance (3, 3, 3)
-    /// (power π · 0.25 · 3) and a point light of intensity 1 (power 4π). Selection follows
-    /// power, the pmf sums to one, sampling frequencies agree (200k picks, binomial
+    /// (power π · 0.25 · 3) and a point light of intensity 1 (power 4π). Selection is half by
+    /// power and half uniform, the pmf sums to one, sampling frequencies agree (200k picks, binomial
     /// standard error ~0.001; tolerance 0.005), and the MIS density includes the pmf.
     #[test]
     fn selection_is_proportional_to_power() {
@@ -263,7 +276,8 @@ mod emitter_selection_tests {
         let pa = PI * 0.25 * 3.0;
         let pp = 4.0 * PI;
         let (ea, ep) = if scene.emitters[0].shape().is_some() { (0u32, 1u32) } else { (1, 0) };
-        assert!((scene.emitter_pmf(ea) - pa / (pa + pp)).abs() < 1e-5, "{}", scene.emitter_pmf(ea));
+        let want = 0.5 * pa / (pa + pp) + 0.25;
+        assert!((scene.emitter_pmf(ea) - want).abs() < 1e-5, "{}", scene.emitter_pmf(ea));
         assert!((scene.emitter_pmf(ea) + scene.emitter_pmf(ep) - 1.0).abs() < 1e-6);
         let n = 200_000u64;
         let mut count = 0u64;
@@ -277,7 +291,7 @@ mod emitter_selection_tests {
             }
         }
         let f = count as f64 / n as f64;
-        assert!((f - (pa / (pa + pp)) as f64).abs() < 0.005, "frequency {}", f);
+        assert!((f - want as f64).abs() < 0.005, "frequency {}", f);
 
         // From a point below the light, the emitter-sampling density of a direction hitting
         // the area light is pdf_area · dist² / cos · pmf.
