@@ -117,9 +117,6 @@ const KNOWN_FAILURES: &[(&str, &str)] = &[
     ("bsdf_spheres/test_normalmap_path.xml", "normalmap: perturbed frame differs from Mitsuba 3 on ~0.6% of pixels"),
     ("bsdf_spheres/test_normalmap_roughconductor_path.xml", "normalmap over roughconductor, as above"),
     ("bsdf_spheres/test_textured_roughconductor_path.xml", "textured alpha (first channel vs Mitsuba's eval_1) and/or the a-C preset values"),
-    ("mesh_attributes/test_mesh_attributes_1_face_direct.xml", "mesh_attribute not bound to the PLY's attributes yet (renders black)"),
-    ("mesh_attributes/test_mesh_attributes_3_face_direct.xml", "mesh_attribute not bound to the PLY's attributes yet (renders black)"),
-    ("mesh_attributes/test_mesh_attributes_3_vertex_direct.xml", "mesh_attribute not bound to the PLY's attributes yet (renders black)"),
 ];
 
 struct Row {

@@ -99,6 +99,9 @@ pub fn build(root: &Node) -> Result<Scene> {
     };
     let shutter = (sensor.shutter_open, sensor.shutter_close);
     let geometry = Geometry::build(b.shapes, b.groups, b.instances, shutter);
+    for t in b.cache.textures() {
+        t.bind_geometry(&geometry)?;
+    }
     let emitter_distr = Scene::emitter_selection(&b.emitters, &geometry);
     Ok(Scene {
         geometry,

@@ -16,6 +16,13 @@ pub struct LoaderCache {
     bsdfs: HashMap<*const Node, Arc<dyn Bsdf>>,
 }
 
+impl LoaderCache {
+    /// Every texture built so far (to bind those that read mesh data to the geometry).
+    pub fn textures(&self) -> impl Iterator<Item = &Arc<dyn Texture>> {
+        self.textures.values()
+    }
+}
+
 pub fn color(c: [f64; 3]) -> Color {
     rgb(c[0] as f32, c[1] as f32, c[2] as f32)
 }

@@ -23,7 +23,10 @@ pub fn load(node: &Node) -> Result<ShapeDesc> {
 
 pub fn read(path: &Path, flip_tex_coords: bool) -> Result<Mesh> {
     let bytes = super::read_file(path)?;
-    parse(&bytes, &path.display().to_string(), flip_tex_coords)
+    let mut mesh = parse(&bytes, &path.display().to_string(), flip_tex_coords)?;
+    mesh.vertex_attributes = group_components(std::mem::take(&mut mesh.vertex_attributes));
+    mesh.face_attributes = group_components(std::mem::take(&mut mesh.face_attributes));
+    Ok(mesh)
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -296,6 +299,43 @@ fn read_vertices(src: &mut Src, el: &Element, name: &str, flip: bool, mesh: &mut
     Ok(())
 }
 
+/// Merge per-component attributes named `<prefix>_0`, `<prefix>_1`, … (each of dimension 1)
+/// into one attribute `<prefix>` of that dimension, as Mitsuba's PLY loader does
+/// (`color_0..2` becomes `vertex_color` / `face_color`).
+pub(crate) fn group_components(attrs: Vec<Attribute>) -> Vec<Attribute> {
+    let split = |n: &str| -> Option<(String, usize)> {
+        let (prefix, idx) = n.rsplit_once('_')?;
+        Some((prefix.to_string(), idx.parse().ok()?))
+    };
+    let mut out: Vec<Attribute> = Vec::new();
+    let mut i = 0;
+    while i < attrs.len() {
+        match split(&attrs[i].name) {
+            Some((prefix, 0)) if attrs[i].dim == 1 => {
+                let mut j = i + 1;
+                while j < attrs.len() && attrs[j].dim == 1 && split(&attrs[j].name) == Some((prefix.clone(), j - i)) {
+                    j += 1;
+                }
+                let dim = j - i;
+                let n = attrs[i].data.len();
+                let mut data = Vec::with_capacity(n * dim);
+                for k in 0..n {
+                    for a in &attrs[i..j] {
+                        data.push(a.data[k]);
+                    }
+                }
+                out.push(Attribute { name: prefix, dim: dim as u32, data });
+                i = j;
+            }
+            _ => {
+                out.push(attrs[i].clone());
+                i += 1;
+            }
+        }
+    }
+    out
+}
+
 fn read_faces(src: &mut Src, el: &Element, name: &str, mesh: &mut Mesh) -> Result<()> {
     let li = el
         .props
@@ -431,5 +471,41 @@ mod tests {
         let m = read(&p, false).unwrap();
         assert_eq!((m.positions.len(), m.indices.len()), (1177, 2256));
         assert_eq!(m.positions[1], vec3(1.4, 0.0, 2.4), "second vertex line of the file");
+    }
+}
+
+#[cfg(test)]
+mod component_tests {
+    use super::group_components;
+    use crate::geometry::Attribute;
+
+    fn a(name: &str, data: &[f32]) -> Attribute {
+        Attribute { name: name.into(), dim: 1, data: data.to_vec() }
+    }
+
+    #[test]
+    fn numbered_components_become_one_attribute() {
+        let g = group_components(vec![
+            a("face_color_0", &[1.0, 2.0]),
+            a("face_color_1", &[3.0, 4.0]),
+            a("face_color_2", &[5.0, 6.0]),
+            a("face_weight_0", &[7.0, 8.0]),
+            a("face_other", &[9.0, 9.5]),
+        ]);
+        let names: Vec<_> = g.iter().map(|x| (x.name.as_str(), x.dim)).collect();
+        assert_eq!(names, vec![("face_color", 3), ("face_weight", 1), ("face_other", 1)]);
+        assert_eq!(g[0].data, vec![1.0, 3.0, 5.0, 2.0, 4.0, 6.0], "interleaved per face");
+        assert_eq!(g[1].data, vec![7.0, 8.0]);
+    }
+
+    #[test]
+    fn the_shared_attribute_mesh_has_mitsubas_names() {
+        let Some(dir) = crate::testing::shared_dir("mesh_attributes PLY") else { return };
+        let p = dir.join("scenes/mitsuba-data/tests/scenes/mesh_attributes/meshes/sphere_attribute.ply");
+        let m = super::read(&p, false).unwrap();
+        let v: Vec<_> = m.vertex_attributes.iter().map(|x| (x.name.as_str(), x.dim)).collect();
+        let f: Vec<_> = m.face_attributes.iter().map(|x| (x.name.as_str(), x.dim)).collect();
+        assert_eq!(v, vec![("vertex_color", 3)]);
+        assert_eq!(f, vec![("face_color", 3), ("face_weight", 1)]);
     }
 }
