@@ -256,6 +256,8 @@ def main():
         "quick": args.quick,
         "load_average_at_end": os.getloadavg(),
         "covtrace_binary": args.binary,
+        "covtrace_commit": subprocess.run(["git", "-C", REPO, "rev-parse", "HEAD"], capture_output=True,
+                                          text=True).stdout.strip(),
     }
     if not args.quick or args.out != os.path.join(HERE, "results.json"):
         with open(args.out, "w") as f:
