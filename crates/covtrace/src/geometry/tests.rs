@@ -433,3 +433,28 @@ fn spawn_test(place: Transform, sphere_radius: f32) {
     }
     assert!(tested > 500);
 }
+
+#[test]
+fn curvature_tensor_of_sphere_and_cylinder() {
+    let shapes = vec![
+        desc(ShapeKind::Sphere { center: Vec3::ZERO, radius: 2.0 }, Transform::IDENTITY),
+        ShapeDesc { flip_normals: true, ..desc(ShapeKind::Sphere { center: vec3(0.0, 10.0, 0.0), radius: 1.0 }, Transform::IDENTITY) },
+    ];
+    let g = Geometry::build(shapes, vec![], vec![], (0.0, 1.0));
+    for (o, k) in [(vec3(0.3, 0.4, 10.0), 0.5), (vec3(0.2, 10.1, 10.0), -1.0)] {
+        let r = Ray::new(o, -Vec3::Z, 0.0);
+        let si = g.interaction(&r, &g.intersect(&r).unwrap());
+        let t = si.curvature_tensor();
+        assert!((t[0][0] - k).abs() < 1e-4 && (t[1][1] - k).abs() < 1e-4 && t[0][1].abs() < 1e-4, "{t:?} vs {k}");
+    }
+    // A cylinder of radius 0.5 along z: curvature 2 around, 0 along the axis, whatever the frame.
+    let cyl = desc(ShapeKind::Cylinder { p0: vec3(0.0, 0.0, -5.0), p1: vec3(0.0, 0.0, 5.0), radius: 0.5 }, Transform::IDENTITY);
+    let g = Geometry::build(vec![cyl], vec![], vec![], (0.0, 1.0));
+    let r = Ray::new(vec3(10.0, 0.1, 0.3), -Vec3::X, 0.0);
+    let si = g.interaction(&r, &g.intersect(&r).unwrap());
+    let t = si.curvature_tensor();
+    let axis = [si.sh_frame.s.z as f64, si.sh_frame.t.z as f64];
+    let along = axis[0] * (t[0][0] * axis[0] + t[0][1] * axis[1]) + axis[1] * (t[1][0] * axis[0] + t[1][1] * axis[1]);
+    let trace = t[0][0] + t[1][1];
+    assert!(along.abs() < 1e-4 && (trace - 2.0).abs() < 1e-4, "{t:?}");
+}

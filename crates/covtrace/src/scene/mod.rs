@@ -238,6 +238,32 @@ impl SurfaceInteraction {
             wi_world: n,
         }
     }
+    /// The surface's curvature tensor (shape operator) in the shading frame's `(s, t)` axes, in 1/scene
+    /// units: `n(p + δp) ≈ n + K·δp` for tangent offsets `δp`, so a sphere of radius r with outward
+    /// normals gives `I/r` (the `kappa` of `Covariance::curvature`). From the normal's derivatives,
+    /// `K = N P⁻¹` with `P`, `N` the tangent components of `∂p/∂(u,v)` and `∂n/∂(u,v)`, symmetrised.
+    /// Zero where the parametrisation is degenerate.
+    pub fn curvature_tensor(&self) -> [[f64; 2]; 2] {
+        let (s, t) = (self.sh_frame.s, self.sh_frame.t);
+        let c = |a: Vec3, b: Vec3| a.dot(b) as f64;
+        let p = [[c(self.dp_du, s), c(self.dp_dv, s)], [c(self.dp_du, t), c(self.dp_dv, t)]];
+        let n = [[c(self.dn_du, s), c(self.dn_dv, s)], [c(self.dn_du, t), c(self.dn_dv, t)]];
+        let det = p[0][0] * p[1][1] - p[0][1] * p[1][0];
+        let scale = (p[0][0] * p[0][0] + p[0][1] * p[0][1] + p[1][0] * p[1][0] + p[1][1] * p[1][1]).max(1e-300);
+        if !(det.abs() > 1e-12 * scale) {
+            return [[0.0; 2]; 2];
+        }
+        let inv = [[p[1][1] / det, -p[0][1] / det], [-p[1][0] / det, p[0][0] / det]];
+        let mut k = [[0.0; 2]; 2];
+        for i in 0..2 {
+            for j in 0..2 {
+                k[i][j] = n[i][0] * inv[0][j] + n[i][1] * inv[1][j];
+            }
+        }
+        let off = 0.5 * (k[0][1] + k[1][0]);
+        let k = [[k[0][0], off], [off, k[1][1]]];
+        if k.iter().flatten().all(|v| v.is_finite()) { k } else { [[0.0; 2]; 2] }
+    }
     /// Origin for a ray leaving the surface in direction `d`, off the surface on d's side.
     #[inline]
     pub fn spawn_origin(&self, d: Vec3) -> Vec3 {
