@@ -3,11 +3,13 @@
 //! `operators`, `image_space`) is independent of the renderer (std only); `grid` (occlusion) connects it
 //! to scenes.
 //! Conventions (frames, units, matrix sides, 0 and ∞): `docs/frequency-conventions.md`.
+pub mod buffer;
 pub mod covariance;
 pub mod grid;
 pub mod image_space;
 pub mod linalg;
 pub mod operators;
+pub mod pictures;
 
 #[cfg(test)]
 mod validation;

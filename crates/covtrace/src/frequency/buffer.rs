@@ -1,0 +1,396 @@
+//! The covariance buffer (thesis §5.1.1.1): per pixel of the film's crop window, the Monte Carlo
+//! average of the covariances traced along light paths reaching that pixel (property 5: intensity
+//! weighted, `Σ = Σₖ wₖ Σₖ / Σₖ wₖ`) as a 5×5 matrix in the probe's frame and units (x, y scene units at
+//! the lens, u = θ, v = φ tangents, t shutter intervals; see docs/probe.md), and the 2×2 image-space
+//! covariance derived from that average, in cycles² per pixel² with x right and y down the image.
+//!
+//! EXR layout ([`CovarianceBuffer::to_image`]): `cov5.AB` for the 15 upper-triangle entries (A ≤ B in
+//! `x y u v t`), `cov2.xx`, `cov2.xy`, `cov2.yy`, and two bookkeeping channels: `cov.weight` (sum of the
+//! path weights, i.e. of the luminance the pixel's covariance paths carried) and `cov.paths` (covariance
+//! paths traced for the pixel). A pixel whose paths carried no energy has weight 0 and zero matrices.
+//!
+//! Computation ([`CovarianceBuffer::compute`]) is parallel over rows (rayon); each pixel's value is a
+//! function of the pixel alone (the tracer derives its random numbers from the seed and the pixel), so the
+//! buffer is the same whatever the thread count.
+use crate::error::{Error, Result};
+use crate::film::Image;
+use crate::frequency::linalg::{Mat2, Mat5};
+use crate::integrators::Progress;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Axis letters of the 5D covariance, in index order (X, Y, U, V, T).
+pub const AXES: [char; 5] = ['x', 'y', 'u', 'v', 't'];
+pub const WEIGHT_CHANNEL: &str = "cov.weight";
+pub const PATHS_CHANNEL: &str = "cov.paths";
+pub const COV2_CHANNELS: [&str; 3] = ["cov2.xx", "cov2.xy", "cov2.yy"];
+
+/// The 15 `cov5.AB` channel names, upper triangle in row order, with their (row, column).
+pub fn cov5_channels() -> Vec<(String, usize, usize)> {
+    let mut v = Vec::with_capacity(15);
+    for i in 0..5 {
+        for j in i..5 {
+            v.push((format!("cov5.{}{}", AXES[i], AXES[j]), i, j));
+        }
+    }
+    v
+}
+
+/// What the tracer returns for one pixel: the weighted mean of its paths' covariances (`None` when no
+/// path carried energy), the total weight and the path counts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelSample {
+    pub cov5: Option<Mat5>,
+    pub weight: f64,
+    pub paths: u32,
+    /// Paths that reached an emitter with non-zero weight.
+    pub contributions: u32,
+}
+
+/// Accumulated state of one pixel: the weight-times-covariance sum (so that batches merge by property 5).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PixelAccum {
+    pub sum5: Mat5,
+    pub weight: f64,
+    pub paths: u32,
+    pub contributions: u32,
+    /// Image-space covariance of the current mean, set by [`CovarianceBuffer::finish`].
+    pub cov2: Mat2,
+}
+
+impl PixelAccum {
+    /// Adds a batch whose mean covariance is `s.cov5` with total weight `s.weight`. Batches without energy
+    /// (or with a non-finite matrix or weight) only add to the path counts.
+    pub fn add(&mut self, s: &PixelSample) {
+        self.paths += s.paths;
+        self.contributions += s.contributions;
+        let Some(m) = s.cov5 else { return };
+        if !(s.weight > 0.0 && s.weight.is_finite()) || m.iter().flatten().any(|v| !v.is_finite()) {
+            return;
+        }
+        for i in 0..5 {
+            for j in 0..5 {
+                self.sum5[i][j] += s.weight * m[i][j];
+            }
+        }
+        self.weight += s.weight;
+    }
+
+    /// The intensity-weighted mean, `None` without energy.
+    pub fn cov5(&self) -> Option<Mat5> {
+        if self.weight > 0.0 {
+            let mut m = self.sum5;
+            m.iter_mut().flatten().for_each(|v| *v /= self.weight);
+            Some(m)
+        } else {
+            None
+        }
+    }
+}
+
+/// Timing and counts of a buffer computation.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BufferStats {
+    pub seconds: f64,
+    pub paths: u64,
+    pub contributions: u64,
+    /// Pixels with energy (a covariance).
+    pub covered_pixels: u64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct CovarianceBuffer {
+    /// Crop window size in pixels.
+    pub width: u32,
+    pub height: u32,
+    /// Film coordinates of the crop window's top-left pixel.
+    pub offset: [u32; 2],
+    /// Row-major over the crop window.
+    pub pixels: Vec<PixelAccum>,
+    pub stats: BufferStats,
+}
+
+impl CovarianceBuffer {
+    pub fn new(width: u32, height: u32, offset: [u32; 2]) -> CovarianceBuffer {
+        CovarianceBuffer {
+            width,
+            height,
+            offset,
+            pixels: vec![PixelAccum::default(); width as usize * height as usize],
+            stats: BufferStats::default(),
+        }
+    }
+
+    /// Traces every pixel of a `width × height` crop window at `offset` with `trace(film_pixel)`, then
+    /// derives each image-space covariance with `image_cov(film_pixel, mean cov5)`. Progress counts
+    /// covariance paths (`paths_per_pixel` per pixel, for the total). Runs on `threads` workers (0: all).
+    pub fn compute(
+        width: u32,
+        height: u32,
+        offset: [u32; 2],
+        paths_per_pixel: u32,
+        threads: usize,
+        progress: &dyn Progress,
+        trace: &(dyn Fn([u32; 2]) -> PixelSample + Sync),
+        image_cov: &(dyn Fn([u32; 2], &Mat5) -> Mat2 + Sync),
+    ) -> Result<CovarianceBuffer> {
+        if width == 0 || height == 0 {
+            return Err(Error::new(format!("covariance buffer: empty crop window {}x{}", width, height)));
+        }
+        if paths_per_pixel == 0 {
+            return Err(Error::new("covariance buffer: at least one covariance path per pixel is needed"));
+        }
+        let start = Instant::now();
+        let mut buf = CovarianceBuffer::new(width, height, offset);
+        progress.start(Some(width as u64 * height as u64 * paths_per_pixel as u64));
+        crate::render::with_threads(threads, || {
+            buf.pixels.par_chunks_mut(width as usize).enumerate().for_each(|(row, line)| {
+                let mut traced = 0u64;
+                for (col, px) in line.iter_mut().enumerate() {
+                    let p = [offset[0] + col as u32, offset[1] + row as u32];
+                    let s = trace(p);
+                    px.add(&s);
+                    traced += s.paths as u64;
+                }
+                progress.advance(traced);
+            });
+        })?;
+        buf.finish(threads, image_cov)?;
+        progress.finish();
+        buf.stats.seconds = start.elapsed().as_secs_f64();
+        Ok(buf)
+    }
+
+    /// Recomputes every pixel's image-space covariance from its current mean, and the statistics.
+    pub fn finish(&mut self, threads: usize, image_cov: &(dyn Fn([u32; 2], &Mat5) -> Mat2 + Sync)) -> Result<()> {
+        let (w, off) = (self.width as usize, self.offset);
+        crate::render::with_threads(threads, || {
+            self.pixels.par_iter_mut().enumerate().for_each(|(i, px)| {
+                px.cov2 = match px.cov5() {
+                    Some(m) => {
+                        let c = image_cov([off[0] + (i % w) as u32, off[1] + (i / w) as u32], &m);
+                        if c.iter().flatten().all(|v| v.is_finite()) {
+                            c
+                        } else {
+                            [[0.0; 2]; 2]
+                        }
+                    }
+                    None => [[0.0; 2]; 2],
+                };
+            });
+        })?;
+        let seconds = self.stats.seconds;
+        self.stats = BufferStats {
+            seconds,
+            paths: self.pixels.iter().map(|p| p.paths as u64).sum(),
+            contributions: self.pixels.iter().map(|p| p.contributions as u64).sum(),
+            covered_pixels: self.pixels.iter().filter(|p| p.weight > 0.0).count() as u64,
+        };
+        Ok(())
+    }
+
+    /// Pixel of the crop window at (x, y), relative to the window.
+    pub fn at(&self, x: u32, y: u32) -> &PixelAccum {
+        &self.pixels[y as usize * self.width as usize + x as usize]
+    }
+
+    /// The mean 5D covariance at crop-window pixel (x, y), zero without energy.
+    pub fn cov5(&self, x: u32, y: u32) -> Mat5 {
+        self.at(x, y).cov5().unwrap_or([[0.0; 5]; 5])
+    }
+
+    pub fn cov2(&self, x: u32, y: u32) -> Mat2 {
+        self.at(x, y).cov2
+    }
+
+    /// Channel names of [`to_image`](Self::to_image), in order.
+    pub fn channel_names() -> Vec<String> {
+        let mut names: Vec<String> = cov5_channels().into_iter().map(|(n, _, _)| n).collect();
+        names.extend(COV2_CHANNELS.iter().map(|s| s.to_string()));
+        names.push(WEIGHT_CHANNEL.into());
+        names.push(PATHS_CHANNEL.into());
+        names
+    }
+
+    /// The buffer as a float image with the named channels of the module documentation. Values are
+    /// stored as f32 (the largest, [`MAX_VARIANCE`](crate::frequency::MAX_VARIANCE) = 1e10, fits).
+    pub fn to_image(&self) -> Image {
+        let names = Self::channel_names();
+        let tri = cov5_channels();
+        let mut img = Image::new(self.width, self.height, names);
+        for y in 0..self.height {
+            for x in 0..self.width {
+                let px = self.at(x, y);
+                let m = px.cov5().unwrap_or([[0.0; 5]; 5]);
+                let out = img.pixel_mut(x, y);
+                for (k, (_, i, j)) in tri.iter().enumerate() {
+                    out[k] = m[*i][*j] as f32;
+                }
+                out[15] = px.cov2[0][0] as f32;
+                out[16] = px.cov2[0][1] as f32;
+                out[17] = px.cov2[1][1] as f32;
+                out[18] = px.weight as f32;
+                out[19] = px.paths as f32;
+            }
+        }
+        img
+    }
+
+    /// Reads back a buffer written by [`to_image`](Self::to_image) (channels in any order). The weight
+    /// channel restores property-5 merging; `offset` is not stored in the image and is given.
+    pub fn from_image(img: &Image, offset: [u32; 2]) -> Result<CovarianceBuffer> {
+        let idx = |n: &str| {
+            img.channel_index(n).ok_or_else(|| Error::new(format!("covariance buffer image lacks channel '{}' (has {:?})", n, img.channels)))
+        };
+        let tri: Vec<(usize, usize, usize)> =
+            cov5_channels().into_iter().map(|(n, i, j)| idx(&n).map(|c| (c, i, j))).collect::<Result<_>>()?;
+        let c2 = [idx(COV2_CHANNELS[0])?, idx(COV2_CHANNELS[1])?, idx(COV2_CHANNELS[2])?];
+        let (cw, cp) = (idx(WEIGHT_CHANNEL)?, idx(PATHS_CHANNEL)?);
+        let mut buf = CovarianceBuffer::new(img.width, img.height, offset);
+        for y in 0..img.height {
+            for x in 0..img.width {
+                let v = img.pixel(x, y);
+                let w = v[cw] as f64;
+                let mut m = [[0.0; 5]; 5];
+                for &(c, i, j) in &tri {
+                    m[i][j] = v[c] as f64;
+                    m[j][i] = v[c] as f64;
+                }
+                let px = &mut buf.pixels[y as usize * img.width as usize + x as usize];
+                px.weight = if w > 0.0 { w } else { 0.0 };
+                px.sum5 = m;
+                px.sum5.iter_mut().flatten().for_each(|e| *e *= px.weight);
+                px.paths = v[cp] as u32;
+                px.cov2 = [[v[c2[0]] as f64, v[c2[1]] as f64], [v[c2[1]] as f64, v[c2[2]] as f64]];
+            }
+        }
+        buf.stats.covered_pixels = buf.pixels.iter().filter(|p| p.weight > 0.0).count() as u64;
+        buf.stats.paths = buf.pixels.iter().map(|p| p.paths as u64).sum();
+        Ok(buf)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frequency::linalg;
+    use crate::integrators::NoProgress;
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    /// A synthetic tracer: a pixel-dependent diagonal covariance and weight, with the number of paths.
+    fn synthetic(p: [u32; 2]) -> PixelSample {
+        let (x, y) = (p[0] as f64, p[1] as f64);
+        if (p[0] + p[1]) % 7 == 3 {
+            return PixelSample { cov5: None, weight: 0.0, paths: 4, contributions: 0 };
+        }
+        let mut m = linalg::diag([1.0 + x, 2.0 + y, 0.5 * x, 0.25 * y, 3.0]);
+        m[0][2] = 0.1 * x;
+        m[2][0] = 0.1 * x;
+        PixelSample { cov5: Some(m), weight: 1.0 + 0.5 * x, paths: 4, contributions: 3 }
+    }
+
+    fn slice2(_: [u32; 2], m: &Mat5) -> Mat2 {
+        [[m[0][0], m[0][1]], [m[1][0], m[1][1]]]
+    }
+
+    #[test]
+    fn property_5_merges_batches_by_weight() {
+        let a = linalg::diag([4.0, 1.0, 0.0, 0.0, 0.0]);
+        let b = linalg::diag([1.0, 9.0, 2.0, 0.0, 0.0]);
+        let mut px = PixelAccum::default();
+        px.add(&PixelSample { cov5: Some(a), weight: 3.0, paths: 5, contributions: 2 });
+        px.add(&PixelSample { cov5: Some(b), weight: 1.0, paths: 5, contributions: 1 });
+        // No energy: counted, not averaged; non-finite matrices are dropped the same way.
+        px.add(&PixelSample { cov5: None, weight: 0.0, paths: 5, contributions: 0 });
+        px.add(&PixelSample { cov5: Some(linalg::diag([f64::NAN, 0.0, 0.0, 0.0, 0.0])), weight: 2.0, paths: 1, contributions: 1 });
+        let m = px.cov5().unwrap();
+        // (3·4 + 1·1)/4, (3·1 + 1·9)/4, (3·0 + 1·2)/4.
+        assert_eq!((m[0][0], m[1][1], m[2][2]), (13.0 / 4.0, 3.0, 0.5));
+        assert_eq!((px.weight, px.paths, px.contributions), (4.0, 16, 4));
+        assert!(PixelAccum::default().cov5().is_none());
+    }
+
+    #[test]
+    fn compute_covers_the_crop_window_in_film_coordinates() {
+        let done = AtomicU64::new(0);
+        struct Count<'a>(&'a AtomicU64);
+        impl Progress for Count<'_> {
+            fn start(&self, total: Option<u64>) {
+                assert_eq!(total, Some(5 * 3 * 4));
+            }
+            fn advance(&self, n: u64) {
+                self.0.fetch_add(n, Ordering::Relaxed);
+            }
+            fn finish(&self) {}
+        }
+        let buf = CovarianceBuffer::compute(5, 3, [10, 20], 4, 2, &Count(&done), &synthetic, &slice2).unwrap();
+        assert_eq!(done.load(Ordering::Relaxed), 5 * 3 * 4);
+        assert_eq!(buf.stats.paths, 60);
+        for y in 0..3 {
+            for x in 0..5 {
+                let film = [10 + x, 20 + y];
+                let s = synthetic(film);
+                match s.cov5 {
+                    Some(m) => {
+                        // The mean of one batch is its matrix, up to the rounding of w·m/w.
+                        assert!(linalg::frobenius(&linalg::sub(&buf.cov5(x, y), &m)) < 1e-12, "pixel {:?}", film);
+                        let c2 = linalg::sub(&buf.cov2(x, y), &slice2(film, &m));
+                        assert!(linalg::frobenius(&c2) < 1e-12, "pixel {:?}", film);
+                        assert_eq!(buf.at(x, y).weight, s.weight);
+                    }
+                    None => {
+                        assert_eq!(buf.cov5(x, y), [[0.0; 5]; 5]);
+                        assert_eq!(buf.cov2(x, y), [[0.0; 2]; 2]);
+                    }
+                }
+            }
+        }
+        let uncovered = (0..15).filter(|i| (10 + i % 5 + 20 + i / 5) % 7 == 3).count() as u64;
+        assert_eq!(buf.stats.covered_pixels, 15 - uncovered);
+        assert!(CovarianceBuffer::compute(0, 3, [0, 0], 4, 1, &NoProgress, &synthetic, &slice2).is_err());
+        assert!(CovarianceBuffer::compute(2, 3, [0, 0], 0, 1, &NoProgress, &synthetic, &slice2).is_err());
+    }
+
+    #[test]
+    fn same_buffer_whatever_the_thread_count() {
+        let a = CovarianceBuffer::compute(17, 9, [0, 0], 4, 1, &NoProgress, &synthetic, &slice2).unwrap();
+        let b = CovarianceBuffer::compute(17, 9, [0, 0], 4, 3, &NoProgress, &synthetic, &slice2).unwrap();
+        assert_eq!(a.pixels, b.pixels);
+    }
+
+    #[test]
+    fn exr_channels_round_trip() {
+        let buf = CovarianceBuffer::compute(6, 4, [2, 1], 4, 1, &NoProgress, &synthetic, &slice2).unwrap();
+        let names = CovarianceBuffer::channel_names();
+        assert_eq!(names.len(), 20);
+        assert_eq!(&names[..6], &["cov5.xx", "cov5.xy", "cov5.xu", "cov5.xv", "cov5.xt", "cov5.yy"]);
+        assert_eq!(names[14], "cov5.tt");
+        let dir = std::env::temp_dir().join(format!("covtrace-buffer-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("cov.exr");
+        crate::film::write_image(&path, &buf.to_image()).unwrap();
+        let img = crate::film::read_image(&path).unwrap();
+        let mut sorted = names.clone();
+        sorted.sort();
+        let mut got = img.channels.clone();
+        got.sort();
+        assert_eq!(got, sorted, "every named channel is in the file");
+        let back = CovarianceBuffer::from_image(&img, [2, 1]).unwrap();
+        for y in 0..4 {
+            for x in 0..6 {
+                let (m, n) = (buf.cov5(x, y), back.cov5(x, y));
+                for i in 0..5 {
+                    for j in 0..5 {
+                        assert!((m[i][j] - n[i][j]).abs() <= 1e-6 * m[i][j].abs().max(1.0), "({}, {}) [{}][{}]", x, y, i, j);
+                    }
+                }
+                assert_eq!(buf.cov2(x, y), back.cov2(x, y), "integers and halves are exact in f32");
+                assert_eq!(buf.at(x, y).paths, back.at(x, y).paths);
+            }
+        }
+        let mut missing = img.clone();
+        missing.channels[0] = "other".into();
+        assert!(CovarianceBuffer::from_image(&missing, [0, 0]).unwrap_err().to_string().contains("lacks channel"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
