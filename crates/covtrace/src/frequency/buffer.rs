@@ -5,9 +5,10 @@
 //! covariance derived from that average, in cycles² per pixel² with x right and y down the image.
 //!
 //! EXR layout ([`CovarianceBuffer::to_image`]): `cov5.AB` for the 15 upper-triangle entries (A ≤ B in
-//! `x y u v t`), `cov2.xx`, `cov2.xy`, `cov2.yy`, and two bookkeeping channels: `cov.weight` (sum of the
-//! path weights, i.e. of the luminance the pixel's covariance paths carried) and `cov.paths` (covariance
-//! paths traced for the pixel). A pixel whose paths carried no energy has weight 0 and zero matrices.
+//! `x y u v t`), `cov2.xx`, `cov2.xy`, `cov2.yy`, and two bookkeeping channels: `cov.luminance` (the luminance the
+//! pixel's covariance paths carried, per path: the pixel's luminance estimate, whose product with the
+//! path count is the property-5 weight) and `cov.paths` (covariance paths traced for the pixel). A pixel
+//! whose paths carried no energy has luminance 0 and zero matrices.
 //!
 //! Computation ([`CovarianceBuffer::compute`]) is parallel over rows (rayon); each pixel's value is a
 //! function of the pixel alone (the tracer derives its random numbers from the seed and the pixel), so the
@@ -21,7 +22,7 @@ use std::time::Instant;
 
 /// Axis letters of the 5D covariance, in index order (X, Y, U, V, T).
 pub const AXES: [char; 5] = ['x', 'y', 'u', 'v', 't'];
-pub const WEIGHT_CHANNEL: &str = "cov.weight";
+pub const LUMINANCE_CHANNEL: &str = "cov.luminance";
 pub const PATHS_CHANNEL: &str = "cov.paths";
 pub const COV2_CHANNELS: [&str; 3] = ["cov2.xx", "cov2.xy", "cov2.yy"];
 
@@ -37,7 +38,8 @@ pub fn cov5_channels() -> Vec<(String, usize, usize)> {
 }
 
 /// What the tracer returns for one pixel: the weighted mean of its paths' covariances (`None` when no
-/// path carried energy), the total weight and the path counts.
+/// path carried energy), the total weight (sum over the paths of the luminance each carried) and the
+/// path counts.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PixelSample {
     pub cov5: Option<Mat5>,
@@ -207,7 +209,7 @@ impl CovarianceBuffer {
     pub fn channel_names() -> Vec<String> {
         let mut names: Vec<String> = cov5_channels().into_iter().map(|(n, _, _)| n).collect();
         names.extend(COV2_CHANNELS.iter().map(|s| s.to_string()));
-        names.push(WEIGHT_CHANNEL.into());
+        names.push(LUMINANCE_CHANNEL.into());
         names.push(PATHS_CHANNEL.into());
         names
     }
@@ -229,15 +231,15 @@ impl CovarianceBuffer {
                 out[15] = px.cov2[0][0] as f32;
                 out[16] = px.cov2[0][1] as f32;
                 out[17] = px.cov2[1][1] as f32;
-                out[18] = px.weight as f32;
+                out[18] = if px.paths > 0 { (px.weight / px.paths as f64) as f32 } else { 0.0 };
                 out[19] = px.paths as f32;
             }
         }
         img
     }
 
-    /// Reads back a buffer written by [`to_image`](Self::to_image) (channels in any order). The weight
-    /// channel restores property-5 merging; `offset` is not stored in the image and is given.
+    /// Reads back a buffer written by [`to_image`](Self::to_image) (channels in any order). Luminance
+    /// times paths restores the property-5 weight; `offset` is not stored in the image and is given.
     pub fn from_image(img: &Image, offset: [u32; 2]) -> Result<CovarianceBuffer> {
         let idx = |n: &str| {
             img.channel_index(n).ok_or_else(|| Error::new(format!("covariance buffer image lacks channel '{}' (has {:?})", n, img.channels)))
@@ -245,12 +247,12 @@ impl CovarianceBuffer {
         let tri: Vec<(usize, usize, usize)> =
             cov5_channels().into_iter().map(|(n, i, j)| idx(&n).map(|c| (c, i, j))).collect::<Result<_>>()?;
         let c2 = [idx(COV2_CHANNELS[0])?, idx(COV2_CHANNELS[1])?, idx(COV2_CHANNELS[2])?];
-        let (cw, cp) = (idx(WEIGHT_CHANNEL)?, idx(PATHS_CHANNEL)?);
+        let (cl, cp) = (idx(LUMINANCE_CHANNEL)?, idx(PATHS_CHANNEL)?);
         let mut buf = CovarianceBuffer::new(img.width, img.height, offset);
         for y in 0..img.height {
             for x in 0..img.width {
                 let v = img.pixel(x, y);
-                let w = v[cw] as f64;
+                let w = v[cl] as f64 * v[cp] as f64;
                 let mut m = [[0.0; 5]; 5];
                 for &(c, i, j) in &tri {
                     m[i][j] = v[c] as f64;
@@ -386,6 +388,8 @@ mod tests {
                 }
                 assert_eq!(buf.cov2(x, y), back.cov2(x, y), "integers and halves are exact in f32");
                 assert_eq!(buf.at(x, y).paths, back.at(x, y).paths);
+                let (w, wb) = (buf.at(x, y).weight, back.at(x, y).weight);
+                assert!((w - wb).abs() <= 1e-6 * w, "weight {} read back as {}", w, wb);
             }
         }
         let mut missing = img.clone();

@@ -1,0 +1,92 @@
+#!/usr/bin/env python3
+"""Cost of the covariance buffer against path tracing (issue 5's target; thesis table 5.1: 2m36 of
+covariance tracing against 25m of rendering on the snooker scene).
+
+For each of the thesis's scenes: `covtrace covariance` with 10 covariance paths per pixel (occlusion grid
+built and timed inside the command) against `covtrace render --spp 100` of the same scene and settings.
+Both run from the release binary with `--threads` workers; times are wall seconds and, since the machine
+is shared, the child's CPU seconds (rusage) too. The ratio uses CPU seconds (what it would be on idle
+cores); target < 0.10. Writes bench/covariance/results.json.
+
+Usage: python3 bench/covariance/run.py [--binary target/release/covtrace] [--threads 2] [--paths 10]
+       [--spp 100] [--grid normal] [--grid-res 64] [--scenes fig5_9_snooker,fig5_11_helicopter]
+"""
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+DEFAULT_SCENES = "fig5_6_dof_checkerboard,fig5_7_moving_checkerboard,fig5_8_phong_spheres,fig5_9_snooker,fig5_11_helicopter"
+
+
+def children_cpu():
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def timed(cmd):
+    c0, t0 = children_cpu(), time.perf_counter()
+    subprocess.run(cmd, check=True)
+    return time.perf_counter() - t0, children_cpu() - c0
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--binary", default=os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target")), "release", "covtrace"))
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--paths", type=int, default=10)
+    ap.add_argument("--spp", type=int, default=100)
+    ap.add_argument("--grid", default="normal")
+    ap.add_argument("--grid-res", type=int, default=64)
+    ap.add_argument("--scenes", default=DEFAULT_SCENES)
+    ap.add_argument("--out", default=os.path.join(HERE, "results.json"))
+    a = ap.parse_args()
+    if not os.path.exists(a.binary):
+        sys.exit(f"{a.binary} not found: build with cargo build --release -p covtrace-cli")
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in a.scenes.split(","):
+            scene = os.path.join(ROOT, "scenes", name + ".xml")
+            stats = os.path.join(tmp, "cov.json")
+            cov_wall, cov_cpu = timed([a.binary, "covariance", scene, "-o", os.path.join(tmp, "cov.exr"), "--paths", str(a.paths),
+                                       "--grid", a.grid, "--grid-res", str(a.grid_res), "--threads", str(a.threads),
+                                       "--json", stats, "--quiet"])
+            with open(stats) as f:
+                cov_stats = json.load(f)
+            ren_wall, ren_cpu = timed([a.binary, "render", scene, "-o", os.path.join(tmp, "img.exr"), "--spp", str(a.spp),
+                                       "--threads", str(a.threads), "--json", stats, "--quiet"])
+            with open(stats) as f:
+                ren_stats = json.load(f)
+            ratio = cov_cpu / max(ren_cpu, 1e-9)
+            results[name] = {
+                "covariance": {"wall_seconds": cov_wall, "cpu_seconds": cov_cpu, "stats": cov_stats},
+                "render": {"wall_seconds": ren_wall, "cpu_seconds": ren_cpu, "spp": a.spp, "stats": ren_stats},
+                "ratio_cpu": ratio,
+                "ratio_wall": cov_wall / max(ren_wall, 1e-9),
+                "under_10_percent": ratio < 0.10,
+            }
+            print(f"{name:30} covariance {cov_wall:7.2f} s wall / {cov_cpu:7.2f} s cpu; render {a.spp} spp {ren_wall:7.2f} s wall / "
+                  f"{ren_cpu:7.2f} s cpu; ratio {ratio:.3f}{'' if ratio < 0.10 else '  (above the 10% target)'}")
+    out = {
+        "binary": a.binary,
+        "threads": a.threads,
+        "paths": a.paths,
+        "spp": a.spp,
+        "grid": a.grid,
+        "grid_res": a.grid_res,
+        "machine": {"cpus": os.cpu_count(), "load_avg": os.getloadavg(), "platform": platform.platform()},
+        "scenes": results,
+    }
+    with open(a.out, "w") as f:
+        json.dump(out, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
