@@ -41,6 +41,17 @@ impl AreaLight {
 
 impl Emitter for AreaLight {
     fn sample_direction(&self, geom: &Geometry, r: &RefPoint, u: Vec2) -> Option<(DirectionSample, Color)> {
+        if let Some((ps, pdf)) = geom.sample_sphere_cone(self.shape, r.p, r.time, u) {
+            let to = ps.p - r.p;
+            let dist = to.length();
+            let d = to / dist;
+            if !(dist > 0.0) || -d.dot(ps.n) <= 0.0 || !(pdf > 0.0) {
+                return None;
+            }
+            let ds = DirectionSample { p: ps.p, n: ps.n, uv: ps.uv, d, dist, pdf, delta: false };
+            let l = self.radiance_at(ps.p, ps.n, ps.uv, r.time);
+            return Some((ds, l / pdf));
+        }
         let ps = geom.sample_position(self.shape, r.time, u);
         let to = ps.p - r.p;
         let dist2 = to.length_squared();
@@ -62,6 +73,9 @@ impl Emitter for AreaLight {
         let cos_e = -ds.d.dot(ds.n);
         if cos_e <= 0.0 {
             return 0.0;
+        }
+        if let Some(pdf) = geom.sphere_cone_pdf(self.shape, r.p, r.time) {
+            return pdf;
         }
         let area = geom.surface_area(self.shape, r.time);
         if area <= 0.0 {

@@ -233,6 +233,16 @@ impl Analytic {
         }
     }
 
+    /// Centre and radius in BVH space, for spheres.
+    pub fn sphere(&self) -> Option<(Vec3, f32)> {
+        if self.kind == Kind::Sphere { Some((self.center, self.radius)) } else { None }
+    }
+
+    /// Surface data of a sphere at the unit direction `dir` from its centre (BVH space).
+    pub fn sphere_surface_at(&self, dir: Vec3) -> LocalSurface {
+        self.sphere_surface(dir)
+    }
+
     /// Surface area in BVH space (cylinders: radius from the transformed x axis, as Mitsuba 3).
     #[inline]
     pub fn area(&self) -> f32 {

@@ -785,6 +785,67 @@ impl Geometry {
         }
     }
 
+    /// Centre and radius of shape `shape` at `time` in world space, if it is an analytic sphere
+    /// outside any shapegroup.
+    pub fn sphere_at(&self, shape: u32, time: f32) -> Option<(Vec3, f32)> {
+        let info = &self.info[shape as usize];
+        if matches!(self.shapes[shape as usize].kind, ShapeKind::Mesh(_)) || info.placement == Placement::Grouped {
+            return None;
+        }
+        let (c, r) = self.analytic[info.analytic as usize].sphere()?;
+        if info.placement == Placement::Animated {
+            let x = self.shapes[shape as usize].to_world.eval(time);
+            return Some((x.point(c), x.vector(Vec3::X * r).length()));
+        }
+        Some((c, r))
+    }
+
+    /// Cosine of the half-angle of the cone a sphere subtends from `p`, if `p` is outside it.
+    fn sphere_cone(&self, shape: u32, p: Vec3, time: f32) -> Option<(Vec3, f32, f32, f32)> {
+        let (c, r) = self.sphere_at(shape, time)?;
+        let dist2 = (c - p).length_squared();
+        let sin2 = r * r / dist2;
+        if !(sin2 < 0.999) {
+            return None;
+        }
+        Some((c, r, dist2, (1.0 - sin2).max(0.0).sqrt()))
+    }
+
+    /// A direction toward a sphere seen from outside, uniform in the cone it subtends (as Mitsuba 3's
+    /// sphere does), with the visible point it reaches and the solid-angle density: far less variance
+    /// than area sampling for small or distant sphere lights. `None` if the shape is not a sphere or `p`
+    /// is inside it (then sample by area).
+    pub fn sample_sphere_cone(&self, shape: u32, p: Vec3, time: f32, u: Vec2) -> Option<(PositionSample, f32)> {
+        let (c, r, dist2, cos_max) = self.sphere_cone(shape, p, time)?;
+        let axis = (c - p) / dist2.sqrt();
+        let d = Frame::from_z(axis).to_world(crate::math::warp::square_to_uniform_cone(u, cos_max)).normalize();
+        // Closest root of |p + t d − c| = r; a direction at the silhouette grazes it (t from the tangent).
+        let t = match analytic::solve_sphere(p - c, d, r) {
+            Some((t0, _)) if t0 > 0.0 => t0,
+            _ => d.dot(c - p).max(0.0),
+        };
+        let n_out = (p + d * t - c).normalize();
+        let q = c + n_out * r;
+        let desc = &self.shapes[shape as usize];
+        let info = &self.info[shape as usize];
+        let a = &self.analytic[info.analytic as usize];
+        let uv = if info.placement == Placement::Animated {
+            let x = desc.to_world.eval(time);
+            a.sphere_surface_at(x.inverse_vector(n_out).normalize()).uv
+        } else {
+            a.sphere_surface_at(n_out).uv
+        };
+        let n = if desc.flip_normals { -n_out } else { n_out };
+        let pdf = crate::math::warp::square_to_uniform_cone_pdf(cos_max);
+        Some((PositionSample { p: q, n, uv, pdf: 0.0 }, pdf))
+    }
+
+    /// Solid-angle density of [`Geometry::sample_sphere_cone`] from `p` (`None` where it does not apply).
+    pub fn sphere_cone_pdf(&self, shape: u32, p: Vec3, time: f32) -> Option<f32> {
+        let (_, _, _, cos_max) = self.sphere_cone(shape, p, time)?;
+        Some(crate::math::warp::square_to_uniform_cone_pdf(cos_max))
+    }
+
     /// A point uniformly distributed by area on the shape at `time`. Animated meshes pick
     /// triangles by object-space area (exact for rigid motion and uniform scaling).
     pub fn sample_position(&self, shape: u32, time: f32, u: Vec2) -> PositionSample {

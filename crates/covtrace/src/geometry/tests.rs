@@ -458,3 +458,52 @@ fn curvature_tensor_of_sphere_and_cylinder() {
     let trace = t[0][0] + t[1][1];
     assert!(along.abs() < 1e-4 && (trace - 2.0).abs() < 1e-4, "{t:?}");
 }
+
+/// Cone sampling of sphere lights: every sampled direction reaches the returned point on the visible
+/// cap, cos θ is uniform over [cos θ_max, 1] (chi-square on 10 bins, α = 1e-3, critical value 27.9 for
+/// 9 dof), the pdf matches `sphere_cone_pdf`, and the irradiance estimate through `AreaLight` equals the
+/// analytic π L sin²θ_max at a point facing the sphere (5σ of the estimator's own spread).
+#[test]
+fn sphere_lights_are_sampled_in_their_cone() {
+    use crate::emitters::{area::AreaLight, Emitter, RefPoint};
+    use crate::textures::ColorParam;
+    let (c, r) = (vec3(0.5, -0.2, 3.0), 0.7);
+    let g = Geometry::build(vec![desc(ShapeKind::Sphere { center: c, radius: r }, Transform::IDENTITY)], vec![], vec![], (0.0, 1.0));
+    let p = vec3(0.1, 0.3, -1.0);
+    let d2 = (c - p).length_squared();
+    let cos_max = (1.0 - r * r / d2).sqrt();
+    let mut rng = Rng(7);
+    let n = 20000;
+    let mut bins = [0u32; 10];
+    for _ in 0..n {
+        let (ps, pdf) = g.sample_sphere_cone(0, p, 0.0, rng.v2()).unwrap();
+        assert!((pdf - g.sphere_cone_pdf(0, p, 0.0).unwrap()).abs() < 1e-6 * pdf);
+        let d = (ps.p - p).normalize();
+        let hit = g.intersect(&Ray::new(p, d, 0.0)).expect("sampled direction hits the sphere");
+        assert!(((p + d * hit.t) - ps.p).length() < 1e-3 * r, "returned point is the visible one");
+        assert!((ps.n - (ps.p - c) / r).length() < 1e-3);
+        let ct = d.dot((c - p).normalize());
+        let k = (((1.0 - ct) / (1.0 - cos_max)) * 10.0) as usize;
+        bins[k.min(9)] += 1;
+    }
+    let e = n as f64 / 10.0;
+    let chi2: f64 = bins.iter().map(|&b| (b as f64 - e).powi(2) / e).sum();
+    assert!(chi2 < 27.9, "cos θ not uniform in the cone: {bins:?} chi2 {chi2}");
+    assert!(g.sample_sphere_cone(0, c + vec3(0.1, 0.0, 0.0), 0.0, vec2(0.3, 0.3)).is_none(), "inside: area sampling");
+
+    let light = AreaLight { radiance: ColorParam::Constant(crate::math::Color::splat(2.0)), shape: 0 };
+    let axis = (c - p).normalize();
+    let rp = RefPoint { p, n: axis, time: 0.0 };
+    let (mut sum, mut sum2) = (0.0f64, 0.0f64);
+    for _ in 0..n {
+        let (ds, w) = light.sample_direction(&g, &rp, rng.v2()).unwrap();
+        assert!((ds.pdf - light.pdf_direction(&g, &rp, &ds)).abs() < 1e-5 * ds.pdf, "MIS pdf agrees");
+        let v = (w.r * ds.d.dot(axis)) as f64;
+        sum += v;
+        sum2 += v * v;
+    }
+    let mean = sum / n as f64;
+    let sd = ((sum2 / n as f64 - mean * mean) / n as f64).sqrt();
+    let exact = std::f64::consts::PI * 2.0 * (r * r / d2) as f64;
+    assert!((mean - exact).abs() < 5.0 * sd + 1e-6, "{mean} vs {exact} (sd {sd})");
+}
