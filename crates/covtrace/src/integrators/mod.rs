@@ -2,6 +2,7 @@
 //! share the block-parallel render loop of `render.rs`; others (light tracing, photon
 //! methods) implement `Integrator::render` themselves.
 pub mod aov;
+pub mod covariance_adaptive;
 pub mod direct;
 pub mod path;
 pub mod ptracer;
