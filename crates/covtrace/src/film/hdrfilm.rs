@@ -354,32 +354,53 @@ impl Film {
             let inv = if w != 0.0 { 1.0 / w } else { 0.0 };
             let (r, g, b, a) =
                 ((src[0] * inv) as f32, (src[1] * inv) as f32, (src[2] * inv) as f32, (src[3] * inv) as f32);
-            let colour = match self.pixel_format {
-                PixelFormat::Rgb | PixelFormat::Rgba => {
-                    dst[..3].copy_from_slice(&[r, g, b]);
-                    3
-                }
-                PixelFormat::Luminance | PixelFormat::LuminanceAlpha => {
-                    dst[0] = crate::math::rgb(r, g, b).luminance();
-                    1
-                }
-                PixelFormat::Xyz | PixelFormat::Xyza => {
-                    dst[..3].copy_from_slice(&linear_srgb_to_xyz([r, g, b]));
-                    3
-                }
-            };
-            let colour =
-                if matches!(self.pixel_format, PixelFormat::Rgba | PixelFormat::LuminanceAlpha | PixelFormat::Xyza) {
-                    dst[colour] = a;
-                    colour + 1
-                } else {
-                    colour
-                };
+            let colour = self.write_colour(dst, r, g, b, a);
             for (d, s) in dst[colour..].iter_mut().zip(&src[4..stride - 1]) {
                 *d = (s * inv) as f32;
             }
         }
         img
+    }
+
+    /// An image in this film's pixel format from per-pixel linear RGB and alpha (crop-window pixels,
+    /// row-major) and one value per pixel for each extra channel, for integrators that reconstruct
+    /// the image themselves.
+    pub fn image_from(&self, rgba: &[[f32; 4]], extra: &[Vec<f32>]) -> Image {
+        assert_eq!(extra.len(), self.extra.len(), "Film::image_from: extra channel count");
+        let mut img = Image::new(self.crop_size[0], self.crop_size[1], self.channel_names());
+        let nc = img.channels.len();
+        for (i, dst) in img.data.chunks_exact_mut(nc).enumerate() {
+            let [r, g, b, a] = rgba[i];
+            let colour = self.write_colour(dst, r, g, b, a);
+            for (k, d) in dst[colour..].iter_mut().enumerate() {
+                *d = extra[k][i];
+            }
+        }
+        img
+    }
+
+    /// Writes the colour (and alpha) channels of one pixel in the pixel format; returns how many.
+    fn write_colour(&self, dst: &mut [f32], r: f32, g: f32, b: f32, a: f32) -> usize {
+        let colour = match self.pixel_format {
+            PixelFormat::Rgb | PixelFormat::Rgba => {
+                dst[..3].copy_from_slice(&[r, g, b]);
+                3
+            }
+            PixelFormat::Luminance | PixelFormat::LuminanceAlpha => {
+                dst[0] = crate::math::rgb(r, g, b).luminance();
+                1
+            }
+            PixelFormat::Xyz | PixelFormat::Xyza => {
+                dst[..3].copy_from_slice(&linear_srgb_to_xyz([r, g, b]));
+                3
+            }
+        };
+        if matches!(self.pixel_format, PixelFormat::Rgba | PixelFormat::LuminanceAlpha | PixelFormat::Xyza) {
+            dst[colour] = a;
+            colour + 1
+        } else {
+            colour
+        }
     }
 }
 

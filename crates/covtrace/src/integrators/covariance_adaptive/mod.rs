@@ -3,3 +3,4 @@
 //! (eq. 5.6); `gather`: reconstruction with each pixel's Gaussian filter (eqs. 5.7–5.8).
 pub mod allocation;
 pub mod gather;
+pub mod sampling;

@@ -1,0 +1,292 @@
+//! The radiance pass of `covariance_adaptive` (thesis 5.1.1.3–5.1.1.4): samples distributed over pixel,
+//! lens and shutter with per-pixel counts, stored with their film positions, then gathered with each
+//! pixel's filter. Progressive under a time budget (the thesis's hard cap left noise where frequency is
+//! high, §5.1.3): passes first fill the predicted counts, then add samples where the estimated variance
+//! of the pixel mean is highest, until the budget ends.
+use super::allocation::allocate;
+use super::gather::{reconstruct, SampleStore};
+use crate::frequency::image_space::GaussianFilter;
+use crate::integrators::{Progress, RayStats, RenderOptions, SamplingIntegrator};
+use crate::math::{vec2, Color};
+use crate::samplers::Sampler;
+use crate::scene::Scene;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// What the covariance buffer prescribes for one pixel.
+#[derive(Clone, Copy, Debug)]
+pub struct PixelPlan {
+    /// Samples per pixel over pixel × lens × shutter (eq. 5.6; may be below one).
+    pub density: f64,
+    /// Reconstruction filter (eqs. 5.7–5.8).
+    pub filter: GaussianFilter,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct AdaptiveSettings {
+    pub min_spp: u32,
+    /// Cap of the predicted count per pixel; progressive variance-driven passes may exceed it.
+    pub max_spp: u32,
+    /// Largest filter radius in pixels used by the gather.
+    pub max_filter_radius: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct RadianceSamples {
+    pub store: SampleStore,
+    /// Samples taken per crop pixel (row-major).
+    pub spp: Vec<u32>,
+    pub rays: u64,
+    /// Non-finite estimates dropped (never stored).
+    pub rejected: u64,
+    pub passes: u32,
+}
+
+/// Per-pixel running sums for the variance-driven passes.
+#[derive(Clone, Copy, Default)]
+struct Moments {
+    /// Sample indices used (samples taken).
+    n: u32,
+    /// Finite samples among them.
+    k: u32,
+    sum: f64,
+    sum2: f64,
+}
+
+/// Samples every crop pixel of `scene`'s film according to `plans` with `inner`, within
+/// `opts.time_budget` seconds counted from `start` when set.
+pub fn sample_radiance(
+    scene: &Scene,
+    inner: &dyn SamplingIntegrator,
+    plans: &[PixelPlan],
+    settings: &AdaptiveSettings,
+    opts: &RenderOptions,
+    sampler: &Sampler,
+    progress: &dyn Progress,
+    start: Instant,
+) -> RadianceSamples {
+    let film = &scene.film;
+    let [w, h] = film.crop_size;
+    let n = (w * h) as usize;
+    assert_eq!(plans.len(), n);
+    let density: Vec<f64> = plans.iter().map(|p| p.density).collect();
+    let target = allocate(&density, w, settings.min_spp, settings.max_spp, sampler.seed().wrapping_add(opts.seed));
+    let mut pixels: Vec<Vec<([f32; 2], Color)>> = vec![Vec::new(); n];
+    let mut moments = vec![Moments::default(); n];
+    let (mut rays, mut rejected, mut passes) = (0u64, 0u64, 0u32);
+    let total_target: u64 = target.iter().map(|&c| c as u64).sum();
+    progress.start(if opts.time_budget.is_none() { Some(total_target) } else { None });
+    let mut done: u64 = 0;
+
+    loop {
+        // This pass's extra samples per pixel.
+        let remaining = opts.time_budget.map(|b| b - start.elapsed().as_secs_f64());
+        let per_sample = if done > 0 { Some(start.elapsed().as_secs_f64() / done as f64) } else { None };
+        if let (Some(r), Some(ps)) = (remaining, per_sample) {
+            if r < ps {
+                break;
+            }
+        }
+        let deficit: u64 = (0..n).map(|i| target[i].saturating_sub(moments[i].n) as u64).sum();
+        let add: Vec<u32> = if deficit > 0 {
+            // Fill the predicted counts, a fraction per pass under a budget.
+            let frac = match (remaining, per_sample) {
+                (Some(r), Some(ps)) => ((0.25 * r / ps) / deficit as f64).min(1.0),
+                (Some(_), None) => (n as f64 / deficit as f64).min(1.0), // first pass: about one per pixel
+                (None, _) => 1.0,
+            };
+            let want: Vec<f64> = (0..n).map(|i| frac * target[i].saturating_sub(moments[i].n) as f64).collect();
+            allocate(&want, w, 0, u32::MAX, sampler.seed() ^ passes as u64)
+        } else {
+            match (remaining, per_sample) {
+                (Some(r), Some(ps)) if r > 2.0 * ps => {
+                    // Variance of the pixel mean, σ²/n (pixels with < 2 samples: the image's mean value).
+                    let var: Vec<f64> = moments
+                        .iter()
+                        .map(|m| {
+                            if m.k >= 2 {
+                                let k = m.k as f64;
+                                ((m.sum2 - m.sum * m.sum / k) / (k - 1.0)).max(0.0) / k
+                            } else {
+                                f64::NAN
+                            }
+                        })
+                        .collect();
+                    let known: Vec<f64> = var.iter().copied().filter(|v| v.is_finite()).collect();
+                    let prior = if known.is_empty() { 1.0 } else { known.iter().sum::<f64>() / known.len() as f64 };
+                    let var: Vec<f64> = var.iter().map(|v| if v.is_finite() { *v } else { prior }).collect();
+                    let vsum: f64 = var.iter().sum();
+                    if !(vsum > 0.0) {
+                        break;
+                    }
+                    let budget = (0.25 * r / ps).max(1.0);
+                    let want: Vec<f64> = var.iter().map(|v| budget * v / vsum).collect();
+                    allocate(&want, w, 0, u32::MAX, sampler.seed() ^ passes as u64)
+                }
+                _ => break,
+            }
+        };
+        let pass_total: u64 = add.iter().map(|&a| a as u64).sum();
+        if pass_total == 0 {
+            // Nothing rounded up this pass: under a budget try again (the rounding is random), else done.
+            if opts.time_budget.is_some() && deficit > 0 {
+                passes += 1;
+                continue;
+            }
+            break;
+        }
+        let rows: Vec<(u32, Vec<Vec<([f32; 2], Color)>>, u64, u64)> = (0..h)
+            .into_par_iter()
+            .map(|y| {
+                let mut sampler = sampler.clone();
+                let mut stats = RayStats::default();
+                let mut rej = 0u64;
+                let mut row = Vec::with_capacity(w as usize);
+                for x in 0..w {
+                    let i = (y * w + x) as usize;
+                    let px = [film.crop_offset[0] + x, film.crop_offset[1] + y];
+                    let first = moments[i].n;
+                    let mut out = Vec::with_capacity(add[i] as usize);
+                    for s in first..first + add[i] {
+                        sampler.start_pixel_sample(px, s);
+                        let u = sampler.next_2d();
+                        let pos = vec2(px[0] as f32 + u.x, px[1] as f32 + u.y);
+                        let time = scene.sensor.sample_time(sampler.next_1d());
+                        let u_lens = if scene.sensor.needs_aperture_sample() { sampler.next_2d() } else { vec2(0.5, 0.5) };
+                        let sray = scene.sensor.sample_ray(pos, u_lens, time);
+                        let l = inner.li(scene, &sray, &mut sampler, &mut stats, &mut []) * sray.weight;
+                        if l.is_finite() {
+                            out.push(([pos.x - film.crop_offset[0] as f32, pos.y - film.crop_offset[1] as f32], l));
+                        } else {
+                            rej += 1;
+                        }
+                    }
+                    row.push(out);
+                }
+                progress.advance(row.iter().map(|r| r.len() as u64).sum());
+                (y, row, stats.rays, rej)
+            })
+            .collect();
+        for (y, row, r, rej) in rows {
+            rays += r;
+            rejected += rej;
+            for (x, samples) in row.into_iter().enumerate() {
+                let i = (y * w) as usize + x;
+                let m = &mut moments[i];
+                m.n += add[i];
+                m.k += samples.len() as u32;
+                for (_, l) in &samples {
+                    let v = l.luminance() as f64;
+                    m.sum += v;
+                    m.sum2 += v * v;
+                }
+                pixels[i].extend(samples);
+            }
+        }
+        done += pass_total;
+        passes += 1;
+        if opts.time_budget.is_none() && deficit > 0 && (0..n).all(|i| moments[i].n >= target[i]) {
+            break;
+        }
+    }
+    progress.finish();
+    let spp = moments.iter().map(|m| m.n).collect();
+    RadianceSamples { store: SampleStore::from_pixels(w, h, pixels), spp, rays, rejected, passes }
+}
+
+/// The reconstructed crop-window image (eq. 5.8).
+pub fn reconstruct_image(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings) -> Vec<Color> {
+    let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
+    reconstruct(&samples.store, &filters, settings.max_filter_radius)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrators::NoProgress;
+
+    fn scene(extra: &str) -> Scene {
+        let xml = format!(
+            r#"<scene version="3.0.0">
+                <integrator type="path"/>
+                <sensor type="perspective"><float name="fov" value="40"/>
+                    <sampler type="independent"><integer name="sample_count" value="4"/></sampler>
+                    <film type="hdrfilm"><integer name="width" value="12"/><integer name="height" value="8"/></film>
+                </sensor>
+                {extra}
+            </scene>"#
+        );
+        crate::scene::builder::load_str(&xml, std::path::Path::new("."), &[]).unwrap()
+    }
+
+    fn plans(density: impl Fn(usize) -> f64, n: usize) -> Vec<PixelPlan> {
+        let f = GaussianFilter::new(&[[0.05, 0.0], [0.0, 0.05]], 4.0);
+        (0..n).map(|i| PixelPlan { density: density(i), filter: f }).collect()
+    }
+
+    #[test]
+    fn counts_follow_the_plan_and_a_constant_scene_reconstructs_exactly() {
+        let s = scene(r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#);
+        let inner = s.integrator.sampling().unwrap();
+        let p = plans(|i| 0.3 + (i % 7) as f64, 96);
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0 };
+        let r = sample_radiance(&s, inner, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now());
+        let density: Vec<f64> = p.iter().map(|q| q.density).collect();
+        assert_eq!(r.spp, allocate(&density, 12, 1, 5, s.sampler.seed()));
+        assert_eq!(r.store.len() as u32, r.spp.iter().sum::<u32>());
+        for y in 0..8 {
+            for x in 0..12 {
+                assert_eq!(r.store.count(x, y), r.spp[(y * 12 + x) as usize]);
+            }
+        }
+        // Every sample lies in its pixel (crop coordinates).
+        for i in 0..96usize {
+            let (x, y) = ((i % 12) as f32, (i / 12) as f32);
+            for k in r.store.offsets[i] as usize..r.store.offsets[i + 1] as usize {
+                let q = r.store.pos[k];
+                assert!(q[0] >= x && q[0] < x + 1.0 && q[1] >= y && q[1] < y + 1.0);
+            }
+        }
+        let img = reconstruct_image(&r, &p, &settings);
+        assert!(img.iter().all(|c| (c.r - 0.5).abs() < 1e-5 && (c.g - 1.0).abs() < 1e-5 && (c.b - 2.0).abs() < 1e-5));
+        assert_eq!(r.rejected, 0);
+    }
+
+    #[test]
+    fn a_time_budget_first_fills_the_plan_then_adds_samples_where_the_variance_is() {
+        // Left: a finely checkered diffuse plane facing the camera (variance within each pixel); right:
+        // the constant background (none).
+        let s = scene(
+            r#"<emitter type="constant"><rgb name="radiance" value="0.5"/></emitter>
+               <shape type="rectangle"><transform name="to_world"><rotate y="1" angle="180"/><scale value="0.6"/><translate x="-0.7" z="3"/></transform>
+                   <bsdf type="diffuse"><texture type="checkerboard" name="reflectance">
+                       <transform name="to_uv"><scale value="37"/></transform></texture></bsdf></shape>"#,
+        );
+        let inner = s.integrator.sampling().unwrap();
+        let p = plans(|_| 2.0, 96);
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0 };
+        let opts = RenderOptions { time_budget: Some(1.5), ..RenderOptions::default() };
+        let r = sample_radiance(&s, inner, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now());
+        assert!(r.spp.iter().all(|&n| n >= 2), "the plan is filled first");
+        let hit = |x: f32, y: f32| {
+            let sr = s.sensor.sample_ray(vec2(x, y), vec2(0.5, 0.5), 0.0);
+            s.intersect(&sr.ray, sr.t_min, &mut RayStats::default()).is_some()
+        };
+        let corners = |x: u32, y: u32| [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)].iter().filter(|c| hit(x as f32 + c.0, y as f32 + c.1)).count();
+        let (mut on, mut off) = ((0u64, 0u64), (0u64, 0u64));
+        for y in 0..8 {
+            for x in 0..12 {
+                let n = r.spp[(y * 12 + x) as usize] as u64;
+                match corners(x, y) {
+                    4 => on = (on.0 + n, on.1 + 1),
+                    0 => off = (off.0 + n, off.1 + 1),
+                    _ => {}
+                }
+            }
+        }
+        assert!(on.1 > 0 && off.1 > 0, "both regions present");
+        let (m_on, m_off) = (on.0 as f64 / on.1 as f64, off.0 as f64 / off.1 as f64);
+        // The constant background has zero variance: it keeps its planned 2; the plane gets the rest.
+        assert!(m_off < 2.5 && m_on > 4.0, "mean spp on the noisy plane {m_on}, on the background {m_off}");
+    }
+}
