@@ -8,6 +8,7 @@ pub mod grid;
 pub mod image_space;
 pub mod linalg;
 pub mod operators;
+pub mod tracing;
 
 #[cfg(test)]
 mod validation;

@@ -1,0 +1,256 @@
+//! Emission: the covariance of the light field leaving an emitter along one path's first segment.
+//!
+//! The `Emitter` trait carries no spectral description (the spectra helper adds one), so the emission
+//! covariance is built from what the trait answers:
+//! * **area lights** (`Emitter::shape`): radiance constant in angle (diffuse emission, an angular Dirac,
+//!   TRAP 3) times the window of the emitter's extent on its surface. The window is replaced by the
+//!   Gaussian of equal primal covariance (as the lens and shutter windows of `image_space`): the 3×3
+//!   covariance of area-uniform points of the shape, projected on the emitter's tangent plane at the
+//!   sampled point, `Σ_xy = (4π² C₂)⁻¹`; then [`Covariance::project_from_surface`] towards the segment.
+//!   Textured radiance is not included yet (constant radiance assumed).
+//! * **point-like delta emitters** (point, spot, projector): [`Covariance::point_light`] convolved with
+//!   the angular content of the intensity around the emitted direction (spot cone, projected texture):
+//!   `Σ_θφ = psd(−∇² ln I)/(4π²)`, the Hessian of the log-intensity by central differences of step
+//!   [`ANGULAR_STEP`] (exact for a Gaussian profile, whose spectrum covariance is `1/(4π²σ²)`
+//!   everywhere; a constant intensity gives 0; a hard cone edge within one step gives the bound).
+//! * **directional emitters**: [`Covariance::directional_light`].
+//! * **environment emitters**: the angular content of the map around the arrival direction with the
+//!   same log-Hessian estimate (a constant environment gives an angular Dirac). Spatially constant.
+//!
+//! Delta emitters are told apart by the trait alone: a directional emitter's sampled direction does not
+//! depend on the reference point.
+use crate::emitters::{DirectionSample, RefPoint};
+use crate::frequency::covariance::{cross, dot, lin, normalize, Covariance, LocalFrame, Vec3d, U, V, X, Y};
+use crate::frequency::linalg::{self, Mat2};
+use crate::math::{vec2, Vec3};
+use crate::scene::Scene;
+use std::f64::consts::PI;
+
+/// Angular step (tangent units) of the finite differences that estimate the angular content of delta
+/// emitters and environments: about one texel of a 1024-wide environment map.
+pub const ANGULAR_STEP: f64 = 6e-3;
+
+/// What the tracer knows about one emitter, computed once per [`super::Tracer`].
+#[derive(Clone, Copy, Debug)]
+pub enum EmitterModel {
+    /// Surface emitter with the primal covariance (scene units²) of its area-uniform points.
+    Area { position_cov: [[f64; 3]; 3] },
+    /// Delta emitter (point, spot, projector, directional: told apart per query).
+    Delta,
+    Environment,
+}
+
+pub(crate) fn v3(v: Vec3) -> Vec3d {
+    [v.x as f64, v.y as f64, v.z as f64]
+}
+
+pub(crate) fn f3(v: Vec3d) -> Vec3 {
+    Vec3 { x: v[0] as f32, y: v[1] as f32, z: v[2] as f32 }
+}
+
+/// Emitter models of a scene (area lights: 16×16 stratified area samples at shutter open).
+pub fn emitter_models(scene: &Scene) -> Vec<EmitterModel> {
+    let t0 = scene.sensor.shutter_open;
+    scene
+        .emitters
+        .iter()
+        .map(|e| {
+            if let Some(shape) = e.shape() {
+                let n = 16;
+                let mut mean = [0.0f64; 3];
+                let mut pts = [[0.0f64; 3]; 256];
+                let mut k = 0;
+                for i in 0..n {
+                    for j in 0..n {
+                        let u = vec2((i as f32 + 0.5) / n as f32, (j as f32 + 0.5) / n as f32);
+                        let ps = scene.geometry.sample_position(shape, t0, u);
+                        pts[k] = v3(ps.p);
+                        for a in 0..3 {
+                            mean[a] += pts[k][a];
+                        }
+                        k += 1;
+                    }
+                }
+                for m in mean.iter_mut() {
+                    *m /= k as f64;
+                }
+                let mut c = [[0.0f64; 3]; 3];
+                for p in pts.iter().take(k) {
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            c[a][b] += (p[a] - mean[a]) * (p[b] - mean[b]) / k as f64;
+                        }
+                    }
+                }
+                EmitterModel::Area { position_cov: c }
+            } else if e.is_environment() {
+                EmitterModel::Environment
+            } else {
+                EmitterModel::Delta
+            }
+        })
+        .collect()
+}
+
+fn luminance(c: crate::math::Color) -> f64 {
+    c.luminance() as f64
+}
+
+/// `psd(−∇² ln f)/(4π²)` on the two tangent axes, from central differences of `f(a, b)` with step `h`.
+/// Non-positive values (outside a cone, black texels) within the stencil give the bound.
+fn log_hessian_covariance(f: impl Fn(f64, f64) -> f64, h: f64) -> Mat2 {
+    let c = f(0.0, 0.0);
+    let s = [f(h, 0.0), f(-h, 0.0), f(0.0, h), f(0.0, -h), f(h, h), f(-h, -h), f(h, -h), f(-h, h)];
+    if !(c > 0.0) {
+        return [[0.0; 2]; 2];
+    }
+    if s.iter().any(|v| !(*v > 0.0)) {
+        let m = crate::frequency::MAX_VARIANCE;
+        return [[m, 0.0], [0.0, m]];
+    }
+    let l0 = c.ln();
+    let l: Vec8 = s.map(|v| v.ln());
+    let haa = (l[0] - 2.0 * l0 + l[1]) / (h * h);
+    let hbb = (l[2] - 2.0 * l0 + l[3]) / (h * h);
+    let hab = (l[4] + l[5] - l[6] - l[7]) / (4.0 * h * h);
+    let m = [[-haa, -hab], [-hab, -hbb]];
+    linalg::scale(&linalg::psd_clamp(&m), 1.0 / (4.0 * PI * PI))
+}
+
+type Vec8 = [f64; 8];
+
+fn add_angles(c: &mut Covariance, a: &Mat2) {
+    let mut s = linalg::zero::<5>();
+    s[U][U] = a[0][0];
+    s[U][V] = a[0][1];
+    s[V][U] = a[1][0];
+    s[V][V] = a[1][1];
+    c.convolve(&s);
+}
+
+/// Emission of an area emitter at `p` (normal `n`) towards the unit direction `w` (light propagation).
+pub fn area_emission(position_cov: &[[f64; 3]; 3], p: Vec3d, n: Vec3d, w: Vec3d) -> Covariance {
+    let _ = p;
+    let n = if dot(n, w) < 0.0 { [-n[0], -n[1], -n[2]] } else { n };
+    let frame = LocalFrame::from_z(n);
+    let axes = [frame.x, frame.y];
+    let mut c2 = [[0.0; 2]; 2];
+    for a in 0..2 {
+        for b in 0..2 {
+            let mut v = 0.0;
+            for i in 0..3 {
+                for j in 0..3 {
+                    v += axes[a][i] * position_cov[i][j] * axes[b][j];
+                }
+            }
+            c2[a][b] = v;
+        }
+    }
+    // A flat (degenerate) emitter direction is a window of zero width: regularised to the bound.
+    let tr = (c2[0][0] + c2[1][1]).max(1e-300);
+    c2[0][0] += 1e-12 * tr + 1e-300;
+    c2[1][1] += 1e-12 * tr + 1e-300;
+    let inv = linalg::inverse(&c2).unwrap_or([[0.0; 2]; 2]);
+    let k = 1.0 / (4.0 * PI * PI);
+    let mut m = linalg::zero::<5>();
+    m[X][X] = k * inv[0][0];
+    m[X][Y] = k * inv[0][1];
+    m[Y][X] = k * inv[1][0];
+    m[Y][Y] = k * inv[1][1];
+    let mut c = Covariance::from_matrix(m, frame);
+    c.project_from_surface(w);
+    c
+}
+
+/// Emission of a delta emitter seen from `r` through the sample `ds` (light propagates along `−ds.d`).
+/// Returns the covariance and whether the emitter is directional (at infinity: no travel).
+pub fn delta_emission(scene: &Scene, e: &dyn crate::emitters::Emitter, r: &RefPoint, ds: &DirectionSample) -> (Covariance, bool) {
+    let w = normalize([-ds.d.x as f64, -ds.d.y as f64, -ds.d.z as f64]);
+    let frame = LocalFrame::from_z(w);
+    let geom = &scene.geometry;
+    // Directional: the sampled direction is the same from a laterally shifted reference point.
+    let shift = 1e-2 * (ds.dist as f64).min(1e3).max(1e-3);
+    let r2 = RefPoint { p: f3(lin(1.0, v3(r.p), shift, frame.x)), n: Vec3::ZERO, time: r.time };
+    let directional = match e.sample_direction(geom, &r2, vec2(0.5, 0.5)) {
+        Some((d2, _)) => {
+            let dd = [d2.d.x as f64 - ds.d.x as f64, d2.d.y as f64 - ds.d.y as f64, d2.d.z as f64 - ds.d.z as f64];
+            dot(dd, dd).sqrt() < 1e-6
+        }
+        None => false,
+    };
+    if directional {
+        return (Covariance::directional_light(frame), true);
+    }
+    let mut c = Covariance::point_light(frame);
+    // Intensity towards direction w + a x + b y: radiance at a reference point at the same distance.
+    let pe = v3(ds.p);
+    let dist = ds.dist as f64;
+    let intensity = |a: f64, b: f64| {
+        let dir = normalize(lin(1.0, lin(1.0, w, a, frame.x), b, frame.y));
+        let q = RefPoint { p: f3(lin(1.0, pe, dist, dir)), n: Vec3::ZERO, time: r.time };
+        match e.sample_direction(geom, &q, vec2(0.5, 0.5)) {
+            Some((s, l)) => luminance(l) * (s.dist as f64).powi(2),
+            None => 0.0,
+        }
+    };
+    let a = log_hessian_covariance(intensity, ANGULAR_STEP);
+    add_angles(&mut c, &a);
+    (c, false)
+}
+
+/// Emission of the environment arriving along `w` (propagation direction; the light comes from `−w`).
+pub fn environment_emission(scene: &Scene, w: Vec3d) -> Covariance {
+    let frame = LocalFrame::from_z(w);
+    let v = [-w[0], -w[1], -w[2]];
+    let radiance = |a: f64, b: f64| {
+        let dir = normalize(lin(1.0, lin(1.0, v, a, frame.x), b, frame.y));
+        luminance(scene.eval_environment(f3(dir)))
+    };
+    let mut c = Covariance::zero(frame);
+    let a = log_hessian_covariance(radiance, ANGULAR_STEP);
+    add_angles(&mut c, &a);
+    c
+}
+
+/// An orthonormal pair spanning the plane orthogonal to `z` (for tests and callers building frames).
+pub fn tangent_pair(z: Vec3d) -> (Vec3d, Vec3d) {
+    let f = LocalFrame::from_z(z);
+    (f.x, cross(z, f.x))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_hessian_of_a_gaussian_profile_is_its_spectrum_covariance() {
+        // exp(−(a² / (2σa²) + b² / (2σb²))): spectrum covariance diag(1/(4π²σ²)) at any offset.
+        let (sa, sb) = (0.05f64, 0.1f64);
+        for off in [0.0, 0.03] {
+            let f = |a: f64, b: f64| (-((a + off).powi(2) / (2.0 * sa * sa) + b * b / (2.0 * sb * sb))).exp();
+            let m = log_hessian_covariance(f, ANGULAR_STEP);
+            let ea = 1.0 / (4.0 * PI * PI * sa * sa);
+            let eb = 1.0 / (4.0 * PI * PI * sb * sb);
+            assert!((m[0][0] - ea).abs() < 1e-6 * ea && (m[1][1] - eb).abs() < 1e-6 * eb, "{m:?}");
+            assert!(m[0][1].abs() < 1e-6 * ea);
+        }
+        assert_eq!(log_hessian_covariance(|_, _| 3.0, ANGULAR_STEP), [[0.0; 2]; 2]);
+    }
+
+    #[test]
+    fn square_area_emitter_window_has_equal_primal_variance() {
+        // A square of side 2a in the plane z = 0: primal variance a²/3 per axis, seen along the normal.
+        let a = 0.25f64;
+        let v = a * a / 3.0;
+        let cov = [[v, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.0]];
+        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]);
+        let expect = 1.0 / (4.0 * PI * PI * v);
+        assert!((c.m[X][X] - expect).abs() < 1e-9 * expect && (c.m[Y][Y] - expect).abs() < 1e-9 * expect);
+        assert_eq!(c.m[U][U], 0.0);
+        // Seen at 60° from the normal the footprint across the view shrinks by cos 60°: Σ grows by 1/cos².
+        let w = [0.0, (60f64).to_radians().sin(), (60f64).to_radians().cos()];
+        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], w);
+        let big = c.m[X][X].max(c.m[Y][Y]);
+        assert!((big - 4.0 * expect).abs() < 1e-6 * expect, "{big} vs {}", 4.0 * expect);
+    }
+}

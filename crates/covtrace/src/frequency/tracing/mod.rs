@@ -1,0 +1,415 @@
+//! Covariance tracing along scene light paths (thesis §5.1.1.1): per pixel, the intensity-weighted mean
+//! (property 5) of the 5D covariances carried by the light paths reaching it.
+//!
+//! Paths are sampled from the camera exactly like `integrators::path` (BSDF sampling, next-event
+//! estimation at every vertex with a smooth lobe, emitter hits by BSDF sampling with power-heuristic
+//! MIS, Russian roulette), but the operators are applied in light-to-sensor order (TRAP 9): for each
+//! light contribution (an NEE connection at vertex k, or an emitter reached by the ray leaving vertex
+//! k) the covariance is built at the emitter ([`emission`]) and carried through every segment
+//! (occlusion from the [`OcclusionField`] as `occlude_wedge`, then `travel`) and every vertex k, k−1, …,
+//! 1 ([`surface::scatter`]: projection, curvature, symmetry, cosine, lobe, refraction, motion of the
+//! hit object) to the camera, where the camera's motion is removed and the result is expressed in the
+//! probe's frame and units ([`camera::to_probe`]). Specular chains are followed (delta vertices are
+//! mirrors / specular refractions in the chain). Each contribution is weighted by the luminance of its
+//! Monte Carlo contribution to the pixel (what the path tracer would add), so the mean is the thesis's
+//! property 5.
+//!
+//! Modelling choices (see docs/frequency-conventions.md, "Covariance tracing"):
+//! * emission models as documented in [`emission`]; textured area-light radiance and textured BSDFs
+//!   are not included yet (their spectra come with `Bsdf::lobe_spectrum` / texture spectra);
+//! * microfacet lobes use the GGX equivalent (`BrdfSpectrum::ggx`'s half-vector variance) rotated from
+//!   the shading frame into the aligned frame; rough transmission uses `microfacet_transmission` with
+//!   the geometric-mean α;
+//! * the index ratio of a transmission is the camera path's `BsdfSample::eta` at that vertex (1 for an
+//!   NEE connection through a transmitting lobe whose continuation was a reflection);
+//! * the path's time is sampled over the shutter like the renderer; the covariance's time axis is scene
+//!   time around it, rescaled to shutter intervals at the camera;
+//! * motion of objects: rigid velocity and angular velocity of the hit point from the shape's animated
+//!   `to_world` (central differences); motion along the normal is second order and dropped (§3.3.8).
+use crate::bsdfs::{BsdfFlags, TransportMode};
+use crate::emitters::RefPoint;
+use crate::frequency::covariance::{normalize, Covariance, CovarianceAccumulator, LocalFrame, Vec3d};
+use crate::frequency::grid::OcclusionField;
+use crate::frequency::image_space::{self, SampleSpace};
+use crate::frequency::linalg::{Mat2, Mat5};
+use crate::integrators::RayStats;
+use crate::math::warp::mis_power;
+use crate::math::{vec2, Color, Ray};
+use crate::probe::ProbeFrame;
+use crate::samplers::Sampler;
+use crate::scene::Scene;
+use crate::sensors::SensorRay;
+
+pub mod camera;
+pub mod emission;
+pub mod surface;
+
+#[cfg(test)]
+mod tests;
+
+use emission::{v3, EmitterModel};
+use surface::{Scattering, SurfaceVertex};
+
+/// Longest supported path (vertices are kept in a fixed-size array: no allocation per path).
+pub const MAX_VERTICES: usize = 64;
+
+#[derive(Clone, Copy, Debug)]
+pub struct TracerOptions {
+    /// Longest path in segments, as the path tracer's `max_depth` (1: emitters seen directly; 2: direct
+    /// light). Capped at [`MAX_VERTICES`].
+    pub max_depth: u32,
+    /// Depth from which Russian roulette starts.
+    pub rr_depth: u32,
+    /// Sample the pixel area, lens and shutter like the renderer (true), or trace every path along the
+    /// pixel's central ray through the lens centre at mid-shutter (false: the probe's exact ray).
+    pub jitter: bool,
+}
+
+impl Default for TracerOptions {
+    fn default() -> TracerOptions {
+        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelCovariance {
+    /// Intensity-weighted mean (thesis property 5) of the traced 5D covariances, in the probe's frame
+    /// and units (light field where the pixel's central ray leaves the camera at the lens centre; x right,
+    /// y up, θ φ tangent offsets, t in shutter intervals; cycles² per unit²). None if no path carried light.
+    pub cov5: Option<Mat5>,
+    /// Mean luminance contributed per path (the pixel's luminance estimate).
+    pub weight: f64,
+    pub paths: u32,
+    /// Light contributions accumulated (NEE connections and emitter hits with positive weight).
+    pub contributions: u32,
+}
+
+/// A light source reached by a path, as the start of a covariance chain.
+#[derive(Clone, Copy, Debug)]
+enum Source {
+    /// Emission leaving point `p` towards the first vertex, with its covariance already built.
+    Point(Vec3d),
+    /// At infinity (directional, environment): no travel before the first vertex.
+    Infinite,
+}
+
+/// Per-scene state of the tracer (emitter models); cheap to build, shareable across threads.
+pub struct Tracer<'a> {
+    pub scene: &'a Scene,
+    pub occlusion: &'a dyn OcclusionField,
+    pub opts: TracerOptions,
+    models: Vec<EmitterModel>,
+}
+
+/// Scratch of one path: its surface vertices (index 0 is the camera point).
+pub struct PathScratch {
+    points: [Vec3d; MAX_VERTICES + 1],
+    verts: [Option<SurfaceVertex>; MAX_VERTICES + 1],
+    how: [Scattering; MAX_VERTICES + 1],
+    times: [f64; MAX_VERTICES + 1],
+}
+
+impl Default for PathScratch {
+    fn default() -> PathScratch {
+        PathScratch {
+            points: [[0.0; 3]; MAX_VERTICES + 1],
+            verts: [None; MAX_VERTICES + 1],
+            how: [Scattering::Null; MAX_VERTICES + 1],
+            times: [0.0; MAX_VERTICES + 1],
+        }
+    }
+}
+
+fn lum(c: Color) -> f64 {
+    c.luminance() as f64
+}
+
+fn dir(a: Vec3d, b: Vec3d) -> Vec3d {
+    normalize([b[0] - a[0], b[1] - a[1], b[2] - a[2]])
+}
+
+fn dist(a: Vec3d, b: Vec3d) -> f64 {
+    let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+}
+
+impl<'a> Tracer<'a> {
+    pub fn new(scene: &'a Scene, occlusion: &'a dyn OcclusionField, opts: &TracerOptions) -> Tracer<'a> {
+        let mut opts = *opts;
+        opts.max_depth = opts.max_depth.min(MAX_VERTICES as u32);
+        Tracer { scene, occlusion, opts, models: emission::emitter_models(scene) }
+    }
+
+    /// Occlusion then travel along the segment `a → b` (light propagation), at scene time `time`.
+    fn segment(&self, c: &mut Covariance, a: Vec3d, b: Vec3d, time: f64) {
+        let len = dist(a, b);
+        if !(len > 0.0) {
+            return;
+        }
+        if let Some(w) = self.occlusion.occlusion(a, dir(a, b), len, time) {
+            let e = [crate::frequency::covariance::dot(w.edge_normal, c.frame.x), crate::frequency::covariance::dot(w.edge_normal, c.frame.y)];
+            c.occlude_wedge(e, w.distance, w.t_min, w.t_max);
+        }
+        c.travel(len);
+    }
+
+    /// Carries the emission `c` from `source` through vertices `k, k−1, …, 1` to the camera point and
+    /// returns it in the probe's frame and units. `first` is how vertex k scatters this light.
+    fn chain(&self, mut c: Covariance, source: Source, k: usize, first: Scattering, path: &PathScratch, probe: &ProbeFrame) -> Mat5 {
+        let mut from = match source {
+            Source::Point(p) => {
+                self.segment(&mut c, p, path.points[k], path.times[k]);
+                Some(p)
+            }
+            Source::Infinite => None,
+        };
+        let mut j = k;
+        while j >= 1 {
+            let here = path.points[j];
+            let w_in = match from {
+                Some(p) => dir(p, here),
+                None => c.frame.z,
+            };
+            let w_out = dir(here, path.points[j - 1]);
+            let how = if j == k { first } else { path.how[j] };
+            if let Some(v) = &path.verts[j] {
+                surface::scatter(&mut c, v, w_in, w_out, how);
+            }
+            self.segment(&mut c, here, path.points[j - 1], path.times[j]);
+            from = Some(here);
+            j -= 1;
+        }
+        // The camera's own motion: into the camera's frame, l_cam(x, t) = l(x + v t).
+        if let Some((vel, omega)) = camera::rigid_velocity(&self.scene.sensor.to_world, path.points[0], path.times[0]) {
+            let m = crate::frequency::operators::RigidMotion::of_rigid_body(vel, omega, path.points[0], path.points[0], &c.frame);
+            c.motion(&m.inverse());
+        }
+        camera::to_probe(&mut c, probe)
+    }
+
+    /// Traces one camera path from `sray` and adds every light contribution it finds to `acc` (weighted
+    /// by its luminance times `sray.weight`). Returns the path's luminance (the path tracer's estimate).
+    pub fn trace_path(
+        &self,
+        sray: &SensorRay,
+        sampler: &mut Sampler,
+        probe: &ProbeFrame,
+        acc: &mut CovarianceAccumulator,
+        path: &mut PathScratch,
+        stats: &mut RayStats,
+    ) -> f64 {
+        let scene = self.scene;
+        let max_depth = self.opts.max_depth;
+        if max_depth == 0 {
+            return 0.0;
+        }
+        let mut ray: Ray = sray.ray;
+        let mut t_min = sray.t_min;
+        let mut throughput = Color::WHITE * sray.weight;
+        let mut eta = 1.0f32;
+        let mut depth = 0u32;
+        let mut total = 0.0f64;
+        let mut prev: Option<RefPoint> = None;
+        let mut prev_pdf = 1.0f32;
+        let mut prev_delta = true;
+        path.points[0] = v3(ray.o);
+        path.times[0] = ray.time as f64;
+        path.verts[0] = None;
+        let add = |c: Mat5, w: f64, acc: &mut CovarianceAccumulator| {
+            if w > 0.0 && w.is_finite() {
+                acc.add(&Covariance { m: c, frame: LocalFrame::from_z(probe.z) }, w);
+            }
+        };
+        loop {
+            let k = depth as usize;
+            let hit = scene.intersect(&ray, t_min, stats);
+            t_min = 0.0;
+            // How the last vertex (k) scatters light arriving along this ray.
+            let how_k = path.how[k];
+            match &hit {
+                None => {
+                    let le = match (prev, prev_delta) {
+                        (Some(r), false) => match scene.environment_with_pdf(ray.d, &r) {
+                            Some((le, pdf_e)) => le * mis_power(prev_pdf, pdf_e),
+                            None => Color::BLACK,
+                        },
+                        _ => scene.eval_environment(ray.d),
+                    };
+                    let w = lum(throughput * le);
+                    if w > 0.0 {
+                        let arrive = [-ray.d.x as f64, -ray.d.y as f64, -ray.d.z as f64];
+                        let c = emission::environment_emission(scene, normalize(arrive));
+                        add(self.chain(c, Source::Infinite, k, how_k, path, probe), w, acc);
+                        total += w;
+                    }
+                    break;
+                }
+                Some(si) => {
+                    if let Some(e) = scene.emitter_of(si) {
+                        let le = match (prev, prev_delta) {
+                            (Some(r), false) => match scene.emitted_with_pdf(si, &r) {
+                                Some((le, pdf_e)) => le * mis_power(prev_pdf, pdf_e),
+                                None => Color::BLACK,
+                            },
+                            _ => scene.emitted(si),
+                        };
+                        let w = lum(throughput * le);
+                        if w > 0.0 {
+                            if let EmitterModel::Area { position_cov } = &self.models[e as usize] {
+                                let p = v3(si.p);
+                                let to = dir(p, path.points[k]);
+                                let c = emission::area_emission(position_cov, p, v3(si.ng), to);
+                                add(self.chain(c, Source::Point(p), k, how_k, path, probe), w, acc);
+                            }
+                            total += w;
+                        }
+                    }
+                }
+            }
+            let si = hit.unwrap();
+            if depth + 1 >= max_depth || k + 1 > MAX_VERTICES {
+                break;
+            }
+            let Some(bsdf) = scene.bsdf(&si) else { break };
+            let wi = si.sh_frame.to_local(si.wi_world);
+            let r = si.ref_point();
+            let kv = k + 1;
+            path.points[kv] = v3(si.p);
+            path.times[kv] = si.time as f64;
+            let motion = camera::rigid_velocity(&scene.geometry.shape(si.shape).to_world, v3(si.p), si.time as f64);
+            let mut vertex = SurfaceVertex {
+                p: v3(si.p),
+                s: v3(si.sh_frame.s),
+                t: v3(si.sh_frame.t),
+                n: v3(si.sh_frame.n),
+                kappa: si.curvature_tensor(),
+                motion,
+                eta: 1.0,
+            };
+            path.verts[kv] = Some(vertex);
+            let flags = bsdf.flags();
+            let lobe = bsdf.lobe_spectrum(&si);
+
+            if flags.has(BsdfFlags::SMOOTH) {
+                let u = sampler.next_2d();
+                if let Some((ds, em_weight, idx)) = scene.sample_emitter_direction(&r, u, &si, stats) {
+                    let wo = si.sh_frame.to_local(ds.d);
+                    let f = bsdf.eval(&si, wi, wo, TransportMode::Radiance);
+                    if !f.is_black() {
+                        let mis = if ds.delta { 1.0 } else { mis_power(ds.pdf, bsdf.pdf(&si, wi, wo, TransportMode::Radiance)) };
+                        let w = lum(throughput * f * em_weight * mis);
+                        if w > 0.0 {
+                            let (c, source) = match &self.models[idx as usize] {
+                                EmitterModel::Area { position_cov } => {
+                                    let p = v3(ds.p);
+                                    (emission::area_emission(position_cov, p, v3(ds.n), dir(p, path.points[kv])), Source::Point(v3(ds.p)))
+                                }
+                                EmitterModel::Delta => {
+                                    let (c, infinite) = emission::delta_emission(scene, &*scene.emitters[idx as usize], &r, &ds);
+                                    (c, if infinite { Source::Infinite } else { Source::Point(v3(ds.p)) })
+                                }
+                                EmitterModel::Environment => {
+                                    let arrive = [-ds.d.x as f64, -ds.d.y as f64, -ds.d.z as f64];
+                                    (emission::environment_emission(scene, normalize(arrive)), Source::Infinite)
+                                }
+                            };
+                            add(self.chain(c, source, kv, Scattering::Smooth(lobe), path, probe), w, acc);
+                            total += w;
+                        }
+                    }
+                }
+            }
+
+            let u1 = sampler.next_1d();
+            let u2 = sampler.next_2d();
+            let Some(bs) = bsdf.sample(&si, wi, u1, u2, TransportMode::Radiance) else { break };
+            throughput *= bs.weight;
+            eta *= bs.eta;
+            if throughput.is_black() || !throughput.is_finite() {
+                break;
+            }
+            vertex.eta = bs.eta as f64;
+            path.verts[kv] = Some(vertex);
+            path.how[kv] = if bs.lobe.has(BsdfFlags::NULL) {
+                Scattering::Null
+            } else if bs.lobe.has(BsdfFlags::DELTA) {
+                Scattering::Delta
+            } else {
+                Scattering::Smooth(lobe)
+            };
+            let d = si.sh_frame.to_world(bs.wo);
+            ray = Ray::new(si.spawn_origin(d), d, ray.time);
+            prev = Some(r);
+            prev_pdf = bs.pdf;
+            prev_delta = bs.lobe.has(BsdfFlags::DELTA);
+            depth += 1;
+
+            if depth >= self.opts.rr_depth {
+                let q = ((throughput * (eta * eta)).max_component()).min(0.95);
+                if sampler.next_1d() >= q {
+                    break;
+                }
+                throughput = throughput / q;
+            }
+        }
+        total
+    }
+
+    /// `paths` covariance paths through `pixel` (full-film coordinates), deterministic for `seed`.
+    pub fn trace_pixel(&self, pixel: [u32; 2], paths: u32, seed: u64) -> PixelCovariance {
+        let scene = self.scene;
+        let mut out = PixelCovariance { cov5: None, weight: 0.0, paths, contributions: 0 };
+        let Ok(probe) = crate::probe::probe_frame(scene, pixel) else { return out };
+        let mut sampler = scene.sampler.clone();
+        sampler.set_seed(seed);
+        sampler.set_sample_count(paths.max(1));
+        let mut acc = CovarianceAccumulator::new();
+        let mut scratch = PathScratch::default();
+        let mut stats = RayStats::default();
+        let mut total = 0.0;
+        let s = &scene.sensor;
+        for i in 0..paths {
+            sampler.start_pixel_sample(pixel, i);
+            let sray = if self.opts.jitter {
+                let u = sampler.next_2d();
+                let pos = vec2(pixel[0] as f32 + u.x, pixel[1] as f32 + u.y);
+                let time = s.sample_time(sampler.next_1d());
+                let u_lens = if s.needs_aperture_sample() { sampler.next_2d() } else { vec2(0.5, 0.5) };
+                s.sample_ray(pos, u_lens, time)
+            } else {
+                s.sample_ray(vec2(pixel[0] as f32 + 0.5, pixel[1] as f32 + 0.5), vec2(0.5, 0.5), probe.t0 as f32)
+            };
+            total += self.trace_path(&sray, &mut sampler, &probe, &mut acc, &mut scratch, &mut stats);
+        }
+        out.cov5 = acc.mean(LocalFrame::from_z(probe.z)).map(|c| c.m);
+        out.weight = if paths > 0 { total / paths as f64 } else { 0.0 };
+        out.contributions = acc.count() as u32;
+        out
+    }
+}
+
+/// `paths` covariance paths through `pixel`; see [`Tracer`]. Deterministic for a given seed and safe to
+/// call from several threads (build one [`Tracer`] and call [`Tracer::trace_pixel`] to amortise the
+/// emitter models over many pixels).
+pub fn trace_pixel(scene: &Scene, occlusion: &dyn OcclusionField, pixel: [u32; 2], paths: u32, seed: u64, opts: &TracerOptions) -> PixelCovariance {
+    Tracer::new(scene, occlusion, opts).trace_pixel(pixel, paths, seed)
+}
+
+/// The pixel's sample-space map (pixels x right / y down, lens in aperture radii, shutter intervals) to
+/// the probe's coordinates; see [`camera::sample_space`].
+pub fn sample_space_of(scene: &Scene, pixel: [u32; 2]) -> Option<SampleSpace> {
+    camera::sample_space(scene, pixel)
+}
+
+/// Image-space 2×2 covariance (cycles² per pixel², x right, y down the image) of a pixel's cov5 after
+/// integrating lens and shutter (eq. 5.3), through SampleSpace for the scene's sensor (thin lens or pinhole).
+/// Zero if the pixel is outside the film.
+pub fn image_covariance_of(scene: &Scene, pixel: [u32; 2], cov5: &Mat5) -> Mat2 {
+    match sample_space_of(scene, pixel) {
+        Some(ss) => {
+            let c = Covariance { m: *cov5, frame: LocalFrame::from_z([0.0, 0.0, 1.0]) };
+            image_space::image_covariance(&ss.to_samples(&c))
+        }
+        None => [[0.0; 2]; 2],
+    }
+}
