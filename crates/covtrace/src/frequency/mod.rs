@@ -10,6 +10,7 @@ pub mod image_space;
 pub mod linalg;
 pub mod operators;
 pub mod pictures;
+pub mod tracing;
 
 #[cfg(test)]
 mod validation;
