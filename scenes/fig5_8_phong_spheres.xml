@@ -4,12 +4,14 @@
      diffuse floor, lit by a square area light above and in front and a dim uniform sky. Spheres of radius
      0.5 at x = -1.8, -0.6, 0.6, 1.8 (left to right in the image), camera at (0, 1.6, 6.5).
      Uses `phong` (Mitsuba 0.5's modified Phong, the thesis's glossy lobe), which Mitsuba 3 does not have:
-     covtrace only. -->
+     covtrace only. -D motion=0.1 moves the third sphere along the image's y during the shutter (fig. 5.7's
+     effect on a glossy object). -->
 <scene version="3.0.0">
     <default name="e1" value="10"/>
     <default name="e2" value="50"/>
     <default name="e3" value="250"/>
     <default name="e4" value="2000"/>
+    <default name="motion" value="0"/>
     <default name="spp" value="64"/>
     <default name="width" value="384"/>
     <default name="height" value="192"/>
@@ -18,6 +20,8 @@
     </integrator>
     <sensor type="perspective">
         <float name="fov" value="42"/>
+        <float name="shutter_open" value="0"/>
+        <float name="shutter_close" value="1"/>
         <string name="fov_axis" value="x"/>
         <transform name="to_world"><lookat origin="0, 1.6, 6.5" target="0, 0.5, 0" up="0, 1, 0"/></transform>
         <sampler type="independent"><integer name="sample_count" value="$spp"/></sampler>
@@ -43,8 +47,12 @@
             <rgb name="specular_reflectance" value="0.45"/>
         </bsdf>
     </shape>
+    <!-- The third sphere moves along the image's y by 2·$motion over the shutter (0: static). -->
     <shape type="sphere">
-        <point name="center" x="0.6" y="0.5" z="0"/><float name="radius" value="0.5"/>
+        <animation name="to_world">
+            <transform time="0"><scale value="0.5"/><translate x="0.6" y="0.5"/><translate y="-$motion"/></transform>
+            <transform time="1"><scale value="0.5"/><translate x="0.6" y="0.5"/><translate y="$motion"/></transform>
+        </animation>
         <bsdf type="phong">
             <float name="exponent" value="$e3"/>
             <rgb name="diffuse_reflectance" value="0.1, 0.4, 0.15"/>

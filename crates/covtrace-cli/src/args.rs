@@ -8,7 +8,107 @@ pub const USAGE: &str = "usage:
   covtrace probe SCENE.xml --pixel X,Y [--json OUT.json] [--png OUT.png] [-D name=value]...
                  [--grid N | --grid Nx,Ny,Ntheta,Nphi,Nt] [--spp N] [--seed N]
                  [--extent hx,hy,htheta,hphi,ht] [--threads N]
+  covtrace covariance SCENE.xml -o COV.exr [--paths N] [--grid normal|cone|none] [--grid-res R]
+                      [--png-prefix P] [--png-spp N] [--seed N] [--threads N] [-D name=value]...
+                      [--json STATS.json] [--quiet]
   covtrace help";
+
+/// Occlusion grid of `covtrace covariance` (thesis §4.3.2).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GridChoice {
+    Normal,
+    Cone,
+    /// No occlusion estimate (every segment unoccluded).
+    None,
+}
+
+#[derive(Debug, PartialEq)]
+pub struct CovarianceArgs {
+    pub scene: PathBuf,
+    pub output: PathBuf,
+    pub paths: u32,
+    pub grid: GridChoice,
+    pub grid_res: u32,
+    pub png_prefix: Option<String>,
+    /// Samples per pixel of the image the filter ellipses are drawn over.
+    pub png_spp: u32,
+    pub seed: u64,
+    pub threads: usize,
+    pub defines: Vec<(String, String)>,
+    pub json: Option<PathBuf>,
+    pub quiet: bool,
+}
+
+fn parse_covariance<'a>(mut it: impl Iterator<Item = &'a String>) -> Result<CovarianceArgs, String> {
+    let mut scene = None;
+    let mut output = None;
+    let mut a = CovarianceArgs {
+        scene: PathBuf::new(),
+        output: PathBuf::new(),
+        paths: 10,
+        // `none` until the occlusion grid builder is in main; then `normal`, the thesis's choice.
+        grid: GridChoice::None,
+        grid_res: 64,
+        png_prefix: None,
+        png_spp: 16,
+        seed: 0,
+        threads: 0,
+        defines: Vec::new(),
+        json: None,
+        quiet: false,
+    };
+    while let Some(arg) = it.next() {
+        match arg.as_str() {
+            "-o" | "--output" => output = Some(PathBuf::from(value(&mut it, arg)?)),
+            "--paths" => {
+                a.paths = number(value(&mut it, arg)?, arg, "a positive integer")?;
+                if a.paths == 0 {
+                    return Err("--paths must be at least 1".into());
+                }
+            }
+            "--grid" => {
+                a.grid = match value(&mut it, arg)? {
+                    "normal" => GridChoice::Normal,
+                    "cone" => GridChoice::Cone,
+                    "none" => GridChoice::None,
+                    other => return Err(format!("--grid expects normal, cone or none, got '{}'", other)),
+                }
+            }
+            "--grid-res" => {
+                a.grid_res = number(value(&mut it, arg)?, arg, "a positive integer")?;
+                if !(1..=1024).contains(&a.grid_res) {
+                    return Err(format!("--grid-res must be between 1 and 1024, got {}", a.grid_res));
+                }
+            }
+            "--png-prefix" => a.png_prefix = Some(value(&mut it, arg)?.to_string()),
+            "--png-spp" => {
+                a.png_spp = number(value(&mut it, arg)?, arg, "a positive integer")?;
+                if a.png_spp == 0 {
+                    return Err("--png-spp must be at least 1".into());
+                }
+            }
+            "--seed" => a.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
+            "--threads" => a.threads = number(value(&mut it, arg)?, arg, "a thread count")?,
+            "-D" => a.defines.push(define(value(&mut it, arg)?)?),
+            "--json" => a.json = Some(PathBuf::from(value(&mut it, arg)?)),
+            "--quiet" | "-q" => a.quiet = true,
+            s if s.starts_with("-D") && s.len() > 2 => a.defines.push(define(&s[2..])?),
+            s if s.starts_with('-') => return Err(format!("unknown option '{}'", s)),
+            s => {
+                if scene.is_some() {
+                    return Err(format!("more than one scene given ('{}')", s));
+                }
+                scene = Some(PathBuf::from(s));
+            }
+        }
+    }
+    a.scene = scene.ok_or("covariance needs a scene file")?;
+    a.output = output.ok_or("covariance needs an output file: -o COV.exr")?;
+    if !a.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")) {
+        return Err(format!("covariance writes OpenEXR: -o must end in .exr, got '{}'", a.output.display()));
+    }
+    Ok(a)
+}
 
 #[derive(Debug, PartialEq)]
 pub struct ProbeArgs {
@@ -116,6 +216,7 @@ pub enum Command {
     Render(RenderArgs),
     Info { scene: PathBuf, defines: Vec<(String, String)> },
     Probe(ProbeArgs),
+    Covariance(CovarianceArgs),
     Help,
 }
 
@@ -191,6 +292,7 @@ pub fn parse(argv: &[String]) -> Result<Command, String> {
             Ok(Command::Info { scene: scene.ok_or("info needs a scene file")?, defines })
         }
         "probe" => Ok(Command::Probe(parse_probe(it)?)),
+        "covariance" => Ok(Command::Covariance(parse_covariance(it)?)),
         other => Err(format!("unknown command '{}'", other)),
     }
 }
@@ -236,5 +338,33 @@ mod tests {
         assert!(parse(&v("probe s.xml --pixel 3")).unwrap_err().contains("X,Y"));
         assert!(parse(&v("probe s.xml --pixel 1,2 --grid 0")).unwrap_err().contains("at least 1"));
         assert!(parse(&v("probe s.xml --pixel 1,2 --extent 1,1,1,1,-1")).unwrap_err().contains("positive"));
+    }
+    #[test]
+    fn covariance_arguments() {
+        let Command::Covariance(a) = parse(&v(
+            "covariance s.xml -o c.exr --paths 12 --grid cone --grid-res 100 --png-prefix p/x --png-spp 4 --seed 5 --threads 2 -D a=1 --json j -q",
+        ))
+        .unwrap() else {
+            panic!()
+        };
+        assert_eq!((a.scene, a.output), (PathBuf::from("s.xml"), PathBuf::from("c.exr")));
+        assert_eq!((a.paths, a.grid, a.grid_res, a.png_spp, a.seed, a.threads, a.quiet), (12, GridChoice::Cone, 100, 4, 5, 2, true));
+        assert_eq!((a.png_prefix.as_deref(), a.json), (Some("p/x"), Some(PathBuf::from("j"))));
+        assert_eq!(a.defines, vec![("a".into(), "1".into())]);
+        let Command::Covariance(d) = parse(&v("covariance s.xml -o c.EXR")).unwrap() else { panic!() };
+        assert_eq!((d.paths, d.grid, d.grid_res, d.png_prefix), (10, GridChoice::None, 64, None));
+        let Command::Covariance(g) = parse(&v("covariance s.xml -o c.exr --grid normal")).unwrap() else { panic!() };
+        assert_eq!(g.grid, GridChoice::Normal);
+        let Command::Covariance(n) = parse(&v("covariance s.xml -o c.exr --grid none")).unwrap() else { panic!() };
+        assert_eq!(n.grid, GridChoice::None);
+        assert!(parse(&v("covariance s.xml")).unwrap_err().contains("-o COV.exr"));
+        assert!(parse(&v("covariance -o c.exr")).unwrap_err().contains("scene"));
+        assert!(parse(&v("covariance s.xml -o c.png")).unwrap_err().contains(".exr"));
+        assert!(parse(&v("covariance s.xml -o c.exr --paths 0")).unwrap_err().contains("at least 1"));
+        assert!(parse(&v("covariance s.xml -o c.exr --paths many")).unwrap_err().contains("positive integer"));
+        assert!(parse(&v("covariance s.xml -o c.exr --grid voxel")).unwrap_err().contains("normal, cone or none"));
+        assert!(parse(&v("covariance s.xml -o c.exr --grid-res 0")).unwrap_err().contains("between 1 and 1024"));
+        assert!(parse(&v("covariance s.xml -o c.exr --grid-res")).unwrap_err().contains("needs a value"));
+        assert!(parse(&v("covariance s.xml -o c.exr --frobnicate")).unwrap_err().contains("--frobnicate"));
     }
 }

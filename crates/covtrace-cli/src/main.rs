@@ -25,6 +25,7 @@ fn main() -> ExitCode {
         Command::Render(a) => render(&a),
         Command::Info { scene, defines } => info(&scene, &defines),
         Command::Probe(a) => probe(&a),
+        Command::Covariance(a) => covariance(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -94,6 +95,102 @@ fn probe(a: &args::ProbeArgs) -> Result<(), String> {
     }
     if let Some(png) = &a.png {
         covtrace::probe::picture::write_spectrum_picture(png, &res).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Fails early if `path`'s folder does not exist (for files written after a long computation).
+fn check_folder(path: &std::path::Path) -> Result<(), String> {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    if dir.is_dir() {
+        Ok(())
+    } else {
+        Err(format!("{}: output folder {} does not exist", path.display(), dir.display()))
+    }
+}
+
+/// The occlusion estimate chosen by `--grid`, and the seconds it took to build.
+fn occlusion_field(
+    a: &args::CovarianceArgs,
+    _scene: &covtrace::scene::Scene,
+) -> Result<(Box<dyn covtrace::frequency::grid::OcclusionField>, f64), String> {
+    match a.grid {
+        args::GridChoice::None => Ok((Box::new(covtrace::frequency::grid::NoOcclusion), 0.0)),
+        args::GridChoice::Normal | args::GridChoice::Cone => {
+            Err("occlusion grids are not in this build yet (frequency::grid builder); use --grid none".into())
+        }
+    }
+}
+
+fn covariance(a: &args::CovarianceArgs) -> Result<(), String> {
+    use covtrace::film::image_io;
+    use covtrace::frequency::{buffer, pictures};
+    let scene = covtrace::scene::load_file(&a.scene, &a.defines).map_err(|e| e.to_string())?;
+    image_io::check_output_path(&a.output).map_err(|e| e.to_string())?;
+    let pngs = a.png_prefix.as_ref().map(|p| (format!("{}_angular.png", p), format!("{}_filters.png", p)));
+    if let Some((ang, fil)) = &pngs {
+        image_io::check_output_path(std::path::Path::new(ang)).map_err(|e| e.to_string())?;
+        image_io::check_output_path(std::path::Path::new(fil)).map_err(|e| e.to_string())?;
+    }
+    if let Some(j) = &a.json {
+        check_folder(j)?;
+    }
+    let t0 = std::time::Instant::now();
+    let (occlusion, grid_seconds) =
+        covtrace::render::with_threads(a.threads, || occlusion_field(a, &scene)).map_err(|e| e.to_string())??;
+    let opts = buffer::SceneBufferOptions { paths: a.paths, seed: a.seed, threads: a.threads, ..Default::default() };
+    let bar = progress::Bar::new(!a.quiet, None);
+    let buf = buffer::trace_scene(&scene, &*occlusion, &opts, &bar).map_err(|e| e.to_string())?;
+    let seconds = t0.elapsed().as_secs_f64();
+    image_io::write_image(&a.output, &buf.to_image()).map_err(|e| e.to_string())?;
+    let mut picture_seconds = 0.0;
+    if let Some((ang, fil)) = &pngs {
+        let t1 = std::time::Instant::now();
+        image_io::write_image(std::path::Path::new(ang), &pictures::angular_picture(&buf)).map_err(|e| e.to_string())?;
+        let ropts = RenderOptions { spp: Some(a.png_spp), time_budget: None, threads: a.threads, seed: a.seed };
+        let img = scene.integrator.render(&scene, &ropts, &covtrace::integrators::NoProgress).map_err(|e| e.to_string())?.image;
+        let pic = pictures::filter_picture(&img, &buf, 16, [0.1, 1.0, 0.1]).map_err(|e| e.to_string())?;
+        image_io::write_image(std::path::Path::new(fil), &pic).map_err(|e| e.to_string())?;
+        picture_seconds = t1.elapsed().as_secs_f64();
+    }
+    let s = buf.stats;
+    if !a.quiet {
+        eprintln!(
+            "covtrace: wrote {} ({}x{}, {} covariance paths per pixel, {} pixels with light; grid {:.2} s, tracing {:.2} s, total {:.2} s)",
+            a.output.display(),
+            buf.width,
+            buf.height,
+            a.paths,
+            s.covered_pixels,
+            grid_seconds,
+            s.seconds,
+            seconds
+        );
+        if let Some((ang, fil)) = &pngs {
+            eprintln!("covtrace: wrote {} and {} ({} spp background, {:.2} s)", ang, fil, a.png_spp, picture_seconds);
+        }
+    }
+    if let Some(json) = &a.json {
+        let stats = serde_json::json!({
+            "scene": a.scene.display().to_string(),
+            "output": a.output.display().to_string(),
+            "width": buf.width,
+            "height": buf.height,
+            "paths_per_pixel": a.paths,
+            "grid": format!("{:?}", a.grid).to_lowercase(),
+            "grid_res": a.grid_res,
+            "grid_seconds": grid_seconds,
+            "trace_seconds": s.seconds,
+            "wall_seconds": seconds,
+            "picture_seconds": picture_seconds,
+            "load_seconds": scene.load_seconds,
+            "paths": s.paths,
+            "contributions": s.contributions,
+            "covered_pixels": s.covered_pixels,
+            "seed": a.seed,
+        });
+        let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
+        image_io::write_atomic(json, text.as_bytes()).map_err(|e| e.to_string())?;
     }
     Ok(())
 }

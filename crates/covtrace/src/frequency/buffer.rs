@@ -15,8 +15,11 @@
 //! buffer is the same whatever the thread count.
 use crate::error::{Error, Result};
 use crate::film::Image;
+use crate::frequency::grid::OcclusionField;
 use crate::frequency::linalg::{Mat2, Mat5};
+use crate::frequency::tracing::{image_covariance_of, Tracer, TracerOptions};
 use crate::integrators::Progress;
+use crate::scene::Scene;
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -270,6 +273,44 @@ impl CovarianceBuffer {
         buf.stats.paths = buf.pixels.iter().map(|p| p.paths as u64).sum();
         Ok(buf)
     }
+}
+
+/// Options of [`trace_scene`].
+#[derive(Clone, Copy, Debug)]
+pub struct SceneBufferOptions {
+    /// Covariance paths per pixel (the thesis uses 10–15).
+    pub paths: u32,
+    /// Added to the scene sampler's seed, as `covtrace render --seed` does.
+    pub seed: u64,
+    /// Worker threads (0: all cores).
+    pub threads: usize,
+    pub tracer: TracerOptions,
+}
+
+impl Default for SceneBufferOptions {
+    fn default() -> SceneBufferOptions {
+        SceneBufferOptions { paths: 10, seed: 0, threads: 0, tracer: TracerOptions::default() }
+    }
+}
+
+/// The covariance buffer of `scene` over its film's crop window: [`CovarianceBuffer::compute`] with the
+/// covariance tracer ([`Tracer::trace_pixel`]) and its image-space conversion ([`image_covariance_of`]).
+pub fn trace_scene(
+    scene: &Scene,
+    occlusion: &dyn OcclusionField,
+    opts: &SceneBufferOptions,
+    progress: &dyn Progress,
+) -> Result<CovarianceBuffer> {
+    let tracer = Tracer::new(scene, occlusion, &opts.tracer);
+    let seed = scene.sampler.seed().wrapping_add(opts.seed);
+    let trace = |p: [u32; 2]| {
+        let r = tracer.trace_pixel(p, opts.paths, seed);
+        // The tracer reports the mean luminance per path; property 5 weighs by the total.
+        PixelSample { cov5: r.cov5, weight: r.weight * r.paths as f64, paths: r.paths, contributions: r.contributions }
+    };
+    let image = |p: [u32; 2], m: &Mat5| image_covariance_of(scene, p, m);
+    let f = &scene.film;
+    CovarianceBuffer::compute(f.crop_size[0], f.crop_size[1], f.crop_offset, opts.paths, opts.threads, progress, &trace, &image)
 }
 
 #[cfg(test)]
