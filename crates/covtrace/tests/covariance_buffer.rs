@@ -1,8 +1,9 @@
 //! The covariance buffer on the thesis's scenes (`scenes/fig5_*.xml`) responds as figs. 5.6–5.8 describe.
 //! Each test traces crop windows of a scene at a small resolution and compares window means of the
 //! image-space covariance `cov2` (cycles² per pixel²; larger = higher frequency = smaller filters).
-//! The tracer is deterministic for a seed, so the comparisons are exact repeatable numbers; the margins
-//! asked for are far above the spread between seeds (checked by `margins_exceed_seed_to_seed_spread`).
+//! The tracer is deterministic for a seed, so the comparisons are repeatable; window means over 64 pixels
+//! of 16–32 paths keep the Monte Carlo spread of the compared quantities to a few percent, far below the
+//! factors the tests ask for (the in-focus bound of the lens test is the exception, see there).
 use covtrace::frequency::buffer::{trace_scene, CovarianceBuffer, SceneBufferOptions};
 use covtrace::frequency::grid::NoOcclusion;
 use covtrace::frequency::linalg::{self, Mat2};
@@ -17,7 +18,11 @@ fn scene_path(file: &str) -> std::path::PathBuf {
 fn window(file: &str, res: [u32; 2], defines: &[(&str, &str)], centre: [u32; 2], size: u32, paths: u32, seed: u64) -> CovarianceBuffer {
     let mut d: Vec<(String, String)> = vec![("width".into(), res[0].to_string()), ("height".into(), res[1].to_string())];
     d.extend(defines.iter().map(|(k, v)| (k.to_string(), v.to_string())));
-    let mut scene = covtrace::scene::load_file(&scene_path(file), &d).unwrap_or_else(|e| panic!("{}: {}", file, e));
+    let scene = covtrace::scene::load_file(&scene_path(file), &d).unwrap_or_else(|e| panic!("{}: {}", file, e));
+    window_of(scene, centre, size, paths, seed)
+}
+
+fn window_of(mut scene: covtrace::scene::Scene, centre: [u32; 2], size: u32, paths: u32, seed: u64) -> CovarianceBuffer {
     let offset = [centre[0] - size / 2, centre[1] - size / 2];
     scene.film.set_crop_window(offset, [size, size]).unwrap();
     let opts = SceneBufferOptions { paths, seed, threads: 0, ..Default::default() };
@@ -51,4 +56,104 @@ fn fig5_8_higher_phong_exponent_gives_smaller_filters() {
     for k in 0..3 {
         assert!(f[k + 1] > f[k], "exponent rises from sphere {} to {} but the frequency does not: {:?}", k, k + 1, f);
     }
+}
+
+/// Fig. 5.7's effect on a glossy object: the third sphere moving along the image's y (`-D motion=0.1`,
+/// 0.2 units over the shutter, about 6 pixels at 192×96) gets filters stretched along y: the image
+/// spectrum loses frequency along y much more than along x.
+#[test]
+fn fig5_7_motion_elongates_filters_along_the_motion() {
+    let still = mean_cov2(&window(PHONG, PHONG_RES, &[], SPHERES[2], 8, 16, 1));
+    let moving = mean_cov2(&window(PHONG, PHONG_RES, &[("motion", "0.1")], SPHERES[2], 8, 16, 1));
+    println!("static {:?}\nmoving {:?}", still, moving);
+    let (ry, rx) = (moving[1][1] / still[1][1], moving[0][0] / still[0][0]);
+    assert!(ry < 0.5, "motion along y should remove most of the y frequency: yy ratio {}", ry);
+    assert!(ry < 0.6 * rx, "the loss should be along the motion: yy ratio {} vs xx ratio {}", ry, rx);
+    // Filter elongation: the filter's long axis (the spectrum's short one) points along y.
+    let e = covtrace::frequency::Ellipse::of(&moving);
+    let short = if e.std[0] < e.std[1] { e.axes[0] } else { e.axes[1] };
+    assert!(short[1].abs() > 0.9, "the spectrum's narrow axis {:?} should be y", short);
+}
+
+/// Two Phong spheres under a square light (above the camera side) seen through a thin lens focused
+/// (5 units) on the right one; the left one is 2.5 units from the lens. At 160×120 the right sphere is
+/// centred near (111, 60) with a radius of 15 pixels, the left one near (27, 60) with 31. `$aperture` is
+/// the lens radius.
+const LENS_SCENE: &str = r#"<scene version="3.0.0">
+    <default name="aperture" value="0.01"/>
+    <integrator type="path"><integer name="max_depth" value="3"/></integrator>
+    <sensor type="thinlens">
+        <float name="fov" value="40"/>
+        <string name="fov_axis" value="x"/>
+        <float name="aperture_radius" value="$aperture"/>
+        <float name="focus_distance" value="5"/>
+        <transform name="to_world"><lookat origin="0, 0.5, 5" target="0, 0.5, 0" up="0, 1, 0"/></transform>
+        <sampler type="independent"><integer name="sample_count" value="4"/></sampler>
+        <film type="hdrfilm"><integer name="width" value="160"/><integer name="height" value="120"/></film>
+    </sensor>
+    <shape type="sphere">
+        <point name="center" x="0.7" y="0.5" z="0"/><float name="radius" value="0.35"/>
+        <bsdf type="phong"><float name="exponent" value="250"/><rgb name="specular_reflectance" value="0.45"/></bsdf>
+    </shape>
+    <shape type="sphere">
+        <point name="center" x="-0.6" y="0.5" z="2.5"/><float name="radius" value="0.35"/>
+        <bsdf type="phong"><float name="exponent" value="250"/><rgb name="specular_reflectance" value="0.45"/></bsdf>
+    </shape>
+    <shape type="rectangle">
+        <transform name="to_world"><scale value="0.5"/><rotate x="1" angle="90"/><translate y="3" z="3.5"/></transform>
+        <emitter type="area"><rgb name="radiance" value="20"/></emitter>
+    </shape>
+    <emitter type="constant"><rgb name="radiance" value="0.1"/></emitter>
+</scene>"#;
+
+fn lens_window(aperture: &str, centre: [u32; 2]) -> Mat2 {
+    let scene = covtrace::scene::load_str(LENS_SCENE, Path::new("lens.xml"), &[("aperture".into(), aperture.into())]).unwrap();
+    mean_cov2(&window_of(scene, centre, 8, 32, 1))
+}
+
+/// Fig. 5.6: a larger lens lowers the image-space frequency out of focus and leaves it in focus. Lens
+/// radii 0.01, 0.05, 0.1, 0.2: out of focus, every step up must lower the frequency (trace of the mean
+/// `cov2`) and the largest must remove more than half of the smallest's; in focus, every radius must stay
+/// within 10 % of the smallest's (the radii sample different rays through the lens, so the in-focus means
+/// differ by their Monte Carlo spread, about 1 % at 64 pixels × 32 paths).
+#[test]
+fn fig5_6_larger_lens_lowers_frequency_out_of_focus_only() {
+    let radii = ["0.01", "0.05", "0.1", "0.2"];
+    let near: Vec<f64> = radii.iter().map(|r| tr(&lens_window(r, [27, 50]))).collect();
+    let focus: Vec<f64> = radii.iter().map(|r| tr(&lens_window(r, [111, 55]))).collect();
+    println!("lens radii {:?}\nout of focus {:?}\nin focus {:?}", radii, near, focus);
+    for k in 0..3 {
+        assert!(near[k + 1] < near[k], "out of focus, lens {} -> {} should lower the frequency: {:?}", radii[k], radii[k + 1], near);
+    }
+    assert!(near[3] < 0.5 * near[0], "out of focus, the largest lens should remove most frequency: {:?}", near);
+    for k in 1..4 {
+        assert!((focus[k] / focus[0] - 1.0).abs() < 0.1, "in focus, the lens size should not matter: {:?}", focus);
+    }
+}
+
+/// Fig. 5.6 on the thesis's own scene (diffuse checkerboard, uniform sky). Its only frequency content
+/// is the checkerboard texture, so this needs texture spectra in the tracer.
+#[test]
+#[ignore = "needs texture spectra in the covariance tracer: with them missing the checkerboard carries no frequency and the buffer is zero"]
+fn fig5_6_checkerboard_larger_lens_blurs_out_of_focus_rows() {
+    let res = [160, 120];
+    // Rows near the camera (y = 105, out of focus) and at the focus distance (y = 60).
+    let near = |ap: &str| mean_cov2(&window("fig5_6_dof_checkerboard.xml", res, &[("aperture", ap)], [80, 105], 8, 16, 1));
+    let focus = |ap: &str| mean_cov2(&window("fig5_6_dof_checkerboard.xml", res, &[("aperture", ap)], [80, 60], 8, 16, 1));
+    let (ns, nl, fs, fl) = (near("0.02"), near("0.15"), focus("0.02"), focus("0.15"));
+    assert!(tr(&ns) > 0.0 && tr(&fs) > 0.0, "the checkerboard should carry frequency");
+    assert!(tr(&nl) < 0.5 * tr(&ns), "near rows: {:?} -> {:?}", ns, nl);
+    assert!((tr(&fl) / tr(&fs) - 1.0).abs() < 0.25, "focus rows: {:?} -> {:?}", fs, fl);
+}
+
+/// Fig. 5.7 on the thesis's own scene: the moving checkerboard's filters are stretched along y compared
+/// with the static wall's. Needs texture spectra, as above.
+#[test]
+#[ignore = "needs texture spectra in the covariance tracer: with them missing the checkerboards carry no frequency and the buffer is zero"]
+fn fig5_7_moving_checkerboard_filters_stretch_along_y() {
+    let res = [128, 128];
+    let board = mean_cov2(&window("fig5_7_moving_checkerboard.xml", res, &[], [64, 64], 8, 16, 1));
+    let wall = mean_cov2(&window("fig5_7_moving_checkerboard.xml", res, &[], [10, 10], 8, 16, 1));
+    assert!(tr(&board) > 0.0 && tr(&wall) > 0.0, "the checkerboards should carry frequency");
+    assert!(board[1][1] / board[0][0] < 0.5 * wall[1][1] / wall[0][0], "board {:?}, wall {:?}", board, wall);
 }
