@@ -1,20 +1,32 @@
 //! Spectra written in scene files, reduced to linear sRGB the way Mitsuba 3's rgb variants do it.
 //!
-//! The rule (Mitsuba 3 `src/core/xml.cpp` `create_texture_from_spectrum` and
-//! `src/core/spectrum.cpp` `spectrum_list_to_srgb`, for a non-spectral variant):
-//! - a constant spectrum (`value="0.5"`) becomes a uniform value, unchanged, whether it is a
-//!   reflectance or an emitter's radiance (no D65 weighting, no clamping): the XML reader stores
-//!   it as a plain float, which `Node::color_opt` reads as grey;
-//! - a `wavelength:value` list (inline or from an `.spd` file) is first multiplied by
-//!   [`CIE_Y_NORMALIZATION`], then integrated against the CIE 1931 2° matching functions with a
-//!   1000-point Riemann sum over 360–830 nm (points outside the list's first..last wavelength
-//!   contribute nothing, the list is linearly interpolated, the tables are linearly interpolated
-//!   at 5 nm), multiplied by 470/1000, and converted XYZ → linear sRGB (Rec. 709 primaries).
-//!   No D65 illuminant enters (the list is taken as the quantity itself), so a flat list over
-//!   the whole range gives grey of that value;
-//! - clamping: inside an `<emitter>` (radiance, irradiance, intensity ...) and for the unbounded
-//!   parameters `eta`, `k`, `int_ior`, `ext_ior` only negative components are clamped to 0;
-//!   every other spectrum (reflectances) is clamped to [0, 1].
+//! The rule of Mitsuba 3.9 (`Properties::get_texture` and `spectrum_list_to_srgb`, for a
+//! non-spectral variant), checked value by value against Mitsuba 3.9.1's loaded parameters
+//! (`mi.traverse`, see `bench/mitsuba/spectrum_oracle.py` and the tests below):
+//! - "within an emitter" means the spectrum is a parameter of an `<emitter>` element itself
+//!   (`radiance`, `intensity`, `irradiance` ...); a spectrum of a texture nested in an emitter
+//!   is a reflectance like any other;
+//! - a constant spectrum (`value="0.5"`) outside an emitter is a uniform value, unchanged (the
+//!   XML reader stores it as a plain float, which `Node::color_opt` reads as grey); inside an
+//!   emitter it is the RGB appearance of a uniform spectral emitter, v·M·(1,1,1) with M the
+//!   XYZ → linear sRGB matrix (≈ v·(1.2048, 0.9483, 0.9089)), see [`uniform_emitter_rgb`];
+//! - a `wavelength:value` list (inline or from an `.spd` file) is multiplied by
+//!   [`CIE_Y_NORMALIZATION`], outside emitters also by the D65 illuminant ([`cie_d65`], itself
+//!   normalised by [`CIE_D65_NORMALIZATION`]), integrated against the CIE 1931 2° matching
+//!   functions with a 1000-point Riemann sum over 360–830 nm (points outside the list's
+//!   first..last wavelength contribute nothing, the list is linearly interpolated, the tables are
+//!   linearly interpolated at 5 nm), multiplied by 470/1000, and converted XYZ → linear sRGB
+//!   (Rec. 709 primaries). So a flat reflectance list is (nearly) grey of its value, while a flat
+//!   emitter list is equal-energy white (the same colour as a uniform emitter spectrum);
+//! - clamping: inside an emitter and for the unbounded parameters `eta`, `k`, `int_ior`,
+//!   `ext_ior` only negative components are clamped to 0; every other spectrum (reflectances) is
+//!   clamped to [0, 1]. (Unbounded parameters still get the D65 weighting: it depends on the
+//!   emitter only.)
+//!
+//! Older Mitsuba 3 releases converted lists without the D65 weighting (their
+//! `spectrum_list_to_srgb` had no such argument) and kept uniform emitter spectra grey; the
+//! matching-function table here is the one of Mitsuba 3.9 (identical to its `cie1931_xyz` at all
+//! 95 nodes).
 use crate::error::{Error, Result};
 use std::path::Path;
 
@@ -72,17 +84,48 @@ const CIE_Z: [f32; CIE_SAMPLES] = [
     0.0, 0.0, 0.0, 0.0, 0.0,
 ];
 
-/// The CIE 1931 matching functions at `lambda` nm, linearly interpolated; zero outside 360–830.
-pub fn cie1931_xyz(lambda: f64) -> [f64; 3] {
+/// CIE standard illuminant D65, relative spectral power (100 at 560 nm), 360..=830 nm every
+/// 5 nm: the published CIE table (CIE 15:2004, table T.1).
+#[rustfmt::skip]
+const CIE_D65: [f32; CIE_SAMPLES] = [
+    46.6383, 49.3637, 52.0891, 51.0323, 49.9755, 52.3118, 54.6482, 68.7015, 82.7549, 87.1204,
+    91.486, 92.4589, 93.4318, 90.057, 86.6823, 95.7736, 104.865, 110.936, 117.008, 117.41,
+    117.812, 116.336, 114.861, 115.392, 115.923, 112.367, 108.811, 109.082, 109.354, 108.578,
+    107.802, 106.296, 104.79, 106.239, 107.689, 106.047, 104.405, 104.225, 104.046, 102.023,
+    100.0, 98.1671, 96.3342, 96.0611, 95.788, 92.2368, 88.6856, 89.3459, 90.0062, 89.8026,
+    89.5991, 88.6489, 87.6987, 85.4936, 83.2886, 83.4939, 83.6992, 81.863, 80.0268, 80.1207,
+    80.2146, 81.2462, 82.2778, 80.281, 78.2842, 74.0027, 69.7213, 70.6652, 71.6091, 72.979,
+    74.349, 67.9765, 61.604, 65.7448, 69.8856, 72.4863, 75.087, 69.3398, 63.5927, 55.0054,
+    46.4182, 56.6118, 66.8054, 65.0941, 63.3828, 63.8434, 64.304, 61.8779, 59.4519, 55.7054,
+    51.959, 54.6998, 57.4406, 58.8765, 60.3125,
+];
+
+/// Mitsuba 3's scale of D65 (MI_CIE_D65_NORMALIZATION); with [`CIE_Y_NORMALIZATION`] it makes a
+/// unit reflectance under D65 integrate to luminance ≈ 1 (0.9989 with the 1000-step quadrature).
+pub const CIE_D65_NORMALIZATION: f64 = 1.0 / 98.99741751876255;
+
+fn lerp_table(tab: &[f32; CIE_SAMPLES], lambda: f64) -> Option<f64> {
     if !(CIE_MIN..=CIE_MAX).contains(&lambda) {
-        return [0.0; 3];
+        return None;
     }
     let t = (lambda - CIE_MIN) * ((CIE_SAMPLES - 1) as f64 / (CIE_MAX - CIE_MIN));
     let i0 = (t as usize).min(CIE_SAMPLES - 2);
     let w1 = t - i0 as f64;
-    let w0 = 1.0 - w1;
-    let lerp = |tab: &[f32; CIE_SAMPLES]| w0 * tab[i0] as f64 + w1 * tab[i0 + 1] as f64;
-    [lerp(&CIE_X), lerp(&CIE_Y), lerp(&CIE_Z)]
+    Some((1.0 - w1) * tab[i0] as f64 + w1 * tab[i0 + 1] as f64)
+}
+
+/// D65 at `lambda` nm, linearly interpolated and scaled by [`CIE_D65_NORMALIZATION`]; zero
+/// outside 360–830 nm.
+pub fn cie_d65(lambda: f64) -> f64 {
+    lerp_table(&CIE_D65, lambda).map_or(0.0, |v| v * CIE_D65_NORMALIZATION)
+}
+
+/// The CIE 1931 matching functions at `lambda` nm, linearly interpolated; zero outside 360–830.
+pub fn cie1931_xyz(lambda: f64) -> [f64; 3] {
+    match (lerp_table(&CIE_X, lambda), lerp_table(&CIE_Y, lambda), lerp_table(&CIE_Z, lambda)) {
+        (Some(x), Some(y), Some(z)) => [x, y, z],
+        _ => [0.0; 3],
+    }
 }
 
 /// XYZ to linear sRGB (Rec. 709 primaries, D65 white), with Mitsuba's single-precision constants.
@@ -103,9 +146,10 @@ pub fn is_unbounded_name(name: &str) -> bool {
 
 /// Integrate a sampled spectrum (strictly increasing wavelengths in nm, at least two) to linear
 /// sRGB as Mitsuba's `spectrum_list_to_srgb`; `bounded` clamps to [0, 1], otherwise only
-/// negative components are clamped. The values are used as given (callers apply
-/// [`CIE_Y_NORMALIZATION`], see [`list_to_rgb`]).
-pub fn spectrum_list_to_srgb(wavelengths: &[f64], values: &[f64], bounded: bool) -> [f64; 3] {
+/// negative components are clamped; `d65` weights the spectrum by [`cie_d65`] (a reflectance
+/// seen under D65). The values are used as given (callers apply [`CIE_Y_NORMALIZATION`], see
+/// [`list_to_rgb`]).
+pub fn spectrum_list_to_srgb(wavelengths: &[f64], values: &[f64], bounded: bool, d65: bool) -> [f64; 3] {
     debug_assert!(wavelengths.len() >= 2 && wavelengths.len() == values.len());
     const STEPS: usize = 1000;
     let (first, last) = (wavelengths[0], wavelengths[wavelengths.len() - 1]);
@@ -119,7 +163,10 @@ pub fn spectrum_list_to_srgb(wavelengths: &[f64], values: &[f64], bounded: bool)
         let n = wavelengths.len();
         let idx = wavelengths[1..n - 1].partition_point(|&x| x <= w);
         let (w0, w1, v0, v1) = (wavelengths[idx], wavelengths[idx + 1], values[idx], values[idx + 1]);
-        let v = ((w - w1) * v0 + (w0 - w) * v1) / (w0 - w1);
+        let mut v = ((w - w1) * v0 + (w0 - w) * v1) / (w0 - w1);
+        if d65 {
+            v *= cie_d65(w);
+        }
         let c = cie1931_xyz(w);
         for k in 0..3 {
             xyz[k] += c[k] * v;
@@ -131,10 +178,17 @@ pub fn spectrum_list_to_srgb(wavelengths: &[f64], values: &[f64], bounded: bool)
 }
 
 /// A `wavelength:value` list as covtrace stores it: Mitsuba's rgb-variant conversion including
-/// the luminance normalisation; `name` and `within_emitter` select the clamping rule.
+/// the luminance normalisation; `within_emitter` selects the D65 weighting (reflectances and
+/// other non-emitted spectra only), it and `name` the clamping rule.
 pub fn list_to_rgb(wavelengths: &[f64], values: &[f64], name: &str, within_emitter: bool) -> [f64; 3] {
     let scaled: Vec<f64> = values.iter().map(|v| v * CIE_Y_NORMALIZATION).collect();
-    spectrum_list_to_srgb(wavelengths, &scaled, !(within_emitter || is_unbounded_name(name)))
+    spectrum_list_to_srgb(wavelengths, &scaled, !(within_emitter || is_unbounded_name(name)), !within_emitter)
+}
+
+/// A uniform spectrum `<spectrum value="v">` given to an emitter: the RGB appearance of a
+/// uniform spectral emitter, v·M·(1,1,1) (XYZ = (v,v,v) in linear sRGB).
+pub fn uniform_emitter_rgb(v: f64) -> [f64; 3] {
+    xyz_to_linear_srgb([v; 3])
 }
 
 /// Check that a parsed list is usable: at least two samples, strictly increasing, finite.
@@ -222,22 +276,55 @@ mod tests {
     /// Hand-derived: for a flat list of value c over [first, last], the result is
     /// c·N·M·∫xyz, linear in c; over the whole table it is c·M·(X,Y,Z)/Y with the
     /// equal-energy chromaticity (1/3,1/3) → XYZ = (1,1,1) up to table rounding, and
-    /// M·(1,1,1) = row sums of the matrix = (1.204794, 0.948291, 0.908916).
+    /// M·(1,1,1) = row sums of the matrix = (1.204794, 0.948291, 0.908916). A uniform emitter
+    /// spectrum is that colour exactly.
     #[test]
-    fn flat_spectrum_over_full_range_is_equal_energy_white() {
+    fn flat_emitter_spectrum_is_equal_energy_white() {
         let rgb = list_to_rgb(&[360.0, 830.0], &[0.5, 0.5], "radiance", true);
         let expect = [1.204794 * 0.5, 0.948291 * 0.5, 0.908916 * 0.5];
+        let uniform = uniform_emitter_rgb(0.5);
         for k in 0..3 {
             assert!((rgb[k] - expect[k]).abs() < 2e-3, "{:?} vs {:?}", rgb, expect);
+            assert!((uniform[k] - expect[k]).abs() < 1e-6, "{:?} vs {:?}", uniform, expect);
         }
-        // Reflectance: same but bounded; all channels below 1 here so unchanged.
-        let refl = list_to_rgb(&[360.0, 830.0], &[0.5, 0.5], "reflectance", false);
-        assert_eq!(refl, rgb);
-        // Bounded clamps at 1, the emitter rule does not.
-        let bright = list_to_rgb(&[360.0, 830.0], &[1.0, 1.0], "reflectance", false);
-        assert_eq!(bright[0], 1.0);
+        // The emitter rule does not clamp at 1.
         let bright_e = list_to_rgb(&[360.0, 830.0], &[1.0, 1.0], "radiance", true);
         assert!(bright_e[0] > 1.2);
+    }
+
+    /// A flat reflectance is seen under D65, whose XYZ maps to linear sRGB (1, 1, 1) (sRGB's
+    /// white point is D65): grey of the reflectance's value, to the quadrature's 0.2 %. Bounded
+    /// reflectances clamp at 1; eta is unbounded but also under D65.
+    #[test]
+    fn flat_reflectance_is_grey_under_d65() {
+        let refl = list_to_rgb(&[360.0, 830.0], &[0.5, 0.5], "reflectance", false);
+        let eta = list_to_rgb(&[360.0, 830.0], &[3.0, 3.0], "eta", false);
+        for k in 0..3 {
+            assert!((refl[k] - 0.5).abs() < 1e-3, "{:?}", refl);
+            assert!((eta[k] - 3.0).abs() < 6e-3, "{:?}", eta);
+        }
+        assert_eq!(list_to_rgb(&[360.0, 830.0], &[1.5, 1.5], "reflectance", false), [1.0; 3]);
+    }
+
+    /// The D65 table against published facts: 100 at 560 nm (its normalisation), and the
+    /// chromaticity of D65 under the CIE 1931 observer (trapezoid sum over the 5 nm rows, exact
+    /// for piecewise-linear tables) is the sRGB white point x = 0.3127, y = 0.3290 (to 2e-4).
+    #[test]
+    fn d65_table_matches_published_facts() {
+        assert_eq!(CIE_D65[40], 100.0);
+        assert!((cie_d65(560.0) / CIE_D65_NORMALIZATION - 100.0).abs() < 1e-9);
+        assert_eq!(cie_d65(359.0), 0.0);
+        let mut xyz = [0.0; 3];
+        for i in 0..CIE_SAMPLES {
+            let w = if i == 0 || i == CIE_SAMPLES - 1 { 0.5 } else { 1.0 };
+            let (c, d) = ([CIE_X[i], CIE_Y[i], CIE_Z[i]], CIE_D65[i] as f64);
+            for k in 0..3 {
+                xyz[k] += w * c[k] as f64 * d;
+            }
+        }
+        let sum = xyz[0] + xyz[1] + xyz[2];
+        assert!((xyz[0] / sum - 0.3127).abs() < 2e-4, "x = {}", xyz[0] / sum);
+        assert!((xyz[1] / sum - 0.3290).abs() < 2e-4, "y = {}", xyz[1] / sum);
     }
 
     /// Monochromatic-ish 555 nm light (553–557 nm box): by hand from the table, XYZ ∝
@@ -245,7 +332,7 @@ mod tests {
     /// G ∝ 1.38 and B ∝ 0.0556·0.512 − 0.2040 + 1.0573·0.00575 ≈ −0.170: out of gamut, B clamps to 0.
     #[test]
     fn narrow_box_spectrum_clamps_negative_blue() {
-        let rgb = spectrum_list_to_srgb(&[553.0, 557.0], &[1.0, 1.0], false);
+        let rgb = spectrum_list_to_srgb(&[553.0, 557.0], &[1.0, 1.0], false, false);
         assert_eq!(rgb[2], 0.0, "{:?}", rgb);
         let ratio = rgb[0] / rgb[1];
         assert!((ratio - 0.119 / 1.38).abs() < 0.01, "{:?}", rgb);
@@ -257,7 +344,7 @@ mod tests {
     /// (0.47 nm of 200 nm, i.e. < 0.5 %).
     #[test]
     fn wide_box_matches_trapezoid_integral() {
-        let rgb = spectrum_list_to_srgb(&[450.0, 650.0], &[1.0, 1.0], false);
+        let rgb = spectrum_list_to_srgb(&[450.0, 650.0], &[1.0, 1.0], false, false);
         let (i0, i1) = (18, 58); // 450 nm and 650 nm rows
         let trap = |t: &[f32; CIE_SAMPLES]| (i0..i1).map(|i| 0.5 * 5.0 * (t[i] as f64 + t[i + 1] as f64)).sum::<f64>();
         let expect = xyz_to_linear_srgb([trap(&CIE_X), trap(&CIE_Y), trap(&CIE_Z)]);

@@ -404,30 +404,80 @@ fn spectra() {
         </scene>"#,
     );
     let ns: Vec<&Arc<Node>> = root.children.iter().map(|c| &c.node).collect();
-    // Constant: uniform, as given.
+    // Constant outside an emitter: uniform, as given.
     assert!(matches!(value(ns[0], "reflectance"), Value::Float(v) if *v == 0.5));
     assert_eq!(ns[0].color_opt("reflectance").unwrap(), Some([0.5; 3]));
-    // Flat 2 over the whole table: equal-energy white ×2 = 2·(1.2048, 0.9483, 0.9089) (row sums
-    // of the XYZ→sRGB matrix); reflectance clamps to 1, eta and radiance do not.
     let c = |n: &Node, name: &str| match value(n, name) {
         Value::Color(c) => *c,
         v => panic!("{:?}", v),
     };
+    // Flat 2 over the whole table. Reflectance and eta are seen under D65, whose white is
+    // (1, 1, 1) in linear sRGB: ≈ grey 2 (0.9989·2 with the quadrature); the reflectance clamps
+    // to 1, eta does not. The emitter takes the list as the radiance itself: equal-energy white
+    // ×2 = 2·(1.2048, 0.9483, 0.9089) (row sums of the XYZ→sRGB matrix).
     assert_eq!(c(ns[1], "reflectance"), [1.0, 1.0, 1.0]);
-    for (n, name) in [(ns[2], "eta"), (ns[3], "radiance")] {
-        let v = c(n, name);
-        for (k, e) in [1.204794, 0.948291, 0.908916].iter().enumerate() {
-            assert!((v[k] - 2.0 * e).abs() < 4e-3, "{} {:?}", name, v);
-        }
+    for k in 0..3 {
+        assert!((c(ns[2], "eta")[k] - 2.0).abs() < 4e-3, "{:?}", c(ns[2], "eta"));
     }
-    assert!(matches!(value(ns[4], "radiance"), Value::Float(v) if *v == 7.0));
+    let row_sums = [1.204794, 0.948291, 0.908916];
+    for (k, e) in row_sums.iter().enumerate() {
+        assert!((c(ns[3], "radiance")[k] - 2.0 * e).abs() < 4e-3, "{:?}", c(ns[3], "radiance"));
+        // A uniform emitter spectrum is the same equal-energy white.
+        assert!((c(ns[4], "radiance")[k] - 7.0 * e).abs() < 1e-5, "{:?}", c(ns[4], "radiance"));
+    }
     // A spectrum plugin is a texture node.
     let d = ns[5].child_named("radiance").expect("spectrum plugin");
     assert_eq!((d.node.tag.as_str(), d.node.plugin.as_str()), ("texture", "d65"));
-    // 400–700 nm misses only the tails of the matching functions: ≈ 0.1 × equal-energy white.
+    // Not an emitter's own parameter: under D65, 400–700 nm misses only the tails: ≈ grey 0.1.
     let v = c(ns[6], "x");
-    for (k, e) in [1.204794, 0.948291, 0.908916].iter().enumerate() {
-        assert!((v[k] / (0.1 * e) - 1.0).abs() < 0.05, "{:?}", v);
+    for k in 0..3 {
+        assert!((v[k] / 0.1 - 1.0).abs() < 0.02, "{:?}", v);
+    }
+}
+
+/// The oracle for every case of the spectrum rule: `bench/mitsuba/spectra.xml` loaded by
+/// Mitsuba 3.9.1 (scalar_rgb), its parameters read back with `mi.traverse` and committed in
+/// `bench/mitsuba/spectrum_oracle.json` by `bench/mitsuba/spectrum_oracle.py`. Uniform and list
+/// spectra on BSDFs, emitters, textures nested in either, unbounded parameters (eta, k), clamping,
+/// and the Cornell box's measured lists. Mitsuba converts in single precision, covtrace in double:
+/// agreement to 1e-5 relative (f32 rounding of a 1000-term sum is ~1e-6).
+#[test]
+fn spectra_match_mitsuba_loaded_values() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../bench/mitsuba");
+    let root = parse_file(&dir.join("spectra.xml"), &[]).unwrap_or_else(|e| panic!("{}", e));
+    let text = std::fs::read_to_string(dir.join("spectrum_oracle.json")).expect("spectrum_oracle.json");
+    let oracle: serde_json::Value = serde_json::from_str(&text).expect("oracle json");
+    assert_eq!(oracle["mitsuba"], "3.9.1");
+    let cases = oracle["cases"].as_object().expect("cases");
+    assert!(cases.len() >= 25, "{} cases", cases.len());
+    for (id, case) in cases {
+        let shape = root
+            .children
+            .iter()
+            .map(|c| &c.node)
+            .find(|n| n.id.as_deref() == Some(id.as_str()))
+            .unwrap_or_else(|| panic!("no shape {} in spectra.xml", id));
+        // "bsdf" / "emitter" / "emitter/radiance": nested plugin tags, then parameter names.
+        let path: Vec<&str> = case["element"].as_str().unwrap().split('/').collect();
+        let mut node: &Node = first(shape, path[0]);
+        for name in &path[1..] {
+            node = &node.child_named(name).unwrap_or_else(|| panic!("{}: no nested {}", id, name)).node;
+        }
+        let param = case["param"].as_str().unwrap();
+        let expect: Vec<f64> = match &case["value"] {
+            serde_json::Value::Array(a) => a.iter().map(|v| v.as_f64().unwrap()).collect(),
+            v => vec![v.as_f64().unwrap()],
+        };
+        let got: Vec<f64> = match value(node, param) {
+            Value::Float(v) => vec![*v],
+            Value::Color(c) => c.to_vec(),
+            v => panic!("{}: {:?}", id, v),
+        };
+        // A plain number is grey (Mitsuba reports a float radiance as a grey colour).
+        let rgb = |v: &[f64]| if v.len() == 1 { vec![v[0]; 3] } else { v.to_vec() };
+        for (g, e) in rgb(&got).iter().zip(&rgb(&expect)) {
+            assert!((g - e).abs() <= 1e-5 * e.abs().max(1.0), "{}.{}: covtrace {:?} vs Mitsuba {:?}", id, param, got, expect);
+        }
     }
 }
 

@@ -740,9 +740,9 @@ impl Parser {
         Ok(())
     }
 
-    /// `<spectrum value="0.5">` (uniform: stored as a float), `value="400:0.1, 500:0.3"` or
-    /// `filename="x.spd"` (converted to linear sRGB by Mitsuba's rgb-variant rule, see
-    /// `spectrum.rs`).
+    /// `<spectrum value="0.5">` (uniform: stored as a float, or inside an emitter as the RGB of a
+    /// uniform spectral emitter), `value="400:0.1, 500:0.3"` or `filename="x.spd"` (converted to
+    /// linear sRGB by Mitsuba's rgb-variant rule, see `spectrum.rs`).
     fn spectrum(&mut self, e: &XElem, name: &str, ctx: &FileCtx, within: Within) -> Result<Value> {
         let (wl, vals) = match (e.attr("value"), e.attr("filename")) {
             (Some(_), Some(_)) | (None, None) => {
@@ -751,7 +751,12 @@ impl Parser {
             (Some(a), None) => {
                 let t = tokens(&a.value);
                 if t.len() == 1 && !t[0].contains(':') {
-                    return Ok(Value::Float(parse_f64(e, a, t[0])?));
+                    let v = parse_f64(e, a, t[0])?;
+                    return Ok(if within.emitter {
+                        Value::Color(spectrum::uniform_emitter_rgb(v))
+                    } else {
+                        Value::Float(v)
+                    });
                 }
                 let (mut wl, mut vals) = (Vec::new(), Vec::new());
                 for tok in &t {
