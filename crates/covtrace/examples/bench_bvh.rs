@@ -3,8 +3,11 @@
 //! cosine-distributed diffuse bounces from the primary hits) as binary files for the Embree
 //! side, and measures build time and rays/s with 1 and 2 threads. Prints one JSON object.
 //!
-//! usage: bench_bvh <shared dir> <out dir> [width [reps]]
-//! One-thread rates are measured in thread CPU time, two-thread rates in wall time.
+//! usage: bench_bvh <shared dir> <out dir> [width [reps]] [--serve]
+//! The printed rates are one-thread rates in thread CPU time (best of `reps`). With `--serve`
+//! the program then reads commands `scene set query threads passes` (query: intersect or
+//! occluded) on stdin, one a line, and answers each with the wall-time rays/s of tracing the set
+//! `passes` times on a pool of `threads` threads: run.py interleaves these with Embree's runs.
 use covtrace::geometry::{Geometry, Mesh, ShapeDesc, ShapeKind};
 use covtrace::math::{offset_ray_origin, vec2, vec3, AnimatedTransform, Frame, Ray, Transform, Vec3};
 use covtrace::shapes::{ply, serialized};
@@ -163,22 +166,33 @@ fn thread_cpu_seconds() -> f64 {
     ts.sec as f64 + ts.nsec as f64 * 1e-9
 }
 
-/// Best-of-`reps` rays/s for a query over all rays. One thread: measured in this thread's CPU
-/// time (robust when other processes share the machine); more: wall time on the pool.
-fn measure(pool: &rayon::ThreadPool, rays: &[Ray], reps: usize, f: &(dyn Fn(&Ray) -> f32 + Sync)) -> (f64, Vec<f32>) {
+/// Elsewhere: wall time (the one-thread rates are then sensitive to other load).
+#[cfg(not(target_os = "linux"))]
+fn thread_cpu_seconds() -> f64 {
+    static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    START.get_or_init(Instant::now).elapsed().as_secs_f64()
+}
+
+/// Best-of-`reps` rays/s for a query over all rays, in this thread's CPU time (robust when
+/// other processes share the machine).
+fn measure_cpu(rays: &[Ray], reps: usize, f: &(dyn Fn(&Ray) -> f32 + Sync)) -> (f64, Vec<f32>) {
     let mut best = f64::INFINITY;
     let mut out = vec![0.0f32; rays.len()];
     for _ in 0..reps {
-        #[cfg(target_os = "linux")]
-        if pool.current_num_threads() == 1 {
-            let t = thread_cpu_seconds();
-            for (o, r) in out.iter_mut().zip(rays) {
-                *o = f(r);
-            }
-            best = best.min(thread_cpu_seconds() - t);
-            continue;
+        let t = thread_cpu_seconds();
+        for (o, r) in out.iter_mut().zip(rays) {
+            *o = f(r);
         }
-        let t = Instant::now();
+        best = best.min(thread_cpu_seconds() - t);
+    }
+    (rays.len() as f64 / best, out)
+}
+
+/// Wall-time rays/s of tracing all rays `passes` times on `pool` (chunks of 1024 rays).
+fn measure_wall(pool: &rayon::ThreadPool, rays: &[Ray], passes: usize, f: &(dyn Fn(&Ray) -> f32 + Sync)) -> f64 {
+    let mut out = vec![0.0f32; rays.len()];
+    let t = Instant::now();
+    for _ in 0..passes {
         pool.install(|| {
             out.par_chunks_mut(1024).zip(rays.par_chunks(1024)).for_each(|(o, r)| {
                 for (o, r) in o.iter_mut().zip(r) {
@@ -186,15 +200,64 @@ fn measure(pool: &rayon::ThreadPool, rays: &[Ray], reps: usize, f: &(dyn Fn(&Ray
                 }
             })
         });
-        best = best.min(t.elapsed().as_secs_f64());
     }
-    (rays.len() as f64 / best, out)
+    std::hint::black_box(&out);
+    (passes * rays.len()) as f64 / t.elapsed().as_secs_f64()
+}
+
+fn closest(g: &Geometry) -> impl Fn(&Ray) -> f32 + Sync + '_ {
+    move |r| g.intersect(r).map_or(-1.0, |h| h.t)
+}
+
+fn any_hit(g: &Geometry) -> impl Fn(&Ray) -> f32 + Sync + '_ {
+    move |r| if g.occluded(r) { 1.0 } else { 0.0 }
+}
+
+struct Prepared {
+    name: &'static str,
+    geometry: Geometry,
+    sets: Vec<(&'static str, Vec<Ray>)>,
+}
+
+/// Answer `scene set query threads passes` lines on stdin until it closes.
+fn serve(prepared: &[Prepared]) {
+    use std::io::BufRead;
+    let pools: Vec<rayon::ThreadPool> =
+        (1..=2).map(|n| rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("thread pool")).collect();
+    let stdout = std::io::stdout();
+    for line in std::io::stdin().lock().lines() {
+        let line = line.expect("stdin");
+        let t: Vec<&str> = line.split_whitespace().collect();
+        let answer = (|| -> Result<f64, String> {
+            let [scene, set, query, threads, passes] = t.as_slice() else {
+                return Err(format!("expected 'scene set query threads passes', got '{}'", line));
+            };
+            let p = prepared.iter().find(|p| p.name == *scene).ok_or(format!("no scene {}", scene))?;
+            let rays = &p.sets.iter().find(|s| s.0 == *set).ok_or(format!("no ray set {}", set))?.1;
+            let threads: usize = threads.parse().map_err(|_| format!("bad thread count {}", threads))?;
+            let pool = pools.get(threads.wrapping_sub(1)).ok_or(format!("threads must be 1 or 2, got {}", threads))?;
+            let passes: usize = passes.parse().map_err(|_| format!("bad pass count {}", passes))?;
+            match *query {
+                "intersect" => Ok(measure_wall(pool, rays, passes, &closest(&p.geometry))),
+                "occluded" => Ok(measure_wall(pool, rays, passes, &any_hit(&p.geometry))),
+                q => Err(format!("unknown query {}", q)),
+            }
+        })();
+        let mut out = stdout.lock();
+        match answer {
+            Ok(rate) => writeln!(out, "{}", rate).expect("stdout"),
+            Err(e) => writeln!(out, "error: {}", e).expect("stdout"),
+        }
+        out.flush().expect("stdout");
+    }
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
+    let mut args: Vec<String> = std::env::args().collect();
+    let serve_mode = args.iter().any(|a| a == "--serve");
+    args.retain(|a| a != "--serve");
     if args.len() < 3 {
-        eprintln!("usage: bench_bvh <shared dir> <out dir> [width]");
+        eprintln!("usage: bench_bvh <shared dir> <out dir> [width [reps]] [--serve]");
         std::process::exit(2);
     }
     let shared = PathBuf::from(&args[1]);
@@ -202,9 +265,8 @@ fn main() {
     let width: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(512);
     let reps: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(5);
     std::fs::create_dir_all(&out).expect("out dir");
-    let pools: Vec<(usize, rayon::ThreadPool)> =
-        [1, 2].iter().map(|&n| (n, rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap())).collect();
     let mut results = Vec::new();
+    let mut prepared = Vec::new();
     for scene in load_scenes(&shared) {
         let shapes = shapes_of(&scene);
         let mut builds = Vec::new();
@@ -226,20 +288,16 @@ fn main() {
             write_rays(&out.join(format!("{}_{}.rays", scene.name, set)), rays);
             let mut entry = serde_json::Map::new();
             entry.insert("rays".into(), rays.len().into());
-            for (n, pool) in &pools {
-                let (closest, t) = measure(pool, rays, reps, &|r| g.intersect(r).map_or(-1.0, |h| h.t));
-                let (any, _) = measure(pool, rays, reps, &|r| if g.occluded(r) { 1.0 } else { 0.0 });
-                entry.insert(format!("intersect_rays_per_s_{n}t"), closest.into());
-                entry.insert(format!("occluded_rays_per_s_{n}t"), any.into());
-                if *n == 1 {
-                    let mut b = Vec::with_capacity(t.len() * 4);
-                    for v in &t {
-                        b.extend(v.to_le_bytes());
-                    }
-                    std::fs::write(out.join(format!("{}_{}.ours_t", scene.name, set)), b).expect("write t");
-                    entry.insert("hits".into(), t.iter().filter(|&&v| v >= 0.0).count().into());
-                }
+            let (closest_rate, t) = measure_cpu(rays, reps, &closest(&g));
+            let (any_rate, _) = measure_cpu(rays, reps, &any_hit(&g));
+            entry.insert("intersect_rays_per_s_1t".into(), closest_rate.into());
+            entry.insert("occluded_rays_per_s_1t".into(), any_rate.into());
+            let mut b = Vec::with_capacity(t.len() * 4);
+            for v in &t {
+                b.extend(v.to_le_bytes());
             }
+            std::fs::write(out.join(format!("{}_{}.ours_t", scene.name, set)), b).expect("write t");
+            entry.insert("hits".into(), t.iter().filter(|&&v| v >= 0.0).count().into());
             sets.insert(set.into(), entry.into());
         }
         let st = g.stats();
@@ -251,6 +309,12 @@ fn main() {
             "build_seconds_2t": build,
             "sets": sets,
         }));
+        prepared.push(Prepared { name: scene.name, geometry: g, sets: vec![("primary", primary), ("diffuse", diffuse)] });
     }
-    println!("{}", serde_json::to_string_pretty(&serde_json::Value::Array(results)).unwrap());
+    // One line, so that a driver can read it before sending commands.
+    println!("{}", serde_json::to_string(&serde_json::Value::Array(results)).unwrap());
+    std::io::stdout().flush().expect("stdout");
+    if serve_mode {
+        serve(&prepared);
+    }
 }
