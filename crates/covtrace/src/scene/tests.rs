@@ -435,6 +435,33 @@ fn spectra() {
     }
 }
 
+/// Mitsuba 3.9.1 converts spectra the same way whatever the file's declared version (its loaded
+/// values for 0.6.0, 2.0.0 and 3.0.0 files are equal); so does covtrace, after upgrading 0.x names.
+#[test]
+fn spectrum_rule_does_not_depend_on_the_scene_version() {
+    let xml = |v: &str, radiance: &str| {
+        format!(
+            r#"<scene version="{v}"><shape type="sphere"><bsdf type="diffuse"><spectrum name="reflectance" value="400:0.3, 500:0.9, 700:0.2"/></bsdf>
+               <emitter type="area"><spectrum name="{radiance}" value="15"/></emitter></shape></scene>"#
+        )
+    };
+    let get = |root: &Node| {
+        let shape = first(root, "shape");
+        (first(shape, "bsdf").color_opt("reflectance").unwrap(), first(shape, "emitter").color_opt("radiance").unwrap())
+    };
+    let new = get(&parse(&xml("3.0.0", "radiance")));
+    assert_eq!(get(&parse(&xml("2.0.0", "radiance"))), new);
+    assert_eq!(get(&parse(&xml("0.6.0", "radiance"))), new);
+    // Mitsuba 3.9.1's values (bench/mitsuba/spectrum_oracle.json, cases refl_three and emit_uniform_big).
+    let (r, e) = (new.0.unwrap(), new.1.unwrap());
+    for (g, m) in r.iter().zip([0.37280988693237305, 0.7860312461853027, 0.6112354397773743]) {
+        assert!((g - m).abs() < 1e-5, "{:?}", r);
+    }
+    for (g, m) in e.iter().zip([18.071908950805664, 14.224365234375, 13.633740425109863]) {
+        assert!((g - m).abs() < 1e-4, "{:?}", e);
+    }
+}
+
 /// The oracle for every case of the spectrum rule: `bench/mitsuba/spectra.xml` loaded by
 /// Mitsuba 3.9.1 (scalar_rgb), its parameters read back with `mi.traverse` and committed in
 /// `bench/mitsuba/spectrum_oracle.json` by `bench/mitsuba/spectrum_oracle.py`. Uniform and list
