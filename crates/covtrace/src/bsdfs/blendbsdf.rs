@@ -71,9 +71,18 @@ impl Bsdf for BlendBsdf {
         let w = self.weight(si);
         self.bsdfs[0].albedo(si) * (1.0 - w) + self.bsdfs[1].albedo(si) * w
     }
-    fn lobe_spectrum(&self, si: &SurfaceInteraction) -> LobeSpectrum {
-        // The dominant lobe's spectrum.
-        if self.weight(si) > 0.5 { self.bsdfs[1].lobe_spectrum(si) } else { self.bsdfs[0].lobe_spectrum(si) }
+    /// The component that can have produced the sampled lobe (the only one whose flags contain it);
+    /// when both can, the one more likely sampled (weight w picks BSDF 1, ties go to BSDF 0). For a
+    /// connection (`flags()`), the weight-dominant component's answer for the lobes it has.
+    fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
+        let lobes = super::lobes_in(sampled, self.flags());
+        let has = |k: usize| self.bsdfs[k].flags().has(lobes);
+        let pick = match (has(0), has(1)) {
+            (true, false) => 0,
+            (false, true) => 1,
+            _ => (self.weight(si) > 0.5) as usize,
+        };
+        self.bsdfs[pick].lobe_spectrum(si, sampled)
     }
 }
 

@@ -132,8 +132,9 @@ impl<P: Perturbation> Bsdf for Perturbed<P> {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.nested.albedo(si)
     }
-    fn lobe_spectrum(&self, si: &SurfaceInteraction) -> LobeSpectrum {
-        self.nested.lobe_spectrum(si)
+    /// The nested BSDF's, at the perturbed shading point.
+    fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
+        self.nested.lobe_spectrum(&self.setup(si), sampled)
     }
 }
 

@@ -387,7 +387,7 @@ mod tests {
         fn albedo(&self, _: &SurfaceInteraction) -> Color {
             Color::splat(0.5)
         }
-        fn lobe_spectrum(&self, _: &SurfaceInteraction) -> LobeSpectrum {
+        fn lobe_spectrum(&self, _: &SurfaceInteraction, _: BsdfFlags) -> LobeSpectrum {
             LobeSpectrum::Diffuse
         }
     }

@@ -92,7 +92,7 @@ impl Bsdf for Conductor {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.reflectance(si, 1.0)
     }
-    fn lobe_spectrum(&self, _: &SurfaceInteraction) -> LobeSpectrum {
+    fn lobe_spectrum(&self, _: &SurfaceInteraction, _: BsdfFlags) -> LobeSpectrum {
         LobeSpectrum::Specular
     }
 }

@@ -73,7 +73,7 @@ impl Bsdf for Dielectric {
         let (r, ..) = fresnel_dielectric(1.0, self.eta);
         opt_eval(&self.specular_reflectance, si) * r + opt_eval(&self.specular_transmittance, si) * (1.0 - r)
     }
-    fn lobe_spectrum(&self, _: &SurfaceInteraction) -> LobeSpectrum {
+    fn lobe_spectrum(&self, _: &SurfaceInteraction, _: BsdfFlags) -> LobeSpectrum {
         LobeSpectrum::Specular
     }
 }

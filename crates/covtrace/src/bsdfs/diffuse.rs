@@ -51,7 +51,7 @@ impl Bsdf for Diffuse {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.reflectance.eval(si)
     }
-    fn lobe_spectrum(&self, _: &SurfaceInteraction) -> LobeSpectrum {
+    fn lobe_spectrum(&self, _: &SurfaceInteraction, _: BsdfFlags) -> LobeSpectrum {
         LobeSpectrum::Diffuse
     }
 }

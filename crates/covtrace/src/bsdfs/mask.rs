@@ -72,8 +72,12 @@ impl Bsdf for Mask {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.nested.albedo(si) * self.opacity(si)
     }
-    fn lobe_spectrum(&self, si: &SurfaceInteraction) -> LobeSpectrum {
-        self.nested.lobe_spectrum(si)
+    /// The nested BSDF's; the pass-through (`NULL`) is `Specular`.
+    fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
+        if sampled.has(BsdfFlags::NULL) {
+            return LobeSpectrum::Specular;
+        }
+        self.nested.lobe_spectrum(si, sampled)
     }
 }
 

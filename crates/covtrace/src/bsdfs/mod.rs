@@ -24,12 +24,18 @@ pub mod twosided;
 mod tests;
 #[cfg(test)]
 mod tests_micro;
+#[cfg(test)]
+mod tests_spectra;
 
 use crate::error::Result;
 use crate::geometry::SurfaceInteraction;
+use crate::frequency::linalg::Mat2;
+use crate::frequency::operators::BrdfSpectrum;
 use crate::math::{Color, Vec2, Vec3};
 use crate::scene::loader::PluginLoader;
 use crate::scene::props::Node;
+use microfacet::MicrofacetType;
+use std::f64::consts::PI;
 use std::sync::Arc;
 
 /// Which way importance flows, for non-symmetric BSDFs (refraction scales radiance by η²).
@@ -83,17 +89,113 @@ pub struct BsdfSample {
     pub eta: f32,
 }
 
-/// What the frequency analysis needs to know about a BSDF lobe at a point (thesis 3.3.5).
+/// What the frequency analysis needs to know about the BSDF lobe a path used (thesis 3.3.5).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum LobeSpectrum {
     /// Lambertian: a Dirac spectrum in angle (removes all angular frequency).
     Diffuse,
     /// Normalised Phong lobe of this exponent (thesis B.1).
     Phong { exponent: f32 },
-    /// Microfacet lobe with these alphas along the tangent frame's s and t.
-    Microfacet { alpha_u: f32, alpha_v: f32 },
-    /// Perfect mirror or refraction: the spectrum passes unchanged.
+    /// Microfacet reflection with these alphas along the shading frame's s and t (clamped as the BSDF
+    /// evaluates them).
+    Microfacet { distribution: MicrofacetType, alpha_u: f32, alpha_v: f32 },
+    /// Microfacet transmission (3.60–3.61) through an interface of relative index `eta` (interior over
+    /// exterior, the side `z < 0` over the side `z > 0`).
+    MicrofacetTransmission { distribution: MicrofacetType, alpha_u: f32, alpha_v: f32, eta: f32 },
+    /// Perfect mirror, refraction or pass-through: the angular spectrum is not filtered (refraction's
+    /// change of variables is `Covariance::refract_specular`, from the sample's `eta`).
     Specular,
+}
+
+impl LobeSpectrum {
+    /// Covariance (cycles² per unit tangent²) of the lobe's amplitude spectrum on the outgoing angle in
+    /// light-to-sensor order, in the equator-aligned tangent frame `(e₁, e₂)` of `w_out` (`e₁` in the plane
+    /// of `w_in` and `w_out`, `(e₁, e₂, w_out)` right-handed; the sign of the off-diagonal term of
+    /// anisotropic lobes depends on that handedness),
+    /// for `Covariance::reflect` (reflection, half-angle map 3.47 included) or `Covariance::refract_rough`
+    /// (transmission). `w_in`: towards the light (a path's sampled `wo`), `w_out`: towards the sensor (the
+    /// path's `wi`); both in the local shading frame, pointing away from the surface.
+    pub fn outgoing_spectrum(&self, w_in: Vec3, w_out: Vec3) -> BrdfSpectrum {
+        match *self {
+            LobeSpectrum::Diffuse => BrdfSpectrum::diffuse(),
+            LobeSpectrum::Specular => BrdfSpectrum::specular(),
+            LobeSpectrum::Phong { exponent } => BrdfSpectrum::phong(exponent as f64),
+            LobeSpectrum::Microfacet { distribution, alpha_u, alpha_v } => {
+                let h = (w_in + w_out).normalize();
+                let cos_theta_d = (w_in.dot(h) as f64).abs();
+                let half = half_vector_covariance(distribution, alpha_u, alpha_v, plane_azimuth(w_in, w_out, h));
+                BrdfSpectrum::half_angle(&half, if cos_theta_d.is_finite() { cos_theta_d } else { 1.0 })
+            }
+            LobeSpectrum::MicrofacetTransmission { distribution, alpha_u, alpha_v, eta } => {
+                // Indices relative to the exterior: the side z > 0 has 1, the side z < 0 has eta.
+                let side = |w: Vec3| if w.z >= 0.0 { 1.0f32 } else { eta };
+                let (eta_i, eta_o) = (side(w_in), side(w_out));
+                let scale = (eta_o / (w_in * eta_i + w_out * eta_o).length().max(1e-6)) as f64;
+                // Isotropic only (3.61 has one roughness): the smaller alpha, the conservative choice.
+                let alpha = alpha_u.min(alpha_v) as f64;
+                BrdfSpectrum::microfacet_transmission(alpha, distribution == MicrofacetType::Ggx, scale)
+            }
+        }
+    }
+
+    /// Largest angular variance of the lobe at normal incidence (cycles² per unit tangent²): how sharp it is.
+    pub fn sharpness(&self) -> f64 {
+        // Transmission: normal incidence through the interface.
+        let w_out = if matches!(self, LobeSpectrum::MicrofacetTransmission { .. }) { -Vec3::Z } else { Vec3::Z };
+        let c = self.outgoing_spectrum(Vec3::Z, w_out).cov;
+        c[0][0].max(c[1][1])
+    }
+
+    /// The sharper of two lobes (keeps more angular frequency: the conservative choice when a path's
+    /// lobe is not known).
+    pub fn sharper(self, other: LobeSpectrum) -> LobeSpectrum {
+        if other.sharpness() > self.sharpness() {
+            other
+        } else {
+            self
+        }
+    }
+}
+
+/// Half-vector spectrum covariance of a microfacet distribution in tangent coordinates whose first axis
+/// is at azimuth `psi` from the shading tangent s: `R diag(h(α_u), h(α_v)) Rᵀ`, `h` from
+/// `BrdfSpectrum::beckmann` / `ggx` (derived; the rotation is first order for anisotropic lobes).
+fn half_vector_covariance(distribution: MicrofacetType, alpha_u: f32, alpha_v: f32, psi: f64) -> Mat2 {
+    let h = |a: f32| {
+        let a = (a as f64).max(1e-4);
+        match distribution {
+            MicrofacetType::Beckmann => 1.0 / (2.0 * PI * PI * a * a),
+            MicrofacetType::Ggx => 1.0 / (PI * PI * a * a),
+        }
+    };
+    let (hu, hv) = (h(alpha_u), h(alpha_v));
+    let (s, c) = psi.sin_cos();
+    // First axis e1 = (c, s), second e2 = (−s, c) in (s, t): Σ_ij = Σ_k e_i,k h_k e_j,k.
+    [[c * c * hu + s * s * hv, c * s * (hv - hu)], [c * s * (hv - hu), s * s * hu + c * c * hv]]
+}
+
+/// Azimuth (from s) of the in-plane axis of the half-vector frame: the direction in the plane of
+/// `w_in`, `w_out` perpendicular to `h`, projected on the tangent plane (s at normal incidence).
+fn plane_azimuth(w_in: Vec3, w_out: Vec3, h: Vec3) -> f64 {
+    let d = w_out - w_in;
+    let e = d - h * d.dot(h);
+    if e.x * e.x + e.y * e.y < 1e-12 {
+        0.0
+    } else {
+        (e.y as f64).atan2(e.x as f64)
+    }
+}
+
+/// `sampled` restricted to the lobes of `flags`; all of `flags` when nothing of `sampled` is there
+/// (a connection rather than a sample, or flags of another BSDF).
+#[inline]
+pub fn lobes_in(sampled: BsdfFlags, flags: BsdfFlags) -> BsdfFlags {
+    let lobes = BsdfFlags(sampled.0 & flags.0 & !(BsdfFlags::TWO_SIDED.0 | BsdfFlags::NULL.0));
+    if lobes.0 == 0 {
+        BsdfFlags(flags.0 & !(BsdfFlags::TWO_SIDED.0 | BsdfFlags::NULL.0))
+    } else {
+        lobes
+    }
 }
 
 pub trait Bsdf: Send + Sync + std::fmt::Debug {
@@ -104,8 +206,11 @@ pub trait Bsdf: Send + Sync + std::fmt::Debug {
     fn sample(&self, si: &SurfaceInteraction, wi: Vec3, u1: f32, u2: Vec2, mode: TransportMode) -> Option<BsdfSample>;
     /// Directional albedo estimate for AOVs and denoisers (the reflectance for diffuse).
     fn albedo(&self, si: &SurfaceInteraction) -> Color;
-    /// The lobes' spectra for the frequency analysis.
-    fn lobe_spectrum(&self, si: &SurfaceInteraction) -> LobeSpectrum;
+    /// The spectrum of the lobe `sampled` (a `BsdfSample::lobe`) for the frequency analysis. With
+    /// several lobes in `sampled` (e.g. `flags()` for a connection to an emitter, where every lobe
+    /// contributes) or none of this BSDF's, the sharpest lobe present is returned (conservative;
+    /// blendbsdf: of its weight-dominant component).
+    fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum;
 }
 
 /// Supported BSDF plugin types, for messages.

@@ -44,7 +44,7 @@ impl Bsdf for Null {
     fn albedo(&self, _: &SurfaceInteraction) -> Color {
         Color::BLACK
     }
-    fn lobe_spectrum(&self, _: &SurfaceInteraction) -> LobeSpectrum {
+    fn lobe_spectrum(&self, _: &SurfaceInteraction, _: BsdfFlags) -> LobeSpectrum {
         LobeSpectrum::Specular
     }
 }

@@ -125,8 +125,13 @@ impl Bsdf for Phong {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.diffuse_reflectance.eval(si) + self.specular_reflectance.eval(si)
     }
-    fn lobe_spectrum(&self, si: &SurfaceInteraction) -> LobeSpectrum {
-        LobeSpectrum::Phong { exponent: self.exponent.eval(si) }
+    /// Diffuse lobe → `Diffuse`, glossy lobe (or a connection) → `Phong`.
+    fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
+        if super::lobes_in(sampled, self.flags()).has(BsdfFlags::GLOSSY_REFLECTION) {
+            LobeSpectrum::Phong { exponent: self.exponent.eval(si) }
+        } else {
+            LobeSpectrum::Diffuse
+        }
     }
 }
 
@@ -175,8 +180,8 @@ mod tests {
         fn albedo(&self, si: &SurfaceInteraction) -> Color {
             self.0.albedo(si)
         }
-        fn lobe_spectrum(&self, si: &SurfaceInteraction) -> LobeSpectrum {
-            self.0.lobe_spectrum(si)
+        fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
+            self.0.lobe_spectrum(si, sampled)
         }
     }
 
@@ -215,6 +220,8 @@ mod tests {
         let spec = 12.0 / (2.0 * PI);
         assert!((f.g - (0.4 / PI + 0.2 * spec) * 0.8).abs() < 1e-5);
         assert!(b.eval(&si, vec3(0.6, 0.0, -0.8), wo, TransportMode::Radiance).is_black());
-        assert_eq!(b.lobe_spectrum(&si), LobeSpectrum::Phong { exponent: 10.0 });
+        assert_eq!(b.lobe_spectrum(&si, BsdfFlags::GLOSSY_REFLECTION), LobeSpectrum::Phong { exponent: 10.0 });
+        assert_eq!(b.lobe_spectrum(&si, BsdfFlags::DIFFUSE_REFLECTION), LobeSpectrum::Diffuse);
+        assert_eq!(b.lobe_spectrum(&si, b.flags()), LobeSpectrum::Phong { exponent: 10.0 });
     }
 }

@@ -144,8 +144,12 @@ impl Bsdf for Plastic {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.diffuse_reflectance.eval(si)
     }
-    /// The specular coating keeps every angular frequency: the conservative choice.
-    fn lobe_spectrum(&self, _: &SurfaceInteraction) -> LobeSpectrum {
-        LobeSpectrum::Specular
+    /// Diffuse base → `Diffuse`; the smooth coating (or a connection, conservative) → `Specular`.
+    fn lobe_spectrum(&self, _: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
+        if super::lobes_in(sampled, self.flags()).has(BsdfFlags::DELTA_REFLECTION) {
+            LobeSpectrum::Specular
+        } else {
+            LobeSpectrum::Diffuse
+        }
     }
 }

@@ -117,8 +117,8 @@ impl Bsdf for RoughConductor {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.fresnel(si, 1.0)
     }
-    fn lobe_spectrum(&self, si: &SurfaceInteraction) -> LobeSpectrum {
+    fn lobe_spectrum(&self, si: &SurfaceInteraction, _: BsdfFlags) -> LobeSpectrum {
         let d = self.distr(si);
-        LobeSpectrum::Microfacet { alpha_u: d.alpha_u, alpha_v: d.alpha_v }
+        LobeSpectrum::Microfacet { distribution: d.ty, alpha_u: d.alpha_u, alpha_v: d.alpha_v }
     }
 }

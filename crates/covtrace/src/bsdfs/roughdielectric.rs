@@ -195,8 +195,17 @@ impl Bsdf for RoughDielectric {
         let (r, ..) = fresnel_dielectric(1.0, self.eta);
         opt_eval(&self.specular_reflectance, si) * r + opt_eval(&self.specular_transmittance, si) * (1.0 - r)
     }
-    fn lobe_spectrum(&self, si: &SurfaceInteraction) -> LobeSpectrum {
+    /// Glossy reflection → `Microfacet`; glossy transmission → `MicrofacetTransmission`. A connection
+    /// (both lobes) gets the sharper of the two at normal incidence.
+    fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
         let d = self.distr(si);
-        LobeSpectrum::Microfacet { alpha_u: d.alpha_u, alpha_v: d.alpha_v }
+        let r = LobeSpectrum::Microfacet { distribution: d.ty, alpha_u: d.alpha_u, alpha_v: d.alpha_v };
+        let t = LobeSpectrum::MicrofacetTransmission { distribution: d.ty, alpha_u: d.alpha_u, alpha_v: d.alpha_v, eta: self.eta };
+        let lobes = super::lobes_in(sampled, self.flags());
+        match (lobes.has(BsdfFlags::GLOSSY_REFLECTION), lobes.has(BsdfFlags::GLOSSY_TRANSMISSION)) {
+            (true, false) => r,
+            (false, true) => t,
+            _ => r.sharper(t),
+        }
     }
 }

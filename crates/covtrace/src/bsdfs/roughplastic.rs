@@ -210,8 +210,12 @@ impl Bsdf for RoughPlastic {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.diffuse_reflectance.eval(si)
     }
-    /// The glossy coating is the sharper of the two lobes: the conservative choice.
-    fn lobe_spectrum(&self, _: &SurfaceInteraction) -> LobeSpectrum {
-        LobeSpectrum::Microfacet { alpha_u: self.distr.alpha_u, alpha_v: self.distr.alpha_v }
+    /// Diffuse base → `Diffuse`; the rough coating (or a connection, conservative) → `Microfacet`.
+    fn lobe_spectrum(&self, _: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
+        if super::lobes_in(sampled, self.flags()).has(BsdfFlags::GLOSSY_REFLECTION) {
+            LobeSpectrum::Microfacet { distribution: self.distr.ty, alpha_u: self.distr.alpha_u, alpha_v: self.distr.alpha_v }
+        } else {
+            LobeSpectrum::Diffuse
+        }
     }
 }

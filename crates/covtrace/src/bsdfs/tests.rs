@@ -28,7 +28,7 @@ fn phong_defaults_and_parameters() {
     let b = load_bsdf_xml("3.0.0", "<bsdf type=\"phong\"/>").unwrap();
     let d = Phong::new(FloatParam::Constant(30.0), ColorParam::Constant(Color::splat(0.2)), ColorParam::Constant(Color::splat(0.5)));
     same_eval(&*b, &d);
-    assert_eq!(b.lobe_spectrum(&test_si()), super::LobeSpectrum::Phong { exponent: 30.0 });
+    assert_eq!(b.lobe_spectrum(&test_si(), b.flags()), super::LobeSpectrum::Phong { exponent: 30.0 });
     let b = load_bsdf_xml(
         "3.0.0",
         "<bsdf type=\"phong\"><float name=\"exponent\" value=\"12\"/><rgb name=\"specular_reflectance\" value=\"0.3\"/>\

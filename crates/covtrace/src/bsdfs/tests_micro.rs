@@ -102,8 +102,8 @@ impl Bsdf for SmoothPart<'_> {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.0.albedo(si)
     }
-    fn lobe_spectrum(&self, si: &SurfaceInteraction) -> super::LobeSpectrum {
-        self.0.lobe_spectrum(si)
+    fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> super::LobeSpectrum {
+        self.0.lobe_spectrum(si, sampled)
     }
 }
 
@@ -597,12 +597,19 @@ fn load_plugins() {
 
 #[test]
 fn lobe_spectra() {
+    use super::LobeSpectrum::*;
     let s = si();
     let rc = rough_conductor(MicrofacetType::Ggx, 0.2, 0.4, true);
-    assert_eq!(rc.lobe_spectrum(&s), super::LobeSpectrum::Microfacet { alpha_u: 0.2, alpha_v: 0.4 });
+    let ggx = MicrofacetType::Ggx;
+    assert_eq!(rc.lobe_spectrum(&s, BsdfFlags::GLOSSY_REFLECTION), Microfacet { distribution: ggx, alpha_u: 0.2, alpha_v: 0.4 });
+    // Alphas are clamped to 1e-4 as the BSDF evaluates them.
     let rd = rough_dielectric(MicrofacetType::Ggx, 0.0, 0.0, true, 1.5);
-    assert_eq!(rd.lobe_spectrum(&s), super::LobeSpectrum::Microfacet { alpha_u: 1e-4, alpha_v: 1e-4 });
+    let (a, eta) = (1e-4, 1.5);
+    assert_eq!(rd.lobe_spectrum(&s, BsdfFlags::GLOSSY_REFLECTION), Microfacet { distribution: ggx, alpha_u: a, alpha_v: a });
+    let t = MicrofacetTransmission { distribution: ggx, alpha_u: a, alpha_v: a, eta };
+    assert_eq!(rd.lobe_spectrum(&s, BsdfFlags::GLOSSY_TRANSMISSION), t);
     let d = Dielectric { eta: 1.5, specular_reflectance: None, specular_transmittance: None };
-    assert_eq!(d.lobe_spectrum(&s), super::LobeSpectrum::Specular);
+    assert_eq!(d.lobe_spectrum(&s, BsdfFlags::DELTA_TRANSMISSION), Specular);
+    assert_eq!(d.lobe_spectrum(&s, BsdfFlags::DELTA_REFLECTION), Specular);
 }
 

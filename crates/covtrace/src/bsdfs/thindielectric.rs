@@ -72,7 +72,7 @@ impl Bsdf for ThinDielectric {
         let r = self.reflectance(1.0);
         opt_eval(&self.specular_reflectance, si) * r + opt_eval(&self.specular_transmittance, si) * (1.0 - r)
     }
-    fn lobe_spectrum(&self, _: &SurfaceInteraction) -> LobeSpectrum {
+    fn lobe_spectrum(&self, _: &SurfaceInteraction, _: BsdfFlags) -> LobeSpectrum {
         LobeSpectrum::Specular
     }
 }

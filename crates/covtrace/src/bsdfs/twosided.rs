@@ -84,8 +84,12 @@ impl Bsdf for TwoSided {
         // Seen from the side the path arrives on.
         if si.wi_world.dot(si.sh_frame.n) < 0.0 { self.back.albedo(si) } else { self.front.albedo(si) }
     }
-    fn lobe_spectrum(&self, si: &SurfaceInteraction) -> LobeSpectrum {
-        if si.wi_world.dot(si.sh_frame.n) < 0.0 { self.back.lobe_spectrum(si) } else { self.front.lobe_spectrum(si) }
+    fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
+        if si.wi_world.dot(si.sh_frame.n) < 0.0 {
+            self.back.lobe_spectrum(si, sampled)
+        } else {
+            self.front.lobe_spectrum(si, sampled)
+        }
     }
 }
 
