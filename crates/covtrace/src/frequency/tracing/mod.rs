@@ -288,7 +288,8 @@ impl<'a> Tracer<'a> {
             };
             path.verts[kv] = Some(vertex);
             let flags = bsdf.flags();
-            let lobe = bsdf.lobe_spectrum(&si);
+            // Connections to emitters go through every smooth lobe (delta lobes cannot connect).
+            let lobe = bsdf.lobe_spectrum(&si, BsdfFlags(flags.0 & BsdfFlags::SMOOTH.0));
 
             if flags.has(BsdfFlags::SMOOTH) {
                 let u = sampler.next_2d();
@@ -335,7 +336,7 @@ impl<'a> Tracer<'a> {
             } else if bs.lobe.has(BsdfFlags::DELTA) {
                 Scattering::Delta
             } else {
-                Scattering::Smooth(lobe)
+                Scattering::Smooth(bsdf.lobe_spectrum(&si, bs.lobe))
             };
             let d = si.sh_frame.to_world(bs.wo);
             ray = Ray::new(si.spawn_origin(d), d, ray.time);

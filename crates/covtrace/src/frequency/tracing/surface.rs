@@ -110,7 +110,7 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
             let spectrum = match lobe {
                 LobeSpectrum::Diffuse => BrdfSpectrum::diffuse(),
                 LobeSpectrum::Phong { exponent } => BrdfSpectrum::phong(exponent as f64),
-                LobeSpectrum::Microfacet { alpha_u, alpha_v } => {
+                LobeSpectrum::Microfacet { alpha_u, alpha_v, .. } | LobeSpectrum::MicrofacetTransmission { alpha_u, alpha_v, .. } => {
                     BrdfSpectrum::half_angle(&half_vector_cov(alpha_u as f64, alpha_v as f64, v, &c.frame), cos_d)
                 }
                 LobeSpectrum::Specular => BrdfSpectrum::specular(),
@@ -126,7 +126,7 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
             let spectrum = match lobe {
                 LobeSpectrum::Diffuse => BrdfSpectrum::diffuse(),
                 LobeSpectrum::Phong { exponent } => BrdfSpectrum::phong(exponent as f64),
-                LobeSpectrum::Microfacet { alpha_u, alpha_v } => {
+                LobeSpectrum::Microfacet { alpha_u, alpha_v, .. } | LobeSpectrum::MicrofacetTransmission { alpha_u, alpha_v, .. } => {
                     // Generalised half vector h ∝ −(η_i ω_i + η_o ω_o), both directions leaving the surface.
                     let g = lin(eta_i, neg(w_in), eta_t, w_out);
                     let len = dot(g, g).sqrt().max(1e-6);
