@@ -1,5 +1,7 @@
 //! Occlusion estimation for covariance tracing (thesis §4.3): what a path segment's occluders look like,
 //! as the non-planar wedge occluder of 3.30 (`Covariance::occlude_wedge`) needs it.
+pub mod dda;
+
 use crate::frequency::covariance::Vec3d;
 
 /// The occluders near one segment (the "occlusion window" of §4.3.2).

@@ -1,0 +1,243 @@
+//! Voxel traversal of a segment (Amanatides & Woo 1987, "A fast voxel traversal algorithm for ray
+//! tracing"): the voxels a segment passes through, in order, each with the parameter interval spent in it.
+use crate::frequency::covariance::Vec3d;
+
+/// A regular grid of cubic voxels: voxel `(i, j, k)` spans `origin + [i, i+1)·h` (and likewise in y, z).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridGeom {
+    pub origin: Vec3d,
+    /// Voxel edge length (scene units).
+    pub h: f64,
+    pub dims: [u32; 3],
+}
+
+impl GridGeom {
+    pub fn voxel_count(&self) -> usize {
+        self.dims.iter().map(|&d| d as usize).product()
+    }
+    /// The voxel containing `p`, or None outside the grid.
+    #[inline]
+    pub fn voxel_of(&self, p: Vec3d) -> Option<[u32; 3]> {
+        let mut c = [0u32; 3];
+        for a in 0..3 {
+            let f = ((p[a] - self.origin[a]) / self.h).floor();
+            if !(f >= 0.0 && f < self.dims[a] as f64) {
+                return None;
+            }
+            c[a] = f as u32;
+        }
+        Some(c)
+    }
+    #[inline]
+    pub fn center(&self, c: [u32; 3]) -> Vec3d {
+        [0, 1, 2].map(|a| self.origin[a] + (c[a] as f64 + 0.5) * self.h)
+    }
+    /// The grid's far corner.
+    pub fn max_corner(&self) -> Vec3d {
+        [0, 1, 2].map(|a| self.origin[a] + self.dims[a] as f64 * self.h)
+    }
+    /// The part `[s0, s1] ∩ [lo, hi]` of the line `o + s·d` inside the grid box (slab test), if not empty.
+    pub fn clip(&self, o: Vec3d, d: Vec3d, lo: f64, hi: f64) -> Option<(f64, f64)> {
+        let (mut s0, mut s1) = (lo, hi);
+        let top = self.max_corner();
+        for a in 0..3 {
+            if d[a] == 0.0 {
+                if o[a] < self.origin[a] || o[a] >= top[a] {
+                    return None;
+                }
+                continue;
+            }
+            let inv = 1.0 / d[a];
+            let (mut ta, mut tb) = ((self.origin[a] - o[a]) * inv, (top[a] - o[a]) * inv);
+            if ta > tb {
+                std::mem::swap(&mut ta, &mut tb);
+            }
+            s0 = s0.max(ta);
+            s1 = s1.min(tb);
+        }
+        if s0 < s1 { Some((s0, s1)) } else { None }
+    }
+}
+
+/// One step of a traversal: the voxel and the parameter interval `[enter, exit]` of the segment inside it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DdaStep {
+    pub voxel: [u32; 3],
+    pub enter: f64,
+    pub exit: f64,
+}
+
+/// Iterator over the voxels of `o + s·d`, `s ∈ [s0, s1]`, in order of increasing `s`. Intervals are
+/// contiguous and of positive length (a pass exactly through an edge or corner yields no empty step).
+#[derive(Clone, Debug)]
+pub struct Dda {
+    geom: GridGeom,
+    o: Vec3d,
+    d: Vec3d,
+    cell: [i64; 3],
+    step: [i64; 3],
+    s: f64,
+    end: f64,
+}
+
+impl Dda {
+    pub fn new(geom: &GridGeom, o: Vec3d, d: Vec3d, s0: f64, s1: f64) -> Dda {
+        let mut dda = Dda { geom: *geom, o, d, cell: [0; 3], step: [0; 3], s: 0.0, end: -1.0 };
+        let Some((a, b)) = geom.clip(o, d, s0, s1) else {
+            return dda;
+        };
+        dda.s = a;
+        dda.end = b;
+        // The voxel at the interval's midpoint side of the entry: robust when the entry lies on a face.
+        let probe = a + (b - a).min(geom.h) * 1e-9;
+        for k in 0..3 {
+            let x = ((o[k] + probe * d[k] - geom.origin[k]) / geom.h).floor() as i64;
+            dda.cell[k] = x.clamp(0, geom.dims[k] as i64 - 1);
+            dda.step[k] = if d[k] > 0.0 {
+                1
+            } else if d[k] < 0.0 {
+                -1
+            } else {
+                0
+            };
+        }
+        dda
+    }
+
+    /// Parameter at which the segment leaves the current cell through axis `k`'s next face.
+    #[inline]
+    fn boundary(&self, k: usize) -> f64 {
+        if self.step[k] == 0 {
+            return f64::INFINITY;
+        }
+        let face = self.cell[k] + if self.step[k] > 0 { 1 } else { 0 };
+        (self.geom.origin[k] + face as f64 * self.geom.h - self.o[k]) / self.d[k]
+    }
+}
+
+impl Iterator for Dda {
+    type Item = DdaStep;
+    #[inline]
+    fn next(&mut self) -> Option<DdaStep> {
+        loop {
+            if !(self.s < self.end) {
+                return None;
+            }
+            let t = [self.boundary(0), self.boundary(1), self.boundary(2)];
+            let k = if t[0] <= t[1] && t[0] <= t[2] {
+                0
+            } else if t[1] <= t[2] {
+                1
+            } else {
+                2
+            };
+            let exit = t[k].min(self.end);
+            let voxel = [self.cell[0] as u32, self.cell[1] as u32, self.cell[2] as u32];
+            let enter = self.s;
+            self.s = exit.max(enter);
+            if t[k] < self.end {
+                self.cell[k] += self.step[k];
+                if self.cell[k] < 0 || self.cell[k] >= self.geom.dims[k] as i64 {
+                    self.end = self.s;
+                }
+            } else {
+                self.end = self.s;
+            }
+            if exit > enter {
+                return Some(DdaStep { voxel, enter, exit });
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::samplers::hash::{mix64, to_unit};
+
+    fn rnd(k: &mut u64) -> f64 {
+        *k = k.wrapping_add(1);
+        to_unit(mix64(*k) as u32) as f64
+    }
+
+    /// Random segments (inside, crossing and missing a non-cubic grid, some axis-aligned): the DDA's steps
+    /// are contiguous, cover exactly the clipped segment, each step's midpoint lies in its voxel, and the
+    /// set of voxels equals the set found by brute force (the voxel of each of 20000 points spread along
+    /// the segment), apart from voxels crossed for less than the brute-force spacing, which must then lie
+    /// next to a neighbouring step.
+    #[test]
+    fn dda_visits_the_voxels_of_a_sampled_segment() {
+        let geom = GridGeom { origin: [-1.0, 0.5, 2.0], h: 0.25, dims: [7, 5, 9] };
+        let top = geom.max_corner();
+        let mut k = 12345u64;
+        let mut visited_total = 0;
+        for case in 0..300 {
+            let mut p = [0.0; 3];
+            let mut q = [0.0; 3];
+            for a in 0..3 {
+                let (lo, hi) = (geom.origin[a] - 0.5, top[a] + 0.5);
+                p[a] = lo + (hi - lo) * rnd(&mut k);
+                q[a] = lo + (hi - lo) * rnd(&mut k);
+            }
+            if case % 10 == 0 {
+                q[1] = p[1]; // parallel to a plane
+            }
+            if case % 20 == 0 {
+                q[2] = p[2]; // parallel to an axis
+            }
+            let diff = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+            let len = (diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]).sqrt();
+            let d = diff.map(|x| x / len);
+            let steps: Vec<DdaStep> = Dda::new(&geom, p, d, 0.0, len).collect();
+            let clip = geom.clip(p, d, 0.0, len);
+            match clip {
+                None => assert!(steps.is_empty(), "case {case}: steps outside the grid"),
+                Some((a, b)) => {
+                    assert!(!steps.is_empty(), "case {case}");
+                    assert!((steps[0].enter - a).abs() < 1e-12 && (steps[steps.len() - 1].exit - b).abs() < 1e-12);
+                    for w in steps.windows(2) {
+                        assert_eq!(w[0].exit, w[1].enter, "case {case}: gap");
+                        let dist: u32 = (0..3).map(|i| w[0].voxel[i].abs_diff(w[1].voxel[i])).sum();
+                        assert_eq!(dist, 1, "case {case}: consecutive voxels must share a face");
+                    }
+                    for s in &steps {
+                        let m = (s.enter + s.exit) / 2.0;
+                        let pm = [0, 1, 2].map(|i| p[i] + m * d[i]);
+                        assert_eq!(geom.voxel_of(pm), Some(s.voxel), "case {case}: midpoint outside its voxel");
+                    }
+                    let n = 20000;
+                    let spacing = len / n as f64;
+                    let mut brute = std::collections::BTreeSet::new();
+                    for i in 0..n {
+                        let s = (i as f64 + 0.5) * spacing;
+                        if let Some(v) = geom.voxel_of([0, 1, 2].map(|j| p[j] + s * d[j])) {
+                            brute.insert(v);
+                            let st = steps.iter().find(|st| st.voxel == v).expect("sampled voxel not visited");
+                            assert!(s >= st.enter - 1e-9 && s <= st.exit + 1e-9, "case {case}: sample outside its step");
+                        }
+                    }
+                    for s in &steps {
+                        if s.exit - s.enter > 2.0 * spacing {
+                            assert!(brute.contains(&s.voxel), "case {case}: visited voxel not on the segment");
+                        }
+                    }
+                    visited_total += steps.len();
+                }
+            }
+        }
+        assert!(visited_total > 1000, "the random segments must exercise the traversal ({visited_total})");
+    }
+
+    /// A segment along a grid line through voxel corners: no zero-length steps, each voxel once.
+    #[test]
+    fn dda_through_corners() {
+        let geom = GridGeom { origin: [0.0; 3], h: 1.0, dims: [4, 4, 4] };
+        let r = 1.0 / 3f64.sqrt();
+        let steps: Vec<DdaStep> = Dda::new(&geom, [0.0; 3], [r, r, r], 0.0, 10.0).collect();
+        let voxels: Vec<[u32; 3]> = steps.iter().map(|s| s.voxel).collect();
+        assert_eq!(voxels, vec![[0, 0, 0], [1, 1, 1], [2, 2, 2], [3, 3, 3]]);
+        for s in &steps {
+            assert!((s.exit - s.enter - 3f64.sqrt()).abs() < 1e-9);
+        }
+    }
+}
