@@ -276,6 +276,8 @@ pub struct Geometry {
     objects: Vec<Object>,
     analytic: Vec<Analytic>,
     instances: Vec<(u32, AnimatedTransform)>,
+    /// Shapegroup members (global shape indices), as given to `build`.
+    groups: Vec<Vec<u32>>,
     shutter: (f32, f32),
     stats: GeometryStats,
 }
@@ -425,6 +427,7 @@ impl Geometry {
         };
 
         // Object-level BVHs: shapegroups first, then one per animated shape.
+        let groups: Vec<Vec<u32>> = groups.iter().map(|g| g.iter().copied().filter(|&s| (s as usize) < n).collect()).collect();
         let mut blas_members: Vec<Vec<u32>> =
             groups.iter().map(|g| g.iter().copied().filter(|&s| (s as usize) < n).collect()).collect();
         let animated: Vec<u32> = (0..n as u32).filter(|&s| info[s as usize].placement == Placement::Animated).collect();
@@ -490,7 +493,7 @@ impl Geometry {
             memory_bytes,
             build_seconds: 0.0,
         };
-        let mut g = Geometry { shapes, info, top, blases, objects, analytic, instances, shutter, stats };
+        let mut g = Geometry { shapes, info, top, blases, objects, analytic, instances, groups, shutter, stats };
         g.stats.build_seconds = start.elapsed().as_secs_f64();
         g
     }
@@ -510,6 +513,18 @@ impl Geometry {
     }
     pub fn shutter(&self) -> (f32, f32) {
         self.shutter
+    }
+    /// Instances as (shapegroup index, to_world); a group's shapes are in group space.
+    pub fn instances(&self) -> &[(u32, AnimatedTransform)] {
+        &self.instances
+    }
+    /// The shapes of shapegroup `g` (reachable only through instances).
+    pub fn group(&self, g: u32) -> &[u32] {
+        self.groups.get(g as usize).map(|v| &v[..]).unwrap_or(&[])
+    }
+    /// Whether a shape belongs to a shapegroup (then `sample_position` gives group-space points).
+    pub fn is_grouped(&self, shape: u32) -> bool {
+        self.info[shape as usize].placement == Placement::Grouped
     }
 
     /// Closest hit with t in (0, ray.t_max).

@@ -1,8 +1,32 @@
 //! Occlusion estimation for covariance tracing (thesis §4.3): what a path segment's occluders look like,
 //! as the non-planar wedge occluder of 3.30 (`Covariance::occlude_wedge`) needs it.
+//!
+//! [`build_occlusion_grid`] builds either voxel grid of §4.3.2 ([`GridKind::Normal`]: a Gaussian of
+//! normals per voxel, eq. 4.32; [`GridKind::Cone`]: a bi-cone of normals per voxel) by area-sampling
+//! every surface of the scene ([`sampling`]), and answers [`OcclusionField`] queries by marching the
+//! segment through the grid ([`dda`], Amanatides & Woo). Per occluding voxel, its sample closest to the
+//! voxel centre stands for the occluder: projected on the segment it gives the window's `t`, and its offset
+//! from the segment along the occluder's normal gives `d`; the window is the union over voxels (nearest and
+//! farthest `t`, smallest `d` with that voxel's edge normal).
+//!
+//! Moving shapes are binned by time: the shutter is split into [`GridParams::time_bins`] bins and each
+//! moving shape is sampled, at times spread over each bin, into that bin's own layer; a query at time `t`
+//! sees the static layer and the layer of the bin containing `t`. A moving occluder is thus found where it
+//! is at `t`, up to its motion within one bin (the bin's swept region).
+pub mod cone;
 pub mod dda;
+pub mod normal;
+mod sampling;
+#[cfg(test)]
+mod tests;
+mod voxels;
+
+pub use voxels::GridStats;
 
 use crate::frequency::covariance::Vec3d;
+use crate::geometry::Geometry;
+use crate::scene::Scene;
+use voxels::VoxelGrid;
 
 /// The occluders near one segment (the "occlusion window" of §4.3.2).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -31,4 +55,159 @@ impl OcclusionField for NoOcclusion {
     fn occlusion(&self, _: Vec3d, _: Vec3d, _: f64, _: f64) -> Option<OcclusionWindow> {
         None
     }
+}
+
+/// Which grid of §4.3.2.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GridKind {
+    Normal,
+    Cone,
+}
+
+impl GridKind {
+    /// `normal` or `cone` (the CLI's `--grid` values).
+    pub fn parse(s: &str) -> crate::Result<GridKind> {
+        match s {
+            "normal" => Ok(GridKind::Normal),
+            "cone" => Ok(GridKind::Cone),
+            _ => crate::bail!("occlusion grid '{s}': expected 'normal' or 'cone'"),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            GridKind::Normal => "normal",
+            GridKind::Cone => "cone",
+        }
+    }
+}
+
+/// Largest accepted resolution (voxels along the longest axis of the scene's bounds).
+pub const MAX_RESOLUTION: u32 = 1024;
+
+/// Construction parameters beyond kind, resolution and seed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridParams {
+    /// Surface samples per voxel face area `h²` of surface (rims: per voxel length `h`).
+    pub samples_per_voxel: f64,
+    /// Time bins over the shutter for moving shapes (ignored when nothing moves).
+    pub time_bins: u32,
+    /// Normal grid: a voxel occludes a ray when the largest eigenvalue of its sliced normal covariance
+    /// (eq. 4.32, in units of the trace of `Σ_N`) exceeds this.
+    pub normal_threshold: f64,
+    /// Cap on the number of surface samples; `samples_per_voxel` is lowered to fit (reported in the stats).
+    pub max_samples: u64,
+}
+
+impl Default for GridParams {
+    fn default() -> Self {
+        GridParams { samples_per_voxel: 16.0, time_bins: 8, normal_threshold: 1e-3, max_samples: 1 << 26 }
+    }
+}
+
+#[derive(Debug)]
+enum Inner {
+    Normal(VoxelGrid<normal::NormalVoxel>),
+    Cone(VoxelGrid<cone::ConeVoxel>),
+}
+
+/// A built occlusion grid; use it as `&dyn OcclusionField`.
+#[derive(Debug)]
+pub struct OcclusionGrid {
+    kind: GridKind,
+    inner: Inner,
+    stats: GridStats,
+}
+
+impl OcclusionGrid {
+    pub fn kind(&self) -> GridKind {
+        self.kind
+    }
+    pub fn stats(&self) -> GridStats {
+        self.stats
+    }
+    /// The grid's voxels (origin, voxel size, dimensions).
+    pub fn geom(&self) -> dda::GridGeom {
+        match &self.inner {
+            Inner::Normal(g) => g.geom,
+            Inner::Cone(g) => g.geom,
+        }
+    }
+}
+
+impl OcclusionField for OcclusionGrid {
+    #[inline]
+    fn occlusion(&self, origin: Vec3d, dir: Vec3d, length: f64, time: f64) -> Option<OcclusionWindow> {
+        match &self.inner {
+            Inner::Normal(g) => g.occlusion(origin, dir, length, time),
+            Inner::Cone(g) => g.occlusion(origin, dir, length, time),
+        }
+    }
+}
+
+/// Builds the occlusion grid of `kind` over the scene's bounds with `resolution` voxels along the longest
+/// axis, with default [`GridParams`]; deterministic for a seed.
+pub fn build_occlusion_grid(scene: &Scene, kind: GridKind, resolution: u32, seed: u64) -> crate::Result<OcclusionGrid> {
+    build_occlusion_grid_with(&scene.geometry, kind, resolution, seed, &GridParams::default())
+}
+
+/// [`build_occlusion_grid`] from the geometry alone, with explicit parameters.
+pub fn build_occlusion_grid_with(
+    geometry: &Geometry,
+    kind: GridKind,
+    resolution: u32,
+    seed: u64,
+    params: &GridParams,
+) -> crate::Result<OcclusionGrid> {
+    let start = std::time::Instant::now();
+    if !(1..=MAX_RESOLUTION).contains(&resolution) {
+        crate::bail!("occlusion grid resolution {resolution}: expected 1 to {MAX_RESOLUTION} voxels along the longest axis of the scene");
+    }
+    let spv = params.samples_per_voxel;
+    if !(spv.is_finite() && spv > 0.0 && spv <= 1e4) {
+        crate::bail!("occlusion grid: samples per voxel {spv}: expected a number in (0, 10000]");
+    }
+    if !(1..=1024).contains(&params.time_bins) {
+        crate::bail!("occlusion grid: {} time bins: expected 1 to 1024", params.time_bins);
+    }
+    if !(params.normal_threshold >= 0.0 && params.normal_threshold < 1.0) {
+        crate::bail!("occlusion grid: normal threshold {}: expected a number in [0, 1)", params.normal_threshold);
+    }
+    if !(1..=1u64 << 31).contains(&params.max_samples) {
+        crate::bail!("occlusion grid: sample budget {}: expected 1 to 2^31", params.max_samples);
+    }
+    let b = geometry.bbox();
+    let (lo, hi) = if b.is_valid() {
+        ([b.min.x, b.min.y, b.min.z].map(|x| x as f64), [b.max.x, b.max.y, b.max.z].map(|x| x as f64))
+    } else {
+        ([-1.0; 3], [1.0; 3])
+    };
+    if !lo.iter().chain(&hi).all(|x| x.is_finite()) {
+        crate::bail!("occlusion grid: the scene's bounds are not finite");
+    }
+    let longest = (0..3).map(|a| hi[a] - lo[a]).fold(0.0f64, f64::max);
+    let pad = longest * 1e-3 + 1e-6 * (1.0 + lo.iter().chain(&hi).fold(0.0f64, |m, x| m.max(x.abs())));
+    let h = (longest + 2.0 * pad) / resolution as f64;
+    let dims = [0, 1, 2].map(|a| (((hi[a] - lo[a] + 2.0 * pad) / h).ceil() as u32).clamp(1, resolution));
+    let geom = dda::GridGeom { origin: lo.map(|x| x - pad), h, dims };
+    let mut per_area = spv / (h * h);
+    let mut sampler = sampling::SurfaceSampler::new(geometry, per_area, h, params.time_bins, seed);
+    if sampler.total() > params.max_samples {
+        per_area *= params.max_samples as f64 / sampler.total() as f64;
+        sampler = sampling::SurfaceSampler::new(geometry, per_area, h, params.time_bins, seed);
+    }
+    let (o, c) = geometry.shutter();
+    let shutter = (o as f64, c as f64);
+    let (inner, mut stats) = match kind {
+        GridKind::Normal => {
+            let (g, s) = VoxelGrid::build(&sampler, geom, shutter, params.normal_threshold);
+            (Inner::Normal(g), s)
+        }
+        GridKind::Cone => {
+            let (g, s) = VoxelGrid::build(&sampler, geom, shutter, params.normal_threshold);
+            (Inner::Cone(g), s)
+        }
+    };
+    stats.samples_per_voxel = per_area * h * h;
+    stats.build_seconds = start.elapsed().as_secs_f64();
+    Ok(OcclusionGrid { kind, inner, stats })
 }

@@ -1,0 +1,246 @@
+//! Behaviour of the occlusion grids against the exact geometry of hand-built scenes.
+use super::*;
+use crate::geometry::{Mesh, ShapeDesc, ShapeKind};
+use crate::math::{vec3, AnimatedTransform, Transform, Vec3};
+use std::sync::Arc;
+
+fn shape(kind: ShapeKind, to_world: AnimatedTransform) -> ShapeDesc {
+    ShapeDesc { kind, to_world, flip_normals: false, face_normals: false }
+}
+
+fn fixed(t: Transform) -> AnimatedTransform {
+    AnimatedTransform::fixed(t)
+}
+
+/// An axis-aligned closed box mesh of half-size `r` around `c` (outward normals).
+fn cube(c: Vec3, r: f32) -> ShapeKind {
+    let mut positions = Vec::new();
+    for i in 0..8 {
+        let s = |b: usize| if i >> b & 1 == 1 { r } else { -r };
+        positions.push(c + vec3(s(0), s(1), s(2)));
+    }
+    // Faces as quads of corner indices (bit 0: x, bit 1: y, bit 2: z), counter-clockwise seen from outside.
+    let quads = [[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4], [2, 6, 7, 3], [0, 2, 3, 1], [4, 5, 7, 6]];
+    let mut indices = Vec::new();
+    for q in quads {
+        indices.push([q[0], q[1], q[2]]);
+        indices.push([q[0], q[2], q[3]]);
+    }
+    ShapeKind::Mesh(Arc::new(Mesh { positions, indices, ..Default::default() }))
+}
+
+/// A floor rectangle of half-size `r` at height `y`, facing +y (it also sets the scene bounds).
+fn floor(y: f64, r: f64) -> ShapeDesc {
+    let t = Transform::translate([0.0, y, 0.0])
+        .compose(&Transform::rotate([1.0, 0.0, 0.0], -90.0).unwrap())
+        .compose(&Transform::scale([r, r, r]).unwrap());
+    shape(ShapeKind::Rectangle, fixed(t))
+}
+
+fn build(shapes: Vec<ShapeDesc>, shutter: (f32, f32), kind: GridKind, res: u32) -> OcclusionGrid {
+    let g = Geometry::build(shapes, Vec::new(), Vec::new(), shutter);
+    build_occlusion_grid_with(&g, kind, res, 7, &GridParams::default()).unwrap()
+}
+
+fn seg(a: Vec3d, b: Vec3d) -> (Vec3d, Vec3d, f64) {
+    let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    (a, d.map(|x| x / l), l)
+}
+
+/// Top of the voxel layer (along axis `a`) containing coordinate `x`.
+fn layer_top(geom: &dda::GridGeom, a: usize, x: f64) -> f64 {
+    geom.origin[a] + (((x - geom.origin[a]) / geom.h).floor() + 1.0) * geom.h
+}
+
+/// A segment passing 0.5·(distance to the next voxel face) beside the +z face of a cube, parallel to it:
+/// both grids find the cube between the segment's end points with t within a voxel diagonal of the exact
+/// [1.5, 2.5], d within a voxel of the exact distance, and the edge normal pointing from the face to the
+/// segment (+z). Moved two voxels away from the face, the segment is beside nothing.
+#[test]
+fn blocker_between_two_points_is_found() {
+    for kind in [GridKind::Normal, GridKind::Cone] {
+        let grid = build(vec![shape(cube(Vec3::ZERO, 0.5), fixed(Transform::IDENTITY)), floor(-2.0, 3.0)], (0.0, 0.0), kind, 32);
+        let geom = grid.geom();
+        let h = geom.h;
+        let top = layer_top(&geom, 2, 0.5);
+        let z = 0.5 + 0.5 * (top - 0.5);
+        let exact_d = z - 0.5;
+        let (o, d, l) = seg([-2.0, 0.1, z], [2.0, 0.1, z]);
+        let w = grid.occlusion(o, d, l, 0.0).unwrap_or_else(|| panic!("{kind:?}: the cube beside the segment is missed"));
+        let diag = h * 3f64.sqrt();
+        assert!((w.t_min - 1.5).abs() <= diag && (w.t_max - 2.5).abs() <= diag, "{kind:?}: {w:?}, h = {h}");
+        assert!(w.distance >= 0.0 && (w.distance - exact_d).abs() <= h, "{kind:?}: d {} vs {exact_d} (h {h})", w.distance);
+        assert!(w.edge_normal[2] > 0.9, "{kind:?}: edge normal {:?}", w.edge_normal);
+        let n = w.edge_normal;
+        assert!((n[0] * n[0] + n[1] * n[1] + n[2] * n[2] - 1.0).abs() < 1e-9 && (n[0] * d[0]).abs() < 1e-9);
+
+        let z2 = top + 1.5 * h;
+        let (o, d, l) = seg([-2.0, 0.1, z2], [2.0, 0.1, z2]);
+        assert_eq!(grid.occlusion(o, d, l, 0.0), None, "{kind:?}: a segment two voxels beside the cube");
+        // Free space above the floor.
+        let (o, d, l) = seg([-2.5, -1.0, -2.5], [2.5, -1.2, 2.5]);
+        assert_eq!(grid.occlusion(o, d, l, 0.0), None, "{kind:?}: free space");
+        // A segment leaving the floor at 45° and ending on the cube's -x face: the surfaces at its ends are
+        // not occluders (flat surfaces: no leaking for either grid).
+        let (o, d, l) = seg([-2.5, -2.0, 0.1], [-0.5, 0.0, 0.1]);
+        assert_eq!(grid.occlusion(o, d, l, 0.0), None, "{kind:?}: the segment's own end surfaces");
+    }
+}
+
+/// A flat square blocker seen face-on (its faces' normals along the segment): only its rim occludes, and
+/// a segment passing beside the rim finds it with the edge normal pointing outward in the square's plane.
+#[test]
+fn flat_blocker_seen_face_on_is_found_by_its_rim() {
+    for kind in [GridKind::Normal, GridKind::Cone] {
+        let sq = shape(ShapeKind::Rectangle, fixed(Transform::scale([0.5, 0.5, 0.5]).unwrap()));
+        let grid = build(vec![sq, floor(-2.0, 3.0)], (0.0, 0.0), kind, 32);
+        let geom = grid.geom();
+        let x = 0.5 + 0.5 * (layer_top(&geom, 0, 0.5) - 0.5);
+        let (o, d, l) = seg([x, 0.05, -1.0], [x, 0.05, 1.0]);
+        let w = grid.occlusion(o, d, l, 0.0).unwrap_or_else(|| panic!("{kind:?}: rim missed"));
+        assert!((w.t_min - 1.0).abs() <= geom.h * 1.8 && (w.t_max - 1.0).abs() <= geom.h * 1.8, "{kind:?}: {w:?}");
+        assert!((w.distance - (x - 0.5)).abs() <= geom.h, "{kind:?}: {w:?}");
+        assert!(w.edge_normal[0] > 0.8, "{kind:?}: {w:?}");
+        // Through the middle of the square's face-on voxels, far from the rim: no occluder (the segment
+        // would be blocked; the grid does not report the face itself).
+        let (o, d, l) = seg([0.01, 0.02, -1.0], [0.01, 0.02, 1.0]);
+        assert_eq!(grid.occlusion(o, d, l, 0.0), None, "{kind:?}");
+    }
+}
+
+/// A cube moving along x over the shutter: a segment beside its position at t = 0.94 finds it at that
+/// time and not at t = 0.06, when the cube is 2.6 units away; a segment beside its t = 0.06 position
+/// finds it only at t = 0.06.
+#[test]
+fn moving_occluder_is_found_where_it_is_at_the_query_time() {
+    for kind in [GridKind::Normal, GridKind::Cone] {
+        let motion = AnimatedTransform::new(vec![
+            (0.0, Transform::translate([-1.5, 0.0, 0.0])),
+            (1.0, Transform::translate([1.5, 0.0, 0.0])),
+        ]);
+        let grid = build(vec![shape(cube(Vec3::ZERO, 0.3), motion), floor(-2.0, 3.0)], (0.0, 1.0), kind, 32);
+        assert_eq!(grid.stats().time_bins, 8);
+        let geom = grid.geom();
+        let z = 0.3 + 0.5 * (layer_top(&geom, 2, 0.3) - 0.3);
+        for (x, t_at, t_away) in [(1.32, 0.94, 0.06), (-1.32, 0.06, 0.94)] {
+            let (o, d, l) = seg([x, -1.5, z], [x, 1.5, z]);
+            let w = grid.occlusion(o, d, l, t_at).unwrap_or_else(|| panic!("{kind:?}: moving cube missed at {t_at}"));
+            assert!((w.t_min - 1.2).abs() < 2.0 * geom.h && (w.t_max - 1.8).abs() < 2.0 * geom.h, "{kind:?}: {w:?}");
+            assert!(w.edge_normal[2] > 0.9, "{kind:?}: {w:?}");
+            assert_eq!(grid.occlusion(o, d, l, t_away), None, "{kind:?}: the cube's old position at {t_away}");
+        }
+    }
+}
+
+/// Fig. 4.11: segments leaving a diffuse sphere toward directions above the local horizon (elevation at
+/// least 15°, uniform over that solid angle, 4000 segments of length 0.5 from area-uniform points). The
+/// normal grid's Gaussian leaks into the tangent plane of these rays (spurious self-occlusion); the cone
+/// grid's bi-cone does not. Measured at 32³ (h/r ≈ 1/16): see the printed counts.
+#[test]
+fn cone_grid_removes_the_self_occlusion_of_the_normal_grid() {
+    let sphere = || shape(ShapeKind::Sphere { center: Vec3::ZERO, radius: 1.0 }, fixed(Transform::IDENTITY));
+    let normal = build(vec![sphere()], (0.0, 0.0), GridKind::Normal, 32);
+    let cone = build(vec![sphere()], (0.0, 0.0), GridKind::Cone, 32);
+    let (counts, n) = self_occlusion_counts(&[&normal, &cone], 0.5, |k| {
+        // Area-uniform point on the unit sphere.
+        let z = 1.0 - 2.0 * k[0];
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        let phi = std::f64::consts::TAU * k[1];
+        let p = [r * phi.cos(), r * phi.sin(), z];
+        (p, p)
+    });
+    println!("sphere, 32³: segments above the horizon reported occluded: normal grid {} / {n}, cone grid {} / {n}", counts[0], counts[1]);
+    assert!(counts[0] as f64 > 0.1 * n as f64, "the normal grid should show self-occlusion: {}", counts[0]);
+    assert!((counts[1] as f64) < 0.01 * n as f64, "the cone grid should remove it: {}", counts[1]);
+}
+
+/// Counts of segments reported occluded per grid; `surface(u)` gives a point and its unit normal.
+fn self_occlusion_counts(
+    grids: &[&OcclusionGrid],
+    len: f64,
+    surface: impl Fn([f64; 2]) -> (Vec3d, Vec3d),
+) -> (Vec<usize>, usize) {
+    use crate::samplers::hash::{mix64, to_unit};
+    let n = 4000;
+    let mut counts = vec![0; grids.len()];
+    let cos_max = (75f64).to_radians().cos();
+    for i in 0..n {
+        let r = |k: u64| to_unit((mix64(i as u64 * 8 + k) >> 16) as u32) as f64;
+        let (p, nrm) = surface([r(0), r(1)]);
+        // Uniform over the cap cos θ ∈ [cos 75°, 1] around the normal.
+        let c = 1.0 - r(2) * (1.0 - cos_max);
+        let s = (1.0 - c * c).max(0.0).sqrt();
+        let phi = std::f64::consts::TAU * r(3);
+        let (u, v) = super::sampling::basis(nrm);
+        let d = [0, 1, 2].map(|k| c * nrm[k] + s * (phi.cos() * u[k] + phi.sin() * v[k]));
+        for (g, cnt) in grids.iter().zip(counts.iter_mut()) {
+            if g.occlusion(p, d, len, 0.0).is_some() {
+                *cnt += 1;
+            }
+        }
+    }
+    (counts, n)
+}
+
+/// The bunny (mesh, if the shared scenes are present): the same measurement with segments of three voxels.
+/// The bunny has concave regions where occlusion above the horizon is real, so only the ordering is
+/// asserted.
+#[test]
+fn bunny_self_occlusion_counts() {
+    let Some(dir) = crate::testing::shared_dir("the bunny mesh") else { return };
+    let path = dir.join("scenes/mitsuba-data/common/meshes/bunny.ply");
+    let xml = format!(r#"<scene version="3.0.0"><shape type="ply"><string name="filename" value="{}"/></shape></scene>"#, path.display());
+    let scene = crate::scene::load_str(&xml, std::path::Path::new("bunny.xml"), &[]).unwrap();
+    let normal = build_occlusion_grid(&scene, GridKind::Normal, 64, 3).unwrap();
+    let cone = build_occlusion_grid(&scene, GridKind::Cone, 64, 3).unwrap();
+    let g = &scene.geometry;
+    // Segments of three voxels: the neighbourhood of the surface, where the bunny's convex parts dominate.
+    let len = 3.0 * normal.geom().h;
+    let (counts, n) = self_occlusion_counts(&[&normal, &cone], len, |k| {
+        let ps = g.sample_position(0, 0.0, crate::math::vec2(k[0] as f32, k[1] as f32));
+        let nn = ps.n.normalize();
+        // Start just off the surface, as a path would.
+        let p = ps.p + nn * 1e-4;
+        ([p.x as f64, p.y as f64, p.z as f64], [nn.x as f64, nn.y as f64, nn.z as f64])
+    });
+    println!(
+        "bunny, 64³ ({:?} voxels, h {:.4}): segments above the horizon reported occluded: normal grid {} / {n}, cone grid {} / {n}",
+        normal.geom().dims,
+        normal.geom().h,
+        counts[0],
+        counts[1]
+    );
+    assert!(counts[0] > 2 * counts[1], "normal {} vs cone {}", counts[0], counts[1]);
+}
+
+/// Same seed, same grid, whatever the number of threads; resolution and parameters are checked.
+#[test]
+fn build_is_deterministic_and_checks_its_parameters() {
+    let shapes = || vec![shape(cube(Vec3::ZERO, 0.5), fixed(Transform::IDENTITY)), floor(-2.0, 3.0)];
+    let g = Geometry::build(shapes(), Vec::new(), Vec::new(), (0.0, 0.0));
+    let p = GridParams::default();
+    let a = build_occlusion_grid_with(&g, GridKind::Cone, 24, 11, &p).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let b = pool.install(|| build_occlusion_grid_with(&g, GridKind::Cone, 24, 11, &p).unwrap());
+    assert_eq!(a.stats().occupied_voxels, b.stats().occupied_voxels);
+    assert!(a.stats().samples > 10_000 && a.stats().memory_bytes > 0);
+    let mut some = 0;
+    for i in 0..2000 {
+        let r = |k: u64| crate::samplers::hash::to_unit(crate::samplers::hash::mix64(i * 4 + k) as u32) as f64;
+        let o = [r(0) * 4.0 - 2.0, r(1) * 2.5 - 2.0, r(2) * 4.0 - 2.0];
+        let (o, d, l) = seg(o, [0.0, 0.0, 0.7]);
+        let (wa, wb) = (a.occlusion(o, d, l, 0.0), b.occlusion(o, d, l, 0.0));
+        assert_eq!(wa, wb);
+        some += wa.is_some() as usize;
+    }
+    assert!(some > 100, "{some}");
+    for res in [0, MAX_RESOLUTION + 1, 100_000] {
+        let e = build_occlusion_grid_with(&g, GridKind::Normal, res, 1, &p).unwrap_err();
+        assert!(e.to_string().contains("resolution"), "{e}");
+    }
+    let bad = GridParams { samples_per_voxel: f64::NAN, ..p };
+    assert!(build_occlusion_grid_with(&g, GridKind::Normal, 8, 1, &bad).is_err());
+    assert!(GridKind::parse("cones").is_err());
+    assert_eq!(GridKind::parse("cone").unwrap(), GridKind::Cone);
+}

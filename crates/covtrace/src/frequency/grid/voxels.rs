@@ -1,0 +1,318 @@
+//! The sparse voxel storage shared by both grids, their parallel construction from surface samples, and
+//! the ray march that turns per-voxel occluders into the occlusion window of a segment.
+//!
+//! Storage: a record per non-empty voxel and layer (layer 0: static shapes; layer 1 + k: moving shapes in
+//! time bin k), found through a two-level map (8³-voxel bricks), so memory follows the surfaces, not the
+//! volume.
+//!
+//! Construction passes, all parallel over fixed chunks of the global sample sequence and independent of
+//! the thread schedule (samples are regenerated from their index; sums are in fixed point, minima are
+//! atomic minima with index tie-breaks):
+//! 1. the set of occupied (layer, voxel) keys;
+//! 2. per voxel the second moment of normals `Σ n nᵀ`, the count, and the sample closest to the centre;
+//! 3. (cone grid) the least aligned normal to the voxel's axis.
+use super::dda::{Dda, GridGeom};
+use super::sampling::{basis, SurfaceSampler};
+use super::OcclusionWindow;
+use crate::frequency::covariance::Vec3d;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicI64, AtomicU32, AtomicU64, Ordering};
+
+const BRICK: u32 = 8;
+const BRICK_VOXELS: usize = (BRICK * BRICK * BRICK) as usize;
+const EMPTY: u32 = u32::MAX;
+/// Samples per parallel work item.
+const CHUNK: u64 = 1 << 14;
+/// Fixed-point scale of the accumulated `n nᵀ` entries (|entry| ≤ 1).
+const FIXED: f64 = (1u64 << 30) as f64;
+
+/// What a grid stores per voxel and how it decides occlusion.
+pub(super) trait VoxelModel: Copy + Send + Sync + std::fmt::Debug {
+    /// Whether construction needs pass 3 (the aperture around [`VoxelModel::axis`]).
+    const NEEDS_APERTURE: bool;
+    /// From the normalised second moment of the voxel's normals (`[xx, xy, xz, yy, yz, zz]`, trace 1) and
+    /// the sample closest to the voxel centre.
+    fn from_moment(m: [f64; 6], closest: Vec3d) -> Self;
+    fn axis(&self) -> Vec3d;
+    fn set_aperture(&mut self, min_abs_cos: f64);
+    /// Whether the voxel occludes a ray of unit direction `d` (tangent basis `u, v`): then the occluder's
+    /// normal direction in the plane orthogonal to `d` (sign arbitrary; zero if it has none).
+    fn occludes(&self, d: Vec3d, u: Vec3d, v: Vec3d, threshold: f64) -> Option<Vec3d>;
+    fn closest(&self) -> Vec3d;
+}
+
+#[derive(Clone, Debug, Default)]
+struct BrickMap {
+    bdims: [u32; 3],
+    top: Vec<u32>,
+    bricks: Vec<[u32; BRICK_VOXELS]>,
+}
+
+impl BrickMap {
+    fn new(dims: [u32; 3]) -> BrickMap {
+        let bdims = dims.map(|d| d.div_ceil(BRICK));
+        BrickMap { bdims, top: vec![EMPTY; bdims.iter().map(|&b| b as usize).product()], bricks: Vec::new() }
+    }
+    #[inline]
+    fn slots(&self, c: [u32; 3]) -> (usize, usize) {
+        let b = c.map(|x| x / BRICK);
+        let l = c.map(|x| x % BRICK);
+        (
+            ((b[2] * self.bdims[1] + b[1]) * self.bdims[0] + b[0]) as usize,
+            ((l[2] * BRICK + l[1]) * BRICK + l[0]) as usize,
+        )
+    }
+    #[inline]
+    fn get(&self, c: [u32; 3]) -> u32 {
+        let (t, l) = self.slots(c);
+        match self.top[t] {
+            EMPTY => EMPTY,
+            b => self.bricks[b as usize][l],
+        }
+    }
+    fn set(&mut self, c: [u32; 3], v: u32) {
+        let (t, l) = self.slots(c);
+        if self.top[t] == EMPTY {
+            self.top[t] = self.bricks.len() as u32;
+            self.bricks.push([EMPTY; BRICK_VOXELS]);
+        }
+        self.bricks[self.top[t] as usize][l] = v;
+    }
+    fn memory(&self) -> usize {
+        self.top.capacity() * 4 + self.bricks.capacity() * BRICK_VOXELS * 4
+    }
+}
+
+/// Build statistics of a grid.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct GridStats {
+    pub dims: [u32; 3],
+    pub voxel_size: f64,
+    /// Surface samples drawn (each regenerated once per construction pass).
+    pub samples: u64,
+    /// Samples per unit area, times the voxel face area: the requested samples per surface voxel, or less
+    /// when the sample budget capped it.
+    pub samples_per_voxel: f64,
+    /// Non-empty voxels, all layers.
+    pub occupied_voxels: usize,
+    /// Time bins of moving shapes (0: nothing moves).
+    pub time_bins: u32,
+    pub memory_bytes: usize,
+    pub build_seconds: f64,
+}
+
+pub(super) struct VoxelGrid<R> {
+    pub geom: GridGeom,
+    /// One map per layer.
+    maps: Vec<BrickMap>,
+    records: Vec<R>,
+    shutter: (f64, f64),
+    bins: u32,
+    pub threshold: f64,
+}
+
+impl<R> std::fmt::Debug for VoxelGrid<R> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VoxelGrid")
+            .field("geom", &self.geom)
+            .field("layers", &self.maps.len())
+            .field("records", &self.records.len())
+            .field("threshold", &self.threshold)
+            .finish()
+    }
+}
+
+#[inline]
+fn lin(geom: &GridGeom, c: [u32; 3]) -> u64 {
+    ((c[2] as u64 * geom.dims[1] as u64) + c[1] as u64) * geom.dims[0] as u64 + c[0] as u64
+}
+
+fn unlin(geom: &GridGeom, k: u64) -> [u32; 3] {
+    let (nx, ny) = (geom.dims[0] as u64, geom.dims[1] as u64);
+    [(k % nx) as u32, ((k / nx) % ny) as u32, (k / (nx * ny)) as u32]
+}
+
+#[inline]
+fn dot(a: Vec3d, b: Vec3d) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl<R: VoxelModel> VoxelGrid<R> {
+    pub fn build(sampler: &SurfaceSampler, geom: GridGeom, shutter: (f64, f64), threshold: f64) -> (VoxelGrid<R>, GridStats) {
+        let start = std::time::Instant::now();
+        let total = sampler.total();
+        let chunks = total.div_ceil(CHUNK);
+        let range = |c: u64| c * CHUNK..((c + 1) * CHUNK).min(total);
+        let key_of = |i: u64| -> Option<u64> {
+            let s = sampler.sample(i);
+            geom.voxel_of(s.p).map(|c| (s.layer as u64) << 40 | lin(&geom, c))
+        };
+        // Pass 1: occupied keys.
+        let mut keys: Vec<u64> = (0..chunks)
+            .into_par_iter()
+            .flat_map_iter(|c| {
+                let mut v: Vec<u64> = range(c).filter_map(key_of).collect();
+                v.sort_unstable();
+                v.dedup();
+                v
+            })
+            .collect();
+        keys.par_sort_unstable();
+        keys.dedup();
+        let n = keys.len();
+        // Pass 2: moments, counts, closest samples.
+        let moments: Vec<[AtomicI64; 6]> = (0..n).map(|_| Default::default()).collect();
+        let counts: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
+        let closest: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(u64::MAX)).collect();
+        (0..chunks).into_par_iter().for_each(|c| {
+            for i in range(c) {
+                let s = sampler.sample(i);
+                let Some(vox) = geom.voxel_of(s.p) else { continue };
+                let k = (s.layer as u64) << 40 | lin(&geom, vox);
+                let Ok(r) = keys.binary_search(&k) else { continue };
+                let nn = s.n;
+                let mut e = [nn[0] * nn[0], nn[0] * nn[1], nn[0] * nn[2], nn[1] * nn[1], nn[1] * nn[2], nn[2] * nn[2]];
+                if s.rim {
+                    // The circle of normals orthogonal to the tangent: (I − t tᵀ)/2.
+                    e = [1.0 - e[0], -e[1], -e[2], 1.0 - e[3], -e[4], 1.0 - e[5]].map(|x| 0.5 * x);
+                }
+                for (a, x) in moments[r].iter().zip(e) {
+                    a.fetch_add((x * FIXED).round() as i64, Ordering::Relaxed);
+                }
+                counts[r].fetch_add(1, Ordering::Relaxed);
+                let ctr = geom.center(vox);
+                let d2 = ((s.p[0] - ctr[0]).powi(2) + (s.p[1] - ctr[1]).powi(2) + (s.p[2] - ctr[2]).powi(2)) as f32;
+                closest[r].fetch_min((d2.to_bits() as u64) << 32 | (i & 0xffff_ffff), Ordering::Relaxed);
+            }
+        });
+        let mut records: Vec<R> = (0..n)
+            .into_par_iter()
+            .map(|r| {
+                let cnt = counts[r].load(Ordering::Relaxed).max(1) as f64;
+                let m = moments[r].each_ref().map(|a| a.load(Ordering::Relaxed) as f64 / (FIXED * cnt));
+                let tr = m[0] + m[3] + m[5];
+                let m = if tr > 0.0 { m.map(|x| x / tr) } else { m };
+                // The low 32 bits are the sample index modulo 2^32; the budget keeps indices below 2^32.
+                let idx = closest[r].load(Ordering::Relaxed) & 0xffff_ffff;
+                R::from_moment(m, sampler.sample(idx).p)
+            })
+            .collect();
+        drop(moments);
+        // Pass 3: aperture of the cone around each voxel's axis.
+        if R::NEEDS_APERTURE {
+            let axes: Vec<Vec3d> = records.iter().map(|r| r.axis()).collect();
+            let min_cos: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(1.0f32.to_bits())).collect();
+            (0..chunks).into_par_iter().for_each(|c| {
+                for i in range(c) {
+                    let Some(k) = key_of(i) else { continue };
+                    let Ok(r) = keys.binary_search(&k) else { continue };
+                    let s = sampler.sample(i);
+                    // A rim's circle of normals always holds one orthogonal to the axis.
+                    // Rounded down so the cone still contains the sample after the f32 rounding.
+                    let c = if s.rim { 0.0 } else { (dot(s.n, axes[r]).abs() as f32).min(1.0) };
+                    let c = f32::from_bits(c.to_bits().saturating_sub(1));
+                    min_cos[r].fetch_min(c.to_bits(), Ordering::Relaxed);
+                }
+            });
+            for (r, m) in records.iter_mut().zip(&min_cos) {
+                r.set_aperture(f32::from_bits(m.load(Ordering::Relaxed)) as f64);
+            }
+        }
+        let layers = sampler.layers as usize;
+        let mut maps = vec![BrickMap::new(geom.dims); layers];
+        for (r, &k) in keys.iter().enumerate() {
+            maps[(k >> 40) as usize].set(unlin(&geom, k & ((1 << 40) - 1)), r as u32);
+        }
+        let grid = VoxelGrid { geom, maps, records, shutter, bins: sampler.bins(), threshold };
+        let stats = GridStats {
+            dims: geom.dims,
+            voxel_size: geom.h,
+            samples: total,
+            samples_per_voxel: 0.0,
+            occupied_voxels: n,
+            time_bins: grid.bins,
+            memory_bytes: grid.memory(),
+            build_seconds: start.elapsed().as_secs_f64(),
+        };
+        (grid, stats)
+    }
+
+    pub fn memory(&self) -> usize {
+        self.maps.iter().map(|m| m.memory()).sum::<usize>() + self.records.capacity() * std::mem::size_of::<R>()
+    }
+
+    /// The layer of moving shapes at `time` (bins over the shutter; times outside go to the nearest bin).
+    #[inline]
+    fn time_layer(&self, time: f64) -> Option<usize> {
+        if self.bins == 0 {
+            return None;
+        }
+        let (a, b) = self.shutter;
+        let k = ((time - a) / (b - a) * self.bins as f64).floor();
+        let k = if k.is_finite() { k.clamp(0.0, self.bins as f64 - 1.0) as usize } else { 0 };
+        Some(1 + k)
+    }
+
+    /// The record of a voxel in a layer.
+    #[inline]
+    pub fn record(&self, layer: usize, c: [u32; 3]) -> Option<&R> {
+        match self.maps[layer].get(c) {
+            EMPTY => None,
+            r => Some(&self.records[r as usize]),
+        }
+    }
+
+    /// The occlusion window of `o + s·d`, `0 < s < length`: ray march, skipping the voxels that contain the
+    /// segment's end points (their surfaces are the ones the path bounces on).
+    pub fn occlusion(&self, o: Vec3d, d: Vec3d, length: f64, time: f64) -> Option<OcclusionWindow> {
+        if !(length > 0.0) || !d.iter().all(|x| x.is_finite()) || !o.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        let tl = self.time_layer(time);
+        let (u, v) = basis(d);
+        let p0 = self.geom.voxel_of(o);
+        let p1 = self.geom.voxel_of([0, 1, 2].map(|k| o[k] + length * d[k]));
+        let mut win: Option<OcclusionWindow> = None;
+        for st in Dda::new(&self.geom, o, d, 0.0, length) {
+            if Some(st.voxel) == p0 || Some(st.voxel) == p1 {
+                continue;
+            }
+            for layer in [Some(0), tl].into_iter().flatten() {
+                let Some(rec) = self.record(layer, st.voxel) else { continue };
+                let Some(e) = rec.occludes(d, u, v, self.threshold) else { continue };
+                let q = rec.closest();
+                let rel = [q[0] - o[0], q[1] - o[1], q[2] - o[2]];
+                let s = dot(rel, d);
+                // Offset of the occluder from the ray, orthogonal to it.
+                let w = [rel[0] - s * d[0], rel[1] - s * d[1], rel[2] - s * d[2]];
+                let wl = dot(w, w).sqrt();
+                let el = dot(e, e).sqrt();
+                let (mut edge, dist) = if el > 1e-6 {
+                    let e = e.map(|x| x / el);
+                    (e, dot(w, e).abs())
+                } else if wl > 0.0 {
+                    (w.map(|x| x / wl), wl)
+                } else {
+                    (u, 0.0)
+                };
+                // From the occluder toward the ray: opposite to the offset `w`.
+                if dot(edge, w) > 0.0 {
+                    edge = edge.map(|x| -x);
+                }
+                let s = s.clamp(st.enter, st.exit);
+                match &mut win {
+                    None => win = Some(OcclusionWindow { t_min: s, t_max: s, distance: dist, edge_normal: edge }),
+                    Some(wd) => {
+                        wd.t_min = wd.t_min.min(s);
+                        wd.t_max = wd.t_max.max(s);
+                        if dist < wd.distance {
+                            wd.distance = dist;
+                            wd.edge_normal = edge;
+                        }
+                    }
+                }
+            }
+        }
+        win
+    }
+}
