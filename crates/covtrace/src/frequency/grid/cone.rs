@@ -8,7 +8,9 @@
 //!
 //! A ray of direction `d` is occluded by the voxel when the plane orthogonal to `d` cuts the bi-cone, i.e.
 //! some normal of the voxel is orthogonal to the ray (a silhouette): `|c·d| ≤ sin α`. The occluder's
-//! direction is then `c` projected on that plane (fig. 4.12). Unlike the normal grid's Gaussian, the cone
+//! direction is then `c` projected on that plane (fig. 4.12); when `c` is within about 11° of the ray
+//! (a wide cone, e.g. the rim of a sheet seen face-on) that projection is meaningless and the direction of
+//! largest normal spread in the plane (the normal grid's eq. 4.32 slice of the same voxel) is used. Unlike the normal grid's Gaussian, the cone
 //! has no tails: rays leaving a smooth surface above its local horizon (by more than the normals' spread
 //! within a voxel) see no occluder (fig. 4.11(b)).
 use super::voxels::VoxelModel;

@@ -7,7 +7,12 @@
 //! segment through the grid ([`dda`], Amanatides & Woo). Per occluding voxel, its sample closest to the
 //! voxel centre stands for the occluder: projected on the segment it gives the window's `t`, and its offset
 //! from the segment along the occluder's normal gives `d`; the window is the union over voxels (nearest and
-//! farthest `t`, smallest `d` with that voxel's edge normal).
+//! farthest `t`, smallest `d` with that voxel's edge normal). The voxels containing the segment's end
+//! points are skipped: they hold the surfaces the path bounces on (so a grid sees nothing of a segment
+//! shorter than about two voxels). Rims of open surfaces (mesh boundaries, rectangle and disk borders,
+//! cylinder ends) are sampled too, with the whole circle of normals around the edge, so that flat blockers
+//! seen face-on are found by their edges. Reach: only voxels the segment crosses are looked at, so an
+//! occluder is found when it lies within about a voxel of the segment (bench/grid/ measures how often).
 //!
 //! Moving shapes are binned by time: the shutter is split into [`GridParams::time_bins`] bins and each
 //! moving shape is sampled, at times spread over each bin, into that bin's own layer; a query at time `t`
