@@ -75,3 +75,54 @@ impl VoxelModel for NormalVoxel {
         self.q.map(|x| x as f64)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn inv3(m: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+        let c = |i: usize, j: usize| {
+            let (a, b) = ((i + 1) % 3, (i + 2) % 3);
+            let (p, q) = ((j + 1) % 3, (j + 2) % 3);
+            m[a][p] * m[b][q] - m[a][q] * m[b][p]
+        };
+        let det = m[0][0] * c(0, 0) + m[0][1] * c(0, 1) + m[0][2] * c(0, 2);
+        let mut r = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                r[j][i] = c(i, j) / det;
+            }
+        }
+        r
+    }
+
+    /// The Schur-complement slice equals eq. 4.32 taken literally (invert Σ_N, rotate so d is the third
+    /// axis, keep the 2×2 tangent block, invert) on a full-rank moment, for several directions.
+    #[test]
+    fn slice_is_eq_4_32() {
+        let m = [[0.5, 0.1, -0.05], [0.1, 0.3, 0.02], [-0.05, 0.02, 0.2]];
+        let vox = NormalVoxel::from_moment([m[0][0], m[0][1], m[0][2], m[1][1], m[1][2], m[2][2]], [0.0; 3]);
+        let inv = inv3(m);
+        for d in [[0.0, 0.0, 1.0], [0.6, 0.0, 0.8], [0.48, -0.6, 0.64]] {
+            let (u, v) = super::super::sampling::basis(d);
+            let q = |a: Vec3d, b: Vec3d| (0..3).map(|i| (0..3).map(|j| a[i] * inv[i][j] * b[j]).sum::<f64>()).sum::<f64>();
+            let (p00, p01, p11) = (q(u, u), q(u, v), q(v, v));
+            let det = p00 * p11 - p01 * p01;
+            let want = [p11 / det, -p01 / det, p00 / det];
+            let got = vox.slice(d, u, v);
+            for k in 0..3 {
+                assert!((got[k] - want[k]).abs() < 1e-6, "d {d:?}: {got:?} vs {want:?}");
+            }
+        }
+        // A plane's normals (rank 1): nothing in the tangent plane of a ray crossing it, everything for a
+        // ray along it.
+        let flat = NormalVoxel::from_moment([0.0, 0.0, 0.0, 0.0, 0.0, 1.0], [0.0; 3]);
+        let d = [0.6, 0.0, 0.8];
+        let (u, v) = super::super::sampling::basis(d);
+        assert!(flat.occludes(d, u, v, 1e-6).is_none());
+        let d = [1.0, 0.0, 0.0];
+        let (u, v) = super::super::sampling::basis(d);
+        let e = flat.occludes(d, u, v, 0.5).expect("grazing ray");
+        assert!((e[2].abs() - 1.0).abs() < 1e-9, "{e:?}");
+    }
+}

@@ -244,3 +244,20 @@ fn build_is_deterministic_and_checks_its_parameters() {
     assert!(GridKind::parse("cones").is_err());
     assert_eq!(GridKind::parse("cone").unwrap(), GridKind::Cone);
 }
+
+/// A shapegroup's cube seen only through an instance translated by +2 in x: the grid finds it at the
+/// instance's position and not at the group-space position.
+#[test]
+fn instanced_shapes_are_sampled_where_the_instance_puts_them() {
+    let shapes = vec![shape(cube(Vec3::ZERO, 0.5), fixed(Transform::IDENTITY)), floor(-2.0, 3.0)];
+    let inst = vec![(0u32, fixed(Transform::translate([2.0, 0.0, 0.0])))];
+    let g = Geometry::build(shapes, vec![vec![0]], inst, (0.0, 0.0));
+    let grid = build_occlusion_grid_with(&g, GridKind::Cone, 32, 5, &GridParams::default()).unwrap();
+    let geom = grid.geom();
+    let z = 0.5 + 0.5 * (layer_top(&geom, 2, 0.5) - 0.5);
+    let (o, d, l) = seg([2.0, -1.5, z], [2.0, 1.5, z]);
+    let w = grid.occlusion(o, d, l, 0.0).expect("the instanced cube");
+    assert!((w.t_min - 1.0).abs() < 2.0 * geom.h && (w.t_max - 2.0).abs() < 2.0 * geom.h, "{w:?}");
+    let (o, d, l) = seg([0.0, -1.5, z], [0.0, 1.5, z]);
+    assert_eq!(grid.occlusion(o, d, l, 0.0), None, "nothing at the group-space position");
+}
