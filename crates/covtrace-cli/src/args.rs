@@ -46,8 +46,7 @@ fn parse_covariance<'a>(mut it: impl Iterator<Item = &'a String>) -> Result<Cova
         scene: PathBuf::new(),
         output: PathBuf::new(),
         paths: 10,
-        // `none` until the occlusion grid builder is in main; then `normal`, the thesis's choice.
-        grid: GridChoice::None,
+        grid: GridChoice::Normal,
         grid_res: 64,
         png_prefix: None,
         png_spp: 16,
@@ -352,9 +351,9 @@ mod tests {
         assert_eq!((a.png_prefix.as_deref(), a.json), (Some("p/x"), Some(PathBuf::from("j"))));
         assert_eq!(a.defines, vec![("a".into(), "1".into())]);
         let Command::Covariance(d) = parse(&v("covariance s.xml -o c.EXR")).unwrap() else { panic!() };
-        assert_eq!((d.paths, d.grid, d.grid_res, d.png_prefix), (10, GridChoice::None, 64, None));
-        let Command::Covariance(g) = parse(&v("covariance s.xml -o c.exr --grid normal")).unwrap() else { panic!() };
-        assert_eq!(g.grid, GridChoice::Normal);
+        assert_eq!((d.paths, d.grid, d.grid_res, d.png_prefix), (10, GridChoice::Normal, 64, None));
+        let Command::Covariance(g) = parse(&v("covariance s.xml -o c.exr --grid cone")).unwrap() else { panic!() };
+        assert_eq!(g.grid, GridChoice::Cone);
         let Command::Covariance(n) = parse(&v("covariance s.xml -o c.exr --grid none")).unwrap() else { panic!() };
         assert_eq!(n.grid, GridChoice::None);
         assert!(parse(&v("covariance s.xml")).unwrap_err().contains("-o COV.exr"));

@@ -112,14 +112,17 @@ fn check_folder(path: &std::path::Path) -> Result<(), String> {
 /// The occlusion estimate chosen by `--grid`, and the seconds it took to build.
 fn occlusion_field(
     a: &args::CovarianceArgs,
-    _scene: &covtrace::scene::Scene,
+    scene: &covtrace::scene::Scene,
 ) -> Result<(Box<dyn covtrace::frequency::grid::OcclusionField>, f64), String> {
-    match a.grid {
-        args::GridChoice::None => Ok((Box::new(covtrace::frequency::grid::NoOcclusion), 0.0)),
-        args::GridChoice::Normal | args::GridChoice::Cone => {
-            Err("occlusion grids are not in this build yet (frequency::grid builder); use --grid none".into())
-        }
-    }
+    use covtrace::frequency::grid::{build_occlusion_grid, GridKind, NoOcclusion};
+    let kind = match a.grid {
+        args::GridChoice::None => return Ok((Box::new(NoOcclusion), 0.0)),
+        args::GridChoice::Normal => GridKind::Normal,
+        args::GridChoice::Cone => GridKind::Cone,
+    };
+    let t0 = std::time::Instant::now();
+    let grid = build_occlusion_grid(scene, kind, a.grid_res, a.seed).map_err(|e| e.to_string())?;
+    Ok((Box::new(grid), t0.elapsed().as_secs_f64()))
 }
 
 fn covariance(a: &args::CovarianceArgs) -> Result<(), String> {
