@@ -157,7 +157,9 @@ pub fn area_emission(position_cov: &[[f64; 3]; 3], p: Vec3d, n: Vec3d, w: Vec3d)
     m[X][Y] = k * inv[0][1];
     m[Y][X] = k * inv[1][0];
     m[Y][Y] = k * inv[1][1];
-    let mut c = Covariance::from_matrix(m, frame);
+    // PSD by construction (the inverse of a PSD 2×2): no projection on the PSD cone needed.
+    let mut c = Covariance { m, frame };
+    c.bound();
     c.project_from_surface(w);
     c
 }

@@ -63,11 +63,15 @@ pub struct TracerOptions {
     /// Sample the pixel area, lens and shutter like the renderer (true), or trace every path along the
     /// pixel's central ray through the lens centre at mid-shutter (false: the probe's exact ray).
     pub jitter: bool,
+    /// Carry every light contribution of a path to the camera (true: O(depth²) operators per path), or
+    /// one per path chosen with probability proportional to its weight and accumulated with the path's
+    /// total weight (false, default: O(depth) per path; the same expected weighted mean, property 5).
+    pub all_contributions: bool,
 }
 
 impl Default for TracerOptions {
     fn default() -> TracerOptions {
-        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true }
+        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true, all_contributions: false }
     }
 }
 
@@ -80,7 +84,8 @@ pub struct PixelCovariance {
     /// Mean luminance contributed per path (the pixel's luminance estimate).
     pub weight: f64,
     pub paths: u32,
-    /// Light contributions accumulated (NEE connections and emitter hits with positive weight).
+    /// Covariance chains accumulated (one per path that carried light, or one per light contribution
+    /// with `TracerOptions::all_contributions`).
     pub contributions: u32,
 }
 
@@ -91,6 +96,15 @@ enum Source {
     Point(Vec3d),
     /// At infinity (directional, environment): no travel before the first vertex.
     Infinite,
+}
+
+/// A light contribution waiting to be carried to the camera.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    c: Covariance,
+    source: Source,
+    k: usize,
+    first: Scattering,
 }
 
 /// Per-scene state of the tracer (emitter models); cheap to build, shareable across threads.
@@ -107,6 +121,8 @@ pub struct PathScratch {
     verts: [Option<SurfaceVertex>; MAX_VERTICES + 1],
     how: [Scattering; MAX_VERTICES + 1],
     times: [f64; MAX_VERTICES + 1],
+    /// State of the generator that picks the contribution carried to the camera.
+    pub rng: u64,
 }
 
 impl Default for PathScratch {
@@ -116,6 +132,7 @@ impl Default for PathScratch {
             verts: [None; MAX_VERTICES + 1],
             how: [Scattering::Null; MAX_VERTICES + 1],
             times: [0.0; MAX_VERTICES + 1],
+            rng: 0,
         }
     }
 }
@@ -215,9 +232,24 @@ impl<'a> Tracer<'a> {
         path.points[0] = v3(ray.o);
         path.times[0] = ray.time as f64;
         path.verts[0] = None;
-        let add = |c: Mat5, w: f64, acc: &mut CovarianceAccumulator| {
-            if w > 0.0 && w.is_finite() {
-                acc.add(&Covariance { m: c, frame: LocalFrame::from_z(probe.z) }, w);
+        let all = self.opts.all_contributions;
+        // The contribution carried to the camera (weighted reservoir of size one) and the path's weight.
+        let mut chosen: Option<Candidate> = None;
+        let mut path_weight = 0.0f64;
+        let mut offer = |make: &mut dyn FnMut() -> Candidate, w: f64, path: &mut PathScratch, acc: &mut CovarianceAccumulator| {
+            if !(w > 0.0 && w.is_finite()) {
+                return;
+            }
+            if all {
+                let cand = make();
+                acc.add(&Covariance { m: self.chain(cand.c, cand.source, cand.k, cand.first, path, probe), frame: LocalFrame::from_z(probe.z) }, w);
+                return;
+            }
+            path_weight += w;
+            path.rng = crate::samplers::hash::mix64(path.rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
+            let u = (path.rng >> 11) as f64 / (1u64 << 53) as f64;
+            if u * path_weight < w {
+                chosen = Some(make());
             }
         };
         loop {
@@ -237,9 +269,10 @@ impl<'a> Tracer<'a> {
                     };
                     let w = lum(throughput * le);
                     if w > 0.0 {
-                        let arrive = [-ray.d.x as f64, -ray.d.y as f64, -ray.d.z as f64];
-                        let c = emission::environment_emission(scene, normalize(arrive));
-                        add(self.chain(c, Source::Infinite, k, how_k, path, probe), w, acc);
+                        let arrive = normalize([-ray.d.x as f64, -ray.d.y as f64, -ray.d.z as f64]);
+                        let mut make =
+                            || Candidate { c: emission::environment_emission(scene, arrive), source: Source::Infinite, k, first: how_k };
+                        offer(&mut make, w, path, acc);
                         total += w;
                     }
                     break;
@@ -255,11 +288,17 @@ impl<'a> Tracer<'a> {
                         };
                         let w = lum(throughput * le);
                         if w > 0.0 {
-                            if let EmitterModel::Area { position_cov } = &self.models[e as usize] {
+                            if let EmitterModel::Area { position_cov } = self.models[e as usize] {
                                 let p = v3(si.p);
                                 let to = dir(p, path.points[k]);
-                                let c = emission::area_emission(position_cov, p, v3(si.ng), to);
-                                add(self.chain(c, Source::Point(p), k, how_k, path, probe), w, acc);
+                                let ng = v3(si.ng);
+                                let mut make = || Candidate {
+                                    c: emission::area_emission(&position_cov, p, ng, to),
+                                    source: Source::Point(p),
+                                    k,
+                                    first: how_k,
+                                };
+                                offer(&mut make, w, path, acc);
                             }
                             total += w;
                         }
@@ -299,21 +338,25 @@ impl<'a> Tracer<'a> {
                         let mis = if ds.delta { 1.0 } else { mis_power(ds.pdf, bsdf.pdf(&si, wi, wo, TransportMode::Radiance)) };
                         let w = lum(throughput * f * em_weight * mis);
                         if w > 0.0 {
-                            let (c, source) = match &self.models[idx as usize] {
-                                EmitterModel::Area { position_cov } => {
-                                    let p = v3(ds.p);
-                                    (emission::area_emission(position_cov, p, v3(ds.n), dir(p, path.points[kv])), Source::Point(v3(ds.p)))
-                                }
-                                EmitterModel::Delta => {
-                                    let (c, infinite) = emission::delta_emission(scene, &*scene.emitters[idx as usize], &r, &ds);
-                                    (c, if infinite { Source::Infinite } else { Source::Point(v3(ds.p)) })
-                                }
-                                EmitterModel::Environment => {
-                                    let arrive = [-ds.d.x as f64, -ds.d.y as f64, -ds.d.z as f64];
-                                    (emission::environment_emission(scene, normalize(arrive)), Source::Infinite)
-                                }
+                            let here = v3(si.p);
+                            let mut make = || {
+                                let (c, source) = match &self.models[idx as usize] {
+                                    EmitterModel::Area { position_cov } => {
+                                        let p = v3(ds.p);
+                                        (emission::area_emission(position_cov, p, v3(ds.n), dir(p, here)), Source::Point(p))
+                                    }
+                                    EmitterModel::Delta => {
+                                        let (c, infinite) = emission::delta_emission(scene, &*scene.emitters[idx as usize], &r, &ds);
+                                        (c, if infinite { Source::Infinite } else { Source::Point(v3(ds.p)) })
+                                    }
+                                    EmitterModel::Environment => {
+                                        let arrive = [-ds.d.x as f64, -ds.d.y as f64, -ds.d.z as f64];
+                                        (emission::environment_emission(scene, normalize(arrive)), Source::Infinite)
+                                    }
+                                };
+                                Candidate { c, source, k: kv, first: Scattering::Smooth(lobe) }
                             };
-                            add(self.chain(c, source, kv, Scattering::Smooth(lobe), path, probe), w, acc);
+                            offer(&mut make, w, path, acc);
                             total += w;
                         }
                     }
@@ -352,6 +395,11 @@ impl<'a> Tracer<'a> {
                 throughput = throughput / q;
             }
         }
+        drop(offer);
+        if let Some(cand) = chosen {
+            let m = self.chain(cand.c, cand.source, cand.k, cand.first, path, probe);
+            acc.add(&Covariance { m, frame: LocalFrame::from_z(probe.z) }, path_weight);
+        }
         total
     }
 
@@ -370,6 +418,7 @@ impl<'a> Tracer<'a> {
         let s = &scene.sensor;
         for i in 0..paths {
             sampler.start_pixel_sample(pixel, i);
+            scratch.rng = crate::samplers::hash::mix64(seed ^ crate::samplers::hash::pixel_key(seed, pixel) ^ ((i as u64) << 32));
             let sray = if self.opts.jitter {
                 let u = sampler.next_2d();
                 let pos = vec2(pixel[0] as f32 + u.x, pixel[1] as f32 + u.y);

@@ -95,12 +95,18 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
     let k = if facing_front { v.kappa } else { [[-v.kappa[0][0], -v.kappa[0][1]], [-v.kappa[1][0], -v.kappa[1][1]]] };
     let reflection = dot(w_out, c.frame.z) < 0.0;
     let cos_o = dot(w_out, v.n).abs();
-    let k1 = kappa_in_frame(&k, v, &c.frame);
-    c.curvature_at_incidence(&k1, cos_i);
+    // A flat vertex skips the (identity) curvature steps.
+    let curved = k.iter().flatten().any(|x| *x != 0.0);
+    if curved {
+        let k1 = kappa_in_frame(&k, v, &c.frame);
+        c.curvature_at_incidence(&k1, cos_i);
+    }
     if reflection {
         c.symmetry();
-        let k2 = kappa_in_frame(&k, v, &c.frame);
-        c.curvature_at_incidence(&k2, cos_i);
+        if curved {
+            let k2 = kappa_in_frame(&k, v, &c.frame);
+            c.curvature_at_incidence(&k2, cos_i);
+        }
         if let Scattering::Smooth(lobe) = how {
             let to_light = neg(w_in);
             c.align_equator(to_light);
@@ -137,11 +143,13 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
             };
             c.refract_rough(&spectrum);
         }
-        let across = cross(w_out, c.frame.z);
-        c.rotate_frame_x_towards(across);
-        let neg_k = [[-k[0][0], -k[0][1]], [-k[1][0], -k[1][1]]];
-        let k3 = kappa_in_frame(&neg_k, v, &c.frame);
-        c.curvature_at_incidence(&k3, cos_o);
+        if curved {
+            let across = cross(w_out, c.frame.z);
+            c.rotate_frame_x_towards(across);
+            let neg_k = [[-k[0][0], -k[0][1]], [-k[1][0], -k[1][1]]];
+            let k3 = kappa_in_frame(&neg_k, v, &c.frame);
+            c.curvature_at_incidence(&k3, cos_o);
+        }
     }
     if let Some(m) = motion_of(v, &c.frame) {
         c.motion(&m);

@@ -185,7 +185,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
     assert_eq!(t.contributions, 1);
     let got = t.cov5.expect("the light is seen in the mirror");
@@ -285,4 +285,51 @@ fn sample_space_is_the_cameras_geometry() {
     let sp = sample_space_of(&pin, [31, 31]).unwrap();
     assert!(sp.c.iter().all(|row| row[2] == 0.0 && row[3] == 0.0));
     assert!(image_covariance_of(&pin, [64, 0], &m) == [[0.0; 2]; 2], "outside the film");
+}
+
+#[test]
+fn one_chain_per_path_estimates_the_same_mean_as_all_contributions() {
+    let scene = load(&phong_sphere_xml(50.0, 0.05, 0.0));
+    let pixel = highlight_pixel(&scene, [0.0, 3.0, 3.0]);
+    let one = trace_pixel(&scene, &NoOcclusion, pixel, 256, 5, &TracerOptions::default());
+    let all = trace_pixel(&scene, &NoOcclusion, pixel, 256, 5, &TracerOptions { all_contributions: true, ..Default::default() });
+    assert!(all.contributions >= one.contributions, "{} vs {}", all.contributions, one.contributions);
+    assert_eq!(one.weight, all.weight, "the same paths are traced");
+    let (a, b) = (one.cov5.unwrap(), all.cov5.unwrap());
+    let err = linalg::frobenius(&linalg::sub(&a, &b)) / linalg::frobenius(&b);
+    // NEE and BSDF-sampled hits of the same small light carry nearly the same covariance here, so the
+    // reservoir's extra variance is small: 2%.
+    assert!(err < 0.02, "relative difference {err}");
+}
+
+/// Issue 5's speed target: 10 covariance paths per pixel against a 100 spp path-traced render of the same
+/// pixels (single thread, Cornell box). Timing only; run with `--ignored --nocapture`.
+#[test]
+#[ignore = "timing"]
+fn speed_against_the_path_tracer() {
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenes/cornell-box.xml");
+    let scene = crate::scene::load_file(&path, &[("res".into(), "64".into())]).expect("cornell box");
+    let integrator = scene.integrator.sampling().expect("path");
+    let pixels: Vec<[u32; 2]> = (16..48).flat_map(|y| (16..48).map(move |x| [x, y])).collect();
+    let start = std::time::Instant::now();
+    let mut sampler = scene.sampler.clone();
+    sampler.set_sample_count(100);
+    let mut stats = RayStats::default();
+    let mut sum = 0.0f64;
+    for &p in &pixels {
+        for s in 0..100 {
+            sampler.start_pixel_sample(p, s);
+            let sray = scene.sensor.sample_ray(vec2(p[0] as f32 + 0.5, p[1] as f32 + 0.5), vec2(0.5, 0.5), 0.0);
+            sum += integrator.li(&scene, &sray, &mut sampler, &mut stats, &mut []).luminance() as f64;
+        }
+    }
+    let render = start.elapsed().as_secs_f64();
+    let tracer = Tracer::new(&scene, &NoOcclusion, &TracerOptions { max_depth: 6, ..Default::default() });
+    let start = std::time::Instant::now();
+    let mut n = 0;
+    for &p in &pixels {
+        n += tracer.trace_pixel(p, 10, 0).contributions;
+    }
+    let cov = start.elapsed().as_secs_f64();
+    println!("{} pixels: render 100 spp {render:.3} s (mean {:.3}), covariance 10 paths {cov:.3} s ({n} chains): {:.1}%", pixels.len(), sum / (100.0 * pixels.len() as f64), 100.0 * cov / render);
 }
