@@ -1,8 +1,8 @@
 //! One surface vertex of a path in light-to-sensor order: the reflection chain of
 //! docs/frequency-conventions.md, refraction, and the motion of the hit object.
 use crate::bsdfs::LobeSpectrum;
-use crate::frequency::covariance::{cross, dot, lin, Covariance, LocalFrame, Vec3d};
-use crate::frequency::linalg::Mat2;
+use crate::frequency::covariance::{cross, dot, lin, Covariance, LocalFrame, Vec3d, PINV_REL_TOL, U, V};
+use crate::frequency::linalg::{self, Mat2};
 use crate::frequency::operators::{BrdfSpectrum, RigidMotion};
 use std::f64::consts::PI;
 
@@ -63,6 +63,38 @@ fn half_vector_cov(alpha_u: f64, alpha_v: f64, v: &SurfaceVertex, f: &LocalFrame
     kappa_in_frame(&[[h(alpha_u), 0.0], [0.0, h(alpha_v)]], v, f)
 }
 
+/// The diffuse lobe's product (`reflect(&BrdfSpectrum::diffuse())`: a Dirac on both angles, i.e. the
+/// Schur complement `Σ − Σ_{:,a}Σ_aa⁺Σ_{a,:}` with the angle rows set to 0) without the general
+/// operator's projection on the PSD cone: the Schur complement of a PSD matrix is PSD, so only round-off
+/// is left, and skipping the 5×5 eigen-decomposition makes the most frequent vertex several times cheaper.
+/// Equal to the operator to round-off (test `diffuse_fast_path_equals_the_operator`).
+pub fn diffuse_product(c: &mut Covariance) {
+    let g = [[c.m[U][U], c.m[U][V]], [c.m[V][U], c.m[V][V]]];
+    let gi = linalg::sym_pinv(&g, PINV_REL_TOL);
+    let mut out = c.m;
+    for i in 0..5 {
+        let ci = [c.m[i][U], c.m[i][V]];
+        for j in 0..5 {
+            let cj = [c.m[j][U], c.m[j][V]];
+            out[i][j] -= ci[0] * (gi[0][0] * cj[0] + gi[0][1] * cj[1]) + ci[1] * (gi[1][0] * cj[0] + gi[1][1] * cj[1]);
+        }
+    }
+    for k in 0..5 {
+        out[U][k] = 0.0;
+        out[k][U] = 0.0;
+        out[V][k] = 0.0;
+        out[k][V] = 0.0;
+    }
+    for i in 0..5 {
+        if out[i][i] < 0.0 {
+            out[i][i] = 0.0;
+        }
+    }
+    linalg::symmetrize(&mut out);
+    c.m = out;
+    c.bound();
+}
+
 fn motion_of(v: &SurfaceVertex, f: &LocalFrame) -> Option<RigidMotion> {
     v.motion.map(|(vel, omega)| RigidMotion::of_rigid_body(vel, omega, v.p, v.p, f))
 }
@@ -114,14 +146,19 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
             c.align_equator(w_out);
             let cos_d = (0.5 * (1.0 + dot(to_light, w_out))).max(0.0).sqrt();
             let spectrum = match lobe {
-                LobeSpectrum::Diffuse => BrdfSpectrum::diffuse(),
-                LobeSpectrum::Phong { exponent } => BrdfSpectrum::phong(exponent as f64),
-                LobeSpectrum::Microfacet { alpha_u, alpha_v } => {
-                    BrdfSpectrum::half_angle(&half_vector_cov(alpha_u as f64, alpha_v as f64, v, &c.frame), cos_d)
+                LobeSpectrum::Diffuse => {
+                    diffuse_product(c);
+                    None
                 }
-                LobeSpectrum::Specular => BrdfSpectrum::specular(),
+                LobeSpectrum::Phong { exponent } => Some(BrdfSpectrum::phong(exponent as f64)),
+                LobeSpectrum::Microfacet { alpha_u, alpha_v } => {
+                    Some(BrdfSpectrum::half_angle(&half_vector_cov(alpha_u as f64, alpha_v as f64, v, &c.frame), cos_d))
+                }
+                LobeSpectrum::Specular => None,
             };
-            c.reflect(&spectrum);
+            if let Some(spectrum) = spectrum {
+                c.reflect(&spectrum);
+            }
         }
     } else {
         c.align_equator(w_out);
@@ -155,4 +192,43 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
         c.motion(&m);
     }
     c.project_from_surface(w_out);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn diffuse_fast_path_equals_the_operator() {
+        // Random PSD matrices (Gram matrices of a fixed pseudo-random 5×7 factor), some with a Dirac angle.
+        let mut state = 7u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for case in 0..50 {
+            let mut b = [[0.0; 7]; 5];
+            for row in b.iter_mut() {
+                for v in row.iter_mut() {
+                    *v = rnd() * 10.0;
+                }
+            }
+            if case % 5 == 0 {
+                b[U] = [0.0; 7];
+            }
+            let mut m = linalg::zero::<5>();
+            for i in 0..5 {
+                for j in 0..5 {
+                    m[i][j] = (0..7).map(|k| b[i][k] * b[j][k]).sum();
+                }
+            }
+            let c0 = Covariance::from_matrix(m, LocalFrame::from_z([0.0, 0.0, 1.0]));
+            let mut a = c0;
+            a.reflect(&BrdfSpectrum::diffuse());
+            let mut f = c0;
+            diffuse_product(&mut f);
+            let err = linalg::frobenius(&linalg::sub(&a.m, &f.m)) / linalg::frobenius(&a.m).max(1e-300);
+            assert!(err < 1e-9, "case {case}: {err}");
+        }
+    }
 }

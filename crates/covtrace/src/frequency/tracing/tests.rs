@@ -24,6 +24,18 @@ fn print(name: &str, m: &Mat5) {
 /// of half-size `light` at (0, 3, 3) facing it, seen by a 64×64 pinhole camera at (0, 0, 4) (fov 20°).
 /// `motion`: the sphere translates along x by ±`motion` over the shutter [0, 1].
 fn phong_sphere_xml(exponent: f64, light: f64, motion: f64) -> String {
+    let bsdf = format!(
+        r#"<bsdf type="phong">
+                <float name="exponent" value="{exponent}"/>
+                <rgb name="specular_reflectance" value="0.9"/>
+                <rgb name="diffuse_reflectance" value="0"/>
+            </bsdf>"#
+    );
+    sphere_xml(&bsdf, light, motion)
+}
+
+/// [`phong_sphere_xml`]'s scene with any BSDF on the sphere.
+fn sphere_xml(bsdf: &str, light: f64, motion: f64) -> String {
     let placement = if motion != 0.0 {
         format!(
             r#"<animation name="to_world">
@@ -50,11 +62,7 @@ fn phong_sphere_xml(exponent: f64, light: f64, motion: f64) -> String {
         <shape type="sphere">
             <float name="radius" value="1"/>
             {placement}
-            <bsdf type="phong">
-                <float name="exponent" value="{exponent}"/>
-                <rgb name="specular_reflectance" value="0.9"/>
-                <rgb name="diffuse_reflectance" value="0"/>
-            </bsdf>
+            {bsdf}
         </shape>
         <shape type="rectangle">
             <transform name="to_world"><scale value="{light}"/><lookat origin="0, 3, 3" target="0, 0, 0" up="0, 1, 0"/></transform>
@@ -311,25 +319,95 @@ fn speed_against_the_path_tracer() {
     let scene = crate::scene::load_file(&path, &[("res".into(), "64".into())]).expect("cornell box");
     let integrator = scene.integrator.sampling().expect("path");
     let pixels: Vec<[u32; 2]> = (16..48).flat_map(|y| (16..48).map(move |x| [x, y])).collect();
-    let start = std::time::Instant::now();
-    let mut sampler = scene.sampler.clone();
-    sampler.set_sample_count(100);
-    let mut stats = RayStats::default();
+    // The machine is shared: the fastest of 3 runs of each.
+    let mut render = f64::MAX;
     let mut sum = 0.0f64;
-    for &p in &pixels {
-        for s in 0..100 {
-            sampler.start_pixel_sample(p, s);
-            let sray = scene.sensor.sample_ray(vec2(p[0] as f32 + 0.5, p[1] as f32 + 0.5), vec2(0.5, 0.5), 0.0);
-            sum += integrator.li(&scene, &sray, &mut sampler, &mut stats, &mut []).luminance() as f64;
-        }
-    }
-    let render = start.elapsed().as_secs_f64();
-    let tracer = Tracer::new(&scene, &NoOcclusion, &TracerOptions { max_depth: 6, ..Default::default() });
-    let start = std::time::Instant::now();
+    let mut cov = f64::MAX;
     let mut n = 0;
-    for &p in &pixels {
-        n += tracer.trace_pixel(p, 10, 0).contributions;
+    let tracer = Tracer::new(&scene, &NoOcclusion, &TracerOptions { max_depth: 6, ..Default::default() });
+    for _ in 0..3 {
+        let start = std::time::Instant::now();
+        let mut sampler = scene.sampler.clone();
+        sampler.set_sample_count(100);
+        let mut stats = RayStats::default();
+        sum = 0.0;
+        for &p in &pixels {
+            for s in 0..100 {
+                sampler.start_pixel_sample(p, s);
+                let u = sampler.next_2d();
+                let sray = scene.sensor.sample_ray(vec2(p[0] as f32 + u.x, p[1] as f32 + u.y), vec2(0.5, 0.5), 0.0);
+                sum += integrator.li(&scene, &sray, &mut sampler, &mut stats, &mut []).luminance() as f64;
+            }
+        }
+        render = render.min(start.elapsed().as_secs_f64());
+        let start = std::time::Instant::now();
+        n = 0;
+        for &p in &pixels {
+            n += tracer.trace_pixel(p, 10, 0).contributions;
+        }
+        cov = cov.min(start.elapsed().as_secs_f64());
     }
-    let cov = start.elapsed().as_secs_f64();
     println!("{} pixels: render 100 spp {render:.3} s (mean {:.3}), covariance 10 paths {cov:.3} s ({n} chains): {:.1}%", pixels.len(), sum / (100.0 * pixels.len() as f64), 100.0 * cov / render);
+}
+
+/// A Phong plane (y = 0, exponent 400) under a point light at (0, 1, −2), seen from (0, 1, 2): the
+/// highlight at the centre pixel. Exercises the delta-emitter emission (point light: infinite spatial
+/// frequency), a flat vertex at oblique incidence (63°) and the Phong lobe. Tolerance as PHONG_TOL, minus
+/// the curvature and the light-window models, which are not on this path.
+#[test]
+fn phong_plane_under_a_point_light_matches_the_probe() {
+    let xml = r#"<scene version="3.0.0">
+        <integrator type="direct"/>
+        <sensor type="perspective">
+            <float name="fov" value="20"/><string name="fov_axis" value="x"/>
+            <transform name="to_world"><lookat origin="0, 1, 2" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
+            <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/></film>
+        </sensor>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="3"/><rotate x="1" angle="-90"/></transform>
+            <bsdf type="phong">
+                <float name="exponent" value="400"/>
+                <rgb name="specular_reflectance" value="0.9"/>
+                <rgb name="diffuse_reflectance" value="0"/>
+            </bsdf>
+        </shape>
+        <emitter type="point"><point name="position" x="0" y="1" z="-2"/><rgb name="intensity" value="5"/></emitter>
+    </scene>"#;
+    let scene = load(xml);
+    let (r, t) = probe_and_trace(&scene, [32, 32], [16, 16, 16, 16, 1], 4);
+    let pred = t.cov5.expect("the highlight carries light");
+    print("measured", &r.measurement.cov);
+    print("traced", &pred);
+    let g4 = crate::probe::Grid::new([16, 16, 16, 16], [r.grid.half[0], r.grid.half[1], r.grid.half[2], r.grid.half[3]]);
+    let dims = [X, Y, U, V];
+    let ex = crate::probe::measure::extract;
+    let e = whitened_error(&g4, &ex(&r.measurement.cov, dims), &ex(&pred, dims));
+    println!("whitened error {e:.4}, near Nyquist {:.4}", r.measurement.near_nyquist);
+    assert!(e < PHONG_TOL, "traced and measured point-light highlight disagree: {e}");
+}
+
+/// A rough conductor (GGX, α = 0.1) sphere in the Phong sphere's scene. The GGX equivalent Gaussian is
+/// matched at the lobe's peak (`BrdfSpectrum::ggx`): GGX's heavy tail concentrates the highlight's
+/// spectrum at low frequency, so the traced angular variance must be at least the measured one
+/// (conservative) and within a factor 2 of it.
+#[test]
+fn ggx_sphere_highlight_is_conservative_against_the_probe() {
+    let bsdf = r#"<bsdf type="roughconductor"><float name="alpha" value="0.1"/><string name="distribution" value="ggx"/></bsdf>"#;
+    let scene = load(&sphere_xml(bsdf, 0.05, 0.0));
+    let pixel = highlight_pixel(&scene, [0.0, 3.0, 3.0]);
+    let (r, t) = probe_and_trace(&scene, pixel, [16, 16, 16, 16, 1], 8);
+    let pred = t.cov5.expect("the highlight carries light");
+    print("measured", &r.measurement.cov);
+    print("traced", &pred);
+    let g4 = crate::probe::Grid::new([16, 16, 16, 16], [r.grid.half[0], r.grid.half[1], r.grid.half[2], r.grid.half[3]]);
+    let dims = [X, Y, U, V];
+    let ex = crate::probe::measure::extract;
+    let e = whitened_error(&g4, &ex(&r.measurement.cov, dims), &ex(&pred, dims));
+    println!("pixel {pixel:?}: whitened error {e:.4}");
+    for i in [U, V] {
+        let ratio = pred[i][i] / r.measurement.cov[i][i];
+        println!("traced / measured Σ_{i}{i} = {ratio:.3}");
+        assert!(ratio > 0.95 && ratio < 2.0, "axis {i}: {ratio}");
+    }
 }
