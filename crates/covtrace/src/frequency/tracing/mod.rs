@@ -16,12 +16,12 @@
 //!
 //! Modelling choices (see docs/frequency-conventions.md, "Covariance tracing"):
 //! * emission models as documented in [`emission`]; textured area-light radiance and textured BSDFs
-//!   are not included yet (their spectra come with `Bsdf::lobe_spectrum` / texture spectra);
-//! * microfacet lobes use the GGX equivalent (`BrdfSpectrum::ggx`'s half-vector variance) rotated from
-//!   the shading frame into the aligned frame; rough transmission uses `microfacet_transmission` with
-//!   the geometric-mean α;
-//! * the index ratio of a transmission is the camera path's `BsdfSample::eta` at that vertex (1 for an
-//!   NEE connection through a transmitting lobe whose continuation was a reflection);
+//!   are not included yet;
+//! * lobes: `Bsdf::lobe_spectrum(si, sampled)` of the lobe the camera path sampled at the vertex (for
+//!   an NEE connection, of all the BSDF's lobes: the sharpest), mapped by
+//!   `LobeSpectrum::outgoing_spectrum`;
+//! * the index ratio of a transmission is the lobe's own (`MicrofacetTransmission::eta`) or the camera
+//!   path's `BsdfSample::eta` at that vertex (1 for any other NEE connection through a transmitting lobe);
 //! * the path's time is sampled over the shutter like the renderer; the covariance's time axis is scene
 //!   time around it, rescaled to shutter intervals at the camera;
 //! * motion of objects: rigid velocity and angular velocity of the hit point from the shape's animated
@@ -327,7 +327,8 @@ impl<'a> Tracer<'a> {
             };
             path.verts[kv] = Some(vertex);
             let flags = bsdf.flags();
-            let lobe = bsdf.lobe_spectrum(&si);
+            // NEE: every lobe contributes (the sharpest is used, conservative).
+            let lobe = bsdf.lobe_spectrum(&si, flags);
 
             if flags.has(BsdfFlags::SMOOTH) {
                 let u = sampler.next_2d();
@@ -378,7 +379,7 @@ impl<'a> Tracer<'a> {
             } else if bs.lobe.has(BsdfFlags::DELTA) {
                 Scattering::Delta
             } else {
-                Scattering::Smooth(lobe)
+                Scattering::Smooth(bsdf.lobe_spectrum(&si, bs.lobe))
             };
             let d = si.sh_frame.to_world(bs.wo);
             ray = Ray::new(si.spawn_origin(d), d, ray.time);

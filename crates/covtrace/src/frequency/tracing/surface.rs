@@ -1,10 +1,9 @@
 //! One surface vertex of a path in light-to-sensor order: the reflection chain of
 //! docs/frequency-conventions.md, refraction, and the motion of the hit object.
 use crate::bsdfs::LobeSpectrum;
-use crate::frequency::covariance::{cross, dot, lin, Covariance, LocalFrame, Vec3d, PINV_REL_TOL, U, V};
+use crate::frequency::covariance::{cross, dot, Covariance, LocalFrame, Vec3d, PINV_REL_TOL, U, V};
 use crate::frequency::linalg::{self, Mat2};
-use crate::frequency::operators::{BrdfSpectrum, RigidMotion};
-use std::f64::consts::PI;
+use crate::frequency::operators::RigidMotion;
 
 /// How the light leaves a vertex (the lobe of the BSDF that carries it).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -52,15 +51,13 @@ fn kappa_in_frame(k: &Mat2, v: &SurfaceVertex, f: &LocalFrame) -> Mat2 {
     out
 }
 
-fn neg(a: Vec3d) -> Vec3d {
-    [-a[0], -a[1], -a[2]]
+/// `w` in the vertex's shading frame (what `LobeSpectrum::outgoing_spectrum` takes).
+fn local(v: &SurfaceVertex, w: Vec3d) -> crate::math::Vec3 {
+    crate::math::vec3(dot(w, v.s) as f32, dot(w, v.t) as f32, dot(w, v.n) as f32)
 }
 
-/// The half-vector spectrum covariance of a microfacet lobe (GGX matched at the peak, see
-/// `BrdfSpectrum::ggx`), `diag(1/(π²α²))` in `(s, t)`, re-expressed in the frame's `(x, y)`.
-fn half_vector_cov(alpha_u: f64, alpha_v: f64, v: &SurfaceVertex, f: &LocalFrame) -> Mat2 {
-    let h = |a: f64| 1.0 / (PI * PI * a.max(1e-4).powi(2));
-    kappa_in_frame(&[[h(alpha_u), 0.0], [0.0, h(alpha_v)]], v, f)
+fn neg(a: Vec3d) -> Vec3d {
+    [-a[0], -a[1], -a[2]]
 }
 
 /// The diffuse lobe's product (`reflect(&BrdfSpectrum::diffuse())`: a Dirac on both angles, i.e. the
@@ -103,6 +100,12 @@ fn motion_of(v: &SurfaceVertex, f: &LocalFrame) -> Option<RigidMotion> {
 /// leaves along `w_out` (unit, away from it, towards the camera end of the path). On return the frame
 /// is the one of the leaving ray (`z = w_out`).
 ///
+/// Lobe spectra come from `LobeSpectrum::outgoing_spectrum` (given in the tangent frame of `w_out` with
+/// `e₁` in the plane of `w_in` and `w_out`); the chain applies them after `align_equator(w_out)` on the
+/// surface, whose `δθ` axis is in the plane of `n` and `w_out`: the two agree when the three directions
+/// are coplanar (at a lobe's peak for mirror-centred lobes) and differ by the azimuth between the two
+/// planes otherwise (a rotation of anisotropic lobes only).
+///
 /// Reflection (docs/frequency-conventions.md): `project_on_surface(n)` → [motion into the object's frame]
 /// → `curvature_at_incidence(κ)` → `symmetry` → `curvature_at_incidence(κ re-expressed)` → for smooth
 /// lobes: `align_equator` with the plane of incidence and `cosine`, `align_equator(w_out)` and the lobe
@@ -144,41 +147,32 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
             c.align_equator(to_light);
             c.cosine(cos_i);
             c.align_equator(w_out);
-            let cos_d = (0.5 * (1.0 + dot(to_light, w_out))).max(0.0).sqrt();
-            let spectrum = match lobe {
-                LobeSpectrum::Diffuse => {
-                    diffuse_product(c);
-                    None
-                }
-                LobeSpectrum::Phong { exponent } => Some(BrdfSpectrum::phong(exponent as f64)),
-                LobeSpectrum::Microfacet { alpha_u, alpha_v } => {
-                    Some(BrdfSpectrum::half_angle(&half_vector_cov(alpha_u as f64, alpha_v as f64, v, &c.frame), cos_d))
-                }
-                LobeSpectrum::Specular => None,
-            };
-            if let Some(spectrum) = spectrum {
-                c.reflect(&spectrum);
+            match lobe {
+                LobeSpectrum::Diffuse => diffuse_product(c),
+                LobeSpectrum::Specular => {}
+                _ => c.reflect(&lobe.outgoing_spectrum(local(v, to_light), local(v, w_out))),
             }
         }
     } else {
         c.align_equator(w_out);
-        let (eta_i, eta_t) = (v.eta.max(1e-6), 1.0);
+        let to_light = neg(w_in);
+        // The light's indices: a rough dielectric's lobe knows its interface (interior `eta` on the
+        // side z < 0); otherwise the camera path's sampled ratio.
+        let (eta_i, eta_t) = match how {
+            Scattering::Smooth(LobeSpectrum::MicrofacetTransmission { eta, .. }) => {
+                let side = |w: Vec3d| if dot(w, v.n) >= 0.0 { 1.0 } else { eta as f64 };
+                (side(to_light), side(w_out))
+            }
+            _ => (v.eta.max(1e-6), 1.0),
+        };
         c.refract_specular(eta_i, eta_t, cos_i, cos_o);
         if let Scattering::Smooth(lobe) = how {
             c.cosine(cos_i);
-            let spectrum = match lobe {
-                LobeSpectrum::Diffuse => BrdfSpectrum::diffuse(),
-                LobeSpectrum::Phong { exponent } => BrdfSpectrum::phong(exponent as f64),
-                LobeSpectrum::Microfacet { alpha_u, alpha_v } => {
-                    // Generalised half vector h ∝ −(η_i ω_i + η_o ω_o), both directions leaving the surface.
-                    let g = lin(eta_i, neg(w_in), eta_t, w_out);
-                    let len = dot(g, g).sqrt().max(1e-6);
-                    let alpha = (alpha_u as f64 * alpha_v as f64).sqrt();
-                    BrdfSpectrum::microfacet_transmission(alpha, true, eta_t / len)
-                }
-                LobeSpectrum::Specular => BrdfSpectrum::specular(),
-            };
-            c.refract_rough(&spectrum);
+            match lobe {
+                LobeSpectrum::Diffuse => diffuse_product(c),
+                LobeSpectrum::Specular => {}
+                _ => c.refract_rough(&lobe.outgoing_spectrum(local(v, to_light), local(v, w_out))),
+            }
         }
         if curved {
             let across = cross(w_out, c.frame.z);
@@ -197,6 +191,7 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frequency::operators::BrdfSpectrum;
 
     #[test]
     fn diffuse_fast_path_equals_the_operator() {
