@@ -411,3 +411,111 @@ fn ggx_sphere_highlight_is_conservative_against_the_probe() {
         assert!(ratio > 0.95 && ratio < 2.0, "axis {i}: {ratio}");
     }
 }
+
+/// An area light seen straight through a glass plate (dielectric, η = 1.5, thickness 0.2) tilted by 30°:
+/// every transmitted path is the same specular chain (reflected paths see the black background). Oracle:
+/// the chain composed by hand along the analytic path with Snell's law, light to camera: into the glass
+/// at the back face (η 1 → 1.5), out at the front face (1.5 → 1).
+#[test]
+fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
+    let xml = r#"<scene version="3.0.0">
+        <integrator type="path"/>
+        <sensor type="perspective">
+            <float name="fov" value="30"/>
+            <transform name="to_world"><lookat origin="0, 0, 3" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <film type="hdrfilm"><integer name="width" value="33"/><integer name="height" value="33"/></film>
+        </sensor>
+        <shape type="cube">
+            <transform name="to_world"><scale x="1" y="1" z="0.1"/><rotate y="1" angle="30"/></transform>
+            <bsdf type="dielectric"><float name="int_ior" value="1.5"/><float name="ext_ior" value="1"/></bsdf>
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="0.3"/><translate z="-3"/></transform>
+            <emitter type="area"><rgb name="radiance" value="10"/></emitter>
+        </shape>
+    </scene>"#;
+    let scene = load(xml);
+    let pixel = [16, 16];
+    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true };
+    let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 0, &opts);
+    let got = t.cov5.expect("the light is seen through the plate");
+    // Geometry: face normal n = R_y(30°) z, faces at n·p = ±0.1; the central ray runs along −z from (0,0,3).
+    let (s30, c30) = (30f64.to_radians().sin(), 30f64.to_radians().cos());
+    let n = [s30, 0.0, c30];
+    let cam = [0.0, 0.0, 3.0];
+    let p1 = [0.0, 0.0, 0.1 / c30];
+    let d0 = [0.0, 0.0, -1.0];
+    // Refraction into the glass (camera side): d_t = d/η + (cos_i/η − cos_t) n, with n facing the ray.
+    let eta = 1.5;
+    let cos_i = c30;
+    let cos_t = (1.0 - (1.0 - cos_i * cos_i) / (eta * eta)).sqrt();
+    let dt = normalize([d0[0] / eta + (cos_i / eta - cos_t) * n[0], 0.0, d0[2] / eta + (cos_i / eta - cos_t) * n[2]]);
+    let s = -0.2 / dot(dt, n);
+    let p2 = [p1[0] + s * dt[0], p1[1] + s * dt[1], p1[2] + s * dt[2]];
+    let p3 = [p2[0], p2[1], -3.0];
+    // Light order: emission at p3 towards +z, travel, into the glass at p2, travel, out at p1, travel.
+    let v = 0.09 / 3.0;
+    let cov3 = [[v, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.0]];
+    let mut c = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]);
+    c.travel(dist(p3, p2));
+    let up = [-dt[0], -dt[1], -dt[2]];
+    let ci = c.project_on_surface(n);
+    assert!((ci - cos_i).abs() < 1e-6);
+    c.align_equator(up);
+    c.refract_specular(1.0, eta, cos_i, cos_t);
+    c.project_from_surface(up);
+    c.travel(dist(p2, p1));
+    let ci2 = c.project_on_surface(n);
+    assert!((ci2 - cos_t).abs() < 1e-6);
+    c.align_equator([0.0, 0.0, 1.0]);
+    c.refract_specular(eta, 1.0, cos_t, cos_i);
+    c.project_from_surface([0.0, 0.0, 1.0]);
+    c.travel(dist(p1, cam));
+    let probe = crate::probe::probe_frame(&scene, pixel).unwrap();
+    let want = camera::to_probe(&mut c, &probe);
+    print("tracer", &got);
+    print("by hand", &want);
+    let err = linalg::frobenius(&linalg::sub(&got, &want)) / linalg::frobenius(&want);
+    // As the mirror chain: 0.39% from the area-sampled extent of the light, plus f32 geometry.
+    assert!(err < 5e-3, "relative error {err}");
+    // Competing reading: the indices swapped at both faces is rejected.
+    let mut w = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]);
+    w.travel(dist(p3, p2));
+    w.project_on_surface(n);
+    w.align_equator(up);
+    w.refract_specular(eta, 1.0, cos_i, cos_t);
+    w.project_from_surface(up);
+    w.travel(dist(p2, p1));
+    w.project_on_surface(n);
+    w.align_equator([0.0, 0.0, 1.0]);
+    w.refract_specular(1.0, eta, cos_t, cos_i);
+    w.project_from_surface([0.0, 0.0, 1.0]);
+    w.travel(dist(p1, cam));
+    let wrong = camera::to_probe(&mut w, &probe);
+    let err_w = linalg::frobenius(&linalg::sub(&got, &wrong)) / linalg::frobenius(&wrong);
+    println!("swapped indices: {err_w:.3}");
+    assert!(err_w > 25e-3, "swapped indices not rejected: {err_w}");
+}
+
+#[test]
+fn rigid_velocity_of_an_animated_transform() {
+    // Rotation about z at 0.5 rad per unit time plus a translation of (1, 0, 0) per unit time; the point
+    // (2, 0, 0) at t = 0.5: ω = (0, 0, 0.5), v = (1, 0, 0) + ω × (p − c) with c the moving origin (0.5, 0, 0).
+    use crate::math::{AnimatedTransform, Transform};
+    let keys = (0..=20)
+        .map(|i| {
+            let t = i as f64 / 20.0;
+            let r = Transform::rotate([0.0, 0.0, 1.0], (0.5 * t).to_degrees()).unwrap();
+            (t as f32, Transform::translate([t, 0.0, 0.0]).compose(&r))
+        })
+        .collect();
+    let xf = AnimatedTransform::new(keys);
+    let p = [2.0, 0.0, 0.0];
+    let (v, w) = camera::rigid_velocity(&xf, p, 0.5).expect("moving");
+    assert!((w[2] - 0.5).abs() < 1e-3 && w[0].abs() < 1e-6 && w[1].abs() < 1e-6, "{w:?}");
+    let expect = [1.0, 0.5 * (2.0 - 0.5), 0.0];
+    for k in 0..3 {
+        assert!((v[k] - expect[k]).abs() < 2e-3, "{v:?} vs {expect:?}");
+    }
+    assert!(camera::rigid_velocity(&AnimatedTransform::fixed(Transform::IDENTITY), p, 0.5).is_none());
+}
