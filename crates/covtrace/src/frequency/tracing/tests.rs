@@ -519,3 +519,78 @@ fn rigid_velocity_of_an_animated_transform() {
     }
     assert!(camera::rigid_velocity(&AnimatedTransform::fixed(Transform::IDENTITY), p, 0.5).is_none());
 }
+
+/// An occlusion field that reports one fixed occluder for the segments leaving `origin`.
+#[derive(Debug)]
+struct OneOccluder {
+    origin: Vec3d,
+    window: crate::frequency::grid::OcclusionWindow,
+}
+
+impl OcclusionField for OneOccluder {
+    fn occlusion(&self, origin: Vec3d, _: Vec3d, _: f64, _: f64) -> Option<crate::frequency::grid::OcclusionWindow> {
+        (dist(origin, self.origin) < 1e-3).then_some(self.window)
+    }
+}
+
+#[test]
+fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
+    // The mirror scene of `mirror_chain_…`, with an occluder edge reported on the light's segment
+    // (queried from the light's end, in the light's propagation direction).
+    let xml = r#"<scene version="3.0.0">
+        <integrator type="path"/>
+        <sensor type="perspective">
+            <float name="fov" value="30"/>
+            <transform name="to_world"><lookat origin="0, 2, 1" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <film type="hdrfilm"><integer name="width" value="33"/><integer name="height" value="33"/></film>
+        </sensor>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/></transform>
+            <bsdf type="conductor"/>
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="0.3"/><lookat origin="0, 2, -1" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <emitter type="area"><rgb name="radiance" value="10"/></emitter>
+        </shape>
+    </scene>"#;
+    let scene = load(xml);
+    let light = [0.0, 2.0, -1.0];
+    let o = [0.0, 0.0, 0.0];
+    let d = dir(light, o);
+    // Edge normal orthogonal to the segment: world x.
+    let window = crate::frequency::grid::OcclusionWindow { t_min: 0.5, t_max: 0.8, distance: 0.05, edge_normal: [1.0, 0.0, 0.0] };
+    let field = OneOccluder { origin: light, window };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true };
+    let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
+    let without = trace_pixel(&scene, &NoOcclusion, [16, 16], 1, 0, &opts).cov5.unwrap();
+    // By hand, as the mirror chain plus the wedge at the light.
+    let s5 = 5f64.sqrt();
+    let n_light = [0.0, -2.0 / s5, 1.0 / s5];
+    let v = 0.09 / 3.0;
+    let frame = LocalFrame::from_z(n_light);
+    let mut cov3 = [[0.0; 3]; 3];
+    for a in [frame.x, frame.y] {
+        for i in 0..3 {
+            for j in 0..3 {
+                cov3[i][j] += v * a[i] * a[j];
+            }
+        }
+    }
+    let mut c = emission::area_emission(&cov3, light, n_light, d);
+    let e = [dot(window.edge_normal, c.frame.x), dot(window.edge_normal, c.frame.y)];
+    assert!((e[0] * e[0] + e[1] * e[1] - 1.0).abs() < 1e-9, "the edge normal lies in the transverse plane");
+    c.occlude_wedge(e, window.distance, window.t_min, window.t_max);
+    c.travel(s5);
+    c.project_on_surface([0.0, 1.0, 0.0]);
+    c.symmetry();
+    c.project_from_surface(dir(o, [0.0, 2.0, 1.0]));
+    c.travel(s5);
+    let probe = crate::probe::probe_frame(&scene, [16, 16]).unwrap();
+    let want = camera::to_probe(&mut c, &probe);
+    let err = linalg::frobenius(&linalg::sub(&with, &want)) / linalg::frobenius(&want);
+    print("traced with the occluder", &with);
+    print("by hand", &want);
+    assert!(err < 5e-3, "relative error {err}");
+    // The edge along world x adds frequency across it (probe x is world x here, up to sign).
+    assert!(with[X][X] > 10.0 * without[X][X], "{} vs {}", with[X][X], without[X][X]);
+}
