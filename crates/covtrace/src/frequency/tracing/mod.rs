@@ -18,7 +18,7 @@
 //! * emission models as documented in [`emission`]; textured area-light radiance and textured BSDFs
 //!   are not included yet;
 //! * lobes: `Bsdf::lobe_spectrum(si, sampled)` of the lobe the camera path sampled at the vertex (for
-//!   an NEE connection, of all the BSDF's lobes: the sharpest), mapped by
+//!   an NEE connection, of its smooth lobes: the sharpest), mapped by
 //!   `LobeSpectrum::outgoing_spectrum`;
 //! * the index ratio of a transmission is the lobe's own (`MicrofacetTransmission::eta`) or the camera
 //!   path's `BsdfSample::eta` at that vertex (1 for any other NEE connection through a transmitting lobe);
@@ -327,8 +327,8 @@ impl<'a> Tracer<'a> {
             };
             path.verts[kv] = Some(vertex);
             let flags = bsdf.flags();
-            // NEE: every lobe contributes (the sharpest is used, conservative).
-            let lobe = bsdf.lobe_spectrum(&si, flags);
+            // Connections to emitters go through every smooth lobe (delta lobes cannot connect).
+            let lobe = bsdf.lobe_spectrum(&si, BsdfFlags(flags.0 & BsdfFlags::SMOOTH.0));
 
             if flags.has(BsdfFlags::SMOOTH) {
                 let u = sampler.next_2d();
