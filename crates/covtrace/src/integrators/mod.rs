@@ -90,4 +90,4 @@ impl Integrator for Sampling {
 }
 
 /// Integrator plugin types, for messages.
-pub const SUPPORTED: &[&str] = &["path", "direct", "aov", "moment", "ptracer"];
+pub const SUPPORTED: &[&str] = &["path", "direct", "aov", "moment", "ptracer", "covariance_adaptive"];

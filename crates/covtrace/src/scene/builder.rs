@@ -194,6 +194,18 @@ fn load_integrator(node: &Node) -> Result<Arc<dyn Integrator>> {
     if node.plugin == "ptracer" {
         return integrators::ptracer::load(node);
     }
+    if node.plugin == "covariance_adaptive" {
+        let nested: Vec<&Child> = node.children_with_tag("integrator").collect();
+        let (inner, max_depth) = match nested.as_slice() {
+            [] => (load_sampling_integrator(&Node::new("integrator", "path", node.loc.clone()))?, 8),
+            [one] => {
+                let depth = if one.node.plugin == "path" { one.node.integer("max_depth", 8)?.clamp(1, 64) as u32 } else { 8 };
+                (load_sampling_integrator(&one.node)?, depth)
+            }
+            _ => return Err(Error::at(&node.loc, "covariance_adaptive: at most one nested integrator")),
+        };
+        return Ok(Arc::new(integrators::covariance_adaptive::load(node, inner, max_depth)?));
+    }
     Ok(Arc::new(Sampling(load_sampling_integrator(node)?)))
 }
 

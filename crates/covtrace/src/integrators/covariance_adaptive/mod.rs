@@ -1,6 +1,156 @@
 //! `covariance_adaptive` (thesis §5.1): image-space adaptive sampling and anisotropic reconstruction
-//! driven by the covariance buffer. `allocation`: per-pixel sample counts from the predicted density
-//! (eq. 5.6); `gather`: reconstruction with each pixel's Gaussian filter (eqs. 5.7–5.8).
+//! driven by the covariance buffer. Steps (5.1.1): trace the covariance buffer (`frequency::buffer`);
+//! per pixel, the sample density of eq. 5.6 from the 5D covariance in the camera's sample space (pixel,
+//! lens radius, shutter: TRAP 5) and the filter of eqs. 5.7–5.8 from the 2D image-space covariance;
+//! radiance samples over pixel, lens and time with the nested integrator (`sampling`); the gather
+//! (`gather`). Progressive under `--time` (see `sampling`).
+//!
+//! Parameters: `covariance_paths` (10), `k` (the spread of eq. 5.6, 2), `min_spp` (1), `max_spp` (cap
+//! of the predicted count, 64; `--spp` overrides it), `grid` (`cone`, `normal` or `none`; default
+//! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8), and a
+//! nested `<integrator>` for the radiance samples (default `path`). AOV channels: `spp` (samples
+//! taken), `density` (predicted by eq. 5.6), `filter.xx`, `filter.xy`, `filter.yy` (the filter's
+//! spectrum covariance, cycles² per pixel², x right, y down).
 pub mod allocation;
 pub mod gather;
 pub mod sampling;
+
+use crate::error::{Error, Result};
+use crate::frequency::buffer::{trace_scene, CovarianceBuffer, SceneBufferOptions};
+use crate::frequency::grid::{build_occlusion_grid, GridKind, NoOcclusion, OcclusionField};
+use crate::frequency::image_space::{sampling_rate, GaussianFilter};
+use crate::frequency::tracing::{sample_space_of, TracerOptions};
+use crate::frequency::{Covariance, LocalFrame};
+use crate::integrators::{Integrator, NoProgress, Progress, RenderOptions, RenderResult, SamplingIntegrator};
+use crate::scene::props::Node;
+use crate::scene::Scene;
+use gather::FILTER_REACH;
+use sampling::{reconstruct_image, sample_radiance, AdaptiveSettings, PixelPlan};
+use std::time::Instant;
+
+#[derive(Debug)]
+pub struct CovarianceAdaptive {
+    pub inner: Box<dyn SamplingIntegrator>,
+    pub covariance_paths: u32,
+    pub k: f64,
+    pub min_spp: u32,
+    pub max_spp: u32,
+    pub grid: Option<GridKind>,
+    pub grid_resolution: u32,
+    pub max_filter_radius: f64,
+    /// Path depth of the covariance paths (the nested integrator's when it is a `path`).
+    pub max_depth: u32,
+}
+
+/// Names of the AOV channels, in order.
+pub const AOV_NAMES: [&str; 5] = ["spp", "density", "filter.xx", "filter.xy", "filter.yy"];
+
+/// Reads the parameters (the nested integrator comes from the scene builder).
+pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32) -> Result<CovarianceAdaptive> {
+    let int = |name: &str, default: i64, lo: i64, hi: i64| -> Result<u32> {
+        let v = node.integer(name, default)?;
+        if v < lo || v > hi {
+            return Err(Error::at(&node.loc, format!("covariance_adaptive: {} must be in [{}, {}], got {}", name, lo, hi, v)));
+        }
+        Ok(v as u32)
+    };
+    let covariance_paths = int("covariance_paths", 10, 1, 1 << 16)?;
+    let min_spp = int("min_spp", 1, 0, 1 << 20)?;
+    let max_spp = int("max_spp", 64, 1, 1 << 20)?;
+    if min_spp > max_spp {
+        return Err(Error::at(&node.loc, format!("covariance_adaptive: min_spp {} exceeds max_spp {}", min_spp, max_spp)));
+    }
+    let grid_resolution = int("grid_resolution", 64, 1, crate::frequency::grid::MAX_RESOLUTION as i64)?;
+    let k = node.float("k", crate::frequency::image_space::DEFAULT_SPREAD)?;
+    if !(k > 0.0 && k.is_finite()) {
+        return Err(Error::at(&node.loc, format!("covariance_adaptive: k must be positive, got {}", k)));
+    }
+    let max_filter_radius = node.float("max_filter_radius", 8.0)?;
+    if !(max_filter_radius >= 0.5 && max_filter_radius <= 256.0) {
+        return Err(Error::at(&node.loc, format!("covariance_adaptive: max_filter_radius must be in [0.5, 256] pixels, got {}", max_filter_radius)));
+    }
+    let grid = match node.string("grid", "cone")?.as_str() {
+        "none" => None,
+        s => Some(GridKind::parse(s).map_err(|e| Error::at(&node.loc, format!("covariance_adaptive: grid: {} (or 'none')", e.msg)))?),
+    };
+    node.check_all_used(&["covariance_paths", "k", "min_spp", "max_spp", "grid", "grid_resolution", "max_filter_radius"])?;
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth })
+}
+
+impl CovarianceAdaptive {
+    /// The covariance buffer of `scene` with this integrator's settings.
+    pub fn covariance_buffer(&self, scene: &Scene, opts: &RenderOptions, progress: &dyn Progress) -> Result<CovarianceBuffer> {
+        let seed = opts.seed;
+        let grid = match self.grid {
+            Some(kind) => Some(build_occlusion_grid(scene, kind, self.grid_resolution, seed)?),
+            None => None,
+        };
+        let occlusion: &dyn OcclusionField = match &grid {
+            Some(g) => g,
+            None => &NoOcclusion,
+        };
+        let tracer = TracerOptions { max_depth: self.max_depth, ..TracerOptions::default() };
+        let bopts = SceneBufferOptions { paths: self.covariance_paths, seed, threads: opts.threads, tracer };
+        trace_scene(scene, occlusion, &bopts, progress)
+    }
+
+    /// Per-pixel density (eq. 5.6) and filter (eqs. 5.7–5.8) from the covariance buffer.
+    pub fn plans(&self, scene: &Scene, buffer: &CovarianceBuffer) -> Vec<PixelPlan> {
+        let max_std = self.max_filter_radius / FILTER_REACH;
+        let frame = LocalFrame::from_z([0.0, 0.0, 1.0]);
+        let mut plans = Vec::with_capacity(buffer.pixels.len());
+        for y in 0..buffer.height {
+            for x in 0..buffer.width {
+                let px = [buffer.offset[0] + x, buffer.offset[1] + y];
+                let density = match (buffer.at(x, y).cov5(), sample_space_of(scene, px)) {
+                    (Some(m), Some(ss)) => sampling_rate(&ss.to_samples(&Covariance::from_matrix(m, frame)), self.k),
+                    _ => self.min_spp as f64,
+                };
+                plans.push(PixelPlan { density, filter: GaussianFilter::new(&buffer.cov2(x, y), max_std) });
+            }
+        }
+        plans
+    }
+}
+
+impl Integrator for CovarianceAdaptive {
+    fn render(&self, scene: &Scene, opts: &RenderOptions, progress: &dyn Progress) -> Result<RenderResult> {
+        let start = Instant::now();
+        if opts.spp == Some(0) {
+            return Err(Error::new("spp must be at least 1"));
+        }
+        let buffer = self.covariance_buffer(scene, opts, &NoProgress)?;
+        let plans = self.plans(scene, &buffer);
+        let settings = AdaptiveSettings {
+            min_spp: self.min_spp.min(opts.spp.unwrap_or(u32::MAX)),
+            max_spp: opts.spp.unwrap_or(self.max_spp),
+            max_filter_radius: self.max_filter_radius,
+        };
+        let mut sampler = scene.sampler.clone();
+        sampler.set_seed(scene.sampler.seed().wrapping_add(opts.seed));
+        let (samples, image) = crate::render::with_threads(opts.threads, || {
+            let samples = sample_radiance(scene, &*self.inner, &plans, &settings, opts, &sampler, progress, start);
+            let image = reconstruct_image(&samples, &plans, &settings);
+            (samples, image)
+        })?;
+        let film = scene.film.fresh(AOV_NAMES.iter().map(|s| s.to_string()).collect());
+        let rgba: Vec<[f32; 4]> = image.iter().map(|c| [c.r, c.g, c.b, 1.0]).collect();
+        let extra = vec![
+            samples.spp.iter().map(|&n| n as f32).collect(),
+            plans.iter().map(|p| p.density as f32).collect(),
+            plans.iter().map(|p| p.filter.spectrum[0][0] as f32).collect(),
+            plans.iter().map(|p| p.filter.spectrum[0][1] as f32).collect(),
+            plans.iter().map(|p| p.filter.spectrum[1][1] as f32).collect(),
+        ];
+        let total: u64 = samples.spp.iter().map(|&n| n as u64).sum();
+        let pixels = samples.spp.len().max(1) as u64;
+        Ok(RenderResult {
+            image: film.image_from(&rgba, &extra),
+            spp: ((total + pixels / 2) / pixels) as u32,
+            seconds: start.elapsed().as_secs_f64(),
+            rays: samples.rays + buffer.stats.contributions,
+            samples: total,
+            rejected: samples.rejected,
+        })
+    }
+}

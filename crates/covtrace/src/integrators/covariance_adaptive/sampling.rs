@@ -54,7 +54,7 @@ struct Moments {
 }
 
 /// Samples every crop pixel of `scene`'s film according to `plans` with `inner`, within
-/// `opts.time_budget` seconds counted from `start` when set.
+/// `opts.time_budget` seconds counted from `start` when set. `sampler` carries the render seed.
 pub fn sample_radiance(
     scene: &Scene,
     inner: &dyn SamplingIntegrator,
@@ -70,7 +70,7 @@ pub fn sample_radiance(
     let n = (w * h) as usize;
     assert_eq!(plans.len(), n);
     let density: Vec<f64> = plans.iter().map(|p| p.density).collect();
-    let target = allocate(&density, w, settings.min_spp, settings.max_spp, sampler.seed().wrapping_add(opts.seed));
+    let target = allocate(&density, w, settings.min_spp, settings.max_spp, sampler.seed());
     let mut pixels: Vec<Vec<([f32; 2], Color)>> = vec![Vec::new(); n];
     let mut moments = vec![Moments::default(); n];
     let (mut rays, mut rejected, mut passes) = (0u64, 0u64, 0u32);
