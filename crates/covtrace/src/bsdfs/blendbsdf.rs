@@ -40,6 +40,20 @@ impl BlendBsdf {
     }
 }
 
+impl BlendBsdf {
+    /// The component that can have produced the lobe `sampled`; when both can, the one more likely
+    /// sampled (weight w picks BSDF 1, ties go to BSDF 0).
+    fn component(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> usize {
+        let lobes = super::lobes_in(sampled, self.flags());
+        let has = |k: usize| self.bsdfs[k].flags().has(lobes);
+        match (has(0), has(1)) {
+            (true, false) => 0,
+            (false, true) => 1,
+            _ => (self.weight(si) > 0.5) as usize,
+        }
+    }
+}
+
 impl Bsdf for BlendBsdf {
     fn flags(&self) -> BsdfFlags {
         self.bsdfs[0].flags().union(self.bsdfs[1].flags())
@@ -75,14 +89,12 @@ impl Bsdf for BlendBsdf {
     /// when both can, the one more likely sampled (weight w picks BSDF 1, ties go to BSDF 0). For a
     /// connection (`flags()`), the weight-dominant component's answer for the lobes it has.
     fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
-        let lobes = super::lobes_in(sampled, self.flags());
-        let has = |k: usize| self.bsdfs[k].flags().has(lobes);
-        let pick = match (has(0), has(1)) {
-            (true, false) => 0,
-            (false, true) => 1,
-            _ => (self.weight(si) > 0.5) as usize,
-        };
-        self.bsdfs[pick].lobe_spectrum(si, sampled)
+        self.bsdfs[self.component(si, sampled)].lobe_spectrum(si, sampled)
+    }
+    /// The weight texture (property 6) with the component's (chosen as in `lobe_spectrum`).
+    fn texture_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {
+        let c = self.bsdfs[self.component(si, sampled)].texture_spectrum(si, sampled);
+        crate::textures::spectrum::product(self.weight.spectrum(si), c)
     }
 }
 

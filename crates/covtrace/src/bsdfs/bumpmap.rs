@@ -136,6 +136,10 @@ impl<P: Perturbation> Bsdf for Perturbed<P> {
     fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
         self.nested.lobe_spectrum(&self.setup(si), sampled)
     }
+    /// The nested BSDF's (the perturbation's own spectrum, an angular modulation, is not analysed).
+    fn texture_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {
+        self.nested.texture_spectrum(&self.setup(si), sampled)
+    }
 }
 
 #[cfg(test)]

@@ -95,4 +95,8 @@ impl Bsdf for Conductor {
     fn lobe_spectrum(&self, _: &SurfaceInteraction, _: BsdfFlags) -> LobeSpectrum {
         LobeSpectrum::Specular
     }
+    /// `specular_reflectance` (textured `eta`/`k` are not analysed).
+    fn texture_spectrum(&self, si: &SurfaceInteraction, _: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {
+        super::opt_spectrum(&self.specular_reflectance, si)
+    }
 }

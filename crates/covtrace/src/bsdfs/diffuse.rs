@@ -54,4 +54,7 @@ impl Bsdf for Diffuse {
     fn lobe_spectrum(&self, _: &SurfaceInteraction, _: BsdfFlags) -> LobeSpectrum {
         LobeSpectrum::Diffuse
     }
+    fn texture_spectrum(&self, si: &SurfaceInteraction, _: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {
+        self.reflectance.spectrum(si)
+    }
 }

@@ -79,6 +79,15 @@ impl Bsdf for Mask {
         }
         self.nested.lobe_spectrum(si, sampled)
     }
+    /// The opacity texture modulates both the nested lobes and the pass-through (property 6 with the
+    /// nested BSDF's).
+    fn texture_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {
+        let o = self.opacity.spectrum(si);
+        if sampled.has(BsdfFlags::NULL) {
+            return o;
+        }
+        crate::textures::spectrum::product(o, self.nested.texture_spectrum(si, sampled))
+    }
 }
 
 #[cfg(test)]

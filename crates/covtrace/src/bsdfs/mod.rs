@@ -34,6 +34,7 @@ use crate::frequency::operators::BrdfSpectrum;
 use crate::math::{Color, Vec2, Vec3};
 use crate::scene::loader::PluginLoader;
 use crate::scene::props::Node;
+use crate::textures::{ColorParam, FloatParam};
 use microfacet::MicrofacetType;
 use std::f64::consts::PI;
 use std::sync::Arc;
@@ -211,6 +212,42 @@ pub trait Bsdf: Send + Sync + std::fmt::Debug {
     /// contributes) or none of this BSDF's, the sharpest lobe present is returned (conservative;
     /// blendbsdf: of its weight-dominant component).
     fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum;
+    /// Spatial covariance (cycles² per scene unit², shading frame `(s, t)`) of the textures modulating the
+    /// lobe `sampled` at `si`: the `Σ_t` of `Covariance::texture` (3.48–3.49), including the spatial part
+    /// of a textured roughness (3.50–3.51, [`varying_roughness_weight`]). None: nothing textured.
+    fn texture_spectrum(&self, _si: &SurfaceInteraction, _sampled: BsdfFlags) -> Option<Mat2> {
+        None
+    }
+}
+
+/// Spatial mixture weight `a/(1+a)` of a textured lobe parameter (the model of
+/// `Covariance::reflect_varying_roughness`, 3.50–3.51): the lobe's peak varies by the relative amount `a`.
+/// Phong exponent `s` with contrast `ε`: `a = ε s/(s+1)`; microfacet alpha (peak `∝ 1/α²`): `a = 2ε`.
+pub fn varying_roughness_weight(a: f64) -> f64 {
+    let a = a.abs();
+    a / (1.0 + a)
+}
+
+/// The spatial part of a textured lobe parameter: `w·Σ_τ` with `w` from [`varying_roughness_weight`]
+/// and `a = gain·ε` (`ε` the texture's local contrast).
+pub fn varying_roughness_spectrum(param: &FloatParam, si: &SurfaceInteraction, gain: f64) -> Option<Mat2> {
+    let l = param.local_spectrum(si)?;
+    let w = varying_roughness_weight(gain * l.contrast);
+    Some(crate::frequency::linalg::scale(&l.cov, w))
+}
+
+/// The sharpest local value `α/(1+ε)` of a textured roughness (conservative, 3.50–3.51); `α` itself for a
+/// constant.
+pub fn sharpest_alpha(param: &FloatParam, si: &SurfaceInteraction, alpha: f32) -> f32 {
+    match param.local_spectrum(si) {
+        Some(l) => alpha / (1.0 + l.contrast as f32),
+        None => alpha,
+    }
+}
+
+/// A color parameter's spectrum, or None when absent / constant.
+pub fn opt_spectrum(p: &Option<ColorParam>, si: &SurfaceInteraction) -> Option<Mat2> {
+    p.as_ref().and_then(|p| p.spectrum(si))
 }
 
 /// Supported BSDF plugin types, for messages.

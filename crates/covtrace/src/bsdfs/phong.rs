@@ -125,12 +125,26 @@ impl Bsdf for Phong {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.diffuse_reflectance.eval(si) + self.specular_reflectance.eval(si)
     }
-    /// Diffuse lobe → `Diffuse`, glossy lobe (or a connection) → `Phong`.
+    /// Diffuse lobe → `Diffuse`, glossy lobe (or a connection) → `Phong`; a textured exponent of local
+    /// contrast ε reports the sharpest local lobe `s(1+ε)` (3.50–3.51, conservative).
     fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
         if super::lobes_in(sampled, self.flags()).has(BsdfFlags::GLOSSY_REFLECTION) {
-            LobeSpectrum::Phong { exponent: self.exponent.eval(si) }
+            let s = self.exponent.eval(si);
+            let eps = self.exponent.local_spectrum(si).map(|l| l.contrast as f32).unwrap_or(0.0);
+            LobeSpectrum::Phong { exponent: s * (1.0 + eps) }
         } else {
             LobeSpectrum::Diffuse
+        }
+    }
+    /// Diffuse lobe: `diffuse_reflectance`; glossy: `specular_reflectance` and the exponent's spatial part
+    /// (3.50–3.51, `a = ε s/(s+1)`), combined by property 6.
+    fn texture_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {
+        if super::lobes_in(sampled, self.flags()).has(BsdfFlags::GLOSSY_REFLECTION) {
+            let s = self.exponent.eval(si) as f64;
+            let rough = super::varying_roughness_spectrum(&self.exponent, si, s / (s + 1.0));
+            crate::textures::spectrum::product(self.specular_reflectance.spectrum(si), rough)
+        } else {
+            self.diffuse_reflectance.spectrum(si)
         }
     }
 }

@@ -117,8 +117,20 @@ impl Bsdf for RoughConductor {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.fresnel(si, 1.0)
     }
+    /// A textured alpha of local contrast ε reports the sharpest local lobe `α/(1+ε)` (3.50–3.51).
     fn lobe_spectrum(&self, si: &SurfaceInteraction, _: BsdfFlags) -> LobeSpectrum {
         let d = self.distr(si);
-        LobeSpectrum::Microfacet { distribution: d.ty, alpha_u: d.alpha_u, alpha_v: d.alpha_v }
+        let (alpha_u, alpha_v) = (super::sharpest_alpha(&self.alpha_u, si, d.alpha_u), super::sharpest_alpha(&self.alpha_v, si, d.alpha_v));
+        LobeSpectrum::Microfacet { distribution: d.ty, alpha_u: alpha_u.max(1e-4), alpha_v: alpha_v.max(1e-4) }
+    }
+    /// `specular_reflectance` and the alphas' spatial part (3.50–3.51, peak `∝ 1/α²`: `a = 2ε`); the
+    /// textured `eta`/`k` (Fresnel, a weak modulation) are not analysed.
+    fn texture_spectrum(&self, si: &SurfaceInteraction, _: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {
+        use crate::textures::spectrum::product;
+        let rough = product(
+            super::varying_roughness_spectrum(&self.alpha_u, si, 2.0),
+            super::varying_roughness_spectrum(&self.alpha_v, si, 2.0),
+        );
+        product(super::opt_spectrum(&self.specular_reflectance, si), rough)
     }
 }

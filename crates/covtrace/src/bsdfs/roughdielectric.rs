@@ -198,7 +198,9 @@ impl Bsdf for RoughDielectric {
     /// Glossy reflection → `Microfacet`; glossy transmission → `MicrofacetTransmission`. A connection
     /// (both lobes) gets the sharper of the two at normal incidence.
     fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
-        let d = self.distr(si);
+        let mut d = self.distr(si);
+        d.alpha_u = super::sharpest_alpha(&self.alpha_u, si, d.alpha_u).max(1e-4);
+        d.alpha_v = super::sharpest_alpha(&self.alpha_v, si, d.alpha_v).max(1e-4);
         let r = LobeSpectrum::Microfacet { distribution: d.ty, alpha_u: d.alpha_u, alpha_v: d.alpha_v };
         let t = LobeSpectrum::MicrofacetTransmission { distribution: d.ty, alpha_u: d.alpha_u, alpha_v: d.alpha_v, eta: self.eta };
         let lobes = super::lobes_in(sampled, self.flags());
@@ -207,5 +209,20 @@ impl Bsdf for RoughDielectric {
             (false, true) => t,
             _ => r.sharper(t),
         }
+    }
+    /// Reflection: `specular_reflectance`, transmission: `specular_transmittance`, with the alphas'
+    /// spatial part (3.50–3.51, `a = 2ε`).
+    fn texture_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {
+        use crate::textures::spectrum::product;
+        let rough = product(
+            super::varying_roughness_spectrum(&self.alpha_u, si, 2.0),
+            super::varying_roughness_spectrum(&self.alpha_v, si, 2.0),
+        );
+        let tex = if super::lobes_in(sampled, self.flags()).has(BsdfFlags::GLOSSY_TRANSMISSION) && !sampled.has(BsdfFlags::GLOSSY_REFLECTION) {
+            super::opt_spectrum(&self.specular_transmittance, si)
+        } else {
+            super::opt_spectrum(&self.specular_reflectance, si)
+        };
+        product(tex, rough)
     }
 }

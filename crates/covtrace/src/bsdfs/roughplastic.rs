@@ -218,4 +218,12 @@ impl Bsdf for RoughPlastic {
             LobeSpectrum::Diffuse
         }
     }
+    /// Diffuse base: `diffuse_reflectance`; coating: `specular_reflectance`.
+    fn texture_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {
+        if super::lobes_in(sampled, self.flags()).has(BsdfFlags::GLOSSY_REFLECTION) {
+            super::opt_spectrum(&self.specular_reflectance, si)
+        } else {
+            self.diffuse_reflectance.spectrum(si)
+        }
+    }
 }

@@ -239,3 +239,55 @@ fn rough_transmission_outgoing_spectrum_matches_the_measured_lobe() {
         assert!(whitened_error(&grid, &m, &refl.outgoing_spectrum(w_in, w_in).cov) > 0.15);
     }
 }
+
+fn checker(c0: f32, c1: f32, scale: f32) -> Arc<dyn crate::textures::Texture> {
+    use crate::textures::{checkerboard::Checkerboard, UvTransform};
+    Arc::new(Checkerboard { color0: Color::splat(c0), color1: Color::splat(c1), to_uv: UvTransform([[scale, 0.0, 0.0], [0.0, scale, 0.0]]) })
+}
+
+#[test]
+fn texture_spectra_follow_the_sampled_lobe() {
+    // The composition rules (which texture modulates which lobe, property 6 for products); each texture's
+    // own spectrum is measured in textures::spectrum.
+    use crate::frequency::linalg::add;
+    let si = test_si();
+    let (kd, ks) = (checker(0.8, 0.2, 2.0), checker(0.9, 0.5, 5.0));
+    let sd = ColorParam::Texture(kd.clone()).spectrum(&si).unwrap();
+    let ss = ColorParam::Texture(ks.clone()).spectrum(&si).unwrap();
+    assert!(ss[0][0] > 2.0 * sd[0][0], "distinct textures");
+    let p = Plastic::new(1.5, ColorParam::Texture(kd.clone()), Some(ColorParam::Texture(ks.clone())), false);
+    assert_eq!(p.texture_spectrum(&si, BsdfFlags::DIFFUSE_REFLECTION), Some(sd));
+    assert_eq!(p.texture_spectrum(&si, BsdfFlags::DELTA_REFLECTION), Some(ss));
+    let d = Diffuse { reflectance: grey(0.5) };
+    assert_eq!(d.texture_spectrum(&si, BsdfFlags::DIFFUSE_REFLECTION), None, "constant: no spectrum");
+    // Blend: the weight texture convolved with the sampled component's texture.
+    let wt = checker(0.9, 0.1, 3.0);
+    let sw = FloatParam::Texture(wt.clone()).spectrum(&si).unwrap();
+    let b = BlendBsdf {
+        weight: FloatParam::Texture(wt),
+        bsdfs: [Arc::new(Diffuse { reflectance: ColorParam::Texture(kd) }), Arc::new(rough_conductor(MicrofacetType::Ggx, 0.2))],
+    };
+    assert_eq!(b.texture_spectrum(&si, BsdfFlags::DIFFUSE_REFLECTION), Some(add(&sw, &sd)));
+    assert_eq!(b.texture_spectrum(&si, BsdfFlags::GLOSSY_REFLECTION), Some(sw));
+}
+
+#[test]
+fn textured_exponent_sharpens_the_lobe_and_adds_its_spatial_part() {
+    // Varying roughness (3.50–3.51, model of Covariance::reflect_varying_roughness, measured there): a
+    // checkerboard exponent 30 ± 10 (contrast ε = √2·10/30 by the texture's definition) reports the lobe
+    // s(1+ε) and the spatial part a/(1+a)·Σ_τ with a = ε s/(s+1).
+    let si = test_si();
+    let tex = checker(40.0, 20.0, 4.0);
+    let param = FloatParam::Texture(tex);
+    let l = param.local_spectrum(&si).unwrap();
+    assert!((l.contrast - 2f64.sqrt() * 10.0 / 30.0).abs() < 1e-9);
+    let p = Phong::new(param, grey(0.5), grey(0.0));
+    let s = 40.0f64; // the checker's value at uv (0.5, 0.5)·4 → cell (2, 2): color0
+    let LobeSpectrum::Phong { exponent } = p.lobe_spectrum(&si, BsdfFlags::GLOSSY_REFLECTION) else { panic!() };
+    assert!((exponent as f64 - s * (1.0 + l.contrast)).abs() < 1e-3, "{exponent}");
+    let a = l.contrast * s / (s + 1.0);
+    let expect = crate::frequency::linalg::scale(&l.cov, a / (1.0 + a));
+    let got = p.texture_spectrum(&si, BsdfFlags::GLOSSY_REFLECTION).unwrap();
+    assert!((got[0][0] - expect[0][0]).abs() < 1e-9 * expect[0][0] && got[0][1] == expect[0][1]);
+    assert_eq!(p.texture_spectrum(&si, BsdfFlags::DIFFUSE_REFLECTION), None);
+}

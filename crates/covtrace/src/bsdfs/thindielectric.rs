@@ -75,4 +75,12 @@ impl Bsdf for ThinDielectric {
     fn lobe_spectrum(&self, _: &SurfaceInteraction, _: BsdfFlags) -> LobeSpectrum {
         LobeSpectrum::Specular
     }
+    /// Reflection: `specular_reflectance`, transmission: `specular_transmittance`.
+    fn texture_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {
+        if sampled.has(BsdfFlags::DELTA_TRANSMISSION) && !sampled.has(BsdfFlags::DELTA_REFLECTION) {
+            super::opt_spectrum(&self.specular_transmittance, si)
+        } else {
+            super::opt_spectrum(&self.specular_reflectance, si)
+        }
+    }
 }

@@ -91,6 +91,13 @@ impl Bsdf for TwoSided {
             self.front.lobe_spectrum(si, sampled)
         }
     }
+    fn texture_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {
+        if si.wi_world.dot(si.sh_frame.n) < 0.0 {
+            self.back.texture_spectrum(si, sampled)
+        } else {
+            self.front.texture_spectrum(si, sampled)
+        }
+    }
 }
 
 #[cfg(test)]

@@ -2,9 +2,11 @@
 //! row as in Mitsuba 3. Parameters: `filename`, `filter_type` (bilinear | nearest),
 //! `wrap_mode` (repeat | mirror | clamp), `raw` (false: 8-bit images are sRGB-decoded),
 //! `to_uv`.
+use super::spectrum::{box_response, pull_back, tent_response, LocalSpectrum, TileSpectra};
 use super::{Texture, UvTransform};
 use crate::geometry::SurfaceInteraction;
 use crate::math::{rgb, Color, Vec2};
+use std::sync::OnceLock;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FilterType {
@@ -29,6 +31,8 @@ pub struct Bitmap {
     pub wrap: WrapMode,
     pub to_uv: UvTransform,
     mean: Color,
+    /// Per-tile spectra of the channel average, computed on first use.
+    spectra: OnceLock<TileSpectra>,
 }
 
 impl Bitmap {
@@ -41,7 +45,7 @@ impl Bitmap {
         }
         let n = texels.len().max(1) as f64;
         let mean = rgb((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32);
-        Bitmap { width, height, texels, filter, wrap, to_uv, mean }
+        Bitmap { width, height, texels, filter, wrap, to_uv, mean, spectra: OnceLock::new() }
     }
 
     #[inline]
@@ -67,6 +71,22 @@ impl Bitmap {
         let xi = self.wrap_index(x, self.width);
         let yi = self.wrap_index(y, self.height);
         self.texels[yi * self.width as usize + xi]
+    }
+
+    /// The per-tile spectra (`spectrum::TILE` texels per tile, cycles² per texel²) of the channel average.
+    pub fn tile_spectra(&self) -> &TileSpectra {
+        self.spectra.get_or_init(|| {
+            let wrap = self.wrap == WrapMode::Repeat;
+            let texel = |x, y| {
+                let c = self.texel(x, y);
+                ((c.r + c.g + c.b) / 3.0) as f64
+            };
+            let (w, h) = (self.width as usize, self.height as usize);
+            match self.filter {
+                FilterType::Bilinear => TileSpectra::compute(w, h, wrap, wrap, texel, tent_response),
+                FilterType::Nearest => TileSpectra::compute(w, h, wrap, wrap, texel, box_response),
+            }
+        })
     }
 
     /// Lookup at texture coordinates (after `to_uv`).
@@ -100,6 +120,22 @@ impl Texture for Bitmap {
     }
     fn resolution(&self) -> [u32; 2] {
         [self.width, self.height]
+    }
+    /// The windowed-FFT spectrum of the tiles around the texel (bilinear between tile centres), from
+    /// cycles² per texel² to per uv unit² through the resolution and `to_uv` (`Σ_uv = Aᵀ Σ_texel A`,
+    /// `A = diag(W, H)·M`), within the texel Nyquist band and seen through the filter's response (sinc² for
+    /// bilinear, sinc for nearest); the filter's replicas above the band are left out. None for a single
+    /// texel.
+    fn local_spectrum(&self, si: &SurfaceInteraction) -> Option<LocalSpectrum> {
+        if self.width * self.height <= 1 {
+            return None;
+        }
+        let uv = self.to_uv.apply(si.uv);
+        let l = self.tile_spectra().lookup(uv.x as f64 * self.width as f64, uv.y as f64 * self.height as f64);
+        let m = self.to_uv.linear();
+        let (w, h) = (self.width as f64, self.height as f64);
+        let a = [[w * m[0][0], w * m[0][1]], [h * m[1][0], h * m[1][1]]];
+        Some(LocalSpectrum { cov: pull_back(&l.cov, &a), contrast: l.contrast })
     }
 }
 

@@ -2,8 +2,10 @@
 pub mod bitmap;
 pub mod checkerboard;
 pub mod mesh_attribute;
+pub mod spectrum;
 
 use crate::error::{Error, Result};
+use crate::frequency::linalg::Mat2;
 use crate::geometry::SurfaceInteraction;
 use crate::math::{rgb, Color, Transform, Vec2};
 use crate::scene::loader::PluginLoader;
@@ -23,6 +25,16 @@ pub trait Texture: Send + Sync + std::fmt::Debug {
     /// aspect ratio of a projector.
     fn resolution(&self) -> [u32; 2] {
         [1, 1]
+    }
+    /// Local spectrum around `si.uv` (thesis 3.48–3.49; cycles² per uv unit² of `si.uv`, of the channel
+    /// average) and contrast; None: constant, or not analysed (`mesh_attribute`).
+    fn local_spectrum(&self, _si: &SurfaceInteraction) -> Option<spectrum::LocalSpectrum> {
+        None
+    }
+    /// Covariance of the local amplitude spectrum around `si.uv`, cycles² per uv unit² (3.48–3.49); None:
+    /// constant (or not analysed). Map it to the shading frame with [`spectrum::uv_to_shading`].
+    fn spectrum(&self, si: &SurfaceInteraction) -> Option<Mat2> {
+        self.local_spectrum(si).map(|l| l.cov)
     }
 }
 
@@ -50,6 +62,13 @@ impl ColorParam {
     pub fn is_constant(&self) -> bool {
         matches!(self, ColorParam::Constant(_))
     }
+    /// The texture's local spectrum mapped to the shading frame (cycles² per scene unit²); None if constant.
+    pub fn spectrum(&self, si: &SurfaceInteraction) -> Option<Mat2> {
+        match self {
+            ColorParam::Constant(_) => None,
+            ColorParam::Texture(t) => t.spectrum(si).and_then(|c| spectrum::uv_to_shading(si, &c)),
+        }
+    }
 }
 
 /// A scalar parameter: a constant or the first channel of a texture.
@@ -73,6 +92,21 @@ impl FloatParam {
             FloatParam::Texture(t) => t.mean().r,
         }
     }
+    /// The texture's local spectrum mapped to the shading frame (cycles² per scene unit²) and its relative
+    /// contrast; None if constant.
+    pub fn local_spectrum(&self, si: &SurfaceInteraction) -> Option<spectrum::LocalSpectrum> {
+        match self {
+            FloatParam::Constant(_) => None,
+            FloatParam::Texture(t) => {
+                let l = t.local_spectrum(si)?;
+                Some(spectrum::LocalSpectrum { cov: spectrum::uv_to_shading(si, &l.cov)?, contrast: l.contrast })
+            }
+        }
+    }
+    /// The texture's local spectrum mapped to the shading frame (cycles² per scene unit²); None if constant.
+    pub fn spectrum(&self, si: &SurfaceInteraction) -> Option<Mat2> {
+        self.local_spectrum(si).map(|l| l.cov)
+    }
 }
 
 /// The 2D affine part of a `to_uv` transform (Mitsuba takes rows and columns 0, 1 and 3).
@@ -84,6 +118,11 @@ impl UvTransform {
     pub fn from_transform(t: &Transform) -> UvTransform {
         let m = &t.m;
         UvTransform([[m[0][0] as f32, m[0][1] as f32, m[0][3] as f32], [m[1][0] as f32, m[1][1] as f32, m[1][3] as f32]])
+    }
+    /// The linear part `∂uv'/∂uv`, for spectra (`Σ_uv = Mᵀ Σ_uv' M`).
+    pub fn linear(&self) -> Mat2 {
+        let m = &self.0;
+        [[m[0][0] as f64, m[0][1] as f64], [m[1][0] as f64, m[1][1] as f64]]
     }
     #[inline]
     pub fn apply(&self, uv: Vec2) -> Vec2 {

@@ -1,0 +1,406 @@
+//! Local spectra of textures for the frequency analysis (thesis 3.48–3.49): the covariance of the
+//! normalised amplitude spectrum (DC term included, as `texture_cosine_covariance`) of a texture around a
+//! point, precomputed per tile of an image by a windowed FFT, and its mapping from uv to the shading frame.
+use crate::frequency::linalg::{self, Mat2};
+use crate::geometry::SurfaceInteraction;
+use crate::probe::measure::{amplitude, Grid};
+use std::f64::consts::PI;
+
+/// Tile size (texels) of the precomputed image spectra. Each tile's spectrum is measured through the
+/// Gaussian window of standard deviation `TILE / 2` texels centred on the tile (patch of `4·TILE`, the
+/// window is 3e-4 at its border: amplitude moments are sensitive to truncation leakage), so it
+/// describes the texture at the scale of about one tile; frequencies below ~`1/(π·TILE)` cycles per texel
+/// merge with the DC term.
+pub const TILE: usize = 16;
+
+/// Amplitude-spectrum covariance (cycles² per unit²) of a Gaussian window of standard deviation `sigma`
+/// (primal variance σ² → `1/(4π²σ²)`, as `Covariance::of_primal_gaussian`).
+pub fn gaussian_window_variance(sigma: f64) -> f64 {
+    1.0 / (4.0 * PI * PI * sigma * sigma)
+}
+
+/// Texture spectrum and local contrast at one point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LocalSpectrum {
+    /// Covariance of the texture's own normalised amplitude spectrum (window removed), cycles² per unit².
+    pub cov: Mat2,
+    /// Relative amplitude `√2·rms/|mean|` of the variation in the window (1 for a full-contrast cosine);
+    /// the `ε` of varying roughness (3.50–3.51).
+    pub contrast: f64,
+}
+
+/// Measures the local spectrum of the signal `f(x, y)` (unit grid spacing) around `(cx, cy)` through the
+/// Gaussian window of standard deviation `sigma` on an `n × n` patch (n ≥ 8σ): amplitude covariance of
+/// the windowed signal, each bin weighted by `transfer(Ω_x)·transfer(Ω_y)` (the reconstruction filter's
+/// response: a texture is seen through its interpolation), minus the window's own
+/// `gaussian_window_variance(sigma)` (property 6), projected on the PSD cone. Exact for spectral lines
+/// farther than a few window bandwidths from each other. The integer grid limits the spectrum to the
+/// signal's own Nyquist band (½ cycle per unit); the reconstruction's replicas above it are excluded.
+pub fn windowed_spectrum(f: impl Fn(i64, i64) -> f64, cx: i64, cy: i64, n: usize, sigma: f64, transfer: impl Fn(f64) -> f64) -> LocalSpectrum {
+    let grid = Grid::new([n, n], [n as f64 / 2.0; 2]);
+    let (mut sw, mut s1, mut s2) = (0.0, 0.0, 0.0);
+    let data: Vec<f64> = (0..grid.len())
+        .map(|k| {
+            let p = grid.point(k);
+            let w = (-(p[0] * p[0] + p[1] * p[1]) / (2.0 * sigma * sigma)).exp();
+            let v = f(cx + p[0] as i64, cy + p[1] as i64);
+            sw += w;
+            s1 += w * v;
+            s2 += w * v * v;
+            w * v
+        })
+        .collect();
+    let amp = amplitude(&grid, &data);
+    let resp: Vec<f64> = (0..n).map(|k| transfer(grid.freq(0, k))).collect();
+    let (mut total, mut m) = (0.0, [[0.0; 2]; 2]);
+    for (k, a) in amp.iter().enumerate() {
+        let idx = grid.index(k);
+        let a = a * resp[idx[0]] * resp[idx[1]];
+        let f = [grid.freq(0, idx[0]), grid.freq(1, idx[1])];
+        total += a;
+        for i in 0..2 {
+            for j in 0..2 {
+                m[i][j] += a * f[i] * f[j];
+            }
+        }
+    }
+    let mean = s1 / sw;
+    let var = (s2 / sw - mean * mean).max(0.0);
+    let contrast = if mean.abs() > 0.0 { (2.0 * var).sqrt() / mean.abs() } else { 0.0 };
+    if !(total > 0.0) {
+        return LocalSpectrum { cov: [[0.0; 2]; 2], contrast };
+    }
+    let w = gaussian_window_variance(sigma);
+    let c = [[m[0][0] / total - w, m[0][1] / total], [m[1][0] / total, m[1][1] / total - w]];
+    LocalSpectrum { cov: linalg::psd_clamp(&c), contrast }
+}
+
+/// Response of linear (tent) interpolation at `f` cycles per sample: `sinc²(f)`.
+pub fn tent_response(f: f64) -> f64 {
+    box_response(f).powi(2)
+}
+
+/// Response of nearest-sample (box) reconstruction at `f` cycles per sample: `sinc(f) = sin(πf)/(πf)`.
+pub fn box_response(f: f64) -> f64 {
+    if f == 0.0 {
+        1.0
+    } else {
+        ((PI * f).sin() / (PI * f)).abs()
+    }
+}
+
+/// Per-tile local spectra of a `width × height` scalar image (cycles² per texel²), interpolated
+/// bilinearly between tile centres (a convex combination of PSD matrices stays PSD).
+#[derive(Debug)]
+pub struct TileSpectra {
+    pub tiles_x: usize,
+    pub tiles_y: usize,
+    pub tile: usize,
+    pub wrap_x: bool,
+    pub wrap_y: bool,
+    pub tiles: Vec<LocalSpectrum>,
+}
+
+impl TileSpectra {
+    /// `texel(x, y)` must accept any integer coordinates (apply the image's wrap mode); `wrap_x/y`: whether
+    /// the interpolation between tiles wraps around (repeat) or clamps at the border.
+    /// `transfer`: the reconstruction filter's response per axis ([`tent_response`], [`box_response`]).
+    pub fn compute(
+        width: usize,
+        height: usize,
+        wrap_x: bool,
+        wrap_y: bool,
+        texel: impl Fn(i64, i64) -> f64 + Sync,
+        transfer: impl Fn(f64) -> f64 + Sync,
+    ) -> TileSpectra {
+        use rayon::prelude::*;
+        let tile = TILE.min(width.max(height)).max(1);
+        let (tiles_x, tiles_y) = (width.div_ceil(tile), height.div_ceil(tile));
+        let sigma = tile as f64 / 2.0;
+        let n = 4 * tile;
+        let tiles = (0..tiles_x * tiles_y)
+            .into_par_iter()
+            .map(|k| {
+                let (tx, ty) = (k % tiles_x, k / tiles_x);
+                let (cx, cy) = ((tx * tile + tile / 2) as i64, (ty * tile + tile / 2) as i64);
+                windowed_spectrum(&texel, cx, cy, n, sigma, &transfer)
+            })
+            .collect();
+        TileSpectra { tiles_x, tiles_y, tile, wrap_x, wrap_y, tiles }
+    }
+
+    /// Local spectrum at continuous texel coordinates `(x, y)` (texel `i` covers `[i, i+1)`).
+    pub fn lookup(&self, x: f64, y: f64) -> LocalSpectrum {
+        let t = self.tile as f64;
+        // Tile k's window is centred on sample k·t + t/2, i.e. at continuous coordinate k·t + t/2 + ½.
+        let (gx, gy) = ((x - 0.5) / t - 0.5, (y - 0.5) / t - 0.5);
+        let (x0, y0) = (gx.floor(), gy.floor());
+        let (fx, fy) = (gx - x0, gy - y0);
+        let idx = |i: i64, n: usize, wrap: bool| if wrap { i.rem_euclid(n as i64) as usize } else { i.clamp(0, n as i64 - 1) as usize };
+        let mut cov = [[0.0; 2]; 2];
+        let mut contrast = 0.0;
+        for (dx, wx) in [(0, 1.0 - fx), (1, fx)] {
+            for (dy, wy) in [(0, 1.0 - fy), (1, fy)] {
+                let i = idx(x0 as i64 + dx, self.tiles_x, self.wrap_x);
+                let j = idx(y0 as i64 + dy, self.tiles_y, self.wrap_y);
+                let s = &self.tiles[j * self.tiles_x + i];
+                let w = wx * wy;
+                for a in 0..2 {
+                    for b in 0..2 {
+                        cov[a][b] += w * s.cov[a][b];
+                    }
+                }
+                contrast += w * s.contrast;
+            }
+        }
+        LocalSpectrum { cov, contrast }
+    }
+}
+
+/// A covariance of a signal `g(q)` re-expressed for `g(A p)` (`q = A p`): `Aᵀ Σ A` (TRAP 1 convention).
+pub fn pull_back(sigma: &Mat2, a: &Mat2) -> Mat2 {
+    linalg::congruence(sigma, a)
+}
+
+/// Maps a texture covariance in uv (cycles² per uv unit², in `si.uv`) to the shading frame's tangent axes
+/// `(s, t)` (cycles² per scene unit², the spatial axes of `Covariance::texture`): a tangent offset
+/// `δp = s δs + t δt` moves uv by `δuv = (JᵀJ)⁻¹Jᵀ δp`, `J = [∂p/∂u ∂p/∂v]`, so `Σ_st = Aᵀ Σ_uv A` with
+/// `A = (JᵀJ)⁻¹Jᵀ[s t]`. None where the parametrisation is degenerate.
+pub fn uv_to_shading(si: &SurfaceInteraction, sigma_uv: &Mat2) -> Option<Mat2> {
+    let (du, dv) = (si.dp_du, si.dp_dv);
+    let g = [[du.dot(du) as f64, du.dot(dv) as f64], [dv.dot(du) as f64, dv.dot(dv) as f64]];
+    let gi = linalg::inverse(&g)?;
+    if !gi.iter().flatten().all(|v| v.is_finite()) {
+        return None;
+    }
+    let (s, t) = (si.sh_frame.s, si.sh_frame.t);
+    let jt = [[du.dot(s) as f64, du.dot(t) as f64], [dv.dot(s) as f64, dv.dot(t) as f64]];
+    let a = linalg::mul(&gi, &jt);
+    Some(pull_back(sigma_uv, &a))
+}
+
+/// Spectrum of a product of independent textures (property 6: convolution of spectra): covariances add.
+pub fn product(a: Option<Mat2>, b: Option<Mat2>) -> Option<Mat2> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(linalg::add(&a, &b)),
+        (a, None) => a,
+        (None, b) => b,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frequency::operators::reflection::texture_cosine_covariance;
+    use crate::math::{rgb, vec2, Color, Vec3};
+    use crate::probe::measure::{border_fraction, relative_frobenius};
+    use crate::textures::bitmap::{Bitmap, FilterType, WrapMode};
+    use crate::textures::checkerboard::{Checkerboard, CHECKERBOARD_MAX_HARMONIC};
+    use crate::textures::{ColorParam, Texture, UvTransform};
+    use std::sync::Arc;
+
+    fn si_uv(u: f64, v: f64) -> SurfaceInteraction {
+        SurfaceInteraction::at_point(Vec3::ZERO, Vec3::Z, vec2(u as f32, v as f32), 0.0, 0)
+    }
+
+    /// Windowed-FFT measurement of `f(x, y)` (real coordinates) around `(cx, cy)`: grid of `n²` points with
+    /// spacing `step`, Gaussian window `sigma`, amplitude covariance minus the window's (the procedure of
+    /// [`windowed_spectrum`], done independently on the renderer's `eval`).
+    /// Moments are taken over the bins with `|Ω_i| ≤ band` (the texel Nyquist band for bitmaps: bilinear
+    /// reconstruction's replicas above it are not part of the texture's spectrum by definition).
+    fn measure_eval(f: impl Fn(f64, f64) -> f64, cx: f64, cy: f64, step: f64, n: usize, sigma: f64, band: f64) -> Mat2 {
+        let grid = Grid::new([n, n], [step * n as f64 / 2.0; 2]);
+        let data = grid.sample(|p| {
+            let w = (-(p[0] * p[0] + p[1] * p[1]) / (2.0 * sigma * sigma)).exp();
+            w * f(cx + p[0], cy + p[1])
+        });
+        assert!(border_fraction(&grid, &data, [true, true]) < 1e-3);
+        let amp = amplitude(&grid, &data);
+        let (mut tot, mut m) = (0.0, [[0.0; 2]; 2]);
+        for (k, a) in amp.iter().enumerate() {
+            let idx = grid.index(k);
+            let f = [grid.freq(0, idx[0]), grid.freq(1, idx[1])];
+            if f[0].abs() <= band && f[1].abs() <= band {
+                tot += a;
+                for i in 0..2 {
+                    for j in 0..2 {
+                        m[i][j] += a * f[i] * f[j];
+                    }
+                }
+            }
+        }
+        let w = gaussian_window_variance(sigma);
+        linalg::psd_clamp(&[[m[0][0] / tot - w, m[0][1] / tot], [m[1][0] / tot, m[1][1] / tot - w]])
+    }
+
+    fn grey_bitmap(w: u32, h: u32, f: impl Fn(f64, f64) -> f64, to_uv: UvTransform) -> Bitmap {
+        let texels = (0..w * h).map(|k| Color::splat(f((k % w) as f64 + 0.5, (k / w) as f64 + 0.5) as f32)).collect();
+        Bitmap::new(w, h, texels, FilterType::Bilinear, WrapMode::Repeat, to_uv)
+    }
+
+    #[test]
+    fn checkerboard_spectrum_matches_the_band_limited_fft_of_its_eval() {
+        // Checkerboard::eval sampled over 4×4 periods (periodic: no window needed), 128 samples per period,
+        // moments of |FFT| over the bins up to the documented harmonic; with and without a to_uv scale.
+        // Aliasing of the ≥ 128th harmonics is < 1%: tolerance 2%.
+        for scale in [1.0f32, 3.0] {
+            let to_uv = UvTransform([[scale, 0.0, 0.0], [0.0, scale, 0.0]]);
+            let c = Checkerboard { color0: rgb(0.9, 0.8, 0.7), color1: Color::splat(0.1), to_uv };
+            let (n, periods) = (512usize, 4.0 / scale as f64);
+            let grid = Grid::new([n, n], [periods / 2.0; 2]);
+            let off = 0.37 * grid.step(0);
+            let data = grid.sample(|p| {
+                let e = c.eval(&si_uv(p[0] + off, p[1] + off));
+                ((e.r + e.g + e.b) / 3.0) as f64
+            });
+            let amp = amplitude(&grid, &data);
+            let band = (CHECKERBOARD_MAX_HARMONIC as f64 + 0.5) * scale as f64;
+            let (mut tot, mut m) = (0.0, [[0.0; 2]; 2]);
+            for (k, a) in amp.iter().enumerate() {
+                let idx = grid.index(k);
+                let f = [grid.freq(0, idx[0]), grid.freq(1, idx[1])];
+                if f[0].abs() <= band && f[1].abs() <= band {
+                    tot += a;
+                    for i in 0..2 {
+                        for j in 0..2 {
+                            m[i][j] += a * f[i] * f[j];
+                        }
+                    }
+                }
+            }
+            let m = linalg::scale(&m, 1.0 / tot);
+            let p = c.spectrum(&si_uv(0.3, 0.6)).unwrap();
+            let err = relative_frobenius(&m, &p);
+            println!("checkerboard ×{scale}: measured {m:?} predicted {p:?} error {err:.4}");
+            assert!(err < 0.02, "error {err}");
+        }
+        let flat = Checkerboard { color0: Color::splat(0.3), color1: Color::splat(0.3), to_uv: UvTransform::IDENTITY };
+        assert!(flat.spectrum(&si_uv(0.2, 0.2)).is_none());
+    }
+
+    #[test]
+    fn bitmap_cosine_matches_the_analytic_spectrum_and_its_eval() {
+        // A 256×128 bitmap 0.5 + 0.25 cos(2π f·x) (f in cycles per texel), looked up through an anisotropic
+        // sheared to_uv. Oracle 1 (analytic): frequency in uv Aᵀf, A = diag(W, H)·M, weight a/(1+a) with
+        // a = 0.5 attenuated by bilinear interpolation's sinc²(f_x)·sinc²(f_y) (texture_cosine_covariance). Oracle 2: Bitmap::eval windowed (σ = TILE/2 texels, in uv)
+        // and FFT'd around off-tile-centre points. Lines are ≥ 3 window bandwidths from DC: 3%.
+        // Whole cycles per image (38 and −9), so the repeated texture has no seam.
+        let f = [38.0 / 256.0, -9.0 / 128.0];
+        let m = [[0.8f32, 0.3, 0.1], [-0.2, 1.7, 0.0]];
+        let b = grey_bitmap(256, 128, |x, y| 0.5 + 0.25 * (2.0 * PI * (f[0] * x + f[1] * y)).cos(), UvTransform(m));
+        let a = [[256.0 * m[0][0] as f64, 256.0 * m[0][1] as f64], [128.0 * m[1][0] as f64, 128.0 * m[1][1] as f64]];
+        let f_uv = [a[0][0] * f[0] + a[1][0] * f[1], a[0][1] * f[0] + a[1][1] * f[1]];
+        let analytic = texture_cosine_covariance(0.5 * tent_response(f[0]) * tent_response(f[1]), f_uv);
+        for (u, v) in [(0.31, 0.47), (0.52, 0.13)] {
+            let p = b.spectrum(&si_uv(u, v)).unwrap();
+            let e1 = relative_frobenius(&p, &analytic);
+            // σ = 8 texels in texel space is an ellipse in uv: measure in texel coordinates q = A·uv + c
+            // (the window is defined there) by sampling eval at uv = A⁻¹(q − c).
+            let ai = linalg::inverse(&a).unwrap();
+            let c = [256.0 * m[0][2] as f64, 128.0 * m[1][2] as f64];
+            let q0 = [a[0][0] * u + a[0][1] * v + c[0], a[1][0] * u + a[1][1] * v + c[1]];
+            let eval_q = |x: f64, y: f64| {
+                let (dx, dy) = (x - c[0], y - c[1]);
+                let uv = [ai[0][0] * dx + ai[0][1] * dy, ai[1][0] * dx + ai[1][1] * dy];
+                b.eval(&si_uv(uv[0], uv[1])).r as f64
+            };
+            let mq = measure_eval(eval_q, q0[0], q0[1], 0.5, 128, TILE as f64 / 2.0, 0.5);
+            let measured = pull_back(&mq, &a);
+            let e2 = relative_frobenius(&measured, &p);
+            println!("bitmap cosine at ({u}, {v}): spectrum {p:?} analytic {analytic:?} eval-measured {measured:?}: {e1:.4} {e2:.4}");
+            assert!(e1 < 0.03 && e2 < 0.03, "errors {e1} {e2}");
+        }
+    }
+
+    /// Deterministic white noise in [0, 1).
+    fn hash(x: i64, y: i64) -> f64 {
+        let mut h = (x as u64).wrapping_mul(0x9E3779B97F4A7C15) ^ (y as u64).wrapping_mul(0xC2B2AE3D27D4EB4F);
+        h ^= h >> 31;
+        h = h.wrapping_mul(0xBF58476D1CE4E5B9);
+        h ^= h >> 29;
+        (h >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    #[test]
+    fn bitmap_noise_spectrum_follows_the_local_content() {
+        // 256×128: smooth noise (blurred white noise, σ = 1.5 texels) on the left half, 2× coarser
+        // (σ = 3) on the right. At points inside each half (between tile centres) the interpolated tile
+        // spectrum is compared with Bitmap::eval measured there (σ = TILE/2 window, half-texel samples).
+        // Speckle of a noise spectrum and the interpolation between tiles make this a statistical
+        // comparison: tolerance 10% (whitened Frobenius; observed ≤ 5.5%), and the halves must differ by > 3×.
+        let blur = |x: f64, y: f64, s: f64| {
+            let r = (3.0 * s).ceil() as i64;
+            let (mut sum, mut wsum) = (0.0, 0.0);
+            for j in -r..=r {
+                for i in -r..=r {
+                    let (xi, yi) = (x.floor() as i64 + i, y.floor() as i64 + j);
+                    let w = (-((i * i + j * j) as f64) / (2.0 * s * s)).exp();
+                    sum += w * hash(xi.rem_euclid(256), yi.rem_euclid(128));
+                    wsum += w;
+                }
+            }
+            sum / wsum
+        };
+        let b = grey_bitmap(256, 128, |x, y| 0.5 + 2.0 * (blur(x, y, if x < 128.0 { 1.5 } else { 3.0 }) - 0.5), UvTransform::IDENTITY);
+        let mut traces = Vec::new();
+        for (x, y) in [(60.0, 44.0), (70.0, 90.0), (190.0, 40.0), (200.0, 100.0)] {
+            let p = b.spectrum(&si_uv(x / 256.0, y / 128.0)).unwrap();
+            let mq = measure_eval(|qx, qy| b.eval(&si_uv(qx / 256.0, qy / 128.0)).r as f64, x, y, 0.5, 128, TILE as f64 / 2.0, 0.5);
+            let measured = pull_back(&mq, &linalg::diag([256.0, 128.0]));
+            let err = crate::probe::measure::whitened_error(&Grid::new([128, 128], [32.0; 2]), &mq, &pull_back(&p, &linalg::diag([1.0 / 256.0, 1.0 / 128.0])));
+            println!("noise at ({x}, {y}): spectrum {p:?} eval-measured {measured:?} error {err:.3}");
+            assert!(err < 0.10, "error {err}");
+            traces.push(linalg::trace(&p));
+        }
+        assert!(traces[0].min(traces[1]) > 3.0 * traces[2].max(traces[3]), "fine half vs coarse half: {traces:?}");
+    }
+
+    /// `1 + a cos(2π f·uv)` with its analytic spectrum (the oracle for the parametrisation map only).
+    #[derive(Debug)]
+    struct CosineTexture {
+        a: f64,
+        f: [f64; 2],
+    }
+    impl Texture for CosineTexture {
+        fn eval(&self, si: &SurfaceInteraction) -> Color {
+            let ph = 2.0 * PI * (self.f[0] * si.uv.x as f64 + self.f[1] * si.uv.y as f64);
+            Color::splat((1.0 + self.a * ph.cos()) as f32)
+        }
+        fn mean(&self) -> Color {
+            Color::WHITE
+        }
+        fn local_spectrum(&self, _: &SurfaceInteraction) -> Option<LocalSpectrum> {
+            Some(LocalSpectrum { cov: texture_cosine_covariance(self.a, self.f), contrast: self.a })
+        }
+    }
+
+    #[test]
+    fn uv_covariance_maps_to_the_shading_frame_through_the_parametrisation() {
+        // A plane parametrised by p = J uv (J sheared, 2.5 and 0.4 units per uv unit), shading frame s = x,
+        // t = y. The texture seen as a function of the position is measured through ColorParam's texture
+        // eval at uv(p) = J⁻¹ p, and compared with ColorParam::spectrum (uv covariance through uv_to_shading).
+        let f = [3.0, 1.0];
+        let b: Arc<dyn Texture> = Arc::new(CosineTexture { a: 0.4, f });
+        let param = ColorParam::Texture(b.clone());
+        let j = [[2.5, 0.6], [0.0, 0.4]];
+        let ji = linalg::inverse(&j).unwrap();
+        let mut si = si_uv(0.4, 0.6);
+        si.dp_du = Vec3 { x: j[0][0] as f32, y: j[1][0] as f32, z: 0.0 };
+        si.dp_dv = Vec3 { x: j[0][1] as f32, y: j[1][1] as f32, z: 0.0 };
+        let predicted = param.spectrum(&si).unwrap();
+        let p0 = [j[0][0] * 0.4 + j[0][1] * 0.6, j[1][0] * 0.4 + j[1][1] * 0.6];
+        let eval_p = |x: f64, y: f64| {
+            let uv = [ji[0][0] * x + ji[0][1] * y, ji[1][0] * x + ji[1][1] * y];
+            param.eval(&si_uv(uv[0], uv[1])).r as f64
+        };
+        // Window of a few periods along the finest direction of the pattern, in scene units.
+        let sigma = 0.4;
+        let measured = measure_eval(eval_p, p0[0], p0[1], sigma / 16.0, 256, sigma, f64::INFINITY);
+        // A single line: exact up to the window's leakage, 2%.
+        let err = relative_frobenius(&measured, &predicted);
+        println!("shading frame: predicted {predicted:?} measured {measured:?} error {err:.4}");
+        assert!(err < 0.02, "error {err}");
+        // Using uv directly (no parametrisation) is rejected.
+        assert!(relative_frobenius(&measured, &b.spectrum(&si).unwrap()) > 0.5);
+    }
+}
