@@ -102,5 +102,9 @@ impl Emitter for AreaLight {
         let ps = geom.sample_position(self.shape, time, u);
         if ps.pdf > 0.0 { Some(ps) } else { None }
     }
+    /// The radiance texture's spectrum mapped to the surface (3.48–3.49, `ColorParam::spectrum`).
+    fn spatial_spectrum(&self, si: &SurfaceInteraction) -> Option<crate::frequency::linalg::Mat2> {
+        self.radiance.spectrum(si)
+    }
 }
 

@@ -63,6 +63,8 @@ pub struct EnvMap {
     distr: Distribution2D,
     /// Integral of the (scaled) radiance over the sphere, per channel mean.
     flux_per_sr: f32,
+    /// Per-tile spectra of the lat-long grid (channel average), computed on first use.
+    spectra: std::sync::OnceLock<crate::textures::spectrum::TileSpectra>,
 }
 
 impl EnvMap {
@@ -108,7 +110,7 @@ impl EnvMap {
             }
         }
         let distr = Distribution2D::new(&cells, w, h - 1);
-        EnvMap { res, data, scale, to_world, distr, flux_per_sr: flux as f32 * scale.abs() }
+        EnvMap { res, data, scale, to_world, distr, flux_per_sr: flux as f32 * scale.abs(), spectra: std::sync::OnceLock::new() }
     }
 
     #[inline]
@@ -185,6 +187,20 @@ impl EnvMap {
         self.distr.pdf(vec2(x, uv.y)) / (2.0 * PI * PI * sin_t)
     }
 
+    /// Per-tile spectra (`textures::spectrum::TILE` grid samples per tile, cycles² per sample², seen through
+    /// the bilinear lookup) of the lat-long grid: periodic in u, clamped at the poles.
+    pub fn tile_spectra(&self) -> &crate::textures::spectrum::TileSpectra {
+        use crate::textures::spectrum::{tent_response, TileSpectra};
+        self.spectra.get_or_init(|| {
+            let (w, h) = (self.res[0] - 1, self.res[1]);
+            let texel = |x: i64, y: i64| {
+                let c = self.data[y.clamp(0, h as i64 - 1) as usize * self.res[0] + x.rem_euclid(w as i64) as usize];
+                ((c.r + c.g + c.b) / 3.0) as f64
+            };
+            TileSpectra::compute(w, h, true, false, texel, tent_response)
+        })
+    }
+
     /// Radiance arriving from world direction `d` (toward the environment).
     pub fn radiance(&self, d: Vec3) -> Color {
         let l = self.to_world.inverse_vector(d).normalize();
@@ -223,6 +239,32 @@ impl Emitter for EnvMap {
         let (v, pdf, le) = self.sample_world_direction(u_dir)?;
         let (ray, area) = ray_from_bounding_disk(geom, -v, u_pos, time);
         Some(EmitterRay { ray, weight: le * (area / pdf) })
+    }
+    /// The map's local spectrum around `d` (windowed FFT per tile of the lat-long grid, bilinear between
+    /// tiles) in tangent units: a tangent offset `δ_φ` along `e_φ` moves u by `δ_φ/(2π sin θ)` and `δ_θ`
+    /// along `e_θ` moves v by `δ_θ/π`, so with `A = diag(w/(2π sin θ), (h−1)/π)` (grid samples per unit
+    /// tangent) `Σ = Aᵀ Σ_grid A` in the basis `(e_φ, e_θ)` carried to the world by `to_world`. The window
+    /// is `TILE/2` grid samples: its angular size shrinks by `sin θ` in φ towards the poles (sin θ is
+    /// floored at half a row).
+    fn angular_spectrum(&self, d: Vec3) -> Option<super::TangentSpectrum> {
+        let l = self.to_world.inverse_vector(d).normalize();
+        let uv = Self::direction_to_uv(l);
+        let (w, h) = ((self.res[0] - 1) as f64, self.res[1] as f64);
+        let x = (uv.x as f64 - 0.5 / w).rem_euclid(1.0) * w;
+        let y = uv.y as f64 * (h - 1.0);
+        // Grid sample i sits at integer coordinates: tile lookups take texel i as [i, i + 1).
+        let local = self.tile_spectra().lookup(x + 0.5, y + 0.5);
+        let (phi, theta) = (uv.x as f64 * 2.0 * std::f64::consts::PI, uv.y as f64 * std::f64::consts::PI);
+        let sin_t = theta.sin().max((0.5 * std::f64::consts::PI / (h - 1.0)).sin());
+        let a = [[w / (2.0 * std::f64::consts::PI * sin_t), 0.0], [0.0, (h - 1.0) / std::f64::consts::PI]];
+        let cov = crate::frequency::linalg::congruence(&local.cov, &a);
+        let (sp, cp) = (phi.sin() as f32, phi.cos() as f32);
+        let (st, ct) = (theta.sin() as f32, theta.cos() as f32);
+        let e_phi = Vec3 { x: cp, y: 0.0, z: sp };
+        let e_theta = Vec3 { x: sp * ct, y: -st, z: -cp * ct };
+        let s = self.to_world.vector(e_phi).normalize();
+        let t = self.to_world.vector(e_theta).normalize();
+        Some(super::TangentSpectrum { cov, s, t })
     }
 }
 

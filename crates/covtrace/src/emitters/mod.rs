@@ -7,8 +7,11 @@ pub mod envmap;
 pub mod point;
 pub mod projector;
 pub mod spot;
+#[cfg(test)]
+mod tests_spectra;
 
 use crate::error::{Error, Result};
+use crate::frequency::linalg::Mat2;
 use crate::geometry::{Geometry, PositionSample, SurfaceInteraction};
 use crate::math::{Frame, Ray};
 use crate::math::warp::square_to_uniform_disk_concentric;
@@ -101,6 +104,49 @@ pub trait Emitter: Send + Sync + std::fmt::Debug {
     fn sample_position(&self, _geom: &Geometry, _time: f32, _u: Vec2) -> Option<PositionSample> {
         None
     }
+    /// Spatial covariance (cycles² per scene unit², shading frame `(s, t)` of `si`, the emitter surface
+    /// point with its parametrisation) of the emitted radiance's variation over the surface: a textured
+    /// area light's radiance (3.48–3.49). None: uniform (the extent is a window the tracer takes from the
+    /// shape; point lights are the infinite-frequency case).
+    fn spatial_spectrum(&self, _si: &SurfaceInteraction) -> Option<Mat2> {
+        None
+    }
+    /// Angular covariance (cycles² per unit tangent²) of the emission around the world direction `d` as
+    /// the emitter's own lookup takes it (leaving the light for spot/projector, toward the environment for
+    /// envmap; the sign does not change a covariance). None: constant in angle.
+    fn angular_spectrum(&self, _d: Vec3) -> Option<TangentSpectrum> {
+        None
+    }
+}
+
+/// A 2×2 covariance on a tangent plane, with the orthonormal basis `(s, t)` it is expressed in.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TangentSpectrum {
+    pub cov: Mat2,
+    pub s: Vec3,
+    pub t: Vec3,
+}
+
+impl TangentSpectrum {
+    /// The covariance in another orthonormal basis `(a, b)` of the same plane: coordinates transform by
+    /// `R = [[a·s, b·s], [a·t, b·t]]` and `Σ' = Rᵀ Σ R`.
+    pub fn in_basis(&self, a: Vec3, b: Vec3) -> Mat2 {
+        let r = [[a.dot(self.s) as f64, b.dot(self.s) as f64], [a.dot(self.t) as f64, b.dot(self.t) as f64]];
+        crate::frequency::linalg::congruence(&self.cov, &r)
+    }
+}
+
+/// Jacobian `∂uv/∂(δ₁, δ₂)` of a direction-to-uv map at `d` along the tangent basis `(s, t)` (central
+/// differences of step `h` radians).
+pub(crate) fn direction_jacobian(d: Vec3, s: Vec3, t: Vec3, h: f32, uv: impl Fn(Vec3) -> Option<Vec2>) -> Option<Mat2> {
+    let mut j = [[0.0; 2]; 2];
+    for (k, e) in [s, t].into_iter().enumerate() {
+        let p = uv((d + e * h).normalize())?;
+        let m = uv((d - e * h).normalize())?;
+        j[0][k] = ((p.x - m.x) / (2.0 * h)) as f64;
+        j[1][k] = ((p.y - m.y) / (2.0 * h)) as f64;
+    }
+    Some(j)
 }
 
 /// Build an emitter plugin node; `shape` is the shape it is nested in (area lights).

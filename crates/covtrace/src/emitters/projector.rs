@@ -122,6 +122,27 @@ impl Emitter for Projector {
         let d = self.to_world.vector(local).normalize();
         Some(EmitterRay { ray: Ray::new(self.position, d, time), weight: t * (PI * self.scale * self.plane_area()) })
     }
+    /// The irradiance texture's uv spectrum plus the image borders as windows
+    /// (`operators::window_variance` at the uv distance to the nearest edge on each axis), through the
+    /// direction-to-uv map (Jacobian by central differences). None outside the frustum.
+    fn angular_spectrum(&self, d: Vec3) -> Option<super::TangentSpectrum> {
+        use crate::frequency::operators::window_variance;
+        let d = d.normalize();
+        let uv_of = |dir: Vec3| self.local_to_uv(self.to_world.inverse_vector(dir));
+        let uv = uv_of(d)?;
+        let mut s_uv = [
+            [window_variance(uv.x.min(1.0 - uv.x) as f64), 0.0],
+            [0.0, window_variance(uv.y.min(1.0 - uv.y) as f64)],
+        ];
+        if let ColorParam::Texture(t) = &self.irradiance {
+            if let Some(c) = t.spectrum(&SurfaceInteraction::at_point(self.position, self.axis, uv, 0.0, 0)) {
+                s_uv = crate::frequency::linalg::add(&s_uv, &c);
+            }
+        }
+        let f = crate::math::Frame::from_z(d);
+        let j = super::direction_jacobian(d, f.s, f.t, 1e-4, uv_of)?;
+        Some(super::TangentSpectrum { cov: crate::frequency::linalg::congruence(&s_uv, &j), s: f.s, t: f.t })
+    }
 }
 
 #[cfg(test)]

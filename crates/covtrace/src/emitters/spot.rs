@@ -119,4 +119,40 @@ impl Emitter for SpotLight {
         }
         Some(EmitterRay { ray: Ray::new(self.position, d, time), weight })
     }
+    /// The texture's uv spectrum through the direction-to-uv map (Jacobian by central differences), plus the
+    /// cone's edge as a window (`operators::window_variance`) at the angular distance to the cutoff along
+    /// the radial direction (both axes on the axis). A model: the linear falloff ramp is not resolved.
+    fn angular_spectrum(&self, d: Vec3) -> Option<super::TangentSpectrum> {
+        use crate::frequency::operators::window_variance;
+        let d = d.normalize();
+        let l = self.frame.to_local(d);
+        let theta = l.z.clamp(-1.0, 1.0).acos();
+        if theta >= self.cutoff {
+            return None;
+        }
+        let f = Frame::from_z(d);
+        let w = window_variance((self.cutoff - theta) as f64);
+        let axis = self.frame.n;
+        let radial = axis - d * d.dot(axis);
+        let mut cov = if radial.length() < 1e-4 {
+            [[w, 0.0], [0.0, w]]
+        } else {
+            let e = radial.normalize();
+            let (a, b) = (e.dot(f.s) as f64, e.dot(f.t) as f64);
+            [[w * a * a, w * a * b], [w * a * b, w * b * b]]
+        };
+        if let Some(t) = &self.texture {
+            let uv_of = |dir: Vec3| {
+                let l = self.frame.to_local(dir);
+                let k = 0.5 / (l.z * self.cutoff.tan());
+                Some(Vec2 { x: 0.5 + l.x * k, y: 0.5 + l.y * k })
+            };
+            let uv = uv_of(d)?;
+            if let Some(s_uv) = t.spectrum(&SurfaceInteraction::at_point(self.position, d, uv, 0.0, 0)) {
+                let j = super::direction_jacobian(d, f.s, f.t, 1e-3, uv_of)?;
+                cov = crate::frequency::linalg::add(&cov, &crate::frequency::linalg::congruence(&s_uv, &j));
+            }
+        }
+        Some(super::TangentSpectrum { cov, s: f.s, t: f.t })
+    }
 }
