@@ -1,0 +1,229 @@
+//! One surface vertex of a path in light-to-sensor order: the reflection chain of
+//! docs/frequency-conventions.md, refraction, and the motion of the hit object.
+use crate::bsdfs::LobeSpectrum;
+use crate::frequency::covariance::{cross, dot, Covariance, LocalFrame, Vec3d, PINV_REL_TOL, U, V};
+use crate::frequency::linalg::{self, Mat2};
+use crate::frequency::operators::RigidMotion;
+
+/// How the light leaves a vertex (the lobe of the BSDF that carries it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Scattering {
+    /// Smooth lobe (diffuse, glossy, rough transmission) with its spectrum.
+    Smooth(LobeSpectrum),
+    /// Perfect mirror or specular refraction (no angular filtering, no cosine).
+    Delta,
+    /// Null interface: the light passes straight through, unchanged.
+    Null,
+}
+
+/// A surface vertex as the covariance chain needs it.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceVertex {
+    pub p: Vec3d,
+    /// Shading frame (`n` outward as the shape defines it).
+    pub s: Vec3d,
+    pub t: Vec3d,
+    pub n: Vec3d,
+    /// Shape operator in the shading frame `(s, t)` (`SurfaceInteraction::curvature_tensor`).
+    pub kappa: Mat2,
+    /// Velocity and angular velocity of the hit object at `p` (None: static).
+    pub motion: Option<(Vec3d, Vec3d)>,
+    /// Relative index of refraction of the side the camera path left towards over the side it came
+    /// from (`BsdfSample::eta` of the continuation; 1 when unknown or for reflection).
+    pub eta: f64,
+}
+
+/// `kappa` (in `(s, t)`) re-expressed in the frame's `(x, y)` axes, which lie in the tangent plane.
+fn kappa_in_frame(k: &Mat2, v: &SurfaceVertex, f: &LocalFrame) -> Mat2 {
+    let r = [[dot(f.x, v.s), dot(f.y, v.s)], [dot(f.x, v.t), dot(f.y, v.t)]];
+    let mut out = [[0.0; 2]; 2];
+    for i in 0..2 {
+        for j in 0..2 {
+            let mut acc = 0.0;
+            for a in 0..2 {
+                for b in 0..2 {
+                    acc += r[a][i] * k[a][b] * r[b][j];
+                }
+            }
+            out[i][j] = acc;
+        }
+    }
+    out
+}
+
+/// `w` in the vertex's shading frame (what `LobeSpectrum::outgoing_spectrum` takes).
+fn local(v: &SurfaceVertex, w: Vec3d) -> crate::math::Vec3 {
+    crate::math::vec3(dot(w, v.s) as f32, dot(w, v.t) as f32, dot(w, v.n) as f32)
+}
+
+fn neg(a: Vec3d) -> Vec3d {
+    [-a[0], -a[1], -a[2]]
+}
+
+/// The diffuse lobe's product (`reflect(&BrdfSpectrum::diffuse())`: a Dirac on both angles, i.e. the
+/// Schur complement `Σ − Σ_{:,a}Σ_aa⁺Σ_{a,:}` with the angle rows set to 0) without the general
+/// operator's projection on the PSD cone: the Schur complement of a PSD matrix is PSD, so only round-off
+/// is left, and skipping the 5×5 eigen-decomposition makes the most frequent vertex several times cheaper.
+/// Equal to the operator to round-off (test `diffuse_fast_path_equals_the_operator`).
+pub fn diffuse_product(c: &mut Covariance) {
+    let g = [[c.m[U][U], c.m[U][V]], [c.m[V][U], c.m[V][V]]];
+    let gi = linalg::sym_pinv(&g, PINV_REL_TOL);
+    let mut out = c.m;
+    for i in 0..5 {
+        let ci = [c.m[i][U], c.m[i][V]];
+        for j in 0..5 {
+            let cj = [c.m[j][U], c.m[j][V]];
+            out[i][j] -= ci[0] * (gi[0][0] * cj[0] + gi[0][1] * cj[1]) + ci[1] * (gi[1][0] * cj[0] + gi[1][1] * cj[1]);
+        }
+    }
+    for k in 0..5 {
+        out[U][k] = 0.0;
+        out[k][U] = 0.0;
+        out[V][k] = 0.0;
+        out[k][V] = 0.0;
+    }
+    for i in 0..5 {
+        if out[i][i] < 0.0 {
+            out[i][i] = 0.0;
+        }
+    }
+    linalg::symmetrize(&mut out);
+    c.m = out;
+    c.bound();
+}
+
+fn motion_of(v: &SurfaceVertex, f: &LocalFrame) -> Option<RigidMotion> {
+    v.motion.map(|(vel, omega)| RigidMotion::of_rigid_body(vel, omega, v.p, v.p, f))
+}
+
+/// Applies the vertex to `c`: the light arrives travelling along `w_in` (unit, towards the surface) and
+/// leaves along `w_out` (unit, away from it, towards the camera end of the path). On return the frame
+/// is the one of the leaving ray (`z = w_out`).
+///
+/// Lobe spectra come from `LobeSpectrum::outgoing_spectrum` (given in the tangent frame of `w_out` with
+/// `e₁` in the plane of `w_in` and `w_out`); the chain applies them after `align_equator(w_out)` on the
+/// surface, whose `δθ` axis is in the plane of `n` and `w_out`: the two agree when the three directions
+/// are coplanar (at a lobe's peak for mirror-centred lobes) and differ by the azimuth between the two
+/// planes otherwise (a rotation of anisotropic lobes only).
+///
+/// Reflection (docs/frequency-conventions.md): `project_on_surface(n)` → [motion into the object's frame]
+/// → `curvature_at_incidence(κ)` → `symmetry` → `curvature_at_incidence(κ re-expressed)` → for smooth
+/// lobes: `align_equator` with the plane of incidence and `cosine`, `align_equator(w_out)` and the lobe
+/// product → [motion back] → `project_from_surface(w_out)`. `κ` is the shape operator relative to the
+/// normal facing the incoming light (a back-side hit sees `−κ`).
+///
+/// Transmission: `project_on_surface` → [motion] → `curvature_at_incidence(κ, cos i)` (into the frame of
+/// the tilted normal) → `align_equator(w_out)` → `refract_specular` (→ cosine and the lobe product for
+/// rough/diffuse transmission) → `curvature_at_incidence(−κ, cos t)` (back out of the tilted frame; a
+/// model, not measured) → [motion back] → `project_from_surface(w_out)`. The light's indices are
+/// `η_i = eta` (the camera path's continuation side, where the light comes from) and `η_t = 1`.
+pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d, how: Scattering) {
+    if how == Scattering::Null {
+        return;
+    }
+    let cos_i = c.project_on_surface(v.n);
+    if let Some(m) = motion_of(v, &c.frame) {
+        c.motion(&m.inverse());
+    }
+    // Normal facing the incoming light: −z after the projection.
+    let facing_front = dot(v.n, c.frame.z) < 0.0;
+    let k = if facing_front { v.kappa } else { [[-v.kappa[0][0], -v.kappa[0][1]], [-v.kappa[1][0], -v.kappa[1][1]]] };
+    let reflection = dot(w_out, c.frame.z) < 0.0;
+    let cos_o = dot(w_out, v.n).abs();
+    // A flat vertex skips the (identity) curvature steps.
+    let curved = k.iter().flatten().any(|x| *x != 0.0);
+    if curved {
+        let k1 = kappa_in_frame(&k, v, &c.frame);
+        c.curvature_at_incidence(&k1, cos_i);
+    }
+    if reflection {
+        c.symmetry();
+        if curved {
+            let k2 = kappa_in_frame(&k, v, &c.frame);
+            c.curvature_at_incidence(&k2, cos_i);
+        }
+        if let Scattering::Smooth(lobe) = how {
+            let to_light = neg(w_in);
+            c.align_equator(to_light);
+            c.cosine(cos_i);
+            c.align_equator(w_out);
+            match lobe {
+                LobeSpectrum::Diffuse => diffuse_product(c),
+                LobeSpectrum::Specular => {}
+                _ => c.reflect(&lobe.outgoing_spectrum(local(v, to_light), local(v, w_out))),
+            }
+        }
+    } else {
+        c.align_equator(w_out);
+        let to_light = neg(w_in);
+        // The light's indices: a rough dielectric's lobe knows its interface (interior `eta` on the
+        // side z < 0); otherwise the camera path's sampled ratio.
+        let (eta_i, eta_t) = match how {
+            Scattering::Smooth(LobeSpectrum::MicrofacetTransmission { eta, .. }) => {
+                let side = |w: Vec3d| if dot(w, v.n) >= 0.0 { 1.0 } else { eta as f64 };
+                (side(to_light), side(w_out))
+            }
+            _ => (v.eta.max(1e-6), 1.0),
+        };
+        c.refract_specular(eta_i, eta_t, cos_i, cos_o);
+        if let Scattering::Smooth(lobe) = how {
+            c.cosine(cos_i);
+            match lobe {
+                LobeSpectrum::Diffuse => diffuse_product(c),
+                LobeSpectrum::Specular => {}
+                _ => c.refract_rough(&lobe.outgoing_spectrum(local(v, to_light), local(v, w_out))),
+            }
+        }
+        if curved {
+            let across = cross(w_out, c.frame.z);
+            c.rotate_frame_x_towards(across);
+            let neg_k = [[-k[0][0], -k[0][1]], [-k[1][0], -k[1][1]]];
+            let k3 = kappa_in_frame(&neg_k, v, &c.frame);
+            c.curvature_at_incidence(&k3, cos_o);
+        }
+    }
+    if let Some(m) = motion_of(v, &c.frame) {
+        c.motion(&m);
+    }
+    c.project_from_surface(w_out);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frequency::operators::BrdfSpectrum;
+
+    #[test]
+    fn diffuse_fast_path_equals_the_operator() {
+        // Random PSD matrices (Gram matrices of a fixed pseudo-random 5×7 factor), some with a Dirac angle.
+        let mut state = 7u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for case in 0..50 {
+            let mut b = [[0.0; 7]; 5];
+            for row in b.iter_mut() {
+                for v in row.iter_mut() {
+                    *v = rnd() * 10.0;
+                }
+            }
+            if case % 5 == 0 {
+                b[U] = [0.0; 7];
+            }
+            let mut m = linalg::zero::<5>();
+            for i in 0..5 {
+                for j in 0..5 {
+                    m[i][j] = (0..7).map(|k| b[i][k] * b[j][k]).sum();
+                }
+            }
+            let c0 = Covariance::from_matrix(m, LocalFrame::from_z([0.0, 0.0, 1.0]));
+            let mut a = c0;
+            a.reflect(&BrdfSpectrum::diffuse());
+            let mut f = c0;
+            diffuse_product(&mut f);
+            let err = linalg::frobenius(&linalg::sub(&a.m, &f.m)) / linalg::frobenius(&a.m).max(1e-300);
+            assert!(err < 1e-9, "case {case}: {err}");
+        }
+    }
+}

@@ -1,0 +1,596 @@
+//! Tests of covariance tracing. Oracles: the light-field probe (`crate::probe`, the measured
+//! covariance of the rendered light field), exact camera geometry, and operator chains composed by
+//! hand along analytically computed paths.
+use super::*;
+use crate::frequency::covariance::{dot, T, U, V, X, Y};
+use crate::frequency::grid::NoOcclusion;
+use crate::frequency::linalg;
+use crate::probe::measure::whitened_error;
+use crate::probe::{probe, ProbeOptions, ProbeResult};
+use std::path::Path;
+
+fn load(xml: &str) -> Scene {
+    crate::scene::load_str(xml, Path::new("tracing_test.xml"), &[]).expect("test scene loads")
+}
+
+fn print(name: &str, m: &Mat5) {
+    println!("{name}:");
+    for row in m {
+        println!("  {}", row.iter().map(|v| format!("{:>11.4e}", v)).collect::<Vec<_>>().join(" "));
+    }
+}
+
+/// A glossy Phong sphere (radius 1 at the origin, exponent `exponent`) under a small square area light
+/// of half-size `light` at (0, 3, 3) facing it, seen by a 64×64 pinhole camera at (0, 0, 4) (fov 20°).
+/// `motion`: the sphere translates along x by ±`motion` over the shutter [0, 1].
+fn phong_sphere_xml(exponent: f64, light: f64, motion: f64) -> String {
+    let bsdf = format!(
+        r#"<bsdf type="phong">
+                <float name="exponent" value="{exponent}"/>
+                <rgb name="specular_reflectance" value="0.9"/>
+                <rgb name="diffuse_reflectance" value="0"/>
+            </bsdf>"#
+    );
+    sphere_xml(&bsdf, light, motion)
+}
+
+/// [`phong_sphere_xml`]'s scene with any BSDF on the sphere.
+fn sphere_xml(bsdf: &str, light: f64, motion: f64) -> String {
+    let placement = if motion != 0.0 {
+        format!(
+            r#"<animation name="to_world">
+                 <transform time="0"><translate x="{}"/></transform>
+                 <transform time="1"><translate x="{}"/></transform>
+               </animation>"#,
+            -motion, motion
+        )
+    } else {
+        String::new()
+    };
+    format!(
+        r#"<scene version="3.0.0">
+        <integrator type="direct"/>
+        <sensor type="perspective">
+            <float name="fov" value="20"/>
+            <string name="fov_axis" value="x"/>
+            <float name="shutter_open" value="0"/>
+            <float name="shutter_close" value="1"/>
+            <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
+            <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/></film>
+        </sensor>
+        <shape type="sphere">
+            <float name="radius" value="1"/>
+            {placement}
+            {bsdf}
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="{light}"/><lookat origin="0, 3, 3" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <emitter type="area"><rgb name="radiance" value="200"/></emitter>
+        </shape>
+    </scene>"#
+    )
+}
+
+/// The pixel of column 32 whose central ray, mirrored on the unit sphere, points closest to `light`.
+fn highlight_pixel(scene: &Scene, light: Vec3d) -> [u32; 2] {
+    let mut best = (f64::MAX, 0u32);
+    for row in 0..64u32 {
+        let r = scene.sensor.sample_ray(vec2(32.5, row as f32 + 0.5), vec2(0.5, 0.5), 0.5).ray;
+        let (o, d) = (v3(r.o), v3(r.d));
+        let b = dot(o, d);
+        let disc = b * b - (dot(o, o) - 1.0);
+        if disc <= 0.0 {
+            continue;
+        }
+        let t = -b - disc.sqrt();
+        let p = [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
+        let k = 2.0 * dot(d, p);
+        let refl = [d[0] - k * p[0], d[1] - k * p[1], d[2] - k * p[2]];
+        let to = dir(p, light);
+        let miss = 1.0 - dot(refl, to);
+        if miss < best.0 {
+            best = (miss, row);
+        }
+    }
+    [32, best.1]
+}
+
+fn probe_and_trace(scene: &Scene, pixel: [u32; 2], grid: [usize; 5], spp: u32) -> (ProbeResult, PixelCovariance) {
+    let opts = ProbeOptions { pixel, grid, half_extent: None, spp, seed: 0 };
+    let r = probe(scene, &opts).expect("probe runs");
+    let t = trace_pixel(scene, &NoOcclusion, pixel, 256, 1, &TracerOptions { max_depth: 2, ..Default::default() });
+    (r, t)
+}
+
+/// Tolerance (whitened relative Frobenius error) of the traced Phong highlight against the probe. The
+/// operators on this path are measured to ≤ 2% each (projection 1.4%, curvature at incidence 1.7%,
+/// Phong lobe 0.8%: about 4% together); the models that are not exact here are the square light's
+/// window (a box replaced by the Gaussian of equal variance; the light subtends a fifth of the lobe's
+/// spread, so its model error enters the angular variance at about (1/5)² = 4%) and the first-order
+/// curvature over the probe's neighbourhood (16 pixels ≈ 0.26 sphere radii of surface). 10% covers these.
+const PHONG_TOL: f64 = 0.10;
+
+#[test]
+fn phong_sphere_highlight_matches_the_probe() {
+    let scene = load(&phong_sphere_xml(50.0, 0.05, 0.0));
+    let pixel = highlight_pixel(&scene, [0.0, 3.0, 3.0]);
+    let (r, t) = probe_and_trace(&scene, pixel, [16, 16, 16, 16, 1], 8);
+    let pred = t.cov5.expect("the highlight carries light");
+    print("measured", &r.measurement.cov);
+    print("traced", &pred);
+    let g4 = crate::probe::Grid::new([16, 16, 16, 16], [r.grid.half[0], r.grid.half[1], r.grid.half[2], r.grid.half[3]]);
+    let dims = [X, Y, U, V];
+    let e = whitened_error(&g4, &crate::probe::measure::extract(&r.measurement.cov, dims), &crate::probe::measure::extract(&pred, dims));
+    println!("pixel {pixel:?}: whitened error {e:.4} ({} contributions)", t.contributions);
+    assert!(e < PHONG_TOL, "traced and measured Phong highlight disagree: {e}");
+    // Competing reading: the exponent's effect is real — a sphere of exponent 200 predicts a different
+    // covariance, rejected by the measurement of the exponent-50 sphere.
+    let sharp = load(&phong_sphere_xml(200.0, 0.05, 0.0));
+    let t2 = trace_pixel(&sharp, &NoOcclusion, pixel, 256, 1, &TracerOptions { max_depth: 2, ..Default::default() });
+    let wrong = t2.cov5.expect("light");
+    let e2 = whitened_error(&g4, &crate::probe::measure::extract(&r.measurement.cov, dims), &crate::probe::measure::extract(&wrong, dims));
+    println!("exponent 200 against the exponent-50 measurement: {e2:.4}");
+    assert!(e2 > 5.0 * PHONG_TOL, "the exponent does not matter to the comparison: {e2}");
+}
+
+#[test]
+fn translating_phong_sphere_matches_the_probe_in_time() {
+    let scene = load(&phong_sphere_xml(50.0, 0.05, 0.02));
+    let pixel = highlight_pixel(&scene, [0.0, 3.0, 3.0]);
+    let (r, t) = probe_and_trace(&scene, pixel, [12, 12, 12, 12, 8], 4);
+    let pred = t.cov5.expect("the highlight carries light");
+    print("measured", &r.measurement.cov);
+    print("traced", &pred);
+    let e = whitened_error(&r.grid, &r.measurement.cov, &pred);
+    println!("pixel {pixel:?}: whitened error {e:.4}");
+    assert!(e < PHONG_TOL, "traced and measured moving highlight disagree: {e}");
+    assert!(pred[T][T] > 0.0 && r.measurement.cov[T][T] > 0.0);
+    // The x–t correlation has the measured sign.
+    assert!(pred[X][T] * r.measurement.cov[X][T] > 0.0, "{} vs {}", pred[X][T], r.measurement.cov[X][T]);
+}
+
+#[test]
+fn static_scene_has_exactly_no_time_frequency() {
+    let scene = load(&phong_sphere_xml(50.0, 0.05, 0.0));
+    let pixel = highlight_pixel(&scene, [0.0, 3.0, 3.0]);
+    let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 3, &TracerOptions::default());
+    let m = t.cov5.expect("light");
+    for i in 0..5 {
+        assert_eq!(m[T][i], 0.0);
+        assert_eq!(m[i][T], 0.0);
+    }
+    assert!(m[X][X] > 0.0 && m[U][U] > 0.0);
+    // Deterministic for a seed.
+    let again = trace_pixel(&scene, &NoOcclusion, pixel, 64, 3, &TracerOptions::default());
+    assert_eq!(t, again);
+    // Nothing reaches a pixel that sees the black background.
+    let empty = trace_pixel(&scene, &NoOcclusion, [0, 0], 16, 3, &TracerOptions::default());
+    assert!(empty.cov5.is_none() && empty.contributions == 0 && empty.paths == 16);
+}
+
+/// A flat mirror (conductor) in the plane y = 0 reflecting a small area light at (0, 2, −1) towards a
+/// pinhole camera at (0, 2, 1) looking at the origin: one deterministic path (central ray, mirror is a
+/// delta lobe so the only contribution is the emitter hit). Oracle: the same chain composed by hand
+/// with the analytic geometry.
+#[test]
+fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
+    let xml = r#"<scene version="3.0.0">
+        <integrator type="path"/>
+        <sensor type="perspective">
+            <float name="fov" value="30"/>
+            <transform name="to_world"><lookat origin="0, 2, 1" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <film type="hdrfilm"><integer name="width" value="33"/><integer name="height" value="33"/></film>
+        </sensor>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/></transform>
+            <bsdf type="conductor"/>
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="0.3"/><lookat origin="0, 2, -1" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <emitter type="area"><rgb name="radiance" value="10"/></emitter>
+        </shape>
+    </scene>"#;
+    let scene = load(xml);
+    let pixel = [16, 16];
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true };
+    let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
+    assert_eq!(t.contributions, 1);
+    let got = t.cov5.expect("the light is seen in the mirror");
+    // By hand: the central ray leaves (0, 2, 1) towards the origin, is mirrored to (0, 2, −1), the
+    // light's centre. Light propagates light → origin → camera.
+    let probe = crate::probe::probe_frame(&scene, pixel).unwrap();
+    let light = [0.0, 2.0, -1.0];
+    let cam = [0.0, 2.0, 1.0];
+    let o = [0.0, 0.0, 0.0];
+    let s5 = 5f64.sqrt();
+    let n_light = [0.0, -2.0 / s5, 1.0 / s5];
+    // Square of half-size 0.3: primal variance 0.3²/3 per side.
+    let v = 0.09 / 3.0;
+    let frame = LocalFrame::from_z(n_light);
+    let mut cov3 = [[0.0; 3]; 3];
+    for a in [frame.x, frame.y] {
+        for i in 0..3 {
+            for j in 0..3 {
+                cov3[i][j] += v * a[i] * a[j];
+            }
+        }
+    }
+    let mut c = emission::area_emission(&cov3, light, n_light, dir(light, o));
+    c.travel(s5);
+    let cos_i = c.project_on_surface([0.0, 1.0, 0.0]);
+    assert!((cos_i - 2.0 / s5).abs() < 1e-6);
+    c.symmetry();
+    c.project_from_surface(dir(o, cam));
+    c.travel(s5);
+    let want = camera::to_probe(&mut c, &probe);
+    print("tracer", &got);
+    print("by hand", &want);
+    let err = linalg::frobenius(&linalg::sub(&got, &want)) / linalg::frobenius(&want);
+    // The light's extent is estimated from 16×16 stratified area samples (the midpoint rule
+    // under-estimates a side's variance by 1/16² = 0.39%, so Σ is 0.39% larger); f32 geometry adds ~1e-6.
+    assert!(err < 5e-3, "relative error {err}");
+}
+
+#[test]
+fn sample_space_is_the_cameras_geometry() {
+    // Thin lens, 64×64, fov_x 40°, aperture 0.1, focus 3: at the central pixel a pixel step is 1/f_px in
+    // tangent (f_px = 32 / tan 20°); a lens radius is R in position and R/F in angle (sign: opposite).
+    let xml = r#"<scene version="3.0.0">
+        <integrator type="path"/>
+        <sensor type="thinlens">
+            <float name="fov" value="40"/><string name="fov_axis" value="x"/>
+            <float name="aperture_radius" value="0.1"/><float name="focus_distance" value="3"/>
+            <transform name="to_world"><lookat origin="0, 0, 5" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/></film>
+        </sensor>
+        <shape type="rectangle"><bsdf type="diffuse"/></shape>
+    </scene>"#;
+    let scene = load(xml);
+    // Pixel (31, 31)'s centre is half a pixel off the axis: the derivatives there differ from the axis's
+    // by second order (< 1e-3 relative).
+    let ss = sample_space_of(&scene, [31, 31]).expect("inside the film");
+    let c = ss.c;
+    let fpx = 32.0 / 20f64.to_radians().tan();
+    let rel = |a: f64, b: f64| ((a - b) / b).abs();
+    assert!(rel(c[U][0], 1.0 / fpx) < 1e-3, "{} vs {}", c[U][0], 1.0 / fpx);
+    assert!(rel(-c[V][1], 1.0 / fpx) < 1e-3, "image y is down, probe y up: {}", c[V][1]);
+    assert!(c[X][0].abs() < 1e-6 && c[U][1].abs() < 1e-6);
+    assert!(rel(c[X][2].abs(), 0.1) < 1e-3 && rel(c[Y][3].abs(), 0.1) < 1e-3, "{:?}", c);
+    assert!(rel(-c[U][2] / c[X][2], 1.0 / 3.0) < 1e-3, "a lens ray is aimed at the focus plane");
+    // In focus: a point at the focus distance on the central ray has a light field l(δx + Fδθ) (a ray of
+    // the probe at offset δx, tangent δθ passes the point's plane at δx + Fδθ); its lens frequency is 0.
+    let f = 3.0;
+    let big = 1e6;
+    let mut m = linalg::zero::<5>();
+    for (p, q) in [(X, U), (Y, V)] {
+        m[p][p] = big;
+        m[p][q] = big * f;
+        m[q][p] = big * f;
+        m[q][q] = big * f * f;
+    }
+    let s = ss.to_samples(&Covariance { m, frame: LocalFrame::from_z([0.0, 0.0, 1.0]) });
+    assert!(s[2][2] < 1e-4 * s[0][0] && s[3][3] < 1e-4 * s[1][1], "lens {} vs pixel {}", s[2][2], s[0][0]);
+    // Out of focus (at distance 1.5) the lens carries frequency, so integrating it lowers the image's.
+    let mut m2 = linalg::zero::<5>();
+    for (p, q) in [(X, U), (Y, V)] {
+        m2[p][p] = big;
+        m2[p][q] = big * 1.5;
+        m2[q][p] = big * 1.5;
+        m2[q][q] = big * 2.25;
+    }
+    let s2 = ss.to_samples(&Covariance { m: m2, frame: LocalFrame::from_z([0.0, 0.0, 1.0]) });
+    assert!(s2[2][2] > 0.1 * s2[0][0]);
+    let img_focus = image_covariance_of(&scene, [31, 31], &m);
+    let img_blur = image_covariance_of(&scene, [31, 31], &m2);
+    println!("image covariance in focus {img_focus:?}, out of focus {img_blur:?}");
+    assert!(img_blur[0][0] < 1e-3 * img_focus[0][0]);
+    // A pinhole: no lens columns, the image covariance is the sliced pixel block.
+    let pin = load(&xml.replace("thinlens", "perspective").replace(
+        r#"<float name="aperture_radius" value="0.1"/><float name="focus_distance" value="3"/>"#,
+        "",
+    ));
+    let sp = sample_space_of(&pin, [31, 31]).unwrap();
+    assert!(sp.c.iter().all(|row| row[2] == 0.0 && row[3] == 0.0));
+    assert!(image_covariance_of(&pin, [64, 0], &m) == [[0.0; 2]; 2], "outside the film");
+}
+
+#[test]
+fn one_chain_per_path_estimates_the_same_mean_as_all_contributions() {
+    let scene = load(&phong_sphere_xml(50.0, 0.05, 0.0));
+    let pixel = highlight_pixel(&scene, [0.0, 3.0, 3.0]);
+    let one = trace_pixel(&scene, &NoOcclusion, pixel, 256, 5, &TracerOptions::default());
+    let all = trace_pixel(&scene, &NoOcclusion, pixel, 256, 5, &TracerOptions { all_contributions: true, ..Default::default() });
+    assert!(all.contributions >= one.contributions, "{} vs {}", all.contributions, one.contributions);
+    assert_eq!(one.weight, all.weight, "the same paths are traced");
+    let (a, b) = (one.cov5.unwrap(), all.cov5.unwrap());
+    let err = linalg::frobenius(&linalg::sub(&a, &b)) / linalg::frobenius(&b);
+    // NEE and BSDF-sampled hits of the same small light carry nearly the same covariance here, so the
+    // reservoir's extra variance is small: 2%.
+    assert!(err < 0.02, "relative difference {err}");
+}
+
+/// Issue 5's speed target: 10 covariance paths per pixel against a 100 spp path-traced render of the same
+/// pixels (single thread, Cornell box). Timing only; run with `--ignored --nocapture`.
+#[test]
+#[ignore = "timing"]
+fn speed_against_the_path_tracer() {
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenes/cornell-box.xml");
+    let scene = crate::scene::load_file(&path, &[("res".into(), "64".into())]).expect("cornell box");
+    let integrator = scene.integrator.sampling().expect("path");
+    let pixels: Vec<[u32; 2]> = (16..48).flat_map(|y| (16..48).map(move |x| [x, y])).collect();
+    // The machine is shared: the fastest of 3 runs of each.
+    let mut render = f64::MAX;
+    let mut sum = 0.0f64;
+    let mut cov = f64::MAX;
+    let mut n = 0;
+    let tracer = Tracer::new(&scene, &NoOcclusion, &TracerOptions { max_depth: 6, ..Default::default() });
+    for _ in 0..3 {
+        let start = std::time::Instant::now();
+        let mut sampler = scene.sampler.clone();
+        sampler.set_sample_count(100);
+        let mut stats = RayStats::default();
+        sum = 0.0;
+        for &p in &pixels {
+            for s in 0..100 {
+                sampler.start_pixel_sample(p, s);
+                let u = sampler.next_2d();
+                let sray = scene.sensor.sample_ray(vec2(p[0] as f32 + u.x, p[1] as f32 + u.y), vec2(0.5, 0.5), 0.0);
+                sum += integrator.li(&scene, &sray, &mut sampler, &mut stats, &mut []).luminance() as f64;
+            }
+        }
+        render = render.min(start.elapsed().as_secs_f64());
+        let start = std::time::Instant::now();
+        n = 0;
+        for &p in &pixels {
+            n += tracer.trace_pixel(p, 10, 0).contributions;
+        }
+        cov = cov.min(start.elapsed().as_secs_f64());
+    }
+    println!("{} pixels: render 100 spp {render:.3} s (mean {:.3}), covariance 10 paths {cov:.3} s ({n} chains): {:.1}%", pixels.len(), sum / (100.0 * pixels.len() as f64), 100.0 * cov / render);
+}
+
+/// A Phong plane (y = 0, exponent 400) under a point light at (0, 1, −2), seen from (0, 1, 2): the
+/// highlight at the centre pixel. Exercises the delta-emitter emission (point light: infinite spatial
+/// frequency), a flat vertex at oblique incidence (63°) and the Phong lobe. Tolerance as PHONG_TOL, minus
+/// the curvature and the light-window models, which are not on this path.
+#[test]
+fn phong_plane_under_a_point_light_matches_the_probe() {
+    let xml = r#"<scene version="3.0.0">
+        <integrator type="direct"/>
+        <sensor type="perspective">
+            <float name="fov" value="20"/><string name="fov_axis" value="x"/>
+            <transform name="to_world"><lookat origin="0, 1, 2" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
+            <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/></film>
+        </sensor>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="3"/><rotate x="1" angle="-90"/></transform>
+            <bsdf type="phong">
+                <float name="exponent" value="400"/>
+                <rgb name="specular_reflectance" value="0.9"/>
+                <rgb name="diffuse_reflectance" value="0"/>
+            </bsdf>
+        </shape>
+        <emitter type="point"><point name="position" x="0" y="1" z="-2"/><rgb name="intensity" value="5"/></emitter>
+    </scene>"#;
+    let scene = load(xml);
+    let (r, t) = probe_and_trace(&scene, [32, 32], [16, 16, 16, 16, 1], 4);
+    let pred = t.cov5.expect("the highlight carries light");
+    print("measured", &r.measurement.cov);
+    print("traced", &pred);
+    let g4 = crate::probe::Grid::new([16, 16, 16, 16], [r.grid.half[0], r.grid.half[1], r.grid.half[2], r.grid.half[3]]);
+    let dims = [X, Y, U, V];
+    let ex = crate::probe::measure::extract;
+    let e = whitened_error(&g4, &ex(&r.measurement.cov, dims), &ex(&pred, dims));
+    println!("whitened error {e:.4}, near Nyquist {:.4}", r.measurement.near_nyquist);
+    assert!(e < PHONG_TOL, "traced and measured point-light highlight disagree: {e}");
+}
+
+/// A rough conductor (GGX, α = 0.1) sphere in the Phong sphere's scene. The GGX equivalent Gaussian is
+/// matched at the lobe's peak (`BrdfSpectrum::ggx`): GGX's heavy tail concentrates the highlight's
+/// spectrum at low frequency, so the traced angular variance must be at least the measured one
+/// (conservative) and within a factor 2 of it.
+#[test]
+fn ggx_sphere_highlight_is_conservative_against_the_probe() {
+    let bsdf = r#"<bsdf type="roughconductor"><float name="alpha" value="0.1"/><string name="distribution" value="ggx"/></bsdf>"#;
+    let scene = load(&sphere_xml(bsdf, 0.05, 0.0));
+    let pixel = highlight_pixel(&scene, [0.0, 3.0, 3.0]);
+    let (r, t) = probe_and_trace(&scene, pixel, [16, 16, 16, 16, 1], 8);
+    let pred = t.cov5.expect("the highlight carries light");
+    print("measured", &r.measurement.cov);
+    print("traced", &pred);
+    let g4 = crate::probe::Grid::new([16, 16, 16, 16], [r.grid.half[0], r.grid.half[1], r.grid.half[2], r.grid.half[3]]);
+    let dims = [X, Y, U, V];
+    let ex = crate::probe::measure::extract;
+    let e = whitened_error(&g4, &ex(&r.measurement.cov, dims), &ex(&pred, dims));
+    println!("pixel {pixel:?}: whitened error {e:.4}");
+    for i in [U, V] {
+        let ratio = pred[i][i] / r.measurement.cov[i][i];
+        println!("traced / measured Σ_{i}{i} = {ratio:.3}");
+        assert!(ratio > 0.95 && ratio < 2.0, "axis {i}: {ratio}");
+    }
+}
+
+/// An area light seen straight through a glass plate (dielectric, η = 1.5, thickness 0.2) tilted by 30°:
+/// every transmitted path is the same specular chain (reflected paths see the black background). Oracle:
+/// the chain composed by hand along the analytic path with Snell's law, light to camera: into the glass
+/// at the back face (η 1 → 1.5), out at the front face (1.5 → 1).
+#[test]
+fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
+    let xml = r#"<scene version="3.0.0">
+        <integrator type="path"/>
+        <sensor type="perspective">
+            <float name="fov" value="30"/>
+            <transform name="to_world"><lookat origin="0, 0, 3" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <film type="hdrfilm"><integer name="width" value="33"/><integer name="height" value="33"/></film>
+        </sensor>
+        <shape type="cube">
+            <transform name="to_world"><scale x="1" y="1" z="0.1"/><rotate y="1" angle="30"/></transform>
+            <bsdf type="dielectric"><float name="int_ior" value="1.5"/><float name="ext_ior" value="1"/></bsdf>
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="0.3"/><translate z="-3"/></transform>
+            <emitter type="area"><rgb name="radiance" value="10"/></emitter>
+        </shape>
+    </scene>"#;
+    let scene = load(xml);
+    let pixel = [16, 16];
+    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true };
+    let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 0, &opts);
+    let got = t.cov5.expect("the light is seen through the plate");
+    // Geometry: face normal n = R_y(30°) z, faces at n·p = ±0.1; the central ray runs along −z from (0,0,3).
+    let (s30, c30) = (30f64.to_radians().sin(), 30f64.to_radians().cos());
+    let n = [s30, 0.0, c30];
+    let cam = [0.0, 0.0, 3.0];
+    let p1 = [0.0, 0.0, 0.1 / c30];
+    let d0 = [0.0, 0.0, -1.0];
+    // Refraction into the glass (camera side): d_t = d/η + (cos_i/η − cos_t) n, with n facing the ray.
+    let eta = 1.5;
+    let cos_i = c30;
+    let cos_t = (1.0 - (1.0 - cos_i * cos_i) / (eta * eta)).sqrt();
+    let dt = normalize([d0[0] / eta + (cos_i / eta - cos_t) * n[0], 0.0, d0[2] / eta + (cos_i / eta - cos_t) * n[2]]);
+    let s = -0.2 / dot(dt, n);
+    let p2 = [p1[0] + s * dt[0], p1[1] + s * dt[1], p1[2] + s * dt[2]];
+    let p3 = [p2[0], p2[1], -3.0];
+    // Light order: emission at p3 towards +z, travel, into the glass at p2, travel, out at p1, travel.
+    let v = 0.09 / 3.0;
+    let cov3 = [[v, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.0]];
+    let mut c = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]);
+    c.travel(dist(p3, p2));
+    let up = [-dt[0], -dt[1], -dt[2]];
+    let ci = c.project_on_surface(n);
+    assert!((ci - cos_i).abs() < 1e-6);
+    c.align_equator(up);
+    c.refract_specular(1.0, eta, cos_i, cos_t);
+    c.project_from_surface(up);
+    c.travel(dist(p2, p1));
+    let ci2 = c.project_on_surface(n);
+    assert!((ci2 - cos_t).abs() < 1e-6);
+    c.align_equator([0.0, 0.0, 1.0]);
+    c.refract_specular(eta, 1.0, cos_t, cos_i);
+    c.project_from_surface([0.0, 0.0, 1.0]);
+    c.travel(dist(p1, cam));
+    let probe = crate::probe::probe_frame(&scene, pixel).unwrap();
+    let want = camera::to_probe(&mut c, &probe);
+    print("tracer", &got);
+    print("by hand", &want);
+    let err = linalg::frobenius(&linalg::sub(&got, &want)) / linalg::frobenius(&want);
+    // As the mirror chain: 0.39% from the area-sampled extent of the light, plus f32 geometry.
+    assert!(err < 5e-3, "relative error {err}");
+    // Competing reading: the indices swapped at both faces is rejected.
+    let mut w = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]);
+    w.travel(dist(p3, p2));
+    w.project_on_surface(n);
+    w.align_equator(up);
+    w.refract_specular(eta, 1.0, cos_i, cos_t);
+    w.project_from_surface(up);
+    w.travel(dist(p2, p1));
+    w.project_on_surface(n);
+    w.align_equator([0.0, 0.0, 1.0]);
+    w.refract_specular(1.0, eta, cos_t, cos_i);
+    w.project_from_surface([0.0, 0.0, 1.0]);
+    w.travel(dist(p1, cam));
+    let wrong = camera::to_probe(&mut w, &probe);
+    let err_w = linalg::frobenius(&linalg::sub(&got, &wrong)) / linalg::frobenius(&wrong);
+    println!("swapped indices: {err_w:.3}");
+    assert!(err_w > 25e-3, "swapped indices not rejected: {err_w}");
+}
+
+#[test]
+fn rigid_velocity_of_an_animated_transform() {
+    // Rotation about z at 0.5 rad per unit time plus a translation of (1, 0, 0) per unit time; the point
+    // (2, 0, 0) at t = 0.5: ω = (0, 0, 0.5), v = (1, 0, 0) + ω × (p − c) with c the moving origin (0.5, 0, 0).
+    use crate::math::{AnimatedTransform, Transform};
+    let keys = (0..=20)
+        .map(|i| {
+            let t = i as f64 / 20.0;
+            let r = Transform::rotate([0.0, 0.0, 1.0], (0.5 * t).to_degrees()).unwrap();
+            (t as f32, Transform::translate([t, 0.0, 0.0]).compose(&r))
+        })
+        .collect();
+    let xf = AnimatedTransform::new(keys);
+    let p = [2.0, 0.0, 0.0];
+    let (v, w) = camera::rigid_velocity(&xf, p, 0.5).expect("moving");
+    assert!((w[2] - 0.5).abs() < 1e-3 && w[0].abs() < 1e-6 && w[1].abs() < 1e-6, "{w:?}");
+    let expect = [1.0, 0.5 * (2.0 - 0.5), 0.0];
+    for k in 0..3 {
+        assert!((v[k] - expect[k]).abs() < 2e-3, "{v:?} vs {expect:?}");
+    }
+    assert!(camera::rigid_velocity(&AnimatedTransform::fixed(Transform::IDENTITY), p, 0.5).is_none());
+}
+
+/// An occlusion field that reports one fixed occluder for the segments leaving `origin`.
+#[derive(Debug)]
+struct OneOccluder {
+    origin: Vec3d,
+    window: crate::frequency::grid::OcclusionWindow,
+}
+
+impl OcclusionField for OneOccluder {
+    fn occlusion(&self, origin: Vec3d, _: Vec3d, _: f64, _: f64) -> Option<crate::frequency::grid::OcclusionWindow> {
+        (dist(origin, self.origin) < 1e-3).then_some(self.window)
+    }
+}
+
+#[test]
+fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
+    // The mirror scene of `mirror_chain_…`, with an occluder edge reported on the light's segment
+    // (queried from the light's end, in the light's propagation direction).
+    let xml = r#"<scene version="3.0.0">
+        <integrator type="path"/>
+        <sensor type="perspective">
+            <float name="fov" value="30"/>
+            <transform name="to_world"><lookat origin="0, 2, 1" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <film type="hdrfilm"><integer name="width" value="33"/><integer name="height" value="33"/></film>
+        </sensor>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/></transform>
+            <bsdf type="conductor"/>
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="0.3"/><lookat origin="0, 2, -1" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <emitter type="area"><rgb name="radiance" value="10"/></emitter>
+        </shape>
+    </scene>"#;
+    let scene = load(xml);
+    let light = [0.0, 2.0, -1.0];
+    let o = [0.0, 0.0, 0.0];
+    let d = dir(light, o);
+    // Edge normal orthogonal to the segment: world x.
+    let window = crate::frequency::grid::OcclusionWindow { t_min: 0.5, t_max: 0.8, distance: 0.05, edge_normal: [1.0, 0.0, 0.0] };
+    let field = OneOccluder { origin: light, window };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true };
+    let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
+    let without = trace_pixel(&scene, &NoOcclusion, [16, 16], 1, 0, &opts).cov5.unwrap();
+    // By hand, as the mirror chain plus the wedge at the light.
+    let s5 = 5f64.sqrt();
+    let n_light = [0.0, -2.0 / s5, 1.0 / s5];
+    let v = 0.09 / 3.0;
+    let frame = LocalFrame::from_z(n_light);
+    let mut cov3 = [[0.0; 3]; 3];
+    for a in [frame.x, frame.y] {
+        for i in 0..3 {
+            for j in 0..3 {
+                cov3[i][j] += v * a[i] * a[j];
+            }
+        }
+    }
+    let mut c = emission::area_emission(&cov3, light, n_light, d);
+    let e = [dot(window.edge_normal, c.frame.x), dot(window.edge_normal, c.frame.y)];
+    assert!((e[0] * e[0] + e[1] * e[1] - 1.0).abs() < 1e-9, "the edge normal lies in the transverse plane");
+    c.occlude_wedge(e, window.distance, window.t_min, window.t_max);
+    c.travel(s5);
+    c.project_on_surface([0.0, 1.0, 0.0]);
+    c.symmetry();
+    c.project_from_surface(dir(o, [0.0, 2.0, 1.0]));
+    c.travel(s5);
+    let probe = crate::probe::probe_frame(&scene, [16, 16]).unwrap();
+    let want = camera::to_probe(&mut c, &probe);
+    let err = linalg::frobenius(&linalg::sub(&with, &want)) / linalg::frobenius(&want);
+    print("traced with the occluder", &with);
+    print("by hand", &want);
+    assert!(err < 5e-3, "relative error {err}");
+    // The edge along world x adds frequency across it (probe x is world x here, up to sign).
+    assert!(with[X][X] > 10.0 * without[X][X], "{} vs {}", with[X][X], without[X][X]);
+}
