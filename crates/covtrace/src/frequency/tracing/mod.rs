@@ -328,7 +328,9 @@ impl<'a> Tracer<'a> {
             path.verts[kv] = Some(vertex);
             let flags = bsdf.flags();
             // Connections to emitters go through every smooth lobe (delta lobes cannot connect).
-            let lobe = bsdf.lobe_spectrum(&si, BsdfFlags(flags.0 & BsdfFlags::SMOOTH.0));
+            let smooth = BsdfFlags(flags.0 & BsdfFlags::SMOOTH.0);
+            let lobe = bsdf.lobe_spectrum(&si, smooth);
+            let lobe_texture = bsdf.texture_spectrum(&si, smooth);
 
             if flags.has(BsdfFlags::SMOOTH) {
                 let u = sampler.next_2d();
@@ -355,7 +357,7 @@ impl<'a> Tracer<'a> {
                                         (emission::environment_emission(scene, normalize(arrive)), Source::Infinite)
                                     }
                                 };
-                                Candidate { c, source, k: kv, first: Scattering::Smooth(lobe) }
+                                Candidate { c, source, k: kv, first: Scattering::Smooth(lobe, lobe_texture) }
                             };
                             offer(&mut make, w, path, acc);
                             total += w;
@@ -379,7 +381,7 @@ impl<'a> Tracer<'a> {
             } else if bs.lobe.has(BsdfFlags::DELTA) {
                 Scattering::Delta
             } else {
-                Scattering::Smooth(bsdf.lobe_spectrum(&si, bs.lobe))
+                Scattering::Smooth(bsdf.lobe_spectrum(&si, bs.lobe), bsdf.texture_spectrum(&si, bs.lobe))
             };
             let d = si.sh_frame.to_world(bs.wo);
             ray = Ray::new(si.spawn_origin(d), d, ray.time);

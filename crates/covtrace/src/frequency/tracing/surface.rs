@@ -8,8 +8,9 @@ use crate::frequency::operators::RigidMotion;
 /// How the light leaves a vertex (the lobe of the BSDF that carries it).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Scattering {
-    /// Smooth lobe (diffuse, glossy, rough transmission) with its spectrum.
-    Smooth(LobeSpectrum),
+    /// Smooth lobe (diffuse, glossy, rough transmission) with its spectrum, and the spatial spectrum of
+    /// the lobe's texture in the shading frame `(s, t)` (`Bsdf::texture_spectrum`, thesis 3.48–3.49).
+    Smooth(LobeSpectrum, Option<Mat2>),
     /// Perfect mirror or specular refraction (no angular filtering, no cosine).
     Delta,
     /// Null interface: the light passes straight through, unchanged.
@@ -142,7 +143,10 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
             let k2 = kappa_in_frame(&k, v, &c.frame);
             c.curvature_at_incidence(&k2, cos_i);
         }
-        if let Scattering::Smooth(lobe) = how {
+        if let Scattering::Smooth(lobe, tex) = how {
+            if let Some(t) = tex {
+                c.texture(&kappa_in_frame(&t, v, &c.frame));
+            }
             let to_light = neg(w_in);
             c.align_equator(to_light);
             c.cosine(cos_i);
@@ -159,14 +163,17 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
         // The light's indices: a rough dielectric's lobe knows its interface (interior `eta` on the
         // side z < 0); otherwise the camera path's sampled ratio.
         let (eta_i, eta_t) = match how {
-            Scattering::Smooth(LobeSpectrum::MicrofacetTransmission { eta, .. }) => {
+            Scattering::Smooth(LobeSpectrum::MicrofacetTransmission { eta, .. }, _) => {
                 let side = |w: Vec3d| if dot(w, v.n) >= 0.0 { 1.0 } else { eta as f64 };
                 (side(to_light), side(w_out))
             }
             _ => (v.eta.max(1e-6), 1.0),
         };
         c.refract_specular(eta_i, eta_t, cos_i, cos_o);
-        if let Scattering::Smooth(lobe) = how {
+        if let Scattering::Smooth(lobe, tex) = how {
+            if let Some(t) = tex {
+                c.texture(&kappa_in_frame(&t, v, &c.frame));
+            }
             c.cosine(cos_i);
             match lobe {
                 LobeSpectrum::Diffuse => diffuse_product(c),
