@@ -19,8 +19,11 @@ pub mod analytic;
 pub mod attributes;
 pub mod bvh;
 pub mod bvh8;
+pub mod curvature;
 pub mod packet;
 pub mod triangle;
+#[cfg(test)]
+mod curvature_tests;
 #[cfg(test)]
 mod tests;
 
@@ -165,6 +168,10 @@ pub struct SurfaceInteraction {
     pub dn_dv: Vec3,
     pub shape: u32,
     pub prim: u32,
+    /// Triangles: barycentrics of the hit's second and third vertex (`Hit::u`, `Hit::v`); else zero.
+    pub bary: Vec2,
+    /// `Hit::instance`: the instance the hit was found through, or `NO_INSTANCE`.
+    pub instance: u32,
     /// -ray.d
     pub wi_world: Vec3,
 }
@@ -266,6 +273,8 @@ struct ShapeInfo {
     area_cdf: Vec<f32>,
     /// Analytic shapes: index into the analytic table.
     analytic: u32,
+    /// Smooth meshes: per-vertex curvature tensors (BVH space), estimated on first request.
+    curvature: std::sync::OnceLock<Vec<curvature::Sym3>>,
 }
 
 pub struct Geometry {
@@ -392,7 +401,7 @@ impl Geometry {
                     ShapeKind::Mesh(m) => cdf_of(m),
                     _ => Vec::new(),
                 };
-                ShapeInfo { placement, area_cdf, analytic: a }
+                ShapeInfo { placement, area_cdf, analytic: a, curvature: std::sync::OnceLock::new() }
             })
             .collect();
 
@@ -752,8 +761,51 @@ impl Geometry {
             dn_dv: ls.dn_dv,
             shape: hit.shape,
             prim: hit.prim,
+            bary: if matches!(desc.kind, ShapeKind::Mesh(_)) { vec2(hit.u, hit.v) } else { Vec2::default() },
+            instance: hit.instance,
             wi_world: -ray.d,
         }
+    }
+
+    /// The curvature tensor (shape operator) at `si`, an interaction returned by
+    /// [`Geometry::interaction`], with the contract of [`SurfaceInteraction::curvature_tensor`]:
+    /// in the shading frame's `(s, t)`, 1/scene units, `n(p + δp) ≈ n + K·δp`.
+    ///
+    /// Triangle meshes with vertex normals use per-vertex tensors estimated from the mesh
+    /// ([`curvature`], estimated once per shape on the first request, so rendering without
+    /// curvature pays nothing), interpolated at the hit; instance and animated transforms
+    /// (non-uniform scale included) and `flip_normals` apply as to the shading normal.
+    /// Flat-shaded meshes (`face_normals`, or no vertex normals) give zero. Analytic shapes give
+    /// their exact tensor from the interaction's own derivatives.
+    pub fn curvature_tensor(&self, si: &SurfaceInteraction) -> [[f64; 2]; 2] {
+        let s = si.shape as usize;
+        let Some(desc) = self.shapes.get(s) else { return [[0.0; 2]; 2] };
+        let ShapeKind::Mesh(m) = &desc.kind else { return si.curvature_tensor() };
+        if desc.face_normals || m.normals.len() != m.positions.len() || si.prim as usize >= m.indices.len() {
+            return [[0.0; 2]; 2];
+        }
+        let tensors = self.info[s].curvature.get_or_init(|| curvature::vertex_tensors(m));
+        let ls = mesh_surface(m, si.prim as usize, si.bary.x, si.bary.y, false);
+        let k = curvature::interpolate(m, tensors, si.prim as usize, si.bary.x, si.bary.y, ls.ns);
+        let (mut dn_du, mut dn_dv) = (curvature::apply(&k, ls.dp_du), curvature::apply(&k, ls.dp_dv));
+        let hit = Hit { t: si.t, u: si.bary.x, v: si.bary.y, shape: si.shape, prim: si.prim, instance: si.instance };
+        if let Some(x) = self.hit_to_world(&hit, si.time) {
+            // d normalize(N⁻ᵀ n)/du = (I − n nᵀ) N⁻ᵀ dn/du / |N⁻ᵀ n|, as in `interaction`.
+            let m_ns = x.normal(ls.ns);
+            let inv_len = 1.0 / m_ns.length();
+            let ns = m_ns * inv_len;
+            let tr = |dn: Vec3| {
+                let w = x.normal(dn) * inv_len;
+                w - ns * ns.dot(w)
+            };
+            dn_du = tr(dn_du);
+            dn_dv = tr(dn_dv);
+        }
+        if desc.flip_normals {
+            dn_du = -dn_du;
+            dn_dv = -dn_dv;
+        }
+        SurfaceInteraction { dn_du, dn_dv, ..*si }.curvature_tensor()
     }
 
     /// Surface area at `time` (world space; for shapes inside groups, group space).

@@ -101,6 +101,13 @@ impl Scene {
         self.geometry.occluded(&ray)
     }
 
+    /// The surface's curvature tensor at `si` (shape operator in the shading frame's `(s, t)`,
+    /// 1/scene units, `n(p + δp) ≈ n + K·δp`): per-vertex estimates for triangle meshes, exact
+    /// for analytic shapes, zero for flat-shaded meshes. See `Geometry::curvature_tensor`.
+    pub fn curvature_tensor(&self, si: &SurfaceInteraction) -> [[f64; 2]; 2] {
+        self.geometry.curvature_tensor(si)
+    }
+
     #[inline]
     pub fn bsdf(&self, si: &SurfaceInteraction) -> Option<&dyn Bsdf> {
         self.shape_info[si.shape as usize].bsdf.map(|i| &*self.bsdfs[i as usize])
@@ -235,6 +242,8 @@ impl SurfaceInteraction {
             dn_dv: Vec3::ZERO,
             shape,
             prim: 0,
+            bary: Vec2::default(),
+            instance: crate::geometry::NO_INSTANCE,
             wi_world: n,
         }
     }
@@ -243,6 +252,11 @@ impl SurfaceInteraction {
     /// normals gives `I/r` (the `kappa` of `Covariance::curvature`). From the normal's derivatives,
     /// `K = N P⁻¹` with `P`, `N` the tangent components of `∂p/∂(u,v)` and `∂n/∂(u,v)`, symmetrised.
     /// Zero where the parametrisation is degenerate.
+    ///
+    /// Exact for analytic shapes. For triangle meshes the derivatives here are per-triangle
+    /// differences of the interpolated vertex normals (piecewise, discontinuous across edges):
+    /// use [`Scene::curvature_tensor`] (or `Geometry::curvature_tensor`), which gives the same
+    /// quantity from per-vertex curvature tensors estimated from the mesh.
     pub fn curvature_tensor(&self) -> [[f64; 2]; 2] {
         let (s, t) = (self.sh_frame.s, self.sh_frame.t);
         let c = |a: Vec3, b: Vec3| a.dot(b) as f64;
