@@ -112,12 +112,7 @@ enum Outcome {
 /// Scenes that load but do not yet match Mitsuba, each with what is known of the cause. They
 /// are reported in the table as KNOWN and listed in the note; every other supported
 /// scene must pass. Remove an entry as soon as its scene is fixed.
-const KNOWN_FAILURES: &[(&str, &str)] = &[
-    ("bsdf_spheres/test_bumpmap_path.xml", "bumpmap: height gradient / frame perturbation differs from Mitsuba 3 on ~0.8% of pixels"),
-    ("bsdf_spheres/test_normalmap_path.xml", "normalmap: perturbed frame differs from Mitsuba 3 on ~0.6% of pixels"),
-    ("bsdf_spheres/test_normalmap_roughconductor_path.xml", "normalmap over roughconductor, as above"),
-    ("bsdf_spheres/test_textured_roughconductor_path.xml", "textured alpha (first channel vs Mitsuba's eval_1) and/or the a-C preset values"),
-];
+const KNOWN_FAILURES: &[(&str, &str)] = &[];
 
 struct Row {
     scene: String,

@@ -91,9 +91,35 @@ impl Bitmap {
     }
 }
 
+impl Bitmap {
+    /// `(∂/∂u, ∂/∂v)` of the luminance of `lookup` at texture coordinates (after `to_uv`): the
+    /// slope of the bilinear interpolant in the cell around `uv`; zero for nearest lookups.
+    pub fn lookup_luminance_grad(&self, uv: Vec2) -> Vec2 {
+        let (w, h) = (self.width as f32, self.height as f32);
+        let (x, y) = (uv.x * w - 0.5, uv.y * h - 0.5);
+        if self.filter == FilterType::Nearest || !(x.is_finite() && y.is_finite()) {
+            return Vec2::default();
+        }
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let l = |dx: i64, dy: i64| self.texel(x0 + dx, y0 + dy).luminance();
+        let (l00, l10, l01, l11) = (l(0, 0), l(1, 0), l(0, 1), l(1, 1));
+        let dx = (1.0 - fy) * (l10 - l00) + fy * (l11 - l01);
+        let dy = (1.0 - fx) * (l01 - l00) + fx * (l11 - l10);
+        Vec2 { x: dx * w, y: dy * h }
+    }
+}
+
 impl Texture for Bitmap {
     fn eval(&self, si: &SurfaceInteraction) -> Color {
         self.lookup(self.to_uv.apply(si.uv))
+    }
+    fn eval_1_grad(&self, si: &SurfaceInteraction) -> Vec2 {
+        // Chain rule through the affine to_uv: ∂/∂u = A₀₀ g_x + A₁₀ g_y, ∂/∂v = A₀₁ g_x + A₁₁ g_y.
+        let g = self.lookup_luminance_grad(self.to_uv.apply(si.uv));
+        let a = &self.to_uv.0;
+        Vec2 { x: a[0][0] * g.x + a[1][0] * g.y, y: a[0][1] * g.x + a[1][1] * g.y }
     }
     fn mean(&self) -> Color {
         self.mean
@@ -129,6 +155,26 @@ mod tests {
         assert_eq!(b.lookup(Vec2 { x: 0.75, y: 0.75 }), rgb(0.0, 1.0, 0.0));
         // Clamp: beyond the edge stays at the edge texel.
         assert_eq!(b.lookup(Vec2 { x: -3.0, y: 0.25 }), Color::BLACK);
+    }
+    #[test]
+    fn scalar_value_and_gradient_match_mitsuba() {
+        // 16×16 heights 0.02·column + 0.01·row: Mitsuba 3.9.1 gives eval_1 = 0.2298 and
+        // eval_1_grad = (0.32, 0.16) at uv (0.53, 0.47) (bilinear, clamp).
+        let t: Vec<Color> = (0..256).map(|i| Color::splat(0.02 * (i % 16) as f32 + 0.01 * (i / 16) as f32)).collect();
+        let b = Bitmap::new(16, 16, t, FilterType::Bilinear, WrapMode::Clamp, UvTransform::IDENTITY);
+        let si = SurfaceInteraction::at_point(crate::math::Vec3::ZERO, crate::math::Vec3::Z, Vec2 { x: 0.53, y: 0.47 }, 0.0, 0);
+        assert!((b.eval_1(&si) - 0.2298).abs() < 1e-5);
+        let g = b.eval_1_grad(&si);
+        assert!((g.x - 0.32).abs() < 1e-4 && (g.y - 0.16).abs() < 1e-4, "{g:?}");
+        // RGB read as a scalar: luminance (Mitsuba: 0.5365823 for (0.2, 0.6, 0.9)).
+        let c = Bitmap::new(1, 1, vec![rgb(0.2, 0.6, 0.9)], FilterType::Bilinear, WrapMode::Repeat, UvTransform::IDENTITY);
+        assert!((c.eval_1(&si) - 0.5365823).abs() < 1e-6);
+        // Through a to_uv scale of 2 in u the u slope doubles.
+        let t: Vec<Color> = (0..256).map(|i| Color::splat(0.02 * (i % 16) as f32 + 0.01 * (i / 16) as f32)).collect();
+        let s2 = Bitmap::new(16, 16, t, FilterType::Bilinear, WrapMode::Clamp, UvTransform([[2.0, 0.0, 0.0], [0.0, 1.0, 0.0]]));
+        let si = SurfaceInteraction::at_point(crate::math::Vec3::ZERO, crate::math::Vec3::Z, Vec2 { x: 0.26, y: 0.47 }, 0.0, 0);
+        let g = s2.eval_1_grad(&si);
+        assert!((g.x - 0.64).abs() < 1e-4 && (g.y - 0.16).abs() < 1e-4, "{g:?}");
     }
     #[test]
     fn mirror_reflects_at_edges() {

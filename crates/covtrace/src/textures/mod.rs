@@ -12,6 +12,24 @@ use std::sync::Arc;
 
 pub trait Texture: Send + Sync + std::fmt::Debug {
     fn eval(&self, si: &SurfaceInteraction) -> Color;
+    /// The texture read as a scalar (roughness, heights, ...): the luminance of `eval`, as
+    /// Mitsuba 3's `eval_1` on RGB data (a grey texture gives its value).
+    fn eval_1(&self, si: &SurfaceInteraction) -> f32 {
+        self.eval(si).luminance()
+    }
+    /// `(∂/∂u, ∂/∂v)` of `eval_1` at `si.uv` (bump mapping). By default central differences
+    /// with step 2⁻¹², exact for textures linear in uv; bitmaps give their interpolant's slope.
+    fn eval_1_grad(&self, si: &SurfaceInteraction) -> Vec2 {
+        const STEP: f32 = 1.0 / 4096.0;
+        let mut s = *si;
+        let mut h = |du: f32, dv: f32| {
+            s.uv = Vec2 { x: si.uv.x + du, y: si.uv.y + dv };
+            self.eval_1(&s)
+        };
+        let gu = (h(STEP, 0.0) - h(-STEP, 0.0)) / (2.0 * STEP);
+        let gv = (h(0.0, STEP) - h(0.0, -STEP)) / (2.0 * STEP);
+        Vec2 { x: gu, y: gv }
+    }
     /// Mean value over the texture's domain (for emitter power, albedo estimates).
     fn mean(&self) -> Color;
     /// Called by the scene builder once the geometry exists, for textures that read mesh data
@@ -52,7 +70,7 @@ impl ColorParam {
     }
 }
 
-/// A scalar parameter: a constant or the first channel of a texture.
+/// A scalar parameter: a constant or a texture read by `Texture::eval_1`.
 #[derive(Clone, Debug)]
 pub enum FloatParam {
     Constant(f32),
@@ -64,13 +82,13 @@ impl FloatParam {
     pub fn eval(&self, si: &SurfaceInteraction) -> f32 {
         match self {
             FloatParam::Constant(c) => *c,
-            FloatParam::Texture(t) => t.eval(si).r,
+            FloatParam::Texture(t) => t.eval_1(si),
         }
     }
     pub fn mean(&self) -> f32 {
         match self {
             FloatParam::Constant(c) => *c,
-            FloatParam::Texture(t) => t.mean().r,
+            FloatParam::Texture(t) => t.mean().luminance(),
         }
     }
 }
