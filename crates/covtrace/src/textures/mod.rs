@@ -2,6 +2,7 @@
 pub mod bitmap;
 pub mod checkerboard;
 pub mod mesh_attribute;
+pub mod rawconstant;
 
 use crate::error::{Error, Result};
 use crate::geometry::SurfaceInteraction;
@@ -15,7 +16,7 @@ pub trait Texture: Send + Sync + std::fmt::Debug {
     /// The texture read as a scalar (roughness, heights, ...): the luminance of `eval`, as
     /// Mitsuba 3's `eval_1` on RGB data (a grey texture gives its value).
     fn eval_1(&self, si: &SurfaceInteraction) -> f32 {
-        self.eval(si).luminance()
+        scalar(self.eval(si))
     }
     /// `(∂/∂u, ∂/∂v)` of `eval_1` at `si.uv` (bump mapping). By default central differences
     /// with step 2⁻¹², exact for textures linear in uv; bitmaps give their interpolant's slope.
@@ -42,6 +43,12 @@ pub trait Texture: Send + Sync + std::fmt::Debug {
     fn resolution(&self) -> [u32; 2] {
         [1, 1]
     }
+}
+
+/// A color read as a scalar: its luminance, exactly its value when grey.
+#[inline]
+pub fn scalar(c: Color) -> f32 {
+    if c.r == c.g && c.g == c.b { c.r } else { c.luminance() }
 }
 
 /// A color parameter: a constant or a texture (constants skip the virtual call).
@@ -88,7 +95,7 @@ impl FloatParam {
     pub fn mean(&self) -> f32 {
         match self {
             FloatParam::Constant(c) => *c,
-            FloatParam::Texture(t) => t.mean().luminance(),
+            FloatParam::Texture(t) => scalar(t.mean()),
         }
     }
 }
@@ -114,7 +121,7 @@ impl UvTransform {
 }
 
 /// Supported texture plugin types, for messages.
-pub const SUPPORTED: &[&str] = &["bitmap", "checkerboard", "mesh_attribute"];
+pub const SUPPORTED: &[&str] = &["bitmap", "checkerboard", "mesh_attribute", "rawconstant"];
 
 fn color(c: [f64; 3]) -> Color {
     rgb(c[0] as f32, c[1] as f32, c[2] as f32)
@@ -165,6 +172,7 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, _loader: &mut L) -> Result<Ar
             Ok(Arc::new(bitmap::Bitmap::new(img.width, img.height, texels, filter, wrap, to_uv)))
         }
         "mesh_attribute" => mesh_attribute::load(node),
+        "rawconstant" => Ok(Arc::new(rawconstant::load(node)?)),
         _ => Err(crate::scene::unsupported(node, SUPPORTED)),
     }
 }
