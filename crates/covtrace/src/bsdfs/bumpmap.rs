@@ -172,8 +172,10 @@ impl<P: Perturbation> Bsdf for Perturbed<P> {
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.nested.albedo(si)
     }
-    fn lobe_spectrum(&self, si: &SurfaceInteraction) -> LobeSpectrum {
-        self.nested.lobe_spectrum(si)
+    /// The nested BSDF's, at the perturbed shading point (perturbed for the incident direction
+    /// `si.wi_world`).
+    fn lobe_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> LobeSpectrum {
+        self.nested.lobe_spectrum(&self.setup(si, si.sh_frame.to_local(si.wi_world)).0, sampled)
     }
 }
 
