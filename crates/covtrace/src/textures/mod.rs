@@ -2,6 +2,7 @@
 pub mod bitmap;
 pub mod checkerboard;
 pub mod mesh_attribute;
+pub mod rawconstant;
 pub mod spectrum;
 
 use crate::error::{Error, Result};
@@ -14,6 +15,24 @@ use std::sync::Arc;
 
 pub trait Texture: Send + Sync + std::fmt::Debug {
     fn eval(&self, si: &SurfaceInteraction) -> Color;
+    /// The texture read as a scalar (roughness, heights, ...): the luminance of `eval`, as
+    /// Mitsuba 3's `eval_1` on RGB data (a grey texture gives its value).
+    fn eval_1(&self, si: &SurfaceInteraction) -> f32 {
+        scalar(self.eval(si))
+    }
+    /// `(∂/∂u, ∂/∂v)` of `eval_1` at `si.uv` (bump mapping). By default central differences
+    /// with step 2⁻¹², exact for textures linear in uv; bitmaps give their interpolant's slope.
+    fn eval_1_grad(&self, si: &SurfaceInteraction) -> Vec2 {
+        const STEP: f32 = 1.0 / 4096.0;
+        let mut s = *si;
+        let mut h = |du: f32, dv: f32| {
+            s.uv = Vec2 { x: si.uv.x + du, y: si.uv.y + dv };
+            self.eval_1(&s)
+        };
+        let gu = (h(STEP, 0.0) - h(-STEP, 0.0)) / (2.0 * STEP);
+        let gv = (h(0.0, STEP) - h(0.0, -STEP)) / (2.0 * STEP);
+        Vec2 { x: gu, y: gv }
+    }
     /// Mean value over the texture's domain (for emitter power, albedo estimates).
     fn mean(&self) -> Color;
     /// Called by the scene builder once the geometry exists, for textures that read mesh data
@@ -36,6 +55,12 @@ pub trait Texture: Send + Sync + std::fmt::Debug {
     fn spectrum(&self, si: &SurfaceInteraction) -> Option<Mat2> {
         self.local_spectrum(si).map(|l| l.cov)
     }
+}
+
+/// A color read as a scalar: its luminance, exactly its value when grey.
+#[inline]
+pub fn scalar(c: Color) -> f32 {
+    if c.r == c.g && c.g == c.b { c.r } else { c.luminance() }
 }
 
 /// A color parameter: a constant or a texture (constants skip the virtual call).
@@ -71,7 +96,7 @@ impl ColorParam {
     }
 }
 
-/// A scalar parameter: a constant or the first channel of a texture.
+/// A scalar parameter: a constant or a texture read by `Texture::eval_1`.
 #[derive(Clone, Debug)]
 pub enum FloatParam {
     Constant(f32),
@@ -83,13 +108,13 @@ impl FloatParam {
     pub fn eval(&self, si: &SurfaceInteraction) -> f32 {
         match self {
             FloatParam::Constant(c) => *c,
-            FloatParam::Texture(t) => t.eval(si).r,
+            FloatParam::Texture(t) => t.eval_1(si),
         }
     }
     pub fn mean(&self) -> f32 {
         match self {
             FloatParam::Constant(c) => *c,
-            FloatParam::Texture(t) => t.mean().r,
+            FloatParam::Texture(t) => scalar(t.mean()),
         }
     }
     /// The texture's local spectrum mapped to the shading frame (cycles² per scene unit²) and its relative
@@ -135,7 +160,7 @@ impl UvTransform {
 }
 
 /// Supported texture plugin types, for messages.
-pub const SUPPORTED: &[&str] = &["bitmap", "checkerboard", "mesh_attribute"];
+pub const SUPPORTED: &[&str] = &["bitmap", "checkerboard", "mesh_attribute", "rawconstant"];
 
 fn color(c: [f64; 3]) -> Color {
     rgb(c[0] as f32, c[1] as f32, c[2] as f32)
@@ -186,6 +211,7 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, _loader: &mut L) -> Result<Ar
             Ok(Arc::new(bitmap::Bitmap::new(img.width, img.height, texels, filter, wrap, to_uv)))
         }
         "mesh_attribute" => mesh_attribute::load(node),
+        "rawconstant" => Ok(Arc::new(rawconstant::load(node)?)),
         _ => Err(crate::scene::unsupported(node, SUPPORTED)),
     }
 }

@@ -321,7 +321,7 @@ impl<'a> Tracer<'a> {
                 s: v3(si.sh_frame.s),
                 t: v3(si.sh_frame.t),
                 n: v3(si.sh_frame.n),
-                kappa: si.curvature_tensor(),
+                kappa: scene.curvature_tensor(&si),
                 motion,
                 eta: 1.0,
             };

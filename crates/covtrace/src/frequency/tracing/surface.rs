@@ -25,7 +25,7 @@ pub struct SurfaceVertex {
     pub s: Vec3d,
     pub t: Vec3d,
     pub n: Vec3d,
-    /// Shape operator in the shading frame `(s, t)` (`SurfaceInteraction::curvature_tensor`).
+    /// Shape operator in the shading frame `(s, t)` (`Scene::curvature_tensor`: per-vertex estimates on meshes).
     pub kappa: Mat2,
     /// Velocity and angular velocity of the hit object at `p` (None: static).
     pub motion: Option<(Vec3d, Vec3d)>,
