@@ -59,6 +59,9 @@ pub struct Analytic {
     plane_n: Vec3,
     rect_dp: [Vec3; 2],
     area: f32,
+    /// Rows (m00, m01, m03) of an affine `local` (None if projective): the z = 0 plane's points
+    /// with the same f64 arithmetic as `local.point`, minus the zero z and w terms.
+    plane_rows: Option<[[f64; 3]; 3]>,
 }
 
 /// What the closest-hit query keeps of an analytic hit: enough to rebuild the point exactly.
@@ -93,6 +96,8 @@ impl Analytic {
             plane_n,
             rect_dp,
             area: 0.0,
+            plane_rows: (local.m[3] == [0.0, 0.0, 0.0, 1.0])
+                .then(|| std::array::from_fn(|i| [local.m[i][0], local.m[i][1], local.m[i][3]])),
         };
         a.area = a.compute_area();
         a
@@ -179,12 +184,25 @@ impl Analytic {
         }
     }
 
+    /// The point (x, y, 0) of canonical space in BVH space, as `local.point` computes it.
+    #[inline]
+    fn plane_point(&self, x: f32, y: f32) -> Vec3 {
+        match &self.plane_rows {
+            Some(m) => {
+                let (x, y) = (x as f64, y as f64);
+                let r = |i: usize| (m[i][0] * x + m[i][1] * y + m[i][2]) as f32;
+                vec3(r(0), r(1), r(2))
+            }
+            None => self.local.point(vec3(x, y, 0.0)),
+        }
+    }
+
     /// `lo`: hit point in canonical space.
     fn planar_or_cylinder_surface(&self, lo: Vec3) -> LocalSurface {
         let l = &self.local;
         match self.kind {
             Kind::Rectangle => LocalSurface {
-                p: l.point(vec3(lo.x, lo.y, 0.0)),
+                p: self.plane_point(lo.x, lo.y),
                 n: self.plane_n,
                 uv: vec2(0.5 * lo.x + 0.5, 0.5 * lo.y + 0.5),
                 dp_du: self.rect_dp[0],
@@ -200,7 +218,7 @@ impl Analytic {
                 }
                 let (s, c) = phi.sin_cos();
                 LocalSurface {
-                    p: l.point(vec3(lo.x, lo.y, 0.0)),
+                    p: self.plane_point(lo.x, lo.y),
                     n: self.plane_n,
                     uv: vec2(r, phi / (2.0 * PI)),
                     dp_du: l.vector(vec3(c, s, 0.0)),
