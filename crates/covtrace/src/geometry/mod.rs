@@ -867,7 +867,8 @@ impl Geometry {
         let s = shape as usize;
         let desc = &self.shapes[s];
         let info = &self.info[s];
-        let mut ls = match &desc.kind {
+        // The static area comes with the sample (what `surface_area` returns for fixed shapes).
+        let (mut ls, static_area) = match &desc.kind {
             ShapeKind::Mesh(m) => {
                 let cdf = &info.area_cdf;
                 let total = cdf.last().copied().unwrap_or(0.0);
@@ -880,11 +881,22 @@ impl Geometry {
                 let w = cdf[i] - lo;
                 let ux = if w > 0.0 { ((target - lo) / w).clamp(0.0, 1.0 - f32::EPSILON) } else { 0.5 };
                 let b = crate::math::warp::square_to_uniform_triangle(vec2(ux, u.y));
-                mesh_surface(m, i, b.x, b.y, desc.face_normals)
+                (mesh_surface(m, i, b.x, b.y, desc.face_normals), total)
             }
             _ => {
-                let l = self.analytic[info.analytic as usize].sample(u);
-                MeshSurface { p: l.p, ng: l.n, ns: l.n, uv: l.uv, dp_du: l.dp_du, dp_dv: l.dp_dv, dn_du: l.dn_du, dn_dv: l.dn_dv }
+                let a = &self.analytic[info.analytic as usize];
+                let l = a.sample(u);
+                let ls = MeshSurface {
+                    p: l.p,
+                    ng: l.n,
+                    ns: l.n,
+                    uv: l.uv,
+                    dp_du: l.dp_du,
+                    dp_dv: l.dp_dv,
+                    dn_du: l.dn_du,
+                    dn_dv: l.dn_dv,
+                };
+                (ls, a.area())
             }
         };
         if info.placement == Placement::Animated {
@@ -895,7 +907,7 @@ impl Geometry {
         if desc.flip_normals {
             ls.ng = -ls.ng;
         }
-        let area = self.surface_area(shape, time);
+        let area = if info.placement == Placement::Animated { self.surface_area(shape, time) } else { static_area };
         PositionSample { p: ls.p, n: ls.ng, uv: ls.uv, pdf: if area > 0.0 { 1.0 / area } else { 0.0 } }
     }
 }
