@@ -1,5 +1,6 @@
 //! A tile of the film that one thread accumulates filtered samples into, merged into the
 //! film once at the end (no per-sample locking).
+use super::rfilters::gaussian;
 use super::RFilter;
 use crate::math::{Color, Vec2};
 
@@ -24,6 +25,8 @@ pub struct ImageBlock {
     /// Scratch filter weights along x and y (no allocation per sample).
     wx: Vec<f32>,
     wy: Vec<f32>,
+    /// Gaussian filters: `gaussian::constants`, so that each tap costs one exp.
+    gaussian: Option<(f32, f32)>,
 }
 
 impl ImageBlock {
@@ -44,6 +47,10 @@ impl ImageBlock {
             rejected: 0,
             wx: vec![0.0; taps],
             wy: vec![0.0; taps],
+            gaussian: match filter {
+                RFilter::Gaussian { stddev, radius } => Some(gaussian::constants(stddev, radius)),
+                _ => None,
+            },
         }
     }
 
@@ -119,11 +126,20 @@ impl ImageBlock {
         let (x0, y0) = (x0 as usize, y0 as usize);
         let nx = (x1 as usize + 1 - x0).min(self.wx.len());
         let ny = (y1 as usize + 1 - y0).min(self.wy.len());
-        for k in 0..nx {
-            self.wx[k] = self.filter.eval((x0 + k) as f32 + 0.5 - px);
-        }
-        for k in 0..ny {
-            self.wy[k] = self.filter.eval((y0 + k) as f32 + 0.5 - py);
+        if let Some((a, off)) = self.gaussian {
+            for k in 0..nx {
+                self.wx[k] = gaussian::eval_with((x0 + k) as f32 + 0.5 - px, a, off);
+            }
+            for k in 0..ny {
+                self.wy[k] = gaussian::eval_with((y0 + k) as f32 + 0.5 - py, a, off);
+            }
+        } else {
+            for k in 0..nx {
+                self.wx[k] = self.filter.eval((x0 + k) as f32 + 0.5 - px);
+            }
+            for k in 0..ny {
+                self.wy[k] = self.filter.eval((y0 + k) as f32 + 0.5 - py);
+            }
         }
         let stride = self.stride();
         let w_stored = self.stored[0] as usize;

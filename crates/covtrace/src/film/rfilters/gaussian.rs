@@ -22,6 +22,20 @@ pub fn from_node(node: &Node) -> Result<RFilter> {
 
 #[inline]
 pub fn eval(x: f32, stddev: f32, radius: f32) -> f32 {
+    let (alpha, offset) = constants(stddev, radius);
+    eval_with(x, alpha, offset)
+}
+
+/// The exponent factor and the value at the radius that `eval` subtracts: per-filter constants,
+/// computed once by callers that evaluate many taps.
+#[inline]
+pub fn constants(stddev: f32, radius: f32) -> (f32, f32) {
     let alpha = -0.5 / (stddev * stddev);
-    ((alpha * x * x).exp() - (alpha * radius * radius).exp()).max(0.0)
+    (alpha, (alpha * radius * radius).exp())
+}
+
+/// `eval` given its `constants` (bit-identical).
+#[inline]
+pub fn eval_with(x: f32, alpha: f32, offset: f32) -> f32 {
+    ((alpha * x * x).exp() - offset).max(0.0)
 }
