@@ -881,7 +881,7 @@ impl Geometry {
                 let w = cdf[i] - lo;
                 let ux = if w > 0.0 { ((target - lo) / w).clamp(0.0, 1.0 - f32::EPSILON) } else { 0.5 };
                 let b = crate::math::warp::square_to_uniform_triangle(vec2(ux, u.y));
-                (mesh_surface(m, i, b.x, b.y, desc.face_normals), total)
+                (mesh_position(m, i, b.x, b.y), total)
             }
             _ => {
                 let a = &self.analytic[info.analytic as usize];
@@ -940,6 +940,24 @@ struct MeshSurface {
     dp_dv: Vec3,
     dn_du: Vec3,
     dn_dv: Vec3,
+}
+
+/// What area sampling needs of `mesh_surface` (p, ng, uv; the same expressions), without the
+/// derivatives and shading normal; the other fields are zero.
+fn mesh_position(m: &Mesh, i: usize, b1: f32, b2: f32) -> MeshSurface {
+    let idx = m.indices[i].map(|k| k as usize);
+    let [p0, p1, p2] = idx.map(|k| m.positions[k]);
+    let b0 = 1.0 - b1 - b2;
+    let p = p0 * b0 + p1 * b1 + p2 * b2;
+    let c = (p1 - p0).cross(p2 - p0);
+    let ng = if c.length_squared() > 0.0 { c.normalize() } else { Vec3::Z };
+    let uv = if m.uvs.is_empty() {
+        vec2(0.0, 0.0) * b0 + vec2(1.0, 0.0) * b1 + vec2(0.0, 1.0) * b2
+    } else {
+        m.uvs[idx[0]] * b0 + m.uvs[idx[1]] * b1 + m.uvs[idx[2]] * b2
+    };
+    let z = Vec3::ZERO;
+    MeshSurface { p, ng, ns: ng, uv, dp_du: z, dp_dv: z, dn_du: z, dn_dv: z }
 }
 
 /// Surface data of triangle `i` at barycentrics (b1, b2) of its second and third vertex.
