@@ -919,7 +919,8 @@ impl Geometry {
         let s = shape as usize;
         let desc = &self.shapes[s];
         let info = &self.info[s];
-        let mut ls = match &desc.kind {
+        // The static area comes with the sample (what `surface_area` returns for fixed shapes).
+        let (mut ls, static_area) = match &desc.kind {
             ShapeKind::Mesh(m) => {
                 let cdf = &info.area_cdf;
                 let total = cdf.last().copied().unwrap_or(0.0);
@@ -932,11 +933,22 @@ impl Geometry {
                 let w = cdf[i] - lo;
                 let ux = if w > 0.0 { ((target - lo) / w).clamp(0.0, 1.0 - f32::EPSILON) } else { 0.5 };
                 let b = crate::math::warp::square_to_uniform_triangle(vec2(ux, u.y));
-                mesh_surface(m, i, b.x, b.y, desc.face_normals)
+                (mesh_position(m, i, b.x, b.y), total)
             }
             _ => {
-                let l = self.analytic[info.analytic as usize].sample(u);
-                MeshSurface { p: l.p, ng: l.n, ns: l.n, uv: l.uv, dp_du: l.dp_du, dp_dv: l.dp_dv, dn_du: l.dn_du, dn_dv: l.dn_dv }
+                let a = &self.analytic[info.analytic as usize];
+                let l = a.sample(u);
+                let ls = MeshSurface {
+                    p: l.p,
+                    ng: l.n,
+                    ns: l.n,
+                    uv: l.uv,
+                    dp_du: l.dp_du,
+                    dp_dv: l.dp_dv,
+                    dn_du: l.dn_du,
+                    dn_dv: l.dn_dv,
+                };
+                (ls, a.area())
             }
         };
         if info.placement == Placement::Animated {
@@ -947,7 +959,7 @@ impl Geometry {
         if desc.flip_normals {
             ls.ng = -ls.ng;
         }
-        let area = self.surface_area(shape, time);
+        let area = if info.placement == Placement::Animated { self.surface_area(shape, time) } else { static_area };
         PositionSample { p: ls.p, n: ls.ng, uv: ls.uv, pdf: if area > 0.0 { 1.0 / area } else { 0.0 } }
     }
 }
@@ -980,6 +992,24 @@ struct MeshSurface {
     dp_dv: Vec3,
     dn_du: Vec3,
     dn_dv: Vec3,
+}
+
+/// What area sampling needs of `mesh_surface` (p, ng, uv; the same expressions), without the
+/// derivatives and shading normal; the other fields are zero.
+fn mesh_position(m: &Mesh, i: usize, b1: f32, b2: f32) -> MeshSurface {
+    let idx = m.indices[i].map(|k| k as usize);
+    let [p0, p1, p2] = idx.map(|k| m.positions[k]);
+    let b0 = 1.0 - b1 - b2;
+    let p = p0 * b0 + p1 * b1 + p2 * b2;
+    let c = (p1 - p0).cross(p2 - p0);
+    let ng = if c.length_squared() > 0.0 { c.normalize() } else { Vec3::Z };
+    let uv = if m.uvs.is_empty() {
+        vec2(0.0, 0.0) * b0 + vec2(1.0, 0.0) * b1 + vec2(0.0, 1.0) * b2
+    } else {
+        m.uvs[idx[0]] * b0 + m.uvs[idx[1]] * b1 + m.uvs[idx[2]] * b2
+    };
+    let z = Vec3::ZERO;
+    MeshSurface { p, ng, ns: ng, uv, dp_du: z, dp_dv: z, dn_du: z, dn_dv: z }
 }
 
 /// Surface data of triangle `i` at barycentrics (b1, b2) of its second and third vertex.
