@@ -159,3 +159,61 @@ fn info_reports_the_default_scene() {
     assert!(text.contains("shapes       9"), "{}", text);
     assert!(text.contains("emitters     1"), "{}", text);
 }
+
+/// `covtrace covariance`: the buffer's EXR has the named channels, the pictures and the JSON stats are
+/// written, and bad input fails with a message and no output file.
+#[test]
+fn covariance_buffer_exr_pictures_and_errors() {
+    let d = tmpdir("covariance");
+    let scene = write(&d, "floor.xml", FLOOR);
+    let exr = d.join("cov.exr");
+    let json = d.join("cov.json");
+    let prefix = d.join("pic");
+    let (ok, err) = run(&[
+        "covariance",
+        scene.to_str().unwrap(),
+        "-o",
+        exr.to_str().unwrap(),
+        "--paths",
+        "3",
+        "--grid-res",
+        "8",
+        "--png-prefix",
+        prefix.to_str().unwrap(),
+        "--png-spp",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(ok, "{}", err);
+    let img = covtrace::film::image_io::read_image(&exr).unwrap();
+    assert_eq!((img.width, img.height), (32, 24));
+    for name in ["cov5.xx", "cov5.xt", "cov5.uv", "cov5.tt", "cov2.xx", "cov2.xy", "cov2.yy", "cov.luminance", "cov.paths"] {
+        assert!(img.channel_index(name).is_some(), "channel {} missing from {:?}", name, img.channels);
+    }
+    assert_eq!(img.pixel(16, 12)[img.channel_index("cov.paths").unwrap()], 3.0);
+    assert!(img.data.iter().all(|v| v.is_finite()));
+    let stats: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!((stats["paths_per_pixel"].as_u64(), stats["paths"].as_u64()), (Some(3), Some(32 * 24 * 3)));
+    assert!(stats["trace_seconds"].as_f64().unwrap() > 0.0);
+    for pic in ["pic_angular.png", "pic_filters.png"] {
+        let p = covtrace::film::image_io::read_image(&d.join(pic)).unwrap();
+        assert_eq!((p.width, p.height), (32, 24), "{}", pic);
+    }
+    let bad: Vec<(Vec<String>, &str)> = vec![
+        (vec!["covariance".into(), scene.display().to_string()], "-o COV.exr"),
+        (vec!["covariance".into(), d.join("missing.xml").display().to_string(), "-o".into(), d.join("m.exr").display().to_string()], "missing.xml"),
+        (vec!["covariance".into(), scene.display().to_string(), "-o".into(), d.join("nofolder/x.exr").display().to_string()], "does not exist"),
+        (vec!["covariance".into(), scene.display().to_string(), "-o".into(), d.join("g.exr").display().to_string(), "--grid".into(), "fine".into()], "normal, cone or none"),
+        (vec!["covariance".into(), scene.display().to_string(), "-o".into(), d.join("p.exr").display().to_string(), "--paths".into(), "0".into()], "at least 1"),
+    ];
+    for (args, expect) in bad {
+        let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        let (ok, err) = run(&a);
+        assert!(!ok && err.contains(expect), "{:?}: {}", a, err);
+    }
+    for f in ["m.exr", "g.exr", "p.exr"] {
+        assert!(!d.join(f).exists(), "{} written despite the error", f);
+    }
+}
