@@ -22,11 +22,22 @@ fn window(file: &str, res: [u32; 2], defines: &[(&str, &str)], centre: [u32; 2],
     window_of(scene, centre, size, paths, seed)
 }
 
-fn window_of(mut scene: covtrace::scene::Scene, centre: [u32; 2], size: u32, paths: u32, seed: u64) -> CovarianceBuffer {
+fn window_of(scene: covtrace::scene::Scene, centre: [u32; 2], size: u32, paths: u32, seed: u64) -> CovarianceBuffer {
+    window_with(scene, &NoOcclusion, centre, size, paths, seed)
+}
+
+fn window_with(
+    mut scene: covtrace::scene::Scene,
+    occlusion: &dyn covtrace::frequency::grid::OcclusionField,
+    centre: [u32; 2],
+    size: u32,
+    paths: u32,
+    seed: u64,
+) -> CovarianceBuffer {
     let offset = [centre[0] - size / 2, centre[1] - size / 2];
     scene.film.set_crop_window(offset, [size, size]).unwrap();
     let opts = SceneBufferOptions { paths, seed, threads: 0, ..Default::default() };
-    trace_scene(&scene, &NoOcclusion, &opts, &NoProgress).unwrap()
+    trace_scene(&scene, occlusion, &opts, &NoProgress).unwrap()
 }
 
 /// Mean image covariance over the window's pixels with light.
@@ -156,4 +167,24 @@ fn fig5_7_moving_checkerboard_filters_stretch_along_y() {
     let wall = mean_cov2(&window("fig5_7_moving_checkerboard.xml", res, &[], [10, 10], 8, 16, 1));
     assert!(tr(&board) > 0.0 && tr(&wall) > 0.0, "the checkerboards should carry frequency");
     assert!(board[1][1] / board[0][0] < 0.5 * wall[1][1] / wall[0][0], "board {:?}, wall {:?}", board, wall);
+}
+
+/// Fig. 5.14's shadow claim ("the filters are small in the high frequency regions (caustic and shadow)")
+/// on the soft shadow of fig. 4.10 (`scenes/fig4_10_tilted_blocker.xml`, pixel (32, 32) is mid-penumbra):
+/// with the normal occlusion grid (64 voxels), the penumbra's image-space frequency is more than 100× the
+/// unshadowed floor's (pixel (32, 6)); without occlusion information the two are alike (within 3×), so the
+/// contrast comes from the occluder. The caustic half of the claim is not tested here.
+#[test]
+fn fig5_14_shadows_give_high_frequency() {
+    use covtrace::frequency::grid::{build_occlusion_grid, GridKind};
+    let load = || covtrace::scene::load_file(&scene_path("fig4_10_tilted_blocker.xml"), &[]).unwrap();
+    let scene = load();
+    let grid = build_occlusion_grid(&scene, GridKind::Normal, 64, 0).unwrap();
+    let shadow = tr(&mean_cov2(&window_with(load(), &grid, [32, 32], 6, 16, 1)));
+    let lit = tr(&mean_cov2(&window_with(load(), &grid, [32, 6], 6, 16, 1)));
+    let shadow0 = tr(&mean_cov2(&window_with(load(), &NoOcclusion, [32, 32], 6, 16, 1)));
+    let lit0 = tr(&mean_cov2(&window_with(load(), &NoOcclusion, [32, 6], 6, 16, 1)));
+    println!("with grid: penumbra {} lit {}; without: penumbra {} lit {}", shadow, lit, shadow0, lit0);
+    assert!(shadow > 100.0 * lit, "penumbra {} vs lit floor {}", shadow, lit);
+    assert!(shadow0 < 3.0 * lit0 && lit0 < 3.0 * shadow0, "without occlusion: penumbra {} vs lit {}", shadow0, lit0);
 }
