@@ -1,10 +1,9 @@
 //! One surface vertex of a path in light-to-sensor order: the reflection chain of
 //! docs/frequency-conventions.md, refraction, and the motion of the hit object.
 use crate::bsdfs::LobeSpectrum;
-use crate::frequency::covariance::{cross, dot, lin, Covariance, LocalFrame, Vec3d};
-use crate::frequency::linalg::Mat2;
-use crate::frequency::operators::{BrdfSpectrum, RigidMotion};
-use std::f64::consts::PI;
+use crate::frequency::covariance::{cross, dot, Covariance, LocalFrame, Vec3d, PINV_REL_TOL, U, V};
+use crate::frequency::linalg::{self, Mat2};
+use crate::frequency::operators::RigidMotion;
 
 /// How the light leaves a vertex (the lobe of the BSDF that carries it).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -52,15 +51,45 @@ fn kappa_in_frame(k: &Mat2, v: &SurfaceVertex, f: &LocalFrame) -> Mat2 {
     out
 }
 
+/// `w` in the vertex's shading frame (what `LobeSpectrum::outgoing_spectrum` takes).
+fn local(v: &SurfaceVertex, w: Vec3d) -> crate::math::Vec3 {
+    crate::math::vec3(dot(w, v.s) as f32, dot(w, v.t) as f32, dot(w, v.n) as f32)
+}
+
 fn neg(a: Vec3d) -> Vec3d {
     [-a[0], -a[1], -a[2]]
 }
 
-/// The half-vector spectrum covariance of a microfacet lobe (GGX matched at the peak, see
-/// `BrdfSpectrum::ggx`), `diag(1/(π²α²))` in `(s, t)`, re-expressed in the frame's `(x, y)`.
-fn half_vector_cov(alpha_u: f64, alpha_v: f64, v: &SurfaceVertex, f: &LocalFrame) -> Mat2 {
-    let h = |a: f64| 1.0 / (PI * PI * a.max(1e-4).powi(2));
-    kappa_in_frame(&[[h(alpha_u), 0.0], [0.0, h(alpha_v)]], v, f)
+/// The diffuse lobe's product (`reflect(&BrdfSpectrum::diffuse())`: a Dirac on both angles, i.e. the
+/// Schur complement `Σ − Σ_{:,a}Σ_aa⁺Σ_{a,:}` with the angle rows set to 0) without the general
+/// operator's projection on the PSD cone: the Schur complement of a PSD matrix is PSD, so only round-off
+/// is left, and skipping the 5×5 eigen-decomposition makes the most frequent vertex several times cheaper.
+/// Equal to the operator to round-off (test `diffuse_fast_path_equals_the_operator`).
+pub fn diffuse_product(c: &mut Covariance) {
+    let g = [[c.m[U][U], c.m[U][V]], [c.m[V][U], c.m[V][V]]];
+    let gi = linalg::sym_pinv(&g, PINV_REL_TOL);
+    let mut out = c.m;
+    for i in 0..5 {
+        let ci = [c.m[i][U], c.m[i][V]];
+        for j in 0..5 {
+            let cj = [c.m[j][U], c.m[j][V]];
+            out[i][j] -= ci[0] * (gi[0][0] * cj[0] + gi[0][1] * cj[1]) + ci[1] * (gi[1][0] * cj[0] + gi[1][1] * cj[1]);
+        }
+    }
+    for k in 0..5 {
+        out[U][k] = 0.0;
+        out[k][U] = 0.0;
+        out[V][k] = 0.0;
+        out[k][V] = 0.0;
+    }
+    for i in 0..5 {
+        if out[i][i] < 0.0 {
+            out[i][i] = 0.0;
+        }
+    }
+    linalg::symmetrize(&mut out);
+    c.m = out;
+    c.bound();
 }
 
 fn motion_of(v: &SurfaceVertex, f: &LocalFrame) -> Option<RigidMotion> {
@@ -70,6 +99,12 @@ fn motion_of(v: &SurfaceVertex, f: &LocalFrame) -> Option<RigidMotion> {
 /// Applies the vertex to `c`: the light arrives travelling along `w_in` (unit, towards the surface) and
 /// leaves along `w_out` (unit, away from it, towards the camera end of the path). On return the frame
 /// is the one of the leaving ray (`z = w_out`).
+///
+/// Lobe spectra come from `LobeSpectrum::outgoing_spectrum` (given in the tangent frame of `w_out` with
+/// `e₁` in the plane of `w_in` and `w_out`); the chain applies them after `align_equator(w_out)` on the
+/// surface, whose `δθ` axis is in the plane of `n` and `w_out`: the two agree when the three directions
+/// are coplanar (at a lobe's peak for mirror-centred lobes) and differ by the azimuth between the two
+/// planes otherwise (a rotation of anisotropic lobes only).
 ///
 /// Reflection (docs/frequency-conventions.md): `project_on_surface(n)` → [motion into the object's frame]
 /// → `curvature_at_incidence(κ)` → `symmetry` → `curvature_at_incidence(κ re-expressed)` → for smooth
@@ -95,56 +130,100 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
     let k = if facing_front { v.kappa } else { [[-v.kappa[0][0], -v.kappa[0][1]], [-v.kappa[1][0], -v.kappa[1][1]]] };
     let reflection = dot(w_out, c.frame.z) < 0.0;
     let cos_o = dot(w_out, v.n).abs();
-    let k1 = kappa_in_frame(&k, v, &c.frame);
-    c.curvature_at_incidence(&k1, cos_i);
+    // A flat vertex skips the (identity) curvature steps.
+    let curved = k.iter().flatten().any(|x| *x != 0.0);
+    if curved {
+        let k1 = kappa_in_frame(&k, v, &c.frame);
+        c.curvature_at_incidence(&k1, cos_i);
+    }
     if reflection {
         c.symmetry();
-        let k2 = kappa_in_frame(&k, v, &c.frame);
-        c.curvature_at_incidence(&k2, cos_i);
+        if curved {
+            let k2 = kappa_in_frame(&k, v, &c.frame);
+            c.curvature_at_incidence(&k2, cos_i);
+        }
         if let Scattering::Smooth(lobe) = how {
             let to_light = neg(w_in);
             c.align_equator(to_light);
             c.cosine(cos_i);
             c.align_equator(w_out);
-            let cos_d = (0.5 * (1.0 + dot(to_light, w_out))).max(0.0).sqrt();
-            let spectrum = match lobe {
-                LobeSpectrum::Diffuse => BrdfSpectrum::diffuse(),
-                LobeSpectrum::Phong { exponent } => BrdfSpectrum::phong(exponent as f64),
-                LobeSpectrum::Microfacet { alpha_u, alpha_v, .. } | LobeSpectrum::MicrofacetTransmission { alpha_u, alpha_v, .. } => {
-                    BrdfSpectrum::half_angle(&half_vector_cov(alpha_u as f64, alpha_v as f64, v, &c.frame), cos_d)
-                }
-                LobeSpectrum::Specular => BrdfSpectrum::specular(),
-            };
-            c.reflect(&spectrum);
+            match lobe {
+                LobeSpectrum::Diffuse => diffuse_product(c),
+                LobeSpectrum::Specular => {}
+                _ => c.reflect(&lobe.outgoing_spectrum(local(v, to_light), local(v, w_out))),
+            }
         }
     } else {
         c.align_equator(w_out);
-        let (eta_i, eta_t) = (v.eta.max(1e-6), 1.0);
+        let to_light = neg(w_in);
+        // The light's indices: a rough dielectric's lobe knows its interface (interior `eta` on the
+        // side z < 0); otherwise the camera path's sampled ratio.
+        let (eta_i, eta_t) = match how {
+            Scattering::Smooth(LobeSpectrum::MicrofacetTransmission { eta, .. }) => {
+                let side = |w: Vec3d| if dot(w, v.n) >= 0.0 { 1.0 } else { eta as f64 };
+                (side(to_light), side(w_out))
+            }
+            _ => (v.eta.max(1e-6), 1.0),
+        };
         c.refract_specular(eta_i, eta_t, cos_i, cos_o);
         if let Scattering::Smooth(lobe) = how {
             c.cosine(cos_i);
-            let spectrum = match lobe {
-                LobeSpectrum::Diffuse => BrdfSpectrum::diffuse(),
-                LobeSpectrum::Phong { exponent } => BrdfSpectrum::phong(exponent as f64),
-                LobeSpectrum::Microfacet { alpha_u, alpha_v, .. } | LobeSpectrum::MicrofacetTransmission { alpha_u, alpha_v, .. } => {
-                    // Generalised half vector h ∝ −(η_i ω_i + η_o ω_o), both directions leaving the surface.
-                    let g = lin(eta_i, neg(w_in), eta_t, w_out);
-                    let len = dot(g, g).sqrt().max(1e-6);
-                    let alpha = (alpha_u as f64 * alpha_v as f64).sqrt();
-                    BrdfSpectrum::microfacet_transmission(alpha, true, eta_t / len)
-                }
-                LobeSpectrum::Specular => BrdfSpectrum::specular(),
-            };
-            c.refract_rough(&spectrum);
+            match lobe {
+                LobeSpectrum::Diffuse => diffuse_product(c),
+                LobeSpectrum::Specular => {}
+                _ => c.refract_rough(&lobe.outgoing_spectrum(local(v, to_light), local(v, w_out))),
+            }
         }
-        let across = cross(w_out, c.frame.z);
-        c.rotate_frame_x_towards(across);
-        let neg_k = [[-k[0][0], -k[0][1]], [-k[1][0], -k[1][1]]];
-        let k3 = kappa_in_frame(&neg_k, v, &c.frame);
-        c.curvature_at_incidence(&k3, cos_o);
+        if curved {
+            let across = cross(w_out, c.frame.z);
+            c.rotate_frame_x_towards(across);
+            let neg_k = [[-k[0][0], -k[0][1]], [-k[1][0], -k[1][1]]];
+            let k3 = kappa_in_frame(&neg_k, v, &c.frame);
+            c.curvature_at_incidence(&k3, cos_o);
+        }
     }
     if let Some(m) = motion_of(v, &c.frame) {
         c.motion(&m);
     }
     c.project_from_surface(w_out);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frequency::operators::BrdfSpectrum;
+
+    #[test]
+    fn diffuse_fast_path_equals_the_operator() {
+        // Random PSD matrices (Gram matrices of a fixed pseudo-random 5×7 factor), some with a Dirac angle.
+        let mut state = 7u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for case in 0..50 {
+            let mut b = [[0.0; 7]; 5];
+            for row in b.iter_mut() {
+                for v in row.iter_mut() {
+                    *v = rnd() * 10.0;
+                }
+            }
+            if case % 5 == 0 {
+                b[U] = [0.0; 7];
+            }
+            let mut m = linalg::zero::<5>();
+            for i in 0..5 {
+                for j in 0..5 {
+                    m[i][j] = (0..7).map(|k| b[i][k] * b[j][k]).sum();
+                }
+            }
+            let c0 = Covariance::from_matrix(m, LocalFrame::from_z([0.0, 0.0, 1.0]));
+            let mut a = c0;
+            a.reflect(&BrdfSpectrum::diffuse());
+            let mut f = c0;
+            diffuse_product(&mut f);
+            let err = linalg::frobenius(&linalg::sub(&a.m, &f.m)) / linalg::frobenius(&a.m).max(1e-300);
+            assert!(err < 1e-9, "case {case}: {err}");
+        }
+    }
 }
