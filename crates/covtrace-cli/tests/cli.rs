@@ -159,3 +159,109 @@ fn info_reports_the_default_scene() {
     assert!(text.contains("shapes       9"), "{}", text);
     assert!(text.contains("emitters     1"), "{}", text);
 }
+
+/// Runs `covtrace probe` on the fig. 4.9 scene (moving checkerboard) at a small grid; returns stdout, the
+/// JSON and the decoded PNG.
+fn probe_fig49(d: &Path, tag: &str, defines: &[&str]) -> (String, serde_json::Value, covtrace::film::Image) {
+    let scene = repo().join("scenes/fig4_9_moving_checkerboard.xml");
+    let json = d.join(format!("{tag}.json"));
+    let png = d.join(format!("{tag}.png"));
+    let mut args: Vec<String> = ["probe", scene.to_str().unwrap(), "--pixel", "32,32", "--grid", "8,4,8,4,8", "--spp", "1"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for def in defines {
+        args.push("-D".into());
+        args.push(def.to_string());
+    }
+    args.extend(["--json".into(), json.to_str().unwrap().into(), "--png".into(), png.to_str().unwrap().into()]);
+    let out = exe().args(&args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let img = covtrace::film::image_io::read_image(&png).expect("the PNG decodes");
+    (String::from_utf8_lossy(&out.stdout).to_string(), v, img)
+}
+
+fn matrix(v: &serde_json::Value) -> Vec<Vec<f64>> {
+    v.as_array().unwrap().iter().map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()).collect()
+}
+
+/// The rows of the report's `measured` table.
+fn report_measured(stdout: &str) -> Vec<Vec<f64>> {
+    let lines: Vec<&str> = stdout.lines().collect();
+    let start = lines.iter().position(|l| l.starts_with("measured")).expect("a measured table") + 1;
+    lines[start..start + 5].iter().map(|l| l.split_whitespace().map(|x| x.parse::<f64>().unwrap()).collect()).collect()
+}
+
+/// Panel geometry of the PNG (docs/probe.md): five 160-pixel panels with 4-pixel gaps, (x,θ), (y,φ),
+/// (x,y), (θ,φ), (x,t).
+const PANEL: u32 = 160;
+const GAP: u32 = 4;
+
+#[test]
+fn probe_json_and_png_outputs() {
+    let d = tmpdir("probe");
+    let (stdout, v, img) = probe_fig49(&d, "moving", &[]);
+    assert_eq!(v["axes"], serde_json::json!(["x", "y", "theta", "phi", "t"]));
+    assert!(v["predicted"].is_null(), "no covariance tracing in the CLI yet: {}", v["predicted"]);
+    assert_eq!(v["grid"], serde_json::json!([8, 4, 8, 4, 8]));
+    // Two independent runs of one sample per grid point.
+    assert_eq!(v["samples"].as_u64(), Some(2 * 8 * 4 * 8 * 4 * 8));
+    let half: Vec<f64> = v["half_extent"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    // Default extents: one pixel footprint (0.0125 on the receiver at distance 2) per step, whole shutter.
+    assert!((half[0] - 4.0 * 0.0125).abs() < 1e-5 && (half[2] - 4.0 * 0.0125 / 2.0).abs() < 1e-5, "{half:?}");
+    assert_eq!(half[4], 0.5);
+    let m = matrix(&v["measured"]);
+    assert_eq!(m.len(), 5);
+    let table = report_measured(&stdout);
+    for i in 0..5 {
+        assert_eq!(m[i].len(), 5);
+        for j in 0..5 {
+            assert_eq!(m[i][j], m[j][i], "symmetric");
+            // The report prints 4 decimals in scientific notation.
+            assert!((table[i][j] - m[i][j]).abs() <= 1e-4 * m[i][j].abs() + 1e-300, "{i}{j}: {} vs {}", table[i][j], m[i][j]);
+        }
+    }
+    assert!(m[0][4] < 0.0 && m[4][4] > 0.0, "the motion shears x against t: {:?}", m[4]);
+    // The point light and the static camera make the estimate deterministic: no noise.
+    assert_eq!(v["noise_floor"].as_f64(), Some(0.0));
+    let ns = matrix(&v["noise_sigma"]);
+    assert!(ns.len() == 5 && ns.iter().all(|r| r.len() == 5 && r.iter().all(|&x| x == 0.0)), "{ns:?}");
+    assert!(stdout.contains("predicted: not available"), "{stdout}");
+
+    assert_eq!((img.width, img.height), (5 * (PANEL + GAP) - GAP, PANEL));
+    for p in 1..5 {
+        for y in 0..PANEL {
+            let g = img.pixel(p * (PANEL + GAP) - 1, y);
+            assert!(g.iter().all(|&c| c == 0.0), "the gaps are black");
+        }
+    }
+    let (_, v0, img0) = probe_fig49(&d, "static", &["half_travel=0"]);
+    assert!(matrix(&v0["measured"])[4].iter().all(|&x| x == 0.0));
+    // The (x,t) panel: the static receiver's spectrum is the t = 0 row only (8 t bins of 20 pixels, zero
+    // frequency the fourth from the top: rows 60..80), the moving one spreads over t.
+    let x0 = 4 * (PANEL + GAP);
+    let bright_off_centre = |im: &covtrace::film::Image| {
+        let mut n = 0;
+        for y in (0..PANEL).filter(|y| !(60..80).contains(y)) {
+            for x in x0..x0 + PANEL {
+                let c = im.pixel(x, y);
+                // Grey (spectrum), not an ellipse's red.
+                if c[0] > 0.3 && (c[0] - c[1]).abs() < 1e-3 {
+                    n += 1;
+                }
+            }
+        }
+        n
+    };
+    assert_eq!(bright_off_centre(&img0), 0);
+    assert!(bright_off_centre(&img) > 1000, "{}", bright_off_centre(&img));
+    // The other panels see the same checkerboard: the (x,θ) panel is bright in both.
+    let red = |im: &covtrace::film::Image, panel: u32| {
+        (0..PANEL).flat_map(|y| (0..PANEL).map(move |x| (x, y))).filter(|&(x, y)| {
+            let c = im.pixel(panel * (PANEL + GAP) + x, y);
+            c[0] > 0.9 && c[1] < 0.2
+        }).count()
+    };
+    assert!(red(&img, 0) > 50, "the measured ellipse is drawn in red");
+}

@@ -195,7 +195,10 @@ fn v_scale(s: f64, a: Vec3d) -> Vec3d {
     [s * a[0], s * a[1], s * a[2]]
 }
 
-fn fig410_prediction(frame: &ProbeFrame) -> Covariance {
+/// `light_window_scale`: the light's hard square edge of half-size `a` is modelled as the Gaussian of
+/// standard deviation `a / light_window_scale` (1: `window_variance(a)`; √3: equal primal variance, the
+/// convention of the lens and shutter windows).
+fn fig410_prediction(frame: &ProbeFrame, light_window_scale: f64) -> Covariance {
     let inc = 60f64.to_radians();
     let (d, d2, a) = (1.5, 0.25, 0.25);
     let (gamma, tau) = (30f64.to_radians(), 30f64.to_radians());
@@ -207,7 +210,7 @@ fn fig410_prediction(frame: &ProbeFrame) -> Covariance {
     let up: Vec3d = [0.0, 1.0, 0.0];
     let toward_p0 = v_scale(-1.0, w);
     // The light's sides run along z and t2; its square window of half-size a on both.
-    let wl = covtrace::frequency::operators::window_variance(a);
+    let wl = covtrace::frequency::operators::window_variance(a / light_window_scale);
     let mut c = Covariance::diagonal([wl, wl, 0.0, 0.0, 0.0], LocalFrame::from_z_x(toward_p0, z));
     c.travel(d - d2);
     // The edge direction e1 is orthogonal to w: in the transverse plane its normal is w × e1.
@@ -246,50 +249,261 @@ const FIG410_OPTS: ProbeOptions = ProbeOptions { pixel: [32, 32], grid: [16, 16,
 
 /// Orientation tolerance (degrees) for the spatial (x, y) block: the shadow edge's normal on the receiver.
 /// The prediction's direction is exact geometry (the edge's shadow from the light's centre); the
-/// measured one is shifted by the parts of the spectrum the model leaves out — the light's own edges
-/// (its window is isotropic in the model), the receiver's smooth 1/r² and cosine falloff and the
-/// stair-case of the 16 light samples. 5° is the error a 10% isotropic part of the spectrum would cause
-/// at the measured anisotropy.
+/// measured one (of the exact field) is shifted by the parts of the spectrum the model leaves out — the
+/// light's own edges (its window is isotropic in the model) and the receiver's smooth 1/r² and cosine
+/// falloff. 5° is the error a 10% isotropic part of the spectrum would cause at the measured anisotropy;
+/// measured 4.5°.
 const FIG410_ANGLE_TOL: f64 = 5.0;
 
-#[test]
-fn fig4_10_soft_shadow_orientation_matches_the_operator_chain() {
-    let r = run("fig4_10_tilted_blocker.xml", &[], &FIG410_OPTS);
-    let pred = to_probe(&fig410_prediction(&r.frame), &r.frame);
-    let m = &r.measurement.cov;
-    print("measured", m);
-    print("predicted", &pred);
-    let angle = principal_angle(&block(m, X, Y), &block(&pred, X, Y));
-    println!("spatial orientation: measured vs predicted principal axes {angle:.2}°");
-    println!(
-        "magnitude along the edge normal: measured/predicted = {:.3}",
-        linalg::trace(&block(m, X, Y)) / linalg::trace(&block(&pred, X, Y))
-    );
-    println!("whitened error over (x, y, θ, φ): {:.3}", whitened_error(&r.grid, m, &pred));
-    assert!(angle < FIG410_ANGLE_TOL, "orientation of the soft shadow's spectrum: {angle}°");
-    // Travel to the camera: every (x, θ) and (y, φ) block lies on the line Ω_θ = D Ω_x in both.
-    for (i, j) in [(X, U), (Y, V)] {
-        let ratio = m[i][j] / m[i][i];
-        println!("Σ_{i}{j}/Σ_{i}{i}: measured {ratio:.3}, predicted {:.3}", pred[i][j] / pred[i][i]);
-    }
-    // The scene is static and the camera too: exactly no time frequency.
-    assert!(m[T].iter().all(|&v| v == 0.0));
+// ---------------------------------------------------------------------------------------------------
+// Fig. 4.10, independent oracle: the exact light field of the scene, without the renderer. The receiver is
+// diffuse, so the radiance towards the camera is ρ/π times the irradiance E(p) at the hit point, and E is
+// the integral over the square light of L cosθ_p cosθ_l / r², occluded by the blocker parallelogram. Both
+// are taken from the numbers in the XML's comment and matrices (not from the scene loader), the integral
+// by the midpoint rule on LIGHT_N² points of the light (error of the visible fraction < 1/LIGHT_N: the
+// blocker's edge crosses about LIGHT_N of the cells).
+// ---------------------------------------------------------------------------------------------------
+
+const LIGHT_N: usize = 160;
+
+struct Parallelogram {
+    c: Vec3d,
+    u: Vec3d,
+    v: Vec3d,
 }
 
-/// Travel to the camera makes the light field a function of `x + Dθ`, `y + Dφ` (diffuse receiver), so
-/// `Σ_xθ = D Σ_xx` exactly; the probe gets 1.48 D/2 at this grid (and 2.64/2 D on a 16×1×16×1 grid,
-/// 2.03/2 D on 32×1×32×1), because removing the window by subtracting its covariance assumes additive
-/// covariances, which a hard-edged penumbra's spectrum does not satisfy at 16 points per axis. Kept as a
-/// known failure of the measurement (not of the operators) until the window handling is fixed.
+fn v_sub(a: Vec3d, b: Vec3d) -> Vec3d {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+impl Parallelogram {
+    /// Does the open segment p → q cross the parallelogram `c + a u + b v`, |a|, |b| ≤ 1?
+    fn blocks(&self, p: Vec3d, q: Vec3d) -> bool {
+        let n = cross(self.u, self.v);
+        let d = v_sub(q, p);
+        let dn = dot(d, n);
+        if dn.abs() < 1e-15 {
+            return false;
+        }
+        let t = dot(v_sub(self.c, p), n) / dn;
+        if !(t > 1e-9 && t < 1.0 - 1e-9) {
+            return false;
+        }
+        let r = v_sub(v_add(p, v_scale(t, d)), self.c);
+        let (vn, nu) = (cross(self.v, n), cross(n, self.u));
+        let a = dot(r, vn) / dot(self.u, vn);
+        let b = dot(r, nu) / dot(self.v, nu);
+        a.abs() <= 1.0 && b.abs() <= 1.0
+    }
+}
+
+/// Irradiance (up to the constant radiance) at `p` on the receiver y = 0.
+fn fig410_irradiance(p: Vec3d) -> f64 {
+    let inc = 60f64.to_radians();
+    let w: Vec3d = [inc.sin(), inc.cos(), 0.0];
+    let z: Vec3d = [0.0, 0.0, 1.0];
+    let t2 = cross(z, w);
+    let centre = v_scale(1.5, w);
+    let blocker = Parallelogram {
+        c: [0.313467875173, 0.0770577136594, 0.0519615242271],
+        u: [-0.03, 0.0519615242271, 0.103923048454],
+        v: [0.0969615242271, -0.0479422863406, 0.0519615242271],
+    };
+    let mut e = 0.0;
+    for i in 0..LIGHT_N {
+        for j in 0..LIGHT_N {
+            let a = 0.25 * (2.0 * (i as f64 + 0.5) / LIGHT_N as f64 - 1.0);
+            let b = 0.25 * (2.0 * (j as f64 + 0.5) / LIGHT_N as f64 - 1.0);
+            let q = v_add(centre, v_add(v_scale(a, z), v_scale(b, t2)));
+            let d = v_sub(q, p);
+            let r2 = dot(d, d);
+            let cos_p = d[1] / r2.sqrt();
+            let cos_l = dot(d, w) / r2.sqrt();
+            if cos_p > 0.0 && cos_l > 0.0 && !blocker.blocks(p, q) {
+                e += cos_p * cos_l / r2;
+            }
+        }
+    }
+    e / (LIGHT_N * LIGHT_N) as f64
+}
+
+/// The exact light field on the probe's grid: each grid ray's hit on y = 0 (distinct hits memoised).
+fn fig410_exact_field(frame: &ProbeFrame, grid: &covtrace::probe::Grid<5>) -> Vec<f64> {
+    let mut memo = std::collections::HashMap::new();
+    (0..grid.len())
+        .map(|k| {
+            let p = grid.point(k);
+            let o = v_add(v_add(frame.origin, v_scale(p[0], frame.x)), v_scale(p[1], frame.y));
+            let d = v_add(v_add(frame.z, v_scale(p[2], frame.x)), v_scale(p[3], frame.y));
+            let s = -o[1] / d[1];
+            let hit = [o[0] + s * d[0], 0.0, o[2] + s * d[2]];
+            let key = ((hit[0] * 1e7).round() as i64, (hit[2] * 1e7).round() as i64);
+            *memo.entry(key).or_insert_with(|| fig410_irradiance(hit))
+        })
+        .collect()
+}
+
+fn fig410_exact(r: &ProbeResult) -> covtrace::probe::Measurement {
+    covtrace::probe::measure_light_field(&r.grid, &fig410_exact_field(&r.frame, &r.grid))
+}
+
+fn trace_xy(m: &Mat5) -> f64 {
+    m[X][X] + m[Y][Y]
+}
+
+/// Size tolerance of the predicted soft-shadow spectrum against the exact field's measured one (ratio of
+/// the traces of the spatial block). The penumbra is not Gaussian: inside the probe's window it is close
+/// to a ramp, whose windowed amplitude covariance depends on the window. Measured on the exact field: the
+/// spatial trace is 11.5–12 on the default 16⁴ grid, 14.0 on a 32×32 spatial grid of the same step and
+/// 19.8 on 64×64 (the extent doubled): the measured size itself moves by ±35% with the extent, so a
+/// tighter tolerance would test the window, not the operators. Prediction with the light's square as the
+/// Gaussian of equal primal variance: ratio 1.20; with the σ = half-size window: 0.43 (rejected).
+const FIG410_SIZE_TOL: f64 = 0.35;
+
 #[test]
-#[ignore = "known probe limitation: window deconvolution of hard-edged spectra (see doc comment)"]
-fn fig4_10_travel_coupling_is_exact() {
-    let r = run("fig4_10_tilted_blocker.xml", &[], &FIG410_OPTS);
-    let m = &r.measurement.cov;
+fn fig4_10_soft_shadow_matches_the_exact_field() {
+    // The probe's own estimate is only needed for the frame here (spp 1); the oracle is the exact field.
+    let r = run("fig4_10_tilted_blocker.xml", &[], &ProbeOptions { spp: 1, ..FIG410_OPTS });
+    let exact = fig410_exact(&r);
+    let pred = to_probe(&fig410_prediction(&r.frame, 3f64.sqrt()), &r.frame);
+    let old = to_probe(&fig410_prediction(&r.frame, 1.0), &r.frame);
+    print("exact field", &exact.cov);
+    print("predicted", &pred);
+    let ratio = trace_xy(&pred) / trace_xy(&exact.cov);
+    let old_ratio = trace_xy(&old) / trace_xy(&exact.cov);
+    let angle = principal_angle(&block(&exact.cov, X, Y), &block(&pred, X, Y));
+    println!("size predicted/exact {ratio:.3} (σ = half-size window: {old_ratio:.3}); orientation {angle:.2}°");
+    assert!(angle < FIG410_ANGLE_TOL, "orientation {angle}°");
+    assert!((ratio - 1.0).abs() < FIG410_SIZE_TOL, "size ratio {ratio}");
+    assert!((old_ratio - 1.0).abs() > FIG410_SIZE_TOL, "the σ = half-size window is not rejected: {old_ratio}");
+    // Travel to the camera makes the field a function of x + Dθ, y + Dφ: Σ_xθ = D Σ_xx exactly. The
+    // window deconvolution gets it to 2.8% and 6.1% on this hard-edged field (measured); 8% tolerance.
     let d = r.frame.hit_distance;
     for (i, j) in [(X, U), (Y, V)] {
-        let ratio = m[i][j] / (d * m[i][i]);
-        assert!((ratio - 1.0).abs() < 0.02, "Σ_{i}{j} / (D Σ_{i}{i}) = {ratio}");
+        let c = exact.cov[i][j] / (d * exact.cov[i][i]);
+        assert!((c - 1.0).abs() < 0.08, "Σ_{i}{j} / (D Σ_{i}{i}) = {c}");
     }
 }
 
+/// The probe against the exact field on the (x, θ) slice: the measurement converges to the exact field's
+/// as the light samples grow; at 16 the stair-case of the shared light samples (common random numbers)
+/// still dominates. Measured: Σ_xx 32.3 at 16 spp, 7.2 at 256 (exact 7.96), Σ_θθ 28.9 (31.8). This is
+/// what the 37× of the first fig. 4.10 comparison was (16 spp, one run, median noise floor): Monte Carlo
+/// error of the measurement, not the operators. Σ_xθ converges slower (9.6 against 15.5 at 256 spp).
+#[test]
+fn fig4_10_probe_converges_to_the_exact_field() {
+    let grid = [32, 1, 32, 1, 1];
+    let r = run("fig4_10_tilted_blocker.xml", &[], &ProbeOptions { grid, spp: 256, ..FIG410_OPTS });
+    let exact = fig410_exact(&r);
+    let m = &r.measurement.cov;
+    print("probe 256 spp", m);
+    print("noise sigma", &r.measurement.noise_sigma);
+    print("exact", &exact.cov);
+    // 15%: the measured deviation is 9–10%, within about one noise standard deviation (printed).
+    for i in [X, U] {
+        let rel = m[i][i] / exact.cov[i][i] - 1.0;
+        assert!(rel.abs() < 0.15, "Σ_{i}{i}: probe {} vs exact {}", m[i][i], exact.cov[i][i]);
+    }
+    let r16 = run("fig4_10_tilted_blocker.xml", &[], &ProbeOptions { grid, spp: 16, ..FIG410_OPTS });
+    assert!(r16.measurement.cov[X][X] > 2.0 * exact.cov[X][X], "16 spp: {}", r16.measurement.cov[X][X]);
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Issue 5 probe cases (scenes/probe/*.xml): the measurements the traced prediction will be compared with.
+// Each is made trustworthy first: measured on a grid of 16 and of 32 points per sampled axis over the same
+// extent (the default extent of the 16-point grid: one pixel per step), the two must agree (the spectrum
+// is resolved and the window, which depends on the extent only, is the same); the spectrum's weight near
+// Nyquist must be small; and the noise-induced standard deviation of each diagonal entry must be small
+// against it. Tolerances: 10% between grids (the window deconvolution and the 1/16 → 1/32 sampling of the
+// spectrum; Gaussian fields agree to 1e-3 in the measure tests), 2% of the weight beyond 7/8 Nyquist,
+// noise σ below 5% of each diagonal entry.
+// ---------------------------------------------------------------------------------------------------
+
+struct Case {
+    file: &'static str,
+    pixel: [u32; 2],
+    axes: [bool; 5],
+    spp: u32,
+}
+
+fn probe_case(case: &Case) -> (ProbeResult, ProbeResult) {
+    let scene = covtrace::scene::load_file(&scene_path(&format!("probe/{}", case.file)), &[]).expect("scene loads");
+    let frame = covtrace::probe::probe_frame(&scene, case.pixel).expect("frame");
+    let n0 = case.axes.map(|a| if a { 16 } else { 1 });
+    let n1 = case.axes.map(|a| if a { 32 } else { 1 });
+    let half = covtrace::probe::default_half_extent(&frame, n0);
+    let opts = |grid| ProbeOptions { pixel: case.pixel, grid, half_extent: Some(half), spp: case.spp, seed: 0 };
+    let r0 = probe(&scene, &opts(n0)).expect("probe");
+    let r1 = probe(&scene, &opts(n1)).expect("probe");
+    (r0, r1)
+}
+
+fn assert_trustworthy(case: &Case) -> ProbeResult {
+    let (r0, r1) = probe_case(case);
+    print(&format!("{} grid 16", case.file), &r0.measurement.cov);
+    print(&format!("{} grid 32", case.file), &r1.measurement.cov);
+    let e = whitened_error(&r1.grid, &r0.measurement.cov, &r1.measurement.cov);
+    println!(
+        "{}: hit distance {:.4}; grid 16 vs 32 whitened difference {e:.4}; near Nyquist {:.4} / {:.4}",
+        case.file, r1.frame.hit_distance, r0.measurement.near_nyquist, r1.measurement.near_nyquist
+    );
+    for (i, &a) in case.axes.iter().enumerate() {
+        let c = r1.measurement.cov[i][i];
+        let s = r1.measurement.noise_sigma[i][i];
+        if a {
+            println!("  axis {i}: Σ {c:.4e}, noise σ {s:.3e}");
+            assert!(c > 0.0, "{}: no content on axis {i}", case.file);
+            assert!(s < 0.05 * c, "{}: axis {i} noise σ {s} against {c}", case.file);
+        } else {
+            assert_eq!(c, 0.0);
+        }
+    }
+    assert!(e < 0.10, "{}: not converged in the grid: {e}", case.file);
+    assert!(r0.measurement.near_nyquist < 0.02, "{}: not resolved: {}", case.file, r0.measurement.near_nyquist);
+    r1
+}
+
+const XU: [bool; 5] = [true, false, true, false, false];
+
+#[test]
+fn probe_case_defocused_textured_plane() {
+    assert_trustworthy(&Case { file: "defocus_textured_plane.xml", pixel: [36, 32], axes: XU, spp: 1 });
+}
+
+#[test]
+fn probe_case_moving_plane() {
+    let r = assert_trustworthy(&Case { file: "moving_plane.xml", pixel: [36, 32], axes: [true, false, true, false, true], spp: 1 });
+    assert!(r.measurement.cov[X][T] < 0.0, "the motion along +x shears x against t: {}", r.measurement.cov[X][T]);
+}
+
+#[test]
+fn probe_case_phong_sphere() {
+    assert_trustworthy(&Case { file: "phong_sphere.xml", pixel: [34, 32], axes: XU, spp: 1 });
+}
+
+/// The soft-shadow case is fig. 4.10 measured on its exact field (the probe's own estimate of a penumbra
+/// needs far more than 256 light samples: on a smaller light the noise σ of Σ_xx was 6 against 2.2,
+/// see `fig4_10_probe_converges_to_the_exact_field`), on 16 and 24 points per axis over the same extent.
+#[test]
+fn probe_case_soft_shadow() {
+    let scene = covtrace::scene::load_file(&scene_path("fig4_10_tilted_blocker.xml"), &[]).expect("scene loads");
+    let frame = covtrace::probe::probe_frame(&scene, [32, 32]).expect("frame");
+    let half = covtrace::probe::default_half_extent(&frame, [16, 16, 16, 16, 1]);
+    let m = |n: usize| {
+        let g = covtrace::probe::Grid::new([n, n, n, n, 1], half);
+        covtrace::probe::measure_light_field(&g, &fig410_exact_field(&frame, &g))
+    };
+    let (m16, m32) = (m(16), m(24));
+    print("exact field, grid 16", &m16.cov);
+    print("exact field, grid 24", &m32.cov);
+    let g = covtrace::probe::Grid::new([24, 24, 24, 24, 1], half);
+    let e = whitened_error(&g, &m16.cov, &m32.cov);
+    println!("grid 16 vs 24 whitened difference {e:.4}; near Nyquist {:.4}", m16.near_nyquist);
+    assert!(e < 0.10, "{e}");
+    assert!(m16.near_nyquist < 0.02, "{}", m16.near_nyquist);
+}
+
+#[test]
+fn probe_case_curved_mirror() {
+    assert_trustworthy(&Case { file: "curved_mirror.xml", pixel: [34, 32], axes: XU, spp: 1 });
+}

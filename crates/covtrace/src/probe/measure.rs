@@ -54,6 +54,9 @@ impl<const D: usize> Grid<D> {
     /// Frequency (cycles per unit) of FFT bin `k` along axis `i`.
     pub fn freq(&self, i: usize, k: usize) -> f64 {
         let n = self.n[i];
+        if n < 2 {
+            return 0.0;
+        }
         let kk = if k < n / 2 { k as f64 } else { k as f64 - n as f64 };
         kk / (n as f64 * self.step(i))
     }
@@ -218,8 +221,12 @@ pub fn extract<const D: usize>(m: &Mat5, dims: [usize; D]) -> Mat<D> {
 }
 
 /// The probe's window: the Gaussian of standard deviation `half/WINDOW_SIGMAS` on each sampled axis, so
-/// that it is below `e^{−WINDOW_SIGMAS²/2} ≈ 2e-3` at the grid border (as the operator tests' signals).
-pub const WINDOW_SIGMAS: f64 = 3.5;
+/// that it is below `e^{−WINDOW_SIGMAS²/2} ≈ 3.4e-4` at the grid border. At 3.5 (2e-3) the measured
+/// covariance of the window itself came out 0.006 cycles² too large on every axis of a 16-point grid
+/// (its border sample is not negligible, the DFT sees the jump of the periodised window) and the
+/// deconvolved Gaussian of `window_removal_recovers_a_gaussian_light_field` was off by 2.2%. Its
+/// spectrum reaches Nyquist at `πn/(2·4) ≈ 3.1` standard deviations for n = 8 points, 6.3 for 16.
+pub const WINDOW_SIGMAS: f64 = 4.0;
 
 /// Light-field spectrum measurement.
 #[derive(Clone, Debug)]
@@ -230,13 +237,19 @@ pub struct Measurement {
     pub windowed: Mat5,
     /// Covariance of the window's own spectrum on the same grid.
     pub window: Mat5,
-    /// Noise floor ([`noise_floor`]), subtracted from every bin.
+    /// Mean amplitude of the windowed noise estimate's spectrum (0 without a noise estimate).
     pub noise_floor: f64,
+    /// Amplitude spectrum of the windowed noise estimate (FFT bin order; empty without one), subtracted
+    /// bin by bin from `amplitude`.
+    pub noise_amplitude: Vec<f64>,
+    /// Standard deviation of each entry of `cov` caused by the noise ([`noise_sigma`]; 0 without a noise
+    /// estimate): a measurement is trustworthy where it is small against `cov`.
+    pub noise_sigma: Mat5,
     /// Fraction of the spectrum's weight beyond 7/8 of Nyquist (a large value: not resolved by the grid).
     pub near_nyquist: f64,
     /// Axes along which the sampled light field is constant (their rows and columns are exactly 0).
     pub constant_axes: [bool; 5],
-    /// Amplitude spectrum of the windowed light field (FFT bin order), noise floor not removed.
+    /// Amplitude spectrum of the windowed light field (FFT bin order), noise not removed.
     pub amplitude: Vec<f64>,
 }
 
@@ -251,23 +264,26 @@ fn window<const D: usize>(grid: &Grid<D>, p: &[f64; D]) -> f64 {
     (-0.5 * q).exp()
 }
 
-/// Ratio of the mean to the median of a Rayleigh distribution, `sqrt(π/2) / sqrt(2 ln 2)`: the amplitude
-/// of white noise in one FFT bin is Rayleigh distributed.
-const RAYLEIGH_MEAN_OVER_MEDIAN: f64 = 1.064_467_019_4;
-
-/// Mean amplitude of the white-noise pedestal of a spectrum, estimated as the median bin amplitude times
-/// the Rayleigh mean-to-median ratio. The signal of a local light field occupies few bins (a Gaussian
-/// blob, lines and planes sheared by travel), so the median bin is a noise bin; a high-frequency shell
-/// is not safe: a travel-sheared spectrum runs along the diagonal of the (x, θ) band into the corner.
-/// An exactly band-limited, noiseless field gets a floor at rounding level.
-pub fn noise_floor(amp: &[f64]) -> f64 {
-    if amp.is_empty() {
-        return 0.0;
+/// Standard deviation of the covariance entries caused by the noise whose windowed amplitude spectrum is
+/// `noise_amp`, for a spectrum of total weight `total`: each bin's weight `|S + N| − |N'|` fluctuates by
+/// about `0.74 |N̄|` (two independent Rayleigh amplitudes of mean `|N̄|`: variance `2(4/π − 1)|N̄|²`), and
+/// entry `ij` sums them with weights `f_i f_j / total`.
+pub fn noise_sigma(grid: &Grid<5>, noise_amp: &[f64], total: f64) -> Mat5 {
+    let mut var = [[0.0; 5]; 5];
+    if noise_amp.is_empty() || total == 0.0 {
+        return var;
     }
-    let mut v = amp.to_vec();
-    let mid = v.len() / 2;
-    let (_, median, _) = v.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
-    *median * RAYLEIGH_MEAN_OVER_MEDIAN
+    let k2 = 2.0 * (4.0 / std::f64::consts::PI - 1.0);
+    for (k, &n) in noise_amp.iter().enumerate() {
+        let idx = grid.index(k);
+        let f: [f64; 5] = std::array::from_fn(|i| grid.freq(i, idx[i]));
+        for i in 0..5 {
+            for j in 0..5 {
+                var[i][j] += k2 * (f[i] * f[j] * n).powi(2);
+            }
+        }
+    }
+    var.map(|row| row.map(|v| v.sqrt() / total.abs()))
 }
 
 /// Is `data` constant along `axis` (to a relative 1e-9 of its peak)?
@@ -284,33 +300,60 @@ fn constant_along(grid: &Grid<5>, data: &[f64], axis: usize) -> bool {
     })
 }
 
+/// Measures the covariance of the amplitude spectrum of a noiseless `data` sampled on `grid`
+/// ([`measure_light_field_with_noise`] without a noise estimate).
+pub fn measure_light_field(grid: &Grid<5>, data: &[f64]) -> Measurement {
+    measure_light_field_with_noise(grid, data, None)
+}
+
 /// Measures the covariance of the amplitude spectrum of `data` sampled on `grid`:
-/// 1. the samples are multiplied by the Gaussian window (standard deviation `half/3.5` per sampled axis);
-/// 2. the amplitude spectrum is computed and the noise floor ([`noise_floor`]) is subtracted from every
-///    bin (not clamped, so a flat pedestal cancels exactly);
+/// 1. the samples are multiplied by the Gaussian window (standard deviation `half/WINDOW_SIGMAS` per
+///    sampled axis);
+/// 2. the amplitude spectrum is computed; if `noise` is given (an independent realisation of the error of
+///    `data`, e.g. `(a − b)/2` for `data = (a + b)/2` of two independently seeded estimates), the amplitude
+///    spectrum of the windowed noise is subtracted bin by bin (unclamped: in bins where the error
+///    dominates the difference is 0 in expectation whatever the error's spectrum, white or the
+///    stair-case of common random numbers);
 /// 3. the window's own spectrum covariance, measured on the same grid, is subtracted (deconvolution of
 ///    the window, exact for Gaussian spectra: a product in the primal adds the covariances);
 /// 4. axes along which the samples are constant have their rows and columns set to exactly 0.
-pub fn measure_light_field(grid: &Grid<5>, data: &[f64]) -> Measurement {
-    let windowed: Vec<f64> = (0..grid.len()).map(|k| data[k] * window(grid, &grid.point(k))).collect();
-    let amp = amplitude(grid, &windowed);
-    let floor = noise_floor(&amp);
-    let m = spectrum_moments(grid, &amp, false, floor);
-    let w = spectrum_moments(grid, &amplitude(grid, &grid.sample(|p| window(grid, p))), false, 0.0);
+pub fn measure_light_field_with_noise(grid: &Grid<5>, data: &[f64], noise: Option<&[f64]>) -> Measurement {
+    let w: Vec<f64> = (0..grid.len()).map(|k| window(grid, &grid.point(k))).collect();
+    let windowed: Vec<f64> = data.iter().zip(&w).map(|(d, w)| d * w).collect();
+    let mut amp = amplitude(grid, &windowed);
+    let noise_amp = match noise {
+        Some(n) if n.iter().any(|&v| v != 0.0) => {
+            let wn: Vec<f64> = n.iter().zip(&w).map(|(d, w)| d * w).collect();
+            amplitude(grid, &wn)
+        }
+        _ => Vec::new(),
+    };
+    let noise_floor = if noise_amp.is_empty() { 0.0 } else { noise_amp.iter().sum::<f64>() / noise_amp.len() as f64 };
+    // Amplitude, not power, is subtracted: it biases a signal bin by −|N̄| and under-reads bins below the
+    // noise (Rice), whereas the signed root of a power difference fluctuates more (measured: 2x the error
+    // in `independent_noise_estimate_removes_white_noise`).
+    let signal: Vec<f64> =
+        if noise_amp.is_empty() { amp.clone() } else { amp.iter().zip(&noise_amp).map(|(a, n)| a - n).collect() };
+    let m = spectrum_moments(grid, &signal, false, 0.0);
+    let wm = spectrum_moments(grid, &amplitude(grid, &w), false, 0.0);
+    let noise_sigma = noise_sigma(grid, &noise_amp, m.total);
     let mut cov = [[0.0; 5]; 5];
     let constant_axes: [bool; 5] = std::array::from_fn(|i| constant_along(grid, data, i));
     for i in 0..5 {
         for j in 0..5 {
             if !constant_axes[i] && !constant_axes[j] {
-                cov[i][j] = m.cov[i][j] - w.cov[i][j];
+                cov[i][j] = m.cov[i][j] - wm.cov[i][j];
             }
         }
     }
+    amp.shrink_to_fit();
     Measurement {
         cov,
         windowed: m.cov,
-        window: w.cov,
-        noise_floor: floor,
+        window: wm.cov,
+        noise_floor,
+        noise_amplitude: noise_amp,
+        noise_sigma,
         near_nyquist: m.near_nyquist,
         constant_axes,
         amplitude: amp,
@@ -338,7 +381,6 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "fails (unexplained at the deadline): see docs/probe.md, known problems"]
     fn window_removal_recovers_a_gaussian_light_field() {
         // Oracle: a primal Gaussian of covariance C has amplitude covariance (4π²C)⁻¹ (closed form); the
         // window's Gaussian multiplies it, so removing its covariance must give back (4π²C)⁻¹. Grid wide
@@ -357,7 +399,6 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "fails (unexplained at the deadline): the deconvolved Σ_xx of a Gaussian narrower than the grid comes out negative; see docs/probe.md"]
     fn constant_axes_are_exactly_zero() {
         let g = Grid::new([8, 4, 8, 4, 8], [1.0; 5]);
         let data = g.sample(|p| (-(p[0] * p[0] + p[2] * p[2]) * 2.0).exp());
@@ -372,23 +413,47 @@ mod tests {
         assert!(m.cov[X][X] > 0.0 && m.cov[U][U] > 0.0, "{:?}", m.cov);
     }
 
-    #[test]
-    fn noise_floor_is_the_mean_amplitude_of_white_noise() {
-        // Gaussian white noise (Box–Muller on a fixed LCG stream): every bin's amplitude is Rayleigh
-        // distributed, so the estimate must match the sample mean amplitude. The median of 4096 bins has a
-        // relative standard deviation of about 1.2/√4096·0.52/0.5 ≈ 1.3%; 4% is three standard deviations
-        // plus the correlation of the bins (Hermitian symmetry halves the independent ones): > 99% confidence.
-        let g = Grid::new([16, 16, 16], [1.0; 3]);
-        let mut state = 0x2545_f491_4f6c_dd1du64;
+    /// Deterministic Gaussian white noise (Box–Muller on an LCG stream).
+    fn white_noise(n: usize, mut state: u64) -> Vec<f64> {
         let mut uniform = || {
             state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
         };
-        let data: Vec<f64> =
-            (0..g.len()).map(|_| (-2.0 * uniform().ln()).sqrt() * (2.0 * PI * uniform()).cos()).collect();
-        let amp = amplitude(&g, &data);
-        let mean = amp.iter().sum::<f64>() / amp.len() as f64;
-        let floor = noise_floor(&amp);
-        assert!((floor / mean - 1.0).abs() < 0.04, "floor {floor} vs mean amplitude {mean}");
+        (0..n).map(|_| (-2.0 * uniform().ln()).sqrt() * (2.0 * PI * uniform()).cos()).collect()
+    }
+
+    #[test]
+    fn independent_noise_estimate_removes_white_noise() {
+        // A Gaussian light field plus white noise, estimated twice with independent noise: the mean with the
+        // half-difference as noise estimate must give the noiseless measurement back, whereas ignoring the
+        // noise must not. The residual is a bias linear in the noise (a signal bin loses |N̄|, bins below the
+        // noise are under-read): measured 0.48 at a noise of 5% of the peak, 0.089 at 1%.
+        const NOISE: f64 = 0.002;
+        let g = Grid::new([16, 1, 16, 16, 16], [1.0; 5]);
+        let mut c = linalg::diag([0.09, 1.0, 0.06, 0.2, 0.15]);
+        c[X][U] = 0.04;
+        c[U][X] = 0.04;
+        let clean = gaussian_field(&g, &c);
+        let exact = measure_light_field(&g, &clean);
+        let (na, nb) = (white_noise(g.len(), 1), white_noise(g.len(), 2));
+        let a: Vec<f64> = clean.iter().zip(&na).map(|(v, n)| v + NOISE * n).collect();
+        let b: Vec<f64> = clean.iter().zip(&nb).map(|(v, n)| v + NOISE * n).collect();
+        let mean: Vec<f64> = a.iter().zip(&b).map(|(a, b)| 0.5 * (a + b)).collect();
+        let half_diff: Vec<f64> = a.iter().zip(&b).map(|(a, b)| 0.5 * (a - b)).collect();
+        let m = measure_light_field_with_noise(&g, &mean, Some(&half_diff));
+        let raw = measure_light_field(&g, &mean);
+        let e = whitened_error(&g, &m.cov, &exact.cov);
+        let e_raw = whitened_error(&g, &raw.cov, &exact.cov);
+        let e_sigma = whitened_error(&g, &linalg::add(&exact.cov, &m.noise_sigma), &exact.cov);
+        println!("with the noise estimate {e:.4} (noise σ {e_sigma:.4}), without {e_raw:.4}; floor {}", m.noise_floor);
+        // At 0.2% the bias is ~2% (linear scaling of the measured values above); the noise-induced standard
+        // deviation is printed; 3% leaves a margin of 1.5 over the bias for this fixed noise stream.
+        assert!(e < 0.03, "{e}");
+        assert!(e_raw > 0.15, "{e_raw}");
+        // Deterministic data (a == b) give a zero noise estimate and exactly the noiseless measurement.
+        let zero = vec![0.0; g.len()];
+        let m0 = measure_light_field_with_noise(&g, &clean, Some(&zero));
+        assert_eq!(m0.cov, exact.cov);
+        assert_eq!(m0.noise_floor, 0.0);
     }
 }

@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::frequency::linalg::Mat5;
 use crate::scene::Scene;
 pub use lightfield::{default_half_extent, probe_frame, trace_light_field, ProbeFrame};
-pub use measure::{measure_light_field, Grid, Measurement};
+pub use measure::{measure_light_field, measure_light_field_with_noise, Grid, Measurement};
 
 /// Axis names of the probe's matrices, in order.
 pub const AXES: [&str; 5] = ["x", "y", "theta", "phi", "t"];
@@ -25,7 +25,7 @@ pub struct ProbeOptions {
     /// Half extents of the grid; `None`: [`default_half_extent`] (grid step = one pixel footprint at the
     /// hit distance on x, y and the same footprint in angle, whole shutter in time).
     pub half_extent: Option<[f64; 5]>,
-    /// Integrator estimates averaged per grid point.
+    /// Integrator estimates per grid point in each of the two independent runs.
     pub spp: u32,
     pub seed: u64,
 }
@@ -49,7 +49,14 @@ pub struct ProbeResult {
     pub data: Vec<f64>,
 }
 
-/// Probes `scene` at `opts.pixel` with the scene's integrator.
+/// Seed of the second, independent estimate of the light field.
+pub fn second_seed(seed: u64) -> u64 {
+    seed ^ 0x9e37_79b9_7f4a_7c15
+}
+
+/// Probes `scene` at `opts.pixel` with the scene's integrator: two estimates of `opts.spp` samples per grid
+/// point (seeds `seed` and [`second_seed`]), their mean measured with their half difference as noise
+/// estimate ([`measure_light_field_with_noise`]).
 pub fn probe(scene: &Scene, opts: &ProbeOptions) -> Result<ProbeResult> {
     let integrator = scene.integrator.sampling().ok_or_else(|| {
         Error::new(format!("the probe needs a sampling integrator (one with per-ray radiance), not {:?}", scene.integrator))
@@ -66,14 +73,21 @@ pub fn probe(scene: &Scene, opts: &ProbeOptions) -> Result<ProbeResult> {
         return Err(Error::new(format!("grid half extents must be positive and finite, got {:?}", half)));
     }
     let grid = Grid::new(opts.grid, half);
-    let data = trace_light_field(scene, integrator, &frame, opts.pixel, &grid, opts.spp, opts.seed);
-    let measurement = measure_light_field(&grid, &data);
-    Ok(ProbeResult { frame, grid, measurement, predicted: None, samples: grid.len() as u64 * opts.spp as u64, data })
+    // Two independently seeded estimates: their mean is the light field, their half difference an
+    // independent realisation of its error (the noise estimate of the measurement; exactly 0 for a
+    // deterministic integrand).
+    let a = trace_light_field(scene, integrator, &frame, opts.pixel, &grid, opts.spp, opts.seed);
+    let b = trace_light_field(scene, integrator, &frame, opts.pixel, &grid, opts.spp, second_seed(opts.seed));
+    let data: Vec<f64> = a.iter().zip(&b).map(|(a, b)| 0.5 * (a + b)).collect();
+    let noise: Vec<f64> = a.iter().zip(&b).map(|(a, b)| 0.5 * (a - b)).collect();
+    let measurement = measure_light_field_with_noise(&grid, &data, Some(&noise));
+    Ok(ProbeResult { frame, grid, measurement, predicted: None, samples: 2 * grid.len() as u64 * opts.spp as u64, data })
 }
 
 impl ProbeResult {
     /// `{"axes": [...], "measured": 5x5, "predicted": 5x5 or null, "samples": N}` plus the grid, its half
-    /// extents, the noise floor and the fraction of the spectrum near Nyquist.
+    /// extents, the noise floor, the noise-induced standard deviations and the fraction of the spectrum
+    /// near Nyquist.
     pub fn to_json(&self) -> serde_json::Value {
         let m = |a: &Mat5| a.iter().map(|r| r.to_vec()).collect::<Vec<_>>();
         serde_json::json!({
@@ -84,6 +98,7 @@ impl ProbeResult {
             "grid": self.grid.n,
             "half_extent": self.grid.half,
             "noise_floor": self.measurement.noise_floor,
+            "noise_sigma": m(&self.measurement.noise_sigma),
             "near_nyquist": self.measurement.near_nyquist,
         })
     }
