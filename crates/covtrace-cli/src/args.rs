@@ -7,7 +7,8 @@ pub const USAGE: &str = "usage:
   covtrace info SCENE.xml [-D name=value]...
   covtrace probe SCENE.xml --pixel X,Y [--json OUT.json] [--png OUT.png] [-D name=value]...
                  [--grid N | --grid Nx,Ny,Ntheta,Nphi,Nt] [--spp N] [--seed N]
-                 [--extent hx,hy,htheta,hphi,ht] [--threads N]
+                 [--extent hx,hy,htheta,hphi,ht] [--paths N (covariance paths, 64; 0: no prediction)]
+                 [--threads N]
   covtrace help";
 
 #[derive(Debug, PartialEq)]
@@ -22,6 +23,8 @@ pub struct ProbeArgs {
     pub spp: u32,
     pub seed: u64,
     pub threads: usize,
+    /// Covariance paths traced for the prediction (0: measurement only).
+    pub paths: u32,
 }
 
 fn list<T: std::str::FromStr + Copy, const N: usize>(s: &str, flag: &str, what: &str) -> Result<[T; N], String> {
@@ -50,6 +53,7 @@ fn parse_probe<'a>(mut it: impl Iterator<Item = &'a String>) -> Result<ProbeArgs
         spp: 4,
         seed: 0,
         threads: 0,
+        paths: 64,
     };
     while let Some(arg) = it.next() {
         match arg.as_str() {
@@ -81,6 +85,7 @@ fn parse_probe<'a>(mut it: impl Iterator<Item = &'a String>) -> Result<ProbeArgs
                 }
             }
             "--seed" => a.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
+            "--paths" => a.paths = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
             "--threads" => a.threads = number(value(&mut it, arg)?, arg, "a thread count")?,
             "-D" => a.defines.push(define(value(&mut it, arg)?)?),
             s if s.starts_with("-D") && s.len() > 2 => a.defines.push(define(&s[2..])?),

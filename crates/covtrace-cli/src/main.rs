@@ -83,7 +83,7 @@ fn probe(a: &args::ProbeArgs) -> Result<(), String> {
     if let Some(p) = &a.png {
         covtrace::film::image_io::check_output_path(p).map_err(|e| e.to_string())?;
     }
-    let opts = covtrace::probe::ProbeOptions { pixel: a.pixel, grid: a.grid, half_extent: a.extent, spp: a.spp, seed: a.seed };
+    let opts = covtrace::probe::ProbeOptions { pixel: a.pixel, grid: a.grid, half_extent: a.extent, spp: a.spp, seed: a.seed, paths: a.paths };
     let res = covtrace::render::with_threads(a.threads, || covtrace::probe::probe(&scene, &opts))
         .map_err(|e| e.to_string())?
         .map_err(|e| e.to_string())?;

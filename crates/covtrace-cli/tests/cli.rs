@@ -171,8 +171,12 @@ fn probe_fig49(d: &Path, tag: &str, defines: &[&str]) -> (String, serde_json::Va
         .map(|s| s.to_string())
         .collect();
     for def in defines {
-        args.push("-D".into());
-        args.push(def.to_string());
+        if def.starts_with("--") || def.chars().all(|c| c.is_ascii_digit()) {
+            args.push(def.to_string());
+        } else {
+            args.push("-D".into());
+            args.push(def.to_string());
+        }
     }
     args.extend(["--json".into(), json.to_str().unwrap().into(), "--png".into(), png.to_str().unwrap().into()]);
     let out = exe().args(&args).output().unwrap();
@@ -203,7 +207,12 @@ fn probe_json_and_png_outputs() {
     let d = tmpdir("probe");
     let (stdout, v, img) = probe_fig49(&d, "moving", &[]);
     assert_eq!(v["axes"], serde_json::json!(["x", "y", "theta", "phi", "t"]));
-    assert!(v["predicted"].is_null(), "no covariance tracing in the CLI yet: {}", v["predicted"]);
+    // The prediction (64 covariance paths by default) and its whitened error against the measurement.
+    let pred = matrix(&v["predicted"]);
+    assert!(pred.len() == 5 && pred.iter().all(|r| r.len() == 5 && r.iter().all(|x| x.is_finite())), "{pred:?}");
+    assert!(v["error"].as_f64().is_some_and(|e| e.is_finite() && e >= 0.0), "{}", v["error"]);
+    assert!(stdout.contains("predicted (cycles"), "{stdout}");
+    assert!(stdout.contains("relative Frobenius error (whitened"), "{stdout}");
     assert_eq!(v["grid"], serde_json::json!([8, 4, 8, 4, 8]));
     // Two independent runs of one sample per grid point.
     assert_eq!(v["samples"].as_u64(), Some(2 * 8 * 4 * 8 * 4 * 8));
@@ -227,7 +236,6 @@ fn probe_json_and_png_outputs() {
     assert_eq!(v["noise_floor"].as_f64(), Some(0.0));
     let ns = matrix(&v["noise_sigma"]);
     assert!(ns.len() == 5 && ns.iter().all(|r| r.len() == 5 && r.iter().all(|&x| x == 0.0)), "{ns:?}");
-    assert!(stdout.contains("predicted: not available"), "{stdout}");
 
     assert_eq!((img.width, img.height), (5 * (PANEL + GAP) - GAP, PANEL));
     for p in 1..5 {
@@ -236,8 +244,10 @@ fn probe_json_and_png_outputs() {
             assert!(g.iter().all(|&c| c == 0.0), "the gaps are black");
         }
     }
-    let (_, v0, img0) = probe_fig49(&d, "static", &["half_travel=0"]);
+    let (stdout0, v0, img0) = probe_fig49(&d, "static", &["half_travel=0", "--paths", "0"]);
     assert!(matrix(&v0["measured"])[4].iter().all(|&x| x == 0.0));
+    assert!(v0["predicted"].is_null() && v0["error"].is_null(), "--paths 0: no prediction");
+    assert!(stdout0.contains("predicted: not available"), "{stdout0}");
     // The (x,t) panel: the static receiver's spectrum is the t = 0 row only (8 t bins of 20 pixels, zero
     // frequency the fourth from the top: rows 60..80), the moving one spreads over t.
     let x0 = 4 * (PANEL + GAP);
@@ -264,4 +274,12 @@ fn probe_json_and_png_outputs() {
         }).count()
     };
     assert!(red(&img, 0) > 50, "the measured ellipse is drawn in red");
+    let green = |im: &covtrace::film::Image| {
+        (0..im.height).flat_map(|y| (0..im.width).map(move |x| (x, y))).filter(|&(x, y)| {
+            let c = im.pixel(x, y);
+            c[1] > 0.9 && c[0] < 0.2
+        }).count()
+    };
+    assert_eq!(green(&img0), 0, "no prediction, no green ellipse");
+    assert!(green(&img) > 0, "the predicted ellipse is drawn in green");
 }

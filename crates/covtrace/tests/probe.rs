@@ -126,7 +126,7 @@ const FIG49_TOL: f64 = 0.02;
 
 #[test]
 fn fig4_9_moving_checkerboard_matches_the_operator_chain() {
-    let opts = ProbeOptions { pixel: [32, 32], grid: FIG49_GRID, half_extent: None, spp: 1, seed: 0 };
+    let opts = ProbeOptions { pixel: [32, 32], grid: FIG49_GRID, half_extent: None, spp: 1, seed: 0, paths: 0 };
     let r = run("fig4_9_moving_checkerboard.xml", &[], &opts);
     // The default extents: one pixel per grid step.
     assert!((r.frame.pixel_footprint[0] - 0.0125).abs() < 1e-5, "{:?}", r.frame.pixel_footprint);
@@ -151,7 +151,7 @@ fn fig4_9_moving_checkerboard_matches_the_operator_chain() {
 
 #[test]
 fn static_receiver_has_exactly_no_time_frequency() {
-    let opts = ProbeOptions { pixel: [32, 32], grid: [8, 4, 8, 4, 8], half_extent: None, spp: 1, seed: 0 };
+    let opts = ProbeOptions { pixel: [32, 32], grid: [8, 4, 8, 4, 8], half_extent: None, spp: 1, seed: 0, paths: 0 };
     let r = run("fig4_9_moving_checkerboard.xml", &[("half_travel", "0")], &opts);
     assert!(r.measurement.constant_axes[T]);
     for i in 0..5 {
@@ -245,7 +245,7 @@ fn block(m: &Mat5, i: usize, j: usize) -> linalg::Mat2 {
     [[m[i][i], m[i][j]], [m[j][i], m[j][j]]]
 }
 
-const FIG410_OPTS: ProbeOptions = ProbeOptions { pixel: [32, 32], grid: [16, 16, 16, 16, 1], half_extent: None, spp: 16, seed: 0 };
+const FIG410_OPTS: ProbeOptions = ProbeOptions { pixel: [32, 32], grid: [16, 16, 16, 16, 1], half_extent: None, spp: 16, seed: 0, paths: 0 };
 
 /// Orientation tolerance (degrees) for the spatial (x, y) block: the shadow edge's normal on the receiver.
 /// The prediction's direction is exact geometry (the edge's shadow from the light's centre); the
@@ -432,7 +432,7 @@ fn probe_case(case: &Case) -> (ProbeResult, ProbeResult) {
     let n0 = case.axes.map(|a| if a { 16 } else { 1 });
     let n1 = case.axes.map(|a| if a { 32 } else { 1 });
     let half = covtrace::probe::default_half_extent(&frame, n0);
-    let opts = |grid| ProbeOptions { pixel: case.pixel, grid, half_extent: Some(half), spp: case.spp, seed: 0 };
+    let opts = |grid| ProbeOptions { pixel: case.pixel, grid, half_extent: Some(half), spp: case.spp, seed: 0, paths: 0 };
     let r0 = probe(&scene, &opts(n0)).expect("probe");
     let r1 = probe(&scene, &opts(n1)).expect("probe");
     (r0, r1)
@@ -506,4 +506,97 @@ fn probe_case_soft_shadow() {
 #[test]
 fn probe_case_curved_mirror() {
     assert_trustworthy(&Case { file: "curved_mirror.xml", pixel: [34, 32], axes: XU, spp: 1 });
+}
+
+/// Prediction (covariance tracing, 256 paths along the probe's central ray) against the measurement on
+/// the 16-point grid of each case, whitened relative Frobenius error over the sampled axes.
+fn case_agreement(case: &Case) -> (ProbeResult, f64) {
+    let scene = covtrace::scene::load_file(&scene_path(&format!("probe/{}", case.file)), &[]).expect("scene loads");
+    let grid = case.axes.map(|a| if a { 16 } else { 1 });
+    let r = probe(&scene, &ProbeOptions { pixel: case.pixel, grid, half_extent: None, spp: case.spp, seed: 0, paths: 256 })
+        .expect("probe");
+    let e = r.error().expect("the central ray carries light");
+    print(&format!("{} measured", case.file), &r.measurement.cov);
+    print(&format!("{} predicted", case.file), r.predicted.as_ref().unwrap());
+    println!("{}: whitened error {e:.4}", case.file);
+    (r, e)
+}
+
+/// Tolerance of the agreement tests (whitened relative Frobenius error over the sampled axes). The
+/// fields are Gaussian blobs and lobes (the window deconvolution is exact for them: < 1%), the operators
+/// on these paths are measured to ≤ 2% each (travel exact, projection 1.4%, curvature at incidence 1.7%,
+/// Phong 0.8%), and the first-order curvature over the probe's 16 pixels adds a few %; 10% covers them.
+const AGREEMENT_TOL: f64 = 0.10;
+
+const PHONG: Case = Case { file: "phong_sphere.xml", pixel: [34, 32], axes: XU, spp: 1 };
+const MIRROR: Case = Case { file: "curved_mirror.xml", pixel: [34, 32], axes: XU, spp: 1 };
+const DEFOCUS: Case = Case { file: "defocus_textured_plane.xml", pixel: [36, 32], axes: XU, spp: 1 };
+const MOVING: Case = Case { file: "moving_plane.xml", pixel: [36, 32], axes: [true, false, true, false, true], spp: 1 };
+
+#[test]
+fn phong_sphere_prediction_matches_the_probe() {
+    // Measured: 2.1%.
+    let (r, e) = case_agreement(&PHONG);
+    assert!(e < AGREEMENT_TOL, "traced and measured Phong sphere disagree: {e}");
+    // Competing reading: a sharper lobe (exponent 120) predicts a covariance the measurement rejects.
+    let sharp = covtrace::scene::load_file(&scene_path("probe/phong_sphere.xml"), &[("exponent".into(), "120".into())]).unwrap();
+    let opts = covtrace::frequency::tracing::TracerOptions { jitter: false, ..Default::default() };
+    let t = covtrace::frequency::tracing::trace_pixel(&sharp, &covtrace::frequency::grid::NoOcclusion, PHONG.pixel, 256, 0, &opts);
+    let e2 = whitened_error(&r.grid, &r.measurement.cov, &t.cov5.expect("light"));
+    println!("exponent 120 against the exponent-30 measurement: {e2:.4}");
+    assert!(e2 > 5.0 * AGREEMENT_TOL, "{e2}");
+}
+
+/// The curved mirror's chain (travel to the mirror, curvature and symmetry, travel to the camera) sets the
+/// shape of the (x, θ) spectrum: Σ_xθ/Σ_xx and Σ_θθ/Σ_xx (the depth of the mirror's virtual image) must
+/// agree within 3% (measured 0.7% and 0.8%). The size does not yet: the tracer has no emitter-texture
+/// spectra, so its emission is the 10×10 emitter's extent (window variance 3/(4π²·5²)) instead of the
+/// blob (1/(4π²·0.866²)): predicted/measured = 1/11.1 expected, 1/10.9 measured.
+#[test]
+fn curved_mirror_prediction_has_the_measured_shape() {
+    let (r, _) = case_agreement(&MIRROR);
+    let (m, p) = (&r.measurement.cov, r.predicted.as_ref().unwrap());
+    for (a, b) in [(X, U), (U, U)] {
+        let (rm, rp) = (m[a][b] / m[X][X], p[a][b] / p[X][X]);
+        println!("Σ_{a}{b}/Σ_xx: measured {rm:.4}, predicted {rp:.4}");
+        assert!((rp / rm - 1.0).abs() < 0.03, "Σ_{a}{b}/Σ_xx: {rp} vs {rm}");
+    }
+    let size = p[X][X] / m[X][X];
+    // Blob standard deviation on the emitter: 0.0866 in uv (gaussian_spot.png) times its side 10.
+    let blob = 10.0 * 0.1 / (2.0 * 30f64.to_radians().tan());
+    let expect = (3.0 / 25.0) * blob * blob;
+    println!("size predicted/measured {size:.4}, expected from the missing texture {expect:.4}");
+    assert!((size / expect - 1.0).abs() < AGREEMENT_TOL, "{size} vs {expect}");
+}
+
+#[test]
+#[ignore = "needs emitter-texture spectra in covariance tracing (frequency::tracing::emission: not yet)"]
+fn curved_mirror_prediction_matches_the_probe() {
+    let (_, e) = case_agreement(&MIRROR);
+    assert!(e < AGREEMENT_TOL, "{e}");
+}
+
+#[test]
+#[ignore = "needs texture spectra at diffuse vertices in covariance tracing (predicted is 0: the plane under a directional light is constant without its texture)"]
+fn defocused_textured_plane_prediction_matches_the_probe() {
+    let (_, e) = case_agreement(&DEFOCUS);
+    assert!(e < AGREEMENT_TOL, "{e}");
+}
+
+#[test]
+#[ignore = "needs texture spectra at diffuse vertices in covariance tracing (predicted is 0, see the defocus case)"]
+fn moving_plane_prediction_matches_the_probe() {
+    let (_, e) = case_agreement(&MOVING);
+    assert!(e < AGREEMENT_TOL, "{e}");
+}
+
+#[test]
+#[ignore = "needs the occlusion grid (frequency::grid::build_occlusion_grid) in main: with NoOcclusion the traced path has no shadow edge"]
+fn soft_shadow_prediction_matches_the_exact_field() {
+    let scene = covtrace::scene::load_file(&scene_path("fig4_10_tilted_blocker.xml"), &[]).expect("scene loads");
+    let r = probe(&scene, &ProbeOptions { spp: 1, paths: 256, ..FIG410_OPTS }).expect("probe");
+    let exact = fig410_exact(&r);
+    let e = whitened_error(&r.grid, &exact.cov, r.predicted.as_ref().expect("light"));
+    println!("whitened error against the exact field {e:.4}");
+    assert!(e < FIG410_SIZE_TOL, "{e}");
 }

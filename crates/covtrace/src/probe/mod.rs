@@ -7,7 +7,9 @@ pub mod measure;
 pub mod picture;
 
 use crate::error::{Error, Result};
+use crate::frequency::grid::NoOcclusion;
 use crate::frequency::linalg::Mat5;
+use crate::frequency::tracing::{trace_pixel, TracerOptions};
 use crate::scene::Scene;
 pub use lightfield::{default_half_extent, probe_frame, trace_light_field, ProbeFrame};
 pub use measure::{measure_light_field, measure_light_field_with_noise, Grid, Measurement};
@@ -28,11 +30,14 @@ pub struct ProbeOptions {
     /// Integrator estimates per grid point in each of the two independent runs.
     pub spp: u32,
     pub seed: u64,
+    /// Covariance paths traced for the prediction (`frequency::tracing::trace_pixel` along the probe's
+    /// exact central ray, no occlusion field yet); 0: no prediction.
+    pub paths: u32,
 }
 
 impl Default for ProbeOptions {
     fn default() -> ProbeOptions {
-        ProbeOptions { pixel: [0, 0], grid: [8; 5], half_extent: None, spp: 4, seed: 0 }
+        ProbeOptions { pixel: [0, 0], grid: [8; 5], half_extent: None, spp: 4, seed: 0, paths: 0 }
     }
 }
 
@@ -41,7 +46,8 @@ pub struct ProbeResult {
     pub frame: ProbeFrame,
     pub grid: Grid<5>,
     pub measurement: Measurement,
-    /// Predicted covariance (covariance tracing); `None` until it is implemented.
+    /// Predicted covariance (covariance tracing, `ProbeOptions::paths` paths); `None` if not asked for or
+    /// no traced path carried light.
     pub predicted: Option<Mat5>,
     /// Integrator estimates taken (grid points × spp).
     pub samples: u64,
@@ -81,7 +87,13 @@ pub fn probe(scene: &Scene, opts: &ProbeOptions) -> Result<ProbeResult> {
     let data: Vec<f64> = a.iter().zip(&b).map(|(a, b)| 0.5 * (a + b)).collect();
     let noise: Vec<f64> = a.iter().zip(&b).map(|(a, b)| 0.5 * (a - b)).collect();
     let measurement = measure_light_field_with_noise(&grid, &data, Some(&noise));
-    Ok(ProbeResult { frame, grid, measurement, predicted: None, samples: 2 * grid.len() as u64 * opts.spp as u64, data })
+    let predicted = if opts.paths > 0 {
+        let topts = TracerOptions { jitter: false, ..TracerOptions::default() };
+        trace_pixel(scene, &NoOcclusion, opts.pixel, opts.paths, opts.seed, &topts).cov5
+    } else {
+        None
+    };
+    Ok(ProbeResult { frame, grid, measurement, predicted, samples: 2 * grid.len() as u64 * opts.spp as u64, data })
 }
 
 impl ProbeResult {
@@ -94,6 +106,7 @@ impl ProbeResult {
             "axes": AXES,
             "measured": m(&self.measurement.cov),
             "predicted": self.predicted.as_ref().map(m),
+            "error": self.error(),
             "samples": self.samples,
             "grid": self.grid.n,
             "half_extent": self.grid.half,
@@ -101,6 +114,12 @@ impl ProbeResult {
             "noise_sigma": m(&self.measurement.noise_sigma),
             "near_nyquist": self.measurement.near_nyquist,
         })
+    }
+
+    /// Whitened relative Frobenius error of the prediction against the measurement
+    /// ([`measure::whitened_error`]), if there is a prediction.
+    pub fn error(&self) -> Option<f64> {
+        self.predicted.as_ref().map(|p| measure::whitened_error(&self.grid, &self.measurement.cov, p))
     }
 
     /// Human-readable report of the measured (and predicted) matrices.
@@ -126,8 +145,14 @@ impl ProbeResult {
         };
         s += &table("measured", &self.measurement.cov);
         match &self.predicted {
-            Some(p) => s += &table("predicted", p),
-            None => s += "predicted: not available (covariance tracing not implemented yet)\n",
+            Some(p) => {
+                s += &table("predicted", p);
+                s += &format!(
+                    "relative Frobenius error (whitened by the prediction's diagonal, docs/frequency-conventions.md): {:.4}\n",
+                    self.error().unwrap_or(f64::NAN)
+                );
+            }
+            None => s += "predicted: not available (no covariance paths traced, or none carried light)\n",
         }
         s
     }

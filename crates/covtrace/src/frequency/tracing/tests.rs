@@ -89,7 +89,7 @@ fn highlight_pixel(scene: &Scene, light: Vec3d) -> [u32; 2] {
 }
 
 fn probe_and_trace(scene: &Scene, pixel: [u32; 2], grid: [usize; 5], spp: u32) -> (ProbeResult, PixelCovariance) {
-    let opts = ProbeOptions { pixel, grid, half_extent: None, spp, seed: 0 };
+    let opts = ProbeOptions { pixel, grid, half_extent: None, spp, seed: 0, paths: 0 };
     let r = probe(scene, &opts).expect("probe runs");
     let t = trace_pixel(scene, &NoOcclusion, pixel, 256, 1, &TracerOptions { max_depth: 2, ..Default::default() });
     (r, t)
