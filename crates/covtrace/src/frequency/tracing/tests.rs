@@ -24,6 +24,18 @@ fn print(name: &str, m: &Mat5) {
 /// of half-size `light` at (0, 3, 3) facing it, seen by a 64×64 pinhole camera at (0, 0, 4) (fov 20°).
 /// `motion`: the sphere translates along x by ±`motion` over the shutter [0, 1].
 fn phong_sphere_xml(exponent: f64, light: f64, motion: f64) -> String {
+    let bsdf = format!(
+        r#"<bsdf type="phong">
+                <float name="exponent" value="{exponent}"/>
+                <rgb name="specular_reflectance" value="0.9"/>
+                <rgb name="diffuse_reflectance" value="0"/>
+            </bsdf>"#
+    );
+    sphere_xml(&bsdf, light, motion)
+}
+
+/// [`phong_sphere_xml`]'s scene with any BSDF on the sphere.
+fn sphere_xml(bsdf: &str, light: f64, motion: f64) -> String {
     let placement = if motion != 0.0 {
         format!(
             r#"<animation name="to_world">
@@ -50,11 +62,7 @@ fn phong_sphere_xml(exponent: f64, light: f64, motion: f64) -> String {
         <shape type="sphere">
             <float name="radius" value="1"/>
             {placement}
-            <bsdf type="phong">
-                <float name="exponent" value="{exponent}"/>
-                <rgb name="specular_reflectance" value="0.9"/>
-                <rgb name="diffuse_reflectance" value="0"/>
-            </bsdf>
+            {bsdf}
         </shape>
         <shape type="rectangle">
             <transform name="to_world"><scale value="{light}"/><lookat origin="0, 3, 3" target="0, 0, 0" up="0, 1, 0"/></transform>
@@ -185,7 +193,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
     assert_eq!(t.contributions, 1);
     let got = t.cov5.expect("the light is seen in the mirror");
@@ -285,4 +293,304 @@ fn sample_space_is_the_cameras_geometry() {
     let sp = sample_space_of(&pin, [31, 31]).unwrap();
     assert!(sp.c.iter().all(|row| row[2] == 0.0 && row[3] == 0.0));
     assert!(image_covariance_of(&pin, [64, 0], &m) == [[0.0; 2]; 2], "outside the film");
+}
+
+#[test]
+fn one_chain_per_path_estimates_the_same_mean_as_all_contributions() {
+    let scene = load(&phong_sphere_xml(50.0, 0.05, 0.0));
+    let pixel = highlight_pixel(&scene, [0.0, 3.0, 3.0]);
+    let one = trace_pixel(&scene, &NoOcclusion, pixel, 256, 5, &TracerOptions::default());
+    let all = trace_pixel(&scene, &NoOcclusion, pixel, 256, 5, &TracerOptions { all_contributions: true, ..Default::default() });
+    assert!(all.contributions >= one.contributions, "{} vs {}", all.contributions, one.contributions);
+    assert_eq!(one.weight, all.weight, "the same paths are traced");
+    let (a, b) = (one.cov5.unwrap(), all.cov5.unwrap());
+    let err = linalg::frobenius(&linalg::sub(&a, &b)) / linalg::frobenius(&b);
+    // NEE and BSDF-sampled hits of the same small light carry nearly the same covariance here, so the
+    // reservoir's extra variance is small: 2%.
+    assert!(err < 0.02, "relative difference {err}");
+}
+
+/// Issue 5's speed target: 10 covariance paths per pixel against a 100 spp path-traced render of the same
+/// pixels (single thread, Cornell box). Timing only; run with `--ignored --nocapture`.
+#[test]
+#[ignore = "timing"]
+fn speed_against_the_path_tracer() {
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scenes/cornell-box.xml");
+    let scene = crate::scene::load_file(&path, &[("res".into(), "64".into())]).expect("cornell box");
+    let integrator = scene.integrator.sampling().expect("path");
+    let pixels: Vec<[u32; 2]> = (16..48).flat_map(|y| (16..48).map(move |x| [x, y])).collect();
+    // The machine is shared: the fastest of 3 runs of each.
+    let mut render = f64::MAX;
+    let mut sum = 0.0f64;
+    let mut cov = f64::MAX;
+    let mut n = 0;
+    let tracer = Tracer::new(&scene, &NoOcclusion, &TracerOptions { max_depth: 6, ..Default::default() });
+    for _ in 0..3 {
+        let start = std::time::Instant::now();
+        let mut sampler = scene.sampler.clone();
+        sampler.set_sample_count(100);
+        let mut stats = RayStats::default();
+        sum = 0.0;
+        for &p in &pixels {
+            for s in 0..100 {
+                sampler.start_pixel_sample(p, s);
+                let u = sampler.next_2d();
+                let sray = scene.sensor.sample_ray(vec2(p[0] as f32 + u.x, p[1] as f32 + u.y), vec2(0.5, 0.5), 0.0);
+                sum += integrator.li(&scene, &sray, &mut sampler, &mut stats, &mut []).luminance() as f64;
+            }
+        }
+        render = render.min(start.elapsed().as_secs_f64());
+        let start = std::time::Instant::now();
+        n = 0;
+        for &p in &pixels {
+            n += tracer.trace_pixel(p, 10, 0).contributions;
+        }
+        cov = cov.min(start.elapsed().as_secs_f64());
+    }
+    println!("{} pixels: render 100 spp {render:.3} s (mean {:.3}), covariance 10 paths {cov:.3} s ({n} chains): {:.1}%", pixels.len(), sum / (100.0 * pixels.len() as f64), 100.0 * cov / render);
+}
+
+/// A Phong plane (y = 0, exponent 400) under a point light at (0, 1, −2), seen from (0, 1, 2): the
+/// highlight at the centre pixel. Exercises the delta-emitter emission (point light: infinite spatial
+/// frequency), a flat vertex at oblique incidence (63°) and the Phong lobe. Tolerance as PHONG_TOL, minus
+/// the curvature and the light-window models, which are not on this path.
+#[test]
+fn phong_plane_under_a_point_light_matches_the_probe() {
+    let xml = r#"<scene version="3.0.0">
+        <integrator type="direct"/>
+        <sensor type="perspective">
+            <float name="fov" value="20"/><string name="fov_axis" value="x"/>
+            <transform name="to_world"><lookat origin="0, 1, 2" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
+            <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/></film>
+        </sensor>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="3"/><rotate x="1" angle="-90"/></transform>
+            <bsdf type="phong">
+                <float name="exponent" value="400"/>
+                <rgb name="specular_reflectance" value="0.9"/>
+                <rgb name="diffuse_reflectance" value="0"/>
+            </bsdf>
+        </shape>
+        <emitter type="point"><point name="position" x="0" y="1" z="-2"/><rgb name="intensity" value="5"/></emitter>
+    </scene>"#;
+    let scene = load(xml);
+    let (r, t) = probe_and_trace(&scene, [32, 32], [16, 16, 16, 16, 1], 4);
+    let pred = t.cov5.expect("the highlight carries light");
+    print("measured", &r.measurement.cov);
+    print("traced", &pred);
+    let g4 = crate::probe::Grid::new([16, 16, 16, 16], [r.grid.half[0], r.grid.half[1], r.grid.half[2], r.grid.half[3]]);
+    let dims = [X, Y, U, V];
+    let ex = crate::probe::measure::extract;
+    let e = whitened_error(&g4, &ex(&r.measurement.cov, dims), &ex(&pred, dims));
+    println!("whitened error {e:.4}, near Nyquist {:.4}", r.measurement.near_nyquist);
+    assert!(e < PHONG_TOL, "traced and measured point-light highlight disagree: {e}");
+}
+
+/// A rough conductor (GGX, α = 0.1) sphere in the Phong sphere's scene. The GGX equivalent Gaussian is
+/// matched at the lobe's peak (`BrdfSpectrum::ggx`): GGX's heavy tail concentrates the highlight's
+/// spectrum at low frequency, so the traced angular variance must be at least the measured one
+/// (conservative) and within a factor 2 of it.
+#[test]
+fn ggx_sphere_highlight_is_conservative_against_the_probe() {
+    let bsdf = r#"<bsdf type="roughconductor"><float name="alpha" value="0.1"/><string name="distribution" value="ggx"/></bsdf>"#;
+    let scene = load(&sphere_xml(bsdf, 0.05, 0.0));
+    let pixel = highlight_pixel(&scene, [0.0, 3.0, 3.0]);
+    let (r, t) = probe_and_trace(&scene, pixel, [16, 16, 16, 16, 1], 8);
+    let pred = t.cov5.expect("the highlight carries light");
+    print("measured", &r.measurement.cov);
+    print("traced", &pred);
+    let g4 = crate::probe::Grid::new([16, 16, 16, 16], [r.grid.half[0], r.grid.half[1], r.grid.half[2], r.grid.half[3]]);
+    let dims = [X, Y, U, V];
+    let ex = crate::probe::measure::extract;
+    let e = whitened_error(&g4, &ex(&r.measurement.cov, dims), &ex(&pred, dims));
+    println!("pixel {pixel:?}: whitened error {e:.4}");
+    for i in [U, V] {
+        let ratio = pred[i][i] / r.measurement.cov[i][i];
+        println!("traced / measured Σ_{i}{i} = {ratio:.3}");
+        assert!(ratio > 0.95 && ratio < 2.0, "axis {i}: {ratio}");
+    }
+}
+
+/// An area light seen straight through a glass plate (dielectric, η = 1.5, thickness 0.2) tilted by 30°:
+/// every transmitted path is the same specular chain (reflected paths see the black background). Oracle:
+/// the chain composed by hand along the analytic path with Snell's law, light to camera: into the glass
+/// at the back face (η 1 → 1.5), out at the front face (1.5 → 1).
+#[test]
+fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
+    let xml = r#"<scene version="3.0.0">
+        <integrator type="path"/>
+        <sensor type="perspective">
+            <float name="fov" value="30"/>
+            <transform name="to_world"><lookat origin="0, 0, 3" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <film type="hdrfilm"><integer name="width" value="33"/><integer name="height" value="33"/></film>
+        </sensor>
+        <shape type="cube">
+            <transform name="to_world"><scale x="1" y="1" z="0.1"/><rotate y="1" angle="30"/></transform>
+            <bsdf type="dielectric"><float name="int_ior" value="1.5"/><float name="ext_ior" value="1"/></bsdf>
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="0.3"/><translate z="-3"/></transform>
+            <emitter type="area"><rgb name="radiance" value="10"/></emitter>
+        </shape>
+    </scene>"#;
+    let scene = load(xml);
+    let pixel = [16, 16];
+    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true };
+    let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 0, &opts);
+    let got = t.cov5.expect("the light is seen through the plate");
+    // Geometry: face normal n = R_y(30°) z, faces at n·p = ±0.1; the central ray runs along −z from (0,0,3).
+    let (s30, c30) = (30f64.to_radians().sin(), 30f64.to_radians().cos());
+    let n = [s30, 0.0, c30];
+    let cam = [0.0, 0.0, 3.0];
+    let p1 = [0.0, 0.0, 0.1 / c30];
+    let d0 = [0.0, 0.0, -1.0];
+    // Refraction into the glass (camera side): d_t = d/η + (cos_i/η − cos_t) n, with n facing the ray.
+    let eta = 1.5;
+    let cos_i = c30;
+    let cos_t = (1.0 - (1.0 - cos_i * cos_i) / (eta * eta)).sqrt();
+    let dt = normalize([d0[0] / eta + (cos_i / eta - cos_t) * n[0], 0.0, d0[2] / eta + (cos_i / eta - cos_t) * n[2]]);
+    let s = -0.2 / dot(dt, n);
+    let p2 = [p1[0] + s * dt[0], p1[1] + s * dt[1], p1[2] + s * dt[2]];
+    let p3 = [p2[0], p2[1], -3.0];
+    // Light order: emission at p3 towards +z, travel, into the glass at p2, travel, out at p1, travel.
+    let v = 0.09 / 3.0;
+    let cov3 = [[v, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.0]];
+    let mut c = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]);
+    c.travel(dist(p3, p2));
+    let up = [-dt[0], -dt[1], -dt[2]];
+    let ci = c.project_on_surface(n);
+    assert!((ci - cos_i).abs() < 1e-6);
+    c.align_equator(up);
+    c.refract_specular(1.0, eta, cos_i, cos_t);
+    c.project_from_surface(up);
+    c.travel(dist(p2, p1));
+    let ci2 = c.project_on_surface(n);
+    assert!((ci2 - cos_t).abs() < 1e-6);
+    c.align_equator([0.0, 0.0, 1.0]);
+    c.refract_specular(eta, 1.0, cos_t, cos_i);
+    c.project_from_surface([0.0, 0.0, 1.0]);
+    c.travel(dist(p1, cam));
+    let probe = crate::probe::probe_frame(&scene, pixel).unwrap();
+    let want = camera::to_probe(&mut c, &probe);
+    print("tracer", &got);
+    print("by hand", &want);
+    let err = linalg::frobenius(&linalg::sub(&got, &want)) / linalg::frobenius(&want);
+    // As the mirror chain: 0.39% from the area-sampled extent of the light, plus f32 geometry.
+    assert!(err < 5e-3, "relative error {err}");
+    // Competing reading: the indices swapped at both faces is rejected.
+    let mut w = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]);
+    w.travel(dist(p3, p2));
+    w.project_on_surface(n);
+    w.align_equator(up);
+    w.refract_specular(eta, 1.0, cos_i, cos_t);
+    w.project_from_surface(up);
+    w.travel(dist(p2, p1));
+    w.project_on_surface(n);
+    w.align_equator([0.0, 0.0, 1.0]);
+    w.refract_specular(1.0, eta, cos_t, cos_i);
+    w.project_from_surface([0.0, 0.0, 1.0]);
+    w.travel(dist(p1, cam));
+    let wrong = camera::to_probe(&mut w, &probe);
+    let err_w = linalg::frobenius(&linalg::sub(&got, &wrong)) / linalg::frobenius(&wrong);
+    println!("swapped indices: {err_w:.3}");
+    assert!(err_w > 25e-3, "swapped indices not rejected: {err_w}");
+}
+
+#[test]
+fn rigid_velocity_of_an_animated_transform() {
+    // Rotation about z at 0.5 rad per unit time plus a translation of (1, 0, 0) per unit time; the point
+    // (2, 0, 0) at t = 0.5: ω = (0, 0, 0.5), v = (1, 0, 0) + ω × (p − c) with c the moving origin (0.5, 0, 0).
+    use crate::math::{AnimatedTransform, Transform};
+    let keys = (0..=20)
+        .map(|i| {
+            let t = i as f64 / 20.0;
+            let r = Transform::rotate([0.0, 0.0, 1.0], (0.5 * t).to_degrees()).unwrap();
+            (t as f32, Transform::translate([t, 0.0, 0.0]).compose(&r))
+        })
+        .collect();
+    let xf = AnimatedTransform::new(keys);
+    let p = [2.0, 0.0, 0.0];
+    let (v, w) = camera::rigid_velocity(&xf, p, 0.5).expect("moving");
+    assert!((w[2] - 0.5).abs() < 1e-3 && w[0].abs() < 1e-6 && w[1].abs() < 1e-6, "{w:?}");
+    let expect = [1.0, 0.5 * (2.0 - 0.5), 0.0];
+    for k in 0..3 {
+        assert!((v[k] - expect[k]).abs() < 2e-3, "{v:?} vs {expect:?}");
+    }
+    assert!(camera::rigid_velocity(&AnimatedTransform::fixed(Transform::IDENTITY), p, 0.5).is_none());
+}
+
+/// An occlusion field that reports one fixed occluder for the segments leaving `origin`.
+#[derive(Debug)]
+struct OneOccluder {
+    origin: Vec3d,
+    window: crate::frequency::grid::OcclusionWindow,
+}
+
+impl OcclusionField for OneOccluder {
+    fn occlusion(&self, origin: Vec3d, _: Vec3d, _: f64, _: f64) -> Option<crate::frequency::grid::OcclusionWindow> {
+        (dist(origin, self.origin) < 1e-3).then_some(self.window)
+    }
+}
+
+#[test]
+fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
+    // The mirror scene of `mirror_chain_…`, with an occluder edge reported on the light's segment
+    // (queried from the light's end, in the light's propagation direction).
+    let xml = r#"<scene version="3.0.0">
+        <integrator type="path"/>
+        <sensor type="perspective">
+            <float name="fov" value="30"/>
+            <transform name="to_world"><lookat origin="0, 2, 1" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <film type="hdrfilm"><integer name="width" value="33"/><integer name="height" value="33"/></film>
+        </sensor>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/></transform>
+            <bsdf type="conductor"/>
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="0.3"/><lookat origin="0, 2, -1" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <emitter type="area"><rgb name="radiance" value="10"/></emitter>
+        </shape>
+    </scene>"#;
+    let scene = load(xml);
+    let light = [0.0, 2.0, -1.0];
+    let o = [0.0, 0.0, 0.0];
+    let d = dir(light, o);
+    // Edge normal orthogonal to the segment: world x.
+    let window = crate::frequency::grid::OcclusionWindow { t_min: 0.5, t_max: 0.8, distance: 0.05, edge_normal: [1.0, 0.0, 0.0] };
+    let field = OneOccluder { origin: light, window };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true };
+    let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
+    let without = trace_pixel(&scene, &NoOcclusion, [16, 16], 1, 0, &opts).cov5.unwrap();
+    // By hand, as the mirror chain plus the wedge at the light.
+    let s5 = 5f64.sqrt();
+    let n_light = [0.0, -2.0 / s5, 1.0 / s5];
+    let v = 0.09 / 3.0;
+    let frame = LocalFrame::from_z(n_light);
+    let mut cov3 = [[0.0; 3]; 3];
+    for a in [frame.x, frame.y] {
+        for i in 0..3 {
+            for j in 0..3 {
+                cov3[i][j] += v * a[i] * a[j];
+            }
+        }
+    }
+    let mut c = emission::area_emission(&cov3, light, n_light, d);
+    let e = [dot(window.edge_normal, c.frame.x), dot(window.edge_normal, c.frame.y)];
+    assert!((e[0] * e[0] + e[1] * e[1] - 1.0).abs() < 1e-9, "the edge normal lies in the transverse plane");
+    c.occlude_wedge(e, window.distance, window.t_min, window.t_max);
+    c.travel(s5);
+    c.project_on_surface([0.0, 1.0, 0.0]);
+    c.symmetry();
+    c.project_from_surface(dir(o, [0.0, 2.0, 1.0]));
+    c.travel(s5);
+    let probe = crate::probe::probe_frame(&scene, [16, 16]).unwrap();
+    let want = camera::to_probe(&mut c, &probe);
+    let err = linalg::frobenius(&linalg::sub(&with, &want)) / linalg::frobenius(&want);
+    print("traced with the occluder", &with);
+    print("by hand", &want);
+    assert!(err < 5e-3, "relative error {err}");
+    // The edge along world x adds frequency across it (probe x is world x here, up to sign).
+    assert!(with[X][X] > 10.0 * without[X][X], "{} vs {}", with[X][X], without[X][X]);
 }
