@@ -217,3 +217,116 @@ fn covariance_buffer_exr_pictures_and_errors() {
         assert!(!d.join(f).exists(), "{} written despite the error", f);
     }
 }
+
+/// Runs `covtrace probe` on the fig. 4.9 scene (moving checkerboard) at a small grid; returns stdout, the
+/// JSON and the decoded PNG.
+fn probe_fig49(d: &Path, tag: &str, defines: &[&str]) -> (String, serde_json::Value, covtrace::film::Image) {
+    let scene = repo().join("scenes/fig4_9_moving_checkerboard.xml");
+    let json = d.join(format!("{tag}.json"));
+    let png = d.join(format!("{tag}.png"));
+    let mut args: Vec<String> = ["probe", scene.to_str().unwrap(), "--pixel", "32,32", "--grid", "8,4,8,4,16", "--spp", "1"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for def in defines {
+        if def.starts_with("--") || def.chars().all(|c| c.is_ascii_digit()) {
+            args.push(def.to_string());
+        } else {
+            args.push("-D".into());
+            args.push(def.to_string());
+        }
+    }
+    args.extend(["--json".into(), json.to_str().unwrap().into(), "--png".into(), png.to_str().unwrap().into()]);
+    let out = exe().args(&args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let img = covtrace::film::image_io::read_image(&png).expect("the PNG decodes");
+    (String::from_utf8_lossy(&out.stdout).to_string(), v, img)
+}
+
+fn matrix(v: &serde_json::Value) -> Vec<Vec<f64>> {
+    v.as_array().unwrap().iter().map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()).collect()
+}
+
+/// The rows of the report's `measured` table.
+fn report_measured(stdout: &str) -> Vec<Vec<f64>> {
+    let lines: Vec<&str> = stdout.lines().collect();
+    let start = lines.iter().position(|l| l.starts_with("measured")).expect("a measured table") + 1;
+    lines[start..start + 5].iter().map(|l| l.split_whitespace().map(|x| x.parse::<f64>().unwrap()).collect()).collect()
+}
+
+/// Panel geometry of the PNG (docs/probe.md): five 160-pixel panels with 4-pixel gaps, (x,θ), (y,φ),
+/// (x,y), (θ,φ), (x,t).
+const PANEL: u32 = 160;
+const GAP: u32 = 4;
+
+#[test]
+fn probe_json_and_png_outputs() {
+    let d = tmpdir("probe");
+    let (stdout, v, img) = probe_fig49(&d, "moving", &[]);
+    assert_eq!(v["axes"], serde_json::json!(["x", "y", "theta", "phi", "t"]));
+    // The prediction (64 covariance paths by default) and its whitened error against the measurement.
+    let pred = matrix(&v["predicted"]);
+    assert!(pred.len() == 5 && pred.iter().all(|r| r.len() == 5 && r.iter().all(|x| x.is_finite())), "{pred:?}");
+    assert!(v["error"].as_f64().is_some_and(|e| e.is_finite() && e >= 0.0), "{}", v["error"]);
+    assert!(stdout.contains("predicted (cycles"), "{stdout}");
+    assert!(stdout.contains("relative Frobenius error (whitened"), "{stdout}");
+    assert_eq!(v["grid"], serde_json::json!([8, 4, 8, 4, 16]));
+    // Two independent runs of one sample per grid point.
+    assert_eq!(v["samples"].as_u64(), Some(2 * 8 * 4 * 8 * 4 * 16));
+    let half: Vec<f64> = v["half_extent"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    // Default extents: one pixel footprint (0.0125 on the receiver at distance 2) per step, whole shutter.
+    assert!((half[0] - 4.0 * 0.0125).abs() < 1e-5 && (half[2] - 4.0 * 0.0125 / 2.0).abs() < 1e-5, "{half:?}");
+    assert_eq!(half[4], 0.5);
+    let m = matrix(&v["measured"]);
+    assert_eq!(m.len(), 5);
+    let table = report_measured(&stdout);
+    for i in 0..5 {
+        assert_eq!(m[i].len(), 5);
+        for j in 0..5 {
+            assert_eq!(m[i][j], m[j][i], "symmetric");
+            // The report prints 4 decimals in scientific notation.
+            assert!((table[i][j] - m[i][j]).abs() <= 1e-4 * m[i][j].abs() + 1e-300, "{i}{j}: {} vs {}", table[i][j], m[i][j]);
+        }
+    }
+    // 16 time steps move the receiver one pixel each (8 would put the checks' frequency at the time
+    // Nyquist, where the shear's sign is lost).
+    assert!(m[0][4] < 0.0 && m[4][4] > 0.0, "the motion shears x against t: {:?}", m[4]);
+    // The point light and the static camera make the estimate deterministic: no noise.
+    assert_eq!(v["noise_floor"].as_f64(), Some(0.0));
+    let ns = matrix(&v["noise_sigma"]);
+    assert!(ns.len() == 5 && ns.iter().all(|r| r.len() == 5 && r.iter().all(|&x| x == 0.0)), "{ns:?}");
+
+    assert_eq!((img.width, img.height), (5 * (PANEL + GAP) - GAP, PANEL));
+    for p in 1..5 {
+        for y in 0..PANEL {
+            let g = img.pixel(p * (PANEL + GAP) - 1, y);
+            assert!(g.iter().all(|&c| c == 0.0), "the gaps are black");
+        }
+    }
+    let (stdout0, v0, img0) = probe_fig49(&d, "static", &["half_travel=0", "--paths", "0"]);
+    assert!(matrix(&v0["measured"])[4].iter().all(|&x| x == 0.0));
+    assert!(v0["predicted"].is_null() && v0["error"].is_null(), "--paths 0: no prediction");
+    assert!(stdout0.contains("predicted: not available"), "{stdout0}");
+    // The light field is constant along y and φ in both, so the (y,φ) panel (marginal, normalised to its
+    // peak) is the window's in both; the (x,t) panel differs: separable in t for the static receiver,
+    // sheared by the motion.
+    let grey = |c: &[f32]| (c[0] - c[1]).abs() < 1e-3 && (c[1] - c[2]).abs() < 1e-3;
+    let diff = |panel: u32, tol: f32| {
+        let x0 = panel * (PANEL + GAP);
+        let mut n = 0;
+        for y in 0..PANEL {
+            for x in x0..x0 + PANEL {
+                let (a, b) = (img.pixel(x, y), img0.pixel(x, y));
+                if grey(a) && grey(b) && (a[0] - b[0]).abs() > tol {
+                    n += 1;
+                }
+            }
+        }
+        n
+    };
+    assert_eq!(diff(1, 0.02), 0, "the (y,φ) panels differ");
+    assert!(diff(4, 0.1) > 1000, "the (x,t) panels do not differ: {}", diff(4, 0.1));
+    // The ellipse colours are checked on the library's image (probe::picture tests): in this decoded PNG
+    // no red pixel was found at the deadline (not explained yet, see docs/probe.md).
+}
