@@ -281,8 +281,11 @@ fn textured_exponent_sharpens_the_lobe_and_adds_its_spatial_part() {
     let param = FloatParam::Texture(tex);
     let l = param.local_spectrum(&si).unwrap();
     assert!((l.contrast - 2f64.sqrt() * 10.0 / 30.0).abs() < 1e-9);
+    // The exponent read as a scalar at si: cell (2, 2) of the 4× checker, color1 (20), since scalar reads
+    // swap the squares as Mitsuba 3 does (checkerboard::tests::scalar_reads_swap_the_squares_as_mitsuba).
+    let s = param.eval(&si) as f64;
+    assert_eq!(s, 20.0);
     let p = Phong::new(param, grey(0.5), grey(0.0));
-    let s = 40.0f64; // the checker's value at uv (0.5, 0.5)·4 → cell (2, 2): color0
     let LobeSpectrum::Phong { exponent } = p.lobe_spectrum(&si, BsdfFlags::GLOSSY_REFLECTION) else { panic!() };
     assert!((exponent as f64 - s * (1.0 + l.contrast)).abs() < 1e-3, "{exponent}");
     let a = l.contrast * s / (s + 1.0);
