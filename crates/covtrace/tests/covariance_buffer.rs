@@ -145,7 +145,6 @@ fn fig5_6_larger_lens_lowers_frequency_out_of_focus_only() {
 /// Fig. 5.6 on the thesis's own scene (diffuse checkerboard, uniform sky). Its only frequency content
 /// is the checkerboard texture, so this needs texture spectra in the tracer.
 #[test]
-#[ignore = "needs texture spectra in the covariance tracer: with them missing the checkerboard carries no frequency and the buffer is zero"]
 fn fig5_6_checkerboard_larger_lens_blurs_out_of_focus_rows() {
     let res = [160, 120];
     // Rows near the camera (y = 105, out of focus) and at the focus distance (y = 60).
@@ -160,7 +159,6 @@ fn fig5_6_checkerboard_larger_lens_blurs_out_of_focus_rows() {
 /// Fig. 5.7 on the thesis's own scene: the moving checkerboard's filters are stretched along y compared
 /// with the static wall's. Needs texture spectra, as above.
 #[test]
-#[ignore = "needs texture spectra in the covariance tracer: with them missing the checkerboards carry no frequency and the buffer is zero"]
 fn fig5_7_moving_checkerboard_filters_stretch_along_y() {
     let res = [128, 128];
     let board = mean_cov2(&window("fig5_7_moving_checkerboard.xml", res, &[], [64, 64], 8, 16, 1));
