@@ -1,6 +1,6 @@
 //! A tile of the film that one thread accumulates filtered samples into, merged into the
 //! film once at the end (no per-sample locking).
-use super::rfilters::gaussian;
+use super::rfilters::WeightTable;
 use super::RFilter;
 use crate::math::{Color, Vec2};
 
@@ -25,8 +25,8 @@ pub struct ImageBlock {
     /// Scratch filter weights along x and y (no allocation per sample).
     wx: Vec<f32>,
     wy: Vec<f32>,
-    /// Gaussian filters: `gaussian::constants`, so that each tap costs one exp.
-    gaussian: Option<(f32, f32)>,
+    /// Tabulated weights of continuous filters (all but box).
+    table: Option<std::sync::Arc<WeightTable>>,
 }
 
 impl ImageBlock {
@@ -47,9 +47,9 @@ impl ImageBlock {
             rejected: 0,
             wx: vec![0.0; taps],
             wy: vec![0.0; taps],
-            gaussian: match filter {
-                RFilter::Gaussian { stddev, radius } => Some(gaussian::constants(stddev, radius)),
-                _ => None,
+            table: match filter {
+                RFilter::Box { .. } => None,
+                _ => Some(WeightTable::shared(&filter)),
             },
         }
     }
@@ -126,12 +126,12 @@ impl ImageBlock {
         let (x0, y0) = (x0 as usize, y0 as usize);
         let nx = (x1 as usize + 1 - x0).min(self.wx.len());
         let ny = (y1 as usize + 1 - y0).min(self.wy.len());
-        if let Some((a, off)) = self.gaussian {
+        if let Some(tab) = &self.table {
             for k in 0..nx {
-                self.wx[k] = gaussian::eval_with((x0 + k) as f32 + 0.5 - px, a, off);
+                self.wx[k] = tab.eval((x0 + k) as f32 + 0.5 - px);
             }
             for k in 0..ny {
-                self.wy[k] = gaussian::eval_with((y0 + k) as f32 + 0.5 - py, a, off);
+                self.wy[k] = tab.eval((y0 + k) as f32 + 0.5 - py);
             }
         } else {
             for k in 0..nx {
@@ -143,6 +143,28 @@ impl ImageBlock {
         }
         let stride = self.stride();
         let w_stored = self.stored[0] as usize;
+        if self.n_extra == 0 {
+            // No extra channels: fixed five-value pixels, no per-pixel slice bookkeeping.
+            for j in 0..ny {
+                let wy = self.wy[j];
+                if wy == 0.0 {
+                    continue;
+                }
+                let base = ((y0 + j) * w_stored + x0) * 5;
+                let row = &mut self.data[base..base + nx * 5];
+                for (p, &wx) in row.chunks_exact_mut(5).zip(&self.wx[..nx]) {
+                    let w = wx * wy;
+                    if w != 0.0 {
+                        p[0] += rgb.r * w;
+                        p[1] += rgb.g * w;
+                        p[2] += rgb.b * w;
+                        p[3] += alpha * w;
+                        p[4] += w;
+                    }
+                }
+            }
+            return true;
+        }
         for j in 0..ny {
             let wy = self.wy[j];
             if wy == 0.0 {

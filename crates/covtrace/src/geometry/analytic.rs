@@ -277,6 +277,18 @@ impl Analytic {
         }
     }
 
+    /// What area sampling needs of `sample(u)`: (p, n, uv), the same expressions without the
+    /// derivatives (rectangles: no per-sample matrix work beyond the point itself).
+    #[inline]
+    pub fn sample_point(&self, u: Vec2) -> (Vec3, Vec3, Vec2) {
+        if self.kind == Kind::Rectangle {
+            let (x, y) = (2.0 * u.x - 1.0, 2.0 * u.y - 1.0);
+            return (self.plane_point(x, y), self.plane_n, vec2(0.5 * x + 0.5, 0.5 * y + 0.5));
+        }
+        let l = self.sample(u);
+        (l.p, l.n, l.uv)
+    }
+
     /// A point uniformly distributed by area (exact for the affine images of disk and
     /// rectangle; for cylinders when the cross-section stays circular).
     pub fn sample(&self, u: Vec2) -> LocalSurface {

@@ -937,18 +937,9 @@ impl Geometry {
             }
             _ => {
                 let a = &self.analytic[info.analytic as usize];
-                let l = a.sample(u);
-                let ls = MeshSurface {
-                    p: l.p,
-                    ng: l.n,
-                    ns: l.n,
-                    uv: l.uv,
-                    dp_du: l.dp_du,
-                    dp_dv: l.dp_dv,
-                    dn_du: l.dn_du,
-                    dn_dv: l.dn_dv,
-                };
-                (ls, a.area())
+                let (p, n, uv) = a.sample_point(u);
+                let z = Vec3::ZERO;
+                (MeshSurface { p, ng: n, ns: n, uv, dp_du: z, dp_dv: z, dn_du: z, dn_dv: z }, a.area())
             }
         };
         if info.placement == Placement::Animated {

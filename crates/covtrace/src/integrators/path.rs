@@ -38,7 +38,8 @@ impl SamplingIntegrator for Path {
             let hit = scene.intersect(&ray, t_min, stats);
             t_min = 0.0;
             let show = depth > 0 || !self.hide_emitters;
-            match &hit {
+            // Matched by value: the interaction is moved out, not copied (it is ~200 bytes).
+            let si = match hit {
                 None => {
                     if show {
                         let le = match (prev, prev_delta) {
@@ -52,20 +53,18 @@ impl SamplingIntegrator for Path {
                     }
                     break;
                 }
-                Some(si) => {
-                    if show && scene.emitter_of(si).is_some() {
-                        let le = match (prev, prev_delta) {
-                            (Some(r), false) => match scene.emitted_with_pdf(si, &r) {
-                                Some((le, pdf_e)) => le * mis_power(prev_pdf, pdf_e),
-                                None => Color::BLACK,
-                            },
-                            _ => scene.emitted(si),
-                        };
-                        result += throughput * le;
-                    }
-                }
+                Some(si) => si,
+            };
+            if show && scene.emitter_of(&si).is_some() {
+                let le = match (prev, prev_delta) {
+                    (Some(r), false) => match scene.emitted_with_pdf(&si, &r) {
+                        Some((le, pdf_e)) => le * mis_power(prev_pdf, pdf_e),
+                        None => Color::BLACK,
+                    },
+                    _ => scene.emitted(&si),
+                };
+                result += throughput * le;
             }
-            let si = hit.unwrap();
             if depth + 1 >= self.max_depth {
                 break;
             }

@@ -383,6 +383,11 @@ impl AnimatedTransform {
     pub fn time_range(&self) -> (f32, f32) {
         (self.keys[0].0, self.keys[self.keys.len() - 1].0)
     }
+    /// The transform when it cannot vary (one key), by reference: no 256-byte copy per query.
+    #[inline]
+    pub fn single(&self) -> Option<&Transform> {
+        if self.keys.len() == 1 { Some(&self.keys[0].1) } else { None }
+    }
     pub fn eval(&self, time: f32) -> Transform {
         let k = &self.keys;
         if k.len() == 1 || time <= k[0].0 {

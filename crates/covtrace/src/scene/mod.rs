@@ -168,6 +168,11 @@ impl Scene {
         if self.emitters.is_empty() {
             return None;
         }
+        if self.emitter_distr.len() == 1 {
+            // What `sample_discrete` gives for one cell (u / 1, clamped below 1), without the search.
+            let pmf = self.emitter_distr.pmf(0);
+            return if pmf > 0.0 { Some((0, pmf, u.clamp(0.0, 1.0 - f32::EPSILON / 2.0))) } else { None };
+        }
         let (i, pmf, r) = self.emitter_distr.sample_discrete(u);
         if pmf > 0.0 { Some((i as u32, pmf, r)) } else { None }
     }

@@ -80,7 +80,14 @@ impl Sensor {
             Projection::ThinLens(p) => p.camera_ray(uv, aspect, u_lens),
             Projection::Orthographic(p) => p.camera_ray(uv, aspect),
         };
-        let to_world = self.to_world.eval(time);
+        let animated;
+        let to_world = match self.to_world.single() {
+            Some(t) => t,
+            None => {
+                animated = self.to_world.eval(time);
+                &animated
+            }
+        };
         let dw = to_world.vector(d);
         let len = dw.length();
         let dw = dw / len;

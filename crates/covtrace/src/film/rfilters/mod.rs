@@ -92,6 +92,57 @@ impl RFilter {
     }
 }
 
+/// A filter's 1D weights tabulated on [0, radius] at `TABLE_CELLS` intervals, evaluated by linear
+/// interpolation (the filters are even functions): one multiply-add instead of an `exp` or a cubic
+/// per tap. Interpolation error ≤ h²/8 · max|f''| with h = radius / TABLE_CELLS: for the Gaussian
+/// (f'' ≤ 1/σ², h = 4σ/2048) below 5e-7 of its peak; tent kinks fall on nodes (exact). For the
+/// continuous filters only (tent, Gaussian, Mitchell: zero at the radius); not for box steps.
+#[derive(Debug)]
+pub struct WeightTable {
+    /// TABLE_CELLS + 2 values: the nodes, then a zero so `i + 1` is always in bounds.
+    values: Box<[f32]>,
+    /// Cells per pixel of offset.
+    scale: f32,
+}
+
+pub const TABLE_CELLS: usize = 2048;
+
+impl WeightTable {
+    pub fn new(f: &RFilter) -> WeightTable {
+        let r = f.radius();
+        let h = r as f64 / TABLE_CELLS as f64;
+        let mut values: Vec<f32> = (0..=TABLE_CELLS).map(|i| f.eval((i as f64 * h) as f32)).collect();
+        values.push(0.0);
+        WeightTable { values: values.into_boxed_slice(), scale: (TABLE_CELLS as f64 / r as f64) as f32 }
+    }
+
+    /// The filter at offset `x` (zero at and beyond the radius).
+    #[inline(always)]
+    pub fn eval(&self, x: f32) -> f32 {
+        let t = x.abs() * self.scale;
+        // `as usize` saturates (NaN → 0); offsets at or past the radius give zero.
+        let i = t as usize;
+        if i >= TABLE_CELLS {
+            return 0.0;
+        }
+        let a = self.values[i];
+        let b = self.values[i + 1];
+        a + (b - a) * (t - i as f32)
+    }
+
+    /// The shared table of `f` (built once per distinct filter in the process).
+    pub fn shared(f: &RFilter) -> std::sync::Arc<WeightTable> {
+        static CACHE: std::sync::Mutex<Vec<(RFilter, std::sync::Arc<WeightTable>)>> = std::sync::Mutex::new(Vec::new());
+        let mut c = CACHE.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, t)) = c.iter().find(|(g, _)| g == f) {
+            return t.clone();
+        }
+        let t = std::sync::Arc::new(WeightTable::new(f));
+        c.push((*f, t.clone()));
+        t
+    }
+}
+
 /// Reads the `radius` parameter, checking it is positive and at most 16 pixels.
 pub(crate) fn radius_param(node: &Node, name: &str, default: f64) -> Result<f32> {
     let v = node.float(name, default)?;
