@@ -31,10 +31,10 @@ pub const MAX_LEAF: usize = 8;
 /// Maximum tree depth; traversal stacks are sized from it.
 pub const MAX_DEPTH: usize = 60;
 const TRAVERSAL_COST: f32 = 1.0;
-/// Cost of one leaf packet (four primitives tested at once), relative to a node visit.
+/// Cost of one leaf packet (eight primitives tested at once), relative to a node visit.
 const INTERSECT_COST: f32 = 1.0;
 /// Primitives per leaf packet: the SAH counts leaf cost in whole packets.
-pub const BLOCK: u32 = 4;
+pub const BLOCK: u32 = super::packet::LANES as u32;
 
 #[inline]
 fn blocks(n: u32) -> f32 {
@@ -81,7 +81,7 @@ pub fn build(bounds: &[Bbox3]) -> (Vec<Node>, Vec<u32>) {
 }
 
 /// As `build`, with each primitive's intersection cost in packet lanes (`weights[i]`, 1 when
-/// `weights` is empty): a triangle costs one lane of a four-wide test, a primitive tested on
+/// `weights` is empty): a triangle costs one lane of an eight-wide test, a primitive tested on
 /// its own (analytic shape, instance) costs a whole packet, `BLOCK`.
 pub fn build_weighted(bounds: &[Bbox3], weights: &[u32]) -> (Vec<Node>, Vec<u32>) {
     let mut items: Vec<Item> = bounds

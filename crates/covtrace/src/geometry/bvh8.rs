@@ -132,19 +132,24 @@ const EXIT_SCALE: f32 = 1.000_000_8;
 pub unsafe fn hit8_avx(n: &Node8, p: &Prep8, t_max: f32) -> (u32, [f32; W]) {
     use std::arch::x86_64::*;
     // Rows are 32-byte aligned (node align 64, rows of 32 bytes).
-    let row = |i: usize| _mm256_load_ps(n.b[i].as_ptr());
+    // A macro, not a closure: closures are compiled without AVX and may not inline the intrinsic.
+    macro_rules! row {
+        ($i:expr) => {
+            _mm256_load_ps(n.b[$i].as_ptr())
+        };
+    }
     let ox = _mm256_set1_ps(p.o[0]);
     let oy = _mm256_set1_ps(p.o[1]);
     let oz = _mm256_set1_ps(p.o[2]);
     let ix = _mm256_set1_ps(p.inv[0]);
     let iy = _mm256_set1_ps(p.inv[1]);
     let iz = _mm256_set1_ps(p.inv[2]);
-    let tnx = _mm256_mul_ps(_mm256_sub_ps(row(p.near[0]), ox), ix);
-    let tny = _mm256_mul_ps(_mm256_sub_ps(row(p.near[1]), oy), iy);
-    let tnz = _mm256_mul_ps(_mm256_sub_ps(row(p.near[2]), oz), iz);
-    let tfx = _mm256_mul_ps(_mm256_sub_ps(row(p.far[0]), ox), ix);
-    let tfy = _mm256_mul_ps(_mm256_sub_ps(row(p.far[1]), oy), iy);
-    let tfz = _mm256_mul_ps(_mm256_sub_ps(row(p.far[2]), oz), iz);
+    let tnx = _mm256_mul_ps(_mm256_sub_ps(row!(p.near[0]), ox), ix);
+    let tny = _mm256_mul_ps(_mm256_sub_ps(row!(p.near[1]), oy), iy);
+    let tnz = _mm256_mul_ps(_mm256_sub_ps(row!(p.near[2]), oz), iz);
+    let tfx = _mm256_mul_ps(_mm256_sub_ps(row!(p.far[0]), ox), ix);
+    let tfy = _mm256_mul_ps(_mm256_sub_ps(row!(p.far[1]), oy), iy);
+    let tfz = _mm256_mul_ps(_mm256_sub_ps(row!(p.far[2]), oz), iz);
     let tn = _mm256_max_ps(_mm256_max_ps(tnx, tny), _mm256_max_ps(tnz, _mm256_setzero_ps()));
     let tf = _mm256_mul_ps(
         _mm256_min_ps(_mm256_min_ps(tfx, tfy), _mm256_min_ps(tfz, _mm256_set1_ps(t_max))),

@@ -5,8 +5,8 @@
 //! instance (sharing its shapegroup's BVH) and one per shape with an animated `to_world`.
 //! Object transforms are evaluated at `ray.time`; their top-level bounds cover the shutter.
 //! Every BVH is built by binned SAH (32 bins, rayon-parallel, leaf cost counted in packets of
-//! four), collapsed to 8-wide nodes (one AVX slab test per node), with leaves stored as
-//! packets of four triangles tested at once by the watertight test.
+//! eight), collapsed to 8-wide nodes (one AVX slab test per node), with leaves stored as
+//! packets of eight triangles tested at once by the watertight test.
 //!
 //! Spawning rays (no self-intersection; intersections only report t in (0, t_max)):
 //! - leaving a surface point `si` in direction `w`: origin `offset_ray_origin(si.p, si.ng, w)`;
@@ -551,11 +551,18 @@ impl Geometry {
     }
 
     #[inline(always)]
-    fn leaf<const ANY: bool>(&self, packets: &[Packet], r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
+    fn leaf<const ANY: bool, const AVX: bool>(
+        &self,
+        packets: &[Packet],
+        r: &RayPrep,
+        time: f32,
+        hit: &mut Hit,
+        instance: u32,
+    ) -> bool {
         let mut found = false;
         for pk in packets {
             if pk.is_triangles() {
-                if let Some((l, t, u, v)) = packet::intersect4::<ANY>(pk, r, hit.t) {
+                if let Some((l, t, u, v)) = triangle_test::<ANY, AVX>(pk, r, hit.t) {
                     *hit = Hit { t, u, v, shape: pk.shape[l], prim: pk.prim[l], instance };
                     if ANY {
                         return true;
@@ -564,7 +571,7 @@ impl Geometry {
                 }
                 continue;
             }
-            for l in 0..4 {
+            for l in 0..packet::LANES {
                 match pk.kind[l] {
                     KIND_ANALYTIC => {
                         if let Some(h) = self.analytic[pk.prim[l] as usize].intersect(r.o, r.d, hit.t) {
@@ -586,14 +593,15 @@ impl Geometry {
                             found = true;
                         }
                     }
-                    _ => {}
+                    // Lanes fill from the first: the rest are empty.
+                    _ => break,
                 }
             }
         }
         found
     }
 
-    /// Stack-based traversal of the 4-wide BVH: all four child boxes are tested at once, the
+    /// Stack-based traversal of the 8-wide BVH: all eight child boxes are tested at once, the
     /// nearest hit child is visited next and the others are pushed farthest first with their
     /// entry distances (skipped when popped behind a closer hit).
     fn traverse<const ANY: bool>(&self, bvh: &Bvh, r: &RayPrep, time: f32, hit: &mut Hit, instance: u32) -> bool {
@@ -689,7 +697,7 @@ impl Geometry {
                 }
             } else if code != EMPTY {
                 let a = (code & !LEAF) as usize;
-                if self.leaf::<ANY>(&bvh.packets[a..a + count as usize], r, time, hit, instance) {
+                if self.leaf::<ANY, AVX>(&bvh.packets[a..a + count as usize], r, time, hit, instance) {
                     if ANY {
                         return true;
                     }
@@ -971,6 +979,24 @@ fn box_test<const AVX: bool>(n: &Node8, p: &Prep8, t_max: f32) -> (u32, [f32; bv
     {
         let _ = AVX;
         bvh8::hit8_scalar(n, p, t_max)
+    }
+}
+
+/// The packet triangle test: AVX when the caller was compiled for it, else SSE or scalar.
+#[inline(always)]
+fn triangle_test<const ANY: bool, const AVX: bool>(pk: &Packet, r: &RayPrep, t_max: f32) -> Option<(usize, f32, f32, f32)> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if AVX {
+            // SAFETY: as in `box_test`.
+            return unsafe { packet::intersect_avx::<ANY>(pk, r, t_max) };
+        }
+        packet::intersect_sse::<ANY>(pk, r, t_max)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = AVX;
+        packet::intersect_scalar::<ANY>(pk, r, t_max)
     }
 }
 

@@ -1,6 +1,7 @@
-//! Leaf storage: primitives in packets of four, structure-of-arrays, so that one SSE pass runs
-//! the watertight test (Woop et al. 2013) on four triangles. A packet holds either triangles
-//! only or references (analytic shapes, objects) only; unused lanes are marked empty.
+//! Leaf storage: primitives in packets of eight, structure-of-arrays, so that one AVX pass (or two
+//! SSE passes, the x86_64 baseline) runs the watertight test (Woop et al. 2013) on eight triangles.
+//! A packet holds either triangles only or references (analytic shapes, objects) only; unused
+//! lanes are marked empty.
 use super::triangle::{self, RayPrep};
 
 pub const KIND_TRIANGLE: u32 = 0;
@@ -8,27 +9,30 @@ pub const KIND_ANALYTIC: u32 = 1;
 pub const KIND_OBJECT: u32 = 2;
 pub const KIND_EMPTY: u32 = 3;
 
+/// Lanes per packet.
+pub const LANES: usize = 8;
+
 /// Rows 0-2: v0 x/y/z, 3-5: v1, 6-8: v2, one lane per triangle. Empty triangle lanes hold NaN
-/// vertices, which fail every comparison of the test.
+/// vertices, which fail every comparison of the test (their edge functions are never zero either).
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
 pub struct Packet {
-    pub v: [[f32; 4]; 9],
-    pub shape: [u32; 4],
+    pub v: [[f32; LANES]; 9],
+    pub shape: [u32; LANES],
     /// Triangle index, or the analytic/object table index for references.
-    pub prim: [u32; 4],
+    pub prim: [u32; LANES],
     /// Lane kinds; lane 0 is always used, so `kind[0]` tells a triangle packet.
-    pub kind: [u32; 4],
+    pub kind: [u32; LANES],
 }
 
-const _: () = assert!(std::mem::size_of::<Packet>() == 192);
+const _: () = assert!(std::mem::size_of::<Packet>() == 384);
 
 impl Packet {
     pub const EMPTY: Packet = Packet {
-        v: [[f32::NAN; 4]; 9],
-        shape: [u32::MAX; 4],
-        prim: [0; 4],
-        kind: [KIND_EMPTY; 4],
+        v: [[f32::NAN; LANES]; 9],
+        shape: [u32::MAX; LANES],
+        prim: [0; LANES],
+        kind: [KIND_EMPTY; LANES],
     };
     #[inline(always)]
     pub fn is_triangles(&self) -> bool {
@@ -49,11 +53,11 @@ pub struct Prim {
     pub kind: u32,
 }
 
-/// Packs primitives: triangles four at a time, then references four at a time.
+/// Packs primitives: triangles eight at a time, then references eight at a time.
 pub fn pack(prims: &[Prim], out: &mut Vec<Packet>) {
     let tris: Vec<&Prim> = prims.iter().filter(|p| p.kind == KIND_TRIANGLE).collect();
     let refs: Vec<&Prim> = prims.iter().filter(|p| p.kind != KIND_TRIANGLE).collect();
-    for chunk in tris.chunks(4) {
+    for chunk in tris.chunks(LANES) {
         let mut pk = Packet::EMPTY;
         for (l, p) in chunk.iter().enumerate() {
             for k in 0..3 {
@@ -67,7 +71,7 @@ pub fn pack(prims: &[Prim], out: &mut Vec<Packet>) {
         }
         out.push(pk);
     }
-    for chunk in refs.chunks(4) {
+    for chunk in refs.chunks(LANES) {
         let mut pk = Packet::EMPTY;
         for (l, p) in chunk.iter().enumerate() {
             pk.shape[l] = p.shape;
@@ -78,18 +82,34 @@ pub fn pack(prims: &[Prim], out: &mut Vec<Packet>) {
     }
 }
 
-/// The closest (or, with `ANY`, some) triangle lane hit at t in (0, t_max):
-/// (lane, t, b1, b2).
+/// The closest (or, with `ANY`, some) triangle lane hit at t in (0, t_max): (lane, t, b1, b2).
+/// Baseline x86_64: two four-wide SSE passes over the packet's halves.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub fn intersect4<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f32) -> Option<(usize, f32, f32, f32)> {
+pub fn intersect_sse<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f32) -> Option<(usize, f32, f32, f32)> {
+    let first = half4::<ANY>(pk, 0, r, t_max);
+    if ANY && first.is_some() {
+        return first;
+    }
+    // Lanes 4-7 hold NaN when the packet has four triangles or fewer.
+    if pk.kind[4] != KIND_TRIANGLE {
+        return first;
+    }
+    let tb = first.map_or(t_max, |b| b.1);
+    half4::<ANY>(pk, 1, r, tb).or(first)
+}
+
+/// Lanes 4h..4h+4 with SSE: the closest (or, with `ANY`, some) hit.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn half4<const ANY: bool>(pk: &Packet, h: usize, r: &RayPrep, t_max: f32) -> Option<(usize, f32, f32, f32)> {
     use std::arch::x86_64::*;
     let [kx, ky, kz] = r.k;
-    let o = r.o.to_array();
-    // SAFETY: SSE2 is part of the x86_64 baseline; rows are 16-byte aligned (packet align 64).
+    // SAFETY: SSE2 is part of the x86_64 baseline; half rows are 16-byte aligned (packet align 64,
+    // rows of 32 bytes); `k` holds a permutation of 0..3, so every row index is below 9.
     unsafe {
-        let row = |i: usize| _mm_load_ps(pk.v[i].as_ptr());
-        let (ox, oy, oz) = (_mm_set1_ps(o[kx]), _mm_set1_ps(o[ky]), _mm_set1_ps(o[kz]));
+        let row = |i: usize| _mm_load_ps(pk.v.get_unchecked(i).as_ptr().add(4 * h));
+        let (ox, oy, oz) = (_mm_set1_ps(r.ok[0]), _mm_set1_ps(r.ok[1]), _mm_set1_ps(r.ok[2]));
         let (sx, sy, sz) = (_mm_set1_ps(r.s.x), _mm_set1_ps(r.s.y), _mm_set1_ps(r.s.z));
         // Vertex k relative to the origin, permuted (x, y, z) = (kx, ky, kz), then sheared.
         let vert = |k: usize| {
@@ -115,66 +135,167 @@ pub fn intersect4<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f32) -> Opti
         let ts = _mm_xor_ps(t_scaled, sign);
         let in_range = _mm_and_ps(_mm_cmpgt_ps(ts, zero), _mm_cmplt_ps(ts, _mm_mul_ps(_mm_set1_ps(t_max), abs_det)));
         let inside = _mm_andnot_ps(_mm_and_ps(any_neg, any_pos), _mm_cmpneq_ps(det, zero));
-        let mut valid = _mm_movemask_ps(_mm_and_ps(inside, in_range)) as u32;
-        // Lanes with an edge function exactly zero: decide in double precision (scalar path).
-        let exact = _mm_movemask_ps(any_zero) as u32 & pk_valid_lanes(pk);
-        if exact != 0 {
-            valid &= !exact;
-        }
-        let mut best: Option<(usize, f32, f32, f32)> = None;
-        if valid != 0 {
-            let mut t = [0.0f32; 4];
-            _mm_storeu_ps(t.as_mut_ptr(), _mm_div_ps(t_scaled, det));
-            let mut m = valid;
-            let mut tb = t_max;
-            while m != 0 {
-                let l = m.trailing_zeros() as usize;
-                m &= m - 1;
-                if t[l] > 0.0 && t[l] < tb {
-                    tb = t[l];
-                    best = Some((l, t[l], 0.0, 0.0));
-                    if ANY {
-                        break;
-                    }
-                }
-            }
-            if let Some((l, t, _, _)) = best {
-                let mut us = [0.0f32; 4];
-                let mut vs = [0.0f32; 4];
-                let mut ds = [0.0f32; 4];
-                _mm_storeu_ps(us.as_mut_ptr(), v);
-                _mm_storeu_ps(vs.as_mut_ptr(), w);
-                _mm_storeu_ps(ds.as_mut_ptr(), det);
-                let inv = 1.0 / ds[l];
-                best = Some((l, t, us[l] * inv, vs[l] * inv));
-            }
-        }
-        if exact != 0 {
-            let mut m = exact;
-            while m != 0 {
-                let l = m.trailing_zeros() as usize;
-                m &= m - 1;
-                let tb = best.map_or(t_max, |b| b.1);
-                if let Some((t, b1, b2)) = triangle::intersect(&pk.vertex(l, 0), &pk.vertex(l, 1), &pk.vertex(l, 2), r, tb) {
-                    best = Some((l, t, b1, b2));
-                }
-            }
+        // The division's rounding may still reach 0 or t_max: the scalar test's `t` checks.
+        let t = _mm_div_ps(t_scaled, det);
+        let t_ok = _mm_and_ps(_mm_cmpgt_ps(t, zero), _mm_cmplt_ps(t, _mm_set1_ps(t_max)));
+        // Lanes with an edge function exactly zero: decided in double precision (scalar path).
+        let exact = _mm_movemask_ps(any_zero) as u32;
+        let valid = _mm_movemask_ps(_mm_and_ps(_mm_and_ps(inside, in_range), t_ok)) as u32 & !exact;
+        let mut ts_ = [0.0f32; 4];
+        _mm_storeu_ps(ts_.as_mut_ptr(), t);
+        let mut best = pick::<ANY, 4>(valid, &ts_, t_max).map(|l| {
+            let mut vs = [0.0f32; 4];
+            let mut ws = [0.0f32; 4];
+            let mut ds = [0.0f32; 4];
+            _mm_storeu_ps(vs.as_mut_ptr(), v);
+            _mm_storeu_ps(ws.as_mut_ptr(), w);
+            _mm_storeu_ps(ds.as_mut_ptr(), det);
+            let inv = 1.0 / ds[l];
+            (l + 4 * h, ts_[l], vs[l] * inv, ws[l] * inv)
+        });
+        if exact != 0 && !(ANY && best.is_some()) {
+            best = exact_lanes::<ANY>(pk, exact, 4 * h, r, t_max, best);
         }
         best
     }
 }
 
-/// Lanes holding a triangle.
+/// The same test on all eight lanes in one AVX pass.
+///
+/// # Safety
+/// The CPU must support AVX (called from the AVX2-compiled traversal only).
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn pk_valid_lanes(pk: &Packet) -> u32 {
-    (0..4).filter(|&l| pk.kind[l] == KIND_TRIANGLE).fold(0, |m, l| m | (1 << l))
+pub unsafe fn intersect_avx<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f32) -> Option<(usize, f32, f32, f32)> {
+    use std::arch::x86_64::*;
+    let [kx, ky, kz] = r.k;
+    // Macros, not closures: a closure is compiled without AVX and could not inline the intrinsics.
+    // Rows are 32-byte aligned (packet align 64, rows of 32 bytes); `k` is a permutation of 0..3.
+    macro_rules! row {
+        ($i:expr) => {
+            _mm256_load_ps(pk.v.get_unchecked($i).as_ptr())
+        };
+    }
+    let (ox, oy, oz) = (_mm256_set1_ps(r.ok[0]), _mm256_set1_ps(r.ok[1]), _mm256_set1_ps(r.ok[2]));
+    let (sx, sy, sz) = (_mm256_set1_ps(r.s.x), _mm256_set1_ps(r.s.y), _mm256_set1_ps(r.s.z));
+    macro_rules! vert {
+        ($k:expr) => {{
+            let az = _mm256_sub_ps(row!(3 * $k + kz), oz);
+            let ax = _mm256_sub_ps(_mm256_sub_ps(row!(3 * $k + kx), ox), _mm256_mul_ps(sx, az));
+            let ay = _mm256_sub_ps(_mm256_sub_ps(row!(3 * $k + ky), oy), _mm256_mul_ps(sy, az));
+            (ax, ay, _mm256_mul_ps(sz, az))
+        }};
+    }
+    let (ax, ay, az) = vert!(0);
+    let (bx, by, bz) = vert!(1);
+    let (cx, cy, cz) = vert!(2);
+    let u = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
+    let v = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
+    let w = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
+    let zero = _mm256_setzero_ps();
+    macro_rules! lt {
+        ($a:expr) => {
+            _mm256_cmp_ps::<_CMP_LT_OQ>($a, zero)
+        };
+    }
+    macro_rules! gt {
+        ($a:expr) => {
+            _mm256_cmp_ps::<_CMP_GT_OQ>($a, zero)
+        };
+    }
+    macro_rules! eq {
+        ($a:expr) => {
+            _mm256_cmp_ps::<_CMP_EQ_OQ>($a, zero)
+        };
+    }
+    let any_neg = _mm256_or_ps(_mm256_or_ps(lt!(u), lt!(v)), lt!(w));
+    let any_pos = _mm256_or_ps(_mm256_or_ps(gt!(u), gt!(v)), gt!(w));
+    let any_zero = _mm256_or_ps(_mm256_or_ps(eq!(u), eq!(v)), eq!(w));
+    let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
+    let t_scaled = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(v, bz)), _mm256_mul_ps(w, cz));
+    let sign = _mm256_and_ps(det, _mm256_set1_ps(-0.0));
+    let abs_det = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
+    let ts = _mm256_xor_ps(t_scaled, sign);
+    let tm = _mm256_set1_ps(t_max);
+    let in_range = _mm256_and_ps(gt!(ts), _mm256_cmp_ps::<_CMP_LT_OQ>(ts, _mm256_mul_ps(tm, abs_det)));
+    let inside = _mm256_andnot_ps(_mm256_and_ps(any_neg, any_pos), _mm256_cmp_ps::<_CMP_NEQ_UQ>(det, zero));
+    let t = _mm256_div_ps(t_scaled, det);
+    let t_ok = _mm256_and_ps(gt!(t), _mm256_cmp_ps::<_CMP_LT_OQ>(t, tm));
+    let exact = _mm256_movemask_ps(any_zero) as u32;
+    let valid = _mm256_movemask_ps(_mm256_and_ps(_mm256_and_ps(inside, in_range), t_ok)) as u32 & !exact;
+    let mut ts_ = [0.0f32; LANES];
+    _mm256_storeu_ps(ts_.as_mut_ptr(), t);
+    let mut best = None;
+    if let Some(l) = pick::<ANY, LANES>(valid, &ts_, t_max) {
+        let mut vs = [0.0f32; LANES];
+        let mut ws = [0.0f32; LANES];
+        let mut ds = [0.0f32; LANES];
+        _mm256_storeu_ps(vs.as_mut_ptr(), v);
+        _mm256_storeu_ps(ws.as_mut_ptr(), w);
+        _mm256_storeu_ps(ds.as_mut_ptr(), det);
+        let inv = 1.0 / ds[l];
+        best = Some((l, ts_[l], vs[l] * inv, ws[l] * inv));
+    }
+    if exact != 0 && !(ANY && best.is_some()) {
+        best = exact_lanes::<ANY>(pk, exact, 0, r, t_max, best);
+    }
+    best
 }
 
-#[cfg(not(target_arch = "x86_64"))]
+/// Among the lanes of `valid`, the nearest (or with `ANY` the first) below `t_max`, by index.
 #[inline(always)]
-pub fn intersect4<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f32) -> Option<(usize, f32, f32, f32)> {
+fn pick<const ANY: bool, const N: usize>(valid: u32, t: &[f32; N], t_max: f32) -> Option<usize> {
+    if valid == 0 {
+        return None;
+    }
+    let mut m = valid;
+    let mut best = None;
+    let mut tb = t_max;
+    while m != 0 {
+        let l = m.trailing_zeros() as usize;
+        m &= m - 1;
+        if t[l] < tb {
+            tb = t[l];
+            best = Some(l);
+            if ANY {
+                break;
+            }
+        }
+    }
+    best
+}
+
+/// Lanes `base + bit` of `mask` by the scalar test (double precision on zero edge functions).
+#[cold]
+#[inline(never)]
+fn exact_lanes<const ANY: bool>(
+    pk: &Packet,
+    mask: u32,
+    base: usize,
+    r: &RayPrep,
+    t_max: f32,
+    mut best: Option<(usize, f32, f32, f32)>,
+) -> Option<(usize, f32, f32, f32)> {
+    let mut m = mask;
+    while m != 0 {
+        let l = base + m.trailing_zeros() as usize;
+        m &= m - 1;
+        let tb = best.map_or(t_max, |b| b.1);
+        if let Some((t, b1, b2)) = triangle::intersect(&pk.vertex(l, 0), &pk.vertex(l, 1), &pk.vertex(l, 2), r, tb) {
+            best = Some((l, t, b1, b2));
+            if ANY {
+                break;
+            }
+        }
+    }
+    best
+}
+
+/// Portable version: the scalar test lane by lane.
+#[inline(always)]
+pub fn intersect_scalar<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f32) -> Option<(usize, f32, f32, f32)> {
     let mut best: Option<(usize, f32, f32, f32)> = None;
-    for l in 0..4 {
+    for l in 0..LANES {
         if pk.kind[l] != KIND_TRIANGLE {
             continue;
         }
@@ -194,16 +315,17 @@ mod tests {
     use super::*;
     use crate::math::{vec3, Vec3};
 
-    /// The 4-wide test agrees with the scalar one on random triangles, rays, and exact edge hits.
+    /// The SSE and AVX tests agree with the scalar one on random triangles, rays, and exact edge
+    /// hits, for every lane count (empty lanes hold NaN).
     #[test]
-    fn four_wide_matches_scalar() {
+    fn wide_tests_match_scalar() {
         let mut s = 5u64;
         let mut f = || {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((s >> 40) as f32) / (1u64 << 24) as f32 * 2.0 - 1.0
         };
         for it in 0..20000 {
-            let n = 1 + it % 4;
+            let n = 1 + it % LANES;
             let prims: Vec<Prim> = (0..n)
                 .map(|i| Prim { v: std::array::from_fn(|_| [f(), f(), f()]), shape: 0, prim: i as u32, kind: KIND_TRIANGLE })
                 .collect();
@@ -221,16 +343,27 @@ mod tests {
                     want = Some((l, t, b1, b2));
                 }
             }
-            let got = intersect4::<false>(&pk[0], &r, t_max);
-            match (got, want) {
+            let check = |got: Option<(usize, f32, f32, f32)>, any: bool, what: &str| match (got, want) {
                 (None, None) => {}
+                (Some(g), Some(_)) if any => assert!(g.1 > 0.0 && g.1 < t_max, "{what} any-hit in range"),
                 (Some(g), Some(w)) => {
-                    assert_eq!(g.1, w.1, "same distance");
-                    assert!((g.2 - w.2).abs() < 1e-5 && (g.3 - w.3).abs() < 1e-5);
+                    assert_eq!(g.1, w.1, "{what}: same distance");
+                    assert!((g.2 - w.2).abs() < 1e-5 && (g.3 - w.3).abs() < 1e-5, "{what}");
                 }
-                _ => panic!("iteration {it}: 4-wide {:?} vs scalar {:?}", got, want),
+                _ => panic!("iteration {it}: {what} {:?} vs scalar {:?}", got, want),
+            };
+            check(intersect_scalar::<false>(&pk[0], &r, t_max), false, "scalar packet");
+            check(intersect_scalar::<true>(&pk[0], &r, t_max), true, "scalar packet any");
+            #[cfg(target_arch = "x86_64")]
+            {
+                check(intersect_sse::<false>(&pk[0], &r, t_max), false, "sse");
+                check(intersect_sse::<true>(&pk[0], &r, t_max), true, "sse any");
+                if std::is_x86_feature_detected!("avx") {
+                    // SAFETY: AVX checked above.
+                    check(unsafe { intersect_avx::<false>(&pk[0], &r, t_max) }, false, "avx");
+                    check(unsafe { intersect_avx::<true>(&pk[0], &r, t_max) }, true, "avx any");
+                }
             }
-            assert_eq!(intersect4::<true>(&pk[0], &r, t_max).is_some(), want.is_some());
         }
     }
 }

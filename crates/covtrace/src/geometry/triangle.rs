@@ -11,10 +11,12 @@ pub struct RayPrep {
     pub neg: [bool; 3],
     pub k: [usize; 3],
     pub s: Vec3,
+    /// The origin permuted like the direction: (o[kx], o[ky], o[kz]).
+    pub ok: [f32; 3],
 }
 
 impl RayPrep {
-    #[inline]
+    #[inline(always)]
     pub fn new(o: Vec3, d: Vec3) -> RayPrep {
         let kz = d.abs().max_dimension();
         let mut kx = (kz + 1) % 3;
@@ -29,7 +31,7 @@ impl RayPrep {
         // A zero component gives an infinite inverse; an origin on that slab plane then yields
         // 0 * inf = NaN. The box tests' max/min trees are arranged so that a NaN can only drop
         // constraints, never make the result NaN: boxes are then kept, never wrongly culled.
-        RayPrep { o, d, inv_d: d.recip(), neg, k: [kx, ky, kz], s }
+        RayPrep { o, d, inv_d: d.recip(), neg, k: [kx, ky, kz], s, ok: [o[kx], o[ky], o[kz]] }
     }
     #[inline]
     pub fn from_ray(r: &Ray) -> RayPrep {
