@@ -656,18 +656,19 @@ impl Geometry {
                         continue;
                     }
                     if ANY {
-                        // Any hit ends the query: visit the nearest child, push the rest unsorted.
-                        let mut near = first;
+                        // Any hit ends the query: visit the first child hit, push the rest in slot
+                        // order. Choosing the nearest (or sorting) costs more than it saves: on the
+                        // BVH benchmark's incoherent Sponza shadow rays, nearest-first ran at 0.60x
+                        // Embree, sorted 0.50x, slot order 0.77x (one thread).
                         let mut m = mask & (mask - 1);
                         while m != 0 {
                             let i = m.trailing_zeros() as usize;
                             m &= m - 1;
-                            let far = if t[i] < t[near] { std::mem::replace(&mut near, i) } else { i };
-                            stack[sp] = std::mem::MaybeUninit::new((n.child[far], n.count[far], t[far]));
+                            stack[sp] = std::mem::MaybeUninit::new((n.child[i], n.count[i], t[i]));
                             sp += 1;
                         }
-                        code = n.child[near];
-                        count = n.count[near];
+                        code = n.child[first];
+                        count = n.count[first];
                         continue;
                     }
                     // Two or more: sort the hit children by entry distance, push all but the nearest.
