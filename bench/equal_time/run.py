@@ -1,0 +1,812 @@
+#!/usr/bin/env python3
+"""Equal-time evaluation of covariance_adaptive (thesis 5.1) against path tracing, path tracing + Intel
+Open Image Denoise, and Mitsuba 3 (issue 6). See README.md next to this file for what the numbers mean.
+
+Per scene (scenes/fig5_*.xml, rendered at --scale of their default resolution):
+  1. reference: the scene's own `path` integrator, chunks of --ref-chunk spp with seeds 10000+i, cached in
+     bench/equal_time/.cache/<key>/ (git-ignored) where key hashes the scene file, the files it names and
+     the settings; the chunks' spread gives the reference's own noise (its "floor" in the relative MSE).
+  2. covariance_adaptive (the scene's path integrator nested in it) with --time B for each budget; the main
+     budget's measured wall time is T, the equal time of everything else.
+  3. albedo + normal AOVs (covtrace `aov`), timed, for OIDN.
+  4. covtrace `path` with --time T and seeds 1..N: the average of the first n renders is the path image
+     at time n*T (independent sampler, box filter: the same estimator as one n*T render).
+  5. covtrace `path` with --time T - (AOV time + OIDN time), then OIDN: path + OIDN at equal time.
+  6. Mitsuba 3 llvm_ad_rgb `path` when the scene renders identically there (no covtrace <animation>, no
+     plugin Mitsuba lacks): after a warm-up, the throughput of one timed pass sets the spp for each time
+     target; passes accumulate (timed around mi.render + the copy to numpy) and snapshots are saved.
+Metrics against the reference: relative MSE mean((a-r)^2/(r^2+1e-2)) over pixels and RGB (and the same
+minus the reference's noise floor), FLIP (LDR, on the tone-mapped images) and SSIM (tone-mapped). The
+time path tracing (and path + OIDN) needs to reach the adaptive render's relative MSE is interpolated on
+the log-log error/time curve of the path series (extrapolated with the fitted power law beyond it, and
+flagged so).
+
+Writes bench/equal_time/results.json, report.html and the PNGs in bench/equal_time/img/ (with --quick:
+into /tmp/covtrace-equal-time-quick unless --out is given).
+
+Usage: /work/wt/harness/.venv/bin/python bench/equal_time/run.py [--quick] [--scenes snooker,helicopter]
+       [--binary PATH] [--threads 2] [--no-mitsuba]
+"""
+import argparse
+import copy
+import hashlib
+import json
+import math
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.abspath(os.path.join(HERE, "..", ".."))
+SCENE_DIR = os.path.join(REPO, "scenes")
+CACHE = os.path.join(HERE, ".cache")
+REL_EPS = 1e-2
+MITSUBA3_LACKS = {"phong"}
+AOVS = "albedo:albedo,nn:sh_normal"
+
+# name, file, defines, main adaptive budget (s, at scale 0.5), reference spp (at scale 0.5), insets
+# (x0, y0, w, h as fractions of the image), required by issue 6.
+SCENES = [
+    dict(name="snooker", file="fig5_9_snooker.xml", defines={}, budget=20.0, ref_spp=16384,
+         insets=[(0.42, 0.42, 0.22, 0.3), (0.0, 0.45, 0.25, 0.4)], required=True),
+    dict(name="helicopter", file="fig5_11_helicopter.xml", defines={}, budget=20.0, ref_spp=8192,
+         insets=[(0.25, 0.15, 0.3, 0.35), (0.0, 0.0, 0.3, 0.35)], required=True),
+    dict(name="dof_small", file="fig5_6_dof_checkerboard.xml", defines={}, budget=10.0, ref_spp=8192,
+         insets=[(0.0, 0.5, 0.3, 0.4), (0.4, 0.4, 0.25, 0.3)], required=False),
+    dict(name="dof_large", file="fig5_6_dof_checkerboard.xml", defines={"aperture": "0.15"}, budget=10.0,
+         ref_spp=8192, insets=[(0.0, 0.5, 0.3, 0.4), (0.4, 0.4, 0.25, 0.3)], required=False),
+    dict(name="moving", file="fig5_7_moving_checkerboard.xml", defines={}, budget=10.0, ref_spp=8192,
+         insets=[(0.35, 0.35, 0.3, 0.3), (0.0, 0.0, 0.3, 0.3)], required=False),
+    dict(name="phong", file="fig5_8_phong_spheres.xml", defines={}, budget=10.0, ref_spp=8192,
+         insets=[(0.5, 0.2, 0.25, 0.5), (0.75, 0.2, 0.25, 0.5)], required=False),
+]
+
+
+# ---------------------------------------------------------------- scene preparation
+
+def scene_tree(path):
+    tree = ET.parse(path)
+    root = tree.getroot()
+    base = os.path.dirname(os.path.abspath(path))
+    for el in root.iter():
+        if el.get("name") == "filename" and not os.path.isabs(el.get("value", "")):
+            el.set("value", os.path.join(base, el.get("value")))
+    for film in root.iter("film"):
+        for el in list(film):
+            if el.get("name") == "component_format":
+                film.remove(el)
+        ET.SubElement(film, "string", {"name": "component_format", "value": "float32"})
+    return tree
+
+
+def own_integrator(root):
+    found = [el for el in root if el.tag == "integrator"]
+    if len(found) != 1:
+        raise SystemExit("expected one <integrator> at the top of the scene, found %d" % len(found))
+    return found[0]
+
+
+def write_variant(src, variant, out_dir):
+    """The scene with its integrator rewritten for `variant` (path, adaptive, aov, mitsuba) in out_dir."""
+    tree = scene_tree(src)
+    root = tree.getroot()
+    integ = own_integrator(root)
+    idx = list(root).index(integ)
+    if variant == "adaptive":
+        new = ET.Element("integrator", {"type": "covariance_adaptive"})
+        new.append(copy.deepcopy(integ))
+    elif variant == "aov":
+        new = ET.Element("integrator", {"type": "aov"})
+        ET.SubElement(new, "string", {"name": "aovs", "value": AOVS})
+    else:
+        new = integ
+    if new is not integ:
+        root.remove(integ)
+        root.insert(idx, new)
+    dst = os.path.join(out_dir, "%s_%s" % (variant, os.path.basename(src)))
+    tree.write(dst, encoding="utf-8", xml_declaration=True)
+    return dst
+
+
+def mitsuba_obstacle(src):
+    """Why Mitsuba 3 cannot render this scene as covtrace does, or None."""
+    root = ET.parse(src).getroot()
+    lacks = sorted({e.get("type") for e in root.iter() if e.get("type") in MITSUBA3_LACKS})
+    if lacks:
+        return "Mitsuba 3 lacks " + ", ".join(lacks)
+    if any(e.tag == "animation" for e in root.iter()):
+        return "uses covtrace's <animation> (Mitsuba 3 has no keyframed transforms: it would render a static scene)"
+    return None
+
+
+def scene_key(src, defines, settings):
+    """Hash of the scene file, every file it names and the settings (for the reference cache)."""
+    h = hashlib.sha256()
+    h.update(open(src, "rb").read())
+    base = os.path.dirname(os.path.abspath(src))
+    for el in ET.parse(src).getroot().iter():
+        if el.get("name") == "filename":
+            p = el.get("value")
+            p = p if os.path.isabs(p) else os.path.join(base, p)
+            if os.path.isfile(p):
+                h.update(open(p, "rb").read())
+    h.update(json.dumps([defines, settings], sort_keys=True).encode())
+    return h.hexdigest()[:16]
+
+
+def default_size(src):
+    d = {e.get("name"): e.get("value") for e in ET.parse(src).getroot().findall("default")}
+    return int(d.get("width", 256)), int(d.get("height", 256))
+
+
+# ---------------------------------------------------------------- image IO and metrics
+
+def read_exr(path):
+    """{'rgb': HxWx3, channel name: HxWx1, group prefix ('albedo' of albedo.R/G/B): HxWxC} (float64)."""
+    import mitsuba as mi
+
+    bmp = mi.Bitmap(path)
+    names = [f.name for f in bmp.struct_()]
+    arr = np.array(bmp, dtype=np.float64).reshape(bmp.height(), bmp.width(), len(names))
+    out = {n: arr[..., i:i + 1] for i, n in enumerate(names)}
+    groups = {}
+    for i, n in enumerate(names):
+        if "." in n:
+            groups.setdefault(n.rsplit(".", 1)[0], []).append(i)
+    for g, idx in groups.items():
+        out[g] = arr[..., idx]
+    out["rgb"] = arr[..., [names.index(c) for c in "RGB"]]
+    return out
+
+
+def rel_mse(a, ref):
+    return float(np.mean((a - ref) ** 2 / (ref * ref + REL_EPS)))
+
+
+def luminance(a):
+    return 0.2126 * a[..., 0] + 0.7152 * a[..., 1] + 0.0722 * a[..., 2]
+
+
+def tonemap(a, exposure):
+    x = np.clip(a * exposure, 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055).astype(np.float32)
+
+
+def metrics(img, ref, floor, exposure):
+    import flip_evaluator
+    from skimage.metrics import structural_similarity
+
+    r = rel_mse(img, ref)
+    a, b = tonemap(img, exposure), tonemap(ref, exposure)
+    _, flip, _ = flip_evaluator.evaluate(b, a, "LDR", applyMagma=False)
+    ssim = structural_similarity(b, a, channel_axis=2, data_range=1.0)
+    return {"rel_mse": r, "rel_mse_minus_ref_noise": r - floor, "flip": float(flip), "ssim": float(ssim)}
+
+
+def denoise(rgb, albedo, normal):
+    import pyoidn
+
+    t0 = time.perf_counter()
+    out = pyoidn.denoise(np.ascontiguousarray(rgb, dtype=np.float32), np.ascontiguousarray(albedo, dtype=np.float32),
+                         np.ascontiguousarray(normal, dtype=np.float32), hdr=True)
+    return out.astype(np.float64), time.perf_counter() - t0
+
+
+# ---------------------------------------------------------------- renderers
+
+class Covtrace:
+    def __init__(self, binary, threads, defines):
+        self.binary, self.threads, self.defines = binary, threads, defines
+
+    def render(self, scene, out, seed, spp=None, seconds=None):
+        stats = out[:-4] + ".json"
+        cmd = [self.binary, "render", scene, "-o", out, "--json", stats, "--threads", str(self.threads),
+               "--seed", str(seed), "--quiet"]
+        if spp is not None:
+            cmd += ["--spp", str(spp)]
+        if seconds is not None:
+            cmd += ["--time", "%.3f" % seconds]
+        for k, v in self.defines.items():
+            cmd += ["-D", "%s=%s" % (k, v)]
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            raise RuntimeError("covtrace failed (%s): %s" % (" ".join(cmd), (p.stderr or p.stdout).strip()[-500:]))
+        with open(stats) as f:
+            return json.load(f)
+
+
+MITSUBA_WORKER = r"""
+import json, sys, time
+import numpy as np
+import drjit as dr
+import mitsuba as mi
+scene_path, width, height, threads, pass_spp, out = sys.argv[1:7]
+targets = [float(t) for t in sys.argv[7:]]
+mi.set_variant("llvm_ad_rgb")
+dr.set_thread_count(int(threads))
+scene = mi.load_file(scene_path, width=width, height=height)
+pass_spp = int(pass_spp)
+np.array(mi.render(scene, spp=pass_spp, seed=0))  # warm-up: compiles and caches the kernels
+t0 = time.perf_counter()
+np.array(mi.render(scene, spp=pass_spp, seed=1))
+per_spp = (time.perf_counter() - t0) / pass_spp
+acc, spp_done, seconds, seed, snaps = None, 0, 0.0, 2, []
+rate = per_spp  # seconds per spp, updated from the timed passes
+for i, target in enumerate(targets):
+    while True:
+        n = min(pass_spp, int((target - seconds) / rate))
+        if n < 1:
+            break
+        t0 = time.perf_counter()
+        img = np.array(mi.render(scene, spp=n, seed=seed), dtype=np.float64)[..., :3]
+        seconds += time.perf_counter() - t0
+        acc = img * n if acc is None else acc + img * n
+        spp_done += n
+        seed += 1
+        rate = seconds / spp_done
+    if acc is None:
+        raise SystemExit("time target %.3f s is shorter than one spp (%.3f s)" % (target, rate))
+    np.save(out + "_%d.npy" % i, acc / spp_done)
+    snaps.append({"target_seconds": target, "seconds": seconds, "spp": spp_done})
+print("RESULT " + json.dumps({"seconds_per_spp_calibration": per_spp, "snapshots": snaps}))
+"""
+
+
+def run_mitsuba(scene, width, height, threads, targets, out, pass_spp):
+    p = subprocess.run([sys.executable, "-c", MITSUBA_WORKER, scene, str(width), str(height), str(threads),
+                        str(pass_spp), out] + ["%.4f" % t for t in targets], capture_output=True, text=True)
+    if p.returncode != 0 or "RESULT " not in p.stdout:
+        lines = [l for l in (p.stderr or p.stdout).strip().splitlines() if l.strip()]
+        raise RuntimeError("Mitsuba worker failed: " + (lines[-1] if lines else "exit %d" % p.returncode))
+    res = json.loads(p.stdout[p.stdout.rindex("RESULT ") + 7:].strip())
+    for i, s in enumerate(res["snapshots"]):
+        s["image"] = np.load(out + "_%d.npy" % i)
+    return res
+
+
+# ---------------------------------------------------------------- reference
+
+def reference(cfg, src, ct, width, height, ref_spp, chunk, tmp, log):
+    key = scene_key(src, cfg["defines"], {"width": width, "height": height, "chunk_spp": chunk, "integrator": "path"})
+    d = os.path.join(CACHE, "%s-%s" % (cfg["name"], key))
+    os.makedirs(d, exist_ok=True)
+    n_chunks = max(2, int(math.ceil(ref_spp / chunk)))
+    scene = write_variant(src, "path", tmp)
+    seconds = 0.0
+    for i in range(n_chunks):
+        exr = os.path.join(d, "chunk_%03d.exr" % i)
+        if os.path.isfile(exr):
+            continue
+        log("  reference chunk %d/%d (%d spp)" % (i + 1, n_chunks, chunk))
+        part = os.path.join(tmp, "ref_part.exr")
+        s = ct.render(scene, part, seed=10000 + i, spp=chunk)
+        seconds += s["wall_seconds"]
+        shutil.move(part, exr)
+    chunks = np.stack([read_exr(os.path.join(d, "chunk_%03d.exr" % i))["rgb"] for i in range(n_chunks)])
+    mean = chunks.mean(axis=0)
+    var_of_mean = chunks.var(axis=0, ddof=1) / n_chunks
+    floor = float(np.mean(var_of_mean / (mean * mean + REL_EPS)))
+    return {"image": mean, "floor": floor, "spp": n_chunks * chunk, "chunks": n_chunks, "cache": os.path.relpath(d, REPO),
+            "seconds_rendered_now": seconds}
+
+
+# ---------------------------------------------------------------- time to reach an error
+
+def time_to_reach(times, errors, target):
+    """Time at which the error curve (times ascending) reaches `target`: log-log interpolation between the
+    bracketing points, else extrapolation with the least-squares power law through all points. `where` says
+    whether the target lies inside the measured errors or above (reached before the first point) or below
+    (after the last) them."""
+    lt, le = np.log(np.asarray(times, float)), np.log(np.maximum(np.asarray(errors, float), 1e-30))
+    lg = math.log(max(target, 1e-30))
+    slope, icpt = np.polyfit(lt, le, 1) if len(lt) > 1 else (-1.0, le[0] + lt[0])
+    for i in range(len(lt) - 1):
+        if (le[i] - lg) * (le[i + 1] - lg) <= 0 and le[i] != le[i + 1]:
+            f = (lg - le[i]) / (le[i + 1] - le[i])
+            return {"seconds": float(math.exp(lt[i] + f * (lt[i + 1] - lt[i]))), "extrapolated": False,
+                    "where": "inside", "fit_slope": float(slope)}
+    where = "above" if lg > le.max() else "below"
+    if slope >= 0:
+        return {"seconds": None, "extrapolated": True, "where": where, "fit_slope": float(slope)}
+    return {"seconds": float(math.exp((lg - icpt) / slope)), "extrapolated": True, "where": where,
+            "fit_slope": float(slope)}
+
+
+def phase_share(stats):
+    """Share of the render in covariance tracing + reconstruction, from the stats' phase timings if any."""
+    ph = stats.get("phases")
+    if isinstance(ph, list):
+        ph = {p[0]: p[1] for p in ph if isinstance(p, (list, tuple)) and len(p) == 2}
+    if not isinstance(ph, dict) or not ph:
+        return None, None
+    total = stats.get("wall_seconds") or sum(ph.values())
+    words = ("covariance", "grid", "trac", "plan", "reconstruct", "gather", "filter")
+    overhead = sum(v for k, v in ph.items() if any(w in k.lower() for w in words) and "radiance" not in k.lower())
+    return ph, overhead / total if total else None
+
+
+# ---------------------------------------------------------------- pictures
+
+def save_png(path, rgb8):
+    import matplotlib.pyplot as plt
+
+    plt.imsave(path, rgb8)
+
+
+def colormap_png(path, values, cmap, vmin, vmax, log=False):
+    import matplotlib.pyplot as plt
+
+    v = np.log10(np.maximum(values, 1e-6)) if log else values
+    lo, hi = (math.log10(max(vmin, 1e-6)), math.log10(max(vmax, 1e-6))) if log else (vmin, vmax)
+    plt.imsave(path, v, cmap=cmap, vmin=lo, vmax=hi)
+
+
+def filter_picture(path, ldr, xx, xy, yy, step):
+    """The filters (eqs. 5.7-5.8) as 1-sigma ellipses over the image, every `step` pixels."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Ellipse
+
+    h, w = xx.shape
+    fig = plt.figure(figsize=(w / 50, h / 50), dpi=100)
+    ax = fig.add_axes([0, 0, 1, 1])
+    ax.imshow(ldr * 0.5)
+    for y in range(step // 2, h, step):
+        for x in range(step // 2, w, step):
+            s = np.array([[xx[y, x], xy[y, x]], [xy[y, x], yy[y, x]]]) * 4 * math.pi ** 2
+            try:
+                cov = np.linalg.inv(s)
+            except np.linalg.LinAlgError:
+                continue
+            ev, evec = np.linalg.eigh(cov)
+            ev = np.sqrt(np.maximum(ev, 0))
+            ang = math.degrees(math.atan2(evec[1, 1], evec[0, 1]))
+            ax.add_patch(Ellipse((x, y), 2 * min(ev[1], step), 2 * min(ev[0], step), angle=ang, fill=False,
+                                 color="yellow", lw=0.6))
+    ax.set_xlim(0, w)
+    ax.set_ylim(h, 0)
+    ax.axis("off")
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def inset_pngs(prefix, imgs, box, scale):
+    """Crops of each LDR image, enlarged `scale` times (nearest)."""
+    h, w = next(iter(imgs.values())).shape[:2]
+    x0, y0 = int(box[0] * w), int(box[1] * h)
+    x1, y1 = min(w, x0 + max(4, int(box[2] * w))), min(h, y0 + max(4, int(box[3] * h)))
+    names = {}
+    for k, v in imgs.items():
+        crop = (np.clip(v[y0:y1, x0:x1], 0, 1) * 255 + 0.5).astype(np.uint8)
+        crop = np.repeat(np.repeat(crop, scale, axis=0), scale, axis=1)
+        p = "%s_%s.png" % (prefix, k)
+        save_png(p, crop)
+        names[k] = p
+    return names, (x0, y0, x1, y1)
+
+
+def error_plot(path, title, series):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
+    for ax, (metric, label) in zip(axes, [("rel_mse", "relative MSE"), ("flip", "FLIP (LDR)"), ("ssim", "1 - SSIM")]):
+        for name, pts, style in series:
+            if not pts:
+                continue
+            t = [p["seconds"] for p in pts]
+            v = [(1 - p["ssim"]) if metric == "ssim" else p[metric] for p in pts]
+            ax.plot(t, v, style, label=name, ms=5)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall seconds")
+        ax.set_title(label)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------- one scene
+
+def run_scene(cfg, args, out_dir, log):
+    src = os.path.join(SCENE_DIR, cfg["file"])
+    w0, h0 = default_size(src)
+    width, height = max(16, int(round(w0 * args.scale))), max(16, int(round(h0 * args.scale)))
+    area = args.scale / 0.5
+    area *= area
+    budget = cfg["budget"] * area * args.budget_factor
+    defines = dict(cfg["defines"], width=str(width), height=str(height))
+    ct = Covtrace(args.binary, args.threads, defines)
+    row = {"scene": cfg["name"], "file": cfg["file"], "defines": cfg["defines"], "width": width, "height": height,
+           "required": cfg["required"]}
+    img_dir = os.path.join(out_dir, "img")
+    os.makedirs(img_dir, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="covtrace-equal-time-") as tmp:
+        log("%s: %dx%d" % (cfg["name"], width, height))
+        ref = reference(cfg, src, ct, width, height, int(cfg["ref_spp"] * area * args.ref_factor), args.ref_chunk, tmp, log)
+        row["reference"] = {k: v for k, v in ref.items() if k != "image"}
+        if args.reference_only:
+            return row
+        r_img, floor = ref["image"], ref["floor"]
+        exposure = 0.9 / max(float(np.quantile(luminance(r_img), 0.99)), 1e-6)
+        row["exposure"] = exposure
+        ldr = {"reference": tonemap(r_img, exposure)}
+        m = lambda img: metrics(img, r_img, floor, exposure)
+
+        # covariance_adaptive at each budget; the main budget's wall time is T.
+        ad_scene = write_variant(src, "adaptive", tmp)
+        adaptive = []
+        for f in args.adaptive_budgets:
+            log("  covariance_adaptive --time %.2f" % (budget * f))
+            exr = os.path.join(tmp, "adaptive_%g.exr" % f)
+            s = ct.render(ad_scene, exr, seed=1, seconds=budget * f)
+            ch = read_exr(exr)
+            phases, share = phase_share(s)
+            e = dict(m(ch["rgb"]), seconds=s["wall_seconds"], budget=budget * f, spp=s["spp"], samples=s["samples"],
+                     phases=phases, covariance_and_reconstruction_share=share)
+            adaptive.append(e)
+            if f == 1.0:
+                main_ch, main_stats = ch, s
+        row["adaptive_main"] = args.adaptive_budgets.index(1.0)
+        ad_main = adaptive[row["adaptive_main"]]
+        T = ad_main["seconds"]
+        row["T"] = T
+        row["adaptive"] = adaptive
+        ldr["adaptive"] = tonemap(main_ch["rgb"], exposure)
+
+        # AOVs for OIDN.
+        log("  aov (%d spp)" % args.aov_spp)
+        aov_exr = os.path.join(tmp, "aov.exr")
+        s = ct.render(write_variant(src, "aov", tmp), aov_exr, seed=1, spp=args.aov_spp)
+        aov = read_exr(aov_exr)
+        aov_seconds = s["wall_seconds"]
+        albedo, normal = aov["albedo"], aov["nn"]
+
+        # Path series at T (seeds 1..N); prefix averages give n*T.
+        path_scene = write_variant(src, "path", tmp)
+        acc, n_done, path_series, path_img, spp_total, path_seconds = None, 0, [], None, 0, 0.0
+        oidn_series = []
+        oidn_seconds = []
+        for i in range(args.series):
+            log("  path --time %.2f (seed %d)" % (T, i + 1))
+            exr = os.path.join(tmp, "path_%d.exr" % i)
+            s = ct.render(path_scene, exr, seed=i + 1, seconds=T)
+            img = read_exr(exr)["rgb"]
+            acc = img if acc is None else acc + img
+            n_done += 1
+            spp_total += s["spp"]
+            path_seconds += s["wall_seconds"]
+            if i == 0:
+                path_img, path_stats = img, s
+            if n_done & (n_done - 1) == 0:  # 1, 2, 4, 8, ...
+                avg = acc / n_done
+                path_series.append(dict(m(avg), seconds=path_seconds, spp=spp_total, renders=n_done))
+                dn, dt = denoise(avg, albedo, normal)
+                oidn_seconds.append(dt)
+                oidn_series.append(dict(m(dn), seconds=path_seconds + aov_seconds + dt, spp=spp_total, renders=n_done))
+        oidn_time = float(np.median(oidn_seconds))
+        row["aov"] = {"spp": args.aov_spp, "seconds": aov_seconds, "oidn_seconds": oidn_time}
+        row["path"] = dict(path_series[0], samples=path_stats["samples"])
+        row["path_series"] = path_series
+        row["path_oidn_series"] = oidn_series
+        ldr["path"] = tonemap(path_img, exposure)
+
+        # Path + OIDN at equal time: the path budget is what AOVs and denoising leave of T.
+        t_path = max(0.05, T - aov_seconds - oidn_time)
+        log("  path --time %.2f for OIDN" % t_path)
+        exr = os.path.join(tmp, "path_for_oidn.exr")
+        s = ct.render(path_scene, exr, seed=100, seconds=t_path)
+        dn, dt = denoise(read_exr(exr)["rgb"], albedo, normal)
+        row["path_oidn"] = dict(m(dn), seconds=s["wall_seconds"] + aov_seconds + dt, path_seconds=s["wall_seconds"],
+                                spp=s["spp"])
+        ldr["path_oidn"] = tonemap(dn, exposure)
+
+        # Mitsuba 3.
+        obstacle = mitsuba_obstacle(src) if not args.no_mitsuba else "--no-mitsuba"
+        if obstacle:
+            row["mitsuba"] = {"status": "not rendered: " + obstacle}
+        else:
+            mi_scene = write_variant(src, "mitsuba", tmp)
+            t_oidn = max(0.05, T - aov_seconds - oidn_time)
+            roles = sorted([("oidn", t_oidn)] + [("series", T * f) for f in args.mitsuba_times], key=lambda r: r[1])
+            targets = [t for _, t in roles]
+            log("  mitsuba llvm_ad_rgb, time targets %s" % ", ".join("%.1f" % t for t in targets))
+            try:
+                res = run_mitsuba(mi_scene, width, height, args.threads, targets, os.path.join(tmp, "mitsuba"),
+                                  args.mitsuba_pass_spp)
+                snaps = res["snapshots"]
+                series = [dict(m(sn["image"]), seconds=sn["seconds"], spp=sn["spp"], target=t)
+                          for (role, t), sn in zip(roles, snaps) if role == "series"]
+                eq_i = min((i for i, (role, t) in enumerate(roles) if role == "series"), key=lambda i: abs(roles[i][1] - T))
+                fo_i = next(i for i, (role, _) in enumerate(roles) if role == "oidn")
+                eq, fo = snaps[eq_i], snaps[fo_i]
+                dn, dt = denoise(fo["image"], albedo, normal)
+                row["mitsuba"] = dict(m(eq["image"]), status="ok", seconds=eq["seconds"], spp=eq["spp"],
+                                      seconds_per_spp=res["seconds_per_spp_calibration"])
+                row["mitsuba_oidn"] = dict(m(dn), seconds=fo["seconds"] + aov_seconds + dt, spp=fo["spp"],
+                                           note="covtrace's albedo/normal AOVs (same camera and scene)")
+                row["mitsuba_series"] = series
+                ldr["mitsuba"] = tonemap(eq["image"], exposure)
+                ldr["mitsuba_oidn"] = tonemap(dn, exposure)
+            except (RuntimeError, ValueError, StopIteration) as e:
+                row["mitsuba"] = {"status": "failed: %r" % e}
+
+        # Time to reach the adaptive relative MSE.
+        target = ad_main["rel_mse"]
+        match = {}
+        for name, pts in (("path", path_series), ("path_oidn", oidn_series), ("mitsuba", row.get("mitsuba_series"))):
+            if not pts:
+                continue
+            tr = time_to_reach([p["seconds"] for p in pts], [p["rel_mse"] for p in pts], target)
+            tr["ratio_to_adaptive"] = tr["seconds"] / T if tr["seconds"] else None
+            match[name] = tr
+        row["time_to_adaptive_rel_mse"] = match
+
+        # Pictures.
+        prefix = os.path.join(img_dir, cfg["name"])
+        files = {}
+        for k, v in ldr.items():
+            p = "%s_%s.png" % (prefix, k)
+            save_png(p, (v * 255 + 0.5).astype(np.uint8))
+            files[k] = os.path.relpath(p, out_dir)
+        dens, spp = main_ch["density"][..., 0], main_ch["spp"][..., 0]
+        hi = max(float(np.quantile(spp, 0.995)), float(np.quantile(dens, 0.995)), 1.0)
+        colormap_png(prefix + "_density.png", dens, "viridis", 0.1, hi, log=True)
+        colormap_png(prefix + "_spp.png", spp, "viridis", 0.1, hi, log=True)
+        files["density"] = os.path.relpath(prefix + "_density.png", out_dir)
+        files["spp"] = os.path.relpath(prefix + "_spp.png", out_dir)
+        row["colour_scale_log10_spp"] = [-1.0, math.log10(hi)]
+        filter_picture(prefix + "_filters.png", ldr["adaptive"], main_ch["filter.xx"][..., 0],
+                       main_ch["filter.xy"][..., 0], main_ch["filter.yy"][..., 0], max(6, width // 32))
+        files["filters"] = os.path.relpath(prefix + "_filters.png", out_dir)
+        error_plot(prefix + "_error.png", "%s (%dx%d): error versus time" % (cfg["name"], width, height), [
+            ("covtrace path", path_series, "o-"),
+            ("covtrace path + OIDN", oidn_series, "s-"),
+            ("Mitsuba 3 path", row.get("mitsuba_series"), "^-"),
+            ("covariance_adaptive", adaptive, "*-"),
+        ])
+        files["error_plot"] = os.path.relpath(prefix + "_error.png", out_dir)
+        insets = []
+        for j, box in enumerate(cfg["insets"]):
+            names, px = inset_pngs("%s_inset%d" % (prefix, j), ldr, box, 3)
+            insets.append({"box_pixels": px, "files": {k: os.path.relpath(v, out_dir) for k, v in names.items()}})
+        row["files"] = files
+        row["insets"] = insets
+    return row
+
+
+# ---------------------------------------------------------------- report
+
+def verdict(row):
+    """Per metric: where covariance_adaptive stands against the other methods at equal time."""
+    ad = row["adaptive"][row["adaptive_main"]]
+    lines = []
+    for other, label in (("path", "covtrace path"), ("path_oidn", "covtrace path + OIDN"), ("mitsuba", "Mitsuba 3 path"),
+                         ("mitsuba_oidn", "Mitsuba 3 path + OIDN")):
+        o = row.get(other)
+        if not o or "rel_mse" not in o:
+            continue
+        parts = []
+        for metric, better_low in (("rel_mse", True), ("flip", True), ("ssim", False)):
+            a, b = ad[metric], o[metric]
+            win = a < b if better_low else a > b
+            if metric == "ssim":
+                parts.append("SSIM %.4f vs %.4f (%s)" % (a, b, "adaptive better" if win else "adaptive worse"))
+            else:
+                ratio = b / a if a > 0 else float("inf")
+                parts.append("%s %.3g vs %.3g (%s, x%.2f)" % ("relMSE" if metric == "rel_mse" else "FLIP", a, b,
+                                                              "adaptive better" if win else "adaptive worse", ratio))
+        lines.append((label, "; ".join(parts)))
+    return ad, lines
+
+
+def write_report(results, out_dir):
+    esc = lambda s: str(s).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    h = ["<!doctype html><html><head><meta charset='utf-8'><title>covtrace equal-time evaluation</title><style>",
+         "body{font-family:sans-serif;max-width:1300px;margin:auto;font-size:14px}"
+         "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}"
+         "figure{display:inline-block;margin:4px;text-align:center}figcaption{font-size:12px}"
+         "img.px{image-rendering:pixelated}.note{background:#f6f6e8;padding:6px}",
+         "</style></head><body><h1>covtrace: covariance_adaptive at equal time</h1>"]
+    meta = results["meta"]
+    h.append("<p class='note'>%s</p>" % esc(meta["summary"]))
+    h.append("<p>Machine: %s cores, load average at the end %s; covtrace %s; Mitsuba %s; threads %d; scale %.2f of "
+             "the scenes' default resolution. Relative MSE = mean((a-r)^2/(r^2+0.01)) against the cached path-traced "
+             "reference (its own noise floor is given; subtract it for the error of the method alone). FLIP and SSIM on "
+             "the tone-mapped (clipped sRGB) images shown. Path images at n*T average n independent renders of T "
+             "each.</p>" % (meta["machine"]["cpus"], ", ".join("%.1f" % x for x in meta["load_average_at_end"]),
+                            esc(meta["covtrace_commit"][:10]), esc(meta["mitsuba"]), meta["threads"], meta["scale"]))
+    for row in results["scenes"]:
+        if "error" in row:
+            h.append("<h2>%s</h2><p>failed: %s</p>" % (esc(row["scene"]), esc(row["error"])))
+            continue
+        ad, lines = verdict(row)
+        h.append("<h2>%s (%s, %dx%d)</h2>" % (esc(row["scene"]), esc(row["file"]), row["width"], row["height"]))
+        ref = row["reference"]
+        h.append("<p>Equal time T = %.2f s (covariance_adaptive's wall time, budget %.2f s). Reference: %d spp "
+                 "(noise floor in relative MSE %.2e).</p>" % (row["T"], ad["budget"], ref["spp"], ref["floor"]))
+        h.append("<table><tr><th>method</th><th>seconds</th><th>spp</th><th>relMSE</th><th>relMSE - ref noise</th>"
+                 "<th>FLIP</th><th>SSIM</th></tr>")
+        for key, label in (("adaptive", "covariance_adaptive"), ("path", "covtrace path"), ("path_oidn", "covtrace path + OIDN"),
+                           ("mitsuba", "Mitsuba 3 path"), ("mitsuba_oidn", "Mitsuba 3 path + OIDN")):
+            e = ad if key == "adaptive" else row.get(key)
+            if not e or "rel_mse" not in e:
+                if e and "status" in e:
+                    h.append("<tr><td style='text-align:left'>%s</td><td colspan=6 style='text-align:left'>%s</td></tr>"
+                             % (label, esc(e["status"])))
+                continue
+            h.append("<tr><td style='text-align:left'>%s</td><td>%.2f</td><td>%s</td><td>%.3e</td><td>%.3e</td><td>%.4f</td>"
+                     "<td>%.4f</td></tr>" % (label, e["seconds"], e.get("spp", "-"), e["rel_mse"],
+                                             e["rel_mse_minus_ref_noise"], e["flip"], e["ssim"]))
+        h.append("</table>")
+        h.append("<p><b>Time to reach the adaptive relative MSE</b> (%.3e): " % ad["rel_mse"])
+        parts = ["%s: %s" % (k, match_text(v)) for k, v in row["time_to_adaptive_rel_mse"].items()]
+        h.append("; ".join(parts) + ".</p>")
+        if ad.get("covariance_and_reconstruction_share") is not None:
+            h.append("<p>Covariance tracing + reconstruction: %.1f %% of the adaptive render (phases: %s).</p>" % (
+                100 * ad["covariance_and_reconstruction_share"],
+                esc(", ".join("%s %.2f s" % kv for kv in ad["phases"].items()))))
+        else:
+            h.append("<p>The adaptive render's stats give no phase timings.</p>")
+        h.append("<ul>" + "".join("<li>vs %s: %s</li>" % (esc(a), esc(b)) for a, b in lines) + "</ul>")
+        f = row["files"]
+        h.append("<div>")
+        for k, label in (("reference", "reference"), ("adaptive", "covariance_adaptive"), ("path", "path"),
+                         ("path_oidn", "path + OIDN"), ("mitsuba", "Mitsuba 3"), ("mitsuba_oidn", "Mitsuba 3 + OIDN")):
+            if k in f:
+                h.append("<figure><img src='%s'><figcaption>%s</figcaption></figure>" % (f[k], label))
+        h.append("</div><div>")
+        for inset in row["insets"]:
+            for k, p in inset["files"].items():
+                h.append("<figure><img class='px' src='%s'><figcaption>%s</figcaption></figure>" % (p, esc(k)))
+            h.append("<br>")
+        h.append("</div><div>")
+        for k, label in (("density", "predicted density (eq. 5.6), log"), ("spp", "samples taken, log (same scale)"),
+                         ("filters", "reconstruction filters (1&sigma; ellipses)")):
+            h.append("<figure><img src='%s'><figcaption>%s</figcaption></figure>" % (f[k], label))
+        h.append("</div><img src='%s'>" % f["error_plot"])
+    h.append("</body></html>")
+    with open(os.path.join(out_dir, "report.html"), "w") as fh:
+        fh.write("\n".join(h))
+
+
+def match_text(v):
+    """How a method's time to reach the adaptive error reads."""
+    if v.get("seconds") is None:
+        return "never on its fitted curve (slope %.2f)" % v["fit_slope"]
+    r = v["ratio_to_adaptive"]
+    if v["where"] == "inside":
+        return "%.2fx T (interpolated)" % r
+    if v["where"] == "above":
+        return "below its shortest render: < 1x T (power-law estimate %.2fx)" % r
+    return "%.2fx T (extrapolated beyond its longest render, slope %.2f)" % (r, v["fit_slope"])
+
+
+def summary(results):
+    parts = []
+    for row in results:
+        if "error" in row:
+            continue
+        ad, _ = verdict(row)
+        t = row["time_to_adaptive_rel_mse"].get("path", {})
+        po = row.get("path_oidn", {})
+        parts.append("%s: time path needs to reach the adaptive relMSE: %s; vs path+OIDN at equal time relMSE %.3g vs "
+                     "%.3g, FLIP %.3f vs %.3f, SSIM %.3f vs %.3f" % (
+                         row["scene"], match_text(t) if t else "n/a",
+                         ad["rel_mse"], po.get("rel_mse", float("nan")), ad["flip"], po.get("flip", float("nan")),
+                         ad["ssim"], po.get("ssim", float("nan"))))
+    return ". ".join(parts) + "."
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--binary", help="covtrace binary (default: a private copy of $CARGO_TARGET_DIR/release/covtrace)")
+    ap.add_argument("--scenes", default="", help="comma-separated subset of: " + ", ".join(s["name"] for s in SCENES))
+    ap.add_argument("--required-only", action="store_true", help="only the scenes issue 6 requires (snooker, helicopter)")
+    ap.add_argument("--quick", action="store_true", help="smoke run: quarter resolution, short budgets, short series")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--scale", type=float, default=None, help="resolution scale (0.5; --quick 0.25)")
+    ap.add_argument("--budget-factor", type=float, default=1.0, help="multiplies every adaptive budget")
+    ap.add_argument("--ref-factor", type=float, default=1.0, help="multiplies every reference spp")
+    ap.add_argument("--ref-chunk", type=int, default=512, help="spp per cached reference chunk")
+    ap.add_argument("--series", type=int, default=8, help="path renders of T each (averages of 1, 2, 4, ... of them)")
+    ap.add_argument("--adaptive-budgets", default="0.5,1,2", help="factors of the main budget for the adaptive curve")
+    ap.add_argument("--mitsuba-times", default="0.5,1,2,4", help="factors of T for the Mitsuba series")
+    ap.add_argument("--mitsuba-pass-spp", type=int, default=32)
+    ap.add_argument("--aov-spp", type=int, default=16)
+    ap.add_argument("--no-mitsuba", action="store_true")
+    ap.add_argument("--reference-only", action="store_true", help="only fill the reference cache")
+    ap.add_argument("--out", help="output folder (default: bench/equal_time, or /tmp/covtrace-equal-time-quick with --quick)")
+    args = ap.parse_args()
+    if args.quick:
+        args.scale = args.scale or 0.25
+        args.budget_factor *= 0.5
+        args.ref_factor *= 0.25
+        args.series = min(args.series, 2)
+        args.adaptive_budgets = "1"
+        args.mitsuba_times = "1"
+        args.ref_chunk = min(args.ref_chunk, 256)
+    args.scale = args.scale or 0.5
+    args.adaptive_budgets = [float(x) for x in args.adaptive_budgets.split(",")]
+    if 1.0 not in args.adaptive_budgets:
+        args.adaptive_budgets.append(1.0)
+    args.mitsuba_times = [float(x) for x in args.mitsuba_times.split(",")]
+    if 1.0 not in args.mitsuba_times:
+        args.mitsuba_times.append(1.0)
+    out_dir = args.out or ("/tmp/covtrace-equal-time-quick" if args.quick else HERE)
+    os.makedirs(out_dir, exist_ok=True)
+
+    private = None
+    if not args.binary:
+        src = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(REPO, "target")), "release", "covtrace")
+        if not os.path.isfile(src):
+            sys.exit("%s not found: cargo build --release -p covtrace-cli (or pass --binary)" % src)
+        fd, private = tempfile.mkstemp(prefix="covtrace-equal-time-bin-")
+        os.close(fd)
+        shutil.copy2(src, private)
+        args.binary = private
+    import mitsuba as mi
+
+    mi.set_variant("scalar_rgb")
+    wanted = set(filter(None, args.scenes.split(",")))
+    t_start = time.time()
+    log = lambda s: print("[%6.0fs] %s" % (time.time() - t_start, s), flush=True)
+    rows = []
+    try:
+        for cfg in SCENES:
+            if (wanted and cfg["name"] not in wanted) or (args.required_only and not cfg["required"]):
+                continue
+            try:
+                rows.append(run_scene(cfg, args, out_dir, log))
+            except (RuntimeError, OSError, KeyError, ValueError, StopIteration) as e:
+                import traceback
+
+                traceback.print_exc()
+                log("  %s failed: %r" % (cfg["name"], e))
+                rows.append({"scene": cfg["name"], "file": cfg["file"], "error": repr(e)})
+    finally:
+        if private:
+            os.remove(private)
+    commit = subprocess.run(["git", "-C", REPO, "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    meta = {
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
+        "load_average_at_end": os.getloadavg(),
+        "mitsuba": mi.__version__,
+        "covtrace_commit": commit,
+        "threads": args.threads,
+        "scale": args.scale,
+        "quick": args.quick,
+        "settings": {k: v for k, v in vars(args).items() if k != "binary"},
+        "rel_mse": "mean((a-r)^2/(r^2+%g)) over pixels and RGB against the reference r" % REL_EPS,
+        "flip_ssim": "on the tone-mapped images (exposure: 0.9 at the reference's 99th luminance percentile, clip, sRGB)",
+        "wall_seconds": "covtrace: --json wall_seconds (scene loading excluded); Mitsuba: mi.render + numpy copy after a warm-up",
+        "run_seconds": time.time() - t_start,
+    }
+    if args.reference_only:
+        print(json.dumps(rows, indent=1))
+        return
+    meta["summary"] = summary(rows)
+    results = {"meta": meta, "scenes": rows}
+    with open(os.path.join(out_dir, "results.json"), "w") as f:
+        json.dump(results, f, indent=1)
+    write_report(results, out_dir)
+    log("wrote %s/results.json and report.html" % out_dir)
+    print(meta["summary"])
+
+
+if __name__ == "__main__":
+    main()
