@@ -327,6 +327,16 @@ fn probe_json_and_png_outputs() {
     };
     assert_eq!(diff(1, 0.02), 0, "the (y,φ) panels differ");
     assert!(diff(4, 0.1) > 1000, "the (x,t) panels do not differ: {}", diff(4, 0.1));
-    // The ellipse colours are checked on the library's image (probe::picture tests): in this decoded PNG
-    // no red pixel was found at the deadline (not explained yet, see docs/probe.md).
+    // The measured (red) and predicted (green) ellipses: the decoded PNG holds sRGB codes (`srgb` set), so
+    // the linear 0.1 of the ellipse colours reads as its 8-bit sRGB code.
+    assert!(img.srgb);
+    let low = covtrace::film::image_io::encode_srgb8(0.1) as f32 / 255.0;
+    let is = |c: &[f32], rgb: [f32; 3]| c.iter().zip(rgb).all(|(&a, b)| (a - b).abs() < 1e-6);
+    let count = |im: &covtrace::film::Image, rgb: [f32; 3]| {
+        (0..im.height).flat_map(|y| (0..im.width).map(move |x| (x, y))).filter(|&(x, y)| is(im.pixel(x, y), rgb)).count()
+    };
+    let (red, green) = ([1.0, low, low], [low, 1.0, low]);
+    assert!(count(&img, red) > 100, "measured ellipses: {} red pixels", count(&img, red));
+    assert!(count(&img, green) > 100, "predicted ellipses: {} green pixels", count(&img, green));
+    assert!(count(&img0, red) > 100 && count(&img0, green) == 0, "--paths 0 draws no prediction");
 }
