@@ -15,12 +15,22 @@ use crate::textures::ColorParam;
 use std::sync::Arc;
 
 pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Bsdf>> {
+    let (eta, specular_reflectance, specular_transmittance) = load_smooth_interface(node, loader)?;
+    Ok(Arc::new(Dielectric { eta, specular_reflectance, specular_transmittance }))
+}
+
+/// The parameters shared by `dielectric` and `thindielectric`: η = `int_ior`/`ext_ior` and the two
+/// optional specular scales.
+pub(crate) fn load_smooth_interface<L: PluginLoader + ?Sized>(
+    node: &Node,
+    loader: &mut L,
+) -> Result<(f32, Option<ColorParam>, Option<ColorParam>)> {
     let int_ior = ior_param(node, "int_ior", "bk7")?;
     let ext_ior = ior_param(node, "ext_ior", "air")?;
     let specular_reflectance = loader.color_param(node, "specular_reflectance", None)?;
     let specular_transmittance = loader.color_param(node, "specular_transmittance", None)?;
     node.check_all_used(&["int_ior", "ext_ior", "specular_reflectance", "specular_transmittance"])?;
-    Ok(Arc::new(Dielectric { eta: int_ior / ext_ior, specular_reflectance, specular_transmittance }))
+    Ok((int_ior / ext_ior, specular_reflectance, specular_transmittance))
 }
 
 #[derive(Debug)]

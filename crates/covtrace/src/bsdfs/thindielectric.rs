@@ -2,9 +2,8 @@
 //! reflections summed in closed form, no refraction offset: transmitted light continues along
 //! -wi), two-sided. Parameters: `int_ior` ("bk7"), `ext_ior` ("air"), `specular_reflectance`,
 //! `specular_transmittance` (color or texture, 1).
-use super::dielectric::opt_eval;
+use super::dielectric::{load_smooth_interface, opt_eval};
 use super::fresnel::{fresnel_dielectric, reflect};
-use super::ior::ior_param;
 use super::{Bsdf, BsdfFlags, BsdfSample, LobeSpectrum, TransportMode};
 use crate::error::Result;
 use crate::geometry::SurfaceInteraction;
@@ -15,12 +14,8 @@ use crate::textures::ColorParam;
 use std::sync::Arc;
 
 pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Bsdf>> {
-    let int_ior = ior_param(node, "int_ior", "bk7")?;
-    let ext_ior = ior_param(node, "ext_ior", "air")?;
-    let specular_reflectance = loader.color_param(node, "specular_reflectance", None)?;
-    let specular_transmittance = loader.color_param(node, "specular_transmittance", None)?;
-    node.check_all_used(&["int_ior", "ext_ior", "specular_reflectance", "specular_transmittance"])?;
-    Ok(Arc::new(ThinDielectric { eta: int_ior / ext_ior, specular_reflectance, specular_transmittance }))
+    let (eta, specular_reflectance, specular_transmittance) = load_smooth_interface(node, loader)?;
+    Ok(Arc::new(ThinDielectric { eta, specular_reflectance, specular_transmittance }))
 }
 
 #[derive(Debug)]

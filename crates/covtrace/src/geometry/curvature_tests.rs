@@ -2,7 +2,7 @@
 //! (a sphere under a non-uniform scale), a cylinder, a saddle, a plane, and the Stanford bunny.
 use super::*;
 use crate::math::vec3;
-use crate::shapes::test_util::shared_file;
+use crate::shapes::test_util::{octahedron_sphere, shared_file};
 use std::f64::consts::PI;
 
 type K2 = [[f64; 2]; 2];
@@ -49,29 +49,6 @@ fn uv_sphere(r: f32, rings: u32, segments: u32) -> Mesh {
         }
     }
     let normals = pos.iter().map(|p| p.normalize()).collect();
-    Mesh { positions: pos, normals, indices: tris, ..Default::default() }
-}
-
-/// Unit sphere by subdividing an octahedron `levels` times, normals exact.
-fn octa_sphere(levels: u32) -> Mesh {
-    let mut pos = vec![Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z];
-    let mut tris: Vec<[u32; 3]> = vec![[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
-    for _ in 0..levels {
-        let mut mid = std::collections::HashMap::new();
-        let mut next = Vec::new();
-        let mut m = |a: u32, b: u32, pos: &mut Vec<Vec3>| {
-            *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                pos.push(((pos[a as usize] + pos[b as usize]) * 0.5).normalize());
-                pos.len() as u32 - 1
-            })
-        };
-        for [a, b, c] in tris {
-            let (ab, bc, ca) = (m(a, b, &mut pos), m(b, c, &mut pos), m(c, a, &mut pos));
-            next.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
-        }
-        tris = next;
-    }
-    let normals = pos.clone();
     Mesh { positions: pos, normals, indices: tris, ..Default::default() }
 }
 
@@ -224,7 +201,7 @@ fn mesh_curvature_follows_flip_normals_and_transforms() {
         ellipsoid_exact(axes, &local)
     };
     let to_world = rot.compose(&place);
-    let mesh = || octa_sphere(6);
+    let mesh = || octahedron_sphere(6);
     let baked = build(vec![desc(mesh(), to_world)]);
     let grouped = Geometry::build(
         vec![desc(mesh(), Transform::IDENTITY)],

@@ -1,6 +1,6 @@
 use super::*;
 use crate::math::{vec3, warp};
-use crate::shapes::test_util::shared_file;
+use crate::shapes::test_util::{octahedron_sphere, shared_file};
 use std::f32::consts::PI;
 
 thread_local! {
@@ -111,34 +111,9 @@ fn bunny_vs_brute_force() {
     assert!(hits > 100, "the test aims at the model: {hits} hits");
 }
 
-/// A closed icosphere-like mesh: an octahedron subdivided `levels` times, projected to the unit
-/// sphere (shared vertices deduplicated so edges are exactly shared).
-fn closed_sphere(levels: u32) -> Mesh {
-    let mut pos = vec![Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z];
-    let mut tris: Vec<[u32; 3]> =
-        vec![[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
-    for _ in 0..levels {
-        let mut mid = std::collections::HashMap::new();
-        let mut next = Vec::new();
-        let mut m = |a: u32, b: u32, pos: &mut Vec<Vec3>| {
-            *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
-                pos.push(((pos[a as usize] + pos[b as usize]) * 0.5).normalize());
-                pos.len() as u32 - 1
-            })
-        };
-        for [a, b, c] in tris {
-            let (ab, bc, ca) = (m(a, b, &mut pos), m(b, c, &mut pos), m(c, a, &mut pos));
-            next.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
-        }
-        tris = next;
-    }
-    let normals = pos.clone();
-    Mesh { positions: pos, normals, indices: tris, ..Default::default() }
-}
-
 #[test]
 fn closed_mesh_is_watertight_at_vertices_and_edges() {
-    let m = closed_sphere(4);
+    let m = octahedron_sphere(4);
     let shift = vec3(0.3, -0.2, 0.1);
     let g = Geometry::build(vec![desc(ShapeKind::Mesh(Arc::new(m.clone())), Transform::translate([0.3, -0.2, 0.1]))], vec![], vec![], (0.0, 1.0));
     let mut rng = Rng(3);
@@ -347,7 +322,7 @@ fn area_sampling_and_surface_derivatives() {
 fn curvature_of_sphere_and_smooth_mesh() {
     let shapes = vec![
         desc(ShapeKind::Sphere { center: Vec3::ZERO, radius: 2.0 }, Transform::IDENTITY),
-        desc(ShapeKind::Mesh(Arc::new(closed_sphere(3))), Transform::translate([10.0, 0.0, 0.0])),
+        desc(ShapeKind::Mesh(Arc::new(octahedron_sphere(3))), Transform::translate([10.0, 0.0, 0.0])),
         ShapeDesc { flip_normals: true, ..desc(ShapeKind::Sphere { center: vec3(0.0, 10.0, 0.0), radius: 1.0 }, Transform::IDENTITY) },
     ];
     let g = Geometry::build(shapes, vec![], vec![], (0.0, 1.0));
@@ -362,7 +337,7 @@ fn curvature_of_sphere_and_smooth_mesh() {
     assert!((si.ng + Vec3::Z).length() < 1e-5, "flip_normals points inward");
     assert!((si.dn_du + si.dp_du).length() < 1e-5);
     // Mesh: finite differences of the interpolated, normalised vertex normal over uv.
-    let m = closed_sphere(3);
+    let m = octahedron_sphere(3);
     for k in 0..20 {
         let (x, y) = (0.1 + 0.03 * k as f32, 0.2 - 0.02 * k as f32);
         let r = Ray::new(vec3(10.0 + x, y, 10.0), -Vec3::Z, 0.0);
@@ -381,7 +356,7 @@ fn curvature_of_sphere_and_smooth_mesh() {
         assert!((fd_v - si.dn_dv).length() < 1e-2 * fd_v.length().max(1e-3));
         assert!(si.dn_du.length() > 0.0, "smooth normals curve");
     }
-    let flat = ShapeDesc { face_normals: true, ..mesh_desc(closed_sphere(2)) };
+    let flat = ShapeDesc { face_normals: true, ..mesh_desc(octahedron_sphere(2)) };
     let g = Geometry::build(vec![flat], vec![], vec![], (0.0, 1.0));
     let r = Ray::new(vec3(0.1, 0.2, 10.0), -Vec3::Z, 0.0);
     let si = g.interaction(&r, &g.intersect(&r).unwrap());

@@ -175,6 +175,32 @@ pub(crate) mod test_util {
         }
     }
 
+    /// Unit sphere: an octahedron subdivided `levels` times and projected onto the sphere, shared
+    /// vertices deduplicated (edges exactly shared), normals exact.
+    pub fn octahedron_sphere(levels: u32) -> crate::geometry::Mesh {
+        use crate::math::Vec3;
+        let mut pos = vec![Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z];
+        let mut tris: Vec<[u32; 3]> =
+            vec![[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
+        for _ in 0..levels {
+            let mut mid = std::collections::HashMap::new();
+            let mut next = Vec::new();
+            let mut m = |a: u32, b: u32, pos: &mut Vec<Vec3>| {
+                *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                    pos.push(((pos[a as usize] + pos[b as usize]) * 0.5).normalize());
+                    pos.len() as u32 - 1
+                })
+            };
+            for [a, b, c] in tris {
+                let (ab, bc, ca) = (m(a, b, &mut pos), m(b, c, &mut pos), m(c, a, &mut pos));
+                next.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+            }
+            tris = next;
+        }
+        let normals = pos.clone();
+        crate::geometry::Mesh { positions: pos, normals, indices: tris, ..Default::default() }
+    }
+
     pub fn loc() -> SourceLoc {
         SourceLoc { file: Arc::new(PathBuf::from("/tmp/test.xml")), line: 7, col: 3 }
     }
