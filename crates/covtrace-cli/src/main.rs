@@ -48,12 +48,14 @@ fn render(a: &RenderArgs) -> Result<(), String> {
     let res = scene.integrator.render(&scene, &opts, &bar).map_err(|e| e.to_string())?;
     covtrace::film::image_io::write_image_as(&out, &res.image, scene.film.component_format).map_err(|e| e.to_string())?;
     if !a.quiet {
+        let uniform = res.samples == res.spp as u64 * res.image.width as u64 * res.image.height as u64;
+        let spp = if uniform { format!("{} spp", res.spp) } else { format!("{:.2} spp mean", res.spp_mean()) };
         eprintln!(
-            "covtrace: wrote {} ({}x{}, {} spp, {:.2} s, {:.2} Msamples/s, {} rejected samples)",
+            "covtrace: wrote {} ({}x{}, {}, {:.2} s, {:.2} Msamples/s, {} rejected samples)",
             out.display(),
             res.image.width,
             res.image.height,
-            res.spp,
+            spp,
             res.seconds,
             res.samples as f64 / res.seconds.max(1e-9) / 1e6,
             res.rejected
@@ -66,7 +68,9 @@ fn render(a: &RenderArgs) -> Result<(), String> {
             "width": res.image.width,
             "height": res.image.height,
             "spp": res.spp,
+            "spp_mean": res.spp_mean(),
             "wall_seconds": res.seconds,
+            "phases": res.phases.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect::<serde_json::Map<_, _>>(),
             "load_seconds": scene.load_seconds,
             "samples": res.samples,
             "rays": res.rays,

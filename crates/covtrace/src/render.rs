@@ -111,6 +111,7 @@ pub fn render_sampling(
         rays,
         samples: pixels * done_spp as u64,
         rejected: film.rejected_samples(),
+        phases: Vec::new(),
     })
 }
 

@@ -51,13 +51,24 @@ impl Progress for NoProgress {
 #[derive(Clone, Debug)]
 pub struct RenderResult {
     pub image: Image,
-    /// Samples per pixel reached.
+    /// Samples per pixel reached; for integrators with per-pixel counts (`covariance_adaptive`) the
+    /// mean rounded to an integer (the exact mean is [`RenderResult::spp_mean`]).
     pub spp: u32,
     pub seconds: f64,
     pub rays: u64,
     pub samples: u64,
     /// Samples rejected for NaN / Inf values (never written to the film).
     pub rejected: u64,
+    /// Named phases and their wall seconds, for integrators with several (e.g. `covariance_adaptive`:
+    /// grid, covariance buffer, sampling, reconstruction); empty otherwise.
+    pub phases: Vec<(&'static str, f64)>,
+}
+
+impl RenderResult {
+    /// Mean samples per pixel (`spp` is that mean rounded for integrators with per-pixel counts).
+    pub fn spp_mean(&self) -> f64 {
+        self.samples as f64 / (self.image.width as f64 * self.image.height as f64).max(1.0)
+    }
 }
 
 pub trait Integrator: Send + Sync + std::fmt::Debug {

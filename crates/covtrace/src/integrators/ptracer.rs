@@ -353,6 +353,7 @@ impl Integrator for PTracer {
             rays,
             samples: pixels as u64 * done_spp as u64,
             rejected,
+            phases: Vec::new(),
         })
     }
 }

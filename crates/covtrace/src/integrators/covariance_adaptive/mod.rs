@@ -26,6 +26,7 @@ use crate::scene::props::Node;
 use crate::scene::Scene;
 use gather::FILTER_REACH;
 use sampling::{reconstruct_image, sample_radiance, AdaptiveSettings, PixelPlan};
+use rayon::prelude::*;
 use std::time::Instant;
 
 #[derive(Debug)]
@@ -80,36 +81,46 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32) -> 
 impl CovarianceAdaptive {
     /// The covariance buffer of `scene` with this integrator's settings.
     pub fn covariance_buffer(&self, scene: &Scene, opts: &RenderOptions, progress: &dyn Progress) -> Result<CovarianceBuffer> {
+        Ok(self.timed_covariance_buffer(scene, opts, progress)?.0)
+    }
+
+    /// [`Self::covariance_buffer`] and the seconds spent building the occlusion grid and tracing.
+    pub fn timed_covariance_buffer(&self, scene: &Scene, opts: &RenderOptions, progress: &dyn Progress) -> Result<(CovarianceBuffer, f64, f64)> {
         let seed = opts.seed;
+        let t0 = Instant::now();
         let grid = match self.grid {
             Some(kind) => Some(build_occlusion_grid(scene, kind, self.grid_resolution, seed)?),
             None => None,
         };
+        let grid_seconds = t0.elapsed().as_secs_f64();
         let occlusion: &dyn OcclusionField = match &grid {
             Some(g) => g,
             None => &NoOcclusion,
         };
         let tracer = TracerOptions { max_depth: self.max_depth, ..TracerOptions::default() };
         let bopts = SceneBufferOptions { paths: self.covariance_paths, seed, threads: opts.threads, tracer };
-        trace_scene(scene, occlusion, &bopts, progress)
+        let t1 = Instant::now();
+        let buffer = trace_scene(scene, occlusion, &bopts, progress)?;
+        Ok((buffer, grid_seconds, t1.elapsed().as_secs_f64()))
     }
 
     /// Per-pixel density (eq. 5.6) and filter (eqs. 5.7–5.8) from the covariance buffer.
     pub fn plans(&self, scene: &Scene, buffer: &CovarianceBuffer) -> Vec<PixelPlan> {
         let max_std = self.max_filter_radius / FILTER_REACH;
         let frame = LocalFrame::from_z([0.0, 0.0, 1.0]);
-        let mut plans = Vec::with_capacity(buffer.pixels.len());
-        for y in 0..buffer.height {
-            for x in 0..buffer.width {
-                let px = [buffer.offset[0] + x, buffer.offset[1] + y];
-                let density = match (buffer.at(x, y).cov5(), sample_space_of(scene, px)) {
-                    (Some(m), Some(ss)) => sampling_rate(&ss.to_samples(&Covariance::from_matrix(m, frame)), self.k),
-                    _ => self.min_spp as f64,
-                };
-                plans.push(PixelPlan { density, filter: GaussianFilter::new(&buffer.cov2(x, y), max_std) });
-            }
-        }
-        plans
+        (0..buffer.height)
+            .into_par_iter()
+            .flat_map_iter(|y| {
+                (0..buffer.width).map(move |x| {
+                    let px = [buffer.offset[0] + x, buffer.offset[1] + y];
+                    let density = match (buffer.at(x, y).cov5(), sample_space_of(scene, px)) {
+                        (Some(m), Some(ss)) => sampling_rate(&ss.to_samples(&Covariance::from_matrix(m, frame)), self.k),
+                        _ => self.min_spp as f64,
+                    };
+                    PixelPlan { density, filter: GaussianFilter::new(&buffer.cov2(x, y), max_std) }
+                })
+            })
+            .collect()
     }
 }
 
@@ -119,8 +130,7 @@ impl Integrator for CovarianceAdaptive {
         if opts.spp == Some(0) {
             return Err(Error::new("spp must be at least 1"));
         }
-        let buffer = self.covariance_buffer(scene, opts, &NoProgress)?;
-        let plans = self.plans(scene, &buffer);
+        let (buffer, grid_seconds, trace_seconds) = self.timed_covariance_buffer(scene, opts, &NoProgress)?;
         let settings = AdaptiveSettings {
             min_spp: self.min_spp.min(opts.spp.unwrap_or(u32::MAX)),
             max_spp: opts.spp.unwrap_or(self.max_spp),
@@ -128,10 +138,16 @@ impl Integrator for CovarianceAdaptive {
         };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(scene.sampler.seed().wrapping_add(opts.seed));
-        let (samples, image) = crate::render::with_threads(opts.threads, || {
+        let (plans, plan_seconds, samples, image, sampling_seconds, reconstruction_seconds) = crate::render::with_threads(opts.threads, || {
+            let t = Instant::now();
+            let plans = self.plans(scene, &buffer);
+            let plan_seconds = t.elapsed().as_secs_f64();
+            let t = Instant::now();
             let samples = sample_radiance(scene, &*self.inner, &plans, &settings, opts, &sampler, progress, start);
+            let sampling_seconds = t.elapsed().as_secs_f64();
+            let t = Instant::now();
             let image = reconstruct_image(&samples, &plans, &settings);
-            (samples, image)
+            (plans, plan_seconds, samples, image, sampling_seconds, t.elapsed().as_secs_f64())
         })?;
         let film = scene.film.fresh(AOV_NAMES.iter().map(|s| s.to_string()).collect());
         let rgba: Vec<[f32; 4]> = image.iter().map(|c| [c.r, c.g, c.b, 1.0]).collect();
@@ -151,6 +167,13 @@ impl Integrator for CovarianceAdaptive {
             rays: samples.rays + buffer.stats.contributions,
             samples: total,
             rejected: samples.rejected,
+            phases: vec![
+                ("grid", grid_seconds),
+                ("covariance", trace_seconds),
+                ("plan", plan_seconds),
+                ("sampling", sampling_seconds),
+                ("reconstruction", reconstruction_seconds),
+            ],
         })
     }
 }
