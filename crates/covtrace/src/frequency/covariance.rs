@@ -155,25 +155,96 @@ impl Covariance {
     /// rescaling rows) keeps the principal directions: the spectrum of a point light seen at distance `d`
     /// is the line `Ω_θ = −d Ω_x`, and that direction (the depth) must survive the bound.
     pub fn bound(&mut self) {
-        for i in 0..5 {
-            for j in 0..5 {
-                if !self.m[i][j].is_finite() {
-                    self.m[i][j] = if i == j { MAX_VARIANCE } else { 0.0 };
+        if !self.m.iter().flatten().all(|v| v.is_finite()) {
+            for i in 0..5 {
+                for j in 0..5 {
+                    if !self.m[i][j].is_finite() {
+                        self.m[i][j] = if i == j { MAX_VARIANCE } else { 0.0 };
+                    }
                 }
             }
         }
+        self.tidy();
+        // λ_max ≤ trace and λ_max ≤ the largest Gershgorin row bound: the eigen-decomposition is only
+        // needed when both exceed the bound (it then decides whether anything is clamped).
+        if linalg::trace(&self.m) > MAX_VARIANCE && gershgorin_max(&self.m) > MAX_VARIANCE {
+            let (l, v) = linalg::sym_eigen(&self.m);
+            if l[0] > MAX_VARIANCE {
+                self.m = linalg::from_eigen(&l, &v, |x| x.clamp(0.0, MAX_VARIANCE));
+            }
+        }
+    }
+
+    /// The part of [`Covariance::bound`] that removes round-off: negative diagonal entries → 0, symmetrised.
+    /// Enough after an orthogonal change of frame, which keeps the eigenvalues (so a bounded input stays
+    /// bounded) and cannot create non-finite entries.
+    #[inline]
+    fn tidy(&mut self) {
         for i in 0..5 {
             if self.m[i][i] < 0.0 {
                 self.m[i][i] = 0.0;
             }
         }
         linalg::symmetrize(&mut self.m);
-        if linalg::trace(&self.m) > MAX_VARIANCE {
-            let (l, v) = linalg::sym_eigen(&self.m);
-            if l[0] > MAX_VARIANCE {
-                self.m = linalg::from_eigen(&l, &v, |x| x.clamp(0.0, MAX_VARIANCE));
+    }
+
+    /// `Σ' = AᵀΣA` for the shear `A = I + Σₖ sₖ e_{pₖ} e_{qₖ}ᵀ` (`A[p][q] = s`), when no `q` is also a
+    /// `p` (then the terms commute and `A` is their product): the congruence as in-place column updates
+    /// (`ΣA`: column q += s·column p) then row updates (row q += s·row p), then [`Covariance::bound`].
+    /// Equal to [`Covariance::apply_primal`] with that `A` up to rounding; travel, curvature and motion
+    /// are such shears.
+    #[inline]
+    pub fn apply_shear(&mut self, terms: &[(usize, usize, f64)]) {
+        debug_assert!(terms.iter().all(|&(_, q, _)| terms.iter().all(|&(p, _, _)| p != q)));
+        let m = &mut self.m;
+        for &(p, q, s) in terms {
+            for row in m.iter_mut() {
+                row[q] += s * row[p];
             }
         }
+        for &(p, q, s) in terms {
+            let rp = m[p];
+            for j in 0..5 {
+                m[q][j] += s * rp[j];
+            }
+        }
+        self.bound();
+    }
+
+    /// `Σ' = AᵀΣA` for the diagonal `A = I` except `A[k][k] = a` for each `(k, a)` (axes scaled): rows
+    /// and columns `k` times `a`, then [`Covariance::bound`].
+    #[inline]
+    pub fn scale_axes(&mut self, axes: &[(usize, f64)]) {
+        for &(k, a) in axes {
+            for j in 0..5 {
+                self.m[k][j] *= a;
+            }
+            for i in 0..5 {
+                self.m[i][k] *= a;
+            }
+        }
+        self.bound();
+    }
+
+    /// `Σ' = AᵀΣA` for the rotation by the angle of cosine `c` and sine `s` in the planes `(X, Y)` and
+    /// `(U, V)` (the matrix of [`Covariance::rotate_frame`]), in place. Orthogonal: eigenvalues are kept,
+    /// so only round-off is removed afterwards.
+    #[inline]
+    pub(crate) fn rotate_pairs(&mut self, c: f64, s: f64) {
+        let m = &mut self.m;
+        for (p, q) in [(X, Y), (U, V)] {
+            for row in m.iter_mut() {
+                let (a, b) = (row[p], row[q]);
+                row[p] = c * a + s * b;
+                row[q] = c * b - s * a;
+            }
+            let (rp, rq) = (m[p], m[q]);
+            for j in 0..5 {
+                m[p][j] = c * rp[j] + s * rq[j];
+                m[q][j] = c * rq[j] - s * rp[j];
+            }
+        }
+        self.tidy();
     }
 
     /// Linear operator with primal form `l'(δr) = l(A δr)`: `Σ' = Aᵀ Σ A` (TRAP 1, see module doc).
@@ -293,6 +364,22 @@ impl Covariance {
         }
         out
     }
+}
+
+/// Largest Gershgorin row bound `max_i (m_ii + Σ_{j≠i} |m_ij|)`, an upper bound of the largest eigenvalue.
+#[inline]
+fn gershgorin_max(m: &Mat5) -> f64 {
+    let mut g = f64::NEG_INFINITY;
+    for (i, row) in m.iter().enumerate() {
+        let mut r = row[i];
+        for (j, v) in row.iter().enumerate() {
+            if j != i {
+                r += v.abs();
+            }
+        }
+        g = g.max(r);
+    }
+    g
 }
 
 /// Monte Carlo estimate of a covariance from several light paths reaching the same place in the same

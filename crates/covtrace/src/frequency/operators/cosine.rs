@@ -1,7 +1,6 @@
 //! Cosine (foreshortening) term (§3.3.4.4).
 use super::window_variance;
 use crate::frequency::covariance::{Covariance, U, V};
-use crate::frequency::linalg;
 use std::f64::consts::PI;
 
 impl Covariance {
@@ -17,9 +16,9 @@ impl Covariance {
         let theta = cos_theta_in.abs().min(1.0).acos();
         let to_horizon = (0.5 * PI - theta).max(0.0);
         let base = 1.0 / (4.0 * PI * PI);
-        let mut s = linalg::zero::<5>();
-        s[U][U] = base + window_variance(to_horizon.tan().max(to_horizon));
-        s[V][V] = base;
-        self.convolve(&s);
+        // Σ_B has only the two angular diagonal entries: added in place.
+        self.m[U][U] += base + window_variance(to_horizon.tan().max(to_horizon));
+        self.m[V][V] += base;
+        self.bound();
     }
 }

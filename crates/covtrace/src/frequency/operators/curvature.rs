@@ -1,6 +1,6 @@
 //! Curvature reparametrisation (§3.3.4.1).
 use crate::frequency::covariance::{Covariance, U, V, X, Y};
-use crate::frequency::linalg::{self, Mat2};
+use crate::frequency::linalg::Mat2;
 
 impl Covariance {
     /// Curvature, eqs. 3.36–3.37 `l'(δx, δθ) = l(δx, δθ + K δx)` (the constant-angle phase of 3.37 does
@@ -16,12 +16,8 @@ impl Covariance {
     /// the curvature and a curved mirror would not focus. The measured test
     /// `curved_mirror_chain_focuses_by_twice_the_curvature` shows the same argument is right.
     pub fn curvature(&mut self, kappa: &Mat2) {
-        let mut a = linalg::identity::<5>();
-        a[U][X] = -kappa[0][0];
-        a[U][Y] = -kappa[0][1];
-        a[V][X] = -kappa[1][0];
-        a[V][Y] = -kappa[1][1];
-        self.apply_primal(&a);
+        // A = I with A[U][X] = −κ₀₀, A[U][Y] = −κ₀₁, A[V][X] = −κ₁₀, A[V][Y] = −κ₁₁, applied as a shear.
+        self.apply_shear(&[(U, X, -kappa[0][0]), (U, Y, -kappa[0][1]), (V, X, -kappa[1][0]), (V, Y, -kappa[1][1])]);
     }
 }
 

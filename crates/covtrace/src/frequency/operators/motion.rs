@@ -1,6 +1,5 @@
 //! Motion (§3.3.8, §4.2.4.10).
 use crate::frequency::covariance::{cross, dot, lin, Covariance, LocalFrame, Vec3d, T, U, V, X, Y};
-use crate::frequency::linalg;
 
 /// Velocities of the local frame, per unit of the covariance's time axis (scene time; image_space
 /// rescales to shutter units): `v` tangential velocity (x, y) and `r` angular velocity of the directions
@@ -35,11 +34,7 @@ impl Covariance {
     /// `MᵀΣM` it leaves a static texture without any time frequency. covtrace uses the primal matrix
     /// (velocities in the last *column*, negated) like travel; measured: `motion_shears_time`.
     pub fn motion(&mut self, m: &RigidMotion) {
-        let mut a = linalg::identity::<5>();
-        a[X][T] = -m.v[0];
-        a[Y][T] = -m.v[1];
-        a[U][T] = -m.r[0];
-        a[V][T] = -m.r[1];
-        self.apply_primal(&a);
+        // A = I with −v, −r in the last column, applied as a shear.
+        self.apply_shear(&[(X, T, -m.v[0]), (Y, T, -m.v[1]), (U, T, -m.r[0]), (V, T, -m.r[1])]);
     }
 }

@@ -1,6 +1,5 @@
 //! Projection of the local light field onto a plane and back (§3.3.3.2, appendix A.2).
 use crate::frequency::covariance::{cross, dot, normalize, Covariance, Vec3d, Y};
-use crate::frequency::linalg;
 
 /// Smallest |cos| used by the projections: a grazing ray would stretch the surface footprint infinitely.
 pub const MIN_PROJECTION_COSINE: f64 = 1e-4;
@@ -18,13 +17,11 @@ impl Covariance {
         let n = normalize(n);
         let xn = cross(self.frame.z, n);
         if dot(xn, xn) > 1e-20 {
-            self.rotate_frame_x_towards(xn);
+            self.turn_x_towards(xn);
         }
         let c = dot(self.frame.z, n);
         let ac = c.abs().max(MIN_PROJECTION_COSINE);
-        let mut a = linalg::identity::<5>();
-        a[Y][Y] = ac;
-        self.apply_primal(&a);
+        self.scale_axes(&[(Y, ac)]);
         let z = if c < 0.0 { [-n[0], -n[1], -n[2]] } else { n };
         self.frame.z = z;
         self.frame.y = cross(z, self.frame.x);
@@ -38,13 +35,11 @@ impl Covariance {
         let d = normalize(d);
         let xn = cross(d, self.frame.z);
         if dot(xn, xn) > 1e-20 {
-            self.rotate_frame_x_towards(xn);
+            self.turn_x_towards(xn);
         }
         let c = dot(self.frame.z, d);
         let ac = c.abs().max(MIN_PROJECTION_COSINE);
-        let mut a = linalg::identity::<5>();
-        a[Y][Y] = 1.0 / ac;
-        self.apply_primal(&a);
+        self.scale_axes(&[(Y, 1.0 / ac)]);
         self.frame.z = d;
         self.frame.y = cross(d, self.frame.x);
         c.abs()

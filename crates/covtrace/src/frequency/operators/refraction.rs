@@ -28,10 +28,7 @@ impl Covariance {
             w[U][U] = window_variance((theta_c - theta_i).max(0.0));
             self.convolve(&w);
         }
-        let mut a = linalg::identity::<5>();
-        a[U][U] = eta_t * ct / (eta_i * ci);
-        a[V][V] = eta_t / eta_i;
-        self.apply_primal(&a);
+        self.scale_axes(&[(U, eta_t * ct / (eta_i * ci)), (V, eta_t / eta_i)]);
     }
 
     /// Rough transmission, eqs. 3.60–3.61: after [`Covariance::refract_specular`], the product with the
