@@ -15,6 +15,8 @@ pub mod normalmap;
 pub mod null;
 pub mod phong;
 pub mod plastic;
+pub mod principled;
+pub mod principledthin;
 pub mod roughconductor;
 pub mod roughdielectric;
 pub mod roughplastic;
@@ -24,6 +26,8 @@ pub mod twosided;
 mod tests;
 #[cfg(test)]
 mod tests_micro;
+#[cfg(test)]
+mod tests_principled;
 #[cfg(test)]
 mod tests_spectra;
 
@@ -122,6 +126,9 @@ impl LobeSpectrum {
             LobeSpectrum::Specular => BrdfSpectrum::specular(),
             LobeSpectrum::Phong { exponent } => BrdfSpectrum::phong(exponent as f64),
             LobeSpectrum::Microfacet { distribution, alpha_u, alpha_v } => {
+                // A reflection lobe seen on the far side (a thin sheet's transmission, `principledthin`):
+                // the outgoing direction is the mirror image of a reflected one.
+                let w_out = if w_in.z * w_out.z < 0.0 { Vec3 { z: -w_out.z, ..w_out } } else { w_out };
                 let h = (w_in + w_out).normalize();
                 let cos_theta_d = (w_in.dot(h) as f64).abs();
                 let half = half_vector_covariance(distribution, alpha_u, alpha_v, plane_azimuth(w_in, w_out, h));
@@ -267,6 +274,8 @@ pub const SUPPORTED: &[&str] = &[
     "null",
     "bumpmap",
     "normalmap",
+    "principled",
+    "principledthin",
 ];
 
 /// Build a BSDF plugin node (tag "bsdf"); nested BSDFs and textures come through `loader`.
@@ -287,6 +296,8 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc
         "null" => null::load(node, loader)?,
         "bumpmap" => bumpmap::load(node, loader)?,
         "normalmap" => normalmap::load(node, loader)?,
+        "principled" => principled::load(node, loader)?,
+        "principledthin" => principledthin::load(node, loader)?,
         _ => return Err(crate::scene::unsupported(node, SUPPORTED)),
     };
     Ok(bsdf)
