@@ -243,6 +243,7 @@ pub unsafe fn intersect_avx<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f3
 }
 
 /// Among the lanes of `valid`, the nearest (or with `ANY` the first) below `t_max`, by index.
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn pick<const ANY: bool, const N: usize>(valid: u32, t: &[f32; N], t_max: f32) -> Option<usize> {
     if valid == 0 {
@@ -266,6 +267,7 @@ fn pick<const ANY: bool, const N: usize>(valid: u32, t: &[f32; N], t_max: f32) -
 }
 
 /// Lanes `base + bit` of `mask` by the scalar test (double precision on zero edge functions).
+#[cfg(target_arch = "x86_64")]
 #[cold]
 #[inline(never)]
 fn exact_lanes<const ANY: bool>(
