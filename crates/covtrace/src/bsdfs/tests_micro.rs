@@ -613,3 +613,75 @@ fn lobe_spectra() {
     assert_eq!(d.lobe_spectrum(&s, BsdfFlags::DELTA_REFLECTION), Specular);
 }
 
+
+/// Where Mitsuba 3's measured conductor spectra are (`data/ior/<name>.eta.spd`, `.k.spd`): the
+/// `COVTRACE_MITSUBA_IOR` folder, else the Mitsuba 3 of the benchmark venv.
+fn mitsuba_ior_dir() -> Option<std::path::PathBuf> {
+    let dir = std::env::var("COVTRACE_MITSUBA_IOR")
+        .unwrap_or_else(|_| "/work/wt/harness/.venv/lib/python3.11/site-packages/mitsuba/data/ior".into());
+    let dir = std::path::PathBuf::from(dir);
+    dir.is_dir().then_some(dir)
+}
+
+/// `CONDUCTOR_PRESETS` is Mitsuba's measured spectra reduced by covtrace's own spectrum integration as
+/// Mitsuba 3.9 reduces `data/ior` files in its rgb variants (`ior_from_file`: luminance-normalised CIE
+/// integration, unbounded, no D65 weighting, unlike spectra written in a scene); this recomputes every
+/// entry from the `.spd` files (and prints the table's lines for any entry that differs or is missing).
+/// Skipped without the files.
+#[test]
+fn conductor_presets_follow_from_mitsuba_spectra() {
+    use super::ior::CONDUCTOR_PRESETS;
+    use crate::scene::spectrum::{read_spd, spectrum_list_to_srgb, CIE_Y_NORMALIZATION};
+    let Some(dir) = mitsuba_ior_dir() else {
+        eprintln!("skipped: Mitsuba's data/ior not found (set COVTRACE_MITSUBA_IOR)");
+        return;
+    };
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().to_str()?.strip_suffix(".eta.spd").map(str::to_string))
+        .filter(|n| dir.join(format!("{n}.k.spd")).is_file())
+        .collect();
+    names.sort();
+    let mut bad = Vec::new();
+    for name in &names {
+        let rgb = |what: &str| {
+            let (w, v) = read_spd(&dir.join(format!("{name}.{what}.spd"))).unwrap();
+            let v: Vec<f64> = v.iter().map(|x| x * CIE_Y_NORMALIZATION).collect();
+            spectrum_list_to_srgb(&w, &v, false, false).map(|c| c as f32)
+        };
+        let (eta, k) = (rgb("eta"), rgb("k"));
+        let same = |a: [f32; 3], b: [f32; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-6 * x.abs().max(y.abs()) + 1e-9);
+        match CONDUCTOR_PRESETS.iter().find(|(n, _, _)| n == name) {
+            Some(&(_, e, kk)) if same(e, eta) && same(kk, k) => {}
+            _ => bad.push(format!("    (\"{name}\", {eta:?}, {k:?}),")),
+        }
+    }
+    assert!(bad.is_empty(), "presets to update:\n{}", bad.join("\n"));
+    assert_eq!(CONDUCTOR_PRESETS.len(), names.len(), "presets without a Mitsuba spectrum");
+}
+
+/// Every conductor `material` Mitsuba 3.9.1 accepts (one per `data/ior` spectrum pair) is a preset,
+/// with the eta and k Mitsuba itself loads in scalar_rgb (bench/mitsuba/principled_oracle.json, by
+/// `mi.traverse` of a `conductor`): agreement to 1e-5 relative (Mitsuba integrates in single precision).
+#[test]
+fn conductor_presets_match_mitsuba() {
+    use super::ior::CONDUCTOR_PRESETS;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../bench/mitsuba/principled_oracle.json");
+    let o: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).expect("principled_oracle.json")).unwrap();
+    assert_eq!(o["mitsuba"], "3.9.1");
+    let presets = o["conductor_presets"].as_object().expect("conductor_presets");
+    // Mitsuba's documented list is a subset of what it accepts.
+    for doc in ["a-C", "Ag", "Al", "AlAs", "AlSb", "Au", "Be", "Cr", "CsI", "Cu", "Cu2O", "CuO", "d-C", "Hg", "HgTe", "Ir", "K", "Li", "MgO", "Mo", "Na_palik", "Nb", "Ni_palik", "Rh", "Se", "SiC", "SnTe", "Ta", "Te", "ThF4", "TiC", "TiN", "TiO2", "VC", "V_palik", "VN", "W"] {
+        assert!(presets.contains_key(doc), "{doc}");
+    }
+    assert_eq!(presets.len(), CONDUCTOR_PRESETS.len());
+    for (name, v) in presets {
+        let (eta, k) = conductor_preset(name).unwrap_or_else(|| panic!("Mitsuba accepts '{name}', covtrace does not"));
+        for (what, ours) in [("eta", eta), ("k", k)] {
+            let m: Vec<f32> = v[what].as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect();
+            for c in 0..3 {
+                assert!((ours[c] - m[c]).abs() <= 1e-5 * m[c].abs() + 1e-7, "{name} {what}: covtrace {ours:?}, Mitsuba {m:?}");
+            }
+        }
+    }
+}
