@@ -460,3 +460,39 @@ fn covariance_tracing_through_principled() {
     }
     assert!(lit >= 3, "{lit} rows carried light");
 }
+
+fn checker(name: &str, c0: &str, c1: &str) -> String {
+    format!(
+        "<texture type=\"checkerboard\" name=\"{name}\"><rgb name=\"color0\" value=\"{c0}\"/><rgb name=\"color1\" value=\"{c1}\"/>\
+         <transform name=\"to_uv\"><scale x=\"3.2\" y=\"3.2\"/></transform></texture>"
+    )
+}
+
+/// Which textures modulate which lobe (property 6): a textured `base_color` is the diffuse base's texture
+/// exactly as a `diffuse` reflectance, and not the glossy lobe's; a textured roughness is the glossy
+/// lobe's (varying roughness, 3.50–3.51) and sharpens its reported alpha, and not the diffuse base's.
+#[test]
+fn texture_spectra_follow_the_sampled_lobe() {
+    use super::LobeSpectrum::Microfacet;
+    let si = test_si();
+    let p = principled(&checker("base_color", "0.8, 0.2, 0.1", "0.1, 0.3, 0.9"));
+    let d = load(&format!("<bsdf type=\"diffuse\">{}</bsdf>", checker("reflectance", "0.8, 0.2, 0.1", "0.1, 0.3, 0.9")));
+    let sd = p.texture_spectrum(&si, BsdfFlags::DIFFUSE_REFLECTION);
+    assert!(sd.is_some() && sd == d.texture_spectrum(&si, BsdfFlags::DIFFUSE_REFLECTION), "{sd:?}");
+    assert_eq!(p.texture_spectrum(&si, BsdfFlags::GLOSSY_REFLECTION), None);
+    let t = thin(&checker("base_color", "0.8, 0.2, 0.1", "0.1, 0.3, 0.9"));
+    assert_eq!(t.texture_spectrum(&si, BsdfFlags::DIFFUSE_TRANSMISSION), sd);
+
+    let r = principled(&checker("roughness", "0.3", "0.5"));
+    assert!(r.texture_spectrum(&si, BsdfFlags::GLOSSY_REFLECTION).is_some());
+    assert_eq!(r.texture_spectrum(&si, BsdfFlags::DIFFUSE_REFLECTION), None);
+    // The sharpest local roughness r/(1+ε) (ε the texture's local contrast), squared into α.
+    use crate::textures::{checkerboard::Checkerboard, FloatParam, Texture, UvTransform};
+    let tex = Checkerboard { color0: crate::math::Color::splat(0.3), color1: crate::math::Color::splat(0.5), to_uv: UvTransform([[3.2, 0.0, 0.0], [0.0, 3.2, 0.0]]) };
+    let local = tex.eval_1(&si);
+    let eps = FloatParam::Texture(Arc::new(tex)).local_spectrum(&si).expect("a textured roughness has a spectrum").contrast as f32;
+    assert!(eps > 0.1, "{eps}");
+    let Microfacet { alpha_u, alpha_v, .. } = r.lobe_spectrum(&si, BsdfFlags::GLOSSY_REFLECTION) else { panic!() };
+    let expect = (local / (1.0 + eps)).powi(2);
+    assert!((alpha_u - expect).abs() < 1e-5 && alpha_u == alpha_v, "α {alpha_u} for roughness {local}, contrast {eps}");
+}
