@@ -54,17 +54,17 @@ AOVS = "albedo:albedo,nn:sh_normal"
 # name, file, defines, main adaptive budget (s, at scale 0.5), reference spp (at scale 0.5), insets
 # (x0, y0, w, h as fractions of the image), required by issue 6.
 SCENES = [
-    dict(name="snooker", file="fig5_9_snooker.xml", defines={}, budget=20.0, ref_spp=16384,
+    dict(name="snooker", file="fig5_9_snooker.xml", defines={}, budget=8.0, ref_spp=16384,
          insets=[(0.42, 0.42, 0.22, 0.3), (0.0, 0.45, 0.25, 0.4)], required=True),
-    dict(name="helicopter", file="fig5_11_helicopter.xml", defines={}, budget=20.0, ref_spp=8192,
+    dict(name="helicopter", file="fig5_11_helicopter.xml", defines={}, budget=8.0, ref_spp=8192,
          insets=[(0.25, 0.15, 0.3, 0.35), (0.0, 0.0, 0.3, 0.35)], required=True),
-    dict(name="dof_small", file="fig5_6_dof_checkerboard.xml", defines={}, budget=10.0, ref_spp=8192,
+    dict(name="dof_small", file="fig5_6_dof_checkerboard.xml", defines={}, budget=4.0, ref_spp=8192,
          insets=[(0.0, 0.5, 0.3, 0.4), (0.4, 0.4, 0.25, 0.3)], required=False),
-    dict(name="dof_large", file="fig5_6_dof_checkerboard.xml", defines={"aperture": "0.15"}, budget=10.0,
+    dict(name="dof_large", file="fig5_6_dof_checkerboard.xml", defines={"aperture": "0.15"}, budget=4.0,
          ref_spp=8192, insets=[(0.0, 0.5, 0.3, 0.4), (0.4, 0.4, 0.25, 0.3)], required=False),
-    dict(name="moving", file="fig5_7_moving_checkerboard.xml", defines={}, budget=10.0, ref_spp=8192,
+    dict(name="moving", file="fig5_7_moving_checkerboard.xml", defines={}, budget=4.0, ref_spp=8192,
          insets=[(0.35, 0.35, 0.3, 0.3), (0.0, 0.0, 0.3, 0.3)], required=False),
-    dict(name="phong", file="fig5_8_phong_spheres.xml", defines={}, budget=10.0, ref_spp=8192,
+    dict(name="phong", file="fig5_8_phong_spheres.xml", defines={}, budget=4.0, ref_spp=8192,
          insets=[(0.5, 0.2, 0.25, 0.5), (0.75, 0.2, 0.25, 0.5)], required=False),
 ]
 
@@ -184,10 +184,14 @@ def metrics(img, ref, floor, exposure):
     from skimage.metrics import structural_similarity
 
     r = rel_mse(img, ref)
+    per_px = np.sort(((img - ref) ** 2 / (ref * ref + REL_EPS)).mean(axis=2).ravel())
+    top = max(1, per_px.size // 1000)
     a, b = tonemap(img, exposure), tonemap(ref, exposure)
     _, flip, _ = flip_evaluator.evaluate(b, a, "LDR", applyMagma=False)
     ssim = structural_similarity(b, a, channel_axis=2, data_range=1.0)
-    return {"rel_mse": r, "rel_mse_minus_ref_noise": r - floor, "flip": float(flip), "ssim": float(ssim)}
+    return {"rel_mse": r, "rel_mse_minus_ref_noise": r - floor, "flip": float(flip), "ssim": float(ssim),
+            "rel_mse_share_of_worst_0.1pct_pixels": float(per_px[-top:].sum() / max(per_px.sum(), 1e-30)),
+            "rel_mse_without_worst_0.1pct_pixels": float(per_px[:-top].mean())}
 
 
 def denoise(rgb, albedo, normal):
@@ -349,7 +353,8 @@ def colormap_png(path, values, cmap, vmin, vmax, log=False):
 
 
 def filter_picture(path, ldr, xx, xy, yy, step):
-    """The filters (eqs. 5.7-5.8) as 1-sigma ellipses over the image, every `step` pixels."""
+    """The filters (eqs. 5.7-5.8) as 1-sigma ellipses over the image, every `step` pixels, all scaled by one
+    factor so that the widest filter's major axis spans the cell; returns the factor."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -357,26 +362,28 @@ def filter_picture(path, ldr, xx, xy, yy, step):
     from matplotlib.patches import Ellipse
 
     h, w = xx.shape
-    fig = plt.figure(figsize=(w / 50, h / 50), dpi=100)
-    ax = fig.add_axes([0, 0, 1, 1])
-    ax.imshow(ldr * 0.5)
+    cells = []
     for y in range(step // 2, h, step):
         for x in range(step // 2, w, step):
             s = np.array([[xx[y, x], xy[y, x]], [xy[y, x], yy[y, x]]]) * 4 * math.pi ** 2
-            try:
-                cov = np.linalg.inv(s)
-            except np.linalg.LinAlgError:
+            if not np.all(np.isfinite(s)) or np.linalg.det(s) <= 0:
                 continue
-            ev, evec = np.linalg.eigh(cov)
-            ev = np.sqrt(np.maximum(ev, 0))
-            ang = math.degrees(math.atan2(evec[1, 1], evec[0, 1]))
-            ax.add_patch(Ellipse((x, y), 2 * min(ev[1], step), 2 * min(ev[0], step), angle=ang, fill=False,
-                                 color="yellow", lw=0.6))
+            ev, evec = np.linalg.eigh(np.linalg.inv(s))
+            cells.append((x, y, np.sqrt(np.maximum(ev, 0)), math.degrees(math.atan2(evec[1, 1], evec[0, 1]))))
+    widest = max([c[2][1] for c in cells] + [1e-9])
+    scale = 0.5 * step / widest
+    fig = plt.figure(figsize=(w / 50, h / 50), dpi=100)
+    ax = fig.add_axes([0, 0, 1, 1])
+    ax.imshow(ldr * 0.5)
+    for x, y, ev, ang in cells:
+        ax.add_patch(Ellipse((x, y), 2 * ev[1] * scale, 2 * ev[0] * scale, angle=ang, fill=False, color="yellow",
+                             lw=0.6))
     ax.set_xlim(0, w)
     ax.set_ylim(h, 0)
     ax.axis("off")
     fig.savefig(path)
     plt.close(fig)
+    return scale, widest
 
 
 def inset_pngs(prefix, imgs, box, scale):
@@ -399,8 +406,9 @@ def error_plot(path, title, series):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
     for ax, (metric, label) in zip(axes, [("rel_mse", "relative MSE"), ("flip", "FLIP (LDR)"), ("ssim", "1 - SSIM")]):
         for name, pts, style in series:
             if not pts:
@@ -410,6 +418,8 @@ def error_plot(path, title, series):
             ax.plot(t, v, style, label=name, ms=5)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("wall seconds")
         ax.set_title(label)
         ax.grid(True, which="both", alpha=0.3)
@@ -570,7 +580,7 @@ def run_scene(cfg, args, out_dir, log):
         files["density"] = os.path.relpath(prefix + "_density.png", out_dir)
         files["spp"] = os.path.relpath(prefix + "_spp.png", out_dir)
         row["colour_scale_log10_spp"] = [-1.0, math.log10(hi)]
-        filter_picture(prefix + "_filters.png", ldr["adaptive"], main_ch["filter.xx"][..., 0],
+        row["filter_picture_scale"], row["widest_filter_std_px"] = filter_picture(prefix + "_filters.png", ldr["adaptive"], main_ch["filter.xx"][..., 0],
                        main_ch["filter.xy"][..., 0], main_ch["filter.yy"][..., 0], max(6, width // 32))
         files["filters"] = os.path.relpath(prefix + "_filters.png", out_dir)
         error_plot(prefix + "_error.png", "%s (%dx%d): error versus time" % (cfg["name"], width, height), [
@@ -586,6 +596,7 @@ def run_scene(cfg, args, out_dir, log):
             insets.append({"box_pixels": px, "files": {k: os.path.relpath(v, out_dir) for k, v in names.items()}})
         row["files"] = files
         row["insets"] = insets
+        row["load_average_after"] = os.getloadavg()
     return row
 
 
@@ -635,12 +646,15 @@ def write_report(results, out_dir):
             h.append("<h2>%s</h2><p>failed: %s</p>" % (esc(row["scene"]), esc(row["error"])))
             continue
         ad, lines = verdict(row)
-        h.append("<h2>%s (%s, %dx%d)</h2>" % (esc(row["scene"]), esc(row["file"]), row["width"], row["height"]))
+        h.append("<h2>%s (%s%s, %dx%d)</h2>" % (esc(row["scene"]), esc(row["file"]),
+                                                 "".join(" -D %s=%s" % kv for kv in row["defines"].items()),
+                                                 row["width"], row["height"]))
+        h.append("<p>covtrace %s, run %s.</p>" % (esc(row.get("covtrace_commit", "?")[:10]), esc(row.get("date", "?"))))
         ref = row["reference"]
         h.append("<p>Equal time T = %.2f s (covariance_adaptive's wall time, budget %.2f s). Reference: %d spp "
                  "(noise floor in relative MSE %.2e).</p>" % (row["T"], ad["budget"], ref["spp"], ref["floor"]))
         h.append("<table><tr><th>method</th><th>seconds</th><th>spp</th><th>relMSE</th><th>relMSE - ref noise</th>"
-                 "<th>FLIP</th><th>SSIM</th></tr>")
+                 "<th>FLIP</th><th>SSIM</th><th>relMSE without the worst 0.1 % pixels</th><th>share of relMSE in them</th></tr>")
         for key, label in (("adaptive", "covariance_adaptive"), ("path", "covtrace path"), ("path_oidn", "covtrace path + OIDN"),
                            ("mitsuba", "Mitsuba 3 path"), ("mitsuba_oidn", "Mitsuba 3 path + OIDN")):
             e = ad if key == "adaptive" else row.get(key)
@@ -650,8 +664,10 @@ def write_report(results, out_dir):
                              % (label, esc(e["status"])))
                 continue
             h.append("<tr><td style='text-align:left'>%s</td><td>%.2f</td><td>%s</td><td>%.3e</td><td>%.3e</td><td>%.4f</td>"
-                     "<td>%.4f</td></tr>" % (label, e["seconds"], e.get("spp", "-"), e["rel_mse"],
-                                             e["rel_mse_minus_ref_noise"], e["flip"], e["ssim"]))
+                     "<td>%.4f</td><td>%.3e</td><td>%.0f %%</td></tr>" % (
+                         label, e["seconds"], e.get("spp", "-"), e["rel_mse"], e["rel_mse_minus_ref_noise"], e["flip"],
+                         e["ssim"], e.get("rel_mse_without_worst_0.1pct_pixels", float("nan")),
+                         100 * e.get("rel_mse_share_of_worst_0.1pct_pixels", float("nan"))))
         h.append("</table>")
         h.append("<p><b>Time to reach the adaptive relative MSE</b> (%.3e): " % ad["rel_mse"])
         parts = ["%s: %s" % (k, match_text(v)) for k, v in row["time_to_adaptive_rel_mse"].items()]
@@ -676,7 +692,8 @@ def write_report(results, out_dir):
             h.append("<br>")
         h.append("</div><div>")
         for k, label in (("density", "predicted density (eq. 5.6), log"), ("spp", "samples taken, log (same scale)"),
-                         ("filters", "reconstruction filters (1&sigma; ellipses)")):
+                         ("filters", "reconstruction filters: 1&sigma; ellipses &times; %.2f (widest &sigma; %.1f px)" % (
+                             row.get("filter_picture_scale", float("nan")), row.get("widest_filter_std_px", float("nan"))))):
             h.append("<figure><img src='%s'><figcaption>%s</figcaption></figure>" % (f[k], label))
         h.append("</div><img src='%s'>" % f["error_plot"])
     h.append("</body></html>")
@@ -730,6 +747,10 @@ def main():
     ap.add_argument("--aov-spp", type=int, default=16)
     ap.add_argument("--no-mitsuba", action="store_true")
     ap.add_argument("--reference-only", action="store_true", help="only fill the reference cache")
+    ap.add_argument("--report-only", action="store_true", help="rewrite report.html from the existing results.json")
+    ap.add_argument("--binary-commit", help="commit the --binary was built from (default: this checkout's HEAD)")
+    ap.add_argument("--keep-others", action="store_true",
+                    help="keep the rows of scenes not rendered now from the existing results.json (each row names its commit)")
     ap.add_argument("--out", help="output folder (default: bench/equal_time, or /tmp/covtrace-equal-time-quick with --quick)")
     args = ap.parse_args()
     if args.quick:
@@ -749,6 +770,12 @@ def main():
         args.mitsuba_times.append(1.0)
     out_dir = args.out or ("/tmp/covtrace-equal-time-quick" if args.quick else HERE)
     os.makedirs(out_dir, exist_ok=True)
+    if args.report_only:
+        results = json.load(open(os.path.join(out_dir, "results.json")))
+        results["meta"]["summary"] = summary(results["scenes"])
+        write_report(results, out_dir)
+        print(results["meta"]["summary"])
+        return
 
     private = None
     if not args.binary:
@@ -782,11 +809,20 @@ def main():
         if private:
             os.remove(private)
     commit = subprocess.run(["git", "-C", REPO, "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    for row in rows:
+        row["covtrace_commit"] = args.binary_commit or commit
+        row["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    old_path = os.path.join(out_dir, "results.json")
+    if args.keep_others and os.path.isfile(old_path):
+        done = {r["scene"] for r in rows}
+        order = [c["name"] for c in SCENES]
+        rows += [r for r in json.load(open(old_path))["scenes"] if r["scene"] not in done]
+        rows.sort(key=lambda r: order.index(r["scene"]) if r["scene"] in order else len(order))
     meta = {
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version()},
         "load_average_at_end": os.getloadavg(),
         "mitsuba": mi.__version__,
-        "covtrace_commit": commit,
+        "covtrace_commit": args.binary_commit or commit,
         "threads": args.threads,
         "scale": args.scale,
         "quick": args.quick,
