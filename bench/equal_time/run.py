@@ -191,7 +191,8 @@ def metrics(img, ref, floor, exposure):
     ssim = structural_similarity(b, a, channel_axis=2, data_range=1.0)
     return {"rel_mse": r, "rel_mse_minus_ref_noise": r - floor, "flip": float(flip), "ssim": float(ssim),
             "rel_mse_share_of_worst_0.1pct_pixels": float(per_px[-top:].sum() / max(per_px.sum(), 1e-30)),
-            "rel_mse_without_worst_0.1pct_pixels": float(per_px[:-top].mean())}
+            "rel_mse_without_worst_0.1pct_pixels": float(per_px[:-top].mean()),
+            "mean_ratio": float(img.mean() / max(ref.mean(), 1e-30))}
 
 
 def denoise(rgb, albedo, normal):
@@ -562,7 +563,7 @@ def run_scene(cfg, args, out_dir, log):
             if not pts:
                 continue
             tr = time_to_reach([p["seconds"] for p in pts], [p["rel_mse"] for p in pts], target)
-            tr["ratio_to_adaptive"] = tr["seconds"] / T if tr["seconds"] else None
+            tr["ratio_to_adaptive"] = tr["seconds"] / T if tr["seconds"] is not None else None
             match[name] = tr
         row["time_to_adaptive_rel_mse"] = match
 
@@ -654,7 +655,7 @@ def write_report(results, out_dir):
         h.append("<p>Equal time T = %.2f s (covariance_adaptive's wall time, budget %.2f s). Reference: %d spp "
                  "(noise floor in relative MSE %.2e).</p>" % (row["T"], ad["budget"], ref["spp"], ref["floor"]))
         h.append("<table><tr><th>method</th><th>seconds</th><th>spp</th><th>relMSE</th><th>relMSE - ref noise</th>"
-                 "<th>FLIP</th><th>SSIM</th><th>relMSE without the worst 0.1 % pixels</th><th>share of relMSE in them</th></tr>")
+                 "<th>FLIP</th><th>SSIM</th><th>relMSE without the worst 0.1 % pixels</th><th>share of relMSE in them</th><th>image mean / reference mean</th></tr>")
         for key, label in (("adaptive", "covariance_adaptive"), ("path", "covtrace path"), ("path_oidn", "covtrace path + OIDN"),
                            ("mitsuba", "Mitsuba 3 path"), ("mitsuba_oidn", "Mitsuba 3 path + OIDN")):
             e = ad if key == "adaptive" else row.get(key)
@@ -664,10 +665,10 @@ def write_report(results, out_dir):
                              % (label, esc(e["status"])))
                 continue
             h.append("<tr><td style='text-align:left'>%s</td><td>%.2f</td><td>%s</td><td>%.3e</td><td>%.3e</td><td>%.4f</td>"
-                     "<td>%.4f</td><td>%.3e</td><td>%.0f %%</td></tr>" % (
+                     "<td>%.4f</td><td>%.3e</td><td>%.0f %%</td><td>%.4f</td></tr>" % (
                          label, e["seconds"], e.get("spp", "-"), e["rel_mse"], e["rel_mse_minus_ref_noise"], e["flip"],
                          e["ssim"], e.get("rel_mse_without_worst_0.1pct_pixels", float("nan")),
-                         100 * e.get("rel_mse_share_of_worst_0.1pct_pixels", float("nan"))))
+                         100 * e.get("rel_mse_share_of_worst_0.1pct_pixels", float("nan")), e.get("mean_ratio", float("nan"))))
         h.append("</table>")
         h.append("<p><b>Time to reach the adaptive relative MSE</b> (%.3e): " % ad["rel_mse"])
         parts = ["%s: %s" % (k, match_text(v)) for k, v in row["time_to_adaptive_rel_mse"].items()]
@@ -705,11 +706,13 @@ def match_text(v):
     """How a method's time to reach the adaptive error reads."""
     if v.get("seconds") is None:
         return "never on its fitted curve (slope %.2f)" % v["fit_slope"]
-    r = v["ratio_to_adaptive"]
+    r = v.get("ratio_to_adaptive")
+    if r is None:
+        r = v["seconds"] / v["T"] if v.get("T") else float("nan")
     if v["where"] == "inside":
         return "%.2fx T (interpolated)" % r
     if v["where"] == "above":
-        return "below its shortest render: < 1x T (power-law estimate %.2fx)" % r
+        return "below its shortest render: < 1x T (power-law estimate %.2gx)" % r
     return "%.2fx T (extrapolated beyond its longest render, slope %.2f)" % (r, v["fit_slope"])
 
 
