@@ -620,7 +620,7 @@ def verdict(row):
                 parts.append("SSIM %.4f vs %.4f (%s)" % (a, b, "adaptive better" if win else "adaptive worse"))
             else:
                 ratio = b / a if a > 0 else float("inf")
-                parts.append("%s %.3g vs %.3g (%s, x%.2f)" % ("relMSE" if metric == "rel_mse" else "FLIP", a, b,
+                parts.append("%s %.3g vs %.3g (%s; other / adaptive = %.3g)" % ("relMSE" if metric == "rel_mse" else "FLIP", a, b,
                                                               "adaptive better" if win else "adaptive worse", ratio))
         lines.append((label, "; ".join(parts)))
     return ad, lines
@@ -671,7 +671,7 @@ def write_report(results, out_dir):
                          100 * e.get("rel_mse_share_of_worst_0.1pct_pixels", float("nan")), e.get("mean_ratio", float("nan"))))
         h.append("</table>")
         h.append("<p><b>Time to reach the adaptive relative MSE</b> (%.3e): " % ad["rel_mse"])
-        parts = ["%s: %s" % (k, match_text(v)) for k, v in row["time_to_adaptive_rel_mse"].items()]
+        parts = [esc("%s: %s" % (k, match_text(v))) for k, v in row["time_to_adaptive_rel_mse"].items()]
         h.append("; ".join(parts) + ".</p>")
         if ad.get("covariance_and_reconstruction_share") is not None:
             h.append("<p>Covariance tracing + reconstruction: %.1f %% of the adaptive render (phases: %s).</p>" % (
