@@ -232,11 +232,11 @@ import json, sys, time
 import numpy as np
 import drjit as dr
 import mitsuba as mi
-scene_path, width, height, threads, pass_spp, out = sys.argv[1:7]
-targets = [float(t) for t in sys.argv[7:]]
+scene_path, params, threads, pass_spp, out = sys.argv[1:6]
+targets = [float(t) for t in sys.argv[6:]]
 mi.set_variant("llvm_ad_rgb")
 dr.set_thread_count(int(threads))
-scene = mi.load_file(scene_path, width=width, height=height)
+scene = mi.load_file(scene_path, **json.loads(params))
 pass_spp = int(pass_spp)
 np.array(mi.render(scene, spp=pass_spp, seed=0))  # warm-up: compiles and caches the kernels
 t0 = time.perf_counter()
@@ -264,8 +264,9 @@ print("RESULT " + json.dumps({"seconds_per_spp_calibration": per_spp, "snapshots
 """
 
 
-def run_mitsuba(scene, width, height, threads, targets, out, pass_spp):
-    p = subprocess.run([sys.executable, "-c", MITSUBA_WORKER, scene, str(width), str(height), str(threads),
+def run_mitsuba(scene, defines, threads, targets, out, pass_spp):
+    """Mitsuba 3 renders of `scene` with the same -D parameters (`defines`: width, height, ...) as covtrace."""
+    p = subprocess.run([sys.executable, "-c", MITSUBA_WORKER, scene, json.dumps(defines), str(threads),
                         str(pass_spp), out] + ["%.4f" % t for t in targets], capture_output=True, text=True)
     if p.returncode != 0 or "RESULT " not in p.stdout:
         lines = [l for l in (p.stderr or p.stdout).strip().splitlines() if l.strip()]
@@ -537,7 +538,7 @@ def run_scene(cfg, args, out_dir, log):
             targets = [t for _, t in roles]
             log("  mitsuba llvm_ad_rgb, time targets %s" % ", ".join("%.1f" % t for t in targets))
             try:
-                res = run_mitsuba(mi_scene, width, height, args.threads, targets, os.path.join(tmp, "mitsuba"),
+                res = run_mitsuba(mi_scene, defines, args.threads, targets, os.path.join(tmp, "mitsuba"),
                                   args.mitsuba_pass_spp)
                 snaps = res["snapshots"]
                 series = [dict(m(sn["image"]), seconds=sn["seconds"], spp=sn["spp"], target=t)
