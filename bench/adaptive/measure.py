@@ -43,7 +43,7 @@ def rel_mse(x, r):
 
 def cpu_run(args):
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    subprocess.run(args, check=True)
+    subprocess.run(args, check=True, stdout=subprocess.DEVNULL)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
@@ -97,7 +97,7 @@ def main():
             print(f"[{name}] reference {REF_SPP} spp ...", flush=True)
             cpu_run([exe, "render", plain, *dims, "-D", f"spp={REF_SPP}", "--seed", "7", "-o", ref, "--quiet"])
         r = rgb(ref)
-        load = cpu_run([exe, "info", plain, *dims]) if True else 0.0
+        load = cpu_run([exe, "info", plain, *dims])
         rows = []
         for spp in pt_spp:
             out = os.path.join(WORK, f"{name}_path_{spp}.exr")
@@ -107,15 +107,22 @@ def main():
         # Path tracing: rel_mse * t is constant for an unbiased estimator; fit it over the runs (the
         # reference's own noise adds ~rel_mse(spp) * spp / REF_SPP, ignored).
         c = float(np.median([q["rel_mse"] * q["cpu"] for q in rows]))
-        out = os.path.join(WORK, f"{name}_adaptive.exr")
-        js = os.path.join(WORK, f"{name}_adaptive.json")
-        cpu = cpu_run([exe, "render", adaptive, *dims, "--threads", threads, "-o", out, "--json", js, "--quiet"]) - load
-        stats = json.load(open(js))
-        e = rel_mse(rgb(out), r)
-        need = c / e
-        print(f"[{name}] adaptive: cpu {cpu:7.2f} s  relMSE {e:.5f}  spp {stats.get('spp')}  phases {stats.get('phases')}", flush=True)
-        print(f"[{name}] path needs {need:.2f} s for that error: ratio {need / cpu:.2f} (goal >= 6)", flush=True)
-        results[name] = {"path": rows, "path_c": c, "adaptive": {"cpu": cpu, "rel_mse": e, "stats": stats}, "ratio": need / cpu}
+        runs = []
+        budgets = [b for b in os.environ.get("ADAPTIVE_TIME", "").split(",") if b]
+        for budget in [None] + budgets:
+            tag = "predicted" if budget is None else f"time{budget}"
+            out = os.path.join(WORK, f"{name}_adaptive_{tag}.exr")
+            js = os.path.join(WORK, f"{name}_adaptive_{tag}.json")
+            extra = [] if budget is None else ["--time", budget]
+            cpu = cpu_run([exe, "render", adaptive, *dims, "--threads", threads, *extra, "-o", out, "--json", js, "--quiet"]) - load
+            stats = json.load(open(js))
+            e = rel_mse(rgb(out), r)
+            need = c / e
+            ph = {k: round(v, 3) for k, v in stats.get("phases", {}).items()}
+            print(f"[{name}] adaptive {tag}: cpu {cpu:7.2f} s  relMSE {e:.5f}  spp {stats.get('spp_mean', 0):.2f}  wall phases {ph}", flush=True)
+            print(f"[{name}]   path needs {need:.2f} s for that error: ratio {need / cpu:.2f} (goal >= 6)", flush=True)
+            runs.append({"budget": budget, "cpu": cpu, "rel_mse": e, "stats": stats, "ratio": need / cpu})
+        results[name] = {"path": rows, "path_c": c, "adaptive": runs}
     json.dump(results, open(os.path.join(WORK, "measure.json"), "w"), indent=1)
 
 

@@ -5,14 +5,23 @@
 //! radiance samples over pixel, lens and time with the nested integrator (`sampling`); the gather
 //! (`gather`). Progressive under `--time` (see `sampling`).
 //!
-//! Parameters: `covariance_paths` (10), `k` (the spread of eq. 5.6, 2), `min_spp` (1), `max_spp` (cap
-//! of the predicted count, 64; `--spp` overrides it), `grid` (`cone`, `normal` or `none`; default
+//! Beyond the thesis (each documented where it lives): eq. 5.6 is counted over the lens's area
+//! ([`per_unit_domain`]); the gather stays inside regions of continuous visible surface found from the
+//! primary hits (`regions`: the camera segment's occlusion, known exactly); and each pixel's filter is
+//! checked against the pixel's own samples and narrowed where they disagree (`gather`), so that where
+//! the analysis under-estimates the frequency more samples make the estimate converge.
+//!
+//! Parameters: `covariance_paths` (10), `k` (the spread of eq. 5.6 per dimension, 2), `min_spp` (1: every
+//! pixel has its own samples), `max_spp` (cap of the predicted count, 100 as the thesis's snooker scene;
+//! `--spp` overrides it; variance-driven passes under `--time` go beyond), `grid` (`cone`, `normal` or `none`; default
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8), and a
 //! nested `<integrator>` for the radiance samples (default `path`). AOV channels: `spp` (samples
 //! taken), `density` (predicted by eq. 5.6), `filter.xx`, `filter.xy`, `filter.yy` (the filter's
 //! spectrum covariance, cycles² per pixel², x right, y down).
 pub mod allocation;
 pub mod gather;
+pub mod pictures;
+pub mod regions;
 pub mod sampling;
 
 use crate::error::{Error, Result};
@@ -20,6 +29,7 @@ use crate::frequency::buffer::{trace_scene, CovarianceBuffer, SceneBufferOptions
 use crate::frequency::grid::{build_occlusion_grid, GridKind, NoOcclusion, OcclusionField};
 use crate::frequency::image_space::{sampling_rate, GaussianFilter};
 use crate::frequency::tracing::{sample_space_of, TracerOptions};
+use crate::frequency::linalg::Mat5;
 use crate::frequency::{Covariance, LocalFrame};
 use crate::integrators::{Integrator, NoProgress, Progress, RenderOptions, RenderResult, SamplingIntegrator};
 use crate::scene::props::Node;
@@ -57,7 +67,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32) -> 
     };
     let covariance_paths = int("covariance_paths", 10, 1, 1 << 16)?;
     let min_spp = int("min_spp", 1, 0, 1 << 20)?;
-    let max_spp = int("max_spp", 64, 1, 1 << 20)?;
+    let max_spp = int("max_spp", 100, 1, 1 << 20)?;
     if min_spp > max_spp {
         return Err(Error::at(&node.loc, format!("covariance_adaptive: min_spp {} exceeds max_spp {}", min_spp, max_spp)));
     }
@@ -108,20 +118,39 @@ impl CovarianceAdaptive {
     pub fn plans(&self, scene: &Scene, buffer: &CovarianceBuffer) -> Vec<PixelPlan> {
         let max_std = self.max_filter_radius / FILTER_REACH;
         let frame = LocalFrame::from_z([0.0, 0.0, 1.0]);
+        let regions = regions::primary_regions(scene);
+        let regions = &regions;
         (0..buffer.height)
             .into_par_iter()
             .flat_map_iter(|y| {
                 (0..buffer.width).map(move |x| {
                     let px = [buffer.offset[0] + x, buffer.offset[1] + y];
                     let density = match (buffer.at(x, y).cov5(), sample_space_of(scene, px)) {
-                        (Some(m), Some(ss)) => sampling_rate(&ss.to_samples(&Covariance::from_matrix(m, frame)), self.k),
+                        (Some(m), Some(ss)) => sampling_rate(&per_unit_domain(ss.to_samples(&Covariance::from_matrix(m, frame))), self.k),
                         _ => self.min_spp as f64,
                     };
-                    PixelPlan { density, filter: GaussianFilter::new(&buffer.cov2(x, y), max_std) }
+                    let region = regions[(y * buffer.width + x) as usize];
+                    PixelPlan { density, filter: GaussianFilter::new(&buffer.cov2(x, y), max_std), region }
                 })
             })
             .collect()
     }
+}
+
+/// Eq. 5.6 gives a density per unit hypercube of the sample space, and "the total density of samples in
+/// a pixel times the shutter speed times the lens size" is the count per pixel (TRAP 5). In
+/// `SampleSpace` units the pixel and the shutter have size 1 but the lens is the unit disk, of area π:
+/// lens coordinates scaled by √π (a lens of unit area) make the rate of `sampling_rate` the count over
+/// the whole pixel × lens × shutter domain.
+pub fn per_unit_domain(mut sigma_s: Mat5) -> Mat5 {
+    let s = std::f64::consts::PI.sqrt();
+    for i in 0..5 {
+        for l in [2usize, 3] {
+            sigma_s[i][l] *= s;
+            sigma_s[l][i] *= s;
+        }
+    }
+    sigma_s
 }
 
 impl Integrator for CovarianceAdaptive {

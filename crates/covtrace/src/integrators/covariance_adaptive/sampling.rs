@@ -4,7 +4,7 @@
 //! high, §5.1.3): passes first fill the predicted counts, then add samples where the estimated variance
 //! of the pixel mean is highest, until the budget ends.
 use super::allocation::allocate;
-use super::gather::{reconstruct, SampleStore};
+use super::gather::{reconstruct_with_variance, SampleStore};
 use crate::frequency::image_space::GaussianFilter;
 use crate::integrators::{Progress, RayStats, RenderOptions, SamplingIntegrator};
 use crate::math::{vec2, Color};
@@ -20,6 +20,8 @@ pub struct PixelPlan {
     pub density: f64,
     /// Reconstruction filter (eqs. 5.7–5.8).
     pub filter: GaussianFilter,
+    /// Region of continuous visible surface (`regions`): the gather stays inside it.
+    pub region: u32,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -40,17 +42,19 @@ pub struct RadianceSamples {
     /// Non-finite estimates dropped (never stored).
     pub rejected: u64,
     pub passes: u32,
+    /// Per-pixel luminance moments of the finite samples.
+    pub moments: Vec<Moments>,
 }
 
 /// Per-pixel running sums for the variance-driven passes.
-#[derive(Clone, Copy, Default)]
-struct Moments {
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Moments {
     /// Sample indices used (samples taken).
-    n: u32,
+    pub n: u32,
     /// Finite samples among them.
-    k: u32,
-    sum: f64,
-    sum2: f64,
+    pub k: u32,
+    pub sum: f64,
+    pub sum2: f64,
 }
 
 /// Samples every crop pixel of `scene`'s film according to `plans` with `inner`, within
@@ -77,11 +81,15 @@ pub fn sample_radiance(
     let total_target: u64 = target.iter().map(|&c| c as u64).sum();
     progress.start(if opts.time_budget.is_none() { Some(total_target) } else { None });
     let mut done: u64 = 0;
+    // Seconds spent taking samples (the rate of this phase, not counting the covariance buffer) and the
+    // last variance estimate's cost (a full gather: the final reconstruction costs about as much).
+    let mut sampling_seconds = 0.0f64;
+    let mut gather_seconds = 0.0f64;
 
     loop {
         // This pass's extra samples per pixel.
-        let remaining = opts.time_budget.map(|b| b - start.elapsed().as_secs_f64());
-        let per_sample = if done > 0 { Some(start.elapsed().as_secs_f64() / done as f64) } else { None };
+        let remaining = opts.time_budget.map(|b| b - start.elapsed().as_secs_f64() - gather_seconds);
+        let per_sample = if done > 0 { Some(sampling_seconds / done as f64) } else { None };
         if let (Some(r), Some(ps)) = (remaining, per_sample) {
             if r < ps {
                 break;
@@ -100,27 +108,24 @@ pub fn sample_radiance(
         } else {
             match (remaining, per_sample) {
                 (Some(r), Some(ps)) if r > 2.0 * ps => {
-                    // Variance of the pixel mean, σ²/n (pixels with < 2 samples: the image's mean value).
-                    let var: Vec<f64> = moments
-                        .iter()
-                        .map(|m| {
-                            if m.k >= 2 {
-                                let k = m.k as f64;
-                                ((m.sum2 - m.sum * m.sum / k) / (k - 1.0)).max(0.0) / k
-                            } else {
-                                f64::NAN
-                            }
-                        })
-                        .collect();
-                    let known: Vec<f64> = var.iter().copied().filter(|v| v.is_finite()).collect();
-                    let prior = if known.is_empty() { 1.0 } else { known.iter().sum::<f64>() / known.len() as f64 };
-                    let var: Vec<f64> = var.iter().map(|v| if v.is_finite() { *v } else { prior }).collect();
-                    let vsum: f64 = var.iter().sum();
+                    // Variance of the reconstructed estimate (eq. 5.8 with this pass's samples) relative to
+                    // its value: the relative MSE the render is judged by.
+                    let t_gather = Instant::now();
+                    let store = SampleStore::from_pixels(w, h, pixels.clone());
+                    let v = reconstructed_relative_variance(&store, &moments, plans, settings);
+                    gather_seconds = t_gather.elapsed().as_secs_f64();
+                    let vsum: f64 = v.iter().sum();
                     if !(vsum > 0.0) {
                         break;
                     }
-                    let budget = (0.25 * r / ps).max(1.0);
-                    let want: Vec<f64> = var.iter().map(|v| budget * v / vsum).collect();
+                    // A quarter of what is left, but at least ten gathers' worth so that estimating the
+                    // variance stays a small part of the pass.
+                    let r = r - gather_seconds;
+                    let budget = (0.25 * r).max(10.0 * gather_seconds).min(r).max(0.0) / ps;
+                    if budget < 1.0 {
+                        break;
+                    }
+                    let want: Vec<f64> = v.iter().map(|x| budget * x / vsum).collect();
                     allocate(&want, w, 0, u32::MAX, sampler.seed() ^ passes as u64)
                 }
                 _ => break,
@@ -135,6 +140,7 @@ pub fn sample_radiance(
             }
             break;
         }
+        let t_pass = Instant::now();
         let rows: Vec<(u32, Vec<Vec<([f32; 2], Color)>>, u64, u64)> = (0..h)
             .into_par_iter()
             .map(|y| {
@@ -184,6 +190,7 @@ pub fn sample_radiance(
             }
         }
         done += pass_total;
+        sampling_seconds += t_pass.elapsed().as_secs_f64();
         passes += 1;
         if opts.time_budget.is_none() && deficit > 0 && (0..n).all(|i| moments[i].n >= target[i]) {
             break;
@@ -191,13 +198,51 @@ pub fn sample_radiance(
     }
     progress.finish();
     let spp = moments.iter().map(|m| m.n).collect();
-    RadianceSamples { store: SampleStore::from_pixels(w, h, pixels), spp, rays, rejected, passes }
+    RadianceSamples { store: SampleStore::from_pixels(w, h, pixels), spp, rays, rejected, passes, moments }
 }
 
-/// The reconstructed crop-window image (eq. 5.8).
+/// The reconstructed crop-window image (eq. 5.8), with each filter checked against its pixel's samples
+/// (see [`reconstruct_with_variance`]).
 pub fn reconstruct_image(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings) -> Vec<Color> {
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
-    reconstruct(&samples.store, &filters, settings.max_filter_radius)
+    let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
+    let var = sample_variances(&samples.moments);
+    reconstruct_with_variance(&samples.store, &filters, settings.max_filter_radius, Some(&regions), Some(&var)).into_iter().map(|(c, _)| c).collect()
+}
+
+/// Variance of one sample's luminance per pixel (pixels with fewer than two finite samples: the mean
+/// over the others; 1 if no pixel has two).
+fn sample_variances(moments: &[Moments]) -> Vec<f64> {
+    let var: Vec<f64> = moments
+        .iter()
+        .map(|m| {
+            if m.k >= 2 {
+                let k = m.k as f64;
+                ((m.sum2 - m.sum * m.sum / k) / (k - 1.0)).max(0.0)
+            } else {
+                f64::NAN
+            }
+        })
+        .collect();
+    let known: Vec<f64> = var.iter().copied().filter(|v| v.is_finite()).collect();
+    let prior = if known.is_empty() { 1.0 } else { known.iter().sum::<f64>() / known.len() as f64 };
+    var.iter().map(|v| if v.is_finite() { *v } else { prior }).collect()
+}
+
+/// Per pixel, the variance of the reconstructed luminance over its squared value plus 0.01 (the relative
+/// MSE's denominator), from each pixel's sample variance (pixels with fewer than two finite samples: the
+/// mean over the others).
+fn reconstructed_relative_variance(store: &SampleStore, moments: &[Moments], plans: &[PixelPlan], settings: &AdaptiveSettings) -> Vec<f64> {
+    let var = sample_variances(moments);
+    let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
+    let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
+    reconstruct_with_variance(store, &filters, settings.max_filter_radius, Some(&regions), Some(&var))
+        .into_iter()
+        .map(|(c, v)| {
+            let l = c.luminance() as f64;
+            v / (l * l + 1e-2)
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -221,7 +266,7 @@ mod tests {
 
     fn plans(density: impl Fn(usize) -> f64, n: usize) -> Vec<PixelPlan> {
         let f = GaussianFilter::new(&[[0.05, 0.0], [0.0, 0.05]], 4.0);
-        (0..n).map(|i| PixelPlan { density: density(i), filter: f }).collect()
+        (0..n).map(|i| PixelPlan { density: density(i), filter: f, region: 0 }).collect()
     }
 
     #[test]
@@ -263,7 +308,9 @@ mod tests {
                        <transform name="to_uv"><scale value="37"/></transform></texture></bsdf></shape>"#,
         );
         let inner = s.integrator.sampling().unwrap();
-        let p = plans(|_| 2.0, 96);
+        // The integrator's regions: the gather (and so the variance of the estimate) stays on each side.
+        let regions = super::super::regions::primary_regions(&s);
+        let p: Vec<PixelPlan> = plans(|_| 2.0, 96).into_iter().zip(&regions).map(|(q, &region)| PixelPlan { region, ..q }).collect();
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0 };
         let opts = RenderOptions { time_budget: Some(1.5), ..RenderOptions::default() };
         let r = sample_radiance(&s, inner, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now());
@@ -286,7 +333,8 @@ mod tests {
         }
         assert!(on.1 > 0 && off.1 > 0, "both regions present");
         let (m_on, m_off) = (on.0 as f64 / on.1 as f64, off.0 as f64 / off.1 as f64);
-        // The constant background has zero variance: it keeps its planned 2; the plane gets the rest.
+        // The constant background's estimate has zero variance: it keeps its planned 2; the plane gets the
+        // rest.
         assert!(m_off < 2.5 && m_on > 4.0, "mean spp on the noisy plane {m_on}, on the background {m_off}");
     }
 }
