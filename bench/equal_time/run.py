@@ -55,9 +55,9 @@ AOVS = "albedo:albedo,nn:sh_normal"
 # (x0, y0, w, h as fractions of the image), required by issue 6.
 SCENES = [
     dict(name="snooker", file="fig5_9_snooker.xml", defines={}, budget=8.0, ref_spp=16384,
-         insets=[(0.42, 0.42, 0.22, 0.3), (0.0, 0.45, 0.25, 0.4)], required=True),
+         insets=[(0.5, 0.2, 0.32, 0.4), (0.0, 0.68, 0.25, 0.32)], required=True),
     dict(name="helicopter", file="fig5_11_helicopter.xml", defines={}, budget=8.0, ref_spp=8192,
-         insets=[(0.25, 0.15, 0.3, 0.35), (0.0, 0.0, 0.3, 0.35)], required=True),
+         insets=[(0.3, 0.55, 0.45, 0.3), (0.3, 0.28, 0.4, 0.2)], required=True),
     dict(name="dof_small", file="fig5_6_dof_checkerboard.xml", defines={}, budget=4.0, ref_spp=8192,
          insets=[(0.0, 0.5, 0.3, 0.4), (0.4, 0.4, 0.25, 0.3)], required=False),
     dict(name="dof_large", file="fig5_6_dof_checkerboard.xml", defines={"aperture": "0.15"}, budget=4.0,
@@ -627,6 +627,25 @@ def verdict(row):
     return ad, lines
 
 
+def redo_insets(results, out_dir):
+    """Crops the insets again from the saved PNGs with the boxes of SCENES (after a box changed)."""
+    import matplotlib.pyplot as plt
+
+    boxes = {c["name"]: c["insets"] for c in SCENES}
+    for row in results["scenes"]:
+        if "files" not in row or row["scene"] not in boxes:
+            continue
+        keys = [k for k in ("reference", "adaptive", "path", "path_oidn", "mitsuba", "mitsuba_oidn") if k in row["files"]]
+        ldr = {k: plt.imread(os.path.join(out_dir, row["files"][k]))[..., :3] for k in keys}
+        prefix = os.path.join(out_dir, "img", row["scene"])
+        row["insets"] = []
+        for j, box in enumerate(boxes[row["scene"]]):
+            names, px = inset_pngs("%s_inset%d" % (prefix, j), ldr, box, 3)
+            row["insets"].append({"box_pixels": px, "files": {k: os.path.relpath(v, out_dir) for k, v in names.items()}})
+    with open(os.path.join(out_dir, "results.json"), "w") as f:
+        json.dump(results, f, indent=1)
+
+
 def write_report(results, out_dir):
     esc = lambda s: str(s).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
     h = ["<!doctype html><html><head><meta charset='utf-8'><title>covtrace equal-time evaluation</title><style>",
@@ -637,6 +656,8 @@ def write_report(results, out_dir):
          "</style></head><body><h1>covtrace: covariance_adaptive at equal time</h1>"]
     meta = results["meta"]
     h.append("<p class='note'>%s</p>" % esc(meta["summary"]))
+    h.append("<p>What the numbers mean, and the analysis of where and why covariance_adaptive loses: "
+             "<a href='README.md'>README.md</a> next to this report.</p>")
     h.append("<p>Machine: %s cores, load average at the end %s; covtrace %s; Mitsuba %s; threads %d; scale %.2f of "
              "the scenes' default resolution. Relative MSE = mean((a-r)^2/(r^2+0.01)) against the cached path-traced "
              "reference (its own noise floor is given; subtract it for the error of the method alone). FLIP and SSIM on "
@@ -776,6 +797,7 @@ def main():
     os.makedirs(out_dir, exist_ok=True)
     if args.report_only:
         results = json.load(open(os.path.join(out_dir, "results.json")))
+        redo_insets(results, out_dir)
         results["meta"]["summary"] = summary(results["scenes"])
         write_report(results, out_dir)
         print(results["meta"]["summary"])
