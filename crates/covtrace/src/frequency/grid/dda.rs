@@ -76,13 +76,15 @@ pub struct Dda {
     d: Vec3d,
     cell: [i64; 3],
     step: [i64; 3],
+    /// Parameters of the current cell's next face on each axis (only the crossed axis changes per step).
+    t: [f64; 3],
     s: f64,
     end: f64,
 }
 
 impl Dda {
     pub fn new(geom: &GridGeom, o: Vec3d, d: Vec3d, s0: f64, s1: f64) -> Dda {
-        let mut dda = Dda { geom: *geom, o, d, cell: [0; 3], step: [0; 3], s: 0.0, end: -1.0 };
+        let mut dda = Dda { geom: *geom, o, d, cell: [0; 3], step: [0; 3], t: [f64::INFINITY; 3], s: 0.0, end: -1.0 };
         let Some((a, b)) = geom.clip(o, d, s0, s1) else {
             return dda;
         };
@@ -101,6 +103,7 @@ impl Dda {
                 0
             };
         }
+        dda.t = [dda.boundary(0), dda.boundary(1), dda.boundary(2)];
         dda
     }
 
@@ -123,7 +126,7 @@ impl Iterator for Dda {
             if !(self.s < self.end) {
                 return None;
             }
-            let t = [self.boundary(0), self.boundary(1), self.boundary(2)];
+            let t = self.t;
             let k = if t[0] <= t[1] && t[0] <= t[2] {
                 0
             } else if t[1] <= t[2] {
@@ -139,6 +142,8 @@ impl Iterator for Dda {
                 self.cell[k] += self.step[k];
                 if self.cell[k] < 0 || self.cell[k] >= self.geom.dims[k] as i64 {
                     self.end = self.s;
+                } else {
+                    self.t[k] = self.boundary(k);
                 }
             } else {
                 self.end = self.s;

@@ -62,14 +62,6 @@ impl BrickMap {
             ((l[2] * BRICK + l[1]) * BRICK + l[0]) as usize,
         )
     }
-    #[inline]
-    fn get(&self, c: [u32; 3]) -> u32 {
-        let (t, l) = self.slots(c);
-        match self.top[t] {
-            EMPTY => EMPTY,
-            b => self.bricks[b as usize][l],
-        }
-    }
     fn set(&mut self, c: [u32; 3], v: u32) {
         let (t, l) = self.slots(c);
         if self.top[t] == EMPTY {
@@ -253,15 +245,6 @@ impl<R: VoxelModel> VoxelGrid<R> {
         Some(1 + k)
     }
 
-    /// The record of a voxel in a layer.
-    #[inline]
-    pub fn record(&self, layer: usize, c: [u32; 3]) -> Option<&R> {
-        match self.maps[layer].get(c) {
-            EMPTY => None,
-            r => Some(&self.records[r as usize]),
-        }
-    }
-
     /// The occlusion window of `o + s·d`, `0 < s < length`: ray march, skipping the voxels that contain the
     /// segment's end points (their surfaces are the ones the path bounces on).
     pub fn occlusion(&self, o: Vec3d, d: Vec3d, length: f64, time: f64) -> Option<OcclusionWindow> {
@@ -273,12 +256,34 @@ impl<R: VoxelModel> VoxelGrid<R> {
         let p0 = self.geom.voxel_of(o);
         let p1 = self.geom.voxel_of([0, 1, 2].map(|k| o[k] + length * d[k]));
         let mut win: Option<OcclusionWindow> = None;
+        let (layers, nl) = match tl {
+            Some(l) => ([0, l], 2),
+            None => ([0, 0], 1),
+        };
+        // Most of a segment crosses empty bricks: their voxels are only stepped over (the brick's emptiness
+        // is looked up once per brick entered).
+        let mut brick = usize::MAX;
+        let mut slots = [EMPTY; 2];
         for st in Dda::new(&self.geom, o, d, 0.0, length) {
-            if Some(st.voxel) == p0 || Some(st.voxel) == p1 {
+            let (t, l) = self.maps[0].slots(st.voxel);
+            if t != brick {
+                brick = t;
+                for (s, &layer) in slots.iter_mut().zip(&layers[..nl]) {
+                    *s = self.maps[layer].top[t];
+                }
+            }
+            if slots[..nl].iter().all(|&s| s == EMPTY) || Some(st.voxel) == p0 || Some(st.voxel) == p1 {
                 continue;
             }
-            for layer in [Some(0), tl].into_iter().flatten() {
-                let Some(rec) = self.record(layer, st.voxel) else { continue };
+            for (&b, &layer) in slots[..nl].iter().zip(&layers[..nl]) {
+                if b == EMPTY {
+                    continue;
+                }
+                let r = self.maps[layer].bricks[b as usize][l];
+                if r == EMPTY {
+                    continue;
+                }
+                let rec = &self.records[r as usize];
                 let Some(e) = rec.occludes(d, u, v, self.threshold) else { continue };
                 let q = rec.closest();
                 let rel = [q[0] - o[0], q[1] - o[1], q[2] - o[2]];
