@@ -27,7 +27,7 @@
 //! * motion of objects: rigid velocity and angular velocity of the hit point from the shape's animated
 //!   `to_world` (central differences); motion along the normal is second order and dropped (§3.3.8).
 use crate::bsdfs::{BsdfFlags, TransportMode};
-use crate::emitters::RefPoint;
+use crate::emitters::{DirectionSample, RefPoint};
 use crate::frequency::covariance::{normalize, Covariance, CovarianceAccumulator, LocalFrame, Vec3d};
 use crate::frequency::grid::OcclusionField;
 use crate::frequency::image_space::{self, SampleSpace};
@@ -98,11 +98,23 @@ enum Source {
     Infinite,
 }
 
+/// What is needed to build a contribution's emission covariance: kept instead of the covariance so that
+/// only the contribution finally carried to the camera builds it (see [`Tracer::emission`]).
+#[derive(Clone, Copy, Debug)]
+enum Emission {
+    /// Area emitter (primal covariance of its points) at `p` (geometric normal `n`) towards the unit
+    /// direction `to`.
+    Area { position_cov: [[f64; 3]; 3], p: Vec3d, n: Vec3d, to: Vec3d },
+    /// Delta emitter `e` sampled from `r` by `ds`.
+    Delta { e: u32, r: RefPoint, ds: DirectionSample },
+    /// Environment light propagating along `arrive`.
+    Environment { arrive: Vec3d },
+}
+
 /// A light contribution waiting to be carried to the camera.
 #[derive(Clone, Copy, Debug)]
 struct Candidate {
-    c: Covariance,
-    source: Source,
+    emission: Emission,
     k: usize,
     first: Scattering,
 }
@@ -155,6 +167,24 @@ impl<'a> Tracer<'a> {
         let mut opts = *opts;
         opts.max_depth = opts.max_depth.min(MAX_VERTICES as u32);
         Tracer { scene, occlusion, opts, models: emission::emitter_models(scene) }
+    }
+
+    /// The emission covariance of a candidate and where its chain starts.
+    fn emission(&self, e: &Emission) -> (Covariance, Source) {
+        match *e {
+            Emission::Area { position_cov, p, n, to } => (emission::area_emission(&position_cov, p, n, to), Source::Point(p)),
+            Emission::Delta { e, r, ds } => {
+                let (c, infinite) = emission::delta_emission(self.scene, &*self.scene.emitters[e as usize], &r, &ds);
+                (c, if infinite { Source::Infinite } else { Source::Point(v3(ds.p)) })
+            }
+            Emission::Environment { arrive } => (emission::environment_emission(self.scene, arrive), Source::Infinite),
+        }
+    }
+
+    /// Carries a candidate to the camera (see [`Tracer::chain`]).
+    fn carry(&self, cand: &Candidate, path: &PathScratch, probe: &ProbeFrame) -> Mat5 {
+        let (c, source) = self.emission(&cand.emission);
+        self.chain(c, source, cand.k, cand.first, path, probe)
     }
 
     /// Occlusion then travel along the segment `a → b` (light propagation), at scene time `time`.
@@ -236,20 +266,19 @@ impl<'a> Tracer<'a> {
         // The contribution carried to the camera (weighted reservoir of size one) and the path's weight.
         let mut chosen: Option<Candidate> = None;
         let mut path_weight = 0.0f64;
-        let mut offer = |make: &mut dyn FnMut() -> Candidate, w: f64, path: &mut PathScratch, acc: &mut CovarianceAccumulator| {
+        let mut offer = |cand: Candidate, w: f64, path: &mut PathScratch, acc: &mut CovarianceAccumulator| {
             if !(w > 0.0 && w.is_finite()) {
                 return;
             }
             if all {
-                let cand = make();
-                acc.add(&Covariance { m: self.chain(cand.c, cand.source, cand.k, cand.first, path, probe), frame: LocalFrame::from_z(probe.z) }, w);
+                acc.add(&Covariance { m: self.carry(&cand, path, probe), frame: LocalFrame::from_z(probe.z) }, w);
                 return;
             }
             path_weight += w;
             path.rng = crate::samplers::hash::mix64(path.rng.wrapping_add(0x9e37_79b9_7f4a_7c15));
             let u = (path.rng >> 11) as f64 / (1u64 << 53) as f64;
             if u * path_weight < w {
-                chosen = Some(make());
+                chosen = Some(cand);
             }
         };
         loop {
@@ -270,9 +299,7 @@ impl<'a> Tracer<'a> {
                     let w = lum(throughput * le);
                     if w > 0.0 {
                         let arrive = normalize([-ray.d.x as f64, -ray.d.y as f64, -ray.d.z as f64]);
-                        let mut make =
-                            || Candidate { c: emission::environment_emission(scene, arrive), source: Source::Infinite, k, first: how_k };
-                        offer(&mut make, w, path, acc);
+                        offer(Candidate { emission: Emission::Environment { arrive }, k, first: how_k }, w, path, acc);
                         total += w;
                     }
                     break;
@@ -291,14 +318,8 @@ impl<'a> Tracer<'a> {
                             if let EmitterModel::Area { position_cov } = self.models[e as usize] {
                                 let p = v3(si.p);
                                 let to = dir(p, path.points[k]);
-                                let ng = v3(si.ng);
-                                let mut make = || Candidate {
-                                    c: emission::area_emission(&position_cov, p, ng, to),
-                                    source: Source::Point(p),
-                                    k,
-                                    first: how_k,
-                                };
-                                offer(&mut make, w, path, acc);
+                                let emission = Emission::Area { position_cov, p, n: v3(si.ng), to };
+                                offer(Candidate { emission, k, first: how_k }, w, path, acc);
                             }
                             total += w;
                         }
@@ -342,24 +363,17 @@ impl<'a> Tracer<'a> {
                         let w = lum(throughput * f * em_weight * mis);
                         if w > 0.0 {
                             let here = v3(si.p);
-                            let mut make = || {
-                                let (c, source) = match &self.models[idx as usize] {
-                                    EmitterModel::Area { position_cov } => {
-                                        let p = v3(ds.p);
-                                        (emission::area_emission(position_cov, p, v3(ds.n), dir(p, here)), Source::Point(p))
-                                    }
-                                    EmitterModel::Delta => {
-                                        let (c, infinite) = emission::delta_emission(scene, &*scene.emitters[idx as usize], &r, &ds);
-                                        (c, if infinite { Source::Infinite } else { Source::Point(v3(ds.p)) })
-                                    }
-                                    EmitterModel::Environment => {
-                                        let arrive = [-ds.d.x as f64, -ds.d.y as f64, -ds.d.z as f64];
-                                        (emission::environment_emission(scene, normalize(arrive)), Source::Infinite)
-                                    }
-                                };
-                                Candidate { c, source, k: kv, first: Scattering::Smooth(lobe, lobe_texture) }
+                            let emission = match &self.models[idx as usize] {
+                                EmitterModel::Area { position_cov } => {
+                                    let p = v3(ds.p);
+                                    Emission::Area { position_cov: *position_cov, p, n: v3(ds.n), to: dir(p, here) }
+                                }
+                                EmitterModel::Delta => Emission::Delta { e: idx, r, ds },
+                                EmitterModel::Environment => {
+                                    Emission::Environment { arrive: normalize([-ds.d.x as f64, -ds.d.y as f64, -ds.d.z as f64]) }
+                                }
                             };
-                            offer(&mut make, w, path, acc);
+                            offer(Candidate { emission, k: kv, first: Scattering::Smooth(lobe, lobe_texture) }, w, path, acc);
                             total += w;
                         }
                     }
@@ -400,7 +414,7 @@ impl<'a> Tracer<'a> {
         }
         drop(offer);
         if let Some(cand) = chosen {
-            let m = self.chain(cand.c, cand.source, cand.k, cand.first, path, probe);
+            let m = self.carry(&cand, path, probe);
             acc.add(&Covariance { m, frame: LocalFrame::from_z(probe.z) }, path_weight);
         }
         total
