@@ -148,9 +148,10 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
                 c.texture(&kappa_in_frame(&t, v, &c.frame));
             }
             let to_light = neg(w_in);
-            c.align_equator(to_light);
+            // Equator alignments (`align_equator` without computing the angle).
+            c.turn_x_towards(to_light);
             c.cosine(cos_i);
-            c.align_equator(w_out);
+            c.turn_x_towards(w_out);
             match lobe {
                 LobeSpectrum::Diffuse => diffuse_product(c),
                 LobeSpectrum::Specular => {}
@@ -158,7 +159,7 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
             }
         }
     } else {
-        c.align_equator(w_out);
+        c.turn_x_towards(w_out);
         let to_light = neg(w_in);
         // The light's indices: a rough dielectric's lobe knows its interface (interior `eta` on the
         // side z < 0); otherwise the camera path's sampled ratio.
@@ -183,7 +184,7 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
         }
         if curved {
             let across = cross(w_out, c.frame.z);
-            c.rotate_frame_x_towards(across);
+            c.turn_x_towards(across);
             let neg_k = [[-k[0][0], -k[0][1]], [-k[1][0], -k[1][1]]];
             let k3 = kappa_in_frame(&neg_k, v, &c.frame);
             c.curvature_at_incidence(&k3, cos_o);
