@@ -65,15 +65,20 @@ def main():
             with open(stats) as f:
                 ren_stats = json.load(f)
             ratio = cov_cpu / max(ren_cpu, 1e-9)
+            # The commands' own step times exclude the scene load, which both pay (and which the adaptive
+            # integrator pays once): grid + tracing against the 100 spp render.
+            ratio_steps = cov_stats["wall_seconds"] / max(ren_stats["wall_seconds"], 1e-9)
             results[name] = {
                 "covariance": {"wall_seconds": cov_wall, "cpu_seconds": cov_cpu, "stats": cov_stats},
                 "render": {"wall_seconds": ren_wall, "cpu_seconds": ren_cpu, "spp": a.spp, "stats": ren_stats},
                 "ratio_cpu": ratio,
                 "ratio_wall": cov_wall / max(ren_wall, 1e-9),
+                "ratio_steps_wall": ratio_steps,
                 "under_10_percent": ratio < 0.10,
             }
             print(f"{name:30} covariance {cov_wall:7.2f} s wall / {cov_cpu:7.2f} s cpu; render {a.spp} spp {ren_wall:7.2f} s wall / "
-                  f"{ren_cpu:7.2f} s cpu; ratio {ratio:.3f}{'' if ratio < 0.10 else '  (above the 10% target)'}")
+                  f"{ren_cpu:7.2f} s cpu; ratio {ratio:.3f}{'' if ratio < 0.10 else '  (above the 10% target)'}; without the load "
+                  f"{ratio_steps:.3f}")
     out = {
         "binary": a.binary,
         "threads": a.threads,
