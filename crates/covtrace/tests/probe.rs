@@ -577,18 +577,29 @@ fn curved_mirror_prediction_matches_the_probe() {
     assert!(e < AGREEMENT_TOL, "{e}");
 }
 
+/// The textured plane's traced spatial spectrum is the bitmap's local spectrum (`Bsdf::texture_spectrum`)
+/// carried to the camera. Measured 7.2% (Σ_xx 10.80 traced, 9.99 measured; the blob's analytic 10.03).
+/// It was 21% (12.75) with the texture spectra's patch of 4 tiles: a smooth signal growing across the
+/// patch pushes the windowed product's peak to the border (`gaussian_blob_has_its_global_spectrum_anywhere_on_it`).
+/// What is left (+8% on Σ_xx) is the PNG's 16-bit quantisation: white noise at the texel scale, which
+/// amplitude moments weigh at the texel band (a synthetic blob quantised to 16 bits measures +6% at 1σ
+/// off its centre, unquantised −0.5%); the probe, one sample per pixel (5.5 texels), does not see it.
 #[test]
-#[ignore = "needs texture spectra at diffuse vertices in covariance tracing (predicted is 0: the plane under a directional light is constant without its texture)"]
 fn defocused_textured_plane_prediction_matches_the_probe() {
     let (_, e) = case_agreement(&DEFOCUS);
     assert!(e < AGREEMENT_TOL, "{e}");
 }
 
+/// The moving plane: the texture as in the defocus case, sheared in time by the plane's velocity (x–t
+/// correlation of the measured sign and size: Σ_xt −1.079 traced, −1.003 measured). Measured 6.8%.
 #[test]
-#[ignore = "needs texture spectra at diffuse vertices in covariance tracing (predicted is 0, see the defocus case)"]
 fn moving_plane_prediction_matches_the_probe() {
-    let (_, e) = case_agreement(&MOVING);
+    let (r, e) = case_agreement(&MOVING);
     assert!(e < AGREEMENT_TOL, "{e}");
+    let p = r.predicted.as_ref().unwrap();
+    let (m, p_xt) = (r.measurement.cov[X][T] / r.measurement.cov[X][X], p[X][T] / p[X][X]);
+    println!("Σ_xt/Σ_xx: measured {m:.4}, predicted {p_xt:.4}");
+    assert!((p_xt / m - 1.0).abs() < AGREEMENT_TOL, "{p_xt} vs {m}");
 }
 
 #[test]

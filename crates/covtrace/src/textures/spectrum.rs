@@ -7,8 +7,11 @@ use crate::probe::measure::{amplitude, Grid};
 use std::f64::consts::PI;
 
 /// Tile size (texels) of the precomputed image spectra. Each tile's spectrum is measured through the
-/// Gaussian window of standard deviation `TILE / 2` texels centred on the tile (patch of `4·TILE`, the
-/// window is 3e-4 at its border: amplitude moments are sensitive to truncation leakage), so it
+/// Gaussian window of standard deviation `TILE / 2` texels centred on the tile (patch of `6·TILE`: the
+/// window is 1.5e-8 at its border; amplitude moments are sensitive to truncation leakage, and a
+/// smooth signal that grows across the patch moves the windowed product's peak towards the border: with
+/// a patch of `4·TILE` a Gaussian blob of σ = 22 texels measured 1σ off its centre came out 30% too
+/// large), so it
 /// describes the texture at the scale of about one tile; frequencies below ~`1/(π·TILE)` cycles per texel
 /// merge with the DC term.
 pub const TILE: usize = 16;
@@ -30,10 +33,11 @@ pub struct LocalSpectrum {
 }
 
 /// Measures the local spectrum of the signal `f(x, y)` (unit grid spacing) around `(cx, cy)` through the
-/// Gaussian window of standard deviation `sigma` on an `n × n` patch (n ≥ 8σ): amplitude covariance of
+/// Gaussian window of standard deviation `sigma` on an `n × n` patch (n ≥ 12σ: see [`TILE`]): amplitude covariance of
 /// the windowed signal, each bin weighted by `transfer(Ω_x)·transfer(Ω_y)` (the reconstruction filter's
-/// response: a texture is seen through its interpolation), minus the window's own
-/// `gaussian_window_variance(sigma)` (property 6), projected on the PSD cone. Exact for spectral lines
+/// response: a texture is seen through its interpolation), minus the window's own spectrum covariance
+/// seen through the same response (property 6; `gaussian_window_variance(sigma)` for a flat response),
+/// projected on the PSD cone. Exact for spectral lines
 /// farther than a few window bandwidths from each other. The integer grid limits the spectrum to the
 /// signal's own Nyquist band (½ cycle per unit); the reconstruction's replicas above it are excluded.
 pub fn windowed_spectrum(f: impl Fn(i64, i64) -> f64, cx: i64, cy: i64, n: usize, sigma: f64, transfer: impl Fn(f64) -> f64) -> LocalSpectrum {
@@ -70,9 +74,29 @@ pub fn windowed_spectrum(f: impl Fn(i64, i64) -> f64, cx: i64, cy: i64, n: usize
     if !(total > 0.0) {
         return LocalSpectrum { cov: [[0.0; 2]; 2], contrast };
     }
-    let w = gaussian_window_variance(sigma);
+    let w = window_variance_through(&grid, sigma, &resp);
     let c = [[m[0][0] / total - w, m[0][1] / total], [m[1][0] / total, m[1][1] / total - w]];
     LocalSpectrum { cov: linalg::psd_clamp(&c), contrast }
+}
+
+/// The covariance per axis of the window's own spectrum `exp(−2π²σ²Ω²)` on the grid's bins seen through
+/// the same per-bin response as the signal: what the DC line of the signal becomes in the measurement, so
+/// subtracting it removes the window exactly for the DC part even where the response is not flat across
+/// the window's bandwidth (the analytic `gaussian_window_variance` ignores the response: +4% on a blob of
+/// σ = 22 texels through the bilinear `sinc²`).
+fn window_variance_through(grid: &Grid<2>, sigma: f64, resp: &[f64]) -> f64 {
+    let (mut total, mut second) = (0.0, 0.0);
+    for (k, r) in resp.iter().enumerate() {
+        let f = grid.freq(0, k);
+        let w = (-2.0 * PI * PI * sigma * sigma * f * f).exp() * r;
+        total += w;
+        second += w * f * f;
+    }
+    if total > 0.0 {
+        second / total
+    } else {
+        gaussian_window_variance(sigma)
+    }
 }
 
 /// Response of linear (tent) interpolation at `f` cycles per sample: `sinc²(f)`.
@@ -117,7 +141,7 @@ impl TileSpectra {
         let tile = TILE.min(width.max(height)).max(1);
         let (tiles_x, tiles_y) = (width.div_ceil(tile), height.div_ceil(tile));
         let sigma = tile as f64 / 2.0;
-        let n = 4 * tile;
+        let n = 6 * tile;
         let tiles = (0..tiles_x * tiles_y)
             .into_par_iter()
             .map(|k| {
@@ -231,6 +255,37 @@ mod tests {
         }
         let w = gaussian_window_variance(sigma);
         linalg::psd_clamp(&[[m[0][0] / tot - w, m[0][1] / tot], [m[1][0] / tot, m[1][1] / tot - w]])
+    }
+
+    #[test]
+    fn gaussian_blob_has_its_global_spectrum_anywhere_on_it() {
+        // A Gaussian blob is its own local spectrum under a Gaussian window, at any offset from its centre:
+        // the bilinear lookup's spectrum is exp(−2π²σ²Ω²)·sinc²(Ω) per axis within the texel band, whose
+        // covariance the oracle integrates numerically (midpoint rule, independent of the FFT path).
+        for sigma in [22.17f64, 4.0] {
+            let size = 256u32;
+            let c = size as f64 / 2.0;
+            let bmp = grey_bitmap(size, size, |x, y| (-((x - c).powi(2) + (y - c).powi(2)) / (2.0 * sigma * sigma)).exp(), UvTransform::IDENTITY);
+            let n = 20000;
+            let (mut tot, mut sec) = (0.0, 0.0);
+            for k in 0..n {
+                let f = -0.5 + (k as f64 + 0.5) / n as f64;
+                let g = (-2.0 * PI * PI * sigma * sigma * f * f).exp() * tent_response(f);
+                tot += g;
+                sec += g * f * f;
+            }
+            let expect = sec / tot * (size as f64).powi(2);
+            for off in [0.0, 1.0, 2.0, 3.0] {
+                // Along u the point is `off` σ from the centre; along v at the centre.
+                let (x, y) = (c + off * sigma, c);
+                let l = bmp.local_spectrum(&si_uv(x / size as f64, y / size as f64)).unwrap();
+                let (ru, rv) = (l.cov[0][0] / expect, l.cov[1][1] / expect);
+                println!("σ {sigma}, offset {off}σ: Σ_uu/expected {ru:.4}, Σ_vv/expected {rv:.4}");
+                // 3%: the tile interpolation is exact for this field (every tile measures the same), what is
+                // left is the window's overlap with the tent's curvature away from DC (measured ≤ 1%).
+                assert!((ru - 1.0).abs() < 0.03 && (rv - 1.0).abs() < 0.03, "σ {sigma} offset {off}: {ru} {rv}");
+            }
+        }
     }
 
     fn grey_bitmap(w: u32, h: u32, f: impl Fn(f64, f64) -> f64, to_uv: UvTransform) -> Bitmap {
