@@ -8,6 +8,7 @@ pub const USAGE: &str = "usage:
   covtrace probe SCENE.xml --pixel X,Y [--json OUT.json] [--png OUT.png] [-D name=value]...
                  [--grid N | --grid Nx,Ny,Ntheta,Nphi,Nt] [--spp N] [--seed N]
                  [--extent hx,hy,htheta,hphi,ht] [--paths N (covariance paths, 64; 0: no prediction)]
+                 [--occlusion normal|cone|none (prediction's grid, normal)] [--occlusion-res R (64)]
                  [--threads N]
   covtrace covariance SCENE.xml -o COV.exr [--paths N] [--grid normal|cone|none] [--grid-res R]
                       [--png-prefix P] [--png-spp N] [--seed N] [--threads N] [-D name=value]...
@@ -124,6 +125,9 @@ pub struct ProbeArgs {
     pub threads: usize,
     /// Covariance paths traced for the prediction (0: measurement only).
     pub paths: u32,
+    /// Occlusion grid of the prediction and its resolution (as `covariance --grid/--grid-res`).
+    pub occlusion: GridChoice,
+    pub occlusion_res: u32,
 }
 
 fn list<T: std::str::FromStr + Copy, const N: usize>(s: &str, flag: &str, what: &str) -> Result<[T; N], String> {
@@ -153,6 +157,8 @@ fn parse_probe<'a>(mut it: impl Iterator<Item = &'a String>) -> Result<ProbeArgs
         seed: 0,
         threads: 0,
         paths: 64,
+        occlusion: GridChoice::Normal,
+        occlusion_res: 64,
     };
     while let Some(arg) = it.next() {
         match arg.as_str() {
@@ -185,6 +191,20 @@ fn parse_probe<'a>(mut it: impl Iterator<Item = &'a String>) -> Result<ProbeArgs
             }
             "--seed" => a.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
             "--paths" => a.paths = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
+            "--occlusion" => {
+                a.occlusion = match value(&mut it, arg)? {
+                    "normal" => GridChoice::Normal,
+                    "cone" => GridChoice::Cone,
+                    "none" => GridChoice::None,
+                    other => return Err(format!("--occlusion expects normal, cone or none, got '{}'", other)),
+                }
+            }
+            "--occlusion-res" => {
+                a.occlusion_res = number(value(&mut it, arg)?, arg, "a positive integer")?;
+                if !(1..=1024).contains(&a.occlusion_res) {
+                    return Err(format!("--occlusion-res must be between 1 and 1024, got {}", a.occlusion_res));
+                }
+            }
             "--threads" => a.threads = number(value(&mut it, arg)?, arg, "a thread count")?,
             "-D" => a.defines.push(define(value(&mut it, arg)?)?),
             s if s.starts_with("-D") && s.len() > 2 => a.defines.push(define(&s[2..])?),
@@ -342,6 +362,11 @@ mod tests {
         assert!(parse(&v("probe s.xml --pixel 3")).unwrap_err().contains("X,Y"));
         assert!(parse(&v("probe s.xml --pixel 1,2 --grid 0")).unwrap_err().contains("at least 1"));
         assert!(parse(&v("probe s.xml --pixel 1,2 --extent 1,1,1,1,-1")).unwrap_err().contains("positive"));
+        assert_eq!((b.occlusion, b.occlusion_res), (GridChoice::Normal, 64));
+        let Command::Probe(c) = parse(&v("probe s.xml --pixel 0,0 --occlusion cone --occlusion-res 32")).unwrap() else { panic!() };
+        assert_eq!((c.occlusion, c.occlusion_res), (GridChoice::Cone, 32));
+        assert!(parse(&v("probe s.xml --pixel 1,2 --occlusion voxels")).unwrap_err().contains("normal, cone or none"));
+        assert!(parse(&v("probe s.xml --pixel 1,2 --occlusion-res 0")).unwrap_err().contains("between 1 and 1024"));
     }
     #[test]
     fn covariance_arguments() {

@@ -88,7 +88,21 @@ fn probe(a: &args::ProbeArgs) -> Result<(), String> {
     if let Some(p) = &a.png {
         covtrace::film::image_io::check_output_path(p).map_err(|e| e.to_string())?;
     }
-    let opts = covtrace::probe::ProbeOptions { pixel: a.pixel, grid: a.grid, half_extent: a.extent, spp: a.spp, seed: a.seed, paths: a.paths };
+    use covtrace::frequency::grid::GridKind;
+    let occlusion = match a.occlusion {
+        args::GridChoice::None => None,
+        args::GridChoice::Normal => Some((GridKind::Normal, a.occlusion_res)),
+        args::GridChoice::Cone => Some((GridKind::Cone, a.occlusion_res)),
+    };
+    let opts = covtrace::probe::ProbeOptions {
+        pixel: a.pixel,
+        grid: a.grid,
+        half_extent: a.extent,
+        spp: a.spp,
+        seed: a.seed,
+        paths: a.paths,
+        occlusion,
+    };
     let res = covtrace::render::with_threads(a.threads, || covtrace::probe::probe(&scene, &opts))
         .map_err(|e| e.to_string())?
         .map_err(|e| e.to_string())?;

@@ -126,7 +126,7 @@ const FIG49_TOL: f64 = 0.02;
 
 #[test]
 fn fig4_9_moving_checkerboard_matches_the_operator_chain() {
-    let opts = ProbeOptions { pixel: [32, 32], grid: FIG49_GRID, half_extent: None, spp: 1, seed: 0, paths: 0 };
+    let opts = ProbeOptions { pixel: [32, 32], grid: FIG49_GRID, half_extent: None, spp: 1, seed: 0, paths: 0, occlusion: None };
     let r = run("fig4_9_moving_checkerboard.xml", &[], &opts);
     // The default extents: one pixel per grid step.
     assert!((r.frame.pixel_footprint[0] - 0.0125).abs() < 1e-5, "{:?}", r.frame.pixel_footprint);
@@ -151,7 +151,7 @@ fn fig4_9_moving_checkerboard_matches_the_operator_chain() {
 
 #[test]
 fn static_receiver_has_exactly_no_time_frequency() {
-    let opts = ProbeOptions { pixel: [32, 32], grid: [8, 4, 8, 4, 8], half_extent: None, spp: 1, seed: 0, paths: 0 };
+    let opts = ProbeOptions { pixel: [32, 32], grid: [8, 4, 8, 4, 8], half_extent: None, spp: 1, seed: 0, paths: 0, occlusion: None };
     let r = run("fig4_9_moving_checkerboard.xml", &[("half_travel", "0")], &opts);
     assert!(r.measurement.constant_axes[T]);
     for i in 0..5 {
@@ -245,7 +245,7 @@ fn block(m: &Mat5, i: usize, j: usize) -> linalg::Mat2 {
     [[m[i][i], m[i][j]], [m[j][i], m[j][j]]]
 }
 
-const FIG410_OPTS: ProbeOptions = ProbeOptions { pixel: [32, 32], grid: [16, 16, 16, 16, 1], half_extent: None, spp: 16, seed: 0, paths: 0 };
+const FIG410_OPTS: ProbeOptions = ProbeOptions { pixel: [32, 32], grid: [16, 16, 16, 16, 1], half_extent: None, spp: 16, seed: 0, paths: 0, occlusion: None };
 
 /// Orientation tolerance (degrees) for the spatial (x, y) block: the shadow edge's normal on the receiver.
 /// The prediction's direction is exact geometry (the edge's shadow from the light's centre); the
@@ -260,11 +260,10 @@ const FIG410_ANGLE_TOL: f64 = 5.0;
 // diffuse, so the radiance towards the camera is ρ/π times the irradiance E(p) at the hit point, and E is
 // the integral over the square light of L cosθ_p cosθ_l / r², occluded by the blocker parallelogram. Both
 // are taken from the numbers in the XML's comment and matrices (not from the scene loader), the integral
-// by the midpoint rule on LIGHT_N² points of the light (error of the visible fraction < 1/LIGHT_N: the
-// blocker's edge crosses about LIGHT_N of the cells).
+// in closed form (Lambert's polygon formula on the unoccluded part of the light). It was the midpoint rule
+// on 160² light points: a stair-case of 1/160 steps in the visible fraction, 11 CPU-minutes for the
+// 24⁴-point case, whose two grids then disagreed (the stair-case's spectrum is not resolved).
 // ---------------------------------------------------------------------------------------------------
-
-const LIGHT_N: usize = 160;
 
 struct Parallelogram {
     c: Vec3d,
@@ -297,34 +296,123 @@ impl Parallelogram {
     }
 }
 
-/// Irradiance (up to the constant radiance) at `p` on the receiver y = 0.
+/// Irradiance (up to the constant radiance) at `p` on the receiver y = 0, exactly: the light square
+/// minus the blocker's central projection from `p` onto the light's plane (Sutherland–Hodgman clipping of
+/// the square by the projected convex quad), each polygon's irradiance by Lambert's contour formula
+/// `E = ½ Σ Θᵢ (n·γᵢ)` (`Θᵢ` the angle an edge subtends at `p`, `γᵢ` the unit normal of the plane through
+/// `p` and the edge). Exact up to round-off (`fig410_exact_irradiance_matches_the_midpoint_rule`).
 fn fig410_irradiance(p: Vec3d) -> f64 {
+    let (centre, z, t2, w) = fig410_light();
+    let blocker = fig410_blocker();
+    let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)];
+    // The light square in its plane's coordinates (a along z, b along t2).
+    let light: Vec<[f64; 2]> = corners.iter().map(|&(a, b)| [0.25 * a, 0.25 * b]).collect();
+    // The blocker's corners projected from p onto the light's plane.
+    let proj: Vec<[f64; 2]> = corners
+        .iter()
+        .map(|&(a, b)| {
+            let c = v_add(blocker.c, v_add(v_scale(a, blocker.u), v_scale(b, blocker.v)));
+            let d = v_sub(c, p);
+            let s = dot(v_sub(centre, p), w) / dot(d, w);
+            let q = v_sub(v_add(p, v_scale(s, d)), centre);
+            [dot(q, z), dot(q, t2)]
+        })
+        .collect();
+    let to3 = |q: &[f64; 2]| v_add(centre, v_add(v_scale(q[0], z), v_scale(q[1], t2)));
+    let lambert = |poly: &[[f64; 2]]| {
+        let n = [0.0, 1.0, 0.0];
+        let mut e = 0.0;
+        for i in 0..poly.len() {
+            let a = v_sub(to3(&poly[i]), p);
+            let b = v_sub(to3(&poly[(i + 1) % poly.len()]), p);
+            let g = cross(a, b);
+            let gl = dot(g, g).sqrt();
+            if gl > 0.0 {
+                let cos = (dot(a, b) / (dot(a, a) * dot(b, b)).sqrt()).clamp(-1.0, 1.0);
+                e += 0.5 * cos.acos() * dot(n, g) / gl;
+            }
+        }
+        e.abs()
+    };
+    lambert(&light) - lambert(&clip_convex(&light, &proj))
+}
+
+fn fig410_light() -> (Vec3d, Vec3d, Vec3d, Vec3d) {
     let inc = 60f64.to_radians();
     let w: Vec3d = [inc.sin(), inc.cos(), 0.0];
     let z: Vec3d = [0.0, 0.0, 1.0];
-    let t2 = cross(z, w);
-    let centre = v_scale(1.5, w);
-    let blocker = Parallelogram {
+    (v_scale(1.5, w), z, cross(z, w), w)
+}
+
+fn fig410_blocker() -> Parallelogram {
+    Parallelogram {
         c: [0.313467875173, 0.0770577136594, 0.0519615242271],
         u: [-0.03, 0.0519615242271, 0.103923048454],
         v: [0.0969615242271, -0.0479422863406, 0.0519615242271],
-    };
-    let mut e = 0.0;
-    for i in 0..LIGHT_N {
-        for j in 0..LIGHT_N {
-            let a = 0.25 * (2.0 * (i as f64 + 0.5) / LIGHT_N as f64 - 1.0);
-            let b = 0.25 * (2.0 * (j as f64 + 0.5) / LIGHT_N as f64 - 1.0);
-            let q = v_add(centre, v_add(v_scale(a, z), v_scale(b, t2)));
-            let d = v_sub(q, p);
-            let r2 = dot(d, d);
-            let cos_p = d[1] / r2.sqrt();
-            let cos_l = dot(d, w) / r2.sqrt();
-            if cos_p > 0.0 && cos_l > 0.0 && !blocker.blocks(p, q) {
-                e += cos_p * cos_l / r2;
+    }
+}
+
+/// `subject ∩ clip` for convex polygons (Sutherland–Hodgman; `clip` in either orientation).
+fn clip_convex(subject: &[[f64; 2]], clip: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let area: f64 = (0..clip.len()).map(|i| {
+        let (a, b) = (clip[i], clip[(i + 1) % clip.len()]);
+        a[0] * b[1] - a[1] * b[0]
+    }).sum();
+    let orient = area.signum();
+    let mut out = subject.to_vec();
+    for i in 0..clip.len() {
+        let (a, b) = (clip[i], clip[(i + 1) % clip.len()]);
+        let side = |q: &[f64; 2]| orient * ((b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0]));
+        let input = std::mem::take(&mut out);
+        for j in 0..input.len() {
+            let (p, q) = (input[j], input[(j + 1) % input.len()]);
+            let (sp, sq) = (side(&p), side(&q));
+            if sp >= 0.0 {
+                out.push(p);
+            }
+            if (sp >= 0.0) != (sq >= 0.0) {
+                let t = sp / (sp - sq);
+                out.push([p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])]);
             }
         }
+        if out.is_empty() {
+            break;
+        }
     }
-    e / (LIGHT_N * LIGHT_N) as f64
+    out
+}
+
+/// The old oracle (midpoint rule on `n²` points of the light, exact occlusion per point) against the
+/// analytic irradiance, at points across the penumbra: they must agree to the midpoint rule's error
+/// (visible fraction within about 1/n: the blocker's edge crosses about n cells).
+#[test]
+fn fig410_exact_irradiance_matches_the_midpoint_rule() {
+    let n = 200;
+    let (centre, z, t2, w) = fig410_light();
+    let blocker = fig410_blocker();
+    for (i, p) in [[0.0, 0.0, 0.0], [0.03, 0.0, -0.02], [-0.05, 0.0, 0.04], [0.1, 0.0, 0.1], [-0.2, 0.0, 0.0]].iter().enumerate() {
+        let mut e = 0.0;
+        let mut e_all = 0.0;
+        for a in 0..n {
+            for b in 0..n {
+                let fa = 0.25 * (2.0 * (a as f64 + 0.5) / n as f64 - 1.0);
+                let fb = 0.25 * (2.0 * (b as f64 + 0.5) / n as f64 - 1.0);
+                let q = v_add(centre, v_add(v_scale(fa, z), v_scale(fb, t2)));
+                let d = v_sub(q, *p);
+                let r2 = dot(d, d);
+                let g = (d[1] / r2.sqrt()) * (dot(d, w) / r2.sqrt()) / r2;
+                e_all += g;
+                if !blocker.blocks(*p, q) {
+                    e += g;
+                }
+            }
+        }
+        let cell = (0.5 / n as f64).powi(2);
+        let (e, e_all) = (e * cell, e_all * cell);
+        let exact = fig410_irradiance(*p);
+        println!("point {i}: midpoint {e:.6e} (unoccluded {e_all:.6e}), exact {exact:.6e}");
+        assert!((e - exact).abs() < 2.0 / n as f64 * e_all, "point {i}: {e} vs {exact}");
+    }
 }
 
 /// The exact light field on the probe's grid: each grid ray's hit on y = 0 (distinct hits memoised).
@@ -432,7 +520,7 @@ fn probe_case(case: &Case) -> (ProbeResult, ProbeResult) {
     let n0 = case.axes.map(|a| if a { 16 } else { 1 });
     let n1 = case.axes.map(|a| if a { 32 } else { 1 });
     let half = covtrace::probe::default_half_extent(&frame, n0);
-    let opts = |grid| ProbeOptions { pixel: case.pixel, grid, half_extent: Some(half), spp: case.spp, seed: 0, paths: 0 };
+    let opts = |grid| ProbeOptions { pixel: case.pixel, grid, half_extent: Some(half), spp: case.spp, seed: 0, paths: 0, occlusion: None };
     let r0 = probe(&scene, &opts(n0)).expect("probe");
     let r1 = probe(&scene, &opts(n1)).expect("probe");
     (r0, r1)
@@ -485,7 +573,7 @@ fn probe_case_phong_sphere() {
 /// needs far more than 256 light samples: on a smaller light the noise σ of Σ_xx was 6 against 2.2,
 /// see `fig4_10_probe_converges_to_the_exact_field`), on 16 and 24 points per axis over the same extent.
 #[test]
-#[ignore = "11 CPU-minutes in debug builds and failing on main after the session-2 merges (grid 16 vs 24 of the exact field disagree by more than 10%); run with --ignored, see the issue 5 note"]
+#[ignore = "cheap now (exact field in closed form, 2 s) but grid 16 vs 24 differ by 11.3% (> 10%): the penumbra's kinks give a 1/Ω² spectrum whose amplitude moments grow with the grid's band; run with --ignored"]
 fn probe_case_soft_shadow() {
     let scene = covtrace::scene::load_file(&scene_path("fig4_10_tilted_blocker.xml"), &[]).expect("scene loads");
     let frame = covtrace::probe::probe_frame(&scene, [32, 32]).expect("frame");
@@ -514,7 +602,7 @@ fn probe_case_curved_mirror() {
 fn case_agreement(case: &Case) -> (ProbeResult, f64) {
     let scene = covtrace::scene::load_file(&scene_path(&format!("probe/{}", case.file)), &[]).expect("scene loads");
     let grid = case.axes.map(|a| if a { 16 } else { 1 });
-    let r = probe(&scene, &ProbeOptions { pixel: case.pixel, grid, half_extent: None, spp: case.spp, seed: 0, paths: 256 })
+    let r = probe(&scene, &ProbeOptions { pixel: case.pixel, grid, half_extent: None, spp: case.spp, seed: 0, paths: 256, occlusion: None })
         .expect("probe");
     let e = r.error().expect("the central ray carries light");
     print(&format!("{} measured", case.file), &r.measurement.cov);
@@ -550,9 +638,10 @@ fn phong_sphere_prediction_matches_the_probe() {
 
 /// The curved mirror's chain (travel to the mirror, curvature and symmetry, travel to the camera) sets the
 /// shape of the (x, θ) spectrum: Σ_xθ/Σ_xx and Σ_θθ/Σ_xx (the depth of the mirror's virtual image) must
-/// agree within 3% (measured 0.7% and 0.8%). The size does not yet: the tracer has no emitter-texture
-/// spectra, so its emission is the 10×10 emitter's extent (window variance 3/(4π²·5²)) instead of the
-/// blob (1/(4π²·0.866²)): predicted/measured = 1/11.1 expected, 1/10.9 measured.
+/// agree within 3% (measured 0.5% and 0.3%). The size shows that the emitter's texture is traced: without
+/// it the emission is the 10×10 emitter's extent (window variance 3/(4π²·5²)) instead of the blob
+/// (1/(4π²·0.866²)), predicted/measured 1/11.1 expected (1/10.9 measured before emitter textures were
+/// traced); with it 1.17 (the quantisation bias, see `curved_mirror_prediction_matches_the_probe`).
 #[test]
 fn curved_mirror_prediction_has_the_measured_shape() {
     let (r, _) = case_agreement(&MIRROR);
@@ -566,12 +655,18 @@ fn curved_mirror_prediction_has_the_measured_shape() {
     // Blob standard deviation on the emitter: 0.0866 in uv (gaussian_spot.png) times its side 10.
     let blob = 10.0 * 0.1 / (2.0 * 30f64.to_radians().tan());
     let expect = (3.0 / 25.0) * blob * blob;
-    println!("size predicted/measured {size:.4}, expected from the missing texture {expect:.4}");
-    assert!((size / expect - 1.0).abs() < AGREEMENT_TOL, "{size} vs {expect}");
+    println!("size predicted/measured {size:.4}; without the emitter texture it would be {expect:.4}");
+    // Half-way (in log) between the untextured 0.09 and 1: the texture is in the emission.
+    assert!(size > 0.3 && size < 1.0 / 0.3, "{size}: the emitter texture is not traced (untextured: {expect})");
 }
 
+/// The curved mirror with the emitter's radiance texture traced (`Emitter::spatial_spectrum` at the
+/// emitting point, added to the extent window in `emission::area_emission`). Measured 14.1%: the shape is
+/// right (0.5%, 0.3%, `curved_mirror_prediction_has_the_measured_shape`), the size 1.17× the measured —
+/// the emitter bitmap's local spectrum at the hit point, 16-bit quantisation noise weighed at the texel band
+/// (a synthetic 16-bit blob measures +6% at 1σ and +24% at 2σ off its centre, unquantised −0.5%).
 #[test]
-#[ignore = "needs emitter-texture spectra in covariance tracing (frequency::tracing::emission: not yet)"]
+#[ignore = "14.1% > 10%: the emitter bitmap's local spectrum is biased by its 16-bit quantisation (textures::spectrum); shape agrees to 0.5%"]
 fn curved_mirror_prediction_matches_the_probe() {
     let (_, e) = case_agreement(&MIRROR);
     assert!(e < AGREEMENT_TOL, "{e}");
@@ -602,13 +697,26 @@ fn moving_plane_prediction_matches_the_probe() {
     assert!((p_xt / m - 1.0).abs() < AGREEMENT_TOL, "{p_xt} vs {m}");
 }
 
+/// The soft shadow traced with the normal occlusion grid (64 voxels along the scene's longest axis)
+/// against the exact field; without occlusion the traced path has no shadow edge (error 707). Measured
+/// with the grid: 79%, spatial size 5.4× the exact field's (the hand-built chain with a hard edge at the
+/// central ray, `fig4_10_soft_shadow_matches_the_exact_field`, gives 1.21): the grid's per-path windows
+/// (`occlude_wedge` with the distance to the nearest occluder sample) are too narrow on average. Not
+/// analysed further this session.
 #[test]
-#[ignore = "needs the occlusion grid (frequency::grid::build_occlusion_grid) in main: with NoOcclusion the traced path has no shadow edge"]
+#[ignore = "79% (size 5.4x) with the normal grid: the traced occlusion windows are too narrow; see the doc comment"]
 fn soft_shadow_prediction_matches_the_exact_field() {
+    use covtrace::frequency::grid::GridKind;
     let scene = covtrace::scene::load_file(&scene_path("fig4_10_tilted_blocker.xml"), &[]).expect("scene loads");
-    let r = probe(&scene, &ProbeOptions { spp: 1, paths: 256, ..FIG410_OPTS }).expect("probe");
+    let r = probe(&scene, &ProbeOptions { spp: 1, paths: 256, occlusion: Some((GridKind::Normal, 64)), ..FIG410_OPTS }).expect("probe");
     let exact = fig410_exact(&r);
-    let e = whitened_error(&r.grid, &exact.cov, r.predicted.as_ref().expect("light"));
-    println!("whitened error against the exact field {e:.4}");
+    let p = r.predicted.as_ref().expect("light");
+    print("exact field", &exact.cov);
+    print("predicted (normal grid)", p);
+    let e = whitened_error(&r.grid, &exact.cov, p);
+    let none = probe(&scene, &ProbeOptions { spp: 1, paths: 256, ..FIG410_OPTS }).expect("probe");
+    let e_none = whitened_error(&r.grid, &exact.cov, none.predicted.as_ref().expect("light"));
+    println!("whitened error against the exact field {e:.4} (no occlusion: {e_none:.4}); size {:.3}", trace_xy(p) / trace_xy(&exact.cov));
     assert!(e < FIG410_SIZE_TOL, "{e}");
+    assert!(e_none > 2.0 * FIG410_SIZE_TOL, "no occlusion is not rejected: {e_none}");
 }

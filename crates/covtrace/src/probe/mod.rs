@@ -7,7 +7,7 @@ pub mod measure;
 pub mod picture;
 
 use crate::error::{Error, Result};
-use crate::frequency::grid::NoOcclusion;
+use crate::frequency::grid::{build_occlusion_grid, GridKind, NoOcclusion, OcclusionField};
 use crate::frequency::linalg::Mat5;
 use crate::frequency::tracing::{trace_pixel, TracerOptions};
 use crate::scene::Scene;
@@ -31,13 +31,16 @@ pub struct ProbeOptions {
     pub spp: u32,
     pub seed: u64,
     /// Covariance paths traced for the prediction (`frequency::tracing::trace_pixel` along the probe's
-    /// exact central ray, no occlusion field yet); 0: no prediction.
+    /// exact central ray); 0: no prediction.
     pub paths: u32,
+    /// Occlusion grid of the prediction (`frequency::grid::build_occlusion_grid`: kind and voxels along the
+    /// scene's longest axis, seeded with `seed`); None: every traced segment unoccluded.
+    pub occlusion: Option<(GridKind, u32)>,
 }
 
 impl Default for ProbeOptions {
     fn default() -> ProbeOptions {
-        ProbeOptions { pixel: [0, 0], grid: [8; 5], half_extent: None, spp: 4, seed: 0, paths: 0 }
+        ProbeOptions { pixel: [0, 0], grid: [8; 5], half_extent: None, spp: 4, seed: 0, paths: 0, occlusion: None }
     }
 }
 
@@ -89,7 +92,15 @@ pub fn probe(scene: &Scene, opts: &ProbeOptions) -> Result<ProbeResult> {
     let measurement = measure_light_field_with_noise(&grid, &data, Some(&noise));
     let predicted = if opts.paths > 0 {
         let topts = TracerOptions { jitter: false, ..TracerOptions::default() };
-        trace_pixel(scene, &NoOcclusion, opts.pixel, opts.paths, opts.seed, &topts).cov5
+        let grid = match opts.occlusion {
+            Some((kind, res)) => Some(build_occlusion_grid(scene, kind, res, opts.seed)?),
+            None => None,
+        };
+        let field: &dyn OcclusionField = match &grid {
+            Some(g) => g,
+            None => &NoOcclusion,
+        };
+        trace_pixel(scene, field, opts.pixel, opts.paths, opts.seed, &topts).cov5
     } else {
         None
     };

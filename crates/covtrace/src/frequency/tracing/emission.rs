@@ -6,8 +6,9 @@
 //!   TRAP 3) times the window of the emitter's extent on its surface. The window is replaced by the
 //!   Gaussian of equal primal covariance (as the lens and shutter windows of `image_space`): the 3×3
 //!   covariance of area-uniform points of the shape, projected on the emitter's tangent plane at the
-//!   sampled point, `Σ_xy = (4π² C₂)⁻¹`; then [`Covariance::project_from_surface`] towards the segment.
-//!   Textured radiance is not included yet (constant radiance assumed).
+//!   sampled point, `Σ_xy = (4π² C₂)⁻¹`, plus (property 6: radiance = texture × extent) the radiance
+//!   texture's spatial spectrum at the emitting point (`Emitter::spatial_spectrum`, thesis 3.48–3.49);
+//!   then [`Covariance::project_from_surface`] towards the segment.
 //! * **point-like delta emitters** (point, spot, projector): [`Covariance::point_light`] convolved with
 //!   the angular content of the intensity around the emitted direction (spot cone, projected texture):
 //!   `Σ_θφ = psd(−∇² ln I)/(4π²)`, the Hessian of the log-intensity by central differences of step
@@ -19,10 +20,12 @@
 //!
 //! Delta emitters are told apart by the trait alone: a directional emitter's sampled direction does not
 //! depend on the reference point.
-use crate::emitters::{DirectionSample, RefPoint};
+use crate::emitters::{DirectionSample, RefPoint, TangentSpectrum};
+use crate::geometry::SurfaceInteraction;
+use crate::integrators::RayStats;
 use crate::frequency::covariance::{cross, dot, lin, normalize, Covariance, LocalFrame, Vec3d, U, V, X, Y};
 use crate::frequency::linalg::{self, Mat2};
-use crate::math::{vec2, Vec3};
+use crate::math::{vec2, Ray, Vec3};
 use crate::scene::Scene;
 use std::f64::consts::PI;
 
@@ -33,8 +36,9 @@ pub const ANGULAR_STEP: f64 = 6e-3;
 /// What the tracer knows about one emitter, computed once per [`super::Tracer`].
 #[derive(Clone, Copy, Debug)]
 pub enum EmitterModel {
-    /// Surface emitter with the primal covariance (scene units²) of its area-uniform points.
-    Area { position_cov: [[f64; 3]; 3] },
+    /// Surface emitter with the primal covariance (scene units²) of its area-uniform points, and whether
+    /// its radiance is textured (`Emitter::spatial_spectrum` is `Some` at its centre sample).
+    Area { position_cov: [[f64; 3]; 3], textured: bool },
     /// Delta emitter (point, spot, projector, directional: told apart per query).
     Delta,
     Environment,
@@ -82,7 +86,17 @@ pub fn emitter_models(scene: &Scene) -> Vec<EmitterModel> {
                         }
                     }
                 }
-                EmitterModel::Area { position_cov: c }
+                // Textured? Probe the surface at its middle sample by a ray along the normal.
+                let ps = scene.geometry.sample_position(shape, t0, vec2(0.5, 0.5));
+                let b = scene.geometry.bbox();
+                let off = 1e-3 * (b.max - b.min).length().max(1e-3);
+                let ray = Ray::segment(ps.p + ps.n * off, -ps.n, 2.0 * off, t0);
+                let mut stats = RayStats::default();
+                let textured = match scene.intersect(&ray, 0.0, &mut stats) {
+                    Some(si) if si.shape == shape => e.spatial_spectrum(&si).is_some(),
+                    _ => false,
+                };
+                EmitterModel::Area { position_cov: c, textured }
             } else if e.is_environment() {
                 EmitterModel::Environment
             } else {
@@ -128,8 +142,30 @@ fn add_angles(c: &mut Covariance, a: &Mat2) {
     c.convolve(&s);
 }
 
-/// Emission of an area emitter at `p` (normal `n`) towards the unit direction `w` (light propagation).
-pub fn area_emission(position_cov: &[[f64; 3]; 3], p: Vec3d, n: Vec3d, w: Vec3d) -> Covariance {
+/// The radiance texture's spatial spectrum of `emitter` at its surface point `si`, in the basis of
+/// `si`'s shading frame (cycles² per scene unit²). None: uniform radiance.
+pub fn emitter_texture(emitter: &dyn crate::emitters::Emitter, si: &SurfaceInteraction) -> Option<TangentSpectrum> {
+    emitter.spatial_spectrum(si).map(|cov| TangentSpectrum { cov, s: si.sh_frame.s, t: si.sh_frame.t })
+}
+
+/// [`emitter_texture`] at the point of an emitter sample `ds` taken from `origin` (a ray is traced to
+/// find the surface interaction there); None if the model is untextured or the ray misses the emitter.
+pub fn emitter_texture_at(scene: &Scene, model: &EmitterModel, index: u32, origin: Vec3, ds: &DirectionSample, time: f32) -> Option<TangentSpectrum> {
+    if !matches!(model, EmitterModel::Area { textured: true, .. }) {
+        return None;
+    }
+    let ray = Ray::segment(origin, ds.d, ds.dist * 1.001 + 1e-4, time);
+    let mut stats = RayStats::default();
+    let si = scene.intersect(&ray, 0.0, &mut stats)?;
+    if scene.emitter_of(&si) != Some(index) {
+        return None;
+    }
+    emitter_texture(&*scene.emitters[index as usize], &si)
+}
+
+/// Emission of an area emitter at `p` (normal `n`) towards the unit direction `w` (light propagation),
+/// with the radiance texture's spatial spectrum `texture` at `p` (None: uniform radiance).
+pub fn area_emission(position_cov: &[[f64; 3]; 3], p: Vec3d, n: Vec3d, w: Vec3d, texture: Option<&TangentSpectrum>) -> Covariance {
     let _ = p;
     let n = if dot(n, w) < 0.0 { [-n[0], -n[1], -n[2]] } else { n };
     let frame = LocalFrame::from_z(n);
@@ -157,7 +193,15 @@ pub fn area_emission(position_cov: &[[f64; 3]; 3], p: Vec3d, n: Vec3d, w: Vec3d)
     m[X][Y] = k * inv[0][1];
     m[Y][X] = k * inv[1][0];
     m[Y][Y] = k * inv[1][1];
-    // PSD by construction (the inverse of a PSD 2×2): no projection on the PSD cone needed.
+    // Radiance = texture × extent window: their spectra convolve (property 6), in the same tangent axes.
+    if let Some(t) = texture {
+        let tx = t.in_basis(f3(frame.x), f3(frame.y));
+        m[X][X] += tx[0][0];
+        m[X][Y] += tx[0][1];
+        m[Y][X] += tx[1][0];
+        m[Y][Y] += tx[1][1];
+    }
+    // PSD by construction (the inverse of a PSD 2×2 plus a PSD texture): no projection on the PSD cone.
     let mut c = Covariance { m, frame };
     c.bound();
     c.project_from_surface(w);
@@ -240,18 +284,36 @@ mod tests {
     }
 
     #[test]
+    fn radiance_texture_adds_to_the_extent_window_in_any_basis() {
+        // Texture spectrum diag(a, b) along world x, y; the emission frame's axes are whatever from_z picks:
+        // the spatial block must be the extent's isotropic e plus the texture, i.e. trace 2e + a + b and
+        // determinant (e + a)(e + b).
+        let v = 0.25f64 * 0.25 / 3.0;
+        let cov = [[v, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.0]];
+        let (a, b) = (30.0, 7.0);
+        let tex = TangentSpectrum { cov: [[a, 0.0], [0.0, b]], s: Vec3 { x: 1.0, y: 0.0, z: 0.0 }, t: Vec3 { x: 0.0, y: 1.0, z: 0.0 } };
+        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], Some(&tex));
+        let e = 1.0 / (4.0 * PI * PI * v);
+        let tr = c.m[X][X] + c.m[Y][Y];
+        let det = c.m[X][X] * c.m[Y][Y] - c.m[X][Y] * c.m[Y][X];
+        assert!((tr - (2.0 * e + a + b)).abs() < 1e-6 * tr, "{tr}");
+        assert!((det - (e + a) * (e + b)).abs() < 1e-6 * det, "{det}");
+        assert_eq!(c.m[U][U], 0.0);
+    }
+
+    #[test]
     fn square_area_emitter_window_has_equal_primal_variance() {
         // A square of side 2a in the plane z = 0: primal variance a²/3 per axis, seen along the normal.
         let a = 0.25f64;
         let v = a * a / 3.0;
         let cov = [[v, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.0]];
-        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]);
+        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], None);
         let expect = 1.0 / (4.0 * PI * PI * v);
         assert!((c.m[X][X] - expect).abs() < 1e-9 * expect && (c.m[Y][Y] - expect).abs() < 1e-9 * expect);
         assert_eq!(c.m[U][U], 0.0);
         // Seen at 60° from the normal the footprint across the view shrinks by cos 60°: Σ grows by 1/cos².
         let w = [0.0, (60f64).to_radians().sin(), (60f64).to_radians().cos()];
-        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], w);
+        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], w, None);
         let big = c.m[X][X].max(c.m[Y][Y]);
         assert!((big - 4.0 * expect).abs() < 1e-6 * expect, "{big} vs {}", 4.0 * expect);
     }

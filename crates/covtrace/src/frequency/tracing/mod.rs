@@ -15,8 +15,8 @@
 //! property 5.
 //!
 //! Modelling choices (see docs/frequency-conventions.md, "Covariance tracing"):
-//! * emission models as documented in [`emission`]; textured area-light radiance and textured BSDFs
-//!   are not included yet;
+//! * emission models as documented in [`emission`] (area lights: extent window plus the radiance
+//!   texture's spatial spectrum); textured lobes add `Bsdf::texture_spectrum` at the vertex;
 //! * lobes: `Bsdf::lobe_spectrum(si, sampled)` of the lobe the camera path sampled at the vertex (for
 //!   an NEE connection, of its smooth lobes: the sharpest), mapped by
 //!   `LobeSpectrum::outgoing_spectrum`;
@@ -288,12 +288,18 @@ impl<'a> Tracer<'a> {
                         };
                         let w = lum(throughput * le);
                         if w > 0.0 {
-                            if let EmitterModel::Area { position_cov } = self.models[e as usize] {
+                            if let EmitterModel::Area { position_cov, textured } = self.models[e as usize] {
                                 let p = v3(si.p);
                                 let to = dir(p, path.points[k]);
                                 let ng = v3(si.ng);
                                 let mut make = || Candidate {
-                                    c: emission::area_emission(&position_cov, p, ng, to),
+                                    c: emission::area_emission(
+                                        &position_cov,
+                                        p,
+                                        ng,
+                                        to,
+                                        if textured { emission::emitter_texture(&*scene.emitters[e as usize], si) } else { None }.as_ref(),
+                                    ),
                                     source: Source::Point(p),
                                     k,
                                     first: how_k,
@@ -344,9 +350,10 @@ impl<'a> Tracer<'a> {
                             let here = v3(si.p);
                             let mut make = || {
                                 let (c, source) = match &self.models[idx as usize] {
-                                    EmitterModel::Area { position_cov } => {
+                                    model @ EmitterModel::Area { position_cov, .. } => {
                                         let p = v3(ds.p);
-                                        (emission::area_emission(position_cov, p, v3(ds.n), dir(p, here)), Source::Point(p))
+                                        let tex = emission::emitter_texture_at(scene, model, idx, si.spawn_origin(ds.d), &ds, si.time);
+                                        (emission::area_emission(position_cov, p, v3(ds.n), dir(p, here), tex.as_ref()), Source::Point(p))
                                     }
                                     EmitterModel::Delta => {
                                         let (c, infinite) = emission::delta_emission(scene, &*scene.emitters[idx as usize], &r, &ds);

@@ -97,7 +97,7 @@ fn highlight_pixel(scene: &Scene, light: Vec3d) -> [u32; 2] {
 }
 
 fn probe_and_trace(scene: &Scene, pixel: [u32; 2], grid: [usize; 5], spp: u32) -> (ProbeResult, PixelCovariance) {
-    let opts = ProbeOptions { pixel, grid, half_extent: None, spp, seed: 0, paths: 0 };
+    let opts = ProbeOptions { pixel, grid, half_extent: None, spp, seed: 0, paths: 0, occlusion: None };
     let r = probe(scene, &opts).expect("probe runs");
     let t = trace_pixel(scene, &NoOcclusion, pixel, 256, 1, &TracerOptions { max_depth: 2, ..Default::default() });
     (r, t)
@@ -216,7 +216,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
             }
         }
     }
-    let mut c = emission::area_emission(&cov3, light, n_light, dir(light, o));
+    let mut c = emission::area_emission(&cov3, light, n_light, dir(light, o), None);
     c.travel(s5);
     let cos_i = c.project_on_surface([0.0, 1.0, 0.0]);
     assert!((cos_i - 2.0 / s5).abs() < 1e-6);
@@ -456,7 +456,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     // Light order: emission at p3 towards +z, travel, into the glass at p2, travel, out at p1, travel.
     let v = 0.09 / 3.0;
     let cov3 = [[v, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.0]];
-    let mut c = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]);
+    let mut c = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], None);
     c.travel(dist(p3, p2));
     let up = [-dt[0], -dt[1], -dt[2]];
     let ci = c.project_on_surface(n);
@@ -479,7 +479,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     // As the mirror chain: 0.39% from the area-sampled extent of the light, plus f32 geometry.
     assert!(err < 5e-3, "relative error {err}");
     // Competing reading: the indices swapped at both faces is rejected.
-    let mut w = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]);
+    let mut w = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], None);
     w.travel(dist(p3, p2));
     w.project_on_surface(n);
     w.align_equator(up);
@@ -576,7 +576,7 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
             }
         }
     }
-    let mut c = emission::area_emission(&cov3, light, n_light, d);
+    let mut c = emission::area_emission(&cov3, light, n_light, d, None);
     let e = [dot(window.edge_normal, c.frame.x), dot(window.edge_normal, c.frame.y)];
     assert!((e[0] * e[0] + e[1] * e[1] - 1.0).abs() < 1e-9, "the edge normal lies in the transverse plane");
     c.occlude_wedge(e, window.distance, window.t_min, window.t_max);
