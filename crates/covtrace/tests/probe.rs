@@ -720,3 +720,25 @@ fn soft_shadow_prediction_matches_the_exact_field() {
     assert!(e < FIG410_SIZE_TOL, "{e}");
     assert!(e_none > 2.0 * FIG410_SIZE_TOL, "no occlusion is not rejected: {e_none}");
 }
+
+/// The issue-5 agreement table: case → whitened relative Frobenius error of the traced prediction against
+/// the measurement (the exact field for the soft shadow), printed together. The per-case tests assert
+/// the tolerances; this one asserts that every case yields a finite error and prints the table.
+#[test]
+fn agreement_table() {
+    use covtrace::frequency::grid::GridKind;
+    let mut rows = Vec::new();
+    for (name, case) in [("out-of-focus textured plane", &DEFOCUS), ("moving plane", &MOVING), ("glossy Phong sphere", &PHONG), ("curved mirror", &MIRROR)] {
+        let (_, e) = case_agreement(case);
+        rows.push((name, e));
+    }
+    let scene = covtrace::scene::load_file(&scene_path("fig4_10_tilted_blocker.xml"), &[]).expect("scene loads");
+    let r = probe(&scene, &ProbeOptions { spp: 1, paths: 256, occlusion: Some((GridKind::Normal, 64)), ..FIG410_OPTS }).expect("probe");
+    let exact = fig410_exact(&r);
+    rows.push(("soft shadow (normal grid 64, exact field)", whitened_error(&r.grid, &exact.cov, r.predicted.as_ref().expect("light"))));
+    println!("{:<45} {:>10}  (tolerance {:.0}%)", "case", "error", 100.0 * AGREEMENT_TOL);
+    for (name, e) in &rows {
+        println!("{name:<45} {:>9.1}%", 100.0 * e);
+        assert!(e.is_finite(), "{name}: {e}");
+    }
+}
