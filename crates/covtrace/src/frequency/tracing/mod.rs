@@ -15,8 +15,8 @@
 //! property 5.
 //!
 //! Modelling choices (see docs/frequency-conventions.md, "Covariance tracing"):
-//! * emission models as documented in [`emission`]; textured area-light radiance and textured BSDFs
-//!   are not included yet;
+//! * emission models as documented in [`emission`] (area lights: extent window plus the radiance
+//!   texture's spatial spectrum); textured lobes add `Bsdf::texture_spectrum` at the vertex;
 //! * lobes: `Bsdf::lobe_spectrum(si, sampled)` of the lobe the camera path sampled at the vertex (for
 //!   an NEE connection, of its smooth lobes: the sharpest), mapped by
 //!   `LobeSpectrum::outgoing_spectrum`;
@@ -27,14 +27,14 @@
 //! * motion of objects: rigid velocity and angular velocity of the hit point from the shape's animated
 //!   `to_world` (central differences); motion along the normal is second order and dropped (§3.3.8).
 use crate::bsdfs::{BsdfFlags, TransportMode};
-use crate::emitters::{DirectionSample, RefPoint};
+use crate::emitters::{DirectionSample, RefPoint, TangentSpectrum};
 use crate::frequency::covariance::{normalize, Covariance, CovarianceAccumulator, LocalFrame, Vec3d};
 use crate::frequency::grid::OcclusionField;
 use crate::frequency::image_space::{self, SampleSpace};
 use crate::frequency::linalg::{Mat2, Mat5};
 use crate::integrators::RayStats;
 use crate::math::warp::mis_power;
-use crate::math::{vec2, Color, Ray};
+use crate::math::{vec2, Color, Ray, Vec3};
 use crate::probe::ProbeFrame;
 use crate::samplers::Sampler;
 use crate::scene::Scene;
@@ -104,11 +104,20 @@ enum Source {
 enum Emission {
     /// Area emitter (primal covariance of its points) at `p` (geometric normal `n`) towards the unit
     /// direction `to`.
-    Area { position_cov: [[f64; 3]; 3], p: Vec3d, n: Vec3d, to: Vec3d },
+    Area { position_cov: [[f64; 3]; 3], p: Vec3d, n: Vec3d, to: Vec3d, texture: AreaTexture },
     /// Delta emitter `e` sampled from `r` by `ds`.
     Delta { e: u32, r: RefPoint, ds: DirectionSample },
     /// Environment light propagating along `arrive`.
     Environment { arrive: Vec3d },
+}
+
+/// The radiance texture's spectrum of an area emission: known at a hit, or found by tracing to the
+/// emitter sample (only for the contribution carried to the camera).
+#[derive(Clone, Copy, Debug)]
+enum AreaTexture {
+    None,
+    Known(TangentSpectrum),
+    At { index: u32, origin: Vec3, ds: DirectionSample, time: f32 },
 }
 
 /// A light contribution waiting to be carried to the camera.
@@ -172,7 +181,16 @@ impl<'a> Tracer<'a> {
     /// The emission covariance of a candidate and where its chain starts.
     fn emission(&self, e: &Emission) -> (Covariance, Source) {
         match *e {
-            Emission::Area { position_cov, p, n, to } => (emission::area_emission(&position_cov, p, n, to), Source::Point(p)),
+            Emission::Area { position_cov, p, n, to, texture } => {
+                let tex = match texture {
+                    AreaTexture::None => None,
+                    AreaTexture::Known(t) => Some(t),
+                    AreaTexture::At { index, origin, ds, time } => {
+                        emission::emitter_texture_at(self.scene, &self.models[index as usize], index, origin, &ds, time)
+                    }
+                };
+                (emission::area_emission(&position_cov, p, n, to, tex.as_ref()), Source::Point(p))
+            }
             Emission::Delta { e, r, ds } => {
                 let (c, infinite) = emission::delta_emission(self.scene, &*self.scene.emitters[e as usize], &r, &ds);
                 (c, if infinite { Source::Infinite } else { Source::Point(v3(ds.p)) })
@@ -315,10 +333,14 @@ impl<'a> Tracer<'a> {
                         };
                         let w = lum(throughput * le);
                         if w > 0.0 {
-                            if let EmitterModel::Area { position_cov } = self.models[e as usize] {
+                            if let EmitterModel::Area { position_cov, textured } = self.models[e as usize] {
                                 let p = v3(si.p);
                                 let to = dir(p, path.points[k]);
-                                let emission = Emission::Area { position_cov, p, n: v3(si.ng), to };
+                                let texture = match textured.then(|| emission::emitter_texture(&*scene.emitters[e as usize], si)) {
+                                    Some(Some(t)) => AreaTexture::Known(t),
+                                    _ => AreaTexture::None,
+                                };
+                                let emission = Emission::Area { position_cov, p, n: v3(si.ng), to, texture };
                                 offer(Candidate { emission, k, first: how_k }, w, path, acc);
                             }
                             total += w;
@@ -364,9 +386,14 @@ impl<'a> Tracer<'a> {
                         if w > 0.0 {
                             let here = v3(si.p);
                             let emission = match &self.models[idx as usize] {
-                                EmitterModel::Area { position_cov } => {
+                                EmitterModel::Area { position_cov, textured } => {
                                     let p = v3(ds.p);
-                                    Emission::Area { position_cov: *position_cov, p, n: v3(ds.n), to: dir(p, here) }
+                                    let texture = if *textured {
+                                        AreaTexture::At { index: idx, origin: si.spawn_origin(ds.d), ds, time: si.time }
+                                    } else {
+                                        AreaTexture::None
+                                    };
+                                    Emission::Area { position_cov: *position_cov, p, n: v3(ds.n), to: dir(p, here), texture }
                                 }
                                 EmitterModel::Delta => Emission::Delta { e: idx, r, ds },
                                 EmitterModel::Environment => {
