@@ -4,6 +4,7 @@ use std::path::PathBuf;
 pub const USAGE: &str = "usage:
   covtrace render SCENE.xml [-o OUT.exr|OUT.png] [--spp N] [--time SECONDS] [--threads N]
                   [--seed N] [-D name=value]... [--json STATS.json] [--quiet]
+                  [--aov-png PREFIX (covariance_adaptive: PREFIX_spp.png, _density.png, _filters.png)]
   covtrace info SCENE.xml [-D name=value]...
   covtrace probe SCENE.xml --pixel X,Y [--json OUT.json] [--png OUT.png] [-D name=value]...
                  [--grid N | --grid Nx,Ny,Ntheta,Nphi,Nt] [--spp N] [--seed N]
@@ -213,6 +214,8 @@ pub struct RenderArgs {
     pub defines: Vec<(String, String)>,
     pub json: Option<PathBuf>,
     pub quiet: bool,
+    /// Prefix of the AOV pictures of `covariance_adaptive`.
+    pub aov_png: Option<String>,
 }
 
 #[derive(Debug, PartialEq)]
@@ -268,6 +271,7 @@ pub fn parse(argv: &[String]) -> Result<Command, String> {
                     "--seed" => a.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
                     "-D" => a.defines.push(define(value(&mut it, arg)?)?),
                     "--json" => a.json = Some(PathBuf::from(value(&mut it, arg)?)),
+                    "--aov-png" => a.aov_png = Some(value(&mut it, arg)?.to_string()),
                     "--quiet" | "-q" => a.quiet = true,
                     s if s.starts_with("-D") && s.len() > 2 => a.defines.push(define(&s[2..])?),
                     s if s.starts_with('-') => return Err(format!("unknown option '{}'", s)),

@@ -43,10 +43,47 @@ fn render(a: &RenderArgs) -> Result<(), String> {
         std::path::PathBuf::from(format!("{}.exr", stem))
     });
     covtrace::film::image_io::check_output_path(&out).map_err(|e| e.to_string())?;
+    let aov_pngs = a.aov_png.as_ref().map(|p| ["spp", "density", "filters"].map(|k| std::path::PathBuf::from(format!("{}_{}.png", p, k))));
+    if let Some(paths) = &aov_pngs {
+        for p in paths {
+            covtrace::film::image_io::check_output_path(p).map_err(|e| e.to_string())?;
+        }
+    }
+    if let Some(j) = &a.json {
+        check_folder(j)?;
+    }
     let opts = RenderOptions { spp: a.spp, time_budget: a.time, threads: a.threads, seed: a.seed };
     let bar = progress::Bar::new(!a.quiet, a.time);
     let res = scene.integrator.render(&scene, &opts, &bar).map_err(|e| e.to_string())?;
     covtrace::film::image_io::write_image_as(&out, &res.image, scene.film.component_format).map_err(|e| e.to_string())?;
+    let mut aov_scales = serde_json::Value::Null;
+    if let Some(paths) = &aov_pngs {
+        let pics = covtrace::integrators::covariance_adaptive::pictures::aov_pictures(&res.image).map_err(|e| format!("--aov-png: {}", e))?;
+        for (p, img) in paths.iter().zip([&pics.spp, &pics.density, &pics.filters]) {
+            covtrace::film::image_io::write_image(p, img).map_err(|e| e.to_string())?;
+        }
+        aov_scales = serde_json::json!({
+            "spp_png": paths[0].display().to_string(),
+            "spp_log_scale": [pics.spp_scale.lo, pics.spp_scale.hi],
+            "density_png": paths[1].display().to_string(),
+            "density_log_scale": [pics.density_scale.lo, pics.density_scale.hi],
+            "filters_png": paths[2].display().to_string(),
+            "filter_spacing": pics.spacing,
+        });
+        if !a.quiet {
+            eprintln!(
+                "covtrace: wrote {} (samples per pixel, log scale: black = {}, yellow = {:.0}), {} (predicted density, log scale: black = {}, yellow = {:.1}), {} (1-σ filter ellipses every {} pixels)",
+                paths[0].display(),
+                pics.spp_scale.lo,
+                pics.spp_scale.hi,
+                paths[1].display(),
+                pics.density_scale.lo,
+                pics.density_scale.hi,
+                paths[2].display(),
+                pics.spacing
+            );
+        }
+    }
     if !a.quiet {
         let uniform = res.samples == res.spp as u64 * res.image.width as u64 * res.image.height as u64;
         let spp = if uniform { format!("{} spp", res.spp) } else { format!("{:.2} spp mean", res.spp_mean()) };
@@ -76,6 +113,7 @@ fn render(a: &RenderArgs) -> Result<(), String> {
             "rays": res.rays,
             "rejected_samples": res.rejected,
             "seed": a.seed,
+            "aov_pictures": aov_scales,
         });
         let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
         covtrace::film::image_io::write_atomic(json, text.as_bytes()).map_err(|e| e.to_string())?;

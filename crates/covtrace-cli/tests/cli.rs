@@ -330,3 +330,57 @@ fn probe_json_and_png_outputs() {
     // The ellipse colours are checked on the library's image (probe::picture tests): in this decoded PNG
     // no red pixel was found at the deadline (not explained yet, see docs/probe.md).
 }
+
+/// The floor scene with `covariance_adaptive` around a `direct` integrator.
+fn adaptive_floor() -> String {
+    FLOOR.replace(
+        r#"<integrator type="direct"/>"#,
+        r#"<integrator type="covariance_adaptive"><integer name="covariance_paths" value="2"/><string name="grid" value="none"/><integrator type="direct"/></integrator>"#,
+    )
+}
+
+#[test]
+fn adaptive_aov_pictures_phases_and_mean_spp() {
+    let d = tmpdir("aovpng");
+    let scene = write(&d, "floor.xml", &adaptive_floor());
+    let exr = d.join("out.exr");
+    let json = d.join("stats.json");
+    let prefix = d.join("pic");
+    let (ok, err) = run(&[
+        "render",
+        scene.to_str().unwrap(),
+        "-o",
+        exr.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+        "--aov-png",
+        prefix.to_str().unwrap(),
+    ]);
+    assert!(ok, "{}", err);
+    assert!(err.contains("log scale"), "the colour scale is printed: {}", err);
+    for k in ["spp", "density", "filters"] {
+        let p = d.join(format!("pic_{k}.png"));
+        let img = covtrace::film::image_io::read_image(&p).unwrap_or_else(|e| panic!("{}: {}", p.display(), e));
+        assert_eq!((img.width, img.height), (32, 24), "{k}");
+    }
+    assert!(std::fs::read_dir(&d).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().contains("tmp")), "no temporary files left");
+    let stats: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let phases = &stats["phases"];
+    for k in ["grid", "covariance", "plan", "sampling", "reconstruction"] {
+        assert!(phases[k].as_f64().is_some_and(|s| s >= 0.0), "phase {k} in {}", stats);
+    }
+    let out = covtrace::film::image_io::read_image(&exr).unwrap();
+    let c = out.channel_index("spp").unwrap();
+    let mean = (0..24).flat_map(|y| (0..32).map(move |x| (x, y))).map(|(x, y)| out.pixel(x, y)[c] as f64).sum::<f64>() / (32.0 * 24.0);
+    assert!((stats["spp_mean"].as_f64().unwrap() - mean).abs() < 1e-9, "spp_mean {} is the mean of the spp AOV {}", stats["spp_mean"], mean);
+    assert_eq!(stats["aov_pictures"]["density_log_scale"][0], 1.0);
+
+    // A scene without the AOVs, and a prefix in a missing folder: clear errors, no pictures.
+    let plain = write(&d, "plain.xml", FLOOR);
+    let (ok, err) = run(&["render", plain.to_str().unwrap(), "-o", exr.to_str().unwrap(), "--aov-png", d.join("x").to_str().unwrap(), "--quiet"]);
+    assert!(!ok && err.contains("--aov-png") && err.contains("covariance_adaptive"), "{}", err);
+    assert!(!d.join("x_spp.png").exists());
+    let missing = d.join("nope").join("pic");
+    let (ok, err) = run(&["render", scene.to_str().unwrap(), "-o", exr.to_str().unwrap(), "--aov-png", missing.to_str().unwrap(), "--quiet"]);
+    assert!(!ok && err.contains("does not exist") && err.contains("nope"), "{}", err);
+}
