@@ -21,6 +21,54 @@ pub enum WrapMode {
     Clamp,
 }
 
+/// How the texels were stored: integers of `bits` bits scaled to [0, 1] (PNG, JPEG, BMP), `srgb`-decoded
+/// or raw. Rounding to the step `Δ = 1/(2^bits − 1)` adds white noise of variance `Δ²/12` per stored value,
+/// which the texture's spectrum removes (a flat floor in the power spectrum dominates its second moment
+/// wherever the signal is weak).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Quantisation {
+    pub bits: u32,
+    pub srgb: bool,
+}
+
+impl Quantisation {
+    /// Variance of the rounding error of one stored value, in the linear value `lin` it decodes to
+    /// (through the slope of the sRGB decoding at the encoded value when `srgb`).
+    pub fn variance(&self, lin: f32) -> f64 {
+        let step = 1.0 / ((1u64 << self.bits) - 1) as f64;
+        let slope = if self.srgb {
+            let e = crate::math::color::linear_to_srgb(lin) as f64;
+            if e <= 0.04045 {
+                1.0 / 12.92
+            } else {
+                2.4 / 1.055 * ((e + 0.055) / 1.055).powf(1.4)
+            }
+        } else {
+            1.0
+        };
+        slope * slope * step * step / 12.0
+    }
+
+    /// Variance of the error of the channel average `(r + g + b)/3` of a texel: equal stored channels
+    /// (grey images, grey content) were rounded identically, otherwise the three roundings are independent.
+    pub fn average_variance(&self, c: Color) -> f64 {
+        if c.r == c.g && c.g == c.b {
+            self.variance(c.r)
+        } else {
+            (self.variance(c.r) + self.variance(c.g) + self.variance(c.b)) / 9.0
+        }
+    }
+
+    /// The bit depth of decoded integer data: 8 or 16 when every value is exactly `k/255` or `k/65535`
+    /// (as the PNG/JPEG/BMP decoders produce, before sRGB decoding), None for float data (EXR).
+    pub fn detect(values: impl Iterator<Item = f32> + Clone) -> Option<u32> {
+        [8u32, 16].into_iter().find(|&bits| {
+            let m = ((1u64 << bits) - 1) as f32;
+            values.clone().all(|v| (v * m).round() / m == v)
+        })
+    }
+}
+
 #[derive(Debug)]
 pub struct Bitmap {
     pub width: u32,
@@ -30,6 +78,8 @@ pub struct Bitmap {
     pub filter: FilterType,
     pub wrap: WrapMode,
     pub to_uv: UvTransform,
+    /// Source integer storage (None: float data, no quantisation noise).
+    pub quantisation: Option<Quantisation>,
     mean: Color,
     /// Per-tile spectra of the channel average, computed on first use.
     spectra: OnceLock<TileSpectra>,
@@ -45,7 +95,14 @@ impl Bitmap {
         }
         let n = texels.len().max(1) as f64;
         let mean = rgb((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32);
-        Bitmap { width, height, texels, filter, wrap, to_uv, mean, spectra: OnceLock::new() }
+        Bitmap { width, height, texels, filter, wrap, to_uv, quantisation: None, mean, spectra: OnceLock::new() }
+    }
+
+    /// Marks the texels as decoded from integer storage (see [`Quantisation`]).
+    pub fn with_quantisation(mut self, q: Option<Quantisation>) -> Bitmap {
+        self.quantisation = q;
+        self.spectra = OnceLock::new();
+        self
     }
 
     #[inline]
@@ -81,10 +138,11 @@ impl Bitmap {
                 let c = self.texel(x, y);
                 ((c.r + c.g + c.b) / 3.0) as f64
             };
+            let noise = |x, y| self.quantisation.map_or(0.0, |q| q.average_variance(self.texel(x, y)));
             let (w, h) = (self.width as usize, self.height as usize);
             match self.filter {
-                FilterType::Bilinear => TileSpectra::compute(w, h, wrap, wrap, texel, tent_response),
-                FilterType::Nearest => TileSpectra::compute(w, h, wrap, wrap, texel, box_response),
+                FilterType::Bilinear => TileSpectra::compute_with_noise(w, h, wrap, wrap, texel, noise, tent_response),
+                FilterType::Nearest => TileSpectra::compute_with_noise(w, h, wrap, wrap, texel, noise, box_response),
             }
         })
     }

@@ -204,11 +204,12 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, _loader: &mut L) -> Result<Ar
             }
             node.check_all_used(&["filename", "raw", "filter_type", "wrap_mode", "to_uv", "format"])?;
             let mut img = crate::film::read_image(&path).map_err(|e| e.with_loc(&node.loc))?;
+            let quantisation = image_quantisation(&img, raw);
             if !raw {
                 img.linearize_srgb();
             }
             let texels = image_texels(&img);
-            Ok(Arc::new(bitmap::Bitmap::new(img.width, img.height, texels, filter, wrap, to_uv)))
+            Ok(Arc::new(bitmap::Bitmap::new(img.width, img.height, texels, filter, wrap, to_uv).with_quantisation(quantisation)))
         }
         "mesh_attribute" => mesh_attribute::load(node),
         "rawconstant" => Ok(Arc::new(rawconstant::load(node)?)),
@@ -217,6 +218,16 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, _loader: &mut L) -> Result<Ar
 }
 
 /// RGB texels of an image: R, G, B channels, or a single channel broadcast to grey.
+/// The integer storage of a decoded (not yet linearised) image's colour channels, for the bitmap's
+/// spectrum: 8/16-bit data is recognised by its values; `srgb` when the texture decodes it.
+pub fn image_quantisation(img: &crate::film::Image, raw: bool) -> Option<bitmap::Quantisation> {
+    let n = img.num_channels();
+    let colour: Vec<usize> = ["R", "G", "B", "Y"].iter().filter_map(|c| img.channel_index(c)).collect();
+    let colour = if colour.is_empty() { vec![0] } else { colour };
+    let values = img.data.chunks_exact(n.max(1)).flat_map(|p| colour.iter().map(move |&c| p[c]));
+    bitmap::Quantisation::detect(values).map(|bits| bitmap::Quantisation { bits, srgb: img.srgb && !raw })
+}
+
 fn image_texels(img: &crate::film::Image) -> Vec<Color> {
     let idx = |n: &str| img.channel_index(n);
     let n = img.num_channels();

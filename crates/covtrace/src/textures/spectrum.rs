@@ -40,21 +40,51 @@ pub struct LocalSpectrum {
 /// projected on the PSD cone. Exact for spectral lines
 /// farther than a few window bandwidths from each other. The integer grid limits the spectrum to the
 /// signal's own Nyquist band (½ cycle per unit); the reconstruction's replicas above it are excluded.
-pub fn windowed_spectrum(f: impl Fn(i64, i64) -> f64, cx: i64, cy: i64, n: usize, sigma: f64, transfer: impl Fn(f64) -> f64) -> LocalSpectrum {
+///
+/// `noise_var(x, y)`: variance of white noise in the texel value (quantisation: [`Bitmap`](super::bitmap::Bitmap)
+/// gives `Δ²/12` through its decoding); its expected floor `Σ w²·var` is subtracted from each bin's power
+/// before the response and the moments (clamped at zero), and `Σ w·var / Σ w` from the contrast's variance.
+/// Zero noise leaves the measurement untouched.
+pub fn windowed_spectrum(
+    f: impl Fn(i64, i64) -> f64,
+    noise_var: impl Fn(i64, i64) -> f64,
+    cx: i64,
+    cy: i64,
+    n: usize,
+    sigma: f64,
+    transfer: impl Fn(f64) -> f64,
+) -> LocalSpectrum {
     let grid = Grid::new([n, n], [n as f64 / 2.0; 2]);
     let (mut sw, mut s1, mut s2) = (0.0, 0.0, 0.0);
+    let (mut floor, mut noise_mean) = (0.0, 0.0);
     let data: Vec<f64> = (0..grid.len())
         .map(|k| {
             let p = grid.point(k);
             let w = (-(p[0] * p[0] + p[1] * p[1]) / (2.0 * sigma * sigma)).exp();
-            let v = f(cx + p[0] as i64, cy + p[1] as i64);
+            let (x, y) = (cx + p[0] as i64, cy + p[1] as i64);
+            let v = f(x, y);
+            let nv = noise_var(x, y);
             sw += w;
             s1 += w * v;
             s2 += w * v * v;
+            floor += w * w * nv;
+            noise_mean += w * nv;
             w * v
         })
         .collect();
-    let amp = amplitude(&grid, &data);
+    let mut amp = amplitude(&grid, &data);
+    if floor > 0.0 {
+        // White noise adds E|N|² = Σ w²·var to every bin's power (the unnormalised DFT of w·noise). The
+        // moments weigh amplitudes, and a bin of pure noise keeps E√max(|N|² − floor, 0) = (√π/2)e⁻¹·√floor
+        // after the subtraction (|N|² exponential): over the thousands of noise bins that still dominates
+        // (+33% → +12% on a 16-bit blob 2σ off its centre). So a bin counts as signal only above the power
+        // pure noise exceeds in about one bin of the patch (P(|N|² > k·floor) = e⁻ᵏ, k = ln(bins)).
+        let threshold = floor * (amp.len() as f64).ln();
+        for a in amp.iter_mut() {
+            let p = *a * *a;
+            *a = if p > threshold { (p - floor).sqrt() } else { 0.0 };
+        }
+    }
     let resp: Vec<f64> = (0..n).map(|k| transfer(grid.freq(0, k))).collect();
     let (mut total, mut m) = (0.0, [[0.0; 2]; 2]);
     for (k, a) in amp.iter().enumerate() {
@@ -69,7 +99,7 @@ pub fn windowed_spectrum(f: impl Fn(i64, i64) -> f64, cx: i64, cy: i64, n: usize
         }
     }
     let mean = s1 / sw;
-    let var = (s2 / sw - mean * mean).max(0.0);
+    let var = (s2 / sw - mean * mean - noise_mean / sw).max(0.0);
     let contrast = if mean.abs() > 0.0 { (2.0 * var).sqrt() / mean.abs() } else { 0.0 };
     if !(total > 0.0) {
         return LocalSpectrum { cov: [[0.0; 2]; 2], contrast };
@@ -137,6 +167,20 @@ impl TileSpectra {
         texel: impl Fn(i64, i64) -> f64 + Sync,
         transfer: impl Fn(f64) -> f64 + Sync,
     ) -> TileSpectra {
+        Self::compute_with_noise(width, height, wrap_x, wrap_y, texel, |_, _| 0.0, transfer)
+    }
+
+    /// [`compute`](Self::compute) for texels carrying white noise of variance `noise_var(x, y)` (quantisation),
+    /// whose floor is removed from each tile's spectrum (see [`windowed_spectrum`]).
+    pub fn compute_with_noise(
+        width: usize,
+        height: usize,
+        wrap_x: bool,
+        wrap_y: bool,
+        texel: impl Fn(i64, i64) -> f64 + Sync,
+        noise_var: impl Fn(i64, i64) -> f64 + Sync,
+        transfer: impl Fn(f64) -> f64 + Sync,
+    ) -> TileSpectra {
         use rayon::prelude::*;
         let tile = TILE.min(width.max(height)).max(1);
         let (tiles_x, tiles_y) = (width.div_ceil(tile), height.div_ceil(tile));
@@ -147,7 +191,7 @@ impl TileSpectra {
             .map(|k| {
                 let (tx, ty) = (k % tiles_x, k / tiles_x);
                 let (cx, cy) = ((tx * tile + tile / 2) as i64, (ty * tile + tile / 2) as i64);
-                windowed_spectrum(&texel, cx, cy, n, sigma, &transfer)
+                windowed_spectrum(&texel, &noise_var, cx, cy, n, sigma, &transfer)
             })
             .collect();
         TileSpectra { tiles_x, tiles_y, tile, wrap_x, wrap_y, tiles }
@@ -218,7 +262,7 @@ mod tests {
     use crate::frequency::operators::reflection::texture_cosine_covariance;
     use crate::math::{rgb, vec2, Color, Vec3};
     use crate::probe::measure::{border_fraction, relative_frobenius};
-    use crate::textures::bitmap::{Bitmap, FilterType, WrapMode};
+    use crate::textures::bitmap::{Bitmap, FilterType, Quantisation, WrapMode};
     use crate::textures::checkerboard::{Checkerboard, CHECKERBOARD_MAX_HARMONIC};
     use crate::textures::{ColorParam, Texture, UvTransform};
     use std::sync::Arc;
@@ -286,6 +330,89 @@ mod tests {
                 assert!((ru - 1.0).abs() < 0.03 && (rv - 1.0).abs() < 0.03, "σ {sigma} offset {off}: {ru} {rv}");
             }
         }
+    }
+
+    /// The analytic covariance (cycles² per texel², per axis) of a Gaussian blob of std `sigma` texels seen
+    /// through bilinear lookup within the texel band: moments of `exp(−2π²σ²Ω²)·sinc²(Ω)` on |Ω| ≤ ½,
+    /// integrated by the midpoint rule (independent of the FFT path).
+    fn blob_variance(sigma: f64) -> f64 {
+        let n = 20000;
+        let (mut tot, mut sec) = (0.0, 0.0);
+        for k in 0..n {
+            let f = -0.5 + (k as f64 + 0.5) / n as f64;
+            let g = (-2.0 * PI * PI * sigma * sigma * f * f).exp() * tent_response(f);
+            tot += g;
+            sec += g * f * f;
+        }
+        sec / tot
+    }
+
+    #[test]
+    fn quantised_gaussian_blob_measures_its_true_spectrum() {
+        // The blob of the test above stored as 8- and 16-bit integers (raw and sRGB-encoded): rounding adds
+        // white noise whose flat power floor would dominate the second moment where the blob is weak. With
+        // the floor removed each offset 0–3σ must measure the analytic spectrum within 5% at 16 bits (noise-free:
+        // ≤ 3%, see above; measured ≤ 1.1%). At 8 bits the white model does not hold: the rounding of a smooth
+        // blob 1–3 steps high is a coherent ring pattern (3σ off centre a sawtooth of ~0.4 cycles per texel
+        // along u), a spectral line no floor removes, so 8 bits is only required to improve on the raw
+        // measurement everywhere (a 5%/10% bound failed there: up to 68× along u at 3σ, raw data).
+        // Deterministic data: no confidence level.
+        let (size, sigma) = (256u32, 22.17f64);
+        let c = size as f64 / 2.0;
+        let expect = blob_variance(sigma) * (size as f64).powi(2);
+        let blob = |x: f64, y: f64| (-((x - c).powi(2) + (y - c).powi(2)) / (2.0 * sigma * sigma)).exp();
+        let mut failures = Vec::new();
+        for bits in [16u32, 8] {
+            for srgb in [false, true] {
+                let m = ((1u64 << bits) - 1) as f64;
+                let store = |v: f64| {
+                    let e = if srgb { crate::math::color::linear_to_srgb(v as f32) as f64 } else { v };
+                    let q = ((e * m).round() / m) as f32;
+                    if srgb {
+                        crate::math::color::srgb_to_linear(q) as f64
+                    } else {
+                        q as f64
+                    }
+                };
+                let plain = grey_bitmap(size, size, |x, y| store(blob(x, y)), UvTransform::IDENTITY);
+                let fixed = grey_bitmap(size, size, |x, y| store(blob(x, y)), UvTransform::IDENTITY)
+                    .with_quantisation(Some(Quantisation { bits, srgb }));
+                for off in [0.0, 1.0, 2.0, 3.0] {
+                    let si = si_uv((c + off * sigma) / size as f64, c / size as f64);
+                    let before = plain.local_spectrum(&si).unwrap().cov[0][0] / expect;
+                    let l = fixed.local_spectrum(&si).unwrap();
+                    let (ru, rv) = (l.cov[0][0] / expect, l.cov[1][1] / expect);
+                    println!("{bits} bit (srgb {srgb}), offset {off}σ: without floor Σ_uu/expected {before:.3}; with: Σ_uu {ru:.4}, Σ_vv {rv:.4}");
+                    let bad = if bits == 16 {
+                        (ru - 1.0).abs() >= 0.05 || (rv - 1.0).abs() >= 0.05
+                    } else {
+                        let b = plain.local_spectrum(&si).unwrap().cov;
+                        let (bu, bv) = (b[0][0] / expect, b[1][1] / expect);
+                        (ru - 1.0).abs() >= (bu - 1.0).abs() || (rv - 1.0).abs() >= (bv - 1.0).abs()
+                    };
+                    if bad {
+                        failures.push(format!("{bits} bit srgb {srgb} offset {off}: {ru} {rv}"));
+                    }
+                }
+            }
+        }
+        assert!(failures.is_empty(), "{failures:?}");
+    }
+
+    #[test]
+    fn float_textures_have_no_quantisation_floor() {
+        // Float data (off the 8/16-bit grids) is detected as unquantised, integer data by its grid; a float
+        // bitmap's spectrum is bit-identical whether or not the noise path is asked for with zero noise.
+        let float = [0.1f32, 0.123456, 0.5];
+        assert_eq!(Quantisation::detect(float.iter().copied()), None);
+        assert_eq!(Quantisation::detect([0.0f32, 1.0, 17.0 / 255.0].into_iter()), Some(8));
+        assert_eq!(Quantisation::detect([0.0f32, 1.0, 17.0 / 255.0, 1000.0 / 65535.0].into_iter()), Some(16));
+        let f = |x: i64, y: i64| 0.5 + 0.3 * ((x as f64) * 0.2).sin() * ((y as f64) * 0.13).cos();
+        let a = windowed_spectrum(f, |_, _| 0.0, 40, 40, 96, 8.0, tent_response);
+        let b = TileSpectra::compute(80, 80, true, true, f, tent_response);
+        let c = TileSpectra::compute_with_noise(80, 80, true, true, f, |_, _| 0.0, tent_response);
+        assert_eq!(b.tiles, c.tiles);
+        assert_eq!(a, b.tiles[2 * 5 + 2]);
     }
 
     fn grey_bitmap(w: u32, h: u32, f: impl Fn(f64, f64) -> f64, to_uv: UvTransform) -> Bitmap {
