@@ -661,12 +661,10 @@ fn curved_mirror_prediction_has_the_measured_shape() {
 }
 
 /// The curved mirror with the emitter's radiance texture traced (`Emitter::spatial_spectrum` at the
-/// emitting point, added to the extent window in `emission::area_emission`). Measured 14.1%: the shape is
-/// right (0.5%, 0.3%, `curved_mirror_prediction_has_the_measured_shape`), the size 1.17× the measured —
-/// the emitter bitmap's local spectrum at the hit point, 16-bit quantisation noise weighed at the texel band
-/// (a synthetic 16-bit blob measures +6% at 1σ and +24% at 2σ off its centre, unquantised −0.5%).
+/// emitting point, added to the extent window in `emission::area_emission`). Measured 9.3% (14.1% before the
+/// emitter bitmap's spectrum removed its 16-bit quantisation floor, textures::spectrum); the shape agrees to
+/// 0.5%, 0.3% (`curved_mirror_prediction_has_the_measured_shape`).
 #[test]
-#[ignore = "14.1% > 10%: the emitter bitmap's local spectrum is biased by its 16-bit quantisation (textures::spectrum); shape agrees to 0.5%"]
 fn curved_mirror_prediction_matches_the_probe() {
     let (_, e) = case_agreement(&MIRROR);
     assert!(e < AGREEMENT_TOL, "{e}");
