@@ -171,7 +171,8 @@ fn fig5_7_moving_checkerboard_filters_stretch_along_y() {
 /// on the soft shadow of fig. 4.10 (`scenes/fig4_10_tilted_blocker.xml`, pixel (32, 32) is mid-penumbra):
 /// with the normal occlusion grid (64 voxels), the penumbra's image-space frequency is more than 100× the
 /// unshadowed floor's (pixel (32, 6)); without occlusion information the two are alike (within 3×), so the
-/// contrast comes from the occluder. The caustic half of the claim is not tested here.
+/// contrast comes from the occluder. The caustic half is `tests/thesis_scenes.rs`,
+/// `fig5_14_caustic_gives_high_frequency`.
 #[test]
 fn fig5_14_shadows_give_high_frequency() {
     use covtrace::frequency::grid::{build_occlusion_grid, GridKind};

@@ -1,6 +1,6 @@
 //! The thesis's test scenes in `scenes/` (figs. 5.6–5.11) load and render a few samples per pixel at a
 //! small resolution with every pixel finite, no rejected sample and some light; the procedural data they
-//! read is where they expect it.
+//! read is where they expect it. Also fig. 5.14's caustic claim on a small scene built here.
 use covtrace::integrators::{NoProgress, RenderOptions};
 use std::path::{Path, PathBuf};
 
@@ -50,4 +50,79 @@ fn focus_distances_match_the_lookat() {
         let text = std::fs::read_to_string(scenes_dir().join(file)).unwrap();
         assert!(text.contains(needle), "{} no longer has focus distance {}", file, needle);
     }
+}
+
+/// Fig. 5.14's caustic: a smooth glass ball (radius 0.5, index 1.5, centre 1 above the floor) under a
+/// small square light 4 above the floor. The ball's focal length (n r / 2(n − 1) = 0.75 from its centre)
+/// images the light, 3 from the centre, 1 below the centre: on the floor, so a bright spot under the
+/// ball, inside its shadow. The camera looks under the ball at the spot from the front.
+const CAUSTIC_SCENE: &str = r#"<scene version="3.0.0">
+    <integrator type="path"><integer name="max_depth" value="6"/></integrator>
+    <sensor type="perspective">
+        <float name="fov" value="40"/>
+        <string name="fov_axis" value="x"/>
+        <transform name="to_world"><lookat origin="0, 1.2, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
+        <sampler type="independent"><integer name="sample_count" value="256"/></sampler>
+        <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="48"/></film>
+    </sensor>
+    <shape type="sphere">
+        <point name="center" x="0" y="1" z="0"/><float name="radius" value="0.5"/>
+        <bsdf type="dielectric"><float name="int_ior" value="1.5"/><float name="ext_ior" value="1"/></bsdf>
+    </shape>
+    <shape type="rectangle">
+        <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/></transform>
+        <bsdf type="diffuse"><rgb name="reflectance" value="0.5"/></bsdf>
+    </shape>
+    <shape type="rectangle">
+        <transform name="to_world"><scale value="0.1"/><rotate x="1" angle="90"/><translate y="4"/></transform>
+        <emitter type="area"><rgb name="radiance" value="400"/></emitter>
+    </shape>
+</scene>"#;
+
+/// Luminance of a pixel of an RGB(A) image.
+fn pixel_lum(img: &covtrace::film::Image, [x, y]: [u32; 2]) -> f64 {
+    let nc = img.channels.len();
+    let i = (y as usize * img.width as usize + x as usize) * nc;
+    (0.2126 * img.data[i] + 0.7152 * img.data[i + 1] + 0.0722 * img.data[i + 2]) as f64
+}
+
+/// Fig. 5.14's caustic claim ("the filters are small in the high frequency regions (caustic and
+/// shadow)"). At 64×48 the focused spot covers pixels (31..33, 23..25), about two pixels wide, so each of
+/// its pixels straddles its edge; (8, 40) is floor lit directly, far from the ball's shadow (rows 21–28).
+/// The path tracer (256 spp) shows the spot where the geometry puts it: brighter than the plain floor by
+/// more than 5× (measured about 15×). Covariance tracing (no occlusion field, so the contrast comes from
+/// the specular chain alone: the light's window travelling through the two refractions and curvatures of
+/// the ball focuses to a narrow spatial spectrum on the floor) gives the spot an image-space frequency
+/// (trace of cov2, cycles²/pixel²) more than 100× the plain floor's. Inside the shadow the only light is
+/// the caustic (camera → floor → refraction → refraction → light, found by BSDF sampling), so 1024 paths
+/// per pixel are used to find enough of them; the tracer is deterministic for its seed. Measured: spot mean
+/// 0.35 (seed 1; 0.17 with seed 7, so the spot's mean moves by about 2× with the seed), floor 6.6e-6: the
+/// 100× asked for is far inside that spread.
+#[test]
+fn fig5_14_caustic_gives_high_frequency() {
+    use covtrace::frequency::grid::NoOcclusion;
+    use covtrace::frequency::tracing::{image_covariance_of, trace_pixel, TracerOptions};
+    let scene = covtrace::scene::load_str(CAUSTIC_SCENE, Path::new("caustic.xml"), &[]).unwrap();
+    let opts = RenderOptions { spp: None, time_budget: None, threads: 0, seed: 1 };
+    let img = scene.integrator.render(&scene, &opts, &NoProgress).unwrap().image;
+    let spot: Vec<[u32; 2]> = (23..25).flat_map(|y| (31..33).map(move |x| [x, y])).collect();
+    let plain = [8, 40];
+    let spot_lum = spot.iter().map(|&p| pixel_lum(&img, p)).sum::<f64>() / spot.len() as f64;
+    let plain_lum = pixel_lum(&img, plain);
+    println!("path tracer: spot {:.3}, plain floor {:.3}", spot_lum, plain_lum);
+    assert!(plain_lum > 0.0 && spot_lum > 5.0 * plain_lum, "caustic spot {} vs plain floor {}", spot_lum, plain_lum);
+
+    let to = TracerOptions::default();
+    let freq = |p: [u32; 2]| {
+        let pc = trace_pixel(&scene, &NoOcclusion, p, 1024, 1, &to);
+        let m = pc.cov5.unwrap_or_else(|| panic!("no traced path carried light to {:?}", p));
+        let c = image_covariance_of(&scene, p, &m);
+        c[0][0] + c[1][1]
+    };
+    let spot_f: Vec<f64> = spot.iter().map(|&p| freq(p)).collect();
+    let plain_f = freq(plain);
+    let mean_f = spot_f.iter().sum::<f64>() / spot_f.len() as f64;
+    println!("trace of cov2: spot pixels {:?} (mean {:.3e}), plain floor {:.3e}", spot_f, mean_f, plain_f);
+    assert!(plain_f > 0.0, "the plain floor should carry some frequency");
+    assert!(mean_f > 100.0 * plain_f, "caustic spot {:?} vs plain floor {}", spot_f, plain_f);
 }
