@@ -180,7 +180,8 @@ fn sphere_integral(g: impl Fn(Vec3) -> f64) -> f64 {
     sphere_integral_n(200, g)
 }
 
-fn sphere_integral_n(np: usize, g: impl Fn(Vec3) -> f64) -> f64 {
+/// ∫ g(ω) dω over the sphere: Gauss–Legendre (4 nodes) in 400 θ bands × `np` φ steps.
+pub(super) fn sphere_integral_n(np: usize, g: impl Fn(Vec3) -> f64) -> f64 {
     let nt = 400;
     let (gx, gw) = gauss_legendre(4);
     let mut sum = 0.0;

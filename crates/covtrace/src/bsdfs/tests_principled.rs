@@ -164,25 +164,9 @@ fn chi2_principledthin() {
 // Reciprocity, energy, normalisation.
 // ---------------------------------------------------------------------------------------------
 
-/// ∫ g(ω) dω over the sphere: Gauss–Legendre (4 nodes) in 400 θ bands × `np` φ steps.
+/// ∫ g(ω) dω over the sphere (the microfacet tests' quadrature).
 fn sphere_integral(np: usize, g: impl Fn(Vec3) -> f64) -> f64 {
-    use std::f64::consts::PI;
-    let nt = 400;
-    let (gx, gw) = super::microfacet::gauss_legendre(4);
-    let mut sum = 0.0;
-    for i in 0..nt {
-        let (t0, t1) = (PI * i as f64 / nt as f64, PI * (i + 1) as f64 / nt as f64);
-        for (a, wa) in gx.iter().zip(&gw) {
-            let th = 0.5 * (t0 + t1) + 0.5 * (t1 - t0) * a;
-            let wt = wa * 0.5 * (t1 - t0) * th.sin();
-            for j in 0..np {
-                let ph = 2.0 * PI * (j as f64 + 0.5) / np as f64;
-                let w = vec3((th.sin() * ph.cos()) as f32, (th.sin() * ph.sin()) as f32, th.cos() as f32);
-                sum += wt * (2.0 * PI / np as f64) * g(w);
-            }
-        }
-    }
-    sum
+    super::tests_micro::sphere_integral_n(np, g)
 }
 
 struct Rng(u64);
