@@ -16,6 +16,23 @@ pub const USAGE: &str = "usage:
                       [--json STATS.json] [--quiet]
   covtrace help";
 
+fn grid_choice(v: &str, arg: &str) -> Result<GridChoice, String> {
+    match v {
+        "normal" => Ok(GridChoice::Normal),
+        "cone" => Ok(GridChoice::Cone),
+        "none" => Ok(GridChoice::None),
+        other => Err(format!("{} expects normal, cone or none, got '{}'", arg, other)),
+    }
+}
+
+fn grid_resolution(v: &str, arg: &str) -> Result<u32, String> {
+    let r: u32 = number(v, arg, "a positive integer")?;
+    if !(1..=1024).contains(&r) {
+        return Err(format!("{} must be between 1 and 1024, got {}", arg, r));
+    }
+    Ok(r)
+}
+
 /// Occlusion grid of `covtrace covariance` (thesis §4.3.2).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum GridChoice {
@@ -68,20 +85,8 @@ fn parse_covariance<'a>(mut it: impl Iterator<Item = &'a String>) -> Result<Cova
                     return Err("--paths must be at least 1".into());
                 }
             }
-            "--grid" => {
-                a.grid = match value(&mut it, arg)? {
-                    "normal" => GridChoice::Normal,
-                    "cone" => GridChoice::Cone,
-                    "none" => GridChoice::None,
-                    other => return Err(format!("--grid expects normal, cone or none, got '{}'", other)),
-                }
-            }
-            "--grid-res" => {
-                a.grid_res = number(value(&mut it, arg)?, arg, "a positive integer")?;
-                if !(1..=1024).contains(&a.grid_res) {
-                    return Err(format!("--grid-res must be between 1 and 1024, got {}", a.grid_res));
-                }
-            }
+            "--grid" => a.grid = grid_choice(value(&mut it, arg)?, arg)?,
+            "--grid-res" => a.grid_res = grid_resolution(value(&mut it, arg)?, arg)?,
             "--png-prefix" => a.png_prefix = Some(value(&mut it, arg)?.to_string()),
             "--png-spp" => {
                 a.png_spp = number(value(&mut it, arg)?, arg, "a positive integer")?;
@@ -192,20 +197,8 @@ fn parse_probe<'a>(mut it: impl Iterator<Item = &'a String>) -> Result<ProbeArgs
             }
             "--seed" => a.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
             "--paths" => a.paths = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
-            "--occlusion" => {
-                a.occlusion = match value(&mut it, arg)? {
-                    "normal" => GridChoice::Normal,
-                    "cone" => GridChoice::Cone,
-                    "none" => GridChoice::None,
-                    other => return Err(format!("--occlusion expects normal, cone or none, got '{}'", other)),
-                }
-            }
-            "--occlusion-res" => {
-                a.occlusion_res = number(value(&mut it, arg)?, arg, "a positive integer")?;
-                if !(1..=1024).contains(&a.occlusion_res) {
-                    return Err(format!("--occlusion-res must be between 1 and 1024, got {}", a.occlusion_res));
-                }
-            }
+            "--occlusion" => a.occlusion = grid_choice(value(&mut it, arg)?, arg)?,
+            "--occlusion-res" => a.occlusion_res = grid_resolution(value(&mut it, arg)?, arg)?,
             "--threads" => a.threads = number(value(&mut it, arg)?, arg, "a thread count")?,
             "-D" => a.defines.push(define(value(&mut it, arg)?)?),
             s if s.starts_with("-D") && s.len() > 2 => a.defines.push(define(&s[2..])?),
