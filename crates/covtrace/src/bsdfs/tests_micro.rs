@@ -22,9 +22,10 @@ fn si() -> SurfaceInteraction {
     chi2::test_si()
 }
 
-struct Rng(u64);
+/// splitmix64 uniforms in [0, 1) for the BSDF tests.
+pub(super) struct Rng(pub(super) u64);
 impl Rng {
-    fn next(&mut self) -> f32 {
+    pub(super) fn next(&mut self) -> f32 {
         // splitmix64
         self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
         let mut z = self.0;

@@ -169,18 +169,7 @@ fn sphere_integral(np: usize, g: impl Fn(Vec3) -> f64) -> f64 {
     super::tests_micro::sphere_integral_n(np, g)
 }
 
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f32 {
-        // splitmix64
-        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
-        z ^= z >> 31;
-        ((z >> 40) as f32) / (1u64 << 24) as f32
-    }
-}
+use super::tests_micro::Rng;
 
 /// Front-side reflection of `principled` is symmetric in (wi, wo) (Burley's diffuse, retro-reflection,
 /// sheen, the specular and clearcoat lobes all are); its transmission obeys the adjoint rule
