@@ -697,12 +697,11 @@ fn moving_plane_prediction_matches_the_probe() {
 
 /// The soft shadow traced with the normal occlusion grid (64 voxels along the scene's longest axis)
 /// against the exact field; without occlusion the traced path has no shadow edge (error 707). Measured
-/// with the grid: 79%, spatial size 5.4× the exact field's (the hand-built chain with a hard edge at the
-/// central ray, `fig4_10_soft_shadow_matches_the_exact_field`, gives 1.21): the grid's per-path windows
-/// (`occlude_wedge` with the distance to the nearest occluder sample) are too narrow on average. Not
-/// analysed further this session.
+/// with the grid: 27.8%, spatial size 1.32× the exact field's (the hand-built chain with a hard edge at the
+/// central ray, `fig4_10_soft_shadow_matches_the_exact_field`, gives 1.21). It was 79% (size 5.4×) while
+/// the grid reported the area light's own rim, in the voxels beside a segment's start, as an occluder at
+/// t ≈ 0; planar voxels whose plane holds one end of the segment are now skipped (frequency::grid).
 #[test]
-#[ignore = "79% (size 5.4x) with the normal grid: the traced occlusion windows are too narrow; see the doc comment"]
 fn soft_shadow_prediction_matches_the_exact_field() {
     use covtrace::frequency::grid::GridKind;
     let scene = covtrace::scene::load_file(&scene_path("fig4_10_tilted_blocker.xml"), &[]).expect("scene loads");

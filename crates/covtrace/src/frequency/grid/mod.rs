@@ -9,7 +9,11 @@
 //! from the segment along the occluder's normal gives `d`; the window is the union over voxels (nearest and
 //! farthest `t`, smallest `d` with that voxel's edge normal). The voxels containing the segment's end
 //! points are skipped: they hold the surfaces the path bounces on (so a grid sees nothing of a segment
-//! shorter than about two voxels). Rims of open surfaces (mesh boundaries, rectangle and disk borders,
+//! shorter than about two voxels). So are the planar voxels (every sample, rim samples included, on one
+//! plane) whose plane holds one end point and not the other: the segment meets that plane only at its end,
+//! so nothing on it occludes the segment, e.g. an area light's own face and rim in the voxels beside a
+//! segment leaving the light. Curved surfaces fill no planar voxel: the normal grid's leak on them
+//! (fig. 4.11) is kept. Rims of open surfaces (mesh boundaries, rectangle and disk borders,
 //! cylinder ends) are sampled too, with the whole circle of normals around the edge, so that flat blockers
 //! seen face-on are found by their edges. Reach: only voxels the segment crosses are looked at, so an
 //! occluder is found when it lies within about a voxel of the segment (bench/grid/ measures how often).
@@ -47,7 +51,8 @@ pub struct OcclusionWindow {
 }
 
 /// Answers occlusion queries for segments `origin + s·dir`, `0 < s < length` (`dir` unit) at scene time
-/// `time`. Surfaces at the segment's two ends (the surfaces the path bounces on) are not occluders.
+/// `time`. Surfaces at the segment's two ends (the surfaces the path bounces on) are not occluders: the end
+/// points are expected on them (as the tracer's path vertices and emitter samples are).
 pub trait OcclusionField: Send + Sync + std::fmt::Debug {
     fn occlusion(&self, origin: Vec3d, dir: Vec3d, length: f64, time: f64) -> Option<OcclusionWindow>;
 }

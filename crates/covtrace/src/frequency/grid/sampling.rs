@@ -28,6 +28,9 @@ pub(super) struct SurfacePoint {
     /// The unit normal; for a rim sample, the rim's unit tangent (its normals are all the directions
     /// orthogonal to it).
     pub n: Vec3d,
+    /// The unit normal of the surface at `p` (sign arbitrary): `n` itself, or for a rim sample the normal of
+    /// the face the rim bounds. The grids test with it whether a voxel's samples lie on one plane.
+    pub face: Vec3d,
     pub layer: u32,
     pub rim: bool,
 }
@@ -45,6 +48,8 @@ enum What {
 #[derive(Debug)]
 struct Rim {
     segs: Vec<[Vec3; 2]>,
+    /// Per segment, the normal (shape space, not normalised) of the face it bounds.
+    faces: Vec<Vec3>,
     cdf: Vec<f32>,
 }
 
@@ -98,21 +103,22 @@ fn mesh_cdf(m: &crate::geometry::Mesh) -> Vec<f32> {
         .collect()
 }
 
-/// The open boundary of a shape in its own space, as segments.
-fn rim_of(kind: &ShapeKind) -> Vec<[Vec3; 2]> {
-    let circle = |c: Vec3, u: Vec3, v: Vec3, r: f32| -> Vec<[Vec3; 2]> {
-        let pt = |k: usize| {
-            let a = std::f32::consts::TAU * k as f32 / CIRCLE_SEGMENTS as f32;
+/// The open boundary of a shape in its own space, as segments, each with the normal of the face it bounds.
+fn rim_of(kind: &ShapeKind) -> Vec<([Vec3; 2], Vec3)> {
+    // `face(p)`: the bounded face's normal at the circle point `p`.
+    let circle = |c: Vec3, u: Vec3, v: Vec3, r: f32, face: &dyn Fn(Vec3) -> Vec3| -> Vec<([Vec3; 2], Vec3)> {
+        let pt = |k: f32| {
+            let a = std::f32::consts::TAU * k / CIRCLE_SEGMENTS as f32;
             c + u * (r * a.cos()) + v * (r * a.sin())
         };
-        (0..CIRCLE_SEGMENTS).map(|k| [pt(k), pt(k + 1)]).collect()
+        (0..CIRCLE_SEGMENTS).map(|k| ([pt(k as f32), pt(k as f32 + 1.0)], face(pt(k as f32 + 0.5)))).collect()
     };
     match kind {
         ShapeKind::Sphere { .. } => Vec::new(),
-        ShapeKind::Disk => circle(Vec3::ZERO, Vec3::X, Vec3::Y, 1.0),
+        ShapeKind::Disk => circle(Vec3::ZERO, Vec3::X, Vec3::Y, 1.0, &|_| Vec3::Z),
         ShapeKind::Rectangle => {
             let c = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(x, y)| Vec3 { x, y, z: 0.0 });
-            (0..4).map(|k| [c[k], c[(k + 1) % 4]]).collect()
+            (0..4).map(|k| ([c[k], c[(k + 1) % 4]], Vec3::Z)).collect()
         }
         ShapeKind::Cylinder { p0, p1, radius } => {
             let axis = *p1 - *p0;
@@ -120,16 +126,17 @@ fn rim_of(kind: &ShapeKind) -> Vec<[Vec3; 2]> {
                 return Vec::new();
             }
             let f = crate::math::Frame::from_z(axis.normalize());
-            let mut s = circle(*p0, f.s, f.t, *radius);
-            s.extend(circle(*p1, f.s, f.t, *radius));
+            let mut s = circle(*p0, f.s, f.t, *radius, &|p| p - *p0);
+            s.extend(circle(*p1, f.s, f.t, *radius, &|p| p - *p1));
             s
         }
         ShapeKind::Mesh(m) => {
             // Edges used by exactly one triangle, welded by position (seams duplicate vertices).
             let key = |p: Vec3| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
-            let mut count: HashMap<([u32; 3], [u32; 3]), (u32, [Vec3; 2])> = HashMap::new();
+            let mut count: HashMap<([u32; 3], [u32; 3]), (u32, [Vec3; 2], Vec3)> = HashMap::new();
             for i in 0..m.indices.len() {
                 let v = m.vertices(i);
+                let face = (v[1] - v[0]).cross(v[2] - v[0]);
                 for e in 0..3 {
                     let (a, b) = (v[e], v[(e + 1) % 3]);
                     let (ka, kb) = (key(a), key(b));
@@ -137,13 +144,13 @@ fn rim_of(kind: &ShapeKind) -> Vec<[Vec3; 2]> {
                         continue;
                     }
                     let k = if ka < kb { (ka, kb) } else { (kb, ka) };
-                    count.entry(k).or_insert((0, [a, b])).0 += 1;
+                    count.entry(k).or_insert((0, [a, b], face)).0 += 1;
                 }
             }
-            let mut segs: Vec<([u32; 3], [u32; 3], [Vec3; 2])> =
-                count.into_iter().filter(|(_, (c, _))| *c == 1).map(|(k, (_, s))| (k.0, k.1, s)).collect();
+            let mut segs: Vec<([u32; 3], [u32; 3], [Vec3; 2], Vec3)> =
+                count.into_iter().filter(|(_, (c, _, _))| *c == 1).map(|(k, (_, s, f))| (k.0, k.1, s, f)).collect();
             segs.sort_unstable_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
-            segs.into_iter().map(|s| s.2).collect()
+            segs.into_iter().map(|s| (s.2, s.3)).collect()
         }
     }
 }
@@ -205,9 +212,9 @@ impl<'a> SurfaceSampler<'a> {
             let rim = rims
                 .entry(s)
                 .or_insert_with(|| {
-                    let segs = rim_of(&desc.kind);
+                    let (segs, faces): (Vec<[Vec3; 2]>, Vec<Vec3>) = rim_of(&desc.kind).into_iter().unzip();
                     let cdf = rim_cdf(&segs);
-                    Arc::new(Rim { segs, cdf })
+                    Arc::new(Rim { segs, faces, cdf })
                 })
                 .clone();
             let is_mesh = matches!(desc.kind, ShapeKind::Mesh(_));
@@ -323,9 +330,10 @@ impl<'a> SurfaceSampler<'a> {
                 let [a, b] = rim.segs[t];
                 let x = xf();
                 let p = x.point(a.lerp(b, u));
-                return SurfacePoint { p: v3(p), n: unit(v3(x.vector(b - a))), layer: src.layer, rim: true };
+                let (n, face) = (unit(v3(x.vector(b - a))), unit(v3(x.normal(rim.faces[t]))));
+                return SurfacePoint { p: v3(p), n, face, layer: src.layer, rim: true };
             }
         };
-        SurfacePoint { p, n, layer: src.layer, rim: false }
+        SurfacePoint { p, n, face: n, layer: src.layer, rim: false }
     }
 }

@@ -133,6 +133,63 @@ fn moving_occluder_is_found_where_it_is_at_the_query_time() {
     }
 }
 
+/// A square area light (half-size 0.25, tilted against the grid axes) 1.5 above a floor, at 64 voxels
+/// along the scene: 2000 segments leaving the light within 0.8 voxel of one of its edges toward random
+/// floor points. The light's face and rim fill the voxels beside each segment's start; they lie on the
+/// plane the segment leaves, so neither grid reports an occluder (before the planar-voxel skip the normal
+/// grid reported the rim on most of these segments at t ≈ 0: printed below from the in-plane control).
+/// Control: segments lying in the light's plane, half a voxel beside an edge (both ends on the plane), still
+/// find the rim.
+#[test]
+fn segments_leaving_an_area_light_do_not_see_its_own_rim() {
+    use crate::samplers::hash::{mix64, to_unit};
+    let light_xf = Transform::translate([0.3, 1.5, -0.2])
+        .compose(&Transform::rotate([0.0, 0.0, 1.0], 30.0).unwrap())
+        .compose(&Transform::rotate([0.0, 1.0, 0.0], 20.0).unwrap())
+        .compose(&Transform::rotate([1.0, 0.0, 0.0], 90.0).unwrap())
+        .compose(&Transform::scale([0.25, 0.25, 0.25]).unwrap());
+    let on_light = |u: f64, v: f64| -> Vec3d {
+        let p = light_xf.point(vec3(u as f32, v as f32, 0.0));
+        [p.x as f64, p.y as f64, p.z as f64]
+    };
+    for kind in [GridKind::Normal, GridKind::Cone] {
+        let light = shape(ShapeKind::Rectangle, fixed(light_xf));
+        let grid = build(vec![light, floor(0.0, 2.0)], (0.0, 0.0), kind, 64);
+        let h = grid.geom().h;
+        // Within 0.8 voxel of an edge, in the light's units (half-size 1 ↔ 0.25 scene units).
+        let band = 0.8 * h / 0.25;
+        let (mut occluded, mut first) = (0, None);
+        let n = 2000;
+        for i in 0..n {
+            let r = |k: u64| to_unit((mix64(i as u64 * 8 + k) >> 16) as u32) as f64;
+            let (a, b) = (1.0 - band * r(0), 2.0 * r(1) - 1.0);
+            let (u, v) = match i % 4 {
+                0 => (a, b),
+                1 => (-a, b),
+                2 => (b, a),
+                _ => (b, -a),
+            };
+            let o = on_light(u, v);
+            let (o, d, l) = seg(o, [2.0 * r(2) - 1.0, 0.0, 2.0 * r(3) - 1.0]);
+            if let Some(w) = grid.occlusion(o, d, l, 0.0) {
+                occluded += 1;
+                first.get_or_insert(w);
+            }
+        }
+        // In the plane of the light, beside its u = 1 edge: both ends on the plane, the rim occludes.
+        let mut in_plane = 0;
+        for i in 0..200 {
+            let v = -0.9 + 1.8 * i as f64 / 199.0;
+            let off = 1.0 + 0.5 * h / 0.25;
+            let (o, d, l) = seg(on_light(off, v - 0.6), on_light(off, v + 0.6));
+            in_plane += grid.occlusion(o, d, l, 0.0).is_some() as usize;
+        }
+        println!("{kind:?}: segments leaving the light near its rim reported occluded {occluded} / {n}; in-plane control {in_plane} / 200");
+        assert_eq!(occluded, 0, "{kind:?}: the light's own face or rim occludes segments leaving it, e.g. {first:?}");
+        assert!(in_plane > 150, "{kind:?}: the rim is not found by segments in its plane: {in_plane} / 200");
+    }
+}
+
 /// Fig. 4.11: segments leaving a diffuse sphere toward directions above the local horizon (elevation at
 /// least 15°, uniform over that solid angle, 4000 segments of length 0.5 from area-uniform points). The
 /// normal grid's Gaussian leaks into the tangent plane of these rays (spurious self-occlusion); the cone

@@ -10,7 +10,9 @@
 //! atomic minima with index tie-breaks):
 //! 1. the set of occupied (layer, voxel) keys;
 //! 2. per voxel the second moment of normals `Σ n nᵀ`, the count, and the sample closest to the centre;
-//! 3. (cone grid) the least aligned normal to the voxel's axis.
+//! 3. whether the voxel's samples lie on one plane (the tangent plane of the sample closest to the centre:
+//!    all within [`VoxelGrid::plane_tol`] of it, all face normals parallel to its normal), and (cone grid) the
+//!    least aligned normal to the voxel's axis.
 use super::dda::{Dda, GridGeom};
 use super::sampling::{basis, SurfaceSampler};
 use super::OcclusionWindow;
@@ -25,6 +27,12 @@ const EMPTY: u32 = u32::MAX;
 const CHUNK: u64 = 1 << 14;
 /// Fixed-point scale of the accumulated `n nᵀ` entries (|entry| ≤ 1).
 const FIXED: f64 = (1u64 << 30) as f64;
+/// A voxel is planar when its samples' face normals are parallel to within `acos(1 − PLANE_COS)` (0.08°).
+const PLANE_COS: f32 = 1e-6;
+/// Plane tolerance: this fraction of the voxel size, plus [`PLANE_TOL_SCALE`] of the scene's extent from
+/// the origin (the f32 rounding of sampled and traced points).
+const PLANE_TOL_H: f64 = 1e-3;
+const PLANE_TOL_SCALE: f64 = 1e-6;
 
 /// What a grid stores per voxel and how it decides occlusion.
 pub(super) trait VoxelModel: Copy + Send + Sync + std::fmt::Debug {
@@ -98,6 +106,11 @@ pub(super) struct VoxelGrid<R> {
     /// One map per layer.
     maps: Vec<BrickMap>,
     records: Vec<R>,
+    /// Per record, the unit normal of the plane holding all its samples (through `R::closest`), or zero
+    /// when they are not on one plane.
+    planes: Vec<[f32; 3]>,
+    /// Distance within which a point counts as on a voxel's plane (scene units).
+    pub plane_tol: f64,
     shutter: (f64, f64),
     bins: u32,
     pub threshold: f64,
@@ -177,7 +190,8 @@ impl<R: VoxelModel> VoxelGrid<R> {
                 closest[r].fetch_min((d2.to_bits() as u64) << 32 | (i & 0xffff_ffff), Ordering::Relaxed);
             }
         });
-        let mut records: Vec<R> = (0..n)
+        // Per record: the model, and the reference plane (the closest sample's point and face normal).
+        let (mut records, refs): (Vec<R>, Vec<(Vec3d, Vec3d)>) = (0..n)
             .into_par_iter()
             .map(|r| {
                 let cnt = counts[r].load(Ordering::Relaxed).max(1) as f64;
@@ -186,36 +200,55 @@ impl<R: VoxelModel> VoxelGrid<R> {
                 let m = if tr > 0.0 { m.map(|x| x / tr) } else { m };
                 // The low 32 bits are the sample index modulo 2^32; the budget keeps indices below 2^32.
                 let idx = closest[r].load(Ordering::Relaxed) & 0xffff_ffff;
-                R::from_moment(m, sampler.sample(idx).p)
+                let s = sampler.sample(idx);
+                (R::from_moment(m, s.p), (s.p, s.face))
             })
-            .collect();
+            .unzip();
         drop(moments);
-        // Pass 3: aperture of the cone around each voxel's axis.
-        if R::NEEDS_APERTURE {
-            let axes: Vec<Vec3d> = records.iter().map(|r| r.axis()).collect();
-            let min_cos: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(1.0f32.to_bits())).collect();
-            (0..chunks).into_par_iter().for_each(|c| {
-                for i in range(c) {
-                    let Some(k) = key_of(i) else { continue };
-                    let Ok(r) = keys.binary_search(&k) else { continue };
-                    let s = sampler.sample(i);
+        // Pass 3: flatness against the reference plane; aperture of the cone around each voxel's axis.
+        let scale = geom.origin.iter().chain(&geom.max_corner()).fold(0.0f64, |m, x| m.max(x.abs()));
+        let plane_tol = PLANE_TOL_H * geom.h + PLANE_TOL_SCALE * scale;
+        let axes: Vec<Vec3d> = if R::NEEDS_APERTURE { records.iter().map(|r| r.axis()).collect() } else { Vec::new() };
+        let min_cos: Vec<AtomicU32> =
+            (0..if R::NEEDS_APERTURE { n } else { 0 }).map(|_| AtomicU32::new(1.0f32.to_bits())).collect();
+        let off_plane: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
+        let face_cos: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(1.0f32.to_bits())).collect();
+        (0..chunks).into_par_iter().for_each(|c| {
+            for i in range(c) {
+                let Some(k) = key_of(i) else { continue };
+                let Ok(r) = keys.binary_search(&k) else { continue };
+                let s = sampler.sample(i);
+                let (q, nq) = refs[r];
+                // Rounded up (distance) and down (cosine) so the f32 bounds hold the f64 values.
+                let dev = dot(nq, [s.p[0] - q[0], s.p[1] - q[1], s.p[2] - q[2]]).abs() as f32;
+                off_plane[r].fetch_max(dev.to_bits().saturating_add(1), Ordering::Relaxed);
+                let fc = (dot(nq, s.face).abs() as f32).min(1.0);
+                face_cos[r].fetch_min(fc.to_bits().saturating_sub(1), Ordering::Relaxed);
+                if R::NEEDS_APERTURE {
                     // A rim's circle of normals always holds one orthogonal to the axis.
                     // Rounded down so the cone still contains the sample after the f32 rounding.
                     let c = if s.rim { 0.0 } else { (dot(s.n, axes[r]).abs() as f32).min(1.0) };
                     let c = f32::from_bits(c.to_bits().saturating_sub(1));
                     min_cos[r].fetch_min(c.to_bits(), Ordering::Relaxed);
                 }
-            });
-            for (r, m) in records.iter_mut().zip(&min_cos) {
-                r.set_aperture(f32::from_bits(m.load(Ordering::Relaxed)) as f64);
             }
+        });
+        for (r, m) in records.iter_mut().zip(&min_cos) {
+            r.set_aperture(f32::from_bits(m.load(Ordering::Relaxed)) as f64);
         }
+        let planes: Vec<[f32; 3]> = (0..n)
+            .map(|r| {
+                let dev = f32::from_bits(off_plane[r].load(Ordering::Relaxed)) as f64;
+                let fc = f32::from_bits(face_cos[r].load(Ordering::Relaxed));
+                if dev <= plane_tol && fc >= 1.0 - PLANE_COS { refs[r].1.map(|x| x as f32) } else { [0.0; 3] }
+            })
+            .collect();
         let layers = sampler.layers as usize;
         let mut maps = vec![BrickMap::new(geom.dims); layers];
         for (r, &k) in keys.iter().enumerate() {
             maps[(k >> 40) as usize].set(unlin(&geom, k & ((1 << 40) - 1)), r as u32);
         }
-        let grid = VoxelGrid { geom, maps, records, shutter, bins: sampler.bins(), threshold };
+        let grid = VoxelGrid { geom, maps, records, planes, plane_tol, shutter, bins: sampler.bins(), threshold };
         let stats = GridStats {
             dims: geom.dims,
             voxel_size: geom.h,
@@ -230,7 +263,9 @@ impl<R: VoxelModel> VoxelGrid<R> {
     }
 
     pub fn memory(&self) -> usize {
-        self.maps.iter().map(|m| m.memory()).sum::<usize>() + self.records.capacity() * std::mem::size_of::<R>()
+        self.maps.iter().map(|m| m.memory()).sum::<usize>()
+            + self.records.capacity() * std::mem::size_of::<R>()
+            + self.planes.capacity() * std::mem::size_of::<[f32; 3]>()
     }
 
     /// The layer of moving shapes at `time` (bins over the shutter; times outside go to the nearest bin).
@@ -246,15 +281,19 @@ impl<R: VoxelModel> VoxelGrid<R> {
     }
 
     /// The occlusion window of `o + s·d`, `0 < s < length`: ray march, skipping the voxels that contain the
-    /// segment's end points (their surfaces are the ones the path bounces on).
+    /// segment's end points (their surfaces are the ones the path bounces on) and the planar voxels whose
+    /// plane holds one end point but not the other: the segment meets that plane only at its end, so
+    /// nothing on it can occlude the segment (an area light's own face and rim, seen by a segment leaving
+    /// it). Curved surfaces are not planar voxels: their leaks (the normal grid's fig. 4.11) remain.
     pub fn occlusion(&self, o: Vec3d, d: Vec3d, length: f64, time: f64) -> Option<OcclusionWindow> {
         if !(length > 0.0) || !d.iter().all(|x| x.is_finite()) || !o.iter().all(|x| x.is_finite()) {
             return None;
         }
         let tl = self.time_layer(time);
         let (u, v) = basis(d);
+        let end = [0, 1, 2].map(|k| o[k] + length * d[k]);
         let p0 = self.geom.voxel_of(o);
-        let p1 = self.geom.voxel_of([0, 1, 2].map(|k| o[k] + length * d[k]));
+        let p1 = self.geom.voxel_of(end);
         let mut win: Option<OcclusionWindow> = None;
         let (layers, nl) = match tl {
             Some(l) => ([0, l], 2),
@@ -286,6 +325,16 @@ impl<R: VoxelModel> VoxelGrid<R> {
                 let rec = &self.records[r as usize];
                 let Some(e) = rec.occludes(d, u, v, self.threshold) else { continue };
                 let q = rec.closest();
+                let pn = self.planes[r as usize];
+                if pn != [0.0; 3] {
+                    let on = |p: Vec3d| {
+                        let n = pn.map(|x| x as f64);
+                        dot(n, [p[0] - q[0], p[1] - q[1], p[2] - q[2]]).abs() <= self.plane_tol
+                    };
+                    if on(o) != on(end) {
+                        continue;
+                    }
+                }
                 let rel = [q[0] - o[0], q[1] - o[1], q[2] - o[2]];
                 let s = dot(rel, d);
                 // Offset of the occluder from the ray, orthogonal to it.
