@@ -571,24 +571,42 @@ fn probe_case_phong_sphere() {
 
 /// The soft-shadow case is fig. 4.10 measured on its exact field (the probe's own estimate of a penumbra
 /// needs far more than 256 light samples: on a smaller light the noise σ of Σ_xx was 6 against 2.2,
-/// see `fig4_10_probe_converges_to_the_exact_field`), on 16 and 24 points per axis over the same extent.
+/// see `fig4_10_probe_converges_to_the_exact_field`), on 16, 24 and 32 points per axis over the same extent.
+/// Unlike the other cases the full-band measurement does not converge with the grid: the penumbra's kinks
+/// give an amplitude spectrum with a power-law tail, so every bin a finer grid adds beyond the 16-point
+/// grid's Nyquist (½ cycle per pixel) adds second moment (Σ_xx 5.80, 6.41, 6.97 at 16, 24, 32; whitened
+/// difference to 16: 11.3%, 18.6%, growing). Over the fixed band of the 16-point grid (bins |k| < 8,
+/// `probe::measure::band_limited`) the grids converge (16 vs 24: 1.8%, 16 vs 32: 3.2%, 24 vs 32: 1.4%):
+/// the 16-point measurement is the converged covariance of the spectrum the image can represent, which is
+/// what the traced prediction is compared with. Tolerance: the cases' 10% between grids, within the band.
 #[test]
-#[ignore = "cheap now (exact field in closed form, 2 s) but grid 16 vs 24 differ by 11.3% (> 10%): the penumbra's kinks give a 1/Ω² spectrum whose amplitude moments grow with the grid's band; run with --ignored"]
 fn probe_case_soft_shadow() {
+    use covtrace::probe::measure::band_limited;
     let scene = covtrace::scene::load_file(&scene_path("fig4_10_tilted_blocker.xml"), &[]).expect("scene loads");
     let frame = covtrace::probe::probe_frame(&scene, [32, 32]).expect("frame");
     let half = covtrace::probe::default_half_extent(&frame, [16, 16, 16, 16, 1]);
     let m = |n: usize| {
         let g = covtrace::probe::Grid::new([n, n, n, n, 1], half);
-        covtrace::probe::measure_light_field(&g, &fig410_exact_field(&frame, &g))
+        (g, covtrace::probe::measure_light_field(&g, &fig410_exact_field(&frame, &g)))
     };
-    let (m16, m32) = (m(16), m(24));
+    let (g16, m16) = m(16);
+    let (g24, m24) = m(24);
+    let (g32, m32) = m(32);
     print("exact field, grid 16", &m16.cov);
-    print("exact field, grid 24", &m32.cov);
-    let g = covtrace::probe::Grid::new([24, 24, 24, 24, 1], half);
-    let e = whitened_error(&g, &m16.cov, &m32.cov);
-    println!("grid 16 vs 24 whitened difference {e:.4}; near Nyquist {:.4}", m16.near_nyquist);
-    assert!(e < 0.10, "{e}");
+    print("exact field, grid 24", &m24.cov);
+    print("exact field, grid 32", &m32.cov);
+    let full = [whitened_error(&g24, &m16.cov, &m24.cov), whitened_error(&g32, &m16.cov, &m32.cov)];
+    let (b16, b24, b32) = (band_limited(&g16, &m16, 8), band_limited(&g24, &m24, 8), band_limited(&g32, &m32, 8));
+    print("grid 24 within the grid-16 band", &b24);
+    print("grid 32 within the grid-16 band", &b32);
+    let banded = [whitened_error(&g24, &b16, &b24), whitened_error(&g32, &b16, &b32), whitened_error(&g32, &b24, &b32)];
+    println!(
+        "whitened difference, full band: 16 vs 24 {:.4}, 16 vs 32 {:.4}; within the grid-16 band: 16 vs 24 {:.4}, 16 vs 32 {:.4}, 24 vs 32 {:.4}; near Nyquist {:.4}",
+        full[0], full[1], banded[0], banded[1], banded[2], m16.near_nyquist
+    );
+    assert!(banded[0] < 0.10 && banded[1] < 0.10, "not converged within the band: {banded:?}");
+    assert!(banded[2] < banded[0], "the band's measurement does not converge: {banded:?}");
+    assert!(full[0] > 0.10 && full[1] > full[0], "the full band converges after all (then compare it): {full:?}");
     assert!(m16.near_nyquist < 0.02, "{}", m16.near_nyquist);
 }
 

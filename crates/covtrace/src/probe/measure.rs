@@ -360,6 +360,43 @@ pub fn measure_light_field_with_noise(grid: &Grid<5>, data: &[f64], noise: Optio
     }
 }
 
+/// [`Measurement::cov`] restricted to the bins of integer frequency `|k| < band` on every sampled axis of
+/// `grid` (`f = k/(2·half)`), noise estimate and window removed as in [`measure_light_field_with_noise`].
+/// Over a fixed extent the bins of a finer grid are the same frequencies, so a fixed band compares grids on
+/// the same part of the spectrum: it converges with the grid where the full band does not (a field with
+/// kinks, whose amplitude spectrum decays like a power law, gains second moment with every extra bin; see
+/// docs/probe.md, soft shadow). The window's spectrum lies within about 6 bins of 0 (`WINDOW_SIGMAS` 4:
+/// standard deviation 1.3 bins), so removing its whole covariance is right for `band ≥ 8`.
+pub fn band_limited(grid: &Grid<5>, m: &Measurement, band: usize) -> Mat5 {
+    let signal: Vec<f64> = m
+        .amplitude
+        .iter()
+        .enumerate()
+        .map(|(k, &a)| {
+            let idx = grid.index(k);
+            let inside = (0..5).all(|i| {
+                let n = grid.n[i];
+                n == 1 || idx[i].min(n - idx[i]) < band
+            });
+            match (inside, m.noise_amplitude.get(k)) {
+                (false, _) => 0.0,
+                (true, Some(nz)) => a - nz,
+                (true, None) => a,
+            }
+        })
+        .collect();
+    let b = spectrum_moments(grid, &signal, false, 0.0);
+    let mut out = [[0.0; 5]; 5];
+    for i in 0..5 {
+        for j in 0..5 {
+            if !m.constant_axes[i] && !m.constant_axes[j] {
+                out[i][j] = b.cov[i][j] - m.window[i][j];
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -455,5 +492,25 @@ mod tests {
         let m0 = measure_light_field_with_noise(&g, &clean, Some(&zero));
         assert_eq!(m0.cov, exact.cov);
         assert_eq!(m0.noise_floor, 0.0);
+    }
+
+    /// A Gaussian field plus a cosine at 14 bins on a 32-point axis: the full measurement carries the
+    /// cosine's weight at 14 bins, the band |k| < 8 gives the Gaussian's own band-limited measurement back
+    /// (the cosine's windowed spectrum is 4.7 window standard deviations outside the band); a band covering
+    /// the whole grid is the full measurement.
+    #[test]
+    fn band_limited_measurement_excludes_the_bins_outside_the_band() {
+        let g = Grid::new([32, 1, 1, 1, 1], [1.0, 1.0, 1.0, 1.0, 1.0]);
+        let gauss = g.sample(|p| (-0.5 * (p[0] / 0.5).powi(2)).exp());
+        let f = 14.0 / (2.0 * g.half[0]);
+        let both: Vec<f64> = gauss.iter().zip(g.sample(|p| (2.0 * PI * f * p[0]).cos())).map(|(a, b)| a + 0.5 * b).collect();
+        let (mg, mb) = (measure_light_field(&g, &gauss), measure_light_field(&g, &both));
+        assert!(mb.cov[X][X] > 3.0 * mg.cov[X][X], "{} vs {}", mb.cov[X][X], mg.cov[X][X]);
+        // Against the Gaussian's own measurement within the same band (its full band also holds the flat
+        // amplitude floor of the periodised window's border, 0.5% of Σ_xx here).
+        let (bl, bg) = (band_limited(&g, &mb, 8), band_limited(&g, &mg, 8));
+        assert!((bl[X][X] / bg[X][X] - 1.0).abs() < 1e-3, "{} vs {}", bl[X][X], bg[X][X]);
+        assert!((bg[X][X] / mg.cov[X][X] - 1.0).abs() < 0.01, "{} vs {}", bg[X][X], mg.cov[X][X]);
+        assert!((band_limited(&g, &mb, 17)[X][X] / mb.cov[X][X] - 1.0).abs() < 1e-12);
     }
 }
