@@ -44,7 +44,7 @@ pub enum GridChoice {
 
 #[derive(Debug, PartialEq)]
 pub struct CovarianceArgs {
-    pub scene: PathBuf,
+    pub common: Common,
     pub output: PathBuf,
     pub paths: u32,
     pub grid: GridChoice,
@@ -52,83 +52,38 @@ pub struct CovarianceArgs {
     pub png_prefix: Option<String>,
     /// Samples per pixel of the image the filter ellipses are drawn over.
     pub png_spp: u32,
-    pub seed: u64,
-    pub threads: usize,
-    pub defines: Vec<(String, String)>,
-    pub json: Option<PathBuf>,
-    pub quiet: bool,
 }
 
-fn parse_covariance<'a>(mut it: impl Iterator<Item = &'a String>) -> Result<CovarianceArgs, String> {
-    let mut scene = None;
-    let mut output = None;
-    let mut a = CovarianceArgs {
-        scene: PathBuf::new(),
-        output: PathBuf::new(),
-        paths: 10,
-        grid: GridChoice::Normal,
-        grid_res: 64,
-        png_prefix: None,
-        png_spp: 16,
-        seed: 0,
-        threads: 0,
-        defines: Vec::new(),
-        json: None,
-        quiet: false,
-    };
-    while let Some(arg) = it.next() {
-        match arg.as_str() {
-            "-o" | "--output" => output = Some(PathBuf::from(value(&mut it, arg)?)),
-            "--paths" => {
-                a.paths = number(value(&mut it, arg)?, arg, "a positive integer")?;
-                if a.paths == 0 {
-                    return Err("--paths must be at least 1".into());
-                }
-            }
-            "--grid" => a.grid = grid_choice(value(&mut it, arg)?, arg)?,
-            "--grid-res" => a.grid_res = grid_resolution(value(&mut it, arg)?, arg)?,
-            "--png-prefix" => a.png_prefix = Some(value(&mut it, arg)?.to_string()),
-            "--png-spp" => {
-                a.png_spp = number(value(&mut it, arg)?, arg, "a positive integer")?;
-                if a.png_spp == 0 {
-                    return Err("--png-spp must be at least 1".into());
-                }
-            }
-            "--seed" => a.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
-            "--threads" => a.threads = number(value(&mut it, arg)?, arg, "a thread count")?,
-            "-D" => a.defines.push(define(value(&mut it, arg)?)?),
-            "--json" => a.json = Some(PathBuf::from(value(&mut it, arg)?)),
-            "--quiet" | "-q" => a.quiet = true,
-            s if s.starts_with("-D") && s.len() > 2 => a.defines.push(define(&s[2..])?),
-            s if s.starts_with('-') => return Err(format!("unknown option '{}'", s)),
-            s => {
-                if scene.is_some() {
-                    return Err(format!("more than one scene given ('{}')", s));
-                }
-                scene = Some(PathBuf::from(s));
-            }
+fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<CovarianceArgs, String> {
+    let (mut output, mut paths, mut grid, mut grid_res, mut png_prefix, mut png_spp) =
+        (None, 10, GridChoice::Normal, 64, None, 16);
+    let common = parse_options(it, "covariance", |arg, it| {
+        match arg {
+            "-o" | "--output" => output = Some(PathBuf::from(value(it, arg)?)),
+            "--paths" => paths = at_least_one(value(it, arg)?, arg)?,
+            "--grid" => grid = grid_choice(value(it, arg)?, arg)?,
+            "--grid-res" => grid_res = grid_resolution(value(it, arg)?, arg)?,
+            "--png-prefix" => png_prefix = Some(value(it, arg)?.to_string()),
+            "--png-spp" => png_spp = at_least_one(value(it, arg)?, arg)?,
+            _ => return Ok(false),
         }
+        Ok(true)
+    })?;
+    let output = output.ok_or("covariance needs an output file: -o COV.exr")?;
+    if !output.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")) {
+        return Err(format!("covariance writes OpenEXR: -o must end in .exr, got '{}'", output.display()));
     }
-    a.scene = scene.ok_or("covariance needs a scene file")?;
-    a.output = output.ok_or("covariance needs an output file: -o COV.exr")?;
-    if !a.output.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")) {
-        return Err(format!("covariance writes OpenEXR: -o must end in .exr, got '{}'", a.output.display()));
-    }
-    Ok(a)
+    Ok(CovarianceArgs { common, output, paths, grid, grid_res, png_prefix, png_spp })
 }
 
 #[derive(Debug, PartialEq)]
 pub struct ProbeArgs {
-    pub scene: PathBuf,
+    pub common: Common,
     pub pixel: [u32; 2],
-    pub json: Option<PathBuf>,
     pub png: Option<PathBuf>,
-    pub defines: Vec<(String, String)>,
     pub grid: [usize; 5],
     pub extent: Option<[f64; 5]>,
     pub spp: u32,
-    pub seed: u64,
-    pub threads: usize,
     /// Covariance paths traced for the prediction (0: measurement only).
     pub paths: u32,
     /// Occlusion grid of the prediction and its resolution (as `covariance --grid/--grid-res`).
@@ -148,93 +103,75 @@ fn list<T: std::str::FromStr + Copy, const N: usize>(s: &str, flag: &str, what: 
     out.try_into().map_err(|_| format!("{} expects {} values", flag, N))
 }
 
-fn parse_probe<'a>(mut it: impl Iterator<Item = &'a String>) -> Result<ProbeArgs, String> {
-    let mut scene = None;
+fn parse_probe<'a>(it: impl Iterator<Item = &'a String>) -> Result<ProbeArgs, String> {
     let mut pixel = None;
-    let mut a = ProbeArgs {
-        scene: PathBuf::new(),
-        pixel: [0, 0],
-        json: None,
-        png: None,
-        defines: Vec::new(),
-        grid: [8; 5],
-        extent: None,
-        spp: 4,
-        seed: 0,
-        threads: 0,
-        paths: 64,
-        occlusion: GridChoice::Normal,
-        occlusion_res: 64,
-    };
-    while let Some(arg) = it.next() {
-        match arg.as_str() {
-            "--pixel" => pixel = Some(list::<u32, 2>(value(&mut it, arg)?, arg, "pixel coordinates X,Y")?),
-            "--json" => a.json = Some(PathBuf::from(value(&mut it, arg)?)),
-            "--png" => a.png = Some(PathBuf::from(value(&mut it, arg)?)),
+    let (mut png, mut grid, mut extent, mut spp, mut paths, mut occlusion, mut occlusion_res) =
+        (None, [8; 5], None, 4, 64, GridChoice::Normal, 64);
+    let common = parse_options(it, "probe", |arg, it| {
+        match arg {
+            "--pixel" => pixel = Some(list::<u32, 2>(value(it, arg)?, arg, "pixel coordinates X,Y")?),
+            "--png" => png = Some(PathBuf::from(value(it, arg)?)),
             "--grid" => {
-                let v = value(&mut it, arg)?;
-                a.grid = if v.contains(',') {
-                    list::<usize, 5>(v, arg, "grid sizes")?
-                } else {
-                    [number::<usize>(v, arg, "a grid size")?; 5]
-                };
-                if a.grid.iter().any(|&n| n == 0) {
+                let v = value(it, arg)?;
+                grid = if v.contains(',') { list::<usize, 5>(v, arg, "grid sizes")? } else { [number::<usize>(v, arg, "a grid size")?; 5] };
+                if grid.iter().any(|&n| n == 0) {
                     return Err("--grid sizes must be at least 1".into());
                 }
             }
             "--extent" => {
-                let e = list::<f64, 5>(value(&mut it, arg)?, arg, "half extents")?;
+                let e = list::<f64, 5>(value(it, arg)?, arg, "half extents")?;
                 if e.iter().any(|h| !(h.is_finite() && *h > 0.0)) {
                     return Err(format!("--extent half extents must be positive, got {:?}", e));
                 }
-                a.extent = Some(e);
+                extent = Some(e);
             }
-            "--spp" => {
-                a.spp = number(value(&mut it, arg)?, arg, "a positive integer")?;
-                if a.spp == 0 {
-                    return Err("--spp must be at least 1".into());
-                }
-            }
-            "--seed" => a.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
-            "--paths" => a.paths = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
-            "--occlusion" => a.occlusion = grid_choice(value(&mut it, arg)?, arg)?,
-            "--occlusion-res" => a.occlusion_res = grid_resolution(value(&mut it, arg)?, arg)?,
-            "--threads" => a.threads = number(value(&mut it, arg)?, arg, "a thread count")?,
-            "-D" => a.defines.push(define(value(&mut it, arg)?)?),
-            s if s.starts_with("-D") && s.len() > 2 => a.defines.push(define(&s[2..])?),
-            s if s.starts_with('-') => return Err(format!("unknown option '{}'", s)),
-            s => {
-                if scene.is_some() {
-                    return Err(format!("more than one scene given ('{}')", s));
-                }
-                scene = Some(PathBuf::from(s));
-            }
+            "--spp" => spp = at_least_one(value(it, arg)?, arg)?,
+            "--paths" => paths = number(value(it, arg)?, arg, "a non-negative integer")?,
+            "--occlusion" => occlusion = grid_choice(value(it, arg)?, arg)?,
+            "--occlusion-res" => occlusion_res = grid_resolution(value(it, arg)?, arg)?,
+            _ => return Ok(false),
         }
-    }
-    a.scene = scene.ok_or("probe needs a scene file")?;
-    a.pixel = pixel.ok_or("probe needs --pixel X,Y")?;
-    Ok(a)
+        Ok(true)
+    })?;
+    let pixel = pixel.ok_or("probe needs --pixel X,Y")?;
+    Ok(ProbeArgs { common, pixel, png, grid, extent, spp, paths, occlusion, occlusion_res })
 }
 
 #[derive(Debug, Default, PartialEq)]
 pub struct RenderArgs {
-    pub scene: PathBuf,
+    pub common: Common,
     pub output: Option<PathBuf>,
     pub spp: Option<u32>,
     pub time: Option<f64>,
-    pub threads: usize,
-    pub seed: u64,
-    pub defines: Vec<(String, String)>,
-    pub json: Option<PathBuf>,
-    pub quiet: bool,
     /// Prefix of the AOV pictures of `covariance_adaptive`.
     pub aov_png: Option<String>,
+}
+
+fn parse_render<'a>(it: impl Iterator<Item = &'a String>) -> Result<RenderArgs, String> {
+    let (mut output, mut spp, mut time, mut aov_png) = (None, None, None, None);
+    let common = parse_options(it, "render", |arg, it| {
+        match arg {
+            "-o" | "--output" => output = Some(PathBuf::from(value(it, arg)?)),
+            "--spp" => spp = Some(at_least_one(value(it, arg)?, arg)?),
+            "--time" => {
+                let t: f64 = number(value(it, arg)?, arg, "seconds")?;
+                if !(t > 0.0 && t.is_finite()) {
+                    return Err(format!("--time must be a positive number of seconds, got {}", t));
+                }
+                time = Some(t);
+            }
+            "--aov-png" => aov_png = Some(value(it, arg)?.to_string()),
+            _ => return Ok(false),
+        }
+        Ok(true)
+    })?;
+    Ok(RenderArgs { common, output, spp, time, aov_png })
 }
 
 #[derive(Debug, PartialEq)]
 pub enum Command {
     Render(RenderArgs),
-    Info { scene: PathBuf, defines: Vec<(String, String)> },
+    Info(Common),
     Probe(ProbeArgs),
     Covariance(CovarianceArgs),
     Help,
@@ -255,63 +192,64 @@ fn define(s: &str) -> Result<(String, String), String> {
     }
 }
 
+/// Options every command takes: the scene, `-D name=value`, `--threads`, `--seed`, `--json`, `--quiet`.
+#[derive(Debug, Default, PartialEq)]
+pub struct Common {
+    pub scene: PathBuf,
+    pub threads: usize,
+    pub seed: u64,
+    pub defines: Vec<(String, String)>,
+    pub json: Option<PathBuf>,
+    pub quiet: bool,
+}
+
+/// Parses `it`: `own` takes the command's own options (true when it knew `arg`), the rest are `Common`.
+fn parse_options<'a, I: Iterator<Item = &'a String>>(
+    mut it: I,
+    command: &str,
+    mut own: impl FnMut(&str, &mut I) -> Result<bool, String>,
+) -> Result<Common, String> {
+    let mut c = Common::default();
+    let mut scene = None;
+    while let Some(arg) = it.next() {
+        if own(arg, &mut it)? {
+            continue;
+        }
+        match arg.as_str() {
+            "--threads" => c.threads = number(value(&mut it, arg)?, arg, "a thread count")?,
+            "--seed" => c.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
+            "-D" => c.defines.push(define(value(&mut it, arg)?)?),
+            "--json" => c.json = Some(PathBuf::from(value(&mut it, arg)?)),
+            "--quiet" | "-q" => c.quiet = true,
+            s if s.starts_with("-D") && s.len() > 2 => c.defines.push(define(&s[2..])?),
+            s if s.starts_with('-') => return Err(format!("unknown option '{}'", s)),
+            s => {
+                if scene.is_some() {
+                    return Err(format!("more than one scene given ('{}')", s));
+                }
+                scene = Some(PathBuf::from(s));
+            }
+        }
+    }
+    c.scene = scene.ok_or_else(|| format!("{} needs a scene file", command))?;
+    Ok(c)
+}
+
+fn at_least_one<T: std::str::FromStr + PartialEq + From<u8>>(v: &str, flag: &str) -> Result<T, String> {
+    let n: T = number(v, flag, "a positive integer")?;
+    if n == T::from(0) {
+        return Err(format!("{} must be at least 1", flag));
+    }
+    Ok(n)
+}
+
 pub fn parse(argv: &[String]) -> Result<Command, String> {
     let mut it = argv.iter();
     let Some(cmd) = it.next() else { return Err("no command given".into()) };
     match cmd.as_str() {
         "help" | "--help" | "-h" => Ok(Command::Help),
-        "render" => {
-            let mut a = RenderArgs::default();
-            let mut scene = None;
-            while let Some(arg) = it.next() {
-                match arg.as_str() {
-                    "-o" | "--output" => a.output = Some(PathBuf::from(value(&mut it, arg)?)),
-                    "--spp" => {
-                        let n: u32 = number(value(&mut it, arg)?, arg, "a positive integer")?;
-                        if n == 0 {
-                            return Err("--spp must be at least 1".into());
-                        }
-                        a.spp = Some(n);
-                    }
-                    "--time" => {
-                        let t: f64 = number(value(&mut it, arg)?, arg, "seconds")?;
-                        if !(t > 0.0 && t.is_finite()) {
-                            return Err(format!("--time must be a positive number of seconds, got {}", t));
-                        }
-                        a.time = Some(t);
-                    }
-                    "--threads" => a.threads = number(value(&mut it, arg)?, arg, "a thread count")?,
-                    "--seed" => a.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
-                    "-D" => a.defines.push(define(value(&mut it, arg)?)?),
-                    "--json" => a.json = Some(PathBuf::from(value(&mut it, arg)?)),
-                    "--aov-png" => a.aov_png = Some(value(&mut it, arg)?.to_string()),
-                    "--quiet" | "-q" => a.quiet = true,
-                    s if s.starts_with("-D") && s.len() > 2 => a.defines.push(define(&s[2..])?),
-                    s if s.starts_with('-') => return Err(format!("unknown option '{}'", s)),
-                    s => {
-                        if scene.is_some() {
-                            return Err(format!("more than one scene given ('{}')", s));
-                        }
-                        scene = Some(PathBuf::from(s));
-                    }
-                }
-            }
-            a.scene = scene.ok_or("render needs a scene file")?;
-            Ok(Command::Render(a))
-        }
-        "info" => {
-            let mut scene = None;
-            let mut defines = Vec::new();
-            while let Some(arg) = it.next() {
-                match arg.as_str() {
-                    "-D" => defines.push(define(value(&mut it, arg)?)?),
-                    s if s.starts_with("-D") && s.len() > 2 => defines.push(define(&s[2..])?),
-                    s if s.starts_with('-') => return Err(format!("unknown option '{}'", s)),
-                    s => scene = Some(PathBuf::from(s)),
-                }
-            }
-            Ok(Command::Info { scene: scene.ok_or("info needs a scene file")?, defines })
-        }
+        "render" => Ok(Command::Render(parse_render(it)?)),
+        "info" => Ok(Command::Info(parse_options(it, "info", |_, _| Ok(false))?)),
         "probe" => Ok(Command::Probe(parse_probe(it)?)),
         "covariance" => Ok(Command::Covariance(parse_covariance(it)?)),
         other => Err(format!("unknown command '{}'", other)),
@@ -330,10 +268,10 @@ mod tests {
         else {
             panic!()
         };
-        assert_eq!(a.scene, PathBuf::from("s.xml"));
+        assert_eq!(a.common.scene, PathBuf::from("s.xml"));
         assert_eq!(a.output, Some(PathBuf::from("x.png")));
-        assert_eq!((a.spp, a.threads, a.seed, a.quiet), (Some(8), 2, 3, true));
-        assert_eq!(a.defines, vec![("a".into(), "1".into()), ("b".into(), "2".into())]);
+        assert_eq!((a.spp, a.common.threads, a.common.seed, a.common.quiet), (Some(8), 2, 3, true));
+        assert_eq!(a.common.defines, vec![("a".into(), "1".into()), ("b".into(), "2".into())]);
     }
     #[test]
     fn bad_arguments_are_explained() {
@@ -352,7 +290,7 @@ mod tests {
             panic!()
         };
         assert_eq!((a.pixel, a.grid, a.spp), ([3, 4], [16, 1, 16, 1, 8], 2));
-        assert_eq!((a.json, a.png), (Some(PathBuf::from("j")), Some(PathBuf::from("p"))));
+        assert_eq!((a.common.json, a.png), (Some(PathBuf::from("j")), Some(PathBuf::from("p"))));
         let Command::Probe(b) = parse(&v("probe s.xml --pixel 0,0 --grid 8 --extent 1,1,0.1,0.1,0.5")).unwrap() else { panic!() };
         assert_eq!((b.grid, b.extent), ([8; 5], Some([1.0, 1.0, 0.1, 0.1, 0.5])));
         assert!(parse(&v("probe s.xml")).unwrap_err().contains("--pixel"));
@@ -373,10 +311,10 @@ mod tests {
         .unwrap() else {
             panic!()
         };
-        assert_eq!((a.scene, a.output), (PathBuf::from("s.xml"), PathBuf::from("c.exr")));
-        assert_eq!((a.paths, a.grid, a.grid_res, a.png_spp, a.seed, a.threads, a.quiet), (12, GridChoice::Cone, 100, 4, 5, 2, true));
-        assert_eq!((a.png_prefix.as_deref(), a.json), (Some("p/x"), Some(PathBuf::from("j"))));
-        assert_eq!(a.defines, vec![("a".into(), "1".into())]);
+        assert_eq!((a.common.scene, a.output), (PathBuf::from("s.xml"), PathBuf::from("c.exr")));
+        assert_eq!((a.paths, a.grid, a.grid_res, a.png_spp, a.common.seed, a.common.threads, a.common.quiet), (12, GridChoice::Cone, 100, 4, 5, 2, true));
+        assert_eq!((a.png_prefix.as_deref(), a.common.json), (Some("p/x"), Some(PathBuf::from("j"))));
+        assert_eq!(a.common.defines, vec![("a".into(), "1".into())]);
         let Command::Covariance(d) = parse(&v("covariance s.xml -o c.EXR")).unwrap() else { panic!() };
         assert_eq!((d.paths, d.grid, d.grid_res, d.png_prefix), (10, GridChoice::Normal, 64, None));
         let Command::Covariance(g) = parse(&v("covariance s.xml -o c.exr --grid cone")).unwrap() else { panic!() };

@@ -23,7 +23,7 @@ fn main() -> ExitCode {
             Ok(())
         }
         Command::Render(a) => render(&a),
-        Command::Info { scene, defines } => info(&scene, &defines),
+        Command::Info(c) => info(&c.scene, &c.defines),
         Command::Probe(a) => probe(&a),
         Command::Covariance(a) => covariance(&a),
     };
@@ -37,9 +37,9 @@ fn main() -> ExitCode {
 }
 
 fn render(a: &RenderArgs) -> Result<(), String> {
-    let scene = covtrace::scene::load_file(&a.scene, &a.defines).map_err(|e| e.to_string())?;
+    let scene = covtrace::scene::load_file(&a.common.scene, &a.common.defines).map_err(|e| e.to_string())?;
     let out = a.output.clone().unwrap_or_else(|| {
-        let stem = a.scene.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "out".into());
+        let stem = a.common.scene.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_else(|| "out".into());
         std::path::PathBuf::from(format!("{}.exr", stem))
     });
     covtrace::film::image_io::check_output_path(&out).map_err(|e| e.to_string())?;
@@ -49,11 +49,11 @@ fn render(a: &RenderArgs) -> Result<(), String> {
             covtrace::film::image_io::check_output_path(p).map_err(|e| e.to_string())?;
         }
     }
-    if let Some(j) = &a.json {
+    if let Some(j) = &a.common.json {
         check_folder(j)?;
     }
-    let opts = RenderOptions { spp: a.spp, time_budget: a.time, threads: a.threads, seed: a.seed };
-    let bar = progress::Bar::new(!a.quiet, a.time);
+    let opts = RenderOptions { spp: a.spp, time_budget: a.time, threads: a.common.threads, seed: a.common.seed };
+    let bar = progress::Bar::new(!a.common.quiet, a.time);
     let res = scene.integrator.render(&scene, &opts, &bar).map_err(|e| e.to_string())?;
     covtrace::film::image_io::write_image_as(&out, &res.image, scene.film.component_format).map_err(|e| e.to_string())?;
     let mut aov_scales = serde_json::Value::Null;
@@ -70,7 +70,7 @@ fn render(a: &RenderArgs) -> Result<(), String> {
             "filters_png": paths[2].display().to_string(),
             "filter_spacing": pics.spacing,
         });
-        if !a.quiet {
+        if !a.common.quiet {
             eprintln!(
                 "covtrace: wrote {} (samples per pixel, log scale: black = {}, yellow = {:.0}), {} (predicted density, log scale: black = {}, yellow = {:.1}), {} (1-σ filter ellipses every {} pixels)",
                 paths[0].display(),
@@ -84,7 +84,7 @@ fn render(a: &RenderArgs) -> Result<(), String> {
             );
         }
     }
-    if !a.quiet {
+    if !a.common.quiet {
         let uniform = res.samples == res.spp as u64 * res.image.width as u64 * res.image.height as u64;
         let spp = if uniform { format!("{} spp", res.spp) } else { format!("{:.2} spp mean", res.spp_mean()) };
         eprintln!(
@@ -98,9 +98,9 @@ fn render(a: &RenderArgs) -> Result<(), String> {
             res.rejected
         );
     }
-    if let Some(json) = &a.json {
+    if let Some(json) = &a.common.json {
         let stats = serde_json::json!({
-            "scene": a.scene.display().to_string(),
+            "scene": a.common.scene.display().to_string(),
             "output": out.display().to_string(),
             "width": res.image.width,
             "height": res.image.height,
@@ -112,7 +112,7 @@ fn render(a: &RenderArgs) -> Result<(), String> {
             "samples": res.samples,
             "rays": res.rays,
             "rejected_samples": res.rejected,
-            "seed": a.seed,
+            "seed": a.common.seed,
             "aov_pictures": aov_scales,
         });
         let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
@@ -122,7 +122,7 @@ fn render(a: &RenderArgs) -> Result<(), String> {
 }
 
 fn probe(a: &args::ProbeArgs) -> Result<(), String> {
-    let scene = covtrace::scene::load_file(&a.scene, &a.defines).map_err(|e| e.to_string())?;
+    let scene = covtrace::scene::load_file(&a.common.scene, &a.common.defines).map_err(|e| e.to_string())?;
     if let Some(p) = &a.png {
         covtrace::film::image_io::check_output_path(p).map_err(|e| e.to_string())?;
     }
@@ -137,15 +137,15 @@ fn probe(a: &args::ProbeArgs) -> Result<(), String> {
         grid: a.grid,
         half_extent: a.extent,
         spp: a.spp,
-        seed: a.seed,
+        seed: a.common.seed,
         paths: a.paths,
         occlusion,
     };
-    let res = covtrace::render::with_threads(a.threads, || covtrace::probe::probe(&scene, &opts))
+    let res = covtrace::render::with_threads(a.common.threads, || covtrace::probe::probe(&scene, &opts))
         .map_err(|e| e.to_string())?
         .map_err(|e| e.to_string())?;
     print!("{}", res.report());
-    if let Some(json) = &a.json {
+    if let Some(json) = &a.common.json {
         let text = serde_json::to_string_pretty(&res.to_json()).map_err(|e| e.to_string())?;
         covtrace::film::image_io::write_atomic(json, text.as_bytes()).map_err(|e| e.to_string())?;
     }
@@ -177,28 +177,28 @@ fn occlusion_field(
         args::GridChoice::Cone => GridKind::Cone,
     };
     let t0 = std::time::Instant::now();
-    let grid = build_occlusion_grid(scene, kind, a.grid_res, a.seed).map_err(|e| e.to_string())?;
+    let grid = build_occlusion_grid(scene, kind, a.grid_res, a.common.seed).map_err(|e| e.to_string())?;
     Ok((Box::new(grid), t0.elapsed().as_secs_f64()))
 }
 
 fn covariance(a: &args::CovarianceArgs) -> Result<(), String> {
     use covtrace::film::image_io;
     use covtrace::frequency::{buffer, pictures};
-    let scene = covtrace::scene::load_file(&a.scene, &a.defines).map_err(|e| e.to_string())?;
+    let scene = covtrace::scene::load_file(&a.common.scene, &a.common.defines).map_err(|e| e.to_string())?;
     image_io::check_output_path(&a.output).map_err(|e| e.to_string())?;
     let pngs = a.png_prefix.as_ref().map(|p| (format!("{}_angular.png", p), format!("{}_filters.png", p)));
     if let Some((ang, fil)) = &pngs {
         image_io::check_output_path(std::path::Path::new(ang)).map_err(|e| e.to_string())?;
         image_io::check_output_path(std::path::Path::new(fil)).map_err(|e| e.to_string())?;
     }
-    if let Some(j) = &a.json {
+    if let Some(j) = &a.common.json {
         check_folder(j)?;
     }
     let t0 = std::time::Instant::now();
     let (occlusion, grid_seconds) =
-        covtrace::render::with_threads(a.threads, || occlusion_field(a, &scene)).map_err(|e| e.to_string())??;
-    let opts = buffer::SceneBufferOptions { paths: a.paths, seed: a.seed, threads: a.threads, ..Default::default() };
-    let bar = progress::Bar::new(!a.quiet, None);
+        covtrace::render::with_threads(a.common.threads, || occlusion_field(a, &scene)).map_err(|e| e.to_string())??;
+    let opts = buffer::SceneBufferOptions { paths: a.paths, seed: a.common.seed, threads: a.common.threads, ..Default::default() };
+    let bar = progress::Bar::new(!a.common.quiet, None);
     let buf = buffer::trace_scene(&scene, &*occlusion, &opts, &bar).map_err(|e| e.to_string())?;
     let seconds = t0.elapsed().as_secs_f64();
     image_io::write_image(&a.output, &buf.to_image()).map_err(|e| e.to_string())?;
@@ -206,14 +206,14 @@ fn covariance(a: &args::CovarianceArgs) -> Result<(), String> {
     if let Some((ang, fil)) = &pngs {
         let t1 = std::time::Instant::now();
         image_io::write_image(std::path::Path::new(ang), &pictures::angular_picture(&buf)).map_err(|e| e.to_string())?;
-        let ropts = RenderOptions { spp: Some(a.png_spp), time_budget: None, threads: a.threads, seed: a.seed };
+        let ropts = RenderOptions { spp: Some(a.png_spp), time_budget: None, threads: a.common.threads, seed: a.common.seed };
         let img = scene.integrator.render(&scene, &ropts, &covtrace::integrators::NoProgress).map_err(|e| e.to_string())?.image;
         let pic = pictures::filter_picture(&img, &buf, 16, [0.1, 1.0, 0.1]).map_err(|e| e.to_string())?;
         image_io::write_image(std::path::Path::new(fil), &pic).map_err(|e| e.to_string())?;
         picture_seconds = t1.elapsed().as_secs_f64();
     }
     let s = buf.stats;
-    if !a.quiet {
+    if !a.common.quiet {
         eprintln!(
             "covtrace: wrote {} ({}x{}, {} covariance paths per pixel, {} pixels with light; grid {:.2} s, tracing {:.2} s, total {:.2} s)",
             a.output.display(),
@@ -229,9 +229,9 @@ fn covariance(a: &args::CovarianceArgs) -> Result<(), String> {
             eprintln!("covtrace: wrote {} and {} ({} spp background, {:.2} s)", ang, fil, a.png_spp, picture_seconds);
         }
     }
-    if let Some(json) = &a.json {
+    if let Some(json) = &a.common.json {
         let stats = serde_json::json!({
-            "scene": a.scene.display().to_string(),
+            "scene": a.common.scene.display().to_string(),
             "output": a.output.display().to_string(),
             "width": buf.width,
             "height": buf.height,
@@ -246,7 +246,7 @@ fn covariance(a: &args::CovarianceArgs) -> Result<(), String> {
             "paths": s.paths,
             "contributions": s.contributions,
             "covered_pixels": s.covered_pixels,
-            "seed": a.seed,
+            "seed": a.common.seed,
         });
         let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
         image_io::write_atomic(json, text.as_bytes()).map_err(|e| e.to_string())?;
