@@ -17,7 +17,7 @@ use crate::error::{Error, Result};
 use crate::film::Image;
 use crate::frequency::grid::OcclusionField;
 use crate::frequency::linalg::{Mat2, Mat5};
-use crate::frequency::tracing::{image_covariance_of, Tracer, TracerOptions};
+use crate::frequency::tracing::{image_covariance_of, FilmSample, Tracer, TracerOptions};
 use crate::integrators::Progress;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -139,6 +139,23 @@ impl CovarianceBuffer {
         trace: &(dyn Fn([u32; 2]) -> PixelSample + Sync),
         image_cov: &(dyn Fn([u32; 2], &Mat5) -> Mat2 + Sync),
     ) -> Result<CovarianceBuffer> {
+        let trace = |p: [u32; 2], _: &mut Vec<FilmSample>| trace(p);
+        Ok(Self::compute_with_samples(width, height, offset, paths_per_pixel, threads, progress, false, &trace, image_cov)?.0)
+    }
+
+    /// [`CovarianceBuffer::compute`] where `trace` may also append film samples for its pixel; with
+    /// `keep_samples` they are returned per crop-window pixel (row-major), otherwise the list is empty.
+    pub fn compute_with_samples(
+        width: u32,
+        height: u32,
+        offset: [u32; 2],
+        paths_per_pixel: u32,
+        threads: usize,
+        progress: &dyn Progress,
+        keep_samples: bool,
+        trace: &(dyn Fn([u32; 2], &mut Vec<FilmSample>) -> PixelSample + Sync),
+        image_cov: &(dyn Fn([u32; 2], &Mat5) -> Mat2 + Sync),
+    ) -> Result<(CovarianceBuffer, Vec<Vec<FilmSample>>)> {
         if width == 0 || height == 0 {
             return Err(Error::new(format!("covariance buffer: empty crop window {}x{}", width, height)));
         }
@@ -147,23 +164,38 @@ impl CovarianceBuffer {
         }
         let start = Instant::now();
         let mut buf = CovarianceBuffer::new(width, height, offset);
+        let mut samples: Vec<Vec<FilmSample>> = vec![Vec::new(); if keep_samples { buf.pixels.len() } else { 0 }];
         progress.start(Some(width as u64 * height as u64 * paths_per_pixel as u64));
         crate::render::with_threads(threads, || {
-            buf.pixels.par_chunks_mut(width as usize).enumerate().for_each(|(row, line)| {
+            let row = |(row, line): (usize, &mut [PixelAccum]), mut kept: Option<&mut [Vec<FilmSample>]>| {
                 let mut traced = 0u64;
+                let mut scratch = Vec::new();
                 for (col, px) in line.iter_mut().enumerate() {
                     let p = [offset[0] + col as u32, offset[1] + row as u32];
-                    let s = trace(p);
+                    let out = match kept.as_deref_mut() {
+                        Some(k) => &mut k[col],
+                        None => {
+                            scratch.clear();
+                            &mut scratch
+                        }
+                    };
+                    let s = trace(p, out);
                     px.add(&s);
                     traced += s.paths as u64;
                 }
                 progress.advance(traced);
-            });
+            };
+            let lines = buf.pixels.par_chunks_mut(width as usize).enumerate();
+            if keep_samples {
+                lines.zip(samples.par_chunks_mut(width as usize)).for_each(|(l, k)| row(l, Some(k)));
+            } else {
+                lines.for_each(|l| row(l, None));
+            }
         })?;
         buf.finish(threads, image_cov)?;
         progress.finish();
         buf.stats.seconds = start.elapsed().as_secs_f64();
-        Ok(buf)
+        Ok((buf, samples))
     }
 
     /// Recomputes every pixel's image-space covariance from its current mean, and the statistics.
@@ -301,16 +333,51 @@ pub fn trace_scene(
     opts: &SceneBufferOptions,
     progress: &dyn Progress,
 ) -> Result<CovarianceBuffer> {
+    Ok(trace_scene_impl(scene, occlusion, opts, progress, false)?.0)
+}
+
+/// [`trace_scene`] and the covariance paths as radiance samples: per crop-window pixel (row-major), the
+/// [`FilmSample`] of each of its `opts.paths` paths in sample-index order (film positions in full-film
+/// pixels). They are the `path` integrator's estimates for sampler seed `scene.sampler.seed() +
+/// opts.seed` and sample indices `0..opts.paths` of the pixel, with `opts.tracer`'s `max_depth`,
+/// `rr_depth` and `hide_emitters` (see [`FilmSample`]): a radiance pass can splat them as its first
+/// samples and continue at sample index `opts.paths`.
+pub fn trace_scene_with_samples(
+    scene: &Scene,
+    occlusion: &dyn OcclusionField,
+    opts: &SceneBufferOptions,
+    progress: &dyn Progress,
+) -> Result<(CovarianceBuffer, Vec<Vec<FilmSample>>)> {
+    trace_scene_impl(scene, occlusion, opts, progress, true)
+}
+
+fn trace_scene_impl(
+    scene: &Scene,
+    occlusion: &dyn OcclusionField,
+    opts: &SceneBufferOptions,
+    progress: &dyn Progress,
+    keep_samples: bool,
+) -> Result<(CovarianceBuffer, Vec<Vec<FilmSample>>)> {
     let tracer = Tracer::new(scene, occlusion, &opts.tracer);
     let seed = scene.sampler.seed().wrapping_add(opts.seed);
-    let trace = |p: [u32; 2]| {
-        let r = tracer.trace_pixel(p, opts.paths, seed);
+    let trace = |p: [u32; 2], out: &mut Vec<FilmSample>| {
+        let r = tracer.trace_pixel_with_samples(p, opts.paths, seed, keep_samples.then_some(out));
         // The tracer reports the mean luminance per path; property 5 weighs by the total.
         PixelSample { cov5: r.cov5, weight: r.weight * r.paths as f64, paths: r.paths, contributions: r.contributions }
     };
     let image = |p: [u32; 2], m: &Mat5| image_covariance_of(scene, p, m);
     let f = &scene.film;
-    CovarianceBuffer::compute(f.crop_size[0], f.crop_size[1], f.crop_offset, opts.paths, opts.threads, progress, &trace, &image)
+    CovarianceBuffer::compute_with_samples(
+        f.crop_size[0],
+        f.crop_size[1],
+        f.crop_offset,
+        opts.paths,
+        opts.threads,
+        progress,
+        keep_samples,
+        &trace,
+        &image,
+    )
 }
 
 #[cfg(test)]

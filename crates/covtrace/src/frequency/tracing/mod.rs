@@ -67,11 +67,14 @@ pub struct TracerOptions {
     /// one per path chosen with probability proportional to its weight and accumulated with the path's
     /// total weight (false, default: O(depth) per path; the same expected weighted mean, property 5).
     pub all_contributions: bool,
+    /// Skip emitters seen directly by the camera, as the path tracer's `hide_emitters`: they add neither
+    /// radiance nor a covariance chain.
+    pub hide_emitters: bool,
 }
 
 impl Default for TracerOptions {
     fn default() -> TracerOptions {
-        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true, all_contributions: false }
+        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true, all_contributions: false, hide_emitters: false }
     }
 }
 
@@ -87,6 +90,30 @@ pub struct PixelCovariance {
     /// Covariance chains accumulated (one per path that carried light, or one per light contribution
     /// with `TracerOptions::all_contributions`).
     pub contributions: u32,
+}
+
+/// One covariance path as a radiance sample of the film, for reuse by a radiance pass (e.g. as the first
+/// samples of `covariance_adaptive`). The path is the `path` integrator's light path for the same film
+/// sample and random numbers (same `max_depth`, `rr_depth`, `hide_emitters`): `radiance` is what `path`'s
+/// `li(sray) · sray.weight` returns for it, so these samples are unbiased radiance estimates of their
+/// pixel (not filtered: the consumer splats them at `film` with its own filter). May be non-finite, as
+/// `path`'s estimates can be; consumers drop those as they drop their own.
+///
+/// With [`TracerOptions::jitter`] the sample is drawn exactly like a renderer's sample index `i` of the
+/// pixel: the scene sampler (seeded with the tracer's seed) at `start_pixel_sample(pixel, i)`, then
+/// `next_2d` for the pixel offset, `next_1d` for the time, `next_2d` for the lens (thin lens only), then
+/// the path. A radiance pass reusing these samples with the same sampler seed must start its own
+/// sample indices after the covariance paths' (`paths`) so that its samples stay independent of them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FilmSample {
+    /// Film position in pixels of the full film (x right, y down), as given to `Sensor::sample_ray`.
+    pub film: [f32; 2],
+    /// Aperture sample in [0, 1)² ((0.5, 0.5) without a thin lens or without jitter).
+    pub lens: [f32; 2],
+    /// Scene time of the path.
+    pub time: f32,
+    /// The path tracer's radiance estimate (linear RGB), importance weight included.
+    pub radiance: Color,
 }
 
 /// A light source reached by a path, as the start of a covariance chain.
@@ -253,7 +280,8 @@ impl<'a> Tracer<'a> {
     }
 
     /// Traces one camera path from `sray` and adds every light contribution it finds to `acc` (weighted
-    /// by its luminance times `sray.weight`). Returns the path's luminance (the path tracer's estimate).
+    /// by its luminance times `sray.weight`). Returns the path's luminance and its radiance (the path
+    /// tracer's estimate `li(sray) · sray.weight`; see [`FilmSample`]).
     pub fn trace_path(
         &self,
         sray: &SensorRay,
@@ -262,15 +290,18 @@ impl<'a> Tracer<'a> {
         acc: &mut CovarianceAccumulator,
         path: &mut PathScratch,
         stats: &mut RayStats,
-    ) -> f64 {
+    ) -> (f64, Color) {
         let scene = self.scene;
         let max_depth = self.opts.max_depth;
         if max_depth == 0 {
-            return 0.0;
+            return (0.0, Color::BLACK);
         }
         let mut ray: Ray = sray.ray;
         let mut t_min = sray.t_min;
-        let mut throughput = Color::WHITE * sray.weight;
+        // As `path`: the importance weight multiplies the result, not the roulette's throughput.
+        let mut throughput = Color::WHITE;
+        let weight = sray.weight;
+        let mut radiance = Color::BLACK;
         let mut eta = 1.0f32;
         let mut depth = 0u32;
         let mut total = 0.0f64;
@@ -305,7 +336,9 @@ impl<'a> Tracer<'a> {
             t_min = 0.0;
             // How the last vertex (k) scatters light arriving along this ray.
             let how_k = path.how[k];
+            let show = depth > 0 || !self.opts.hide_emitters;
             match &hit {
+                None if !show => break,
                 None => {
                     let le = match (prev, prev_delta) {
                         (Some(r), false) => match scene.environment_with_pdf(ray.d, &r) {
@@ -314,7 +347,9 @@ impl<'a> Tracer<'a> {
                         },
                         _ => scene.eval_environment(ray.d),
                     };
-                    let w = lum(throughput * le);
+                    let c = throughput * le * weight;
+                    radiance += c;
+                    let w = lum(c);
                     if w > 0.0 {
                         let arrive = normalize([-ray.d.x as f64, -ray.d.y as f64, -ray.d.z as f64]);
                         offer(Candidate { emission: Emission::Environment { arrive }, k, first: how_k }, w, path, acc);
@@ -323,7 +358,7 @@ impl<'a> Tracer<'a> {
                     break;
                 }
                 Some(si) => {
-                    if let Some(e) = scene.emitter_of(si) {
+                    if let Some(e) = scene.emitter_of(si).filter(|_| show) {
                         let le = match (prev, prev_delta) {
                             (Some(r), false) => match scene.emitted_with_pdf(si, &r) {
                                 Some((le, pdf_e)) => le * mis_power(prev_pdf, pdf_e),
@@ -331,7 +366,9 @@ impl<'a> Tracer<'a> {
                             },
                             _ => scene.emitted(si),
                         };
-                        let w = lum(throughput * le);
+                        let c = throughput * le * weight;
+                        radiance += c;
+                        let w = lum(c);
                         if w > 0.0 {
                             if let EmitterModel::Area { position_cov, textured } = self.models[e as usize] {
                                 let p = v3(si.p);
@@ -382,7 +419,9 @@ impl<'a> Tracer<'a> {
                     let f = bsdf.eval(&si, wi, wo, TransportMode::Radiance);
                     if !f.is_black() {
                         let mis = if ds.delta { 1.0 } else { mis_power(ds.pdf, bsdf.pdf(&si, wi, wo, TransportMode::Radiance)) };
-                        let w = lum(throughput * f * em_weight * mis);
+                        let c = throughput * f * em_weight * mis * weight;
+                        radiance += c;
+                        let w = lum(c);
                         if w > 0.0 {
                             let here = v3(si.p);
                             let emission = match &self.models[idx as usize] {
@@ -444,11 +483,17 @@ impl<'a> Tracer<'a> {
             let m = self.carry(&cand, path, probe);
             acc.add(&Covariance { m, frame: LocalFrame::from_z(probe.z) }, path_weight);
         }
-        total
+        (total, radiance)
     }
 
     /// `paths` covariance paths through `pixel` (full-film coordinates), deterministic for `seed`.
     pub fn trace_pixel(&self, pixel: [u32; 2], paths: u32, seed: u64) -> PixelCovariance {
+        self.trace_pixel_with_samples(pixel, paths, seed, None)
+    }
+
+    /// [`Tracer::trace_pixel`], also appending each path's film sample and radiance to `samples` when
+    /// given (one [`FilmSample`] per path, in sample-index order; none if the pixel is outside the film).
+    pub fn trace_pixel_with_samples(&self, pixel: [u32; 2], paths: u32, seed: u64, mut samples: Option<&mut Vec<FilmSample>>) -> PixelCovariance {
         let scene = self.scene;
         let mut out = PixelCovariance { cov5: None, weight: 0.0, paths, contributions: 0 };
         let Ok(probe) = crate::probe::probe_frame(scene, pixel) else { return out };
@@ -463,16 +508,21 @@ impl<'a> Tracer<'a> {
         for i in 0..paths {
             sampler.start_pixel_sample(pixel, i);
             scratch.rng = crate::samplers::hash::mix64(seed ^ crate::samplers::hash::pixel_key(seed, pixel) ^ ((i as u64) << 32));
-            let sray = if self.opts.jitter {
+            let (pos, u_lens, time) = if self.opts.jitter {
                 let u = sampler.next_2d();
                 let pos = vec2(pixel[0] as f32 + u.x, pixel[1] as f32 + u.y);
                 let time = s.sample_time(sampler.next_1d());
                 let u_lens = if s.needs_aperture_sample() { sampler.next_2d() } else { vec2(0.5, 0.5) };
-                s.sample_ray(pos, u_lens, time)
+                (pos, u_lens, time)
             } else {
-                s.sample_ray(vec2(pixel[0] as f32 + 0.5, pixel[1] as f32 + 0.5), vec2(0.5, 0.5), probe.t0 as f32)
+                (vec2(pixel[0] as f32 + 0.5, pixel[1] as f32 + 0.5), vec2(0.5, 0.5), probe.t0 as f32)
             };
-            total += self.trace_path(&sray, &mut sampler, &probe, &mut acc, &mut scratch, &mut stats);
+            let sray = s.sample_ray(pos, u_lens, time);
+            let (l, radiance) = self.trace_path(&sray, &mut sampler, &probe, &mut acc, &mut scratch, &mut stats);
+            total += l;
+            if let Some(out) = samples.as_deref_mut() {
+                out.push(FilmSample { film: [pos.x, pos.y], lens: [u_lens.x, u_lens.y], time, radiance });
+            }
         }
         out.cov5 = acc.mean(LocalFrame::from_z(probe.z)).map(|c| c.m);
         out.weight = if paths > 0 { total / paths as f64 } else { 0.0 };

@@ -193,7 +193,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
     assert_eq!(t.contributions, 1);
     let got = t.cov5.expect("the light is seen in the mirror");
@@ -436,7 +436,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true };
+    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 0, &opts);
     let got = t.cov5.expect("the light is seen through the plate");
     // Geometry: face normal n = R_y(30°) z, faces at n·p = ±0.1; the central ray runs along −z from (0,0,3).
@@ -560,7 +560,7 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
     // Edge normal orthogonal to the segment: world x.
     let window = crate::frequency::grid::OcclusionWindow { t_min: 0.5, t_max: 0.8, distance: 0.05, edge_normal: [1.0, 0.0, 0.0] };
     let field = OneOccluder { origin: light, window };
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false };
     let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
     let without = trace_pixel(&scene, &NoOcclusion, [16, 16], 1, 0, &opts).cov5.unwrap();
     // By hand, as the mirror chain plus the wedge at the light.
@@ -593,4 +593,115 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
     assert!(err < 5e-3, "relative error {err}");
     // The edge along world x adds frequency across it (probe x is world x here, up to sign).
     assert!(with[X][X] > 10.0 * without[X][X], "{} vs {}", with[X][X], without[X][X]);
+}
+
+/// A thesis scene of `scenes/` at `res` with a crop window, for the film-sample tests.
+fn cropped_scene(file: &str, res: [u32; 2], offset: [u32; 2], size: [u32; 2]) -> Scene {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes");
+    let d = vec![("width".to_string(), res[0].to_string()), ("height".to_string(), res[1].to_string())];
+    let mut scene = crate::scene::load_file(&dir.join(file), &d).expect("scene loads");
+    scene.film.set_crop_window(offset, size).expect("crop window fits");
+    scene
+}
+
+/// Oracle: the `path` integrator itself. Each exposed film sample is the sample index `i` of its pixel
+/// as the renderer draws it, and its radiance is `Path::li` of that sample bit for bit (same random
+/// numbers, same arithmetic), on a thin-lens scene (lens sampled) and a moving one (time sampled).
+#[test]
+fn film_samples_are_the_path_tracers_samples() {
+    use crate::frequency::buffer::{trace_scene_with_samples, SceneBufferOptions};
+    use crate::integrators::{path::Path as PathTracer, NoProgress, SamplingIntegrator};
+    for (file, depth) in [("fig5_6_dof_checkerboard.xml", 3u32), ("fig5_7_moving_checkerboard.xml", 3)] {
+        let scene = cropped_scene(file, [64, 48], [20, 14], [6, 5]);
+        let tracer = TracerOptions { max_depth: depth, ..Default::default() };
+        let opts = SceneBufferOptions { paths: 6, seed: 3, threads: 1, tracer };
+        let (buf, samples) = trace_scene_with_samples(&scene, &NoOcclusion, &opts, &NoProgress).unwrap();
+        assert_eq!(samples.len(), 30);
+        // The plain buffer is the same computation.
+        assert_eq!(crate::frequency::buffer::trace_scene(&scene, &NoOcclusion, &opts, &NoProgress).unwrap().pixels, buf.pixels);
+        let pt = PathTracer { max_depth: depth, rr_depth: 5, hide_emitters: false };
+        let mut sampler = scene.sampler.clone();
+        sampler.set_seed(scene.sampler.seed().wrapping_add(3));
+        let (mut lit, mut lens_moved) = (0, 0);
+        for (i, px_samples) in samples.iter().enumerate() {
+            let px = [20 + (i % 6) as u32, 14 + (i / 6) as u32];
+            assert_eq!(px_samples.len(), 6);
+            let mut luminance = 0.0f64;
+            for (s, fs) in px_samples.iter().enumerate() {
+                sampler.start_pixel_sample(px, s as u32);
+                let u = sampler.next_2d();
+                let pos = vec2(px[0] as f32 + u.x, px[1] as f32 + u.y);
+                let time = scene.sensor.sample_time(sampler.next_1d());
+                let u_lens = if scene.sensor.needs_aperture_sample() { sampler.next_2d() } else { vec2(0.5, 0.5) };
+                assert_eq!((fs.film, fs.lens, fs.time), ([pos.x, pos.y], [u_lens.x, u_lens.y], time));
+                let sray = scene.sensor.sample_ray(pos, u_lens, time);
+                let l = pt.li(&scene, &sray, &mut sampler, &mut RayStats::default(), &mut []) * sray.weight;
+                assert_eq!((fs.radiance.r, fs.radiance.g, fs.radiance.b), (l.r, l.g, l.b), "{file} pixel {px:?} sample {s}");
+                luminance += l.luminance() as f64;
+                lit += (l.luminance() > 0.0) as u32;
+                lens_moved += (u_lens.x != 0.5) as u32;
+            }
+            // The buffer's weight is the luminance the samples carried (up to f32 vs f64 summation).
+            let w = buf.pixels[i].weight;
+            assert!((w - luminance).abs() <= 1e-5 * luminance.max(1e-3), "{file} pixel {px:?}: weight {w} vs {luminance}");
+        }
+        assert!(lit > 150, "{file}: most samples carry light ({lit} of 180)");
+        if file.contains("dof") {
+            assert_eq!(lens_moved, 180, "the thin lens is sampled");
+        }
+    }
+}
+
+/// Oracle: an independent `path` render (the scene's own integrator, other seed, through the film). Per
+/// pixel of a crop window, the mean of the exposed film samples minus the render's pixel differs from
+/// 0 only by noise: z = d / sqrt(s² (1/n + 1/spp)) with s² the samples' variance. The mean of z² over
+/// the window's pixels is ≈ 1 under the null (≈ 1.03 for s² estimated from 64 samples; its spread for
+/// 192 pixels is ≈ 0.1, more for heavy tails): asserted below 1.5 (a half-pixel shift of the samples
+/// gives z of 10–100 at every check edge). The window-wide mean of d is asserted within 4.0 standard
+/// errors (99.99 % two-sided).
+#[test]
+fn film_samples_average_to_a_path_render() {
+    use crate::frequency::buffer::{trace_scene_with_samples, SceneBufferOptions};
+    use crate::integrators::{NoProgress, RenderOptions};
+    let (n, spp) = (64u32, 64u32);
+    for file in ["fig5_6_dof_checkerboard.xml", "fig5_7_moving_checkerboard.xml"] {
+        let scene = cropped_scene(file, [64, 48], [16, 12], [16, 12]);
+        let tracer = TracerOptions { max_depth: 3, ..Default::default() };
+        let opts = SceneBufferOptions { paths: n, seed: 11, threads: 0, tracer };
+        let (_, samples) = trace_scene_with_samples(&scene, &NoOcclusion, &opts, &NoProgress).unwrap();
+        let render = scene.integrator.render(&scene, &RenderOptions { spp: Some(spp), seed: 12345, ..Default::default() }, &NoProgress).unwrap();
+        let img = &render.image;
+        assert_eq!((img.width, img.height), (16, 12));
+        let (mut z2, mut count, mut dsum, mut dvar) = (0.0f64, 0u32, 0.0f64, 0.0f64);
+        for y in 0..12u32 {
+            for x in 0..16u32 {
+                let s = &samples[(y * 16 + x) as usize];
+                assert_eq!(s.len(), n as usize);
+                for fs in s {
+                    // Samples stay inside their pixel.
+                    assert!(fs.film[0] >= (16 + x) as f32 && fs.film[0] < (17 + x) as f32);
+                    assert!(fs.film[1] >= (12 + y) as f32 && fs.film[1] < (13 + y) as f32);
+                }
+                let v: Vec<f64> = s.iter().map(|fs| fs.radiance.g as f64).collect();
+                let mean = v.iter().sum::<f64>() / n as f64;
+                let var = v.iter().map(|a| (a - mean) * (a - mean)).sum::<f64>() / (n - 1) as f64;
+                let d = mean - img.pixel(x, y)[1] as f64;
+                let vd = var * (1.0 / n as f64 + 1.0 / spp as f64);
+                dsum += d;
+                dvar += vd;
+                if vd > 0.0 {
+                    z2 += d * d / vd;
+                    count += 1;
+                } else {
+                    assert!(d.abs() < 1e-6, "{file} ({x}, {y}): noiseless pixel differs by {d}");
+                }
+            }
+        }
+        let chi = z2 / count.max(1) as f64;
+        let z = dsum / dvar.sqrt();
+        println!("{file}: mean z² {chi:.3} over {count} pixels, window z {z:.2}");
+        assert!(count > 150, "{file}: most pixels are noisy ({count})");
+        assert!(chi < 1.5, "{file}: mean z² {chi}");
+        assert!(z.abs() < 4.0, "{file}: window mean z {z}");
+    }
 }
