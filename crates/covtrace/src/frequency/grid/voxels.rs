@@ -272,14 +272,14 @@ impl<R: VoxelModel> VoxelGrid<R> {
                     *s = self.maps[layer].top[t];
                 }
             }
-            if slots[..nl].iter().all(|&s| s == EMPTY) || Some(st.voxel) == p0 || Some(st.voxel) == p1 {
+            // Records of the static and the time layer (most voxels of non-empty bricks are empty: rejected
+            // before the end-point tests).
+            let record = |i: usize| if i < nl && slots[i] != EMPTY { self.maps[layers[i]].bricks[slots[i] as usize][l] } else { EMPTY };
+            let recs = [record(0), record(1)];
+            if recs == [EMPTY; 2] || Some(st.voxel) == p0 || Some(st.voxel) == p1 {
                 continue;
             }
-            for (&b, &layer) in slots[..nl].iter().zip(&layers[..nl]) {
-                if b == EMPTY {
-                    continue;
-                }
-                let r = self.maps[layer].bricks[b as usize][l];
+            for r in recs {
                 if r == EMPTY {
                     continue;
                 }
