@@ -6,7 +6,9 @@ For each of the thesis's scenes: `covtrace covariance` with 10 covariance paths 
 built and timed inside the command) against `covtrace render --spp 100` of the same scene and settings.
 Both run from the release binary with `--threads` workers; times are wall seconds and, since the machine
 is shared, the child's CPU seconds (rusage) too. The ratio uses CPU seconds (what it would be on idle
-cores); target < 0.10. Writes bench/covariance/results.json.
+cores); target < 0.10. `ratio_extra_cpu_if_shared` subtracts paths/spp: the share of the render that the
+covariance paths replace when the adaptive integrator splats them as radiance samples. Writes
+bench/covariance/results.json.
 
 Usage: python3 bench/covariance/run.py [--binary target/release/covtrace] [--threads 2] [--paths 10]
        [--spp 100] [--grid normal] [--grid-res 64] [--scenes fig5_9_snooker,fig5_11_helicopter]
@@ -68,17 +70,22 @@ def main():
             # The commands' own step times exclude the scene load, which both pay (and which the adaptive
             # integrator pays once): grid + tracing against the 100 spp render.
             ratio_steps = cov_stats["wall_seconds"] / max(ren_stats["wall_seconds"], 1e-9)
+            # With the covariance paths splatted as the adaptive render's first radiance samples
+            # (frequency::buffer::trace_scene_with_samples), the covariance pass replaces `paths` of the `spp`
+            # radiance samples: its extra cost is the rest.
+            ratio_extra = ratio - a.paths / a.spp
             results[name] = {
                 "covariance": {"wall_seconds": cov_wall, "cpu_seconds": cov_cpu, "stats": cov_stats},
                 "render": {"wall_seconds": ren_wall, "cpu_seconds": ren_cpu, "spp": a.spp, "stats": ren_stats},
                 "ratio_cpu": ratio,
                 "ratio_wall": cov_wall / max(ren_wall, 1e-9),
                 "ratio_steps_wall": ratio_steps,
+                "ratio_extra_cpu_if_shared": ratio_extra,
                 "under_10_percent": ratio < 0.10,
             }
             print(f"{name:30} covariance {cov_wall:7.2f} s wall / {cov_cpu:7.2f} s cpu; render {a.spp} spp {ren_wall:7.2f} s wall / "
                   f"{ren_cpu:7.2f} s cpu; ratio {ratio:.3f}{'' if ratio < 0.10 else '  (above the 10% target)'}; without the load "
-                  f"{ratio_steps:.3f}")
+                  f"{ratio_steps:.3f}; extra cost when its paths are shared {ratio_extra:.3f}")
     out = {
         "binary": a.binary,
         "threads": a.threads,

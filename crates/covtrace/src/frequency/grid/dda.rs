@@ -20,7 +20,8 @@ impl GridGeom {
     pub fn voxel_of(&self, p: Vec3d) -> Option<[u32; 3]> {
         let mut c = [0u32; 3];
         for a in 0..3 {
-            let f = ((p[a] - self.origin[a]) / self.h).floor();
+            // floor(f) ∈ [0, dims) ⟺ f ∈ [0, dims), where truncation is the floor (no libm call).
+            let f = (p[a] - self.origin[a]) / self.h;
             if !(f >= 0.0 && f < self.dims[a] as f64) {
                 return None;
             }
@@ -93,7 +94,8 @@ impl Dda {
         // The voxel at the interval's midpoint side of the entry: robust when the entry lies on a face.
         let probe = a + (b - a).min(geom.h) * 1e-9;
         for k in 0..3 {
-            let x = ((o[k] + probe * d[k] - geom.origin[k]) / geom.h).floor() as i64;
+            // Truncation differs from the floor only below 0, where both clamp to 0.
+            let x = ((o[k] + probe * d[k] - geom.origin[k]) / geom.h) as i64;
             dda.cell[k] = x.clamp(0, geom.dims[k] as i64 - 1);
             dda.step[k] = if d[k] > 0.0 {
                 1

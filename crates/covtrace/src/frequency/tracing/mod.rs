@@ -14,6 +14,10 @@
 //! Monte Carlo contribution to the pixel (what the path tracer would add), so the mean is the thesis's
 //! property 5.
 //!
+//! Each path is also the `path` integrator's radiance sample for its film sample and random numbers:
+//! [`Tracer::trace_pixel_with_samples`] (and `frequency::buffer::trace_scene_with_samples`) hand them out
+//! as [`FilmSample`]s so that a radiance pass can reuse them instead of tracing them again.
+//!
 //! Modelling choices (see docs/frequency-conventions.md, "Covariance tracing"):
 //! * emission models as documented in [`emission`] (area lights: extent window plus the radiance
 //!   texture's spatial spectrum); textured lobes add `Bsdf::texture_spectrum` at the vertex;
