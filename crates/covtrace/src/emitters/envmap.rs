@@ -15,6 +15,7 @@ use crate::geometry::{Geometry, SurfaceInteraction};
 use crate::math::distribution::Distribution2D;
 use crate::math::{rgb, vec2, Color, Transform, Vec2, Vec3};
 use crate::scene::props::Node;
+use crate::textures::bitmap::Quantisation;
 use std::f32::consts::PI;
 use std::sync::Arc;
 
@@ -29,6 +30,7 @@ pub fn load(node: &Node) -> Result<Arc<dyn Emitter>> {
         return Err(Error::at(&node.loc, format!("envmap: scale must be finite, got {}", scale)));
     }
     let mut img = crate::film::read_image(&path).map_err(|e| e.with_loc(&node.loc))?;
+    let quantisation = crate::textures::image_quantisation(&img, false);
     img.linearize_srgb();
     if img.width < 2 || img.height < 3 {
         return Err(Error::at(
@@ -49,7 +51,7 @@ pub fn load(node: &Node) -> Result<Arc<dyn Emitter>> {
     if texels.iter().any(|c| !c.is_finite()) {
         return Err(Error::at(&node.loc, format!("envmap '{}': the image has NaN or infinite values", filename)));
     }
-    Ok(Arc::new(EnvMap::new(img.width, img.height, &texels, scale, to_world, mis_compensation)))
+    Ok(Arc::new(EnvMap::new(img.width, img.height, &texels, scale, to_world, mis_compensation).with_quantisation(quantisation)))
 }
 
 #[derive(Debug)]
@@ -65,6 +67,10 @@ pub struct EnvMap {
     flux_per_sr: f32,
     /// Per-tile spectra of the lat-long grid (channel average), computed on first use.
     spectra: std::sync::OnceLock<crate::textures::spectrum::TileSpectra>,
+    /// Integer storage of the texels (8/16-bit images), whose rounding noise the spectra remove.
+    pub quantisation: Option<Quantisation>,
+    /// Every texel has the same colour: no angular content.
+    constant: bool,
 }
 
 impl EnvMap {
@@ -110,7 +116,16 @@ impl EnvMap {
             }
         }
         let distr = Distribution2D::new(&cells, w, h - 1);
-        EnvMap { res, data, scale, to_world, distr, flux_per_sr: flux as f32 * scale.abs(), spectra: std::sync::OnceLock::new() }
+        let constant = texels.iter().all(|c| *c == texels[0]);
+        let spectra = std::sync::OnceLock::new();
+        EnvMap { res, data, scale, to_world, distr, flux_per_sr: flux as f32 * scale.abs(), spectra, quantisation: None, constant }
+    }
+
+    /// Marks the texels as decoded from integer storage (see [`Quantisation`]).
+    pub fn with_quantisation(mut self, q: Option<Quantisation>) -> EnvMap {
+        self.quantisation = q;
+        self.spectra = std::sync::OnceLock::new();
+        self
     }
 
     #[inline]
@@ -188,16 +203,19 @@ impl EnvMap {
     }
 
     /// Per-tile spectra (`textures::spectrum::TILE` grid samples per tile, cycles² per sample², seen through
-    /// the bilinear lookup) of the lat-long grid: periodic in u, clamped at the poles.
+    /// the bilinear lookup, the quantisation floor of 8/16-bit data removed) of the lat-long grid: periodic
+    /// in u, clamped at the poles. Built once (the tracer builds it with its emitter models).
     pub fn tile_spectra(&self) -> &crate::textures::spectrum::TileSpectra {
         use crate::textures::spectrum::{tent_response, TileSpectra};
         self.spectra.get_or_init(|| {
             let (w, h) = (self.res[0] - 1, self.res[1]);
+            let at = |x: i64, y: i64| self.data[y.clamp(0, h as i64 - 1) as usize * self.res[0] + x.rem_euclid(w as i64) as usize];
             let texel = |x: i64, y: i64| {
-                let c = self.data[y.clamp(0, h as i64 - 1) as usize * self.res[0] + x.rem_euclid(w as i64) as usize];
+                let c = at(x, y);
                 ((c.r + c.g + c.b) / 3.0) as f64
             };
-            TileSpectra::compute(w, h, true, false, texel, tent_response)
+            let noise = |x: i64, y: i64| self.quantisation.map_or(0.0, |q| q.average_variance(at(x, y)));
+            TileSpectra::compute_with_noise(w, h, true, false, texel, noise, tent_response)
         })
     }
 
@@ -245,8 +263,12 @@ impl Emitter for EnvMap {
     /// along `e_θ` moves v by `δ_θ/π`, so with `A = diag(w/(2π sin θ), (h−1)/π)` (grid samples per unit
     /// tangent) `Σ = Aᵀ Σ_grid A` in the basis `(e_φ, e_θ)` carried to the world by `to_world`. The window
     /// is `TILE/2` grid samples: its angular size shrinks by `sin θ` in φ towards the poles (sin θ is
-    /// floored at half a row).
+    /// floored at half a row). Inside a bright disc (the sun) this is the disc's content at the tile's scale,
+    /// where the log-radiance is flat. None for a constant map.
     fn angular_spectrum(&self, d: Vec3) -> Option<super::TangentSpectrum> {
+        if self.constant {
+            return None;
+        }
         let l = self.to_world.inverse_vector(d).normalize();
         let uv = Self::direction_to_uv(l);
         let (w, h) = ((self.res[0] - 1) as f64, self.res[1] as f64);

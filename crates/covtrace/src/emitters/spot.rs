@@ -120,8 +120,13 @@ impl Emitter for SpotLight {
         Some(EmitterRay { ray: Ray::new(self.position, d, time), weight })
     }
     /// The texture's uv spectrum through the direction-to-uv map (Jacobian by central differences), plus the
-    /// cone's edge as a window (`operators::window_variance`) at the angular distance to the cutoff along
-    /// the radial direction (both axes on the axis). A model: the linear falloff ramp is not resolved.
+    /// cone's falloff. On the linear ramp between `beam_width` and `cutoff_angle` (`r = cutoff − θ`): the
+    /// Hessian of its log-intensity, `1/r²` radially and `cot θ / r` across (the cone's roundness), over 4π²
+    /// — the exact limit of a small window's spectrum (a window on `e^{−q b²}` narrows by `2q`, on `1 + k a`
+    /// it adds `k²`), `spot_ramp_spectrum_matches_its_falloff_measured_around_the_direction`. Inside the flat
+    /// beam (and in a hard cone, `beam_width = cutoff_angle`): the cutoff edge as a window at that distance,
+    /// `window_variance(r)` radially (on both axes on the axis; conservative: the beam is flat up to its kink
+    /// at `beam_width`, and radially continuous with the ramp there).
     fn angular_spectrum(&self, d: Vec3) -> Option<super::TangentSpectrum> {
         use crate::frequency::operators::window_variance;
         let d = d.normalize();
@@ -131,14 +136,23 @@ impl Emitter for SpotLight {
             return None;
         }
         let f = Frame::from_z(d);
-        let w = window_variance((self.cutoff - theta) as f64);
+        let r = (self.cutoff - theta) as f64;
         let axis = self.frame.n;
         let radial = axis - d * d.dot(axis);
-        let mut cov = if radial.length() < 1e-4 {
+        let k = 1.0 / (4.0 * std::f64::consts::PI * std::f64::consts::PI);
+        let mut cov = if theta > self.beam_width && radial.length() > 1e-4 {
+            // Radial unit vector e (towards larger θ) and its normal in the tangent plane.
+            let e = -radial.normalize();
+            let (a, b) = (e.dot(f.s) as f64, e.dot(f.t) as f64);
+            let (along, across) = (k / (r * r), k / (r * (theta as f64).tan()));
+            [[along * a * a + across * b * b, (along - across) * a * b], [(along - across) * a * b, along * b * b + across * a * a]]
+        } else if radial.length() < 1e-4 {
+            let w = window_variance(r);
             [[w, 0.0], [0.0, w]]
         } else {
             let e = radial.normalize();
             let (a, b) = (e.dot(f.s) as f64, e.dot(f.t) as f64);
+            let w = window_variance(r);
             [[w * a * a, w * a * b], [w * a * b, w * b * b]]
         };
         if let Some(t) = &self.texture {

@@ -257,7 +257,7 @@ pub fn product(a: Option<Mat2>, b: Option<Mat2>) -> Option<Mat2> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::frequency::operators::reflection::texture_cosine_covariance;
     use crate::math::{rgb, vec2, Color, Vec3};
@@ -335,7 +335,7 @@ mod tests {
     /// The analytic covariance (cycles² per texel², per axis) of a Gaussian blob of std `sigma` texels seen
     /// through bilinear lookup within the texel band: moments of `exp(−2π²σ²Ω²)·sinc²(Ω)` on |Ω| ≤ ½,
     /// integrated by the midpoint rule (independent of the FFT path).
-    fn blob_variance(sigma: f64) -> f64 {
+    pub(crate) fn blob_variance(sigma: f64) -> f64 {
         let n = 20000;
         let (mut tot, mut sec) = (0.0, 0.0);
         for k in 0..n {

@@ -1,7 +1,6 @@
 //! Emission: the covariance of the light field leaving an emitter along one path's first segment.
 //!
-//! The `Emitter` trait carries no spectral description (the spectra helper adds one), so the emission
-//! covariance is built from what the trait answers:
+//! The emission covariance is built from what the `Emitter` trait answers:
 //! * **area lights** (`Emitter::shape`): radiance constant in angle (diffuse emission, an angular Dirac,
 //!   TRAP 3) times the window of the emitter's extent on its surface. The window is replaced by the
 //!   Gaussian of equal primal covariance (as the lens and shutter windows of `image_space`): the 3×3
@@ -10,13 +9,12 @@
 //!   texture's spatial spectrum at the emitting point (`Emitter::spatial_spectrum`, thesis 3.48–3.49);
 //!   then [`Covariance::project_from_surface`] towards the segment.
 //! * **point-like delta emitters** (point, spot, projector): [`Covariance::point_light`] convolved with
-//!   the angular content of the intensity around the emitted direction (spot cone, projected texture):
-//!   `Σ_θφ = psd(−∇² ln I)/(4π²)`, the Hessian of the log-intensity by central differences of step
-//!   [`ANGULAR_STEP`] (exact for a Gaussian profile, whose spectrum covariance is `1/(4π²σ²)`
-//!   everywhere; a constant intensity gives 0; a hard cone edge within one step gives the bound).
+//!   the angular content of the intensity around the emitted direction, `Emitter::angular_spectrum`
+//!   (spot: cone falloff and texture; projector: its image; point: none).
 //! * **directional emitters**: [`Covariance::directional_light`].
-//! * **environment emitters**: the angular content of the map around the arrival direction with the
-//!   same log-Hessian estimate (a constant environment gives an angular Dirac). Spatially constant.
+//! * **environment emitters**: `Emitter::angular_spectrum` around the arrival direction (envmap: the
+//!   windowed spectrum of the map, precomputed per tile, one lookup per path; a constant environment
+//!   gives an angular Dirac). Spatially constant.
 //!
 //! Delta emitters are told apart by the trait alone: a directional emitter's sampled direction does not
 //! depend on the reference point.
@@ -28,10 +26,6 @@ use crate::frequency::linalg::{self, Mat2};
 use crate::math::{vec2, Ray, Vec3};
 use crate::scene::Scene;
 use std::f64::consts::PI;
-
-/// Angular step (tangent units) of the finite differences that estimate the angular content of delta
-/// emitters and environments: about one texel of a 1024-wide environment map.
-pub const ANGULAR_STEP: f64 = 6e-3;
 
 /// What the tracer knows about one emitter, computed once per [`super::Tracer`].
 #[derive(Clone, Copy, Debug)]
@@ -52,7 +46,8 @@ pub(crate) fn f3(v: Vec3d) -> Vec3 {
     Vec3 { x: v[0] as f32, y: v[1] as f32, z: v[2] as f32 }
 }
 
-/// Emitter models of a scene (area lights: 16×16 stratified area samples at shutter open).
+/// Emitter models of a scene (area lights: 16×16 stratified area samples at shutter open; environments:
+/// their angular spectrum tables are built).
 pub fn emitter_models(scene: &Scene) -> Vec<EmitterModel> {
     let t0 = scene.sensor.shutter_open;
     scene
@@ -98,6 +93,8 @@ pub fn emitter_models(scene: &Scene) -> Vec<EmitterModel> {
                 };
                 EmitterModel::Area { position_cov: c, textured }
             } else if e.is_environment() {
+                // Builds the envmap's per-tile spectrum table here, not in the first path that needs it.
+                let _ = e.angular_spectrum(Vec3::Y);
                 EmitterModel::Environment
             } else {
                 EmitterModel::Delta
@@ -110,28 +107,10 @@ fn luminance(c: crate::math::Color) -> f64 {
     c.luminance() as f64
 }
 
-/// `psd(−∇² ln f)/(4π²)` on the two tangent axes, from central differences of `f(a, b)` with step `h`.
-/// Non-positive values (outside a cone, black texels) within the stencil give the bound.
-fn log_hessian_covariance(f: impl Fn(f64, f64) -> f64, h: f64) -> Mat2 {
-    let c = f(0.0, 0.0);
-    let s = [f(h, 0.0), f(-h, 0.0), f(0.0, h), f(0.0, -h), f(h, h), f(-h, -h), f(h, -h), f(-h, h)];
-    if !(c > 0.0) {
-        return [[0.0; 2]; 2];
-    }
-    if s.iter().any(|v| !(*v > 0.0)) {
-        let m = crate::frequency::MAX_VARIANCE;
-        return [[m, 0.0], [0.0, m]];
-    }
-    let l0 = c.ln();
-    let l: Vec8 = s.map(|v| v.ln());
-    let haa = (l[0] - 2.0 * l0 + l[1]) / (h * h);
-    let hbb = (l[2] - 2.0 * l0 + l[3]) / (h * h);
-    let hab = (l[4] + l[5] - l[6] - l[7]) / (4.0 * h * h);
-    let m = [[-haa, -hab], [-hab, -hbb]];
-    linalg::scale(&linalg::psd_clamp(&m), 1.0 / (4.0 * PI * PI))
+/// `spec` (a tangent-plane covariance around the emission direction) in the axes `(x, y)` of `frame`.
+fn in_frame(spec: &TangentSpectrum, frame: &LocalFrame) -> Mat2 {
+    spec.in_basis(f3(frame.x), f3(frame.y))
 }
-
-type Vec8 = [f64; 8];
 
 fn add_angles(c: &mut Covariance, a: &Mat2) {
     let mut s = linalg::zero::<5>();
@@ -228,33 +207,41 @@ pub fn delta_emission(scene: &Scene, e: &dyn crate::emitters::Emitter, r: &RefPo
         return (Covariance::directional_light(frame), true);
     }
     let mut c = Covariance::point_light(frame);
-    // Intensity towards direction w + a x + b y: radiance at a reference point at the same distance.
-    let pe = v3(ds.p);
-    let dist = ds.dist as f64;
-    let intensity = |a: f64, b: f64| {
-        let dir = normalize(lin(1.0, lin(1.0, w, a, frame.x), b, frame.y));
-        let q = RefPoint { p: f3(lin(1.0, pe, dist, dir)), n: Vec3::ZERO, time: r.time };
-        match e.sample_direction(geom, &q, vec2(0.5, 0.5)) {
-            Some((s, l)) => luminance(l) * (s.dist as f64).powi(2),
-            None => 0.0,
-        }
-    };
-    let a = log_hessian_covariance(intensity, ANGULAR_STEP);
-    add_angles(&mut c, &a);
+    if let Some(spec) = e.angular_spectrum(f3(w)) {
+        add_angles(&mut c, &in_frame(&spec, &frame));
+    }
     (c, false)
 }
 
-/// Emission of the environment arriving along `w` (propagation direction; the light comes from `−w`).
+/// Emission of the environment arriving along `w` (propagation direction; the light comes from `−w`):
+/// the environments' angular spectra around `−w`, weighted by their luminance there when there are several
+/// (property 5). None of them varying: an angular Dirac (zero covariance).
 pub fn environment_emission(scene: &Scene, w: Vec3d) -> Covariance {
     let frame = LocalFrame::from_z(w);
-    let v = [-w[0], -w[1], -w[2]];
-    let radiance = |a: f64, b: f64| {
-        let dir = normalize(lin(1.0, lin(1.0, v, a, frame.x), b, frame.y));
-        luminance(scene.eval_environment(f3(dir)))
-    };
+    let d = f3([-w[0], -w[1], -w[2]]);
     let mut c = Covariance::zero(frame);
-    let a = log_hessian_covariance(radiance, ANGULAR_STEP);
-    add_angles(&mut c, &a);
+    match scene.environment.as_slice() {
+        [] => {}
+        [e] => {
+            if let Some(spec) = scene.emitters[*e as usize].angular_spectrum(d) {
+                add_angles(&mut c, &in_frame(&spec, &frame));
+            }
+        }
+        envs => {
+            let (mut sum, mut total) = ([[0.0; 2]; 2], 0.0);
+            for &e in envs {
+                let em = &scene.emitters[e as usize];
+                let l = luminance(em.eval_environment(d)).max(0.0);
+                if let (true, Some(spec)) = (l > 0.0, em.angular_spectrum(d)) {
+                    sum = linalg::add(&sum, &linalg::scale(&in_frame(&spec, &frame), l));
+                }
+                total += l;
+            }
+            if total > 0.0 {
+                add_angles(&mut c, &linalg::scale(&sum, 1.0 / total));
+            }
+        }
+    }
     c
 }
 
@@ -267,21 +254,6 @@ pub fn tangent_pair(z: Vec3d) -> (Vec3d, Vec3d) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn log_hessian_of_a_gaussian_profile_is_its_spectrum_covariance() {
-        // exp(−(a² / (2σa²) + b² / (2σb²))): spectrum covariance diag(1/(4π²σ²)) at any offset.
-        let (sa, sb) = (0.05f64, 0.1f64);
-        for off in [0.0, 0.03] {
-            let f = |a: f64, b: f64| (-((a + off).powi(2) / (2.0 * sa * sa) + b * b / (2.0 * sb * sb))).exp();
-            let m = log_hessian_covariance(f, ANGULAR_STEP);
-            let ea = 1.0 / (4.0 * PI * PI * sa * sa);
-            let eb = 1.0 / (4.0 * PI * PI * sb * sb);
-            assert!((m[0][0] - ea).abs() < 1e-6 * ea && (m[1][1] - eb).abs() < 1e-6 * eb, "{m:?}");
-            assert!(m[0][1].abs() < 1e-6 * ea);
-        }
-        assert_eq!(log_hessian_covariance(|_, _| 3.0, ANGULAR_STEP), [[0.0; 2]; 2]);
-    }
 
     #[test]
     fn radiance_texture_adds_to_the_extent_window_in_any_basis() {
