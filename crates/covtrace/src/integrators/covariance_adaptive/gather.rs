@@ -92,6 +92,11 @@ pub fn reconstruct(store: &SampleStore, filters: &[GaussianFilter], max_radius: 
     reconstruct_with_variance(store, filters, max_radius, regions, None).into_iter().map(|(c, _)| c).collect()
 }
 
+/// Narrowing steps of the consistency check: level `l` has the filter's spectrum × 4^l (half its
+/// deviation per step); [`OWN_LEVEL`] is the pixel's own mean.
+const LEVELS: u8 = 3;
+pub const OWN_LEVEL: u8 = LEVELS;
+
 /// [`reconstruct`] and, given the variance of one sample's luminance in each pixel, the variance of each
 /// reconstructed luminance `Σ w_s² σ²_q(s) / (Σ w_s)²` (0 without `sample_variance`).
 ///
@@ -102,6 +107,12 @@ pub fn reconstruct(store: &SampleStore, filters: &[GaussianFilter], max_radius: 
 /// [`CONSISTENCY_Z`] standard deviations of the difference rejects the filter: it is narrowed to half its
 /// deviation, twice, and then replaced by the pixel's own mean (a box filter). The more samples a pixel
 /// has, the sharper the test, so the estimate converges to the pixel integral as the budget grows.
+///
+/// The decision is shared by each pair of pixels: p gathers the samples of q with the narrower of their
+/// two accepted levels (none of them when either settled on its own mean). The test is far sharper on a
+/// quiet pixel than on a noisy one (a shadow next to a sunlit surface), so with one-sided decisions
+/// bright pixels would average in dark samples that the dark pixels refused: energy lost
+/// (`a_noisy_bright_side_keeps_its_energy_next_to_a_quiet_dark_side`).
 pub fn reconstruct_with_variance(
     store: &SampleStore,
     filters: &[GaussianFilter],
@@ -110,54 +121,36 @@ pub fn reconstruct_with_variance(
     sample_variance: Option<&[f64]>,
 ) -> Vec<(Color, f64)> {
     let (w, h) = (store.width as i64, store.height as i64);
-    assert_eq!(filters.len(), (w * h) as usize);
+    let n = (w * h) as usize;
+    assert_eq!(filters.len(), n);
+    let levels: Vec<u8> = match sample_variance {
+        Some(sv) => (0..n).into_par_iter().map(|i| consistency_level(store, filters, max_radius, regions, sv, i)).collect(),
+        None => vec![0; n],
+    };
+    let levels = &levels;
     (0..h)
         .into_par_iter()
         .flat_map_iter(|y| {
             (0..w).map(move |x| {
                 let i = (y * w + x) as usize;
                 let c = [x as f64 + 0.5, y as f64 + 0.5];
-                let region = regions.map(|rg| (rg, rg[i]));
-                let with = |f: &GaussianFilter| {
-                    let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
-                    let (l, _) = crate::frequency::linalg::sym_eigen(&f.primal_covariance());
-                    let aggregate = l[1].min(l[0]) >= AGGREGATE_MIN_STD * AGGREGATE_MIN_STD;
-                    gather(store, c, r, i, region, sample_variance, aggregate, |d| f.weight(d))
-                };
-                let first = with(&filters[i]);
-                let own = (store.offsets[i + 1] - store.offsets[i]) as f64;
-                if let (Some(sv), true) = (sample_variance, own >= CONSISTENCY_MIN_SAMPLES) {
-                    let s = store.sum[i];
-                    let mean = crate::math::color::rgb((s[0] / own) as f32, (s[1] / own) as f32, (s[2] / own) as f32);
-                    let own_var = sv[i] / own;
-                    let m = mean.luminance() as f64;
-                    let consistent = |v: &Option<(Color, f64)>| match v {
-                        Some((c, var)) => ((c.luminance() as f64) - m).abs() <= CONSISTENCY_Z * (own_var + var).sqrt() + 1e-6 * m.abs(),
-                        None => false,
-                    };
-                    let mut f = filters[i];
-                    let mut out = first;
-                    for _ in 0..2 {
-                        if consistent(&out) {
-                            return out.unwrap_or((Color::BLACK, 0.0));
-                        }
-                        f = GaussianFilter { spectrum: crate::frequency::linalg::scale(&f.spectrum, 4.0), quad: crate::frequency::linalg::scale(&f.quad, 4.0) };
-                        out = with(&f);
-                    }
-                    if consistent(&out) {
-                        return out.unwrap_or((Color::BLACK, 0.0));
-                    }
-                    return (mean, own_var);
+                let lp = levels[i];
+                let own = store.offsets[i + 1] - store.offsets[i];
+                if lp == OWN_LEVEL && own > 0 {
+                    return own_mean(store, sample_variance, i);
                 }
-                if let Some(v) = first {
+                let region = regions.map(|rg| (rg, rg[i]));
+                let f = narrowed(&filters[i], lp.min(OWN_LEVEL - 1));
+                let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
+                if let Some(v) = gather(store, c, r, i, region, sample_variance, &Kernel::of(&f), Some((levels, lp))) {
                     return v;
                 }
-                let f = &filters[i];
-                let mut r2 = f.radius(FILTER_REACH).min(max_radius).max(0.5);
+                let mut r2 = r;
                 while r2 < 4.0 * max_radius.max(1.0) {
                     r2 *= 2.0;
                     let s2 = (r2 / FILTER_REACH).powi(2);
-                    if let Some(v) = gather(store, c, r2, i, None, sample_variance, false, |d| (-(d[0] * d[0] + d[1] * d[1]) / (2.0 * s2)).exp()) {
+                    let iso = Kernel { quad: [[0.5 / s2, 0.0], [0.0, 0.5 / s2]], min_var: s2 };
+                    if let Some(v) = gather(store, c, r2, i, None, sample_variance, &iso, None) {
                         return v;
                     }
                 }
@@ -167,6 +160,62 @@ pub fn reconstruct_with_variance(
         .collect()
 }
 
+/// `f` with its spectrum × 4^level (its deviation halved `level` times).
+fn narrowed(f: &GaussianFilter, level: u8) -> GaussianFilter {
+    let s = (1u32 << (2 * level as u32)) as f64;
+    GaussianFilter { spectrum: crate::frequency::linalg::scale(&f.spectrum, s), quad: crate::frequency::linalg::scale(&f.quad, s) }
+}
+
+/// Pixel `i`'s own mean and its variance.
+fn own_mean(store: &SampleStore, sample_variance: Option<&[f64]>, i: usize) -> (Color, f64) {
+    let own = (store.offsets[i + 1] - store.offsets[i]).max(1) as f64;
+    let s = store.sum[i];
+    let mean = crate::math::color::rgb((s[0] / own) as f32, (s[1] / own) as f32, (s[2] / own) as f32);
+    (mean, sample_variance.map_or(0.0, |sv| sv[i] / own))
+}
+
+/// The first level (0: the analysis's filter) whose gathered value agrees with pixel `i`'s own samples
+/// (see [`reconstruct_with_variance`]); [`OWN_LEVEL`] when none does; 0 below
+/// [`CONSISTENCY_MIN_SAMPLES`] own samples.
+fn consistency_level(store: &SampleStore, filters: &[GaussianFilter], max_radius: f64, regions: Option<&[u32]>, sv: &[f64], i: usize) -> u8 {
+    let own = (store.offsets[i + 1] - store.offsets[i]) as f64;
+    if own < CONSISTENCY_MIN_SAMPLES {
+        return 0;
+    }
+    let w = store.width as usize;
+    let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
+    let (mean, own_var) = own_mean(store, Some(sv), i);
+    let m = mean.luminance() as f64;
+    let region = regions.map(|rg| (rg, rg[i]));
+    for level in 0..LEVELS {
+        let f = narrowed(&filters[i], level);
+        let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
+        if let Some((c, var)) = gather(store, c, r, i, region, Some(sv), &Kernel::of(&f), None) {
+            if ((c.luminance() as f64) - m).abs() <= CONSISTENCY_Z * (own_var + var).sqrt() + 1e-6 * m.abs() {
+                return level;
+            }
+        }
+    }
+    OWN_LEVEL
+}
+
+/// A Gaussian weight `exp(−dᵀ·quad·d)` and its narrowest primal variance (pixels²).
+struct Kernel {
+    quad: crate::frequency::linalg::Mat2,
+    min_var: f64,
+}
+
+impl Kernel {
+    fn of(f: &GaussianFilter) -> Kernel {
+        let (l, _) = crate::frequency::linalg::sym_eigen(&f.primal_covariance());
+        Kernel { quad: f.quad, min_var: l[0].min(l[1]) }
+    }
+}
+
+/// Eq. 5.8's sums over the samples within `r` of `c` in pixels of `own`'s region. With `levels` (the
+/// per-pixel levels and `own`'s), the samples of pixel q are weighted by the kernel narrowed to the
+/// larger of the two levels, and skipped when that is [`OWN_LEVEL`]. A pixel whose kernel (at that
+/// level) is at least [`AGGREGATE_MIN_STD`] wide is weighed once at its samples' mean position.
 fn gather(
     store: &SampleStore,
     c: [f64; 2],
@@ -174,13 +223,15 @@ fn gather(
     own: usize,
     region: Option<(&[u32], u32)>,
     sample_variance: Option<&[f64]>,
-    aggregate: bool,
-    weight: impl Fn([f64; 2]) -> f64,
+    kernel: &Kernel,
+    levels: Option<(&[u8], u8)>,
 ) -> Option<(Color, f64)> {
     let (w, h) = (store.width as i64, store.height as i64);
     let (x0, x1) = (((c[0] - r).floor() as i64).max(0), ((c[0] + r).floor() as i64).min(w - 1));
     let (y0, y1) = (((c[1] - r).floor() as i64).max(0), ((c[1] + r).floor() as i64).min(h - 1));
     let (mut sum, mut wsum, mut var) = ([0.0f64; 3], 0.0f64, 0.0f64);
+    let q = kernel.quad;
+    let r2 = r * r;
     for py in y0..=y1 {
         for px in x0..=x1 {
             let i = (py * w + px) as usize;
@@ -189,12 +240,32 @@ fn gather(
                     continue;
                 }
             }
-            let mut w2 = 0.0;
             let count = store.offsets[i + 1] - store.offsets[i];
-            if aggregate && count > 0 {
+            if count == 0 {
+                continue;
+            }
+            // Kernel scale at this pair's level: the spectrum × 4^level.
+            let (scale, min_var) = match levels {
+                Some((lv, mine)) => {
+                    let l = lv[i].max(mine);
+                    if l >= OWN_LEVEL {
+                        if i != own {
+                            continue;
+                        }
+                        (1.0, kernel.min_var)
+                    } else {
+                        let s = (1u32 << (2 * (l - mine) as u32)) as f64;
+                        (s, kernel.min_var / s)
+                    }
+                }
+                None => (1.0, kernel.min_var),
+            };
+            let weight = |d: [f64; 2]| (-scale * (d[0] * (q[0][0] * d[0] + q[0][1] * d[1]) + d[1] * (q[1][0] * d[0] + q[1][1] * d[1]))).exp();
+            let mut w2 = 0.0;
+            if min_var >= AGGREGATE_MIN_STD * AGGREGATE_MIN_STD {
                 let m = store.mean_pos[i];
                 let d = [m[0] - c[0], m[1] - c[1]];
-                if d[0] * d[0] + d[1] * d[1] <= r * r {
+                if d[0] * d[0] + d[1] * d[1] <= r2 {
                     let wt = weight(d);
                     let s = store.sum[i];
                     sum[0] += wt * s[0];
@@ -203,23 +274,20 @@ fn gather(
                     wsum += wt * count as f64;
                     w2 = wt * wt * count as f64;
                 }
-                if let Some(sv) = sample_variance {
-                    var += w2 * sv[i];
+            } else {
+                for k in store.offsets[i] as usize..store.offsets[i + 1] as usize {
+                    let d = [store.pos[k][0] as f64 - c[0], store.pos[k][1] as f64 - c[1]];
+                    if d[0] * d[0] + d[1] * d[1] > r2 {
+                        continue;
+                    }
+                    let wt = weight(d);
+                    let v = store.value[k];
+                    sum[0] += wt * v.r as f64;
+                    sum[1] += wt * v.g as f64;
+                    sum[2] += wt * v.b as f64;
+                    wsum += wt;
+                    w2 += wt * wt;
                 }
-                continue;
-            }
-            for k in store.offsets[i] as usize..store.offsets[i + 1] as usize {
-                let d = [store.pos[k][0] as f64 - c[0], store.pos[k][1] as f64 - c[1]];
-                if d[0] * d[0] + d[1] * d[1] > r * r {
-                    continue;
-                }
-                let wt = weight(d);
-                let v = store.value[k];
-                sum[0] += wt * v.r as f64;
-                sum[1] += wt * v.g as f64;
-                sum[2] += wt * v.b as f64;
-                wsum += wt;
-                w2 += wt * wt;
             }
             if let Some(sv) = sample_variance {
                 var += w2 * sv[i];
@@ -324,5 +392,46 @@ mod tests {
         assert!(out.iter().all(|c| (c.r - 2.5).abs() < 1e-5), "{:?}", out.iter().map(|c| c.r).collect::<Vec<_>>());
         let empty = SampleStore::from_pixels(2, 2, vec![vec![]; 4]);
         assert!(reconstruct(&empty, &vec![f; 4], 2.0, None).iter().all(|c| c.r == 0.0));
+    }
+
+    /// Sample variance of one sample's luminance per pixel of `st` (equal RGB values in these tests).
+    fn variances(st: &SampleStore) -> Vec<f64> {
+        (0..st.offsets.len() - 1)
+            .map(|i| {
+                let v: Vec<f64> = (st.offsets[i] as usize..st.offsets[i + 1] as usize).map(|k| st.value[k].r as f64).collect();
+                let m = v.iter().sum::<f64>() / v.len() as f64;
+                v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (v.len() as f64 - 1.0)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_noisy_bright_side_keeps_its_energy_next_to_a_quiet_dark_side() {
+        // A vertical edge the filters do not know about (isotropic σ = 3 px everywhere): left of x = 16
+        // radiance 1 ± 1 (noisy, like a sunlit surface), right 0.1 ± 0.01 (quiet, like its shadow). The
+        // consistency check rejects the wide filter on the quiet side easily but not on the noisy side,
+        // so a bright pixel may gather dark samples while no dark pixel gathers bright ones: energy is
+        // lost unless the pair's decision is shared (a pixel only gathers from pixels that accept it).
+        let (w, h) = (32u32, 64u32);
+        let seed = std::cell::Cell::new(5u64);
+        let st = store_of(w, h, |_, _| 16, |x, _| {
+            let mut s = seed.get();
+            let sign = if lcg(&mut s) < 0.5 { -1.0 } else { 1.0 };
+            seed.set(s);
+            if x < 16.0 { 1.0 + sign } else { 0.1 + 0.01 * sign }
+        });
+        let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 9.0);
+        let f = GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0);
+        let var = variances(&st);
+        let out = reconstruct_with_variance(&st, &vec![f; (w * h) as usize], 16.0, None, Some(&var));
+        let col = |x: u32| (0..h).map(|y| out[(y * w + x) as usize].0.r as f64).sum::<f64>() / h as f64;
+        let mean = (0..w).map(col).sum::<f64>() / w as f64;
+        // The true mean is 0.55. The image mean's noise: at most that of the bright half's 16·512 samples
+        // (sd 1) spread over twice the pixels, σ ≤ 0.5/√8192 ≈ 0.0055; 0.022 is 4σ (false failure < 1e-4).
+        println!("image mean {mean}, columns 14..18: {:?}", (14..18).map(col).collect::<Vec<_>>());
+        assert!((mean - 0.55).abs() < 0.022, "image mean {mean}, expected 0.55");
+        // The edge stays: the bright column next to it is not pulled towards the dark side (its own
+        // mean's sd is 1/√(16·64) ≈ 0.03 over the column) nor the dark one towards the bright side.
+        assert!(col(15) > 0.88 && col(16) < 0.13, "columns 15, 16: {} {}", col(15), col(16));
     }
 }
