@@ -176,7 +176,9 @@ fn own_mean(store: &SampleStore, sample_variance: Option<&[f64]>, i: usize) -> (
 
 /// The first level (0: the analysis's filter) whose gathered value agrees with pixel `i`'s own samples
 /// (see [`reconstruct_with_variance`]); [`OWN_LEVEL`] when none does; 0 below
-/// [`CONSISTENCY_MIN_SAMPLES`] own samples.
+/// [`CONSISTENCY_MIN_SAMPLES`] own samples. The gathered value's variance enters the test at most as
+/// the own mean's: a neighbour holding a rare huge sample (a sun glint) has a huge sample variance that
+/// would otherwise make any gathered value "consistent" and spread the glint over its neighbours.
 fn consistency_level(store: &SampleStore, filters: &[GaussianFilter], max_radius: f64, regions: Option<&[u32]>, sv: &[f64], i: usize) -> u8 {
     let own = (store.offsets[i + 1] - store.offsets[i]) as f64;
     if own < CONSISTENCY_MIN_SAMPLES {
@@ -191,7 +193,7 @@ fn consistency_level(store: &SampleStore, filters: &[GaussianFilter], max_radius
         let f = narrowed(&filters[i], level);
         let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
         if let Some((c, var)) = gather(store, c, r, i, region, Some(sv), &Kernel::of(&f), None) {
-            if ((c.luminance() as f64) - m).abs() <= CONSISTENCY_Z * (own_var + var).sqrt() + 1e-6 * m.abs() {
+            if ((c.luminance() as f64) - m).abs() <= CONSISTENCY_Z * (own_var + var.min(own_var)).sqrt() + 1e-6 * m.abs() {
                 return level;
             }
         }
