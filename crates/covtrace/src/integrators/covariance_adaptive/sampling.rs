@@ -206,13 +206,16 @@ pub fn sample_radiance(
 pub fn reconstruct_image(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings) -> Vec<Color> {
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
-    let var = sample_variances(&samples.moments);
+    let var = sample_variances(&samples.moments, samples.store.width, &regions);
     reconstruct_with_variance(&samples.store, &filters, settings.max_filter_radius, Some(&regions), Some(&var)).into_iter().map(|(c, _)| c).collect()
 }
 
 /// Variance of one sample's luminance per pixel (pixels with fewer than two finite samples: the mean
-/// over the others; 1 if no pixel has two).
-fn sample_variances(moments: &[Moments]) -> Vec<f64> {
+/// over the others; 1 if no pixel has two), raised to the median over its 3×3 neighbours in its region. A few samples
+/// that happen to agree (all in shadow in a penumbra) give a sample variance of zero: such a pixel would
+/// get no more samples and reject every filter (its own mean, biased dark as it was kept for being
+/// dark). The median ignores a single neighbour's rare huge sample (a glint).
+fn sample_variances(moments: &[Moments], width: u32, regions: &[u32]) -> Vec<f64> {
     let var: Vec<f64> = moments
         .iter()
         .map(|m| {
@@ -226,16 +229,36 @@ fn sample_variances(moments: &[Moments]) -> Vec<f64> {
         .collect();
     let known: Vec<f64> = var.iter().copied().filter(|v| v.is_finite()).collect();
     let prior = if known.is_empty() { 1.0 } else { known.iter().sum::<f64>() / known.len() as f64 };
-    var.iter().map(|v| if v.is_finite() { *v } else { prior }).collect()
+    let var: Vec<f64> = var.iter().map(|v| if v.is_finite() { *v } else { prior }).collect();
+    let (w, h) = (width.max(1) as usize, var.len() / width.max(1) as usize);
+    (0..var.len())
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let mut nb = [0.0f64; 9];
+            let mut n = 0;
+            for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                    let j = yy * w + xx;
+                    if regions[j] == regions[i] {
+                        nb[n] = var[j];
+                        n += 1;
+                    }
+                }
+            }
+            let nb = &mut nb[..n];
+            nb.sort_by(|a, b| a.total_cmp(b));
+            var[i].max(nb[n / 2])
+        })
+        .collect()
 }
 
 /// Per pixel, the variance of the reconstructed luminance over its squared value plus 0.01 (the relative
 /// MSE's denominator), from each pixel's sample variance (pixels with fewer than two finite samples: the
 /// mean over the others).
 fn reconstructed_relative_variance(store: &SampleStore, moments: &[Moments], plans: &[PixelPlan], settings: &AdaptiveSettings) -> Vec<f64> {
-    let var = sample_variances(moments);
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
+    let var = sample_variances(moments, store.width, &regions);
     reconstruct_with_variance(store, &filters, settings.max_filter_radius, Some(&regions), Some(&var))
         .into_iter()
         .map(|(c, v)| {
@@ -336,5 +359,25 @@ mod tests {
         // The constant background's estimate has zero variance: it keeps its planned 2; the plane gets the
         // rest.
         assert!(m_off < 2.5 && m_on > 4.0, "mean spp on the noisy plane {m_on}, on the background {m_off}");
+    }
+
+    #[test]
+    fn a_pixel_whose_few_samples_agree_borrows_its_neighbours_variance() {
+        // 4×3, one region but the last column: sample variance 1 (moments of ±1 samples), pixel 5 has
+        // four equal samples (variance 0, a pixel in a penumbra that saw only shadow), pixel 6 a glint
+        // (variance 1e6), the last column (region 1) variance 0.
+        let m = |v: f64| Moments { n: 4, k: 4, sum: 0.0, sum2: 3.0 * v };
+        let mut moments = vec![m(1.0); 12];
+        moments[5] = Moments { n: 4, k: 4, sum: 2.0, sum2: 1.0 };
+        moments[6] = m(1e6);
+        for i in [3, 7, 11] {
+            moments[i] = m(0.0);
+        }
+        let regions: Vec<u32> = (0..12).map(|i| (i % 4 == 3) as u32).collect();
+        let v = sample_variances(&moments, 4, &regions);
+        assert!((v[5] - 1.0).abs() < 1e-12, "zero variance raised to the neighbours' median: {}", v[5]);
+        assert!((v[2] - 1.0).abs() < 1e-12 && (v[10] - 1.0).abs() < 1e-12, "the glint does not raise its neighbours: {v:?}");
+        assert_eq!(v[6], 1e6, "nor is it lowered");
+        assert!(v[3] == 0.0 && v[7] == 0.0 && v[11] == 0.0, "other regions are not borrowed from: {v:?}");
     }
 }
