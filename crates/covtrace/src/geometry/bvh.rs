@@ -31,14 +31,21 @@ pub const MAX_LEAF: usize = 8;
 /// Maximum tree depth; traversal stacks are sized from it.
 pub const MAX_DEPTH: usize = 60;
 const TRAVERSAL_COST: f32 = 1.0;
-/// Cost of one leaf packet (eight primitives tested at once), relative to a node visit.
-const INTERSECT_COST: f32 = 1.0;
-/// Primitives per leaf packet: the SAH counts leaf cost in whole packets.
+/// Cost of a full leaf packet (eight primitives tested at once), relative to a node visit.
+/// Chosen by measurement (callgrind, render instruction counts; whole packets at cost 1 before):
+/// against cost 1 in whole packets, Mitsuba's cbox -7 %, scenes/cornell-box -11 %, a
+/// 128x96 Sponza within 0.2 %. Cost 6 gave cbox -11 % but Sponza +0.5 %.
+const INTERSECT_COST: f32 = 4.0;
+/// Primitives per leaf packet.
 pub const BLOCK: u32 = super::packet::LANES as u32;
 
+/// Leaf cost in packets, counted by the lanes used: a packet test costs the same whatever its
+/// fill, but rays starting inside an enclosure (a room, a box) hit its large boxes far more often
+/// than the surface-area estimate says, so whole-packet counting keeps walls lumped together in
+/// leaves that every ray must test.
 #[inline]
 fn blocks(n: u32) -> f32 {
-    n.div_ceil(BLOCK) as f32
+    n as f32 / BLOCK as f32
 }
 const PARALLEL_THRESHOLD: usize = 8192;
 

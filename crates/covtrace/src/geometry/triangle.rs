@@ -18,20 +18,23 @@ pub struct RayPrep {
 impl RayPrep {
     #[inline(always)]
     pub fn new(o: Vec3, d: Vec3) -> RayPrep {
-        let kz = d.abs().max_dimension();
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
-        // Keep the winding: swap x and y when the dominant component is negative.
-        if d[kz] < 0.0 {
-            std::mem::swap(&mut kx, &mut ky);
-        }
-        let s = Vec3 { x: d[kx] / d[kz], y: d[ky] / d[kz], z: 1.0 / d[kz] };
+        // Branch-free and by array index (`Vec3`'s `Index` is a match): this runs once per ray.
+        let da = [d.x, d.y, d.z];
+        let (ax, ay, az) = (d.x.abs(), d.y.abs(), d.z.abs());
+        // The dominant axis, ties resolved as `Vec3::max_dimension`.
+        let kz = if ax > ay { if ax > az { 0 } else { 2 } } else if ay > az { 1 } else { 2 };
+        let dz = da[kz];
+        // (kz + 1, kz + 2) mod 3; swapped when the dominant component is negative (keeps the winding).
+        const NEXT: [[usize; 2]; 6] = [[1, 2], [2, 1], [2, 0], [0, 2], [0, 1], [1, 0]];
+        let [kx, ky] = NEXT[2 * kz + (dz < 0.0) as usize];
+        let s = Vec3 { x: da[kx] / dz, y: da[ky] / dz, z: 1.0 / dz };
         // The sign bit, not `< 0`: a -0.0 component has an inverse of -inf.
         let neg = [d.x.is_sign_negative(), d.y.is_sign_negative(), d.z.is_sign_negative()];
+        let oa = [o.x, o.y, o.z];
         // A zero component gives an infinite inverse; an origin on that slab plane then yields
         // 0 * inf = NaN. The box tests' max/min trees are arranged so that a NaN can only drop
         // constraints, never make the result NaN: boxes are then kept, never wrongly culled.
-        RayPrep { o, d, inv_d: d.recip(), neg, k: [kx, ky, kz], s, ok: [o[kx], o[ky], o[kz]] }
+        RayPrep { o, d, inv_d: d.recip(), neg, k: [kx, ky, kz], s, ok: [oa[kx], oa[ky], oa[kz]] }
     }
     #[inline]
     pub fn from_ray(r: &Ray) -> RayPrep {
