@@ -671,29 +671,28 @@ impl Geometry {
                         count = n.count[first];
                         continue;
                     }
-                    // Two or more: sort the hit children by entry distance, push all but the nearest.
-                    let mut hits = [(0u32, 0u32, 0.0f32); bvh8::W];
-                    let mut k = 0;
+                    // Two or more: push the hit children sorted in place by entry distance, farthest
+                    // deepest, then take the nearest off the top.
+                    let base = sp;
                     let mut m = mask;
                     while m != 0 {
                         let i = m.trailing_zeros() as usize;
                         m &= m - 1;
                         let e = (n.child[i], n.count[i], t[i]);
-                        let mut j = k;
-                        while j > 0 && hits[j - 1].2 < e.2 {
-                            hits[j] = hits[j - 1];
+                        let mut j = sp;
+                        // SAFETY: slots base..sp were written in this loop.
+                        while j > base && unsafe { stack[j - 1].assume_init().2 } < e.2 {
+                            stack[j] = stack[j - 1];
                             j -= 1;
                         }
-                        hits[j] = e;
-                        k += 1;
-                    }
-                    // hits is sorted farthest first; the last is the nearest.
-                    for e in &hits[..k - 1] {
-                        stack[sp] = std::mem::MaybeUninit::new(*e);
+                        stack[j] = std::mem::MaybeUninit::new(e);
                         sp += 1;
                     }
-                    code = hits[k - 1].0;
-                    count = hits[k - 1].1;
+                    sp -= 1;
+                    // SAFETY: written just above.
+                    let (c, k, _) = unsafe { stack[sp].assume_init() };
+                    code = c;
+                    count = k;
                     continue;
                 }
             } else if code != EMPTY {

@@ -219,9 +219,34 @@ pub unsafe fn intersect_avx<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f3
     let tm = _mm256_set1_ps(t_max);
     let in_range = _mm256_and_ps(gt!(ts), _mm256_cmp_ps::<_CMP_LT_OQ>(ts, _mm256_mul_ps(tm, abs_det)));
     let inside = _mm256_andnot_ps(_mm256_and_ps(any_neg, any_pos), _mm256_cmp_ps::<_CMP_NEQ_UQ>(det, zero));
+    let exact = _mm256_movemask_ps(any_zero) as u32;
+    if ANY {
+        // Shadow rays: no vector division; the candidates' distances (the same quotient as below,
+        // so the same lanes pass) and barycentrics only for lanes that may end the query.
+        let mut m = _mm256_movemask_ps(_mm256_and_ps(inside, in_range)) as u32 & !exact;
+        if m != 0 {
+            let mut tsc = [0.0f32; LANES];
+            let mut ds = [0.0f32; LANES];
+            _mm256_storeu_ps(tsc.as_mut_ptr(), t_scaled);
+            _mm256_storeu_ps(ds.as_mut_ptr(), det);
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let t = tsc[l] / ds[l];
+                if t > 0.0 && t < t_max {
+                    let mut vs = [0.0f32; LANES];
+                    let mut ws = [0.0f32; LANES];
+                    _mm256_storeu_ps(vs.as_mut_ptr(), v);
+                    _mm256_storeu_ps(ws.as_mut_ptr(), w);
+                    let inv = 1.0 / ds[l];
+                    return Some((l, t, vs[l] * inv, ws[l] * inv));
+                }
+            }
+        }
+        return if exact != 0 { exact_lanes::<ANY>(pk, exact, 0, r, t_max, None) } else { None };
+    }
     let t = _mm256_div_ps(t_scaled, det);
     let t_ok = _mm256_and_ps(gt!(t), _mm256_cmp_ps::<_CMP_LT_OQ>(t, tm));
-    let exact = _mm256_movemask_ps(any_zero) as u32;
     let valid = _mm256_movemask_ps(_mm256_and_ps(_mm256_and_ps(inside, in_range), t_ok)) as u32 & !exact;
     let mut ts_ = [0.0f32; LANES];
     _mm256_storeu_ps(ts_.as_mut_ptr(), t);
