@@ -503,7 +503,11 @@ impl<'a> Tracer<'a> {
         let Ok(probe) = crate::probe::probe_frame(scene, pixel) else { return out };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(seed);
-        sampler.set_sample_count(paths.max(1));
+        // Kept samples are the radiance pass's first indices: both passes must see the scene's sample count
+        // (a stratified or low-discrepancy sequence depends on it), else later samples repeat these values.
+        if samples.is_none() {
+            sampler.set_sample_count(paths.max(1));
+        }
         let mut acc = CovarianceAccumulator::new();
         let mut scratch = PathScratch::default();
         let mut stats = RayStats::default();

@@ -611,14 +611,22 @@ fn cropped_scene(file: &str, res: [u32; 2], offset: [u32; 2], size: [u32; 2]) ->
 fn film_samples_are_the_path_tracers_samples() {
     use crate::frequency::buffer::{trace_scene_with_samples, SceneBufferOptions};
     use crate::integrators::{path::Path as PathTracer, NoProgress, SamplingIntegrator};
-    for (file, depth) in [("fig5_6_dof_checkerboard.xml", 3u32), ("fig5_7_moving_checkerboard.xml", 3)] {
-        let scene = cropped_scene(file, [64, 48], [20, 14], [6, 5]);
+    // With `ldsampler` the sequence depends on the sample count: kept samples must use the scene's.
+    for (file, depth, ld) in [("fig5_6_dof_checkerboard.xml", 3u32, false), ("fig5_7_moving_checkerboard.xml", 3, false), ("fig5_6_dof_checkerboard.xml", 3, true)] {
+        let mut scene = cropped_scene(file, [64, 48], [20, 14], [6, 5]);
+        if ld {
+            let seed = scene.sampler.seed();
+            scene.sampler = crate::samplers::Sampler::new(crate::samplers::SamplerKind::LowDiscrepancy, 64);
+            scene.sampler.set_seed(seed);
+        }
         let tracer = TracerOptions { max_depth: depth, ..Default::default() };
         let opts = SceneBufferOptions { paths: 6, seed: 3, threads: 1, tracer };
         let (buf, samples) = trace_scene_with_samples(&scene, &NoOcclusion, &opts, &NoProgress).unwrap();
         assert_eq!(samples.len(), 30);
-        // The plain buffer is the same computation.
-        assert_eq!(crate::frequency::buffer::trace_scene(&scene, &NoOcclusion, &opts, &NoProgress).unwrap().pixels, buf.pixels);
+        // The plain buffer is the same computation (its sampler stratifies over the paths instead).
+        if !ld {
+            assert_eq!(crate::frequency::buffer::trace_scene(&scene, &NoOcclusion, &opts, &NoProgress).unwrap().pixels, buf.pixels);
+        }
         let pt = PathTracer { max_depth: depth, rr_depth: 5, hide_emitters: false };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(scene.sampler.seed().wrapping_add(3));
