@@ -177,7 +177,8 @@ fn rel_mse(a: &Image, r: &Image) -> f64 {
     s / (3 * r.width * r.height) as f64
 }
 
-/// The estimate converges to the path-traced reference (1024 spp) as `min_spp` rises 2 → 8 → 32: each
+/// The estimate converges to the path-traced reference (1024 spp) as `min_spp` rises 2 → 8 → 32 (2
+/// covariance paths, which are kept as each pixel's first radiance samples, so min_spp is the budget): each
 /// step lowers the relative MSE, and 32 reaches less than a third of 2's (measured when written: 0.070,
 /// 0.0098, 0.0039). Confidence: the relative MSE averages 768 × 3 pixel terms, so at a fixed budget its
 /// relative spread is about √(2/768) ≈ 5% for Gaussian pixel errors (estimated, not measured; heavier
@@ -193,7 +194,7 @@ fn estimate_converges_to_the_reference_as_the_budget_grows() {
     let errs: Vec<f64> = [2, 8, 32]
         .iter()
         .map(|&n| {
-            let params = format!(r#"<integer name="covariance_paths" value="8"/><integer name="min_spp" value="{n}"/><integer name="max_spp" value="{}"/>"#, 4 * n);
+            let params = format!(r#"<integer name="covariance_paths" value="2"/><integer name="min_spp" value="{n}"/><integer name="max_spp" value="{}"/>"#, 4 * n);
             let s = covtrace::scene::load_str(&adaptive_xml(xml, &params), Path::new("converge.xml"), &[]).unwrap();
             let img = s.integrator.render(&s, &RenderOptions { seed: 1, ..Default::default() }, &NoProgress).unwrap().image;
             rel_mse(&img, &reference)

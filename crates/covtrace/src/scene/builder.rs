@@ -196,15 +196,22 @@ fn load_integrator(node: &Node) -> Result<Arc<dyn Integrator>> {
     }
     if node.plugin == "covariance_adaptive" {
         let nested: Vec<&Child> = node.children_with_tag("integrator").collect();
-        let (inner, max_depth) = match nested.as_slice() {
-            [] => (load_sampling_integrator(&Node::new("integrator", "path", node.loc.clone()))?, 8),
+        let (inner, max_depth, same_paths) = match nested.as_slice() {
+            [] => (load_sampling_integrator(&Node::new("integrator", "path", node.loc.clone()))?, 8, None),
             [one] => {
-                let depth = if one.node.plugin == "path" { one.node.integer("max_depth", 8)?.clamp(1, 64) as u32 } else { 8 };
-                (load_sampling_integrator(&one.node)?, depth)
+                let (depth, same) = if one.node.plugin == "path" {
+                    let d = one.node.integer("max_depth", -1)?;
+                    // The covariance paths are the nested path tracer's own samples when their depths match.
+                    let same = if (1..=64).contains(&d) { Some((one.node.integer("rr_depth", 5)?.clamp(1, u32::MAX as i64) as u32, one.node.boolean("hide_emitters", false)?)) } else { None };
+                    ((if d < 0 { 8 } else { d }).clamp(1, 64) as u32, same)
+                } else {
+                    (8, None)
+                };
+                (load_sampling_integrator(&one.node)?, depth, same)
             }
             _ => return Err(Error::at(&node.loc, "covariance_adaptive: at most one nested integrator")),
         };
-        return Ok(Arc::new(integrators::covariance_adaptive::load(node, inner, max_depth)?));
+        return Ok(Arc::new(integrators::covariance_adaptive::load(node, inner, max_depth, same_paths)?));
     }
     Ok(Arc::new(Sampling(load_sampling_integrator(node)?)))
 }

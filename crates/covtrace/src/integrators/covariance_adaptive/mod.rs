@@ -35,7 +35,9 @@ use crate::integrators::{Integrator, NoProgress, Progress, RenderOptions, Render
 use crate::scene::props::Node;
 use crate::scene::Scene;
 use gather::FILTER_REACH;
-use sampling::{reconstruct_image, sample_radiance, AdaptiveSettings, PixelPlan};
+use crate::frequency::buffer::trace_scene_with_samples;
+use crate::math::Color;
+use sampling::{reconstruct_image, sample_radiance, AdaptiveSettings, InitialSamples, PixelPlan};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -51,13 +53,17 @@ pub struct CovarianceAdaptive {
     pub max_filter_radius: f64,
     /// Path depth of the covariance paths (the nested integrator's when it is a `path`).
     pub max_depth: u32,
+    /// `(rr_depth, hide_emitters)` of the nested `path` when its `max_depth` is the covariance paths'
+    /// (1–64): each covariance path is then one of its radiance samples (the first `covariance_paths`
+    /// sample indices of its pixel) and is kept, so the covariance pass costs only what it adds.
+    pub same_paths: Option<(u32, bool)>,
 }
 
 /// Names of the AOV channels, in order.
 pub const AOV_NAMES: [&str; 5] = ["spp", "density", "filter.xx", "filter.xy", "filter.yy"];
 
 /// Reads the parameters (the nested integrator comes from the scene builder).
-pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32) -> Result<CovarianceAdaptive> {
+pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, same_paths: Option<(u32, bool)>) -> Result<CovarianceAdaptive> {
     let int = |name: &str, default: i64, lo: i64, hi: i64| -> Result<u32> {
         let v = node.integer(name, default)?;
         if v < lo || v > hi {
@@ -85,7 +91,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32) -> 
         s => Some(GridKind::parse(s).map_err(|e| Error::at(&node.loc, format!("covariance_adaptive: grid: {} (or 'none')", e.msg)))?),
     };
     node.check_all_used(&["covariance_paths", "k", "min_spp", "max_spp", "grid", "grid_resolution", "max_filter_radius"])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths })
 }
 
 impl CovarianceAdaptive {
@@ -96,6 +102,20 @@ impl CovarianceAdaptive {
 
     /// [`Self::covariance_buffer`] and the seconds spent building the occlusion grid and tracing.
     pub fn timed_covariance_buffer(&self, scene: &Scene, opts: &RenderOptions, progress: &dyn Progress) -> Result<(CovarianceBuffer, f64, f64)> {
+        let (buffer, _, g, t) = self.timed_covariance_buffer_and_samples(scene, opts, progress, false)?;
+        Ok((buffer, g, t))
+    }
+
+    /// [`Self::timed_covariance_buffer`] and, with `keep` and [`Self::same_paths`], the covariance paths as
+    /// radiance samples per crop pixel (crop-window positions; non-finite estimates dropped) with the
+    /// number of sample indices they used per pixel.
+    pub fn timed_covariance_buffer_and_samples(
+        &self,
+        scene: &Scene,
+        opts: &RenderOptions,
+        progress: &dyn Progress,
+        keep: bool,
+    ) -> Result<(CovarianceBuffer, Option<InitialSamples>, f64, f64)> {
         let seed = opts.seed;
         let t0 = Instant::now();
         let grid = match self.grid {
@@ -107,11 +127,32 @@ impl CovarianceAdaptive {
             Some(g) => g,
             None => &NoOcclusion,
         };
-        let tracer = TracerOptions { max_depth: self.max_depth, ..TracerOptions::default() };
+        let mut tracer = TracerOptions { max_depth: self.max_depth, ..TracerOptions::default() };
+        let same = self.same_paths.filter(|_| keep);
+        if let Some((rr_depth, hide_emitters)) = same {
+            tracer.rr_depth = rr_depth;
+            tracer.hide_emitters = hide_emitters;
+        }
         let bopts = SceneBufferOptions { paths: self.covariance_paths, seed, threads: opts.threads, tracer };
         let t1 = Instant::now();
-        let buffer = trace_scene(scene, occlusion, &bopts, progress)?;
-        Ok((buffer, grid_seconds, t1.elapsed().as_secs_f64()))
+        if same.is_none() {
+            let buffer = trace_scene(scene, occlusion, &bopts, progress)?;
+            return Ok((buffer, None, grid_seconds, t1.elapsed().as_secs_f64()));
+        }
+        let (buffer, kept) = trace_scene_with_samples(scene, occlusion, &bopts, progress)?;
+        let off = [scene.film.crop_offset[0] as f32, scene.film.crop_offset[1] as f32];
+        let mut rejected = 0u64;
+        let pixels = kept
+            .into_iter()
+            .map(|v| {
+                let n = v.len();
+                let out: Vec<([f32; 2], Color)> = v.into_iter().filter(|s| s.radiance.is_finite()).map(|s| ([s.film[0] - off[0], s.film[1] - off[1]], s.radiance)).collect();
+                rejected += (n - out.len()) as u64;
+                out
+            })
+            .collect();
+        let initial = InitialSamples { indices: self.covariance_paths, pixels, rejected };
+        Ok((buffer, Some(initial), grid_seconds, t1.elapsed().as_secs_f64()))
     }
 
     /// Per-pixel density (eq. 5.6) and filter (eqs. 5.7–5.8) from the covariance buffer.
@@ -159,7 +200,7 @@ impl Integrator for CovarianceAdaptive {
         if opts.spp == Some(0) {
             return Err(Error::new("spp must be at least 1"));
         }
-        let (buffer, grid_seconds, trace_seconds) = self.timed_covariance_buffer(scene, opts, &NoProgress)?;
+        let (buffer, initial, grid_seconds, trace_seconds) = self.timed_covariance_buffer_and_samples(scene, opts, &NoProgress, true)?;
         let settings = AdaptiveSettings {
             min_spp: self.min_spp.min(opts.spp.unwrap_or(u32::MAX)),
             max_spp: opts.spp.unwrap_or(self.max_spp),
@@ -172,7 +213,7 @@ impl Integrator for CovarianceAdaptive {
             let plans = self.plans(scene, &buffer);
             let plan_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let samples = sample_radiance(scene, &*self.inner, &plans, &settings, opts, &sampler, progress, start);
+            let samples = sample_radiance(scene, &*self.inner, &plans, &settings, opts, &sampler, progress, start, initial);
             let sampling_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
             let image = reconstruct_image(&samples, &plans, &settings);

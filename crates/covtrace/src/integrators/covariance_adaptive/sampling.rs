@@ -46,6 +46,17 @@ pub struct RadianceSamples {
     pub moments: Vec<Moments>,
 }
 
+/// Radiance samples taken before the radiance pass (the covariance paths, see
+/// `CovarianceAdaptive::same_paths`): per crop pixel (row-major) its finite samples in crop-window
+/// positions, which used sample indices `0..indices`.
+#[derive(Clone, Debug, Default)]
+pub struct InitialSamples {
+    pub indices: u32,
+    pub pixels: Vec<Vec<([f32; 2], Color)>>,
+    /// Non-finite estimates dropped.
+    pub rejected: u64,
+}
+
 /// Per-pixel running sums for the variance-driven passes.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Moments {
@@ -58,7 +69,8 @@ pub struct Moments {
 }
 
 /// Samples every crop pixel of `scene`'s film according to `plans` with `inner`, within
-/// `opts.time_budget` seconds counted from `start` when set. `sampler` carries the render seed.
+/// `opts.time_budget` seconds counted from `start` when set. `sampler` carries the render seed. Samples in
+/// `initial` count as taken (the pass continues at their pixels' next sample index).
 pub fn sample_radiance(
     scene: &Scene,
     inner: &dyn SamplingIntegrator,
@@ -68,6 +80,7 @@ pub fn sample_radiance(
     sampler: &Sampler,
     progress: &dyn Progress,
     start: Instant,
+    initial: Option<InitialSamples>,
 ) -> RadianceSamples {
     let film = &scene.film;
     let [w, h] = film.crop_size;
@@ -78,6 +91,21 @@ pub fn sample_radiance(
     let mut pixels: Vec<Vec<([f32; 2], Color)>> = vec![Vec::new(); n];
     let mut moments = vec![Moments::default(); n];
     let (mut rays, mut rejected, mut passes) = (0u64, 0u64, 0u32);
+    if let Some(init) = initial {
+        assert_eq!(init.pixels.len(), n);
+        rejected += init.rejected;
+        for (i, samples) in init.pixels.into_iter().enumerate() {
+            let m = &mut moments[i];
+            m.n = init.indices;
+            m.k = samples.len() as u32;
+            for (_, l) in &samples {
+                let v = l.luminance() as f64;
+                m.sum += v;
+                m.sum2 += v * v;
+            }
+            pixels[i] = samples;
+        }
+    }
     let total_target: u64 = target.iter().map(|&c| c as u64).sum();
     progress.start(if opts.time_budget.is_none() { Some(total_target) } else { None });
     let mut done: u64 = 0;
@@ -298,7 +326,7 @@ mod tests {
         let inner = s.integrator.sampling().unwrap();
         let p = plans(|i| 0.3 + (i % 7) as f64, 96);
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0 };
-        let r = sample_radiance(&s, inner, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now());
+        let r = sample_radiance(&s, inner, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now(), None);
         let density: Vec<f64> = p.iter().map(|q| q.density).collect();
         assert_eq!(r.spp, allocate(&density, 12, 1, 5, s.sampler.seed()));
         assert_eq!(r.store.len() as u32, r.spp.iter().sum::<u32>());
@@ -336,7 +364,7 @@ mod tests {
         let p: Vec<PixelPlan> = plans(|_| 2.0, 96).into_iter().zip(&regions).map(|(q, &region)| PixelPlan { region, ..q }).collect();
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0 };
         let opts = RenderOptions { time_budget: Some(1.5), ..RenderOptions::default() };
-        let r = sample_radiance(&s, inner, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now());
+        let r = sample_radiance(&s, inner, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None);
         assert!(r.spp.iter().all(|&n| n >= 2), "the plan is filled first");
         let hit = |x: f32, y: f32| {
             let sr = s.sensor.sample_ray(vec2(x, y), vec2(0.5, 0.5), 0.0);
