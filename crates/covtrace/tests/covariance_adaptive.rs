@@ -178,9 +178,8 @@ fn rel_mse(a: &Image, r: &Image) -> f64 {
 }
 
 /// The estimate converges to the path-traced reference (1024 spp) as `min_spp` rises 2 → 8 → 32 (2
-/// covariance paths, which are kept as each pixel's first radiance samples, so min_spp is the budget): each
-/// step lowers the relative MSE, and 32 reaches less than a third of 2's (measured when written: 0.070,
-/// 0.0098, 0.0039). Confidence: the relative MSE averages 768 × 3 pixel terms, so at a fixed budget its
+/// covariance paths, not kept as radiance samples: min_spp is the budget): each step lowers the relative
+/// MSE, and 32 reaches less than a third of 2's (measured when written: 0.070, 0.0098, 0.0039). Confidence: the relative MSE averages 768 × 3 pixel terms, so at a fixed budget its
 /// relative spread is about √(2/768) ≈ 5% for Gaussian pixel errors (estimated, not measured; heavier
 /// tails widen it); the required factors are met by 7× and 2.5× per step, beyond 3σ even at four times
 /// that spread (chance failure < 0.2%).
@@ -203,4 +202,20 @@ fn estimate_converges_to_the_reference_as_the_budget_grows() {
     println!("relative MSE for min_spp 2, 8, 32: {:?}", errs);
     assert!(errs[1] < errs[0] && errs[2] < errs[1], "{:?}", errs);
     assert!(errs[2] < errs[0] / 3.0, "{:?}", errs);
+}
+
+/// `reuse_covariance_paths` (off by default, biased) keeps the covariance paths as each pixel's first
+/// radiance samples: with 6 paths and a fixed count of 2, every pixel then holds 6 samples, otherwise 2.
+#[test]
+fn covariance_paths_are_radiance_samples_only_when_asked() {
+    let samples = |reuse: &str| {
+        let params = format!(r#"<integer name="covariance_paths" value="6"/><integer name="min_spp" value="2"/><integer name="max_spp" value="2"/>{reuse}"#);
+        let s = covtrace::scene::load_str(&adaptive_xml(CONVERGE, &params), Path::new("converge.xml"), &[]).unwrap();
+        s.integrator.render(&s, &RenderOptions { seed: 1, ..Default::default() }, &NoProgress).unwrap()
+    };
+    let pixels = 32 * 24;
+    let default = samples("");
+    assert_eq!((default.samples, default.spp), (2 * pixels, 2));
+    let reused = samples(r#"<boolean name="reuse_covariance_paths" value="true"/>"#);
+    assert_eq!((reused.samples + reused.rejected, reused.spp), (6 * pixels, 6));
 }

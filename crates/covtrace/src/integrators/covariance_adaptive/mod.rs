@@ -14,7 +14,8 @@
 //! Parameters: `covariance_paths` (10), `k` (the spread of eq. 5.6 per dimension, 2), `min_spp` (1: every
 //! pixel has its own samples), `max_spp` (cap of the predicted count, 100 as the thesis's snooker scene;
 //! `--spp` overrides it; variance-driven passes under `--time` go beyond), `grid` (`cone`, `normal` or `none`; default
-//! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8), and a
+//! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
+//! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased), and a
 //! nested `<integrator>` for the radiance samples (default `path`). AOV channels: `spp` (samples
 //! taken), `density` (predicted by eq. 5.6), `filter.xx`, `filter.xy`, `filter.yy` (the filter's
 //! spectrum covariance, cycles² per pixel², x right, y down).
@@ -55,7 +56,10 @@ pub struct CovarianceAdaptive {
     pub max_depth: u32,
     /// `(rr_depth, hide_emitters)` of the nested `path` when its `max_depth` is the covariance paths'
     /// (1–64): each covariance path is then one of its radiance samples (the first `covariance_paths`
-    /// sample indices of its pixel) and is kept, so the covariance pass costs only what it adds.
+    /// sample indices of its pixel) and is kept, so the covariance pass costs only what it adds. Only with
+    /// `reuse_covariance_paths`: the pixel's sample count is planned from those same paths, so the kept
+    /// samples bias its mean (a pixel whose paths all missed the light keeps its zeros at `min_spp`) and the
+    /// render does not converge as `max_spp` grows. Off by default.
     pub same_paths: Option<(u32, bool)>,
 }
 
@@ -90,7 +94,8 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "none" => None,
         s => Some(GridKind::parse(s).map_err(|e| Error::at(&node.loc, format!("covariance_adaptive: grid: {} (or 'none')", e.msg)))?),
     };
-    node.check_all_used(&["covariance_paths", "k", "min_spp", "max_spp", "grid", "grid_resolution", "max_filter_radius"])?;
+    let same_paths = if node.boolean("reuse_covariance_paths", false)? { same_paths } else { None };
+    node.check_all_used(&["covariance_paths", "k", "min_spp", "max_spp", "grid", "grid_resolution", "max_filter_radius", "reuse_covariance_paths"])?;
     Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths })
 }
 
@@ -142,16 +147,19 @@ impl CovarianceAdaptive {
         let (buffer, kept) = trace_scene_with_samples(scene, occlusion, &bopts, progress)?;
         let off = [scene.film.crop_offset[0] as f32, scene.film.crop_offset[1] as f32];
         let mut rejected = 0u64;
+        let mut used = Vec::with_capacity(kept.len());
         let pixels = kept
             .into_iter()
             .map(|v| {
                 let n = v.len();
+                // A pixel the tracer could not start from used no sample index.
+                used.push(if n == 0 { 0 } else { self.covariance_paths });
                 let out: Vec<([f32; 2], Color)> = v.into_iter().filter(|s| s.radiance.is_finite()).map(|s| ([s.film[0] - off[0], s.film[1] - off[1]], s.radiance)).collect();
                 rejected += (n - out.len()) as u64;
                 out
             })
             .collect();
-        let initial = InitialSamples { indices: self.covariance_paths, pixels, rejected };
+        let initial = InitialSamples { used, pixels, rejected };
         Ok((buffer, Some(initial), grid_seconds, t1.elapsed().as_secs_f64()))
     }
 

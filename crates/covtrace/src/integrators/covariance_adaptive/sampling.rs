@@ -48,10 +48,10 @@ pub struct RadianceSamples {
 
 /// Radiance samples taken before the radiance pass (the covariance paths, see
 /// `CovarianceAdaptive::same_paths`): per crop pixel (row-major) its finite samples in crop-window
-/// positions, which used sample indices `0..indices`.
+/// positions, which used sample indices `0..used[pixel]`.
 #[derive(Clone, Debug, Default)]
 pub struct InitialSamples {
-    pub indices: u32,
+    pub used: Vec<u32>,
     pub pixels: Vec<Vec<([f32; 2], Color)>>,
     /// Non-finite estimates dropped.
     pub rejected: u64,
@@ -96,7 +96,7 @@ pub fn sample_radiance(
         rejected += init.rejected;
         for (i, samples) in init.pixels.into_iter().enumerate() {
             let m = &mut moments[i];
-            m.n = init.indices;
+            m.n = init.used[i];
             m.k = samples.len() as u32;
             for (_, l) in &samples {
                 let v = l.luminance() as f64;
