@@ -740,3 +740,103 @@ fn agreement_table() {
         assert!(e.is_finite(), "{name}: {e}");
     }
 }
+
+// ---------------------------------------------------------------------------------------------------
+// Environment map (issue 5: "environment maps from the local frequency content of the map around the
+// sampled direction"). The snooker sky's situation, written by the test as a float EXR: a sun disc of
+// radius 8 grid samples with a smooth (logistic, 1.5 samples) edge, 1000× the sky, on a smooth sky,
+// 512×257 lat-long, centred on a tile centre of the envmap's spectrum table. The camera looks at the sun's
+// centre, where the log-radiance is nearly flat (the estimate the tracer used before, its Hessian by central
+// differences, sees a quarter of the content there: whitened error 237%).
+// The probe samples θ, φ (the light field of a direct view is constant in x, y, t: exactly 0 there) one grid
+// sample per step over ±32 samples (64 points), so its window (half/4 = 8 samples) and band (½ cycle per
+// sample) are the table's (TILE/2 = 8 samples, the texel band) in angle: camera x along e_φ (a sample spans
+// 2π sin θ/w), camera y along −e_θ (π/(h − 1)).
+// Both choices matter, and are what the table's spectrum means: at half-sample steps (band 1 cycle per
+// sample) the probe sees the bilinear interpolation's replicas, which the table excludes by definition (as
+// the bitmap's): 33.3 / 27.9 measured against 11.9 / 9.26; with a window of 12 or 16 samples the probe sees
+// more of the disc's edge (14.8, 15.6 on Σ_θθ). A disc with a linear edge (kinks: a 1/Ω² spectrum) measured
+// +25% at the table's band and window, +130% at half-sample steps.
+// ---------------------------------------------------------------------------------------------------
+
+const SUN_MAP: (usize, usize, f64, f64) = (512, 257, 120.0, 88.0);
+
+/// Writes the sun-and-sky map into a fresh temp dir; returns (dir, sun direction).
+fn write_sun_map(tag: &str) -> (PathBuf, [f64; 3]) {
+    let (w, h, cx, cy) = SUN_MAP;
+    let dir = std::env::temp_dir().join(format!("covtrace-probe-sun-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut data = Vec::with_capacity(w * h * 3);
+    for y in 0..h {
+        for x in 0..w {
+            let r = ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt();
+            let sky = 0.5 + 0.3 * (PI * y as f64 / (h - 1) as f64).cos();
+            let v = (sky + 1000.0 / (1.0 + ((r - 8.0) / 1.5).exp())) as f32;
+            data.extend_from_slice(&[v, v, v]);
+        }
+    }
+    let img = covtrace::film::Image { width: w as u32, height: h as u32, channels: vec!["R".into(), "G".into(), "B".into()], data, srgb: false };
+    covtrace::film::write_image(&dir.join("sun.exr"), &img).unwrap();
+    let d = covtrace::emitters::envmap::EnvMap::uv_to_direction(covtrace::math::vec2(((cx + 0.5) / w as f64) as f32, (cy / (h - 1) as f64) as f32));
+    (dir, [d.x as f64, d.y as f64, d.z as f64])
+}
+
+fn sun_scene(dir: &std::path::Path, origin: [f64; 3], target: [f64; 3], fov: f64, shapes: &str) -> covtrace::scene::Scene {
+    let xml = format!(
+        r#"<scene version="3.0.0">
+    <integrator type="path"><integer name="max_depth" value="4"/></integrator>
+    <sensor type="perspective">
+        <float name="fov" value="{fov}"/>
+        <transform name="to_world"><lookat origin="{}, {}, {}" target="{}, {}, {}" up="0, 1, 0"/></transform>
+        <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
+        <film type="hdrfilm"><integer name="width" value="65"/><integer name="height" value="65"/></film>
+    </sensor>
+    {shapes}
+    <emitter type="envmap"><string name="filename" value="sun.exr"/></emitter>
+</scene>"#,
+        origin[0], origin[1], origin[2], target[0], target[1], target[2]
+    );
+    covtrace::scene::load_str(&xml, &dir.join("sun.xml"), &[]).expect("scene loads")
+}
+
+/// Tolerance of the environment case: the probe's tangent plane against the lat-long grid (rows curve across
+/// the window), its window of the same size and centre as the table's (the tile's is in grid samples, 1.7%
+/// against a band-limited measurement in `emitters::tests_spectra`), the bilinear replicas aliased into the
+/// band by sampling at one grid step: 10%, as the other cases. Measured 6.3% (Σ_θθ 12.62 measured, 11.90
+/// traced; Σ_φφ 9.87, 9.26). Deterministic (the estimate is an envmap lookup per ray: noise exactly 0).
+const ENV_TOL: f64 = 0.10;
+
+#[test]
+fn envmap_sun_prediction_matches_the_probe() {
+    let (w, h, _, cy) = SUN_MAP;
+    let (dir, sun) = write_sun_map("direct");
+    let scene = sun_scene(&dir, [0.0; 3], sun, 20.0, "");
+    let theta = PI * cy / (h - 1) as f64;
+    let half = [1.0, 1.0, 32.0 * 2.0 * PI * theta.sin() / w as f64, 32.0 * PI / (h - 1) as f64, 0.5];
+    let opts = ProbeOptions { pixel: [32, 32], grid: [1, 1, 64, 64, 1], half_extent: Some(half), spp: 1, seed: 0, paths: 16, occlusion: None };
+    let r = probe(&scene, &opts).expect("probe");
+    let p = r.predicted.expect("the sun is seen");
+    print("sun (direct view) measured", &r.measurement.cov);
+    print("sun (direct view) predicted", &p);
+    let e = whitened_error(&r.grid, &r.measurement.cov, &p);
+    // What the tracer used before: −∇² ln L/(4π²) by central differences of 6e-3 rad on the camera axes.
+    let f = &r.frame;
+    let ln = |a: f64, b: f64| {
+        let d = [f.z[0] + a * f.x[0] + b * f.y[0], f.z[1] + a * f.x[1] + b * f.y[1], f.z[2] + a * f.x[2] + b * f.y[2]];
+        let d = covtrace::math::Vec3 { x: d[0] as f32, y: d[1] as f32, z: d[2] as f32 }.normalize();
+        (scene.eval_environment(d).luminance() as f64).ln()
+    };
+    let s = 6e-3;
+    let l0 = ln(0.0, 0.0);
+    let mut old = linalg::zero::<5>();
+    old[U][U] = (-(ln(s, 0.0) - 2.0 * l0 + ln(-s, 0.0)) / (s * s)).max(0.0) / (4.0 * PI * PI);
+    old[V][V] = (-(ln(0.0, s) - 2.0 * l0 + ln(0.0, -s)) / (s * s)).max(0.0) / (4.0 * PI * PI);
+    let e_old = whitened_error(&r.grid, &r.measurement.cov, &old);
+    println!("sun direct view: whitened error {e:.4} (log-Hessian {:.2e} {:.2e}: {e_old:.2}); near Nyquist {:.4}", old[U][U], old[V][V], r.measurement.near_nyquist);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(r.measurement.cov[U][U] > 0.0 && r.measurement.cov[V][V] > 0.0);
+    assert!(r.measurement.near_nyquist < 0.02, "{}", r.measurement.near_nyquist);
+    assert!(e < ENV_TOL, "{e}");
+    assert!(e_old > 5.0 * ENV_TOL, "{e_old}");
+}
+
