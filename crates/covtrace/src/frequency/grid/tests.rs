@@ -142,8 +142,86 @@ fn moving_occluder_is_found_where_it_is_at_the_query_time() {
 /// find the rim.
 #[test]
 fn segments_leaving_an_area_light_do_not_see_its_own_rim() {
+    rim_case([0.0; 3]);
+}
+
+/// A unit box standing on a floor (32 voxels along the floor's 6 units, h ≈ 0.19; the floor lies 0.006
+/// above the bottom of its voxel layer): 100 segments leave the floor 0.3–0.5 beside the box's −x face at
+/// slopes 0.02–0.05, cross the box in the floor's voxel layer (below 0.09 at both faces) and end 0.05–0.13
+/// above the floor beyond it. The floor voxels along them are planar and hold the start, so they are
+/// skipped; the voxels where the box meets the floor hold both, are not planar, and must report the box,
+/// within a voxel diagonal of where the segment is inside it; the same for the reversed segments (ending
+/// on the floor). Controls: without the box (the floor is edge-on to these segments: only the skip keeps
+/// it silent) and with a coplanar square lying on the floor where the box stood, no occluder.
+#[test]
+fn box_standing_on_a_floor_occludes_segments_leaving_the_floor() {
     use crate::samplers::hash::{mix64, to_unit};
-    let light_xf = Transform::translate([0.3, 1.5, -0.2])
+    let segs: Vec<(Vec3d, Vec3d)> = (0..100u64)
+        .map(|i| {
+            let r = |k: u64| to_unit((mix64(i * 8 + k) >> 16) as u32) as f64;
+            let (a, slope, z) = (0.3 + 0.2 * r(0), 0.02 + 0.03 * r(1), 0.7 * r(2) - 0.35);
+            let o = [-0.5 - a, 0.0, z];
+            (o, [1.5, (2.0 + a) * slope, z])
+        })
+        .collect();
+    for kind in [GridKind::Normal, GridKind::Cone] {
+        let bx = shape(cube(vec3(0.0, 0.5, 0.0), 0.5), fixed(Transform::IDENTITY));
+        let grid = build(vec![bx, floor(0.0, 3.0)], (0.0, 0.0), kind, 32);
+        let geom = grid.geom();
+        let diag = geom.h * 3f64.sqrt();
+        assert!(geom.origin[1] < 0.0 && layer_top(&geom, 1, 0.0) > 0.15, "{geom:?}");
+        let bare = build(vec![floor(0.0, 3.0)], (0.0, 0.0), kind, 32);
+        let rug = build(vec![floor(0.0, 3.0), floor(0.0, 0.4)], (0.0, 0.0), kind, 32);
+        let (mut found, mut inside, mut quiet) = (0, 0, 0);
+        for &(p, q) in &segs {
+            for (a, b) in [(p, q), (q, p)] {
+                let (o, d, l) = seg(a, b);
+                let faces = [(-0.5 - o[0]) / d[0], (0.5 - o[0]) / d[0]];
+                let (s0, s1) = (faces[0].min(faces[1]), faces[0].max(faces[1]));
+                if let Some(w) = grid.occlusion(o, d, l, 0.0) {
+                    found += 1;
+                    inside += (w.t_min >= s0 - diag && w.t_max <= s1 + diag) as usize;
+                }
+                quiet += (bare.occlusion(o, d, l, 0.0).is_none() && rug.occlusion(o, d, l, 0.0).is_none()) as usize;
+            }
+        }
+        println!("{kind:?}: box reported {found} / 200 ({inside} within it); floor and coplanar square silent {quiet} / 200");
+        assert_eq!(found, 200, "{kind:?}: the box standing on the floor is missed");
+        assert_eq!(inside, 200, "{kind:?}: the box is reported outside its extent");
+        assert_eq!(quiet, 200, "{kind:?}: the floor or a square lying on it occludes segments leaving it");
+    }
+}
+
+/// The same scene moved by 1e4 along each axis: the f32 spacing of the coordinates (9.8e-4) is 1.6% of a
+/// voxel (h = 0.0625), the plane tolerance stays below h/8 (the former `1e-6·max|coord|` term alone was
+/// 0.01 = h/6) and the skip still works, with the rim found in the light's plane.
+#[test]
+fn segments_leaving_an_area_light_do_not_see_its_own_rim_far_from_the_origin() {
+    rim_case([1e4; 3]);
+}
+
+/// The plane tolerance: a small fraction of the voxel near the origin, the f32 round-off far from it, and
+/// no planar-voxel skip when that round-off is not small against the voxel (coordinates 1e4, f32 spacing
+/// 2^-10, against voxels of 0.01: the former `1e-3·h + 1e-6·max|coord|` was 1.001·h there).
+#[test]
+fn plane_tolerance_stays_a_small_fraction_of_the_voxel() {
+    use super::voxels::plane_tolerance;
+    let t = plane_tolerance(0.01, 2.0).unwrap();
+    assert!(t > 1e-5 && t < 1.1e-5, "{t}");
+    // The far rim case: 4 f32 spacings at 1e4 (2^-10 each) plus 1e-3·h, below h/8.
+    let t = plane_tolerance(0.0625, 1e4).unwrap();
+    assert!((t - (4.0 * 2f64.powi(-10) + 6.25e-5)).abs() < 1e-12, "{t}");
+    assert!(t <= 0.0625 / 8.0);
+    assert_eq!(plane_tolerance(0.01, 1e4), None);
+    assert_eq!(plane_tolerance(0.01, 1e6), None);
+    assert_eq!(plane_tolerance(0.01, f64::INFINITY), None);
+}
+
+fn rim_case(off: [f64; 3]) {
+    use crate::samplers::hash::{mix64, to_unit};
+    let shift = Transform::translate(off);
+    let light_xf = shift
+        .compose(&Transform::translate([0.3, 1.5, -0.2]))
         .compose(&Transform::rotate([0.0, 0.0, 1.0], 30.0).unwrap())
         .compose(&Transform::rotate([0.0, 1.0, 0.0], 20.0).unwrap())
         .compose(&Transform::rotate([1.0, 0.0, 0.0], 90.0).unwrap())
@@ -154,8 +232,11 @@ fn segments_leaving_an_area_light_do_not_see_its_own_rim() {
     };
     for kind in [GridKind::Normal, GridKind::Cone] {
         let light = shape(ShapeKind::Rectangle, fixed(light_xf));
-        let grid = build(vec![light, floor(0.0, 2.0)], (0.0, 0.0), kind, 64);
+        let mut fl = floor(0.0, 2.0);
+        fl.to_world = fixed(shift.compose(&fl.to_world.eval(0.0)));
+        let grid = build(vec![light, fl], (0.0, 0.0), kind, 64);
         let h = grid.geom().h;
+        assert!((grid.geom().origin[0] - off[0]).abs() < 3.0, "{:?}", grid.geom());
         // Within 0.8 voxel of an edge, in the light's units (half-size 1 ↔ 0.25 scene units).
         let band = 0.8 * h / 0.25;
         let (mut occluded, mut first) = (0, None);
@@ -170,7 +251,7 @@ fn segments_leaving_an_area_light_do_not_see_its_own_rim() {
                 _ => (b, -a),
             };
             let o = on_light(u, v);
-            let (o, d, l) = seg(o, [2.0 * r(2) - 1.0, 0.0, 2.0 * r(3) - 1.0]);
+            let (o, d, l) = seg(o, [off[0] + 2.0 * r(2) - 1.0, off[1], off[2] + 2.0 * r(3) - 1.0]);
             if let Some(w) = grid.occlusion(o, d, l, 0.0) {
                 occluded += 1;
                 first.get_or_insert(w);

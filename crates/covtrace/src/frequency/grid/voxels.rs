@@ -11,7 +11,7 @@
 //! 1. the set of occupied (layer, voxel) keys;
 //! 2. per voxel the second moment of normals `Σ n nᵀ`, the count, and the sample closest to the centre;
 //! 3. whether the voxel's samples lie on one plane (the tangent plane of the sample closest to the centre:
-//!    all within [`VoxelGrid::plane_tol`] of it, all face normals parallel to its normal), and (cone grid) the
+//!    all within [`plane_tolerance`] of it, all face normals parallel to its normal), and (cone grid) the
 //!    least aligned normal to the voxel's axis.
 use super::dda::{Dda, GridGeom};
 use super::sampling::{basis, SurfaceSampler};
@@ -29,10 +29,23 @@ const CHUNK: u64 = 1 << 14;
 const FIXED: f64 = (1u64 << 30) as f64;
 /// A voxel is planar when its samples' face normals are parallel to within `acos(1 − PLANE_COS)` (0.08°).
 const PLANE_COS: f32 = 1e-6;
-/// Plane tolerance: this fraction of the voxel size, plus [`PLANE_TOL_SCALE`] of the scene's extent from
-/// the origin (the f32 rounding of sampled and traced points).
+/// Plane tolerance: this fraction of the voxel size, plus [`PLANE_TOL_ULPS`] f32 spacings at the largest
+/// coordinate of the grid (the rounding of the f32 sample points and of the traced end points).
 const PLANE_TOL_H: f64 = 1e-3;
-const PLANE_TOL_SCALE: f64 = 1e-6;
+const PLANE_TOL_ULPS: f64 = 4.0;
+/// The planar-voxel skip is disabled when the tolerance would exceed this fraction of the voxel size (a
+/// grid far from the origin whose f32 round-off is not small against its voxels).
+const PLANE_TOL_MAX_H: f64 = 1.0 / 8.0;
+
+/// The distance within which a point counts as on a voxel's plane, for voxels of size `h` whose
+/// coordinates reach `scale` in magnitude; `None` when that round-off is too large against `h` for the
+/// planar-voxel skip to be sound.
+pub(super) fn plane_tolerance(h: f64, scale: f64) -> Option<f64> {
+    let x = scale.abs() as f32;
+    let ulp = (f32::from_bits(x.to_bits() + 1) - x) as f64;
+    let tol = PLANE_TOL_H * h + PLANE_TOL_ULPS * ulp;
+    (tol.is_finite() && tol <= PLANE_TOL_MAX_H * h).then_some(tol)
+}
 
 /// What a grid stores per voxel and how it decides occlusion.
 pub(super) trait VoxelModel: Copy + Send + Sync + std::fmt::Debug {
@@ -109,7 +122,8 @@ pub(super) struct VoxelGrid<R> {
     /// Per record, the unit normal of the plane holding all its samples (through `R::closest`), or zero
     /// when they are not on one plane.
     planes: Vec<[f32; 3]>,
-    /// Distance within which a point counts as on a voxel's plane (scene units).
+    /// Distance within which a point counts as on a voxel's plane (scene units; 0 when the skip is disabled,
+    /// see [`plane_tolerance`]).
     pub plane_tol: f64,
     shutter: (f64, f64),
     bins: u32,
@@ -207,7 +221,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
         drop(moments);
         // Pass 3: flatness against the reference plane; aperture of the cone around each voxel's axis.
         let scale = geom.origin.iter().chain(&geom.max_corner()).fold(0.0f64, |m, x| m.max(x.abs()));
-        let plane_tol = PLANE_TOL_H * geom.h + PLANE_TOL_SCALE * scale;
+        let plane_tol = plane_tolerance(geom.h, scale);
         let axes: Vec<Vec3d> = if R::NEEDS_APERTURE { records.iter().map(|r| r.axis()).collect() } else { Vec::new() };
         let min_cos: Vec<AtomicU32> =
             (0..if R::NEEDS_APERTURE { n } else { 0 }).map(|_| AtomicU32::new(1.0f32.to_bits())).collect();
@@ -240,7 +254,8 @@ impl<R: VoxelModel> VoxelGrid<R> {
             .map(|r| {
                 let dev = f32::from_bits(off_plane[r].load(Ordering::Relaxed)) as f64;
                 let fc = f32::from_bits(face_cos[r].load(Ordering::Relaxed));
-                if dev <= plane_tol && fc >= 1.0 - PLANE_COS { refs[r].1.map(|x| x as f32) } else { [0.0; 3] }
+                let planar = plane_tol.is_some_and(|t| dev <= t) && fc >= 1.0 - PLANE_COS;
+                if planar { refs[r].1.map(|x| x as f32) } else { [0.0; 3] }
             })
             .collect();
         let layers = sampler.layers as usize;
@@ -248,6 +263,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
         for (r, &k) in keys.iter().enumerate() {
             maps[(k >> 40) as usize].set(unlin(&geom, k & ((1 << 40) - 1)), r as u32);
         }
+        let plane_tol = plane_tol.unwrap_or(0.0);
         let grid = VoxelGrid { geom, maps, records, planes, plane_tol, shutter, bins: sampler.bins(), threshold };
         let stats = GridStats {
             dims: geom.dims,
