@@ -71,16 +71,20 @@ pub fn primary_regions(scene: &Scene) -> Vec<u32> {
     isolate_boundaries(w, &label(w, h, |i, j| continuous(&hits[i], &hits[j])))
 }
 
-/// Pixels with a 4-neighbour in another region are crossed by the boundary (an occlusion edge inside
+/// Pixels with an 8-neighbour in another region may be crossed by the boundary (an occlusion edge inside
 /// the pixel: unbounded frequency), so each becomes a region of its own (label `w·h + index`): its value
-/// is the mean of its own samples, and its mixed samples stay out of its neighbours' gathers.
+/// is the mean of its own samples, and its mixed samples stay out of its neighbours' gathers. Diagonal
+/// neighbours count: a silhouette's corner can enter a pixel whose four edge neighbours all lie on its
+/// side, and that pixel's mixed samples would otherwise feed its neighbours' gathers (and variance).
 pub fn isolate_boundaries(w: u32, labels: &[u32]) -> Vec<u32> {
     let n = labels.len();
     let w = w as usize;
+    let h = if w == 0 { 0 } else { n / w };
     (0..n)
         .map(|i| {
-            let (x, l) = (i % w, labels[i]);
-            let differs = (x > 0 && labels[i - 1] != l) || (x + 1 < w && labels[i + 1] != l) || (i >= w && labels[i - w] != l) || (i + w < n && labels[i + w] != l);
+            let (x, y, l) = (i % w, i / w, labels[i]);
+            let (xs, ys) = (x.saturating_sub(1)..(x + 2).min(w), y.saturating_sub(1)..(y + 2).min(h));
+            let differs = ys.into_iter().any(|yy| xs.clone().any(|xx| labels[yy * w + xx] != l));
             if differs {
                 (n + i) as u32
             } else {
@@ -140,6 +144,19 @@ mod tests {
         };
         let l = label(5, 3, |i, j| kind(i) == kind(j));
         assert_eq!(l, vec![0, 0, 2, 3, 3, 0, 0, 2, 8, 8, 0, 0, 2, 8, 8]);
+    }
+
+    #[test]
+    fn a_pixel_touching_another_region_only_at_a_corner_is_isolated() {
+        // 4×3: region 1 is the bottom-right pixel alone; pixel (2, 1) meets it only diagonally.
+        let labels: Vec<u32> = (0..12).map(|i| (i == 11) as u32).collect();
+        let l = isolate_boundaries(4, &labels);
+        for i in [6, 7, 10, 11] {
+            assert_eq!(l[i], 12 + i as u32, "pixel {i} touches the other region");
+        }
+        for i in [0, 1, 2, 3, 4, 5, 8, 9] {
+            assert_eq!(l[i], 0, "pixel {i} does not");
+        }
     }
 
     #[test]

@@ -302,11 +302,15 @@ mod tests {
     use crate::integrators::NoProgress;
 
     fn scene(extra: &str) -> Scene {
+        scene_with_seed(extra, 0)
+    }
+
+    fn scene_with_seed(extra: &str, seed: u32) -> Scene {
         let xml = format!(
             r#"<scene version="3.0.0">
                 <integrator type="path"/>
                 <sensor type="perspective"><float name="fov" value="40"/>
-                    <sampler type="independent"><integer name="sample_count" value="4"/></sampler>
+                    <sampler type="independent"><integer name="sample_count" value="4"/><integer name="seed" value="{seed}"/></sampler>
                     <film type="hdrfilm"><integer name="width" value="12"/><integer name="height" value="8"/></film>
                 </sensor>
                 {extra}
@@ -350,13 +354,23 @@ mod tests {
 
     #[test]
     fn a_time_budget_first_fills_the_plan_then_adds_samples_where_the_variance_is() {
+        // Several seeds: the background must keep its plan whatever the noise pattern. Seed 4 failed before
+        // pixels touching another region diagonally were isolated: the background pixel holding the plane's
+        // corner drew plane samples and its variance fed its neighbours' gathers.
+        for seed in 0..6 {
+            time_budget_case(seed);
+        }
+    }
+
+    fn time_budget_case(seed: u32) {
         // Left: a finely checkered diffuse plane facing the camera (variance within each pixel); right:
         // the constant background (none).
-        let s = scene(
+        let s = scene_with_seed(
             r#"<emitter type="constant"><rgb name="radiance" value="0.5"/></emitter>
                <shape type="rectangle"><transform name="to_world"><rotate y="1" angle="180"/><scale value="0.6"/><translate x="-0.7" z="3"/></transform>
                    <bsdf type="diffuse"><texture type="checkerboard" name="reflectance">
                        <transform name="to_uv"><scale value="37"/></transform></texture></bsdf></shape>"#,
+            seed,
         );
         let inner = s.integrator.sampling().unwrap();
         // The integrator's regions: the gather (and so the variance of the estimate) stays on each side.
@@ -386,7 +400,7 @@ mod tests {
         let (m_on, m_off) = (on.0 as f64 / on.1 as f64, off.0 as f64 / off.1 as f64);
         // The constant background's estimate has zero variance: it keeps its planned 2; the plane gets the
         // rest.
-        assert!(m_off < 2.5 && m_on > 4.0, "mean spp on the noisy plane {m_on}, on the background {m_off}");
+        assert!(m_off < 2.5 && m_on > 4.0, "seed {seed}: mean spp on the noisy plane {m_on}, on the background {m_off}");
     }
 
     #[test]
