@@ -403,6 +403,47 @@ mod tests {
         assert!(m_off < 2.5 && m_on > 4.0, "seed {seed}: mean spp on the noisy plane {m_on}, on the background {m_off}");
     }
 
+    // Known failure (issue 6, measured 14:00 UTC): pixels 1-2 columns from the wire, which never see it,
+    // get 10^4-10^5 spp. Their estimate gathers the wire pixels' samples at a small weight, so its variance
+    // w^2 n_wire var_wire / W^2 is real, but it grows as the wire columns get samples and only the wire
+    // columns' samples cause it; allocating in proportion to each pixel's own estimate's variance feeds the
+    // wrong pixels. Fix direction: attribute each estimate's variance to the pixels whose samples cause it.
+    #[test]
+    #[ignore = "known: variance-driven passes feed quiet pixels that gather a noisy neighbour (issue 6)"]
+    fn a_wire_between_pixel_centres_does_not_pour_samples_into_its_quiet_neighbours() {
+        // A thin vertical wire at x = 0 between the centres of columns 5 and 6 (no central ray hits it: one
+        // region). Columns 5 and 6 hold wire samples; the others never do (zero variance), yet their
+        // unchecked filters (fewer than CONSISTENCY_MIN_SAMPLES own samples) gather the wire's.
+        let s = scene(
+            r#"<emitter type="constant"><rgb name="radiance" value="0.5"/></emitter>
+               <shape type="rectangle"><transform name="to_world"><rotate y="1" angle="180"/><scale x="0.015" y="0.6"/><translate z="3"/></transform>
+                   <bsdf type="diffuse"/></shape>"#,
+        );
+        let inner = s.integrator.sampling().unwrap();
+        let regions = super::super::regions::primary_regions(&s);
+        assert!(regions.iter().all(|&r| r == 0), "no central ray hits the wire: {regions:?}");
+        let p = plans(|_| 2.0, 96);
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0 };
+        let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
+        let r = sample_radiance(&s, inner, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None);
+        let cap = super::super::gather::CONSISTENCY_MIN_SAMPLES as u32;
+        let (mut wire, mut wire_px) = (0u64, 0u64);
+        for y in 0..8usize {
+            for x in 0..12usize {
+                let n = r.spp[y * 12 + x];
+                if x == 5 || x == 6 {
+                    wire += n as u64;
+                    wire_px += 1;
+                } else {
+                    // Once checked (CONSISTENCY_MIN_SAMPLES own samples, all equal) the filter is rejected
+                    // and the pixel's estimate has no variance.
+                    assert!(n <= cap, "pixel ({x}, {y}) without wire samples got {n} spp: {:?}", r.spp);
+                }
+            }
+        }
+        assert!(wire as f64 / wire_px as f64 > 2.0 * cap as f64, "the wire's columns get the budget: {:?}", r.spp);
+    }
+
     #[test]
     fn a_pixel_whose_few_samples_agree_borrows_its_neighbours_variance() {
         // 4×3, one region but the last column: sample variance 1 (moments of ±1 samples), pixel 5 has
