@@ -310,15 +310,7 @@ pub(crate) mod tests {
             let size = 256u32;
             let c = size as f64 / 2.0;
             let bmp = grey_bitmap(size, size, |x, y| (-((x - c).powi(2) + (y - c).powi(2)) / (2.0 * sigma * sigma)).exp(), UvTransform::IDENTITY);
-            let n = 20000;
-            let (mut tot, mut sec) = (0.0, 0.0);
-            for k in 0..n {
-                let f = -0.5 + (k as f64 + 0.5) / n as f64;
-                let g = (-2.0 * PI * PI * sigma * sigma * f * f).exp() * tent_response(f);
-                tot += g;
-                sec += g * f * f;
-            }
-            let expect = sec / tot * (size as f64).powi(2);
+            let expect = blob_variance(sigma) * (size as f64).powi(2);
             for off in [0.0, 1.0, 2.0, 3.0] {
                 // Along u the point is `off` σ from the centre; along v at the centre.
                 let (x, y) = (c + off * sigma, c);
