@@ -78,6 +78,9 @@ pub const AGGREGATE_MIN_STD: f64 = 1.0;
 /// within this many standard deviations of their difference (3: a consistent filter is narrowed with
 /// probability ≈ 0.3% for Gaussian noise).
 pub const CONSISTENCY_Z: f64 = 3.0;
+/// A filter is narrowed when the squared bias estimated over its 3×3 neighbourhood exceeds this many
+/// standard deviations of the estimate (2: a consistent filter is narrowed with probability ≈ 2–5 %).
+pub const BIAS_Z: f64 = 2.0;
 /// Own samples a pixel needs before its filter is checked (below, the sample variance is too unreliable
 /// for the test: with 2 samples it is below a tenth of the true one 8% of the time).
 pub const CONSISTENCY_MIN_SAMPLES: f64 = 8.0;
@@ -120,21 +123,42 @@ pub fn reconstruct_with_variance(
     regions: Option<&[u32]>,
     sample_variance: Option<&[f64]>,
 ) -> Vec<(Color, f64)> {
+    reconstruct_with_levels(store, filters, max_radius, regions, sample_variance).0
+}
+
+/// [`reconstruct_with_variance`] and each pixel's accepted level of the consistency check (0: the
+/// analysis's filter; each step halves its deviation; [`OWN_LEVEL`]: the pixel's own mean).
+pub fn reconstruct_with_levels(
+    store: &SampleStore,
+    filters: &[GaussianFilter],
+    max_radius: f64,
+    regions: Option<&[u32]>,
+    sample_variance: Option<&[f64]>,
+) -> (Vec<(Color, f64)>, Vec<u8>) {
     let (w, h) = (store.width as i64, store.height as i64);
     let n = (w * h) as usize;
     assert_eq!(filters.len(), n);
-    let levels: Vec<u8> = match sample_variance {
-        Some(sv) => (0..n).into_par_iter().map(|i| consistency_level(store, filters, max_radius, regions, sv, i)).collect(),
-        None => vec![0; n],
+    let (levels, gathered0) = match sample_variance {
+        Some(sv) => consistency_levels(store, filters, max_radius, regions, sv),
+        None => (vec![0; n], vec![None; n]),
     };
-    let levels = &levels;
-    (0..h)
+    // Pixels whose level is not 0, summed over the rectangle [0, x) × [0, y) (index y·(w+1) + x): a pixel
+    // at level 0 whose window holds only level-0 pixels gathers exactly what its level-0 check gathered.
+    let wl = w as usize + 1;
+    let mut above = vec![0u32; wl * (h as usize + 1)];
+    for y in 0..h as usize {
+        for x in 0..w as usize {
+            above[(y + 1) * wl + x + 1] = above[y * wl + x + 1] + above[(y + 1) * wl + x] - above[y * wl + x] + (levels[y * w as usize + x] != 0) as u32;
+        }
+    }
+    let (lv, above, gathered0) = (&levels, &above, &gathered0);
+    let out = (0..h)
         .into_par_iter()
         .flat_map_iter(|y| {
             (0..w).map(move |x| {
                 let i = (y * w + x) as usize;
                 let c = [x as f64 + 0.5, y as f64 + 0.5];
-                let lp = levels[i];
+                let lp = lv[i];
                 let own = store.offsets[i + 1] - store.offsets[i];
                 if lp == OWN_LEVEL && own > 0 {
                     return own_mean(store, sample_variance, i);
@@ -142,22 +166,30 @@ pub fn reconstruct_with_variance(
                 let region = regions.map(|rg| (rg, rg[i]));
                 let f = narrowed(&filters[i], lp.min(OWN_LEVEL - 1));
                 let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
-                if let Some(v) = gather(store, c, r, i, region, sample_variance, &Kernel::of(&f), Some((levels, lp))) {
-                    return v;
+                if let (0, Some(g)) = (lp, gathered0[i]) {
+                    let (x0, x1) = (((c[0] - r).floor() as i64).max(0) as usize, ((c[0] + r).floor() as i64).min(w - 1) as usize + 1);
+                    let (y0, y1) = (((c[1] - r).floor() as i64).max(0) as usize, ((c[1] + r).floor() as i64).min(h - 1) as usize + 1);
+                    if above[y1 * wl + x1] + above[y0 * wl + x0] == above[y0 * wl + x1] + above[y1 * wl + x0] {
+                        return g;
+                    }
+                }
+                if let Some((v, var, _)) = gather(store, c, r, i, region, sample_variance, &Kernel::of(&f), Some((lv, lp))) {
+                    return (v, var);
                 }
                 let mut r2 = r;
                 while r2 < 4.0 * max_radius.max(1.0) {
                     r2 *= 2.0;
                     let s2 = (r2 / FILTER_REACH).powi(2);
                     let iso = Kernel { quad: [[0.5 / s2, 0.0], [0.0, 0.5 / s2]], min_var: s2 };
-                    if let Some(v) = gather(store, c, r2, i, None, sample_variance, &iso, None) {
-                        return v;
+                    if let Some((v, var, _)) = gather(store, c, r2, i, None, sample_variance, &iso, None) {
+                        return (v, var);
                     }
                 }
                 (Color::BLACK, 0.0)
             })
         })
-        .collect()
+        .collect();
+    (out, levels)
 }
 
 /// `f` with its spectrum × 4^level (its deviation halved `level` times).
@@ -174,31 +206,138 @@ fn own_mean(store: &SampleStore, sample_variance: Option<&[f64]>, i: usize) -> (
     (mean, sample_variance.map_or(0.0, |sv| sv[i] / own))
 }
 
-/// The first level (0: the analysis's filter) whose gathered value agrees with pixel `i`'s own samples
-/// (see [`reconstruct_with_variance`]); [`OWN_LEVEL`] when none does; 0 below
-/// [`CONSISTENCY_MIN_SAMPLES`] own samples. The gathered value's variance enters the test at most as
-/// the own mean's: a neighbour holding a rare huge sample (a sun glint) has a huge sample variance that
-/// would otherwise make any gathered value "consistent" and spread the glint over its neighbours.
-fn consistency_level(store: &SampleStore, filters: &[GaussianFilter], max_radius: f64, regions: Option<&[u32]>, sv: &[f64], i: usize) -> u8 {
-    let own = (store.offsets[i + 1] - store.offsets[i]) as f64;
-    if own < CONSISTENCY_MIN_SAMPLES {
-        return 0;
-    }
+/// The value pixel `i` gathers at `level` against its own samples' mean `m`: `(d², Var(d), Var(g))` with
+/// `d = g − m`, `Var(d) = Var(g) + (1 − 2α) Var(m)` (α: the own samples' share of the weights, so that `g`
+/// holds `α m`), at least `(1 − α)² Var(m)`. `E[d] = E[g] − E[m]` is the gathered value's bias (the own
+/// mean is unbiased), so `d² − Var(d)` estimates its square. In `Var(d)` the gathered value's variance
+/// counts at most as the own mean's: a neighbour holding a rare huge sample (a sun glint) has a huge
+/// sample variance that would otherwise make any gathered value "consistent" and spread the glint over
+/// its neighbours. Also the gathered value and its variance. `None` when the filter reaches no sample.
+fn deviation(
+    store: &SampleStore,
+    filters: &[GaussianFilter],
+    max_radius: f64,
+    regions: Option<&[u32]>,
+    sv: &[f64],
+    i: usize,
+    level: u8,
+) -> Option<([f64; 3], (Color, f64))> {
     let w = store.width as usize;
     let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
     let (mean, own_var) = own_mean(store, Some(sv), i);
     let m = mean.luminance() as f64;
     let region = regions.map(|rg| (rg, rg[i]));
-    for level in 0..LEVELS {
-        let f = narrowed(&filters[i], level);
-        let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
-        if let Some((c, var)) = gather(store, c, r, i, region, Some(sv), &Kernel::of(&f), None) {
-            if ((c.luminance() as f64) - m).abs() <= CONSISTENCY_Z * (own_var + var.min(own_var)).sqrt() + 1e-6 * m.abs() {
-                return level;
+    let f = narrowed(&filters[i], level);
+    let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
+    let (g, var, alpha) = gather(store, c, r, i, region, Some(sv), &Kernel::of(&f), None)?;
+    let mut d = (g.luminance() as f64) - m;
+    if d.abs() <= 1e-6 * m.abs() {
+        d = 0.0;
+    }
+    let vd = (var.min(own_var) + (1.0 - 2.0 * alpha) * own_var).max((1.0 - alpha) * (1.0 - alpha) * own_var);
+    Some(([d * d, vd, var], (g, var)))
+}
+
+/// Per pixel, the first level (0: the analysis's filter, each level halves its deviation) whose bias is
+/// not shown to cost more than narrowing it would (see [`reconstruct_with_variance`]); [`OWN_LEVEL`]
+/// (the pixel's own mean) when none; 0 below [`CONSISTENCY_MIN_SAMPLES`] own samples. A level is refused
+/// when its own deviation exceeds [`CONSISTENCY_Z`] standard deviations (an edge inside the filter), or
+/// when its squared bias, estimated as the mean of `d² − Var(d)` (see [`deviation`]) over the pixel's `k`
+/// checked 3×3 neighbours in its region, exceeds both the variance the next level would add and
+/// [`BIAS_Z`] standard deviations of that estimate (`√(2/k)` mean `Var(d)` for a consistent filter). A
+/// filter too wide for a smooth signal (a texture or a shading gradient the analysis under-estimates)
+/// biases a neighbourhood by about the same amount, at deviations each pixel alone finds within 3σ:
+/// accepting those keeps biases of up to 9× the own mean's variance, i.e. the gather adds error
+/// (`a_filter_too_wide_for_a_smooth_texture_does_not_add_error`); the mean over nine pixels shows a bias
+/// of about one σ.
+fn consistency_levels(
+    store: &SampleStore,
+    filters: &[GaussianFilter],
+    max_radius: f64,
+    regions: Option<&[u32]>,
+    sv: &[f64],
+) -> (Vec<u8>, Vec<Option<(Color, f64)>>) {
+    let (w, h) = (store.width as usize, store.height as usize);
+    let n = w * h;
+    let checked = |i: usize| (store.offsets[i + 1] - store.offsets[i]) as f64 >= CONSISTENCY_MIN_SAMPLES;
+    let same = |i: usize, j: usize| regions.map_or(true, |rg| rg[i] == rg[j]);
+    let window = |i: usize| {
+        let (x, y) = (i % w, i / w);
+        (y.saturating_sub(1)..(y + 2).min(h)).flat_map(move |yy| (x.saturating_sub(1)..(x + 2).min(w)).map(move |xx| yy * w + xx))
+    };
+    // Per pixel and level: (d², Var(d), Var(g)), computed where a pending decision needs it (NaN
+    // elsewhere and where nothing is gathered). Level l + 1 is needed only by pixels that refused level
+    // l or whose bias at level l exceeds its noise (they compare it with the variance at l + 1), and by
+    // their neighbours (the pooled bias): most pixels settle at level 0 from level 0 alone.
+    let mut dev = vec![[[f64::NAN; 3]; LEVELS as usize]; n];
+    let mut gathered0: Vec<Option<(Color, f64)>> = vec![None; n];
+    let mut levels: Vec<u8> = (0..n).map(|i| if checked(i) { OWN_LEVEL } else { 0 }).collect();
+    // 0: decided; 1: open (testing the current level); 2: level l - 1 passed its tests if its bias is
+    // below the variance that narrowing adds (needs the variance at l).
+    let mut state: Vec<u8> = (0..n).map(|i| checked(i) as u8).collect();
+    let pooled = |dev: &[[[f64; 3]; LEVELS as usize]], i: usize, l: usize| {
+        let (mut bias2, mut vsum, mut k) = (0.0f64, 0.0f64, 0.0f64);
+        for j in window(i) {
+            let [d2j, vdj, _] = dev[j][l];
+            if same(i, j) && d2j.is_finite() && vdj.is_finite() {
+                bias2 += d2j - vdj;
+                vsum += vdj;
+                k += 1.0;
             }
         }
+        (bias2 / k, BIAS_Z * (2.0 / k).sqrt() * vsum / k)
+    };
+    for level in 0..LEVELS as usize {
+        let need: Vec<bool> = (0..n).map(|j| checked(j) && window(j).any(|i| state[i] != 0 && same(i, j))).collect();
+        let fresh: Vec<Option<([f64; 3], (Color, f64))>> = (0..n)
+            .into_par_iter()
+            .map(|j| if need[j] { deviation(store, filters, max_radius, regions, sv, j, level as u8) } else { None })
+            .collect();
+        for (j, v) in fresh.into_iter().enumerate() {
+            if let Some((d, g)) = v {
+                dev[j][level] = d;
+                if level == 0 {
+                    gathered0[j] = Some(g);
+                }
+            }
+        }
+        let decide: Vec<(u8, u8)> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let own_var = || own_mean(store, Some(sv), i).1;
+                let mut st = state[i];
+                if st == 2 {
+                    // Level - 1 passed unless its bias exceeds the variance this level adds.
+                    let (bias2, _) = pooled(&dev, i, level - 1);
+                    let next_var = if dev[i][level][2].is_finite() { dev[i][level][2] } else { own_var() };
+                    if bias2 <= next_var - dev[i][level - 1][2] {
+                        return (0, (level - 1) as u8);
+                    }
+                    st = 1;
+                }
+                if st != 1 {
+                    return (st, levels[i]);
+                }
+                let [d2, vd, var] = dev[i][level];
+                if !(d2 == 0.0 || d2 <= CONSISTENCY_Z * CONSISTENCY_Z * vd) {
+                    return (1, OWN_LEVEL);
+                }
+                let (bias2, noise) = pooled(&dev, i, level);
+                if bias2 <= noise {
+                    return (0, level as u8);
+                }
+                if level + 1 == LEVELS as usize {
+                    return (0, if bias2 <= own_var() - var { level as u8 } else { OWN_LEVEL });
+                }
+                (2, OWN_LEVEL)
+            })
+            .collect();
+        for (i, (st, l)) in decide.into_iter().enumerate() {
+            state[i] = st;
+            levels[i] = l;
+        }
     }
-    OWN_LEVEL
+    (levels, gathered0)
 }
 
 /// A Gaussian weight `exp(−dᵀ·quad·d)` and its narrowest primal variance (pixels²).
@@ -227,11 +366,11 @@ fn gather(
     sample_variance: Option<&[f64]>,
     kernel: &Kernel,
     levels: Option<(&[u8], u8)>,
-) -> Option<(Color, f64)> {
+) -> Option<(Color, f64, f64)> {
     let (w, h) = (store.width as i64, store.height as i64);
     let (x0, x1) = (((c[0] - r).floor() as i64).max(0), ((c[0] + r).floor() as i64).min(w - 1));
     let (y0, y1) = (((c[1] - r).floor() as i64).max(0), ((c[1] + r).floor() as i64).min(h - 1));
-    let (mut sum, mut wsum, mut var) = ([0.0f64; 3], 0.0f64, 0.0f64);
+    let (mut sum, mut wsum, mut var, mut wown) = ([0.0f64; 3], 0.0f64, 0.0f64, 0.0f64);
     let q = kernel.quad;
     let r2 = r * r;
     for py in y0..=y1 {
@@ -262,6 +401,7 @@ fn gather(
                 }
                 None => (1.0, kernel.min_var),
             };
+            let w0 = wsum;
             let weight = |d: [f64; 2]| (-scale * (d[0] * (q[0][0] * d[0] + q[0][1] * d[1]) + d[1] * (q[1][0] * d[0] + q[1][1] * d[1]))).exp();
             let mut w2 = 0.0;
             if min_var >= AGGREGATE_MIN_STD * AGGREGATE_MIN_STD {
@@ -294,11 +434,14 @@ fn gather(
             if let Some(sv) = sample_variance {
                 var += w2 * sv[i];
             }
+            if i == own {
+                wown = wsum - w0;
+            }
         }
     }
     if wsum > 1e-300 {
         let s = 1.0 / wsum;
-        Some((crate::math::color::rgb((sum[0] * s) as f32, (sum[1] * s) as f32, (sum[2] * s) as f32), var * s * s))
+        Some((crate::math::color::rgb((sum[0] * s) as f32, (sum[1] * s) as f32, (sum[2] * s) as f32), var * s * s, wown * s))
     } else {
         None
     }
@@ -435,5 +578,62 @@ mod tests {
         // The edge stays: the bright column next to it is not pulled towards the dark side (its own
         // mean's sd is 1/√(16·64) ≈ 0.03 over the column) nor the dark one towards the bright side.
         assert!(col(15) > 0.88 && col(16) < 0.13, "columns 15, 16: {} {}", col(15), col(16));
+    }
+
+    /// Mean squared error over columns `x0..x1` of the gathered image and of each pixel's own mean (the
+    /// box filter of the same samples) against `truth(x)` (the pixel integral).
+    fn errors_against(st: &SampleStore, out: &[(Color, f64)], x0: u32, x1: u32, truth: impl Fn(u32) -> f64) -> (f64, f64) {
+        let (mut g, mut b, mut k) = (0.0, 0.0, 0.0);
+        for y in 0..st.height {
+            for x in x0..x1 {
+                let i = (y * st.width + x) as usize;
+                let t = truth(x);
+                let own = st.sum[i][0] / (st.offsets[i + 1] - st.offsets[i]) as f64;
+                g += (out[i].0.r as f64 - t).powi(2);
+                b += (own - t).powi(2);
+                k += 1.0;
+            }
+        }
+        (g / k, b / k)
+    }
+
+    #[test]
+    fn a_filter_too_wide_for_a_smooth_texture_does_not_add_error() {
+        // A sine texture along x (period 12 px, amplitude 0.4) that the analysis missed: isotropic filters
+        // of σ = 2.5 px blur it to 0.42 of its amplitude, a bias of up to 0.23, while each pixel's own mean
+        // (16 samples of ±0.4 noise) has σ = 0.1: each pixel alone finds its filter within 3σ (2.3σ at the
+        // crests) and keeps it, so the gather's error would be 2.4× the box filter's (0.025 vs 0.010, measured). The
+        // pooled test over 3×3 neighbours refuses it and the narrower filters that remain remove error.
+        // With no texture the same filters must keep their variance reduction.
+        let (w, h) = (48u32, 48u32);
+        let period = 12.0f64;
+        for amplitude in [0.4f64, 0.0] {
+            let seed = std::cell::Cell::new(17u64);
+            let st = store_of(w, h, |_, _| 16, |x, _| {
+                let mut s = seed.get();
+                let sign = if lcg(&mut s) < 0.5 { -1.0 } else { 1.0 };
+                seed.set(s);
+                (0.5 + amplitude * (2.0 * std::f64::consts::PI * x as f64 / period).sin()) as f32 + 0.4 * sign
+            });
+            let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 2.5 * 2.5);
+            let f = GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0);
+            let out = reconstruct_with_variance(&st, &vec![f; (w * h) as usize], 8.0, None, Some(&variances(&st)));
+            // The pixel integral of the texture over [x, x + 1).
+            let truth = |x: u32| {
+                let a = 2.0 * std::f64::consts::PI / period;
+                0.5 + amplitude * ((a * x as f64).cos() - (a * (x + 1) as f64).cos()) / a
+            };
+            // Columns 8..40: away from the image's left and right borders (one-sided filters there).
+            let (gathered, boxed) = errors_against(&st, &out, 8, 40, truth);
+            println!("amplitude {amplitude}: gathered MSE {gathered:.5}, box MSE {boxed:.5}");
+            // 1536 pixels: the box MSE's relative spread is ≈ √(2/1536) ≈ 4 %, so the factors below
+            // (0.6, 0.25) are far beyond chance. Measured: before the pooled test 0.025 (2.4× the box's);
+            // after it 0.0057 (0.55×) and, without texture, 0.0012 (0.12×).
+            if amplitude > 0.0 {
+                assert!(gathered < 0.6 * boxed, "the gather adds error: {gathered} vs box {boxed}");
+            } else {
+                assert!(gathered < 0.25 * boxed, "the filters lost their variance reduction: {gathered} vs box {boxed}");
+            }
+        }
     }
 }

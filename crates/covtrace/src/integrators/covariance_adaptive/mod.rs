@@ -15,10 +15,11 @@
 //! pixel has its own samples), `max_spp` (cap of the predicted count, 100 as the thesis's snooker scene;
 //! `--spp` overrides it; variance-driven passes under `--time` go beyond), `grid` (`cone`, `normal` or `none`; default
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
-//! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased), and a
-//! nested `<integrator>` for the radiance samples (default `path`). AOV channels: `spp` (samples
-//! taken), `density` (predicted by eq. 5.6), `filter.xx`, `filter.xy`, `filter.yy` (the filter's
-//! spectrum covariance, cycles² per pixel², x right, y down).
+//! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
+//! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), and a nested `<integrator>` for the radiance
+//! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
+//! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
+//! y down).
 pub mod allocation;
 pub mod gather;
 pub mod pictures;
@@ -38,7 +39,7 @@ use crate::scene::Scene;
 use gather::FILTER_REACH;
 use crate::frequency::buffer::trace_scene_with_samples;
 use crate::math::Color;
-use sampling::{reconstruct_image, sample_radiance, AdaptiveSettings, InitialSamples, PixelPlan};
+use sampling::{reconstruct_image_and_levels, sample_radiance, AdaptiveSettings, InitialSamples, PixelPlan};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -61,10 +62,17 @@ pub struct CovarianceAdaptive {
     /// samples bias its mean (a pixel whose paths all missed the light keeps its zeros at `min_spp`) and the
     /// render does not converge as `max_spp` grows. Off by default.
     pub same_paths: Option<(u32, bool)>,
+    /// Also write [`DIAGNOSTIC_AOV_NAMES`] (a diagnostic for error analysis, `bench/equal_time/decompose.py`).
+    pub diagnostic_aovs: bool,
 }
 
 /// Names of the AOV channels, in order.
 pub const AOV_NAMES: [&str; 5] = ["spp", "density", "filter.xx", "filter.xy", "filter.yy"];
+/// With `diagnostic_aovs`, after [`AOV_NAMES`]: `box.R/G/B`, the same samples reconstructed with the box
+/// filter of their own pixel (the mean of the pixel's samples: what the gather adds or removes is the
+/// difference), and `level`, the level the consistency check accepted (0: the analysis's filter, 1–2:
+/// narrowed, 3: the pixel's own mean; see `gather::reconstruct_with_variance`).
+pub const DIAGNOSTIC_AOV_NAMES: [&str; 4] = ["box.R", "box.G", "box.B", "level"];
 
 /// Reads the parameters (the nested integrator comes from the scene builder).
 pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, same_paths: Option<(u32, bool)>) -> Result<CovarianceAdaptive> {
@@ -95,8 +103,19 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         s => Some(GridKind::parse(s).map_err(|e| Error::at(&node.loc, format!("covariance_adaptive: grid: {} (or 'none')", e.msg)))?),
     };
     let same_paths = if node.boolean("reuse_covariance_paths", false)? { same_paths } else { None };
-    node.check_all_used(&["covariance_paths", "k", "min_spp", "max_spp", "grid", "grid_resolution", "max_filter_radius", "reuse_covariance_paths"])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths })
+    let diagnostic_aovs = node.boolean("diagnostic_aovs", false)?;
+    node.check_all_used(&[
+        "covariance_paths",
+        "k",
+        "min_spp",
+        "max_spp",
+        "grid",
+        "grid_resolution",
+        "max_filter_radius",
+        "reuse_covariance_paths",
+        "diagnostic_aovs",
+    ])?;
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs })
 }
 
 impl CovarianceAdaptive {
@@ -216,7 +235,7 @@ impl Integrator for CovarianceAdaptive {
         };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(scene.sampler.seed().wrapping_add(opts.seed));
-        let (plans, plan_seconds, samples, image, sampling_seconds, reconstruction_seconds) = crate::render::with_threads(opts.threads, || {
+        let (plans, plan_seconds, samples, (image, levels), sampling_seconds, reconstruction_seconds) = crate::render::with_threads(opts.threads, || {
             let t = Instant::now();
             let plans = self.plans(scene, &buffer);
             let plan_seconds = t.elapsed().as_secs_f64();
@@ -224,18 +243,27 @@ impl Integrator for CovarianceAdaptive {
             let samples = sample_radiance(scene, &*self.inner, &plans, &settings, opts, &sampler, progress, start, initial);
             let sampling_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let image = reconstruct_image(&samples, &plans, &settings);
+            let image = reconstruct_image_and_levels(&samples, &plans, &settings);
             (plans, plan_seconds, samples, image, sampling_seconds, t.elapsed().as_secs_f64())
         })?;
-        let film = scene.film.fresh(AOV_NAMES.iter().map(|s| s.to_string()).collect());
+        let diagnostic: &[&str] = if self.diagnostic_aovs { &DIAGNOSTIC_AOV_NAMES } else { &[] };
+        let film = scene.film.fresh(AOV_NAMES.iter().chain(diagnostic).map(|s| s.to_string()).collect());
         let rgba: Vec<[f32; 4]> = image.iter().map(|c| [c.r, c.g, c.b, 1.0]).collect();
-        let extra = vec![
+        let mut extra = vec![
             samples.spp.iter().map(|&n| n as f32).collect(),
             plans.iter().map(|p| p.density as f32).collect(),
             plans.iter().map(|p| p.filter.spectrum[0][0] as f32).collect(),
             plans.iter().map(|p| p.filter.spectrum[0][1] as f32).collect(),
             plans.iter().map(|p| p.filter.spectrum[1][1] as f32).collect(),
         ];
+        if self.diagnostic_aovs {
+            let st = &samples.store;
+            let own = |i: usize, c: usize| (st.sum[i][c] / (st.offsets[i + 1] - st.offsets[i]).max(1) as f64) as f32;
+            for c in 0..3 {
+                extra.push((0..levels.len()).map(|i| own(i, c)).collect());
+            }
+            extra.push(levels.iter().map(|&l| l as f32).collect());
+        }
         let total: u64 = samples.spp.iter().map(|&n| n as u64).sum();
         let pixels = samples.spp.len().max(1) as u64;
         Ok(RenderResult {

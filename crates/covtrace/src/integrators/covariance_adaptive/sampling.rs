@@ -4,7 +4,7 @@
 //! high, §5.1.3): passes first fill the predicted counts, then add samples where the estimated variance
 //! of the pixel mean is highest, until the budget ends.
 use super::allocation::allocate;
-use super::gather::{reconstruct_with_variance, SampleStore};
+use super::gather::{reconstruct_with_levels, reconstruct_with_variance, SampleStore};
 use crate::frequency::image_space::GaussianFilter;
 use crate::integrators::{Progress, RayStats, RenderOptions, SamplingIntegrator};
 use crate::math::{vec2, Color};
@@ -232,10 +232,16 @@ pub fn sample_radiance(
 /// The reconstructed crop-window image (eq. 5.8), with each filter checked against its pixel's samples
 /// (see [`reconstruct_with_variance`]).
 pub fn reconstruct_image(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings) -> Vec<Color> {
+    reconstruct_image_and_levels(samples, plans, settings).0
+}
+
+/// [`reconstruct_image`] and each pixel's accepted consistency level (see `gather::reconstruct_with_levels`).
+pub fn reconstruct_image_and_levels(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings) -> (Vec<Color>, Vec<u8>) {
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let var = sample_variances(&samples.moments, samples.store.width, &regions);
-    reconstruct_with_variance(&samples.store, &filters, settings.max_filter_radius, Some(&regions), Some(&var)).into_iter().map(|(c, _)| c).collect()
+    let (out, levels) = reconstruct_with_levels(&samples.store, &filters, settings.max_filter_radius, Some(&regions), Some(&var));
+    (out.into_iter().map(|(c, _)| c).collect(), levels)
 }
 
 /// Variance of one sample's luminance per pixel (pixels with fewer than two finite samples: the mean

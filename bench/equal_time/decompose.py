@@ -1,0 +1,265 @@
+#!/usr/bin/env python3
+"""Bias / variance decomposition of covariance_adaptive's error, per pixel and per image region (issue 6).
+
+For each scene (half resolution, as run.py): N renders of `covariance_adaptive --time B` (or `--spp`; seeds 1..N, with
+the integrator's `diagnostic_aovs`: the same samples also reconstructed with the box filter of their own
+pixel) and N renders of `path --spp S` with S the adaptive renders' mean spp (the same sample count,
+uniformly spread). Against the cached reference r (run.py's cache; its per-pixel noise is subtracted):
+
+    bias²    = (mean over seeds − r)² − var/N − var(r)      (unbiased per pixel)
+    variance = spread across seeds (ddof 1)
+    expected relMSE of one render = mean over pixels and RGB of (bias² + variance) / (r² + 0.01)
+
+for the gather ("adaptive"), the box filter of the same samples ("box") and path at the same spp ("path").
+Regions come from the primary hits (covtrace's `aov` integrator, shape_index at --mask-spp renders of 1 spp
+each, so motion and lens are sampled): helicopter rotor (any sample on the rotor), body (all on body or
+skids), background (all on the out-of-focus wall), shadow (all on the floor, reference below 0.9 of the
+floor without the toy), floor (lit), other (mixed pixels); snooker balls, cloth, glint (the brightest
+0.1 % of the reference), other. Region numbers are shares of the image's relMSE (sum over the region's
+pixels / all pixels), so the regions of one method add up to its total.
+
+Writes <out>/decompose.json and per scene PNG maps (<scene>_<method>_bias.png / _var.png, log scale, and
+<scene>_regions.png). Use the venv python (/work/wt/harness/.venv/bin/python).
+"""
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import run  # noqa: E402  (the equal-time harness: scene variants, reference cache, metrics, PNG helpers)
+
+REGIONS = {
+    "helicopter": ["rotor", "body", "background", "shadow", "floor", "other"],
+    "snooker": ["balls", "cloth", "glint", "other"],
+}
+
+
+def variant(src, kind, tmp, params):
+    """The scene's adaptive (with diagnostic AOVs and `params`), path or mask variant in tmp."""
+    if kind == "mask":
+        d = run.write_variant(src, "aov", tmp)
+        with open(d) as f:
+            s = f.read().replace(run.AOVS, "sid:shape_index")
+        dst = os.path.join(tmp, "mask_" + os.path.basename(src))
+        with open(dst, "w") as f:
+            f.write(s)
+        return dst
+    d = run.write_variant(src, kind, tmp)
+    if kind == "adaptive":
+        tree = ET.parse(d)
+        integ = run.own_integrator(tree.getroot())
+        ET.SubElement(integ, "boolean", {"name": "diagnostic_aovs", "value": "true"})
+        for k, v in params.items():
+            ET.SubElement(integ, param_tag(v), {"name": k, "value": v})
+        tree.write(d, encoding="utf-8", xml_declaration=True)
+    return d
+
+
+def param_tag(v):
+    if v in ("true", "false"):
+        return "boolean"
+    if v.lstrip("-").isdigit():
+        return "integer"
+    try:
+        float(v)
+        return "float"
+    except ValueError:
+        return "string"
+
+
+def without_shapes(src, tmp, drop):
+    """The path variant with the shapes at indices `drop` (file order) removed."""
+    d = run.write_variant(src, "path", tmp)
+    tree = ET.parse(d)
+    root = tree.getroot()
+    shapes = [e for e in root if e.tag == "shape"]
+    for i in drop:
+        root.remove(shapes[i])
+    dst = os.path.join(tmp, "noshape_" + os.path.basename(src))
+    tree.write(dst, encoding="utf-8", xml_declaration=True)
+    return dst
+
+
+def shape_list(src):
+    root = ET.parse(src).getroot()
+    out = []
+    for e in root:
+        if e.tag == "shape":
+            ref = e.find("ref")
+            out.append((e.get("type"), ref.get("id") if ref is not None else None))
+    return out
+
+
+def masks(name, src, ct, tmp, ref, k, log):
+    """Region label per pixel (index into REGIONS[name])."""
+    scene = variant(src, "mask", tmp, {})
+    sids = []
+    for s in range(k):
+        exr = os.path.join(tmp, "mask.exr")
+        ct.render(scene, exr, seed=50000 + s, spp=1)
+        sids.append(np.rint(run.read_exr(exr)["sid"][..., 0]).astype(int))
+    sids = np.stack(sids)  # K x H x W
+    names = REGIONS[name]
+    lum = run.luminance(ref)
+    lab = np.full(lum.shape, names.index("other"), dtype=int)
+    shapes = shape_list(src)
+    if name == "helicopter":
+        # File order: body, skids, rotor, floor, wall, light.
+        body, skids, rotor, floor, wall = 0, 1, 2, 3, 4
+        on_floor = (sids == floor).all(axis=0)
+        log("  floor without the toy (64 spp) for the shadow mask")
+        exr = os.path.join(tmp, "nototy.exr")
+        ct.render(without_shapes(src, tmp, [body, skids, rotor]), exr, seed=7, spp=64)
+        free = run.luminance(run.read_exr(exr)["rgb"])
+        # 5x5 box smoothing of the unoccluded floor (smooth illumination; removes its noise).
+        pad = np.pad(free, 2, mode="edge")
+        free = sum(pad[dy:dy + free.shape[0], dx:dx + free.shape[1]] for dy in range(5) for dx in range(5)) / 25
+        lab[on_floor] = names.index("floor")
+        lab[on_floor & (lum < 0.9 * free)] = names.index("shadow")
+        lab[np.isin(sids, [body, skids]).all(axis=0)] = names.index("body")
+        lab[(sids == wall).all(axis=0)] = names.index("background")
+        lab[(sids == rotor).any(axis=0)] = names.index("rotor")
+    elif name == "snooker":
+        spheres = [i for i, s in enumerate(shapes) if s[0] == "sphere"]
+        lab[np.isin(sids, spheres).all(axis=0)] = names.index("balls")
+        lab[(sids == 0).all(axis=0)] = names.index("cloth")  # the cloth slab is the first shape
+        thr = np.quantile(lum, 0.999)
+        lab[lum >= thr] = names.index("glint")
+    return lab
+
+
+def reference_with_noise(cfg, src, ct, width, height, tmp, log):
+    ref = run.reference(cfg, src, ct, width, height, int(cfg["ref_spp"]), 512, tmp, log)
+    d = os.path.join(run.REPO, ref["cache"])
+    chunks = np.stack([run.read_exr(os.path.join(d, "chunk_%03d.exr" % i))["rgb"] for i in range(ref["chunks"])])
+    return ref["image"], chunks.var(axis=0, ddof=1) / ref["chunks"]
+
+
+def decompose(imgs, r, r_var):
+    """Per-pixel (bias², variance) maps over RGB, relative (÷ (r² + 0.01)), averaged over RGB."""
+    a = np.stack(imgs)
+    n = a.shape[0]
+    m = a.mean(axis=0)
+    v = a.var(axis=0, ddof=1)
+    d = r * r + run.REL_EPS
+    bias2 = ((m - r) ** 2 - v / n - r_var) / d
+    return bias2.mean(axis=2), (v / d).mean(axis=2), float(m.mean() / r.mean())
+
+
+def table(bias2, var, lab, names):
+    n = lab.size
+    out = {"total": {"bias2": float(bias2.sum() / n), "variance": float(var.sum() / n)}}
+    out["total"]["rel_mse"] = out["total"]["bias2"] + out["total"]["variance"]
+    for k, name in enumerate(names):
+        sel = lab == k
+        b, v = float(bias2[sel].sum() / n), float(var[sel].sum() / n)
+        out[name] = {"pixels": int(sel.sum()), "bias2": b, "variance": v, "rel_mse": b + v}
+    return out
+
+
+def log_png(path, x, vmin=1e-5, vmax=1e-1):
+    run.colormap_png(path, np.maximum(x, vmin), "magma", vmin, vmax, log=True)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenes", default="helicopter,snooker")
+    ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--budget-factor", type=float, default=1.0, help="× the scene's run.py budget (8 s at half res)")
+    ap.add_argument("--spp", type=int, default=None, help="adaptive renders with --spp N instead of --time (deterministic "
+                    "samples: two binaries reconstruct the same samples; give min_spp with --set)")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--mask-spp", type=int, default=16)
+    ap.add_argument("--set", action="append", default=[], help="NAME=VALUE integrator parameter of the adaptive variant")
+    ap.add_argument("--binary", default=None, help="covtrace binary (default: a copy of $CARGO_TARGET_DIR/release/covtrace)")
+    ap.add_argument("--label", default="current")
+    ap.add_argument("--no-path", action="store_true")
+    ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
+    args = ap.parse_args()
+    params = dict(s.split("=", 1) for s in args.set)
+    os.makedirs(args.out, exist_ok=True)
+    log = lambda s: print(s, flush=True)
+    with tempfile.TemporaryDirectory(prefix="covtrace-decompose-") as tmp:
+        binary = args.binary
+        if binary is None:
+            built = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(run.REPO, "target")), "release", "covtrace")
+            binary = os.path.join(tmp, "covtrace")
+            shutil.copy2(built, binary)
+        commit = subprocess.run(["git", "-C", run.REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+        result_path = os.path.join(args.out, "decompose.json")
+        results = json.load(open(result_path)) if os.path.isfile(result_path) else {}
+        entry = {"commit": commit, "params": params, "seeds": args.seeds, "budget_factor": args.budget_factor, "spp": args.spp,
+                 "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
+        for name in args.scenes.split(","):
+            cfg = [c for c in run.SCENES if c["name"] == name][0]
+            src = os.path.join(run.SCENE_DIR, cfg["file"])
+            w0, h0 = run.default_size(src)
+            width, height = int(round(w0 * 0.5)), int(round(h0 * 0.5))
+            ct = run.Covtrace(binary, args.threads, dict(cfg["defines"], width=str(width), height=str(height)))
+            log("%s %dx%d" % (name, width, height))
+            r, r_var = reference_with_noise(cfg, src, ct, width, height, tmp, log)
+            lab = masks(name, src, ct, tmp, r, args.mask_spp, log)
+            names = REGIONS[name]
+            ad_scene = variant(src, "adaptive", tmp, params)
+            gathered, boxed, spp, levels, secs, phases = [], [], [], [], [], []
+            for s in range(1, args.seeds + 1):
+                exr = os.path.join(tmp, "ad.exr")
+                if args.spp:
+                    st = ct.render(ad_scene, exr, seed=s, spp=args.spp)
+                else:
+                    st = ct.render(ad_scene, exr, seed=s, seconds=cfg["budget"] * args.budget_factor)
+                e = run.read_exr(exr)
+                gathered.append(e["rgb"])
+                boxed.append(np.concatenate([e["box.R"], e["box.G"], e["box.B"]], axis=2))
+                spp.append(e["spp"][..., 0])
+                levels.append(e["level"][..., 0])
+                secs.append(st["wall_seconds"])
+                phases.append(st["phases"])
+                log("  adaptive seed %d: %.1f s, mean spp %.1f, reconstruction %.2f s" % (s, st["wall_seconds"], spp[-1].mean(), st["phases"]["reconstruction"]))
+            mean_spp = float(np.mean([x.mean() for x in spp]))
+            sc = {"width": width, "height": height, "mean_spp": mean_spp, "seconds": float(np.mean(secs)),
+                  "reconstruction_seconds": float(np.mean([p["reconstruction"] for p in phases])),
+                  "covariance_seconds": float(np.mean([p["covariance"] for p in phases])),
+                  "level_fractions": [float(np.mean([(l == k).mean() for l in levels])) for k in range(4)],
+                  "mean_spp_per_region": {n: float(np.mean([x[lab == k].mean() for x in spp])) if (lab == k).any() else 0.0
+                                          for k, n in enumerate(names)}}
+            methods = {"adaptive": gathered, "box": boxed}
+            if not args.no_path:
+                path_scene = run.write_variant(src, "path", tmp)
+                pimgs = []
+                for s in range(1, args.seeds + 1):
+                    exr = os.path.join(tmp, "path.exr")
+                    ct.render(path_scene, exr, seed=100 + s, spp=max(1, int(round(mean_spp))))
+                    pimgs.append(run.read_exr(exr)["rgb"])
+                methods["path"] = pimgs
+                sc["path_spp"] = max(1, int(round(mean_spp)))
+            prefix = os.path.join(args.out, "%s_%s" % (args.label, name))
+            for mname, imgs in methods.items():
+                b, v, mr = decompose(imgs, r, r_var)
+                sc[mname] = dict(table(b, v, lab, names), mean_ratio=mr)
+                log_png(prefix + "_%s_bias.png" % mname, b)
+                log_png(prefix + "_%s_var.png" % mname, v)
+            pal = np.array([[230, 60, 40], [240, 200, 40], [60, 120, 230], [40, 40, 40], [140, 200, 120], [200, 200, 200]], np.uint8)
+            run.save_png(prefix + "_regions.png", pal[lab % len(pal)])
+            entry["scenes"][name] = sc
+            for mname in methods:
+                t = sc[mname]
+                log("  %-8s relMSE %.3g = bias² %.3g + variance %.3g | " % (mname, t["total"]["rel_mse"], t["total"]["bias2"], t["total"]["variance"])
+                    + ", ".join("%s %.2g/%.2g" % (n, t[n]["bias2"], t[n]["variance"]) for n in names))
+        results[args.label] = entry
+        with open(result_path, "w") as f:
+            json.dump(results, f, indent=1)
+        log("wrote " + result_path)
+
+
+if __name__ == "__main__":
+    main()
