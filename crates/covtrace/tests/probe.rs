@@ -713,43 +713,51 @@ fn moving_plane_prediction_matches_the_probe() {
     assert!((p_xt / m - 1.0).abs() < AGREEMENT_TOL, "{p_xt} vs {m}");
 }
 
-/// The soft shadow traced with the normal occlusion grid (64 voxels along the scene's longest axis) and
-/// without occlusion, against the exact field measured within the band of the 16-point grid (bins |k| < 8,
-/// `probe::measure::band_limited`): the full-band measurement is not grid-converged on this penumbra (11–19%
-/// between grids, `probe_case_soft_shadow`); within the band the grids agree to 1.8–3.2%. Returns the
-/// whitened errors (grid, no occlusion) and the spatial size predicted/exact.
-fn soft_shadow_errors() -> (f64, f64, f64) {
-    use covtrace::frequency::grid::GridKind;
+/// The soft shadow traced with an occlusion grid (`kind`, `res` voxels along the scene's longest axis, seeded
+/// with `seed`) and without occlusion, against the exact field measured within the band of the 16-point grid
+/// (bins |k| < 8, `probe::measure::band_limited`): the full-band measurement is not grid-converged on this
+/// penumbra (11–19% between grids, `probe_case_soft_shadow`); within the band the grids agree to 1.8–3.2%.
+/// Returns the whitened errors (grid, no occlusion) and the spatial size predicted/exact.
+fn soft_shadow_errors_with(seed: u64, kind: covtrace::frequency::grid::GridKind, res: u32) -> (f64, f64, f64) {
     use covtrace::probe::measure::band_limited;
     let scene = covtrace::scene::load_file(&scene_path("fig4_10_tilted_blocker.xml"), &[]).expect("scene loads");
-    let r = probe(&scene, &ProbeOptions { spp: 1, paths: 256, occlusion: Some((GridKind::Normal, 64)), ..FIG410_OPTS }).expect("probe");
+    let r = probe(&scene, &ProbeOptions { spp: 1, paths: 256, seed, occlusion: Some((kind, res)), ..FIG410_OPTS }).expect("probe");
     let band = band_limited(&r.grid, &fig410_exact(&r), 8);
     let p = r.predicted.as_ref().expect("light");
     print("exact field within the grid-16 band", &band);
-    print("predicted (normal grid)", p);
+    print(&format!("predicted ({kind:?} grid {res}, seed {seed})"), p);
     let e = whitened_error(&r.grid, &band, p);
-    let none = probe(&scene, &ProbeOptions { spp: 1, paths: 256, ..FIG410_OPTS }).expect("probe");
+    let none = probe(&scene, &ProbeOptions { spp: 1, paths: 256, seed, ..FIG410_OPTS }).expect("probe");
     let e_none = whitened_error(&r.grid, &band, none.predicted.as_ref().expect("light"));
     let size = trace_xy(p) / trace_xy(&band);
-    println!("whitened error against the exact field in band {e:.4} (no occlusion: {e_none:.4}); size {size:.3}");
+    println!("{kind:?} grid {res}, seed {seed}: whitened error against the exact field in band {e:.4} (no occlusion: {e_none:.4}); size {size:.3}");
     (e, e_none, size)
+}
+
+fn soft_shadow_errors() -> (f64, f64, f64) {
+    soft_shadow_errors_with(0, covtrace::frequency::grid::GridKind::Normal, 64)
 }
 
 /// Agreement of the traced soft shadow with the exact field, in band, at the cases' `AGREEMENT_TOL`: the
 /// in-band measurement is converged to 3.2% (grids 16 vs 32), so the bound leaves the operators the same
-/// budget as the Gaussian cases. It does not hold yet: measured 28.9% in band (27.8% full band), size
-/// 1.39×; narrower bands move further (31.8% for |k| < 7, 35.3% for |k| < 6): the prediction is larger than
-/// the penumbra's spectrum (the hand-built chain with a hard edge at the central ray gives 1.21,
-/// `fig4_10_soft_shadow_matches_the_exact_field`).
+/// budget as the Gaussian cases. Measured (normal grid): 3.6%, 2.3%, 3.6%, 3.4% at seeds 0–3 with 64 voxels,
+/// 3.3% with 32 (sizes 1.00–1.02). It was 28.9% (size 1.39): the grid put the blocker a voxel's fraction
+/// too far and too early (its closest-to-centre sample inside the face), the wedge counted one occluder's
+/// window twice, and a grazed edge found again in the next voxel made a second near-Dirac half-plane
+/// (`soft_shadow_grid_reports_the_blocker_where_it_is`, `OcclusionWindow::half_planes`). Finer grids see
+/// less of the penumbra (an occluder is found only in the voxels a segment crosses): 13.6% (size 0.87) at
+/// 128 voxels, 40% (0.71) at 200; the cone grid at 64: 15% (1.06). Those are not asserted.
 #[test]
-#[ignore = "fails: in-band whitened error 28.9% (size 1.39x) against the 10% bound"]
 fn soft_shadow_prediction_matches_the_exact_field() {
-    let (e, _, size) = soft_shadow_errors();
-    assert!(e < AGREEMENT_TOL, "{e} (size {size})");
+    use covtrace::frequency::grid::GridKind;
+    for (seed, res) in [(0, 64), (1, 64), (2, 64), (3, 64), (0, 32)] {
+        let (e, _, size) = soft_shadow_errors_with(seed, GridKind::Normal, res);
+        assert!(e < AGREEMENT_TOL, "seed {seed}, {res} voxels: {e} (size {size})");
+    }
 }
 
 /// What the grid does get right on the soft shadow: without occlusion the traced path has no shadow edge
-/// (in-band error 695); with the grid the blocker is found (28.9%; 79% with size 5.4× while the grid still
+/// (in-band error 695); with the grid the blocker is found (3.6%; 79% with size 5.4× while the grid still
 /// reported the area light's own rim at t ≈ 0). The bound is the agreement bound's: the prediction without
 /// occlusion must be rejected by it tenfold, and the grid's must be ten times closer than that.
 #[test]
@@ -880,3 +888,143 @@ fn envmap_sun_prediction_matches_the_probe() {
     assert!(e_old > 5.0 * ENV_TOL, "{e_old}");
 }
 
+
+// ---------------------------------------------------------------------------------------------------
+// Fig. 4.10, what the grid reports against the exact blocker. The tracer's segments are logged with the
+// windows the grid gives them, and each is compared with the exact window of the blocker parallelogram (the
+// point of its boundary nearest to the segment's line: its depth `t`, its distance `d`, the unit normal from
+// it toward the ray). The traced prediction is also computed with the exact windows in place of the grid's,
+// which checks the operator chain apart from the grid.
+// ---------------------------------------------------------------------------------------------------
+
+type Window = covtrace::frequency::grid::OcclusionWindow;
+
+/// An occlusion field that records every query and the window `inner` gave it.
+#[derive(Debug)]
+struct Logged<'a> {
+    inner: &'a dyn covtrace::frequency::grid::OcclusionField,
+    log: std::sync::Mutex<Vec<(Vec3d, Vec3d, f64, Option<Window>)>>,
+}
+
+impl covtrace::frequency::grid::OcclusionField for Logged<'_> {
+    fn occlusion(&self, o: Vec3d, d: Vec3d, len: f64, time: f64) -> Option<Window> {
+        let w = self.inner.occlusion(o, d, len, time);
+        self.log.lock().unwrap().push((o, d, len, w));
+        w
+    }
+}
+
+/// The exact fig. 4.10 blocker as the occlusion field of the segments leaving the light (the receiver's
+/// segment to the camera passes the blocker 0.2 away, far outside the probe's window: no occluder, as the
+/// grid, whose reach is about a voxel).
+#[derive(Debug)]
+struct ExactBlocker;
+
+impl covtrace::frequency::grid::OcclusionField for ExactBlocker {
+    fn occlusion(&self, o: Vec3d, d: Vec3d, len: f64, _: f64) -> Option<Window> {
+        if o[1] < 0.01 {
+            return None;
+        }
+        exact_blocker_window(o, d, len)
+    }
+}
+
+/// The window of the fig. 4.10 blocker for the segment `o + s d`, `0 < s < len`, that misses it: its
+/// boundary point nearest to the line (per side by ternary search: the distance to a line is convex along
+/// a side). None if the segment crosses the blocker or the nearest point is outside the segment.
+fn exact_blocker_window(o: Vec3d, d: Vec3d, len: f64) -> Option<Window> {
+    let b = fig410_blocker();
+    if b.blocks(o, v_add(o, v_scale(len, d))) {
+        return None;
+    }
+    let corners: Vec<Vec3d> =
+        [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].iter().map(|&(a, c)| v_add(b.c, v_add(v_scale(a, b.u), v_scale(c, b.v)))).collect();
+    let off = |q: Vec3d| {
+        let rel = v_sub(q, o);
+        let s = dot(rel, d);
+        (s, v_sub(rel, v_scale(s, d)))
+    };
+    let mut best: Option<(f64, f64, Vec3d)> = None;
+    for i in 0..4 {
+        let (q0, q1) = (corners[i], corners[(i + 1) % 4]);
+        let at = |x: f64| off(v_add(q0, v_scale(x, v_sub(q1, q0))));
+        let f = |x: f64| {
+            let w = at(x).1;
+            dot(w, w).sqrt()
+        };
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..100 {
+            let (m1, m2) = (lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0);
+            if f(m1) < f(m2) {
+                hi = m2
+            } else {
+                lo = m1
+            }
+        }
+        let (s, w) = at(0.5 * (lo + hi));
+        let wl = dot(w, w).sqrt();
+        if s > 0.0 && s < len && best.map_or(true, |(_, bd, _)| wl < bd) {
+            best = Some((s, wl, v_scale(-1.0 / wl, w)));
+        }
+    }
+    best.map(|(s, dd, e)| Window::single(s, dd, e))
+}
+
+/// The grid's windows on the soft shadow's light segments against the exact blocker's. Each occluding voxel
+/// stands for its occluder by the nearer to the ray of its sample closest to the centre and its rim sample
+/// closest to the centre, at that sample's own depth: before (the closest sample only, its depth clamped
+/// into the voxel's stretch of the ray) a fifth of the windows put the blocker 0.019 too far from the ray
+/// and 0.009 too early (the closest sample lay inside the face), and five segments grazing the edge got a
+/// second window 0.03 further on from the same edge (the clamp), with the same near-zero distance.
+/// Bounds: the nearest occluder's distance within h/16 (h = the voxel, 0.063; the rim samples' spacing along
+/// the edge; measured 1e-6), its depth within h/8 (the rim sample stands anywhere along the edge within its
+/// voxel, up to h/2 from the nearest point, and the edge is oblique to the light samples' rays by up to 0.2
+/// rad: h/10; measured 0.0057 = h/11), the edge normal within 3° (measured 0.00°), every unblocked light
+/// segment found.
+#[test]
+fn soft_shadow_grid_reports_the_blocker_where_it_is() {
+    use covtrace::frequency::grid::{build_occlusion_grid, GridKind, NoOcclusion};
+    use covtrace::frequency::tracing::{trace_pixel, TracerOptions};
+    let scene = covtrace::scene::load_file(&scene_path("fig4_10_tilted_blocker.xml"), &[]).expect("scene loads");
+    let g = build_occlusion_grid(&scene, GridKind::Normal, 64, 0).unwrap();
+    let h = g.geom().h;
+    let logged = Logged { inner: &g, log: Default::default() };
+    let opts = TracerOptions { jitter: false, all_contributions: true, ..TracerOptions::default() };
+    let t = trace_pixel(&scene, &logged, [32, 32], 256, 0, &opts);
+    let free = trace_pixel(&scene, &NoOcclusion, [32, 32], 256, 0, &opts);
+    let log = logged.log.lock().unwrap();
+    let (mut n, mut max_dt, mut max_dd, mut max_angle) = (0, 0.0f64, 0.0f64, 0.0f64);
+    for (o, d, len, w) in log.iter().filter(|q| q.0[1] > 0.5) {
+        let Some(x) = exact_blocker_window(*o, *d, *len) else { continue };
+        let w = w.unwrap_or_else(|| panic!("segment from {o:?} passes the blocker at {:.4} unseen", x.distance));
+        n += 1;
+        max_dt = max_dt.max((w.t_nearest - x.t_nearest).abs());
+        max_dd = max_dd.max((w.distance - x.distance).abs());
+        max_angle = max_angle.max(dot(w.edge_normal, x.edge_normal).clamp(-1.0, 1.0).acos().to_degrees());
+    }
+    println!("{n} light segments (of {} contributions): nearest occluder depth within {max_dt:.5}, distance within {max_dd:.5}, edge normal within {max_angle:.2} deg (h {h:.4})", t.contributions);
+    assert_eq!(n as u32, free.contributions, "every unblocked light segment passes the blocker's edge");
+    assert!(max_dt < h / 8.0 && max_dd < h / 16.0 && max_angle < 3.0, "{max_dt} {max_dd} {max_angle}");
+}
+
+/// The traced soft shadow with the exact blocker windows instead of the grid's: the operator chain alone
+/// (area emission, the blocker's half-plane at each segment's own distance, travel, projection, diffuse),
+/// against the exact field in band. Measured 2.7% (size 1.006). With the blocker's window added twice per
+/// segment (the wedge's two half-planes at one depth, as `occlude_wedge` did for t_min = t_max) it was 16.7%
+/// (size 1.18); with a hard edge at every segment (d = 0) 38% (1.60), so the distance of each light sample's
+/// ray from the edge matters, not only the central ray's (the hand-built chain: 24.5%, size 1.27).
+#[test]
+fn soft_shadow_prediction_with_the_exact_blocker_matches_the_exact_field() {
+    use covtrace::frequency::tracing::{trace_pixel, TracerOptions};
+    use covtrace::probe::measure::band_limited;
+    let scene = covtrace::scene::load_file(&scene_path("fig4_10_tilted_blocker.xml"), &[]).expect("scene loads");
+    let r = probe(&scene, &ProbeOptions { spp: 1, paths: 0, ..FIG410_OPTS }).expect("probe");
+    let band = band_limited(&r.grid, &fig410_exact(&r), 8);
+    let opts = TracerOptions { jitter: false, ..TracerOptions::default() };
+    let p = trace_pixel(&scene, &ExactBlocker, [32, 32], 256, 0, &opts).cov5.expect("light");
+    print("exact field within the grid-16 band", &band);
+    print("traced with the exact blocker windows", &p);
+    let e = whitened_error(&r.grid, &band, &p);
+    println!("whitened error {e:.4}, size {:.3}", trace_xy(&p) / trace_xy(&band));
+    assert!(e < AGREEMENT_TOL, "{e}");
+}

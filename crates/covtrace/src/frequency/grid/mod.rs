@@ -4,10 +4,12 @@
 //! [`build_occlusion_grid`] builds either voxel grid of §4.3.2 ([`GridKind::Normal`]: a Gaussian of
 //! normals per voxel, eq. 4.32; [`GridKind::Cone`]: a bi-cone of normals per voxel) by area-sampling
 //! every surface of the scene ([`sampling`]), and answers [`OcclusionField`] queries by marching the
-//! segment through the grid ([`dda`], Amanatides & Woo). Per occluding voxel, its sample closest to the
-//! voxel centre stands for the occluder: projected on the segment it gives the window's `t`, and its offset
-//! from the segment along the occluder's normal gives `d`; the window is the union over voxels (nearest and
-//! farthest `t`, smallest `d` with that voxel's edge normal). The voxels containing the segment's end
+//! segment through the grid ([`dda`], Amanatides & Woo). Per occluding voxel, the nearer to the segment of
+//! its sample closest to the voxel centre and (if it holds a rim) its rim sample closest to the centre stands
+//! for the occluder: projected on the segment it gives the window's `t`, and its offset from the segment
+//! along the occluder's normal gives `d`; the window is the union over voxels (nearest and farthest `t` with
+//! their own offsets, smallest `d` with that voxel's edge normal and `t`; the tracer applies
+//! [`OcclusionWindow::half_planes`]). The voxels containing the segment's end
 //! points are skipped: they hold the surfaces the path bounces on (so a grid sees nothing of a segment
 //! shorter than about two voxels). So are the planar voxels (every sample, rim samples included, on one
 //! plane) whose plane holds one end point and not the other: the segment meets that plane only at its end,
@@ -48,6 +50,41 @@ pub struct OcclusionWindow {
     /// Unit vector orthogonal to the segment, in world space, pointing from the occluders toward the
     /// ray (the edge normal `e` of 3.30 before it is expressed in the local frame).
     pub edge_normal: Vec3d,
+    /// Distance along the segment of the occluder nearest to the ray (the one at `distance`), in
+    /// `[t_min, t_max]`.
+    pub t_nearest: f64,
+    /// Distances from the ray of the occluders at `t_min` and at `t_max` (each at least `distance`): their
+    /// whole offset from the ray in the plane orthogonal to it, not only across the edge, so that the same
+    /// straight edge found again a voxel further along (displaced along the edge) is a weaker second
+    /// window, while an occluder running along the ray keeps its distance at both ends.
+    pub end_distances: [f64; 2],
+}
+
+impl OcclusionWindow {
+    /// One occluder at `t`, distance `d` from the ray, edge normal `e`.
+    pub fn single(t: f64, d: f64, e: Vec3d) -> OcclusionWindow {
+        OcclusionWindow { t_min: t, t_max: t, distance: d, edge_normal: e, t_nearest: t, end_distances: [d, d] }
+    }
+
+    /// The half-planes `(t, d)` of the wedge 3.30 for this window, and how many there are (1 or 2): the
+    /// occluder nearest to the ray, and the end of the span farther from it along the segment, each at its
+    /// own distance from the ray (`end_distances`). One occluder (both at the same `t`) is one half-plane
+    /// (`r_t · r_t = r_t`). Giving the far end the nearest occluder's distance, as 3.30 with one `d` does,
+    /// made a segment grazing a flat blocker's edge (d = 0.0004) carry two near-Dirac windows when the grid
+    /// found the same edge again in the next voxel (fig. 4.10: seed 3 predicted 1.5× the penumbra's size).
+    pub fn half_planes(&self) -> ([(f64, f64); 2], usize) {
+        let near = (self.t_nearest, self.distance);
+        let far = if self.t_max - self.t_nearest >= self.t_nearest - self.t_min {
+            (self.t_max, self.end_distances[1])
+        } else {
+            (self.t_min, self.end_distances[0])
+        };
+        if far.0 == near.0 {
+            ([near, near], 1)
+        } else {
+            ([near, far], 2)
+        }
+    }
 }
 
 /// Answers occlusion queries for segments `origin + s·dir`, `0 < s < length` (`dir` unit) at scene time

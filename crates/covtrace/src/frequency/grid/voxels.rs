@@ -9,7 +9,8 @@
 //! the thread schedule (samples are regenerated from their index; sums are in fixed point, minima are
 //! atomic minima with index tie-breaks):
 //! 1. the set of occupied (layer, voxel) keys;
-//! 2. per voxel the second moment of normals `Σ n nᵀ`, the count, and the sample closest to the centre;
+//! 2. per voxel the second moment of normals `Σ n nᵀ`, the count, the sample closest to the centre and the
+//!    rim sample closest to the centre (if the voxel holds a rim);
 //! 3. whether the voxel's samples lie on one plane (the tangent plane of the sample closest to the centre:
 //!    all within [`plane_tolerance`] of it, all face normals parallel to its normal), and (cone grid) the
 //!    least aligned normal to the voxel's axis.
@@ -119,6 +120,9 @@ pub(super) struct VoxelGrid<R> {
     /// One map per layer.
     maps: Vec<BrickMap>,
     records: Vec<R>,
+    /// Per record, its rim sample closest to the voxel centre (if it holds a rim): the occluder's edge, a
+    /// second candidate for the point of the voxel nearest to a passing ray (see [`VoxelGrid::occlusion`]).
+    rims: Vec<Option<[f32; 3]>>,
     /// Per record, the unit normal of the plane holding all its samples (through `R::closest`), or zero
     /// when they are not on one plane.
     planes: Vec<[f32; 3]>,
@@ -183,6 +187,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
         let moments: Vec<[AtomicI64; 6]> = (0..n).map(|_| Default::default()).collect();
         let counts: Vec<AtomicU32> = (0..n).map(|_| AtomicU32::new(0)).collect();
         let closest: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(u64::MAX)).collect();
+        let closest_rim: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(u64::MAX)).collect();
         (0..chunks).into_par_iter().for_each(|c| {
             for i in range(c) {
                 let s = sampler.sample(i);
@@ -201,7 +206,11 @@ impl<R: VoxelModel> VoxelGrid<R> {
                 counts[r].fetch_add(1, Ordering::Relaxed);
                 let ctr = geom.center(vox);
                 let d2 = ((s.p[0] - ctr[0]).powi(2) + (s.p[1] - ctr[1]).powi(2) + (s.p[2] - ctr[2]).powi(2)) as f32;
-                closest[r].fetch_min((d2.to_bits() as u64) << 32 | (i & 0xffff_ffff), Ordering::Relaxed);
+                let key = (d2.to_bits() as u64) << 32 | (i & 0xffff_ffff);
+                closest[r].fetch_min(key, Ordering::Relaxed);
+                if s.rim {
+                    closest_rim[r].fetch_min(key, Ordering::Relaxed);
+                }
             }
         });
         // Per record: the model, and the reference plane (the closest sample's point and face normal).
@@ -219,6 +228,14 @@ impl<R: VoxelModel> VoxelGrid<R> {
             })
             .unzip();
         drop(moments);
+        let rims: Vec<Option<[f32; 3]>> = closest_rim
+            .iter()
+            .map(|c| match c.load(Ordering::Relaxed) {
+                u64::MAX => None,
+                k => Some(sampler.sample(k & 0xffff_ffff).p.map(|x| x as f32)),
+            })
+            .collect();
+        drop(closest_rim);
         // Pass 3: flatness against the reference plane; aperture of the cone around each voxel's axis.
         let scale = geom.origin.iter().chain(&geom.max_corner()).fold(0.0f64, |m, x| m.max(x.abs()));
         let plane_tol = plane_tolerance(geom.h, scale);
@@ -264,7 +281,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
             maps[(k >> 40) as usize].set(unlin(&geom, k & ((1 << 40) - 1)), r as u32);
         }
         let plane_tol = plane_tol.unwrap_or(0.0);
-        let grid = VoxelGrid { geom, maps, records, planes, plane_tol, shutter, bins: sampler.bins(), threshold };
+        let grid = VoxelGrid { geom, maps, records, rims, planes, plane_tol, shutter, bins: sampler.bins(), threshold };
         let stats = GridStats {
             dims: geom.dims,
             voxel_size: geom.h,
@@ -281,6 +298,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
     pub fn memory(&self) -> usize {
         self.maps.iter().map(|m| m.memory()).sum::<usize>()
             + self.records.capacity() * std::mem::size_of::<R>()
+            + self.rims.capacity() * std::mem::size_of::<Option<[f32; 3]>>()
             + self.planes.capacity() * std::mem::size_of::<[f32; 3]>()
     }
 
@@ -301,6 +319,12 @@ impl<R: VoxelModel> VoxelGrid<R> {
     /// plane holds one end point but not the other: the segment meets that plane only at its end, so
     /// nothing on it can occlude the segment (an area light's own face and rim, seen by a segment leaving
     /// it). Curved surfaces are not planar voxels: their leaks (the normal grid's fig. 4.11) remain.
+    ///
+    /// An occluding voxel stands for its occluder by the nearer to the ray of two samples: the one closest to
+    /// the voxel centre (§4.3.2's stored sample) and, if the voxel holds a rim, the rim sample closest to the
+    /// centre. A ray that passes a flat blocker passes its edge: the face sample closest to the centre can lie
+    /// a voxel's width inside the face, which put the soft shadow's occluder 0.019 too far from the ray
+    /// and 0.009 too early along it (fig. 4.10, grid 64).
     pub fn occlusion(&self, o: Vec3d, d: Vec3d, length: f64, time: f64) -> Option<OcclusionWindow> {
         if !(length > 0.0) || !d.iter().all(|x| x.is_finite()) || !o.iter().all(|x| x.is_finite()) {
             return None;
@@ -351,33 +375,51 @@ impl<R: VoxelModel> VoxelGrid<R> {
                         continue;
                     }
                 }
-                let rel = [q[0] - o[0], q[1] - o[1], q[2] - o[2]];
-                let s = dot(rel, d);
-                // Offset of the occluder from the ray, orthogonal to it.
-                let w = [rel[0] - s * d[0], rel[1] - s * d[1], rel[2] - s * d[2]];
-                let wl = dot(w, w).sqrt();
                 let el = dot(e, e).sqrt();
-                let (mut edge, dist) = if el > 1e-6 {
-                    let e = e.map(|x| x / el);
-                    (e, dot(w, e).abs())
-                } else if wl > 0.0 {
-                    (w.map(|x| x / wl), wl)
-                } else {
-                    (u, 0.0)
+                // Position along the ray, distance from it and edge normal of an occluder point `q`.
+                let stand_in = |q: Vec3d| {
+                    let rel = [q[0] - o[0], q[1] - o[1], q[2] - o[2]];
+                    let s = dot(rel, d);
+                    // Offset of the occluder from the ray, orthogonal to it.
+                    let w = [rel[0] - s * d[0], rel[1] - s * d[1], rel[2] - s * d[2]];
+                    let wl = dot(w, w).sqrt();
+                    let (mut edge, dist) = if el > 1e-6 {
+                        let e = e.map(|x| x / el);
+                        (e, dot(w, e).abs())
+                    } else if wl > 0.0 {
+                        (w.map(|x| x / wl), wl)
+                    } else {
+                        (u, 0.0)
+                    };
+                    // From the occluder toward the ray: opposite to the offset `w`.
+                    if dot(edge, w) > 0.0 {
+                        edge = edge.map(|x| -x);
+                    }
+                    (s, dist, edge, wl.max(dist))
                 };
-                // From the occluder toward the ray: opposite to the offset `w`.
-                if dot(edge, w) > 0.0 {
-                    edge = edge.map(|x| -x);
+                let (mut s, mut dist, mut edge, mut off) = stand_in(q);
+                if let Some(rim) = self.rims[r as usize] {
+                    let (sr, dr, er, or) = stand_in(rim.map(|x| x as f64));
+                    if dr < dist {
+                        (s, dist, edge, off) = (sr, dr, er, or);
+                    }
                 }
-                let s = s.clamp(st.enter, st.exit);
+                let s = s.clamp(0.0, length);
                 match &mut win {
-                    None => win = Some(OcclusionWindow { t_min: s, t_max: s, distance: dist, edge_normal: edge }),
+                    None => win = Some(OcclusionWindow { end_distances: [off, off], ..OcclusionWindow::single(s, dist, edge) }),
                     Some(wd) => {
-                        wd.t_min = wd.t_min.min(s);
-                        wd.t_max = wd.t_max.max(s);
+                        if s < wd.t_min || (s == wd.t_min && off < wd.end_distances[0]) {
+                            wd.t_min = s;
+                            wd.end_distances[0] = off;
+                        }
+                        if s > wd.t_max || (s == wd.t_max && off < wd.end_distances[1]) {
+                            wd.t_max = s;
+                            wd.end_distances[1] = off;
+                        }
                         if dist < wd.distance {
                             wd.distance = dist;
                             wd.edge_normal = edge;
+                            wd.t_nearest = s;
                         }
                     }
                 }

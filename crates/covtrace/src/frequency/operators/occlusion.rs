@@ -24,11 +24,27 @@ impl Covariance {
     /// `w(d) (e, te)(e, te)ᵀ`; the product of the two windows adds them (property 6), giving the wedge of
     /// 3.16. A.5 as printed has the wedge factors in the numerator; the convolution of the two
     /// `δ(tΩ_x + Ω_θ)/(2iπΩ_x)` terms gives `(t_max−t_min)/(4π² (t_maxΩ_x+Ω_θ)(t_minΩ_x+Ω_θ))` (up to
-    /// phase), which decays as it must. Measured: `wedge_occluder_adds_two_sheared_windows`.
+    /// phase), which decays as it must. Measured: `planar_and_wedge_occluders_add_windows`.
+    ///
+    /// One occluder (`t_min == t_max`, e.g. a single voxel of the occlusion grid) is one half-plane: the
+    /// wedge's product is then `r_t · r_t = r_t` (A.5's cross term carries the factor `t_max − t_min` and
+    /// vanishes), so its window is added once. Adding it twice, as two Gaussian windows would, halves the
+    /// edge's width: on fig. 4.10's soft shadow with the exact blocker windows that made the traced spatial
+    /// spectrum 1.18× the exact field's (tests/probe.rs, `soft_shadow_*`).
     pub fn occlude_wedge(&mut self, e: [f64; 2], d: f64, t_min: f64, t_max: f64) {
-        let w = window_variance(d);
+        if t_min == t_max {
+            self.occlude_half_planes(e, &[(t_min, d)]);
+        } else {
+            self.occlude_half_planes(e, &[(t_min, d), (t_max, d)]);
+        }
+    }
+
+    /// The product of half-planes `e·(δx + t δθ) > −d`, one per `(t, d)`, each modelled as in
+    /// [`Covariance::occlude_wedge`] with its own distance (`OcclusionWindow::half_planes` gives them).
+    pub fn occlude_half_planes(&mut self, e: [f64; 2], planes: &[(f64, f64)]) {
         let mut s = linalg::zero::<5>();
-        for t in [t_min, t_max] {
+        for &(t, d) in planes {
+            let w = window_variance(d);
             let vec = [e[0], e[1], t * e[0], t * e[1]];
             let idx = [X, Y, U, V];
             for a in 0..4 {

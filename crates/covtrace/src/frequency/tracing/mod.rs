@@ -244,7 +244,8 @@ impl<'a> Tracer<'a> {
         }
         if let Some(w) = self.occlusion.occlusion(a, dir(a, b), len, time) {
             let e = [crate::frequency::covariance::dot(w.edge_normal, c.frame.x), crate::frequency::covariance::dot(w.edge_normal, c.frame.y)];
-            c.occlude_wedge(e, w.distance, w.t_min, w.t_max);
+            let (planes, n) = w.half_planes();
+            c.occlude_half_planes(e, &planes[..n]);
         }
         c.travel(len);
     }

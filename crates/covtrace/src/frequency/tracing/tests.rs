@@ -558,7 +558,14 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
     let o = [0.0, 0.0, 0.0];
     let d = dir(light, o);
     // Edge normal orthogonal to the segment: world x.
-    let window = crate::frequency::grid::OcclusionWindow { t_min: 0.5, t_max: 0.8, distance: 0.05, edge_normal: [1.0, 0.0, 0.0] };
+    let window = crate::frequency::grid::OcclusionWindow {
+        t_min: 0.5,
+        t_max: 0.8,
+        distance: 0.05,
+        edge_normal: [1.0, 0.0, 0.0],
+        t_nearest: 0.5,
+        end_distances: [0.05, 0.05],
+    };
     let field = OneOccluder { origin: light, window };
     let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false };
     let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
