@@ -28,8 +28,8 @@ pub fn load_eta_k<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Resu
         if material != "none" {
             return Err(Error::at(&node.loc, format!("{}: specify either (eta, k) or material, not both", node.describe())));
         }
-        let eta = loader.color_param(node, "eta", Some(Color::splat(0.0)))?.unwrap_or(ColorParam::Constant(Color::splat(0.0)));
-        let k = loader.color_param(node, "k", Some(Color::splat(1.0)))?.unwrap_or(ColorParam::Constant(Color::splat(1.0)));
+        let eta = loader.color_or(node, "eta", Color::splat(0.0))?;
+        let k = loader.color_or(node, "k", Color::splat(1.0))?;
         Ok((eta, k))
     } else {
         match conductor_preset(&material) {

@@ -404,7 +404,7 @@ pub fn load_alphas<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Res
             _ => Err(Error::at(&node.loc, format!("{}: 'alpha_u'/'alpha_v' must be floats or textures", node.describe()))),
         }
     } else {
-        let a = loader.float_param(node, "alpha", Some(0.1))?.unwrap_or(FloatParam::Constant(0.1));
+        let a = loader.float_or(node, "alpha", 0.1)?;
         Ok((a.clone(), a))
     }
 }

@@ -197,6 +197,24 @@ fn plane_azimuth(w_in: Vec3, w_out: Vec3, h: Vec3) -> f64 {
 /// `sampled` restricted to the lobes of `flags`; all of `flags` when nothing of `sampled` is there
 /// (a connection rather than a sample, or flags of another BSDF).
 #[inline]
+/// The sample of direction `wo` from a BSDF whose sampling is its own lobe mixture: weight eval/pdf
+/// (None where the mixture's pdf vanishes).
+pub(crate) fn mixture_sample<B: Bsdf + ?Sized>(
+    b: &B,
+    si: &SurfaceInteraction,
+    wi: Vec3,
+    wo: Vec3,
+    mode: TransportMode,
+    lobe: BsdfFlags,
+    eta: f32,
+) -> Option<BsdfSample> {
+    let pdf = b.pdf(si, wi, wo, mode);
+    if !(pdf > 0.0) || !pdf.is_finite() {
+        return None;
+    }
+    Some(BsdfSample { wo, pdf, weight: b.eval(si, wi, wo, mode) / pdf, lobe, eta })
+}
+
 pub fn lobes_in(sampled: BsdfFlags, flags: BsdfFlags) -> BsdfFlags {
     let lobes = BsdfFlags(sampled.0 & flags.0 & !(BsdfFlags::TWO_SIDED.0 | BsdfFlags::NULL.0));
     if lobes.0 == 0 {

@@ -43,7 +43,7 @@ pub(crate) fn specular_sampling_weight(diffuse: &ColorParam, specular: &Option<C
 pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Bsdf>> {
     let eta = coating_eta(node)?;
     let diffuse_reflectance =
-        loader.color_param(node, "diffuse_reflectance", Some(Color::splat(0.5)))?.unwrap_or(ColorParam::Constant(Color::splat(0.5)));
+        loader.color_or(node, "diffuse_reflectance", Color::splat(0.5))?;
     let specular_reflectance = loader.color_param(node, "specular_reflectance", None)?;
     let nonlinear = node.boolean("nonlinear", false)?;
     node.check_all_used(&["diffuse_reflectance", "specular_reflectance", "int_ior", "ext_ior", "nonlinear"])?;

@@ -46,11 +46,18 @@ const PARAMS: &[&str] = &[
     "diffuse_reflectance_sampling_rate",
 ];
 
+/// A lobe's `*_sampling_rate` parameter (default 1).
+pub(crate) fn sampling_rate(node: &Node, name: &str) -> Result<f32> {
+    let v = node.float(name, 1.0)? as f32;
+    if !(v >= 0.0) || !v.is_finite() {
+        return Err(param_error(node, name, format!("must be a non-negative sampling rate, got {v}")));
+    }
+    Ok(v)
+}
+
 pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Bsdf>> {
-    let base_color = loader.color_param(node, "base_color", Some(Color::splat(0.5)))?.unwrap_or(ColorParam::Constant(Color::splat(0.5)));
-    let mut f = |name: &str, default: f32| -> Result<FloatParam> {
-        Ok(loader.float_param(node, name, Some(default))?.unwrap_or(FloatParam::Constant(default)))
-    };
+    let base_color = loader.color_or(node, "base_color", Color::splat(0.5))?;
+    let mut f = |name: &str, default: f32| loader.float_or(node, name, default);
     let roughness = f("roughness", 0.5)?;
     let anisotropic = f("anisotropic", 0.0)?;
     let metallic = f("metallic", 0.0)?;
@@ -95,13 +102,7 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc
         }
         eta_from_specular(specular)
     };
-    let rate = |name: &str| -> Result<f32> {
-        let v = node.float(name, 1.0)? as f32;
-        if !(v >= 0.0) || !v.is_finite() {
-            return Err(param_error(node, name, format!("must be a non-negative sampling rate, got {v}")));
-        }
-        Ok(v)
-    };
+    let rate = |name: &str| sampling_rate(node, name);
     let rates = [rate("diffuse_reflectance_sampling_rate")?, rate("clearcoat_sampling_rate")?, rate("main_specular_sampling_rate")?];
     node.check_all_used(PARAMS)?;
     Ok(Arc::new(Principled {
@@ -599,12 +600,7 @@ impl Bsdf for Principled {
             }
             (wo, BsdfFlags::GLOSSY_REFLECTION, 1.0)
         };
-        let pdf = self.pdf(si, wi, wo, mode);
-        if !(pdf > 0.0) || !pdf.is_finite() {
-            return None;
-        }
-        let weight = self.eval(si, wi, wo, mode) / pdf;
-        Some(BsdfSample { wo, pdf, weight, lobe, eta })
+        super::mixture_sample(self, si, wi, wo, mode, lobe, eta)
     }
 
     fn albedo(&self, si: &SurfaceInteraction) -> Color {

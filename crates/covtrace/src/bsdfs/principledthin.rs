@@ -15,7 +15,7 @@
 //! its rate.
 use super::fresnel::{fresnel_dielectric, reflect_about};
 use super::microfacet::Microfacet;
-use super::principled::{diffuse_shape, distribution, facet_compatible, lobe_flag, param_error, schlick, schlick_r0, schlick_weight, sheen_color, tint, with_sign, Has};
+use super::principled::{diffuse_shape, distribution, facet_compatible, lobe_flag, param_error, schlick, schlick_r0, sampling_rate, schlick_weight, sheen_color, tint, with_sign, Has};
 use super::{Bsdf, BsdfFlags, BsdfSample, LobeSpectrum, TransportMode};
 use crate::error::Result;
 use crate::geometry::SurfaceInteraction;
@@ -45,10 +45,8 @@ const PARAMS: &[&str] = &[
 ];
 
 pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc<dyn Bsdf>> {
-    let base_color = loader.color_param(node, "base_color", Some(Color::splat(0.5)))?.unwrap_or(ColorParam::Constant(Color::splat(0.5)));
-    let mut f = |name: &str, default: f32| -> Result<FloatParam> {
-        Ok(loader.float_param(node, name, Some(default))?.unwrap_or(FloatParam::Constant(default)))
-    };
+    let base_color = loader.color_or(node, "base_color", Color::splat(0.5))?;
+    let mut f = |name: &str, default: f32| loader.float_or(node, name, default);
     let roughness = f("roughness", 0.5)?;
     let anisotropic = f("anisotropic", 0.0)?;
     let spec_trans = f("spec_trans", 0.0)?;
@@ -73,13 +71,7 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc
         ..Has::default()
     };
     let has_diff_trans = lobe_flag(node, "diff_trans");
-    let rate = |name: &str| -> Result<f32> {
-        let v = node.float(name, 1.0)? as f32;
-        if !(v >= 0.0) || !v.is_finite() {
-            return Err(param_error(node, name, format!("must be a non-negative sampling rate, got {v}")));
-        }
-        Ok(v)
-    };
+    let rate = |name: &str| sampling_rate(node, name);
     let rates = [
         rate("specular_reflectance_sampling_rate")?,
         rate("specular_transmittance_sampling_rate")?,
@@ -307,12 +299,7 @@ impl Bsdf for PrincipledThin {
             return None;
         };
         let wo = with_sign(wo, cos_i);
-        let pdf = self.pdf(si, wi, wo, mode);
-        if !(pdf > 0.0) || !pdf.is_finite() {
-            return None;
-        }
-        let weight = self.eval(si, wi, wo, mode) / pdf;
-        Some(BsdfSample { wo, pdf, weight, lobe, eta: 1.0 })
+        super::mixture_sample(self, si, wi, wo, mode, lobe, 1.0)
     }
 
     fn albedo(&self, si: &SurfaceInteraction) -> Color {

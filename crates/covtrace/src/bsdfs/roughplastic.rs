@@ -89,7 +89,7 @@ pub fn load<L: PluginLoader + ?Sized>(node: &Node, loader: &mut L) -> Result<Arc
     };
     let sample_visible = node.boolean("sample_visible", true)?;
     let diffuse_reflectance =
-        loader.color_param(node, "diffuse_reflectance", Some(Color::splat(0.5)))?.unwrap_or(ColorParam::Constant(Color::splat(0.5)));
+        loader.color_or(node, "diffuse_reflectance", Color::splat(0.5))?;
     let specular_reflectance = loader.color_param(node, "specular_reflectance", None)?;
     let nonlinear = node.boolean("nonlinear", false)?;
     node.check_all_used(&[
@@ -200,12 +200,7 @@ impl Bsdf for RoughPlastic {
         } else {
             (square_to_cosine_hemisphere(u2), BsdfFlags::DIFFUSE_REFLECTION)
         };
-        let pdf = self.pdf(si, wi, wo, mode);
-        if !(pdf > 0.0) || !pdf.is_finite() {
-            return None;
-        }
-        let weight = self.eval(si, wi, wo, mode) / pdf;
-        Some(BsdfSample { wo, pdf, weight, lobe, eta: 1.0 })
+        super::mixture_sample(self, si, wi, wo, mode, lobe, 1.0)
     }
     fn albedo(&self, si: &SurfaceInteraction) -> Color {
         self.diffuse_reflectance.eval(si)

@@ -82,4 +82,14 @@ pub trait PluginLoader {
             None => Ok(default.map(FloatParam::Constant)),
         }
     }
+
+    /// [`Self::color_param`] with a constant default.
+    fn color_or(&mut self, node: &Node, name: &str, default: Color) -> Result<ColorParam> {
+        Ok(self.color_param(node, name, None)?.unwrap_or(ColorParam::Constant(default)))
+    }
+
+    /// [`Self::float_param`] with a constant default.
+    fn float_or(&mut self, node: &Node, name: &str, default: f32) -> Result<FloatParam> {
+        Ok(self.float_param(node, name, None)?.unwrap_or(FloatParam::Constant(default)))
+    }
 }
