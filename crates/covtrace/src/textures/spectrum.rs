@@ -16,6 +16,9 @@ use std::f64::consts::PI;
 /// merge with the DC term.
 pub const TILE: usize = 16;
 
+/// Largest number of texels whose values [`TileSpectra::compute_with_noise`] caches at once (16 bytes each).
+const CACHE_TEXELS: usize = 1 << 20;
+
 /// Amplitude-spectrum covariance (cycles² per unit²) of a Gaussian window of standard deviation `sigma`
 /// (primal variance σ² → `1/(4π²σ²)`, as `Covariance::of_primal_gaussian`).
 pub fn gaussian_window_variance(sigma: f64) -> f64 {
@@ -54,13 +57,43 @@ pub fn windowed_spectrum(
     sigma: f64,
     transfer: impl Fn(f64) -> f64,
 ) -> LocalSpectrum {
-    let grid = Grid::new([n, n], [n as f64 / 2.0; 2]);
+    windowed_spectrum_in(&Window::new(n, sigma, transfer), f, noise_var, cx, cy)
+}
+
+/// What [`windowed_spectrum`] computes once per patch size, window and response (shared by every tile).
+struct Window {
+    grid: Grid<2>,
+    /// Gaussian weight of each patch point, in grid order.
+    weights: Vec<f64>,
+    /// Response per FFT bin of one axis.
+    resp: Vec<f64>,
+    /// The window's own spectrum covariance through the response ([`window_variance_through`]).
+    window_var: f64,
+}
+
+impl Window {
+    fn new(n: usize, sigma: f64, transfer: impl Fn(f64) -> f64) -> Window {
+        let grid = Grid::new([n, n], [n as f64 / 2.0; 2]);
+        let weights = (0..grid.len())
+            .map(|k| {
+                let p = grid.point(k);
+                (-(p[0] * p[0] + p[1] * p[1]) / (2.0 * sigma * sigma)).exp()
+            })
+            .collect();
+        let resp: Vec<f64> = (0..n).map(|k| transfer(grid.freq(0, k))).collect();
+        let window_var = window_variance_through(&grid, sigma, &resp);
+        Window { grid, weights, resp, window_var }
+    }
+}
+
+fn windowed_spectrum_in(win: &Window, f: impl Fn(i64, i64) -> f64, noise_var: impl Fn(i64, i64) -> f64, cx: i64, cy: i64) -> LocalSpectrum {
+    let grid = win.grid;
     let (mut sw, mut s1, mut s2) = (0.0, 0.0, 0.0);
     let (mut floor, mut noise_mean) = (0.0, 0.0);
     let data: Vec<f64> = (0..grid.len())
         .map(|k| {
             let p = grid.point(k);
-            let w = (-(p[0] * p[0] + p[1] * p[1]) / (2.0 * sigma * sigma)).exp();
+            let w = win.weights[k];
             let (x, y) = (cx + p[0] as i64, cy + p[1] as i64);
             let v = f(x, y);
             let nv = noise_var(x, y);
@@ -85,7 +118,7 @@ pub fn windowed_spectrum(
             *a = if p > threshold { (p - floor).sqrt() } else { 0.0 };
         }
     }
-    let resp: Vec<f64> = (0..n).map(|k| transfer(grid.freq(0, k))).collect();
+    let resp = &win.resp;
     let (mut total, mut m) = (0.0, [[0.0; 2]; 2]);
     for (k, a) in amp.iter().enumerate() {
         let idx = grid.index(k);
@@ -104,7 +137,7 @@ pub fn windowed_spectrum(
     if !(total > 0.0) {
         return LocalSpectrum { cov: [[0.0; 2]; 2], contrast };
     }
-    let w = window_variance_through(&grid, sigma, &resp);
+    let w = win.window_var;
     let c = [[m[0][0] / total - w, m[0][1] / total], [m[1][0] / total, m[1][1] / total - w]];
     LocalSpectrum { cov: linalg::psd_clamp(&c), contrast }
 }
@@ -181,19 +214,53 @@ impl TileSpectra {
         noise_var: impl Fn(i64, i64) -> f64 + Sync,
         transfer: impl Fn(f64) -> f64 + Sync,
     ) -> TileSpectra {
+        Self::compute_cached(width, height, wrap_x, wrap_y, texel, noise_var, transfer, CACHE_TEXELS)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn compute_cached(
+        width: usize,
+        height: usize,
+        wrap_x: bool,
+        wrap_y: bool,
+        texel: impl Fn(i64, i64) -> f64 + Sync,
+        noise_var: impl Fn(i64, i64) -> f64 + Sync,
+        transfer: impl Fn(f64) -> f64 + Sync,
+        cache_texels: usize,
+    ) -> TileSpectra {
         use rayon::prelude::*;
         let tile = TILE.min(width.max(height)).max(1);
         let (tiles_x, tiles_y) = (width.div_ceil(tile), height.div_ceil(tile));
         let sigma = tile as f64 / 2.0;
         let n = 6 * tile;
-        let tiles = (0..tiles_x * tiles_y)
-            .into_par_iter()
-            .map(|k| {
+        let win = Window::new(n, sigma, &transfer);
+        // The patches overlap (each texel is in 36 of them): `texel` and `noise_var` (an sRGB slope per
+        // channel) are evaluated once per coordinate into a cache covering a band of tile rows, then read
+        // by the band's patches. The same values at the same coordinates: the tiles are unchanged.
+        let half = (n / 2) as i64;
+        let x0 = (tile / 2) as i64 - half;
+        let cols = (tiles_x - 1) * tile + n;
+        let band = (cache_texels / cols).saturating_sub(n - tile).div_euclid(tile).clamp(1, tiles_y);
+        let mut tiles = Vec::with_capacity(tiles_x * tiles_y);
+        for ty0 in (0..tiles_y).step_by(band) {
+            let ty1 = (ty0 + band).min(tiles_y);
+            let y0 = (ty0 * tile + tile / 2) as i64 - half;
+            let rows = (ty1 - ty0 - 1) * tile + n;
+            let cache: Vec<(f64, f64)> = (0..rows * cols)
+                .into_par_iter()
+                .with_min_len(1024)
+                .map(|k| {
+                    let (x, y) = (x0 + (k % cols) as i64, y0 + (k / cols) as i64);
+                    (texel(x, y), noise_var(x, y))
+                })
+                .collect();
+            let at = |x: i64, y: i64| cache[(y - y0) as usize * cols + (x - x0) as usize];
+            tiles.par_extend((ty0 * tiles_x..ty1 * tiles_x).into_par_iter().map(|k| {
                 let (tx, ty) = (k % tiles_x, k / tiles_x);
                 let (cx, cy) = ((tx * tile + tile / 2) as i64, (ty * tile + tile / 2) as i64);
-                windowed_spectrum(&texel, &noise_var, cx, cy, n, sigma, &transfer)
-            })
-            .collect();
+                windowed_spectrum_in(&win, |x, y| at(x, y).0, |x, y| at(x, y).1, cx, cy)
+            }));
+        }
         TileSpectra { tiles_x, tiles_y, tile, wrap_x, wrap_y, tiles }
     }
 
@@ -405,6 +472,28 @@ pub(crate) mod tests {
         let c = TileSpectra::compute_with_noise(80, 80, true, true, f, |_, _| 0.0, tent_response);
         assert_eq!(b.tiles, c.tiles);
         assert_eq!(a, b.tiles[2 * 5 + 2]);
+    }
+
+    #[test]
+    fn cached_tiles_equal_the_direct_patch_measurement() {
+        // Texels and noise are cached per band of tile rows: every tile (border tiles of a clamped,
+        // non-square image, several bands) must equal windowed_spectrum on the closures, bit for bit.
+        let (w, h) = (70usize, 45usize);
+        let f = |x: i64, y: i64| {
+            let (x, y) = (x.clamp(0, w as i64 - 1), y.clamp(0, h as i64 - 1));
+            0.4 + 0.3 * hash(x, y) + 0.2 * ((x as f64) * 0.3).sin()
+        };
+        let noise = |x: i64, y: i64| 1e-4 * (1.0 + (x.rem_euclid(7) + y.rem_euclid(5)) as f64);
+        let cached = TileSpectra::compute_cached(w, h, false, false, f, noise, tent_response, 2500);
+        assert_eq!(cached.tiles.len(), 5 * 3);
+        for ty in 0..3 {
+            for tx in 0..5 {
+                let direct = windowed_spectrum(f, noise, (tx * TILE + TILE / 2) as i64, (ty * TILE + TILE / 2) as i64, 6 * TILE, TILE as f64 / 2.0, tent_response);
+                assert_eq!(cached.tiles[ty * 5 + tx], direct, "tile ({tx}, {ty})");
+            }
+        }
+        let whole = TileSpectra::compute_with_noise(w, h, false, false, f, noise, tent_response);
+        assert_eq!(whole.tiles, cached.tiles);
     }
 
     fn grey_bitmap(w: u32, h: u32, f: impl Fn(f64, f64) -> f64, to_uv: UvTransform) -> Bitmap {
