@@ -65,6 +65,10 @@ struct Window {
     grid: Grid<2>,
     /// Gaussian weight of each patch point, in grid order.
     weights: Vec<f64>,
+    /// Integer offset of each grid point from the patch centre, per axis (the patch is square).
+    offsets: Vec<i64>,
+    /// Frequency of each FFT bin, per axis.
+    freqs: Vec<f64>,
     /// Response per FFT bin of one axis.
     resp: Vec<f64>,
     /// The window's own spectrum covariance through the response ([`window_variance_through`]).
@@ -82,7 +86,9 @@ impl Window {
             .collect();
         let resp: Vec<f64> = (0..n).map(|k| transfer(grid.freq(0, k))).collect();
         let window_var = window_variance_through(&grid, sigma, &resp);
-        Window { grid, weights, resp, window_var }
+        let offsets = (0..n).map(|k| grid.point(k * n)[0] as i64).collect();
+        let freqs = (0..n).map(|k| grid.freq(0, k)).collect();
+        Window { grid, weights, offsets, freqs, resp, window_var }
     }
 }
 
@@ -90,11 +96,13 @@ fn windowed_spectrum_in(win: &Window, f: impl Fn(i64, i64) -> f64, noise_var: im
     let grid = win.grid;
     let (mut sw, mut s1, mut s2) = (0.0, 0.0, 0.0);
     let (mut floor, mut noise_mean) = (0.0, 0.0);
-    let data: Vec<f64> = (0..grid.len())
-        .map(|k| {
-            let p = grid.point(k);
-            let w = win.weights[k];
-            let (x, y) = (cx + p[0] as i64, cy + p[1] as i64);
+    let n = grid.n[0];
+    let mut data = Vec::with_capacity(grid.len());
+    // Grid order (the last axis fastest), as `grid.point(k)`.
+    for (i, &ox) in win.offsets.iter().enumerate() {
+        for (j, &oy) in win.offsets.iter().enumerate() {
+            let w = win.weights[i * n + j];
+            let (x, y) = (cx + ox, cy + oy);
             let v = f(x, y);
             let nv = noise_var(x, y);
             sw += w;
@@ -102,9 +110,9 @@ fn windowed_spectrum_in(win: &Window, f: impl Fn(i64, i64) -> f64, noise_var: im
             s2 += w * v * v;
             floor += w * w * nv;
             noise_mean += w * nv;
-            w * v
-        })
-        .collect();
+            data.push(w * v);
+        }
+    }
     let mut amp = amplitude(&grid, &data);
     if floor > 0.0 {
         // White noise adds E|N|² = Σ w²·var to every bin's power (the unnormalised DFT of w·noise). The
@@ -121,9 +129,9 @@ fn windowed_spectrum_in(win: &Window, f: impl Fn(i64, i64) -> f64, noise_var: im
     let resp = &win.resp;
     let (mut total, mut m) = (0.0, [[0.0; 2]; 2]);
     for (k, a) in amp.iter().enumerate() {
-        let idx = grid.index(k);
+        let idx = [k / n, k % n];
         let a = a * resp[idx[0]] * resp[idx[1]];
-        let f = [grid.freq(0, idx[0]), grid.freq(1, idx[1])];
+        let f = [win.freqs[idx[0]], win.freqs[idx[1]]];
         total += a;
         for i in 0..2 {
             for j in 0..2 {
