@@ -112,11 +112,62 @@ impl Dda {
     /// Parameter at which the segment leaves the current cell through axis `k`'s next face.
     #[inline]
     fn boundary(&self, k: usize) -> f64 {
+        self.boundary_of(k, self.cell[k])
+    }
+
+    /// Parameter at which the segment leaves cell `cell` (along axis `k`) through its next face.
+    #[inline]
+    fn boundary_of(&self, k: usize, cell: i64) -> f64 {
         if self.step[k] == 0 {
             return f64::INFINITY;
         }
-        let face = self.cell[k] + if self.step[k] > 0 { 1 } else { 0 };
+        let face = cell + if self.step[k] > 0 { 1 } else { 0 };
         (self.geom.origin[k] + face as f64 * self.geom.h - self.o[k]) / self.d[k]
+    }
+
+    /// Skips the rest of the block of `size³` voxels `block` (voxel `c` is in block `c / size`) when the
+    /// traversal is still inside it: afterwards the iterator continues exactly as if every remaining voxel
+    /// of the block had been stepped over (same later steps, bit for bit). For a march over blocks known
+    /// empty.
+    ///
+    /// Why exact: the traversal leaves the block when it crosses the first of the block's exit faces, at
+    /// `s_exit` (the same face formula as the steps). Until then every step is inside the block; at
+    /// `s_exit` the stepping crosses every face whose parameter is `≤ s_exit` on every axis (ties cross as
+    /// empty steps, which yield nothing) before its next step of positive length. So the state after the
+    /// block is each axis advanced past its faces `≤ s_exit`, with `s = s_exit`; a cell leaving the grid
+    /// (or `s_exit` past the end) ends the traversal, as stepping would.
+    pub fn skip_block(&mut self, block: [u32; 3], size: u32) {
+        if !(self.s < self.end) {
+            return;
+        }
+        let size = size as i64;
+        if (0..3).any(|k| self.cell[k].div_euclid(size) != block[k] as i64) {
+            return;
+        }
+        let mut s_exit = f64::INFINITY;
+        for k in 0..3 {
+            let last = match self.step[k] {
+                0 => continue,
+                1.. => ((block[k] as i64 + 1) * size - 1).min(self.geom.dims[k] as i64 - 1),
+                _ => block[k] as i64 * size,
+            };
+            s_exit = s_exit.min(self.boundary_of(k, last));
+        }
+        if !(s_exit < self.end) {
+            self.end = self.s;
+            return;
+        }
+        for k in 0..3 {
+            while self.t[k] <= s_exit {
+                self.cell[k] += self.step[k];
+                if self.cell[k] < 0 || self.cell[k] >= self.geom.dims[k] as i64 {
+                    self.end = self.s;
+                    return;
+                }
+                self.t[k] = self.boundary(k);
+            }
+        }
+        self.s = s_exit;
     }
 }
 
@@ -233,6 +284,66 @@ mod tests {
             }
         }
         assert!(visited_total > 1000, "the random segments must exercise the traversal ({visited_total})");
+    }
+
+    /// Skipping blocks marked empty leaves the steps in the other blocks bit-identical to stepping through
+    /// every voxel: random segments (inside, crossing, along grid planes and axes, through corners), on a
+    /// grid whose dimensions are not multiples of the block size, with a random half of the blocks empty.
+    #[test]
+    fn skipping_empty_blocks_keeps_the_other_steps_exactly() {
+        let geom = GridGeom { origin: [-1.0, 0.5, 2.0], h: 0.25, dims: [11, 7, 13] };
+        let top = geom.max_corner();
+        let size = 3u32;
+        let mut k = 777u64;
+        let empty: Vec<bool> = (0..4 * 3 * 5).map(|_| rnd(&mut k) < 0.5).collect();
+        let is_empty = |v: [u32; 3]| empty[((v[2] / size) * 3 + v[1] / size) as usize * 4 + (v[0] / size) as usize];
+        let (mut kept, mut skipped_total) = (0usize, 0usize);
+        for case in 0..2000 {
+            let mut p = [0.0; 3];
+            let mut q = [0.0; 3];
+            for a in 0..3 {
+                let (lo, hi) = (geom.origin[a] - 0.5, top[a] + 0.5);
+                p[a] = lo + (hi - lo) * rnd(&mut k);
+                q[a] = lo + (hi - lo) * rnd(&mut k);
+                if case % 7 == 0 {
+                    // On grid planes: the start and end snapped to voxel faces.
+                    p[a] = geom.origin[a] + ((p[a] - geom.origin[a]) / geom.h).round() * geom.h;
+                    q[a] = geom.origin[a] + ((q[a] - geom.origin[a]) / geom.h).round() * geom.h;
+                }
+            }
+            if case % 10 == 0 {
+                q[1] = p[1];
+            }
+            if case % 20 == 0 {
+                q[2] = p[2];
+            }
+            if case % 50 == 0 {
+                // Through voxel corners.
+                let c = [0, 1, 2].map(|a| geom.origin[a] + (rnd(&mut k) * 6.0).floor() * geom.h);
+                p = c;
+                q = [c[0] + 2.0, c[1] + 2.0 * (case % 3) as f64 / 2.0, c[2] + 2.0];
+            }
+            let diff = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+            let len = (diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]).sqrt();
+            if !(len > 0.0) {
+                continue;
+            }
+            let d = diff.map(|x| x / len);
+            let all: Vec<DdaStep> = Dda::new(&geom, p, d, 0.0, len).filter(|st| !is_empty(st.voxel)).collect();
+            let mut fast = Vec::new();
+            let mut dda = Dda::new(&geom, p, d, 0.0, len);
+            while let Some(st) = dda.next() {
+                if is_empty(st.voxel) {
+                    skipped_total += 1;
+                    dda.skip_block(st.voxel.map(|x| x / size), size);
+                } else {
+                    fast.push(st);
+                }
+            }
+            assert_eq!(fast, all, "case {case}");
+            kept += all.len();
+        }
+        assert!(kept > 5000 && skipped_total > 2000, "the segments must cross empty and occupied blocks ({kept}, {skipped_total})");
     }
 
     /// A segment along a grid line through voxel corners: no zero-length steps, each voxel once.

@@ -315,16 +315,22 @@ impl<R: VoxelModel> VoxelGrid<R> {
             Some(l) => ([0, l], 2),
             None => ([0, 0], 1),
         };
-        // Most of a segment crosses empty bricks: their voxels are only stepped over (the brick's emptiness
-        // is looked up once per brick entered).
+        // Much of a segment crosses empty bricks: the march leaves such a brick as soon as it enters it
+        // (`Dda::skip_block`: the steps in the other bricks are unchanged, bit for bit). The brick's
+        // emptiness is looked up once per brick entered.
         let mut brick = usize::MAX;
         let mut slots = [EMPTY; 2];
-        for st in Dda::new(&self.geom, o, d, 0.0, length) {
+        let mut dda = Dda::new(&self.geom, o, d, 0.0, length);
+        while let Some(st) = dda.next() {
             let (t, l) = self.maps[0].slots(st.voxel);
             if t != brick {
                 brick = t;
                 for (s, &layer) in slots.iter_mut().zip(&layers[..nl]) {
                     *s = self.maps[layer].top[t];
+                }
+                if slots[..nl].iter().all(|&s| s == EMPTY) {
+                    dda.skip_block(st.voxel.map(|x| x / BRICK), BRICK);
+                    continue;
                 }
             }
             // Records of the static and the time layer (most voxels of non-empty bricks are empty: rejected
