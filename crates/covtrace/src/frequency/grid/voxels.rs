@@ -67,24 +67,12 @@ struct BrickMap {
     bdims: [u32; 3],
     top: Vec<u32>,
     bricks: Vec<[u32; BRICK_VOXELS]>,
-    /// Per brick, which of its 4³ blocks of [`CELL`]³ voxels hold a record (bit [`BrickMap::cell_bit`]).
-    cells: Vec<u64>,
 }
-
-/// Edge (voxels) of the blocks of a brick's occupancy mask.
-const CELL: u32 = 2;
 
 impl BrickMap {
     fn new(dims: [u32; 3]) -> BrickMap {
         let bdims = dims.map(|d| d.div_ceil(BRICK));
-        BrickMap { bdims, top: vec![EMPTY; bdims.iter().map(|&b| b as usize).product()], bricks: Vec::new(), cells: Vec::new() }
-    }
-    /// The bit of voxel `c`'s block in its brick's occupancy mask.
-    #[inline]
-    fn cell_bit(c: [u32; 3]) -> u64 {
-        const N: u32 = BRICK / CELL;
-        let l = c.map(|x| (x % BRICK) / CELL);
-        1u64 << ((l[2] * N + l[1]) * N + l[0])
+        BrickMap { bdims, top: vec![EMPTY; bdims.iter().map(|&b| b as usize).product()], bricks: Vec::new() }
     }
     #[inline]
     fn slots(&self, c: [u32; 3]) -> (usize, usize) {
@@ -100,15 +88,11 @@ impl BrickMap {
         if self.top[t] == EMPTY {
             self.top[t] = self.bricks.len() as u32;
             self.bricks.push([EMPTY; BRICK_VOXELS]);
-            self.cells.push(0);
         }
         self.bricks[self.top[t] as usize][l] = v;
-        if v != EMPTY {
-            self.cells[self.top[t] as usize] |= Self::cell_bit(c);
-        }
     }
     fn memory(&self) -> usize {
-        self.top.capacity() * 4 + self.bricks.capacity() * BRICK_VOXELS * 4 + self.cells.capacity() * 8
+        self.top.capacity() * 4 + self.bricks.capacity() * BRICK_VOXELS * 4
     }
 }
 
@@ -331,32 +315,23 @@ impl<R: VoxelModel> VoxelGrid<R> {
             Some(l) => ([0, l], 2),
             None => ([0, 0], 1),
         };
-        // Most of a segment crosses empty space: the march leaves an empty brick, or an empty block of
-        // CELL³ voxels of a brick, as soon as it enters it (`Dda::skip_block`: the steps elsewhere are
-        // unchanged, bit for bit). The brick's emptiness and block mask are looked up once per brick entered.
+        // Much of a segment crosses empty bricks: the march leaves such a brick as soon as it enters it
+        // (`Dda::skip_block`: the steps in the other bricks are unchanged, bit for bit). The brick's
+        // emptiness is looked up once per brick entered.
         let mut brick = usize::MAX;
         let mut slots = [EMPTY; 2];
-        let mut cells = 0u64;
         let mut dda = Dda::new(&self.geom, o, d, 0.0, length);
         while let Some(st) = dda.next() {
             let (t, l) = self.maps[0].slots(st.voxel);
             if t != brick {
                 brick = t;
-                cells = 0;
                 for (s, &layer) in slots.iter_mut().zip(&layers[..nl]) {
                     *s = self.maps[layer].top[t];
-                    if *s != EMPTY {
-                        cells |= self.maps[layer].cells[*s as usize];
-                    }
                 }
-                if cells == 0 {
+                if slots[..nl].iter().all(|&s| s == EMPTY) {
                     dda.skip_block(st.voxel.map(|x| x / BRICK), BRICK);
                     continue;
                 }
-            }
-            if cells & BrickMap::cell_bit(st.voxel) == 0 {
-                dda.skip_block(st.voxel.map(|x| x / CELL), CELL);
-                continue;
             }
             // Records of the static and the time layer (most voxels of non-empty bricks are empty: rejected
             // before the end-point tests).
