@@ -31,6 +31,10 @@ pub struct AreaLight {
 }
 
 impl AreaLight {
+    /// Whether the radiance depends on the surface point (then samples need their uv).
+    fn textured(&self) -> bool {
+        matches!(self.radiance, ColorParam::Texture(_))
+    }
     fn radiance_at(&self, p: crate::math::Vec3, n: crate::math::Vec3, uv: Vec2, time: f32) -> Color {
         match &self.radiance {
             ColorParam::Constant(c) => *c,
@@ -41,7 +45,7 @@ impl AreaLight {
 
 impl Emitter for AreaLight {
     fn sample_direction(&self, geom: &Geometry, r: &RefPoint, u: Vec2) -> Option<(DirectionSample, Color)> {
-        if let Some((ps, pdf)) = geom.sample_sphere_cone(self.shape, r.p, r.time, u) {
+        if let Some((ps, pdf)) = geom.sample_sphere_cone(self.shape, r.p, r.time, u, self.textured()) {
             let to = ps.p - r.p;
             let dist = to.length();
             let d = to / dist;

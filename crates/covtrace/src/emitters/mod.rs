@@ -35,6 +35,8 @@ pub struct DirectionSample {
     pub p: Vec3,
     /// Emitter surface normal at p (zero when it has none).
     pub n: Vec3,
+    /// Surface coordinates of p where the emitter's radiance needs them (untextured sphere lights
+    /// sampled in their cone leave it zero).
     pub uv: Vec2,
     /// Unit direction from the reference point toward the emitter.
     pub d: Vec3,

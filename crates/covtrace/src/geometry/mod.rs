@@ -889,8 +889,9 @@ impl Geometry {
     /// A direction toward a sphere seen from outside, uniform in the cone it subtends (as Mitsuba 3's
     /// sphere does), with the visible point it reaches and the solid-angle density: far less variance
     /// than area sampling for small or distant sphere lights. `None` if the shape is not a sphere or `p`
-    /// is inside it (then sample by area).
-    pub fn sample_sphere_cone(&self, shape: u32, p: Vec3, time: f32, u: Vec2) -> Option<(PositionSample, f32)> {
+    /// is inside it (then sample by area). The sample's `uv` is computed only `with_uv` (zero otherwise:
+    /// its inverse trigonometric functions cost a third of the sample).
+    pub fn sample_sphere_cone(&self, shape: u32, p: Vec3, time: f32, u: Vec2, with_uv: bool) -> Option<(PositionSample, f32)> {
         let (c, r, dist2, cos_max) = self.sphere_cone(shape, p, time)?;
         let axis = (c - p) / dist2.sqrt();
         let d = Frame::from_z(axis).to_world(crate::math::warp::square_to_uniform_cone(u, cos_max)).normalize();
@@ -904,7 +905,9 @@ impl Geometry {
         let desc = &self.shapes[shape as usize];
         let info = &self.info[shape as usize];
         let a = &self.analytic[info.analytic as usize];
-        let uv = if info.placement == Placement::Animated {
+        let uv = if !with_uv {
+            Vec2::default()
+        } else if info.placement == Placement::Animated {
             let x = desc.to_world.eval(time);
             a.sphere_surface_at(x.inverse_vector(n_out).normalize()).uv
         } else {

@@ -451,8 +451,11 @@ fn sphere_lights_are_sampled_in_their_cone() {
     let n = 20000;
     let mut bins = [0u32; 10];
     for _ in 0..n {
-        let (ps, pdf) = g.sample_sphere_cone(0, p, 0.0, rng.v2()).unwrap();
+        let u = rng.v2();
+        let (ps, pdf) = g.sample_sphere_cone(0, p, 0.0, u, true).unwrap();
         assert!((pdf - g.sphere_cone_pdf(0, p, 0.0).unwrap()).abs() < 1e-6 * pdf);
+        let (ps_no_uv, pdf_no_uv) = g.sample_sphere_cone(0, p, 0.0, u, false).unwrap();
+        assert!(ps_no_uv.p == ps.p && ps_no_uv.n == ps.n && pdf_no_uv == pdf, "the uv flag changes only uv");
         let d = (ps.p - p).normalize();
         let hit = g.intersect(&Ray::new(p, d, 0.0)).expect("sampled direction hits the sphere");
         assert!(((p + d * hit.t) - ps.p).length() < 1e-3 * r, "returned point is the visible one");
@@ -464,7 +467,7 @@ fn sphere_lights_are_sampled_in_their_cone() {
     let e = n as f64 / 10.0;
     let chi2: f64 = bins.iter().map(|&b| (b as f64 - e).powi(2) / e).sum();
     assert!(chi2 < 27.9, "cos θ not uniform in the cone: {bins:?} chi2 {chi2}");
-    assert!(g.sample_sphere_cone(0, c + vec3(0.1, 0.0, 0.0), 0.0, vec2(0.3, 0.3)).is_none(), "inside: area sampling");
+    assert!(g.sample_sphere_cone(0, c + vec3(0.1, 0.0, 0.0), 0.0, vec2(0.3, 0.3), true).is_none(), "inside: area sampling");
 
     let light = AreaLight { radiance: ColorParam::Constant(crate::math::Color::splat(2.0)), shape: 0 };
     let axis = (c - p).normalize();

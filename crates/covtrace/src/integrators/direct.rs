@@ -60,8 +60,13 @@ impl SamplingIntegrator for Direct {
             let d = si.sh_frame.to_world(bs.wo);
             let next = Ray::new(si.spawn_origin(d), d, ray.time);
             let delta = bs.lobe.has(crate::bsdfs::BsdfFlags::DELTA);
-            match scene.intersect(&next, 0.0, stats) {
-                Some(hit) => {
+            match scene.intersect_hit(&next, 0.0, stats) {
+                Some(h) => {
+                    // Only emitters contribute: the interaction is computed for them alone.
+                    if scene.emitter_of_hit(&h).is_none() {
+                        continue;
+                    }
+                    let hit = scene.interaction(&h);
                     let Some((le, pdf_e)) = scene.emitted_with_pdf(&hit, &r) else { continue };
                     let mis = if delta { 1.0 } else { mis_power(bs.pdf * frac_b, pdf_e * frac_e) };
                     result += bs.weight * le * (mis / nb);

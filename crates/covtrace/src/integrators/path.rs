@@ -35,10 +35,10 @@ impl SamplingIntegrator for Path {
         let mut prev_delta = true;
 
         loop {
-            let hit = scene.intersect(&ray, t_min, stats);
+            let hit = scene.intersect_hit(&ray, t_min, stats);
             t_min = 0.0;
             let show = depth > 0 || !self.hide_emitters;
-            // Matched by value: the interaction is moved out, not copied (it is ~200 bytes).
+            let last = depth + 1 >= self.max_depth;
             let si = match hit {
                 None => {
                     if show {
@@ -53,7 +53,9 @@ impl SamplingIntegrator for Path {
                     }
                     break;
                 }
-                Some(si) => si,
+                // The last vertex only adds emission: no interaction unless it is shown and emits.
+                Some(h) if last && (!show || scene.emitter_of_hit(&h).is_none()) => break,
+                Some(h) => scene.interaction(&h),
             };
             if show && scene.emitter_of(&si).is_some() {
                 let le = match (prev, prev_delta) {
@@ -65,7 +67,7 @@ impl SamplingIntegrator for Path {
                 };
                 result += throughput * le;
             }
-            if depth + 1 >= self.max_depth {
+            if last {
                 break;
             }
             let Some(bsdf) = scene.bsdf(&si) else { break };

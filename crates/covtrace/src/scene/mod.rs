@@ -64,6 +64,15 @@ impl std::fmt::Debug for Scene {
     }
 }
 
+/// A closest hit before its surface interaction is computed (`Scene::intersect_hit`).
+#[derive(Clone, Copy, Debug)]
+pub struct RayHit {
+    /// The ray the hit was found on (moved to start at `t_min` when that was positive).
+    ray: Ray,
+    hit: crate::geometry::Hit,
+    t_min: f32,
+}
+
 /// Relative shortening of shadow rays so they stop before the emitter's own surface.
 const SHADOW_EPSILON: f32 = 1e-4;
 
@@ -71,19 +80,42 @@ impl Scene {
     /// Closest surface along `ray` beyond `t_min`.
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_min: f32, stats: &mut RayStats) -> Option<SurfaceInteraction> {
+        let h = self.intersect_hit(ray, t_min, stats)?;
+        Some(self.interaction(&h))
+    }
+
+    /// Closest hit along `ray` beyond `t_min` without its surface interaction, for callers that
+    /// need the interaction only at some hits (e.g. only at emitters): `interaction` completes it,
+    /// and `intersect` is the two in one.
+    #[inline]
+    pub fn intersect_hit(&self, ray: &Ray, t_min: f32, stats: &mut RayStats) -> Option<RayHit> {
         stats.rays += 1;
         if t_min > 0.0 {
             let mut r = *ray;
             r.o = ray.at(t_min);
             r.t_max = ray.t_max - t_min;
             let hit = self.geometry.intersect(&r)?;
-            let mut si = self.geometry.interaction(&r, &hit);
-            si.t += t_min;
-            Some(si)
+            Some(RayHit { ray: r, hit, t_min })
         } else {
             let hit = self.geometry.intersect(ray)?;
-            Some(self.geometry.interaction(ray, &hit))
+            Some(RayHit { ray: *ray, hit, t_min: 0.0 })
         }
+    }
+
+    /// The surface interaction of a hit found by `intersect_hit`.
+    #[inline]
+    pub fn interaction(&self, h: &RayHit) -> SurfaceInteraction {
+        let mut si = self.geometry.interaction(&h.ray, &h.hit);
+        if h.t_min > 0.0 {
+            si.t += h.t_min;
+        }
+        si
+    }
+
+    /// The emitter of the surface a hit lies on, if it emits.
+    #[inline]
+    pub fn emitter_of_hit(&self, h: &RayHit) -> Option<u32> {
+        self.shape_info[h.hit.shape as usize].emitter
     }
 
     /// True if something blocks the segment from `si` toward `ds.p`.
