@@ -145,23 +145,14 @@ impl ImageBlock {
         let w_stored = self.stored[0] as usize;
         if self.n_extra == 0 {
             // No extra channels: fixed five-value pixels, no per-pixel slice bookkeeping.
+            let v = [rgb.r, rgb.g, rgb.b, alpha];
             for j in 0..ny {
                 let wy = self.wy[j];
                 if wy == 0.0 {
                     continue;
                 }
                 let base = ((y0 + j) * w_stored + x0) * 5;
-                let row = &mut self.data[base..base + nx * 5];
-                for (p, &wx) in row.chunks_exact_mut(5).zip(&self.wx[..nx]) {
-                    let w = wx * wy;
-                    if w != 0.0 {
-                        p[0] += rgb.r * w;
-                        p[1] += rgb.g * w;
-                        p[2] += rgb.b * w;
-                        p[3] += alpha * w;
-                        p[4] += w;
-                    }
-                }
+                splat_row5(&mut self.data[base..base + nx * 5], &self.wx[..nx], wy, v);
             }
             return true;
         }
@@ -196,9 +187,63 @@ fn accumulate(p: &mut [f32], rgb: Color, alpha: f32, extra: &[f32], w: f32) {
     p[n - 1] += w;
 }
 
+/// Add `v` (R, G, B, A) times `wx[k] * wy`, and the weight itself, to the k-th five-value pixel of
+/// `row`. A zero weight adds zeros, which leaves every (never negative-zero) sum unchanged, so
+/// there is no test for it. The SSE path multiplies and adds lane by lane as the scalar one does
+/// (no fused multiply-add): the same sums, bit for bit.
+#[inline(always)]
+fn splat_row5(row: &mut [f32], wx: &[f32], wy: f32, v: [f32; 4]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE is part of the x86_64 baseline; each chunk holds 5 floats, so the 4-float
+        // load and store at its start stay inside it.
+        unsafe {
+            let vv = _mm_loadu_ps(v.as_ptr());
+            for (p, &wx) in row.chunks_exact_mut(5).zip(wx) {
+                let w = wx * wy;
+                let acc = _mm_loadu_ps(p.as_ptr());
+                _mm_storeu_ps(p.as_mut_ptr(), _mm_add_ps(acc, _mm_mul_ps(vv, _mm_set1_ps(w))));
+                p[4] += w;
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    for (p, &wx) in row.chunks_exact_mut(5).zip(wx) {
+        let w = wx * wy;
+        for c in 0..4 {
+            p[c] += v[c] * w;
+        }
+        p[4] += w;
+    }
+}
+
 /// floor() as an integer without a libm call (valid for |v| < 2^31).
 #[inline(always)]
 fn floor_i(v: f32) -> i32 {
     let i = v as i32;
     i - (v < i as f32) as i32
+}
+
+#[cfg(test)]
+mod tests {
+    /// The vectorised row splat adds exactly what the per-channel scalar products and sums give,
+    /// zero weights included (they leave the sums unchanged).
+    #[test]
+    fn row_splat_equals_the_scalar_sums_bit_for_bit() {
+        let v = [0.37f32, -1.25e-3, 7.5e4, 1.0];
+        let wx = [0.0f32, 0.13, 0.999, 1.7e-7, 0.5];
+        let wy = 0.61f32;
+        let mut row: Vec<f32> = (0..25).map(|i| (i as f32 * 0.731).sin() * 3.0).collect();
+        let mut expect = row.clone();
+        for (k, &w0) in wx.iter().enumerate() {
+            let w = w0 * wy;
+            for c in 0..4 {
+                expect[5 * k + c] += v[c] * w;
+            }
+            expect[5 * k + 4] += w;
+        }
+        super::splat_row5(&mut row, &wx, wy, v);
+        assert_eq!(row.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), expect.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+    }
 }

@@ -2,7 +2,7 @@
 
 /// SplitMix64's output function: a bijective 64-bit mixer with full avalanche.
 #[inline]
-pub fn mix64(mut x: u64) -> u64 {
+pub const fn mix64(mut x: u64) -> u64 {
     x = (x ^ (x >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
     x = (x ^ (x >> 27)).wrapping_mul(0x94d049bb133111eb);
     x ^ (x >> 31)
@@ -17,7 +17,19 @@ pub fn pixel_key(seed: u64, pixel: [u32; 2]) -> u64 {
 /// Key of one (pixel, a, b) tuple, e.g. (dimension, round).
 #[inline]
 pub fn key(pixel_key: u64, a: u32, b: u32) -> u64 {
-    mix64(pixel_key ^ mix64(((a as u64) << 32 | b as u64).wrapping_add(0x632be59bd9b4e019)))
+    key_salted(pixel_key, salt(a, b))
+}
+
+/// The part of [`key`] that does not depend on the pixel (tabulated where (a, b) take few values).
+#[inline]
+pub const fn salt(a: u32, b: u32) -> u64 {
+    mix64(((a as u64) << 32 | b as u64).wrapping_add(0x632be59bd9b4e019))
+}
+
+/// [`key`] from the pixel key and the (a, b) tuple's [`salt`].
+#[inline]
+pub fn key_salted(pixel_key: u64, salt: u64) -> u64 {
+    mix64(pixel_key ^ salt)
 }
 
 /// The top 24 bits as a float in [0, 1).

@@ -6,7 +6,7 @@
 //! (0, m, 2)-net: stratified in every elementary interval of area 1/sample_count.
 //!
 //! XML parameters: `sample_count` (integer, 4; rounded up to a power of two), `seed` (integer, 0).
-use super::hash::{key, mix64, permute, to_unit};
+use super::hash::{key_salted, mix64, permute, salt, to_unit};
 
 /// Columns of the generator matrix of the second Sobol dimension (Pascal's triangle mod 2).
 const SOBOL1: [u32; 32] = {
@@ -20,14 +20,30 @@ const SOBOL1: [u32; 32] = {
     v
 };
 
+/// The same columns bit-reversed (most significant digit in bit 0).
+const SOBOL1_REVERSED: [u32; 32] = {
+    let mut v = [0u32; 32];
+    let mut i = 0;
+    while i < 32 {
+        v[i] = SOBOL1[i].reverse_bits();
+        i += 1;
+    }
+    v
+};
+
 /// Second Sobol dimension of index `i`, as a 0.32 fixed-point number.
 #[inline]
-pub fn sobol1(mut i: u32) -> u32 {
+pub fn sobol1(i: u32) -> u32 {
+    sobol1_from(i, &SOBOL1)
+}
+
+#[inline(always)]
+fn sobol1_from(mut i: u32, columns: &[u32; 32]) -> u32 {
     let mut r = 0;
     let mut c = 0;
     while i != 0 {
         if i & 1 != 0 {
-            r ^= SOBOL1[c];
+            r ^= columns[c];
         }
         i >>= 1;
         c += 1;
@@ -40,7 +56,13 @@ pub fn sobol1(mut i: u32) -> u32 {
 /// digit is bit 0, and every step below changes bit k only as a function of bits below k.
 #[inline]
 pub fn owen_scramble(v: u32, seed: u32) -> u32 {
-    let mut x = v.reverse_bits();
+    owen_scramble_reversed(v.reverse_bits(), seed).reverse_bits()
+}
+
+/// [`owen_scramble`] on and to bit-reversed values (`rev(owen_scramble(rev(x)))`): callers whose
+/// input is naturally reversed (a radical inverse is the reversed index) skip two reversals.
+#[inline]
+fn owen_scramble_reversed(mut x: u32, seed: u32) -> u32 {
     x = x.wrapping_add(seed);
     x ^= x.wrapping_mul(0x6c50b47c);
     x = x.wrapping_mul((seed >> 15) | 1);
@@ -48,14 +70,26 @@ pub fn owen_scramble(v: u32, seed: u32) -> u32 {
     x = x.wrapping_add(seed.rotate_left(13));
     x ^= x.wrapping_mul(0xc7afe638);
     x ^= x.wrapping_mul(0x8d22f6e6);
-    x.reverse_bits()
+    x
 }
+
+/// Per-dimension salts of the shuffle keys (`hash::salt(dim, INDEX_SALT)`) for the first dimensions.
+const DIM_SALTS: [u64; 64] = {
+    let mut v = [0u64; 64];
+    let mut d = 0;
+    while d < 64 {
+        v[d] = salt(d as u32, INDEX_SALT);
+        d += 1;
+    }
+    v
+};
+const INDEX_SALT: u32 = 0x1d5c4b3a;
 
 /// Sequence index of this sample in dimension `dim`: the round's aligned block, with the
 /// position inside the block shuffled by a per-(pixel, dimension) pseudo-random permutation.
 #[inline]
 fn index(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> (u32, u64) {
-    let k = key(pixel_key, dim, 0x1d5c4b3a);
+    let k = key_salted(pixel_key, if dim < 64 { DIM_SALTS[dim as usize] } else { salt(dim, INDEX_SALT) });
     let mask = spp - 1;
     ((sample_index & !mask) | permute(sample_index & mask, spp, k), k)
 }
@@ -63,7 +97,7 @@ fn index(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> (u32, u64) {
 #[inline]
 pub fn sample_1d(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> f32 {
     let (i, k) = index(pixel_key, sample_index, dim, spp);
-    to_unit(owen_scramble(i.reverse_bits(), mix64(k) as u32))
+    to_unit(owen_scramble_reversed(i, mix64(k) as u32).reverse_bits())
 }
 
 #[inline]
@@ -71,5 +105,39 @@ pub fn sample_2d(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> [f32;
     let (i, k) = index(pixel_key, sample_index, dim, spp);
     // Scrambling seeds independent of the shuffle's key bits.
     let s = mix64(k);
-    [to_unit(owen_scramble(i.reverse_bits(), s as u32)), to_unit(owen_scramble(sobol1(i), (s >> 32) as u32))]
+    [
+        to_unit(owen_scramble_reversed(i, s as u32).reverse_bits()),
+        to_unit(owen_scramble_reversed(sobol1_from(i, &SOBOL1_REVERSED), (s >> 32) as u32).reverse_bits()),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::samplers::hash::key;
+
+    /// The reversed-domain evaluation (tabulated salts, reversed Sobol columns, one reversal per
+    /// value) gives the values of the direct formulation: scramble the radical inverse and the
+    /// Sobol value as 0.32 fixed-point numbers, with the key computed by `hash::key`.
+    #[test]
+    fn reversed_evaluation_matches_the_direct_formulation() {
+        for pixel_key in [0u64, 1, 0x9e3779b97f4a7c15, u64::MAX] {
+            for spp in [1u32, 4, 64, 1 << 12] {
+                for dim in [0u32, 1, 5, 63, 64, 200] {
+                    for sample_index in [0u32, 1, 3, spp - 1, spp, 3 * spp + 1] {
+                        let k = key(pixel_key, dim, INDEX_SALT);
+                        let mask = spp - 1;
+                        let i = (sample_index & !mask) | permute(sample_index & mask, spp, k);
+                        let s = mix64(k);
+                        let direct = [
+                            to_unit(owen_scramble(i.reverse_bits(), s as u32)),
+                            to_unit(owen_scramble(sobol1(i), (s >> 32) as u32)),
+                        ];
+                        assert_eq!(sample_2d(pixel_key, sample_index, dim, spp), direct);
+                        assert_eq!(sample_1d(pixel_key, sample_index, dim, spp), direct[0]);
+                    }
+                }
+            }
+        }
+    }
 }
