@@ -127,11 +127,13 @@ impl ImageBlock {
         let nx = (x1 as usize + 1 - x0).min(self.wx.len());
         let ny = (y1 as usize + 1 - y0).min(self.wy.len());
         if let Some(tab) = &self.table {
-            for k in 0..nx {
-                self.wx[k] = tab.eval((x0 + k) as f32 + 0.5 - px);
-            }
-            for k in 0..ny {
-                self.wy[k] = tab.eval((y0 + k) as f32 + 0.5 - py);
+            // Four taps at a time (the Gaussian's radius 2 covers four pixels per axis).
+            for (ws, n, o, p) in [(&mut self.wx, nx, x0, px), (&mut self.wy, ny, y0, py)] {
+                for k0 in (0..n).step_by(4) {
+                    let w = tab.eval4(std::array::from_fn(|l| (o + k0 + l) as f32 + 0.5 - p));
+                    let m = (n - k0).min(4);
+                    ws[k0..k0 + m].copy_from_slice(&w[..m]);
+                }
             }
         } else {
             for k in 0..nx {

@@ -100,7 +100,7 @@ impl RFilter {
 #[derive(Debug)]
 pub struct WeightTable {
     /// TABLE_CELLS + 2 values: the nodes, then a zero so `i + 1` is always in bounds.
-    values: Box<[f32]>,
+    values: Box<[f32; TABLE_CELLS + 2]>,
     /// Cells per pixel of offset.
     scale: f32,
 }
@@ -113,7 +113,11 @@ impl WeightTable {
         let h = r as f64 / TABLE_CELLS as f64;
         let mut values: Vec<f32> = (0..=TABLE_CELLS).map(|i| f.eval((i as f64 * h) as f32)).collect();
         values.push(0.0);
-        WeightTable { values: values.into_boxed_slice(), scale: (TABLE_CELLS as f64 / r as f64) as f32 }
+        let values: Box<[f32; TABLE_CELLS + 2]> = match values.into_boxed_slice().try_into() {
+            Ok(v) => v,
+            Err(_) => unreachable!("TABLE_CELLS + 2 values were pushed"),
+        };
+        WeightTable { values, scale: (TABLE_CELLS as f64 / r as f64) as f32 }
     }
 
     /// The filter at offset `x` (zero at and beyond the radius).
@@ -128,6 +132,40 @@ impl WeightTable {
         let a = self.values[i];
         let b = self.values[i + 1];
         a + (b - a) * (t - i as f32)
+    }
+
+    /// `eval` at four finite offsets at once (SSE on x86_64: the same operations lane by lane, no
+    /// fused multiply-add, so the same values bit for bit).
+    #[inline(always)]
+    pub fn eval4(&self, x: [f32; 4]) -> [f32; 4] {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::*;
+            // SAFETY: SSE2 is part of the x86_64 baseline; the gathers below index a fixed-size array
+            // with indices checked against TABLE_CELLS.
+            unsafe {
+                let t = _mm_mul_ps(_mm_andnot_ps(_mm_set1_ps(-0.0), _mm_loadu_ps(x.as_ptr())), _mm_set1_ps(self.scale));
+                // t ≥ 0: below TABLE_CELLS exactly when its truncation is (out-of-range lanes give 0).
+                let inside = _mm_cmplt_ps(t, _mm_set1_ps(TABLE_CELLS as f32));
+                let i = _mm_and_si128(_mm_cvttps_epi32(t), _mm_castps_si128(inside));
+                let mut idx = [0i32; 4];
+                _mm_storeu_si128(idx.as_mut_ptr() as *mut __m128i, i);
+                let idx = idx.map(|k| (k as usize).min(TABLE_CELLS - 1));
+                let a = _mm_setr_ps(self.values[idx[0]], self.values[idx[1]], self.values[idx[2]], self.values[idx[3]]);
+                let b = _mm_setr_ps(
+                    self.values[idx[0] + 1],
+                    self.values[idx[1] + 1],
+                    self.values[idx[2] + 1],
+                    self.values[idx[3] + 1],
+                );
+                let w = _mm_add_ps(a, _mm_mul_ps(_mm_sub_ps(b, a), _mm_sub_ps(t, _mm_cvtepi32_ps(i))));
+                let mut out = [0.0f32; 4];
+                _mm_storeu_ps(out.as_mut_ptr(), _mm_and_ps(w, inside));
+                out
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        x.map(|v| self.eval(v))
     }
 
     /// The shared table of `f` (built once per distinct filter in the process).
@@ -151,4 +189,31 @@ pub(crate) fn radius_param(node: &Node, name: &str, default: f64) -> Result<f32>
         return Err(Error::at(&loc, format!("{}: '{}' must be in (0, 16] pixels, got {}", node.describe(), name, v)));
     }
     Ok(v as f32)
+}
+
+#[cfg(test)]
+mod weight_table_tests {
+    use super::*;
+
+    /// `eval4` gives `eval`'s values bit for bit, inside the radius, at it, beyond it and on both sides.
+    #[test]
+    fn eval4_equals_eval_bit_for_bit() {
+        for f in [
+            RFilter::Gaussian { stddev: 0.5, radius: 2.0 },
+            RFilter::Tent { radius: 1.0 },
+            RFilter::Mitchell { b: 1.0 / 3.0, c: 1.0 / 3.0, radius: 2.0 },
+        ] {
+            let tab = WeightTable::new(&f);
+            let r = f.radius();
+            for k in 0..4001 {
+                let x0 = -1.25 * r + k as f32 * (2.5 * r / 4000.0);
+                let xs = [x0, -x0, x0 * 0.37 + 0.01, r * (1.0 + k as f32)];
+                let w4 = tab.eval4(xs);
+                for l in 0..4 {
+                    assert_eq!(w4[l].to_bits(), tab.eval(xs[l]).to_bits(), "{f:?} at {}", xs[l]);
+                }
+            }
+            assert_eq!(tab.eval4([r, -r, 0.0, 1e30]).map(f32::to_bits), [r, -r, 0.0, 1e30].map(|x| tab.eval(x).to_bits()));
+        }
+    }
 }
