@@ -6,7 +6,7 @@
 //! (0, m, 2)-net: stratified in every elementary interval of area 1/sample_count.
 //!
 //! XML parameters: `sample_count` (integer, 4; rounded up to a power of two), `seed` (integer, 0).
-use super::hash::{key_salted, mix64, permute, salt, to_unit};
+use super::hash::{key_salted, mix64, permute, salt};
 
 /// Columns of the generator matrix of the second Sobol dimension (Pascal's triangle mod 2).
 const SOBOL1: [u32; 32] = {
@@ -73,6 +73,27 @@ fn owen_scramble_reversed(mut x: u32, seed: u32) -> u32 {
     x
 }
 
+/// Bit reversal of a byte.
+const REVERSED_BYTE: [u8; 256] = {
+    let mut t = [0u8; 256];
+    let mut i = 0;
+    while i < 256 {
+        t[i] = (i as u8).reverse_bits();
+        i += 1;
+    }
+    t
+};
+
+/// `to_unit(x.reverse_bits())`: only the 24 bits it keeps are reversed, from a byte table (x86 has
+/// no bit-reversal instruction).
+#[inline(always)]
+fn unit_of_reversed(x: u32) -> f32 {
+    let r = (REVERSED_BYTE[(x & 0xff) as usize] as u32) << 16
+        | (REVERSED_BYTE[(x >> 8 & 0xff) as usize] as u32) << 8
+        | REVERSED_BYTE[(x >> 16 & 0xff) as usize] as u32;
+    r as f32 * (1.0 / 16777216.0)
+}
+
 /// Per-dimension salts of the shuffle keys (`hash::salt(dim, INDEX_SALT)`) for the first dimensions.
 const DIM_SALTS: [u64; 64] = {
     let mut v = [0u64; 64];
@@ -97,7 +118,7 @@ fn index(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> (u32, u64) {
 #[inline]
 pub fn sample_1d(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> f32 {
     let (i, k) = index(pixel_key, sample_index, dim, spp);
-    to_unit(owen_scramble_reversed(i, mix64(k) as u32).reverse_bits())
+    unit_of_reversed(owen_scramble_reversed(i, mix64(k) as u32))
 }
 
 #[inline]
@@ -106,15 +127,15 @@ pub fn sample_2d(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> [f32;
     // Scrambling seeds independent of the shuffle's key bits.
     let s = mix64(k);
     [
-        to_unit(owen_scramble_reversed(i, s as u32).reverse_bits()),
-        to_unit(owen_scramble_reversed(sobol1_from(i, &SOBOL1_REVERSED), (s >> 32) as u32).reverse_bits()),
+        unit_of_reversed(owen_scramble_reversed(i, s as u32)),
+        unit_of_reversed(owen_scramble_reversed(sobol1_from(i, &SOBOL1_REVERSED), (s >> 32) as u32)),
     ]
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::samplers::hash::key;
+    use crate::samplers::hash::{key, to_unit};
 
     /// The reversed-domain evaluation (tabulated salts, reversed Sobol columns, one reversal per
     /// value) gives the values of the direct formulation: scramble the radical inverse and the
@@ -135,6 +156,8 @@ mod tests {
                         ];
                         assert_eq!(sample_2d(pixel_key, sample_index, dim, spp), direct);
                         assert_eq!(sample_1d(pixel_key, sample_index, dim, spp), direct[0]);
+                        let x = s as u32 ^ (i << 7);
+                        assert_eq!(unit_of_reversed(x), to_unit(x.reverse_bits()));
                     }
                 }
             }
