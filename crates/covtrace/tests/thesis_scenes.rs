@@ -126,3 +126,70 @@ fn fig5_14_caustic_gives_high_frequency() {
     assert!(plain_f > 0.0, "the plain floor should carry some frequency");
     assert!(mean_f > 100.0 * plain_f, "caustic spot {:?} vs plain floor {}", spot_f, plain_f);
 }
+
+/// Fig. 5.14's second claim, "caustic edges give high frequency", on the glass ball of [`CAUSTIC_SCENE`]
+/// lowered so that the floor (0.28 below the ball) lies before the paraxial image of the light (0.98 from
+/// the centre): a focused core under the ball with a dim aberration halo, all inside the ball's shadow.
+const CAUSTIC_EDGE_SCENE: &str = r#"<scene version="3.0.0">
+    <integrator type="path"><integer name="max_depth" value="6"/></integrator>
+    <sensor type="perspective">
+        <float name="fov" value="12"/>
+        <string name="fov_axis" value="x"/>
+        <transform name="to_world"><lookat origin="0, 1.0, 2.5" target="0, 0, -0.05" up="0, 1, 0"/></transform>
+        <sampler type="independent"><integer name="sample_count" value="256"/></sampler>
+        <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="48"/></film>
+    </sensor>
+    <shape type="sphere">
+        <point name="center" x="0" y="0.78" z="0"/><float name="radius" value="0.5"/>
+        <bsdf type="dielectric"><float name="int_ior" value="1.5"/><float name="ext_ior" value="1"/></bsdf>
+    </shape>
+    <shape type="rectangle">
+        <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/></transform>
+        <bsdf type="diffuse"><rgb name="reflectance" value="0.5"/></bsdf>
+    </shape>
+    <shape type="rectangle">
+        <transform name="to_world"><scale value="0.1"/><rotate x="1" angle="90"/><translate y="4"/></transform>
+        <emitter type="area"><rgb name="radiance" value="1000"/></emitter>
+    </shape>
+</scene>"#;
+
+/// The caustic's edge against its inside and the plain floor, along image row 24 through the core. Path
+/// tracer (256 spp): core pixels (luminance above half the row's peak, about 23) inside, edge pixels the
+/// pixels just beside the core with 1/8 to 1/2 of the peak, plain floor (0, 2) (lit directly). Covariance tracing, 1024 paths per pixel, trace of cov2 (cycles²/pixel²). Asserted: edge
+/// above inside and above the plain floor. Measured (session 5): core x 28..=34 1.0e-2 to 1.5e-2, edge
+/// x 27 / 35 1.4e-2 / 0.9e-2, the halo further out 4e-4 to 1e-3, plain floor 2.3e-6: the caustic is far
+/// above the floor (as `fig5_14_caustic_gives_high_frequency`), but the traced frequency follows the focus
+/// (largest where the beam converges on the floor, the core), not the core's edge. The light's extent
+/// enters as one window for every path, so a pixel at the image of the light's edge carries the same
+/// covariance per path as one inside; a sharper edge would need the caustic's envelope (a ring where the
+/// beam's own focus meets the floor), not resolved in this scene at 64×48.
+#[test]
+#[ignore = "fails: the traced frequency at the caustic's edge (0.9e-2, 1.4e-2) is not above the inside's (1.0e-2 to 1.5e-2)"]
+fn fig5_14_caustic_edge_gives_higher_frequency_than_its_inside() {
+    use covtrace::frequency::grid::NoOcclusion;
+    use covtrace::frequency::tracing::{image_covariance_of, trace_pixel, TracerOptions};
+    let scene = covtrace::scene::load_str(CAUSTIC_EDGE_SCENE, Path::new("caustic_edge.xml"), &[]).unwrap();
+    let opts = RenderOptions { spp: None, time_budget: None, threads: 0, seed: 1 };
+    let img = scene.integrator.render(&scene, &opts, &NoProgress).unwrap().image;
+    let row = 24;
+    let lum: Vec<f64> = (0..64).map(|x| pixel_lum(&img, [x, row])).collect();
+    let peak = lum.iter().cloned().fold(0.0, f64::max);
+    let to = TracerOptions::default();
+    let freq = |p: [u32; 2]| {
+        let m = trace_pixel(&scene, &NoOcclusion, p, 1024, 1, &to).cov5.unwrap_or_else(|| panic!("no light at {p:?}"));
+        let c = image_covariance_of(&scene, p, &m);
+        c[0][0] + c[1][1]
+    };
+    let core: Vec<u32> = (0..64).filter(|&x| lum[x as usize] > 0.5 * peak).collect();
+    let (lo, hi) = (*core.first().unwrap(), *core.last().unwrap());
+    let edge: Vec<u32> = [lo.saturating_sub(1), hi + 1].into_iter().filter(|&x| lum[x as usize] > peak / 8.0 && lum[x as usize] <= 0.5 * peak).collect();
+    assert!(!edge.is_empty(), "no edge pixel beside the core {lo}..={hi}: {lum:?}");
+    let inside: Vec<f64> = core.iter().map(|&x| freq([x, row])).collect();
+    let at_edge: Vec<f64> = edge.iter().map(|&x| freq([x, row])).collect();
+    let plain = freq([0, 2]);
+    println!("peak {peak:.2}; core x {lo}..={hi}: {inside:.3?}; edge x {edge:?}: {at_edge:.3?}; plain floor {plain:.3e}");
+    let max_inside = inside.iter().cloned().fold(0.0, f64::max);
+    let min_edge = at_edge.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(min_edge > plain, "edge {min_edge} vs plain floor {plain}");
+    assert!(min_edge > max_inside, "edge {at_edge:?} vs inside {inside:?}");
+}
