@@ -740,7 +740,7 @@ fn soft_shadow_errors() -> (f64, f64, f64) {
 
 /// Agreement of the traced soft shadow with the exact field, in band, at the cases' `AGREEMENT_TOL`: the
 /// in-band measurement is converged to 3.2% (grids 16 vs 32), so the bound leaves the operators the same
-/// budget as the Gaussian cases. Measured (normal grid): 3.6%, 2.3%, 3.6%, 3.4% at seeds 0–3 with 64 voxels,
+/// budget as the Gaussian cases. Measured (normal grid): 3.0%, 2.3%, 3.6%, 3.4% at seeds 0–3 with 64 voxels,
 /// 3.3% with 32 (sizes 1.00–1.02). It was 28.9% (size 1.39): the grid put the blocker a voxel's fraction
 /// too far and too early (its closest-to-centre sample inside the face), the wedge counted one occluder's
 /// window twice, and a grazed edge found again in the next voxel made a second near-Dirac half-plane
@@ -757,7 +757,7 @@ fn soft_shadow_prediction_matches_the_exact_field() {
 }
 
 /// What the grid does get right on the soft shadow: without occlusion the traced path has no shadow edge
-/// (in-band error 695); with the grid the blocker is found (3.6%; 79% with size 5.4× while the grid still
+/// (in-band error 695); with the grid the blocker is found (3.0%; 79% with size 5.4× while the grid still
 /// reported the area light's own rim at t ≈ 0). The bound is the agreement bound's: the prediction without
 /// occlusion must be rejected by it tenfold, and the grid's must be ten times closer than that.
 #[test]
