@@ -381,6 +381,38 @@ mod emitter_selection_tests {
         assert!((pdf - expect).abs() < 1e-3 * expect, "{} vs {}", pdf, expect);
     }
 
+    /// `intersect_hit` + `interaction` is `intersect` (also with t_min > 0, where the ray is moved), and
+    /// `emitter_of_hit` names the emitter `emitter_of` gives for the completed interaction.
+    #[test]
+    fn hit_then_interaction_is_intersect() {
+        let xml = r#"<scene version="3.0.0">
+            <shape type="sphere"><point name="center" x="0" y="2" z="0"/><float name="radius" value="0.5"/>
+                <emitter type="area"><rgb name="radiance" value="3"/></emitter></shape>
+            <shape type="rectangle"><transform name="to_world"><rotate x="1" angle="-90"/><scale value="4"/></transform></shape>
+        </scene>"#;
+        let scene = super::load_str(xml, std::path::Path::new("t.xml"), &[]).unwrap();
+        let mut stats = crate::integrators::RayStats::default();
+        let (mut emitting, mut plain) = (0, 0);
+        for k in 0..200u64 {
+            let u = |j: u64| crate::samplers::hash::to_unit(crate::samplers::hash::mix64(4 * k + j) as u32);
+            let o = crate::math::vec3(u(0) * 2.0 - 1.0, 1.0, u(1) * 2.0 - 1.0);
+            let d = crate::math::vec3(u(2) - 0.5, if k % 2 == 0 { 1.0 } else { -1.0 }, u(3) - 0.5).normalize();
+            let ray = crate::math::Ray::new(o, d, 0.0);
+            for t_min in [0.0, 0.05] {
+                let si = scene.intersect(&ray, t_min, &mut stats);
+                let h = scene.intersect_hit(&ray, t_min, &mut stats);
+                assert_eq!(si.is_some(), h.is_some());
+                let (Some(si), Some(h)) = (si, h) else { continue };
+                let si2 = scene.interaction(&h);
+                assert!(si.p == si2.p && si.t == si2.t && si.ng == si2.ng && si.shape == si2.shape && si.uv == si2.uv);
+                assert!(t_min == 0.0 || (si.t - ((si.p - o).length())).abs() < 1e-4, "t counts from the ray origin");
+                assert_eq!(scene.emitter_of_hit(&h), scene.emitter_of(&si));
+                if scene.emitter_of(&si).is_some() { emitting += 1 } else { plain += 1 }
+            }
+        }
+        assert!(emitting > 20 && plain > 20, "both kinds of hit tested: {emitting} {plain}");
+    }
+
     /// Emitters with no power are never picked; with none positive, selection is uniform.
     #[test]
     fn zero_power_emitters() {
