@@ -52,11 +52,27 @@ impl Quantisation {
     /// Variance of the error of the channel average `(r + g + b)/3` of a texel: equal stored channels
     /// (grey images, grey content) were rounded identically, otherwise the three roundings are independent.
     pub fn average_variance(&self, c: Color) -> f64 {
+        Self::average_of(c, |v| self.variance(v))
+    }
+
+    /// [`Quantisation::average_variance`] from the per-value variance `var` (e.g. tabulated).
+    #[inline]
+    fn average_of(c: Color, var: impl Fn(f32) -> f64) -> f64 {
         if c.r == c.g && c.g == c.b {
-            self.variance(c.r)
+            var(c.r)
         } else {
-            (self.variance(c.r) + self.variance(c.g) + self.variance(c.b)) / 9.0
+            (var(c.r) + var(c.g) + var(c.b)) / 9.0
         }
+    }
+
+    /// [`Quantisation::variance`] of each distinct value of `values`, as a sorted table (integer data has
+    /// at most 2^bits distinct values, so the sRGB slope is evaluated once per value, not per texel).
+    fn variance_table(&self, values: impl Iterator<Item = f32>) -> (Vec<u32>, Vec<f64>) {
+        let mut bits: Vec<u32> = values.map(f32::to_bits).collect();
+        bits.sort_unstable();
+        bits.dedup();
+        let var = bits.iter().map(|&b| self.variance(f32::from_bits(b))).collect();
+        (bits, var)
     }
 
     /// The bit depth of decoded integer data: 8 or 16 when every value is exactly `k/255` or `k/65535`
@@ -138,7 +154,14 @@ impl Bitmap {
                 let c = self.texel(x, y);
                 ((c.r + c.g + c.b) / 3.0) as f64
             };
-            let noise = |x, y| self.quantisation.map_or(0.0, |q| q.average_variance(self.texel(x, y)));
+            let table = self.quantisation.map(|q| (q, q.variance_table(self.texels.iter().flat_map(|c| [c.r, c.g, c.b]))));
+            let noise = |x, y| match &table {
+                None => 0.0,
+                // Every texel value is in the table (the fallback only keeps the function total).
+                Some((q, (bits, var))) => Quantisation::average_of(self.texel(x, y), |v| {
+                    bits.binary_search(&v.to_bits()).map_or_else(|_| q.variance(v), |i| var[i])
+                }),
+            };
             let (w, h) = (self.width as usize, self.height as usize);
             match self.filter {
                 FilterType::Bilinear => TileSpectra::compute_with_noise(w, h, wrap, wrap, texel, noise, tent_response),
