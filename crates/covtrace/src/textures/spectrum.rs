@@ -3,7 +3,10 @@
 //! point, precomputed per tile of an image by a windowed FFT, and its mapping from uv to the shading frame.
 use crate::frequency::linalg::{self, Mat2};
 use crate::geometry::SurfaceInteraction;
-use crate::probe::measure::{amplitude, Grid};
+use crate::probe::measure::Grid;
+use rustfft::num_complex::Complex;
+use rustfft::{Fft, FftPlanner};
+use std::sync::Arc;
 use std::f64::consts::PI;
 
 /// Tile size (texels) of the precomputed image spectra. Each tile's spectrum is measured through the
@@ -73,6 +76,8 @@ struct Window {
     resp: Vec<f64>,
     /// The window's own spectrum covariance through the response ([`window_variance_through`]).
     window_var: f64,
+    /// The forward FFT of one patch axis, planned once.
+    fft: Arc<dyn Fft<f64>>,
 }
 
 impl Window {
@@ -88,7 +93,31 @@ impl Window {
         let window_var = window_variance_through(&grid, sigma, &resp);
         let offsets = (0..n).map(|k| grid.point(k * n)[0] as i64).collect();
         let freqs = (0..n).map(|k| grid.freq(0, k)).collect();
-        Window { grid, weights, offsets, freqs, resp, window_var }
+        let fft = FftPlanner::<f64>::new().plan_fft_forward(n);
+        Window { grid, weights, offsets, freqs, resp, window_var, fft }
+    }
+
+    /// `|FFT|` of the `n × n` patch `data` (grid order), as `probe::measure::amplitude` (rows, then
+    /// columns, with the same plan: the same values) without planning and allocating per line.
+    fn amplitude(&self, data: &[f64]) -> Vec<f64> {
+        let n = self.grid.n[0];
+        let mut rows: Vec<Complex<f64>> = data.iter().map(|&v| Complex::new(v, 0.0)).collect();
+        let mut scratch = vec![Complex::new(0.0, 0.0); self.fft.get_inplace_scratch_len()];
+        self.fft.process_with_scratch(&mut rows, &mut scratch);
+        let mut cols = vec![Complex::new(0.0, 0.0); n * n];
+        for i in 0..n {
+            for j in 0..n {
+                cols[j * n + i] = rows[i * n + j];
+            }
+        }
+        self.fft.process_with_scratch(&mut cols, &mut scratch);
+        let mut amp = vec![0.0; n * n];
+        for j in 0..n {
+            for i in 0..n {
+                amp[i * n + j] = cols[j * n + i].norm();
+            }
+        }
+        amp
     }
 }
 
@@ -113,7 +142,7 @@ fn windowed_spectrum_in(win: &Window, f: impl Fn(i64, i64) -> f64, noise_var: im
             data.push(w * v);
         }
     }
-    let mut amp = amplitude(&grid, &data);
+    let mut amp = win.amplitude(&data);
     if floor > 0.0 {
         // White noise adds E|N|² = Σ w²·var to every bin's power (the unnormalised DFT of w·noise). The
         // moments weigh amplitudes, and a bin of pure noise keeps E√max(|N|² − floor, 0) = (√π/2)e⁻¹·√floor
@@ -336,7 +365,7 @@ pub(crate) mod tests {
     use super::*;
     use crate::frequency::operators::reflection::texture_cosine_covariance;
     use crate::math::{rgb, vec2, Color, Vec3};
-    use crate::probe::measure::{border_fraction, relative_frobenius};
+    use crate::probe::measure::{amplitude, border_fraction, relative_frobenius};
     use crate::textures::bitmap::{Bitmap, FilterType, Quantisation, WrapMode};
     use crate::textures::checkerboard::{Checkerboard, CHECKERBOARD_MAX_HARMONIC};
     use crate::textures::{ColorParam, Texture, UvTransform};
@@ -480,6 +509,15 @@ pub(crate) mod tests {
         let c = TileSpectra::compute_with_noise(80, 80, true, true, f, |_, _| 0.0, tent_response);
         assert_eq!(b.tiles, c.tiles);
         assert_eq!(a, b.tiles[2 * 5 + 2]);
+    }
+
+    #[test]
+    fn planned_patch_amplitude_equals_the_probe_measurement() {
+        // The table's FFT (one plan, all lines of an axis per call) against probe::measure::amplitude, bit
+        // for bit, on a random patch of the table's size.
+        let win = Window::new(6 * TILE, TILE as f64 / 2.0, tent_response);
+        let data: Vec<f64> = (0..win.grid.len()).map(|k| hash(k as i64, 3) - 0.3).collect();
+        assert_eq!(win.amplitude(&data), crate::probe::measure::amplitude(&win.grid, &data));
     }
 
     #[test]
