@@ -153,7 +153,7 @@ pub fn sample_radiance(
                     if budget < 1.0 {
                         break;
                     }
-                    let want: Vec<f64> = v.iter().map(|x| budget * x / vsum).collect();
+                    let want = neyman_top_up(&v, &moments, budget);
                     allocate(&want, w, 0, u32::MAX, sampler.seed() ^ passes as u64)
                 }
                 _ => break,
@@ -284,6 +284,23 @@ fn sample_variances(moments: &[Moments], width: u32, regions: &[u32]) -> Vec<f64
             var[i].max(nb[n / 2])
         })
         .collect()
+}
+
+/// Extra samples per pixel summing to `budget` that bring the counts towards the allocation minimising the
+/// summed relative variance at the new total (Neyman: n_p ∝ s_p, s_p² = v_p n_p the per-sample relative
+/// variance), topping up only pixels below it. Proportional to v_p alone, one pass would give a dominant
+/// pixel (a glint) n ∝ s² and the samples could not be taken back.
+fn neyman_top_up(v: &[f64], moments: &[Moments], budget: f64) -> Vec<f64> {
+    let s: Vec<f64> = v.iter().zip(moments).map(|(&x, m)| (x * m.n.max(1) as f64).max(0.0).sqrt()).collect();
+    let ssum: f64 = s.iter().sum();
+    let total = moments.iter().map(|m| m.n as f64).sum::<f64>() + budget;
+    let gap: Vec<f64> = s.iter().zip(moments).map(|(&si, m)| (total * si / ssum - m.n as f64).max(0.0)).collect();
+    let gsum: f64 = gap.iter().sum();
+    if !(gsum > 0.0 && ssum > 0.0) {
+        let vsum: f64 = v.iter().sum();
+        return v.iter().map(|x| budget * x / vsum).collect();
+    }
+    gap.iter().map(|g| budget * g / gsum).collect()
 }
 
 /// Per pixel, the variance of the reconstructed luminance over its squared value plus 0.01 (the relative
@@ -455,6 +472,28 @@ mod tests {
             }
         }
         assert!(wire as f64 / wire_px as f64 > 2.0 * cap as f64, "the wire's columns get the budget: {:?}", r.spp);
+    }
+
+    #[test]
+    fn a_glint_gets_its_neyman_share_of_a_pass_not_all_of_it() {
+        // One pixel with 100× the per-sample deviation of 1000 others, 10 samples each, 10 000 to add. The
+        // summed variance Σ s²/n at the new total is least at n ∝ s: the glint's target is 20 010·100/1100
+        // ≈ 1819 (1809 more), the others' 18.2 (8.2 more). In proportion to v = s²/n it would take 9090.
+        let mut v = vec![0.1; 1001];
+        v[0] = 1000.0;
+        let moments = vec![Moments { n: 10, k: 10, sum: 0.0, sum2: 0.0 }; 1001];
+        let add = neyman_top_up(&v, &moments, 1e4);
+        let total: f64 = add.iter().sum();
+        assert!((total - 1e4).abs() < 1e-6, "{total}");
+        let expect_glint = 20_010.0 * 100.0 / 1100.0 - 10.0;
+        assert!((add[0] - expect_glint).abs() < 1e-6 * expect_glint, "glint {} vs {expect_glint}", add[0]);
+        assert!((add[1] - (1e4 - expect_glint) / 1000.0).abs() < 1e-9, "other {}", add[1]);
+        // A pixel already above its share (the same s = 100 at 5000 samples: v = 2) gets nothing.
+        let mut m2 = moments.clone();
+        m2[0].n = 5000;
+        v[0] = 2.0;
+        let add2 = neyman_top_up(&v, &m2, 1e4);
+        assert_eq!(add2[0], 0.0);
     }
 
     #[test]
