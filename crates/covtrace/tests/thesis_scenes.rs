@@ -52,21 +52,23 @@ fn focus_distances_match_the_lookat() {
     }
 }
 
-/// Fig. 5.14's caustic: a smooth glass ball (radius 0.5, index 1.5, centre 1 above the floor) under a
-/// small square light 4 above the floor. The ball's focal length (n r / 2(n − 1) = 0.75 from its centre)
+/// Fig. 5.14's caustic: a smooth glass ball (radius 0.5, index 1.5, centre `ball_y` above the floor) under a
+/// small square light 4 above the floor, seen by a 64×48 camera. At `ball_y` = 1 the ball's focal length (n r / 2(n − 1) = 0.75 from its centre)
 /// images the light, 3 from the centre, 1 below the centre: on the floor, so a bright spot under the
 /// ball, inside its shadow. The camera looks under the ball at the spot from the front.
-const CAUSTIC_SCENE: &str = r#"<scene version="3.0.0">
+fn caustic_scene(fov: f64, origin: &str, target: &str, ball_y: f64, radiance: f64) -> String {
+    format!(
+        r#"<scene version="3.0.0">
     <integrator type="path"><integer name="max_depth" value="6"/></integrator>
     <sensor type="perspective">
-        <float name="fov" value="40"/>
+        <float name="fov" value="{fov}"/>
         <string name="fov_axis" value="x"/>
-        <transform name="to_world"><lookat origin="0, 1.2, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
+        <transform name="to_world"><lookat origin="{origin}" target="{target}" up="0, 1, 0"/></transform>
         <sampler type="independent"><integer name="sample_count" value="256"/></sampler>
         <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="48"/></film>
     </sensor>
     <shape type="sphere">
-        <point name="center" x="0" y="1" z="0"/><float name="radius" value="0.5"/>
+        <point name="center" x="0" y="{ball_y}" z="0"/><float name="radius" value="0.5"/>
         <bsdf type="dielectric"><float name="int_ior" value="1.5"/><float name="ext_ior" value="1"/></bsdf>
     </shape>
     <shape type="rectangle">
@@ -75,9 +77,11 @@ const CAUSTIC_SCENE: &str = r#"<scene version="3.0.0">
     </shape>
     <shape type="rectangle">
         <transform name="to_world"><scale value="0.1"/><rotate x="1" angle="90"/><translate y="4"/></transform>
-        <emitter type="area"><rgb name="radiance" value="400"/></emitter>
+        <emitter type="area"><rgb name="radiance" value="{radiance}"/></emitter>
     </shape>
-</scene>"#;
+</scene>"#
+    )
+}
 
 /// Luminance of a pixel of an RGB(A) image.
 fn pixel_lum(img: &covtrace::film::Image, [x, y]: [u32; 2]) -> f64 {
@@ -102,7 +106,7 @@ fn pixel_lum(img: &covtrace::film::Image, [x, y]: [u32; 2]) -> f64 {
 fn fig5_14_caustic_gives_high_frequency() {
     use covtrace::frequency::grid::NoOcclusion;
     use covtrace::frequency::tracing::{image_covariance_of, trace_pixel, TracerOptions};
-    let scene = covtrace::scene::load_str(CAUSTIC_SCENE, Path::new("caustic.xml"), &[]).unwrap();
+    let scene = covtrace::scene::load_str(&caustic_scene(40.0, "0, 1.2, 4", "0, 0, 0", 1.0, 400.0), Path::new("caustic.xml"), &[]).unwrap();
     let opts = RenderOptions { spp: None, time_budget: None, threads: 0, seed: 1 };
     let img = scene.integrator.render(&scene, &opts, &NoProgress).unwrap().image;
     let spot: Vec<[u32; 2]> = (23..25).flat_map(|y| (31..33).map(move |x| [x, y])).collect();
@@ -127,31 +131,12 @@ fn fig5_14_caustic_gives_high_frequency() {
     assert!(mean_f > 100.0 * plain_f, "caustic spot {:?} vs plain floor {}", spot_f, plain_f);
 }
 
-/// Fig. 5.14's second claim, "caustic edges give high frequency", on the glass ball of [`CAUSTIC_SCENE`]
+/// Fig. 5.14's second claim, "caustic edges give high frequency", on the glass ball of [`caustic_scene`]
 /// lowered so that the floor (0.28 below the ball) lies before the paraxial image of the light (0.98 from
 /// the centre): a focused core under the ball with a dim aberration halo, all inside the ball's shadow.
-const CAUSTIC_EDGE_SCENE: &str = r#"<scene version="3.0.0">
-    <integrator type="path"><integer name="max_depth" value="6"/></integrator>
-    <sensor type="perspective">
-        <float name="fov" value="12"/>
-        <string name="fov_axis" value="x"/>
-        <transform name="to_world"><lookat origin="0, 1.0, 2.5" target="0, 0, -0.05" up="0, 1, 0"/></transform>
-        <sampler type="independent"><integer name="sample_count" value="256"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="48"/></film>
-    </sensor>
-    <shape type="sphere">
-        <point name="center" x="0" y="0.78" z="0"/><float name="radius" value="0.5"/>
-        <bsdf type="dielectric"><float name="int_ior" value="1.5"/><float name="ext_ior" value="1"/></bsdf>
-    </shape>
-    <shape type="rectangle">
-        <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/></transform>
-        <bsdf type="diffuse"><rgb name="reflectance" value="0.5"/></bsdf>
-    </shape>
-    <shape type="rectangle">
-        <transform name="to_world"><scale value="0.1"/><rotate x="1" angle="90"/><translate y="4"/></transform>
-        <emitter type="area"><rgb name="radiance" value="1000"/></emitter>
-    </shape>
-</scene>"#;
+fn caustic_edge_scene() -> String {
+    caustic_scene(12.0, "0, 1.0, 2.5", "0, 0, -0.05", 0.78, 1000.0)
+}
 
 /// The caustic's edge against its inside and the plain floor, along image row 24 through the core. Path
 /// tracer (256 spp): core pixels (luminance above half the row's peak, about 23) inside, edge pixels the
@@ -168,7 +153,7 @@ const CAUSTIC_EDGE_SCENE: &str = r#"<scene version="3.0.0">
 fn fig5_14_caustic_edge_gives_higher_frequency_than_its_inside() {
     use covtrace::frequency::grid::NoOcclusion;
     use covtrace::frequency::tracing::{image_covariance_of, trace_pixel, TracerOptions};
-    let scene = covtrace::scene::load_str(CAUSTIC_EDGE_SCENE, Path::new("caustic_edge.xml"), &[]).unwrap();
+    let scene = covtrace::scene::load_str(&caustic_edge_scene(), Path::new("caustic_edge.xml"), &[]).unwrap();
     let opts = RenderOptions { spp: None, time_budget: None, threads: 0, seed: 1 };
     let img = scene.integrator.render(&scene, &opts, &NoProgress).unwrap().image;
     let row = 24;

@@ -226,17 +226,10 @@ mod tests {
     #[test]
     fn dda_visits_the_voxels_of_a_sampled_segment() {
         let geom = GridGeom { origin: [-1.0, 0.5, 2.0], h: 0.25, dims: [7, 5, 9] };
-        let top = geom.max_corner();
         let mut k = 12345u64;
         let mut visited_total = 0;
         for case in 0..300 {
-            let mut p = [0.0; 3];
-            let mut q = [0.0; 3];
-            for a in 0..3 {
-                let (lo, hi) = (geom.origin[a] - 0.5, top[a] + 0.5);
-                p[a] = lo + (hi - lo) * rnd(&mut k);
-                q[a] = lo + (hi - lo) * rnd(&mut k);
-            }
+            let (p, mut q) = segment_around(&geom, &mut k);
             if case % 10 == 0 {
                 q[1] = p[1]; // parallel to a plane
             }
@@ -286,25 +279,32 @@ mod tests {
         assert!(visited_total > 1000, "the random segments must exercise the traversal ({visited_total})");
     }
 
+    /// Ends drawn uniformly in the grid's box grown by 0.5 on every side (p and q per axis, in that order).
+    fn segment_around(geom: &GridGeom, k: &mut u64) -> ([f64; 3], [f64; 3]) {
+        let top = geom.max_corner();
+        let (mut p, mut q) = ([0.0; 3], [0.0; 3]);
+        for a in 0..3 {
+            let (lo, hi) = (geom.origin[a] - 0.5, top[a] + 0.5);
+            p[a] = lo + (hi - lo) * rnd(k);
+            q[a] = lo + (hi - lo) * rnd(k);
+        }
+        (p, q)
+    }
+
     /// Skipping blocks marked empty leaves the steps in the other blocks bit-identical to stepping through
     /// every voxel: random segments (inside, crossing, along grid planes and axes, through corners), on a
     /// grid whose dimensions are not multiples of the block size, with a random half of the blocks empty.
     #[test]
     fn skipping_empty_blocks_keeps_the_other_steps_exactly() {
         let geom = GridGeom { origin: [-1.0, 0.5, 2.0], h: 0.25, dims: [11, 7, 13] };
-        let top = geom.max_corner();
         let size = 3u32;
         let mut k = 777u64;
         let empty: Vec<bool> = (0..4 * 3 * 5).map(|_| rnd(&mut k) < 0.5).collect();
         let is_empty = |v: [u32; 3]| empty[((v[2] / size) * 3 + v[1] / size) as usize * 4 + (v[0] / size) as usize];
         let (mut kept, mut skipped_total) = (0usize, 0usize);
         for case in 0..2000 {
-            let mut p = [0.0; 3];
-            let mut q = [0.0; 3];
+            let (mut p, mut q) = segment_around(&geom, &mut k);
             for a in 0..3 {
-                let (lo, hi) = (geom.origin[a] - 0.5, top[a] + 0.5);
-                p[a] = lo + (hi - lo) * rnd(&mut k);
-                q[a] = lo + (hi - lo) * rnd(&mut k);
                 if case % 7 == 0 {
                     // On grid planes: the start and end snapped to voxel faces.
                     p[a] = geom.origin[a] + ((p[a] - geom.origin[a]) / geom.h).round() * geom.h;
