@@ -66,6 +66,9 @@ pub struct Moments {
     pub k: u32,
     pub sum: f64,
     pub sum2: f64,
+    /// Wall seconds spent taking the `timed` samples of the passes (initial samples are not timed).
+    pub seconds: f64,
+    pub timed: u32,
 }
 
 /// Samples every crop pixel of `scene`'s film according to `plans` with `inner`, within
@@ -113,6 +116,7 @@ pub fn sample_radiance(
     // last variance estimate's cost (a full gather: the final reconstruction costs about as much).
     let mut sampling_seconds = 0.0f64;
     let mut gather_seconds = 0.0f64;
+    let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
 
     loop {
         // This pass's extra samples per pixel.
@@ -123,11 +127,16 @@ pub fn sample_radiance(
                 break;
             }
         }
+        // Wall seconds a sample costs at each pixel: passes are sized by what their samples cost where they go.
+        let cost = if done > 0 && remaining.is_some() { pixel_costs(&moments, w, &regions, sampling_seconds) } else { Vec::new() };
         let deficit: u64 = (0..n).map(|i| target[i].saturating_sub(moments[i].n) as u64).sum();
         let add: Vec<u32> = if deficit > 0 {
             // Fill the predicted counts, a fraction per pass under a budget.
             let frac = match (remaining, per_sample) {
-                (Some(r), Some(ps)) => ((0.25 * r / ps) / deficit as f64).min(1.0),
+                (Some(r), Some(_)) => {
+                    let deficit_seconds: f64 = (0..n).map(|i| target[i].saturating_sub(moments[i].n) as f64 * cost[i]).sum();
+                    (0.25 * r / deficit_seconds).min(1.0)
+                }
                 (Some(_), None) => (n as f64 / deficit as f64).min(1.0), // first pass: about one per pixel
                 (None, _) => 1.0,
             };
@@ -149,11 +158,11 @@ pub fn sample_radiance(
                     // A quarter of what is left, but at least ten gathers' worth so that estimating the
                     // variance stays a small part of the pass.
                     let r = r - gather_seconds;
-                    let budget = (0.25 * r).max(10.0 * gather_seconds).min(r).max(0.0) / ps;
-                    if budget < 1.0 {
+                    let budget = (0.25 * r).max(10.0 * gather_seconds).min(r).max(0.0);
+                    if budget < ps {
                         break;
                     }
-                    let want = neyman_top_up(&v, &moments, budget);
+                    let want = neyman_top_up(&v, &moments, &cost, budget);
                     allocate(&want, w, 0, u32::MAX, sampler.seed() ^ passes as u64)
                 }
                 _ => break,
@@ -169,7 +178,7 @@ pub fn sample_radiance(
             break;
         }
         let t_pass = Instant::now();
-        let rows: Vec<(u32, Vec<Vec<([f32; 2], Color)>>, u64, u64)> = (0..h)
+        let rows: Vec<(u32, Vec<(Vec<([f32; 2], Color)>, f64)>, u64, u64)> = (0..h)
             .into_par_iter()
             .map(|y| {
                 let mut sampler = sampler.clone();
@@ -181,6 +190,7 @@ pub fn sample_radiance(
                     let px = [film.crop_offset[0] + x, film.crop_offset[1] + y];
                     let first = moments[i].n;
                     let mut out = Vec::with_capacity(add[i] as usize);
+                    let t_pixel = Instant::now();
                     for s in first..first + add[i] {
                         sampler.start_pixel_sample(px, s);
                         let u = sampler.next_2d();
@@ -195,19 +205,21 @@ pub fn sample_radiance(
                             rej += 1;
                         }
                     }
-                    row.push(out);
+                    row.push((out, if add[i] > 0 { t_pixel.elapsed().as_secs_f64() } else { 0.0 }));
                 }
-                progress.advance(row.iter().map(|r| r.len() as u64).sum());
+                progress.advance(row.iter().map(|r| r.0.len() as u64).sum());
                 (y, row, stats.rays, rej)
             })
             .collect();
         for (y, row, r, rej) in rows {
             rays += r;
             rejected += rej;
-            for (x, samples) in row.into_iter().enumerate() {
+            for (x, (samples, seconds)) in row.into_iter().enumerate() {
                 let i = (y * w) as usize + x;
                 let m = &mut moments[i];
                 m.n += add[i];
+                m.timed += add[i];
+                m.seconds += seconds;
                 m.k += samples.len() as u32;
                 for (_, l) in &samples {
                     let v = l.luminance() as f64;
@@ -264,43 +276,66 @@ fn sample_variances(moments: &[Moments], width: u32, regions: &[u32]) -> Vec<f64
     let known: Vec<f64> = var.iter().copied().filter(|v| v.is_finite()).collect();
     let prior = if known.is_empty() { 1.0 } else { known.iter().sum::<f64>() / known.len() as f64 };
     let var: Vec<f64> = var.iter().map(|v| if v.is_finite() { *v } else { prior }).collect();
-    let (w, h) = (width.max(1) as usize, var.len() / width.max(1) as usize);
-    (0..var.len())
-        .map(|i| {
-            let (x, y) = (i % w, i / w);
-            let mut nb = [0.0f64; 9];
-            let mut n = 0;
-            for yy in y.saturating_sub(1)..(y + 2).min(h) {
-                for xx in x.saturating_sub(1)..(x + 2).min(w) {
-                    let j = yy * w + xx;
-                    if regions[j] == regions[i] {
-                        nb[n] = var[j];
-                        n += 1;
-                    }
-                }
-            }
-            let nb = &mut nb[..n];
-            nb.sort_by(|a, b| a.total_cmp(b));
-            var[i].max(nb[n / 2])
-        })
-        .collect()
+    (0..var.len()).map(|i| var[i].max(region_median(&var, width, regions, i))).collect()
 }
 
-/// Extra samples per pixel summing to `budget` that bring the counts towards the allocation minimising the
-/// summed relative variance at the new total (Neyman: n_p ∝ s_p, s_p² = v_p n_p the per-sample relative
-/// variance), topping up only pixels below it. Proportional to v_p alone, one pass would give a dominant
-/// pixel (a glint) n ∝ s² and the samples could not be taken back.
-fn neyman_top_up(v: &[f64], moments: &[Moments], budget: f64) -> Vec<f64> {
+/// Extra samples per pixel costing `budget` in all (Σ cost_p add_p = budget; `cost` per sample at each pixel)
+/// that bring the counts towards the allocation minimising the summed relative variance at the new total
+/// cost (Neyman with cost: minimising Σ s_p²/n_p at Σ c_p n_p fixed gives n_p ∝ s_p/√c_p, s_p² = v_p n_p the
+/// per-sample relative variance of the reconstructed pixel), topping up only pixels below it. Proportional
+/// to v_p alone, one pass would give a dominant pixel (a glint) n ∝ s² and the samples could not be taken
+/// back; without the cost, a pixel whose samples cost 10× would take √10 times its share of the time.
+fn neyman_top_up(v: &[f64], moments: &[Moments], cost: &[f64], budget: f64) -> Vec<f64> {
     let s: Vec<f64> = v.iter().zip(moments).map(|(&x, m)| (x * m.n.max(1) as f64).max(0.0).sqrt()).collect();
-    let ssum: f64 = s.iter().sum();
-    let total = moments.iter().map(|m| m.n as f64).sum::<f64>() + budget;
-    let gap: Vec<f64> = s.iter().zip(moments).map(|(&si, m)| (total * si / ssum - m.n as f64).max(0.0)).collect();
-    let gsum: f64 = gap.iter().sum();
-    if !(gsum > 0.0 && ssum > 0.0) {
-        let vsum: f64 = v.iter().sum();
-        return v.iter().map(|x| budget * x / vsum).collect();
+    let weight: f64 = s.iter().zip(cost).map(|(&si, &c)| si * c.sqrt()).sum();
+    let total = moments.iter().zip(cost).map(|(m, &c)| m.n as f64 * c).sum::<f64>() + budget;
+    let gap: Vec<f64> = (0..s.len()).map(|i| (total * s[i] / (cost[i].sqrt() * weight) - moments[i].n as f64).max(0.0)).collect();
+    let gap_cost: f64 = gap.iter().zip(cost).map(|(g, c)| g * c).sum();
+    if !(gap_cost > 0.0 && weight > 0.0) {
+        let v_cost: f64 = v.iter().zip(cost).map(|(x, c)| x * c).sum();
+        return v.iter().map(|x| budget * x / v_cost).collect();
     }
-    gap.iter().map(|g| budget * g / gsum).collect()
+    gap.iter().map(|g| budget * g / gap_cost).collect()
+}
+
+/// Wall seconds one more sample costs at each pixel, from the passes' timings: each pixel's mean time per
+/// timed sample (a pixel without any: the image's mean), then the median over its 3×3 neighbours in its
+/// region (a thread preempted while sampling a pixel charges it a whole time slice, and one path's length is
+/// random: the median drops such a lone value), scaled so that the timed samples add up to `seconds`, the
+/// passes' wall time (which counts the threads' parallelism and the machine's load).
+fn pixel_costs(moments: &[Moments], width: u32, regions: &[u32], seconds: f64) -> Vec<f64> {
+    let own: Vec<f64> = moments.iter().map(|m| if m.timed > 0 && m.seconds > 0.0 { m.seconds / m.timed as f64 } else { f64::NAN }).collect();
+    let known: Vec<f64> = own.iter().copied().filter(|c| c.is_finite()).collect();
+    let prior = if known.is_empty() { 1.0 } else { known.iter().sum::<f64>() / known.len() as f64 };
+    let own: Vec<f64> = own.iter().map(|c| if c.is_finite() { *c } else { prior }).collect();
+    let c: Vec<f64> = (0..own.len()).map(|i| region_median(&own, width, regions, i)).collect();
+    let timed: f64 = c.iter().zip(moments).map(|(c, m)| c * m.timed as f64).sum();
+    let samples: f64 = moments.iter().map(|m| m.timed as f64).sum();
+    if timed > 0.0 {
+        c.iter().map(|x| x * seconds / timed).collect()
+    } else {
+        vec![seconds / samples.max(1.0); own.len()]
+    }
+}
+
+/// The median of `values` over pixel i's 3×3 neighbours in its region.
+fn region_median(values: &[f64], width: u32, regions: &[u32], i: usize) -> f64 {
+    let (w, h) = (width.max(1) as usize, values.len() / width.max(1) as usize);
+    let (x, y) = (i % w, i / w);
+    let mut nb = [0.0f64; 9];
+    let mut n = 0;
+    for yy in y.saturating_sub(1)..(y + 2).min(h) {
+        for xx in x.saturating_sub(1)..(x + 2).min(w) {
+            let j = yy * w + xx;
+            if regions[j] == regions[i] {
+                nb[n] = values[j];
+                n += 1;
+            }
+        }
+    }
+    let nb = &mut nb[..n];
+    nb.sort_by(|a, b| a.total_cmp(b));
+    nb[n / 2]
 }
 
 /// Per pixel, the variance of the reconstructed luminance over its squared value plus 0.01 (the relative
@@ -481,8 +516,8 @@ mod tests {
         // ≈ 1819 (1809 more), the others' 18.2 (8.2 more). In proportion to v = s²/n it would take 9090.
         let mut v = vec![0.1; 1001];
         v[0] = 1000.0;
-        let moments = vec![Moments { n: 10, k: 10, sum: 0.0, sum2: 0.0 }; 1001];
-        let add = neyman_top_up(&v, &moments, 1e4);
+        let moments = vec![Moments { n: 10, k: 10, ..Moments::default() }; 1001];
+        let add = neyman_top_up(&v, &moments, &vec![1.0; 1001], 1e4);
         let total: f64 = add.iter().sum();
         assert!((total - 1e4).abs() < 1e-6, "{total}");
         let expect_glint = 20_010.0 * 100.0 / 1100.0 - 10.0;
@@ -492,8 +527,67 @@ mod tests {
         let mut m2 = moments.clone();
         m2[0].n = 5000;
         v[0] = 2.0;
-        let add2 = neyman_top_up(&v, &m2, 1e4);
+        let add2 = neyman_top_up(&v, &m2, &vec![1.0; 1001], 1e4);
         assert_eq!(add2[0], 0.0);
+    }
+
+    /// Radiance uniform in [0, 2) everywhere (the same variance at every pixel) whose samples cost ten times
+    /// as much where the ray goes to the left (x < 0): a fixed amount of integer work per sample.
+    #[derive(Debug)]
+    struct CostlyLeft {
+        work: u64,
+    }
+
+    impl CostlyLeft {
+        fn costly(ray: &crate::sensors::SensorRay) -> bool {
+            ray.ray.d.x < 0.0
+        }
+    }
+
+    impl SamplingIntegrator for CostlyLeft {
+        fn li(&self, _: &Scene, ray: &crate::sensors::SensorRay, sampler: &mut Sampler, _: &mut RayStats, _: &mut [f32]) -> Color {
+            let n = if Self::costly(ray) { 10 * self.work } else { self.work };
+            let mut x = 0u64;
+            for k in 0..n {
+                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(k));
+            }
+            std::hint::black_box(x);
+            Color::splat(2.0 * sampler.next_1d())
+        }
+    }
+
+    #[test]
+    fn a_pixel_whose_samples_cost_ten_times_gets_a_root_ten_smaller_share_within_the_budget() {
+        // Half the film's samples cost 10×, at equal variance: minimising the summed variance Σ s²/n at a
+        // fixed time Σ c n gives n ∝ s/√c, so the costly half must end with 1/√10 ≈ 0.32 of the cheap
+        // half's samples (somewhat more: the fixed per-sample work outside `li` lowers the measured cost
+        // ratio below 10, e.g. 8 → 0.35). Ignoring the cost gives ≈ 1. Each region's estimate is the mean
+        // of its samples' (a narrow filter in its region): s is equal everywhere. And the budget holds:
+        // passes are sized by what their samples cost where they go (allocating by cost while sizing passes
+        // by the mean cost per sample overshot budgets by 2–5 s of 8 in session 5).
+        let s = scene("");
+        let inner = CostlyLeft { work: 3000 };
+        let costly: Vec<bool> = (0..96u32).map(|i| CostlyLeft::costly(&s.sensor.sample_ray(vec2((i % 12) as f32 + 0.5, (i / 12) as f32 + 0.5), vec2(0.5, 0.5), 0.0))).collect();
+        assert_eq!(costly.iter().filter(|&&c| c).count(), 48, "half the film is costly");
+        let p: Vec<PixelPlan> = plans(|_| 2.0, 96).into_iter().zip(&costly).map(|(q, &c)| PixelPlan { region: c as u32, ..q }).collect();
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0 };
+        let budget = 2.0;
+        let opts = RenderOptions { time_budget: Some(budget), ..RenderOptions::default() };
+        let start = Instant::now();
+        let r = sample_radiance(&s, &inner, &p, &settings, &opts, &s.sampler, &NoProgress, start, None);
+        let elapsed = start.elapsed().as_secs_f64();
+        let mean = |want: bool| {
+            let v: Vec<f64> = r.spp.iter().zip(&costly).filter(|(_, &c)| c == want).map(|(&n, _)| n as f64).collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        let (dear, cheap) = (mean(true), mean(false));
+        let ratio = dear / cheap;
+        println!("mean spp costly {dear:.1}, cheap {cheap:.1}: ratio {ratio:.3} (1/√10 = 0.316); {elapsed:.2} s of {budget} s");
+        assert!(cheap > 50.0, "the budget was spent: {cheap}");
+        assert!(ratio > 0.22 && ratio < 0.45, "costly / cheap samples {ratio:.3}, expected ≈ 0.32");
+        // The last pass is a quarter of what is left; the final reconstruction's time is reserved. 15 % allows
+        // for a change of the machine's load within a pass (observed overshoot on an idle machine: < 3 %).
+        assert!(elapsed < 1.15 * budget, "took {elapsed:.2} s of a {budget} s budget");
     }
 
     #[test]
@@ -501,9 +595,9 @@ mod tests {
         // 4×3, one region but the last column: sample variance 1 (moments of ±1 samples), pixel 5 has
         // four equal samples (variance 0, a pixel in a penumbra that saw only shadow), pixel 6 a glint
         // (variance 1e6), the last column (region 1) variance 0.
-        let m = |v: f64| Moments { n: 4, k: 4, sum: 0.0, sum2: 3.0 * v };
+        let m = |v: f64| Moments { n: 4, k: 4, sum: 0.0, sum2: 3.0 * v, ..Moments::default() };
         let mut moments = vec![m(1.0); 12];
-        moments[5] = Moments { n: 4, k: 4, sum: 2.0, sum2: 1.0 };
+        moments[5] = Moments { n: 4, k: 4, sum: 2.0, sum2: 1.0, ..Moments::default() };
         moments[6] = m(1e6);
         for i in [3, 7, 11] {
             moments[i] = m(0.0);
