@@ -210,7 +210,7 @@ def main():
             lab = masks(name, src, ct, tmp, r, args.mask_spp, log)
             names = REGIONS[name]
             ad_scene = variant(src, "adaptive", tmp, params)
-            gathered, boxed, spp, levels, secs, phases = [], [], [], [], [], []
+            gathered, boxed, spp, density, cost, levels, secs, phases = [], [], [], [], [], [], [], []
             for s in range(1, args.seeds + 1):
                 exr = os.path.join(tmp, "ad.exr")
                 if args.spp:
@@ -221,6 +221,8 @@ def main():
                 gathered.append(e["rgb"])
                 boxed.append(np.concatenate([e["box.R"], e["box.G"], e["box.B"]], axis=2))
                 spp.append(e["spp"][..., 0])
+                density.append(e["density"][..., 0])
+                cost.append(e["seconds"][..., 0] if "seconds" in e else np.ones_like(e["spp"][..., 0]))
                 levels.append(e["level"][..., 0])
                 secs.append(st["wall_seconds"])
                 phases.append(st["phases"])
@@ -231,7 +233,16 @@ def main():
                   "covariance_seconds": float(np.mean([p["covariance"] for p in phases])),
                   "level_fractions": [float(np.mean([(l == k).mean() for l in levels])) for k in range(4)],
                   "mean_spp_per_region": {n: float(np.mean([x[lab == k].mean() for x in spp])) if (lab == k).any() else 0.0
-                                          for k, n in enumerate(names)}}
+                                          for k, n in enumerate(names)},
+                  # Predicted (eq. 5.6, before clamping to [min_spp, max_spp]) and taken samples per region as
+                  # shares of the image's total: compare with the region's share of the error.
+                  "density_per_region": {n: float(np.mean([x[lab == k].mean() for x in density])) if (lab == k).any() else 0.0
+                                         for k, n in enumerate(names)},
+                  "sample_share_per_region": {n: float(np.mean([x[lab == k].sum() / x.sum() for x in spp])) for k, n in enumerate(names)},
+                  # Share of the sampling time (the `seconds` AOV; at the allocation minimising the error in a
+                  # fixed time, n ∝ s/√c, each pixel's share of the error equals its share of the time).
+                  "time_share_per_region": {n: float(np.mean([x[lab == k].sum() / x.sum() for x in cost])) for k, n in enumerate(names)},
+                  "pixel_share_per_region": {n: float((lab == k).mean()) for k, n in enumerate(names)}}
             methods = {"adaptive": gathered, "box": boxed}
             if not args.no_path:
                 path_scene = run.write_variant(src, "path", tmp)
@@ -255,6 +266,11 @@ def main():
                 t = sc[mname]
                 log("  %-8s relMSE %.3g = bias² %.3g + variance %.3g | " % (mname, t["total"]["rel_mse"], t["total"]["bias2"], t["total"]["variance"])
                     + ", ".join("%s %.2g/%.2g" % (n, t[n]["bias2"], t[n]["variance"]) for n in names))
+            log("  per region: pixels / samples / time / error share (adaptive), mean density → spp: " + ", ".join(
+                "%s %.2f/%.2f/%.2f/%.2f %.3g→%.3g" % (n, sc["pixel_share_per_region"][n], sc["sample_share_per_region"][n],
+                                               sc["time_share_per_region"][n],
+                                               sc["adaptive"][n]["rel_mse"] / max(sc["adaptive"]["total"]["rel_mse"], 1e-30),
+                                               sc["density_per_region"][n], sc["mean_spp_per_region"][n]) for n in names))
         results[args.label] = entry
         with open(result_path, "w") as f:
             json.dump(results, f, indent=1)
