@@ -117,6 +117,9 @@ pub fn sample_radiance(
     let mut sampling_seconds = 0.0f64;
     let mut gather_seconds = 0.0f64;
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
+    // Measured over predicted seconds of the last pass whose cost was predicted: corrects the cost model's
+    // remaining error (pixels chosen for a low measured cost tend to cost more than measured).
+    let mut calibration = 1.0f64;
 
     loop {
         // This pass's extra samples per pixel.
@@ -128,7 +131,11 @@ pub fn sample_radiance(
             }
         }
         // Wall seconds a sample costs at each pixel: passes are sized by what their samples cost where they go.
-        let cost = if done > 0 && remaining.is_some() { pixel_costs(&moments, w, &regions, sampling_seconds) } else { Vec::new() };
+        let cost: Vec<f64> = if done > 0 && remaining.is_some() {
+            pixel_costs(&moments, w, &regions, sampling_seconds).into_iter().map(|c| c * calibration).collect()
+        } else {
+            Vec::new()
+        };
         let deficit: u64 = (0..n).map(|i| target[i].saturating_sub(moments[i].n) as u64).sum();
         let add: Vec<u32> = if deficit > 0 {
             // Fill the predicted counts, a fraction per pass under a budget.
@@ -147,6 +154,7 @@ pub fn sample_radiance(
                 (Some(r), Some(ps)) if r > 2.0 * ps => {
                     // Variance of the reconstructed estimate (eq. 5.8 with this pass's samples) relative to
                     // its value: the relative MSE the render is judged by.
+                    let previous_gather = gather_seconds;
                     let t_gather = Instant::now();
                     let store = SampleStore::from_pixels(w, h, pixels.clone());
                     let v = reconstructed_relative_variance(&store, &moments, plans, settings);
@@ -156,9 +164,13 @@ pub fn sample_radiance(
                         break;
                     }
                     // A quarter of what is left, but at least ten gathers' worth so that estimating the
-                    // variance stays a small part of the pass.
-                    let r = r - gather_seconds;
-                    let budget = (0.25 * r).max(10.0 * gather_seconds).min(r).max(0.0);
+                    // variance stays a small part of the pass. What is left keeps the final reconstruction's
+                    // time: this gather's, grown in proportion to the samples the pass adds (B seconds add
+                    // B / ps samples to the `stored` ones): B + g (1 + B / (ps·stored)) = r + g_previous.
+                    let stored = store.len().max(1) as f64;
+                    let avail = r + previous_gather - gather_seconds;
+                    let most = (avail - gather_seconds).max(0.0) / (1.0 + gather_seconds / (ps * stored));
+                    let budget = (0.25 * most).max(10.0 * gather_seconds).min(most);
                     if budget < ps {
                         break;
                     }
@@ -177,8 +189,14 @@ pub fn sample_radiance(
             }
             break;
         }
+        // The pass stops where the budget ends, less the final reconstruction's time (the last gather's,
+        // grown with the samples): a change of the machine's load within a pass cannot overrun the budget.
+        // Rows go in bit-reversed order, so that a stopped pass leaves scattered rows short, not a band.
+        let stored: u64 = moments.iter().map(|m| m.k as u64).sum();
+        let reserve = gather_seconds * (stored + pass_total) as f64 / stored.max(1) as f64;
+        let deadline = opts.time_budget.map(|b| b - reserve);
         let t_pass = Instant::now();
-        let rows: Vec<(u32, Vec<(Vec<([f32; 2], Color)>, f64)>, u64, u64)> = (0..h)
+        let rows: Vec<(u32, Vec<(Vec<([f32; 2], Color)>, f64, u32)>, u64, u64)> = interleaved(h)
             .into_par_iter()
             .map(|y| {
                 let mut sampler = sampler.clone();
@@ -189,9 +207,11 @@ pub fn sample_radiance(
                     let i = (y * w + x) as usize;
                     let px = [film.crop_offset[0] + x, film.crop_offset[1] + y];
                     let first = moments[i].n;
-                    let mut out = Vec::with_capacity(add[i] as usize);
+                    let late = add[i] > 0 && deadline.is_some_and(|d| start.elapsed().as_secs_f64() > d);
+                    let take = if late { 0 } else { add[i] };
+                    let mut out = Vec::with_capacity(take as usize);
                     let t_pixel = Instant::now();
-                    for s in first..first + add[i] {
+                    for s in first..first + take {
                         sampler.start_pixel_sample(px, s);
                         let u = sampler.next_2d();
                         let pos = vec2(px[0] as f32 + u.x, px[1] as f32 + u.y);
@@ -205,20 +225,23 @@ pub fn sample_radiance(
                             rej += 1;
                         }
                     }
-                    row.push((out, if add[i] > 0 { t_pixel.elapsed().as_secs_f64() } else { 0.0 }));
+                    row.push((out, if take > 0 { t_pixel.elapsed().as_secs_f64() } else { 0.0 }, take));
                 }
                 progress.advance(row.iter().map(|r| r.0.len() as u64).sum());
                 (y, row, stats.rays, rej)
             })
             .collect();
+        let (mut stopped, mut taken) = (false, 0u64);
         for (y, row, r, rej) in rows {
             rays += r;
             rejected += rej;
-            for (x, (samples, seconds)) in row.into_iter().enumerate() {
+            for (x, (samples, seconds, take)) in row.into_iter().enumerate() {
                 let i = (y * w) as usize + x;
                 let m = &mut moments[i];
-                m.n += add[i];
-                m.timed += add[i];
+                stopped |= take < add[i];
+                taken += take as u64;
+                m.n += take;
+                m.timed += take;
                 m.seconds += seconds;
                 m.k += samples.len() as u32;
                 for (_, l) in &samples {
@@ -229,8 +252,20 @@ pub fn sample_radiance(
                 pixels[i].extend(samples);
             }
         }
-        done += pass_total;
-        sampling_seconds += t_pass.elapsed().as_secs_f64();
+        done += taken;
+        let took = t_pass.elapsed().as_secs_f64();
+        if stopped {
+            passes += 1;
+            break;
+        }
+        if !cost.is_empty() {
+            let predicted: f64 = (0..n).map(|i| add[i] as f64 * cost[i]).sum::<f64>() / calibration;
+            // Only a pass long enough to measure (a tiny pass is mostly thread start-up).
+            if predicted > 0.0 && took > 0.05 {
+                calibration = (took / predicted).clamp(0.25, 4.0);
+            }
+        }
+        sampling_seconds += took;
         passes += 1;
         if opts.time_budget.is_none() && deficit > 0 && (0..n).all(|i| moments[i].n >= target[i]) {
             break;
@@ -239,6 +274,12 @@ pub fn sample_radiance(
     progress.finish();
     let spp = moments.iter().map(|m| m.n).collect();
     RadianceSamples { store: SampleStore::from_pixels(w, h, pixels), spp, rays, rejected, passes, moments }
+}
+
+/// 0..n in bit-reversed order (of the next power of two; larger values skipped).
+fn interleaved(n: u32) -> Vec<u32> {
+    let bits = 32 - n.saturating_sub(1).leading_zeros();
+    (0..1u64 << bits).map(|i| if bits == 0 { 0 } else { (i as u32).reverse_bits() >> (32 - bits) }).filter(|&y| y < n).collect()
 }
 
 /// The reconstructed crop-window image (eq. 5.8), with each filter checked against its pixel's samples
@@ -298,16 +339,20 @@ fn neyman_top_up(v: &[f64], moments: &[Moments], cost: &[f64], budget: f64) -> V
     gap.iter().map(|g| budget * g / gap_cost).collect()
 }
 
+/// Samples at the image's mean cost added to each pixel's timed ones when estimating its cost: with a few
+/// samples (a path each, of random length) the own mean is noisy, and the allocation then favours the
+/// pixels whose cost it under-estimates.
+const COST_PRIOR_SAMPLES: f64 = 4.0;
+
 /// Wall seconds one more sample costs at each pixel, from the passes' timings: each pixel's mean time per
-/// timed sample (a pixel without any: the image's mean), then the median over its 3×3 neighbours in its
+/// timed sample with [`COST_PRIOR_SAMPLES`] at the image's mean, then the median over its 3×3 neighbours in its
 /// region (a thread preempted while sampling a pixel charges it a whole time slice, and one path's length is
 /// random: the median drops such a lone value), scaled so that the timed samples add up to `seconds`, the
 /// passes' wall time (which counts the threads' parallelism and the machine's load).
 fn pixel_costs(moments: &[Moments], width: u32, regions: &[u32], seconds: f64) -> Vec<f64> {
-    let own: Vec<f64> = moments.iter().map(|m| if m.timed > 0 && m.seconds > 0.0 { m.seconds / m.timed as f64 } else { f64::NAN }).collect();
-    let known: Vec<f64> = own.iter().copied().filter(|c| c.is_finite()).collect();
-    let prior = if known.is_empty() { 1.0 } else { known.iter().sum::<f64>() / known.len() as f64 };
-    let own: Vec<f64> = own.iter().map(|c| if c.is_finite() { *c } else { prior }).collect();
+    let (all_seconds, all_timed) = moments.iter().fold((0.0, 0.0), |(s, t), m| (s + m.seconds, t + m.timed as f64));
+    let mean = if all_timed > 0.0 && all_seconds > 0.0 { all_seconds / all_timed } else { 1.0 };
+    let own: Vec<f64> = moments.iter().map(|m| (m.seconds + COST_PRIOR_SAMPLES * mean) / (m.timed as f64 + COST_PRIOR_SAMPLES)).collect();
     let c: Vec<f64> = (0..own.len()).map(|i| region_median(&own, width, regions, i)).collect();
     let timed: f64 = c.iter().zip(moments).map(|(c, m)| c * m.timed as f64).sum();
     let samples: f64 = moments.iter().map(|m| m.timed as f64).sum();
