@@ -4,15 +4,24 @@ use crate::frequency::image_space::GaussianFilter;
 use crate::math::Color;
 use rayon::prelude::*;
 
-/// Samples binned by the pixel they were taken in (film coordinates of the crop window).
+/// Samples binned by the pixel they were taken in (film coordinates of the crop window), stored as one
+/// array per component so that the gather's per-sample loop runs over contiguous lanes.
 #[derive(Clone, Debug, Default)]
 pub struct SampleStore {
     pub width: u32,
     pub height: u32,
     /// `offsets[i]..offsets[i + 1]` are pixel i's samples.
     pub offsets: Vec<u32>,
-    pub pos: Vec<[f32; 2]>,
-    pub value: Vec<Color>,
+    /// Film position of each sample.
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    /// Radiance of each sample.
+    pub r: Vec<f32>,
+    pub g: Vec<f32>,
+    pub b: Vec<f32>,
+    /// Per pixel: bounding box of its samples' positions `[x0, y0, x1, y1]` (lets the gather skip a pixel
+    /// none of whose samples its radius reaches).
+    pub bounds: Vec<[f32; 4]>,
     /// Per pixel: mean sample position and sum of values (for wide filters, see [`reconstruct`]).
     pub mean_pos: Vec<[f64; 2]>,
     pub sum: Vec<[f64; 3]>,
@@ -24,31 +33,42 @@ impl SampleStore {
         assert_eq!(pixels.len(), (width * height) as usize);
         let total: usize = pixels.iter().map(|p| p.len()).sum();
         let n = pixels.len();
+        let v = || Vec::with_capacity(total);
         let mut s = SampleStore {
             width,
             height,
             offsets: Vec::with_capacity(n + 1),
-            pos: Vec::with_capacity(total),
-            value: Vec::with_capacity(total),
+            x: v(),
+            y: v(),
+            r: v(),
+            g: v(),
+            b: v(),
+            bounds: Vec::with_capacity(n),
             mean_pos: Vec::with_capacity(n),
             sum: Vec::with_capacity(n),
         };
         s.offsets.push(0);
         for p in pixels {
             let (mut mp, mut sum) = ([0.0f64; 2], [0.0f64; 3]);
+            let mut bb = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
             for &(x, v) in &p {
                 mp[0] += x[0] as f64;
                 mp[1] += x[1] as f64;
                 sum[0] += v.r as f64;
                 sum[1] += v.g as f64;
                 sum[2] += v.b as f64;
-                s.pos.push(x);
-                s.value.push(v);
+                bb = [bb[0].min(x[0]), bb[1].min(x[1]), bb[2].max(x[0]), bb[3].max(x[1])];
+                s.x.push(x[0]);
+                s.y.push(x[1]);
+                s.r.push(v.r);
+                s.g.push(v.g);
+                s.b.push(v.b);
             }
             let k = p.len().max(1) as f64;
             s.mean_pos.push([mp[0] / k, mp[1] / k]);
             s.sum.push(sum);
-            s.offsets.push(s.pos.len() as u32);
+            s.bounds.push(bb);
+            s.offsets.push(s.x.len() as u32);
         }
         s
     }
@@ -58,12 +78,22 @@ impl SampleStore {
         self.offsets[i + 1] - self.offsets[i]
     }
 
+    /// Film position of sample `k`.
+    pub fn pos(&self, k: usize) -> [f32; 2] {
+        [self.x[k], self.y[k]]
+    }
+
+    /// Radiance of sample `k`.
+    pub fn value(&self, k: usize) -> Color {
+        crate::math::color::rgb(self.r[k], self.g[k], self.b[k])
+    }
+
     pub fn len(&self) -> usize {
-        self.pos.len()
+        self.x.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.pos.is_empty()
+        self.x.is_empty()
     }
 }
 
@@ -417,19 +447,19 @@ fn gather(
                     w2 = wt * wt * count as f64;
                 }
             } else {
-                for k in store.offsets[i] as usize..store.offsets[i + 1] as usize {
-                    let d = [store.pos[k][0] as f64 - c[0], store.pos[k][1] as f64 - c[1]];
-                    if d[0] * d[0] + d[1] * d[1] > r2 {
-                        continue;
-                    }
-                    let wt = weight(d);
-                    let v = store.value[k];
-                    sum[0] += wt * v.r as f64;
-                    sum[1] += wt * v.g as f64;
-                    sum[2] += wt * v.b as f64;
-                    wsum += wt;
-                    w2 += wt * wt;
+                // Skip a pixel whose samples all lie beyond the radius (their weights would all be 0).
+                let bb = store.bounds[i];
+                let gx = (bb[0] as f64 - c[0]).max(c[0] - bb[2] as f64).max(0.0);
+                let gy = (bb[1] as f64 - c[1]).max(c[1] - bb[3] as f64).max(0.0);
+                if gx * gx + gy * gy > r2 {
+                    continue;
                 }
+                let t = taps(store, store.offsets[i] as usize..store.offsets[i + 1] as usize, c, scale, &q, r2);
+                sum[0] += t[0];
+                sum[1] += t[1];
+                sum[2] += t[2];
+                wsum += t[3];
+                w2 = t[4];
             }
             if let Some(sv) = sample_variance {
                 var += w2 * sv[i];
@@ -445,6 +475,175 @@ fn gather(
     } else {
         None
     }
+}
+
+/// `exp(−e)` for `e ≤ 708` (0 beyond, where the f64 result would be subnormal), to about 1e-14
+/// relative: `2^n · p(r)` with `r = −e − n ln 2`, `|r| ≤ ln 2 / 2`, and `p` the Taylor polynomial of
+/// degree 11 (remainder `r^12/12! < 1e-14`). Branch-free so the gather's sample loop vectorises.
+#[inline(always)]
+fn exp_neg(e: f64) -> f64 {
+    let x = (-e).max(-708.0);
+    let t = x * std::f64::consts::LOG2_E + EXP_MAGIC;
+    let n = t - EXP_MAGIC;
+    let r = (x - n * EXP_LN2_HI) - n * EXP_LN2_LO;
+    let mut p = EXP_TAYLOR[0];
+    for &c in &EXP_TAYLOR[1..] {
+        p = p * r + c;
+    }
+    let scale = f64::from_bits(((t.to_bits().wrapping_sub(EXP_MAGIC.to_bits()) as i64 + 1023) as u64) << 52);
+    if e <= 708.0 {
+        p * scale
+    } else {
+        0.0
+    }
+}
+
+/// 1.5·2^52: adding it rounds to an integer, kept in the low bits of the mantissa.
+const EXP_MAGIC: f64 = 6755399441055744.0;
+/// ln 2 split so that `n · EXP_LN2_HI` is exact for the exponents used.
+const EXP_LN2_HI: f64 = 6.93147180369123816490e-01;
+const EXP_LN2_LO: f64 = 1.90821492927058770002e-10;
+/// 1/k! for k = 11 down to 0 (Horner order).
+const EXP_TAYLOR: [f64; 12] = [
+    1.0 / 39916800.0,
+    1.0 / 3628800.0,
+    1.0 / 362880.0,
+    1.0 / 40320.0,
+    1.0 / 5040.0,
+    1.0 / 720.0,
+    1.0 / 120.0,
+    1.0 / 24.0,
+    1.0 / 6.0,
+    0.5,
+    1.0,
+    1.0,
+];
+
+/// Lanes of the sample loop.
+const LANES: usize = 4;
+
+/// Over samples `range` of `store`: `[Σ w r, Σ w g, Σ w b, Σ w, Σ w²]` with `w = exp(−scale·dᵀ·q·d)`,
+/// `d` = position − `c`, for samples within `r2` (squared radius) of `c`. Samples are summed in
+/// [`LANES`] interleaved partial sums (as [`taps_avx2`]), then the remainder.
+fn taps_body(store: &SampleStore, range: std::ops::Range<usize>, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> [f64; 5] {
+    let full = range.len() - range.len() % LANES;
+    let mut lanes = [[0.0f64; LANES]; 5];
+    for k in range.start..range.start + full {
+        let l = (k - range.start) % LANES;
+        let w = tap_weight(store, k, c, scale, q, r2);
+        lanes[0][l] += w * store.r[k] as f64;
+        lanes[1][l] += w * store.g[k] as f64;
+        lanes[2][l] += w * store.b[k] as f64;
+        lanes[3][l] += w;
+        lanes[4][l] += w * w;
+    }
+    taps_finish(store, range.start + full..range.end, c, scale, q, r2, &lanes)
+}
+
+#[inline(always)]
+fn tap_weight(store: &SampleStore, k: usize, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> f64 {
+    let d = [store.x[k] as f64 - c[0], store.y[k] as f64 - c[1]];
+    let e = scale * (d[0] * (q[0][0] * d[0] + q[0][1] * d[1]) + d[1] * (q[1][0] * d[0] + q[1][1] * d[1]));
+    let w = exp_neg(e);
+    if d[0] * d[0] + d[1] * d[1] <= r2 {
+        w
+    } else {
+        0.0
+    }
+}
+
+/// The lanes' partial sums combined, plus the samples of `rest` one by one.
+#[inline(always)]
+fn taps_finish(store: &SampleStore, rest: std::ops::Range<usize>, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64, lanes: &[[f64; LANES]; 5]) -> [f64; 5] {
+    let mut out = [0.0f64; 5];
+    for (o, a) in out.iter_mut().zip(lanes) {
+        *o = (a[0] + a[1]) + (a[2] + a[3]);
+    }
+    for k in rest {
+        let w = tap_weight(store, k, c, scale, q, r2);
+        out[0] += w * store.r[k] as f64;
+        out[1] += w * store.g[k] as f64;
+        out[2] += w * store.b[k] as f64;
+        out[3] += w;
+        out[4] += w * w;
+    }
+    out
+}
+
+/// [`taps_body`] four samples at a time with AVX2: the same operations in the same order per lane, so the
+/// same results bit for bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn taps_avx2(store: &SampleStore, range: std::ops::Range<usize>, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> [f64; 5] {
+    use std::arch::x86_64::*;
+    let (start, n) = (range.start, range.len());
+    assert!(range.end <= store.x.len() && range.end <= store.y.len() && range.end <= store.r.len() && range.end <= store.g.len() && range.end <= store.b.len());
+    let full = n - n % LANES;
+    macro_rules! set {
+        ($v:expr) => {
+            _mm256_set1_pd($v)
+        };
+    }
+    macro_rules! load {
+        ($v:expr, $k:expr) => {
+            _mm256_cvtps_pd(_mm_loadu_ps($v.as_ptr().add($k)))
+        };
+    }
+    let (cx, cy, sc, rr) = (set!(c[0]), set!(c[1]), set!(scale), set!(r2));
+    let (q00, q01, q10, q11) = (set!(q[0][0]), set!(q[0][1]), set!(q[1][0]), set!(q[1][1]));
+    let (magic, log2e, ln2_hi, ln2_lo) = (set!(EXP_MAGIC), set!(std::f64::consts::LOG2_E), set!(EXP_LN2_HI), set!(EXP_LN2_LO));
+    let (lo, hi) = (set!(-708.0), set!(708.0));
+    let magic_bits = _mm256_castpd_si256(magic);
+    let bias = _mm256_set1_epi64x(1023);
+    let mut acc = [_mm256_setzero_pd(); 5];
+    let mut k = start;
+    while k < start + full {
+        let dx = _mm256_sub_pd(load!(store.x, k), cx);
+        let dy = _mm256_sub_pd(load!(store.y, k), cy);
+        let e = _mm256_mul_pd(
+            sc,
+            _mm256_add_pd(
+                _mm256_mul_pd(dx, _mm256_add_pd(_mm256_mul_pd(q00, dx), _mm256_mul_pd(q01, dy))),
+                _mm256_mul_pd(dy, _mm256_add_pd(_mm256_mul_pd(q10, dx), _mm256_mul_pd(q11, dy))),
+            ),
+        );
+        // exp_neg(e), lane by lane as the scalar version.
+        let x = _mm256_max_pd(_mm256_sub_pd(_mm256_setzero_pd(), e), lo);
+        let t = _mm256_add_pd(_mm256_mul_pd(x, log2e), magic);
+        let nn = _mm256_sub_pd(t, magic);
+        let r = _mm256_sub_pd(_mm256_sub_pd(x, _mm256_mul_pd(nn, ln2_hi)), _mm256_mul_pd(nn, ln2_lo));
+        let mut p = set!(EXP_TAYLOR[0]);
+        for &cf in &EXP_TAYLOR[1..] {
+            p = _mm256_add_pd(_mm256_mul_pd(p, r), set!(cf));
+        }
+        let bits = _mm256_slli_epi64::<52>(_mm256_add_epi64(_mm256_sub_epi64(_mm256_castpd_si256(t), magic_bits), bias));
+        let w = _mm256_mul_pd(p, _mm256_castsi256_pd(bits));
+        let inside = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(e, hi), _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), rr));
+        let w = _mm256_and_pd(w, inside);
+        acc[0] = _mm256_add_pd(acc[0], _mm256_mul_pd(w, load!(store.r, k)));
+        acc[1] = _mm256_add_pd(acc[1], _mm256_mul_pd(w, load!(store.g, k)));
+        acc[2] = _mm256_add_pd(acc[2], _mm256_mul_pd(w, load!(store.b, k)));
+        acc[3] = _mm256_add_pd(acc[3], w);
+        acc[4] = _mm256_add_pd(acc[4], _mm256_mul_pd(w, w));
+        k += LANES;
+    }
+    let mut lanes = [[0.0f64; LANES]; 5];
+    for (l, a) in lanes.iter_mut().zip(acc) {
+        _mm256_storeu_pd(l.as_mut_ptr(), a);
+    }
+    taps_finish(store, start + full..range.end, c, scale, q, r2, &lanes)
+}
+
+/// [`taps_body`], with AVX2 where the CPU has it (no FMA contraction: the same results either way).
+fn taps(store: &SampleStore, range: std::ops::Range<usize>, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> [f64; 5] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked above).
+            return unsafe { taps_avx2(store, range, c, scale, q, r2) };
+        }
+    }
+    taps_body(store, range, c, scale, q, r2)
 }
 
 #[cfg(test)]
@@ -488,13 +687,55 @@ mod tests {
         let r = f.radius(FILTER_REACH).max(0.5);
         let (mut s, mut ws) = (0.0, 0.0);
         for k in 0..st.len() {
-            let d = [st.pos[k][0] as f64 - c[0], st.pos[k][1] as f64 - c[1]];
+            let d = [st.x[k] as f64 - c[0], st.y[k] as f64 - c[1]];
             if d[0] * d[0] + d[1] * d[1] <= r * r {
-                s += f.weight(d) * st.value[k].r as f64;
+                s += f.weight(d) * st.r[k] as f64;
                 ws += f.weight(d);
             }
         }
         assert!(((out[y * 6 + x].r as f64) - s / ws).abs() < 1e-5 * (s / ws).abs().max(1.0));
+    }
+
+    #[test]
+    fn exp_neg_matches_the_library_exp() {
+        // Against libm's exp over the whole range the gather uses (and just beyond it).
+        let mut worst = 0.0f64;
+        for k in 0..=200_000 {
+            let e = k as f64 * 708.0 / 200_000.0;
+            let (a, b) = (exp_neg(e), (-e).exp());
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst < 1e-13, "worst relative error {worst:e}");
+        assert_eq!(exp_neg(708.5), 0.0);
+        assert_eq!(exp_neg(f64::INFINITY), 0.0);
+        assert!((exp_neg(-1e-12) - 1.0).abs() < 1e-11);
+    }
+
+    #[test]
+    fn the_lane_loop_sums_what_a_plain_loop_sums() {
+        // Pixel sample counts 0..9 exercise the full lanes and the remainder; an anisotropic kernel, a
+        // radius cutting through the samples.
+        let st = store_of(3, 3, |x, y| x + 3 * y, |x, y| 0.2 + x * 0.7 - y * 0.1);
+        let q = [[0.9, 0.3], [0.3, 0.4]];
+        for i in 0..9usize {
+            let range = st.offsets[i] as usize..st.offsets[i + 1] as usize;
+            let (c, scale, r2) = ([1.3, 1.6], 1.7, 1.2);
+            let t = taps(&st, range.clone(), c, scale, &q, r2);
+            assert_eq!(t, taps_body(&st, range.clone(), c, scale, &q, r2), "the SIMD path gives the scalar path's sums");
+            let mut e = [0.0f64; 5];
+            for k in range {
+                let d = [st.x[k] as f64 - c[0], st.y[k] as f64 - c[1]];
+                if d[0] * d[0] + d[1] * d[1] > r2 {
+                    continue;
+                }
+                let w = (-scale * (d[0] * (q[0][0] * d[0] + q[0][1] * d[1]) + d[1] * (q[1][0] * d[0] + q[1][1] * d[1]))).exp();
+                let v = st.value(k);
+                e = [e[0] + w * v.r as f64, e[1] + w * v.g as f64, e[2] + w * v.b as f64, e[3] + w, e[4] + w * w];
+            }
+            for j in 0..5 {
+                assert!((t[j] - e[j]).abs() <= 1e-13 * e[j].abs().max(1e-300), "pixel {i}, sum {j}: {} vs {}", t[j], e[j]);
+            }
+        }
     }
 
     #[test]
@@ -543,7 +784,7 @@ mod tests {
     fn variances(st: &SampleStore) -> Vec<f64> {
         (0..st.offsets.len() - 1)
             .map(|i| {
-                let v: Vec<f64> = (st.offsets[i] as usize..st.offsets[i + 1] as usize).map(|k| st.value[k].r as f64).collect();
+                let v: Vec<f64> = (st.offsets[i] as usize..st.offsets[i + 1] as usize).map(|k| st.r[k] as f64).collect();
                 let m = v.iter().sum::<f64>() / v.len() as f64;
                 v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (v.len() as f64 - 1.0)
             })

@@ -366,7 +366,7 @@ mod tests {
         for i in 0..96usize {
             let (x, y) = ((i % 12) as f32, (i / 12) as f32);
             for k in r.store.offsets[i] as usize..r.store.offsets[i + 1] as usize {
-                let q = r.store.pos[k];
+                let q = r.store.pos(k);
                 assert!(q[0] >= x && q[0] < x + 1.0 && q[1] >= y && q[1] < y + 1.0);
             }
         }
