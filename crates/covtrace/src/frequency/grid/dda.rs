@@ -171,6 +171,106 @@ impl Dda {
     }
 }
 
+impl Dda {
+    /// The next step's voxel: the same sequence as [`Iterator::next`] (steps of positive length only), for
+    /// marches that do not need the parameter interval. The parameters are never NaN (finite origin and
+    /// direction, `d[k] ≠ 0` wherever a face parameter is computed), so plain comparisons choose exactly
+    /// what `min`/`max` choose.
+    #[inline]
+    pub fn next_voxel(&mut self) -> Option<[u32; 3]> {
+        loop {
+            if !(self.s < self.end) {
+                return None;
+            }
+            let t = self.t;
+            let k = if t[0] <= t[1] && t[0] <= t[2] {
+                0
+            } else if t[1] <= t[2] {
+                1
+            } else {
+                2
+            };
+            let voxel = [self.cell[0] as u32, self.cell[1] as u32, self.cell[2] as u32];
+            let enter = self.s;
+            let exit;
+            if t[k] < self.end {
+                exit = t[k];
+                self.cell[k] += self.step[k];
+                if self.cell[k] < 0 || self.cell[k] >= self.geom.dims[k] as i64 {
+                    self.end = if exit > enter { exit } else { enter };
+                } else {
+                    self.t[k] = self.boundary(k);
+                }
+            } else {
+                exit = self.end;
+                self.end = if exit > enter { exit } else { enter };
+            }
+            self.s = if exit > enter { exit } else { enter };
+            if exit > enter {
+                return Some(voxel);
+            }
+        }
+    }
+}
+
+impl Dda {
+    /// Runs the rest of the traversal, calling `visit` with each voxel of [`Dda::next_voxel`]'s sequence;
+    /// when `visit` returns true the rest of that voxel's block of `size³` voxels is skipped
+    /// ([`Dda::skip_block`]). The same voxels, in the same order, as the loop over `next_voxel` with those
+    /// skips (the same face parameters, bit for bit); each axis' state is kept in its own variables so the
+    /// step stays in registers.
+    #[inline]
+    pub fn march(&mut self, size: u32, mut visit: impl FnMut([u32; 3]) -> bool) {
+        let (o, d, h) = (self.o, self.d, self.geom.h);
+        let origin = self.geom.origin;
+        let dims = self.geom.dims.map(|x| x as i64);
+        let (s0, s1, s2) = (self.step[0], self.step[1], self.step[2]);
+        let (f0, f1, f2) = ((s0 > 0) as i64, (s1 > 0) as i64, (s2 > 0) as i64);
+        'outer: loop {
+            let [mut c0, mut c1, mut c2] = self.cell;
+            let [mut t0, mut t1, mut t2] = self.t;
+            let (mut s, mut end) = (self.s, self.end);
+            macro_rules! axis {
+                ($k:expr, $t:ident, $c:ident, $st:ident, $f:ident, $enter:ident) => {{
+                    if $t < end {
+                        let exit = $t;
+                        $c += $st;
+                        if $c < 0 || $c >= dims[$k] {
+                            end = if exit > $enter { exit } else { $enter };
+                        } else {
+                            $t = (origin[$k] + ($c + $f) as f64 * h - o[$k]) / d[$k];
+                        }
+                        exit
+                    } else {
+                        let exit = end;
+                        end = if exit > $enter { exit } else { $enter };
+                        exit
+                    }
+                }};
+            }
+            while s < end {
+                let voxel = [c0 as u32, c1 as u32, c2 as u32];
+                let enter = s;
+                let exit = if t0 <= t1 && t0 <= t2 {
+                    axis!(0, t0, c0, s0, f0, enter)
+                } else if t1 <= t2 {
+                    axis!(1, t1, c1, s1, f1, enter)
+                } else {
+                    axis!(2, t2, c2, s2, f2, enter)
+                };
+                s = if exit > enter { exit } else { enter };
+                if exit > enter && visit(voxel) {
+                    (self.cell, self.t, self.s, self.end) = ([c0, c1, c2], [t0, t1, t2], s, end);
+                    self.skip_block(voxel.map(|x| x / size), size);
+                    continue 'outer;
+                }
+            }
+            (self.cell, self.t, self.s, self.end) = ([c0, c1, c2], [t0, t1, t2], s, end);
+            return;
+        }
+    }
+}
+
 impl Iterator for Dda {
     type Item = DdaStep;
     #[inline]
@@ -341,6 +441,33 @@ mod tests {
                 }
             }
             assert_eq!(fast, all, "case {case}");
+            // The same march by voxels only (as the occlusion query runs it).
+            let mut voxels = Vec::new();
+            let mut dda = Dda::new(&geom, p, d, 0.0, len);
+            while let Some(v) = dda.next_voxel() {
+                if is_empty(v) {
+                    dda.skip_block(v.map(|x| x / size), size);
+                } else {
+                    voxels.push(v);
+                }
+            }
+            assert_eq!(voxels, all.iter().map(|st| st.voxel).collect::<Vec<_>>(), "case {case}: next_voxel");
+            let mut marched = Vec::new();
+            Dda::new(&geom, p, d, 0.0, len).march(size, |v| {
+                if is_empty(v) {
+                    return true;
+                }
+                marched.push(v);
+                false
+            });
+            assert_eq!(marched, voxels, "case {case}: march");
+            let plain: Vec<[u32; 3]> = Dda::new(&geom, p, d, 0.0, len).map(|st| st.voxel).collect();
+            let mut by_voxel = Vec::new();
+            let mut dda = Dda::new(&geom, p, d, 0.0, len);
+            while let Some(v) = dda.next_voxel() {
+                by_voxel.push(v);
+            }
+            assert_eq!(by_voxel, plain, "case {case}: next_voxel without skips");
             kept += all.len();
         }
         assert!(kept > 5000 && skipped_total > 2000, "the segments must cross empty and occupied blocks ({kept}, {skipped_total})");

@@ -23,6 +23,7 @@ use std::sync::atomic::{AtomicI64, AtomicU32, AtomicU64, Ordering};
 
 const BRICK: u32 = 8;
 const BRICK_VOXELS: usize = (BRICK * BRICK * BRICK) as usize;
+const BRICK_WORDS: usize = BRICK_VOXELS / 64;
 const EMPTY: u32 = u32::MAX;
 /// Samples per parallel work item.
 const CHUNK: u64 = 1 << 14;
@@ -68,12 +69,14 @@ struct BrickMap {
     bdims: [u32; 3],
     top: Vec<u32>,
     bricks: Vec<[u32; BRICK_VOXELS]>,
+    /// Per brick, one bit per voxel (bit `l` of the local slot `l`): set when the voxel has a record.
+    occupied: Vec<[u64; BRICK_WORDS]>,
 }
 
 impl BrickMap {
     fn new(dims: [u32; 3]) -> BrickMap {
         let bdims = dims.map(|d| d.div_ceil(BRICK));
-        BrickMap { bdims, top: vec![EMPTY; bdims.iter().map(|&b| b as usize).product()], bricks: Vec::new() }
+        BrickMap { bdims, top: vec![EMPTY; bdims.iter().map(|&b| b as usize).product()], bricks: Vec::new(), occupied: Vec::new() }
     }
     #[inline]
     fn slots(&self, c: [u32; 3]) -> (usize, usize) {
@@ -89,11 +92,18 @@ impl BrickMap {
         if self.top[t] == EMPTY {
             self.top[t] = self.bricks.len() as u32;
             self.bricks.push([EMPTY; BRICK_VOXELS]);
+            self.occupied.push([0; BRICK_WORDS]);
         }
-        self.bricks[self.top[t] as usize][l] = v;
+        let b = self.top[t] as usize;
+        self.bricks[b][l] = v;
+        if v == EMPTY {
+            self.occupied[b][l / 64] &= !(1u64 << (l % 64));
+        } else {
+            self.occupied[b][l / 64] |= 1u64 << (l % 64);
+        }
     }
     fn memory(&self) -> usize {
-        self.top.capacity() * 4 + self.bricks.capacity() * BRICK_VOXELS * 4
+        self.top.capacity() * 4 + self.bricks.capacity() * BRICK_VOXELS * 4 + self.occupied.capacity() * BRICK_WORDS * 8
     }
 }
 
@@ -113,6 +123,17 @@ pub struct GridStats {
     pub time_bins: u32,
     pub memory_bytes: usize,
     pub build_seconds: f64,
+}
+
+/// A marched segment `o + s·d`, `0 < s < length`, with the tangent basis `(u, v)` of `d` and its end point.
+#[derive(Clone, Copy)]
+struct Segment {
+    o: Vec3d,
+    d: Vec3d,
+    u: Vec3d,
+    v: Vec3d,
+    end: Vec3d,
+    length: f64,
 }
 
 pub(super) struct VoxelGrid<R> {
@@ -334,6 +355,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
         let end = [0, 1, 2].map(|k| o[k] + length * d[k]);
         let p0 = self.geom.voxel_of(o);
         let p1 = self.geom.voxel_of(end);
+        let seg = Segment { o, d, u, v, end, length };
         let mut win: Option<OcclusionWindow> = None;
         let (layers, nl) = match tl {
             Some(l) => ([0, l], 2),
@@ -344,93 +366,107 @@ impl<R: VoxelModel> VoxelGrid<R> {
         // emptiness is looked up once per brick entered.
         let mut brick = usize::MAX;
         let mut slots = [EMPTY; 2];
-        let mut dda = Dda::new(&self.geom, o, d, 0.0, length);
-        while let Some(st) = dda.next() {
-            let (t, l) = self.maps[0].slots(st.voxel);
+        // Union of the layers' occupancy bits in the current brick: an empty voxel costs one bit test.
+        let mut mask = [0u64; BRICK_WORDS];
+        Dda::new(&self.geom, o, d, 0.0, length).march(BRICK, |voxel| {
+            let (t, l) = self.maps[0].slots(voxel);
             if t != brick {
                 brick = t;
+                mask = [0; BRICK_WORDS];
                 for (s, &layer) in slots.iter_mut().zip(&layers[..nl]) {
                     *s = self.maps[layer].top[t];
+                    if *s != EMPTY {
+                        let bits = &self.maps[layer].occupied[*s as usize];
+                        for w in 0..BRICK_WORDS {
+                            mask[w] |= bits[w];
+                        }
+                    }
                 }
                 if slots[..nl].iter().all(|&s| s == EMPTY) {
-                    dda.skip_block(st.voxel.map(|x| x / BRICK), BRICK);
-                    continue;
+                    return true;
                 }
             }
-            // Records of the static and the time layer (most voxels of non-empty bricks are empty: rejected
-            // before the end-point tests).
+            if (mask[l / 64] >> (l % 64)) & 1 == 0 || Some(voxel) == p0 || Some(voxel) == p1 {
+                return false;
+            }
+            // Records of the static and the time layer.
             let record = |i: usize| if i < nl && slots[i] != EMPTY { self.maps[layers[i]].bricks[slots[i] as usize][l] } else { EMPTY };
-            let recs = [record(0), record(1)];
-            if recs == [EMPTY; 2] || Some(st.voxel) == p0 || Some(st.voxel) == p1 {
+            self.add_records([record(0), record(1)], &seg, &mut win);
+            false
+        });
+        win
+    }
+
+    /// Adds the occluders of a voxel's records to the window of the segment `seg` (see [`VoxelGrid::occlusion`]).
+    /// Kept out of line: it runs for a few voxels of a march, and the march's loop stays small.
+    #[inline(never)]
+    fn add_records(&self, recs: [u32; 2], seg: &Segment, win: &mut Option<OcclusionWindow>) {
+        let Segment { o, d, u, v, end, length } = *seg;
+        for r in recs {
+            if r == EMPTY {
                 continue;
             }
-            for r in recs {
-                if r == EMPTY {
+            let rec = &self.records[r as usize];
+            let Some(e) = rec.occludes(d, u, v, self.threshold) else { continue };
+            let q = rec.closest();
+            let pn = self.planes[r as usize];
+            if pn != [0.0; 3] {
+                let on = |p: Vec3d| {
+                    let n = pn.map(|x| x as f64);
+                    dot(n, [p[0] - q[0], p[1] - q[1], p[2] - q[2]]).abs() <= self.plane_tol
+                };
+                if on(o) != on(end) {
                     continue;
                 }
-                let rec = &self.records[r as usize];
-                let Some(e) = rec.occludes(d, u, v, self.threshold) else { continue };
-                let q = rec.closest();
-                let pn = self.planes[r as usize];
-                if pn != [0.0; 3] {
-                    let on = |p: Vec3d| {
-                        let n = pn.map(|x| x as f64);
-                        dot(n, [p[0] - q[0], p[1] - q[1], p[2] - q[2]]).abs() <= self.plane_tol
-                    };
-                    if on(o) != on(end) {
-                        continue;
-                    }
-                }
-                let el = dot(e, e).sqrt();
-                // Position along the ray, distance from it and edge normal of an occluder point `q`.
-                let stand_in = |q: Vec3d| {
-                    let rel = [q[0] - o[0], q[1] - o[1], q[2] - o[2]];
-                    let s = dot(rel, d);
-                    // Offset of the occluder from the ray, orthogonal to it.
-                    let w = [rel[0] - s * d[0], rel[1] - s * d[1], rel[2] - s * d[2]];
-                    let wl = dot(w, w).sqrt();
-                    let (mut edge, dist) = if el > 1e-6 {
-                        let e = e.map(|x| x / el);
-                        (e, dot(w, e).abs())
-                    } else if wl > 0.0 {
-                        (w.map(|x| x / wl), wl)
-                    } else {
-                        (u, 0.0)
-                    };
-                    // From the occluder toward the ray: opposite to the offset `w`.
-                    if dot(edge, w) > 0.0 {
-                        edge = edge.map(|x| -x);
-                    }
-                    (s, dist, edge, wl.max(dist))
+            }
+            let el = dot(e, e).sqrt();
+            // Position along the ray, distance from it and edge normal of an occluder point `q`.
+            let stand_in = |q: Vec3d| {
+                let rel = [q[0] - o[0], q[1] - o[1], q[2] - o[2]];
+                let s = dot(rel, d);
+                // Offset of the occluder from the ray, orthogonal to it.
+                let w = [rel[0] - s * d[0], rel[1] - s * d[1], rel[2] - s * d[2]];
+                let wl = dot(w, w).sqrt();
+                let (mut edge, dist) = if el > 1e-6 {
+                    let e = e.map(|x| x / el);
+                    (e, dot(w, e).abs())
+                } else if wl > 0.0 {
+                    (w.map(|x| x / wl), wl)
+                } else {
+                    (u, 0.0)
                 };
-                let (mut s, mut dist, mut edge, mut off) = stand_in(q);
-                if let Some(rim) = self.rims[r as usize] {
-                    let (sr, dr, er, or) = stand_in(rim.map(|x| x as f64));
-                    if dr < dist {
-                        (s, dist, edge, off) = (sr, dr, er, or);
-                    }
+                // From the occluder toward the ray: opposite to the offset `w`.
+                if dot(edge, w) > 0.0 {
+                    edge = edge.map(|x| -x);
                 }
-                let s = s.clamp(0.0, length);
-                match &mut win {
-                    None => win = Some(OcclusionWindow { end_distances: [off, off], ..OcclusionWindow::single(s, dist, edge) }),
-                    Some(wd) => {
-                        if s < wd.t_min || (s == wd.t_min && off < wd.end_distances[0]) {
-                            wd.t_min = s;
-                            wd.end_distances[0] = off;
-                        }
-                        if s > wd.t_max || (s == wd.t_max && off < wd.end_distances[1]) {
-                            wd.t_max = s;
-                            wd.end_distances[1] = off;
-                        }
-                        if dist < wd.distance {
-                            wd.distance = dist;
-                            wd.edge_normal = edge;
-                            wd.t_nearest = s;
-                        }
+                (s, dist, edge, wl.max(dist))
+            };
+            let (mut s, mut dist, mut edge, mut off) = stand_in(q);
+            if let Some(rim) = self.rims[r as usize] {
+                let (sr, dr, er, or) = stand_in(rim.map(|x| x as f64));
+                if dr < dist {
+                    (s, dist, edge, off) = (sr, dr, er, or);
+                }
+            }
+            let s = s.clamp(0.0, length);
+            match win {
+                None => *win = Some(OcclusionWindow { end_distances: [off, off], ..OcclusionWindow::single(s, dist, edge) }),
+                Some(wd) => {
+                    if s < wd.t_min || (s == wd.t_min && off < wd.end_distances[0]) {
+                        wd.t_min = s;
+                        wd.end_distances[0] = off;
+                    }
+                    if s > wd.t_max || (s == wd.t_max && off < wd.end_distances[1]) {
+                        wd.t_max = s;
+                        wd.end_distances[1] = off;
+                    }
+                    if dist < wd.distance {
+                        wd.distance = dist;
+                        wd.edge_normal = edge;
+                        wd.t_nearest = s;
                     }
                 }
             }
         }
-        win
     }
 }
