@@ -1,5 +1,6 @@
-//! Generates the procedural data of the thesis's test scenes in `scenes/` (figs. 5.9–5.11): the sky
-//! environment map of the snooker scene, the helicopter's meshes and the helicopter's background texture.
+//! Generates the procedural data of the thesis's test scenes in `scenes/` (figs. 5.9–5.14): the sky
+//! environment map of the snooker scene, the helicopter's meshes and the helicopter's background texture,
+//! and the curved mirror of the caustic scene (fig. 5.14).
 //! The outputs are committed; rerun after changing this file:
 //!     cargo run -p covtrace --example thesis_scenes -- scenes
 //! Everything is a pure function of the constants below (no randomness), so reruns give the same files.
@@ -249,6 +250,32 @@ fn sky(dir: &Path) {
     println!("wrote {}", path.display());
 }
 
+/// Fig. 5.14's curved mirror: half of an open cylinder of radius 1 about the y axis, from the floor (y = 0)
+/// to y = 0.5, over azimuths 90°..270° (the x ≤ 0 half), smooth normals pointing at the axis (the concave
+/// side is the mirror). 96 segments around, 4 rows up: the mesh's per-vertex curvature tensors
+/// (`geometry::curvature`) give the reflection's curvature, 1 around and 0 along the axis.
+fn curved_mirror(dir: &Path) {
+    let (segments, rows, height) = (96usize, 4usize, 0.5);
+    let mut m = Obj::default();
+    let row = segments + 1;
+    for j in 0..=rows {
+        let y = height * j as f64 / rows as f64;
+        for i in 0..=segments {
+            let phi = PI * (0.5 + i as f64 / segments as f64);
+            m.vertex([phi.cos(), y, phi.sin()], [-phi.cos(), 0.0, -phi.sin()]);
+        }
+    }
+    for j in 0..rows {
+        for i in 0..segments {
+            let (a, b, c, d) = (j * row + i, j * row + i + 1, (j + 1) * row + i + 1, (j + 1) * row + i);
+            // ∂p/∂φ × ∂p/∂y points at the axis: (a, a+φ, a+y) is counter-clockwise seen from the mirror side.
+            m.f.push([a, b, d]);
+            m.f.push([b, c, d]);
+        }
+    }
+    m.write(&dir.join("fig5_14_mirror.obj"), "fig. 5.14's curved mirror: half cylinder, radius 1, height 0.5, normals toward the axis");
+}
+
 fn main() {
     let root = std::env::args().nth(1).unwrap_or_else(|| "scenes".into());
     let root = Path::new(&root);
@@ -258,4 +285,5 @@ fn main() {
     helicopter(&root.join("meshes"));
     background(&root.join("textures"));
     sky(&root.join("textures"));
+    curved_mirror(&root.join("meshes"));
 }

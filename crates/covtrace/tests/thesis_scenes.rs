@@ -1,6 +1,7 @@
 //! The thesis's test scenes in `scenes/` (figs. 5.6–5.11) load and render a few samples per pixel at a
 //! small resolution with every pixel finite, no rejected sample and some light; the procedural data they
-//! read is where they expect it. Also fig. 5.14's caustic claim on a small scene built here.
+//! read is where they expect it. Also fig. 5.14's claims: on its own scene (a curved mirror on a diffuse floor)
+//! and on a glass ball's caustic built here.
 use covtrace::integrators::{NoProgress, RenderOptions};
 use std::path::{Path, PathBuf};
 
@@ -16,6 +17,7 @@ const SCENES: &[(&str, &[(&str, &str)])] = &[
     ("fig5_8_phong_spheres.xml", &[]),
     ("fig5_9_snooker.xml", &[]),
     ("fig5_11_helicopter.xml", &[]),
+    ("fig5_14_curved_mirror.xml", &[]),
 ];
 
 #[test]
@@ -177,4 +179,152 @@ fn fig5_14_caustic_edge_gives_higher_frequency_than_its_inside() {
     let min_edge = at_edge.iter().cloned().fold(f64::INFINITY, f64::min);
     assert!(min_edge > plain, "edge {min_edge} vs plain floor {plain}");
     assert!(min_edge > max_inside, "edge {at_edge:?} vs inside {inside:?}");
+}
+
+/// `scenes/fig5_14_curved_mirror.xml` at `spp` with `integrator` / `max_depth`, seed `seed`: per-pixel luminance.
+fn fig5_14_render(integrator: &str, max_depth: u32, spp: u32, seed: u64) -> Vec<f64> {
+    let defines: Vec<(String, String)> =
+        [("integrator", integrator.to_string()), ("max_depth", max_depth.to_string())].into_iter().map(|(k, v)| (k.to_string(), v)).collect();
+    let scene = covtrace::scene::load_file(&scenes_dir().join("fig5_14_curved_mirror.xml"), &defines).unwrap();
+    let opts = RenderOptions { spp: Some(spp), time_budget: None, threads: 0, seed };
+    let img = scene.integrator.render(&scene, &opts, &NoProgress).unwrap().image;
+    (0..img.width * img.height).map(|i| pixel_lum(&img, [i % img.width, i / img.width])).collect()
+}
+
+/// Local image spectrum around pixel `p` of the luminance image `(a + b)/2` (two independent estimates of
+/// width `w`): the probe's measurement on a 16×16 pixel grid centred on `p` (Gaussian window σ = 2 pixels,
+/// noise spectrum `|(a − b)/2|` removed bin by bin, the window's own covariance removed). Returns the trace of
+/// the 2×2 covariance (cycles²/pixel²) and the noise standard deviation of that trace (sum of the diagonal σ).
+fn local_image_spectrum(a: &[f64], b: &[f64], w: usize, p: [usize; 2]) -> (f64, f64) {
+    use covtrace::probe::measure::{measure_light_field_with_noise, Grid};
+    let grid = Grid::new([16, 16, 1, 1, 1], [8.0, 8.0, 0.5, 0.5, 0.5]);
+    let at = |img: &[f64], k: usize| {
+        let (i, j) = (k / 16, k % 16);
+        img[(p[1] + j - 8) * w + p[0] + i - 8]
+    };
+    let mean: Vec<f64> = (0..256).map(|k| 0.5 * (at(a, k) + at(b, k))).collect();
+    let noise: Vec<f64> = (0..256).map(|k| 0.5 * (at(a, k) - at(b, k))).collect();
+    let m = measure_light_field_with_noise(&grid, &mean, Some(&noise));
+    (m.cov[0][0] + m.cov[1][1], m.noise_sigma[0][0] + m.noise_sigma[1][1])
+}
+
+/// Fig. 5.14's own scene (`scenes/fig5_14_curved_mirror.xml`: a half-cylinder mirror standing on a diffuse
+/// floor, lit by a small square light; the mirror is a mesh whose curvature comes from its per-vertex
+/// tensors): "the filters are small in the high frequency regions (caustic and shadow)".
+///
+/// Regions, from a reference image (160×120): the direct light `D` by `path` with `max_depth` 2 (next-event
+/// estimation: converged at 256 spp) and the reflected light `R` (paths of 3 or more segments: the caustic)
+/// by the particle tracer, `ptracer` at `max_depth` 6 minus `ptracer` at `max_depth` 2 with the same seed
+/// (the same particles: their direct splats cancel exactly), 1024 spp; `path` alone leaves the caustic
+/// noise-dominated at these counts (a floor point finds the light's thin image in the cylinder by BSDF
+/// sampling only). Two seeds each give the two independent estimates of the measurement.
+/// * caustic envelope: `R` above half its peak (the cusp and the bright arms of the catacaustic);
+/// * penumbra: no reflected light, `D` between 0.3 and 0.7 of the largest `D` within 6 pixels, with umbra
+///   (below a tenth of it) also within 6 pixels, and `R` below 2 % of that `D` within 8 pixels;
+/// * open floor: directly lit, no caustic and no shadow within the measurement's 16×16 window (`R` below 2 %
+///   and `D` within ±8 pixels above 0.6 of its largest there (the light's falloff alone varies by 30 % over 16 pixels); `R` is not 0 there: the floor's interreflection through the mirror).
+/// Asserted, on 8 pixels spread over each region: the traced image-space frequency (trace of cov2, normal
+/// occlusion grid of 64 voxels; 512 paths per pixel, 4096 on the envelope, where about 1 path in 200 finds the
+/// light through the mirror: at 512 a pixel could get none, measured once 2.9e-6) of every envelope and
+/// penumbra pixel is more than `MARGIN` times the open floor's largest; on the envelope also without any
+/// occlusion (the contrast then comes from the specular chain alone: the mirror's curvature focusing the
+/// light's extent window); and the image says the same: each region's mean local spectrum (trace,
+/// cycles²/pixel², [`local_image_spectrum`]) exceeds the open floor's largest by more than 3 noise σ
+/// (99.7 % one-sided per comparison if the noise were Gaussian).
+///
+/// Measured (seed 1): traced envelope 2.2e-2 to 7.4e-2 (without occlusion 1.0e-3 to 3.9e-2: the grid adds
+/// to caustic paths, not analysed), penumbra 3.6e-3 to 1.5e-2, open floor 1.8e-6 to 5.5e-5; image envelope
+/// 3.5e-2 to 4.4e-2 (mean 3.9e-2 ± 1.4e-4), penumbra −5.9e-4 to 1.9e-2 (mean 6.5e-3 ± 4.2e-4; a window
+/// holding mostly umbra measures the lit fringe's shape, not the pixel's), open floor −6.7e-4 to 4.9e-4. The
+/// traced and the image's values agree in order of magnitude on both high-frequency regions; on the open
+/// floor the image's spectrum is the window's to within its noise.
+#[test]
+fn fig5_14_curved_mirror_caustic_and_penumbra_give_high_frequency() {
+    use covtrace::frequency::grid::{build_occlusion_grid, GridKind, NoOcclusion};
+    use covtrace::frequency::tracing::{image_covariance_of, Tracer, TracerOptions};
+    const MARGIN: f64 = 10.0;
+    let (w, h) = (160usize, 120usize);
+    let est = |seed: u64| {
+        let d = fig5_14_render("path", 2, 256, seed);
+        let full = fig5_14_render("ptracer", 6, 1024, seed);
+        let pd = fig5_14_render("ptracer", 2, 1024, seed);
+        let r: Vec<f64> = full.iter().zip(&pd).map(|(f, p)| f - p).collect();
+        (d, r)
+    };
+    let (d1, r1) = est(1);
+    let (d2, r2) = est(2);
+    let a: Vec<f64> = d1.iter().zip(&r1).map(|(d, r)| d + r).collect();
+    let b: Vec<f64> = d2.iter().zip(&r2).map(|(d, r)| d + r).collect();
+    let d: Vec<f64> = d1.iter().zip(&d2).map(|(x, y)| 0.5 * (x + y)).collect();
+    let r: Vec<f64> = r1.iter().zip(&r2).map(|(x, y)| 0.5 * (x + y)).collect();
+    let r_peak = r.iter().cloned().fold(0.0, f64::max);
+    let around = |img: &[f64], x: usize, y: usize, k: usize| {
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for j in y.saturating_sub(k)..(y + k + 1).min(h) {
+            for i in x.saturating_sub(k)..(x + k + 1).min(w) {
+                lo = lo.min(img[j * w + i]);
+                hi = hi.max(img[j * w + i]);
+            }
+        }
+        (lo, hi)
+    };
+    let (mut envelope, mut penumbra, mut open) = (vec![], vec![], vec![]);
+    for y in 8..h - 8 {
+        for x in 8..w - 8 {
+            let i = y * w + x;
+            let (d_lo, d_hi) = around(&d, x, y, 6);
+            let (_, r_hi) = around(&r, x, y, 8);
+            if r[i] > 0.5 * r_peak {
+                envelope.push([x, y]);
+            } else if r_hi < 0.02 * d_hi && d[i] > 0.3 * d_hi && d[i] < 0.7 * d_hi && d_lo < 0.1 * d_hi {
+                penumbra.push([x, y]);
+            } else if r_hi < 0.02 * d_lo && around(&d, x, y, 8).0 > 0.6 * around(&d, x, y, 8).1 {
+                open.push([x, y]);
+            }
+        }
+    }
+    println!("regions: envelope {}, penumbra {}, open floor {} pixels; reflected peak {r_peak:.3}", envelope.len(), penumbra.len(), open.len());
+    assert!(envelope.len() >= 4 && penumbra.len() >= 4 && open.len() >= 4);
+    // At most 8 pixels per region, evenly spread over its list (rows, then columns).
+    let pick = |v: &[[usize; 2]]| -> Vec<[usize; 2]> { (0..8.min(v.len())).map(|k| v[k * v.len() / 8.min(v.len())]).collect() };
+    let scene = covtrace::scene::load_file(&scenes_dir().join("fig5_14_curved_mirror.xml"), &[]).unwrap();
+    let grid = build_occlusion_grid(&scene, GridKind::Normal, 64, 0).unwrap();
+    let tracer = Tracer::new(&scene, &grid, &TracerOptions::default());
+    let unoccluded = Tracer::new(&scene, &NoOcclusion, &TracerOptions::default());
+    let traced = |tracer: &Tracer, p: [usize; 2], paths: u32| {
+        let px = [p[0] as u32, p[1] as u32];
+        let m = tracer.trace_pixel(px, paths, 1).cov5.unwrap_or_else(|| panic!("no light at {p:?}"));
+        let c = image_covariance_of(&scene, px, &m);
+        c[0][0] + c[1][1]
+    };
+    let mut stats = vec![];
+    let mut unoccluded_envelope = vec![];
+    for (name, region, paths) in [("caustic envelope", &envelope, 4096), ("penumbra", &penumbra, 512), ("open floor", &open, 512)] {
+        let px = pick(region);
+        let t: Vec<f64> = px.iter().map(|&p| traced(&tracer, p, paths)).collect();
+        let m: Vec<(f64, f64)> = px.iter().map(|&p| local_image_spectrum(&a, &b, w, p)).collect();
+        println!("{name}: pixels {px:?}");
+        let fmt = |v: &mut dyn Iterator<Item = f64>| v.map(|x| format!("{x:.2e}")).collect::<Vec<_>>().join(" ");
+        println!("  traced trace(cov2) {}", fmt(&mut t.iter().cloned()));
+        if paths > 512 {
+            let free: Vec<f64> = px.iter().map(|&p| traced(&unoccluded, p, paths)).collect();
+            println!("  traced without occlusion {}", fmt(&mut free.iter().cloned()));
+            unoccluded_envelope = free;
+        }
+        println!("  image local spectrum {} (noise σ {})", fmt(&mut m.iter().map(|v| v.0)), fmt(&mut m.iter().map(|v| v.1)));
+        stats.push((name, t, m));
+    }
+    let open_traced = stats[2].1.iter().cloned().fold(0.0, f64::max);
+    let open_image = stats[2].2.iter().map(|v| v.0).fold(f64::NEG_INFINITY, f64::max);
+    let free_min = unoccluded_envelope.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(free_min > MARGIN * open_traced, "caustic envelope without occlusion: {unoccluded_envelope:?} vs open floor {open_traced}");
+    for (name, t, m) in &stats[..2] {
+        let min_t = t.iter().cloned().fold(f64::INFINITY, f64::min);
+        assert!(min_t > MARGIN * open_traced, "{name}: traced {t:?} vs open floor at most {open_traced}");
+        let mean_m = m.iter().map(|v| v.0).sum::<f64>() / m.len() as f64;
+        let sigma = (m.iter().map(|v| v.1 * v.1).sum::<f64>()).sqrt() / m.len() as f64;
+        println!("{name}: traced min {min_t:.3e} vs open floor max {open_traced:.3e}; image mean {mean_m:.3e} ± {sigma:.1e} vs open floor max {open_image:.3e}");
+        assert!(mean_m - 3.0 * sigma > open_image, "{name}: image local spectrum {mean_m} ± {sigma} vs open floor {open_image}");
+    }
 }
