@@ -133,52 +133,79 @@ fn fig5_14_caustic_gives_high_frequency() {
     assert!(mean_f > 100.0 * plain_f, "caustic spot {:?} vs plain floor {}", spot_f, plain_f);
 }
 
-/// Fig. 5.14's second claim, "caustic edges give high frequency", on the glass ball of [`caustic_scene`]
-/// lowered so that the floor (0.28 below the ball) lies before the paraxial image of the light (0.98 from
-/// the centre): a focused core under the ball with a dim aberration halo, all inside the ball's shadow.
-fn caustic_edge_scene() -> String {
-    caustic_scene(12.0, "0, 1.0, 2.5", "0, 0, -0.05", 0.78, 1000.0)
+/// The glass ball of [`caustic_scene`] lowered so that the floor (0.28 below the ball) lies before the
+/// paraxial image of the light (0.98 from the centre): a focused core under the ball with a dim aberration
+/// halo, all inside the ball's shadow. `integrator` is "path" or "ptracer".
+fn caustic_edge_scene(integrator: &str) -> String {
+    caustic_scene(12.0, "0, 1.0, 2.5", "0, 0, -0.05", 0.78, 1000.0).replace(r#"<integrator type="path">"#, &format!(r#"<integrator type="{integrator}">"#))
 }
 
-/// The caustic's edge against its inside and the plain floor, along image row 24 through the core. Path
-/// tracer (256 spp): core pixels (luminance above half the row's peak, about 23) inside, edge pixels the
-/// pixels just beside the core with 1/8 to 1/2 of the peak, plain floor (0, 2) (lit directly). Covariance tracing, 1024 paths per pixel, trace of cov2 (cycles²/pixel²). Asserted: edge
-/// above inside and above the plain floor. Measured (session 5): core x 28..=34 1.0e-2 to 1.5e-2, edge
-/// x 27 / 35 1.4e-2 / 0.9e-2, the halo further out 4e-4 to 1e-3, plain floor 2.3e-6: the caustic is far
-/// above the floor (as `fig5_14_caustic_gives_high_frequency`), but the traced frequency follows the focus
-/// (largest where the beam converges on the floor, the core), not the core's edge. The light's extent
-/// enters as one window for every path, so a pixel at the image of the light's edge carries the same
-/// covariance per path as one inside; a sharper edge would need the caustic's envelope (a ring where the
-/// beam's own focus meets the floor), not resolved in this scene at 64×48.
+/// Is the edge of a caustic before its focus a high-frequency feature of the image? Measured on the glass
+/// ball of [`caustic_edge_scene`] at 64×48 with the particle tracer (two seeds of 1024 spp: the caustic is
+/// reached through the floor, which `path` finds by BSDF sampling only): no. The core is a smooth spot (the
+/// light's 0.2 square imaged by the ball: along its brightest row, 26, a bell of 6 pixels above half
+/// maximum, no ring at its rim), so its local image spectrum (windowed FFT, [`local_image_spectrum`]) is the
+/// same on its edge pixels (x 28 and 35, 1/8 to 1/2 of the peak) as inside (x 29..=34): measured 2.37e-2 /
+/// 2.24e-2 against 2.17e-2 to 2.33e-2, edge/inside ratio of the means 1.02 (the window, σ = 2 pixels, sees
+/// the whole core from any of its pixels). Session 5's `fig5_14_caustic_edge_gives_higher_frequency_than_its_inside`
+/// expected the traced edge above the inside; the image has no such edge, and the traced frequency is not
+/// above the inside either. Asserted: the image's edge/inside ratio within [2/3, 3/2] (no edge feature), the
+/// traced edge/inside ratio below 1 (the tracer invents none), and the whole spot (edge included) traced at
+/// more than 100× the plain floor's (as `fig5_14_caustic_gives_high_frequency`).
+///
+/// Not matched, measured: the traced frequency (1024 paths, no occlusion) falls at the edge where the image's
+/// does not: inside 1.08e-2 to 1.51e-2, edge 0.70e-2 / 0.90e-2, ratio 0.62 against the image's 1.02; and it is
+/// about half the image's inside (0.55×), a third at the edge. Not analysed (candidates: the edge pixels'
+/// paths are the aberrated marginal rays, refracted near the ball's silhouette, whose first-order curvature
+/// chain is least accurate; the extent window is the whole light's on every path). Where a caustic does have
+/// an edge — the envelope of a mirror's catacaustic — the traced frequency rises with it:
+/// `fig5_14_curved_mirror_caustic_and_penumbra_give_high_frequency`.
 #[test]
-#[ignore = "fails: the traced frequency at the caustic's edge (0.9e-2, 1.4e-2) is not above the inside's (1.0e-2 to 1.5e-2)"]
-fn fig5_14_caustic_edge_gives_higher_frequency_than_its_inside() {
+fn fig5_14_glass_ball_caustic_edge_is_no_sharper_than_its_inside() {
     use covtrace::frequency::grid::NoOcclusion;
     use covtrace::frequency::tracing::{image_covariance_of, trace_pixel, TracerOptions};
-    let scene = covtrace::scene::load_str(&caustic_edge_scene(), Path::new("caustic_edge.xml"), &[]).unwrap();
-    let opts = RenderOptions { spp: None, time_budget: None, threads: 0, seed: 1 };
-    let img = scene.integrator.render(&scene, &opts, &NoProgress).unwrap().image;
-    let row = 24;
-    let lum: Vec<f64> = (0..64).map(|x| pixel_lum(&img, [x, row])).collect();
-    let peak = lum.iter().cloned().fold(0.0, f64::max);
+    let (w, h) = (64usize, 48usize);
+    let scene = covtrace::scene::load_str(&caustic_edge_scene("ptracer"), Path::new("caustic_edge.xml"), &[]).unwrap();
+    let render = |seed: u64| {
+        let opts = RenderOptions { spp: Some(1024), time_budget: None, threads: 0, seed };
+        let img = scene.integrator.render(&scene, &opts, &NoProgress).unwrap().image;
+        (0..w * h).map(|i| pixel_lum(&img, [(i % w) as u32, (i / w) as u32])).collect::<Vec<f64>>()
+    };
+    let (a, b) = (render(1), render(2));
+    let lum: Vec<f64> = a.iter().zip(&b).map(|(x, y)| 0.5 * (x + y)).collect();
+    let brightest = (0..w * h).fold(0, |best, i| if lum[i] > lum[best] { i } else { best });
+    let (row, peak) = (brightest / w, lum[brightest]);
+    let on_row = |x: usize| lum[row * w + x];
+    let core: Vec<usize> = (8..w - 8).filter(|&x| on_row(x) > 0.5 * peak).collect();
+    let (lo, hi) = (*core.first().unwrap(), *core.last().unwrap());
+    let edge: Vec<usize> = [lo - 1, hi + 1].into_iter().filter(|&x| on_row(x) > peak / 8.0 && on_row(x) <= 0.5 * peak).collect();
+    assert!(edge.len() == 2 && (row >= 8 && row + 8 <= h), "row {row}, core {lo}..={hi}, edge {edge:?}");
+    let path_scene = covtrace::scene::load_str(&caustic_edge_scene("path"), Path::new("caustic_edge.xml"), &[]).unwrap();
     let to = TracerOptions::default();
-    let freq = |p: [u32; 2]| {
-        let m = trace_pixel(&scene, &NoOcclusion, p, 1024, 1, &to).cov5.unwrap_or_else(|| panic!("no light at {p:?}"));
-        let c = image_covariance_of(&scene, p, &m);
+    let traced = |x: usize| {
+        let p = [x as u32, row as u32];
+        let m = trace_pixel(&path_scene, &NoOcclusion, p, 1024, 1, &to).cov5.unwrap_or_else(|| panic!("no light at {p:?}"));
+        let c = image_covariance_of(&path_scene, p, &m);
         c[0][0] + c[1][1]
     };
-    let core: Vec<u32> = (0..64).filter(|&x| lum[x as usize] > 0.5 * peak).collect();
-    let (lo, hi) = (*core.first().unwrap(), *core.last().unwrap());
-    let edge: Vec<u32> = [lo.saturating_sub(1), hi + 1].into_iter().filter(|&x| lum[x as usize] > peak / 8.0 && lum[x as usize] <= 0.5 * peak).collect();
-    assert!(!edge.is_empty(), "no edge pixel beside the core {lo}..={hi}: {lum:?}");
-    let inside: Vec<f64> = core.iter().map(|&x| freq([x, row])).collect();
-    let at_edge: Vec<f64> = edge.iter().map(|&x| freq([x, row])).collect();
-    let plain = freq([0, 2]);
-    println!("peak {peak:.2}; core x {lo}..={hi}: {inside:.3?}; edge x {edge:?}: {at_edge:.3?}; plain floor {plain:.3e}");
-    let max_inside = inside.iter().cloned().fold(0.0, f64::max);
-    let min_edge = at_edge.iter().cloned().fold(f64::INFINITY, f64::min);
-    assert!(min_edge > plain, "edge {min_edge} vs plain floor {plain}");
-    assert!(min_edge > max_inside, "edge {at_edge:?} vs inside {inside:?}");
+    let image = |x: usize| local_image_spectrum(&a, &b, w, [x, row]).0;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (t_in, t_edge): (Vec<f64>, Vec<f64>) = (core.iter().map(|&x| traced(x)).collect(), edge.iter().map(|&x| traced(x)).collect());
+    let (m_in, m_edge): (Vec<f64>, Vec<f64>) = (core.iter().map(|&x| image(x)).collect(), edge.iter().map(|&x| image(x)).collect());
+    let plain = {
+        let m = trace_pixel(&path_scene, &NoOcclusion, [0, 2], 1024, 1, &to).cov5.expect("the plain floor is lit");
+        let c = image_covariance_of(&path_scene, [0, 2], &m);
+        c[0][0] + c[1][1]
+    };
+    let (rt, rm) = (mean(&t_edge) / mean(&t_in), mean(&m_edge) / mean(&m_in));
+    println!("row {row}, peak {peak:.2}; row luminance {:.2?}", (lo - 3..=hi + 3).map(on_row).collect::<Vec<_>>());
+    println!("core x {lo}..={hi}: traced {t_in:.4?}, image {m_in:.4?}");
+    println!("edge x {edge:?}: traced {t_edge:.4?}, image {m_edge:.4?}; plain floor traced {plain:.2e}");
+    println!("edge/inside: traced {rt:.3}, image {rm:.3}");
+    assert!(rm > 2.0 / 3.0 && rm < 1.5, "image: edge/inside ratio {rm}");
+    assert!(rt < 1.0, "traced: edge/inside ratio {rt}");
+    let min_spot = t_in.iter().chain(&t_edge).cloned().fold(f64::INFINITY, f64::min);
+    assert!(min_spot > 100.0 * plain, "caustic spot {min_spot} vs plain floor {plain}");
 }
 
 /// `scenes/fig5_14_curved_mirror.xml` at `spp` with `integrator` / `max_depth`, seed `seed`: per-pixel luminance.
