@@ -12,6 +12,7 @@ use crate::scene::loader::PluginLoader;
 use crate::scene::props::Node;
 use crate::textures::FloatParam;
 use std::f32::consts::PI;
+use std::sync::OnceLock;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum MicrofacetType {
@@ -107,15 +108,21 @@ impl Microfacet {
 
     /// Draw a microfacet normal for the direction wi (wi.z > 0); returns (m, pdf).
     pub fn sample(&self, wi: Vec3, u: Vec2) -> (Vec3, f32) {
-        let m = if self.sample_visible {
+        let m = self.sample_normal(wi, u);
+        (m, self.pdf(wi, m))
+    }
+
+    /// The normal of [`Microfacet::sample`] without its density.
+    #[inline]
+    pub fn sample_normal(&self, wi: Vec3, u: Vec2) -> Vec3 {
+        if self.sample_visible {
             match self.ty {
                 MicrofacetType::Ggx => self.sample_visible_ggx(wi, u),
                 MicrofacetType::Beckmann => self.sample_visible_beckmann(wi, u),
             }
         } else {
             self.sample_all(u)
-        };
-        (m, self.pdf(wi, m))
+        }
     }
 
     /// Normals with density D(m) cos θm.
@@ -354,14 +361,23 @@ pub fn eval_transmittance(distr: &Microfacet, wi: Vec3, eta: f32) -> f32 {
     })
 }
 
+/// [`gauss_legendre`] of the two orders `integrate_visible` uses, computed once.
+fn gauss_legendre_cached(n: usize) -> &'static (Vec<f64>, Vec<f64>) {
+    static G32: OnceLock<(Vec<f64>, Vec<f64>)> = OnceLock::new();
+    static G128: OnceLock<(Vec<f64>, Vec<f64>)> = OnceLock::new();
+    let cell = if n == 32 { &G32 } else { &G128 };
+    debug_assert!(n == 32 || n == 128);
+    cell.get_or_init(|| gauss_legendre(n))
+}
+
 fn integrate_visible(distr: &Microfacet, wi: Vec3, eta: f32, f: impl Fn(Vec3, f32, f32, f32) -> f32) -> f32 {
     let res = if eta > 1.0 { 32 } else { 128 };
-    let (nodes, weights) = gauss_legendre(res);
+    let (nodes, weights) = gauss_legendre_cached(res);
     let mut sum = 0.0f64;
-    for (ny, wy) in nodes.iter().zip(&weights) {
-        for (nx, wx) in nodes.iter().zip(&weights) {
+    for (ny, wy) in nodes.iter().zip(weights) {
+        for (nx, wx) in nodes.iter().zip(weights) {
             let u = Vec2 { x: (0.5 * nx + 0.5) as f32, y: (0.5 * ny + 0.5) as f32 };
-            let (m, _) = distr.sample(wi, u);
+            let m = distr.sample_normal(wi, u);
             let (fr, cos_t, _, eta_ti) = fresnel_dielectric(wi.dot(m), eta);
             sum += f(m, fr, cos_t, eta_ti) as f64 * wx * wy * 0.25;
         }

@@ -20,6 +20,7 @@ use crate::math::{vec3, Color, Vec2, Vec3};
 use crate::scene::loader::PluginLoader;
 use crate::scene::props::Node;
 use crate::textures::ColorParam;
+use rayon::prelude::*;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
@@ -38,13 +39,20 @@ pub struct CoatingTables {
 impl CoatingTables {
     pub fn compute(ty: MicrofacetType, alpha: f32, eta: f32) -> CoatingTables {
         let distr = Microfacet::new(ty, alpha, alpha, true);
+        // The cosines in parallel (the load's main cost), summed in order afterwards.
+        let terms: Vec<(f32, f32)> = (0..TRANSMITTANCE_RES)
+            .into_par_iter()
+            .map(|i| {
+                let mu = (i as f32 / (TRANSMITTANCE_RES - 1) as f32).max(1e-6);
+                let wi = vec3((1.0 - mu * mu).sqrt(), 0.0, mu);
+                (eval_transmittance(&distr, wi, eta), eval_reflectance(&distr, wi, 1.0 / eta) * mu)
+            })
+            .collect();
         let mut external_transmittance = [0.0; TRANSMITTANCE_RES];
         let mut internal = 0.0f64;
-        for (i, t) in external_transmittance.iter_mut().enumerate() {
-            let mu = (i as f32 / (TRANSMITTANCE_RES - 1) as f32).max(1e-6);
-            let wi = vec3((1.0 - mu * mu).sqrt(), 0.0, mu);
-            *t = eval_transmittance(&distr, wi, eta);
-            internal += (eval_reflectance(&distr, wi, 1.0 / eta) * mu) as f64;
+        for (t, &(ti, ri)) in external_transmittance.iter_mut().zip(&terms) {
+            *t = ti;
+            internal += ri as f64;
         }
         CoatingTables { external_transmittance, internal_reflectance: (2.0 * internal / TRANSMITTANCE_RES as f64) as f32 }
     }

@@ -89,3 +89,37 @@ pub fn permute(i: u32, n: u32, key: u64) -> u32 {
         }
     }
 }
+
+/// [`permute`] for n = 2^bits (bits ≤ 24, the largest sample count): the same values, without the
+/// cycle walk (every scrambled value is below n) and with the rotation as a masked add.
+#[inline(always)]
+pub fn permute_pow2(i: u32, bits: u32, key: u64) -> u32 {
+    debug_assert!(bits <= 24 && i >> bits == 0);
+    if bits == 0 {
+        return 0;
+    }
+    let mask = (1u32 << bits) - 1;
+    let x = scramble_masked(i, mask, (bits / 2).max(1), key);
+    // permute's rotation ((key >> 40) * n) >> 24 is the top `bits` of those 24 key bits.
+    let r = ((key >> 40) >> (24 - bits)) as u32;
+    x.wrapping_add(r) & mask
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every value of the power-of-two shortcut equals the general permutation's.
+    #[test]
+    fn permute_pow2_matches_permute() {
+        for bits in 0..=24u32 {
+            let n = 1u32 << bits;
+            for key in [0u64, 1, 0x9e3779b97f4a7c15, u64::MAX, mix64(bits as u64)] {
+                let step = (n / 4096).max(1);
+                for i in (0..n).step_by(step as usize).chain([n - 1]) {
+                    assert_eq!(permute_pow2(i, bits, key), permute(i, n, key), "n {} key {:x} i {}", n, key, i);
+                }
+            }
+        }
+    }
+}

@@ -4,9 +4,10 @@
 //! (pixel, dimension), with a per-(pixel, dimension) nested uniform (Owen) scramble. Each
 //! round of `sample_count` consecutive indices is an aligned block of the sequence, hence a
 //! (0, m, 2)-net: stratified in every elementary interval of area 1/sample_count.
+//! The per-(pixel, dimension) seeds are cached per pixel by `Sampler` (`dim_seeds`).
 //!
 //! XML parameters: `sample_count` (integer, 4; rounded up to a power of two), `seed` (integer, 0).
-use super::hash::{key_salted, mix64, permute, salt};
+use super::hash::{key_salted, mix64, permute_pow2, salt};
 
 /// Columns of the generator matrix of the second Sobol dimension (Pascal's triangle mod 2).
 const SOBOL1: [u32; 32] = {
@@ -37,8 +38,7 @@ pub fn sobol1(i: u32) -> u32 {
     sobol1_from(i, &SOBOL1)
 }
 
-#[inline(always)]
-fn sobol1_from(mut i: u32, columns: &[u32; 32]) -> u32 {
+const fn sobol1_from(mut i: u32, columns: &[u32; 32]) -> u32 {
     let mut r = 0;
     let mut c = 0;
     while i != 0 {
@@ -49,6 +49,29 @@ fn sobol1_from(mut i: u32, columns: &[u32; 32]) -> u32 {
         c += 1;
     }
     r
+}
+
+/// `sobol1_from(b << 8k, &SOBOL1_REVERSED)` for every byte b and byte position k: the matrix product
+/// is linear over GF(2), so a value is the xor of one entry per index byte (no data-dependent branches).
+const SOBOL1_REVERSED_BYTES: [[u32; 256]; 4] = {
+    let mut t = [[0u32; 256]; 4];
+    let mut k = 0;
+    while k < 4 {
+        let mut b = 0;
+        while b < 256 {
+            t[k][b] = sobol1_from((b as u32) << (8 * k), &SOBOL1_REVERSED);
+            b += 1;
+        }
+        k += 1;
+    }
+    t
+};
+
+/// `sobol1_from(i, &SOBOL1_REVERSED)`: the second Sobol dimension, bit-reversed.
+#[inline(always)]
+fn sobol1_reversed(i: u32) -> u32 {
+    let t = &SOBOL1_REVERSED_BYTES;
+    t[0][(i & 0xff) as usize] ^ t[1][(i >> 8 & 0xff) as usize] ^ t[2][(i >> 16 & 0xff) as usize] ^ t[3][(i >> 24) as usize]
 }
 
 /// Nested uniform scramble of a 0.32 fixed-point value: each bit is flipped by a pseudo-random
@@ -106,46 +129,69 @@ const DIM_SALTS: [u64; 64] = {
 };
 const INDEX_SALT: u32 = 0x1d5c4b3a;
 
-/// Sequence index of this sample in dimension `dim`: the round's aligned block, with the
-/// position inside the block shuffled by a per-(pixel, dimension) pseudo-random permutation.
+/// Seeds of one (pixel, dimension): the index shuffle's key and the two coordinates' scrambles.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DimSeeds {
+    shuffle: u64,
+    scramble: u64,
+}
+
+/// The seeds of dimension `dim` of the pixel with key `pixel_key` (a pure function of the two).
 #[inline]
-fn index(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> (u32, u64) {
+pub fn dim_seeds(pixel_key: u64, dim: u32) -> DimSeeds {
     let k = key_salted(pixel_key, if dim < 64 { DIM_SALTS[dim as usize] } else { salt(dim, INDEX_SALT) });
+    // Scrambling seeds independent of the shuffle's key bits.
+    DimSeeds { shuffle: k, scramble: mix64(k) }
+}
+
+/// Sequence index of this sample: the round's aligned block, with the position inside the
+/// block shuffled by a per-(pixel, dimension) pseudo-random permutation (spp a power of two).
+#[inline(always)]
+fn index(sample_index: u32, spp: u32, key: u64) -> u32 {
     let mask = spp - 1;
-    ((sample_index & !mask) | permute(sample_index & mask, spp, k), k)
+    (sample_index & !mask) | permute_pow2(sample_index & mask, spp.trailing_zeros(), key)
+}
+
+#[inline]
+pub fn sample_1d_seeded(seeds: DimSeeds, sample_index: u32, spp: u32) -> f32 {
+    let i = index(sample_index, spp, seeds.shuffle);
+    unit_of_reversed(owen_scramble_reversed(i, seeds.scramble as u32))
+}
+
+#[inline]
+pub fn sample_2d_seeded(seeds: DimSeeds, sample_index: u32, spp: u32) -> [f32; 2] {
+    let i = index(sample_index, spp, seeds.shuffle);
+    [
+        unit_of_reversed(owen_scramble_reversed(i, seeds.scramble as u32)),
+        unit_of_reversed(owen_scramble_reversed(sobol1_reversed(i), (seeds.scramble >> 32) as u32)),
+    ]
 }
 
 #[inline]
 pub fn sample_1d(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> f32 {
-    let (i, k) = index(pixel_key, sample_index, dim, spp);
-    unit_of_reversed(owen_scramble_reversed(i, mix64(k) as u32))
+    sample_1d_seeded(dim_seeds(pixel_key, dim), sample_index, spp)
 }
 
 #[inline]
 pub fn sample_2d(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> [f32; 2] {
-    let (i, k) = index(pixel_key, sample_index, dim, spp);
-    // Scrambling seeds independent of the shuffle's key bits.
-    let s = mix64(k);
-    [
-        unit_of_reversed(owen_scramble_reversed(i, s as u32)),
-        unit_of_reversed(owen_scramble_reversed(sobol1_from(i, &SOBOL1_REVERSED), (s >> 32) as u32)),
-    ]
+    sample_2d_seeded(dim_seeds(pixel_key, dim), sample_index, spp)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::samplers::hash::{key, to_unit};
+    use crate::samplers::hash::{key, permute, to_unit};
 
-    /// The reversed-domain evaluation (tabulated salts, reversed Sobol columns, one reversal per
-    /// value) gives the values of the direct formulation: scramble the radical inverse and the
-    /// Sobol value as 0.32 fixed-point numbers, with the key computed by `hash::key`.
+    /// The reversed-domain evaluation (tabulated salts, reversed Sobol columns by byte tables, one
+    /// reversal per value, the power-of-two permutation) gives the values of the direct formulation:
+    /// scramble the radical inverse and the Sobol value as 0.32 fixed-point numbers, with the key
+    /// computed by `hash::key` and the index shuffled by the general `hash::permute`.
     #[test]
     fn reversed_evaluation_matches_the_direct_formulation() {
         for pixel_key in [0u64, 1, 0x9e3779b97f4a7c15, u64::MAX] {
-            for spp in [1u32, 4, 64, 1 << 12] {
+            for spp in [1u32, 4, 64, 1 << 12, 1 << 24] {
                 for dim in [0u32, 1, 5, 63, 64, 200] {
-                    for sample_index in [0u32, 1, 3, spp - 1, spp, 3 * spp + 1] {
+                    for sample_index in [0u32, 1, 3, spp - 1, spp, 3 * spp + 1, 255 * spp + 7] {
                         let k = key(pixel_key, dim, INDEX_SALT);
                         let mask = spp - 1;
                         let i = (sample_index & !mask) | permute(sample_index & mask, spp, k);

@@ -46,13 +46,36 @@ pub struct Sampler {
     res: [u32; 2],
     seed: u64,
     pixel_key: u64,
+    /// Key of the current (pixel, sample index): `independent`'s stream.
+    sample_key: u64,
     sample_index: u32,
     dim: u32,
+    /// `ldsampler`'s per-dimension seeds of the pixel `ld_cache_key` (dimension d valid where bit d
+    /// of `ld_cached` is set): a pixel's samples are drawn one after the other, so each of its first
+    /// dimensions' seeds is hashed once per pixel instead of once per value.
+    ld_seeds: [ldsampler::DimSeeds; LD_CACHED],
+    ld_cached: u64,
+    ld_cache_key: u64,
 }
+
+/// Dimensions whose `ldsampler` seeds are cached per pixel.
+const LD_CACHED: usize = 64;
 
 impl Sampler {
     pub fn new(kind: SamplerKind, sample_count: u32) -> Sampler {
-        let mut s = Sampler { kind, sample_count: 1, res: [1, 1], seed: 0, pixel_key: 0, sample_index: 0, dim: 0 };
+        let mut s = Sampler {
+            kind,
+            sample_count: 1,
+            res: [1, 1],
+            seed: 0,
+            pixel_key: 0,
+            sample_key: 0,
+            sample_index: 0,
+            dim: 0,
+            ld_seeds: [ldsampler::DimSeeds::default(); LD_CACHED],
+            ld_cached: 0,
+            ld_cache_key: 0,
+        };
         s.set_sample_count(sample_count);
         s.start_pixel_sample([0, 0], 0);
         s
@@ -137,6 +160,31 @@ impl Sampler {
         self.pixel_key = hash::pixel_key(self.seed, pixel);
         self.sample_index = sample_index;
         self.dim = 0;
+        match self.kind {
+            SamplerKind::Independent => self.sample_key = independent::sample_key(self.pixel_key, sample_index),
+            SamplerKind::LowDiscrepancy => {
+                if self.ld_cache_key != self.pixel_key {
+                    self.ld_cache_key = self.pixel_key;
+                    self.ld_cached = 0;
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// `ldsampler::dim_seeds(pixel_key, d)`, from the per-pixel cache where it can.
+    #[inline(always)]
+    fn ld_dim_seeds(&mut self, d: u32) -> ldsampler::DimSeeds {
+        if (d as usize) < LD_CACHED {
+            let bit = 1u64 << d;
+            if self.ld_cached & bit == 0 {
+                self.ld_seeds[d as usize] = ldsampler::dim_seeds(self.pixel_key, d);
+                self.ld_cached |= bit;
+            }
+            self.ld_seeds[d as usize]
+        } else {
+            ldsampler::dim_seeds(self.pixel_key, d)
+        }
     }
 
     /// The dimension the next `next_1d`/`next_2d` call will use.
@@ -149,12 +197,13 @@ impl Sampler {
         let d = self.dim;
         self.dim += 1;
         let v = match self.kind {
-            SamplerKind::Independent => independent::sample_1d(self.pixel_key, self.sample_index, d),
+            SamplerKind::Independent => independent::sample_1d(self.sample_key, d),
             SamplerKind::Stratified { jitter } | SamplerKind::MultiJitter { jitter } => {
                 stratified::sample_1d(self.pixel_key, self.sample_index, d, self.sample_count, jitter)
             }
             SamplerKind::LowDiscrepancy => {
-                ldsampler::sample_1d(self.pixel_key, self.sample_index, d, self.sample_count)
+                let seeds = self.ld_dim_seeds(d);
+                ldsampler::sample_1d_seeded(seeds, self.sample_index, self.sample_count)
             }
         };
         v.min(ONE_MINUS_EPSILON)
@@ -165,7 +214,7 @@ impl Sampler {
         let d = self.dim;
         self.dim += 1;
         let [x, y] = match self.kind {
-            SamplerKind::Independent => independent::sample_2d(self.pixel_key, self.sample_index, d),
+            SamplerKind::Independent => independent::sample_2d(self.sample_key, d),
             SamplerKind::Stratified { jitter } => {
                 stratified::sample_2d(self.pixel_key, self.sample_index, d, self.res[0], jitter)
             }
@@ -173,7 +222,8 @@ impl Sampler {
                 multijitter::sample_2d(self.pixel_key, self.sample_index, d, self.res, jitter)
             }
             SamplerKind::LowDiscrepancy => {
-                ldsampler::sample_2d(self.pixel_key, self.sample_index, d, self.sample_count)
+                let seeds = self.ld_dim_seeds(d);
+                ldsampler::sample_2d_seeded(seeds, self.sample_index, self.sample_count)
             }
         };
         vec2(x.min(ONE_MINUS_EPSILON), y.min(ONE_MINUS_EPSILON))
