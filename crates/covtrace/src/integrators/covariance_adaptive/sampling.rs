@@ -120,6 +120,9 @@ pub fn sample_radiance(
     // Measured over predicted seconds of the last pass whose cost was predicted: corrects the cost model's
     // remaining error (pixels chosen for a low measured cost tend to cost more than measured).
     let mut calibration = 1.0f64;
+    // (stored samples, seconds) of the last two variance gathers: the final reconstruction's time is
+    // predicted from them (`reconstruction_seconds`).
+    let mut gathers: Vec<(f64, f64)> = Vec::new();
 
     loop {
         // This pass's extra samples per pixel.
@@ -159,17 +162,30 @@ pub fn sample_radiance(
                     let store = SampleStore::from_pixels(w, h, pixels.clone());
                     let v = reconstructed_relative_variance(&store, &moments, plans, settings);
                     gather_seconds = t_gather.elapsed().as_secs_f64();
+                    gathers.push((store.len() as f64, gather_seconds));
+                    if gathers.len() > 2 {
+                        gathers.remove(0);
+                    }
                     let vsum: f64 = v.iter().sum();
                     if !(vsum > 0.0) {
                         break;
                     }
                     // A quarter of what is left, but at least ten gathers' worth so that estimating the
                     // variance stays a small part of the pass. What is left keeps the final reconstruction's
-                    // time: this gather's, grown in proportion to the samples the pass adds (B seconds add
-                    // B / ps samples to the `stored` ones): B + g (1 + B / (ps·stored)) = r + g_previous.
-                    let stored = store.len().max(1) as f64;
+                    // time at the samples the pass adds (B seconds add B / ps samples to the stored ones).
+                    let stored = store.len() as f64;
                     let avail = r + previous_gather - gather_seconds;
-                    let most = (avail - gather_seconds).max(0.0) / (1.0 + gather_seconds / (ps * stored));
+                    // The largest B with B + reconstruction(B) ≤ avail (both sides increase with B: bisection).
+                    let (mut lo, mut hi) = (0.0f64, avail.max(0.0));
+                    for _ in 0..40 {
+                        let mid = 0.5 * (lo + hi);
+                        if mid + reconstruction_seconds(&gathers, stored + mid / ps) <= avail {
+                            lo = mid;
+                        } else {
+                            hi = mid;
+                        }
+                    }
+                    let most = lo;
                     let budget = (0.25 * most).max(10.0 * gather_seconds).min(most);
                     if budget < ps {
                         break;
@@ -193,7 +209,7 @@ pub fn sample_radiance(
         // grown with the samples): a change of the machine's load within a pass cannot overrun the budget.
         // Rows go in bit-reversed order, so that a stopped pass leaves scattered rows short, not a band.
         let stored: u64 = moments.iter().map(|m| m.k as u64).sum();
-        let reserve = gather_seconds * (stored + pass_total) as f64 / stored.max(1) as f64;
+        let reserve = reconstruction_seconds(&gathers, (stored + pass_total) as f64);
         let deadline = opts.time_budget.map(|b| b - reserve);
         let t_pass = Instant::now();
         let rows: Vec<(u32, Vec<(Vec<([f32; 2], Color)>, f64, u32)>, u64, u64)> = interleaved(h)
@@ -274,6 +290,18 @@ pub fn sample_radiance(
     progress.finish();
     let spp = moments.iter().map(|m| m.n).collect();
     RadianceSamples { store: SampleStore::from_pixels(w, h, pixels), spp, rays, rejected, passes, moments }
+}
+
+/// Predicted seconds of a gather over `samples` stored samples from the last (up to two) measured gathers:
+/// the line through two (a per-pixel part and a per-sample part), else one's time grown by the square root
+/// of the sample ratio (between the fixed per-pixel cost, no growth, and the per-sample cost, linear: a
+/// first gather at ~2 spp is mostly the former); 0 before any gather.
+fn reconstruction_seconds(gathers: &[(f64, f64)], samples: f64) -> f64 {
+    match gathers {
+        [.., (n1, g1), (n2, g2)] if n2 > n1 && g2 >= g1 => g2 + (g2 - g1) / (n2 - n1) * (samples - n2).max(0.0),
+        [.., (n, g)] => g * (samples / n.max(1.0)).max(1.0).sqrt(),
+        [] => 0.0,
+    }
 }
 
 /// 0..n in bit-reversed order (of the next power of two; larger values skipped).
