@@ -1,11 +1,14 @@
-//! Reconstruction by gathering (eq. 5.8): each pixel is the normalised sum of the samples around it
-//! weighted by its own anisotropic Gaussian filter (eq. 5.7 with the corrected factor, TRAP 6).
+//! Reconstruction by gathering (eq. 5.8): each pixel is the normalised sum of its neighbours' means
+//! weighted by its own anisotropic Gaussian filter (eq. 5.7 with the corrected factor, TRAP 6) over each
+//! neighbour pixel. Weighing pixel means, not samples, keeps a pixel that took many samples (a glint, a
+//! wire) from outweighing its neighbours' own estimates, and makes each estimate's variance
+//! `Σ w² σ²/n / W²` a sum of per-pixel terms that fall as each pixel takes samples.
 use crate::frequency::image_space::GaussianFilter;
 use crate::math::Color;
 use rayon::prelude::*;
 
-/// Samples binned by the pixel they were taken in (film coordinates of the crop window), stored as one
-/// array per component so that the gather's per-sample loop runs over contiguous lanes.
+/// Samples binned by the pixel they were taken in (film coordinates of the crop window), one array per
+/// component.
 #[derive(Clone, Debug, Default)]
 pub struct SampleStore {
     pub width: u32,
@@ -19,10 +22,7 @@ pub struct SampleStore {
     pub r: Vec<f32>,
     pub g: Vec<f32>,
     pub b: Vec<f32>,
-    /// Per pixel: bounding box of its samples' positions `[x0, y0, x1, y1]` (lets the gather skip a pixel
-    /// none of whose samples its radius reaches).
-    pub bounds: Vec<[f32; 4]>,
-    /// Per pixel: mean sample position and sum of values (for wide filters, see [`reconstruct`]).
+    /// Per pixel: mean sample position and sum of values (the gather uses each pixel's mean).
     pub mean_pos: Vec<[f64; 2]>,
     pub sum: Vec<[f64; 3]>,
 }
@@ -43,21 +43,18 @@ impl SampleStore {
             r: v(),
             g: v(),
             b: v(),
-            bounds: Vec::with_capacity(n),
             mean_pos: Vec::with_capacity(n),
             sum: Vec::with_capacity(n),
         };
         s.offsets.push(0);
         for p in pixels {
             let (mut mp, mut sum) = ([0.0f64; 2], [0.0f64; 3]);
-            let mut bb = [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY];
             for &(x, v) in &p {
                 mp[0] += x[0] as f64;
                 mp[1] += x[1] as f64;
                 sum[0] += v.r as f64;
                 sum[1] += v.g as f64;
                 sum[2] += v.b as f64;
-                bb = [bb[0].min(x[0]), bb[1].min(x[1]), bb[2].max(x[0]), bb[3].max(x[1])];
                 s.x.push(x[0]);
                 s.y.push(x[1]);
                 s.r.push(v.r);
@@ -67,7 +64,6 @@ impl SampleStore {
             let k = p.len().max(1) as f64;
             s.mean_pos.push([mp[0] / k, mp[1] / k]);
             s.sum.push(sum);
-            s.bounds.push(bb);
             s.offsets.push(s.x.len() as u32);
         }
         s
@@ -99,9 +95,8 @@ impl SampleStore {
 
 /// Filter reach in standard deviations of its widest primal axis (weights beyond are < e^{−4.5}).
 pub const FILTER_REACH: f64 = 3.0;
-/// Filters whose narrowest primal standard deviation is at least this many pixels weigh each pixel's
-/// samples at their mean position (positions within a pixel then differ by at most half a deviation):
-/// one weight per pixel instead of one per sample.
+/// Filters whose narrowest primal standard deviation is at least this many pixels weigh each pixel at
+/// its centre (the kernel then varies little across a pixel); narrower ones average it over the pixel.
 pub const AGGREGATE_MIN_STD: f64 = 1.0;
 
 /// A reconstruction filter is kept where the gathered value agrees with the pixel's own samples' mean
@@ -193,33 +188,105 @@ pub fn reconstruct_with_levels(
                 if lp == OWN_LEVEL && own > 0 {
                     return own_mean(store, sample_variance, i);
                 }
-                let region = regions.map(|rg| (rg, rg[i]));
-                let f = narrowed(&filters[i], lp.min(OWN_LEVEL - 1));
-                let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
                 if let (0, Some(g)) = (lp, gathered0[i]) {
+                    let f = &filters[i];
+                    let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
                     let (x0, x1) = (((c[0] - r).floor() as i64).max(0) as usize, ((c[0] + r).floor() as i64).min(w - 1) as usize + 1);
                     let (y0, y1) = (((c[1] - r).floor() as i64).max(0) as usize, ((c[1] + r).floor() as i64).min(h - 1) as usize + 1);
                     if above[y1 * wl + x1] + above[y0 * wl + x0] == above[y0 * wl + x1] + above[y1 * wl + x0] {
                         return g;
                     }
                 }
-                if let Some((v, var, _)) = gather(store, c, r, i, region, sample_variance, &Kernel::of(&f), Some((lv, lp))) {
-                    return (v, var);
-                }
-                let mut r2 = r;
-                while r2 < 4.0 * max_radius.max(1.0) {
-                    r2 *= 2.0;
-                    let s2 = (r2 / FILTER_REACH).powi(2);
-                    let iso = Kernel { quad: [[0.5 / s2, 0.0], [0.0, 0.5 / s2]], min_var: s2 };
-                    if let Some((v, var, _)) = gather(store, c, r2, i, None, sample_variance, &iso, None) {
-                        return (v, var);
-                    }
-                }
-                (Color::BLACK, 0.0)
+                final_gather(store, filters, max_radius, regions, sample_variance, lv, i, &mut |_, _| {})
             })
         })
         .collect();
     (out, levels)
+}
+
+/// Pixel `i`'s reconstructed value and variance given every pixel's accepted `levels` (pixel `i` not
+/// at [`OWN_LEVEL`]), calling `visit(q, w_q)` for each pixel q gathered.
+fn final_gather(
+    store: &SampleStore,
+    filters: &[GaussianFilter],
+    max_radius: f64,
+    regions: Option<&[u32]>,
+    sample_variance: Option<&[f64]>,
+    levels: &[u8],
+    i: usize,
+    visit: &mut impl FnMut(usize, f64),
+) -> (Color, f64) {
+    let w = store.width as usize;
+    let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
+    let lp = levels[i];
+    let region = regions.map(|rg| (rg, rg[i]));
+    let f = narrowed(&filters[i], lp.min(OWN_LEVEL - 1));
+    let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
+    if let Some((v, var, _)) = gather(store, c, r, i, region, sample_variance, &Kernel::of(&f), Some((levels, lp)), visit) {
+        return (v, var);
+    }
+    let mut r2 = r;
+    while r2 < 4.0 * max_radius.max(1.0) {
+        r2 *= 2.0;
+        let s2 = (r2 / FILTER_REACH).powi(2);
+        let iso = Kernel { quad: [[0.5 / s2, 0.0], [0.0, 0.5 / s2]], min_var: s2 };
+        if let Some((v, var, _)) = gather(store, c, r2, i, None, sample_variance, &iso, None, visit) {
+            return (v, var);
+        }
+    }
+    (Color::BLACK, 0.0)
+}
+
+/// Per pixel q, the variance its own samples add to the reconstruction: `Σ_p g_p w_pq² σ_q²/n_q / W_p²`
+/// over the pixels p whose gather (at the `levels` of [`reconstruct_with_levels`]) holds q, so that
+/// `Σ_q credit_q = Σ_p g_p Var(I_p)` (`g`: a weight per estimate, e.g. 1/(I_p² + 0.01) for the relative
+/// MSE; `sample_variance`: one sample's variance per pixel, as given to the reconstruction). A pixel's
+/// credit falls as 1/n_q with its own samples, so an allocation driven by it gives samples to the
+/// pixels whose samples cause the variance (a wire's), not to quiet neighbours whose estimates merely
+/// show it (`a_wire_between_pixel_centres_does_not_pour_samples_into_its_quiet_neighbours`).
+pub fn variance_credit(
+    store: &SampleStore,
+    filters: &[GaussianFilter],
+    max_radius: f64,
+    regions: Option<&[u32]>,
+    sample_variance: &[f64],
+    levels: &[u8],
+    g: &[f64],
+) -> Vec<f64> {
+    let n = (store.width * store.height) as usize;
+    assert!(filters.len() == n && sample_variance.len() == n && levels.len() == n && g.len() == n);
+    let per_sample = |q: usize| sample_variance[q] / (store.offsets[q + 1] - store.offsets[q]).max(1) as f64;
+    (0..n)
+        .into_par_iter()
+        .fold(
+            || (vec![0.0f64; n], Vec::new()),
+            |(mut acc, mut taps): (Vec<f64>, Vec<(usize, f64)>), i| {
+                let own = store.offsets[i + 1] - store.offsets[i];
+                if levels[i] == OWN_LEVEL && own > 0 {
+                    acc[i] += g[i] * per_sample(i);
+                    return (acc, taps);
+                }
+                taps.clear();
+                final_gather(store, filters, max_radius, regions, Some(sample_variance), levels, i, &mut |q, wq| taps.push((q, wq)));
+                let wsum: f64 = taps.iter().map(|t| t.1).sum();
+                if wsum > 1e-300 {
+                    for &(q, wq) in &taps {
+                        acc[q] += g[i] * (wq / wsum) * (wq / wsum) * per_sample(q);
+                    }
+                }
+                (acc, taps)
+            },
+        )
+        .map(|(acc, _)| acc)
+        .reduce(
+            || vec![0.0f64; n],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x += y;
+                }
+                a
+            },
+        )
 }
 
 /// `f` with its spectrum × 4^level (its deviation halved `level` times).
@@ -259,7 +326,7 @@ fn deviation(
     let region = regions.map(|rg| (rg, rg[i]));
     let f = narrowed(&filters[i], level);
     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
-    let (g, var, alpha) = gather(store, c, r, i, region, Some(sv), &Kernel::of(&f), None)?;
+    let (g, var, alpha) = gather(store, c, r, i, region, Some(sv), &Kernel::of(&f), None, &mut |_, _| {})?;
     let mut d = (g.luminance() as f64) - m;
     if d.abs() <= 1e-6 * m.abs() {
         d = 0.0;
@@ -383,10 +450,11 @@ impl Kernel {
     }
 }
 
-/// Eq. 5.8's sums over the samples within `r` of `c` in pixels of `own`'s region. With `levels` (the
-/// per-pixel levels and `own`'s), the samples of pixel q are weighted by the kernel narrowed to the
-/// larger of the two levels, and skipped when that is [`OWN_LEVEL`]. A pixel whose kernel (at that
-/// level) is at least [`AGGREGATE_MIN_STD`] wide is weighed once at its samples' mean position.
+/// Eq. 5.8's sums over the pixels of `own`'s region near `c` (see [`pixel_weight`]): each pixel's mean
+/// weighted by the kernel over the pixel, `Σ w_q m_q / Σ w_q`, with variance `Σ w_q² σ_q²/n_q / (Σ w_q)²`.
+/// With `levels` (the per-pixel levels and `own`'s), pixel q is weighted by the kernel narrowed to the
+/// larger of the two levels, and skipped when that is [`OWN_LEVEL`]. Also the own pixel's share of the
+/// weights.
 fn gather(
     store: &SampleStore,
     c: [f64; 2],
@@ -396,6 +464,7 @@ fn gather(
     sample_variance: Option<&[f64]>,
     kernel: &Kernel,
     levels: Option<(&[u8], u8)>,
+    visit: &mut impl FnMut(usize, f64),
 ) -> Option<(Color, f64, f64)> {
     let (w, h) = (store.width as i64, store.height as i64);
     let (x0, x1) = (((c[0] - r).floor() as i64).max(0), ((c[0] + r).floor() as i64).min(w - 1));
@@ -404,6 +473,11 @@ fn gather(
     let q = kernel.quad;
     let r2 = r * r;
     for py in y0..=y1 {
+        // Rows whose nearest point lies beyond the radius add nothing.
+        let gy = (py as f64 - c[1]).max(c[1] - (py + 1) as f64).max(0.0);
+        if gy * gy > r2 {
+            continue;
+        }
         for px in x0..=x1 {
             let i = (py * w + px) as usize;
             if let Some((labels, mine)) = region {
@@ -431,42 +505,23 @@ fn gather(
                 }
                 None => (1.0, kernel.min_var),
             };
-            let w0 = wsum;
-            let weight = |d: [f64; 2]| (-scale * (d[0] * (q[0][0] * d[0] + q[0][1] * d[1]) + d[1] * (q[1][0] * d[0] + q[1][1] * d[1]))).exp();
-            let mut w2 = 0.0;
-            if min_var >= AGGREGATE_MIN_STD * AGGREGATE_MIN_STD {
-                let m = store.mean_pos[i];
-                let d = [m[0] - c[0], m[1] - c[1]];
-                if d[0] * d[0] + d[1] * d[1] <= r2 {
-                    let wt = weight(d);
-                    let s = store.sum[i];
-                    sum[0] += wt * s[0];
-                    sum[1] += wt * s[1];
-                    sum[2] += wt * s[2];
-                    wsum += wt * count as f64;
-                    w2 = wt * wt * count as f64;
-                }
-            } else {
-                // Skip a pixel whose samples all lie beyond the radius (their weights would all be 0).
-                let bb = store.bounds[i];
-                let gx = (bb[0] as f64 - c[0]).max(c[0] - bb[2] as f64).max(0.0);
-                let gy = (bb[1] as f64 - c[1]).max(c[1] - bb[3] as f64).max(0.0);
-                if gx * gx + gy * gy > r2 {
-                    continue;
-                }
-                let t = taps(store, store.offsets[i] as usize..store.offsets[i + 1] as usize, c, scale, &q, r2);
-                sum[0] += t[0];
-                sum[1] += t[1];
-                sum[2] += t[2];
-                wsum += t[3];
-                w2 = t[4];
+            let wt = pixel_weight(px, py, c, scale, &q, r2, min_var);
+            if wt == 0.0 {
+                continue;
             }
+            let s = store.sum[i];
+            let inv = 1.0 / count as f64;
+            sum[0] += wt * (s[0] * inv);
+            sum[1] += wt * (s[1] * inv);
+            sum[2] += wt * (s[2] * inv);
+            wsum += wt;
             if let Some(sv) = sample_variance {
-                var += w2 * sv[i];
+                var += wt * wt * sv[i] * inv;
             }
             if i == own {
-                wown = wsum - w0;
+                wown = wt;
             }
+            visit(i, wt);
         }
     }
     if wsum > 1e-300 {
@@ -477,9 +532,37 @@ fn gather(
     }
 }
 
+/// Weight of pixel `(px, py)` in the gather centred at `c`: the kernel `exp(−scale·dᵀ·q·d)` averaged over
+/// the pixel, at its centre when the kernel's narrowest primal variance `min_var` is at least
+/// [`AGGREGATE_MIN_STD`]² and at 4×4 midpoints otherwise; points beyond `r2` (squared radius) count 0.
+/// The weight depends on the filter and the pixel only, not on where the pixel's samples fell: the
+/// gathered value is a fixed linear combination of pixel means, and a pixel with many samples does not
+/// outweigh its neighbours (`a_wire_between_pixel_centres_does_not_pour_samples_into_its_quiet_neighbours`).
+fn pixel_weight(px: i64, py: i64, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64, min_var: f64) -> f64 {
+    let at = |d: [f64; 2]| {
+        if d[0] * d[0] + d[1] * d[1] <= r2 {
+            exp_neg(scale * (d[0] * (q[0][0] * d[0] + q[0][1] * d[1]) + d[1] * (q[1][0] * d[0] + q[1][1] * d[1])))
+        } else {
+            0.0
+        }
+    };
+    let o = [px as f64 - c[0], py as f64 - c[1]];
+    if min_var >= AGGREGATE_MIN_STD * AGGREGATE_MIN_STD {
+        return at([o[0] + 0.5, o[1] + 0.5]);
+    }
+    const K: usize = 4;
+    let mut w = 0.0;
+    for a in 0..K {
+        for b in 0..K {
+            w += at([o[0] + (a as f64 + 0.5) / K as f64, o[1] + (b as f64 + 0.5) / K as f64]);
+        }
+    }
+    w / (K * K) as f64
+}
+
 /// `exp(−e)` for `e ≤ 708` (0 beyond, where the f64 result would be subnormal), to about 1e-14
 /// relative: `2^n · p(r)` with `r = −e − n ln 2`, `|r| ≤ ln 2 / 2`, and `p` the Taylor polynomial of
-/// degree 11 (remainder `r^12/12! < 1e-14`). Branch-free so the gather's sample loop vectorises.
+/// degree 11 (remainder `r^12/12! < 1e-14`).
 #[inline(always)]
 fn exp_neg(e: f64) -> f64 {
     let x = (-e).max(-708.0);
@@ -519,133 +602,6 @@ const EXP_TAYLOR: [f64; 12] = [
     1.0,
 ];
 
-/// Lanes of the sample loop.
-const LANES: usize = 4;
-
-/// Over samples `range` of `store`: `[Σ w r, Σ w g, Σ w b, Σ w, Σ w²]` with `w = exp(−scale·dᵀ·q·d)`,
-/// `d` = position − `c`, for samples within `r2` (squared radius) of `c`. Samples are summed in
-/// [`LANES`] interleaved partial sums (as [`taps_avx2`]), then the remainder.
-fn taps_body(store: &SampleStore, range: std::ops::Range<usize>, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> [f64; 5] {
-    let full = range.len() - range.len() % LANES;
-    let mut lanes = [[0.0f64; LANES]; 5];
-    for k in range.start..range.start + full {
-        let l = (k - range.start) % LANES;
-        let w = tap_weight(store, k, c, scale, q, r2);
-        lanes[0][l] += w * store.r[k] as f64;
-        lanes[1][l] += w * store.g[k] as f64;
-        lanes[2][l] += w * store.b[k] as f64;
-        lanes[3][l] += w;
-        lanes[4][l] += w * w;
-    }
-    taps_finish(store, range.start + full..range.end, c, scale, q, r2, &lanes)
-}
-
-#[inline(always)]
-fn tap_weight(store: &SampleStore, k: usize, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> f64 {
-    let d = [store.x[k] as f64 - c[0], store.y[k] as f64 - c[1]];
-    let e = scale * (d[0] * (q[0][0] * d[0] + q[0][1] * d[1]) + d[1] * (q[1][0] * d[0] + q[1][1] * d[1]));
-    let w = exp_neg(e);
-    if d[0] * d[0] + d[1] * d[1] <= r2 {
-        w
-    } else {
-        0.0
-    }
-}
-
-/// The lanes' partial sums combined, plus the samples of `rest` one by one.
-#[inline(always)]
-fn taps_finish(store: &SampleStore, rest: std::ops::Range<usize>, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64, lanes: &[[f64; LANES]; 5]) -> [f64; 5] {
-    let mut out = [0.0f64; 5];
-    for (o, a) in out.iter_mut().zip(lanes) {
-        *o = (a[0] + a[1]) + (a[2] + a[3]);
-    }
-    for k in rest {
-        let w = tap_weight(store, k, c, scale, q, r2);
-        out[0] += w * store.r[k] as f64;
-        out[1] += w * store.g[k] as f64;
-        out[2] += w * store.b[k] as f64;
-        out[3] += w;
-        out[4] += w * w;
-    }
-    out
-}
-
-/// [`taps_body`] four samples at a time with AVX2: the same operations in the same order per lane, so the
-/// same results bit for bit.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn taps_avx2(store: &SampleStore, range: std::ops::Range<usize>, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> [f64; 5] {
-    use std::arch::x86_64::*;
-    let (start, n) = (range.start, range.len());
-    assert!(range.end <= store.x.len() && range.end <= store.y.len() && range.end <= store.r.len() && range.end <= store.g.len() && range.end <= store.b.len());
-    let full = n - n % LANES;
-    macro_rules! set {
-        ($v:expr) => {
-            _mm256_set1_pd($v)
-        };
-    }
-    macro_rules! load {
-        ($v:expr, $k:expr) => {
-            _mm256_cvtps_pd(_mm_loadu_ps($v.as_ptr().add($k)))
-        };
-    }
-    let (cx, cy, sc, rr) = (set!(c[0]), set!(c[1]), set!(scale), set!(r2));
-    let (q00, q01, q10, q11) = (set!(q[0][0]), set!(q[0][1]), set!(q[1][0]), set!(q[1][1]));
-    let (magic, log2e, ln2_hi, ln2_lo) = (set!(EXP_MAGIC), set!(std::f64::consts::LOG2_E), set!(EXP_LN2_HI), set!(EXP_LN2_LO));
-    let (lo, hi) = (set!(-708.0), set!(708.0));
-    let magic_bits = _mm256_castpd_si256(magic);
-    let bias = _mm256_set1_epi64x(1023);
-    let mut acc = [_mm256_setzero_pd(); 5];
-    let mut k = start;
-    while k < start + full {
-        let dx = _mm256_sub_pd(load!(store.x, k), cx);
-        let dy = _mm256_sub_pd(load!(store.y, k), cy);
-        let e = _mm256_mul_pd(
-            sc,
-            _mm256_add_pd(
-                _mm256_mul_pd(dx, _mm256_add_pd(_mm256_mul_pd(q00, dx), _mm256_mul_pd(q01, dy))),
-                _mm256_mul_pd(dy, _mm256_add_pd(_mm256_mul_pd(q10, dx), _mm256_mul_pd(q11, dy))),
-            ),
-        );
-        // exp_neg(e), lane by lane as the scalar version.
-        let x = _mm256_max_pd(_mm256_sub_pd(_mm256_setzero_pd(), e), lo);
-        let t = _mm256_add_pd(_mm256_mul_pd(x, log2e), magic);
-        let nn = _mm256_sub_pd(t, magic);
-        let r = _mm256_sub_pd(_mm256_sub_pd(x, _mm256_mul_pd(nn, ln2_hi)), _mm256_mul_pd(nn, ln2_lo));
-        let mut p = set!(EXP_TAYLOR[0]);
-        for &cf in &EXP_TAYLOR[1..] {
-            p = _mm256_add_pd(_mm256_mul_pd(p, r), set!(cf));
-        }
-        let bits = _mm256_slli_epi64::<52>(_mm256_add_epi64(_mm256_sub_epi64(_mm256_castpd_si256(t), magic_bits), bias));
-        let w = _mm256_mul_pd(p, _mm256_castsi256_pd(bits));
-        let inside = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LE_OQ>(e, hi), _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), rr));
-        let w = _mm256_and_pd(w, inside);
-        acc[0] = _mm256_add_pd(acc[0], _mm256_mul_pd(w, load!(store.r, k)));
-        acc[1] = _mm256_add_pd(acc[1], _mm256_mul_pd(w, load!(store.g, k)));
-        acc[2] = _mm256_add_pd(acc[2], _mm256_mul_pd(w, load!(store.b, k)));
-        acc[3] = _mm256_add_pd(acc[3], w);
-        acc[4] = _mm256_add_pd(acc[4], _mm256_mul_pd(w, w));
-        k += LANES;
-    }
-    let mut lanes = [[0.0f64; LANES]; 5];
-    for (l, a) in lanes.iter_mut().zip(acc) {
-        _mm256_storeu_pd(l.as_mut_ptr(), a);
-    }
-    taps_finish(store, start + full..range.end, c, scale, q, r2, &lanes)
-}
-
-/// [`taps_body`], with AVX2 where the CPU has it (no FMA contraction: the same results either way).
-fn taps(store: &SampleStore, range: std::ops::Range<usize>, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> [f64; 5] {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked above).
-            return unsafe { taps_avx2(store, range, c, scale, q, r2) };
-        }
-    }
-    taps_body(store, range, c, scale, q, r2)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -676,24 +632,79 @@ mod tests {
     }
 
     #[test]
-    fn gather_is_the_normalised_filter_sum_of_eq_5_8() {
+    fn gather_is_the_normalised_filter_sum_of_eq_5_8_over_pixel_means() {
         let st = store_of(6, 5, |x, y| (x + y) % 3, |x, y| x * 0.3 + y * y * 0.1);
-        let sigma = [[0.02, 0.01], [0.01, 0.05]];
-        let f = GaussianFilter::new(&sigma, 8.0);
-        let out = reconstruct(&st, &vec![f; 30], 100.0, None);
-        // Brute force over every sample of the image (the filter reaches the whole 6×5 image).
         let (x, y) = (2usize, 3usize);
         let c = [x as f64 + 0.5, y as f64 + 0.5];
-        let r = f.radius(FILTER_REACH).max(0.5);
-        let (mut s, mut ws) = (0.0, 0.0);
-        for k in 0..st.len() {
-            let d = [st.x[k] as f64 - c[0], st.y[k] as f64 - c[1]];
-            if d[0] * d[0] + d[1] * d[1] <= r * r {
-                s += f.weight(d) * st.r[k] as f64;
-                ws += f.weight(d);
+        // A narrow filter (averaged over each pixel) and a wide one (weighed at pixel centres).
+        for sigma in [[[0.02, 0.01], [0.01, 0.05]], [[0.002, 0.0005], [0.0005, 0.004]]] {
+            let f = GaussianFilter::new(&sigma, 8.0);
+            let narrow = {
+                let (l, _) = crate::frequency::linalg::sym_eigen(&f.primal_covariance());
+                l[0].min(l[1]) < AGGREGATE_MIN_STD * AGGREGATE_MIN_STD
+            };
+            let out = reconstruct(&st, &vec![f; 30], 100.0, None);
+            let r = f.radius(FILTER_REACH).max(0.5);
+            // Brute force: every pixel with samples, its mean, the filter over it (4×4 midpoints or centre).
+            let (mut s, mut ws) = (0.0, 0.0);
+            for j in 0..30usize {
+                let n = st.offsets[j + 1] - st.offsets[j];
+                if n == 0 {
+                    continue;
+                }
+                let mean = (st.offsets[j]..st.offsets[j + 1]).map(|k| st.r[k as usize] as f64).sum::<f64>() / n as f64;
+                let pts: Vec<[f64; 2]> = if narrow {
+                    (0..16).map(|k| [(k % 4) as f64 / 4.0 + 0.125, (k / 4) as f64 / 4.0 + 0.125]).collect()
+                } else {
+                    vec![[0.5, 0.5]]
+                };
+                let mut wq = 0.0;
+                for p in &pts {
+                    let d = [(j % 6) as f64 + p[0] - c[0], (j / 6) as f64 + p[1] - c[1]];
+                    if d[0] * d[0] + d[1] * d[1] <= r * r {
+                        wq += f.weight(d) / pts.len() as f64;
+                    }
+                }
+                s += wq * mean;
+                ws += wq;
             }
+            assert!(((out[y * 6 + x].r as f64) - s / ws).abs() < 1e-5 * (s / ws).abs().max(1.0), "narrow {narrow}: {} vs {}", out[y * 6 + x].r, s / ws);
         }
-        assert!(((out[y * 6 + x].r as f64) - s / ws).abs() < 1e-5 * (s / ws).abs().max(1.0));
+    }
+
+    #[test]
+    fn variance_is_credited_to_the_pixels_whose_samples_cause_it() {
+        // A noisy column (x = 5: ±1 noise, 64 samples a pixel) in a quiet image (4 samples of 0.5: too
+        // few for the consistency check, so their wide isotropic filters gather the column): estimates
+        // near the column show its variance, but only the column's samples cause it.
+        let (w, h) = (12u32, 8u32);
+        let seed = std::cell::Cell::new(3u64);
+        let st = store_of(w, h, |x, _| if x == 5 { 64 } else { 4 }, |x, _| {
+            if x >= 5.0 && x < 6.0 {
+                let mut s = seed.get();
+                let v = if lcg(&mut s) < 0.5 { -0.5 } else { 1.5 };
+                seed.set(s);
+                v
+            } else {
+                0.5
+            }
+        });
+        let var = variances(&st);
+        let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 1.5 * 1.5);
+        let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
+        let (out, levels) = reconstruct_with_levels(&st, &filters, 6.0, None, Some(&var));
+        let g: Vec<f64> = out.iter().map(|(c, _)| 1.0 / ((c.r as f64).powi(2) + 0.01)).collect();
+        let credit = variance_credit(&st, &filters, 6.0, None, &var, &levels, &g);
+        // Conservation: the credits add up to the (weighted) variance of the estimates.
+        let total: f64 = out.iter().zip(&g).map(|((_, v), gi)| gi * v).sum();
+        let credited: f64 = credit.iter().sum();
+        assert!((credited - total).abs() < 1e-9 * total, "{credited} vs {total}");
+        // All of it goes to the noisy column (the others' samples have no variance), though the quiet
+        // neighbours' estimates carry most of it.
+        let column: f64 = (0..h).map(|y| credit[(y * w + 5) as usize]).sum();
+        assert!((column - total).abs() < 1e-9 * total, "column {column} of {total}");
+        let shown: f64 = (0..(w * h) as usize).filter(|i| i % w as usize != 5).map(|i| g[i] * out[i].1).sum();
+        assert!(shown > 0.5 * total, "the neighbours' estimates show {shown} of {total}");
     }
 
     #[test]
@@ -709,33 +720,6 @@ mod tests {
         assert_eq!(exp_neg(708.5), 0.0);
         assert_eq!(exp_neg(f64::INFINITY), 0.0);
         assert!((exp_neg(-1e-12) - 1.0).abs() < 1e-11);
-    }
-
-    #[test]
-    fn the_lane_loop_sums_what_a_plain_loop_sums() {
-        // Pixel sample counts 0..9 exercise the full lanes and the remainder; an anisotropic kernel, a
-        // radius cutting through the samples.
-        let st = store_of(3, 3, |x, y| x + 3 * y, |x, y| 0.2 + x * 0.7 - y * 0.1);
-        let q = [[0.9, 0.3], [0.3, 0.4]];
-        for i in 0..9usize {
-            let range = st.offsets[i] as usize..st.offsets[i + 1] as usize;
-            let (c, scale, r2) = ([1.3, 1.6], 1.7, 1.2);
-            let t = taps(&st, range.clone(), c, scale, &q, r2);
-            assert_eq!(t, taps_body(&st, range.clone(), c, scale, &q, r2), "the SIMD path gives the scalar path's sums");
-            let mut e = [0.0f64; 5];
-            for k in range {
-                let d = [st.x[k] as f64 - c[0], st.y[k] as f64 - c[1]];
-                if d[0] * d[0] + d[1] * d[1] > r2 {
-                    continue;
-                }
-                let w = (-scale * (d[0] * (q[0][0] * d[0] + q[0][1] * d[1]) + d[1] * (q[1][0] * d[0] + q[1][1] * d[1]))).exp();
-                let v = st.value(k);
-                e = [e[0] + w * v.r as f64, e[1] + w * v.g as f64, e[2] + w * v.b as f64, e[3] + w, e[4] + w * w];
-            }
-            for j in 0..5 {
-                assert!((t[j] - e[j]).abs() <= 1e-13 * e[j].abs().max(1e-300), "pixel {i}, sum {j}: {} vs {}", t[j], e[j]);
-            }
-        }
     }
 
     #[test]
