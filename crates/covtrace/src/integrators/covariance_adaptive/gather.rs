@@ -106,6 +106,8 @@ pub const CONSISTENCY_Z: f64 = 3.0;
 /// A filter is narrowed when the squared bias estimated over its 3×3 neighbourhood exceeds this many
 /// standard deviations of the estimate (2: a consistent filter is narrowed with probability ≈ 2–5 %).
 pub const BIAS_Z: f64 = 2.0;
+/// Half-width of the neighbourhood the bias is pooled over (2: 5×5 pixels).
+const POOL: usize = 2;
 /// Own samples a pixel needs before its filter is checked (below, the sample variance is too unreliable
 /// for the test: with 2 samples it is below a tenth of the true one 8% of the time).
 pub const CONSISTENCY_MIN_SAMPLES: f64 = 8.0;
@@ -360,7 +362,7 @@ fn consistency_levels(
     let same = |i: usize, j: usize| regions.map_or(true, |rg| rg[i] == rg[j]);
     let window = |i: usize| {
         let (x, y) = (i % w, i / w);
-        (y.saturating_sub(1)..(y + 2).min(h)).flat_map(move |yy| (x.saturating_sub(1)..(x + 2).min(w)).map(move |xx| yy * w + xx))
+        (y.saturating_sub(POOL)..(y + POOL + 1).min(h)).flat_map(move |yy| (x.saturating_sub(POOL)..(x + POOL + 1).min(w)).map(move |xx| yy * w + xx))
     };
     // Per pixel and level: (d², Var(d), Var(g)), computed where a pending decision needs it (NaN
     // elsewhere and where nothing is gathered). Level l + 1 is needed only by pixels that refused level
