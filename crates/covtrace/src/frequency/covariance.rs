@@ -155,7 +155,10 @@ impl Covariance {
     /// rescaling rows) keeps the principal directions: the spectrum of a point light seen at distance `d`
     /// is the line `Ω_θ = −d Ω_x`, and that direction (the depth) must survive the bound.
     pub fn bound(&mut self) {
-        if !self.m.iter().flatten().all(|v| v.is_finite()) {
+        // The sum of the entries is finite when they all are (one add each instead of a test each); a sum
+        // that overflows only sends finite entries through the exact per-entry check below.
+        let sum: f64 = self.m.iter().flatten().sum();
+        if !sum.is_finite() && !self.m.iter().flatten().all(|v| v.is_finite()) {
             for i in 0..5 {
                 for j in 0..5 {
                     if !self.m[i][j].is_finite() {

@@ -808,6 +808,11 @@ impl Geometry {
             return [[0.0; 2]; 2];
         }
         let tensors = self.info[s].curvature.get_or_init(|| curvature::vertex_tensors(m));
+        // A face whose three vertex tensors are zero (a flat part of the mesh) interpolates to zero.
+        let flat = m.indices[si.prim as usize].iter().all(|&i| tensors.get(i as usize).is_none_or(|t| t.iter().all(|x| *x == 0.0)));
+        if flat {
+            return [[0.0; 2]; 2];
+        }
         let ls = mesh_surface(m, si.prim as usize, si.bary.x, si.bary.y, false);
         let k = curvature::interpolate(m, tensors, si.prim as usize, si.bary.x, si.bary.y, ls.ns);
         let (mut dn_du, mut dn_dv) = (curvature::apply(&k, ls.dp_du), curvature::apply(&k, ls.dp_dv));

@@ -366,27 +366,23 @@ impl<R: VoxelModel> VoxelGrid<R> {
         // emptiness is looked up once per brick entered.
         let mut brick = usize::MAX;
         let mut slots = [EMPTY; 2];
-        // Union of the layers' occupancy bits in the current brick: an empty voxel costs one bit test.
-        let mut mask = [0u64; BRICK_WORDS];
+        // The layers' occupancy bits in the current brick (a layer without the brick: no bits): an empty
+        // voxel costs a bit test.
+        const NONE: [u64; BRICK_WORDS] = [0; BRICK_WORDS];
+        let mut bits = [&NONE; 2];
         Dda::new(&self.geom, o, d, 0.0, length).march(BRICK, |voxel| {
             let (t, l) = self.maps[0].slots(voxel);
             if t != brick {
                 brick = t;
-                mask = [0; BRICK_WORDS];
-                for (s, &layer) in slots.iter_mut().zip(&layers[..nl]) {
-                    *s = self.maps[layer].top[t];
-                    if *s != EMPTY {
-                        let bits = &self.maps[layer].occupied[*s as usize];
-                        for w in 0..BRICK_WORDS {
-                            mask[w] |= bits[w];
-                        }
-                    }
+                for i in 0..nl {
+                    slots[i] = self.maps[layers[i]].top[t];
+                    bits[i] = if slots[i] != EMPTY { &self.maps[layers[i]].occupied[slots[i] as usize] } else { &NONE };
                 }
                 if slots[..nl].iter().all(|&s| s == EMPTY) {
                     return true;
                 }
             }
-            if (mask[l / 64] >> (l % 64)) & 1 == 0 || Some(voxel) == p0 || Some(voxel) == p1 {
+            if ((bits[0][l / 64] | bits[1][l / 64]) >> (l % 64)) & 1 == 0 || Some(voxel) == p0 || Some(voxel) == p1 {
                 return false;
             }
             // Records of the static and the time layer.
@@ -398,8 +394,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
     }
 
     /// Adds the occluders of a voxel's records to the window of the segment `seg` (see [`VoxelGrid::occlusion`]).
-    /// Kept out of line: it runs for a few voxels of a march, and the march's loop stays small.
-    #[inline(never)]
+    #[inline]
     fn add_records(&self, recs: [u32; 2], seg: &Segment, win: &mut Option<OcclusionWindow>) {
         let Segment { o, d, u, v, end, length } = *seg;
         for r in recs {
@@ -407,8 +402,8 @@ impl<R: VoxelModel> VoxelGrid<R> {
                 continue;
             }
             let rec = &self.records[r as usize];
-            let Some(e) = rec.occludes(d, u, v, self.threshold) else { continue };
             let q = rec.closest();
+            // The planar-voxel skip first: it does not depend on the occlusion test, and is cheaper.
             let pn = self.planes[r as usize];
             if pn != [0.0; 3] {
                 let on = |p: Vec3d| {
@@ -419,6 +414,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
                     continue;
                 }
             }
+            let Some(e) = rec.occludes(d, u, v, self.threshold) else { continue };
             let el = dot(e, e).sqrt();
             // Position along the ray, distance from it and edge normal of an occluder point `q`.
             let stand_in = |q: Vec3d| {
