@@ -90,6 +90,38 @@ pub fn congruence<const N: usize>(s: &Mat<N>, a: &Mat<N>) -> Mat<N> {
     c
 }
 
+/// [`congruence`] for a 5×5 `a` that is zero outside the diagonal blocks `{0, 1}`, `{2, 3}`, `{4}` (the
+/// position, angle and time blocks): only the blocks' products are formed, in the order of the generic
+/// product, so for a finite `s` the result equals `congruence(s, a)` bit for bit (a term the generic
+/// product adds with a zero factor is a signed zero, which leaves a sum started at `+0` unchanged).
+pub fn congruence_blocks_2_2_1(s: &Mat5, a: &Mat5) -> Mat5 {
+    // Sums started at +0 as the generic product's.
+    #[inline(always)]
+    fn two(p0: f64, q0: f64, p1: f64, q1: f64) -> f64 {
+        (0.0 + p0 * q0) + p1 * q1
+    }
+    let mut sa = zero::<5>();
+    for (row, r) in sa.iter_mut().zip(s) {
+        *row = [
+            two(r[0], a[0][0], r[1], a[1][0]),
+            two(r[0], a[0][1], r[1], a[1][1]),
+            two(r[2], a[2][2], r[3], a[3][2]),
+            two(r[2], a[2][3], r[3], a[3][3]),
+            0.0 + r[4] * a[4][4],
+        ];
+    }
+    let mut c = zero::<5>();
+    for j in 0..5 {
+        c[0][j] = two(a[0][0], sa[0][j], a[1][0], sa[1][j]);
+        c[1][j] = two(a[0][1], sa[0][j], a[1][1], sa[1][j]);
+        c[2][j] = two(a[2][2], sa[2][j], a[3][2], sa[3][j]);
+        c[3][j] = two(a[2][3], sa[2][j], a[3][3], sa[3][j]);
+        c[4][j] = 0.0 + a[4][4] * sa[4][j];
+    }
+    symmetrize(&mut c);
+    c
+}
+
 /// Removes round-off asymmetry: `(M + Mᵀ)/2`.
 pub fn symmetrize<const N: usize>(m: &mut Mat<N>) {
     for i in 0..N {
@@ -311,6 +343,48 @@ pub fn inverse<const N: usize>(m: &Mat<N>) -> Option<Mat<N>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn block_congruence_equals_the_generic_one_bit_for_bit() {
+        let mut state = 3u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for case in 0..200 {
+            let mut b = [[0.0; 5]; 5];
+            for row in b.iter_mut() {
+                for v in row.iter_mut() {
+                    *v = rnd() * 10f64.powi((case % 7) as i32 - 3);
+                }
+            }
+            // Exact zeros in the covariance (a Dirac dimension) and in the map.
+            if case % 3 == 0 {
+                b[case % 5] = [0.0; 5];
+            }
+            let mut s = zero::<5>();
+            for i in 0..5 {
+                for j in 0..5 {
+                    s[i][j] = (0..5).map(|k| b[i][k] * b[j][k]).sum();
+                }
+            }
+            let mut a = zero::<5>();
+            for (lo, hi) in [(0, 2), (2, 4), (4, 5)] {
+                for i in lo..hi {
+                    for j in lo..hi {
+                        a[i][j] = if (case + i + 2 * j) % 5 == 0 { 0.0 } else { rnd() * 4.0 };
+                    }
+                }
+            }
+            let want = congruence(&s, &a);
+            let got = congruence_blocks_2_2_1(&s, &a);
+            for i in 0..5 {
+                for j in 0..5 {
+                    assert_eq!(got[i][j].to_bits(), want[i][j].to_bits(), "case {case} [{i}][{j}]: {} vs {}", got[i][j], want[i][j]);
+                }
+            }
+        }
+    }
 
     fn test_matrix() -> Mat5 {
         // B Bᵀ with a fixed, hand-written B: symmetric positive definite.

@@ -35,7 +35,8 @@ pub fn probe_from_arrival(probe: &ProbeFrame, f: &LocalFrame) -> Mat5 {
 /// offset of the lens point changes nothing (the amplitude spectrum is translation invariant).
 pub fn to_probe(c: &mut Covariance, probe: &ProbeFrame) -> Mat5 {
     c.project_on_surface(probe.z);
-    linalg::congruence(&c.m, &probe_from_arrival(probe, &c.frame))
+    // The map is block diagonal (positions, angles, time).
+    linalg::congruence_blocks_2_2_1(&c.m, &probe_from_arrival(probe, &c.frame))
 }
 
 /// Velocity (scene units per scene time) and angular velocity (rad per scene time, world axis) of the
