@@ -790,6 +790,86 @@ fn agreement_table() {
 }
 
 // ---------------------------------------------------------------------------------------------------
+// Spot light's beam edge (extra probe case, scenes/probe/spot_beam_edge.xml): the spot's intensity ramp (linear
+// in angle between the beam width and the cutoff) on a diffuse floor, probed at the ramp's middle on (x, θ).
+// Oracle besides the probe: the field in closed form from the XML's numbers (no renderer).
+// ---------------------------------------------------------------------------------------------------
+
+const SPOT: Case = Case { file: "spot_beam_edge.xml", pixel: [32, 32], axes: XU, spp: 1 };
+
+/// Radiance of the spot case's floor along the ray `o + s d`: `ρ/π · I(θ) cos_floor / dist²`, the spot at
+/// (0, 2, 0) pointing down with intensity 10 · clamp((20° − θ)/(20° − 10°)), ρ = 0.5.
+fn spot_field(o: Vec3d, d: Vec3d) -> f64 {
+    let s = -o[1] / d[1];
+    let hit = [o[0] + s * d[0], 0.0, o[2] + s * d[2]];
+    let to = [hit[0], hit[1] - 2.0, hit[2]];
+    let dist = dot(to, to).sqrt();
+    let theta = (-to[1] / dist).clamp(-1.0, 1.0).acos();
+    let (cut, beam) = (20f64.to_radians(), 10f64.to_radians());
+    let i = 10.0 * ((cut - theta) / (cut - beam)).clamp(0.0, 1.0);
+    0.5 / PI * i * (2.0 / dist) / (dist * dist)
+}
+
+/// The probe's measurement of the spot case is trustworthy: grids 16 and 32 agree, nothing near Nyquist,
+/// deterministic (`assert_trustworthy`), and it equals the closed-form field measured on the same grid (the
+/// renderer's estimate is the field: within 1 %; measured 0.2 %; grid 16 vs 32: 2.0 %).
+#[test]
+fn probe_case_spot_beam_edge() {
+    let r = assert_trustworthy(&SPOT);
+    let (f, g) = (&r.frame, &r.grid);
+    let exact: Vec<f64> = (0..g.len())
+        .map(|k| {
+            let p = g.point(k);
+            let o = v_add(v_add(f.origin, v_scale(p[0], f.x)), v_scale(p[1], f.y));
+            let d = covtrace::frequency::covariance::normalize(v_add(v_add(f.z, v_scale(p[2], f.x)), v_scale(p[3], f.y)));
+            spot_field(o, d)
+        })
+        .collect();
+    let m = covtrace::probe::measure_light_field(g, &exact);
+    print("spot: closed-form field, grid 32", &m.cov);
+    let e = whitened_error(g, &m.cov, &r.measurement.cov);
+    println!("probe vs closed-form field: {e:.4}");
+    assert!(e < 0.01, "{e}");
+}
+
+/// Traced against the probe at the spot's beam edge: **17.9 %** (Σ_xx 0.730 traced, 0.582 measured; Σ_θθ
+/// 1.316, 1.114), above the cases' 10 %. Cause (measured, `spot_beam_edge_prediction_is_the_ramps_log_hessian`):
+/// the prediction is the field's local log-Hessian (`SpotLight::angular_spectrum`: −∂² ln I/4π² of the ramp,
+/// carried to the floor), which equals the windowed amplitude moment only for a Gaussian-like field. The
+/// ramp is linear in the spot's angle, so on the floor it is slightly curved (I''·I/I'² = 0.047), and the
+/// amplitude moment of the windowed field reacts to that curvature about 3× more than the log-Hessian does:
+/// a ramp linear on the floor with the same value and slope measures 0.717 against its log-Hessian's 0.725
+/// (1 %), the ramp linear in angle 0.603 (closed form, x axis only). A narrower cone (cutoff 4°, beam 2°,
+/// fov 5°) measured 9.0 %, 8°/4° 12 %. Not a tracer bug; needs a spot spectrum defined as the windowed
+/// amplitude moment at the probe's scale (as the envmap table is), or a scale-aware comparison.
+#[test]
+#[ignore = "fails: 17.9% > 10% (the spot's first-order log-Hessian spectrum vs the windowed amplitude moment of a ramp curved on the floor)"]
+fn spot_beam_edge_prediction_matches_the_probe() {
+    let (_, e) = case_agreement(&SPOT);
+    assert!(e < AGREEMENT_TOL, "{e}");
+}
+
+/// What the traced spot prediction is: the log-Hessian of the closed-form field along the probe's x at the
+/// central ray, −∂²ₓ ln L/(4π²) by central differences (one pixel footprint), within 5 % (measured 3.0 %:
+/// 0.730 traced against 0.709; the traced value is the ramp's slope term 1/(4π² r²) = 0.725 on the floor plus
+/// the cos³/dist² falloff's 0.015, less the floor's share of the ramp's curvature that the first-order chain
+/// keeps; the exact field's curvature term is −0.034, the second order of the map from the spot's angle to
+/// the floor, which the chain drops). Both are 20 % above the windowed amplitude moment (0.58–0.60).
+#[test]
+fn spot_beam_edge_prediction_is_the_ramps_log_hessian() {
+    let scene = covtrace::scene::load_file(&scene_path(&format!("probe/{}", SPOT.file)), &[]).expect("scene loads");
+    let f = covtrace::probe::probe_frame(&scene, SPOT.pixel).expect("frame");
+    let opts = covtrace::frequency::tracing::TracerOptions { jitter: false, ..Default::default() };
+    let t = covtrace::frequency::tracing::trace_pixel(&scene, &covtrace::frequency::grid::NoOcclusion, SPOT.pixel, 16, 0, &opts);
+    let p = t.cov5.expect("the ramp is lit");
+    let h = f.pixel_footprint[0];
+    let ln = |dx: f64| spot_field(v_add(f.origin, v_scale(dx, f.x)), f.z).ln();
+    let hess = -(ln(h) - 2.0 * ln(0.0) + ln(-h)) / (h * h) / (4.0 * PI * PI);
+    println!("spot: traced Σ_xx {:.4}, closed-form log-Hessian {hess:.4}", p[X][X]);
+    assert!((p[X][X] / hess - 1.0).abs() < 0.05, "{} vs {hess}", p[X][X]);
+}
+
+// ---------------------------------------------------------------------------------------------------
 // Environment map (issue 5: "environment maps from the local frequency content of the map around the
 // sampled direction"). The snooker sky's situation, written by the test as a float EXR: a sun disc of
 // radius 8 grid samples with a smooth (logistic, 1.5 samples) edge, 1000× the sky, on a smooth sky,
