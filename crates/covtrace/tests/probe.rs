@@ -969,6 +969,63 @@ fn envmap_sun_prediction_matches_the_probe() {
 }
 
 
+/// The sun of [`write_sun_map`] seen in a chrome sphere (radius 0.5, ideal mirror): the sphere's curvature
+/// turns the sun's angular content into spatial content at the camera. Camera at the origin looking at the
+/// sphere point whose reflection is the sun's centre, 45° incidence. Probe on (x, y) at pixel 32,32, 64
+/// points per axis over half extents of 32 map samples of reflected direction (the direct case's scale:
+/// the reflected direction turns by 2δx/(R cos i) in the plane of incidence (camera x) and 2 cos i δy/R
+/// across (camera y), so the window, half/4, spans the table's 8 samples in the map). Deterministic.
+/// Measured: see `envmap_sun_through_a_curved_mirror_prediction_matches_the_probe`.
+fn sun_mirror_case() -> (ProbeResult, PathBuf) {
+    let (w, h, _, cy) = SUN_MAP;
+    let (dir, sun) = write_sun_map("mirror");
+    // View direction orthogonal to the sun's: 45° incidence on the mirror.
+    let v = covtrace::frequency::covariance::normalize(cross(sun, [0.0, 1.0, 0.0]));
+    let target = v_scale(3.0, v);
+    let n = covtrace::frequency::covariance::normalize(v_sub(sun, v));
+    let (radius, cos_i) = (0.5, -dot(n, v));
+    let c = v_sub(target, v_scale(radius, n));
+    let shape = format!(
+        r#"<shape type="sphere"><point name="center" x="{}" y="{}" z="{}"/><float name="radius" value="{radius}"/><bsdf type="conductor"><string name="material" value="none"/></bsdf></shape>"#,
+        c[0], c[1], c[2]
+    );
+    let scene = sun_scene(&dir, [0.0; 3], target, 20.0, &shape);
+    let theta = PI * cy / (h - 1) as f64;
+    let sample = 0.5 * (2.0 * PI * theta.sin() / w as f64 + PI / (h - 1) as f64);
+    let turn = 32.0 * sample;
+    // θ, φ are not sampled: tiny half extents so that `whitened_error` compares them at a resolution far
+    // coarser than their content (not at all), as the cases whose default extent leaves an axis unsampled.
+    let half = [turn * radius * cos_i / 2.0, turn * radius / (2.0 * cos_i), 1e-4, 1e-4, 0.5];
+    let opts = ProbeOptions { pixel: [32, 32], grid: [64, 64, 1, 1, 1], half_extent: Some(half), spp: 1, seed: 0, paths: 16, occlusion: None };
+    (probe(&scene, &opts).expect("probe"), dir)
+}
+
+/// Traced against the probe: **25.1 %** over (x, y) (measured Σ_xx 370, Σ_xy −167, Σ_yy 180; traced 313,
+/// −128, 142: the orientation agrees, Σ_xy/Σ_xx −0.45 / −0.41, the size is 0.80–0.85 of the measured), above
+/// the cases' 10 %. The measurement is deterministic and resolved (0.07 % of the weight near Nyquist); its
+/// convergence in the grid is not checked. Not analysed; candidates: the direct view is already 6 % low
+/// (11.9 vs 12.6, `envmap_sun_prediction_matches_the_probe`) and the mirror maps the probe's isotropic
+/// window onto a window in the map that is anisotropic and rotated against the table's tiles (the half
+/// extents use the mean of the map's two sample sizes); the sphere's curvature is first order over a window
+/// spanning about 4° of its arc. The variant the issue names, the sun reflected onto a diffuse floor, was
+/// not built: its probe estimate is Monte Carlo (the floor finds the sun's small image in the sphere by BSDF
+/// sampling only) and would be noise-dominated at affordable counts, as the renderer-probed penumbra was.
+#[test]
+#[ignore = "fails: 25.1% > 10% (traced size 0.80-0.85 of the measured; orientation agrees); not analysed"]
+fn envmap_sun_through_a_curved_mirror_prediction_matches_the_probe() {
+    let (r, dir) = sun_mirror_case();
+    let _ = std::fs::remove_dir_all(&dir);
+    let p = r.predicted.expect("the sun is seen in the mirror");
+    print("sun in a chrome sphere measured", &r.measurement.cov);
+    print("sun in a chrome sphere predicted", &p);
+    // Over the sampled axes (x, y): θ, φ have one grid point (ProbeResult::error).
+    let e = r.error().expect("prediction");
+    println!("sun in a chrome sphere: whitened error {e:.4}; near Nyquist {:.4}", r.measurement.near_nyquist);
+    assert!(r.measurement.cov[X][X] > 0.0 && r.measurement.cov[Y][Y] > 0.0);
+    assert!(r.measurement.near_nyquist < 0.02, "{}", r.measurement.near_nyquist);
+    assert!(e < ENV_TOL, "{e}");
+}
+
 // ---------------------------------------------------------------------------------------------------
 // Fig. 4.10, what the grid reports against the exact blocker. The tracer's segments are logged with the
 // windows the grid gives them, and each is compared with the exact window of the blocker parallelogram (the
