@@ -790,6 +790,86 @@ fn agreement_table() {
 }
 
 // ---------------------------------------------------------------------------------------------------
+// Spot light's beam edge (extra probe case, scenes/probe/spot_beam_edge.xml): the spot's intensity ramp (linear
+// in angle between the beam width and the cutoff) on a diffuse floor, probed at the ramp's middle on (x, θ).
+// Oracle besides the probe: the field in closed form from the XML's numbers (no renderer).
+// ---------------------------------------------------------------------------------------------------
+
+const SPOT: Case = Case { file: "spot_beam_edge.xml", pixel: [32, 32], axes: XU, spp: 1 };
+
+/// Radiance of the spot case's floor along the ray `o + s d`: `ρ/π · I(θ) cos_floor / dist²`, the spot at
+/// (0, 2, 0) pointing down with intensity 10 · clamp((20° − θ)/(20° − 10°)), ρ = 0.5.
+fn spot_field(o: Vec3d, d: Vec3d) -> f64 {
+    let s = -o[1] / d[1];
+    let hit = [o[0] + s * d[0], 0.0, o[2] + s * d[2]];
+    let to = [hit[0], hit[1] - 2.0, hit[2]];
+    let dist = dot(to, to).sqrt();
+    let theta = (-to[1] / dist).clamp(-1.0, 1.0).acos();
+    let (cut, beam) = (20f64.to_radians(), 10f64.to_radians());
+    let i = 10.0 * ((cut - theta) / (cut - beam)).clamp(0.0, 1.0);
+    0.5 / PI * i * (2.0 / dist) / (dist * dist)
+}
+
+/// The probe's measurement of the spot case is trustworthy: grids 16 and 32 agree, nothing near Nyquist,
+/// deterministic (`assert_trustworthy`), and it equals the closed-form field measured on the same grid (the
+/// renderer's estimate is the field: within 1 %; measured 0.2 %; grid 16 vs 32: 2.0 %).
+#[test]
+fn probe_case_spot_beam_edge() {
+    let r = assert_trustworthy(&SPOT);
+    let (f, g) = (&r.frame, &r.grid);
+    let exact: Vec<f64> = (0..g.len())
+        .map(|k| {
+            let p = g.point(k);
+            let o = v_add(v_add(f.origin, v_scale(p[0], f.x)), v_scale(p[1], f.y));
+            let d = covtrace::frequency::covariance::normalize(v_add(v_add(f.z, v_scale(p[2], f.x)), v_scale(p[3], f.y)));
+            spot_field(o, d)
+        })
+        .collect();
+    let m = covtrace::probe::measure_light_field(g, &exact);
+    print("spot: closed-form field, grid 32", &m.cov);
+    let e = whitened_error(g, &m.cov, &r.measurement.cov);
+    println!("probe vs closed-form field: {e:.4}");
+    assert!(e < 0.01, "{e}");
+}
+
+/// Traced against the probe at the spot's beam edge: **17.9 %** (Σ_xx 0.730 traced, 0.582 measured; Σ_θθ
+/// 1.316, 1.114), above the cases' 10 %. Cause (measured, `spot_beam_edge_prediction_is_the_ramps_log_hessian`):
+/// the prediction is the field's local log-Hessian (`SpotLight::angular_spectrum`: −∂² ln I/4π² of the ramp,
+/// carried to the floor), which equals the windowed amplitude moment only for a Gaussian-like field. The
+/// ramp is linear in the spot's angle, so on the floor it is slightly curved (I''·I/I'² = 0.047), and the
+/// amplitude moment of the windowed field reacts to that curvature about 3× more than the log-Hessian does:
+/// a ramp linear on the floor with the same value and slope measures 0.717 against its log-Hessian's 0.725
+/// (1 %), the ramp linear in angle 0.603 (closed form, x axis only). A narrower cone (cutoff 4°, beam 2°,
+/// fov 5°) measured 9.0 %, 8°/4° 12 %. Not a tracer bug; needs a spot spectrum defined as the windowed
+/// amplitude moment at the probe's scale (as the envmap table is), or a scale-aware comparison.
+#[test]
+#[ignore = "fails: 17.9% > 10% (the spot's first-order log-Hessian spectrum vs the windowed amplitude moment of a ramp curved on the floor)"]
+fn spot_beam_edge_prediction_matches_the_probe() {
+    let (_, e) = case_agreement(&SPOT);
+    assert!(e < AGREEMENT_TOL, "{e}");
+}
+
+/// What the traced spot prediction is: the log-Hessian of the closed-form field along the probe's x at the
+/// central ray, −∂²ₓ ln L/(4π²) by central differences (one pixel footprint), within 5 % (measured 3.0 %:
+/// 0.730 traced against 0.709; the traced value is the ramp's slope term 1/(4π² r²) = 0.725 on the floor plus
+/// the cos³/dist² falloff's 0.015, less the floor's share of the ramp's curvature that the first-order chain
+/// keeps; the exact field's curvature term is −0.034, the second order of the map from the spot's angle to
+/// the floor, which the chain drops). Both are 20 % above the windowed amplitude moment (0.58–0.60).
+#[test]
+fn spot_beam_edge_prediction_is_the_ramps_log_hessian() {
+    let scene = covtrace::scene::load_file(&scene_path(&format!("probe/{}", SPOT.file)), &[]).expect("scene loads");
+    let f = covtrace::probe::probe_frame(&scene, SPOT.pixel).expect("frame");
+    let opts = covtrace::frequency::tracing::TracerOptions { jitter: false, ..Default::default() };
+    let t = covtrace::frequency::tracing::trace_pixel(&scene, &covtrace::frequency::grid::NoOcclusion, SPOT.pixel, 16, 0, &opts);
+    let p = t.cov5.expect("the ramp is lit");
+    let h = f.pixel_footprint[0];
+    let ln = |dx: f64| spot_field(v_add(f.origin, v_scale(dx, f.x)), f.z).ln();
+    let hess = -(ln(h) - 2.0 * ln(0.0) + ln(-h)) / (h * h) / (4.0 * PI * PI);
+    println!("spot: traced Σ_xx {:.4}, closed-form log-Hessian {hess:.4}", p[X][X]);
+    assert!((p[X][X] / hess - 1.0).abs() < 0.05, "{} vs {hess}", p[X][X]);
+}
+
+// ---------------------------------------------------------------------------------------------------
 // Environment map (issue 5: "environment maps from the local frequency content of the map around the
 // sampled direction"). The snooker sky's situation, written by the test as a float EXR: a sun disc of
 // radius 8 grid samples with a smooth (logistic, 1.5 samples) edge, 1000× the sky, on a smooth sky,
@@ -888,6 +968,63 @@ fn envmap_sun_prediction_matches_the_probe() {
     assert!(e_old > 5.0 * ENV_TOL, "{e_old}");
 }
 
+
+/// The sun of [`write_sun_map`] seen in a chrome sphere (radius 0.5, ideal mirror): the sphere's curvature
+/// turns the sun's angular content into spatial content at the camera. Camera at the origin looking at the
+/// sphere point whose reflection is the sun's centre, 45° incidence. Probe on (x, y) at pixel 32,32, 64
+/// points per axis over half extents of 32 map samples of reflected direction (the direct case's scale:
+/// the reflected direction turns by 2δx/(R cos i) in the plane of incidence (camera x) and 2 cos i δy/R
+/// across (camera y), so the window, half/4, spans the table's 8 samples in the map). Deterministic.
+/// Measured: see `envmap_sun_through_a_curved_mirror_prediction_matches_the_probe`.
+fn sun_mirror_case() -> (ProbeResult, PathBuf) {
+    let (w, h, _, cy) = SUN_MAP;
+    let (dir, sun) = write_sun_map("mirror");
+    // View direction orthogonal to the sun's: 45° incidence on the mirror.
+    let v = covtrace::frequency::covariance::normalize(cross(sun, [0.0, 1.0, 0.0]));
+    let target = v_scale(3.0, v);
+    let n = covtrace::frequency::covariance::normalize(v_sub(sun, v));
+    let (radius, cos_i) = (0.5, -dot(n, v));
+    let c = v_sub(target, v_scale(radius, n));
+    let shape = format!(
+        r#"<shape type="sphere"><point name="center" x="{}" y="{}" z="{}"/><float name="radius" value="{radius}"/><bsdf type="conductor"><string name="material" value="none"/></bsdf></shape>"#,
+        c[0], c[1], c[2]
+    );
+    let scene = sun_scene(&dir, [0.0; 3], target, 20.0, &shape);
+    let theta = PI * cy / (h - 1) as f64;
+    let sample = 0.5 * (2.0 * PI * theta.sin() / w as f64 + PI / (h - 1) as f64);
+    let turn = 32.0 * sample;
+    // θ, φ are not sampled: tiny half extents so that `whitened_error` compares them at a resolution far
+    // coarser than their content (not at all), as the cases whose default extent leaves an axis unsampled.
+    let half = [turn * radius * cos_i / 2.0, turn * radius / (2.0 * cos_i), 1e-4, 1e-4, 0.5];
+    let opts = ProbeOptions { pixel: [32, 32], grid: [64, 64, 1, 1, 1], half_extent: Some(half), spp: 1, seed: 0, paths: 16, occlusion: None };
+    (probe(&scene, &opts).expect("probe"), dir)
+}
+
+/// Traced against the probe: **25.1 %** over (x, y) (measured Σ_xx 370, Σ_xy −167, Σ_yy 180; traced 313,
+/// −128, 142: the orientation agrees, Σ_xy/Σ_xx −0.45 / −0.41, the size is 0.80–0.85 of the measured), above
+/// the cases' 10 %. The measurement is deterministic and resolved (0.07 % of the weight near Nyquist); its
+/// convergence in the grid is not checked. Not analysed; candidates: the direct view is already 6 % low
+/// (11.9 vs 12.6, `envmap_sun_prediction_matches_the_probe`) and the mirror maps the probe's isotropic
+/// window onto a window in the map that is anisotropic and rotated against the table's tiles (the half
+/// extents use the mean of the map's two sample sizes); the sphere's curvature is first order over a window
+/// spanning about 4° of its arc. The variant the issue names, the sun reflected onto a diffuse floor, was
+/// not built: its probe estimate is Monte Carlo (the floor finds the sun's small image in the sphere by BSDF
+/// sampling only) and would be noise-dominated at affordable counts, as the renderer-probed penumbra was.
+#[test]
+#[ignore = "fails: 25.1% > 10% (traced size 0.80-0.85 of the measured; orientation agrees); not analysed"]
+fn envmap_sun_through_a_curved_mirror_prediction_matches_the_probe() {
+    let (r, dir) = sun_mirror_case();
+    let _ = std::fs::remove_dir_all(&dir);
+    let p = r.predicted.expect("the sun is seen in the mirror");
+    print("sun in a chrome sphere measured", &r.measurement.cov);
+    print("sun in a chrome sphere predicted", &p);
+    // Over the sampled axes (x, y): θ, φ have one grid point (ProbeResult::error).
+    let e = r.error().expect("prediction");
+    println!("sun in a chrome sphere: whitened error {e:.4}; near Nyquist {:.4}", r.measurement.near_nyquist);
+    assert!(r.measurement.cov[X][X] > 0.0 && r.measurement.cov[Y][Y] > 0.0);
+    assert!(r.measurement.near_nyquist < 0.02, "{}", r.measurement.near_nyquist);
+    assert!(e < ENV_TOL, "{e}");
+}
 
 // ---------------------------------------------------------------------------------------------------
 // Fig. 4.10, what the grid reports against the exact blocker. The tracer's segments are logged with the
