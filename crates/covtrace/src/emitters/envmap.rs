@@ -192,7 +192,19 @@ impl EnvMap {
     /// Solid-angle density of `sample_world_direction` for world direction `d`.
     pub fn pdf_world_direction(&self, d: Vec3) -> f32 {
         let l = self.to_world.inverse_vector(d).normalize();
+        self.pdf_local(l, Self::direction_to_uv(l))
+    }
+
+    /// [`EnvMap::radiance`] and [`EnvMap::pdf_world_direction`] of `d`, the texel found once.
+    pub fn radiance_with_pdf(&self, d: Vec3) -> (Color, f32) {
+        let l = self.to_world.inverse_vector(d).normalize();
         let uv = Self::direction_to_uv(l);
+        (self.eval_uv(uv), self.pdf_local(l, uv))
+    }
+
+    /// The density at local direction `l` whose texture coordinates are `uv`.
+    #[inline]
+    fn pdf_local(&self, l: Vec3, uv: Vec2) -> f32 {
         let mut x = uv.x - self.half_texel();
         x -= x.floor();
         let sin_t = (l.x * l.x + l.z * l.z).sqrt();
@@ -241,6 +253,9 @@ impl Emitter for EnvMap {
     }
     fn eval_environment(&self, d: Vec3) -> Color {
         self.radiance(d)
+    }
+    fn eval_environment_with_pdf(&self, _: &Geometry, _: &RefPoint, ds: &DirectionSample) -> (Color, f32) {
+        self.radiance_with_pdf(ds.d)
     }
     fn is_environment(&self) -> bool {
         true

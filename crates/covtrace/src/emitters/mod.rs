@@ -90,6 +90,11 @@ pub trait Emitter: Send + Sync + std::fmt::Debug {
     fn eval_environment(&self, _d: Vec3) -> Color {
         Color::BLACK
     }
+    /// `eval_environment(d)` and `pdf_direction` of the escaping ray's direction sample `ds`
+    /// (direction `d`) in one call (an environment map finds its texel once for both).
+    fn eval_environment_with_pdf(&self, geom: &Geometry, r: &RefPoint, ds: &DirectionSample) -> (Color, f32) {
+        (self.eval_environment(ds.d), self.pdf_direction(geom, r, ds))
+    }
     fn is_environment(&self) -> bool {
         false
     }

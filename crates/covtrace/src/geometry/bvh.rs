@@ -36,6 +36,12 @@ const TRAVERSAL_COST: f32 = 1.0;
 /// against cost 1 in whole packets, Mitsuba's cbox -7 %, scenes/cornell-box -11 %, a
 /// 128x96 Sponza within 0.2 %. Cost 6 gave cbox -11 % but Sponza +0.5 %.
 const INTERSECT_COST: f32 = 4.0;
+/// The leaf cost of BVHs over at most `SMALL_SCENE` primitives (a room of a few dozen walls and
+/// boxes, whose whole tree is one or two 8-wide nodes): against 4, Mitsuba's cbox (38 triangles)
+/// -4.9 % render instructions, cornell-box and veach_mi unchanged, cost 8 as 6; on the large scenes
+/// 6 costs more (Sponza +0.4 %, matpreview +1.6 %) and 2 too on Sponza (+2.3 %; matpreview -1.5 %).
+const INTERSECT_COST_SMALL: f32 = 6.0;
+const SMALL_SCENE: usize = 256;
 /// Primitives per leaf packet.
 pub const BLOCK: u32 = super::packet::LANES as u32;
 
@@ -100,7 +106,8 @@ pub fn build_weighted(bounds: &[Bbox3], weights: &[u32]) -> (Vec<Node>, Vec<u32>
     if items.is_empty() {
         return (Vec::new(), Vec::new());
     }
-    let root = build_rec(&mut items, 0, 0);
+    let cost = if items.len() <= SMALL_SCENE { INTERSECT_COST_SMALL } else { INTERSECT_COST };
+    let root = build_rec(&mut items, 0, 0, cost);
     let mut nodes = Vec::with_capacity(root.size() as usize);
     flatten(&root, &mut nodes);
     let order = items.iter().map(|it| it.index).collect();
@@ -198,7 +205,7 @@ fn partition(items: &mut [Item], left: impl Fn(&Item) -> bool) -> usize {
     i
 }
 
-fn build_rec(items: &mut [Item], start: u32, depth: usize) -> BuildNode {
+fn build_rec(items: &mut [Item], start: u32, depth: usize, cost: f32) -> BuildNode {
     let n = items.len();
     let (bbox, cb) = bounds_of(items);
     let leaf = BuildNode::Leaf { bbox, start, count: n as u32 };
@@ -245,8 +252,8 @@ fn build_rec(items: &mut [Item], start: u32, depth: usize) -> BuildNode {
         }
         if best.0.is_finite() {
             let area = bbox.surface_area();
-            let split_cost = TRAVERSAL_COST + INTERSECT_COST * best.0 / area.max(f32::MIN_POSITIVE);
-            let leaf_cost = INTERSECT_COST * blocks(items.iter().map(|it| it.weight).sum());
+            let split_cost = TRAVERSAL_COST + cost * best.0 / area.max(f32::MIN_POSITIVE);
+            let leaf_cost = cost * blocks(items.iter().map(|it| it.weight).sum());
             if n <= MAX_LEAF && leaf_cost <= split_cost {
                 return leaf;
             }
@@ -265,9 +272,9 @@ fn build_rec(items: &mut [Item], start: u32, depth: usize) -> BuildNode {
     }
     let (l, r) = items.split_at_mut(mid);
     let (a, b) = if n > PARALLEL_THRESHOLD {
-        rayon::join(|| build_rec(l, start, depth + 1), || build_rec(r, start + mid as u32, depth + 1))
+        rayon::join(|| build_rec(l, start, depth + 1, cost), || build_rec(r, start + mid as u32, depth + 1, cost))
     } else {
-        (build_rec(l, start, depth + 1), build_rec(r, start + mid as u32, depth + 1))
+        (build_rec(l, start, depth + 1, cost), build_rec(r, start + mid as u32, depth + 1, cost))
     };
     let size = 1 + a.size() + b.size();
     BuildNode::Interior { bbox, children: Box::new([a, b]), size }

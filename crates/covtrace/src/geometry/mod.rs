@@ -289,6 +289,8 @@ pub struct Geometry {
     groups: Vec<Vec<u32>>,
     shutter: (f32, f32),
     stats: GeometryStats,
+    /// `top.bbox()`, kept: environment emitters ask for it on every sample.
+    bbox: Bbox3,
 }
 
 fn tri_prim(shape: u32, prim: u32, v: [Vec3; 3]) -> Prim {
@@ -502,7 +504,8 @@ impl Geometry {
             memory_bytes,
             build_seconds: 0.0,
         };
-        let mut g = Geometry { shapes, info, top, blases, objects, analytic, instances, groups, shutter, stats };
+        let bbox = top.bbox();
+        let mut g = Geometry { shapes, info, top, blases, objects, analytic, instances, groups, shutter, stats, bbox };
         g.stats.build_seconds = start.elapsed().as_secs_f64();
         g
     }
@@ -514,8 +517,9 @@ impl Geometry {
         self.shapes.len()
     }
     /// World bounds over the shutter.
+    #[inline]
     pub fn bbox(&self) -> Bbox3 {
-        self.top.bbox()
+        self.bbox
     }
     pub fn stats(&self) -> GeometryStats {
         self.stats

@@ -249,9 +249,10 @@ impl Scene {
         let mut pdf = 0.0;
         for &e in &self.environment {
             let em = &self.emitters[e as usize];
-            le += em.eval_environment(d);
             let ds = DirectionSample { p: r.p + d, n: Vec3::ZERO, uv: Vec2::default(), d, dist: f32::INFINITY, pdf: 0.0, delta: false };
-            pdf += em.pdf_direction(&self.geometry, r, &ds) * self.emitter_pmf(e);
+            let (l, p) = em.eval_environment_with_pdf(&self.geometry, r, &ds);
+            le += l;
+            pdf += p * self.emitter_pmf(e);
         }
         if le.is_black() { None } else { Some((le, pdf)) }
     }
