@@ -150,7 +150,8 @@ fn caustic_edge_scene(integrator: &str) -> String {
 /// the whole core from any of its pixels). Session 5's `fig5_14_caustic_edge_gives_higher_frequency_than_its_inside`
 /// expected the traced edge above the inside; the image has no such edge, and the traced frequency is not
 /// above the inside either. Asserted: the image's edge/inside ratio within [2/3, 3/2] (no edge feature), the
-/// traced edge/inside ratio below 1 (the tracer invents none), and the whole spot (edge included) traced at
+/// traced edge/inside ratio below 3/2 too (the tracer invents no edge; bounded as the image's, so a tracer
+/// that matched the image's 1.02 passes), and the whole spot (edge included) traced at
 /// more than 100× the plain floor's (as `fig5_14_caustic_gives_high_frequency`).
 ///
 /// Not matched, measured: the traced frequency (1024 paths, no occlusion) falls at the edge where the image's
@@ -203,7 +204,7 @@ fn fig5_14_glass_ball_caustic_edge_is_no_sharper_than_its_inside() {
     println!("edge x {edge:?}: traced {t_edge:.4?}, image {m_edge:.4?}; plain floor traced {plain:.2e}");
     println!("edge/inside: traced {rt:.3}, image {rm:.3}");
     assert!(rm > 2.0 / 3.0 && rm < 1.5, "image: edge/inside ratio {rm}");
-    assert!(rt < 1.0, "traced: edge/inside ratio {rt}");
+    assert!(rt < 1.5, "traced: edge/inside ratio {rt}");
     let min_spot = t_in.iter().chain(&t_edge).cloned().fold(f64::INFINITY, f64::min);
     assert!(min_spot > 100.0 * plain, "caustic spot {min_spot} vs plain floor {plain}");
 }

@@ -646,8 +646,11 @@ mod tests {
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0 };
         let budget = 2.0;
         let opts = RenderOptions { time_budget: Some(budget), ..RenderOptions::default() };
+        // Its own thread pool, as `render` gives every render: on the global pool, other tests' jobs queue
+        // ahead of this pass's rows and are charged to its budget (2.43 s of 2 s seen in a parallel run).
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let start = Instant::now();
-        let r = sample_radiance(&s, &inner, &p, &settings, &opts, &s.sampler, &NoProgress, start, None);
+        let r = pool.install(|| sample_radiance(&s, &inner, &p, &settings, &opts, &s.sampler, &NoProgress, start, None));
         let elapsed = start.elapsed().as_secs_f64();
         let mean = |want: bool| {
             let v: Vec<f64> = r.spp.iter().zip(&costly).filter(|(_, &c)| c == want).map(|(&n, _)| n as f64).collect();
