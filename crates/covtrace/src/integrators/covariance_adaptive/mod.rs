@@ -11,8 +11,8 @@
 //! checked against the pixel's own samples and narrowed where they disagree (`gather`), so that where
 //! the analysis under-estimates the frequency more samples make the estimate converge.
 //!
-//! Parameters: `covariance_paths` (10), `k` (the spread of eq. 5.6 per dimension, 2), `min_spp` (1: every
-//! pixel has its own samples), `max_spp` (cap of the predicted count, 100 as the thesis's snooker scene;
+//! Parameters: `covariance_paths` (10), `k` (the spread of eq. 5.6 per dimension, 2), `min_spp` (16, at most
+//! `max_spp`: the variance-driven passes trust a pixel's variance only from that many samples), `max_spp` (cap of the predicted count, 100 as the thesis's snooker scene;
 //! `--spp` overrides it; variance-driven passes under `--time` go beyond), `grid` (`cone`, `normal` or `none`; default
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
@@ -21,6 +21,11 @@
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down).
 pub mod allocation;
+
+/// Default `min_spp`: with fewer, a pixel lit only by rare paths often has all its samples zero, its
+/// estimated variance 0, and the variance-driven passes never return to it (helicopter at `--time 8`:
+/// min_spp 1 left 17–24 such pixels black, 60 % of the relMSE; 16 removes them at 3 % of the samples).
+pub const DEFAULT_MIN_SPP: u32 = 16;
 pub mod gather;
 pub mod pictures;
 pub mod regions;
@@ -85,8 +90,8 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         Ok(v as u32)
     };
     let covariance_paths = int("covariance_paths", 10, 1, 1 << 16)?;
-    let min_spp = int("min_spp", 1, 0, 1 << 20)?;
     let max_spp = int("max_spp", 100, 1, 1 << 20)?;
+    let min_spp = int("min_spp", DEFAULT_MIN_SPP.min(max_spp) as i64, 0, 1 << 20)?;
     if min_spp > max_spp {
         return Err(Error::at(&node.loc, format!("covariance_adaptive: min_spp {} exceeds max_spp {}", min_spp, max_spp)));
     }

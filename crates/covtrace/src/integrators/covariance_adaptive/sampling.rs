@@ -604,6 +604,42 @@ mod tests {
         assert_eq!(add2[0], 0.0);
     }
 
+    /// Radiance 10 with probability 1/10, else 0, at every pixel (mean 1: a floor lit through rare paths).
+    #[derive(Debug)]
+    struct RareLight;
+
+    impl SamplingIntegrator for RareLight {
+        fn li(&self, _: &Scene, _: &crate::sensors::SensorRay, sampler: &mut Sampler, _: &mut RayStats, _: &mut [f32]) -> Color {
+            Color::splat(if sampler.next_1d() < 0.1 { 10.0 } else { 0.0 })
+        }
+    }
+
+    #[test]
+    fn rarely_lit_pixels_are_not_left_black_at_the_default_min_spp() {
+        // Each pixel's filter is narrower than a pixel (its estimate is its own samples' mean). With 2 first
+        // samples a pixel is all zeros with probability 0.81, its variance estimate 0, and so is the median of
+        // its 3×3 neighbours' (each non-zero with probability 0.18): the variance-driven passes never return
+        // to it and it stays black (mean 1). At `DEFAULT_MIN_SPP` (16) a pixel is all zeros with probability
+        // 0.19, its neighbours' median variance is not 0 (each non-zero with probability 0.81), so every pixel
+        // is sampled on. Deterministic seeds.
+        let s = scene("");
+        let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
+        let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 1.0, filter: narrow, region: 0 }).collect();
+        let black = |min_spp: u32| {
+            let settings = AdaptiveSettings { min_spp, max_spp: min_spp, max_filter_radius: 6.0 };
+            let opts = RenderOptions { time_budget: Some(0.5), ..RenderOptions::default() };
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+            let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
+            let st = &r.store;
+            let zero = (0..96).filter(|&i| (st.offsets[i]..st.offsets[i + 1]).all(|k| st.value(k as usize).mean() == 0.0)).count();
+            let fewest = r.spp.iter().min().copied().unwrap_or(0);
+            println!("min_spp {min_spp}: {zero} of 96 pixels black, fewest samples {fewest}");
+            zero
+        };
+        assert!(black(2) > 0, "the test's case: at min_spp 2 some pixel is left black");
+        assert_eq!(black(super::super::DEFAULT_MIN_SPP), 0, "no pixel left black at the default");
+    }
+
     /// Radiance uniform in [0, 2) everywhere (the same variance at every pixel) whose samples cost ten times
     /// as much where the ray goes to the left (x < 0): a fixed amount of integer work per sample.
     #[derive(Debug)]
