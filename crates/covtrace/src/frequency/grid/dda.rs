@@ -171,6 +171,18 @@ impl Dda {
     }
 }
 
+/// The axis whose face parameter is smallest (the first on ties, x before y before z): the face a step leaves by.
+#[inline(always)]
+fn nearest_face(t: [f64; 3]) -> usize {
+    if t[0] <= t[1] && t[0] <= t[2] {
+        0
+    } else if t[1] <= t[2] {
+        1
+    } else {
+        2
+    }
+}
+
 impl Dda {
     /// The next step's voxel: the same sequence as [`Iterator::next`] (steps of positive length only), for
     /// marches that do not need the parameter interval. The parameters are never NaN (finite origin and
@@ -183,13 +195,7 @@ impl Dda {
                 return None;
             }
             let t = self.t;
-            let k = if t[0] <= t[1] && t[0] <= t[2] {
-                0
-            } else if t[1] <= t[2] {
-                1
-            } else {
-                2
-            };
+            let k = nearest_face(t);
             let voxel = [self.cell[0] as u32, self.cell[1] as u32, self.cell[2] as u32];
             let enter = self.s;
             let exit;
@@ -280,13 +286,7 @@ impl Iterator for Dda {
                 return None;
             }
             let t = self.t;
-            let k = if t[0] <= t[1] && t[0] <= t[2] {
-                0
-            } else if t[1] <= t[2] {
-                1
-            } else {
-                2
-            };
+            let k = nearest_face(t);
             let exit = t[k].min(self.end);
             let voxel = [self.cell[0] as u32, self.cell[1] as u32, self.cell[2] as u32];
             let enter = self.s;
