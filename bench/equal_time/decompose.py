@@ -254,11 +254,22 @@ def main():
                 methods["path"] = pimgs
                 sc["path_spp"] = max(1, int(round(mean_spp)))
             prefix = os.path.join(args.out, "%s_%s" % (args.label, name))
+            per_pixel = {}
             for mname, imgs in methods.items():
                 b, v, mr = decompose(imgs, r, r_var)
+                per_pixel[mname] = v
                 sc[mname] = dict(table(b, v, lab, names), mean_ratio=mr)
                 log_png(prefix + "_%s_bias.png" % mname, b)
                 log_png(prefix + "_%s_var.png" % mname, v)
+            if "path" in per_pixel:
+                # The box filter's variance if each render's counts n_p had been fixed in advance (drawn
+                # independently of the samples they average): Σ σ_p² / n_p with σ_p² one sample's relative
+                # variance from path's uniform renders (var × spp). Measured box variance above it is the cost
+                # of choosing n_p from the same samples (winner's curse); it against path at the same mean spp
+                # is the cost of the allocation's shape (n_p not ∝ σ_p/√c_p).
+                sigma2 = per_pixel["path"] * sc["path_spp"]
+                indep = np.mean([sigma2 / np.maximum(x, 1.0) for x in spp], axis=0)
+                sc["box_if_independent"] = dict(table(np.zeros_like(indep), indep, lab, names))
             pal = np.array([[230, 60, 40], [240, 200, 40], [60, 120, 230], [40, 40, 40], [140, 200, 120], [200, 200, 200]], np.uint8)
             run.save_png(prefix + "_regions.png", pal[lab % len(pal)])
             entry["scenes"][name] = sc
@@ -266,6 +277,10 @@ def main():
                 t = sc[mname]
                 log("  %-8s relMSE %.3g = bias² %.3g + variance %.3g | " % (mname, t["total"]["rel_mse"], t["total"]["bias2"], t["total"]["variance"])
                     + ", ".join("%s %.2g/%.2g" % (n, t[n]["bias2"], t[n]["variance"]) for n in names))
+            if "box_if_independent" in sc:
+                t = sc["box_if_independent"]
+                log("  box if n_p were independent of the samples: variance %.3g | " % t["total"]["variance"]
+                    + ", ".join("%s %.2g" % (n, t[n]["variance"]) for n in names))
             log("  per region: pixels / samples / time / error share (adaptive), mean density → spp: " + ", ".join(
                 "%s %.2f/%.2f/%.2f/%.2f %.3g→%.3g" % (n, sc["pixel_share_per_region"][n], sc["sample_share_per_region"][n],
                                                sc["time_share_per_region"][n],

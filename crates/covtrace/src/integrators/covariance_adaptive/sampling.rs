@@ -123,6 +123,9 @@ pub fn sample_radiance(
     // (stored samples, seconds) of the last two variance gathers: the final reconstruction's time is
     // predicted from them (`reconstruction_seconds`).
     let mut gathers: Vec<(f64, f64)> = Vec::new();
+    // The last gather's factors (`reconstruction_factors`) and the sampling seconds when it was taken.
+    let mut rho: Vec<f64> = Vec::new();
+    let mut sampled_at_gather = 0.0f64;
 
     loop {
         // This pass's extra samples per pixel.
@@ -155,27 +158,31 @@ pub fn sample_radiance(
         } else {
             match (remaining, per_sample) {
                 (Some(r), Some(ps)) if r > 2.0 * ps => {
-                    // Variance of the reconstructed estimate (eq. 5.8 with this pass's samples) relative to
-                    // its value: the relative MSE the render is judged by.
-                    let previous_gather = gather_seconds;
-                    let t_gather = Instant::now();
-                    let store = SampleStore::from_pixels(w, h, pixels.clone());
-                    let v = reconstructed_relative_variance(&store, &moments, plans, settings);
-                    gather_seconds = t_gather.elapsed().as_secs_f64();
-                    gathers.push((store.len() as f64, gather_seconds));
-                    if gathers.len() > 2 {
-                        gathers.remove(0);
+                    // Variance of the reconstructed estimate relative to its value (the relative MSE the
+                    // render is judged by): the gather's factors (re-measured once the sampling since the last
+                    // gather took GATHER_EVERY times its cost) applied to the current samples' variance.
+                    if rho.is_empty() || sampling_seconds - sampled_at_gather >= GATHER_EVERY * gather_seconds {
+                        let t_gather = Instant::now();
+                        let store = SampleStore::from_pixels(w, h, pixels.clone());
+                        rho = reconstruction_factors(&store, &moments, plans, settings);
+                        gather_seconds = t_gather.elapsed().as_secs_f64();
+                        gathers.push((store.len() as f64, gather_seconds));
+                        if gathers.len() > 2 {
+                            gathers.remove(0);
+                        }
+                        sampled_at_gather = sampling_seconds;
                     }
+                    let (sv, lum) = allocation_estimates(&moments, w, &regions);
+                    let v: Vec<f64> = (0..n).map(|i| rho[i] * sv[i] / moments[i].k.max(1) as f64 / (lum[i] * lum[i] + 1e-2)).collect();
                     let vsum: f64 = v.iter().sum();
                     if !(vsum > 0.0) {
                         break;
                     }
-                    // A quarter of what is left, but at least ten gathers' worth so that estimating the
-                    // variance stays a small part of the pass. What is left keeps the final reconstruction's
-                    // time at the samples the pass adds (B seconds add B / ps samples to the stored ones).
-                    let stored = store.len() as f64;
-                    let avail = r + previous_gather - gather_seconds;
-                    // The largest B with B + reconstruction(B) ≤ avail (both sides increase with B: bisection).
+                    // What is left keeps the final reconstruction's time at the samples added (B seconds add
+                    // B / ps samples to the stored ones): the largest B with B + reconstruction(B) ≤ avail
+                    // (both sides increase with B: bisection).
+                    let stored: f64 = moments.iter().map(|m| m.k as f64).sum();
+                    let avail = opts.time_budget.unwrap_or(0.0) - start.elapsed().as_secs_f64();
                     let (mut lo, mut hi) = (0.0f64, avail.max(0.0));
                     for _ in 0..40 {
                         let mid = 0.5 * (lo + hi);
@@ -186,7 +193,14 @@ pub fn sample_radiance(
                         }
                     }
                     let most = lo;
-                    let budget = (0.25 * most).max(10.0 * gather_seconds).min(most);
+                    // Rounds: a pass takes at most ROUND_GROWTH of the sampling time so far, so that one
+                    // pass's noisy variance estimates cannot place most of the budget (with 16 samples per
+                    // pixel a pixel whose samples missed a highlight looks quiet; the next round, with more
+                    // samples around it, corrects it). A last remnant below half a pass joins the pass.
+                    let mut budget = (ROUND_GROWTH * sampling_seconds).max(MIN_PASS_SECONDS).min(most);
+                    if most - budget < 0.5 * budget {
+                        budget = most;
+                    }
                     if budget < ps {
                         break;
                     }
@@ -292,17 +306,34 @@ pub fn sample_radiance(
     RadianceSamples { store: SampleStore::from_pixels(w, h, pixels), spp, rays, rejected, passes, moments }
 }
 
-/// Predicted seconds of a gather over `samples` stored samples from the last (up to two) measured gathers:
-/// the line through two (a per-pixel part and a per-sample part), else one's time grown by the square root
-/// of the sample ratio (between the fixed per-pixel cost, no growth, and the per-sample cost, linear: a
-/// first gather at ~2 spp is mostly the former); 0 before any gather.
+/// A variance-driven pass takes at most this fraction of the sampling seconds so far (see the pass loop).
+const ROUND_GROWTH: f64 = 0.5;
+/// Smallest variance-driven pass, in seconds (a shorter one is mostly the threads' start-up).
+const MIN_PASS_SECONDS: f64 = 0.05;
+/// The variance estimate's gather is re-taken once the sampling since the last one took this many times
+/// its cost (the gathers stay about a tenth of the sampling time).
+const GATHER_EVERY: f64 = 10.0;
+
+/// Predicted seconds of a gather over `samples` stored samples from the last (up to two) measured gathers,
+/// with a margin of [`RECONSTRUCTION_MARGIN`] for the machine's load: the gather weighs each neighbour's mean,
+/// so its cost is mostly per pixel; a per-sample part is taken from the line through two gathers at least
+/// 25 % apart in samples (slope clamped to [0, g/n]: at most proportional growth); 0 before any gather.
+/// (It used to grow one gather's time by the square root of the sample ratio: on helicopter at `--time 8`
+/// that reserved 1.3 s for a 0.8 s reconstruction and the render stopped at 6.8–7.3 s.)
 fn reconstruction_seconds(gathers: &[(f64, f64)], samples: f64) -> f64 {
-    match gathers {
-        [.., (n1, g1), (n2, g2)] if n2 > n1 && g2 >= g1 => g2 + (g2 - g1) / (n2 - n1) * (samples - n2).max(0.0),
-        [.., (n, g)] => g * (samples / n.max(1.0)).max(1.0).sqrt(),
+    let base = match gathers {
+        [.., (n1, g1), (n2, g2)] if *n2 >= 1.25 * n1 => {
+            let slope = ((g2 - g1) / (n2 - n1)).clamp(0.0, g2 / n2);
+            g2 + slope * (samples - n2).max(0.0)
+        }
+        [.., (_, g)] => *g,
         [] => 0.0,
-    }
+    };
+    RECONSTRUCTION_MARGIN * base
 }
+
+/// Factor on the predicted reconstruction time reserved at the end of the budget.
+const RECONSTRUCTION_MARGIN: f64 = 1.2;
 
 /// 0..n in bit-reversed order (of the next power of two; larger values skipped).
 fn interleaved(n: u32) -> Vec<u32> {
@@ -346,6 +377,70 @@ fn sample_variances(moments: &[Moments], width: u32, regions: &[u32]) -> Vec<f64
     let prior = if known.is_empty() { 1.0 } else { known.iter().sum::<f64>() / known.len() as f64 };
     let var: Vec<f64> = var.iter().map(|v| if v.is_finite() { *v } else { prior }).collect();
     (0..var.len()).map(|i| var[i].max(region_median(&var, width, regions, i))).collect()
+}
+
+/// Prior strength, in samples, of the neighbourhood's pooled variance in each pixel's variance and mean
+/// estimates for the allocation (and of the region's in the neighbourhood's), see [`allocation_estimates`].
+pub const VARIANCE_PRIOR_SAMPLES: f64 = 8.0;
+/// Half-width of the neighbourhood pooled in [`allocation_estimates`] (2: 5×5 pixels).
+const VARIANCE_POOL: usize = 2;
+
+/// Per pixel, the variance of one sample's luminance and the luminance for the allocation: the pixel's
+/// own sample variance and mean shrunk towards its neighbourhood's pooled ones, which are shrunk towards its
+/// region's (empirical Bayes with fixed prior strengths). With d = k − 1 degrees of freedom and S the sum of
+/// squared deviations of the pixel's k finite samples: σ̂² = (S + κ τ) / (d + κ), τ = (Σ S_q + κ τ_R) /
+/// (Σ d_q + κ) over the 5×5 pixels q of its region, τ_R = Σ S / Σ d over the region; the mean likewise with k
+/// samples (κ = [`VARIANCE_PRIOR_SAMPLES`]).
+///
+/// Pooled means, not medians: where radiance comes through rare paths (a highlight of a small light, a
+/// floor lit through gaps) most pixels' first samples miss them, so the median of the neighbours' sample
+/// variances is far below the true variance (often 0) and a pixel whose samples all missed would get no
+/// more (and look dark: a high relative variance would then be credited to the wrong pixels); the pooled
+/// sums count the rare samples wherever they fell. A region whose samples are all equal (a constant
+/// background) keeps variance 0. A region without samples gets the image's pooled values (variance 1 if
+/// none).
+pub fn allocation_estimates(moments: &[Moments], width: u32, regions: &[u32]) -> (Vec<f64>, Vec<f64>) {
+    let n = moments.len();
+    let (w, h) = (width.max(1) as usize, n / width.max(1) as usize);
+    // Per pixel: sum of squared deviations, degrees of freedom, sum, finite samples.
+    let stats: Vec<[f64; 4]> = moments
+        .iter()
+        .map(|m| {
+            let k = m.k as f64;
+            let ss = if m.k >= 2 { (m.sum2 - m.sum * m.sum / k).max(0.0) } else { 0.0 };
+            [ss, m.k.saturating_sub(1) as f64, m.sum, k]
+        })
+        .collect();
+    let add = |a: &mut [f64; 4], b: &[f64; 4]| (0..4).for_each(|c| a[c] += b[c]);
+    let mut by_region: std::collections::HashMap<u32, [f64; 4]> = std::collections::HashMap::new();
+    let mut image = [0.0; 4];
+    for i in 0..n {
+        add(by_region.entry(regions[i]).or_default(), &stats[i]);
+        add(&mut image, &stats[i]);
+    }
+    let ratio = |a: f64, b: f64, fallback: f64| if b > 0.0 { a / b } else { fallback };
+    let image = [ratio(image[0], image[1], 1.0), ratio(image[2], image[3], 0.0)];
+    let kappa = VARIANCE_PRIOR_SAMPLES;
+    (0..n)
+        .map(|i| {
+            let r = &by_region[&regions[i]];
+            let (var_r, mean_r) = (ratio(r[0], r[1], image[0]), ratio(r[2], r[3], image[1]));
+            let (x, y) = (i % w, i / w);
+            let mut local = [0.0; 4];
+            for yy in y.saturating_sub(VARIANCE_POOL)..(y + VARIANCE_POOL + 1).min(h) {
+                for xx in x.saturating_sub(VARIANCE_POOL)..(x + VARIANCE_POOL + 1).min(w) {
+                    let j = yy * w + xx;
+                    if regions[j] == regions[i] {
+                        add(&mut local, &stats[j]);
+                    }
+                }
+            }
+            let var_l = (local[0] + kappa * var_r) / (local[1] + kappa);
+            let mean_l = (local[2] + kappa * mean_r) / (local[3] + kappa);
+            let st = &stats[i];
+            ((st[0] + kappa * var_l) / (st[1] + kappa), (st[2] + kappa * mean_l) / (st[3] + kappa))
+        })
+        .unzip()
 }
 
 /// Extra samples per pixel costing `budget` in all (Σ cost_p add_p = budget; `cost` per sample at each pixel)
@@ -411,18 +506,26 @@ fn region_median(values: &[f64], width: u32, regions: &[u32], i: usize) -> f64 {
     nb[n / 2]
 }
 
-/// Per pixel, the variance of the reconstructed luminance over its squared value plus 0.01 (the relative
-/// MSE's denominator), from each pixel's sample variance (pixels with fewer than two finite samples: the
-/// mean over the others).
-fn reconstructed_relative_variance(store: &SampleStore, moments: &[Moments], plans: &[PixelPlan], settings: &AdaptiveSettings) -> Vec<f64> {
+/// What the reconstruction makes of each pixel's samples, from one gather (eq. 5.8 with the consistency
+/// check, as the final reconstruction): per pixel the factor `ρ = Var(I_p) / (σ_p² / k_p)` by which the
+/// gather's estimate has less (or more) variance than the pixel's own mean (1 where the gather's one-sample
+/// variance σ_p² is 0). Between gathers the variance of the estimate is predicted as `ρ σ̂_p² / k_p` with the
+/// current samples' variance σ̂_p² ([`allocation_estimates`]): a gather costs a few tenths of a second, a
+/// pass can then be small.
+fn reconstruction_factors(store: &SampleStore, moments: &[Moments], plans: &[PixelPlan], settings: &AdaptiveSettings) -> Vec<f64> {
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let var = sample_variances(moments, store.width, &regions);
     reconstruct_with_variance(store, &filters, settings.max_filter_radius, Some(&regions), Some(&var))
         .into_iter()
-        .map(|(c, v)| {
-            let l = c.luminance() as f64;
-            v / (l * l + 1e-2)
+        .zip(var.iter().zip(moments))
+        .map(|((_, v), (&s2, m))| {
+            let own = s2 / m.k.max(1) as f64;
+            if own > 0.0 && v.is_finite() {
+                v / own
+            } else {
+                1.0
+            }
         })
         .collect()
 }
@@ -614,30 +717,77 @@ mod tests {
         }
     }
 
-    #[test]
-    fn rarely_lit_pixels_are_not_left_black_at_the_default_min_spp() {
-        // Each pixel's filter is narrower than a pixel (its estimate is its own samples' mean). With 2 first
-        // samples a pixel is all zeros with probability 0.81, its variance estimate 0, and so is the median of
-        // its 3×3 neighbours' (each non-zero with probability 0.18): the variance-driven passes never return
-        // to it and it stays black (mean 1). At `DEFAULT_MIN_SPP` (16) a pixel is all zeros with probability
-        // 0.19, its neighbours' median variance is not 0 (each non-zero with probability 0.81), so every pixel
-        // is sampled on. Deterministic seeds.
+    /// Renders the 12×8 film with `RareLight` (narrow filters: each estimate is its pixel's own mean) at
+    /// `min_spp` = max_spp = the plan, for `seconds`; returns (pixels left black, spp per pixel, passes).
+    fn rarely_lit(min_spp: u32, seconds: f64) -> (usize, Vec<u32>, u32) {
         let s = scene("");
         let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 1.0, filter: narrow, region: 0 }).collect();
-        let black = |min_spp: u32| {
-            let settings = AdaptiveSettings { min_spp, max_spp: min_spp, max_filter_radius: 6.0 };
-            let opts = RenderOptions { time_budget: Some(0.5), ..RenderOptions::default() };
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-            let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
-            let st = &r.store;
-            let zero = (0..96).filter(|&i| (st.offsets[i]..st.offsets[i + 1]).all(|k| st.value(k as usize).mean() == 0.0)).count();
-            let fewest = r.spp.iter().min().copied().unwrap_or(0);
-            println!("min_spp {min_spp}: {zero} of 96 pixels black, fewest samples {fewest}");
-            zero
-        };
-        assert!(black(2) > 0, "the test's case: at min_spp 2 some pixel is left black");
-        assert_eq!(black(super::super::DEFAULT_MIN_SPP), 0, "no pixel left black at the default");
+        let settings = AdaptiveSettings { min_spp, max_spp: min_spp, max_filter_radius: 6.0 };
+        let opts = RenderOptions { time_budget: Some(seconds), ..RenderOptions::default() };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
+        let st = &r.store;
+        let zero = (0..96).filter(|&i| (st.offsets[i]..st.offsets[i + 1]).all(|k| st.value(k as usize).mean() == 0.0)).count();
+        (zero, r.spp, r.passes)
+    }
+
+    #[test]
+    fn rarely_lit_pixels_are_not_left_black_at_two_first_samples() {
+        // With 2 first samples a pixel is all zeros with probability 0.81, its own variance estimate 0, and so
+        // was the median of its 3×3 neighbours' that the allocation used until session 7 (each non-zero with
+        // probability 0.19): the variance-driven passes never returned to it and it stayed black (82 of 96
+        // pixels at min_spp 2; `DEFAULT_MIN_SPP` was 16 for this). The pooled 5×5 variance counts the
+        // neighbours' rare samples, so every pixel is sampled on. Deterministic seeds.
+        for min_spp in [2, super::super::DEFAULT_MIN_SPP] {
+            let (zero, spp, passes) = rarely_lit(min_spp, 0.5);
+            println!("min_spp {min_spp}: {zero} of 96 pixels black, fewest samples {:?}, {passes} passes", spp.iter().min());
+            assert_eq!(zero, 0, "min_spp {min_spp}: no pixel left black");
+        }
+    }
+
+    #[test]
+    fn a_pixel_whose_first_samples_all_missed_the_light_gets_its_share() {
+        // Every pixel has the same radiance distribution (10 with probability 1/10), so the allocation that
+        // minimises the summed relative variance gives every pixel the same count. A pixel whose first 2
+        // samples were both 0 (81 % of them) must still end with a tenth of the mean count (seen: 0.8 alone,
+        // below a third with other tests taking the cores: the measured per-pixel costs then vary). The
+        // passes are rounds (each at most half the sampling time so far), so a pixel under-estimated in one
+        // round is corrected in the next. Before session 7 (3×3 median of the sample variances, one pass of
+        // at least ten gathers' time) the pixels whose first samples missed kept their 2 samples (82 of 96
+        // black in this setup at 0.5 s, the lead's measurement of that code).
+        let (zero, spp, passes) = rarely_lit(2, 1.0);
+        let mean = spp.iter().map(|&n| n as f64).sum::<f64>() / spp.len() as f64;
+        let fewest = spp.iter().copied().min().unwrap_or(0) as f64;
+        println!("mean spp {mean:.0}, fewest {fewest}, {passes} passes, {zero} black");
+        assert!(mean > 200.0, "the budget was spent: {mean}");
+        assert!(passes >= 5, "variance-driven passes come in rounds: {passes} passes");
+        assert!(fewest >= mean / 10.0, "fewest {fewest} of mean {mean:.0}: {spp:?}");
+    }
+
+    #[test]
+    fn pooled_estimates_count_the_rare_samples_of_the_neighbours() {
+        // 12×8, one region: every fifth pixel has samples {10, 0} (sum of squared deviations 50), the others
+        // {0, 0}: the true one-sample variance is 9 everywhere (10 with probability 0.1 gives 100·0.1·0.9).
+        let lit = Moments { n: 2, k: 2, sum: 10.0, sum2: 100.0, ..Moments::default() };
+        let dark = Moments { n: 2, k: 2, ..Moments::default() };
+        let moments: Vec<Moments> = (0..96).map(|i| if i % 5 == 0 { lit } else { dark }).collect();
+        let regions = vec![0u32; 96];
+        let (var, mean) = allocation_estimates(&moments, 12, &regions);
+        let median = sample_variances(&moments, 12, &regions);
+        for i in (0..96).filter(|i| i % 5 != 0) {
+            // Pooled over 5×5 (4–6 lit pixels of 15–25): τ ≈ 10, the dark pixel's estimate 8/9 of it.
+            assert!(var[i] > 3.0 && var[i] < 27.0, "pixel {i}: variance {} (true 9)", var[i]);
+            assert!(mean[i] > 0.3 && mean[i] < 3.0, "pixel {i}: mean {} (true 1)", mean[i]);
+        }
+        let zeros = (0..96).filter(|&i| i % 5 != 0 && median[i] == 0.0).count();
+        assert!(zeros > 40, "the 3×3 median used before leaves most dark pixels at 0 ({zeros} of 76)");
+        // A constant region keeps variance 0 next to a noisy one; its mean is its own.
+        let regions: Vec<u32> = (0..96).map(|i| (i % 12 >= 6) as u32).collect();
+        let moments: Vec<Moments> =
+            (0..96).map(|i| if i % 12 >= 6 { Moments { n: 4, k: 4, sum: 2.0, sum2: 1.0, ..Moments::default() } } else { moments[i] }).collect();
+        let (var, mean) = allocation_estimates(&moments, 12, &regions);
+        assert!((0..96).filter(|i| i % 12 >= 6).all(|i| var[i] == 0.0 && (mean[i] - 0.5).abs() < 1e-12), "{var:?} {mean:?}");
     }
 
     /// Radiance uniform in [0, 2) everywhere (the same variance at every pixel) whose samples cost ten times
