@@ -77,8 +77,9 @@ pub const AOV_NAMES: [&str; 5] = ["spp", "density", "filter.xx", "filter.xy", "f
 /// filter of their own pixel (the mean of the pixel's samples: what the gather adds or removes is the
 /// difference), and `level`, the level the consistency check accepted (0: the analysis's filter, 1–2:
 /// narrowed, 3: the pixel's own mean; see `gather::reconstruct_with_variance`), and `seconds`, the wall
-/// seconds spent taking the pixel's radiance samples (its share of the sampling time).
-pub const DIAGNOSTIC_AOV_NAMES: [&str; 5] = ["box.R", "box.G", "box.B", "level", "seconds"];
+/// seconds spent taking the pixel's radiance samples (its share of the sampling time), and `region`, the
+/// pixel's region label (see `regions::primary_regions`: the gather never mixes two labels).
+pub const DIAGNOSTIC_AOV_NAMES: [&str; 6] = ["box.R", "box.G", "box.B", "level", "seconds", "region"];
 
 /// Reads the parameters (the nested integrator comes from the scene builder).
 pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, same_paths: Option<(u32, bool)>) -> Result<CovarianceAdaptive> {
@@ -270,6 +271,7 @@ impl Integrator for CovarianceAdaptive {
             }
             extra.push(levels.iter().map(|&l| l as f32).collect());
             extra.push(samples.moments.iter().map(|m| m.seconds as f32).collect());
+            extra.push(plans.iter().map(|p| p.region as f32).collect());
         }
         let total: u64 = samples.spp.iter().map(|&n| n as u64).sum();
         let pixels = samples.spp.len().max(1) as u64;

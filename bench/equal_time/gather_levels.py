@@ -1,0 +1,265 @@
+#!/usr/bin/env python3
+"""Where covariance_adaptive's gather leaves variance (issue 6, session 7): per image region, the filter sizes the
+gather picks (levels of the consistency check), how often the level switches between seeds, and an oracle of
+what the reference supports.
+
+Renders N seeds of `covariance_adaptive --spp S` (deterministic samples, `diagnostic_aovs`), like
+decompose.py at equal samples, then per region (decompose.py's masks):
+
+- relMSE = bias² + variance of the gather and of the box filter of the same samples (as decompose.py);
+- level shares (0: the analysis's filter, 1-2: narrowed, 3: own mean) and the switching rate: the share of
+  pixels whose level differs between two seeds (mean over seed pairs);
+- filter sizes: median primal standard deviations (major / minor axis, pixels) of the analysis's filter
+  (level 0) and of the accepted one;
+- a model of the gather's expected error for any filter, from the reference r (bias) and the box variance
+  of each pixel over the seeds v_q (variance): for pixel p with weights w_q over the pixels of its region,
+  err = (Σ w r_q / Σ w − r_p)² + Σ w² v_q / (Σ w)², relative (÷ r_p² + 0.01). Evaluated for the pixel's own
+  filter shape scaled by 4^{-2 .. 2} (spectrum × 4^l, l in half steps; l = 3: own mean), and for isotropic
+  Gaussians of σ 0.25 … 4 px. "chosen" is the model at each seed's accepted level (validates the model
+  against the measured relMSE), "oracle" the per-pixel best level (a lower bound on what any level choice
+  within that filter family can reach at these samples; it knows the reference), "level 0" the analysis's
+  filter with no check.
+
+Writes <out>/gather_levels.json (entry <label>). Use the venv python (/work/wt/harness/.venv/bin/python).
+"""
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import run  # noqa: E402
+import decompose  # noqa: E402
+
+REACH = 3.0
+MAX_R = 8
+
+
+def primal_axes(xx, xy, yy):
+    """Primal standard deviations (major, minor) of filters with spectrum covariance [[xx, xy], [xy, yy]]."""
+    tr, det = xx + yy, xx * yy - xy * xy
+    disc = np.sqrt(np.maximum(tr * tr / 4 - det, 0))
+    lmax, lmin = tr / 2 + disc, np.maximum(tr / 2 - disc, 1e-30)
+    # primal covariance = (4π² S)^-1: its eigenvalues are 1 / (4π² λ_S).
+    return 1 / (2 * np.pi * np.sqrt(lmin)), 1 / (2 * np.pi * np.sqrt(lmax))
+
+
+def model_errors(S, scales, region, r, vbox, max_r):
+    """Per scale (spectrum × scale) and pixel: the model's relative (bias², variance) of the gather with filter S
+    (H×W×3: xx, xy, yy) over same-region pixel means (weights averaged over 2×2 points of each pixel)."""
+    H, W = region.shape
+    lum_r = run.luminance(r)
+    d = lum_r * lum_r + run.REL_EPS
+    out = []
+    q = 2 * np.pi ** 2 * S  # quad form coefficients
+    big = max(max_r, 1)
+    pad = lambda a, v: np.pad(a, ((big, big), (big, big)) + ((0, 0),) * (a.ndim - 2), constant_values=v)
+    reg_p = pad(region.astype(np.int64), -1)
+    r_p = pad(lum_r, 0.0)
+    v_p = pad(vbox, 0.0)
+    sub = [(-0.25, -0.25), (-0.25, 0.25), (0.25, -0.25), (0.25, 0.25)]
+    for s in scales:
+        num = np.zeros((H, W))
+        den = np.zeros((H, W))
+        var = np.zeros((H, W))
+        major, _ = primal_axes(S[..., 0] * s, S[..., 1] * s, S[..., 2] * s)
+        rad = np.minimum(REACH * major, max_r)
+        for dy in range(-big, big + 1):
+            for dx in range(-big, big + 1):
+                sl = (slice(big + dy, big + dy + H), slice(big + dx, big + dx + W))
+                same = reg_p[sl] == region
+                if not same.any():
+                    continue
+                wt = np.zeros((H, W))
+                for (u, v) in sub:
+                    ex, ey = dx + u, dy + v
+                    e = s * (q[..., 0] * ex * ex + 2 * q[..., 1] * ex * ey + q[..., 2] * ey * ey)
+                    wt += np.where(ex * ex + ey * ey <= rad * rad, np.exp(-e), 0.0)
+                wt = np.where(same, wt / 4, 0.0)
+                if dx == 0 and dy == 0:
+                    wt = np.maximum(wt, 1e-100)  # the own pixel always counts (as in the gather)
+                num += wt * r_p[sl]
+                den += wt
+                var += wt * wt * v_p[sl]
+        g = num / den
+        out.append((((g - lum_r) ** 2) / d, var / (den * den) / d))
+    return out, vbox / d
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenes", default="helicopter,snooker")
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--spp", type=int, default=128)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--mask-spp", type=int, default=16)
+    ap.add_argument("--set", action="append", default=["min_spp=32"], help="NAME=VALUE integrator parameter")
+    ap.add_argument("--binary", default=None)
+    ap.add_argument("--label", default="current")
+    ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
+    args = ap.parse_args()
+    params = dict(s.split("=", 1) for s in args.set)
+    log = lambda s: print(s, flush=True)
+    with tempfile.TemporaryDirectory(prefix="covtrace-levels-") as tmp:
+        binary = args.binary
+        if binary is None:
+            built = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(run.REPO, "target")), "release", "covtrace")
+            binary = os.path.join(tmp, "covtrace")
+            shutil.copy2(built, binary)
+        commit = subprocess.run(["git", "-C", run.REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+        path = os.path.join(args.out, "gather_levels.json")
+        results = json.load(open(path)) if os.path.isfile(path) else {}
+        entry = {"commit": commit, "params": params, "seeds": args.seeds, "spp": args.spp,
+                 "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "scenes": {}}
+        for name in args.scenes.split(","):
+            cfg = [c for c in run.SCENES if c["name"] == name][0]
+            src = os.path.join(run.SCENE_DIR, cfg["file"])
+            w0, h0 = run.default_size(src)
+            width, height = int(round(w0 * 0.5)), int(round(h0 * 0.5))
+            ct = run.Covtrace(binary, args.threads, dict(cfg["defines"], width=str(width), height=str(height)))
+            log("%s %dx%d" % (name, width, height))
+            r, r_var = decompose.reference_with_noise(cfg, src, ct, width, height, tmp, log)
+            lab = decompose.masks(name, src, ct, tmp, r, args.mask_spp, log)
+            names = decompose.REGIONS[name]
+            scene = decompose.variant(src, "adaptive", tmp, params)
+            gathered, boxed, levels, spec, regions = [], [], [], [], []
+            for s in range(1, args.seeds + 1):
+                exr = os.path.join(tmp, "ad.exr")
+                ct.render(scene, exr, seed=s, spp=args.spp)
+                e = run.read_exr(exr)
+                gathered.append(e["rgb"])
+                boxed.append(np.concatenate([e["box.R"], e["box.G"], e["box.B"]], axis=2))
+                levels.append(np.rint(e["level"][..., 0]).astype(int))
+                spec.append(np.stack([e["filter.xx"][..., 0], e["filter.xy"][..., 0], e["filter.yy"][..., 0]], axis=2).astype(np.float64))
+                regions.append(np.rint(e["region"][..., 0]).astype(np.int64) if "region" in e else np.zeros(levels[-1].shape, np.int64))
+            sc = {}
+            res = {}
+            for mname, imgs in (("adaptive", gathered), ("box", boxed)):
+                b, v, _ = decompose.decompose(imgs, r, r_var)
+                res[mname] = decompose.table(b, v, lab, names)
+            L = np.stack(levels)
+            pairs = [(a, b) for a in range(len(levels)) for b in range(a + 1, len(levels))]
+            switch = np.mean([(L[a] != L[b]) for a, b in pairs], axis=0) if pairs else np.zeros(L.shape[1:])
+            # Model: box variance per pixel over the seeds (luminance), the filter of seed 1 (the seeds' filters
+            # differ by the covariance paths' noise), its region labels.
+            bl = np.stack([run.luminance(x) for x in boxed])
+            vbox = bl.var(axis=0, ddof=1)
+            S, region = spec[0], regions[0]
+            lv = np.arange(-4, 5) / 2.0  # log4 of the spectrum scale
+            errs, own = model_errors(S, 4.0 ** lv, region, r, vbox, MAX_R)
+            tot = np.stack([b + v for b, v in errs] + [own])  # K+1 × H × W (last: own mean)
+            sig = np.array([0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0])
+            iso = np.zeros_like(S)
+            iso_errs = []
+            for sg in sig:
+                k = 1 / (4 * np.pi ** 2 * sg * sg)
+                iso[..., 0], iso[..., 1], iso[..., 2] = k, 0.0, k
+                e1, _ = model_errors(iso, [1.0], region, r, vbox, MAX_R)
+                iso_errs.append(e1[0][0] + e1[0][1])
+            iso_tot = np.stack(iso_errs + [own])
+            idx = {l: i for i, l in enumerate(lv)}
+            # Per seed, the model at its accepted level (0, 1, 2 → scale 1, 4, 16; 3 → own mean).
+            chosen = np.mean([np.choose(np.where(Ls == 3, 0, Ls + 1), [own, tot[idx[0.0]], tot[idx[1.0]], tot[idx[2.0]]]) for Ls in L], axis=0)
+            best = tot.min(axis=0)
+            # Oracles over the levels the gather has ({0, 1, 2, own}) and with half steps (0 … 2 by 1/2, own).
+            sub_best = lambda ls: np.stack([tot[idx[l]] for l in ls] + [own]).min(axis=0)
+            best_int = sub_best([0.0, 1.0, 2.0])
+            best_half = sub_best([0.0, 0.5, 1.0, 1.5, 2.0])
+            # Anisotropic Gaussians at 4 orientations (σ along, σ across, pixels), the best per pixel.
+            an_errs = []
+            for (sa, sb) in [(1.0, 0.35), (2.0, 0.5), (2.8, 0.7), (4.0, 1.0), (2.8, 1.4), (4.0, 2.0)]:
+                for ang in np.arange(4) * np.pi / 4:
+                    c, s_ = np.cos(ang), np.sin(ang)
+                    # primal covariance R diag(sa², sb²) Rᵀ; spectrum = (4π² primal)^-1
+                    P = np.array([[c * c * sa * sa + s_ * s_ * sb * sb, c * s_ * (sa * sa - sb * sb)],
+                                  [c * s_ * (sa * sa - sb * sb), s_ * s_ * sa * sa + c * c * sb * sb]])
+                    Sp = np.linalg.inv(4 * np.pi ** 2 * P)
+                    an = np.zeros_like(S)
+                    an[..., 0], an[..., 1], an[..., 2] = Sp[0, 0], Sp[0, 1], Sp[1, 1]
+                    e1, _ = model_errors(an, [1.0], region, r, vbox, MAX_R)
+                    an_errs.append(e1[0][0] + e1[0][1])
+            # Excess of the chosen level over the oracle among {0, 1, 2, own}, split by whether the chosen level
+            # was wider (bias) or narrower (variance) than the oracle's, per seed.
+            opts = np.stack([tot[idx[0.0]], tot[idx[1.0]], tot[idx[2.0]], own])
+            o_l = opts.argmin(axis=0)
+            wider = np.mean([np.where(Ls < o_l, opts[Ls, np.arange(Ls.shape[0])[:, None], np.arange(Ls.shape[1])] - best_int, 0) for Ls in L], axis=0)
+            narrower = np.mean([np.where(Ls > o_l, opts[Ls, np.arange(Ls.shape[0])[:, None], np.arange(Ls.shape[1])] - best_int, 0) for Ls in L], axis=0)
+            # Mixed pixels are regions of their own; what would a gather across regions give them (the best
+            # isotropic or own-shape filter over all neighbours)?
+            one = np.zeros_like(region)
+            open_errs = [sum(model_errors(S, [4.0 ** l], one, r, vbox, MAX_R)[0][0]) for l in lv]
+            open_best = np.stack(open_errs + [own]).min(axis=0)
+            an_best = np.stack(an_errs + iso_errs + [own]).min(axis=0)
+            best_l = np.concatenate([lv, [9.0]])[tot.argmin(axis=0)]
+            iso_best = iso_tot.min(axis=0)
+            iso_best_s = np.concatenate([sig, [0.0]])[iso_tot.argmin(axis=0)]
+            maj0, min0 = primal_axes(S[..., 0], S[..., 1], S[..., 2])
+            n = lab.size
+            for k, rn in enumerate(names):
+                sel = lab == k
+                if not sel.any():
+                    continue
+                lvl = L[:, sel]
+                acc_scale = np.where(lvl == 3, np.nan, 2.0 ** -np.minimum(lvl, 2))
+                sc[rn] = {
+                    "pixels": int(sel.sum()),
+                    "adaptive": [res["adaptive"][rn]["bias2"], res["adaptive"][rn]["variance"]],
+                    "box": [res["box"][rn]["bias2"], res["box"][rn]["variance"]],
+                    "level_shares": [float((lvl == l).mean()) for l in range(4)],
+                    "switch_rate": float(switch[sel].mean()),
+                    "filter0_std_major_minor": [float(np.median(maj0[sel])), float(np.median(min0[sel]))],
+                    "accepted_std_major_minor": [float(np.nanmedian(maj0[sel] * acc_scale)) if np.isfinite(acc_scale).any() else None,
+                                                 float(np.nanmedian(min0[sel] * acc_scale)) if np.isfinite(acc_scale).any() else None],
+                    "model_chosen": float(chosen[sel].sum() / n),
+                    "model_level0": float(tot[idx[0.0]][sel].sum() / n),
+                    "model_own": float(own[sel].sum() / n),
+                    "model_oracle": float(best[sel].sum() / n),
+                    "model_oracle_levels_012": float(best_int[sel].sum() / n),
+                    "model_oracle_half_levels": float(best_half[sel].sum() / n),
+                    "model_aniso_oracle": float(an_best[sel].sum() / n),
+                    "excess_wider": float(wider[sel].sum() / n),
+                    "excess_narrower": float(narrower[sel].sum() / n),
+                    "model_oracle_across_regions": float(open_best[sel].sum() / n),
+                    "oracle_level_shares": {str(l): float((best_l[sel] == l).mean()) for l in list(lv) + [9.0]},
+                    "model_iso_oracle": float(iso_best[sel].sum() / n),
+                    "iso_oracle_sigma_median": float(np.median(iso_best_s[sel])),
+                }
+            tot_row = {"adaptive": res["adaptive"]["total"], "box": res["box"]["total"], "model_chosen": float(chosen.mean()),
+                       "model_level0": float(tot[idx[0.0]].mean()), "model_own": float(own.mean()), "model_oracle": float(best.mean()),
+                       "model_oracle_levels_012": float(best_int.mean()), "model_oracle_half_levels": float(best_half.mean()),
+                       "model_aniso_oracle": float(an_best.mean()),
+                       "model_iso_oracle": float(iso_best.mean()), "switch_rate": float(switch.mean())}
+            entry["scenes"][name] = {"total": tot_row, "regions": sc}
+            log("  total: adaptive %.3g (b² %.2g v %.2g), box %.3g | model: chosen %.3g, level0 %.3g, own %.3g, oracle %.3g, iso oracle %.3g; switch %.2f" % (
+                tot_row["adaptive"]["rel_mse"], tot_row["adaptive"]["bias2"], tot_row["adaptive"]["variance"], tot_row["box"]["rel_mse"],
+                tot_row["model_chosen"], tot_row["model_level0"], tot_row["model_own"], tot_row["model_oracle"], tot_row["model_iso_oracle"],
+                tot_row["switch_rate"]))
+            log("  oracles: levels 0/1/2/own %.3g, half levels %.3g, aniso 4 orientations %.3g" % (
+                tot_row["model_oracle_levels_012"], tot_row["model_oracle_half_levels"], tot_row["model_aniso_oracle"]))
+            for rn, t in sc.items():
+                log("  %-10s oracle 012 %.2g half %.2g aniso %.2g across regions %.2g | excess over oracle 012: chosen wider %.2g, narrower %.2g" % (
+                    rn, t["model_oracle_levels_012"], t["model_oracle_half_levels"], t["model_aniso_oracle"], t["model_oracle_across_regions"],
+                    t["excess_wider"], t["excess_narrower"]))
+            for rn, t in sc.items():
+                ol = t["oracle_level_shares"]
+                log("  %-10s px %5d ad %.2g/%.2g box %.2g | levels %s switch %.2f | σ0 %.2f/%.2f acc %s | model chosen %.2g lvl0 %.2g own %.2g oracle %.2g iso %.2g (σ %.2f) | oracle l: %s" % (
+                    rn, t["pixels"], t["adaptive"][0], t["adaptive"][1], t["box"][1], "/".join("%.2f" % x for x in t["level_shares"]),
+                    t["switch_rate"], t["filter0_std_major_minor"][0], t["filter0_std_major_minor"][1],
+                    "/".join("%.2f" % x for x in t["accepted_std_major_minor"] if x is not None), t["model_chosen"], t["model_level0"],
+                    t["model_own"], t["model_oracle"], t["model_iso_oracle"], t["iso_oracle_sigma_median"],
+                    " ".join("%s:%.2f" % (k, v) for k, v in ol.items() if v > 0.02)))
+        results[args.label] = entry
+        with open(path, "w") as f:
+            json.dump(results, f, indent=1)
+        log("wrote " + path)
+
+
+if __name__ == "__main__":
+    main()
