@@ -10,6 +10,21 @@
 //! both miss, or hit the same shape (and instance) at points whose chord lies within 30° of both
 //! geometric tangent planes (a smooth surface sampled a pixel apart; a jump in depth along the same
 //! shape, i.e. self-occlusion, makes the chord steep).
+//!
+//! The window is hard only where the boundary is the same for every ray of the pixel. Where the pixel
+//! centre sees different surfaces over the shutter (a spinning rotor), the pixel integrates over the
+//! moving boundary and the image there is the edge blurred by the motion (band-limited, as the 5D
+//! covariance pre-integrated over the shutter describes, eq. 5.3): such "moving" pixels form regions of
+//! their own (connected moving pixels) and are not isolated; the filter and its consistency check
+//! (`gather`) apply. With a label per central ray, half of the helicopter's rotor pixels were regions of
+//! one pixel (their own mean: no filtering). Pixels defocused by the lens are not merged so: on snooker
+//! the defocused silhouettes then kept filters as wide as the cloth's, which the check let through
+//! (bias² of its edge pixels 6e-5 → 1.0e-3 at equal samples).
+//!
+//! A pixel next to another region is isolated (see [`isolate_boundaries`]) only when its own footprint
+//! may hold the boundary: rays near its border (or over the lens) not continuous with its central ray.
+//! Where the boundary lies in the neighbour, the pixel's samples are of one surface and it gathers its
+//! region's as any other pixel.
 use crate::integrators::RayStats;
 use crate::math::vec2;
 use crate::scene::Scene;
@@ -55,21 +70,56 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
 pub fn primary_regions(scene: &Scene) -> Vec<u32> {
     let film = &scene.film;
     let [w, h] = film.crop_size;
-    let time = scene.sensor.sample_time(0.5);
-    let hits: Vec<Option<Primary>> = (0..h)
+    let hits: Vec<(Option<Primary>, Footprint)> = (0..h)
         .into_par_iter()
         .flat_map_iter(|y| {
             (0..w).map(move |x| {
-                let pos = vec2((film.crop_offset[0] + x) as f32 + 0.5, (film.crop_offset[1] + y) as f32 + 0.5);
-                let sr = scene.sensor.sample_ray(pos, vec2(0.5, 0.5), time);
-                scene
-                    .intersect(&sr.ray, sr.t_min, &mut RayStats::default())
-                    .map(|si| Primary { shape: si.shape, instance: si.instance, p: si.p, ng: si.ng })
+                let at = |dx: f32, dy: f32, lens: [f32; 2], t: f32| {
+                    let pos = vec2((film.crop_offset[0] + x) as f32 + dx, (film.crop_offset[1] + y) as f32 + dy);
+                    let sr = scene.sensor.sample_ray(pos, vec2(lens[0], lens[1]), scene.sensor.sample_time(t));
+                    scene
+                        .intersect(&sr.ray, sr.t_min, &mut RayStats::default())
+                        .map(|si| Primary { shape: si.shape, instance: si.instance, p: si.p, ng: si.ng })
+                };
+                let centre = at(0.5, 0.5, [0.5, 0.5], 0.5);
+                let id = |p: &Option<Primary>| p.map(|p| (p.shape, p.instance));
+                let fp = Footprint {
+                    moving: SHUTTER.iter().any(|&t| id(&at(0.5, 0.5, [0.5, 0.5], t)) != id(&centre)),
+                    defocused: LENS.iter().any(|&l| id(&at(0.5, 0.5, l, 0.5)) != id(&centre)),
+                    mixed: AREA.iter().any(|&(dx, dy)| !continuous(&at(dx, dy, [0.5, 0.5], 0.5), &centre)),
+                };
+                (centre, fp)
             })
         })
         .collect();
-    isolate_boundaries(w, &label(w, h, |i, j| continuous(&hits[i], &hits[j])))
+    let moving: Vec<bool> = hits.iter().map(|h| h.1.moving).collect();
+    let labels = label(w, h, |i, j| match (moving[i], moving[j]) {
+        (true, true) => true,
+        (false, false) => continuous(&hits[i].0, &hits[j].0),
+        _ => false,
+    });
+    // Isolated: a pixel next to another region (the boundary lies between the two centres) unless its own
+    // footprint (its area, its lens) shows one surface only, i.e. the boundary lies in the neighbour.
+    let keep: Vec<bool> = hits.iter().map(|(_, f)| f.moving || !(f.mixed || f.defocused)).collect();
+    isolate_sharp_boundaries(w, &labels, &keep)
 }
+
+/// What the rays of a pixel besides its central one show: its visible surface changes over the shutter
+/// (`moving`), over the lens (`defocused`), or across its area (`mixed`: a ray near its border not
+/// continuous with the central one).
+#[derive(Clone, Copy)]
+struct Footprint {
+    moving: bool,
+    defocused: bool,
+    mixed: bool,
+}
+
+/// Shutter samples (lens centre, pixel centre) besides the central mid-shutter one.
+const SHUTTER: [f32; 4] = [0.0, 0.25, 0.75, 1.0];
+/// Lens samples near the rim (mid-shutter, pixel centre).
+const LENS: [[f32; 2]; 4] = [[0.95, 0.5], [0.05, 0.5], [0.5, 0.95], [0.5, 0.05]];
+/// Pixel positions (lens centre, mid-shutter) near the border and corners of the pixel.
+const AREA: [(f32, f32); 8] = [(0.02, 0.02), (0.5, 0.02), (0.98, 0.02), (0.02, 0.5), (0.98, 0.5), (0.02, 0.98), (0.5, 0.98), (0.98, 0.98)];
 
 /// Pixels with an 8-neighbour in another region may be crossed by the boundary (an occlusion edge inside
 /// the pixel: unbounded frequency), so each becomes a region of its own (label `w·h + index`): its value
@@ -77,6 +127,11 @@ pub fn primary_regions(scene: &Scene) -> Vec<u32> {
 /// neighbours count: a silhouette's corner can enter a pixel whose four edge neighbours all lie on its
 /// side, and that pixel's mixed samples would otherwise feed its neighbours' gathers (and variance).
 pub fn isolate_boundaries(w: u32, labels: &[u32]) -> Vec<u32> {
+    isolate_sharp_boundaries(w, labels, &vec![false; labels.len()])
+}
+
+/// [`isolate_boundaries`] except for the pixels marked `keep` (they keep their label).
+pub fn isolate_sharp_boundaries(w: u32, labels: &[u32], keep: &[bool]) -> Vec<u32> {
     let n = labels.len();
     let w = w as usize;
     let h = if w == 0 { 0 } else { n / w };
@@ -85,7 +140,7 @@ pub fn isolate_boundaries(w: u32, labels: &[u32]) -> Vec<u32> {
             let (x, y, l) = (i % w, i / w, labels[i]);
             let (xs, ys) = (x.saturating_sub(1)..(x + 2).min(w), y.saturating_sub(1)..(y + 2).min(h));
             let differs = ys.into_iter().any(|yy| xs.clone().any(|xx| labels[yy * w + xx] != l));
-            if differs {
+            if differs && !keep[i] {
                 (n + i) as u32
             } else {
                 l
@@ -156,6 +211,74 @@ mod tests {
         }
         for i in [0, 1, 2, 3, 4, 5, 8, 9] {
             assert_eq!(l[i], 0, "pixel {i} does not");
+        }
+    }
+
+    /// A plane at z = 5 and, in front of it, a bar 0.3 wide sweeping along x over `sweep` during the shutter.
+    fn sweeping_bar(sweep: f32) -> crate::scene::Scene {
+        let xml = format!(
+            r#"<scene version="3.0.0">
+            <sensor type="perspective"><float name="fov" value="40"/>
+                <float name="shutter_open" value="0"/><float name="shutter_close" value="1"/>
+                <film type="hdrfilm"><integer name="width" value="32"/><integer name="height" value="16"/></film></sensor>
+            <shape type="rectangle"><transform name="to_world"><scale value="10"/><translate z="5"/></transform></shape>
+            <shape type="rectangle"><animation name="to_world">
+                <transform time="0"><scale x="0.15" y="2"/><translate x="{a}" z="3"/></transform>
+                <transform time="1"><scale x="0.15" y="2"/><translate x="{b}" z="3"/></transform>
+            </animation></shape>
+        </scene>"#,
+            a = -sweep / 2.0,
+            b = sweep / 2.0
+        );
+        crate::scene::builder::load_str(&xml, std::path::Path::new("."), &[]).unwrap()
+    }
+
+    #[test]
+    fn pixels_a_moving_occluder_sweeps_over_are_one_region_not_isolated() {
+        // The bar (0.3 wide, 32 px ≈ 2.18 units at z = 3) sweeps 1.2 units: about 22 columns see it for
+        // part of the shutter. Labelled by the mid-shutter central ray alone, the bar's 4 columns and the
+        // columns beside them were isolated and the other swept pixels split between bar and plane;
+        // their samples mix bar and plane over the shutter in every one of them.
+        let s = sweeping_bar(1.2);
+        let l = primary_regions(&s);
+        let n = 32 * 16;
+        let row = 8usize;
+        // Columns 10..22 (x within ±0.41 of the image centre: the sweep's half of 0.6 less a margin) see the bar
+        // for part of the shutter; none for all of it (the bar is 4.4 px wide, it moves 17.6 px).
+        let swept: Vec<usize> = (10..22).map(|x| row * 32 + x).collect();
+        for &i in &swept {
+            assert!((l[i] as usize) < n, "swept pixel {i} isolated: {:?}", &l[row * 32..row * 32 + 32]);
+            assert_eq!(l[i], l[swept[0]], "swept pixels in one region: {:?}", &l[row * 32..row * 32 + 32]);
+        }
+        // The plane far from the sweep is another region, and the same bar at rest keeps its sharp edges.
+        assert_ne!(l[row * 32], l[swept[0]]);
+        let still = primary_regions(&sweeping_bar(0.0));
+        let still_row = &still[row * 32..row * 32 + 32];
+        assert_ne!(still_row[16], still_row[0], "a still bar is its own region: {still_row:?}");
+        // Its edges (px 13.8 and 18.2) cross columns 13 and 18 only.
+        assert!(still_row[13] as usize >= n && still_row[18] as usize >= n, "a still bar's edge pixels are isolated: {still_row:?}");
+    }
+
+    #[test]
+    fn only_pixels_whose_own_footprint_a_still_edge_crosses_are_isolated() {
+        // A still bar whose edges fall 0.3 px into columns 12 and 19 (px 12.3 and 19.7; 0.06824 units per
+        // pixel at z = 3). Columns 12 and 19 hold both surfaces and are isolated; columns 11 and 20 (all
+        // plane) and 13 and 18 (all bar) have a neighbour whose central ray sees the other surface, which
+        // isolated them too (their own samples then got no filtering), though their footprints are pure.
+        let xml = r#"<scene version="3.0.0">
+            <sensor type="perspective"><float name="fov" value="40"/>
+                <film type="hdrfilm"><integer name="width" value="32"/><integer name="height" value="16"/></film></sensor>
+            <shape type="rectangle"><transform name="to_world"><scale value="10"/><translate z="5"/></transform></shape>
+            <shape type="rectangle"><transform name="to_world"><scale x="0.25249" y="2"/><translate z="3"/></transform></shape>
+        </scene>"#;
+        let s = crate::scene::builder::load_str(xml, std::path::Path::new("."), &[]).unwrap();
+        let l = primary_regions(&s);
+        let n = 32 * 16;
+        for y in 0..16usize {
+            let row = &l[y * 32..y * 32 + 32];
+            assert!(row[12] as usize >= n && row[19] as usize >= n, "row {y}: the crossed columns are isolated: {row:?}");
+            assert!(row[11] == row[0] && row[20] == row[31] && (row[20] as usize) < n, "row {y}: the plane's pure columns keep its labels: {row:?}");
+            assert!((13..19).all(|x| row[x] == row[15] && (row[x] as usize) < n) && row[15] != l[0], "row {y}: the bar's: {row:?}");
         }
     }
 
