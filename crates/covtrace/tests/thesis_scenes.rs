@@ -356,3 +356,126 @@ fn fig5_14_curved_mirror_caustic_and_penumbra_give_high_frequency() {
         assert!(mean_m - 3.0 * sigma > open_image, "{name}: image local spectrum {mean_m} ± {sigma} vs open floor {open_image}");
     }
 }
+
+/// A sphere with the helicopter body's BSDF (`roughplastic`, base (0.7, 0.08, 0.05) times `diffuse`, Beckmann
+/// α 0.12) under the helicopter's 0.8 × 0.8 light, seen through a 64×64 pinhole (radius 1 at 5, fov 30: the
+/// sphere's outline is a disc of 24.5 pixels around the image centre). Direct light only (`max_depth` 2).
+fn plastic_sphere_scene(diffuse: f64) -> String {
+    format!(
+        r#"<scene version="3.0.0">
+    <integrator type="path"><integer name="max_depth" value="2"/></integrator>
+    <sensor type="perspective">
+        <float name="fov" value="30"/>
+        <transform name="to_world"><lookat origin="0, 0, 5" target="0, 0, 0" up="0, 1, 0"/></transform>
+        <sampler type="independent"><integer name="sample_count" value="256"/></sampler>
+        <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/><rfilter type="box"/></film>
+    </sensor>
+    <shape type="sphere">
+        <float name="radius" value="1"/>
+        <bsdf type="roughplastic">
+            <rgb name="diffuse_reflectance" value="{r}, {g}, {b}"/>
+            <float name="alpha" value="0.12"/>
+        </bsdf>
+    </shape>
+    <shape type="rectangle">
+        <transform name="to_world"><scale value="0.4"/><rotate x="1" angle="90"/><translate x="0.6" y="3" z="1.2"/></transform>
+        <emitter type="area"><rgb name="radiance" value="50"/></emitter>
+    </shape>
+</scene>"#,
+        r = 0.7 * diffuse,
+        g = 0.08 * diffuse,
+        b = 0.05 * diffuse
+    )
+}
+
+/// Thesis 5.1.4: "non-local BRDF spectra" over-estimate the frequency. On `roughplastic` (the helicopter's red
+/// body) a connection to the light goes through the diffuse base and the glossy coating; the tracer used the
+/// sharpest lobe (the coating's) for all of it, so the body's diffuse part got the highlight's frequency. Now
+/// each lobe carries its share of the connection (`Bsdf::connection_lobes`).
+///
+/// Measured on [`plastic_sphere_scene`]: the image (`path`, two seeds of 256 spp) and its local spectrum
+/// ([`local_image_spectrum`], trace, cycles²/pixel²) against the traced trace of cov2 (512 paths, no
+/// occlusion: the lobes alone). Regions: `highlight`, the pixels where the coating alone (`diffuse` 0, same
+/// seed) gives more than half of the image; `diffuse`, lit (luminance above half the sphere's median lit
+/// value) with no coating light above 2 % of the image within ±6 pixels; both at least 8 pixels inside the
+/// outline (the window, σ = 2 pixels, sees the sphere only); 8 pixels of each, spread over the region. Noise
+/// σ of a mean: the pixels' σ added in quadrature over the count; the 3σ bounds are 99.87 % one-sided for
+/// Gaussian noise. Asserted: on the highlight the traced mean is within a third of the image's (both
+/// resolved: the image's mean more than 3σ above 0); on the diffuse part the traced mean is below 4× the
+/// image's mean plus 3σ (the image's diffuse local spectrum is near its resolution) and below a third of
+/// the highlight's traced mean.
+///
+/// Measured (seed 1): highlight traced 9.96e-3, image 9.70e-3 ± 2.2e-4 (1.03; 1.38e-2, 1.42, with the
+/// sharpest lobe); diffuse traced 2.18e-3 (1.06e-3 to 3.03e-3), image 8.5e-4 ± 2.2e-4 (2.6×; with the sharpest lobe
+/// 8.2e-3 to 1.15e-2, 12×, the highlight's level, and the test fails).
+#[test]
+fn roughplastic_diffuse_part_keeps_the_diffuse_lobes_frequency() {
+    use covtrace::frequency::grid::NoOcclusion;
+    use covtrace::frequency::tracing::{image_covariance_of, Tracer, TracerOptions};
+    let w = 64usize;
+    let render = |diffuse: f64, seed: u64| -> Vec<f64> {
+        let scene = covtrace::scene::load_str(&plastic_sphere_scene(diffuse), Path::new("plastic.xml"), &[]).unwrap();
+        let opts = RenderOptions { spp: None, time_budget: None, threads: 0, seed };
+        let img = scene.integrator.render(&scene, &opts, &NoProgress).unwrap().image;
+        (0..w * w).map(|i| pixel_lum(&img, [(i % w) as u32, (i / w) as u32])).collect()
+    };
+    let (a, b, coat) = (render(1.0, 1), render(1.0, 2), render(0.0, 1));
+    let scene = covtrace::scene::load_str(&plastic_sphere_scene(1.0), Path::new("plastic.xml"), &[]).unwrap();
+    let tracer = Tracer::new(&scene, &NoOcclusion, &TracerOptions::default());
+    let traced = |p: [usize; 2]| {
+        let px = [p[0] as u32, p[1] as u32];
+        let m = tracer.trace_pixel(px, 512, 1).cov5.unwrap_or_else(|| panic!("no light at {p:?}"));
+        let c = image_covariance_of(&scene, px, &m);
+        c[0][0] + c[1][1]
+    };
+    let inside = |x: usize, y: usize| {
+        let (dx, dy) = (x as f64 + 0.5 - 32.0, y as f64 + 0.5 - 32.0);
+        (dx * dx + dy * dy).sqrt() < 24.5 - 8.0
+    };
+    let img = |x: usize, y: usize| 0.5 * (a[y * w + x] + b[y * w + x]);
+    let mut lit: Vec<f64> = (0..w * w).filter(|i| inside(i % w, i / w)).map(|i| img(i % w, i / w)).collect();
+    lit.sort_by(|p, q| p.total_cmp(q));
+    let median_lit = lit[lit.len() * 3 / 4];
+    let (mut highlight, mut diffuse) = (vec![], vec![]);
+    for y in 8..w - 8 {
+        for x in 8..w - 8 {
+            if !inside(x, y) {
+                continue;
+            }
+            let share = |x: usize, y: usize| coat[y * w + x] / img(x, y).max(1e-12);
+            let near = (y - 6..=y + 6).flat_map(|j| (x - 6..=x + 6).map(move |i| (i, j))).map(|(i, j)| share(i, j)).fold(0.0, f64::max);
+            if share(x, y) > 0.5 {
+                highlight.push([x, y]);
+            } else if near < 0.02 && img(x, y) > 0.5 * median_lit {
+                diffuse.push([x, y]);
+            }
+        }
+    }
+    println!("highlight {} pixels, diffuse {} pixels", highlight.len(), diffuse.len());
+    assert!(highlight.len() >= 4 && diffuse.len() >= 4);
+    let pick = |v: &[[usize; 2]]| -> Vec<[usize; 2]> { (0..8.min(v.len())).map(|k| v[k * v.len() / 8.min(v.len())]).collect() };
+    let (hp, dp) = (pick(&highlight), pick(&diffuse));
+    let ht: Vec<f64> = hp.iter().map(|&p| traced(p)).collect();
+    let hm: Vec<(f64, f64)> = hp.iter().map(|&p| local_image_spectrum(&a, &b, w, p)).collect();
+    let dt: Vec<f64> = dp.iter().map(|&p| traced(p)).collect();
+    let dm: Vec<(f64, f64)> = dp.iter().map(|&p| local_image_spectrum(&a, &b, w, p)).collect();
+    for (name, p, t, m) in [("highlight", &hp, &ht, &hm), ("diffuse", &dp, &dt, &dm)] {
+        for k in 0..p.len() {
+            println!("{name} {:?}: traced {:.2e}, image {:.2e} ± {:.1e}", p[k], t[k], m[k].0, m[k].1);
+        }
+    }
+    let mean = |v: &mut dyn Iterator<Item = f64>| {
+        let x: Vec<f64> = v.collect();
+        x.iter().sum::<f64>() / x.len() as f64
+    };
+    let (ht_mean, hm_mean) = (mean(&mut ht.iter().cloned()), mean(&mut hm.iter().map(|v| v.0)));
+    let hm_sigma = hm.iter().map(|v| v.1 * v.1).sum::<f64>().sqrt() / hm.len() as f64;
+    println!("highlight: traced mean {ht_mean:.3e}, image mean {hm_mean:.3e} ± {hm_sigma:.1e}");
+    assert!(hm_mean > 3.0 * hm_sigma, "the highlight's local spectrum should be resolved: {hm_mean} ± {hm_sigma}");
+    assert!(ht_mean > 0.75 * hm_mean && ht_mean < 4.0 / 3.0 * hm_mean, "highlight: traced {ht_mean} vs image {hm_mean}");
+    let (dt_mean, dm_mean) = (mean(&mut dt.iter().cloned()), mean(&mut dm.iter().map(|v| v.0)));
+    let dm_sigma = dm.iter().map(|v| v.1 * v.1).sum::<f64>().sqrt() / dm.len() as f64;
+    println!("diffuse: traced mean {dt_mean:.3e}, image mean {dm_mean:.3e} ± {dm_sigma:.1e}");
+    assert!(dt_mean < 4.0 * (dm_mean + 3.0 * dm_sigma), "diffuse: traced {dt_mean} vs image {dm_mean} ± {dm_sigma}");
+    assert!(dt_mean < ht_mean / 3.0, "diffuse: traced {dt_mean} vs highlight {ht_mean}");
+}

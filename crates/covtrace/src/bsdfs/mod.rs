@@ -243,6 +243,42 @@ pub trait Bsdf: Send + Sync + std::fmt::Debug {
     fn texture_spectrum(&self, _si: &SurfaceInteraction, _sampled: BsdfFlags) -> Option<Mat2> {
         None
     }
+    /// The smooth lobes through which a connection `wi → wo` (to an emitter) goes, each with its share of
+    /// the luminance of `eval(si, wi, wo)` (shares sum to 1). The frequency analysis carries each lobe's
+    /// spectrum with its share (property 5: the spectrum of a sum is the amplitude-weighted mixture), not the
+    /// sharpest lobe's for all of the light (thesis 5.1.4: a non-local BRDF spectrum over-estimates).
+    /// Default: one entry, every smooth lobe (`lobe_spectrum` then gives the sharpest).
+    fn connection_lobes(&self, _si: &SurfaceInteraction, _wi: Vec3, _wo: Vec3, _mode: TransportMode) -> ConnectionLobes {
+        ConnectionLobes::all(BsdfFlags(self.flags().0 & BsdfFlags::SMOOTH.0))
+    }
+}
+
+/// Up to two smooth lobes of a connection with their shares of its luminance ([`Bsdf::connection_lobes`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ConnectionLobes {
+    pub lobes: [(BsdfFlags, f32); 2],
+    pub n: usize,
+}
+
+impl ConnectionLobes {
+    /// One entry: all of the connection through `lobes`.
+    pub fn all(lobes: BsdfFlags) -> ConnectionLobes {
+        ConnectionLobes { lobes: [(lobes, 1.0), (lobes, 0.0)], n: 1 }
+    }
+
+    /// Two lobes with their contributions `a`, `b` (colours: shares of their luminance; a black pair gives `a` all).
+    pub fn split(lobe_a: BsdfFlags, a: Color, lobe_b: BsdfFlags, b: Color) -> ConnectionLobes {
+        let (la, lb) = (a.luminance().max(0.0), b.luminance().max(0.0));
+        let sum = la + lb;
+        if !(sum > 0.0) || !sum.is_finite() {
+            return ConnectionLobes::all(lobe_a.union(lobe_b));
+        }
+        ConnectionLobes { lobes: [(lobe_a, la / sum), (lobe_b, lb / sum)], n: 2 }
+    }
+
+    pub fn iter(&self) -> impl Iterator<Item = (BsdfFlags, f32)> + '_ {
+        self.lobes[..self.n].iter().copied()
+    }
 }
 
 /// Spatial mixture weight `a/(1+a)` of a textured lobe parameter (the model of

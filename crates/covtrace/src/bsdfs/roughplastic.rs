@@ -12,7 +12,7 @@ use super::dielectric::opt_eval;
 use super::fresnel::{fresnel_dielectric, reflect_about};
 use super::microfacet::{eval_reflectance, eval_transmittance, load_distribution, Microfacet, MicrofacetType};
 use super::plastic::{coating_eta, specular_sampling_weight};
-use super::{Bsdf, BsdfFlags, BsdfSample, LobeSpectrum, TransportMode};
+use super::{Bsdf, BsdfFlags, BsdfSample, ConnectionLobes, LobeSpectrum, TransportMode};
 use crate::error::{Error, Result};
 use crate::geometry::SurfaceInteraction;
 use crate::math::warp::{square_to_cosine_hemisphere, square_to_cosine_hemisphere_pdf};
@@ -160,14 +160,10 @@ impl RoughPlastic {
     }
 }
 
-impl Bsdf for RoughPlastic {
-    fn flags(&self) -> BsdfFlags {
-        BsdfFlags::GLOSSY_REFLECTION.union(BsdfFlags::DIFFUSE_REFLECTION)
-    }
-    fn eval(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, _: TransportMode) -> Color {
-        if wi.z <= 0.0 || wo.z <= 0.0 {
-            return Color::BLACK;
-        }
+impl RoughPlastic {
+    /// The coating's and the base's terms of `eval` (both times cos θo), for `wi.z, wo.z > 0`.
+    #[inline]
+    fn eval_lobes(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3) -> (Color, Color) {
         let h = (wo + wi).normalize();
         let d = self.distr.eval(h);
         let f = fresnel_dielectric(wi.dot(h), self.eta).0;
@@ -182,7 +178,20 @@ impl Bsdf for RoughPlastic {
         } else {
             rho / (1.0 - fdr)
         };
-        spec + diff * (std::f32::consts::FRAC_1_PI * self.inv_eta2 * wo.z * t_i * t_o)
+        (spec, diff * (std::f32::consts::FRAC_1_PI * self.inv_eta2 * wo.z * t_i * t_o))
+    }
+}
+
+impl Bsdf for RoughPlastic {
+    fn flags(&self) -> BsdfFlags {
+        BsdfFlags::GLOSSY_REFLECTION.union(BsdfFlags::DIFFUSE_REFLECTION)
+    }
+    fn eval(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, _: TransportMode) -> Color {
+        if wi.z <= 0.0 || wo.z <= 0.0 {
+            return Color::BLACK;
+        }
+        let (spec, diff) = self.eval_lobes(si, wi, wo);
+        spec + diff
     }
     fn pdf(&self, _: &SurfaceInteraction, wi: Vec3, wo: Vec3, _: TransportMode) -> f32 {
         if wi.z <= 0.0 || wo.z <= 0.0 {
@@ -220,6 +229,15 @@ impl Bsdf for RoughPlastic {
         } else {
             LobeSpectrum::Diffuse
         }
+    }
+    /// A connection splits into the coating's and the base's terms of `eval` (where the red base dominates,
+    /// the light keeps the diffuse lobe's spectrum, not the coating's).
+    fn connection_lobes(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, _: TransportMode) -> ConnectionLobes {
+        if wi.z <= 0.0 || wo.z <= 0.0 {
+            return ConnectionLobes::all(self.flags());
+        }
+        let (spec, diff) = self.eval_lobes(si, wi, wo);
+        ConnectionLobes::split(BsdfFlags::GLOSSY_REFLECTION, spec, BsdfFlags::DIFFUSE_REFLECTION, diff)
     }
     /// Diffuse base: `diffuse_reflectance`; coating: `specular_reflectance`.
     fn texture_spectrum(&self, si: &SurfaceInteraction, sampled: BsdfFlags) -> Option<crate::frequency::linalg::Mat2> {

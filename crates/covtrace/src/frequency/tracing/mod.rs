@@ -22,7 +22,8 @@
 //! * emission models as documented in [`emission`] (area lights: extent window plus the radiance
 //!   texture's spatial spectrum); textured lobes add `Bsdf::texture_spectrum` at the vertex;
 //! * lobes: `Bsdf::lobe_spectrum(si, sampled)` of the lobe the camera path sampled at the vertex (for
-//!   an NEE connection, of its smooth lobes: the sharpest), mapped by
+//!   an NEE connection, each of `Bsdf::connection_lobes` with its share of the connection's luminance;
+//!   the default is one entry of all smooth lobes, whose spectrum is the sharpest), mapped by
 //!   `LobeSpectrum::outgoing_spectrum`;
 //! * the index ratio of a transmission is the lobe's own (`MicrofacetTransmission::eta`) or the camera
 //!   path's `BsdfSample::eta` at that vertex (1 for any other NEE connection through a transmitting lobe);
@@ -412,10 +413,6 @@ impl<'a> Tracer<'a> {
             };
             path.verts[kv] = Some(vertex);
             let flags = bsdf.flags();
-            // Connections to emitters go through every smooth lobe (delta lobes cannot connect).
-            let smooth = BsdfFlags(flags.0 & BsdfFlags::SMOOTH.0);
-            let lobe = bsdf.lobe_spectrum(&si, smooth);
-            let lobe_texture = bsdf.texture_spectrum(&si, smooth);
 
             if flags.has(BsdfFlags::SMOOTH) {
                 let u = sampler.next_2d();
@@ -444,7 +441,12 @@ impl<'a> Tracer<'a> {
                                     Emission::Environment { arrive: normalize([-ds.d.x as f64, -ds.d.y as f64, -ds.d.z as f64]) }
                                 }
                             };
-                            offer(Candidate { emission, k: kv, first: Scattering::Smooth(lobe, lobe_texture) }, w, path, acc);
+                            // Connections go through every smooth lobe (delta lobes cannot connect): each lobe's
+                            // spectrum carries its share of the light (`Bsdf::connection_lobes`).
+                            for (lobes, share) in bsdf.connection_lobes(&si, wi, wo, TransportMode::Radiance).iter() {
+                                let first = Scattering::Smooth(bsdf.lobe_spectrum(&si, lobes), bsdf.texture_spectrum(&si, lobes));
+                                offer(Candidate { emission, k: kv, first }, w * share as f64, path, acc);
+                            }
                             total += w;
                         }
                     }
