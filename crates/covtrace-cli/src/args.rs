@@ -13,6 +13,7 @@ pub const USAGE: &str = "usage:
                  [--threads N]
   covtrace covariance SCENE.xml -o COV.exr [--paths N] [--grid normal|cone|none] [--grid-res R]
                       [--png-prefix P] [--png-spp N] [--seed N] [--threads N] [-D name=value]...
+                      [--diffuse-vertices N (paths stop after N diffuse vertices; 0: full paths)]
                       [--json STATS.json] [--quiet]
   covtrace help";
 
@@ -52,11 +53,14 @@ pub struct CovarianceArgs {
     pub png_prefix: Option<String>,
     /// Samples per pixel of the image the filter ellipses are drawn over.
     pub png_spp: u32,
+    /// `TracerOptions::diffuse_vertices` (None: the tracer's default).
+    pub diffuse_vertices: Option<u32>,
 }
 
 fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<CovarianceArgs, String> {
     let (mut output, mut paths, mut grid, mut grid_res, mut png_prefix, mut png_spp) =
         (None, 10, GridChoice::Normal, 64, None, 16);
+    let mut diffuse_vertices = None;
     let common = parse_options(it, "covariance", |arg, it| {
         match arg {
             "-o" | "--output" => output = Some(PathBuf::from(value(it, arg)?)),
@@ -65,6 +69,7 @@ fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<Covarian
             "--grid-res" => grid_res = grid_resolution(value(it, arg)?, arg)?,
             "--png-prefix" => png_prefix = Some(value(it, arg)?.to_string()),
             "--png-spp" => png_spp = at_least_one(value(it, arg)?, arg)?,
+            "--diffuse-vertices" => diffuse_vertices = Some(number(value(it, arg)?, arg, "a non-negative integer")?),
             _ => return Ok(false),
         }
         Ok(true)
@@ -73,7 +78,7 @@ fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<Covarian
     if !output.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")) {
         return Err(format!("covariance writes OpenEXR: -o must end in .exr, got '{}'", output.display()));
     }
-    Ok(CovarianceArgs { common, output, paths, grid, grid_res, png_prefix, png_spp })
+    Ok(CovarianceArgs { common, output, paths, grid, grid_res, png_prefix, png_spp, diffuse_vertices })
 }
 
 #[derive(Debug, PartialEq)]
@@ -316,7 +321,10 @@ mod tests {
         assert_eq!((a.png_prefix.as_deref(), a.common.json), (Some("p/x"), Some(PathBuf::from("j"))));
         assert_eq!(a.common.defines, vec![("a".into(), "1".into())]);
         let Command::Covariance(d) = parse(&v("covariance s.xml -o c.EXR")).unwrap() else { panic!() };
-        assert_eq!((d.paths, d.grid, d.grid_res, d.png_prefix), (10, GridChoice::Normal, 64, None));
+        assert_eq!((d.paths, d.grid, d.grid_res, d.png_prefix, d.diffuse_vertices), (10, GridChoice::Normal, 64, None, None));
+        let Command::Covariance(f) = parse(&v("covariance s.xml -o c.exr --diffuse-vertices 0")).unwrap() else { panic!() };
+        assert_eq!(f.diffuse_vertices, Some(0));
+        assert!(parse(&v("covariance s.xml -o c.exr --diffuse-vertices -1")).unwrap_err().contains("non-negative integer"));
         let Command::Covariance(g) = parse(&v("covariance s.xml -o c.exr --grid cone")).unwrap() else { panic!() };
         assert_eq!(g.grid, GridChoice::Cone);
         let Command::Covariance(n) = parse(&v("covariance s.xml -o c.exr --grid none")).unwrap() else { panic!() };

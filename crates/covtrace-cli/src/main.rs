@@ -197,7 +197,10 @@ fn covariance(a: &args::CovarianceArgs) -> Result<(), String> {
     let t0 = std::time::Instant::now();
     let (occlusion, grid_seconds) =
         covtrace::render::with_threads(a.common.threads, || occlusion_field(a, &scene)).map_err(|e| e.to_string())??;
-    let opts = buffer::SceneBufferOptions { paths: a.paths, seed: a.common.seed, threads: a.common.threads, ..Default::default() };
+    let mut opts = buffer::SceneBufferOptions { paths: a.paths, seed: a.common.seed, threads: a.common.threads, ..Default::default() };
+    if let Some(n) = a.diffuse_vertices {
+        opts.tracer.diffuse_vertices = n;
+    }
     let bar = progress::Bar::new(!a.common.quiet, None);
     let buf = buffer::trace_scene(&scene, &*occlusion, &opts, &bar).map_err(|e| e.to_string())?;
     let seconds = t0.elapsed().as_secs_f64();

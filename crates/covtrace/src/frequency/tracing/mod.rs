@@ -74,11 +74,17 @@ pub struct TracerOptions {
     /// Skip emitters seen directly by the camera, as the path tracer's `hide_emitters`: they add neither
     /// radiance nor a covariance chain.
     pub hide_emitters: bool,
+    /// Stop a path after this many diffuse vertices (vertices whose sampled lobe is
+    /// `LobeSpectrum::Diffuse`), once the emitter its last BSDF-sampled ray reaches is counted (the MIS
+    /// companion of the vertex's emitter connection); 0: full paths (`max_depth`, roulette), as the
+    /// path tracer. Paths kept as radiance samples ([`Tracer::trace_pixel_with_samples`] with samples)
+    /// are always full.
+    pub diffuse_vertices: u32,
 }
 
 impl Default for TracerOptions {
     fn default() -> TracerOptions {
-        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true, all_contributions: false, hide_emitters: false }
+        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true, all_contributions: false, hide_emitters: false, diffuse_vertices: 0 }
     }
 }
 
@@ -296,8 +302,25 @@ impl<'a> Tracer<'a> {
         path: &mut PathScratch,
         stats: &mut RayStats,
     ) -> (f64, Color) {
+        self.trace_path_capped(sray, sampler, probe, acc, path, stats, self.opts.diffuse_vertices)
+    }
+
+    /// [`Tracer::trace_path`] stopping after `diffuse_cap` diffuse vertices (0: full path; see
+    /// [`TracerOptions::diffuse_vertices`]).
+    #[allow(clippy::too_many_arguments)]
+    fn trace_path_capped(
+        &self,
+        sray: &SensorRay,
+        sampler: &mut Sampler,
+        probe: &ProbeFrame,
+        acc: &mut CovarianceAccumulator,
+        path: &mut PathScratch,
+        stats: &mut RayStats,
+        diffuse_cap: u32,
+    ) -> (f64, Color) {
         let scene = self.scene;
-        let max_depth = self.opts.max_depth;
+        let mut max_depth = self.opts.max_depth;
+        let mut diffuse_seen = 0u32;
         if max_depth == 0 {
             return (0.0, Color::BLACK);
         }
@@ -466,7 +489,11 @@ impl<'a> Tracer<'a> {
             } else if bs.lobe.has(BsdfFlags::DELTA) {
                 Scattering::Delta
             } else {
-                Scattering::Smooth(bsdf.lobe_spectrum(&si, bs.lobe), bsdf.texture_spectrum(&si, bs.lobe))
+                let lobe = bsdf.lobe_spectrum(&si, bs.lobe);
+                if lobe == crate::bsdfs::LobeSpectrum::Diffuse {
+                    diffuse_seen += 1;
+                }
+                Scattering::Smooth(lobe, bsdf.texture_spectrum(&si, bs.lobe))
             };
             let d = si.sh_frame.to_world(bs.wo);
             ray = Ray::new(si.spawn_origin(d), d, ray.time);
@@ -474,6 +501,10 @@ impl<'a> Tracer<'a> {
             prev_pdf = bs.pdf;
             prev_delta = bs.lobe.has(BsdfFlags::DELTA);
             depth += 1;
+            if diffuse_cap > 0 && diffuse_seen >= diffuse_cap {
+                // The next ray is traced for the emitter it may reach, then the path ends.
+                max_depth = max_depth.min(depth + 1);
+            }
 
             if depth >= self.opts.rr_depth {
                 let q = ((throughput * (eta * eta)).max_component()).min(0.95);
@@ -509,6 +540,8 @@ impl<'a> Tracer<'a> {
         if samples.is_none() {
             sampler.set_sample_count(paths.max(1));
         }
+        // Radiance samples must be the path tracer's: full paths.
+        let cap = if samples.is_some() { 0 } else { self.opts.diffuse_vertices };
         let mut acc = CovarianceAccumulator::new();
         let mut scratch = PathScratch::default();
         let mut stats = RayStats::default();
@@ -527,7 +560,7 @@ impl<'a> Tracer<'a> {
                 (vec2(pixel[0] as f32 + 0.5, pixel[1] as f32 + 0.5), vec2(0.5, 0.5), probe.t0 as f32)
             };
             let sray = s.sample_ray(pos, u_lens, time);
-            let (l, radiance) = self.trace_path(&sray, &mut sampler, &probe, &mut acc, &mut scratch, &mut stats);
+            let (l, radiance) = self.trace_path_capped(&sray, &mut sampler, &probe, &mut acc, &mut scratch, &mut stats, cap);
             total += l;
             if let Some(out) = samples.as_deref_mut() {
                 out.push(FilmSample { film: [pos.x, pos.y], lens: [u_lens.x, u_lens.y], time, radiance });

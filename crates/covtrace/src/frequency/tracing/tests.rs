@@ -193,7 +193,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0 };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
     assert_eq!(t.contributions, 1);
     let got = t.cov5.expect("the light is seen in the mirror");
@@ -436,7 +436,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false };
+    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0 };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 0, &opts);
     let got = t.cov5.expect("the light is seen through the plate");
     // Geometry: face normal n = R_y(30°) z, faces at n·p = ±0.1; the central ray runs along −z from (0,0,3).
@@ -567,7 +567,7 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
         end_distances: [0.05, 0.05],
     };
     let field = OneOccluder { origin: light, window };
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0 };
     let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
     let without = trace_pixel(&scene, &NoOcclusion, [16, 16], 1, 0, &opts).cov5.unwrap();
     // By hand, as the mirror chain plus the wedge at the light.
@@ -626,7 +626,8 @@ fn film_samples_are_the_path_tracers_samples() {
             scene.sampler = crate::samplers::Sampler::new(crate::samplers::SamplerKind::LowDiscrepancy, 64);
             scene.sampler.set_seed(seed);
         }
-        let tracer = TracerOptions { max_depth: depth, ..Default::default() };
+        // Full paths in the plain buffer too (its default may stop them early), for the comparison below.
+        let tracer = TracerOptions { max_depth: depth, diffuse_vertices: 0, ..Default::default() };
         let opts = SceneBufferOptions { paths: 6, seed: 3, threads: 1, tracer };
         let (buf, samples) = trace_scene_with_samples(&scene, &NoOcclusion, &opts, &NoProgress).unwrap();
         assert_eq!(samples.len(), 30);
@@ -718,5 +719,72 @@ fn film_samples_average_to_a_path_render() {
         assert!(count > 150, "{file}: most pixels are noisy ({count})");
         assert!(chi < 1.5, "{file}: mean z² {chi}");
         assert!(z.abs() < 4.0, "{file}: window mean z {z}");
+    }
+}
+
+/// A diffuse sphere on a diffuse floor under a small area light, seen from above at an angle: light
+/// reaches most pixels both directly and after bounces between the sphere and the floor.
+fn diffuse_room_xml() -> String {
+    r#"<scene version="3.0.0">
+        <integrator type="path"/>
+        <sensor type="perspective">
+            <float name="fov" value="40"/>
+            <transform name="to_world"><lookat origin="0, 3, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
+            <film type="hdrfilm"><integer name="width" value="32"/><integer name="height" value="24"/></film>
+        </sensor>
+        <shape type="sphere">
+            <float name="radius" value="0.8"/>
+            <bsdf type="diffuse"><rgb name="reflectance" value="0.8"/></bsdf>
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/><translate y="-0.8"/></transform>
+            <bsdf type="diffuse"><rgb name="reflectance" value="0.7"/></bsdf>
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="0.3"/><lookat origin="1, 2.5, 0" target="0, 0, 0" up="0, 1, 0"/></transform>
+            <emitter type="area"><rgb name="radiance" value="40"/></emitter>
+        </shape>
+    </scene>"#
+        .to_string()
+}
+
+/// Oracle: the direct-light path. With `diffuse_vertices: 1` on diffuse surfaces, a path ends after the
+/// first vertex's emitter connection and its BSDF-sampled ray (the MIS pair), which is what a
+/// `max_depth: 2` path traces with the same random numbers: the results are equal bit for bit. The full
+/// path differs (the indirect light adds weight), so the cap does cut the paths.
+#[test]
+fn one_diffuse_vertex_is_the_direct_light_path() {
+    let scene = load(&diffuse_room_xml());
+    let capped = TracerOptions { max_depth: 8, diffuse_vertices: 1, ..Default::default() };
+    let direct = TracerOptions { max_depth: 2, diffuse_vertices: 0, ..Default::default() };
+    let full = TracerOptions { max_depth: 8, diffuse_vertices: 0, ..Default::default() };
+    let (mut lit, mut more) = (0, 0);
+    for pixel in [[16, 12], [10, 14], [22, 9], [5, 20], [27, 18], [16, 4]] {
+        let a = trace_pixel(&scene, &NoOcclusion, pixel, 64, 3, &capped);
+        let b = trace_pixel(&scene, &NoOcclusion, pixel, 64, 3, &direct);
+        assert_eq!(a, b, "pixel {pixel:?}");
+        let f = trace_pixel(&scene, &NoOcclusion, pixel, 64, 3, &full);
+        lit += (a.weight > 0.0) as u32;
+        more += (f.weight > a.weight * 1.01) as u32;
+    }
+    assert!(lit >= 5, "most pixels see direct light ({lit} of 6)");
+    assert!(more >= 5, "full paths add indirect light ({more} of 6)");
+}
+
+/// Paths kept as radiance samples are the path tracer's (full depth) whatever `diffuse_vertices` says:
+/// with the cap, `trace_pixel_with_samples` returns what it returns without it.
+#[test]
+fn kept_samples_ignore_the_diffuse_vertex_cap() {
+    let scene = load(&diffuse_room_xml());
+    let capped = Tracer::new(&scene, &NoOcclusion, &TracerOptions { diffuse_vertices: 1, ..Default::default() });
+    let full = Tracer::new(&scene, &NoOcclusion, &TracerOptions { diffuse_vertices: 0, ..Default::default() });
+    for pixel in [[16, 12], [10, 14]] {
+        let (mut sa, mut sb) = (Vec::new(), Vec::new());
+        let a = capped.trace_pixel_with_samples(pixel, 16, 9, Some(&mut sa));
+        let b = full.trace_pixel_with_samples(pixel, 16, 9, Some(&mut sb));
+        assert_eq!((a, &sa), (b, &sb), "pixel {pixel:?}");
+        // Without samples the cap applies: less weight (no indirect light).
+        assert!(capped.trace_pixel(pixel, 16, 9).weight < a.weight, "pixel {pixel:?}");
     }
 }
