@@ -57,6 +57,13 @@ use surface::{Scattering, SurfaceVertex};
 /// Longest supported path (vertices are kept in a fixed-size array: no allocation per path).
 pub const MAX_VERTICES: usize = 64;
 
+/// Default [`TracerOptions::diffuse_vertices`]: light after two diffuse bounces barely changes the
+/// buffer (bench/covariance/README.md, session 7: on snooker and helicopter the mean log image-space
+/// frequency moves by 0.3 % / 1.8 %, 99.96 % / 99.7 % of the lit pixels keep light, against a
+/// seed-to-seed difference of 65 % / 10 % per pixel at 10 paths) and the paths cost 3.5 % / 6.6 % less
+/// (one diffuse vertex: 9 % / 17 % less, but 2 % of the lit pixels lose their only chain).
+pub const DEFAULT_DIFFUSE_VERTICES: u32 = 2;
+
 #[derive(Clone, Copy, Debug)]
 pub struct TracerOptions {
     /// Longest path in segments, as the path tracer's `max_depth` (1: emitters seen directly; 2: direct
@@ -76,15 +83,16 @@ pub struct TracerOptions {
     pub hide_emitters: bool,
     /// Stop a path after this many diffuse vertices (vertices whose sampled lobe is
     /// `LobeSpectrum::Diffuse`), once the emitter its last BSDF-sampled ray reaches is counted (the MIS
-    /// companion of the vertex's emitter connection); 0: full paths (`max_depth`, roulette), as the
+    /// companion of the vertex's emitter connection), if it has carried light by then (else at the
+    /// first later diffuse vertex after which it has); 0: full paths (`max_depth`, roulette), as the
     /// path tracer. Paths kept as radiance samples ([`Tracer::trace_pixel_with_samples`] with samples)
-    /// are always full.
+    /// are always full. Default [`DEFAULT_DIFFUSE_VERTICES`].
     pub diffuse_vertices: u32,
 }
 
 impl Default for TracerOptions {
     fn default() -> TracerOptions {
-        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true, all_contributions: false, hide_emitters: false, diffuse_vertices: 0 }
+        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true, all_contributions: false, hide_emitters: false, diffuse_vertices: DEFAULT_DIFFUSE_VERTICES }
     }
 }
 
@@ -501,8 +509,9 @@ impl<'a> Tracer<'a> {
             prev_pdf = bs.pdf;
             prev_delta = bs.lobe.has(BsdfFlags::DELTA);
             depth += 1;
-            if diffuse_cap > 0 && diffuse_seen >= diffuse_cap {
-                // The next ray is traced for the emitter it may reach, then the path ends.
+            if diffuse_cap > 0 && diffuse_seen >= diffuse_cap && total > 0.0 {
+                // The next ray is traced for the emitter it may reach, then the path ends. A path that
+                // found no light yet goes on (a pixel lit only by deep paths keeps its chains).
                 max_depth = max_depth.min(depth + 1);
             }
 

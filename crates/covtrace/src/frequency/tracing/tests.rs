@@ -749,13 +749,41 @@ fn diffuse_room_xml() -> String {
         .to_string()
 }
 
-/// Oracle: the direct-light path. With `diffuse_vertices: 1` on diffuse surfaces, a path ends after the
-/// first vertex's emitter connection and its BSDF-sampled ray (the MIS pair), which is what a
-/// `max_depth: 2` path traces with the same random numbers: the results are equal bit for bit. The full
-/// path differs (the indirect light adds weight), so the cap does cut the paths.
+/// A diffuse floor and back wall (a concave corner, so light bounces between them) under a small area
+/// light in front of both and outside the view: every visible point sees the whole light.
+fn diffuse_corner_xml() -> String {
+    r#"<scene version="3.0.0">
+        <integrator type="path"/>
+        <sensor type="perspective">
+            <float name="fov" value="40"/>
+            <transform name="to_world"><lookat origin="0, 0.5, 4" target="0, -0.5, -2" up="0, 1, 0"/></transform>
+            <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
+            <film type="hdrfilm"><integer name="width" value="32"/><integer name="height" value="24"/></film>
+        </sensor>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/><translate y="-1"/></transform>
+            <bsdf type="diffuse"><rgb name="reflectance" value="0.7"/></bsdf>
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="4"/><translate z="-2"/></transform>
+            <bsdf type="diffuse"><rgb name="reflectance" value="0.8"/></bsdf>
+        </shape>
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="0.3"/><lookat origin="0, 1.5, 0.5" target="0, -1, -2" up="0, 1, 0"/></transform>
+            <emitter type="area"><rgb name="radiance" value="40"/></emitter>
+        </shape>
+    </scene>"#
+        .to_string()
+}
+
+/// Oracle: the direct-light path. With `diffuse_vertices: 1` on diffuse surfaces, a path that found
+/// light at its first vertex ends after that vertex's emitter connection and its BSDF-sampled ray (the
+/// MIS pair), which is what a `max_depth: 2` path traces with the same random numbers: where every first
+/// vertex sees the light (the corner scene), the results are equal bit for bit. The full path differs
+/// (the indirect light adds weight), so the cap does cut the paths.
 #[test]
 fn one_diffuse_vertex_is_the_direct_light_path() {
-    let scene = load(&diffuse_room_xml());
+    let scene = load(&diffuse_corner_xml());
     let capped = TracerOptions { max_depth: 8, diffuse_vertices: 1, ..Default::default() };
     let direct = TracerOptions { max_depth: 2, diffuse_vertices: 0, ..Default::default() };
     let full = TracerOptions { max_depth: 8, diffuse_vertices: 0, ..Default::default() };
@@ -768,15 +796,29 @@ fn one_diffuse_vertex_is_the_direct_light_path() {
         lit += (a.weight > 0.0) as u32;
         more += (f.weight > a.weight * 1.01) as u32;
     }
-    assert!(lit >= 5, "most pixels see direct light ({lit} of 6)");
+    assert_eq!(lit, 6, "every pixel sees direct light");
     assert!(more >= 5, "full paths add indirect light ({more} of 6)");
+}
+
+/// In the sphere's shadow on the floor (light only after bounces), a capped path goes on until it has
+/// carried light: the pixel keeps chains (with the same paths as full ones up to that point).
+#[test]
+fn the_diffuse_vertex_cap_keeps_paths_that_found_no_light() {
+    let scene = load(&diffuse_room_xml());
+    let capped = TracerOptions { max_depth: 8, diffuse_vertices: 1, ..Default::default() };
+    let direct = TracerOptions { max_depth: 2, diffuse_vertices: 0, ..Default::default() };
+    // (7, 15): in the umbra (no direct light), lit after two or more bounces.
+    let d = trace_pixel(&scene, &NoOcclusion, [7, 15], 64, 3, &direct);
+    let c = trace_pixel(&scene, &NoOcclusion, [7, 15], 64, 3, &capped);
+    assert_eq!(d.weight, 0.0, "the pixel gets no direct light");
+    assert!(c.weight > 0.0 && c.cov5.is_some(), "capped paths still find the indirect light: {c:?}");
 }
 
 /// Paths kept as radiance samples are the path tracer's (full depth) whatever `diffuse_vertices` says:
 /// with the cap, `trace_pixel_with_samples` returns what it returns without it.
 #[test]
 fn kept_samples_ignore_the_diffuse_vertex_cap() {
-    let scene = load(&diffuse_room_xml());
+    let scene = load(&diffuse_corner_xml());
     let capped = Tracer::new(&scene, &NoOcclusion, &TracerOptions { diffuse_vertices: 1, ..Default::default() });
     let full = Tracer::new(&scene, &NoOcclusion, &TracerOptions { diffuse_vertices: 0, ..Default::default() });
     for pixel in [[16, 12], [10, 14]] {
@@ -787,4 +829,50 @@ fn kept_samples_ignore_the_diffuse_vertex_cap() {
         // Without samples the cap applies: less weight (no indirect light).
         assert!(capped.trace_pixel(pixel, 16, 9).weight < a.weight, "pixel {pixel:?}");
     }
+}
+
+/// The default path cap against full paths, same seed, on a scene lit in good part by interreflection
+/// (a sphere on a floor, its shadow lit only after two or more bounces): the image-space covariance
+/// (what the adaptive renderer's density and filters follow) keeps its level, i.e. the mean over the
+/// pixels of log(trace cov2 capped / trace cov2 full) is within ±5 % (measured −3.2 %: the dropped deep
+/// light is of low frequency; a filter's width moves by half of it), and every pixel lit by full paths
+/// stays lit. Oracle: the full paths (the path tracer's light transport). For scale,
+/// the same statistic between two seeds of full paths is printed (and asserted larger: the cap's
+/// change is below the buffer's own noise).
+#[test]
+fn default_path_cap_keeps_the_image_space_covariance() {
+    use crate::frequency::buffer::{trace_scene, SceneBufferOptions};
+    use crate::integrators::NoProgress;
+    let scene = load(&diffuse_room_xml());
+    let buffer = |diffuse_vertices: u32, seed: u64| {
+        let tracer = TracerOptions { diffuse_vertices, ..Default::default() };
+        trace_scene(&scene, &NoOcclusion, &SceneBufferOptions { paths: 16, seed, threads: 0, tracer }, &NoProgress).unwrap()
+    };
+    let full = buffer(0, 1);
+    let stats = |b: &crate::frequency::buffer::CovarianceBuffer| {
+        let (mut sum, mut abs, mut n, mut lost) = (0.0f64, 0.0f64, 0u32, 0u32);
+        for y in 0..full.height {
+            for x in 0..full.width {
+                let (a, c) = (full.cov2(x, y), b.cov2(x, y));
+                let (ta, tc) = (a[0][0] + a[1][1], c[0][0] + c[1][1]);
+                if ta > 0.0 && tc > 0.0 {
+                    let l = (tc / ta).ln();
+                    sum += l;
+                    abs += l.abs();
+                    n += 1;
+                } else if ta > 0.0 {
+                    lost += 1;
+                }
+            }
+        }
+        (sum / n as f64, abs / n as f64, n, lost)
+    };
+    let (mean, mean_abs, n, lost) = stats(&buffer(DEFAULT_DIFFUSE_VERTICES, 1));
+    let (seed_mean, seed_abs, _, _) = stats(&buffer(0, 2));
+    println!("default cap: mean log ratio {mean:+.4}, mean |log ratio| {mean_abs:.4} over {n} pixels, {lost} lost");
+    println!("other seed:  mean log ratio {seed_mean:+.4}, mean |log ratio| {seed_abs:.4}");
+    assert!(n > 500, "most pixels lit ({n})");
+    assert_eq!(lost, 0);
+    assert!(mean.abs() < 0.05, "mean log ratio {mean}");
+    assert!(mean_abs < seed_abs, "per pixel the cap changes less than the seed: {mean_abs} vs {seed_abs}");
 }
