@@ -275,6 +275,33 @@ struct ShapeInfo {
     analytic: u32,
     /// Smooth meshes: per-vertex curvature tensors (BVH space), estimated on first request.
     curvature: std::sync::OnceLock<Vec<curvature::Sym3>>,
+    /// Meshes sampled by area (emitters): each triangle's vertices, normal and uvs in one place,
+    /// gathered on the first `sample_position`.
+    sample_tris: std::sync::OnceLock<Vec<SampleTri>>,
+}
+
+/// A mesh triangle as area sampling reads it: no index indirection, the unit geometric normal
+/// computed once (the same expression `mesh_surface` evaluates, so the same bits).
+#[derive(Clone, Copy, Debug)]
+struct SampleTri {
+    p: [Vec3; 3],
+    ng: Vec3,
+    uv: [Vec2; 3],
+}
+
+fn sample_tris(m: &Mesh) -> Vec<SampleTri> {
+    m.indices
+        .iter()
+        .map(|t| {
+            let idx = t.map(|k| k as usize);
+            let p = idx.map(|k| m.positions[k]);
+            let c = (p[1] - p[0]).cross(p[2] - p[0]);
+            let ng = if c.length_squared() > 0.0 { c.normalize() } else { Vec3::Z };
+            // Without uvs: the triangle's own barycentric chart, (0,0), (1,0), (0,1).
+            let uv = if m.uvs.is_empty() { [vec2(0.0, 0.0), vec2(1.0, 0.0), vec2(0.0, 1.0)] } else { idx.map(|k| m.uvs[k]) };
+            SampleTri { p, ng, uv }
+        })
+        .collect()
 }
 
 pub struct Geometry {
@@ -405,7 +432,13 @@ impl Geometry {
                     ShapeKind::Mesh(m) => cdf_of(m),
                     _ => Vec::new(),
                 };
-                ShapeInfo { placement, area_cdf, analytic: a, curvature: std::sync::OnceLock::new() }
+                ShapeInfo {
+                    placement,
+                    area_cdf,
+                    analytic: a,
+                    curvature: std::sync::OnceLock::new(),
+                    sample_tris: std::sync::OnceLock::new(),
+                }
             })
             .collect();
 
@@ -900,7 +933,17 @@ impl Geometry {
     /// than area sampling for small or distant sphere lights. `None` if the shape is not a sphere or `p`
     /// is inside it (then sample by area). The sample's `uv` is computed only `with_uv` (zero otherwise:
     /// its inverse trigonometric functions cost a third of the sample).
+    #[inline]
     pub fn sample_sphere_cone(&self, shape: u32, p: Vec3, time: f32, u: Vec2, with_uv: bool) -> Option<(PositionSample, f32)> {
+        // Mesh lights (the common case) leave here without a call.
+        if matches!(self.shapes[shape as usize].kind, ShapeKind::Mesh(_)) {
+            return None;
+        }
+        self.sample_sphere_cone_analytic(shape, p, time, u, with_uv)
+    }
+
+    #[inline(never)]
+    fn sample_sphere_cone_analytic(&self, shape: u32, p: Vec3, time: f32, u: Vec2, with_uv: bool) -> Option<(PositionSample, f32)> {
         let (c, r, dist2, cos_max) = self.sphere_cone(shape, p, time)?;
         let axis = (c - p) / dist2.sqrt();
         let d = Frame::from_z(axis).to_world(crate::math::warp::square_to_uniform_cone(u, cos_max)).normalize();
@@ -953,7 +996,12 @@ impl Geometry {
                 let w = cdf[i] - lo;
                 let ux = if w > 0.0 { ((target - lo) / w).clamp(0.0, 1.0 - f32::EPSILON) } else { 0.5 };
                 let b = crate::math::warp::square_to_uniform_triangle(vec2(ux, u.y));
-                (mesh_position(m, i, b.x, b.y), total)
+                let tri = &info.sample_tris.get_or_init(|| sample_tris(m))[i];
+                let b0 = 1.0 - b.x - b.y;
+                let p = tri.p[0] * b0 + tri.p[1] * b.x + tri.p[2] * b.y;
+                let uv = tri.uv[0] * b0 + tri.uv[1] * b.x + tri.uv[2] * b.y;
+                let z = Vec3::ZERO;
+                (MeshSurface { p, ng: tri.ng, ns: tri.ng, uv, dp_du: z, dp_dv: z, dn_du: z, dn_dv: z }, total)
             }
             _ => {
                 let a = &self.analytic[info.analytic as usize];
@@ -1021,24 +1069,6 @@ struct MeshSurface {
     dp_dv: Vec3,
     dn_du: Vec3,
     dn_dv: Vec3,
-}
-
-/// What area sampling needs of `mesh_surface` (p, ng, uv; the same expressions), without the
-/// derivatives and shading normal; the other fields are zero.
-fn mesh_position(m: &Mesh, i: usize, b1: f32, b2: f32) -> MeshSurface {
-    let idx = m.indices[i].map(|k| k as usize);
-    let [p0, p1, p2] = idx.map(|k| m.positions[k]);
-    let b0 = 1.0 - b1 - b2;
-    let p = p0 * b0 + p1 * b1 + p2 * b2;
-    let c = (p1 - p0).cross(p2 - p0);
-    let ng = if c.length_squared() > 0.0 { c.normalize() } else { Vec3::Z };
-    let uv = if m.uvs.is_empty() {
-        vec2(0.0, 0.0) * b0 + vec2(1.0, 0.0) * b1 + vec2(0.0, 1.0) * b2
-    } else {
-        m.uvs[idx[0]] * b0 + m.uvs[idx[1]] * b1 + m.uvs[idx[2]] * b2
-    };
-    let z = Vec3::ZERO;
-    MeshSurface { p, ng, ns: ng, uv, dp_du: z, dp_dv: z, dn_du: z, dn_dv: z }
 }
 
 /// Surface data of triangle `i` at barycentrics (b1, b2) of its second and third vertex.
