@@ -22,9 +22,11 @@
 //! y down).
 pub mod allocation;
 
-/// Default `min_spp`: with fewer, a pixel lit only by rare paths often has all its samples zero, its
-/// estimated variance 0, and the variance-driven passes never return to it (helicopter at `--time 8`:
-/// min_spp 1 left 17–24 such pixels black, 60 % of the relMSE; 16 removes them at 3 % of the samples).
+/// Default `min_spp`. It was raised from 1 to 16 in session 6 because a pixel lit only by rare paths
+/// often had all its first samples zero and its variance taken as 0 (helicopter: 17–24 pixels left black,
+/// 60 % of the relMSE); the allocation's pooled estimates (`sampling::allocation_estimates`) now sample such
+/// pixels on from 2 first samples. 16 stays: helicopter at `--time 8` (6 seeds, load 6) had 0.30× path's
+/// relMSE at equal spp with 16 and 0.42× with 4 (the first variance estimate is pooled over 25 × 16 samples).
 pub const DEFAULT_MIN_SPP: u32 = 16;
 pub mod gather;
 pub mod pictures;
