@@ -649,6 +649,10 @@ mod tests {
     // unchecked neighbours' own samples in their gathers (the gather weighs samples, not pixels), so their
     // estimates drift towards it. Capping unchecked pixels at CONSISTENCY_MIN_SAMPLES per pass does not fix
     // this test either: once checked, the quiet neighbours keep a filter that gathers wire samples.
+    // Session 6 (the gather now weighs pixel means, so a credited pixel no longer outweighs its
+    // neighbours): allocating by `gather::variance_credit` passes this test but raised the error at
+    // --time 8 (4 seeds): helicopter 7.05e-4 -> 7.39e-4, snooker 5.22e-4 -> 7.97e-4 (the glint is credited
+    // the variance of every estimate it is in). A cap or the marginal gain with dilution: not tried.
     #[test]
     #[ignore = "known: variance-driven passes feed quiet pixels that gather a noisy neighbour (issue 6)"]
     fn a_wire_between_pixel_centres_does_not_pour_samples_into_its_quiet_neighbours() {
