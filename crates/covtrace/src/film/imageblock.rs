@@ -126,6 +126,16 @@ impl ImageBlock {
         let (x0, y0) = (x0 as usize, y0 as usize);
         let nx = (x1 as usize + 1 - x0).min(self.wx.len());
         let ny = (y1 as usize + 1 - y0).min(self.wy.len());
+        if let (Some(tab), 0, 4, 4) = (&self.table, self.n_extra, nx, ny) {
+            // The common footprint (radius-2 filters away from the storage edge): 4 x 4 pixels in
+            // straight-line code, the same products and sums as the general path below.
+            let wx = tab.eval4(std::array::from_fn(|l| (x0 + l) as f32 + 0.5 - px));
+            let wy = tab.eval4(std::array::from_fn(|l| (y0 + l) as f32 + 0.5 - py));
+            let w_stored = self.stored[0] as usize;
+            let base = (y0 * w_stored + x0) * 5;
+            splat_4x4(&mut self.data[base..base + (3 * w_stored + 4) * 5], w_stored * 5, wx, wy, [rgb.r, rgb.g, rgb.b, alpha]);
+            return true;
+        }
         if let Some(tab) = &self.table {
             // Four taps at a time (the Gaussian's radius 2 covers four pixels per axis).
             for (ws, n, o, p) in [(&mut self.wx, nx, x0, px), (&mut self.wy, ny, y0, py)] {
@@ -220,6 +230,48 @@ fn splat_row5(row: &mut [f32], wx: &[f32], wy: f32, v: [f32; 4]) {
     }
 }
 
+/// `splat_row5` for four rows of four pixels, `row_stride` values apart, weights `wx[k] * wy[j]`;
+/// rows of zero weight are skipped as `put_alpha` does. The same products and sums, bit for bit.
+#[inline(always)]
+fn splat_4x4(data: &mut [f32], row_stride: usize, wx: [f32; 4], wy: [f32; 4], v: [f32; 4]) {
+    assert!(row_stride >= 20 && data.len() >= 3 * row_stride + 20);
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE is part of the x86_64 baseline; the assert above keeps every access (rows
+        // j * row_stride + [0, 20), j < 4) inside `data`.
+        unsafe {
+            let vv = _mm_loadu_ps(v.as_ptr());
+            let wx4 = _mm_loadu_ps(wx.as_ptr());
+            for (j, &wyj) in wy.iter().enumerate() {
+                if wyj == 0.0 {
+                    continue;
+                }
+                let p = data.as_mut_ptr().add(j * row_stride);
+                let mut w = [0.0f32; 4];
+                _mm_storeu_ps(w.as_mut_ptr(), _mm_mul_ps(wx4, _mm_set1_ps(wyj)));
+                macro_rules! pixel {
+                    ($k:expr) => {{
+                        let q = p.add(5 * $k);
+                        _mm_storeu_ps(q, _mm_add_ps(_mm_loadu_ps(q), _mm_mul_ps(vv, _mm_set1_ps(w[$k]))));
+                        *q.add(4) += w[$k];
+                    }};
+                }
+                pixel!(0);
+                pixel!(1);
+                pixel!(2);
+                pixel!(3);
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    for (j, &wyj) in wy.iter().enumerate() {
+        if wyj != 0.0 {
+            splat_row5(&mut data[j * row_stride..j * row_stride + 20], &wx, wyj, v);
+        }
+    }
+}
+
 /// floor() as an integer without a libm call (valid for |v| < 2^31).
 #[inline(always)]
 fn floor_i(v: f32) -> i32 {
@@ -247,5 +299,28 @@ mod tests {
         }
         super::splat_row5(&mut row, &wx, wy, v);
         assert_eq!(row.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), expect.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+    }
+
+    /// The 4 x 4 splat adds what four row splats add (rows of zero weight untouched), bit for bit,
+    /// and nothing outside its four rows of four pixels.
+    #[test]
+    fn four_by_four_splat_equals_four_row_splats_bit_for_bit() {
+        let v = [0.37f32, -1.25e-3, 7.5e4, 1.0];
+        let wx = [0.0f32, 0.13, 0.999, 1.7e-7];
+        let wy = [0.61f32, 0.0, 2.5e-3, 0.999];
+        let stride = 7 * 5;
+        let data: Vec<f32> = (0..4 * stride).map(|i| (i as f32 * 0.731).sin() * 3.0).collect();
+        let mut expect = data.clone();
+        for (j, &w) in wy.iter().enumerate() {
+            if w != 0.0 {
+                super::splat_row5(&mut expect[j * stride..j * stride + 20], &wx, w, v);
+            }
+        }
+        let mut got = data.clone();
+        super::splat_4x4(&mut got, stride, wx, wy, v);
+        assert_eq!(got.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), expect.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        // Rows 1 (zero weight) and beyond column 4 unchanged.
+        assert!(got[stride..2 * stride].iter().zip(&data[stride..2 * stride]).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(got[20..stride].iter().zip(&data[20..stride]).all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 }
