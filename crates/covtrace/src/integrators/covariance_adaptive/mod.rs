@@ -78,8 +78,8 @@ pub const AOV_NAMES: [&str; 5] = ["spp", "density", "filter.xx", "filter.xy", "f
 /// With `diagnostic_aovs`, after [`AOV_NAMES`]: `box.R/G/B`, the same samples reconstructed with the box
 /// filter of their own pixel (the mean of the pixel's samples: what the gather adds or removes is the
 /// difference), and `level`, the level the consistency check accepted (0: the analysis's filter, 1–2:
-/// narrowed, 3: the pixel's own mean; see `gather::reconstruct_with_variance`), and `seconds`, the wall
-/// seconds spent taking the pixel's radiance samples (its share of the sampling time), and `region`, the
+/// narrowed, 3: the pixel's own mean; see `gather::reconstruct_with_variance`), and `seconds`, the thread
+/// (CPU) seconds spent taking the pixel's radiance samples (its share of the sampling time), and `region`, the
 /// pixel's region label (see `regions::primary_regions`: the gather never mixes two labels).
 pub const DIAGNOSTIC_AOV_NAMES: [&str; 6] = ["box.R", "box.G", "box.B", "level", "seconds", "region"];
 

@@ -66,7 +66,8 @@ pub struct Moments {
     pub k: u32,
     pub sum: f64,
     pub sum2: f64,
-    /// Wall seconds spent taking the `timed` samples of the passes (initial samples are not timed).
+    /// Seconds spent taking the `timed` samples of the passes: the sampling thread's CPU time where the
+    /// platform has a thread clock ([`thread_seconds`]), else wall time (initial samples are not timed).
     pub seconds: f64,
     pub timed: u32,
 }
@@ -240,7 +241,7 @@ pub fn sample_radiance(
                     let late = add[i] > 0 && deadline.is_some_and(|d| start.elapsed().as_secs_f64() > d);
                     let take = if late { 0 } else { add[i] };
                     let mut out = Vec::with_capacity(take as usize);
-                    let t_pixel = Instant::now();
+                    let t_pixel = thread_seconds();
                     for s in first..first + take {
                         sampler.start_pixel_sample(px, s);
                         let u = sampler.next_2d();
@@ -255,7 +256,7 @@ pub fn sample_radiance(
                             rej += 1;
                         }
                     }
-                    row.push((out, if take > 0 { t_pixel.elapsed().as_secs_f64() } else { 0.0 }, take));
+                    row.push((out, if take > 0 { (thread_seconds() - t_pixel).max(0.0) } else { 0.0 }, take));
                 }
                 progress.advance(row.iter().map(|r| r.0.len() as u64).sum());
                 (y, row, stats.rays, rej)
@@ -304,6 +305,44 @@ pub fn sample_radiance(
     progress.finish();
     let spp = moments.iter().map(|m| m.n).collect();
     RadianceSamples { store: SampleStore::from_pixels(w, h, pixels), spp, rays, rejected, passes, moments }
+}
+
+/// Seconds on the calling thread's CPU-time clock (Linux: `CLOCK_THREAD_CPUTIME_ID`), the cost of a pixel's
+/// samples: wall time also counts the time the thread was descheduled, which on a loaded machine charges a
+/// whole time slice to the pixel being sampled. Costly pixels, being sampled longer, are preempted more often,
+/// so the 3×3 median of [`pixel_costs`] keeps their preemptions and drops the cheap pixels' lone ones: the
+/// measured cost ratio grew under load (`a_pixel_whose_samples_cost_ten_times_...` gave the costly pixels
+/// 0.219 of the cheap ones' samples beside the whole suite, 0.28–0.30 alone; with thread time 0.31–0.35 beside
+/// the lib suite). Elsewhere: wall time since first use.
+#[cfg(all(target_os = "linux", target_pointer_width = "64"))]
+pub fn thread_seconds() -> f64 {
+    #[repr(C)]
+    struct Timespec {
+        sec: i64,
+        nsec: i64,
+    }
+    extern "C" {
+        fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+    }
+    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+    let mut ts = Timespec { sec: 0, nsec: 0 };
+    // SAFETY: clock_gettime only writes a timespec (two 64-bit fields on 64-bit Linux) through the pointer.
+    if unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+        ts.sec as f64 + ts.nsec as f64 * 1e-9
+    } else {
+        wall_seconds()
+    }
+}
+
+/// Wall time (see the Linux version): the per-pixel costs then include descheduled time.
+#[cfg(not(all(target_os = "linux", target_pointer_width = "64")))]
+pub fn thread_seconds() -> f64 {
+    wall_seconds()
+}
+
+fn wall_seconds() -> f64 {
+    static EPOCH: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    EPOCH.get_or_init(Instant::now).elapsed().as_secs_f64()
 }
 
 /// A variance-driven pass takes at most this fraction of the sampling seconds so far (see the pass loop).
@@ -467,11 +506,11 @@ fn neyman_top_up(v: &[f64], moments: &[Moments], cost: &[f64], budget: f64) -> V
 /// pixels whose cost it under-estimates.
 const COST_PRIOR_SAMPLES: f64 = 4.0;
 
-/// Wall seconds one more sample costs at each pixel, from the passes' timings: each pixel's mean time per
-/// timed sample with [`COST_PRIOR_SAMPLES`] at the image's mean, then the median over its 3×3 neighbours in its
-/// region (a thread preempted while sampling a pixel charges it a whole time slice, and one path's length is
-/// random: the median drops such a lone value), scaled so that the timed samples add up to `seconds`, the
-/// passes' wall time (which counts the threads' parallelism and the machine's load).
+/// Wall seconds one more sample costs at each pixel, from the passes' timings: each pixel's mean thread time
+/// per timed sample ([`thread_seconds`]: CPU time, so the shares do not depend on where the threads were
+/// descheduled) with [`COST_PRIOR_SAMPLES`] at the image's mean, then the median over its 3×3 neighbours in its
+/// region (one path's length is random: the median drops a lone value), scaled so that the timed samples add
+/// up to `seconds`, the passes' wall time (which counts the threads' parallelism and the machine's load).
 fn pixel_costs(moments: &[Moments], width: u32, regions: &[u32], seconds: f64) -> Vec<f64> {
     let (all_seconds, all_timed) = moments.iter().fold((0.0, 0.0), |(s, t), m| (s + m.seconds, t + m.timed as f64));
     let mean = if all_timed > 0.0 && all_seconds > 0.0 { all_seconds / all_timed } else { 1.0 };
@@ -827,7 +866,8 @@ mod tests {
         // ratio below 10, e.g. 8 → 0.35). Ignoring the cost gives ≈ 1. Each region's estimate is the mean
         // of its samples' (a narrow filter in its region): s is equal everywhere. And the budget holds:
         // passes are sized by what their samples cost where they go (allocating by cost while sizing passes
-        // by the mean cost per sample overshot budgets by 2–5 s of 8 in session 5).
+        // by the mean cost per sample overshot budgets by 2–5 s of 8 in session 5). The costs are thread CPU
+        // time (`thread_seconds`): with wall time, other tests beside it gave a ratio of 0.219.
         let s = scene("");
         let inner = CostlyLeft { work: 3000 };
         let costly: Vec<bool> = (0..96u32).map(|i| CostlyLeft::costly(&s.sensor.sample_ray(vec2((i % 12) as f32 + 0.5, (i / 12) as f32 + 0.5), vec2(0.5, 0.5), 0.0))).collect();
