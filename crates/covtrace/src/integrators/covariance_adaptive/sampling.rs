@@ -793,19 +793,20 @@ mod tests {
     fn a_pixel_whose_first_samples_all_missed_the_light_gets_its_share() {
         // Every pixel has the same radiance distribution (10 with probability 1/10), so the allocation that
         // minimises the summed relative variance gives every pixel the same count. A pixel whose first 2
-        // samples were both 0 (81 % of them) must still end with a tenth of the mean count (seen: 0.8 alone,
-        // below a third with other tests taking the cores: the measured per-pixel costs then vary). The
-        // passes are rounds (each at most half the sampling time so far), so a pixel under-estimated in one
-        // round is corrected in the next. Before session 7 (3×3 median of the sample variances, one pass of
-        // at least ten gathers' time) the pixels whose first samples missed kept their 2 samples (82 of 96
-        // black in this setup at 0.5 s, the lead's measurement of that code).
+        // samples were both 0 (81 % of them) must still end with a third of the mean count (0.92 alone; 0.82,
+        // 0.90, 0.93 with the lib suite beside it. With wall-time costs it fell below a third under load: a
+        // pixel whose thread was descheduled looked costly; the costs are thread CPU time since). The passes
+        // are rounds (each at most half the sampling time so far), so a pixel under-estimated in one round is
+        // corrected in the next. The code before session 7 (3×3 median of the sample variances, one pass of
+        // at least ten gathers' time; sampling.rs of 29d0fc4 with this test) fails it: fewest 2 of mean
+        // 114 772, 82 of 96 pixels kept their 2 samples (and black), the other 14 got ~786 000 each.
         let (zero, spp, passes) = rarely_lit(2, 1.0);
         let mean = spp.iter().map(|&n| n as f64).sum::<f64>() / spp.len() as f64;
         let fewest = spp.iter().copied().min().unwrap_or(0) as f64;
         println!("mean spp {mean:.0}, fewest {fewest}, {passes} passes, {zero} black");
         assert!(mean > 200.0, "the budget was spent: {mean}");
         assert!(passes >= 5, "variance-driven passes come in rounds: {passes} passes");
-        assert!(fewest >= mean / 10.0, "fewest {fewest} of mean {mean:.0}: {spp:?}");
+        assert!(fewest >= mean / 3.0, "fewest {fewest} of mean {mean:.0}: {spp:?}");
     }
 
     #[test]
