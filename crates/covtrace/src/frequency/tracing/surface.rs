@@ -1,7 +1,8 @@
 //! One surface vertex of a path in light-to-sensor order: the reflection chain of
 //! docs/frequency-conventions.md, refraction, and the motion of the hit object.
 use crate::bsdfs::LobeSpectrum;
-use crate::frequency::covariance::{cross, dot, Covariance, LocalFrame, Vec3d, PINV_REL_TOL, U, V};
+use crate::frequency::covariance::{cross, dot, lin, normalize, Covariance, LocalFrame, Vec3d, PINV_REL_TOL, T, U, V, X};
+use crate::frequency::operators::projection::MIN_PROJECTION_COSINE;
 use crate::frequency::linalg::{self, Mat2};
 use crate::frequency::operators::RigidMotion;
 
@@ -122,6 +123,83 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
     if how == Scattering::Null {
         return;
     }
+    // The most frequent vertex (a flat, static, untextured diffuse reflector) in fewer passes.
+    if how == Scattering::Smooth(LobeSpectrum::Diffuse, None) && v.motion.is_none() && v.kappa == [[0.0; 2]; 2] {
+        let n = normalize(v.n);
+        let cz = dot(c.frame.z, n);
+        if (if cz < 0.0 { -dot(w_out, n) } else { dot(w_out, n) }) < 0.0 {
+            diffuse_reflection(c, n, w_in, w_out);
+            return;
+        }
+    }
+    scatter_chain(c, v, w_in, w_out, how);
+}
+
+/// cos and sin of the turn of `f` about `z` that brings `x` along the tangent projection of `w`, as
+/// [`Covariance::turn_x_towards`] computes them (None: no turn, `w` is nearly along `z`).
+fn turn_of(f: &LocalFrame, w: Vec3d) -> Option<(f64, f64)> {
+    let px = dot(w, f.x);
+    let py = dot(w, f.y);
+    let r2 = px * px + py * py;
+    if r2 <= 1e-24 * dot(w, w).max(1e-300) {
+        return None;
+    }
+    let r = r2.sqrt();
+    Some((px / r, py / r))
+}
+
+/// `f` turned by `turn` ([`Covariance::rotate_frame_cs`]'s frame update), and that rotation's 2×2 block of
+/// the primal matrix (`A[p][p] = c, A[p][q] = −s, A[q][p] = s, A[q][q] = c`).
+fn turned(f: &LocalFrame, turn: Option<(f64, f64)>) -> (LocalFrame, Mat2) {
+    match turn {
+        None => (*f, [[1.0, 0.0], [0.0, 1.0]]),
+        Some((c, s)) => (LocalFrame { x: lin(c, f.x, s, f.y), y: lin(-s, f.x, c, f.y), z: f.z }, [[c, -s], [s, c]]),
+    }
+}
+
+fn mul2(a: &Mat2, b: &Mat2) -> Mat2 {
+    [[a[0][0] * b[0][0] + a[0][1] * b[1][0], a[0][0] * b[0][1] + a[0][1] * b[1][1]], [a[1][0] * b[0][0] + a[1][1] * b[1][0], a[1][0] * b[0][1] + a[1][1] * b[1][1]]]
+}
+
+/// [`scatter_chain`] for a flat, static, untextured diffuse reflection at the unit normal `n`, equal to it
+/// up to rounding (test `fused_diffuse_reflection_equals_the_chain`): the projection's turn and scale,
+/// the symmetry and the equator alignment towards the light are one block-diagonal congruence (one
+/// bound instead of two bounds and two tidies), and the equator alignment towards `w_out` before the
+/// diffuse product is skipped (the product, a Schur complement on `(θ, φ)`, commutes with turns of the
+/// frame; the back-projection turns the frame to its final `x` from wherever it is).
+fn diffuse_reflection(c: &mut Covariance, n: Vec3d, w_in: Vec3d, w_out: Vec3d) {
+    let f0 = c.frame;
+    let xn = cross(f0.z, n);
+    let (f1, r1) = turned(&f0, if dot(xn, xn) > 1e-20 { turn_of(&f0, xn) } else { None });
+    let cz = dot(f0.z, n);
+    let cos_i = cz.abs();
+    let ac = cos_i.max(MIN_PROJECTION_COSINE);
+    let z = if cz < 0.0 { neg(n) } else { n };
+    // Projected (x, z × x, ±n), then the symmetry (−x, y, −z).
+    let f3 = LocalFrame { x: neg(f1.x), y: cross(z, f1.x), z: neg(z) };
+    let (f4, r2) = turned(&f3, turn_of(&f3, neg(w_in)));
+    // R₁ · diag(1, cos) · diag(−1, 1) · R₂ on (x, y); R₁ · diag(−1, 1) · R₂ on (θ, φ).
+    let pos = mul2(&mul2(&r1, &[[-1.0, 0.0], [0.0, ac]]), &r2);
+    let ang = mul2(&mul2(&r1, &[[-1.0, 0.0], [0.0, 1.0]]), &r2);
+    let mut a = linalg::zero::<5>();
+    for (i, j) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+        a[X + i][X + j] = pos[i][j];
+        a[U + i][U + j] = ang[i][j];
+    }
+    a[T][T] = 1.0;
+    c.m = linalg::congruence_blocks_2_2_1(&c.m, &a);
+    c.frame = f4;
+    c.bound();
+    c.cosine(cos_i);
+    diffuse_product(c);
+    c.project_from_surface(w_out);
+}
+
+/// [`scatter`] as the general operator chain (every vertex kind).
+pub fn scatter_chain(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d, how: Scattering) {
+    if how == Scattering::Null {
+        return;
+    }
     let cos_i = c.project_on_surface(v.n);
     if let Some(m) = motion_of(v, &c.frame) {
         c.motion(&m.inverse());
@@ -200,6 +278,63 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
 mod tests {
     use super::*;
     use crate::frequency::operators::BrdfSpectrum;
+
+    /// Oracle: the general chain ([`scatter_chain`]) on random PSD matrices, frames, normals (either side)
+    /// and reflected directions, including normal incidence and exit.
+    #[test]
+    fn fused_diffuse_reflection_equals_the_chain() {
+        let mut state = 11u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut fused = 0;
+        for case in 0..400 {
+            let mut b = [[0.0; 7]; 5];
+            for row in b.iter_mut() {
+                for x in row.iter_mut() {
+                    *x = rnd() * 10.0;
+                }
+            }
+            if case % 3 == 0 {
+                b[U] = [0.0; 7];
+                b[V] = [0.0; 7];
+            }
+            let mut m = linalg::zero::<5>();
+            for i in 0..5 {
+                for j in 0..5 {
+                    m[i][j] = (0..7).map(|k| b[i][k] * b[j][k]).sum();
+                }
+            }
+            let z = normalize([rnd(), rnd(), rnd()]);
+            let n = if case % 7 == 0 { neg(z) } else { normalize([rnd(), rnd(), rnd()]) };
+            let frame = LocalFrame::from_z(z);
+            let c0 = Covariance::from_matrix(m, frame);
+            // Light travels along z; w_in is that direction; w_out leaves on the side it came from.
+            let side = if dot(z, n) < 0.0 { n } else { neg(n) };
+            let mut w_out = normalize([rnd(), rnd(), rnd()]);
+            if case % 11 == 0 {
+                w_out = side;
+            }
+            if dot(w_out, side) < 0.0 {
+                w_out = neg(w_out);
+            }
+            let t = normalize(cross(n, [0.3, 0.5, 0.7]));
+            let v = SurfaceVertex { p: [0.0; 3], s: t, t: cross(n, t), n, kappa: [[0.0; 2]; 2], motion: None, eta: 1.0 };
+            let how = Scattering::Smooth(LobeSpectrum::Diffuse, None);
+            let (mut a, mut g) = (c0, c0);
+            scatter(&mut a, &v, z, w_out, how);
+            scatter_chain(&mut g, &v, z, w_out, how);
+            let err = linalg::frobenius(&linalg::sub(&a.m, &g.m)) / linalg::frobenius(&g.m).max(1e-300);
+            assert!(err < 1e-9, "case {case}: {err}\n{:?}\n{:?}", a.m, g.m);
+            for (p, q) in [(a.frame.x, g.frame.x), (a.frame.y, g.frame.y), (a.frame.z, g.frame.z)] {
+                assert!((0..3).all(|k| (p[k] - q[k]).abs() < 1e-9), "case {case}: frames {:?} vs {:?}", a.frame, g.frame);
+            }
+            fused += (a.m != g.m) as u32;
+        }
+        // The fused path ran (its rounding differs from the chain's somewhere).
+        assert!(fused > 100, "{fused}");
+    }
 
     #[test]
     fn diffuse_fast_path_equals_the_operator() {
