@@ -10,8 +10,8 @@ cores); target < 0.10. `ratio_extra_cpu_if_shared` subtracts paths/spp: the shar
 covariance paths replace when the adaptive integrator splats them as radiance samples. Writes
 bench/covariance/results.json.
 
-Usage: python3 bench/covariance/run.py [--binary target/release/covtrace] [--threads 2] [--paths 10]
-       [--spp 100] [--grid normal] [--grid-res 64] [--scenes fig5_9_snooker,fig5_11_helicopter]
+Usage: python3 bench/covariance/run.py [--binary target/release/covtrace] [--compare OTHER_BINARY] [--threads 2]
+       [--paths 10] [--spp 100] [--grid normal] [--grid-res 64] [--scenes fig5_9_snooker,fig5_11_helicopter]
 """
 import argparse
 import json
@@ -39,9 +39,42 @@ def timed(cmd):
     return time.perf_counter() - t0, children_cpu() - c0
 
 
+def measure(binary, a, scene, tmp):
+    """Times `covariance` then `render --spp` of `scene` with `binary`; returns the scene's result record."""
+    stats = os.path.join(tmp, "cov.json")
+    cov_wall, cov_cpu = timed([binary, "covariance", scene, "-o", os.path.join(tmp, "cov.exr"), "--paths", str(a.paths),
+                               "--grid", a.grid, "--grid-res", str(a.grid_res), "--threads", str(a.threads),
+                               "--json", stats, "--quiet"])
+    with open(stats) as f:
+        cov_stats = json.load(f)
+    ren_wall, ren_cpu = timed([binary, "render", scene, "-o", os.path.join(tmp, "img.exr"), "--spp", str(a.spp),
+                               "--threads", str(a.threads), "--json", stats, "--quiet"])
+    with open(stats) as f:
+        ren_stats = json.load(f)
+    ratio = cov_cpu / max(ren_cpu, 1e-9)
+    # The commands' own step times exclude the scene load, which both pay (and which the adaptive
+    # integrator pays once): grid + tracing against the 100 spp render.
+    ratio_steps = cov_stats["wall_seconds"] / max(ren_stats["wall_seconds"], 1e-9)
+    # With the covariance paths splatted as the adaptive render's first radiance samples
+    # (frequency::buffer::trace_scene_with_samples), the covariance pass replaces `paths` of the `spp`
+    # radiance samples: its extra cost is the rest.
+    ratio_extra = ratio - a.paths / a.spp
+    return {
+        "covariance": {"wall_seconds": cov_wall, "cpu_seconds": cov_cpu, "stats": cov_stats},
+        "render": {"wall_seconds": ren_wall, "cpu_seconds": ren_cpu, "spp": a.spp, "stats": ren_stats},
+        "ratio_cpu": ratio,
+        "ratio_wall": cov_wall / max(ren_wall, 1e-9),
+        "ratio_steps_wall": ratio_steps,
+        "ratio_extra_cpu_if_shared": ratio_extra,
+        "under_10_percent": ratio < 0.10,
+    }
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--binary", default=os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target")), "release", "covtrace"))
+    ap.add_argument("--compare", help="another covtrace binary (e.g. the session start's), measured in the same "
+                    "invocation just before --binary on each scene and printed side by side")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--paths", type=int, default=10)
     ap.add_argument("--spp", type=int, default=100)
@@ -50,42 +83,24 @@ def main():
     ap.add_argument("--scenes", default=DEFAULT_SCENES)
     ap.add_argument("--out", default=os.path.join(HERE, "results.json"))
     a = ap.parse_args()
-    if not os.path.exists(a.binary):
-        sys.exit(f"{a.binary} not found: build with cargo build --release -p covtrace-cli")
-    results = {}
+    for b in [a.binary] + ([a.compare] if a.compare else []):
+        if not os.path.exists(b):
+            sys.exit(f"{b} not found: build with cargo build --release -p covtrace-cli")
+    results, compared = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
         for name in a.scenes.split(","):
             scene = os.path.join(ROOT, "scenes", name + ".xml")
-            stats = os.path.join(tmp, "cov.json")
-            cov_wall, cov_cpu = timed([a.binary, "covariance", scene, "-o", os.path.join(tmp, "cov.exr"), "--paths", str(a.paths),
-                                       "--grid", a.grid, "--grid-res", str(a.grid_res), "--threads", str(a.threads),
-                                       "--json", stats, "--quiet"])
-            with open(stats) as f:
-                cov_stats = json.load(f)
-            ren_wall, ren_cpu = timed([a.binary, "render", scene, "-o", os.path.join(tmp, "img.exr"), "--spp", str(a.spp),
-                                       "--threads", str(a.threads), "--json", stats, "--quiet"])
-            with open(stats) as f:
-                ren_stats = json.load(f)
-            ratio = cov_cpu / max(ren_cpu, 1e-9)
-            # The commands' own step times exclude the scene load, which both pay (and which the adaptive
-            # integrator pays once): grid + tracing against the 100 spp render.
-            ratio_steps = cov_stats["wall_seconds"] / max(ren_stats["wall_seconds"], 1e-9)
-            # With the covariance paths splatted as the adaptive render's first radiance samples
-            # (frequency::buffer::trace_scene_with_samples), the covariance pass replaces `paths` of the `spp`
-            # radiance samples: its extra cost is the rest.
-            ratio_extra = ratio - a.paths / a.spp
-            results[name] = {
-                "covariance": {"wall_seconds": cov_wall, "cpu_seconds": cov_cpu, "stats": cov_stats},
-                "render": {"wall_seconds": ren_wall, "cpu_seconds": ren_cpu, "spp": a.spp, "stats": ren_stats},
-                "ratio_cpu": ratio,
-                "ratio_wall": cov_wall / max(ren_wall, 1e-9),
-                "ratio_steps_wall": ratio_steps,
-                "ratio_extra_cpu_if_shared": ratio_extra,
-                "under_10_percent": ratio < 0.10,
-            }
-            print(f"{name:30} covariance {cov_wall:7.2f} s wall / {cov_cpu:7.2f} s cpu; render {a.spp} spp {ren_wall:7.2f} s wall / "
-                  f"{ren_cpu:7.2f} s cpu; ratio {ratio:.3f}{'' if ratio < 0.10 else '  (above the 10% target)'}; without the load "
-                  f"{ratio_steps:.3f}; extra cost when its paths are shared {ratio_extra:.3f}")
+            if a.compare:
+                compared[name] = measure(a.compare, a, scene, tmp)
+            r = results[name] = measure(a.binary, a, scene, tmp)
+            cov, ren = r["covariance"], r["render"]
+            line = (f"{name:28} covariance {cov['wall_seconds']:6.2f} s wall / {cov['cpu_seconds']:6.2f} s cpu; render {a.spp} spp "
+                    f"{ren['wall_seconds']:6.2f} s wall / {ren['cpu_seconds']:6.2f} s cpu; ratio {r['ratio_cpu']:.3f} "
+                    f"(without the load {r['ratio_steps_wall']:.3f})")
+            if a.compare:
+                c = compared[name]
+                line += f" | --compare: ratio {c['ratio_cpu']:.3f} (without the load {c['ratio_steps_wall']:.3f})"
+            print(line + ("" if r["ratio_cpu"] < 0.10 else "  [above the 10% target]"), flush=True)
     out = {
         "binary": a.binary,
         "threads": a.threads,
@@ -96,6 +111,8 @@ def main():
         "machine": {"cpus": os.cpu_count(), "load_avg": os.getloadavg(), "platform": platform.platform()},
         "scenes": results,
     }
+    if a.compare:
+        out["compare"] = {"binary": a.compare, "scenes": compared}
     with open(a.out, "w") as f:
         json.dump(out, f, indent=2)
 

@@ -123,13 +123,15 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
     if how == Scattering::Null {
         return;
     }
-    // The most frequent vertex (a flat, static, untextured diffuse reflector) in fewer passes.
-    if how == Scattering::Smooth(LobeSpectrum::Diffuse, None) && v.motion.is_none() && v.kappa == [[0.0; 2]; 2] {
-        let n = normalize(v.n);
-        let cz = dot(c.frame.z, n);
-        if (if cz < 0.0 { -dot(w_out, n) } else { dot(w_out, n) }) < 0.0 {
-            diffuse_reflection(c, n, w_in, w_out);
-            return;
+    // The most frequent vertex (a flat, static diffuse reflector) in fewer passes.
+    if let Scattering::Smooth(LobeSpectrum::Diffuse, tex) = how {
+        if v.motion.is_none() && v.kappa == [[0.0; 2]; 2] {
+            let n = normalize(v.n);
+            let cz = dot(c.frame.z, n);
+            if (if cz < 0.0 { -dot(w_out, n) } else { dot(w_out, n) }) < 0.0 {
+                diffuse_reflection(c, v, n, tex, w_in, w_out);
+                return;
+            }
         }
     }
     scatter_chain(c, v, w_in, w_out, how);
@@ -161,13 +163,14 @@ fn mul2(a: &Mat2, b: &Mat2) -> Mat2 {
     [[a[0][0] * b[0][0] + a[0][1] * b[1][0], a[0][0] * b[0][1] + a[0][1] * b[1][1]], [a[1][0] * b[0][0] + a[1][1] * b[1][0], a[1][0] * b[0][1] + a[1][1] * b[1][1]]]
 }
 
-/// [`scatter_chain`] for a flat, static, untextured diffuse reflection at the unit normal `n`, equal to it
-/// up to rounding (test `fused_diffuse_reflection_equals_the_chain`): the projection's turn and scale,
-/// the symmetry and the equator alignment towards the light are one block-diagonal congruence (one
-/// bound instead of two bounds and two tidies), and the equator alignment towards `w_out` before the
-/// diffuse product is skipped (the product, a Schur complement on `(θ, φ)`, commutes with turns of the
-/// frame; the back-projection turns the frame to its final `x` from wherever it is).
-fn diffuse_reflection(c: &mut Covariance, n: Vec3d, w_in: Vec3d, w_out: Vec3d) {
+/// [`scatter_chain`] for a flat, static diffuse reflection at the unit normal `n` (of `v`) with the
+/// texture spectrum `tex`, equal to it up to rounding (test `fused_diffuse_reflection_equals_the_chain`):
+/// the projection's turn and scale, the symmetry and the equator alignment towards the light are one
+/// block-diagonal congruence, the texture is added in the turned frame (a sum commutes with the turn), one
+/// bound for them (instead of three bounds and two tidies), and the equator alignment towards `w_out`
+/// before the diffuse product is skipped (the product, a Schur complement on `(θ, φ)`, commutes with
+/// turns of the frame; the back-projection turns the frame to its final `x` from wherever it is).
+fn diffuse_reflection(c: &mut Covariance, v: &SurfaceVertex, n: Vec3d, tex: Option<Mat2>, w_in: Vec3d, w_out: Vec3d) {
     let f0 = c.frame;
     let xn = cross(f0.z, n);
     let (f1, r1) = turned(&f0, if dot(xn, xn) > 1e-20 { turn_of(&f0, xn) } else { None });
@@ -189,6 +192,12 @@ fn diffuse_reflection(c: &mut Covariance, n: Vec3d, w_in: Vec3d, w_out: Vec3d) {
     a[T][T] = 1.0;
     c.m = linalg::congruence_blocks_2_2_1(&c.m, &a);
     c.frame = f4;
+    if let Some(t) = tex {
+        let k = kappa_in_frame(&t, v, &c.frame);
+        for (i, j) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+            c.m[X + i][X + j] += k[i][j];
+        }
+    }
     c.bound();
     c.cosine(cos_i);
     diffuse_product(c);
@@ -279,8 +288,8 @@ mod tests {
     use super::*;
     use crate::frequency::operators::BrdfSpectrum;
 
-    /// Oracle: the general chain ([`scatter_chain`]) on random PSD matrices, frames, normals (either side)
-    /// and reflected directions, including normal incidence and exit.
+    /// Oracle: the general chain ([`scatter_chain`]) on random PSD matrices, frames, normals (either side),
+    /// reflected directions (including normal incidence and exit) and texture spectra.
     #[test]
     fn fused_diffuse_reflection_equals_the_chain() {
         let mut state = 11u64;
@@ -321,7 +330,11 @@ mod tests {
             }
             let t = normalize(cross(n, [0.3, 0.5, 0.7]));
             let v = SurfaceVertex { p: [0.0; 3], s: t, t: cross(n, t), n, kappa: [[0.0; 2]; 2], motion: None, eta: 1.0 };
-            let how = Scattering::Smooth(LobeSpectrum::Diffuse, None);
+            let tex = (case % 4 == 1).then(|| {
+                let (a, b, d) = (rnd() * 40.0, rnd() * 40.0, rnd() * 40.0);
+                [[a * a + b * b, b * d], [b * d, d * d + 1.0]]
+            });
+            let how = Scattering::Smooth(LobeSpectrum::Diffuse, tex);
             let (mut a, mut g) = (c0, c0);
             scatter(&mut a, &v, z, w_out, how);
             scatter_chain(&mut g, &v, z, w_out, how);
