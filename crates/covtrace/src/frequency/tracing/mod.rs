@@ -59,10 +59,10 @@ use surface::{Scattering, SurfaceVertex};
 pub const MAX_VERTICES: usize = 64;
 
 /// Default [`TracerOptions::diffuse_vertices`]: light after two diffuse bounces barely changes the
-/// buffer (bench/covariance/README.md, session 7: on snooker and helicopter the mean log image-space
-/// frequency moves by 0.3 % / 1.8 %, 99.96 % / 99.7 % of the lit pixels keep light, against a
-/// seed-to-seed difference of 65 % / 10 % per pixel at 10 paths) and the paths cost 3.5 % / 6.6 % less
-/// (one diffuse vertex: 9 % / 17 % less, but 2 % of the lit pixels lose their only chain).
+/// buffer (bench/covariance/README.md, session 7, same seed against full paths: the mean log image-space
+/// frequency moves by −0.05 % on snooker and −1.7 % on the helicopter, against a seed-to-seed per-pixel
+/// difference of 65 % / 10 % median at 10 paths) and the tracing costs 1.7 % / 5.1 % fewer instructions.
+/// One diffuse vertex saves about 9 % / 17 % but moves the helicopter's mean log frequency by −6.3 %.
 pub const DEFAULT_DIFFUSE_VERTICES: u32 = 2;
 
 #[derive(Clone, Copy, Debug)]
