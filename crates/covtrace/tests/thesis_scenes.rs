@@ -479,3 +479,98 @@ fn roughplastic_diffuse_part_keeps_the_diffuse_lobes_frequency() {
     assert!(dt_mean < 4.0 * (dm_mean + 3.0 * dm_sigma), "diffuse: traced {dt_mean} vs image {dm_mean} ± {dm_sigma}");
     assert!(dt_mean < ht_mean / 3.0, "diffuse: traced {dt_mean} vs highlight {ht_mean}");
 }
+
+/// Fig. 5.11's helicopter (`scenes/fig5_11_helicopter.xml` at 160×120, run.py's half resolution): is the traced
+/// image-space frequency the image's, region by region? Image: `path`, two seeds of 512 spp (the two estimates
+/// of [`local_image_spectrum`]). Regions from the central ray of each pixel at 8 shutter times (the shape it
+/// hits), at least 5 pixels inside the region (the window, σ = 2 pixels): `rotor` (any time on the rotor),
+/// `body diffuse` (always on the body, and the image's green/red below 0.2 within ±6 pixels: no highlight),
+/// `wall` (always on the out-of-focus wall). 8 pixels per region, 256 paths each. Noise σ of a region mean:
+/// the pixels' σ in quadrature over the count (3σ: 99.87 % one-sided for Gaussian noise).
+///
+/// Asserted: the rotor without occlusion within [1/2, 4]× the image (motion blur of the spinning rotor; at these
+/// 8 pixels 2.6×; bench/regions/spectrum.py over the whole region with the 8192-spp reference: median ratio
+/// 1.02, 90 % interval [0.90, 1.57]); the body's diffuse part with the cone grid (the adaptive integrator's
+/// default) below 10× the image's mean plus 3σ (measured 2.3e-3 against −2.1e-4 ± 2.1e-4: 5.6× that bound, an
+/// over-estimate left; before `Bsdf::connection_lobes` the coating's spectrum made it 1.4e-2, 33×). Printed,
+/// not asserted (known over-estimates, docs/probe.md "Helicopter and snooker regions"): the rotor with the
+/// cone grid (measured 177×: the rotor's and hub's own faces in the voxels next to a segment's start) and the
+/// wall (40× at these pixels, 13× over the region: the texture's tile spectrum is not local at the image's
+/// scale; 10× with a pinhole, so not the lens).
+#[test]
+fn fig5_11_helicopter_regions_traced_frequency_against_the_image() {
+    use covtrace::frequency::grid::{build_occlusion_grid, GridKind, NoOcclusion};
+    use covtrace::frequency::tracing::{image_covariance_of, Tracer, TracerOptions};
+    use covtrace::math::Ray;
+    let (w, h) = (160usize, 120usize);
+    let defines: Vec<(String, String)> = [("width", "160"), ("height", "120")].iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+    let scene = covtrace::scene::load_file(&scenes_dir().join("fig5_11_helicopter.xml"), &defines).unwrap();
+    let render = |seed: u64| {
+        let opts = RenderOptions { spp: Some(512), time_budget: None, threads: 0, seed };
+        scene.integrator.render(&scene, &opts, &NoProgress).unwrap().image
+    };
+    let (ia, ib) = (render(1), render(2));
+    let lum = |img: &covtrace::film::Image| -> Vec<f64> { (0..w * h).map(|i| pixel_lum(img, [(i % w) as u32, (i / w) as u32])).collect() };
+    let (a, b) = (lum(&ia), lum(&ib));
+    let nc = ia.channels.len();
+    let green_red = |i: usize| (ia.data[i * nc + 1] + ib.data[i * nc + 1]) as f64 / ((ia.data[i * nc] + ib.data[i * nc]) as f64).max(1e-9);
+    // Shape hit by each pixel's central ray at 8 times (file order: body 0, skids 1, rotor 2, floor 3, wall 4).
+    let mut stats = covtrace::integrators::RayStats::default();
+    let hits: Vec<[i64; 8]> = (0..w * h)
+        .map(|i| {
+            let f = covtrace::probe::probe_frame(&scene, [(i % w) as u32, (i / w) as u32]).unwrap();
+            std::array::from_fn(|k| {
+                let o = covtrace::math::vec3(f.origin[0] as f32, f.origin[1] as f32, f.origin[2] as f32);
+                let d = covtrace::math::vec3(f.z[0] as f32, f.z[1] as f32, f.z[2] as f32);
+                let ray = Ray::new(o, d, (k as f32 + 0.5) / 8.0);
+                scene.intersect(&ray, f.t_min, &mut stats).map_or(-1, |si| si.shape as i64)
+            })
+        })
+        .collect();
+    let within = |x: usize, y: usize, r: i64, ok: &dyn Fn(usize) -> bool| {
+        (-r..=r).all(|dy| (-r..=r).all(|dx| dx * dx + dy * dy > r * r || ok((y as i64 + dy) as usize * w + (x as i64 + dx) as usize)))
+    };
+    let (mut rotor, mut body, mut wall) = (vec![], vec![], vec![]);
+    for y in 8..h - 8 {
+        for x in 8..w - 8 {
+            if within(x, y, 5, &|i| hits[i].contains(&2)) {
+                rotor.push([x, y]);
+            } else if within(x, y, 5, &|i| hits[i].iter().all(|&s| s == 0)) && within(x, y, 6, &|i| green_red(i) < 0.2) {
+                body.push([x, y]);
+            } else if within(x, y, 5, &|i| hits[i].iter().all(|&s| s == 4)) {
+                wall.push([x, y]);
+            }
+        }
+    }
+    println!("regions: rotor {}, body diffuse {}, wall {} pixels", rotor.len(), body.len(), wall.len());
+    assert!(rotor.len() >= 8 && body.len() >= 8 && wall.len() >= 8);
+    let pick = |v: &[[usize; 2]]| -> Vec<[usize; 2]> { (0..8).map(|k| v[k * v.len() / 8]).collect() };
+    let cone = build_occlusion_grid(&scene, GridKind::Cone, 64, 0).unwrap();
+    let with_grid = Tracer::new(&scene, &cone, &TracerOptions::default());
+    let free = Tracer::new(&scene, &NoOcclusion, &TracerOptions::default());
+    let traced = |tracer: &Tracer, p: [usize; 2]| {
+        let px = [p[0] as u32, p[1] as u32];
+        let m = tracer.trace_pixel(px, 256, 1).cov5.unwrap_or_else(|| panic!("no light at {p:?}"));
+        let c = image_covariance_of(&scene, px, &m);
+        c[0][0] + c[1][1]
+    };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let mut out = vec![];
+    for (name, region) in [("rotor", &rotor), ("body diffuse", &body), ("wall", &wall)] {
+        let px = pick(region);
+        let m: Vec<(f64, f64)> = px.iter().map(|&p| local_image_spectrum(&a, &b, w, p)).collect();
+        let tg: Vec<f64> = px.iter().map(|&p| traced(&with_grid, p)).collect();
+        let tf: Vec<f64> = px.iter().map(|&p| traced(&free, p)).collect();
+        let mm = mean(&m.iter().map(|v| v.0).collect::<Vec<_>>());
+        let ms = m.iter().map(|v| v.1 * v.1).sum::<f64>().sqrt() / m.len() as f64;
+        let (mg, mf) = (mean(&tg), mean(&tf));
+        println!("{name}: pixels {px:?}");
+        println!("  image {mm:.3e} ± {ms:.1e}; traced cone 64 {mg:.3e} ({:.2}×), no occlusion {mf:.3e} ({:.2}×)", mg / mm, mf / mm);
+        out.push((mm, ms, mg, mf));
+    }
+    let (rm, rs, _, rf) = out[0];
+    assert!(rm > 3.0 * rs, "rotor: the image's local spectrum should be resolved ({rm} ± {rs})");
+    assert!(rf > 0.5 * rm && rf < 4.0 * rm, "rotor without occlusion: traced {rf} vs image {rm}");
+    let (bm, bs, bg, _) = out[1];
+    assert!(bg < 10.0 * (bm + 3.0 * bs), "body diffuse with the cone grid: traced {bg} vs image {bm} ± {bs}");
+}

@@ -437,14 +437,18 @@ impl<R: VoxelModel> VoxelGrid<R> {
                 }
                 (s, dist, edge, wl.max(dist))
             };
-            let (mut s, mut dist, mut edge, mut off) = stand_in(q);
+            // A stand-in that projects outside the open segment (at or behind its start, at or beyond its end)
+            // is not between the end points: it is the surface the segment leaves or reaches (e.g. a thin
+            // rotor blade's or a small hub's own faces, in the voxel next to the start), not an occluder.
+            let between = |c: &(f64, f64, Vec3d, f64)| c.0 > 0.0 && c.0 < length;
+            let mut best = Some(stand_in(q)).filter(between);
             if let Some(rim) = self.rims[r as usize] {
-                let (sr, dr, er, or) = stand_in(rim.map(|x| x as f64));
-                if dr < dist {
-                    (s, dist, edge, off) = (sr, dr, er, or);
+                let c = stand_in(rim.map(|x| x as f64));
+                if between(&c) && best.map_or(true, |b| c.1 < b.1) {
+                    best = Some(c);
                 }
             }
-            let s = s.clamp(0.0, length);
+            let Some((s, dist, edge, off)) = best else { continue };
             match win {
                 None => *win = Some(OcclusionWindow { end_distances: [off, off], ..OcclusionWindow::single(s, dist, edge) }),
                 Some(wd) => {
