@@ -58,6 +58,13 @@ use surface::{Scattering, SurfaceVertex};
 /// Longest supported path (vertices are kept in a fixed-size array: no allocation per path).
 pub const MAX_VERTICES: usize = 64;
 
+/// Default [`TracerOptions::diffuse_vertices`]: light after two diffuse bounces barely changes the
+/// buffer (bench/covariance/README.md, session 7: on snooker and helicopter the mean log image-space
+/// frequency moves by 0.3 % / 1.8 %, 99.96 % / 99.7 % of the lit pixels keep light, against a
+/// seed-to-seed difference of 65 % / 10 % per pixel at 10 paths) and the paths cost 3.5 % / 6.6 % less
+/// (one diffuse vertex: 9 % / 17 % less, but 2 % of the lit pixels lose their only chain).
+pub const DEFAULT_DIFFUSE_VERTICES: u32 = 2;
+
 #[derive(Clone, Copy, Debug)]
 pub struct TracerOptions {
     /// Longest path in segments, as the path tracer's `max_depth` (1: emitters seen directly; 2: direct
@@ -75,11 +82,18 @@ pub struct TracerOptions {
     /// Skip emitters seen directly by the camera, as the path tracer's `hide_emitters`: they add neither
     /// radiance nor a covariance chain.
     pub hide_emitters: bool,
+    /// Stop a path after this many diffuse vertices (vertices whose sampled lobe is
+    /// `LobeSpectrum::Diffuse`), once the emitter its last BSDF-sampled ray reaches is counted (the MIS
+    /// companion of the vertex's emitter connection), if it has carried light by then (else at the
+    /// first later diffuse vertex after which it has); 0: full paths (`max_depth`, roulette), as the
+    /// path tracer. Paths kept as radiance samples ([`Tracer::trace_pixel_with_samples`] with samples)
+    /// are always full. Default [`DEFAULT_DIFFUSE_VERTICES`].
+    pub diffuse_vertices: u32,
 }
 
 impl Default for TracerOptions {
     fn default() -> TracerOptions {
-        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true, all_contributions: false, hide_emitters: false }
+        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true, all_contributions: false, hide_emitters: false, diffuse_vertices: DEFAULT_DIFFUSE_VERTICES }
     }
 }
 
@@ -297,8 +311,25 @@ impl<'a> Tracer<'a> {
         path: &mut PathScratch,
         stats: &mut RayStats,
     ) -> (f64, Color) {
+        self.trace_path_capped(sray, sampler, probe, acc, path, stats, self.opts.diffuse_vertices)
+    }
+
+    /// [`Tracer::trace_path`] stopping after `diffuse_cap` diffuse vertices (0: full path; see
+    /// [`TracerOptions::diffuse_vertices`]).
+    #[allow(clippy::too_many_arguments)]
+    fn trace_path_capped(
+        &self,
+        sray: &SensorRay,
+        sampler: &mut Sampler,
+        probe: &ProbeFrame,
+        acc: &mut CovarianceAccumulator,
+        path: &mut PathScratch,
+        stats: &mut RayStats,
+        diffuse_cap: u32,
+    ) -> (f64, Color) {
         let scene = self.scene;
-        let max_depth = self.opts.max_depth;
+        let mut max_depth = self.opts.max_depth;
+        let mut diffuse_seen = 0u32;
         if max_depth == 0 {
             return (0.0, Color::BLACK);
         }
@@ -468,7 +499,11 @@ impl<'a> Tracer<'a> {
             } else if bs.lobe.has(BsdfFlags::DELTA) {
                 Scattering::Delta
             } else {
-                Scattering::Smooth(bsdf.lobe_spectrum(&si, bs.lobe), bsdf.texture_spectrum(&si, bs.lobe))
+                let lobe = bsdf.lobe_spectrum(&si, bs.lobe);
+                if lobe == crate::bsdfs::LobeSpectrum::Diffuse {
+                    diffuse_seen += 1;
+                }
+                Scattering::Smooth(lobe, bsdf.texture_spectrum(&si, bs.lobe))
             };
             let d = si.sh_frame.to_world(bs.wo);
             ray = Ray::new(si.spawn_origin(d), d, ray.time);
@@ -476,6 +511,11 @@ impl<'a> Tracer<'a> {
             prev_pdf = bs.pdf;
             prev_delta = bs.lobe.has(BsdfFlags::DELTA);
             depth += 1;
+            if diffuse_cap > 0 && diffuse_seen >= diffuse_cap && total > 0.0 {
+                // The next ray is traced for the emitter it may reach, then the path ends. A path that
+                // found no light yet goes on (a pixel lit only by deep paths keeps its chains).
+                max_depth = max_depth.min(depth + 1);
+            }
 
             if depth >= self.opts.rr_depth {
                 let q = ((throughput * (eta * eta)).max_component()).min(0.95);
@@ -511,6 +551,8 @@ impl<'a> Tracer<'a> {
         if samples.is_none() {
             sampler.set_sample_count(paths.max(1));
         }
+        // Radiance samples must be the path tracer's: full paths.
+        let cap = if samples.is_some() { 0 } else { self.opts.diffuse_vertices };
         let mut acc = CovarianceAccumulator::new();
         let mut scratch = PathScratch::default();
         let mut stats = RayStats::default();
@@ -529,7 +571,7 @@ impl<'a> Tracer<'a> {
                 (vec2(pixel[0] as f32 + 0.5, pixel[1] as f32 + 0.5), vec2(0.5, 0.5), probe.t0 as f32)
             };
             let sray = s.sample_ray(pos, u_lens, time);
-            let (l, radiance) = self.trace_path(&sray, &mut sampler, &probe, &mut acc, &mut scratch, &mut stats);
+            let (l, radiance) = self.trace_path_capped(&sray, &mut sampler, &probe, &mut acc, &mut scratch, &mut stats, cap);
             total += l;
             if let Some(out) = samples.as_deref_mut() {
                 out.push(FilmSample { film: [pos.x, pos.y], lens: [u_lens.x, u_lens.y], time, radiance });

@@ -22,9 +22,11 @@
 //! y down).
 pub mod allocation;
 
-/// Default `min_spp`: with fewer, a pixel lit only by rare paths often has all its samples zero, its
-/// estimated variance 0, and the variance-driven passes never return to it (helicopter at `--time 8`:
-/// min_spp 1 left 17–24 such pixels black, 60 % of the relMSE; 16 removes them at 3 % of the samples).
+/// Default `min_spp`. It was raised from 1 to 16 in session 6 because a pixel lit only by rare paths
+/// often had all its first samples zero and its variance taken as 0 (helicopter: 17–24 pixels left black,
+/// 60 % of the relMSE); the allocation's pooled estimates (`sampling::allocation_estimates`) now sample such
+/// pixels on from 2 first samples. 16 stays: helicopter at `--time 8` (6 seeds, load 6) had 0.30× path's
+/// relMSE at equal spp with 16 and 0.42× with 4 (the first variance estimate is pooled over 25 × 16 samples).
 pub const DEFAULT_MIN_SPP: u32 = 16;
 pub mod gather;
 pub mod pictures;
@@ -77,8 +79,9 @@ pub const AOV_NAMES: [&str; 5] = ["spp", "density", "filter.xx", "filter.xy", "f
 /// filter of their own pixel (the mean of the pixel's samples: what the gather adds or removes is the
 /// difference), and `level`, the level the consistency check accepted (0: the analysis's filter, 1–2:
 /// narrowed, 3: the pixel's own mean; see `gather::reconstruct_with_variance`), and `seconds`, the wall
-/// seconds spent taking the pixel's radiance samples (its share of the sampling time).
-pub const DIAGNOSTIC_AOV_NAMES: [&str; 5] = ["box.R", "box.G", "box.B", "level", "seconds"];
+/// seconds spent taking the pixel's radiance samples (its share of the sampling time), and `region`, the
+/// pixel's region label (see `regions::primary_regions`: the gather never mixes two labels).
+pub const DIAGNOSTIC_AOV_NAMES: [&str; 6] = ["box.R", "box.G", "box.B", "level", "seconds", "region"];
 
 /// Reads the parameters (the nested integrator comes from the scene builder).
 pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, same_paths: Option<(u32, bool)>) -> Result<CovarianceAdaptive> {
@@ -270,6 +273,7 @@ impl Integrator for CovarianceAdaptive {
             }
             extra.push(levels.iter().map(|&l| l as f32).collect());
             extra.push(samples.moments.iter().map(|m| m.seconds as f32).collect());
+            extra.push(plans.iter().map(|p| p.region as f32).collect());
         }
         let total: u64 = samples.spp.iter().map(|&n| n as u64).sum();
         let pixels = samples.spp.len().max(1) as u64;
