@@ -313,7 +313,8 @@ pub fn sample_radiance(
 /// so the 3×3 median of [`pixel_costs`] keeps their preemptions and drops the cheap pixels' lone ones: the
 /// measured cost ratio grew under load (`a_pixel_whose_samples_cost_ten_times_...` gave the costly pixels
 /// 0.219 of the cheap ones' samples beside the whole suite, 0.28–0.30 alone; with thread time 0.31–0.35 beside
-/// the lib suite). Elsewhere: wall time since first use.
+/// the lib suite; beside 4–6 busy loops wall time gave 0.30–0.36 there, not reproducing 0.219, but the
+/// rarely-lit share test's fewest/mean fell from 0.8–0.95 to 0.24–0.90). Elsewhere: wall time since first use.
 #[cfg(all(target_os = "linux", target_pointer_width = "64"))]
 pub fn thread_seconds() -> f64 {
     #[repr(C)]
@@ -794,8 +795,8 @@ mod tests {
         // Every pixel has the same radiance distribution (10 with probability 1/10), so the allocation that
         // minimises the summed relative variance gives every pixel the same count. A pixel whose first 2
         // samples were both 0 (81 % of them) must still end with a third of the mean count (0.92 alone; 0.82,
-        // 0.90, 0.93 with the lib suite beside it. With wall-time costs it fell below a third under load: a
-        // pixel whose thread was descheduled looked costly; the costs are thread CPU time since). The passes
+        // 0.90, 0.93 with the lib suite beside it; 0.80–0.95 in 6 runs beside 6 busy loops, where wall-time
+        // costs gave 0.24–0.90: a pixel whose thread was descheduled looked costly). The passes
         // are rounds (each at most half the sampling time so far), so a pixel under-estimated in one round is
         // corrected in the next. The code before session 7 (3×3 median of the sample variances, one pass of
         // at least ten gathers' time; sampling.rs of 29d0fc4 with this test) fails it: fewest 2 of mean
