@@ -149,41 +149,17 @@ fn write_mesh(path: &Path, meshes: &[Mesh]) {
     }
 }
 
-#[cfg(target_os = "linux")]
-fn thread_cpu_seconds() -> f64 {
-    #[repr(C)]
-    struct Timespec {
-        sec: i64,
-        nsec: i64,
-    }
-    extern "C" {
-        fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
-    }
-    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
-    let mut ts = Timespec { sec: 0, nsec: 0 };
-    // SAFETY: plain libc call writing into a properly laid out timespec.
-    unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.sec as f64 + ts.nsec as f64 * 1e-9
-}
-
-/// Elsewhere: wall time (the one-thread rates are then sensitive to other load).
-#[cfg(not(target_os = "linux"))]
-fn thread_cpu_seconds() -> f64 {
-    static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
-    START.get_or_init(Instant::now).elapsed().as_secs_f64()
-}
-
 /// Best-of-`reps` rays/s for a query over all rays, in this thread's CPU time (robust when
 /// other processes share the machine).
 fn measure_cpu(rays: &[Ray], reps: usize, f: &(dyn Fn(&Ray) -> f32 + Sync)) -> (f64, Vec<f32>) {
     let mut best = f64::INFINITY;
     let mut out = vec![0.0f32; rays.len()];
     for _ in 0..reps {
-        let t = thread_cpu_seconds();
+        let t = covtrace::integrators::covariance_adaptive::sampling::thread_seconds();
         for (o, r) in out.iter_mut().zip(rays) {
             *o = f(r);
         }
-        best = best.min(thread_cpu_seconds() - t);
+        best = best.min(covtrace::integrators::covariance_adaptive::sampling::thread_seconds() - t);
     }
     (rays.len() as f64 / best, out)
 }
