@@ -92,6 +92,17 @@ impl OcclusionWindow {
 /// points are expected on them (as the tracer's path vertices and emitter samples are).
 pub trait OcclusionField: Send + Sync + std::fmt::Debug {
     fn occlusion(&self, origin: Vec3d, dir: Vec3d, length: f64, time: f64) -> Option<OcclusionWindow>;
+
+    /// [`occlusion`](Self::occlusion) knowing the unit normals of the surfaces at the segment's start and
+    /// end (`None`: no surface there, e.g. the camera or a point light; the sign does not matter). An
+    /// occluder must lie in front of both end surfaces' tangent planes, in the half-spaces the segment
+    /// travels through: what lies behind the start's (or the end's) tangent plane is the surface the
+    /// segment leaves (reaches) seen on its own convex side, e.g. a hub's curved faces in the voxel next
+    /// to a segment leaving it, and no ray of the light field around the segment can pass through it.
+    /// The default ignores the normals.
+    fn occlusion_between(&self, origin: Vec3d, dir: Vec3d, length: f64, time: f64, _normals: [Option<Vec3d>; 2]) -> Option<OcclusionWindow> {
+        self.occlusion(origin, dir, length, time)
+    }
 }
 
 /// No occlusion information: every segment is unoccluded (covariance tracing without a grid).
@@ -184,9 +195,13 @@ impl OcclusionGrid {
 impl OcclusionField for OcclusionGrid {
     #[inline]
     fn occlusion(&self, origin: Vec3d, dir: Vec3d, length: f64, time: f64) -> Option<OcclusionWindow> {
+        self.occlusion_between(origin, dir, length, time, [None, None])
+    }
+    #[inline]
+    fn occlusion_between(&self, origin: Vec3d, dir: Vec3d, length: f64, time: f64, normals: [Option<Vec3d>; 2]) -> Option<OcclusionWindow> {
         match &self.inner {
-            Inner::Normal(g) => g.occlusion(origin, dir, length, time),
-            Inner::Cone(g) => g.occlusion(origin, dir, length, time),
+            Inner::Normal(g) => g.occlusion(origin, dir, length, time, normals),
+            Inner::Cone(g) => g.occlusion(origin, dir, length, time, normals),
         }
     }
 }

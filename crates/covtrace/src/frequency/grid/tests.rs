@@ -14,9 +14,14 @@ fn fixed(t: Transform) -> AnimatedTransform {
 
 /// An axis-aligned closed box mesh of half-size `r` around `c` (outward normals).
 fn cube(c: Vec3, r: f32) -> ShapeKind {
+    slab(c, [r; 3])
+}
+
+/// An axis-aligned closed box mesh of half-sizes `r` around `c` (outward normals).
+fn slab(c: Vec3, r: [f32; 3]) -> ShapeKind {
     let mut positions = Vec::new();
     for i in 0..8 {
-        let s = |b: usize| if i >> b & 1 == 1 { r } else { -r };
+        let s = |b: usize| if i >> b & 1 == 1 { r[b] } else { -r[b] };
         positions.push(c + vec3(s(0), s(1), s(2)));
     }
     // Faces as quads of corner indices (bit 0: x, bit 1: y, bit 2: z), counter-clockwise seen from outside.
@@ -172,7 +177,7 @@ fn box_standing_on_a_floor_occludes_segments_leaving_the_floor() {
         assert!(geom.origin[1] < 0.0 && layer_top(&geom, 1, 0.0) > 0.15, "{geom:?}");
         let bare = build(vec![floor(0.0, 3.0)], (0.0, 0.0), kind, 32);
         let rug = build(vec![floor(0.0, 3.0), floor(0.0, 0.4)], (0.0, 0.0), kind, 32);
-        let (mut found, mut inside, mut quiet) = (0, 0, 0);
+        let (mut found, mut inside, mut quiet, mut with_normals) = (0, 0, 0, 0);
         for &(p, q) in &segs {
             for (a, b) in [(p, q), (q, p)] {
                 let (o, d, l) = seg(a, b);
@@ -182,6 +187,9 @@ fn box_standing_on_a_floor_occludes_segments_leaving_the_floor() {
                     found += 1;
                     inside += (w.t_min >= s0 - diag && w.t_max <= s1 + diag) as usize;
                 }
+                // Told that the floor is the end surface (the box stands in front of it): the same window.
+                let at_floor = if a == p { [Some([0.0, 1.0, 0.0]), None] } else { [None, Some([0.0, -1.0, 0.0])] };
+                with_normals += (grid.occlusion_between(o, d, l, 0.0, at_floor) == grid.occlusion(o, d, l, 0.0)) as usize;
                 quiet += (bare.occlusion(o, d, l, 0.0).is_none() && rug.occlusion(o, d, l, 0.0).is_none()) as usize;
             }
         }
@@ -189,6 +197,50 @@ fn box_standing_on_a_floor_occludes_segments_leaving_the_floor() {
         assert_eq!(found, 200, "{kind:?}: the box standing on the floor is missed");
         assert_eq!(inside, 200, "{kind:?}: the box is reported outside its extent");
         assert_eq!(quiet, 200, "{kind:?}: the floor or a square lying on it occludes segments leaving it");
+        assert_eq!(with_normals, 200, "{kind:?}: the floor's normal changed the box's window");
+    }
+}
+
+/// Segments leaving (or reaching) a convex body's surface on its outer side never meet the body (exact
+/// geometry): a thin blade (a 1 × 0.03 × 0.2 box, the helicopter rotor's proportions) and a small sphere
+/// (radius 0.1, a hub), 32³ over a 4-unit floor (h ≈ 0.13: blade and sphere fill one or two voxel layers,
+/// as the rotor at the helicopter's 64³). 2000 segments of length 0.5 from area-uniform points, directions
+/// uniform in elevation 1°–89° above the tangent plane. Without the end normals both grids report
+/// self-occlusion (the voxels next to the start hold the body's other faces); told the start's (reversed:
+/// the end's) geometric normal, neither grid may report any: every sample of a convex body lies behind its
+/// tangent plane at the end point. Deterministic samples: no confidence level.
+#[test]
+fn convex_end_surfaces_do_not_occlude_their_own_segments() {
+    use crate::samplers::hash::{mix64, to_unit};
+    let blade = shape(slab(vec3(0.0, 0.5, 0.0), [0.5, 0.015, 0.1]), fixed(Transform::IDENTITY));
+    let hub = shape(ShapeKind::Sphere { center: vec3(0.0, 0.5, 0.0), radius: 0.1 }, fixed(Transform::IDENTITY));
+    for (name, body) in [("blade", blade), ("hub", hub)] {
+        for kind in [GridKind::Normal, GridKind::Cone] {
+            let g = Geometry::build(vec![body.clone(), floor(-1.5, 2.0)], Vec::new(), Vec::new(), (0.0, 0.0));
+            let grid = build_occlusion_grid_with(&g, kind, 32, 7, &GridParams::default()).unwrap();
+            let (mut without, mut with) = (0, 0);
+            let n = 2000u64;
+            for i in 0..n {
+                let r = |k: u64| to_unit((mix64(i * 8 + k + 1) >> 16) as u32) as f64;
+                let ps = g.sample_position(0, 0.0, crate::math::vec2(r(0) as f32, r(1) as f32));
+                let p = [ps.p.x as f64, ps.p.y as f64, ps.p.z as f64];
+                let nn = ps.n.normalize();
+                let nrm = [nn.x as f64, nn.y as f64, nn.z as f64];
+                let elev = (1.0 + 88.0 * r(2)).to_radians();
+                let phi = std::f64::consts::TAU * r(3);
+                let (u, v) = super::sampling::basis(nrm);
+                let d = [0, 1, 2].map(|k| elev.sin() * nrm[k] + elev.cos() * (phi.cos() * u[k] + phi.sin() * v[k]));
+                let q = [0, 1, 2].map(|k| p[k] + 0.5 * d[k]);
+                for (a, b, normals) in [(p, q, [Some(nrm), None]), (q, p, [None, Some(nrm)])] {
+                    let (o, dd, l) = seg(a, b);
+                    without += grid.occlusion(o, dd, l, 0.0).is_some() as usize;
+                    with += grid.occlusion_between(o, dd, l, 0.0, normals).is_some() as usize;
+                }
+            }
+            println!("{name}, {kind:?} (h {:.3}): segments leaving or reaching it reported occluded: {without} / {} without the end normal, {with} with it", grid.geom().h, 2 * n);
+            assert!(without > 0, "{name} {kind:?}: the grid should show the self-occlusion this guards against");
+            assert_eq!(with, 0, "{name} {kind:?}: a convex end surface occludes its own segment");
+        }
     }
 }
 

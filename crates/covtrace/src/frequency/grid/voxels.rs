@@ -134,6 +134,10 @@ struct Segment {
     v: Vec3d,
     end: Vec3d,
     length: f64,
+    /// The end surfaces' normals, turned toward the segment (the start's along `d`, the end's against it);
+    /// zero where there is no surface.
+    n0: Vec3d,
+    n1: Vec3d,
 }
 
 pub(super) struct VoxelGrid<R> {
@@ -346,16 +350,25 @@ impl<R: VoxelModel> VoxelGrid<R> {
     /// centre. A ray that passes a flat blocker passes its edge: the face sample closest to the centre can lie
     /// a voxel's width inside the face, which put the soft shadow's occluder 0.019 too far from the ray
     /// and 0.009 too early along it (fig. 4.10, grid 64).
-    pub fn occlusion(&self, o: Vec3d, d: Vec3d, length: f64, time: f64) -> Option<OcclusionWindow> {
+    pub fn occlusion(&self, o: Vec3d, d: Vec3d, length: f64, time: f64, normals: [Option<Vec3d>; 2]) -> Option<OcclusionWindow> {
         if !(length > 0.0) || !d.iter().all(|x| x.is_finite()) || !o.iter().all(|x| x.is_finite()) {
             return None;
         }
+        // Each end's normal turned toward the segment; none for a surface the segment runs along.
+        let toward = |n: Option<Vec3d>, sign: f64| match n {
+            Some(n) if n.iter().all(|x| x.is_finite()) => {
+                let c = sign * dot(n, d);
+                if c > 0.0 { n } else if c < 0.0 { n.map(|x| -x) } else { [0.0; 3] }
+            }
+            _ => [0.0; 3],
+        };
+        let (n0, n1) = (toward(normals[0], 1.0), toward(normals[1], -1.0));
         let tl = self.time_layer(time);
         let (u, v) = basis(d);
         let end = [0, 1, 2].map(|k| o[k] + length * d[k]);
         let p0 = self.geom.voxel_of(o);
         let p1 = self.geom.voxel_of(end);
-        let seg = Segment { o, d, u, v, end, length };
+        let seg = Segment { o, d, u, v, end, length, n0, n1 };
         let mut win: Option<OcclusionWindow> = None;
         let (layers, nl) = match tl {
             Some(l) => ([0, l], 2),
@@ -396,7 +409,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
     /// Adds the occluders of a voxel's records to the window of the segment `seg` (see [`VoxelGrid::occlusion`]).
     #[inline]
     fn add_records(&self, recs: [u32; 2], seg: &Segment, win: &mut Option<OcclusionWindow>) {
-        let Segment { o, d, u, v, end, length } = *seg;
+        let Segment { o, d, u, v, end, length, n0, n1 } = *seg;
         for r in recs {
             if r == EMPTY {
                 continue;
@@ -441,10 +454,17 @@ impl<R: VoxelModel> VoxelGrid<R> {
             // is not between the end points: it is the surface the segment leaves or reaches (e.g. a thin
             // rotor blade's or a small hub's own faces, in the voxel next to the start), not an occluder.
             let between = |c: &(f64, f64, Vec3d, f64)| c.0 > 0.0 && c.0 < length;
-            let mut best = Some(stand_in(q)).filter(between);
+            // Nor is a stand-in behind (or on) an end surface's tangent plane: the segment lies in front of
+            // both, so that is the end surface itself on its convex side (see `OcclusionField::occlusion_between`).
+            let in_front = |q: Vec3d| {
+                (n0 == [0.0; 3] || dot(n0, [q[0] - o[0], q[1] - o[1], q[2] - o[2]]) > self.plane_tol)
+                    && (n1 == [0.0; 3] || dot(n1, [q[0] - end[0], q[1] - end[1], q[2] - end[2]]) > self.plane_tol)
+            };
+            let mut best = Some(stand_in(q)).filter(|c| between(c) && in_front(q));
             if let Some(rim) = self.rims[r as usize] {
-                let c = stand_in(rim.map(|x| x as f64));
-                if between(&c) && best.map_or(true, |b| c.1 < b.1) {
+                let rq = rim.map(|x| x as f64);
+                let c = stand_in(rq);
+                if between(&c) && best.map_or(true, |b| c.1 < b.1) && in_front(rq) {
                     best = Some(c);
                 }
             }

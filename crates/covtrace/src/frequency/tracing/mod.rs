@@ -138,8 +138,9 @@ pub struct FilmSample {
 /// A light source reached by a path, as the start of a covariance chain.
 #[derive(Clone, Copy, Debug)]
 enum Source {
-    /// Emission leaving point `p` towards the first vertex, with its covariance already built.
-    Point(Vec3d),
+    /// Emission leaving point `p` (on a surface of normal `n`, if any) towards the first vertex, with its
+    /// covariance already built.
+    Point(Vec3d, Option<Vec3d>),
     /// At infinity (directional, environment): no travel before the first vertex.
     Infinite,
 }
@@ -235,11 +236,11 @@ impl<'a> Tracer<'a> {
                         emission::emitter_texture_at(self.scene, &self.models[index as usize], index, origin, &ds, time)
                     }
                 };
-                (emission::area_emission(&position_cov, p, n, to, tex.as_ref()), Source::Point(p))
+                (emission::area_emission(&position_cov, p, n, to, tex.as_ref()), Source::Point(p, Some(n)))
             }
             Emission::Delta { e, r, ds } => {
                 let (c, infinite) = emission::delta_emission(self.scene, &*self.scene.emitters[e as usize], &r, &ds);
-                (c, if infinite { Source::Infinite } else { Source::Point(v3(ds.p)) })
+                (c, if infinite { Source::Infinite } else { Source::Point(v3(ds.p), None) })
             }
             Emission::Environment { arrive } => (emission::environment_emission(self.scene, arrive), Source::Infinite),
         }
@@ -251,13 +252,14 @@ impl<'a> Tracer<'a> {
         self.chain(c, source, cand.k, cand.first, path, probe)
     }
 
-    /// Occlusion then travel along the segment `a → b` (light propagation), at scene time `time`.
-    fn segment(&self, c: &mut Covariance, a: Vec3d, b: Vec3d, time: f64) {
+    /// Occlusion then travel along the segment `a → b` (light propagation), at scene time `time`; `normals`:
+    /// of the surfaces at `a` and `b` (`OcclusionField::occlusion_between`).
+    fn segment(&self, c: &mut Covariance, a: Vec3d, b: Vec3d, time: f64, normals: [Option<Vec3d>; 2]) {
         let len = dist(a, b);
         if !(len > 0.0) {
             return;
         }
-        if let Some(w) = self.occlusion.occlusion(a, dir(a, b), len, time) {
+        if let Some(w) = self.occlusion.occlusion_between(a, dir(a, b), len, time, normals) {
             let e = [crate::frequency::covariance::dot(w.edge_normal, c.frame.x), crate::frequency::covariance::dot(w.edge_normal, c.frame.y)];
             let (planes, n) = w.half_planes();
             c.occlude_half_planes(e, &planes[..n]);
@@ -269,8 +271,8 @@ impl<'a> Tracer<'a> {
     /// returns it in the probe's frame and units. `first` is how vertex k scatters this light.
     fn chain(&self, mut c: Covariance, source: Source, k: usize, first: Scattering, path: &PathScratch, probe: &ProbeFrame) -> Mat5 {
         let mut from = match source {
-            Source::Point(p) => {
-                self.segment(&mut c, p, path.points[k], path.times[k]);
+            Source::Point(p, n) => {
+                self.segment(&mut c, p, path.points[k], path.times[k], [n, path.verts[k].map(|v| v.ng)]);
                 Some(p)
             }
             Source::Infinite => None,
@@ -287,7 +289,7 @@ impl<'a> Tracer<'a> {
             if let Some(v) = &path.verts[j] {
                 surface::scatter(&mut c, v, w_in, w_out, how);
             }
-            self.segment(&mut c, here, path.points[j - 1], path.times[j]);
+            self.segment(&mut c, here, path.points[j - 1], path.times[j], [path.verts[j].map(|v| v.ng), path.verts[j - 1].map(|v| v.ng)]);
             from = Some(here);
             j -= 1;
         }
@@ -438,6 +440,7 @@ impl<'a> Tracer<'a> {
                 s: v3(si.sh_frame.s),
                 t: v3(si.sh_frame.t),
                 n: v3(si.sh_frame.n),
+                ng: v3(si.ng),
                 kappa: scene.curvature_tensor(&si),
                 motion,
                 eta: 1.0,

@@ -26,6 +26,8 @@ pub struct SurfaceVertex {
     pub s: Vec3d,
     pub t: Vec3d,
     pub n: Vec3d,
+    /// Geometric normal (the occlusion query's end surface, `OcclusionField::occlusion_between`).
+    pub ng: Vec3d,
     /// Shape operator in the shading frame `(s, t)` (`Scene::curvature_tensor`: per-vertex estimates on meshes).
     pub kappa: Mat2,
     /// Velocity and angular velocity of the hit object at `p` (None: static).
@@ -329,7 +331,7 @@ mod tests {
                 w_out = neg(w_out);
             }
             let t = normalize(cross(n, [0.3, 0.5, 0.7]));
-            let v = SurfaceVertex { p: [0.0; 3], s: t, t: cross(n, t), n, kappa: [[0.0; 2]; 2], motion: None, eta: 1.0 };
+            let v = SurfaceVertex { p: [0.0; 3], s: t, t: cross(n, t), n, ng: n, kappa: [[0.0; 2]; 2], motion: None, eta: 1.0 };
             let tex = (case % 4 == 1).then(|| {
                 let (a, b, d) = (rnd() * 40.0, rnd() * 40.0, rnd() * 40.0);
                 [[a * a + b * b, b * d], [b * d, d * d + 1.0]]
