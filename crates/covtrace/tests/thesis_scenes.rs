@@ -574,3 +574,83 @@ fn fig5_11_helicopter_regions_traced_frequency_against_the_image() {
     let (bm, bs, bg, _) = out[1];
     assert!(bg < 10.0 * (bm + 3.0 * bs), "body diffuse with the cone grid: traced {bg} vs image {bm} ± {bs}");
 }
+
+/// The helicopter's wall texture (`scenes/textures/helicopter_background.png`, 512² texels of flat discs and
+/// stripes with sharp edges) on a square seen face-on by a pinhole camera at 1.6 texels per pixel (the wall's
+/// density at run.py's half resolution), lit by a uniform sky: the image is the texture through the pixel.
+fn wall_texture_scene(width: u32) -> String {
+    // The square [-1, 1]² holds 512 texels per 2 units; 64 pixels at 1.6 texels each see 0.4 units.
+    let fov = 2.0 * (0.2f64 * width as f64 / 64.0).atan().to_degrees();
+    format!(
+        r#"<scene version="3.0.0">
+    <integrator type="direct"><integer name="emitter_samples" value="0"/><integer name="bsdf_samples" value="1"/></integrator>
+    <sensor type="perspective">
+        <float name="fov" value="{fov}"/>
+        <transform name="to_world"><lookat origin="0.13, -0.21, 1" target="0.13, -0.21, 0" up="0, 1, 0"/></transform>
+        <sampler type="independent"><integer name="sample_count" value="256"/></sampler>
+        <film type="hdrfilm"><integer name="width" value="{width}"/><integer name="height" value="{width}"/><rfilter type="box"/></film>
+    </sensor>
+    <shape type="rectangle">
+        <bsdf type="diffuse">
+            <texture type="bitmap" name="reflectance"><string name="filename" value="textures/helicopter_background.png"/></texture>
+        </bsdf>
+    </shape>
+    <emitter type="constant"><rgb name="radiance" value="1"/></emitter>
+</scene>"#
+    )
+}
+
+/// Thesis 3.48–3.49 at the image's scale: a texture's spectrum is measured through a window of
+/// `FOOTPRINT_WINDOW` (2) pixel footprints projected on the surface, the scale of the image's local spectrum
+/// (σ = 2 pixels, [`local_image_spectrum`]). With the fixed 16-texel tiles (σ = 8 texels, 5 pixels here) this
+/// texture's edges are in almost every window, and the traced frequency was 10.5× the image's on the
+/// helicopter's wall (pinhole, docs/probe.md).
+///
+/// Measured on [`wall_texture_scene`] (64×64): the image (`path`, two seeds of 64 spp: the two estimates) and
+/// its local spectrum (trace, cycles²/pixel²) at 36 pixels on a 6×6 lattice inside the 8-pixel margin, against the
+/// traced trace of cov2 (64 paths, no occlusion) at the same pixels, and printed beside it the trace with every
+/// texture at its widest window (`TracerOptions::texture_footprint` false: the behaviour before). The image is
+/// `direct` with BSDF samples only (each sample is the albedo times the sky: no lighting noise; with `path`'s
+/// noise at 64 spp the bin-by-bin noise removal took half the image's spectrum away). Asserted: the means
+/// agree within a factor 2 (the image's mean more than 3σ above 0; noise σ of a mean: the pixels' σ in
+/// quadrature over the count, 3σ is 99.87 % one-sided for Gaussian noise).
+#[test]
+fn wall_texture_spectrum_is_measured_at_the_pixel_footprint() {
+    use covtrace::frequency::grid::NoOcclusion;
+    use covtrace::frequency::tracing::{image_covariance_of, Tracer, TracerOptions};
+    let w = 64usize;
+    let path = scenes_dir().join("wall_texture.xml");
+    let scene = covtrace::scene::load_str(&wall_texture_scene(w as u32), &path, &[]).unwrap();
+    let render = |seed: u64| -> Vec<f64> {
+        let opts = RenderOptions { spp: None, time_budget: None, threads: 0, seed };
+        let img = scene.integrator.render(&scene, &opts, &NoProgress).unwrap().image;
+        (0..w * w).map(|i| pixel_lum(&img, [(i % w) as u32, (i / w) as u32])).collect()
+    };
+    let (a, b) = (render(1), render(2));
+    let at_footprint = Tracer::new(&scene, &NoOcclusion, &TracerOptions::default());
+    let widest = Tracer::new(&scene, &NoOcclusion, &TracerOptions { texture_footprint: false, ..TracerOptions::default() });
+    let trace = |tracer: &Tracer, px: [u32; 2]| {
+        let m = tracer.trace_pixel(px, 64, 1).cov5.unwrap_or_else(|| panic!("no light at {px:?}"));
+        let c = image_covariance_of(&scene, px, &m);
+        c[0][0] + c[1][1]
+    };
+    let pixels: Vec<[usize; 2]> = (0..36).map(|k| [10 + (k % 6) * 9, 10 + (k / 6) * 9]).collect();
+    let (mut traced, mut fixed, mut image, mut noise) = (vec![], vec![], vec![], vec![]);
+    for &p in &pixels {
+        let px = [p[0] as u32, p[1] as u32];
+        let (t, f) = (trace(&at_footprint, px), trace(&widest, px));
+        let (mm, ms) = local_image_spectrum(&a, &b, w, p);
+        println!("{p:?}: traced {t:.3e} (16-texel tiles {f:.3e}), image {mm:.3e} ± {ms:.1e}");
+        traced.push(t);
+        fixed.push(f);
+        image.push(mm);
+        noise.push(ms);
+    }
+    let n = pixels.len() as f64;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / n;
+    let (tm, fm, im) = (mean(&traced), mean(&fixed), mean(&image));
+    let is = noise.iter().map(|s| s * s).sum::<f64>().sqrt() / n;
+    println!("traced mean {tm:.3e} (16-texel tiles {fm:.3e}), image mean {im:.3e} ± {is:.1e}: ratio {:.2} ({:.2})", tm / im, fm / im);
+    assert!(im > 3.0 * is, "the image's local spectrum should be resolved: {im} ± {is}");
+    assert!(tm > 0.5 * im && tm < 2.0 * im, "traced {tm} vs image {im}");
+}

@@ -174,6 +174,9 @@ pub struct SurfaceInteraction {
     pub instance: u32,
     /// -ray.d
     pub wi_world: Vec3,
+    /// Side (scene units) of the camera path's pixel footprint here, for texture spectra at the image's
+    /// scale (`textures::spectrum::footprint_window`; set by covariance tracing); 0: unknown.
+    pub footprint: f32,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -824,6 +827,7 @@ impl Geometry {
             bary: if matches!(desc.kind, ShapeKind::Mesh(_)) { vec2(hit.u, hit.v) } else { Vec2::default() },
             instance: hit.instance,
             wi_world: -ray.d,
+            footprint: 0.0,
         }
     }
 

@@ -283,6 +283,7 @@ impl SurfaceInteraction {
             bary: Vec2::default(),
             instance: crate::geometry::NO_INSTANCE,
             wi_world: n,
+            footprint: 0.0,
         }
     }
     /// The surface's curvature tensor (shape operator) in the shading frame's `(s, t)` axes, in 1/scene

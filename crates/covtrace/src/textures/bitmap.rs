@@ -2,7 +2,7 @@
 //! row as in Mitsuba 3. Parameters: `filename`, `filter_type` (bilinear | nearest),
 //! `wrap_mode` (repeat | mirror | clamp), `raw` (false: 8-bit images are sRGB-decoded),
 //! `to_uv`.
-use super::spectrum::{box_response, pull_back, tent_response, LocalSpectrum, TileSpectra};
+use super::spectrum::{box_response, footprint_window, pull_back, tent_response, LocalSpectrum, SpectrumPyramid, TileSpectra};
 use super::{Texture, UvTransform};
 use crate::geometry::SurfaceInteraction;
 use crate::math::{rgb, Color, Vec2};
@@ -98,7 +98,7 @@ pub struct Bitmap {
     pub quantisation: Option<Quantisation>,
     mean: Color,
     /// Per-tile spectra of the channel average, computed on first use.
-    spectra: OnceLock<TileSpectra>,
+    spectra: OnceLock<SpectrumPyramid>,
 }
 
 impl Bitmap {
@@ -148,6 +148,11 @@ impl Bitmap {
 
     /// The per-tile spectra (`spectrum::TILE` texels per tile, cycles² per texel²) of the channel average.
     pub fn tile_spectra(&self) -> &TileSpectra {
+        self.spectrum_pyramid().widest()
+    }
+
+    /// The per-tile spectra of the channel average at every window of `spectrum::LEVEL_TILES`.
+    pub fn spectrum_pyramid(&self) -> &SpectrumPyramid {
         self.spectra.get_or_init(|| {
             let wrap = self.wrap == WrapMode::Repeat;
             let texel = |x, y| {
@@ -164,8 +169,8 @@ impl Bitmap {
             };
             let (w, h) = (self.width as usize, self.height as usize);
             match self.filter {
-                FilterType::Bilinear => TileSpectra::compute_with_noise(w, h, wrap, wrap, texel, noise, tent_response),
-                FilterType::Nearest => TileSpectra::compute_with_noise(w, h, wrap, wrap, texel, noise, box_response),
+                FilterType::Bilinear => SpectrumPyramid::compute_with_noise(w, h, wrap, wrap, texel, noise, tent_response),
+                FilterType::Nearest => SpectrumPyramid::compute_with_noise(w, h, wrap, wrap, texel, noise, box_response),
             }
         })
     }
@@ -231,15 +236,18 @@ impl Texture for Bitmap {
     /// The windowed-FFT spectrum of the tiles around the texel (bilinear between tile centres), from
     /// cycles² per texel² to per uv unit² through the resolution and `to_uv` (`Σ_uv = Aᵀ Σ_texel A`,
     /// `A = diag(W, H)·M`), within the texel Nyquist band and seen through the filter's response (sinc² for
-    /// bilinear, sinc for nearest); the filter's replicas above the band are left out. None for a single
-    /// texel.
+    /// bilinear, sinc for nearest); the filter's replicas above the band are left out. Through the window of
+    /// [`spectrum::FOOTPRINT_WINDOW`](super::spectrum::FOOTPRINT_WINDOW) pixel footprints where
+    /// `si.footprint` is known, else the widest (`spectrum::TILE`). None for a single texel.
     fn local_spectrum(&self, si: &SurfaceInteraction) -> Option<LocalSpectrum> {
         if self.width * self.height <= 1 {
             return None;
         }
         let uv = self.to_uv.apply(si.uv);
-        let l = self.tile_spectra().lookup(uv.x as f64 * self.width as f64, uv.y as f64 * self.height as f64);
         let m = self.to_uv.linear();
+        let det = (m[0][0] * m[1][1] - m[0][1] * m[1][0]).abs();
+        let sigma = footprint_window(si, self.width as f64 * self.height as f64 * det);
+        let l = self.spectrum_pyramid().lookup(uv.x as f64 * self.width as f64, uv.y as f64 * self.height as f64, sigma);
         let (w, h) = (self.width as f64, self.height as f64);
         let a = [[w * m[0][0], w * m[0][1]], [h * m[1][0], h * m[1][1]]];
         Some(LocalSpectrum { cov: pull_back(&l.cov, &a), contrast: l.contrast })

@@ -19,6 +19,19 @@ use std::f64::consts::PI;
 /// merge with the DC term.
 pub const TILE: usize = 16;
 
+/// Tile sizes (texels) of the levels of a [`SpectrumPyramid`]: windows of σ = 1, 2, 4 and 8 texels; the last
+/// is [`TILE`].
+pub const LEVEL_TILES: [usize; 4] = [2, 4, 8, TILE];
+
+/// Standard deviation of a texture's spectrum window in pixel footprints, when the footprint is known
+/// (`SurfaceInteraction::footprint`): the texture is analysed at the scale of the image's local spectrum,
+/// the Gaussian window of σ = 2 pixels of `probe::measure` on images (tests/thesis_scenes.rs
+/// `local_image_spectrum`, bench/regions/spectrum.py) and a few pixels, the scale of the adaptive
+/// integrator's filters. A texture has no scale-free local spectrum: sharp edges make its second moment
+/// depend on how much of the texture the window holds (a 16-texel tile sees an edge almost anywhere on the
+/// helicopter's wall, a window of two pixels mostly flat colour).
+pub const FOOTPRINT_WINDOW: f64 = 2.0;
+
 /// Largest number of texels whose values [`TileSpectra::compute_with_noise`] caches at once (16 bytes each).
 const CACHE_TEXELS: usize = 1 << 20;
 
@@ -265,8 +278,24 @@ impl TileSpectra {
         transfer: impl Fn(f64) -> f64 + Sync,
         cache_texels: usize,
     ) -> TileSpectra {
+        Self::compute_tiled(width, height, wrap_x, wrap_y, texel, noise_var, transfer, cache_texels, TILE)
+    }
+
+    /// [`compute_with_noise`](Self::compute_with_noise) with tiles of `tile` texels (window σ = `tile / 2`).
+    #[allow(clippy::too_many_arguments)]
+    fn compute_tiled(
+        width: usize,
+        height: usize,
+        wrap_x: bool,
+        wrap_y: bool,
+        texel: impl Fn(i64, i64) -> f64 + Sync,
+        noise_var: impl Fn(i64, i64) -> f64 + Sync,
+        transfer: impl Fn(f64) -> f64 + Sync,
+        cache_texels: usize,
+        tile: usize,
+    ) -> TileSpectra {
         use rayon::prelude::*;
-        let tile = TILE.min(width.max(height)).max(1);
+        let tile = tile.min(width.max(height)).max(1);
         let (tiles_x, tiles_y) = (width.div_ceil(tile), height.div_ceil(tile));
         let sigma = tile as f64 / 2.0;
         let n = 6 * tile;
@@ -327,6 +356,83 @@ impl TileSpectra {
         }
         LocalSpectrum { cov, contrast }
     }
+}
+
+/// Tile spectra of one image at the window sizes of [`LEVEL_TILES`], for lookups at a given window
+/// (the pixel footprint's scale, [`FOOTPRINT_WINDOW`]).
+///
+/// A level of window σ is the texture seen through a pixel of side `σ / FOOTPRINT_WINDOW` texels: each bin is
+/// weighted by the pixel's box response `sinc(Ω·side)` besides the texture's own reconstruction, and the
+/// spectrum stops at the pixel's Nyquist band (`|Ω| ≤ ½ / side`): what the image's pixels can hold (the image's
+/// local spectrum is measured on pixel samples). Without this a texture with sharp edges at 1.6 texels per
+/// pixel kept its 0.5–0.8 cycles per pixel, where amplitude-weighted moments of edges are largest.
+#[derive(Debug)]
+pub struct SpectrumPyramid {
+    /// One table per entry of [`LEVEL_TILES`], through the pixel of that level.
+    pub levels: Vec<TileSpectra>,
+    /// The texture alone at the widest window ([`TILE`], no pixel): lookups without a footprint.
+    pub widest: TileSpectra,
+}
+
+impl SpectrumPyramid {
+    /// Every level of [`TileSpectra::compute_with_noise`] (same arguments).
+    pub fn compute_with_noise(
+        width: usize,
+        height: usize,
+        wrap_x: bool,
+        wrap_y: bool,
+        texel: impl Fn(i64, i64) -> f64 + Sync,
+        noise_var: impl Fn(i64, i64) -> f64 + Sync,
+        transfer: impl Fn(f64) -> f64 + Sync,
+    ) -> SpectrumPyramid {
+        let levels = LEVEL_TILES
+            .iter()
+            .map(|&t| {
+                let side = t as f64 / 2.0 / FOOTPRINT_WINDOW;
+                let through_pixel = |f: f64| if f.abs() <= 0.5 / side { transfer(f) * box_response(f * side) } else { 0.0 };
+                TileSpectra::compute_tiled(width, height, wrap_x, wrap_y, &texel, &noise_var, through_pixel, CACHE_TEXELS, t)
+            })
+            .collect();
+        let widest = TileSpectra::compute_tiled(width, height, wrap_x, wrap_y, &texel, &noise_var, &transfer, CACHE_TEXELS, TILE);
+        SpectrumPyramid { levels, widest }
+    }
+
+    /// The texture alone at the widest window ([`TILE`]).
+    pub fn widest(&self) -> &TileSpectra {
+        &self.widest
+    }
+
+    /// Local spectrum at continuous texel coordinates `(x, y)` through a window of standard deviation
+    /// `sigma` texels: interpolated linearly in `log₂ σ` between the two nearest levels (a convex
+    /// combination: PSD), clamped to the levels' range (σ = 1 to 8 texels). `None`: the widest level.
+    pub fn lookup(&self, x: f64, y: f64, sigma: Option<f64>) -> LocalSpectrum {
+        let Some(sigma) = sigma.filter(|s| s.is_finite() && *s > 0.0) else { return self.widest().lookup(x, y) };
+        let pos = (2.0 * sigma).log2() - (LEVEL_TILES[0] as f64).log2();
+        let last = (self.levels.len() - 1) as f64;
+        let pos = pos.clamp(0.0, last);
+        let (k, f) = (pos.floor() as usize, pos - pos.floor());
+        let a = self.levels[k].lookup(x, y);
+        if f == 0.0 || k + 1 >= self.levels.len() {
+            return a;
+        }
+        let b = self.levels[k + 1].lookup(x, y);
+        let mix = |p: f64, q: f64| (1.0 - f) * p + f * q;
+        let cov = [[mix(a.cov[0][0], b.cov[0][0]), mix(a.cov[0][1], b.cov[0][1])], [mix(a.cov[1][0], b.cov[1][0]), mix(a.cov[1][1], b.cov[1][1])]];
+        LocalSpectrum { cov, contrast: mix(a.contrast, b.contrast) }
+    }
+}
+
+/// The window (σ in texels) at which a texture of `texels` texels per uv² (`W·H·|det M|`) is analysed at
+/// `si`: [`FOOTPRINT_WINDOW`] pixel footprints (`si.footprint`, scene units) over the side of a texel on the
+/// surface (`√(|∂p/∂u × ∂p/∂v| / texels)`). None where the footprint or the parametrisation is unknown.
+pub fn footprint_window(si: &SurfaceInteraction, texels: f64) -> Option<f64> {
+    if !(si.footprint > 0.0) || !(texels > 0.0) {
+        return None;
+    }
+    let area = si.dp_du.cross(si.dp_dv).length() as f64;
+    let side = (area / texels).sqrt();
+    let sigma = FOOTPRINT_WINDOW * si.footprint as f64 / side;
+    (sigma.is_finite() && sigma > 0.0).then_some(sigma)
 }
 
 /// A covariance of a signal `g(q)` re-expressed for `g(A p)` (`q = A p`): `Aᵀ Σ A` (TRAP 1 convention).

@@ -89,11 +89,23 @@ pub struct TracerOptions {
     /// path tracer. Paths kept as radiance samples ([`Tracer::trace_pixel_with_samples`] with samples)
     /// are always full. Default [`DEFAULT_DIFFUSE_VERTICES`].
     pub diffuse_vertices: u32,
+    /// Texture spectra at the pixel footprint's scale (`SurfaceInteraction::footprint`, set at every vertex
+    /// from the pixel's angle and the distance along the path); false: every texture at its widest window
+    /// (`textures::spectrum::TILE`, the behaviour before). Default true.
+    pub texture_footprint: bool,
 }
 
 impl Default for TracerOptions {
     fn default() -> TracerOptions {
-        TracerOptions { max_depth: 8, rr_depth: 5, jitter: true, all_contributions: false, hide_emitters: false, diffuse_vertices: DEFAULT_DIFFUSE_VERTICES }
+        TracerOptions {
+            max_depth: 8,
+            rr_depth: 5,
+            jitter: true,
+            all_contributions: false,
+            hide_emitters: false,
+            diffuse_vertices: DEFAULT_DIFFUSE_VERTICES,
+            texture_footprint: true,
+        }
     }
 }
 
@@ -349,6 +361,9 @@ impl<'a> Tracer<'a> {
         let mut prev_delta = true;
         path.points[0] = v3(ray.o);
         path.times[0] = ray.time as f64;
+        let pixel_angle = (probe.pixel_footprint[0] * probe.pixel_footprint[1]).sqrt() / probe.hit_distance;
+        let pixel_angle = if pixel_angle.is_finite() && self.opts.texture_footprint { pixel_angle } else { 0.0 };
+        let mut travelled = 0.0f64;
         path.verts[0] = None;
         let all = self.opts.all_contributions;
         // The contribution carried to the camera (weighted reservoir of size one) and the path's weight.
@@ -424,10 +439,16 @@ impl<'a> Tracer<'a> {
                     }
                 }
             }
-            let si = hit.unwrap();
+            let mut si = hit.unwrap();
             if depth + 1 >= max_depth || k + 1 > MAX_VERTICES {
                 break;
             }
+            // The pixel's footprint here, for the texture spectra (`SurfaceInteraction::footprint`): the pixel's
+            // angle times the distance along the path (a pinhole's footprint; the lens's blur is its own
+            // operator), over √cos for the stretch across the surface.
+            travelled += dist(path.points[k], v3(si.p));
+            let cos = (si.wi_world.dot(si.ng) as f64).abs().max(crate::frequency::operators::projection::MIN_PROJECTION_COSINE);
+            si.footprint = (pixel_angle * travelled / cos.sqrt()) as f32;
             let Some(bsdf) = scene.bsdf(&si) else { break };
             let wi = si.sh_frame.to_local(si.wi_world);
             let r = si.ref_point();
