@@ -170,6 +170,78 @@ def log_png(path, x, vmin=1e-5, vmax=1e-1):
     run.colormap_png(path, np.maximum(x, vmin), "magma", vmin, vmax, log=True)
 
 
+def summarise(name, args, rr, lab, r, r_var, ct, src, tmp, prefix, log):
+    """One binary's renders (`rr`) against the reference: the scene's decompose.json entry; logs the table."""
+    names = REGIONS[name]
+    height, width = r.shape[:2]
+    gathered, boxed, spp, density, cost, levels, secs, phases = (rr[k] for k in ("gathered", "boxed", "spp", "density", "cost",
+                                                                                "levels", "secs", "phases"))
+    mean_spp = float(np.mean([x.mean() for x in spp]))
+    sc = {"width": width, "height": height, "mean_spp": mean_spp, "seconds": float(np.mean(secs)),
+          "reconstruction_seconds": float(np.mean([p["reconstruction"] for p in phases])),
+          "covariance_seconds": float(np.mean([p["covariance"] for p in phases])),
+          "level_fractions": [float(np.mean([(l == k).mean() for l in levels])) for k in range(4)],
+          "mean_spp_per_region": {n: float(np.mean([x[lab == k].mean() for x in spp])) if (lab == k).any() else 0.0
+                                  for k, n in enumerate(names)},
+          # Predicted (eq. 5.6, before clamping to [min_spp, max_spp]) and taken samples per region as
+          # shares of the image's total: compare with the region's share of the error.
+          "density_per_region": {n: float(np.mean([x[lab == k].mean() for x in density])) if (lab == k).any() else 0.0
+                                 for k, n in enumerate(names)},
+          "sample_share_per_region": {n: float(np.mean([x[lab == k].sum() / x.sum() for x in spp])) for k, n in enumerate(names)},
+          # Share of the sampling time (the `seconds` AOV; at the allocation minimising the error in a
+          # fixed time, n ∝ s/√c, each pixel's share of the error equals its share of the time).
+          "time_share_per_region": {n: float(np.mean([x[lab == k].sum() / x.sum() for x in cost])) for k, n in enumerate(names)},
+          "pixel_share_per_region": {n: float((lab == k).mean()) for k, n in enumerate(names)}}
+    # Each render's own relMSE (reference noise subtracted): with several binaries at the same seeds, their
+    # per-seed ratios are paired (same load period).
+    d = r * r + run.REL_EPS
+    sc["per_seed_rel_mse"] = [float((((g - r) ** 2 - r_var) / d).mean()) for g in gathered]
+    log("  per seed relMSE: " + " ".join("%.3g" % x for x in sc["per_seed_rel_mse"]) + " | spp " +
+        " ".join("%.0f" % x.mean() for x in spp))
+    methods = {"adaptive": gathered, "box": boxed}
+    if not args.no_path:
+        path_scene = run.write_variant(src, "path", tmp)
+        pimgs = []
+        for s in range(1, args.seeds + 1):
+            exr = os.path.join(tmp, "path.exr")
+            ct.render(path_scene, exr, seed=100 + s, spp=max(1, int(round(mean_spp))))
+            pimgs.append(run.read_exr(exr)["rgb"])
+        methods["path"] = pimgs
+        sc["path_spp"] = max(1, int(round(mean_spp)))
+    per_pixel = {}
+    for mname, imgs in methods.items():
+        b, v, mr = decompose(imgs, r, r_var)
+        per_pixel[mname] = v
+        sc[mname] = dict(table(b, v, lab, names), mean_ratio=mr)
+        log_png(prefix + "_%s_bias.png" % mname, b)
+        log_png(prefix + "_%s_var.png" % mname, v)
+    if "path" in per_pixel:
+        # The box filter's variance if each render's counts n_p had been fixed in advance (drawn
+        # independently of the samples they average): Σ σ_p² / n_p with σ_p² one sample's relative
+        # variance from path's uniform renders (var × spp). Measured box variance above it is the cost
+        # of choosing n_p from the same samples (winner's curse); it against path at the same mean spp
+        # is the cost of the allocation's shape (n_p not ∝ σ_p/√c_p).
+        sigma2 = per_pixel["path"] * sc["path_spp"]
+        indep = np.mean([sigma2 / np.maximum(x, 1.0) for x in spp], axis=0)
+        sc["box_if_independent"] = dict(table(np.zeros_like(indep), indep, lab, names))
+    pal = np.array([[230, 60, 40], [240, 200, 40], [60, 120, 230], [40, 40, 40], [140, 200, 120], [200, 200, 200]], np.uint8)
+    run.save_png(prefix + "_regions.png", pal[lab % len(pal)])
+    for mname in methods:
+        t = sc[mname]
+        log("  %-8s relMSE %.3g = bias² %.3g + variance %.3g | " % (mname, t["total"]["rel_mse"], t["total"]["bias2"], t["total"]["variance"])
+            + ", ".join("%s %.2g/%.2g" % (n, t[n]["bias2"], t[n]["variance"]) for n in names))
+    if "box_if_independent" in sc:
+        t = sc["box_if_independent"]
+        log("  box if n_p were independent of the samples: variance %.3g | " % t["total"]["variance"]
+            + ", ".join("%s %.2g" % (n, t[n]["variance"]) for n in names))
+    log("  per region: pixels / samples / time / error share (adaptive), mean density → spp: " + ", ".join(
+        "%s %.2f/%.2f/%.2f/%.2f %.3g→%.3g" % (n, sc["pixel_share_per_region"][n], sc["sample_share_per_region"][n],
+                                       sc["time_share_per_region"][n],
+                                       sc["adaptive"][n]["rel_mse"] / max(sc["adaptive"]["total"]["rel_mse"], 1e-30),
+                                       sc["density_per_region"][n], sc["mean_spp_per_region"][n]) for n in names))
+    return sc
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenes", default="helicopter,snooker")
@@ -182,6 +254,8 @@ def main():
     ap.add_argument("--set", action="append", default=[], help="NAME=VALUE integrator parameter of the adaptive variant")
     ap.add_argument("--binary", default=None, help="covtrace binary (default: a copy of $CARGO_TARGET_DIR/release/covtrace)")
     ap.add_argument("--label", default="current")
+    ap.add_argument("--compare", action="append", default=[], help="LABEL=BINARY (repeat): render each binary at every "
+                    "seed, interleaved, and report each under its label (instead of --binary/--label)")
     ap.add_argument("--no-path", action="store_true")
     ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
     args = ap.parse_args()
@@ -189,16 +263,19 @@ def main():
     os.makedirs(args.out, exist_ok=True)
     log = lambda s: print(s, flush=True)
     with tempfile.TemporaryDirectory(prefix="covtrace-decompose-") as tmp:
-        binary = args.binary
+        binary = args.compare[0].split("=", 1)[1] if args.compare else args.binary
         if binary is None:
             built = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(run.REPO, "target")), "release", "covtrace")
             binary = os.path.join(tmp, "covtrace")
             shutil.copy2(built, binary)
         commit = subprocess.run(["git", "-C", run.REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+        binaries = [tuple(c.split("=", 1)) for c in args.compare] if args.compare else [(args.label, binary)]
         result_path = os.path.join(args.out, "decompose.json")
         results = json.load(open(result_path)) if os.path.isfile(result_path) else {}
-        entry = {"commit": commit, "params": params, "seeds": args.seeds, "budget_factor": args.budget_factor, "spp": args.spp,
-                 "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
+        entries = {label: {"commit": commit if not args.compare else None, "binary": b, "params": params, "seeds": args.seeds,
+                           "budget_factor": args.budget_factor, "spp": args.spp,
+                           "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
+                   for label, b in binaries}
         for name in args.scenes.split(","):
             cfg = [c for c in run.SCENES if c["name"] == name][0]
             src = os.path.join(run.SCENE_DIR, cfg["file"])
@@ -210,83 +287,36 @@ def main():
             lab = masks(name, src, ct, tmp, r, args.mask_spp, log)
             names = REGIONS[name]
             ad_scene = variant(src, "adaptive", tmp, params)
-            gathered, boxed, spp, density, cost, levels, secs, phases = [], [], [], [], [], [], [], []
+            # Each binary's renders; with several binaries the seeds are interleaved (seed s of every binary,
+            # then seed s + 1), so that a change of the machine's load falls on all of them alike.
+            runs = {label: {"gathered": [], "boxed": [], "spp": [], "density": [], "cost": [], "levels": [], "secs": [],
+                            "phases": []} for label, _ in binaries}
             for s in range(1, args.seeds + 1):
-                exr = os.path.join(tmp, "ad.exr")
-                if args.spp:
-                    st = ct.render(ad_scene, exr, seed=s, spp=args.spp)
-                else:
-                    st = ct.render(ad_scene, exr, seed=s, seconds=cfg["budget"] * args.budget_factor)
-                e = run.read_exr(exr)
-                gathered.append(e["rgb"])
-                boxed.append(np.concatenate([e["box.R"], e["box.G"], e["box.B"]], axis=2))
-                spp.append(e["spp"][..., 0])
-                density.append(e["density"][..., 0])
-                cost.append(e["seconds"][..., 0] if "seconds" in e else np.ones_like(e["spp"][..., 0]))
-                levels.append(e["level"][..., 0])
-                secs.append(st["wall_seconds"])
-                phases.append(st["phases"])
-                log("  adaptive seed %d: %.1f s, mean spp %.1f, reconstruction %.2f s" % (s, st["wall_seconds"], spp[-1].mean(), st["phases"]["reconstruction"]))
-            mean_spp = float(np.mean([x.mean() for x in spp]))
-            sc = {"width": width, "height": height, "mean_spp": mean_spp, "seconds": float(np.mean(secs)),
-                  "reconstruction_seconds": float(np.mean([p["reconstruction"] for p in phases])),
-                  "covariance_seconds": float(np.mean([p["covariance"] for p in phases])),
-                  "level_fractions": [float(np.mean([(l == k).mean() for l in levels])) for k in range(4)],
-                  "mean_spp_per_region": {n: float(np.mean([x[lab == k].mean() for x in spp])) if (lab == k).any() else 0.0
-                                          for k, n in enumerate(names)},
-                  # Predicted (eq. 5.6, before clamping to [min_spp, max_spp]) and taken samples per region as
-                  # shares of the image's total: compare with the region's share of the error.
-                  "density_per_region": {n: float(np.mean([x[lab == k].mean() for x in density])) if (lab == k).any() else 0.0
-                                         for k, n in enumerate(names)},
-                  "sample_share_per_region": {n: float(np.mean([x[lab == k].sum() / x.sum() for x in spp])) for k, n in enumerate(names)},
-                  # Share of the sampling time (the `seconds` AOV; at the allocation minimising the error in a
-                  # fixed time, n ∝ s/√c, each pixel's share of the error equals its share of the time).
-                  "time_share_per_region": {n: float(np.mean([x[lab == k].sum() / x.sum() for x in cost])) for k, n in enumerate(names)},
-                  "pixel_share_per_region": {n: float((lab == k).mean()) for k, n in enumerate(names)}}
-            methods = {"adaptive": gathered, "box": boxed}
-            if not args.no_path:
-                path_scene = run.write_variant(src, "path", tmp)
-                pimgs = []
-                for s in range(1, args.seeds + 1):
-                    exr = os.path.join(tmp, "path.exr")
-                    ct.render(path_scene, exr, seed=100 + s, spp=max(1, int(round(mean_spp))))
-                    pimgs.append(run.read_exr(exr)["rgb"])
-                methods["path"] = pimgs
-                sc["path_spp"] = max(1, int(round(mean_spp)))
-            prefix = os.path.join(args.out, "%s_%s" % (args.label, name))
-            per_pixel = {}
-            for mname, imgs in methods.items():
-                b, v, mr = decompose(imgs, r, r_var)
-                per_pixel[mname] = v
-                sc[mname] = dict(table(b, v, lab, names), mean_ratio=mr)
-                log_png(prefix + "_%s_bias.png" % mname, b)
-                log_png(prefix + "_%s_var.png" % mname, v)
-            if "path" in per_pixel:
-                # The box filter's variance if each render's counts n_p had been fixed in advance (drawn
-                # independently of the samples they average): Σ σ_p² / n_p with σ_p² one sample's relative
-                # variance from path's uniform renders (var × spp). Measured box variance above it is the cost
-                # of choosing n_p from the same samples (winner's curse); it against path at the same mean spp
-                # is the cost of the allocation's shape (n_p not ∝ σ_p/√c_p).
-                sigma2 = per_pixel["path"] * sc["path_spp"]
-                indep = np.mean([sigma2 / np.maximum(x, 1.0) for x in spp], axis=0)
-                sc["box_if_independent"] = dict(table(np.zeros_like(indep), indep, lab, names))
-            pal = np.array([[230, 60, 40], [240, 200, 40], [60, 120, 230], [40, 40, 40], [140, 200, 120], [200, 200, 200]], np.uint8)
-            run.save_png(prefix + "_regions.png", pal[lab % len(pal)])
-            entry["scenes"][name] = sc
-            for mname in methods:
-                t = sc[mname]
-                log("  %-8s relMSE %.3g = bias² %.3g + variance %.3g | " % (mname, t["total"]["rel_mse"], t["total"]["bias2"], t["total"]["variance"])
-                    + ", ".join("%s %.2g/%.2g" % (n, t[n]["bias2"], t[n]["variance"]) for n in names))
-            if "box_if_independent" in sc:
-                t = sc["box_if_independent"]
-                log("  box if n_p were independent of the samples: variance %.3g | " % t["total"]["variance"]
-                    + ", ".join("%s %.2g" % (n, t[n]["variance"]) for n in names))
-            log("  per region: pixels / samples / time / error share (adaptive), mean density → spp: " + ", ".join(
-                "%s %.2f/%.2f/%.2f/%.2f %.3g→%.3g" % (n, sc["pixel_share_per_region"][n], sc["sample_share_per_region"][n],
-                                               sc["time_share_per_region"][n],
-                                               sc["adaptive"][n]["rel_mse"] / max(sc["adaptive"]["total"]["rel_mse"], 1e-30),
-                                               sc["density_per_region"][n], sc["mean_spp_per_region"][n]) for n in names))
-        results[args.label] = entry
+                for label, bin_path in binaries:
+                    bct = run.Covtrace(bin_path, args.threads, ct.defines)
+                    exr = os.path.join(tmp, "ad.exr")
+                    if args.spp:
+                        st = bct.render(ad_scene, exr, seed=s, spp=args.spp)
+                    else:
+                        st = bct.render(ad_scene, exr, seed=s, seconds=cfg["budget"] * args.budget_factor)
+                    e = run.read_exr(exr)
+                    rr = runs[label]
+                    rr["gathered"].append(e["rgb"])
+                    rr["boxed"].append(np.concatenate([e["box.R"], e["box.G"], e["box.B"]], axis=2))
+                    rr["spp"].append(e["spp"][..., 0])
+                    rr["density"].append(e["density"][..., 0])
+                    rr["cost"].append(e["seconds"][..., 0] if "seconds" in e else np.ones_like(e["spp"][..., 0]))
+                    rr["levels"].append(e["level"][..., 0])
+                    rr["secs"].append(st["wall_seconds"])
+                    rr["phases"].append(st["phases"])
+                    log("  %s seed %d: %.1f s, mean spp %.1f, covariance %.2f s, reconstruction %.2f s" % (
+                        label, s, st["wall_seconds"], rr["spp"][-1].mean(), st["phases"]["covariance"], st["phases"]["reconstruction"]))
+            for label, _ in binaries:
+                log(" %s:" % label)
+                sc = summarise(name, args, runs[label], lab, r, r_var, ct, src, tmp, os.path.join(args.out, "%s_%s" % (label, name)), log)
+                entries[label]["scenes"][name] = sc
+        for label, _ in binaries:
+            results[label] = entries[label]
         with open(result_path, "w") as f:
             json.dump(results, f, indent=1)
         log("wrote " + result_path)
