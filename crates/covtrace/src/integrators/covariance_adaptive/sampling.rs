@@ -66,10 +66,27 @@ pub struct Moments {
     pub k: u32,
     pub sum: f64,
     pub sum2: f64,
+    /// Per RGB channel: sums and sums of squares of the finite samples (the relative MSE is per channel).
+    pub rgb: [f64; 3],
+    pub rgb2: [f64; 3],
     /// Seconds spent taking the `timed` samples of the passes: the sampling thread's CPU time where the
     /// platform has a thread clock ([`thread_seconds`]), else wall time (initial samples are not timed).
     pub seconds: f64,
     pub timed: u32,
+}
+
+impl Moments {
+    /// Adds one finite sample to the sums (not to the counts).
+    pub fn add(&mut self, l: Color) {
+        let v = l.luminance() as f64;
+        self.sum += v;
+        self.sum2 += v * v;
+        for (c, x) in l.to_array().into_iter().enumerate() {
+            let x = x as f64;
+            self.rgb[c] += x;
+            self.rgb2[c] += x * x;
+        }
+    }
 }
 
 /// Samples every crop pixel of `scene`'s film according to `plans` with `inner`, within
@@ -103,9 +120,7 @@ pub fn sample_radiance(
             m.n = init.used[i];
             m.k = samples.len() as u32;
             for (_, l) in &samples {
-                let v = l.luminance() as f64;
-                m.sum += v;
-                m.sum2 += v * v;
+                m.add(*l);
             }
             pixels[i] = samples;
         }
@@ -173,8 +188,8 @@ pub fn sample_radiance(
                         }
                         sampled_at_gather = sampling_seconds;
                     }
-                    let (sv, lum) = allocation_estimates(&moments, w, &regions);
-                    let v: Vec<f64> = (0..n).map(|i| rho[i] * sv[i] / moments[i].k.max(1) as f64 / (lum[i] * lum[i] + 1e-2)).collect();
+                    let rel = relative_variances(&moments, w, &regions);
+                    let v: Vec<f64> = (0..n).map(|i| rho[i] * rel[i] / moments[i].k.max(1) as f64).collect();
                     let vsum: f64 = v.iter().sum();
                     if !(vsum > 0.0) {
                         break;
@@ -276,9 +291,7 @@ pub fn sample_radiance(
                 m.seconds += seconds;
                 m.k += samples.len() as u32;
                 for (_, l) in &samples {
-                    let v = l.luminance() as f64;
-                    m.sum += v;
-                    m.sum2 += v * v;
+                    m.add(*l);
                 }
                 pixels[i].extend(samples);
             }
@@ -440,6 +453,32 @@ const VARIANCE_POOL: usize = 2;
 /// background) keeps variance 0. A region without samples gets the image's pooled values (variance 1 if
 /// none).
 pub fn allocation_estimates(moments: &[Moments], width: u32, regions: &[u32]) -> (Vec<f64>, Vec<f64>) {
+    pooled_estimates(moments, width, regions, |m| (m.sum, m.sum2))
+}
+
+/// Added to a channel's squared value in the relative variance (as the relative MSE the render is judged by:
+/// bench/equal_time's `REL_EPS`), so that black pixels do not take the budget.
+pub const RELATIVE_EPSILON: f64 = 1e-2;
+
+/// Per pixel, one sample's variance relative to the pixel's value as the relative MSE measures it: the mean
+/// over the RGB channels of σ̂_c² / (μ̂_c² + [`RELATIVE_EPSILON`]), with each channel's σ̂_c and μ̂_c the pooled
+/// estimates of [`allocation_estimates`]. Per channel, not of the luminance: on a saturated colour (the red
+/// helicopter body, a blue pixel) the small channels weigh by their own small values, and the luminance
+/// weighs blue by 0.07 only.
+pub fn relative_variances(moments: &[Moments], width: u32, regions: &[u32]) -> Vec<f64> {
+    let mut rel = vec![0.0f64; moments.len()];
+    for c in 0..3 {
+        let (var, mean) = pooled_estimates(moments, width, regions, |m| (m.rgb[c], m.rgb2[c]));
+        for (r, (v, m)) in rel.iter_mut().zip(var.iter().zip(&mean)) {
+            *r += v / (m * m + RELATIVE_EPSILON) / 3.0;
+        }
+    }
+    rel
+}
+
+/// [`allocation_estimates`] of the quantity whose (sum, sum of squares) over a pixel's finite samples
+/// `channel` gives.
+fn pooled_estimates(moments: &[Moments], width: u32, regions: &[u32], channel: impl Fn(&Moments) -> (f64, f64)) -> (Vec<f64>, Vec<f64>) {
     let n = moments.len();
     let (w, h) = (width.max(1) as usize, n / width.max(1) as usize);
     // Per pixel: sum of squared deviations, degrees of freedom, sum, finite samples.
@@ -447,8 +486,9 @@ pub fn allocation_estimates(moments: &[Moments], width: u32, regions: &[u32]) ->
         .iter()
         .map(|m| {
             let k = m.k as f64;
-            let ss = if m.k >= 2 { (m.sum2 - m.sum * m.sum / k).max(0.0) } else { 0.0 };
-            [ss, m.k.saturating_sub(1) as f64, m.sum, k]
+            let (sum, sum2) = channel(m);
+            let ss = if m.k >= 2 { (sum2 - sum * sum / k).max(0.0) } else { 0.0 };
+            [ss, m.k.saturating_sub(1) as f64, sum, k]
         })
         .collect();
     let add = |a: &mut [f64; 4], b: &[f64; 4]| (0..4).for_each(|c| a[c] += b[c]);
@@ -833,6 +873,54 @@ mod tests {
             (0..96).map(|i| if i % 12 >= 6 { Moments { n: 4, k: 4, sum: 2.0, sum2: 1.0, ..Moments::default() } } else { moments[i] }).collect();
         let (var, mean) = allocation_estimates(&moments, 12, &regions);
         assert!((0..96).filter(|i| i % 12 >= 6).all(|i| var[i] == 0.0 && (mean[i] - 0.5).abs() < 1e-12), "{var:?} {mean:?}");
+    }
+
+    /// Grey 0.5 whose blue channel alone is 0.5 ± `BLUE_NOISE` where the ray goes to the left (x < 0), and grey
+    /// 0.5 ± 0.072169 `BLUE_NOISE` in all three channels to the right: the same luminance mean and variance on
+    /// both halves (Rec. 709 weighs blue by 0.072169), but per channel the left half's relative variance is
+    /// (1/3) / 0.072169² / 3 ≈ 21 times the right's.
+    #[derive(Debug)]
+    struct BlueNoise;
+
+    const BLUE_NOISE: f32 = 0.4;
+
+    impl SamplingIntegrator for BlueNoise {
+        fn li(&self, _: &Scene, ray: &crate::sensors::SensorRay, sampler: &mut Sampler, _: &mut RayStats, _: &mut [f32]) -> Color {
+            let z = if sampler.next_1d() < 0.5 { 1.0 } else { -1.0 };
+            if ray.ray.d.x < 0.0 {
+                crate::math::color::rgb(0.5, 0.5, 0.5 + BLUE_NOISE * z)
+            } else {
+                Color::splat(0.5 + 0.072169 * BLUE_NOISE * z)
+            }
+        }
+    }
+
+    #[test]
+    fn a_pixel_whose_noise_is_all_in_one_channel_gets_the_samples_the_per_channel_relative_mse_asks_for() {
+        // The render is judged by the relative MSE per RGB channel, err_c² / (r_c² + 0.01) averaged over the
+        // channels. Per sample: left (blue only) a² / 0.26 / 3 with a = BLUE_NOISE, right (grey)
+        // 3 · (0.072169 a)² / 0.26 / 3; at equal cost the summed variance at a fixed total is least at n ∝ s
+        // (Neyman), so the left half must end with s_left / s_right = 1 / (0.072169 √3) ≈ 8.0 times the
+        // right's samples. Allocating by the luminance's relative variance gives both halves the same (≈ 1).
+        let s = scene("");
+        let left: Vec<bool> = (0..96u32).map(|i| s.sensor.sample_ray(vec2((i % 12) as f32 + 0.5, (i / 12) as f32 + 0.5), vec2(0.5, 0.5), 0.0).ray.d.x < 0.0).collect();
+        assert_eq!(left.iter().filter(|&&c| c).count(), 48, "half the film is on the left");
+        let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
+        let p: Vec<PixelPlan> = left.iter().map(|&l| PixelPlan { density: 1.0, filter: narrow, region: l as u32 }).collect();
+        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0 };
+        let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let r = pool.install(|| sample_radiance(&s, &BlueNoise, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
+        let mean = |want: bool| {
+            let v: Vec<f64> = r.spp.iter().zip(&left).filter(|(_, &l)| l == want).map(|(&n, _)| n as f64).collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        let (blue, grey) = (mean(true), mean(false));
+        let expect = 1.0 / (0.072169 * 3f64.sqrt());
+        println!("mean spp blue-noise half {blue:.0}, grey half {grey:.0}: ratio {:.2} (expected {expect:.2}), {} passes", blue / grey, r.passes);
+        assert!(grey > 16.0 && blue > 200.0, "the budget was spent: {blue} / {grey}");
+        // The rounds' estimates are noisy (±1 samples; costs measured per pixel): within 30 % of the ratio.
+        assert!((blue / grey) > 0.7 * expect && (blue / grey) < 1.3 * expect, "ratio {:.2}, expected {expect:.2}", blue / grey);
     }
 
     /// Radiance uniform in [0, 2) everywhere (the same variance at every pixel) whose samples cost ten times
