@@ -128,28 +128,38 @@ impl Dda {
     /// Skips the rest of the block of `size³` voxels `block` (voxel `c` is in block `c / size`) when the
     /// traversal is still inside it: afterwards the iterator continues exactly as if every remaining voxel
     /// of the block had been stepped over (same later steps, bit for bit). For a march over blocks known
-    /// empty.
-    ///
-    /// Why exact: the traversal leaves the block when it crosses the first of the block's exit faces, at
-    /// `s_exit` (the same face formula as the steps). Until then every step is inside the block; at
-    /// `s_exit` the stepping crosses every face whose parameter is `≤ s_exit` on every axis (ties cross as
-    /// empty steps, which yield nothing) before its next step of positive length. So the state after the
-    /// block is each axis advanced past its faces `≤ s_exit`, with `s = s_exit`; a cell leaving the grid
-    /// (or `s_exit` past the end) ends the traversal, as stepping would.
+    /// empty. [`Dda::skip_box`] of the block's voxels (clipped to the grid).
     pub fn skip_block(&mut self, block: [u32; 3], size: u32) {
+        let lo = block.map(|b| b * size);
+        let hi = [0, 1, 2].map(|k| ((block[k] + 1) * size - 1).min(self.geom.dims[k] - 1));
+        self.skip_box(lo, hi);
+    }
+
+    /// Skips the rest of the box of voxels `lo..=hi` (per axis, inside the grid) when the traversal's
+    /// current cell is in it: afterwards the iterator continues exactly as if every remaining voxel of the
+    /// box had been stepped over (same later steps, bit for bit). For a march over boxes known empty.
+    ///
+    /// Why exact: the traversal leaves the box when it crosses the first of the box's exit faces, at
+    /// `s_exit` (the same face formula as the steps). Until then every step is inside the box; at `s_exit`
+    /// the stepping crosses every face whose parameter is `≤ s_exit` on every axis (ties cross as empty
+    /// steps, which yield nothing) before its next step of positive length. So the state after the box is
+    /// each axis advanced past its faces `≤ s_exit`, with `s = s_exit`; a cell leaving the grid (or
+    /// `s_exit` past the end) ends the traversal, as stepping would. The face parameters grow along the
+    /// direction of travel (the face formula is monotone in the face index, rounding included), so the
+    /// first face `> s_exit` is found from the cell of the exit point, corrected by the face formula.
+    pub fn skip_box(&mut self, lo: [u32; 3], hi: [u32; 3]) {
         if !(self.s < self.end) {
             return;
         }
-        let size = size as i64;
-        if (0..3).any(|k| self.cell[k].div_euclid(size) != block[k] as i64) {
+        if (0..3).any(|k| self.cell[k] < lo[k] as i64 || self.cell[k] > hi[k] as i64) {
             return;
         }
         let mut s_exit = f64::INFINITY;
         for k in 0..3 {
             let last = match self.step[k] {
                 0 => continue,
-                1.. => ((block[k] as i64 + 1) * size - 1).min(self.geom.dims[k] as i64 - 1),
-                _ => block[k] as i64 * size,
+                1.. => hi[k] as i64,
+                _ => lo[k] as i64,
             };
             s_exit = s_exit.min(self.boundary_of(k, last));
         }
@@ -158,14 +168,30 @@ impl Dda {
             return;
         }
         for k in 0..3 {
-            while self.t[k] <= s_exit {
-                self.cell[k] += self.step[k];
-                if self.cell[k] < 0 || self.cell[k] >= self.geom.dims[k] as i64 {
-                    self.end = self.s;
-                    return;
-                }
-                self.t[k] = self.boundary(k);
+            let st = self.step[k];
+            if st == 0 || self.t[k] > s_exit {
+                continue;
             }
+            // First cell (along the travel, after the current one) whose next face lies beyond `s_exit`:
+            // start from the cell of the exit point, then correct by the exact face formula.
+            // Truncation is the floor for x ≥ 0; below (or NaN) any cell before the grid is as good a start.
+            let x = (self.o[k] + s_exit * self.d[k] - self.geom.origin[k]) / self.geom.h;
+            let mut c = if x >= 0.0 { (x as i64).min(self.geom.dims[k] as i64) } else { -1 };
+            if (c - self.cell[k]) * st < 1 {
+                c = self.cell[k] + st;
+            }
+            while self.boundary_of(k, c) <= s_exit {
+                c += st;
+            }
+            while (c - st - self.cell[k]) * st >= 1 && self.boundary_of(k, c - st) > s_exit {
+                c -= st;
+            }
+            if c < 0 || c >= self.geom.dims[k] as i64 {
+                self.end = self.s;
+                return;
+            }
+            self.cell[k] = c;
+            self.t[k] = self.boundary(k);
         }
         self.s = s_exit;
     }
@@ -223,10 +249,22 @@ impl Dda {
     /// Runs the rest of the traversal, calling `visit` with each voxel of [`Dda::next_voxel`]'s sequence;
     /// when `visit` returns true the rest of that voxel's block of `size³` voxels is skipped
     /// ([`Dda::skip_block`]). The same voxels, in the same order, as the loop over `next_voxel` with those
+    /// skips (the same face parameters, bit for bit).
+    #[inline]
+    pub fn march(&mut self, size: u32, mut visit: impl FnMut([u32; 3]) -> bool) {
+        let dims = self.geom.dims;
+        self.march_boxes(|v| {
+            visit(v).then(|| (v.map(|x| x / size * size), [0, 1, 2].map(|k| ((v[k] / size + 1) * size - 1).min(dims[k] - 1))))
+        });
+    }
+
+    /// Runs the rest of the traversal, calling `visit` with each voxel of [`Dda::next_voxel`]'s sequence;
+    /// when `visit` returns a box `(lo, hi)` holding that voxel, the rest of the box is skipped
+    /// ([`Dda::skip_box`]). The same voxels, in the same order, as the loop over `next_voxel` with those
     /// skips (the same face parameters, bit for bit); each axis' state is kept in its own variables so the
     /// step stays in registers.
     #[inline]
-    pub fn march(&mut self, size: u32, mut visit: impl FnMut([u32; 3]) -> bool) {
+    pub fn march_boxes(&mut self, mut visit: impl FnMut([u32; 3]) -> Option<([u32; 3], [u32; 3])>) {
         let (o, d, h) = (self.o, self.d, self.geom.h);
         let origin = self.geom.origin;
         let dims = self.geom.dims.map(|x| x as i64);
@@ -265,10 +303,12 @@ impl Dda {
                     axis!(2, t2, c2, s2, f2, enter)
                 };
                 s = if exit > enter { exit } else { enter };
-                if exit > enter && visit(voxel) {
-                    (self.cell, self.t, self.s, self.end) = ([c0, c1, c2], [t0, t1, t2], s, end);
-                    self.skip_block(voxel.map(|x| x / size), size);
-                    continue 'outer;
+                if exit > enter {
+                    if let Some((lo, hi)) = visit(voxel) {
+                        (self.cell, self.t, self.s, self.end) = ([c0, c1, c2], [t0, t1, t2], s, end);
+                        self.skip_box(lo, hi);
+                        continue 'outer;
+                    }
                 }
             }
             (self.cell, self.t, self.s, self.end) = ([c0, c1, c2], [t0, t1, t2], s, end);
@@ -471,6 +511,82 @@ mod tests {
             kept += all.len();
         }
         assert!(kept > 5000 && skipped_total > 2000, "the segments must cross empty and occupied blocks ({kept}, {skipped_total})");
+    }
+
+    /// Leaping over boxes of empty voxels (the cube of radius r − 1 around a voxel at Chebyshev distance r
+    /// of every occupied voxel, as the occlusion march does) visits exactly the occupied voxels of the plain
+    /// traversal, in order: random occupancy on a grid of odd dimensions, random segments (inside, crossing,
+    /// on grid planes, along axes, through corners), every leap size from 1 voxel up.
+    #[test]
+    fn leaping_over_empty_boxes_keeps_the_occupied_steps_exactly() {
+        let geom = GridGeom { origin: [-1.0, 0.5, 2.0], h: 0.25, dims: [23, 17, 29] };
+        let [nx, ny, nz] = geom.dims.map(|d| d as i64);
+        let mut k = 4242u64;
+        let occupied: Vec<bool> = (0..nx * ny * nz).map(|_| rnd(&mut k) < 0.01).collect();
+        let idx = |v: [i64; 3]| ((v[2] * ny + v[1]) * nx + v[0]) as usize;
+        // Brute-force Chebyshev distance to the nearest occupied voxel (capped at 6).
+        let cap = 6i64;
+        let dist = |v: [u32; 3]| -> i64 {
+            let v = v.map(|x| x as i64);
+            let mut best = cap;
+            for z in (v[2] - cap).max(0)..(v[2] + cap + 1).min(nz) {
+                for y in (v[1] - cap).max(0)..(v[1] + cap + 1).min(ny) {
+                    for x in (v[0] - cap).max(0)..(v[0] + cap + 1).min(nx) {
+                        if occupied[idx([x, y, z])] {
+                            best = best.min((x - v[0]).abs().max((y - v[1]).abs()).max((z - v[2]).abs()));
+                        }
+                    }
+                }
+            }
+            best
+        };
+        let (mut kept, mut leaps) = (0usize, 0usize);
+        for case in 0..1500 {
+            let (mut p, mut q) = segment_around(&geom, &mut k);
+            if case % 7 == 0 {
+                for a in 0..3 {
+                    p[a] = geom.origin[a] + ((p[a] - geom.origin[a]) / geom.h).round() * geom.h;
+                    q[a] = geom.origin[a] + ((q[a] - geom.origin[a]) / geom.h).round() * geom.h;
+                }
+            }
+            if case % 10 == 0 {
+                q[1] = p[1];
+            }
+            if case % 20 == 0 {
+                q[2] = p[2];
+            }
+            if case % 50 == 0 {
+                let c = [0, 1, 2].map(|a| geom.origin[a] + (rnd(&mut k) * 10.0).floor() * geom.h);
+                p = c;
+                q = [c[0] + 4.0, c[1] + 4.0 * (case % 3) as f64 / 2.0, c[2] + 4.0];
+            }
+            let diff = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+            let len = (diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]).sqrt();
+            if !(len > 0.0) {
+                continue;
+            }
+            let d = diff.map(|x| x / len);
+            let is_occ = |v: [u32; 3]| occupied[idx(v.map(|x| x as i64))];
+            let plain: Vec<[u32; 3]> = Dda::new(&geom, p, d, 0.0, len).map(|st| st.voxel).filter(|&v| is_occ(v)).collect();
+            let mut marched = Vec::new();
+            let min_leap = 2 + (case % 3) as i64;
+            Dda::new(&geom, p, d, 0.0, len).march_boxes(|v| {
+                if is_occ(v) {
+                    marched.push(v);
+                    return None;
+                }
+                let r = dist(v);
+                if r < min_leap {
+                    return None;
+                }
+                leaps += 1;
+                let r = r as u32 - 1;
+                Some((v.map(|x| x.saturating_sub(r)), [0, 1, 2].map(|a| (v[a] + r).min(geom.dims[a] - 1))))
+            });
+            assert_eq!(marched, plain, "case {case}");
+            kept += plain.len();
+        }
+        assert!(kept > 300 && leaps > 3000, "the segments must leap and meet occupied voxels ({kept}, {leaps})");
     }
 
     /// A segment along a grid line through voxel corners: no zero-length steps, each voxel once.

@@ -166,6 +166,16 @@ pub struct OcclusionGrid {
 }
 
 impl OcclusionGrid {
+    /// The grid without its empty-space distance field (its marches then skip empty bricks only).
+    #[cfg(test)]
+    fn without_distance_field(mut self) -> OcclusionGrid {
+        match &mut self.inner {
+            Inner::Normal(g) => g.drop_distance_field(),
+            Inner::Cone(g) => g.drop_distance_field(),
+        }
+        self
+    }
+
     pub fn kind(&self) -> GridKind {
         self.kind
     }

@@ -399,3 +399,44 @@ fn instanced_shapes_are_sampled_where_the_instance_puts_them() {
     let (o, d, l) = seg([0.0, -1.5, z], [0.0, 1.5, z]);
     assert_eq!(grid.occlusion(o, d, l, 0.0), None, "nothing at the group-space position");
 }
+
+/// The march's leaps over empty space change nothing: on a scene with a moving cube (time layers), a
+/// static cube and a floor, both grids give the same window, bit for bit, with and without the distance
+/// field, for 4000 random segments at random times; and the field is the brute-force Chebyshev distance
+/// (capped) to the voxels that hold a record in any layer.
+#[test]
+fn leaps_over_empty_space_keep_every_window() {
+    for kind in [GridKind::Normal, GridKind::Cone] {
+        let motion = AnimatedTransform::new(vec![
+            (0.0, Transform::translate([-1.5, 0.0, 0.0])),
+            (1.0, Transform::translate([1.5, 0.0, 0.0])),
+        ]);
+        let shapes = || vec![shape(cube(Vec3::ZERO, 0.3), motion.clone()), shape(cube(vec3(0.5, 1.0, -0.8), 0.4), fixed(Transform::IDENTITY)), floor(-2.0, 3.0)];
+        let a = build(shapes(), (0.0, 1.0), kind, 48);
+        let b = build(shapes(), (0.0, 1.0), kind, 48).without_distance_field();
+        let (mut some, mut n) = (0, 0);
+        for i in 0..4000u64 {
+            let r = |k: u64| crate::samplers::hash::to_unit(crate::samplers::hash::mix64(i * 8 + k) as u32) as f64;
+            let p = [r(0) * 6.4 - 3.2, r(1) * 3.4 - 2.1, r(2) * 6.4 - 3.2];
+            let q = [r(3) * 6.4 - 3.2, r(4) * 3.4 - 2.1, r(5) * 6.4 - 3.2];
+            let (o, d, l) = seg(p, q);
+            let t = r(6);
+            let (wa, wb) = (a.occlusion(o, d, l, t), b.occlusion(o, d, l, t));
+            assert_eq!(wa, wb, "{kind:?}: segment {i}");
+            some += wa.is_some() as usize;
+            n += 1;
+        }
+        assert!(some > 200 && some < n - 200, "{kind:?}: {some} of {n} occluded");
+    }
+    // The field against brute force.
+    let grid = build(vec![shape(cube(vec3(0.5, 1.0, -0.8), 0.4), fixed(Transform::IDENTITY)), floor(-2.0, 3.0)], (0.0, 0.0), GridKind::Normal, 24);
+    let Inner::Normal(g) = &grid.inner else { unreachable!() };
+    let dims = g.geom.dims;
+    let all: Vec<[u32; 3]> = (0..dims[2]).flat_map(|z| (0..dims[1]).flat_map(move |y| (0..dims[0]).map(move |x| [x, y, z]))).collect();
+    let occupied: Vec<[u32; 3]> = all.iter().copied().filter(|&c| g.has_record(c)).collect();
+    assert!(occupied.len() > 100, "{}", occupied.len());
+    for &c in &all {
+        let brute = occupied.iter().map(|o| (0..3).map(|k| o[k].abs_diff(c[k])).max().unwrap()).min().unwrap().min(8);
+        assert_eq!(g.distance_at(c), Some(brute as u8), "voxel {c:?}");
+    }
+}

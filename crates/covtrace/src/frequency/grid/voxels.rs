@@ -38,6 +38,12 @@ const PLANE_TOL_ULPS: f64 = 4.0;
 /// The planar-voxel skip is disabled when the tolerance would exceed this fraction of the voxel size (a
 /// grid far from the origin whose f32 round-off is not small against its voxels).
 const PLANE_TOL_MAX_H: f64 = 1.0 / 8.0;
+/// Chebyshev distances of the empty-space field are capped here (a leap then spans up to 2·cap − 1 voxels).
+const DIST_CAP: u8 = 8;
+/// The march leaps from voxels at least this far from every occupied voxel (a leap costs several steps).
+const LEAP_MIN: u32 = 4;
+/// Grids with more voxels keep no distance field (one byte per voxel): their marches skip empty bricks only.
+const DIST_MAX_VOXELS: usize = 1 << 23;
 
 /// The distance within which a point counts as on a voxel's plane, for voxels of size `h` whose
 /// coordinates reach `scale` in magnitude; `None` when that round-off is too large against `h` for the
@@ -153,6 +159,9 @@ pub(super) struct VoxelGrid<R> {
     shutter: (f64, f64),
     bins: u32,
     pub threshold: f64,
+    /// Per voxel (`lin` order), the Chebyshev distance in voxels to the nearest voxel with a record in any
+    /// layer, capped at [`DIST_CAP`] (0: the voxel has one); empty for grids over [`DIST_MAX_VOXELS`].
+    dist: Vec<u8>,
 }
 
 impl<R> std::fmt::Debug for VoxelGrid<R> {
@@ -174,6 +183,59 @@ fn lin(geom: &GridGeom, c: [u32; 3]) -> u64 {
 fn unlin(geom: &GridGeom, k: u64) -> [u32; 3] {
     let (nx, ny) = (geom.dims[0] as u64, geom.dims[1] as u64);
     [(k % nx) as u32, ((k / nx) % ny) as u32, (k / (nx * ny)) as u32]
+}
+
+/// Per voxel (`lin` order), the Chebyshev distance in voxels to the nearest occupied voxel (any layer of
+/// the `keys`), capped at [`DIST_CAP`]: the L∞ distance transform is separable (`max` of the axes'
+/// offsets, minimised axis after axis), so one pass along x, then y, then z.
+fn distance_field(geom: &GridGeom, keys: &[u64]) -> Vec<u8> {
+    let [nx, ny, nz] = geom.dims.map(|d| d as usize);
+    let cap = DIST_CAP as usize;
+    let mut a = vec![DIST_CAP; nx * ny * nz];
+    for &k in keys {
+        a[(k & ((1 << 40) - 1)) as usize] = 0;
+    }
+    // Along x: two sweeps per row.
+    a.par_chunks_mut(nx).for_each(|row| {
+        for x in 1..nx {
+            row[x] = row[x].min(row[x - 1].saturating_add(1)).min(DIST_CAP);
+        }
+        for x in (0..nx.saturating_sub(1)).rev() {
+            row[x] = row[x].min(row[x + 1].saturating_add(1));
+        }
+    });
+    // Along y (within each z slice), then along z: b(i) = min_j max(|i − j|, a(j)), |i − j| < cap.
+    let mut b = vec![DIST_CAP; nx * ny * nz];
+    b.par_chunks_mut(nx * ny).zip(a.par_chunks(nx * ny)).for_each(|(out, slice)| {
+        for y in 0..ny {
+            for x in 0..nx {
+                out[y * nx + x] = min_max_1d(|j| slice[j * nx + x], y, ny, cap);
+            }
+        }
+    });
+    a.par_chunks_mut(nx * ny).enumerate().for_each(|(z, out)| {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = min_max_1d(|k| b[k * nx * ny + i], z, nz, cap);
+        }
+    });
+    a
+}
+
+/// `min over j of max(|i − j|, f(j))` for `j ∈ [0, n)`, `|i − j| < cap`, capped at `cap` (f ≤ cap).
+#[inline]
+fn min_max_1d(f: impl Fn(usize) -> u8, i: usize, n: usize, cap: usize) -> u8 {
+    let mut best = f(i) as usize;
+    let mut r = 1;
+    while r < best.min(cap) {
+        if i >= r {
+            best = best.min(r.max(f(i - r) as usize));
+        }
+        if i + r < n {
+            best = best.min(r.max(f(i + r) as usize));
+        }
+        r += 1;
+    }
+    best as u8
 }
 
 #[inline]
@@ -302,7 +364,8 @@ impl<R: VoxelModel> VoxelGrid<R> {
             maps[(k >> 40) as usize].set(unlin(&geom, k & ((1 << 40) - 1)), r as u32);
         }
         let plane_tol = plane_tol.unwrap_or(0.0);
-        let grid = VoxelGrid { geom, maps, records, rims, planes, plane_tol, shutter, bins: sampler.bins(), threshold };
+        let dist = if geom.voxel_count() <= DIST_MAX_VOXELS { distance_field(&geom, &keys) } else { Vec::new() };
+        let grid = VoxelGrid { geom, maps, records, rims, planes, plane_tol, shutter, bins: sampler.bins(), threshold, dist };
         let stats = GridStats {
             dims: geom.dims,
             voxel_size: geom.h,
@@ -316,11 +379,30 @@ impl<R: VoxelModel> VoxelGrid<R> {
         (grid, stats)
     }
 
+    #[cfg(test)]
+    pub(super) fn drop_distance_field(&mut self) {
+        self.dist = Vec::new();
+    }
+
+    /// Whether voxel `c` has a record in some layer (for tests).
+    #[cfg(test)]
+    pub(super) fn has_record(&self, c: [u32; 3]) -> bool {
+        let (t, l) = self.maps[0].slots(c);
+        self.maps.iter().any(|m| m.top[t] != EMPTY && m.bricks[m.top[t] as usize][l] != EMPTY)
+    }
+
+    /// The distance field's value at `c` (for tests).
+    #[cfg(test)]
+    pub(super) fn distance_at(&self, c: [u32; 3]) -> Option<u8> {
+        self.dist.get(lin(&self.geom, c) as usize).copied()
+    }
+
     pub fn memory(&self) -> usize {
         self.maps.iter().map(|m| m.memory()).sum::<usize>()
             + self.records.capacity() * std::mem::size_of::<R>()
             + self.rims.capacity() * std::mem::size_of::<Option<[f32; 3]>>()
             + self.planes.capacity() * std::mem::size_of::<[f32; 3]>()
+            + self.dist.capacity()
     }
 
     /// The layer of moving shapes at `time` (bins over the shutter; times outside go to the nearest bin).
@@ -361,6 +443,31 @@ impl<R: VoxelModel> VoxelGrid<R> {
             Some(l) => ([0, l], 2),
             None => ([0, 0], 1),
         };
+        if !self.dist.is_empty() {
+            // Most of a segment crosses empty space: from a voxel at Chebyshev distance r ≥ 2 of every
+            // occupied voxel the march leaves the empty cube of radius r − 1 around it in one leap
+            // (`Dda::skip_box`: the steps after it are unchanged, bit for bit), so only occupied voxels and
+            // their neighbours are stepped through, and exactly the occupied voxels of the plain march are
+            // visited, in its order.
+            let dims = self.geom.dims;
+            Dda::new(&self.geom, o, d, 0.0, length).march_boxes(|voxel| {
+                let r = self.dist[lin(&self.geom, voxel) as usize] as u32;
+                if r >= LEAP_MIN {
+                    return Some((voxel.map(|x| x.saturating_sub(r - 1)), [0, 1, 2].map(|k| (voxel[k] + r - 1).min(dims[k] - 1))));
+                }
+                if r > 0 || Some(voxel) == p0 || Some(voxel) == p1 {
+                    return None;
+                }
+                let (t, l) = self.maps[0].slots(voxel);
+                let record = |i: usize| {
+                    let m = &self.maps[layers[i]];
+                    if i < nl && m.top[t] != EMPTY { m.bricks[m.top[t] as usize][l] } else { EMPTY }
+                };
+                self.add_records([record(0), record(1)], &seg, &mut win);
+                None
+            });
+            return win;
+        }
         // Much of a segment crosses empty bricks: the march leaves such a brick as soon as it enters it
         // (`Dda::skip_block`: the steps in the other bricks are unchanged, bit for bit). The brick's
         // emptiness is looked up once per brick entered.
