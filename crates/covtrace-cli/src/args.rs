@@ -5,6 +5,7 @@ pub const USAGE: &str = "usage:
   covtrace render SCENE.xml [-o OUT.exr|OUT.png] [--spp N] [--time SECONDS] [--threads N]
                   [--seed N] [-D name=value]... [--json STATS.json] [--quiet]
                   [--aov-png PREFIX (covariance_adaptive: PREFIX_spp.png, _density.png, _filters.png)]
+                  [--wavefront (a top-level path integrator renders its paths in batches: same image)]
   covtrace info SCENE.xml [-D name=value]...
   covtrace probe SCENE.xml --pixel X,Y [--json OUT.json] [--png OUT.png] [-D name=value]...
                  [--grid N | --grid Nx,Ny,Ntheta,Nphi,Nt] [--spp N] [--seed N]
@@ -150,10 +151,12 @@ pub struct RenderArgs {
     pub time: Option<f64>,
     /// Prefix of the AOV pictures of `covariance_adaptive`.
     pub aov_png: Option<String>,
+    /// Render a top-level `path` with its batched form (`integrators::wavefront`).
+    pub wavefront: bool,
 }
 
 fn parse_render<'a>(it: impl Iterator<Item = &'a String>) -> Result<RenderArgs, String> {
-    let (mut output, mut spp, mut time, mut aov_png) = (None, None, None, None);
+    let (mut output, mut spp, mut time, mut aov_png, mut wavefront) = (None, None, None, None, false);
     let common = parse_options(it, "render", |arg, it| {
         match arg {
             "-o" | "--output" => output = Some(PathBuf::from(value(it, arg)?)),
@@ -166,11 +169,12 @@ fn parse_render<'a>(it: impl Iterator<Item = &'a String>) -> Result<RenderArgs, 
                 time = Some(t);
             }
             "--aov-png" => aov_png = Some(value(it, arg)?.to_string()),
+            "--wavefront" => wavefront = true,
             _ => return Ok(false),
         }
         Ok(true)
     })?;
-    Ok(RenderArgs { common, output, spp, time, aov_png })
+    Ok(RenderArgs { common, output, spp, time, aov_png, wavefront })
 }
 
 #[derive(Debug, PartialEq)]
@@ -277,6 +281,9 @@ mod tests {
         assert_eq!(a.output, Some(PathBuf::from("x.png")));
         assert_eq!((a.spp, a.common.threads, a.common.seed, a.common.quiet), (Some(8), 2, 3, true));
         assert_eq!(a.common.defines, vec![("a".into(), "1".into()), ("b".into(), "2".into())]);
+        assert!(!a.wavefront);
+        let Command::Render(a) = parse(&v("render s.xml --wavefront --spp 2")).unwrap() else { panic!() };
+        assert!(a.wavefront && a.spp == Some(2));
     }
     #[test]
     fn bad_arguments_are_explained() {

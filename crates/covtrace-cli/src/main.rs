@@ -4,7 +4,7 @@ mod args;
 mod progress;
 
 use args::{Command, RenderArgs};
-use covtrace::integrators::RenderOptions;
+use covtrace::integrators::{Integrator, RenderOptions};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -54,7 +54,14 @@ fn render(a: &RenderArgs) -> Result<(), String> {
     }
     let opts = RenderOptions { spp: a.spp, time_budget: a.time, threads: a.common.threads, seed: a.common.seed };
     let bar = progress::Bar::new(!a.common.quiet, a.time);
-    let res = scene.integrator.render(&scene, &opts, &bar).map_err(|e| e.to_string())?;
+    let res = if a.wavefront {
+        let w = covtrace::integrators::wavefront::Wavefront::of(&*scene.integrator)
+            .ok_or_else(|| format!("--wavefront: the scene's integrator is not path ({:?})", scene.integrator))?;
+        w.render(&scene, &opts, &bar)
+    } else {
+        scene.integrator.render(&scene, &opts, &bar)
+    }
+    .map_err(|e| e.to_string())?;
     covtrace::film::image_io::write_image_as(&out, &res.image, scene.film.component_format).map_err(|e| e.to_string())?;
     let mut aov_scales = serde_json::Value::Null;
     if let Some(paths) = &aov_pngs {

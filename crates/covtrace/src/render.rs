@@ -3,7 +3,9 @@
 //! in a fixed order so that the image depends only on the seed, never on the thread count.
 use crate::error::{Error, Result};
 use crate::integrators::{Progress, RayStats, RenderOptions, RenderResult, SamplingIntegrator};
+use crate::film::ImageBlock;
 use crate::math::{vec2, Color};
+use crate::samplers::Sampler;
 use crate::scene::Scene;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -25,9 +27,40 @@ pub fn render_sampling(
     opts: &RenderOptions,
     progress: &dyn Progress,
 ) -> Result<RenderResult> {
-    let start = Instant::now();
     let aov_names = integrator.aov_names();
-    let film_local = scene.film.fresh(aov_names.clone());
+    let n_aov = aov_names.len();
+    render_blocks(scene, aov_names, opts, progress, &|block, sampler, s0, pass, stats| {
+        let mut aovs = vec![0.0f32; n_aov];
+        let (so, ss) = (block.sample_offset, block.sample_size);
+        for y in 0..ss[1] as i64 {
+            for x in 0..ss[0] as i64 {
+                let px = [so[0] + x, so[1] + y];
+                for s in s0..s0 + pass {
+                    // Border pixels (sample_border) may be negative: wrap for the seed.
+                    sampler.start_pixel_sample([px[0] as u32, px[1] as u32], s);
+                    let value = sample_pixel(scene, integrator, sampler, px, stats, &mut aovs);
+                    block.put(value.0, value.1, &aovs);
+                }
+            }
+        }
+    })
+}
+
+/// What one block of one pass renders: samples `s0..s0 + pass` of each of the block's sample pixels
+/// (`ImageBlock::sample_offset`, `sample_size`), splatted into the block.
+pub type BlockRenderer<'a> = dyn Fn(&mut ImageBlock, &mut Sampler, u32, u32, &mut RayStats) + Sync + 'a;
+
+/// The pass loop over the film's blocks (in parallel, merged in a fixed order), for integrators that
+/// render a block's samples themselves; `aov_names` are the film's extra channels.
+pub fn render_blocks(
+    scene: &Scene,
+    aov_names: Vec<String>,
+    opts: &RenderOptions,
+    progress: &dyn Progress,
+    render_block: &BlockRenderer,
+) -> Result<RenderResult> {
+    let start = Instant::now();
+    let film_local = scene.film.fresh(aov_names);
     let film = &film_local;
     let scene_spp = scene.sampler.sample_count().max(1);
     let target_spp = match (opts.spp, opts.time_budget) {
@@ -49,7 +82,6 @@ pub fn render_sampling(
     }
     let mut done_spp = 0u32;
     let mut rays = 0u64;
-    let n_aov = aov_names.len();
 
     with_threads(opts.threads, || {
         while done_spp < target_spp {
@@ -78,19 +110,7 @@ pub fn render_sampling(
                     let mut block = film.block(offset, size);
                     let mut sampler = sampler.clone();
                     let mut stats = RayStats::default();
-                    let mut aovs = vec![0.0f32; n_aov];
-                    let (so, ss) = (block.sample_offset, block.sample_size);
-                    for y in 0..ss[1] as i64 {
-                        for x in 0..ss[0] as i64 {
-                            let px = [so[0] + x, so[1] + y];
-                            for s in s0..s0 + pass {
-                                // Border pixels (sample_border) may be negative: wrap for the seed.
-                                sampler.start_pixel_sample([px[0] as u32, px[1] as u32], s);
-                                let value = sample_pixel(scene, integrator, &mut sampler, px, &mut stats, &mut aovs);
-                                block.put(value.0, value.1, &aovs);
-                            }
-                        }
-                    }
+                    render_block(&mut block, &mut sampler, s0, pass, &mut stats);
                     progress.advance(size[0] as u64 * size[1] as u64 * pass as u64);
                     (block, stats.rays)
                 })
@@ -115,8 +135,7 @@ pub fn render_sampling(
     })
 }
 
-/// One camera sample: film position within the pixel, time, aperture; returns where it lands
-/// on the film and its radiance.
+/// One camera sample: where it lands on the film and its radiance.
 #[inline]
 fn sample_pixel(
     scene: &Scene,
@@ -126,11 +145,18 @@ fn sample_pixel(
     stats: &mut RayStats,
     aovs: &mut [f32],
 ) -> (crate::math::Vec2, Color) {
+    let (pos, sray) = camera_ray(scene, sampler, px);
+    let l = integrator.li(scene, &sray, sampler, stats, aovs) * sray.weight;
+    (pos, l)
+}
+
+/// A camera sample's first dimensions: film position within pixel `px`, time, aperture; returns where
+/// it lands on the film and its ray.
+#[inline]
+pub fn camera_ray(scene: &Scene, sampler: &mut Sampler, px: [i64; 2]) -> (crate::math::Vec2, crate::sensors::SensorRay) {
     let u = sampler.next_2d();
     let pos = vec2(px[0] as f32 + u.x, px[1] as f32 + u.y);
     let time = scene.sensor.sample_time(sampler.next_1d());
     let u_lens = if scene.sensor.needs_aperture_sample() { sampler.next_2d() } else { vec2(0.5, 0.5) };
-    let sray = scene.sensor.sample_ray(pos, u_lens, time);
-    let l = integrator.li(scene, &sray, sampler, stats, aovs) * sray.weight;
-    (pos, l)
+    (pos, scene.sensor.sample_ray(pos, u_lens, time))
 }

@@ -6,6 +6,7 @@ pub mod covariance_adaptive;
 pub mod direct;
 pub mod path;
 pub mod ptracer;
+pub mod wavefront;
 
 use crate::error::Result;
 use crate::film::Image;
@@ -85,6 +86,10 @@ pub trait SamplingIntegrator: Send + Sync + std::fmt::Debug {
         Vec::new()
     }
     fn li(&self, scene: &Scene, ray: &SensorRay, sampler: &mut Sampler, stats: &mut RayStats, aovs: &mut [f32]) -> Color;
+    /// The `path` integrator's parameters, if this is one (for its batched form, `wavefront`).
+    fn as_path(&self) -> Option<&path::Path> {
+        None
+    }
 }
 
 /// A sampling integrator rendered with the shared loop.

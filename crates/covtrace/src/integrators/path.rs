@@ -1,6 +1,7 @@
 //! `path`: unidirectional path tracing with next-event estimation, MIS (power heuristic)
 //! and Russian roulette, as Mitsuba's `path`. Parameters: `max_depth` (-1 = unbounded; 1 =
-//! visible emitters only, 2 = direct light), `rr_depth` (5), `hide_emitters` (false).
+//! visible emitters only, 2 = direct light), `rr_depth` (5), `hide_emitters` (false), `wavefront` (false:
+//! true renders the same estimator in batches, see `integrators::wavefront`).
 use super::{RayStats, SamplingIntegrator};
 use crate::bsdfs::{BsdfFlags, TransportMode};
 use crate::emitters::RefPoint;
@@ -19,6 +20,9 @@ pub struct Path {
 }
 
 impl SamplingIntegrator for Path {
+    fn as_path(&self) -> Option<&Path> {
+        Some(self)
+    }
     fn li(&self, scene: &Scene, sray: &SensorRay, sampler: &mut Sampler, stats: &mut RayStats, _: &mut [f32]) -> Color {
         if self.max_depth == 0 {
             return Color::BLACK;

@@ -58,6 +58,16 @@ pub struct Sampler {
     ld_cache_key: u64,
 }
 
+/// A pixel sample's position in its sequence (`Sampler::save` / `Sampler::restore`), without the sampler's
+/// settings and caches.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SampleState {
+    pixel_key: u64,
+    sample_key: u64,
+    sample_index: u32,
+    dim: u32,
+}
+
 /// Dimensions whose `ldsampler` seeds are cached per pixel.
 const LD_CACHED: usize = 64;
 
@@ -169,6 +179,26 @@ impl Sampler {
                 }
             }
             _ => {}
+        }
+    }
+
+    /// Where the current pixel sample stands (its keys and the next dimension), to draw its later values
+    /// after other samples were drawn with this sampler (batched integrators keep one per path).
+    #[inline]
+    pub fn save(&self) -> SampleState {
+        SampleState { pixel_key: self.pixel_key, sample_key: self.sample_key, sample_index: self.sample_index, dim: self.dim }
+    }
+
+    /// Continue the pixel sample `state` was saved from: the next values are the ones it would have drawn.
+    #[inline]
+    pub fn restore(&mut self, state: SampleState) {
+        self.pixel_key = state.pixel_key;
+        self.sample_key = state.sample_key;
+        self.sample_index = state.sample_index;
+        self.dim = state.dim;
+        if self.kind == SamplerKind::LowDiscrepancy && self.ld_cache_key != state.pixel_key {
+            self.ld_cache_key = state.pixel_key;
+            self.ld_cached = 0;
         }
     }
 

@@ -84,6 +84,43 @@ fn deterministic_whatever_the_order() {
     }
 }
 
+/// Samples drawn in turns through `save` / `restore` (as a batched integrator draws its paths' values, a
+/// few dimensions of each path per stage) give every sample the values it gets when drawn alone.
+#[test]
+fn save_and_restore_interleave_samples_without_changing_them() {
+    for kind in ALL {
+        let mut alone = Sampler::new(kind, 8);
+        alone.set_seed(7);
+        let mut batched = alone.clone();
+        let samples: Vec<([u32; 2], u32)> = (0..24).map(|k| ([k % 5, k / 5], k % 8 + 8 * (k % 3))).collect();
+        let want: Vec<Vec<f32>> = samples.iter().map(|&(p, i)| draw(&mut alone, p, i, 9)).collect();
+        let mut states: Vec<SampleState> = samples
+            .iter()
+            .map(|&(p, i)| {
+                batched.start_pixel_sample(p, i);
+                batched.save()
+            })
+            .collect();
+        let mut got: Vec<Vec<f32>> = vec![Vec::new(); samples.len()];
+        // Three stages of three dimensions each, every sample in turn (odd ones first: no order is favoured).
+        for stage in 0..3 {
+            for k in (1..samples.len()).step_by(2).chain((0..samples.len()).step_by(2)) {
+                batched.restore(states[k]);
+                for d in 3 * stage..3 * stage + 3 {
+                    if d % 2 == 0 {
+                        got[k].push(batched.next_1d());
+                    } else {
+                        let p = batched.next_2d();
+                        got[k].extend([p.x, p.y]);
+                    }
+                }
+                states[k] = batched.save();
+            }
+        }
+        assert_eq!(got, want, "{:?}", kind);
+    }
+}
+
 #[test]
 fn sample_count_rounding() {
     assert_eq!(Sampler::new(SamplerKind::Independent, 5).sample_count(), 5);

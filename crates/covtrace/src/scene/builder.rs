@@ -213,7 +213,14 @@ fn load_integrator(node: &Node) -> Result<Arc<dyn Integrator>> {
         };
         return Ok(Arc::new(integrators::covariance_adaptive::load(node, inner, max_depth, same_paths)?));
     }
-    Ok(Arc::new(Sampling(load_sampling_integrator(node)?)))
+    let wavefront = node.plugin == "path" && node.boolean("wavefront", false)?;
+    let sampling = load_sampling_integrator(node)?;
+    if wavefront {
+        if let Some(w) = integrators::wavefront::Wavefront::of_sampling(&*sampling) {
+            return Ok(Arc::new(w));
+        }
+    }
+    Ok(Arc::new(Sampling(sampling)))
 }
 
 fn load_sampling_integrator(node: &Node) -> Result<Box<dyn SamplingIntegrator>> {
@@ -240,7 +247,8 @@ fn load_sampling_integrator(node: &Node) -> Result<Box<dyn SamplingIntegrator>> 
                 return Err(Error::at(&node.loc, format!("path: rr_depth must be ≥ 1, got {}", rr_depth)));
             }
             let hide = node.boolean("hide_emitters", false)?;
-            node.check_all_used(&["max_depth", "rr_depth", "hide_emitters"])?;
+            // `wavefront` is read by `load_integrator` (nested paths render per ray whatever it says).
+            node.check_all_used(&["max_depth", "rr_depth", "hide_emitters", "wavefront"])?;
             let max_depth = if max_depth < 0 { u32::MAX } else { max_depth.min(u32::MAX as i64) as u32 };
             Box::new(Path { max_depth, rr_depth: rr_depth.min(u32::MAX as i64) as u32, hide_emitters: hide })
         }
