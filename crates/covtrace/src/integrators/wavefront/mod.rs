@@ -54,7 +54,7 @@ impl Wavefront {
 impl Integrator for Wavefront {
     fn render(&self, scene: &Scene, opts: &RenderOptions, progress: &dyn Progress) -> Result<RenderResult> {
         crate::render::render_blocks(scene, Vec::new(), opts, progress, &|block, sampler, s0, pass, stats| {
-            let mut wave = Wave::default();
+            let mut wave = Wave::with_capacity(WAVE);
             let (so, ss) = (block.sample_offset, block.sample_size);
             let per_row = ss[0] as u64 * pass as u64;
             let total = per_row * ss[1] as u64;
@@ -138,7 +138,6 @@ struct Shadow {
 }
 
 /// A wave's buffers, reused from bounce to bounce and wave to wave.
-#[derive(Default)]
 struct Wave {
     lanes: Vec<Lane>,
     active: Vec<u32>,
@@ -146,8 +145,25 @@ struct Wave {
     shading: Vec<Shading>,
     /// `shading` indices in BSDF order.
     order: Vec<u32>,
+    /// Per BSDF: the paths at it, then where they start in `order`.
+    counts: Vec<u32>,
     shadows: Vec<Shadow>,
     visible: Vec<bool>,
+}
+
+impl Wave {
+    fn with_capacity(n: usize) -> Wave {
+        Wave {
+            lanes: Vec::with_capacity(n),
+            active: Vec::with_capacity(n),
+            hits: Vec::with_capacity(n),
+            shading: Vec::with_capacity(n),
+            order: Vec::with_capacity(n),
+            counts: Vec::new(),
+            shadows: Vec::with_capacity(n),
+            visible: Vec::with_capacity(n),
+        }
+    }
 }
 
 impl Wavefront {
@@ -207,10 +223,7 @@ impl Wavefront {
                 let Some(bsdf) = scene.shape_info[si.shape as usize].bsdf else { continue };
                 w.shading.push(Shading { lane: l, bsdf, si });
             }
-            w.order.clear();
-            w.order.extend(0..w.shading.len() as u32);
-            let shading = &w.shading;
-            w.order.sort_unstable_by_key(|&i| (shading[i as usize].bsdf, i));
+            bsdf_order(&w.shading, scene.bsdfs.len(), &mut w.counts, &mut w.order);
 
             // Emitter samples from smooth surfaces.
             w.shadows.clear();
@@ -292,6 +305,25 @@ impl Wavefront {
                 w.active.push(sh.lane);
             }
         }
+    }
+}
+
+/// Indices of `shading` grouped by BSDF (counting sort: stable, so each BSDF's paths keep their order).
+fn bsdf_order(shading: &[Shading], bsdfs: usize, counts: &mut Vec<u32>, order: &mut Vec<u32>) {
+    counts.clear();
+    counts.resize(bsdfs + 1, 0);
+    for sh in shading {
+        counts[sh.bsdf as usize + 1] += 1;
+    }
+    for b in 1..counts.len() {
+        counts[b] += counts[b - 1];
+    }
+    order.clear();
+    order.resize(shading.len(), 0);
+    for (i, sh) in shading.iter().enumerate() {
+        let at = &mut counts[sh.bsdf as usize];
+        order[*at as usize] = i as u32;
+        *at += 1;
     }
 }
 
