@@ -52,10 +52,10 @@ def children_cpu():
     return r.ru_utime + r.ru_stime
 
 
-def run_covtrace(binary, scene, defines, spp, threads, out_dir):
+def run_covtrace(binary, scene, defines, spp, threads, out_dir, extra=()):
     stats = os.path.join(out_dir, "stats.json")
     cmd = [binary, "render", scene, "--spp", str(spp), "--threads", str(threads), "--quiet",
-           "-o", os.path.join(out_dir, "covtrace.exr"), "--json", stats]
+           "-o", os.path.join(out_dir, "covtrace.exr"), "--json", stats, *extra]
     for k, v in defines.items():
         cmd += ["-D", f"{k}={v}"]
     c0 = children_cpu()
@@ -93,6 +93,8 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--no-mitsuba", action="store_true")
+    ap.add_argument("--wavefront", action="store_true",
+                    help="also time `covtrace render --wavefront` (entry covtrace_wavefront, same reps)")
     # The shared target dir's release binary may be overwritten by another worktree's build:
     # copy yours somewhere and pass it here.
     ap.add_argument("--binary", help="covtrace binary (default: $CARGO_TARGET_DIR/release/covtrace)")
@@ -121,6 +123,12 @@ def main():
         entry["covtrace"] = dict(ct, msamples_per_s={k: v / 1e6 for k, v in rates(ct, args.threads).items()})
         line = f"{name:14s} covtrace {entry['covtrace']['msamples_per_s']['cpu_normalised']:.3f} Ms/s (cpu-norm)" \
                f" {entry['covtrace']['msamples_per_s']['wall']:.3f} Ms/s (wall)"
+        if args.wavefront:
+            with tempfile.TemporaryDirectory() as tmp:
+                wf = best([run_covtrace(binary, path, defines, args.spp, args.threads, tmp, ["--wavefront"])
+                           for _ in range(args.reps)])
+            entry["covtrace_wavefront"] = dict(wf, msamples_per_s={k: v / 1e6 for k, v in rates(wf, args.threads).items()})
+            line += f" | --wavefront {entry['covtrace_wavefront']['msamples_per_s']['cpu_normalised']:.3f} Ms/s (cpu-norm)"
         if mi is not None:
             ms = best([run_mitsuba(mi, dr, path, defines, args.spp, args.threads) for _ in range(args.reps)])
             entry["mitsuba_llvm_ad_rgb"] = dict(ms, msamples_per_s={k: v / 1e6 for k, v in rates(ms, args.threads).items()})

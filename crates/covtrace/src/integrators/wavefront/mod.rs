@@ -19,7 +19,7 @@ use crate::error::Result;
 use crate::film::ImageBlock;
 use crate::geometry::SurfaceInteraction;
 use crate::math::warp::mis_power;
-use crate::math::{Color, Ray, Vec2};
+use crate::math::{Color, Ray, Vec2, Vec3};
 use crate::samplers::{SampleState, Sampler};
 use crate::scene::{RayHit, Scene};
 
@@ -124,7 +124,6 @@ impl Lane {
 struct Shading {
     lane: u32,
     bsdf: u32,
-    si: SurfaceInteraction,
 }
 
 /// An emitter sample waiting for its shadow ray.
@@ -140,6 +139,8 @@ struct Shadow {
 /// A wave's buffers, reused from bounce to bounce and wave to wave.
 struct Wave {
     lanes: Vec<Lane>,
+    /// Per lane: the surface interaction of its current vertex (valid for lanes in `shading`).
+    sis: Vec<SurfaceInteraction>,
     active: Vec<u32>,
     hits: Vec<Option<RayHit>>,
     shading: Vec<Shading>,
@@ -155,6 +156,7 @@ impl Wave {
     fn with_capacity(n: usize) -> Wave {
         Wave {
             lanes: Vec::with_capacity(n),
+            sis: vec![SurfaceInteraction::at_point(Vec3::ZERO, Vec3::Z, Vec2::default(), 0.0, 0); n],
             active: Vec::with_capacity(n),
             hits: Vec::with_capacity(n),
             shading: Vec::with_capacity(n),
@@ -205,15 +207,19 @@ impl Wavefront {
                     }
                     // The last vertex only adds emission: no interaction unless it is shown and emits.
                     Some(h) if last && (!show || scene.emitter_of_hit(h).is_none()) => continue,
-                    Some(h) => scene.interaction(h),
+                    Some(h) => {
+                        // Written in place: a surface interaction is ~180 bytes.
+                        w.sis[l as usize] = scene.interaction(h);
+                        &w.sis[l as usize]
+                    }
                 };
-                if show && scene.emitter_of(&si).is_some() {
+                if show && scene.emitter_of(si).is_some() {
                     let le = match (lane.prev, lane.prev_delta) {
-                        (Some(r), false) => match scene.emitted_with_pdf(&si, &r) {
+                        (Some(r), false) => match scene.emitted_with_pdf(si, &r) {
                             Some((le, pdf_e)) => le * mis_power(lane.prev_pdf, pdf_e),
                             None => Color::BLACK,
                         },
-                        _ => scene.emitted(&si),
+                        _ => scene.emitted(si),
                     };
                     lane.result += lane.throughput * le;
                 }
@@ -221,7 +227,7 @@ impl Wavefront {
                     continue;
                 }
                 let Some(bsdf) = scene.shape_info[si.shape as usize].bsdf else { continue };
-                w.shading.push(Shading { lane: l, bsdf, si });
+                w.shading.push(Shading { lane: l, bsdf });
             }
             bsdf_order(&w.shading, scene.bsdfs.len(), &mut w.counts, &mut w.order);
 
@@ -237,7 +243,7 @@ impl Wavefront {
                 let u = sampler.next_2d();
                 lane.sample = sampler.save();
                 let Some((e, pmf, ux)) = scene.sample_emitter(u.x) else { continue };
-                let r = sh.si.ref_point();
+                let r = w.sis[sh.lane as usize].ref_point();
                 let Some((mut ds, weight)) = scene.emitters[e as usize].sample_direction(&scene.geometry, &r, Vec2 { x: ux, y: u.y })
                 else {
                     continue;
@@ -252,7 +258,7 @@ impl Wavefront {
             // Shadow rays.
             w.visible.clear();
             for s in &w.shadows {
-                let si = &w.shading[s.at as usize].si;
+                let si = &w.sis[w.shading[s.at as usize].lane as usize];
                 w.visible.push(!scene.occluded(si.p, si.ng, &s.ds, si.time, stats));
             }
 
@@ -260,7 +266,7 @@ impl Wavefront {
             for (s, _) in w.shadows.iter().zip(&w.visible).filter(|(_, &v)| v) {
                 let sh = &w.shading[s.at as usize];
                 let bsdf = &*scene.bsdfs[sh.bsdf as usize];
-                let si = &sh.si;
+                let si = &w.sis[sh.lane as usize];
                 let wi = si.sh_frame.to_local(si.wi_world);
                 let wo = si.sh_frame.to_local(s.ds.d);
                 let f = bsdf.eval(si, wi, wo, TransportMode::Radiance);
@@ -276,7 +282,7 @@ impl Wavefront {
             for &i in &w.order {
                 let sh = &w.shading[i as usize];
                 let bsdf = &*scene.bsdfs[sh.bsdf as usize];
-                let si = &sh.si;
+                let si = &w.sis[sh.lane as usize];
                 let lane = &mut w.lanes[sh.lane as usize];
                 sampler.restore(lane.sample);
                 let u1 = sampler.next_1d();
