@@ -494,9 +494,10 @@ fn roughplastic_diffuse_part_keeps_the_diffuse_lobes_frequency() {
 /// default) below 10× the image's mean plus 3σ (measured 2.3e-3 against −2.1e-4 ± 2.1e-4: 5.6× that bound, an
 /// over-estimate left; before `Bsdf::connection_lobes` the coating's spectrum made it 1.4e-2, 33×). Printed,
 /// not asserted (known over-estimates, docs/probe.md "Helicopter and snooker regions"): the rotor with the
-/// cone grid (measured 177×: the rotor's and hub's own faces in the voxels next to a segment's start) and the
-/// wall (40× at these pixels, 13× over the region: the texture's tile spectrum is not local at the image's
-/// scale; 10× with a pinhole, so not the lens).
+/// cone grid (measured 177× in session 7; the windows left come from the rotor's own hub and blades, which move
+/// with it while the occlusion window is static: docs/probe.md, "Session 8") and the wall (40× at these pixels
+/// in session 7 with the 16-texel tile spectra; 2.75× over the region since the spectra are taken at the pixel
+/// footprint, [`wall_texture_spectrum_is_measured_at_the_pixel_footprint`]).
 #[test]
 fn fig5_11_helicopter_regions_traced_frequency_against_the_image() {
     use covtrace::frequency::grid::{build_occlusion_grid, GridKind, NoOcclusion};
