@@ -246,6 +246,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenes", default="helicopter,snooker")
     ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--first-seed", type=int, default=1, help="seeds first-seed .. first-seed + seeds - 1")
     ap.add_argument("--budget-factor", type=float, default=1.0, help="× the scene's run.py budget (8 s at half res)")
     ap.add_argument("--spp", type=int, default=None, help="adaptive renders with --spp N instead of --time (deterministic "
                     "samples: two binaries reconstruct the same samples; give min_spp with --set)")
@@ -291,7 +292,7 @@ def main():
             # then seed s + 1), so that a change of the machine's load falls on all of them alike.
             runs = {label: {"gathered": [], "boxed": [], "spp": [], "density": [], "cost": [], "levels": [], "secs": [],
                             "phases": []} for label, _ in binaries}
-            for s in range(1, args.seeds + 1):
+            for s in range(args.first_seed, args.first_seed + args.seeds):
                 for label, bin_path in binaries:
                     bct = run.Covtrace(bin_path, args.threads, ct.defines)
                     exr = os.path.join(tmp, "ad.exr")
