@@ -42,7 +42,7 @@ pub struct RadianceSamples {
     /// Non-finite estimates dropped (never stored).
     pub rejected: u64,
     pub passes: u32,
-    /// Per-pixel luminance moments of the finite samples.
+    /// Per-pixel moments of the finite samples (luminance and per RGB channel).
     pub moments: Vec<Moments>,
 }
 
@@ -438,7 +438,8 @@ pub const VARIANCE_PRIOR_SAMPLES: f64 = 8.0;
 /// Half-width of the neighbourhood pooled in [`allocation_estimates`] (2: 5×5 pixels).
 const VARIANCE_POOL: usize = 2;
 
-/// Per pixel, the variance of one sample's luminance and the luminance for the allocation: the pixel's
+/// Per pixel, the variance of one sample's luminance and the luminance (the allocation weighs the same estimates per RGB
+/// channel: [`relative_variances`]): the pixel's
 /// own sample variance and mean shrunk towards its neighbourhood's pooled ones, which are shrunk towards its
 /// region's (empirical Bayes with fixed prior strengths). With d = k − 1 degrees of freedom and S the sum of
 /// squared deviations of the pixel's k finite samples: σ̂² = (S + κ τ) / (d + κ), τ = (Σ S_q + κ τ_R) /
