@@ -166,6 +166,14 @@ pub struct OcclusionGrid {
 }
 
 impl OcclusionGrid {
+    #[cfg(test)]
+    fn has_distance_field(&self) -> bool {
+        match &self.inner {
+            Inner::Normal(g) => g.has_distance_field(),
+            Inner::Cone(g) => g.has_distance_field(),
+        }
+    }
+
     /// The grid without its empty-space distance field (its marches then skip empty bricks only).
     #[cfg(test)]
     fn without_distance_field(mut self) -> OcclusionGrid {

@@ -414,6 +414,7 @@ fn leaps_over_empty_space_keep_every_window() {
         let shapes = || vec![shape(cube(Vec3::ZERO, 0.3), motion.clone()), shape(cube(vec3(0.5, 1.0, -0.8), 0.4), fixed(Transform::IDENTITY)), floor(-2.0, 3.0)];
         let a = build(shapes(), (0.0, 1.0), kind, 48);
         let b = build(shapes(), (0.0, 1.0), kind, 48).without_distance_field();
+        assert!(a.has_distance_field() && !b.has_distance_field());
         let (mut some, mut n) = (0, 0);
         for i in 0..4000u64 {
             let r = |k: u64| crate::samplers::hash::to_unit(crate::samplers::hash::mix64(i * 8 + k) as u32) as f64;
@@ -431,12 +432,18 @@ fn leaps_over_empty_space_keep_every_window() {
     // The field against brute force.
     let grid = build(vec![shape(cube(vec3(0.5, 1.0, -0.8), 0.4), fixed(Transform::IDENTITY)), floor(-2.0, 3.0)], (0.0, 0.0), GridKind::Normal, 24);
     let Inner::Normal(g) = &grid.inner else { unreachable!() };
-    let dims = g.geom.dims;
+    let geom = g.geom;
+    let dims = geom.dims;
     let all: Vec<[u32; 3]> = (0..dims[2]).flat_map(|z| (0..dims[1]).flat_map(move |y| (0..dims[0]).map(move |x| [x, y, z]))).collect();
     let occupied: Vec<[u32; 3]> = all.iter().copied().filter(|&c| g.has_record(c)).collect();
     assert!(occupied.len() > 100, "{}", occupied.len());
+    let lin = |c: [u32; 3]| ((c[2] as u64 * dims[1] as u64) + c[1] as u64) * dims[0] as u64 + c[0] as u64;
+    let field = voxels::distance_field(&geom, &occupied.iter().map(|&c| lin(c)).collect::<Vec<_>>());
+    let mut far = 0;
     for &c in &all {
         let brute = occupied.iter().map(|o| (0..3).map(|k| o[k].abs_diff(c[k])).max().unwrap()).min().unwrap().min(8);
-        assert_eq!(g.distance_at(c), Some(brute as u8), "voxel {c:?}");
+        assert_eq!(field[lin(c) as usize], brute as u8, "voxel {c:?}");
+        far += (brute >= 4) as usize;
     }
+    assert!(far > 100, "{far}");
 }

@@ -42,6 +42,8 @@ const PLANE_TOL_MAX_H: f64 = 1.0 / 8.0;
 const DIST_CAP: u8 = 8;
 /// The march leaps from voxels at least this far from every occupied voxel (a leap costs several steps).
 const LEAP_MIN: u32 = 4;
+/// The field is kept when at least 1 / LEAP_SHARE of the voxels are leap starts.
+const LEAP_SHARE: usize = 4;
 /// Grids with more voxels keep no distance field (one byte per voxel): their marches skip empty bricks only.
 const DIST_MAX_VOXELS: usize = 1 << 23;
 
@@ -188,7 +190,7 @@ fn unlin(geom: &GridGeom, k: u64) -> [u32; 3] {
 /// Per voxel (`lin` order), the Chebyshev distance in voxels to the nearest occupied voxel (any layer of
 /// the `keys`), capped at [`DIST_CAP`]: the L∞ distance transform is separable (`max` of the axes'
 /// offsets, minimised axis after axis), so one pass along x, then y, then z.
-fn distance_field(geom: &GridGeom, keys: &[u64]) -> Vec<u8> {
+pub(super) fn distance_field(geom: &GridGeom, keys: &[u64]) -> Vec<u8> {
     let [nx, ny, nz] = geom.dims.map(|d| d as usize);
     let cap = DIST_CAP as usize;
     let mut a = vec![DIST_CAP; nx * ny * nz];
@@ -364,7 +366,12 @@ impl<R: VoxelModel> VoxelGrid<R> {
             maps[(k >> 40) as usize].set(unlin(&geom, k & ((1 << 40) - 1)), r as u32);
         }
         let plane_tol = plane_tol.unwrap_or(0.0);
-        let dist = if geom.voxel_count() <= DIST_MAX_VOXELS { distance_field(&geom, &keys) } else { Vec::new() };
+        let mut dist = if geom.voxel_count() <= DIST_MAX_VOXELS { distance_field(&geom, &keys) } else { Vec::new() };
+        // A grid with little room to leap (e.g. a flat scene, every voxel near its floor) marches cheaper
+        // without the field (the brick skip and the occupancy bits cost less per step than the field lookup).
+        if dist.iter().filter(|&&r| r as u32 >= LEAP_MIN).count() * LEAP_SHARE < dist.len() {
+            dist = Vec::new();
+        }
         let grid = VoxelGrid { geom, maps, records, rims, planes, plane_tol, shutter, bins: sampler.bins(), threshold, dist };
         let stats = GridStats {
             dims: geom.dims,
@@ -391,10 +398,9 @@ impl<R: VoxelModel> VoxelGrid<R> {
         self.maps.iter().any(|m| m.top[t] != EMPTY && m.bricks[m.top[t] as usize][l] != EMPTY)
     }
 
-    /// The distance field's value at `c` (for tests).
     #[cfg(test)]
-    pub(super) fn distance_at(&self, c: [u32; 3]) -> Option<u8> {
-        self.dist.get(lin(&self.geom, c) as usize).copied()
+    pub(super) fn has_distance_field(&self) -> bool {
+        !self.dist.is_empty()
     }
 
     pub fn memory(&self) -> usize {
@@ -501,7 +507,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
     }
 
     /// Adds the occluders of a voxel's records to the window of the segment `seg` (see [`VoxelGrid::occlusion`]).
-    #[inline]
+    #[inline(always)]
     fn add_records(&self, recs: [u32; 2], seg: &Segment, win: &mut Option<OcclusionWindow>) {
         let Segment { o, d, u, v, end, length } = *seg;
         for r in recs {
