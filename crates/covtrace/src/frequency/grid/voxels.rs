@@ -463,11 +463,10 @@ impl<R: VoxelModel> VoxelGrid<R> {
             None => ([0, 0], 1),
         };
         if !self.dist.is_empty() {
-            // Most of a segment crosses empty space: from a voxel at Chebyshev distance r ≥ 2 of every
+            // Much of a segment crosses empty space: from a voxel at Chebyshev distance r ≥ LEAP_MIN of every
             // occupied voxel the march leaves the empty cube of radius r − 1 around it in one leap
-            // (`Dda::skip_box`: the steps after it are unchanged, bit for bit), so only occupied voxels and
-            // their neighbours are stepped through, and exactly the occupied voxels of the plain march are
-            // visited, in its order.
+            // (`Dda::skip_box`: the steps after it are unchanged, bit for bit), so exactly the occupied
+            // voxels of the plain march are visited, in its order.
             let dims = self.geom.dims;
             Dda::new(&self.geom, o, d, 0.0, length).march_boxes(|voxel| {
                 let r = self.dist[lin(&self.geom, voxel) as usize] as u32;
