@@ -7,8 +7,9 @@ Scenes: the benchmark copies of bench/mitsuba/compare.py (written to a temporary
 the batched form exists for `path` only.
 
 Two measures per scene and mode, both on one worker thread:
-- instructions of the worker thread (valgrind callgrind, `--toggle-collect` on rayon's worker
-  entry, so scene loading and BVH builds are excluded), at small sizes;
+- instructions of the block renderers (valgrind callgrind, `--toggle-collect` on the closures that
+  render a block: camera rays, paths, film splats; scene loading, BVH builds and the film's block
+  merge are excluded), at small sizes;
 - CPU seconds of the whole process (rusage; loading included, the same for both modes, so
   the difference is the render's) and the render's wall seconds from `--json`, at the
   timing sizes, modes interleaved `--reps` times (the fastest counts).
@@ -63,7 +64,10 @@ def prepared(name, rel, max_depth, width, height, out_dir):
 def callgrind(binary, scene, spp, wavefront, out_dir):
     out = os.path.join(out_dir, "cg.out")
     cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=" + out,
-           "--toggle-collect=rayon_core::registry::ThreadBuilder::run", binary, "render", scene,
+           # The block renderers only (scene loading and BVH builds also run on rayon's workers).
+           "--toggle-collect=covtrace::render::render_sampling::{{closure}}",
+           "--toggle-collect=<covtrace::integrators::wavefront::Wavefront as covtrace::integrators::Integrator>"
+           "::render::{{closure}}", binary, "render", scene,
            "-o", os.path.join(out_dir, "cg.exr"), "--spp", str(spp), "--threads", "1", "--quiet"]
     if wavefront:
         cmd.append("--wavefront")
