@@ -3,6 +3,7 @@
 //! neighbour pixel. Weighing pixel means, not samples, keeps a pixel that took many samples (a glint, a
 //! wire) from outweighing its neighbours' own estimates, and makes each estimate's variance
 //! `Σ w² σ²/n / W²` a sum of per-pixel terms that fall as each pixel takes samples.
+use super::regions::{EdgeClasses, COVERAGE_RAYS, MAX_CLASSES};
 use crate::frequency::image_space::GaussianFilter;
 use crate::math::Color;
 use rayon::prelude::*;
@@ -25,6 +26,9 @@ pub struct SampleStore {
     /// Per pixel: mean sample position and sum of values (the gather uses each pixel's mean).
     pub mean_pos: Vec<[f64; 2]>,
     pub sum: Vec<[f64; 3]>,
+    /// Per sample, its class in its pixel (`regions::EdgeClasses`; 0 in pixels that are not split), or empty
+    /// when the samples carry no classes.
+    pub label: Vec<u16>,
 }
 
 impl SampleStore {
@@ -45,6 +49,7 @@ impl SampleStore {
             b: v(),
             mean_pos: Vec::with_capacity(n),
             sum: Vec::with_capacity(n),
+            label: Vec::new(),
         };
         s.offsets.push(0);
         for p in pixels {
@@ -67,6 +72,20 @@ impl SampleStore {
             s.offsets.push(s.x.len() as u32);
         }
         s
+    }
+
+    /// Sets each sample's class from per-pixel lists in row-major order (an empty list: all class 0; else one
+    /// class per stored sample of the pixel).
+    pub fn set_labels(&mut self, labels: &[Vec<u16>]) {
+        assert_eq!(labels.len() + 1, self.offsets.len());
+        self.label = vec![0; self.x.len()];
+        for (i, l) in labels.iter().enumerate() {
+            if !l.is_empty() {
+                let (a, b) = (self.offsets[i] as usize, self.offsets[i + 1] as usize);
+                assert_eq!(l.len(), b - a, "pixel {i}: one class per sample");
+                self.label[a..b].copy_from_slice(l);
+            }
+        }
     }
 
     pub fn count(&self, x: u32, y: u32) -> u32 {
@@ -121,6 +140,10 @@ pub const CONSISTENCY_MIN_SAMPLES: f64 = 8.0;
 pub fn reconstruct(store: &SampleStore, filters: &[GaussianFilter], max_radius: f64, regions: Option<&[u32]>) -> Vec<Color> {
     reconstruct_with_variance(store, filters, max_radius, regions, None).into_iter().map(|(c, _)| c).collect()
 }
+
+/// A split pixel's class estimate is narrowed when it differs from the pixel's own samples of the class by more
+/// than this many standard deviations (2: a consistent filter is narrowed with probability ≈ 5 %).
+pub const CLASS_Z: f64 = 2.0;
 
 /// Narrowing steps of the consistency check: level `l` has the filter's spectrum × 4^l (half its
 /// deviation per step); [`OWN_LEVEL`] is the pixel's own mean.
@@ -204,6 +227,226 @@ pub fn reconstruct_with_levels(
         })
         .collect();
     (out, levels)
+}
+
+/// [`reconstruct_with_levels`] with the pixels `edges` splits (isolated: a still edge crosses them) estimated
+/// by class instead of by their own mean: each class c ≥ 1 (a surface continuous with a neighbour region R_c)
+/// is the gather (eq. 5.8) of R_c's pixel means and of the other split pixels' R_c samples (their class mean,
+/// weighed by its share of their samples), with the filter of the class's neighbour at its accepted level
+/// (pairs as in the gather: a pixel at [`OWN_LEVEL`] is left out); class 0 (surfaces no neighbour region shows)
+/// is the mean of the pixel's own class-0 samples. The classes are weighed by the pixel's coverage
+/// `F_c = (k_c + n_c) / (K + n)`, its K stratified coverage rays (`regions::COVERAGE_RAYS`) and n own samples
+/// counted together: F_c converges to the pixel's coverage as samples are added, and with K the fractions are
+/// far less noisy than the own samples' alone (the between-surface part of an edge pixel's own variance). The
+/// pixel keeps its own mean when a covered class has no estimate (class 0 without own samples) or when the
+/// estimate disagrees with the own mean by more than [`CONSISTENCY_Z`] standard deviations (with at least
+/// [`CONSISTENCY_MIN_SAMPLES`] own samples). Needs `regions` and the samples' classes (`store.label`).
+pub fn reconstruct_with_edges(
+    store: &SampleStore,
+    filters: &[GaussianFilter],
+    max_radius: f64,
+    regions: Option<&[u32]>,
+    sample_variance: Option<&[f64]>,
+    edges: Option<&EdgeClasses>,
+) -> (Vec<(Color, f64)>, Vec<u8>) {
+    let (mut out, levels) = reconstruct_with_levels(store, filters, max_radius, regions, sample_variance);
+    if let (Some(edges), Some(rg)) = (edges, regions) {
+        if !store.label.is_empty() && !edges.is_empty() {
+            let (sums, class_var) = class_sums(store, edges);
+            let split = EdgeGather { store, filters, max_radius, regions: rg, sv: sample_variance, levels: &levels, edges, sums: &sums, class_var: &class_var };
+            let fixed: Vec<(usize, (Color, f64))> =
+                (0..edges.pixels.len()).into_par_iter().filter_map(|k| split.estimate(k).map(|v| (edges.pixels[k].pixel as usize, v))).collect();
+            for (i, v) in fixed {
+                out[i] = v;
+            }
+        }
+    }
+    (out, levels)
+}
+
+/// Per split pixel and class: the count and sum of its samples of that class, and their luminance's sample
+/// variance (NaN below two samples).
+fn class_sums(store: &SampleStore, edges: &EdgeClasses) -> (Vec<[(u32, [f64; 3]); MAX_CLASSES]>, Vec<[f64; MAX_CLASSES]>) {
+    edges
+        .pixels
+        .iter()
+        .map(|e| {
+            let i = e.pixel as usize;
+            let mut s = [(0u32, [0.0f64; 3]); MAX_CLASSES];
+            let mut lum = [(0.0f64, 0.0f64); MAX_CLASSES];
+            for k in store.offsets[i] as usize..store.offsets[i + 1] as usize {
+                let c = (store.label[k] as usize).min(MAX_CLASSES - 1);
+                s[c].0 += 1;
+                s[c].1[0] += store.r[k] as f64;
+                s[c].1[1] += store.g[k] as f64;
+                s[c].1[2] += store.b[k] as f64;
+                let l = store.value(k).luminance() as f64;
+                lum[c].0 += l;
+                lum[c].1 += l * l;
+            }
+            let var = std::array::from_fn(|c| {
+                let n = s[c].0 as f64;
+                if n >= 2.0 {
+                    ((lum[c].1 - lum[c].0 * lum[c].0 / n) / (n - 1.0)).max(0.0)
+                } else {
+                    f64::NAN
+                }
+            });
+            (s, var)
+        })
+        .unzip()
+}
+
+/// What [`reconstruct_with_edges`] needs to estimate a split pixel.
+struct EdgeGather<'a> {
+    store: &'a SampleStore,
+    filters: &'a [GaussianFilter],
+    max_radius: f64,
+    regions: &'a [u32],
+    sv: Option<&'a [f64]>,
+    levels: &'a [u8],
+    edges: &'a EdgeClasses,
+    sums: &'a [[(u32, [f64; 3]); MAX_CLASSES]],
+    class_var: &'a [[f64; MAX_CLASSES]],
+}
+
+impl EdgeGather<'_> {
+    fn count(&self, i: usize) -> u32 {
+        self.store.offsets[i + 1] - self.store.offsets[i]
+    }
+
+    fn var_of(&self, i: usize) -> f64 {
+        self.sv.map_or(0.0, |sv| sv[i])
+    }
+
+    /// The `k`-th split pixel's value and variance (see [`reconstruct_with_edges`]); `None`: keep its own mean.
+    fn estimate(&self, k: usize) -> Option<(Color, f64)> {
+        let e = &self.edges.pixels[k];
+        let i = e.pixel as usize;
+        let n = self.count(i);
+        let total = COVERAGE_RAYS as f64 + n as f64;
+        let (mut value, mut var) = ([0.0f64; 3], 0.0f64);
+        for c in 0..e.classes as usize {
+            let (nc, sc) = self.sums[k][c];
+            let frac = (e.coverage[c] as f64 + nc as f64) / total;
+            if frac == 0.0 {
+                continue;
+            }
+            let (v, vv) = if c == 0 {
+                if nc == 0 {
+                    return None;
+                }
+                let inv = 1.0 / nc as f64;
+                ([sc[0] * inv, sc[1] * inv, sc[2] * inv], self.var_of(i) * inv)
+            } else {
+                self.class_value(k, c)?
+            };
+            for ch in 0..3 {
+                value[ch] += frac * v[ch];
+            }
+            var += frac * frac * vv;
+        }
+        let value = crate::math::color::rgb(value[0] as f32, value[1] as f32, value[2] as f32);
+        if n as f64 >= CONSISTENCY_MIN_SAMPLES {
+            let (m, own_var) = own_mean(self.store, self.sv, i);
+            let d = (value.luminance() - m.luminance()) as f64;
+            if d * d > CONSISTENCY_Z * CONSISTENCY_Z * (own_var + var) {
+                return None;
+            }
+        }
+        Some((value, var))
+    }
+
+    /// Class `c` (≥ 1) of the `k`-th split pixel and its variance: the gather over its region's pixels and the
+    /// other split pixels' samples of that region at the first level (from the class's neighbour's) whose value
+    /// agrees with the pixel's own samples of the class within [`CLASS_Z`] standard deviations (checked from
+    /// [`CONSISTENCY_MIN_SAMPLES`] of them; the class's value near an edge may differ from its region's a few
+    /// pixels away: a contact shadow, a sphere's rim); else the own samples' mean.
+    fn class_value(&self, k: usize, c: usize) -> Option<([f64; 3], f64)> {
+        let e = &self.edges.pixels[k];
+        let j = e.filter_pixel[c] as usize;
+        let (nc, sc) = self.sums[k][c];
+        let own = if nc > 0 {
+            let inv = 1.0 / nc as f64;
+            let var = if self.class_var[k][c].is_finite() { self.class_var[k][c] } else { self.var_of(e.pixel as usize) };
+            Some(([sc[0] * inv, sc[1] * inv, sc[2] * inv], var * inv))
+        } else {
+            None
+        };
+        let checked = own.filter(|_| nc as f64 >= CONSISTENCY_MIN_SAMPLES);
+        for level in self.levels[j].min(OWN_LEVEL - 1)..OWN_LEVEL {
+            let Some((v, var)) = self.class_gather(k, c, level) else { break };
+            let Some((m, own_var)) = checked else { return Some((v, var)) };
+            let lum = |x: &[f64; 3]| crate::math::color::rgb(x[0] as f32, x[1] as f32, x[2] as f32).luminance() as f64;
+            let d = lum(&v) - lum(&m);
+            if d * d <= CLASS_Z * CLASS_Z * (own_var + var) {
+                return Some((v, var));
+            }
+        }
+        own.or_else(|| {
+            let cnt = self.count(j);
+            let inv = 1.0 / cnt.max(1) as f64;
+            let s = self.store.sum[j];
+            (cnt > 0).then(|| ([s[0] * inv, s[1] * inv, s[2] * inv], self.var_of(j) * inv))
+        })
+    }
+
+    /// The gather of [`Self::class_value`] at `mine` (the class neighbour's filter narrowed `mine` times); `None`
+    /// when it reaches no sample.
+    fn class_gather(&self, k: usize, c: usize, mine: u8) -> Option<([f64; 3], f64)> {
+        let e = &self.edges.pixels[k];
+        let (i, region, j) = (e.pixel as usize, e.region[c], e.filter_pixel[c] as usize);
+        let store = self.store;
+        let f = narrowed(&self.filters[j], mine);
+        let kernel = Kernel::of(&f);
+        let r = f.radius(FILTER_REACH).min(self.max_radius).max(0.5);
+        let (w, h) = (store.width as i64, store.height as i64);
+        let centre = [(i as i64 % w) as f64 + 0.5, (i as i64 / w) as f64 + 0.5];
+        let (x0, x1) = (((centre[0] - r).floor() as i64).max(0), ((centre[0] + r).floor() as i64).min(w - 1));
+        let (y0, y1) = (((centre[1] - r).floor() as i64).max(0), ((centre[1] + r).floor() as i64).min(h - 1));
+        let (mut sum, mut wsum, mut var) = ([0.0f64; 3], 0.0f64, 0.0f64);
+        for py in y0..=y1 {
+            for px in x0..=x1 {
+                let q = (py * w + px) as usize;
+                // (sum of the samples standing for the class, their count, the share of q's weight, pair level)
+                let (s, nq, share, level) = if self.regions[q] == region {
+                    let cnt = self.count(q);
+                    if cnt == 0 {
+                        continue;
+                    }
+                    let lq = if q == j { mine } else { self.levels[q].max(mine) };
+                    if lq >= OWN_LEVEL {
+                        continue;
+                    }
+                    (store.sum[q], cnt, 1.0, lq)
+                } else if let (Some(sq), Some(eq)) = (self.edges.slot(q), self.edges.edge(q)) {
+                    let Some(cq) = (1..eq.classes as usize).find(|&cq| eq.region[cq] == region) else { continue };
+                    let (nc, sc) = self.sums[sq][cq];
+                    if nc == 0 {
+                        continue;
+                    }
+                    (sc, nc, nc as f64 / self.count(q) as f64, mine)
+                } else {
+                    continue;
+                };
+                let scale = (1u32 << (2 * (level - mine) as u32)) as f64;
+                let wt = share * pixel_weight(px, py, centre, scale, &kernel.quad, r * r, kernel.min_var / scale);
+                if wt == 0.0 {
+                    continue;
+                }
+                let inv = 1.0 / nq as f64;
+                for ch in 0..3 {
+                    sum[ch] += wt * s[ch] * inv;
+                }
+                wsum += wt;
+                var += wt * wt * self.var_of(q) * inv;
+            }
+        }
+        (wsum > 1e-300).then(|| {
+            let s = 1.0 / wsum;
+            ([sum[0] * s, sum[1] * s, sum[2] * s], var * s * s)
+        })
+    }
 }
 
 /// Pixel `i`'s reconstructed value and variance given every pixel's accepted `levels` (pixel `i` not
@@ -822,6 +1065,140 @@ mod tests {
             }
         }
         (g / k, b / k)
+    }
+
+
+    /// Radiance `base[shape]` of the primary hit's shape (the plane 0.2, the bar 1.0), times `1 + noise·(2u − 1)`.
+    #[derive(Debug)]
+    struct TwoColour {
+        noise: f32,
+    }
+
+    impl crate::integrators::SamplingIntegrator for TwoColour {
+        fn li(&self, scene: &crate::scene::Scene, ray: &crate::sensors::SensorRay, sampler: &mut crate::samplers::Sampler, stats: &mut crate::integrators::RayStats, _: &mut [f32]) -> Color {
+            let base = match scene.intersect(&ray.ray, ray.t_min, stats) {
+                Some(si) if si.shape == 1 => 1.0,
+                Some(_) => 0.2,
+                None => 0.0,
+            };
+            Color::splat(base * (1.0 + self.noise * (2.0 * sampler.next_1d() - 1.0)))
+        }
+    }
+
+    /// A plane at z = 5 behind a still bar at z = 3 whose edges fall 0.3 px into columns 12 and 19 (px 12.3 and
+    /// 19.7, see `regions`' tests): the bar covers 0.7 of those columns' pixels. 32 × 16 pixels.
+    fn edge_scene(seed: u32) -> crate::scene::Scene {
+        let xml = format!(
+            r#"<scene version="3.0.0">
+            <sensor type="perspective"><float name="fov" value="40"/>
+                <sampler type="independent"><integer name="sample_count" value="4"/><integer name="seed" value="{seed}"/></sampler>
+                <film type="hdrfilm"><integer name="width" value="32"/><integer name="height" value="16"/></film></sensor>
+            <shape type="rectangle"><transform name="to_world"><scale value="10"/><translate z="5"/></transform></shape>
+            <shape type="rectangle"><transform name="to_world"><scale x="0.25249" y="2"/><translate z="3"/></transform></shape>
+        </scene>"#
+        );
+        crate::scene::builder::load_str(&xml, std::path::Path::new("."), &[]).unwrap()
+    }
+
+    /// The pixel integral of the edge scene's noiseless radiance in column `x`.
+    fn edge_truth(x: u32) -> f64 {
+        match x {
+            12 | 19 => 0.7 * 1.0 + 0.3 * 0.2,
+            13..=18 => 1.0,
+            _ => 0.2,
+        }
+    }
+
+    /// Renders the edge scene with `spp` samples a pixel and isotropic filters of σ = 1.5 px; returns the split
+    /// reconstruction, the samples and the classes.
+    fn render_edge(seed: u32, noise: f32, spp: u32) -> (Vec<(Color, f64)>, super::super::sampling::RadianceSamples, EdgeClasses, Vec<u32>) {
+        use super::super::sampling::{sample_radiance_with_edges, AdaptiveSettings, PixelPlan};
+        let s = edge_scene(seed);
+        let (regions, edges) = super::super::regions::primary_regions_and_edges(&s);
+        let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 1.5 * 1.5);
+        let f = GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0);
+        let plans: Vec<PixelPlan> = regions.iter().map(|&region| PixelPlan { density: spp as f64, filter: f, region }).collect();
+        let settings = AdaptiveSettings { min_spp: spp, max_spp: spp, max_filter_radius: 8.0 };
+        let opts = crate::integrators::RenderOptions::default();
+        let inner = TwoColour { noise };
+        let r = sample_radiance_with_edges(&s, &inner, &plans, &settings, &opts, &s.sampler, &crate::integrators::NoProgress, std::time::Instant::now(), None, Some(&edges));
+        let filters = vec![f; regions.len()];
+        let (out, _) = reconstruct_with_edges(&r.store, &filters, 8.0, Some(&regions), Some(&variances(&r.store)), Some(&edges));
+        (out, r, edges, regions)
+    }
+
+    #[test]
+    fn a_two_colour_still_edge_is_reconstructed_exactly_at_every_pixel() {
+        // Constant radiance on each side of a still edge (the constant-radiance exactness of issue 6, made
+        // piecewise constant). Away from the edge every pixel gathers its own surface's samples only: exact.
+        // The edge columns are split into the bar's and the plane's classes: each class's value is exact, so
+        // the estimate is exactly Σ F_c L_c with the pixel's fractions F_c = (k_c + n_c)/(K + n) (its coverage
+        // rays and own samples); and F_bar is within 0.05 of the true coverage 0.7 (its noise: the strata the
+        // edge crosses, sd ≈ 1.6/256, and the 16 own samples' binomial share, sd ≈ 1.8/272: together
+        // σ ≈ 0.009, so 0.05 is 5.5σ; the own mean's fraction n_c/n has σ = 0.115 and fails it at most edge pixels).
+        let (out, r, edges, regions) = render_edge(1, 0.0, 16);
+        let st = &r.store;
+        for y in 0..16u32 {
+            for x in 0..32u32 {
+                let i = (y * 32 + x) as usize;
+                // The bar's region and the plane's on this side of it.
+                let (bar, plane) = (regions[(y * 32 + 15) as usize], regions[(y * 32 + if x < 16 { 0 } else { 31 }) as usize]);
+                let v = out[i].0.r as f64;
+                if x != 12 && x != 19 {
+                    assert!(edges.edge(i).is_none(), "({x}, {y}) is not split");
+                    assert!((v - edge_truth(x)).abs() < 1e-4, "({x}, {y}): {v} vs {}", edge_truth(x));
+                    continue;
+                }
+                let e = edges.edge(i).unwrap_or_else(|| panic!("({x}, {y}) is split"));
+                assert_eq!(e.classes, 3, "({x}, {y}): the rest, the bar and the plane");
+                assert_eq!(e.coverage[0], 0, "({x}, {y}): every coverage ray sees the bar or the plane");
+                let class_of = |region: u32| (1..3).find(|&c| e.region[c] == region).unwrap_or_else(|| panic!("({x}, {y}): {:?}", e.region));
+                let (cb, cp) = (class_of(bar), class_of(plane));
+                let (a, b) = (st.offsets[i] as usize, st.offsets[i + 1] as usize);
+                let mut n_c = [0.0f64; MAX_CLASSES];
+                for k in a..b {
+                    // Each sample's class is the surface it shows.
+                    let c = st.label[k] as usize;
+                    assert_eq!(c, if st.r[k] == 1.0 { cb } else { cp }, "({x}, {y}): sample {k} of value {}", st.r[k]);
+                    n_c[c] += 1.0;
+                }
+                let frac = |c: usize| (e.coverage[c] as f64 + n_c[c]) / (COVERAGE_RAYS as f64 + (b - a) as f64);
+                let expect = frac(cb) * 1.0 + frac(cp) * 0.2;
+                assert!((v - expect).abs() < 1e-4, "({x}, {y}): {v} vs Σ F_c L_c = {expect}");
+                assert!((frac(cb) - 0.7).abs() < 0.05, "({x}, {y}): bar fraction {}", frac(cb));
+            }
+        }
+    }
+
+    #[test]
+    fn a_noisy_edge_is_estimated_better_by_class_than_by_the_pixels_own_mean() {
+        // The same edge with ±80 % uniform noise on each surface, 16 samples a pixel, 8 seeds: 256 estimates of
+        // the 32 edge pixels (truth 0.76). The own mean keeps the between-surface variance (0.7·0.3·0.8² per
+        // sample) and the noise: ≈ 0.29/16 = 0.018; the split estimate averages each class over its side's pixels
+        // (σ = 1.5 px) and its fractions over 256 coverage rays: measured 1.7e-3 (ratio 0.095). Over 256 estimates
+        // each MSE has a relative sd of about √(2/256) ≈ 9 % (more for heavy tails), so the bound of half the own
+        // mean's fails by chance with probability far below 1e-6 at an expected ratio of 0.1.
+        let (mut split, mut own, mut mean, mut k) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        for seed in 0..8 {
+            let (out, r, _, _) = render_edge(seed, 0.8, 16);
+            let st = &r.store;
+            for y in 0..16u32 {
+                for x in [12u32, 19] {
+                    let i = (y * 32 + x) as usize;
+                    let own_mean = st.sum[i][0] / (st.offsets[i + 1] - st.offsets[i]) as f64;
+                    split += (out[i].0.r as f64 - edge_truth(x)).powi(2);
+                    own += (own_mean - edge_truth(x)).powi(2);
+                    mean += out[i].0.r as f64;
+                    k += 1.0;
+                }
+            }
+        }
+        let (split, own, mean) = (split / k, own / k, mean / k);
+        println!("edge pixels: split MSE {split:.2e}, own mean MSE {own:.2e} (ratio {:.3}), split mean {mean:.4} (truth 0.76)", split / own);
+        assert!(split < 0.5 * own, "split MSE {split} vs own mean {own}");
+        // Unbiased: the mean over 256 estimates within 0.01 of the truth (their sd is 0.04, measured: the mean's
+        // 2.5e-3, plus the fixed coverage rays' error averaged over 32 pixels, ≈ 1e-3: about 4σ).
+        assert!((mean - 0.76).abs() < 0.01, "split mean {mean}");
     }
 
     #[test]

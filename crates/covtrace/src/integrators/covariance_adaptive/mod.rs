@@ -16,7 +16,7 @@
 //! `--spp` overrides it; variance-driven passes under `--time` go beyond), `grid` (`cone`, `normal` or `none`; default
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
-//! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), and a nested `<integrator>` for the radiance
+//! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down).
@@ -46,7 +46,7 @@ use crate::scene::Scene;
 use gather::FILTER_REACH;
 use crate::frequency::buffer::trace_scene_with_samples;
 use crate::math::Color;
-use sampling::{reconstruct_image_and_levels, sample_radiance, AdaptiveSettings, InitialSamples, PixelPlan};
+use sampling::{reconstruct_image_with_edges, sample_radiance_with_edges, AdaptiveSettings, InitialSamples, PixelPlan};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -71,6 +71,9 @@ pub struct CovarianceAdaptive {
     pub same_paths: Option<(u32, bool)>,
     /// Also write [`DIAGNOSTIC_AOV_NAMES`] (a diagnostic for error analysis, `bench/equal_time/decompose.py`).
     pub diagnostic_aovs: bool,
+    /// Estimate the pixels a still edge crosses by class (`regions::EdgeClasses`, `gather::reconstruct_with_edges`)
+    /// instead of by their own mean.
+    pub split_edges: bool,
 }
 
 /// Names of the AOV channels, in order.
@@ -80,8 +83,9 @@ pub const AOV_NAMES: [&str; 5] = ["spp", "density", "filter.xx", "filter.xy", "f
 /// difference), and `level`, the level the consistency check accepted (0: the analysis's filter, 1–2:
 /// narrowed, 3: the pixel's own mean; see `gather::reconstruct_with_variance`), and `seconds`, the thread
 /// (CPU) seconds spent taking the pixel's radiance samples (its share of the sampling time), and `region`, the
-/// pixel's region label (see `regions::primary_regions`: the gather never mixes two labels).
-pub const DIAGNOSTIC_AOV_NAMES: [&str; 6] = ["box.R", "box.G", "box.B", "level", "seconds", "region"];
+/// pixel's region label (see `regions::primary_regions`: the gather never mixes two labels), and `classes`, the
+/// number of classes a split pixel's coverage rays saw (`regions::EdgeClasses`; 1 in pixels not split).
+pub const DIAGNOSTIC_AOV_NAMES: [&str; 7] = ["box.R", "box.G", "box.B", "level", "seconds", "region", "classes"];
 
 /// Reads the parameters (the nested integrator comes from the scene builder).
 pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, same_paths: Option<(u32, bool)>) -> Result<CovarianceAdaptive> {
@@ -113,6 +117,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     };
     let same_paths = if node.boolean("reuse_covariance_paths", false)? { same_paths } else { None };
     let diagnostic_aovs = node.boolean("diagnostic_aovs", false)?;
+    let split_edges = node.boolean("split_edges", false)?;
     node.check_all_used(&[
         "covariance_paths",
         "k",
@@ -123,8 +128,9 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "max_filter_radius",
         "reuse_covariance_paths",
         "diagnostic_aovs",
+        "split_edges",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges })
 }
 
 impl CovarianceAdaptive {
@@ -193,11 +199,17 @@ impl CovarianceAdaptive {
 
     /// Per-pixel density (eq. 5.6) and filter (eqs. 5.7–5.8) from the covariance buffer.
     pub fn plans(&self, scene: &Scene, buffer: &CovarianceBuffer) -> Vec<PixelPlan> {
+        self.plans_and_edges(scene, buffer).0
+    }
+
+    /// [`Self::plans`] and, with [`Self::split_edges`], the classes of the pixels a still edge crosses
+    /// (`regions::primary_regions_and_edges`; else none).
+    pub fn plans_and_edges(&self, scene: &Scene, buffer: &CovarianceBuffer) -> (Vec<PixelPlan>, regions::EdgeClasses) {
         let max_std = self.max_filter_radius / FILTER_REACH;
         let frame = LocalFrame::from_z([0.0, 0.0, 1.0]);
-        let regions = regions::primary_regions(scene);
+        let (regions, edges) = regions::regions_and_edges(scene, self.split_edges);
         let regions = &regions;
-        (0..buffer.height)
+        let plans = (0..buffer.height)
             .into_par_iter()
             .flat_map_iter(|y| {
                 (0..buffer.width).map(move |x| {
@@ -210,7 +222,8 @@ impl CovarianceAdaptive {
                     PixelPlan { density, filter: GaussianFilter::new(&buffer.cov2(x, y), max_std), region }
                 })
             })
-            .collect()
+            .collect();
+        (plans, edges)
     }
 }
 
@@ -244,16 +257,18 @@ impl Integrator for CovarianceAdaptive {
         };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(scene.sampler.seed().wrapping_add(opts.seed));
-        let (plans, plan_seconds, samples, (image, levels), sampling_seconds, reconstruction_seconds) = crate::render::with_threads(opts.threads, || {
+        let (plans, plan_seconds, samples, (image, levels), sampling_seconds, reconstruction_seconds, classes) = crate::render::with_threads(opts.threads, || {
             let t = Instant::now();
-            let plans = self.plans(scene, &buffer);
+            let (plans, edges) = self.plans_and_edges(scene, &buffer);
+            let edges = Some(&edges).filter(|e| !e.is_empty());
             let plan_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let samples = sample_radiance(scene, &*self.inner, &plans, &settings, opts, &sampler, progress, start, initial);
+            let samples = sample_radiance_with_edges(scene, &*self.inner, &plans, &settings, opts, &sampler, progress, start, initial, edges);
             let sampling_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let image = reconstruct_image_and_levels(&samples, &plans, &settings);
-            (plans, plan_seconds, samples, image, sampling_seconds, t.elapsed().as_secs_f64())
+            let image = reconstruct_image_with_edges(&samples, &plans, &settings, edges);
+            let classes: Vec<f32> = (0..plans.len()).map(|i| edges.and_then(|e| e.edge(i)).map_or(1.0, |p| p.coverage.iter().filter(|&&k| k > 0).count() as f32)).collect();
+            (plans, plan_seconds, samples, image, sampling_seconds, t.elapsed().as_secs_f64(), classes)
         })?;
         let diagnostic: &[&str] = if self.diagnostic_aovs { &DIAGNOSTIC_AOV_NAMES } else { &[] };
         let film = scene.film.fresh(AOV_NAMES.iter().chain(diagnostic).map(|s| s.to_string()).collect());
@@ -274,6 +289,7 @@ impl Integrator for CovarianceAdaptive {
             extra.push(levels.iter().map(|&l| l as f32).collect());
             extra.push(samples.moments.iter().map(|m| m.seconds as f32).collect());
             extra.push(plans.iter().map(|p| p.region as f32).collect());
+            extra.push(classes);
         }
         let total: u64 = samples.spp.iter().map(|&n| n as u64).sum();
         let pixels = samples.spp.len().max(1) as u64;

@@ -28,12 +28,13 @@
 use crate::integrators::RayStats;
 use crate::math::vec2;
 use crate::scene::Scene;
+use crate::sensors::SensorRay;
 use rayon::prelude::*;
 
 /// Chord slope limit: `|n · d| ≤ SIN_MAX_SLOPE |d|` (sin 30°).
 const SIN_MAX_SLOPE: f32 = 0.5;
 
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct Primary {
     shape: u32,
     instance: u32,
@@ -68,19 +69,23 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
 /// Region label per crop pixel (row-major): pixels with equal labels are connected through continuous
 /// neighbours. Labels are the smallest pixel index of the region.
 pub fn primary_regions(scene: &Scene) -> Vec<u32> {
+    regions_and_edges(scene, false).0
+}
+
+/// [`primary_regions`] and the classes of its isolated pixels ([`EdgeClasses`]).
+pub fn primary_regions_and_edges(scene: &Scene) -> (Vec<u32>, EdgeClasses) {
+    regions_and_edges(scene, true)
+}
+
+/// The regions, and with `split` the classes of the isolated pixels (else none: their coverage rays cost).
+pub fn regions_and_edges(scene: &Scene, split: bool) -> (Vec<u32>, EdgeClasses) {
     let film = &scene.film;
     let [w, h] = film.crop_size;
     let hits: Vec<(Option<Primary>, Footprint)> = (0..h)
         .into_par_iter()
         .flat_map_iter(|y| {
             (0..w).map(move |x| {
-                let at = |dx: f32, dy: f32, lens: [f32; 2], t: f32| {
-                    let pos = vec2((film.crop_offset[0] + x) as f32 + dx, (film.crop_offset[1] + y) as f32 + dy);
-                    let sr = scene.sensor.sample_ray(pos, vec2(lens[0], lens[1]), scene.sensor.sample_time(t));
-                    scene
-                        .intersect(&sr.ray, sr.t_min, &mut RayStats::default())
-                        .map(|si| Primary { shape: si.shape, instance: si.instance, p: si.p, ng: si.ng })
-                };
+                let at = |dx: f32, dy: f32, lens: [f32; 2], t: f32| primary_at(scene, [x, y], [dx, dy], lens, t);
                 let centre = at(0.5, 0.5, [0.5, 0.5], 0.5);
                 let id = |p: &Option<Primary>| p.map(|p| (p.shape, p.instance));
                 let fp = Footprint {
@@ -101,7 +106,173 @@ pub fn primary_regions(scene: &Scene) -> Vec<u32> {
     // Isolated: a pixel next to another region (the boundary lies between the two centres) unless its own
     // footprint (its area, its lens) shows one surface only, i.e. the boundary lies in the neighbour.
     let keep: Vec<bool> = hits.iter().map(|(_, f)| f.moving || !(f.mixed || f.defocused)).collect();
-    isolate_sharp_boundaries(w, &labels, &keep)
+    let labels = isolate_sharp_boundaries(w, &labels, &keep);
+    if !split {
+        return (labels, EdgeClasses::default());
+    }
+    let central: Vec<Option<Primary>> = hits.iter().map(|h| h.0).collect();
+    let edges = EdgeClasses::new(scene, &labels, &moving, central);
+    (labels, edges)
+}
+
+/// The visible surface at `(dx, dy)` in crop pixel `px` through lens position `lens` at shutter fraction `t`.
+fn primary_at(scene: &Scene, px: [u32; 2], d: [f32; 2], lens: [f32; 2], t: f32) -> Option<Primary> {
+    let film = &scene.film;
+    let pos = vec2((film.crop_offset[0] + px[0]) as f32 + d[0], (film.crop_offset[1] + px[1]) as f32 + d[1]);
+    let sr = scene.sensor.sample_ray(pos, vec2(lens[0], lens[1]), scene.sensor.sample_time(t));
+    primary_of(scene, &sr)
+}
+
+fn primary_of(scene: &Scene, sr: &SensorRay) -> Option<Primary> {
+    scene.intersect(&sr.ray, sr.t_min, &mut RayStats::default()).map(|si| Primary { shape: si.shape, instance: si.instance, p: si.p, ng: si.ng })
+}
+
+/// Most classes an isolated pixel splits into: class 0, the rest (surfaces no neighbour region shows), and
+/// one per distinct region among its 8 neighbours.
+pub const MAX_CLASSES: usize = 9;
+/// Coverage rays per isolated pixel: 16 × 16 strata of its area, each jittered, with its own lens position and
+/// shutter time.
+pub const COVERAGE_RAYS: u32 = 256;
+
+/// The surfaces an isolated pixel (a still edge crosses its footprint: see [`isolate_sharp_boundaries`]) is
+/// split into for the gather. A sample of such a pixel belongs to class c ≥ 1 when its primary hit is
+/// continuous (as two neighbouring pixels' central hits, [`continuous`]) with the central hit of a neighbour
+/// in region `region[c]` that is neither isolated nor moving (4-neighbours tried first), else to class 0. The
+/// gather estimates each class from that region's pixels (and from other isolated pixels' samples of the same
+/// region) with the filter of a neighbour in it, and weighs the classes by the pixel's coverage
+/// (`gather::reconstruct_with_edges`).
+#[derive(Clone, Debug, Default)]
+pub struct EdgeClasses {
+    /// Per crop pixel: index into `pixels`, or `u32::MAX`.
+    index: Vec<u32>,
+    pub pixels: Vec<EdgePixel>,
+    central: Vec<Option<Primary>>,
+}
+
+/// One isolated pixel's classes (see [`EdgeClasses`]).
+#[derive(Clone, Copy, Debug)]
+pub struct EdgePixel {
+    /// Its crop pixel index.
+    pub pixel: u32,
+    /// Classes `1..classes`: the region standing for it and the neighbour whose filter it uses (class 0: unused).
+    pub region: [u32; MAX_CLASSES],
+    pub filter_pixel: [u32; MAX_CLASSES],
+    pub classes: u8,
+    /// Coverage rays ([`COVERAGE_RAYS`]) per class.
+    pub coverage: [u16; MAX_CLASSES],
+    /// Candidate neighbours and their classes, 4-neighbours first.
+    neighbours: [(u32, u8); 8],
+    candidates: u8,
+}
+
+impl EdgeClasses {
+    /// Classes of every isolated pixel (label ≥ w·h) that has a neighbour neither isolated nor moving.
+    fn new(scene: &Scene, labels: &[u32], moving: &[bool], central: Vec<Option<Primary>>) -> EdgeClasses {
+        let [w, h] = scene.film.crop_size;
+        let (w, h) = (w as usize, h as usize);
+        let n = w * h;
+        let mut index = vec![u32::MAX; n];
+        let mut pixels = Vec::new();
+        for i in 0..n {
+            if (labels[i] as usize) < n {
+                continue;
+            }
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            let mut e = EdgePixel {
+                pixel: i as u32,
+                region: [u32::MAX; MAX_CLASSES],
+                filter_pixel: [u32::MAX; MAX_CLASSES],
+                classes: 1,
+                coverage: [0; MAX_CLASSES],
+                neighbours: [(0, 0); 8],
+                candidates: 0,
+            };
+            const ORDER: [(i64, i64); 8] = [(-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)];
+            for (dx, dy) in ORDER {
+                let (xx, yy) = (x + dx, y + dy);
+                if xx < 0 || yy < 0 || xx >= w as i64 || yy >= h as i64 {
+                    continue;
+                }
+                let j = yy as usize * w + xx as usize;
+                if labels[j] as usize >= n || moving[j] {
+                    continue;
+                }
+                let c = match (1..e.classes as usize).find(|&c| e.region[c] == labels[j]) {
+                    Some(c) => c,
+                    None => {
+                        let c = e.classes as usize;
+                        e.region[c] = labels[j];
+                        e.filter_pixel[c] = j as u32;
+                        e.classes += 1;
+                        c
+                    }
+                };
+                e.neighbours[e.candidates as usize] = (j as u32, c as u8);
+                e.candidates += 1;
+            }
+            if e.candidates > 0 {
+                index[i] = pixels.len() as u32;
+                pixels.push(e);
+            }
+        }
+        let mut edges = EdgeClasses { index, pixels, central };
+        let covered: Vec<[u16; MAX_CLASSES]> = edges.pixels.par_iter().map(|e| edges.coverage(scene, e)).collect();
+        for (e, c) in edges.pixels.iter_mut().zip(covered) {
+            e.coverage = c;
+        }
+        edges
+    }
+
+    /// Pixel `i`'s classes, if it is split.
+    pub fn edge(&self, i: usize) -> Option<&EdgePixel> {
+        match self.index.get(i) {
+            Some(&k) if k != u32::MAX => Some(&self.pixels[k as usize]),
+            _ => None,
+        }
+    }
+
+    /// Pixel `i`'s position in [`Self::pixels`], if it is split.
+    pub fn slot(&self, i: usize) -> Option<usize> {
+        match self.index.get(i) {
+            Some(&k) if k != u32::MAX => Some(k as usize),
+            _ => None,
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.pixels.is_empty()
+    }
+
+    /// The class of a sample of `e`'s pixel taken along `ray` (one more intersection).
+    pub fn class_of_ray(&self, scene: &Scene, e: &EdgePixel, ray: &SensorRay) -> u16 {
+        self.class_of(e, &primary_of(scene, ray))
+    }
+
+    fn class_of(&self, e: &EdgePixel, hit: &Option<Primary>) -> u16 {
+        e.neighbours[..e.candidates as usize].iter().find(|(j, _)| continuous(hit, &self.central[*j as usize])).map_or(0, |&(_, c)| c as u16)
+    }
+
+    /// Coverage rays per class of `e`'s pixel (deterministic: jitter from a hash of the pixel and stratum).
+    fn coverage(&self, scene: &Scene, e: &EdgePixel) -> [u16; MAX_CLASSES] {
+        let w = scene.film.crop_size[0];
+        let px = [e.pixel % w, e.pixel / w];
+        let side = (COVERAGE_RAYS as f32).sqrt() as u32;
+        let mut out = [0u16; MAX_CLASSES];
+        for k in 0..side * side {
+            let mut s = (e.pixel as u64) << 32 | k as u64;
+            let mut u = || {
+                s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                let mut z = s;
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+            };
+            let d = [((k % side) as f32 + u()) / side as f32, ((k / side) as f32 + u()) / side as f32];
+            let (lens, t) = ([u(), u()], u());
+            out[self.class_of(e, &primary_at(scene, px, d, lens, t)) as usize] += 1;
+        }
+        out
+    }
 }
 
 /// What the rays of a pixel besides its central one show: its visible surface changes over the shutter

@@ -4,7 +4,8 @@
 //! high, §5.1.3): passes first fill the predicted counts, then add samples where the estimated variance
 //! of the pixel mean is highest, until the budget ends.
 use super::allocation::allocate;
-use super::gather::{reconstruct_with_levels, reconstruct_with_variance, SampleStore};
+use super::gather::{reconstruct_with_edges, SampleStore};
+use super::regions::EdgeClasses;
 use crate::frequency::image_space::GaussianFilter;
 use crate::integrators::{Progress, RayStats, RenderOptions, SamplingIntegrator};
 use crate::math::{vec2, Color};
@@ -86,6 +87,26 @@ pub fn sample_radiance(
     start: Instant,
     initial: Option<InitialSamples>,
 ) -> RadianceSamples {
+    sample_radiance_with_edges(scene, inner, plans, settings, opts, sampler, progress, start, initial, None)
+}
+
+/// [`sample_radiance`] with each sample of a pixel `edges` splits labelled with its class (one more primary
+/// intersection per such sample; `RadianceSamples::store.label`), and the variance-driven passes planned from
+/// the class-wise reconstruction (`gather::reconstruct_with_edges`). With `initial` samples (which carry no
+/// class) the pixels are not split.
+pub fn sample_radiance_with_edges(
+    scene: &Scene,
+    inner: &dyn SamplingIntegrator,
+    plans: &[PixelPlan],
+    settings: &AdaptiveSettings,
+    opts: &RenderOptions,
+    sampler: &Sampler,
+    progress: &dyn Progress,
+    start: Instant,
+    initial: Option<InitialSamples>,
+    edges: Option<&EdgeClasses>,
+) -> RadianceSamples {
+    let edges = if initial.is_some() { None } else { edges };
     let film = &scene.film;
     let [w, h] = film.crop_size;
     let n = (w * h) as usize;
@@ -93,6 +114,8 @@ pub fn sample_radiance(
     let density: Vec<f64> = plans.iter().map(|p| p.density).collect();
     let target = allocate(&density, w, settings.min_spp, settings.max_spp, sampler.seed());
     let mut pixels: Vec<Vec<([f32; 2], Color)>> = vec![Vec::new(); n];
+    // Per pixel, its samples' classes (only in the pixels `edges` splits).
+    let mut labels: Vec<Vec<u16>> = vec![Vec::new(); n];
     let mut moments = vec![Moments::default(); n];
     let (mut rays, mut rejected, mut passes) = (0u64, 0u64, 0u32);
     if let Some(init) = initial {
@@ -164,8 +187,11 @@ pub fn sample_radiance(
                     // gather took GATHER_EVERY times its cost) applied to the current samples' variance.
                     if rho.is_empty() || sampling_seconds - sampled_at_gather >= GATHER_EVERY * gather_seconds {
                         let t_gather = Instant::now();
-                        let store = SampleStore::from_pixels(w, h, pixels.clone());
-                        rho = reconstruction_factors(&store, &moments, plans, settings);
+                        let mut store = SampleStore::from_pixels(w, h, pixels.clone());
+                        if edges.is_some() {
+                            store.set_labels(&labels);
+                        }
+                        rho = reconstruction_factors(&store, &moments, plans, settings, edges);
                         gather_seconds = t_gather.elapsed().as_secs_f64();
                         gathers.push((store.len() as f64, gather_seconds));
                         if gathers.len() > 2 {
@@ -227,7 +253,7 @@ pub fn sample_radiance(
         let reserve = reconstruction_seconds(&gathers, (stored + pass_total) as f64);
         let deadline = opts.time_budget.map(|b| b - reserve);
         let t_pass = Instant::now();
-        let rows: Vec<(u32, Vec<(Vec<([f32; 2], Color)>, f64, u32)>, u64, u64)> = interleaved(h)
+        let rows: Vec<(u32, Vec<(Vec<([f32; 2], Color)>, Vec<u16>, f64, u32)>, u64, u64)> = interleaved(h)
             .into_par_iter()
             .map(|y| {
                 let mut sampler = sampler.clone();
@@ -241,6 +267,8 @@ pub fn sample_radiance(
                     let late = add[i] > 0 && deadline.is_some_and(|d| start.elapsed().as_secs_f64() > d);
                     let take = if late { 0 } else { add[i] };
                     let mut out = Vec::with_capacity(take as usize);
+                    let split = edges.and_then(|e| e.edge(i).map(|p| (e, p)));
+                    let mut classes = Vec::with_capacity(if split.is_some() { take as usize } else { 0 });
                     let t_pixel = thread_seconds();
                     for s in first..first + take {
                         sampler.start_pixel_sample(px, s);
@@ -252,11 +280,14 @@ pub fn sample_radiance(
                         let l = inner.li(scene, &sray, &mut sampler, &mut stats, &mut []) * sray.weight;
                         if l.is_finite() {
                             out.push(([pos.x - film.crop_offset[0] as f32, pos.y - film.crop_offset[1] as f32], l));
+                            if let Some((e, p)) = split {
+                                classes.push(e.class_of_ray(scene, p, &sray));
+                            }
                         } else {
                             rej += 1;
                         }
                     }
-                    row.push((out, if take > 0 { (thread_seconds() - t_pixel).max(0.0) } else { 0.0 }, take));
+                    row.push((out, classes, if take > 0 { (thread_seconds() - t_pixel).max(0.0) } else { 0.0 }, take));
                 }
                 progress.advance(row.iter().map(|r| r.0.len() as u64).sum());
                 (y, row, stats.rays, rej)
@@ -266,7 +297,7 @@ pub fn sample_radiance(
         for (y, row, r, rej) in rows {
             rays += r;
             rejected += rej;
-            for (x, (samples, seconds, take)) in row.into_iter().enumerate() {
+            for (x, (samples, classes, seconds, take)) in row.into_iter().enumerate() {
                 let i = (y * w) as usize + x;
                 let m = &mut moments[i];
                 stopped |= take < add[i];
@@ -281,6 +312,7 @@ pub fn sample_radiance(
                     m.sum2 += v * v;
                 }
                 pixels[i].extend(samples);
+                labels[i].extend(classes);
             }
         }
         done += taken;
@@ -304,7 +336,11 @@ pub fn sample_radiance(
     }
     progress.finish();
     let spp = moments.iter().map(|m| m.n).collect();
-    RadianceSamples { store: SampleStore::from_pixels(w, h, pixels), spp, rays, rejected, passes, moments }
+    let mut store = SampleStore::from_pixels(w, h, pixels);
+    if edges.is_some() {
+        store.set_labels(&labels);
+    }
+    RadianceSamples { store, spp, rays, rejected, passes, moments }
 }
 
 /// Seconds on the calling thread's CPU-time clock (Linux: `CLOCK_THREAD_CPUTIME_ID`), the cost of a pixel's
@@ -389,10 +425,16 @@ pub fn reconstruct_image(samples: &RadianceSamples, plans: &[PixelPlan], setting
 
 /// [`reconstruct_image`] and each pixel's accepted consistency level (see `gather::reconstruct_with_levels`).
 pub fn reconstruct_image_and_levels(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings) -> (Vec<Color>, Vec<u8>) {
+    reconstruct_image_with_edges(samples, plans, settings, None)
+}
+
+/// [`reconstruct_image_and_levels`] with the pixels `edges` splits estimated by class (see
+/// `gather::reconstruct_with_edges`; the samples must carry their classes, as [`sample_radiance_with_edges`]'s).
+pub fn reconstruct_image_with_edges(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>) -> (Vec<Color>, Vec<u8>) {
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let var = sample_variances(&samples.moments, samples.store.width, &regions);
-    let (out, levels) = reconstruct_with_levels(&samples.store, &filters, settings.max_filter_radius, Some(&regions), Some(&var));
+    let (out, levels) = reconstruct_with_edges(&samples.store, &filters, settings.max_filter_radius, Some(&regions), Some(&var), edges);
     (out.into_iter().map(|(c, _)| c).collect(), levels)
 }
 
@@ -552,11 +594,12 @@ fn region_median(values: &[f64], width: u32, regions: &[u32], i: usize) -> f64 {
 /// variance σ_p² is 0). Between gathers the variance of the estimate is predicted as `ρ σ̂_p² / k_p` with the
 /// current samples' variance σ̂_p² ([`allocation_estimates`]): a gather costs a few tenths of a second, a
 /// pass can then be small.
-fn reconstruction_factors(store: &SampleStore, moments: &[Moments], plans: &[PixelPlan], settings: &AdaptiveSettings) -> Vec<f64> {
+fn reconstruction_factors(store: &SampleStore, moments: &[Moments], plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>) -> Vec<f64> {
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let var = sample_variances(moments, store.width, &regions);
-    reconstruct_with_variance(store, &filters, settings.max_filter_radius, Some(&regions), Some(&var))
+    reconstruct_with_edges(store, &filters, settings.max_filter_radius, Some(&regions), Some(&var), edges)
+        .0
         .into_iter()
         .zip(var.iter().zip(moments))
         .map(|((_, v), (&s2, m))| {

@@ -1,0 +1,157 @@
+#!/usr/bin/env python3
+"""Error of covariance_adaptive's edge pixels (issue 6, session 8): bias² and variance of the gather and of the box
+filter of the same samples (each pixel's own mean) on the pixels an occlusion edge crosses, split by how the gather
+treats them.
+
+Renders N seeds of `covariance_adaptive` (`--spp S`, deterministic samples, or `--time B`) with `diagnostic_aovs`,
+as decompose.py, and classes the pixels by the primary hits (decompose.py's shape-index masks, --mask-spp renders of
+1 spp each over pixel, lens and shutter) and by the render's own `region` AOV (labels ≥ w·h: isolated):
+
+- isolated: the gather's one-pixel regions (a still edge crosses the pixel's footprint);
+- mixed: more than one shape over the mask samples, not isolated, no sample on a moving shape (rotor);
+- moving mixed: more than one shape, one of them moving (helicopter's rotor: its swept pixels form a region);
+- next to isolated: one shape only, an 8-neighbour of an isolated pixel;
+- interior: the rest.
+
+Numbers are shares of the image's relMSE (sums over the class's pixels / all pixels), as decompose.py. Writes
+<out>/edges.json (entry <label>). Use the venv python (/work/wt/harness/.venv/bin/python).
+"""
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import run  # noqa: E402
+import decompose  # noqa: E402
+
+CLASSES = ["isolated", "mixed", "moving_mixed", "next_to_isolated", "interior"]
+# Shapes (file order) that move during the shutter.
+MOVING = {"helicopter": [2], "snooker": []}
+
+
+def shape_ids(name, src, ct, tmp, k):
+    scene = decompose.variant(src, "mask", tmp, {})
+    sids = []
+    for s in range(k):
+        exr = os.path.join(tmp, "mask.exr")
+        ct.render(scene, exr, seed=50000 + s, spp=1)
+        sids.append(np.rint(run.read_exr(exr)["sid"][..., 0]).astype(int))
+    return np.stack(sids)
+
+
+def classes(name, sids, region):
+    H, W = region.shape
+    iso = region >= H * W
+    mixed = (sids != sids[0]).any(axis=0)
+    moving = np.isin(sids, MOVING[name]).any(axis=0)
+    p = np.pad(iso, 1)
+    near = np.zeros_like(iso)
+    for dy in range(3):
+        for dx in range(3):
+            near |= p[dy:dy + H, dx:dx + W]
+    lab = np.full((H, W), CLASSES.index("interior"))
+    lab[near & ~mixed] = CLASSES.index("next_to_isolated")
+    lab[mixed & moving] = CLASSES.index("moving_mixed")
+    lab[mixed & ~moving] = CLASSES.index("mixed")
+    lab[iso] = CLASSES.index("isolated")
+    return lab
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenes", default="helicopter,snooker")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--spp", type=int, default=None)
+    ap.add_argument("--time", type=float, default=None, help="× the scene's budget (instead of --spp)")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--mask-spp", type=int, default=16)
+    ap.add_argument("--set", action="append", default=[], help="NAME=VALUE integrator parameter")
+    ap.add_argument("--binary", default=None)
+    ap.add_argument("--label", default="current")
+    ap.add_argument("--ab", action="append", default=[], help="NAME=VALUE: also render each seed with this parameter set "
+                    "(alternating with the plain variant, so both see the same load), entry <label>_ab")
+    ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
+    args = ap.parse_args()
+    params = dict(s.split("=", 1) for s in args.set)
+    variants = [(args.label, params)]
+    if args.ab:
+        variants.append((args.label + "_ab", dict(params, **dict(s.split("=", 1) for s in args.ab))))
+    log = lambda s: print(s, flush=True)
+    with tempfile.TemporaryDirectory(prefix="covtrace-edges-") as tmp:
+        binary = args.binary
+        if binary is None:
+            built = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(run.REPO, "target")), "release", "covtrace")
+            binary = os.path.join(tmp, "covtrace")
+            shutil.copy2(built, binary)
+        commit = subprocess.run(["git", "-C", run.REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+        path = os.path.join(args.out, "edges.json")
+        results = json.load(open(path)) if os.path.isfile(path) else {}
+        entries = {label: {"commit": commit, "params": p, "seeds": args.seeds, "spp": args.spp, "time_factor": args.time,
+                           "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
+                   for label, p in variants}
+        for name in args.scenes.split(","):
+            cfg = [c for c in run.SCENES if c["name"] == name][0]
+            src = os.path.join(run.SCENE_DIR, cfg["file"])
+            w0, h0 = run.default_size(src)
+            width, height = int(round(w0 * 0.5)), int(round(h0 * 0.5))
+            ct = run.Covtrace(binary, args.threads, dict(cfg["defines"], width=str(width), height=str(height)))
+            log("%s %dx%d" % (name, width, height))
+            r, r_var = decompose.reference_with_noise(cfg, src, ct, width, height, tmp, log)
+            sids = shape_ids(name, src, ct, tmp, args.mask_spp)
+            scenes = [decompose.variant(src, "adaptive", tmp, p) for _, p in variants]
+            runs = [{"gathered": [], "boxed": [], "spp": [], "ncls": [], "secs": []} for _ in variants]
+            region = None
+            for s in range(1, args.seeds + 1):
+                order = list(range(len(variants))) if s % 2 else list(reversed(range(len(variants))))
+                for v in order:
+                    exr = os.path.join(tmp, "ad.exr")
+                    if args.time:
+                        st = ct.render(scenes[v], exr, seed=s, seconds=cfg["budget"] * args.time)
+                    else:
+                        st = ct.render(scenes[v], exr, seed=s, spp=args.spp)
+                    e = run.read_exr(exr)
+                    rr = runs[v]
+                    rr["gathered"].append(e["rgb"])
+                    rr["boxed"].append(np.concatenate([e["box.R"], e["box.G"], e["box.B"]], axis=2))
+                    rr["spp"].append(e["spp"][..., 0])
+                    rr["secs"].append(st["wall_seconds"])
+                    if "classes" in e:
+                        rr["ncls"].append(e["classes"][..., 0])
+                    if region is None:
+                        region = np.rint(e["region"][..., 0]).astype(np.int64)
+                    log("  %s seed %d: %.1f s, mean spp %.1f" % (variants[v][0], s, st["wall_seconds"], rr["spp"][-1].mean()))
+            lab = classes(name, sids, region)
+            for (label, _), rr in zip(variants, runs):
+                spp = rr["spp"]
+                sc = {"mean_spp": float(np.mean([x.mean() for x in spp])), "seconds": float(np.mean(rr["secs"])),
+                      "pixels": {c: int((lab == k).sum()) for k, c in enumerate(CLASSES)},
+                      "spp_per_class": {c: float(np.mean([x[lab == k].mean() for x in spp])) if (lab == k).any() else 0.0
+                                        for k, c in enumerate(CLASSES)}}
+                if rr["ncls"] and (lab == 0).any():
+                    sc["mean_classes_of_isolated"] = float(rr["ncls"][0][lab == 0].mean())
+                for mname, imgs in (("adaptive", rr["gathered"]), ("box", rr["boxed"])):
+                    b, v, mr = decompose.decompose(imgs, r, r_var)
+                    sc[mname] = dict(decompose.table(b, v, lab, CLASSES), mean_ratio=mr)
+                entries[label]["scenes"][name] = sc
+                log(" %s (mean spp %.1f)" % (label, sc["mean_spp"]))
+                for mname in ("adaptive", "box"):
+                    t = sc[mname]
+                    log("  %-8s relMSE %.3g = %.3g + %.3g | " % (mname, t["total"]["rel_mse"], t["total"]["bias2"], t["total"]["variance"])
+                        + ", ".join("%s %.2g/%.2g" % (c, t[c]["bias2"], t[c]["variance"]) for c in CLASSES))
+                log("  pixels: " + ", ".join("%s %d (%.0f spp)" % (c, sc["pixels"][c], sc["spp_per_class"][c]) for c in CLASSES))
+        results.update(entries)
+        with open(path, "w") as f:
+            json.dump(results, f, indent=1)
+        log("wrote " + path)
+
+
+if __name__ == "__main__":
+    main()
