@@ -106,7 +106,11 @@ def main():
             log("%s %dx%d" % (name, width, height))
             r, r_var = decompose.reference_with_noise(cfg, src, ct, width, height, tmp, log)
             sids = shape_ids(name, src, ct, tmp, args.mask_spp)
-            scenes = [decompose.variant(src, "adaptive", tmp, p) for _, p in variants]
+            scenes = []
+            for k, (_, p) in enumerate(variants):
+                d = os.path.join(tmp, "variant%d" % k)
+                os.makedirs(d, exist_ok=True)
+                scenes.append(decompose.variant(src, "adaptive", d, p))
             runs = [{"gathered": [], "boxed": [], "spp": [], "ncls": [], "secs": []} for _ in variants]
             region = None
             for s in range(1, args.seeds + 1):
@@ -129,19 +133,26 @@ def main():
                         region = np.rint(e["region"][..., 0]).astype(np.int64)
                     log("  %s seed %d: %.1f s, mean spp %.1f" % (variants[v][0], s, st["wall_seconds"], rr["spp"][-1].mean()))
             lab = classes(name, sids, region)
+            exposure = 0.9 / max(float(np.quantile(run.luminance(r), 0.99)), 1e-6)
             for (label, _), rr in zip(variants, runs):
                 spp = rr["spp"]
                 sc = {"mean_spp": float(np.mean([x.mean() for x in spp])), "seconds": float(np.mean(rr["secs"])),
                       "pixels": {c: int((lab == k).sum()) for k, c in enumerate(CLASSES)},
                       "spp_per_class": {c: float(np.mean([x[lab == k].mean() for x in spp])) if (lab == k).any() else 0.0
                                         for k, c in enumerate(CLASSES)}}
+                # Per seed: relMSE and FLIP (run.py's tone mapping and metrics) of the gathered image.
+                per_seed = [run.metrics(g, r, 0.0, exposure) for g in rr["gathered"]]
+                sc["per_seed_rel_mse"] = [m["rel_mse"] for m in per_seed]
+                sc["per_seed_flip"] = [m["flip"] for m in per_seed]
+                sc["flip"] = float(np.mean(sc["per_seed_flip"]))
                 if rr["ncls"] and (lab == 0).any():
                     sc["mean_classes_of_isolated"] = float(rr["ncls"][0][lab == 0].mean())
                 for mname, imgs in (("adaptive", rr["gathered"]), ("box", rr["boxed"])):
                     b, v, mr = decompose.decompose(imgs, r, r_var)
                     sc[mname] = dict(decompose.table(b, v, lab, CLASSES), mean_ratio=mr)
                 entries[label]["scenes"][name] = sc
-                log(" %s (mean spp %.1f)" % (label, sc["mean_spp"]))
+                log(" %s (mean spp %.1f) per seed relMSE %s FLIP %s (mean %.4f)" % (label, sc["mean_spp"], " ".join("%.3g" % x for x in sc["per_seed_rel_mse"]),
+                                                                             " ".join("%.4f" % x for x in sc["per_seed_flip"]), sc["flip"]))
                 for mname in ("adaptive", "box"):
                     t = sc[mname]
                     log("  %-8s relMSE %.3g = %.3g + %.3g | " % (mname, t["total"]["rel_mse"], t["total"]["bias2"], t["total"]["variance"])

@@ -238,9 +238,12 @@ pub fn reconstruct_with_levels(
 /// `F_c = (k_c + n_c) / (K + n)`, its K stratified coverage rays (`regions::COVERAGE_RAYS`) and n own samples
 /// counted together: F_c converges to the pixel's coverage as samples are added, and with K the fractions are
 /// far less noisy than the own samples' alone (the between-surface part of an edge pixel's own variance). The
-/// pixel keeps its own mean when a covered class has no estimate (class 0 without own samples) or when the
-/// estimate disagrees with the own mean by more than [`CONSISTENCY_Z`] standard deviations (with at least
-/// [`CONSISTENCY_MIN_SAMPLES`] own samples). Needs `regions` and the samples' classes (`store.label`).
+/// pixel keeps its own mean when a covered class has no estimate (class 0 without own samples), when the
+/// estimate disagrees with the own mean by more than [`CONSISTENCY_Z`] standard deviations, or when its variance
+/// plus its squared bias (`d² − Var(d)` against the own mean, pooled over the split pixels of its 5×5 window: an
+/// edge's classes are biased alike along it) exceeds the own mean's variance (both with at least
+/// [`CONSISTENCY_MIN_SAMPLES`] own samples): with many samples the own mean is better than a biased split.
+/// Needs `regions` and the samples' classes (`store.label`).
 pub fn reconstruct_with_edges(
     store: &SampleStore,
     filters: &[GaussianFilter],
@@ -254,10 +257,29 @@ pub fn reconstruct_with_edges(
         if !store.label.is_empty() && !edges.is_empty() {
             let (sums, class_var) = class_sums(store, edges);
             let split = EdgeGather { store, filters, max_radius, regions: rg, sv: sample_variance, levels: &levels, edges, sums: &sums, class_var: &class_var };
-            let fixed: Vec<(usize, (Color, f64))> =
-                (0..edges.pixels.len()).into_par_iter().filter_map(|k| split.estimate(k).map(|v| (edges.pixels[k].pixel as usize, v))).collect();
-            for (i, v) in fixed {
-                out[i] = v;
+            let est: Vec<Option<(Color, f64, Option<[f64; 3]>)>> = (0..edges.pixels.len()).into_par_iter().map(|k| split.estimate(k)).collect();
+            let w = store.width as usize;
+            let h = store.height as usize;
+            for (k, e) in est.iter().enumerate() {
+                let Some((v, var, check)) = *e else { continue };
+                let i = edges.pixels[k].pixel as usize;
+                if let Some([_, _, own_var]) = check {
+                    // The split estimate's squared bias, pooled over the split pixels of the 5×5 window.
+                    let (x, y) = (i % w, i / w);
+                    let (mut b2, mut m) = (0.0f64, 0.0f64);
+                    for yy in y.saturating_sub(POOL)..(y + POOL + 1).min(h) {
+                        for xx in x.saturating_sub(POOL)..(x + POOL + 1).min(w) {
+                            if let Some(Some((_, _, Some([d2, vd, _])))) = edges.slot(yy * w + xx).map(|s| est[s]) {
+                                b2 += d2 - vd;
+                                m += 1.0;
+                            }
+                        }
+                    }
+                    if var + (b2 / m).max(0.0) > own_var {
+                        continue;
+                    }
+                }
+                out[i] = (v, var);
             }
         }
     }
@@ -319,8 +341,10 @@ impl EdgeGather<'_> {
         self.sv.map_or(0.0, |sv| sv[i])
     }
 
-    /// The `k`-th split pixel's value and variance (see [`reconstruct_with_edges`]); `None`: keep its own mean.
-    fn estimate(&self, k: usize) -> Option<(Color, f64)> {
+    /// The `k`-th split pixel's value and variance (see [`reconstruct_with_edges`]), with `(d², Var(d), Var(own
+    /// mean))` of its difference d from the own mean's luminance from [`CONSISTENCY_MIN_SAMPLES`] own samples;
+    /// `None`: keep its own mean.
+    fn estimate(&self, k: usize) -> Option<(Color, f64, Option<[f64; 3]>)> {
         let e = &self.edges.pixels[k];
         let i = e.pixel as usize;
         let n = self.count(i);
@@ -347,14 +371,16 @@ impl EdgeGather<'_> {
             var += frac * frac * vv;
         }
         let value = crate::math::color::rgb(value[0] as f32, value[1] as f32, value[2] as f32);
-        if n as f64 >= CONSISTENCY_MIN_SAMPLES {
+        let mut check = None;
+        if n as f64 >= CONSISTENCY_MIN_SAMPLES && self.sv.is_some() {
             let (m, own_var) = own_mean(self.store, self.sv, i);
             let d = (value.luminance() - m.luminance()) as f64;
             if d * d > CONSISTENCY_Z * CONSISTENCY_Z * (own_var + var) {
                 return None;
             }
+            check = Some([d * d, own_var + var, own_var]);
         }
-        Some((value, var))
+        Some((value, var, check))
     }
 
     /// Class `c` (≥ 1) of the `k`-th split pixel and its variance: the gather over its region's pixels and the
@@ -1175,7 +1201,7 @@ mod tests {
         // The same edge with ±80 % uniform noise on each surface, 16 samples a pixel, 8 seeds: 256 estimates of
         // the 32 edge pixels (truth 0.76). The own mean keeps the between-surface variance (0.7·0.3·0.8² per
         // sample) and the noise: ≈ 0.29/16 = 0.018; the split estimate averages each class over its side's pixels
-        // (σ = 1.5 px) and its fractions over 256 coverage rays: measured 1.7e-3 (ratio 0.095). Over 256 estimates
+        // (σ = 1.5 px) and its fractions over 256 coverage rays: measured 2.7e-3 (ratio 0.15; 0.095 before the pooled bias test). Over 256 estimates
         // each MSE has a relative sd of about √(2/256) ≈ 9 % (more for heavy tails), so the bound of half the own
         // mean's fails by chance with probability far below 1e-6 at an expected ratio of 0.1.
         let (mut split, mut own, mut mean, mut k) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
@@ -1196,8 +1222,8 @@ mod tests {
         let (split, own, mean) = (split / k, own / k, mean / k);
         println!("edge pixels: split MSE {split:.2e}, own mean MSE {own:.2e} (ratio {:.3}), split mean {mean:.4} (truth 0.76)", split / own);
         assert!(split < 0.5 * own, "split MSE {split} vs own mean {own}");
-        // Unbiased: the mean over 256 estimates within 0.01 of the truth (their sd is 0.04, measured: the mean's
-        // 2.5e-3, plus the fixed coverage rays' error averaged over 32 pixels, ≈ 1e-3: about 4σ).
+        // Unbiased: the mean over 256 estimates within 0.01 of the truth (their sd is 0.05, measured: the mean's
+        // 3.2e-3, plus the fixed coverage rays' error averaged over 32 pixels, ≈ 1e-3: about 3σ; measured 0.7523).
         assert!((mean - 0.76).abs() < 0.01, "split mean {mean}");
     }
 

@@ -108,6 +108,34 @@ pub fn aov_pictures(img: &Image) -> Result<AovPictures> {
     Ok(AovPictures { spp, spp_scale, density, density_scale, filters, spacing })
 }
 
+/// Colours of [`classes_picture`]: 0 classes (a split pixel whose coverage rays saw nothing), 2, 3 and more.
+pub const CLASS_COLOURS: [[f32; 3]; 3] = [[0.0, 0.3, 1.0], [1.0, 0.45, 0.0], [1.0, 0.0, 0.0]];
+
+/// Picture of the `classes` diagnostic AOV (`covariance_adaptive` with `diagnostic_aovs` and `split_edges`): the
+/// image's luminance in grey where a pixel is not split (1 class), [`CLASS_COLOURS`] where it is (2: orange,
+/// 3 or more: red; 0: blue).
+pub fn classes_picture(img: &Image) -> Result<Image> {
+    let ic = channel(img, "classes")?;
+    let rgb = [channel(img, "R")?, channel(img, "G")?, channel(img, "B")?];
+    let mut out = Image::new(img.width, img.height, vec!["R".to_string(), "G".to_string(), "B".to_string()]);
+    for y in 0..img.height {
+        for x in 0..img.width {
+            let p = img.pixel(x, y);
+            let c = match p[ic].round() as i64 {
+                1 => {
+                    let l = (0.2126 * p[rgb[0]] + 0.7152 * p[rgb[1]] + 0.0722 * p[rgb[2]]).clamp(0.0, 1.0) * 0.5;
+                    [l, l, l]
+                }
+                0 => CLASS_COLOURS[0],
+                2 => CLASS_COLOURS[1],
+                _ => CLASS_COLOURS[2],
+            };
+            out.pixel_mut(x, y).copy_from_slice(&c);
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -147,6 +175,22 @@ mod tests {
         assert!(green(11, 8) || green(12, 8));
         assert!(!green(8, 8) && !green(15, 15) && p.filters.pixel(8, 8)[0] == 0.2);
         assert_eq!(p.spp.pixel(0, 0), &s_color(4.0, 4.0)[..]);
+    }
+
+    #[test]
+    fn split_pixels_are_coloured_by_their_class_count() {
+        let chans = ["R", "G", "B", "classes"];
+        let mut img = Image::new(4, 1, chans.iter().map(|s| s.to_string()).collect());
+        for (x, k) in [1.0f32, 2.0, 3.0, 0.0].iter().enumerate() {
+            img.pixel_mut(x as u32, 0).copy_from_slice(&[0.8, 0.8, 0.8, *k]);
+        }
+        let p = classes_picture(&img).unwrap();
+        assert_eq!(p.pixel(0, 0), &[0.4f32, 0.4, 0.4][..], "not split: half the luminance");
+        assert_eq!(p.pixel(1, 0), &CLASS_COLOURS[1][..]);
+        assert_eq!(p.pixel(2, 0), &CLASS_COLOURS[2][..]);
+        assert_eq!(p.pixel(3, 0), &CLASS_COLOURS[0][..]);
+        let plain = Image::new(2, 2, vec!["R".into(), "G".into(), "B".into()]);
+        assert!(classes_picture(&plain).err().expect("no AOV").msg.contains("'classes'"));
     }
 
     fn s_color(v: f64, hi: f64) -> [f32; 3] {
