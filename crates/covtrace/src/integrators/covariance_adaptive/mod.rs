@@ -72,7 +72,10 @@ pub struct CovarianceAdaptive {
     /// Also write [`DIAGNOSTIC_AOV_NAMES`] (a diagnostic for error analysis, `bench/equal_time/decompose.py`).
     pub diagnostic_aovs: bool,
     /// Estimate the pixels a still edge crosses by class (`regions::EdgeClasses`, `gather::reconstruct_with_edges`)
-    /// instead of by their own mean.
+    /// instead of by their own mean. Off by default: at equal samples (32 spp) it lowers the error (helicopter
+    /// 2.98e-3 → 2.46e-3, snooker 6.87e-3 → 6.72e-3), at equal time it does not (helicopter neutral, snooker worse:
+    /// with hundreds of samples an edge pixel's own mean beats the split's bias, and the allocation moves samples
+    /// away from split pixels); `bench/equal_time/decompose/README.md`, "Session 8".
     pub split_edges: bool,
 }
 
