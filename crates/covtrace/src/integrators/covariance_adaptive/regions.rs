@@ -24,7 +24,9 @@
 //! A pixel next to another region is isolated (see [`isolate_boundaries`]) only when its own footprint
 //! may hold the boundary: rays near its border (or over the lens) not continuous with its central ray.
 //! Where the boundary lies in the neighbour, the pixel's samples are of one surface and it gathers its
-//! region's as any other pixel.
+//! region's as any other pixel. An isolated pixel can instead be split into the surfaces of its neighbour
+//! regions ([`EdgeClasses`], `split_edges`): its samples are labelled with the region their primary hit is
+//! continuous with, and the gather estimates each class from that region.
 use crate::integrators::RayStats;
 use crate::math::vec2;
 use crate::scene::Scene;
