@@ -99,6 +99,7 @@ pub struct Bitmap {
     mean: Color,
     /// Per-tile spectra of the channel average, computed on first use.
     spectra: OnceLock<SpectrumPyramid>,
+    widest: OnceLock<TileSpectra>,
 }
 
 impl Bitmap {
@@ -111,13 +112,14 @@ impl Bitmap {
         }
         let n = texels.len().max(1) as f64;
         let mean = rgb((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32);
-        Bitmap { width, height, texels, filter, wrap, to_uv, quantisation: None, mean, spectra: OnceLock::new() }
+        Bitmap { width, height, texels, filter, wrap, to_uv, quantisation: None, mean, spectra: OnceLock::new(), widest: OnceLock::new() }
     }
 
     /// Marks the texels as decoded from integer storage (see [`Quantisation`]).
     pub fn with_quantisation(mut self, q: Option<Quantisation>) -> Bitmap {
         self.quantisation = q;
         self.spectra = OnceLock::new();
+        self.widest = OnceLock::new();
         self
     }
 
@@ -146,33 +148,49 @@ impl Bitmap {
         self.texels[yi * self.width as usize + xi]
     }
 
-    /// The per-tile spectra (`spectrum::TILE` texels per tile, cycles² per texel²) of the channel average.
+    /// The per-tile spectra (`spectrum::TILE` texels per tile, cycles² per texel²) of the channel average. Built on
+    /// its own: lookups without a footprint never pay for the pyramid's finer levels.
     pub fn tile_spectra(&self) -> &TileSpectra {
-        self.spectrum_pyramid().widest()
+        self.widest.get_or_init(|| {
+            self.compute_spectra(|w, h, wrap, texel, noise, transfer| {
+                TileSpectra::compute_with_noise(w, h, wrap, wrap, texel, noise, transfer)
+            })
+        })
     }
 
     /// The per-tile spectra of the channel average at every window of `spectrum::LEVEL_TILES`.
     pub fn spectrum_pyramid(&self) -> &SpectrumPyramid {
         self.spectra.get_or_init(|| {
-            let wrap = self.wrap == WrapMode::Repeat;
-            let texel = |x, y| {
-                let c = self.texel(x, y);
-                ((c.r + c.g + c.b) / 3.0) as f64
-            };
-            let table = self.quantisation.map(|q| (q, q.variance_table(self.texels.iter().flat_map(|c| [c.r, c.g, c.b]))));
-            let noise = |x, y| match &table {
-                None => 0.0,
-                // Every texel value is in the table (the fallback only keeps the function total).
-                Some((q, (bits, var))) => Quantisation::average_of(self.texel(x, y), |v| {
-                    bits.binary_search(&v.to_bits()).map_or_else(|_| q.variance(v), |i| var[i])
-                }),
-            };
-            let (w, h) = (self.width as usize, self.height as usize);
-            match self.filter {
-                FilterType::Bilinear => SpectrumPyramid::compute_with_noise(w, h, wrap, wrap, texel, noise, tent_response),
-                FilterType::Nearest => SpectrumPyramid::compute_with_noise(w, h, wrap, wrap, texel, noise, box_response),
-            }
+            self.compute_spectra(|w, h, wrap, texel, noise, transfer| {
+                SpectrumPyramid::compute_with_noise(w, h, wrap, wrap, texel, noise, transfer)
+            })
         })
+    }
+
+    /// Calls `build` with this texture's size, wrap, channel-average texel, quantisation noise and filter response.
+    fn compute_spectra<T>(
+        &self,
+        build: impl FnOnce(usize, usize, bool, &(dyn Fn(i64, i64) -> f64 + Sync), &(dyn Fn(i64, i64) -> f64 + Sync), fn(f64) -> f64) -> T,
+    ) -> T {
+        let wrap = self.wrap == WrapMode::Repeat;
+        let texel = |x, y| {
+            let c = self.texel(x, y);
+            ((c.r + c.g + c.b) / 3.0) as f64
+        };
+        let table = self.quantisation.map(|q| (q, q.variance_table(self.texels.iter().flat_map(|c| [c.r, c.g, c.b]))));
+        let noise = |x, y| match &table {
+            None => 0.0,
+            // Every texel value is in the table (the fallback only keeps the function total).
+            Some((q, (bits, var))) => Quantisation::average_of(self.texel(x, y), |v| {
+                bits.binary_search(&v.to_bits()).map_or_else(|_| q.variance(v), |i| var[i])
+            }),
+        };
+        let (w, h) = (self.width as usize, self.height as usize);
+        let transfer: fn(f64) -> f64 = match self.filter {
+            FilterType::Bilinear => tent_response,
+            FilterType::Nearest => box_response,
+        };
+        build(w, h, wrap, &texel, &noise, transfer)
     }
 
     /// Lookup at texture coordinates (after `to_uv`).
@@ -247,7 +265,11 @@ impl Texture for Bitmap {
         let m = self.to_uv.linear();
         let det = (m[0][0] * m[1][1] - m[0][1] * m[1][0]).abs();
         let sigma = footprint_window(si, self.width as f64 * self.height as f64 * det);
-        let l = self.spectrum_pyramid().lookup(uv.x as f64 * self.width as f64, uv.y as f64 * self.height as f64, sigma);
+        let (x, y) = (uv.x as f64 * self.width as f64, uv.y as f64 * self.height as f64);
+        let l = match sigma {
+            Some(_) => self.spectrum_pyramid().lookup(x, y, sigma),
+            None => self.tile_spectra().lookup(x, y),
+        };
         let (w, h) = (self.width as f64, self.height as f64);
         let a = [[w * m[0][0], w * m[0][1]], [h * m[1][0], h * m[1][1]]];
         Some(LocalSpectrum { cov: pull_back(&l.cov, &a), contrast: l.contrast })

@@ -16,7 +16,8 @@
 //! `--spp` overrides it; variance-driven passes under `--time` go beyond), `grid` (`cone`, `normal` or `none`; default
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
-//! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), and a nested `<integrator>` for the radiance
+//! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `texture_footprint` (false; see
+//! [`CovarianceAdaptive::texture_footprint`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down).
@@ -77,6 +78,11 @@ pub struct CovarianceAdaptive {
     /// with hundreds of samples an edge pixel's own mean beats the split's bias, and the allocation moves samples
     /// away from split pixels); `bench/equal_time/decompose/README.md`, "Session 8".
     pub split_edges: bool,
+    /// `TracerOptions::texture_footprint` for the covariance buffer. Off by default although the footprint's
+    /// spectrum is the more accurate one (wall 13× → 2.75× the image): the gather's filters and level choice
+    /// were calibrated against the tile spectrum, and with it on the helicopter's background takes bias
+    /// (`--time 8`, 4 seeds: relMSE 3.15e-4 vs 2.40e-4 off, background bias² 1.0e-4 vs 3.4e-5).
+    pub texture_footprint: bool,
 }
 
 /// Names of the AOV channels, in order.
@@ -121,6 +127,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let same_paths = if node.boolean("reuse_covariance_paths", false)? { same_paths } else { None };
     let diagnostic_aovs = node.boolean("diagnostic_aovs", false)?;
     let split_edges = node.boolean("split_edges", false)?;
+    let texture_footprint = node.boolean("texture_footprint", false)?;
     node.check_all_used(&[
         "covariance_paths",
         "k",
@@ -132,8 +139,9 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "reuse_covariance_paths",
         "diagnostic_aovs",
         "split_edges",
+        "texture_footprint",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint })
 }
 
 impl CovarianceAdaptive {
@@ -169,7 +177,8 @@ impl CovarianceAdaptive {
             Some(g) => g,
             None => &NoOcclusion,
         };
-        let mut tracer = TracerOptions { max_depth: self.max_depth, ..TracerOptions::default() };
+        let mut tracer =
+            TracerOptions { max_depth: self.max_depth, texture_footprint: self.texture_footprint, ..TracerOptions::default() };
         let same = self.same_paths.filter(|_| keep);
         if let Some((rr_depth, hide_emitters)) = same {
             tracer.rr_depth = rr_depth;
