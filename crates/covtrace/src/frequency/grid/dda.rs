@@ -431,6 +431,39 @@ mod tests {
         (p, q)
     }
 
+    /// Case `case` of the awkward segments the skip tests march: random around the grid; every 7th with its ends
+    /// snapped to voxel faces, every 10th / 20th level in y / z, every 50th from a voxel corner (one of
+    /// `corner_cells` per axis) `span` long per axis. Origin, unit direction and length; `None` for zero length.
+    fn awkward_segment(
+        geom: &GridGeom,
+        k: &mut u64,
+        case: usize,
+        corner_cells: f64,
+        span: f64,
+    ) -> Option<([f64; 3], [f64; 3], f64)> {
+        let (mut p, mut q) = segment_around(geom, k);
+        if case % 7 == 0 {
+            for a in 0..3 {
+                p[a] = geom.origin[a] + ((p[a] - geom.origin[a]) / geom.h).round() * geom.h;
+                q[a] = geom.origin[a] + ((q[a] - geom.origin[a]) / geom.h).round() * geom.h;
+            }
+        }
+        if case % 10 == 0 {
+            q[1] = p[1];
+        }
+        if case % 20 == 0 {
+            q[2] = p[2];
+        }
+        if case % 50 == 0 {
+            let c = [0, 1, 2].map(|a| geom.origin[a] + (rnd(k) * corner_cells).floor() * geom.h);
+            p = c;
+            q = [c[0] + span, c[1] + span * (case % 3) as f64 / 2.0, c[2] + span];
+        }
+        let diff = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+        let len = (diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]).sqrt();
+        (len > 0.0).then(|| (p, diff.map(|x| x / len), len))
+    }
+
     /// Skipping blocks marked empty leaves the steps in the other blocks bit-identical to stepping through
     /// every voxel: random segments (inside, crossing, along grid planes and axes, through corners), on a
     /// grid whose dimensions are not multiples of the block size, with a random half of the blocks empty.
@@ -443,32 +476,7 @@ mod tests {
         let is_empty = |v: [u32; 3]| empty[((v[2] / size) * 3 + v[1] / size) as usize * 4 + (v[0] / size) as usize];
         let (mut kept, mut skipped_total) = (0usize, 0usize);
         for case in 0..2000 {
-            let (mut p, mut q) = segment_around(&geom, &mut k);
-            for a in 0..3 {
-                if case % 7 == 0 {
-                    // On grid planes: the start and end snapped to voxel faces.
-                    p[a] = geom.origin[a] + ((p[a] - geom.origin[a]) / geom.h).round() * geom.h;
-                    q[a] = geom.origin[a] + ((q[a] - geom.origin[a]) / geom.h).round() * geom.h;
-                }
-            }
-            if case % 10 == 0 {
-                q[1] = p[1];
-            }
-            if case % 20 == 0 {
-                q[2] = p[2];
-            }
-            if case % 50 == 0 {
-                // Through voxel corners.
-                let c = [0, 1, 2].map(|a| geom.origin[a] + (rnd(&mut k) * 6.0).floor() * geom.h);
-                p = c;
-                q = [c[0] + 2.0, c[1] + 2.0 * (case % 3) as f64 / 2.0, c[2] + 2.0];
-            }
-            let diff = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-            let len = (diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]).sqrt();
-            if !(len > 0.0) {
-                continue;
-            }
-            let d = diff.map(|x| x / len);
+            let Some((p, d, len)) = awkward_segment(&geom, &mut k, case, 6.0, 2.0) else { continue };
             let all: Vec<DdaStep> = Dda::new(&geom, p, d, 0.0, len).filter(|st| !is_empty(st.voxel)).collect();
             let mut fast = Vec::new();
             let mut dda = Dda::new(&geom, p, d, 0.0, len);
@@ -542,30 +550,7 @@ mod tests {
         };
         let (mut kept, mut leaps) = (0usize, 0usize);
         for case in 0..1500 {
-            let (mut p, mut q) = segment_around(&geom, &mut k);
-            if case % 7 == 0 {
-                for a in 0..3 {
-                    p[a] = geom.origin[a] + ((p[a] - geom.origin[a]) / geom.h).round() * geom.h;
-                    q[a] = geom.origin[a] + ((q[a] - geom.origin[a]) / geom.h).round() * geom.h;
-                }
-            }
-            if case % 10 == 0 {
-                q[1] = p[1];
-            }
-            if case % 20 == 0 {
-                q[2] = p[2];
-            }
-            if case % 50 == 0 {
-                let c = [0, 1, 2].map(|a| geom.origin[a] + (rnd(&mut k) * 10.0).floor() * geom.h);
-                p = c;
-                q = [c[0] + 4.0, c[1] + 4.0 * (case % 3) as f64 / 2.0, c[2] + 4.0];
-            }
-            let diff = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-            let len = (diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2]).sqrt();
-            if !(len > 0.0) {
-                continue;
-            }
-            let d = diff.map(|x| x / len);
+            let Some((p, d, len)) = awkward_segment(&geom, &mut k, case, 10.0, 4.0) else { continue };
             let is_occ = |v: [u32; 3]| occupied[idx(v.map(|x| x as i64))];
             let plain: Vec<[u32; 3]> = Dda::new(&geom, p, d, 0.0, len).map(|st| st.voxel).filter(|&v| is_occ(v)).collect();
             let mut marched = Vec::new();
