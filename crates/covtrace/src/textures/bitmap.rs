@@ -267,7 +267,7 @@ impl Texture for Bitmap {
         let sigma = footprint_window(si, self.width as f64 * self.height as f64 * det);
         let (x, y) = (uv.x as f64 * self.width as f64, uv.y as f64 * self.height as f64);
         let l = match sigma {
-            Some(_) => self.spectrum_pyramid().lookup(x, y, sigma),
+            Some(sigma) => self.spectrum_pyramid().lookup(x, y, sigma),
             None => self.tile_spectra().lookup(x, y),
         };
         let (w, h) = (self.width as f64, self.height as f64);

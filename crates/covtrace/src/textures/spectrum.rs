@@ -368,10 +368,9 @@ impl TileSpectra {
 /// pixel kept its 0.5–0.8 cycles per pixel, where amplitude-weighted moments of edges are largest.
 #[derive(Debug)]
 pub struct SpectrumPyramid {
-    /// One table per entry of [`LEVEL_TILES`], through the pixel of that level.
+    /// One table per entry of [`LEVEL_TILES`], through the pixel of that level. Lookups without a footprint use
+    /// the texture alone at the widest window ([`TileSpectra::compute_with_noise`], built on its own).
     pub levels: Vec<TileSpectra>,
-    /// The texture alone at the widest window ([`TILE`], no pixel): lookups without a footprint.
-    pub widest: TileSpectra,
 }
 
 impl SpectrumPyramid {
@@ -393,23 +392,17 @@ impl SpectrumPyramid {
                 TileSpectra::compute_tiled(width, height, wrap_x, wrap_y, &texel, &noise_var, through_pixel, CACHE_TEXELS, t)
             })
             .collect();
-        let widest = TileSpectra::compute_tiled(width, height, wrap_x, wrap_y, &texel, &noise_var, &transfer, CACHE_TEXELS, TILE);
-        SpectrumPyramid { levels, widest }
-    }
-
-    /// The texture alone at the widest window ([`TILE`]).
-    pub fn widest(&self) -> &TileSpectra {
-        &self.widest
+        SpectrumPyramid { levels }
     }
 
     /// Local spectrum at continuous texel coordinates `(x, y)` through a window of standard deviation
     /// `sigma` texels: interpolated linearly in `log₂ σ` between the two nearest levels (a convex
-    /// combination: PSD), clamped to the levels' range (σ = 1 to 8 texels). `None`: the widest level.
-    pub fn lookup(&self, x: f64, y: f64, sigma: Option<f64>) -> LocalSpectrum {
-        let Some(sigma) = sigma.filter(|s| s.is_finite() && *s > 0.0) else { return self.widest().lookup(x, y) };
+    /// combination: PSD), clamped to the levels' range (σ = 1 to 8 texels; a σ that is not positive and finite
+    /// reads the finest).
+    pub fn lookup(&self, x: f64, y: f64, sigma: f64) -> LocalSpectrum {
         let pos = (2.0 * sigma).log2() - (LEVEL_TILES[0] as f64).log2();
         let last = (self.levels.len() - 1) as f64;
-        let pos = pos.clamp(0.0, last);
+        let pos = if pos.is_nan() { 0.0 } else { pos.clamp(0.0, last) };
         let (k, f) = (pos.floor() as usize, pos - pos.floor());
         let a = self.levels[k].lookup(x, y);
         if f == 0.0 || k + 1 >= self.levels.len() {
