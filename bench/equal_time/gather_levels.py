@@ -93,11 +93,71 @@ def model_errors(S, scales, region, r, vbox, max_r):
     return out, vbox / d
 
 
+def model_linear(S, scales, region, r, vbox, max_r, ridge=0.1):
+    """As `model_errors`, for a first-order (local linear) fit inside the same weights: the plane
+    a + b·dx + c·dy fitted to the same-region pixel means by weighted least squares, valued at the centre
+    (`ridge` × Σw added to the slope terms' diagonal, px²). With symmetric weights it equals the weighted mean;
+    it differs where the footprint is truncated (image border, region boundary). Also, per scale, the
+    truncation: the share of the untruncated kernel's weight that the image border or a region boundary
+    removes."""
+    H, W = region.shape
+    lum_r = run.luminance(r)
+    d = lum_r * lum_r + run.REL_EPS
+    q = 2 * np.pi ** 2 * S
+    big = max(max_r, 1)
+    pad = lambda a, v: np.pad(a, ((big, big), (big, big)), constant_values=v)
+    reg_p = pad(region.astype(np.int64), -1)
+    r_p = pad(lum_r, 0.0)
+    v_p = pad(vbox, 0.0)
+    sub = [(-0.25, -0.25), (-0.25, 0.25), (0.25, -0.25), (0.25, 0.25)]
+    out = []
+    for s in scales:
+        major, _ = primal_axes(S[..., 0] * s, S[..., 1] * s, S[..., 2] * s)
+        rad = np.minimum(REACH * major, max_r)
+        weights = []
+        M = np.zeros((H, W, 3, 3))
+        rhs = np.zeros((H, W, 3))
+        full = np.zeros((H, W))
+        for dy in range(-big, big + 1):
+            for dx in range(-big, big + 1):
+                sl = (slice(big + dy, big + dy + H), slice(big + dx, big + dx + W))
+                wt = np.zeros((H, W))
+                for (u, v) in sub:
+                    ex, ey = dx + u, dy + v
+                    e = s * (q[..., 0] * ex * ex + 2 * q[..., 1] * ex * ey + q[..., 2] * ey * ey)
+                    wt += np.where(ex * ex + ey * ey <= rad * rad, np.exp(-e), 0.0)
+                wt = wt / 4
+                full += wt
+                same = reg_p[sl] == region
+                wt = np.where(same, wt, 0.0)
+                if dx == 0 and dy == 0:
+                    wt = np.maximum(wt, 1e-100)
+                if not wt.any():
+                    continue
+                phi = np.array([1.0, dx, dy])
+                M += wt[..., None, None] * np.outer(phi, phi)
+                rhs += (wt * r_p[sl])[..., None] * phi
+                weights.append((sl, phi, wt))
+        den = M[..., 0, 0]
+        M[..., 1, 1] += ridge * den
+        M[..., 2, 2] += ridge * den
+        a = np.linalg.solve(M, np.broadcast_to(np.array([1.0, 0, 0]), (H, W, 3))[..., None])[..., 0]
+        g = (a * rhs).sum(-1)
+        var = np.zeros((H, W))
+        for sl, phi, wt in weights:
+            ell = wt * (a @ phi)
+            var += ell * ell * v_p[sl]
+        out.append((((g - lum_r) ** 2) / d, var / d, 1.0 - den / np.maximum(full, 1e-300)))
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenes", default="helicopter,snooker")
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--spp", type=int, default=128)
+    ap.add_argument("--time", type=float, default=None, help="render each seed for this many seconds instead of --spp")
+    ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--mask-spp", type=int, default=16)
     ap.add_argument("--set", action="append", default=["min_spp=32"], help="NAME=VALUE integrator parameter")
@@ -116,7 +176,7 @@ def main():
         commit = subprocess.run(["git", "-C", run.REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
         path = os.path.join(args.out, "gather_levels.json")
         results = json.load(open(path)) if os.path.isfile(path) else {}
-        entry = {"commit": commit, "params": params, "seeds": args.seeds, "spp": args.spp,
+        entry = {"commit": commit, "params": params, "seeds": args.seeds, "spp": args.spp, "time_s": args.time,
                  "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "scenes": {}}
         for name in args.scenes.split(","):
             cfg = [c for c in run.SCENES if c["name"] == name][0]
@@ -130,9 +190,13 @@ def main():
             names = decompose.REGIONS[name]
             scene = decompose.variant(src, "adaptive", tmp, params)
             gathered, boxed, levels, spec, regions = [], [], [], [], []
-            for s in range(1, args.seeds + 1):
+            for s in range(args.first_seed, args.first_seed + args.seeds):
                 exr = os.path.join(tmp, "ad.exr")
-                ct.render(scene, exr, seed=s, spp=args.spp)
+                if args.time:
+                    st = ct.render(scene, exr, seed=s, seconds=args.time)
+                    log("  seed %d: %.1f s, mean spp %s" % (s, st.get("seconds", 0), st.get("spp")))
+                else:
+                    ct.render(scene, exr, seed=s, spp=args.spp)
                 e = run.read_exr(exr)
                 gathered.append(e["rgb"])
                 boxed.append(np.concatenate([e["box.R"], e["box.G"], e["box.B"]], axis=2))
@@ -191,6 +255,18 @@ def main():
             o_l = opts.argmin(axis=0)
             wider = np.mean([np.where(Ls < o_l, opts[Ls, np.arange(Ls.shape[0])[:, None], np.arange(Ls.shape[1])] - best_int, 0) for Ls in L], axis=0)
             narrower = np.mean([np.where(Ls > o_l, opts[Ls, np.arange(Ls.shape[0])[:, None], np.arange(Ls.shape[1])] - best_int, 0) for Ls in L], axis=0)
+            # Attribution of the chosen levels' bias²: pixels whose footprint is truncated (border or region: > 10 %
+            # of the kernel's weight removed) vs not, and what a local linear fit at the same levels would give.
+            lin = model_linear(S, [1.0, 4.0, 16.0], region, r, vbox, MAX_R)
+            at = lambda Ls, k, own_v: np.choose(np.where(Ls == 3, 0, Ls + 1), [own_v] + [errs[idx[l]][k] for l in (0.0, 1.0, 2.0)])
+            ch_b = np.mean([at(Ls, 0, np.zeros_like(own)) for Ls in L], axis=0)
+            ch_v = np.mean([at(Ls, 1, own) for Ls in L], axis=0)
+            lat = lambda Ls, k, own_v: np.choose(np.where(Ls == 3, 0, Ls + 1), [own_v] + [x[k] for x in lin])
+            li_b = np.mean([lat(Ls, 0, np.zeros_like(own)) for Ls in L], axis=0)
+            li_v = np.mean([lat(Ls, 1, own) for Ls in L], axis=0)
+            trunc = np.mean([lat(Ls, 2, np.zeros_like(own)) for Ls in L], axis=0) > 0.1
+            lin_tot = np.stack([b + v for b, v, _ in lin] + [own])
+            lin_best = np.minimum(lin_tot.min(axis=0), best_int)
             # Mixed pixels are regions of their own; what would a gather across regions give them (the best
             # isotropic or own-shape filter over all neighbours)?
             one = np.zeros_like(region)
@@ -230,6 +306,14 @@ def main():
                     "oracle_level_shares": {str(l): float((best_l[sel] == l).mean()) for l in list(lv) + [9.0]},
                     "model_iso_oracle": float(iso_best[sel].sum() / n),
                     "iso_oracle_sigma_median": float(np.median(iso_best_s[sel])),
+                    "truncated_share": float(trunc[sel].mean()),
+                    "chosen_bias2_variance": [float(ch_b[sel].sum() / n), float(ch_v[sel].sum() / n)],
+                    "chosen_bias2_truncated": float(ch_b[sel & trunc].sum() / n),
+                    "linear_bias2_variance": [float(li_b[sel].sum() / n), float(li_v[sel].sum() / n)],
+                    "linear_bias2_truncated": float(li_b[sel & trunc].sum() / n),
+                    "linear_variance_truncated": float(li_v[sel & trunc].sum() / n),
+                    "chosen_variance_truncated": float(ch_v[sel & trunc].sum() / n),
+                    "model_oracle_with_linear": float(lin_best[sel].sum() / n),
                 }
             tot_row = {"adaptive": res["adaptive"]["total"], "box": res["box"]["total"], "model_chosen": float(chosen.mean()),
                        "model_level0": float(tot[idx[0.0]].mean()), "model_own": float(own.mean()), "model_oracle": float(best.mean()),
@@ -247,6 +331,11 @@ def main():
                 log("  %-10s oracle 012 %.2g half %.2g aniso %.2g across regions %.2g | excess over oracle 012: chosen wider %.2g, narrower %.2g" % (
                     rn, t["model_oracle_levels_012"], t["model_oracle_half_levels"], t["model_aniso_oracle"], t["model_oracle_across_regions"],
                     t["excess_wider"], t["excess_narrower"]))
+            for rn, t in sc.items():
+                log("  %-10s truncated %.2f | chosen b² %.2g (truncated %.2g) v %.2g (truncated %.2g) | linear b² %.2g (truncated %.2g) v %.2g (truncated %.2g) | oracle 012 %.2g, with linear %.2g" % (
+                    rn, t["truncated_share"], t["chosen_bias2_variance"][0], t["chosen_bias2_truncated"], t["chosen_bias2_variance"][1],
+                    t["chosen_variance_truncated"], t["linear_bias2_variance"][0], t["linear_bias2_truncated"], t["linear_bias2_variance"][1],
+                    t["linear_variance_truncated"], t["model_oracle_levels_012"], t["model_oracle_with_linear"]))
             for rn, t in sc.items():
                 ol = t["oracle_level_shares"]
                 log("  %-10s px %5d ad %.2g/%.2g box %.2g | levels %s switch %.2f | σ0 %.2f/%.2f acc %s | model chosen %.2g lvl0 %.2g own %.2g oracle %.2g iso %.2g (σ %.2f) | oracle l: %s" % (
