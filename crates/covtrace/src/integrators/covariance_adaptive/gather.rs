@@ -122,9 +122,6 @@ pub const AGGREGATE_MIN_STD: f64 = 1.0;
 /// within this many standard deviations of their difference (3: a consistent filter is narrowed with
 /// probability ≈ 0.3% for Gaussian noise).
 pub const CONSISTENCY_Z: f64 = 3.0;
-/// A filter is narrowed when the squared bias estimated over its 3×3 neighbourhood exceeds this many
-/// standard deviations of the estimate (2: a consistent filter is narrowed with probability ≈ 2–5 %).
-pub const BIAS_Z: f64 = 2.0;
 /// Half-width of the neighbourhood the bias is pooled over (2: 5×5 pixels).
 const POOL: usize = 2;
 /// Own samples a pixel needs before its filter is checked (below, the sample variance is too unreliable
@@ -606,18 +603,41 @@ fn deviation(
     Some(([d * d, vd, var], (g, var)))
 }
 
-/// Per pixel, the first level (0: the analysis's filter, each level halves its deviation) whose bias is
-/// not shown to cost more than narrowing it would (see [`reconstruct_with_variance`]); [`OWN_LEVEL`]
-/// (the pixel's own mean) when none; 0 below [`CONSISTENCY_MIN_SAMPLES`] own samples. A level is refused
-/// when its own deviation exceeds [`CONSISTENCY_Z`] standard deviations (an edge inside the filter), or
-/// when its squared bias, estimated as the mean of `d² − Var(d)` (see [`deviation`]) over the pixel's `k`
-/// checked 3×3 neighbours in its region, exceeds both the variance the next level would add and
-/// [`BIAS_Z`] standard deviations of that estimate (`√(2/k)` mean `Var(d)` for a consistent filter). A
-/// filter too wide for a smooth signal (a texture or a shading gradient the analysis under-estimates)
-/// biases a neighbourhood by about the same amount, at deviations each pixel alone finds within 3σ:
-/// accepting those keeps biases of up to 9× the own mean's variance, i.e. the gather adds error
-/// (`a_filter_too_wide_for_a_smooth_texture_does_not_add_error`); the mean over nine pixels shows a bias
-/// of about one σ.
+/// A level is narrowed only when the error it removes exceeds the variance narrowing adds by this many standard
+/// deviations of the pooled estimate (2: where the pixels' variances are under-estimated, as where rare bright
+/// samples are missed, the estimate's excess alone does not narrow: snooker's cloth at 256 spp lost its variance
+/// reduction without it, variance +33 %).
+pub const BIAS_Z: f64 = 2.0;
+
+/// `b_l² − b_{l+1}²` per `E[δ]²` (see [`consistency_levels`]) for a smooth signal, whose bias scales as σ²:
+/// `b_{l+1} = b_l / 4`, `E[δ] = 3/4 b_l`, so `(1 − 1/16) / (3/4)² = 5/3`.
+const STEP_GAIN: f64 = 5.0 / 3.0;
+
+/// `Var(g_l − g_{l+1}) / Var(g_{l+1})` for nested Gaussian gathers of σ and σ/2 over pixels of equal variance
+/// (`Var(g) ∝ 1/σ²`, `Cov(g_l, g_{l+1}) = 1.6 Var(g_l)`: `1/4 + 1 − 2 · 0.4 = 0.45`).
+const STEP_VARIANCE: f64 = 0.45;
+
+/// Per pixel, the widest level (0: the analysis's filter, each level halves its deviation; [`OWN_LEVEL`]: the
+/// pixel's own mean) whose estimated error is not above the next narrower one's; 0 below
+/// [`CONSISTENCY_MIN_SAMPLES`] own samples. Narrowing from level l to l + 1 removes squared bias
+/// `b_l² − b_{l+1}²`, [`STEP_GAIN`] `E[δ]²` for a smooth signal (δ = g_l − g_{l+1}, the step between the two
+/// gathered luminances; `E[δ]²` when the narrower level is unbiased), and adds the variance
+/// `Var(g_{l+1}) − Var(g_l)`: level l is kept unless [`STEP_GAIN`] `E[δ]²`, estimated as the mean of
+/// `δ² − Var(δ)` over the pixel's checked 5×5 neighbours in its region (`Var(δ)` = [`STEP_VARIANCE`]
+/// `Var(g_{l+1})`), exceeds that variance by [`BIAS_Z`] standard deviations of the estimate (an estimate of the
+/// risk difference, as Stein's unbiased risk estimate chooses a filter: Li, Wu and Chuang 2012). From level 2 to
+/// the own mean the same with the deviation from the own mean ([`deviation`]: `d² − Var(d)` against the own
+/// mean's variance less level 2's). A level whose own deviation exceeds [`CONSISTENCY_Z`] standard deviations
+/// (an edge inside the filter) is refused outright.
+///
+/// Why the risk and not a test against the own mean: the previous rule kept a level unless its pooled squared
+/// bias against the own mean was shown beyond that estimate's noise, which lets through biases of about half the
+/// own mean's variance, far more than narrowing adds at hundreds of samples a pixel: a filter too wide for a
+/// smooth signal (a texture, a penumbra) kept its bias as the samples grew (helicopter, `--time 8` at 90–130
+/// spp: the chosen levels' modelled error 1.8× the per-pixel oracle's over {0, 1, 2, own}, two thirds of the
+/// excess from levels wider than the oracle's; `bench/equal_time/decompose/README.md`, "Session 9"). The step
+/// between levels holds no own-mean noise, so its estimate is several times sharper. Tests:
+/// `a_filter_too_wide_for_a_smooth_texture_does_not_add_error`, `the_level_choice_stays_within_a_bound_of_the_oracle_on_a_gradient_with_an_edge`.
 fn consistency_levels(
     store: &SampleStore,
     filters: &[GaussianFilter],
@@ -627,43 +647,45 @@ fn consistency_levels(
 ) -> (Vec<u8>, Vec<Option<(Color, f64)>>) {
     let (w, h) = (store.width as usize, store.height as usize);
     let n = w * h;
+    const L: usize = LEVELS as usize;
     let checked = |i: usize| (store.offsets[i + 1] - store.offsets[i]) as f64 >= CONSISTENCY_MIN_SAMPLES;
     let same = |i: usize, j: usize| regions.map_or(true, |rg| rg[i] == rg[j]);
     let window = |i: usize| {
         let (x, y) = (i % w, i / w);
         (y.saturating_sub(POOL)..(y + POOL + 1).min(h)).flat_map(move |yy| (x.saturating_sub(POOL)..(x + POOL + 1).min(w)).map(move |xx| yy * w + xx))
     };
-    // Per pixel and level: (d², Var(d), Var(g)), computed where a pending decision needs it (NaN
-    // elsewhere and where nothing is gathered). Level l + 1 is needed only by pixels that refused level
-    // l or whose bias at level l exceeds its noise (they compare it with the variance at l + 1), and by
-    // their neighbours (the pooled bias): most pixels settle at level 0 from level 0 alone.
-    let mut dev = vec![[[f64::NAN; 3]; LEVELS as usize]; n];
+    // Per pixel and level: (d², Var(d), Var(g), g's luminance), computed where a pending decision needs it (NaN
+    // elsewhere and where nothing is gathered). Level l + 1 is needed by the pixels that passed level l's own
+    // test (to weigh narrowing) or failed it, and by their neighbours (the pooled estimates); narrower levels
+    // cost a quarter as much each.
+    let mut dev = vec![[[f64::NAN; 4]; L]; n];
     let mut gathered0: Vec<Option<(Color, f64)>> = vec![None; n];
     let mut levels: Vec<u8> = (0..n).map(|i| if checked(i) { OWN_LEVEL } else { 0 }).collect();
-    // 0: decided; 1: open (testing the current level); 2: level l - 1 passed its tests if its bias is
-    // below the variance that narrowing adds (needs the variance at l).
+    // 0: decided; 1: open (testing the current level); 2: level l − 1 passed its own test, kept unless
+    // narrowing gains (needs level l).
     let mut state: Vec<u8> = (0..n).map(|i| checked(i) as u8).collect();
-    let pooled = |dev: &[[[f64; 3]; LEVELS as usize]], i: usize, l: usize| {
-        let (mut bias2, mut vsum, mut k) = (0.0f64, 0.0f64, 0.0f64);
+    // Over i's checked window in its region: the mean of `e(j) − v(j)` and its noise `√(2/k)` mean v.
+    let pooled = |dev: &[[[f64; 4]; L]], i: usize, f: &dyn Fn(&[[f64; 4]; L]) -> [f64; 2]| {
+        let (mut s, mut vs, mut k) = (0.0f64, 0.0f64, 0.0f64);
         for j in window(i) {
-            let [d2j, vdj, _] = dev[j][l];
-            if same(i, j) && d2j.is_finite() && vdj.is_finite() {
-                bias2 += d2j - vdj;
-                vsum += vdj;
+            let [e, v] = f(&dev[j]);
+            if same(i, j) && e.is_finite() && v.is_finite() {
+                s += e - v;
+                vs += v;
                 k += 1.0;
             }
         }
-        (bias2 / k, BIAS_Z * (2.0 / k).sqrt() * vsum / k)
+        (s / k, (2.0 / k).sqrt() * vs / k)
     };
-    for level in 0..LEVELS as usize {
+    for level in 0..L {
         let need: Vec<bool> = (0..n).map(|j| checked(j) && window(j).any(|i| state[i] != 0 && same(i, j))).collect();
         let fresh: Vec<Option<([f64; 3], (Color, f64))>> = (0..n)
             .into_par_iter()
             .map(|j| if need[j] { deviation(store, filters, max_radius, regions, sv, j, level as u8) } else { None })
             .collect();
         for (j, v) in fresh.into_iter().enumerate() {
-            if let Some((d, g)) = v {
-                dev[j][level] = d;
+            if let Some(([d2, vd, var], g)) = v {
+                dev[j][level] = [d2, vd, var, g.0.luminance() as f64];
                 if level == 0 {
                     gathered0[j] = Some(g);
                 }
@@ -672,32 +694,29 @@ fn consistency_levels(
         let decide: Vec<(u8, u8)> = (0..n)
             .into_par_iter()
             .map(|i| {
-                let own_var = || own_mean(store, Some(sv), i).1;
                 let mut st = state[i];
                 if st == 2 {
-                    // Level - 1 passed unless its bias exceeds the variance this level adds.
-                    let (bias2, _) = pooled(&dev, i, level - 1);
-                    let next_var = if dev[i][level][2].is_finite() { dev[i][level][2] } else { own_var() };
-                    if bias2 <= next_var - dev[i][level - 1][2] {
-                        return (0, (level - 1) as u8);
+                    // Level − 1 is kept unless the bias narrowing removes exceeds the variance it adds.
+                    let l = level - 1;
+                    let (gain, noise) = pooled(&dev, i, &|d| [(d[l][3] - d[level][3]).powi(2), STEP_VARIANCE * d[level][2]]);
+                    let cost = dev[i][level][2] - dev[i][l][2];
+                    if !cost.is_finite() || STEP_GAIN * gain <= cost + BIAS_Z * STEP_GAIN * noise {
+                        return (0, l as u8);
                     }
                     st = 1;
                 }
                 if st != 1 {
                     return (st, levels[i]);
                 }
-                let [d2, vd, var] = dev[i][level];
+                let [d2, vd, var, _] = dev[i][level];
                 if !(d2 == 0.0 || d2 <= CONSISTENCY_Z * CONSISTENCY_Z * vd) {
                     return (1, OWN_LEVEL);
                 }
-                let (bias2, noise) = pooled(&dev, i, level);
-                if bias2 <= noise {
-                    return (0, level as u8);
+                if level + 1 < L {
+                    return (2, OWN_LEVEL);
                 }
-                if level + 1 == LEVELS as usize {
-                    return (0, if bias2 <= own_var() - var { level as u8 } else { OWN_LEVEL });
-                }
-                (2, OWN_LEVEL)
+                let (bias2, noise) = pooled(&dev, i, &|d| [d[level][0], d[level][1]]);
+                (0, if bias2 <= own_mean(store, Some(sv), i).1 - var + BIAS_Z * noise { level as u8 } else { OWN_LEVEL })
             })
             .collect();
         for (i, (st, l)) in decide.into_iter().enumerate() {
@@ -1265,5 +1284,63 @@ mod tests {
                 assert!(gathered < 0.25 * boxed, "the filters lost their variance reduction: {gathered} vs box {boxed}");
             }
         }
+    }
+
+    #[test]
+    fn the_level_choice_stays_within_a_bound_of_the_oracle_on_a_gradient_with_an_edge() {
+        // A smooth signal the analysis under-estimates (a sine along x, period 16 px, amplitude 0.3) with an edge
+        // it does not know (+0.5 from y = 24), ±0.4 noise, 64 samples a pixel (own mean σ = 0.05), isotropic
+        // filters of σ = 2.5 px: level 0 blurs the sine's crests by up to 0.11, level 2 by 0.01, and only the
+        // own mean keeps the edge. The oracle knows each level's bias (the gather of the noiseless samples,
+        // same positions, against their own mean) and its variance (the gather's, from the true noise
+        // variance 0.16) and takes the best per pixel. Measured (sums over the pixels): oracle 1.29, chosen 2.83
+        // (2.2×; the previous significance test against the own mean: 2.59, 2.0×), level 0 everywhere 20.8,
+        // level 2 everywhere 2.23, the box filter 5.76. The gap to the oracle is not explained: the chosen levels'
+        // shares (L1 1225, L2 853, own 226 pixels) are nearer the oracle's (766, 1403, 96) than the previous
+        // rule's (1586, 441, 268), but mixed levels make the pair rule's footprints lopsided on the gradient.
+        let (w, h) = (48u32, 48u32);
+        let signal = |x: f32, y: f32| 0.5 + 0.3 * (2.0 * std::f32::consts::PI * x / 16.0).sin() + if y >= 24.0 { 0.5 } else { 0.0 };
+        let seed = std::cell::Cell::new(23u64);
+        let st = store_of(w, h, |_, _| 64, |x, y| {
+            let mut s = seed.get();
+            let sign = if lcg(&mut s) < 0.5 { -1.0 } else { 1.0 };
+            seed.set(s);
+            signal(x, y) + 0.4 * sign
+        });
+        let clean = store_of(w, h, |_, _| 64, signal);
+        let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 2.5 * 2.5);
+        let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
+        let (out, levels) = reconstruct_with_levels(&st, &filters, 8.0, None, Some(&variances(&st)));
+        let true_var = vec![0.16f64; (w * h) as usize];
+        let (mut chosen, mut oracle, mut level0, mut boxed) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+        let (mut fixed, mut oracle_levels) = ([0.0f64; 3], [0usize; 4]);
+        for i in 0..(w * h) as usize {
+            let truth = clean.sum[i][0] / 64.0;
+            let own_err = 0.16f64 / 64.0;
+            let mut best = (own_err, OWN_LEVEL);
+            for l in 0..OWN_LEVEL {
+                let Some((_, (g, _))) = deviation(&clean, &filters, 8.0, None, &true_var, i, l) else { continue };
+                let Some((_, (noisy, var))) = deviation(&st, &filters, 8.0, None, &true_var, i, l) else { continue };
+                fixed[l as usize] += (noisy.r as f64 - truth).powi(2);
+                let err = (g.r as f64 - truth).powi(2) + var;
+                if err < best.0 {
+                    best = (err, l);
+                }
+                if l == 0 {
+                    level0 += err;
+                }
+            }
+            oracle += best.0;
+            oracle_levels[best.1 as usize] += 1;
+            boxed += own_err;
+            chosen += (out[i].0.r as f64 - truth).powi(2);
+        }
+        let shares: Vec<usize> = (0..=OWN_LEVEL).map(|l| levels.iter().filter(|&&x| x == l).count()).collect();
+        println!("chosen {chosen:.3e} (levels {shares:?}), oracle {oracle:.3e} (levels {oracle_levels:?}), level 0 {level0:.3e}, box {boxed:.3e}, each level everywhere {fixed:?}");
+        // 2304 pixels: the realised error's relative spread is a few per cent (the noise of 2304 nearly
+        // independent estimates; √(2/2304) ≈ 3 % for the variance part), far below the margins (2.5× the oracle,
+        // 0.6× the box filter) against the measured 2.2× and 0.49×.
+        assert!(chosen < 2.5 * oracle, "chosen levels' error {chosen:.3e} vs oracle {oracle:.3e}");
+        assert!(chosen < 0.6 * boxed, "the gather does not beat the own mean: {chosen:.3e} vs {boxed:.3e}");
     }
 }
