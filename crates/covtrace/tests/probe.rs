@@ -1165,3 +1165,89 @@ fn soft_shadow_prediction_with_the_exact_blocker_matches_the_exact_field() {
     println!("whitened error {e:.4}, size {:.3}", trace_xy(&p) / trace_xy(&band));
     assert!(e < AGREEMENT_TOL, "{e}");
 }
+
+// ---------------------------------------------------------------------------------------------------
+// The helicopter's soft shadow on its floor (scenes/fig5_11_helicopter.xml at run.py's 160×120): the probe on
+// the spatial axes (16×16 points, one pixel per step, 256 spp per point) at floor pixels inside the toy's
+// penumbra and on the open floor, against the traced prediction with covariance_adaptive's grid (cone, 64).
+// ---------------------------------------------------------------------------------------------------
+
+/// Penumbra pixels: floor only within the probe's 16-pixel window, 8–56 of 64 light samples visible from the
+/// central ray's floor point, the image's local spectrum resolved (above 5 noise σ in the 8192-spp reference,
+/// bench/regions). All in the tail boom's shadow (the nose's and skids' penumbra at x ≈ 125 is below the
+/// 16-point grid's resolution there).
+const HELI_PENUMBRA: [[u32; 2]; 5] = [[36, 72], [44, 74], [49, 75], [53, 77], [61, 74]];
+/// Lit floor pixels (all 64 light samples visible): 3–10 pixels from the penumbra, then open floor.
+const HELI_LIT_NEAR: [[u32; 2]; 2] = [[23, 73], [142, 87]];
+const HELI_LIT_OPEN: [[u32; 2]; 2] = [[74, 99], [17, 105]];
+
+fn heli_floor_probe(pixel: [u32; 2], occlusion: Option<(covtrace::frequency::grid::GridKind, u32)>) -> ProbeResult {
+    let defines: Vec<(String, String)> = [("width", "160"), ("height", "120")].iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+    let scene = covtrace::scene::load_file(&scene_path("fig5_11_helicopter.xml"), &defines).expect("scene loads");
+    probe(&scene, &ProbeOptions { pixel, grid: [16, 16, 1, 1, 1], half_extent: None, spp: 256, seed: 0, paths: 1024, occlusion }).expect("probe")
+}
+
+/// The (x, y) block and its trace.
+fn spatial(m: &Mat5) -> ([[f64; 2]; 2], f64) {
+    ([[m[X][X], m[X][Y]], [m[Y][X], m[Y][Y]]], m[X][X] + m[Y][Y])
+}
+
+/// Relative Frobenius error of the 2×2 block `p` against the measured `m`.
+fn frobenius2(m: [[f64; 2]; 2], p: [[f64; 2]; 2]) -> f64 {
+    let n: f64 = (0..2).flat_map(|i| (0..2).map(move |j| (m[i][j] - p[i][j]).powi(2))).sum();
+    let d: f64 = (0..2).flat_map(|i| (0..2).map(move |j| m[i][j].powi(2))).sum();
+    (n / d).sqrt()
+}
+
+/// Issue 5's soft shadow in the helicopter scene: the cone grid finds the toy between the floor and the square
+/// light (75 % of the visible floor→light segments of the penumbra passing within 0.1 of the toy report a
+/// window, at a median 1.06× the true distance: `helicopter_penumbra_segments_find_the_toy`), and the traced
+/// spatial spectrum has the penumbra's size. Claims, on the probe's spatial block (cycles²/unit²):
+/// * penumbra: the geometric mean over the pixels of traced/measured trace within [1/2, 2] (measured 1.01 at
+///   seed 0; 0.83–1.24 over grid and path seeds 0–5 — each pixel's ratio spreads 0.44–2.53 over seeds: the
+///   traced mean of 1024 paths is heavy-tailed, a window's frequency goes as 1/d²); each pixel within [1/3, 3];
+///   the median relative Frobenius error of the block below 0.6 (measured 0.47; the penumbra is a ramp, whose
+///   windowed spectrum moves ±35 % with the window: `FIG410_SIZE_TOL`). Without occlusion the trace is below
+///   1/100 of the measured one at every pixel (measured ~6e-4): the test fails if the shadow term is lost.
+/// * lit floor (no light sample hidden): measured and traced traces both below the grid's resolution (the
+///   squared frequency step, 8.7–18.6 at these pixels), near the penumbra (traced 1.7 and 0.02 there) and on the
+///   open floor.
+#[test]
+fn helicopter_floor_penumbra_prediction_matches_the_probe() {
+    use covtrace::frequency::grid::GridKind;
+    let mut log_ratios = vec![];
+    let mut fros = vec![];
+    for p in HELI_PENUMBRA {
+        let r = heli_floor_probe(p, Some((GridKind::Cone, 64)));
+        let (m, mt) = spatial(&r.measurement.cov);
+        let (t, tt) = spatial(r.predicted.as_ref().expect("light"));
+        let (_, tn) = spatial(heli_floor_probe(p, None).predicted.as_ref().expect("light"));
+        let noise = spatial(&r.measurement.noise_sigma).1;
+        let (ratio, fro) = (tt / mt, frobenius2(m, t));
+        println!(
+            "penumbra {p:?}: measured xx {:.3} xy {:.3} yy {:.3} (trace noise σ {noise:.2}); traced {:.3} {:.3} {:.3}; trace ratio {ratio:.3}, \
+             no occlusion {:.5}; relative Frobenius {fro:.3}",
+            m[0][0], m[0][1], m[1][1], t[0][0], t[0][1], t[1][1], tn / mt
+        );
+        assert!(mt > 10.0 * noise, "{p:?}: the measurement is not resolved ({mt} ± {noise})");
+        assert!(ratio > 1.0 / 3.0 && ratio < 3.0, "{p:?}: traced/measured trace {ratio}");
+        assert!(tn < 0.01 * mt, "{p:?}: without occlusion the trace is {tn} against the measured {mt}");
+        log_ratios.push(ratio.ln());
+        fros.push(fro);
+    }
+    let gm = (log_ratios.iter().sum::<f64>() / log_ratios.len() as f64).exp();
+    fros.sort_by(|a, b| a.total_cmp(b));
+    let med = fros[fros.len() / 2];
+    println!("penumbra: geometric mean traced/measured {gm:.3}; median relative Frobenius {med:.3}");
+    assert!(gm > 0.5 && gm < 2.0, "geometric mean traced/measured {gm}");
+    assert!(med < 0.6, "median relative Frobenius {med}");
+    for p in HELI_LIT_NEAR.iter().chain(&HELI_LIT_OPEN) {
+        let r = heli_floor_probe(*p, Some((GridKind::Cone, 64)));
+        let df = 1.0 / (16.0 * r.grid.step(X));
+        let (mt, tt) = (spatial(&r.measurement.cov).1, spatial(r.predicted.as_ref().expect("light")).1);
+        let noise = spatial(&r.measurement.noise_sigma).1;
+        println!("lit {p:?}: measured trace {mt:.3} (noise σ {noise:.2}), traced {tt:.3}; resolution {:.2}", df * df);
+        assert!(mt < df * df, "{p:?}: the lit floor's measured trace {mt} is resolved");
+        assert!(tt < df * df, "{p:?}: traced {tt} on the lit floor");
+    }
+}

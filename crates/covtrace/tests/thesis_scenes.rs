@@ -655,3 +655,96 @@ fn wall_texture_spectrum_is_measured_at_the_pixel_footprint() {
     assert!(im > 3.0 * is, "the image's local spectrum should be resolved: {im} ± {is}");
     assert!(tm > 0.5 * im && tm < 2.0 * im, "traced {tm} vs image {im}");
 }
+
+/// What the occlusion grid reports between the helicopter's floor and its square light (issue 5's floor shadow,
+/// covariance_adaptive's grid: cone, 64 voxels, h = 0.19 against the tail boom's 0.1 thickness). Floor points
+/// of every 2nd pixel's central ray at 160×120 whose light is partly hidden (4–60 of 64 stratified light samples
+/// visible: the penumbra); per point 16 light samples; for each visible segment the true distance to the toy
+/// (the smallest parallel offset, 16 directions, steps of 12 % from 0.005, at which the offset segment hits
+/// the toy) and the grid's window. Claims: at least 60 % of the segments passing within 0.1 of the toy report a
+/// window (measured 75 %, 2042 of 2710; about 68 % at 128 voxels, 79 % at 32), and the window's distance is the
+/// true one within a factor 2 at the median (measured 1.06; quartiles 0.53, 2.05). This is the shadow term the
+/// traced floor spectrum gets (`helicopter_floor_penumbra_prediction_matches_the_probe`, tests/probe.rs).
+#[test]
+fn helicopter_penumbra_segments_find_the_toy() {
+    use covtrace::frequency::grid::{build_occlusion_grid, GridKind, OcclusionField};
+    use covtrace::math::{vec3, Ray, Vec3};
+    let defines: Vec<(String, String)> = [("width", "160"), ("height", "120")].iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+    let scene = covtrace::scene::load_file(&scenes_dir().join("fig5_11_helicopter.xml"), &defines).unwrap();
+    let mut stats = covtrace::integrators::RayStats::default();
+    // The square light of the file: 0.8 × 0.8 at y = 3 around (0.6, 1.2), facing down.
+    let light = |u: f64, v: f64| vec3((0.6 + 0.8 * (u - 0.5)) as f32, 3.0, (1.2 + 0.8 * (v - 0.5)) as f32);
+    let blocked = |a: Vec3, b: Vec3| {
+        let d = b - a;
+        let l = d.length();
+        scene.geometry.occluded(&Ray::segment(a, d / l, l * (1.0 - 1e-4), 0.5))
+    };
+    // Shape order of the file: body 0, skids 1, rotor 2, floor 3.
+    let hits_toy = |a: Vec3, b: Vec3| {
+        let d = b - a;
+        let l = d.length();
+        scene.geometry.intersect(&Ray::segment(a, d / l, l, 0.5)).is_some_and(|h| h.shape < 3)
+    };
+    let mut pts = vec![];
+    for y in (0..120).step_by(2) {
+        for x in (0..160).step_by(2) {
+            let f = covtrace::probe::probe_frame(&scene, [x, y]).unwrap();
+            let o = vec3(f.origin[0] as f32, f.origin[1] as f32, f.origin[2] as f32);
+            let d = vec3(f.z[0] as f32, f.z[1] as f32, f.z[2] as f32);
+            let Some(si) = scene.intersect(&Ray::new(o, d, 0.5), f.t_min, &mut stats).filter(|si| si.shape == 3) else { continue };
+            let p = si.p + vec3(0.0, 1e-4, 0.0);
+            let vis = (0..64).filter(|&k| !blocked(p, light((k % 8) as f64 / 8.0 + 1.0 / 16.0, (k / 8) as f64 / 8.0 + 1.0 / 16.0))).count();
+            if (4..=60).contains(&vis) {
+                pts.push(p);
+            }
+        }
+    }
+    let grid = build_occlusion_grid(&scene, GridKind::Cone, 64, 0).unwrap();
+    let unit = |x: f64| {
+        let mut h = (x.to_bits() ^ 0x5851_f42d_4c95_7f2d).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        h ^= h >> 29;
+        (h.wrapping_mul(0xbf58_476d_1ce4_e5b9) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut visible, mut near, mut found) = (0, 0, 0);
+    let mut ratios = vec![];
+    for (i, p) in pts.iter().enumerate() {
+        for k in 0..16 {
+            let l = light(unit((i * 32 + 2 * k) as f64), unit((i * 32 + 2 * k + 1) as f64));
+            if blocked(*p, l) {
+                continue;
+            }
+            visible += 1;
+            let (a, b) = ([l.x, l.y, l.z].map(|x| x as f64), [p.x, p.y, p.z].map(|x| x as f64));
+            let len = ((0..3).map(|m| (b[m] - a[m]).powi(2)).sum::<f64>()).sqrt();
+            let dir = [0, 1, 2].map(|m| (b[m] - a[m]) / len);
+            let u = covtrace::frequency::covariance::normalize(covtrace::frequency::covariance::cross(dir, [1.0, 0.0, 0.0]));
+            let v = covtrace::frequency::covariance::cross(dir, u);
+            // The offset segment starts 1 % along (off the light) and ends 0.02 above the floor (off the floor).
+            let d_true = (1..=27).map(|s| 0.005 * 1.12f64.powi(s)).find(|&delta| {
+                (0..16).any(|j| {
+                    let ang = std::f64::consts::TAU * j as f64 / 16.0;
+                    let off = [0, 1, 2].map(|m| delta * (ang.cos() * u[m] + ang.sin() * v[m]));
+                    let o = vec3((a[0] + off[0]) as f32, (a[1] + off[1]) as f32, (a[2] + off[2]) as f32);
+                    let e = vec3((b[0] + off[0]) as f32, (b[1] + off[1]) as f32 + 0.02, (b[2] + off[2]) as f32);
+                    hits_toy(o + (e - o) * 0.01, e)
+                })
+            });
+            let Some(d_true) = d_true else { continue };
+            near += 1;
+            if let Some(w) = grid.occlusion_between(a, dir, len, 0.5, [Some([0.0, -1.0, 0.0]), Some([0.0, 1.0, 0.0])]) {
+                found += 1;
+                ratios.push(w.distance / d_true);
+            }
+        }
+    }
+    ratios.sort_by(|a, b| a.total_cmp(b));
+    let q = |f: f64| ratios[((ratios.len() - 1) as f64 * f) as usize];
+    let share = found as f64 / near as f64;
+    println!(
+        "{} penumbra points, {visible} visible segments, {near} within 0.1 of the toy, {found} with a window ({:.1} %); grid/true distance quartiles {:.2} {:.2} {:.2}",
+        pts.len(), 100.0 * share, q(0.25), q(0.5), q(0.75)
+    );
+    assert!(near >= 200, "too few segments near the toy: {near}");
+    assert!(share >= 0.6, "{:.1} % of the segments passing the toy report a window", 100.0 * share);
+    assert!(q(0.5) > 0.5 && q(0.5) < 2.0, "median grid/true distance {}", q(0.5));
+}
