@@ -11,7 +11,9 @@ For the helicopter and snooker scenes at run.py's half resolution:
   * traced: cov2.xx/xy/yy of `covtrace covariance` EXRs (cycles²/px², x right, y down), at the centre
     pixel and averaged over the same window weighted by the traced luminance (property 5);
   * regions from primary hits (the `aov` integrator's shape_index, 16 renders of 1 spp, as
-    bench/equal_time/decompose.py), eroded so that the window's 2.5σ disc lies inside the region.
+    bench/equal_time/decompose.py), eroded so that the window's 2.5σ disc lies inside the region; the
+    helicopter's floor split by the reference over the floor rendered without the toy (umbra < 0.1, penumbra
+    0.1–0.9 with the window's disc on the floor, open floor > 0.97).
 Per region: median of traced/measured trace (size) with a bootstrap 90 % interval over the region's
 pixels, the fraction of pixels whose measurement is resolved (trace > 3 noise σ and > the window's
 resolution), and the principal-axis angle difference where both are anisotropic (ratio of eigenvalues > 2).
@@ -38,7 +40,7 @@ N, HALF, SIGMA = 16, 8, 2.0  # window grid, half extent and Gaussian σ (pixels)
 ERODE = 5  # region erosion radius (pixels): the window's weight beyond 5 px is below e^-3.1
 # Regions too thin for that (the skids' tubes, the body's highlight) are eroded by 1 pixel only: their windows
 # also see the neighbours, which the traced window average (luminance-weighted) sees too.
-ERODE_THIN = {"skids": 1, "body highlight": 1}
+ERODE_THIN = {"skids": 1, "body highlight": 1, "floor penumbra": 0}
 
 
 def read_channels(path):
@@ -157,7 +159,21 @@ def shape_ids(src, binary, width, height, k=16):
     return np.stack(sids)
 
 
-def regions(name, sids, rgb, lum):
+def toy_free_floor(src, binary, width, height):
+    """Luminance of the helicopter scene without the toy (body, skids, rotor), 64 spp, 5×5 box-smoothed."""
+    sys.path.insert(0, EQ)
+    import decompose  # noqa: E402
+
+    with tempfile.TemporaryDirectory() as tmp:
+        ct = run.Covtrace(binary, 2, {"width": str(width), "height": str(height)})
+        exr = os.path.join(tmp, "notoy.exr")
+        ct.render(decompose.without_shapes(src, tmp, [0, 1, 2]), exr, seed=7, spp=64)
+        free = run.luminance(run.read_exr(exr)["rgb"])
+    pad = np.pad(free, 2, mode="edge")
+    return sum(pad[dy:dy + free.shape[0], dx:dx + free.shape[1]] for dy in range(5) for dx in range(5)) / 25
+
+
+def regions(name, sids, rgb, lum, src=None, binary=None):
     """{region: mask} before erosion."""
     allof = lambda ids: np.isin(sids, ids).all(axis=0)  # noqa: E731
     if name == "helicopter":
@@ -166,19 +182,21 @@ def regions(name, sids, rgb, lum):
         # The body's diffuse colour is (0.7, 0.08, 0.05): its highlight is the pixels with white light on top.
         white = rgb[..., 1] / np.maximum(rgb[..., 0], 1e-9)
         on_floor = allof([floor])
-        # Shadow: floor darker than 0.6 of the open floor's local level (the light's falloff is smooth): the
-        # 95th percentile of the floor's luminance in a 31-pixel neighbourhood.
-        from numpy.lib.stride_tricks import sliding_window_view as swv
-        fl = np.where(on_floor, lum, 0.0)
-        pad = np.pad(fl, 15, mode="edge")
-        hi = np.quantile(swv(pad, (31, 31)).reshape(lum.shape + (-1,)), 0.95, axis=-1)
+        # Shadow as bench/equal_time/decompose.py: the reference below 0.9 of the floor rendered without the toy
+        # (64 spp, 5×5 box-smoothed), split into umbra (below 0.1) and penumbra; open floor above 0.97 of it.
+        # (Session 7–8's rule, luminance below 0.6 of the local 95th percentile, labelled the dim far floor by
+        # the wall as shadow, not the toy's shadow: bench/regions/README.md, "Session 9".)
+        free = toy_free_floor(src, binary, lum.shape[1], lum.shape[0])
+        rel = lum / np.maximum(free, 1e-9)
         return {
             "body diffuse": on_body & (white < 0.2),
             "body highlight": on_body & (white > 0.5),
             "skids": allof([skids]),
             "rotor": (sids == rotor).any(axis=0),
-            "floor shadow": on_floor & (lum < 0.6 * hi),
-            "open floor": on_floor & (lum > 0.9 * hi),
+            "floor umbra": on_floor & (rel < 0.1),
+            # Not eroded itself (a band a few pixels wide): the window's disc is on the floor, across the band.
+            "floor penumbra": erode(on_floor, ERODE) & (rel >= 0.1) & (rel < 0.9),
+            "open floor": on_floor & (rel > 0.97),
             "wall (out of focus)": allof([wall]),
         }
     shapes = [e for e in ET.parse(os.path.join(run.SCENE_DIR, "fig5_9_snooker.xml")).getroot() if e.tag == "shape"]
@@ -260,7 +278,7 @@ def main():
     meas = local_spectra(a, b)
     lum = 0.5 * (a + b)
     sids = shape_ids(src, args.binary, w, h)
-    regs = {k: erode(v, ERODE_THIN.get(k, ERODE)) for k, v in regions(args.scene, sids, rgb, lum).items()}
+    regs = {k: erode(v, ERODE_THIN.get(k, ERODE)) for k, v in regions(args.scene, sids, rgb, lum, src, args.binary).items()}
     rng = np.random.default_rng(1)
     result = {"scene": args.scene, "reference": os.path.relpath(key_dir, run.REPO), "window_sigma_px": SIGMA,
               "erode_px": ERODE, "variants": {}}
