@@ -1,6 +1,6 @@
 //! Partial occlusion (§3.3.2, §4.2.4.2).
 use super::window_variance;
-use crate::frequency::covariance::{Covariance, U, V, X, Y};
+use crate::frequency::covariance::{Covariance, T, U, V, X, Y};
 use crate::frequency::linalg::{self, Mat2};
 
 impl Covariance {
@@ -44,15 +44,43 @@ impl Covariance {
     pub fn occlude_half_planes(&mut self, e: [f64; 2], planes: &[(f64, f64)]) {
         let mut s = linalg::zero::<5>();
         for &(t, d) in planes {
-            let w = window_variance(d);
-            let vec = [e[0], e[1], t * e[0], t * e[1]];
-            let idx = [X, Y, U, V];
-            for a in 0..4 {
-                for b in 0..4 {
-                    s[idx[a]][idx[b]] += w * vec[a] * vec[b];
-                }
-            }
+            add_half_plane(&mut s, e, HalfPlane { t, d, speed: 0.0 });
         }
         self.convolve(&s);
+    }
+
+    /// Moving occluders (§3.3.8: motion into the occluder's frame, the still window, motion back): the
+    /// product of half-planes `e·(δx + t δθ − s δt) > −d`, `s = e·v` the speed of each occluder's edge
+    /// along `e` (scene units per unit of the time axis). Its spectrum lies on `Ω = λ (e, te, −s)`, so
+    /// the shutter's integration blurs the edge along its motion; `s = 0` is
+    /// [`Covariance::occlude_half_planes`]. Measured: `moving_half_plane_window_shears_time`.
+    pub fn occlude_moving_half_planes(&mut self, e: [f64; 2], planes: &[HalfPlane]) {
+        let mut s = linalg::zero::<5>();
+        for &p in planes {
+            add_half_plane(&mut s, e, p);
+        }
+        self.convolve(&s);
+    }
+}
+
+/// One occluder's half-plane window of [`Covariance::occlude_moving_half_planes`]: at distance `t` along
+/// the ray, `d` from it, its edge moving at `speed` along the edge normal (toward the ray: positive).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct HalfPlane {
+    pub t: f64,
+    pub d: f64,
+    pub speed: f64,
+}
+
+/// Adds the window covariance `w(d) a aᵀ`, `a = (e, t e, −speed)` on `(x, y, θ, φ, t)`.
+fn add_half_plane(s: &mut linalg::Mat<5>, e: [f64; 2], p: HalfPlane) {
+    let w = window_variance(p.d);
+    let vec = [e[0], e[1], p.t * e[0], p.t * e[1], -p.speed];
+    let idx = [X, Y, U, V, T];
+    let n = if p.speed == 0.0 { 4 } else { 5 };
+    for a in 0..n {
+        for b in 0..n {
+            s[idx[a]][idx[b]] += w * vec[a] * vec[b];
+        }
     }
 }

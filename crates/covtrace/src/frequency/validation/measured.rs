@@ -22,6 +22,7 @@ use crate::frequency::operators::brdf_spectra::BrdfSpectrum;
 use crate::frequency::operators::curvature::curvature_after_symmetry;
 use crate::frequency::operators::lens::{lens_matrix_as_printed, thin_lens_matrix};
 use crate::frequency::operators::motion::RigidMotion;
+use crate::frequency::operators::occlusion::HalfPlane;
 use std::f64::consts::PI;
 
 const EXACT: f64 = 0.01;
@@ -227,6 +228,48 @@ fn planar_and_wedge_occluders_add_windows() {
     viat.travel(-t0);
     let m_one = measure(&g, &g.sample(|p| l(p) * w(p[0] + t0 * p[1])));
     check("occluder ahead via travel", &g, &m_one, &extract(&viat.m, [X, U]), EXACT, &[]);
+}
+
+#[test]
+fn moving_half_plane_window_shears_time() {
+    // A half-plane occluder at distance t0 ahead whose edge moves at speed s along its normal e (toward the
+    // ray) during the shutter, with the window model of `occlude_wedge` (a Gaussian of width d in the
+    // signed distance to the edge): visibility w(x + t0θ − s t) on (x, θ, t), the light field correlated
+    // in x–t (a moving source) so that both signs of s are told apart.
+    let g = Grid::new([32, 32, 32], [1.3, 1.3, 1.3]);
+    let ci = inv(&[[0.04, 0.004, 0.012], [0.004, 0.035, 0.0], [0.012, 0.0, 0.05]]);
+    let l = |p: &[f64; 3]| gaussian(&ci, p);
+    let (d, t0, speed) = (0.2, 0.6, 0.9);
+    let w = |x: f64| (-x * x / (2.0 * d * d)).exp();
+    let dims = [X, U, T];
+    let m_in = measure(&g, &g.sample(l));
+    let m_out = measure(&g, &g.sample(|p| l(p) * w(p[0] + t0 * p[1] - speed * p[2])));
+    let mut c = cov(&m_in, dims);
+    c.occlude_moving_half_planes([1.0, 0.0], &[HalfPlane { t: t0, d, speed }]);
+    // The thesis's composition (§3.3.8): motion into the occluder's frame, the still window, motion back.
+    let mut composed = cov(&m_in, dims);
+    composed.motion(&RigidMotion { v: [-speed, 0.0], r: [0.0, 0.0] });
+    composed.occlude_half_planes([1.0, 0.0], &[(t0, d)]);
+    composed.motion(&RigidMotion { v: [speed, 0.0], r: [0.0, 0.0] });
+    let mut still = cov(&m_in, dims);
+    still.occlude_half_planes([1.0, 0.0], &[(t0, d)]);
+    let mut reversed = cov(&m_in, dims);
+    reversed.occlude_moving_half_planes([1.0, 0.0], &[HalfPlane { t: t0, d, speed: -speed }]);
+    check(
+        "moving half-plane",
+        &g,
+        &m_out,
+        &extract(&c.m, dims),
+        EXACT,
+        &[("still occluder", extract(&still.m, dims)), ("opposite motion", extract(&reversed.m, dims))],
+    );
+    check("moving half-plane via motion", &g, &m_out, &extract(&composed.m, dims), EXACT, &[]);
+    // Speed 0 is the still operator, bit for bit.
+    let mut zero = cov(&m_in, dims);
+    zero.occlude_moving_half_planes([0.6, 0.8], &[HalfPlane { t: t0, d, speed: 0.0 }, HalfPlane { t: 1.4, d: 0.3, speed: 0.0 }]);
+    let mut old = cov(&m_in, dims);
+    old.occlude_half_planes([0.6, 0.8], &[(t0, d), (1.4, 0.3)]);
+    assert_eq!(zero.m, old.m);
 }
 
 #[test]
