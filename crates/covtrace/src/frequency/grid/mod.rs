@@ -23,7 +23,10 @@
 //! Moving shapes are binned by time: the shutter is split into [`GridParams::time_bins`] bins and each
 //! moving shape is sampled, at times spread over each bin, into that bin's own layer; a query at time `t`
 //! sees the static layer and the layer of the bin containing `t`. A moving occluder is thus found where it
-//! is at `t`, up to its motion within one bin (the bin's swept region).
+//! is at `t`, up to its motion within one bin (the bin's swept region). Each moving record keeps its
+//! stand-ins' world velocities (from the animated transforms at the samples' times), and the window
+//! carries them: a moving occluder's edge is `e·(δx + tδθ − (e·v)δt) > −d`
+//! (`Covariance::occlude_moving_half_planes`), so the shutter blurs it along its motion.
 pub mod cone;
 pub mod dda;
 pub mod normal;
@@ -35,6 +38,7 @@ mod voxels;
 pub use voxels::GridStats;
 
 use crate::frequency::covariance::Vec3d;
+use crate::frequency::operators::occlusion::HalfPlane;
 use crate::geometry::Geometry;
 use crate::scene::Scene;
 use voxels::VoxelGrid;
@@ -58,12 +62,37 @@ pub struct OcclusionWindow {
     /// straight edge found again a voxel further along (displaced along the edge) is a weaker second
     /// window, while an occluder running along the ray keeps its distance at both ends.
     pub end_distances: [f64; 2],
+    /// World velocities (scene units per scene time) of the occluders at `distance`, at `t_min` and at
+    /// `t_max`: zero for still ones (the grid's static layer).
+    pub velocity: Vec3d,
+    pub end_velocities: [Vec3d; 2],
 }
 
 impl OcclusionWindow {
     /// One occluder at `t`, distance `d` from the ray, edge normal `e`.
     pub fn single(t: f64, d: f64, e: Vec3d) -> OcclusionWindow {
-        OcclusionWindow { t_min: t, t_max: t, distance: d, edge_normal: e, t_nearest: t, end_distances: [d, d] }
+        OcclusionWindow {
+            t_min: t,
+            t_max: t,
+            distance: d,
+            edge_normal: e,
+            t_nearest: t,
+            end_distances: [d, d],
+            velocity: [0.0; 3],
+            end_velocities: [[0.0; 3]; 2],
+        }
+    }
+
+    /// [`half_planes`](Self::half_planes) with each occluder's edge speed along the edge normal (`e·v`,
+    /// toward the ray positive), for `Covariance::occlude_moving_half_planes`: the first plane is the
+    /// nearest occluder's, the second the end's at its `t`.
+    pub fn moving_half_planes(&self) -> ([HalfPlane; 2], usize) {
+        let (p, n) = self.half_planes();
+        let e = self.edge_normal;
+        let speed = |v: Vec3d| e[0] * v[0] + e[1] * v[1] + e[2] * v[2];
+        let end = |t: f64| if t == self.t_max { self.end_velocities[1] } else { self.end_velocities[0] };
+        let plane = |(t, d): (f64, f64), v: Vec3d| HalfPlane { t, d, speed: speed(v) };
+        ([plane(p[0], self.velocity), plane(p[1], if n == 1 { self.velocity } else { end(p[1].0) })], n)
     }
 
     /// The half-planes `(t, d)` of the wedge 3.30 for this window, and how many there are (1 or 2): the

@@ -278,13 +278,54 @@ impl<'a> SurfaceSampler<'a> {
         self.layers.saturating_sub(1)
     }
 
+    /// The source of sample `i` and the sample's index within it.
+    fn source(&self, i: u64) -> (&Source, u64) {
+        let src_idx = self.offsets.partition_point(|&o| o <= i) - 1;
+        (&self.sources[src_idx], i - self.offsets[src_idx])
+    }
+
+    /// Sample `i`'s random number `k` (1, 2: position; 3: time).
+    fn random(&self, i: u64, k: u64) -> f32 {
+        let key = mix64(self.seed ^ mix64(i.wrapping_mul(0x9e3779b97f4a7c15)));
+        to_unit((mix64(key ^ k) >> 16) as u32)
+    }
+
+    /// World velocity (scene units per scene time) of sample `i`'s point `p` (as [`Self::sample`] gave it),
+    /// carried by its shape's and instance's animated transforms at the sample's time: central differences
+    /// over 1/1000 of the shutter. Zero for a static shape.
+    pub fn velocity(&self, i: u64, p: Vec3d) -> Vec3d {
+        let (src, _) = self.source(i);
+        if src.fixed.is_some() || !(src.t1 > src.t0) {
+            return [0.0; 3];
+        }
+        let time = src.t0 + (src.t1 - src.t0) * self.random(i, 3);
+        let place = |t: f32| -> Transform {
+            let i = if src.instance == NO_INSTANCE {
+                Transform::IDENTITY
+            } else {
+                self.geom.instances()[src.instance as usize].1.eval(t)
+            };
+            i.compose(&self.geom.shape(src.shape).to_world.eval(t))
+        };
+        let (open, close) = self.geom.shutter();
+        let h = 1e-3 * (close - open);
+        let (ta, tb) = ((time - h).max(open), (time + h).min(close));
+        if !(tb > ta) {
+            return [0.0; 3];
+        }
+        let apply = |m: &[[f64; 4]; 4], p: Vec3d| -> Vec3d {
+            [0, 1, 2].map(|r| m[r][0] * p[0] + m[r][1] * p[1] + m[r][2] * p[2] + m[r][3])
+        };
+        let local = apply(&place(time).inv, p);
+        let (a, b) = (apply(&place(ta).m, local), apply(&place(tb).m, local));
+        let dt = (tb - ta) as f64;
+        [0, 1, 2].map(|k| (b[k] - a[k]) / dt)
+    }
+
     /// Sample `i` of the global sequence (`i < total()`).
     pub fn sample(&self, i: u64) -> SurfacePoint {
-        let src_idx = self.offsets.partition_point(|&o| o <= i) - 1;
-        let src = &self.sources[src_idx];
-        let j = i - self.offsets[src_idx];
-        let key = mix64(self.seed ^ mix64(i.wrapping_mul(0x9e3779b97f4a7c15)));
-        let r = |k: u64| to_unit((mix64(key ^ k) >> 16) as u32);
+        let (src, j) = self.source(i);
+        let r = |k: u64| self.random(i, k);
         let ux = ((j as f64 + r(1) as f64) / src.count as f64).min(1.0 - 1e-7) as f32;
         let uy = r(2);
         let time = src.t0 + (src.t1 - src.t0) * r(3);

@@ -138,6 +138,72 @@ fn moving_occluder_is_found_where_it_is_at_the_query_time() {
     }
 }
 
+/// A moving occluder's window carries the occluder's world velocity at its stand-in (scene units per scene
+/// time), a still one zero. Translating cube (3 units per unit time along x): its velocity to 0.1 %. Blade
+/// (a thin slab) turning about z by 30° over the shutter, seen from a segment along y passing over its face
+/// at x = 0.7, at three times: `ω × (q − c)` at the stand-in `q`, which lies on the segment's voxels (the
+/// offset along x is known to a voxel diagonal, hence the tolerance `ω·2h`, against |v| ≈ 0.37); the centre's
+/// velocity (zero) would be rejected by 8 times that.
+#[test]
+fn moving_occluders_windows_carry_their_velocity() {
+    for kind in [GridKind::Normal, GridKind::Cone] {
+        let motion = AnimatedTransform::new(vec![
+            (0.0, Transform::translate([-1.5, 0.0, 0.0])),
+            (1.0, Transform::translate([1.5, 0.0, 0.0])),
+        ]);
+        let still = shape(cube(vec3(0.0, 0.0, -1.2), 0.3), fixed(Transform::IDENTITY));
+        let grid = build(vec![shape(cube(Vec3::ZERO, 0.3), motion), still, floor(-2.0, 3.0)], (0.0, 1.0), kind, 32);
+        let geom = grid.geom();
+        let z = 0.3 + 0.5 * (layer_top(&geom, 2, 0.3) - 0.3);
+        let (o, d, l) = seg([1.32, -1.5, z], [1.32, 1.5, z]);
+        let w = grid.occlusion(o, d, l, 0.94).unwrap_or_else(|| panic!("{kind:?}: moving cube missed"));
+        let err = [w.velocity[0] - 3.0, w.velocity[1], w.velocity[2]].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        assert!(err < 3e-3, "{kind:?}: velocity {:?}, expected (3, 0, 0)", w.velocity);
+        assert!(w.end_velocities.iter().all(|v| (v[0] - 3.0).abs() < 3e-3), "{kind:?}: {w:?}");
+        let zs = -1.2 + 0.3 + 0.5 * (layer_top(&geom, 2, -0.9) + 1.2 - 0.3);
+        let (o, d, l) = seg([0.0, -1.5, zs], [0.0, 1.5, zs]);
+        let w = grid.occlusion(o, d, l, 0.5).unwrap_or_else(|| panic!("{kind:?}: still cube missed"));
+        assert_eq!((w.velocity, w.end_velocities), ([0.0; 3], [[0.0; 3]; 2]), "{kind:?}: still cube {w:?}");
+
+        let omega = 30f64.to_radians();
+        let turn = AnimatedTransform::new(vec![
+            (0.0, Transform::IDENTITY),
+            (1.0, Transform::rotate([0.0, 0.0, 1.0], 30.0).unwrap()),
+        ]);
+        let grid = build(vec![shape(slab(Vec3::ZERO, [1.0, 0.2, 0.05]), turn), floor(-1.0, 1.2)], (0.0, 1.0), kind, 64);
+        let geom = grid.geom();
+        let h = geom.h;
+        let z = 0.05 + 0.5 * (layer_top(&geom, 2, 0.05) - 0.05);
+        let (o, d, l) = seg([0.7, -0.9, z], [0.7, 0.6, z]);
+        for t_at in [0.3, 0.5, 0.7] {
+            let w = grid.occlusion(o, d, l, t_at).unwrap_or_else(|| panic!("{kind:?}: blade missed at {t_at}"));
+            let q = [0.7, o[1] + w.t_nearest, z - w.distance];
+            let expect = [-omega * q[1], omega * q[0], 0.0];
+            let err = (0..3).map(|k| (w.velocity[k] - expect[k]).abs()).fold(0.0f64, f64::max);
+            println!("{kind:?} t {t_at}: velocity {:?}, ω × q {expect:?}, error {err:.3} (tolerance {:.3})", w.velocity, omega * 2.0 * h);
+            assert!(err < omega * 2.0 * h, "{kind:?} at {t_at}: velocity {:?} vs ω × q {expect:?} (h {h})", w.velocity);
+            assert!(omega * 0.7 > 8.0 * omega * 2.0 * h);
+        }
+    }
+}
+
+/// `moving_half_planes` gives `half_planes` with each occluder's speed along the edge normal (`e·v`).
+#[test]
+fn moving_half_planes_are_the_half_planes_with_edge_speeds() {
+    let mut w = OcclusionWindow::single(0.5, 0.02, [0.0, 0.0, 1.0]);
+    w.velocity = [1.0, 2.0, -0.5];
+    let (p, n) = w.moving_half_planes();
+    assert_eq!((n, p[0]), (1, HalfPlane { t: 0.5, d: 0.02, speed: -0.5 }));
+    w.t_max = 0.9;
+    w.end_distances[1] = 0.05;
+    w.end_velocities[1] = [0.0, 0.0, 0.25];
+    let (p, n) = w.moving_half_planes();
+    let (still, m) = w.half_planes();
+    assert_eq!((n, m), (2, 2));
+    assert_eq!(p.map(|h| (h.t, h.d)), still);
+    assert_eq!(p.map(|h| h.speed), [-0.5, 0.25]);
+}
+
 /// A square area light (half-size 0.25, tilted against the grid axes) 1.5 above a floor, at 64 voxels
 /// along the scene: 2000 segments leaving the light within 0.8 voxel of one of its edges toward random
 /// floor points. The light's face and rim fill the voxels beside each segment's start; they lie on the

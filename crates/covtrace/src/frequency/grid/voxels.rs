@@ -156,6 +156,10 @@ pub(super) struct VoxelGrid<R> {
     /// Per record, its rim sample closest to the voxel centre (if it holds a rim): the occluder's edge, a
     /// second candidate for the point of the voxel nearest to a passing ray (see [`VoxelGrid::occlusion`]).
     rims: Vec<Option<[f32; 3]>>,
+    /// Per record, the world velocities (scene units per scene time) of its stand-ins: `[closest, rim]`;
+    /// zero in the static layer, empty when nothing moves. The occlusion window carries them
+    /// (`Covariance::occlude_moving_half_planes`).
+    velocities: Vec<[[f32; 3]; 2]>,
     /// Per record, the unit normal of the plane holding all its samples (through `R::closest`), or zero
     /// when they are not on one plane.
     planes: Vec<[f32; 3]>,
@@ -324,6 +328,28 @@ impl<R: VoxelModel> VoxelGrid<R> {
                 k => Some(sampler.sample(k & 0xffff_ffff).p.map(|x| x as f32)),
             })
             .collect();
+        // Per record of a moving layer, the world velocities of its two stand-ins (the sample closest to the
+        // centre and the closest rim sample), each at its own sample's time; none when nothing moves.
+        let velocities: Vec<[[f32; 3]; 2]> = if sampler.bins() == 0 {
+            Vec::new()
+        } else {
+            let of = |c: u64| match c {
+                u64::MAX => [0.0; 3],
+                k => {
+                    let i = k & 0xffff_ffff;
+                    sampler.velocity(i, sampler.sample(i).p).map(|x| x as f32)
+                }
+            };
+            (0..n)
+                .into_par_iter()
+                .map(|r| {
+                    if keys[r] >> 40 == 0 {
+                        return [[0.0; 3]; 2];
+                    }
+                    [of(closest[r].load(Ordering::Relaxed)), of(closest_rim[r].load(Ordering::Relaxed))]
+                })
+                .collect()
+        };
         drop(closest_rim);
         // Pass 3: flatness against the reference plane; aperture of the cone around each voxel's axis.
         let scale = geom.origin.iter().chain(&geom.max_corner()).fold(0.0f64, |m, x| m.max(x.abs()));
@@ -376,7 +402,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
         if dist.iter().filter(|&&r| r as u32 >= LEAP_MIN).count() * LEAP_SHARE < dist.len() {
             dist = Vec::new();
         }
-        let grid = VoxelGrid { geom, maps, records, rims, planes, plane_tol, shutter, bins: sampler.bins(), threshold, dist };
+        let grid = VoxelGrid { geom, maps, records, rims, velocities, planes, plane_tol, shutter, bins: sampler.bins(), threshold, dist };
         let stats = GridStats {
             dims: geom.dims,
             voxel_size: geom.h,
@@ -411,6 +437,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
         self.maps.iter().map(|m| m.memory()).sum::<usize>()
             + self.records.capacity() * std::mem::size_of::<R>()
             + self.rims.capacity() * std::mem::size_of::<Option<[f32; 3]>>()
+            + self.velocities.capacity() * std::mem::size_of::<[[f32; 3]; 2]>()
             + self.planes.capacity() * std::mem::size_of::<[f32; 3]>()
             + self.dist.capacity()
     }
@@ -573,29 +600,45 @@ impl<R: VoxelModel> VoxelGrid<R> {
                     && (n1 == [0.0; 3] || dot(n1, [q[0] - end[0], q[1] - end[1], q[2] - end[2]]) > self.plane_tol)
             };
             let mut best = Some(stand_in(q)).filter(|c| between(c) && in_front(q));
+            let mut which = 0;
             if let Some(rim) = self.rims[r as usize] {
                 let rq = rim.map(|x| x as f64);
                 let c = stand_in(rq);
                 if between(&c) && best.map_or(true, |b| c.1 < b.1) && in_front(rq) {
                     best = Some(c);
+                    which = 1;
                 }
             }
             let Some((s, dist, edge, off)) = best else { continue };
+            let vel = match self.velocities.get(r as usize) {
+                Some(v) => v[which].map(|x| x as f64),
+                None => [0.0; 3],
+            };
             match win {
-                None => *win = Some(OcclusionWindow { end_distances: [off, off], ..OcclusionWindow::single(s, dist, edge) }),
+                None => {
+                    *win = Some(OcclusionWindow {
+                        end_distances: [off, off],
+                        velocity: vel,
+                        end_velocities: [vel, vel],
+                        ..OcclusionWindow::single(s, dist, edge)
+                    })
+                }
                 Some(wd) => {
                     if s < wd.t_min || (s == wd.t_min && off < wd.end_distances[0]) {
                         wd.t_min = s;
                         wd.end_distances[0] = off;
+                        wd.end_velocities[0] = vel;
                     }
                     if s > wd.t_max || (s == wd.t_max && off < wd.end_distances[1]) {
                         wd.t_max = s;
                         wd.end_distances[1] = off;
+                        wd.end_velocities[1] = vel;
                     }
                     if dist < wd.distance {
                         wd.distance = dist;
                         wd.edge_normal = edge;
                         wd.t_nearest = s;
+                        wd.velocity = vel;
                     }
                 }
             }

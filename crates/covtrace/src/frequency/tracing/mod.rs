@@ -273,8 +273,8 @@ impl<'a> Tracer<'a> {
         }
         if let Some(w) = self.occlusion.occlusion_between(a, dir(a, b), len, time, normals) {
             let e = [crate::frequency::covariance::dot(w.edge_normal, c.frame.x), crate::frequency::covariance::dot(w.edge_normal, c.frame.y)];
-            let (planes, n) = w.half_planes();
-            c.occlude_half_planes(e, &planes[..n]);
+            let (planes, n) = w.moving_half_planes();
+            c.occlude_moving_half_planes(e, &planes[..n]);
         }
         c.travel(len);
     }

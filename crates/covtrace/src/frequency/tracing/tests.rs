@@ -565,6 +565,8 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
         edge_normal: [1.0, 0.0, 0.0],
         t_nearest: 0.5,
         end_distances: [0.05, 0.05],
+        velocity: [0.0; 3],
+        end_velocities: [[0.0; 3]; 2],
     };
     let field = OneOccluder { origin: light, window };
     let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true };
