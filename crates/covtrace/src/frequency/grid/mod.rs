@@ -22,11 +22,12 @@
 //!
 //! Moving shapes are binned by time: the shutter is split into [`GridParams::time_bins`] bins and each
 //! moving shape is sampled, at times spread over each bin, into that bin's own layer; a query at time `t`
-//! sees the static layer and the layer of the bin containing `t`. A moving occluder is thus found where it
-//! is at `t`, up to its motion within one bin (the bin's swept region). Each moving record keeps its
-//! stand-ins' world velocities (from the animated transforms at the samples' times), and the window
-//! carries them: a moving occluder's edge is `e·(δx + tδθ − (e·v)δt) > −d`
-//! (`Covariance::occlude_moving_half_planes`), so the shutter blurs it along its motion.
+//! sees the static layer and the layer of the bin containing `t`. Each moving record keeps its stand-ins'
+//! world velocities (from the animated transforms at the samples' times) and those times: a query moves
+//! each stand-in to its own time (first order), so a moving occluder is found where it is at `t` (the voxels
+//! looked at are still the bin's swept region), and the window carries the velocities: a moving occluder's
+//! edge is `e·(δx + tδθ − (e·v)δt) > −d` (`Covariance::occlude_moving_half_planes`), so the shutter blurs
+//! it along its motion.
 pub mod cone;
 pub mod dda;
 pub mod normal;

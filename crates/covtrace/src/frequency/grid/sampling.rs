@@ -290,6 +290,12 @@ impl<'a> SurfaceSampler<'a> {
         to_unit((mix64(key ^ k) >> 16) as u32)
     }
 
+    /// The scene time at which sample `i` is taken (a moving shape's samples spread over their bin).
+    pub fn time(&self, i: u64) -> f32 {
+        let (src, _) = self.source(i);
+        src.t0 + (src.t1 - src.t0) * self.random(i, 3)
+    }
+
     /// World velocity (scene units per scene time) of sample `i`'s point `p` (as [`Self::sample`] gave it),
     /// carried by its shape's and instance's animated transforms at the sample's time: central differences
     /// over 1/1000 of the shutter. Zero for a static shape.
@@ -298,7 +304,7 @@ impl<'a> SurfaceSampler<'a> {
         if src.fixed.is_some() || !(src.t1 > src.t0) {
             return [0.0; 3];
         }
-        let time = src.t0 + (src.t1 - src.t0) * self.random(i, 3);
+        let time = self.time(i);
         let place = |t: f32| -> Transform {
             let i = if src.instance == NO_INSTANCE {
                 Transform::IDENTITY

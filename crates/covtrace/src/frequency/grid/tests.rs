@@ -187,6 +187,37 @@ fn moving_occluders_windows_carry_their_velocity() {
     }
 }
 
+/// A moving stand-in is moved from its sample's time to the query's: a cube translating 3 units per unit time
+/// along x (0.375 per time bin, two voxels) seen from a segment along x over its +z face. Within one bin the
+/// same records answer every query, so the window's centre minus the cube's centre is the same at 16 times
+/// across the bin (to 1e-4; records frozen at their samples' positions would span 0.35, the cube's travel over the bin),
+/// and within two voxels of zero.
+#[test]
+fn moving_stand_ins_follow_their_occluder_within_a_time_bin() {
+    for kind in [GridKind::Normal, GridKind::Cone] {
+        let motion = AnimatedTransform::new(vec![
+            (0.0, Transform::translate([-1.5, 0.0, 0.0])),
+            (1.0, Transform::translate([1.5, 0.0, 0.0])),
+        ]);
+        let grid = build(vec![shape(cube(Vec3::ZERO, 0.3), motion), floor(-2.0, 3.0)], (0.0, 1.0), kind, 32);
+        let geom = grid.geom();
+        let z = 0.3 + 0.5 * (layer_top(&geom, 2, 0.3) - 0.3);
+        let (o, d, l) = seg([-2.9, 0.05, z], [2.9, 0.05, z]);
+        let offsets: Vec<f64> = (0..16)
+            .map(|k| {
+                let t = 0.5 + 0.125 * (k as f64 + 0.5) / 16.0;
+                let w = grid.occlusion(o, d, l, t).unwrap_or_else(|| panic!("{kind:?}: moving cube missed at {t}"));
+                let centre = -1.5 + 3.0 * t - o[0];
+                0.5 * (w.t_min + w.t_max) - centre
+            })
+            .collect();
+        let (lo, hi) = offsets.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+        println!("{kind:?}: window centre − cube centre over one bin in [{lo:.5}, {hi:.5}] (h {})", geom.h);
+        assert!(hi - lo < 1e-4, "{kind:?}: offsets {offsets:?}");
+        assert!(lo.abs() < 2.0 * geom.h, "{kind:?}: offsets {offsets:?}");
+    }
+}
+
 /// `moving_half_planes` gives `half_planes` with each occluder's speed along the edge normal (`e·v`).
 #[test]
 fn moving_half_planes_are_the_half_planes_with_edge_speeds() {

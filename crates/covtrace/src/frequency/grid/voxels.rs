@@ -133,6 +133,14 @@ pub struct GridStats {
     pub build_seconds: f64,
 }
 
+/// A moving stand-in sample: its world velocity (scene units per scene time) at `time`, the scene time it was
+/// sampled at.
+#[derive(Clone, Copy, Debug, Default)]
+struct StandInMotion {
+    v: [f32; 3],
+    time: f32,
+}
+
 /// A marched segment `o + s·d`, `0 < s < length`, with the tangent basis `(u, v)` of `d` and its end point.
 #[derive(Clone, Copy)]
 struct Segment {
@@ -146,6 +154,8 @@ struct Segment {
     /// zero where there is no surface.
     n0: Vec3d,
     n1: Vec3d,
+    /// The query's scene time.
+    time: f64,
 }
 
 pub(super) struct VoxelGrid<R> {
@@ -156,10 +166,10 @@ pub(super) struct VoxelGrid<R> {
     /// Per record, its rim sample closest to the voxel centre (if it holds a rim): the occluder's edge, a
     /// second candidate for the point of the voxel nearest to a passing ray (see [`VoxelGrid::occlusion`]).
     rims: Vec<Option<[f32; 3]>>,
-    /// Per record, the world velocities (scene units per scene time) of its stand-ins: `[closest, rim]`;
-    /// zero in the static layer, empty when nothing moves. The occlusion window carries them
+    /// Per record, the motion of its stand-ins `[closest, rim]`: zero in the static layer, empty when nothing
+    /// moves. A query moves each stand-in to its own time, and the window carries the velocities
     /// (`Covariance::occlude_moving_half_planes`).
-    velocities: Vec<[[f32; 3]; 2]>,
+    motions: Vec<[StandInMotion; 2]>,
     /// Per record, the unit normal of the plane holding all its samples (through `R::closest`), or zero
     /// when they are not on one plane.
     planes: Vec<[f32; 3]>,
@@ -329,22 +339,23 @@ impl<R: VoxelModel> VoxelGrid<R> {
             })
             .collect();
         // Per record of a moving layer, the world velocities of its two stand-ins (the sample closest to the
-        // centre and the closest rim sample), each at its own sample's time; none when nothing moves.
-        let velocities: Vec<[[f32; 3]; 2]> = if sampler.bins() == 0 {
+        // centre and the closest rim sample) and their samples' times; none when nothing moves.
+        let motions: Vec<[StandInMotion; 2]> = if sampler.bins() == 0 {
             Vec::new()
         } else {
             let of = |c: u64| match c {
-                u64::MAX => [0.0; 3],
+                u64::MAX => StandInMotion::default(),
                 k => {
                     let i = k & 0xffff_ffff;
-                    sampler.velocity(i, sampler.sample(i).p).map(|x| x as f32)
+                    let v = sampler.velocity(i, sampler.sample(i).p).map(|x| x as f32);
+                    StandInMotion { v, time: if v == [0.0; 3] { 0.0 } else { sampler.time(i) } }
                 }
             };
             (0..n)
                 .into_par_iter()
                 .map(|r| {
                     if keys[r] >> 40 == 0 {
-                        return [[0.0; 3]; 2];
+                        return [StandInMotion::default(); 2];
                     }
                     [of(closest[r].load(Ordering::Relaxed)), of(closest_rim[r].load(Ordering::Relaxed))]
                 })
@@ -402,7 +413,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
         if dist.iter().filter(|&&r| r as u32 >= LEAP_MIN).count() * LEAP_SHARE < dist.len() {
             dist = Vec::new();
         }
-        let grid = VoxelGrid { geom, maps, records, rims, velocities, planes, plane_tol, shutter, bins: sampler.bins(), threshold, dist };
+        let grid = VoxelGrid { geom, maps, records, rims, motions, planes, plane_tol, shutter, bins: sampler.bins(), threshold, dist };
         let stats = GridStats {
             dims: geom.dims,
             voxel_size: geom.h,
@@ -437,7 +448,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
         self.maps.iter().map(|m| m.memory()).sum::<usize>()
             + self.records.capacity() * std::mem::size_of::<R>()
             + self.rims.capacity() * std::mem::size_of::<Option<[f32; 3]>>()
-            + self.velocities.capacity() * std::mem::size_of::<[[f32; 3]; 2]>()
+            + self.motions.capacity() * std::mem::size_of::<[StandInMotion; 2]>()
             + self.planes.capacity() * std::mem::size_of::<[f32; 3]>()
             + self.dist.capacity()
     }
@@ -483,7 +494,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
         let end = [0, 1, 2].map(|k| o[k] + length * d[k]);
         let p0 = self.geom.voxel_of(o);
         let p1 = self.geom.voxel_of(end);
-        let seg = Segment { o, d, u, v, end, length, n0, n1 };
+        let seg = Segment { o, d, u, v, end, length, n0, n1, time };
         let mut win: Option<OcclusionWindow> = None;
         let (layers, nl) = match tl {
             Some(l) => ([0, l], 2),
@@ -548,13 +559,23 @@ impl<R: VoxelModel> VoxelGrid<R> {
     /// Adds the occluders of a voxel's records to the window of the segment `seg` (see [`VoxelGrid::occlusion`]).
     #[inline(always)]
     fn add_records(&self, recs: [u32; 2], seg: &Segment, win: &mut Option<OcclusionWindow>) {
-        let Segment { o, d, u, v, end, length, n0, n1 } = *seg;
+        let Segment { o, d, u, v, end, length, n0, n1, time } = *seg;
         for r in recs {
             if r == EMPTY {
                 continue;
             }
             let rec = &self.records[r as usize];
-            let q = rec.closest();
+            // A moving stand-in is moved (to first order) from its sample's time to the query's: a bin's
+            // samples spread over its time range, and a fast occluder sweeps voxels within one bin.
+            let motion = self.motions.get(r as usize);
+            let at = |p: Vec3d, k: usize| match motion {
+                Some(m) if m[k].v != [0.0; 3] => {
+                    let dt = time - m[k].time as f64;
+                    [0, 1, 2].map(|i| p[i] + m[k].v[i] as f64 * dt)
+                }
+                _ => p,
+            };
+            let q = at(rec.closest(), 0);
             // The planar-voxel skip first: it does not depend on the occlusion test, and is cheaper.
             let pn = self.planes[r as usize];
             if pn != [0.0; 3] {
@@ -602,7 +623,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
             let mut best = Some(stand_in(q)).filter(|c| between(c) && in_front(q));
             let mut which = 0;
             if let Some(rim) = self.rims[r as usize] {
-                let rq = rim.map(|x| x as f64);
+                let rq = at(rim.map(|x| x as f64), 1);
                 let c = stand_in(rq);
                 if between(&c) && best.map_or(true, |b| c.1 < b.1) && in_front(rq) {
                     best = Some(c);
@@ -610,8 +631,8 @@ impl<R: VoxelModel> VoxelGrid<R> {
                 }
             }
             let Some((s, dist, edge, off)) = best else { continue };
-            let vel = match self.velocities.get(r as usize) {
-                Some(v) => v[which].map(|x| x as f64),
+            let vel = match motion {
+                Some(m) => m[which].v.map(|x| x as f64),
                 None => [0.0; 3],
             };
             match win {
