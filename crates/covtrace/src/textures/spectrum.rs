@@ -89,8 +89,33 @@ struct Window {
     resp: Vec<f64>,
     /// The window's own spectrum covariance through the response ([`window_variance_through`]).
     window_var: f64,
+    /// The bins of one axis whose response is not zero, in increasing order: only they reach the moments
+    /// (a bin of zero response adds exactly nothing), so only their columns are transformed.
+    band: Vec<usize>,
     /// The forward FFT of one patch axis, planned once.
     fft: Arc<dyn Fft<f64>>,
+}
+
+/// Buffers of one patch measurement, reused from patch to patch (one per worker).
+struct PatchScratch {
+    data: Vec<Complex<f64>>,
+    line: Vec<Complex<f64>>,
+    fft: Vec<Complex<f64>>,
+    /// Amplitudes of the band's bins (`band × band`, the first axis slowest).
+    amp: Vec<f64>,
+}
+
+impl PatchScratch {
+    fn new(win: &Window) -> PatchScratch {
+        let n = win.grid.n[0];
+        let zero = Complex::new(0.0, 0.0);
+        PatchScratch {
+            data: Vec::with_capacity(n * n),
+            line: vec![zero; n],
+            fft: vec![zero; win.fft.get_inplace_scratch_len()],
+            amp: Vec::with_capacity(win.band.len() * win.band.len()),
+        }
+    }
 }
 
 impl Window {
@@ -107,11 +132,14 @@ impl Window {
         let offsets = (0..n).map(|k| grid.point(k * n)[0] as i64).collect();
         let freqs = (0..n).map(|k| grid.freq(0, k)).collect();
         let fft = FftPlanner::<f64>::new().plan_fft_forward(n);
-        Window { grid, weights, offsets, freqs, resp, window_var, fft }
+        let band = (0..n).filter(|&k| resp[k] != 0.0).collect();
+        Window { grid, weights, offsets, freqs, resp, window_var, band, fft }
     }
 
     /// `|FFT|` of the `n × n` patch `data` (grid order), as `probe::measure::amplitude` (rows, then
-    /// columns, with the same plan: the same values) without planning and allocating per line.
+    /// columns, with the same plan: the same values) without planning and allocating per line. The oracle of
+    /// [`Window::band_amplitude`].
+    #[cfg(test)]
     fn amplitude(&self, data: &[f64]) -> Vec<f64> {
         let n = self.grid.n[0];
         let mut rows: Vec<Complex<f64>> = data.iter().map(|&v| Complex::new(v, 0.0)).collect();
@@ -132,14 +160,47 @@ impl Window {
         }
         amp
     }
+
+    /// [`Window::amplitude`] at the band's bins only, into `s.amp` (`band × band`, first axis slowest), from the
+    /// row-transformed patch in `s.data`: each band column is transformed alone with the same plan (the same
+    /// values as the transform of all columns, bit for bit: test `band_amplitude_equals_the_full_transform`).
+    fn band_amplitude(&self, s: &mut PatchScratch) {
+        let n = self.grid.n[0];
+        self.fft.process_with_scratch(&mut s.data, &mut s.fft);
+        s.amp.clear();
+        s.amp.resize(self.band.len() * self.band.len(), 0.0);
+        let k = self.band.len();
+        for (jj, &j) in self.band.iter().enumerate() {
+            for i in 0..n {
+                s.line[i] = s.data[i * n + j];
+            }
+            self.fft.process_with_scratch(&mut s.line, &mut s.fft);
+            for (ii, &i) in self.band.iter().enumerate() {
+                s.amp[ii * k + jj] = s.line[i].norm();
+            }
+        }
+    }
 }
 
 fn windowed_spectrum_in(win: &Window, f: impl Fn(i64, i64) -> f64, noise_var: impl Fn(i64, i64) -> f64, cx: i64, cy: i64) -> LocalSpectrum {
+    windowed_spectrum_with(win, &mut PatchScratch::new(win), f, noise_var, cx, cy)
+}
+
+/// [`windowed_spectrum`] with the window's precomputed tables and reused buffers. Only the bins of non-zero
+/// response are transformed and summed (in the order of all bins: the same sums, bit for bit).
+fn windowed_spectrum_with(
+    win: &Window,
+    s: &mut PatchScratch,
+    f: impl Fn(i64, i64) -> f64,
+    noise_var: impl Fn(i64, i64) -> f64,
+    cx: i64,
+    cy: i64,
+) -> LocalSpectrum {
     let grid = win.grid;
     let (mut sw, mut s1, mut s2) = (0.0, 0.0, 0.0);
     let (mut floor, mut noise_mean) = (0.0, 0.0);
     let n = grid.n[0];
-    let mut data = Vec::with_capacity(grid.len());
+    s.data.clear();
     // Grid order (the last axis fastest), as `grid.point(k)`.
     for (i, &ox) in win.offsets.iter().enumerate() {
         for (j, &oy) in win.offsets.iter().enumerate() {
@@ -152,32 +213,34 @@ fn windowed_spectrum_in(win: &Window, f: impl Fn(i64, i64) -> f64, noise_var: im
             s2 += w * v * v;
             floor += w * w * nv;
             noise_mean += w * nv;
-            data.push(w * v);
+            s.data.push(Complex::new(w * v, 0.0));
         }
     }
-    let mut amp = win.amplitude(&data);
+    win.band_amplitude(s);
     if floor > 0.0 {
         // White noise adds E|N|² = Σ w²·var to every bin's power (the unnormalised DFT of w·noise). The
         // moments weigh amplitudes, and a bin of pure noise keeps E√max(|N|² − floor, 0) = (√π/2)e⁻¹·√floor
         // after the subtraction (|N|² exponential): over the thousands of noise bins that still dominates
         // (+33% → +12% on a 16-bit blob 2σ off its centre). So a bin counts as signal only above the power
         // pure noise exceeds in about one bin of the patch (P(|N|² > k·floor) = e⁻ᵏ, k = ln(bins)).
-        let threshold = floor * (amp.len() as f64).ln();
-        for a in amp.iter_mut() {
+        let threshold = floor * ((n * n) as f64).ln();
+        for a in s.amp.iter_mut() {
             let p = *a * *a;
             *a = if p > threshold { (p - floor).sqrt() } else { 0.0 };
         }
     }
     let resp = &win.resp;
+    let k = win.band.len();
     let (mut total, mut m) = (0.0, [[0.0; 2]; 2]);
-    for (k, a) in amp.iter().enumerate() {
-        let idx = [k / n, k % n];
-        let a = a * resp[idx[0]] * resp[idx[1]];
-        let f = [win.freqs[idx[0]], win.freqs[idx[1]]];
-        total += a;
-        for i in 0..2 {
-            for j in 0..2 {
-                m[i][j] += a * f[i] * f[j];
+    for (ii, &i) in win.band.iter().enumerate() {
+        for (jj, &j) in win.band.iter().enumerate() {
+            let a = s.amp[ii * k + jj] * resp[i] * resp[j];
+            let f = [win.freqs[i], win.freqs[j]];
+            total += a;
+            for p in 0..2 {
+                for q in 0..2 {
+                    m[p][q] += a * f[p] * f[q];
+                }
             }
         }
     }
@@ -321,11 +384,14 @@ impl TileSpectra {
                 })
                 .collect();
             let at = |x: i64, y: i64| cache[(y - y0) as usize * cols + (x - x0) as usize];
-            tiles.par_extend((ty0 * tiles_x..ty1 * tiles_x).into_par_iter().map(|k| {
-                let (tx, ty) = (k % tiles_x, k / tiles_x);
-                let (cx, cy) = ((tx * tile + tile / 2) as i64, (ty * tile + tile / 2) as i64);
-                windowed_spectrum_in(&win, |x, y| at(x, y).0, |x, y| at(x, y).1, cx, cy)
-            }));
+            tiles.par_extend((ty0 * tiles_x..ty1 * tiles_x).into_par_iter().map_init(
+                || PatchScratch::new(&win),
+                |s, k| {
+                    let (tx, ty) = (k % tiles_x, k / tiles_x);
+                    let (cx, cy) = ((tx * tile + tile / 2) as i64, (ty * tile + tile / 2) as i64);
+                    windowed_spectrum_with(&win, s, |x, y| at(x, y).0, |x, y| at(x, y).1, cx, cy)
+                },
+            ));
         }
         TileSpectra { tiles_x, tiles_y, tile, wrap_x, wrap_y, tiles }
     }
@@ -617,6 +683,94 @@ pub(crate) mod tests {
         let win = Window::new(6 * TILE, TILE as f64 / 2.0, tent_response);
         let data: Vec<f64> = (0..win.grid.len()).map(|k| hash(k as i64, 3) - 0.3).collect();
         assert_eq!(win.amplitude(&data), crate::probe::measure::amplitude(&win.grid, &data));
+    }
+
+    /// The measurement over every bin of the full transform (the table's definition before it skipped the
+    /// bins of zero response): the oracle of the band-restricted one.
+    fn all_bins_spectrum(win: &Window, f: impl Fn(i64, i64) -> f64, noise_var: impl Fn(i64, i64) -> f64, cx: i64, cy: i64) -> LocalSpectrum {
+        let n = win.grid.n[0];
+        let (mut sw, mut s1, mut s2, mut floor, mut noise_mean) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut data = Vec::new();
+        for (i, &ox) in win.offsets.iter().enumerate() {
+            for (j, &oy) in win.offsets.iter().enumerate() {
+                let w = win.weights[i * n + j];
+                let (v, nv) = (f(cx + ox, cy + oy), noise_var(cx + ox, cy + oy));
+                sw += w;
+                s1 += w * v;
+                s2 += w * v * v;
+                floor += w * w * nv;
+                noise_mean += w * nv;
+                data.push(w * v);
+            }
+        }
+        let mut amp = win.amplitude(&data);
+        if floor > 0.0 {
+            let threshold = floor * (amp.len() as f64).ln();
+            for a in amp.iter_mut() {
+                let p = *a * *a;
+                *a = if p > threshold { (p - floor).sqrt() } else { 0.0 };
+            }
+        }
+        let (mut total, mut m) = (0.0, [[0.0; 2]; 2]);
+        for (k, a) in amp.iter().enumerate() {
+            let idx = [k / n, k % n];
+            let a = a * win.resp[idx[0]] * win.resp[idx[1]];
+            let f = [win.freqs[idx[0]], win.freqs[idx[1]]];
+            total += a;
+            for i in 0..2 {
+                for j in 0..2 {
+                    m[i][j] += a * f[i] * f[j];
+                }
+            }
+        }
+        let mean = s1 / sw;
+        let var = (s2 / sw - mean * mean - noise_mean / sw).max(0.0);
+        let contrast = if mean.abs() > 0.0 { (2.0 * var).sqrt() / mean.abs() } else { 0.0 };
+        if !(total > 0.0) {
+            return LocalSpectrum { cov: [[0.0; 2]; 2], contrast };
+        }
+        let w = win.window_var;
+        let c = [[m[0][0] / total - w, m[0][1] / total], [m[1][0] / total, m[1][1] / total - w]];
+        LocalSpectrum { cov: linalg::psd_clamp(&c), contrast }
+    }
+
+    #[test]
+    fn band_amplitude_equals_the_full_transform() {
+        // Every window of the tables (the widest through the texture's response, each pyramid level through
+        // its pixel, whose Nyquist cut zeroes most bins of the wide levels): the band's amplitudes equal the
+        // full 2D transform's at the same bins, and the measured spectrum equals the one summed over every bin,
+        // bit for bit, with and without quantisation noise, on smooth and on random patches.
+        let mut windows = vec![(Window::new(6 * TILE, TILE as f64 / 2.0, tent_response), 6 * TILE)];
+        for &t in LEVEL_TILES.iter() {
+            let side = t as f64 / 2.0 / FOOTPRINT_WINDOW;
+            let through_pixel = |f: f64| if f.abs() <= 0.5 / side { tent_response(f) * box_response(f * side) } else { 0.0 };
+            windows.push((Window::new(6 * t, t as f64 / 2.0, through_pixel), 6 * t));
+        }
+        // The wide levels skip most columns (the point of the band).
+        assert_eq!(windows[4].0.band.len(), 25);
+        assert_eq!(windows[3].0.band.len(), 25);
+        let smooth = |x: i64, y: i64| 0.5 + 0.3 * ((x as f64) * 0.21).sin() * ((y as f64) * 0.13).cos();
+        let rough = |x: i64, y: i64| 0.2 + 0.6 * hash(x, y);
+        let noise = |x: i64, y: i64| 1e-4 * (1.0 + (x.rem_euclid(7) + y.rem_euclid(5)) as f64);
+        for (win, n) in &windows {
+            let data: Vec<f64> = (0..n * n).map(|k| hash(k as i64, 5) - 0.4).collect();
+            let full = win.amplitude(&data);
+            let mut s = PatchScratch::new(win);
+            s.data.extend(data.iter().map(|&v| Complex::new(v, 0.0)));
+            win.band_amplitude(&mut s);
+            let k = win.band.len();
+            for (ii, &i) in win.band.iter().enumerate() {
+                for (jj, &j) in win.band.iter().enumerate() {
+                    assert_eq!(s.amp[ii * k + jj].to_bits(), full[i * n + j].to_bits(), "n {n}, bin ({i}, {j})");
+                }
+            }
+            for (cx, cy) in [(40, 40), (3, 77)] {
+                for tex in [&smooth as &dyn Fn(i64, i64) -> f64, &rough] {
+                    assert_eq!(windowed_spectrum_with(win, &mut s, tex, noise, cx, cy), all_bins_spectrum(win, tex, noise, cx, cy), "n {n}");
+                    assert_eq!(windowed_spectrum_with(win, &mut s, tex, |_, _| 0.0, cx, cy), all_bins_spectrum(win, tex, |_, _| 0.0, cx, cy), "n {n}");
+                }
+            }
+        }
     }
 
     #[test]
