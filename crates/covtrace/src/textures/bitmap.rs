@@ -2,7 +2,7 @@
 //! row as in Mitsuba 3. Parameters: `filename`, `filter_type` (bilinear | nearest),
 //! `wrap_mode` (repeat | mirror | clamp), `raw` (false: 8-bit images are sRGB-decoded),
 //! `to_uv`.
-use super::spectrum::{box_response, footprint_window, pull_back, tent_response, LocalSpectrum, SpectrumPyramid, TileSpectra};
+use super::spectrum::{box_response, footprint_window, pull_back, pyramid_lookup, tent_response, LocalSpectrum, SpectrumPyramid, TileSpectra, LEVEL_TILES};
 use super::{Texture, UvTransform};
 use crate::geometry::SurfaceInteraction;
 use crate::math::{rgb, Color, Vec2};
@@ -97,8 +97,9 @@ pub struct Bitmap {
     /// Source integer storage (None: float data, no quantisation noise).
     pub quantisation: Option<Quantisation>,
     mean: Color,
-    /// Per-tile spectra of the channel average, computed on first use.
-    spectra: OnceLock<SpectrumPyramid>,
+    /// Per-tile spectra of the channel average at each level of `spectrum::LEVEL_TILES`, each computed when a
+    /// lookup first reads it (a film whose footprints all fall in one or two levels never builds the others).
+    levels: [OnceLock<TileSpectra>; LEVEL_TILES.len()],
     widest: OnceLock<TileSpectra>,
 }
 
@@ -112,13 +113,13 @@ impl Bitmap {
         }
         let n = texels.len().max(1) as f64;
         let mean = rgb((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32);
-        Bitmap { width, height, texels, filter, wrap, to_uv, quantisation: None, mean, spectra: OnceLock::new(), widest: OnceLock::new() }
+        Bitmap { width, height, texels, filter, wrap, to_uv, quantisation: None, mean, levels: Default::default(), widest: OnceLock::new() }
     }
 
     /// Marks the texels as decoded from integer storage (see [`Quantisation`]).
     pub fn with_quantisation(mut self, q: Option<Quantisation>) -> Bitmap {
         self.quantisation = q;
-        self.spectra = OnceLock::new();
+        self.levels = Default::default();
         self.widest = OnceLock::new();
         self
     }
@@ -158,13 +159,24 @@ impl Bitmap {
         })
     }
 
-    /// The per-tile spectra of the channel average at every window of `spectrum::LEVEL_TILES`.
-    pub fn spectrum_pyramid(&self) -> &SpectrumPyramid {
-        self.spectra.get_or_init(|| {
+    /// Level `k` of the per-tile spectra of the channel average (window of `spectrum::LEVEL_TILES[k]`), as
+    /// `SpectrumPyramid::compute_with_noise` builds it, computed on first use.
+    pub fn spectrum_level(&self, k: usize) -> &TileSpectra {
+        self.levels[k].get_or_init(|| {
             self.compute_spectra(|w, h, wrap, texel, noise, transfer| {
-                SpectrumPyramid::compute_with_noise(w, h, wrap, wrap, texel, noise, transfer)
+                SpectrumPyramid::compute_level(k, w, h, wrap, wrap, texel, noise, transfer)
             })
         })
+    }
+
+    /// Whether level `k` has been built (tests).
+    pub fn has_spectrum_level(&self, k: usize) -> bool {
+        self.levels[k].get().is_some()
+    }
+
+    /// Every level at once, as one [`SpectrumPyramid`] (the same tables; e.g. to compare with a lazy lookup).
+    pub fn spectrum_pyramid(&self) -> SpectrumPyramid {
+        self.compute_spectra(|w, h, wrap, texel, noise, transfer| SpectrumPyramid::compute_with_noise(w, h, wrap, wrap, texel, noise, transfer))
     }
 
     /// Calls `build` with this texture's size, wrap, channel-average texel, quantisation noise and filter response.
@@ -267,7 +279,7 @@ impl Texture for Bitmap {
         let sigma = footprint_window(si, self.width as f64 * self.height as f64 * det);
         let (x, y) = (uv.x as f64 * self.width as f64, uv.y as f64 * self.height as f64);
         let l = match sigma {
-            Some(sigma) => self.spectrum_pyramid().lookup(x, y, sigma),
+            Some(sigma) => pyramid_lookup(x, y, sigma, |k| self.spectrum_level(k)),
             None => self.tile_spectra().lookup(x, y),
         };
         let (w, h) = (self.width as f64, self.height as f64);
@@ -323,6 +335,41 @@ mod tests {
         let g = s2.eval_1_grad(&si);
         assert!((g.x - 0.64).abs() < 1e-4 && (g.y - 0.16).abs() < 1e-4, "{g:?}");
     }
+    #[test]
+    fn lazy_spectrum_levels_equal_the_whole_pyramid() {
+        // An 8-bit texture (quantisation floor on) with structure at several scales: each lookup reads the same
+        // values, bit for bit, whether the levels are built on demand or all at once, and builds only the
+        // levels it reads.
+        let (w, h) = (48u32, 40u32);
+        let t: Vec<Color> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                let v = 0.5 + 0.3 * (x * 0.7).sin() * (y * 0.2).cos() + if (x as u32 / 5 + y as u32 / 9) % 2 == 0 { 0.1 } else { -0.1 };
+                Color::splat((v.clamp(0.0, 1.0) * 255.0).round() / 255.0)
+            })
+            .collect();
+        assert_eq!(Quantisation::detect(t.iter().flat_map(|c| [c.r, c.g, c.b])), Some(8));
+        let q = Some(Quantisation { bits: 8, srgb: false });
+        let whole = Bitmap::new(w, h, t.clone(), FilterType::Bilinear, WrapMode::Repeat, UvTransform::IDENTITY).with_quantisation(q).spectrum_pyramid();
+        let lazy = Bitmap::new(w, h, t, FilterType::Bilinear, WrapMode::Repeat, UvTransform::IDENTITY).with_quantisation(q);
+        assert!((0..LEVEL_TILES.len()).all(|k| !lazy.has_spectrum_level(k)));
+        pyramid_lookup(5.0, 5.0, 1.0, |k| lazy.spectrum_level(k));
+        assert!(lazy.has_spectrum_level(0));
+        assert!((1..LEVEL_TILES.len()).all(|k| !lazy.has_spectrum_level(k)));
+        // σ = 3 texels lies between the levels of σ = 2 and 4.
+        let l = pyramid_lookup(17.3, 9.8, 3.0, |k| lazy.spectrum_level(k));
+        assert!(lazy.has_spectrum_level(1) && lazy.has_spectrum_level(2) && !lazy.has_spectrum_level(3));
+        assert_eq!(l, whole.lookup(17.3, 9.8, 3.0));
+        for (k, &(x, y)) in [(3.5, 2.25), (47.9, 39.9), (0.0, 20.0), (25.0, 1.0)].iter().enumerate() {
+            for sigma in [0.7, 1.0, 1.4, 2.0, 2.8, 4.0, 5.5, 8.0, 13.0, f64::NAN] {
+                assert_eq!(pyramid_lookup(x, y, sigma, |k| lazy.spectrum_level(k)), whole.lookup(x, y, sigma), "case {k}, sigma {sigma}");
+            }
+        }
+        for k in 0..LEVEL_TILES.len() {
+            assert_eq!(lazy.spectrum_level(k).tiles, whole.levels[k].tiles, "level {k}");
+        }
+    }
+
     #[test]
     fn mirror_reflects_at_edges() {
         let b = tex(FilterType::Nearest, WrapMode::Mirror);

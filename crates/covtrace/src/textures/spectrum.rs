@@ -183,19 +183,13 @@ impl Window {
 }
 
 fn windowed_spectrum_in(win: &Window, f: impl Fn(i64, i64) -> f64, noise_var: impl Fn(i64, i64) -> f64, cx: i64, cy: i64) -> LocalSpectrum {
-    windowed_spectrum_with(win, &mut PatchScratch::new(win), f, noise_var, cx, cy)
+    windowed_spectrum_with(win, &mut PatchScratch::new(win), |x, y| (f(x, y), noise_var(x, y)), cx, cy)
 }
 
 /// [`windowed_spectrum`] with the window's precomputed tables and reused buffers. Only the bins of non-zero
-/// response are transformed and summed (in the order of all bins: the same sums, bit for bit).
-fn windowed_spectrum_with(
-    win: &Window,
-    s: &mut PatchScratch,
-    f: impl Fn(i64, i64) -> f64,
-    noise_var: impl Fn(i64, i64) -> f64,
-    cx: i64,
-    cy: i64,
-) -> LocalSpectrum {
+/// response are transformed and summed (in the order of all bins: the same sums, bit for bit). `texel(x, y)`:
+/// the value and the noise variance at `(x, y)`.
+fn windowed_spectrum_with(win: &Window, s: &mut PatchScratch, texel: impl Fn(i64, i64) -> (f64, f64), cx: i64, cy: i64) -> LocalSpectrum {
     let grid = win.grid;
     let (mut sw, mut s1, mut s2) = (0.0, 0.0, 0.0);
     let (mut floor, mut noise_mean) = (0.0, 0.0);
@@ -206,8 +200,7 @@ fn windowed_spectrum_with(
         for (j, &oy) in win.offsets.iter().enumerate() {
             let w = win.weights[i * n + j];
             let (x, y) = (cx + ox, cy + oy);
-            let v = f(x, y);
-            let nv = noise_var(x, y);
+            let (v, nv) = texel(x, y);
             sw += w;
             s1 += w * v;
             s2 += w * v * v;
@@ -389,7 +382,7 @@ impl TileSpectra {
                 |s, k| {
                     let (tx, ty) = (k % tiles_x, k / tiles_x);
                     let (cx, cy) = ((tx * tile + tile / 2) as i64, (ty * tile + tile / 2) as i64);
-                    windowed_spectrum_with(&win, s, |x, y| at(x, y).0, |x, y| at(x, y).1, cx, cy)
+                    windowed_spectrum_with(&win, s, at, cx, cy)
                 },
             ));
         }
@@ -450,15 +443,27 @@ impl SpectrumPyramid {
         noise_var: impl Fn(i64, i64) -> f64 + Sync,
         transfer: impl Fn(f64) -> f64 + Sync,
     ) -> SpectrumPyramid {
-        let levels = LEVEL_TILES
-            .iter()
-            .map(|&t| {
-                let side = t as f64 / 2.0 / FOOTPRINT_WINDOW;
-                let through_pixel = |f: f64| if f.abs() <= 0.5 / side { transfer(f) * box_response(f * side) } else { 0.0 };
-                TileSpectra::compute_tiled(width, height, wrap_x, wrap_y, &texel, &noise_var, through_pixel, CACHE_TEXELS, t)
-            })
-            .collect();
+        let levels = (0..LEVEL_TILES.len()).map(|k| Self::compute_level(k, width, height, wrap_x, wrap_y, &texel, &noise_var, &transfer)).collect();
         SpectrumPyramid { levels }
+    }
+
+    /// Level `k` (window σ = `LEVEL_TILES[k] / 2` texels) alone, as [`SpectrumPyramid::compute_with_noise`]
+    /// builds it: for tables that build a level only when a lookup needs it ([`pyramid_lookup`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn compute_level(
+        k: usize,
+        width: usize,
+        height: usize,
+        wrap_x: bool,
+        wrap_y: bool,
+        texel: impl Fn(i64, i64) -> f64 + Sync,
+        noise_var: impl Fn(i64, i64) -> f64 + Sync,
+        transfer: impl Fn(f64) -> f64 + Sync,
+    ) -> TileSpectra {
+        let t = LEVEL_TILES[k];
+        let side = t as f64 / 2.0 / FOOTPRINT_WINDOW;
+        let through_pixel = |f: f64| if f.abs() <= 0.5 / side { transfer(f) * box_response(f * side) } else { 0.0 };
+        TileSpectra::compute_tiled(width, height, wrap_x, wrap_y, &texel, &noise_var, through_pixel, CACHE_TEXELS, t)
     }
 
     /// Local spectrum at continuous texel coordinates `(x, y)` through a window of standard deviation
@@ -466,19 +471,26 @@ impl SpectrumPyramid {
     /// combination: PSD), clamped to the levels' range (σ = 1 to 8 texels; a σ that is not positive and finite
     /// reads the finest).
     pub fn lookup(&self, x: f64, y: f64, sigma: f64) -> LocalSpectrum {
-        let pos = (2.0 * sigma).log2() - (LEVEL_TILES[0] as f64).log2();
-        let last = (self.levels.len() - 1) as f64;
-        let pos = if pos.is_nan() { 0.0 } else { pos.clamp(0.0, last) };
-        let (k, f) = (pos.floor() as usize, pos - pos.floor());
-        let a = self.levels[k].lookup(x, y);
-        if f == 0.0 || k + 1 >= self.levels.len() {
-            return a;
-        }
-        let b = self.levels[k + 1].lookup(x, y);
-        let mix = |p: f64, q: f64| (1.0 - f) * p + f * q;
-        let cov = [[mix(a.cov[0][0], b.cov[0][0]), mix(a.cov[0][1], b.cov[0][1])], [mix(a.cov[1][0], b.cov[1][0]), mix(a.cov[1][1], b.cov[1][1])]];
-        LocalSpectrum { cov, contrast: mix(a.contrast, b.contrast) }
+        pyramid_lookup(x, y, sigma, |k| &self.levels[k])
     }
+}
+
+/// [`SpectrumPyramid::lookup`] on levels handed out by `level(k)` (k < `LEVEL_TILES.len()`), which is called only
+/// for the one or two levels the lookup reads.
+pub fn pyramid_lookup<'a>(x: f64, y: f64, sigma: f64, level: impl Fn(usize) -> &'a TileSpectra) -> LocalSpectrum {
+    let pos = (2.0 * sigma).log2() - (LEVEL_TILES[0] as f64).log2();
+    let count = LEVEL_TILES.len();
+    let last = (count - 1) as f64;
+    let pos = if pos.is_nan() { 0.0 } else { pos.clamp(0.0, last) };
+    let (k, f) = (pos.floor() as usize, pos - pos.floor());
+    let a = level(k).lookup(x, y);
+    if f == 0.0 || k + 1 >= count {
+        return a;
+    }
+    let b = level(k + 1).lookup(x, y);
+    let mix = |p: f64, q: f64| (1.0 - f) * p + f * q;
+    let cov = [[mix(a.cov[0][0], b.cov[0][0]), mix(a.cov[0][1], b.cov[0][1])], [mix(a.cov[1][0], b.cov[1][0]), mix(a.cov[1][1], b.cov[1][1])]];
+    LocalSpectrum { cov, contrast: mix(a.contrast, b.contrast) }
 }
 
 /// The window (σ in texels) at which a texture of `texels` texels per uv² (`W·H·|det M|`) is analysed at
@@ -766,8 +778,10 @@ pub(crate) mod tests {
             }
             for (cx, cy) in [(40, 40), (3, 77)] {
                 for tex in [&smooth as &dyn Fn(i64, i64) -> f64, &rough] {
-                    assert_eq!(windowed_spectrum_with(win, &mut s, tex, noise, cx, cy), all_bins_spectrum(win, tex, noise, cx, cy), "n {n}");
-                    assert_eq!(windowed_spectrum_with(win, &mut s, tex, |_, _| 0.0, cx, cy), all_bins_spectrum(win, tex, |_, _| 0.0, cx, cy), "n {n}");
+                    let noisy = |x, y| (tex(x, y), noise(x, y));
+                    assert_eq!(windowed_spectrum_with(win, &mut s, noisy, cx, cy), all_bins_spectrum(win, tex, noise, cx, cy), "n {n}");
+                    let clean = |x, y| (tex(x, y), 0.0);
+                    assert_eq!(windowed_spectrum_with(win, &mut s, clean, cx, cy), all_bins_spectrum(win, tex, |_, _| 0.0, cx, cy), "n {n}");
                 }
             }
         }
