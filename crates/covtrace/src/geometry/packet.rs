@@ -17,22 +17,23 @@ pub const LANES: usize = 8;
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
 pub struct Packet {
+    /// Lane kinds; lane 0 is always used, so `kind[0]` tells a triangle packet. First, so that the
+    /// kind test and the vertex rows share cache lines (the last line, shape and prim, is read on hits only).
+    pub kind: [u32; LANES],
     pub v: [[f32; LANES]; 9],
     pub shape: [u32; LANES],
     /// Triangle index, or the analytic/object table index for references.
     pub prim: [u32; LANES],
-    /// Lane kinds; lane 0 is always used, so `kind[0]` tells a triangle packet.
-    pub kind: [u32; LANES],
 }
 
 const _: () = assert!(std::mem::size_of::<Packet>() == 384);
 
 impl Packet {
     pub const EMPTY: Packet = Packet {
+        kind: [KIND_EMPTY; LANES],
         v: [[f32::NAN; LANES]; 9],
         shape: [u32::MAX; LANES],
         prim: [0; LANES],
-        kind: [KIND_EMPTY; LANES],
     };
     #[inline(always)]
     pub fn is_triangles(&self) -> bool {
