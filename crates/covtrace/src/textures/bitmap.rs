@@ -85,12 +85,87 @@ impl Quantisation {
     }
 }
 
+/// Texel storage. Images with at most 256 distinct channel values (every 8-bit image, sRGB-decoded or
+/// raw) keep one byte per channel indexing a table of those values: the same `Color`s, bit for bit, in a
+/// third of the memory (texture fetches are cache misses on large scenes).
+#[derive(Debug)]
+enum Texels {
+    Rgb(Vec<Color>),
+    Palette { codes: Vec<[u8; 4]>, values: Box<[f32; 256]> },
+}
+
+impl Texels {
+    fn new(texels: Vec<Color>) -> Texels {
+        match Self::palette(&texels) {
+            Some((codes, values)) => Texels::Palette { codes, values },
+            None => Texels::Rgb(texels),
+        }
+    }
+
+    /// Codes and table when the channels take at most 256 distinct values (by bits), else None.
+    fn palette(texels: &[Color]) -> Option<(Vec<[u8; 4]>, Box<[f32; 256]>)> {
+        // Open addressing on the value's bits: 1024 slots for at most 256 keys.
+        const SLOTS: usize = 1024;
+        let mut keys = vec![u32::MAX; SLOTS];
+        let mut code_of = vec![0u8; SLOTS];
+        let mut values = Box::new([0.0f32; 256]);
+        let mut used = 0usize;
+        let mut code = |v: f32| -> Option<u8> {
+            let b = v.to_bits();
+            // u32::MAX (a NaN pattern) marks free slots: such a texel keeps the plain storage.
+            if b == u32::MAX {
+                return None;
+            }
+            let mut h = (b.wrapping_mul(0x9E37_79B1) >> 22) as usize;
+            loop {
+                if keys[h] == b {
+                    return Some(code_of[h]);
+                }
+                if keys[h] == u32::MAX {
+                    if used == 256 {
+                        return None;
+                    }
+                    keys[h] = b;
+                    code_of[h] = used as u8;
+                    values[used] = v;
+                    used += 1;
+                    return Some(code_of[h]);
+                }
+                h = (h + 1) % SLOTS;
+            }
+        };
+        let mut codes = Vec::with_capacity(texels.len());
+        for c in texels {
+            codes.push([code(c.r)?, code(c.g)?, code(c.b)?, 0]);
+        }
+        Some((codes, values))
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Texels::Rgb(t) => t.len(),
+            Texels::Palette { codes, .. } => codes.len(),
+        }
+    }
+
+    #[inline(always)]
+    fn get(&self, i: usize) -> Color {
+        match self {
+            Texels::Rgb(t) => t[i],
+            Texels::Palette { codes, values } => {
+                let c = codes[i];
+                rgb(values[c[0] as usize], values[c[1] as usize], values[c[2] as usize])
+            }
+        }
+    }
+}
+
 #[derive(Debug)]
 pub struct Bitmap {
     pub width: u32,
     pub height: u32,
     /// Linear RGB texels, rows top to bottom.
-    pub texels: Vec<Color>,
+    texels: Texels,
     pub filter: FilterType,
     pub wrap: WrapMode,
     pub to_uv: UvTransform,
@@ -112,7 +187,13 @@ impl Bitmap {
         }
         let n = texels.len().max(1) as f64;
         let mean = rgb((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32);
+        let texels = Texels::new(texels);
         Bitmap { width, height, texels, filter, wrap, to_uv, quantisation: None, mean, spectra: OnceLock::new(), widest: OnceLock::new() }
+    }
+
+    /// Every texel, rows top to bottom.
+    pub fn texels(&self) -> impl Iterator<Item = Color> + '_ {
+        (0..self.texels.len()).map(|i| self.texels.get(i))
     }
 
     /// Marks the texels as decoded from integer storage (see [`Quantisation`]).
@@ -123,9 +204,13 @@ impl Bitmap {
         self
     }
 
-    #[inline]
+    #[inline(always)]
     fn wrap_index(&self, i: i64, n: u32) -> usize {
         let n = n as i64;
+        // Inside the image every mode is the identity (and needs no division).
+        if (i as u64) < n as u64 {
+            return i as usize;
+        }
         let j = match self.wrap {
             WrapMode::Repeat => i.rem_euclid(n),
             WrapMode::Clamp => i.clamp(0, n - 1),
@@ -141,11 +226,11 @@ impl Bitmap {
         j as usize
     }
 
-    #[inline]
+    #[inline(always)]
     fn texel(&self, x: i64, y: i64) -> Color {
         let xi = self.wrap_index(x, self.width);
         let yi = self.wrap_index(y, self.height);
-        self.texels[yi * self.width as usize + xi]
+        self.texels.get(yi * self.width as usize + xi)
     }
 
     /// The per-tile spectra (`spectrum::TILE` texels per tile, cycles² per texel²) of the channel average. Built on
@@ -177,7 +262,7 @@ impl Bitmap {
             let c = self.texel(x, y);
             ((c.r + c.g + c.b) / 3.0) as f64
         };
-        let table = self.quantisation.map(|q| (q, q.variance_table(self.texels.iter().flat_map(|c| [c.r, c.g, c.b]))));
+        let table = self.quantisation.map(|q| (q, q.variance_table(self.texels().flat_map(|c| [c.r, c.g, c.b]))));
         let noise = |x, y| match &table {
             None => 0.0,
             // Every texel value is in the table (the fallback only keeps the function total).
@@ -207,8 +292,12 @@ impl Bitmap {
                 let (x0, y0) = (x.floor(), y.floor());
                 let (fx, fy) = (x - x0, y - y0);
                 let (x0, y0) = (x0 as i64, y0 as i64);
-                let a = self.texel(x0, y0) * (1.0 - fx) + self.texel(x0 + 1, y0) * fx;
-                let b = self.texel(x0, y0 + 1) * (1.0 - fx) + self.texel(x0 + 1, y0 + 1) * fx;
+                let (xa, xb) = (self.wrap_index(x0, self.width), self.wrap_index(x0 + 1, self.width));
+                let w = self.width as usize;
+                let (ra, rb) = (self.wrap_index(y0, self.height) * w, self.wrap_index(y0 + 1, self.height) * w);
+                let t = &self.texels;
+                let a = t.get(ra + xa) * (1.0 - fx) + t.get(ra + xb) * fx;
+                let b = t.get(rb + xa) * (1.0 - fx) + t.get(rb + xb) * fx;
                 a * (1.0 - fy) + b * fy
             }
         }
@@ -322,6 +411,33 @@ mod tests {
         let si = SurfaceInteraction::at_point(crate::math::Vec3::ZERO, crate::math::Vec3::Z, Vec2 { x: 0.26, y: 0.47 }, 0.0, 0);
         let g = s2.eval_1_grad(&si);
         assert!((g.x - 0.64).abs() < 1e-4 && (g.y - 0.16).abs() < 1e-4, "{g:?}");
+    }
+    #[test]
+    fn eight_bit_texels_are_stored_as_codes_and_read_back_bit_for_bit() {
+        // 300 texels of 8-bit sRGB-decoded values (at most 256 distinct) and of 900 distinct floats.
+        let srgb = |k: u32| crate::math::color::srgb_to_linear(((k * 37 + 11) % 256) as f32 / 255.0);
+        let eight: Vec<Color> = (0..300).map(|i| rgb(srgb(i), srgb(i + 1), srgb(3 * i))).collect();
+        let floats: Vec<Color> = (0..300).map(|i| rgb(i as f32 * 0.1, i as f32 * 0.1 + 0.05, -(i as f32))).collect();
+        for (texels, palette) in [(eight, true), (floats, false)] {
+            let b = Bitmap::new(20, 15, texels.clone(), FilterType::Bilinear, WrapMode::Repeat, UvTransform::IDENTITY);
+            assert_eq!(matches!(b.texels, Texels::Palette { .. }), palette);
+            let back: Vec<Color> = b.texels().collect();
+            let bits = |v: &[Color]| v.iter().flat_map(|c| [c.r.to_bits(), c.g.to_bits(), c.b.to_bits()]).collect::<Vec<_>>();
+            assert_eq!(bits(&back), bits(&texels));
+            // Bilinear lookups read the same four texels as from the plain list, with wrapping on all sides.
+            for k in 0..200 {
+                let uv = Vec2 { x: (k as f32 * 0.137) % 1.3 - 0.15, y: (k as f32 * 0.291) % 1.2 - 0.1 };
+                let (x, y) = (uv.x * 20.0 - 0.5, uv.y * 15.0 - 0.5);
+                let (x0, y0) = (x.floor(), y.floor());
+                let (fx, fy) = (x - x0, y - y0);
+                let at = |i: i64, j: i64| texels[(j.rem_euclid(15) * 20 + i.rem_euclid(20)) as usize];
+                let (i, j) = (x0 as i64, y0 as i64);
+                let a = at(i, j) * (1.0 - fx) + at(i + 1, j) * fx;
+                let c = at(i, j + 1) * (1.0 - fx) + at(i + 1, j + 1) * fx;
+                let want = a * (1.0 - fy) + c * fy;
+                assert_eq!(bits(&[b.lookup(uv)]), bits(&[want]), "uv {uv:?}");
+            }
+        }
     }
     #[test]
     fn mirror_reflects_at_edges() {
