@@ -950,13 +950,17 @@ impl Geometry {
     fn sample_sphere_cone_analytic(&self, shape: u32, p: Vec3, time: f32, u: Vec2, with_uv: bool) -> Option<(PositionSample, f32)> {
         let (c, r, dist2, cos_max) = self.sphere_cone(shape, p, time)?;
         let axis = (c - p) / dist2.sqrt();
-        let d = Frame::from_z(axis).to_world(crate::math::warp::square_to_uniform_cone(u, cos_max)).normalize();
-        // Closest root of |p + t d − c| = r; a direction at the silhouette grazes it (t from the tangent).
-        let t = match analytic::solve_sphere(p - c, d, r) {
-            Some((t0, _)) if t0 > 0.0 => t0,
-            _ => d.dot(c - p).max(0.0),
-        };
-        let n_out = (p + d * t - c).normalize();
+        // The direction at θ from the axis (1 − cos θ = u.y (1 − cos θ_max), φ = 2π u.x, as
+        // `square_to_uniform_cone`) first meets the sphere where the normal makes α with −axis:
+        // cos α = sin²θ / sin θ_max + cos θ √(1 − sin²θ / sin²θ_max). Closed form, no ray–sphere solve; the
+        // ratio s = sin²θ / sin²θ_max = u.y (1 + cos θ) / (1 + cos θ_max) keeps its precision for small cones.
+        let sin2_max = r * r / dist2;
+        let cos_t = 1.0 - u.y * (sin2_max / (1.0 + cos_max));
+        let s = (u.y * (1.0 + cos_t) / (1.0 + cos_max)).min(1.0);
+        let cos_a = (s * sin2_max.sqrt() + cos_t * (1.0 - s).sqrt()).min(1.0);
+        let sin_a = (1.0 - cos_a * cos_a).max(0.0).sqrt();
+        let (sin_phi, cos_phi) = (2.0 * std::f32::consts::PI * u.x).sin_cos();
+        let n_out = Frame::from_z(axis).to_world(crate::math::vec3(cos_phi * sin_a, sin_phi * sin_a, -cos_a));
         let q = c + n_out * r;
         let desc = &self.shapes[shape as usize];
         let info = &self.info[shape as usize];

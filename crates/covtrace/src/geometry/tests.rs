@@ -434,6 +434,38 @@ fn curvature_tensor_of_sphere_and_cylinder() {
     assert!(along.abs() < 1e-4 && (trace - 2.0).abs() < 1e-4, "{t:?}");
 }
 
+/// Small and distant sphere lights (sin²θ_max from 1e-7 to 0.9): every cone sample lies on the sphere, is the
+/// point a ray toward it reaches first (a ray–sphere solve in f64 as the reference), and its normal faces the
+/// reference point.
+#[test]
+fn sphere_cone_samples_are_the_visible_points_for_small_and_large_cones() {
+    let mut rng = Rng(11);
+    for (dist, r) in [(3000.0f32, 1.0f32), (200.0, 0.5), (10.0, 1.0), (1.6, 1.5)] {
+        let c = vec3(0.3, -0.4, 0.2) + vec3(0.48, 0.6, 0.64) * dist;
+        let g = Geometry::build(vec![desc(ShapeKind::Sphere { center: c, radius: r }, Transform::IDENTITY)], vec![], vec![], (0.0, 1.0));
+        let p = vec3(0.3, -0.4, 0.2);
+        for _ in 0..2000 {
+            let (ps, _) = g.sample_sphere_cone(0, p, 0.0, rng.v2(), false).unwrap();
+            // f64 reference: the first root along the direction toward the sample.
+            let v = |a: Vec3| [a.x as f64, a.y as f64, a.z as f64];
+            let (pp, pq, pc) = (v(p), v(ps.p), v(c));
+            let d: Vec<f64> = (0..3).map(|k| pq[k] - pp[k]).collect();
+            let len = d.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let d: Vec<f64> = d.iter().map(|x| x / len).collect();
+            let oc: Vec<f64> = (0..3).map(|k| pp[k] - pc[k]).collect();
+            let b: f64 = (0..3).map(|k| oc[k] * d[k]).sum();
+            let cc: f64 = oc.iter().map(|x| x * x).sum::<f64>() - (r as f64).powi(2);
+            let t = -b - (b * b - cc).max(0.0).sqrt();
+            let miss = (0..3).map(|k| (pp[k] + d[k] * t - pq[k]).powi(2)).sum::<f64>().sqrt();
+            // A grazing sample's two roots merge; there the root's error is √(error of b² − c).
+            let tol = 2e-4 * r as f64 + 1e-6 * dist as f64 + (1e-6 * (b * b).max(1.0)).sqrt() * ((b * b - cc) < 1e-3 * (r as f64).powi(2)) as u8 as f64;
+            assert!(miss < tol, "dist {dist} r {r}: sample {:?} is {miss} from the first hit (tol {tol})", ps.p);
+            assert!(((ps.p - c).length() - r).abs() < 1e-5 * dist.max(1.0), "on the sphere");
+            assert!(ps.n.dot(p - ps.p) >= -1e-3 * (p - ps.p).length(), "the normal faces the reference point");
+        }
+    }
+}
+
 /// Cone sampling of sphere lights: every sampled direction reaches the returned point on the visible
 /// cap, cos θ is uniform over [cos θ_max, 1] (chi-square on 10 bins, α = 1e-3, critical value 27.9 for
 /// 9 dof), the pdf matches `sphere_cone_pdf`, and the irradiance estimate through `AreaLight` equals the
