@@ -468,6 +468,9 @@ impl<'a> Tracer<'a> {
             };
             path.verts[kv] = Some(vertex);
             let flags = bsdf.flags();
+            // The texture spectrum of the last connection lobes at this vertex (a function of the vertex and the
+            // lobes only): the sampled lobe reuses it when it is the same set of lobes (a diffuse vertex).
+            let mut texture_of: Option<(BsdfFlags, Option<Mat2>)> = None;
 
             if flags.has(BsdfFlags::SMOOTH) {
                 let u = sampler.next_2d();
@@ -499,7 +502,9 @@ impl<'a> Tracer<'a> {
                             // Connections go through every smooth lobe (delta lobes cannot connect): each lobe's
                             // spectrum carries its share of the light (`Bsdf::connection_lobes`).
                             for (lobes, share) in bsdf.connection_lobes(&si, wi, wo, TransportMode::Radiance).iter() {
-                                let first = Scattering::Smooth(bsdf.lobe_spectrum(&si, lobes), bsdf.texture_spectrum(&si, lobes));
+                                let texture = bsdf.texture_spectrum(&si, lobes);
+                                texture_of = Some((lobes, texture));
+                                let first = Scattering::Smooth(bsdf.lobe_spectrum(&si, lobes), texture);
                                 offer(Candidate { emission, k: kv, first }, w * share as f64, path, acc);
                             }
                             total += w;
@@ -527,7 +532,11 @@ impl<'a> Tracer<'a> {
                 if lobe == crate::bsdfs::LobeSpectrum::Diffuse {
                     diffuse_seen += 1;
                 }
-                Scattering::Smooth(lobe, bsdf.texture_spectrum(&si, bs.lobe))
+                let texture = match texture_of {
+                    Some((lobes, t)) if lobes == bs.lobe => t,
+                    _ => bsdf.texture_spectrum(&si, bs.lobe),
+                };
+                Scattering::Smooth(lobe, texture)
             };
             let d = si.sh_frame.to_world(bs.wo);
             ray = Ray::new(si.spawn_origin(d), d, ray.time);
