@@ -1251,3 +1251,56 @@ fn helicopter_floor_penumbra_prediction_matches_the_probe() {
         assert!(tt < df * df, "{p:?}: traced {tt} on the lit floor");
     }
 }
+
+/// A disc's shadow under the sun of [`write_sun_map`] (angular radius about 5.6°, soft rim), on a diffuse floor:
+/// light arriving from the environment occluded like light from an area light (`TracerOptions::occlude_infinite`:
+/// the grid is queried from outside the scene's bounds to the floor point). Disc of radius 0.5 at height 0.15,
+/// horizontal; the camera (65×65, fov 20°, 3.5 from the floor point) looks at the middle of the penumbra on the
+/// side of the shadow away from the disc, from the side away from the sun. Probe on (x, y), 16 points, one pixel
+/// per step, 1024 spp (converged: 9.87 on Σ_yy, 9.96 at 4096; 64 and 256 spp gave −9.5 ± 3.5 and 4.2 ± 1.0, the
+/// noise removal's bias on this sharper edge). Returns the measurement and the traced spatial traces (1024 paths
+/// along the central ray, cone grid 64) with and without `occlude_infinite`.
+fn sun_shadow_case() -> (ProbeResult, [f64; 2]) {
+    use covtrace::frequency::grid::{build_occlusion_grid, GridKind};
+    use covtrace::frequency::tracing::{trace_pixel, TracerOptions};
+    let (dir, sun) = write_sun_map("shadow");
+    let hd = covtrace::frequency::covariance::normalize([sun[0], 0.0, sun[2]]);
+    // The shadow's far rim point: the disc's centre projected along the sun, plus a radius away from the sun.
+    let shift = 0.15 / sun[1];
+    let target = [-shift * sun[0] - 0.5 * hd[0], 0.0, -shift * sun[2] - 0.5 * hd[2]];
+    let back = covtrace::frequency::covariance::normalize([-hd[0], 1.2, -hd[2]]);
+    let origin = v_add(target, v_scale(3.5, back));
+    let shapes = r#"<shape type="rectangle"><transform name="to_world"><rotate x="1" angle="-90"/><scale value="4"/></transform>
+        <bsdf type="diffuse"><rgb name="reflectance" value="0.5"/></bsdf></shape>
+    <shape type="disk"><transform name="to_world"><rotate x="1" angle="-90"/><scale value="0.5"/><translate y="0.15"/></transform>
+        <bsdf type="diffuse"><rgb name="reflectance" value="0.5"/></bsdf></shape>"#;
+    let scene = sun_scene(&dir, origin, target, 20.0, shapes);
+    let r = probe(&scene, &ProbeOptions { pixel: [32, 32], grid: [16, 16, 1, 1, 1], half_extent: None, spp: 1024, seed: 0, paths: 0, occlusion: None })
+        .expect("probe");
+    let grid = build_occlusion_grid(&scene, GridKind::Cone, 64, 0).expect("grid");
+    let traced = |occlude_infinite: bool| {
+        let opts = TracerOptions { jitter: false, occlude_infinite, ..TracerOptions::default() };
+        spatial(&trace_pixel(&scene, &grid, [32, 32], 1024, 0, &opts).cov5.expect("light")).1
+    };
+    let t = [traced(true), traced(false)];
+    let _ = std::fs::remove_dir_all(&dir);
+    (r, t)
+}
+
+/// Claims: the measurement resolved (above 10 noise σ); traced/measured trace within [1/3, 3], the per-pixel bound
+/// of the helicopter's penumbra (measured 1.96 with the cone grid 64; normal 64: 2.00, cone 32: 1.50, cone 128:
+/// 1.74 — an over-estimate of about 2× that every grid shares, not analysed); without `occlude_infinite` (light
+/// from an environment or a directional light never occluded) below 1/100 of the measured (0).
+#[test]
+fn sun_shadow_prediction_matches_the_probe() {
+    let (r, [tt, tn]) = sun_shadow_case();
+    let (m, mt) = spatial(&r.measurement.cov);
+    let noise = spatial(&r.measurement.noise_sigma).1;
+    println!(
+        "sun shadow: measured xx {:.3} xy {:.3} yy {:.3} (trace noise σ {noise:.2}); traced trace {tt:.3}, ratio {:.3}; without occlude_infinite {:.5}; near Nyquist {:.4}",
+        m[0][0], m[0][1], m[1][1], tt / mt, tn / mt, r.measurement.near_nyquist
+    );
+    assert!(mt > 10.0 * noise, "the measurement is not resolved: {mt} ± {noise}");
+    assert!(tt / mt > 1.0 / 3.0 && tt / mt < 3.0, "traced/measured trace {}", tt / mt);
+    assert!(tn < 0.01 * mt, "without occlude_infinite: {tn} against {mt}");
+}

@@ -93,6 +93,12 @@ pub struct TracerOptions {
     /// from the pixel's angle and the distance along the path); false: every texture at its widest window
     /// (`textures::spectrum::TILE`, the behaviour before). Default true.
     pub texture_footprint: bool,
+    /// Occlude light arriving from infinity (environment maps, directional lights) with the occlusion field
+    /// (`Tracer::segment_from_infinity`: the field is queried from outside the scene's bounds to the vertex);
+    /// false: such light is never occluded (the behaviour before). Default false: on the snooker scene it costs
+    /// about 20 % more tracing time, does not reach the cloth's ball shadows at 64 voxels (a ball is 0.026 against
+    /// 0.07 voxels, in the voxel of the shadowed point), and its effect on the adaptive render is not measured.
+    pub occlude_infinite: bool,
 }
 
 impl Default for TracerOptions {
@@ -105,6 +111,7 @@ impl Default for TracerOptions {
             hide_emitters: false,
             diffuse_vertices: DEFAULT_DIFFUSE_VERTICES,
             texture_footprint: true,
+            occlude_infinite: false,
         }
     }
 }
@@ -193,6 +200,9 @@ pub struct Tracer<'a> {
     pub occlusion: &'a dyn OcclusionField,
     pub opts: TracerOptions,
     models: Vec<EmitterModel>,
+    /// Length of the occlusion query for light arriving from infinity: beyond the scene's bounds from any
+    /// point inside them (the bounds' diagonal, with a margin).
+    reach: f64,
 }
 
 /// Scratch of one path: its surface vertices (index 0 is the camera point).
@@ -234,7 +244,10 @@ impl<'a> Tracer<'a> {
     pub fn new(scene: &'a Scene, occlusion: &'a dyn OcclusionField, opts: &TracerOptions) -> Tracer<'a> {
         let mut opts = *opts;
         opts.max_depth = opts.max_depth.min(MAX_VERTICES as u32);
-        Tracer { scene, occlusion, opts, models: emission::emitter_models(scene) }
+        let b = scene.geometry.bbox();
+        let reach = if b.is_valid() { 1.01 * b.extent().length() as f64 + 1e-3 } else { 0.0 };
+        let reach = if reach.is_finite() { reach } else { 0.0 };
+        Tracer { scene, occlusion, opts, models: emission::emitter_models(scene), reach }
     }
 
     /// The emission covariance of a candidate and where its chain starts.
@@ -279,6 +292,24 @@ impl<'a> Tracer<'a> {
         c.travel(len);
     }
 
+    /// Occlusion of light arriving from infinity (environment, directional light) along `c.frame.z` at `p`
+    /// (surface normal `n`), at scene time `time`: the field is queried on the segment from `reach` back along
+    /// the arrival direction (outside the scene's bounds) to `p`. An occluder at `t` from that start lies
+    /// `reach − t` before `p`: its half-plane is taken at `t − reach` from `p`, and the emission needs no travel.
+    /// Only with [`TracerOptions::occlude_infinite`].
+    fn segment_from_infinity(&self, c: &mut Covariance, p: Vec3d, time: f64, n: Option<Vec3d>) {
+        let (z, reach) = (c.frame.z, self.reach);
+        if !(self.opts.occlude_infinite && reach > 0.0) {
+            return;
+        }
+        let a = [p[0] - reach * z[0], p[1] - reach * z[1], p[2] - reach * z[2]];
+        if let Some(w) = self.occlusion.occlusion_between(a, z, reach, time, [None, n]) {
+            let e = [crate::frequency::covariance::dot(w.edge_normal, c.frame.x), crate::frequency::covariance::dot(w.edge_normal, c.frame.y)];
+            let (planes, k) = w.half_planes();
+            c.occlude_half_planes(e, &planes.map(|(t, d)| (t - reach, d))[..k]);
+        }
+    }
+
     /// Carries the emission `c` from `source` through vertices `k, k−1, …, 1` to the camera point and
     /// returns it in the probe's frame and units. `first` is how vertex k scatters this light.
     fn chain(&self, mut c: Covariance, source: Source, k: usize, first: Scattering, path: &PathScratch, probe: &ProbeFrame) -> Mat5 {
@@ -287,7 +318,10 @@ impl<'a> Tracer<'a> {
                 self.segment(&mut c, p, path.points[k], path.times[k], [n, path.verts[k].map(|v| v.ng)]);
                 Some(p)
             }
-            Source::Infinite => None,
+            Source::Infinite => {
+                self.segment_from_infinity(&mut c, path.points[k], path.times[k], path.verts[k].map(|v| v.ng));
+                None
+            }
         };
         let mut j = k;
         while j >= 1 {
