@@ -193,7 +193,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
     assert_eq!(t.contributions, 1);
     let got = t.cov5.expect("the light is seen in the mirror");
@@ -436,7 +436,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true };
+    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 0, &opts);
     let got = t.cov5.expect("the light is seen through the plate");
     // Geometry: face normal n = R_y(30°) z, faces at n·p = ±0.1; the central ray runs along −z from (0,0,3).
@@ -567,7 +567,7 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
         end_distances: [0.05, 0.05],
     };
     let field = OneOccluder { origin: light, window };
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false };
     let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
     let without = trace_pixel(&scene, &NoOcclusion, [16, 16], 1, 0, &opts).cov5.unwrap();
     // By hand, as the mirror chain plus the wedge at the light.
