@@ -305,8 +305,8 @@ impl<'a> Tracer<'a> {
         let a = [p[0] - reach * z[0], p[1] - reach * z[1], p[2] - reach * z[2]];
         if let Some(w) = self.occlusion.occlusion_between(a, z, reach, time, [None, n]) {
             let e = [crate::frequency::covariance::dot(w.edge_normal, c.frame.x), crate::frequency::covariance::dot(w.edge_normal, c.frame.y)];
-            let (planes, k) = w.half_planes();
-            c.occlude_half_planes(e, &planes.map(|(t, d)| (t - reach, d))[..k]);
+            let (planes, k) = w.moving_half_planes();
+            c.occlude_moving_half_planes(e, &planes.map(|p| crate::frequency::operators::occlusion::HalfPlane { t: p.t - reach, ..p })[..k]);
         }
     }
 
