@@ -302,8 +302,12 @@ impl Parallelogram {
 /// `E = ½ Σ Θᵢ (n·γᵢ)` (`Θᵢ` the angle an edge subtends at `p`, `γᵢ` the unit normal of the plane through
 /// `p` and the edge). Exact up to round-off (`fig410_exact_irradiance_matches_the_midpoint_rule`).
 fn fig410_irradiance(p: Vec3d) -> f64 {
+    fig410_irradiance_with(p, &fig410_blocker())
+}
+
+/// [`fig410_irradiance`] with another blocker (e.g. the moving one at some time).
+fn fig410_irradiance_with(p: Vec3d, blocker: &Parallelogram) -> f64 {
     let (centre, z, t2, w) = fig410_light();
-    let blocker = fig410_blocker();
     let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)];
     // The light square in its plane's coordinates (a along z, b along t2).
     let light: Vec<[f64; 2]> = corners.iter().map(|&(a, b)| [0.25 * a, 0.25 * b]).collect();
@@ -1070,7 +1074,11 @@ impl covtrace::frequency::grid::OcclusionField for ExactBlocker {
 /// boundary point nearest to the line (per side by ternary search: the distance to a line is convex along
 /// a side). None if the segment crosses the blocker or the nearest point is outside the segment.
 fn exact_blocker_window(o: Vec3d, d: Vec3d, len: f64) -> Option<Window> {
-    let b = fig410_blocker();
+    exact_window_of(&fig410_blocker(), o, d, len)
+}
+
+/// [`exact_blocker_window`] for another blocker.
+fn exact_window_of(b: &Parallelogram, o: Vec3d, d: Vec3d, len: f64) -> Option<Window> {
     if b.blocks(o, v_add(o, v_scale(len, d))) {
         return None;
     }
@@ -1164,4 +1172,128 @@ fn soft_shadow_prediction_with_the_exact_blocker_matches_the_exact_field() {
     let e = whitened_error(&r.grid, &band, &p);
     println!("whitened error {e:.4}, size {:.3}", trace_xy(&p) / trace_xy(&band));
     assert!(e < AGREEMENT_TOL, "{e}");
+}
+
+// ---------------------------------------------------------------------------------------------------
+// A moving occluder (issue 5: "moving occluders are handled"): fig. 4.10's blocker translating in its own
+// plane, across its edge, during the shutter.
+// ---------------------------------------------------------------------------------------------------
+
+/// The blocker's displacement over the shutter [0, 1] (scene units), across its edge and orthogonal to the
+/// direction `w` of the light (`n = w × e1`), so that its distance from the light, hence the penumbra's
+/// width, does not change: the exact field is the still one translated (moving along its body direction e2
+/// instead, half of it along `w`, widened the penumbra by up to 1.4× during the shutter). On the receiver the
+/// edge's shadow moves by 1.2× that (1.5 / 1.25) stretched by the incidence: about 0.5 per shutter, so that
+/// the probe's 16 time samples see it move across its window.
+const MOVING_BLOCKER_TRAVEL: f64 = 0.28;
+
+/// Half-extent of the probe's time axis (shutters): the edge's shadow moves 0.1, half the spatial window, over
+/// it. (Over the whole shutter it crosses the spatial window 2.5 times, and the measured x–t correlation is
+/// that of the window's own cut-off, not the edge's motion: 0.43 of the speed on the receiver.)
+const MOVING_BLOCKER_TIME_EXTENT: f64 = 0.1;
+
+fn moving_blocker_velocity() -> Vec3d {
+    let (_, _, _, w) = fig410_light();
+    let u = fig410_blocker().u;
+    let n = cross(w, u);
+    v_scale(MOVING_BLOCKER_TRAVEL / dot(n, n).sqrt(), n)
+}
+
+/// The blocker at scene time `t` (at its fig. 4.10 place at mid-shutter).
+fn moving_blocker_at(t: f64) -> Parallelogram {
+    let b = fig410_blocker();
+    Parallelogram { c: v_add(b.c, v_scale(t - 0.5, moving_blocker_velocity())), ..b }
+}
+
+fn moving_blocker_scene(dir: &std::path::Path) -> covtrace::scene::Scene {
+    let xml = std::fs::read_to_string(scene_path("fig4_10_tilted_blocker.xml")).expect("fig. 4.10 scene");
+    let matrix = r#"<matrix value="-0.03 0.0969615242271 0.533493649054 0.313467875173 0.0519615242271 -0.0479422863406 0.808012701892 0.0770577136594 0.103923048454 0.0519615242271 -0.25 0.0519615242271 0 0 0 1"/>"#;
+    let still = format!(r#"<transform name="to_world">{matrix}</transform>"#);
+    assert!(xml.contains(&still), "the fig. 4.10 blocker's transform");
+    let v = moving_blocker_velocity();
+    let key = |t: f64| format!(r#"<transform time="{t}">{matrix}<translate x="{}" y="{}" z="{}"/></transform>"#, (t - 0.5) * v[0], (t - 0.5) * v[1], (t - 0.5) * v[2]);
+    let moving = format!(r#"<animation name="to_world">{}{}</animation>"#, key(0.0), key(1.0));
+    let xml = xml.replace(&still, &moving).replace(
+        r#"<sensor type="perspective">"#,
+        r#"<sensor type="perspective"><float name="shutter_open" value="0"/><float name="shutter_close" value="1"/>"#,
+    );
+    covtrace::scene::load_str(&xml, &dir.join("moving_blocker.xml"), &[]).expect("scene loads")
+}
+
+/// The exact moving field on the probe's grid (t: scene time `t₀ + δt`, shutter 1).
+fn moving_blocker_exact_field(frame: &ProbeFrame, grid: &covtrace::probe::Grid<5>) -> Vec<f64> {
+    let mut memo = std::collections::HashMap::new();
+    (0..grid.len())
+        .map(|k| {
+            let p = grid.point(k);
+            let o = v_add(v_add(frame.origin, v_scale(p[0], frame.x)), v_scale(p[1], frame.y));
+            let d = v_add(v_add(frame.z, v_scale(p[2], frame.x)), v_scale(p[3], frame.y));
+            let s = -o[1] / d[1];
+            let hit = [o[0] + s * d[0], 0.0, o[2] + s * d[2]];
+            let t = frame.t0 + p[4] * frame.shutter;
+            let key = ((hit[0] * 1e7).round() as i64, (hit[2] * 1e7).round() as i64, (t * 1e7).round() as i64);
+            *memo.entry(key).or_insert_with(|| fig410_irradiance_with(hit, &moving_blocker_at(t)))
+        })
+        .collect()
+}
+
+/// The moving blocker's exact windows (as [`ExactBlocker`], at the query's time), each carrying the blocker's
+/// velocity, or none (`still`: the window of a still occluder at the same place, the model before session 9).
+#[derive(Debug)]
+struct ExactMovingBlocker {
+    still: bool,
+}
+
+impl covtrace::frequency::grid::OcclusionField for ExactMovingBlocker {
+    fn occlusion(&self, o: Vec3d, d: Vec3d, len: f64, time: f64) -> Option<Window> {
+        if o[1] < 0.01 {
+            return None;
+        }
+        let v = if self.still { [0.0; 3] } else { moving_blocker_velocity() };
+        exact_window_of(&moving_blocker_at(time), o, d, len).map(|w| Window { velocity: v, end_velocities: [v, v], ..w })
+    }
+}
+
+/// The soft shadow of the moving blocker, traced (256 paths) with the exact moving windows and with the
+/// occlusion grid (normal, 64 voxels: its records carry the blocker's velocity), against the exact moving
+/// field measured within the band of the 16-point spatial grid (16 time samples over ±0.1 shutter), whitened
+/// relative Frobenius error over (x, y, θ, φ, t), at the cases' `AGREEMENT_TOL`. Measured: 3.9% (exact
+/// windows), 4.7% (grid; sizes 0.99, 1.00; Σ_tt 2.42, 2.46 against 2.40). The windows of a still occluder at
+/// the same places (no time term: what `occlude_half_planes` did, so Σ_tt = 0) give 44.9%: rejected by more
+/// than 4× the tolerance and 8× the moving windows' error.
+#[test]
+fn moving_blocker_soft_shadow_prediction_matches_the_exact_field() {
+    use covtrace::frequency::grid::{build_occlusion_grid, GridKind};
+    use covtrace::frequency::tracing::{trace_pixel, TracerOptions};
+    use covtrace::probe::measure::band_limited;
+    let dir = std::env::temp_dir().join(format!("covtrace_moving_blocker_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = moving_blocker_scene(&dir);
+    let frame = covtrace::probe::probe_frame(&scene, [32, 32]).expect("frame");
+    assert_eq!((frame.t0, frame.shutter), (0.5, 1.0));
+    let n = [16, 16, 16, 16, 16];
+    let mut half = covtrace::probe::default_half_extent(&frame, n);
+    half[4] = MOVING_BLOCKER_TIME_EXTENT;
+    let grid = covtrace::probe::Grid::new(n, half);
+    let exact = covtrace::probe::measure_light_field(&grid, &moving_blocker_exact_field(&frame, &grid));
+    let band = band_limited(&grid, &exact, 8);
+    print("exact moving field within the grid-16 band", &band);
+    let opts = TracerOptions { jitter: false, ..TracerOptions::default() };
+    let traced = |field: &dyn covtrace::frequency::grid::OcclusionField| trace_pixel(&scene, field, [32, 32], 256, 0, &opts).cov5.expect("light");
+    let exact_windows = traced(&ExactMovingBlocker { still: false });
+    let still_windows = traced(&ExactMovingBlocker { still: true });
+    let g = build_occlusion_grid(&scene, GridKind::Normal, 64, 0).unwrap();
+    let gridded = traced(&g);
+    let mut errors = Vec::new();
+    for (name, p) in [("exact moving windows", &exact_windows), ("grid", &gridded), ("still windows", &still_windows)] {
+        let e = whitened_error(&grid, &band, p);
+        print(&format!("traced, {name}"), p);
+        println!("{name}: whitened error {e:.4}, size {:.3}, Σ_tt {:.4e} (exact {:.4e})", trace_xy(p) / trace_xy(&band), p[T][T], band[T][T]);
+        errors.push(e);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(band[T][T] > 0.0 && band[X][T].abs() > 0.0, "the exact field moves");
+    assert!(errors[0] < AGREEMENT_TOL, "exact moving windows: {}", errors[0]);
+    assert!(errors[1] < AGREEMENT_TOL, "grid: {}", errors[1]);
+    assert!(errors[2] > 4.0 * AGREEMENT_TOL && errors[2] > 8.0 * errors[0], "still windows are not rejected: {errors:?}");
 }
