@@ -2,7 +2,7 @@
 //! row as in Mitsuba 3. Parameters: `filename`, `filter_type` (bilinear | nearest),
 //! `wrap_mode` (repeat | mirror | clamp), `raw` (false: 8-bit images are sRGB-decoded),
 //! `to_uv`.
-use super::spectrum::{box_response, footprint_window, pull_back, tent_response, LocalSpectrum, SpectrumPyramid, TileSpectra};
+use super::spectrum::{box_response, footprint_window, pull_back, pyramid_lookup, tent_response, LocalSpectrum, SpectrumPyramid, TileSpectra, LEVEL_TILES};
 use super::{Texture, UvTransform};
 use crate::geometry::SurfaceInteraction;
 use crate::math::{rgb, Color, Vec2};
@@ -85,20 +85,96 @@ impl Quantisation {
     }
 }
 
+/// Texel storage. Images with at most 256 distinct channel values (every 8-bit image, sRGB-decoded or
+/// raw) keep one byte per channel indexing a table of those values: the same `Color`s, bit for bit, in a
+/// third of the memory (texture fetches are cache misses on large scenes).
+#[derive(Debug)]
+enum Texels {
+    Rgb(Vec<Color>),
+    Palette { codes: Vec<[u8; 4]>, values: Box<[f32; 256]> },
+}
+
+impl Texels {
+    fn new(texels: Vec<Color>) -> Texels {
+        match Self::palette(&texels) {
+            Some((codes, values)) => Texels::Palette { codes, values },
+            None => Texels::Rgb(texels),
+        }
+    }
+
+    /// Codes and table when the channels take at most 256 distinct values (by bits), else None.
+    fn palette(texels: &[Color]) -> Option<(Vec<[u8; 4]>, Box<[f32; 256]>)> {
+        // Open addressing on the value's bits: 1024 slots for at most 256 keys.
+        const SLOTS: usize = 1024;
+        let mut keys = vec![u32::MAX; SLOTS];
+        let mut code_of = vec![0u8; SLOTS];
+        let mut values = Box::new([0.0f32; 256]);
+        let mut used = 0usize;
+        let mut code = |v: f32| -> Option<u8> {
+            let b = v.to_bits();
+            // u32::MAX (a NaN pattern) marks free slots: such a texel keeps the plain storage.
+            if b == u32::MAX {
+                return None;
+            }
+            let mut h = (b.wrapping_mul(0x9E37_79B1) >> 22) as usize;
+            loop {
+                if keys[h] == b {
+                    return Some(code_of[h]);
+                }
+                if keys[h] == u32::MAX {
+                    if used == 256 {
+                        return None;
+                    }
+                    keys[h] = b;
+                    code_of[h] = used as u8;
+                    values[used] = v;
+                    used += 1;
+                    return Some(code_of[h]);
+                }
+                h = (h + 1) % SLOTS;
+            }
+        };
+        let mut codes = Vec::with_capacity(texels.len());
+        for c in texels {
+            codes.push([code(c.r)?, code(c.g)?, code(c.b)?, 0]);
+        }
+        Some((codes, values))
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Texels::Rgb(t) => t.len(),
+            Texels::Palette { codes, .. } => codes.len(),
+        }
+    }
+
+    #[inline(always)]
+    fn get(&self, i: usize) -> Color {
+        match self {
+            Texels::Rgb(t) => t[i],
+            Texels::Palette { codes, values } => {
+                let c = codes[i];
+                rgb(values[c[0] as usize], values[c[1] as usize], values[c[2] as usize])
+            }
+        }
+    }
+}
+
 #[derive(Debug)]
 pub struct Bitmap {
     pub width: u32,
     pub height: u32,
     /// Linear RGB texels, rows top to bottom.
-    pub texels: Vec<Color>,
+    texels: Texels,
     pub filter: FilterType,
     pub wrap: WrapMode,
     pub to_uv: UvTransform,
     /// Source integer storage (None: float data, no quantisation noise).
     pub quantisation: Option<Quantisation>,
     mean: Color,
-    /// Per-tile spectra of the channel average, computed on first use.
-    spectra: OnceLock<SpectrumPyramid>,
+    /// Per-tile spectra of the channel average at each level of `spectrum::LEVEL_TILES`, each computed when a
+    /// lookup first reads it (a film whose footprints all fall in one or two levels never builds the others).
+    levels: [OnceLock<TileSpectra>; LEVEL_TILES.len()],
     widest: OnceLock<TileSpectra>,
 }
 
@@ -112,20 +188,30 @@ impl Bitmap {
         }
         let n = texels.len().max(1) as f64;
         let mean = rgb((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32);
-        Bitmap { width, height, texels, filter, wrap, to_uv, quantisation: None, mean, spectra: OnceLock::new(), widest: OnceLock::new() }
+        let texels = Texels::new(texels);
+        Bitmap { width, height, texels, filter, wrap, to_uv, quantisation: None, mean, levels: Default::default(), widest: OnceLock::new() }
+    }
+
+    /// Every texel, rows top to bottom.
+    pub fn texels(&self) -> impl Iterator<Item = Color> + '_ {
+        (0..self.texels.len()).map(|i| self.texels.get(i))
     }
 
     /// Marks the texels as decoded from integer storage (see [`Quantisation`]).
     pub fn with_quantisation(mut self, q: Option<Quantisation>) -> Bitmap {
         self.quantisation = q;
-        self.spectra = OnceLock::new();
+        self.levels = Default::default();
         self.widest = OnceLock::new();
         self
     }
 
-    #[inline]
+    #[inline(always)]
     fn wrap_index(&self, i: i64, n: u32) -> usize {
         let n = n as i64;
+        // Inside the image every mode is the identity (and needs no division).
+        if (i as u64) < n as u64 {
+            return i as usize;
+        }
         let j = match self.wrap {
             WrapMode::Repeat => i.rem_euclid(n),
             WrapMode::Clamp => i.clamp(0, n - 1),
@@ -141,11 +227,11 @@ impl Bitmap {
         j as usize
     }
 
-    #[inline]
+    #[inline(always)]
     fn texel(&self, x: i64, y: i64) -> Color {
         let xi = self.wrap_index(x, self.width);
         let yi = self.wrap_index(y, self.height);
-        self.texels[yi * self.width as usize + xi]
+        self.texels.get(yi * self.width as usize + xi)
     }
 
     /// The per-tile spectra (`spectrum::TILE` texels per tile, cycles² per texel²) of the channel average. Built on
@@ -158,13 +244,24 @@ impl Bitmap {
         })
     }
 
-    /// The per-tile spectra of the channel average at every window of `spectrum::LEVEL_TILES`.
-    pub fn spectrum_pyramid(&self) -> &SpectrumPyramid {
-        self.spectra.get_or_init(|| {
+    /// Level `k` of the per-tile spectra of the channel average (window of `spectrum::LEVEL_TILES[k]`), as
+    /// `SpectrumPyramid::compute_with_noise` builds it, computed on first use.
+    pub fn spectrum_level(&self, k: usize) -> &TileSpectra {
+        self.levels[k].get_or_init(|| {
             self.compute_spectra(|w, h, wrap, texel, noise, transfer| {
-                SpectrumPyramid::compute_with_noise(w, h, wrap, wrap, texel, noise, transfer)
+                SpectrumPyramid::compute_level(k, w, h, wrap, wrap, texel, noise, transfer)
             })
         })
+    }
+
+    /// Whether level `k` has been built (tests).
+    pub fn has_spectrum_level(&self, k: usize) -> bool {
+        self.levels[k].get().is_some()
+    }
+
+    /// Every level at once, as one [`SpectrumPyramid`] (the same tables; e.g. to compare with a lazy lookup).
+    pub fn spectrum_pyramid(&self) -> SpectrumPyramid {
+        self.compute_spectra(|w, h, wrap, texel, noise, transfer| SpectrumPyramid::compute_with_noise(w, h, wrap, wrap, texel, noise, transfer))
     }
 
     /// Calls `build` with this texture's size, wrap, channel-average texel, quantisation noise and filter response.
@@ -177,7 +274,7 @@ impl Bitmap {
             let c = self.texel(x, y);
             ((c.r + c.g + c.b) / 3.0) as f64
         };
-        let table = self.quantisation.map(|q| (q, q.variance_table(self.texels.iter().flat_map(|c| [c.r, c.g, c.b]))));
+        let table = self.quantisation.map(|q| (q, q.variance_table(self.texels().flat_map(|c| [c.r, c.g, c.b]))));
         let noise = |x, y| match &table {
             None => 0.0,
             // Every texel value is in the table (the fallback only keeps the function total).
@@ -207,8 +304,12 @@ impl Bitmap {
                 let (x0, y0) = (x.floor(), y.floor());
                 let (fx, fy) = (x - x0, y - y0);
                 let (x0, y0) = (x0 as i64, y0 as i64);
-                let a = self.texel(x0, y0) * (1.0 - fx) + self.texel(x0 + 1, y0) * fx;
-                let b = self.texel(x0, y0 + 1) * (1.0 - fx) + self.texel(x0 + 1, y0 + 1) * fx;
+                let (xa, xb) = (self.wrap_index(x0, self.width), self.wrap_index(x0 + 1, self.width));
+                let w = self.width as usize;
+                let (ra, rb) = (self.wrap_index(y0, self.height) * w, self.wrap_index(y0 + 1, self.height) * w);
+                let t = &self.texels;
+                let a = t.get(ra + xa) * (1.0 - fx) + t.get(ra + xb) * fx;
+                let b = t.get(rb + xa) * (1.0 - fx) + t.get(rb + xb) * fx;
                 a * (1.0 - fy) + b * fy
             }
         }
@@ -267,7 +368,7 @@ impl Texture for Bitmap {
         let sigma = footprint_window(si, self.width as f64 * self.height as f64 * det);
         let (x, y) = (uv.x as f64 * self.width as f64, uv.y as f64 * self.height as f64);
         let l = match sigma {
-            Some(sigma) => self.spectrum_pyramid().lookup(x, y, sigma),
+            Some(sigma) => pyramid_lookup(x, y, sigma, |k| self.spectrum_level(k)),
             None => self.tile_spectra().lookup(x, y),
         };
         let (w, h) = (self.width as f64, self.height as f64);
@@ -322,6 +423,68 @@ mod tests {
         let si = SurfaceInteraction::at_point(crate::math::Vec3::ZERO, crate::math::Vec3::Z, Vec2 { x: 0.26, y: 0.47 }, 0.0, 0);
         let g = s2.eval_1_grad(&si);
         assert!((g.x - 0.64).abs() < 1e-4 && (g.y - 0.16).abs() < 1e-4, "{g:?}");
+    }
+    #[test]
+    fn lazy_spectrum_levels_equal_the_whole_pyramid() {
+        // An 8-bit texture (quantisation floor on) with structure at several scales: each lookup reads the same
+        // values, bit for bit, whether the levels are built on demand or all at once, and builds only the
+        // levels it reads.
+        let (w, h) = (48u32, 40u32);
+        let t: Vec<Color> = (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32, (i / w) as f32);
+                let v = 0.5 + 0.3 * (x * 0.7).sin() * (y * 0.2).cos() + if (x as u32 / 5 + y as u32 / 9) % 2 == 0 { 0.1 } else { -0.1 };
+                Color::splat((v.clamp(0.0, 1.0) * 255.0).round() / 255.0)
+            })
+            .collect();
+        assert_eq!(Quantisation::detect(t.iter().flat_map(|c| [c.r, c.g, c.b])), Some(8));
+        let q = Some(Quantisation { bits: 8, srgb: false });
+        let whole = Bitmap::new(w, h, t.clone(), FilterType::Bilinear, WrapMode::Repeat, UvTransform::IDENTITY).with_quantisation(q).spectrum_pyramid();
+        let lazy = Bitmap::new(w, h, t, FilterType::Bilinear, WrapMode::Repeat, UvTransform::IDENTITY).with_quantisation(q);
+        assert!((0..LEVEL_TILES.len()).all(|k| !lazy.has_spectrum_level(k)));
+        pyramid_lookup(5.0, 5.0, 1.0, |k| lazy.spectrum_level(k));
+        assert!(lazy.has_spectrum_level(0));
+        assert!((1..LEVEL_TILES.len()).all(|k| !lazy.has_spectrum_level(k)));
+        // σ = 3 texels lies between the levels of σ = 2 and 4.
+        let l = pyramid_lookup(17.3, 9.8, 3.0, |k| lazy.spectrum_level(k));
+        assert!(lazy.has_spectrum_level(1) && lazy.has_spectrum_level(2) && !lazy.has_spectrum_level(3));
+        assert_eq!(l, whole.lookup(17.3, 9.8, 3.0));
+        for (k, &(x, y)) in [(3.5, 2.25), (47.9, 39.9), (0.0, 20.0), (25.0, 1.0)].iter().enumerate() {
+            for sigma in [0.7, 1.0, 1.4, 2.0, 2.8, 4.0, 5.5, 8.0, 13.0, f64::NAN] {
+                assert_eq!(pyramid_lookup(x, y, sigma, |k| lazy.spectrum_level(k)), whole.lookup(x, y, sigma), "case {k}, sigma {sigma}");
+            }
+        }
+        for k in 0..LEVEL_TILES.len() {
+            assert_eq!(lazy.spectrum_level(k).tiles, whole.levels[k].tiles, "level {k}");
+        }
+    }
+
+    #[test]
+    fn eight_bit_texels_are_stored_as_codes_and_read_back_bit_for_bit() {
+        // 300 texels of 8-bit sRGB-decoded values (at most 256 distinct) and of 900 distinct floats.
+        let srgb = |k: u32| crate::math::color::srgb_to_linear(((k * 37 + 11) % 256) as f32 / 255.0);
+        let eight: Vec<Color> = (0..300).map(|i| rgb(srgb(i), srgb(i + 1), srgb(3 * i))).collect();
+        let floats: Vec<Color> = (0..300).map(|i| rgb(i as f32 * 0.1, i as f32 * 0.1 + 0.05, -(i as f32))).collect();
+        for (texels, palette) in [(eight, true), (floats, false)] {
+            let b = Bitmap::new(20, 15, texels.clone(), FilterType::Bilinear, WrapMode::Repeat, UvTransform::IDENTITY);
+            assert_eq!(matches!(b.texels, Texels::Palette { .. }), palette);
+            let back: Vec<Color> = b.texels().collect();
+            let bits = |v: &[Color]| v.iter().flat_map(|c| [c.r.to_bits(), c.g.to_bits(), c.b.to_bits()]).collect::<Vec<_>>();
+            assert_eq!(bits(&back), bits(&texels));
+            // Bilinear lookups read the same four texels as from the plain list, with wrapping on all sides.
+            for k in 0..200 {
+                let uv = Vec2 { x: (k as f32 * 0.137) % 1.3 - 0.15, y: (k as f32 * 0.291) % 1.2 - 0.1 };
+                let (x, y) = (uv.x * 20.0 - 0.5, uv.y * 15.0 - 0.5);
+                let (x0, y0) = (x.floor(), y.floor());
+                let (fx, fy) = (x - x0, y - y0);
+                let at = |i: i64, j: i64| texels[(j.rem_euclid(15) * 20 + i.rem_euclid(20)) as usize];
+                let (i, j) = (x0 as i64, y0 as i64);
+                let a = at(i, j) * (1.0 - fx) + at(i + 1, j) * fx;
+                let c = at(i, j + 1) * (1.0 - fx) + at(i + 1, j + 1) * fx;
+                let want = a * (1.0 - fy) + c * fy;
+                assert_eq!(bits(&[b.lookup(uv)]), bits(&[want]), "uv {uv:?}");
+            }
+        }
     }
     #[test]
     fn mirror_reflects_at_edges() {
