@@ -242,6 +242,31 @@ def summarise(name, args, rr, lab, r, r_var, ct, src, tmp, prefix, log):
     return sc
 
 
+def private_binary(binary, tmp):
+    """`binary`, or a private copy of $CARGO_TARGET_DIR/release/covtrace in tmp (so other builds cannot change it mid-run)."""
+    if binary is not None:
+        return binary
+    built = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(run.REPO, "target")), "release", "covtrace")
+    copy = os.path.join(tmp, "covtrace")
+    shutil.copy2(built, copy)
+    return copy
+
+
+def head_commit():
+    return subprocess.run(["git", "-C", run.REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+
+
+def half_resolution(name, binary, threads, log):
+    """run.py's scene `name` at half its default resolution: (cfg, scene file, width, height, Covtrace)."""
+    cfg = [c for c in run.SCENES if c["name"] == name][0]
+    src = os.path.join(run.SCENE_DIR, cfg["file"])
+    w0, h0 = run.default_size(src)
+    width, height = int(round(w0 * 0.5)), int(round(h0 * 0.5))
+    ct = run.Covtrace(binary, threads, dict(cfg["defines"], width=str(width), height=str(height)))
+    log("%s %dx%d" % (name, width, height))
+    return cfg, src, width, height, ct
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenes", default="helicopter,snooker")
@@ -264,12 +289,8 @@ def main():
     os.makedirs(args.out, exist_ok=True)
     log = lambda s: print(s, flush=True)
     with tempfile.TemporaryDirectory(prefix="covtrace-decompose-") as tmp:
-        binary = args.compare[0].split("=", 1)[1] if args.compare else args.binary
-        if binary is None:
-            built = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(run.REPO, "target")), "release", "covtrace")
-            binary = os.path.join(tmp, "covtrace")
-            shutil.copy2(built, binary)
-        commit = subprocess.run(["git", "-C", run.REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+        binary = private_binary(args.compare[0].split("=", 1)[1] if args.compare else args.binary, tmp)
+        commit = head_commit()
         binaries = [tuple(c.split("=", 1)) for c in args.compare] if args.compare else [(args.label, binary)]
         result_path = os.path.join(args.out, "decompose.json")
         results = json.load(open(result_path)) if os.path.isfile(result_path) else {}
@@ -278,12 +299,7 @@ def main():
                            "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
                    for label, b in binaries}
         for name in args.scenes.split(","):
-            cfg = [c for c in run.SCENES if c["name"] == name][0]
-            src = os.path.join(run.SCENE_DIR, cfg["file"])
-            w0, h0 = run.default_size(src)
-            width, height = int(round(w0 * 0.5)), int(round(h0 * 0.5))
-            ct = run.Covtrace(binary, args.threads, dict(cfg["defines"], width=str(width), height=str(height)))
-            log("%s %dx%d" % (name, width, height))
+            cfg, src, width, height, ct = half_resolution(name, binary, args.threads, log)
             r, r_var = reference_with_noise(cfg, src, ct, width, height, tmp, log)
             lab = masks(name, src, ct, tmp, r, args.mask_spp, log)
             names = REGIONS[name]

@@ -19,8 +19,6 @@ Numbers are shares of the image's relMSE (sums over the class's pixels / all pix
 import argparse
 import json
 import os
-import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -86,24 +84,15 @@ def main():
         variants.append((args.label + "_ab", dict(params, **dict(s.split("=", 1) for s in args.ab))))
     log = lambda s: print(s, flush=True)
     with tempfile.TemporaryDirectory(prefix="covtrace-edges-") as tmp:
-        binary = args.binary
-        if binary is None:
-            built = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(run.REPO, "target")), "release", "covtrace")
-            binary = os.path.join(tmp, "covtrace")
-            shutil.copy2(built, binary)
-        commit = subprocess.run(["git", "-C", run.REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+        binary = decompose.private_binary(args.binary, tmp)
+        commit = decompose.head_commit()
         path = os.path.join(args.out, "edges.json")
         results = json.load(open(path)) if os.path.isfile(path) else {}
         entries = {label: {"commit": commit, "params": p, "seeds": args.seeds, "spp": args.spp, "time_factor": args.time,
                            "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
                    for label, p in variants}
         for name in args.scenes.split(","):
-            cfg = [c for c in run.SCENES if c["name"] == name][0]
-            src = os.path.join(run.SCENE_DIR, cfg["file"])
-            w0, h0 = run.default_size(src)
-            width, height = int(round(w0 * 0.5)), int(round(h0 * 0.5))
-            ct = run.Covtrace(binary, args.threads, dict(cfg["defines"], width=str(width), height=str(height)))
-            log("%s %dx%d" % (name, width, height))
+            cfg, src, width, height, ct = decompose.half_resolution(name, binary, args.threads, log)
             r, r_var = decompose.reference_with_noise(cfg, src, ct, width, height, tmp, log)
             sids = shape_ids(name, src, ct, tmp, args.mask_spp)
             scenes = []

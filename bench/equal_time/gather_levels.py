@@ -25,8 +25,6 @@ Writes <out>/gather_levels.json (entry <label>). Use the venv python (/work/wt/h
 import argparse
 import json
 import os
-import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -168,23 +166,14 @@ def main():
     params = dict(s.split("=", 1) for s in args.set)
     log = lambda s: print(s, flush=True)
     with tempfile.TemporaryDirectory(prefix="covtrace-levels-") as tmp:
-        binary = args.binary
-        if binary is None:
-            built = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(run.REPO, "target")), "release", "covtrace")
-            binary = os.path.join(tmp, "covtrace")
-            shutil.copy2(built, binary)
-        commit = subprocess.run(["git", "-C", run.REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+        binary = decompose.private_binary(args.binary, tmp)
+        commit = decompose.head_commit()
         path = os.path.join(args.out, "gather_levels.json")
         results = json.load(open(path)) if os.path.isfile(path) else {}
         entry = {"commit": commit, "params": params, "seeds": args.seeds, "spp": args.spp, "time_s": args.time,
                  "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "scenes": {}}
         for name in args.scenes.split(","):
-            cfg = [c for c in run.SCENES if c["name"] == name][0]
-            src = os.path.join(run.SCENE_DIR, cfg["file"])
-            w0, h0 = run.default_size(src)
-            width, height = int(round(w0 * 0.5)), int(round(h0 * 0.5))
-            ct = run.Covtrace(binary, args.threads, dict(cfg["defines"], width=str(width), height=str(height)))
-            log("%s %dx%d" % (name, width, height))
+            cfg, src, width, height, ct = decompose.half_resolution(name, binary, args.threads, log)
             r, r_var = decompose.reference_with_noise(cfg, src, ct, width, height, tmp, log)
             lab = decompose.masks(name, src, ct, tmp, r, args.mask_spp, log)
             names = decompose.REGIONS[name]
