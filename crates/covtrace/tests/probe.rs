@@ -419,16 +419,21 @@ fn fig410_exact_irradiance_matches_the_midpoint_rule() {
     }
 }
 
+/// Where the probe grid ray of point `p` (x, y, θ, φ, …) meets the floor y = 0.
+fn floor_hit(frame: &ProbeFrame, p: &[f64]) -> [f64; 3] {
+    let o = v_add(v_add(frame.origin, v_scale(p[0], frame.x)), v_scale(p[1], frame.y));
+    let d = v_add(v_add(frame.z, v_scale(p[2], frame.x)), v_scale(p[3], frame.y));
+    let s = -o[1] / d[1];
+    [o[0] + s * d[0], 0.0, o[2] + s * d[2]]
+}
+
 /// The exact light field on the probe's grid: each grid ray's hit on y = 0 (distinct hits memoised).
 fn fig410_exact_field(frame: &ProbeFrame, grid: &covtrace::probe::Grid<5>) -> Vec<f64> {
     let mut memo = std::collections::HashMap::new();
     (0..grid.len())
         .map(|k| {
             let p = grid.point(k);
-            let o = v_add(v_add(frame.origin, v_scale(p[0], frame.x)), v_scale(p[1], frame.y));
-            let d = v_add(v_add(frame.z, v_scale(p[2], frame.x)), v_scale(p[3], frame.y));
-            let s = -o[1] / d[1];
-            let hit = [o[0] + s * d[0], 0.0, o[2] + s * d[2]];
+            let hit = floor_hit(frame, &p);
             let key = ((hit[0] * 1e7).round() as i64, (hit[2] * 1e7).round() as i64);
             *memo.entry(key).or_insert_with(|| fig410_irradiance(hit))
         })
@@ -1226,10 +1231,7 @@ fn moving_blocker_exact_field(frame: &ProbeFrame, grid: &covtrace::probe::Grid<5
     (0..grid.len())
         .map(|k| {
             let p = grid.point(k);
-            let o = v_add(v_add(frame.origin, v_scale(p[0], frame.x)), v_scale(p[1], frame.y));
-            let d = v_add(v_add(frame.z, v_scale(p[2], frame.x)), v_scale(p[3], frame.y));
-            let s = -o[1] / d[1];
-            let hit = [o[0] + s * d[0], 0.0, o[2] + s * d[2]];
+            let hit = floor_hit(frame, &p);
             let t = frame.t0 + p[4] * frame.shutter;
             let key = ((hit[0] * 1e7).round() as i64, (hit[2] * 1e7).round() as i64, (t * 1e7).round() as i64);
             *memo.entry(key).or_insert_with(|| fig410_irradiance_with(hit, &moving_blocker_at(t)))
