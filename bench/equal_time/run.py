@@ -51,7 +51,8 @@ REL_EPS = 1e-2
 MITSUBA3_LACKS = {"phong"}
 AOVS = "albedo:albedo,nn:sh_normal"
 
-# name, file, defines, main adaptive budget (s, at scale 0.5), reference spp (at scale 0.5), insets
+# name, file, defines, main adaptive budget (s, at scale 0.5; scaled by the pixel count), reference spp (per pixel,
+# at every scale), insets
 # (x0, y0, w, h as fractions of the image), required by issue 6.
 SCENES = [
     dict(name="snooker", file="fig5_9_snooker.xml", defines={}, budget=8.0, ref_spp=16384,
@@ -449,7 +450,7 @@ def run_scene(cfg, args, out_dir, log):
     os.makedirs(img_dir, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="covtrace-equal-time-") as tmp:
         log("%s: %dx%d" % (cfg["name"], width, height))
-        ref = reference(cfg, src, ct, width, height, int(cfg["ref_spp"] * area * args.ref_factor), args.ref_chunk, tmp, log)
+        ref = reference(cfg, src, ct, width, height, int(cfg["ref_spp"] * args.ref_factor), args.ref_chunk, tmp, log)
         row["reference"] = {k: v for k, v in ref.items() if k != "image"}
         if args.reference_only:
             return row
@@ -761,7 +762,7 @@ def main():
     ap.add_argument("--required-only", action="store_true", help="only the scenes issue 6 requires (snooker, helicopter)")
     ap.add_argument("--quick", action="store_true", help="smoke run: quarter resolution, short budgets, short series")
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--scale", type=float, default=None, help="resolution scale (0.5; --quick 0.25)")
+    ap.add_argument("--scale", type=float, default=None, help="resolution scale of the scenes' own (1; --quick 0.25)")
     ap.add_argument("--budget-factor", type=float, default=1.0, help="multiplies every adaptive budget")
     ap.add_argument("--ref-factor", type=float, default=1.0, help="multiplies every reference spp")
     ap.add_argument("--ref-chunk", type=int, default=512, help="spp per cached reference chunk")
@@ -781,12 +782,12 @@ def main():
     if args.quick:
         args.scale = args.scale or 0.25
         args.budget_factor *= 0.5
-        args.ref_factor *= 0.25
+        args.ref_factor *= 1.0 / 16
         args.series = min(args.series, 2)
         args.adaptive_budgets = "1"
         args.mitsuba_times = "1"
         args.ref_chunk = min(args.ref_chunk, 256)
-    args.scale = args.scale or 0.5
+    args.scale = args.scale or 1.0
     args.adaptive_budgets = [float(x) for x in args.adaptive_budgets.split(",")]
     if 1.0 not in args.adaptive_budgets:
         args.adaptive_budgets.append(1.0)
