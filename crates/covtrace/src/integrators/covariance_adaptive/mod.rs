@@ -269,7 +269,7 @@ impl Integrator for CovarianceAdaptive {
         };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(scene.sampler.seed().wrapping_add(opts.seed));
-        let (plans, plan_seconds, samples, (image, levels), sampling_seconds, reconstruction_seconds, classes) = crate::render::with_threads(opts.threads, || {
+        let (plans, plan_seconds, samples, (image, levels), sampling_seconds, reconstruction_seconds, classes, threads) = crate::render::with_threads(opts.threads, || {
             let t = Instant::now();
             let (plans, edges) = self.plans_and_edges(scene, &buffer);
             let edges = Some(&edges).filter(|e| !e.is_empty());
@@ -280,8 +280,12 @@ impl Integrator for CovarianceAdaptive {
             let t = Instant::now();
             let image = reconstruct_image_with_edges(&samples, &plans, &settings, edges);
             let classes: Vec<f32> = (0..plans.len()).map(|i| edges.and_then(|e| e.edge(i)).map_or(1.0, |p| p.coverage.iter().filter(|&&k| k > 0).count() as f32)).collect();
-            (plans, plan_seconds, samples, image, sampling_seconds, t.elapsed().as_secs_f64(), classes)
+            (plans, plan_seconds, samples, image, sampling_seconds, t.elapsed().as_secs_f64(), classes, rayon::current_num_threads())
         })?;
+        let rounds = sampling::RoundTotals::of(&samples.rounds, threads);
+        if std::env::var_os("COVTRACE_ROUNDS").is_some() {
+            eprint!("{}", sampling::round_table(&samples.rounds, threads));
+        }
         let diagnostic: &[&str] = if self.diagnostic_aovs { &DIAGNOSTIC_AOV_NAMES } else { &[] };
         let film = scene.film.fresh(AOV_NAMES.iter().chain(diagnostic).map(|s| s.to_string()).collect());
         let rgba: Vec<[f32; 4]> = image.iter().map(|c| [c.r, c.g, c.b, 1.0]).collect();
@@ -318,6 +322,11 @@ impl Integrator for CovarianceAdaptive {
                 ("plan", plan_seconds),
                 ("sampling", sampling_seconds),
                 ("reconstruction", reconstruction_seconds),
+                // Parts of "sampling" (see `sampling::RoundTotals`).
+                ("sampling.steer", rounds.steer),
+                ("sampling.steer.factors", rounds.gather),
+                ("sampling.merge", rounds.merge),
+                ("sampling.idle", rounds.idle),
             ],
         })
     }

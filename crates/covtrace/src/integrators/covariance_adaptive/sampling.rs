@@ -45,6 +45,27 @@ pub struct RadianceSamples {
     pub passes: u32,
     /// Per-pixel moments of the finite samples (luminance and per RGB channel).
     pub moments: Vec<Moments>,
+    /// Where each pass's wall time went.
+    pub rounds: Vec<Round>,
+}
+
+/// One pass of [`sample_radiance_with_edges`]: where its wall time went.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Round {
+    /// A variance-driven pass (else one filling the predicted counts).
+    pub variance: bool,
+    /// Samples taken.
+    pub samples: u64,
+    /// Wall seconds choosing the pass's counts (costs, estimates, the gather if re-taken, the allocation).
+    pub steer: f64,
+    /// Of `steer`, the gather's (0 when the last gather's factors were kept).
+    pub gather: f64,
+    /// Wall seconds of the parallel sampling.
+    pub sample: f64,
+    /// Thread seconds spent inside the pixels' samples, summed over the threads ([`thread_seconds`]).
+    pub busy: f64,
+    /// Wall seconds merging the rows' samples into the per-pixel lists (one thread).
+    pub merge: f64,
 }
 
 /// Radiance samples taken before the radiance pass (the covariance paths, see
@@ -165,8 +186,11 @@ pub fn sample_radiance_with_edges(
     // The last gather's factors (`reconstruction_factors`) and the sampling seconds when it was taken.
     let mut rho: Vec<f64> = Vec::new();
     let mut sampled_at_gather = 0.0f64;
+    let mut rounds: Vec<Round> = Vec::new();
 
     loop {
+        let t_steer = Instant::now();
+        let mut round = Round::default();
         // This pass's extra samples per pixel.
         let remaining = opts.time_budget.map(|b| b - start.elapsed().as_secs_f64() - gather_seconds);
         let per_sample = if done > 0 { Some(sampling_seconds / done as f64) } else { None };
@@ -208,6 +232,7 @@ pub fn sample_radiance_with_edges(
                         }
                         rho = reconstruction_factors(&store, &moments, plans, settings, edges);
                         gather_seconds = t_gather.elapsed().as_secs_f64();
+                        round.gather = gather_seconds;
                         gathers.push((store.len() as f64, gather_seconds));
                         if gathers.len() > 2 {
                             gathers.remove(0);
@@ -247,6 +272,7 @@ pub fn sample_radiance_with_edges(
                         break;
                     }
                     let want = neyman_top_up(&v, &moments, &cost, budget);
+                    round.variance = true;
                     allocate(&want, w, 0, u32::MAX, sampler.seed() ^ passes as u64)
                 }
                 _ => break,
@@ -267,6 +293,7 @@ pub fn sample_radiance_with_edges(
         let stored: u64 = moments.iter().map(|m| m.k as u64).sum();
         let reserve = reconstruction_seconds(&gathers, (stored + pass_total) as f64);
         let deadline = opts.time_budget.map(|b| b - reserve);
+        round.steer = t_steer.elapsed().as_secs_f64();
         let t_pass = Instant::now();
         let rows: Vec<(u32, Vec<(Vec<([f32; 2], Color)>, Vec<u16>, f64, u32)>, u64, u64)> = interleaved(h)
             .into_par_iter()
@@ -308,6 +335,8 @@ pub fn sample_radiance_with_edges(
                 (y, row, stats.rays, rej)
             })
             .collect();
+        round.sample = t_pass.elapsed().as_secs_f64();
+        let t_merge = Instant::now();
         let (mut stopped, mut taken) = (false, 0u64);
         for (y, row, r, rej) in rows {
             rays += r;
@@ -320,6 +349,7 @@ pub fn sample_radiance_with_edges(
                 m.n += take;
                 m.timed += take;
                 m.seconds += seconds;
+                round.busy += seconds;
                 m.k += samples.len() as u32;
                 for (_, l) in &samples {
                     m.add(*l);
@@ -330,6 +360,9 @@ pub fn sample_radiance_with_edges(
         }
         done += taken;
         let took = t_pass.elapsed().as_secs_f64();
+        round.merge = t_merge.elapsed().as_secs_f64();
+        round.samples = taken;
+        rounds.push(round);
         if stopped {
             passes += 1;
             break;
@@ -353,7 +386,50 @@ pub fn sample_radiance_with_edges(
     if edges.is_some() {
         store.set_labels(&labels);
     }
-    RadianceSamples { store, spp, rays, rejected, passes, moments }
+    RadianceSamples { store, spp, rays, rejected, passes, moments, rounds }
+}
+
+/// Sums over the passes of [`Round`]s, in wall seconds: `idle` is the sampling's wall time less the threads'
+/// busy time per thread (round ends, row overhead, descheduling).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RoundTotals {
+    pub steer: f64,
+    pub gather: f64,
+    pub merge: f64,
+    pub idle: f64,
+}
+
+impl RoundTotals {
+    pub fn of(rounds: &[Round], threads: usize) -> RoundTotals {
+        let t = threads.max(1) as f64;
+        rounds.iter().fold(RoundTotals::default(), |a, r| RoundTotals {
+            steer: a.steer + r.steer,
+            gather: a.gather + r.gather,
+            merge: a.merge + r.merge,
+            idle: a.idle + (r.sample - r.busy / t).max(0.0),
+        })
+    }
+}
+
+/// One line per pass (for `COVTRACE_ROUNDS`): kind, samples, steer / gather / sample / merge wall seconds,
+/// the threads' busy share of the sampling, and samples per busy thread second.
+pub fn round_table(rounds: &[Round], threads: usize) -> String {
+    let t = threads.max(1) as f64;
+    let mut out = String::from("pass kind samples steer gather sample merge busy% samples/busy_s\n");
+    for (k, r) in rounds.iter().enumerate() {
+        out += &format!(
+            "{k} {} {} {:.4} {:.4} {:.4} {:.4} {:.1} {:.0}\n",
+            if r.variance { "var" } else { "fill" },
+            r.samples,
+            r.steer,
+            r.gather,
+            r.sample,
+            r.merge,
+            100.0 * r.busy / (t * r.sample).max(1e-12),
+            r.samples as f64 / r.busy.max(1e-12)
+        );
+    }
+    out
 }
 
 /// Seconds on the calling thread's CPU-time clock (Linux: `CLOCK_THREAD_CPUTIME_ID`), the cost of a pixel's
