@@ -282,6 +282,38 @@ pub fn box_response(f: f64) -> f64 {
     }
 }
 
+/// `(0..n).map(|k| f(&mut state, k))` in index order on `rayon::current_num_threads()` plain threads (the
+/// caller one of them), each with its own `init()` state, claiming `chunk` indices at a time. Not rayon tasks:
+/// the tracer builds a table inside a `OnceLock` at its first lookup, and the pool's other workers then block
+/// on that lock instead of stealing the build's tasks, so a rayon build ran on one core.
+fn parallel_map<S, T: Send>(n: usize, chunk: usize, init: impl Fn() -> S + Sync, f: impl Fn(&mut S, usize) -> T + Sync) -> Vec<T> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let chunk = chunk.max(1);
+    let threads = rayon::current_num_threads().min(n.div_ceil(chunk)).max(1);
+    let next = AtomicUsize::new(0);
+    let work = || {
+        let mut state = init();
+        let mut done = Vec::new();
+        loop {
+            let a = next.fetch_add(chunk, Ordering::Relaxed);
+            if a >= n {
+                return done;
+            }
+            done.push((a, (a..(a + chunk).min(n)).map(|k| f(&mut state, k)).collect::<Vec<T>>()));
+        }
+    };
+    let mut parts = std::thread::scope(|scope| {
+        let helpers: Vec<_> = (1..threads).map(|_| scope.spawn(work)).collect();
+        let mut parts = work();
+        for h in helpers {
+            parts.extend(h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+        }
+        parts
+    });
+    parts.sort_unstable_by_key(|p| p.0);
+    parts.into_iter().flat_map(|p| p.1).collect()
+}
+
 /// Per-tile local spectra of a `width × height` scalar image (cycles² per texel²), interpolated
 /// bilinearly between tile centres (a convex combination of PSD matrices stays PSD).
 #[derive(Debug)]
@@ -350,7 +382,6 @@ impl TileSpectra {
         cache_texels: usize,
         tile: usize,
     ) -> TileSpectra {
-        use rayon::prelude::*;
         let tile = tile.min(width.max(height)).max(1);
         let (tiles_x, tiles_y) = (width.div_ceil(tile), height.div_ceil(tile));
         let sigma = tile as f64 / 2.0;
@@ -368,23 +399,18 @@ impl TileSpectra {
             let ty1 = (ty0 + band).min(tiles_y);
             let y0 = (ty0 * tile + tile / 2) as i64 - half;
             let rows = (ty1 - ty0 - 1) * tile + n;
-            let cache: Vec<(f64, f64)> = (0..rows * cols)
-                .into_par_iter()
-                .with_min_len(1024)
-                .map(|k| {
-                    let (x, y) = (x0 + (k % cols) as i64, y0 + (k / cols) as i64);
-                    (texel(x, y), noise_var(x, y))
-                })
-                .collect();
+            let cache: Vec<(f64, f64)> = parallel_map(rows * cols, 4096, || (), |_, k| {
+                let (x, y) = (x0 + (k % cols) as i64, y0 + (k / cols) as i64);
+                (texel(x, y), noise_var(x, y))
+            });
             let at = |x: i64, y: i64| cache[(y - y0) as usize * cols + (x - x0) as usize];
-            tiles.par_extend((ty0 * tiles_x..ty1 * tiles_x).into_par_iter().map_init(
-                || PatchScratch::new(&win),
-                |s, k| {
-                    let (tx, ty) = (k % tiles_x, k / tiles_x);
-                    let (cx, cy) = ((tx * tile + tile / 2) as i64, (ty * tile + tile / 2) as i64);
-                    windowed_spectrum_with(&win, s, at, cx, cy)
-                },
-            ));
+            let first = ty0 * tiles_x;
+            tiles.extend(parallel_map((ty1 - ty0) * tiles_x, 8, || PatchScratch::new(&win), |s, i| {
+                let k = first + i;
+                let (tx, ty) = (k % tiles_x, k / tiles_x);
+                let (cx, cy) = ((tx * tile + tile / 2) as i64, (ty * tile + tile / 2) as i64);
+                windowed_spectrum_with(&win, s, at, cx, cy)
+            }));
         }
         TileSpectra { tiles_x, tiles_y, tile, wrap_x, wrap_y, tiles }
     }
@@ -785,6 +811,48 @@ pub(crate) mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn tables_built_on_one_or_three_threads_are_equal() {
+        // Several cache bands and tile chunks: the tiles are claimed by whichever thread is free, and must come
+        // out the same, bit for bit, and in the same order, as on one thread.
+        let (w, h) = (70usize, 45usize);
+        let f = |x: i64, y: i64| 0.4 + 0.3 * hash(x.clamp(0, w as i64 - 1), y.clamp(0, h as i64 - 1));
+        let noise = |x: i64, y: i64| 1e-4 * (1.0 + (x.rem_euclid(7) + y.rem_euclid(5)) as f64);
+        let build = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| TileSpectra::compute_tiled(w, h, false, true, f, noise, tent_response, 2500, 4))
+        };
+        let (one, three) = (build(1), build(3));
+        assert_eq!(one.tiles.len(), 18 * 12);
+        assert_eq!(one.tiles, three.tiles);
+    }
+
+    #[test]
+    fn a_table_build_uses_the_cores_of_workers_blocked_on_it() {
+        // Two pool workers read one lazily built table (the tracer's `OnceLock` levels): the second blocks on the
+        // lock, so the build must run on a thread of its own beside the first. 64 items of 2 ms claimed one at a
+        // time: the helper thread, started at once, takes none of them with a probability far below 1e-9.
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let table = std::sync::OnceLock::new();
+        let ids = std::sync::Mutex::new(std::collections::HashSet::new());
+        let built = pool.install(|| {
+            rayon::broadcast(|_| {
+                table
+                    .get_or_init(|| {
+                        parallel_map(64, 1, || (), |_, k| {
+                            ids.lock().unwrap().insert(std::thread::current().id());
+                            std::thread::sleep(std::time::Duration::from_millis(2));
+                            k
+                        })
+                    })
+                    .len()
+            })
+        });
+        assert_eq!(built, vec![64, 64]);
+        assert_eq!(table.get().unwrap(), &(0..64).collect::<Vec<_>>());
+        assert_eq!(ids.lock().unwrap().len(), 2);
     }
 
     #[test]
