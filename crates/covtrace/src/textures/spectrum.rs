@@ -129,7 +129,8 @@ impl Window {
             .collect();
         let resp: Vec<f64> = (0..n).map(|k| transfer(grid.freq(0, k))).collect();
         let window_var = window_variance_through(&grid, sigma, &resp);
-        let offsets = (0..n).map(|k| grid.point(k * n)[0] as i64).collect();
+        let offsets: Vec<i64> = (0..n).map(|k| grid.point(k * n)[0] as i64).collect();
+        assert!(offsets.windows(2).all(|o| o[1] == o[0] + 1), "patch offsets must be consecutive");
         let freqs = (0..n).map(|k| grid.freq(0, k)).collect();
         let fft = FftPlanner::<f64>::new().plan_fft_forward(n);
         let band = (0..n).filter(|&k| resp[k] != 0.0).collect();
@@ -183,31 +184,37 @@ impl Window {
 }
 
 fn windowed_spectrum_in(win: &Window, f: impl Fn(i64, i64) -> f64, noise_var: impl Fn(i64, i64) -> f64, cx: i64, cy: i64) -> LocalSpectrum {
-    windowed_spectrum_with(win, &mut PatchScratch::new(win), |x, y| (f(x, y), noise_var(x, y)), cx, cy)
+    windowed_spectrum_with(win, &mut PatchScratch::new(win), columns_of(win, |x, y| (f(x, y), noise_var(x, y))), cx, cy)
+}
+
+/// A patch column provider for [`windowed_spectrum_with`] from a pointwise `texel(x, y)` (one `Vec` per column).
+fn columns_of(win: &Window, texel: impl Fn(i64, i64) -> (f64, f64)) -> impl Fn(i64, i64) -> Vec<(f64, f64)> {
+    let n = win.grid.n[0] as i64;
+    move |x, y0| (y0..y0 + n).map(|y| texel(x, y)).collect()
 }
 
 /// [`windowed_spectrum`] with the window's precomputed tables and reused buffers. Only the bins of non-zero
-/// response are transformed and summed (in the order of all bins: the same sums, bit for bit). `texel(x, y)`:
-/// the value and the noise variance at `(x, y)`.
-fn windowed_spectrum_with(win: &Window, s: &mut PatchScratch, texel: impl Fn(i64, i64) -> (f64, f64), cx: i64, cy: i64) -> LocalSpectrum {
+/// response are transformed and summed (in the order of all bins: the same sums, bit for bit).
+/// `column(x, y0)`: the value and the noise variance at `(x, y0)`, `(x, y0 + 1)`, … (at least the patch's side).
+fn windowed_spectrum_with<C: AsRef<[(f64, f64)]>>(win: &Window, s: &mut PatchScratch, column: impl Fn(i64, i64) -> C, cx: i64, cy: i64) -> LocalSpectrum {
     let grid = win.grid;
     let (mut sw, mut s1, mut s2) = (0.0, 0.0, 0.0);
     let (mut floor, mut noise_mean) = (0.0, 0.0);
     let n = grid.n[0];
     s.data.clear();
-    // Grid order (the last axis fastest), as `grid.point(k)`.
+    // Grid order (the last axis fastest), as `grid.point(k)`: one column of the patch after the other (the
+    // offsets are consecutive integers).
     for (i, &ox) in win.offsets.iter().enumerate() {
-        for (j, &oy) in win.offsets.iter().enumerate() {
-            let w = win.weights[i * n + j];
-            let (x, y) = (cx + ox, cy + oy);
-            let (v, nv) = texel(x, y);
+        let col = column(cx + ox, cy + win.offsets[0]);
+        let col = &col.as_ref()[..n];
+        s.data.extend(win.weights[i * n..(i + 1) * n].iter().zip(col).map(|(&w, &(v, nv))| {
             sw += w;
             s1 += w * v;
             s2 += w * v * v;
             floor += w * w * nv;
             noise_mean += w * nv;
-            s.data.push(Complex::new(w * v, 0.0));
-        }
+            Complex::new(w * v, 0.0)
+        }));
     }
     win.band_amplitude(s);
     if floor > 0.0 {
@@ -399,11 +406,12 @@ impl TileSpectra {
             let ty1 = (ty0 + band).min(tiles_y);
             let y0 = (ty0 * tile + tile / 2) as i64 - half;
             let rows = (ty1 - ty0 - 1) * tile + n;
+            // Column-major (y fastest): a patch reads its columns as slices.
             let cache: Vec<(f64, f64)> = parallel_map(rows * cols, 4096, || (), |_, k| {
-                let (x, y) = (x0 + (k % cols) as i64, y0 + (k / cols) as i64);
+                let (x, y) = (x0 + (k / rows) as i64, y0 + (k % rows) as i64);
                 (texel(x, y), noise_var(x, y))
             });
-            let at = |x: i64, y: i64| cache[(y - y0) as usize * cols + (x - x0) as usize];
+            let at = |x: i64, y: i64| &cache[(x - x0) as usize * rows + (y - y0) as usize..];
             let first = ty0 * tiles_x;
             tiles.extend(parallel_map((ty1 - ty0) * tiles_x, 8, || PatchScratch::new(&win), |s, i| {
                 let k = first + i;
@@ -804,9 +812,9 @@ pub(crate) mod tests {
             }
             for (cx, cy) in [(40, 40), (3, 77)] {
                 for tex in [&smooth as &dyn Fn(i64, i64) -> f64, &rough] {
-                    let noisy = |x, y| (tex(x, y), noise(x, y));
+                    let noisy = columns_of(win, |x, y| (tex(x, y), noise(x, y)));
                     assert_eq!(windowed_spectrum_with(win, &mut s, noisy, cx, cy), all_bins_spectrum(win, tex, noise, cx, cy), "n {n}");
-                    let clean = |x, y| (tex(x, y), 0.0);
+                    let clean = columns_of(win, |x, y| (tex(x, y), 0.0));
                     assert_eq!(windowed_spectrum_with(win, &mut s, clean, cx, cy), all_bins_spectrum(win, tex, |_, _| 0.0, cx, cy), "n {n}");
                 }
             }
