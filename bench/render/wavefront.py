@@ -61,9 +61,12 @@ def prepared(name, rel, max_depth, width, height, out_dir):
     return path
 
 
-def callgrind(binary, scene, spp, wavefront, out_dir):
+def callgrind(binary, scene, spp, wavefront, out_dir, cache_sim=False):
+    """Instructions of the block renderers; with `cache_sim`, a dict of callgrind's events (Ir, D1mr,
+    DLmr, ...) with a 1 MB last level (Zen 4's L2)."""
     out = os.path.join(out_dir, "cg.out")
-    cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=" + out,
+    cache = ["--cache-sim=yes", "--LL=1048576,16,64"] if cache_sim else []
+    cmd = ["valgrind", "--tool=callgrind", "--callgrind-out-file=" + out] + cache + [
            # The block renderers only (scene loading and BVH builds also run on rayon's workers).
            "--toggle-collect=covtrace::render::render_sampling::{{closure}}",
            "--toggle-collect=<covtrace::integrators::wavefront::Wavefront as covtrace::integrators::Integrator>"
@@ -72,11 +75,16 @@ def callgrind(binary, scene, spp, wavefront, out_dir):
     if wavefront:
         cmd.append("--wavefront")
     subprocess.run(cmd, check=True, capture_output=True)
+    events = None
     with open(out) as f:
         for line in f:
+            if line.startswith("events:"):
+                events = line.split()[1:]
             m = re.match(r"(summary|totals):\s+(\d+)", line)
             if m:
-                return int(m.group(2))
+                if not cache_sim:
+                    return int(m.group(2))
+                return dict(zip(events, map(int, line.split()[1:])))
     raise RuntimeError("no totals in " + out)
 
 

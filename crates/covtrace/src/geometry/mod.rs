@@ -6,7 +6,7 @@
 //! Object transforms are evaluated at `ray.time`; their top-level bounds cover the shutter.
 //! Every BVH is built by binned SAH (32 bins, rayon-parallel, leaf cost counted in packets of
 //! eight), collapsed to 8-wide nodes (one AVX slab test per node), with leaves stored as
-//! packets of eight triangles tested at once by the watertight test.
+//! packets of eight triangles (four for leaves of at most four) tested at once by the watertight test.
 //!
 //! Spawning rays (no self-intersection; intersections only report t in (0, t_max)):
 //! - leaving a surface point `si` in direction `w`: origin `offset_ray_origin(si.p, si.ng, w)`;
@@ -30,7 +30,7 @@ mod tests;
 use crate::math::{vec2, AnimatedTransform, Bbox3, Frame, Ray, Transform, Vec2, Vec3};
 use analytic::{Affine, Analytic, Kind};
 use bvh8::{Node8, Prep8, EMPTY, LEAF};
-use packet::{Packet, Prim, KIND_ANALYTIC, KIND_OBJECT, KIND_TRIANGLE};
+use packet::{Packet, Packet4, Prim, KIND_ANALYTIC, KIND_OBJECT, KIND_TRIANGLE};
 use rayon::prelude::*;
 use std::sync::Arc;
 use triangle::RayPrep;
@@ -201,10 +201,15 @@ pub struct GeometryStats {
 /// (a level of the 8-wide tree spans at least one of the binary tree).
 const STACK: usize = (bvh8::W - 1) * bvh::MAX_DEPTH + 8;
 
+/// A leaf slot's `count` with this bit set: its primitives are the one `Packet4` at the slot's index.
+const HALF: u32 = 0x8000_0000;
+
 #[derive(Default)]
 struct Bvh {
     nodes: Vec<Node8>,
     packets: Vec<Packet>,
+    /// Leaves of at most four triangles.
+    packets4: Vec<Packet4>,
 }
 
 impl Bvh {
@@ -213,7 +218,8 @@ impl Bvh {
         let (bin, order) = bvh::build_weighted(bounds, &weights);
         let mut nodes = bvh8::collapse(&bin);
         // Leaf slots now reference leaf-order primitive ranges; repack them into packets.
-        let mut packets = Vec::with_capacity(prims.len() / 3 + 1);
+        let mut packets = Vec::new();
+        let mut packets4 = Vec::new();
         let mut leaf: Vec<Prim> = Vec::new();
         for n in nodes.iter_mut() {
             for s in 0..bvh8::W {
@@ -224,20 +230,39 @@ impl Bvh {
                 let first = (c & !LEAF) as usize;
                 leaf.clear();
                 leaf.extend(order[first..first + n.count[s] as usize].iter().map(|&i| prims[i as usize]));
+                if leaf.len() <= packet::LANES4 && leaf.iter().all(|p| p.kind == KIND_TRIANGLE) && !full_packets_only() {
+                    n.child[s] = LEAF | packets4.len() as u32;
+                    n.count[s] = HALF | 1;
+                    packets4.push(Packet4::new(&leaf));
+                    continue;
+                }
                 let start = packets.len();
                 packet::pack(&leaf, &mut packets);
                 n.child[s] = LEAF | start as u32;
                 n.count[s] = (packets.len() - start) as u32;
             }
         }
-        Bvh { nodes, packets }
+        Bvh { nodes, packets, packets4 }
     }
     fn bbox(&self) -> Bbox3 {
         self.nodes.first().map(|n| n.bbox()).unwrap_or(Bbox3::EMPTY)
     }
     fn memory(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node8>() + self.packets.capacity() * std::mem::size_of::<Packet>()
+        self.nodes.capacity() * std::mem::size_of::<Node8>()
+            + self.packets.capacity() * std::mem::size_of::<Packet>()
+            + self.packets4.capacity() * std::mem::size_of::<Packet4>()
     }
+}
+
+/// Tests build reference BVHs with eight-wide packets only.
+#[cfg(test)]
+fn full_packets_only() -> bool {
+    tests::FULL_PACKETS_ONLY.with(|f| f.get())
+}
+#[cfg(not(test))]
+#[inline(always)]
+fn full_packets_only() -> bool {
+    false
 }
 
 /// An object-space BVH placed in the world by a (possibly animated) transform.
@@ -734,6 +759,15 @@ impl Geometry {
                     code = c;
                     count = k;
                     continue;
+                }
+            } else if count & HALF != 0 {
+                if let Some((l, t, u, v)) = packet::intersect4::<ANY>(&bvh.packets4[(code & !LEAF) as usize], r, hit.t) {
+                    let pk = &bvh.packets4[(code & !LEAF) as usize];
+                    *hit = Hit { t, u, v, shape: pk.shape[l], prim: pk.prim[l], instance };
+                    if ANY {
+                        return true;
+                    }
+                    found = true;
                 }
             } else if code != EMPTY {
                 let a = (code & !LEAF) as usize;

@@ -45,6 +45,44 @@ impl Packet {
     }
 }
 
+/// Lanes of a half packet.
+pub const LANES4: usize = 4;
+
+/// A leaf of at most four triangles (86 % of Sponza's leaves): the rows of `Packet` four lanes
+/// wide, so its test reads three cache lines instead of five and the packets take half the memory.
+/// Triangles only; empty lanes hold NaN vertices as in `Packet`.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+pub struct Packet4 {
+    pub v: [[f32; LANES4]; 9],
+    pub shape: [u32; LANES4],
+    pub prim: [u32; LANES4],
+}
+
+const _: () = assert!(std::mem::size_of::<Packet4>() == 192);
+
+impl Packet4 {
+    /// Packs up to four triangles.
+    pub fn new(tris: &[Prim]) -> Packet4 {
+        assert!(tris.len() <= LANES4 && tris.iter().all(|p| p.kind == KIND_TRIANGLE));
+        let mut pk = Packet4 { v: [[f32::NAN; LANES4]; 9], shape: [u32::MAX; LANES4], prim: [0; LANES4] };
+        for (l, p) in tris.iter().enumerate() {
+            for k in 0..3 {
+                for a in 0..3 {
+                    pk.v[3 * k + a][l] = p.v[k][a];
+                }
+            }
+            pk.shape[l] = p.shape;
+            pk.prim[l] = p.prim;
+        }
+        pk
+    }
+    #[inline]
+    pub fn vertex(&self, lane: usize, k: usize) -> [f32; 3] {
+        [self.v[3 * k][lane], self.v[3 * k + 1][lane], self.v[3 * k + 2][lane]]
+    }
+}
+
 /// A triangle or reference before packing.
 #[derive(Clone, Copy, Debug)]
 pub struct Prim {
@@ -104,61 +142,98 @@ pub fn intersect_sse<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f32) -> O
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn half4<const ANY: bool>(pk: &Packet, h: usize, r: &RayPrep, t_max: f32) -> Option<(usize, f32, f32, f32)> {
+    // SAFETY: rows of eight floats, 32-byte aligned; the half starts 4h floats in (16-byte aligned).
+    let got = unsafe { sse4::<ANY>(pk.v.as_ptr().cast::<f32>().add(4 * h), LANES, r, t_max, |l, k| pk.vertex(l + 4 * h, k)) };
+    got.map(|(l, t, b1, b2)| (l + 4 * h, t, b1, b2))
+}
+
+/// The closest (or, with `ANY`, some) lane hit of a half packet, in one SSE pass.
+#[inline(always)]
+pub fn intersect4<const ANY: bool>(pk: &Packet4, r: &RayPrep, t_max: f32) -> Option<(usize, f32, f32, f32)> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: rows of four floats, 16-byte aligned (packet align 64, rows of 16 bytes).
+        unsafe { sse4::<ANY>(pk.v.as_ptr().cast::<f32>(), LANES4, r, t_max, |l, k| pk.vertex(l, k)) }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        scalar_lanes::<ANY>(LANES4, |l, k| pk.vertex(l, k), r, t_max)
+    }
+}
+
+/// The watertight test on four lanes whose row `i` starts at `v + i * stride` (floats): lane
+/// index in 0..4, distance and barycentrics. `vertex(lane, k)` serves the exact (scalar) lanes.
+///
+/// # Safety
+/// Nine rows of at least four floats at `v + i * stride`, each 16-byte aligned.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn sse4<const ANY: bool>(
+    v: *const f32,
+    stride: usize,
+    r: &RayPrep,
+    t_max: f32,
+    vertex: impl Fn(usize, usize) -> [f32; 3],
+) -> Option<(usize, f32, f32, f32)> {
     use std::arch::x86_64::*;
     let [kx, ky, kz] = r.k;
-    // SAFETY: SSE2 is part of the x86_64 baseline; half rows are 16-byte aligned (packet align 64,
-    // rows of 32 bytes); `k` holds a permutation of 0..3, so every row index is below 9.
-    unsafe {
-        let row = |i: usize| _mm_load_ps(pk.v.get_unchecked(i).as_ptr().add(4 * h));
-        let (ox, oy, oz) = (_mm_set1_ps(r.ok[0]), _mm_set1_ps(r.ok[1]), _mm_set1_ps(r.ok[2]));
-        let (sx, sy, sz) = (_mm_set1_ps(r.s.x), _mm_set1_ps(r.s.y), _mm_set1_ps(r.s.z));
-        // Vertex k relative to the origin, permuted (x, y, z) = (kx, ky, kz), then sheared.
-        let vert = |k: usize| {
-            let az = _mm_sub_ps(row(3 * k + kz), oz);
-            let ax = _mm_sub_ps(_mm_sub_ps(row(3 * k + kx), ox), _mm_mul_ps(sx, az));
-            let ay = _mm_sub_ps(_mm_sub_ps(row(3 * k + ky), oy), _mm_mul_ps(sy, az));
-            (ax, ay, _mm_mul_ps(sz, az))
+    // Macros, not closures (see `intersect_avx`); `k` holds a permutation of 0..3, so every row
+    // index is below 9.
+    macro_rules! row {
+        ($i:expr) => {
+            _mm_load_ps(v.add(($i) * stride))
         };
-        let (ax, ay, az) = vert(0);
-        let (bx, by, bz) = vert(1);
-        let (cx, cy, cz) = vert(2);
-        let u = _mm_sub_ps(_mm_mul_ps(cx, by), _mm_mul_ps(cy, bx));
-        let v = _mm_sub_ps(_mm_mul_ps(ax, cy), _mm_mul_ps(ay, cx));
-        let w = _mm_sub_ps(_mm_mul_ps(bx, ay), _mm_mul_ps(by, ax));
-        let zero = _mm_setzero_ps();
-        let any_neg = _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(u, zero), _mm_cmplt_ps(v, zero)), _mm_cmplt_ps(w, zero));
-        let any_pos = _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(u, zero), _mm_cmpgt_ps(v, zero)), _mm_cmpgt_ps(w, zero));
-        let any_zero = _mm_or_ps(_mm_or_ps(_mm_cmpeq_ps(u, zero), _mm_cmpeq_ps(v, zero)), _mm_cmpeq_ps(w, zero));
-        let det = _mm_add_ps(_mm_add_ps(u, v), w);
-        let t_scaled = _mm_add_ps(_mm_add_ps(_mm_mul_ps(u, az), _mm_mul_ps(v, bz)), _mm_mul_ps(w, cz));
-        let sign = _mm_and_ps(det, _mm_set1_ps(-0.0));
-        let abs_det = _mm_andnot_ps(_mm_set1_ps(-0.0), det);
-        let ts = _mm_xor_ps(t_scaled, sign);
-        let in_range = _mm_and_ps(_mm_cmpgt_ps(ts, zero), _mm_cmplt_ps(ts, _mm_mul_ps(_mm_set1_ps(t_max), abs_det)));
-        let inside = _mm_andnot_ps(_mm_and_ps(any_neg, any_pos), _mm_cmpneq_ps(det, zero));
-        // The division's rounding may still reach 0 or t_max: the scalar test's `t` checks.
-        let t = _mm_div_ps(t_scaled, det);
-        let t_ok = _mm_and_ps(_mm_cmpgt_ps(t, zero), _mm_cmplt_ps(t, _mm_set1_ps(t_max)));
-        // Lanes with an edge function exactly zero: decided in double precision (scalar path).
-        let exact = _mm_movemask_ps(any_zero) as u32;
-        let valid = _mm_movemask_ps(_mm_and_ps(_mm_and_ps(inside, in_range), t_ok)) as u32 & !exact;
-        let mut ts_ = [0.0f32; 4];
-        _mm_storeu_ps(ts_.as_mut_ptr(), t);
-        let mut best = pick::<ANY, 4>(valid, &ts_, t_max).map(|l| {
-            let mut vs = [0.0f32; 4];
-            let mut ws = [0.0f32; 4];
-            let mut ds = [0.0f32; 4];
-            _mm_storeu_ps(vs.as_mut_ptr(), v);
-            _mm_storeu_ps(ws.as_mut_ptr(), w);
-            _mm_storeu_ps(ds.as_mut_ptr(), det);
-            let inv = 1.0 / ds[l];
-            (l + 4 * h, ts_[l], vs[l] * inv, ws[l] * inv)
-        });
-        if exact != 0 && !(ANY && best.is_some()) {
-            best = exact_lanes::<ANY>(pk, exact, 4 * h, r, t_max, best);
-        }
-        best
     }
+    let (ox, oy, oz) = (_mm_set1_ps(r.ok[0]), _mm_set1_ps(r.ok[1]), _mm_set1_ps(r.ok[2]));
+    let (sx, sy, sz) = (_mm_set1_ps(r.s.x), _mm_set1_ps(r.s.y), _mm_set1_ps(r.s.z));
+    // Vertex k relative to the origin, permuted (x, y, z) = (kx, ky, kz), then sheared.
+    macro_rules! vert {
+        ($k:expr) => {{
+            let az = _mm_sub_ps(row!(3 * $k + kz), oz);
+            let ax = _mm_sub_ps(_mm_sub_ps(row!(3 * $k + kx), ox), _mm_mul_ps(sx, az));
+            let ay = _mm_sub_ps(_mm_sub_ps(row!(3 * $k + ky), oy), _mm_mul_ps(sy, az));
+            (ax, ay, _mm_mul_ps(sz, az))
+        }};
+    }
+    let (ax, ay, az) = vert!(0);
+    let (bx, by, bz) = vert!(1);
+    let (cx, cy, cz) = vert!(2);
+    let u = _mm_sub_ps(_mm_mul_ps(cx, by), _mm_mul_ps(cy, bx));
+    let v = _mm_sub_ps(_mm_mul_ps(ax, cy), _mm_mul_ps(ay, cx));
+    let w = _mm_sub_ps(_mm_mul_ps(bx, ay), _mm_mul_ps(by, ax));
+    let zero = _mm_setzero_ps();
+    let any_neg = _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(u, zero), _mm_cmplt_ps(v, zero)), _mm_cmplt_ps(w, zero));
+    let any_pos = _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(u, zero), _mm_cmpgt_ps(v, zero)), _mm_cmpgt_ps(w, zero));
+    let any_zero = _mm_or_ps(_mm_or_ps(_mm_cmpeq_ps(u, zero), _mm_cmpeq_ps(v, zero)), _mm_cmpeq_ps(w, zero));
+    let det = _mm_add_ps(_mm_add_ps(u, v), w);
+    let t_scaled = _mm_add_ps(_mm_add_ps(_mm_mul_ps(u, az), _mm_mul_ps(v, bz)), _mm_mul_ps(w, cz));
+    let sign = _mm_and_ps(det, _mm_set1_ps(-0.0));
+    let abs_det = _mm_andnot_ps(_mm_set1_ps(-0.0), det);
+    let ts = _mm_xor_ps(t_scaled, sign);
+    let in_range = _mm_and_ps(_mm_cmpgt_ps(ts, zero), _mm_cmplt_ps(ts, _mm_mul_ps(_mm_set1_ps(t_max), abs_det)));
+    let inside = _mm_andnot_ps(_mm_and_ps(any_neg, any_pos), _mm_cmpneq_ps(det, zero));
+    // The division's rounding may still reach 0 or t_max: the scalar test's `t` checks.
+    let t = _mm_div_ps(t_scaled, det);
+    let t_ok = _mm_and_ps(_mm_cmpgt_ps(t, zero), _mm_cmplt_ps(t, _mm_set1_ps(t_max)));
+    // Lanes with an edge function exactly zero: decided in double precision (scalar path).
+    let exact = _mm_movemask_ps(any_zero) as u32;
+    let valid = _mm_movemask_ps(_mm_and_ps(_mm_and_ps(inside, in_range), t_ok)) as u32 & !exact;
+    let mut ts_ = [0.0f32; 4];
+    _mm_storeu_ps(ts_.as_mut_ptr(), t);
+    let mut best = pick::<ANY, 4>(valid, &ts_, t_max).map(|l| {
+        let mut vs = [0.0f32; 4];
+        let mut ws = [0.0f32; 4];
+        let mut ds = [0.0f32; 4];
+        _mm_storeu_ps(vs.as_mut_ptr(), v);
+        _mm_storeu_ps(ws.as_mut_ptr(), w);
+        _mm_storeu_ps(ds.as_mut_ptr(), det);
+        let inv = 1.0 / ds[l];
+        (l, ts_[l], vs[l] * inv, ws[l] * inv)
+    });
+    if exact != 0 && !(ANY && best.is_some()) {
+        best = exact_lanes::<ANY>(&vertex, exact, r, t_max, best);
+    }
+    best
 }
 
 /// The same test on all eight lanes in one AVX pass.
@@ -244,7 +319,7 @@ pub unsafe fn intersect_avx<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f3
                 }
             }
         }
-        return if exact != 0 { exact_lanes::<ANY>(pk, exact, 0, r, t_max, None) } else { None };
+        return if exact != 0 { exact_lanes::<ANY>(&|l, k| pk.vertex(l, k), exact, r, t_max, None) } else { None };
     }
     let t = _mm256_div_ps(t_scaled, det);
     let t_ok = _mm256_and_ps(gt!(t), _mm256_cmp_ps::<_CMP_LT_OQ>(t, tm));
@@ -263,7 +338,7 @@ pub unsafe fn intersect_avx<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f3
         best = Some((l, ts_[l], vs[l] * inv, ws[l] * inv));
     }
     if exact != 0 && !(ANY && best.is_some()) {
-        best = exact_lanes::<ANY>(pk, exact, 0, r, t_max, best);
+        best = exact_lanes::<ANY>(&|l, k| pk.vertex(l, k), exact, r, t_max, best);
     }
     best
 }
@@ -292,24 +367,23 @@ fn pick<const ANY: bool, const N: usize>(valid: u32, t: &[f32; N], t_max: f32) -
     best
 }
 
-/// Lanes `base + bit` of `mask` by the scalar test (double precision on zero edge functions).
+/// The lanes of `mask` by the scalar test (double precision on zero edge functions).
 #[cfg(target_arch = "x86_64")]
 #[cold]
 #[inline(never)]
 fn exact_lanes<const ANY: bool>(
-    pk: &Packet,
+    vertex: &impl Fn(usize, usize) -> [f32; 3],
     mask: u32,
-    base: usize,
     r: &RayPrep,
     t_max: f32,
     mut best: Option<(usize, f32, f32, f32)>,
 ) -> Option<(usize, f32, f32, f32)> {
     let mut m = mask;
     while m != 0 {
-        let l = base + m.trailing_zeros() as usize;
+        let l = m.trailing_zeros() as usize;
         m &= m - 1;
         let tb = best.map_or(t_max, |b| b.1);
-        if let Some((t, b1, b2)) = triangle::intersect(&pk.vertex(l, 0), &pk.vertex(l, 1), &pk.vertex(l, 2), r, tb) {
+        if let Some((t, b1, b2)) = triangle::intersect(&vertex(l, 0), &vertex(l, 1), &vertex(l, 2), r, tb) {
             best = Some((l, t, b1, b2));
             if ANY {
                 break;
@@ -322,13 +396,22 @@ fn exact_lanes<const ANY: bool>(
 /// Portable version: the scalar test lane by lane.
 #[inline(always)]
 pub fn intersect_scalar<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f32) -> Option<(usize, f32, f32, f32)> {
+    let n = pk.kind.iter().take_while(|&&k| k == KIND_TRIANGLE).count();
+    scalar_lanes::<ANY>(n, |l, k| pk.vertex(l, k), r, t_max)
+}
+
+/// The scalar test on lanes 0..n (empty lanes' NaN vertices never hit).
+#[inline(always)]
+fn scalar_lanes<const ANY: bool>(
+    n: usize,
+    vertex: impl Fn(usize, usize) -> [f32; 3],
+    r: &RayPrep,
+    t_max: f32,
+) -> Option<(usize, f32, f32, f32)> {
     let mut best: Option<(usize, f32, f32, f32)> = None;
-    for l in 0..LANES {
-        if pk.kind[l] != KIND_TRIANGLE {
-            continue;
-        }
+    for l in 0..n {
         let tb = best.map_or(t_max, |b| b.1);
-        if let Some((t, b1, b2)) = triangle::intersect(&pk.vertex(l, 0), &pk.vertex(l, 1), &pk.vertex(l, 2), r, tb) {
+        if let Some((t, b1, b2)) = triangle::intersect(&vertex(l, 0), &vertex(l, 1), &vertex(l, 2), r, tb) {
             best = Some((l, t, b1, b2));
             if ANY {
                 break;
@@ -343,8 +426,8 @@ mod tests {
     use super::*;
     use crate::math::{vec3, Vec3};
 
-    /// The SSE and AVX tests agree with the scalar one on random triangles, rays, and exact edge
-    /// hits, for every lane count (empty lanes hold NaN).
+    /// The SSE and AVX tests and the half packet's agree with the scalar one on random triangles,
+    /// rays, and exact vertex hits, for every lane count (empty lanes hold NaN).
     #[test]
     fn wide_tests_match_scalar() {
         let mut s = 5u64;
@@ -381,6 +464,16 @@ mod tests {
                 _ => panic!("iteration {it}: {what} {:?} vs scalar {:?}", got, want),
             };
             check(intersect_scalar::<false>(&pk[0], &r, t_max), false, "scalar packet");
+            if n <= LANES4 {
+                let half = Packet4::new(&prims);
+                check(intersect4::<false>(&half, &r, t_max), false, "half packet");
+                check(intersect4::<true>(&half, &r, t_max), true, "half packet any");
+                check(scalar_lanes::<false>(n, |l, k| half.vertex(l, k), &r, t_max), false, "half packet scalar");
+                if let (Some(g), Some(w)) = (intersect4::<false>(&half, &r, t_max), want) {
+                    assert_eq!(g.0, w.0, "the same lane");
+                    assert_eq!((half.shape[g.0], half.prim[g.0]), (0, g.0 as u32), "the hit lane's ids");
+                }
+            }
             check(intersect_scalar::<true>(&pk[0], &r, t_max), true, "scalar packet any");
             #[cfg(target_arch = "x86_64")]
             {

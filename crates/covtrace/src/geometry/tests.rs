@@ -6,6 +6,8 @@ use std::f32::consts::PI;
 thread_local! {
     /// Makes this thread's traversals take the baseline (SSE) path even on AVX2 machines.
     pub static FORCE_BASELINE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    /// Makes this thread's BVH builds store every leaf in eight-wide packets (no `Packet4`).
+    pub static FULL_PACKETS_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
 struct Rng(u64);
@@ -516,4 +518,55 @@ fn sphere_lights_are_sampled_in_their_cone() {
     let sd = ((sum2 / n as f64 - mean * mean) / n as f64).sqrt();
     let exact = std::f64::consts::PI * 2.0 * (r * r / d2) as f64;
     assert!((mean - exact).abs() < 5.0 * sd + 1e-6, "{mean} vs {exact} (sd {sd})");
+}
+
+/// Half packets (leaves of at most four triangles) give exactly the hits of a BVH with
+/// eight-wide packets only: random rays (some stopping inside the model), rays from inside,
+/// and rays aimed exactly at vertices and at edge midpoints; on the SSE path too.
+#[test]
+fn half_packets_give_the_same_hits_as_full_packets() {
+    let meshes: Vec<Mesh> = bunny().into_iter().chain([octahedron_sphere(5)]).collect();
+    for baseline in [false, true] {
+        FORCE_BASELINE.with(|f| f.set(baseline));
+        for m in &meshes {
+            let build = |full: bool| {
+                FULL_PACKETS_ONLY.with(|f| f.set(full));
+                let g = Geometry::build(vec![mesh_desc(m.clone())], vec![], vec![], (0.0, 1.0));
+                FULL_PACKETS_ONLY.with(|f| f.set(false));
+                g
+            };
+            let (half, full) = (build(false), build(true));
+            assert!(full.top.packets4.is_empty());
+            assert!(half.top.packets4.len() * 2 > half.top.packets.len(), "most leaves hold at most four triangles");
+            assert!(half.stats().memory_bytes < full.stats().memory_bytes);
+            let b = half.bbox();
+            let mut rng = Rng(11);
+            let mut rays: Vec<Ray> = (0..3000)
+                .map(|n| {
+                    let mut ray = random_ray_at(&mut rng, &b);
+                    if n % 3 == 0 {
+                        ray.t_max = b.extent().length() * rng.f();
+                    }
+                    ray
+                })
+                .collect();
+            for i in (0..m.indices.len()).step_by(37) {
+                let [p0, p1, p2] = m.vertices(i);
+                for target in [p0, (p0 + p1) * 0.5, (p1 + p2) * 0.5] {
+                    for o in [b.center(), random_ray_at(&mut rng, &b).o] {
+                        rays.push(Ray::new(o, (target - o).normalize(), 0.0));
+                    }
+                }
+            }
+            let mut hits = 0;
+            for ray in &rays {
+                let got = half.intersect(ray);
+                assert_eq!(got, full.intersect(ray), "closest hit of {ray:?}");
+                assert_eq!(half.occluded(ray), full.occluded(ray), "any hit of {ray:?}");
+                hits += got.is_some() as usize;
+            }
+            assert!(hits * 3 > rays.len(), "the rays aim at the model: {hits} of {}", rays.len());
+        }
+    }
+    FORCE_BASELINE.with(|f| f.set(false));
 }
