@@ -216,7 +216,12 @@ impl Bvh {
     fn build(prims: Vec<Prim>, bounds: &[Bbox3]) -> Bvh {
         let weights: Vec<u32> = prims.iter().map(|p| if p.kind == KIND_TRIANGLE { 1 } else { bvh::BLOCK }).collect();
         let (bin, order) = bvh::build_weighted(bounds, &weights);
-        let mut nodes = bvh8::collapse(&bin);
+        // Small subtrees become leaves if they hold triangles only (references are tested one by one).
+        let flat = |first: u32, count: u32| {
+            !reference_layout()
+                && order[first as usize..(first + count) as usize].iter().all(|&i| prims[i as usize].kind == KIND_TRIANGLE)
+        };
+        let mut nodes = bvh8::collapse(&bin, &flat);
         // Leaf slots now reference leaf-order primitive ranges; repack them into packets.
         let mut packets = Vec::new();
         let mut packets4 = Vec::new();
@@ -230,7 +235,7 @@ impl Bvh {
                 let first = (c & !LEAF) as usize;
                 leaf.clear();
                 leaf.extend(order[first..first + n.count[s] as usize].iter().map(|&i| prims[i as usize]));
-                if leaf.len() <= packet::LANES4 && leaf.iter().all(|p| p.kind == KIND_TRIANGLE) && !full_packets_only() {
+                if leaf.len() <= packet::LANES4 && leaf.iter().all(|p| p.kind == KIND_TRIANGLE) && !reference_layout() {
                     n.child[s] = LEAF | packets4.len() as u32;
                     n.count[s] = HALF | 1;
                     packets4.push(Packet4::new(&leaf));
@@ -256,12 +261,12 @@ impl Bvh {
 
 /// Tests build reference BVHs with eight-wide packets only.
 #[cfg(test)]
-fn full_packets_only() -> bool {
-    tests::FULL_PACKETS_ONLY.with(|f| f.get())
+fn reference_layout() -> bool {
+    tests::REFERENCE_LAYOUT.with(|f| f.get())
 }
 #[cfg(not(test))]
 #[inline(always)]
-fn full_packets_only() -> bool {
+fn reference_layout() -> bool {
     false
 }
 

@@ -6,8 +6,9 @@ use std::f32::consts::PI;
 thread_local! {
     /// Makes this thread's traversals take the baseline (SSE) path even on AVX2 machines.
     pub static FORCE_BASELINE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-    /// Makes this thread's BVH builds store every leaf in eight-wide packets (no `Packet4`).
-    pub static FULL_PACKETS_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    /// Makes this thread's top-level BVH builds keep session 9's layout: every leaf in eight-wide
+    /// packets (no `Packet4`), no subtrees flattened into leaves.
+    pub static REFERENCE_LAYOUT: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
 struct Rng(u64);
@@ -520,26 +521,29 @@ fn sphere_lights_are_sampled_in_their_cone() {
     assert!((mean - exact).abs() < 5.0 * sd + 1e-6, "{mean} vs {exact} (sd {sd})");
 }
 
-/// Half packets (leaves of at most four triangles) give exactly the hits of a BVH with
-/// eight-wide packets only: random rays (some stopping inside the model), rays from inside,
-/// and rays aimed exactly at vertices and at edge midpoints; on the SSE path too.
+/// Half packets (leaves of at most four triangles) and small subtrees flattened into leaves give
+/// the hits of session 9's layout (eight-wide packets only, every interior node kept): random rays
+/// (some stopping inside the model), rays from inside, and rays aimed exactly at vertices and edge
+/// midpoints; on the SSE path too. The same distance always; where two triangles meet the ray at
+/// exactly that distance (a shared vertex or edge) either may be reported, as traversal order decides.
 #[test]
-fn half_packets_give_the_same_hits_as_full_packets() {
+fn half_packets_and_flat_subtrees_give_the_same_hits_as_the_reference_layout() {
     let meshes: Vec<Mesh> = bunny().into_iter().chain([octahedron_sphere(5)]).collect();
     for baseline in [false, true] {
         FORCE_BASELINE.with(|f| f.set(baseline));
         for m in &meshes {
-            let build = |full: bool| {
-                FULL_PACKETS_ONLY.with(|f| f.set(full));
+            let build = |reference: bool| {
+                REFERENCE_LAYOUT.with(|f| f.set(reference));
                 let g = Geometry::build(vec![mesh_desc(m.clone())], vec![], vec![], (0.0, 1.0));
-                FULL_PACKETS_ONLY.with(|f| f.set(false));
+                REFERENCE_LAYOUT.with(|f| f.set(false));
                 g
             };
-            let (half, full) = (build(false), build(true));
-            assert!(full.top.packets4.is_empty());
-            assert!(half.top.packets4.len() * 2 > half.top.packets.len(), "most leaves hold at most four triangles");
-            assert!(half.stats().memory_bytes < full.stats().memory_bytes);
-            let b = half.bbox();
+            let (new, old) = (build(false), build(true));
+            assert!(old.top.packets4.is_empty());
+            assert!(new.top.packets4.len() > new.top.packets.len(), "most leaves hold at most four triangles");
+            assert!(new.top.nodes.len() < old.top.nodes.len(), "flattened subtrees remove nodes");
+            assert!(new.stats().memory_bytes < old.stats().memory_bytes);
+            let b = new.bbox();
             let mut rng = Rng(11);
             let mut rays: Vec<Ray> = (0..3000)
                 .map(|n| {
@@ -558,14 +562,31 @@ fn half_packets_give_the_same_hits_as_full_packets() {
                     }
                 }
             }
-            let mut hits = 0;
+            let (mut hits, mut ties) = (0, 0);
             for ray in &rays {
-                let got = half.intersect(ray);
-                assert_eq!(got, full.intersect(ray), "closest hit of {ray:?}");
-                assert_eq!(half.occluded(ray), full.occluded(ray), "any hit of {ray:?}");
-                hits += got.is_some() as usize;
+                let got = new.intersect(ray);
+                let want = old.intersect(ray);
+                assert_eq!(new.occluded(ray), old.occluded(ray), "any hit of {ray:?}");
+                match (got, want) {
+                    (None, None) => {}
+                    (Some(g), Some(w)) if g == w => hits += 1,
+                    (Some(g), Some(w)) => {
+                        assert_eq!(g.t, w.t, "same closest distance for {ray:?}");
+                        // Both triangles meet the ray at exactly that distance.
+                        let r = RayPrep::from_ray(ray);
+                        for h in [g, w] {
+                            let [a, b, c] = m.vertices(h.prim as usize).map(|v| v.to_array());
+                            let (t, u, v) = triangle::intersect(&a, &b, &c, &r, f32::INFINITY).expect("hit");
+                            assert!(t == h.t && (u - h.u).abs() < 1e-5 && (v - h.v).abs() < 1e-5, "{h:?}");
+                        }
+                        hits += 1;
+                        ties += 1;
+                    }
+                    _ => panic!("{got:?} vs reference layout {want:?} for {ray:?}"),
+                }
             }
             assert!(hits * 3 > rays.len(), "the rays aim at the model: {hits} of {}", rays.len());
+            assert!(ties * 20 < hits, "ties are rare: {ties} of {hits}");
         }
     }
     FORCE_BASELINE.with(|f| f.set(false));
