@@ -6,7 +6,7 @@
 //! Object transforms are evaluated at `ray.time`; their top-level bounds cover the shutter.
 //! Every BVH is built by binned SAH (32 bins, rayon-parallel, leaf cost counted in packets of
 //! eight), collapsed to 8-wide nodes (one AVX slab test per node), with leaves stored as
-//! packets of eight triangles tested at once by the watertight test.
+//! packets of eight triangles (four for leaves of at most four) tested at once by the watertight test.
 //!
 //! Spawning rays (no self-intersection; intersections only report t in (0, t_max)):
 //! - leaving a surface point `si` in direction `w`: origin `offset_ray_origin(si.p, si.ng, w)`;
@@ -30,7 +30,7 @@ mod tests;
 use crate::math::{vec2, AnimatedTransform, Bbox3, Frame, Ray, Transform, Vec2, Vec3};
 use analytic::{Affine, Analytic, Kind};
 use bvh8::{Node8, Prep8, EMPTY, LEAF};
-use packet::{Packet, Prim, KIND_ANALYTIC, KIND_OBJECT, KIND_TRIANGLE};
+use packet::{Packet, Packet4, Prim, KIND_ANALYTIC, KIND_OBJECT, KIND_TRIANGLE};
 use rayon::prelude::*;
 use std::sync::Arc;
 use triangle::RayPrep;
@@ -201,19 +201,30 @@ pub struct GeometryStats {
 /// (a level of the 8-wide tree spans at least one of the binary tree).
 const STACK: usize = (bvh8::W - 1) * bvh::MAX_DEPTH + 8;
 
+/// A leaf slot's `count` with this bit set: its primitives are the one `Packet4` at the slot's index.
+const HALF: u32 = 0x8000_0000;
+
 #[derive(Default)]
 struct Bvh {
     nodes: Vec<Node8>,
     packets: Vec<Packet>,
+    /// Leaves of at most four triangles.
+    packets4: Vec<Packet4>,
 }
 
 impl Bvh {
     fn build(prims: Vec<Prim>, bounds: &[Bbox3]) -> Bvh {
         let weights: Vec<u32> = prims.iter().map(|p| if p.kind == KIND_TRIANGLE { 1 } else { bvh::BLOCK }).collect();
         let (bin, order) = bvh::build_weighted(bounds, &weights);
-        let mut nodes = bvh8::collapse(&bin);
+        // Small subtrees become leaves if they hold triangles only (references are tested one by one).
+        let flat = |first: u32, count: u32| {
+            !reference_layout()
+                && order[first as usize..(first + count) as usize].iter().all(|&i| prims[i as usize].kind == KIND_TRIANGLE)
+        };
+        let mut nodes = bvh8::collapse(&bin, &flat);
         // Leaf slots now reference leaf-order primitive ranges; repack them into packets.
-        let mut packets = Vec::with_capacity(prims.len() / 3 + 1);
+        let mut packets = Vec::new();
+        let mut packets4 = Vec::new();
         let mut leaf: Vec<Prim> = Vec::new();
         for n in nodes.iter_mut() {
             for s in 0..bvh8::W {
@@ -224,20 +235,39 @@ impl Bvh {
                 let first = (c & !LEAF) as usize;
                 leaf.clear();
                 leaf.extend(order[first..first + n.count[s] as usize].iter().map(|&i| prims[i as usize]));
+                if leaf.len() <= packet::LANES4 && leaf.iter().all(|p| p.kind == KIND_TRIANGLE) && !reference_layout() {
+                    n.child[s] = LEAF | packets4.len() as u32;
+                    n.count[s] = HALF | 1;
+                    packets4.push(Packet4::new(&leaf));
+                    continue;
+                }
                 let start = packets.len();
                 packet::pack(&leaf, &mut packets);
                 n.child[s] = LEAF | start as u32;
                 n.count[s] = (packets.len() - start) as u32;
             }
         }
-        Bvh { nodes, packets }
+        Bvh { nodes, packets, packets4 }
     }
     fn bbox(&self) -> Bbox3 {
         self.nodes.first().map(|n| n.bbox()).unwrap_or(Bbox3::EMPTY)
     }
     fn memory(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node8>() + self.packets.capacity() * std::mem::size_of::<Packet>()
+        self.nodes.capacity() * std::mem::size_of::<Node8>()
+            + self.packets.capacity() * std::mem::size_of::<Packet>()
+            + self.packets4.capacity() * std::mem::size_of::<Packet4>()
     }
+}
+
+/// Tests build reference BVHs with eight-wide packets only.
+#[cfg(test)]
+fn reference_layout() -> bool {
+    tests::REFERENCE_LAYOUT.with(|f| f.get())
+}
+#[cfg(not(test))]
+#[inline(always)]
+fn reference_layout() -> bool {
+    false
 }
 
 /// An object-space BVH placed in the world by a (possibly animated) transform.
@@ -734,6 +764,15 @@ impl Geometry {
                     code = c;
                     count = k;
                     continue;
+                }
+            } else if count & HALF != 0 {
+                if let Some((l, t, u, v)) = packet::intersect4::<ANY>(&bvh.packets4[(code & !LEAF) as usize], r, hit.t) {
+                    let pk = &bvh.packets4[(code & !LEAF) as usize];
+                    *hit = Hit { t, u, v, shape: pk.shape[l], prim: pk.prim[l], instance };
+                    if ANY {
+                        return true;
+                    }
+                    found = true;
                 }
             } else if code != EMPTY {
                 let a = (code & !LEAF) as usize;
