@@ -60,6 +60,8 @@ pub struct Round {
     pub steer: f64,
     /// Of `steer`, the gather's (0 when the last gather's factors were kept).
     pub gather: f64,
+    /// The gather's CPU seconds (all threads: [`process_seconds`]).
+    pub gather_cpu: f64,
     /// Wall seconds of the parallel sampling.
     pub sample: f64,
     /// Thread seconds spent inside the pixels' samples, summed over the threads ([`thread_seconds`]).
@@ -226,6 +228,7 @@ pub fn sample_radiance_with_edges(
                     // gather took GATHER_EVERY times its cost) applied to the current samples' variance.
                     if rho.is_empty() || sampling_seconds - sampled_at_gather >= GATHER_EVERY * gather_seconds {
                         let t_gather = Instant::now();
+                        let cpu_gather = process_seconds();
                         let mut store = SampleStore::from_pixels(w, h, pixels.clone());
                         if edges.is_some() {
                             store.set_labels(&labels);
@@ -233,6 +236,7 @@ pub fn sample_radiance_with_edges(
                         rho = reconstruction_factors(&store, &moments, plans, settings, edges);
                         gather_seconds = t_gather.elapsed().as_secs_f64();
                         round.gather = gather_seconds;
+                        round.gather_cpu = process_seconds() - cpu_gather;
                         gathers.push((store.len() as f64, gather_seconds));
                         if gathers.len() > 2 {
                             gathers.remove(0);
@@ -415,14 +419,15 @@ impl RoundTotals {
 /// the threads' busy share of the sampling, and samples per busy thread second.
 pub fn round_table(rounds: &[Round], threads: usize) -> String {
     let t = threads.max(1) as f64;
-    let mut out = String::from("pass kind samples steer gather sample merge busy% samples/busy_s\n");
+    let mut out = String::from("pass kind samples steer gather gather_cpu sample merge busy% samples/busy_s\n");
     for (k, r) in rounds.iter().enumerate() {
         out += &format!(
-            "{k} {} {} {:.4} {:.4} {:.4} {:.4} {:.1} {:.0}\n",
+            "{k} {} {} {:.4} {:.4} {:.4} {:.4} {:.4} {:.1} {:.0}\n",
             if r.variance { "var" } else { "fill" },
             r.samples,
             r.steer,
             r.gather,
+            r.gather_cpu,
             r.sample,
             r.merge,
             100.0 * r.busy / (t * r.sample).max(1e-12),
@@ -440,8 +445,20 @@ pub fn round_table(rounds: &[Round], threads: usize) -> String {
 /// 0.219 of the cheap ones' samples beside the whole suite, 0.28–0.30 alone; with thread time 0.31–0.35 beside
 /// the lib suite; beside 4–6 busy loops wall time gave 0.30–0.36 there, not reproducing 0.219, but the
 /// rarely-lit share test's fewest/mean fell from 0.8–0.95 to 0.24–0.90). Elsewhere: wall time since first use.
-#[cfg(all(target_os = "linux", target_pointer_width = "64"))]
 pub fn thread_seconds() -> f64 {
+    cpu_seconds(CLOCK_THREAD_CPUTIME_ID)
+}
+
+/// Seconds on the process's CPU-time clock (all threads; Linux: `CLOCK_PROCESS_CPUTIME_ID`), else wall time.
+pub fn process_seconds() -> f64 {
+    cpu_seconds(CLOCK_PROCESS_CPUTIME_ID)
+}
+
+const CLOCK_PROCESS_CPUTIME_ID: i32 = 2;
+const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+
+#[cfg(all(target_os = "linux", target_pointer_width = "64"))]
+fn cpu_seconds(clock: i32) -> f64 {
     #[repr(C)]
     struct Timespec {
         sec: i64,
@@ -450,10 +467,9 @@ pub fn thread_seconds() -> f64 {
     extern "C" {
         fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
     }
-    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
     let mut ts = Timespec { sec: 0, nsec: 0 };
     // SAFETY: clock_gettime only writes a timespec (two 64-bit fields on 64-bit Linux) through the pointer.
-    if unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+    if unsafe { clock_gettime(clock, &mut ts) } == 0 {
         ts.sec as f64 + ts.nsec as f64 * 1e-9
     } else {
         wall_seconds()
@@ -462,7 +478,7 @@ pub fn thread_seconds() -> f64 {
 
 /// Wall time (see the Linux version): the per-pixel costs then include descheduled time.
 #[cfg(not(all(target_os = "linux", target_pointer_width = "64")))]
-pub fn thread_seconds() -> f64 {
+fn cpu_seconds(_: i32) -> f64 {
     wall_seconds()
 }
 
@@ -476,7 +492,9 @@ const ROUND_GROWTH: f64 = 0.5;
 /// Smallest variance-driven pass, in seconds (a shorter one is mostly the threads' start-up).
 const MIN_PASS_SECONDS: f64 = 0.05;
 /// The variance estimate's gather is re-taken once the sampling since the last one took this many times
-/// its cost (the gathers stay about a tenth of the sampling time).
+/// its cost (the gathers stay about a tenth of the sampling time). Skipping a gather when less than this is
+/// left to steer (the last one, ~3 % of T) gave 5 % more samples but not a lower error (helicopter, 3 seeds:
+/// relMSE +6 %; `bench/equal_time/decompose/README.md`, "Session 10 (alloc10)").
 const GATHER_EVERY: f64 = 10.0;
 
 /// Predicted seconds of a gather over `samples` stored samples from the last (up to two) measured gathers,
@@ -1104,6 +1122,30 @@ mod tests {
         // The last pass is a quarter of what is left; the final reconstruction's time is reserved. 15 % allows
         // for a change of the machine's load within a pass (observed overshoot on an idle machine: < 3 %).
         assert!(elapsed < 1.15 * budget, "took {elapsed:.2} s of a {budget} s budget");
+    }
+
+    #[test]
+    fn the_passes_account_for_every_sample_and_their_threads_time() {
+        // Under a budget: the rounds' samples are the samples taken, the fill passes come first, the first
+        // variance-driven pass gathers, and the threads cannot have been busy longer than the pass's wall time.
+        let s = scene("");
+        let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
+        let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 4.0, filter: narrow, region: 0 }).collect();
+        let settings = AdaptiveSettings { min_spp: 4, max_spp: 4, max_filter_radius: 6.0 };
+        let opts = RenderOptions { time_budget: Some(0.5), ..RenderOptions::default() };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
+        let taken: u64 = r.spp.iter().map(|&n| n as u64).sum();
+        assert_eq!(r.rounds.iter().map(|x| x.samples).sum::<u64>(), taken);
+        let first_var = r.rounds.iter().position(|x| x.variance).expect("variance-driven passes ran");
+        assert!(first_var > 0 && r.rounds[first_var].gather > 0.0, "{:?}", &r.rounds[..=first_var]);
+        assert!(r.rounds[first_var..].iter().all(|x| x.variance), "the plan is filled first");
+        for x in &r.rounds {
+            // Thread CPU time within a pass's wall time on 2 threads (1 ms for the clocks' granularity).
+            assert!(x.busy <= 2.0 * x.sample + 1e-3 && x.gather <= x.steer, "{x:?}");
+        }
+        let t = RoundTotals::of(&r.rounds, 2);
+        assert!(t.idle >= 0.0 && t.gather <= t.steer);
     }
 
     #[test]
