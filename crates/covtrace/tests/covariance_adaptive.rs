@@ -104,7 +104,8 @@ fn fig5_8_higher_phong_exponent_gives_smaller_filters() {
 }
 
 /// A constant-radiance scene (inside a uniform `constant` emitter; a camera facing an area light that
-/// fills its view) reconstructs exactly: eq. 5.8 is a normalised average of equal values.
+/// fills its view) reconstructs exactly: eq. 5.8 is a normalised average of equal values, and the linear fit's plane
+/// through equal values is flat.
 #[test]
 fn constant_radiance_reconstructs_exactly() {
     let scenes = [
@@ -112,10 +113,10 @@ fn constant_radiance_reconstructs_exactly() {
         r#"<shape type="rectangle"><transform name="to_world"><rotate y="1" angle="180"/><scale value="10"/><translate z="3"/></transform>
                <emitter type="area"><rgb name="radiance" value="0.3, 0.6, 1.2"/></emitter></shape>"#,
     ];
-    for extra in scenes {
+    for (extra, fit) in scenes.iter().flat_map(|e| ["constant", "linear"].map(|f| (e, f))) {
         let xml = format!(
             r#"<scene version="3.0.0">
-                <integrator type="covariance_adaptive"><integer name="covariance_paths" value="4"/><integer name="min_spp" value="2"/>
+                <integrator type="covariance_adaptive"><integer name="covariance_paths" value="4"/><integer name="min_spp" value="2"/><string name="gather_fit" value="{fit}"/>
                     <integrator type="path"/></integrator>
                 <sensor type="thinlens"><float name="fov" value="40"/><float name="aperture_radius" value="0.1"/><float name="focus_distance" value="2"/>
                     <sampler type="independent"><integer name="sample_count" value="4"/></sampler>
@@ -130,7 +131,7 @@ fn constant_radiance_reconstructs_exactly() {
             for x in 0..20 {
                 let p = img.pixel(x, y);
                 for (c, v) in [0.3f32, 0.6, 1.2].iter().enumerate() {
-                    assert!((p[c] - v).abs() <= 4.0 * f32::EPSILON * v, "pixel ({x}, {y}) channel {c}: {} vs {v}", p[c]);
+                    assert!((p[c] - v).abs() <= 4.0 * f32::EPSILON * v, "{fit} fit, pixel ({x}, {y}) channel {c}: {} vs {v}", p[c]);
                 }
             }
         }

@@ -133,9 +133,9 @@ pub const CONSISTENCY_MIN_SAMPLES: f64 = 8.0;
 /// `regions`; `None`: one region) and always p's own samples. A pixel whose filter reaches no sample
 /// (density far below one) widens its search by doubling the radius (up to 4× `max_radius`) with the
 /// filter made isotropic at that radius and regions ignored, so every pixel gets a value when samples
-/// exist.
-pub fn reconstruct(store: &SampleStore, filters: &[GaussianFilter], max_radius: f64, regions: Option<&[u32]>) -> Vec<Color> {
-    reconstruct_with_variance(store, filters, max_radius, regions, None).into_iter().map(|(c, _)| c).collect()
+/// exist. With [`GatherFit::Linear`] each sum is the plane fitted over the same weights instead of their mean.
+pub fn reconstruct(store: &SampleStore, filters: &[GaussianFilter], max_radius: f64, regions: Option<&[u32]>, fit: GatherFit) -> Vec<Color> {
+    reconstruct_with_variance(store, filters, max_radius, regions, None, fit).into_iter().map(|(c, _)| c).collect()
 }
 
 /// A split pixel's class estimate is narrowed when it differs from the pixel's own samples of the class by more
@@ -169,8 +169,9 @@ pub fn reconstruct_with_variance(
     max_radius: f64,
     regions: Option<&[u32]>,
     sample_variance: Option<&[f64]>,
+    fit: GatherFit,
 ) -> Vec<(Color, f64)> {
-    reconstruct_with_levels(store, filters, max_radius, regions, sample_variance).0
+    reconstruct_with_levels(store, filters, max_radius, regions, sample_variance, fit).0
 }
 
 /// [`reconstruct_with_variance`] and each pixel's accepted level of the consistency check (0: the
@@ -181,12 +182,13 @@ pub fn reconstruct_with_levels(
     max_radius: f64,
     regions: Option<&[u32]>,
     sample_variance: Option<&[f64]>,
+    fit: GatherFit,
 ) -> (Vec<(Color, f64)>, Vec<u8>) {
     let (w, h) = (store.width as i64, store.height as i64);
     let n = (w * h) as usize;
     assert_eq!(filters.len(), n);
     let (levels, gathered0) = match sample_variance {
-        Some(sv) => consistency_levels(store, filters, max_radius, regions, sv),
+        Some(sv) => consistency_levels(store, filters, max_radius, regions, sv, fit),
         None => (vec![0; n], vec![None; n]),
     };
     // Pixels whose level is not 0, summed over the rectangle [0, x) × [0, y) (index y·(w+1) + x): a pixel
@@ -219,7 +221,8 @@ pub fn reconstruct_with_levels(
                         return g;
                     }
                 }
-                final_gather(store, filters, max_radius, regions, sample_variance, lv, i, &mut |_, _| {})
+                let (v, var, _) = final_gather(store, filters, max_radius, regions, sample_variance, lv, fit, i, &mut |_, _| {});
+                (v, var)
             })
         })
         .collect();
@@ -248,8 +251,9 @@ pub fn reconstruct_with_edges(
     regions: Option<&[u32]>,
     sample_variance: Option<&[f64]>,
     edges: Option<&EdgeClasses>,
+    fit: GatherFit,
 ) -> (Vec<(Color, f64)>, Vec<u8>) {
-    let (mut out, levels) = reconstruct_with_levels(store, filters, max_radius, regions, sample_variance);
+    let (mut out, levels) = reconstruct_with_levels(store, filters, max_radius, regions, sample_variance, fit);
     if let (Some(edges), Some(rg)) = (edges, regions) {
         if !store.label.is_empty() && !edges.is_empty() {
             let (sums, class_var) = class_sums(store, edges);
@@ -472,8 +476,8 @@ impl EdgeGather<'_> {
     }
 }
 
-/// Pixel `i`'s reconstructed value and variance given every pixel's accepted `levels` (pixel `i` not
-/// at [`OWN_LEVEL`]), calling `visit(q, w_q)` for each pixel q gathered.
+/// Pixel `i`'s reconstructed value, variance and effective-weight coefficients ([`Fitted`]) given every pixel's
+/// accepted `levels` (pixel `i` not at [`OWN_LEVEL`]), calling `visit(q, w_q)` for each pixel q gathered.
 fn final_gather(
     store: &SampleStore,
     filters: &[GaussianFilter],
@@ -481,28 +485,29 @@ fn final_gather(
     regions: Option<&[u32]>,
     sample_variance: Option<&[f64]>,
     levels: &[u8],
+    fit: GatherFit,
     i: usize,
     visit: &mut impl FnMut(usize, f64),
-) -> (Color, f64) {
+) -> (Color, f64, [f64; 3]) {
     let w = store.width as usize;
     let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
     let lp = levels[i];
     let region = regions.map(|rg| (rg, rg[i]));
     let f = narrowed(&filters[i], lp.min(OWN_LEVEL - 1));
     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
-    if let Some((v, var, _)) = gather(store, c, r, i, region, sample_variance, &Kernel::of(&f), Some((levels, lp)), visit) {
-        return (v, var);
+    if let Some(g) = gather(store, c, r, i, region, sample_variance, &Kernel::of(&f), Some((levels, lp)), fit, visit) {
+        return (g.value, g.var, g.u);
     }
     let mut r2 = r;
     while r2 < 4.0 * max_radius.max(1.0) {
         r2 *= 2.0;
         let s2 = (r2 / FILTER_REACH).powi(2);
         let iso = Kernel { quad: [[0.5 / s2, 0.0], [0.0, 0.5 / s2]], min_var: s2 };
-        if let Some((v, var, _)) = gather(store, c, r2, i, None, sample_variance, &iso, None, visit) {
-            return (v, var);
+        if let Some(g) = gather(store, c, r2, i, None, sample_variance, &iso, None, fit, visit) {
+            return (g.value, g.var, g.u);
         }
     }
-    (Color::BLACK, 0.0)
+    (Color::BLACK, 0.0, [0.0; 3])
 }
 
 /// Per pixel q, the variance its own samples add to the reconstruction: `Σ_p g_p w_pq² σ_q²/n_q / W_p²`
@@ -520,6 +525,7 @@ pub fn variance_credit(
     sample_variance: &[f64],
     levels: &[u8],
     g: &[f64],
+    fit: GatherFit,
 ) -> Vec<f64> {
     let n = (store.width * store.height) as usize;
     assert!(filters.len() == n && sample_variance.len() == n && levels.len() == n && g.len() == n);
@@ -535,12 +541,12 @@ pub fn variance_credit(
                     return (acc, taps);
                 }
                 taps.clear();
-                final_gather(store, filters, max_radius, regions, Some(sample_variance), levels, i, &mut |q, wq| taps.push((q, wq)));
-                let wsum: f64 = taps.iter().map(|t| t.1).sum();
-                if wsum > 1e-300 {
-                    for &(q, wq) in &taps {
-                        acc[q] += g[i] * (wq / wsum) * (wq / wsum) * per_sample(q);
-                    }
+                let (_, _, u) = final_gather(store, filters, max_radius, regions, Some(sample_variance), levels, fit, i, &mut |q, wq| taps.push((q, wq)));
+                let c = [(i % store.width as usize) as f64 + 0.5, (i / store.width as usize) as f64 + 0.5];
+                for &(q, wq) in &taps {
+                    let d = store.mean_pos[q];
+                    let l = wq * (u[0] + u[1] * (d[0] - c[0]) + u[2] * (d[1] - c[1]));
+                    acc[q] += g[i] * l * l * per_sample(q);
                 }
                 (acc, taps)
             },
@@ -586,6 +592,7 @@ fn deviation(
     sv: &[f64],
     i: usize,
     level: u8,
+    fit: GatherFit,
 ) -> Option<([f64; 3], (Color, f64))> {
     let w = store.width as usize;
     let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
@@ -594,7 +601,7 @@ fn deviation(
     let region = regions.map(|rg| (rg, rg[i]));
     let f = narrowed(&filters[i], level);
     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
-    let (g, var, alpha) = gather(store, c, r, i, region, Some(sv), &Kernel::of(&f), None, &mut |_, _| {})?;
+    let Fitted { value: g, var, own: alpha, .. } = gather(store, c, r, i, region, Some(sv), &Kernel::of(&f), None, fit, &mut |_, _| {})?;
     let mut d = (g.luminance() as f64) - m;
     if d.abs() <= 1e-6 * m.abs() {
         d = 0.0;
@@ -644,6 +651,7 @@ fn consistency_levels(
     max_radius: f64,
     regions: Option<&[u32]>,
     sv: &[f64],
+    fit: GatherFit,
 ) -> (Vec<u8>, Vec<Option<(Color, f64)>>) {
     let (w, h) = (store.width as usize, store.height as usize);
     let n = w * h;
@@ -681,7 +689,7 @@ fn consistency_levels(
         let need: Vec<bool> = (0..n).map(|j| checked(j) && window(j).any(|i| state[i] != 0 && same(i, j))).collect();
         let fresh: Vec<Option<([f64; 3], (Color, f64))>> = (0..n)
             .into_par_iter()
-            .map(|j| if need[j] { deviation(store, filters, max_radius, regions, sv, j, level as u8) } else { None })
+            .map(|j| if need[j] { deviation(store, filters, max_radius, regions, sv, j, level as u8, fit) } else { None })
             .collect();
         for (j, v) in fresh.into_iter().enumerate() {
             if let Some(([d2, vd, var], g)) = v {
@@ -740,11 +748,155 @@ impl Kernel {
     }
 }
 
+/// The local model each pixel's gather fits to its neighbours' means (`gather_fit`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GatherFit {
+    /// Eq. 5.8: the weighted mean (a constant fit).
+    Constant,
+    /// A plane fitted by weighted least squares over eq. 5.8's weights at the pixels' mean sample positions,
+    /// valued at the pixel centre (local linear regression): exact on a linear signal, so a footprint cut by
+    /// the image border or a region boundary, or lopsided by its neighbours' levels, takes no first-order bias.
+    Linear,
+}
+
+impl GatherFit {
+    pub fn parse(s: &str) -> Option<GatherFit> {
+        match s {
+            "constant" => Some(GatherFit::Constant),
+            "linear" => Some(GatherFit::Linear),
+            _ => None,
+        }
+    }
+}
+
+/// The fit used unless `gather_fit` says otherwise.
+pub const DEFAULT_FIT: GatherFit = GatherFit::Constant;
+
+/// The linear fit leaves out the slope along a direction in which its footprint's weighted positions spread
+/// less than this variance (px²): one row or column of pixels, whose positions differ only by where the
+/// samples fell (at most 1/12 px² for one sample), or a footprint of a pixel or two; there it is constant.
+pub const MIN_SPREAD: f64 = 0.25;
+
+/// A gathered estimate: value, variance, the own pixel's share of the weights and the coefficients `u` of
+/// each gathered pixel's effective weight `ℓ_q = w_q (u₀ + u₁ dx_q + u₂ dy_q)` (d_q: its mean sample position
+/// less the centre; `Σ ℓ_q = 1`; the constant fit: `u = (1/Σw, 0, 0)`).
+#[derive(Clone, Copy, Debug)]
+struct Fitted {
+    value: Color,
+    var: f64,
+    own: f64,
+    u: [f64; 3],
+}
+
+impl Fitted {
+    /// `ℓ_q` of a pixel of weight `wt` at offset `d`.
+    fn weight(&self, wt: f64, d: [f64; 2]) -> f64 {
+        wt * (self.u[0] + self.u[1] * d[0] + self.u[2] * d[1])
+    }
+}
+
+/// The weighted sums both fits need: `Σw`, `Σw·d`, `Σw·ddᵀ` (xx, xy, yy), `Σw·m` and `Σw·m·d` per channel, and
+/// for the variance `Σw²v`, `Σw²v·d`, `Σw²v·ddᵀ` (v: the pixel mean's variance σ²/n).
+#[derive(Clone, Copy, Default)]
+struct FitSums {
+    w: f64,
+    wd: [f64; 2],
+    wdd: [f64; 3],
+    wm: [f64; 3],
+    wmd: [[f64; 2]; 3],
+    v0: f64,
+    v1: [f64; 2],
+    v2: [f64; 3],
+    own_w: f64,
+    own_d: [f64; 2],
+}
+
+impl FitSums {
+    #[inline(always)]
+    fn add(&mut self, linear: bool, wt: f64, d: [f64; 2], m: [f64; 3], v: f64) {
+        self.w += wt;
+        let wv = wt * wt * v;
+        self.v0 += wv;
+        for ch in 0..3 {
+            self.wm[ch] += wt * m[ch];
+        }
+        if linear {
+            for k in 0..2 {
+                self.wd[k] += wt * d[k];
+                self.v1[k] += wv * d[k];
+                for ch in 0..3 {
+                    self.wmd[ch][k] += wt * m[ch] * d[k];
+                }
+            }
+            let dd = [d[0] * d[0], d[0] * d[1], d[1] * d[1]];
+            for k in 0..3 {
+                self.wdd[k] += wt * dd[k];
+                self.v2[k] += wv * dd[k];
+            }
+        }
+    }
+
+    /// The estimate at d = 0; `None` without weight. The linear fit's intercept is `m̄ − βᵀd̄` with the slope
+    /// `β = C⁺ s` (C: the weighted covariance of the positions, its pseudo-inverse over the directions spread
+    /// at least [`MIN_SPREAD`]; s: their covariance with the means); where it is negative or not finite (a
+    /// bright neighbour's noise extrapolated) the constant fit is used.
+    fn solve(&self, fit: GatherFit) -> Option<Fitted> {
+        if !(self.w > 1e-300) {
+            return None;
+        }
+        let inv = 1.0 / self.w;
+        let constant = Fitted {
+            value: crate::math::color::rgb((self.wm[0] * inv) as f32, (self.wm[1] * inv) as f32, (self.wm[2] * inv) as f32),
+            var: self.v0 * inv * inv,
+            own: self.own_w * inv,
+            u: [inv, 0.0, 0.0],
+        };
+        if fit == GatherFit::Constant {
+            return Some(constant);
+        }
+        let db = [self.wd[0] * inv, self.wd[1] * inv];
+        let c = [[self.wdd[0] * inv - db[0] * db[0], self.wdd[1] * inv - db[0] * db[1]], [self.wdd[1] * inv - db[0] * db[1], self.wdd[2] * inv - db[1] * db[1]]];
+        let (l, e) = crate::frequency::linalg::sym_eigen(&c);
+        // g = C⁺ d̄ (eigenvectors are the columns of e).
+        let mut g = [0.0f64; 2];
+        let mut any = false;
+        for k in 0..2 {
+            if l[k] >= MIN_SPREAD {
+                let ek = [e[0][k], e[1][k]];
+                let p = (ek[0] * db[0] + ek[1] * db[1]) / l[k];
+                g[0] += p * ek[0];
+                g[1] += p * ek[1];
+                any = true;
+            }
+        }
+        if !any {
+            return Some(constant);
+        }
+        let u0 = (1.0 + g[0] * db[0] + g[1] * db[1]) * inv;
+        let u = [u0, -g[0] * inv, -g[1] * inv];
+        let mut value = [0.0f64; 3];
+        for ch in 0..3 {
+            value[ch] = u0 * self.wm[ch] + u[1] * self.wmd[ch][0] + u[2] * self.wmd[ch][1];
+        }
+        if !value.iter().all(|v| *v >= 0.0 && v.is_finite()) {
+            return Some(constant);
+        }
+        let var = u0 * u0 * self.v0
+            + 2.0 * u0 * (u[1] * self.v1[0] + u[2] * self.v1[1])
+            + u[1] * u[1] * self.v2[0]
+            + 2.0 * u[1] * u[2] * self.v2[1]
+            + u[2] * u[2] * self.v2[2];
+        let fitted = Fitted { value: crate::math::color::rgb(value[0] as f32, value[1] as f32, value[2] as f32), var: var.max(0.0), own: 0.0, u };
+        Some(Fitted { own: fitted.weight(self.own_w, self.own_d), ..fitted })
+    }
+}
+
 /// Eq. 5.8's sums over the pixels of `own`'s region near `c` (see [`pixel_weight`]): each pixel's mean
-/// weighted by the kernel over the pixel, `Σ w_q m_q / Σ w_q`, with variance `Σ w_q² σ_q²/n_q / (Σ w_q)²`.
-/// With `levels` (the per-pixel levels and `own`'s), pixel q is weighted by the kernel narrowed to the
-/// larger of the two levels, and skipped when that is [`OWN_LEVEL`]. Also the own pixel's share of the
-/// weights.
+/// weighted by the kernel over the pixel, `Σ w_q m_q / Σ w_q`, with variance `Σ w_q² σ_q²/n_q / (Σ w_q)²`, or
+/// with [`GatherFit::Linear`] the plane through them ([`FitSums::solve`]). With `levels` (the per-pixel levels
+/// and `own`'s), pixel q is weighted by the kernel narrowed to the larger of the two levels, and skipped when
+/// that is [`OWN_LEVEL`]. `visit(q, w_q)` sees each pixel's kernel weight (its effective weight:
+/// [`Fitted::weight`]).
 fn gather(
     store: &SampleStore,
     c: [f64; 2],
@@ -754,12 +906,14 @@ fn gather(
     sample_variance: Option<&[f64]>,
     kernel: &Kernel,
     levels: Option<(&[u8], u8)>,
+    fit: GatherFit,
     visit: &mut impl FnMut(usize, f64),
-) -> Option<(Color, f64, f64)> {
+) -> Option<Fitted> {
     let (w, h) = (store.width as i64, store.height as i64);
     let (x0, x1) = (((c[0] - r).floor() as i64).max(0), ((c[0] + r).floor() as i64).min(w - 1));
     let (y0, y1) = (((c[1] - r).floor() as i64).max(0), ((c[1] + r).floor() as i64).min(h - 1));
-    let (mut sum, mut wsum, mut var, mut wown) = ([0.0f64; 3], 0.0f64, 0.0f64, 0.0f64);
+    let mut sums = FitSums::default();
+    let linear = fit == GatherFit::Linear;
     let q = kernel.quad;
     let r2 = r * r;
     for py in y0..=y1 {
@@ -801,25 +955,17 @@ fn gather(
             }
             let s = store.sum[i];
             let inv = 1.0 / count as f64;
-            sum[0] += wt * (s[0] * inv);
-            sum[1] += wt * (s[1] * inv);
-            sum[2] += wt * (s[2] * inv);
-            wsum += wt;
-            if let Some(sv) = sample_variance {
-                var += wt * wt * sv[i] * inv;
-            }
+            let d = [store.mean_pos[i][0] - c[0], store.mean_pos[i][1] - c[1]];
+            let v = sample_variance.map_or(0.0, |sv| sv[i] * inv);
+            sums.add(linear, wt, d, [s[0] * inv, s[1] * inv, s[2] * inv], v);
             if i == own {
-                wown = wt;
+                sums.own_w = wt;
+                sums.own_d = d;
             }
             visit(i, wt);
         }
     }
-    if wsum > 1e-300 {
-        let s = 1.0 / wsum;
-        Some((crate::math::color::rgb((sum[0] * s) as f32, (sum[1] * s) as f32, (sum[2] * s) as f32), var * s * s, wown * s))
-    } else {
-        None
-    }
+    sums.solve(fit)
 }
 
 /// Weight of pixel `(px, py)` in the gather centred at `c`: the kernel `exp(−scale·dᵀ·q·d)` averaged over
@@ -933,7 +1079,7 @@ mod tests {
                 let (l, _) = crate::frequency::linalg::sym_eigen(&f.primal_covariance());
                 l[0].min(l[1]) < AGGREGATE_MIN_STD * AGGREGATE_MIN_STD
             };
-            let out = reconstruct(&st, &vec![f; 30], 100.0, None);
+            let out = reconstruct(&st, &vec![f; 30], 100.0, None, GatherFit::Constant);
             let r = f.radius(FILTER_REACH).max(0.5);
             // Brute force: every pixel with samples, its mean, the filter over it (4×4 midpoints or centre).
             let (mut s, mut ws) = (0.0, 0.0);
@@ -963,6 +1109,45 @@ mod tests {
     }
 
     #[test]
+    fn a_linear_ramp_is_reconstructed_exactly_by_the_linear_fit_up_to_borders_and_region_boundaries() {
+        // L = 0.3 + 0.02 x + 0.015 y at 1-3 random positions a pixel, isotropic filters of σ = 2.5 px, two regions
+        // split at x = 10: footprints cut by the image border or the boundary are lopsided. Each pixel mean is L at
+        // the pixel's mean sample position, and the truth (the pixel integral) is L at its centre, so the plane
+        // through the means reproduces it to rounding everywhere; the weighted mean is off by the slope times the
+        // footprint's offset, up to 0.02 × 0.8σ ≈ 0.04 at a border (measured below: > 0.01).
+        let (w, h) = (24u32, 18u32);
+        let ramp = |x: f32, y: f32| 0.3 + 0.02 * x + 0.015 * y;
+        let st = store_of(w, h, |x, y| 1 + (x + 2 * y) % 3, ramp);
+        let regions: Vec<u32> = (0..w * h).map(|i| (i % w >= 10) as u32).collect();
+        let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 2.5 * 2.5);
+        let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
+        let truth = |i: usize| ramp((i % w as usize) as f32 + 0.5, (i / w as usize) as f32 + 0.5) as f64;
+        let max_err = |out: &[Color], cut: &dyn Fn(usize) -> bool| (0..out.len()).filter(|&i| cut(i)).map(|i| (out[i].r as f64 - truth(i)).abs()).fold(0.0f64, f64::max);
+        let border = |i: usize| {
+            let (x, y) = (i % w as usize, i / w as usize);
+            x == 0 || y == 0 || x + 1 == w as usize || y + 1 == h as usize
+        };
+        let boundary = |i: usize| matches!(i % w as usize, 9 | 10);
+        let linear = reconstruct(&st, &filters, 8.0, Some(&regions), GatherFit::Linear);
+        let constant = reconstruct(&st, &filters, 8.0, Some(&regions), GatherFit::Constant);
+        let (l_all, l_border, l_boundary) = (max_err(&linear, &|_| true), max_err(&linear, &border), max_err(&linear, &boundary));
+        let (c_border, c_boundary) = (max_err(&constant, &border), max_err(&constant, &boundary));
+        println!("max error: linear {l_all:.1e} (border {l_border:.1e}, boundary {l_boundary:.1e}); constant border {c_border:.3}, boundary {c_boundary:.3}");
+        // f32 output of values near 1: rounding ≈ 1e-7.
+        assert!(l_all < 1e-6, "linear fit: max error {l_all}");
+        assert!(c_border > 1e-2 && c_boundary > 1e-2, "the constant fit is exact too: border {c_border}, boundary {c_boundary}");
+        // With the level choice (the samples' own variance): each gathered level is exact, so every pixel not
+        // left at its own mean (L at its mean sample position, not at its centre) is.
+        let sv: Vec<f64> = (0..(w * h) as usize).map(|_| 1e-4).collect();
+        let (out, levels) = reconstruct_with_levels(&st, &filters, 8.0, Some(&regions), Some(&sv), GatherFit::Linear);
+        let gathered: Vec<usize> = (0..out.len()).filter(|&i| levels[i] != OWN_LEVEL).collect();
+        assert!(gathered.len() > out.len() / 2, "{} of {} pixels gathered", gathered.len(), out.len());
+        for &i in &gathered {
+            assert!((out[i].0.r as f64 - truth(i)).abs() < 1e-6, "pixel {i} at level {}: {} vs {}", levels[i], out[i].0.r, truth(i));
+        }
+    }
+
+    #[test]
     fn variance_is_credited_to_the_pixels_whose_samples_cause_it() {
         // A noisy column (x = 5: ±1 noise, 64 samples a pixel) in a quiet image (4 samples of 0.5: too
         // few for the consistency check, so their wide isotropic filters gather the column): estimates
@@ -982,9 +1167,9 @@ mod tests {
         let var = variances(&st);
         let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 1.5 * 1.5);
         let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
-        let (out, levels) = reconstruct_with_levels(&st, &filters, 6.0, None, Some(&var));
+        let (out, levels) = reconstruct_with_levels(&st, &filters, 6.0, None, Some(&var), DEFAULT_FIT);
         let g: Vec<f64> = out.iter().map(|(c, _)| 1.0 / ((c.r as f64).powi(2) + 0.01)).collect();
-        let credit = variance_credit(&st, &filters, 6.0, None, &var, &levels, &g);
+        let credit = variance_credit(&st, &filters, 6.0, None, &var, &levels, &g, DEFAULT_FIT);
         // Conservation: the credits add up to the (weighted) variance of the estimates.
         let total: f64 = out.iter().zip(&g).map(|((_, v), gi)| gi * v).sum();
         let credited: f64 = credit.iter().sum();
@@ -1031,9 +1216,9 @@ mod tests {
             GaussianFilter::new(&[[k / (sx * sx), 0.0], [0.0, k / (sy * sy)]], 100.0)
         };
         let n = (w * h) as usize;
-        let along = reconstruct(&st, &vec![spec(0.3, 4.0); n], 16.0, None);
-        let iso = reconstruct(&st, &vec![spec(4.0, 4.0); n], 16.0, None);
-        let narrow = reconstruct(&st, &vec![spec(0.3, 0.3); n], 16.0, None);
+        let along = reconstruct(&st, &vec![spec(0.3, 4.0); n], 16.0, None, DEFAULT_FIT);
+        let iso = reconstruct(&st, &vec![spec(4.0, 4.0); n], 16.0, None, DEFAULT_FIT);
+        let narrow = reconstruct(&st, &vec![spec(0.3, 0.3); n], 16.0, None, DEFAULT_FIT);
         let at = |img: &[Color], x: u32| (0..h).map(|y| img[(y * w + x) as usize].r as f64).sum::<f64>() / h as f64;
         assert!(at(&along, 14) < 0.1 && at(&along, 17) > 0.9, "elongated along the edge keeps it");
         assert!(at(&iso, 14) > 0.2 && at(&iso, 17) < 0.8, "isotropic wide blurs it");
@@ -1048,10 +1233,10 @@ mod tests {
     fn pixels_without_samples_in_reach_borrow_from_farther_ones() {
         let st = store_of(9, 9, |x, y| (x == 4 && y == 4) as u32 * 3, |_, _| 2.5);
         let f = GaussianFilter::new(&[[1.0, 0.0], [0.0, 1.0]], 0.5);
-        let out = reconstruct(&st, &vec![f; 81], 2.0, None);
+        let out = reconstruct(&st, &vec![f; 81], 2.0, None, DEFAULT_FIT);
         assert!(out.iter().all(|c| (c.r - 2.5).abs() < 1e-5), "{:?}", out.iter().map(|c| c.r).collect::<Vec<_>>());
         let empty = SampleStore::from_pixels(2, 2, vec![vec![]; 4]);
-        assert!(reconstruct(&empty, &vec![f; 4], 2.0, None).iter().all(|c| c.r == 0.0));
+        assert!(reconstruct(&empty, &vec![f; 4], 2.0, None, DEFAULT_FIT).iter().all(|c| c.r == 0.0));
     }
 
     /// Sample variance of one sample's luminance per pixel of `st` (equal RGB values in these tests).
@@ -1083,7 +1268,7 @@ mod tests {
         let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 9.0);
         let f = GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0);
         let var = variances(&st);
-        let out = reconstruct_with_variance(&st, &vec![f; (w * h) as usize], 16.0, None, Some(&var));
+        let out = reconstruct_with_variance(&st, &vec![f; (w * h) as usize], 16.0, None, Some(&var), DEFAULT_FIT);
         let col = |x: u32| (0..h).map(|y| out[(y * w + x) as usize].0.r as f64).sum::<f64>() / h as f64;
         let mean = (0..w).map(col).sum::<f64>() / w as f64;
         // The true mean is 0.55. The image mean's noise: at most that of the bright half's 16·512 samples
@@ -1163,12 +1348,12 @@ mod tests {
         let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 1.5 * 1.5);
         let f = GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0);
         let plans: Vec<PixelPlan> = regions.iter().map(|&region| PixelPlan { density: spp as f64, filter: f, region }).collect();
-        let settings = AdaptiveSettings { min_spp: spp, max_spp: spp, max_filter_radius: 8.0 };
+        let settings = AdaptiveSettings { min_spp: spp, max_spp: spp, max_filter_radius: 8.0, fit: DEFAULT_FIT };
         let opts = crate::integrators::RenderOptions::default();
         let inner = TwoColour { noise };
         let r = sample_radiance_with_edges(&s, &inner, &plans, &settings, &opts, &s.sampler, &crate::integrators::NoProgress, std::time::Instant::now(), None, Some(&edges));
         let filters = vec![f; regions.len()];
-        let (out, _) = reconstruct_with_edges(&r.store, &filters, 8.0, Some(&regions), Some(&variances(&r.store)), Some(&edges));
+        let (out, _) = reconstruct_with_edges(&r.store, &filters, 8.0, Some(&regions), Some(&variances(&r.store)), Some(&edges), DEFAULT_FIT);
         (out, r, edges, regions)
     }
 
@@ -1266,7 +1451,7 @@ mod tests {
             });
             let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 2.5 * 2.5);
             let f = GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0);
-            let out = reconstruct_with_variance(&st, &vec![f; (w * h) as usize], 8.0, None, Some(&variances(&st)));
+            let out = reconstruct_with_variance(&st, &vec![f; (w * h) as usize], 8.0, None, Some(&variances(&st)), DEFAULT_FIT);
             // The pixel integral of the texture over [x, x + 1).
             let truth = |x: u32| {
                 let a = 2.0 * std::f64::consts::PI / period;
@@ -1298,6 +1483,13 @@ mod tests {
         // level 2 everywhere 2.23, the box filter 5.76. The gap to the oracle is not explained: the chosen levels'
         // shares (L1 1225, L2 853, own 226 pixels) are nearer the oracle's (766, 1403, 96) than the previous
         // rule's (1586, 441, 268), but mixed levels make the pair rule's footprints lopsided on the gradient.
+        // With the linear fit (its own oracle, 1.21): chosen 1.97, 1.63× (levels [3, 1369, 701, 231]), 0.34× the box.
+        for (fit, bound) in [(GatherFit::Constant, 2.5), (GatherFit::Linear, 2.0)] {
+            level_choice_case(fit, bound);
+        }
+    }
+
+    fn level_choice_case(fit: GatherFit, bound: f64) {
         let (w, h) = (48u32, 48u32);
         let signal = |x: f32, y: f32| 0.5 + 0.3 * (2.0 * std::f32::consts::PI * x / 16.0).sin() + if y >= 24.0 { 0.5 } else { 0.0 };
         let seed = std::cell::Cell::new(23u64);
@@ -1310,7 +1502,7 @@ mod tests {
         let clean = store_of(w, h, |_, _| 64, signal);
         let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 2.5 * 2.5);
         let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
-        let (out, levels) = reconstruct_with_levels(&st, &filters, 8.0, None, Some(&variances(&st)));
+        let (out, levels) = reconstruct_with_levels(&st, &filters, 8.0, None, Some(&variances(&st)), fit);
         let true_var = vec![0.16f64; (w * h) as usize];
         let (mut chosen, mut oracle, mut level0, mut boxed) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
         let (mut fixed, mut oracle_levels) = ([0.0f64; 3], [0usize; 4]);
@@ -1319,8 +1511,8 @@ mod tests {
             let own_err = 0.16f64 / 64.0;
             let mut best = (own_err, OWN_LEVEL);
             for l in 0..OWN_LEVEL {
-                let Some((_, (g, _))) = deviation(&clean, &filters, 8.0, None, &true_var, i, l) else { continue };
-                let Some((_, (noisy, var))) = deviation(&st, &filters, 8.0, None, &true_var, i, l) else { continue };
+                let Some((_, (g, _))) = deviation(&clean, &filters, 8.0, None, &true_var, i, l, fit) else { continue };
+                let Some((_, (noisy, var))) = deviation(&st, &filters, 8.0, None, &true_var, i, l, fit) else { continue };
                 fixed[l as usize] += (noisy.r as f64 - truth).powi(2);
                 let err = (g.r as f64 - truth).powi(2) + var;
                 if err < best.0 {
@@ -1336,11 +1528,11 @@ mod tests {
             chosen += (out[i].0.r as f64 - truth).powi(2);
         }
         let shares: Vec<usize> = (0..=OWN_LEVEL).map(|l| levels.iter().filter(|&&x| x == l).count()).collect();
-        println!("chosen {chosen:.3e} (levels {shares:?}), oracle {oracle:.3e} (levels {oracle_levels:?}), level 0 {level0:.3e}, box {boxed:.3e}, each level everywhere {fixed:?}");
+        println!("{fit:?}: chosen {chosen:.3e} (levels {shares:?}), oracle {oracle:.3e} (levels {oracle_levels:?}), level 0 {level0:.3e}, box {boxed:.3e}, each level everywhere {fixed:?}");
         // 2304 pixels: the realised error's relative spread is a few per cent (the noise of 2304 nearly
-        // independent estimates; √(2/2304) ≈ 3 % for the variance part), far below the margins (2.5× the oracle,
-        // 0.6× the box filter) against the measured 2.2× and 0.49×.
-        assert!(chosen < 2.5 * oracle, "chosen levels' error {chosen:.3e} vs oracle {oracle:.3e}");
-        assert!(chosen < 0.6 * boxed, "the gather does not beat the own mean: {chosen:.3e} vs {boxed:.3e}");
+        // independent estimates; √(2/2304) ≈ 3 % for the variance part), far below the margins (2.5× the oracle for
+        // the constant fit, 2.0× for the linear; 0.6× the box filter) against the measured 2.2×, 1.63× and 0.49×, 0.34×.
+        assert!(chosen < bound * oracle, "{fit:?}: chosen levels' error {chosen:.3e} vs oracle {oracle:.3e}");
+        assert!(chosen < 0.6 * boxed, "{fit:?}: the gather does not beat the own mean: {chosen:.3e} vs {boxed:.3e}");
     }
 }

@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down).
@@ -83,6 +83,9 @@ pub struct CovarianceAdaptive {
     /// were calibrated against the tile spectrum, and with it on the helicopter's background takes bias
     /// (`--time 8`, 4 seeds: relMSE 3.15e-4 vs 2.40e-4 off, background bias² 1.0e-4 vs 3.4e-5).
     pub texture_footprint: bool,
+    /// The gather's local model (`gather::GatherFit`): `constant` (eq. 5.8) or `linear` (a plane over the same
+    /// weights). Default `gather::DEFAULT_FIT`.
+    pub gather_fit: gather::GatherFit,
 }
 
 /// Names of the AOV channels, in order.
@@ -128,6 +131,10 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let diagnostic_aovs = node.boolean("diagnostic_aovs", false)?;
     let split_edges = node.boolean("split_edges", false)?;
     let texture_footprint = node.boolean("texture_footprint", false)?;
+    let gather_fit = match node.string("gather_fit", "")?.as_str() {
+        "" => gather::DEFAULT_FIT,
+        s => gather::GatherFit::parse(s).ok_or_else(|| Error::at(&node.loc, format!("covariance_adaptive: gather_fit must be 'constant' or 'linear', got '{}'", s)))?,
+    };
     node.check_all_used(&[
         "covariance_paths",
         "k",
@@ -140,8 +147,9 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "diagnostic_aovs",
         "split_edges",
         "texture_footprint",
+        "gather_fit",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit })
 }
 
 impl CovarianceAdaptive {
@@ -266,6 +274,7 @@ impl Integrator for CovarianceAdaptive {
             min_spp: self.min_spp.min(opts.spp.unwrap_or(u32::MAX)),
             max_spp: opts.spp.unwrap_or(self.max_spp),
             max_filter_radius: self.max_filter_radius,
+            fit: self.gather_fit,
         };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(scene.sampler.seed().wrapping_add(opts.seed));

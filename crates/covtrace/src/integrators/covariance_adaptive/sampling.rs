@@ -4,7 +4,7 @@
 //! high, §5.1.3): passes first fill the predicted counts, then add samples where the estimated variance
 //! of the pixel mean is highest, until the budget ends.
 use super::allocation::allocate;
-use super::gather::{reconstruct_with_edges, SampleStore};
+use super::gather::{reconstruct_with_edges, GatherFit, SampleStore};
 use super::regions::EdgeClasses;
 use crate::frequency::image_space::GaussianFilter;
 use crate::integrators::{Progress, RayStats, RenderOptions, SamplingIntegrator};
@@ -32,6 +32,8 @@ pub struct AdaptiveSettings {
     pub max_spp: u32,
     /// Largest filter radius in pixels used by the gather.
     pub max_filter_radius: f64,
+    /// The gather's local model.
+    pub fit: GatherFit,
 }
 
 #[derive(Clone, Debug)]
@@ -447,7 +449,7 @@ pub fn reconstruct_image_with_edges(samples: &RadianceSamples, plans: &[PixelPla
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let var = sample_variances(&samples.moments, samples.store.width, &regions);
-    let (out, levels) = reconstruct_with_edges(&samples.store, &filters, settings.max_filter_radius, Some(&regions), Some(&var), edges);
+    let (out, levels) = reconstruct_with_edges(&samples.store, &filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit);
     (out.into_iter().map(|(c, _)| c).collect(), levels)
 }
 
@@ -639,7 +641,7 @@ fn reconstruction_factors(store: &SampleStore, moments: &[Moments], plans: &[Pix
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let var = sample_variances(moments, store.width, &regions);
-    reconstruct_with_edges(store, &filters, settings.max_filter_radius, Some(&regions), Some(&var), edges)
+    reconstruct_with_edges(store, &filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit)
         .0
         .into_iter()
         .zip(var.iter().zip(moments))
@@ -687,7 +689,7 @@ mod tests {
         let s = scene(r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#);
         let inner = s.integrator.sampling().unwrap();
         let p = plans(|i| 0.3 + (i % 7) as f64, 96);
-        let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0 };
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let r = sample_radiance(&s, inner, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now(), None);
         let density: Vec<f64> = p.iter().map(|q| q.density).collect();
         assert_eq!(r.spp, allocate(&density, 12, 1, 5, s.sampler.seed()));
@@ -734,7 +736,7 @@ mod tests {
         // The integrator's regions: the gather (and so the variance of the estimate) stays on each side.
         let regions = super::super::regions::primary_regions(&s);
         let p: Vec<PixelPlan> = plans(|_| 2.0, 96).into_iter().zip(&regions).map(|(q, &region)| PixelPlan { region, ..q }).collect();
-        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0 };
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(1.5), ..RenderOptions::default() };
         let r = sample_radiance(&s, inner, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None);
         assert!(r.spp.iter().all(|&n| n >= 2), "the plan is filled first");
@@ -792,7 +794,7 @@ mod tests {
         let regions = super::super::regions::primary_regions(&s);
         assert!(regions.iter().all(|&r| r == 0), "no central ray hits the wire: {regions:?}");
         let p = plans(|_| 2.0, 96);
-        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0 };
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
         let r = sample_radiance(&s, inner, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None);
         let cap = super::super::gather::CONSISTENCY_MIN_SAMPLES as u32;
@@ -851,7 +853,7 @@ mod tests {
         let s = scene("");
         let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 1.0, filter: narrow, region: 0 }).collect();
-        let settings = AdaptiveSettings { min_spp, max_spp: min_spp, max_filter_radius: 6.0 };
+        let settings = AdaptiveSettings { min_spp, max_spp: min_spp, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(seconds), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
@@ -951,7 +953,7 @@ mod tests {
         assert_eq!(left.iter().filter(|&&c| c).count(), 48, "half the film is on the left");
         let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
         let p: Vec<PixelPlan> = left.iter().map(|&l| PixelPlan { density: 1.0, filter: narrow, region: l as u32 }).collect();
-        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0 };
+        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let r = pool.install(|| sample_radiance(&s, &BlueNoise, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
@@ -1007,7 +1009,7 @@ mod tests {
         let costly: Vec<bool> = (0..96u32).map(|i| CostlyLeft::costly(&s.sensor.sample_ray(vec2((i % 12) as f32 + 0.5, (i / 12) as f32 + 0.5), vec2(0.5, 0.5), 0.0))).collect();
         assert_eq!(costly.iter().filter(|&&c| c).count(), 48, "half the film is costly");
         let p: Vec<PixelPlan> = plans(|_| 2.0, 96).into_iter().zip(&costly).map(|(q, &c)| PixelPlan { region: c as u32, ..q }).collect();
-        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0 };
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let budget = 2.0;
         let opts = RenderOptions { time_budget: Some(budget), ..RenderOptions::default() };
         // Its own thread pool, as `render` gives every render: on the global pool, other tests' jobs queue
