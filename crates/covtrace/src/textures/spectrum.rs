@@ -156,7 +156,7 @@ impl Window {
         let mut amp = vec![0.0; n * n];
         for j in 0..n {
             for i in 0..n {
-                amp[i * n + j] = cols[j * n + i].norm();
+                amp[i * n + j] = modulus(cols[j * n + i]);
             }
         }
         amp
@@ -177,10 +177,17 @@ impl Window {
             }
             self.fft.process_with_scratch(&mut s.line, &mut s.fft);
             for (ii, &i) in self.band.iter().enumerate() {
-                s.amp[ii * k + jj] = s.line[i].norm();
+                s.amp[ii * k + jj] = modulus(s.line[i]);
             }
         }
     }
+}
+
+/// `|c|` as `√(re² + im²)`: libm's `hypot` (`Complex::norm`) guards against overflow that a patch of texel values
+/// cannot reach, at ~50 instructions a bin; both are within an ulp or so of the exact modulus.
+#[inline]
+fn modulus(c: Complex<f64>) -> f64 {
+    (c.re * c.re + c.im * c.im).sqrt()
 }
 
 fn windowed_spectrum_in(win: &Window, f: impl Fn(i64, i64) -> f64, noise_var: impl Fn(i64, i64) -> f64, cx: i64, cy: i64) -> LocalSpectrum {
@@ -724,11 +731,20 @@ pub(crate) mod tests {
 
     #[test]
     fn planned_patch_amplitude_equals_the_probe_measurement() {
-        // The table's FFT (one plan, all lines of an axis per call) against probe::measure::amplitude, bit
-        // for bit, on a random patch of the table's size.
+        // The table's FFT (one plan, all lines of an axis per call) against probe::measure::amplitude on a random
+        // patch of the table's size: the same transform, and moduli (√(re² + im²) against libm's hypot, each
+        // within about an ulp of the exact one) within 2 ulps.
         let win = Window::new(6 * TILE, TILE as f64 / 2.0, tent_response);
         let data: Vec<f64> = (0..win.grid.len()).map(|k| hash(k as i64, 3) - 0.3).collect();
-        assert_eq!(win.amplitude(&data), crate::probe::measure::amplitude(&win.grid, &data));
+        let (ours, probe) = (win.amplitude(&data), crate::probe::measure::amplitude(&win.grid, &data));
+        assert_eq!(ours.len(), probe.len());
+        let mut differ = 0;
+        for (a, b) in ours.iter().zip(&probe) {
+            assert!((a - b).abs() <= 2.0 * f64::EPSILON * b.abs(), "{a} against {b}");
+            differ += (a != b) as usize;
+        }
+        // Most moduli are equal: a different transform would change nearly all of them.
+        assert!(differ * 4 < ours.len(), "{differ} of {} moduli differ", ours.len());
     }
 
     /// The measurement over every bin of the full transform (the table's definition before it skipped the
