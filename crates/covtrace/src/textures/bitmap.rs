@@ -2,7 +2,7 @@
 //! row as in Mitsuba 3. Parameters: `filename`, `filter_type` (bilinear | nearest),
 //! `wrap_mode` (repeat | mirror | clamp), `raw` (false: 8-bit images are sRGB-decoded),
 //! `to_uv`.
-use super::spectrum::{box_response, footprint_window, pull_back, pyramid_lookup, tent_response, LocalSpectrum, SpectrumPyramid, TileSpectra, LEVEL_TILES};
+use super::spectrum::{box_response, footprint_window, parallel_map, pull_back, pyramid_lookup, tent_response, LocalSpectrum, SpectrumPyramid, TileSpectra, LEVEL_TILES};
 use super::{Texture, UvTransform};
 use crate::geometry::SurfaceInteraction;
 use crate::math::{rgb, Color, Vec2};
@@ -176,6 +176,9 @@ pub struct Bitmap {
     /// lookup first reads it (a film whose footprints all fall in one or two levels never builds the others).
     levels: [OnceLock<TileSpectra>; LEVEL_TILES.len()],
     widest: OnceLock<TileSpectra>,
+    /// Per texel (rows top to bottom): the channel average and its quantisation noise variance, what every
+    /// table build reads, evaluated once for all of them.
+    signal: OnceLock<Vec<(f64, f64)>>,
 }
 
 impl Bitmap {
@@ -189,7 +192,7 @@ impl Bitmap {
         let n = texels.len().max(1) as f64;
         let mean = rgb((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32);
         let texels = Texels::new(texels);
-        Bitmap { width, height, texels, filter, wrap, to_uv, quantisation: None, mean, levels: Default::default(), widest: OnceLock::new() }
+        Bitmap { width, height, texels, filter, wrap, to_uv, quantisation: None, mean, levels: Default::default(), widest: OnceLock::new(), signal: OnceLock::new() }
     }
 
     /// Every texel, rows top to bottom.
@@ -202,6 +205,7 @@ impl Bitmap {
         self.quantisation = q;
         self.levels = Default::default();
         self.widest = OnceLock::new();
+        self.signal = OnceLock::new();
         self
     }
 
@@ -270,18 +274,23 @@ impl Bitmap {
         build: impl FnOnce(usize, usize, bool, &(dyn Fn(i64, i64) -> f64 + Sync), &(dyn Fn(i64, i64) -> f64 + Sync), fn(f64) -> f64) -> T,
     ) -> T {
         let wrap = self.wrap == WrapMode::Repeat;
-        let texel = |x, y| {
-            let c = self.texel(x, y);
-            ((c.r + c.g + c.b) / 3.0) as f64
-        };
-        let table = self.quantisation.map(|q| (q, q.variance_table(self.texels().flat_map(|c| [c.r, c.g, c.b]))));
-        let noise = |x, y| match &table {
-            None => 0.0,
-            // Every texel value is in the table (the fallback only keeps the function total).
-            Some((q, (bits, var))) => Quantisation::average_of(self.texel(x, y), |v| {
-                bits.binary_search(&v.to_bits()).map_or_else(|_| q.variance(v), |i| var[i])
-            }),
-        };
+        let signal = self.signal.get_or_init(|| {
+            let table = self.quantisation.map(|q| (q, q.variance_table(self.texels().flat_map(|c| [c.r, c.g, c.b]))));
+            parallel_map(self.texels.len(), 4096, || (), |_, i| {
+                let c = self.texels.get(i);
+                let noise = match &table {
+                    None => 0.0,
+                    // Every texel value is in the table (the fallback only keeps the function total).
+                    Some((q, (bits, var))) => Quantisation::average_of(c, |v| {
+                        bits.binary_search(&v.to_bits()).map_or_else(|_| q.variance(v), |i| var[i])
+                    }),
+                };
+                (((c.r + c.g + c.b) / 3.0) as f64, noise)
+            })
+        });
+        let at = |x, y| signal[self.wrap_index(y, self.height) * self.width as usize + self.wrap_index(x, self.width)];
+        let texel = |x, y| at(x, y).0;
+        let noise = |x, y| at(x, y).1;
         let (w, h) = (self.width as usize, self.height as usize);
         let transfer: fn(f64) -> f64 = match self.filter {
             FilterType::Bilinear => tent_response,
@@ -424,6 +433,39 @@ mod tests {
         let g = s2.eval_1_grad(&si);
         assert!((g.x - 0.64).abs() < 1e-4 && (g.y - 0.16).abs() < 1e-4, "{g:?}");
     }
+    #[test]
+    fn level_tables_equal_the_tables_of_the_pointwise_signal() {
+        // The per-texel signal (channel average, quantisation noise through the variance table), read with the
+        // wrap mode, against closures evaluating `Quantisation::variance` per texel from the raw colours: the same
+        // tiles bit for bit, for coloured sRGB 8-bit texels of a non-square image, clamped and repeated.
+        let (w, h) = (37u32, 22u32);
+        let t: Vec<Color> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let c = |k: u32| crate::math::color::srgb_to_linear(((x * 7 + y * 13 + k * 40) % 256) as f32 / 255.0);
+                rgb(c(0), c(1), if (x + y) % 3 == 0 { c(0) } else { c(2) })
+            })
+            .collect();
+        let q = Quantisation { bits: 8, srgb: true };
+        for wrap in [WrapMode::Clamp, WrapMode::Repeat] {
+            let b = Bitmap::new(w, h, t.clone(), FilterType::Bilinear, wrap, UvTransform::IDENTITY).with_quantisation(Some(q));
+            let at = |x: i64, y: i64| match wrap {
+                WrapMode::Repeat => t[(y.rem_euclid(h as i64) * w as i64 + x.rem_euclid(w as i64)) as usize],
+                _ => t[(y.clamp(0, h as i64 - 1) * w as i64 + x.clamp(0, w as i64 - 1)) as usize],
+            };
+            let texel = |x, y| {
+                let c = at(x, y);
+                ((c.r + c.g + c.b) / 3.0) as f64
+            };
+            let noise = |x, y| Quantisation::average_of(at(x, y), |v| q.variance(v));
+            let repeat = wrap == WrapMode::Repeat;
+            for k in 0..LEVEL_TILES.len() {
+                let direct = SpectrumPyramid::compute_level(k, w as usize, h as usize, repeat, repeat, texel, noise, tent_response);
+                assert_eq!(b.spectrum_level(k).tiles, direct.tiles, "{wrap:?}, level {k}");
+            }
+        }
+    }
+
     #[test]
     fn lazy_spectrum_levels_equal_the_whole_pyramid() {
         // An 8-bit texture (quantisation floor on) with structure at several scales: each lookup reads the same

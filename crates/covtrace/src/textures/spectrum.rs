@@ -300,7 +300,7 @@ pub fn box_response(f: f64) -> f64 {
 /// caller one of them), each with its own `init()` state, claiming `chunk` indices at a time. Not rayon tasks:
 /// the tracer builds a table inside a `OnceLock` at its first lookup, and the pool's other workers then block
 /// on that lock instead of stealing the build's tasks, so a rayon build ran on one core.
-fn parallel_map<S, T: Send>(n: usize, chunk: usize, init: impl Fn() -> S + Sync, f: impl Fn(&mut S, usize) -> T + Sync) -> Vec<T> {
+pub(crate) fn parallel_map<S, T: Send>(n: usize, chunk: usize, init: impl Fn() -> S + Sync, f: impl Fn(&mut S, usize) -> T + Sync) -> Vec<T> {
     use std::sync::atomic::{AtomicUsize, Ordering};
     let chunk = chunk.max(1);
     let threads = rayon::current_num_threads().min(n.div_ceil(chunk)).max(1);
