@@ -769,8 +769,9 @@ impl GatherFit {
     }
 }
 
-/// The fit used unless `gather_fit` says otherwise.
-pub const DEFAULT_FIT: GatherFit = GatherFit::Constant;
+/// The fit used unless `gather_fit` says otherwise: linear (idle `--time 8`, 3 seeds: helicopter relMSE 2.17e-4 -> 1.58e-4,
+/// 3 of 3 seeds; snooker 1.93e-4 -> 2.05e-4, paired 0.89 / 1.28 / 1.07).
+pub const DEFAULT_FIT: GatherFit = GatherFit::Linear;
 
 /// The linear fit leaves out the slope along a direction in which its footprint's weighted positions spread
 /// less than this variance (px²): one row or column of pixels, whose positions differ only by where the
