@@ -524,8 +524,8 @@ fn sphere_lights_are_sampled_in_their_cone() {
 /// Half packets (leaves of at most four triangles) and small subtrees flattened into leaves give
 /// the hits of session 9's layout (eight-wide packets only, every interior node kept): random rays
 /// (some stopping inside the model), rays from inside, and rays aimed exactly at vertices and edge
-/// midpoints; on the SSE path too. The same distance always; where two triangles meet the ray at
-/// exactly that distance (a shared vertex or edge) either may be reported, as traversal order decides.
+/// midpoints; on the SSE path too. The same distance always, up to two ulps where two triangles meet
+/// the ray at a shared vertex or edge: there either may be reported, as traversal order decides.
 #[test]
 fn half_packets_and_flat_subtrees_give_the_same_hits_as_the_reference_layout() {
     let meshes: Vec<Mesh> = bunny().into_iter().chain([octahedron_sphere(5)]).collect();
@@ -571,8 +571,12 @@ fn half_packets_and_flat_subtrees_give_the_same_hits_as_the_reference_layout() {
                     (None, None) => {}
                     (Some(g), Some(w)) if g == w => hits += 1,
                     (Some(g), Some(w)) => {
-                        assert_eq!(g.t, w.t, "same closest distance for {ray:?}");
-                        // Both triangles meet the ray at exactly that distance.
+                        // Triangles sharing the vertex or edge the ray hits may give distances an
+                        // ulp apart; which one is kept depends on the box culling of the other's
+                        // node, itself decided at rounding level.
+                        let ulps = (g.t.to_bits() as i64 - w.t.to_bits() as i64).abs();
+                        assert!(ulps <= 2, "closest distances {} and {} are {ulps} ulps apart for {ray:?}", g.t, w.t);
+                        // Both triangles meet the ray at their reported distance.
                         let r = RayPrep::from_ray(ray);
                         for h in [g, w] {
                             let [a, b, c] = m.vertices(h.prim as usize).map(|v| v.to_array());
