@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Bias / variance decomposition of covariance_adaptive's error, per pixel and per image region (issue 6).
 
-For each scene (half resolution, as run.py): N renders of `covariance_adaptive --time B` (or `--spp`; seeds 1..N, with
+For each scene (half resolution by default, --scale 1 as run.py): N renders of `covariance_adaptive --time B` (or `--spp`; seeds 1..N, with
 the integrator's `diagnostic_aovs`: the same samples also reconstructed with the box filter of their own
 pixel) and N renders of `path --spp S` with S the adaptive renders' mean spp (the same sample count,
 uniformly spread). Against the cached reference r (run.py's cache; its per-pixel noise is subtracted):
@@ -256,12 +256,12 @@ def head_commit():
     return subprocess.run(["git", "-C", run.REPO, "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
 
 
-def half_resolution(name, binary, threads, log):
-    """run.py's scene `name` at half its default resolution: (cfg, scene file, width, height, Covtrace)."""
+def scaled_resolution(name, binary, threads, scale, log):
+    """run.py's scene `name` at `scale` of its default resolution: (cfg, scene file, width, height, Covtrace)."""
     cfg = [c for c in run.SCENES if c["name"] == name][0]
     src = os.path.join(run.SCENE_DIR, cfg["file"])
     w0, h0 = run.default_size(src)
-    width, height = int(round(w0 * 0.5)), int(round(h0 * 0.5))
+    width, height = int(round(w0 * scale)), int(round(h0 * scale))
     ct = run.Covtrace(binary, threads, dict(cfg["defines"], width=str(width), height=str(height)))
     log("%s %dx%d" % (name, width, height))
     return cfg, src, width, height, ct
@@ -272,7 +272,10 @@ def main():
     ap.add_argument("--scenes", default="helicopter,snooker")
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--first-seed", type=int, default=1, help="seeds first-seed .. first-seed + seeds - 1")
-    ap.add_argument("--budget-factor", type=float, default=1.0, help="× the scene's run.py budget (8 s at half res)")
+    ap.add_argument("--scale", type=float, default=0.5, help="of the scene's resolution (run.py's own runs use 1; the "
+                    "reference is run.py's cache at that scale)")
+    ap.add_argument("--budget-factor", type=float, default=1.0, help="× the scene's run.py budget (8 s at half res, "
+                    "scaled by the pixel count)")
     ap.add_argument("--spp", type=int, default=None, help="adaptive renders with --spp N instead of --time (deterministic "
                     "samples: two binaries reconstruct the same samples; give min_spp with --set)")
     ap.add_argument("--threads", type=int, default=2)
@@ -295,11 +298,11 @@ def main():
         result_path = os.path.join(args.out, "decompose.json")
         results = json.load(open(result_path)) if os.path.isfile(result_path) else {}
         entries = {label: {"commit": commit if not args.compare else None, "binary": b, "params": params, "seeds": args.seeds,
-                           "budget_factor": args.budget_factor, "spp": args.spp,
+                           "budget_factor": args.budget_factor, "scale": args.scale, "spp": args.spp,
                            "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
                    for label, b in binaries}
         for name in args.scenes.split(","):
-            cfg, src, width, height, ct = half_resolution(name, binary, args.threads, log)
+            cfg, src, width, height, ct = scaled_resolution(name, binary, args.threads, args.scale, log)
             r, r_var = reference_with_noise(cfg, src, ct, width, height, tmp, log)
             lab = masks(name, src, ct, tmp, r, args.mask_spp, log)
             names = REGIONS[name]
@@ -315,7 +318,7 @@ def main():
                     if args.spp:
                         st = bct.render(ad_scene, exr, seed=s, spp=args.spp)
                     else:
-                        st = bct.render(ad_scene, exr, seed=s, seconds=cfg["budget"] * args.budget_factor)
+                        st = bct.render(ad_scene, exr, seed=s, seconds=cfg["budget"] * (args.scale / 0.5) ** 2 * args.budget_factor)
                     e = run.read_exr(exr)
                     rr = runs[label]
                     rr["gathered"].append(e["rgb"])

@@ -92,7 +92,7 @@ def main():
                            "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
                    for label, p in variants}
         for name in args.scenes.split(","):
-            cfg, src, width, height, ct = decompose.half_resolution(name, binary, args.threads, log)
+            cfg, src, width, height, ct = decompose.scaled_resolution(name, binary, args.threads, 0.5, log)
             r, r_var = decompose.reference_with_noise(cfg, src, ct, width, height, tmp, log)
             sids = shape_ids(name, src, ct, tmp, args.mask_spp)
             scenes = []

@@ -173,7 +173,7 @@ def main():
         entry = {"commit": commit, "params": params, "seeds": args.seeds, "spp": args.spp, "time_s": args.time,
                  "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "scenes": {}}
         for name in args.scenes.split(","):
-            cfg, src, width, height, ct = decompose.half_resolution(name, binary, args.threads, log)
+            cfg, src, width, height, ct = decompose.scaled_resolution(name, binary, args.threads, 0.5, log)
             r, r_var = decompose.reference_with_noise(cfg, src, ct, width, height, tmp, log)
             lab = decompose.masks(name, src, ct, tmp, r, args.mask_spp, log)
             names = decompose.REGIONS[name]
