@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Two covtrace binaries side by side (`path` per ray), in one invocation.
 
-Scenes and sizes are wavefront.py's (compare.py's benchmark copies; veach_mi as `path` depth 2).
+Scenes and sizes are wavefront.py's (compare.py's benchmark copies; veach_mi as `path` depth 2),
+plus `veach_mi_direct`: veach_mi with its own `direct` integrator (4 emitter + 4 BSDF samples), the
+configuration compare.py times against Mitsuba.
 Per scene and binary, on one worker thread:
 - callgrind counts of the block renderers (wavefront.py's `callgrind`, scene loading and BVH
   builds excluded) at the small size; with --cache-sim also its D1 / last-level misses with a 1 MB
@@ -28,6 +30,17 @@ import wavefront  # noqa: E402  (SCENES, prepared, callgrind, timed)
 from wavefront import compare  # noqa: E402  (read_exr, rel_mse)
 
 
+VEACH_DIRECT = ("veach_mi_direct", "scenes/lajolla/veach_mi/mi.xml", 2, (96, 64, 8), (384, 256, 16))
+SCENES = wavefront.SCENES + [VEACH_DIRECT]
+
+
+def prepared(name, rel, depth, width, height, out_dir):
+    """wavefront.py's copies; veach_mi_direct keeps the scene's `direct` integrator (as compare.py)."""
+    if name == VEACH_DIRECT[0]:
+        return compare.prepare(wavefront.source(rel), width, height, depth, out_dir)[0]
+    return wavefront.prepared(name, rel, depth, width, height, out_dir)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--compare", action="append", required=True, help="name=binary (twice)")
@@ -41,21 +54,21 @@ def main():
     if len(bins) != 2 or any(len(b) != 2 or not os.path.isfile(b[1]) for b in bins):
         sys.exit("--compare name=binary, twice, binaries must exist")
     names = [b[0] for b in bins]
-    chosen = [s for s in wavefront.SCENES if not args.scenes or s[0] in args.scenes.split(",")]
+    chosen = [s for s in SCENES if not args.scenes or s[0] in args.scenes.split(",")]
     rows = []
     for name, rel, depth, cg, tm in chosen:
         row = {"scene": name, "max_depth": depth, "callgrind_size": cg, "timing_size": tm,
                "load_average_start": os.getloadavg()}
         with tempfile.TemporaryDirectory(prefix="covtrace-ab-") as tmp:
             if not args.no_callgrind:
-                scene = wavefront.prepared(name, rel, depth, cg[0], cg[1], tmp)
+                scene = prepared(name, rel, depth, cg[0], cg[1], tmp)
                 n = cg[0] * cg[1] * cg[2]
                 row["callgrind"] = {}
                 for b, path in bins:
                     ev = wavefront.callgrind(path, scene, cg[2], False, tmp, cache_sim=args.cache_sim)
                     ev = ev if isinstance(ev, dict) else {"Ir": ev}
                     row["callgrind"][b] = {k: v / n for k, v in ev.items()}
-            scene = wavefront.prepared(name, rel, depth, tm[0], tm[1], tmp)
+            scene = prepared(name, rel, depth, tm[0], tm[1], tmp)
             runs = {b: [] for b in names}
             for rep in range(args.reps):
                 order = bins if rep % 2 == 0 else bins[::-1]

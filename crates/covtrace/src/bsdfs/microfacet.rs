@@ -48,7 +48,16 @@ impl Microfacet {
         let ct2 = m.z * m.z;
         let (x, y) = (m.x / self.alpha_u, m.y / self.alpha_v);
         let d = match self.ty {
-            MicrofacetType::Beckmann => (-(x * x + y * y) / ct2).exp() / (PI * self.alpha_u * self.alpha_v * ct2 * ct2),
+            MicrofacetType::Beckmann => {
+                // Below e^-87 the value is dropped below anyway (d m.z < 1e-20 for any alpha in [1e-4, 1e3]):
+                // skipping exp avoids its underflow path and subnormal arithmetic.
+                let e = -(x * x + y * y) / ct2;
+                if e < -87.0 {
+                    0.0
+                } else {
+                    e.exp() / (PI * self.alpha_u * self.alpha_v * ct2 * ct2)
+                }
+            }
             MicrofacetType::Ggx => {
                 let t = x * x + y * y + ct2;
                 1.0 / (PI * self.alpha_u * self.alpha_v * t * t)
@@ -82,7 +91,8 @@ impl Microfacet {
                 if a > 6.0 {
                     1.0
                 } else {
-                    let lambda = 0.5 * (erf_f32(a) - 1.0) + (-a * a).exp() / (2.0 * a * std::f32::consts::PI.sqrt());
+                    let (erf_a, gauss) = erf_f32_gauss(a);
+                    let lambda = 0.5 * (erf_a - 1.0) + gauss / (2.0 * a * std::f32::consts::PI.sqrt());
                     1.0 / (1.0 + lambda)
                 }
             }
@@ -188,17 +198,22 @@ fn beckmann_slopes_11(cos_theta: f32, u: Vec2) -> (f32, f32) {
     let inv_sqrt_pi = 1.0 / std::f32::consts::PI.sqrt();
     let (hi0, tail) = if tan > 1e-7 {
         let cot = 1.0 / tan;
-        (erf_f32(cot), tan * inv_sqrt_pi * (-cot * cot).exp())
+        // Past cot = 8 the tail (< 1e-29) vanishes beside 1 + erf(cot) = 2: skip its exp (and underflow).
+        (erf_f32(cot), if cot > 8.0 { 0.0 } else { tan * inv_sqrt_pi * (-cot * cot).exp() })
     } else {
         (1.0, 0.0)
     };
     let target = ux * (1.0 + hi0 + tail);
     let (mut lo, mut hi) = (-1.0f32, hi0);
     let mut b = -1.0 + ux * (1.0 + hi0);
+    let (b_min, b_max) = (-1.0 + 1e-7, 1.0 - 1e-7);
+    let mut slope_x = None;
     for _ in 0..24 {
         let x = erfinv_f32(b);
         let f = 1.0 + b + tan * inv_sqrt_pi * (-x * x).exp() - target;
         if f.abs() < 1e-6 {
+            // The converged slope, unless clamping below would change b.
+            slope_x = (b >= b_min && b <= b_max).then_some(x);
             break;
         }
         if f > 0.0 {
@@ -212,7 +227,7 @@ fn beckmann_slopes_11(cos_theta: f32, u: Vec2) -> (f32, f32) {
         }
         b = nb;
     }
-    (erfinv_f32(b.clamp(-1.0 + 1e-7, 1.0 - 1e-7)), erfinv_f32(2.0 * uy - 1.0))
+    (slope_x.unwrap_or_else(|| erfinv_f32(b.clamp(b_min, b_max))), erfinv_f32(2.0 * uy - 1.0))
 }
 
 /// Giles' single-precision inverse error function ("Approximating the erfinv function", 2010).
@@ -240,14 +255,25 @@ pub fn erfinv_f32(y: f32) -> f32 {
 #[inline]
 pub fn erf_f32(x: f32) -> f32 {
     let a = x.abs();
-    let t = 1.0 / (1.0 + 0.3275911 * a);
-    let poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))));
-    let r = 1.0 - poly * (-a * a).exp();
+    if a >= 6.0 {
+        // 1 - poly e^-36 rounds to 1 exactly: skip the exp (and its underflow further out).
+        return if x < 0.0 { -1.0 } else { 1.0 };
+    }
+    let r = erf_f32_gauss(a).0;
     if x < 0.0 {
         -r
     } else {
         r
     }
+}
+
+/// `(erf_f32(a), exp(-a²))` for a ≥ 0, sharing the exponential (A&S 7.1.26: erf = 1 - poly(t) exp(-a²)).
+#[inline(always)]
+pub(crate) fn erf_f32_gauss(a: f32) -> (f32, f32) {
+    let t = 1.0 / (1.0 + 0.3275911 * a);
+    let poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))));
+    let gauss = (-a * a).exp();
+    (1.0 - poly * gauss, gauss)
 }
 
 /// The error function, to double precision (Taylor series below 2.5, continued fraction for

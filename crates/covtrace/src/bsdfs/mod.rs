@@ -208,11 +208,11 @@ pub(crate) fn mixture_sample<B: Bsdf + ?Sized>(
     lobe: BsdfFlags,
     eta: f32,
 ) -> Option<BsdfSample> {
-    let pdf = b.pdf(si, wi, wo, mode);
+    let (f, pdf) = b.eval_pdf(si, wi, wo, mode);
     if !(pdf > 0.0) || !pdf.is_finite() {
         return None;
     }
-    Some(BsdfSample { wo, pdf, weight: b.eval(si, wi, wo, mode) / pdf, lobe, eta })
+    Some(BsdfSample { wo, pdf, weight: f / pdf, lobe, eta })
 }
 
 pub fn lobes_in(sampled: BsdfFlags, flags: BsdfFlags) -> BsdfFlags {
@@ -229,6 +229,11 @@ pub trait Bsdf: Send + Sync + std::fmt::Debug {
     /// f(wi, wo) |cos wo|.
     fn eval(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, mode: TransportMode) -> Color;
     fn pdf(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, mode: TransportMode) -> f32;
+    /// `(eval, pdf)` in one call, the same values as the two calls (a BSDF overrides it to share their work).
+    #[inline]
+    fn eval_pdf(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, mode: TransportMode) -> (Color, f32) {
+        (self.eval(si, wi, wo, mode), self.pdf(si, wi, wo, mode))
+    }
     fn sample(&self, si: &SurfaceInteraction, wi: Vec3, u1: f32, u2: Vec2, mode: TransportMode) -> Option<BsdfSample>;
     /// Directional albedo estimate for AOVs and denoisers (the reflectance for diffuse).
     fn albedo(&self, si: &SurfaceInteraction) -> Color;

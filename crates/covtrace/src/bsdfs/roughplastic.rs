@@ -166,8 +166,14 @@ impl RoughPlastic {
     fn eval_lobes(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3) -> (Color, Color) {
         let h = (wo + wi).normalize();
         let d = self.distr.eval(h);
+        self.eval_lobes_at(si, wi, wo, h, d, self.distr.g1(wi, h))
+    }
+
+    /// [`RoughPlastic::eval_lobes`] given the half vector `h`, `D(h)` and `G1(wi, h)` (shared with `pdf`).
+    #[inline(always)]
+    fn eval_lobes_at(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, h: Vec3, d: f32, g1_wi: f32) -> (Color, Color) {
         let f = fresnel_dielectric(wi.dot(h), self.eta).0;
-        let g = self.distr.g(wi, wo, h);
+        let g = g1_wi * self.distr.g1(wo, h);
         let spec = opt_eval(&self.specular_reflectance, si) * (f * d * g / (4.0 * wi.z));
         let t_i = self.tables.transmittance(wi.z);
         let t_o = self.tables.transmittance(wo.z);
@@ -179,6 +185,20 @@ impl RoughPlastic {
             rho / (1.0 - fdr)
         };
         (spec, diff * (std::f32::consts::FRAC_1_PI * self.inv_eta2 * wo.z * t_i * t_o))
+    }
+}
+
+impl RoughPlastic {
+    /// The density of `sample` given `h`, `D(h)` and `G1(wi, h)` (wi.z, wo.z > 0).
+    #[inline(always)]
+    fn pdf_at(&self, wi: Vec3, wo: Vec3, h: Vec3, d: f32, g1_wi: f32) -> f32 {
+        let ps = self.prob_specular(wi.z);
+        let p_spec = if self.distr.sample_visible {
+            d * g1_wi / (4.0 * wi.z)
+        } else {
+            d * h.z / (4.0 * wo.dot(h))
+        };
+        ps * p_spec + (1.0 - ps) * square_to_cosine_hemisphere_pdf(wo)
     }
 }
 
@@ -197,14 +217,19 @@ impl Bsdf for RoughPlastic {
         if wi.z <= 0.0 || wo.z <= 0.0 {
             return 0.0;
         }
-        let ps = self.prob_specular(wi.z);
         let h = (wo + wi).normalize();
-        let p_spec = if self.distr.sample_visible {
-            self.distr.eval(h) * self.distr.g1(wi, h) / (4.0 * wi.z)
-        } else {
-            self.distr.pdf(wi, h) / (4.0 * wo.dot(h))
-        };
-        ps * p_spec + (1.0 - ps) * square_to_cosine_hemisphere_pdf(wo)
+        let d = self.distr.eval(h);
+        self.pdf_at(wi, wo, h, d, self.distr.g1(wi, h))
+    }
+    fn eval_pdf(&self, si: &SurfaceInteraction, wi: Vec3, wo: Vec3, _: TransportMode) -> (Color, f32) {
+        if wi.z <= 0.0 || wo.z <= 0.0 {
+            return (Color::BLACK, 0.0);
+        }
+        let h = (wo + wi).normalize();
+        let d = self.distr.eval(h);
+        let g1_wi = self.distr.g1(wi, h);
+        let (spec, diff) = self.eval_lobes_at(si, wi, wo, h, d, g1_wi);
+        (spec + diff, self.pdf_at(wi, wo, h, d, g1_wi))
     }
     fn sample(&self, si: &SurfaceInteraction, wi: Vec3, u1: f32, u2: Vec2, mode: TransportMode) -> Option<BsdfSample> {
         if wi.z <= 0.0 {
@@ -212,8 +237,7 @@ impl Bsdf for RoughPlastic {
         }
         let ps = self.prob_specular(wi.z);
         let (wo, lobe) = if u1 < ps {
-            let (m, _) = self.distr.sample(wi, u2);
-            (reflect_about(wi, m), BsdfFlags::GLOSSY_REFLECTION)
+            (reflect_about(wi, self.distr.sample_normal(wi, u2)), BsdfFlags::GLOSSY_REFLECTION)
         } else {
             (square_to_cosine_hemisphere(u2), BsdfFlags::DIFFUSE_REFLECTION)
         };

@@ -687,3 +687,59 @@ fn conductor_presets_match_mitsuba() {
         }
     }
 }
+
+/// `eval_pdf` (shared half vector, D and G1(wi)) gives `eval` and `pdf` bit for bit: roughplastic's
+/// override for both distributions, visible and all-normal sampling, directions on both sides.
+#[test]
+fn roughplastic_eval_pdf_equals_eval_and_pdf() {
+    use MicrofacetType::*;
+    let s = si();
+    let mut rng = Rng(7);
+    let mut nonzero = 0;
+    for (ty, alpha, visible) in [(Beckmann, 0.005, true), (Beckmann, 0.1, true), (Beckmann, 0.6, false), (Ggx, 0.3, true), (Ggx, 0.05, false)] {
+        let rp = RoughPlastic::new(ty, alpha, visible, 1.6, c(0.4), None, false);
+        for _ in 0..2000 {
+            let mut d = || {
+                let (a, b) = (rng.next(), rng.next());
+                let z = 2.0 * a - 1.0;
+                let r = (1.0 - z * z).max(0.0).sqrt();
+                let phi = 2.0 * std::f32::consts::PI * b;
+                vec3(r * phi.cos(), r * phi.sin(), z)
+            };
+            let (wi, wo) = (d(), d());
+            for mode in [TransportMode::Radiance, TransportMode::Importance] {
+                let (f, p) = rp.eval_pdf(&s, wi, wo, mode);
+                let (fe, pe) = (rp.eval(&s, wi, wo, mode), rp.pdf(&s, wi, wo, mode));
+                assert_eq!((f.to_array().map(f32::to_bits), p.to_bits()), (fe.to_array().map(f32::to_bits), pe.to_bits()), "{ty:?} {alpha} wi {wi:?} wo {wo:?}");
+                nonzero += (p > 0.0) as u32;
+            }
+        }
+    }
+    // About a quarter of the random pairs are both above the surface.
+    assert!(nonzero > 2000, "{nonzero}");
+}
+
+/// The shortcuts that skip an exponential give the values of the full formulas: erf rounds to exactly 1
+/// from a = 6 on (also where exp(-a²) underflows), and Beckmann's D is dropped (D m.z ≤ 1e-20) wherever
+/// its exponent is below -87, for roughness from 1e-4 to 1e3.
+#[test]
+fn skipped_exponentials_do_not_change_values() {
+    for i in 0..=2400 {
+        let a = 6.0 + i as f32 * 0.01;
+        assert_eq!(erf_f32_gauss(a).0, 1.0, "a {a}");
+        assert_eq!((erf_f32(a), erf_f32(-a)), (1.0, -1.0));
+    }
+    for alpha in [1e-4f32, 1e-3, 0.005, 0.1, 1.0, 10.0, 1e3] {
+        let d = Microfacet::new(MicrofacetType::Beckmann, alpha, alpha, true);
+        for k in 0..=200 {
+            // tan²θ = -e α² for exponents e from -87 down to -104 (where exp leaves the normal range).
+            let e = -87.0 - 17.0 * k as f32 / 200.0;
+            let m = vec3((-e).sqrt() * alpha, 0.0, 1.0).normalize();
+            let ct2 = m.z * m.z;
+            let (x, y) = (m.x / alpha, m.y / alpha);
+            let full = (-(x * x + y * y) / ct2).exp() / (std::f32::consts::PI * alpha * alpha * ct2 * ct2);
+            assert!(!(full * m.z > 1e-20), "alpha {alpha} e {e}: D {full}");
+            assert_eq!(d.eval(m), 0.0);
+        }
+    }
+}

@@ -38,15 +38,11 @@ impl SamplingIntegrator for Direct {
                 let u = sampler.next_2d();
                 let Some((ds, em_weight, _)) = scene.sample_emitter_direction(&r, u, &si, stats) else { continue };
                 let wo = si.sh_frame.to_local(ds.d);
-                let f = bsdf.eval(&si, wi, wo, TransportMode::Radiance);
+                let (f, pdf_b) = bsdf.eval_pdf(&si, wi, wo, TransportMode::Radiance);
                 if f.is_black() {
                     continue;
                 }
-                let mis = if ds.delta {
-                    1.0
-                } else {
-                    mis_power(ds.pdf * frac_e, bsdf.pdf(&si, wi, wo, TransportMode::Radiance) * frac_b)
-                };
+                let mis = if ds.delta { 1.0 } else { mis_power(ds.pdf * frac_e, pdf_b * frac_b) };
                 result += f * em_weight * (mis / ne);
             }
         }

@@ -82,9 +82,9 @@ impl SamplingIntegrator for Path {
                 let u = sampler.next_2d();
                 if let Some((ds, em_weight, _)) = scene.sample_emitter_direction(&r, u, &si, stats) {
                     let wo = si.sh_frame.to_local(ds.d);
-                    let f = bsdf.eval(&si, wi, wo, TransportMode::Radiance);
+                    let (f, pdf_b) = bsdf.eval_pdf(&si, wi, wo, TransportMode::Radiance);
                     if !f.is_black() {
-                        let mis = if ds.delta { 1.0 } else { mis_power(ds.pdf, bsdf.pdf(&si, wi, wo, TransportMode::Radiance)) };
+                        let mis = if ds.delta { 1.0 } else { mis_power(ds.pdf, pdf_b) };
                         result += throughput * f * em_weight * mis;
                     }
                 }

@@ -269,9 +269,9 @@ impl Wavefront {
                 let si = &w.sis[sh.lane as usize];
                 let wi = si.sh_frame.to_local(si.wi_world);
                 let wo = si.sh_frame.to_local(s.ds.d);
-                let f = bsdf.eval(si, wi, wo, TransportMode::Radiance);
+                let (f, pdf_b) = bsdf.eval_pdf(si, wi, wo, TransportMode::Radiance);
                 if !f.is_black() {
-                    let mis = if s.ds.delta { 1.0 } else { mis_power(s.ds.pdf, bsdf.pdf(si, wi, wo, TransportMode::Radiance)) };
+                    let mis = if s.ds.delta { 1.0 } else { mis_power(s.ds.pdf, pdf_b) };
                     let lane = &mut w.lanes[sh.lane as usize];
                     lane.result += lane.throughput * f * s.weight * mis;
                 }
