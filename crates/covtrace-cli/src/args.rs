@@ -15,6 +15,7 @@ pub const USAGE: &str = "usage:
   covtrace covariance SCENE.xml -o COV.exr [--paths N] [--grid normal|cone|none] [--grid-res R]
                       [--png-prefix P] [--png-spp N] [--seed N] [--threads N] [-D name=value]...
                       [--diffuse-vertices N (paths stop after N diffuse vertices; 0: full paths)]
+                      [--chains N (chains carried per pixel, resampled by weight; 0: one per path)]
                       [--json STATS.json] [--quiet]
   covtrace help";
 
@@ -56,12 +57,14 @@ pub struct CovarianceArgs {
     pub png_spp: u32,
     /// `TracerOptions::diffuse_vertices` (None: the tracer's default).
     pub diffuse_vertices: Option<u32>,
+    /// `TracerOptions::chains` (None: the tracer's default).
+    pub chains: Option<u32>,
 }
 
 fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<CovarianceArgs, String> {
     let (mut output, mut paths, mut grid, mut grid_res, mut png_prefix, mut png_spp) =
         (None, 10, GridChoice::Normal, 64, None, 16);
-    let mut diffuse_vertices = None;
+    let (mut diffuse_vertices, mut chains) = (None, None);
     let common = parse_options(it, "covariance", |arg, it| {
         match arg {
             "-o" | "--output" => output = Some(PathBuf::from(value(it, arg)?)),
@@ -71,6 +74,7 @@ fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<Covarian
             "--png-prefix" => png_prefix = Some(value(it, arg)?.to_string()),
             "--png-spp" => png_spp = at_least_one(value(it, arg)?, arg)?,
             "--diffuse-vertices" => diffuse_vertices = Some(number(value(it, arg)?, arg, "a non-negative integer")?),
+            "--chains" => chains = Some(number(value(it, arg)?, arg, "a non-negative integer")?),
             _ => return Ok(false),
         }
         Ok(true)
@@ -79,7 +83,7 @@ fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<Covarian
     if !output.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")) {
         return Err(format!("covariance writes OpenEXR: -o must end in .exr, got '{}'", output.display()));
     }
-    Ok(CovarianceArgs { common, output, paths, grid, grid_res, png_prefix, png_spp, diffuse_vertices })
+    Ok(CovarianceArgs { common, output, paths, grid, grid_res, png_prefix, png_spp, diffuse_vertices, chains })
 }
 
 #[derive(Debug, PartialEq)]
@@ -330,7 +334,9 @@ mod tests {
         let Command::Covariance(d) = parse(&v("covariance s.xml -o c.EXR")).unwrap() else { panic!() };
         assert_eq!((d.paths, d.grid, d.grid_res, d.png_prefix, d.diffuse_vertices), (10, GridChoice::Normal, 64, None, None));
         let Command::Covariance(f) = parse(&v("covariance s.xml -o c.exr --diffuse-vertices 0")).unwrap() else { panic!() };
-        assert_eq!(f.diffuse_vertices, Some(0));
+        assert_eq!((f.diffuse_vertices, f.chains), (Some(0), None));
+        let Command::Covariance(c) = parse(&v("covariance s.xml -o c.exr --chains 4")).unwrap() else { panic!() };
+        assert_eq!(c.chains, Some(4));
         assert!(parse(&v("covariance s.xml -o c.exr --diffuse-vertices -1")).unwrap_err().contains("non-negative integer"));
         let Command::Covariance(g) = parse(&v("covariance s.xml -o c.exr --grid cone")).unwrap() else { panic!() };
         assert_eq!(g.grid, GridChoice::Cone);

@@ -208,6 +208,9 @@ fn covariance(a: &args::CovarianceArgs) -> Result<(), String> {
     if let Some(n) = a.diffuse_vertices {
         opts.tracer.diffuse_vertices = n;
     }
+    if let Some(n) = a.chains {
+        opts.tracer.chains = n;
+    }
     let bar = progress::Bar::new(!a.common.quiet, None);
     let buf = buffer::trace_scene(&scene, &*occlusion, &opts, &bar).map_err(|e| e.to_string())?;
     let seconds = t0.elapsed().as_secs_f64();

@@ -91,7 +91,8 @@ pub fn probe(scene: &Scene, opts: &ProbeOptions) -> Result<ProbeResult> {
     let noise: Vec<f64> = a.iter().zip(&b).map(|(a, b)| 0.5 * (a - b)).collect();
     let measurement = measure_light_field_with_noise(&grid, &data, Some(&noise));
     let predicted = if opts.paths > 0 {
-        let topts = TracerOptions { jitter: false, ..TracerOptions::default() };
+        // One chain per path: the prediction is checked against the measured spectrum.
+        let topts = TracerOptions { jitter: false, chains: 0, ..TracerOptions::default() };
         let grid = match opts.occlusion {
             Some((kind, res)) => Some(build_occlusion_grid(scene, kind, res, opts.seed)?),
             None => None,

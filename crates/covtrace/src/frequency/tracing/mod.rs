@@ -65,6 +65,9 @@ pub const MAX_VERTICES: usize = 64;
 /// One diffuse vertex saves about 9 % / 17 % but moves the helicopter's mean log frequency by −6.3 %.
 pub const DEFAULT_DIFFUSE_VERTICES: u32 = 2;
 
+/// Default [`TracerOptions::chains`]: chains carried per pixel (bench/covariance/README.md, session 11).
+pub const DEFAULT_CHAINS: u32 = 4;
+
 #[derive(Clone, Copy, Debug)]
 pub struct TracerOptions {
     /// Longest path in segments, as the path tracer's `max_depth` (1: emitters seen directly; 2: direct
@@ -99,6 +102,12 @@ pub struct TracerOptions {
     /// about 20 % more tracing time, does not reach the cloth's ball shadows at 64 voxels (a ball is 0.026 against
     /// 0.07 voxels, in the voxel of the shadowed point), and its effect on the adaptive render is not measured.
     pub occlude_infinite: bool,
+    /// Covariance chains carried to the camera per pixel: the pixel's light contributions (of all its paths)
+    /// are resampled in proportion to their weights (systematic resampling) into this many chains, each
+    /// accumulated with the pixel's total weight over `chains`: the same expected weighted mean (property 5)
+    /// for fewer carries. 0: one chain per path that carried light, chosen among that path's
+    /// contributions (the behaviour before). Ignored with `all_contributions`.
+    pub chains: u32,
 }
 
 impl Default for TracerOptions {
@@ -112,6 +121,7 @@ impl Default for TracerOptions {
             diffuse_vertices: DEFAULT_DIFFUSE_VERTICES,
             texture_footprint: true,
             occlude_infinite: false,
+            chains: DEFAULT_CHAINS,
         }
     }
 }
@@ -224,6 +234,66 @@ impl Default for PathScratch {
             times: [0.0; MAX_VERTICES + 1],
             rng: 0,
         }
+    }
+}
+
+/// One path's vertices as a contribution's chain needs them (entries `0..=k` of [`PathScratch`]).
+type PrefixEntry = (Vec3d, Option<SurfaceVertex>, Scattering, f64);
+
+/// The light contributions of a pixel's paths, kept for [`TracerOptions::chains`]: each with its weight and
+/// the start of its path's vertices in `prefix`.
+#[derive(Default)]
+struct PixelCandidates {
+    cands: Vec<(Candidate, f64, usize)>,
+    prefix: Vec<PrefixEntry>,
+    /// Candidates of the current path (not yet given their path's prefix).
+    open: usize,
+}
+
+thread_local! {
+    /// Per-thread scratch of [`Tracer::trace_pixel_with_samples`]: no 20 kB clear and no allocation per pixel.
+    static SCRATCH: std::cell::RefCell<(PathScratch, PixelCandidates)> = std::cell::RefCell::new(Default::default());
+}
+
+impl PixelCandidates {
+    fn clear(&mut self) {
+        self.cands.clear();
+        self.prefix.clear();
+        self.open = 0;
+    }
+
+    /// Keeps the current path's vertices for its candidates (called at the end of each path).
+    fn close_path(&mut self, path: &PathScratch) {
+        let new = &mut self.cands[self.open..];
+        if let Some(k) = new.iter().map(|c| c.0.k).max() {
+            let start = self.prefix.len();
+            self.prefix.extend((0..=k).map(|j| (path.points[j], path.verts[j], path.how[j], path.times[j])));
+            for c in new.iter_mut() {
+                c.2 = start;
+            }
+        }
+        self.open = self.cands.len();
+    }
+
+    /// Systematic resampling of `n` chains in proportion to the weights, from one uniform `u`: the
+    /// candidates and how many chains each gets (expected `n w / Σw`), in the order offered.
+    fn resample(&self, n: u32, u: f64) -> impl Iterator<Item = (usize, u32)> + '_ {
+        let total: f64 = self.cands.iter().map(|c| c.1).sum();
+        let step = total / n as f64;
+        let mut next = u * step;
+        let mut cum = 0.0;
+        let mut left = n;
+        self.cands.iter().enumerate().filter_map(move |(i, c)| {
+            cum += c.1;
+            let mut m = 0;
+            // The last candidate takes what round-off left.
+            while left > 0 && (next < cum || i + 1 == self.cands.len()) {
+                m += 1;
+                left -= 1;
+                next += step;
+            }
+            (m > 0).then_some((i, m))
+        })
     }
 }
 
@@ -359,7 +429,7 @@ impl<'a> Tracer<'a> {
         path: &mut PathScratch,
         stats: &mut RayStats,
     ) -> (f64, Color) {
-        self.trace_path_capped(sray, sampler, probe, acc, path, stats, self.opts.diffuse_vertices)
+        self.trace_path_capped(sray, sampler, probe, acc, path, stats, self.opts.diffuse_vertices, None)
     }
 
     /// [`Tracer::trace_path`] stopping after `diffuse_cap` diffuse vertices (0: full path; see
@@ -374,6 +444,7 @@ impl<'a> Tracer<'a> {
         path: &mut PathScratch,
         stats: &mut RayStats,
         diffuse_cap: u32,
+        mut pixel: Option<&mut PixelCandidates>,
     ) -> (f64, Color) {
         let scene = self.scene;
         let mut max_depth = self.opts.max_depth;
@@ -409,6 +480,10 @@ impl<'a> Tracer<'a> {
             }
             if all {
                 acc.add(&Covariance { m: self.carry(&cand, path, probe), frame: LocalFrame::from_z(probe.z) }, w);
+                return;
+            }
+            if let Some(px) = pixel.as_deref_mut() {
+                px.cands.push((cand, w, 0));
                 return;
             }
             path_weight += w;
@@ -593,11 +668,34 @@ impl<'a> Tracer<'a> {
             }
         }
         drop(offer);
+        if let Some(px) = pixel {
+            px.close_path(path);
+        }
         if let Some(cand) = chosen {
             let m = self.carry(&cand, path, probe);
             acc.add(&Covariance { m, frame: LocalFrame::from_z(probe.z) }, path_weight);
         }
         (total, radiance)
+    }
+
+    /// Carries `chains` of the pixel's contributions, resampled by weight ([`TracerOptions::chains`]); `path` is
+    /// scratch for their vertices.
+    #[allow(clippy::too_many_arguments)]
+    fn carry_resampled(&self, px: &PixelCandidates, chains: u32, seed: u64, pixel: [u32; 2], probe: &ProbeFrame, path: &mut PathScratch, acc: &mut CovarianceAccumulator) {
+        let total: f64 = px.cands.iter().map(|c| c.1).sum();
+        if !(total > 0.0 && total.is_finite()) {
+            return;
+        }
+        let h = crate::samplers::hash::mix64(crate::samplers::hash::pixel_key(seed, pixel) ^ 0x5851_f42d_4c95_7f2d);
+        let u = (h >> 11) as f64 / (1u64 << 53) as f64;
+        for (i, m) in px.resample(chains, u) {
+            let (cand, _, start) = &px.cands[i];
+            for (j, e) in px.prefix[*start..=*start + cand.k].iter().enumerate() {
+                (path.points[j], path.verts[j], path.how[j], path.times[j]) = *e;
+            }
+            let c = self.carry(cand, path, probe);
+            acc.add(&Covariance { m: c, frame: LocalFrame::from_z(probe.z) }, total * m as f64 / chains as f64);
+        }
     }
 
     /// `paths` covariance paths through `pixel` (full-film coordinates), deterministic for `seed`.
@@ -607,7 +705,27 @@ impl<'a> Tracer<'a> {
 
     /// [`Tracer::trace_pixel`], also appending each path's film sample and radiance to `samples` when
     /// given (one [`FilmSample`] per path, in sample-index order; none if the pixel is outside the film).
-    pub fn trace_pixel_with_samples(&self, pixel: [u32; 2], paths: u32, seed: u64, mut samples: Option<&mut Vec<FilmSample>>) -> PixelCovariance {
+    pub fn trace_pixel_with_samples(&self, pixel: [u32; 2], paths: u32, seed: u64, samples: Option<&mut Vec<FilmSample>>) -> PixelCovariance {
+        SCRATCH.with(|cell| match cell.try_borrow_mut() {
+            Ok(mut s) => {
+                let (scratch, px) = &mut *s;
+                self.trace_pixel_in(pixel, paths, seed, samples, scratch, px)
+            }
+            Err(_) => self.trace_pixel_in(pixel, paths, seed, samples, &mut PathScratch::default(), &mut PixelCandidates::default()),
+        })
+    }
+
+    /// [`Tracer::trace_pixel_with_samples`] with the scratch of a path and of the pixel's candidates (every entry
+    /// a path reads is written by it first, so the scratch is reused as left by the previous pixel).
+    fn trace_pixel_in(
+        &self,
+        pixel: [u32; 2],
+        paths: u32,
+        seed: u64,
+        mut samples: Option<&mut Vec<FilmSample>>,
+        scratch: &mut PathScratch,
+        px: &mut PixelCandidates,
+    ) -> PixelCovariance {
         let scene = self.scene;
         let mut out = PixelCovariance { cov5: None, weight: 0.0, paths, contributions: 0 };
         let Ok(probe) = crate::probe::probe_frame(scene, pixel) else { return out };
@@ -620,8 +738,9 @@ impl<'a> Tracer<'a> {
         }
         // Radiance samples must be the path tracer's: full paths.
         let cap = if samples.is_some() { 0 } else { self.opts.diffuse_vertices };
+        let chains = if self.opts.all_contributions { 0 } else { self.opts.chains };
+        px.clear();
         let mut acc = CovarianceAccumulator::new();
-        let mut scratch = PathScratch::default();
         let mut stats = RayStats::default();
         let mut total = 0.0;
         let s = &scene.sensor;
@@ -638,11 +757,14 @@ impl<'a> Tracer<'a> {
                 (vec2(pixel[0] as f32 + 0.5, pixel[1] as f32 + 0.5), vec2(0.5, 0.5), probe.t0 as f32)
             };
             let sray = s.sample_ray(pos, u_lens, time);
-            let (l, radiance) = self.trace_path_capped(&sray, &mut sampler, &probe, &mut acc, &mut scratch, &mut stats, cap);
+            let (l, radiance) = self.trace_path_capped(&sray, &mut sampler, &probe, &mut acc, scratch, &mut stats, cap, (chains > 0).then_some(&mut *px));
             total += l;
             if let Some(out) = samples.as_deref_mut() {
                 out.push(FilmSample { film: [pos.x, pos.y], lens: [u_lens.x, u_lens.y], time, radiance });
             }
+        }
+        if chains > 0 {
+            self.carry_resampled(px, chains, seed, pixel, &probe, scratch, &mut acc);
         }
         out.cov5 = acc.mean(LocalFrame::from_z(probe.z)).map(|c| c.m);
         out.weight = if paths > 0 { total / paths as f64 } else { 0.0 };
