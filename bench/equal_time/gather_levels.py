@@ -161,6 +161,8 @@ def main():
     ap.add_argument("--set", action="append", default=["min_spp=32"], help="NAME=VALUE integrator parameter")
     ap.add_argument("--binary", default=None)
     ap.add_argument("--label", default="current")
+    ap.add_argument("--scale", type=float, default=0.5, help="of the scene's resolution (as decompose.py; 1: run.py's own runs)")
+    ap.add_argument("--no-extra", action="store_true", help="skip the isotropic, anisotropic and across-region oracles (slow at --scale 1)")
     ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
     args = ap.parse_args()
     params = dict(s.split("=", 1) for s in args.set)
@@ -171,19 +173,22 @@ def main():
         path = os.path.join(args.out, "gather_levels.json")
         results = json.load(open(path)) if os.path.isfile(path) else {}
         entry = {"commit": commit, "params": params, "seeds": args.seeds, "spp": args.spp, "time_s": args.time,
-                 "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "scenes": {}}
+                 "scale": args.scale,
+                 "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
         for name in args.scenes.split(","):
-            cfg, src, width, height, ct = decompose.scaled_resolution(name, binary, args.threads, 0.5, log)
+            cfg, src, width, height, ct = decompose.scaled_resolution(name, binary, args.threads, args.scale, log)
             r, r_var = decompose.reference_with_noise(cfg, src, ct, width, height, tmp, log)
             lab = decompose.masks(name, src, ct, tmp, r, args.mask_spp, log)
             names = decompose.REGIONS[name]
             scene = decompose.variant(src, "adaptive", tmp, params)
-            gathered, boxed, levels, spec, regions = [], [], [], [], []
+            gathered, boxed, levels, spec, regions, spp_seen = [], [], [], [], [], []
             for s in range(args.first_seed, args.first_seed + args.seeds):
                 exr = os.path.join(tmp, "ad.exr")
                 if args.time:
                     st = ct.render(scene, exr, seed=s, seconds=args.time)
                     log("  seed %d: %.1f s, mean spp %s" % (s, st.get("seconds", 0), st.get("spp")))
+                    if st.get("spp") is not None:
+                        spp_seen.append(float(st["spp"]))
                 else:
                     ct.render(scene, exr, seed=s, spp=args.spp)
                 e = run.read_exr(exr)
@@ -211,7 +216,7 @@ def main():
             sig = np.array([0.25, 0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8, 4.0])
             iso = np.zeros_like(S)
             iso_errs = []
-            for sg in sig:
+            for sg in ([] if args.no_extra else sig):
                 k = 1 / (4 * np.pi ** 2 * sg * sg)
                 iso[..., 0], iso[..., 1], iso[..., 2] = k, 0.0, k
                 e1, _ = model_errors(iso, [1.0], region, r, vbox, MAX_R)
@@ -225,9 +230,13 @@ def main():
             sub_best = lambda ls: np.stack([tot[idx[l]] for l in ls] + [own]).min(axis=0)
             best_int = sub_best([0.0, 1.0, 2.0])
             best_half = sub_best([0.0, 0.5, 1.0, 1.5, 2.0])
+            # Wider than the analysis's filter: one level (spectrum / 4), and with half steps from there.
+            best_wide1 = sub_best([-1.0, 0.0, 1.0, 2.0])
+            best_wide1_half = sub_best([-1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0])
+            best_wide2 = sub_best([-2.0, -1.0, 0.0, 1.0, 2.0])
             # Anisotropic Gaussians at 4 orientations (σ along, σ across, pixels), the best per pixel.
             an_errs = []
-            for (sa, sb) in [(1.0, 0.35), (2.0, 0.5), (2.8, 0.7), (4.0, 1.0), (2.8, 1.4), (4.0, 2.0)]:
+            for (sa, sb) in ([] if args.no_extra else [(1.0, 0.35), (2.0, 0.5), (2.8, 0.7), (4.0, 1.0), (2.8, 1.4), (4.0, 2.0)]):
                 for ang in np.arange(4) * np.pi / 4:
                     c, s_ = np.cos(ang), np.sin(ang)
                     # primal covariance R diag(sa², sb²) Rᵀ; spectrum = (4π² primal)^-1
@@ -259,7 +268,7 @@ def main():
             # Mixed pixels are regions of their own; what would a gather across regions give them (the best
             # isotropic or own-shape filter over all neighbours)?
             one = np.zeros_like(region)
-            open_errs = [sum(model_errors(S, [4.0 ** l], one, r, vbox, MAX_R)[0][0]) for l in lv]
+            open_errs = [] if args.no_extra else [sum(model_errors(S, [4.0 ** l], one, r, vbox, MAX_R)[0][0]) for l in lv]
             open_best = np.stack(open_errs + [own]).min(axis=0)
             an_best = np.stack(an_errs + iso_errs + [own]).min(axis=0)
             best_l = np.concatenate([lv, [9.0]])[tot.argmin(axis=0)]
@@ -288,6 +297,9 @@ def main():
                     "model_oracle": float(best[sel].sum() / n),
                     "model_oracle_levels_012": float(best_int[sel].sum() / n),
                     "model_oracle_half_levels": float(best_half[sel].sum() / n),
+                    "model_oracle_wide1": float(best_wide1[sel].sum() / n),
+                    "model_oracle_wide1_half": float(best_wide1_half[sel].sum() / n),
+                    "model_oracle_wide2": float(best_wide2[sel].sum() / n),
                     "model_aniso_oracle": float(an_best[sel].sum() / n),
                     "excess_wider": float(wider[sel].sum() / n),
                     "excess_narrower": float(narrower[sel].sum() / n),
@@ -307,6 +319,8 @@ def main():
             tot_row = {"adaptive": res["adaptive"]["total"], "box": res["box"]["total"], "model_chosen": float(chosen.mean()),
                        "model_level0": float(tot[idx[0.0]].mean()), "model_own": float(own.mean()), "model_oracle": float(best.mean()),
                        "model_oracle_levels_012": float(best_int.mean()), "model_oracle_half_levels": float(best_half.mean()),
+                       "model_oracle_wide1": float(best_wide1.mean()), "model_oracle_wide1_half": float(best_wide1_half.mean()),
+                       "model_oracle_wide2": float(best_wide2.mean()), "mean_spp": float(np.mean(spp_seen)) if spp_seen else None,
                        "model_aniso_oracle": float(an_best.mean()),
                        "model_iso_oracle": float(iso_best.mean()), "switch_rate": float(switch.mean())}
             entry["scenes"][name] = {"total": tot_row, "regions": sc}
@@ -314,8 +328,13 @@ def main():
                 tot_row["adaptive"]["rel_mse"], tot_row["adaptive"]["bias2"], tot_row["adaptive"]["variance"], tot_row["box"]["rel_mse"],
                 tot_row["model_chosen"], tot_row["model_level0"], tot_row["model_own"], tot_row["model_oracle"], tot_row["model_iso_oracle"],
                 tot_row["switch_rate"]))
-            log("  oracles: levels 0/1/2/own %.3g, half levels %.3g, aniso 4 orientations %.3g" % (
-                tot_row["model_oracle_levels_012"], tot_row["model_oracle_half_levels"], tot_row["model_aniso_oracle"]))
+            log("  oracles: levels 0/1/2/own %.3g, half levels %.3g, -1/0/1/2/own %.3g, -1..2 by 1/2 %.3g, -2/-1/0/1/2 %.3g, all %.3g, aniso 4 orientations %.3g" % (
+                tot_row["model_oracle_levels_012"], tot_row["model_oracle_half_levels"], tot_row["model_oracle_wide1"],
+                tot_row["model_oracle_wide1_half"], tot_row["model_oracle_wide2"], tot_row["model_oracle"], tot_row["model_aniso_oracle"]))
+            for rn, t in sc.items():
+                log("  %-10s chosen %.2g | oracle 012 %.2g half %.2g wide1 %.2g wide1 half %.2g wide2 %.2g all %.2g | excess: chosen wider %.2g, narrower %.2g" % (
+                    rn, t["model_chosen"], t["model_oracle_levels_012"], t["model_oracle_half_levels"], t["model_oracle_wide1"],
+                    t["model_oracle_wide1_half"], t["model_oracle_wide2"], t["model_oracle"], t["excess_wider"], t["excess_narrower"]))
             for rn, t in sc.items():
                 log("  %-10s oracle 012 %.2g half %.2g aniso %.2g across regions %.2g | excess over oracle 012: chosen wider %.2g, narrower %.2g" % (
                     rn, t["model_oracle_levels_012"], t["model_oracle_half_levels"], t["model_aniso_oracle"], t["model_oracle_across_regions"],
