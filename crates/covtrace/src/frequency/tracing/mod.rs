@@ -65,8 +65,10 @@ pub const MAX_VERTICES: usize = 64;
 /// One diffuse vertex saves about 9 % / 17 % but moves the helicopter's mean log frequency by −6.3 %.
 pub const DEFAULT_DIFFUSE_VERTICES: u32 = 2;
 
-/// Default [`TracerOptions::chains`]: chains carried per pixel (bench/covariance/README.md, session 11).
-pub const DEFAULT_CHAINS: u32 = 4;
+/// Default [`TracerOptions::chains`]: one chain per path. Four resampled chains per pixel (bench/covariance/README.md,
+/// session 11) cut the carry by 58 % but lower the traced frequency (mean log trace −0.22 on the helicopter), which
+/// fails the rotor's traced-against-image test and the moving blocker's probe agreement.
+pub const DEFAULT_CHAINS: u32 = 0;
 
 #[derive(Clone, Copy, Debug)]
 pub struct TracerOptions {

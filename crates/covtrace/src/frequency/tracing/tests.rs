@@ -926,7 +926,7 @@ fn many_resampled_chains_equal_all_contributions() {
     assert!(err < 1e-5, "relative difference {err}");
 }
 
-/// `DEFAULT_CHAINS` resampled chains per pixel against one chain per path (`chains: 0`), on two thesis scenes:
+/// Four resampled chains per pixel against one chain per path (`chains: 0`), on two thesis scenes:
 /// per pixel lit in a converged buffer (64 paths, one chain each, its own seed), the relative Frobenius error of
 /// cov2 over 3 seeds at 10 paths. Fewer chains add noise (bench/covariance/README.md, session 11: helicopter
 /// 160×120 median 0.22 → 0.28, p95 1.61 → 1.44; mean log trace −0.34 → −0.56 against a 160-path buffer):
@@ -970,8 +970,8 @@ fn resampled_chains_keep_the_buffer_of_thesis_scenes() {
             (q(0.5), q(0.95), logs.iter().sum::<f64>() / logs.len() as f64, errs.len())
         };
         let (m0, p0, l0, n) = stats(0);
-        let (m, p, l, _) = stats(DEFAULT_CHAINS);
-        println!("{file}: {n} pixel samples; per path: median {m0:.3} p95 {p0:.3} mean log tr {l0:+.3}; {DEFAULT_CHAINS} chains: median {m:.3} p95 {p:.3} mean log tr {l:+.3}");
+        let (m, p, l, _) = stats(4);
+        println!("{file}: {n} pixel samples; per path: median {m0:.3} p95 {p0:.3} mean log tr {l0:+.3}; 4 chains: median {m:.3} p95 {p:.3} mean log tr {l:+.3}");
         assert!(n > 1000, "{file}: lit pixels {n}");
         assert!(m <= 1.5 * m0, "{file}: median {m} vs {m0}");
         assert!(p <= 1.5 * p0, "{file}: p95 {p} vs {p0}");
