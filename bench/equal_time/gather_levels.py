@@ -49,7 +49,7 @@ def primal_axes(xx, xy, yy):
     return 1 / (2 * np.pi * np.sqrt(lmin)), 1 / (2 * np.pi * np.sqrt(lmax))
 
 
-def model_errors(S, scales, region, r, vbox, max_r):
+def model_errors(S, scales, region, r, vbox, max_r, signed=False):
     """Per scale (spectrum × scale) and pixel: the model's relative (bias², variance) of the gather with filter S
     (H×W×3: xx, xy, yy) over same-region pixel means (weights averaged over 2×2 points of each pixel)."""
     H, W = region.shape
@@ -87,7 +87,7 @@ def model_errors(S, scales, region, r, vbox, max_r):
                 den += wt
                 var += wt * wt * v_p[sl]
         g = num / den
-        out.append((((g - lum_r) ** 2) / d, var / (den * den) / d))
+        out.append((((g - lum_r) ** 2) / d, var / (den * den) / d) + (((g - lum_r) / np.sqrt(d),) if signed else ()))
     return out, vbox / d
 
 
@@ -166,6 +166,7 @@ def main():
     ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
     args = ap.parse_args()
     params = dict(s.split("=", 1) for s in args.set)
+    os.makedirs(args.out, exist_ok=True)
     log = lambda s: print(s, flush=True)
     with tempfile.TemporaryDirectory(prefix="covtrace-levels-") as tmp:
         binary = decompose.private_binary(args.binary, tmp)
@@ -265,6 +266,14 @@ def main():
             trunc = np.mean([lat(Ls, 2, np.zeros_like(own)) for Ls in L], axis=0) > 0.1
             lin_tot = np.stack([b + v for b, v, _ in lin] + [own])
             lin_best = np.minimum(lin_tot.min(axis=0), best_int)
+            # Variance the level choice's randomness adds: per seed the model's signed bias at its accepted level, with
+            # seed 1's filter (level switches only) and with each seed's own filter and regions (switches and the
+            # covariance analysis's noise); its spread over the seeds is variance the model's Σ w² v misses.
+            def signed_at(Sf, reg, Ls):
+                sb = model_errors(Sf, [1.0, 4.0, 16.0], reg, r, vbox, MAX_R, signed=True)[0]
+                return np.choose(np.where(Ls == 3, 0, Ls + 1), [np.zeros_like(own)] + [x[2] for x in sb])
+            sw1 = np.stack([signed_at(S, region, Ls) for Ls in L]).var(axis=0, ddof=1) if len(L) > 1 else np.zeros_like(own)
+            swf = np.stack([signed_at(spec[k], regions[k], L[k]) for k in range(len(L))]).var(axis=0, ddof=1) if len(L) > 1 else np.zeros_like(own)
             # Mixed pixels are regions of their own; what would a gather across regions give them (the best
             # isotropic or own-shape filter over all neighbours)?
             one = np.zeros_like(region)
@@ -315,12 +324,15 @@ def main():
                     "linear_variance_truncated": float(li_v[sel & trunc].sum() / n),
                     "chosen_variance_truncated": float(ch_v[sel & trunc].sum() / n),
                     "model_oracle_with_linear": float(lin_best[sel].sum() / n),
+                    "level_switch_variance": float(sw1[sel].sum() / n),
+                    "level_and_filter_variance": float(swf[sel].sum() / n),
                 }
             tot_row = {"adaptive": res["adaptive"]["total"], "box": res["box"]["total"], "model_chosen": float(chosen.mean()),
                        "model_level0": float(tot[idx[0.0]].mean()), "model_own": float(own.mean()), "model_oracle": float(best.mean()),
                        "model_oracle_levels_012": float(best_int.mean()), "model_oracle_half_levels": float(best_half.mean()),
                        "model_oracle_wide1": float(best_wide1.mean()), "model_oracle_wide1_half": float(best_wide1_half.mean()),
-                       "model_oracle_wide2": float(best_wide2.mean()), "mean_spp": float(np.mean(spp_seen)) if spp_seen else None,
+                       "model_oracle_wide2": float(best_wide2.mean()), "level_switch_variance": float(sw1.mean()),
+                       "level_and_filter_variance": float(swf.mean()), "mean_spp": float(np.mean(spp_seen)) if spp_seen else None,
                        "model_aniso_oracle": float(an_best.mean()),
                        "model_iso_oracle": float(iso_best.mean()), "switch_rate": float(switch.mean())}
             entry["scenes"][name] = {"total": tot_row, "regions": sc}
@@ -331,6 +343,10 @@ def main():
             log("  oracles: levels 0/1/2/own %.3g, half levels %.3g, -1/0/1/2/own %.3g, -1..2 by 1/2 %.3g, -2/-1/0/1/2 %.3g, all %.3g, aniso 4 orientations %.3g" % (
                 tot_row["model_oracle_levels_012"], tot_row["model_oracle_half_levels"], tot_row["model_oracle_wide1"],
                 tot_row["model_oracle_wide1_half"], tot_row["model_oracle_wide2"], tot_row["model_oracle"], tot_row["model_aniso_oracle"]))
+            log("  variance the model misses: level switches %.3g, switches and the seeds' filters %.3g" % (
+                tot_row["level_switch_variance"], tot_row["level_and_filter_variance"]))
+            for rn, t in sc.items():
+                log("  %-10s level switches %.2g, with filters %.2g" % (rn, t["level_switch_variance"], t["level_and_filter_variance"]))
             for rn, t in sc.items():
                 log("  %-10s chosen %.2g | oracle 012 %.2g half %.2g wide1 %.2g wide1 half %.2g wide2 %.2g all %.2g | excess: chosen wider %.2g, narrower %.2g" % (
                     rn, t["model_chosen"], t["model_oracle_levels_012"], t["model_oracle_half_levels"], t["model_oracle_wide1"],
