@@ -778,6 +778,12 @@ pub const DEFAULT_FIT: GatherFit = GatherFit::Linear;
 /// samples fell (at most 1/12 px² for one sample), or a footprint of a pixel or two; there it is constant.
 pub const MIN_SPREAD: f64 = 0.25;
 
+/// Glint guard of the linear fit: where the plane's variance exceeds the weighted mean's by this factor (a
+/// footprint lopsided by a boundary or its neighbours' levels, extrapolating a noisy pixel: a glint) the plane
+/// is kept only if the bias it removes, `δ² − Var(δ)` with δ the difference of the two fits, exceeds the
+/// variance it adds. 5: above an image corner's 4.5× (a border's 2.6×), whose planes are kept unchecked.
+pub const LINEAR_GUARD: f64 = 5.0;
+
 /// A gathered estimate: value, variance, the own pixel's share of the weights and the coefficients `u` of
 /// each gathered pixel's effective weight `ℓ_q = w_q (u₀ + u₁ dx_q + u₂ dy_q)` (d_q: its mean sample position
 /// less the centre; `Σ ℓ_q = 1`; the constant fit: `u = (1/Σw, 0, 0)`).
@@ -840,7 +846,7 @@ impl FitSums {
     /// The estimate at d = 0; `None` without weight. The linear fit's intercept is `m̄ − βᵀd̄` with the slope
     /// `β = C⁺ s` (C: the weighted covariance of the positions, its pseudo-inverse over the directions spread
     /// at least [`MIN_SPREAD`]; s: their covariance with the means); where it is negative or not finite (a
-    /// bright neighbour's noise extrapolated) the constant fit is used.
+    /// bright neighbour's noise extrapolated), or fails the glint guard ([`LINEAR_GUARD`]), the constant fit is used.
     fn solve(&self, fit: GatherFit) -> Option<Fitted> {
         if !(self.w > 1e-300) {
             return None;
@@ -887,6 +893,17 @@ impl FitSums {
             + u[1] * u[1] * self.v2[0]
             + 2.0 * u[1] * u[2] * self.v2[1]
             + u[2] * u[2] * self.v2[2];
+        if var > LINEAR_GUARD * constant.var {
+            // δ = plane − mean = −βᵀd̄ estimates the mean's bias; Var(δ) = Var(plane) − 2 Cov + Var(mean) with
+            // Cov = Σ ℓ_q (w_q/W) v_q.
+            let cov = (u0 * self.v0 + u[1] * self.v1[0] + u[2] * self.v1[1]) * inv;
+            let var_delta = (var - 2.0 * cov + constant.var).max(0.0);
+            let c = constant.value;
+            let delta = crate::math::color::rgb(value[0] as f32 - c.r, value[1] as f32 - c.g, value[2] as f32 - c.b).luminance() as f64;
+            if delta * delta - var_delta <= var - constant.var {
+                return Some(constant);
+            }
+        }
         let fitted = Fitted { value: crate::math::color::rgb(value[0] as f32, value[1] as f32, value[2] as f32), var: var.max(0.0), own: 0.0, u };
         Some(Fitted { own: fitted.weight(self.own_w, self.own_d), ..fitted })
     }
@@ -1146,6 +1163,45 @@ mod tests {
         for &i in &gathered {
             assert!((out[i].0.r as f64 - truth(i)).abs() < 1e-6, "pixel {i} at level {}: {} vs {}", levels[i], out[i].0.r, truth(i));
         }
+    }
+
+    #[test]
+    fn the_linear_fit_falls_back_to_the_mean_beside_a_glint_but_keeps_a_real_slope() {
+        // A footprint cut to a quarter (pixels dx, dy = 0..6 of a Gaussian of σ = 2.5 px: a region's corner), pixel
+        // means of variance 1e-4 and one pixel (4, 4) holding a glint: variance 100, its mean 10 (one standard
+        // deviation) above the signal. Without the glint the plane's variance is 4.5× the mean's (below
+        // LINEAR_GUARD: kept unchecked); with it 5.8×. The plane through a flat 0.5 extrapolates the glint to the
+        // centre (0.357, the mean 0.559); the guard returns the weighted mean. With a slope of 0.2 per pixel the
+        // mean's bias (0.33) exceeds the variance the plane adds (0.017) beyond the noise of its estimate, and the
+        // plane is kept.
+        let k = 0.5 / (2.5f64 * 2.5);
+        let fit = |slope: f64, glint: Option<f64>| {
+            let mut sums = FitSums::default();
+            for dy in 0i32..=6 {
+                for dx in 0i32..=6 {
+                    let d = [dx as f64, dy as f64];
+                    let wt = (-k * (d[0] * d[0] + d[1] * d[1])).exp();
+                    let truth = 0.5 + slope * d[0];
+                    let (m, v) = match glint {
+                        Some(g) if (dx, dy) == (4, 4) => (truth + g, 100.0),
+                        _ => (truth, 1e-4),
+                    };
+                    sums.add(true, wt, d, [m; 3], v);
+                }
+            }
+            (sums.solve(GatherFit::Linear).unwrap(), sums.solve(GatherFit::Constant).unwrap())
+        };
+        let (corner, corner_mean) = fit(0.2, None);
+        println!("corner, no glint: plane variance {:.2}× the mean's, plane {}", corner.var / corner_mean.var, corner.value.r);
+        assert!(corner.var < LINEAR_GUARD * corner_mean.var && (corner.value.r as f64 - 0.5).abs() < 1e-5, "corner: {corner:?}");
+        let (lin, mean) = fit(0.0, Some(10.0));
+        println!("flat + glint: fit {} (var {:.2e}), mean {} (var {:.2e})", lin.value.r, lin.var, mean.value.r, mean.var);
+        assert_eq!((lin.value.r, lin.var), (mean.value.r, mean.var), "the plane extrapolated the glint");
+        let (lin, mean) = fit(0.2, Some(0.0));
+        println!("slope 0.2 + glint: fit {} (var {:.2e}), mean {} (var {:.2e})", lin.value.r, lin.var, mean.value.r, mean.var);
+        assert!(lin.var > LINEAR_GUARD * mean.var, "the guard is not exercised: {} vs {}", lin.var, mean.var);
+        assert!((lin.value.r as f64 - 0.5).abs() < 1e-5, "the plane is exact on a ramp: {}", lin.value.r);
+        assert!((mean.value.r as f64 - 0.5).abs() > 0.2, "the mean is biased on the ramp: {}", mean.value.r);
     }
 
     #[test]
