@@ -46,6 +46,8 @@ pub fn cov5_channels() -> Vec<(String, usize, usize)> {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PixelSample {
     pub cov5: Option<Mat5>,
+    /// The mean without the camera vertex's texture (`TracerOptions::texture_free`); `None`: as `cov5`.
+    pub cov5_texture_free: Option<Mat5>,
     pub weight: f64,
     pub paths: u32,
     /// Paths that reached an emitter with non-zero weight.
@@ -56,11 +58,15 @@ pub struct PixelSample {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PixelAccum {
     pub sum5: Mat5,
+    /// `sum5` of the texture-free means ([`PixelSample::cov5_texture_free`]).
+    pub sum5_texture_free: Mat5,
     pub weight: f64,
     pub paths: u32,
     pub contributions: u32,
     /// Image-space covariance of the current mean, set by [`CovarianceBuffer::finish`].
     pub cov2: Mat2,
+    /// Image-space covariance of the texture-free mean, set by [`CovarianceBuffer::finish`].
+    pub cov2_texture_free: Mat2,
 }
 
 impl PixelAccum {
@@ -70,15 +76,22 @@ impl PixelAccum {
         self.paths += s.paths;
         self.contributions += s.contributions;
         let Some(m) = s.cov5 else { return };
-        if !(s.weight > 0.0 && s.weight.is_finite()) || m.iter().flatten().any(|v| !v.is_finite()) {
+        let f = s.cov5_texture_free.unwrap_or(m);
+        if !(s.weight > 0.0 && s.weight.is_finite()) || m.iter().chain(&f).flatten().any(|v| !v.is_finite()) {
             return;
         }
         for i in 0..5 {
             for j in 0..5 {
                 self.sum5[i][j] += s.weight * m[i][j];
+                self.sum5_texture_free[i][j] += s.weight * f[i][j];
             }
         }
         self.weight += s.weight;
+    }
+
+    /// The intensity-weighted texture-free mean, `None` without energy.
+    pub fn cov5_texture_free(&self) -> Option<Mat5> {
+        (self.weight > 0.0).then(|| crate::frequency::linalg::scale(&self.sum5_texture_free, 1.0 / self.weight))
     }
 
     /// The intensity-weighted mean, `None` without energy.
@@ -203,7 +216,7 @@ impl CovarianceBuffer {
         let (w, off) = (self.width as usize, self.offset);
         crate::render::with_threads(threads, || {
             self.pixels.par_iter_mut().enumerate().for_each(|(i, px)| {
-                px.cov2 = match px.cov5() {
+                let image = |m: Option<Mat5>| match m {
                     Some(m) => {
                         let c = image_cov([off[0] + (i % w) as u32, off[1] + (i / w) as u32], &m);
                         if c.iter().flatten().all(|v| v.is_finite()) {
@@ -214,6 +227,8 @@ impl CovarianceBuffer {
                     }
                     None => [[0.0; 2]; 2],
                 };
+                px.cov2 = image(px.cov5());
+                px.cov2_texture_free = if px.sum5_texture_free == px.sum5 { px.cov2 } else { image(px.cov5_texture_free()) };
             });
         })?;
         let seconds = self.stats.seconds;
@@ -238,6 +253,11 @@ impl CovarianceBuffer {
 
     pub fn cov2(&self, x: u32, y: u32) -> Mat2 {
         self.at(x, y).cov2
+    }
+
+    /// Image-space covariance without the camera vertex's texture (`TracerOptions::texture_free`; else `cov2`).
+    pub fn cov2_texture_free(&self, x: u32, y: u32) -> Mat2 {
+        self.at(x, y).cov2_texture_free
     }
 
     /// Channel names of [`to_image`](Self::to_image), in order.
@@ -299,6 +319,9 @@ impl CovarianceBuffer {
                 px.sum5.iter_mut().flatten().for_each(|e| *e *= px.weight);
                 px.paths = v[cp] as u32;
                 px.cov2 = [[v[c2[0]] as f64, v[c2[1]] as f64], [v[c2[1]] as f64, v[c2[2]] as f64]];
+                // The image does not store the texture-free covariance: as the full one.
+                px.sum5_texture_free = px.sum5;
+                px.cov2_texture_free = px.cov2;
             }
         }
         buf.stats.covered_pixels = buf.pixels.iter().filter(|p| p.weight > 0.0).count() as u64;
@@ -363,7 +386,7 @@ fn trace_scene_impl(
     let trace = |p: [u32; 2], out: &mut Vec<FilmSample>| {
         let r = tracer.trace_pixel_with_samples(p, opts.paths, seed, keep_samples.then_some(out));
         // The tracer reports the mean luminance per path; property 5 weighs by the total.
-        PixelSample { cov5: r.cov5, weight: r.weight * r.paths as f64, paths: r.paths, contributions: r.contributions }
+        PixelSample { cov5: r.cov5, cov5_texture_free: r.cov5_texture_free, weight: r.weight * r.paths as f64, paths: r.paths, contributions: r.contributions }
     };
     let image = |p: [u32; 2], m: &Mat5| image_covariance_of(scene, p, m);
     let f = &scene.film;
@@ -391,12 +414,12 @@ mod tests {
     fn synthetic(p: [u32; 2]) -> PixelSample {
         let (x, y) = (p[0] as f64, p[1] as f64);
         if (p[0] + p[1]) % 7 == 3 {
-            return PixelSample { cov5: None, weight: 0.0, paths: 4, contributions: 0 };
+            return PixelSample { cov5: None, cov5_texture_free: None, weight: 0.0, paths: 4, contributions: 0 };
         }
         let mut m = linalg::diag([1.0 + x, 2.0 + y, 0.5 * x, 0.25 * y, 3.0]);
         m[0][2] = 0.1 * x;
         m[2][0] = 0.1 * x;
-        PixelSample { cov5: Some(m), weight: 1.0 + 0.5 * x, paths: 4, contributions: 3 }
+        PixelSample { cov5: Some(m), cov5_texture_free: None, weight: 1.0 + 0.5 * x, paths: 4, contributions: 3 }
     }
 
     fn slice2(_: [u32; 2], m: &Mat5) -> Mat2 {
@@ -408,11 +431,11 @@ mod tests {
         let a = linalg::diag([4.0, 1.0, 0.0, 0.0, 0.0]);
         let b = linalg::diag([1.0, 9.0, 2.0, 0.0, 0.0]);
         let mut px = PixelAccum::default();
-        px.add(&PixelSample { cov5: Some(a), weight: 3.0, paths: 5, contributions: 2 });
-        px.add(&PixelSample { cov5: Some(b), weight: 1.0, paths: 5, contributions: 1 });
+        px.add(&PixelSample { cov5: Some(a), cov5_texture_free: None, weight: 3.0, paths: 5, contributions: 2 });
+        px.add(&PixelSample { cov5: Some(b), cov5_texture_free: None, weight: 1.0, paths: 5, contributions: 1 });
         // No energy: counted, not averaged; non-finite matrices are dropped the same way.
-        px.add(&PixelSample { cov5: None, weight: 0.0, paths: 5, contributions: 0 });
-        px.add(&PixelSample { cov5: Some(linalg::diag([f64::NAN, 0.0, 0.0, 0.0, 0.0])), weight: 2.0, paths: 1, contributions: 1 });
+        px.add(&PixelSample { cov5: None, cov5_texture_free: None, weight: 0.0, paths: 5, contributions: 0 });
+        px.add(&PixelSample { cov5: Some(linalg::diag([f64::NAN, 0.0, 0.0, 0.0, 0.0])), cov5_texture_free: None, weight: 2.0, paths: 1, contributions: 1 });
         let m = px.cov5().unwrap();
         // (3·4 + 1·1)/4, (3·1 + 1·9)/4, (3·0 + 1·2)/4.
         assert_eq!((m[0][0], m[1][1], m[2][2]), (13.0 / 4.0, 3.0, 0.5));

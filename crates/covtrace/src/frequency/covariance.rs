@@ -391,6 +391,8 @@ fn gershgorin_max(m: &Mat5) -> f64 {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct CovarianceAccumulator {
     sum: Mat5,
+    /// The same sum with each sample's texture-free companion where [`Self::add_pair`] gave one.
+    free: Mat5,
     weight: f64,
     count: u64,
 }
@@ -402,12 +404,19 @@ impl CovarianceAccumulator {
 
     /// Adds one sample; non-positive or non-finite weights are ignored (they carry no energy).
     pub fn add(&mut self, c: &Covariance, weight: f64) {
+        self.add_pair(c, c, weight);
+    }
+
+    /// Adds one sample `c` and, to the texture-free mean ([`Self::mean_texture_free`]), `free` in its place
+    /// (the same chain without the camera vertex's texture, in the same frame).
+    pub fn add_pair(&mut self, c: &Covariance, free: &Covariance, weight: f64) {
         if !(weight > 0.0) || !weight.is_finite() {
             return;
         }
         for i in 0..5 {
             for j in 0..5 {
                 self.sum[i][j] += weight * c.m[i][j];
+                self.free[i][j] += weight * free.m[i][j];
             }
         }
         self.weight += weight;
@@ -416,6 +425,7 @@ impl CovarianceAccumulator {
 
     pub fn merge(&mut self, o: &CovarianceAccumulator) {
         self.sum = linalg::add(&self.sum, &o.sum);
+        self.free = linalg::add(&self.free, &o.free);
         self.weight += o.weight;
         self.count += o.count;
     }
@@ -432,6 +442,15 @@ impl CovarianceAccumulator {
     pub fn mean(&self, frame: LocalFrame) -> Option<Covariance> {
         if self.weight > 0.0 {
             Some(Covariance::from_matrix(linalg::scale(&self.sum, 1.0 / self.weight), frame))
+        } else {
+            None
+        }
+    }
+
+    /// [`Self::mean`] of the texture-free companions ([`Self::add_pair`]; `add`'s samples count as their own).
+    pub fn mean_texture_free(&self, frame: LocalFrame) -> Option<Covariance> {
+        if self.weight > 0.0 {
+            Some(Covariance::from_matrix(linalg::scale(&self.free, 1.0 / self.weight), frame))
         } else {
             None
         }

@@ -117,7 +117,7 @@ mod tests {
     use std::f64::consts::PI;
 
     fn buffer(w: u32, h: u32, f: &(dyn Fn([u32; 2]) -> Option<Mat5> + Sync)) -> CovarianceBuffer {
-        let trace = |p: [u32; 2]| PixelSample { cov5: f(p), weight: 1.0, paths: 1, contributions: 1 };
+        let trace = |p: [u32; 2]| PixelSample { cov5: f(p), cov5_texture_free: None, weight: 1.0, paths: 1, contributions: 1 };
         let slice = |_: [u32; 2], m: &Mat5| -> Mat2 { [[m[0][0], m[0][1]], [m[1][0], m[1][1]]] };
         CovarianceBuffer::compute(w, h, [0, 0], 1, 1, &NoProgress, &trace, &slice).unwrap()
     }

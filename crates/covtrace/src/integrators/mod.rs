@@ -86,9 +86,32 @@ pub trait SamplingIntegrator: Send + Sync + std::fmt::Debug {
         Vec::new()
     }
     fn li(&self, scene: &Scene, ray: &SensorRay, sampler: &mut Sampler, stats: &mut RayStats, aovs: &mut [f32]) -> Color;
+    /// [`Self::li`] and the albedo its sample is demodulated by ([`demodulation_albedo`] at the camera ray's
+    /// first hit; `covariance_adaptive`'s `demodulate`). This default traces the camera ray once more.
+    fn li_albedo(&self, scene: &Scene, ray: &SensorRay, sampler: &mut Sampler, stats: &mut RayStats, aovs: &mut [f32]) -> (Color, Color) {
+        let l = self.li(scene, ray, sampler, stats, aovs);
+        let a = scene.intersect(&ray.ray, ray.t_min, stats).map_or(Color::WHITE, |si| demodulation_albedo(scene, &si));
+        (l, a)
+    }
     /// The `path` integrator's parameters, if this is one (for its batched form, `wavefront`).
     fn as_path(&self) -> Option<&path::Path> {
         None
+    }
+}
+
+/// The albedo a radiance sample whose camera ray first hits `si` is divided by to separate the texture from the
+/// lighting (as denoisers' albedo AOV, the `aov` integrator's `albedo`): the BSDF's albedo per channel, 1 where it
+/// is not positive and finite, at an emitter and without a BSDF (those samples are not demodulated).
+pub fn demodulation_albedo(scene: &Scene, si: &crate::geometry::SurfaceInteraction) -> Color {
+    if scene.emitter_of(si).is_some() {
+        return Color::WHITE;
+    }
+    match scene.bsdf(si) {
+        Some(b) => {
+            let a = b.albedo(si).to_array().map(|x| if x > 1e-4 && x.is_finite() { x } else { 1.0 });
+            crate::math::color::rgb(a[0], a[1], a[2])
+        }
+        None => Color::WHITE,
     }
 }
 

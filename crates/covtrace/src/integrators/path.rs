@@ -24,6 +24,19 @@ impl SamplingIntegrator for Path {
         Some(self)
     }
     fn li(&self, scene: &Scene, sray: &SensorRay, sampler: &mut Sampler, stats: &mut RayStats, _: &mut [f32]) -> Color {
+        self.trace(scene, sray, sampler, stats, None)
+    }
+    fn li_albedo(&self, scene: &Scene, sray: &SensorRay, sampler: &mut Sampler, stats: &mut RayStats, _: &mut [f32]) -> (Color, Color) {
+        let mut a = Color::WHITE;
+        let l = self.trace(scene, sray, sampler, stats, Some(&mut a));
+        (l, a)
+    }
+}
+
+impl Path {
+    /// The path's radiance; with `albedo`, also `demodulation_albedo` at the first hit (white if there is none).
+    #[inline(always)]
+    fn trace(&self, scene: &Scene, sray: &SensorRay, sampler: &mut Sampler, stats: &mut RayStats, mut albedo: Option<&mut Color>) -> Color {
         if self.max_depth == 0 {
             return Color::BLACK;
         }
@@ -61,6 +74,9 @@ impl SamplingIntegrator for Path {
                 Some(h) if last && (!show || scene.emitter_of_hit(&h).is_none()) => break,
                 Some(h) => scene.interaction(&h),
             };
+            if let Some(a) = albedo.take() {
+                *a = super::demodulation_albedo(scene, &si);
+            }
             if show && scene.emitter_of(&si).is_some() {
                 let le = match (prev, prev_delta) {
                     (Some(r), false) => match scene.emitted_with_pdf(&si, &r) {

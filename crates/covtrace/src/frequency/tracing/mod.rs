@@ -99,6 +99,10 @@ pub struct TracerOptions {
     /// about 20 % more tracing time, does not reach the cloth's ball shadows at 64 voxels (a ball is 0.026 against
     /// 0.07 voxels, in the voxel of the shadowed point), and its effect on the adaptive render is not measured.
     pub occlude_infinite: bool,
+    /// Also carry each chain without the texture of the vertex nearest the camera (eqs. 3.48–3.49 skipped
+    /// there; every other operator the same) into `PixelCovariance::cov5_texture_free`, for a reconstruction
+    /// of the radiance divided by that vertex's albedo (`covariance_adaptive`'s `demodulate`). Default false.
+    pub texture_free: bool,
 }
 
 impl Default for TracerOptions {
@@ -112,6 +116,7 @@ impl Default for TracerOptions {
             diffuse_vertices: DEFAULT_DIFFUSE_VERTICES,
             texture_footprint: true,
             occlude_infinite: false,
+            texture_free: false,
         }
     }
 }
@@ -122,6 +127,8 @@ pub struct PixelCovariance {
     /// and units (light field where the pixel's central ray leaves the camera at the lens centre; x right,
     /// y up, θ φ tangent offsets, t in shutter intervals; cycles² per unit²). None if no path carried light.
     pub cov5: Option<Mat5>,
+    /// As `cov5` without the camera vertex's texture ([`TracerOptions::texture_free`]; else equal to `cov5`).
+    pub cov5_texture_free: Option<Mat5>,
     /// Mean luminance contributed per path (the pixel's luminance estimate).
     pub weight: f64,
     pub paths: u32,
@@ -271,15 +278,26 @@ impl<'a> Tracer<'a> {
         }
     }
 
-    /// Carries a candidate to the camera (see [`Tracer::chain`]).
-    fn carry(&self, cand: &Candidate, path: &PathScratch, probe: &ProbeFrame) -> Mat5 {
+    /// Carries a candidate to the camera (see [`Tracer::chain`]) and adds it to `acc` with weight `w`.
+    fn carry(&self, cand: &Candidate, path: &PathScratch, probe: &ProbeFrame, acc: &mut CovarianceAccumulator, w: f64) {
         let (c, source) = self.emission(&cand.emission);
-        self.chain(c, source, cand.k, cand.first, path, probe)
+        let (m, free) = self.chain(c, source, cand.k, cand.first, path, probe);
+        let frame = LocalFrame::from_z(probe.z);
+        match free {
+            Some(f) => acc.add_pair(&Covariance { m, frame }, &Covariance { m: f, frame }, w),
+            None => acc.add(&Covariance { m, frame }, w),
+        }
     }
 
     /// Occlusion then travel along the segment `a → b` (light propagation), at scene time `time`; `normals`:
     /// of the surfaces at `a` and `b` (`OcclusionField::occlusion_between`).
     fn segment(&self, c: &mut Covariance, a: Vec3d, b: Vec3d, time: f64, normals: [Option<Vec3d>; 2]) {
+        self.segment_pair(c, None, a, b, time, normals);
+    }
+
+    /// [`Tracer::segment`] for `c` and, when given, `also` (a covariance in the same frame) with one
+    /// occlusion query.
+    fn segment_pair(&self, c: &mut Covariance, mut also: Option<&mut Covariance>, a: Vec3d, b: Vec3d, time: f64, normals: [Option<Vec3d>; 2]) {
         let len = dist(a, b);
         if !(len > 0.0) {
             return;
@@ -288,8 +306,15 @@ impl<'a> Tracer<'a> {
             let e = [crate::frequency::covariance::dot(w.edge_normal, c.frame.x), crate::frequency::covariance::dot(w.edge_normal, c.frame.y)];
             let (planes, n) = w.moving_half_planes();
             c.occlude_moving_half_planes(e, &planes[..n]);
+            if let Some(o) = also.as_deref_mut() {
+                let e = [crate::frequency::covariance::dot(w.edge_normal, o.frame.x), crate::frequency::covariance::dot(w.edge_normal, o.frame.y)];
+                o.occlude_moving_half_planes(e, &planes[..n]);
+            }
         }
         c.travel(len);
+        if let Some(o) = also {
+            o.travel(len);
+        }
     }
 
     /// Occlusion of light arriving from infinity (environment, directional light) along `c.frame.z` at `p`
@@ -311,8 +336,9 @@ impl<'a> Tracer<'a> {
     }
 
     /// Carries the emission `c` from `source` through vertices `k, k−1, …, 1` to the camera point and
-    /// returns it in the probe's frame and units. `first` is how vertex k scatters this light.
-    fn chain(&self, mut c: Covariance, source: Source, k: usize, first: Scattering, path: &PathScratch, probe: &ProbeFrame) -> Mat5 {
+    /// returns it in the probe's frame and units. `first` is how vertex k scatters this light. With
+    /// [`TracerOptions::texture_free`] and a texture at vertex 1, also the chain without that texture.
+    fn chain(&self, mut c: Covariance, source: Source, k: usize, first: Scattering, path: &PathScratch, probe: &ProbeFrame) -> (Mat5, Option<Mat5>) {
         let mut from = match source {
             Source::Point(p, n) => {
                 self.segment(&mut c, p, path.points[k], path.times[k], [n, path.verts[k].map(|v| v.ng)]);
@@ -332,14 +358,31 @@ impl<'a> Tracer<'a> {
             };
             let w_out = dir(here, path.points[j - 1]);
             let how = if j == k { first } else { path.how[j] };
+            // The camera vertex's texture fork: the same vertex without its texture (eqs. 3.48–3.49 skipped).
+            let mut free = match how {
+                Scattering::Smooth(lobe, Some(_)) if j == 1 && self.opts.texture_free => path.verts[j].map(|v| {
+                    let mut f = c;
+                    surface::scatter(&mut f, &v, w_in, w_out, Scattering::Smooth(lobe, None));
+                    f
+                }),
+                _ => None,
+            };
             if let Some(v) = &path.verts[j] {
                 surface::scatter(&mut c, v, w_in, w_out, how);
             }
-            self.segment(&mut c, here, path.points[j - 1], path.times[j], [path.verts[j].map(|v| v.ng), path.verts[j - 1].map(|v| v.ng)]);
+            self.segment_pair(&mut c, free.as_mut(), here, path.points[j - 1], path.times[j], [path.verts[j].map(|v| v.ng), path.verts[j - 1].map(|v| v.ng)]);
+            if let Some(f) = free {
+                // j == 1: the camera point is next.
+                return (self.to_camera(c, probe, path), Some(self.to_camera(f, probe, path)));
+            }
             from = Some(here);
             j -= 1;
         }
-        // The camera's own motion: into the camera's frame, l_cam(x, t) = l(x + v t).
+        (self.to_camera(c, probe, path), None)
+    }
+
+    /// The camera's own motion (into the camera's frame, l_cam(x, t) = l(x + v t)), then the probe's frame.
+    fn to_camera(&self, mut c: Covariance, probe: &ProbeFrame, path: &PathScratch) -> Mat5 {
         if let Some((vel, omega)) = camera::rigid_velocity(&self.scene.sensor.to_world, path.points[0], path.times[0]) {
             let m = crate::frequency::operators::RigidMotion::of_rigid_body(vel, omega, path.points[0], path.points[0], &c.frame);
             c.motion(&m.inverse());
@@ -408,7 +451,7 @@ impl<'a> Tracer<'a> {
                 return;
             }
             if all {
-                acc.add(&Covariance { m: self.carry(&cand, path, probe), frame: LocalFrame::from_z(probe.z) }, w);
+                self.carry(&cand, path, probe, acc, w);
                 return;
             }
             path_weight += w;
@@ -594,8 +637,7 @@ impl<'a> Tracer<'a> {
         }
         drop(offer);
         if let Some(cand) = chosen {
-            let m = self.carry(&cand, path, probe);
-            acc.add(&Covariance { m, frame: LocalFrame::from_z(probe.z) }, path_weight);
+            self.carry(&cand, path, probe, acc, path_weight);
         }
         (total, radiance)
     }
@@ -609,7 +651,7 @@ impl<'a> Tracer<'a> {
     /// given (one [`FilmSample`] per path, in sample-index order; none if the pixel is outside the film).
     pub fn trace_pixel_with_samples(&self, pixel: [u32; 2], paths: u32, seed: u64, mut samples: Option<&mut Vec<FilmSample>>) -> PixelCovariance {
         let scene = self.scene;
-        let mut out = PixelCovariance { cov5: None, weight: 0.0, paths, contributions: 0 };
+        let mut out = PixelCovariance { cov5: None, cov5_texture_free: None, weight: 0.0, paths, contributions: 0 };
         let Ok(probe) = crate::probe::probe_frame(scene, pixel) else { return out };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(seed);
@@ -645,6 +687,7 @@ impl<'a> Tracer<'a> {
             }
         }
         out.cov5 = acc.mean(LocalFrame::from_z(probe.z)).map(|c| c.m);
+        out.cov5_texture_free = acc.mean_texture_free(LocalFrame::from_z(probe.z)).map(|c| c.m);
         out.weight = if paths > 0 { total / paths as f64 } else { 0.0 };
         out.contributions = acc.count() as u32;
         out

@@ -193,7 +193,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, texture_free: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
     assert_eq!(t.contributions, 1);
     let got = t.cov5.expect("the light is seen in the mirror");
@@ -436,7 +436,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false };
+    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, texture_free: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 0, &opts);
     let got = t.cov5.expect("the light is seen through the plate");
     // Geometry: face normal n = R_y(30°) z, faces at n·p = ±0.1; the central ray runs along −z from (0,0,3).
@@ -569,7 +569,7 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
         end_velocities: [[0.0; 3]; 2],
     };
     let field = OneOccluder { origin: light, window };
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, texture_free: false };
     let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
     let without = trace_pixel(&scene, &NoOcclusion, [16, 16], 1, 0, &opts).cov5.unwrap();
     // By hand, as the mirror chain plus the wedge at the light.
@@ -877,4 +877,41 @@ fn default_path_cap_keeps_the_image_space_covariance() {
     assert_eq!(lost, 0);
     assert!(mean.abs() < 0.05, "mean log ratio {mean}");
     assert!(mean_abs < seed_abs, "per pixel the cap changes less than the seed: {mean_abs} vs {seed_abs}");
+}
+
+/// Oracle: the untextured scene. Along the pixel's central ray (no jitter) every path of a pixel meets the
+/// checkerboard floor at the same point, so the texture only scales the paths' weights alike (one vertex: direct
+/// light): the chains without the camera vertex's texture (eqs. 3.48–3.49 skipped, `TracerOptions::texture_free`)
+/// are the chains of the same floor with a constant reflectance, to rounding. On the untextured floor the two
+/// covariances are equal, and on the checkerboard the full one has the texture's spatial frequency on top.
+#[test]
+fn the_texture_free_covariance_is_the_untextured_floors_and_lower_in_frequency() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/fig5_6_dof_checkerboard.xml");
+    let xml = std::fs::read_to_string(&file).expect("scene file");
+    let (a, b) = (xml.find("<texture type=\"checkerboard\"").unwrap(), xml.find("</texture>").unwrap() + "</texture>".len());
+    let plain_xml = format!("{}<rgb name=\"reflectance\" value=\"0.45\"/>{}", &xml[..a], &xml[b..]);
+    let d = vec![("width".to_string(), "64".to_string()), ("height".to_string(), "48".to_string())];
+    let checker = crate::scene::load_str(&xml, &file, &d).expect("scene loads");
+    let plain = crate::scene::load_str(&plain_xml, &file, &d).expect("scene loads");
+    let opts = TracerOptions { max_depth: 2, jitter: false, texture_free: true, ..Default::default() };
+    let off = TracerOptions { texture_free: false, ..opts };
+    let close = |x: &Mat5, y: &Mat5| {
+        let scale = x.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+        x.iter().flatten().zip(y.iter().flatten()).all(|(p, q)| (p - q).abs() <= 1e-9 * scale)
+    };
+    for px in [[32u32, 30u32], [10, 40], [50, 26], [20, 45]] {
+        let t = trace_pixel(&checker, &NoOcclusion, px, 32, 1, &opts);
+        let u = trace_pixel(&plain, &NoOcclusion, px, 32, 1, &opts);
+        let (full, free, flat) = (t.cov5.expect("lit"), t.cov5_texture_free.expect("lit"), u.cov5.expect("lit"));
+        print(&format!("{px:?} full"), &full);
+        print(&format!("{px:?} texture-free"), &free);
+        assert_eq!(u.cov5_texture_free, u.cov5, "{px:?}: no texture, no difference");
+        assert!(close(&free, &flat), "{px:?}: the texture-free chain is the untextured floor's");
+        let t_off = trace_pixel(&checker, &NoOcclusion, px, 32, 1, &off);
+        assert_eq!((t_off.cov5, t_off.cov5_texture_free), (t.cov5, t.cov5), "{px:?}: off, the full covariance twice");
+        let (ci, cf) = (image_covariance_of(&checker, px, &full), image_covariance_of(&checker, px, &free));
+        println!("{px:?}: image-space trace full {:.4e}, texture-free {:.4e}", ci[0][0] + ci[1][1], cf[0][0] + cf[1][1]);
+        assert!(full[X][X] + full[Y][Y] > 2.0 * (free[X][X] + free[Y][Y]), "{px:?}: the checks add spatial frequency");
+        assert!(ci[0][0] + ci[1][1] > cf[0][0] + cf[1][1], "{px:?}: and image-space frequency");
+    }
 }

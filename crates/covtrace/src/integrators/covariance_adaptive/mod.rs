@@ -17,10 +17,10 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
-//! y down).
+//! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
 pub mod allocation;
 
 /// Default `min_spp`. It was raised from 1 to 16 in session 6 because a pixel lit only by rare paths
@@ -47,7 +47,7 @@ use crate::scene::Scene;
 use gather::FILTER_REACH;
 use crate::frequency::buffer::trace_scene_with_samples;
 use crate::math::Color;
-use sampling::{reconstruct_image_with_edges, sample_radiance_with_edges, AdaptiveSettings, InitialSamples, PixelPlan};
+use sampling::{reconstruct_image_demodulated, sample_radiance_demodulated, AdaptiveSettings, InitialSamples, PixelPlan};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -86,10 +86,21 @@ pub struct CovarianceAdaptive {
     /// The gather's local model (`gather::GatherFit`): `constant` (eq. 5.8) or `linear` (a plane over the same
     /// weights). Default `gather::DEFAULT_FIT`.
     pub gather_fit: gather::GatherFit,
+    /// Reconstruct the radiance divided by the albedo at the camera vertex with a filter from the covariance
+    /// without that vertex's texture (`TracerOptions::texture_free`), times the pixel's albedo
+    /// (`sampling::reconstruct_image_demodulated`): the texture is not blurred, the lighting's noise is
+    /// averaged over its own, wider footprint. Sampling density (eq. 5.6) stays on the full covariance.
+    /// Default [`DEFAULT_DEMODULATE`].
+    pub demodulate: bool,
 }
+
+/// `demodulate` unless set.
+pub const DEFAULT_DEMODULATE: bool = true;
 
 /// Names of the AOV channels, in order.
 pub const AOV_NAMES: [&str; 5] = ["spp", "density", "filter.xx", "filter.xy", "filter.yy"];
+/// With `demodulate`, after [`AOV_NAMES`]: the texture-free filter's spectrum covariance (as `filter.*`).
+pub const DEMOD_AOV_NAMES: [&str; 3] = ["filter_demod.xx", "filter_demod.xy", "filter_demod.yy"];
 /// With `diagnostic_aovs`, after [`AOV_NAMES`]: `box.R/G/B`, the same samples reconstructed with the box
 /// filter of their own pixel (the mean of the pixel's samples: what the gather adds or removes is the
 /// difference), and `level`, the level the consistency check accepted (0: the analysis's filter, 1–2:
@@ -131,6 +142,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let diagnostic_aovs = node.boolean("diagnostic_aovs", false)?;
     let split_edges = node.boolean("split_edges", false)?;
     let texture_footprint = node.boolean("texture_footprint", false)?;
+    let demodulate = node.boolean("demodulate", DEFAULT_DEMODULATE)?;
     let gather_fit = match node.string("gather_fit", "")?.as_str() {
         "" => gather::DEFAULT_FIT,
         s => gather::GatherFit::parse(s).ok_or_else(|| Error::at(&node.loc, format!("covariance_adaptive: gather_fit must be 'constant' or 'linear', got '{}'", s)))?,
@@ -148,8 +160,9 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "split_edges",
         "texture_footprint",
         "gather_fit",
+        "demodulate",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate })
 }
 
 impl CovarianceAdaptive {
@@ -186,7 +199,7 @@ impl CovarianceAdaptive {
             None => &NoOcclusion,
         };
         let mut tracer =
-            TracerOptions { max_depth: self.max_depth, texture_footprint: self.texture_footprint, ..TracerOptions::default() };
+            TracerOptions { max_depth: self.max_depth, texture_footprint: self.texture_footprint, texture_free: self.demodulate, ..TracerOptions::default() };
         let same = self.same_paths.filter(|_| keep);
         if let Some((rr_depth, hide_emitters)) = same {
             tracer.rr_depth = rr_depth;
@@ -215,6 +228,21 @@ impl CovarianceAdaptive {
             .collect();
         let initial = InitialSamples { used, pixels, rejected };
         Ok((buffer, Some(initial), grid_seconds, t1.elapsed().as_secs_f64()))
+    }
+
+    /// For `demodulate`: per pixel the texture-free filter (eqs. 5.7–5.8 of `CovarianceBuffer::cov2_texture_free`;
+    /// the plan's filter outside the demodulated regions) and whether it is demodulated
+    /// (`sampling::demodulated_regions` of the pixels whose texture-free covariance differs from the full one).
+    pub fn demodulation(&self, buffer: &CovarianceBuffer, plans: &[PixelPlan]) -> sampling::Demodulation {
+        let max_std = self.max_filter_radius / FILTER_REACH;
+        let textured: Vec<bool> = buffer.pixels.iter().map(|p| p.sum5_texture_free != p.sum5).collect();
+        let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
+        let mask = sampling::demodulated_regions(&textured, &regions);
+        let w = buffer.width as usize;
+        let filters = (0..plans.len())
+            .map(|i| if mask[i] { GaussianFilter::new(&buffer.cov2_texture_free((i % w) as u32, (i / w) as u32), max_std) } else { plans[i].filter })
+            .collect();
+        sampling::Demodulation { filters, mask }
     }
 
     /// Per-pixel density (eq. 5.6) and filter (eqs. 5.7–5.8) from the covariance buffer.
@@ -278,25 +306,30 @@ impl Integrator for CovarianceAdaptive {
         };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(scene.sampler.seed().wrapping_add(opts.seed));
-        let (plans, plan_seconds, samples, (image, levels), sampling_seconds, reconstruction_seconds, classes, threads) = crate::render::with_threads(opts.threads, || {
+        let (plans, free, plan_seconds, samples, (image, levels), sampling_seconds, reconstruction_seconds, classes, threads) = crate::render::with_threads(opts.threads, || {
             let t = Instant::now();
             let (plans, edges) = self.plans_and_edges(scene, &buffer);
+            let free = self.demodulate.then(|| self.demodulation(&buffer, &plans));
             let edges = Some(&edges).filter(|e| !e.is_empty());
             let plan_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let samples = sample_radiance_with_edges(scene, &*self.inner, &plans, &settings, opts, &sampler, progress, start, initial, edges);
+            let samples = sample_radiance_demodulated(scene, &*self.inner, &plans, &settings, opts, &sampler, progress, start, initial, edges, free.as_ref());
             let sampling_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let image = reconstruct_image_with_edges(&samples, &plans, &settings, edges);
+            let image = match &free {
+                Some(dm) => reconstruct_image_demodulated(&samples, &plans, dm, &settings, edges),
+                None => sampling::reconstruct_image_with_edges(&samples, &plans, &settings, edges),
+            };
             let classes: Vec<f32> = (0..plans.len()).map(|i| edges.and_then(|e| e.edge(i)).map_or(1.0, |p| p.coverage.iter().filter(|&&k| k > 0).count() as f32)).collect();
-            (plans, plan_seconds, samples, image, sampling_seconds, t.elapsed().as_secs_f64(), classes, rayon::current_num_threads())
+            (plans, free, plan_seconds, samples, image, sampling_seconds, t.elapsed().as_secs_f64(), classes, rayon::current_num_threads())
         })?;
         let rounds = sampling::RoundTotals::of(&samples.rounds, threads);
         if std::env::var_os("COVTRACE_ROUNDS").is_some() {
             eprint!("{}", sampling::round_table(&samples.rounds, threads));
         }
         let diagnostic: &[&str] = if self.diagnostic_aovs { &DIAGNOSTIC_AOV_NAMES } else { &[] };
-        let film = scene.film.fresh(AOV_NAMES.iter().chain(diagnostic).map(|s| s.to_string()).collect());
+        let demod_names: &[&str] = if self.demodulate { &DEMOD_AOV_NAMES } else { &[] };
+        let film = scene.film.fresh(AOV_NAMES.iter().chain(demod_names).chain(diagnostic).map(|s| s.to_string()).collect());
         let rgba: Vec<[f32; 4]> = image.iter().map(|c| [c.r, c.g, c.b, 1.0]).collect();
         let mut extra = vec![
             samples.spp.iter().map(|&n| n as f32).collect(),
@@ -305,6 +338,11 @@ impl Integrator for CovarianceAdaptive {
             plans.iter().map(|p| p.filter.spectrum[0][1] as f32).collect(),
             plans.iter().map(|p| p.filter.spectrum[1][1] as f32).collect(),
         ];
+        if let Some(dm) = &free {
+            for (a, b) in [(0, 0), (0, 1), (1, 1)] {
+                extra.push(dm.filters.iter().map(|f| f.spectrum[a][b] as f32).collect());
+            }
+        }
         if self.diagnostic_aovs {
             let st = &samples.store;
             let own = |i: usize, c: usize| (st.sum[i][c] / (st.offsets[i + 1] - st.offsets[i]).max(1) as f64) as f32;

@@ -14,6 +14,31 @@ use crate::scene::Scene;
 use rayon::prelude::*;
 use std::time::Instant;
 
+/// What `demodulate` reconstructs with (see [`reconstruct_image_demodulated`]).
+#[derive(Clone, Debug)]
+pub struct Demodulation {
+    /// Per pixel, the texture-free filter (from `CovarianceBuffer::cov2_texture_free`).
+    pub filters: Vec<GaussianFilter>,
+    /// Per pixel, whether its samples are divided by their albedo: a whole region or none of it
+    /// ([`demodulated_regions`]), so that a gather never mixes demodulated and plain pixel means.
+    pub mask: Vec<bool>,
+}
+
+/// Per pixel, whether its region is demodulated: the regions in which at least half the pixels had a texture at
+/// the camera vertex of some covariance path (`textured`, the texture-free covariance differs from the full one).
+/// Elsewhere the texture-free filter is the full one, and dividing by the albedo would only change the scale the
+/// consistency check compares at (per channel, by a BSDF's directional albedo: at equal samples the snooker, which
+/// has no surface texture, was 2.4 % worse with every pixel demodulated).
+pub fn demodulated_regions(textured: &[bool], regions: &[u32]) -> Vec<bool> {
+    let mut count: std::collections::HashMap<u32, (u32, u32)> = std::collections::HashMap::new();
+    for (&t, &r) in textured.iter().zip(regions) {
+        let e = count.entry(r).or_default();
+        e.0 += t as u32;
+        e.1 += 1;
+    }
+    regions.iter().map(|r| count.get(r).is_some_and(|&(t, n)| 2 * t >= n && t > 0)).collect()
+}
+
 /// What the covariance buffer prescribes for one pixel.
 #[derive(Clone, Copy, Debug)]
 pub struct PixelPlan {
@@ -49,6 +74,8 @@ pub struct RadianceSamples {
     pub moments: Vec<Moments>,
     /// Where each pass's wall time went.
     pub rounds: Vec<Round>,
+    /// The samples' albedos were taken (`Moments::albedo`; [`sample_radiance_demodulated`]).
+    pub demodulated: bool,
 }
 
 /// One pass of [`sample_radiance_with_edges`]: where its wall time went.
@@ -99,6 +126,8 @@ pub struct Moments {
     /// platform has a thread clock ([`thread_seconds`]), else wall time (initial samples are not timed).
     pub seconds: f64,
     pub timed: u32,
+    /// Per RGB channel: the sum of the finite samples' albedos (`integrators::demodulation_albedo`), when taken.
+    pub albedo: [f64; 3],
 }
 
 impl Moments {
@@ -148,7 +177,29 @@ pub fn sample_radiance_with_edges(
     initial: Option<InitialSamples>,
     edges: Option<&EdgeClasses>,
 ) -> RadianceSamples {
+    sample_radiance_demodulated(scene, inner, plans, settings, opts, sampler, progress, start, initial, edges, None)
+}
+
+/// [`sample_radiance_with_edges`] and, with `demodulate` (per pixel the texture-free filter, from
+/// `CovarianceBuffer::cov2_texture_free`), each sample's albedo (`Moments::albedo`), the variance-driven passes
+/// planned from the demodulated reconstruction ([`reconstruct_image_demodulated`]). With `initial` samples
+/// (which carry no albedo) nothing is demodulated.
+#[allow(clippy::too_many_arguments)]
+pub fn sample_radiance_demodulated(
+    scene: &Scene,
+    inner: &dyn SamplingIntegrator,
+    plans: &[PixelPlan],
+    settings: &AdaptiveSettings,
+    opts: &RenderOptions,
+    sampler: &Sampler,
+    progress: &dyn Progress,
+    start: Instant,
+    initial: Option<InitialSamples>,
+    edges: Option<&EdgeClasses>,
+    demodulate: Option<&Demodulation>,
+) -> RadianceSamples {
     let edges = if initial.is_some() { None } else { edges };
+    let demodulate = if initial.is_some() { None } else { demodulate };
     let film = &scene.film;
     let [w, h] = film.crop_size;
     let n = (w * h) as usize;
@@ -235,7 +286,13 @@ pub fn sample_radiance_with_edges(
                         if edges.is_some() {
                             store.set_labels(&labels);
                         }
-                        rho = reconstruction_factors(&store, &moments, plans, settings, edges);
+                        rho = match demodulate {
+                            Some(dm) => {
+                                let (e, em) = demodulated(&store, &moments, &dm.mask);
+                                reconstruction_factors(&e, &em, &dm.filters, plans, settings, edges)
+                            }
+                            None => reconstruction_factors(&store, &moments, &plans.iter().map(|p| p.filter).collect::<Vec<_>>(), plans, settings, edges),
+                        };
                         gather_seconds = t_gather.elapsed().as_secs_f64();
                         round.gather = gather_seconds;
                         round.gather_cpu = process_seconds() - cpu_gather;
@@ -301,7 +358,7 @@ pub fn sample_radiance_with_edges(
         let deadline = opts.time_budget.map(|b| b - reserve);
         round.steer = t_steer.elapsed().as_secs_f64();
         let t_pass = Instant::now();
-        let rows: Vec<(u32, Vec<(Vec<([f32; 2], Color)>, Vec<u16>, f64, u32)>, u64, u64)> = interleaved(h)
+        let rows: Vec<(u32, Vec<(Vec<([f32; 2], Color)>, Vec<u16>, f64, u32, [f64; 3])>, u64, u64)> = interleaved(h)
             .into_par_iter()
             .map(|y| {
                 let mut sampler = sampler.clone();
@@ -318,6 +375,7 @@ pub fn sample_radiance_with_edges(
                     let split = edges.and_then(|e| e.edge(i).map(|p| (e, p)));
                     let mut classes = Vec::with_capacity(if split.is_some() { take as usize } else { 0 });
                     let t_pixel = thread_seconds();
+                    let mut albedo = [0.0f64; 3];
                     for s in first..first + take {
                         sampler.start_pixel_sample(px, s);
                         let u = sampler.next_2d();
@@ -325,9 +383,17 @@ pub fn sample_radiance_with_edges(
                         let time = scene.sensor.sample_time(sampler.next_1d());
                         let u_lens = if scene.sensor.needs_aperture_sample() { sampler.next_2d() } else { vec2(0.5, 0.5) };
                         let sray = scene.sensor.sample_ray(pos, u_lens, time);
-                        let l = inner.li(scene, &sray, &mut sampler, &mut stats, &mut []) * sray.weight;
+                        let (l, a) = if demodulate.is_some() {
+                            inner.li_albedo(scene, &sray, &mut sampler, &mut stats, &mut [])
+                        } else {
+                            (inner.li(scene, &sray, &mut sampler, &mut stats, &mut []), Color::WHITE)
+                        };
+                        let l = l * sray.weight;
                         if l.is_finite() {
                             out.push(([pos.x - film.crop_offset[0] as f32, pos.y - film.crop_offset[1] as f32], l));
+                            for (c, x) in a.to_array().into_iter().enumerate() {
+                                albedo[c] += x as f64;
+                            }
                             if let Some((e, p)) = split {
                                 classes.push(e.class_of_ray(scene, p, &sray));
                             }
@@ -335,7 +401,7 @@ pub fn sample_radiance_with_edges(
                             rej += 1;
                         }
                     }
-                    row.push((out, classes, if take > 0 { (thread_seconds() - t_pixel).max(0.0) } else { 0.0 }, take));
+                    row.push((out, classes, if take > 0 { (thread_seconds() - t_pixel).max(0.0) } else { 0.0 }, take, albedo));
                 }
                 progress.advance(row.iter().map(|r| r.0.len() as u64).sum());
                 (y, row, stats.rays, rej)
@@ -347,7 +413,7 @@ pub fn sample_radiance_with_edges(
         for (y, row, r, rej) in rows {
             rays += r;
             rejected += rej;
-            for (x, (samples, classes, seconds, take)) in row.into_iter().enumerate() {
+            for (x, (samples, classes, seconds, take, albedo)) in row.into_iter().enumerate() {
                 let i = (y * w) as usize + x;
                 let m = &mut moments[i];
                 stopped |= take < add[i];
@@ -359,6 +425,9 @@ pub fn sample_radiance_with_edges(
                 m.k += samples.len() as u32;
                 for (_, l) in &samples {
                     m.add(*l);
+                }
+                for c in 0..3 {
+                    m.albedo[c] += albedo[c];
                 }
                 pixels[i].extend(samples);
                 labels[i].extend(classes);
@@ -392,7 +461,7 @@ pub fn sample_radiance_with_edges(
     if edges.is_some() {
         store.set_labels(&labels);
     }
-    RadianceSamples { store, spp, rays, rejected, passes, moments, rounds }
+    RadianceSamples { store, spp, rays, rejected, passes, moments, rounds, demodulated: demodulate.is_some() }
 }
 
 /// Sums over the passes of [`Round`]s, in wall seconds: `idle` is the sampling's wall time less the threads'
@@ -545,6 +614,70 @@ pub fn reconstruct_image_with_edges(samples: &RadianceSamples, plans: &[PixelPla
     let var = sample_variances(&samples.moments, samples.store.width, &regions);
     let (out, levels) = reconstruct_with_edges(&samples.store, &filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit);
     (out.into_iter().map(|(c, _)| c).collect(), levels)
+}
+
+/// [`reconstruct_image_with_edges`] of the demodulated samples (`samples.demodulated`): per pixel its samples'
+/// radiance over its mean albedo Ā_p ([`demodulated`]: the lighting E, where the texture at the camera vertex is
+/// divided out), gathered with the texture-free filters `free` (same levels, consistency check and fit), times
+/// Ā_p: `L̂_p = Ā_p Ê_p`. A pixel whose check keeps its own mean gets `Ā_p · mean(L)/Ā_p`, its own mean. Under
+/// constant lighting `L_s = A_s E` and each pixel's `Σ L_s / Σ A_s = E` exactly: the texture takes no blur.
+/// Without albedos (`samples.demodulated` false): [`reconstruct_image_with_edges`].
+pub fn reconstruct_image_demodulated(
+    samples: &RadianceSamples,
+    plans: &[PixelPlan],
+    demodulation: &Demodulation,
+    settings: &AdaptiveSettings,
+    edges: Option<&EdgeClasses>,
+) -> (Vec<Color>, Vec<u8>) {
+    if !samples.demodulated {
+        return reconstruct_image_with_edges(samples, plans, settings, edges);
+    }
+    let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
+    let (e, em) = demodulated(&samples.store, &samples.moments, &demodulation.mask);
+    let var = sample_variances(&em, e.width, &regions);
+    let (out, levels) = reconstruct_with_edges(&e, &demodulation.filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit);
+    let albedo = albedo_means(&samples.moments, &demodulation.mask);
+    let image = out.into_iter().zip(&albedo).map(|((c, _), a)| crate::math::color::rgb(c.r * a[0], c.g * a[1], c.b * a[2])).collect();
+    (image, levels)
+}
+
+/// Per pixel, the mean albedo of its finite samples per channel (`Moments::albedo`; 1 without samples and outside
+/// `mask`).
+pub fn albedo_means(moments: &[Moments], mask: &[bool]) -> Vec<[f32; 3]> {
+    moments
+        .iter()
+        .zip(mask)
+        .map(|(m, &on)| {
+            let k = m.k as f64;
+            m.albedo.map(|a| if on && m.k > 0 && a > 0.0 && (a / k).is_finite() { (a / k) as f32 } else { 1.0 })
+        })
+        .collect()
+}
+
+/// The demodulated samples: each of pixel p's samples over its mean albedo Ā_p ([`albedo_means`]), and their
+/// moments (count, luminance sums: what [`sample_variances`] needs). A ratio of the pixel's means, not a mean of
+/// per-sample ratios: it keeps the own mean exact and cannot divide by a sample's small albedo.
+fn demodulated(store: &SampleStore, moments: &[Moments], mask: &[bool]) -> (SampleStore, Vec<Moments>) {
+    let albedo = albedo_means(moments, mask);
+    let mut e = store.clone();
+    let mut em = vec![Moments::default(); albedo.len()];
+    for (i, a) in albedo.iter().enumerate() {
+        let inv = a.map(|x| 1.0 / x);
+        let (lo, hi) = (store.offsets[i] as usize, store.offsets[i + 1] as usize);
+        for k in lo..hi {
+            e.r[k] *= inv[0];
+            e.g[k] *= inv[1];
+            e.b[k] *= inv[2];
+            let l = e.value(k);
+            em[i].add(l);
+        }
+        em[i].k = (hi - lo) as u32;
+        em[i].n = moments[i].n;
+        for c in 0..3 {
+            e.sum[i][c] *= inv[c] as f64;
+        }
+    }
+    (e, em)
 }
 
 /// Variance of one sample's luminance per pixel (pixels with fewer than two finite samples: the mean
@@ -731,11 +864,13 @@ fn region_median(values: &[f64], width: u32, regions: &[u32], i: usize) -> f64 {
 /// variance σ_p² is 0). Between gathers the variance of the estimate is predicted as `ρ σ̂_p² / k_p` with the
 /// current samples' variance σ̂_p² ([`allocation_estimates`]): a gather costs a few tenths of a second, a
 /// pass can then be small.
-fn reconstruction_factors(store: &SampleStore, moments: &[Moments], plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>) -> Vec<f64> {
-    let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
+///
+/// `store`, `moments` and `filters` are the reconstruction's: the radiance's, or the demodulated ([`demodulated`],
+/// with the texture-free filters): ρ is a ratio of variances, the same for the product with the pixel's albedo.
+fn reconstruction_factors(store: &SampleStore, moments: &[Moments], filters: &[GaussianFilter], plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>) -> Vec<f64> {
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let var = sample_variances(moments, store.width, &regions);
-    reconstruct_with_edges(store, &filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit)
+    reconstruct_with_edges(store, filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit)
         .0
         .into_iter()
         .zip(var.iter().zip(moments))
@@ -804,6 +939,93 @@ mod tests {
         let img = reconstruct_image(&r, &p, &settings);
         assert!(img.iter().all(|c| (c.r - 0.5).abs() < 1e-5 && (c.g - 1.0).abs() < 1e-5 && (c.b - 2.0).abs() < 1e-5));
         assert_eq!(r.rejected, 0);
+    }
+
+    #[test]
+    fn the_constant_scene_stays_exact_when_demodulated() {
+        // Every ray misses (albedo 1): the demodulated radiance is the radiance, the product exact.
+        let s = scene(r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#);
+        let inner = s.integrator.sampling().unwrap();
+        let p = plans(|i| 0.3 + (i % 7) as f64, 96);
+        let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
+        let r = sample_radiance_demodulated(&s, inner, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now(), None, None, Some(&free));
+        assert!(r.demodulated && r.moments.iter().all(|m| m.albedo == [m.k as f64; 3]), "misses have albedo 1");
+        let (img, _) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
+        assert!(img.iter().all(|c| (c.r - 0.5).abs() < 1e-5 && (c.g - 1.0).abs() < 1e-5 && (c.b - 2.0).abs() < 1e-5), "{img:?}");
+    }
+
+    /// Radiance `E · A(x)` of a texture A varying along the film's x within and across pixels (period ≈ 7 pixels)
+    /// under lighting E = 2 (× 1 ± `noise`, a fair coin per sample), with the albedo A as the demodulation albedo.
+    #[derive(Debug)]
+    struct TexturedLight {
+        noise: f32,
+    }
+
+    impl TexturedLight {
+        fn albedo(ray: &crate::sensors::SensorRay) -> f32 {
+            0.5 + 0.4 * (15.0 * ray.ray.d.x / ray.ray.d.z).sin()
+        }
+    }
+
+    impl SamplingIntegrator for TexturedLight {
+        fn li(&self, _: &Scene, ray: &crate::sensors::SensorRay, sampler: &mut Sampler, _: &mut RayStats, _: &mut [f32]) -> Color {
+            let z = if sampler.next_1d() < 0.5 { 1.0 } else { -1.0 };
+            Color::splat(2.0 * Self::albedo(ray) * (1.0 + self.noise * z))
+        }
+        fn li_albedo(&self, s: &Scene, ray: &crate::sensors::SensorRay, sm: &mut Sampler, st: &mut RayStats, a: &mut [f32]) -> (Color, Color) {
+            (self.li(s, ray, sm, st, a), Color::splat(Self::albedo(ray)))
+        }
+    }
+
+    /// 16 samples per pixel of `TexturedLight { noise }` with a wide filter (std 3.2 px) as both filters; per pixel the
+    /// error of the demodulated and of the plain reconstruction against `2 Ā_p` (Ā_p: the mean albedo at the pixel's
+    /// own sample positions, what its own mean converges to given those positions), and their levels.
+    fn textured_light(noise: f32) -> ([Vec<f64>; 2], [Vec<u8>; 2]) {
+        let s = scene("");
+        let wide = GaussianFilter::new(&[[0.005, 0.0], [0.0, 0.005]], 4.0);
+        let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 16.0, filter: wide, region: 0 }).collect();
+        let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
+        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 8.0, fit: super::super::gather::DEFAULT_FIT };
+        let r = sample_radiance_demodulated(&s, &TexturedLight { noise }, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now(), None, None, Some(&free));
+        let target: Vec<f64> = r.moments.iter().map(|m| 2.0 * m.albedo[1] / m.k as f64).collect();
+        let err = |img: &[Color]| img.iter().zip(&target).map(|(c, t)| (c.g as f64 - t) / t).collect::<Vec<f64>>();
+        let (demod, dl) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
+        let (plain, pl) = reconstruct_image_and_levels(&r, &p, &settings);
+        ([err(&demod), err(&plain)], [dl, pl])
+    }
+
+    #[test]
+    fn regions_are_demodulated_whole_where_half_their_pixels_saw_a_texture() {
+        let regions = [0, 0, 0, 0, 1, 1, 1, 2, 2, 3];
+        let textured = [true, true, false, false, true, false, false, false, false, true];
+        assert_eq!(demodulated_regions(&textured, &regions), [true, true, true, true, false, false, false, false, false, true]);
+    }
+
+    #[test]
+    fn a_texture_under_constant_light_is_reconstructed_exactly_when_demodulated() {
+        // Demodulated, every pixel's lighting is Σ L_s / Σ A_s = 2 to rounding, its gather keeps the wide filter
+        // (level 0) and the product is 2 Ā_p: the texture takes no blur. The radiance's own gather sees the texture
+        // against the pixel's samples and narrows its filter (most pixels fall back to their own mean).
+        let ([d, b], [dl, bl]) = textured_light(0.0);
+        let worst = |e: &[f64]| e.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        let narrowed = bl.iter().filter(|&&l| l > 0).count();
+        println!("largest relative error: demodulated {:.2e}, plain {:.2e}; plain narrowed in {narrowed} of 96 pixels", worst(&d), worst(&b));
+        assert!(worst(&d) < 1e-5, "demodulated: {}", worst(&d));
+        assert!(dl.iter().all(|&l| l == 0), "the lighting keeps the wide filter: {dl:?}");
+        assert!(narrowed > 48, "the texture narrows the plain gather: {bl:?}");
+    }
+
+    #[test]
+    fn noisy_light_on_a_texture_is_averaged_over_the_wide_filter_when_demodulated() {
+        // Lighting 2 (1 ± 0.5): one sample's relative error 0.5, the own mean's 0.125 over 16 samples. Demodulated,
+        // the lighting is gathered over the wide filter (≈ 60 pixels, error ≈ 0.02), the texture kept per pixel; the
+        // plain gather must narrow on the texture and keeps most of the noise. Deterministic seeds; asserted: the
+        // demodulated RMS error below 0.4 of the plain's.
+        let ([d, b], _) = textured_light(0.5);
+        let rms = |e: &[f64]| (e.iter().map(|x| x * x).sum::<f64>() / e.len() as f64).sqrt();
+        println!("RMS relative error: demodulated {:.4}, plain {:.4}", rms(&d), rms(&b));
+        assert!(rms(&d) < 0.4 * rms(&b), "demodulated {} vs plain {}", rms(&d), rms(&b));
     }
 
     #[test]
