@@ -309,7 +309,8 @@ impl Integrator for CovarianceAdaptive {
         let (plans, free, plan_seconds, samples, (image, levels), sampling_seconds, reconstruction_seconds, classes, threads) = crate::render::with_threads(opts.threads, || {
             let t = Instant::now();
             let (plans, edges) = self.plans_and_edges(scene, &buffer);
-            let free = self.demodulate.then(|| self.demodulation(&buffer, &plans));
+            // No region to demodulate (no texture at the camera vertices): the plain reconstruction.
+            let free = self.demodulate.then(|| self.demodulation(&buffer, &plans)).filter(|d| d.mask.contains(&true));
             let edges = Some(&edges).filter(|e| !e.is_empty());
             let plan_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
@@ -338,9 +339,12 @@ impl Integrator for CovarianceAdaptive {
             plans.iter().map(|p| p.filter.spectrum[0][1] as f32).collect(),
             plans.iter().map(|p| p.filter.spectrum[1][1] as f32).collect(),
         ];
-        if let Some(dm) = &free {
+        if self.demodulate {
             for (a, b) in [(0, 0), (0, 1), (1, 1)] {
-                extra.push(dm.filters.iter().map(|f| f.spectrum[a][b] as f32).collect());
+                extra.push(match &free {
+                    Some(dm) => dm.filters.iter().map(|f| f.spectrum[a][b] as f32).collect(),
+                    None => plans.iter().map(|p| p.filter.spectrum[a][b] as f32).collect(),
+                });
             }
         }
         if self.diagnostic_aovs {

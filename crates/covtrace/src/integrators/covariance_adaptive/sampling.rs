@@ -654,27 +654,50 @@ pub fn albedo_means(moments: &[Moments], mask: &[bool]) -> Vec<[f32; 3]> {
         .collect()
 }
 
-/// The demodulated samples: each of pixel p's samples over its mean albedo Ā_p ([`albedo_means`]), and their
-/// moments (count, luminance sums: what [`sample_variances`] needs). A ratio of the pixel's means, not a mean of
-/// per-sample ratios: it keeps the own mean exact and cannot divide by a sample's small albedo.
+/// The demodulated samples: each of pixel p's samples over its mean albedo Ā_p ([`albedo_means`] with `mask`), and
+/// their moments (count, luminance sums: what [`sample_variances`] needs). A ratio of the pixel's means, not a mean
+/// of per-sample ratios: it keeps the own mean exact and cannot divide by a sample's small albedo. The gather reads
+/// pixel means only: the per-sample values (positions, radiance) are copied only where an edge split needs them
+/// (`store.label` set; a copy of all samples cost ~0.7 GB at the helicopter's full resolution).
 fn demodulated(store: &SampleStore, moments: &[Moments], mask: &[bool]) -> (SampleStore, Vec<Moments>) {
     let albedo = albedo_means(moments, mask);
-    let mut e = store.clone();
-    let mut em = vec![Moments::default(); albedo.len()];
+    let split = !store.label.is_empty();
+    let copy = |v: &Vec<f32>| if split { v.clone() } else { Vec::new() };
+    let mut e = SampleStore {
+        width: store.width,
+        height: store.height,
+        offsets: store.offsets.clone(),
+        x: copy(&store.x),
+        y: copy(&store.y),
+        r: copy(&store.r),
+        g: copy(&store.g),
+        b: copy(&store.b),
+        mean_pos: store.mean_pos.clone(),
+        sum: store.sum.clone(),
+        label: store.label.clone(),
+    };
+    let em: Vec<Moments> = (0..albedo.len())
+        .into_par_iter()
+        .map(|i| {
+            let inv = albedo[i].map(|x| 1.0 / x);
+            let (lo, hi) = (store.offsets[i] as usize, store.offsets[i + 1] as usize);
+            let mut m = Moments { k: (hi - lo) as u32, n: moments[i].n, ..Moments::default() };
+            for k in lo..hi {
+                m.add(crate::math::color::rgb(store.r[k] * inv[0], store.g[k] * inv[1], store.b[k] * inv[2]));
+            }
+            m
+        })
+        .collect();
     for (i, a) in albedo.iter().enumerate() {
-        let inv = a.map(|x| 1.0 / x);
-        let (lo, hi) = (store.offsets[i] as usize, store.offsets[i + 1] as usize);
-        for k in lo..hi {
-            e.r[k] *= inv[0];
-            e.g[k] *= inv[1];
-            e.b[k] *= inv[2];
-            let l = e.value(k);
-            em[i].add(l);
-        }
-        em[i].k = (hi - lo) as u32;
-        em[i].n = moments[i].n;
         for c in 0..3 {
-            e.sum[i][c] *= inv[c] as f64;
+            e.sum[i][c] /= a[c] as f64;
+        }
+        if split {
+            for k in store.offsets[i] as usize..store.offsets[i + 1] as usize {
+                e.r[k] /= a[0];
+                e.g[k] /= a[1];
+                e.b[k] /= a[2];
+            }
         }
     }
     (e, em)
