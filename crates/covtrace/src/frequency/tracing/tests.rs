@@ -976,6 +976,9 @@ fn resampled_chains_keep_the_buffer_of_thesis_scenes() {
         assert!(m <= 1.5 * m0, "{file}: median {m} vs {m0}");
         assert!(p <= 1.5 * p0, "{file}: p95 {p} vs {p0}");
         assert!((l - l0).abs() <= 0.35, "{file}: mean log trace ratio {l} vs {l0}");
+    }
+}
+
 /// Oracle: the untextured scene. Along the pixel's central ray (no jitter) every path of a pixel meets the
 /// checkerboard floor at the same point, so the texture only scales the paths' weights alike (one vertex: direct
 /// light): the chains without the camera vertex's texture (eqs. 3.48–3.49 skipped, `TracerOptions::texture_free`)
