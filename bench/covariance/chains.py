@@ -2,11 +2,11 @@
 """Error of the covariance buffer against a converged one, per tracer setting (cost11, session 11).
 
 For each scene: a reference buffer (`--ref-paths` paths per pixel, one chain per path, its own seed), then
-`covtrace covariance` for each `--chains` value and seed; per pixel lit in the reference, the relative
+`covtrace covariance` for each `--chains` value (`--chains-per-path`) and seed; per pixel lit in the reference, the relative
 Frobenius error of cov2 (|cov2 - ref|_F / |ref|_F) and the log ratio of the traces. Prints median, 95th
 percentile and mean log ratio (bias) per setting, with the mean over seeds.
 
-Usage: chains.py --binary BIN [--scenes fig5_11_helicopter,fig5_9_snooker] [--chains 0,4] [--seeds 1,2,3]
+Usage: chains.py --binary BIN [--scenes fig5_11_helicopter,fig5_9_snooker] [--chains 0,0.4] [--seeds 1,2,3]
        [--width 160] [--ref-paths 160] [--extra "--diffuse-vertices 1"] [--json out.json]
 """
 import argparse, json, os, subprocess, sys, tempfile
@@ -35,7 +35,7 @@ def run(binary, scene, out, width, height, paths, seed, chains, extra, cache=Non
     cmd = [binary, "covariance", os.path.join(ROOT, "scenes", scene + ".xml"), "-o", out, "--paths", str(paths),
            "--seed", str(seed), "--threads", "2", "--quiet", "-D", f"width={width}", "-D", f"height={height}"]
     if chains is not None:
-        cmd += ["--chains", str(chains)]
+        cmd += ["--chains-per-path", str(chains)]
     cmd += extra
     subprocess.run(cmd, check=True)
     if cache:
@@ -49,7 +49,7 @@ def main():
     ap.add_argument("--binary", required=True)
     ap.add_argument("--ref-binary", help="binary of the reference (default --binary)")
     ap.add_argument("--scenes", default="fig5_11_helicopter,fig5_9_snooker")
-    ap.add_argument("--chains", default="0,4")
+    ap.add_argument("--chains", default="0,0.4", help="values of --chains-per-path (0: one chain per path)")
     ap.add_argument("--seeds", default="1,2,3")
     ap.add_argument("--width", type=int, default=160)
     ap.add_argument("--paths", type=int, default=10)
@@ -74,7 +74,7 @@ def main():
             for c in a.chains.split(","):
                 rows = []
                 for s in a.seeds.split(","):
-                    cov, _ = read(run(a.binary, scene, os.path.join(tmp, "t.exr"), w, h, a.paths, int(s), int(c), a.extra.split()))
+                    cov, _ = read(run(a.binary, scene, os.path.join(tmp, "t.exr"), w, h, a.paths, int(s), float(c), a.extra.split()))
                     e = np.linalg.norm(cov - ref, axis=-1)[lit] / rn
                     tr = (cov[..., 0] + cov[..., 3])[lit]
                     ok = tr > 0

@@ -15,7 +15,7 @@ pub const USAGE: &str = "usage:
   covtrace covariance SCENE.xml -o COV.exr [--paths N] [--grid normal|cone|none] [--grid-res R]
                       [--png-prefix P] [--png-spp N] [--seed N] [--threads N] [-D name=value]...
                       [--diffuse-vertices N (paths stop after N diffuse vertices; 0: full paths)]
-                      [--chains N (chains carried per pixel, resampled by weight; 0: one per path)]
+                      [--chains-per-path X (chains carried per path, sampled over the pixel by weight; 0: one per path)]
                       [--json STATS.json] [--quiet]
   covtrace help";
 
@@ -57,8 +57,8 @@ pub struct CovarianceArgs {
     pub png_spp: u32,
     /// `TracerOptions::diffuse_vertices` (None: the tracer's default).
     pub diffuse_vertices: Option<u32>,
-    /// `TracerOptions::chains` (None: the tracer's default).
-    pub chains: Option<u32>,
+    /// `TracerOptions::chains_per_path` (None: the tracer's default).
+    pub chains: Option<f64>,
 }
 
 fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<CovarianceArgs, String> {
@@ -74,7 +74,13 @@ fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<Covarian
             "--png-prefix" => png_prefix = Some(value(it, arg)?.to_string()),
             "--png-spp" => png_spp = at_least_one(value(it, arg)?, arg)?,
             "--diffuse-vertices" => diffuse_vertices = Some(number(value(it, arg)?, arg, "a non-negative integer")?),
-            "--chains" => chains = Some(number(value(it, arg)?, arg, "a non-negative integer")?),
+            "--chains-per-path" => {
+                let x: f64 = number(value(it, arg)?, arg, "a non-negative number")?;
+                if !(x >= 0.0 && x.is_finite()) {
+                    return Err(format!("{arg} expects a non-negative number, got {x}"));
+                }
+                chains = Some(x)
+            }
             _ => return Ok(false),
         }
         Ok(true)
@@ -335,8 +341,9 @@ mod tests {
         assert_eq!((d.paths, d.grid, d.grid_res, d.png_prefix, d.diffuse_vertices), (10, GridChoice::Normal, 64, None, None));
         let Command::Covariance(f) = parse(&v("covariance s.xml -o c.exr --diffuse-vertices 0")).unwrap() else { panic!() };
         assert_eq!((f.diffuse_vertices, f.chains), (Some(0), None));
-        let Command::Covariance(c) = parse(&v("covariance s.xml -o c.exr --chains 4")).unwrap() else { panic!() };
-        assert_eq!(c.chains, Some(4));
+        let Command::Covariance(c) = parse(&v("covariance s.xml -o c.exr --chains-per-path 0.4")).unwrap() else { panic!() };
+        assert_eq!(c.chains, Some(0.4));
+        assert!(parse(&v("covariance s.xml -o c.exr --chains-per-path -1")).unwrap_err().contains("non-negative number"));
         assert!(parse(&v("covariance s.xml -o c.exr --diffuse-vertices -1")).unwrap_err().contains("non-negative integer"));
         let Command::Covariance(g) = parse(&v("covariance s.xml -o c.exr --grid cone")).unwrap() else { panic!() };
         assert_eq!(g.grid, GridChoice::Cone);

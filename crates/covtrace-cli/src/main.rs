@@ -209,7 +209,7 @@ fn covariance(a: &args::CovarianceArgs) -> Result<(), String> {
         opts.tracer.diffuse_vertices = n;
     }
     if let Some(n) = a.chains {
-        opts.tracer.chains = n;
+        opts.tracer.chains_per_path = n;
     }
     let bar = progress::Bar::new(!a.common.quiet, None);
     let buf = buffer::trace_scene(&scene, &*occlusion, &opts, &bar).map_err(|e| e.to_string())?;

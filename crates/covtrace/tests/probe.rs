@@ -1280,7 +1280,8 @@ fn moving_blocker_soft_shadow_prediction_matches_the_exact_field() {
     let exact = covtrace::probe::measure_light_field(&grid, &moving_blocker_exact_field(&frame, &grid));
     let band = band_limited(&grid, &exact, 8);
     print("exact moving field within the grid-16 band", &band);
-    let opts = TracerOptions { jitter: false, ..TracerOptions::default() };
+    // One chain per path, as the probe's own prediction (`probe::probe`): this checks the window model.
+    let opts = TracerOptions { jitter: false, chains_per_path: 0.0, ..TracerOptions::default() };
     let traced = |field: &dyn covtrace::frequency::grid::OcclusionField| trace_pixel(&scene, field, [32, 32], 256, 0, &opts).cov5.expect("light");
     let exact_windows = traced(&ExactMovingBlocker { still: false });
     let still_windows = traced(&ExactMovingBlocker { still: true });

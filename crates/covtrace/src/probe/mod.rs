@@ -92,7 +92,7 @@ pub fn probe(scene: &Scene, opts: &ProbeOptions) -> Result<ProbeResult> {
     let measurement = measure_light_field_with_noise(&grid, &data, Some(&noise));
     let predicted = if opts.paths > 0 {
         // One chain per path: the prediction is checked against the measured spectrum.
-        let topts = TracerOptions { jitter: false, chains: 0, ..TracerOptions::default() };
+        let topts = TracerOptions { jitter: false, chains_per_path: 0.0, ..TracerOptions::default() };
         let grid = match opts.occlusion {
             Some((kind, res)) => Some(build_occlusion_grid(scene, kind, res, opts.seed)?),
             None => None,

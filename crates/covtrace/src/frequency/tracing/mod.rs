@@ -65,8 +65,9 @@ pub const MAX_VERTICES: usize = 64;
 /// One diffuse vertex saves about 9 % / 17 % but moves the helicopter's mean log frequency by −6.3 %.
 pub const DEFAULT_DIFFUSE_VERTICES: u32 = 2;
 
-/// Default [`TracerOptions::chains`]: chains carried per pixel (bench/covariance/README.md, session 11).
-pub const DEFAULT_CHAINS: u32 = 4;
+/// Default [`TracerOptions::chains_per_path`]: 4 chains for 10 paths (bench/covariance/README.md, session 11: the
+/// tracing costs 26–29 % fewer instructions; covariance_adaptive's error at equal samples +1–3 %).
+pub const DEFAULT_CHAINS_PER_PATH: f64 = 0.4;
 
 #[derive(Clone, Copy, Debug)]
 pub struct TracerOptions {
@@ -102,12 +103,13 @@ pub struct TracerOptions {
     /// about 20 % more tracing time, does not reach the cloth's ball shadows at 64 voxels (a ball is 0.026 against
     /// 0.07 voxels, in the voxel of the shadowed point), and its effect on the adaptive render is not measured.
     pub occlude_infinite: bool,
-    /// Covariance chains carried to the camera per pixel: the pixel's light contributions (of all its paths)
-    /// are resampled in proportion to their weights (systematic resampling) into this many chains, each
-    /// accumulated with the pixel's total weight over `chains`: the same expected weighted mean (property 5)
-    /// for fewer carries. 0: one chain per path that carried light, chosen among that path's
-    /// contributions (the behaviour before). Ignored with `all_contributions`.
-    pub chains: u32,
+    /// Covariance chains carried to the camera per traced path: of a pixel's light contributions (all its
+    /// paths') `⌈chains_per_path · paths⌉` are carried, each with probability `min(1, w/τ)` (systematic sampling without replacement;
+    /// all of them if there are no more) and accumulated with its Horvitz–Thompson weight `max(w, τ)`: the
+    /// weighted sums of property 5 keep their expectations, for fewer carries. 0: one chain per path that
+    /// carried light, chosen among that path's contributions (the behaviour before). Ignored with
+    /// `all_contributions`.
+    pub chains_per_path: f64,
 }
 
 impl Default for TracerOptions {
@@ -121,7 +123,7 @@ impl Default for TracerOptions {
             diffuse_vertices: DEFAULT_DIFFUSE_VERTICES,
             texture_footprint: true,
             occlude_infinite: false,
-            chains: DEFAULT_CHAINS,
+            chains_per_path: DEFAULT_CHAINS_PER_PATH,
         }
     }
 }
@@ -248,6 +250,8 @@ struct PixelCandidates {
     prefix: Vec<PrefixEntry>,
     /// Candidates of the current path (not yet given their path's prefix).
     open: usize,
+    /// Scratch of [`PixelCandidates::threshold`].
+    sorted: Vec<f64>,
 }
 
 thread_local! {
@@ -275,24 +279,43 @@ impl PixelCandidates {
         self.open = self.cands.len();
     }
 
-    /// Systematic resampling of `n` chains in proportion to the weights, from one uniform `u`: the
-    /// candidates and how many chains each gets (expected `n w / Σw`), in the order offered.
-    fn resample(&self, n: u32, u: f64) -> impl Iterator<Item = (usize, u32)> + '_ {
-        let total: f64 = self.cands.iter().map(|c| c.1).sum();
-        let step = total / n as f64;
-        let mut next = u * step;
-        let mut cum = 0.0;
-        let mut left = n;
-        self.cands.iter().enumerate().filter_map(move |(i, c)| {
-            cum += c.1;
-            let mut m = 0;
-            // The last candidate takes what round-off left.
-            while left > 0 && (next < cum || i + 1 == self.cands.len()) {
-                m += 1;
-                left -= 1;
-                next += step;
+    /// The threshold `τ` of `n` chains sampled without replacement: candidate i is carried with probability
+    /// `q_i = min(1, w_i / τ)`, `Σ q_i = n` (0: at most `n` candidates, all carried).
+    fn threshold(&mut self, n: u32) -> f64 {
+        let n = n as usize;
+        if self.cands.len() <= n {
+            return 0.0;
+        }
+        self.sorted.clear();
+        self.sorted.extend(self.cands.iter().map(|c| c.1));
+        self.sorted.sort_by(|a, b| b.total_cmp(a));
+        // The k heaviest are certain (w ≥ τ); the rest share the other n − k chains. Ends by k = n − 1, where
+        // τ is the sum of the remaining weights, of which sorted[n − 1] is one.
+        let mut rest: f64 = self.sorted.iter().sum();
+        for k in 0..n {
+            let tau = rest / (n - k) as f64;
+            if self.sorted[k] <= tau {
+                return tau;
             }
-            (m > 0).then_some((i, m))
+            rest -= self.sorted[k];
+        }
+        rest
+    }
+
+    /// Systematic sampling with the probabilities of `tau` ([`PixelCandidates::threshold`]) from one uniform `u`:
+    /// positions `u, u + 1, …` along the summed `q_i` (each `q_i ≤ 1`, so no candidate twice). Yields each carried
+    /// candidate with its Horvitz–Thompson weight `w_i / q_i = max(w_i, τ)`, in the order offered.
+    fn sample(&self, tau: f64, u: f64) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let (mut cum, mut next) = (0.0, u);
+        self.cands.iter().enumerate().filter_map(move |(i, c)| {
+            if tau == 0.0 {
+                return Some((i, c.1));
+            }
+            cum += (c.1 / tau).min(1.0);
+            (next < cum).then(|| {
+                next += 1.0;
+                (i, c.1.max(tau))
+            })
         })
     }
 }
@@ -678,23 +701,23 @@ impl<'a> Tracer<'a> {
         (total, radiance)
     }
 
-    /// Carries `chains` of the pixel's contributions, resampled by weight ([`TracerOptions::chains`]); `path` is
+    /// Carries `chains` of the pixel's contributions, sampled by weight ([`TracerOptions::chains_per_path`]); `path` is
     /// scratch for their vertices.
     #[allow(clippy::too_many_arguments)]
-    fn carry_resampled(&self, px: &PixelCandidates, chains: u32, seed: u64, pixel: [u32; 2], probe: &ProbeFrame, path: &mut PathScratch, acc: &mut CovarianceAccumulator) {
-        let total: f64 = px.cands.iter().map(|c| c.1).sum();
-        if !(total > 0.0 && total.is_finite()) {
+    fn carry_sampled(&self, px: &mut PixelCandidates, chains: u32, seed: u64, pixel: [u32; 2], probe: &ProbeFrame, path: &mut PathScratch, acc: &mut CovarianceAccumulator) {
+        let tau = px.threshold(chains);
+        if !tau.is_finite() {
             return;
         }
         let h = crate::samplers::hash::mix64(crate::samplers::hash::pixel_key(seed, pixel) ^ 0x5851_f42d_4c95_7f2d);
         let u = (h >> 11) as f64 / (1u64 << 53) as f64;
-        for (i, m) in px.resample(chains, u) {
+        for (i, w) in px.sample(tau, u) {
             let (cand, _, start) = &px.cands[i];
             for (j, e) in px.prefix[*start..=*start + cand.k].iter().enumerate() {
                 (path.points[j], path.verts[j], path.how[j], path.times[j]) = *e;
             }
             let c = self.carry(cand, path, probe);
-            acc.add(&Covariance { m: c, frame: LocalFrame::from_z(probe.z) }, total * m as f64 / chains as f64);
+            acc.add(&Covariance { m: c, frame: LocalFrame::from_z(probe.z) }, w);
         }
     }
 
@@ -738,7 +761,8 @@ impl<'a> Tracer<'a> {
         }
         // Radiance samples must be the path tracer's: full paths.
         let cap = if samples.is_some() { 0 } else { self.opts.diffuse_vertices };
-        let chains = if self.opts.all_contributions { 0 } else { self.opts.chains };
+        let rate = self.opts.chains_per_path;
+        let chains = if self.opts.all_contributions || !(rate > 0.0) { 0 } else { (rate * paths as f64).ceil().min(u32::MAX as f64) as u32 };
         px.clear();
         let mut acc = CovarianceAccumulator::new();
         let mut stats = RayStats::default();
@@ -764,7 +788,7 @@ impl<'a> Tracer<'a> {
             }
         }
         if chains > 0 {
-            self.carry_resampled(px, chains, seed, pixel, &probe, scratch, &mut acc);
+            self.carry_sampled(px, chains, seed, pixel, &probe, scratch, &mut acc);
         }
         out.cov5 = acc.mean(LocalFrame::from_z(probe.z)).map(|c| c.m);
         out.weight = if paths > 0 { total / paths as f64 } else { 0.0 };

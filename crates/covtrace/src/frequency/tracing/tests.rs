@@ -193,7 +193,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains: 0 };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0 };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
     assert_eq!(t.contributions, 1);
     let got = t.cov5.expect("the light is seen in the mirror");
@@ -436,7 +436,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains: 0 };
+    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0 };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 0, &opts);
     let got = t.cov5.expect("the light is seen through the plate");
     // Geometry: face normal n = R_y(30°) z, faces at n·p = ±0.1; the central ray runs along −z from (0,0,3).
@@ -569,7 +569,7 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
         end_velocities: [[0.0; 3]; 2],
     };
     let field = OneOccluder { origin: light, window };
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains: 0 };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0 };
     let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
     let without = trace_pixel(&scene, &NoOcclusion, [16, 16], 1, 0, &opts).cov5.unwrap();
     // By hand, as the mirror chain plus the wedge at the light.
@@ -879,61 +879,62 @@ fn default_path_cap_keeps_the_image_space_covariance() {
     assert!(mean_abs < seed_abs, "per pixel the cap changes less than the seed: {mean_abs} vs {seed_abs}");
 }
 
-/// Systematic resampling (`TracerOptions::chains`): each candidate gets ⌊n w/Σw⌋ or ⌈n w/Σw⌉ chains, n in all,
-/// and over the uniform `u` the mean count is exactly `n w/Σw` (the weighted mean's expectation is kept).
+/// Sampling `n` chains without replacement (`TracerOptions::chains`): exactly `n` candidates (all if there are no
+/// more), none twice, each with probability `min(1, w/τ)` over the uniform `u`, and the mean of its weight over `u`
+/// (Horvitz–Thompson, `max(w, τ)` when carried) is its own weight `w`, so the weighted sums keep their expectations.
 #[test]
-fn resampled_chain_counts_are_proportional_to_the_weights() {
+fn sampled_chains_keep_the_expected_weights() {
     let cand = Candidate { emission: Emission::Environment { arrive: [0.0, 0.0, 1.0] }, k: 0, first: Scattering::Null };
     let w = [0.5, 3.0, 0.01, 1.2, 0.0001, 2.29];
-    let total: f64 = w.iter().sum();
     let mut px = PixelCandidates::default();
     px.cands.extend(w.iter().map(|&w| (cand, w, 0)));
-    for n in [1u32, 4, 7] {
-        let mut mean = [0.0f64; 6];
+    for n in [1u32, 2, 4, 6, 9] {
+        let tau = px.threshold(n);
+        let q: Vec<f64> = w.iter().map(|&w| if tau == 0.0 { 1.0 } else { (w / tau).min(1.0) }).collect();
+        assert!((q.iter().sum::<f64>() - (n as f64).min(6.0)).abs() < 1e-12, "n {n}: inclusion probabilities {q:?}");
         let steps = 10_000;
+        let (mut freq, mut mean) = ([0.0f64; 6], [0.0f64; 6]);
         for s in 0..steps {
             let u = (s as f64 + 0.5) / steps as f64;
-            let mut counts = [0u32; 6];
-            for (i, m) in px.resample(n, u) {
-                counts[i] += m;
+            let mut seen = [false; 6];
+            for (i, wi) in px.sample(tau, u) {
+                assert!(!seen[i], "n {n} u {u}: candidate {i} twice");
+                seen[i] = true;
+                freq[i] += 1.0 / steps as f64;
+                mean[i] += wi / steps as f64;
             }
-            assert_eq!(counts.iter().sum::<u32>(), n, "u {u}");
-            for i in 0..6 {
-                let e = n as f64 * w[i] / total;
-                assert!((counts[i] as f64 - e).abs() < 1.0 + 1e-9, "n {n} u {u} candidate {i}: {} for {e}", counts[i]);
-                mean[i] += counts[i] as f64 / steps as f64;
-            }
+            assert_eq!(seen.iter().filter(|&&s| s).count(), n.min(6) as usize, "n {n} u {u}");
         }
         for i in 0..6 {
-            let e = n as f64 * w[i] / total;
-            assert!((mean[i] - e).abs() < 2e-4, "n {n} candidate {i}: mean {} for {e}", mean[i]);
+            assert!((freq[i] - q[i]).abs() < 2e-4, "n {n} candidate {i}: carried {} for {}", freq[i], q[i]);
+            assert!((mean[i] - w[i]).abs() < 2e-4 * w[i].max(tau), "n {n} candidate {i}: mean weight {} for {}", mean[i], w[i]);
         }
     }
 }
 
-/// With as many chains as there are candidates many times over, the resampled mean is the weighted mean of every
-/// contribution (`all_contributions`) of the same paths: each candidate's share n_i/n is within 1/n of w_i/Σw.
+/// With at least as many chains as contributions every contribution is carried with its own weight: the mean is
+/// `all_contributions`' of the same paths.
 #[test]
-fn many_resampled_chains_equal_all_contributions() {
+fn as_many_chains_as_contributions_equal_all_contributions() {
     let scene = load(&phong_sphere_xml(50.0, 0.05, 0.0));
     let pixel = highlight_pixel(&scene, [0.0, 3.0, 3.0]);
-    let many = trace_pixel(&scene, &NoOcclusion, pixel, 64, 5, &TracerOptions { chains: 1 << 24, ..Default::default() });
+    let many = trace_pixel(&scene, &NoOcclusion, pixel, 64, 5, &TracerOptions { chains_per_path: 100.0, ..Default::default() });
     let all = trace_pixel(&scene, &NoOcclusion, pixel, 64, 5, &TracerOptions { all_contributions: true, ..Default::default() });
     assert_eq!(many.weight, all.weight, "the same paths are traced");
     assert_eq!(many.contributions, all.contributions, "every contribution is carried once");
     let (a, b) = (many.cov5.unwrap(), all.cov5.unwrap());
     let err = linalg::frobenius(&linalg::sub(&a, &b)) / linalg::frobenius(&b);
-    assert!(err < 1e-5, "relative difference {err}");
+    assert!(err < 1e-12, "relative difference {err}");
 }
 
-/// `DEFAULT_CHAINS` resampled chains per pixel against one chain per path (`chains: 0`), on two thesis scenes:
+/// `DEFAULT_CHAINS_PER_PATH` sampled chains (4 for 10 paths) against one chain per path (`chains_per_path: 0`), on two thesis scenes:
 /// per pixel lit in a converged buffer (64 paths, one chain each, its own seed), the relative Frobenius error of
 /// cov2 over 3 seeds at 10 paths. Fewer chains add noise (bench/covariance/README.md, session 11: helicopter
 /// 160×120 median 0.22 → 0.28, p95 1.61 → 1.44; mean log trace −0.34 → −0.56 against a 160-path buffer):
 /// bounds, median ≤ 1.5× and p95 ≤ 1.5× the per-path buffer's, mean log trace ratio within 0.35 of it (a filter's
 /// width moves by a quarter of that, density by half: covariance_adaptive's equal-time check is in the README).
 #[test]
-fn resampled_chains_keep_the_buffer_of_thesis_scenes() {
+fn sampled_chains_keep_the_buffer_of_thesis_scenes() {
     use crate::frequency::buffer::{trace_scene, SceneBufferOptions};
     use crate::frequency::grid::{build_occlusion_grid, GridKind};
     use crate::integrators::NoProgress;
@@ -942,12 +943,12 @@ fn resampled_chains_keep_the_buffer_of_thesis_scenes() {
         let d = vec![("width".to_string(), res[0].to_string()), ("height".to_string(), res[1].to_string())];
         let scene = crate::scene::load_file(&dir.join(file), &d).expect("scene loads");
         let grid = build_occlusion_grid(&scene, GridKind::Normal, 64, 0).unwrap();
-        let buffer = |chains: u32, paths: u32, seed: u64| {
-            let tracer = TracerOptions { chains, ..Default::default() };
+        let buffer = |chains_per_path: f64, paths: u32, seed: u64| {
+            let tracer = TracerOptions { chains_per_path, ..Default::default() };
             trace_scene(&scene, &grid, &SceneBufferOptions { paths, seed, threads: 0, tracer }, &NoProgress).unwrap()
         };
-        let reference = buffer(0, 64, 1000);
-        let stats = |chains: u32| {
+        let reference = buffer(0.0, 64, 1000);
+        let stats = |chains: f64| {
             let (mut errs, mut logs) = (vec![], vec![]);
             for seed in 1..=3 {
                 let b = buffer(chains, 10, seed);
@@ -969,9 +970,9 @@ fn resampled_chains_keep_the_buffer_of_thesis_scenes() {
             let q = |p: f64| errs[((errs.len() - 1) as f64 * p) as usize];
             (q(0.5), q(0.95), logs.iter().sum::<f64>() / logs.len() as f64, errs.len())
         };
-        let (m0, p0, l0, n) = stats(0);
-        let (m, p, l, _) = stats(DEFAULT_CHAINS);
-        println!("{file}: {n} pixel samples; per path: median {m0:.3} p95 {p0:.3} mean log tr {l0:+.3}; {DEFAULT_CHAINS} chains: median {m:.3} p95 {p:.3} mean log tr {l:+.3}");
+        let (m0, p0, l0, n) = stats(0.0);
+        let (m, p, l, _) = stats(DEFAULT_CHAINS_PER_PATH);
+        println!("{file}: {n} pixel samples; per path: median {m0:.3} p95 {p0:.3} mean log tr {l0:+.3}; {DEFAULT_CHAINS_PER_PATH} chains per path: median {m:.3} p95 {p:.3} mean log tr {l:+.3}");
         assert!(n > 1000, "{file}: lit pixels {n}");
         assert!(m <= 1.5 * m0, "{file}: median {m} vs {m0}");
         assert!(p <= 1.5 * p0, "{file}: p95 {p} vs {p0}");
