@@ -1399,7 +1399,7 @@ mod tests {
     /// Renders the edge scene with `spp` samples a pixel and isotropic filters of σ = 1.5 px; returns the split
     /// reconstruction, the samples and the classes.
     fn render_edge(seed: u32, noise: f32, spp: u32) -> (Vec<(Color, f64)>, super::super::sampling::RadianceSamples, EdgeClasses, Vec<u32>) {
-        use super::super::sampling::{sample_radiance_with_edges, AdaptiveSettings, PixelPlan};
+        use super::super::sampling::{sample_radiance, AdaptiveSettings, PixelPlan, SampleOptions};
         let s = edge_scene(seed);
         let (regions, edges) = super::super::regions::primary_regions_and_edges(&s);
         let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 1.5 * 1.5);
@@ -1408,7 +1408,7 @@ mod tests {
         let settings = AdaptiveSettings { min_spp: spp, max_spp: spp, max_filter_radius: 8.0, fit: DEFAULT_FIT };
         let opts = crate::integrators::RenderOptions::default();
         let inner = TwoColour { noise };
-        let r = sample_radiance_with_edges(&s, &inner, &plans, &settings, &opts, &s.sampler, &crate::integrators::NoProgress, std::time::Instant::now(), None, Some(&edges));
+        let r = sample_radiance(&s, &inner, &plans, &SampleOptions { edges: Some(&edges), ..SampleOptions::new(settings, &opts, &s.sampler) }, None);
         let filters = vec![f; regions.len()];
         let (out, _) = reconstruct_with_edges(&r.store, &filters, 8.0, Some(&regions), Some(&variances(&r.store)), Some(&edges), DEFAULT_FIT);
         (out, r, edges, regions)

@@ -47,7 +47,7 @@ use crate::scene::Scene;
 use gather::FILTER_REACH;
 use crate::frequency::buffer::trace_scene_with_samples;
 use crate::math::Color;
-use sampling::{reconstruct_image_demodulated, sample_radiance_demodulated, AdaptiveSettings, InitialSamples, PixelPlan};
+use sampling::{reconstruct_image_demodulated, sample_radiance, AdaptiveSettings, InitialSamples, PixelPlan, SampleOptions};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -314,7 +314,8 @@ impl Integrator for CovarianceAdaptive {
             let edges = Some(&edges).filter(|e| !e.is_empty());
             let plan_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let samples = sample_radiance_demodulated(scene, &*self.inner, &plans, &settings, opts, &sampler, progress, start, initial, edges, free.as_ref());
+            let run = SampleOptions { settings, opts, sampler: &sampler, progress, start, edges, demodulate: free.as_ref() };
+            let samples = sample_radiance(scene, &*self.inner, &plans, &run, initial);
             let sampling_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
             let image = match &free {

@@ -7,7 +7,7 @@ use super::allocation::allocate;
 use super::gather::{reconstruct_with_edges, GatherFit, SampleStore};
 use super::regions::EdgeClasses;
 use crate::frequency::image_space::GaussianFilter;
-use crate::integrators::{Progress, RayStats, RenderOptions, SamplingIntegrator};
+use crate::integrators::{NoProgress, Progress, RayStats, RenderOptions, SamplingIntegrator};
 use crate::math::{vec2, Color};
 use crate::samplers::Sampler;
 use crate::scene::Scene;
@@ -74,11 +74,11 @@ pub struct RadianceSamples {
     pub moments: Vec<Moments>,
     /// Where each pass's wall time went.
     pub rounds: Vec<Round>,
-    /// The samples' albedos were taken (`Moments::albedo`; [`sample_radiance_demodulated`]).
+    /// The samples' albedos were taken (`Moments::albedo`; [`SampleOptions::demodulate`]).
     pub demodulated: bool,
 }
 
-/// One pass of [`sample_radiance_with_edges`]: where its wall time went.
+/// One pass of [`sample_radiance`]: where its wall time went.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Round {
     /// A variance-driven pass (else one filling the predicted counts).
@@ -144,60 +144,40 @@ impl Moments {
     }
 }
 
-/// Samples every crop pixel of `scene`'s film according to `plans` with `inner`, within
-/// `opts.time_budget` seconds counted from `start` when set. `sampler` carries the render seed. Samples in
-/// `initial` count as taken (the pass continues at their pixels' next sample index).
-pub fn sample_radiance(
-    scene: &Scene,
-    inner: &dyn SamplingIntegrator,
-    plans: &[PixelPlan],
-    settings: &AdaptiveSettings,
-    opts: &RenderOptions,
-    sampler: &Sampler,
-    progress: &dyn Progress,
-    start: Instant,
-    initial: Option<InitialSamples>,
-) -> RadianceSamples {
-    sample_radiance_with_edges(scene, inner, plans, settings, opts, sampler, progress, start, initial, None)
+/// How [`sample_radiance`] samples: the settings, the caller's options and what the passes also take per sample.
+#[derive(Clone, Copy)]
+pub struct SampleOptions<'a> {
+    pub settings: AdaptiveSettings,
+    /// `time_budget` (seconds counted from `start`) and `spp`.
+    pub opts: &'a RenderOptions,
+    /// Carries the render seed.
+    pub sampler: &'a Sampler,
+    pub progress: &'a dyn Progress,
+    pub start: Instant,
+    /// Label each sample of a pixel `edges` splits with its class (one more primary intersection per such sample;
+    /// `RadianceSamples::store.label`), and plan the variance-driven passes from the class-wise reconstruction
+    /// (`gather::reconstruct_with_edges`).
+    pub edges: Option<&'a EdgeClasses>,
+    /// Per pixel the texture-free filter (from `CovarianceBuffer::cov2_texture_free`): take each sample's albedo
+    /// (`Moments::albedo`) and plan the variance-driven passes from the demodulated reconstruction
+    /// ([`reconstruct_image_demodulated`]).
+    pub demodulate: Option<&'a Demodulation>,
 }
 
-/// [`sample_radiance`] with each sample of a pixel `edges` splits labelled with its class (one more primary
-/// intersection per such sample; `RadianceSamples::store.label`), and the variance-driven passes planned from
-/// the class-wise reconstruction (`gather::reconstruct_with_edges`). With `initial` samples (which carry no
-/// class) the pixels are not split.
-pub fn sample_radiance_with_edges(
-    scene: &Scene,
-    inner: &dyn SamplingIntegrator,
-    plans: &[PixelPlan],
-    settings: &AdaptiveSettings,
-    opts: &RenderOptions,
-    sampler: &Sampler,
-    progress: &dyn Progress,
-    start: Instant,
-    initial: Option<InitialSamples>,
-    edges: Option<&EdgeClasses>,
-) -> RadianceSamples {
-    sample_radiance_demodulated(scene, inner, plans, settings, opts, sampler, progress, start, initial, edges, None)
+impl<'a> SampleOptions<'a> {
+    /// No progress, starting now, without edges or demodulation.
+    pub fn new(settings: AdaptiveSettings, opts: &'a RenderOptions, sampler: &'a Sampler) -> SampleOptions<'a> {
+        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), edges: None, demodulate: None }
+    }
 }
 
-/// [`sample_radiance_with_edges`] and, with `demodulate` (per pixel the texture-free filter, from
-/// `CovarianceBuffer::cov2_texture_free`), each sample's albedo (`Moments::albedo`), the variance-driven passes
-/// planned from the demodulated reconstruction ([`reconstruct_image_demodulated`]). With `initial` samples
-/// (which carry no albedo) nothing is demodulated.
-#[allow(clippy::too_many_arguments)]
-pub fn sample_radiance_demodulated(
-    scene: &Scene,
-    inner: &dyn SamplingIntegrator,
-    plans: &[PixelPlan],
-    settings: &AdaptiveSettings,
-    opts: &RenderOptions,
-    sampler: &Sampler,
-    progress: &dyn Progress,
-    start: Instant,
-    initial: Option<InitialSamples>,
-    edges: Option<&EdgeClasses>,
-    demodulate: Option<&Demodulation>,
-) -> RadianceSamples {
+/// Samples every crop pixel of `scene`'s film according to `plans` with `inner` (see [`SampleOptions`]), within
+/// `opts.time_budget` seconds counted from `start` when set. Samples in `initial` count as taken (the pass continues
+/// at their pixels' next sample index); with them (they carry no class and no albedo) the pixels are neither split
+/// nor demodulated.
+pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[PixelPlan], o: &SampleOptions, initial: Option<InitialSamples>) -> RadianceSamples {
+    let SampleOptions { settings, opts, sampler, progress, start, edges, demodulate } = *o;
+    let settings = &settings;
     let edges = if initial.is_some() { None } else { edges };
     let demodulate = if initial.is_some() { None } else { demodulate };
     let film = &scene.film;
@@ -607,7 +587,7 @@ pub fn reconstruct_image_and_levels(samples: &RadianceSamples, plans: &[PixelPla
 }
 
 /// [`reconstruct_image_and_levels`] with the pixels `edges` splits estimated by class (see
-/// `gather::reconstruct_with_edges`; the samples must carry their classes, as [`sample_radiance_with_edges`]'s).
+/// `gather::reconstruct_with_edges`; the samples must carry their classes, as [`sample_radiance`]'s with `edges`).
 pub fn reconstruct_image_with_edges(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>) -> (Vec<Color>, Vec<u8>) {
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
@@ -911,7 +891,6 @@ fn reconstruction_factors(store: &SampleStore, moments: &[Moments], filters: &[G
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::integrators::NoProgress;
 
     fn scene(extra: &str) -> Scene {
         scene_with_seed(extra, 0)
@@ -942,7 +921,7 @@ mod tests {
         let inner = s.integrator.sampling().unwrap();
         let p = plans(|i| 0.3 + (i % 7) as f64, 96);
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
-        let r = sample_radiance(&s, inner, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now(), None);
+        let r = sample_radiance(&s, inner, &p, &SampleOptions::new(settings, &RenderOptions::default(), &s.sampler), None);
         let density: Vec<f64> = p.iter().map(|q| q.density).collect();
         assert_eq!(r.spp, allocate(&density, 12, 1, 5, s.sampler.seed()));
         assert_eq!(r.store.len() as u32, r.spp.iter().sum::<u32>());
@@ -972,7 +951,7 @@ mod tests {
         let p = plans(|i| 0.3 + (i % 7) as f64, 96);
         let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
-        let r = sample_radiance_demodulated(&s, inner, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now(), None, None, Some(&free));
+        let r = sample_radiance(&s, inner, &p, &SampleOptions { demodulate: Some(&free), ..SampleOptions::new(settings, &RenderOptions::default(), &s.sampler) }, None);
         assert!(r.demodulated && r.moments.iter().all(|m| m.albedo == [m.k as f64; 3]), "misses have albedo 1");
         let (img, _) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
         assert!(img.iter().all(|c| (c.r - 0.5).abs() < 1e-5 && (c.g - 1.0).abs() < 1e-5 && (c.b - 2.0).abs() < 1e-5), "{img:?}");
@@ -1010,7 +989,7 @@ mod tests {
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 16.0, filter: wide, region: 0 }).collect();
         let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
         let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 8.0, fit: super::super::gather::DEFAULT_FIT };
-        let r = sample_radiance_demodulated(&s, &TexturedLight { noise }, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now(), None, None, Some(&free));
+        let r = sample_radiance(&s, &TexturedLight { noise }, &p, &SampleOptions { demodulate: Some(&free), ..SampleOptions::new(settings, &RenderOptions::default(), &s.sampler) }, None);
         let target: Vec<f64> = r.moments.iter().map(|m| 2.0 * m.albedo[1] / m.k as f64).collect();
         let err = |img: &[Color]| img.iter().zip(&target).map(|(c, t)| (c.g as f64 - t) / t).collect::<Vec<f64>>();
         let (demod, dl) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
@@ -1077,7 +1056,7 @@ mod tests {
         let p: Vec<PixelPlan> = plans(|_| 2.0, 96).into_iter().zip(&regions).map(|(q, &region)| PixelPlan { region, ..q }).collect();
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(1.5), ..RenderOptions::default() };
-        let r = sample_radiance(&s, inner, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None);
+        let r = sample_radiance(&s, inner, &p, &SampleOptions::new(settings, &opts, &s.sampler), None);
         assert!(r.spp.iter().all(|&n| n >= 2), "the plan is filled first");
         let hit = |x: f32, y: f32| {
             let sr = s.sensor.sample_ray(vec2(x, y), vec2(0.5, 0.5), 0.0);
@@ -1135,7 +1114,7 @@ mod tests {
         let p = plans(|_| 2.0, 96);
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
-        let r = sample_radiance(&s, inner, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None);
+        let r = sample_radiance(&s, inner, &p, &SampleOptions::new(settings, &opts, &s.sampler), None);
         let cap = super::super::gather::CONSISTENCY_MIN_SAMPLES as u32;
         let (mut wire, mut wire_px) = (0u64, 0u64);
         for y in 0..8usize {
@@ -1196,7 +1175,7 @@ mod tests {
         let settings = AdaptiveSettings { min_spp, max_spp: min_spp, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(seconds), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-        let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
+        let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &SampleOptions::new(settings, &opts, &s.sampler), None));
         let st = &r.store;
         let zero = (0..96).filter(|&i| (st.offsets[i]..st.offsets[i + 1]).all(|k| st.value(k as usize).mean() == 0.0)).count();
         (zero, r.spp, r.rounds.iter().filter(|r| r.variance).count() as u32)
@@ -1297,7 +1276,7 @@ mod tests {
         let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-        let r = pool.install(|| sample_radiance(&s, &BlueNoise, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
+        let r = pool.install(|| sample_radiance(&s, &BlueNoise, &p, &SampleOptions::new(settings, &opts, &s.sampler), None));
         let mean = |want: bool| {
             let v: Vec<f64> = r.spp.iter().zip(&left).filter(|(_, &l)| l == want).map(|(&n, _)| n as f64).collect();
             v.iter().sum::<f64>() / v.len() as f64
@@ -1357,7 +1336,7 @@ mod tests {
         // ahead of this pass's rows and are charged to its budget (2.43 s of 2 s seen in a parallel run).
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let start = Instant::now();
-        let r = pool.install(|| sample_radiance(&s, &inner, &p, &settings, &opts, &s.sampler, &NoProgress, start, None));
+        let r = pool.install(|| sample_radiance(&s, &inner, &p, &SampleOptions { start, ..SampleOptions::new(settings, &opts, &s.sampler) }, None));
         let elapsed = start.elapsed().as_secs_f64();
         let mean = |want: bool| {
             let v: Vec<f64> = r.spp.iter().zip(&costly).filter(|(_, &c)| c == want).map(|(&n, _)| n as f64).collect();
@@ -1383,7 +1362,7 @@ mod tests {
         let settings = AdaptiveSettings { min_spp: 4, max_spp: 4, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(0.5), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-        let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
+        let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &SampleOptions::new(settings, &opts, &s.sampler), None));
         let taken: u64 = r.spp.iter().map(|&n| n as u64).sum();
         assert_eq!(r.rounds.iter().map(|x| x.samples).sum::<u64>(), taken);
         let first_var = r.rounds.iter().position(|x| x.variance).expect("variance-driven passes ran");
