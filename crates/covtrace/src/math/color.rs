@@ -13,6 +13,9 @@ pub const fn rgb(r: f32, g: f32, b: f32) -> Color {
     Color { r, g, b }
 }
 
+/// Rec. 709 luminance weights of R, G, B.
+pub const LUMINANCE: [f32; 3] = [0.212671, 0.715160, 0.072169];
+
 impl Color {
     pub const BLACK: Color = rgb(0.0, 0.0, 0.0);
     pub const WHITE: Color = rgb(1.0, 1.0, 1.0);
@@ -36,10 +39,10 @@ impl Color {
     pub fn mean(&self) -> f32 {
         (self.r + self.g + self.b) / 3.0
     }
-    /// Rec. 709 luminance.
+    /// Rec. 709 luminance ([`LUMINANCE`] weights).
     #[inline]
     pub fn luminance(&self) -> f32 {
-        0.212671 * self.r + 0.715160 * self.g + 0.072169 * self.b
+        LUMINANCE[0] * self.r + LUMINANCE[1] * self.g + LUMINANCE[2] * self.b
     }
     pub fn to_array(self) -> [f32; 3] {
         [self.r, self.g, self.b]

@@ -122,6 +122,9 @@ pub struct Moments {
     /// Per RGB channel: sums and sums of squares of the finite samples (the relative MSE is per channel).
     pub rgb: [f64; 3],
     pub rgb2: [f64; 3],
+    /// Sums of the channels' products (RG, RB, GB): with `rgb2`, the second moments of any linear function of
+    /// the channels, e.g. the luminance of the demodulated samples ([`demodulated`]).
+    pub cross: [f64; 3],
     /// Seconds spent taking the `timed` samples of the passes: the sampling thread's CPU time where the
     /// platform has a thread clock ([`thread_seconds`]), else wall time (initial samples are not timed).
     pub seconds: f64,
@@ -136,10 +139,33 @@ impl Moments {
         let v = l.luminance() as f64;
         self.sum += v;
         self.sum2 += v * v;
-        for (c, x) in l.to_array().into_iter().enumerate() {
-            let x = x as f64;
-            self.rgb[c] += x;
-            self.rgb2[c] += x * x;
+        let x = l.to_array().map(|x| x as f64);
+        for c in 0..3 {
+            self.rgb[c] += x[c];
+            self.rgb2[c] += x[c] * x[c];
+        }
+        self.cross[0] += x[0] * x[1];
+        self.cross[1] += x[0] * x[2];
+        self.cross[2] += x[1] * x[2];
+    }
+
+    /// The moments of the samples with each channel scaled by `s` (counts, timing and albedo kept): its luminance
+    /// sums from the channels' first and second moments.
+    pub fn scaled(&self, s: [f64; 3]) -> Moments {
+        let w = crate::math::color::LUMINANCE.map(|x| x as f64);
+        let ws = [w[0] * s[0], w[1] * s[1], w[2] * s[2]];
+        let c = &self.cross;
+        let sum2 = ws[0] * ws[0] * self.rgb2[0]
+            + ws[1] * ws[1] * self.rgb2[1]
+            + ws[2] * ws[2] * self.rgb2[2]
+            + 2.0 * (ws[0] * ws[1] * c[0] + ws[0] * ws[2] * c[1] + ws[1] * ws[2] * c[2]);
+        Moments {
+            sum: ws[0] * self.rgb[0] + ws[1] * self.rgb[1] + ws[2] * self.rgb[2],
+            sum2: sum2.max(0.0),
+            rgb: std::array::from_fn(|k| s[k] * self.rgb[k]),
+            rgb2: std::array::from_fn(|k| s[k] * s[k] * self.rgb2[k]),
+            cross: [s[0] * s[1] * c[0], s[0] * s[2] * c[1], s[1] * s[2] * c[2]],
+            ..*self
         }
     }
 }
@@ -635,7 +661,7 @@ pub fn albedo_means(moments: &[Moments], mask: &[bool]) -> Vec<[f32; 3]> {
 }
 
 /// The demodulated samples: each of pixel p's samples over its mean albedo Ā_p ([`albedo_means`] with `mask`), and
-/// their moments (count, luminance sums: what [`sample_variances`] needs). A ratio of the pixel's means, not a mean
+/// their moments (count, luminance sums: what [`sample_variances`] needs; [`Moments::scaled`], from the pixel's sums). A ratio of the pixel's means, not a mean
 /// of per-sample ratios: it keeps the own mean exact and cannot divide by a sample's small albedo. The gather reads
 /// pixel means only: the per-sample values (positions, radiance) are copied only where an edge split needs them
 /// (`store.label` set; a copy of all samples cost ~0.7 GB at the helicopter's full resolution).
@@ -656,18 +682,7 @@ fn demodulated(store: &SampleStore, moments: &[Moments], mask: &[bool]) -> (Samp
         sum: store.sum.clone(),
         label: store.label.clone(),
     };
-    let em: Vec<Moments> = (0..albedo.len())
-        .into_par_iter()
-        .map(|i| {
-            let inv = albedo[i].map(|x| 1.0 / x);
-            let (lo, hi) = (store.offsets[i] as usize, store.offsets[i + 1] as usize);
-            let mut m = Moments { k: (hi - lo) as u32, n: moments[i].n, ..Moments::default() };
-            for k in lo..hi {
-                m.add(crate::math::color::rgb(store.r[k] * inv[0], store.g[k] * inv[1], store.b[k] * inv[2]));
-            }
-            m
-        })
-        .collect();
+    let em: Vec<Moments> = moments.iter().zip(&albedo).map(|(m, a)| m.scaled(a.map(|x| 1.0 / x as f64))).collect();
     for (i, a) in albedo.iter().enumerate() {
         for c in 0..3 {
             e.sum[i][c] /= a[c] as f64;
