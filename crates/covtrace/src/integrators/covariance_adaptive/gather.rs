@@ -8,82 +8,106 @@ use crate::frequency::image_space::GaussianFilter;
 use crate::math::Color;
 use rayon::prelude::*;
 
-/// Samples binned by the pixel they were taken in (film coordinates of the crop window), one array per
-/// component.
+/// Samples binned by the pixel they were taken in (film coordinates of the crop window): per pixel their count,
+/// mean position and sum (what the gather reads), and one by one, one array per component, only the samples of the
+/// pixels that keep them (all of a pixel's samples or none; [`Self::kept`]).
 #[derive(Clone, Debug, Default)]
 pub struct SampleStore {
     pub width: u32,
     pub height: u32,
-    /// `offsets[i]..offsets[i + 1]` are pixel i's samples.
+    /// `offsets[i + 1] - offsets[i]` is pixel i's sample count.
     pub offsets: Vec<u32>,
-    /// Film position of each sample.
-    pub x: Vec<f32>,
-    pub y: Vec<f32>,
-    /// Radiance of each sample.
-    pub r: Vec<f32>,
-    pub g: Vec<f32>,
-    pub b: Vec<f32>,
     /// Per pixel: mean sample position and sum of values (the gather uses each pixel's mean).
     pub mean_pos: Vec<[f64; 2]>,
     pub sum: Vec<[f64; 3]>,
-    /// Per sample, its class in its pixel (`regions::EdgeClasses`; 0 in pixels that are not split), or empty
+    /// `sample_offsets[i]..sample_offsets[i + 1]` index pixel i's kept samples in `x`, `y`, `r`, `g`, `b`, `label`.
+    pub sample_offsets: Vec<u32>,
+    /// Film position of each kept sample.
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    /// Radiance of each kept sample.
+    pub r: Vec<f32>,
+    pub g: Vec<f32>,
+    pub b: Vec<f32>,
+    /// Per kept sample, its class in its pixel (`regions::EdgeClasses`; 0 in pixels that are not split), or empty
     /// when the samples carry no classes.
     pub label: Vec<u16>,
 }
 
 impl SampleStore {
-    /// From per-pixel sample lists in row-major order.
+    /// From per-pixel sample lists in row-major order, every sample kept.
     pub fn from_pixels(width: u32, height: u32, pixels: Vec<Vec<([f32; 2], Color)>>) -> SampleStore {
-        assert_eq!(pixels.len(), (width * height) as usize);
-        let total: usize = pixels.iter().map(|p| p.len()).sum();
-        let n = pixels.len();
+        let sums: Vec<(u32, [f64; 2], [f64; 3])> = pixels
+            .iter()
+            .map(|p| {
+                let (mut mp, mut sum) = ([0.0f64; 2], [0.0f64; 3]);
+                for &(x, v) in p {
+                    mp[0] += x[0] as f64;
+                    mp[1] += x[1] as f64;
+                    sum[0] += v.r as f64;
+                    sum[1] += v.g as f64;
+                    sum[2] += v.b as f64;
+                }
+                (p.len() as u32, mp, sum)
+            })
+            .collect();
+        SampleStore::from_sums(width, height, sums.into_iter(), &pixels)
+    }
+
+    /// From per pixel (row-major) its count, sum of positions and sum of values, keeping the samples listed in
+    /// `kept` (per pixel all of its samples or none).
+    pub fn from_sums(width: u32, height: u32, sums: impl ExactSizeIterator<Item = (u32, [f64; 2], [f64; 3])>, kept: &[Vec<([f32; 2], Color)>]) -> SampleStore {
+        let n = sums.len();
+        assert_eq!(n, (width * height) as usize);
+        assert_eq!(kept.len(), n);
+        let total: usize = kept.iter().map(|p| p.len()).sum();
         let v = || Vec::with_capacity(total);
         let mut s = SampleStore {
             width,
             height,
             offsets: Vec::with_capacity(n + 1),
+            mean_pos: Vec::with_capacity(n),
+            sum: Vec::with_capacity(n),
+            sample_offsets: Vec::with_capacity(n + 1),
             x: v(),
             y: v(),
             r: v(),
             g: v(),
             b: v(),
-            mean_pos: Vec::with_capacity(n),
-            sum: Vec::with_capacity(n),
             label: Vec::new(),
         };
+        let mut count = 0u32;
         s.offsets.push(0);
-        for p in pixels {
-            let (mut mp, mut sum) = ([0.0f64; 2], [0.0f64; 3]);
-            for &(x, v) in &p {
-                mp[0] += x[0] as f64;
-                mp[1] += x[1] as f64;
-                sum[0] += v.r as f64;
-                sum[1] += v.g as f64;
-                sum[2] += v.b as f64;
+        s.sample_offsets.push(0);
+        for ((k, mp, sum), p) in sums.zip(kept) {
+            assert!(p.is_empty() || p.len() == k as usize, "a pixel keeps all of its samples or none");
+            for &(x, v) in p {
                 s.x.push(x[0]);
                 s.y.push(x[1]);
                 s.r.push(v.r);
                 s.g.push(v.g);
                 s.b.push(v.b);
             }
-            let k = p.len().max(1) as f64;
-            s.mean_pos.push([mp[0] / k, mp[1] / k]);
+            let kf = k.max(1) as f64;
+            s.mean_pos.push([mp[0] / kf, mp[1] / kf]);
             s.sum.push(sum);
-            s.offsets.push(s.x.len() as u32);
+            count += k;
+            s.offsets.push(count);
+            s.sample_offsets.push(s.x.len() as u32);
         }
         s
     }
 
-    /// Sets each sample's class from per-pixel lists in row-major order (an empty list: all class 0; else one
-    /// class per stored sample of the pixel).
+    /// Sets each kept sample's class from per-pixel lists in row-major order (an empty list: all class 0; else one
+    /// class per kept sample of the pixel).
     pub fn set_labels(&mut self, labels: &[Vec<u16>]) {
         assert_eq!(labels.len() + 1, self.offsets.len());
         self.label = vec![0; self.x.len()];
         for (i, l) in labels.iter().enumerate() {
             if !l.is_empty() {
-                let (a, b) = (self.offsets[i] as usize, self.offsets[i + 1] as usize);
-                assert_eq!(l.len(), b - a, "pixel {i}: one class per sample");
-                self.label[a..b].copy_from_slice(l);
+                let k = self.kept(i);
+                assert_eq!(l.len(), k.len(), "pixel {i}: one class per kept sample");
+                self.label[k].copy_from_slice(l);
             }
         }
     }
@@ -93,22 +117,28 @@ impl SampleStore {
         self.offsets[i + 1] - self.offsets[i]
     }
 
-    /// Film position of sample `k`.
+    /// Indices of pixel i's kept samples (empty where they are not kept).
+    pub fn kept(&self, i: usize) -> std::ops::Range<usize> {
+        self.sample_offsets[i] as usize..self.sample_offsets[i + 1] as usize
+    }
+
+    /// Film position of kept sample `k`.
     pub fn pos(&self, k: usize) -> [f32; 2] {
         [self.x[k], self.y[k]]
     }
 
-    /// Radiance of sample `k`.
+    /// Radiance of kept sample `k`.
     pub fn value(&self, k: usize) -> Color {
         crate::math::color::rgb(self.r[k], self.g[k], self.b[k])
     }
 
+    /// Samples in all (kept or not).
     pub fn len(&self) -> usize {
-        self.x.len()
+        self.offsets.last().map_or(0, |&n| n as usize)
     }
 
     pub fn is_empty(&self) -> bool {
-        self.x.is_empty()
+        self.len() == 0
     }
 }
 
@@ -297,7 +327,7 @@ fn class_sums(store: &SampleStore, edges: &EdgeClasses) -> (Vec<[(u32, [f64; 3])
             let i = e.pixel as usize;
             let mut s = [(0u32, [0.0f64; 3]); MAX_CLASSES];
             let mut lum = [(0.0f64, 0.0f64); MAX_CLASSES];
-            for k in store.offsets[i] as usize..store.offsets[i + 1] as usize {
+            for k in store.kept(i) {
                 let c = (store.label[k] as usize).min(MAX_CLASSES - 1);
                 s[c].0 += 1;
                 s[c].1[0] += store.r[k] as f64;
@@ -1300,7 +1330,7 @@ mod tests {
     fn variances(st: &SampleStore) -> Vec<f64> {
         (0..st.offsets.len() - 1)
             .map(|i| {
-                let v: Vec<f64> = (st.offsets[i] as usize..st.offsets[i + 1] as usize).map(|k| st.r[k] as f64).collect();
+                let v: Vec<f64> = st.kept(i).map(|k| st.r[k] as f64).collect();
                 let m = v.iter().sum::<f64>() / v.len() as f64;
                 v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (v.len() as f64 - 1.0)
             })
@@ -1408,7 +1438,7 @@ mod tests {
         let settings = AdaptiveSettings { min_spp: spp, max_spp: spp, max_filter_radius: 8.0, fit: DEFAULT_FIT };
         let opts = crate::integrators::RenderOptions::default();
         let inner = TwoColour { noise };
-        let r = sample_radiance(&s, &inner, &plans, &SampleOptions { edges: Some(&edges), ..SampleOptions::new(settings, &opts, &s.sampler) }, None);
+        let r = sample_radiance(&s, &inner, &plans, &SampleOptions { edges: Some(&edges), keep_samples: true, ..SampleOptions::new(settings, &opts, &s.sampler) }, None);
         let filters = vec![f; regions.len()];
         let (out, _) = reconstruct_with_edges(&r.store, &filters, 8.0, Some(&regions), Some(&variances(&r.store)), Some(&edges), DEFAULT_FIT);
         (out, r, edges, regions)
@@ -1441,7 +1471,7 @@ mod tests {
                 assert_eq!(e.coverage[0], 0, "({x}, {y}): every coverage ray sees the bar or the plane");
                 let class_of = |region: u32| (1..3).find(|&c| e.region[c] == region).unwrap_or_else(|| panic!("({x}, {y}): {:?}", e.region));
                 let (cb, cp) = (class_of(bar), class_of(plane));
-                let (a, b) = (st.offsets[i] as usize, st.offsets[i + 1] as usize);
+                let (a, b) = (st.kept(i).start, st.kept(i).end);
                 let mut n_c = [0.0f64; MAX_CLASSES];
                 for k in a..b {
                     // Each sample's class is the surface it shows.

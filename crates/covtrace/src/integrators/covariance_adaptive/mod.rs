@@ -314,7 +314,7 @@ impl Integrator for CovarianceAdaptive {
             let edges = Some(&edges).filter(|e| !e.is_empty());
             let plan_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let run = SampleOptions { settings, opts, sampler: &sampler, progress, start, edges, demodulate: free.as_ref() };
+            let run = SampleOptions { progress, start, edges, demodulate: free.as_ref(), ..SampleOptions::new(settings, opts, &sampler) };
             let samples = sample_radiance(scene, &*self.inner, &plans, &run, initial);
             let sampling_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();

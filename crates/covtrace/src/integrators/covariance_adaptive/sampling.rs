@@ -125,6 +125,8 @@ pub struct Moments {
     /// Sums of the channels' products (RG, RB, GB): with `rgb2`, the second moments of any linear function of
     /// the channels, e.g. the luminance of the demodulated samples ([`demodulated`]).
     pub cross: [f64; 3],
+    /// Sum of the finite samples' film positions (crop window): the gather's mean position (`SampleStore::mean_pos`).
+    pub pos: [f64; 2],
     /// Seconds spent taking the `timed` samples of the passes: the sampling thread's CPU time where the
     /// platform has a thread clock ([`thread_seconds`]), else wall time (initial samples are not timed).
     pub seconds: f64,
@@ -134,6 +136,13 @@ pub struct Moments {
 }
 
 impl Moments {
+    /// Adds one finite sample taken at film position `p` to the sums (not to the counts).
+    pub fn add_at(&mut self, p: [f32; 2], l: Color) {
+        self.pos[0] += p[0] as f64;
+        self.pos[1] += p[1] as f64;
+        self.add(l);
+    }
+
     /// Adds one finite sample to the sums (not to the counts).
     pub fn add(&mut self, l: Color) {
         let v = l.luminance() as f64;
@@ -188,12 +197,15 @@ pub struct SampleOptions<'a> {
     /// (`Moments::albedo`) and plan the variance-driven passes from the demodulated reconstruction
     /// ([`reconstruct_image_demodulated`]).
     pub demodulate: Option<&'a Demodulation>,
+    /// Keep every sample's position and value in the store (tests). Otherwise only the pixels `edges` splits keep
+    /// theirs (the class-wise estimate reads single samples); the gather reads pixel sums (`SampleStore`).
+    pub keep_samples: bool,
 }
 
 impl<'a> SampleOptions<'a> {
     /// No progress, starting now, without edges or demodulation.
     pub fn new(settings: AdaptiveSettings, opts: &'a RenderOptions, sampler: &'a Sampler) -> SampleOptions<'a> {
-        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), edges: None, demodulate: None }
+        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), edges: None, demodulate: None, keep_samples: false }
     }
 }
 
@@ -202,7 +214,7 @@ impl<'a> SampleOptions<'a> {
 /// at their pixels' next sample index); with them (they carry no class and no albedo) the pixels are neither split
 /// nor demodulated.
 pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[PixelPlan], o: &SampleOptions, initial: Option<InitialSamples>) -> RadianceSamples {
-    let SampleOptions { settings, opts, sampler, progress, start, edges, demodulate } = *o;
+    let SampleOptions { settings, opts, sampler, progress, start, edges, demodulate, keep_samples } = *o;
     let settings = &settings;
     let edges = if initial.is_some() { None } else { edges };
     let demodulate = if initial.is_some() { None } else { demodulate };
@@ -212,8 +224,10 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
     assert_eq!(plans.len(), n);
     let density: Vec<f64> = plans.iter().map(|p| p.density).collect();
     let target = allocate(&density, w, settings.min_spp, settings.max_spp, sampler.seed());
-    let mut pixels: Vec<Vec<([f32; 2], Color)>> = vec![Vec::new(); n];
-    // Per pixel, its samples' classes (only in the pixels `edges` splits).
+    // Per pixel, whether its samples are kept one by one (else only their sums, in `moments`), those samples and
+    // their classes (only in the pixels `edges` splits).
+    let keep: Vec<bool> = (0..n).map(|i| keep_samples || edges.is_some_and(|e| e.edge(i).is_some())).collect();
+    let mut kept: Vec<Vec<([f32; 2], Color)>> = vec![Vec::new(); n];
     let mut labels: Vec<Vec<u16>> = vec![Vec::new(); n];
     let mut moments = vec![Moments::default(); n];
     let (mut rays, mut rejected, mut passes) = (0u64, 0u64, 0u32);
@@ -224,10 +238,12 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
             let m = &mut moments[i];
             m.n = init.used[i];
             m.k = samples.len() as u32;
-            for (_, l) in &samples {
-                m.add(*l);
+            for &(p, l) in &samples {
+                m.add_at(p, l);
             }
-            pixels[i] = samples;
+            if keep[i] {
+                kept[i] = samples;
+            }
         }
     }
     let total_target: u64 = target.iter().map(|&c| c as u64).sum();
@@ -288,10 +304,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                     if rho.is_empty() || sampling_seconds - sampled_at_gather >= GATHER_EVERY * gather_seconds {
                         let t_gather = Instant::now();
                         let cpu_gather = process_seconds();
-                        let mut store = SampleStore::from_pixels(w, h, pixels.clone());
-                        if edges.is_some() {
-                            store.set_labels(&labels);
-                        }
+                        let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
                         rho = match demodulate {
                             Some(dm) => {
                                 let (e, em) = demodulated(&store, &moments, &dm.mask);
@@ -364,20 +377,24 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
         let deadline = opts.time_budget.map(|b| b - reserve);
         round.steer = t_steer.elapsed().as_secs_f64();
         let t_pass = Instant::now();
-        let rows: Vec<(u32, Vec<(Vec<([f32; 2], Color)>, Vec<u16>, f64, u32, [f64; 3])>, u64, u64)> = interleaved(h)
+        // Per row: per pixel its moments with this pass's samples, the samples kept, their classes, the thread
+        // seconds and the samples taken; the rays and the rejected samples.
+        type Row = Vec<(Moments, Vec<([f32; 2], Color)>, Vec<u16>, f64, u32)>;
+        let rows: Vec<(u32, Row, u64, u64)> = interleaved(h)
             .into_par_iter()
             .map(|y| {
                 let mut sampler = sampler.clone();
                 let mut stats = RayStats::default();
-                let mut rej = 0u64;
-                let mut row = Vec::with_capacity(w as usize);
+                let (mut rej, mut finite) = (0u64, 0u64);
+                let mut row: Row = Vec::with_capacity(w as usize);
                 for x in 0..w {
                     let i = (y * w + x) as usize;
                     let px = [film.crop_offset[0] + x, film.crop_offset[1] + y];
                     let first = moments[i].n;
                     let late = add[i] > 0 && deadline.is_some_and(|d| start.elapsed().as_secs_f64() > d);
                     let take = if late { 0 } else { add[i] };
-                    let mut out = Vec::with_capacity(take as usize);
+                    let mut m = moments[i];
+                    let mut out = Vec::with_capacity(if keep[i] { take as usize } else { 0 });
                     let split = edges.and_then(|e| e.edge(i).map(|p| (e, p)));
                     let mut classes = Vec::with_capacity(if split.is_some() { take as usize } else { 0 });
                     let t_pixel = thread_seconds();
@@ -396,7 +413,13 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                         };
                         let l = l * sray.weight;
                         if l.is_finite() {
-                            out.push(([pos.x - film.crop_offset[0] as f32, pos.y - film.crop_offset[1] as f32], l));
+                            let p = [pos.x - film.crop_offset[0] as f32, pos.y - film.crop_offset[1] as f32];
+                            m.k += 1;
+                            m.add_at(p, l);
+                            finite += 1;
+                            if keep[i] {
+                                out.push((p, l));
+                            }
                             for (c, x) in a.to_array().into_iter().enumerate() {
                                 albedo[c] += x as f64;
                             }
@@ -407,9 +430,16 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                             rej += 1;
                         }
                     }
-                    row.push((out, classes, if take > 0 { (thread_seconds() - t_pixel).max(0.0) } else { 0.0 }, take, albedo));
+                    let seconds = if take > 0 { (thread_seconds() - t_pixel).max(0.0) } else { 0.0 };
+                    m.n += take;
+                    m.timed += take;
+                    m.seconds += seconds;
+                    for c in 0..3 {
+                        m.albedo[c] += albedo[c];
+                    }
+                    row.push((m, out, classes, seconds, take));
                 }
-                progress.advance(row.iter().map(|r| r.0.len() as u64).sum());
+                progress.advance(finite);
                 (y, row, stats.rays, rej)
             })
             .collect();
@@ -419,23 +449,13 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
         for (y, row, r, rej) in rows {
             rays += r;
             rejected += rej;
-            for (x, (samples, classes, seconds, take, albedo)) in row.into_iter().enumerate() {
+            for (x, (m, samples, classes, seconds, take)) in row.into_iter().enumerate() {
                 let i = (y * w) as usize + x;
-                let m = &mut moments[i];
                 stopped |= take < add[i];
                 taken += take as u64;
-                m.n += take;
-                m.timed += take;
-                m.seconds += seconds;
                 round.busy += seconds;
-                m.k += samples.len() as u32;
-                for (_, l) in &samples {
-                    m.add(*l);
-                }
-                for c in 0..3 {
-                    m.albedo[c] += albedo[c];
-                }
-                pixels[i].extend(samples);
+                moments[i] = m;
+                kept[i].extend(samples);
                 labels[i].extend(classes);
             }
         }
@@ -463,11 +483,19 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
     }
     progress.finish();
     let spp = moments.iter().map(|m| m.n).collect();
-    let mut store = SampleStore::from_pixels(w, h, pixels);
-    if edges.is_some() {
-        store.set_labels(&labels);
-    }
+    let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
     RadianceSamples { store, spp, rays, rejected, passes, moments, rounds, demodulated: demodulate.is_some() }
+}
+
+/// The gather's store of the samples: per pixel the count, mean position and sum from `moments` (the same sums,
+/// in the same order, as `SampleStore::from_pixels` of the samples), the `kept` pixels' samples one by one and,
+/// with `labels`, their classes.
+fn store_of(w: u32, h: u32, moments: &[Moments], kept: &[Vec<([f32; 2], Color)>], labels: Option<&[Vec<u16>]>) -> SampleStore {
+    let mut store = SampleStore::from_sums(w, h, moments.iter().map(|m| (m.k, m.pos, m.rgb)), kept);
+    if let Some(l) = labels {
+        store.set_labels(l);
+    }
+    store
 }
 
 /// Sums over the passes of [`Round`]s, in wall seconds: `idle` is the sampling's wall time less the threads'
@@ -663,36 +691,19 @@ pub fn albedo_means(moments: &[Moments], mask: &[bool]) -> Vec<[f32; 3]> {
 /// The demodulated samples: each of pixel p's samples over its mean albedo Ā_p ([`albedo_means`] with `mask`), and
 /// their moments (count, luminance sums: what [`sample_variances`] needs; [`Moments::scaled`], from the pixel's sums). A ratio of the pixel's means, not a mean
 /// of per-sample ratios: it keeps the own mean exact and cannot divide by a sample's small albedo. The gather reads
-/// pixel means only: the per-sample values (positions, radiance) are copied only where an edge split needs them
-/// (`store.label` set; a copy of all samples cost ~0.7 GB at the helicopter's full resolution).
+/// pixel means only: per-sample values exist only where the store keeps them (`SampleStore::kept`: split pixels).
 fn demodulated(store: &SampleStore, moments: &[Moments], mask: &[bool]) -> (SampleStore, Vec<Moments>) {
     let albedo = albedo_means(moments, mask);
-    let split = !store.label.is_empty();
-    let copy = |v: &Vec<f32>| if split { v.clone() } else { Vec::new() };
-    let mut e = SampleStore {
-        width: store.width,
-        height: store.height,
-        offsets: store.offsets.clone(),
-        x: copy(&store.x),
-        y: copy(&store.y),
-        r: copy(&store.r),
-        g: copy(&store.g),
-        b: copy(&store.b),
-        mean_pos: store.mean_pos.clone(),
-        sum: store.sum.clone(),
-        label: store.label.clone(),
-    };
+    let mut e = store.clone();
     let em: Vec<Moments> = moments.iter().zip(&albedo).map(|(m, a)| m.scaled(a.map(|x| 1.0 / x as f64))).collect();
     for (i, a) in albedo.iter().enumerate() {
         for c in 0..3 {
             e.sum[i][c] /= a[c] as f64;
         }
-        if split {
-            for k in store.offsets[i] as usize..store.offsets[i + 1] as usize {
-                e.r[k] /= a[0];
-                e.g[k] /= a[1];
-                e.b[k] /= a[2];
-            }
+        for k in store.kept(i) {
+            e.r[k] /= a[0];
+            e.g[k] /= a[1];
+            e.b[k] /= a[2];
         }
     }
     (e, em)
@@ -936,7 +947,7 @@ mod tests {
         let inner = s.integrator.sampling().unwrap();
         let p = plans(|i| 0.3 + (i % 7) as f64, 96);
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
-        let r = sample_radiance(&s, inner, &p, &SampleOptions::new(settings, &RenderOptions::default(), &s.sampler), None);
+        let r = sample_radiance(&s, inner, &p, &SampleOptions { keep_samples: true, ..SampleOptions::new(settings, &RenderOptions::default(), &s.sampler) }, None);
         let density: Vec<f64> = p.iter().map(|q| q.density).collect();
         assert_eq!(r.spp, allocate(&density, 12, 1, 5, s.sampler.seed()));
         assert_eq!(r.store.len() as u32, r.spp.iter().sum::<u32>());
@@ -948,7 +959,8 @@ mod tests {
         // Every sample lies in its pixel (crop coordinates).
         for i in 0..96usize {
             let (x, y) = ((i % 12) as f32, (i / 12) as f32);
-            for k in r.store.offsets[i] as usize..r.store.offsets[i + 1] as usize {
+            assert_eq!(r.store.kept(i).len() as u32, r.spp[i], "every sample kept");
+            for k in r.store.kept(i) {
                 let q = r.store.pos(k);
                 assert!(q[0] >= x && q[0] < x + 1.0 && q[1] >= y && q[1] < y + 1.0);
             }
@@ -956,6 +968,61 @@ mod tests {
         let img = reconstruct_image(&r, &p, &settings);
         assert!(img.iter().all(|c| (c.r - 0.5).abs() < 1e-5 && (c.g - 1.0).abs() < 1e-5 && (c.b - 2.0).abs() < 1e-5));
         assert_eq!(r.rejected, 0);
+    }
+
+    #[test]
+    fn the_store_of_sums_is_the_store_of_every_sample_bit_for_bit() {
+        // The gather reads per-pixel counts, mean positions and sums. Accumulated pass by pass in the moments they
+        // must equal those of the store of every sample (`from_pixels`, the store kept until session 12) exactly:
+        // the images at a fixed seed do not change. Noisy values (BlueNoise), several passes under a budget (passes
+        // append to each pixel's sums), and a plan of varying density.
+        let s = scene("");
+        let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
+        let p: Vec<PixelPlan> = (0..96).map(|i| PixelPlan { density: 1.0 + (i % 5) as f64, filter: narrow, region: (i % 12 >= 6) as u32 }).collect();
+        let settings = AdaptiveSettings { min_spp: 2, max_spp: 6, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
+        let opts = RenderOptions { time_budget: Some(0.3), ..RenderOptions::default() };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let all = pool.install(|| sample_radiance(&s, &BlueNoise, &p, &SampleOptions { keep_samples: true, ..SampleOptions::new(settings, &opts, &s.sampler) }, None));
+        assert!(all.rounds.len() >= 3, "several passes: {}", all.rounds.len());
+        let st = &all.store;
+        let pixels: Vec<Vec<([f32; 2], Color)>> = (0..96).map(|i| st.kept(i).map(|k| (st.pos(k), st.value(k))).collect()).collect();
+        let every = SampleStore::from_pixels(12, 8, pixels);
+        assert_eq!(st.offsets, every.offsets);
+        assert_eq!(st.len(), every.len());
+        assert!(st.mean_pos == every.mean_pos && st.sum == every.sum, "sums differ from the samples'");
+        // Without `keep_samples` nothing is kept one by one, and at a fixed count the sums are the same.
+        let fixed = RenderOptions::default();
+        let a = sample_radiance(&s, &BlueNoise, &p, &SampleOptions { keep_samples: true, ..SampleOptions::new(settings, &fixed, &s.sampler) }, None);
+        let b = sample_radiance(&s, &BlueNoise, &p, &SampleOptions::new(settings, &fixed, &s.sampler), None);
+        assert!(b.store.x.is_empty() && b.store.r.is_empty() && b.store.kept(5).is_empty());
+        assert!(a.store.offsets == b.store.offsets && a.store.mean_pos == b.store.mean_pos && a.store.sum == b.store.sum);
+    }
+
+    #[test]
+    fn scaled_moments_are_the_moments_of_the_scaled_samples() {
+        // `demodulated` scales each channel by 1 / albedo from the per-pixel sums: the luminance's sum and sum of
+        // squares must be those of the scaled samples (to rounding: relative 1e-12).
+        let mut rng = 0x2545f4914f6cdd1du64;
+        let mut next = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let sc = [1.0 / 0.3, 1.0 / 0.9, 2.5];
+        let (mut m, mut direct) = (Moments::default(), Moments::default());
+        for _ in 0..50 {
+            let c = crate::math::color::rgb(3.0 * next(), next(), 0.1 * next());
+            m.add(c);
+            let d = [c.r as f64 * sc[0], c.g as f64 * sc[1], c.b as f64 * sc[2]];
+            let l: f64 = (0..3).map(|k| crate::math::color::LUMINANCE[k] as f64 * d[k]).sum();
+            direct.sum += l;
+            direct.sum2 += l * l;
+        }
+        let e = m.scaled(sc);
+        assert!((e.sum - direct.sum).abs() < 1e-12 * direct.sum, "{} vs {}", e.sum, direct.sum);
+        assert!((e.sum2 - direct.sum2).abs() < 1e-12 * direct.sum2, "{} vs {}", e.sum2, direct.sum2);
+        assert!((e.rgb[0] - m.rgb[0] * sc[0]).abs() < 1e-12 * e.rgb[0]);
     }
 
     #[test]
@@ -1192,7 +1259,8 @@ mod tests {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &SampleOptions::new(settings, &opts, &s.sampler), None));
         let st = &r.store;
-        let zero = (0..96).filter(|&i| (st.offsets[i]..st.offsets[i + 1]).all(|k| st.value(k as usize).mean() == 0.0)).count();
+        // Samples are 0 or 10: a pixel is black when its sum is 0.
+        let zero = (0..96).filter(|&i| st.sum[i] == [0.0; 3]).count();
         (zero, r.spp, r.rounds.iter().filter(|r| r.variance).count() as u32)
     }
 
