@@ -7,7 +7,7 @@ use super::allocation::allocate;
 use super::gather::{reconstruct_with_edges, GatherFit, SampleStore};
 use super::regions::EdgeClasses;
 use crate::frequency::image_space::GaussianFilter;
-use crate::integrators::{Progress, RayStats, RenderOptions, SamplingIntegrator};
+use crate::integrators::{NoProgress, Progress, RayStats, RenderOptions, SamplingIntegrator};
 use crate::math::{vec2, Color};
 use crate::samplers::Sampler;
 use crate::scene::Scene;
@@ -74,11 +74,11 @@ pub struct RadianceSamples {
     pub moments: Vec<Moments>,
     /// Where each pass's wall time went.
     pub rounds: Vec<Round>,
-    /// The samples' albedos were taken (`Moments::albedo`; [`sample_radiance_demodulated`]).
+    /// The samples' albedos were taken (`Moments::albedo`; [`SampleOptions::demodulate`]).
     pub demodulated: bool,
 }
 
-/// One pass of [`sample_radiance_with_edges`]: where its wall time went.
+/// One pass of [`sample_radiance`]: where its wall time went.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Round {
     /// A variance-driven pass (else one filling the predicted counts).
@@ -122,6 +122,11 @@ pub struct Moments {
     /// Per RGB channel: sums and sums of squares of the finite samples (the relative MSE is per channel).
     pub rgb: [f64; 3],
     pub rgb2: [f64; 3],
+    /// Sums of the channels' products (RG, RB, GB): with `rgb2`, the second moments of any linear function of
+    /// the channels, e.g. the luminance of the demodulated samples ([`demodulated`]).
+    pub cross: [f64; 3],
+    /// Sum of the finite samples' film positions (crop window): the gather's mean position (`SampleStore::mean_pos`).
+    pub pos: [f64; 2],
     /// Seconds spent taking the `timed` samples of the passes: the sampling thread's CPU time where the
     /// platform has a thread clock ([`thread_seconds`]), else wall time (initial samples are not timed).
     pub seconds: f64,
@@ -131,73 +136,86 @@ pub struct Moments {
 }
 
 impl Moments {
+    /// Adds one finite sample taken at film position `p` to the sums (not to the counts).
+    pub fn add_at(&mut self, p: [f32; 2], l: Color) {
+        self.pos[0] += p[0] as f64;
+        self.pos[1] += p[1] as f64;
+        self.add(l);
+    }
+
     /// Adds one finite sample to the sums (not to the counts).
     pub fn add(&mut self, l: Color) {
         let v = l.luminance() as f64;
         self.sum += v;
         self.sum2 += v * v;
-        for (c, x) in l.to_array().into_iter().enumerate() {
-            let x = x as f64;
-            self.rgb[c] += x;
-            self.rgb2[c] += x * x;
+        let x = l.to_array().map(|x| x as f64);
+        for c in 0..3 {
+            self.rgb[c] += x[c];
+            self.rgb2[c] += x[c] * x[c];
+        }
+        self.cross[0] += x[0] * x[1];
+        self.cross[1] += x[0] * x[2];
+        self.cross[2] += x[1] * x[2];
+    }
+
+    /// The moments of the samples with each channel scaled by `s` (counts, timing and albedo kept): its luminance
+    /// sums from the channels' first and second moments.
+    pub fn scaled(&self, s: [f64; 3]) -> Moments {
+        let w = crate::math::color::LUMINANCE.map(|x| x as f64);
+        let ws = [w[0] * s[0], w[1] * s[1], w[2] * s[2]];
+        let c = &self.cross;
+        let sum2 = ws[0] * ws[0] * self.rgb2[0]
+            + ws[1] * ws[1] * self.rgb2[1]
+            + ws[2] * ws[2] * self.rgb2[2]
+            + 2.0 * (ws[0] * ws[1] * c[0] + ws[0] * ws[2] * c[1] + ws[1] * ws[2] * c[2]);
+        Moments {
+            sum: ws[0] * self.rgb[0] + ws[1] * self.rgb[1] + ws[2] * self.rgb[2],
+            sum2: sum2.max(0.0),
+            rgb: std::array::from_fn(|k| s[k] * self.rgb[k]),
+            rgb2: std::array::from_fn(|k| s[k] * s[k] * self.rgb2[k]),
+            cross: [s[0] * s[1] * c[0], s[0] * s[2] * c[1], s[1] * s[2] * c[2]],
+            ..*self
         }
     }
 }
 
-/// Samples every crop pixel of `scene`'s film according to `plans` with `inner`, within
-/// `opts.time_budget` seconds counted from `start` when set. `sampler` carries the render seed. Samples in
-/// `initial` count as taken (the pass continues at their pixels' next sample index).
-pub fn sample_radiance(
-    scene: &Scene,
-    inner: &dyn SamplingIntegrator,
-    plans: &[PixelPlan],
-    settings: &AdaptiveSettings,
-    opts: &RenderOptions,
-    sampler: &Sampler,
-    progress: &dyn Progress,
-    start: Instant,
-    initial: Option<InitialSamples>,
-) -> RadianceSamples {
-    sample_radiance_with_edges(scene, inner, plans, settings, opts, sampler, progress, start, initial, None)
+/// How [`sample_radiance`] samples: the settings, the caller's options and what the passes also take per sample.
+#[derive(Clone, Copy)]
+pub struct SampleOptions<'a> {
+    pub settings: AdaptiveSettings,
+    /// `time_budget` (seconds counted from `start`) and `spp`.
+    pub opts: &'a RenderOptions,
+    /// Carries the render seed.
+    pub sampler: &'a Sampler,
+    pub progress: &'a dyn Progress,
+    pub start: Instant,
+    /// Label each sample of a pixel `edges` splits with its class (one more primary intersection per such sample;
+    /// `RadianceSamples::store.label`), and plan the variance-driven passes from the class-wise reconstruction
+    /// (`gather::reconstruct_with_edges`).
+    pub edges: Option<&'a EdgeClasses>,
+    /// Per pixel the texture-free filter (from `CovarianceBuffer::cov2_texture_free`): take each sample's albedo
+    /// (`Moments::albedo`) and plan the variance-driven passes from the demodulated reconstruction
+    /// ([`reconstruct_image_demodulated`]).
+    pub demodulate: Option<&'a Demodulation>,
+    /// Keep every sample's position and value in the store (tests). Otherwise only the pixels `edges` splits keep
+    /// theirs (the class-wise estimate reads single samples); the gather reads pixel sums (`SampleStore`).
+    pub keep_samples: bool,
 }
 
-/// [`sample_radiance`] with each sample of a pixel `edges` splits labelled with its class (one more primary
-/// intersection per such sample; `RadianceSamples::store.label`), and the variance-driven passes planned from
-/// the class-wise reconstruction (`gather::reconstruct_with_edges`). With `initial` samples (which carry no
-/// class) the pixels are not split.
-pub fn sample_radiance_with_edges(
-    scene: &Scene,
-    inner: &dyn SamplingIntegrator,
-    plans: &[PixelPlan],
-    settings: &AdaptiveSettings,
-    opts: &RenderOptions,
-    sampler: &Sampler,
-    progress: &dyn Progress,
-    start: Instant,
-    initial: Option<InitialSamples>,
-    edges: Option<&EdgeClasses>,
-) -> RadianceSamples {
-    sample_radiance_demodulated(scene, inner, plans, settings, opts, sampler, progress, start, initial, edges, None)
+impl<'a> SampleOptions<'a> {
+    /// No progress, starting now, without edges or demodulation.
+    pub fn new(settings: AdaptiveSettings, opts: &'a RenderOptions, sampler: &'a Sampler) -> SampleOptions<'a> {
+        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), edges: None, demodulate: None, keep_samples: false }
+    }
 }
 
-/// [`sample_radiance_with_edges`] and, with `demodulate` (per pixel the texture-free filter, from
-/// `CovarianceBuffer::cov2_texture_free`), each sample's albedo (`Moments::albedo`), the variance-driven passes
-/// planned from the demodulated reconstruction ([`reconstruct_image_demodulated`]). With `initial` samples
-/// (which carry no albedo) nothing is demodulated.
-#[allow(clippy::too_many_arguments)]
-pub fn sample_radiance_demodulated(
-    scene: &Scene,
-    inner: &dyn SamplingIntegrator,
-    plans: &[PixelPlan],
-    settings: &AdaptiveSettings,
-    opts: &RenderOptions,
-    sampler: &Sampler,
-    progress: &dyn Progress,
-    start: Instant,
-    initial: Option<InitialSamples>,
-    edges: Option<&EdgeClasses>,
-    demodulate: Option<&Demodulation>,
-) -> RadianceSamples {
+/// Samples every crop pixel of `scene`'s film according to `plans` with `inner` (see [`SampleOptions`]), within
+/// `opts.time_budget` seconds counted from `start` when set. Samples in `initial` count as taken (the pass continues
+/// at their pixels' next sample index); with them (they carry no class and no albedo) the pixels are neither split
+/// nor demodulated.
+pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[PixelPlan], o: &SampleOptions, initial: Option<InitialSamples>) -> RadianceSamples {
+    let SampleOptions { settings, opts, sampler, progress, start, edges, demodulate, keep_samples } = *o;
+    let settings = &settings;
     let edges = if initial.is_some() { None } else { edges };
     let demodulate = if initial.is_some() { None } else { demodulate };
     let film = &scene.film;
@@ -206,8 +224,10 @@ pub fn sample_radiance_demodulated(
     assert_eq!(plans.len(), n);
     let density: Vec<f64> = plans.iter().map(|p| p.density).collect();
     let target = allocate(&density, w, settings.min_spp, settings.max_spp, sampler.seed());
-    let mut pixels: Vec<Vec<([f32; 2], Color)>> = vec![Vec::new(); n];
-    // Per pixel, its samples' classes (only in the pixels `edges` splits).
+    // Per pixel, whether its samples are kept one by one (else only their sums, in `moments`), those samples and
+    // their classes (only in the pixels `edges` splits).
+    let keep: Vec<bool> = (0..n).map(|i| keep_samples || edges.is_some_and(|e| e.edge(i).is_some())).collect();
+    let mut kept: Vec<Vec<([f32; 2], Color)>> = vec![Vec::new(); n];
     let mut labels: Vec<Vec<u16>> = vec![Vec::new(); n];
     let mut moments = vec![Moments::default(); n];
     let (mut rays, mut rejected, mut passes) = (0u64, 0u64, 0u32);
@@ -218,10 +238,12 @@ pub fn sample_radiance_demodulated(
             let m = &mut moments[i];
             m.n = init.used[i];
             m.k = samples.len() as u32;
-            for (_, l) in &samples {
-                m.add(*l);
+            for &(p, l) in &samples {
+                m.add_at(p, l);
             }
-            pixels[i] = samples;
+            if keep[i] {
+                kept[i] = samples;
+            }
         }
     }
     let total_target: u64 = target.iter().map(|&c| c as u64).sum();
@@ -282,10 +304,7 @@ pub fn sample_radiance_demodulated(
                     if rho.is_empty() || sampling_seconds - sampled_at_gather >= GATHER_EVERY * gather_seconds {
                         let t_gather = Instant::now();
                         let cpu_gather = process_seconds();
-                        let mut store = SampleStore::from_pixels(w, h, pixels.clone());
-                        if edges.is_some() {
-                            store.set_labels(&labels);
-                        }
+                        let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
                         rho = match demodulate {
                             Some(dm) => {
                                 let (e, em) = demodulated(&store, &moments, &dm.mask);
@@ -358,20 +377,24 @@ pub fn sample_radiance_demodulated(
         let deadline = opts.time_budget.map(|b| b - reserve);
         round.steer = t_steer.elapsed().as_secs_f64();
         let t_pass = Instant::now();
-        let rows: Vec<(u32, Vec<(Vec<([f32; 2], Color)>, Vec<u16>, f64, u32, [f64; 3])>, u64, u64)> = interleaved(h)
+        // Per row: per pixel its moments with this pass's samples, the samples kept, their classes, the thread
+        // seconds and the samples taken; the rays and the rejected samples.
+        type Row = Vec<(Moments, Vec<([f32; 2], Color)>, Vec<u16>, f64, u32)>;
+        let rows: Vec<(u32, Row, u64, u64)> = interleaved(h)
             .into_par_iter()
             .map(|y| {
                 let mut sampler = sampler.clone();
                 let mut stats = RayStats::default();
-                let mut rej = 0u64;
-                let mut row = Vec::with_capacity(w as usize);
+                let (mut rej, mut finite) = (0u64, 0u64);
+                let mut row: Row = Vec::with_capacity(w as usize);
                 for x in 0..w {
                     let i = (y * w + x) as usize;
                     let px = [film.crop_offset[0] + x, film.crop_offset[1] + y];
                     let first = moments[i].n;
                     let late = add[i] > 0 && deadline.is_some_and(|d| start.elapsed().as_secs_f64() > d);
                     let take = if late { 0 } else { add[i] };
-                    let mut out = Vec::with_capacity(take as usize);
+                    let mut m = moments[i];
+                    let mut out = Vec::with_capacity(if keep[i] { take as usize } else { 0 });
                     let split = edges.and_then(|e| e.edge(i).map(|p| (e, p)));
                     let mut classes = Vec::with_capacity(if split.is_some() { take as usize } else { 0 });
                     let t_pixel = thread_seconds();
@@ -390,7 +413,13 @@ pub fn sample_radiance_demodulated(
                         };
                         let l = l * sray.weight;
                         if l.is_finite() {
-                            out.push(([pos.x - film.crop_offset[0] as f32, pos.y - film.crop_offset[1] as f32], l));
+                            let p = [pos.x - film.crop_offset[0] as f32, pos.y - film.crop_offset[1] as f32];
+                            m.k += 1;
+                            m.add_at(p, l);
+                            finite += 1;
+                            if keep[i] {
+                                out.push((p, l));
+                            }
                             for (c, x) in a.to_array().into_iter().enumerate() {
                                 albedo[c] += x as f64;
                             }
@@ -401,9 +430,16 @@ pub fn sample_radiance_demodulated(
                             rej += 1;
                         }
                     }
-                    row.push((out, classes, if take > 0 { (thread_seconds() - t_pixel).max(0.0) } else { 0.0 }, take, albedo));
+                    let seconds = if take > 0 { (thread_seconds() - t_pixel).max(0.0) } else { 0.0 };
+                    m.n += take;
+                    m.timed += take;
+                    m.seconds += seconds;
+                    for c in 0..3 {
+                        m.albedo[c] += albedo[c];
+                    }
+                    row.push((m, out, classes, seconds, take));
                 }
-                progress.advance(row.iter().map(|r| r.0.len() as u64).sum());
+                progress.advance(finite);
                 (y, row, stats.rays, rej)
             })
             .collect();
@@ -413,23 +449,13 @@ pub fn sample_radiance_demodulated(
         for (y, row, r, rej) in rows {
             rays += r;
             rejected += rej;
-            for (x, (samples, classes, seconds, take, albedo)) in row.into_iter().enumerate() {
+            for (x, (m, samples, classes, seconds, take)) in row.into_iter().enumerate() {
                 let i = (y * w) as usize + x;
-                let m = &mut moments[i];
                 stopped |= take < add[i];
                 taken += take as u64;
-                m.n += take;
-                m.timed += take;
-                m.seconds += seconds;
                 round.busy += seconds;
-                m.k += samples.len() as u32;
-                for (_, l) in &samples {
-                    m.add(*l);
-                }
-                for c in 0..3 {
-                    m.albedo[c] += albedo[c];
-                }
-                pixels[i].extend(samples);
+                moments[i] = m;
+                kept[i].extend(samples);
                 labels[i].extend(classes);
             }
         }
@@ -457,11 +483,19 @@ pub fn sample_radiance_demodulated(
     }
     progress.finish();
     let spp = moments.iter().map(|m| m.n).collect();
-    let mut store = SampleStore::from_pixels(w, h, pixels);
-    if edges.is_some() {
-        store.set_labels(&labels);
-    }
+    let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
     RadianceSamples { store, spp, rays, rejected, passes, moments, rounds, demodulated: demodulate.is_some() }
+}
+
+/// The gather's store of the samples: per pixel the count, mean position and sum from `moments` (the same sums,
+/// in the same order, as `SampleStore::from_pixels` of the samples), the `kept` pixels' samples one by one and,
+/// with `labels`, their classes.
+fn store_of(w: u32, h: u32, moments: &[Moments], kept: &[Vec<([f32; 2], Color)>], labels: Option<&[Vec<u16>]>) -> SampleStore {
+    let mut store = SampleStore::from_sums(w, h, moments.iter().map(|m| (m.k, m.pos, m.rgb)), kept);
+    if let Some(l) = labels {
+        store.set_labels(l);
+    }
+    store
 }
 
 /// Sums over the passes of [`Round`]s, in wall seconds: `idle` is the sampling's wall time less the threads'
@@ -607,7 +641,7 @@ pub fn reconstruct_image_and_levels(samples: &RadianceSamples, plans: &[PixelPla
 }
 
 /// [`reconstruct_image_and_levels`] with the pixels `edges` splits estimated by class (see
-/// `gather::reconstruct_with_edges`; the samples must carry their classes, as [`sample_radiance_with_edges`]'s).
+/// `gather::reconstruct_with_edges`; the samples must carry their classes, as [`sample_radiance`]'s with `edges`).
 pub fn reconstruct_image_with_edges(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>) -> (Vec<Color>, Vec<u8>) {
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
@@ -655,49 +689,21 @@ pub fn albedo_means(moments: &[Moments], mask: &[bool]) -> Vec<[f32; 3]> {
 }
 
 /// The demodulated samples: each of pixel p's samples over its mean albedo Ā_p ([`albedo_means`] with `mask`), and
-/// their moments (count, luminance sums: what [`sample_variances`] needs). A ratio of the pixel's means, not a mean
+/// their moments (count, luminance sums: what [`sample_variances`] needs; [`Moments::scaled`], from the pixel's sums). A ratio of the pixel's means, not a mean
 /// of per-sample ratios: it keeps the own mean exact and cannot divide by a sample's small albedo. The gather reads
-/// pixel means only: the per-sample values (positions, radiance) are copied only where an edge split needs them
-/// (`store.label` set; a copy of all samples cost ~0.7 GB at the helicopter's full resolution).
+/// pixel means only: per-sample values exist only where the store keeps them (`SampleStore::kept`: split pixels).
 fn demodulated(store: &SampleStore, moments: &[Moments], mask: &[bool]) -> (SampleStore, Vec<Moments>) {
     let albedo = albedo_means(moments, mask);
-    let split = !store.label.is_empty();
-    let copy = |v: &Vec<f32>| if split { v.clone() } else { Vec::new() };
-    let mut e = SampleStore {
-        width: store.width,
-        height: store.height,
-        offsets: store.offsets.clone(),
-        x: copy(&store.x),
-        y: copy(&store.y),
-        r: copy(&store.r),
-        g: copy(&store.g),
-        b: copy(&store.b),
-        mean_pos: store.mean_pos.clone(),
-        sum: store.sum.clone(),
-        label: store.label.clone(),
-    };
-    let em: Vec<Moments> = (0..albedo.len())
-        .into_par_iter()
-        .map(|i| {
-            let inv = albedo[i].map(|x| 1.0 / x);
-            let (lo, hi) = (store.offsets[i] as usize, store.offsets[i + 1] as usize);
-            let mut m = Moments { k: (hi - lo) as u32, n: moments[i].n, ..Moments::default() };
-            for k in lo..hi {
-                m.add(crate::math::color::rgb(store.r[k] * inv[0], store.g[k] * inv[1], store.b[k] * inv[2]));
-            }
-            m
-        })
-        .collect();
+    let mut e = store.clone();
+    let em: Vec<Moments> = moments.iter().zip(&albedo).map(|(m, a)| m.scaled(a.map(|x| 1.0 / x as f64))).collect();
     for (i, a) in albedo.iter().enumerate() {
         for c in 0..3 {
             e.sum[i][c] /= a[c] as f64;
         }
-        if split {
-            for k in store.offsets[i] as usize..store.offsets[i + 1] as usize {
-                e.r[k] /= a[0];
-                e.g[k] /= a[1];
-                e.b[k] /= a[2];
-            }
+        for k in store.kept(i) {
+            e.r[k] /= a[0];
+            e.g[k] /= a[1];
+            e.b[k] /= a[2];
         }
     }
     (e, em)
@@ -911,7 +917,6 @@ fn reconstruction_factors(store: &SampleStore, moments: &[Moments], filters: &[G
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::integrators::NoProgress;
 
     fn scene(extra: &str) -> Scene {
         scene_with_seed(extra, 0)
@@ -942,7 +947,7 @@ mod tests {
         let inner = s.integrator.sampling().unwrap();
         let p = plans(|i| 0.3 + (i % 7) as f64, 96);
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
-        let r = sample_radiance(&s, inner, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now(), None);
+        let r = sample_radiance(&s, inner, &p, &SampleOptions { keep_samples: true, ..SampleOptions::new(settings, &RenderOptions::default(), &s.sampler) }, None);
         let density: Vec<f64> = p.iter().map(|q| q.density).collect();
         assert_eq!(r.spp, allocate(&density, 12, 1, 5, s.sampler.seed()));
         assert_eq!(r.store.len() as u32, r.spp.iter().sum::<u32>());
@@ -954,7 +959,8 @@ mod tests {
         // Every sample lies in its pixel (crop coordinates).
         for i in 0..96usize {
             let (x, y) = ((i % 12) as f32, (i / 12) as f32);
-            for k in r.store.offsets[i] as usize..r.store.offsets[i + 1] as usize {
+            assert_eq!(r.store.kept(i).len() as u32, r.spp[i], "every sample kept");
+            for k in r.store.kept(i) {
                 let q = r.store.pos(k);
                 assert!(q[0] >= x && q[0] < x + 1.0 && q[1] >= y && q[1] < y + 1.0);
             }
@@ -965,6 +971,61 @@ mod tests {
     }
 
     #[test]
+    fn the_store_of_sums_is_the_store_of_every_sample_bit_for_bit() {
+        // The gather reads per-pixel counts, mean positions and sums. Accumulated pass by pass in the moments they
+        // must equal those of the store of every sample (`from_pixels`, the store kept until session 12) exactly:
+        // the images at a fixed seed do not change. Noisy values (BlueNoise), several passes under a budget (passes
+        // append to each pixel's sums), and a plan of varying density.
+        let s = scene("");
+        let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
+        let p: Vec<PixelPlan> = (0..96).map(|i| PixelPlan { density: 1.0 + (i % 5) as f64, filter: narrow, region: (i % 12 >= 6) as u32 }).collect();
+        let settings = AdaptiveSettings { min_spp: 2, max_spp: 6, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
+        let opts = RenderOptions { time_budget: Some(0.3), ..RenderOptions::default() };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let all = pool.install(|| sample_radiance(&s, &BlueNoise, &p, &SampleOptions { keep_samples: true, ..SampleOptions::new(settings, &opts, &s.sampler) }, None));
+        assert!(all.rounds.len() >= 3, "several passes: {}", all.rounds.len());
+        let st = &all.store;
+        let pixels: Vec<Vec<([f32; 2], Color)>> = (0..96).map(|i| st.kept(i).map(|k| (st.pos(k), st.value(k))).collect()).collect();
+        let every = SampleStore::from_pixels(12, 8, pixels);
+        assert_eq!(st.offsets, every.offsets);
+        assert_eq!(st.len(), every.len());
+        assert!(st.mean_pos == every.mean_pos && st.sum == every.sum, "sums differ from the samples'");
+        // Without `keep_samples` nothing is kept one by one, and at a fixed count the sums are the same.
+        let fixed = RenderOptions::default();
+        let a = sample_radiance(&s, &BlueNoise, &p, &SampleOptions { keep_samples: true, ..SampleOptions::new(settings, &fixed, &s.sampler) }, None);
+        let b = sample_radiance(&s, &BlueNoise, &p, &SampleOptions::new(settings, &fixed, &s.sampler), None);
+        assert!(b.store.x.is_empty() && b.store.r.is_empty() && b.store.kept(5).is_empty());
+        assert!(a.store.offsets == b.store.offsets && a.store.mean_pos == b.store.mean_pos && a.store.sum == b.store.sum);
+    }
+
+    #[test]
+    fn scaled_moments_are_the_moments_of_the_scaled_samples() {
+        // `demodulated` scales each channel by 1 / albedo from the per-pixel sums: the luminance's sum and sum of
+        // squares must be those of the scaled samples (to rounding: relative 1e-12).
+        let mut rng = 0x2545f4914f6cdd1du64;
+        let mut next = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let sc = [1.0 / 0.3, 1.0 / 0.9, 2.5];
+        let (mut m, mut direct) = (Moments::default(), Moments::default());
+        for _ in 0..50 {
+            let c = crate::math::color::rgb(3.0 * next(), next(), 0.1 * next());
+            m.add(c);
+            let d = [c.r as f64 * sc[0], c.g as f64 * sc[1], c.b as f64 * sc[2]];
+            let l: f64 = (0..3).map(|k| crate::math::color::LUMINANCE[k] as f64 * d[k]).sum();
+            direct.sum += l;
+            direct.sum2 += l * l;
+        }
+        let e = m.scaled(sc);
+        assert!((e.sum - direct.sum).abs() < 1e-12 * direct.sum, "{} vs {}", e.sum, direct.sum);
+        assert!((e.sum2 - direct.sum2).abs() < 1e-12 * direct.sum2, "{} vs {}", e.sum2, direct.sum2);
+        assert!((e.rgb[0] - m.rgb[0] * sc[0]).abs() < 1e-12 * e.rgb[0]);
+    }
+
+    #[test]
     fn the_constant_scene_stays_exact_when_demodulated() {
         // Every ray misses (albedo 1): the demodulated radiance is the radiance, the product exact.
         let s = scene(r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#);
@@ -972,7 +1033,7 @@ mod tests {
         let p = plans(|i| 0.3 + (i % 7) as f64, 96);
         let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
-        let r = sample_radiance_demodulated(&s, inner, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now(), None, None, Some(&free));
+        let r = sample_radiance(&s, inner, &p, &SampleOptions { demodulate: Some(&free), ..SampleOptions::new(settings, &RenderOptions::default(), &s.sampler) }, None);
         assert!(r.demodulated && r.moments.iter().all(|m| m.albedo == [m.k as f64; 3]), "misses have albedo 1");
         let (img, _) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
         assert!(img.iter().all(|c| (c.r - 0.5).abs() < 1e-5 && (c.g - 1.0).abs() < 1e-5 && (c.b - 2.0).abs() < 1e-5), "{img:?}");
@@ -1010,7 +1071,7 @@ mod tests {
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 16.0, filter: wide, region: 0 }).collect();
         let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
         let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 8.0, fit: super::super::gather::DEFAULT_FIT };
-        let r = sample_radiance_demodulated(&s, &TexturedLight { noise }, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now(), None, None, Some(&free));
+        let r = sample_radiance(&s, &TexturedLight { noise }, &p, &SampleOptions { demodulate: Some(&free), ..SampleOptions::new(settings, &RenderOptions::default(), &s.sampler) }, None);
         let target: Vec<f64> = r.moments.iter().map(|m| 2.0 * m.albedo[1] / m.k as f64).collect();
         let err = |img: &[Color]| img.iter().zip(&target).map(|(c, t)| (c.g as f64 - t) / t).collect::<Vec<f64>>();
         let (demod, dl) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
@@ -1077,7 +1138,7 @@ mod tests {
         let p: Vec<PixelPlan> = plans(|_| 2.0, 96).into_iter().zip(&regions).map(|(q, &region)| PixelPlan { region, ..q }).collect();
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(1.5), ..RenderOptions::default() };
-        let r = sample_radiance(&s, inner, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None);
+        let r = sample_radiance(&s, inner, &p, &SampleOptions::new(settings, &opts, &s.sampler), None);
         assert!(r.spp.iter().all(|&n| n >= 2), "the plan is filled first");
         let hit = |x: f32, y: f32| {
             let sr = s.sensor.sample_ray(vec2(x, y), vec2(0.5, 0.5), 0.0);
@@ -1135,7 +1196,7 @@ mod tests {
         let p = plans(|_| 2.0, 96);
         let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
-        let r = sample_radiance(&s, inner, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None);
+        let r = sample_radiance(&s, inner, &p, &SampleOptions::new(settings, &opts, &s.sampler), None);
         let cap = super::super::gather::CONSISTENCY_MIN_SAMPLES as u32;
         let (mut wire, mut wire_px) = (0u64, 0u64);
         for y in 0..8usize {
@@ -1196,9 +1257,10 @@ mod tests {
         let settings = AdaptiveSettings { min_spp, max_spp: min_spp, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(seconds), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-        let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
+        let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &SampleOptions::new(settings, &opts, &s.sampler), None));
         let st = &r.store;
-        let zero = (0..96).filter(|&i| (st.offsets[i]..st.offsets[i + 1]).all(|k| st.value(k as usize).mean() == 0.0)).count();
+        // Samples are 0 or 10: a pixel is black when its sum is 0.
+        let zero = (0..96).filter(|&i| st.sum[i] == [0.0; 3]).count();
         (zero, r.spp, r.rounds.iter().filter(|r| r.variance).count() as u32)
     }
 
@@ -1297,7 +1359,7 @@ mod tests {
         let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-        let r = pool.install(|| sample_radiance(&s, &BlueNoise, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
+        let r = pool.install(|| sample_radiance(&s, &BlueNoise, &p, &SampleOptions::new(settings, &opts, &s.sampler), None));
         let mean = |want: bool| {
             let v: Vec<f64> = r.spp.iter().zip(&left).filter(|(_, &l)| l == want).map(|(&n, _)| n as f64).collect();
             v.iter().sum::<f64>() / v.len() as f64
@@ -1357,7 +1419,7 @@ mod tests {
         // ahead of this pass's rows and are charged to its budget (2.43 s of 2 s seen in a parallel run).
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let start = Instant::now();
-        let r = pool.install(|| sample_radiance(&s, &inner, &p, &settings, &opts, &s.sampler, &NoProgress, start, None));
+        let r = pool.install(|| sample_radiance(&s, &inner, &p, &SampleOptions { start, ..SampleOptions::new(settings, &opts, &s.sampler) }, None));
         let elapsed = start.elapsed().as_secs_f64();
         let mean = |want: bool| {
             let v: Vec<f64> = r.spp.iter().zip(&costly).filter(|(_, &c)| c == want).map(|(&n, _)| n as f64).collect();
@@ -1383,7 +1445,7 @@ mod tests {
         let settings = AdaptiveSettings { min_spp: 4, max_spp: 4, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(0.5), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-        let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &settings, &opts, &s.sampler, &NoProgress, Instant::now(), None));
+        let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &SampleOptions::new(settings, &opts, &s.sampler), None));
         let taken: u64 = r.spp.iter().map(|&n| n as u64).sum();
         assert_eq!(r.rounds.iter().map(|x| x.samples).sum::<u64>(), taken);
         let first_var = r.rounds.iter().position(|x| x.variance).expect("variance-driven passes ran");
