@@ -171,6 +171,8 @@ pub struct FilmSample {
     pub time: f32,
     /// The path tracer's radiance estimate (linear RGB), importance weight included.
     pub radiance: Color,
+    /// `integrators::demodulation_albedo` at the path's first hit, as `Path::li_albedo` returns it (white without one).
+    pub albedo: Color,
 }
 
 /// A light source reached by a path, as the start of a covariance chain.
@@ -495,11 +497,11 @@ impl<'a> Tracer<'a> {
         path: &mut PathScratch,
         stats: &mut RayStats,
     ) -> (f64, Color) {
-        self.trace_path_capped(sray, sampler, probe, acc, path, stats, self.opts.diffuse_vertices, None)
+        self.trace_path_capped(sray, sampler, probe, acc, path, stats, self.opts.diffuse_vertices, None, None)
     }
 
     /// [`Tracer::trace_path`] stopping after `diffuse_cap` diffuse vertices (0: full path; see
-    /// [`TracerOptions::diffuse_vertices`]).
+    /// [`TracerOptions::diffuse_vertices`]); with `albedo`, also the demodulation albedo at the first hit (as `Path::li_albedo`).
     #[allow(clippy::too_many_arguments)]
     fn trace_path_capped(
         &self,
@@ -511,6 +513,7 @@ impl<'a> Tracer<'a> {
         stats: &mut RayStats,
         diffuse_cap: u32,
         mut pixel: Option<&mut PixelCandidates>,
+        mut albedo: Option<&mut Color>,
     ) -> (f64, Color) {
         let scene = self.scene;
         let mut max_depth = self.opts.max_depth;
@@ -566,6 +569,12 @@ impl<'a> Tracer<'a> {
             // How the last vertex (k) scatters light arriving along this ray.
             let how_k = path.how[k];
             let show = depth > 0 || !self.opts.hide_emitters;
+            if let (Some(a), Some(si)) = (albedo.take(), &hit) {
+                // As `path`: a last vertex that adds no emission is not an interaction (white).
+                if depth + 1 < max_depth || (show && scene.emitter_of(si).is_some()) {
+                    *a = crate::integrators::demodulation_albedo(scene, si);
+                }
+            }
             match &hit {
                 None if !show => break,
                 None => {
@@ -822,10 +831,13 @@ impl<'a> Tracer<'a> {
                 (vec2(pixel[0] as f32 + 0.5, pixel[1] as f32 + 0.5), vec2(0.5, 0.5), probe.t0 as f32)
             };
             let sray = s.sample_ray(pos, u_lens, time);
-            let (l, radiance) = self.trace_path_capped(&sray, &mut sampler, &probe, &mut acc, scratch, &mut stats, cap, (chains > 0).then_some(&mut *px));
+            let mut albedo = Color::WHITE;
+            let keep = samples.is_some();
+            let (l, radiance) =
+                self.trace_path_capped(&sray, &mut sampler, &probe, &mut acc, scratch, &mut stats, cap, (chains > 0).then_some(&mut *px), keep.then_some(&mut albedo));
             total += l;
             if let Some(out) = samples.as_deref_mut() {
-                out.push(FilmSample { film: [pos.x, pos.y], lens: [u_lens.x, u_lens.y], time, radiance });
+                out.push(FilmSample { film: [pos.x, pos.y], lens: [u_lens.x, u_lens.y], time, radiance, albedo });
             }
         }
         if chains > 0 {

@@ -641,6 +641,7 @@ fn film_samples_are_the_path_tracers_samples() {
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(scene.sampler.seed().wrapping_add(3));
         let (mut lit, mut lens_moved) = (0, 0);
+        let mut albedos = std::collections::HashSet::new();
         for (i, px_samples) in samples.iter().enumerate() {
             let px = [20 + (i % 6) as u32, 14 + (i / 6) as u32];
             assert_eq!(px_samples.len(), 6);
@@ -653,8 +654,11 @@ fn film_samples_are_the_path_tracers_samples() {
                 let u_lens = if scene.sensor.needs_aperture_sample() { sampler.next_2d() } else { vec2(0.5, 0.5) };
                 assert_eq!((fs.film, fs.lens, fs.time), ([pos.x, pos.y], [u_lens.x, u_lens.y], time));
                 let sray = scene.sensor.sample_ray(pos, u_lens, time);
-                let l = pt.li(&scene, &sray, &mut sampler, &mut RayStats::default(), &mut []) * sray.weight;
+                let (l, albedo) = pt.li_albedo(&scene, &sray, &mut sampler, &mut RayStats::default(), &mut []);
+                let l = l * sray.weight;
                 assert_eq!((fs.radiance.r, fs.radiance.g, fs.radiance.b), (l.r, l.g, l.b), "{file} pixel {px:?} sample {s}");
+                assert_eq!(fs.albedo.to_array(), albedo.to_array(), "{file} pixel {px:?} sample {s}: demodulation albedo");
+                albedos.insert(albedo.to_array().map(f32::to_bits));
                 luminance += l.luminance() as f64;
                 lit += (l.luminance() > 0.0) as u32;
                 lens_moved += (u_lens.x != 0.5) as u32;
@@ -664,6 +668,7 @@ fn film_samples_are_the_path_tracers_samples() {
             assert!((w - luminance).abs() <= 1e-5 * luminance.max(1e-3), "{file} pixel {px:?}: weight {w} vs {luminance}");
         }
         assert!(lit > 150, "{file}: most samples carry light ({lit} of 180)");
+        assert!(albedos.len() >= 2, "{file}: the checkerboard's two albedos are seen ({albedos:?})");
         if file.contains("dof") {
             assert_eq!(lens_moved, 180, "the thin lens is sampled");
         }

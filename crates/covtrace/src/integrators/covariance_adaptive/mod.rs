@@ -215,18 +215,24 @@ impl CovarianceAdaptive {
         let off = [scene.film.crop_offset[0] as f32, scene.film.crop_offset[1] as f32];
         let mut rejected = 0u64;
         let mut used = Vec::with_capacity(kept.len());
+        let mut albedo = Vec::with_capacity(kept.len());
         let pixels = kept
             .into_iter()
             .map(|v| {
                 let n = v.len();
                 // A pixel the tracer could not start from used no sample index.
                 used.push(if n == 0 { 0 } else { self.covariance_paths });
-                let out: Vec<([f32; 2], Color)> = v.into_iter().filter(|s| s.radiance.is_finite()).map(|s| ([s.film[0] - off[0], s.film[1] - off[1]], s.radiance)).collect();
+                let finite: Vec<_> = v.into_iter().filter(|s| s.radiance.is_finite()).collect();
+                albedo.push(finite.iter().fold([0.0f64; 3], |a, s| {
+                    let x = s.albedo.to_array();
+                    [a[0] + x[0] as f64, a[1] + x[1] as f64, a[2] + x[2] as f64]
+                }));
+                let out: Vec<([f32; 2], Color)> = finite.into_iter().map(|s| ([s.film[0] - off[0], s.film[1] - off[1]], s.radiance)).collect();
                 rejected += (n - out.len()) as u64;
                 out
             })
             .collect();
-        let initial = InitialSamples { used, pixels, rejected };
+        let initial = InitialSamples { used, pixels, rejected, albedo };
         Ok((buffer, Some(initial), grid_seconds, t1.elapsed().as_secs_f64()))
     }
 

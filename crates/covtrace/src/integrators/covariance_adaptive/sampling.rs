@@ -108,6 +108,8 @@ pub struct InitialSamples {
     pub pixels: Vec<Vec<([f32; 2], Color)>>,
     /// Non-finite estimates dropped.
     pub rejected: u64,
+    /// Per crop pixel, the sum of its finite samples' demodulation albedos (`FilmSample::albedo`; as `Moments::albedo`).
+    pub albedo: Vec<[f64; 3]>,
 }
 
 /// Per-pixel running sums for the variance-driven passes.
@@ -182,8 +184,8 @@ pub fn sample_radiance_with_edges(
 
 /// [`sample_radiance_with_edges`] and, with `demodulate` (per pixel the texture-free filter, from
 /// `CovarianceBuffer::cov2_texture_free`), each sample's albedo (`Moments::albedo`), the variance-driven passes
-/// planned from the demodulated reconstruction ([`reconstruct_image_demodulated`]). With `initial` samples
-/// (which carry no albedo) nothing is demodulated.
+/// planned from the demodulated reconstruction ([`reconstruct_image_demodulated`]). `initial` samples bring their
+/// albedo sums (`InitialSamples::albedo`).
 #[allow(clippy::too_many_arguments)]
 pub fn sample_radiance_demodulated(
     scene: &Scene,
@@ -199,7 +201,6 @@ pub fn sample_radiance_demodulated(
     demodulate: Option<&Demodulation>,
 ) -> RadianceSamples {
     let edges = if initial.is_some() { None } else { edges };
-    let demodulate = if initial.is_some() { None } else { demodulate };
     let film = &scene.film;
     let [w, h] = film.crop_size;
     let n = (w * h) as usize;
@@ -218,6 +219,7 @@ pub fn sample_radiance_demodulated(
             let m = &mut moments[i];
             m.n = init.used[i];
             m.k = samples.len() as u32;
+            m.albedo = init.albedo[i];
             for (_, l) in &samples {
                 m.add(*l);
             }
@@ -976,6 +978,31 @@ mod tests {
         assert!(r.demodulated && r.moments.iter().all(|m| m.albedo == [m.k as f64; 3]), "misses have albedo 1");
         let (img, _) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
         assert!(img.iter().all(|c| (c.r - 0.5).abs() < 1e-5 && (c.g - 1.0).abs() < 1e-5 && (c.b - 2.0).abs() < 1e-5), "{img:?}");
+    }
+
+    #[test]
+    fn initial_samples_keep_their_albedos_when_demodulated() {
+        // Two initial samples per pixel (the covariance paths) of albedo 0.5 and radiance 0.5 L, then misses (albedo 1,
+        // radiance L): the albedo sums add up, the pass stays demodulated, every pixel's lighting is L and its image its
+        // mean albedo times L, (k − 1)/k · L (without the albedos the gather would mix the pixels' different means).
+        let s = scene(r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#);
+        let inner = s.integrator.sampling().unwrap();
+        let p = plans(|i| 0.3 + (i % 7) as f64, 96);
+        let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
+        let settings = AdaptiveSettings { min_spp: 3, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
+        let l = crate::math::color::rgb(0.5, 1.0, 2.0);
+        let h = l * 0.5;
+        let pixels = (0..96).map(|i| ((i % 12) as f32, (i / 12) as f32)).map(|(x, y)| vec![([x + 0.25, y + 0.5], h), ([x + 0.75, y + 0.5], h)]).collect();
+        let init = InitialSamples { used: vec![2; 96], pixels, rejected: 0, albedo: vec![[1.0; 3]; 96] };
+        let r = sample_radiance_demodulated(&s, inner, &p, &settings, &RenderOptions::default(), &s.sampler, &NoProgress, Instant::now(), Some(init), None, Some(&free));
+        assert!(r.demodulated);
+        assert!(r.moments.iter().all(|m| m.k >= 3 && m.albedo == [m.k as f64 - 1.0; 3]), "2 × 0.5 + (k − 2) × 1");
+        assert!(r.moments.iter().any(|m| m.k != r.moments[0].k), "the pixels' counts differ");
+        let (img, _) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
+        for (c, m) in img.iter().zip(&r.moments) {
+            let a = (m.k as f32 - 1.0) / m.k as f32;
+            assert!((c.r - 0.5 * a).abs() < 1e-5 && (c.g - a).abs() < 1e-5 && (c.b - 2.0 * a).abs() < 1e-5, "{c:?}, k {}", m.k);
+        }
     }
 
     /// Radiance `E · A(x)` of a texture A varying along the film's x within and across pixels (period ≈ 7 pixels)
