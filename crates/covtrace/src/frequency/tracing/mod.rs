@@ -91,7 +91,7 @@ pub struct TracerOptions {
     /// companion of the vertex's emitter connection), if it has carried light by then (else at the
     /// first later diffuse vertex after which it has); 0: full paths (`max_depth`, roulette), as the
     /// path tracer. Paths kept as radiance samples ([`Tracer::trace_pixel_with_samples`] with samples)
-    /// are always full. Default [`DEFAULT_DIFFUSE_VERTICES`].
+    /// go on as full paths without covariance work from there (the same buffer). Default [`DEFAULT_DIFFUSE_VERTICES`].
     pub diffuse_vertices: u32,
     /// Texture spectra at the pixel footprint's scale (`SurfaceInteraction::footprint`, set at every vertex
     /// from the pixel's angle and the distance along the path); false: every texture at its widest window
@@ -497,11 +497,12 @@ impl<'a> Tracer<'a> {
         path: &mut PathScratch,
         stats: &mut RayStats,
     ) -> (f64, Color) {
-        self.trace_path_capped(sray, sampler, probe, acc, path, stats, self.opts.diffuse_vertices, None, None)
+        self.trace_path_capped(sray, sampler, probe, acc, path, stats, self.opts.diffuse_vertices, false, None, None)
     }
 
     /// [`Tracer::trace_path`] stopping after `diffuse_cap` diffuse vertices (0: full path; see
-    /// [`TracerOptions::diffuse_vertices`]); with `albedo`, also the demodulation albedo at the first hit (as `Path::li_albedo`).
+    /// [`TracerOptions::diffuse_vertices`]); with `full` (a kept radiance sample) only its covariance work stops there
+    /// and the path goes on. With `albedo`, also the demodulation albedo at the first hit (as `Path::li_albedo`).
     #[allow(clippy::too_many_arguments)]
     fn trace_path_capped(
         &self,
@@ -512,12 +513,15 @@ impl<'a> Tracer<'a> {
         path: &mut PathScratch,
         stats: &mut RayStats,
         diffuse_cap: u32,
+        full: bool,
         mut pixel: Option<&mut PixelCandidates>,
         mut albedo: Option<&mut Color>,
     ) -> (f64, Color) {
         let scene = self.scene;
         let mut max_depth = self.opts.max_depth;
         let mut diffuse_seen = 0u32;
+        // With `full`, the depth of the last ray whose emitter hit is still offered (where a capped path ends).
+        let mut last_offer = u32::MAX;
         if max_depth == 0 {
             return (0.0, Color::BLACK);
         }
@@ -569,6 +573,7 @@ impl<'a> Tracer<'a> {
             // How the last vertex (k) scatters light arriving along this ray.
             let how_k = path.how[k];
             let show = depth > 0 || !self.opts.hide_emitters;
+            let offers = depth <= last_offer;
             if let (Some(a), Some(si)) = (albedo.take(), &hit) {
                 // As `path`: a last vertex that adds no emission is not an interaction (white).
                 if depth + 1 < max_depth || (show && scene.emitter_of(si).is_some()) {
@@ -588,7 +593,7 @@ impl<'a> Tracer<'a> {
                     let c = throughput * le * weight;
                     radiance += c;
                     let w = lum(c);
-                    if w > 0.0 {
+                    if w > 0.0 && offers {
                         let arrive = normalize([-ray.d.x as f64, -ray.d.y as f64, -ray.d.z as f64]);
                         offer(Candidate { emission: Emission::Environment { arrive }, k, first: how_k }, w, path, acc);
                         total += w;
@@ -607,7 +612,7 @@ impl<'a> Tracer<'a> {
                         let c = throughput * le * weight;
                         radiance += c;
                         let w = lum(c);
-                        if w > 0.0 {
+                        if w > 0.0 && offers {
                             if let EmitterModel::Area { position_cov, textured } = self.models[e as usize] {
                                 let p = v3(si.p);
                                 let to = dir(p, path.points[k]);
@@ -637,20 +642,21 @@ impl<'a> Tracer<'a> {
             let wi = si.sh_frame.to_local(si.wi_world);
             let r = si.ref_point();
             let kv = k + 1;
+            // No light offered from this vertex on (a kept path past its cap): no chain reads it.
+            let record = depth < last_offer;
             path.points[kv] = v3(si.p);
             path.times[kv] = si.time as f64;
-            let motion = camera::rigid_velocity(&scene.geometry.shape(si.shape).to_world, v3(si.p), si.time as f64);
-            let mut vertex = SurfaceVertex {
+            let mut vertex = record.then(|| SurfaceVertex {
                 p: v3(si.p),
                 s: v3(si.sh_frame.s),
                 t: v3(si.sh_frame.t),
                 n: v3(si.sh_frame.n),
                 ng: v3(si.ng),
                 kappa: scene.curvature_tensor(&si),
-                motion,
+                motion: camera::rigid_velocity(&scene.geometry.shape(si.shape).to_world, v3(si.p), si.time as f64),
                 eta: 1.0,
-            };
-            path.verts[kv] = Some(vertex);
+            });
+            path.verts[kv] = vertex;
             let flags = bsdf.flags();
             // The texture spectrum of the last connection lobes at this vertex (a function of the vertex and the
             // lobes only): the sampled lobe reuses it when it is the same set of lobes (a diffuse vertex).
@@ -666,7 +672,7 @@ impl<'a> Tracer<'a> {
                         let c = throughput * f * em_weight * mis * weight;
                         radiance += c;
                         let w = lum(c);
-                        if w > 0.0 {
+                        if w > 0.0 && record {
                             let here = v3(si.p);
                             let emission = match &self.models[idx as usize] {
                                 EmitterModel::Area { position_cov, textured } => {
@@ -705,9 +711,11 @@ impl<'a> Tracer<'a> {
             if throughput.is_black() || !throughput.is_finite() {
                 break;
             }
-            vertex.eta = bs.eta as f64;
-            path.verts[kv] = Some(vertex);
-            path.how[kv] = if bs.lobe.has(BsdfFlags::NULL) {
+            if let Some(v) = vertex.as_mut() {
+                v.eta = bs.eta as f64;
+            }
+            path.verts[kv] = vertex;
+            path.how[kv] = if !record || bs.lobe.has(BsdfFlags::NULL) {
                 Scattering::Null
             } else if bs.lobe.has(BsdfFlags::DELTA) {
                 Scattering::Delta
@@ -729,9 +737,14 @@ impl<'a> Tracer<'a> {
             prev_delta = bs.lobe.has(BsdfFlags::DELTA);
             depth += 1;
             if diffuse_cap > 0 && diffuse_seen >= diffuse_cap && total > 0.0 {
-                // The next ray is traced for the emitter it may reach, then the path ends. A path that
-                // found no light yet goes on (a pixel lit only by deep paths keeps its chains).
-                max_depth = max_depth.min(depth + 1);
+                // The next ray is traced for the emitter it may reach, then the path ends (a kept path goes on
+                // without offering light). A path that found no light yet goes on (a pixel lit only by deep paths
+                // keeps its chains).
+                if full {
+                    last_offer = last_offer.min(depth);
+                } else {
+                    max_depth = max_depth.min(depth + 1);
+                }
             }
 
             if depth >= self.opts.rr_depth {
@@ -809,8 +822,8 @@ impl<'a> Tracer<'a> {
         if samples.is_none() {
             sampler.set_sample_count(paths.max(1));
         }
-        // Radiance samples must be the path tracer's: full paths.
-        let cap = if samples.is_some() { 0 } else { self.opts.diffuse_vertices };
+        // Radiance samples must be the path tracer's: kept paths go on past the cap, without covariance work.
+        let cap = self.opts.diffuse_vertices;
         let rate = self.opts.chains_per_path;
         let chains = if self.opts.all_contributions || !(rate > 0.0) { 0 } else { (rate * paths as f64).ceil().min(u32::MAX as f64) as u32 };
         px.clear();
@@ -834,7 +847,7 @@ impl<'a> Tracer<'a> {
             let mut albedo = Color::WHITE;
             let keep = samples.is_some();
             let (l, radiance) =
-                self.trace_path_capped(&sray, &mut sampler, &probe, &mut acc, scratch, &mut stats, cap, (chains > 0).then_some(&mut *px), keep.then_some(&mut albedo));
+                self.trace_path_capped(&sray, &mut sampler, &probe, &mut acc, scratch, &mut stats, cap, keep, (chains > 0).then_some(&mut *px), keep.then_some(&mut albedo));
             total += l;
             if let Some(out) = samples.as_deref_mut() {
                 out.push(FilmSample { film: [pos.x, pos.y], lens: [u_lens.x, u_lens.y], time, radiance, albedo });

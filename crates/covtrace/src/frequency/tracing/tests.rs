@@ -615,21 +615,29 @@ fn cropped_scene(file: &str, res: [u32; 2], offset: [u32; 2], size: [u32; 2]) ->
 
 /// Oracle: the `path` integrator itself. Each exposed film sample is the sample index `i` of its pixel
 /// as the renderer draws it, and its radiance is `Path::li` of that sample bit for bit (same random
-/// numbers, same arithmetic), on a thin-lens scene (lens sampled) and a moving one (time sampled).
+/// numbers, same arithmetic), on a thin-lens scene (lens sampled) and a moving one (time sampled). With the
+/// diffuse-vertex cap the kept paths go on past it and the buffer is the plain (capped) one bit for bit.
 #[test]
 fn film_samples_are_the_path_tracers_samples() {
     use crate::frequency::buffer::{trace_scene_with_samples, SceneBufferOptions};
     use crate::integrators::{path::Path as PathTracer, NoProgress, SamplingIntegrator};
     // With `ldsampler` the sequence depends on the sample count: kept samples must use the scene's.
-    for (file, depth, ld) in [("fig5_6_dof_checkerboard.xml", 3u32, false), ("fig5_7_moving_checkerboard.xml", 3, false), ("fig5_6_dof_checkerboard.xml", 3, true)] {
+    let cases = [
+        ("fig5_6_dof_checkerboard.xml", 3u32, false, 0u32),
+        ("fig5_7_moving_checkerboard.xml", 3, false, 0),
+        ("fig5_6_dof_checkerboard.xml", 3, true, 0),
+        ("cornell-box.xml", 6, false, 0),
+        ("cornell-box.xml", 6, false, DEFAULT_DIFFUSE_VERTICES),
+    ];
+    for (file, depth, ld, cap) in cases {
         let mut scene = cropped_scene(file, [64, 48], [20, 14], [6, 5]);
         if ld {
             let seed = scene.sampler.seed();
             scene.sampler = crate::samplers::Sampler::new(crate::samplers::SamplerKind::LowDiscrepancy, 64);
             scene.sampler.set_seed(seed);
         }
-        // Full paths in the plain buffer too (its default may stop them early), for the comparison below.
-        let tracer = TracerOptions { max_depth: depth, diffuse_vertices: 0, ..Default::default() };
+        // Full paths in the plain buffer too (cap 0), or the cap in both.
+        let tracer = TracerOptions { max_depth: depth, diffuse_vertices: cap, ..Default::default() };
         let opts = SceneBufferOptions { paths: 6, seed: 3, threads: 1, tracer };
         let (buf, samples) = trace_scene_with_samples(&scene, &NoOcclusion, &opts, &NoProgress).unwrap();
         assert_eq!(samples.len(), 30);
@@ -640,7 +648,7 @@ fn film_samples_are_the_path_tracers_samples() {
         let pt = PathTracer { max_depth: depth, rr_depth: 5, hide_emitters: false };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(scene.sampler.seed().wrapping_add(3));
-        let (mut lit, mut lens_moved) = (0, 0);
+        let (mut lit, mut lens_moved, mut past_cap) = (0, 0, 0);
         let mut albedos = std::collections::HashSet::new();
         for (i, px_samples) in samples.iter().enumerate() {
             let px = [20 + (i % 6) as u32, 14 + (i / 6) as u32];
@@ -663,12 +671,25 @@ fn film_samples_are_the_path_tracers_samples() {
                 lit += (l.luminance() > 0.0) as u32;
                 lens_moved += (u_lens.x != 0.5) as u32;
             }
-            // The buffer's weight is the luminance the samples carried (up to f32 vs f64 summation).
+            // The buffer's weight is the luminance the samples carried (up to f32 vs f64 summation); with the cap, that
+            // of the light before it.
             let w = buf.pixels[i].weight;
-            assert!((w - luminance).abs() <= 1e-5 * luminance.max(1e-3), "{file} pixel {px:?}: weight {w} vs {luminance}");
+            if cap == 0 {
+                assert!((w - luminance).abs() <= 1e-5 * luminance.max(1e-3), "{file} pixel {px:?}: weight {w} vs {luminance}");
+            } else {
+                assert!(w <= luminance * (1.0 + 1e-5) + 1e-9, "{file} pixel {px:?}: weight {w} vs {luminance}");
+                past_cap += (w < luminance * (1.0 - 1e-3)) as u32;
+            }
         }
-        assert!(lit > 150, "{file}: most samples carry light ({lit} of 180)");
-        assert!(albedos.len() >= 2, "{file}: the checkerboard's two albedos are seen ({albedos:?})");
+        // The box's crop window has a dark corner (133 of 180 lit).
+        let most = if file.contains("cornell") { 120 } else { 150 };
+        assert!(lit > most, "{file}: most samples carry light ({lit} of 180)");
+        if file.contains("checkerboard") {
+            assert!(albedos.len() >= 2, "{file}: the checkerboard's two albedos are seen ({albedos:?})");
+        }
+        if cap > 0 {
+            assert!(past_cap >= 10, "{file}: light past the cap in {past_cap} of 30 pixels");
+        }
         if file.contains("dof") {
             assert_eq!(lens_moved, 180, "the thin lens is sampled");
         }
