@@ -95,14 +95,35 @@ pub fn permute(i: u32, n: u32, key: u64) -> u32 {
 #[inline(always)]
 pub fn permute_pow2(i: u32, bits: u32, key: u64) -> u32 {
     debug_assert!(bits <= 24 && i >> bits == 0);
-    if bits == 0 {
-        return 0;
+    Pow2Permutation::new(bits).apply(i, key)
+}
+
+/// The constants of [`permute_pow2`] for one `bits` (a sampler's sample count), computed once.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Pow2Permutation {
+    mask: u32,
+    half: u32,
+    /// `permute`'s rotation ((key >> 40) * n) >> 24 is the top `bits` of those 24 key bits.
+    rotation_shift: u32,
+}
+
+impl Pow2Permutation {
+    #[inline(always)]
+    pub fn new(bits: u32) -> Pow2Permutation {
+        debug_assert!(bits <= 24);
+        Pow2Permutation { mask: (1u32 << bits) - 1, half: (bits / 2).max(1), rotation_shift: 24 - bits }
     }
-    let mask = (1u32 << bits) - 1;
-    let x = scramble_masked(i, mask, (bits / 2).max(1), key);
-    // permute's rotation ((key >> 40) * n) >> 24 is the top `bits` of those 24 key bits.
-    let r = ((key >> 40) >> (24 - bits)) as u32;
-    x.wrapping_add(r) & mask
+
+    /// `permute_pow2(i & mask, bits, key)` (bits = 0 gives 0: the mask is 0).
+    #[inline(always)]
+    pub fn apply(self, i: u32, key: u64) -> u32 {
+        let x = scramble_masked(i & self.mask, self.mask, self.half, key);
+        x.wrapping_add(((key >> 40) >> self.rotation_shift) as u32) & self.mask
+    }
+
+    pub fn mask(self) -> u32 {
+        self.mask
+    }
 }
 
 #[cfg(test)]

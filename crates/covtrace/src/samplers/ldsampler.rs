@@ -7,7 +7,7 @@
 //! The per-(pixel, dimension) seeds are cached per pixel by `Sampler` (`dim_seeds`).
 //!
 //! XML parameters: `sample_count` (integer, 4; rounded up to a power of two), `seed` (integer, 0).
-use super::hash::{key_salted, mix64, permute_pow2, salt};
+use super::hash::{key_salted, mix64, salt, Pow2Permutation};
 
 /// Columns of the generator matrix of the second Sobol dimension (Pascal's triangle mod 2).
 const SOBOL1: [u32; 32] = {
@@ -145,22 +145,29 @@ pub fn dim_seeds(pixel_key: u64, dim: u32) -> DimSeeds {
 }
 
 /// Sequence index of this sample: the round's aligned block, with the position inside the
-/// block shuffled by a per-(pixel, dimension) pseudo-random permutation (spp a power of two).
+/// block shuffled by a per-(pixel, dimension) pseudo-random permutation (`shuffle` of the sample
+/// count, a power of two).
 #[inline(always)]
-fn index(sample_index: u32, spp: u32, key: u64) -> u32 {
-    let mask = spp - 1;
-    (sample_index & !mask) | permute_pow2(sample_index & mask, spp.trailing_zeros(), key)
+fn index(sample_index: u32, shuffle: Pow2Permutation, key: u64) -> u32 {
+    (sample_index & !shuffle.mask()) | shuffle.apply(sample_index, key)
 }
 
+/// The index shuffle of `spp` (a power of two) samples per pixel.
 #[inline]
-pub fn sample_1d_seeded(seeds: DimSeeds, sample_index: u32, spp: u32) -> f32 {
-    let i = index(sample_index, spp, seeds.shuffle);
+pub fn shuffle(spp: u32) -> Pow2Permutation {
+    debug_assert!(spp.is_power_of_two() && spp <= 1 << 24);
+    Pow2Permutation::new(spp.trailing_zeros())
+}
+
+#[inline(always)]
+pub fn sample_1d_seeded(seeds: DimSeeds, sample_index: u32, shuffle: Pow2Permutation) -> f32 {
+    let i = index(sample_index, shuffle, seeds.shuffle);
     unit_of_reversed(owen_scramble_reversed(i, seeds.scramble as u32))
 }
 
-#[inline]
-pub fn sample_2d_seeded(seeds: DimSeeds, sample_index: u32, spp: u32) -> [f32; 2] {
-    let i = index(sample_index, spp, seeds.shuffle);
+#[inline(always)]
+pub fn sample_2d_seeded(seeds: DimSeeds, sample_index: u32, shuffle: Pow2Permutation) -> [f32; 2] {
+    let i = index(sample_index, shuffle, seeds.shuffle);
     [
         unit_of_reversed(owen_scramble_reversed(i, seeds.scramble as u32)),
         unit_of_reversed(owen_scramble_reversed(sobol1_reversed(i), (seeds.scramble >> 32) as u32)),
@@ -169,12 +176,12 @@ pub fn sample_2d_seeded(seeds: DimSeeds, sample_index: u32, spp: u32) -> [f32; 2
 
 #[inline]
 pub fn sample_1d(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> f32 {
-    sample_1d_seeded(dim_seeds(pixel_key, dim), sample_index, spp)
+    sample_1d_seeded(dim_seeds(pixel_key, dim), sample_index, shuffle(spp))
 }
 
 #[inline]
 pub fn sample_2d(pixel_key: u64, sample_index: u32, dim: u32, spp: u32) -> [f32; 2] {
-    sample_2d_seeded(dim_seeds(pixel_key, dim), sample_index, spp)
+    sample_2d_seeded(dim_seeds(pixel_key, dim), sample_index, shuffle(spp))
 }
 
 #[cfg(test)]

@@ -56,6 +56,8 @@ pub struct Sampler {
     ld_seeds: [ldsampler::DimSeeds; LD_CACHED],
     ld_cached: u64,
     ld_cache_key: u64,
+    /// `ldsampler`'s index shuffle of `sample_count`.
+    ld_shuffle: hash::Pow2Permutation,
 }
 
 /// A pixel sample's position in its sequence (`Sampler::save` / `Sampler::restore`), without the sampler's
@@ -85,6 +87,7 @@ impl Sampler {
             ld_seeds: [ldsampler::DimSeeds::default(); LD_CACHED],
             ld_cached: 0,
             ld_cache_key: 0,
+            ld_shuffle: ldsampler::shuffle(1),
         };
         s.set_sample_count(sample_count);
         s.start_pixel_sample([0, 0], 0);
@@ -152,6 +155,9 @@ impl Sampler {
             SamplerKind::LowDiscrepancy => [n.next_power_of_two(), 1],
         };
         self.sample_count = self.res[0] * self.res[1];
+        if self.kind == SamplerKind::LowDiscrepancy {
+            self.ld_shuffle = ldsampler::shuffle(self.sample_count);
+        }
     }
 
     pub fn seed(&self) -> u64 {
@@ -222,41 +228,55 @@ impl Sampler {
         self.dim
     }
 
-    #[inline]
+    /// The next value; `independent` and `ldsampler` inline, the grid samplers out of line.
+    #[inline(always)]
     pub fn next_1d(&mut self) -> f32 {
         let d = self.dim;
         self.dim += 1;
         let v = match self.kind {
             SamplerKind::Independent => independent::sample_1d(self.sample_key, d),
-            SamplerKind::Stratified { jitter } | SamplerKind::MultiJitter { jitter } => {
-                stratified::sample_1d(self.pixel_key, self.sample_index, d, self.sample_count, jitter)
-            }
             SamplerKind::LowDiscrepancy => {
                 let seeds = self.ld_dim_seeds(d);
-                ldsampler::sample_1d_seeded(seeds, self.sample_index, self.sample_count)
+                ldsampler::sample_1d_seeded(seeds, self.sample_index, self.ld_shuffle)
             }
+            _ => self.grid_1d(d),
         };
         v.min(ONE_MINUS_EPSILON)
     }
 
-    #[inline]
+    #[inline(always)]
     pub fn next_2d(&mut self) -> Vec2 {
         let d = self.dim;
         self.dim += 1;
         let [x, y] = match self.kind {
             SamplerKind::Independent => independent::sample_2d(self.sample_key, d),
-            SamplerKind::Stratified { jitter } => {
-                stratified::sample_2d(self.pixel_key, self.sample_index, d, self.res[0], jitter)
-            }
-            SamplerKind::MultiJitter { jitter } => {
-                multijitter::sample_2d(self.pixel_key, self.sample_index, d, self.res, jitter)
-            }
             SamplerKind::LowDiscrepancy => {
                 let seeds = self.ld_dim_seeds(d);
-                ldsampler::sample_2d_seeded(seeds, self.sample_index, self.sample_count)
+                ldsampler::sample_2d_seeded(seeds, self.sample_index, self.ld_shuffle)
             }
+            _ => self.grid_2d(d),
         };
         vec2(x.min(ONE_MINUS_EPSILON), y.min(ONE_MINUS_EPSILON))
+    }
+
+    /// `stratified` and `multijitter` values of dimension `d`.
+    #[inline(never)]
+    fn grid_1d(&self, d: u32) -> f32 {
+        match self.kind {
+            SamplerKind::Stratified { jitter } | SamplerKind::MultiJitter { jitter } => {
+                stratified::sample_1d(self.pixel_key, self.sample_index, d, self.sample_count, jitter)
+            }
+            _ => unreachable!("grid_1d: {:?}", self.kind),
+        }
+    }
+
+    #[inline(never)]
+    fn grid_2d(&self, d: u32) -> [f32; 2] {
+        match self.kind {
+            SamplerKind::Stratified { jitter } => stratified::sample_2d(self.pixel_key, self.sample_index, d, self.res[0], jitter),
+            SamplerKind::MultiJitter { jitter } => multijitter::sample_2d(self.pixel_key, self.sample_index, d, self.res, jitter),
+            _ => unreachable!("grid_2d: {:?}", self.kind),
+        }
     }
 }
 

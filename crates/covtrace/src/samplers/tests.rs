@@ -134,6 +134,29 @@ fn sample_count_rounding() {
     assert_eq!(s.sample_count(), 64);
 }
 
+/// `Sampler`'s ldsampler values (index shuffle precomputed per sample count) are the functions of
+/// (pixel, index, dimension, spp) in `ldsampler`, also after the sample count or seed changed.
+#[test]
+fn ldsampler_values_follow_the_current_sample_count() {
+    let mut s = Sampler::new(SamplerKind::LowDiscrepancy, 4);
+    for (spp, seed) in [(4u32, 0u64), (64, 0), (1, 3), (1 << 12, 7), (2, 7)] {
+        s.set_sample_count(spp);
+        s.set_seed(seed);
+        for (pixel, index) in [([0u32, 0u32], 0u32), ([5, 9], spp - 1), ([300, 2], 3 * spp + 1)] {
+            s.start_pixel_sample(pixel, index);
+            let key = hash::pixel_key(seed, pixel);
+            for d in 0..70u32 {
+                if d % 3 == 0 {
+                    assert_eq!(s.next_1d(), ldsampler::sample_1d(key, index, d, spp).min(ONE_MINUS_EPSILON), "spp {spp} dim {d}");
+                } else {
+                    let [x, y] = ldsampler::sample_2d(key, index, d, spp);
+                    assert_eq!(s.next_2d(), vec2(x.min(ONE_MINUS_EPSILON), y.min(ONE_MINUS_EPSILON)), "spp {spp} dim {d}");
+                }
+            }
+        }
+    }
+}
+
 /// Asserts `cells` (one per sample) is a permutation of 0..n.
 fn assert_permutation(cells: &[usize], n: usize, what: &str) {
     let mut seen = vec![0u32; n];
