@@ -60,17 +60,9 @@ impl Distribution1D {
     #[inline]
     pub fn sample_discrete(&self, u: f32) -> (usize, f32, f32) {
         let n = self.func.len();
-        // First i with cdf[i + 1] > u, skipping zero-probability cells.
-        let mut lo = 0usize;
-        let mut hi = n;
-        while lo < hi {
-            let mid = (lo + hi) / 2;
-            if self.cdf[mid + 1] <= u {
-                lo = mid + 1;
-            } else {
-                hi = mid;
-            }
-        }
+        // First i with cdf[i + 1] > u (the cdf is non-decreasing: std's branchless binary search),
+        // skipping zero-probability cells.
+        let lo = self.cdf[1..].partition_point(|&c| c <= u);
         let mut i = lo.min(n - 1);
         while i > 0 && self.cdf[i + 1] - self.cdf[i] <= 0.0 {
             i -= 1;
@@ -165,6 +157,31 @@ mod tests {
         }
         assert_eq!(d.sample_discrete(0.2).0, 0);
         assert_eq!(d.sample_discrete(0.3).0, 2);
+    }
+
+    /// The binary search picks the cell a linear scan does (first i with cdf[i + 1] > u, then back
+    /// over zero cells), at every cdf boundary and beside it, with zero cells at both ends and inside.
+    #[test]
+    fn sample_discrete_equals_a_linear_scan() {
+        let mut rng = 0x2545f4914f6cdd1du64;
+        for n in 1..40usize {
+            let values: Vec<f32> = (0..n)
+                .map(|_| {
+                    rng = crate::samplers::hash::mix64(rng);
+                    if rng % 3 == 0 { 0.0 } else { (rng >> 40) as f32 }
+                })
+                .collect();
+            let d = Distribution1D::new(&values);
+            let mut us: Vec<f32> = d.cdf.iter().flat_map(|&c| [c, c.next_down(), c.next_up()]).collect();
+            us.extend((0..200).map(|k| k as f32 / 200.0));
+            for u in us.into_iter().filter(|u| (0.0..1.0).contains(u)) {
+                let mut i = (0..n).find(|&i| d.cdf[i + 1] > u).unwrap_or(n).min(n - 1);
+                while i > 0 && d.cdf[i + 1] - d.cdf[i] <= 0.0 {
+                    i -= 1;
+                }
+                assert_eq!(d.sample_discrete(u).0, i, "n {n} u {u} cdf {:?}", d.cdf);
+            }
+        }
     }
 
     #[test]
