@@ -189,6 +189,9 @@ pub struct SampleOptions<'a> {
     pub sampler: &'a Sampler,
     pub progress: &'a dyn Progress,
     pub start: Instant,
+    /// The budget's clock in place of the wall time since `start` and the threads' CPU time (tests: a model, so
+    /// that what the budget control does cannot depend on the machine's load).
+    pub clock: Option<&'a dyn Clock>,
     /// Label each sample of a pixel `edges` splits with its class (one more primary intersection per such sample;
     /// `RadianceSamples::store.label`), and plan the variance-driven passes from the class-wise reconstruction
     /// (`gather::reconstruct_with_edges`).
@@ -205,7 +208,7 @@ pub struct SampleOptions<'a> {
 impl<'a> SampleOptions<'a> {
     /// No progress, starting now, without edges or demodulation.
     pub fn new(settings: AdaptiveSettings, opts: &'a RenderOptions, sampler: &'a Sampler) -> SampleOptions<'a> {
-        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), edges: None, demodulate: None, keep_samples: false }
+        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), clock: None, edges: None, demodulate: None, keep_samples: false }
     }
 }
 
@@ -214,7 +217,10 @@ impl<'a> SampleOptions<'a> {
 /// at their pixels' next sample index); with them (they carry no class and no albedo) the pixels are neither split
 /// nor demodulated.
 pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[PixelPlan], o: &SampleOptions, initial: Option<InitialSamples>) -> RadianceSamples {
-    let SampleOptions { settings, opts, sampler, progress, start, edges, demodulate, keep_samples } = *o;
+    let SampleOptions { settings, opts, sampler, progress, start, clock, edges, demodulate, keep_samples } = *o;
+    // Seconds since `start` and the calling thread's seconds, as the budget counts them.
+    let now = || clock.map_or_else(|| start.elapsed().as_secs_f64(), |c| c.elapsed());
+    let thread_now = || clock.map_or_else(thread_seconds, |c| c.thread());
     let settings = &settings;
     let edges = if initial.is_some() { None } else { edges };
     let demodulate = if initial.is_some() { None } else { demodulate };
@@ -264,12 +270,14 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
     let mut rho: Vec<f64> = Vec::new();
     let mut sampled_at_gather = 0.0f64;
     let mut rounds: Vec<Round> = Vec::new();
+    // Steering seconds of passes that took no sample (charged to the next pass's `steer`).
+    let mut unsampled_steer = 0.0f64;
 
     loop {
         let t_steer = Instant::now();
         let mut round = Round::default();
         // This pass's extra samples per pixel.
-        let remaining = opts.time_budget.map(|b| b - start.elapsed().as_secs_f64() - gather_seconds);
+        let remaining = opts.time_budget.map(|b| b - now() - gather_seconds);
         let per_sample = if done > 0 { Some(sampling_seconds / done as f64) } else { None };
         if let (Some(r), Some(ps)) = (remaining, per_sample) {
             if r < ps {
@@ -302,7 +310,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                     // render is judged by): the gather's factors (re-measured once the sampling since the last
                     // gather took GATHER_EVERY times its cost) applied to the current samples' variance.
                     if rho.is_empty() || sampling_seconds - sampled_at_gather >= GATHER_EVERY * gather_seconds {
-                        let t_gather = Instant::now();
+                        let t_gather = now();
                         let cpu_gather = process_seconds();
                         let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
                         rho = match demodulate {
@@ -312,7 +320,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                             }
                             None => reconstruction_factors(&store, &moments, &plans.iter().map(|p| p.filter).collect::<Vec<_>>(), plans, settings, edges),
                         };
-                        gather_seconds = t_gather.elapsed().as_secs_f64();
+                        gather_seconds = now() - t_gather;
                         round.gather = gather_seconds;
                         round.gather_cpu = process_seconds() - cpu_gather;
                         gathers.push((store.len() as f64, gather_seconds));
@@ -331,7 +339,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                     // B / ps samples to the stored ones): the largest B with B + reconstruction(B) ≤ avail
                     // (both sides increase with B: bisection).
                     let stored: f64 = moments.iter().map(|m| m.k as f64).sum();
-                    let avail = opts.time_budget.unwrap_or(0.0) - start.elapsed().as_secs_f64();
+                    let avail = opts.time_budget.unwrap_or(0.0) - now();
                     let (mut lo, mut hi) = (0.0f64, avail.max(0.0));
                     for _ in 0..40 {
                         let mid = 0.5 * (lo + hi);
@@ -365,6 +373,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
             // Nothing rounded up this pass: under a budget try again (the rounding is random), else done.
             if opts.time_budget.is_some() && deficit > 0 {
                 passes += 1;
+                unsampled_steer += t_steer.elapsed().as_secs_f64();
                 continue;
             }
             break;
@@ -375,8 +384,8 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
         let stored: u64 = moments.iter().map(|m| m.k as u64).sum();
         let reserve = reconstruction_seconds(&gathers, (stored + pass_total) as f64);
         let deadline = opts.time_budget.map(|b| b - reserve);
-        round.steer = t_steer.elapsed().as_secs_f64();
-        let t_pass = Instant::now();
+        round.steer = t_steer.elapsed().as_secs_f64() + std::mem::take(&mut unsampled_steer);
+        let t_pass = now();
         // Per row: per pixel its moments with this pass's samples, the samples kept, their classes, the thread
         // seconds and the samples taken; the rays and the rejected samples.
         type Row = Vec<(Moments, Vec<([f32; 2], Color)>, Vec<u16>, f64, u32)>;
@@ -387,19 +396,23 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                 let mut stats = RayStats::default();
                 let (mut rej, mut finite) = (0u64, 0u64);
                 let mut row: Row = Vec::with_capacity(w as usize);
+                // Thread seconds at the end of the row's last sampled pixel: a pixel's cost is the time since.
+                let mut t_last = thread_now();
                 for x in 0..w {
                     let i = (y * w + x) as usize;
                     let px = [film.crop_offset[0] + x, film.crop_offset[1] + y];
                     let first = moments[i].n;
-                    let late = add[i] > 0 && deadline.is_some_and(|d| start.elapsed().as_secs_f64() > d);
-                    let take = if late { 0 } else { add[i] };
+                    let late = || deadline.is_some_and(|d| now() > d);
                     let mut m = moments[i];
-                    let mut out = Vec::with_capacity(if keep[i] { take as usize } else { 0 });
+                    let mut out = Vec::with_capacity(if keep[i] { add[i] as usize } else { 0 });
                     let split = edges.and_then(|e| e.edge(i).map(|p| (e, p)));
-                    let mut classes = Vec::with_capacity(if split.is_some() { take as usize } else { 0 });
-                    let t_pixel = thread_seconds();
+                    let mut classes = Vec::with_capacity(if split.is_some() { add[i] as usize } else { 0 });
                     let mut albedo = [0.0f64; 3];
-                    for s in first..first + take {
+                    // The deadline is checked before the pixel and every DEADLINE_EVERY samples in it.
+                    let mut take = 0u32;
+                    while take < add[i] && !(take % DEADLINE_EVERY == 0 && late()) {
+                        let s = first + take;
+                        take += 1;
                         sampler.start_pixel_sample(px, s);
                         let u = sampler.next_2d();
                         let pos = vec2(px[0] as f32 + u.x, px[1] as f32 + u.y);
@@ -430,7 +443,12 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                             rej += 1;
                         }
                     }
-                    let seconds = if take > 0 { (thread_seconds() - t_pixel).max(0.0) } else { 0.0 };
+                    let seconds = if take > 0 {
+                        let t = thread_now();
+                        (t - std::mem::replace(&mut t_last, t)).max(0.0)
+                    } else {
+                        0.0
+                    };
                     m.n += take;
                     m.timed += take;
                     m.seconds += seconds;
@@ -443,7 +461,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                 (y, row, stats.rays, rej)
             })
             .collect();
-        round.sample = t_pass.elapsed().as_secs_f64();
+        round.sample = now() - t_pass;
         let t_merge = Instant::now();
         let (mut stopped, mut taken) = (false, 0u64);
         for (y, row, r, rej) in rows {
@@ -460,7 +478,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
             }
         }
         done += taken;
-        let took = t_pass.elapsed().as_secs_f64();
+        let took = now() - t_pass;
         round.merge = t_merge.elapsed().as_secs_f64();
         round.samples = taken;
         rounds.push(round);
@@ -590,6 +608,18 @@ fn cpu_seconds(_: i32) -> f64 {
 fn wall_seconds() -> f64 {
     static EPOCH: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
     EPOCH.get_or_init(Instant::now).elapsed().as_secs_f64()
+}
+
+/// Samples between two checks of the deadline within a pixel (a pixel given a large share of a pass, a glint, must
+/// stop at the deadline too; a check costs one clock read, ~70 ns here, against ≥ 1 µs per sample).
+const DEADLINE_EVERY: u32 = 16;
+
+/// The budget's clock ([`SampleOptions::clock`]).
+pub trait Clock: Sync {
+    /// Seconds since the render's start.
+    fn elapsed(&self) -> f64;
+    /// The calling thread's seconds (the cost of a pixel's samples; [`thread_seconds`]).
+    fn thread(&self) -> f64;
 }
 
 /// A variance-driven pass takes at most this fraction of the sampling seconds so far (see the pass loop).
@@ -1433,6 +1463,97 @@ mod tests {
         // The last pass is a quarter of what is left; the final reconstruction's time is reserved. 15 % allows
         // for a change of the machine's load within a pass (observed overshoot on an idle machine: < 3 %).
         assert!(elapsed < 1.15 * budget, "took {elapsed:.2} s of a {budget} s budget");
+    }
+
+    /// A model of the budget's clock for one thread: seconds advanced by the modelled samples only.
+    #[derive(Default)]
+    struct ModelClock(std::sync::atomic::AtomicU64);
+
+    impl ModelClock {
+        fn seconds(&self) -> f64 {
+            self.0.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-9
+        }
+        fn advance(&self, s: f64) {
+            self.0.fetch_add((s * 1e9).round() as u64, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+
+    impl Clock for ModelClock {
+        fn elapsed(&self) -> f64 {
+            self.seconds()
+        }
+        fn thread(&self) -> f64 {
+            self.seconds()
+        }
+    }
+
+    /// Every sample costs `cost` modelled seconds, twice that once the clock passes `slower` (the machine's load
+    /// changed); radiance 10 with probability 1/10, and in the pixels `glint` picks (by the ray's direction) 10⁴ with
+    /// probability 1/1000 (a variance 10⁴× the others': the allocation gives them a large share of a pass).
+    struct ModelCost<'a> {
+        clock: &'a ModelClock,
+        cost: f64,
+        slower: f64,
+        /// The glints' side of a threshold of the ray's d.x / d.z: (threshold, a value on their side).
+        glint: (f32, f32),
+    }
+
+    impl ModelCost<'_> {
+        fn is_glint(&self, ray: &crate::sensors::SensorRay) -> bool {
+            (ray.ray.d.x / ray.ray.d.z - self.glint.0) * (self.glint.1 - self.glint.0) > 0.0
+        }
+        fn cost_now(&self) -> f64 {
+            if self.clock.seconds() > self.slower { 2.0 * self.cost } else { self.cost }
+        }
+    }
+
+    impl std::fmt::Debug for ModelCost<'_> {
+        fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "ModelCost")
+        }
+    }
+
+    impl SamplingIntegrator for ModelCost<'_> {
+        fn li(&self, _: &Scene, ray: &crate::sensors::SensorRay, sampler: &mut Sampler, _: &mut RayStats, _: &mut [f32]) -> Color {
+            self.clock.advance(self.cost_now());
+            let u = sampler.next_1d();
+            Color::splat(if self.is_glint(ray) { if u < 1e-3 { 1e4 } else { 0.0 } } else if u < 0.1 { 10.0 } else { 0.0 })
+        }
+    }
+
+    #[test]
+    fn a_render_ends_within_its_budget_by_a_clock_the_machine_cannot_change() {
+        // Modelled time (one thread, the clock advanced by the samples alone): the passes are sized by the measured
+        // costs, then every sample costs twice as much from 60 % of the budget on (a load change within a pass). The
+        // deadline stops the pass within DEADLINE_EVERY samples of one pixel; the glint pixels, given a large share
+        // of each pass, would otherwise finish theirs past the deadline. The budget is spent (no early stop).
+        let s = scene("");
+        let centre = |x: u32| {
+            let r = s.sensor.sample_ray(vec2(x as f32 + 0.5, 0.5), vec2(0.5, 0.5), 0.0).ray.d;
+            r.x / r.z
+        };
+        let (c0, c1) = (centre(0), centre(1));
+        let clock = ModelClock::default();
+        let budget = 2.0;
+        let inner = ModelCost { clock: &clock, cost: 1e-4, slower: 0.6 * budget, glint: (0.5 * (c0 + c1), c0) };
+        let glint: Vec<bool> = (0..96u32).map(|i| inner.is_glint(&s.sensor.sample_ray(vec2((i % 12) as f32 + 0.5, (i / 12) as f32 + 0.5), vec2(0.5, 0.5), 0.0))).collect();
+        assert_eq!(glint.iter().filter(|&&g| g).count(), 8, "one column of glints");
+        let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
+        let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 8.0, filter: narrow, region: 0 }).collect();
+        let settings = AdaptiveSettings { min_spp: 8, max_spp: 8, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
+        let opts = RenderOptions { time_budget: Some(budget), ..RenderOptions::default() };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let r = pool.install(|| sample_radiance(&s, &inner, &p, &SampleOptions { clock: Some(&clock), ..SampleOptions::new(settings, &opts, &s.sampler) }, None));
+        let end = clock.seconds();
+        let mean = |want: bool| {
+            let v: Vec<f64> = r.spp.iter().zip(&glint).filter(|(_, &g)| g == want).map(|(&n, _)| n as f64).collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        let (g, other) = (mean(true), mean(false));
+        println!("modelled end {end:.4} s of {budget} s; {} passes; mean spp glint {g:.0}, others {other:.0}", r.rounds.len());
+        assert!(g > 5.0 * other, "the glints take a large share: {g:.0} vs {other:.0}");
+        assert!(end <= budget + DEADLINE_EVERY as f64 * 2.0 * inner.cost + 1e-9, "ended at {end:.4} s of a {budget} s budget");
+        assert!(end >= 0.95 * budget, "the budget is spent: {end:.4} s of {budget} s");
     }
 
     #[test]
