@@ -646,17 +646,18 @@ impl<'a> Tracer<'a> {
             let record = depth < last_offer;
             path.points[kv] = v3(si.p);
             path.times[kv] = si.time as f64;
-            let mut vertex = record.then(|| SurfaceVertex {
+            let motion = if record { camera::rigid_velocity(&scene.geometry.shape(si.shape).to_world, v3(si.p), si.time as f64) } else { None };
+            let mut vertex = SurfaceVertex {
                 p: v3(si.p),
                 s: v3(si.sh_frame.s),
                 t: v3(si.sh_frame.t),
                 n: v3(si.sh_frame.n),
                 ng: v3(si.ng),
-                kappa: scene.curvature_tensor(&si),
-                motion: camera::rigid_velocity(&scene.geometry.shape(si.shape).to_world, v3(si.p), si.time as f64),
+                kappa: if record { scene.curvature_tensor(&si) } else { [[0.0; 2]; 2] },
+                motion,
                 eta: 1.0,
-            });
-            path.verts[kv] = vertex;
+            };
+            path.verts[kv] = Some(vertex);
             let flags = bsdf.flags();
             // The texture spectrum of the last connection lobes at this vertex (a function of the vertex and the
             // lobes only): the sampled lobe reuses it when it is the same set of lobes (a diffuse vertex).
@@ -711,10 +712,8 @@ impl<'a> Tracer<'a> {
             if throughput.is_black() || !throughput.is_finite() {
                 break;
             }
-            if let Some(v) = vertex.as_mut() {
-                v.eta = bs.eta as f64;
-            }
-            path.verts[kv] = vertex;
+            vertex.eta = bs.eta as f64;
+            path.verts[kv] = Some(vertex);
             path.how[kv] = if !record || bs.lobe.has(BsdfFlags::NULL) {
                 Scattering::Null
             } else if bs.lobe.has(BsdfFlags::DELTA) {

@@ -842,10 +842,11 @@ fn the_diffuse_vertex_cap_keeps_paths_that_found_no_light() {
     assert!(c.weight > 0.0 && c.cov5.is_some(), "capped paths still find the indirect light: {c:?}");
 }
 
-/// Paths kept as radiance samples are the path tracer's (full depth) whatever `diffuse_vertices` says:
-/// with the cap, `trace_pixel_with_samples` returns what it returns without it.
+/// Paths kept as radiance samples are the path tracer's (full depth) whatever `diffuse_vertices` says, and their
+/// covariance is the capped one: with the cap, `trace_pixel_with_samples` returns the full paths' samples and the
+/// pixel of `trace_pixel` with the cap.
 #[test]
-fn kept_samples_ignore_the_diffuse_vertex_cap() {
+fn kept_samples_go_on_past_the_diffuse_vertex_cap() {
     let scene = load(&diffuse_corner_xml());
     let capped = Tracer::new(&scene, &NoOcclusion, &TracerOptions { diffuse_vertices: 1, ..Default::default() });
     let full = Tracer::new(&scene, &NoOcclusion, &TracerOptions { diffuse_vertices: 0, ..Default::default() });
@@ -853,9 +854,10 @@ fn kept_samples_ignore_the_diffuse_vertex_cap() {
         let (mut sa, mut sb) = (Vec::new(), Vec::new());
         let a = capped.trace_pixel_with_samples(pixel, 16, 9, Some(&mut sa));
         let b = full.trace_pixel_with_samples(pixel, 16, 9, Some(&mut sb));
-        assert_eq!((a, &sa), (b, &sb), "pixel {pixel:?}");
-        // Without samples the cap applies: less weight (no indirect light).
-        assert!(capped.trace_pixel(pixel, 16, 9).weight < a.weight, "pixel {pixel:?}");
+        assert_eq!(sa, sb, "pixel {pixel:?}: the samples are the full paths'");
+        assert_eq!(a, capped.trace_pixel(pixel, 16, 9), "pixel {pixel:?}: the covariance is the capped one");
+        // The cap drops light (the indirect light after the first diffuse vertex).
+        assert!(a.weight < b.weight, "pixel {pixel:?}: {a:?} vs {b:?}");
     }
 }
 
