@@ -6,7 +6,8 @@
 //! (0, m, 2)-net: stratified in every elementary interval of area 1/sample_count.
 //! The per-(pixel, dimension) seeds are cached per pixel by `Sampler` (`dim_seeds`).
 //!
-//! XML parameters: `sample_count` (integer, 4; rounded up to a power of two), `seed` (integer, 0).
+//! XML parameters: `sample_count` (integer, 4; rounded up to a power of four, at least 4, as Mitsuba 3
+//! does: `scene_sample_count`), `seed` (integer, 0).
 use super::hash::{key_salted, mix64, salt, Pow2Permutation};
 
 /// Columns of the generator matrix of the second Sobol dimension (Pascal's triangle mod 2).
@@ -150,6 +151,16 @@ pub fn dim_seeds(pixel_key: u64, dim: u32) -> DimSeeds {
 #[inline(always)]
 fn index(sample_index: u32, shuffle: Pow2Permutation, key: u64) -> u32 {
     (sample_index & !shuffle.mask()) | shuffle.apply(sample_index, key)
+}
+
+/// The sample count Mitsuba 3.9.1's `ldsampler` makes of a requested `n`: the smallest square power
+/// of two (4, 16, 64, …) ≥ n ("Sample count should be square and power of two, rounding to …").
+pub fn scene_sample_count(n: u32) -> u32 {
+    let mut res = 2u32;
+    while res * res < n {
+        res *= 2;
+    }
+    res * res
 }
 
 /// The index shuffle of `spp` (a power of two) samples per pixel.

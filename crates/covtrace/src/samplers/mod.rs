@@ -131,7 +131,11 @@ impl Sampler {
             _ => &["sample_count", "seed"],
         };
         node.check_all_used(params)?;
-        let mut s = Sampler::new(kind, count as u32);
+        let count = match kind {
+            SamplerKind::LowDiscrepancy => ldsampler::scene_sample_count(count as u32),
+            _ => count as u32,
+        };
+        let mut s = Sampler::new(kind, count);
         s.set_seed(seed as u64);
         Ok(s)
     }
@@ -144,8 +148,10 @@ impl Sampler {
         self.sample_count
     }
 
-    /// Sets the samples per pixel (clamped to [1, 2^24]), rounded up as Mitsuba 3 does:
-    /// stratified to a square, multijitter to a near-square grid, ldsampler to a power of two.
+    /// Sets the samples per pixel (clamped to [1, 2^24]), rounded up: stratified to a square and
+    /// multijitter to a near-square grid as Mitsuba 3 does; ldsampler to a power of two, the
+    /// smallest full (0,2)-net (covtrace renders the requested count, unlike Mitsuba; the XML
+    /// count is rounded as Mitsuba's, to a power of four: `ldsampler::scene_sample_count`).
     pub fn set_sample_count(&mut self, n: u32) {
         let n = n.clamp(1, 1 << 24);
         self.res = match self.kind {

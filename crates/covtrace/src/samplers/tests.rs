@@ -389,7 +389,21 @@ fn from_node_reads_parameters() {
     let s = Sampler::from_node(&node("multijitter", vec![])).unwrap();
     assert_eq!(s.kind(), SamplerKind::MultiJitter { jitter: true });
     let s = Sampler::from_node(&node("ldsampler", vec![("sample_count", Value::Integer(100))])).unwrap();
-    assert_eq!((s.kind(), s.sample_count()), (SamplerKind::LowDiscrepancy, 128));
+    assert_eq!((s.kind(), s.sample_count()), (SamplerKind::LowDiscrepancy, 256));
+}
+
+/// The XML `sample_count` of `ldsampler` becomes what Mitsuba 3.9.1 (scalar_rgb) reports: measured
+/// with `mi.load_dict({'type': 'ldsampler', 'sample_count': n}).sample_count()` (session 12).
+#[test]
+fn ldsampler_xml_sample_count_is_mitsubas() {
+    let mitsuba: [(i64, u32); 19] = [
+        (1, 4), (2, 4), (3, 4), (4, 4), (5, 16), (8, 16), (9, 16), (16, 16), (17, 64), (32, 64), (33, 64),
+        (64, 64), (65, 256), (100, 256), (128, 256), (256, 256), (512, 1024), (1000, 1024), (1024, 1024),
+    ];
+    for (n, want) in mitsuba {
+        let s = Sampler::from_node(&node("ldsampler", vec![("sample_count", Value::Integer(n))])).unwrap();
+        assert_eq!(s.sample_count(), want, "sample_count {n}");
+    }
 }
 
 #[test]
