@@ -9,6 +9,8 @@ pub mod projector;
 pub mod spot;
 #[cfg(test)]
 mod tests_spectra;
+#[cfg(test)]
+mod tests_oracle;
 
 use crate::error::{Error, Result};
 use crate::frequency::linalg::Mat2;
