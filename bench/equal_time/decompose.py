@@ -180,7 +180,9 @@ def summarise(name, args, rr, lab, r, r_var, ct, src, tmp, prefix, log):
     sc = {"width": width, "height": height, "mean_spp": mean_spp, "seconds": float(np.mean(secs)),
           "reconstruction_seconds": float(np.mean([p["reconstruction"] for p in phases])),
           "covariance_seconds": float(np.mean([p["covariance"] for p in phases])),
-          "level_fractions": [float(np.mean([(l == k).mean() for l in levels])) for k in range(4)],
+          # Levels are continuous (the soft level choice): shares of the nearest integer level, and of pixels between two.
+          "level_fractions": [float(np.mean([(np.rint(l) == k).mean() for l in levels])) for k in range(4)],
+          "level_blended_fraction": float(np.mean([(l != np.rint(l)).mean() for l in levels])),
           "mean_spp_per_region": {n: float(np.mean([x[lab == k].mean() for x in spp])) if (lab == k).any() else 0.0
                                   for k, n in enumerate(names)},
           # Predicted (eq. 5.6, before clamping to [min_spp, max_spp]) and taken samples per region as

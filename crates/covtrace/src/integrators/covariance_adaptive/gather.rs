@@ -143,9 +143,10 @@ pub fn reconstruct(store: &SampleStore, filters: &[GaussianFilter], max_radius: 
 pub const CLASS_Z: f64 = 2.0;
 
 /// Narrowing steps of the consistency check: level `l` has the filter's spectrum × 4^l (half its
-/// deviation per step); [`OWN_LEVEL`] is the pixel's own mean.
+/// deviation per step); [`OWN_LEVEL`] is the pixel's own mean. Levels are continuous (see [`consistency_levels`]):
+/// between integers the filter is narrowed by 4^λ, between 2 and [`OWN_LEVEL`] its neighbours fade out ([`pair_weight`]).
 const LEVELS: u8 = 3;
-pub const OWN_LEVEL: u8 = LEVELS;
+pub const OWN_LEVEL: f32 = LEVELS as f32;
 
 /// [`reconstruct`] and, given the variance of one sample's luminance in each pixel, the variance of each
 /// reconstructed luminance `Σ w_s² σ²_q(s) / (Σ w_s)²` (0 without `sample_variance`).
@@ -159,7 +160,7 @@ pub const OWN_LEVEL: u8 = LEVELS;
 /// has, the sharper the test, so the estimate converges to the pixel integral as the budget grows.
 ///
 /// The decision is shared by each pair of pixels: p gathers the samples of q with the narrower of their
-/// two accepted levels (none of them when either settled on its own mean). The test is far sharper on a
+/// two accepted levels (none of them when either settled on its own mean; fractional levels: [`pair_weight`]). The test is far sharper on a
 /// quiet pixel than on a noisy one (a shadow next to a sunlit surface), so with one-sided decisions
 /// bright pixels would average in dark samples that the dark pixels refused: energy lost
 /// (`a_noisy_bright_side_keeps_its_energy_next_to_a_quiet_dark_side`).
@@ -175,7 +176,7 @@ pub fn reconstruct_with_variance(
 }
 
 /// [`reconstruct_with_variance`] and each pixel's accepted level of the consistency check (0: the
-/// analysis's filter; each step halves its deviation; [`OWN_LEVEL`]: the pixel's own mean).
+/// analysis's filter; each step halves its deviation; [`OWN_LEVEL`]: the pixel's own mean; fractions between).
 pub fn reconstruct_with_levels(
     store: &SampleStore,
     filters: &[GaussianFilter],
@@ -183,13 +184,26 @@ pub fn reconstruct_with_levels(
     regions: Option<&[u32]>,
     sample_variance: Option<&[f64]>,
     fit: GatherFit,
-) -> (Vec<(Color, f64)>, Vec<u8>) {
+) -> (Vec<(Color, f64)>, Vec<f32>) {
+    blended_levels(store, filters, max_radius, regions, sample_variance, fit, BLEND_WIDTH)
+}
+
+/// [`reconstruct_with_levels`] with the soft steps' width `width` ([`BLEND_WIDTH`]; 0: the discrete choice).
+fn blended_levels(
+    store: &SampleStore,
+    filters: &[GaussianFilter],
+    max_radius: f64,
+    regions: Option<&[u32]>,
+    sample_variance: Option<&[f64]>,
+    fit: GatherFit,
+    width: f64,
+) -> (Vec<(Color, f64)>, Vec<f32>) {
     let (w, h) = (store.width as i64, store.height as i64);
     let n = (w * h) as usize;
     assert_eq!(filters.len(), n);
     let (levels, gathered0) = match sample_variance {
-        Some(sv) => consistency_levels(store, filters, max_radius, regions, sv, fit),
-        None => (vec![0; n], vec![None; n]),
+        Some(sv) => consistency_levels(store, filters, max_radius, regions, sv, fit, width),
+        None => (vec![0.0; n], vec![None; n]),
     };
     // Pixels whose level is not 0, summed over the rectangle [0, x) × [0, y) (index y·(w+1) + x): a pixel
     // at level 0 whose window holds only level-0 pixels gathers exactly what its level-0 check gathered.
@@ -197,7 +211,7 @@ pub fn reconstruct_with_levels(
     let mut above = vec![0u32; wl * (h as usize + 1)];
     for y in 0..h as usize {
         for x in 0..w as usize {
-            above[(y + 1) * wl + x + 1] = above[y * wl + x + 1] + above[(y + 1) * wl + x] - above[y * wl + x] + (levels[y * w as usize + x] != 0) as u32;
+            above[(y + 1) * wl + x + 1] = above[y * wl + x + 1] + above[(y + 1) * wl + x] - above[y * wl + x] + (levels[y * w as usize + x] != 0.0) as u32;
         }
     }
     let (lv, above, gathered0) = (&levels, &above, &gathered0);
@@ -209,10 +223,10 @@ pub fn reconstruct_with_levels(
                 let c = [x as f64 + 0.5, y as f64 + 0.5];
                 let lp = lv[i];
                 let own = store.offsets[i + 1] - store.offsets[i];
-                if lp == OWN_LEVEL && own > 0 {
+                if lp >= OWN_LEVEL && own > 0 {
                     return own_mean(store, sample_variance, i);
                 }
-                if let (0, Some(g)) = (lp, gathered0[i]) {
+                if let (true, Some(g)) = (lp == 0.0, gathered0[i]) {
                     let f = &filters[i];
                     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
                     let (x0, x1) = (((c[0] - r).floor() as i64).max(0) as usize, ((c[0] + r).floor() as i64).min(w - 1) as usize + 1);
@@ -252,12 +266,14 @@ pub fn reconstruct_with_edges(
     sample_variance: Option<&[f64]>,
     edges: Option<&EdgeClasses>,
     fit: GatherFit,
-) -> (Vec<(Color, f64)>, Vec<u8>) {
+) -> (Vec<(Color, f64)>, Vec<f32>) {
     let (mut out, levels) = reconstruct_with_levels(store, filters, max_radius, regions, sample_variance, fit);
     if let (Some(edges), Some(rg)) = (edges, regions) {
         if !store.label.is_empty() && !edges.is_empty() {
             let (sums, class_var) = class_sums(store, edges);
-            let split = EdgeGather { store, filters, max_radius, regions: rg, sv: sample_variance, levels: &levels, edges, sums: &sums, class_var: &class_var };
+            // The class gathers take the nearest integer levels.
+            let whole: Vec<u8> = levels.iter().map(|&l| l.round() as u8).collect();
+            let split = EdgeGather { store, filters, max_radius, regions: rg, sv: sample_variance, levels: &whole, edges, sums: &sums, class_var: &class_var };
             let est: Vec<Option<(Color, f64, Option<[f64; 3]>)>> = (0..edges.pixels.len()).into_par_iter().map(|k| split.estimate(k)).collect();
             let w = store.width as usize;
             let h = store.height as usize;
@@ -401,7 +417,7 @@ impl EdgeGather<'_> {
             None
         };
         let checked = own.filter(|_| nc as f64 >= CONSISTENCY_MIN_SAMPLES);
-        for level in self.levels[j].min(OWN_LEVEL - 1)..OWN_LEVEL {
+        for level in self.levels[j].min(LEVELS - 1)..LEVELS {
             let Some((v, var)) = self.class_gather(k, c, level) else { break };
             let Some((m, own_var)) = checked else { return Some((v, var)) };
             let lum = |x: &[f64; 3]| crate::math::color::rgb(x[0] as f32, x[1] as f32, x[2] as f32).luminance() as f64;
@@ -424,7 +440,7 @@ impl EdgeGather<'_> {
         let e = &self.edges.pixels[k];
         let (i, region, j) = (e.pixel as usize, e.region[c], e.filter_pixel[c] as usize);
         let store = self.store;
-        let f = narrowed(&self.filters[j], mine);
+        let f = narrowed(&self.filters[j], mine as f32);
         let kernel = Kernel::of(&f);
         let r = f.radius(FILTER_REACH).min(self.max_radius).max(0.5);
         let (w, h) = (store.width as i64, store.height as i64);
@@ -442,7 +458,7 @@ impl EdgeGather<'_> {
                         continue;
                     }
                     let lq = if q == j { mine } else { self.levels[q].max(mine) };
-                    if lq >= OWN_LEVEL {
+                    if lq >= LEVELS {
                         continue;
                     }
                     (store.sum[q], cnt, 1.0, lq)
@@ -484,7 +500,7 @@ fn final_gather(
     max_radius: f64,
     regions: Option<&[u32]>,
     sample_variance: Option<&[f64]>,
-    levels: &[u8],
+    levels: &[f32],
     fit: GatherFit,
     i: usize,
     visit: &mut impl FnMut(usize, f64),
@@ -493,7 +509,7 @@ fn final_gather(
     let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
     let lp = levels[i];
     let region = regions.map(|rg| (rg, rg[i]));
-    let f = narrowed(&filters[i], lp.min(OWN_LEVEL - 1));
+    let f = narrowed(&filters[i], lp.min(MAX_NARROWING));
     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
     if let Some(g) = gather(store, c, r, i, region, sample_variance, &Kernel::of(&f), Some((levels, lp)), fit, visit) {
         return (g.value, g.var, g.u);
@@ -523,7 +539,7 @@ pub fn variance_credit(
     max_radius: f64,
     regions: Option<&[u32]>,
     sample_variance: &[f64],
-    levels: &[u8],
+    levels: &[f32],
     g: &[f64],
     fit: GatherFit,
 ) -> Vec<f64> {
@@ -536,7 +552,7 @@ pub fn variance_credit(
             || (vec![0.0f64; n], Vec::new()),
             |(mut acc, mut taps): (Vec<f64>, Vec<(usize, f64)>), i| {
                 let own = store.offsets[i + 1] - store.offsets[i];
-                if levels[i] == OWN_LEVEL && own > 0 {
+                if levels[i] >= OWN_LEVEL && own > 0 {
                     acc[i] += g[i] * per_sample(i);
                     return (acc, taps);
                 }
@@ -564,9 +580,40 @@ pub fn variance_credit(
 }
 
 /// `f` with its spectrum × 4^level (its deviation halved `level` times).
-fn narrowed(f: &GaussianFilter, level: u8) -> GaussianFilter {
-    let s = (1u32 << (2 * level as u32)) as f64;
+fn narrowed(f: &GaussianFilter, level: f32) -> GaussianFilter {
+    let s = pow4(level);
     GaussianFilter { spectrum: crate::frequency::linalg::scale(&f.spectrum, s), quad: crate::frequency::linalg::scale(&f.quad, s) }
+}
+
+/// 4^x, exact at integers.
+#[inline(always)]
+fn pow4(x: f32) -> f64 {
+    if x.fract() == 0.0 && (0.0..=26.0).contains(&x) {
+        (1u64 << (2 * x as u32)) as f64
+    } else {
+        (2.0 * x as f64).exp2()
+    }
+}
+
+/// The narrowest level that is a filter (2): between it and [`OWN_LEVEL`] the neighbours fade out.
+const MAX_NARROWING: f32 = (LEVELS - 1) as f32;
+
+/// How pixel p (level `lp`) weighs pixel q (level `lq`, `is_own`: q = p) in its gather (eq. 5.8 with the pair rule of
+/// [`reconstruct_with_variance`]): at the pair's level λ = max(lp, lq), its kernel scale relative to p's own kernel
+/// (4^(min(λ, 2) − min(lp, 2))) and a factor on its weight (3 − λ between level 2 and [`OWN_LEVEL`], 1 below); `None` at
+/// [`OWN_LEVEL`]. p's own samples keep their weight. Continuous in both levels, so the gathered value is continuous in
+/// the decisions' statistics; at integer levels the gather of the discrete check.
+#[inline(always)]
+fn pair_weight(lp: f32, lq: f32, is_own: bool) -> Option<(f64, f64)> {
+    if is_own || lq <= lp {
+        return Some((1.0, if is_own || lp <= MAX_NARROWING { 1.0 } else { (OWN_LEVEL - lp) as f64 }));
+    }
+    if lq >= OWN_LEVEL {
+        return None;
+    }
+    let fade = if lq > MAX_NARROWING { (OWN_LEVEL - lq) as f64 } else { 1.0 };
+    let d = lq.min(MAX_NARROWING) - lp.min(MAX_NARROWING);
+    Some((if d == 0.0 { 1.0 } else { pow4(d) }, fade))
 }
 
 /// Pixel `i`'s own mean and its variance.
@@ -599,7 +646,7 @@ fn deviation(
     let (mean, own_var) = own_mean(store, Some(sv), i);
     let m = mean.luminance() as f64;
     let region = regions.map(|rg| (rg, rg[i]));
-    let f = narrowed(&filters[i], level);
+    let f = narrowed(&filters[i], level as f32);
     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
     let Fitted { value: g, var, own: alpha, .. } = gather(store, c, r, i, region, Some(sv), &Kernel::of(&f), None, fit, &mut |_, _| {})?;
     let mut d = (g.luminance() as f64) - m;
@@ -620,6 +667,26 @@ pub const BIAS_Z: f64 = 2.0;
 /// `b_{l+1} = b_l / 4`, `E[δ] = 3/4 b_l`, so `(1 − 1/16) / (3/4)² = 5/3`.
 const STEP_GAIN: f64 = 5.0 / 3.0;
 
+/// Width of the soft decision, in standard deviations of its pooled estimate (see [`consistency_levels`]): a step is
+/// taken by the fraction `t = ½ + excess / (BLEND_WIDTH · sd)`, clamped to [0, 1] (`excess`: by how much the estimated
+/// gain of narrowing exceeds its cost plus [`BIAS_Z`] sd, the discrete rule's narrow-iff-positive). 4: at 256 uniform
+/// spp, full resolution, the helicopter is better on 3 of 3 seeds at widths 2, 4, 8 and 16 (−1.7, −3.0, −5.0, −6.3 %:
+/// bias² and variance both fall), the snooker equal at 4 and worse at 8 and 16 (+4 %, +8 %; balls and glint variance).
+/// `bench/equal_time/decompose/README.md`, "Session 12 (var12)".
+pub const BLEND_WIDTH: f64 = 4.0;
+
+/// The soft step's fraction for `excess` over an estimate of standard deviation `sd` (see [`BLEND_WIDTH`], here
+/// `width`); the discrete step (0 or 1) where `width · sd` is 0 or not finite.
+fn blend(excess: f64, sd: f64, width: f64) -> f64 {
+    let width = width * sd;
+    if width > 0.0 && width.is_finite() && excess.is_finite() {
+        (0.5 + excess / width).clamp(0.0, 1.0)
+    } else {
+        // As the discrete rule, which narrows unless the excess is shown not positive.
+        !(excess <= 0.0) as u8 as f64
+    }
+}
+
 /// `Var(g_l − g_{l+1}) / Var(g_{l+1})` for nested Gaussian gathers of σ and σ/2 over pixels of equal variance
 /// (`Var(g) ∝ 1/σ²`, `Cov(g_l, g_{l+1}) = 1.6 Var(g_l)`: `1/4 + 1 − 2 · 0.4 = 0.45`).
 const STEP_VARIANCE: f64 = 0.45;
@@ -637,6 +704,11 @@ const STEP_VARIANCE: f64 = 0.45;
 /// mean's variance less level 2's). A level whose own deviation exceeds [`CONSISTENCY_Z`] standard deviations
 /// (an edge inside the filter) is refused outright.
 ///
+/// Each step is soft (a fraction `t_l` of [`blend`], 0 or 1 away from the rule's threshold): the level is
+/// `λ = t_0 + t_0 t_1 + t_0 t_1 t_2` (a refused level l: `t_l = 1`), continuous in the statistics, so that
+/// the gathered value ([`pair_weight`]) does not jump between seeds whose statistics fall on either side of the
+/// threshold (at uniform 420 spp the level switching was ≈ 13 % of the helicopter's error).
+///
 /// Why the risk and not a test against the own mean: the previous rule kept a level unless its pooled squared
 /// bias against the own mean was shown beyond that estimate's noise, which lets through biases of about half the
 /// own mean's variance, far more than narrowing adds at hundreds of samples a pixel: a filter too wide for a
@@ -652,7 +724,8 @@ fn consistency_levels(
     regions: Option<&[u32]>,
     sv: &[f64],
     fit: GatherFit,
-) -> (Vec<u8>, Vec<Option<(Color, f64)>>) {
+    width: f64,
+) -> (Vec<f32>, Vec<Option<(Color, f64)>>) {
     let (w, h) = (store.width as usize, store.height as usize);
     let n = w * h;
     const L: usize = LEVELS as usize;
@@ -668,7 +741,10 @@ fn consistency_levels(
     // cost a quarter as much each.
     let mut dev = vec![[[f64::NAN; 4]; L]; n];
     let mut gathered0: Vec<Option<(Color, f64)>> = vec![None; n];
-    let mut levels: Vec<u8> = (0..n).map(|i| if checked(i) { OWN_LEVEL } else { 0 }).collect();
+    let mut levels: Vec<f32> = (0..n).map(|i| if checked(i) { OWN_LEVEL } else { 0.0 }).collect();
+    // Per pixel the level so far and the product of its steps' fractions (the weight of any further step).
+    let mut acc: Vec<f64> = vec![0.0; n];
+    let mut prod: Vec<f64> = vec![1.0; n];
     // 0: decided; 1: open (testing the current level); 2: level l − 1 passed its own test, kept unless
     // narrowing gains (needs level l).
     let mut state: Vec<u8> = (0..n).map(|i| checked(i) as u8).collect();
@@ -699,37 +775,47 @@ fn consistency_levels(
                 }
             }
         }
-        let decide: Vec<(u8, u8)> = (0..n)
+        // (state, level so far, product of fractions).
+        let decide: Vec<(u8, f64, f64)> = (0..n)
             .into_par_iter()
             .map(|i| {
-                let mut st = state[i];
+                let (mut st, mut lam, mut pr) = (state[i], acc[i], prod[i]);
                 if st == 2 {
                     // Level − 1 is kept unless the bias narrowing removes exceeds the variance it adds.
                     let l = level - 1;
                     let (gain, noise) = pooled(&dev, i, &|d| [(d[l][3] - d[level][3]).powi(2), STEP_VARIANCE * d[level][2]]);
                     let cost = dev[i][level][2] - dev[i][l][2];
-                    if !cost.is_finite() || STEP_GAIN * gain <= cost + BIAS_Z * STEP_GAIN * noise {
-                        return (0, l as u8);
+                    let t = if cost.is_finite() { blend(STEP_GAIN * gain - cost - BIAS_Z * STEP_GAIN * noise, STEP_GAIN * noise, width) } else { 0.0 };
+                    if t == 0.0 {
+                        return (0, lam, pr);
                     }
+                    pr *= t;
+                    lam += pr;
                     st = 1;
                 }
                 if st != 1 {
-                    return (st, levels[i]);
+                    return (st, lam, pr);
                 }
                 let [d2, vd, var, _] = dev[i][level];
                 if !(d2 == 0.0 || d2 <= CONSISTENCY_Z * CONSISTENCY_Z * vd) {
-                    return (1, OWN_LEVEL);
+                    // Refused: the step to the next level is taken whole, and that level tested as this one.
+                    return (if level + 1 < L { 1 } else { 0 }, lam + pr, pr);
                 }
                 if level + 1 < L {
-                    return (2, OWN_LEVEL);
+                    return (2, lam, pr);
                 }
                 let (bias2, noise) = pooled(&dev, i, &|d| [d[level][0], d[level][1]]);
-                (0, if bias2 <= own_mean(store, Some(sv), i).1 - var + BIAS_Z * noise { level as u8 } else { OWN_LEVEL })
+                let t = blend(bias2 - (own_mean(store, Some(sv), i).1 - var) - BIAS_Z * noise, noise, width);
+                (0, lam + pr * t, pr)
             })
             .collect();
-        for (i, (st, l)) in decide.into_iter().enumerate() {
+        for (i, (st, lam, pr)) in decide.into_iter().enumerate() {
             state[i] = st;
-            levels[i] = l;
+            acc[i] = lam;
+            prod[i] = pr;
+            if st == 0 && checked(i) {
+                levels[i] = lam as f32;
+            }
         }
     }
     (levels, gathered0)
@@ -923,7 +1009,7 @@ fn gather(
     region: Option<(&[u32], u32)>,
     sample_variance: Option<&[f64]>,
     kernel: &Kernel,
-    levels: Option<(&[u8], u8)>,
+    levels: Option<(&[f32], f32)>,
     fit: GatherFit,
     visit: &mut impl FnMut(usize, f64),
 ) -> Option<Fitted> {
@@ -951,23 +1037,15 @@ fn gather(
             if count == 0 {
                 continue;
             }
-            // Kernel scale at this pair's level: the spectrum × 4^level.
-            let (scale, min_var) = match levels {
-                Some((lv, mine)) => {
-                    let l = lv[i].max(mine);
-                    if l >= OWN_LEVEL {
-                        if i != own {
-                            continue;
-                        }
-                        (1.0, kernel.min_var)
-                    } else {
-                        let s = (1u32 << (2 * (l - mine) as u32)) as f64;
-                        (s, kernel.min_var / s)
-                    }
-                }
-                None => (1.0, kernel.min_var),
+            // Kernel scale and weight factor at this pair's level.
+            let (scale, fade) = match levels {
+                Some((lv, mine)) => match pair_weight(mine, lv[i], i == own) {
+                    Some(sf) => sf,
+                    None => continue,
+                },
+                None => (1.0, 1.0),
             };
-            let wt = pixel_weight(px, py, c, scale, &q, r2, min_var);
+            let wt = fade * pixel_weight(px, py, c, scale, &q, r2, kernel.min_var / scale);
             if wt == 0.0 {
                 continue;
             }
@@ -1546,6 +1624,119 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_soft_step_is_the_discrete_one_far_from_its_threshold_and_continuous_across_it() {
+        for sd in [1e-3, 1.0, 50.0] {
+            assert_eq!(blend(-1.001 * sd, sd, 2.0), 0.0, "sd {sd}: far below the threshold, kept");
+            assert_eq!(blend(1.001 * sd, sd, 2.0), 1.0, "sd {sd}: far above, taken");
+            assert_eq!(blend(0.0, sd, 2.0), 0.5, "sd {sd}: at the threshold, half");
+            // Monotone, with slope 1/(width·sd): no jump.
+            let mut last = 0.0;
+            for k in -300..=300 {
+                let t = blend(k as f64 * 0.005 * sd, sd, 2.0);
+                assert!(t >= last && t - last <= 0.0025 + 1e-12, "sd {sd}, step {k}: {last} -> {t}");
+                last = t;
+            }
+        }
+        // Without a spread (a constant signal: every statistic 0) or at width 0 the discrete rule: narrow iff the
+        // excess is positive or unknown.
+        assert_eq!(blend(0.0, 0.0, 2.0), 0.0);
+        assert_eq!(blend(1e-12, 0.0, 2.0), 1.0);
+        assert_eq!(blend(-1.0, 1.0, 0.0), 0.0);
+        assert_eq!(blend(1e-12, 1.0, 0.0), 1.0);
+        assert_eq!(blend(f64::NAN, 1.0, 2.0), 1.0);
+    }
+
+    /// `n` samples a pixel of `f` plus a fair ±`noise` drawn from `seed` (positions as [`store_of`]'s: the same for
+    /// every seed).
+    fn noisy_store(w: u32, h: u32, n: u32, seed: u64, noise: f32, f: impl Fn(f32, f32) -> f32) -> SampleStore {
+        let s = std::cell::Cell::new(seed);
+        store_of(w, h, |_, _| n, |x, y| {
+            let mut t = s.get();
+            let sign = if lcg(&mut t) < 0.5 { -1.0 } else { 1.0 };
+            s.set(t);
+            f(x, y) + noise * sign
+        })
+    }
+
+    #[test]
+    fn the_soft_level_choice_gives_the_discrete_gather_where_no_statistic_is_near_its_threshold() {
+        // A flat signal the filters fit (0.5 ± 0.4, 64 samples a pixel, σ = 2.5 px) beside an edge they do not know
+        // (+1 from x = 24): most flat pixels keep level 0 (the step's gain is noise, far below its cost), the edge
+        // columns refuse their filters. Where a pixel's level is an integer its decisions were all far from their
+        // thresholds: it is the discrete rule's level; where every level its filter reaches is such, its value is
+        // the discrete rule's, to rounding.
+        let (w, h) = (48u32, 32u32);
+        let st = noisy_store(w, h, 64, 7, 0.4, |x, _| if x >= 24.0 { 1.5 } else { 0.5 });
+        let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 2.5 * 2.5);
+        let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
+        let reach = filters[0].radius(FILTER_REACH).ceil() as i64;
+        let sv = variances(&st);
+        for fit in [GatherFit::Constant, GatherFit::Linear] {
+            let (soft, sl) = blended_levels(&st, &filters, 8.0, None, Some(&sv), fit, BLEND_WIDTH);
+            let (hard, hl) = blended_levels(&st, &filters, 8.0, None, Some(&sv), fit, 0.0);
+            let whole = |i: usize| sl[i].fract() == 0.0;
+            let (mut settled, mut own) = (0usize, 0usize);
+            for i in 0..sl.len() {
+                if whole(i) {
+                    assert_eq!(sl[i], hl[i], "{fit:?}: pixel {i}'s level");
+                }
+                own += (hl[i] == OWN_LEVEL) as usize;
+                let (x, y) = ((i % w as usize) as i64, (i / w as usize) as i64);
+                let near = (y - reach..=y + reach).flat_map(|yy| (x - reach..=x + reach).map(move |xx| (xx, yy)));
+                if near.filter(|&(xx, yy)| xx >= 0 && yy >= 0 && xx < w as i64 && yy < h as i64).all(|(xx, yy)| whole((yy * w as i64 + xx) as usize)) {
+                    settled += 1;
+                    let (a, b) = (soft[i].0.r, hard[i].0.r);
+                    assert!((a - b).abs() <= 1e-6 * b.abs().max(1.0), "{fit:?}: pixel {i}: {a} vs {b}");
+                }
+            }
+            let blended = sl.iter().filter(|l| l.fract() != 0.0).count();
+            println!("{fit:?}: {blended} blended levels, {settled} pixels whose reach holds none, {own} at their own mean");
+            assert!(own >= 2 * h as usize, "{fit:?}: the edge columns keep their own means ({own})");
+            // Measured: 223 (constant fit) and 27 (linear) of 1536.
+            assert!(settled >= 20, "{fit:?}: too few settled pixels to test ({settled})");
+        }
+    }
+
+    #[test]
+    fn the_soft_level_choice_makes_the_gathered_value_continuous_in_the_signal() {
+        // A sine the analysis under-estimates (period 16 px) under a fixed ±0.4 noise at 64 samples a pixel, σ = 2.5 px
+        // filters, its amplitude swept from 0 to 0.3 in 300 steps: the decisions' statistics move continuously with
+        // it, and the discrete choice's value jumps by the difference of two levels' gathers where one crosses its
+        // threshold. Summed over the pixels and steps, the squared change of each pixel's value (the quadratic
+        // variation): a continuous value's falls as the steps shrink (each change is O(step)), a jump's does not. The
+        // pixels' own means change continuously and most (they follow the sine unblurred): what a gather's variation
+        // exceeds theirs by is its jumps. Measured (BLEND_WIDTH 4): constant fit soft 0.1278, discrete 0.4455, own
+        // means 0.1137 (jumps 0.014 vs 0.33); linear 0.1319 vs 0.3533 (0.018 vs 0.24). Deterministic (fixed samples).
+        let (w, h) = (32u32, 24u32);
+        let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 2.5 * 2.5);
+        let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
+        let steps = 300;
+        for fit in [GatherFit::Constant, GatherFit::Linear] {
+            let (mut qv, mut last, mut blended) = ([0.0f64; 3], [Vec::new(), Vec::new(), Vec::new()], 0usize);
+            for s in 0..=steps {
+                let a = 0.3 * s as f32 / steps as f32;
+                let st = noisy_store(w, h, 64, 31, 0.4, |x, _| 0.5 + a * (2.0 * std::f32::consts::PI * x / 16.0).sin());
+                let sv = variances(&st);
+                for (m, width) in [BLEND_WIDTH, 0.0, -1.0].into_iter().enumerate() {
+                    // Width −1: the own means.
+                    let (out, lv) = if width >= 0.0 { blended_levels(&st, &filters, 8.0, None, Some(&sv), fit, width) } else { (st.sum.iter().map(|s| (Color::splat((s[0] / 64.0) as f32), 0.0)).collect(), Vec::new()) };
+                    let v: Vec<f64> = out.iter().map(|(c, _)| c.r as f64).collect();
+                    if m == 0 {
+                        blended += lv.iter().filter(|l| l.fract() != 0.0).count();
+                    }
+                    if !last[m].is_empty() {
+                        qv[m] += v.iter().zip(&last[m]).map(|(a, b)| (a - b) * (a - b)).sum::<f64>();
+                    }
+                    last[m] = v;
+                }
+            }
+            println!("{fit:?}: quadratic variation soft {:.3e}, discrete {:.3e} ({:.3}), own means {:.3e}; {blended} blended levels", qv[0], qv[1], qv[0] / qv[1], qv[2]);
+            assert!(qv[1] - qv[2] > 0.1 * qv[2], "{fit:?}: the discrete choice does not jump here: {} vs {}", qv[1], qv[2]);
+            assert!(qv[0] - qv[2] < 0.1 * (qv[1] - qv[2]), "{fit:?}: soft {} vs discrete {} (own means {})", qv[0], qv[1], qv[2]);
+        }
+    }
+
     fn level_choice_case(fit: GatherFit, bound: f64) {
         let (w, h) = (48u32, 48u32);
         let signal = |x: f32, y: f32| 0.5 + 0.3 * (2.0 * std::f32::consts::PI * x / 16.0).sin() + if y >= 24.0 { 0.5 } else { 0.0 };
@@ -1566,8 +1757,8 @@ mod tests {
         for i in 0..(w * h) as usize {
             let truth = clean.sum[i][0] / 64.0;
             let own_err = 0.16f64 / 64.0;
-            let mut best = (own_err, OWN_LEVEL);
-            for l in 0..OWN_LEVEL {
+            let mut best = (own_err, LEVELS);
+            for l in 0..LEVELS {
                 let Some((_, (g, _))) = deviation(&clean, &filters, 8.0, None, &true_var, i, l, fit) else { continue };
                 let Some((_, (noisy, var))) = deviation(&st, &filters, 8.0, None, &true_var, i, l, fit) else { continue };
                 fixed[l as usize] += (noisy.r as f64 - truth).powi(2);
@@ -1584,7 +1775,7 @@ mod tests {
             boxed += own_err;
             chosen += (out[i].0.r as f64 - truth).powi(2);
         }
-        let shares: Vec<usize> = (0..=OWN_LEVEL).map(|l| levels.iter().filter(|&&x| x == l).count()).collect();
+        let shares: Vec<usize> = (0..=LEVELS).map(|l| levels.iter().filter(|&&x| x.round() as u8 == l).count()).collect();
         println!("{fit:?}: chosen {chosen:.3e} (levels {shares:?}), oracle {oracle:.3e} (levels {oracle_levels:?}), level 0 {level0:.3e}, box {boxed:.3e}, each level everywhere {fixed:?}");
         // 2304 pixels: the realised error's relative spread is a few per cent (the noise of 2304 nearly
         // independent estimates; √(2/2304) ≈ 3 % for the variance part), far below the margins (2.5× the oracle for

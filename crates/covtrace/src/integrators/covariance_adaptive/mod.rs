@@ -104,7 +104,7 @@ pub const DEMOD_AOV_NAMES: [&str; 3] = ["filter_demod.xx", "filter_demod.xy", "f
 /// With `diagnostic_aovs`, after [`AOV_NAMES`]: `box.R/G/B`, the same samples reconstructed with the box
 /// filter of their own pixel (the mean of the pixel's samples: what the gather adds or removes is the
 /// difference), and `level`, the level the consistency check accepted (0: the analysis's filter, 1–2:
-/// narrowed, 3: the pixel's own mean; see `gather::reconstruct_with_variance`), and `seconds`, the thread
+/// narrowed, 3: the pixel's own mean, fractions between; see `gather::reconstruct_with_variance`), and `seconds`, the thread
 /// (CPU) seconds spent taking the pixel's radiance samples (its share of the sampling time), and `region`, the
 /// pixel's region label (see `regions::primary_regions`: the gather never mixes two labels), and `classes`, the
 /// number of classes a split pixel's coverage rays saw (`regions::EdgeClasses`; 1 in pixels not split).

@@ -602,13 +602,13 @@ pub fn reconstruct_image(samples: &RadianceSamples, plans: &[PixelPlan], setting
 }
 
 /// [`reconstruct_image`] and each pixel's accepted consistency level (see `gather::reconstruct_with_levels`).
-pub fn reconstruct_image_and_levels(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings) -> (Vec<Color>, Vec<u8>) {
+pub fn reconstruct_image_and_levels(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings) -> (Vec<Color>, Vec<f32>) {
     reconstruct_image_with_edges(samples, plans, settings, None)
 }
 
 /// [`reconstruct_image_and_levels`] with the pixels `edges` splits estimated by class (see
 /// `gather::reconstruct_with_edges`; the samples must carry their classes, as [`sample_radiance_with_edges`]'s).
-pub fn reconstruct_image_with_edges(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>) -> (Vec<Color>, Vec<u8>) {
+pub fn reconstruct_image_with_edges(samples: &RadianceSamples, plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>) -> (Vec<Color>, Vec<f32>) {
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let var = sample_variances(&samples.moments, samples.store.width, &regions);
@@ -628,7 +628,7 @@ pub fn reconstruct_image_demodulated(
     demodulation: &Demodulation,
     settings: &AdaptiveSettings,
     edges: Option<&EdgeClasses>,
-) -> (Vec<Color>, Vec<u8>) {
+) -> (Vec<Color>, Vec<f32>) {
     if !samples.demodulated {
         return reconstruct_image_with_edges(samples, plans, settings, edges);
     }
@@ -1004,7 +1004,7 @@ mod tests {
     /// 16 samples per pixel of `TexturedLight { noise }` with a wide filter (std 3.2 px) as both filters; per pixel the
     /// error of the demodulated and of the plain reconstruction against `2 Ā_p` (Ā_p: the mean albedo at the pixel's
     /// own sample positions, what its own mean converges to given those positions), and their levels.
-    fn textured_light(noise: f32) -> ([Vec<f64>; 2], [Vec<u8>; 2]) {
+    fn textured_light(noise: f32) -> ([Vec<f64>; 2], [Vec<f32>; 2]) {
         let s = scene("");
         let wide = GaussianFilter::new(&[[0.005, 0.0], [0.0, 0.005]], 4.0);
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 16.0, filter: wide, region: 0 }).collect();
@@ -1032,10 +1032,10 @@ mod tests {
         // against the pixel's samples and narrows its filter (most pixels fall back to their own mean).
         let ([d, b], [dl, bl]) = textured_light(0.0);
         let worst = |e: &[f64]| e.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-        let narrowed = bl.iter().filter(|&&l| l > 0).count();
+        let narrowed = bl.iter().filter(|&&l| l > 0.0).count();
         println!("largest relative error: demodulated {:.2e}, plain {:.2e}; plain narrowed in {narrowed} of 96 pixels", worst(&d), worst(&b));
         assert!(worst(&d) < 1e-5, "demodulated: {}", worst(&d));
-        assert!(dl.iter().all(|&l| l == 0), "the lighting keeps the wide filter: {dl:?}");
+        assert!(dl.iter().all(|&l| l == 0.0), "the lighting keeps the wide filter: {dl:?}");
         assert!(narrowed > 48, "the texture narrows the plain gather: {bl:?}");
     }
 
