@@ -1580,7 +1580,9 @@ mod tests {
         let (g, other) = (mean(true), mean(false));
         println!("modelled end {end:.4} s of {budget} s; {} passes; mean spp glint {g:.0}, others {other:.0}", r.rounds.len());
         assert!(g > 5.0 * other, "the glints take a large share: {g:.0} vs {other:.0}");
-        assert!(end <= budget + DEADLINE_EVERY as f64 * 2.0 * inner.cost + 1e-9, "ended at {end:.4} s of a {budget} s budget");
+        // At most 20 samples (at the doubled cost) past the deadline, whatever DEADLINE_EVERY is set to: measured 2.0024 s,
+        // 12 samples; with the deadline checked only before each pixel the render ended at 2.0090 s (45).
+        assert!(DEADLINE_EVERY <= 20 && end <= budget + 20.0 * 2.0 * inner.cost + 1e-9, "ended at {end:.4} s of a {budget} s budget");
         assert!(end >= 0.95 * budget, "the budget is spent: {end:.4} s of {budget} s");
     }
 
