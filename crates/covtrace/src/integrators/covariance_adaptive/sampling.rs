@@ -1057,14 +1057,21 @@ mod tests {
         assert!((e.rgb[0] - m.rgb[0] * sc[0]).abs() < 1e-12 * e.rgb[0]);
     }
 
+    /// A constant sky (0.5, 1, 2) that every ray misses into, 96 pixels' plans, their filters as texture-free ones
+    /// (every pixel demodulated), and settings with `min_spp` up to 5 samples.
+    fn constant_sky_demodulated(min_spp: u32) -> (Scene, Vec<PixelPlan>, Demodulation, AdaptiveSettings) {
+        let s = scene(r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#);
+        let p = plans(|i| 0.3 + (i % 7) as f64, 96);
+        let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
+        let settings = AdaptiveSettings { min_spp, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
+        (s, p, free, settings)
+    }
+
     #[test]
     fn the_constant_scene_stays_exact_when_demodulated() {
         // Every ray misses (albedo 1): the demodulated radiance is the radiance, the product exact.
-        let s = scene(r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#);
+        let (s, p, free, settings) = constant_sky_demodulated(1);
         let inner = s.integrator.sampling().unwrap();
-        let p = plans(|i| 0.3 + (i % 7) as f64, 96);
-        let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
-        let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let r = sample_radiance(&s, inner, &p, &SampleOptions { demodulate: Some(&free), ..SampleOptions::new(settings, &RenderOptions::default(), &s.sampler) }, None);
         assert!(r.demodulated && r.moments.iter().all(|m| m.albedo == [m.k as f64; 3]), "misses have albedo 1");
         let (img, _) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
@@ -1076,11 +1083,8 @@ mod tests {
         // Two initial samples per pixel (the covariance paths) of albedo 0.5 and radiance 0.5 L, then misses (albedo 1,
         // radiance L): the albedo sums add up, the pass stays demodulated, every pixel's lighting is L and its image its
         // mean albedo times L, (k − 1)/k · L (without the albedos the gather would mix the pixels' different means).
-        let s = scene(r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#);
+        let (s, p, free, settings) = constant_sky_demodulated(3);
         let inner = s.integrator.sampling().unwrap();
-        let p = plans(|i| 0.3 + (i % 7) as f64, 96);
-        let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
-        let settings = AdaptiveSettings { min_spp: 3, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let l = crate::math::color::rgb(0.5, 1.0, 2.0);
         let h = l * 0.5;
         let pixels = (0..96).map(|i| ((i % 12) as f32, (i / 12) as f32)).map(|(x, y)| vec![([x + 0.25, y + 0.5], h), ([x + 0.75, y + 0.5], h)]).collect();
