@@ -17,7 +17,8 @@ use crate::error::{Error, Result};
 use crate::film::Image;
 use crate::frequency::grid::OcclusionField;
 use crate::frequency::linalg::{Mat2, Mat5};
-use crate::frequency::tracing::{image_covariance_of, FilmSample, Tracer, TracerOptions};
+use crate::frequency::image_space::SampleSpace;
+use crate::frequency::tracing::{image_covariance_in, image_covariance_of, FilmSample, Tracer, TracerOptions};
 use crate::integrators::Progress;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -67,6 +68,9 @@ pub struct PixelAccum {
     pub cov2: Mat2,
     /// Image-space covariance of the texture-free mean, set by [`CovarianceBuffer::finish`].
     pub cov2_texture_free: Mat2,
+    /// The pixel's sample space as the tracer found it (`PixelCovariance::sample_space`); None: not known
+    /// (the image-space conversion builds it).
+    pub sample_space: Option<SampleSpace>,
 }
 
 impl PixelAccum {
@@ -152,12 +156,14 @@ impl CovarianceBuffer {
         trace: &(dyn Fn([u32; 2]) -> PixelSample + Sync),
         image_cov: &(dyn Fn([u32; 2], &Mat5) -> Mat2 + Sync),
     ) -> Result<CovarianceBuffer> {
-        let trace = |p: [u32; 2], _: &mut Vec<FilmSample>| trace(p);
-        Ok(Self::compute_with_samples(width, height, offset, paths_per_pixel, threads, progress, false, &trace, image_cov)?.0)
+        let trace = |p: [u32; 2], _: &mut Vec<FilmSample>| (trace(p), None);
+        let image_cov = |p: [u32; 2], m: &Mat5, _: Option<&SampleSpace>| image_cov(p, m);
+        Ok(Self::compute_with_samples(width, height, offset, paths_per_pixel, threads, progress, false, &trace, &image_cov)?.0)
     }
 
-    /// [`CovarianceBuffer::compute`] where `trace` may also append film samples for its pixel; with
-    /// `keep_samples` they are returned per crop-window pixel (row-major), otherwise the list is empty.
+    /// [`CovarianceBuffer::compute`] where `trace` may also append film samples for its pixel (with
+    /// `keep_samples` they are returned per crop-window pixel, row-major, otherwise the list is empty) and
+    /// return the pixel's sample space, kept in [`PixelAccum::sample_space`] and given to `image_cov`.
     pub fn compute_with_samples(
         width: u32,
         height: u32,
@@ -166,8 +172,8 @@ impl CovarianceBuffer {
         threads: usize,
         progress: &dyn Progress,
         keep_samples: bool,
-        trace: &(dyn Fn([u32; 2], &mut Vec<FilmSample>) -> PixelSample + Sync),
-        image_cov: &(dyn Fn([u32; 2], &Mat5) -> Mat2 + Sync),
+        trace: &(dyn Fn([u32; 2], &mut Vec<FilmSample>) -> (PixelSample, Option<SampleSpace>) + Sync),
+        image_cov: &(dyn Fn([u32; 2], &Mat5, Option<&SampleSpace>) -> Mat2 + Sync),
     ) -> Result<(CovarianceBuffer, Vec<Vec<FilmSample>>)> {
         if width == 0 || height == 0 {
             return Err(Error::new(format!("covariance buffer: empty crop window {}x{}", width, height)));
@@ -192,8 +198,9 @@ impl CovarianceBuffer {
                             &mut scratch
                         }
                     };
-                    let s = trace(p, out);
+                    let (s, ss) = trace(p, out);
                     px.add(&s);
+                    px.sample_space = px.sample_space.or(ss);
                     traced += s.paths as u64;
                 }
                 progress.advance(traced);
@@ -211,14 +218,16 @@ impl CovarianceBuffer {
         Ok((buf, samples))
     }
 
-    /// Recomputes every pixel's image-space covariance from its current mean, and the statistics.
-    pub fn finish(&mut self, threads: usize, image_cov: &(dyn Fn([u32; 2], &Mat5) -> Mat2 + Sync)) -> Result<()> {
+    /// Recomputes every pixel's image-space covariance from its current mean (`image_cov(film_pixel, mean, its
+    /// sample space if known)`), and the statistics.
+    pub fn finish(&mut self, threads: usize, image_cov: &(dyn Fn([u32; 2], &Mat5, Option<&SampleSpace>) -> Mat2 + Sync)) -> Result<()> {
         let (w, off) = (self.width as usize, self.offset);
         crate::render::with_threads(threads, || {
             self.pixels.par_iter_mut().enumerate().for_each(|(i, px)| {
+                let ss = px.sample_space;
                 let image = |m: Option<Mat5>| match m {
                     Some(m) => {
-                        let c = image_cov([off[0] + (i % w) as u32, off[1] + (i / w) as u32], &m);
+                        let c = image_cov([off[0] + (i % w) as u32, off[1] + (i / w) as u32], &m, ss.as_ref());
                         if c.iter().flatten().all(|v| v.is_finite()) {
                             c
                         } else {
@@ -386,9 +395,13 @@ fn trace_scene_impl(
     let trace = |p: [u32; 2], out: &mut Vec<FilmSample>| {
         let r = tracer.trace_pixel_with_samples(p, opts.paths, seed, keep_samples.then_some(out));
         // The tracer reports the mean luminance per path; property 5 weighs by the total.
-        PixelSample { cov5: r.cov5, cov5_texture_free: r.cov5_texture_free, weight: r.weight * r.paths as f64, paths: r.paths, contributions: r.contributions }
+        (PixelSample { cov5: r.cov5, cov5_texture_free: r.cov5_texture_free, weight: r.weight * r.paths as f64, paths: r.paths, contributions: r.contributions }, r.sample_space)
     };
-    let image = |p: [u32; 2], m: &Mat5| image_covariance_of(scene, p, m);
+    // The tracer's sample space (from its probe frame) where it has one: no second probe frame per pixel.
+    let image = |p: [u32; 2], m: &Mat5, ss: Option<&SampleSpace>| match ss {
+        Some(ss) => image_covariance_in(ss, m),
+        None => image_covariance_of(scene, p, m),
+    };
     let f = &scene.film;
     CovarianceBuffer::compute_with_samples(
         f.crop_size[0],

@@ -100,13 +100,17 @@ fn probe_coords(probe: &ProbeFrame, o: Vec3d, d: Vec3d) -> [f64; 4] {
 /// scene's own camera rays around the pixel centre (so perspective, thin lens and orthographic sensors,
 /// off-axis pixels and principal-point offsets are all handled). `None` outside the film.
 pub fn sample_space(scene: &Scene, pixel: [u32; 2]) -> Option<SampleSpace> {
-    let probe = crate::probe::probe_frame(scene, pixel).ok()?;
+    sample_space_in(scene, &crate::probe::probe_frame(scene, pixel).ok()?, pixel)
+}
+
+/// [`sample_space`] for the pixel's probe frame `probe` (`crate::probe::probe_frame`), already built.
+pub fn sample_space_in(scene: &Scene, probe: &ProbeFrame, pixel: [u32; 2]) -> Option<SampleSpace> {
     let s = &scene.sensor;
     let t0 = probe.t0 as f32;
     let (px, py) = (pixel[0] as f32 + 0.5, pixel[1] as f32 + 0.5);
     let ray = |fx: f32, fy: f32| {
         let r = s.sample_ray(vec2(fx, fy), vec2(0.5, 0.5), t0).ray;
-        probe_coords(&probe, v3(r.o), v3(r.d))
+        probe_coords(probe, v3(r.o), v3(r.d))
     };
     let mut c = linalg::zero::<5>();
     let h = 0.5f32;
@@ -124,7 +128,7 @@ pub fn sample_space(scene: &Scene, pixel: [u32; 2]) -> Option<SampleSpace> {
         let lens_ray = |lu: f64, lv: f64| {
             let o = vec3((r * lu) as f32, (r * lv) as f32, 0.0);
             let d = to_world.vector(focus - o);
-            probe_coords(&probe, v3(to_world.point(o)), normalize(v3(d)))
+            probe_coords(probe, v3(to_world.point(o)), normalize(v3(d)))
         };
         let hl = 0.25;
         for (col, (du, dv)) in [(2usize, (hl, 0.0)), (3usize, (0.0, hl))] {

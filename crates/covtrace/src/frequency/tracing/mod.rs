@@ -147,6 +147,9 @@ pub struct PixelCovariance {
     /// Covariance chains accumulated (one per path that carried light, or one per light contribution
     /// with `TracerOptions::all_contributions`).
     pub contributions: u32,
+    /// The pixel's sample space ([`sample_space_of`]) from the probe frame the paths were traced in; None
+    /// without `cov5` (not needed) or outside the film.
+    pub sample_space: Option<SampleSpace>,
 }
 
 /// One covariance path as a radiance sample of the film, for reuse by a radiance pass (e.g. as the first
@@ -812,7 +815,7 @@ impl<'a> Tracer<'a> {
         px: &mut PixelCandidates,
     ) -> PixelCovariance {
         let scene = self.scene;
-        let mut out = PixelCovariance { cov5: None, cov5_texture_free: None, weight: 0.0, paths, contributions: 0 };
+        let mut out = PixelCovariance { cov5: None, cov5_texture_free: None, weight: 0.0, paths, contributions: 0, sample_space: None };
         let Ok(probe) = crate::probe::probe_frame(scene, pixel) else { return out };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(seed);
@@ -856,7 +859,9 @@ impl<'a> Tracer<'a> {
             self.carry_sampled(px, chains, seed, pixel, &probe, scratch, &mut acc);
         }
         out.cov5 = acc.mean(LocalFrame::from_z(probe.z)).map(|c| c.m);
-        out.cov5_texture_free = acc.mean_texture_free(LocalFrame::from_z(probe.z)).map(|c| c.m);
+        // Without the fork both sums are the same: the same mean.
+        out.cov5_texture_free = if self.opts.texture_free { acc.mean_texture_free(LocalFrame::from_z(probe.z)).map(|c| c.m) } else { out.cov5 };
+        out.sample_space = out.cov5.and_then(|_| camera::sample_space_in(scene, &probe, pixel));
         out.weight = if paths > 0 { total / paths as f64 } else { 0.0 };
         out.contributions = acc.count() as u32;
         out
@@ -881,10 +886,13 @@ pub fn sample_space_of(scene: &Scene, pixel: [u32; 2]) -> Option<SampleSpace> {
 /// Zero if the pixel is outside the film.
 pub fn image_covariance_of(scene: &Scene, pixel: [u32; 2], cov5: &Mat5) -> Mat2 {
     match sample_space_of(scene, pixel) {
-        Some(ss) => {
-            let c = Covariance { m: *cov5, frame: LocalFrame::from_z([0.0, 0.0, 1.0]) };
-            image_space::image_covariance(&ss.to_samples(&c))
-        }
+        Some(ss) => image_covariance_in(&ss, cov5),
         None => [[0.0; 2]; 2],
     }
+}
+
+/// [`image_covariance_of`] for the pixel's sample space `ss` (e.g. [`PixelCovariance::sample_space`]).
+pub fn image_covariance_in(ss: &SampleSpace, cov5: &Mat5) -> Mat2 {
+    let c = Covariance { m: *cov5, frame: LocalFrame::from_z([0.0, 0.0, 1.0]) };
+    image_space::image_covariance(&ss.to_samples(&c))
 }

@@ -295,6 +295,43 @@ fn sample_space_is_the_cameras_geometry() {
     assert!(image_covariance_of(&pin, [64, 0], &m) == [[0.0; 2]; 2], "outside the film");
 }
 
+/// Oracle: `sample_space_of` and `image_covariance_of` (each builds the pixel's probe frame again). The sample
+/// space the tracer keeps from its own probe frame is theirs bit for bit, the buffer's image-space covariances
+/// from it to round-off (thin lens, moving rotor, texture fork on); pixels without light keep none.
+#[test]
+fn the_tracers_sample_space_is_the_pixels() {
+    use crate::frequency::buffer::{trace_scene, SceneBufferOptions};
+    use crate::integrators::NoProgress;
+    let scene = cropped_scene("fig5_11_helicopter.xml", [64, 48], [20, 14], [16, 12]);
+    let tracer = TracerOptions { texture_free: true, ..TracerOptions::default() };
+    let opts = SceneBufferOptions { paths: 4, seed: 3, threads: 1, tracer };
+    let buf = trace_scene(&scene, &NoOcclusion, &opts, &NoProgress).unwrap();
+    // Bit for bit but for round-off: the conversion itself is not bit-reproducible between call sites (the same
+    // `image_covariance_of` call at two places of this test differed in the 16th digit).
+    let close = |a: &Mat2, b: &Mat2, p: [u32; 2]| {
+        let d = (0..2).flat_map(|i| (0..2).map(move |j| (i, j))).map(|(i, j)| (a[i][j] - b[i][j]).abs()).fold(0.0, f64::max);
+        assert!(d <= 1e-12 * (a[0][0] + a[1][1]), "pixel {p:?}: {a:?} vs {b:?}");
+    };
+    let (mut lit, mut forked) = (0, 0);
+    for y in 0..buf.height {
+        for x in 0..buf.width {
+            let p = [buf.offset[0] + x, buf.offset[1] + y];
+            let px = buf.at(x, y);
+            let Some(m) = px.cov5() else {
+                assert!(px.sample_space.is_none(), "pixel {p:?}: no light, no sample space");
+                continue;
+            };
+            lit += 1;
+            assert_eq!(px.sample_space, sample_space_of(&scene, p), "pixel {p:?}");
+            close(&px.cov2, &image_covariance_of(&scene, p, &m), p);
+            let f = px.cov5_texture_free().unwrap();
+            forked += (f != m) as u32;
+            close(&px.cov2_texture_free, &image_covariance_of(&scene, p, &f), p);
+        }
+    }
+    assert!(lit > 150 && forked > 20, "{lit} lit pixels, {forked} with a texture fork");
+}
+
 #[test]
 fn one_chain_per_path_estimates_the_same_mean_as_all_contributions() {
     let scene = load(&phong_sphere_xml(50.0, 0.05, 0.0));

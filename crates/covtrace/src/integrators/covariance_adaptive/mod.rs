@@ -268,8 +268,10 @@ impl CovarianceAdaptive {
             .flat_map_iter(|y| {
                 (0..buffer.width).map(move |x| {
                     let px = [buffer.offset[0] + x, buffer.offset[1] + y];
-                    let density = match (buffer.at(x, y).cov5(), sample_space_of(scene, px)) {
-                        (Some(m), Some(ss)) => sampling_rate(&per_unit_domain(ss.to_samples(&Covariance::from_matrix(m, frame))), self.k),
+                    // The tracer's sample space where the buffer has it (no other probe frame for the pixel).
+                    let at = buffer.at(x, y);
+                    let density = match at.cov5().map(|m| (m, at.sample_space.or_else(|| sample_space_of(scene, px)))) {
+                        Some((m, Some(ss))) => sampling_rate(&per_unit_domain(ss.to_samples(&Covariance::from_matrix(m, frame))), self.k),
                         _ => self.min_spp as f64,
                     };
                     let region = regions[(y * buffer.width + x) as usize];
