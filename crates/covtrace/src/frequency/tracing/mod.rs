@@ -31,8 +31,9 @@
 //!   time around it, rescaled to shutter intervals at the camera;
 //! * motion of objects: rigid velocity and angular velocity of the hit point from the shape's animated
 //!   `to_world` (central differences); motion along the normal is second order and dropped (§3.3.8).
-use crate::bsdfs::{BsdfFlags, TransportMode};
+use crate::bsdfs::{BsdfFlags, LobeSpectrum, TransportMode};
 use crate::emitters::{DirectionSample, RefPoint, TangentSpectrum};
+use crate::geometry::SurfaceInteraction;
 use crate::frequency::covariance::{normalize, Covariance, CovarianceAccumulator, LocalFrame, Vec3d};
 use crate::frequency::grid::OcclusionField;
 use crate::frequency::image_space::{self, SampleSpace};
@@ -215,7 +216,24 @@ enum AreaTexture {
 struct Candidate {
     emission: Emission,
     k: usize,
-    first: Scattering,
+    first: How,
+}
+
+/// How a path's vertex scatters ([`Scattering`] without the texture spectrum: `Bsdf::texture_spectrum` of the
+/// lobes is looked up only for the chains carried, [`Tracer::scattering`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum How {
+    Smooth(LobeSpectrum, BsdfFlags),
+    Delta,
+    Null,
+}
+
+/// A path's surface vertex as sampled: the hit (footprint set) and the continuation's index ratio
+/// ([`SurfaceVertex::eta`]). Its curvature and motion are built only for the chains carried ([`Tracer::vertex`]).
+#[derive(Clone, Copy, Debug)]
+struct VertexRecord {
+    si: SurfaceInteraction,
+    eta: f64,
 }
 
 /// Per-scene state of the tracer (emitter models); cheap to build, shareable across threads.
@@ -232,8 +250,8 @@ pub struct Tracer<'a> {
 /// Scratch of one path: its surface vertices (index 0 is the camera point).
 pub struct PathScratch {
     points: [Vec3d; MAX_VERTICES + 1],
-    verts: [Option<SurfaceVertex>; MAX_VERTICES + 1],
-    how: [Scattering; MAX_VERTICES + 1],
+    verts: [Option<VertexRecord>; MAX_VERTICES + 1],
+    how: [How; MAX_VERTICES + 1],
     times: [f64; MAX_VERTICES + 1],
     /// State of the generator that picks the contribution carried to the camera.
     pub rng: u64,
@@ -244,7 +262,7 @@ impl Default for PathScratch {
         PathScratch {
             points: [[0.0; 3]; MAX_VERTICES + 1],
             verts: [None; MAX_VERTICES + 1],
-            how: [Scattering::Null; MAX_VERTICES + 1],
+            how: [How::Null; MAX_VERTICES + 1],
             times: [0.0; MAX_VERTICES + 1],
             rng: 0,
         }
@@ -252,7 +270,7 @@ impl Default for PathScratch {
 }
 
 /// One path's vertices as a contribution's chain needs them (entries `0..=k` of [`PathScratch`]).
-type PrefixEntry = (Vec3d, Option<SurfaceVertex>, Scattering, f64);
+type PrefixEntry = (Vec3d, Option<VertexRecord>, How, f64);
 
 /// The light contributions of a pixel's paths, kept for [`TracerOptions::chains`]: each with its weight and
 /// the start of its path's vertices in `prefix`.
@@ -376,6 +394,31 @@ impl<'a> Tracer<'a> {
         }
     }
 
+    /// The chain's vertex of a path's recorded hit: shading frame, curvature (`Scene::curvature_tensor`) and
+    /// the hit object's motion ([`camera::rigid_velocity`]).
+    fn vertex(&self, r: &VertexRecord) -> SurfaceVertex {
+        let (scene, si) = (self.scene, &r.si);
+        SurfaceVertex {
+            p: v3(si.p),
+            s: v3(si.sh_frame.s),
+            t: v3(si.sh_frame.t),
+            n: v3(si.sh_frame.n),
+            ng: v3(si.ng),
+            kappa: scene.curvature_tensor(si),
+            motion: camera::rigid_velocity(&scene.geometry.shape(si.shape).to_world, v3(si.p), si.time as f64),
+            eta: r.eta,
+        }
+    }
+
+    /// `how` at the hit `si` with its lobes' texture spectrum (`Bsdf::texture_spectrum`, thesis 3.48–3.49).
+    fn scattering(&self, how: How, si: &SurfaceInteraction) -> Scattering {
+        match how {
+            How::Smooth(lobe, lobes) => Scattering::Smooth(lobe, self.scene.bsdf(si).and_then(|b| b.texture_spectrum(si, lobes))),
+            How::Delta => Scattering::Delta,
+            How::Null => Scattering::Null,
+        }
+    }
+
     /// Carries a candidate to the camera (see [`Tracer::chain`]) and adds it to `acc` with weight `w`.
     fn carry(&self, cand: &Candidate, path: &PathScratch, probe: &ProbeFrame, acc: &mut CovarianceAccumulator, w: f64) {
         let (c, source) = self.emission(&cand.emission);
@@ -436,14 +479,15 @@ impl<'a> Tracer<'a> {
     /// Carries the emission `c` from `source` through vertices `k, k−1, …, 1` to the camera point and
     /// returns it in the probe's frame and units. `first` is how vertex k scatters this light. With
     /// [`TracerOptions::texture_free`] and a texture at vertex 1, also the chain without that texture.
-    fn chain(&self, mut c: Covariance, source: Source, k: usize, first: Scattering, path: &PathScratch, probe: &ProbeFrame) -> (Mat5, Option<Mat5>) {
+    fn chain(&self, mut c: Covariance, source: Source, k: usize, first: How, path: &PathScratch, probe: &ProbeFrame) -> (Mat5, Option<Mat5>) {
+        let ng = |j: usize| path.verts[j].map(|r| v3(r.si.ng));
         let mut from = match source {
             Source::Point(p, n) => {
-                self.segment(&mut c, p, path.points[k], path.times[k], [n, path.verts[k].map(|v| v.ng)]);
+                self.segment(&mut c, p, path.points[k], path.times[k], [n, ng(k)]);
                 Some(p)
             }
             Source::Infinite => {
-                self.segment_from_infinity(&mut c, path.points[k], path.times[k], path.verts[k].map(|v| v.ng));
+                self.segment_from_infinity(&mut c, path.points[k], path.times[k], ng(k));
                 None
             }
         };
@@ -455,20 +499,21 @@ impl<'a> Tracer<'a> {
                 None => c.frame.z,
             };
             let w_out = dir(here, path.points[j - 1]);
-            let how = if j == k { first } else { path.how[j] };
+            let vertex = path.verts[j].map(|r| (self.vertex(&r), self.scattering(if j == k { first } else { path.how[j] }, &r.si)));
+            let (vertex, how) = (vertex.map(|v| v.0), vertex.map_or(Scattering::Null, |v| v.1));
             // The camera vertex's texture fork: the same vertex without its texture (eqs. 3.48–3.49 skipped).
             let mut free = match how {
-                Scattering::Smooth(lobe, Some(_)) if j == 1 && self.opts.texture_free => path.verts[j].map(|v| {
+                Scattering::Smooth(lobe, Some(_)) if j == 1 && self.opts.texture_free => vertex.map(|v| {
                     let mut f = c;
                     surface::scatter(&mut f, &v, w_in, w_out, Scattering::Smooth(lobe, None));
                     f
                 }),
                 _ => None,
             };
-            if let Some(v) = &path.verts[j] {
+            if let Some(v) = &vertex {
                 surface::scatter(&mut c, v, w_in, w_out, how);
             }
-            self.segment_pair(&mut c, free.as_mut(), here, path.points[j - 1], path.times[j], [path.verts[j].map(|v| v.ng), path.verts[j - 1].map(|v| v.ng)]);
+            self.segment_pair(&mut c, free.as_mut(), here, path.points[j - 1], path.times[j], [vertex.map(|v| v.ng), ng(j - 1)]);
             if let Some(f) = free {
                 // j == 1: the camera point is next.
                 return (self.to_camera(c, probe, path), Some(self.to_camera(f, probe, path)));
@@ -649,22 +694,8 @@ impl<'a> Tracer<'a> {
             let record = depth < last_offer;
             path.points[kv] = v3(si.p);
             path.times[kv] = si.time as f64;
-            let motion = if record { camera::rigid_velocity(&scene.geometry.shape(si.shape).to_world, v3(si.p), si.time as f64) } else { None };
-            let mut vertex = SurfaceVertex {
-                p: v3(si.p),
-                s: v3(si.sh_frame.s),
-                t: v3(si.sh_frame.t),
-                n: v3(si.sh_frame.n),
-                ng: v3(si.ng),
-                kappa: if record { scene.curvature_tensor(&si) } else { [[0.0; 2]; 2] },
-                motion,
-                eta: 1.0,
-            };
-            path.verts[kv] = Some(vertex);
+            path.verts[kv] = Some(VertexRecord { si, eta: 1.0 });
             let flags = bsdf.flags();
-            // The texture spectrum of the last connection lobes at this vertex (a function of the vertex and the
-            // lobes only): the sampled lobe reuses it when it is the same set of lobes (a diffuse vertex).
-            let mut texture_of: Option<(BsdfFlags, Option<Mat2>)> = None;
 
             if flags.has(BsdfFlags::SMOOTH) {
                 let u = sampler.next_2d();
@@ -696,9 +727,7 @@ impl<'a> Tracer<'a> {
                             // Connections go through every smooth lobe (delta lobes cannot connect): each lobe's
                             // spectrum carries its share of the light (`Bsdf::connection_lobes`).
                             for (lobes, share) in bsdf.connection_lobes(&si, wi, wo, TransportMode::Radiance).iter() {
-                                let texture = bsdf.texture_spectrum(&si, lobes);
-                                texture_of = Some((lobes, texture));
-                                let first = Scattering::Smooth(bsdf.lobe_spectrum(&si, lobes), texture);
+                                let first = How::Smooth(bsdf.lobe_spectrum(&si, lobes), lobes);
                                 offer(Candidate { emission, k: kv, first }, w * share as f64, path, acc);
                             }
                             total += w;
@@ -715,22 +744,17 @@ impl<'a> Tracer<'a> {
             if throughput.is_black() || !throughput.is_finite() {
                 break;
             }
-            vertex.eta = bs.eta as f64;
-            path.verts[kv] = Some(vertex);
+            path.verts[kv] = Some(VertexRecord { si, eta: bs.eta as f64 });
             path.how[kv] = if !record || bs.lobe.has(BsdfFlags::NULL) {
-                Scattering::Null
+                How::Null
             } else if bs.lobe.has(BsdfFlags::DELTA) {
-                Scattering::Delta
+                How::Delta
             } else {
                 let lobe = bsdf.lobe_spectrum(&si, bs.lobe);
-                if lobe == crate::bsdfs::LobeSpectrum::Diffuse {
+                if lobe == LobeSpectrum::Diffuse {
                     diffuse_seen += 1;
                 }
-                let texture = match texture_of {
-                    Some((lobes, t)) if lobes == bs.lobe => t,
-                    _ => bsdf.texture_spectrum(&si, bs.lobe),
-                };
-                Scattering::Smooth(lobe, texture)
+                How::Smooth(lobe, bs.lobe)
             };
             let d = si.sh_frame.to_world(bs.wo);
             ray = Ray::new(si.spawn_origin(d), d, ray.time);

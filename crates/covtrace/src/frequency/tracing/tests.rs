@@ -949,7 +949,7 @@ fn default_path_cap_keeps_the_image_space_covariance() {
 /// (Horvitz–Thompson, `max(w, τ)` when carried) is its own weight `w`, so the weighted sums keep their expectations.
 #[test]
 fn sampled_chains_keep_the_expected_weights() {
-    let cand = Candidate { emission: Emission::Environment { arrive: [0.0, 0.0, 1.0] }, k: 0, first: Scattering::Null };
+    let cand = Candidate { emission: Emission::Environment { arrive: [0.0, 0.0, 1.0] }, k: 0, first: How::Null };
     let w = [0.5, 3.0, 0.01, 1.2, 0.0001, 2.29];
     let mut px = PixelCandidates::default();
     px.cands.extend(w.iter().map(|&w| (cand, w, 0)));
