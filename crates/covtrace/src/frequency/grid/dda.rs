@@ -180,18 +180,30 @@ impl Dda {
             if (c - self.cell[k]) * st < 1 {
                 c = self.cell[k] + st;
             }
-            while self.boundary_of(k, c) <= s_exit {
-                c += st;
-            }
-            while (c - st - self.cell[k]) * st >= 1 && self.boundary_of(k, c - st) > s_exit {
-                c -= st;
+            // `b`: the face parameter of cell `c` (each face computed once; the last is the new `t`).
+            let mut b = self.boundary_of(k, c);
+            if b <= s_exit {
+                while b <= s_exit {
+                    c += st;
+                    b = self.boundary_of(k, c);
+                }
+            } else {
+                // Only when no face was crossed forward: the cell before may already lie beyond `s_exit`.
+                while (c - st - self.cell[k]) * st >= 1 {
+                    let before = self.boundary_of(k, c - st);
+                    if !(before > s_exit) {
+                        break;
+                    }
+                    c -= st;
+                    b = before;
+                }
             }
             if c < 0 || c >= self.geom.dims[k] as i64 {
                 self.end = self.s;
                 return;
             }
             self.cell[k] = c;
-            self.t[k] = self.boundary(k);
+            self.t[k] = b;
         }
         self.s = s_exit;
     }
@@ -253,32 +265,36 @@ impl Dda {
     #[inline]
     pub fn march(&mut self, size: u32, mut visit: impl FnMut([u32; 3]) -> bool) {
         let dims = self.geom.dims;
-        self.march_boxes(|v| {
+        self.march_boxes(|v, _| {
             visit(v).then(|| (v.map(|x| x / size * size), [0, 1, 2].map(|k| ((v[k] / size + 1) * size - 1).min(dims[k] - 1))))
         });
     }
 
-    /// Runs the rest of the traversal, calling `visit` with each voxel of [`Dda::next_voxel`]'s sequence;
-    /// when `visit` returns a box `(lo, hi)` holding that voxel, the rest of the box is skipped
-    /// ([`Dda::skip_box`]). The same voxels, in the same order, as the loop over `next_voxel` with those
-    /// skips (the same face parameters, bit for bit); each axis' state is kept in its own variables so the
-    /// step stays in registers.
+    /// Runs the rest of the traversal, calling `visit` with each voxel of [`Dda::next_voxel`]'s sequence and
+    /// its linear index `x + nx·(y + ny·z)`; when `visit` returns a box `(lo, hi)` holding that voxel, the rest
+    /// of the box is skipped ([`Dda::skip_box`]). The same voxels, in the same order, as the loop over
+    /// `next_voxel` with those skips (the same face parameters, bit for bit); each axis' state is kept in its
+    /// own variables so the step stays in registers, and the index follows the steps.
     #[inline]
-    pub fn march_boxes(&mut self, mut visit: impl FnMut([u32; 3]) -> Option<([u32; 3], [u32; 3])>) {
+    pub fn march_boxes(&mut self, mut visit: impl FnMut([u32; 3], usize) -> Option<([u32; 3], [u32; 3])>) {
         let (o, d, h) = (self.o, self.d, self.geom.h);
         let origin = self.geom.origin;
         let dims = self.geom.dims.map(|x| x as i64);
         let (s0, s1, s2) = (self.step[0], self.step[1], self.step[2]);
         let (f0, f1, f2) = ((s0 > 0) as i64, (s1 > 0) as i64, (s2 > 0) as i64);
+        // The index's change per step along each axis.
+        let (i0, i1, i2) = (s0, s1 * dims[0], s2 * dims[0] * dims[1]);
         'outer: loop {
             let [mut c0, mut c1, mut c2] = self.cell;
             let [mut t0, mut t1, mut t2] = self.t;
             let (mut s, mut end) = (self.s, self.end);
+            let mut index = c0 + dims[0] * (c1 + dims[1] * c2);
             macro_rules! axis {
-                ($k:expr, $t:ident, $c:ident, $st:ident, $f:ident, $enter:ident) => {{
+                ($k:expr, $t:ident, $c:ident, $st:ident, $f:ident, $di:ident, $enter:ident) => {{
                     if $t < end {
                         let exit = $t;
                         $c += $st;
+                        index += $di;
                         if $c < 0 || $c >= dims[$k] {
                             end = if exit > $enter { exit } else { $enter };
                         } else {
@@ -294,17 +310,18 @@ impl Dda {
             }
             while s < end {
                 let voxel = [c0 as u32, c1 as u32, c2 as u32];
+                let here = index as usize;
                 let enter = s;
                 let exit = if t0 <= t1 && t0 <= t2 {
-                    axis!(0, t0, c0, s0, f0, enter)
+                    axis!(0, t0, c0, s0, f0, i0, enter)
                 } else if t1 <= t2 {
-                    axis!(1, t1, c1, s1, f1, enter)
+                    axis!(1, t1, c1, s1, f1, i1, enter)
                 } else {
-                    axis!(2, t2, c2, s2, f2, enter)
+                    axis!(2, t2, c2, s2, f2, i2, enter)
                 };
                 s = if exit > enter { exit } else { enter };
                 if exit > enter {
-                    if let Some((lo, hi)) = visit(voxel) {
+                    if let Some((lo, hi)) = visit(voxel, here) {
                         (self.cell, self.t, self.s, self.end) = ([c0, c1, c2], [t0, t1, t2], s, end);
                         self.skip_box(lo, hi);
                         continue 'outer;
@@ -555,7 +572,8 @@ mod tests {
             let plain: Vec<[u32; 3]> = Dda::new(&geom, p, d, 0.0, len).map(|st| st.voxel).filter(|&v| is_occ(v)).collect();
             let mut marched = Vec::new();
             let min_leap = 2 + (case % 3) as i64;
-            Dda::new(&geom, p, d, 0.0, len).march_boxes(|v| {
+            Dda::new(&geom, p, d, 0.0, len).march_boxes(|v, i| {
+                assert_eq!(i, idx(v.map(|x| x as i64)), "case {case}: linear index of {v:?}");
                 if is_occ(v) {
                     marched.push(v);
                     return None;

@@ -551,8 +551,9 @@ fn instanced_shapes_are_sampled_where_the_instance_puts_them() {
 
 /// The march's leaps over empty space change nothing: on a scene with a moving cube (time layers), a
 /// static cube and a floor, both grids give the same window, bit for bit, with and without the distance
-/// field, for 4000 random segments at random times; and the field is the brute-force Chebyshev distance
-/// (capped) to the voxels that hold a record in any layer.
+/// field, for 4000 random segments at random times (every 10th along an axis, every 10th level in one axis,
+/// so that every octant and the axes the march does not move along are met); and the field is, per direction
+/// octant, the brute-force forward Chebyshev distance (capped) to the voxels that hold a record in any layer.
 #[test]
 fn leaps_over_empty_space_keep_every_window() {
     for kind in [GridKind::Normal, GridKind::Cone] {
@@ -568,7 +569,14 @@ fn leaps_over_empty_space_keep_every_window() {
         for i in 0..4000u64 {
             let r = |k: u64| crate::samplers::hash::to_unit(crate::samplers::hash::mix64(i * 8 + k) as u32) as f64;
             let p = [r(0) * 6.4 - 3.2, r(1) * 3.4 - 2.1, r(2) * 6.4 - 3.2];
-            let q = [r(3) * 6.4 - 3.2, r(4) * 3.4 - 2.1, r(5) * 6.4 - 3.2];
+            let mut q = [r(3) * 6.4 - 3.2, r(4) * 3.4 - 2.1, r(5) * 6.4 - 3.2];
+            if i % 10 == 3 {
+                q[(i / 10 % 3) as usize] = p[(i / 10 % 3) as usize];
+            }
+            if i % 10 == 7 {
+                let k = (i / 10 % 3) as usize;
+                q = [0, 1, 2].map(|a| if a == k { q[a] } else { p[a] });
+            }
             let (o, d, l) = seg(p, q);
             let t = r(6);
             let (wa, wb) = (a.occlusion(o, d, l, t), b.occlusion(o, d, l, t));
@@ -587,12 +595,57 @@ fn leaps_over_empty_space_keep_every_window() {
     let occupied: Vec<[u32; 3]> = all.iter().copied().filter(|&c| g.has_record(c)).collect();
     assert!(occupied.len() > 100, "{}", occupied.len());
     let lin = |c: [u32; 3]| ((c[2] as u64 * dims[1] as u64) + c[1] as u64) * dims[0] as u64 + c[0] as u64;
-    let field = voxels::distance_field(&geom, &occupied.iter().map(|&c| lin(c)).collect::<Vec<_>>());
-    let mut far = 0;
+    let field = voxels::octant_field(&geom, &occupied.iter().map(|&c| lin(c)).collect::<Vec<_>>());
+    let mut far = [0; 8];
     for &c in &all {
-        let brute = occupied.iter().map(|o| (0..3).map(|k| o[k].abs_diff(c[k])).max().unwrap()).min().unwrap().min(8);
-        assert_eq!(field[lin(c) as usize], brute as u8, "voxel {c:?}");
-        far += (brute >= 4) as usize;
+        for o in 0..8 {
+            // Signed offsets ahead along each axis of octant o (bit k: toward −k).
+            let ahead = |w: [u32; 3]| -> Option<u32> {
+                let mut m = 0;
+                for k in 0..3 {
+                    let off = if (o >> k) & 1 == 1 { c[k] as i64 - w[k] as i64 } else { w[k] as i64 - c[k] as i64 };
+                    if off < 0 {
+                        return None;
+                    }
+                    m = m.max(off as u32);
+                }
+                Some(m)
+            };
+            let brute = occupied.iter().filter_map(|&w| ahead(w)).min().unwrap_or(15).min(15);
+            assert_eq!((field[lin(c) as usize] >> (4 * o)) & 15, brute, "voxel {c:?}, octant {o}");
+            far[o] += (brute >= 4) as usize;
+        }
     }
+    let far = *far.iter().min().unwrap();
     assert!(far > 100, "{far}");
+}
+
+/// One axis of the octant field's separable transform is the brute-force `min over j ≥ 0 of max(j, src)` ahead
+/// along that axis (capped at 15): random values 0–15 (a third of them 15, as in empty space) on a grid with
+/// lines shorter and longer than the 16-voxel window, every axis, both directions.
+#[test]
+fn octant_field_axis_pass_is_the_one_sided_min_max() {
+    let dims = [5u32, 23, 37];
+    let [nx, ny, nz] = dims.map(|d| d as usize);
+    let src: Vec<u8> = (0..nx * ny * nz)
+        .map(|i| {
+            let h = crate::samplers::hash::mix64(i as u64 ^ 0xabc);
+            if h % 3 == 0 { 15 } else { ((h >> 8) % 16) as u8 }
+        })
+        .collect();
+    let mut lowered = 0;
+    for axis in 0..3 {
+        for back in [false, true] {
+            let out = voxels::forward_min_max(&src, dims, axis, back);
+            let stride = [1, nx, nx * ny][axis];
+            for v in 0..src.len() {
+                let c = [v % nx, v / nx % ny, v / (nx * ny)][axis];
+                let room = if back { c } else { dims[axis] as usize - 1 - c };
+                let brute = (0..=room).map(|j| src[if back { v - j * stride } else { v + j * stride }].max(j.min(15) as u8)).min().unwrap().min(15);
+                assert_eq!(out[v], brute, "axis {axis}, back {back}, voxel {v}");
+                lowered += (brute < src[v]) as usize;
+            }
+        }
+    }
+    assert!(lowered > 10_000, "the offsets ahead must matter ({lowered})");
 }

@@ -38,13 +38,14 @@ const PLANE_TOL_ULPS: f64 = 4.0;
 /// The planar-voxel skip is disabled when the tolerance would exceed this fraction of the voxel size (a
 /// grid far from the origin whose f32 round-off is not small against its voxels).
 const PLANE_TOL_MAX_H: f64 = 1.0 / 8.0;
-/// Chebyshev distances of the empty-space field are capped here (a leap then spans up to 2·cap − 1 voxels).
-const DIST_CAP: u8 = 8;
-/// The march leaps from voxels at least this far from every occupied voxel (a leap costs several steps).
+/// Distances of the empty-space field are capped here (a nibble; a leap then spans up to cap − 1 voxels ahead).
+const DIST_CAP: u8 = 15;
+const _: () = assert!(DIST_CAP <= 15, "a distance is a nibble");
+/// The march leaps from voxels at least this far from every occupied voxel ahead (a leap costs several steps).
 const LEAP_MIN: u32 = 4;
-/// The field is kept when at least 1 / LEAP_SHARE of the voxels are leap starts.
+/// The field is kept when at least 1 / LEAP_SHARE of the (voxel, octant) pairs are leap starts.
 const LEAP_SHARE: usize = 4;
-/// Grids with more voxels keep no distance field (one byte per voxel): their marches skip empty bricks only.
+/// Grids with more voxels keep no distance field (four bytes per voxel): their marches skip empty bricks only.
 const DIST_MAX_VOXELS: usize = 1 << 23;
 
 /// The distance within which a point counts as on a voxel's plane, for voxels of size `h` whose
@@ -179,9 +180,9 @@ pub(super) struct VoxelGrid<R> {
     shutter: (f64, f64),
     bins: u32,
     pub threshold: f64,
-    /// Per voxel (`lin` order), the Chebyshev distance in voxels to the nearest voxel with a record in any
-    /// layer, capped at [`DIST_CAP`] (0: the voxel has one); empty for grids over [`DIST_MAX_VOXELS`].
-    dist: Vec<u8>,
+    /// Per voxel (`lin` order), the forward distances of [`octant_field`] (a nibble per direction octant) to
+    /// the voxels with a record in any layer; empty for grids over [`DIST_MAX_VOXELS`].
+    dist: Vec<u32>,
 }
 
 impl<R> std::fmt::Debug for VoxelGrid<R> {
@@ -205,57 +206,106 @@ fn unlin(geom: &GridGeom, k: u64) -> [u32; 3] {
     [(k % nx) as u32, ((k / nx) % ny) as u32, (k / (nx * ny)) as u32]
 }
 
-/// Per voxel (`lin` order), the Chebyshev distance in voxels to the nearest occupied voxel (any layer of
-/// the `keys`), capped at [`DIST_CAP`]: the L∞ distance transform is separable (`max` of the axes'
-/// offsets, minimised axis after axis), so one pass along x, then y, then z.
-pub(super) fn distance_field(geom: &GridGeom, keys: &[u64]) -> Vec<u8> {
+/// Per voxel `v` (`lin` order), for each direction octant `o` (bit `k` set: travel toward −axis `k`, sign
+/// `s_k = −1`, else `+1`) in the nibble `o` (bits `4o..4o + 4`): the forward Chebyshev distance
+/// `min max_k s_k (w_k − v_k)` over the occupied voxels `w` (any layer of the `keys`) with every
+/// `s_k (w_k − v_k) ≥ 0`, capped at [`DIST_CAP`]. For `r` there, the box of the voxels at most `r − 1` ahead of `v`
+/// along every axis (in the octant's directions) is empty: a segment travelling in that octant leaves it in one
+/// leap, and what lies behind the segment (the surface it leaves) does not shorten the leap. Separable (the
+/// `max` of the axes' offsets, minimised axis after axis), one-sided passes along x, then y, then z.
+pub(super) fn octant_field(geom: &GridGeom, keys: &[u64]) -> Vec<u32> {
     let [nx, ny, nz] = geom.dims.map(|d| d as usize);
-    let cap = DIST_CAP as usize;
-    let mut a = vec![DIST_CAP; nx * ny * nz];
+    let mut occ = vec![DIST_CAP; nx * ny * nz];
     for &k in keys {
-        a[(k & ((1 << 40) - 1)) as usize] = 0;
+        occ[(k & ((1 << 40) - 1)) as usize] = 0;
     }
-    // Along x: two sweeps per row.
-    a.par_chunks_mut(nx).for_each(|row| {
-        for x in 1..nx {
-            row[x] = row[x].min(row[x - 1].saturating_add(1)).min(DIST_CAP);
-        }
-        for x in (0..nx.saturating_sub(1)).rev() {
-            row[x] = row[x].min(row[x + 1].saturating_add(1));
-        }
-    });
-    // Along y (within each z slice), then along z: b(i) = min_j max(|i − j|, a(j)), |i − j| < cap.
-    let mut b = vec![DIST_CAP; nx * ny * nz];
-    b.par_chunks_mut(nx * ny).zip(a.par_chunks(nx * ny)).for_each(|(out, slice)| {
-        for y in 0..ny {
-            for x in 0..nx {
-                out[y * nx + x] = min_max_1d(|j| slice[j * nx + x], y, ny, cap);
+    let mut out = vec![0u32; nx * ny * nz];
+    for sx in 0..2 {
+        let ax = forward_min_max(&occ, geom.dims, 0, sx == 1);
+        for sy in 0..2 {
+            let ay = forward_min_max(&ax, geom.dims, 1, sy == 1);
+            for sz in 0..2 {
+                let az = forward_min_max(&ay, geom.dims, 2, sz == 1);
+                let shift = 4 * (sx | sy << 1 | sz << 2);
+                out.par_iter_mut().zip(az.par_iter()).for_each(|(w, &r)| *w |= (r as u32) << shift);
             }
         }
-    });
-    a.par_chunks_mut(nx * ny).enumerate().for_each(|(z, out)| {
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = min_max_1d(|k| b[k * nx * ny + i], z, nz, cap);
-        }
-    });
-    a
+    }
+    out
 }
 
-/// `min over j of max(|i − j|, f(j))` for `j ∈ [0, n)`, `|i − j| < cap`, capped at `cap` (f ≤ cap).
-#[inline]
-fn min_max_1d(f: impl Fn(usize) -> u8, i: usize, n: usize, cap: usize) -> u8 {
-    let mut best = f(i) as usize;
-    let mut r = 1;
-    while r < best.min(cap) {
-        if i >= r {
-            best = best.min(r.max(f(i - r) as usize));
+/// `out(v) = min over j ≥ 0 of max(j, src(v ± j·e_axis))` (− when `back`) over the voxels of the grid, capped
+/// at [`DIST_CAP`] (`src ≤ DIST_CAP`): one axis of the separable one-sided transform of [`octant_field`]. Each
+/// line is scanned against the direction it looks in ([`LineScan`]): a fixed number of operations per voxel.
+pub(super) fn forward_min_max(src: &[u8], dims: [u32; 3], axis: usize, back: bool) -> Vec<u8> {
+    let [nx, ny, nz] = dims.map(|d| d as usize);
+    let plane = nx * ny;
+    let mut out = vec![0u8; src.len()];
+    let at = |i: usize, len: usize| if back { i } else { len - 1 - i };
+    match axis {
+        0 => out.par_chunks_mut(nx).zip(src.par_chunks(nx)).for_each(|(o, s)| {
+            let mut line = LineScan::new();
+            for i in 0..nx {
+                o[at(i, nx)] = line.step(s[at(i, nx)]);
+            }
+        }),
+        1 => out.par_chunks_mut(plane).zip(src.par_chunks(plane)).for_each(|(o, s)| {
+            let mut lines = vec![LineScan::new(); nx];
+            for i in 0..ny {
+                let row = at(i, ny) * nx;
+                for (x, line) in lines.iter_mut().enumerate() {
+                    o[row + x] = line.step(s[row + x]);
+                }
+            }
+        }),
+        _ => {
+            let mut lines = vec![LineScan::new(); plane];
+            for i in 0..nz {
+                let base = at(i, nz) * plane;
+                for (p, line) in lines.iter_mut().enumerate() {
+                    out[base + p] = line.step(src[base + p]);
+                }
+            }
         }
-        if i + r < n {
-            best = best.min(r.max(f(i + r) as usize));
-        }
-        r += 1;
     }
-    best as u8
+    out
+}
+
+/// The scan of one line of [`forward_min_max`], one voxel back per step: `f(i) = min over j ≥ 0 of
+/// max(j, a(i + j))` from `F = f(i + 1)`. Offsets `j ≥ 1` give `F` when some `a(i + j) ≤ F` with `1 ≤ j ≤ F`,
+/// else `F + 1` (they give at least `F`: `max(j, ·) ≥ max(j − 1, ·)`; and `F`'s best offset plus one gives
+/// `F + 1`), so `f(i) = min(a(i), that)`. The values of the 16 voxels ahead are kept as nibbles of a word
+/// (voxels past the grid's end are [`DIST_CAP`]: empty), and the test is a lane-wise compare.
+#[derive(Clone, Copy)]
+struct LineScan {
+    /// Nibble `j`: the value `j` voxels ahead of the current one.
+    window: u64,
+    f: u8,
+}
+
+impl LineScan {
+    fn new() -> LineScan {
+        LineScan { window: u64::MAX, f: DIST_CAP }
+    }
+
+    #[inline(always)]
+    fn step(&mut self, a: u8) -> u8 {
+        const BYTES: u64 = 0x0101_0101_0101_0101;
+        self.window = self.window << 4 | a as u64;
+        let f = self.f;
+        let g = if f >= DIST_CAP {
+            DIST_CAP
+        } else {
+            // Nibbles 1..=f as they are, the others 15 (> f); then per byte lane `v + 15 − f` has bit 4 clear iff v ≤ f.
+            let ahead = ((1u64 << (4 * f as u32)) - 1) << 4;
+            let w = self.window | !ahead;
+            let add = (15 - f) as u64 * BYTES;
+            let (even, odd) = ((w & 0x0f * BYTES) + add, ((w >> 4) & 0x0f * BYTES) + add);
+            if even & odd & 0x10 * BYTES != 0x10 * BYTES { f } else { f + 1 }
+        };
+        self.f = a.min(g);
+        self.f
+    }
 }
 
 #[inline]
@@ -407,10 +457,11 @@ impl<R: VoxelModel> VoxelGrid<R> {
             maps[(k >> 40) as usize].set(unlin(&geom, k & ((1 << 40) - 1)), r as u32);
         }
         let plane_tol = plane_tol.unwrap_or(0.0);
-        let mut dist = if geom.voxel_count() <= DIST_MAX_VOXELS { distance_field(&geom, &keys) } else { Vec::new() };
+        let mut dist = if geom.voxel_count() <= DIST_MAX_VOXELS { octant_field(&geom, &keys) } else { Vec::new() };
         // A grid with little room to leap (e.g. a flat scene, every voxel near its floor) marches cheaper
         // without the field (the brick skip and the occupancy bits cost less per step than the field lookup).
-        if dist.iter().filter(|&&r| r as u32 >= LEAP_MIN).count() * LEAP_SHARE < dist.len() {
+        let starts: usize = dist.iter().map(|&w| (0..8).filter(|o| (w >> (4 * o)) & 15 >= LEAP_MIN).count()).sum();
+        if starts * LEAP_SHARE < 8 * dist.len() {
             dist = Vec::new();
         }
         let grid = VoxelGrid { geom, maps, records, rims, motions, planes, plane_tol, shutter, bins: sampler.bins(), threshold, dist };
@@ -450,7 +501,7 @@ impl<R: VoxelModel> VoxelGrid<R> {
             + self.rims.capacity() * std::mem::size_of::<Option<[f32; 3]>>()
             + self.motions.capacity() * std::mem::size_of::<[StandInMotion; 2]>()
             + self.planes.capacity() * std::mem::size_of::<[f32; 3]>()
-            + self.dist.capacity()
+            + self.dist.capacity() * 4
     }
 
     /// The layer of moving shapes at `time` (bins over the shutter; times outside go to the nearest bin).
@@ -501,15 +552,20 @@ impl<R: VoxelModel> VoxelGrid<R> {
             None => ([0, 0], 1),
         };
         if !self.dist.is_empty() {
-            // Much of a segment crosses empty space: from a voxel at Chebyshev distance r ≥ LEAP_MIN of every
-            // occupied voxel the march leaves the empty cube of radius r − 1 around it in one leap
-            // (`Dda::skip_box`: the steps after it are unchanged, bit for bit), so exactly the occupied
-            // voxels of the plain march are visited, in its order.
+            // Much of a segment crosses empty space: from a voxel whose forward distance (in the segment's
+            // direction octant) is r ≥ LEAP_MIN the march leaves the empty box of the voxels up to r − 1 ahead
+            // in one leap (`Dda::skip_box`: the steps after it are unchanged, bit for bit), so exactly the
+            // occupied voxels of the plain march are visited, in its order. An axis the segment does not
+            // move along takes the + side (the march never leaves the voxel's slab there).
             let dims = self.geom.dims;
-            Dda::new(&self.geom, o, d, 0.0, length).march_boxes(|voxel| {
-                let r = self.dist[lin(&self.geom, voxel) as usize] as u32;
+            let back = d.map(|x| x < 0.0);
+            let shift = 4 * (back[0] as u32 | (back[1] as u32) << 1 | (back[2] as u32) << 2);
+            Dda::new(&self.geom, o, d, 0.0, length).march_boxes(|voxel, index| {
+                let r = (self.dist[index] >> shift) & 15;
                 if r >= LEAP_MIN {
-                    return Some((voxel.map(|x| x.saturating_sub(r - 1)), [0, 1, 2].map(|k| (voxel[k] + r - 1).min(dims[k] - 1))));
+                    let lo = [0, 1, 2].map(|k| if back[k] { voxel[k].saturating_sub(r - 1) } else { voxel[k] });
+                    let hi = [0, 1, 2].map(|k| if back[k] { voxel[k] } else { (voxel[k] + r - 1).min(dims[k] - 1) });
+                    return Some((lo, hi));
                 }
                 if r > 0 || Some(voxel) == p0 || Some(voxel) == p1 {
                     return None;
