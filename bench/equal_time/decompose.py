@@ -43,8 +43,17 @@ REGIONS = {
 }
 
 
-def variant(src, kind, tmp, params):
-    """The scene's adaptive (with diagnostic AOVs and `params`), path or mask variant in tmp."""
+def compare_entry(spec, params):
+    """`LABEL=BINARY[,NAME=VALUE...]` of --compare: (label, binary, `params` updated with the label's own)."""
+    label, rest = spec.split("=", 1)
+    binary, *own = rest.split(",")
+    p = dict(params)
+    p.update(dict(o.split("=", 1) for o in own))
+    return label, binary, p
+
+
+def variant(src, kind, tmp, params, tag=""):
+    """The scene's adaptive (with diagnostic AOVs and `params`), path or mask variant in tmp (`tag`: a name suffix)."""
     if kind == "mask":
         d = run.write_variant(src, "aov", tmp)
         with open(d) as f:
@@ -60,6 +69,8 @@ def variant(src, kind, tmp, params):
         ET.SubElement(integ, "boolean", {"name": "diagnostic_aovs", "value": "true"})
         for k, v in params.items():
             ET.SubElement(integ, param_tag(v), {"name": k, "value": v})
+        if tag:
+            d = os.path.join(tmp, "%s_%s" % (tag, os.path.basename(d)))
         tree.write(d, encoding="utf-8", xml_declaration=True)
     return d
 
@@ -285,8 +296,9 @@ def main():
     ap.add_argument("--set", action="append", default=[], help="NAME=VALUE integrator parameter of the adaptive variant")
     ap.add_argument("--binary", default=None, help="covtrace binary (default: a copy of $CARGO_TARGET_DIR/release/covtrace)")
     ap.add_argument("--label", default="current")
-    ap.add_argument("--compare", action="append", default=[], help="LABEL=BINARY (repeat): render each binary at every "
-                    "seed, interleaved, and report each under its label (instead of --binary/--label)")
+    ap.add_argument("--compare", action="append", default=[], help="LABEL=BINARY[,NAME=VALUE...] (repeat): render each binary at "
+                    "every seed, interleaved, and report each under its label (instead of --binary/--label); NAME=VALUE are "
+                    "integrator parameters of that label only (after --set's)")
     ap.add_argument("--no-path", action="store_true")
     ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
     args = ap.parse_args()
@@ -294,12 +306,14 @@ def main():
     os.makedirs(args.out, exist_ok=True)
     log = lambda s: print(s, flush=True)
     with tempfile.TemporaryDirectory(prefix="covtrace-decompose-") as tmp:
-        binary = private_binary(args.compare[0].split("=", 1)[1] if args.compare else args.binary, tmp)
+        compare = [compare_entry(c, params) for c in args.compare]
+        binary = private_binary(compare[0][1] if compare else args.binary, tmp)
         commit = head_commit()
-        binaries = [tuple(c.split("=", 1)) for c in args.compare] if args.compare else [(args.label, binary)]
+        binaries = [(label, b) for label, b, _ in compare] if compare else [(args.label, binary)]
+        label_params = {label: p for label, _, p in compare} if compare else {args.label: params}
         result_path = os.path.join(args.out, "decompose.json")
         results = json.load(open(result_path)) if os.path.isfile(result_path) else {}
-        entries = {label: {"commit": commit if not args.compare else None, "binary": b, "params": params, "seeds": args.seeds,
+        entries = {label: {"commit": commit if not args.compare else None, "binary": b, "params": label_params[label], "seeds": args.seeds,
                            "budget_factor": args.budget_factor, "scale": args.scale, "spp": args.spp,
                            "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
                    for label, b in binaries}
@@ -308,7 +322,7 @@ def main():
             r, r_var = reference_with_noise(cfg, src, ct, width, height, tmp, log)
             lab = masks(name, src, ct, tmp, r, args.mask_spp, log)
             names = REGIONS[name]
-            ad_scene = variant(src, "adaptive", tmp, params)
+            ad_scenes = {label: variant(src, "adaptive", tmp, label_params[label], label) for label, _ in binaries}
             # Each binary's renders; with several binaries the seeds are interleaved (seed s of every binary,
             # then seed s + 1), so that a change of the machine's load falls on all of them alike.
             runs = {label: {"gathered": [], "boxed": [], "spp": [], "density": [], "cost": [], "levels": [], "secs": [],
@@ -316,6 +330,7 @@ def main():
             for s in range(args.first_seed, args.first_seed + args.seeds):
                 for label, bin_path in binaries:
                     bct = run.Covtrace(bin_path, args.threads, ct.defines)
+                    ad_scene = ad_scenes[label]
                     exr = os.path.join(tmp, "ad.exr")
                     if args.spp:
                         st = bct.render(ad_scene, exr, seed=s, spp=args.spp)
