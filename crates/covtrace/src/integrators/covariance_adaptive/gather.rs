@@ -215,24 +215,29 @@ pub fn reconstruct_with_levels(
     sample_variance: Option<&[f64]>,
     fit: GatherFit,
 ) -> (Vec<(Color, f64)>, Vec<f32>) {
-    blended_levels(store, filters, max_radius, regions, sample_variance, fit, BLEND_WIDTH)
+    blended_levels(&Gather { store, filters, max_radius, regions, sample_variance, fit }, BLEND_WIDTH)
+}
+
+/// What every gather of one reconstruction shares (the arguments of [`reconstruct_with_variance`]): the samples,
+/// each pixel's filter (eqs. 5.7–5.8), the radius cap, the regions, one sample's variance per pixel, the fit.
+#[derive(Clone, Copy)]
+struct Gather<'a> {
+    store: &'a SampleStore,
+    filters: &'a [GaussianFilter],
+    max_radius: f64,
+    regions: Option<&'a [u32]>,
+    sample_variance: Option<&'a [f64]>,
+    fit: GatherFit,
 }
 
 /// [`reconstruct_with_levels`] with the soft steps' width `width` ([`BLEND_WIDTH`]; 0: the discrete choice).
-fn blended_levels(
-    store: &SampleStore,
-    filters: &[GaussianFilter],
-    max_radius: f64,
-    regions: Option<&[u32]>,
-    sample_variance: Option<&[f64]>,
-    fit: GatherFit,
-    width: f64,
-) -> (Vec<(Color, f64)>, Vec<f32>) {
+fn blended_levels(gs: &Gather, width: f64) -> (Vec<(Color, f64)>, Vec<f32>) {
+    let Gather { store, filters, max_radius, sample_variance, .. } = *gs;
     let (w, h) = (store.width as i64, store.height as i64);
     let n = (w * h) as usize;
     assert_eq!(filters.len(), n);
     let (levels, gathered0) = match sample_variance {
-        Some(sv) => consistency_levels(store, filters, max_radius, regions, sv, fit, width),
+        Some(_) => consistency_levels(gs, width),
         None => (vec![0.0; n], vec![None; n]),
     };
     // Pixels whose level is not 0, summed over the rectangle [0, x) × [0, y) (index y·(w+1) + x): a pixel
@@ -265,7 +270,7 @@ fn blended_levels(
                         return g;
                     }
                 }
-                let (v, var, _) = final_gather(store, filters, max_radius, regions, sample_variance, lv, fit, i, &mut |_, _| {});
+                let (v, var, _) = final_gather(gs, lv, i, &mut |_, _| {});
                 (v, var)
             })
         })
@@ -303,7 +308,7 @@ pub fn reconstruct_with_edges(
             let (sums, class_var) = class_sums(store, edges);
             // The class gathers take the nearest integer levels.
             let whole: Vec<u8> = levels.iter().map(|&l| l.round() as u8).collect();
-            let split = EdgeGather { store, filters, max_radius, regions: rg, sv: sample_variance, levels: &whole, edges, sums: &sums, class_var: &class_var };
+            let split = EdgeGather { gs: Gather { store, filters, max_radius, regions, sample_variance, fit }, regions: rg, levels: &whole, edges, sums: &sums, class_var: &class_var };
             let est: Vec<Option<(Color, f64, Option<[f64; 3]>)>> = (0..edges.pixels.len()).into_par_iter().map(|k| split.estimate(k)).collect();
             let w = store.width as usize;
             let h = store.height as usize;
@@ -368,11 +373,8 @@ fn class_sums(store: &SampleStore, edges: &EdgeClasses) -> (Vec<[(u32, [f64; 3])
 
 /// What [`reconstruct_with_edges`] needs to estimate a split pixel.
 struct EdgeGather<'a> {
-    store: &'a SampleStore,
-    filters: &'a [GaussianFilter],
-    max_radius: f64,
+    gs: Gather<'a>,
     regions: &'a [u32],
-    sv: Option<&'a [f64]>,
     levels: &'a [u8],
     edges: &'a EdgeClasses,
     sums: &'a [[(u32, [f64; 3]); MAX_CLASSES]],
@@ -381,11 +383,11 @@ struct EdgeGather<'a> {
 
 impl EdgeGather<'_> {
     fn count(&self, i: usize) -> u32 {
-        self.store.offsets[i + 1] - self.store.offsets[i]
+        self.gs.store.offsets[i + 1] - self.gs.store.offsets[i]
     }
 
     fn var_of(&self, i: usize) -> f64 {
-        self.sv.map_or(0.0, |sv| sv[i])
+        self.gs.sample_variance.map_or(0.0, |sv| sv[i])
     }
 
     /// The `k`-th split pixel's value and variance (see [`reconstruct_with_edges`]), with `(d², Var(d), Var(own
@@ -419,8 +421,8 @@ impl EdgeGather<'_> {
         }
         let value = crate::math::color::rgb(value[0] as f32, value[1] as f32, value[2] as f32);
         let mut check = None;
-        if n as f64 >= CONSISTENCY_MIN_SAMPLES && self.sv.is_some() {
-            let (m, own_var) = own_mean(self.store, self.sv, i);
+        if n as f64 >= CONSISTENCY_MIN_SAMPLES && self.gs.sample_variance.is_some() {
+            let (m, own_var) = own_mean(self.gs.store, self.gs.sample_variance, i);
             let d = (value.luminance() - m.luminance()) as f64;
             if d * d > CONSISTENCY_Z * CONSISTENCY_Z * (own_var + var) {
                 return None;
@@ -459,7 +461,7 @@ impl EdgeGather<'_> {
         own.or_else(|| {
             let cnt = self.count(j);
             let inv = 1.0 / cnt.max(1) as f64;
-            let s = self.store.sum[j];
+            let s = self.gs.store.sum[j];
             (cnt > 0).then(|| ([s[0] * inv, s[1] * inv, s[2] * inv], self.var_of(j) * inv))
         })
     }
@@ -469,10 +471,10 @@ impl EdgeGather<'_> {
     fn class_gather(&self, k: usize, c: usize, mine: u8) -> Option<([f64; 3], f64)> {
         let e = &self.edges.pixels[k];
         let (i, region, j) = (e.pixel as usize, e.region[c], e.filter_pixel[c] as usize);
-        let store = self.store;
-        let f = narrowed(&self.filters[j], mine as f32);
+        let store = self.gs.store;
+        let f = narrowed(&self.gs.filters[j], mine as f32);
         let kernel = Kernel::of(&f);
-        let r = f.radius(FILTER_REACH).min(self.max_radius).max(0.5);
+        let r = f.radius(FILTER_REACH).min(self.gs.max_radius).max(0.5);
         let (w, h) = (store.width as i64, store.height as i64);
         let centre = [(i as i64 % w) as f64 + 0.5, (i as i64 / w) as f64 + 0.5];
         let (x0, x1) = (((centre[0] - r).floor() as i64).max(0), ((centre[0] + r).floor() as i64).min(w - 1));
@@ -524,17 +526,8 @@ impl EdgeGather<'_> {
 
 /// Pixel `i`'s reconstructed value, variance and effective-weight coefficients ([`Fitted`]) given every pixel's
 /// accepted `levels` (pixel `i` not at [`OWN_LEVEL`]), calling `visit(q, w_q)` for each pixel q gathered.
-fn final_gather(
-    store: &SampleStore,
-    filters: &[GaussianFilter],
-    max_radius: f64,
-    regions: Option<&[u32]>,
-    sample_variance: Option<&[f64]>,
-    levels: &[f32],
-    fit: GatherFit,
-    i: usize,
-    visit: &mut impl FnMut(usize, f64),
-) -> (Color, f64, [f64; 3]) {
+fn final_gather(gs: &Gather, levels: &[f32], i: usize, visit: &mut impl FnMut(usize, f64)) -> (Color, f64, [f64; 3]) {
+    let Gather { store, filters, max_radius, regions, sample_variance, fit } = *gs;
     let w = store.width as usize;
     let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
     let lp = levels[i];
@@ -576,6 +569,7 @@ pub fn variance_credit(
     let n = (store.width * store.height) as usize;
     assert!(filters.len() == n && sample_variance.len() == n && levels.len() == n && g.len() == n);
     let per_sample = |q: usize| sample_variance[q] / (store.offsets[q + 1] - store.offsets[q]).max(1) as f64;
+    let gathers = Gather { store, filters, max_radius, regions, sample_variance: Some(sample_variance), fit };
     (0..n)
         .into_par_iter()
         .fold(
@@ -587,7 +581,7 @@ pub fn variance_credit(
                     return (acc, taps);
                 }
                 taps.clear();
-                let (_, _, u) = final_gather(store, filters, max_radius, regions, Some(sample_variance), levels, fit, i, &mut |q, wq| taps.push((q, wq)));
+                let (_, _, u) = final_gather(&gathers, levels, i, &mut |q, wq| taps.push((q, wq)));
                 let c = [(i % store.width as usize) as f64 + 0.5, (i / store.width as usize) as f64 + 0.5];
                 for &(q, wq) in &taps {
                     let d = store.mean_pos[q];
@@ -661,16 +655,9 @@ fn own_mean(store: &SampleStore, sample_variance: Option<&[f64]>, i: usize) -> (
 /// counts at most as the own mean's: a neighbour holding a rare huge sample (a sun glint) has a huge
 /// sample variance that would otherwise make any gathered value "consistent" and spread the glint over
 /// its neighbours. Also the gathered value and its variance. `None` when the filter reaches no sample.
-fn deviation(
-    store: &SampleStore,
-    filters: &[GaussianFilter],
-    max_radius: f64,
-    regions: Option<&[u32]>,
-    sv: &[f64],
-    i: usize,
-    level: u8,
-    fit: GatherFit,
-) -> Option<([f64; 3], (Color, f64))> {
+fn deviation(gs: &Gather, i: usize, level: u8) -> Option<([f64; 3], (Color, f64))> {
+    let Gather { store, filters, max_radius, regions, fit, sample_variance } = *gs;
+    let sv = sample_variance.expect("the consistency check needs each pixel's sample variance");
     let w = store.width as usize;
     let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
     let (mean, own_var) = own_mean(store, Some(sv), i);
@@ -747,15 +734,9 @@ const STEP_VARIANCE: f64 = 0.45;
 /// excess from levels wider than the oracle's; `bench/equal_time/decompose/README.md`, "Session 9"). The step
 /// between levels holds no own-mean noise, so its estimate is several times sharper. Tests:
 /// `a_filter_too_wide_for_a_smooth_texture_does_not_add_error`, `the_level_choice_stays_within_a_bound_of_the_oracle_on_a_gradient_with_an_edge`.
-fn consistency_levels(
-    store: &SampleStore,
-    filters: &[GaussianFilter],
-    max_radius: f64,
-    regions: Option<&[u32]>,
-    sv: &[f64],
-    fit: GatherFit,
-    width: f64,
-) -> (Vec<f32>, Vec<Option<(Color, f64)>>) {
+fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<Option<(Color, f64)>>) {
+    let Gather { store, regions, sample_variance, .. } = *gs;
+    let sv = sample_variance.expect("the consistency check needs each pixel's sample variance");
     let (w, h) = (store.width as usize, store.height as usize);
     let n = w * h;
     const L: usize = LEVELS as usize;
@@ -795,7 +776,7 @@ fn consistency_levels(
         let need: Vec<bool> = (0..n).map(|j| checked(j) && window(j).any(|i| state[i] != 0 && same(i, j))).collect();
         let fresh: Vec<Option<([f64; 3], (Color, f64))>> = (0..n)
             .into_par_iter()
-            .map(|j| if need[j] { deviation(store, filters, max_radius, regions, sv, j, level as u8, fit) } else { None })
+            .map(|j| if need[j] { deviation(gs, j, level as u8) } else { None })
             .collect();
         for (j, v) in fresh.into_iter().enumerate() {
             if let Some(([d2, vd, var], g)) = v {
@@ -1703,8 +1684,8 @@ mod tests {
         let reach = filters[0].radius(FILTER_REACH).ceil() as i64;
         let sv = variances(&st);
         for fit in [GatherFit::Constant, GatherFit::Linear] {
-            let (soft, sl) = blended_levels(&st, &filters, 8.0, None, Some(&sv), fit, BLEND_WIDTH);
-            let (hard, hl) = blended_levels(&st, &filters, 8.0, None, Some(&sv), fit, 0.0);
+            let (soft, sl) = blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit }, BLEND_WIDTH);
+            let (hard, hl) = blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit }, 0.0);
             let whole = |i: usize| sl[i].fract() == 0.0;
             let (mut settled, mut own) = (0usize, 0usize);
             for i in 0..sl.len() {
@@ -1750,7 +1731,7 @@ mod tests {
                 let sv = variances(&st);
                 for (m, width) in [BLEND_WIDTH, 0.0, -1.0].into_iter().enumerate() {
                     // Width −1: the own means.
-                    let (out, lv) = if width >= 0.0 { blended_levels(&st, &filters, 8.0, None, Some(&sv), fit, width) } else { (st.sum.iter().map(|s| (Color::splat((s[0] / 64.0) as f32), 0.0)).collect(), Vec::new()) };
+                    let (out, lv) = if width >= 0.0 { blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit }, width) } else { (st.sum.iter().map(|s| (Color::splat((s[0] / 64.0) as f32), 0.0)).collect(), Vec::new()) };
                     let v: Vec<f64> = out.iter().map(|(c, _)| c.r as f64).collect();
                     if m == 0 {
                         blended += lv.iter().filter(|l| l.fract() != 0.0).count();
@@ -1789,8 +1770,8 @@ mod tests {
             let own_err = 0.16f64 / 64.0;
             let mut best = (own_err, LEVELS);
             for l in 0..LEVELS {
-                let Some((_, (g, _))) = deviation(&clean, &filters, 8.0, None, &true_var, i, l, fit) else { continue };
-                let Some((_, (noisy, var))) = deviation(&st, &filters, 8.0, None, &true_var, i, l, fit) else { continue };
+                let Some((_, (g, _))) = deviation(&Gather { store: &clean, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&true_var), fit }, i, l) else { continue };
+                let Some((_, (noisy, var))) = deviation(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&true_var), fit }, i, l) else { continue };
                 fixed[l as usize] += (noisy.r as f64 - truth).powi(2);
                 let err = (g.r as f64 - truth).powi(2) + var;
                 if err < best.0 {
