@@ -538,8 +538,8 @@ mod tests {
         assert!(kept > 5000 && skipped_total > 2000, "the segments must cross empty and occupied blocks ({kept}, {skipped_total})");
     }
 
-    /// Leaping over boxes of empty voxels (the cube of radius r − 1 around a voxel at Chebyshev distance r
-    /// of every occupied voxel, as the occlusion march does) visits exactly the occupied voxels of the plain
+    /// Leaping over boxes of empty voxels (any box of voxels known empty that holds the current cell; the
+    /// occlusion march's are one-sided, ahead of the segment) visits exactly the occupied voxels of the plain
     /// traversal, in order: random occupancy on a grid of odd dimensions, random segments (inside, crossing,
     /// on grid planes, along axes, through corners), every leap size from 1 voxel up.
     #[test]
