@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` (false; see [`CovarianceAdaptive::albedo_variance`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -92,6 +92,12 @@ pub struct CovarianceAdaptive {
     /// averaged over its own, wider footprint. Sampling density (eq. 5.6) stays on the full covariance.
     /// Default [`DEFAULT_DEMODULATE`].
     pub demodulate: bool,
+    /// With `demodulate`, the variance-driven passes count the variance of each pixel's own mean albedo, which the gather
+    /// does not reduce (`sampling::predicted_variances`). Off by default: it makes the model right on the helicopter's
+    /// out-of-focus wall (measured / predicted variance 4.7 → 1.0) but the gather's factor under-states the variance 2–3×
+    /// in the rotor, body and shadow, so the wall then takes their samples and the error is not lower (6 seeds, 0.99–1.15×
+    /// per seed; `bench/equal_time/README.md`, "Session 13 (alloc13)").
+    pub albedo_variance: bool,
 }
 
 /// `demodulate` unless set.
@@ -107,8 +113,12 @@ pub const DEMOD_AOV_NAMES: [&str; 3] = ["filter_demod.xx", "filter_demod.xy", "f
 /// narrowed, 3: the pixel's own mean, fractions between; see `gather::reconstruct_with_variance`), and `seconds`, the thread
 /// (CPU) seconds spent taking the pixel's radiance samples (its share of the sampling time), and `region`, the
 /// pixel's region label (see `regions::primary_regions`: the gather never mixes two labels), and `classes`, the
-/// number of classes a split pixel's coverage rays saw (`regions::EdgeClasses`; 1 in pixels not split).
-pub const DIAGNOSTIC_AOV_NAMES: [&str; 7] = ["box.R", "box.G", "box.B", "level", "seconds", "region", "classes"];
+/// number of classes a split pixel's coverage rays saw (`regions::EdgeClasses`; 1 in pixels not split), and
+/// `predicted.gathered` and `predicted.albedo`, the two parts of the relative variance of the pixel's value the
+/// variance-driven passes minimise at the end (`sampling::predicted_variances`), and `predicted.factor`, the gather's
+/// factor ρ they use (the last steering gather's; without a variance-driven pass, e.g. under `--spp`, a gather of the
+/// final samples, without the edge split).
+pub const DIAGNOSTIC_AOV_NAMES: [&str; 10] = ["box.R", "box.G", "box.B", "level", "seconds", "region", "classes", "predicted.gathered", "predicted.albedo", "predicted.factor"];
 
 /// Reads the parameters (the nested integrator comes from the scene builder).
 pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, same_paths: Option<(u32, bool)>) -> Result<CovarianceAdaptive> {
@@ -143,6 +153,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let split_edges = node.boolean("split_edges", false)?;
     let texture_footprint = node.boolean("texture_footprint", false)?;
     let demodulate = node.boolean("demodulate", DEFAULT_DEMODULATE)?;
+    let albedo_variance = node.boolean("albedo_variance", false)?;
     let gather_fit = match node.string("gather_fit", "")?.as_str() {
         "" => gather::DEFAULT_FIT,
         s => gather::GatherFit::parse(s).ok_or_else(|| Error::at(&node.loc, format!("covariance_adaptive: gather_fit must be 'constant' or 'linear', got '{}'", s)))?,
@@ -161,8 +172,9 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "texture_footprint",
         "gather_fit",
         "demodulate",
+        "albedo_variance",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate, albedo_variance })
 }
 
 impl CovarianceAdaptive {
@@ -216,6 +228,7 @@ impl CovarianceAdaptive {
         let mut rejected = 0u64;
         let mut used = Vec::with_capacity(kept.len());
         let mut albedo = Vec::with_capacity(kept.len());
+        let mut albedo2 = Vec::with_capacity(kept.len());
         let pixels = kept
             .into_iter()
             .map(|v| {
@@ -223,16 +236,15 @@ impl CovarianceAdaptive {
                 // A pixel the tracer could not start from used no sample index.
                 used.push(if n == 0 { 0 } else { self.covariance_paths });
                 let finite: Vec<_> = v.into_iter().filter(|s| s.radiance.is_finite()).collect();
-                albedo.push(finite.iter().fold([0.0f64; 3], |a, s| {
-                    let x = s.albedo.to_array();
-                    [a[0] + x[0] as f64, a[1] + x[1] as f64, a[2] + x[2] as f64]
-                }));
+                let sums = |f: fn(f64) -> f64| finite.iter().fold([0.0f64; 3], |a, s| std::array::from_fn(|c| a[c] + f(s.albedo.to_array()[c] as f64)));
+                albedo.push(sums(|x| x));
+                albedo2.push(sums(|x| x * x));
                 let out: Vec<([f32; 2], Color)> = finite.into_iter().map(|s| ([s.film[0] - off[0], s.film[1] - off[1]], s.radiance)).collect();
                 rejected += (n - out.len()) as u64;
                 out
             })
             .collect();
-        let initial = InitialSamples { used, pixels, rejected, albedo };
+        let initial = InitialSamples { used, pixels, rejected, albedo, albedo2 };
         Ok((buffer, Some(initial), grid_seconds, t1.elapsed().as_secs_f64()))
     }
 
@@ -320,7 +332,7 @@ impl Integrator for CovarianceAdaptive {
             let edges = Some(&edges).filter(|e| !e.is_empty());
             let plan_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let run = SampleOptions { progress, start, edges, demodulate: free.as_ref(), ..SampleOptions::new(settings, opts, &sampler) };
+            let run = SampleOptions { progress, start, edges, demodulate: free.as_ref(), albedo_variance: self.albedo_variance, ..SampleOptions::new(settings, opts, &sampler) };
             let samples = sample_radiance(scene, &*self.inner, &plans, &run, initial);
             let sampling_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
@@ -364,6 +376,13 @@ impl Integrator for CovarianceAdaptive {
             extra.push(samples.moments.iter().map(|m| m.seconds as f32).collect());
             extra.push(plans.iter().map(|p| p.region as f32).collect());
             extra.push(classes);
+            let rho = if samples.factors.is_empty() { sampling::gather_factors(&samples.store, &samples.moments, &plans, &settings, None, free.as_ref().filter(|_| samples.demodulated)) } else { samples.factors.clone() };
+            let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
+            let mask = free.as_ref().filter(|_| samples.demodulated).map(|d| &d.mask[..]);
+            let p = sampling::predicted_variances(&samples.moments, samples.store.width, &regions, &rho, mask);
+            extra.push(p.iter().map(|x| x.gathered as f32).collect());
+            extra.push(p.iter().map(|x| x.albedo as f32).collect());
+            extra.push(rho.iter().map(|&x| x as f32).collect());
         }
         let total: u64 = samples.spp.iter().map(|&n| n as u64).sum();
         let pixels = samples.spp.len().max(1) as u64;

@@ -76,6 +76,8 @@ pub struct RadianceSamples {
     pub rounds: Vec<Round>,
     /// The samples' albedos were taken (`Moments::albedo`; [`SampleOptions::demodulate`]).
     pub demodulated: bool,
+    /// The last steering gather's factors (`reconstruction_factors`; empty without a variance-driven pass).
+    pub factors: Vec<f64>,
 }
 
 /// One pass of [`sample_radiance`]: where its wall time went.
@@ -110,6 +112,8 @@ pub struct InitialSamples {
     pub rejected: u64,
     /// Per crop pixel, the sum of its finite samples' demodulation albedos (`FilmSample::albedo`; as `Moments::albedo`).
     pub albedo: Vec<[f64; 3]>,
+    /// Per crop pixel, the sum of their squares (as `Moments::albedo2`).
+    pub albedo2: Vec<[f64; 3]>,
 }
 
 /// Per-pixel running sums for the variance-driven passes.
@@ -135,6 +139,8 @@ pub struct Moments {
     pub timed: u32,
     /// Per RGB channel: the sum of the finite samples' albedos (`integrators::demodulation_albedo`), when taken.
     pub albedo: [f64; 3],
+    /// Per RGB channel: the sum of their squares (the variance of the pixel's mean albedo: [`albedo_variances`]).
+    pub albedo2: [f64; 3],
 }
 
 impl Moments {
@@ -205,12 +211,15 @@ pub struct SampleOptions<'a> {
     /// Keep every sample's position and value in the store (tests). Otherwise only the pixels `edges` splits keep
     /// theirs (the class-wise estimate reads single samples); the gather reads pixel sums (`SampleStore`).
     pub keep_samples: bool,
+    /// With `demodulate`: the variance-driven passes also count the variance of each pixel's own mean albedo
+    /// ([`Predicted::albedo`]). Off by default (`CovarianceAdaptive::albedo_variance`).
+    pub albedo_variance: bool,
 }
 
 impl<'a> SampleOptions<'a> {
     /// No progress, starting now, without edges or demodulation.
     pub fn new(settings: AdaptiveSettings, opts: &'a RenderOptions, sampler: &'a Sampler) -> SampleOptions<'a> {
-        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), clock: None, edges: None, demodulate: None, keep_samples: false }
+        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), clock: None, edges: None, demodulate: None, keep_samples: false, albedo_variance: false }
     }
 }
 
@@ -219,7 +228,7 @@ impl<'a> SampleOptions<'a> {
 /// at their pixels' next sample index) and bring their albedo sums (`InitialSamples::albedo`); with them (they carry no
 /// class) the pixels are not split.
 pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[PixelPlan], o: &SampleOptions, initial: Option<InitialSamples>) -> RadianceSamples {
-    let SampleOptions { settings, opts, sampler, progress, start, clock, edges, demodulate, keep_samples } = *o;
+    let SampleOptions { settings, opts, sampler, progress, start, clock, edges, demodulate, keep_samples, albedo_variance } = *o;
     // Seconds since `start` and the calling thread's seconds, as the budget counts them.
     let now = || clock.map_or_else(|| start.elapsed().as_secs_f64(), |c| c.elapsed());
     let thread_now = || clock.map_or_else(thread_seconds, |c| c.thread());
@@ -246,6 +255,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
             m.n = init.used[i];
             m.k = samples.len() as u32;
             m.albedo = init.albedo[i];
+            m.albedo2 = init.albedo2[i];
             for &(p, l) in &samples {
                 m.add_at(p, l);
             }
@@ -315,13 +325,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                         let t_gather = now();
                         let cpu_gather = process_seconds();
                         let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
-                        rho = match demodulate {
-                            Some(dm) => {
-                                let (e, em) = demodulated(&store, &moments, &dm.mask);
-                                reconstruction_factors(&e, &em, &dm.filters, plans, settings, edges)
-                            }
-                            None => reconstruction_factors(&store, &moments, &plans.iter().map(|p| p.filter).collect::<Vec<_>>(), plans, settings, edges),
-                        };
+                        rho = gather_factors(&store, &moments, plans, settings, edges, demodulate);
                         gather_seconds = now() - t_gather;
                         round.gather = gather_seconds;
                         round.gather_cpu = process_seconds() - cpu_gather;
@@ -331,8 +335,8 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                         }
                         sampled_at_gather = sampling_seconds;
                     }
-                    let rel = relative_variances(&moments, w, &regions);
-                    let v: Vec<f64> = (0..n).map(|i| rho[i] * rel[i] / moments[i].k.max(1) as f64).collect();
+                    let v = predicted_variances(&moments, w, &regions, &rho, demodulate.map(|d| &d.mask[..]));
+                    let v: Vec<f64> = v.iter().map(|p| p.gathered + if albedo_variance { p.albedo } else { 0.0 }).collect();
                     let vsum: f64 = v.iter().sum();
                     if !(vsum > 0.0) {
                         break;
@@ -409,7 +413,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                     let mut out = Vec::with_capacity(if keep[i] { add[i] as usize } else { 0 });
                     let split = edges.and_then(|e| e.edge(i).map(|p| (e, p)));
                     let mut classes = Vec::with_capacity(if split.is_some() { add[i] as usize } else { 0 });
-                    let mut albedo = [0.0f64; 3];
+                    let (mut albedo, mut albedo2) = ([0.0f64; 3], [0.0f64; 3]);
                     // The deadline is checked before the pixel and every DEADLINE_EVERY samples in it.
                     let mut take = 0u32;
                     while take < add[i] && !(take % DEADLINE_EVERY == 0 && late()) {
@@ -437,6 +441,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                             }
                             for (c, x) in a.to_array().into_iter().enumerate() {
                                 albedo[c] += x as f64;
+                                albedo2[c] += x as f64 * x as f64;
                             }
                             if let Some((e, p)) = split {
                                 classes.push(e.class_of_ray(scene, p, &sray));
@@ -456,6 +461,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                     m.seconds += seconds;
                     for c in 0..3 {
                         m.albedo[c] += albedo[c];
+                        m.albedo2[c] += albedo2[c];
                     }
                     row.push((m, out, classes, seconds, take));
                 }
@@ -504,7 +510,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
     progress.finish();
     let spp = moments.iter().map(|m| m.n).collect();
     let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
-    RadianceSamples { store, spp, rays, rejected, passes, moments, rounds, demodulated: demodulate.is_some() }
+    RadianceSamples { store, spp, rays, rejected, passes, moments, rounds, demodulated: demodulate.is_some(), factors: rho }
 }
 
 /// The gather's store of the samples: per pixel the count, mean position and sum from `moments` (the same sums,
@@ -809,6 +815,52 @@ pub fn relative_variances(moments: &[Moments], width: u32, regions: &[u32]) -> V
     rel
 }
 
+/// The predicted relative variance of one pixel's reconstructed value ([`predicted_variances`]), in two parts.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Predicted {
+    /// What the gather leaves of the pixel's own mean's: ρ_p σ̂²_rel / k_p ([`reconstruction_factors`], [`relative_variances`]).
+    pub gathered: f64,
+    /// With demodulation, what the gather cannot reduce: the variance of the pixel's own mean albedo Ā_p in
+    /// L̂_p = Ā_p Ê_p, (1 − ρ_p) μ̂² CV²(A) / k_p ([`albedo_variances`]); 0 elsewhere.
+    pub albedo: f64,
+}
+
+/// Per pixel, the relative variance of its reconstructed value that the variance-driven passes minimise (their sum
+/// over pixels): from the gather's factors `rho` and the pixel's current moments. Demodulated (`mask`), the image is
+/// L̂ = Ā Ê with Ê gathered and Ā the pixel's own mean albedo; by the delta method with L = R A + D (R = L̄/Ā),
+/// k Var(L̂) ≈ ρ Var(L) + (1 − ρ) R² Var(A) when Ê keeps a share ρ of its own mean's variance: Var(L) at ρ = 1 (the
+/// own mean), the albedo's variance alone where Ê is exact. Without the second part the allocation took the texture
+/// noise of an out-of-focus wall for lighting noise the gather removes.
+pub fn predicted_variances(moments: &[Moments], width: u32, regions: &[u32], rho: &[f64], mask: Option<&[bool]>) -> Vec<Predicted> {
+    let rel = relative_variances(moments, width, regions);
+    let tex = mask.map(|m| albedo_variances(moments, width, regions, m));
+    (0..moments.len())
+        .map(|i| {
+            let k = moments[i].k.max(1) as f64;
+            let albedo = tex.as_ref().map_or(0.0, |t| (1.0 - rho[i]).max(0.0) * t[i] / k);
+            Predicted { gathered: rho[i] * rel[i] / k, albedo }
+        })
+        .collect()
+}
+
+/// Per pixel in `mask`, one sample's albedo variance relative as the relative MSE weighs it: the mean over the RGB
+/// channels of μ̂_c² (σ̂²_A,c / Â_c²) / (μ̂_c² + [`RELATIVE_EPSILON`]), with the pooled estimates of
+/// [`allocation_estimates`] of the radiance (μ̂_c) and of the albedo (Â_c, σ̂²_A,c; `Moments::albedo`, `albedo2`);
+/// 0 outside `mask`.
+pub fn albedo_variances(moments: &[Moments], width: u32, regions: &[u32], mask: &[bool]) -> Vec<f64> {
+    let mut out = vec![0.0f64; moments.len()];
+    for c in 0..3 {
+        let (_, mu) = pooled_estimates(moments, width, regions, |m| (m.rgb[c], m.rgb2[c]));
+        let (va, ma) = pooled_estimates(moments, width, regions, |m| (m.albedo[c], m.albedo2[c]));
+        for i in 0..out.len() {
+            if mask[i] && ma[i] > 0.0 {
+                out[i] += mu[i] * mu[i] * va[i] / (ma[i] * ma[i]) / (mu[i] * mu[i] + RELATIVE_EPSILON) / 3.0;
+            }
+        }
+    }
+    out
+}
+
 /// [`allocation_estimates`] of the quantity whose (sum, sum of squares) over a pixel's finite samples
 /// `channel` gives.
 fn pooled_estimates(moments: &[Moments], width: u32, regions: &[u32], channel: impl Fn(&Moments) -> (f64, f64)) -> (Vec<f64>, Vec<f64>) {
@@ -917,6 +969,18 @@ fn region_median(values: &[f64], width: u32, regions: &[u32], i: usize) -> f64 {
     let nb = &mut nb[..n];
     nb.sort_by(|a, b| a.total_cmp(b));
     nb[n / 2]
+}
+
+/// [`reconstruction_factors`] of the reconstruction the render makes: of the demodulated samples with the texture-free
+/// filters with `demodulate`, else of the samples with the plans' filters.
+pub fn gather_factors(store: &SampleStore, moments: &[Moments], plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>, demodulate: Option<&Demodulation>) -> Vec<f64> {
+    match demodulate {
+        Some(dm) => {
+            let (e, em) = demodulated(store, moments, &dm.mask);
+            reconstruction_factors(&e, &em, &dm.filters, plans, settings, edges)
+        }
+        None => reconstruction_factors(store, moments, &plans.iter().map(|p| p.filter).collect::<Vec<_>>(), plans, settings, edges),
+    }
 }
 
 /// What the reconstruction makes of each pixel's samples, from one gather (eq. 5.8 with the consistency
@@ -1088,7 +1152,7 @@ mod tests {
         let l = crate::math::color::rgb(0.5, 1.0, 2.0);
         let h = l * 0.5;
         let pixels = (0..96).map(|i| ((i % 12) as f32, (i / 12) as f32)).map(|(x, y)| vec![([x + 0.25, y + 0.5], h), ([x + 0.75, y + 0.5], h)]).collect();
-        let init = InitialSamples { used: vec![2; 96], pixels, rejected: 0, albedo: vec![[1.0; 3]; 96] };
+        let init = InitialSamples { used: vec![2; 96], pixels, rejected: 0, albedo: vec![[1.0; 3]; 96], albedo2: vec![[0.5; 3]; 96] };
         let opts = RenderOptions::default();
         let r = sample_radiance(&s, inner, &p, &SampleOptions { demodulate: Some(&free), ..SampleOptions::new(settings, &opts, &s.sampler) }, Some(init));
         assert!(r.demodulated);
@@ -1403,6 +1467,148 @@ mod tests {
             } else {
                 Color::splat(0.5 + 0.072169 * BLUE_NOISE * z)
             }
+        }
+    }
+
+    /// Left (ray d.x < 0): a texture whose albedo is 0.2 or 1 at random under constant lighting 1 (L = A: all the noise is
+    /// the albedo's); right: albedo 0.6 under lighting 1/3 or 5/3 (L = 0.6 E: all the noise is the lighting's). The same
+    /// radiance on both sides, 0.2 or 1 at random: only the albedo tells them apart.
+    #[derive(Debug)]
+    struct TextureOrLight;
+
+    impl SamplingIntegrator for TextureOrLight {
+        fn li(&self, scene: &Scene, ray: &crate::sensors::SensorRay, sampler: &mut Sampler, stats: &mut RayStats, aovs: &mut [f32]) -> Color {
+            self.li_albedo(scene, ray, sampler, stats, aovs).0
+        }
+        fn li_albedo(&self, _: &Scene, ray: &crate::sensors::SensorRay, sampler: &mut Sampler, _: &mut RayStats, _: &mut [f32]) -> (Color, Color) {
+            let u = sampler.next_1d();
+            if ray.ray.d.x < 0.0 {
+                let a = Color::splat(if u < 0.5 { 0.2 } else { 1.0 });
+                (a, a)
+            } else {
+                (Color::splat(if u < 0.5 { 0.2 } else { 1.0 }), Color::splat(0.6))
+            }
+        }
+    }
+
+    /// The sides of the 12×8 film for [`TextureOrLight`] (true: left) and its plans: one region per side, wide filters
+    /// (a deviation of 2.25 pixels).
+    fn texture_or_light_plans(s: &Scene, density: f64) -> (Vec<bool>, Vec<PixelPlan>) {
+        let left: Vec<bool> = (0..96u32).map(|i| s.sensor.sample_ray(vec2((i % 12) as f32 + 0.5, (i / 12) as f32 + 0.5), vec2(0.5, 0.5), 0.0).ray.d.x < 0.0).collect();
+        assert_eq!(left.iter().filter(|&&c| c).count(), 48, "half the film is on the left");
+        let wide = GaussianFilter::new(&[[0.005, 0.0], [0.0, 0.005]], 4.0);
+        let p = (0..96).map(|i| PixelPlan { density, filter: wide, region: left[i] as u32 }).collect();
+        (left, p)
+    }
+
+    #[test]
+    fn the_predicted_variance_of_a_demodulated_pixel_is_the_measured_one_where_the_noise_is_the_texture_or_the_lighting() {
+        // The model the variance-driven passes minimise (`predicted_variances`) against the variance of the reconstructed
+        // pixel measured across 40 seeds at 32 samples a pixel, per side. Demodulated, the lighting's noise is gathered
+        // (wide filters: ρ ≈ 0.1) and the texture's is not (each pixel keeps its own mean albedo): on the left the
+        // measured variance is ~1/ρ times the gathered part alone (the model before session 13).
+        let settings = AdaptiveSettings { min_spp: 32, max_spp: 32, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
+        let mask = vec![true; 96];
+        let seeds = 40;
+        let (mut images, mut predicted, mut gathered_only) = (Vec::new(), vec![0.0f64; 96], vec![0.0f64; 96]);
+        let mut left = Vec::new();
+        for seed in 0..seeds {
+            let s = scene_with_seed("", seed);
+            let (l, p) = texture_or_light_plans(&s, 32.0);
+            let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: mask.clone() };
+            let r = sample_radiance(&s, &TextureOrLight, &p, &SampleOptions { demodulate: Some(&free), ..SampleOptions::new(settings, &RenderOptions::default(), &s.sampler) }, None);
+            let (img, _) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
+            images.push(img);
+            let (e, em) = demodulated(&r.store, &r.moments, &mask);
+            let rho = reconstruction_factors(&e, &em, &free.filters, &p, &settings, None);
+            let regions: Vec<u32> = p.iter().map(|q| q.region).collect();
+            for (i, x) in predicted_variances(&r.moments, 12, &regions, &rho, Some(&mask)).iter().enumerate() {
+                predicted[i] += (x.gathered + x.albedo) / seeds as f64;
+                gathered_only[i] += x.gathered / seeds as f64;
+            }
+            left = l;
+        }
+        // Measured: per pixel and channel the variance across seeds over (mean² + ε), averaged over the channels.
+        let measured: Vec<f64> = (0..96)
+            .map(|i| {
+                let v: Vec<[f64; 3]> = images.iter().map(|im| im[i].to_array().map(|x| x as f64)).collect();
+                (0..3).map(|c| {
+                    let mean = v.iter().map(|x| x[c]).sum::<f64>() / seeds as f64;
+                    let var = v.iter().map(|x| (x[c] - mean).powi(2)).sum::<f64>() / (seeds - 1) as f64;
+                    var / (mean * mean + RELATIVE_EPSILON) / 3.0
+                }).sum()
+            })
+            .collect();
+        let side = |x: &[f64], want: bool| x.iter().zip(&left).filter(|(_, &l)| l == want).map(|(v, _)| v).sum::<f64>();
+        for want in [true, false] {
+            let (m, p, g) = (side(&measured, want), side(&predicted, want), side(&gathered_only, want));
+            println!("{}: measured {m:.3e}, predicted {p:.3e} (gathered part {g:.3e}): ratio {:.2}", if want { "texture" } else { "lighting" }, m / p);
+            // 48 pixels × 39 degrees of freedom, correlated through the gathers: the sums' sampling error is a few %,
+            // the delta method's and ρ's approximation more: within 35 %.
+            assert!(m / p > 0.65 && m / p < 1.35, "measured / predicted {:.2} on the {} side", m / p, if want { "texture" } else { "lighting" });
+        }
+        let (m, g) = (side(&measured, true), side(&gathered_only, true));
+        assert!(m / g > 3.0, "the gathered part alone under-predicts the texture's noise: {:.2}", m / g);
+    }
+
+    #[test]
+    fn texture_noise_the_gather_cannot_remove_takes_samples_from_lighting_noise_it_removes() {
+        // Under a budget with demodulation and `albedo_variance`: the texture side's relative variance per sample is the own mean's (the
+        // gather does not reduce it), the lighting side's ρ times that, so Neyman gives the texture side 1/√ρ times the
+        // lighting side's samples (ρ the lighting side's factor; both sides cost the same). Ignoring the albedo's
+        // variance gives ≈ √(ρ_left/ρ_right) ≈ 1.
+        let s = scene("");
+        let (left, p) = texture_or_light_plans(&s, 16.0);
+        let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
+        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
+        let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let run = |albedo_variance| {
+            let clock = ModelClock::default();
+            let inner = Clocked { clock: &clock, cost: 1e-5, inner: &TextureOrLight };
+            let o = SampleOptions { clock: Some(&clock), demodulate: Some(&free), albedo_variance, ..SampleOptions::new(settings, &opts, &s.sampler) };
+            pool.install(|| sample_radiance(&s, &inner, &p, &o, None))
+        };
+        let (r, without) = (run(true), run(false));
+        let mean = |x: &[f64], want: bool| {
+            let v: Vec<f64> = x.iter().zip(&left).filter(|(_, &l)| l == want).map(|(&n, _)| n).collect();
+            v.iter().sum::<f64>() / v.len() as f64
+        };
+        let spp: Vec<f64> = r.spp.iter().map(|&n| n as f64).collect();
+        let (tex, light) = (mean(&spp, true), mean(&spp, false));
+        let rho = mean(&r.factors, false);
+        let expect = 1.0 / rho.sqrt();
+        println!("mean spp texture {tex:.0}, lighting {light:.0}: ratio {:.2} (1/√ρ = {expect:.2}, ρ {rho:.3}), {} passes", tex / light, r.passes);
+        assert!(light > 16.0 && tex > 200.0, "the budget was spent: {tex} / {light}");
+        assert!(expect > 2.5, "the lighting side's gather reduces its variance: ρ {rho:.3}");
+        assert!(tex / light > 0.7 * expect && tex / light < 1.3 * expect, "ratio {:.2}, expected {expect:.2}", tex / light);
+        // Without `albedo_variance` (the default) both sides look alike: ≈ 1 (measured 1.00).
+        let spp: Vec<f64> = without.spp.iter().map(|&n| n as f64).collect();
+        let ratio = mean(&spp, true) / mean(&spp, false);
+        assert!(ratio > 0.7 && ratio < 1.4, "without the albedo's variance: ratio {ratio:.2}");
+    }
+
+    /// `inner` with every sample costing `cost` seconds of `clock` (one thread).
+    struct Clocked<'a> {
+        clock: &'a ModelClock,
+        cost: f64,
+        inner: &'a dyn SamplingIntegrator,
+    }
+
+    impl std::fmt::Debug for Clocked<'_> {
+        fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "Clocked")
+        }
+    }
+
+    impl SamplingIntegrator for Clocked<'_> {
+        fn li(&self, scene: &Scene, ray: &crate::sensors::SensorRay, sampler: &mut Sampler, stats: &mut RayStats, aovs: &mut [f32]) -> Color {
+            self.clock.advance(self.cost);
+            self.inner.li(scene, ray, sampler, stats, aovs)
+        }
+        fn li_albedo(&self, scene: &Scene, ray: &crate::sensors::SensorRay, sampler: &mut Sampler, stats: &mut RayStats, aovs: &mut [f32]) -> (Color, Color) {
+            self.clock.advance(self.cost);
+            self.inner.li_albedo(scene, ray, sampler, stats, aovs)
         }
     }
 
