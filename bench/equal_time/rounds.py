@@ -62,7 +62,7 @@ def main():
     with tempfile.TemporaryDirectory(prefix="covtrace-rounds-") as tmp:
         binary = decompose.private_binary(args.binary, tmp)
         for name in args.scenes.split(","):
-            cfg, src, width, height, ct = decompose.half_resolution(name, binary, 2, log)
+            cfg, src, width, height, ct = decompose.scaled_resolution(name, binary, 2, 0.5, log)
             scene = decompose.variant(src, "adaptive", tmp, {})
             exr = os.path.join(tmp, "ad.exr")
             st, passes = render(binary, scene, exr, args.seed, cfg["budget"] * args.budget_factor, ct.defines)
