@@ -50,6 +50,7 @@ def main():
     params = dict(s.split("=", 1) for s in args.set)
     binaries = [tuple(c.split("=", 1)) for c in args.compare]
     log = lambda s: print(s, flush=True)
+    os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "calibrate.json")
     results = json.load(open(path)) if os.path.isfile(path) else {}
     entries = {label: {"binary": b, "params": params, "label_set": [x for x in args.label_set if x.startswith(label + ":")], "seeds": args.seeds, "scale": args.scale, "spp": args.spp,
@@ -68,7 +69,7 @@ def main():
                 os.makedirs(d, exist_ok=True)
                 scenes[label] = decompose.variant(src, "adaptive", d, own)
             runs = {label: {k: [] for k in ("gathered", "boxed", "spp", "density", "cost", "levels", "secs", "phases",
-                                            "predicted", "predicted_albedo", "factor")} for label, _ in binaries}
+                                            "predicted", "predicted_albedo", "factor", "final_factor")} for label, _ in binaries}
             for s in range(args.first_seed, args.first_seed + args.seeds):
                 for label, b in binaries:
                     exr = os.path.join(tmp, "ad.exr")
@@ -82,7 +83,7 @@ def main():
                     rr["gathered"].append(e["rgb"])
                     rr["boxed"].append(np.concatenate([e["box.R"], e["box.G"], e["box.B"]], axis=2))
                     for k, c in (("spp", "spp"), ("density", "density"), ("cost", "seconds"), ("levels", "level"),
-                                 ("predicted", "predicted.gathered"), ("predicted_albedo", "predicted.albedo"), ("factor", "predicted.factor")):
+                                 ("predicted", "predicted.gathered"), ("predicted_albedo", "predicted.albedo"), ("factor", "predicted.factor"), ("final_factor", "predicted.final_factor")):
                         rr[k].append(e[c][..., 0].astype(np.float64))
                     rr["secs"].append(st["wall_seconds"])
                     rr["phases"].append(st["phases"])
@@ -111,7 +112,8 @@ def main():
                 if args.maps:
                     np.savez_compressed(os.path.join(args.out, "calibrate_%s_%s.npz" % (label, name)), measured=measured, predicted=pg,
                                         predicted_albedo=pa, box_measured=box_measured, box_predicted=box_pred, regions=lab,
-                                        level=np.mean(rr["levels"], axis=0), spp=np.mean(rr["spp"], axis=0))
+                                        level=np.mean(rr["levels"], axis=0), spp=np.mean(rr["spp"], axis=0),
+                                        factor=np.mean(rr["factor"], axis=0), final_factor=np.mean(rr["final_factor"], axis=0))
                 log("  measured / predicted variance (gathered part | with the albedo's): " + ", ".join(
                     "%s %.2g/%.2g=%.2f|%.2f" % (reg, c["measured"], c["predicted"], c["measured_over_predicted"], c["measured_over_both"])
                     for reg, c in cal.items()))
@@ -120,7 +122,6 @@ def main():
                 entries[label]["scenes"][name] = sc
     for label, _ in binaries:
         results[label] = entries[label]
-    os.makedirs(args.out, exist_ok=True)
     with open(path, "w") as f:
         json.dump(results, f, indent=1)
     log("wrote " + path)

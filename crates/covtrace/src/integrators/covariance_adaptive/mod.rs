@@ -94,9 +94,10 @@ pub struct CovarianceAdaptive {
     pub demodulate: bool,
     /// With `demodulate`, the variance-driven passes count the variance of each pixel's own mean albedo, which the gather
     /// does not reduce (`sampling::predicted_variances`). Off by default: it makes the model right on the helicopter's
-    /// out-of-focus wall (measured / predicted variance 4.7 → 1.0) but the gather's factor under-states the variance 2–3×
-    /// in the rotor, body and shadow, so the wall then takes their samples and the error is not lower (6 seeds, 0.99–1.15×
-    /// per seed; `bench/equal_time/README.md`, "Session 13 (alloc13)").
+    /// out-of-focus wall (measured / predicted variance 4.7 → 1.0) but the steering gather's factor under-states the
+    /// variance 2–3× in the rotor, body and shadow (taken at fewer samples: the levels narrow as they grow), so the wall
+    /// then takes their samples and the error is not lower (6 seeds, 0.95–1.15× per seed; `bench/equal_time/README.md`,
+    /// "Session 13 (alloc13)").
     pub albedo_variance: bool,
 }
 
@@ -117,8 +118,9 @@ pub const DEMOD_AOV_NAMES: [&str; 3] = ["filter_demod.xx", "filter_demod.xy", "f
 /// `predicted.gathered` and `predicted.albedo`, the two parts of the relative variance of the pixel's value the
 /// variance-driven passes minimise at the end (`sampling::predicted_variances`), and `predicted.factor`, the gather's
 /// factor ρ they use (the last steering gather's; without a variance-driven pass, e.g. under `--spp`, a gather of the
-/// final samples, without the edge split).
-pub const DIAGNOSTIC_AOV_NAMES: [&str; 10] = ["box.R", "box.G", "box.B", "level", "seconds", "region", "classes", "predicted.gathered", "predicted.albedo", "predicted.factor"];
+/// final samples, without the edge split), and `predicted.final_factor`, the factor of a gather of the final samples (the
+/// steering one is older: the levels narrow as the samples grow).
+pub const DIAGNOSTIC_AOV_NAMES: [&str; 11] = ["box.R", "box.G", "box.B", "level", "seconds", "region", "classes", "predicted.gathered", "predicted.albedo", "predicted.factor", "predicted.final_factor"];
 
 /// Reads the parameters (the nested integrator comes from the scene builder).
 pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, same_paths: Option<(u32, bool)>) -> Result<CovarianceAdaptive> {
@@ -376,13 +378,15 @@ impl Integrator for CovarianceAdaptive {
             extra.push(samples.moments.iter().map(|m| m.seconds as f32).collect());
             extra.push(plans.iter().map(|p| p.region as f32).collect());
             extra.push(classes);
-            let rho = if samples.factors.is_empty() { sampling::gather_factors(&samples.store, &samples.moments, &plans, &settings, None, free.as_ref().filter(|_| samples.demodulated)) } else { samples.factors.clone() };
+            let last = sampling::gather_factors(&samples.store, &samples.moments, &plans, &settings, None, free.as_ref().filter(|_| samples.demodulated));
+            let rho = if samples.factors.is_empty() { last.clone() } else { samples.factors.clone() };
             let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
             let mask = free.as_ref().filter(|_| samples.demodulated).map(|d| &d.mask[..]);
             let p = sampling::predicted_variances(&samples.moments, samples.store.width, &regions, &rho, mask);
             extra.push(p.iter().map(|x| x.gathered as f32).collect());
             extra.push(p.iter().map(|x| x.albedo as f32).collect());
             extra.push(rho.iter().map(|&x| x as f32).collect());
+            extra.push(last.iter().map(|&x| x as f32).collect());
         }
         let total: u64 = samples.spp.iter().map(|&n| n as u64).sum();
         let pixels = samples.spp.len().max(1) as u64;
