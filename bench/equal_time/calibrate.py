@@ -15,7 +15,6 @@ The measured variance includes the allocation's own randomness (counts chosen fr
 a ratio above 1 in every region is expected; what matters is how the regions' ratios differ.
 """
 import argparse
-import json
 import os
 import sys
 import tempfile
@@ -52,7 +51,6 @@ def main():
     log = lambda s: print(s, flush=True)
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "calibrate.json")
-    results = json.load(open(path)) if os.path.isfile(path) else {}
     entries = {label: {"binary": b, "params": params, "label_set": [x for x in args.label_set if x.startswith(label + ":")], "seeds": args.seeds, "scale": args.scale, "spp": args.spp,
                        "budget_factor": args.budget_factor, "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                        "load_average": os.getloadavg(), "scenes": {}} for label, b in binaries}
@@ -120,11 +118,7 @@ def main():
                 log("  box (own mean): measured / predicted variance: " + ", ".join(
                     "%s %.2g/%.2g=%.2f" % (reg, c["box_measured"], c["box_predicted"], c["box_measured_over_predicted"]) for reg, c in cal.items()))
                 entries[label]["scenes"][name] = sc
-    for label, _ in binaries:
-        results[label] = entries[label]
-    with open(path, "w") as f:
-        json.dump(results, f, indent=1)
-    log("wrote " + path)
+    decompose.save_entries(path, entries, log)
 
 
 if __name__ == "__main__":

@@ -43,6 +43,17 @@ REGIONS = {
 }
 
 
+def save_entries(path, entries, log):
+    """Adds each label's entry to the JSON file at `path`, keeping the other labels there; via a temporary file and a
+    rename, so an interrupted run never leaves a half-written file."""
+    results = json.load(open(path)) if os.path.isfile(path) else {}
+    results.update(entries)
+    with open(path + ".tmp", "w") as f:
+        json.dump(results, f, indent=1)
+    os.replace(path + ".tmp", path)
+    log("wrote " + path)
+
+
 def compare_entry(spec, params):
     """`LABEL=BINARY[,NAME=VALUE...]` of --compare: (label, binary, `params` updated with the label's own)."""
     label, rest = spec.split("=", 1)
@@ -312,7 +323,6 @@ def main():
         binaries = [(label, b) for label, b, _ in compare] if compare else [(args.label, binary)]
         label_params = {label: p for label, _, p in compare} if compare else {args.label: params}
         result_path = os.path.join(args.out, "decompose.json")
-        results = json.load(open(result_path)) if os.path.isfile(result_path) else {}
         entries = {label: {"commit": commit if not args.compare else None, "binary": b, "params": label_params[label], "seeds": args.seeds,
                            "budget_factor": args.budget_factor, "scale": args.scale, "spp": args.spp,
                            "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
@@ -352,11 +362,7 @@ def main():
                 log(" %s:" % label)
                 sc = summarise(name, args, runs[label], lab, r, r_var, ct, src, tmp, os.path.join(args.out, "%s_%s" % (label, name)), log)
                 entries[label]["scenes"][name] = sc
-        for label, _ in binaries:
-            results[label] = entries[label]
-        with open(result_path, "w") as f:
-            json.dump(results, f, indent=1)
-        log("wrote " + result_path)
+        save_entries(result_path, entries, log)
 
 
 if __name__ == "__main__":
