@@ -161,6 +161,123 @@ pub fn intersect4<const ANY: bool>(pk: &Packet4, r: &RayPrep, t_max: f32) -> Opt
     }
 }
 
+/// SSE's vector operations for `watertight_lanes!` and `closest_lane!`, rows at `$v + i * $stride`.
+#[cfg(target_arch = "x86_64")]
+macro_rules! sse_ops {
+    ($v:ident, $stride:ident) => {
+        macro_rules! load { ($i:expr) => { _mm_load_ps($v.add(($i) * $stride)) }; }
+        macro_rules! splat { ($a:expr) => { _mm_set1_ps($a) }; }
+        macro_rules! sub { ($a:expr, $b:expr) => { _mm_sub_ps($a, $b) }; }
+        macro_rules! mul { ($a:expr, $b:expr) => { _mm_mul_ps($a, $b) }; }
+        macro_rules! add { ($a:expr, $b:expr) => { _mm_add_ps($a, $b) }; }
+        macro_rules! div { ($a:expr, $b:expr) => { _mm_div_ps($a, $b) }; }
+        macro_rules! and { ($a:expr, $b:expr) => { _mm_and_ps($a, $b) }; }
+        macro_rules! or { ($a:expr, $b:expr) => { _mm_or_ps($a, $b) }; }
+        macro_rules! andnot { ($a:expr, $b:expr) => { _mm_andnot_ps($a, $b) }; }
+        macro_rules! xor { ($a:expr, $b:expr) => { _mm_xor_ps($a, $b) }; }
+        macro_rules! lt { ($a:expr, $b:expr) => { _mm_cmplt_ps($a, $b) }; }
+        macro_rules! gt { ($a:expr, $b:expr) => { _mm_cmpgt_ps($a, $b) }; }
+        macro_rules! eq { ($a:expr, $b:expr) => { _mm_cmpeq_ps($a, $b) }; }
+        macro_rules! ne { ($a:expr, $b:expr) => { _mm_cmpneq_ps($a, $b) }; }
+        macro_rules! mask { ($a:expr) => { _mm_movemask_ps($a) as u32 }; }
+        macro_rules! store { ($s:expr, $a:expr) => { _mm_storeu_ps($s.as_mut_ptr(), $a) }; }
+    };
+}
+
+/// AVX's vector operations for `watertight_lanes!` and `closest_lane!`, rows of packet `$pk`
+/// (32-byte aligned: packet align 64, rows of 32 bytes).
+#[cfg(target_arch = "x86_64")]
+macro_rules! avx_ops {
+    ($pk:ident) => {
+        macro_rules! load { ($i:expr) => { _mm256_load_ps($pk.v.get_unchecked($i).as_ptr()) }; }
+        macro_rules! splat { ($a:expr) => { _mm256_set1_ps($a) }; }
+        macro_rules! sub { ($a:expr, $b:expr) => { _mm256_sub_ps($a, $b) }; }
+        macro_rules! mul { ($a:expr, $b:expr) => { _mm256_mul_ps($a, $b) }; }
+        macro_rules! add { ($a:expr, $b:expr) => { _mm256_add_ps($a, $b) }; }
+        macro_rules! div { ($a:expr, $b:expr) => { _mm256_div_ps($a, $b) }; }
+        macro_rules! and { ($a:expr, $b:expr) => { _mm256_and_ps($a, $b) }; }
+        macro_rules! or { ($a:expr, $b:expr) => { _mm256_or_ps($a, $b) }; }
+        macro_rules! andnot { ($a:expr, $b:expr) => { _mm256_andnot_ps($a, $b) }; }
+        macro_rules! xor { ($a:expr, $b:expr) => { _mm256_xor_ps($a, $b) }; }
+        macro_rules! lt { ($a:expr, $b:expr) => { _mm256_cmp_ps::<_CMP_LT_OQ>($a, $b) }; }
+        macro_rules! gt { ($a:expr, $b:expr) => { _mm256_cmp_ps::<_CMP_GT_OQ>($a, $b) }; }
+        macro_rules! eq { ($a:expr, $b:expr) => { _mm256_cmp_ps::<_CMP_EQ_OQ>($a, $b) }; }
+        macro_rules! ne { ($a:expr, $b:expr) => { _mm256_cmp_ps::<_CMP_NEQ_UQ>($a, $b) }; }
+        macro_rules! mask { ($a:expr) => { _mm256_movemask_ps($a) as u32 }; }
+        macro_rules! store { ($s:expr, $a:expr) => { _mm256_storeu_ps($s.as_mut_ptr(), $a) }; }
+    };
+}
+
+/// The watertight test's candidates on one vector of lanes, written once for SSE and AVX: the
+/// kernel first defines the vector operations (`sse_ops!`, `avx_ops!`: macros, not closures or
+/// traits, which are compiled without AVX and could not inline the intrinsics). Gives
+/// `(v, w, det, t_scaled, candidates, exact)`: the vector mask of lanes inside the triangle with a
+/// scaled distance in (0, t_max), and the bits of lanes with an edge function exactly zero (decided
+/// in double precision by the scalar test).
+#[cfg(target_arch = "x86_64")]
+macro_rules! watertight_lanes {
+    ($r:expr, $t_max:expr) => {{
+        let [kx, ky, kz] = $r.k;
+        let o = (splat!($r.ok[0]), splat!($r.ok[1]), splat!($r.ok[2]));
+        let s = (splat!($r.s.x), splat!($r.s.y), splat!($r.s.z));
+        // Vertex k relative to the origin, permuted (x, y, z) = (kx, ky, kz), then sheared; `k` holds
+        // a permutation of 0..3, so every row index is below 9.
+        macro_rules! vert {
+            ($k:expr) => {{
+                let az = sub!(load!(3 * $k + kz), o.2);
+                let ax = sub!(sub!(load!(3 * $k + kx), o.0), mul!(s.0, az));
+                let ay = sub!(sub!(load!(3 * $k + ky), o.1), mul!(s.1, az));
+                (ax, ay, mul!(s.2, az))
+            }};
+        }
+        let (ax, ay, az) = vert!(0);
+        let (bx, by, bz) = vert!(1);
+        let (cx, cy, cz) = vert!(2);
+        let u = sub!(mul!(cx, by), mul!(cy, bx));
+        let v = sub!(mul!(ax, cy), mul!(ay, cx));
+        let w = sub!(mul!(bx, ay), mul!(by, ax));
+        let zero = splat!(0.0);
+        let any_neg = or!(or!(lt!(u, zero), lt!(v, zero)), lt!(w, zero));
+        let any_pos = or!(or!(gt!(u, zero), gt!(v, zero)), gt!(w, zero));
+        let any_zero = or!(or!(eq!(u, zero), eq!(v, zero)), eq!(w, zero));
+        let det = add!(add!(u, v), w);
+        let t_scaled = add!(add!(mul!(u, az), mul!(v, bz)), mul!(w, cz));
+        let sign = and!(det, splat!(-0.0));
+        let abs_det = andnot!(splat!(-0.0), det);
+        let ts = xor!(t_scaled, sign);
+        let in_range = and!(gt!(ts, zero), lt!(ts, mul!(splat!($t_max), abs_det)));
+        let inside = andnot!(and!(any_neg, any_pos), ne!(det, zero));
+        (v, w, det, t_scaled, and!(inside, in_range), mask!(any_zero))
+    }};
+}
+
+/// The closest (or, with `ANY`, some) of `$n` lanes among `watertight_lanes!`'s candidates, the exact
+/// lanes by the scalar test (`$vertex(lane, k)`).
+#[cfg(target_arch = "x86_64")]
+macro_rules! closest_lane {
+    ($n:expr, $any:expr, $lanes:expr, $vertex:expr, $r:expr, $t_max:expr) => {{
+        let (v, w, det, t_scaled, candidates, exact) = $lanes;
+        // The division's rounding may still reach 0 or t_max: the scalar test's `t` checks.
+        let t = div!(t_scaled, det);
+        let t_ok = and!(gt!(t, splat!(0.0)), lt!(t, splat!($t_max)));
+        let valid = mask!(and!(candidates, t_ok)) & !exact;
+        let mut ts = [0.0f32; $n];
+        store!(ts, t);
+        let mut best = pick::<$any, $n>(valid, &ts, $t_max).map(|l| {
+            let (mut vs, mut ws, mut ds) = ([0.0f32; $n], [0.0f32; $n], [0.0f32; $n]);
+            store!(vs, v);
+            store!(ws, w);
+            store!(ds, det);
+            let inv = 1.0 / ds[l];
+            (l, ts[l], vs[l] * inv, ws[l] * inv)
+        });
+        if exact != 0 && !($any && best.is_some()) {
+            best = exact_lanes::<$any>($vertex, exact, $r, $t_max, best);
+        }
+        best
+    }};
+}
+
 /// The watertight test on four lanes whose row `i` starts at `v + i * stride` (floats): lane
 /// index in 0..4, distance and barycentrics. `vertex(lane, k)` serves the exact (scalar) lanes.
 ///
@@ -176,64 +293,9 @@ unsafe fn sse4<const ANY: bool>(
     vertex: impl Fn(usize, usize) -> [f32; 3],
 ) -> Option<(usize, f32, f32, f32)> {
     use std::arch::x86_64::*;
-    let [kx, ky, kz] = r.k;
-    // Macros, not closures (see `intersect_avx`); `k` holds a permutation of 0..3, so every row
-    // index is below 9.
-    macro_rules! row {
-        ($i:expr) => {
-            _mm_load_ps(v.add(($i) * stride))
-        };
-    }
-    let (ox, oy, oz) = (_mm_set1_ps(r.ok[0]), _mm_set1_ps(r.ok[1]), _mm_set1_ps(r.ok[2]));
-    let (sx, sy, sz) = (_mm_set1_ps(r.s.x), _mm_set1_ps(r.s.y), _mm_set1_ps(r.s.z));
-    // Vertex k relative to the origin, permuted (x, y, z) = (kx, ky, kz), then sheared.
-    macro_rules! vert {
-        ($k:expr) => {{
-            let az = _mm_sub_ps(row!(3 * $k + kz), oz);
-            let ax = _mm_sub_ps(_mm_sub_ps(row!(3 * $k + kx), ox), _mm_mul_ps(sx, az));
-            let ay = _mm_sub_ps(_mm_sub_ps(row!(3 * $k + ky), oy), _mm_mul_ps(sy, az));
-            (ax, ay, _mm_mul_ps(sz, az))
-        }};
-    }
-    let (ax, ay, az) = vert!(0);
-    let (bx, by, bz) = vert!(1);
-    let (cx, cy, cz) = vert!(2);
-    let u = _mm_sub_ps(_mm_mul_ps(cx, by), _mm_mul_ps(cy, bx));
-    let v = _mm_sub_ps(_mm_mul_ps(ax, cy), _mm_mul_ps(ay, cx));
-    let w = _mm_sub_ps(_mm_mul_ps(bx, ay), _mm_mul_ps(by, ax));
-    let zero = _mm_setzero_ps();
-    let any_neg = _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(u, zero), _mm_cmplt_ps(v, zero)), _mm_cmplt_ps(w, zero));
-    let any_pos = _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(u, zero), _mm_cmpgt_ps(v, zero)), _mm_cmpgt_ps(w, zero));
-    let any_zero = _mm_or_ps(_mm_or_ps(_mm_cmpeq_ps(u, zero), _mm_cmpeq_ps(v, zero)), _mm_cmpeq_ps(w, zero));
-    let det = _mm_add_ps(_mm_add_ps(u, v), w);
-    let t_scaled = _mm_add_ps(_mm_add_ps(_mm_mul_ps(u, az), _mm_mul_ps(v, bz)), _mm_mul_ps(w, cz));
-    let sign = _mm_and_ps(det, _mm_set1_ps(-0.0));
-    let abs_det = _mm_andnot_ps(_mm_set1_ps(-0.0), det);
-    let ts = _mm_xor_ps(t_scaled, sign);
-    let in_range = _mm_and_ps(_mm_cmpgt_ps(ts, zero), _mm_cmplt_ps(ts, _mm_mul_ps(_mm_set1_ps(t_max), abs_det)));
-    let inside = _mm_andnot_ps(_mm_and_ps(any_neg, any_pos), _mm_cmpneq_ps(det, zero));
-    // The division's rounding may still reach 0 or t_max: the scalar test's `t` checks.
-    let t = _mm_div_ps(t_scaled, det);
-    let t_ok = _mm_and_ps(_mm_cmpgt_ps(t, zero), _mm_cmplt_ps(t, _mm_set1_ps(t_max)));
-    // Lanes with an edge function exactly zero: decided in double precision (scalar path).
-    let exact = _mm_movemask_ps(any_zero) as u32;
-    let valid = _mm_movemask_ps(_mm_and_ps(_mm_and_ps(inside, in_range), t_ok)) as u32 & !exact;
-    let mut ts_ = [0.0f32; 4];
-    _mm_storeu_ps(ts_.as_mut_ptr(), t);
-    let mut best = pick::<ANY, 4>(valid, &ts_, t_max).map(|l| {
-        let mut vs = [0.0f32; 4];
-        let mut ws = [0.0f32; 4];
-        let mut ds = [0.0f32; 4];
-        _mm_storeu_ps(vs.as_mut_ptr(), v);
-        _mm_storeu_ps(ws.as_mut_ptr(), w);
-        _mm_storeu_ps(ds.as_mut_ptr(), det);
-        let inv = 1.0 / ds[l];
-        (l, ts_[l], vs[l] * inv, ws[l] * inv)
-    });
-    if exact != 0 && !(ANY && best.is_some()) {
-        best = exact_lanes::<ANY>(&vertex, exact, r, t_max, best);
-    }
-    best
+    let rows = v;
+    sse_ops!(rows, stride);
+    closest_lane!(4, ANY, watertight_lanes!(r, t_max), &vertex, r, t_max)
 }
 
 /// The same test on all eight lanes in one AVX pass.
@@ -244,67 +306,18 @@ unsafe fn sse4<const ANY: bool>(
 #[inline(always)]
 pub unsafe fn intersect_avx<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f32) -> Option<(usize, f32, f32, f32)> {
     use std::arch::x86_64::*;
-    let [kx, ky, kz] = r.k;
-    // Macros, not closures: a closure is compiled without AVX and could not inline the intrinsics.
-    // Rows are 32-byte aligned (packet align 64, rows of 32 bytes); `k` is a permutation of 0..3.
-    macro_rules! row {
-        ($i:expr) => {
-            _mm256_load_ps(pk.v.get_unchecked($i).as_ptr())
-        };
-    }
-    let (ox, oy, oz) = (_mm256_set1_ps(r.ok[0]), _mm256_set1_ps(r.ok[1]), _mm256_set1_ps(r.ok[2]));
-    let (sx, sy, sz) = (_mm256_set1_ps(r.s.x), _mm256_set1_ps(r.s.y), _mm256_set1_ps(r.s.z));
-    macro_rules! vert {
-        ($k:expr) => {{
-            let az = _mm256_sub_ps(row!(3 * $k + kz), oz);
-            let ax = _mm256_sub_ps(_mm256_sub_ps(row!(3 * $k + kx), ox), _mm256_mul_ps(sx, az));
-            let ay = _mm256_sub_ps(_mm256_sub_ps(row!(3 * $k + ky), oy), _mm256_mul_ps(sy, az));
-            (ax, ay, _mm256_mul_ps(sz, az))
-        }};
-    }
-    let (ax, ay, az) = vert!(0);
-    let (bx, by, bz) = vert!(1);
-    let (cx, cy, cz) = vert!(2);
-    let u = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
-    let v = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
-    let w = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
-    let zero = _mm256_setzero_ps();
-    macro_rules! lt {
-        ($a:expr) => {
-            _mm256_cmp_ps::<_CMP_LT_OQ>($a, zero)
-        };
-    }
-    macro_rules! gt {
-        ($a:expr) => {
-            _mm256_cmp_ps::<_CMP_GT_OQ>($a, zero)
-        };
-    }
-    macro_rules! eq {
-        ($a:expr) => {
-            _mm256_cmp_ps::<_CMP_EQ_OQ>($a, zero)
-        };
-    }
-    let any_neg = _mm256_or_ps(_mm256_or_ps(lt!(u), lt!(v)), lt!(w));
-    let any_pos = _mm256_or_ps(_mm256_or_ps(gt!(u), gt!(v)), gt!(w));
-    let any_zero = _mm256_or_ps(_mm256_or_ps(eq!(u), eq!(v)), eq!(w));
-    let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
-    let t_scaled = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(u, az), _mm256_mul_ps(v, bz)), _mm256_mul_ps(w, cz));
-    let sign = _mm256_and_ps(det, _mm256_set1_ps(-0.0));
-    let abs_det = _mm256_andnot_ps(_mm256_set1_ps(-0.0), det);
-    let ts = _mm256_xor_ps(t_scaled, sign);
-    let tm = _mm256_set1_ps(t_max);
-    let in_range = _mm256_and_ps(gt!(ts), _mm256_cmp_ps::<_CMP_LT_OQ>(ts, _mm256_mul_ps(tm, abs_det)));
-    let inside = _mm256_andnot_ps(_mm256_and_ps(any_neg, any_pos), _mm256_cmp_ps::<_CMP_NEQ_UQ>(det, zero));
-    let exact = _mm256_movemask_ps(any_zero) as u32;
+    avx_ops!(pk);
+    let lanes = watertight_lanes!(r, t_max);
     if ANY {
-        // Shadow rays: no vector division; the candidates' distances (the same quotient as below,
-        // so the same lanes pass) and barycentrics only for lanes that may end the query.
-        let mut m = _mm256_movemask_ps(_mm256_and_ps(inside, in_range)) as u32 & !exact;
+        // Shadow rays: no vector division; the candidates' distances (the same quotient as
+        // `closest_lane!`'s, so the same lanes pass) and barycentrics only for lanes that may end the query.
+        let (v, w, det, t_scaled, candidates, exact) = lanes;
+        let mut m = mask!(candidates) & !exact;
         if m != 0 {
             let mut tsc = [0.0f32; LANES];
             let mut ds = [0.0f32; LANES];
-            _mm256_storeu_ps(tsc.as_mut_ptr(), t_scaled);
-            _mm256_storeu_ps(ds.as_mut_ptr(), det);
+            store!(tsc, t_scaled);
+            store!(ds, det);
             while m != 0 {
                 let l = m.trailing_zeros() as usize;
                 m &= m - 1;
@@ -312,8 +325,8 @@ pub unsafe fn intersect_avx<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f3
                 if t > 0.0 && t < t_max {
                     let mut vs = [0.0f32; LANES];
                     let mut ws = [0.0f32; LANES];
-                    _mm256_storeu_ps(vs.as_mut_ptr(), v);
-                    _mm256_storeu_ps(ws.as_mut_ptr(), w);
+                    store!(vs, v);
+                    store!(ws, w);
                     let inv = 1.0 / ds[l];
                     return Some((l, t, vs[l] * inv, ws[l] * inv));
                 }
@@ -321,26 +334,7 @@ pub unsafe fn intersect_avx<const ANY: bool>(pk: &Packet, r: &RayPrep, t_max: f3
         }
         return if exact != 0 { exact_lanes::<ANY>(&|l, k| pk.vertex(l, k), exact, r, t_max, None) } else { None };
     }
-    let t = _mm256_div_ps(t_scaled, det);
-    let t_ok = _mm256_and_ps(gt!(t), _mm256_cmp_ps::<_CMP_LT_OQ>(t, tm));
-    let valid = _mm256_movemask_ps(_mm256_and_ps(_mm256_and_ps(inside, in_range), t_ok)) as u32 & !exact;
-    let mut ts_ = [0.0f32; LANES];
-    _mm256_storeu_ps(ts_.as_mut_ptr(), t);
-    let mut best = None;
-    if let Some(l) = pick::<ANY, LANES>(valid, &ts_, t_max) {
-        let mut vs = [0.0f32; LANES];
-        let mut ws = [0.0f32; LANES];
-        let mut ds = [0.0f32; LANES];
-        _mm256_storeu_ps(vs.as_mut_ptr(), v);
-        _mm256_storeu_ps(ws.as_mut_ptr(), w);
-        _mm256_storeu_ps(ds.as_mut_ptr(), det);
-        let inv = 1.0 / ds[l];
-        best = Some((l, ts_[l], vs[l] * inv, ws[l] * inv));
-    }
-    if exact != 0 && !(ANY && best.is_some()) {
-        best = exact_lanes::<ANY>(&|l, k| pk.vertex(l, k), exact, r, t_max, best);
-    }
-    best
+    closest_lane!(LANES, ANY, lanes, &|l, k| pk.vertex(l, k), r, t_max)
 }
 
 /// Among the lanes of `valid`, the nearest (or with `ANY` the first) below `t_max`, by index.
