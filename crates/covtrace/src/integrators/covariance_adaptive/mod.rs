@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` (false; see [`CovarianceAdaptive::albedo_variance`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` (false; see [`CovarianceAdaptive::albedo_variance`]), `predict_factors` and `narrowing_marginal` (false; see [`CovarianceAdaptive::predict_factors`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -99,6 +99,12 @@ pub struct CovarianceAdaptive {
     /// then takes their samples and the error is not lower (6 seeds, 0.95–1.15× per seed; `bench/equal_time/README.md`,
     /// "Session 13 (alloc13)").
     pub albedo_variance: bool,
+    /// The variance-driven passes predict each pixel's gather factor ρ at the counts the render ends with, from the last
+    /// two steering gathers (ρ ∝ k^b, `sampling::factor_exponents`), instead of using the last one's (stale: taken at
+    /// fewer samples, and the levels narrow as samples grow). `narrowing_marginal`: also weigh a narrowing pixel by
+    /// its marginal value (1 − b). Both off by default (`bench/equal_time/README.md`, "Session 14 (alloc14)").
+    pub predict_factors: bool,
+    pub narrowing_marginal: bool,
 }
 
 /// `demodulate` unless set.
@@ -117,7 +123,7 @@ pub const DEMOD_AOV_NAMES: [&str; 3] = ["filter_demod.xx", "filter_demod.xy", "f
 /// number of classes a split pixel's coverage rays saw (`regions::EdgeClasses`; 1 in pixels not split), and
 /// `predicted.gathered` and `predicted.albedo`, the two parts of the relative variance of the pixel's value the
 /// variance-driven passes minimise at the end (`sampling::predicted_variances`), and `predicted.factor`, the gather's
-/// factor ρ they use (the last steering gather's; without a variance-driven pass, e.g. under `--spp`, a gather of the
+/// factor ρ they use (the last steering gather's, or with `predict_factors` the one predicted at the final counts; without a variance-driven pass, e.g. under `--spp`, a gather of the
 /// final samples, without the edge split), and `predicted.final_factor`, the factor of a gather of the final samples (the
 /// steering one is older: the levels narrow as the samples grow).
 pub const DIAGNOSTIC_AOV_NAMES: [&str; 11] = ["box.R", "box.G", "box.B", "level", "seconds", "region", "classes", "predicted.gathered", "predicted.albedo", "predicted.factor", "predicted.final_factor"];
@@ -156,6 +162,11 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let texture_footprint = node.boolean("texture_footprint", false)?;
     let demodulate = node.boolean("demodulate", DEFAULT_DEMODULATE)?;
     let albedo_variance = node.boolean("albedo_variance", false)?;
+    let predict_factors = node.boolean("predict_factors", false)?;
+    let narrowing_marginal = node.boolean("narrowing_marginal", false)?;
+    if narrowing_marginal && !predict_factors {
+        return Err(Error::at(&node.loc, "covariance_adaptive: narrowing_marginal needs predict_factors".to_string()));
+    }
     let gather_fit = match node.string("gather_fit", "")?.as_str() {
         "" => gather::DEFAULT_FIT,
         s => gather::GatherFit::parse(s).ok_or_else(|| Error::at(&node.loc, format!("covariance_adaptive: gather_fit must be 'constant' or 'linear', got '{}'", s)))?,
@@ -175,8 +186,10 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "gather_fit",
         "demodulate",
         "albedo_variance",
+        "predict_factors",
+        "narrowing_marginal",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate, albedo_variance })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate, albedo_variance, predict_factors, narrowing_marginal })
 }
 
 impl CovarianceAdaptive {
@@ -336,7 +349,7 @@ impl Integrator for CovarianceAdaptive {
             let edges = Some(&edges).filter(|e| !e.is_empty());
             let plan_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let run = SampleOptions { progress, start, edges, demodulate: free.as_ref(), albedo_variance: self.albedo_variance, ..SampleOptions::new(settings, opts, &sampler) };
+            let run = SampleOptions { progress, start, edges, demodulate: free.as_ref(), albedo_variance: self.albedo_variance, predict_factors: self.predict_factors, narrowing_marginal: self.narrowing_marginal, ..SampleOptions::new(settings, opts, &sampler) };
             let samples = sample_radiance(scene, &*self.inner, &plans, &run, initial);
             let sampling_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();

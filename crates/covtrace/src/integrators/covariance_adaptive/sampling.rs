@@ -214,12 +214,18 @@ pub struct SampleOptions<'a> {
     /// With `demodulate`: the variance-driven passes also count the variance of each pixel's own mean albedo
     /// ([`Predicted::albedo`]). Off by default (`CovarianceAdaptive::albedo_variance`).
     pub albedo_variance: bool,
+    /// The variance-driven passes use each pixel's gather factor ρ predicted at the counts the render ends with
+    /// ([`factors_at`], from the last two steering gathers) instead of the last gather's (`CovarianceAdaptive::predict_factors`).
+    pub predict_factors: bool,
+    /// With `predict_factors`: weigh each pixel by its marginal value, (1 − b) times its variance where ρ ∝ k^b
+    /// ([`factor_exponents`]: a narrowing pixel's variance falls as k^(b−1), not 1/k).
+    pub narrowing_marginal: bool,
 }
 
 impl<'a> SampleOptions<'a> {
     /// No progress, starting now, without edges or demodulation.
     pub fn new(settings: AdaptiveSettings, opts: &'a RenderOptions, sampler: &'a Sampler) -> SampleOptions<'a> {
-        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), clock: None, edges: None, demodulate: None, keep_samples: false, albedo_variance: false }
+        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), clock: None, edges: None, demodulate: None, keep_samples: false, albedo_variance: false, predict_factors: false, narrowing_marginal: false }
     }
 }
 
@@ -228,7 +234,7 @@ impl<'a> SampleOptions<'a> {
 /// at their pixels' next sample index) and bring their albedo sums (`InitialSamples::albedo`); with them (they carry no
 /// class) the pixels are not split.
 pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[PixelPlan], o: &SampleOptions, initial: Option<InitialSamples>) -> RadianceSamples {
-    let SampleOptions { settings, opts, sampler, progress, start, clock, edges, demodulate, keep_samples, albedo_variance } = *o;
+    let SampleOptions { settings, opts, sampler, progress, start, clock, edges, demodulate, keep_samples, albedo_variance, predict_factors, narrowing_marginal } = *o;
     // Seconds since `start` and the calling thread's seconds, as the budget counts them.
     let now = || clock.map_or_else(|| start.elapsed().as_secs_f64(), |c| c.elapsed());
     let thread_now = || clock.map_or_else(thread_seconds, |c| c.thread());
@@ -278,8 +284,10 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
     // (stored samples, seconds) of the last two variance gathers: the final reconstruction's time is
     // predicted from them (`reconstruction_seconds`).
     let mut gathers: Vec<(f64, f64)> = Vec::new();
-    // The last gather's factors (`reconstruction_factors`) and the sampling seconds when it was taken.
+    // The last gather's factors (`reconstruction_factors`) and the sampling seconds when it was taken; the last two
+    // gathers' factors with their pixels' counts (`predict_factors`).
     let mut rho: Vec<f64> = Vec::new();
+    let mut steered: Vec<Factors> = Vec::new();
     let mut sampled_at_gather = 0.0f64;
     let mut rounds: Vec<Round> = Vec::new();
     // Steering seconds of passes that took no sample (charged to the next pass's `steer`).
@@ -321,11 +329,22 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                     // Variance of the reconstructed estimate relative to its value (the relative MSE the
                     // render is judged by): the gather's factors (re-measured once the sampling since the last
                     // gather took GATHER_EVERY times its cost) applied to the current samples' variance.
-                    if rho.is_empty() || sampling_seconds - sampled_at_gather >= GATHER_EVERY * gather_seconds {
+                    // With `predict_factors`, the second gather comes once the samples grew SLOPE_GROWTH times (the slope of
+                    // ρ against k needs two; under load one gather can take a tenth of the budget).
+                    let slope_due = predict_factors
+                        && steered.len() == 1
+                        && moments.iter().map(|m| m.k as f64).sum::<f64>() >= SLOPE_GROWTH * steered[0].k.iter().map(|&k| k as f64).sum::<f64>();
+                    if rho.is_empty() || slope_due || sampling_seconds - sampled_at_gather >= GATHER_EVERY * gather_seconds {
                         let t_gather = now();
                         let cpu_gather = process_seconds();
                         let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
                         rho = gather_factors(&store, &moments, plans, settings, edges, demodulate);
+                        if predict_factors {
+                            steered.push(Factors { rho: rho.clone(), k: moments.iter().map(|m| m.k).collect() });
+                            if steered.len() > 2 {
+                                steered.remove(0);
+                            }
+                        }
                         gather_seconds = now() - t_gather;
                         round.gather = gather_seconds;
                         round.gather_cpu = process_seconds() - cpu_gather;
@@ -334,12 +353,6 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                             gathers.remove(0);
                         }
                         sampled_at_gather = sampling_seconds;
-                    }
-                    let v = predicted_variances(&moments, w, &regions, &rho, demodulate.map(|d| &d.mask[..]));
-                    let v: Vec<f64> = v.iter().map(|p| p.gathered + if albedo_variance { p.albedo } else { 0.0 }).collect();
-                    let vsum: f64 = v.iter().sum();
-                    if !(vsum > 0.0) {
-                        break;
                     }
                     // What is left keeps the final reconstruction's time at the samples added (B seconds add
                     // B / ps samples to the stored ones): the largest B with B + reconstruction(B) ≤ avail
@@ -356,6 +369,35 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                         }
                     }
                     let most = lo;
+                    // With `predict_factors`, ρ at the counts the render ends with: the current ones grown as the
+                    // stored samples will grow (the top-up keeps the counts' proportions where they are at its optimum).
+                    let (rho_now, exps) = match (predict_factors, &steered[..]) {
+                        (true, [.., last]) => {
+                            let grow = (stored + most / ps) / stored.max(1.0);
+                            let exps = match &steered[..] {
+                                [.., a, b] => factor_exponents(a, b, w, &regions),
+                                _ => vec![0.0; n],
+                            };
+                            (factors_at(last, &exps, |i| moments[i].k as f64 * grow), exps)
+                        }
+                        _ => (rho.clone(), Vec::new()),
+                    };
+                    let v = predicted_variances(&moments, w, &regions, &rho_now, demodulate.map(|d| &d.mask[..]));
+                    let v: Vec<f64> = (0..n)
+                        .map(|i| {
+                            let p = &v[i];
+                            let total = p.gathered + if albedo_variance { p.albedo } else { 0.0 };
+                            // Marginal value where ρ still grows at the end (below its cap).
+                            match exps.get(i) {
+                                Some(&b) if narrowing_marginal && rho_now[i] < 1.0 => (1.0 - b) * total,
+                                _ => total,
+                            }
+                        })
+                        .collect();
+                    let vsum: f64 = v.iter().sum();
+                    if !(vsum > 0.0) {
+                        break;
+                    }
                     // Rounds: a pass takes at most ROUND_GROWTH of the sampling time so far, so that one
                     // pass's noisy variance estimates cannot place most of the budget (with 16 samples per
                     // pixel a pixel whose samples missed a highlight looks quiet; the next round, with more
@@ -510,7 +552,75 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
     progress.finish();
     let spp = moments.iter().map(|m| m.n).collect();
     let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
-    RadianceSamples { store, spp, rays, rejected, passes, moments, rounds, demodulated: demodulate.is_some(), factors: rho }
+    // With `predict_factors`, the factors the model predicts at the final counts (what the last passes minimised).
+    let factors = match &steered[..] {
+        [.., a, b] => factors_at(b, &factor_exponents(a, b, w, &regions), |i| moments[i].k as f64),
+        [b] => factors_at(b, &vec![0.0; n], |i| moments[i].k as f64),
+        [] => rho,
+    };
+    RadianceSamples { store, spp, rays, rejected, passes, moments, rounds, demodulated: demodulate.is_some(), factors }
+}
+
+/// One steering gather's factors ρ ([`reconstruction_factors`]) and each pixel's finite samples k when it was taken.
+#[derive(Clone, Debug, Default)]
+pub struct Factors {
+    pub rho: Vec<f64>,
+    pub k: Vec<u32>,
+}
+
+/// Growth of the stored samples after the first steering gather at which `predict_factors` takes the second.
+const SLOPE_GROWTH: f64 = 2.0;
+
+/// Largest exponent b of ρ ∝ k^b ([`factor_exponents`]): a pixel's variance ρ σ²/k then still falls as k^(b−1).
+pub const MAX_FACTOR_EXPONENT: f64 = 0.9;
+
+/// Per pixel the exponent b of ρ ∝ k^b between two gathers `a` and `b` (the levels narrow as samples arrive, the gather
+/// keeps more of the own mean's variance): the least-squares slope through the origin of ln(ρ_b/ρ_a) on ln(k_b/k_a)
+/// over the 5×5 pixels of its region (one pixel's level is chosen at random), clamped to [0, [`MAX_FACTOR_EXPONENT`]];
+/// 0 where the counts did not grow.
+pub fn factor_exponents(a: &Factors, b: &Factors, width: u32, regions: &[u32]) -> Vec<f64> {
+    let n = regions.len();
+    let (w, h) = (width.max(1) as usize, n / width.max(1) as usize);
+    let xy: Vec<(f64, f64)> = (0..n)
+        .map(|i| {
+            let (ka, kb) = (a.k[i] as f64, b.k[i] as f64);
+            let (ra, rb) = (a.rho[i], b.rho[i]);
+            if ka >= 1.0 && kb > ka && ra > 0.0 && rb > 0.0 && (ra / rb).is_finite() {
+                let x = (kb / ka).ln();
+                (x * x, x * (rb / ra).ln())
+            } else {
+                (0.0, 0.0)
+            }
+        })
+        .collect();
+    (0..n)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let (mut sxx, mut sxy) = (0.0, 0.0);
+            for yy in y.saturating_sub(VARIANCE_POOL)..(y + VARIANCE_POOL + 1).min(h) {
+                for xx in x.saturating_sub(VARIANCE_POOL)..(x + VARIANCE_POOL + 1).min(w) {
+                    let j = yy * w + xx;
+                    if regions[j] == regions[i] {
+                        sxx += xy[j].0;
+                        sxy += xy[j].1;
+                    }
+                }
+            }
+            if sxx > 1e-6 { (sxy / sxx).clamp(0.0, MAX_FACTOR_EXPONENT) } else { 0.0 }
+        })
+        .collect()
+}
+
+/// Per pixel ρ at `k_end(pixel)` samples from the gather `f` by ρ ∝ k^b (`exps`, [`factor_exponents`]): ρ (k_end/k)^b,
+/// at most 1 (the own mean's) unless ρ already is.
+pub fn factors_at(f: &Factors, exps: &[f64], k_end: impl Fn(usize) -> f64) -> Vec<f64> {
+    (0..f.rho.len())
+        .map(|i| {
+            let (r, k) = (f.rho[i], f.k[i].max(1) as f64);
+            let grown = r * (k_end(i).max(k) / k).powf(exps[i]);
+            if grown.is_finite() { grown.min(r.max(1.0)) } else { r }
+        })
+        .collect()
 }
 
 /// The gather's store of the samples: per pixel the count, mean position and sum from `moments` (the same sums,
@@ -1761,6 +1871,12 @@ mod tests {
 
     #[test]
     fn a_render_ends_within_its_budget_by_a_clock_the_machine_cannot_change() {
+        budget_case(false);
+        // The same with the factors predicted at the end counts and the narrowing pixels' marginal value.
+        budget_case(true);
+    }
+
+    fn budget_case(predict: bool) {
         // Modelled time (one thread, the clock advanced by the samples alone): the passes are sized by the measured
         // costs, then every sample costs twice as much from 60 % of the budget on (a load change within a pass). The
         // deadline stops the pass within DEADLINE_EVERY samples of one pixel; the glint pixels, given a large share
@@ -1781,7 +1897,8 @@ mod tests {
         let settings = AdaptiveSettings { min_spp: 8, max_spp: 8, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
         let opts = RenderOptions { time_budget: Some(budget), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-        let r = pool.install(|| sample_radiance(&s, &inner, &p, &SampleOptions { clock: Some(&clock), ..SampleOptions::new(settings, &opts, &s.sampler) }, None));
+        let o = SampleOptions { clock: Some(&clock), predict_factors: predict, narrowing_marginal: predict, ..SampleOptions::new(settings, &opts, &s.sampler) };
+        let r = pool.install(|| sample_radiance(&s, &inner, &p, &o, None));
         let end = clock.seconds();
         let mean = |want: bool| {
             let v: Vec<f64> = r.spp.iter().zip(&glint).filter(|(_, &g)| g == want).map(|(&n, _)| n as f64).collect();
@@ -1818,6 +1935,63 @@ mod tests {
         }
         let t = RoundTotals::of(&r.rounds, 2);
         assert!(t.idle >= 0.0 && t.gather <= t.steer);
+    }
+
+    /// Radiance 0.5 + 0.08 sin(2π x / 6) across the film (x the film column, from the ray's direction) plus uniform
+    /// noise of ±0.5: a wide filter's bias shows once the noise of the pixels' means falls below it, so the gather's
+    /// consistency check narrows, and its factor ρ grows, as the samples grow.
+    #[derive(Debug)]
+    struct Wavy {
+        /// d.x / d.z at the centre of column 0 and its step per column.
+        c0: f32,
+        dc: f32,
+    }
+
+    impl SamplingIntegrator for Wavy {
+        fn li(&self, _: &Scene, ray: &crate::sensors::SensorRay, sampler: &mut Sampler, _: &mut RayStats, _: &mut [f32]) -> Color {
+            let x = (ray.ray.d.x / ray.ray.d.z - self.c0) / self.dc + 0.5;
+            Color::splat(0.5 + 0.08 * (std::f32::consts::TAU * x / 6.0).sin() + (sampler.next_1d() - 0.5))
+        }
+    }
+
+    #[test]
+    fn the_factor_predicted_from_two_gathers_is_the_one_measured_at_eight_times_the_samples() {
+        // [`Wavy`] with wide filters at k = 16 and 32 samples a pixel (gathers a and b), and k = 256 (measured): ρ grows
+        // with k; ρ predicted at 256 from a and b by ρ ∝ k^b ([`factor_exponents`], [`factors_at`]) must match the
+        // measured mean within 25 % where the last gather's (b's, what the passes used before) is ≥ 1.5× below it.
+        // Means over 96 pixels × 6 seeds (independent samples per k). Measured: 0.111 at 16, 0.138 at 32, 0.335 at 256,
+        // predicted 0.318. (The power law is a local model: at amplitude 0.04 it predicted 0.142 for 0.193, at 0.15 0.722
+        // for 0.526, where most pixels reach their own mean at 256.)
+        let s = scene("");
+        let centre = |x: u32| {
+            let r = s.sensor.sample_ray(vec2(x as f32 + 0.5, 0.5), vec2(0.5, 0.5), 0.0).ray.d;
+            r.x / r.z
+        };
+        let inner = Wavy { c0: centre(0), dc: centre(1) - centre(0) };
+        let wide = GaussianFilter::new(&[[0.005, 0.0], [0.0, 0.005]], 4.0);
+        let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 1.0, filter: wide, region: 0 }).collect();
+        let regions = vec![0u32; 96];
+        let at = |k: u32, seed: u32| {
+            let s = scene_with_seed("", seed);
+            let settings = AdaptiveSettings { min_spp: k, max_spp: k, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
+            let r = sample_radiance(&s, &inner, &p, &SampleOptions::new(settings, &RenderOptions::default(), &s.sampler), None);
+            Factors { rho: gather_factors(&r.store, &r.moments, &p, &settings, None, None), k: r.moments.iter().map(|m| m.k).collect() }
+        };
+        let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+        let (mut a16, mut b32, mut pred, mut meas, mut expo) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let seeds = 6;
+        for seed in 0..seeds {
+            let (a, b, c) = (at(16, 3 * seed), at(32, 3 * seed + 1), at(256, 3 * seed + 2));
+            let e = factor_exponents(&a, &b, 12, &regions);
+            a16 += mean(&a.rho) / seeds as f64;
+            b32 += mean(&b.rho) / seeds as f64;
+            pred += mean(&factors_at(&b, &e, |_| 256.0)) / seeds as f64;
+            meas += mean(&c.rho) / seeds as f64;
+            expo += mean(&e) / seeds as f64;
+        }
+        println!("mean ρ at 16: {a16:.3}, 32: {b32:.3}, 256 measured {meas:.3}, predicted {pred:.3} (mean exponent {expo:.2})");
+        assert!(meas > 1.5 * b32, "ρ grows with k: {b32:.3} at 32, {meas:.3} at 256");
+        assert!(pred > meas / 1.25 && pred < 1.25 * meas, "predicted {pred:.3}, measured {meas:.3}");
     }
 
     #[test]
