@@ -236,20 +236,26 @@ fn blended_levels(gs: &Gather, width: f64) -> (Vec<(Color, f64)>, Vec<f32>) {
     let (w, h) = (store.width as i64, store.height as i64);
     let n = (w * h) as usize;
     assert_eq!(filters.len(), n);
-    let (levels, gathered0) = match sample_variance {
+    let (levels, gathered) = match sample_variance {
         Some(_) => consistency_levels(gs, width),
-        None => (vec![0.0; n], vec![None; n]),
+        None => (vec![0.0; n], vec![[None; LEVELS as usize]; n]),
     };
-    // Pixels whose level is not 0, summed over the rectangle [0, x) × [0, y) (index y·(w+1) + x): a pixel
-    // at level 0 whose window holds only level-0 pixels gathers exactly what its level-0 check gathered.
+    // Per integer level l, the pixels whose level is above l, summed over the rectangle [0, x) × [0, y) (index
+    // y·(w+1) + x): a pixel at level l whose window holds no pixel above l gathers exactly what its level-l check
+    // gathered (every pair then takes its kernel at l: [`pair_weight`]).
     let wl = w as usize + 1;
-    let mut above = vec![0u32; wl * (h as usize + 1)];
-    for y in 0..h as usize {
-        for x in 0..w as usize {
-            above[(y + 1) * wl + x + 1] = above[y * wl + x + 1] + above[(y + 1) * wl + x] - above[y * wl + x] + (levels[y * w as usize + x] != 0.0) as u32;
-        }
-    }
-    let (lv, above, gathered0) = (&levels, &above, &gathered0);
+    let above: Vec<Vec<u32>> = (0..LEVELS)
+        .map(|l| {
+            let mut a = vec![0u32; wl * (h as usize + 1)];
+            for y in 0..h as usize {
+                for x in 0..w as usize {
+                    a[(y + 1) * wl + x + 1] = a[y * wl + x + 1] + a[(y + 1) * wl + x] - a[y * wl + x] + (levels[y * w as usize + x] > l as f32) as u32;
+                }
+            }
+            a
+        })
+        .collect();
+    let (lv, above, gathered) = (&levels, &above, &gathered);
     let out = (0..h)
         .into_par_iter()
         .flat_map_iter(|y| {
@@ -261,8 +267,8 @@ fn blended_levels(gs: &Gather, width: f64) -> (Vec<(Color, f64)>, Vec<f32>) {
                 if lp >= OWN_LEVEL && own > 0 {
                     return own_mean(store, sample_variance, i);
                 }
-                if let (true, Some(g)) = (lp == 0.0, gathered0[i]) {
-                    let f = &filters[i];
+                if let Some(g) = (lp.fract() == 0.0 && lp < OWN_LEVEL).then(|| gathered[i][lp as usize]).flatten() {
+                    let (f, above) = (narrowed(&filters[i], lp), &above[lp as usize]);
                     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
                     let (x0, x1) = (((c[0] - r).floor() as i64).max(0) as usize, ((c[0] + r).floor() as i64).min(w - 1) as usize + 1);
                     let (y0, y1) = (((c[1] - r).floor() as i64).max(0) as usize, ((c[1] + r).floor() as i64).min(h - 1) as usize + 1);
@@ -734,7 +740,8 @@ const STEP_VARIANCE: f64 = 0.45;
 /// excess from levels wider than the oracle's; `bench/equal_time/decompose/README.md`, "Session 9"). The step
 /// between levels holds no own-mean noise, so its estimate is several times sharper. Tests:
 /// `a_filter_too_wide_for_a_smooth_texture_does_not_add_error`, `the_level_choice_stays_within_a_bound_of_the_oracle_on_a_gradient_with_an_edge`.
-fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<Option<(Color, f64)>>) {
+/// Also each pixel's gathered value and variance at each level it checked (`None` where it did not).
+fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color, f64)>; LEVELS as usize]>) {
     let Gather { store, regions, sample_variance, .. } = *gs;
     let sv = sample_variance.expect("the consistency check needs each pixel's sample variance");
     let (w, h) = (store.width as usize, store.height as usize);
@@ -751,7 +758,7 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<Option<(Color, 
     // test (to weigh narrowing) or failed it, and by their neighbours (the pooled estimates); narrower levels
     // cost a quarter as much each.
     let mut dev = vec![[[f64::NAN; 4]; L]; n];
-    let mut gathered0: Vec<Option<(Color, f64)>> = vec![None; n];
+    let mut gathered: Vec<[Option<(Color, f64)>; L]> = vec![[None; L]; n];
     let mut levels: Vec<f32> = (0..n).map(|i| if checked(i) { OWN_LEVEL } else { 0.0 }).collect();
     // Per pixel the level so far and the product of its steps' fractions (the weight of any further step).
     let mut acc: Vec<f64> = vec![0.0; n];
@@ -781,9 +788,7 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<Option<(Color, 
         for (j, v) in fresh.into_iter().enumerate() {
             if let Some(([d2, vd, var], g)) = v {
                 dev[j][level] = [d2, vd, var, g.0.luminance() as f64];
-                if level == 0 {
-                    gathered0[j] = Some(g);
-                }
+                gathered[j][level] = Some(g);
             }
         }
         // (state, level so far, product of fractions).
@@ -829,7 +834,7 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<Option<(Color, 
             }
         }
     }
-    (levels, gathered0)
+    (levels, gathered)
 }
 
 /// A Gaussian weight `exp(−dᵀ·quad·d)` and its narrowest primal variance (pixels²).
@@ -1037,7 +1042,7 @@ fn gather(
         if gy * gy > r2 {
             continue;
         }
-        for px in x0..=x1 {
+        for px in row_span(c[0], r2 - gy * gy, x0, x1) {
             let i = (py * w + px) as usize;
             if let Some((labels, mine)) = region {
                 if i != own && labels[i] != mine {
@@ -1075,6 +1080,15 @@ fn gather(
     sums.solve(fit)
 }
 
+/// The columns of `x0..=x1` a row can reach: those whose pixel `[px, px + 1]` comes within `√h2` of `cx` (`h2`: the
+/// squared radius less the row's squared distance). A kernel point lies at least 1/8 pixel inside its pixel, so
+/// the pixels left out have no point within the radius: their weight is 0 ([`pixel_weight`]).
+#[inline(always)]
+fn row_span(cx: f64, h2: f64, x0: i64, x1: i64) -> std::ops::RangeInclusive<i64> {
+    let hw = h2.max(0.0).sqrt();
+    ((cx - hw - 1.0).ceil() as i64).max(x0)..=((cx + hw).floor() as i64).min(x1)
+}
+
 /// Weight of pixel `(px, py)` in the gather centred at `c`: the kernel `exp(−scale·dᵀ·q·d)` averaged over
 /// the pixel, at its centre when the kernel's narrowest primal variance `min_var` is at least
 /// [`AGGREGATE_MIN_STD`]² and at 4×4 midpoints otherwise; points beyond `r2` (squared radius) count 0.
@@ -1082,25 +1096,93 @@ fn gather(
 /// gathered value is a fixed linear combination of pixel means, and a pixel with many samples does not
 /// outweigh its neighbours (`a_wire_between_pixel_centres_does_not_pour_samples_into_its_quiet_neighbours`).
 fn pixel_weight(px: i64, py: i64, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64, min_var: f64) -> f64 {
-    let at = |d: [f64; 2]| {
-        if d[0] * d[0] + d[1] * d[1] <= r2 {
-            exp_neg(scale * (d[0] * (q[0][0] * d[0] + q[0][1] * d[1]) + d[1] * (q[1][0] * d[0] + q[1][1] * d[1])))
-        } else {
-            0.0
-        }
-    };
     let o = [px as f64 - c[0], py as f64 - c[1]];
     if min_var >= AGGREGATE_MIN_STD * AGGREGATE_MIN_STD {
-        return at([o[0] + 0.5, o[1] + 0.5]);
+        return kernel_at([o[0] + 0.5, o[1] + 0.5], scale, q, r2);
     }
-    const K: usize = 4;
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { pixel_average_avx2(o, scale, q, r2) };
+    }
+    pixel_average(o, scale, q, r2)
+}
+
+/// Points per side of the pixel average of [`pixel_weight`].
+const SUB: usize = 4;
+
+/// The kernel averaged over the pixel at offset `o` from the centre at [`SUB`]×[`SUB`] midpoints (see [`pixel_weight`]).
+fn pixel_average(o: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> f64 {
     let mut w = 0.0;
-    for a in 0..K {
-        for b in 0..K {
-            w += at([o[0] + (a as f64 + 0.5) / K as f64, o[1] + (b as f64 + 0.5) / K as f64]);
+    for a in 0..SUB {
+        for b in 0..SUB {
+            w += kernel_at([o[0] + (a as f64 + 0.5) / SUB as f64, o[1] + (b as f64 + 0.5) / SUB as f64], scale, q, r2);
         }
     }
-    w / (K * K) as f64
+    w / (SUB * SUB) as f64
+}
+
+/// [`pixel_average`] with the four points of a column in the lanes of one AVX2 vector: the same operations
+/// lane by lane (no fused multiply-add) summed in the same order, so bit-equal to it.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn pixel_average_avx2(o: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> f64 {
+    use std::arch::x86_64::*;
+    let dy = _mm256_add_pd(_mm256_set1_pd(o[1]), _mm256_setr_pd(0.125, 0.375, 0.625, 0.875));
+    let (q00, q01, q10, q11) = (_mm256_set1_pd(q[0][0]), _mm256_set1_pd(q[0][1]), _mm256_set1_pd(q[1][0]), _mm256_set1_pd(q[1][1]));
+    let (vs, vr2, inf) = (_mm256_set1_pd(scale), _mm256_set1_pd(r2), _mm256_set1_pd(f64::INFINITY));
+    let mut w = 0.0;
+    for a in 0..SUB {
+        let dx = _mm256_set1_pd(o[0] + (a as f64 + 0.5) / SUB as f64);
+        let inside = _mm256_cmp_pd::<_CMP_LE_OQ>(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), vr2);
+        let quad = _mm256_add_pd(
+            _mm256_mul_pd(dx, _mm256_add_pd(_mm256_mul_pd(q00, dx), _mm256_mul_pd(q01, dy))),
+            _mm256_mul_pd(dy, _mm256_add_pd(_mm256_mul_pd(q10, dx), _mm256_mul_pd(q11, dy))),
+        );
+        let e = _mm256_blendv_pd(inf, _mm256_mul_pd(vs, quad), inside);
+        let mut lanes = [0.0f64; SUB];
+        _mm256_storeu_pd(lanes.as_mut_ptr(), exp_neg_avx2(e));
+        for x in lanes {
+            w += x;
+        }
+    }
+    w / (SUB * SUB) as f64
+}
+
+/// [`exp_neg`] lane by lane, bit-equal to it (`max` keeps its second operand where the first is NaN, as
+/// `f64::max` does here).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn exp_neg_avx2(e: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let x = _mm256_max_pd(_mm256_xor_pd(e, _mm256_set1_pd(-0.0)), _mm256_set1_pd(-708.0));
+    let magic = _mm256_set1_pd(EXP_MAGIC);
+    let t = _mm256_add_pd(_mm256_mul_pd(x, _mm256_set1_pd(std::f64::consts::LOG2_E)), magic);
+    let n = _mm256_sub_pd(t, magic);
+    let r = _mm256_sub_pd(_mm256_sub_pd(x, _mm256_mul_pd(n, _mm256_set1_pd(EXP_LN2_HI))), _mm256_mul_pd(n, _mm256_set1_pd(EXP_LN2_LO)));
+    let mut p = _mm256_set1_pd(EXP_TAYLOR[0]);
+    for &c in &EXP_TAYLOR[1..] {
+        p = _mm256_add_pd(_mm256_mul_pd(p, r), _mm256_set1_pd(c));
+    }
+    let bits = _mm256_slli_epi64::<52>(_mm256_add_epi64(_mm256_sub_epi64(_mm256_castpd_si256(t), _mm256_castpd_si256(magic)), _mm256_set1_epi64x(1023)));
+    let keep = _mm256_cmp_pd::<_CMP_LE_OQ>(e, _mm256_set1_pd(708.0));
+    _mm256_and_pd(_mm256_mul_pd(p, _mm256_castsi256_pd(bits)), keep)
+}
+
+/// `scale·dᵀ·q·d`, or ∞ where `d` lies beyond `r2` (squared radius).
+#[inline(always)]
+fn kernel_exponent(d: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> f64 {
+    if d[0] * d[0] + d[1] * d[1] <= r2 {
+        scale * (d[0] * (q[0][0] * d[0] + q[0][1] * d[1]) + d[1] * (q[1][0] * d[0] + q[1][1] * d[1]))
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The kernel `exp(−scale·dᵀ·q·d)` at `d`, 0 beyond `r2`.
+#[inline(always)]
+fn kernel_at(d: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64) -> f64 {
+    exp_neg(kernel_exponent(d, scale, q, r2))
 }
 
 /// `exp(−e)` for `e ≤ 708` (0 beyond, where the f64 result would be subnormal), to about 1e-14
@@ -1706,6 +1788,95 @@ mod tests {
             assert!(own >= 2 * h as usize, "{fit:?}: the edge columns keep their own means ({own})");
             // Measured: 223 (constant fit) and 27 (linear) of 1536.
             assert!(settled >= 20, "{fit:?}: too few settled pixels to test ({settled})");
+        }
+    }
+
+    /// A random filter: spectrum covariance of deviations `0.05..2` px along a random axis, anisotropy up to 40.
+    fn random_filter(t: &mut u64) -> GaussianFilter {
+        let (s0, s1) = (0.05 + 2.0 * lcg(t) as f64, 0.05 + 2.0 * lcg(t) as f64 / (1.0 + 39.0 * lcg(t) as f64));
+        let a = std::f64::consts::PI * lcg(t) as f64;
+        let (c, s) = (a.cos(), a.sin());
+        let k = |sd: f64| 1.0 / (4.0 * std::f64::consts::PI.powi(2) * sd * sd);
+        let (k0, k1) = (k(s0), k(s1));
+        GaussianFilter::new(&[[c * c * k0 + s * s * k1, c * s * (k0 - k1)], [c * s * (k0 - k1), s * s * k0 + c * c * k1]], 100.0)
+    }
+
+    #[test]
+    fn the_vectorised_pixel_average_is_bit_equal_to_the_scalar_one() {
+        // Random anisotropic kernels at random narrowings and offsets (inside, across and beyond the radius, exponents
+        // past exp_neg's 708): every weight is the scalar average's to the bit.
+        let mut t = 11u64;
+        let (mut n, mut nonzero) = (0, 0);
+        for _ in 0..2000 {
+            let f = random_filter(&mut t);
+            let scale = pow4(3.0 * lcg(&mut t));
+            let r = f.radius(FILTER_REACH).min(8.0).max(0.5);
+            let o = [(lcg(&mut t) as f64 - 0.5) * 3.0 * r, (lcg(&mut t) as f64 - 0.5) * 3.0 * r];
+            let a = pixel_average(o, scale, &f.quad, r * r);
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                let b = unsafe { pixel_average_avx2(o, scale, &f.quad, r * r) };
+                assert_eq!(a.to_bits(), b.to_bits(), "offset {o:?}, scale {scale}, quad {:?}: {a} vs {b}", f.quad);
+                n += 1;
+            }
+            nonzero += (a > 0.0) as u32;
+        }
+        println!("{n} compared, {nonzero} of 2000 non-zero");
+        assert!(nonzero > 200 && nonzero < 1800, "the offsets cover both sides of the radius ({nonzero})");
+    }
+
+    #[test]
+    fn the_rows_columns_leave_out_only_pixels_of_zero_weight() {
+        // Random centres, radii and kernels: every pixel of a row outside `row_span` weighs 0, and the span is at most
+        // the box.
+        let mut t = 5u64;
+        for _ in 0..500 {
+            let f = random_filter(&mut t);
+            let c = [20.0 * lcg(&mut t) as f64, 20.0 * lcg(&mut t) as f64];
+            let r = f.radius(FILTER_REACH).min(8.0).max(0.5);
+            let (x0, x1) = ((c[0] - r).floor() as i64, (c[0] + r).floor() as i64);
+            for py in (c[1] - r).floor() as i64..=(c[1] + r).floor() as i64 {
+                let gy = (py as f64 - c[1]).max(c[1] - (py + 1) as f64).max(0.0);
+                let span = row_span(c[0], r * r - gy * gy, x0, x1);
+                assert!(*span.start() >= x0 && *span.end() <= x1);
+                for px in x0..=x1 {
+                    if !span.contains(&px) {
+                        for min_var in [0.5, 2.0] {
+                            assert_eq!(pixel_weight(px, py, c, 1.0, &f.quad, r * r, min_var), 0.0, "pixel ({px}, {py}), centre {c:?}, r {r}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_reconstruction_is_the_reference_gather_at_every_pixel() {
+        // Where the reconstruction reuses a level's check (a whole level whose reach holds no pixel above it) and where
+        // it gathers again, each pixel is bit-equal to the final gather of every pixel at the accepted levels. A signal
+        // with an edge and a smooth slope under noise, random filters per pixel: levels 0, 1, 2, own and between.
+        let (w, h) = (40u32, 30u32);
+        for fit in [GatherFit::Constant, GatherFit::Linear] {
+            let st = noisy_store(w, h, 24, 3, 0.3, |x, y| if x >= 20.0 { 1.5 } else { 0.5 + 0.02 * y });
+            let mut t = 9u64;
+            let filters: Vec<GaussianFilter> = (0..w * h).map(|_| random_filter(&mut t)).collect();
+            let sv = variances(&st);
+            let gs = Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit };
+            let (out, levels) = blended_levels(&gs, BLEND_WIDTH);
+            let mut at = [0usize; 5];
+            for i in 0..out.len() {
+                let own = st.offsets[i + 1] - st.offsets[i];
+                let want = if levels[i] >= OWN_LEVEL && own > 0 {
+                    own_mean(&st, Some(&sv), i)
+                } else {
+                    let (v, var, _) = final_gather(&gs, &levels, i, &mut |_, _| {});
+                    (v, var)
+                };
+                assert_eq!((out[i].0.r.to_bits(), out[i].0.g.to_bits(), out[i].0.b.to_bits(), out[i].1.to_bits()), (want.0.r.to_bits(), want.0.g.to_bits(), want.0.b.to_bits(), want.1.to_bits()), "{fit:?}: pixel {i} at level {}", levels[i]);
+                at[if levels[i].fract() != 0.0 { 4 } else { levels[i] as usize }] += 1;
+            }
+            println!("{fit:?}: pixels at levels 0, 1, 2, own, between: {at:?}");
+            assert!(at.iter().all(|&k| k > 0), "{fit:?}: every kind of level is tested ({at:?})");
         }
     }
 
