@@ -21,6 +21,12 @@
 //! the defocused silhouettes then kept filters as wide as the cloth's, which the check let through
 //! (bias² of its edge pixels 6e-5 → 1.0e-3 at equal samples).
 //!
+//! Moving pixels are joined by the still surface behind the moving shapes (the central ray continued
+//! through them, [`behind_of`]), as still pixels by theirs: the body's silhouette seen through the
+//! helicopter's rotor disc is a still edge, sharp in every sample, and one region spanning it put 46 % of the
+//! rotor's bias² into the 4 % of its pixels the edge crosses (256 uniform spp, `bench/regions/README.md`,
+//! session 14).
+//!
 //! A pixel next to another region is isolated (see [`isolate_boundaries`]) only when its own footprint
 //! may hold the boundary: rays near its border (or over the lens) not continuous with its central ray.
 //! Where the boundary lies in the neighbour, the pixel's samples are of one surface and it gathers its
@@ -90,8 +96,13 @@ pub fn regions_and_edges(scene: &Scene, split: bool) -> (Vec<u32>, EdgeClasses) 
                 let at = |dx: f32, dy: f32, lens: [f32; 2], t: f32| primary_at(scene, [x, y], [dx, dy], lens, t);
                 let centre = at(0.5, 0.5, [0.5, 0.5], 0.5);
                 let id = |p: &Option<Primary>| p.map(|p| (p.shape, p.instance));
+                let moving = SHUTTER.iter().any(|&t| id(&at(0.5, 0.5, [0.5, 0.5], t)) != id(&centre));
+                if moving {
+                    // Joined by the still surface behind; never isolated (below), so no footprint rays.
+                    return (behind_at(scene, [x, y], [0.5, 0.5], [0.5, 0.5], 0.5), Footprint { moving, defocused: false, mixed: false });
+                }
                 let fp = Footprint {
-                    moving: SHUTTER.iter().any(|&t| id(&at(0.5, 0.5, [0.5, 0.5], t)) != id(&centre)),
+                    moving,
                     defocused: LENS.iter().any(|&l| id(&at(0.5, 0.5, l, 0.5)) != id(&centre)),
                     mixed: AREA.iter().any(|&(dx, dy)| !continuous(&at(dx, dy, [0.5, 0.5], 0.5), &centre)),
                 };
@@ -100,13 +111,12 @@ pub fn regions_and_edges(scene: &Scene, split: bool) -> (Vec<u32>, EdgeClasses) 
         })
         .collect();
     let moving: Vec<bool> = hits.iter().map(|h| h.1.moving).collect();
-    let labels = label(w, h, |i, j| match (moving[i], moving[j]) {
-        (true, true) => true,
-        (false, false) => continuous(&hits[i].0, &hits[j].0),
-        _ => false,
-    });
+    // Moving pixels' hits are the surfaces behind the moving shapes: the same rule joins them.
+    let labels = label(w, h, |i, j| moving[i] == moving[j] && continuous(&hits[i].0, &hits[j].0));
     // Isolated: a pixel next to another region (the boundary lies between the two centres) unless its own
-    // footprint (its area, its lens) shows one surface only, i.e. the boundary lies in the neighbour.
+    // footprint (its area, its lens) shows one surface only, i.e. the boundary lies in the neighbour. Moving
+    // pixels are kept: isolating those whose footprint holds an edge of the surfaces behind gave the rotor
+    // the same error at equal samples (less bias², more variance; session 14).
     let keep: Vec<bool> = hits.iter().map(|(_, f)| f.moving || !(f.mixed || f.defocused)).collect();
     let labels = isolate_sharp_boundaries(w, &labels, &keep);
     if !split {
@@ -127,6 +137,35 @@ fn primary_at(scene: &Scene, px: [u32; 2], d: [f32; 2], lens: [f32; 2], t: f32) 
 
 fn primary_of(scene: &Scene, sr: &SensorRay) -> Option<Primary> {
     scene.intersect(&sr.ray, sr.t_min, &mut RayStats::default()).map(|si| Primary { shape: si.shape, instance: si.instance, p: si.p, ng: si.ng })
+}
+
+/// [`primary_at`] with the ray continued through moving shapes ([`behind_of`]).
+fn behind_at(scene: &Scene, px: [u32; 2], d: [f32; 2], lens: [f32; 2], t: f32) -> Option<Primary> {
+    let film = &scene.film;
+    let pos = vec2((film.crop_offset[0] + px[0]) as f32 + d[0], (film.crop_offset[1] + px[1]) as f32 + d[1]);
+    behind_of(scene, &scene.sensor.sample_ray(pos, vec2(lens[0], lens[1]), scene.sensor.sample_time(t)))
+}
+
+/// Most moving surfaces [`behind_of`] passes through (beyond them: no surface).
+const MAX_MOVING_LAYERS: usize = 16;
+
+/// The first surface along `sr` that does not move over the shutter: the ray continues through the hits of
+/// shapes (or instances) with an animated transform.
+fn behind_of(scene: &Scene, sr: &SensorRay) -> Option<Primary> {
+    let (open, close) = scene.geometry.shutter();
+    let mut ray = sr.ray;
+    let mut t_min = sr.t_min;
+    for _ in 0..MAX_MOVING_LAYERS {
+        let si = scene.intersect(&ray, t_min, &mut RayStats::default())?;
+        let g = &scene.geometry;
+        let animated = g.shape(si.shape).to_world.is_animated() || g.instances().get(si.instance as usize).is_some_and(|(_, xf)| xf.is_animated());
+        if !(close > open && animated) {
+            return Some(Primary { shape: si.shape, instance: si.instance, p: si.p, ng: si.ng });
+        }
+        ray = crate::math::Ray::new(si.spawn_origin(ray.d), ray.d, ray.time);
+        t_min = 0.0;
+    }
+    None
 }
 
 /// Most classes an isolated pixel splits into: class 0, the rest (surfaces no neighbour region shows), and
@@ -168,7 +207,7 @@ pub struct EdgePixel {
 }
 
 impl EdgeClasses {
-    /// Classes of every isolated pixel (label ≥ w·h) that has a neighbour neither isolated nor moving.
+    /// Classes of every isolated pixel (label ≥ w·h) that is not moving and has a neighbour neither isolated nor moving.
     fn new(scene: &Scene, labels: &[u32], moving: &[bool], central: Vec<Option<Primary>>) -> EdgeClasses {
         let [w, h] = scene.film.crop_size;
         let (w, h) = (w as usize, h as usize);
@@ -176,7 +215,8 @@ impl EdgeClasses {
         let mut index = vec![u32::MAX; n];
         let mut pixels = Vec::new();
         for i in 0..n {
-            if (labels[i] as usize) < n {
+            // A moving pixel's samples also hold the moving surfaces: it is not split.
+            if (labels[i] as usize) < n || moving[i] {
                 continue;
             }
             let (x, y) = ((i % w) as i64, (i / w) as i64);
@@ -430,6 +470,36 @@ mod tests {
         assert_ne!(still_row[16], still_row[0], "a still bar is its own region: {still_row:?}");
         // Its edges (px 13.8 and 18.2) cross columns 13 and 18 only.
         assert!(still_row[13] as usize >= n && still_row[18] as usize >= n, "a still bar's edge pixels are isolated: {still_row:?}");
+    }
+
+    #[test]
+    fn a_still_edge_behind_a_moving_occluder_splits_its_region() {
+        // The sweeping bar (z = 3) passes over a still step: a rectangle at z = 4 covering x < 0.0273, 0.3 px
+        // into column 16 (0.090994 units per pixel at z = 4; or 0.7 px into column 15 if the image's x runs
+        // against the world's: either way between the centres of columns 15 and 16). The swept pixels (columns
+        // 10..22) are two regions, split there, and none is isolated (moving pixels are kept).
+        let xml = r#"<scene version="3.0.0">
+            <sensor type="perspective"><float name="fov" value="40"/>
+                <float name="shutter_open" value="0"/><float name="shutter_close" value="1"/>
+                <film type="hdrfilm"><integer name="width" value="32"/><integer name="height" value="16"/></film></sensor>
+            <shape type="rectangle"><transform name="to_world"><scale value="10"/><translate z="5"/></transform></shape>
+            <shape type="rectangle"><transform name="to_world"><scale x="5" y="10"/><translate x="-4.9727" z="4"/></transform></shape>
+            <shape type="rectangle"><animation name="to_world">
+                <transform time="0"><scale x="0.15" y="2"/><translate x="-0.6" z="3"/></transform>
+                <transform time="1"><scale x="0.15" y="2"/><translate x="0.6" z="3"/></transform>
+            </animation></shape>
+        </scene>"#;
+        let s = crate::scene::builder::load_str(xml, std::path::Path::new("."), &[]).unwrap();
+        let l = primary_regions(&s);
+        let n = 32 * 16;
+        for y in 4..12usize {
+            let row = &l[y * 32..y * 32 + 32];
+            assert!((10..22).all(|x| (row[x] as usize) < n), "row {y}: no swept pixel is isolated: {row:?}");
+            assert!((10..16).all(|x| row[x] == row[10]) && (16..22).all(|x| row[x] == row[21]), "row {y}: each side is one region: {row:?}");
+            assert_ne!(row[10], row[21], "row {y}: the step separates the two sides: {row:?}");
+            assert!(row[10] != row[0] && row[21] != row[31], "row {y}: and both differ from the still pixels beside the sweep: {row:?}");
+        }
+        // Without the step the swept pixels are one region (`pixels_a_moving_occluder_sweeps_over_are_one_region_not_isolated`).
     }
 
     #[test]
