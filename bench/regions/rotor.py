@@ -23,6 +23,7 @@ import json
 import os
 import sys
 import tempfile
+import xml.etree.ElementTree as ET
 
 import numpy as np
 
@@ -34,7 +35,6 @@ import run  # noqa: E402
 
 LEVELS = 4  # 0, 1, 2 (filters), 3 (the pixel's own mean)
 RADIUS = 8.0  # max_filter_radius (px)
-REACH = None  # set from max_filter_radius / FILTER_REACH: not needed, the AOV filter is already clamped
 
 
 def render_all(args, tmp, log):
@@ -60,8 +60,35 @@ def render_all(args, tmp, log):
         out["spp"].append(e["spp"][..., 0])
         log("  seed %d: %.1f s, mean spp %.1f" % (s, st["wall_seconds"], out["spp"][-1].mean()))
     maps = {k: np.stack(v) for k, v in out.items()}
-    maps.update(ref=r, ref_var=r_var, lab=lab)
+    maps.update(ref=r, ref_var=r_var, lab=lab, behind=behind_ids(src, ct, tmp, args.mask_spp))
     return maps
+
+
+def behind_ids(src, ct, tmp, k):
+    """Shape index per pixel and render (k renders of 1 spp) of the scene without its rotor: what the rotor hides.
+    Without the rotor the file order is body 0, skids 1, floor 2, wall 3, light 4."""
+    tree = ET.parse(decompose.variant(src, "mask", tmp, {}))
+    root = tree.getroot()
+    root.remove([e for e in root if e.tag == "shape"][2])
+    d = os.path.join(tmp, "norotor_mask.xml")
+    tree.write(d)
+    ids = []
+    for s in range(k):
+        exr = os.path.join(tmp, "norotor.exr")
+        ct.render(d, exr, seed=60000 + s, spp=1)
+        ids.append(np.rint(run.read_exr(exr)["sid"][..., 0]).astype(int))
+    return np.stack(ids)
+
+
+def boundary_distance(labels):
+    """Chessboard distance (px) to the nearest pixel with an 8-neighbour of another label."""
+    from scipy.ndimage import distance_transform_cdt
+
+    b = np.zeros(labels.shape, bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            b |= np.roll(np.roll(labels, dy, 0), dx, 1) != labels
+    return distance_transform_cdt(~b, metric="chessboard")
 
 
 def primal(fxx, fxy, fyy):
@@ -147,7 +174,7 @@ def structure(ref):
     of the dominant gradient and the coherence."""
     L = np.log(run.luminance(ref) + 1e-3)
     gy, gx = np.gradient(L)
-    from scipy.ndimage import gaussian_filter  # noqa: E402
+    from scipy.ndimage import gaussian_filter
 
     jxx, jxy, jyy = (gaussian_filter(a, 1.5) for a in (gx * gx, gx * gy, gy * gy))
     ang = 0.5 * np.arctan2(2 * jxy, jxx - jyy)
@@ -170,12 +197,9 @@ def analyse(maps, log):
     vbox = bx.var(0, ddof=1)  # per-pixel variance of the own mean (RGB)
     vbox_rel = (vbox / d).mean(-1)
     level = maps["level"].mean(0)
-    fxx, fxy, fyy = (maps[k][0] for k in ("fxx", "fxy", "fyy"))  # the analysis's filter: deterministic in the seed? (checked below)
     region = maps["region"][0]
-    fspread = float(np.nanmax(np.abs(maps["fxx"] - fxx[None])))
-    log("filter.xx max spread over seeds: %.3g (covariance paths are seeded)" % fspread)
+    # The analysis's filter differs by seed (its covariance paths are seeded): the oracle uses the seeds' mean.
     fxx, fxy, fyy = (maps[k].mean(0) for k in ("fxx", "fxy", "fyy"))
-    vlum = run.luminance(vbox) if False else vbox.mean(-1)
     res = {"image": {"bias2": float(bias2.mean()), "variance": float(var.mean())}}
     # Oracle levels on the reference.
     ob, ov = [], []
@@ -221,6 +245,24 @@ def analyse(maps, log):
                 " ".join("%.2g/%.2g" % (a, b) for a, b in zip(e["oracle_bias2_per_level"], e["oracle_var_per_level"])),
                 e["oracle_at_chosen"][0], e["oracle_at_chosen"][1], e["oracle_best"], e["corr_bias2_oracle_chosen"],
                 e["filter_sigma_along_gradient_median"], e["filter_sigma_along_edge_median"]))
+    # Where the error sits: by distance to the gather's region boundaries, and (rotor) to the body's silhouette behind
+    # the rotor (the scene without it: body or skids in most of a pixel's renders against not).
+    dist = boundary_distance(region)
+    body = np.isin(maps["behind"], [0, 1]).mean(0) > 0.5
+    sil = boundary_distance(body.astype(int))
+    for k, name in enumerate(names):
+        sel = lab == k
+        if not sel.any():
+            continue
+        rows = []
+        for what, dmap, bands in (("region boundary", dist, [(0, 0), (1, 1), (2, 2), (3, 4), (5, 999)]), ("body silhouette behind", sil, [(0, 0), (1, 1), (2, 2), (3, 999)])):
+            for lo, hi in bands:
+                q = sel & (dmap >= lo) & (dmap <= hi)
+                rows.append({"to": what, "from": lo, "to_px": hi, "pixels": int(q.sum()), "bias2": float(bias2[q].sum() / N),
+                             "variance": float(var[q].sum() / N), "box_variance": float(vbox_rel[q].sum() / N),
+                             "level": float(level[q].mean()) if q.any() else 0.0})
+        res[name]["by_distance"] = rows
+        log("  %s by distance: " % name + "; ".join("%s %d-%d px: %d px b² %.3g v %.3g" % (r_["to"], r_["from"], r_["to_px"], r_["pixels"], r_["bias2"], r_["variance"]) for r_ in rows))
     extra = dict(bias2=bias2, var=var, signed=signed, vbox_rel=vbox_rel, level=level, ob=ob, ov=ov, gx=gx, gy=gy, coh=coh,
                  gtr=gtr, along=along, across=across, fxx=fxx, fxy=fxy, fyy=fyy, region=region)
     return res, extra

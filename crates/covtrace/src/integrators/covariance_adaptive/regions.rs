@@ -23,8 +23,8 @@
 //!
 //! Moving pixels are joined by the still surface behind the moving shapes (the central ray continued
 //! through them, [`behind_of`]), as still pixels by theirs: the body's silhouette seen through the
-//! helicopter's rotor disc is a still edge, sharp in every sample, and one region spanning it put 46 % of the
-//! rotor's bias² into the 4 % of its pixels the edge crosses (256 uniform spp, `bench/regions/README.md`,
+//! helicopter's rotor disc is a still edge, sharp in every sample, and one region spanning it put 56 % of the
+//! rotor's bias² into the 5 % of its pixels next to the edge (256 uniform spp, `bench/regions/README.md`,
 //! session 14).
 //!
 //! A pixel next to another region is isolated (see [`isolate_boundaries`]) only when its own footprint
