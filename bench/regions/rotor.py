@@ -99,9 +99,9 @@ def primal(fxx, fxy, fyy):
     return fyy * s / det, -fxy * s / det, fxx * s / det
 
 
-def oracle_gather(img, var, fxx, fxy, fyy, region, level):
-    """Per pixel, the linear-fit gather (eq. 5.8 weights, own region) of `img` (H×W×3) at `level` (kernel spectrum ×
-    4^level) and its variance from per-pixel variances `var` (H×W); level 3: the pixel itself."""
+def oracle_gather(img, var, fxx, fxy, fyy, region, level, fit="linear"):
+    """Per pixel, the linear-fit (or `fit="constant"`) gather (eq. 5.8 weights, own region) of `img` (H×W×3) at `level`
+    (kernel spectrum × 4^level) and its variance from per-pixel variances `var` (H×W); level 3: the pixel itself."""
     h, w = region.shape
     if level >= 3:
         return img.copy(), var.copy()
@@ -144,6 +144,8 @@ def oracle_gather(img, var, fxx, fxy, fyy, region, level):
             wmy += (wt * dy)[..., None] * m
     W = acc["w"]
     inv = 1.0 / W
+    if fit == "constant":
+        return wm * inv[..., None], acc["v0"] * inv * inv
     mx, my = acc["dx"] * inv, acc["dy"] * inv
     cxx, cxy, cyy = acc["xx"] * inv - mx * mx, acc["xy"] * inv - mx * my, acc["yy"] * inv - my * my
     # pseudo-inverse over directions spread ≥ 0.25 px² (MIN_SPREAD)
@@ -263,6 +265,22 @@ def analyse(maps, log):
                              "level": float(level[q].mean()) if q.any() else 0.0})
         res[name]["by_distance"] = rows
         log("  %s by distance: " % name + "; ".join("%s %d-%d px: %d px b² %.3g v %.3g" % (r_["to"], r_["from"], r_["to_px"], r_["pixels"], r_["bias2"], r_["variance"]) for r_ in rows))
+    # The boundary rows: the linear fit against the constant one (oracle, chosen levels) and the oracle's best level.
+    for fit in ("linear", "constant"):
+        fb, fv = [], []
+        for l in range(LEVELS):
+            o, v = oracle_gather(r, vbox.mean(-1), fxx, fxy, fyy, region, l, fit)
+            fb.append((((o - r) ** 2) / d).mean(-1))
+            fv.append(v / d.mean(-1))
+        fb, fv = np.stack(fb), np.stack(fv)
+        cb, cv = np.take_along_axis(fb, lvl_int[None], 0)[0], np.take_along_axis(fv, lvl_int[None], 0)[0]
+        best = (fb + fv).min(0)
+        for k, name in enumerate(names[:2]):
+            for band, q in (("0", (lab == k) & (dist == 0)), ("1", (lab == k) & (dist == 1)), (">=2", (lab == k) & (dist >= 2))):
+                e = {"pixels": int(q.sum()), "bias2": float(cb[q].sum() / N), "variance": float(cv[q].sum() / N), "best_level_error": float(best[q].sum() / N)}
+                res[name].setdefault("oracle_fit_by_boundary_distance", {}).setdefault(fit, {})[band] = e
+                log("  %s %s fit, %s px from a boundary: %d px, oracle b² %.3g v %.3g at the chosen levels, %.3g at the best" % (
+                    name, fit, band, e["pixels"], e["bias2"], e["variance"], e["best_level_error"]))
     extra = dict(bias2=bias2, var=var, signed=signed, vbox_rel=vbox_rel, level=level, ob=ob, ov=ov, gx=gx, gy=gy, coh=coh,
                  gtr=gtr, along=along, across=across, fxx=fxx, fxy=fxy, fyy=fyy, region=region)
     return res, extra
