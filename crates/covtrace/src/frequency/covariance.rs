@@ -230,24 +230,40 @@ impl Covariance {
     }
 
     /// `Σ' = AᵀΣA` for the rotation by the angle of cosine `c` and sine `s` in the planes `(X, Y)` and
-    /// `(U, V)` (the matrix of [`Covariance::rotate_frame`]), in place. Orthogonal: eigenvalues are kept,
-    /// so only round-off is removed afterwards.
+    /// `(U, V)` (the matrix of [`Covariance::rotate_frame`]), in place, for a symmetric `Σ` (every operator
+    /// leaves one). Orthogonal: eigenvalues are kept, so only round-off is removed afterwards. Each entry is
+    /// computed once, by the formula of the column-then-row updates (`ΣA`, then `Aᵀ(ΣA)`); the two formulas of
+    /// a pair's off-diagonal entry are averaged as [`Covariance::tidy`] does: the same values bit for bit
+    /// (test `symmetric_rotation_equals_the_full_updates_bit_for_bit`).
     #[inline]
     pub(crate) fn rotate_pairs(&mut self, c: f64, s: f64) {
+        debug_assert!(linalg::is_symmetric(&self.m), "{:?}", self.m);
         let m = &mut self.m;
         for (p, q) in [(X, Y), (U, V)] {
-            for row in m.iter_mut() {
-                let (a, b) = (row[p], row[q]);
-                row[p] = c * a + s * b;
-                row[q] = c * b - s * a;
-            }
-            let (rp, rq) = (m[p], m[q]);
+            let (a, b, d) = (m[p][p], m[p][q], m[q][q]);
+            // The block after the column updates: (ΣA)[p][p], [q][p], [p][q], [q][q].
+            let (pp1, qp1, pq1, qq1) = (c * a + s * b, c * b + s * d, c * b - s * a, c * d - s * b);
             for j in 0..5 {
-                m[p][j] = c * rp[j] + s * rq[j];
-                m[q][j] = c * rq[j] - s * rp[j];
+                if j != p && j != q {
+                    let (x, y) = (m[p][j], m[q][j]);
+                    let (np, nq) = (c * x + s * y, c * y - s * x);
+                    m[p][j] = np;
+                    m[j][p] = np;
+                    m[q][j] = nq;
+                    m[j][q] = nq;
+                }
+            }
+            m[p][p] = c * pp1 + s * qp1;
+            m[q][q] = c * qq1 - s * pq1;
+            let v = 0.5 * ((c * pq1 + s * qq1) + (c * qp1 - s * pp1));
+            m[p][q] = v;
+            m[q][p] = v;
+        }
+        for i in 0..5 {
+            if m[i][i] < 0.0 {
+                m[i][i] = 0.0;
             }
         }
-        self.tidy();
     }
 
     /// Linear operator with primal form `l'(δr) = l(A δr)`: `Σ' = Aᵀ Σ A` (TRAP 1, see module doc).
@@ -504,6 +520,53 @@ mod tests {
                 assert!((c[k] - f.z[k]).abs() < 1e-14);
             }
         }
+    }
+
+    #[test]
+    fn symmetric_rotation_equals_the_full_updates_bit_for_bit() {
+        // Oracle: the rotation as it was written before (full column then row updates of both pairs, then tidy).
+        fn full(m: &mut Mat5, c: f64, s: f64) {
+            for (p, q) in [(X, Y), (U, V)] {
+                for row in m.iter_mut() {
+                    let (a, b) = (row[p], row[q]);
+                    row[p] = c * a + s * b;
+                    row[q] = c * b - s * a;
+                }
+                let (rp, rq) = (m[p], m[q]);
+                for j in 0..5 {
+                    m[p][j] = c * rp[j] + s * rq[j];
+                    m[q][j] = c * rq[j] - s * rp[j];
+                }
+            }
+            for i in 0..5 {
+                if m[i][i] < 0.0 {
+                    m[i][i] = 0.0;
+                }
+            }
+            linalg::symmetrize(m);
+        }
+        let mut state = 5u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut moved = 0;
+        for case in 0..2000 {
+            let m = linalg::random_psd(&mut rnd, case);
+            let a = rnd() * 7.0;
+            let (s, c) = if case % 50 == 0 { (0.0, -1.0) } else { a.sin_cos() };
+            let mut want = m;
+            full(&mut want, c, s);
+            let mut got = Covariance { m, frame: frame() };
+            got.rotate_pairs(c, s);
+            for i in 0..5 {
+                for j in 0..5 {
+                    assert_eq!(got.m[i][j].to_bits(), want[i][j].to_bits(), "case {case} [{i}][{j}]: {} vs {}", got.m[i][j], want[i][j]);
+                }
+            }
+            moved += (want != m) as u32;
+        }
+        assert!(moved > 1900, "{moved}");
     }
 
     #[test]

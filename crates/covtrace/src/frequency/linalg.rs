@@ -133,6 +133,11 @@ pub fn symmetrize<const N: usize>(m: &mut Mat<N>) {
     }
 }
 
+/// Whether `m` equals its transpose exactly.
+pub fn is_symmetric<const N: usize>(m: &Mat<N>) -> bool {
+    (0..N).all(|i| (i + 1..N).all(|j| m[i][j] == m[j][i]))
+}
+
 pub fn trace<const N: usize>(m: &Mat<N>) -> f64 {
     (0..N).map(|i| m[i][i]).sum()
 }
@@ -338,6 +343,28 @@ pub fn inverse<const N: usize>(m: &Mat<N>) -> Option<Mat<N>> {
         }
     }
     Some(inv)
+}
+
+/// A random symmetric PSD matrix for tests: the Gram matrix of a 5×7 factor of `rnd()` entries scaled by
+/// `10^(case % 7 − 3)`, with one zero row (a Dirac dimension) when `case % 3 == 0`.
+#[cfg(test)]
+pub(crate) fn random_psd(rnd: &mut impl FnMut() -> f64, case: usize) -> Mat5 {
+    let mut b = [[0.0; 7]; 5];
+    for row in b.iter_mut() {
+        for v in row.iter_mut() {
+            *v = rnd() * 10f64.powi((case % 7) as i32 - 3);
+        }
+    }
+    if case % 3 == 0 {
+        b[case % 5] = [0.0; 7];
+    }
+    let mut m = zero::<5>();
+    for i in 0..5 {
+        for j in 0..5 {
+            m[i][j] = (0..7).map(|k| b[i][k] * b[j][k]).sum();
+        }
+    }
+    m
 }
 
 #[cfg(test)]

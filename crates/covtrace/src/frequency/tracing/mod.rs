@@ -480,7 +480,7 @@ impl<'a> Tracer<'a> {
     /// returns it in the probe's frame and units. `first` is how vertex k scatters this light. With
     /// [`TracerOptions::texture_free`] and a texture at vertex 1, also the chain without that texture.
     fn chain(&self, mut c: Covariance, source: Source, k: usize, first: How, path: &PathScratch, probe: &ProbeFrame) -> (Mat5, Option<Mat5>) {
-        let ng = |j: usize| path.verts[j].map(|r| v3(r.si.ng));
+        let ng = |j: usize| path.verts[j].as_ref().map(|r| v3(r.si.ng));
         let mut from = match source {
             Source::Point(p, n) => {
                 self.segment(&mut c, p, path.points[k], path.times[k], [n, ng(k)]);
@@ -499,7 +499,7 @@ impl<'a> Tracer<'a> {
                 None => c.frame.z,
             };
             let w_out = dir(here, path.points[j - 1]);
-            let vertex = path.verts[j].map(|r| (self.vertex(&r), self.scattering(if j == k { first } else { path.how[j] }, &r.si)));
+            let vertex = path.verts[j].as_ref().map(|r| (self.vertex(r), self.scattering(if j == k { first } else { path.how[j] }, &r.si)));
             let (vertex, how) = (vertex.map(|v| v.0), vertex.map_or(Scattering::Null, |v| v.1));
             // The camera vertex's texture fork: the same vertex without its texture (eqs. 3.48–3.49 skipped).
             let mut free = match how {
@@ -514,23 +514,23 @@ impl<'a> Tracer<'a> {
                 surface::scatter(&mut c, v, w_in, w_out, how);
             }
             self.segment_pair(&mut c, free.as_mut(), here, path.points[j - 1], path.times[j], [vertex.map(|v| v.ng), ng(j - 1)]);
-            if let Some(f) = free {
+            if let Some(mut f) = free {
                 // j == 1: the camera point is next.
-                return (self.to_camera(c, probe, path), Some(self.to_camera(f, probe, path)));
+                return (self.to_camera(&mut c, probe, path), Some(self.to_camera(&mut f, probe, path)));
             }
             from = Some(here);
             j -= 1;
         }
-        (self.to_camera(c, probe, path), None)
+        (self.to_camera(&mut c, probe, path), None)
     }
 
     /// The camera's own motion (into the camera's frame, l_cam(x, t) = l(x + v t)), then the probe's frame.
-    fn to_camera(&self, mut c: Covariance, probe: &ProbeFrame, path: &PathScratch) -> Mat5 {
+    fn to_camera(&self, c: &mut Covariance, probe: &ProbeFrame, path: &PathScratch) -> Mat5 {
         if let Some((vel, omega)) = camera::rigid_velocity(&self.scene.sensor.to_world, path.points[0], path.times[0]) {
             let m = crate::frequency::operators::RigidMotion::of_rigid_body(vel, omega, path.points[0], path.points[0], &c.frame);
             c.motion(&m.inverse());
         }
-        camera::to_probe(&mut c, probe)
+        camera::to_probe(c, probe)
     }
 
     /// Traces one camera path from `sray` and adds every light contribution it finds to `acc` (weighted

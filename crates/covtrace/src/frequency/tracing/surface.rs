@@ -1,7 +1,7 @@
 //! One surface vertex of a path in light-to-sensor order: the reflection chain of
 //! docs/frequency-conventions.md, refraction, and the motion of the hit object.
 use crate::bsdfs::LobeSpectrum;
-use crate::frequency::covariance::{cross, dot, lin, normalize, Covariance, LocalFrame, Vec3d, PINV_REL_TOL, T, U, V, X};
+use crate::frequency::covariance::{cross, dot, lin, normalize, Covariance, LocalFrame, Vec3d, PINV_REL_TOL, T, U, V, X, Y};
 use crate::frequency::operators::projection::MIN_PROJECTION_COSINE;
 use crate::frequency::linalg::{self, Mat2};
 use crate::frequency::operators::RigidMotion;
@@ -68,30 +68,27 @@ fn neg(a: Vec3d) -> Vec3d {
 /// Schur complement `Σ − Σ_{:,a}Σ_aa⁺Σ_{a,:}` with the angle rows set to 0) without the general
 /// operator's projection on the PSD cone: the Schur complement of a PSD matrix is PSD, so only round-off
 /// is left, and skipping the 5×5 eigen-decomposition makes the most frequent vertex several times cheaper.
-/// Equal to the operator to round-off (test `diffuse_fast_path_equals_the_operator`).
+/// Equal to the operator to round-off (test `diffuse_fast_path_equals_the_operator`). Only the kept block
+/// `(x, y, t)` is computed (the angle rows are 0).
 pub fn diffuse_product(c: &mut Covariance) {
     let g = [[c.m[U][U], c.m[U][V]], [c.m[V][U], c.m[V][V]]];
     let gi = linalg::sym_pinv(&g, PINV_REL_TOL);
-    let mut out = c.m;
-    for i in 0..5 {
+    let mut out = linalg::zero::<5>();
+    for i in [X, Y, T] {
         let ci = [c.m[i][U], c.m[i][V]];
-        for j in 0..5 {
+        for j in [X, Y, T] {
             let cj = [c.m[j][U], c.m[j][V]];
-            out[i][j] -= ci[0] * (gi[0][0] * cj[0] + gi[0][1] * cj[1]) + ci[1] * (gi[1][0] * cj[0] + gi[1][1] * cj[1]);
+            out[i][j] = c.m[i][j] - (ci[0] * (gi[0][0] * cj[0] + gi[0][1] * cj[1]) + ci[1] * (gi[1][0] * cj[0] + gi[1][1] * cj[1]));
         }
-    }
-    for k in 0..5 {
-        out[U][k] = 0.0;
-        out[k][U] = 0.0;
-        out[V][k] = 0.0;
-        out[k][V] = 0.0;
-    }
-    for i in 0..5 {
         if out[i][i] < 0.0 {
             out[i][i] = 0.0;
         }
     }
-    linalg::symmetrize(&mut out);
+    for (i, j) in [(X, Y), (X, T), (Y, T)] {
+        let v = 0.5 * (out[i][j] + out[j][i]);
+        out[i][j] = v;
+        out[j][i] = v;
+    }
     c.m = out;
     c.bound();
 }
@@ -349,6 +346,54 @@ mod tests {
         }
         // The fused path ran (its rounding differs from the chain's somewhere).
         assert!(fused > 100, "{fused}");
+    }
+
+    #[test]
+    fn diffuse_product_on_the_kept_block_equals_the_full_product_bit_for_bit() {
+        // Oracle: the product as it was written before (all 25 entries, then the angle rows set to 0).
+        fn full(c: &mut Covariance) {
+            let g = [[c.m[U][U], c.m[U][V]], [c.m[V][U], c.m[V][V]]];
+            let gi = linalg::sym_pinv(&g, PINV_REL_TOL);
+            let mut out = c.m;
+            for i in 0..5 {
+                let ci = [c.m[i][U], c.m[i][V]];
+                for j in 0..5 {
+                    let cj = [c.m[j][U], c.m[j][V]];
+                    out[i][j] -= ci[0] * (gi[0][0] * cj[0] + gi[0][1] * cj[1]) + ci[1] * (gi[1][0] * cj[0] + gi[1][1] * cj[1]);
+                }
+            }
+            for k in 0..5 {
+                out[U][k] = 0.0;
+                out[k][U] = 0.0;
+                out[V][k] = 0.0;
+                out[k][V] = 0.0;
+            }
+            for i in 0..5 {
+                if out[i][i] < 0.0 {
+                    out[i][i] = 0.0;
+                }
+            }
+            linalg::symmetrize(&mut out);
+            c.m = out;
+            c.bound();
+        }
+        let mut state = 13u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for case in 0..2000 {
+            let m = linalg::random_psd(&mut rnd, case);
+            let c0 = Covariance::from_matrix(m, LocalFrame::from_z([0.0, 0.0, 1.0]));
+            let (mut a, mut want) = (c0, c0);
+            diffuse_product(&mut a);
+            full(&mut want);
+            for i in 0..5 {
+                for j in 0..5 {
+                    assert_eq!(a.m[i][j].to_bits(), want.m[i][j].to_bits(), "case {case} [{i}][{j}]");
+                }
+            }
+        }
     }
 
     #[test]
