@@ -93,20 +93,19 @@ impl PixelAccum {
         self.weight += s.weight;
     }
 
-    /// The intensity-weighted texture-free mean, `None` without energy.
+    /// The intensity-weighted texture-free mean, `None` without energy. Computed as [`Self::cov5`] (a division
+    /// per entry), so a pixel without a texture fork has the same mean bit for bit.
     pub fn cov5_texture_free(&self) -> Option<Mat5> {
-        (self.weight > 0.0).then(|| crate::frequency::linalg::scale(&self.sum5_texture_free, 1.0 / self.weight))
+        self.mean(&self.sum5_texture_free)
     }
 
     /// The intensity-weighted mean, `None` without energy.
     pub fn cov5(&self) -> Option<Mat5> {
-        if self.weight > 0.0 {
-            let mut m = self.sum5;
-            m.iter_mut().flatten().for_each(|v| *v /= self.weight);
-            Some(m)
-        } else {
-            None
-        }
+        self.mean(&self.sum5)
+    }
+
+    fn mean(&self, sum: &Mat5) -> Option<Mat5> {
+        (self.weight > 0.0).then(|| sum.map(|row| row.map(|v| v / self.weight)))
     }
 }
 

@@ -19,15 +19,39 @@ pub const SHUTTER_WINDOW_VARIANCE: f64 = 3.0 / (PI * PI);
 /// standard deviation σ spaced by the sampling rate `F` do not reach the DC term when `F ≥ 2σ` (§5.1.1.3).
 pub const DEFAULT_SPREAD: f64 = 2.0;
 
+/// Stored compactly (136 bytes instead of a 5×5 matrix's 200; a covariance buffer keeps one per pixel): the
+/// positions and angles depend on the pixel and lens coordinates only, and the time on the shutter alone.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SampleSpace {
-    /// `δr = c · s`.
-    pub c: Mat5,
+    /// `(δx, δy, δθ, δφ) = block · (p_x, p_y, l_u, l_v)`.
+    block: [[f64; 4]; 4],
+    /// `δt = shutter · τ`.
+    shutter: f64,
 }
 
 impl SampleSpace {
-    pub fn from_matrix(c: Mat5) -> SampleSpace {
-        SampleSpace { c }
+    /// From the map's matrix `c` (`δr = c · s`); `None` unless `c`'s time row and column are zero but for
+    /// `c[T][4]` (a camera's sample space always is: time does not move the pixel's ray, pixels and lens do
+    /// not change its time).
+    pub fn from_matrix(c: Mat5) -> Option<SampleSpace> {
+        if (0..4).any(|i| c[T][i] != 0.0 || c[i][4] != 0.0) {
+            return None;
+        }
+        let mut block = [[0.0; 4]; 4];
+        for (b, r) in block.iter_mut().zip(&c) {
+            b.copy_from_slice(&r[..4]);
+        }
+        Some(SampleSpace { block, shutter: c[T][4] })
+    }
+
+    /// The map's 5×5 matrix `c`, `δr = c · s`.
+    pub fn matrix(&self) -> Mat5 {
+        let mut c = linalg::zero::<5>();
+        for (r, b) in c.iter_mut().zip(&self.block) {
+            r[..4].copy_from_slice(b);
+        }
+        c[T][4] = self.shutter;
+        c
     }
 
     /// Thin-lens camera with the covariance expressed on the lens plane (frame `z` along the light's
@@ -50,12 +74,12 @@ impl SampleSpace {
         c[U][2] = r / focus_distance;
         c[V][3] = r / focus_distance;
         c[T][4] = shutter;
-        Some(SampleSpace { c })
+        SampleSpace::from_matrix(c)
     }
 
     /// `Σ_s = Cᵀ Σ C`, the covariance per pixel, lens radius and shutter.
     pub fn to_samples(&self, cov: &Covariance) -> Mat5 {
-        let mut m = linalg::congruence(&cov.m, &self.c);
+        let mut m = linalg::congruence(&cov.m, &self.matrix());
         for row in m.iter_mut() {
             for v in row.iter_mut() {
                 if !v.is_finite() {
@@ -169,6 +193,21 @@ mod tests {
         // A constant light field needs one sample whatever the camera.
         assert_eq!(sampling_rate(&ss.to_samples(&Covariance::zero(frame)), DEFAULT_SPREAD), 1.0);
         assert!(SampleSpace::thin_lens([500.0, 500.0], 0.05, 0.0, 1.0).is_none());
+    }
+
+    #[test]
+    fn the_compact_sample_space_keeps_its_matrix() {
+        let ss = SampleSpace::thin_lens([500.0, 400.0], 0.05, 2.0, 0.5).unwrap();
+        let mut c = ss.matrix();
+        assert_eq!((c[U][0], c[V][1], c[X][2], c[V][3], c[T][4]), (1.0 / 500.0, 1.0 / 400.0, 0.05, 0.025, 0.5));
+        assert_eq!(SampleSpace::from_matrix(c), Some(ss));
+        assert_eq!(std::mem::size_of::<SampleSpace>(), 136);
+        // A time that moves the ray (or a ray that moves the time) is not a camera's sample space.
+        c[X][4] = 1.0;
+        assert_eq!(SampleSpace::from_matrix(c), None);
+        c[X][4] = 0.0;
+        c[T][0] = 1.0;
+        assert_eq!(SampleSpace::from_matrix(c), None);
     }
 
     #[test]

@@ -142,5 +142,5 @@ pub fn sample_space_in(scene: &Scene, probe: &ProbeFrame, pixel: [u32; 2]) -> Op
     if !c.iter().flatten().all(|v| v.is_finite()) {
         return None;
     }
-    Some(SampleSpace::from_matrix(c))
+    SampleSpace::from_matrix(c)
 }

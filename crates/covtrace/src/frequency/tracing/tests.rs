@@ -250,7 +250,7 @@ fn sample_space_is_the_cameras_geometry() {
     // Pixel (31, 31)'s centre is half a pixel off the axis: the derivatives there differ from the axis's
     // by second order (< 1e-3 relative).
     let ss = sample_space_of(&scene, [31, 31]).expect("inside the film");
-    let c = ss.c;
+    let c = ss.matrix();
     let fpx = 32.0 / 20f64.to_radians().tan();
     let rel = |a: f64, b: f64| ((a - b) / b).abs();
     assert!(rel(c[U][0], 1.0 / fpx) < 1e-3, "{} vs {}", c[U][0], 1.0 / fpx);
@@ -291,13 +291,13 @@ fn sample_space_is_the_cameras_geometry() {
         "",
     ));
     let sp = sample_space_of(&pin, [31, 31]).unwrap();
-    assert!(sp.c.iter().all(|row| row[2] == 0.0 && row[3] == 0.0));
+    assert!(sp.matrix().iter().all(|row| row[2] == 0.0 && row[3] == 0.0));
     assert!(image_covariance_of(&pin, [64, 0], &m) == [[0.0; 2]; 2], "outside the film");
 }
 
 /// Oracle: `sample_space_of` and `image_covariance_of` (each builds the pixel's probe frame again). The sample
-/// space the tracer keeps from its own probe frame is theirs bit for bit, the buffer's image-space covariances
-/// from it to round-off (thin lens, moving rotor, texture fork on); pixels without light keep none.
+/// space the tracer keeps from its own probe frame is theirs bit for bit, and so are the buffer's image-space
+/// covariances from it (thin lens, moving rotor, texture fork on); pixels without light keep none.
 #[test]
 fn the_tracers_sample_space_is_the_pixels() {
     use crate::frequency::buffer::{trace_scene, SceneBufferOptions};
@@ -306,11 +306,9 @@ fn the_tracers_sample_space_is_the_pixels() {
     let tracer = TracerOptions { texture_free: true, ..TracerOptions::default() };
     let opts = SceneBufferOptions { paths: 4, seed: 3, threads: 1, tracer };
     let buf = trace_scene(&scene, &NoOcclusion, &opts, &NoProgress).unwrap();
-    // Bit for bit but for round-off: the conversion itself is not bit-reproducible between call sites (the same
-    // `image_covariance_of` call at two places of this test differed in the 16th digit).
-    let close = |a: &Mat2, b: &Mat2, p: [u32; 2]| {
-        let d = (0..2).flat_map(|i| (0..2).map(move |j| (i, j))).map(|(i, j)| (a[i][j] - b[i][j]).abs()).fold(0.0, f64::max);
-        assert!(d <= 1e-12 * (a[0][0] + a[1][1]), "pixel {p:?}: {a:?} vs {b:?}");
+    let same = |a: &Mat2, b: &Mat2, p: [u32; 2]| {
+        let bits = |m: &Mat2| m.map(|r| r.map(f64::to_bits));
+        assert_eq!(bits(a), bits(b), "pixel {p:?}: {a:?} vs {b:?}");
     };
     let (mut lit, mut forked) = (0, 0);
     for y in 0..buf.height {
@@ -323,10 +321,10 @@ fn the_tracers_sample_space_is_the_pixels() {
             };
             lit += 1;
             assert_eq!(px.sample_space, sample_space_of(&scene, p), "pixel {p:?}");
-            close(&px.cov2, &image_covariance_of(&scene, p, &m), p);
+            same(&px.cov2, &image_covariance_of(&scene, p, &m), p);
             let f = px.cov5_texture_free().unwrap();
             forked += (f != m) as u32;
-            close(&px.cov2_texture_free, &image_covariance_of(&scene, p, &f), p);
+            same(&px.cov2_texture_free, &image_covariance_of(&scene, p, &f), p);
         }
     }
     assert!(lit > 150 && forked > 20, "{lit} lit pixels, {forked} with a texture fork");
