@@ -920,31 +920,56 @@ struct FitSums {
     own_d: [f64; 2],
 }
 
-impl FitSums {
+/// [`FitSums`] while summing, as one array (w, wd, wdd, wm, wmd by channel, v0, v1, v2; then padding) to which each
+/// pixel adds its terms in one loop the compiler vectorises: every sum takes the same terms in the same order.
+#[derive(Clone, Copy, Default)]
+struct FlatSums([f64; 24]);
+
+impl FlatSums {
     #[inline(always)]
     fn add(&mut self, linear: bool, wt: f64, d: [f64; 2], m: [f64; 3], v: f64) {
-        self.w += wt;
         let wv = wt * wt * v;
-        self.v0 += wv;
-        for ch in 0..3 {
-            self.wm[ch] += wt * m[ch];
+        let s = &mut self.0;
+        if !linear {
+            s[0] += wt;
+            s[15] += wv;
+            for ch in 0..3 {
+                s[6 + ch] += wt * m[ch];
+            }
+            return;
         }
-        if linear {
-            for k in 0..2 {
-                self.wd[k] += wt * d[k];
-                self.v1[k] += wv * d[k];
-                for ch in 0..3 {
-                    self.wmd[ch][k] += wt * m[ch] * d[k];
-                }
-            }
-            let dd = [d[0] * d[0], d[0] * d[1], d[1] * d[1]];
-            for k in 0..3 {
-                self.wdd[k] += wt * dd[k];
-                self.v2[k] += wv * dd[k];
-            }
+        let dd = [d[0] * d[0], d[0] * d[1], d[1] * d[1]];
+        let wm = [wt * m[0], wt * m[1], wt * m[2]];
+        #[rustfmt::skip]
+        let t = [
+            wt, wt * d[0], wt * d[1], wt * dd[0], wt * dd[1], wt * dd[2], wm[0], wm[1], wm[2],
+            wm[0] * d[0], wm[0] * d[1], wm[1] * d[0], wm[1] * d[1], wm[2] * d[0], wm[2] * d[1],
+            wv, wv * d[0], wv * d[1], wv * dd[0], wv * dd[1], wv * dd[2], 0.0, 0.0, 0.0,
+        ];
+        for k in 0..24 {
+            s[k] += t[k];
         }
     }
 
+    /// The sums, with the own pixel's weight and offset.
+    fn sums(&self, own_w: f64, own_d: [f64; 2]) -> FitSums {
+        let s = &self.0;
+        FitSums {
+            w: s[0],
+            wd: [s[1], s[2]],
+            wdd: [s[3], s[4], s[5]],
+            wm: [s[6], s[7], s[8]],
+            wmd: [[s[9], s[10]], [s[11], s[12]], [s[13], s[14]]],
+            v0: s[15],
+            v1: [s[16], s[17]],
+            v2: [s[18], s[19], s[20]],
+            own_w,
+            own_d,
+        }
+    }
+}
+
+impl FitSums {
     /// The estimate at d = 0; `None` without weight. The linear fit's intercept is `m̄ − βᵀd̄` with the slope
     /// `β = C⁺ s` (C: the weighted covariance of the positions, its pseudo-inverse over the directions spread
     /// at least [`MIN_SPREAD`]; s: their covariance with the means); where it is negative or not finite (a
@@ -1017,7 +1042,51 @@ impl FitSums {
 /// and `own`'s), pixel q is weighted by the kernel narrowed to the larger of the two levels, and skipped when
 /// that is [`OWN_LEVEL`]. `visit(q, w_q)` sees each pixel's kernel weight (its effective weight:
 /// [`Fitted::weight`]).
+#[allow(clippy::too_many_arguments)]
 fn gather(
+    store: &SampleStore,
+    c: [f64; 2],
+    r: f64,
+    own: usize,
+    region: Option<(&[u32], u32)>,
+    sample_variance: Option<&[f64]>,
+    kernel: &Kernel,
+    levels: Option<(&[f32], f32)>,
+    fit: GatherFit,
+    visit: &mut impl FnMut(usize, f64),
+) -> Option<Fitted> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { gather_avx2(store, c, r, own, region, sample_variance, kernel, levels, fit, visit) };
+    }
+    gather_sums(store, c, r, own, region, sample_variance, kernel, levels, fit, visit)
+}
+
+/// [`gather_sums`] compiled for AVX2: wider vectors, and no fused multiply-add (the `fma` feature stays off),
+/// so every operation rounds as in the plain build and the result is bit-equal to it.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn gather_avx2(
+    store: &SampleStore,
+    c: [f64; 2],
+    r: f64,
+    own: usize,
+    region: Option<(&[u32], u32)>,
+    sample_variance: Option<&[f64]>,
+    kernel: &Kernel,
+    levels: Option<(&[f32], f32)>,
+    fit: GatherFit,
+    visit: &mut impl FnMut(usize, f64),
+) -> Option<Fitted> {
+    gather_sums(store, c, r, own, region, sample_variance, kernel, levels, fit, visit)
+}
+
+/// The body of [`gather`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn gather_sums(
     store: &SampleStore,
     c: [f64; 2],
     r: f64,
@@ -1032,7 +1101,8 @@ fn gather(
     let (w, h) = (store.width as i64, store.height as i64);
     let (x0, x1) = (((c[0] - r).floor() as i64).max(0), ((c[0] + r).floor() as i64).min(w - 1));
     let (y0, y1) = (((c[1] - r).floor() as i64).max(0), ((c[1] + r).floor() as i64).min(h - 1));
-    let mut sums = FitSums::default();
+    let mut sums = FlatSums::default();
+    let (mut own_w, mut own_d) = (0.0, [0.0; 2]);
     let linear = fit == GatherFit::Linear;
     let q = kernel.quad;
     let r2 = r * r;
@@ -1071,13 +1141,13 @@ fn gather(
             let v = sample_variance.map_or(0.0, |sv| sv[i] * inv);
             sums.add(linear, wt, d, [s[0] * inv, s[1] * inv, s[2] * inv], v);
             if i == own {
-                sums.own_w = wt;
-                sums.own_d = d;
+                own_w = wt;
+                own_d = d;
             }
             visit(i, wt);
         }
     }
-    sums.solve(fit)
+    sums.sums(own_w, own_d).solve(fit)
 }
 
 /// The columns of `x0..=x1` a row can reach: those whose pixel `[px, px + 1]` comes within `√h2` of `cx` (`h2`: the
@@ -1095,6 +1165,7 @@ fn row_span(cx: f64, h2: f64, x0: i64, x1: i64) -> std::ops::RangeInclusive<i64>
 /// The weight depends on the filter and the pixel only, not on where the pixel's samples fell: the
 /// gathered value is a fixed linear combination of pixel means, and a pixel with many samples does not
 /// outweigh its neighbours (`a_wire_between_pixel_centres_does_not_pour_samples_into_its_quiet_neighbours`).
+#[inline(always)]
 fn pixel_weight(px: i64, py: i64, c: [f64; 2], scale: f64, q: &crate::frequency::linalg::Mat2, r2: f64, min_var: f64) -> f64 {
     let o = [px as f64 - c[0], py as f64 - c[1]];
     if min_var >= AGGREGATE_MIN_STD * AGGREGATE_MIN_STD {
@@ -1347,7 +1418,7 @@ mod tests {
         // plane is kept.
         let k = 0.5 / (2.5f64 * 2.5);
         let fit = |slope: f64, glint: Option<f64>| {
-            let mut sums = FitSums::default();
+            let mut flat = FlatSums::default();
             for dy in 0i32..=6 {
                 for dx in 0i32..=6 {
                     let d = [dx as f64, dy as f64];
@@ -1357,9 +1428,10 @@ mod tests {
                         Some(g) if (dx, dy) == (4, 4) => (truth + g, 100.0),
                         _ => (truth, 1e-4),
                     };
-                    sums.add(true, wt, d, [m; 3], v);
+                    flat.add(true, wt, d, [m; 3], v);
                 }
             }
+            let sums = flat.sums(0.0, [0.0; 2]);
             (sums.solve(GatherFit::Linear).unwrap(), sums.solve(GatherFit::Constant).unwrap())
         };
         let (corner, corner_mean) = fit(0.2, None);
@@ -1823,6 +1895,38 @@ mod tests {
         }
         println!("{n} compared, {nonzero} of 2000 non-zero");
         assert!(nonzero > 200 && nonzero < 1800, "the offsets cover both sides of the radius ({nonzero})");
+    }
+
+    #[test]
+    fn the_gather_built_for_avx2_is_bit_equal_to_the_plain_one() {
+        // Random anisotropic filters, centres, narrowings, neighbour levels and both fits over a noisy store: the
+        // AVX2 build's value, variance and weights equal the plain build's to the bit.
+        let (w, h) = (24u32, 20u32);
+        let st = noisy_store(w, h, 12, 4, 0.3, |x, y| 0.5 + 0.03 * x + 0.02 * y);
+        let sv = variances(&st);
+        let mut t = 21u64;
+        let levels: Vec<f32> = (0..w * h).map(|_| [0.0, 1.0, 2.0, 2.5, 3.0, 0.7][(6.0 * lcg(&mut t)) as usize % 6]).collect();
+        let bits = |g: &Option<Fitted>| g.map(|g| (g.value.r.to_bits(), g.value.g.to_bits(), g.value.b.to_bits(), g.var.to_bits(), g.own.to_bits(), g.u.map(f64::to_bits)));
+        let mut compared = 0;
+        for k in 0..600 {
+            let f = narrowed(&random_filter(&mut t), (2.0 * lcg(&mut t)).floor());
+            let kernel = Kernel::of(&f);
+            let r = f.radius(FILTER_REACH).min(8.0).max(0.5);
+            let own = ((w * h) as f32 * lcg(&mut t)) as usize % (w * h) as usize;
+            let c = [(own % w as usize) as f64 + 0.5, (own / w as usize) as f64 + 0.5];
+            let fit = if k % 2 == 0 { GatherFit::Linear } else { GatherFit::Constant };
+            let lv = (k % 3 == 0).then(|| (&levels[..], levels[own].min(2.0)));
+            let (mut ta, mut tb) = (Vec::new(), Vec::new());
+            let a = gather_sums(&st, c, r, own, None, Some(&sv), &kernel, lv, fit, &mut |q, wq| ta.push((q, wq.to_bits())));
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                let b = unsafe { gather_avx2(&st, c, r, own, None, Some(&sv), &kernel, lv, fit, &mut |q, wq| tb.push((q, wq.to_bits()))) };
+                assert_eq!(bits(&a), bits(&b), "gather {k}");
+                assert_eq!(ta, tb, "gather {k}'s weights");
+                compared += 1;
+            }
+        }
+        println!("{compared} gathers compared");
     }
 
     #[test]
