@@ -573,10 +573,14 @@ const SLOPE_GROWTH: f64 = 2.0;
 
 /// Largest exponent b of ρ ∝ k^b ([`factor_exponents`]): a pixel's variance ρ σ²/k then still falls as k^(b−1).
 pub const MAX_FACTOR_EXPONENT: f64 = 0.9;
+/// Smallest exponent: ρ may fall with k too (where the level stays, the sample variances settle), and clamping the
+/// noisy slopes at 0 over-predicted ρ 1.7× on the helicopter's floor (seeds 1–3, `bench/equal_time/README.md`).
+pub const MIN_FACTOR_EXPONENT: f64 = -0.5;
 
 /// Per pixel the exponent b of ρ ∝ k^b between two gathers `a` and `b` (the levels narrow as samples arrive, the gather
 /// keeps more of the own mean's variance): the least-squares slope through the origin of ln(ρ_b/ρ_a) on ln(k_b/k_a)
-/// over the 5×5 pixels of its region (one pixel's level is chosen at random), clamped to [0, [`MAX_FACTOR_EXPONENT`]];
+/// over the 5×5 pixels of its region (one pixel's level is chosen at random), clamped to [[`MIN_FACTOR_EXPONENT`],
+/// [`MAX_FACTOR_EXPONENT`]];
 /// 0 where the counts did not grow.
 pub fn factor_exponents(a: &Factors, b: &Factors, width: u32, regions: &[u32]) -> Vec<f64> {
     let n = regions.len();
@@ -606,7 +610,7 @@ pub fn factor_exponents(a: &Factors, b: &Factors, width: u32, regions: &[u32]) -
                     }
                 }
             }
-            if sxx > 1e-6 { (sxy / sxx).clamp(0.0, MAX_FACTOR_EXPONENT) } else { 0.0 }
+            if sxx > 1e-6 { (sxy / sxx).clamp(MIN_FACTOR_EXPONENT, MAX_FACTOR_EXPONENT) } else { 0.0 }
         })
         .collect()
 }
