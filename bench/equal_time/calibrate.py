@@ -99,11 +99,13 @@ def main():
                 # σ̂²_rel / k_p = predicted.gathered / ρ (separates the gather's factor from the per-sample estimates).
                 box_measured = (np.stack(rr["boxed"]).var(axis=0, ddof=1) / d).mean(axis=2)
                 box_pred = np.mean([g / np.maximum(f, 1e-12) for g, f in zip(rr["predicted"], rr["factor"])], axis=0)
+                # The factor ρ the passes used (`predicted.factor`) against a gather's of the final samples.
+                fac, fin = np.mean(rr["factor"], axis=0), np.mean(rr["final_factor"], axis=0)
                 cal = {}
                 for k, reg in enumerate(names + ["total"]):
                     sel = lab == k if reg != "total" else np.ones_like(lab, bool)
                     m, g, a, bm, bp = (float(x[sel].sum() / n) for x in (measured, pg, pa, box_measured, box_pred))
-                    cal[reg] = {"measured": m, "predicted": g, "predicted_albedo": a, "box_measured": bm, "box_predicted": bp,
+                    cal[reg] = {"factor": float(fac[sel].mean()), "final_factor": float(fin[sel].mean()),"measured": m, "predicted": g, "predicted_albedo": a, "box_measured": bm, "box_predicted": bp,
                                 "box_measured_over_predicted": bm / max(bp, 1e-30),
                                 "measured_over_predicted": m / max(g, 1e-30), "measured_over_both": m / max(g + a, 1e-30)}
                 sc["calibration"] = cal
@@ -115,6 +117,8 @@ def main():
                 log("  measured / predicted variance (gathered part | with the albedo's): " + ", ".join(
                     "%s %.2g/%.2g=%.2f|%.2f" % (reg, c["measured"], c["predicted"], c["measured_over_predicted"], c["measured_over_both"])
                     for reg, c in cal.items()))
+                log("  mean factor used / of the final samples: " + ", ".join(
+                    "%s %.3f/%.3f" % (reg, c["factor"], c["final_factor"]) for reg, c in cal.items()))
                 log("  box (own mean): measured / predicted variance: " + ", ".join(
                     "%s %.2g/%.2g=%.2f" % (reg, c["box_measured"], c["box_predicted"], c["box_measured_over_predicted"]) for reg, c in cal.items()))
                 entries[label]["scenes"][name] = sc
