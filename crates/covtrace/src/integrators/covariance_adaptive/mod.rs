@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` (false; see [`CovarianceAdaptive::albedo_variance`]), `predict_factors` and `narrowing_marginal` (false; see [`CovarianceAdaptive::predict_factors`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -93,16 +93,16 @@ pub struct CovarianceAdaptive {
     /// Default [`DEFAULT_DEMODULATE`].
     pub demodulate: bool,
     /// With `demodulate`, the variance-driven passes count the variance of each pixel's own mean albedo, which the gather
-    /// does not reduce (`sampling::predicted_variances`). Off by default: it makes the model right on the helicopter's
-    /// out-of-focus wall (measured / predicted variance 4.7 → 1.0) but the steering gather's factor under-states the
-    /// variance 2–3× in the rotor, body and shadow (taken at fewer samples: the levels narrow as they grow), so the wall
-    /// then takes their samples and the error is not lower (6 seeds, 0.95–1.15× per seed; `bench/equal_time/README.md`,
-    /// "Session 13 (alloc13)").
+    /// does not reduce (`sampling::predicted_variances`): measured / predicted variance on the helicopter's out-of-focus
+    /// wall 4.7 → 1.0. On by default since session 14, with `predict_factors` (alone it was neutral: the stale steering
+    /// factor under-stated the rotor's, body's and shadow's variance as much; `bench/equal_time/README.md`, "Session 13 (alloc13)").
     pub albedo_variance: bool,
     /// The variance-driven passes predict each pixel's gather factor ρ at the counts the render ends with, from the last
     /// two steering gathers (ρ ∝ k^b, `sampling::factor_exponents`), instead of using the last one's (stale: taken at
     /// fewer samples, and the levels narrow as samples grow). `narrowing_marginal`: also weigh a narrowing pixel by
-    /// its marginal value (1 − b). Both off by default (`bench/equal_time/README.md`, "Session 14 (alloc14)").
+    /// its marginal value (1 − b). `predict_factors` on by default (idle, 3 seeds, with `albedo_variance`: helicopter
+    /// relMSE −7.7 %, better on 3 of 3; snooker +1 %, within its spread), `narrowing_marginal` off (neutral under load;
+    /// `bench/equal_time/README.md`, "Session 14 (alloc14)" and "(lead)").
     pub predict_factors: bool,
     pub narrowing_marginal: bool,
 }
@@ -161,8 +161,8 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let split_edges = node.boolean("split_edges", false)?;
     let texture_footprint = node.boolean("texture_footprint", false)?;
     let demodulate = node.boolean("demodulate", DEFAULT_DEMODULATE)?;
-    let albedo_variance = node.boolean("albedo_variance", false)?;
-    let predict_factors = node.boolean("predict_factors", false)?;
+    let albedo_variance = node.boolean("albedo_variance", true)?;
+    let predict_factors = node.boolean("predict_factors", true)?;
     let narrowing_marginal = node.boolean("narrowing_marginal", false)?;
     if narrowing_marginal && !predict_factors {
         return Err(Error::at(&node.loc, "covariance_adaptive: narrowing_marginal needs predict_factors".to_string()));
