@@ -101,7 +101,7 @@ pub struct CovarianceAdaptive {
     /// two steering gathers (ρ ∝ k^b, `sampling::factor_exponents`), instead of using the last one's (stale: taken at
     /// fewer samples, and the levels narrow as samples grow). `narrowing_marginal`: also weigh a narrowing pixel by
     /// its marginal value (1 − b). `predict_factors` on by default (idle, 3 seeds, with `albedo_variance`: helicopter
-    /// relMSE −7.7 %, better on 3 of 3; snooker +1 %, within its spread), `narrowing_marginal` off (neutral under load;
+    /// relMSE −7.7 %, better on 3 of 3; snooker +1 %, within its spread), `narrowing_marginal` off (idle: +2.9 %, worse on 3 of 3;
     /// `bench/equal_time/README.md`, "Session 14 (alloc14)" and "(lead)").
     pub predict_factors: bool,
     pub narrowing_marginal: bool,
