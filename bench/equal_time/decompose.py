@@ -123,13 +123,7 @@ def shape_list(src):
 
 def masks(name, src, ct, tmp, ref, k, log):
     """Region label per pixel (index into REGIONS[name])."""
-    scene = variant(src, "mask", tmp, {})
-    sids = []
-    for s in range(k):
-        exr = os.path.join(tmp, "mask.exr")
-        ct.render(scene, exr, seed=50000 + s, spp=1)
-        sids.append(np.rint(run.read_exr(exr)["sid"][..., 0]).astype(int))
-    sids = np.stack(sids)  # K x H x W
+    sids = ct.shape_ids(variant(src, "mask", tmp, {}), tmp, k)  # K x H x W
     names = REGIONS[name]
     lum = run.luminance(ref)
     lab = np.full(lum.shape, names.index("other"), dtype=int)

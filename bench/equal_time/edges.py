@@ -36,13 +36,7 @@ MOVING = {"helicopter": [2], "snooker": []}
 
 
 def shape_ids(name, src, ct, tmp, k):
-    scene = decompose.variant(src, "mask", tmp, {})
-    sids = []
-    for s in range(k):
-        exr = os.path.join(tmp, "mask.exr")
-        ct.render(scene, exr, seed=50000 + s, spp=1)
-        sids.append(np.rint(run.read_exr(exr)["sid"][..., 0]).astype(int))
-    return np.stack(sids)
+    return ct.shape_ids(decompose.variant(src, "mask", tmp, {}), tmp, k)
 
 
 def classes(name, sids, region):

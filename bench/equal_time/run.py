@@ -227,6 +227,15 @@ class Covtrace:
         with open(stats) as f:
             return json.load(f)
 
+    def shape_ids(self, scene, tmp, k, first_seed=50000):
+        """The `sid` AOV (shape index per pixel) of `k` one-sample renders of a mask scene: K x H x W ints."""
+        exr = os.path.join(tmp, "shape_ids.exr")
+        sids = []
+        for s in range(k):
+            self.render(scene, exr, seed=first_seed + s, spp=1)
+            sids.append(np.rint(read_exr(exr)["sid"][..., 0]).astype(int))
+        return np.stack(sids)
+
 
 MITSUBA_WORKER = r"""
 import json, sys, time

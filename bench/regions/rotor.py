@@ -72,12 +72,7 @@ def behind_ids(src, ct, tmp, k):
     root.remove([e for e in root if e.tag == "shape"][2])
     d = os.path.join(tmp, "norotor_mask.xml")
     tree.write(d)
-    ids = []
-    for s in range(k):
-        exr = os.path.join(tmp, "norotor.exr")
-        ct.render(d, exr, seed=60000 + s, spp=1)
-        ids.append(np.rint(run.read_exr(exr)["sid"][..., 0]).astype(int))
-    return np.stack(ids)
+    return ct.shape_ids(d, tmp, k, first_seed=60000)
 
 
 def boundary_distance(labels):

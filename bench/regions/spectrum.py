@@ -151,12 +151,7 @@ def shape_ids(src, binary, width, height, k=16):
         with open(dst, "w") as f:
             f.write(s)
         ct = run.Covtrace(binary, 2, {"width": str(width), "height": str(height)})
-        sids = []
-        for i in range(k):
-            exr = os.path.join(tmp, "mask.exr")
-            ct.render(dst, exr, seed=50000 + i, spp=1)
-            sids.append(np.rint(run.read_exr(exr)["sid"][..., 0]).astype(int))
-    return np.stack(sids)
+        return ct.shape_ids(dst, tmp, k)
 
 
 def toy_free_floor(src, binary, width, height):
