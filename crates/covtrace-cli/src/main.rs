@@ -211,6 +211,7 @@ fn covariance(a: &args::CovarianceArgs) -> Result<(), String> {
     if let Some(n) = a.chains {
         opts.tracer.chains_per_path = n;
     }
+    opts.tracer.connect_at_cap = a.connect_at_cap;
     let bar = progress::Bar::new(!a.common.quiet, None);
     let buf = buffer::trace_scene(&scene, &*occlusion, &opts, &bar).map_err(|e| e.to_string())?;
     let seconds = t0.elapsed().as_secs_f64();

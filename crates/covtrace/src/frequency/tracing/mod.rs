@@ -115,6 +115,12 @@ pub struct TracerOptions {
     /// there; every other operator the same) into `PixelCovariance::cov5_texture_free`, for a reconstruction
     /// of the radiance divided by that vertex's albedo (`covariance_adaptive`'s `demodulate`). Default false.
     pub texture_free: bool,
+    /// At a vertex whose every lobe is diffuse and which reaches the [`TracerOptions::diffuse_vertices`] cap, gather
+    /// its light by the emitter connection alone (MIS weight 1; the BSDF-sampled ray's emitter hit, its companion,
+    /// counts 0) and end the path there if it has carried light, instead of tracing that ray for the emitter it may
+    /// reach (one ray fewer per capped path; direct light at the cap stays unbiased). Kept radiance samples are not
+    /// affected. Default false (bench/covariance/README.md, session 15).
+    pub connect_at_cap: bool,
 }
 
 impl Default for TracerOptions {
@@ -130,6 +136,7 @@ impl Default for TracerOptions {
             occlude_infinite: false,
             chains_per_path: DEFAULT_CHAINS_PER_PATH,
             texture_free: false,
+            connect_at_cap: false,
         }
     }
 }
@@ -585,6 +592,8 @@ impl<'a> Tracer<'a> {
         let mut prev: Option<RefPoint> = None;
         let mut prev_pdf = 1.0f32;
         let mut prev_delta = true;
+        // The last vertex gathered its emitters by connection alone (`connect_at_cap`): this ray's emitter hit counts 0.
+        let mut prev_connected = false;
         path.points[0] = v3(ray.o);
         path.times[0] = ray.time as f64;
         let pixel_angle = (probe.pixel_footprint[0] * probe.pixel_footprint[1]).sqrt() / probe.hit_distance;
@@ -629,7 +638,7 @@ impl<'a> Tracer<'a> {
                 }
             }
             match &hit {
-                None if !show => break,
+                None if !show || prev_connected => break,
                 None => {
                     let le = match (prev, prev_delta) {
                         (Some(r), false) => match scene.environment_with_pdf(ray.d, &r) {
@@ -649,7 +658,7 @@ impl<'a> Tracer<'a> {
                     break;
                 }
                 Some(si) => {
-                    if let Some(e) = scene.emitter_of(si).filter(|_| show) {
+                    if let Some(e) = scene.emitter_of(si).filter(|_| show && !prev_connected) {
                         let le = match (prev, prev_delta) {
                             (Some(r), false) => match scene.emitted_with_pdf(si, &r) {
                                 Some((le, pdf_e)) => le * mis_power(prev_pdf, pdf_e),
@@ -696,6 +705,15 @@ impl<'a> Tracer<'a> {
             path.times[kv] = si.time as f64;
             path.verts[kv] = Some(VertexRecord { si, eta: 1.0 });
             let flags = bsdf.flags();
+            // The cap's vertex gathered by connection alone (`connect_at_cap`): every lobe diffuse, so its sampled lobe
+            // will be diffuse and reach the cap.
+            let at_cap = self.opts.connect_at_cap
+                && !full
+                && diffuse_cap > 0
+                && diffuse_seen + 1 >= diffuse_cap
+                && !flags.has(BsdfFlags::DELTA)
+                && !flags.has(BsdfFlags::NULL)
+                && bsdf.lobe_spectrum(&si, flags) == LobeSpectrum::Diffuse;
 
             if flags.has(BsdfFlags::SMOOTH) {
                 let u = sampler.next_2d();
@@ -703,7 +721,7 @@ impl<'a> Tracer<'a> {
                     let wo = si.sh_frame.to_local(ds.d);
                     let f = bsdf.eval(&si, wi, wo, TransportMode::Radiance);
                     if !f.is_black() {
-                        let mis = if ds.delta { 1.0 } else { mis_power(ds.pdf, bsdf.pdf(&si, wi, wo, TransportMode::Radiance)) };
+                        let mis = if ds.delta || at_cap { 1.0 } else { mis_power(ds.pdf, bsdf.pdf(&si, wi, wo, TransportMode::Radiance)) };
                         let c = throughput * f * em_weight * mis * weight;
                         radiance += c;
                         let w = lum(c);
@@ -736,6 +754,11 @@ impl<'a> Tracer<'a> {
                 }
             }
 
+            if at_cap && total > 0.0 {
+                path.how[kv] = How::Smooth(LobeSpectrum::Diffuse, flags);
+                break;
+            }
+            prev_connected = at_cap;
             let u1 = sampler.next_1d();
             let u2 = sampler.next_2d();
             let Some(bs) = bsdf.sample(&si, wi, u1, u2, TransportMode::Radiance) else { break };

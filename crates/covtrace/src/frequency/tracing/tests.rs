@@ -193,7 +193,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
     assert_eq!(t.contributions, 1);
     let got = t.cov5.expect("the light is seen in the mirror");
@@ -471,7 +471,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false };
+    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 0, &opts);
     let got = t.cov5.expect("the light is seen through the plate");
     // Geometry: face normal n = R_y(30°) z, faces at n·p = ±0.1; the central ray runs along −z from (0,0,3).
@@ -604,7 +604,7 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
         end_velocities: [[0.0; 3]; 2],
     };
     let field = OneOccluder { origin: light, window };
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false };
     let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
     let without = trace_pixel(&scene, &NoOcclusion, [16, 16], 1, 0, &opts).cov5.unwrap();
     // By hand, as the mirror chain plus the wedge at the light.
@@ -914,24 +914,7 @@ fn default_path_cap_keeps_the_image_space_covariance() {
         trace_scene(&scene, &NoOcclusion, &SceneBufferOptions { paths: 16, seed, threads: 0, tracer }, &NoProgress).unwrap()
     };
     let full = buffer(0, 1);
-    let stats = |b: &crate::frequency::buffer::CovarianceBuffer| {
-        let (mut sum, mut abs, mut n, mut lost) = (0.0f64, 0.0f64, 0u32, 0u32);
-        for y in 0..full.height {
-            for x in 0..full.width {
-                let (a, c) = (full.cov2(x, y), b.cov2(x, y));
-                let (ta, tc) = (a[0][0] + a[1][1], c[0][0] + c[1][1]);
-                if ta > 0.0 && tc > 0.0 {
-                    let l = (tc / ta).ln();
-                    sum += l;
-                    abs += l.abs();
-                    n += 1;
-                } else if ta > 0.0 {
-                    lost += 1;
-                }
-            }
-        }
-        (sum / n as f64, abs / n as f64, n, lost)
-    };
+    let stats = |b: &crate::frequency::buffer::CovarianceBuffer| log_trace_ratios(&full, b);
     let (mean, mean_abs, n, lost) = stats(&buffer(DEFAULT_DIFFUSE_VERTICES, 1));
     let (seed_mean, seed_abs, _, _) = stats(&buffer(0, 2));
     println!("default cap: mean log ratio {mean:+.4}, mean |log ratio| {mean_abs:.4} over {n} pixels, {lost} lost");
@@ -940,6 +923,89 @@ fn default_path_cap_keeps_the_image_space_covariance() {
     assert_eq!(lost, 0);
     assert!(mean.abs() < 0.05, "mean log ratio {mean}");
     assert!(mean_abs < seed_abs, "per pixel the cap changes less than the seed: {mean_abs} vs {seed_abs}");
+}
+
+/// Over the pixels lit in both buffers: the mean and the mean absolute value of log(trace cov2 of `b` / trace cov2 of
+/// `a`), their count, and the pixels lit in `a` only.
+fn log_trace_ratios(a: &crate::frequency::buffer::CovarianceBuffer, b: &crate::frequency::buffer::CovarianceBuffer) -> (f64, f64, u32, u32) {
+    let (mut sum, mut abs, mut n, mut lost) = (0.0f64, 0.0f64, 0u32, 0u32);
+    for y in 0..a.height {
+        for x in 0..a.width {
+            let (p, q) = (a.cov2(x, y), b.cov2(x, y));
+            let (tp, tq) = (p[0][0] + p[1][1], q[0][0] + q[1][1]);
+            if tp > 0.0 && tq > 0.0 {
+                let l = (tq / tp).ln();
+                sum += l;
+                abs += l.abs();
+                n += 1;
+            } else if tp > 0.0 {
+                lost += 1;
+            }
+        }
+    }
+    (sum / n as f64, abs / n as f64, n, lost)
+}
+
+/// `connect_at_cap` against the unchanged tracer (same seed) on the sphere-and-floor scene at the default cap: the
+/// image-space covariance keeps its level (mean over the pixels of log(trace cov2 ratio) within ±5 %) and per pixel
+/// it changes less than between two seeds of the unchanged tracer (the buffer's own noise); no lit pixel is lost.
+#[test]
+fn connecting_at_the_cap_keeps_the_image_space_covariance() {
+    use crate::frequency::buffer::{trace_scene, SceneBufferOptions};
+    use crate::integrators::NoProgress;
+    let scene = load(&diffuse_room_xml());
+    let buffer = |connect_at_cap: bool, seed: u64| {
+        let tracer = TracerOptions { connect_at_cap, ..Default::default() };
+        trace_scene(&scene, &NoOcclusion, &SceneBufferOptions { paths: 16, seed, threads: 0, tracer }, &NoProgress).unwrap()
+    };
+    let base = buffer(false, 1);
+    let (mean, mean_abs, n, lost) = log_trace_ratios(&base, &buffer(true, 1));
+    let (seed_mean, seed_abs, _, _) = log_trace_ratios(&base, &buffer(false, 2));
+    println!("connect at cap: mean log ratio {mean:+.4}, mean |log ratio| {mean_abs:.4} over {n} pixels, {lost} lost");
+    println!("other seed:     mean log ratio {seed_mean:+.4}, mean |log ratio| {seed_abs:.4}");
+    assert!(n > 500, "most pixels lit ({n})");
+    assert_eq!(lost, 0);
+    assert!(mean_abs > 0.0, "the option changes the paths");
+    assert!(mean.abs() < 0.05, "mean log ratio {mean}");
+    assert!(mean_abs < seed_abs, "per pixel the change is below the seed's: {mean_abs} vs {seed_abs}");
+}
+
+/// Oracle: the path tracer's direct light (`max_depth: 2`, emitter connection and BSDF ray with MIS). With one diffuse
+/// vertex and `connect_at_cap`, a path that sees the light is its emitter connection alone (MIS weight 1), an unbiased
+/// estimate of the same direct light: on the corner scene (every first vertex sees the light) the pixels' mean
+/// luminance agrees with the oracle's within 4 standard errors (two-sided, 99.99 %; the error from 24 seeds of each).
+#[test]
+fn connecting_at_the_cap_keeps_the_direct_light_unbiased() {
+    let scene = load(&diffuse_corner_xml());
+    let cap = TracerOptions { max_depth: 8, diffuse_vertices: 1, connect_at_cap: true, ..Default::default() };
+    let direct = TracerOptions { max_depth: 2, diffuse_vertices: 0, ..Default::default() };
+    let seeds = 24u64;
+    // Independent seeds for the two, so that the standard errors add.
+    let mean_var = |opts: &TracerOptions, first: u64| {
+        let w: Vec<f64> = (0..seeds)
+            .map(|s| [[16, 12], [10, 14], [22, 9], [5, 20]].iter().map(|&p| trace_pixel(&scene, &NoOcclusion, p, 32, first + s, opts).weight).sum())
+            .collect();
+        let m = w.iter().sum::<f64>() / seeds as f64;
+        (m, w.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / ((seeds - 1) * seeds) as f64)
+    };
+    let ((a, va), (b, vb)) = (mean_var(&cap, 100), mean_var(&direct, 500));
+    let z = (a - b) / (va + vb).sqrt();
+    println!("connect at cap {a:.5} ± {:.5}, direct light {b:.5} ± {:.5}, z {z:+.2}", va.sqrt(), vb.sqrt());
+    assert!(a > 0.0 && z.abs() < 4.0, "z {z}");
+    // Not the MIS pair: the paths differ.
+    assert_ne!(trace_pixel(&scene, &NoOcclusion, [16, 12], 32, 100, &cap), trace_pixel(&scene, &NoOcclusion, [16, 12], 32, 100, &direct));
+}
+
+/// Kept radiance samples are the path tracer's: `connect_at_cap` changes neither them nor their pixel's covariance.
+#[test]
+fn connecting_at_the_cap_leaves_kept_samples_alone() {
+    let scene = load(&diffuse_corner_xml());
+    let on = Tracer::new(&scene, &NoOcclusion, &TracerOptions { connect_at_cap: true, ..Default::default() });
+    let off = Tracer::new(&scene, &NoOcclusion, &TracerOptions::default());
+    let (mut sa, mut sb) = (Vec::new(), Vec::new());
+    let a = on.trace_pixel_with_samples([16, 12], 16, 9, Some(&mut sa));
+    let b = off.trace_pixel_with_samples([16, 12], 16, 9, Some(&mut sb));
+    assert_eq!((a, sa), (b, sb));
 }
 
 /// Sampling `n` chains without replacement (`TracerOptions::chains`): exactly `n` candidates (all if there are no

@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false; see [`CovarianceAdaptive::connect_at_cap`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -105,6 +105,8 @@ pub struct CovarianceAdaptive {
     /// `bench/equal_time/README.md`, "Session 14 (alloc14)" and "(lead)").
     pub predict_factors: bool,
     pub narrowing_marginal: bool,
+    /// `TracerOptions::connect_at_cap` for the covariance buffer. Off by default.
+    pub connect_at_cap: bool,
 }
 
 /// `demodulate` unless set.
@@ -164,6 +166,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let albedo_variance = node.boolean("albedo_variance", true)?;
     let predict_factors = node.boolean("predict_factors", true)?;
     let narrowing_marginal = node.boolean("narrowing_marginal", false)?;
+    let connect_at_cap = node.boolean("connect_at_cap", false)?;
     if narrowing_marginal && !predict_factors {
         return Err(Error::at(&node.loc, "covariance_adaptive: narrowing_marginal needs predict_factors".to_string()));
     }
@@ -188,8 +191,9 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "albedo_variance",
         "predict_factors",
         "narrowing_marginal",
+        "connect_at_cap",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate, albedo_variance, predict_factors, narrowing_marginal })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate, albedo_variance, predict_factors, narrowing_marginal, connect_at_cap })
 }
 
 impl CovarianceAdaptive {
@@ -226,7 +230,7 @@ impl CovarianceAdaptive {
             None => &NoOcclusion,
         };
         let mut tracer =
-            TracerOptions { max_depth: self.max_depth, texture_footprint: self.texture_footprint, texture_free: self.demodulate, ..TracerOptions::default() };
+            TracerOptions { max_depth: self.max_depth, texture_footprint: self.texture_footprint, texture_free: self.demodulate, connect_at_cap: self.connect_at_cap, ..TracerOptions::default() };
         let same = self.same_paths.filter(|_| keep);
         if let Some((rr_depth, hide_emitters)) = same {
             tracer.rr_depth = rr_depth;
