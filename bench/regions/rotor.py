@@ -285,8 +285,9 @@ def fmt(x):
     return "[" + " ".join("%.2f" % v for v in x) + "]"
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def arguments(description):
+    """The options of render_all and --report (rotor.py's and shadow.py's)."""
+    ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--spp", type=int, default=256)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--scale", type=float, default=1.0)
@@ -297,7 +298,11 @@ def main():
     ap.add_argument("--label", default="current")
     ap.add_argument("--out", default=HERE)
     ap.add_argument("--report", default=None, help="an npz of an earlier run: analyse it without rendering")
-    args = ap.parse_args()
+    return ap
+
+
+def main():
+    args = arguments(__doc__.split("\n")[0]).parse_args()
     log = lambda s: print(s, flush=True)
     if args.report:
         maps = dict(np.load(args.report))
