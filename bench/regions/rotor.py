@@ -37,7 +37,8 @@ LEVELS = 4  # 0, 1, 2 (filters), 3 (the pixel's own mean)
 RADIUS = 8.0  # max_filter_radius (px)
 
 
-def render_all(args, tmp, log):
+def render_all(args, tmp, log, extra=()):
+    """Per seed the gathered and box images, level, filter, region and spp maps (and the single-channel AOVs `extra`)."""
     cfg, src, width, height, ct = decompose.scaled_resolution("helicopter", args.binary, args.threads, args.scale, log)
     r, r_var = decompose.reference_with_noise(cfg, src, ct, width, height, tmp, log)
     lab = decompose.masks("helicopter", src, ct, tmp, r, args.mask_spp, log)
@@ -45,7 +46,7 @@ def render_all(args, tmp, log):
     params.setdefault("min_spp", str(args.spp))
     params.setdefault("max_spp", str(args.spp))
     scene = decompose.variant(src, "adaptive", tmp, params)
-    out = {k: [] for k in ("gathered", "boxed", "level", "fxx", "fxy", "fyy", "region", "spp")}
+    out = {k: [] for k in ("gathered", "boxed", "level", "fxx", "fxy", "fyy", "region", "spp") + tuple(extra)}
     for s in range(1, args.seeds + 1):
         exr = os.path.join(tmp, "ad.exr")
         st = ct.render(scene, exr, seed=s, spp=args.spp)
@@ -58,6 +59,8 @@ def render_all(args, tmp, log):
         out["fyy"].append(e["filter.yy"][..., 0])
         out["region"].append(e["region"][..., 0])
         out["spp"].append(e["spp"][..., 0])
+        for k in extra:
+            out[k].append(e[k][..., 0])
         log("  seed %d: %.1f s, mean spp %.1f" % (s, st["wall_seconds"], out["spp"][-1].mean()))
     maps = {k: np.stack(v) for k, v in out.items()}
     maps.update(ref=r, ref_var=r_var, lab=lab, behind=behind_ids(src, ct, tmp, args.mask_spp))

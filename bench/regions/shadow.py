@@ -43,7 +43,7 @@ def free_floor(src, ct, tmp, spp=256):
 def render_all(args, log):
     with tempfile.TemporaryDirectory(prefix="covtrace-shadow-") as tmp:
         args.binary = decompose.private_binary(args.binary, tmp)
-        maps = rotor.render_all(args, tmp, log)
+        maps = rotor.render_all(args, tmp, log, extra=("predicted.gathered", "predicted.factor"))
         cfg, src, width, height, ct = decompose.scaled_resolution("helicopter", args.binary, args.threads, args.scale, log)
         maps["free"] = free_floor(src, ct, tmp)
         sids = ct.shape_ids(decompose.variant(src, "mask", tmp, {}), tmp, args.mask_spp)
@@ -160,6 +160,19 @@ def analyse(maps, log):
             out["spectrum"][name] = e
             log("  spectrum %-15s %d px (%d resolved), measured trace median %s: " % (name, e["pixels"], e["resolved"], "%.3g" % e["measured_trace_median"] if rs.any() else "-")
                 + "; ".join("%s ratio median %.2f [%.2f, %.2f] mean/mean %.2f" % (cn, e[cn]["ratio_median"], *e[cn]["ratio_quartiles"], e[cn]["mean_over_mean"]) for cn, _ in cands if cn in e))
+    # The model's variance against the measured, per band (calibrate.py's ratios): the own mean's σ̂²_rel / k_p =
+    # predicted.gathered / ρ against the box's variance across seeds, and predicted.gathered against the gathered's.
+    if "predicted.gathered" in maps:
+        pg = maps["predicted.gathered"].mean(0)
+        pbox = (maps["predicted.gathered"] / np.maximum(maps["predicted.factor"], 1e-12)).mean(0)
+        out["calibration"] = {}
+        for name, lo, hi in BANDS:
+            sel = floorish & (vis >= lo) & (vis < hi)
+            e = {"box_measured_over_predicted": float(a["vbox_rel"][sel].sum() / pbox[sel].sum()),
+                 "measured_over_predicted": float(a["var"][sel].sum() / pg[sel].sum())}
+            out["calibration"][name] = e
+            log("  %-15s box variance measured/predicted %.2f, gathered measured/predicted %.2f" % (
+                name, e["box_measured_over_predicted"], e["measured_over_predicted"]))
     # Which levels the check chose against the oracle's best: pixels and excess error (oracle) per (chosen, best).
     sh = floorish & (vis < 0.9)
     out["level_confusion"] = {"chosen_rows_best_columns_pixels": [[int((sh & (level_i == c) & (obest == b)).sum()) for b in range(4)] for c in range(4)],
@@ -167,6 +180,7 @@ def analyse(maps, log):
     ex = np.array(out["level_confusion"]["excess_over_best"])
     log("  shadow level choice: excess over the oracle's best %.3g, of it narrower than the best %.3g, wider %.3g" % (
         ex.sum(), np.tril(ex, -1).sum(), np.triu(ex, 1).sum()))
+    out["step_rule"] = step_rule(maps, a, floorish, vis, N, log)
     if "traced10_avg" in maps:
         out["oracle_filters"] = oracle_filters(maps, a, floorish, vis, N, log)
     extra = dict(vis=vis, scale=scale, toy_dist=toy_dist, region_dist=region_dist, obest=obest, signed=signed)
@@ -222,6 +236,54 @@ def oracle_filters(maps, a, floorish, vis, N, log):
         res[name]["image"] = float(best.sum() / N)
         log("  oracle best level, %-46s " % name + " ".join("%s %.3g" % (k, v) for k, v in res[name].items()))
     return res
+
+
+def step_rule(maps, a, floorish, vis, N, log):
+    """gather.rs's narrowing step with exact inputs: from level l to l + 1 the squared bias removed, b_l² − b_{l+1}²
+    (oracle on the reference), against the rule's estimate STEP_GAIN · δ² (δ = g_l − g_{l+1}, 5/3), and the decisions
+    (narrow iff the gain exceeds the variance added, Var(g_{l+1}) − Var(g_l)) of both; and Var(δ) / Var(g_{l+1}) of the
+    constant-fit weights against the rule's STEP_VARIANCE (0.45). Luminance, relative to r² + 0.01."""
+    r = maps["ref"]
+    lum = run.luminance(r)
+    dn = lum * lum + run.REL_EPS
+    vbox = maps["boxed"].var(0, ddof=1).mean(-1)
+    region, fxx, fxy, fyy = a["region"], a["fxx"], a["fxy"], a["fyy"]
+    g, v = [], []
+    for l in range(rotor.LEVELS - 1):
+        o, ov = rotor.oracle_gather(r, vbox, fxx, fxy, fyy, region, l, fit="constant")
+        g.append(run.luminance(o))
+        v.append(ov)
+    b = [(x - lum) / np.sqrt(dn) for x in g]
+    # Normalised constant-fit weights per offset and level (rotor.oracle_gather's kernel), for Var(δ).
+    R, h, w = int(rotor.RADIUS), region.shape[0], region.shape[1]
+    pad_v, pad_r = np.pad(vbox, R), np.pad(region, R, constant_values=-1)
+    offs = [(dx, dy) for dy in range(-R, R + 1) for dx in range(-R, R + 1) if dx * dx + dy * dy <= rotor.RADIUS ** 2]
+    wts = []
+    for l in range(rotor.LEVELS - 1):
+        k = {o: np.exp(-(4.0 ** l) * 2 * np.pi ** 2 * (fxx * o[0] ** 2 + 2 * fxy * o[0] * o[1] + fyy * o[1] ** 2))
+             * ((pad_r[R + o[1]:R + o[1] + h, R + o[0]:R + o[0] + w] == region) | (o == (0, 0))) for o in offs}
+        tot = sum(k.values())
+        wts.append({o: x / tot for o, x in k.items()})
+    res = {}
+    for l in range(rotor.LEVELS - 2):
+        true, est, cost = b[l] ** 2 - b[l + 1] ** 2, STEP_GAIN * (g[l] - g[l + 1]) ** 2 / dn, (v[l + 1] - v[l]) / dn
+        vd = sum((wts[l][o] - wts[l + 1][o]) ** 2 * pad_v[R + o[1]:R + o[1] + h, R + o[0]:R + o[0] + w] for o in offs)
+        vn = sum(wts[l + 1][o] ** 2 * pad_v[R + o[1]:R + o[1] + h, R + o[0]:R + o[0] + w] for o in offs)
+        for name, lo, hi in (("umbra", 0, 0.3), ("penumbra", 0.3, 0.9), ("lit", 0.9, 9)):
+            sel = floorish & (vis >= lo) & (vis < hi)
+            rn, tn = (est > cost)[sel], (true > cost)[sel]
+            ratio = (vd / vn)[sel]
+            e = {"estimated_over_true_gain": float(est[sel].sum() / true[sel].sum()), "rule_narrows": float(rn.mean()),
+                 "truth_narrows": float(tn.mean()), "decisions_agree": float((rn == tn).mean()),
+                 "var_delta_over_var_next_median": float(np.nanmedian(ratio))}
+            res["%d->%d %s" % (l, l + 1, name)] = e
+            log("  step %d->%d %-8s with exact inputs: estimated/true gain %.2f, narrows %.2f (truth %.2f), decisions agree %.2f; "
+                "Var(δ)/Var(g_next) median %.2f (rule 0.45)" % (l, l + 1, name, e["estimated_over_true_gain"], e["rule_narrows"],
+                                                                e["truth_narrows"], e["decisions_agree"], e["var_delta_over_var_next_median"]))
+    return res
+
+
+STEP_GAIN = 5.0 / 3.0  # gather.rs's STEP_GAIN
 
 
 def main():
