@@ -240,9 +240,11 @@ def oracle_filters(maps, a, floorish, vis, N, log):
 
 def step_rule(maps, a, floorish, vis, N, log):
     """gather.rs's narrowing step with exact inputs: from level l to l + 1 the squared bias removed, b_l² − b_{l+1}²
-    (oracle on the reference), against the rule's estimate STEP_GAIN · δ² (δ = g_l − g_{l+1}, 5/3), and the decisions
-    (narrow iff the gain exceeds the variance added, Var(g_{l+1}) − Var(g_l)) of both; and Var(δ) / Var(g_{l+1}) of the
-    constant-fit weights against the rule's STEP_VARIANCE (0.45). Luminance, relative to r² + 0.01."""
+    (oracle on the reference, linear fit), against the rule's estimate STEP_GAIN · δ² (δ = g_l − g_{l+1}, 5/3), and the
+    decisions (narrow iff the gain exceeds the variance added, Var(g_{l+1}) − Var(g_l)) of both, with δ² the pixel's own
+    or pooled over its 5×5 (gather.rs's POOL) or 3×3 same-region window; the oracle's error at the levels each rule
+    reaches (0 → 1 → 2, exact inputs); and Var(δ) / Var(g_{l+1}) of the constant-fit weights against the rule's
+    STEP_VARIANCE (0.45). Luminance, relative to r² + 0.01."""
     r = maps["ref"]
     lum = run.luminance(r)
     dn = lum * lum + run.REL_EPS
@@ -250,7 +252,7 @@ def step_rule(maps, a, floorish, vis, N, log):
     region, fxx, fxy, fyy = a["region"], a["fxx"], a["fxy"], a["fyy"]
     g, v = [], []
     for l in range(rotor.LEVELS - 1):
-        o, ov = rotor.oracle_gather(r, vbox, fxx, fxy, fyy, region, l, fit="constant")
+        o, ov = rotor.oracle_gather(r, vbox, fxx, fxy, fyy, region, l)
         g.append(run.luminance(o))
         v.append(ov)
     b = [(x - lum) / np.sqrt(dn) for x in g]
@@ -264,9 +266,32 @@ def step_rule(maps, a, floorish, vis, N, log):
              * ((pad_r[R + o[1]:R + o[1] + h, R + o[0]:R + o[0] + w] == region) | (o == (0, 0))) for o in offs}
         tot = sum(k.values())
         wts.append({o: x / tot for o, x in k.items()})
+    def pooled(x, p):
+        s_, k_ = np.zeros((h, w)), np.zeros((h, w))
+        xp, rp = np.pad(x, p), np.pad(region, p, constant_values=-1)
+        for dy in range(-p, p + 1):
+            for dx in range(-p, p + 1):
+                same = rp[p + dy:p + dy + h, p + dx:p + dx + w] == region
+                s_ += np.where(same, xp[p + dy:p + dy + h, p + dx:p + dx + w], 0)
+                k_ += same
+        return s_ / k_
+
     res = {}
+    err = [b[l] ** 2 + v[l] / dn for l in range(rotor.LEVELS - 1)]
+    rules = {"own": 0, "pooled 3x3": 1, "pooled 5x5": 2}
+    reached = {k: np.zeros(region.shape, int) for k in list(rules) + ["truth"]}
     for l in range(rotor.LEVELS - 2):
         true, est, cost = b[l] ** 2 - b[l + 1] ** 2, STEP_GAIN * (g[l] - g[l + 1]) ** 2 / dn, (v[l + 1] - v[l]) / dn
+        narrows = {k: (pooled(est, p) if p else est) > cost for k, p in rules.items()}
+        for k in rules:
+            reached[k] += (reached[k] == l) & narrows[k]
+        reached["truth"] += (reached["truth"] == l) & (true > cost)
+        for name, lo, hi in (("umbra", 0, 0.3), ("inner penumbra", 0.3, 0.6)):
+            sel = floorish & (vis >= lo) & (vis < hi)
+            q = {k: float(n[sel].mean()) for k, n in narrows.items()}
+            q["truth"] = float((true > cost)[sel].mean())
+            res["%d->%d narrows, %s" % (l, l + 1, name)] = q
+            log("  step %d->%d %-14s pixels narrowing with exact inputs: " % (l, l + 1, name) + ", ".join("%s %.2f" % kv for kv in q.items()))
         vd = sum((wts[l][o] - wts[l + 1][o]) ** 2 * pad_v[R + o[1]:R + o[1] + h, R + o[0]:R + o[0] + w] for o in offs)
         vn = sum(wts[l + 1][o] ** 2 * pad_v[R + o[1]:R + o[1] + h, R + o[0]:R + o[0] + w] for o in offs)
         for name, lo, hi in (("umbra", 0, 0.3), ("penumbra", 0.3, 0.9), ("lit", 0.9, 9)):
@@ -280,6 +305,12 @@ def step_rule(maps, a, floorish, vis, N, log):
             log("  step %d->%d %-8s with exact inputs: estimated/true gain %.2f, narrows %.2f (truth %.2f), decisions agree %.2f; "
                 "Var(δ)/Var(g_next) median %.2f (rule 0.45)" % (l, l + 1, name, e["estimated_over_true_gain"], e["rule_narrows"],
                                                                 e["truth_narrows"], e["decisions_agree"], e["var_delta_over_var_next_median"]))
+    sh = floorish & (vis < 0.9)
+    e = np.stack(err)
+    res["error_at_reached_levels"] = {k: float(np.take_along_axis(e, lv[None], 0)[0][sh].sum() / N) for k, lv in reached.items()}
+    res["error_at_reached_levels"]["best of 0-2"] = float(e.min(0)[sh].sum() / N)
+    log("  shadow: oracle error at the levels the step rule reaches with exact inputs (0-2): " + ", ".join(
+        "%s %.3g" % kv for kv in res["error_at_reached_levels"].items()))
     return res
 
 
