@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false; see [`CovarianceAdaptive::connect_at_cap`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false; see [`CovarianceAdaptive::connect_at_cap`]), `diffuse_vertices` (see [`CovarianceAdaptive::diffuse_vertices`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -107,6 +107,8 @@ pub struct CovarianceAdaptive {
     pub narrowing_marginal: bool,
     /// `TracerOptions::connect_at_cap` for the covariance buffer. Off by default.
     pub connect_at_cap: bool,
+    /// `TracerOptions::diffuse_vertices` for the covariance buffer (default `DEFAULT_DIFFUSE_VERTICES`; 0: full paths).
+    pub diffuse_vertices: u32,
 }
 
 /// `demodulate` unless set.
@@ -167,6 +169,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let predict_factors = node.boolean("predict_factors", true)?;
     let narrowing_marginal = node.boolean("narrowing_marginal", false)?;
     let connect_at_cap = node.boolean("connect_at_cap", false)?;
+    let diffuse_vertices = int("diffuse_vertices", crate::frequency::tracing::DEFAULT_DIFFUSE_VERTICES as i64, 0, 64)?;
     if narrowing_marginal && !predict_factors {
         return Err(Error::at(&node.loc, "covariance_adaptive: narrowing_marginal needs predict_factors".to_string()));
     }
@@ -192,8 +195,9 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "predict_factors",
         "narrowing_marginal",
         "connect_at_cap",
+        "diffuse_vertices",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate, albedo_variance, predict_factors, narrowing_marginal, connect_at_cap })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate, albedo_variance, predict_factors, narrowing_marginal, connect_at_cap, diffuse_vertices })
 }
 
 impl CovarianceAdaptive {
@@ -230,7 +234,7 @@ impl CovarianceAdaptive {
             None => &NoOcclusion,
         };
         let mut tracer =
-            TracerOptions { max_depth: self.max_depth, texture_footprint: self.texture_footprint, texture_free: self.demodulate, connect_at_cap: self.connect_at_cap, ..TracerOptions::default() };
+            TracerOptions { max_depth: self.max_depth, texture_footprint: self.texture_footprint, texture_free: self.demodulate, connect_at_cap: self.connect_at_cap, diffuse_vertices: self.diffuse_vertices, ..TracerOptions::default() };
         let same = self.same_paths.filter(|_| keep);
         if let Some((rr_depth, hide_emitters)) = same {
             tracer.rr_depth = rr_depth;
