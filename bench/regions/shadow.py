@@ -97,7 +97,7 @@ def analyse(maps, log):
     n = maps["gathered"].shape[0]
     d = r * r + run.REL_EPS
     signed = ((maps["gathered"].mean(0) - r) / np.sqrt(d)).mean(-1)
-    # The penumbra's own scale across itself: 1/|∇ log L| (px) of the reference's luminance, 1.5-px smoothing.
+    # The penumbra's own scale across itself: 1/|∇ log L| (px) of the reference's luminance, σ 1 px smoothing.
     from scipy.ndimage import gaussian_filter
 
     L = gaussian_filter(np.log(run.luminance(r) + 1e-3), 1.0)
