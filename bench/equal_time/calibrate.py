@@ -109,8 +109,25 @@ def main():
                                 "box_measured_over_predicted": bm / max(bp, 1e-30),
                                 "measured_over_predicted": m / max(g, 1e-30), "measured_over_both": m / max(g + a, 1e-30)}
                 sc["calibration"] = cal
+                # By the accepted level (mean over the seeds): measured variance and bias² over the model's variance. The
+                # allocation minimises the predicted variance alone; where bias² falls with the samples too (the levels
+                # narrow as they grow) a pixel's error per sample is larger than the model says.
+                bias2, _, _ = decompose.decompose(rr["gathered"], r, r_var)
+                lvl = np.mean(rr["levels"], axis=0)
+                bands = [(0, 0.25), (0.25, 0.75), (0.75, 1.25), (1.25, 2.25), (2.25, 3.01)]
+                by_level = {}
+                for lo, hi in bands:
+                    sel = (lvl >= lo) & (lvl < hi)
+                    p = float((pg + pa)[sel].sum() / n)
+                    by_level["%g-%g" % (lo, min(hi, 3))] = {"pixels": float(sel.mean()), "predicted": p, "measured": float(measured[sel].sum() / n),
+                                                            "bias2": float(bias2[sel].sum() / n),
+                                                            "measured_over_predicted": float(measured[sel].sum() / n) / max(p, 1e-30),
+                                                            "error_over_predicted": float((measured + bias2)[sel].sum() / n) / max(p, 1e-30)}
+                sc["calibration_by_level"] = by_level
+                log("  by level: pixels, measured / predicted variance, (variance + bias²) / predicted: " + ", ".join(
+                    "%s %.3f %.2f %.2f" % (k, c["pixels"], c["measured_over_predicted"], c["error_over_predicted"]) for k, c in by_level.items()))
                 if args.maps:
-                    np.savez_compressed(os.path.join(args.out, "calibrate_%s_%s.npz" % (label, name)), measured=measured, predicted=pg,
+                    np.savez_compressed(os.path.join(args.out, "calibrate_%s_%s.npz" % (label, name)), measured=measured, predicted=pg, bias2=bias2,
                                         predicted_albedo=pa, box_measured=box_measured, box_predicted=box_pred, regions=lab,
                                         level=np.mean(rr["levels"], axis=0), spp=np.mean(rr["spp"], axis=0),
                                         factor=np.mean(rr["factor"], axis=0), final_factor=np.mean(rr["final_factor"], axis=0))

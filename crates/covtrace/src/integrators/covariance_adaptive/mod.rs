@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -105,6 +105,12 @@ pub struct CovarianceAdaptive {
     /// `bench/equal_time/README.md`, "Session 14 (alloc14)" and "(lead)").
     pub predict_factors: bool,
     pub narrowing_marginal: bool,
+    /// The variance-driven passes weigh each pixel the steering gather narrowed by this factor (`sampling::narrowed_weight`;
+    /// 1, the default: not at all): where the consistency check narrows, the measured variance + bias² across renders is
+    /// 1.5–2.2× the model's variance relative to the pixels that keep the analysis's filter (the level choice's
+    /// randomness and a bias that falls with the samples). Off pending an idle A/B (`bench/equal_time/README.md`,
+    /// "Session 15 (alloc15)").
+    pub narrowed_error: f64,
 }
 
 /// `demodulate` unless set.
@@ -164,6 +170,10 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let albedo_variance = node.boolean("albedo_variance", true)?;
     let predict_factors = node.boolean("predict_factors", true)?;
     let narrowing_marginal = node.boolean("narrowing_marginal", false)?;
+    let narrowed_error = node.float("narrowed_error", 1.0)?;
+    if !(1.0..=100.0).contains(&narrowed_error) {
+        return Err(Error::at(&node.loc, format!("covariance_adaptive: narrowed_error must be in [1, 100], got {}", narrowed_error)));
+    }
     if narrowing_marginal && !predict_factors {
         return Err(Error::at(&node.loc, "covariance_adaptive: narrowing_marginal needs predict_factors".to_string()));
     }
@@ -188,8 +198,9 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "albedo_variance",
         "predict_factors",
         "narrowing_marginal",
+        "narrowed_error",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate, albedo_variance, predict_factors, narrowing_marginal })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate, albedo_variance, predict_factors, narrowing_marginal, narrowed_error })
 }
 
 impl CovarianceAdaptive {
@@ -349,7 +360,7 @@ impl Integrator for CovarianceAdaptive {
             let edges = Some(&edges).filter(|e| !e.is_empty());
             let plan_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let run = SampleOptions { progress, start, edges, demodulate: free.as_ref(), albedo_variance: self.albedo_variance, predict_factors: self.predict_factors, narrowing_marginal: self.narrowing_marginal, ..SampleOptions::new(settings, opts, &sampler) };
+            let run = SampleOptions { progress, start, edges, demodulate: free.as_ref(), albedo_variance: self.albedo_variance, predict_factors: self.predict_factors, narrowing_marginal: self.narrowing_marginal, narrowed_error: self.narrowed_error, ..SampleOptions::new(settings, opts, &sampler) };
             let samples = sample_radiance(scene, &*self.inner, &plans, &run, initial);
             let sampling_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();

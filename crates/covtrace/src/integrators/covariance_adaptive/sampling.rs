@@ -220,12 +220,15 @@ pub struct SampleOptions<'a> {
     /// With `predict_factors`: weigh each pixel by its marginal value, (1 − b) times its variance where ρ ∝ k^b
     /// ([`factor_exponents`]: a narrowing pixel's variance falls as k^(b−1), not 1/k).
     pub narrowing_marginal: bool,
+    /// The variance-driven passes weigh a pixel the last steering gather narrowed by this factor ([`narrowed_weight`];
+    /// 1: not at all). `CovarianceAdaptive::narrowed_error`.
+    pub narrowed_error: f64,
 }
 
 impl<'a> SampleOptions<'a> {
     /// No progress, starting now, without edges or demodulation.
     pub fn new(settings: AdaptiveSettings, opts: &'a RenderOptions, sampler: &'a Sampler) -> SampleOptions<'a> {
-        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), clock: None, edges: None, demodulate: None, keep_samples: false, albedo_variance: false, predict_factors: false, narrowing_marginal: false }
+        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), clock: None, edges: None, demodulate: None, keep_samples: false, albedo_variance: false, predict_factors: false, narrowing_marginal: false, narrowed_error: 1.0 }
     }
 }
 
@@ -234,7 +237,7 @@ impl<'a> SampleOptions<'a> {
 /// at their pixels' next sample index) and bring their albedo sums (`InitialSamples::albedo`); with them (they carry no
 /// class) the pixels are not split.
 pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[PixelPlan], o: &SampleOptions, initial: Option<InitialSamples>) -> RadianceSamples {
-    let SampleOptions { settings, opts, sampler, progress, start, clock, edges, demodulate, keep_samples, albedo_variance, predict_factors, narrowing_marginal } = *o;
+    let SampleOptions { settings, opts, sampler, progress, start, clock, edges, demodulate, keep_samples, albedo_variance, predict_factors, narrowing_marginal, narrowed_error } = *o;
     // Seconds since `start` and the calling thread's seconds, as the budget counts them.
     let now = || clock.map_or_else(|| start.elapsed().as_secs_f64(), |c| c.elapsed());
     let thread_now = || clock.map_or_else(thread_seconds, |c| c.thread());
@@ -287,6 +290,8 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
     // The last gather's factors (`reconstruction_factors`) and the sampling seconds when it was taken; the last two
     // gathers' factors with their pixels' counts (`predict_factors`).
     let mut rho: Vec<f64> = Vec::new();
+    // The last steering gather's accepted levels (`narrowed_error`).
+    let mut steer_levels: Vec<f32> = Vec::new();
     let mut steered: Vec<Factors> = Vec::new();
     let mut sampled_at_gather = 0.0f64;
     let mut rounds: Vec<Round> = Vec::new();
@@ -338,7 +343,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                         let t_gather = now();
                         let cpu_gather = process_seconds();
                         let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
-                        rho = gather_factors(&store, &moments, plans, settings, edges, demodulate);
+                        (rho, steer_levels) = gather_factors_and_levels(&store, &moments, plans, settings, edges, demodulate);
                         if predict_factors {
                             steered.push(Factors { rho: rho.clone(), k: moments.iter().map(|m| m.k).collect() });
                             if steered.len() > 2 {
@@ -386,7 +391,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                     let v: Vec<f64> = (0..n)
                         .map(|i| {
                             let p = &v[i];
-                            let total = p.gathered + if albedo_variance { p.albedo } else { 0.0 };
+                            let total = (p.gathered + if albedo_variance { p.albedo } else { 0.0 }) * narrowed_weight(steer_levels[i], narrowed_error);
                             // Marginal value where ρ still grows at the end (below its cap).
                             match exps.get(i) {
                                 Some(&b) if narrowing_marginal && rho_now[i] < 1.0 => (1.0 - b) * total,
@@ -1085,9 +1090,28 @@ fn region_median(values: &[f64], width: u32, regions: &[u32], i: usize) -> f64 {
     nb[n / 2]
 }
 
+/// Accepted level of the consistency check (`gather`: 0 the analysis's filter, 1 its deviation halved) from which a
+/// pixel counts as narrowed in full in [`narrowed_weight`] (between 0 and it, in proportion).
+pub const NARROWED_LEVEL: f32 = 0.5;
+
+/// The weight `narrowed_error` gives a pixel at accepted `level` in the variance-driven passes: 1 where the gather keeps
+/// the analysis's filter, `narrowed_error` from [`NARROWED_LEVEL`] on, linear between. Where the check narrows, the
+/// error across renders is larger than the model's variance ρ σ̂²/k: the level a pixel picks changes between renders
+/// (the mixture over levels adds the variance of the levels' means) and its bias² falls with the samples as the level
+/// narrows, so it weighs like variance (helicopter, 3 seeds, 121–216 spp: (variance + bias²) / predicted 1.20 at
+/// levels 0–0.25, 1.5–2.6 narrowed; `bench/equal_time/README.md`, "Session 15 (alloc15)").
+pub fn narrowed_weight(level: f32, narrowed_error: f64) -> f64 {
+    1.0 + (narrowed_error - 1.0) * (level / NARROWED_LEVEL).clamp(0.0, 1.0) as f64
+}
+
 /// [`reconstruction_factors`] of the reconstruction the render makes: of the demodulated samples with the texture-free
 /// filters with `demodulate`, else of the samples with the plans' filters.
 pub fn gather_factors(store: &SampleStore, moments: &[Moments], plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>, demodulate: Option<&Demodulation>) -> Vec<f64> {
+    gather_factors_and_levels(store, moments, plans, settings, edges, demodulate).0
+}
+
+/// [`gather_factors`] and each pixel's accepted level of the consistency check.
+pub fn gather_factors_and_levels(store: &SampleStore, moments: &[Moments], plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>, demodulate: Option<&Demodulation>) -> (Vec<f64>, Vec<f32>) {
     match demodulate {
         Some(dm) => {
             let (e, em) = demodulated(store, moments, &dm.mask);
@@ -1106,11 +1130,11 @@ pub fn gather_factors(store: &SampleStore, moments: &[Moments], plans: &[PixelPl
 ///
 /// `store`, `moments` and `filters` are the reconstruction's: the radiance's, or the demodulated ([`demodulated`],
 /// with the texture-free filters): ρ is a ratio of variances, the same for the product with the pixel's albedo.
-fn reconstruction_factors(store: &SampleStore, moments: &[Moments], filters: &[GaussianFilter], plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>) -> Vec<f64> {
+fn reconstruction_factors(store: &SampleStore, moments: &[Moments], filters: &[GaussianFilter], plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>) -> (Vec<f64>, Vec<f32>) {
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let var = sample_variances(moments, store.width, &regions);
-    reconstruct_with_edges(store, filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit)
-        .0
+    let (gathered, levels) = reconstruct_with_edges(store, filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit);
+    let rho = gathered
         .into_iter()
         .zip(var.iter().zip(moments))
         .map(|((_, v), (&s2, m))| {
@@ -1121,7 +1145,8 @@ fn reconstruction_factors(store: &SampleStore, moments: &[Moments], filters: &[G
                 1.0
             }
         })
-        .collect()
+        .collect();
+    (rho, levels)
 }
 
 #[cfg(test)]
@@ -1634,7 +1659,7 @@ mod tests {
             let (img, _) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
             images.push(img);
             let (e, em) = demodulated(&r.store, &r.moments, &mask);
-            let rho = reconstruction_factors(&e, &em, &free.filters, &p, &settings, None);
+            let rho = reconstruction_factors(&e, &em, &free.filters, &p, &settings, None).0;
             let regions: Vec<u32> = p.iter().map(|q| q.region).collect();
             for (i, x) in predicted_variances(&r.moments, 12, &regions, &rho, Some(&mask)).iter().enumerate() {
                 predicted[i] += (x.gathered + x.albedo) / seeds as f64;
@@ -1996,6 +2021,76 @@ mod tests {
         println!("mean ρ at 16: {a16:.3}, 32: {b32:.3}, 256 measured {meas:.3}, predicted {pred:.3} (mean exponent {expo:.2})");
         assert!(meas > 1.5 * b32, "ρ grows with k: {b32:.3} at 32, {meas:.3} at 256");
         assert!(pred > meas / 1.25 && pred < 1.25 * meas, "predicted {pred:.3}, measured {meas:.3}");
+    }
+
+    /// [`Wavy`] whose every sample costs `cost` modelled seconds on `clock`.
+    struct TimedWavy<'a> {
+        wavy: Wavy,
+        clock: &'a ModelClock,
+        cost: f64,
+    }
+
+    impl std::fmt::Debug for TimedWavy<'_> {
+        fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "TimedWavy")
+        }
+    }
+
+    impl SamplingIntegrator for TimedWavy<'_> {
+        fn li(&self, s: &Scene, ray: &crate::sensors::SensorRay, sampler: &mut Sampler, st: &mut RayStats, a: &mut [f32]) -> Color {
+            self.clock.advance(self.cost);
+            self.wavy.li(s, ray, sampler, st, a)
+        }
+    }
+
+    #[test]
+    fn narrowed_error_moves_samples_to_the_pixels_the_check_narrows() {
+        // [`Wavy`] under a modelled 0.3 s budget (1e-4 s a sample, one thread, wide filters, ~31 spp): the check narrows
+        // at the wave's crests and troughs, where a wide filter's bias is. With `narrowed_error` = 3 the pixels the final
+        // gather narrowed (level ≥ NARROWED_LEVEL) must get more samples relative to the others than with 1 (Neyman: up
+        // to √3 more; measured 1.01 → 1.55), the budget still spent and kept; with 1 the allocation is the default's.
+        let s = scene("");
+        let centre = |x: u32| {
+            let r = s.sensor.sample_ray(vec2(x as f32 + 0.5, 0.5), vec2(0.5, 0.5), 0.0).ray.d;
+            r.x / r.z
+        };
+        let wide = GaussianFilter::new(&[[0.005, 0.0], [0.0, 0.005]], 4.0);
+        let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 16.0, filter: wide, region: 0 }).collect();
+        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT };
+        let budget = 0.3;
+        let opts = RenderOptions { time_budget: Some(budget), ..RenderOptions::default() };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let run = |factor: f64| {
+            let clock = ModelClock::default();
+            let inner = TimedWavy { wavy: Wavy { c0: centre(0), dc: centre(1) - centre(0) }, clock: &clock, cost: 1e-4 };
+            let o = SampleOptions { clock: Some(&clock), predict_factors: true, narrowed_error: factor, ..SampleOptions::new(settings, &opts, &s.sampler) };
+            let r = pool.install(|| sample_radiance(&s, &inner, &p, &o, None));
+            let (_, levels) = reconstruct_image_and_levels(&r, &p, &settings);
+            (r.spp, levels, clock.seconds())
+        };
+        let (spp1, lv1, end1) = run(1.0);
+        let (spp3, _, end3) = run(3.0);
+        let narrowed: Vec<bool> = lv1.iter().map(|&l| l >= NARROWED_LEVEL).collect();
+        let count = narrowed.iter().filter(|&&x| x).count();
+        assert!(count >= 8 && count <= 88, "some pixels narrowed, not all: {count} of 96");
+        // Mean spp of the narrowed pixels over the others'.
+        let ratio = |spp: &[u32]| {
+            let mean = |want: bool| {
+                let v: Vec<f64> = spp.iter().zip(&narrowed).filter(|(_, &x)| x == want).map(|(&n, _)| n as f64).collect();
+                v.iter().sum::<f64>() / v.len() as f64
+            };
+            mean(true) / mean(false)
+        };
+        let (r1, r3) = (ratio(&spp1), ratio(&spp3));
+        println!("{count} narrowed pixels: their mean spp over the others' {r1:.3} at narrowed_error 1, {r3:.3} at 3; ended at {end1:.4} / {end3:.4} s");
+        assert!(r3 > 1.25 * r1, "narrowed pixels' spp over the others' {r1:.3} → {r3:.3}");
+        for end in [end1, end3] {
+            assert!(end >= 0.95 * budget && end <= budget + 20.0 * 1e-4 + 1e-9, "ended at {end:.4} s of {budget} s");
+        }
+        let clock = ModelClock::default();
+        let inner = TimedWavy { wavy: Wavy { c0: centre(0), dc: centre(1) - centre(0) }, clock: &clock, cost: 1e-4 };
+        let o = SampleOptions { clock: Some(&clock), predict_factors: true, ..SampleOptions::new(settings, &opts, &s.sampler) };
+        assert_eq!(pool.install(|| sample_radiance(&s, &inner, &p, &o, None)).spp, spp1, "narrowed_error 1 is the default allocation");
     }
 
     #[test]
