@@ -108,8 +108,9 @@ pub struct CovarianceAdaptive {
     /// The variance-driven passes weigh each pixel the steering gather narrowed by this factor (`sampling::narrowed_weight`;
     /// 1, the default: not at all): where the consistency check narrows, the measured variance + bias² across renders is
     /// 1.5–2.2× the model's variance relative to the pixels that keep the analysis's filter (the level choice's
-    /// randomness and a bias that falls with the samples). Off pending an idle A/B (`bench/equal_time/README.md`,
-    /// "Session 15 (alloc15)").
+    /// randomness and a bias that falls with the samples). Off: loaded A/B (3 seeds) helicopter −1 % at 2 and 3 (neutral,
+    /// as the maps predict: a few per cent at most), snooker −16 % / +1 % (noise); idle A/B pending
+    /// (`bench/equal_time/README.md`, "Session 15 (alloc15)").
     pub narrowed_error: f64,
 }
 
