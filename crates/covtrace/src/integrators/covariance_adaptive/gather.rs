@@ -3,7 +3,7 @@
 //! neighbour pixel. Weighing pixel means, not samples, keeps a pixel that took many samples (a glint, a
 //! wire) from outweighing its neighbours' own estimates, and makes each estimate's variance
 //! `Σ w² σ²/n / W²` a sum of per-pixel terms that fall as each pixel takes samples.
-use super::regions::{EdgeClasses, COVERAGE_RAYS, MAX_CLASSES};
+use super::regions::{gathers_across, EdgeClasses, COVERAGE_RAYS, MAX_CLASSES};
 use crate::frequency::image_space::GaussianFilter;
 use crate::math::Color;
 use rayon::prelude::*;
@@ -228,6 +228,19 @@ struct Gather<'a> {
     regions: Option<&'a [u32]>,
     sample_variance: Option<&'a [f64]>,
     fit: GatherFit,
+}
+
+impl Gather<'_> {
+    /// The region pixel `i` gathers in (`None`: every pixel, as for an isolated pixel labelled to gather across
+    /// regions, `regions::gathers_across`).
+    fn region(&self, i: usize) -> Option<(&[u32], u32)> {
+        self.regions.filter(|rg| !gathers_across(rg[i], rg.len())).map(|rg| (rg, rg[i]))
+    }
+
+    /// Whether pixel `i` is an isolated pixel that gathers across regions.
+    fn across(&self, i: usize) -> bool {
+        self.regions.is_some_and(|rg| gathers_across(rg[i], rg.len()))
+    }
 }
 
 /// [`reconstruct_with_levels`] with the soft steps' width `width` ([`BLEND_WIDTH`]; 0: the discrete choice).
@@ -533,11 +546,11 @@ impl EdgeGather<'_> {
 /// Pixel `i`'s reconstructed value, variance and effective-weight coefficients ([`Fitted`]) given every pixel's
 /// accepted `levels` (pixel `i` not at [`OWN_LEVEL`]), calling `visit(q, w_q)` for each pixel q gathered.
 fn final_gather(gs: &Gather, levels: &[f32], i: usize, visit: &mut impl FnMut(usize, f64)) -> (Color, f64, [f64; 3]) {
-    let Gather { store, filters, max_radius, regions, sample_variance, fit } = *gs;
+    let Gather { store, filters, max_radius, sample_variance, fit, .. } = *gs;
     let w = store.width as usize;
     let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
     let lp = levels[i];
-    let region = regions.map(|rg| (rg, rg[i]));
+    let region = gs.region(i);
     let f = narrowed(&filters[i], lp.min(MAX_NARROWING));
     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
     if let Some(g) = gather(store, c, r, i, region, sample_variance, &Kernel::of(&f), Some((levels, lp)), fit, visit) {
@@ -662,13 +675,13 @@ fn own_mean(store: &SampleStore, sample_variance: Option<&[f64]>, i: usize) -> (
 /// sample variance that would otherwise make any gathered value "consistent" and spread the glint over
 /// its neighbours. Also the gathered value and its variance. `None` when the filter reaches no sample.
 fn deviation(gs: &Gather, i: usize, level: u8) -> Option<([f64; 3], (Color, f64))> {
-    let Gather { store, filters, max_radius, regions, fit, sample_variance } = *gs;
+    let Gather { store, filters, max_radius, fit, sample_variance, .. } = *gs;
     let sv = sample_variance.expect("the consistency check needs each pixel's sample variance");
     let w = store.width as usize;
     let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
     let (mean, own_var) = own_mean(store, Some(sv), i);
     let m = mean.luminance() as f64;
-    let region = regions.map(|rg| (rg, rg[i]));
+    let region = gs.region(i);
     let f = narrowed(&filters[i], level as f32);
     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
     let Fitted { value: g, var, own: alpha, .. } = gather(store, c, r, i, region, Some(sv), &Kernel::of(&f), None, fit, &mut |_, _| {})?;
@@ -710,6 +723,13 @@ fn blend(excess: f64, sd: f64, width: f64) -> f64 {
     }
 }
 
+/// Margin of an isolated pixel's level choice across regions, in sd of its pooled squared-bias estimate (see
+/// [`consistency_levels`]).
+const ACROSS_Z: f64 = 1.0;
+/// Half-width of the neighbourhood an isolated pixel's estimates across regions are pooled over (its fellow isolated
+/// pixels along the edge; 4: 9×9 pixels).
+const ACROSS_POOL: usize = 4;
+
 /// `Var(g_l − g_{l+1}) / Var(g_{l+1})` for nested Gaussian gathers of σ and σ/2 over pixels of equal variance
 /// (`Var(g) ∝ 1/σ²`, `Cov(g_l, g_{l+1}) = 1.6 Var(g_l)`: `1/4 + 1 − 2 · 0.4 = 0.45`).
 const STEP_VARIANCE: f64 = 0.45;
@@ -748,10 +768,12 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
     let n = w * h;
     const L: usize = LEVELS as usize;
     let checked = |i: usize| (store.offsets[i + 1] - store.offsets[i]) as f64 >= CONSISTENCY_MIN_SAMPLES;
-    let same = |i: usize, j: usize| regions.map_or(true, |rg| rg[i] == rg[j]);
+    // Isolated pixels that gather across regions pool their estimates over each other (along their edge).
+    let same = |i: usize, j: usize| regions.map_or(true, |rg| rg[i] == rg[j]) || (gs.across(i) && gs.across(j));
     let window = |i: usize| {
         let (x, y) = (i % w, i / w);
-        (y.saturating_sub(POOL)..(y + POOL + 1).min(h)).flat_map(move |yy| (x.saturating_sub(POOL)..(x + POOL + 1).min(w)).map(move |xx| yy * w + xx))
+        let p = if gs.across(i) { ACROSS_POOL } else { POOL };
+        (y.saturating_sub(p)..(y + p + 1).min(h)).flat_map(move |yy| (x.saturating_sub(p)..(x + p + 1).min(w)).map(move |xx| yy * w + xx))
     };
     // Per pixel and level: (d², Var(d), Var(g), g's luminance), computed where a pending decision needs it (NaN
     // elsewhere and where nothing is gathered). Level l + 1 is needed by the pixels that passed level l's own
@@ -759,13 +781,15 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
     // cost a quarter as much each.
     let mut dev = vec![[[f64::NAN; 4]; L]; n];
     let mut gathered: Vec<[Option<(Color, f64)>; L]> = vec![[None; L]; n];
-    let mut levels: Vec<f32> = (0..n).map(|i| if checked(i) { OWN_LEVEL } else { 0.0 }).collect();
+    // Unchecked, an isolated pixel keeps its own mean (level 0 across regions would blur its edge unchecked).
+    let mut levels: Vec<f32> = (0..n).map(|i| if checked(i) || gs.across(i) { OWN_LEVEL } else { 0.0 }).collect();
     // Per pixel the level so far and the product of its steps' fractions (the weight of any further step).
     let mut acc: Vec<f64> = vec![0.0; n];
     let mut prod: Vec<f64> = vec![1.0; n];
     // 0: decided; 1: open (testing the current level); 2: level l − 1 passed its own test, kept unless
     // narrowing gains (needs level l).
-    let mut state: Vec<u8> = (0..n).map(|i| checked(i) as u8).collect();
+    // (Isolated pixels gathering across regions are decided after the loop.)
+    let mut state: Vec<u8> = (0..n).map(|i| (checked(i) && !gs.across(i)) as u8).collect();
     // Over i's checked window in its region: the mean of `e(j) − v(j)` and its noise `√(2/k)` mean v.
     let pooled = |dev: &[[[f64; 4]; L]], i: usize, f: &dyn Fn(&[[f64; 4]; L]) -> [f64; 2]| {
         let (mut s, mut vs, mut k) = (0.0f64, 0.0f64, 0.0f64);
@@ -780,7 +804,7 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
         (s / k, (2.0 / k).sqrt() * vs / k)
     };
     for level in 0..L {
-        let need: Vec<bool> = (0..n).map(|j| checked(j) && window(j).any(|i| state[i] != 0 && same(i, j))).collect();
+        let need: Vec<bool> = (0..n).map(|j| checked(j) && (gs.across(j) || window(j).any(|i| state[i] != 0 && same(i, j)))).collect();
         let fresh: Vec<Option<([f64; 3], (Color, f64))>> = (0..n)
             .into_par_iter()
             .map(|j| if need[j] { deviation(gs, j, level as u8) } else { None })
@@ -829,10 +853,27 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
             state[i] = st;
             acc[i] = lam;
             prod[i] = pr;
-            if st == 0 && checked(i) {
+            if st == 0 && checked(i) && !gs.across(i) {
                 levels[i] = lam as f32;
             }
         }
+    }
+    // An isolated pixel gathering across regions takes the level of least estimated error, its pooled squared bias
+    // against the own mean (`d² − Var(d)`) plus its variance plus [`ACROSS_Z`] sd of the estimate, if below the own
+    // mean's variance: the own mean is the only unbiased reference there, and narrowing does not shrink a step's
+    // bias as it does a smooth signal's (the steps' rule let the kernel's mix of the two sides through).
+    let own_var: Vec<f64> = (0..n).map(|i| if gs.across(i) { own_mean(store, Some(sv), i).1 } else { f64::NAN }).collect();
+    for i in (0..n).filter(|&i| checked(i) && gs.across(i)) {
+        // Errors and the own mean's variance pooled alike (a pixel's own sample variance alone is too noisy).
+        let own = window(i).filter(|&j| same(i, j) && checked(j)).map(|j| own_var[j]).fold((0.0, 0.0), |(s, k), v| (s + v, k + 1.0));
+        let mut best = (own.0 / own.1, OWN_LEVEL);
+        for l in 0..L {
+            let (e, noise) = pooled(&dev, i, &|d| [d[l][0] + d[l][2], d[l][1]]);
+            if e + ACROSS_Z * noise < best.0 {
+                best = (e + ACROSS_Z * noise, l as f32);
+            }
+        }
+        levels[i] = best.1;
     }
     (levels, gathered)
 }
@@ -2068,5 +2109,62 @@ mod tests {
         // the constant fit, 2.0× for the linear; 0.6× the box filter) against the measured 2.2×, 1.63× and 0.49×, 0.34×.
         assert!(chosen < bound * oracle, "{fit:?}: chosen levels' error {chosen:.3e} vs oracle {oracle:.3e}");
         assert!(chosen < 0.6 * boxed, "{fit:?}: the gather does not beat the own mean: {chosen:.3e} vs {boxed:.3e}");
+    }
+
+    /// A vertical edge at `edge` (in column 16) between 0.2 (left) and 1.0 (right), ± `noise`, 16 samples a pixel; the
+    /// regions: columns < 16 and > 16, column 16 isolated (label `n + i`, or with `across` `2n + i`). Per seed the
+    /// reconstruction, and the pixel integral of column 16.
+    fn isolated_column(seed: u64, edge: f32, noise: f32, across: bool) -> (SampleStore, Vec<(Color, f64)>, Vec<u32>, f64) {
+        let (w, h) = (32u32, 48u32);
+        let n = (w * h) as usize;
+        let st = noisy_store(w, h, 16, seed, noise, |x, _| if x < edge { 0.2 } else { 1.0 });
+        let labels: Vec<u32> = (0..n)
+            .map(|i| match (i as u32 % w).cmp(&16) {
+                std::cmp::Ordering::Less => 0,
+                std::cmp::Ordering::Greater => 1,
+                std::cmp::Ordering::Equal => (if across { 2 * n } else { n } + i) as u32,
+            })
+            .collect();
+        let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 4.0);
+        let f = GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0);
+        let var = variances(&st);
+        let out = reconstruct_with_variance(&st, &vec![f; n], 8.0, Some(&labels), Some(&var), DEFAULT_FIT);
+        let c = (edge - 16.0) as f64;
+        (st, out, labels, 0.2 * c + 1.0 * (1.0 - c))
+    }
+
+    #[test]
+    fn an_isolated_pixel_gathered_across_regions_beats_its_own_mean_and_its_neighbours_do_not_change() {
+        // Column 16 holds the edge (σ = 2 px filters that do not know it). Its own mean is unbiased with the variance of
+        // the mixture (16 samples: (c(1−c)·0.64 + 0.09)/16). Gathered across regions, the consistency check keeps a
+        // level whose bias (the kernel's mix of the two sides against the pixel's coverage) is below what it removes.
+        for (edge, max_ratio) in [(16.5f32, 0.5), (16.25, 1.0), (16.1, 1.25)] {
+            let (mut new, mut old, mut k) = (0.0f64, 0.0f64, 0.0f64);
+            for seed in 1..=8u64 {
+                let (st, a, labels, truth) = isolated_column(seed, edge, 0.3, true);
+                let (_, b, _, _) = isolated_column(seed, edge, 0.3, false);
+                for i in 0..labels.len() {
+                    if i as u32 % st.width == 16 {
+                        let own = st.sum[i][0] / (st.offsets[i + 1] - st.offsets[i]) as f64;
+                        // The old reconstruction of an isolated pixel is its own mean.
+                        assert!((b[i].0.r as f64 - own).abs() < 1e-6, "pixel {i}: {} vs own {own}", b[i].0.r);
+                        new += (a[i].0.r as f64 - truth).powi(2);
+                        old += (own - truth).powi(2);
+                        k += 1.0;
+                    } else {
+                        // The other pixels never gather an isolated one: bit-identical.
+                        assert_eq!(a[i], b[i], "pixel {i} changed");
+                    }
+                }
+            }
+            let (new, old) = (new / k, old / k);
+            println!("edge at {edge}: column 16's MSE across regions {new:.3e}, own mean {old:.3e} ({:.2}x)", new / old);
+            // Measured 0.25×, 0.72×, 1.08× (edge at a tenth of the pixel: the kernel's mix of the sides is mostly refused, the
+            // own mean kept). 384 estimates: each MSE has a relative sd of about √(2/384) ≈ 7 %; the margins are 2.5–3.5 sd.
+            assert!(new < max_ratio * old, "edge at {edge}: {new:.3e} vs own mean {old:.3e}");
+        }
+        // Constant radiance is reconstructed exactly across regions.
+        let (_, a, _, _) = isolated_column(1, 40.0, 0.0, true);
+        assert!(a.iter().all(|(c, _)| (c.r - 0.2).abs() < 1e-6), "a constant image is not reconstructed exactly");
     }
 }

@@ -16,7 +16,7 @@
 //! `--spp` overrides it; variance-driven passes under `--time` go beyond), `grid` (`cone`, `normal` or `none`; default
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
-//! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `texture_footprint` (false; see
+//! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `gather_isolated` (false; see [`CovarianceAdaptive::gather_isolated`]), `texture_footprint` (false; see
 //! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
@@ -78,6 +78,10 @@ pub struct CovarianceAdaptive {
     /// with hundreds of samples an edge pixel's own mean beats the split's bias, and the allocation moves samples
     /// away from split pixels); `bench/equal_time/decompose/README.md`, "Session 8".
     pub split_edges: bool,
+    /// Gather the isolated pixels (a still edge crosses them) over every region's pixels instead of taking their own
+    /// mean, the consistency check choosing the level (pooled over the isolated pixels around: `regions::gathers_across`,
+    /// `gather::consistency_levels`). Off by default; `bench/regions/README.md`, "Session 15 (edge15)".
+    pub gather_isolated: bool,
     /// `TracerOptions::texture_footprint` for the covariance buffer. Off by default although the footprint's
     /// spectrum is the more accurate one (wall 13× → 2.75× the image): the gather's filters and level choice
     /// were calibrated against the tile spectrum, and with it on the helicopter's background takes bias
@@ -159,6 +163,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let same_paths = if node.boolean("reuse_covariance_paths", false)? { same_paths } else { None };
     let diagnostic_aovs = node.boolean("diagnostic_aovs", false)?;
     let split_edges = node.boolean("split_edges", false)?;
+    let gather_isolated = node.boolean("gather_isolated", false)?;
     let texture_footprint = node.boolean("texture_footprint", false)?;
     let demodulate = node.boolean("demodulate", DEFAULT_DEMODULATE)?;
     let albedo_variance = node.boolean("albedo_variance", true)?;
@@ -182,6 +187,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "reuse_covariance_paths",
         "diagnostic_aovs",
         "split_edges",
+        "gather_isolated",
         "texture_footprint",
         "gather_fit",
         "demodulate",
@@ -189,7 +195,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "predict_factors",
         "narrowing_marginal",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, texture_footprint, gather_fit, demodulate, albedo_variance, predict_factors, narrowing_marginal })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, gather_isolated, texture_footprint, gather_fit, demodulate, albedo_variance, predict_factors, narrowing_marginal })
 }
 
 impl CovarianceAdaptive {
@@ -288,7 +294,7 @@ impl CovarianceAdaptive {
     pub fn plans_and_edges(&self, scene: &Scene, buffer: &CovarianceBuffer) -> (Vec<PixelPlan>, regions::EdgeClasses) {
         let max_std = self.max_filter_radius / FILTER_REACH;
         let frame = LocalFrame::from_z([0.0, 0.0, 1.0]);
-        let (regions, edges) = regions::regions_and_edges(scene, self.split_edges);
+        let (regions, edges) = regions::regions_and_edges(scene, self.split_edges, self.gather_isolated);
         let regions = &regions;
         let plans = (0..buffer.height)
             .into_par_iter()

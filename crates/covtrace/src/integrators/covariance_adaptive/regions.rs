@@ -77,16 +77,24 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
 /// Region label per crop pixel (row-major): pixels with equal labels are connected through continuous
 /// neighbours. Labels are the smallest pixel index of the region.
 pub fn primary_regions(scene: &Scene) -> Vec<u32> {
-    regions_and_edges(scene, false).0
+    regions_and_edges(scene, false, false).0
 }
 
 /// [`primary_regions`] and the classes of its isolated pixels ([`EdgeClasses`]).
 pub fn primary_regions_and_edges(scene: &Scene) -> (Vec<u32>, EdgeClasses) {
-    regions_and_edges(scene, true)
+    regions_and_edges(scene, true, false)
 }
 
-/// The regions, and with `split` the classes of the isolated pixels (else none: their coverage rays cost).
-pub fn regions_and_edges(scene: &Scene, split: bool) -> (Vec<u32>, EdgeClasses) {
+/// Whether region label `label` (of an image of `n` pixels) is an isolated pixel that gathers across regions
+/// (`gather_isolated`): label `2n + i` instead of `n + i` (see [`regions_and_edges`]).
+pub fn gathers_across(label: u32, n: usize) -> bool {
+    label as usize >= 2 * n
+}
+
+/// The regions, and with `split` the classes of the isolated pixels (else none: their coverage rays cost). With
+/// `across` the isolated pixels are labelled `2n + i` ([`gathers_across`]): the gather takes every region's pixels
+/// for them, its consistency check choosing how narrow (`gather::consistency_levels`), instead of their own mean.
+pub fn regions_and_edges(scene: &Scene, split: bool, across: bool) -> (Vec<u32>, EdgeClasses) {
     let film = &scene.film;
     let [w, h] = film.crop_size;
     let hits: Vec<(Option<Primary>, Footprint)> = (0..h)
@@ -118,7 +126,11 @@ pub fn regions_and_edges(scene: &Scene, split: bool) -> (Vec<u32>, EdgeClasses) 
     // pixels are kept: isolating those whose footprint holds an edge of the surfaces behind gave the rotor
     // the same error at equal samples (less bias², more variance; session 14).
     let keep: Vec<bool> = hits.iter().map(|(_, f)| f.moving || !(f.mixed || f.defocused)).collect();
-    let labels = isolate_sharp_boundaries(w, &labels, &keep);
+    let mut labels = isolate_sharp_boundaries(w, &labels, &keep);
+    if across {
+        let n = labels.len() as u32;
+        labels.iter_mut().filter(|l| **l >= n).for_each(|l| *l += n);
+    }
     if !split {
         return (labels, EdgeClasses::default());
     }
