@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `gather_isolated` (false; see [`CovarianceAdaptive::gather_isolated`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (true) and `diffuse_vertices` (1; see [`CovarianceAdaptive::connect_at_cap`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -109,11 +109,11 @@ pub struct CovarianceAdaptive {
     /// `bench/equal_time/README.md`, "Session 14 (alloc14)" and "(lead)").
     pub predict_factors: bool,
     pub narrowing_marginal: bool,
-    /// `TracerOptions::connect_at_cap` and `diffuse_vertices` (0: full paths) for the covariance buffer. Defaults true and
-    /// 1 (`covtrace covariance` keeps the tracer's: false, 2): the covariance paths end at their first diffuse vertex,
-    /// lit by its emitter connection (tracing −21 % helicopter, −16 % snooker; equal samples unchanged); idle A/B at 32 s:
-    /// helicopter +1.9 % over 6 seeds (better on 3), snooker −8 % (better on 3 of 3) (`bench/equal_time/README.md`,
-    /// "Session 15 (lead)").
+    /// `TracerOptions::connect_at_cap` and `diffuse_vertices` (0: full paths) for the covariance buffer, defaults false
+    /// and 2 (the tracer's). With true and 1 the covariance paths end at their first diffuse vertex, lit by its emitter
+    /// connection (tracing −21 % helicopter, −16 % snooker; equal samples unchanged), but at equal time, idle, the
+    /// helicopter was +1.9 % over 6 seeds and run.py's helicopter 3.90× / 3.73× against 4.36× (snooker −8 %, 3 of 3), so
+    /// not the default (`bench/equal_time/README.md`, "Session 15 (lead)").
     pub connect_at_cap: bool,
     pub diffuse_vertices: u32,
     /// The variance-driven passes weigh each pixel the steering gather narrowed by this factor (`sampling::narrowed_weight`;
@@ -183,8 +183,8 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let albedo_variance = node.boolean("albedo_variance", true)?;
     let predict_factors = node.boolean("predict_factors", true)?;
     let narrowing_marginal = node.boolean("narrowing_marginal", false)?;
-    let connect_at_cap = node.boolean("connect_at_cap", true)?;
-    let diffuse_vertices = int("diffuse_vertices", 1, 0, 64)?;
+    let connect_at_cap = node.boolean("connect_at_cap", false)?;
+    let diffuse_vertices = int("diffuse_vertices", crate::frequency::tracing::DEFAULT_DIFFUSE_VERTICES as i64, 0, 64)?;
     let narrowed_error = node.float("narrowed_error", 1.0)?;
     if !(1.0..=100.0).contains(&narrowed_error) {
         return Err(Error::at(&node.loc, format!("covariance_adaptive: narrowed_error must be in [1, 100], got {}", narrowed_error)));
