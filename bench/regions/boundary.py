@@ -85,19 +85,7 @@ def fit(quad, region, img, var, stretch=None):
         wts.append(wt)
     W = acc["w"]
     inv = 1.0 / W
-    mx, my = acc["dx"] * inv, acc["dy"] * inv
-    cxx, cxy, cyy = acc["xx"] * inv - mx * mx, acc["xy"] * inv - mx * my, acc["yy"] * inv - my * my
-    C = np.stack([np.stack([cxx, cxy], -1), np.stack([cxy, cyy], -1)], -2)
-    l, ev = np.linalg.eigh(C)
-    g = np.zeros((h, w, 2))
-    db = np.stack([mx, my], -1)
-    for k in range(2):
-        ek = ev[..., :, k]
-        ok = l[..., k] >= 0.25
-        p = np.where(ok, (ek * db).sum(-1) / np.where(ok, l[..., k], 1.0), 0.0)
-        g += p[..., None] * ek
-    u0 = (1 + (g * db).sum(-1)) * inv
-    u1, u2 = -g[..., 0] * inv, -g[..., 1] * inv
+    u0, u1, u2 = rotor.linear_fit_weights(acc, inv)
     lin = u0[..., None] * wm + u1[..., None] * wmx + u2[..., None] * wmy
     const = wm * inv[..., None]
     ells_lin = [wt * (u0 + u1 * dx + u2 * dy) for wt, (dx, dy) in zip(wts, SHIFTS)]

@@ -97,6 +97,23 @@ def primal(fxx, fxy, fyy):
     return fyy * s / det, -fxy * s / det, fxx * s / det
 
 
+def linear_fit_weights(acc, inv):
+    """The linear fit's value at the pixel centre as u0·Σw m + u1·Σw dx m + u2·Σw dy m (the gather's plane, a
+    pseudo-inverse over directions spread ≥ 0.25 px², MIN_SPREAD), from the weight moments `acc` and 1 / Σw."""
+    mx, my = acc["dx"] * inv, acc["dy"] * inv
+    cxx, cxy, cyy = acc["xx"] * inv - mx * mx, acc["xy"] * inv - mx * my, acc["yy"] * inv - my * my
+    C = np.stack([np.stack([cxx, cxy], -1), np.stack([cxy, cyy], -1)], -2)
+    l, ev = np.linalg.eigh(C)
+    db = np.stack([mx, my], -1)
+    g = np.zeros(db.shape)
+    for k in range(2):
+        ek = ev[..., :, k]
+        ok = l[..., k] >= 0.25
+        p = np.where(ok, (ek * db).sum(-1) / np.where(ok, l[..., k], 1.0), 0.0)
+        g += p[..., None] * ek
+    return (1 + (g * db).sum(-1)) * inv, -g[..., 0] * inv, -g[..., 1] * inv
+
+
 def oracle_gather(img, var, fxx, fxy, fyy, region, level, fit="linear"):
     """Per pixel, the linear-fit (or `fit="constant"`) gather (eq. 5.8 weights, own region) of `img` (H×W×3) at `level`
     (kernel spectrum × 4^level) and its variance from per-pixel variances `var` (H×W); level 3: the pixel itself."""
@@ -144,20 +161,7 @@ def oracle_gather(img, var, fxx, fxy, fyy, region, level, fit="linear"):
     inv = 1.0 / W
     if fit == "constant":
         return wm * inv[..., None], acc["v0"] * inv * inv
-    mx, my = acc["dx"] * inv, acc["dy"] * inv
-    cxx, cxy, cyy = acc["xx"] * inv - mx * mx, acc["xy"] * inv - mx * my, acc["yy"] * inv - my * my
-    # pseudo-inverse over directions spread ≥ 0.25 px² (MIN_SPREAD)
-    C = np.stack([np.stack([cxx, cxy], -1), np.stack([cxy, cyy], -1)], -2)
-    l, ev = np.linalg.eigh(C)
-    g = np.zeros((h, w, 2))
-    db = np.stack([mx, my], -1)
-    for k in range(2):
-        ek = ev[..., :, k]
-        ok = l[..., k] >= 0.25
-        p = np.where(ok, (ek * db).sum(-1) / np.where(ok, l[..., k], 1.0), 0.0)
-        g += p[..., None] * ek
-    u0 = (1 + (g * db).sum(-1)) * inv
-    u1, u2 = -g[..., 0] * inv, -g[..., 1] * inv
+    u0, u1, u2 = linear_fit_weights(acc, inv)
     lin = u0[..., None] * wm + u1[..., None] * wmx + u2[..., None] * wmy
     lin_var = (u0 * u0 * acc["v0"] + 2 * u0 * (u1 * acc["v1x"] + u2 * acc["v1y"]) + u1 * u1 * acc["v2xx"]
                + 2 * u1 * u2 * acc["v2xy"] + u2 * u2 * acc["v2yy"])
