@@ -73,15 +73,7 @@ def fit(quad, region, img, var, stretch=None):
         if not (dx == 0 and dy == 0):
             wt = wt * (shifted(region, dx, dy, -1) == region)
         m = shifted(img, dx, dy, 0.0)
-        acc["w"] += wt
-        acc["dx"] += wt * dx
-        acc["dy"] += wt * dy
-        acc["xx"] += wt * dx * dx
-        acc["xy"] += wt * dx * dy
-        acc["yy"] += wt * dy * dy
-        wm += wt[..., None] * m
-        wmx += (wt * dx)[..., None] * m
-        wmy += (wt * dy)[..., None] * m
+        rotor.add_moments(acc, wm, wmx, wmy, wt, dx, dy, m)
         wts.append(wt)
     W = acc["w"]
     inv = 1.0 / W

@@ -97,6 +97,19 @@ def primal(fxx, fxy, fyy):
     return fyy * s / det, -fxy * s / det, fxx * s / det
 
 
+def add_moments(acc, wm, wmx, wmy, wt, dx, dy, m):
+    """Adds one neighbour (offset dx, dy, means m, weights wt) to the gather's weight moments and weighted sums."""
+    acc["w"] += wt
+    acc["dx"] += wt * dx
+    acc["dy"] += wt * dy
+    acc["xx"] += wt * dx * dx
+    acc["xy"] += wt * dx * dy
+    acc["yy"] += wt * dy * dy
+    wm += wt[..., None] * m
+    wmx += (wt * dx)[..., None] * m
+    wmy += (wt * dy)[..., None] * m
+
+
 def linear_fit_weights(acc, inv):
     """The linear fit's value at the pixel centre as u0·Σw m + u1·Σw dx m + u2·Σw dy m (the gather's plane, a
     pseudo-inverse over directions spread ≥ 0.25 px², MIN_SPREAD), from the weight moments `acc` and 1 / Σw."""
@@ -141,12 +154,7 @@ def oracle_gather(img, var, fxx, fxy, fyy, region, level, fit="linear"):
                 wt = wt * same
             m = pad_img[R + dy:R + dy + h, R + dx:R + dx + w]
             v = pad_var[R + dy:R + dy + h, R + dx:R + dx + w]
-            acc["w"] += wt
-            acc["dx"] += wt * dx
-            acc["dy"] += wt * dy
-            acc["xx"] += wt * dx * dx
-            acc["xy"] += wt * dx * dy
-            acc["yy"] += wt * dy * dy
+            add_moments(acc, wm, wmx, wmy, wt, dx, dy, m)
             wv = wt * wt * v
             acc["v0"] += wv
             acc["v1x"] += wv * dx
@@ -154,9 +162,6 @@ def oracle_gather(img, var, fxx, fxy, fyy, region, level, fit="linear"):
             acc["v2xx"] += wv * dx * dx
             acc["v2xy"] += wv * dx * dy
             acc["v2yy"] += wv * dy * dy
-            wm += wt[..., None] * m
-            wmx += (wt * dx)[..., None] * m
-            wmy += (wt * dy)[..., None] * m
     W = acc["w"]
     inv = 1.0 / W
     if fit == "constant":
