@@ -18,6 +18,12 @@ floor without the toy), floor (lit), other (mixed pixels); snooker balls, cloth,
 0.1 % of the reference), other. Region numbers are shares of the image's relMSE (sum over the region's
 pixels / all pixels), so the regions of one method add up to its total.
 
+--sampler NAME[:PARAM=VALUE...] (or a --compare label's sampler=NAME[:...]) renders the measured scenes (adaptive and
+path) with that <sampler> type instead of the scene's (its sample_count and seed kept); the reference, its cache key and
+the region masks keep the scene's own. --path-factors F1,F2,... renders path at F × the adaptive's mean spp (one render
+per seed and factor: right for stratified samplers, whose one long render beats averaged short ones) and reports the
+time path needs to reach the adaptive's relMSE (run.py's log-log interpolation) over the adaptive's time (issue 6's ratio).
+
 Writes <out>/decompose.json and per scene PNG maps (<scene>_<method>_bias.png / _var.png, log scale, and
 <scene>_regions.png). Use the venv python (/work/wt/harness/.venv/bin/python).
 """
@@ -84,6 +90,28 @@ def variant(src, kind, tmp, params, tag=""):
             d = os.path.join(tmp, "%s_%s" % (tag, os.path.basename(d)))
         tree.write(d, encoding="utf-8", xml_declaration=True)
     return d
+
+
+def with_sampler(scene, spec, tag):
+    """`scene` (a variant in the temporary directory) with its <sampler> of `spec` = NAME[:PARAM=VALUE...] (sample_count
+    and seed kept, other parameters dropped), written next to it with `tag` in its name; `scene` itself if spec is None."""
+    if not spec:
+        return scene
+    name, *own = spec.split(":")
+    tree = ET.parse(scene)
+    found = list(tree.getroot().iter("sampler"))
+    if len(found) != 1:
+        raise SystemExit("expected one <sampler> in %s, found %d" % (scene, len(found)))
+    el = found[0]
+    el.set("type", name)
+    for c in list(el):
+        if c.get("name") not in ("sample_count", "seed"):
+            el.remove(c)
+    for k, v in (o.split("=", 1) for o in own):
+        ET.SubElement(el, param_tag(v), {"name": k, "value": v})
+    dst = os.path.join(os.path.dirname(scene), "%s_%s_%s" % (tag, name, os.path.basename(scene)))
+    tree.write(dst, encoding="utf-8", xml_declaration=True)
+    return dst
 
 
 def param_tag(v):
@@ -186,8 +214,9 @@ def log_png(path, x, vmin=1e-5, vmax=1e-1):
     run.colormap_png(path, np.maximum(x, vmin), "magma", vmin, vmax, log=True)
 
 
-def summarise(name, args, rr, lab, r, r_var, ct, src, tmp, prefix, log):
-    """One binary's renders (`rr`) against the reference: the scene's decompose.json entry; logs the table."""
+def summarise(name, args, rr, lab, r, r_var, ct, src, tmp, prefix, log, sampler=None):
+    """One binary's renders (`rr`) against the reference: the scene's decompose.json entry; logs the table. `sampler`:
+    the --sampler spec of the path renders."""
     names = REGIONS[name]
     height, width = r.shape[:2]
     gathered, boxed, spp, density, cost, levels, secs, phases = (rr[k] for k in ("gathered", "boxed", "spp", "density", "cost",
@@ -218,14 +247,31 @@ def summarise(name, args, rr, lab, r, r_var, ct, src, tmp, prefix, log):
         " ".join("%.0f" % x.mean() for x in spp))
     methods = {"adaptive": gathered, "box": boxed}
     if not args.no_path:
-        path_scene = run.write_variant(src, "path", tmp)
-        pimgs = []
-        for s in range(1, args.seeds + 1):
-            exr = os.path.join(tmp, "path.exr")
-            ct.render(path_scene, exr, seed=100 + s, spp=max(1, int(round(mean_spp))))
-            pimgs.append(run.read_exr(exr)["rgb"])
-        methods["path"] = pimgs
-        sc["path_spp"] = max(1, int(round(mean_spp)))
+        path_scene = with_sampler(run.write_variant(src, "path", tmp), sampler, "path")
+        ladder = []
+        for f in args.path_factors:
+            pimgs, psecs = [], []
+            for s in range(1, args.seeds + 1):
+                exr = os.path.join(tmp, "path.exr")
+                st = ct.render(path_scene, exr, seed=100 + s, spp=max(1, int(round(mean_spp * f))))
+                pimgs.append(run.read_exr(exr)["rgb"])
+                psecs.append(st["wall_seconds"])
+            errs = [float((((g - r) ** 2 - r_var) / d).mean()) for g in pimgs]
+            ladder.append({"factor": f, "spp": max(1, int(round(mean_spp * f))), "seconds": float(np.mean(psecs)),
+                           "per_seed_rel_mse": errs, "rel_mse": float(np.mean(errs))})
+            log("  path at %g x the adaptive's spp (%d): relMSE %.3g (per seed %s), %.2f s" % (
+                f, ladder[-1]["spp"], ladder[-1]["rel_mse"], " ".join("%.3g" % e for e in errs), ladder[-1]["seconds"]))
+            if f == args.path_factors[0]:
+                methods["path"] = pimgs
+                sc["path_spp"] = ladder[-1]["spp"]
+        sc["path_ladder"] = ladder
+        target = float(np.mean(sc["per_seed_rel_mse"]))
+        tr = run.time_to_reach([p["seconds"] for p in ladder], [p["rel_mse"] for p in ladder], target)
+        tr["ratio_to_adaptive"] = tr["seconds"] / sc["seconds"] if tr["seconds"] is not None else None
+        sc["path_time_to_adaptive_rel_mse"] = tr
+        log("  path reaches the adaptive's relMSE %.3g in %s s (%s): %s x the adaptive's %.2f s" % (
+            target, "%.2f" % tr["seconds"] if tr["seconds"] else "-", tr["where"],
+            "%.2f" % tr["ratio_to_adaptive"] if tr["ratio_to_adaptive"] else "-", sc["seconds"]))
     per_pixel = {}
     for mname, imgs in methods.items():
         b, v, mr = decompose(imgs, r, r_var)
@@ -305,9 +351,14 @@ def main():
                     "every seed, interleaved, and report each under its label (instead of --binary/--label); NAME=VALUE are "
                     "integrator parameters of that label only (after --set's)")
     ap.add_argument("--no-path", action="store_true")
+    ap.add_argument("--sampler", default=None, help="NAME[:PARAM=VALUE...]: the measured renders' <sampler> type (a --compare "
+                    "label's own: sampler=NAME[:...]); the reference and the masks keep the scene's")
+    ap.add_argument("--path-factors", default="1", help="path renders at these multiples of the adaptive's mean spp (the "
+                    "first is the one decomposed); with several, the time path needs to reach the adaptive's relMSE")
     ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
     args = ap.parse_args()
     params = dict(s.split("=", 1) for s in args.set)
+    args.path_factors = [float(f) for f in args.path_factors.split(",")]
     os.makedirs(args.out, exist_ok=True)
     log = lambda s: print(s, flush=True)
     with tempfile.TemporaryDirectory(prefix="covtrace-decompose-") as tmp:
@@ -316,8 +367,9 @@ def main():
         commit = head_commit()
         binaries = [(label, b) for label, b, _ in compare] if compare else [(args.label, binary)]
         label_params = {label: p for label, _, p in compare} if compare else {args.label: params}
+        samplers = {label: p.pop("sampler", args.sampler) for label, p in label_params.items()}
         result_path = os.path.join(args.out, "decompose.json")
-        entries = {label: {"commit": commit if not args.compare else None, "binary": b, "params": label_params[label], "seeds": args.seeds,
+        entries = {label: {"commit": commit if not args.compare else None, "binary": b, "params": label_params[label], "sampler": samplers[label], "seeds": args.seeds,
                            "budget_factor": args.budget_factor, "scale": args.scale, "spp": args.spp,
                            "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": os.getloadavg(), "scenes": {}}
                    for label, b in binaries}
@@ -326,7 +378,8 @@ def main():
             r, r_var = reference_with_noise(cfg, src, ct, width, height, tmp, log)
             lab = masks(name, src, ct, tmp, r, args.mask_spp, log)
             names = REGIONS[name]
-            ad_scenes = {label: variant(src, "adaptive", tmp, label_params[label], label) for label, _ in binaries}
+            ad_scenes = {label: with_sampler(variant(src, "adaptive", tmp, label_params[label], label), samplers[label], label)
+                         for label, _ in binaries}
             # Each binary's renders; with several binaries the seeds are interleaved (seed s of every binary,
             # then seed s + 1), so that a change of the machine's load falls on all of them alike.
             runs = {label: {"gathered": [], "boxed": [], "spp": [], "density": [], "cost": [], "levels": [], "secs": [],
@@ -354,7 +407,8 @@ def main():
                         label, s, st["wall_seconds"], rr["spp"][-1].mean(), st["phases"]["covariance"], st["phases"]["reconstruction"]))
             for label, _ in binaries:
                 log(" %s:" % label)
-                sc = summarise(name, args, runs[label], lab, r, r_var, ct, src, tmp, os.path.join(args.out, "%s_%s" % (label, name)), log)
+                sc = summarise(name, args, runs[label], lab, r, r_var, ct, src, tmp, os.path.join(args.out, "%s_%s" % (label, name)), log,
+                               samplers[label])
                 entries[label]["scenes"][name] = sc
         save_entries(result_path, entries, log)
 

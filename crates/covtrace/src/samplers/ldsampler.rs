@@ -70,7 +70,7 @@ const SOBOL1_REVERSED_BYTES: [[u32; 256]; 4] = {
 
 /// `sobol1_from(i, &SOBOL1_REVERSED)`: the second Sobol dimension, bit-reversed.
 #[inline(always)]
-fn sobol1_reversed(i: u32) -> u32 {
+pub(super) fn sobol1_reversed(i: u32) -> u32 {
     let t = &SOBOL1_REVERSED_BYTES;
     t[0][(i & 0xff) as usize] ^ t[1][(i >> 8 & 0xff) as usize] ^ t[2][(i >> 16 & 0xff) as usize] ^ t[3][(i >> 24) as usize]
 }
@@ -86,7 +86,7 @@ pub fn owen_scramble(v: u32, seed: u32) -> u32 {
 /// [`owen_scramble`] on and to bit-reversed values (`rev(owen_scramble(rev(x)))`): callers whose
 /// input is naturally reversed (a radical inverse is the reversed index) skip two reversals.
 #[inline]
-fn owen_scramble_reversed(mut x: u32, seed: u32) -> u32 {
+pub(super) fn owen_scramble_reversed(mut x: u32, seed: u32) -> u32 {
     x = x.wrapping_add(seed);
     x ^= x.wrapping_mul(0x6c50b47c);
     x = x.wrapping_mul((seed >> 15) | 1);
@@ -111,7 +111,7 @@ const REVERSED_BYTE: [u8; 256] = {
 /// `to_unit(x.reverse_bits())`: only the 24 bits it keeps are reversed, from a byte table (x86 has
 /// no bit-reversal instruction).
 #[inline(always)]
-fn unit_of_reversed(x: u32) -> f32 {
+pub(super) fn unit_of_reversed(x: u32) -> f32 {
     let r = (REVERSED_BYTE[(x & 0xff) as usize] as u32) << 16
         | (REVERSED_BYTE[(x >> 8 & 0xff) as usize] as u32) << 8
         | REVERSED_BYTE[(x >> 16 & 0xff) as usize] as u32;
@@ -133,8 +133,8 @@ const INDEX_SALT: u32 = 0x1d5c4b3a;
 /// Seeds of one (pixel, dimension): the index shuffle's key and the two coordinates' scrambles.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct DimSeeds {
-    shuffle: u64,
-    scramble: u64,
+    pub(super) shuffle: u64,
+    pub(super) scramble: u64,
 }
 
 /// The seeds of dimension `dim` of the pixel with key `pixel_key` (a pure function of the two).

@@ -7,6 +7,7 @@ pub mod hash;
 pub mod independent;
 pub mod ldsampler;
 pub mod multijitter;
+pub mod paddedsobol;
 pub mod stratified;
 
 use crate::error::{Error, Result};
@@ -22,6 +23,8 @@ pub enum SamplerKind {
     Stratified { jitter: bool },
     MultiJitter { jitter: bool },
     LowDiscrepancy,
+    /// Progressive: every prefix of a pixel's samples is stratified (`paddedsobol`).
+    PaddedSobol,
 }
 
 impl SamplerKind {
@@ -31,11 +34,12 @@ impl SamplerKind {
             SamplerKind::Stratified { .. } => "stratified",
             SamplerKind::MultiJitter { .. } => "multijitter",
             SamplerKind::LowDiscrepancy => "ldsampler",
+            SamplerKind::PaddedSobol => "paddedsobol",
         }
     }
 }
 
-pub const SUPPORTED: &[&str] = &["independent", "stratified", "multijitter", "ldsampler"];
+pub const SUPPORTED: &[&str] = &["independent", "stratified", "multijitter", "ldsampler", "paddedsobol"];
 
 #[derive(Clone, Debug)]
 pub struct Sampler {
@@ -50,7 +54,7 @@ pub struct Sampler {
     sample_key: u64,
     sample_index: u32,
     dim: u32,
-    /// `ldsampler`'s per-dimension seeds of the pixel `ld_cache_key` (dimension d valid where bit d
+    /// `ldsampler`'s and `paddedsobol`'s per-dimension seeds of the pixel `ld_cache_key` (dimension d valid where bit d
     /// of `ld_cached` is set): a pixel's samples are drawn one after the other, so each of its first
     /// dimensions' seeds is hashed once per pixel instead of once per value.
     ld_seeds: [ldsampler::DimSeeds; LD_CACHED],
@@ -114,6 +118,7 @@ impl Sampler {
                 }
                 SamplerKind::LowDiscrepancy
             }
+            "paddedsobol" => SamplerKind::PaddedSobol,
             _ => return Err(crate::scene::unsupported(node, SUPPORTED)),
         };
         let count = node.integer("sample_count", 4)?;
@@ -149,7 +154,7 @@ impl Sampler {
     }
 
     /// Sets the samples per pixel (clamped to [1, 2^24]), rounded up: stratified to a square and
-    /// multijitter to a near-square grid as Mitsuba 3 does; ldsampler to a power of two, the
+    /// multijitter to a near-square grid as Mitsuba 3 does (paddedsobol keeps it); ldsampler to a power of two, the
     /// smallest full (0,2)-net (covtrace renders the requested count, unlike Mitsuba; the XML
     /// count is rounded as Mitsuba's, to a power of four: `ldsampler::scene_sample_count`).
     pub fn set_sample_count(&mut self, n: u32) {
@@ -159,6 +164,7 @@ impl Sampler {
             SamplerKind::Stratified { .. } => stratified::grid(n),
             SamplerKind::MultiJitter { .. } => multijitter::grid(n),
             SamplerKind::LowDiscrepancy => [n.next_power_of_two(), 1],
+            SamplerKind::PaddedSobol => [n, 1],
         };
         self.sample_count = self.res[0] * self.res[1];
         if self.kind == SamplerKind::LowDiscrepancy {
@@ -184,7 +190,7 @@ impl Sampler {
         self.dim = 0;
         match self.kind {
             SamplerKind::Independent => self.sample_key = independent::sample_key(self.pixel_key, sample_index),
-            SamplerKind::LowDiscrepancy => {
+            SamplerKind::LowDiscrepancy | SamplerKind::PaddedSobol => {
                 if self.ld_cache_key != self.pixel_key {
                     self.ld_cache_key = self.pixel_key;
                     self.ld_cached = 0;
@@ -208,7 +214,7 @@ impl Sampler {
         self.sample_key = state.sample_key;
         self.sample_index = state.sample_index;
         self.dim = state.dim;
-        if self.kind == SamplerKind::LowDiscrepancy && self.ld_cache_key != state.pixel_key {
+        if matches!(self.kind, SamplerKind::LowDiscrepancy | SamplerKind::PaddedSobol) && self.ld_cache_key != state.pixel_key {
             self.ld_cache_key = state.pixel_key;
             self.ld_cached = 0;
         }
@@ -234,7 +240,7 @@ impl Sampler {
         self.dim
     }
 
-    /// The next value; `independent` and `ldsampler` inline, the grid samplers out of line.
+    /// The next value; `independent`, `ldsampler` and `paddedsobol` inline, the grid samplers out of line.
     #[inline(always)]
     pub fn next_1d(&mut self) -> f32 {
         let d = self.dim;
@@ -245,6 +251,7 @@ impl Sampler {
                 let seeds = self.ld_dim_seeds(d);
                 ldsampler::sample_1d_seeded(seeds, self.sample_index, self.ld_shuffle)
             }
+            SamplerKind::PaddedSobol => paddedsobol::sample_1d_seeded(self.ld_dim_seeds(d), self.sample_index),
             _ => self.grid_1d(d),
         };
         v.min(ONE_MINUS_EPSILON)
@@ -260,6 +267,7 @@ impl Sampler {
                 let seeds = self.ld_dim_seeds(d);
                 ldsampler::sample_2d_seeded(seeds, self.sample_index, self.ld_shuffle)
             }
+            SamplerKind::PaddedSobol => paddedsobol::sample_2d_seeded(self.ld_dim_seeds(d), self.sample_index),
             _ => self.grid_2d(d),
         };
         vec2(x.min(ONE_MINUS_EPSILON), y.min(ONE_MINUS_EPSILON))

@@ -4,13 +4,14 @@ use crate::scene::props::{Prop, Value};
 use std::path::PathBuf;
 use std::sync::Arc;
 
-const ALL: [SamplerKind; 6] = [
+const ALL: [SamplerKind; 7] = [
     SamplerKind::Independent,
     SamplerKind::Stratified { jitter: true },
     SamplerKind::Stratified { jitter: false },
     SamplerKind::MultiJitter { jitter: true },
     SamplerKind::MultiJitter { jitter: false },
     SamplerKind::LowDiscrepancy,
+    SamplerKind::PaddedSobol,
 ];
 
 fn loc(line: u32) -> SourceLoc {
@@ -132,6 +133,7 @@ fn sample_count_rounding() {
     let mut s = Sampler::new(SamplerKind::LowDiscrepancy, 4);
     s.set_sample_count(64);
     assert_eq!(s.sample_count(), 64);
+    assert_eq!(Sampler::new(SamplerKind::PaddedSobol, 5).sample_count(), 5);
 }
 
 /// `Sampler`'s ldsampler values (index shuffle precomputed per sample count) are the functions of
@@ -271,21 +273,8 @@ fn integrand(x: f32, y: f32) -> f64 {
 /// sampling it with the 2D request made after one 1D request (a padded dimension).
 fn integration_mse(kind: SamplerKind, spp: u32, pixels: u32) -> f64 {
     let e = std::f64::consts::E;
-    let exact = (e - 1.0) * 2.0 / std::f64::consts::PI;
-    let mut s = Sampler::new(kind, spp);
-    let n = s.sample_count();
-    let mut se = 0.0;
-    for p in 0..pixels {
-        let mut sum = 0.0;
-        for i in 0..n {
-            s.start_pixel_sample([p % 64, p / 64], i);
-            s.next_1d();
-            let u = s.next_2d();
-            sum += integrand(u.x, u.y);
-        }
-        se += (sum / n as f64 - exact).powi(2);
-    }
-    se / pixels as f64
+    let n = Sampler::new(kind, spp).sample_count();
+    prefix_mse(kind, spp, n, pixels, integrand, (e - 1.0) * 2.0 / std::f64::consts::PI)
 }
 
 #[test]
@@ -367,8 +356,13 @@ fn dimensions_are_uncorrelated() {
                     r2 += pearson(&columns[a][rg.clone()], &columns[b][rg]).powi(2);
                 }
                 r2 /= pixels as f64;
+                // paddedsobol's progressive padding puts samples 2j and 2j + 1 in opposite halves of every
+                // dimension (and likewise for aligned blocks of 4, 8, ...), so its orderings are not
+                // independent: its mean r^2 is ~1.5/(n-1) (0.098-0.110 over the 66 pairs, session 16), by
+                // design; 2/(n-1) is ~5 sigma above that and still catches a shared order.
+                let bound = if kind == SamplerKind::PaddedSobol { 2.0 } else { 1.5 };
                 if n > 1 {
-                    assert!(r2 < 1.5 / (n - 1) as f64, "{:?}: components {} {} mean r^2 {}", kind, a, b, r2);
+                    assert!(r2 < bound / (n - 1) as f64, "{:?}: components {} {} mean r^2 {}", kind, a, b, r2);
                 }
             }
         }
@@ -390,6 +384,9 @@ fn from_node_reads_parameters() {
     assert_eq!(s.kind(), SamplerKind::MultiJitter { jitter: true });
     let s = Sampler::from_node(&node("ldsampler", vec![("sample_count", Value::Integer(100))])).unwrap();
     assert_eq!((s.kind(), s.sample_count()), (SamplerKind::LowDiscrepancy, 256));
+    let s = Sampler::from_node(&node("paddedsobol", vec![("sample_count", Value::Integer(100)), ("seed", Value::Integer(2))])).unwrap();
+    assert_eq!((s.kind(), s.sample_count(), s.seed()), (SamplerKind::PaddedSobol, 100, 2));
+    assert!(Sampler::from_node(&node("paddedsobol", vec![("jitter", Value::Boolean(true))])).is_err());
 }
 
 /// The XML `sample_count` of `ldsampler` becomes what Mitsuba 3.9.1 (scalar_rgb) reports: measured
@@ -410,7 +407,7 @@ fn ldsampler_xml_sample_count_is_mitsubas() {
 fn from_node_errors() {
     let e = Sampler::from_node(&node("sobol", vec![])).unwrap_err();
     assert_eq!(e.loc.as_ref().map(|l| l.line), Some(3));
-    assert!(e.msg.contains("sobol") && e.msg.contains("independent, stratified, multijitter, ldsampler"), "{}", e);
+    assert!(e.msg.contains("sobol") && e.msg.contains("independent, stratified, multijitter, ldsampler, paddedsobol"), "{}", e);
     let e = Sampler::from_node(&node("ldsampler", vec![("jitter", Value::Boolean(true))])).unwrap_err();
     assert_eq!(e.loc.as_ref().map(|l| l.line), Some(4));
     assert!(e.msg.contains("jitter"), "{}", e);
@@ -505,5 +502,137 @@ fn bench_next_2d() {
             }
         }
         println!("{:?}: {:.1} ns per next_2d ({})", kind, t.elapsed().as_nanos() as f64 / n as f64, acc);
+    }
+}
+
+/// Asserts the samples (component c: 1D, c + 1 and c + 2: a 2D request, as `draw` lays them out with
+/// c = 0 the 1D and 1, 2 the 2D) form a (0, m, 2)-net for 2^m samples: each 1D stratum of 1/2^m and
+/// each 2D elementary interval of area 1/2^m holds one point.
+fn assert_net(samples: &[Vec<f32>], what: &str) {
+    let n = samples.len();
+    assert!(n.is_power_of_two(), "{}: {} samples", what, n);
+    let m = n.trailing_zeros();
+    for c in [0, 3] {
+        let cells: Vec<usize> = samples.iter().map(|v| (v[c] * n as f32) as usize).collect();
+        assert_permutation(&cells, n, &format!("{} 1D component {}", what, c));
+    }
+    for c in [1, 4] {
+        for a in 0..=m {
+            let (nx, ny) = (1u32 << a, 1u32 << (m - a));
+            let cells: Vec<usize> =
+                samples.iter().map(|v| (v[c] * nx as f32) as usize + nx as usize * (v[c + 1] * ny as f32) as usize).collect();
+            assert_permutation(&cells, n, &format!("{} 2D component {} {}x{}", what, c, nx, ny));
+        }
+    }
+}
+
+/// `paddedsobol`'s samples 0..n of a pixel, for any n, split by the binary digits of n (largest first)
+/// into (0, m, 2)-nets: stratified whatever prefix a progressive renderer stops at, for any sample count.
+#[test]
+fn paddedsobol_every_prefix_is_a_union_of_nets() {
+    for (spp, seed) in [(4u32, 0u64), (64, 0), (1, 5), (1000, 9)] {
+        let mut s = Sampler::new(SamplerKind::PaddedSobol, spp);
+        s.set_seed(seed);
+        for px in [[0u32, 0u32], [17, 3], [400, 299]] {
+            let samples: Vec<Vec<f32>> = (0..2048).map(|i| draw(&mut s, px, i, 4)).collect();
+            for m in 0..=11 {
+                assert_net(&samples[..1 << m], &format!("spp {} seed {} pixel {:?} prefix 2^{}", spp, seed, px, m));
+            }
+            for n in [3usize, 37, 100, 1000, 1500] {
+                let mut start = 0;
+                for bit in (0..11).rev().filter(|b| n >> b & 1 == 1) {
+                    assert_net(&samples[start..start + (1 << bit)], &format!("pixel {:?} prefix {} part {}", px, n, start));
+                    start += 1 << bit;
+                }
+            }
+        }
+    }
+}
+
+/// Why `paddedsobol` exists: `ldsampler` shuffles the indices of a block of `sample_count`, so a prefix
+/// of a block is a random subset of its net, not a net. A random 16 of 1024 points fill the 16 strata of
+/// 1D once each with probability 16!/16^16 < 1.2e-6; over 8 pixels x 2 components none may.
+#[test]
+fn ldsampler_block_prefixes_are_not_stratified() {
+    let mut s = Sampler::new(SamplerKind::LowDiscrepancy, 1024);
+    let mut stratified = 0;
+    for p in 0..8 {
+        let samples: Vec<Vec<f32>> = (0..16).map(|i| draw(&mut s, [p, 1], i, 4)).collect();
+        for c in [0, 3] {
+            let mut seen = [0u32; 16];
+            samples.iter().for_each(|v| seen[(v[c] * 16.0) as usize] += 1);
+            stratified += seen.iter().all(|&k| k == 1) as u32;
+        }
+    }
+    assert_eq!(stratified, 0);
+}
+
+/// Indicator of the disc of radius 0.4 at the square's centre (integral 0.16 pi): a discontinuous
+/// integrand, as a shadow or object edge in a pixel.
+fn disc(x: f32, y: f32) -> f64 {
+    let (dx, dy) = (x as f64 - 0.5, y as f64 - 0.5);
+    (dx * dx + dy * dy < 0.16) as u8 as f64
+}
+
+/// Mean squared error over `pixels` per-pixel estimates of the integral of `f` (exact value `exact`)
+/// from samples 0..n of the 2D request after one 1D request, with the sampler's count `spp`.
+fn prefix_mse(kind: SamplerKind, spp: u32, n: u32, pixels: u32, f: fn(f32, f32) -> f64, exact: f64) -> f64 {
+    let mut s = Sampler::new(kind, spp);
+    let mut se = 0.0;
+    for p in 0..pixels {
+        let mut sum = 0.0;
+        for i in 0..n {
+            s.start_pixel_sample([p % 64, p / 64], i);
+            s.next_1d();
+            let u = s.next_2d();
+            sum += f(u.x, u.y);
+        }
+        se += (sum / n as f64 - exact).powi(2);
+    }
+    se / pixels as f64
+}
+
+/// Integration error of `paddedsobol` against `independent` (whose MSE is exactly variance/n) and against
+/// `ldsampler` drawing more samples than its count of 64 (a full block and part of the next: what
+/// covariance_adaptive's passes do with the scenes' 64), for a smooth and a discontinuous integrand, at
+/// counts that are powers of two and not. Scrambled nets give MSE ~n^-3 (smooth) and ~n^-1.5 (disc). Every
+/// bound leaves at least 40 % margin over the measured value (printed; session 16), over 5 sigma of the ~7 %
+/// relative standard error of a ratio of two 2000-pixel MSEs (confidence > 99.99 % per check).
+#[test]
+fn paddedsobol_integrates_faster_than_independent_at_every_prefix() {
+    let e = std::f64::consts::E;
+    let smooth_exact = (e - 1.0) * 2.0 / std::f64::consts::PI;
+    let smooth_var = (e * e - 1.0) / 4.0 - smooth_exact * smooth_exact;
+    let disc_exact = 0.16 * std::f64::consts::PI;
+    let disc_var = disc_exact * (1.0 - disc_exact);
+    let pixels = 2000;
+    for (name, f, exact, var) in [("smooth", integrand as fn(f32, f32) -> f64, smooth_exact, smooth_var), ("disc", disc, disc_exact, disc_var)] {
+        let mut last = None;
+        for n in [64u32, 100, 256, 1000, 1024] {
+            let indep = var / n as f64;
+            let ps = prefix_mse(SamplerKind::PaddedSobol, 64, n, pixels, f, exact);
+            let ld = prefix_mse(SamplerKind::LowDiscrepancy, 64, n, pixels, f, exact);
+            println!("{} n {}: paddedsobol {:.3e} ldsampler(64) {:.3e} independent {:.3e}", name, n, ps, ld, indep);
+            // Smooth: n^-3 against n^-1 leaves > 100x at n = 64; disc: n^-1.5 against n^-1, > 4x at n = 64.
+            let gain = if name == "smooth" { 50.0 } else { 3.0 };
+            assert!(ps < indep / gain, "{} n {}: paddedsobol {} vs independent {}", name, n, ps, indep);
+            if n % 64 != 0 && (name == "smooth" || n < 256) {
+                // ldsampler's partial block is a random subset: paddedsobol's prefix must be below it (measured:
+                // smooth 30x at 100 and 52x at 1000; disc 1.8x at 100, where the partial block is a third of the
+                // samples; at 1000 the disc's edge strata dominate both: 1.27x, not asserted).
+                let gain = if name == "smooth" { 10.0 } else { 1.25 };
+                assert!(ps < ld / gain, "{} n {}: paddedsobol {} vs ldsampler {}", name, n, ps, ld);
+            }
+            if let Some((m, prev)) = last.filter(|_| n.is_power_of_two()) {
+                // Faster than 1/n between powers of two (a prefix of 100 is 64 + 32 + 4: its 4-net dominates):
+                // the error ratio below 0.25 of independent's m/n (smooth, measured 0.07-0.09) or 0.75 of it
+                // (disc: n^-1.5 gives 0.5 for 4x the samples; measured 0.46-0.53).
+                let rate = if name == "smooth" { 0.25 } else { 0.75 };
+                assert!(ps / prev < rate * m as f64 / n as f64, "{} {} -> {}: {} -> {}", name, m, n, prev, ps);
+            }
+            if n.is_power_of_two() {
+                last = Some((n, ps));
+            }
+        }
     }
 }
