@@ -17,6 +17,7 @@ pub const USAGE: &str = "usage:
                       [--diffuse-vertices N (paths stop after N diffuse vertices; 0: full paths)]
                       [--chains-per-path X (chains carried per path, sampled over the pixel by weight; 0: one per path)]
                       [--connect-at-cap (the cap's diffuse vertex gathers light by its emitter connection alone)]
+                      [--share-camera-march (one occlusion march for a pixel's camera segments with the same end voxels)]
                       [--json STATS.json] [--quiet]
   covtrace help";
 
@@ -62,12 +63,14 @@ pub struct CovarianceArgs {
     pub chains: Option<f64>,
     /// `TracerOptions::connect_at_cap`.
     pub connect_at_cap: bool,
+    /// `TracerOptions::share_camera_march`.
+    pub share_camera_march: bool,
 }
 
 fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<CovarianceArgs, String> {
     let (mut output, mut paths, mut grid, mut grid_res, mut png_prefix, mut png_spp) =
         (None, 10, GridChoice::Normal, 64, None, 16);
-    let (mut diffuse_vertices, mut chains, mut connect_at_cap) = (None, None, false);
+    let (mut diffuse_vertices, mut chains, mut connect_at_cap, mut share_camera_march) = (None, None, false, false);
     let common = parse_options(it, "covariance", |arg, it| {
         match arg {
             "-o" | "--output" => output = Some(PathBuf::from(value(it, arg)?)),
@@ -77,6 +80,7 @@ fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<Covarian
             "--png-prefix" => png_prefix = Some(value(it, arg)?.to_string()),
             "--png-spp" => png_spp = at_least_one(value(it, arg)?, arg)?,
             "--connect-at-cap" => connect_at_cap = true,
+            "--share-camera-march" => share_camera_march = true,
             "--diffuse-vertices" => diffuse_vertices = Some(number(value(it, arg)?, arg, "a non-negative integer")?),
             "--chains-per-path" => {
                 let x: f64 = number(value(it, arg)?, arg, "a non-negative number")?;
@@ -93,7 +97,7 @@ fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<Covarian
     if !output.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")) {
         return Err(format!("covariance writes OpenEXR: -o must end in .exr, got '{}'", output.display()));
     }
-    Ok(CovarianceArgs { common, output, paths, grid, grid_res, png_prefix, png_spp, diffuse_vertices, chains, connect_at_cap })
+    Ok(CovarianceArgs { common, output, paths, grid, grid_res, png_prefix, png_spp, diffuse_vertices, chains, connect_at_cap, share_camera_march })
 }
 
 #[derive(Debug, PartialEq)]
@@ -344,9 +348,9 @@ mod tests {
         let Command::Covariance(d) = parse(&v("covariance s.xml -o c.EXR")).unwrap() else { panic!() };
         assert_eq!((d.paths, d.grid, d.grid_res, d.png_prefix, d.diffuse_vertices), (10, GridChoice::Normal, 64, None, None));
         let Command::Covariance(f) = parse(&v("covariance s.xml -o c.exr --diffuse-vertices 0")).unwrap() else { panic!() };
-        assert_eq!((f.diffuse_vertices, f.chains, f.connect_at_cap), (Some(0), None, false));
-        let Command::Covariance(f) = parse(&v("covariance s.xml -o c.exr --connect-at-cap")).unwrap() else { panic!() };
-        assert!(f.connect_at_cap);
+        assert_eq!((f.diffuse_vertices, f.chains, f.connect_at_cap, f.share_camera_march), (Some(0), None, false, false));
+        let Command::Covariance(f) = parse(&v("covariance s.xml -o c.exr --connect-at-cap --share-camera-march")).unwrap() else { panic!() };
+        assert!(f.connect_at_cap && f.share_camera_march);
         let Command::Covariance(c) = parse(&v("covariance s.xml -o c.exr --chains-per-path 0.4")).unwrap() else { panic!() };
         assert_eq!(c.chains, Some(0.4));
         assert!(parse(&v("covariance s.xml -o c.exr --chains-per-path -1")).unwrap_err().contains("non-negative number"));

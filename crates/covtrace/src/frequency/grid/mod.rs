@@ -133,6 +133,38 @@ pub trait OcclusionField: Send + Sync + std::fmt::Debug {
     fn occlusion_between(&self, origin: Vec3d, dir: Vec3d, length: f64, time: f64, _normals: [Option<Vec3d>; 2]) -> Option<OcclusionWindow> {
         self.occlusion(origin, dir, length, time)
     }
+
+    /// [`occlusion_between`](Self::occlusion_between) sharing one march among nearby segments: a segment whose
+    /// end points lie within [`SharedMarch::REACH`] voxels of those of the segment `shared` last marched (and in
+    /// its time layer where the march depends on it) is not marched again; its window is built from that march's
+    /// occupied voxels (but its own end voxels) with its own ray: an approximation, the voxels between the ends
+    /// may differ. The default shares nothing.
+    fn occlusion_shared(&self, origin: Vec3d, dir: Vec3d, length: f64, time: f64, normals: [Option<Vec3d>; 2], _shared: &mut SharedMarch) -> Option<OcclusionWindow> {
+        self.occlusion_between(origin, dir, length, time, normals)
+    }
+}
+
+/// The occupied voxels of one march, for [`OcclusionField::occlusion_shared`], with the marched segment's end points
+/// and (without the distance field) its time layer.
+#[derive(Clone, Debug, Default)]
+pub struct SharedMarch {
+    from: Option<(Vec3d, Vec3d, Option<usize>)>,
+    /// The occupied voxels, in march order.
+    voxels: Vec<[u32; 3]>,
+    /// Queries answered from the kept march, and marches.
+    pub shared: u64,
+    pub marched: u64,
+}
+
+impl SharedMarch {
+    /// Forgets the kept march (e.g. at the next pixel).
+    pub fn clear(&mut self) {
+        self.from = None;
+        self.voxels.clear();
+    }
+
+    /// How far (in voxels, along each axis) a segment's ends may lie from the kept march's to share it.
+    pub const REACH: f64 = 1.0;
 }
 
 /// No occlusion information: every segment is unoccluded (covariance tracing without a grid).
@@ -250,6 +282,13 @@ impl OcclusionField for OcclusionGrid {
         match &self.inner {
             Inner::Normal(g) => g.occlusion(origin, dir, length, time, normals),
             Inner::Cone(g) => g.occlusion(origin, dir, length, time, normals),
+        }
+    }
+    #[inline]
+    fn occlusion_shared(&self, origin: Vec3d, dir: Vec3d, length: f64, time: f64, normals: [Option<Vec3d>; 2], shared: &mut SharedMarch) -> Option<OcclusionWindow> {
+        match &self.inner {
+            Inner::Normal(g) => g.occlusion_in(origin, dir, length, time, normals, Some(shared)),
+            Inner::Cone(g) => g.occlusion_in(origin, dir, length, time, normals, Some(shared)),
         }
     }
 }

@@ -649,3 +649,57 @@ fn octant_field_axis_pass_is_the_one_sided_min_max() {
     }
     assert!(lowered > 10_000, "the offsets ahead must matter ({lowered})");
 }
+
+/// A shared march (`OcclusionField::occlusion_shared`, the tracer's `share_camera_march`): a segment that marches gets
+/// `occlusion_between`'s window bit for bit (with and without the distance field, the moving layer included), and so
+/// does the same segment again from the kept march. A segment moved by 1e-6 (its ends almost always in the same
+/// voxels) at another time is answered from the kept march with its own ray and time layer (with the distance field
+/// whatever its layer: the march visits the voxels occupied in any layer; without it only in the same layer): the same
+/// window as its own march unless its voxels differ (asserted for 99 % of them, and never empty where its own is not).
+#[test]
+fn a_shared_march_keeps_the_marching_segments_window() {
+    for kind in [GridKind::Normal, GridKind::Cone] {
+        let motion = AnimatedTransform::new(vec![
+            (0.0, Transform::translate([-1.5, 0.0, 0.0])),
+            (1.0, Transform::translate([1.5, 0.0, 0.0])),
+        ]);
+        let shapes = || vec![shape(cube(Vec3::ZERO, 0.3), motion.clone()), shape(cube(vec3(0.5, 1.0, -0.8), 0.4), fixed(Transform::IDENTITY)), floor(-2.0, 3.0)];
+        for grid in [build(shapes(), (0.0, 1.0), kind, 48), build(shapes(), (0.0, 1.0), kind, 48).without_distance_field()] {
+            let mut sh = SharedMarch::default();
+            let (mut some, mut near, mut near_equal, mut lost) = (0, 0, 0, 0);
+            for i in 0..3000u64 {
+                let r = |k: u64| crate::samplers::hash::to_unit(crate::samplers::hash::mix64(i * 8 + k) as u32) as f64;
+                let p = [r(0) * 6.4 - 3.2, r(1) * 3.4 - 2.1, r(2) * 6.4 - 3.2];
+                let q = [r(3) * 6.4 - 3.2, r(4) * 3.4 - 2.1, r(5) * 6.4 - 3.2];
+                let normals = if i % 2 == 0 { [None, None] } else { [Some([0.0, 1.0, 0.0]), None] };
+                let (o, d, l) = seg(p, q);
+                let t = r(6);
+                let exact = grid.occlusion_between(o, d, l, t, normals);
+                sh.clear();
+                let marched = sh.marched;
+                assert_eq!(grid.occlusion_shared(o, d, l, t, normals, &mut sh), exact, "{kind:?}: segment {i}");
+                assert_eq!(sh.marched, marched + 1);
+                let shared = sh.shared;
+                assert_eq!(grid.occlusion_shared(o, d, l, t, normals, &mut sh), exact, "{kind:?}: segment {i} again");
+                assert_eq!(sh.shared, shared + 1);
+                some += exact.is_some() as usize;
+                let (o2, d2, l2) = seg(p.map(|x| x + 1e-6), q.map(|x| x - 1e-6));
+                let t2 = r(7);
+                let own = grid.occlusion_between(o2, d2, l2, t2, normals);
+                let (shared, w) = (sh.shared, grid.occlusion_shared(o2, d2, l2, t2, normals, &mut sh));
+                if sh.shared == shared + 1 {
+                    near += 1;
+                    near_equal += (w == own) as usize;
+                    lost += (own.is_some() && w.is_none()) as usize;
+                } else {
+                    assert_eq!(w, own, "{kind:?}: segment {i} moved to other end voxels marches");
+                }
+            }
+            println!("{kind:?}: {some} occluded, {near} moved segments shared, {near_equal} of them equal, {lost} lost");
+            assert!(some > 200, "{kind:?}: {some} occluded");
+            // Without the distance field 1 in 8 of the moved segments has its time bin (8 bins).
+            let expected = if grid.has_distance_field() { 2900 } else { 250 };
+            assert!(near > expected && near_equal * 100 >= near * 99 && lost == 0, "{kind:?}: {near_equal} of {near} equal, {lost} lost");
+        }
+    }
+}

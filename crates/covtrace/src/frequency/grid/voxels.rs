@@ -16,7 +16,7 @@
 //!    least aligned normal to the voxel's axis.
 use super::dda::{Dda, GridGeom};
 use super::sampling::{basis, SurfaceSampler};
-use super::OcclusionWindow;
+use super::{OcclusionWindow, SharedMarch};
 use crate::frequency::covariance::Vec3d;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicI64, AtomicU32, AtomicU64, Ordering};
@@ -528,6 +528,21 @@ impl<R: VoxelModel> VoxelGrid<R> {
     /// a voxel's width inside the face, which put the soft shadow's occluder 0.019 too far from the ray
     /// and 0.009 too early along it (fig. 4.10, grid 64).
     pub fn occlusion(&self, o: Vec3d, d: Vec3d, length: f64, time: f64, normals: [Option<Vec3d>; 2]) -> Option<OcclusionWindow> {
+        self.occlusion_in(o, d, length, time, normals, None)
+    }
+
+    /// [`VoxelGrid::occlusion`], and with `shared` the march kept there when the segment's end cells and layer
+    /// are its key (else this march is kept): see [`OcclusionField::occlusion_shared`](super::OcclusionField::occlusion_shared).
+    #[inline]
+    pub fn occlusion_in(
+        &self,
+        o: Vec3d,
+        d: Vec3d,
+        length: f64,
+        time: f64,
+        normals: [Option<Vec3d>; 2],
+        shared: Option<&mut SharedMarch>,
+    ) -> Option<OcclusionWindow> {
         if !(length > 0.0) || !d.iter().all(|x| x.is_finite()) || !o.iter().all(|x| x.is_finite()) {
             return None;
         }
@@ -551,6 +566,34 @@ impl<R: VoxelModel> VoxelGrid<R> {
             Some(l) => ([0, l], 2),
             None => ([0, 0], 1),
         };
+        // A voxel's record in the static (i = 0) or the time layer (1), from its brick and place in the brick.
+        let record = |i: usize, (t, l): (usize, usize)| {
+            let m = &self.maps[layers[i]];
+            if i < nl && m.top[t] != EMPTY { m.bricks[m.top[t] as usize][l] } else { EMPTY }
+        };
+        // The kept march, if both ends of this segment lie within `SharedMarch::REACH` voxels of its ends (each axis)
+        // and, without the distance field, in its time layer (with the field the march visits the voxels occupied in
+        // any layer, whatever the time); else the keeper of this march. This segment's own end voxels are skipped.
+        let mut keep = None;
+        if let Some(sh) = shared {
+            let layer = if self.dist.is_empty() { tl } else { None };
+            let r = SharedMarch::REACH * self.geom.h;
+            let near = |a: Vec3d, b: Vec3d| (0..3).all(|k| (a[k] - b[k]).abs() <= r);
+            if sh.from.is_some_and(|(a, b, l)| l == layer && near(a, o) && near(b, end)) {
+                sh.shared += 1;
+                for &voxel in &sh.voxels {
+                    if Some(voxel) != p0 && Some(voxel) != p1 {
+                        let slots = self.maps[0].slots(voxel);
+                        self.add_records([record(0, slots), record(1, slots)], &seg, &mut win);
+                    }
+                }
+                return win;
+            }
+            sh.marched += 1;
+            sh.voxels.clear();
+            sh.from = Some((o, end, layer));
+            keep = Some(sh);
+        }
         if !self.dist.is_empty() {
             // Much of a segment crosses empty space: from a voxel whose forward distance (in the segment's
             // direction octant) is r ≥ LEAP_MIN the march leaves the empty box of the voxels up to r − 1 ahead
@@ -570,12 +613,11 @@ impl<R: VoxelModel> VoxelGrid<R> {
                 if r > 0 || Some(voxel) == p0 || Some(voxel) == p1 {
                     return None;
                 }
-                let (t, l) = self.maps[0].slots(voxel);
-                let record = |i: usize| {
-                    let m = &self.maps[layers[i]];
-                    if i < nl && m.top[t] != EMPTY { m.bricks[m.top[t] as usize][l] } else { EMPTY }
-                };
-                self.add_records([record(0), record(1)], &seg, &mut win);
+                if let Some(sh) = keep.as_deref_mut() {
+                    sh.voxels.push(voxel);
+                }
+                let slots = self.maps[0].slots(voxel);
+                self.add_records([record(0, slots), record(1, slots)], &seg, &mut win);
                 None
             });
             return win;
@@ -606,6 +648,9 @@ impl<R: VoxelModel> VoxelGrid<R> {
             }
             // Records of the static and the time layer.
             let record = |i: usize| if i < nl && slots[i] != EMPTY { self.maps[layers[i]].bricks[slots[i] as usize][l] } else { EMPTY };
+            if let Some(sh) = keep.as_deref_mut() {
+                sh.voxels.push(voxel);
+            }
             self.add_records([record(0), record(1)], &seg, &mut win);
             false
         });

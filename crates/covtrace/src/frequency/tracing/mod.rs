@@ -35,7 +35,7 @@ use crate::bsdfs::{BsdfFlags, LobeSpectrum, TransportMode};
 use crate::emitters::{DirectionSample, RefPoint, TangentSpectrum};
 use crate::geometry::SurfaceInteraction;
 use crate::frequency::covariance::{normalize, Covariance, CovarianceAccumulator, LocalFrame, Vec3d};
-use crate::frequency::grid::OcclusionField;
+use crate::frequency::grid::{OcclusionField, SharedMarch};
 use crate::frequency::image_space::{self, SampleSpace};
 use crate::frequency::linalg::{Mat2, Mat5};
 use crate::integrators::RayStats;
@@ -121,6 +121,10 @@ pub struct TracerOptions {
     /// reach (one ray fewer per capped path; direct light at the cap stays unbiased). Kept radiance samples are not
     /// affected. Default false (bench/covariance/README.md, session 15).
     pub connect_at_cap: bool,
+    /// One occlusion march for a pixel's camera segments ([`OcclusionField::occlusion_shared`]): a carried chain whose
+    /// camera segment has its ends in the voxels of an earlier chain's (same pixel, same time layer) builds its window
+    /// from that march's occupied voxels with its own ray. Default false (bench/covariance/README.md, session 16).
+    pub share_camera_march: bool,
 }
 
 impl Default for TracerOptions {
@@ -137,6 +141,7 @@ impl Default for TracerOptions {
             chains_per_path: DEFAULT_CHAINS_PER_PATH,
             texture_free: false,
             connect_at_cap: false,
+            share_camera_march: false,
         }
     }
 }
@@ -289,6 +294,8 @@ struct PixelCandidates {
     open: usize,
     /// Scratch of [`PixelCandidates::threshold`].
     sorted: Vec<f64>,
+    /// The pixel's camera-segment march ([`TracerOptions::share_camera_march`]).
+    march: SharedMarch,
 }
 
 thread_local! {
@@ -427,9 +434,10 @@ impl<'a> Tracer<'a> {
     }
 
     /// Carries a candidate to the camera (see [`Tracer::chain`]) and adds it to `acc` with weight `w`.
-    fn carry(&self, cand: &Candidate, path: &PathScratch, probe: &ProbeFrame, acc: &mut CovarianceAccumulator, w: f64) {
+    /// With `shared`, its camera segment's march is shared ([`TracerOptions::share_camera_march`]).
+    fn carry(&self, cand: &Candidate, path: &PathScratch, probe: &ProbeFrame, acc: &mut CovarianceAccumulator, w: f64, shared: Option<&mut SharedMarch>) {
         let (c, source) = self.emission(&cand.emission);
-        let (m, free) = self.chain(c, source, cand.k, cand.first, path, probe);
+        let (m, free) = self.chain(c, source, cand.k, cand.first, path, probe, shared);
         let frame = LocalFrame::from_z(probe.z);
         match free {
             Some(f) => acc.add_pair(&Covariance { m, frame }, &Covariance { m: f, frame }, w),
@@ -440,17 +448,31 @@ impl<'a> Tracer<'a> {
     /// Occlusion then travel along the segment `a → b` (light propagation), at scene time `time`; `normals`:
     /// of the surfaces at `a` and `b` (`OcclusionField::occlusion_between`).
     fn segment(&self, c: &mut Covariance, a: Vec3d, b: Vec3d, time: f64, normals: [Option<Vec3d>; 2]) {
-        self.segment_pair(c, None, a, b, time, normals);
+        self.segment_pair(c, None, a, b, time, normals, None);
     }
 
     /// [`Tracer::segment`] for `c` and, when given, `also` (a covariance in the same frame) with one
-    /// occlusion query.
-    fn segment_pair(&self, c: &mut Covariance, mut also: Option<&mut Covariance>, a: Vec3d, b: Vec3d, time: f64, normals: [Option<Vec3d>; 2]) {
+    /// occlusion query (with `shared`, [`OcclusionField::occlusion_shared`]).
+    #[allow(clippy::too_many_arguments)]
+    fn segment_pair(
+        &self,
+        c: &mut Covariance,
+        mut also: Option<&mut Covariance>,
+        a: Vec3d,
+        b: Vec3d,
+        time: f64,
+        normals: [Option<Vec3d>; 2],
+        shared: Option<&mut SharedMarch>,
+    ) {
         let len = dist(a, b);
         if !(len > 0.0) {
             return;
         }
-        if let Some(w) = self.occlusion.occlusion_between(a, dir(a, b), len, time, normals) {
+        let window = match shared {
+            Some(sh) => self.occlusion.occlusion_shared(a, dir(a, b), len, time, normals, sh),
+            None => self.occlusion.occlusion_between(a, dir(a, b), len, time, normals),
+        };
+        if let Some(w) = window {
             let e = [crate::frequency::covariance::dot(w.edge_normal, c.frame.x), crate::frequency::covariance::dot(w.edge_normal, c.frame.y)];
             let (planes, n) = w.moving_half_planes();
             c.occlude_moving_half_planes(e, &planes[..n]);
@@ -485,8 +507,19 @@ impl<'a> Tracer<'a> {
 
     /// Carries the emission `c` from `source` through vertices `k, k−1, …, 1` to the camera point and
     /// returns it in the probe's frame and units. `first` is how vertex k scatters this light. With
-    /// [`TracerOptions::texture_free`] and a texture at vertex 1, also the chain without that texture.
-    fn chain(&self, mut c: Covariance, source: Source, k: usize, first: How, path: &PathScratch, probe: &ProbeFrame) -> (Mat5, Option<Mat5>) {
+    /// [`TracerOptions::texture_free`] and a texture at vertex 1, also the chain without that texture. `shared`: the
+    /// camera segment's shared march, if any.
+    #[allow(clippy::too_many_arguments)]
+    fn chain(
+        &self,
+        mut c: Covariance,
+        source: Source,
+        k: usize,
+        first: How,
+        path: &PathScratch,
+        probe: &ProbeFrame,
+        mut shared: Option<&mut SharedMarch>,
+    ) -> (Mat5, Option<Mat5>) {
         let ng = |j: usize| path.verts[j].as_ref().map(|r| v3(r.si.ng));
         let mut from = match source {
             Source::Point(p, n) => {
@@ -520,7 +553,8 @@ impl<'a> Tracer<'a> {
             if let Some(v) = &vertex {
                 surface::scatter(&mut c, v, w_in, w_out, how);
             }
-            self.segment_pair(&mut c, free.as_mut(), here, path.points[j - 1], path.times[j], [vertex.map(|v| v.ng), ng(j - 1)]);
+            let sh = if j == 1 { shared.take() } else { None };
+            self.segment_pair(&mut c, free.as_mut(), here, path.points[j - 1], path.times[j], [vertex.map(|v| v.ng), ng(j - 1)], sh);
             if let Some(mut f) = free {
                 // j == 1: the camera point is next.
                 return (self.to_camera(&mut c, probe, path), Some(self.to_camera(&mut f, probe, path)));
@@ -609,7 +643,7 @@ impl<'a> Tracer<'a> {
                 return;
             }
             if all {
-                self.carry(&cand, path, probe, acc, w);
+                self.carry(&cand, path, probe, acc, w, None);
                 return;
             }
             if let Some(px) = pixel.as_deref_mut() {
@@ -809,7 +843,7 @@ impl<'a> Tracer<'a> {
             px.close_path(path);
         }
         if let Some(cand) = chosen {
-            self.carry(&cand, path, probe, acc, path_weight);
+            self.carry(&cand, path, probe, acc, path_weight, None);
         }
         (total, radiance)
     }
@@ -824,13 +858,17 @@ impl<'a> Tracer<'a> {
         }
         let h = crate::samplers::hash::mix64(crate::samplers::hash::pixel_key(seed, pixel) ^ 0x5851_f42d_4c95_7f2d);
         let u = (h >> 11) as f64 / (1u64 << 53) as f64;
+        let mut march = std::mem::take(&mut px.march);
+        march.clear();
+        let share = self.opts.share_camera_march;
         for (i, w) in px.sample(tau, u) {
             let (cand, _, start) = &px.cands[i];
             for (j, e) in px.prefix[*start..=*start + cand.k].iter().enumerate() {
                 (path.points[j], path.verts[j], path.how[j], path.times[j]) = *e;
             }
-            self.carry(cand, path, probe, acc, w);
+            self.carry(cand, path, probe, acc, w, share.then_some(&mut march));
         }
+        px.march = march;
     }
 
     /// `paths` covariance paths through `pixel` (full-film coordinates), deterministic for `seed`.

@@ -193,7 +193,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false, share_camera_march: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
     assert_eq!(t.contributions, 1);
     let got = t.cov5.expect("the light is seen in the mirror");
@@ -471,7 +471,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false };
+    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false, share_camera_march: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 0, &opts);
     let got = t.cov5.expect("the light is seen through the plate");
     // Geometry: face normal n = R_y(30°) z, faces at n·p = ±0.1; the central ray runs along −z from (0,0,3).
@@ -604,7 +604,7 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
         end_velocities: [[0.0; 3]; 2],
     };
     let field = OneOccluder { origin: light, window };
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false, share_camera_march: false };
     let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
     let without = trace_pixel(&scene, &NoOcclusion, [16, 16], 1, 0, &opts).cov5.unwrap();
     // By hand, as the mirror chain plus the wedge at the light.
@@ -1143,5 +1143,43 @@ fn the_texture_free_covariance_is_the_untextured_floors_and_lower_in_frequency()
         println!("{px:?}: image-space trace full {:.4e}, texture-free {:.4e}", ci[0][0] + ci[1][1], cf[0][0] + cf[1][1]);
         assert!(full[X][X] + full[Y][Y] > 2.0 * (free[X][X] + free[Y][Y]), "{px:?}: the checks add spatial frequency");
         assert!(ci[0][0] + ci[1][1] > cf[0][0] + cf[1][1], "{px:?}: and image-space frequency");
+    }
+}
+
+/// `share_camera_march` against the unchanged tracer (same seed) on the thesis scenes with their occlusion grid (64
+/// voxels): each pixel's luminance is unchanged (only occlusion windows move), the image-space covariance keeps its level
+/// (mean over the lit pixels of log(trace cov2 shared / unchanged) within ±5 %), per pixel it changes less than between
+/// two seeds of the unchanged tracer (the buffer's own noise), and fewer pixels lose their cov2 (to 0: most of the
+/// snooker's are 0, its defocused sky) than between the two seeds. Measured in the test's output.
+#[test]
+fn sharing_the_camera_march_keeps_the_buffer_of_thesis_scenes() {
+    use crate::frequency::buffer::{trace_scene, SceneBufferOptions};
+    use crate::frequency::grid::{build_occlusion_grid, GridKind};
+    use crate::integrators::NoProgress;
+    for (file, res) in [("fig5_11_helicopter.xml", [64u32, 48]), ("fig5_9_snooker.xml", [96, 54])] {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes");
+        let d = vec![("width".to_string(), res[0].to_string()), ("height".to_string(), res[1].to_string())];
+        let scene = crate::scene::load_file(&dir.join(file), &d).expect("scene loads");
+        let grid = build_occlusion_grid(&scene, GridKind::Normal, 64, 0).unwrap();
+        let buffer = |share_camera_march: bool, seed: u64| {
+            let tracer = TracerOptions { share_camera_march, ..Default::default() };
+            trace_scene(&scene, &grid, &SceneBufferOptions { paths: 10, seed, threads: 0, tracer }, &NoProgress).unwrap()
+        };
+        let base = buffer(false, 1);
+        let shared = buffer(true, 1);
+        for y in 0..base.height {
+            for x in 0..base.width {
+                assert_eq!(base.at(x, y).weight, shared.at(x, y).weight, "{file}: pixel ({x}, {y})'s luminance");
+            }
+        }
+        let (mean, mean_abs, n, lost) = log_trace_ratios(&base, &shared);
+        let (seed_mean, seed_abs, _, seed_lost) = log_trace_ratios(&base, &buffer(false, 2));
+        println!("{file}: shared march: mean log ratio {mean:+.4}, mean |log ratio| {mean_abs:.4} over {n} pixels, {lost} lost");
+        println!("{file}: other seed:   mean log ratio {seed_mean:+.4}, mean |log ratio| {seed_abs:.4}, {seed_lost} lost");
+        assert!(n > 500, "{file}: most pixels lit ({n})");
+        assert!(lost == 0 || lost < seed_lost, "{file}: {lost} pixels lost against the seed's {seed_lost}");
+        assert!(mean_abs > 0.0, "{file}: the option changes windows");
+        assert!(mean.abs() < 0.05, "{file}: mean log ratio {mean}");
+        assert!(mean_abs < seed_abs, "{file}: per pixel the change is below the seed's: {mean_abs} vs {seed_abs}");
     }
 }

@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `gather_isolated` (false; see [`CovarianceAdaptive::gather_isolated`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false), `share_camera_march` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -116,6 +116,8 @@ pub struct CovarianceAdaptive {
     /// not the default (`bench/equal_time/README.md`, "Session 15 (lead)").
     pub connect_at_cap: bool,
     pub diffuse_vertices: u32,
+    /// `TracerOptions::share_camera_march` for the covariance buffer (default false; bench/covariance/README.md, session 16).
+    pub share_camera_march: bool,
     /// The variance-driven passes weigh each pixel the steering gather narrowed by this factor (`sampling::narrowed_weight`;
     /// 1, the default: not at all): where the consistency check narrows, the measured variance + bias² across renders is
     /// 1.5–2.2× the model's variance relative to the pixels that keep the analysis's filter (the level choice's
@@ -184,6 +186,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let predict_factors = node.boolean("predict_factors", true)?;
     let narrowing_marginal = node.boolean("narrowing_marginal", false)?;
     let connect_at_cap = node.boolean("connect_at_cap", false)?;
+    let share_camera_march = node.boolean("share_camera_march", false)?;
     let diffuse_vertices = int("diffuse_vertices", crate::frequency::tracing::DEFAULT_DIFFUSE_VERTICES as i64, 0, 64)?;
     let narrowed_error = node.float("narrowed_error", 1.0)?;
     if !(1.0..=100.0).contains(&narrowed_error) {
@@ -215,10 +218,11 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "predict_factors",
         "narrowing_marginal",
         "connect_at_cap",
+        "share_camera_march",
         "diffuse_vertices",
         "narrowed_error",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, gather_isolated, texture_footprint, gather_fit, demodulate, albedo_variance, predict_factors, narrowing_marginal, narrowed_error, connect_at_cap, diffuse_vertices })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, gather_isolated, texture_footprint, gather_fit, demodulate, albedo_variance, predict_factors, narrowing_marginal, narrowed_error, connect_at_cap, diffuse_vertices, share_camera_march })
 }
 
 impl CovarianceAdaptive {
@@ -255,7 +259,7 @@ impl CovarianceAdaptive {
             None => &NoOcclusion,
         };
         let mut tracer =
-            TracerOptions { max_depth: self.max_depth, texture_footprint: self.texture_footprint, texture_free: self.demodulate, connect_at_cap: self.connect_at_cap, diffuse_vertices: self.diffuse_vertices, ..TracerOptions::default() };
+            TracerOptions { max_depth: self.max_depth, texture_footprint: self.texture_footprint, texture_free: self.demodulate, connect_at_cap: self.connect_at_cap, diffuse_vertices: self.diffuse_vertices, share_camera_march: self.share_camera_march, ..TracerOptions::default() };
         let same = self.same_paths.filter(|_| keep);
         if let Some((rr_depth, hide_emitters)) = same {
             tracer.rr_depth = rr_depth;
