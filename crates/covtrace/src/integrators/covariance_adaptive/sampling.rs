@@ -439,19 +439,22 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
         let deadline = opts.time_budget.map(|b| b - reserve);
         round.steer = t_steer.elapsed().as_secs_f64() + std::mem::take(&mut unsampled_steer);
         let t_pass = now();
-        // Per row: per pixel its moments with this pass's samples, the samples kept, their classes, the thread
-        // seconds and the samples taken; the rays and the rejected samples.
+        // Per row segment (ROW_SEGMENT pixels, so that the threads end a pass together: a row over the rotor costs
+        // several mean rows): per pixel its moments with this pass's samples, the samples kept, their classes, the
+        // thread seconds and the samples taken; the rays and the rejected samples.
         type Row = Vec<(Moments, Vec<([f32; 2], Color)>, Vec<u16>, f64, u32)>;
-        let rows: Vec<(u32, Row, u64, u64)> = interleaved(h)
+        let segments: Vec<(u32, u32)> = interleaved(h).into_iter().flat_map(|y| (0..w).step_by(ROW_SEGMENT as usize).map(move |x0| (y, x0))).collect();
+        let rows: Vec<(u32, u32, Row, u64, u64)> = segments
             .into_par_iter()
-            .map(|y| {
+            .map(|(y, x0)| {
                 let mut sampler = sampler.clone();
                 let mut stats = RayStats::default();
                 let (mut rej, mut finite) = (0u64, 0u64);
-                let mut row: Row = Vec::with_capacity(w as usize);
-                // Thread seconds at the end of the row's last sampled pixel: a pixel's cost is the time since.
+                let x1 = (x0 + ROW_SEGMENT).min(w);
+                let mut row: Row = Vec::with_capacity((x1 - x0) as usize);
+                // Thread seconds at the end of the segment's last sampled pixel: a pixel's cost is the time since.
                 let mut t_last = thread_now();
-                for x in 0..w {
+                for x in x0..x1 {
                     let i = (y * w + x) as usize;
                     let px = [film.crop_offset[0] + x, film.crop_offset[1] + y];
                     let first = moments[i].n;
@@ -513,17 +516,17 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                     row.push((m, out, classes, seconds, take));
                 }
                 progress.advance(finite);
-                (y, row, stats.rays, rej)
+                (y, x0, row, stats.rays, rej)
             })
             .collect();
         round.sample = now() - t_pass;
         let t_merge = Instant::now();
         let (mut stopped, mut taken) = (false, 0u64);
-        for (y, row, r, rej) in rows {
+        for (y, x0, row, r, rej) in rows {
             rays += r;
             rejected += rej;
             for (x, (m, samples, classes, seconds, take)) in row.into_iter().enumerate() {
-                let i = (y * w) as usize + x;
+                let i = (y * w + x0) as usize + x;
                 stopped |= take < add[i];
                 taken += take as u64;
                 round.busy += seconds;
@@ -591,6 +594,7 @@ pub fn factor_exponents(a: &Factors, b: &Factors, width: u32, regions: &[u32]) -
     let n = regions.len();
     let (w, h) = (width.max(1) as usize, n / width.max(1) as usize);
     let xy: Vec<(f64, f64)> = (0..n)
+        .into_par_iter()
         .map(|i| {
             let (ka, kb) = (a.k[i] as f64, b.k[i] as f64);
             let (ra, rb) = (a.rho[i], b.rho[i]);
@@ -603,6 +607,7 @@ pub fn factor_exponents(a: &Factors, b: &Factors, width: u32, regions: &[u32]) -
         })
         .collect();
     (0..n)
+        .into_par_iter()
         .map(|i| {
             let (x, y) = (i % w, i / w);
             let (mut sxx, mut sxy) = (0.0, 0.0);
@@ -622,8 +627,9 @@ pub fn factor_exponents(a: &Factors, b: &Factors, width: u32, regions: &[u32]) -
 
 /// Per pixel ρ at `k_end(pixel)` samples from the gather `f` by ρ ∝ k^b (`exps`, [`factor_exponents`]): ρ (k_end/k)^b,
 /// at most 1 (the own mean's) unless ρ already is.
-pub fn factors_at(f: &Factors, exps: &[f64], k_end: impl Fn(usize) -> f64) -> Vec<f64> {
+pub fn factors_at(f: &Factors, exps: &[f64], k_end: impl Fn(usize) -> f64 + Sync) -> Vec<f64> {
     (0..f.rho.len())
+        .into_par_iter()
         .map(|i| {
             let (r, k) = (f.rho[i], f.k[i].max(1) as f64);
             let grown = r * (k_end(i).max(k) / k).powf(exps[i]);
@@ -780,6 +786,9 @@ fn reconstruction_seconds(gathers: &[(f64, f64)], samples: f64) -> f64 {
 /// Factor on the predicted reconstruction time reserved at the end of the budget.
 const RECONSTRUCTION_MARGIN: f64 = 1.2;
 
+/// Pixels of a row sampled by one task of a pass.
+const ROW_SEGMENT: u32 = 32;
+
 /// 0..n in bit-reversed order (of the next power of two; larger values skipped).
 fn interleaved(n: u32) -> Vec<u32> {
     let bits = 32 - n.saturating_sub(1).leading_zeros();
@@ -886,7 +895,7 @@ fn sample_variances(moments: &[Moments], width: u32, regions: &[u32]) -> Vec<f64
     let known: Vec<f64> = var.iter().copied().filter(|v| v.is_finite()).collect();
     let prior = if known.is_empty() { 1.0 } else { known.iter().sum::<f64>() / known.len() as f64 };
     let var: Vec<f64> = var.iter().map(|v| if v.is_finite() { *v } else { prior }).collect();
-    (0..var.len()).map(|i| var[i].max(region_median(&var, width, regions, i))).collect()
+    (0..var.len()).into_par_iter().map(|i| var[i].max(region_median(&var, width, regions, i))).collect()
 }
 
 /// Prior strength, in samples, of the neighbourhood's pooled variance in each pixel's variance and mean
@@ -924,10 +933,20 @@ pub const RELATIVE_EPSILON: f64 = 1e-2;
 /// helicopter body, a blue pixel) the small channels weigh by their own small values, and the luminance
 /// weighs blue by 0.07 only.
 pub fn relative_variances(moments: &[Moments], width: u32, regions: &[u32]) -> Vec<f64> {
-    let mut rel = vec![0.0f64; moments.len()];
-    for c in 0..3 {
-        let (var, mean) = pooled_estimates(moments, width, regions, |m| (m.rgb[c], m.rgb2[c]));
-        for (r, (v, m)) in rel.iter_mut().zip(var.iter().zip(&mean)) {
+    relative_of(&channel_estimates(moments, width, regions))
+}
+
+/// Per RGB channel, the pooled (variance, mean) of [`allocation_estimates`]: what [`relative_variances`] and
+/// [`albedo_variances`] share (computed once per steering in [`predicted_variances`]).
+fn channel_estimates(moments: &[Moments], width: u32, regions: &[u32]) -> Vec<(Vec<f64>, Vec<f64>)> {
+    (0..3).into_par_iter().map(|c| pooled_estimates(moments, width, regions, |m| (m.rgb[c], m.rgb2[c]))).collect()
+}
+
+/// [`relative_variances`] from the [`channel_estimates`].
+fn relative_of(channels: &[(Vec<f64>, Vec<f64>)]) -> Vec<f64> {
+    let mut rel = vec![0.0f64; channels[0].0.len()];
+    for (var, mean) in channels {
+        for (r, (v, m)) in rel.iter_mut().zip(var.iter().zip(mean)) {
             *r += v / (m * m + RELATIVE_EPSILON) / 3.0;
         }
     }
@@ -951,9 +970,10 @@ pub struct Predicted {
 /// own mean), the albedo's variance alone where Ê is exact. Without the second part the allocation took the texture
 /// noise of an out-of-focus wall for lighting noise the gather removes.
 pub fn predicted_variances(moments: &[Moments], width: u32, regions: &[u32], rho: &[f64], mask: Option<&[bool]>) -> Vec<Predicted> {
-    let rel = relative_variances(moments, width, regions);
-    let tex = mask.map(|m| albedo_variances(moments, width, regions, m));
+    let channels = channel_estimates(moments, width, regions);
+    let (rel, tex) = rayon::join(|| relative_of(&channels), || mask.map(|m| albedo_of(moments, width, regions, m, &channels)));
     (0..moments.len())
+        .into_par_iter()
         .map(|i| {
             let k = moments[i].k.max(1) as f64;
             let albedo = tex.as_ref().map_or(0.0, |t| (1.0 - rho[i]).max(0.0) * t[i] / k);
@@ -967,10 +987,15 @@ pub fn predicted_variances(moments: &[Moments], width: u32, regions: &[u32], rho
 /// [`allocation_estimates`] of the radiance (μ̂_c) and of the albedo (Â_c, σ̂²_A,c; `Moments::albedo`, `albedo2`);
 /// 0 outside `mask`.
 pub fn albedo_variances(moments: &[Moments], width: u32, regions: &[u32], mask: &[bool]) -> Vec<f64> {
+    albedo_of(moments, width, regions, mask, &channel_estimates(moments, width, regions))
+}
+
+/// [`albedo_variances`] with the radiance's [`channel_estimates`] given.
+fn albedo_of(moments: &[Moments], width: u32, regions: &[u32], mask: &[bool], channels: &[(Vec<f64>, Vec<f64>)]) -> Vec<f64> {
     let mut out = vec![0.0f64; moments.len()];
-    for c in 0..3 {
-        let (_, mu) = pooled_estimates(moments, width, regions, |m| (m.rgb[c], m.rgb2[c]));
-        let (va, ma) = pooled_estimates(moments, width, regions, |m| (m.albedo[c], m.albedo2[c]));
+    let albedos: Vec<(Vec<f64>, Vec<f64>)> = (0..3).into_par_iter().map(|c| pooled_estimates(moments, width, regions, |m| (m.albedo[c], m.albedo2[c]))).collect();
+    for (c, (va, ma)) in albedos.iter().enumerate() {
+        let mu = &channels[c].1;
         for i in 0..out.len() {
             if mask[i] && ma[i] > 0.0 {
                 out[i] += mu[i] * mu[i] * va[i] / (ma[i] * ma[i]) / (mu[i] * mu[i] + RELATIVE_EPSILON) / 3.0;
@@ -982,12 +1007,12 @@ pub fn albedo_variances(moments: &[Moments], width: u32, regions: &[u32], mask: 
 
 /// [`allocation_estimates`] of the quantity whose (sum, sum of squares) over a pixel's finite samples
 /// `channel` gives.
-fn pooled_estimates(moments: &[Moments], width: u32, regions: &[u32], channel: impl Fn(&Moments) -> (f64, f64)) -> (Vec<f64>, Vec<f64>) {
+fn pooled_estimates(moments: &[Moments], width: u32, regions: &[u32], channel: impl Fn(&Moments) -> (f64, f64) + Sync) -> (Vec<f64>, Vec<f64>) {
     let n = moments.len();
     let (w, h) = (width.max(1) as usize, n / width.max(1) as usize);
     // Per pixel: sum of squared deviations, degrees of freedom, sum, finite samples.
     let stats: Vec<[f64; 4]> = moments
-        .iter()
+        .par_iter()
         .map(|m| {
             let k = m.k as f64;
             let (sum, sum2) = channel(m);
@@ -1006,6 +1031,7 @@ fn pooled_estimates(moments: &[Moments], width: u32, regions: &[u32], channel: i
     let image = [ratio(image[0], image[1], 1.0), ratio(image[2], image[3], 0.0)];
     let kappa = VARIANCE_PRIOR_SAMPLES;
     (0..n)
+        .into_par_iter()
         .map(|i| {
             let r = &by_region[&regions[i]];
             let (var_r, mean_r) = (ratio(r[0], r[1], image[0]), ratio(r[2], r[3], image[1]));
@@ -1059,8 +1085,8 @@ const COST_PRIOR_SAMPLES: f64 = 4.0;
 fn pixel_costs(moments: &[Moments], width: u32, regions: &[u32], seconds: f64) -> Vec<f64> {
     let (all_seconds, all_timed) = moments.iter().fold((0.0, 0.0), |(s, t), m| (s + m.seconds, t + m.timed as f64));
     let mean = if all_timed > 0.0 && all_seconds > 0.0 { all_seconds / all_timed } else { 1.0 };
-    let own: Vec<f64> = moments.iter().map(|m| (m.seconds + COST_PRIOR_SAMPLES * mean) / (m.timed as f64 + COST_PRIOR_SAMPLES)).collect();
-    let c: Vec<f64> = (0..own.len()).map(|i| region_median(&own, width, regions, i)).collect();
+    let own: Vec<f64> = moments.par_iter().map(|m| (m.seconds + COST_PRIOR_SAMPLES * mean) / (m.timed as f64 + COST_PRIOR_SAMPLES)).collect();
+    let c: Vec<f64> = (0..own.len()).into_par_iter().map(|i| region_median(&own, width, regions, i)).collect();
     let timed: f64 = c.iter().zip(moments).map(|(c, m)| c * m.timed as f64).sum();
     let samples: f64 = moments.iter().map(|m| m.timed as f64).sum();
     if timed > 0.0 {
@@ -2091,6 +2117,47 @@ mod tests {
         let inner = TimedWavy { wavy: Wavy { c0: centre(0), dc: centre(1) - centre(0) }, clock: &clock, cost: 1e-4 };
         let o = SampleOptions { clock: Some(&clock), predict_factors: true, ..SampleOptions::new(settings, &opts, &s.sampler) };
         assert_eq!(pool.install(|| sample_radiance(&s, &inner, &p, &o, None)).spp, spp1, "narrowed_error 1 is the default allocation");
+    }
+
+    #[test]
+    fn the_steering_estimates_do_not_depend_on_the_thread_count() {
+        // The per-pixel maps of a pass's steering run in parallel: each pixel's value is computed alone, so they must be
+        // bit-equal on one thread and on three (a reduction split across threads would change the sums' order).
+        let (w, h) = (40u32, 30u32);
+        let n = (w * h) as usize;
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut u = move || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let regions: Vec<u32> = (0..n).map(|i| ((i % w as usize) / 14 + 3 * ((i / w as usize) / 12)) as u32).collect();
+        let moments: Vec<Moments> = (0..n)
+            .map(|_| {
+                let k = 2 + (u() * 30.0) as u32;
+                let mut m = Moments { n: k, k, seconds: 1e-6 * k as f64 * (1.0 + u()), timed: k, ..Moments::default() };
+                for _ in 0..k {
+                    let a = 0.2 + u();
+                    m.add_at([u() as f32, u() as f32], crate::math::color::rgb(u() as f32, (2.0 * u()) as f32, (u() * u()) as f32));
+                    m.albedo = m.albedo.map(|s| s + a);
+                    m.albedo2 = m.albedo2.map(|s| s + a * a);
+                }
+                m
+            })
+            .collect();
+        let f = |scale: f64, u: &mut dyn FnMut() -> f64| Factors { rho: (0..n).map(|_| scale * (0.05 + u())).collect(), k: moments.iter().map(|m| m.k).collect() };
+        let a = f(1.0, &mut u);
+        let b = Factors { k: a.k.iter().map(|&k| 3 * k).collect(), ..f(1.3, &mut u) };
+        let mask: Vec<bool> = (0..n).map(|i| regions[i] % 2 == 0).collect();
+        let all = || {
+            let exps = factor_exponents(&a, &b, w, &regions);
+            let rho = factors_at(&b, &exps, |i| 2.0 * moments[i].k as f64);
+            let p = predicted_variances(&moments, w, &regions, &rho, Some(&mask));
+            (pixel_costs(&moments, w, &regions, 3.0), sample_variances(&moments, w, &regions), exps, rho, p)
+        };
+        let on = |t: usize| rayon::ThreadPoolBuilder::new().num_threads(t).build().unwrap().install(all);
+        let (one, three) = (on(1), on(3));
+        assert!(one.4.iter().all(|p| p.gathered > 0.0 && p.albedo >= 0.0) && one.2.iter().any(|&e| e != 0.0), "a non-trivial case");
+        assert_eq!(one, three);
     }
 
     #[test]
