@@ -22,7 +22,8 @@ pixels / all pixels), so the regions of one method add up to its total.
 path) with that <sampler> type instead of the scene's (its sample_count and seed kept); the reference, its cache key and
 the region masks keep the scene's own. --path-factors F1,F2,... renders path at F × the adaptive's mean spp (one render
 per seed and factor: right for stratified samplers, whose one long render beats averaged short ones) and reports the
-time path needs to reach the adaptive's relMSE (run.py's log-log interpolation) over the adaptive's time (issue 6's ratio).
+time path needs to reach the adaptive's relMSE (run.py's log-log interpolation) over the adaptive's time (issue 6's ratio),
+and the same in samples (path's spp there over the adaptive's mean spp: independent of the machine's load).
 
 Writes <out>/decompose.json and per scene PNG maps (<scene>_<method>_bias.png / _var.png, log scale, and
 <scene>_regions.png). Use the venv python (/work/wt/harness/.venv/bin/python).
@@ -251,7 +252,7 @@ def summarise(name, args, rr, lab, r, r_var, ct, src, tmp, prefix, log, sampler=
         ladder = []
         for f in args.path_factors:
             pimgs, psecs = [], []
-            for s in range(1, args.seeds + 1):
+            for s in range(args.first_seed, args.first_seed + args.seeds):
                 exr = os.path.join(tmp, "path.exr")
                 st = ct.render(path_scene, exr, seed=100 + s, spp=max(1, int(round(mean_spp * f))))
                 pimgs.append(run.read_exr(exr)["rgb"])
@@ -269,6 +270,13 @@ def summarise(name, args, rr, lab, r, r_var, ct, src, tmp, prefix, log, sampler=
         tr = run.time_to_reach([p["seconds"] for p in ladder], [p["rel_mse"] for p in ladder], target)
         tr["ratio_to_adaptive"] = tr["seconds"] / sc["seconds"] if tr["seconds"] is not None else None
         sc["path_time_to_adaptive_rel_mse"] = tr
+        # The same in samples (load-independent): path's spp at the adaptive's relMSE over the adaptive's mean spp.
+        ts = run.time_to_reach([p["spp"] for p in ladder], [p["rel_mse"] for p in ladder], target)
+        ts["ratio_to_adaptive"] = ts["seconds"] / mean_spp if ts["seconds"] is not None else None
+        sc["path_spp_to_adaptive_rel_mse"] = ts
+        log("  in samples: path needs %s spp (%s x the adaptive's %.0f; log-log slope %.2f)" % (
+            "%.0f" % ts["seconds"] if ts["seconds"] else "-", "%.2f" % ts["ratio_to_adaptive"] if ts["ratio_to_adaptive"] else "-",
+            mean_spp, ts["fit_slope"]))
         log("  path reaches the adaptive's relMSE %.3g in %s s (%s): %s x the adaptive's %.2f s" % (
             target, "%.2f" % tr["seconds"] if tr["seconds"] else "-", tr["where"],
             "%.2f" % tr["ratio_to_adaptive"] if tr["ratio_to_adaptive"] else "-", sc["seconds"]))
