@@ -215,7 +215,7 @@ pub fn reconstruct_with_levels(
     sample_variance: Option<&[f64]>,
     fit: GatherFit,
 ) -> (Vec<(Color, f64)>, Vec<f32>) {
-    blended_levels(&Gather { store, filters, max_radius, regions, sample_variance, fit }, BLEND_WIDTH)
+    blended_levels(&Gather { store, filters, max_radius, regions, sample_variance, fit, cost: LevelCost::Pixel }, BLEND_WIDTH)
 }
 
 /// What every gather of one reconstruction shares (the arguments of [`reconstruct_with_variance`]): the samples,
@@ -228,6 +228,7 @@ struct Gather<'a> {
     regions: Option<&'a [u32]>,
     sample_variance: Option<&'a [f64]>,
     fit: GatherFit,
+    cost: LevelCost,
 }
 
 impl Gather<'_> {
@@ -320,14 +321,15 @@ pub fn reconstruct_with_edges(
     sample_variance: Option<&[f64]>,
     edges: Option<&EdgeClasses>,
     fit: GatherFit,
+    cost: LevelCost,
 ) -> (Vec<(Color, f64)>, Vec<f32>) {
-    let (mut out, levels) = reconstruct_with_levels(store, filters, max_radius, regions, sample_variance, fit);
+    let (mut out, levels) = blended_levels(&Gather { store, filters, max_radius, regions, sample_variance, fit, cost }, BLEND_WIDTH);
     if let (Some(edges), Some(rg)) = (edges, regions) {
         if !store.label.is_empty() && !edges.is_empty() {
             let (sums, class_var) = class_sums(store, edges);
             // The class gathers take the nearest integer levels.
             let whole: Vec<u8> = levels.iter().map(|&l| l.round() as u8).collect();
-            let split = EdgeGather { gs: Gather { store, filters, max_radius, regions, sample_variance, fit }, regions: rg, levels: &whole, edges, sums: &sums, class_var: &class_var };
+            let split = EdgeGather { gs: Gather { store, filters, max_radius, regions, sample_variance, fit, cost }, regions: rg, levels: &whole, edges, sums: &sums, class_var: &class_var };
             let est: Vec<Option<(Color, f64, Option<[f64; 3]>)>> = (0..edges.pixels.len()).into_par_iter().map(|k| split.estimate(k)).collect();
             let w = store.width as usize;
             let h = store.height as usize;
@@ -588,7 +590,7 @@ pub fn variance_credit(
     let n = (store.width * store.height) as usize;
     assert!(filters.len() == n && sample_variance.len() == n && levels.len() == n && g.len() == n);
     let per_sample = |q: usize| sample_variance[q] / (store.offsets[q + 1] - store.offsets[q]).max(1) as f64;
-    let gathers = Gather { store, filters, max_radius, regions, sample_variance: Some(sample_variance), fit };
+    let gathers = Gather { store, filters, max_radius, regions, sample_variance: Some(sample_variance), fit, cost: LevelCost::Pixel };
     (0..n)
         .into_par_iter()
         .fold(
@@ -674,7 +676,7 @@ fn own_mean(store: &SampleStore, sample_variance: Option<&[f64]>, i: usize) -> (
 /// counts at most as the own mean's: a neighbour holding a rare huge sample (a sun glint) has a huge
 /// sample variance that would otherwise make any gathered value "consistent" and spread the glint over
 /// its neighbours. Also the gathered value and its variance. `None` when the filter reaches no sample.
-fn deviation(gs: &Gather, i: usize, level: u8) -> Option<([f64; 3], (Color, f64))> {
+fn deviation(gs: &Gather, i: usize, level: u8) -> Option<([f64; 4], (Color, f64))> {
     let Gather { store, filters, max_radius, fit, sample_variance, .. } = *gs;
     let sv = sample_variance.expect("the consistency check needs each pixel's sample variance");
     let w = store.width as usize;
@@ -689,8 +691,12 @@ fn deviation(gs: &Gather, i: usize, level: u8) -> Option<([f64; 3], (Color, f64)
     if d.abs() <= 1e-6 * m.abs() {
         d = 0.0;
     }
-    let vd = (var.min(own_var) + (1.0 - 2.0 * alpha) * own_var).max((1.0 - alpha) * (1.0 - alpha) * own_var);
-    Some(([d * d, vd, var], (g, var)))
+    Some(([d * d, deviation_variance(var, own_var, alpha), var, alpha], (g, var)))
+}
+
+/// `Var(d)` of [`deviation`] for a gathered value of variance `var` holding the share `alpha` of an own mean of variance `own`.
+fn deviation_variance(var: f64, own: f64, alpha: f64) -> f64 {
+    (var.min(own) + (1.0 - 2.0 * alpha) * own).max((1.0 - alpha) * (1.0 - alpha) * own)
 }
 
 /// A level is narrowed only when the error it removes exceeds the variance narrowing adds by this many standard
@@ -779,7 +785,7 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
     // elsewhere and where nothing is gathered). Level l + 1 is needed by the pixels that passed level l's own
     // test (to weigh narrowing) or failed it, and by their neighbours (the pooled estimates); narrower levels
     // cost a quarter as much each.
-    let mut dev = vec![[[f64::NAN; 4]; L]; n];
+    let mut dev = vec![[[f64::NAN; 5]; L]; n];
     let mut gathered: Vec<[Option<(Color, f64)>; L]> = vec![[None; L]; n];
     // Unchecked, an isolated pixel keeps its own mean (level 0 across regions would blur its edge unchecked).
     let mut levels: Vec<f32> = (0..n).map(|i| if checked(i) || gs.across(i) { OWN_LEVEL } else { 0.0 }).collect();
@@ -791,7 +797,7 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
     // (Isolated pixels gathering across regions are decided after the loop.)
     let mut state: Vec<u8> = (0..n).map(|i| (checked(i) && !gs.across(i)) as u8).collect();
     // Over i's checked window in its region: the mean of `e(j) − v(j)` and its noise `√(2/k)` mean v.
-    let pooled = |dev: &[[[f64; 4]; L]], i: usize, f: &dyn Fn(&[[f64; 4]; L]) -> [f64; 2]| {
+    let pooled = |dev: &[[[f64; 5]; L]], i: usize, f: &dyn Fn(&[[f64; 5]; L]) -> [f64; 2]| {
         let (mut s, mut vs, mut k) = (0.0f64, 0.0f64, 0.0f64);
         for j in window(i) {
             let [e, v] = f(&dev[j]);
@@ -803,15 +809,29 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
         }
         (s / k, (2.0 / k).sqrt() * vs / k)
     };
+    // With [`LevelCost::Pooled`], a step's variance cost `c(j)` averaged over i's checked window in its region as the gain
+    // (`c(i)` itself otherwise, or where it is not finite).
+    let pooled_own = |i: usize| {
+        let (s, k) = window(i).filter(|&j| same(i, j) && checked(j)).map(|j| own_mean(store, Some(sv), j).1).fold((0.0, 0.0), |(s, k), v| (s + v, k + 1.0));
+        s / k
+    };
+    let cost_of = |dev: &[[[f64; 5]; L]], i: usize, c: &dyn Fn(usize, &[[f64; 5]; L]) -> f64| {
+        let own = c(i, &dev[i]);
+        if gs.cost == LevelCost::Pixel || !own.is_finite() {
+            return own;
+        }
+        let (s, k) = window(i).filter(|&j| same(i, j)).map(|j| c(j, &dev[j])).filter(|v| v.is_finite()).fold((0.0, 0.0), |(s, k), v| (s + v, k + 1.0));
+        s / k
+    };
     for level in 0..L {
         let need: Vec<bool> = (0..n).map(|j| checked(j) && (gs.across(j) || window(j).any(|i| state[i] != 0 && same(i, j)))).collect();
-        let fresh: Vec<Option<([f64; 3], (Color, f64))>> = (0..n)
+        let fresh: Vec<Option<([f64; 4], (Color, f64))>> = (0..n)
             .into_par_iter()
             .map(|j| if need[j] { deviation(gs, j, level as u8) } else { None })
             .collect();
         for (j, v) in fresh.into_iter().enumerate() {
-            if let Some(([d2, vd, var], g)) = v {
-                dev[j][level] = [d2, vd, var, g.0.luminance() as f64];
+            if let Some(([d2, vd, var, alpha], g)) = v {
+                dev[j][level] = [d2, vd, var, g.0.luminance() as f64, alpha];
                 gathered[j][level] = Some(g);
             }
         }
@@ -824,7 +844,7 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
                     // Level − 1 is kept unless the bias narrowing removes exceeds the variance it adds.
                     let l = level - 1;
                     let (gain, noise) = pooled(&dev, i, &|d| [(d[l][3] - d[level][3]).powi(2), STEP_VARIANCE * d[level][2]]);
-                    let cost = dev[i][level][2] - dev[i][l][2];
+                    let cost = cost_of(&dev, i, &|_, d| d[level][2] - d[l][2]);
                     let t = if cost.is_finite() { blend(STEP_GAIN * gain - cost - BIAS_Z * STEP_GAIN * noise, STEP_GAIN * noise, width) } else { 0.0 };
                     if t == 0.0 {
                         return (0, lam, pr);
@@ -836,7 +856,10 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
                 if st != 1 {
                     return (st, lam, pr);
                 }
-                let [d2, vd, var, _] = dev[i][level];
+                let [d2, vd, var, _, alpha] = dev[i][level];
+                // Pooled, the refusal's own variance is at least the window's mean own variance (a pixel whose samples all
+                // missed the light has none, and would refuse every filter for its own mean).
+                let vd = if gs.cost == LevelCost::Pooled { vd.max(deviation_variance(var, pooled_own(i), alpha)) } else { vd };
                 if !(d2 == 0.0 || d2 <= CONSISTENCY_Z * CONSISTENCY_Z * vd) {
                     // Refused: the step to the next level is taken whole, and that level tested as this one.
                     return (if level + 1 < L { 1 } else { 0 }, lam + pr, pr);
@@ -845,7 +868,8 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
                     return (2, lam, pr);
                 }
                 let (bias2, noise) = pooled(&dev, i, &|d| [d[level][0], d[level][1]]);
-                let t = blend(bias2 - (own_mean(store, Some(sv), i).1 - var) - BIAS_Z * noise, noise, width);
+                let cost = cost_of(&dev, i, &|j, d| own_mean(store, Some(sv), j).1 - d[level][2]);
+                let t = blend(bias2 - cost - BIAS_Z * noise, noise, width);
                 (0, lam + pr * t, pr)
             })
             .collect();
@@ -907,6 +931,30 @@ impl GatherFit {
         match s {
             "constant" => Some(GatherFit::Constant),
             "linear" => Some(GatherFit::Linear),
+            _ => None,
+        }
+    }
+}
+
+/// Where the level check ([`consistency_levels`]) takes a step's variance cost and its own-deviation test's own-mean
+/// variance from (`level_cost`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LevelCost {
+    /// The pixel's own: `Var(g_{l+1}) − Var(g_l)` (from the sample variances its gathers weigh; at level 2 mostly its
+    /// own, and to the own mean wholly its own).
+    Pixel,
+    /// The mean of the pixels' costs over the window the gain is pooled over (its checked 5×5 in its region), and the
+    /// own-deviation test's own-mean variance floored by the window's mean: in an umbra most samples are 0 and a few
+    /// see the light, so one pixel's sample variance is heavy-tailed, and the pixels that saw no light would narrow
+    /// for a cost they under-estimate or refuse every filter (an own variance of 0).
+    Pooled,
+}
+
+impl LevelCost {
+    pub fn parse(s: &str) -> Option<LevelCost> {
+        match s {
+            "pixel" => Some(LevelCost::Pixel),
+            "pooled" => Some(LevelCost::Pooled),
             _ => None,
         }
     }
@@ -1689,12 +1737,12 @@ mod tests {
         let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 1.5 * 1.5);
         let f = GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0);
         let plans: Vec<PixelPlan> = regions.iter().map(|&region| PixelPlan { density: spp as f64, filter: f, region }).collect();
-        let settings = AdaptiveSettings { min_spp: spp, max_spp: spp, max_filter_radius: 8.0, fit: DEFAULT_FIT };
+        let settings = AdaptiveSettings { min_spp: spp, max_spp: spp, max_filter_radius: 8.0, fit: DEFAULT_FIT, level_cost: LevelCost::Pixel };
         let opts = crate::integrators::RenderOptions::default();
         let inner = TwoColour { noise };
         let r = sample_radiance(&s, &inner, &plans, &SampleOptions { edges: Some(&edges), keep_samples: true, ..SampleOptions::new(settings, &opts, &s.sampler) }, None);
         let filters = vec![f; regions.len()];
-        let (out, _) = reconstruct_with_edges(&r.store, &filters, 8.0, Some(&regions), Some(&variances(&r.store)), Some(&edges), DEFAULT_FIT);
+        let (out, _) = reconstruct_with_edges(&r.store, &filters, 8.0, Some(&regions), Some(&variances(&r.store)), Some(&edges), DEFAULT_FIT, LevelCost::Pixel);
         (out, r, edges, regions)
     }
 
@@ -1879,8 +1927,8 @@ mod tests {
         let reach = filters[0].radius(FILTER_REACH).ceil() as i64;
         let sv = variances(&st);
         for fit in [GatherFit::Constant, GatherFit::Linear] {
-            let (soft, sl) = blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit }, BLEND_WIDTH);
-            let (hard, hl) = blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit }, 0.0);
+            let (soft, sl) = blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel }, BLEND_WIDTH);
+            let (hard, hl) = blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel }, 0.0);
             let whole = |i: usize| sl[i].fract() == 0.0;
             let (mut settled, mut own) = (0usize, 0usize);
             for i in 0..sl.len() {
@@ -2006,7 +2054,7 @@ mod tests {
             let mut t = 9u64;
             let filters: Vec<GaussianFilter> = (0..w * h).map(|_| random_filter(&mut t)).collect();
             let sv = variances(&st);
-            let gs = Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit };
+            let gs = Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel };
             let (out, levels) = blended_levels(&gs, BLEND_WIDTH);
             let mut at = [0usize; 5];
             for i in 0..out.len() {
@@ -2047,7 +2095,7 @@ mod tests {
                 let sv = variances(&st);
                 for (m, width) in [BLEND_WIDTH, 0.0, -1.0].into_iter().enumerate() {
                     // Width −1: the own means.
-                    let (out, lv) = if width >= 0.0 { blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit }, width) } else { (st.sum.iter().map(|s| (Color::splat((s[0] / 64.0) as f32), 0.0)).collect(), Vec::new()) };
+                    let (out, lv) = if width >= 0.0 { blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel }, width) } else { (st.sum.iter().map(|s| (Color::splat((s[0] / 64.0) as f32), 0.0)).collect(), Vec::new()) };
                     let v: Vec<f64> = out.iter().map(|(c, _)| c.r as f64).collect();
                     if m == 0 {
                         blended += lv.iter().filter(|l| l.fract() != 0.0).count();
@@ -2086,8 +2134,8 @@ mod tests {
             let own_err = 0.16f64 / 64.0;
             let mut best = (own_err, LEVELS);
             for l in 0..LEVELS {
-                let Some((_, (g, _))) = deviation(&Gather { store: &clean, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&true_var), fit }, i, l) else { continue };
-                let Some((_, (noisy, var))) = deviation(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&true_var), fit }, i, l) else { continue };
+                let Some((_, (g, _))) = deviation(&Gather { store: &clean, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&true_var), fit, cost: LevelCost::Pixel }, i, l) else { continue };
+                let Some((_, (noisy, var))) = deviation(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&true_var), fit, cost: LevelCost::Pixel }, i, l) else { continue };
                 fixed[l as usize] += (noisy.r as f64 - truth).powi(2);
                 let err = (g.r as f64 - truth).powi(2) + var;
                 if err < best.0 {
@@ -2109,6 +2157,64 @@ mod tests {
         // the constant fit, 2.0× for the linear; 0.6× the box filter) against the measured 2.2×, 1.63× and 0.49×, 0.34×.
         assert!(chosen < bound * oracle, "{fit:?}: chosen levels' error {chosen:.3e} vs oracle {oracle:.3e}");
         assert!(chosen < 0.6 * boxed, "{fit:?}: the gather does not beat the own mean: {chosen:.3e} vs {boxed:.3e}");
+    }
+
+    /// The level choice's error with `cost` (the sum over pixels of the squared error of the red channel against the
+    /// pixel integral, the mean of `clean`'s samples at the same positions), the oracle's (per pixel the best of levels
+    /// 0–2 and the own mean, knowing each level's bias from `clean` and its variance from the one-sample variance
+    /// `true_var`) and the own mean's.
+    fn level_choice_errors(st: &SampleStore, clean: &SampleStore, true_var: &[f64], filters: &[GaussianFilter], fit: GatherFit, cost: LevelCost) -> (f64, f64, f64) {
+        let sv = variances(st);
+        let gs = Gather { store: st, filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost };
+        let (out, _) = blended_levels(&gs, BLEND_WIDTH);
+        let (mut chosen, mut oracle, mut boxed) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 0..out.len() {
+            let k = st.kept(i).len() as f64;
+            let truth = clean.sum[i][0] / k;
+            let own_err = true_var[i] / k;
+            let mut best = own_err;
+            for l in 0..LEVELS {
+                let exact = Gather { sample_variance: Some(true_var), ..gs };
+                let (Some((_, (g, _))), Some((_, (_, var)))) = (deviation(&Gather { store: clean, ..exact }, i, l), deviation(&exact, i, l)) else { continue };
+                best = best.min((g.r as f64 - truth).powi(2) + var);
+            }
+            oracle += best;
+            boxed += own_err;
+            chosen += (out[i].0.r as f64 - truth).powi(2);
+        }
+        (chosen, oracle, boxed)
+    }
+
+    #[test]
+    fn a_rare_light_umbra_keeps_its_level_choice_within_a_bound_of_the_oracle() {
+        // An umbra lit through a few gaps: a sample sees the light (value 8) with probability p(x) = 0.04 + 0.02 sin(2πx/24),
+        // else 0 (mean 0.16–0.48, one sample's variance 64 p(1 − p)), 64 samples a pixel (a pixel sees no light at all
+        // with probability 0.03–0.21, its sample variance then 0), isotropic filters of σ = 2.5 px (the smooth signal
+        // wants level 0–1). Measured (sums over the 2304 pixels), constant / linear fit: oracle 2.60 / 2.71, box 88.0;
+        // `pooled` 3.09 / 2.90 (1.19× / 1.07×); `pixel` 19.8 / 19.0 (7.6× / 7.0×: the pixels that saw no light refuse
+        // every filter, their own variance 0, and keep an own mean of 0). The realised error's spread over 2304 nearly
+        // independent pixels is a few per cent, far below the margin (1.5× the oracle).
+        let (w, h) = (48u32, 48u32);
+        let p = |x: f32| 0.04 + 0.02 * (2.0 * std::f32::consts::PI * x / 24.0).sin();
+        let seed = std::cell::Cell::new(41u64);
+        let st = store_of(w, h, |_, _| 64, |x, _| {
+            let mut s = seed.get();
+            let u = lcg(&mut s);
+            seed.set(s);
+            if u < p(x) { 8.0 } else { 0.0 }
+        });
+        let clean = store_of(w, h, |_, _| 64, |x, _| 8.0 * p(x));
+        let true_var: Vec<f64> = (0..(w * h) as usize)
+            .map(|i| st.kept(i).map(|k| 64.0 * (p(st.pos(k)[0]) * (1.0 - p(st.pos(k)[0]))) as f64).sum::<f64>() / st.kept(i).len() as f64)
+            .collect();
+        let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 2.5 * 2.5);
+        let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
+        for fit in [GatherFit::Constant, GatherFit::Linear] {
+            let (pixel, oracle, boxed) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::Pixel);
+            let (pooled, _, _) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::Pooled);
+            println!("{fit:?}: pixel cost {pixel:.3e}, pooled cost {pooled:.3e}, oracle {oracle:.3e}, box {boxed:.3e}");
+            assert!(pooled < 1.5 * oracle, "{fit:?}: pooled cost {pooled:.3e} vs oracle {oracle:.3e} (pixel cost {pixel:.3e}, box {boxed:.3e})");
+        }
     }
 
     /// A vertical edge at `edge` (in column 16) between 0.2 (left) and 1.0 (right), ± `noise`, 16 samples a pixel; the
