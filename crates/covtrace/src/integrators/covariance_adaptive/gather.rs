@@ -857,9 +857,9 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
                     return (st, lam, pr);
                 }
                 let [d2, vd, var, _, alpha] = dev[i][level];
-                // Pooled, the refusal's own variance is at least the window's mean own variance (a pixel whose samples all
+                // With pooled_floor the refusal's own variance is at least the window's mean own variance (a pixel whose samples all
                 // missed the light has none, and would refuse every filter for its own mean).
-                let vd = if gs.cost == LevelCost::Pooled { vd.max(deviation_variance(var, pooled_own(i), alpha)) } else { vd };
+                let vd = if gs.cost == LevelCost::PooledFloor { vd.max(deviation_variance(var, pooled_own(i), alpha)) } else { vd };
                 if !(d2 == 0.0 || d2 <= CONSISTENCY_Z * CONSISTENCY_Z * vd) {
                     // Refused: the step to the next level is taken whole, and that level tested as this one.
                     return (if level + 1 < L { 1 } else { 0 }, lam + pr, pr);
@@ -943,11 +943,13 @@ pub enum LevelCost {
     /// The pixel's own: `Var(g_{l+1}) − Var(g_l)` (from the sample variances its gathers weigh; at level 2 mostly its
     /// own, and to the own mean wholly its own).
     Pixel,
-    /// The mean of the pixels' costs over the window the gain is pooled over (its checked 5×5 in its region), and the
-    /// own-deviation test's own-mean variance floored by the window's mean: in an umbra most samples are 0 and a few
-    /// see the light, so one pixel's sample variance is heavy-tailed, and the pixels that saw no light would narrow
-    /// for a cost they under-estimate or refuse every filter (an own variance of 0).
+    /// The mean of the pixels' costs over the window the gain is pooled over (its checked 5×5 in its region): in an
+    /// umbra most samples are 0 and a few see the light, so one pixel's sample variance is heavy-tailed, and the pixels
+    /// that saw no light would narrow for a cost they under-estimate.
     Pooled,
+    /// [`LevelCost::Pooled`] and the own-deviation test's own-mean variance floored by the window's mean: a pixel whose
+    /// samples all missed the light has an own variance of 0 and refuses every filter.
+    PooledFloor,
 }
 
 impl LevelCost {
@@ -955,6 +957,7 @@ impl LevelCost {
         match s {
             "pixel" => Some(LevelCost::Pixel),
             "pooled" => Some(LevelCost::Pooled),
+            "pooled_floor" => Some(LevelCost::PooledFloor),
             _ => None,
         }
     }
@@ -2191,9 +2194,9 @@ mod tests {
         // else 0 (mean 0.16–0.48, one sample's variance 64 p(1 − p)), 64 samples a pixel (a pixel sees no light at all
         // with probability 0.03–0.21, its sample variance then 0), isotropic filters of σ = 2.5 px (the smooth signal
         // wants level 0–1). Measured (sums over the 2304 pixels), constant / linear fit: oracle 2.60 / 2.71, box 88.0;
-        // `pooled` 3.09 / 2.90 (1.19× / 1.07×); `pixel` 19.8 / 19.0 (7.6× / 7.0×: the pixels that saw no light refuse
-        // every filter, their own variance 0, and keep an own mean of 0). The realised error's spread over 2304 nearly
-        // independent pixels is a few per cent, far below the margin (1.5× the oracle).
+        // `pooled_floor` 3.09 / 2.90 (1.19× / 1.07×); `pixel` 19.8 / 19.0 (7.6× / 7.0×: the pixels that saw no light
+        // refuse every filter, their own variance 0, and keep an own mean of 0); `pooled` (constant fit) 19.7. The
+        // realised error's spread over 2304 nearly independent pixels is a few per cent, far below the 1.5× margin.
         let (w, h) = (48u32, 48u32);
         let p = |x: f32| 0.04 + 0.02 * (2.0 * std::f32::consts::PI * x / 24.0).sin();
         let seed = std::cell::Cell::new(41u64);
@@ -2212,8 +2215,9 @@ mod tests {
         for fit in [GatherFit::Constant, GatherFit::Linear] {
             let (pixel, oracle, boxed) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::Pixel);
             let (pooled, _, _) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::Pooled);
-            println!("{fit:?}: pixel cost {pixel:.3e}, pooled cost {pooled:.3e}, oracle {oracle:.3e}, box {boxed:.3e}");
-            assert!(pooled < 1.5 * oracle, "{fit:?}: pooled cost {pooled:.3e} vs oracle {oracle:.3e} (pixel cost {pixel:.3e}, box {boxed:.3e})");
+            let (floor, _, _) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::PooledFloor);
+            println!("{fit:?}: pixel cost {pixel:.3e}, pooled {pooled:.3e}, pooled_floor {floor:.3e}, oracle {oracle:.3e}, box {boxed:.3e}");
+            assert!(floor < 1.5 * oracle, "{fit:?}: pooled_floor {floor:.3e} vs oracle {oracle:.3e} (pixel {pixel:.3e}, pooled {pooled:.3e}, box {boxed:.3e})");
         }
     }
 

@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `gather_isolated` (false; see [`CovarianceAdaptive::gather_isolated`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`pixel` or `pooled`; see [`CovarianceAdaptive::level_cost`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`pixel`, `pooled` or `pooled_floor`; see [`CovarianceAdaptive::level_cost`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -90,8 +90,8 @@ pub struct CovarianceAdaptive {
     /// The gather's local model (`gather::GatherFit`): `constant` (eq. 5.8) or `linear` (a plane over the same
     /// weights). Default `gather::DEFAULT_FIT`.
     pub gather_fit: gather::GatherFit,
-    /// Where the gather's level check takes its variances from (`gather::LevelCost`): `pixel` (default) or `pooled`
-    /// (a step's cost averaged over the gain's 5×5 window, the own variance floored by the window's mean).
+    /// Where the gather's level check takes its variances from (`gather::LevelCost`): `pixel` (default), `pooled` (a
+    /// step's cost averaged over the gain's 5×5 window) or `pooled_floor` (also the own variance floored by the window's mean).
     /// bench/regions/README.md, "Session 16 (level16)".
     pub level_cost: gather::LevelCost,
     /// Reconstruct the radiance divided by the albedo at the camera vertex with a filter from the covariance
@@ -202,7 +202,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     };
     let level_cost = match node.string("level_cost", "")?.as_str() {
         "" => gather::LevelCost::Pixel,
-        s => gather::LevelCost::parse(s).ok_or_else(|| Error::at(&node.loc, format!("covariance_adaptive: level_cost must be 'pixel' or 'pooled', got '{}'", s)))?,
+        s => gather::LevelCost::parse(s).ok_or_else(|| Error::at(&node.loc, format!("covariance_adaptive: level_cost must be 'pixel', 'pooled' or 'pooled_floor', got '{}'", s)))?,
     };
     node.check_all_used(&[
         "covariance_paths",
