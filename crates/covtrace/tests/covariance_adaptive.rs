@@ -220,3 +220,15 @@ fn covariance_paths_are_radiance_samples_only_when_asked() {
     let reused = samples(r#"<boolean name="reuse_covariance_paths" value="true"/>"#);
     assert_eq!((reused.samples + reused.rejected, reused.spp), (6 * pixels, 6));
 }
+
+#[test]
+fn a_gather_every_outside_its_range_is_a_clear_error() {
+    let path = scene_path("fig5_11_helicopter.xml");
+    let xml = std::fs::read_to_string(&path).unwrap();
+    let d = vec![("width".to_string(), "32".to_string()), ("height".to_string(), "24".to_string())];
+    for bad in ["0.5", "2000"] {
+        let e = covtrace::scene::load_str(&adaptive_xml(&xml, &format!(r#"<float name="gather_every" value="{bad}"/>"#)), &path, &d).unwrap_err();
+        assert!(e.to_string().contains("gather_every must be in [1, 1000]"), "{e}");
+    }
+    covtrace::scene::load_str(&adaptive_xml(&xml, r#"<float name="gather_every" value="20"/>"#), &path, &d).expect("20 is accepted");
+}

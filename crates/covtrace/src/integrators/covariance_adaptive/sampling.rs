@@ -223,12 +223,15 @@ pub struct SampleOptions<'a> {
     /// The variance-driven passes weigh a pixel the last steering gather narrowed by this factor ([`narrowed_weight`];
     /// 1: not at all). `CovarianceAdaptive::narrowed_error`.
     pub narrowed_error: f64,
+    /// The steering gather is re-taken once the sampling since the last one took this many times its cost
+    /// ([`GATHER_EVERY`] unless set; `CovarianceAdaptive::gather_every`).
+    pub gather_every: f64,
 }
 
 impl<'a> SampleOptions<'a> {
     /// No progress, starting now, without edges or demodulation.
     pub fn new(settings: AdaptiveSettings, opts: &'a RenderOptions, sampler: &'a Sampler) -> SampleOptions<'a> {
-        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), clock: None, edges: None, demodulate: None, keep_samples: false, albedo_variance: false, predict_factors: false, narrowing_marginal: false, narrowed_error: 1.0 }
+        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), clock: None, edges: None, demodulate: None, keep_samples: false, albedo_variance: false, predict_factors: false, narrowing_marginal: false, narrowed_error: 1.0, gather_every: GATHER_EVERY }
     }
 }
 
@@ -237,7 +240,7 @@ impl<'a> SampleOptions<'a> {
 /// at their pixels' next sample index) and bring their albedo sums (`InitialSamples::albedo`); with them (they carry no
 /// class) the pixels are not split.
 pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[PixelPlan], o: &SampleOptions, initial: Option<InitialSamples>) -> RadianceSamples {
-    let SampleOptions { settings, opts, sampler, progress, start, clock, edges, demodulate, keep_samples, albedo_variance, predict_factors, narrowing_marginal, narrowed_error } = *o;
+    let SampleOptions { settings, opts, sampler, progress, start, clock, edges, demodulate, keep_samples, albedo_variance, predict_factors, narrowing_marginal, narrowed_error, gather_every } = *o;
     // Seconds since `start` and the calling thread's seconds, as the budget counts them.
     let now = || clock.map_or_else(|| start.elapsed().as_secs_f64(), |c| c.elapsed());
     let thread_now = || clock.map_or_else(thread_seconds, |c| c.thread());
@@ -333,13 +336,13 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                 (Some(r), Some(ps)) if r > 2.0 * ps => {
                     // Variance of the reconstructed estimate relative to its value (the relative MSE the
                     // render is judged by): the gather's factors (re-measured once the sampling since the last
-                    // gather took GATHER_EVERY times its cost) applied to the current samples' variance.
+                    // gather took `gather_every` times its cost) applied to the current samples' variance.
                     // With `predict_factors`, the second gather comes once the samples grew SLOPE_GROWTH times (the slope of
                     // ρ against k needs two; under load one gather can take a tenth of the budget).
                     let slope_due = predict_factors
                         && steered.len() == 1
                         && moments.iter().map(|m| m.k as f64).sum::<f64>() >= SLOPE_GROWTH * steered[0].k.iter().map(|&k| k as f64).sum::<f64>();
-                    if rho.is_empty() || slope_due || sampling_seconds - sampled_at_gather >= GATHER_EVERY * gather_seconds {
+                    if rho.is_empty() || slope_due || sampling_seconds - sampled_at_gather >= gather_every * gather_seconds {
                         let t_gather = now();
                         let cpu_gather = process_seconds();
                         let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
@@ -763,7 +766,7 @@ const MIN_PASS_SECONDS: f64 = 0.05;
 /// its cost (the gathers stay about a tenth of the sampling time). Skipping a gather when less than this is
 /// left to steer (the last one, ~3 % of T) gave 5 % more samples but not a lower error (helicopter, 3 seeds:
 /// relMSE +6 %; `bench/equal_time/decompose/README.md`, "Session 10 (alloc10)").
-const GATHER_EVERY: f64 = 10.0;
+pub const GATHER_EVERY: f64 = 10.0;
 
 /// Predicted seconds of a gather over `samples` stored samples from the last (up to two) measured gathers,
 /// with a margin of [`RECONSTRUCTION_MARGIN`] for the machine's load: the gather weighs each neighbour's mean,
