@@ -246,6 +246,8 @@ impl Gather<'_> {
 
 /// [`reconstruct_with_levels`] with the soft steps' width `width` ([`BLEND_WIDTH`]; 0: the discrete choice).
 fn blended_levels(gs: &Gather, width: f64) -> (Vec<(Color, f64)>, Vec<f32>) {
+    let floored = gs.sample_variance.filter(|_| gs.cost.rare()).map(|sv| rare_floor(gs.store, sv, gs.regions));
+    let gs = &Gather { sample_variance: floored.as_deref().or(gs.sample_variance), ..*gs };
     let Gather { store, filters, max_radius, sample_variance, .. } = *gs;
     let (w, h) = (store.width as i64, store.height as i64);
     let n = (w * h) as usize;
@@ -817,7 +819,7 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
     };
     let cost_of = |dev: &[[[f64; 5]; L]], i: usize, c: &dyn Fn(usize, &[[f64; 5]; L]) -> f64| {
         let own = c(i, &dev[i]);
-        if gs.cost == LevelCost::Pixel || !own.is_finite() {
+        if !gs.cost.pooled() || !own.is_finite() {
             return own;
         }
         let (s, k) = window(i).filter(|&j| same(i, j)).map(|j| c(j, &dev[j])).filter(|v| v.is_finite()).fold((0.0, 0.0), |(s, k), v| (s + v, k + 1.0));
@@ -950,6 +952,10 @@ pub enum LevelCost {
     /// [`LevelCost::Pooled`] and the own-deviation test's own-mean variance floored by the window's mean: a pixel whose
     /// samples all missed the light has an own variance of 0 and refuses every filter.
     PooledFloor,
+    /// [`LevelCost::Pixel`] with the sample variance of a pixel whose samples are all 0 bounded by [`rare_floor`].
+    Rare,
+    /// [`LevelCost::Pooled`] and [`rare_floor`].
+    PooledRare,
 }
 
 impl LevelCost {
@@ -958,9 +964,70 @@ impl LevelCost {
             "pixel" => Some(LevelCost::Pixel),
             "pooled" => Some(LevelCost::Pooled),
             "pooled_floor" => Some(LevelCost::PooledFloor),
+            "rare" => Some(LevelCost::Rare),
+            "pooled_rare" => Some(LevelCost::PooledRare),
             _ => None,
         }
     }
+
+    /// Whether a step's cost is pooled over the gain's window.
+    fn pooled(self) -> bool {
+        matches!(self, LevelCost::Pooled | LevelCost::PooledFloor | LevelCost::PooledRare)
+    }
+
+    /// Whether the rare-light pixels' sample variances are floored ([`rare_floor`]).
+    fn rare(self) -> bool {
+        matches!(self, LevelCost::Rare | LevelCost::PooledRare)
+    }
+}
+
+/// The one-sided 95 % upper bound on a light's probability per sample, times n, when n samples all missed it (the
+/// rule of three: `(1 − p)^n ≥ 0.05` gives `p ≤ −ln 0.05 / n ≈ 3/n`).
+const RULE_OF_THREE: f64 = 3.0;
+
+/// Each pixel's one-sample luminance variance `sv`, raised where all its n ≥ 2 samples are 0 (they missed a rare light)
+/// to the 95 % bound `p (1 − p) L²` of a light seen with probability `p = 3/n` ([`RULE_OF_THREE`]) and lit value L,
+/// the window's `Σ x² / Σ x` over the 5×5 pixels of its region (exact for samples that are 0 or L). Without it such a
+/// pixel has a sample variance of 0 (or its neighbours' median, as dark) and refuses every filter for an own mean of
+/// 0; every pixel with a non-zero sample keeps its own (`a_rare_light_umbra_keeps_its_level_choice_within_a_bound_of_the_oracle`).
+fn rare_floor(store: &SampleStore, sv: &[f64], regions: Option<&[u32]>) -> Vec<f64> {
+    let (w, h) = (store.width as usize, store.height as usize);
+    // Per pixel: (n, Σx, Σx²) of its luminances (Σx² from the unbiased sample variance).
+    let moments: Vec<(f64, f64, f64)> = (0..w * h)
+        .map(|i| {
+            let n = (store.offsets[i + 1] - store.offsets[i]) as f64;
+            let s = store.sum[i];
+            let s1 = crate::math::color::rgb(s[0] as f32, s[1] as f32, s[2] as f32).luminance() as f64;
+            let s2 = if n >= 1.0 { (n - 1.0).max(0.0) * sv[i] + s1 * s1 / n } else { 0.0 };
+            (n, s1, s2)
+        })
+        .collect();
+    (0..w * h)
+        .into_par_iter()
+        .map(|i| {
+            let (n, s1, _) = moments[i];
+            if n < 2.0 || s1 != 0.0 || !sv[i].is_finite() {
+                return sv[i];
+            }
+            let (x, y) = (i % w, i / w);
+            let (mut t1, mut t2) = (0.0f64, 0.0f64);
+            for yy in y.saturating_sub(POOL)..(y + POOL + 1).min(h) {
+                for xx in x.saturating_sub(POOL)..(x + POOL + 1).min(w) {
+                    let j = yy * w + xx;
+                    if regions.map_or(true, |rg| rg[j] == rg[i]) && moments[j].1 > 0.0 && moments[j].2.is_finite() {
+                        t1 += moments[j].1;
+                        t2 += moments[j].2;
+                    }
+                }
+            }
+            if !(t1 > 0.0 && t2 > 0.0) {
+                return sv[i];
+            }
+            let p = (RULE_OF_THREE / n).min(0.5);
+            let l = t2 / t1;
+            sv[i].max(p * (1.0 - p) * l * l)
+        })
+        .collect()
 }
 
 /// The fit used unless `gather_fit` says otherwise: linear (idle `--time 8`, 3 seeds: helicopter relMSE 2.17e-4 -> 1.58e-4,
@@ -2166,8 +2233,8 @@ mod tests {
     /// pixel integral, the mean of `clean`'s samples at the same positions), the oracle's (per pixel the best of levels
     /// 0–2 and the own mean, knowing each level's bias from `clean` and its variance from the one-sample variance
     /// `true_var`) and the own mean's.
-    fn level_choice_errors(st: &SampleStore, clean: &SampleStore, true_var: &[f64], filters: &[GaussianFilter], fit: GatherFit, cost: LevelCost) -> (f64, f64, f64) {
-        let sv = variances(st);
+    fn level_choice_errors(st: &SampleStore, clean: &SampleStore, true_var: &[f64], filters: &[GaussianFilter], fit: GatherFit, cost: LevelCost, median: bool) -> (f64, f64, f64) {
+        let sv = if median { median_floored(st.width as usize, &variances(st)) } else { variances(st) };
         let gs = Gather { store: st, filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost };
         let (out, _) = blended_levels(&gs, BLEND_WIDTH);
         let (mut chosen, mut oracle, mut boxed) = (0.0f64, 0.0f64, 0.0f64);
@@ -2188,15 +2255,30 @@ mod tests {
         (chosen, oracle, boxed)
     }
 
+    /// Each of `sv` raised to the median over its 3×3 neighbours (as `sampling::sample_variances` gives the gather).
+    fn median_floored(w: usize, sv: &[f64]) -> Vec<f64> {
+        let h = sv.len() / w;
+        (0..sv.len())
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let mut nb: Vec<f64> = (y.saturating_sub(1)..(y + 2).min(h)).flat_map(|yy| (x.saturating_sub(1)..(x + 2).min(w)).map(move |xx| yy * w + xx)).map(|j| sv[j]).collect();
+                nb.sort_by(|a, b| a.total_cmp(b));
+                sv[i].max(nb[nb.len() / 2])
+            })
+            .collect()
+    }
+
     #[test]
     fn a_rare_light_umbra_keeps_its_level_choice_within_a_bound_of_the_oracle() {
         // An umbra lit through a few gaps: a sample sees the light (value 8) with probability p(x) = 0.04 + 0.02 sin(2πx/24),
         // else 0 (mean 0.16–0.48, one sample's variance 64 p(1 − p)), 64 samples a pixel (a pixel sees no light at all
         // with probability 0.03–0.21, its sample variance then 0), isotropic filters of σ = 2.5 px (the smooth signal
         // wants level 0–1). Measured (sums over the 2304 pixels), constant / linear fit: oracle 2.60 / 2.71, box 88.0;
-        // `pooled_floor` 3.09 / 2.90 (1.19× / 1.07×); `pixel` 19.8 / 19.0 (7.6× / 7.0×: the pixels that saw no light
-        // refuse every filter, their own variance 0, and keep an own mean of 0); `pooled` (constant fit) 19.7. The
-        // realised error's spread over 2304 nearly independent pixels is a few per cent, far below the 1.5× margin.
+        // `pixel` 19.8 / 19.0 (7.6× / 7.0×: the pixels that saw no light refuse every filter, their own variance 0, and
+        // keep an own mean of 0); `pooled` 19.7 / 18.9; `pooled_floor` 3.09 / 2.90 (1.19× / 1.07×); `rare` 2.61 / 2.42
+        // (1.01× / 0.89×), `pooled_rare` 2.64 / 2.47. With the variances raised to their 3×3 median as the renderer
+        // gives them (`sampling::sample_variances`): `pixel` 3.51 / 3.36 (1.35× / 1.24×), `rare` 2.48 / 2.39. The
+        // realised error's spread over 2304 nearly independent pixels is a few per cent, far below the 1.15× margin.
         let (w, h) = (48u32, 48u32);
         let p = |x: f32| 0.04 + 0.02 * (2.0 * std::f32::consts::PI * x / 24.0).sin();
         let seed = std::cell::Cell::new(41u64);
@@ -2213,11 +2295,47 @@ mod tests {
         let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 2.5 * 2.5);
         let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
         for fit in [GatherFit::Constant, GatherFit::Linear] {
-            let (pixel, oracle, boxed) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::Pixel);
-            let (pooled, _, _) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::Pooled);
-            let (floor, _, _) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::PooledFloor);
-            println!("{fit:?}: pixel cost {pixel:.3e}, pooled {pooled:.3e}, pooled_floor {floor:.3e}, oracle {oracle:.3e}, box {boxed:.3e}");
+            let (pixel, oracle, boxed) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::Pixel, false);
+            let (pooled, _, _) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::Pooled, false);
+            let (floor, _, _) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::PooledFloor, false);
+            let (rare, _, _) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::Rare, false);
+            let (pooled_rare, _, _) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::PooledRare, false);
+            let (pixel_m, _, _) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::Pixel, true);
+            let (rare_m, _, _) = level_choice_errors(&st, &clean, &true_var, &filters, fit, LevelCost::Rare, true);
+            println!("{fit:?}: pixel cost {pixel:.3e}, pooled {pooled:.3e}, pooled_floor {floor:.3e}, rare {rare:.3e}, pooled_rare {pooled_rare:.3e}, oracle {oracle:.3e}, box {boxed:.3e}; median-floored: pixel {pixel_m:.3e}, rare {rare_m:.3e}");
             assert!(floor < 1.5 * oracle, "{fit:?}: pooled_floor {floor:.3e} vs oracle {oracle:.3e} (pixel {pixel:.3e}, pooled {pooled:.3e}, box {boxed:.3e})");
+            for (name, e) in [("rare", rare), ("pooled_rare", pooled_rare), ("rare, median-floored variances", rare_m)] {
+                assert!(e < 1.15 * oracle, "{fit:?}: {name} {e:.3e} vs oracle {oracle:.3e} (pixel {pixel:.3e}, median-floored {pixel_m:.3e})");
+            }
+        }
+    }
+
+    #[test]
+    fn the_rare_light_floor_leaves_every_pixel_with_a_lit_sample_unchanged() {
+        // Honest variances (the snooker's balls): a gradient with an edge and a glint, every pixel's samples all
+        // non-zero but for one pixel of a dark strip with a single lit sample: `rare` is `pixel`, bit for bit, in every
+        // gathered value, variance and level (the floor touches only pixels whose samples are all 0).
+        let (w, h) = (40u32, 40u32);
+        let mut st = noisy_store(w, h, 32, 5, 0.3, |x, y| if x < 20.0 { 0.4 + 0.01 * y } else { 1.2 } + if (x as u32, y as u32) == (30, 10) { 40.0 } else { 0.0 });
+        let dark = (12 * w + 8) as usize;
+        let kept = st.kept(dark);
+        for k in kept.clone() {
+            (st.r[k], st.g[k], st.b[k]) = (0.0, 0.0, 0.0);
+        }
+        st.r[kept.start] = 3.0;
+        (st.g[kept.start], st.b[kept.start]) = (3.0, 3.0);
+        st.sum[dark] = [3.0; 3];
+        let sv = variances(&st);
+        assert!((0..st.offsets.len() - 1).all(|i| st.sum[i][0] > 0.0), "a pixel without a lit sample");
+        let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 2.0 * 2.0);
+        let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
+        let regions: Vec<u32> = (0..w * h).map(|i| (i % w >= 20) as u32).collect();
+        for fit in [GatherFit::Constant, GatherFit::Linear] {
+            let run = |cost| reconstruct_with_edges(&st, &filters, 8.0, Some(&regions), Some(&sv), None, fit, cost);
+            let ((a, la), (b, lb)) = (run(LevelCost::Pixel), run(LevelCost::Rare));
+            assert_eq!(la, lb, "{fit:?}: levels");
+            assert!(a.iter().zip(&b).all(|(p, q)| p.0 == q.0 && p.1.to_bits() == q.1.to_bits()), "{fit:?}: gathered values");
+            assert!(la.iter().any(|&l| l > 0.0), "{fit:?}: the check narrows nowhere");
         }
     }
 
