@@ -232,3 +232,65 @@ fn a_gather_every_outside_its_range_is_a_clear_error() {
     }
     covtrace::scene::load_str(&adaptive_xml(&xml, r#"<float name="gather_every" value="20"/>"#), &path, &d).expect("20 is accepted");
 }
+
+/// `spp_map` fixes every pixel's count: the render takes exactly the map's counts (the `spp` AOV, the total), from a
+/// one-channel map of the film's size (whole and cut to a crop window) and from a render's own EXR (its `spp` channel);
+/// a missing file, a wrong size, a count that is not a whole number ≥ 1 and `--time` are clear errors.
+#[test]
+fn an_spp_map_is_taken_exactly() {
+    let dir = std::env::temp_dir().join(format!("covtrace_spp_map_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (w, h) = (32u32, 24u32);
+    let count = |x: u32, y: u32| 1 + (7 * x + 3 * y + x * y) % 13;
+    let write = |name: &str, w: u32, h: u32, f: &dyn Fn(u32, u32) -> f32| {
+        let mut img = Image::new(w, h, vec!["Y".into()]);
+        for y in 0..h {
+            for x in 0..w {
+                img.pixel_mut(x, y)[0] = f(x, y);
+            }
+        }
+        let p = dir.join(name);
+        covtrace::film::image_io::write_image(&p, &img).unwrap();
+        p
+    };
+    let scene = |map: &Path| {
+        let params = format!(r#"<integer name="covariance_paths" value="2"/><string name="spp_map" value="{}"/>"#, map.display());
+        covtrace::scene::load_str(&adaptive_xml(CONVERGE, &params), Path::new("converge.xml"), &[])
+    };
+    let spp_of = |img: &Image| -> Vec<u32> {
+        let c = img.channel_index("spp").unwrap();
+        (0..img.height).flat_map(|y| (0..img.width).map(move |x| (x, y))).map(|(x, y)| img.pixel(x, y)[c] as u32).collect()
+    };
+    let good = write("good.exr", w, h, &|x, y| count(x, y) as f32);
+    let s = scene(&good).unwrap();
+    let res = s.integrator.render(&s, &RenderOptions { seed: 3, ..Default::default() }, &NoProgress).unwrap();
+    let expect: Vec<u32> = (0..h).flat_map(|y| (0..w).map(move |x| count(x, y))).collect();
+    assert_eq!(spp_of(&res.image), expect);
+    assert_eq!(res.samples + res.rejected, expect.iter().map(|&n| n as u64).sum::<u64>());
+    // The render's own EXR as the map: its `spp` channel.
+    let own = dir.join("own.exr");
+    covtrace::film::image_io::write_image(&own, &res.image).unwrap();
+    let s2 = scene(&own).unwrap();
+    assert_eq!(spp_of(&s2.integrator.render(&s2, &RenderOptions { seed: 4, ..Default::default() }, &NoProgress).unwrap().image), expect);
+    // A crop window takes its part of a full-film map.
+    let mut s = scene(&good).unwrap();
+    s.film.set_crop_window([5, 7], [10, 6]).unwrap();
+    let crop = spp_of(&s.integrator.render(&s, &RenderOptions { seed: 3, ..Default::default() }, &NoProgress).unwrap().image);
+    assert_eq!(crop, (7..13).flat_map(|y| (5..15).map(move |x| count(x, y))).collect::<Vec<_>>());
+    let err = |s: covtrace::Result<Scene>| match s {
+        Err(e) => e.to_string(),
+        Ok(s) => s.integrator.render(&s, &RenderOptions::default(), &NoProgress).unwrap_err().to_string(),
+    };
+    let e = err(scene(&dir.join("missing.exr")));
+    assert!(e.contains("missing.exr") && e.contains("not found"), "{e}");
+    let e = err(scene(&write("small.exr", 16, 12, &|_, _| 4.0)));
+    assert!(e.contains("small.exr' is 16x12; expected the film's 32x24"), "{e}");
+    for (name, v) in [("zero.exr", 0.0f32), ("half.exr", 2.5), ("nan.exr", f32::NAN)] {
+        let e = err(scene(&write(name, w, h, &|x, y| if (x, y) == (3, 2) { v } else { 1.0 })));
+        assert!(e.contains(name) && e.contains("pixel (3, 2)") && e.contains("whole numbers"), "{e}");
+    }
+    let s = scene(&good).unwrap();
+    let e = s.integrator.render(&s, &RenderOptions { time_budget: Some(1.0), ..Default::default() }, &NoProgress).unwrap_err().to_string();
+    assert!(e.contains("spp_map fixes every pixel's count"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

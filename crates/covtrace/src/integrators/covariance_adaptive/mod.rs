@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `gather_isolated` (false; see [`CovarianceAdaptive::gather_isolated`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`pixel`, `pooled` or `pooled_floor`; see [`CovarianceAdaptive::level_cost`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false), `share_camera_march` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), `gather_every` (10; see [`CovarianceAdaptive::gather_every`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`pixel`, `pooled` or `pooled_floor`; see [`CovarianceAdaptive::level_cost`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false), `share_camera_march` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), `gather_every` (10; see [`CovarianceAdaptive::gather_every`]), `spp_map` (none; see [`CovarianceAdaptive::spp_map`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -134,6 +134,11 @@ pub struct CovarianceAdaptive {
     /// as the maps predict: a few per cent at most), snooker −16 % / +1 % (noise); idle A/B pending
     /// (`bench/equal_time/README.md`, "Session 15 (alloc15)").
     pub narrowed_error: f64,
+    /// `spp_map` (a file name; none by default): every pixel takes exactly the count of the map's `spp` or only channel
+    /// (`allocation::FixedCounts`; the film's or the crop window's size), in one pass of the same sample indices as the
+    /// adaptive's passes, then the usual final reconstruction; no variance-driven pass. An oracle for the allocation rule
+    /// (`bench/equal_time/decompose/oracle.py`). Not with `--time`, `--spp` or `reuse_covariance_paths`.
+    pub spp_map: Option<allocation::FixedCounts>,
 }
 
 /// `demodulate` unless set.
@@ -216,6 +221,13 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "" => gather::LevelCost::Pixel,
         s => gather::LevelCost::parse(s).ok_or_else(|| Error::at(&node.loc, format!("covariance_adaptive: level_cost must be 'pixel', 'pooled' or 'pooled_floor', got '{}'", s)))?,
     };
+    let spp_map = match node.string("spp_map", "")?.as_str() {
+        "" => None,
+        name => Some(allocation::FixedCounts::read(&node.resolve_path(name, "spp_map")?).map_err(|e| Error::at(&node.loc, format!("covariance_adaptive: {}", e)))?),
+    };
+    if spp_map.is_some() && same_paths.is_some() {
+        return Err(Error::at(&node.loc, "covariance_adaptive: spp_map cannot be combined with reuse_covariance_paths".to_string()));
+    }
     node.check_all_used(&[
         "covariance_paths",
         "k",
@@ -240,8 +252,9 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "diffuse_vertices",
         "narrowed_error",
         "gather_every",
+        "spp_map",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, gather_isolated, texture_footprint, gather_fit, level_cost, demodulate, albedo_variance, predict_factors, narrowing_marginal, narrowed_error, connect_at_cap, diffuse_vertices, share_camera_march, gather_every })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, gather_isolated, texture_footprint, gather_fit, level_cost, demodulate, albedo_variance, predict_factors, narrowing_marginal, narrowed_error, connect_at_cap, diffuse_vertices, share_camera_march, gather_every, spp_map })
 }
 
 impl CovarianceAdaptive {
@@ -384,10 +397,18 @@ impl Integrator for CovarianceAdaptive {
         if opts.spp == Some(0) {
             return Err(Error::new("spp must be at least 1"));
         }
+        let fixed = match &self.spp_map {
+            Some(_) if opts.time_budget.is_some() || opts.spp.is_some() => {
+                return Err(Error::new("covariance_adaptive: spp_map fixes every pixel's count; render without --time and --spp"));
+            }
+            Some(m) => Some(m.for_crop([scene.film.width, scene.film.height], scene.film.crop_offset, scene.film.crop_size)?),
+            None => None,
+        };
         let (buffer, initial, grid_seconds, trace_seconds) = self.timed_covariance_buffer_and_samples(scene, opts, &NoProgress, true)?;
+        // Fixed counts: whole densities, which `allocation::allocate` takes exactly when nothing clamps them.
         let settings = AdaptiveSettings {
-            min_spp: self.min_spp.min(opts.spp.unwrap_or(u32::MAX)),
-            max_spp: opts.spp.unwrap_or(self.max_spp),
+            min_spp: if fixed.is_some() { 0 } else { self.min_spp.min(opts.spp.unwrap_or(u32::MAX)) },
+            max_spp: if fixed.is_some() { u32::MAX } else { opts.spp.unwrap_or(self.max_spp) },
             max_filter_radius: self.max_filter_radius,
             fit: self.gather_fit,
             level_cost: self.level_cost,
@@ -403,7 +424,8 @@ impl Integrator for CovarianceAdaptive {
             let plan_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
             let run = SampleOptions { progress, start, edges, demodulate: free.as_ref(), albedo_variance: self.albedo_variance, predict_factors: self.predict_factors, narrowing_marginal: self.narrowing_marginal, narrowed_error: self.narrowed_error, gather_every: self.gather_every, ..SampleOptions::new(settings, opts, &sampler) };
-            let samples = sample_radiance(scene, &*self.inner, &plans, &run, initial);
+            let fixed_plans: Option<Vec<PixelPlan>> = fixed.as_ref().map(|c| plans.iter().zip(c).map(|(p, &n)| PixelPlan { density: n as f64, ..*p }).collect());
+            let samples = sample_radiance(scene, &*self.inner, fixed_plans.as_deref().unwrap_or(&plans), &run, initial);
             let sampling_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
             let image = match &free {
