@@ -1,0 +1,183 @@
+#!/usr/bin/env python3
+"""A fixed-allocation oracle for covariance_adaptive's sample allocation (issue 6): how far is it from the optimum?
+
+Per scene (decompose.py's scenes, reference, regions and bias² / variance tables):
+
+1. `--uniform-seeds` renders of covariance_adaptive at `--uniform-spp` samples in every pixel (min_spp = max_spp; no
+   selection: the counts do not depend on the samples). Per pixel, the gathered estimate's relative variance V_p across
+   them (after the final reconstruction at its chosen levels; relMSE units, mean over RGB) gives a_p = n V_p (the model
+   V = a_p / n_p), and the `seconds` AOV the CPU cost of one sample c_p.
+2. The adaptive (`--time`, the scene's run.py budget) on the evaluation seeds, and once on `--counts-seed`, whose final
+   counts are the `own` map.
+3. Fixed-count renders (`spp_map`, every pixel takes exactly its count) on the evaluation seeds, seeds interleaved:
+   - `own`: the adaptive's final counts of one other seed (where the samples go, without the counts chasing their noise);
+   - `neyman_B`: n_p ∝ √(a_p / c_p) with a_p pooled over B×B blocks within the integrator's regions, at least
+     `--min-count`, at the adaptive's cost Σ n_p c_p (its mean counts costed with the same c_p);
+   - `flat`: one count everywhere at that cost.
+   The model's predicted variance Σ a_p / n_p is logged beside each render's measured one (filters share samples between
+   pixels, and the levels change with the counts: a_p at uniform counts is only a model).
+
+Writes <out>/oracle.json (one entry per --label). Use the venv python; COVTRACE_SHARED for the scenes.
+"""
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from types import SimpleNamespace
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+import decompose  # noqa: E402
+import run  # noqa: E402
+
+
+def write_map(path, counts):
+    """`counts` (H×W whole numbers) as a one-channel float32 EXR (the `spp_map` format)."""
+    import mitsuba as mi
+    mi.Bitmap(np.ascontiguousarray(counts[..., None], dtype=np.float32)).write(path)
+
+
+def rel_var(imgs, r):
+    """Per-pixel variance across renders over (r² + ε), mean over RGB (decompose.py's units)."""
+    return (np.stack(imgs).var(axis=0, ddof=1) / (r * r + run.REL_EPS)).mean(axis=2)
+
+
+def pooled(a, region, block):
+    """`a` averaged over the pixels of each block × block tile that share a region label (block 1: `a` itself)."""
+    if block <= 1:
+        return a
+    h, w = a.shape
+    tile = (np.arange(h)[:, None] // block) * ((w + block - 1) // block) + np.arange(w)[None, :] // block
+    key = tile.astype(np.int64) * (int(region.max()) + 1) + region.astype(np.int64)
+    _, inv = np.unique(key.ravel(), return_inverse=True)
+    sums = np.bincount(inv, weights=a.ravel())
+    cnt = np.bincount(inv)
+    return (sums / cnt)[inv].reshape(h, w)
+
+
+def neyman_counts(a, c, cost, floor, rng):
+    """Whole counts n ∝ √(a / c), at least `floor`, with Σ n c = `cost` (bisection on the scale), rounded at random
+    keeping the expected count."""
+    s = np.sqrt(np.maximum(a, 1e-30) / c)
+    lo, hi = 0.0, 1.0
+    while (np.maximum(hi * s, floor) * c).sum() < cost:
+        hi *= 2.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if (np.maximum(mid * s, floor) * c).sum() < cost else (lo, mid)
+    n = np.maximum(hi * s, floor)
+    return np.maximum(np.floor(n) + (rng.random(n.shape) < n - np.floor(n)), 1.0)
+
+
+def render_set(ct, scene, exr, **kw):
+    """One render's maps: gathered and box RGB, spp, density, seconds, levels, region (decompose.summarise's fields)."""
+    st = ct.render(scene, exr, **kw)
+    e = run.read_exr(exr)
+    return st, {"gathered": e["rgb"], "boxed": np.concatenate([e["box.R"], e["box.G"], e["box.B"]], axis=2),
+                "spp": e["spp"][..., 0], "density": e["density"][..., 0], "cost": e["seconds"][..., 0],
+                "levels": e["level"][..., 0], "region": e["region"][..., 0]}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenes", default="helicopter")
+    ap.add_argument("--scale", type=float, default=1.0)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--binary", required=True, help="covtrace with spp_map (a private copy)")
+    ap.add_argument("--uniform-spp", type=int, default=256)
+    ap.add_argument("--uniform-seeds", type=int, default=8, help="seeds 201 ..")
+    ap.add_argument("--seeds", type=int, default=3, help="evaluation seeds 1 ..")
+    ap.add_argument("--counts-seed", type=int, default=99, help="the adaptive render whose counts are the `own` map")
+    ap.add_argument("--blocks", default="1,4", help="pooling blocks of the neyman maps")
+    ap.add_argument("--min-count", type=float, default=16.0, help="the neyman maps' floor (the adaptive's min_spp)")
+    ap.add_argument("--no-flat", action="store_true")
+    ap.add_argument("--mask-spp", type=int, default=16)
+    ap.add_argument("--label", default="alloc17")
+    ap.add_argument("--keep", default=None, help="directory for the maps and the uniform statistics (default: temporary)")
+    ap.add_argument("--out", default=HERE)
+    args = ap.parse_args()
+    log = lambda s: print(time.strftime("%H:%M:%S ") + s, flush=True)
+    blocks = [int(b) for b in args.blocks.split(",") if b]
+    entry = {"binary": args.binary, "args": vars(args), "time": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+             "load_average": os.getloadavg(), "scenes": {}}
+    with tempfile.TemporaryDirectory(prefix="covtrace-oracle-") as tmp:
+        keep = args.keep or tmp
+        os.makedirs(keep, exist_ok=True)
+        for name in args.scenes.split(","):
+            cfg, src, width, height, ct = decompose.scaled_resolution(name, args.binary, args.threads, args.scale, log)
+            r, r_var = decompose.reference_with_noise(cfg, src, ct, width, height, tmp, log)
+            lab = decompose.masks(name, src, ct, tmp, r, args.mask_spp, log)
+            budget = cfg["budget"] * (args.scale / 0.5) ** 2
+            exr = os.path.join(tmp, "r.exr")
+            # 1. Uniform counts.
+            stats = os.path.join(keep, "%s_uniform.npz" % name)
+            if os.path.isfile(stats):
+                u = dict(np.load(stats))
+                log("  uniform statistics from " + stats)
+            else:
+                uni = decompose.variant(src, "adaptive", tmp, {"min_spp": str(args.uniform_spp)}, "uniform")
+                imgs, secs = [], []
+                for s in range(201, 201 + args.uniform_seeds):
+                    st, m = render_set(ct, uni, exr, seed=s, spp=args.uniform_spp)
+                    imgs.append(m["gathered"])
+                    secs.append(m["cost"] / m["spp"])
+                    log("  uniform seed %d: %.1f s" % (s, st["wall_seconds"]))
+                u = {"a": rel_var(imgs, r) * args.uniform_spp, "c": np.mean(secs, axis=0), "region": m["region"]}
+                np.savez(stats, **u)
+            a, c, region = u["a"], u["c"], u["region"]
+            # 2. The adaptive, and the `own` map.
+            ad_scene = decompose.variant(src, "adaptive", tmp, {}, "ad")
+            own_exr = os.path.join(keep, "%s_own.exr" % name)
+            st, m = render_set(ct, ad_scene, own_exr, seed=args.counts_seed, seconds=budget)
+            log("  adaptive seed %d (the own map): %.1f s, mean spp %.1f" % (args.counts_seed, st["wall_seconds"], m["spp"].mean()))
+            maps = {"own": own_exr}
+            runs = {k: {f: [] for f in ("gathered", "boxed", "spp", "density", "cost", "levels", "secs", "phases")} for k in
+                    ["adaptive", "own"] + ["neyman_%d" % b for b in blocks] + ([] if args.no_flat else ["flat"])}
+            # 3. The evaluation seeds, interleaved; the neyman and flat maps once the first adaptive render set the cost.
+            for s in range(1, 1 + args.seeds):
+                for k in list(runs):
+                    if k == "adaptive":
+                        st, m = render_set(ct, ad_scene, exr, seed=s, seconds=budget)
+                    else:
+                        if k not in maps:
+                            cost = float(np.mean([(x * c).sum() for x in runs["adaptive"]["spp"]]))
+                            rng = np.random.default_rng(17 + len(maps))
+                            n = (np.full(a.shape, max(1.0, round(cost / c.sum()))) if k == "flat" else
+                                 neyman_counts(pooled(a, region, int(k.split("_")[1])), c, cost, args.min_count, rng))
+                            maps[k] = os.path.join(keep, "%s_%s.exr" % (name, k))
+                            write_map(maps[k], n)
+                            log("  map %s: mean %.1f spp, cost %.3g s (adaptive %.3g s)" % (k, n.mean(), (n * c).sum(), cost))
+                        scene = decompose.variant(src, "adaptive", tmp, {"spp_map": maps[k]}, k)
+                        st, m = render_set(ct, scene, exr, seed=s)
+                    rr = runs[k]
+                    for f in ("gathered", "boxed", "spp", "density", "cost", "levels"):
+                        rr[f].append(m[f])
+                    rr["secs"].append(st["wall_seconds"])
+                    rr["phases"].append(st["phases"])
+                    pred = float((a / np.maximum(m["spp"], 1.0)).mean())
+                    err = float((((m["gathered"] - r) ** 2 - r_var) / (r * r + run.REL_EPS)).mean())
+                    log("  %-10s seed %d: %.1f s, mean spp %.1f, sampling CPU %.2f s (c-model %.2f s), relMSE %.3g, model variance %.3g" % (
+                        k, s, st["wall_seconds"], m["spp"].mean(), m["cost"].sum(), (m["spp"] * c).sum(), err, pred))
+            ns = SimpleNamespace(no_path=True)
+            sc = {}
+            for k, rr in runs.items():
+                log(" %s:" % k)
+                t = decompose.summarise(name, ns, rr, lab, r, r_var, ct, src, tmp, os.path.join(tmp, "%s_%s" % (k, name)), log)
+                spp = np.mean(rr["spp"], axis=0)
+                model = a / np.maximum(spp, 1.0)
+                t["model_variance"] = decompose.table(np.zeros_like(model), model, lab, decompose.REGIONS[name])
+                t["model_cost_seconds"] = float(np.mean([(x * c).sum() for x in rr["spp"]]))
+                t["sampling_cpu_seconds"] = float(np.mean([x.sum() for x in rr["cost"]]))
+                log("  model variance %.3g (measured %.3g) | " % (t["model_variance"]["total"]["variance"], t["adaptive"]["total"]["variance"])
+                    + ", ".join("%s %.2g/%.2g" % (n, t["model_variance"][n]["variance"], t["adaptive"][n]["variance"]) for n in decompose.REGIONS[name]))
+                sc[k] = t
+            entry["scenes"][name] = sc
+    decompose.save_entries(os.path.join(args.out, "oracle.json"), {args.label: entry}, log)
+
+
+if __name__ == "__main__":
+    main()
