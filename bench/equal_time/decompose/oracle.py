@@ -119,7 +119,7 @@ def main():
                 u = dict(np.load(stats))
                 log("  uniform statistics from " + stats)
             else:
-                uni = decompose.variant(src, "adaptive", tmp, {"min_spp": str(args.uniform_spp)}, "uniform")
+                uni = decompose.variant(src, "adaptive", tmp, {"min_spp": str(args.uniform_spp), "max_spp": str(args.uniform_spp)}, "uniform")
                 imgs, secs = [], []
                 for s in range(201, 201 + args.uniform_seeds):
                     st, m = render_set(ct, uni, exr, seed=s, spp=args.uniform_spp)
