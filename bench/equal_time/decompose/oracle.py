@@ -7,10 +7,12 @@ Per scene (decompose.py's scenes, reference, regions and bias² / variance table
    selection: the counts do not depend on the samples). Per pixel, the gathered estimate's relative variance V_p across
    them (after the final reconstruction at its chosen levels; relMSE units, mean over RGB) gives a_p = n V_p (the model
    V = a_p / n_p), and the `seconds` AOV the CPU cost of one sample c_p.
-2. The adaptive (`--time`, the scene's run.py budget) on the evaluation seeds, and once on `--counts-seed`, whose final
-   counts are the `own` map.
-3. Fixed-count renders (`spp_map`, every pixel takes exactly its count) on the evaluation seeds, seeds interleaved:
-   - `own`: the adaptive's final counts of one other seed (where the samples go, without the counts chasing their noise);
+2. The adaptive (`--time`, the scene's run.py budget × `--budget-factor`) on the evaluation seeds, and once on
+   `--counts-seed`, whose final counts are the `own` map. Costs are Σ n_p c_p with the uniform renders' c_p for every
+   method (the adaptive's counts follow the machine's load; the fixed ones do not).
+3. Fixed-count renders (`spp_map`, every pixel takes exactly its count) on the evaluation seeds:
+   - `own`: the adaptive's final counts of one other seed, scaled to the cost (where the samples go, without the
+     counts chasing their noise);
    - `neyman_B`: n_p ∝ √(a_p / c_p) with a_p pooled over B×B blocks within the integrator's regions, at least
      `--min-count`, at the adaptive's cost Σ n_p c_p (its mean counts costed with the same c_p);
    - `flat`: one count everywhere at that cost.
@@ -59,9 +61,13 @@ def pooled(a, region, block):
     return (sums / cnt)[inv].reshape(h, w)
 
 
+def whole(n, rng):
+    """`n` rounded up or down at random, keeping the expected count; at least 1."""
+    return np.maximum(np.floor(n) + (rng.random(n.shape) < n - np.floor(n)), 1.0)
+
+
 def neyman_counts(a, c, cost, floor, rng):
-    """Whole counts n ∝ √(a / c), at least `floor`, with Σ n c = `cost` (bisection on the scale), rounded at random
-    keeping the expected count."""
+    """Whole counts n ∝ √(a / c), at least `floor`, with Σ n c = `cost` (bisection on the scale)."""
     s = np.sqrt(np.maximum(a, 1e-30) / c)
     lo, hi = 0.0, 1.0
     while (np.maximum(hi * s, floor) * c).sum() < cost:
@@ -69,8 +75,7 @@ def neyman_counts(a, c, cost, floor, rng):
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if (np.maximum(mid * s, floor) * c).sum() < cost else (lo, mid)
-    n = np.maximum(hi * s, floor)
-    return np.maximum(np.floor(n) + (rng.random(n.shape) < n - np.floor(n)), 1.0)
+    return whole(np.maximum(hi * s, floor), rng)
 
 
 def render_set(ct, scene, exr, **kw):
@@ -95,6 +100,7 @@ def main():
     ap.add_argument("--blocks", default="1,4", help="pooling blocks of the neyman maps")
     ap.add_argument("--min-count", type=float, default=16.0, help="the neyman maps' floor (the adaptive's min_spp)")
     ap.add_argument("--no-flat", action="store_true")
+    ap.add_argument("--budget-factor", type=float, default=1.0, help="× the scene's run.py budget (under load: the idle counts)")
     ap.add_argument("--mask-spp", type=int, default=16)
     ap.add_argument("--label", default="alloc17")
     ap.add_argument("--keep", default=None, help="directory for the maps and the uniform statistics (default: temporary)")
@@ -111,7 +117,7 @@ def main():
             cfg, src, width, height, ct = decompose.scaled_resolution(name, args.binary, args.threads, args.scale, log)
             r, r_var = decompose.reference_with_noise(cfg, src, ct, width, height, tmp, log)
             lab = decompose.masks(name, src, ct, tmp, r, args.mask_spp, log)
-            budget = cfg["budget"] * (args.scale / 0.5) ** 2
+            budget = cfg["budget"] * (args.scale / 0.5) ** 2 * args.budget_factor
             exr = os.path.join(tmp, "r.exr")
             # 1. Uniform counts.
             stats = os.path.join(keep, "%s_uniform.npz" % name)
@@ -129,39 +135,46 @@ def main():
                 u = {"a": rel_var(imgs, r) * args.uniform_spp, "c": np.mean(secs, axis=0), "region": m["region"]}
                 np.savez(stats, **u)
             a, c, region = u["a"], u["c"], u["region"]
-            # 2. The adaptive, and the `own` map.
+            # 2. The adaptive on the counts seed (its final counts: the `own` map) and on the evaluation seeds. Their mean
+            # cost Σ n_p c_p (one c_p for every method: the load cannot tilt it) is the maps' budget.
+            runs = {}
+
+            def add(k, s, st, m):
+                rr = runs.setdefault(k, {f: [] for f in ("gathered", "boxed", "spp", "density", "cost", "levels", "secs", "phases", "model_cost")})
+                for f in ("gathered", "boxed", "spp", "density", "cost", "levels"):
+                    rr[f].append(m[f])
+                rr["secs"].append(st["wall_seconds"])
+                rr["phases"].append(st["phases"])
+                rr["model_cost"].append(float((m["spp"] * c).sum()))
+                pred = float((a / np.maximum(m["spp"], 1.0)).mean())
+                err = float((((m["gathered"] - r) ** 2 - r_var) / (r * r + run.REL_EPS)).mean())
+                log("  %-10s seed %d: %.1f s, mean spp %.1f, sampling CPU %.2f s (c-model %.2f s), relMSE %.3g, model variance %.3g" % (
+                    k, s, st["wall_seconds"], m["spp"].mean(), m["cost"].sum(), rr["model_cost"][-1], err, pred))
+
             ad_scene = decompose.variant(src, "adaptive", tmp, {}, "ad")
-            own_exr = os.path.join(keep, "%s_own.exr" % name)
-            st, m = render_set(ct, ad_scene, own_exr, seed=args.counts_seed, seconds=budget)
-            log("  adaptive seed %d (the own map): %.1f s, mean spp %.1f" % (args.counts_seed, st["wall_seconds"], m["spp"].mean()))
-            maps = {"own": own_exr}
-            runs = {k: {f: [] for f in ("gathered", "boxed", "spp", "density", "cost", "levels", "secs", "phases")} for k in
-                    ["adaptive", "own"] + ["neyman_%d" % b for b in blocks] + ([] if args.no_flat else ["flat"])}
-            # 3. The evaluation seeds, interleaved; the neyman and flat maps once the first adaptive render set the cost.
-            for s in range(1, 1 + args.seeds):
-                for k in list(runs):
-                    if k == "adaptive":
-                        st, m = render_set(ct, ad_scene, exr, seed=s, seconds=budget)
-                    else:
-                        if k not in maps:
-                            cost = float(np.mean([(x * c).sum() for x in runs["adaptive"]["spp"]]))
-                            rng = np.random.default_rng(17 + len(maps))
-                            n = (np.full(a.shape, max(1.0, round(cost / c.sum()))) if k == "flat" else
-                                 neyman_counts(pooled(a, region, int(k.split("_")[1])), c, cost, args.min_count, rng))
-                            maps[k] = os.path.join(keep, "%s_%s.exr" % (name, k))
-                            write_map(maps[k], n)
-                            log("  map %s: mean %.1f spp, cost %.3g s (adaptive %.3g s)" % (k, n.mean(), (n * c).sum(), cost))
-                        scene = decompose.variant(src, "adaptive", tmp, {"spp_map": maps[k]}, k)
-                        st, m = render_set(ct, scene, exr, seed=s)
-                    rr = runs[k]
-                    for f in ("gathered", "boxed", "spp", "density", "cost", "levels"):
-                        rr[f].append(m[f])
-                    rr["secs"].append(st["wall_seconds"])
-                    rr["phases"].append(st["phases"])
-                    pred = float((a / np.maximum(m["spp"], 1.0)).mean())
-                    err = float((((m["gathered"] - r) ** 2 - r_var) / (r * r + run.REL_EPS)).mean())
-                    log("  %-10s seed %d: %.1f s, mean spp %.1f, sampling CPU %.2f s (c-model %.2f s), relMSE %.3g, model variance %.3g" % (
-                        k, s, st["wall_seconds"], m["spp"].mean(), m["cost"].sum(), (m["spp"] * c).sum(), err, pred))
+            seeds = list(range(1, 1 + args.seeds))
+            for s in [args.counts_seed] + seeds:
+                st, m = render_set(ct, ad_scene, exr, seed=s, seconds=budget)
+                add("adaptive" if s != args.counts_seed else "counts_seed", s, st, m)
+            cost = float(np.mean(runs["adaptive"]["model_cost"]))
+            own = runs.pop("counts_seed")["spp"][0]
+            rng = np.random.default_rng(17)
+            counts = {"own": whole(own * cost / (own * c).sum(), rng)}
+            for b in blocks:
+                counts["neyman_%d" % b] = neyman_counts(pooled(a, region, b), c, cost, args.min_count, rng)
+            if not args.no_flat:
+                counts["flat"] = np.full(a.shape, max(1.0, round(cost / c.sum())))
+            maps = {}
+            for k, n in counts.items():
+                maps[k] = os.path.join(keep, "%s_%s.exr" % (name, k))
+                write_map(maps[k], n)
+                log("  map %s: mean %.1f spp, cost %.3g s (adaptive %.3g s), model variance %.3g" % (k, n.mean(), (n * c).sum(), cost, (a / n).mean()))
+            # 3. The fixed counts on the evaluation seeds (the same seeds' samples: pixel p's first samples are the adaptive's).
+            for s in seeds:
+                for k, path in maps.items():
+                    scene = decompose.variant(src, "adaptive", tmp, {"spp_map": path}, k)
+                    st, m = render_set(ct, scene, exr, seed=s)
+                    add(k, s, st, m)
             ns = SimpleNamespace(no_path=True)
             sc = {}
             for k, rr in runs.items():
@@ -170,8 +183,12 @@ def main():
                 spp = np.mean(rr["spp"], axis=0)
                 model = a / np.maximum(spp, 1.0)
                 t["model_variance"] = decompose.table(np.zeros_like(model), model, lab, decompose.REGIONS[name])
-                t["model_cost_seconds"] = float(np.mean([(x * c).sum() for x in rr["spp"]]))
+                t["model_cost_seconds"] = float(np.mean(rr["model_cost"]))
+                # Each render's relMSE scaled to the common cost (as if its error fell as 1 / cost): the adaptive's counts
+                # follow the machine's load.
+                t["rel_mse_at_cost"] = float(np.mean([e * x / cost for e, x in zip(t["per_seed_rel_mse"], rr["model_cost"])]))
                 t["sampling_cpu_seconds"] = float(np.mean([x.sum() for x in rr["cost"]]))
+                log("  relMSE at the common cost %.3g s: %.3g" % (cost, t["rel_mse_at_cost"]))
                 log("  model variance %.3g (measured %.3g) | " % (t["model_variance"]["total"]["variance"], t["adaptive"]["total"]["variance"])
                     + ", ".join("%s %.2g/%.2g" % (n, t["model_variance"][n]["variance"], t["adaptive"][n]["variance"]) for n in decompose.REGIONS[name]))
                 sc[k] = t
