@@ -259,37 +259,35 @@ pub struct Tracer<'a> {
     reach: f64,
 }
 
-/// Scratch of one path: its surface vertices (index 0 is the camera point).
+/// A path's vertex as a chain reads it: the point, its surface record (none at the camera), how it scatters, the time.
+#[derive(Clone, Copy, Debug)]
+struct PathEntry {
+    point: Vec3d,
+    vert: Option<VertexRecord>,
+    how: How,
+    time: f64,
+}
+
+/// Scratch of one path: its vertices (index 0 is the camera point), contiguous so that a chain reads a prefix of
+/// them in place (the pixel's kept copies included: no copy back).
 pub struct PathScratch {
-    points: [Vec3d; MAX_VERTICES + 1],
-    verts: [Option<VertexRecord>; MAX_VERTICES + 1],
-    how: [How; MAX_VERTICES + 1],
-    times: [f64; MAX_VERTICES + 1],
+    entries: [PathEntry; MAX_VERTICES + 1],
     /// State of the generator that picks the contribution carried to the camera.
     pub rng: u64,
 }
 
 impl Default for PathScratch {
     fn default() -> PathScratch {
-        PathScratch {
-            points: [[0.0; 3]; MAX_VERTICES + 1],
-            verts: [None; MAX_VERTICES + 1],
-            how: [How::Null; MAX_VERTICES + 1],
-            times: [0.0; MAX_VERTICES + 1],
-            rng: 0,
-        }
+        PathScratch { entries: [PathEntry { point: [0.0; 3], vert: None, how: How::Null, time: 0.0 }; MAX_VERTICES + 1], rng: 0 }
     }
 }
-
-/// One path's vertices as a contribution's chain needs them (entries `0..=k` of [`PathScratch`]).
-type PrefixEntry = (Vec3d, Option<VertexRecord>, How, f64);
 
 /// The light contributions of a pixel's paths, kept for [`TracerOptions::chains`]: each with its weight and
 /// the start of its path's vertices in `prefix`.
 #[derive(Default)]
 struct PixelCandidates {
     cands: Vec<(Candidate, f64, usize)>,
-    prefix: Vec<PrefixEntry>,
+    prefix: Vec<PathEntry>,
     /// Candidates of the current path (not yet given their path's prefix).
     open: usize,
     /// Scratch of [`PixelCandidates::threshold`].
@@ -315,7 +313,7 @@ impl PixelCandidates {
         let new = &mut self.cands[self.open..];
         if let Some(k) = new.iter().map(|c| c.0.k).max() {
             let start = self.prefix.len();
-            self.prefix.extend((0..=k).map(|j| (path.points[j], path.verts[j], path.how[j], path.times[j])));
+            self.prefix.extend_from_slice(&path.entries[..=k]);
             for c in new.iter_mut() {
                 c.2 = start;
             }
@@ -435,7 +433,7 @@ impl<'a> Tracer<'a> {
 
     /// Carries a candidate to the camera (see [`Tracer::chain`]) and adds it to `acc` with weight `w`.
     /// With `shared`, its camera segment's march is shared ([`TracerOptions::share_camera_march`]).
-    fn carry(&self, cand: &Candidate, path: &PathScratch, probe: &ProbeFrame, acc: &mut CovarianceAccumulator, w: f64, shared: Option<&mut SharedMarch>) {
+    fn carry(&self, cand: &Candidate, path: &[PathEntry], probe: &ProbeFrame, acc: &mut CovarianceAccumulator, w: f64, shared: Option<&mut SharedMarch>) {
         let (c, source) = self.emission(&cand.emission);
         let (m, free) = self.chain(c, source, cand.k, cand.first, path, probe, shared);
         let frame = LocalFrame::from_z(probe.z);
@@ -516,30 +514,30 @@ impl<'a> Tracer<'a> {
         source: Source,
         k: usize,
         first: How,
-        path: &PathScratch,
+        path: &[PathEntry],
         probe: &ProbeFrame,
         mut shared: Option<&mut SharedMarch>,
     ) -> (Mat5, Option<Mat5>) {
-        let ng = |j: usize| path.verts[j].as_ref().map(|r| v3(r.si.ng));
+        let ng = |j: usize| path[j].vert.as_ref().map(|r| v3(r.si.ng));
         let mut from = match source {
             Source::Point(p, n) => {
-                self.segment(&mut c, p, path.points[k], path.times[k], [n, ng(k)]);
+                self.segment(&mut c, p, path[k].point, path[k].time, [n, ng(k)]);
                 Some(p)
             }
             Source::Infinite => {
-                self.segment_from_infinity(&mut c, path.points[k], path.times[k], ng(k));
+                self.segment_from_infinity(&mut c, path[k].point, path[k].time, ng(k));
                 None
             }
         };
         let mut j = k;
         while j >= 1 {
-            let here = path.points[j];
+            let here = path[j].point;
             let w_in = match from {
                 Some(p) => dir(p, here),
                 None => c.frame.z,
             };
-            let w_out = dir(here, path.points[j - 1]);
-            let vertex = path.verts[j].as_ref().map(|r| (self.vertex(r), self.scattering(if j == k { first } else { path.how[j] }, &r.si)));
+            let w_out = dir(here, path[j - 1].point);
+            let vertex = path[j].vert.as_ref().map(|r| (self.vertex(r), self.scattering(if j == k { first } else { path[j].how }, &r.si)));
             let (vertex, how) = (vertex.map(|v| v.0), vertex.map_or(Scattering::Null, |v| v.1));
             // The camera vertex's texture fork: the same vertex without its texture (eqs. 3.48–3.49 skipped).
             let mut free = match how {
@@ -554,7 +552,7 @@ impl<'a> Tracer<'a> {
                 surface::scatter(&mut c, v, w_in, w_out, how);
             }
             let sh = if j == 1 { shared.take() } else { None };
-            self.segment_pair(&mut c, free.as_mut(), here, path.points[j - 1], path.times[j], [vertex.map(|v| v.ng), ng(j - 1)], sh);
+            self.segment_pair(&mut c, free.as_mut(), here, path[j - 1].point, path[j].time, [vertex.map(|v| v.ng), ng(j - 1)], sh);
             if let Some(mut f) = free {
                 // j == 1: the camera point is next.
                 return (self.to_camera(&mut c, probe, path), Some(self.to_camera(&mut f, probe, path)));
@@ -566,9 +564,10 @@ impl<'a> Tracer<'a> {
     }
 
     /// The camera's own motion (into the camera's frame, l_cam(x, t) = l(x + v t)), then the probe's frame.
-    fn to_camera(&self, c: &mut Covariance, probe: &ProbeFrame, path: &PathScratch) -> Mat5 {
-        if let Some((vel, omega)) = camera::rigid_velocity(&self.scene.sensor.to_world, path.points[0], path.times[0]) {
-            let m = crate::frequency::operators::RigidMotion::of_rigid_body(vel, omega, path.points[0], path.points[0], &c.frame);
+    fn to_camera(&self, c: &mut Covariance, probe: &ProbeFrame, path: &[PathEntry]) -> Mat5 {
+        let (p, time) = (path[0].point, path[0].time);
+        if let Some((vel, omega)) = camera::rigid_velocity(&self.scene.sensor.to_world, p, time) {
+            let m = crate::frequency::operators::RigidMotion::of_rigid_body(vel, omega, p, p, &c.frame);
             c.motion(&m.inverse());
         }
         camera::to_probe(c, probe)
@@ -628,12 +627,12 @@ impl<'a> Tracer<'a> {
         let mut prev_delta = true;
         // The last vertex gathered its emitters by connection alone (`connect_at_cap`): this ray's emitter hit counts 0.
         let mut prev_connected = false;
-        path.points[0] = v3(ray.o);
-        path.times[0] = ray.time as f64;
+        path.entries[0].point = v3(ray.o);
+        path.entries[0].time = ray.time as f64;
         let pixel_angle = (probe.pixel_footprint[0] * probe.pixel_footprint[1]).sqrt() / probe.hit_distance;
         let pixel_angle = if pixel_angle.is_finite() && self.opts.texture_footprint { pixel_angle } else { 0.0 };
         let mut travelled = 0.0f64;
-        path.verts[0] = None;
+        path.entries[0].vert = None;
         let all = self.opts.all_contributions;
         // The contribution carried to the camera (weighted reservoir of size one) and the path's weight.
         let mut chosen: Option<Candidate> = None;
@@ -643,7 +642,7 @@ impl<'a> Tracer<'a> {
                 return;
             }
             if all {
-                self.carry(&cand, path, probe, acc, w, None);
+                self.carry(&cand, &path.entries, probe, acc, w, None);
                 return;
             }
             if let Some(px) = pixel.as_deref_mut() {
@@ -662,7 +661,7 @@ impl<'a> Tracer<'a> {
             let hit = scene.intersect(&ray, t_min, stats);
             t_min = 0.0;
             // How the last vertex (k) scatters light arriving along this ray.
-            let how_k = path.how[k];
+            let how_k = path.entries[k].how;
             let show = depth > 0 || !self.opts.hide_emitters;
             let offers = depth <= last_offer;
             if let (Some(a), Some(si)) = (albedo.take(), &hit) {
@@ -706,7 +705,7 @@ impl<'a> Tracer<'a> {
                         if w > 0.0 && offers {
                             if let EmitterModel::Area { position_cov, textured } = self.models[e as usize] {
                                 let p = v3(si.p);
-                                let to = dir(p, path.points[k]);
+                                let to = dir(p, path.entries[k].point);
                                 let texture = match textured.then(|| emission::emitter_texture(&*scene.emitters[e as usize], si)) {
                                     Some(Some(t)) => AreaTexture::Known(t),
                                     _ => AreaTexture::None,
@@ -726,7 +725,7 @@ impl<'a> Tracer<'a> {
             // The pixel's footprint here, for the texture spectra (`SurfaceInteraction::footprint`): the pixel's
             // angle times the distance along the path (a pinhole's footprint; the lens's blur is its own
             // operator), over √cos for the stretch across the surface.
-            travelled += dist(path.points[k], v3(si.p));
+            travelled += dist(path.entries[k].point, v3(si.p));
             let cos = (si.wi_world.dot(si.ng) as f64).abs().max(crate::frequency::operators::projection::MIN_PROJECTION_COSINE);
             si.footprint = (pixel_angle * travelled / cos.sqrt()) as f32;
             let Some(bsdf) = scene.bsdf(&si) else { break };
@@ -735,9 +734,10 @@ impl<'a> Tracer<'a> {
             let kv = k + 1;
             // No light offered from this vertex on (a kept path past its cap): no chain reads it.
             let record = depth < last_offer;
-            path.points[kv] = v3(si.p);
-            path.times[kv] = si.time as f64;
-            path.verts[kv] = Some(VertexRecord { si, eta: 1.0 });
+            let entry = &mut path.entries[kv];
+            entry.point = v3(si.p);
+            entry.time = si.time as f64;
+            entry.vert = Some(VertexRecord { si, eta: 1.0 });
             let flags = bsdf.flags();
             // The cap's vertex gathered by connection alone (`connect_at_cap`): every lobe diffuse, so its sampled lobe
             // will be diffuse and reach the cap.
@@ -789,7 +789,7 @@ impl<'a> Tracer<'a> {
             }
 
             if at_cap && total > 0.0 {
-                path.how[kv] = How::Smooth(LobeSpectrum::Diffuse, flags);
+                path.entries[kv].how = How::Smooth(LobeSpectrum::Diffuse, flags);
                 break;
             }
             prev_connected = at_cap;
@@ -801,8 +801,11 @@ impl<'a> Tracer<'a> {
             if throughput.is_black() || !throughput.is_finite() {
                 break;
             }
-            path.verts[kv] = Some(VertexRecord { si, eta: bs.eta as f64 });
-            path.how[kv] = if !record || bs.lobe.has(BsdfFlags::NULL) {
+            // The record written above, `si` unchanged since: only the continuation's index ratio is new.
+            if let Some(v) = &mut path.entries[kv].vert {
+                v.eta = bs.eta as f64;
+            }
+            path.entries[kv].how = if !record || bs.lobe.has(BsdfFlags::NULL) {
                 How::Null
             } else if bs.lobe.has(BsdfFlags::DELTA) {
                 How::Delta
@@ -843,15 +846,14 @@ impl<'a> Tracer<'a> {
             px.close_path(path);
         }
         if let Some(cand) = chosen {
-            self.carry(&cand, path, probe, acc, path_weight, None);
+            self.carry(&cand, &path.entries, probe, acc, path_weight, None);
         }
         (total, radiance)
     }
 
-    /// Carries `chains` of the pixel's contributions, sampled by weight ([`TracerOptions::chains_per_path`]); `path` is
-    /// scratch for their vertices.
-    #[allow(clippy::too_many_arguments)]
-    fn carry_sampled(&self, px: &mut PixelCandidates, chains: u32, seed: u64, pixel: [u32; 2], probe: &ProbeFrame, path: &mut PathScratch, acc: &mut CovarianceAccumulator) {
+    /// Carries `chains` of the pixel's contributions, sampled by weight ([`TracerOptions::chains_per_path`]), each from its
+    /// path's kept vertices.
+    fn carry_sampled(&self, px: &mut PixelCandidates, chains: u32, seed: u64, pixel: [u32; 2], probe: &ProbeFrame, acc: &mut CovarianceAccumulator) {
         let tau = px.threshold(chains);
         if !tau.is_finite() {
             return;
@@ -863,10 +865,7 @@ impl<'a> Tracer<'a> {
         let share = self.opts.share_camera_march;
         for (i, w) in px.sample(tau, u) {
             let (cand, _, start) = &px.cands[i];
-            for (j, e) in px.prefix[*start..=*start + cand.k].iter().enumerate() {
-                (path.points[j], path.verts[j], path.how[j], path.times[j]) = *e;
-            }
-            self.carry(cand, path, probe, acc, w, share.then_some(&mut march));
+            self.carry(cand, &px.prefix[*start..=*start + cand.k], probe, acc, w, share.then_some(&mut march));
         }
         px.march = march;
     }
@@ -941,7 +940,7 @@ impl<'a> Tracer<'a> {
             }
         }
         if chains > 0 {
-            self.carry_sampled(px, chains, seed, pixel, &probe, scratch, &mut acc);
+            self.carry_sampled(px, chains, seed, pixel, &probe, &mut acc);
         }
         out.cov5 = acc.mean(LocalFrame::from_z(probe.z)).map(|c| c.m);
         // Without the fork both sums are the same: the same mean.
