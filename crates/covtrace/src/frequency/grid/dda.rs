@@ -154,14 +154,18 @@ impl Dda {
         if (0..3).any(|k| self.cell[k] < lo[k] as i64 || self.cell[k] > hi[k] as i64) {
             return;
         }
-        let mut s_exit = f64::INFINITY;
+        // The exit face and the axis (and box cell) it belongs to, the first on ties.
+        let (mut s_exit, mut exit_axis, mut exit_cell) = (f64::INFINITY, 3, 0);
         for k in 0..3 {
             let last = match self.step[k] {
                 0 => continue,
                 1.. => hi[k] as i64,
                 _ => lo[k] as i64,
             };
-            s_exit = s_exit.min(self.boundary_of(k, last));
+            let b = self.boundary_of(k, last);
+            if b < s_exit {
+                (s_exit, exit_axis, exit_cell) = (b, k, last);
+            }
         }
         if !(s_exit < self.end) {
             self.end = self.s;
@@ -173,10 +177,15 @@ impl Dda {
                 continue;
             }
             // First cell (along the travel, after the current one) whose next face lies beyond `s_exit`:
-            // start from the cell of the exit point, then correct by the exact face formula.
-            // Truncation is the floor for x ≥ 0; below (or NaN) any cell before the grid is as good a start.
-            let x = (self.o[k] + s_exit * self.d[k] - self.geom.origin[k]) / self.geom.h;
-            let mut c = if x >= 0.0 { (x as i64).min(self.geom.dims[k] as i64) } else { -1 };
+            // on the exit axis the cell after the box's last (whose face is `s_exit`, so every cell up to it has
+            // its face at or before `s_exit`); else start from the cell of the exit point, then correct by the exact
+            // face formula. Truncation is the floor for x ≥ 0; below (or NaN) any cell before the grid is as good a start.
+            let mut c = if k == exit_axis {
+                exit_cell + st
+            } else {
+                let x = (self.o[k] + s_exit * self.d[k] - self.geom.origin[k]) / self.geom.h;
+                if x >= 0.0 { (x as i64).min(self.geom.dims[k] as i64) } else { -1 }
+            };
             if (c - self.cell[k]) * st < 1 {
                 c = self.cell[k] + st;
             }
@@ -187,7 +196,7 @@ impl Dda {
                     c += st;
                     b = self.boundary_of(k, c);
                 }
-            } else {
+            } else if k != exit_axis {
                 // Only when no face was crossed forward: the cell before may already lie beyond `s_exit`.
                 while (c - st - self.cell[k]) * st >= 1 {
                     let before = self.boundary_of(k, c - st);

@@ -537,8 +537,10 @@ impl<'a> Tracer<'a> {
                 None => c.frame.z,
             };
             let w_out = dir(here, path[j - 1].point);
-            let vertex = path[j].vert.as_ref().map(|r| (self.vertex(r), self.scattering(if j == k { first } else { path[j].how }, &r.si)));
-            let (vertex, how) = (vertex.map(|v| v.0), vertex.map_or(Scattering::Null, |v| v.1));
+            let (vertex, how) = match &path[j].vert {
+                Some(r) => (Some(self.vertex(r)), self.scattering(if j == k { first } else { path[j].how }, &r.si)),
+                None => (None, Scattering::Null),
+            };
             // The camera vertex's texture fork: the same vertex without its texture (eqs. 3.48–3.49 skipped).
             let mut free = match how {
                 Scattering::Smooth(lobe, Some(_)) if j == 1 && self.opts.texture_free => vertex.map(|v| {
