@@ -44,6 +44,53 @@ def render(binary, scene, exr, seed, seconds, defines):
     return st, passes
 
 
+ROWS = ["k", "n", "rho_used", "rho_gather", "rel", "tex", "cost", "gather_s"]
+
+
+def neyman_loss(u_est, u_true, cost):
+    """Relative excess of the summed variance sum(u_true / n) when n (at a fixed total cost) is Neyman's for the per-sample
+    variances u_est instead of u_true (n ~ sqrt(u / c)): [sum sqrt(u_est c)] [sum u_true sqrt(c / u_est)] / (sum sqrt(u_true c))^2 - 1."""
+    ok = (u_est > 0) & (u_true > 0) & (cost > 0)
+    a, b, c = u_est[ok], u_true[ok], cost[ok]
+    return float(np.sum(np.sqrt(a * c)) * np.sum(b * np.sqrt(c / a)) / np.sum(np.sqrt(b * c)) ** 2 - 1.0)
+
+
+def factors(d, log):
+    """Staleness of the steering's gather factors rho in one render dumped with COVTRACE_FACTORS=d (d/img.exr its image with
+    diagnostic_aovs): per variance-driven pass, the rho it used against the final samples' (`predicted.final_factor`) and
+    the model's loss of allocating with it (`neyman_loss` of the per-sample variances rho rel + (1 - rho) tex)."""
+    e = run.read_exr(os.path.join(d, "img.exr"))
+    final = e["predicted.final_factor"][..., 0].ravel()
+    spp = e["spp"][..., 0].ravel()
+    n = final.size
+    out = []
+    for f in sorted(x for x in os.listdir(d) if x.startswith("pass_") and x.endswith(".f64")):
+        a = np.fromfile(os.path.join(d, f), dtype="<f8").reshape(len(ROWS), n)
+        r = dict(zip(ROWS, a))
+        u = lambda rho: rho * r["rel"] + np.maximum(1.0 - rho, 0.0) * r["tex"]
+        ut, uu, ug = u(final), u(r["rho_used"]), u(r["rho_gather"])
+        w = ut / ut.sum()
+        lr = np.log(np.maximum(r["rho_used"], 1e-6) / np.maximum(final, 1e-6))
+        row = {"pass": int(f[5:8]), "k_share": float(r["k"].sum() / spp.sum()), "gather_s": float(r["gather_s"][0]),
+               "wmean_log_used_final": float((w * lr).sum()), "wmean_abs_log_used_final": float((w * np.abs(lr)).sum()),
+               "loss_used": neyman_loss(uu, ut, r["cost"]), "loss_last_gather": neyman_loss(ug, ut, r["cost"]),
+               "loss_rho1": neyman_loss(u(np.ones(n)), ut, r["cost"])}
+        row["wmean_log_gather_final"] = float((w * np.log(np.maximum(r["rho_gather"], 1e-6) / np.maximum(final, 1e-6))).sum())
+        out.append(row)
+        log("  pass %(pass)d at %(k_share).2f of the final samples, gather %(gather_s).2f s: ln(rho_used/rho_final) weighted mean "
+            "%(wmean_log_used_final)+.3f, |.| %(wmean_abs_log_used_final).3f; Neyman loss with rho_used %(loss_used).4f, "
+            "the last gather's %(loss_last_gather).4f (its ln ratio %(wmean_log_gather_final)+.3f), rho = 1 %(loss_rho1).4f" % row)
+    if out:
+        # The final counts against Neyman's at their cost, with the last pass's variances and costs and the final rho.
+        ut, c = u(final), r["cost"]
+        ok = (ut > 0) & (c > 0) & (spp > 0)
+        actual = np.sum(ut[ok] / spp[ok])
+        best = np.sum(np.sqrt(ut[ok] * c[ok])) ** 2 / np.sum(spp[ok] * c[ok])
+        log("  final counts: summed variance / Neyman's at their cost %.4f (mean spp %.1f)" % (actual / best, spp.mean()))
+        out.append({"final_over_neyman": float(actual / best), "spp_mean": float(spp.mean())})
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenes", default="helicopter,snooker")
@@ -52,8 +99,15 @@ def main():
     ap.add_argument("--binary", default=None, help="covtrace binary (default: a copy of $CARGO_TARGET_DIR/release/covtrace)")
     ap.add_argument("--label", default="current")
     ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
+    ap.add_argument("--factors", nargs="*", default=None, metavar="DIR",
+                    help="only analyse renders dumped with COVTRACE_FACTORS=DIR (DIR/img.exr with diagnostic_aovs): see `factors`")
     args = ap.parse_args()
     log = lambda s: print(s, flush=True)
+    if args.factors is not None:
+        for d in args.factors:
+            log(d)
+            factors(d, log)
+        return
     os.makedirs(args.out, exist_ok=True)
     result_path = os.path.join(args.out, "rounds.json")
     results = json.load(open(result_path)) if os.path.isfile(result_path) else {}

@@ -232,3 +232,15 @@ fn a_gather_every_outside_its_range_is_a_clear_error() {
     }
     covtrace::scene::load_str(&adaptive_xml(&xml, r#"<float name="gather_every" value="20"/>"#), &path, &d).expect("20 is accepted");
 }
+
+#[test]
+fn a_factor_exponent_outside_its_range_is_a_clear_error() {
+    let path = scene_path("fig5_11_helicopter.xml");
+    let xml = std::fs::read_to_string(&path).unwrap();
+    let d = vec![("width".to_string(), "32".to_string()), ("height".to_string(), "24".to_string())];
+    for bad in ["-0.6", "0.95", "1"] {
+        let e = covtrace::scene::load_str(&adaptive_xml(&xml, &format!(r#"<float name="factor_exponent" value="{bad}"/>"#)), &path, &d).unwrap_err();
+        assert!(e.to_string().contains("factor_exponent must be in [-0.5, 0.9]"), "{e}");
+    }
+    covtrace::scene::load_str(&adaptive_xml(&xml, r#"<float name="factor_exponent" value="0.5"/>"#), &path, &d).expect("0.5 is accepted");
+}

@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `gather_isolated` (false; see [`CovarianceAdaptive::gather_isolated`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`pixel`, `pooled` or `pooled_floor`; see [`CovarianceAdaptive::level_cost`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false), `share_camera_march` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), `gather_every` (10; see [`CovarianceAdaptive::gather_every`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`pixel`, `pooled` or `pooled_floor`; see [`CovarianceAdaptive::level_cost`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false), `share_camera_march` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), `gather_every` (10; see [`CovarianceAdaptive::gather_every`]), `factor_exponent` (unset; see [`CovarianceAdaptive::factor_exponent`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -127,6 +127,9 @@ pub struct CovarianceAdaptive {
     /// values give the samples more of the budget and steer with older factors. Idle A/B pending
     /// (`bench/equal_time/README.md`, "Session 16 (rate16)").
     pub gather_every: f64,
+    /// With `predict_factors`, the exponent b of ρ ∝ k^b for every pixel, from the last steering gather alone
+    /// (`sampling::exponents_of`); unset (the default): the slope between the last two gathers.
+    pub factor_exponent: Option<f64>,
     /// The variance-driven passes weigh each pixel the steering gather narrowed by this factor (`sampling::narrowed_weight`;
     /// 1, the default: not at all): where the consistency check narrows, the measured variance + bias² across renders is
     /// 1.5–2.2× the model's variance relative to the pixels that keep the analysis's filter (the level choice's
@@ -202,6 +205,11 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     if !(1.0..=1000.0).contains(&gather_every) {
         return Err(Error::at(&node.loc, format!("covariance_adaptive: gather_every must be in [1, 1000], got {}", gather_every)));
     }
+    let factor_exponent = node.float("factor_exponent", f64::NAN)?;
+    if !(factor_exponent.is_nan() || (sampling::MIN_FACTOR_EXPONENT..=sampling::MAX_FACTOR_EXPONENT).contains(&factor_exponent)) {
+        return Err(Error::at(&node.loc, format!("covariance_adaptive: factor_exponent must be in [{}, {}], got {}", sampling::MIN_FACTOR_EXPONENT, sampling::MAX_FACTOR_EXPONENT, factor_exponent)));
+    }
+    let factor_exponent = Some(factor_exponent).filter(|b| !b.is_nan());
     if !(1.0..=100.0).contains(&narrowed_error) {
         return Err(Error::at(&node.loc, format!("covariance_adaptive: narrowed_error must be in [1, 100], got {}", narrowed_error)));
     }
@@ -240,8 +248,9 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "diffuse_vertices",
         "narrowed_error",
         "gather_every",
+        "factor_exponent",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, gather_isolated, texture_footprint, gather_fit, level_cost, demodulate, albedo_variance, predict_factors, narrowing_marginal, narrowed_error, connect_at_cap, diffuse_vertices, share_camera_march, gather_every })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, gather_isolated, texture_footprint, gather_fit, level_cost, demodulate, albedo_variance, predict_factors, narrowing_marginal, narrowed_error, connect_at_cap, diffuse_vertices, share_camera_march, gather_every, factor_exponent })
 }
 
 impl CovarianceAdaptive {
@@ -402,7 +411,7 @@ impl Integrator for CovarianceAdaptive {
             let edges = Some(&edges).filter(|e| !e.is_empty());
             let plan_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();
-            let run = SampleOptions { progress, start, edges, demodulate: free.as_ref(), albedo_variance: self.albedo_variance, predict_factors: self.predict_factors, narrowing_marginal: self.narrowing_marginal, narrowed_error: self.narrowed_error, gather_every: self.gather_every, ..SampleOptions::new(settings, opts, &sampler) };
+            let run = SampleOptions { progress, start, edges, demodulate: free.as_ref(), albedo_variance: self.albedo_variance, predict_factors: self.predict_factors, narrowing_marginal: self.narrowing_marginal, narrowed_error: self.narrowed_error, gather_every: self.gather_every, factor_exponent: self.factor_exponent, ..SampleOptions::new(settings, opts, &sampler) };
             let samples = sample_radiance(scene, &*self.inner, &plans, &run, initial);
             let sampling_seconds = t.elapsed().as_secs_f64();
             let t = Instant::now();

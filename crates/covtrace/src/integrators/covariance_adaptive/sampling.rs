@@ -228,12 +228,15 @@ pub struct SampleOptions<'a> {
     /// The steering gather is re-taken once the sampling since the last one took this many times its cost
     /// ([`GATHER_EVERY`] unless set; `CovarianceAdaptive::gather_every`).
     pub gather_every: f64,
+    /// With `predict_factors`: the exponent b of ρ ∝ k^b taken for every pixel from the last steering gather alone
+    /// ([`exponents_of`]) instead of the slope between the last two (`None`, the default; `CovarianceAdaptive::factor_exponent`).
+    pub factor_exponent: Option<f64>,
 }
 
 impl<'a> SampleOptions<'a> {
     /// No progress, starting now, without edges or demodulation.
     pub fn new(settings: AdaptiveSettings, opts: &'a RenderOptions, sampler: &'a Sampler) -> SampleOptions<'a> {
-        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), clock: None, edges: None, demodulate: None, keep_samples: false, albedo_variance: false, predict_factors: false, narrowing_marginal: false, narrowed_error: 1.0, gather_every: GATHER_EVERY }
+        SampleOptions { settings, opts, sampler, progress: &NoProgress, start: Instant::now(), clock: None, edges: None, demodulate: None, keep_samples: false, albedo_variance: false, predict_factors: false, narrowing_marginal: false, narrowed_error: 1.0, gather_every: GATHER_EVERY, factor_exponent: None }
     }
 }
 
@@ -242,7 +245,7 @@ impl<'a> SampleOptions<'a> {
 /// at their pixels' next sample index) and bring their albedo sums (`InitialSamples::albedo`); with them (they carry no
 /// class) the pixels are not split.
 pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[PixelPlan], o: &SampleOptions, initial: Option<InitialSamples>) -> RadianceSamples {
-    let SampleOptions { settings, opts, sampler, progress, start, clock, edges, demodulate, keep_samples, albedo_variance, predict_factors, narrowing_marginal, narrowed_error, gather_every } = *o;
+    let SampleOptions { settings, opts, sampler, progress, start, clock, edges, demodulate, keep_samples, albedo_variance, predict_factors, narrowing_marginal, narrowed_error, gather_every, factor_exponent } = *o;
     // Seconds since `start` and the calling thread's seconds, as the budget counts them.
     let now = || clock.map_or_else(|| start.elapsed().as_secs_f64(), |c| c.elapsed());
     let thread_now = || clock.map_or_else(thread_seconds, |c| c.thread());
@@ -302,6 +305,8 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
     let mut rounds: Vec<Round> = Vec::new();
     // Steering seconds of passes that took no sample (charged to the next pass's `steer`).
     let mut unsampled_steer = 0.0f64;
+    // `COVTRACE_FACTORS=DIR`: each variance-driven pass's steering inputs ([`dump_rows`]).
+    let factors_dump = std::env::var_os("COVTRACE_FACTORS").map(std::path::PathBuf::from);
 
     loop {
         let t_steer = Instant::now();
@@ -384,10 +389,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                     let (rho_now, exps) = match (predict_factors, &steered[..]) {
                         (true, [.., last]) => {
                             let grow = (stored + most / ps) / stored.max(1.0);
-                            let exps = match &steered[..] {
-                                [.., a, b] => factor_exponents(a, b, w, &regions),
-                                _ => vec![0.0; n],
-                            };
+                            let exps = exponents_of(&steered, factor_exponent, w, &regions);
                             (factors_at(last, &exps, |i| moments[i].k as f64 * grow), exps)
                         }
                         _ => (rho.clone(), Vec::new()),
@@ -420,6 +422,22 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                         break;
                     }
                     let want = neyman_top_up(&v, &moments, &cost, budget);
+                    if let Some(dir) = factors_dump.as_deref() {
+                        let mask = demodulate.map(|d| &d.mask[..]);
+                        let rel = predicted_variances(&moments, w, &regions, &vec![1.0; n], mask);
+                        let tex = predicted_variances(&moments, w, &regions, &vec![0.0; n], mask);
+                        let rows: [Vec<f64>; 8] = [
+                            moments.iter().map(|m| m.k as f64).collect(),
+                            moments.iter().map(|m| m.n as f64).collect(),
+                            rho_now.clone(),
+                            rho.clone(),
+                            rel.iter().zip(&moments).map(|(p, m)| p.gathered * m.k.max(1) as f64).collect(),
+                            tex.iter().zip(&moments).map(|(p, m)| p.albedo * m.k.max(1) as f64).collect(),
+                            cost.clone(),
+                            vec![round.gather; n],
+                        ];
+                        dump_rows(dir, passes, &rows);
+                    }
                     round.variance = true;
                     allocate(&want, w, 0, u32::MAX, sampler.seed() ^ passes as u64)
                 }
@@ -567,8 +585,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
     let store = store_of(w, h, &moments, &kept, edges.map(|_| &labels[..]));
     // With `predict_factors`, the factors the model predicts at the final counts (what the last passes minimised).
     let factors = match &steered[..] {
-        [.., a, b] => factors_at(b, &factor_exponents(a, b, w, &regions), |i| moments[i].k as f64),
-        [b] => factors_at(b, &vec![0.0; n], |i| moments[i].k as f64),
+        [.., b] => factors_at(b, &exponents_of(&steered, factor_exponent, w, &regions), |i| moments[i].k as f64),
         [] => rho,
     };
     RadianceSamples { store, spp, rays, rejected, passes, moments, rounds, demodulated: demodulate.is_some(), factors }
@@ -630,6 +647,18 @@ pub fn factor_exponents(a: &Factors, b: &Factors, width: u32, regions: &[u32]) -
         .collect()
 }
 
+/// Per pixel the exponent of ρ ∝ k^b for [`factors_at`] of the last of the steering gathers `steered`: `fixed` at every
+/// pixel when given, else [`factor_exponents`] of the last two (0 with one). A fixed 0.5 from the last gather predicted
+/// the final samples' ρ better than the two gathers' noisy slopes in the model's allocation loss (helicopter and snooker,
+/// `bench/equal_time/README.md`, "Session 17 (steer17)").
+pub fn exponents_of(steered: &[Factors], fixed: Option<f64>, width: u32, regions: &[u32]) -> Vec<f64> {
+    match (fixed, steered) {
+        (Some(b), _) => vec![b; regions.len()],
+        (None, [.., a, b]) => factor_exponents(a, b, width, regions),
+        _ => vec![0.0; regions.len()],
+    }
+}
+
 /// Per pixel ρ at `k_end(pixel)` samples from the gather `f` by ρ ∝ k^b (`exps`, [`factor_exponents`]): ρ (k_end/k)^b,
 /// at most 1 (the own mean's) unless ρ already is.
 pub fn factors_at(f: &Factors, exps: &[f64], k_end: impl Fn(usize) -> f64 + Sync) -> Vec<f64> {
@@ -652,6 +681,18 @@ fn store_of(w: u32, h: u32, moments: &[Moments], kept: &[Vec<([f32; 2], Color)>]
         store.set_labels(l);
     }
     store
+}
+
+/// Writes `DIR/pass_NNN.f64` (a diagnostic, `bench/equal_time/rounds.py --factors`): the rows (per crop pixel,
+/// little-endian f64) one after the other. In a variance-driven pass: finite samples k, samples n, the ρ the pass
+/// uses, the last steering gather's ρ, k σ̂²_rel and k times the albedo part at ρ = 0 ([`predicted_variances`]), the
+/// cost per sample, and the seconds of the gather the pass took (0: none).
+fn dump_rows(dir: &std::path::Path, pass: u32, rows: &[Vec<f64>]) {
+    let bytes: Vec<u8> = rows.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+    let path = dir.join(format!("pass_{:03}.f64", pass));
+    if let Err(e) = std::fs::create_dir_all(dir).and_then(|_| std::fs::write(&path, bytes)) {
+        eprintln!("COVTRACE_FACTORS: cannot write {}: {}", path.display(), e);
+    }
 }
 
 /// Sums over the passes of [`Round`]s, in wall seconds: `idle` is the sampling's wall time less the threads'
@@ -2014,14 +2055,8 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_factor_predicted_from_two_gathers_is_the_one_measured_at_eight_times_the_samples() {
-        // [`Wavy`] with wide filters at k = 16 and 32 samples a pixel (gathers a and b), and k = 256 (measured): ρ grows
-        // with k; ρ predicted at 256 from a and b by ρ ∝ k^b ([`factor_exponents`], [`factors_at`]) must match the
-        // measured mean within 25 % where the last gather's (b's, what the passes used before) is ≥ 1.5× below it.
-        // Means over 96 pixels × 6 seeds (independent samples per k). Measured: 0.111 at 16, 0.138 at 32, 0.335 at 256,
-        // predicted 0.318. (The power law is a local model: at amplitude 0.04 it predicted 0.142 for 0.193, at 0.15 0.722
-        // for 0.526, where most pixels reach their own mean at 256.)
+    /// The gather factors of [`Wavy`] (96 pixels, wide filters, one region) at `k` samples a pixel with the scene's `seed`.
+    fn wavy_factors(k: u32, seed: u32) -> Factors {
         let s = scene("");
         let centre = |x: u32| {
             let r = s.sensor.sample_ray(vec2(x as f32 + 0.5, 0.5), vec2(0.5, 0.5), 0.0).ray.d;
@@ -2030,13 +2065,22 @@ mod tests {
         let inner = Wavy { c0: centre(0), dc: centre(1) - centre(0) };
         let wide = GaussianFilter::new(&[[0.005, 0.0], [0.0, 0.005]], 4.0);
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 1.0, filter: wide, region: 0 }).collect();
+        let s = scene_with_seed("", seed);
+        let settings = AdaptiveSettings { min_spp: k, max_spp: k, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let r = sample_radiance(&s, &inner, &p, &SampleOptions::new(settings, &RenderOptions::default(), &s.sampler), None);
+        Factors { rho: gather_factors(&r.store, &r.moments, &p, &settings, None, None), k: r.moments.iter().map(|m| m.k).collect() }
+    }
+
+    #[test]
+    fn the_factor_predicted_from_two_gathers_is_the_one_measured_at_eight_times_the_samples() {
+        // [`Wavy`] with wide filters at k = 16 and 32 samples a pixel (gathers a and b), and k = 256 (measured): ρ grows
+        // with k; ρ predicted at 256 from a and b by ρ ∝ k^b ([`factor_exponents`], [`factors_at`]) must match the
+        // measured mean within 25 % where the last gather's (b's, what the passes used before) is ≥ 1.5× below it.
+        // Means over 96 pixels × 6 seeds (independent samples per k). Measured: 0.111 at 16, 0.138 at 32, 0.335 at 256,
+        // predicted 0.318. (The power law is a local model: at amplitude 0.04 it predicted 0.142 for 0.193, at 0.15 0.722
+        // for 0.526, where most pixels reach their own mean at 256.)
         let regions = vec![0u32; 96];
-        let at = |k: u32, seed: u32| {
-            let s = scene_with_seed("", seed);
-            let settings = AdaptiveSettings { min_spp: k, max_spp: k, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
-            let r = sample_radiance(&s, &inner, &p, &SampleOptions::new(settings, &RenderOptions::default(), &s.sampler), None);
-            Factors { rho: gather_factors(&r.store, &r.moments, &p, &settings, None, None), k: r.moments.iter().map(|m| m.k).collect() }
-        };
+        let at = wavy_factors;
         let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
         let (mut a16, mut b32, mut pred, mut meas, mut expo) = (0.0, 0.0, 0.0, 0.0, 0.0);
         let seeds = 6;
@@ -2050,6 +2094,30 @@ mod tests {
             expo += mean(&e) / seeds as f64;
         }
         println!("mean ρ at 16: {a16:.3}, 32: {b32:.3}, 256 measured {meas:.3}, predicted {pred:.3} (mean exponent {expo:.2})");
+        assert!(meas > 1.5 * b32, "ρ grows with k: {b32:.3} at 32, {meas:.3} at 256");
+        assert!(pred > meas / 1.25 && pred < 1.25 * meas, "predicted {pred:.3}, measured {meas:.3}");
+    }
+
+    #[test]
+    fn a_fixed_factor_exponent_predicts_the_factor_at_eight_times_the_samples_from_one_gather() {
+        // As the test above, from the gather at 32 alone with the fixed exponent 0.5 ([`exponents_of`]): ρ predicted at 256
+        // must be within 25 % of the measured mean, where the gather's own ρ is ≥ 1.5× below it. Means over 96 pixels ×
+        // 6 seeds. Measured: 0.138 at 32, 0.335 at 256, predicted 0.374 (this wave's ρ grows as k^0.43 from 32 to 256;
+        // the two gathers' slope does better here, 0.314, but on the rendered scenes the fixed exponent did).
+        let regions = vec![0u32; 96];
+        let at = wavy_factors;
+        let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+        let (mut b32, mut pred, mut meas) = (0.0, 0.0, 0.0);
+        let seeds = 6;
+        for seed in 0..seeds {
+            let (b, c) = (at(32, 3 * seed + 1), at(256, 3 * seed + 2));
+            let e = exponents_of(std::slice::from_ref(&b), Some(0.5), 12, &regions);
+            assert!(e.iter().all(|&x| x == 0.5));
+            b32 += mean(&b.rho) / seeds as f64;
+            pred += mean(&factors_at(&b, &e, |_| 256.0)) / seeds as f64;
+            meas += mean(&c.rho) / seeds as f64;
+        }
+        println!("mean ρ at 32: {b32:.3}, 256 measured {meas:.3}, predicted from 32 with b = 0.5 {pred:.3}");
         assert!(meas > 1.5 * b32, "ρ grows with k: {b32:.3} at 32, {meas:.3} at 256");
         assert!(pred > meas / 1.25 && pred < 1.25 * meas, "predicted {pred:.3}, measured {meas:.3}");
     }
