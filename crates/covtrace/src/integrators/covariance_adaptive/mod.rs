@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `gather_isolated` (false; see [`CovarianceAdaptive::gather_isolated`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`pixel`, `pooled`, `pooled_floor`, `rare` or `pooled_rare`; see [`CovarianceAdaptive::level_cost`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false), `share_camera_march` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), `gather_every` (10; see [`CovarianceAdaptive::gather_every`]), `spp_map` (none; see [`CovarianceAdaptive::spp_map`]), `factor_exponent` (unset; see [`CovarianceAdaptive::factor_exponent`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`rare`, `pixel`, `pooled`, `pooled_floor` or `pooled_rare`; see [`CovarianceAdaptive::level_cost`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false), `share_camera_march` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), `gather_every` (10; see [`CovarianceAdaptive::gather_every`]), `spp_map` (none; see [`CovarianceAdaptive::spp_map`]), `factor_exponent` (unset; see [`CovarianceAdaptive::factor_exponent`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -90,10 +90,11 @@ pub struct CovarianceAdaptive {
     /// The gather's local model (`gather::GatherFit`): `constant` (eq. 5.8) or `linear` (a plane over the same
     /// weights). Default `gather::DEFAULT_FIT`.
     pub gather_fit: gather::GatherFit,
-    /// Where the gather's level check takes its variances from (`gather::LevelCost`): `pixel` (default), `pooled` (a
+    /// Where the gather's level check takes its variances from (`gather::LevelCost`): `pixel`, `pooled` (a
     /// step's cost averaged over the gain's 5×5 window), `pooled_floor` (also the own variance floored by the window's mean),
-    /// `rare` / `pooled_rare` (`pixel` / `pooled` with the variance of a pixel that saw no lit sample bounded: `gather::RARE_LIT`).
-    /// bench/regions/README.md, "Session 16 (level16)".
+    /// `rare` (the default) / `pooled_rare` (`pixel` / `pooled` with the variance of a pixel that saw no lit sample bounded:
+    /// `gather::RARE_LIT`; bit-equal to them wherever a pixel has a non-zero sample).
+    /// bench/regions/README.md, "Session 16 (level16)", "Session 17 (level17)".
     pub level_cost: gather::LevelCost,
     /// Reconstruct the radiance divided by the albedo at the camera vertex with a filter from the covariance
     /// without that vertex's texture (`TracerOptions::texture_free`), times the pixel's albedo
@@ -227,7 +228,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         s => gather::GatherFit::parse(s).ok_or_else(|| Error::at(&node.loc, format!("covariance_adaptive: gather_fit must be 'constant' or 'linear', got '{}'", s)))?,
     };
     let level_cost = match node.string("level_cost", "")?.as_str() {
-        "" => gather::LevelCost::Pixel,
+        "" => gather::LevelCost::Rare,
         s => gather::LevelCost::parse(s).ok_or_else(|| Error::at(&node.loc, format!("covariance_adaptive: level_cost must be 'pixel', 'pooled', 'pooled_floor', 'rare' or 'pooled_rare', got '{}'", s)))?,
     };
     let spp_map = match node.string("spp_map", "")?.as_str() {
