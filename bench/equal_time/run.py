@@ -7,7 +7,9 @@ Per scene (scenes/fig5_*.xml, rendered at --scale of their default resolution):
      bench/equal_time/.cache/<key>/ (git-ignored) where key hashes the scene file, the files it names and
      the settings; the chunks' spread gives the reference's own noise (its "floor" in the relative MSE).
   2. covariance_adaptive (the scene's path integrator nested in it) with --time B for each budget; the main
-     budget's measured wall time is T, the equal time of everything else.
+     budget's measured wall time is T, the equal time of everything else. The main budget is rendered with
+     --adaptive-seeds seeds (1 first, the others between the first path renders of step 4, so that the host's
+     speed drifting during the run moves both alike); its metrics are the seeds' means.
   3. albedo + normal AOVs (covtrace `aov`), timed, for OIDN.
   4. covtrace `path` with --time T and seeds 1..N: the average of the first n renders is the path image
      at time n*T (independent sampler, box filter: the same estimator as one n*T render).
@@ -194,6 +196,19 @@ def metrics(img, ref, floor, exposure):
             "rel_mse_share_of_worst_0.1pct_pixels": float(per_px[-top:].sum() / max(per_px.sum(), 1e-30)),
             "rel_mse_without_worst_0.1pct_pixels": float(per_px[:-top].mean()),
             "mean_ratio": float(img.mean() / max(ref.mean(), 1e-30))}
+
+
+SEED_MEAN_KEYS = ("rel_mse", "rel_mse_minus_ref_noise", "flip", "ssim", "rel_mse_share_of_worst_0.1pct_pixels",
+                  "rel_mse_without_worst_0.1pct_pixels", "mean_ratio", "seconds", "spp", "samples")
+
+
+def mean_of_seeds(entry, seeds):
+    """The adaptive main entry's metrics become the means over its seeds (the per-seed values kept beside)."""
+    entry["per_seed"] = [{k: e[k] for k in SEED_MEAN_KEYS + ("seed",) if k in e} for e in seeds]
+    for k in SEED_MEAN_KEYS:
+        if all(k in e for e in seeds):
+            entry[k] = float(np.mean([e[k] for e in seeds]))
+    entry["seeds"] = len(seeds)
 
 
 def denoise(rgb, albedo, normal):
@@ -503,11 +518,18 @@ def run_scene(cfg, args, out_dir, log):
         acc, n_done, path_series, path_img, spp_total, path_seconds = None, 0, [], None, 0, 0.0
         oidn_series = []
         oidn_seconds = []
+        seeds = [dict(ad_main, seed=1)]
         for i in range(args.series):
             log("  path --time %.2f (seed %d)" % (T, i + 1))
             exr = os.path.join(tmp, "path_%d.exr" % i)
             s = ct.render(path_scene, exr, seed=i + 1, seconds=T)
             img = read_exr(exr)["rgb"]
+            if i + 2 <= args.adaptive_seeds:  # the main budget's further seeds, between the path renders
+                log("  covariance_adaptive --time %.2f (seed %d)" % (budget, i + 2))
+                a_exr = os.path.join(tmp, "adaptive_seed%d.exr" % (i + 2))
+                a_s = ct.render(ad_scene, a_exr, seed=i + 2, seconds=budget)
+                seeds.append(dict(m(read_exr(a_exr)["rgb"]), seconds=a_s["wall_seconds"], spp=a_s["spp"],
+                                  samples=a_s["samples"], seed=i + 2))
             acc = img if acc is None else acc + img
             n_done += 1
             spp_total += s["spp"]
@@ -521,6 +543,10 @@ def run_scene(cfg, args, out_dir, log):
                 oidn_seconds.append(dt)
                 oidn_series.append(dict(m(dn), seconds=path_seconds + aov_seconds + dt, spp=spp_total, renders=n_done))
         oidn_time = float(np.median(oidn_seconds))
+        if len(seeds) > 1:
+            mean_of_seeds(ad_main, seeds)
+        T_adaptive = ad_main["seconds"]
+        row["T_adaptive_mean"] = T_adaptive
         row["aov"] = {"spp": args.aov_spp, "seconds": aov_seconds, "oidn_seconds": oidn_time}
         row["path"] = dict(path_series[0], samples=path_stats["samples"])
         row["path_series"] = path_series
@@ -574,7 +600,7 @@ def run_scene(cfg, args, out_dir, log):
             if not pts:
                 continue
             tr = time_to_reach([p["seconds"] for p in pts], [p["rel_mse"] for p in pts], target)
-            tr["ratio_to_adaptive"] = tr["seconds"] / T if tr["seconds"] is not None else None
+            tr["ratio_to_adaptive"] = tr["seconds"] / T_adaptive if tr["seconds"] is not None else None
             match[name] = tr
         row["time_to_adaptive_rel_mse"] = match
 
@@ -776,6 +802,9 @@ def main():
     ap.add_argument("--ref-factor", type=float, default=1.0, help="multiplies every reference spp")
     ap.add_argument("--ref-chunk", type=int, default=512, help="spp per cached reference chunk")
     ap.add_argument("--series", type=int, default=8, help="path renders of T each (averages of 1, 2, 4, ... of them)")
+    ap.add_argument("--adaptive-seeds", type=int, default=None,
+                    help="renders (seeds 1..N) of the main adaptive budget, between the first path renders: the target "
+                         "relMSE and T are their means (3; --quick 1)")
     ap.add_argument("--adaptive-budgets", default="0.5,1,2", help="factors of the main budget for the adaptive curve")
     ap.add_argument("--mitsuba-times", default="0.5,1,2,4", help="factors of T for the Mitsuba series")
     ap.add_argument("--mitsuba-pass-spp", type=int, default=32)
@@ -794,9 +823,13 @@ def main():
         args.ref_factor *= 1.0 / 16
         args.series = min(args.series, 2)
         args.adaptive_budgets = "1"
+        args.adaptive_seeds = args.adaptive_seeds or 1
         args.mitsuba_times = "1"
         args.ref_chunk = min(args.ref_chunk, 256)
     args.scale = args.scale or 1.0
+    args.adaptive_seeds = args.adaptive_seeds or 3
+    if not 1 <= args.adaptive_seeds <= args.series + 1:
+        ap.error("--adaptive-seeds must be between 1 and --series + 1 (%d), got %d" % (args.series + 1, args.adaptive_seeds))
     args.adaptive_budgets = [float(x) for x in args.adaptive_budgets.split(",")]
     if 1.0 not in args.adaptive_budgets:
         args.adaptive_budgets.append(1.0)

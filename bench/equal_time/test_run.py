@@ -54,6 +54,17 @@ def test_reference_noise_floor_matches_the_error_of_a_noisy_copy():
     assert abs(floor / actual - 1) < 0.1, (floor, actual)
 
 
+def test_mean_of_seeds_averages_the_metrics_and_keeps_each_seed():
+    seeds = [{"rel_mse": 1.0, "flip": 0.1, "seconds": 30.0, "spp": 500.0, "seed": 1, "phases": {"x": 1}},
+             {"rel_mse": 2.0, "flip": 0.3, "seconds": 32.0, "spp": 520.0, "seed": 2},
+             {"rel_mse": 6.0, "flip": 0.2, "seconds": 34.0, "spp": 540.0, "seed": 3}]
+    entry = dict(seeds[0])
+    run.mean_of_seeds(entry, seeds)
+    assert entry["rel_mse"] == 3.0 and abs(entry["flip"] - 0.2) < 1e-12 and entry["seconds"] == 32.0
+    assert entry["spp"] == 520.0 and entry["seeds"] == 3 and entry["phases"] == {"x": 1}
+    assert [e["rel_mse"] for e in entry["per_seed"]] == [1.0, 2.0, 6.0] and "phases" not in entry["per_seed"][0]
+
+
 if __name__ == "__main__":
     for name, f in sorted(globals().items()):
         if name.startswith("test_"):
