@@ -17,8 +17,9 @@ Rules (Python, width 0, no own test, no pair rule, as across.py's):
     down to b = −2 (σ along ×4; the kernel's radius stays 8 px).
 Sets: iso (today's chain 0, 1, 2, own), lattice ({n}), lattice+widen, fixed4 ({0, 45, 90, 135°}), dirs5 ({n} + fixed4),
 dirs5+widen, iso-wide (the chain −1, 0, 1, 2, own: an isotropic level wider than the covariance's filter).
-Columns: python rule (realised, and its expected bias² / variance split), the 5×5-pooled oracle and the per-pixel oracle
-(the bound: least exact expected error among the set's candidates and own). Realised errors per seed against the
+Columns: python rule (realised, and its expected bias² / variance split), the oracle's choice pooled 5×5 (as the rule
+pools), 3×3, or 5 px along the filter's long axis (sure.pooled_along), and the per-pixel oracle (the bound: least exact
+expected error among the set's candidates and own); "all": the oracles over every candidate gathered. Realised errors per seed against the
 reference, shares of the image relMSE, averaged over seeds (as across.py / sure.py).
 Usage: .venv/bin/python bench/regions/along.py MAPS.npz [--json OUT] [--seeds N]
 """
@@ -93,17 +94,19 @@ def graph_levels(cands, dirs, y, vy, region, start=("iso", 0, 0)):
     return keys, last
 
 
-class bias_z:
-    """Context: across.step_net's BIAS_Z set to z (negative: the net gain's upper bound instead of its lower bound)."""
+class setting:
+    """Context: a module's global set to a value and restored after (across.BIAS_Z: negative for the net gain's upper
+    bound instead of its lower bound; sure.POOL: the oracle's pooling half-width)."""
 
-    def __init__(self, z):
-        self.z = z
+    def __init__(self, module, name, value):
+        self.module, self.name, self.value = module, name, value
 
     def __enter__(self):
-        self.old, across.BIAS_Z = across.BIAS_Z, self.z
+        self.old = getattr(self.module, self.name)
+        setattr(self.module, self.name, self.value)
 
     def __exit__(self, *exc):
-        across.BIAS_Z = self.old
+        setattr(self.module, self.name, self.old)
 
 
 def widen(cands, keys, level, vy, region, base="n", widest=WIDEST, z=None):
@@ -130,7 +133,7 @@ def widen(cands, keys, level, vy, region, base="n", widest=WIDEST, z=None):
             if z is None:
                 ok = across.step_net(cands[w], cands[k], vy, region, across.STEP_GAIN) <= 0
             else:
-                with bias_z(-z):
+                with setting(across, "BIAS_Z", -z):
                     ok = across.step_net(cands[w], cands[k], vy, region, across.STEP_GAIN) < 0
             new = np.where(here & ok, at[w], new)
         open_ = open_ & (new != out)
@@ -219,7 +222,7 @@ def main():
         for band, q in (("0 px", dist == 0), ("1 px", dist == 1), (">=2 px", dist >= 2)):
             groups.append(("%s %s" % (name, band), (lab == k) & q))
     groups.append(("image", np.ones(lab.shape, bool)))
-    cols = ("pyrule", "pyrule_bias2", "pyrule_var", "oracle5", "oracle", "oracle_bias2")
+    cols = ("pyrule", "pyrule_bias2", "pyrule_var", "oracle5", "oracle3", "along", "oracle", "oracle_bias2")
     acc = {(st, c): {g: 0.0 for g, _ in groups} for st in sets + ["all"] for c in cols}
     frac = {st: {g: {} for g, _ in groups} for st in sets}
     log = lambda s: print(s, flush=True)
@@ -257,10 +260,15 @@ def main():
             pool_keys = (all_keys if st == "all" else set_keys(st)) + [OWN]
             expect = np.stack([bias2[k] + var[k] for k in pool_keys])
             b5 = np.stack([sure.pooled(a, region)[0] for a in expect]).argmin(0)
+            with setting(sure, "POOL", 1):
+                b3 = np.stack([sure.pooled(a, region)[0] for a in expect]).argmin(0)
+            ba = np.stack([sure.pooled_along(a, region, fxx, fxy, fyy) for a in expect]).argmin(0)
             pick = lambda tab, ks, idx: np.take_along_axis(np.stack([tab[k] for k in ks]), idx[None], 0)[0]
             best = expect.argmin(0)
             chosen = {c: pick(t, keys, lv) for c, t in (("pyrule", real), ("pyrule_bias2", bias2), ("pyrule_var", var))}
             chosen["oracle5"] = pick(real, pool_keys, b5)
+            chosen["oracle3"] = pick(real, pool_keys, b3)
+            chosen["along"] = pick(real, pool_keys, ba)
             chosen["oracle"] = expect.min(0)
             chosen["oracle_bias2"] = pick(bias2, pool_keys, best)
             for g, q in groups:

@@ -66,7 +66,8 @@ def test_the_graph_rule_on_the_data_direction_is_across_lattice_rule():
 def test_widening_after_the_lattice_rule_lowers_the_error_at_an_edge():
     r, region, quad, near = setup()
     rng = np.random.default_rng(7)
-    err = {(rule, band): 0.0 for rule in ("lattice", "widen") for band in ("all", "near")}
+    rules = {"lattice": False, "widen": None, "widen z2": across.BIAS_Z}  # False: no widening; else widen's z
+    err = {(rule, band): 0.0 for rule in rules for band in ("all", "near")}
     seeds = 4
     for _ in range(seeds):
         y = noisy(r, rng)
@@ -76,16 +77,49 @@ def test_widening_after_the_lattice_rule_lowers_the_error_at_an_edge():
         real = {k: ((c[0] - r) ** 2).mean(-1) for k, c in cands.items()}
         real[along.OWN] = ((y - r) ** 2).mean(-1)
         keys, lv = along.graph_levels(cands, ["n"], y, vy, region)
-        for rule in ("lattice", "widen"):
-            if rule == "widen":
-                keys, lv = along.widen(cands, keys, lv, vy, region)
-            e = np.take_along_axis(np.stack([real[k] for k in keys]), lv[None], 0)[0]
+        for rule, z in rules.items():
+            ks, l2 = (keys, lv) if z is False else along.widen(cands, keys, lv, vy, region, z=z)
+            e = np.take_along_axis(np.stack([real[k] for k in ks]), l2[None], 0)[0]
             err[(rule, "all")] += e.sum() / seeds
             err[(rule, "near")] += e[near].sum() / seeds
-    # Measured widen / lattice with generator seeds 7 / 8 / 9: 0.83 / 0.79 / 0.84 (all pixels: the flat sides widen
-    # too), 0.91 / 0.84 / 0.93 within 3 px of the edge (its bias² dominates there and stays).
+    # Measured against the lattice with generator seeds 7 / 8 / 9, all pixels (the flat sides widen too) / within 3 px of
+    # the edge (its bias² dominates there and stays): lenient 0.83 / 0.79 / 0.84, 0.91 / 0.84 / 0.93; conservative
+    # (BIAS_Z 2 on the upper bound) 0.90 / 0.88 / 0.91, 0.94 / 0.92 / 0.98.
     assert err[("widen", "all")] < 0.9 * err[("lattice", "all")], err
     assert err[("widen", "near")] < 0.97 * err[("lattice", "near")], err
+    assert err[("widen z2", "all")] < 0.95 * err[("lattice", "all")], err
+    assert err[("widen z2", "near")] < 1.0 * err[("lattice", "near")], err
+
+
+def test_the_filter_axis_is_the_spectrum_major_axis():
+    for deg in (0.0, 30.0, 90.0, 135.0):
+        t = np.deg2rad(deg)
+        c, s = np.cos(t), np.sin(t)
+        big, small = 0.04, 0.01  # spectrum variances: across (big: the primal's narrow side) and along
+        fxx, fxy, fyy = (np.full((2, 2), v) for v in (big * c * c + small * s * s, (big - small) * c * s, big * s * s + small * c * c))
+        ax, ay = along.filter_axis(fxx, fxy, fyy)
+        assert np.allclose(np.abs(ax * c + ay * s), 1.0), (deg, ax, ay)
+
+
+def test_the_fixed_orientations_narrow_across_a_diagonal_edge():
+    """A 45° edge: where the rule on the four fixed orientations narrows across one, it is the 45° one (measured: 335 of
+    the 340 pixels within 3 px narrow across a fixed orientation, 330 of them across 45°)."""
+    r, region, quad, _ = setup()
+    yy, xx = np.mgrid[0:H, 0:W]
+    u = (xx + yy - 39) / np.sqrt(2)  # the distance across the edge, along (1, 1)/√2
+    r = np.repeat((0.2 + 0.8 / (1 + np.exp(-u / 0.5)))[..., None], 3, -1)
+    near = np.abs(u) < 3
+    y = noisy(r, np.random.default_rng(5))
+    vy = np.full(region.shape, NOISE)
+    dirs = along.directions((np.ones(region.shape), np.zeros(region.shape)))
+    fixed = list(along.FIXED)
+    cands = {k: along.candidate(quad, region, y, vy, k, dirs)[:3] for k in along.lattice_keys(fixed)}
+    keys, lv = along.graph_levels(cands, fixed, y, vy, region)
+    chosen = [keys[i][0] for i in lv[near]]
+    narrowed = [d for d in chosen if d in fixed]
+    print("diagonal edge: %d of %d near pixels narrowed across a fixed orientation, %s" % (len(narrowed), len(chosen), {d: narrowed.count(d) for d in fixed}))
+    assert len(narrowed) > 0.3 * len(chosen), (len(narrowed), len(chosen))
+    assert narrowed.count("45") > 0.9 * len(narrowed), {d: narrowed.count(d) for d in fixed}
 
 
 if __name__ == "__main__":
