@@ -1,27 +1,28 @@
 #!/usr/bin/env python3
 """Candidate filters beyond narrow17's lattice (issue 6, session 18, along18): widening along the edge, more than one
-direction, a wider isotropic start; each weighed with gather.rs's net gain (across.py's `step_net`, exact step
-variances), on rotor.py's maps (as across.py: 256 uniform spp, seeds 1–3).
+direction, the filter's own axis, a wider isotropic start; each weighed with gather.rs's net gain (across.py's
+`step_net`, exact step variances), on rotor.py's maps (as across.py: 256 uniform spp, seeds 1–3).
 
 A candidate (d, a, b): the level-0 filter's deviation halved a times across the unit direction d and b times along it
 (b < 0: widened 2^−b times along it), i.e. the isotropic level b's quad (4^b q) then `P q P`, P = I + (2^(a−b) − 1) d dᵀ
 (boundary.fit's `stretch`, s = 2^(b−a)); a = b is the isotropic level b. d is "n" (the dominant gradient of the
-structure tensor of the seed's own level-0 gather, across.py's "data") or one of four fixed orientations 0/45/90/135°.
+structure tensor of the seed's own level-0 gather, across.py's "data"), "f" (the filter spectrum's major axis) or one of
+four fixed orientations 0/45/90/135°.
 
 Rules (Python, width 0, no own test, no pair rule, as across.py's):
   * `graph_levels`: from the current candidate every narrowing successor (isotropic (a+1, b+1); across every direction
     of the set (a+1, b)) is weighed against it with `step_net`, the largest positive net gain taken, to a = 2; then the
-    own mean from a = 2 (last step gain 1). With the set {n} it is across.py's `lattice_levels` (checked: equal);
-  * widening (`widen`): after the rule stops at (d, a, b) (not own; d iso or n), the candidate (n, a, b − 1) along n's tangent is
-    taken where the rule would not narrow from it back to the current one (`step_net`(wide → current) ≤ 0), repeated
-    down to b = −2 (σ along ×4; the kernel's radius stays 8 px).
-Sets: iso (today's chain 0, 1, 2, own), lattice ({n}), lattice+widen, fixed4 ({0, 45, 90, 135°}), dirs5 ({n} + fixed4),
-dirs5+widen, iso-wide (the chain −1, 0, 1, 2, own: an isotropic level wider than the covariance's filter).
+    own mean from a = 2 (last step gain 1). With the set {n} it is across.py's `lattice_levels` (test: equal choices);
+  * `widen`: after the rule stops at (d, a, b) (not own; d iso or the widening's direction), the candidate one step
+    wider along the direction's tangent is taken where the rule would not narrow from it back to the current one
+    (lenient: `step_net` ≤ 0; z2: its upper bound < 0), repeated down to b = −2 (σ along ×4; the radius stays 8 px).
+Sets (`SETS`): iso (today's chain 0, 1, 2, own), lattice ({n}), lattice + widening (lenient, z2, z2 one step), fixed4,
+dirs5 ({n} + fixed4, and + widening), f, f + widening, n + f, iso-wide (the chain −1, 0, 1, 2, own).
 Columns: python rule (realised, and its expected bias² / variance split), the oracle's choice pooled 5×5 (as the rule
 pools), 3×3, or 5 px along the filter's long axis (sure.pooled_along), and the per-pixel oracle (the bound: least exact
-expected error among the set's candidates and own); "all": the oracles over every candidate gathered. Realised errors per seed against the
-reference, shares of the image relMSE, averaged over seeds (as across.py / sure.py).
-Usage: .venv/bin/python bench/regions/along.py MAPS.npz [--json OUT] [--seeds N]
+expected error among the set's candidates and own); "all": the oracles over every candidate gathered. Realised errors
+per seed against the reference, shares of the image relMSE, averaged over seeds (as across.py / sure.py).
+Usage: .venv/bin/python bench/regions/along.py MAPS.npz [--json OUT] [--seeds N] [--sets A,B,..]
 """
 import argparse
 import json
