@@ -246,7 +246,7 @@ impl Gather<'_> {
 
 /// [`reconstruct_with_levels`] with the soft steps' width `width` ([`BLEND_WIDTH`]; 0: the discrete choice).
 fn blended_levels(gs: &Gather, width: f64) -> (Vec<(Color, f64)>, Vec<f32>) {
-    let floored = gs.sample_variance.filter(|_| gs.cost.rare()).map(|sv| rare_floor(gs.store, sv, gs.regions));
+    let floored = gs.sample_variance.filter(|_| gs.cost.rare()).and_then(|sv| rare_floor(gs.store, sv, gs.regions));
     let gs = &Gather { sample_variance: floored.as_deref().or(gs.sample_variance), ..*gs };
     let Gather { store, filters, max_radius, sample_variance, .. } = *gs;
     let (w, h) = (store.width as i64, store.height as i64);
@@ -990,23 +990,33 @@ const RULE_OF_THREE: f64 = 3.0;
 /// the window's `Σ x² / Σ x` over the 5×5 pixels of its region (exact for samples that are 0 or L). Without it such a
 /// pixel has a sample variance of 0 (or its neighbours' median, as dark) and refuses every filter for an own mean of
 /// 0; every pixel with a non-zero sample keeps its own (`a_rare_light_umbra_keeps_its_level_choice_within_a_bound_of_the_oracle`).
-fn rare_floor(store: &SampleStore, sv: &[f64], regions: Option<&[u32]>) -> Vec<f64> {
+/// None (`sv` as it is) when no pixel's samples are all 0.
+fn rare_floor(store: &SampleStore, sv: &[f64], regions: Option<&[u32]>) -> Option<Vec<f64>> {
     let (w, h) = (store.width as usize, store.height as usize);
+    // Per pixel: (n, Σx) of its luminances.
+    let count_sum = |i: usize| {
+        let s = store.sum[i];
+        let s1 = crate::math::color::rgb(s[0] as f32, s[1] as f32, s[2] as f32).luminance() as f64;
+        ((store.offsets[i + 1] - store.offsets[i]) as f64, s1)
+    };
+    // Whether pixel i's n ≥ 2 samples are all 0 (and its variance finite): the pixels the floor may raise.
+    let all_missed = |i: usize, (n, s1): (f64, f64)| n >= 2.0 && s1 == 0.0 && sv[i].is_finite();
+    if !(0..w * h).any(|i| all_missed(i, count_sum(i))) {
+        return None;
+    }
     // Per pixel: (n, Σx, Σx²) of its luminances (Σx² from the unbiased sample variance).
     let moments: Vec<(f64, f64, f64)> = (0..w * h)
         .map(|i| {
-            let n = (store.offsets[i + 1] - store.offsets[i]) as f64;
-            let s = store.sum[i];
-            let s1 = crate::math::color::rgb(s[0] as f32, s[1] as f32, s[2] as f32).luminance() as f64;
+            let (n, s1) = count_sum(i);
             let s2 = if n >= 1.0 { (n - 1.0).max(0.0) * sv[i] + s1 * s1 / n } else { 0.0 };
             (n, s1, s2)
         })
         .collect();
-    (0..w * h)
+    let floored = (0..w * h)
         .into_par_iter()
         .map(|i| {
             let (n, s1, _) = moments[i];
-            if n < 2.0 || s1 != 0.0 || !sv[i].is_finite() {
+            if !all_missed(i, (n, s1)) {
                 return sv[i];
             }
             let (x, y) = (i % w, i / w);
@@ -1027,7 +1037,8 @@ fn rare_floor(store: &SampleStore, sv: &[f64], regions: Option<&[u32]>) -> Vec<f
             let l = t2 / t1;
             sv[i].max(p * (1.0 - p) * l * l)
         })
-        .collect()
+        .collect();
+    Some(floored)
 }
 
 /// The fit used unless `gather_fit` says otherwise: linear (idle `--time 8`, 3 seeds: helicopter relMSE 2.17e-4 -> 1.58e-4,
