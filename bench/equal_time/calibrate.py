@@ -14,7 +14,6 @@ same renders, and writes both to <out>/calibrate.json (entry LABEL).
 The measured variance includes the allocation's own randomness (counts chosen from the samples), the model's does not:
 a ratio above 1 in every region is expected; what matters is how the regions' ratios differ.
 """
-import argparse
 import os
 import sys
 import tempfile
@@ -24,31 +23,26 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
+import cli  # noqa: E402
 import decompose  # noqa: E402
 import run  # noqa: E402
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--scenes", default="helicopter,snooker")
-    ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--first-seed", type=int, default=1)
-    ap.add_argument("--scale", type=float, default=1.0)
-    ap.add_argument("--budget-factor", type=float, default=1.0)
-    ap.add_argument("--spp", type=int, default=None)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--mask-spp", type=int, default=16)
-    ap.add_argument("--set", action="append", default=[], help="NAME=VALUE integrator parameter of the adaptive variant")
+    ap = cli.parser(__doc__)
+    cli.add(ap, "scenes", "seeds", "first-seed", "scale", "budget-factor", scale=1.0)
+    ap.add_argument("--spp", type=int, default=None, help="adaptive renders with --spp N instead of --time")
+    cli.add(ap, "threads", "mask-spp", "set")
     ap.add_argument("--compare", action="append", required=True, help="LABEL=BINARY (repeat)")
     ap.add_argument("--label-set", action="append", default=[], help="LABEL:NAME=VALUE: an integrator parameter of that "
                     "label's renders only (e.g. an A/B of reuse_covariance_paths with one binary)")
-    ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
+    cli.add(ap, "out")
     ap.add_argument("--maps", action="store_true", help="also write the per-pixel maps to <out>/calibrate_<label>_<scene>.npz")
     args = ap.parse_args()
     args.no_path = True
-    params = dict(s.split("=", 1) for s in args.set)
+    params = cli.params(args.set)
     binaries = [tuple(c.split("=", 1)) for c in args.compare]
-    log = lambda s: print(s, flush=True)
+    log = cli.log
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "calibrate.json")
     entries = {label: {"binary": b, "params": params, "label_set": [x for x in args.label_set if x.startswith(label + ":")], "seeds": args.seeds, "scale": args.scale, "spp": args.spp,

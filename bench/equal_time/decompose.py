@@ -28,7 +28,6 @@ and the same in samples (path's spp there over the adaptive's mean spp: independ
 Writes <out>/decompose.json and per scene PNG maps (<scene>_<method>_bias.png / _var.png, log scale, and
 <scene>_regions.png). Use the venv python (/work/wt/harness/.venv/bin/python).
 """
-import argparse
 import json
 import os
 import shutil
@@ -42,6 +41,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
+import cli  # noqa: E402
 import run  # noqa: E402  (the equal-time harness: scene variants, reference cache, metrics, PNG helpers)
 
 REGIONS = {
@@ -340,21 +340,11 @@ def scaled_resolution(name, binary, threads, scale, log):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--scenes", default="helicopter,snooker")
-    ap.add_argument("--seeds", type=int, default=6)
-    ap.add_argument("--first-seed", type=int, default=1, help="seeds first-seed .. first-seed + seeds - 1")
-    ap.add_argument("--scale", type=float, default=0.5, help="of the scene's resolution (run.py's own runs use 1; the "
-                    "reference is run.py's cache at that scale)")
-    ap.add_argument("--budget-factor", type=float, default=1.0, help="× the scene's run.py budget (8 s at half res, "
-                    "scaled by the pixel count)")
+    ap = cli.parser(__doc__)
+    cli.add(ap, "scenes", "seeds", "first-seed", "scale", "budget-factor", seeds=6)
     ap.add_argument("--spp", type=int, default=None, help="adaptive renders with --spp N instead of --time (deterministic "
                     "samples: two binaries reconstruct the same samples; give min_spp with --set)")
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--mask-spp", type=int, default=16)
-    ap.add_argument("--set", action="append", default=[], help="NAME=VALUE integrator parameter of the adaptive variant")
-    ap.add_argument("--binary", default=None, help="covtrace binary (default: a copy of $CARGO_TARGET_DIR/release/covtrace)")
-    ap.add_argument("--label", default="current")
+    cli.add(ap, "threads", "mask-spp", "set", "binary", "label")
     ap.add_argument("--compare", action="append", default=[], help="LABEL=BINARY[,NAME=VALUE...] (repeat): render each binary at "
                     "every seed, interleaved, and report each under its label (instead of --binary/--label); NAME=VALUE are "
                     "integrator parameters of that label only (after --set's)")
@@ -363,12 +353,12 @@ def main():
                     "label's own: sampler=NAME[:...]); the reference and the masks keep the scene's")
     ap.add_argument("--path-factors", default="1", help="path renders at these multiples of the adaptive's mean spp (the "
                     "first is the one decomposed); with several, the time path needs to reach the adaptive's relMSE")
-    ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
+    cli.add(ap, "out")
     args = ap.parse_args()
-    params = dict(s.split("=", 1) for s in args.set)
+    params = cli.params(args.set)
     args.path_factors = [float(f) for f in args.path_factors.split(",")]
     os.makedirs(args.out, exist_ok=True)
-    log = lambda s: print(s, flush=True)
+    log = cli.log
     with tempfile.TemporaryDirectory(prefix="covtrace-decompose-") as tmp:
         compare = [compare_entry(c, params) for c in args.compare]
         binary = private_binary(compare[0][1] if compare else args.binary, tmp)

@@ -16,7 +16,6 @@ as decompose.py, and classes the pixels by the primary hits (decompose.py's shap
 Numbers are shares of the image's relMSE (sums over the class's pixels / all pixels), as decompose.py. Writes
 <out>/edges.json (entry <label>). Use the venv python (/work/wt/harness/.venv/bin/python).
 """
-import argparse
 import json
 import os
 import sys
@@ -29,6 +28,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import run  # noqa: E402
 import decompose  # noqa: E402
+import cli  # noqa: E402
 
 CLASSES = ["isolated", "mixed", "moving_mixed", "next_to_isolated", "interior"]
 # Shapes (file order) that move during the shutter.
@@ -58,25 +58,20 @@ def classes(name, sids, region):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--scenes", default="helicopter,snooker")
-    ap.add_argument("--seeds", type=int, default=3)
+    ap = cli.parser(__doc__)
+    cli.add(ap, "scenes", "seeds")
     ap.add_argument("--spp", type=int, default=None)
     ap.add_argument("--time", type=float, default=None, help="× the scene's budget (instead of --spp)")
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--mask-spp", type=int, default=16)
-    ap.add_argument("--set", action="append", default=[], help="NAME=VALUE integrator parameter")
-    ap.add_argument("--binary", default=None)
-    ap.add_argument("--label", default="current")
+    cli.add(ap, "threads", "mask-spp", "set", "binary", "label")
     ap.add_argument("--ab", action="append", default=[], help="NAME=VALUE: also render each seed with this parameter set "
                     "(alternating with the plain variant, so both see the same load), entry <label>_ab")
-    ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
+    cli.add(ap, "out")
     args = ap.parse_args()
-    params = dict(s.split("=", 1) for s in args.set)
+    params = cli.params(args.set)
     variants = [(args.label, params)]
     if args.ab:
-        variants.append((args.label + "_ab", dict(params, **dict(s.split("=", 1) for s in args.ab))))
-    log = lambda s: print(s, flush=True)
+        variants.append((args.label + "_ab", dict(params, **cli.params(args.ab))))
+    log = cli.log
     with tempfile.TemporaryDirectory(prefix="covtrace-edges-") as tmp:
         binary = decompose.private_binary(args.binary, tmp)
         commit = decompose.head_commit()

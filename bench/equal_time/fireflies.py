@@ -6,7 +6,6 @@ against the cached reference r, and for them: their share of the render's relMSE
 neighbours outside the worst set (spread), the samples the pixel took against its 5×5 neighbours' median (does the
 allocation chase them?), and the accepted level.
 """
-import argparse
 import json
 import os
 import sys
@@ -16,6 +15,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
+import cli  # noqa: E402
 import decompose  # noqa: E402
 import run  # noqa: E402
 
@@ -38,17 +38,14 @@ def dilate(m, r=2):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = cli.parser(__doc__)
     ap.add_argument("--scene", default="snooker")
-    ap.add_argument("--seeds", type=int, default=2)
-    ap.add_argument("--first-seed", type=int, default=1)
-    ap.add_argument("--scale", type=float, default=1.0)
-    ap.add_argument("--threads", type=int, default=2)
+    cli.add(ap, "seeds", "first-seed", "scale", "threads", seeds=2, scale=1.0)
     ap.add_argument("--fraction", type=float, default=1e-3)
     ap.add_argument("--compare", action="append", required=True, help="LABEL=BINARY[,NAME=VALUE...] (repeat)")
     ap.add_argument("--out", default=None, help="JSON file for the numbers")
     args = ap.parse_args()
-    log = lambda s: print(s, flush=True)
+    log = cli.log
     entries = [decompose.compare_entry(c, {}) for c in args.compare]
     out = {}
     with tempfile.TemporaryDirectory(prefix="covtrace-fireflies-") as tmp:

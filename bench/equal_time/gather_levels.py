@@ -22,7 +22,6 @@ decompose.py at equal samples, then per region (decompose.py's masks):
 
 Writes <out>/gather_levels.json (entry <label>). Use the venv python (/work/wt/harness/.venv/bin/python).
 """
-import argparse
 import json
 import os
 import sys
@@ -35,6 +34,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import run  # noqa: E402
 import decompose  # noqa: E402
+import cli  # noqa: E402
 
 REACH = 3.0
 MAX_R = 8
@@ -150,24 +150,17 @@ def model_linear(S, scales, region, r, vbox, max_r, ridge=0.1):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--scenes", default="helicopter,snooker")
-    ap.add_argument("--seeds", type=int, default=4)
+    ap = cli.parser(__doc__)
+    cli.add(ap, "scenes", "seeds", seeds=4)
     ap.add_argument("--spp", type=int, default=128)
     ap.add_argument("--time", type=float, default=None, help="render each seed for this many seconds instead of --spp")
-    ap.add_argument("--first-seed", type=int, default=1)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--mask-spp", type=int, default=16)
-    ap.add_argument("--set", action="append", default=["min_spp=32"], help="NAME=VALUE integrator parameter")
-    ap.add_argument("--binary", default=None)
-    ap.add_argument("--label", default="current")
-    ap.add_argument("--scale", type=float, default=0.5, help="of the scene's resolution (as decompose.py; 1: run.py's own runs)")
+    cli.add(ap, "first-seed", "threads", "mask-spp", "set", "binary", "label", "scale", set=["min_spp=32"])
     ap.add_argument("--no-extra", action="store_true", help="skip the isotropic, anisotropic and across-region oracles (slow at --scale 1)")
-    ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
+    cli.add(ap, "out")
     args = ap.parse_args()
-    params = dict(s.split("=", 1) for s in args.set)
+    params = cli.params(args.set)
     os.makedirs(args.out, exist_ok=True)
-    log = lambda s: print(s, flush=True)
+    log = cli.log
     with tempfile.TemporaryDirectory(prefix="covtrace-levels-") as tmp:
         binary = decompose.private_binary(args.binary, tmp)
         commit = decompose.head_commit()

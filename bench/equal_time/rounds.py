@@ -14,7 +14,6 @@ Renders each scene (half resolution, as decompose.py) with `covariance_adaptive 
 Writes <out>/rounds.json (entry <label>). Use the venv python (/work/wt/venv/bin/python). Note the load average:
 on a loaded machine the busy share is the machine's, not the render's.
 """
-import argparse
 import json
 import os
 import subprocess
@@ -23,6 +22,7 @@ import time
 
 import numpy as np
 
+import cli
 import decompose
 import run
 
@@ -92,17 +92,14 @@ def factors(d, log):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--scenes", default="helicopter,snooker")
+    ap = cli.parser(__doc__)
+    cli.add(ap, "scenes")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--budget-factor", type=float, default=1.0)
-    ap.add_argument("--binary", default=None, help="covtrace binary (default: a copy of $CARGO_TARGET_DIR/release/covtrace)")
-    ap.add_argument("--label", default="current")
-    ap.add_argument("--out", default=os.path.join(HERE, "decompose"))
+    cli.add(ap, "budget-factor", "binary", "label", "out")
     ap.add_argument("--factors", nargs="*", default=None, metavar="DIR",
                     help="only analyse renders dumped with COVTRACE_FACTORS=DIR (DIR/img.exr with diagnostic_aovs): see `factors`")
     args = ap.parse_args()
-    log = lambda s: print(s, flush=True)
+    log = cli.log
     if args.factors is not None:
         for d in args.factors:
             log(d)

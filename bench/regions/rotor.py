@@ -97,14 +97,24 @@ def primal(fxx, fxy, fyy):
     return fyy * s / det, -fxy * s / det, fxx * s / det
 
 
+WEIGHT_MOMENTS = ("w", "dx", "dy", "xx", "xy", "yy")
+VARIANCE_MOMENTS = ("v0", "v1x", "v1y", "v2xx", "v2xy", "v2yy")
+
+
+def add_offset_moments(acc, keys, wt, dx, dy):
+    """Adds wt·(1, dx, dy, dx², dx·dy, dy²) of one neighbour at offset (dx, dy) to acc's entries `keys`."""
+    k1, kx, ky, kxx, kxy, kyy = keys
+    acc[k1] += wt
+    acc[kx] += wt * dx
+    acc[ky] += wt * dy
+    acc[kxx] += wt * dx * dx
+    acc[kxy] += wt * dx * dy
+    acc[kyy] += wt * dy * dy
+
+
 def add_moments(acc, wm, wmx, wmy, wt, dx, dy, m):
     """Adds one neighbour (offset dx, dy, means m, weights wt) to the gather's weight moments and weighted sums."""
-    acc["w"] += wt
-    acc["dx"] += wt * dx
-    acc["dy"] += wt * dy
-    acc["xx"] += wt * dx * dx
-    acc["xy"] += wt * dx * dy
-    acc["yy"] += wt * dy * dy
+    add_offset_moments(acc, WEIGHT_MOMENTS, wt, dx, dy)
     wm += wt[..., None] * m
     wmx += (wt * dx)[..., None] * m
     wmy += (wt * dy)[..., None] * m
@@ -136,7 +146,7 @@ def oracle_gather(img, var, fxx, fxy, fyy, region, level, fit="linear"):
     sc = 4.0 ** level
     q = 2 * np.pi ** 2  # kernel exp(−2π² dᵀ Σ d) for spectrum covariance Σ
     R = int(RADIUS)
-    acc = {k: np.zeros((h, w)) for k in ("w", "dx", "dy", "xx", "xy", "yy", "v0", "v1x", "v1y", "v2xx", "v2xy", "v2yy")}
+    acc = {k: np.zeros((h, w)) for k in WEIGHT_MOMENTS + VARIANCE_MOMENTS}
     wm = np.zeros((h, w, 3))
     wmx = np.zeros((h, w, 3))
     wmy = np.zeros((h, w, 3))
@@ -155,13 +165,7 @@ def oracle_gather(img, var, fxx, fxy, fyy, region, level, fit="linear"):
             m = pad_img[R + dy:R + dy + h, R + dx:R + dx + w]
             v = pad_var[R + dy:R + dy + h, R + dx:R + dx + w]
             add_moments(acc, wm, wmx, wmy, wt, dx, dy, m)
-            wv = wt * wt * v
-            acc["v0"] += wv
-            acc["v1x"] += wv * dx
-            acc["v1y"] += wv * dy
-            acc["v2xx"] += wv * dx * dx
-            acc["v2xy"] += wv * dx * dy
-            acc["v2yy"] += wv * dy * dy
+            add_offset_moments(acc, VARIANCE_MOMENTS, wt * wt * v, dx, dy)
     W = acc["w"]
     inv = 1.0 / W
     if fit == "constant":

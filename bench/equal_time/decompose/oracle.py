@@ -21,7 +21,6 @@ Per scene (decompose.py's scenes, reference, regions and bias² / variance table
 
 Writes <out>/oracle.json (one entry per --label). Use the venv python; COVTRACE_SHARED for the scenes.
 """
-import argparse
 import json
 import os
 import sys
@@ -33,6 +32,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
+import cli  # noqa: E402
 import decompose  # noqa: E402
 import run  # noqa: E402
 
@@ -88,10 +88,8 @@ def render_set(ct, scene, exr, **kw):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--scenes", default="helicopter")
-    ap.add_argument("--scale", type=float, default=1.0)
-    ap.add_argument("--threads", type=int, default=2)
+    ap = cli.parser(__doc__)
+    cli.add(ap, "scenes", "scale", "threads", scenes="helicopter", scale=1.0)
     ap.add_argument("--binary", required=True, help="covtrace with spp_map (a private copy)")
     ap.add_argument("--uniform-spp", type=int, default=256)
     ap.add_argument("--uniform-seeds", type=int, default=8, help="seeds 201 ..")
@@ -101,10 +99,9 @@ def main():
     ap.add_argument("--min-count", type=float, default=16.0, help="the neyman maps' floor (the adaptive's min_spp)")
     ap.add_argument("--no-flat", action="store_true")
     ap.add_argument("--budget-factor", type=float, default=1.0, help="× the scene's run.py budget (under load: the idle counts)")
-    ap.add_argument("--mask-spp", type=int, default=16)
-    ap.add_argument("--label", default="alloc17")
+    cli.add(ap, "mask-spp", "label", label="alloc17")
     ap.add_argument("--keep", default=None, help="directory for the maps and the uniform statistics (default: temporary)")
-    ap.add_argument("--out", default=HERE)
+    cli.add(ap, "out")
     args = ap.parse_args()
     log = lambda s: print(time.strftime("%H:%M:%S ") + s, flush=True)
     blocks = [int(b) for b in args.blocks.split(",") if b]
