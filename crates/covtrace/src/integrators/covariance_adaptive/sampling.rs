@@ -95,6 +95,8 @@ pub struct Round {
     pub gather: f64,
     /// The gather's CPU seconds (all threads: [`process_seconds`]).
     pub gather_cpu: f64,
+    /// `steer`'s CPU seconds (all threads): with `gather_cpu`, the steering's cost whatever the machine's load.
+    pub steer_cpu: f64,
     /// Wall seconds of the parallel sampling.
     pub sample: f64,
     /// Thread seconds spent inside the pixels' samples, summed over the threads ([`thread_seconds`]).
@@ -139,7 +141,8 @@ pub struct Moments {
     /// platform has a thread clock ([`thread_seconds`]), else wall time (initial samples are not timed).
     pub seconds: f64,
     pub timed: u32,
-    /// Per RGB channel: the sum of the finite samples' albedos (`integrators::demodulation_albedo`), when taken.
+    /// Per RGB channel: the sum of the finite samples' albedos (`integrators::demodulation_albedo`), when taken: in
+    /// [`sample_radiance`]'s passes only in the demodulated pixels (`Demodulation::mask`), 1 per sample elsewhere.
     pub albedo: [f64; 3],
     /// Per RGB channel: the sum of their squares (the variance of the pixel's mean albedo: [`albedo_variances`]).
     pub albedo2: [f64; 3],
@@ -206,8 +209,8 @@ pub struct SampleOptions<'a> {
     /// `RadianceSamples::store.label`), and plan the variance-driven passes from the class-wise reconstruction
     /// (`gather::reconstruct_with_edges`).
     pub edges: Option<&'a EdgeClasses>,
-    /// Per pixel the texture-free filter (from `CovarianceBuffer::cov2_texture_free`): take each sample's albedo
-    /// (`Moments::albedo`) and plan the variance-driven passes from the demodulated reconstruction
+    /// Per pixel the texture-free filter (from `CovarianceBuffer::cov2_texture_free`): take each sample's albedo in the
+    /// demodulated pixels (`Moments::albedo`; `SamplingIntegrator::li` elsewhere, ~2 % cheaper per sample) and plan the variance-driven passes from the demodulated reconstruction
     /// ([`reconstruct_image_demodulated`]).
     pub demodulate: Option<&'a Demodulation>,
     /// Keep every sample's position and value in the store (tests). Otherwise only the pixels `edges` splits keep
@@ -304,12 +307,13 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
     let mut sampled_at_gather = 0.0f64;
     let mut rounds: Vec<Round> = Vec::new();
     // Steering seconds of passes that took no sample (charged to the next pass's `steer`).
-    let mut unsampled_steer = 0.0f64;
+    let (mut unsampled_steer, mut unsampled_steer_cpu) = (0.0f64, 0.0f64);
     // `COVTRACE_FACTORS=DIR`: each variance-driven pass's steering inputs ([`dump_rows`]).
     let factors_dump = std::env::var_os("COVTRACE_FACTORS").map(std::path::PathBuf::from);
 
     loop {
         let t_steer = Instant::now();
+        let cpu_steer = process_seconds();
         let mut round = Round::default();
         // This pass's extra samples per pixel.
         let remaining = opts.time_budget.map(|b| b - now() - gather_seconds);
@@ -450,6 +454,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
             if opts.time_budget.is_some() && deficit > 0 {
                 passes += 1;
                 unsampled_steer += t_steer.elapsed().as_secs_f64();
+                unsampled_steer_cpu += process_seconds() - cpu_steer;
                 continue;
             }
             break;
@@ -461,6 +466,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
         let reserve = reconstruction_seconds(&gathers, (stored + pass_total) as f64);
         let deadline = opts.time_budget.map(|b| b - reserve);
         round.steer = t_steer.elapsed().as_secs_f64() + std::mem::take(&mut unsampled_steer);
+        round.steer_cpu = process_seconds() - cpu_steer + std::mem::take(&mut unsampled_steer_cpu);
         let t_pass = now();
         // Per row segment (ROW_SEGMENT pixels, so that the threads end a pass together: a row over the rotor costs
         // several mean rows): per pixel its moments with this pass's samples, the samples kept, their classes, the
@@ -487,6 +493,8 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                     let split = edges.and_then(|e| e.edge(i).map(|p| (e, p)));
                     let mut classes = Vec::with_capacity(if split.is_some() { add[i] as usize } else { 0 });
                     let (mut albedo, mut albedo2) = ([0.0f64; 3], [0.0f64; 3]);
+                    // The albedo only where it is read (`albedo_means`, `albedo_variances`: the demodulated regions).
+                    let demod_here = demodulate.is_some_and(|d| d.mask[i]);
                     // The deadline is checked before the pixel and every DEADLINE_EVERY samples in it.
                     let mut take = 0u32;
                     while take < add[i] && !(take % DEADLINE_EVERY == 0 && late()) {
@@ -498,7 +506,7 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                         let time = scene.sensor.sample_time(sampler.next_1d());
                         let u_lens = if scene.sensor.needs_aperture_sample() { sampler.next_2d() } else { vec2(0.5, 0.5) };
                         let sray = scene.sensor.sample_ray(pos, u_lens, time);
-                        let (l, a) = if demodulate.is_some() {
+                        let (l, a) = if demod_here {
                             inner.li_albedo(scene, &sray, &mut sampler, &mut stats, &mut [])
                         } else {
                             (inner.li(scene, &sray, &mut sampler, &mut stats, &mut []), Color::WHITE)
@@ -717,17 +725,18 @@ impl RoundTotals {
     }
 }
 
-/// One line per pass (for `COVTRACE_ROUNDS`): kind, samples, steer / gather / sample / merge wall seconds,
+/// One line per pass (for `COVTRACE_ROUNDS`): kind, samples, steer (wall, CPU), gather (wall, CPU), sample and merge wall seconds,
 /// the threads' busy share of the sampling, and samples per busy thread second.
 pub fn round_table(rounds: &[Round], threads: usize) -> String {
     let t = threads.max(1) as f64;
-    let mut out = String::from("pass kind samples steer gather gather_cpu sample merge busy% samples/busy_s\n");
+    let mut out = String::from("pass kind samples steer steer_cpu gather gather_cpu sample merge busy% samples/busy_s\n");
     for (k, r) in rounds.iter().enumerate() {
         out += &format!(
-            "{k} {} {} {:.4} {:.4} {:.4} {:.4} {:.4} {:.1} {:.0}\n",
+            "{k} {} {} {:.4} {:.4} {:.4} {:.4} {:.4} {:.4} {:.1} {:.0}\n",
             if r.variance { "var" } else { "fill" },
             r.samples,
             r.steer,
+            r.steer_cpu,
             r.gather,
             r.gather_cpu,
             r.sample,
@@ -1351,6 +1360,43 @@ mod tests {
         assert!(r.demodulated && r.moments.iter().all(|m| m.albedo == [m.k as f64; 3]), "misses have albedo 1");
         let (img, _) = reconstruct_image_demodulated(&r, &p, &free, &settings, None);
         assert!(img.iter().all(|c| (c.r - 0.5).abs() < 1e-5 && (c.g - 1.0).abs() < 1e-5 && (c.b - 2.0).abs() < 1e-5), "{img:?}");
+    }
+
+    #[test]
+    fn the_albedo_is_taken_only_in_the_demodulated_pixels_and_the_others_albedo_is_never_read() {
+        // Left region demodulated, right not: the right pixels' samples skip the albedo (white), the samples are the same
+        // as with every albedo taken, and the reconstruction, its gather factors and the predicted variances do not
+        // change when the right pixels get the albedos they would have had (the passes before session 18 took them).
+        let s = scene("");
+        let wide = GaussianFilter::new(&[[0.005, 0.0], [0.0, 0.005]], 4.0);
+        let p: Vec<PixelPlan> = (0..96).map(|i| PixelPlan { density: 3.0 + (i % 5) as f64, filter: wide, region: (i % 12 >= 6) as u32 }).collect();
+        let settings = constant_sky_demodulated(2).3;
+        let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: (0..96).map(|i| i % 12 < 6).collect() };
+        let every = Demodulation { mask: vec![true; 96], ..free.clone() };
+        let inner = TexturedLight { noise: 0.5 };
+        let run = |d: &Demodulation| sample_radiance(&s, &inner, &p, &SampleOptions { demodulate: Some(d), ..SampleOptions::new(settings, &RenderOptions::default(), &s.sampler) }, None);
+        let (r, all) = (run(&free), run(&every));
+        for (i, (m, a)) in r.moments.iter().zip(&all.moments).enumerate() {
+            assert!(m.k > 0 && (m.k, m.rgb, m.rgb2, m.pos) == (a.k, a.rgb, a.rgb2, a.pos), "pixel {i}: the same samples");
+            if free.mask[i] {
+                assert!(m.albedo == a.albedo && m.albedo != [m.k as f64; 3], "pixel {i}: its albedos are taken");
+            } else {
+                assert!(m.albedo == [m.k as f64; 3] && m.albedo2 == [m.k as f64; 3], "pixel {i}: white, not taken");
+            }
+        }
+        let mut before = r.clone();
+        for (m, a) in before.moments.iter_mut().zip(&all.moments) {
+            (m.albedo, m.albedo2) = (a.albedo, a.albedo2);
+        }
+        assert_eq!(reconstruct_image_demodulated(&r, &p, &free, &settings, None), reconstruct_image_demodulated(&before, &p, &free, &settings, None));
+        let factors = |x: &RadianceSamples| gather_factors_and_levels(&x.store, &x.moments, &p, &settings, None, Some(&free));
+        assert_eq!(factors(&r), factors(&before));
+        let regions: Vec<u32> = p.iter().map(|q| q.region).collect();
+        let rho = factors(&r).0;
+        let predicted = |x: &RadianceSamples| predicted_variances(&x.moments, 12, &regions, &rho, Some(&free.mask));
+        let v = predicted(&r);
+        assert!(v.iter().zip(&free.mask).all(|(v, &on)| on || v.albedo == 0.0) && v.iter().any(|v| v.albedo > 0.0), "albedo variances where demodulated");
+        assert_eq!(predicted(&r), predicted(&before));
     }
 
     #[test]
