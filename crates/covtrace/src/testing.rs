@@ -1,6 +1,8 @@
 //! Helpers for tests and benchmarks that read the shared scene data.
 use std::path::PathBuf;
 
+pub mod xml;
+
 /// The shared data folder: `$COVTRACE_SHARED`, else `../shared` beside the repository.
 /// None (and a message on stderr naming `why`) when it is absent, so tests can skip.
 pub fn shared_dir(why: &str) -> Option<PathBuf> {

@@ -1,26 +1,24 @@
 //! The `aov` integrator reports first-hit quantities that can be worked out by hand.
 use covtrace::integrators::{NoProgress, RenderOptions};
+use covtrace::testing::xml::Camera;
 use std::path::Path;
 
 #[test]
 fn aovs_of_a_plane_seen_from_above() {
     // A 2x2 rectangle at z = 0 (normal +z), camera 3 units above looking down, 5x5 pixels
     // with a narrow field of view so every pixel sees the plane.
-    let xml = r#"<scene version="3.0.0">
+    let camera = Camera::new(10, "0, 0, 3", "0, 0, 0", 5, 5).sampler("independent", 16).rfilter("box");
+    let xml = &format!(
+        r#"<scene version="3.0.0">
         <integrator type="aov">
             <string name="aovs" value="dd:depth, nn:sh_normal, pp:position, uv:uv, ng:geo_normal, alb:albedo, sh:shape_index"/>
             <integrator type="direct"/>
         </integrator>
-        <sensor type="perspective">
-            <float name="fov" value="10"/>
-            <transform name="to_world"><lookat origin="0, 0, 3" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <sampler type="independent"><integer name="sample_count" value="16"/></sampler>
-            <film type="hdrfilm"><integer name="width" value="5"/><integer name="height" value="5"/>
-                <rfilter type="box"/></film>
-        </sensor>
+        {camera}
         <shape type="rectangle"><bsdf type="diffuse"><rgb name="reflectance" value="0.2, 0.4, 0.6"/></bsdf></shape>
         <emitter type="point"><point name="position" x="0" y="0" z="1"/></emitter>
-    </scene>"#;
+    </scene>"#
+    );
     let scene = covtrace::scene::load_str(xml, Path::new("aov.xml"), &[]).unwrap();
     let opts = RenderOptions { spp: None, time_budget: None, threads: 1, seed: 0 };
     let img = scene.integrator.render(&scene, &opts, &NoProgress).unwrap().image;

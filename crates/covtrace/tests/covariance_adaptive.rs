@@ -4,6 +4,7 @@
 //! Crop windows and few covariance paths keep each render small (debug build).
 use covtrace::film::Image;
 use covtrace::integrators::{NoProgress, RenderOptions};
+use covtrace::testing::xml::Camera;
 use covtrace::scene::Scene;
 use std::path::{Path, PathBuf};
 
@@ -140,16 +141,13 @@ fn constant_radiance_reconstructs_exactly() {
 
 /// Two Phong spheres under a square light seen through a thin lens (the left one out of focus), direct
 /// lighting only so that the reference is cheap.
-const CONVERGE: &str = r#"<scene version="3.0.0">
+fn converge_scene() -> String {
+    let camera = Camera::new(40, "0, 0.5, 5", "0, 0.5, 0", 32, 24).fov_x().lens(0.05, 5).sampler("independent", "$spp");
+    format!(
+        r#"<scene version="3.0.0">
     <default name="spp" value="4"/>
     <integrator type="path"><integer name="max_depth" value="2"/></integrator>
-    <sensor type="thinlens">
-        <float name="fov" value="40"/><string name="fov_axis" value="x"/>
-        <float name="aperture_radius" value="0.05"/><float name="focus_distance" value="5"/>
-        <transform name="to_world"><lookat origin="0, 0.5, 5" target="0, 0.5, 0" up="0, 1, 0"/></transform>
-        <sampler type="independent"><integer name="sample_count" value="$spp"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="32"/><integer name="height" value="24"/></film>
-    </sensor>
+    {camera}
     <shape type="sphere">
         <point name="center" x="0.7" y="0.5" z="0"/><float name="radius" value="0.5"/>
         <bsdf type="phong"><float name="exponent" value="80"/><rgb name="diffuse_reflectance" value="0.4, 0.2, 0.1"/><rgb name="specular_reflectance" value="0.4"/></bsdf>
@@ -163,7 +161,9 @@ const CONVERGE: &str = r#"<scene version="3.0.0">
         <emitter type="area"><rgb name="radiance" value="20"/></emitter>
     </shape>
     <emitter type="constant"><rgb name="radiance" value="0.2"/></emitter>
-</scene>"#;
+</scene>"#
+    )
+}
 
 fn rel_mse(a: &Image, r: &Image) -> f64 {
     let mut s = 0.0;
@@ -186,7 +186,7 @@ fn rel_mse(a: &Image, r: &Image) -> f64 {
 /// that spread (chance failure < 0.2%).
 #[test]
 fn estimate_converges_to_the_reference_as_the_budget_grows() {
-    let xml = CONVERGE;
+    let xml = &converge_scene();
     let reference = {
         let s = covtrace::scene::load_str(xml, Path::new("converge.xml"), &[("spp".into(), "1024".into())]).unwrap();
         s.integrator.render(&s, &RenderOptions { seed: 11, ..Default::default() }, &NoProgress).unwrap().image
@@ -211,7 +211,7 @@ fn estimate_converges_to_the_reference_as_the_budget_grows() {
 fn covariance_paths_are_radiance_samples_only_when_asked() {
     let samples = |reuse: &str| {
         let params = format!(r#"<integer name="covariance_paths" value="6"/><integer name="min_spp" value="2"/><integer name="max_spp" value="2"/>{reuse}"#);
-        let s = covtrace::scene::load_str(&adaptive_xml(CONVERGE, &params), Path::new("converge.xml"), &[]).unwrap();
+        let s = covtrace::scene::load_str(&adaptive_xml(&converge_scene(), &params), Path::new("converge.xml"), &[]).unwrap();
         s.integrator.render(&s, &RenderOptions { seed: 1, ..Default::default() }, &NoProgress).unwrap()
     };
     let pixels = 32 * 24;
@@ -255,7 +255,7 @@ fn an_spp_map_is_taken_exactly() {
     };
     let scene = |map: &Path| {
         let params = format!(r#"<integer name="covariance_paths" value="2"/><string name="spp_map" value="{}"/>"#, map.display());
-        covtrace::scene::load_str(&adaptive_xml(CONVERGE, &params), Path::new("converge.xml"), &[])
+        covtrace::scene::load_str(&adaptive_xml(&converge_scene(), &params), Path::new("converge.xml"), &[])
     };
     let spp_of = |img: &Image| -> Vec<u32> {
         let c = img.channel_index("spp").unwrap();

@@ -8,6 +8,7 @@ use covtrace::frequency::buffer::{trace_scene, CovarianceBuffer, SceneBufferOpti
 use covtrace::frequency::grid::NoOcclusion;
 use covtrace::frequency::linalg::{self, Mat2};
 use covtrace::integrators::NoProgress;
+use covtrace::testing::xml::Camera;
 use std::path::Path;
 
 fn scene_path(file: &str) -> std::path::PathBuf {
@@ -90,18 +91,13 @@ fn fig5_7_motion_elongates_filters_along_the_motion() {
 /// (5 units) on the right one; the left one is 2.5 units from the lens. At 160×120 the right sphere is
 /// centred near (111, 60) with a radius of 15 pixels, the left one near (27, 60) with 31. `$aperture` is
 /// the lens radius.
-const LENS_SCENE: &str = r#"<scene version="3.0.0">
+fn lens_scene() -> String {
+    let camera = Camera::new(40, "0, 0.5, 5", "0, 0.5, 0", 160, 120).fov_x().lens("$aperture", 5).sampler("independent", 4);
+    format!(
+        r#"<scene version="3.0.0">
     <default name="aperture" value="0.01"/>
     <integrator type="path"><integer name="max_depth" value="3"/></integrator>
-    <sensor type="thinlens">
-        <float name="fov" value="40"/>
-        <string name="fov_axis" value="x"/>
-        <float name="aperture_radius" value="$aperture"/>
-        <float name="focus_distance" value="5"/>
-        <transform name="to_world"><lookat origin="0, 0.5, 5" target="0, 0.5, 0" up="0, 1, 0"/></transform>
-        <sampler type="independent"><integer name="sample_count" value="4"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="160"/><integer name="height" value="120"/></film>
-    </sensor>
+    {camera}
     <shape type="sphere">
         <point name="center" x="0.7" y="0.5" z="0"/><float name="radius" value="0.35"/>
         <bsdf type="phong"><float name="exponent" value="250"/><rgb name="specular_reflectance" value="0.45"/></bsdf>
@@ -115,10 +111,12 @@ const LENS_SCENE: &str = r#"<scene version="3.0.0">
         <emitter type="area"><rgb name="radiance" value="20"/></emitter>
     </shape>
     <emitter type="constant"><rgb name="radiance" value="0.1"/></emitter>
-</scene>"#;
+</scene>"#
+    )
+}
 
 fn lens_window(aperture: &str, centre: [u32; 2]) -> Mat2 {
-    let scene = covtrace::scene::load_str(LENS_SCENE, Path::new("lens.xml"), &[("aperture".into(), aperture.into())]).unwrap();
+    let scene = covtrace::scene::load_str(&lens_scene(), Path::new("lens.xml"), &[("aperture".into(), aperture.into())]).unwrap();
     mean_cov2(&window_of(scene, centre, 8, 32, 1))
 }
 

@@ -2,22 +2,17 @@
 //! shutter equals the average of static renders at stratified times across the shutter.
 use covtrace::film::Image;
 use covtrace::integrators::{NoProgress, RenderOptions};
+use covtrace::testing::xml::Camera;
 use std::path::Path;
 
 /// A sphere sliding along x (and spinning about y, which shows rotation keys too) between
 /// shutter times 0 and 1, over a floor, lit by a point light and a dim sky.
 fn scene(shutter_open: f32, shutter_close: f32, spp: u32) -> String {
+    let camera = Camera::new(40, "0, 1.5, 5", "0, 0.3, 0", 64, 48).shutter(shutter_open, shutter_close).sampler("ldsampler", spp);
     format!(
         r#"<scene version="3.0.0">
     <integrator type="direct"/>
-    <sensor type="perspective">
-        <float name="fov" value="40"/>
-        <float name="shutter_open" value="{shutter_open}"/>
-        <float name="shutter_close" value="{shutter_close}"/>
-        <transform name="to_world"><lookat origin="0, 1.5, 5" target="0, 0.3, 0" up="0, 1, 0"/></transform>
-        <sampler type="ldsampler"><integer name="sample_count" value="{spp}"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="48"/></film>
-    </sensor>
+    {camera}
     <shape type="rectangle">
         <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/></transform>
     </shape>

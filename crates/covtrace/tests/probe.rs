@@ -8,6 +8,7 @@ use covtrace::frequency::operators::reflection::texture_cosine_covariance;
 use covtrace::frequency::operators::{BrdfSpectrum, RigidMotion};
 use covtrace::probe::measure::{extract, whitened_error};
 use covtrace::probe::{probe, ProbeFrame, ProbeOptions, ProbeResult};
+use covtrace::testing::xml::Camera;
 use std::f64::consts::PI;
 use std::path::PathBuf;
 
@@ -919,19 +920,14 @@ fn write_sun_map(tag: &str) -> (PathBuf, [f64; 3]) {
 }
 
 fn sun_scene(dir: &std::path::Path, origin: [f64; 3], target: [f64; 3], fov: f64, shapes: &str) -> covtrace::scene::Scene {
+    let camera = Camera::new(fov, &format!("{}, {}, {}", origin[0], origin[1], origin[2]), &format!("{}, {}, {}", target[0], target[1], target[2]), 65, 65).sampler("independent", 1);
     let xml = format!(
         r#"<scene version="3.0.0">
     <integrator type="path"><integer name="max_depth" value="4"/></integrator>
-    <sensor type="perspective">
-        <float name="fov" value="{fov}"/>
-        <transform name="to_world"><lookat origin="{}, {}, {}" target="{}, {}, {}" up="0, 1, 0"/></transform>
-        <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="65"/><integer name="height" value="65"/></film>
-    </sensor>
+    {camera}
     {shapes}
     <emitter type="envmap"><string name="filename" value="sun.exr"/></emitter>
-</scene>"#,
-        origin[0], origin[1], origin[2], target[0], target[1], target[2]
+</scene>"#
     );
     covtrace::scene::load_str(&xml, &dir.join("sun.xml"), &[]).expect("scene loads")
 }

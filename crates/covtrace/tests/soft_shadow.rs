@@ -10,6 +10,7 @@
 use covtrace::frequency::buffer::{trace_scene, CovarianceBuffer, SceneBufferOptions};
 use covtrace::frequency::grid::{build_occlusion_grid, GridKind, NoOcclusion, OcclusionField};
 use covtrace::integrators::NoProgress;
+use covtrace::testing::xml::Camera;
 
 const LIGHT_HEIGHT: f64 = 2.0;
 const LIGHT_HALF: f64 = 0.3;
@@ -28,16 +29,11 @@ fn penumbra(h: f64) -> (f64, f64) {
 fn scene(h: f64) -> covtrace::scene::Scene {
     let (xc, _) = penumbra(h);
     let fov = 2.0 * (0.5 * VIEW / 3.0f64).atan().to_degrees();
+    let camera = Camera::new(fov, &format!("{xc}, 3, 0"), &format!("{xc}, 0, 0"), RES, RES).fov_x().up("0, 0, -1").sampler("independent", 16);
     let xml = format!(
         r#"<scene version="3.0.0">
     <integrator type="direct"/>
-    <sensor type="perspective">
-        <float name="fov" value="{fov}"/>
-        <string name="fov_axis" value="x"/>
-        <transform name="to_world"><lookat origin="{xc}, 3, 0" target="{xc}, 0, 0" up="0, 0, -1"/></transform>
-        <sampler type="independent"><integer name="sample_count" value="16"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="{RES}"/><integer name="height" value="{RES}"/></film>
-    </sensor>
+    {camera}
     <shape type="rectangle">
         <transform name="to_world"><scale value="2"/><rotate x="1" angle="-90"/></transform>
         <bsdf type="diffuse"><rgb name="reflectance" value="0.5"/></bsdf>

@@ -3,6 +3,7 @@
 //! read is where they expect it. Also fig. 5.14's claims: on its own scene (a curved mirror on a diffuse floor)
 //! and on a glass ball's caustic built here.
 use covtrace::integrators::{NoProgress, RenderOptions};
+use covtrace::testing::xml::Camera;
 use std::path::{Path, PathBuf};
 
 fn scenes_dir() -> PathBuf {
@@ -59,16 +60,11 @@ fn focus_distances_match_the_lookat() {
 /// images the light, 3 from the centre, 1 below the centre: on the floor, so a bright spot under the
 /// ball, inside its shadow. The camera looks under the ball at the spot from the front.
 fn caustic_scene(fov: f64, origin: &str, target: &str, ball_y: f64, radiance: f64) -> String {
+    let camera = Camera::new(fov, origin, target, 64, 48).fov_x().sampler("independent", 256);
     format!(
         r#"<scene version="3.0.0">
     <integrator type="path"><integer name="max_depth" value="6"/></integrator>
-    <sensor type="perspective">
-        <float name="fov" value="{fov}"/>
-        <string name="fov_axis" value="x"/>
-        <transform name="to_world"><lookat origin="{origin}" target="{target}" up="0, 1, 0"/></transform>
-        <sampler type="independent"><integer name="sample_count" value="256"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="48"/></film>
-    </sensor>
+    {camera}
     <shape type="sphere">
         <point name="center" x="0" y="{ball_y}" z="0"/><float name="radius" value="0.5"/>
         <bsdf type="dielectric"><float name="int_ior" value="1.5"/><float name="ext_ior" value="1"/></bsdf>
@@ -361,15 +357,11 @@ fn fig5_14_curved_mirror_caustic_and_penumbra_give_high_frequency() {
 /// α 0.12) under the helicopter's 0.8 × 0.8 light, seen through a 64×64 pinhole (radius 1 at 5, fov 30: the
 /// sphere's outline is a disc of 24.5 pixels around the image centre). Direct light only (`max_depth` 2).
 fn plastic_sphere_scene(diffuse: f64) -> String {
+    let camera = Camera::new(30, "0, 0, 5", "0, 0, 0", 64, 64).sampler("independent", 256).rfilter("box");
     format!(
         r#"<scene version="3.0.0">
     <integrator type="path"><integer name="max_depth" value="2"/></integrator>
-    <sensor type="perspective">
-        <float name="fov" value="30"/>
-        <transform name="to_world"><lookat origin="0, 0, 5" target="0, 0, 0" up="0, 1, 0"/></transform>
-        <sampler type="independent"><integer name="sample_count" value="256"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/><rfilter type="box"/></film>
-    </sensor>
+    {camera}
     <shape type="sphere">
         <float name="radius" value="1"/>
         <bsdf type="roughplastic">
@@ -582,15 +574,11 @@ fn fig5_11_helicopter_regions_traced_frequency_against_the_image() {
 fn wall_texture_scene(width: u32) -> String {
     // The square [-1, 1]² holds 512 texels per 2 units; 64 pixels at 1.6 texels each see 0.4 units.
     let fov = 2.0 * (0.2f64 * width as f64 / 64.0).atan().to_degrees();
+    let camera = Camera::new(fov, "0.13, -0.21, 1", "0.13, -0.21, 0", width, width).sampler("independent", 256).rfilter("box");
     format!(
         r#"<scene version="3.0.0">
     <integrator type="direct"><integer name="emitter_samples" value="0"/><integer name="bsdf_samples" value="1"/></integrator>
-    <sensor type="perspective">
-        <float name="fov" value="{fov}"/>
-        <transform name="to_world"><lookat origin="0.13, -0.21, 1" target="0.13, -0.21, 0" up="0, 1, 0"/></transform>
-        <sampler type="independent"><integer name="sample_count" value="256"/></sampler>
-        <film type="hdrfilm"><integer name="width" value="{width}"/><integer name="height" value="{width}"/><rfilter type="box"/></film>
-    </sensor>
+    {camera}
     <shape type="rectangle">
         <bsdf type="diffuse">
             <texture type="bitmap" name="reflectance"><string name="filename" value="textures/helicopter_background.png"/></texture>

@@ -5,6 +5,7 @@ use super::chi2::{self, load_bsdf_xml, test_si};
 use super::principled::Gtr1;
 use super::{Bsdf, BsdfFlags, TransportMode};
 use crate::math::{vec3, Vec2, Vec3};
+use crate::testing::xml::{square_light, Camera};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -369,20 +370,14 @@ fn lobe_spectra() {
 
 /// A unit sphere with `bsdf` under a small area light at (0, 3, 3), a 64×64 pinhole camera at (0, 0, 4).
 fn sphere_scene(bsdf: &str) -> crate::scene::Scene {
+    let camera = Camera::new(20, "0, 0, 4", "0, 0, 0", 64, 64).sampler("independent", 1);
+    let lamp = square_light(0.3, "0, 3, 3", "0, 0, 0", 50);
     let xml = format!(
         r#"<scene version="3.0.0">
         <integrator type="path"/>
-        <sensor type="perspective">
-            <float name="fov" value="20"/>
-            <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
-            <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/></film>
-        </sensor>
+        {camera}
         <shape type="sphere">{bsdf}</shape>
-        <shape type="rectangle">
-            <transform name="to_world"><scale value="0.3"/><lookat origin="0, 3, 3" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <emitter type="area"><rgb name="radiance" value="50"/></emitter>
-        </shape>
+        {lamp}
     </scene>"#
     );
     crate::scene::load_str(&xml, Path::new("principled_tracing.xml"), &[]).expect("scene loads")

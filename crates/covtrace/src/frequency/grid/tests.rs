@@ -58,6 +58,22 @@ fn layer_top(geom: &dda::GridGeom, a: usize, x: f64) -> f64 {
     geom.origin[a] + (((x - geom.origin[a]) / geom.h).floor() + 1.0) * geom.h
 }
 
+/// Halfway between `x` and the top of its voxel layer along axis `a`: a segment there passes just above a face at `x`.
+fn mid_layer(geom: &dda::GridGeom, a: usize, x: f64) -> f64 {
+    x + 0.5 * (layer_top(geom, a, x) - x)
+}
+
+/// The cube of half-size 0.3 sliding along x from −1.5 (time 0) to 1.5 (time 1): 3 units per unit time.
+fn sliding_cube() -> ShapeDesc {
+    let motion = AnimatedTransform::new(vec![(0.0, Transform::translate([-1.5, 0.0, 0.0])), (1.0, Transform::translate([1.5, 0.0, 0.0]))]);
+    shape(cube(Vec3::ZERO, 0.3), motion)
+}
+
+/// [`sliding_cube`], a still cube of half-size 0.4 at (0.5, 1, −0.8) and the floor of half-size 3 at y = −2.
+fn moving_and_still_cubes() -> Vec<ShapeDesc> {
+    vec![sliding_cube(), shape(cube(vec3(0.5, 1.0, -0.8), 0.4), fixed(Transform::IDENTITY)), floor(-2.0, 3.0)]
+}
+
 /// A segment passing 0.5·(distance to the next voxel face) beside the +z face of a cube, parallel to it:
 /// both grids find the cube between the segment's end points with t within a voxel diagonal of the exact
 /// [1.5, 2.5], d within a voxel of the exact distance, and the edge normal pointing from the face to the
@@ -101,7 +117,7 @@ fn flat_blocker_seen_face_on_is_found_by_its_rim() {
         let sq = shape(ShapeKind::Rectangle, fixed(Transform::scale([0.5, 0.5, 0.5]).unwrap()));
         let grid = build(vec![sq, floor(-2.0, 3.0)], (0.0, 0.0), kind, 32);
         let geom = grid.geom();
-        let x = 0.5 + 0.5 * (layer_top(&geom, 0, 0.5) - 0.5);
+        let x = mid_layer(&geom, 0, 0.5);
         let (o, d, l) = seg([x, 0.05, -1.0], [x, 0.05, 1.0]);
         let w = grid.occlusion(o, d, l, 0.0).unwrap_or_else(|| panic!("{kind:?}: rim missed"));
         assert!((w.t_min - 1.0).abs() <= geom.h * 1.8 && (w.t_max - 1.0).abs() <= geom.h * 1.8, "{kind:?}: {w:?}");
@@ -120,14 +136,10 @@ fn flat_blocker_seen_face_on_is_found_by_its_rim() {
 #[test]
 fn moving_occluder_is_found_where_it_is_at_the_query_time() {
     for kind in [GridKind::Normal, GridKind::Cone] {
-        let motion = AnimatedTransform::new(vec![
-            (0.0, Transform::translate([-1.5, 0.0, 0.0])),
-            (1.0, Transform::translate([1.5, 0.0, 0.0])),
-        ]);
-        let grid = build(vec![shape(cube(Vec3::ZERO, 0.3), motion), floor(-2.0, 3.0)], (0.0, 1.0), kind, 32);
+        let grid = build(vec![sliding_cube(), floor(-2.0, 3.0)], (0.0, 1.0), kind, 32);
         assert_eq!(grid.stats().time_bins, 8);
         let geom = grid.geom();
-        let z = 0.3 + 0.5 * (layer_top(&geom, 2, 0.3) - 0.3);
+        let z = mid_layer(&geom, 2, 0.3);
         for (x, t_at, t_away) in [(1.32, 0.94, 0.06), (-1.32, 0.06, 0.94)] {
             let (o, d, l) = seg([x, -1.5, z], [x, 1.5, z]);
             let w = grid.occlusion(o, d, l, t_at).unwrap_or_else(|| panic!("{kind:?}: moving cube missed at {t_at}"));
@@ -147,14 +159,10 @@ fn moving_occluder_is_found_where_it_is_at_the_query_time() {
 #[test]
 fn moving_occluders_windows_carry_their_velocity() {
     for kind in [GridKind::Normal, GridKind::Cone] {
-        let motion = AnimatedTransform::new(vec![
-            (0.0, Transform::translate([-1.5, 0.0, 0.0])),
-            (1.0, Transform::translate([1.5, 0.0, 0.0])),
-        ]);
         let still = shape(cube(vec3(0.0, 0.0, -1.2), 0.3), fixed(Transform::IDENTITY));
-        let grid = build(vec![shape(cube(Vec3::ZERO, 0.3), motion), still, floor(-2.0, 3.0)], (0.0, 1.0), kind, 32);
+        let grid = build(vec![sliding_cube(), still, floor(-2.0, 3.0)], (0.0, 1.0), kind, 32);
         let geom = grid.geom();
-        let z = 0.3 + 0.5 * (layer_top(&geom, 2, 0.3) - 0.3);
+        let z = mid_layer(&geom, 2, 0.3);
         let (o, d, l) = seg([1.32, -1.5, z], [1.32, 1.5, z]);
         let w = grid.occlusion(o, d, l, 0.94).unwrap_or_else(|| panic!("{kind:?}: moving cube missed"));
         let err = [w.velocity[0] - 3.0, w.velocity[1], w.velocity[2]].iter().fold(0.0f64, |m, x| m.max(x.abs()));
@@ -173,7 +181,7 @@ fn moving_occluders_windows_carry_their_velocity() {
         let grid = build(vec![shape(slab(Vec3::ZERO, [1.0, 0.2, 0.05]), turn), floor(-1.0, 1.2)], (0.0, 1.0), kind, 64);
         let geom = grid.geom();
         let h = geom.h;
-        let z = 0.05 + 0.5 * (layer_top(&geom, 2, 0.05) - 0.05);
+        let z = mid_layer(&geom, 2, 0.05);
         let (o, d, l) = seg([0.7, -0.9, z], [0.7, 0.6, z]);
         for t_at in [0.3, 0.5, 0.7] {
             let w = grid.occlusion(o, d, l, t_at).unwrap_or_else(|| panic!("{kind:?}: blade missed at {t_at}"));
@@ -195,13 +203,9 @@ fn moving_occluders_windows_carry_their_velocity() {
 #[test]
 fn moving_stand_ins_follow_their_occluder_within_a_time_bin() {
     for kind in [GridKind::Normal, GridKind::Cone] {
-        let motion = AnimatedTransform::new(vec![
-            (0.0, Transform::translate([-1.5, 0.0, 0.0])),
-            (1.0, Transform::translate([1.5, 0.0, 0.0])),
-        ]);
-        let grid = build(vec![shape(cube(Vec3::ZERO, 0.3), motion), floor(-2.0, 3.0)], (0.0, 1.0), kind, 32);
+        let grid = build(vec![sliding_cube(), floor(-2.0, 3.0)], (0.0, 1.0), kind, 32);
         let geom = grid.geom();
-        let z = 0.3 + 0.5 * (layer_top(&geom, 2, 0.3) - 0.3);
+        let z = mid_layer(&geom, 2, 0.3);
         let (o, d, l) = seg([-2.9, 0.05, z], [2.9, 0.05, z]);
         let offsets: Vec<f64> = (0..16)
             .map(|k| {
@@ -541,7 +545,7 @@ fn instanced_shapes_are_sampled_where_the_instance_puts_them() {
     let g = Geometry::build(shapes, vec![vec![0]], inst, (0.0, 0.0));
     let grid = build_occlusion_grid_with(&g, GridKind::Cone, 32, 5, &GridParams::default()).unwrap();
     let geom = grid.geom();
-    let z = 0.5 + 0.5 * (layer_top(&geom, 2, 0.5) - 0.5);
+    let z = mid_layer(&geom, 2, 0.5);
     let (o, d, l) = seg([2.0, -1.5, z], [2.0, 1.5, z]);
     let w = grid.occlusion(o, d, l, 0.0).expect("the instanced cube");
     assert!((w.t_min - 1.0).abs() < 2.0 * geom.h && (w.t_max - 2.0).abs() < 2.0 * geom.h, "{w:?}");
@@ -557,11 +561,7 @@ fn instanced_shapes_are_sampled_where_the_instance_puts_them() {
 #[test]
 fn leaps_over_empty_space_keep_every_window() {
     for kind in [GridKind::Normal, GridKind::Cone] {
-        let motion = AnimatedTransform::new(vec![
-            (0.0, Transform::translate([-1.5, 0.0, 0.0])),
-            (1.0, Transform::translate([1.5, 0.0, 0.0])),
-        ]);
-        let shapes = || vec![shape(cube(Vec3::ZERO, 0.3), motion.clone()), shape(cube(vec3(0.5, 1.0, -0.8), 0.4), fixed(Transform::IDENTITY)), floor(-2.0, 3.0)];
+        let shapes = moving_and_still_cubes;
         let a = build(shapes(), (0.0, 1.0), kind, 48);
         let b = build(shapes(), (0.0, 1.0), kind, 48).without_distance_field();
         assert!(a.has_distance_field() && !b.has_distance_field());
@@ -659,11 +659,7 @@ fn octant_field_axis_pass_is_the_one_sided_min_max() {
 #[test]
 fn a_shared_march_keeps_the_marching_segments_window() {
     for kind in [GridKind::Normal, GridKind::Cone] {
-        let motion = AnimatedTransform::new(vec![
-            (0.0, Transform::translate([-1.5, 0.0, 0.0])),
-            (1.0, Transform::translate([1.5, 0.0, 0.0])),
-        ]);
-        let shapes = || vec![shape(cube(Vec3::ZERO, 0.3), motion.clone()), shape(cube(vec3(0.5, 1.0, -0.8), 0.4), fixed(Transform::IDENTITY)), floor(-2.0, 3.0)];
+        let shapes = moving_and_still_cubes;
         for grid in [build(shapes(), (0.0, 1.0), kind, 48), build(shapes(), (0.0, 1.0), kind, 48).without_distance_field()] {
             let mut sh = SharedMarch::default();
             let (mut some, mut near, mut near_equal, mut lost) = (0, 0, 0, 0);

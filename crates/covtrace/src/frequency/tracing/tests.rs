@@ -7,6 +7,7 @@ use crate::frequency::grid::NoOcclusion;
 use crate::frequency::linalg;
 use crate::probe::measure::whitened_error;
 use crate::probe::{probe, ProbeOptions, ProbeResult};
+use crate::testing::xml::{square_light, Camera};
 use std::path::Path;
 
 fn load(xml: &str) -> Scene {
@@ -47,27 +48,18 @@ fn sphere_xml(bsdf: &str, light: f64, motion: f64) -> String {
     } else {
         String::new()
     };
+    let camera = Camera::new(20, "0, 0, 4", "0, 0, 0", 64, 64).fov_x().shutter(0, 1).sampler("independent", 1);
+    let lamp = square_light(light, "0, 3, 3", "0, 0, 0", 200);
     format!(
         r#"<scene version="3.0.0">
         <integrator type="direct"/>
-        <sensor type="perspective">
-            <float name="fov" value="20"/>
-            <string name="fov_axis" value="x"/>
-            <float name="shutter_open" value="0"/>
-            <float name="shutter_close" value="1"/>
-            <transform name="to_world"><lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
-            <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/></film>
-        </sensor>
+        {camera}
         <shape type="sphere">
             <float name="radius" value="1"/>
             {placement}
             {bsdf}
         </shape>
-        <shape type="rectangle">
-            <transform name="to_world"><scale value="{light}"/><lookat origin="0, 3, 3" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <emitter type="area"><rgb name="radiance" value="200"/></emitter>
-        </shape>
+        {lamp}
     </scene>"#
     )
 }
@@ -169,29 +161,31 @@ fn static_scene_has_exactly_no_time_frequency() {
     assert!(empty.cov5.is_none() && empty.contributions == 0 && empty.paths == 16);
 }
 
+/// A flat mirror (conductor, the 8×8 square at y = 0) reflecting an area light of half-size 0.3 at (0, 2, −1) towards
+/// a 33×33 pinhole camera at (0, 2, 1) looking at the origin (fov 30°).
+fn mirror_scene() -> Scene {
+    let camera = Camera::new(30, "0, 2, 1", "0, 0, 0", 33, 33);
+    let lamp = square_light(0.3, "0, 2, -1", "0, 0, 0", 10);
+    load(&format!(
+        r#"<scene version="3.0.0">
+        <integrator type="path"/>
+        {camera}
+        <shape type="rectangle">
+            <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/></transform>
+            <bsdf type="conductor"/>
+        </shape>
+        {lamp}
+    </scene>"#
+    ))
+}
+
 /// A flat mirror (conductor) in the plane y = 0 reflecting a small area light at (0, 2, −1) towards a
 /// pinhole camera at (0, 2, 1) looking at the origin: one deterministic path (central ray, mirror is a
 /// delta lobe so the only contribution is the emitter hit). Oracle: the same chain composed by hand
 /// with the analytic geometry.
 #[test]
 fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
-    let xml = r#"<scene version="3.0.0">
-        <integrator type="path"/>
-        <sensor type="perspective">
-            <float name="fov" value="30"/>
-            <transform name="to_world"><lookat origin="0, 2, 1" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <film type="hdrfilm"><integer name="width" value="33"/><integer name="height" value="33"/></film>
-        </sensor>
-        <shape type="rectangle">
-            <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/></transform>
-            <bsdf type="conductor"/>
-        </shape>
-        <shape type="rectangle">
-            <transform name="to_world"><scale value="0.3"/><lookat origin="0, 2, -1" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <emitter type="area"><rgb name="radiance" value="10"/></emitter>
-        </shape>
-    </scene>"#;
-    let scene = load(xml);
+    let scene = mirror_scene();
     let pixel = [16, 16];
     let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false, share_camera_march: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
@@ -236,16 +230,14 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
 fn sample_space_is_the_cameras_geometry() {
     // Thin lens, 64×64, fov_x 40°, aperture 0.1, focus 3: at the central pixel a pixel step is 1/f_px in
     // tangent (f_px = 32 / tan 20°); a lens radius is R in position and R/F in angle (sign: opposite).
-    let xml = r#"<scene version="3.0.0">
+    let camera = Camera::new(40, "0, 0, 5", "0, 0, 0", 64, 64).fov_x().lens(0.1, 3);
+    let xml = &format!(
+        r#"<scene version="3.0.0">
         <integrator type="path"/>
-        <sensor type="thinlens">
-            <float name="fov" value="40"/><string name="fov_axis" value="x"/>
-            <float name="aperture_radius" value="0.1"/><float name="focus_distance" value="3"/>
-            <transform name="to_world"><lookat origin="0, 0, 5" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/></film>
-        </sensor>
+        {camera}
         <shape type="rectangle"><bsdf type="diffuse"/></shape>
-    </scene>"#;
+    </scene>"#
+    );
     let scene = load(xml);
     // Pixel (31, 31)'s centre is half a pixel off the axis: the derivatives there differ from the axis's
     // by second order (< 1e-3 relative).
@@ -391,14 +383,11 @@ fn speed_against_the_path_tracer() {
 /// the curvature and the light-window models, which are not on this path.
 #[test]
 fn phong_plane_under_a_point_light_matches_the_probe() {
-    let xml = r#"<scene version="3.0.0">
+    let camera = Camera::new(20, "0, 1, 2", "0, 0, 0", 64, 64).fov_x().sampler("independent", 1);
+    let xml = &format!(
+        r#"<scene version="3.0.0">
         <integrator type="direct"/>
-        <sensor type="perspective">
-            <float name="fov" value="20"/><string name="fov_axis" value="x"/>
-            <transform name="to_world"><lookat origin="0, 1, 2" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
-            <film type="hdrfilm"><integer name="width" value="64"/><integer name="height" value="64"/></film>
-        </sensor>
+        {camera}
         <shape type="rectangle">
             <transform name="to_world"><scale value="3"/><rotate x="1" angle="-90"/></transform>
             <bsdf type="phong">
@@ -408,7 +397,8 @@ fn phong_plane_under_a_point_light_matches_the_probe() {
             </bsdf>
         </shape>
         <emitter type="point"><point name="position" x="0" y="1" z="-2"/><rgb name="intensity" value="5"/></emitter>
-    </scene>"#;
+    </scene>"#
+    );
     let scene = load(xml);
     let (r, t) = probe_and_trace(&scene, [32, 32], [16, 16, 16, 16, 1], 4);
     let pred = t.cov5.expect("the highlight carries light");
@@ -453,13 +443,11 @@ fn ggx_sphere_highlight_is_conservative_against_the_probe() {
 /// at the back face (η 1 → 1.5), out at the front face (1.5 → 1).
 #[test]
 fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
-    let xml = r#"<scene version="3.0.0">
+    let camera = Camera::new(30, "0, 0, 3", "0, 0, 0", 33, 33);
+    let xml = &format!(
+        r#"<scene version="3.0.0">
         <integrator type="path"/>
-        <sensor type="perspective">
-            <float name="fov" value="30"/>
-            <transform name="to_world"><lookat origin="0, 0, 3" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <film type="hdrfilm"><integer name="width" value="33"/><integer name="height" value="33"/></film>
-        </sensor>
+        {camera}
         <shape type="cube">
             <transform name="to_world"><scale x="1" y="1" z="0.1"/><rotate y="1" angle="30"/></transform>
             <bsdf type="dielectric"><float name="int_ior" value="1.5"/><float name="ext_ior" value="1"/></bsdf>
@@ -468,7 +456,8 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
             <transform name="to_world"><scale value="0.3"/><translate z="-3"/></transform>
             <emitter type="area"><rgb name="radiance" value="10"/></emitter>
         </shape>
-    </scene>"#;
+    </scene>"#
+    );
     let scene = load(xml);
     let pixel = [16, 16];
     let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false, share_camera_march: false };
@@ -572,23 +561,7 @@ impl OcclusionField for OneOccluder {
 fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
     // The mirror scene of `mirror_chain_…`, with an occluder edge reported on the light's segment
     // (queried from the light's end, in the light's propagation direction).
-    let xml = r#"<scene version="3.0.0">
-        <integrator type="path"/>
-        <sensor type="perspective">
-            <float name="fov" value="30"/>
-            <transform name="to_world"><lookat origin="0, 2, 1" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <film type="hdrfilm"><integer name="width" value="33"/><integer name="height" value="33"/></film>
-        </sensor>
-        <shape type="rectangle">
-            <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/></transform>
-            <bsdf type="conductor"/>
-        </shape>
-        <shape type="rectangle">
-            <transform name="to_world"><scale value="0.3"/><lookat origin="0, 2, -1" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <emitter type="area"><rgb name="radiance" value="10"/></emitter>
-        </shape>
-    </scene>"#;
-    let scene = load(xml);
+    let scene = mirror_scene();
     let light = [0.0, 2.0, -1.0];
     let o = [0.0, 0.0, 0.0];
     let d = dir(light, o);
@@ -788,14 +761,12 @@ fn film_samples_average_to_a_path_render() {
 /// A diffuse sphere on a diffuse floor under a small area light, seen from above at an angle: light
 /// reaches most pixels both directly and after bounces between the sphere and the floor.
 fn diffuse_room_xml() -> String {
-    r#"<scene version="3.0.0">
+    let camera = Camera::new(40, "0, 3, 4", "0, 0, 0", 32, 24).sampler("independent", 1);
+    let lamp = square_light(0.3, "1, 2.5, 0", "0, 0, 0", 40);
+    format!(
+        r#"<scene version="3.0.0">
         <integrator type="path"/>
-        <sensor type="perspective">
-            <float name="fov" value="40"/>
-            <transform name="to_world"><lookat origin="0, 3, 4" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
-            <film type="hdrfilm"><integer name="width" value="32"/><integer name="height" value="24"/></film>
-        </sensor>
+        {camera}
         <shape type="sphere">
             <float name="radius" value="0.8"/>
             <bsdf type="diffuse"><rgb name="reflectance" value="0.8"/></bsdf>
@@ -804,25 +775,20 @@ fn diffuse_room_xml() -> String {
             <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/><translate y="-0.8"/></transform>
             <bsdf type="diffuse"><rgb name="reflectance" value="0.7"/></bsdf>
         </shape>
-        <shape type="rectangle">
-            <transform name="to_world"><scale value="0.3"/><lookat origin="1, 2.5, 0" target="0, 0, 0" up="0, 1, 0"/></transform>
-            <emitter type="area"><rgb name="radiance" value="40"/></emitter>
-        </shape>
+        {lamp}
     </scene>"#
-        .to_string()
+    )
 }
 
 /// A diffuse floor and back wall (a concave corner, so light bounces between them) under a small area
 /// light in front of both and outside the view: every visible point sees the whole light.
 fn diffuse_corner_xml() -> String {
-    r#"<scene version="3.0.0">
+    let camera = Camera::new(40, "0, 0.5, 4", "0, -0.5, -2", 32, 24).sampler("independent", 1);
+    let lamp = square_light(0.3, "0, 1.5, 0.5", "0, -1, -2", 40);
+    format!(
+        r#"<scene version="3.0.0">
         <integrator type="path"/>
-        <sensor type="perspective">
-            <float name="fov" value="40"/>
-            <transform name="to_world"><lookat origin="0, 0.5, 4" target="0, -0.5, -2" up="0, 1, 0"/></transform>
-            <sampler type="independent"><integer name="sample_count" value="1"/></sampler>
-            <film type="hdrfilm"><integer name="width" value="32"/><integer name="height" value="24"/></film>
-        </sensor>
+        {camera}
         <shape type="rectangle">
             <transform name="to_world"><scale value="4"/><rotate x="1" angle="-90"/><translate y="-1"/></transform>
             <bsdf type="diffuse"><rgb name="reflectance" value="0.7"/></bsdf>
@@ -831,12 +797,9 @@ fn diffuse_corner_xml() -> String {
             <transform name="to_world"><scale value="4"/><translate z="-2"/></transform>
             <bsdf type="diffuse"><rgb name="reflectance" value="0.8"/></bsdf>
         </shape>
-        <shape type="rectangle">
-            <transform name="to_world"><scale value="0.3"/><lookat origin="0, 1.5, 0.5" target="0, -1, -2" up="0, 1, 0"/></transform>
-            <emitter type="area"><rgb name="radiance" value="40"/></emitter>
-        </shape>
+        {lamp}
     </scene>"#
-        .to_string()
+    )
 }
 
 /// Oracle: the direct-light path. With `diffuse_vertices: 1` on diffuse surfaces, a path that found

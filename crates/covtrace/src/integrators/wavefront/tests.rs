@@ -2,22 +2,18 @@ use super::Wavefront;
 use crate::film::Image;
 use crate::integrators::{Integrator, NoProgress, RenderOptions};
 use crate::scene::Scene;
+use crate::testing::xml::Camera;
 use crate::testing::{sidak_level, welch_p_value, MeanEstimate};
 
 /// A small scene with every kind of vertex `path` handles: diffuse, glossy (roughconductor, roughplastic,
 /// phong), delta (dielectric, conductor) and pass-through (twosided over mask/null is not needed) surfaces,
 /// a textured diffuse floor, an area rectangle, a sphere light, a point light and a constant environment.
 fn mixed_scene(integrator: &str, sampler: &str, spp: u32) -> String {
+    let camera = Camera::new(50, "0, 1.2, 4", "0, 0.6, 0", 24, 16).sampler(sampler, spp).rfilter("gaussian");
     format!(
         r#"<scene version="3.0.0">
         {integrator}
-        <sensor type="perspective">
-            <float name="fov" value="50"/>
-            <transform name="to_world"><lookat origin="0, 1.2, 4" target="0, 0.6, 0" up="0, 1, 0"/></transform>
-            <sampler type="{sampler}"><integer name="sample_count" value="{spp}"/></sampler>
-            <film type="hdrfilm"><integer name="width" value="24"/><integer name="height" value="16"/>
-                <rfilter type="gaussian"/></film>
-        </sensor>
+        {camera}
         <shape type="rectangle">
             <transform name="to_world"><rotate x="1" angle="-90"/><scale value="3"/></transform>
             <bsdf type="diffuse"><texture type="checkerboard" name="reflectance">
