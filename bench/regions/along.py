@@ -22,7 +22,9 @@ Columns: python rule (realised, and its expected bias² / variance split), the o
 pools), 3×3, or 5 px along the filter's long axis (sure.pooled_along), and the per-pixel oracle (the bound: least exact
 expected error among the set's candidates and own); "all": the oracles over every candidate gathered. Realised errors
 per seed against the reference, shares of the image relMSE, averaged over seeds (as across.py / sure.py).
-Usage: .venv/bin/python bench/regions/along.py MAPS.npz [--json OUT] [--seeds N] [--sets A,B,..]
+`--rule-pool along`: the rules' step gains pooled over 5 px along the filter's long axis instead of 5×5.
+Usage: .venv/bin/python bench/regions/along.py MAPS.npz [--json OUT] [--seeds N] [--sets A,B,..] [--rule-pool along]
+       [--bias-z Z]
 """
 import argparse
 import json
@@ -205,7 +207,11 @@ def main():
     ap.add_argument("--json", default=None)
     ap.add_argument("--seeds", type=int, default=0, help="use the first N seeds (0: all)")
     ap.add_argument("--sets", default=",".join(SETS), help="comma-separated names of SETS (default all)")
+    ap.add_argument("--rule-pool", choices=("5x5", "along"), default="5x5",
+                    help="the rules' step gains pooled 5×5 (gather.rs's) or over 5 px along the filter's long axis")
+    ap.add_argument("--bias-z", type=float, default=across.BIAS_Z, help="the rules' margin BIAS_Z (gather.rs's: 2)")
     args = ap.parse_args()
+    across.BIAS_Z = args.bias_z
     sets = args.sets.split(",")
     m = dict(np.load(args.maps))
     r, lab = m["ref"], m["lab"]
@@ -246,18 +252,22 @@ def main():
             cands[k] = (out, ov, ells)
         real[OWN], bias2[OWN], var[OWN] = (((y - r) ** 2) / d).mean(-1), np.zeros(dl.shape), vlum / dl
         log("seed %d: %d candidates gathered" % (s + 1, len(all_keys)))
+        # --rule-pool along: step_net's pooling (sure.pooled) replaced by sure.pooled_along, its count taken as 5.
+        along_pool = lambda a, region: (sure.pooled_along(a, region, fxx, fxy, fyy), 2.0 * sure.POOL + 1)
+        rule_pool = setting(sure, "pooled", along_pool) if args.rule_pool == "along" else setting(sure, "POOL", sure.POOL)
         for st in sets + ["all"]:
             dset, wide = SETS.get(st, (None, None))
-            if st == "all":  # the oracles over every candidate gathered (its "python rule" is the iso chain's)
-                keys = set_keys("iso") + [OWN]
-                lv = across.rule_levels([cands[k] for k in keys[:-1]], y, vlum, region)
-            elif dset is None:
-                keys = set_keys(st) + [OWN]
-                lv = across.rule_levels([cands[k] for k in keys[:-1]], y, vlum, region)
-            else:
-                keys, lv = graph_levels(cands, dset, y, vlum, region)
-                if wide:
-                    keys, lv = widen(cands, keys, lv, vlum, region, *wide)
+            with rule_pool:
+                if st == "all":  # the oracles over every candidate gathered (its "python rule" is the iso chain's)
+                    keys = set_keys("iso") + [OWN]
+                    lv = across.rule_levels([cands[k] for k in keys[:-1]], y, vlum, region)
+                elif dset is None:
+                    keys = set_keys(st) + [OWN]
+                    lv = across.rule_levels([cands[k] for k in keys[:-1]], y, vlum, region)
+                else:
+                    keys, lv = graph_levels(cands, dset, y, vlum, region)
+                    if wide:
+                        keys, lv = widen(cands, keys, lv, vlum, region, *wide)
             pool_keys = (all_keys if st == "all" else set_keys(st)) + [OWN]
             expect = np.stack([bias2[k] + var[k] for k in pool_keys])
             b5 = np.stack([sure.pooled(a, region)[0] for a in expect]).argmin(0)
@@ -297,7 +307,8 @@ def main():
         for st in [st for st in sets if SETS[st][0] is not None and st != "lattice"]:
             log("  levels %s %s: %s" % (g, st, ", ".join("%s %.2f" % kv for kv in sorted(res[g]["levels"][st].items(), key=lambda kv: -kv[1]) if kv[1] >= 0.02)))
     if args.json:
-        json.dump({"maps": args.maps, "seeds": ns, "sets": sets, "groups": res}, open(args.json, "w"), indent=1)
+        json.dump({"maps": args.maps, "seeds": ns, "sets": sets, "rule_pool": args.rule_pool, "bias_z": args.bias_z,
+                   "groups": res}, open(args.json, "w"), indent=1)
 
 
 if __name__ == "__main__":
