@@ -22,9 +22,10 @@ Columns: python rule (realised, and its expected bias² / variance split), the o
 pools), 3×3, or 5 px along the filter's long axis (sure.pooled_along), and the per-pixel oracle (the bound: least exact
 expected error among the set's candidates and own); "all": the oracles over every candidate gathered. Realised errors
 per seed against the reference, shares of the image relMSE, averaged over seeds (as across.py / sure.py).
-`--rule-pool along`: the rules' step gains pooled over 5 px along the filter's long axis instead of 5×5.
+`--rule-pool along`: the rules' step gains pooled over 5 px along the filter's long axis instead of 5×5; `--mean-nets`:
+each seed also decides with every step's net gain averaged over the seeds (column "meannet", sets without widening).
 Usage: .venv/bin/python bench/regions/along.py MAPS.npz [--json OUT] [--seeds N] [--sets A,B,..] [--rule-pool along]
-       [--bias-z Z]
+       [--bias-z Z] [--mean-nets]
 """
 import argparse
 import json
@@ -70,13 +71,14 @@ def successors(k, dirs):
     return [key(d, a + 1, b + 1), (d, a + 1, b)]
 
 
-def graph_levels(cands, dirs, y, vy, region, start=("iso", 0, 0)):
+def graph_levels(cands, dirs, y, vy, region, start=("iso", 0, 0), net=None):
     """The lattice rule on a direction set: per pixel from `start`, each round the largest positive `step_net` among
     the successors is taken, to a = TOP, then the own mean (gain 1) as across.lattice_levels. cands: key → (out, var,
-    ells). Returns the chosen keys as an index map into the returned key list."""
+    ells); net(k, s): the net gain of the step k → s if given (else `step_nets`'). Returns the chosen keys as an index
+    map into the returned key list. With dirs [] it is the isotropic chain (across.rule_levels)."""
     keys = lattice_keys(dirs) + [OWN]
     at = {k: i for i, k in enumerate(keys)}
-    own = across.own_candidate(y, vy, region)
+    net = net or step_nets(cands, y, vy, region)
     cur = np.full(region.shape, at[start])
     open_ = np.ones(region.shape, bool)
     for _ in range(TOP - start[1]):
@@ -85,7 +87,7 @@ def graph_levels(cands, dirs, y, vy, region, start=("iso", 0, 0)):
             nxt = successors(k, dirs)
             if not nxt:
                 continue
-            nets = np.stack([across.step_net(cands[k], cands[s], vy, region, across.STEP_GAIN) for s in nxt])
+            nets = np.stack([net(k, s) for s in nxt])
             best = np.array([at[s] for s in nxt])[nets.argmax(0)]
             new = np.where(open_ & (cur == at[k]) & (nets.max(0) > 0), best, new)
         open_ = open_ & (new != cur)
@@ -93,8 +95,20 @@ def graph_levels(cands, dirs, y, vy, region, start=("iso", 0, 0)):
     last = cur.copy()
     for k in [k for k in keys[:-1] if k[1] == TOP and (open_ & (cur == at[k])).any()]:
         here = open_ & (cur == at[k])
-        last = np.where(here & (across.step_net(cands[k], own, vy, region, 1.0) > 0), at[OWN], last)
+        last = np.where(here & (net(k, OWN) > 0), at[OWN], last)
     return keys, last
+
+
+def step_nets(cands, y, vy, region):
+    """net(k, s): across.step_net of the step k → s (STEP_GAIN; to the own mean 1)."""
+    own = across.own_candidate(y, vy, region)
+    return lambda k, s: across.step_net(cands[k], own if s == OWN else cands[s], vy, region, 1.0 if s == OWN else across.STEP_GAIN)
+
+
+def edges(dirs):
+    """Every step the graph rule on `dirs` can weigh: (k, s)."""
+    ks = lattice_keys(dirs)
+    return [(k, s) for k in ks for s in successors(k, dirs)] + [(k, OWN) for k in ks if k[1] == TOP]
 
 
 class setting:
@@ -210,6 +224,8 @@ def main():
     ap.add_argument("--rule-pool", choices=("5x5", "along"), default="5x5",
                     help="the rules' step gains pooled 5×5 (gather.rs's) or over 5 px along the filter's long axis")
     ap.add_argument("--bias-z", type=float, default=across.BIAS_Z, help="the rules' margin BIAS_Z (gather.rs's: 2)")
+    ap.add_argument("--mean-nets", action="store_true",
+                    help="also decide with each step's net gain averaged over the seeds (sets without widening)")
     args = ap.parse_args()
     across.BIAS_Z = args.bias_z
     sets = args.sets.split(",")
@@ -236,6 +252,7 @@ def main():
     all_keys = []
     for st in sets:
         all_keys += [k for k in set_keys(st) if k not in all_keys]
+    seed_nets, real_by_seed = [], {}  # --mean-nets: per seed {(set, k, s): net}; per set per seed {k: realised error}
     for s in range(ns):
         y = boxed[s]
         fxx, fxy, fyy = (m[k][s] for k in ("fxx", "fxy", "fyy"))
@@ -251,6 +268,7 @@ def main():
             var[k] = v_ref / dl
             cands[k] = (out, ov, ells)
         real[OWN], bias2[OWN], var[OWN] = (((y - r) ** 2) / d).mean(-1), np.zeros(dl.shape), vlum / dl
+        seed_nets.append({})
         log("seed %d: %d candidates gathered" % (s + 1, len(all_keys)))
         # --rule-pool along: step_net's pooling (sure.pooled) replaced by sure.pooled_along, its count taken as 5.
         along_pool = lambda a, region: (sure.pooled_along(a, region, fxx, fxy, fyy), 2.0 * sure.POOL + 1)
@@ -268,6 +286,11 @@ def main():
                     keys, lv = graph_levels(cands, dset, y, vlum, region)
                     if wide:
                         keys, lv = widen(cands, keys, lv, vlum, region, *wide)
+            if args.mean_nets and st in sets and not wide and st != "iso-wide":
+                graph_dirs = dset if dset is not None else []
+                nets = step_nets(cands, y, vlum, region)
+                seed_nets[s].update({(st,) + e: nets(*e) for e in edges(graph_dirs)})
+                real_by_seed.setdefault(st, []).append({k: real[k] for k in set_keys(st) + [OWN]})
             pool_keys = (all_keys if st == "all" else set_keys(st)) + [OWN]
             expect = np.stack([bias2[k] + var[k] for k in pool_keys])
             b5 = np.stack([sure.pooled(a, region)[0] for a in expect]).argmin(0)
@@ -293,6 +316,16 @@ def main():
                         name = "%s %d/%d" % k if k != OWN else OWN
                         frac[st][g][name] = frac[st][g].get(name, 0.0) + float(c) / max(q.sum(), 1) / ns
             log("  %s done" % st)
+    if args.mean_nets:  # each seed decides with the seeds' mean net gains: a bound on a less noisy estimate
+        for st in real_by_seed:
+            mean = {e: np.mean([n[e] for n in seed_nets], 0) for e in seed_nets[0] if e[0] == st}
+            graph_dirs = SETS[st][0] if SETS[st][0] is not None else []
+            acc[(st, "meannet")] = {g: 0.0 for g, _ in groups}
+            for s in range(ns):
+                keys, lv = graph_levels(None, graph_dirs, None, None, region, net=lambda k, t: mean[(st, k, t)])
+                e = np.take_along_axis(np.stack([real_by_seed[st][s][k] for k in keys]), lv[None], 0)[0]
+                for g, q in groups:
+                    acc[(st, "meannet")][g] += e[q].sum() / N / ns
     res = {}
     for g, _ in groups + [("image without background", None)]:
         get = lambda k: (acc[k]["image"] - acc[k]["background"]) if g == "image without background" else acc[k][g]

@@ -50,7 +50,7 @@ def test_widening_along_a_straight_edge_keeps_the_bias_and_lowers_the_variance()
     assert bx + vx > 5 * (b0 + v0), (bx + vx, b0 + v0)
 
 
-def test_the_graph_rule_on_the_data_direction_is_across_lattice_rule():
+def test_the_graph_rule_is_across_lattice_rule_and_the_iso_chain():
     r, region, quad, _ = setup()
     y = noisy(r, np.random.default_rng(3))
     vy = np.full(region.shape, NOISE)
@@ -61,6 +61,12 @@ def test_the_graph_rule_on_the_data_direction_is_across_lattice_rule():
     names = [along.key("n", a, b) for a, b in across.LATTICE] + [along.OWN]
     assert [keys[i] for i in lv.ravel()] == [names[i] for i in ref.ravel()]
     assert len(np.unique(lv)) > 2, np.unique(lv)  # the edge takes several candidates: the test compares choices
+    # With no direction it is the isotropic chain's rule.
+    keys, lv = along.graph_levels(cands, [], y, vy, region)
+    iso = [("iso", l, l) for l in range(along.TOP + 1)] + [along.OWN]
+    ref = across.rule_levels([cands[k] for k in iso[:-1]], y, vy, region)
+    assert [keys[i] for i in lv.ravel()] == [iso[i] for i in ref.ravel()]
+    assert len(np.unique(lv)) > 2, np.unique(lv)
 
 
 def test_widening_after_the_lattice_rule_lowers_the_error_at_an_edge():
