@@ -25,7 +25,7 @@ per seed against the reference, shares of the image relMSE, averaged over seeds 
 `--rule-pool along`: the rules' step gains pooled over 5 px along the filter's long axis instead of 5×5; `--mean-nets`:
 each seed also decides with every step's net gain averaged over the seeds (column "meannet", sets without widening).
 Usage: .venv/bin/python bench/regions/along.py MAPS.npz [--json OUT] [--seeds N] [--sets A,B,..] [--rule-pool along]
-       [--bias-z Z] [--mean-nets]
+       [--bias-z Z] [--step-gain G] [--mean-nets]
 """
 import argparse
 import json
@@ -224,10 +224,11 @@ def main():
     ap.add_argument("--rule-pool", choices=("5x5", "along"), default="5x5",
                     help="the rules' step gains pooled 5×5 (gather.rs's) or over 5 px along the filter's long axis")
     ap.add_argument("--bias-z", type=float, default=across.BIAS_Z, help="the rules' margin BIAS_Z (gather.rs's: 2)")
+    ap.add_argument("--step-gain", type=float, default=across.STEP_GAIN, help="the rules' STEP_GAIN (gather.rs's: 5/3)")
     ap.add_argument("--mean-nets", action="store_true",
                     help="also decide with each step's net gain averaged over the seeds (sets without widening)")
     args = ap.parse_args()
-    across.BIAS_Z = args.bias_z
+    across.BIAS_Z, across.STEP_GAIN = args.bias_z, args.step_gain
     sets = args.sets.split(",")
     m = dict(np.load(args.maps))
     r, lab = m["ref"], m["lab"]
@@ -340,7 +341,7 @@ def main():
         for st in [st for st in sets if SETS[st][0] is not None and st != "lattice"]:
             log("  levels %s %s: %s" % (g, st, ", ".join("%s %.2f" % kv for kv in sorted(res[g]["levels"][st].items(), key=lambda kv: -kv[1]) if kv[1] >= 0.02)))
     if args.json:
-        json.dump({"maps": args.maps, "seeds": ns, "sets": sets, "rule_pool": args.rule_pool, "bias_z": args.bias_z,
+        json.dump({"maps": args.maps, "seeds": ns, "sets": sets, "rule_pool": args.rule_pool, "bias_z": args.bias_z, "step_gain": args.step_gain,
                    "groups": res}, open(args.json, "w"), indent=1)
 
 
