@@ -18,6 +18,7 @@ pub const USAGE: &str = "usage:
                       [--chains-per-path X (chains carried per path, sampled over the pixel by weight; 0: one per path)]
                       [--connect-at-cap (the cap's diffuse vertex gathers light by its emitter connection alone)]
                       [--share-camera-march (one occlusion march for a pixel's camera segments with the same end voxels)]
+                      [--fuse-operators (the diffuse vertex, area emission, segments and camera change of frame fused: one bound each)]
                       [--json STATS.json] [--quiet]
   covtrace help";
 
@@ -65,12 +66,14 @@ pub struct CovarianceArgs {
     pub connect_at_cap: bool,
     /// `TracerOptions::share_camera_march`.
     pub share_camera_march: bool,
+    /// `TracerOptions::fuse_operators`.
+    pub fuse_operators: bool,
 }
 
 fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<CovarianceArgs, String> {
     let (mut output, mut paths, mut grid, mut grid_res, mut png_prefix, mut png_spp) =
         (None, 10, GridChoice::Normal, 64, None, 16);
-    let (mut diffuse_vertices, mut chains, mut connect_at_cap, mut share_camera_march) = (None, None, false, false);
+    let (mut diffuse_vertices, mut chains, mut connect_at_cap, mut share_camera_march, mut fuse_operators) = (None, None, false, false, false);
     let common = parse_options(it, "covariance", |arg, it| {
         match arg {
             "-o" | "--output" => output = Some(PathBuf::from(value(it, arg)?)),
@@ -81,6 +84,7 @@ fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<Covarian
             "--png-spp" => png_spp = at_least_one(value(it, arg)?, arg)?,
             "--connect-at-cap" => connect_at_cap = true,
             "--share-camera-march" => share_camera_march = true,
+            "--fuse-operators" => fuse_operators = true,
             "--diffuse-vertices" => diffuse_vertices = Some(number(value(it, arg)?, arg, "a non-negative integer")?),
             "--chains-per-path" => {
                 let x: f64 = number(value(it, arg)?, arg, "a non-negative number")?;
@@ -97,7 +101,7 @@ fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<Covarian
     if !output.extension().is_some_and(|e| e.eq_ignore_ascii_case("exr")) {
         return Err(format!("covariance writes OpenEXR: -o must end in .exr, got '{}'", output.display()));
     }
-    Ok(CovarianceArgs { common, output, paths, grid, grid_res, png_prefix, png_spp, diffuse_vertices, chains, connect_at_cap, share_camera_march })
+    Ok(CovarianceArgs { common, output, paths, grid, grid_res, png_prefix, png_spp, diffuse_vertices, chains, connect_at_cap, share_camera_march, fuse_operators })
 }
 
 #[derive(Debug, PartialEq)]
@@ -351,6 +355,9 @@ mod tests {
         assert_eq!((f.diffuse_vertices, f.chains, f.connect_at_cap, f.share_camera_march), (Some(0), None, false, false));
         let Command::Covariance(f) = parse(&v("covariance s.xml -o c.exr --connect-at-cap --share-camera-march")).unwrap() else { panic!() };
         assert!(f.connect_at_cap && f.share_camera_march);
+        assert!(!f.fuse_operators);
+        let Command::Covariance(f) = parse(&v("covariance s.xml -o c.exr --fuse-operators")).unwrap() else { panic!() };
+        assert!(f.fuse_operators && !f.share_camera_march);
         let Command::Covariance(c) = parse(&v("covariance s.xml -o c.exr --chains-per-path 0.4")).unwrap() else { panic!() };
         assert_eq!(c.chains, Some(0.4));
         assert!(parse(&v("covariance s.xml -o c.exr --chains-per-path -1")).unwrap_err().contains("non-negative number"));

@@ -213,6 +213,7 @@ fn covariance(a: &args::CovarianceArgs) -> Result<(), String> {
     }
     opts.tracer.connect_at_cap = a.connect_at_cap;
     opts.tracer.share_camera_march = a.share_camera_march;
+    opts.tracer.fuse_operators = a.fuse_operators;
     let bar = progress::Bar::new(!a.common.quiet, None);
     let buf = buffer::trace_scene(&scene, &*occlusion, &opts, &bar).map_err(|e| e.to_string())?;
     let seconds = t0.elapsed().as_secs_f64();

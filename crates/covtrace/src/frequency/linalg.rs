@@ -250,6 +250,30 @@ pub fn sym_pinv<const N: usize>(m: &Mat<N>, rel_tol: f64) -> Mat<N> {
     from_eigen(&l, &v, |x| if x.abs() <= cut || x == 0.0 { 0.0 } else { 1.0 / x })
 }
 
+/// [`sym_pinv`] of a symmetric 2×2 matrix in closed form (the same cut; equal to it up to rounding away from the cut):
+/// eigenvalues `mean ± r`, the smaller of a PSD matrix as `det / λ₁`; both kept: the adjugate over the determinant; one:
+/// `(M − λ₂I) / ((λ₁ − λ₂) λ₁)` (the projector on `λ₁`'s eigenvector over `λ₁`). Test `closed_form_2x2_pinv_equals_jacobis`.
+pub fn sym_pinv2(m: &Mat2, rel_tol: f64) -> Mat2 {
+    let (a, b, d) = (m[0][0], 0.5 * (m[0][1] + m[1][0]), m[1][1]);
+    let mean = 0.5 * (a + d);
+    let r = (0.5 * (a - d)).hypot(b);
+    let det = a * d - b * b;
+    let (l1, l2) = if mean >= 0.0 { (mean + r, if mean + r > 0.0 { det / (mean + r) } else { 0.0 }) } else { (mean + r, mean - r) };
+    let lmax = l1.abs().max(l2.abs());
+    let cut = rel_tol * lmax;
+    let keep = |x: f64| !(x.abs() <= cut || x == 0.0);
+    match (keep(l1), keep(l2)) {
+        (true, true) => [[d / det, -b / det], [-b / det, a / det]],
+        (k1, k2) if k1 != k2 => {
+            // The kept one's projector (M − λ_other I)/(λ − λ_other), over λ.
+            let (l, o) = if k1 { (l1, l2) } else { (l2, l1) };
+            let f = 1.0 / ((l - o) * l);
+            [[(a - o) * f, b * f], [b * f, (d - o) * f]]
+        }
+        _ => [[0.0; 2]; 2],
+    }
+}
+
 /// Projects a symmetric matrix onto the positive semi-definite cone (negative eigenvalues → 0).
 pub fn psd_clamp<const N: usize>(m: &Mat<N>) -> Mat<N> {
     // Fast path: positive definite up to a round-off shift, nothing to clamp (no eigen-decomposition).
@@ -370,6 +394,48 @@ pub(crate) fn random_psd(rnd: &mut impl FnMut() -> f64, case: usize) -> Mat5 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Oracle: [`sym_pinv`] (Jacobi) on random symmetric 2×2 matrices over twelve decades: PSD, rank one, zero, indefinite
+    /// and negative, and eigenvalue ratios on both sides of the cut: relative Frobenius error below `1e-9 + 1e-14·λ₁/λ₂`
+    /// (the inverse of a kept small eigenvalue is conditioned by the ratio in either method) wherever both agree on
+    /// what is cut (all but ratios within 1 % of the cut, which are skipped and counted).
+    #[test]
+    fn closed_form_2x2_pinv_equals_jacobis() {
+        let mut state = 31u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let (mut skipped, mut cut) = (0, 0);
+        for case in 0..5000 {
+            let scale = 10f64.powi((case % 13) as i32 - 6);
+            let t = rnd() * 7.0;
+            let (c, s) = (t.cos(), t.sin());
+            let l1 = scale * (rnd() + 0.5);
+            let ratio = match case % 6 {
+                0 => 0.0,
+                1 => 10f64.powf(-14.0 + 8.0 * (rnd() + 0.5)),
+                2 => -(rnd() + 0.5),
+                3 => rnd() + 0.5,
+                4 => 1.0,
+                _ => 1e-3 * (rnd() + 0.5),
+            };
+            let l2 = ratio * l1;
+            let sign = if case % 29 == 0 { -1.0 } else { 1.0 };
+            let m = [[sign * (c * c * l1 + s * s * l2), sign * c * s * (l1 - l2)], [sign * c * s * (l1 - l2), sign * (s * s * l1 + c * c * l2)]];
+            let m = if case % 101 == 0 { [[0.0; 2]; 2] } else { m };
+            if (ratio.abs() / 1e-10 - 1.0).abs() < 0.01 {
+                skipped += 1;
+                continue;
+            }
+            let (got, want) = (sym_pinv2(&m, 1e-10), sym_pinv(&m, 1e-10));
+            let err = frobenius(&sub(&got, &want)) / frobenius(&want).max(1e-300);
+            let tol = 1e-9 + if ratio.abs() > 1e-10 { 1e-14 / ratio.abs() } else { 0.0 };
+            assert!(err < tol || (want == [[0.0; 2]; 2] && got == want), "case {case}: {m:?}: {got:?} vs {want:?} ({err})");
+            cut += (ratio.abs() < 1e-10) as u32;
+        }
+        assert!(skipped < 50 && cut > 100, "{skipped} {cut}");
+    }
 
     #[test]
     fn block_congruence_equals_the_generic_one_bit_for_bit() {

@@ -13,12 +13,19 @@ impl Covariance {
     /// `cosine_product_adds_one_over_four_pi_squared`). The clamp at the horizon, at angular distance
     /// `π/2 − θ_in` in the plane of incidence, is a window (see [`window_variance`]), added on `δθ` only.
     pub fn cosine(&mut self, cos_theta_in: f64) {
-        let theta = cos_theta_in.abs().min(1.0).acos();
-        let to_horizon = (0.5 * PI - theta).max(0.0);
-        let base = 1.0 / (4.0 * PI * PI);
         // Σ_B has only the two angular diagonal entries: added in place.
-        self.m[U][U] += base + window_variance(to_horizon.tan().max(to_horizon));
-        self.m[V][V] += base;
+        let (uu, vv) = cosine_variances(cos_theta_in);
+        self.m[U][U] += uu;
+        self.m[V][V] += vv;
         self.bound();
     }
+}
+
+/// The diagonal of eq. 4.22's `Σ_B` on `(δθ, δφ)` (see [`Covariance::cosine`]).
+#[inline]
+pub(crate) fn cosine_variances(cos_theta_in: f64) -> (f64, f64) {
+    let theta = cos_theta_in.abs().min(1.0).acos();
+    let to_horizon = (0.5 * PI - theta).max(0.0);
+    let base = 1.0 / (4.0 * PI * PI);
+    (base + window_variance(to_horizon.tan().max(to_horizon)), base)
 }

@@ -61,6 +61,20 @@ impl Covariance {
         }
         self.convolve(&s);
     }
+
+    /// [`Covariance::occlude_moving_half_planes`] (eq. 4.16) then [`Covariance::travel`] (eq. 4.14–4.15) with one
+    /// bound, after the travel (equal to the two up to where the occlusion's own bound would clamp; test
+    /// `occlusion_then_travel_with_one_bound_equals_the_two`). No planes: the travel alone.
+    pub fn occlude_then_travel(&mut self, e: [f64; 2], planes: &[HalfPlane], d: f64) {
+        if !planes.is_empty() {
+            let mut s = linalg::zero::<5>();
+            for &p in planes {
+                add_half_plane(&mut s, e, p);
+            }
+            self.m = linalg::add(&self.m, &s);
+        }
+        self.travel(d);
+    }
 }
 
 /// One occluder's half-plane window of [`Covariance::occlude_moving_half_planes`]: at distance `t` along
@@ -82,5 +96,50 @@ fn add_half_plane(s: &mut linalg::Mat<5>, e: [f64; 2], p: HalfPlane) {
         for b in 0..n {
             s[idx[a]][idx[b]] += w * vec[a] * vec[b];
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frequency::covariance::LocalFrame;
+
+    /// Oracle: [`Covariance::occlude_moving_half_planes`] then [`Covariance::travel`], each with its bound, on random PSD
+    /// matrices over six decades, edges, one or two (moving) half-planes at windows down to 1e-3 and travels up to 10:
+    /// relative Frobenius error below 1e-12 where the occlusion's bound does not clamp (asserted), and no plane is the
+    /// travel alone, bit for bit.
+    #[test]
+    fn occlusion_then_travel_with_one_bound_equals_the_two() {
+        let mut state = 23u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut moved = 0;
+        for case in 0..2000 {
+            let m = linalg::random_psd(&mut rnd, case);
+            let c0 = Covariance::from_matrix(m, LocalFrame::from_z([0.0, 0.0, 1.0]));
+            let a = rnd() * 7.0;
+            let e = [a.cos(), a.sin()];
+            let plane = |r: &mut dyn FnMut() -> f64| HalfPlane { t: (r() + 0.5) * 3.0, d: 10f64.powf(-3.0 + 3.0 * (r() + 0.5)), speed: if case % 2 == 0 { 0.0 } else { r() } };
+            let planes = [plane(&mut rnd), plane(&mut rnd)];
+            let k = case % 3;
+            let d = (rnd() + 0.5) * 10.0;
+            let (mut f, mut g) = (c0, c0);
+            f.occlude_then_travel(e, &planes[..k], d);
+            if k > 0 {
+                g.occlude_moving_half_planes(e, &planes[..k]);
+                assert!(linalg::max_abs(&g.m) < 1e9, "case {case}: no clamp");
+            }
+            g.travel(d);
+            if k == 0 {
+                assert_eq!(f.m, g.m, "case {case}");
+                continue;
+            }
+            let err = linalg::frobenius(&linalg::sub(&f.m, &g.m)) / linalg::frobenius(&g.m).max(1e-300);
+            assert!(err < 1e-12, "case {case}: {err}");
+            moved += (f.m != g.m) as u32;
+        }
+        assert!(moved > 0, "{moved}");
     }
 }

@@ -5,6 +5,7 @@ use super::emission::v3;
 use crate::frequency::covariance::{dot, lin, normalize, Covariance, LocalFrame, Vec3d, T, U, V, X, Y};
 use crate::frequency::image_space::SampleSpace;
 use crate::frequency::linalg::{self, Mat5};
+use crate::frequency::operators::projection::projection_onto;
 use crate::math::{vec2, vec3, Transform, Vec2};
 use crate::probe::ProbeFrame;
 use crate::scene::Scene;
@@ -37,6 +38,30 @@ pub fn to_probe(c: &mut Covariance, probe: &ProbeFrame) -> Mat5 {
     c.project_on_surface(probe.z);
     // The map is block diagonal (positions, angles, time).
     linalg::congruence_blocks_2_2_1(&c.m, &probe_from_arrival(probe, &c.frame))
+}
+
+/// [`to_probe`] as one block congruence: the projection's turn and scale (3.34, A.2, eq. 4.18) and
+/// [`probe_from_arrival`] multiplied into one primal matrix (no bound in between: the projection's
+/// `cos ≤ 1` cannot raise an eigenvalue, so its bound only removed round-off). Equal to [`to_probe`] up to rounding
+/// (test `fused_to_probe_equals_the_projection_then_the_change_of_frame`).
+pub fn to_probe_fused(c: &Covariance, probe: &ProbeFrame) -> Mat5 {
+    let (frame, pos, ang, _) = projection_onto(&c.frame, probe.z);
+    let p = probe_from_arrival(probe, &frame);
+    let mut a = linalg::zero::<5>();
+    for i in 0..2 {
+        for j in 0..2 {
+            a[X + i][X + j] = pos[i][0] * p[X][X + j] + pos[i][1] * p[Y][X + j];
+            a[U + i][U + j] = ang[i][0] * p[U][U + j] + ang[i][1] * p[V][U + j];
+        }
+    }
+    a[T][T] = p[T][T];
+    let mut m = linalg::congruence_blocks_2_2_1(&c.m, &a);
+    for i in 0..5 {
+        if m[i][i] < 0.0 {
+            m[i][i] = 0.0;
+        }
+    }
+    m
 }
 
 /// Velocity (scene units per scene time) and angular velocity (rad per scene time, world axis) of the
@@ -143,4 +168,40 @@ pub fn sample_space_in(scene: &Scene, probe: &ProbeFrame, pixel: [u32; 2]) -> Op
         return None;
     }
     SampleSpace::from_matrix(c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frequency::covariance::cross;
+
+    /// Oracle: [`to_probe`] (the projection with its bound, then the change of frame) on random PSD matrices over six
+    /// decades arriving along directions up to 60° off the probe's axis, with and without a shutter: relative Frobenius
+    /// error below 1e-12.
+    #[test]
+    fn fused_to_probe_equals_the_projection_then_the_change_of_frame() {
+        let mut state = 29u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut moved = 0;
+        for case in 0..2000 {
+            let z = normalize([rnd(), rnd(), rnd()]);
+            let x = normalize(cross(z, [0.3, 0.5, 0.7]));
+            let probe = ProbeFrame { origin: [0.0; 3], x, y: cross(z, x), z, t0: 0.0, shutter: if case % 2 == 0 { 0.0 } else { 0.5 }, hit_distance: 1.0, pixel_footprint: [1e-3; 2], t_min: 0.0 };
+            // Arrival: against the probe's axis, tilted.
+            let tilt = if case % 10 == 0 { [0.0; 3] } else { [rnd(), rnd(), rnd()] };
+            let arrive = normalize(lin(-1.0, z, 0.6, tilt));
+            let c0 = Covariance::from_matrix(linalg::random_psd(&mut rnd, case), LocalFrame::from_z(arrive));
+            let got = to_probe_fused(&c0, &probe);
+            let mut c = c0;
+            let want = to_probe(&mut c, &probe);
+            let err = linalg::frobenius(&linalg::sub(&got, &want)) / linalg::frobenius(&want).max(1e-300);
+            assert!(err < 1e-12, "case {case}: {err}\n{got:?}\n{want:?}");
+            assert!(linalg::is_symmetric(&got) && (0..5).all(|i| got[i][i] >= 0.0), "case {case}");
+            moved += (got != want) as u32;
+        }
+        assert!(moved > 1000, "{moved}");
+    }
 }

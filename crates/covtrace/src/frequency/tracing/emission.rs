@@ -23,6 +23,7 @@ use crate::geometry::SurfaceInteraction;
 use crate::integrators::RayStats;
 use crate::frequency::covariance::{cross, dot, lin, normalize, Covariance, LocalFrame, Vec3d, U, V, X, Y};
 use crate::frequency::linalg::{self, Mat2};
+use crate::frequency::operators::projection::{back_projection_towards, congruence2};
 use crate::math::{vec2, Ray, Vec3};
 use crate::scene::Scene;
 use std::f64::consts::PI;
@@ -144,7 +145,10 @@ pub fn emitter_texture_at(scene: &Scene, model: &EmitterModel, index: u32, origi
 
 /// Emission of an area emitter at `p` (normal `n`) towards the unit direction `w` (light propagation),
 /// with the radiance texture's spatial spectrum `texture` at `p` (None: uniform radiance).
-pub fn area_emission(position_cov: &[[f64; 3]; 3], p: Vec3d, n: Vec3d, w: Vec3d, texture: Option<&TangentSpectrum>) -> Covariance {
+///
+/// `fuse` ([`super::TracerOptions::fuse_operators`]): the back-projection (A.2 inverted) as a 2×2 congruence of the
+/// spatial block (the only non-zero one) and one bound after it instead of one before and one after.
+pub fn area_emission(position_cov: &[[f64; 3]; 3], p: Vec3d, n: Vec3d, w: Vec3d, texture: Option<&TangentSpectrum>, fuse: bool) -> Covariance {
     let _ = p;
     let n = if dot(n, w) < 0.0 { [-n[0], -n[1], -n[2]] } else { n };
     let frame = LocalFrame::from_z(n);
@@ -181,6 +185,18 @@ pub fn area_emission(position_cov: &[[f64; 3]; 3], p: Vec3d, n: Vec3d, w: Vec3d,
         m[Y][Y] += tx[1][1];
     }
     // PSD by construction (the inverse of a PSD 2×2 plus a PSD texture): no projection on the PSD cone.
+    if fuse {
+        let (frame, b, _, _) = back_projection_towards(&frame, w);
+        let sym = 0.5 * (m[X][Y] + m[Y][X]);
+        let xy = congruence2(&[[m[X][X], sym], [sym, m[Y][Y]]], &b);
+        let mut c = Covariance { m: linalg::zero(), frame };
+        c.m[X][X] = xy[0][0];
+        c.m[X][Y] = xy[0][1];
+        c.m[Y][X] = xy[1][0];
+        c.m[Y][Y] = xy[1][1];
+        c.bound();
+        return c;
+    }
     let mut c = Covariance { m, frame };
     c.bound();
     c.project_from_surface(w);
@@ -264,7 +280,7 @@ mod tests {
         let cov = [[v, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.0]];
         let (a, b) = (30.0, 7.0);
         let tex = TangentSpectrum { cov: [[a, 0.0], [0.0, b]], s: Vec3 { x: 1.0, y: 0.0, z: 0.0 }, t: Vec3 { x: 0.0, y: 1.0, z: 0.0 } };
-        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], Some(&tex));
+        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], Some(&tex), false);
         let e = 1.0 / (4.0 * PI * PI * v);
         let tr = c.m[X][X] + c.m[Y][Y];
         let det = c.m[X][X] * c.m[Y][Y] - c.m[X][Y] * c.m[Y][X];
@@ -273,19 +289,75 @@ mod tests {
         assert_eq!(c.m[U][U], 0.0);
     }
 
+    /// Oracle: the emission's chain (bound, back-projection with its turn, scale and bound) on random emitter shapes
+    /// (position covariances over four decades, some flat), normals, directions (down to grazing) and textures: the
+    /// fused back-projection equals it to a relative Frobenius error of 1e-9, with the same frame, where the first
+    /// bound does not clamp (asserted: its matrix is below the bound).
+    #[test]
+    fn fused_area_emission_equals_the_chain() {
+        let mut state = 19u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut moved = 0;
+        for case in 0..1000 {
+            let scale = 10f64.powi((case % 5) as i32 - 3);
+            let mut b = [[0.0; 3]; 3];
+            for row in b.iter_mut() {
+                for x in row.iter_mut() {
+                    *x = rnd() * scale;
+                }
+            }
+            let mut cov = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    cov[i][j] = (0..3).map(|k| b[i][k] * b[j][k]).sum();
+                }
+            }
+            let n = normalize([rnd(), rnd(), rnd()]);
+            let mut w = normalize([rnd(), rnd(), rnd()]);
+            if case % 9 == 0 {
+                w = normalize(lin(1.0, cross(n, [0.3, 0.5, 0.7]), 1e-3, n));
+            }
+            if case % 17 == 0 {
+                w = n;
+            }
+            let (s, t) = tangent_pair(n);
+            let tex = (case % 3 == 1).then(|| TangentSpectrum { cov: [[50.0 + rnd() * 80.0, rnd() * 10.0], [0.0, 30.0 + rnd() * 40.0]], s: f3(s), t: f3(t) });
+            let tex = tex.map(|mut x| {
+                x.cov[1][0] = x.cov[0][1];
+                x
+            });
+            let a = area_emission(&cov, [0.0; 3], n, w, tex.as_ref(), true);
+            let g = area_emission(&cov, [0.0; 3], n, w, tex.as_ref(), false);
+            if linalg::max_abs(&g.m) >= 1e9 {
+                continue;
+            }
+            let err = linalg::frobenius(&linalg::sub(&a.m, &g.m)) / linalg::frobenius(&g.m).max(1e-300);
+            assert!(err < 1e-9, "case {case}: {err}\n{:?}\n{:?}", a.m, g.m);
+            assert!(linalg::is_symmetric(&a.m), "case {case}");
+            for (p, q) in [(a.frame.x, g.frame.x), (a.frame.y, g.frame.y), (a.frame.z, g.frame.z)] {
+                assert!((0..3).all(|k| (p[k] - q[k]).abs() < 1e-12), "case {case}: frames {:?} vs {:?}", a.frame, g.frame);
+            }
+            moved += (a.m != g.m) as u32;
+        }
+        assert!(moved > 300, "{moved}");
+    }
+
     #[test]
     fn square_area_emitter_window_has_equal_primal_variance() {
         // A square of side 2a in the plane z = 0: primal variance a²/3 per axis, seen along the normal.
         let a = 0.25f64;
         let v = a * a / 3.0;
         let cov = [[v, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.0]];
-        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], None);
+        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], None, false);
         let expect = 1.0 / (4.0 * PI * PI * v);
         assert!((c.m[X][X] - expect).abs() < 1e-9 * expect && (c.m[Y][Y] - expect).abs() < 1e-9 * expect);
         assert_eq!(c.m[U][U], 0.0);
         // Seen at 60° from the normal the footprint across the view shrinks by cos 60°: Σ grows by 1/cos².
         let w = [0.0, (60f64).to_radians().sin(), (60f64).to_radians().cos()];
-        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], w, None);
+        let c = area_emission(&cov, [0.0; 3], [0.0, 0.0, 1.0], w, None, false);
         let big = c.m[X][X].max(c.m[Y][Y]);
         assert!((big - 4.0 * expect).abs() < 1e-6 * expect, "{big} vs {}", 4.0 * expect);
     }

@@ -125,6 +125,12 @@ pub struct TracerOptions {
     /// camera segment has its ends in the voxels of an earlier chain's (same pixel, same time layer) builds its window
     /// from that march's occupied voxels with its own ray. Default false (bench/covariance/README.md, session 16).
     pub share_camera_march: bool,
+    /// The operators fused where that changes only the rounding and where an intermediate bound would clamp: the flat
+    /// diffuse vertex, the area emission and each segment's occlusion and travel with one [`Covariance::bound`] each,
+    /// the camera's projection in the probe's change of frame (`surface::scatter`, `emission::area_emission`,
+    /// [`Covariance::occlude_then_travel`], `camera::to_probe_fused`). Default false (bench/covariance/README.md,
+    /// session 18).
+    pub fuse_operators: bool,
 }
 
 impl Default for TracerOptions {
@@ -142,6 +148,7 @@ impl Default for TracerOptions {
             texture_free: false,
             connect_at_cap: false,
             share_camera_march: false,
+            fuse_operators: false,
         }
     }
 }
@@ -396,7 +403,7 @@ impl<'a> Tracer<'a> {
                         emission::emitter_texture_at(self.scene, &self.models[index as usize], index, origin, &ds, time)
                     }
                 };
-                (emission::area_emission(&position_cov, p, n, to, tex.as_ref()), Source::Point(p, Some(n)))
+                (emission::area_emission(&position_cov, p, n, to, tex.as_ref(), self.opts.fuse_operators), Source::Point(p, Some(n)))
             }
             Emission::Delta { e, r, ds } => {
                 let (c, infinite) = emission::delta_emission(self.scene, &*self.scene.emitters[e as usize], &r, &ds);
@@ -470,6 +477,18 @@ impl<'a> Tracer<'a> {
             Some(sh) => self.occlusion.occlusion_shared(a, dir(a, b), len, time, normals, sh),
             None => self.occlusion.occlusion_between(a, dir(a, b), len, time, normals),
         };
+        if self.opts.fuse_operators {
+            let (planes, n) = match &window {
+                Some(w) => w.moving_half_planes(),
+                None => Default::default(),
+            };
+            let edge = |f: &LocalFrame| window.as_ref().map_or([0.0; 2], |w| [crate::frequency::covariance::dot(w.edge_normal, f.x), crate::frequency::covariance::dot(w.edge_normal, f.y)]);
+            c.occlude_then_travel(edge(&c.frame), &planes[..n], len);
+            if let Some(o) = also {
+                o.occlude_then_travel(edge(&o.frame), &planes[..n], len);
+            }
+            return;
+        }
         if let Some(w) = window {
             let e = [crate::frequency::covariance::dot(w.edge_normal, c.frame.x), crate::frequency::covariance::dot(w.edge_normal, c.frame.y)];
             let (planes, n) = w.moving_half_planes();
@@ -545,13 +564,13 @@ impl<'a> Tracer<'a> {
             let mut free = match how {
                 Scattering::Smooth(lobe, Some(_)) if j == 1 && self.opts.texture_free => vertex.map(|v| {
                     let mut f = c;
-                    surface::scatter(&mut f, &v, w_in, w_out, Scattering::Smooth(lobe, None));
+                    surface::scatter(&mut f, &v, w_in, w_out, Scattering::Smooth(lobe, None), self.opts.fuse_operators);
                     f
                 }),
                 _ => None,
             };
             if let Some(v) = &vertex {
-                surface::scatter(&mut c, v, w_in, w_out, how);
+                surface::scatter(&mut c, v, w_in, w_out, how, self.opts.fuse_operators);
             }
             let sh = if j == 1 { shared.take() } else { None };
             self.segment_pair(&mut c, free.as_mut(), here, path[j - 1].point, path[j].time, [vertex.map(|v| v.ng), ng(j - 1)], sh);
@@ -571,6 +590,9 @@ impl<'a> Tracer<'a> {
         if let Some((vel, omega)) = camera::rigid_velocity(&self.scene.sensor.to_world, p, time) {
             let m = crate::frequency::operators::RigidMotion::of_rigid_body(vel, omega, p, p, &c.frame);
             c.motion(&m.inverse());
+        }
+        if self.opts.fuse_operators {
+            return camera::to_probe_fused(c, probe);
         }
         camera::to_probe(c, probe)
     }

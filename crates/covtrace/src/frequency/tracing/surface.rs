@@ -1,9 +1,10 @@
 //! One surface vertex of a path in light-to-sensor order: the reflection chain of
 //! docs/frequency-conventions.md, refraction, and the motion of the hit object.
 use crate::bsdfs::LobeSpectrum;
-use crate::frequency::covariance::{cross, dot, lin, normalize, Covariance, LocalFrame, Vec3d, PINV_REL_TOL, T, U, V, X, Y};
-use crate::frequency::operators::projection::MIN_PROJECTION_COSINE;
+use crate::frequency::covariance::{cross, dot, normalize, Covariance, LocalFrame, Vec3d, PINV_REL_TOL, T, U, V, X, Y};
+use crate::frequency::operators::projection::{back_projection_towards, congruence2, mul2, turn_of, turned, MIN_PROJECTION_COSINE};
 use crate::frequency::linalg::{self, Mat2};
+use crate::frequency::operators::cosine::cosine_variances;
 use crate::frequency::operators::RigidMotion;
 
 /// How the light leaves a vertex (the lobe of the BSDF that carries it).
@@ -71,15 +72,9 @@ fn neg(a: Vec3d) -> Vec3d {
 /// Equal to the operator to round-off (test `diffuse_fast_path_equals_the_operator`). Only the kept block
 /// `(x, y, t)` is computed (the angle rows are 0).
 pub fn diffuse_product(c: &mut Covariance) {
-    let g = [[c.m[U][U], c.m[U][V]], [c.m[V][U], c.m[V][V]]];
-    let gi = linalg::sym_pinv(&g, PINV_REL_TOL);
     let mut out = linalg::zero::<5>();
+    angle_schur_complement(&c.m, &mut out, linalg::sym_pinv::<2>);
     for i in [X, Y, T] {
-        let ci = [c.m[i][U], c.m[i][V]];
-        for j in [X, Y, T] {
-            let cj = [c.m[j][U], c.m[j][V]];
-            out[i][j] = c.m[i][j] - (ci[0] * (gi[0][0] * cj[0] + gi[0][1] * cj[1]) + ci[1] * (gi[1][0] * cj[0] + gi[1][1] * cj[1]));
-        }
         if out[i][i] < 0.0 {
             out[i][i] = 0.0;
         }
@@ -91,6 +86,22 @@ pub fn diffuse_product(c: &mut Covariance) {
     }
     c.m = out;
     c.bound();
+}
+
+/// The Schur complement `Σ − Σ_{:,a}Σ_aa⁺Σ_{a,:}` on the kept block `(x, y, t)` of `m` (the diffuse product, eq. 4.23
+/// with a Dirac on both angles), written into `out`'s `(x, y, t)` entries as computed (not yet symmetrised).
+#[inline]
+/// `pinv`: the 2×2 pseudo-inverse (`linalg::sym_pinv`, or `linalg::sym_pinv2` in closed form for the fused vertex).
+fn angle_schur_complement(m: &linalg::Mat5, out: &mut linalg::Mat5, pinv: fn(&Mat2, f64) -> Mat2) {
+    let g = [[m[U][U], m[U][V]], [m[V][U], m[V][V]]];
+    let gi = pinv(&g, PINV_REL_TOL);
+    for i in [X, Y, T] {
+        let ci = [m[i][U], m[i][V]];
+        for j in [X, Y, T] {
+            let cj = [m[j][U], m[j][V]];
+            out[i][j] = m[i][j] - (ci[0] * (gi[0][0] * cj[0] + gi[0][1] * cj[1]) + ci[1] * (gi[1][0] * cj[0] + gi[1][1] * cj[1]));
+        }
+    }
 }
 
 fn motion_of(v: &SurfaceVertex, f: &LocalFrame) -> Option<RigidMotion> {
@@ -118,7 +129,10 @@ fn motion_of(v: &SurfaceVertex, f: &LocalFrame) -> Option<RigidMotion> {
 /// rough/diffuse transmission) → `curvature_at_incidence(−κ, cos t)` (back out of the tilted frame; a
 /// model, not measured) → [motion back] → `project_from_surface(w_out)`. The light's indices are
 /// `η_i = eta` (the camera path's continuation side, where the light comes from) and `η_t = 1`.
-pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d, how: Scattering) {
+///
+/// `fuse` ([`super::TracerOptions::fuse_operators`]): the flat, static diffuse reflection as
+/// [`diffuse_reflection_fused`] (one bound for the vertex; equal to the chain up to rounding and where a bound clamps).
+pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d, how: Scattering, fuse: bool) {
     if how == Scattering::Null {
         return;
     }
@@ -128,38 +142,16 @@ pub fn scatter(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: Vec3d,
             let n = normalize(v.n);
             let cz = dot(c.frame.z, n);
             if (if cz < 0.0 { -dot(w_out, n) } else { dot(w_out, n) }) < 0.0 {
-                diffuse_reflection(c, v, n, tex, w_in, w_out);
+                if fuse {
+                    diffuse_reflection_fused(c, v, n, tex, w_in, w_out);
+                } else {
+                    diffuse_reflection(c, v, n, tex, w_in, w_out);
+                }
                 return;
             }
         }
     }
     scatter_chain(c, v, w_in, w_out, how);
-}
-
-/// cos and sin of the turn of `f` about `z` that brings `x` along the tangent projection of `w`, as
-/// [`Covariance::turn_x_towards`] computes them (None: no turn, `w` is nearly along `z`).
-fn turn_of(f: &LocalFrame, w: Vec3d) -> Option<(f64, f64)> {
-    let px = dot(w, f.x);
-    let py = dot(w, f.y);
-    let r2 = px * px + py * py;
-    if r2 <= 1e-24 * dot(w, w).max(1e-300) {
-        return None;
-    }
-    let r = r2.sqrt();
-    Some((px / r, py / r))
-}
-
-/// `f` turned by `turn` ([`Covariance::rotate_frame_cs`]'s frame update), and that rotation's 2×2 block of
-/// the primal matrix (`A[p][p] = c, A[p][q] = −s, A[q][p] = s, A[q][q] = c`).
-fn turned(f: &LocalFrame, turn: Option<(f64, f64)>) -> (LocalFrame, Mat2) {
-    match turn {
-        None => (*f, [[1.0, 0.0], [0.0, 1.0]]),
-        Some((c, s)) => (LocalFrame { x: lin(c, f.x, s, f.y), y: lin(-s, f.x, c, f.y), z: f.z }, [[c, -s], [s, c]]),
-    }
-}
-
-fn mul2(a: &Mat2, b: &Mat2) -> Mat2 {
-    [[a[0][0] * b[0][0] + a[0][1] * b[1][0], a[0][0] * b[0][1] + a[0][1] * b[1][1]], [a[1][0] * b[0][0] + a[1][1] * b[1][0], a[1][0] * b[0][1] + a[1][1] * b[1][1]]]
 }
 
 /// [`scatter_chain`] for a flat, static diffuse reflection at the unit normal `n` (of `v`) with the
@@ -170,6 +162,49 @@ fn mul2(a: &Mat2, b: &Mat2) -> Mat2 {
 /// before the diffuse product is skipped (the product, a Schur complement on `(θ, φ)`, commutes with
 /// turns of the frame; the back-projection turns the frame to its final `x` from wherever it is).
 fn diffuse_reflection(c: &mut Covariance, v: &SurfaceVertex, n: Vec3d, tex: Option<Mat2>, w_in: Vec3d, w_out: Vec3d) {
+    let cos_i = project_mirror_and_texture(c, v, n, tex, w_in);
+    c.bound();
+    c.cosine(cos_i);
+    diffuse_product(c);
+    c.project_from_surface(w_out);
+}
+
+/// [`diffuse_reflection`] with one bound: the projection, symmetry and alignment towards the light as one
+/// congruence with the texture added (3.34, 3.38, 4.18, 3.48), the cosine's `Σ_B` (4.22) added, the diffuse product
+/// (4.23, a Dirac on both angles: the Schur complement on `(θ, φ)`, its 2×2 pseudo-inverse in closed form) and the back-projection (A.2 inverted) as a
+/// congruence of its `(x, y, t)` block, then [`Covariance::bound`] once. Equal to the chain up to rounding where no
+/// intermediate bound clamps (test `one_bound_diffuse_reflection_equals_the_chain`).
+fn diffuse_reflection_fused(c: &mut Covariance, v: &SurfaceVertex, n: Vec3d, tex: Option<Mat2>, w_in: Vec3d, w_out: Vec3d) {
+    let cos_i = project_mirror_and_texture(c, v, n, tex, w_in);
+    let (uu, vv) = cosine_variances(cos_i);
+    c.m[U][U] += uu;
+    c.m[V][V] += vv;
+    let mut s = linalg::zero::<5>();
+    angle_schur_complement(&c.m, &mut s, linalg::sym_pinv2);
+    let (frame, b, _, _) = back_projection_towards(&c.frame, w_out);
+    let sym = |i: usize, j: usize| 0.5 * (s[i][j] + s[j][i]);
+    let xy = congruence2(&[[s[X][X], sym(X, Y)], [sym(X, Y), s[Y][Y]]], &b);
+    let (xt, yt) = (sym(X, T), sym(Y, T));
+    let (bxt, byt) = (b[0][0] * xt + b[1][0] * yt, b[0][1] * xt + b[1][1] * yt);
+    let mut m = linalg::zero::<5>();
+    m[X][X] = xy[0][0];
+    m[X][Y] = xy[0][1];
+    m[Y][X] = xy[1][0];
+    m[Y][Y] = xy[1][1];
+    m[X][T] = bxt;
+    m[T][X] = bxt;
+    m[Y][T] = byt;
+    m[T][Y] = byt;
+    m[T][T] = s[T][T];
+    c.m = m;
+    c.frame = frame;
+    c.bound();
+}
+
+/// The common front of [`diffuse_reflection`] and [`diffuse_reflection_fused`]: the projection's turn and scale,
+/// the symmetry and the equator alignment towards the light as one block congruence, the texture added in the turned
+/// frame (no bound yet). Returns `|cos|` of the incidence.
+fn project_mirror_and_texture(c: &mut Covariance, v: &SurfaceVertex, n: Vec3d, tex: Option<Mat2>, w_in: Vec3d) -> f64 {
     let f0 = c.frame;
     let xn = cross(f0.z, n);
     let (f1, r1) = turned(&f0, if dot(xn, xn) > 1e-20 { turn_of(&f0, xn) } else { None });
@@ -197,10 +232,7 @@ fn diffuse_reflection(c: &mut Covariance, v: &SurfaceVertex, n: Vec3d, tex: Opti
             c.m[X + i][X + j] += k[i][j];
         }
     }
-    c.bound();
-    c.cosine(cos_i);
-    diffuse_product(c);
-    c.project_from_surface(w_out);
+    cos_i
 }
 
 /// [`scatter`] as the general operator chain (every vertex kind).
@@ -285,6 +317,7 @@ pub fn scatter_chain(c: &mut Covariance, v: &SurfaceVertex, w_in: Vec3d, w_out: 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frequency::covariance::lin;
     use crate::frequency::operators::BrdfSpectrum;
 
     /// Oracle: the general chain ([`scatter_chain`]) on random PSD matrices, frames, normals (either side),
@@ -335,7 +368,7 @@ mod tests {
             });
             let how = Scattering::Smooth(LobeSpectrum::Diffuse, tex);
             let (mut a, mut g) = (c0, c0);
-            scatter(&mut a, &v, z, w_out, how);
+            scatter(&mut a, &v, z, w_out, how, false);
             scatter_chain(&mut g, &v, z, w_out, how);
             let err = linalg::frobenius(&linalg::sub(&a.m, &g.m)) / linalg::frobenius(&g.m).max(1e-300);
             assert!(err < 1e-9, "case {case}: {err}\n{:?}\n{:?}", a.m, g.m);
@@ -346,6 +379,84 @@ mod tests {
         }
         // The fused path ran (its rounding differs from the chain's somewhere).
         assert!(fused > 100, "{fused}");
+    }
+
+    /// Oracle: the general chain ([`scatter_chain`]): random PSD matrices over six decades (`linalg::random_psd`, some
+    /// with a Dirac row), frames, normals on either side, reflected directions (normal exit and grazing ones) and
+    /// texture spectra. Where no bound of the chain clamps (its result below 1e9 against the bound's 1e10: all but the
+    /// grazing exits of the largest matrices, at most 3 %) the one-bound vertex equals it to a relative Frobenius error of
+    /// 1e-8 (measured worst 1.1e-9: the closed-form 2×2 pseudo-inverse of a badly conditioned angle block rounds
+    /// otherwise than Jacobi's); where one clamps, see `one_bound_diffuse_reflection_keeps_the_bound`.
+    #[test]
+    fn one_bound_diffuse_reflection_equals_the_chain() {
+        let mut state = 17u64;
+        let mut rnd = || {
+            state = crate::samplers::hash::mix64(state);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let (mut moved, mut worst, mut clamped) = (0, 0.0f64, 0);
+        for case in 0..2000 {
+            let m = linalg::random_psd(&mut rnd, case);
+            let z = normalize([rnd(), rnd(), rnd()]);
+            let n = if case % 7 == 0 { neg(z) } else { normalize([rnd(), rnd(), rnd()]) };
+            let c0 = Covariance::from_matrix(m, LocalFrame::from_z(z));
+            let side = if dot(z, n) < 0.0 { n } else { neg(n) };
+            let mut w_out = normalize([rnd(), rnd(), rnd()]);
+            if case % 11 == 0 {
+                w_out = side;
+            }
+            if dot(w_out, side) < 0.0 {
+                w_out = neg(w_out);
+            }
+            if case % 13 == 0 {
+                // Nearly grazing exit: the back-projection's 1/cos is large.
+                w_out = normalize(lin(1.0, cross(n, [0.3, 0.5, 0.7]), 1e-3, side));
+            }
+            let t = normalize(cross(n, [0.3, 0.5, 0.7]));
+            let v = SurfaceVertex { p: [0.0; 3], s: t, t: cross(n, t), n, ng: n, kappa: [[0.0; 2]; 2], motion: None, eta: 1.0 };
+            let tex = (case % 4 == 1).then(|| {
+                let (a, b, d) = (rnd() * 40.0, rnd() * 40.0, rnd() * 40.0);
+                [[a * a + b * b, b * d], [b * d, d * d + 1.0]]
+            });
+            let how = Scattering::Smooth(LobeSpectrum::Diffuse, tex);
+            let (mut a, mut g) = (c0, c0);
+            scatter(&mut a, &v, z, w_out, how, true);
+            scatter_chain(&mut g, &v, z, w_out, how);
+            if linalg::max_abs(&g.m) >= 1e9 {
+                clamped += 1;
+                continue;
+            }
+            let err = linalg::frobenius(&linalg::sub(&a.m, &g.m)) / linalg::frobenius(&g.m).max(1e-300);
+            assert!(err < 1e-8, "case {case}: {err}\n{:?}\n{:?}", a.m, g.m);
+            assert!(linalg::is_symmetric(&a.m) && (0..5).all(|i| a.m[i][i] >= 0.0), "case {case}");
+            for (p, q) in [(a.frame.x, g.frame.x), (a.frame.y, g.frame.y), (a.frame.z, g.frame.z)] {
+                assert!((0..3).all(|k| (p[k] - q[k]).abs() < 1e-9), "case {case}: frames {:?} vs {:?}", a.frame, g.frame);
+            }
+            moved += (a.m != g.m) as u32;
+            worst = worst.max(err);
+        }
+        println!("one-bound diffuse vertex: {moved} of 2000 differ from the chain, worst relative error {worst:.2e}, {clamped} near the bound");
+        assert!(moved > 1000 && clamped <= 60, "{moved} {clamped}");
+    }
+
+    /// A point light's spectrum (at the bound) through the one-bound vertex and a grazing exit (the bound clamps in
+    /// both): finite, bounded, and within a relative Frobenius error of 1e-4 of the chain (measured 1.7e-5: the chain
+    /// clamps before the diffuse product as well).
+    #[test]
+    fn one_bound_diffuse_reflection_keeps_the_bound() {
+        let z = normalize([0.2, -0.3, 1.0]);
+        let mut c = Covariance::point_light(LocalFrame::from_z(z));
+        c.travel(0.5);
+        let n = [0.0, 0.0, -1.0];
+        let v = SurfaceVertex { p: [0.0; 3], s: [1.0, 0.0, 0.0], t: [0.0, -1.0, 0.0], n, ng: n, kappa: [[0.0; 2]; 2], motion: None, eta: 1.0 };
+        let w_out = normalize([0.9, 0.1, -0.01]);
+        let mut g = c;
+        scatter(&mut c, &v, z, w_out, Scattering::Smooth(LobeSpectrum::Diffuse, None), true);
+        scatter_chain(&mut g, &v, z, w_out, Scattering::Smooth(LobeSpectrum::Diffuse, None));
+        let (l, _) = linalg::sym_eigen(&c.m);
+        assert!(c.m.iter().flatten().all(|x| x.is_finite()) && l[0] <= crate::frequency::covariance::MAX_VARIANCE * (1.0 + 1e-12), "{l:?}");
+        let err = linalg::frobenius(&linalg::sub(&c.m, &g.m)) / linalg::frobenius(&g.m);
+        assert!(err < 1e-4, "{err}");
     }
 
     #[test]

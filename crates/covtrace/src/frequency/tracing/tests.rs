@@ -193,7 +193,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false, share_camera_march: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false, share_camera_march: false, fuse_operators: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 1, 0, &opts);
     assert_eq!(t.contributions, 1);
     let got = t.cov5.expect("the light is seen in the mirror");
@@ -216,7 +216,7 @@ fn mirror_chain_through_the_tracer_equals_the_operator_chain() {
             }
         }
     }
-    let mut c = emission::area_emission(&cov3, light, n_light, dir(light, o), None);
+    let mut c = emission::area_emission(&cov3, light, n_light, dir(light, o), None, false);
     c.travel(s5);
     let cos_i = c.project_on_surface([0.0, 1.0, 0.0]);
     assert!((cos_i - 2.0 / s5).abs() < 1e-6);
@@ -471,7 +471,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     </scene>"#;
     let scene = load(xml);
     let pixel = [16, 16];
-    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false, share_camera_march: false };
+    let opts = TracerOptions { max_depth: 6, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false, share_camera_march: false, fuse_operators: false };
     let t = trace_pixel(&scene, &NoOcclusion, pixel, 64, 0, &opts);
     let got = t.cov5.expect("the light is seen through the plate");
     // Geometry: face normal n = R_y(30°) z, faces at n·p = ±0.1; the central ray runs along −z from (0,0,3).
@@ -491,7 +491,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     // Light order: emission at p3 towards +z, travel, into the glass at p2, travel, out at p1, travel.
     let v = 0.09 / 3.0;
     let cov3 = [[v, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.0]];
-    let mut c = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], None);
+    let mut c = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], None, false);
     c.travel(dist(p3, p2));
     let up = [-dt[0], -dt[1], -dt[2]];
     let ci = c.project_on_surface(n);
@@ -514,7 +514,7 @@ fn glass_plate_chain_through_the_tracer_equals_the_operator_chain() {
     // As the mirror chain: 0.39% from the area-sampled extent of the light, plus f32 geometry.
     assert!(err < 5e-3, "relative error {err}");
     // Competing reading: the indices swapped at both faces is rejected.
-    let mut w = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], None);
+    let mut w = emission::area_emission(&cov3, p3, [0.0, 0.0, 1.0], [0.0, 0.0, 1.0], None, false);
     w.travel(dist(p3, p2));
     w.project_on_surface(n);
     w.align_equator(up);
@@ -604,7 +604,7 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
         end_velocities: [[0.0; 3]; 2],
     };
     let field = OneOccluder { origin: light, window };
-    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false, share_camera_march: false };
+    let opts = TracerOptions { max_depth: 4, rr_depth: 10, jitter: false, all_contributions: true, hide_emitters: false, diffuse_vertices: 0, texture_footprint: true, occlude_infinite: false, chains_per_path: 0.0, texture_free: false, connect_at_cap: false, share_camera_march: false, fuse_operators: false };
     let with = trace_pixel(&scene, &field, [16, 16], 1, 0, &opts).cov5.unwrap();
     let without = trace_pixel(&scene, &NoOcclusion, [16, 16], 1, 0, &opts).cov5.unwrap();
     // By hand, as the mirror chain plus the wedge at the light.
@@ -620,7 +620,7 @@ fn occlusion_windows_enter_at_the_segment_start_in_the_local_frame() {
             }
         }
     }
-    let mut c = emission::area_emission(&cov3, light, n_light, d, None);
+    let mut c = emission::area_emission(&cov3, light, n_light, d, None, false);
     let e = [dot(window.edge_normal, c.frame.x), dot(window.edge_normal, c.frame.y)];
     assert!((e[0] * e[0] + e[1] * e[1] - 1.0).abs() < 1e-9, "the edge normal lies in the transverse plane");
     c.occlude_wedge(e, window.distance, window.t_min, window.t_max);
@@ -1181,5 +1181,44 @@ fn sharing_the_camera_march_keeps_the_buffer_of_thesis_scenes() {
         assert!(mean_abs > 0.0, "{file}: the option changes windows");
         assert!(mean.abs() < 0.05, "{file}: mean log ratio {mean}");
         assert!(mean_abs < seed_abs, "{file}: per pixel the change is below the seed's: {mean_abs} vs {seed_abs}");
+    }
+}
+
+/// `fuse_operators` against the unchanged tracer (same seed) on the thesis scenes with their occlusion grid (64 voxels):
+/// each pixel's luminance is unchanged (only covariances' rounding moves), the image-space covariance keeps its level
+/// (mean over the lit pixels of log(trace cov2 fused / unchanged) within ±0.5 %), per pixel it changes less than a
+/// thousandth of the change between two seeds of the unchanged tracer (the buffer's own noise), and no pixel loses its
+/// cov2 that the unchanged tracer lights. Measured (the test's output): mean |log ratio| 1.3e-7 (helicopter) and 5.4e-8
+/// (snooker) against 0.63 and 0.56 between seeds (bench/covariance/README.md, session 18).
+#[test]
+fn fused_operators_keep_the_buffer_of_thesis_scenes() {
+    use crate::frequency::buffer::{trace_scene, SceneBufferOptions};
+    use crate::frequency::grid::{build_occlusion_grid, GridKind};
+    use crate::integrators::NoProgress;
+    for (file, res) in [("fig5_11_helicopter.xml", [64u32, 48]), ("fig5_9_snooker.xml", [96, 54])] {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes");
+        let d = vec![("width".to_string(), res[0].to_string()), ("height".to_string(), res[1].to_string())];
+        let scene = crate::scene::load_file(&dir.join(file), &d).expect("scene loads");
+        let grid = build_occlusion_grid(&scene, GridKind::Normal, 64, 0).unwrap();
+        let buffer = |fuse_operators: bool, seed: u64| {
+            let tracer = TracerOptions { fuse_operators, ..Default::default() };
+            trace_scene(&scene, &grid, &SceneBufferOptions { paths: 10, seed, threads: 0, tracer }, &NoProgress).unwrap()
+        };
+        let base = buffer(false, 1);
+        let fused = buffer(true, 1);
+        for y in 0..base.height {
+            for x in 0..base.width {
+                assert_eq!(base.at(x, y).weight, fused.at(x, y).weight, "{file}: pixel ({x}, {y})'s luminance");
+            }
+        }
+        let (mean, mean_abs, n, lost) = log_trace_ratios(&base, &fused);
+        let (seed_mean, seed_abs, _, seed_lost) = log_trace_ratios(&base, &buffer(false, 2));
+        println!("{file}: fused operators: mean log ratio {mean:+.2e}, mean |log ratio| {mean_abs:.2e} over {n} pixels, {lost} lost");
+        println!("{file}: other seed:      mean log ratio {seed_mean:+.4}, mean |log ratio| {seed_abs:.4}, {seed_lost} lost");
+        assert!(n > 500, "{file}: most pixels lit ({n})");
+        assert_eq!(lost, 0, "{file}: pixels lost");
+        assert!(mean_abs > 0.0, "{file}: the option changes the rounding");
+        assert!(mean.abs() < 0.005, "{file}: mean log ratio {mean}");
+        assert!(mean_abs < 1e-3 * seed_abs, "{file}: per pixel the change is below a thousandth of the seed's: {mean_abs} vs {seed_abs}");
     }
 }
