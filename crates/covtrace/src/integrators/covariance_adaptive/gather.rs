@@ -215,7 +215,7 @@ pub fn reconstruct_with_levels(
     sample_variance: Option<&[f64]>,
     fit: GatherFit,
 ) -> (Vec<(Color, f64)>, Vec<f32>) {
-    blended_levels(&Gather { store, filters, max_radius, regions, sample_variance, fit, cost: LevelCost::Pixel }, BLEND_WIDTH)
+    blended_levels(&Gather { store, filters, max_radius, regions, sample_variance, fit, cost: LevelCost::Pixel, across: Across::Off, frame: None }, BLEND_WIDTH)
 }
 
 /// What every gather of one reconstruction shares (the arguments of [`reconstruct_with_variance`]): the samples,
@@ -229,6 +229,17 @@ struct Gather<'a> {
     sample_variance: Option<&'a [f64]>,
     fit: GatherFit,
     cost: LevelCost,
+    across: Across,
+    /// With [`Across::Lattice`] after the level check: each pixel's direction across its edge and its isotropic level.
+    frame: Option<Frame<'a>>,
+}
+
+/// What the final gather of [`Across::Lattice`] needs besides each pixel's level: per pixel the unit direction n across
+/// its edge ([`gradient_directions`]) and b, the number of its level's halvings taken along n too (b ≤ min(level, 2)).
+#[derive(Clone, Copy)]
+struct Frame<'a> {
+    normals: &'a [[f64; 2]],
+    along: &'a [f32],
 }
 
 impl Gather<'_> {
@@ -252,15 +263,18 @@ fn blended_levels(gs: &Gather, width: f64) -> (Vec<(Color, f64)>, Vec<f32>) {
     let (w, h) = (store.width as i64, store.height as i64);
     let n = (w * h) as usize;
     assert_eq!(filters.len(), n);
-    let (levels, gathered) = match sample_variance {
+    let Checked { levels, gathered, normals, along } = match sample_variance {
         Some(_) => consistency_levels(gs, width),
-        None => (vec![0.0; n], vec![[None; LEVELS as usize]; n]),
+        None => Checked { levels: vec![0.0; n], gathered: vec![[None; NODES]; n], normals: Vec::new(), along: Vec::new() },
     };
+    // On the lattice every pixel's value is its final gather (the shortcut below holds for isotropic levels only).
+    let lattice = (!normals.is_empty()).then_some(Frame { normals: &normals, along: &along });
+    let gs = &Gather { frame: lattice, ..*gs };
     // Per integer level l, the pixels whose level is above l, summed over the rectangle [0, x) × [0, y) (index
     // y·(w+1) + x): a pixel at level l whose window holds no pixel above l gathers exactly what its level-l check
     // gathered (every pair then takes its kernel at l: [`pair_weight`]).
     let wl = w as usize + 1;
-    let above: Vec<Vec<u32>> = (0..LEVELS)
+    let above: Vec<Vec<u32>> = (0..if lattice.is_some() { 0 } else { LEVELS })
         .map(|l| {
             let mut a = vec![0u32; wl * (h as usize + 1)];
             for y in 0..h as usize {
@@ -283,13 +297,27 @@ fn blended_levels(gs: &Gather, width: f64) -> (Vec<(Color, f64)>, Vec<f32>) {
                 if lp >= OWN_LEVEL && own > 0 {
                     return own_mean(store, sample_variance, i);
                 }
-                if let Some(g) = (lp.fract() == 0.0 && lp < OWN_LEVEL).then(|| gathered[i][lp as usize]).flatten() {
+                if let Some(g) = (lattice.is_none() && lp.fract() == 0.0 && lp < OWN_LEVEL).then(|| gathered[i][node(lp as usize, lp as usize)]).flatten() {
                     let (f, above) = (narrowed(&filters[i], lp), &above[lp as usize]);
                     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
                     let (x0, x1) = (((c[0] - r).floor() as i64).max(0) as usize, ((c[0] + r).floor() as i64).min(w - 1) as usize + 1);
                     let (y0, y1) = (((c[1] - r).floor() as i64).max(0) as usize, ((c[1] + r).floor() as i64).min(h - 1) as usize + 1);
                     if above[y1 * wl + x1] + above[y0 * wl + x0] == above[y0 * wl + x1] + above[y1 * wl + x0] {
                         return g;
+                    }
+                }
+                if let Some(Frame { normals, along }) = lattice {
+                    // On the lattice at a whole node, where no pixel in reach is narrower along either axis (or at its own
+                    // mean), the final gather is the check's ([`lattice_pair`]).
+                    let b = along[i];
+                    if let Some(g) = (lp.fract() == 0.0 && b.fract() == 0.0 && lp < OWN_LEVEL).then(|| gathered[i][node(lp as usize, b as usize)]).flatten() {
+                        let r = lattice_filter(&filters[i], normals[i], lp, b).radius(FILTER_REACH).min(max_radius).max(0.5);
+                        let (x0, x1) = (((c[0] - r).floor() as i64).max(0), ((c[0] + r).floor() as i64).min(w - 1));
+                        let (y0, y1) = (((c[1] - r).floor() as i64).max(0), ((c[1] + r).floor() as i64).min(h - 1));
+                        let wider = |q: usize| lv[q] <= lp && along[q] <= b;
+                        if (y0..=y1).all(|yy| (x0..=x1).all(|xx| wider((yy * w + xx) as usize))) {
+                            return g;
+                        }
                     }
                 }
                 let (v, var, _) = final_gather(gs, lv, i, &mut |_, _| {});
@@ -324,14 +352,15 @@ pub fn reconstruct_with_edges(
     edges: Option<&EdgeClasses>,
     fit: GatherFit,
     cost: LevelCost,
+    across: Across,
 ) -> (Vec<(Color, f64)>, Vec<f32>) {
-    let (mut out, levels) = blended_levels(&Gather { store, filters, max_radius, regions, sample_variance, fit, cost }, BLEND_WIDTH);
+    let (mut out, levels) = blended_levels(&Gather { store, filters, max_radius, regions, sample_variance, fit, cost, across, frame: None }, BLEND_WIDTH);
     if let (Some(edges), Some(rg)) = (edges, regions) {
         if !store.label.is_empty() && !edges.is_empty() {
             let (sums, class_var) = class_sums(store, edges);
             // The class gathers take the nearest integer levels.
             let whole: Vec<u8> = levels.iter().map(|&l| l.round() as u8).collect();
-            let split = EdgeGather { gs: Gather { store, filters, max_radius, regions, sample_variance, fit, cost }, regions: rg, levels: &whole, edges, sums: &sums, class_var: &class_var };
+            let split = EdgeGather { gs: Gather { store, filters, max_radius, regions, sample_variance, fit, cost, across, frame: None }, regions: rg, levels: &whole, edges, sums: &sums, class_var: &class_var };
             let est: Vec<Option<(Color, f64, Option<[f64; 3]>)>> = (0..edges.pixels.len()).into_par_iter().map(|k| split.estimate(k)).collect();
             let w = store.width as usize;
             let h = store.height as usize;
@@ -555,9 +584,15 @@ fn final_gather(gs: &Gather, levels: &[f32], i: usize, visit: &mut impl FnMut(us
     let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
     let lp = levels[i];
     let region = gs.region(i);
-    let f = narrowed(&filters[i], lp.min(MAX_NARROWING));
+    let (f, pairs) = match gs.frame {
+        Some(Frame { normals, along }) => {
+            let f = lattice_filter(&filters[i], normals[i], lp.min(MAX_NARROWING), along[i]);
+            (f, Pairs::Lattice { levels, along, mine: (lp, along[i]), filter: &filters[i], n: normals[i] })
+        }
+        None => (narrowed(&filters[i], lp.min(MAX_NARROWING)), Pairs::Levels(levels, lp)),
+    };
     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
-    if let Some(g) = gather(store, c, r, i, region, sample_variance, &Kernel::of(&f), Some((levels, lp)), fit, visit) {
+    if let Some(g) = gather(store, c, r, i, region, sample_variance, &Kernel::of(&f), pairs, fit, visit) {
         return (g.value, g.var, g.u);
     }
     let mut r2 = r;
@@ -565,7 +600,7 @@ fn final_gather(gs: &Gather, levels: &[f32], i: usize, visit: &mut impl FnMut(us
         r2 *= 2.0;
         let s2 = (r2 / FILTER_REACH).powi(2);
         let iso = Kernel { quad: [[0.5 / s2, 0.0], [0.0, 0.5 / s2]], min_var: s2 };
-        if let Some(g) = gather(store, c, r2, i, None, sample_variance, &iso, None, fit, visit) {
+        if let Some(g) = gather(store, c, r2, i, None, sample_variance, &iso, Pairs::All, fit, visit) {
             return (g.value, g.var, g.u);
         }
     }
@@ -592,7 +627,7 @@ pub fn variance_credit(
     let n = (store.width * store.height) as usize;
     assert!(filters.len() == n && sample_variance.len() == n && levels.len() == n && g.len() == n);
     let per_sample = |q: usize| sample_variance[q] / (store.offsets[q + 1] - store.offsets[q]).max(1) as f64;
-    let gathers = Gather { store, filters, max_radius, regions, sample_variance: Some(sample_variance), fit, cost: LevelCost::Pixel };
+    let gathers = Gather { store, filters, max_radius, regions, sample_variance: Some(sample_variance), fit, cost: LevelCost::Pixel, across: Across::Off, frame: None };
     (0..n)
         .into_par_iter()
         .fold(
@@ -663,6 +698,139 @@ fn pair_weight(lp: f32, lq: f32, is_own: bool) -> Option<(f64, f64)> {
     Some((if d == 0.0 { 1.0 } else { pow4(d) }, fade))
 }
 
+/// Which kernel a gather ([`gather`]) weighs each pixel q with.
+#[derive(Clone, Copy)]
+enum Pairs<'a> {
+    /// Its own kernel for every pixel.
+    All,
+    /// The pair rule ([`pair_weight`]): every pixel's level and the gathering pixel's.
+    Levels(&'a [f32], f32),
+    /// The pair rule on the lattice ([`lattice_pair`]): every pixel's level and isotropic level ([`Frame`]), the gathering
+    /// pixel's two, its level-0 filter and its direction n.
+    Lattice { levels: &'a [f32], along: &'a [f32], mine: (f32, f32), filter: &'a GaussianFilter, n: [f64; 2] },
+}
+
+/// [`pair_weight`] on the lattice ([`Across::Lattice`]): pixel p at level `mine` = (a, b) (a halvings across p's n, b of
+/// them along it too) weighs q at `theirs` with p's filter at the node (min(max(a_p, a_q), 2), max(b_p, b_q)), the
+/// narrower of the two along each axis, and the factor `3 − max(a_p, a_q)` beyond level 2; `None` where q is at
+/// [`OWN_LEVEL`]. Returns (factor, node). Where every b equals min(a, 2) this is [`pair_weight`]'s kernel.
+#[inline(always)]
+fn lattice_pair(mine: (f32, f32), theirs: (f32, f32), is_own: bool) -> Option<(f64, (f32, f32))> {
+    if is_own {
+        return Some((1.0, (mine.0.min(MAX_NARROWING), mine.1)));
+    }
+    if theirs.0 >= OWN_LEVEL {
+        return None;
+    }
+    let a = mine.0.max(theirs.0);
+    let fade = if a > MAX_NARROWING { (OWN_LEVEL - a) as f64 } else { 1.0 };
+    Some((fade, (a.min(MAX_NARROWING), mine.1.max(theirs.1))))
+}
+
+/// `f` narrowed on the lattice: its deviation across the unit direction `n` halved `a` times and along it `b ≤ a` times,
+/// spectrum and quad `4^b P M P` with `P = I + (2^(a − b) − 1) n nᵀ` (bench/regions/README.md, "Session 17 (narrow17)");
+/// [`narrowed`]`(f, a)` where `a = b`.
+fn lattice_filter(f: &GaussianFilter, n: [f64; 2], a: f32, b: f32) -> GaussianFilter {
+    if a == b {
+        return narrowed(f, a);
+    }
+    let e = ((a - b) as f64).exp2() - 1.0;
+    let p = [[1.0 + e * n[0] * n[0], e * n[0] * n[1]], [e * n[0] * n[1], 1.0 + e * n[1] * n[1]]];
+    let k = pow4(b);
+    let squeeze = |m: &crate::frequency::linalg::Mat2| crate::frequency::linalg::scale(&crate::frequency::linalg::congruence(m, &p), k);
+    GaussianFilter { spectrum: squeeze(&f.spectrum), quad: squeeze(&f.quad) }
+}
+
+/// [`Kernel::of`]`(`[`lattice_filter`]`(f, n, a, b))` from the quad alone, its narrowest primal variance `1 / (2 λ_max)`
+/// in closed form (the final gather forms one for each pair node it meets: [`lattice_pair`]).
+fn lattice_kernel(f: &GaussianFilter, n: [f64; 2], a: f32, b: f32) -> Kernel {
+    let q = lattice_filter(&GaussianFilter { spectrum: f.quad, quad: f.quad }, n, a, b).quad;
+    let half = 0.5 * (q[0][0] + q[1][1]);
+    let top = half + (0.25 * (q[0][0] - q[1][1]).powi(2) + q[0][1] * q[0][1]).sqrt();
+    Kernel { quad: q, min_var: 0.5 / top }
+}
+
+/// The level check's candidate filters (`across`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Across {
+    /// The isotropic levels: each step halves the filter's deviation ([`narrowed`]).
+    Off,
+    /// The lattice: from each level both the isotropic step and the step across the pixel's edge ([`lattice_filter`],
+    /// n from [`gradient_directions`]) are weighed, the larger net gain taken ([`consistency_levels`]).
+    Lattice,
+    /// [`Across::Lattice`] with n turned 90° (narrowing along the edge): a control, which must not gain.
+    Turned,
+}
+
+impl Across {
+    pub fn parse(s: &str) -> Option<Across> {
+        match s {
+            "off" => Some(Across::Off),
+            "lattice" => Some(Across::Lattice),
+            "turned" => Some(Across::Turned),
+            _ => None,
+        }
+    }
+}
+
+/// Nodes of the lattice with levels 0..[`LEVELS`]: (a, b) at `node(a, b)`; the isotropic levels are (l, l).
+const NODES: usize = (LEVELS as usize) * (LEVELS as usize + 1) / 2;
+
+/// Index of the lattice node (a, b), b ≤ a: a halvings of the deviation across n, b of them along it too.
+#[inline(always)]
+fn node(a: usize, b: usize) -> usize {
+    a * (a + 1) / 2 + b
+}
+
+/// Deviation of the Gaussian the structure tensor's products are smoothed with (px; as bench/regions/rotor.py).
+const STRUCTURE_SIGMA: f64 = 1.5;
+
+/// Per pixel of a `w`-wide luminance image, the unit direction of its dominant gradient: the leading eigenvector of
+/// the structure tensor of `ln(max(L, 0) + 10⁻³)` (central differences, one-sided at the border; the products
+/// smoothed by a Gaussian of [`STRUCTURE_SIGMA`] px, normalised within the image), `(1, 0)` where it is flat.
+fn gradient_directions(lum: &[f64], w: usize) -> Vec<[f64; 2]> {
+    let h = lum.len() / w;
+    let l: Vec<f64> = lum.iter().map(|&v| (v.max(0.0) + 1e-3).ln()).collect();
+    let grad = |i: usize| {
+        let (x, y) = (i % w, i / w);
+        let d = |a: usize, b: usize, span: usize| if span == 0 { 0.0 } else { (l[b] - l[a]) / span as f64 };
+        let (xa, xb) = (x.saturating_sub(1), (x + 1).min(w - 1));
+        let (ya, yb) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        [d(y * w + xa, y * w + xb, xb - xa), d(ya * w + x, yb * w + x, yb - ya)]
+    };
+    let products: Vec<[f64; 3]> = (0..w * h).map(|i| { let [gx, gy] = grad(i); [gx * gx, gx * gy, gy * gy] }).collect();
+    let reach = (4.0 * STRUCTURE_SIGMA).ceil() as i64;
+    let taps: Vec<f64> = (-reach..=reach).map(|d| (-0.5 * (d as f64 / STRUCTURE_SIGMA).powi(2)).exp()).collect();
+    // Separable: along rows, then along columns.
+    let smooth = |src: &[[f64; 3]], horizontal: bool| -> Vec<[f64; 3]> {
+        (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as i64, (i / w) as i64);
+                let (mut acc, mut wsum) = ([0.0; 3], 0.0);
+                for (k, &t) in taps.iter().enumerate() {
+                    let (xx, yy) = if horizontal { (x + k as i64 - reach, y) } else { (x, y + k as i64 - reach) };
+                    if xx < 0 || yy < 0 || xx >= w as i64 || yy >= h as i64 {
+                        continue;
+                    }
+                    let v = src[(yy * w as i64 + xx) as usize];
+                    for c in 0..3 {
+                        acc[c] += t * v[c];
+                    }
+                    wsum += t;
+                }
+                [acc[0] / wsum, acc[1] / wsum, acc[2] / wsum]
+            })
+            .collect()
+    };
+    let j = smooth(&smooth(&products, true), false);
+    j.iter()
+        .map(|&[jxx, jxy, jyy]| {
+            let ang = 0.5 * (2.0 * jxy).atan2(jxx - jyy);
+            [ang.cos(), ang.sin()]
+        })
+        .collect()
+}
+
 /// Pixel `i`'s own mean and its variance.
 fn own_mean(store: &SampleStore, sample_variance: Option<&[f64]>, i: usize) -> (Color, f64) {
     let own = (store.offsets[i + 1] - store.offsets[i]).max(1) as f64;
@@ -678,17 +846,16 @@ fn own_mean(store: &SampleStore, sample_variance: Option<&[f64]>, i: usize) -> (
 /// counts at most as the own mean's: a neighbour holding a rare huge sample (a sun glint) has a huge
 /// sample variance that would otherwise make any gathered value "consistent" and spread the glint over
 /// its neighbours. Also the gathered value and its variance. `None` when the filter reaches no sample.
-fn deviation(gs: &Gather, i: usize, level: u8) -> Option<([f64; 4], (Color, f64))> {
-    let Gather { store, filters, max_radius, fit, sample_variance, .. } = *gs;
+fn deviation(gs: &Gather, i: usize, f: &GaussianFilter) -> Option<([f64; 4], (Color, f64))> {
+    let Gather { store, max_radius, fit, sample_variance, .. } = *gs;
     let sv = sample_variance.expect("the consistency check needs each pixel's sample variance");
     let w = store.width as usize;
     let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
     let (mean, own_var) = own_mean(store, Some(sv), i);
     let m = mean.luminance() as f64;
     let region = gs.region(i);
-    let f = narrowed(&filters[i], level as f32);
     let r = f.radius(FILTER_REACH).min(max_radius).max(0.5);
-    let Fitted { value: g, var, own: alpha, .. } = gather(store, c, r, i, region, Some(sv), &Kernel::of(&f), None, fit, &mut |_, _| {})?;
+    let Fitted { value: g, var, own: alpha, .. } = gather(store, c, r, i, region, Some(sv), &Kernel::of(f), Pairs::All, fit, &mut |_, _| {})?;
     let mut d = (g.luminance() as f64) - m;
     if d.abs() <= 1e-6 * m.abs() {
         d = 0.0;
@@ -742,6 +909,11 @@ const ACROSS_POOL: usize = 4;
 /// (`Var(g) ∝ 1/σ²`, `Cov(g_l, g_{l+1}) = 1.6 Var(g_l)`: `1/4 + 1 − 2 · 0.4 = 0.45`).
 const STEP_VARIANCE: f64 = 0.45;
 
+/// [`STEP_VARIANCE`] for the step across the edge only ([`lattice_filter`]: σ to σ/2 across n, σ along it): the
+/// along axis' factors cancel and across `Var(g_l) = ½ Var(g_{l+1})`, `Cov = Var(g_{l+1}) / √2.5`, so
+/// `½ + 1 − 2/√2.5 = 0.235` (continuous gather; `the_step_variances_are_the_measured_ones`).
+const ACROSS_STEP_VARIANCE: f64 = 0.235;
+
 /// Per pixel, the widest level (0: the analysis's filter, each level halves its deviation; [`OWN_LEVEL`]: the
 /// pixel's own mean) whose estimated error is not above the next narrower one's; 0 below
 /// [`CONSISTENCY_MIN_SAMPLES`] own samples. Narrowing from level l to l + 1 removes squared bias
@@ -769,12 +941,20 @@ const STEP_VARIANCE: f64 = 0.45;
 /// between levels holds no own-mean noise, so its estimate is several times sharper. Tests:
 /// `a_filter_too_wide_for_a_smooth_texture_does_not_add_error`, `the_level_choice_stays_within_a_bound_of_the_oracle_on_a_gradient_with_an_edge`.
 /// Also each pixel's gathered value and variance at each level it checked (`None` where it did not).
-fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color, f64)>; LEVELS as usize]>) {
-    let Gather { store, regions, sample_variance, .. } = *gs;
+///
+/// With [`Across::Lattice`] the levels are a path on the lattice of [`lattice_filter`]: from node (l, b) both the
+/// isotropic step to (l + 1, b + 1) and the step across the pixel's edge to (l + 1, b) are weighed with the rule's
+/// excess (the across step's `Var(δ)` = [`ACROSS_STEP_VARIANCE`] `Var(g_{l+1})`; [`STEP_GAIN`] holds for it where the
+/// signal varies across n only, whose bias falls 4× a step), and the larger one is taken (a refused level: taken
+/// whole), softly as above: the level λ counts every step, the isotropic level every isotropic step. n is the
+/// dominant gradient of the level-0 gather ([`gradient_directions`]). bench/regions/README.md, "Session 17 (narrow17)".
+fn consistency_levels(gs: &Gather, width: f64) -> Checked {
+    let Gather { store, filters, regions, sample_variance, .. } = *gs;
     let sv = sample_variance.expect("the consistency check needs each pixel's sample variance");
     let (w, h) = (store.width as usize, store.height as usize);
     let n = w * h;
     const L: usize = LEVELS as usize;
+    let lattice = gs.across != Across::Off;
     let checked = |i: usize| (store.offsets[i + 1] - store.offsets[i]) as f64 >= CONSISTENCY_MIN_SAMPLES;
     // Isolated pixels that gather across regions pool their estimates over each other (along their edge).
     let same = |i: usize, j: usize| regions.map_or(true, |rg| rg[i] == rg[j]) || (gs.across(i) && gs.across(j));
@@ -783,23 +963,27 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
         let p = if gs.across(i) { ACROSS_POOL } else { POOL };
         (y.saturating_sub(p)..(y + p + 1).min(h)).flat_map(move |yy| (x.saturating_sub(p)..(x + p + 1).min(w)).map(move |xx| yy * w + xx))
     };
-    // Per pixel and level: (d², Var(d), Var(g), g's luminance), computed where a pending decision needs it (NaN
-    // elsewhere and where nothing is gathered). Level l + 1 is needed by the pixels that passed level l's own
+    // Per pixel and lattice node: (d², Var(d), Var(g), g's luminance), computed where a pending decision needs it (NaN
+    // elsewhere and where nothing is gathered). Level l + 1's nodes are needed by the pixels that passed level l's own
     // test (to weigh narrowing) or failed it, and by their neighbours (the pooled estimates); narrower levels
-    // cost a quarter as much each.
-    let mut dev = vec![[[f64::NAN; 5]; L]; n];
-    let mut gathered: Vec<[Option<(Color, f64)>; L]> = vec![[None; L]; n];
+    // cost a quarter as much each (half, across only). Without the lattice only the nodes (l, l).
+    let mut dev = vec![[[f64::NAN; 5]; NODES]; n];
+    let mut gathered: Vec<[Option<(Color, f64)>; NODES]> = vec![[None; NODES]; n];
     // Unchecked, an isolated pixel keeps its own mean (level 0 across regions would blur its edge unchecked).
     let mut levels: Vec<f32> = (0..n).map(|i| if checked(i) || gs.across(i) { OWN_LEVEL } else { 0.0 }).collect();
-    // Per pixel the level so far and the product of its steps' fractions (the weight of any further step).
+    // Per pixel the level so far, the product of its steps' fractions (the weight of any further step), its isotropic
+    // level so far and the b of the node its steps reached.
     let mut acc: Vec<f64> = vec![0.0; n];
     let mut prod: Vec<f64> = vec![1.0; n];
+    let mut acc_b: Vec<f64> = vec![0.0; n];
+    let mut at: Vec<u8> = vec![0; n];
+    let mut normals: Vec<[f64; 2]> = Vec::new();
     // 0: decided; 1: open (testing the current level); 2: level l − 1 passed its own test, kept unless
-    // narrowing gains (needs level l).
+    // narrowing gains (needs level l); 3: level l − 1 refused, level l taken whole (and tested as level l − 1 was).
     // (Isolated pixels gathering across regions are decided after the loop.)
     let mut state: Vec<u8> = (0..n).map(|i| (checked(i) && !gs.across(i)) as u8).collect();
     // Over i's checked window in its region: the mean of `e(j) − v(j)` and its noise `√(2/k)` mean v.
-    let pooled = |dev: &[[[f64; 5]; L]], i: usize, f: &dyn Fn(&[[f64; 5]; L]) -> [f64; 2]| {
+    let pooled = |dev: &[[[f64; 5]; NODES]], i: usize, f: &dyn Fn(&[[f64; 5]; NODES]) -> [f64; 2]| {
         let (mut s, mut vs, mut k) = (0.0f64, 0.0f64, 0.0f64);
         for j in window(i) {
             let [e, v] = f(&dev[j]);
@@ -817,7 +1001,7 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
         let (s, k) = window(i).filter(|&j| same(i, j) && checked(j)).map(|j| own_mean(store, Some(sv), j).1).fold((0.0, 0.0), |(s, k), v| (s + v, k + 1.0));
         s / k
     };
-    let cost_of = |dev: &[[[f64; 5]; L]], i: usize, c: &dyn Fn(usize, &[[f64; 5]; L]) -> f64| {
+    let cost_of = |dev: &[[[f64; 5]; NODES]], i: usize, c: &dyn Fn(usize, &[[f64; 5]; NODES]) -> f64| {
         let own = c(i, &dev[i]);
         if !gs.cost.pooled() || !own.is_finite() {
             return own;
@@ -825,60 +1009,115 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
         let (s, k) = window(i).filter(|&j| same(i, j)).map(|j| c(j, &dev[j])).filter(|v| v.is_finite()).fold((0.0, 0.0), |(s, k), v| (s + v, k + 1.0));
         s / k
     };
+    // The b of the nodes a step from (l, b) may reach, as bits: the isotropic (l + 1, b + 1) and on the lattice (l + 1, b).
+    let steps = |b: u8| (1u8 << (b + 1)) | if lattice { 1u8 << b } else { 0 };
     for level in 0..L {
-        let need: Vec<bool> = (0..n).map(|j| checked(j) && (gs.across(j) || window(j).any(|i| state[i] != 0 && same(i, j)))).collect();
-        let fresh: Vec<Option<([f64; 4], (Color, f64))>> = (0..n)
+        // Per pixel the b of the nodes (level, b) to gather, as bits.
+        let need: Vec<u8> = (0..n)
+            .map(|j| {
+                if !checked(j) {
+                    return 0;
+                }
+                let iso = if gs.across(j) { 1u8 << level } else { 0 };
+                if level == 0 {
+                    return (iso != 0 || window(j).any(|i| state[i] != 0 && same(i, j))) as u8;
+                }
+                window(j).filter(|&i| state[i] != 0 && same(i, j)).fold(iso, |m, i| m | steps(at[i]))
+            })
+            .collect();
+        let frame = &normals;
+        let fresh: Vec<[Option<([f64; 4], (Color, f64))>; L]> = (0..n)
             .into_par_iter()
-            .map(|j| if need[j] { deviation(gs, j, level as u8) } else { None })
+            .map(|j| {
+                let mut out = [None; L];
+                for (b, o) in out.iter_mut().enumerate().take(level + 1) {
+                    if need[j] & (1 << b) != 0 {
+                        let f = if b == level { narrowed(&filters[j], level as f32) } else { lattice_filter(&filters[j], frame[j], level as f32, b as f32) };
+                        *o = deviation(gs, j, &f);
+                    }
+                }
+                out
+            })
             .collect();
         for (j, v) in fresh.into_iter().enumerate() {
-            if let Some(([d2, vd, var, alpha], g)) = v {
-                dev[j][level] = [d2, vd, var, g.0.luminance() as f64, alpha];
-                gathered[j][level] = Some(g);
+            for (b, v) in v.into_iter().enumerate() {
+                if let Some(([d2, vd, var, alpha], g)) = v {
+                    dev[j][node(level, b)] = [d2, vd, var, g.0.luminance() as f64, alpha];
+                    gathered[j][node(level, b)] = Some(g);
+                }
             }
         }
-        // (state, level so far, product of fractions).
-        let decide: Vec<(u8, f64, f64)> = (0..n)
+        if level == 0 && lattice {
+            // n from the level-0 gather (the own mean where it was not gathered).
+            let lum: Vec<f64> = (0..n).map(|j| if dev[j][0][3].is_finite() { dev[j][0][3] } else { own_mean(store, Some(sv), j).0.luminance() as f64 }).collect();
+            normals = gradient_directions(&lum, w);
+            if gs.across == Across::Turned {
+                normals.iter_mut().for_each(|v| *v = [-v[1], v[0]]);
+            }
+        }
+        // (state, level so far, product of fractions, isotropic level so far, b of the node).
+        let decide: Vec<(u8, f64, f64, f64, u8)> = (0..n)
             .into_par_iter()
             .map(|i| {
-                let (mut st, mut lam, mut pr) = (state[i], acc[i], prod[i]);
-                if st == 2 {
-                    // Level − 1 is kept unless the bias narrowing removes exceeds the variance it adds.
-                    let l = level - 1;
-                    let (gain, noise) = pooled(&dev, i, &|d| [(d[l][3] - d[level][3]).powi(2), STEP_VARIANCE * d[level][2]]);
-                    let cost = cost_of(&dev, i, &|_, d| d[level][2] - d[l][2]);
-                    let t = if cost.is_finite() { blend(STEP_GAIN * gain - cost - BIAS_Z * STEP_GAIN * noise, STEP_GAIN * noise, width) } else { 0.0 };
-                    if t == 0.0 {
-                        return (0, lam, pr);
+                let (mut st, mut lam, mut pr, mut lb, mut b) = (state[i], acc[i], prod[i], acc_b[i], at[i] as usize);
+                if st == 2 || st == 3 {
+                    // Level − 1 is kept unless the bias narrowing removes exceeds the variance it adds (2), or is left
+                    // whole (3); on the lattice the step of the larger excess is taken.
+                    let from = node(level - 1, b);
+                    // Per candidate b': the excess of the step's gain, the sd it is blended over, whether its cost is finite.
+                    let weigh = |to_b: usize| {
+                        let to = node(level, to_b);
+                        let sdv = if to_b > b { STEP_VARIANCE } else { ACROSS_STEP_VARIANCE };
+                        let (gain, noise) = pooled(&dev, i, &|d| [(d[from][3] - d[to][3]).powi(2), sdv * d[to][2]]);
+                        let cost = cost_of(&dev, i, &|_, d| d[to][2] - d[from][2]);
+                        (STEP_GAIN * gain - cost - BIAS_Z * STEP_GAIN * noise, STEP_GAIN * noise, cost.is_finite())
+                    };
+                    let iso = weigh(b + 1);
+                    let (to_b, (excess, sd, finite)) = match lattice.then(|| weigh(b)) {
+                        Some(a) if a.2 && a.0.is_finite() && !(iso.2 && iso.0 >= a.0) => (b, a),
+                        _ => (b + 1, iso),
+                    };
+                    if st == 2 {
+                        let t = if finite { blend(excess, sd, width) } else { 0.0 };
+                        if t == 0.0 {
+                            return (0, lam, pr, lb, b as u8);
+                        }
+                        pr *= t;
                     }
-                    pr *= t;
                     lam += pr;
+                    if to_b > b {
+                        lb += pr;
+                    }
+                    b = to_b;
                     st = 1;
                 }
                 if st != 1 {
-                    return (st, lam, pr);
+                    return (st, lam, pr, lb, b as u8);
                 }
-                let [d2, vd, var, _, alpha] = dev[i][level];
+                let here = node(level, b);
+                let [d2, vd, var, _, alpha] = dev[i][here];
                 // With pooled_floor the refusal's own variance is at least the window's mean own variance (a pixel whose samples all
                 // missed the light has none, and would refuse every filter for its own mean).
                 let vd = if gs.cost == LevelCost::PooledFloor { vd.max(deviation_variance(var, pooled_own(i), alpha)) } else { vd };
                 if !(d2 == 0.0 || d2 <= CONSISTENCY_Z * CONSISTENCY_Z * vd) {
                     // Refused: the step to the next level is taken whole, and that level tested as this one.
-                    return (if level + 1 < L { 1 } else { 0 }, lam + pr, pr);
+                    return if level + 1 < L { (3, lam, pr, lb, b as u8) } else { (0, lam + pr, pr, lb, b as u8) };
                 }
                 if level + 1 < L {
-                    return (2, lam, pr);
+                    return (2, lam, pr, lb, b as u8);
                 }
-                let (bias2, noise) = pooled(&dev, i, &|d| [d[level][0], d[level][1]]);
-                let cost = cost_of(&dev, i, &|j, d| own_mean(store, Some(sv), j).1 - d[level][2]);
+                let (bias2, noise) = pooled(&dev, i, &|d| [d[here][0], d[here][1]]);
+                let cost = cost_of(&dev, i, &|j, d| own_mean(store, Some(sv), j).1 - d[here][2]);
                 let t = blend(bias2 - cost - BIAS_Z * noise, noise, width);
-                (0, lam + pr * t, pr)
+                (0, lam + pr * t, pr, lb, b as u8)
             })
             .collect();
-        for (i, (st, lam, pr)) in decide.into_iter().enumerate() {
+        for (i, (st, lam, pr, lb, b)) in decide.into_iter().enumerate() {
             state[i] = st;
             acc[i] = lam;
             prod[i] = pr;
+            acc_b[i] = lb;
+            at[i] = b;
             if st == 0 && checked(i) && !gs.across(i) {
                 levels[i] = lam as f32;
             }
@@ -887,21 +1126,34 @@ fn consistency_levels(gs: &Gather, width: f64) -> (Vec<f32>, Vec<[Option<(Color,
     // An isolated pixel gathering across regions takes the level of least estimated error, its pooled squared bias
     // against the own mean (`d² − Var(d)`) plus its variance plus [`ACROSS_Z`] sd of the estimate, if below the own
     // mean's variance: the own mean is the only unbiased reference there, and narrowing does not shrink a step's
-    // bias as it does a smooth signal's (the steps' rule let the kernel's mix of the two sides through).
+    // bias as it does a smooth signal's (the steps' rule let the kernel's mix of the two sides through). Its levels
+    // are the isotropic ones.
     let own_var: Vec<f64> = (0..n).map(|i| if gs.across(i) { own_mean(store, Some(sv), i).1 } else { f64::NAN }).collect();
     for i in (0..n).filter(|&i| checked(i) && gs.across(i)) {
         // Errors and the own mean's variance pooled alike (a pixel's own sample variance alone is too noisy).
         let own = window(i).filter(|&j| same(i, j) && checked(j)).map(|j| own_var[j]).fold((0.0, 0.0), |(s, k), v| (s + v, k + 1.0));
         let mut best = (own.0 / own.1, OWN_LEVEL);
         for l in 0..L {
-            let (e, noise) = pooled(&dev, i, &|d| [d[l][0] + d[l][2], d[l][1]]);
+            let (e, noise) = pooled(&dev, i, &|d| [d[node(l, l)][0] + d[node(l, l)][2], d[node(l, l)][1]]);
             if e + ACROSS_Z * noise < best.0 {
                 best = (e + ACROSS_Z * noise, l as f32);
             }
         }
         levels[i] = best.1;
+        acc_b[i] = best.1.min(MAX_NARROWING) as f64;
     }
-    (levels, gathered)
+    // b ≤ min(level, 2) by construction; as f32 after the level's rounding.
+    let along = if lattice { (0..n).map(|i| (acc_b[i] as f32).min(levels[i]).min(MAX_NARROWING)).collect() } else { Vec::new() };
+    Checked { levels, gathered, normals, along }
+}
+
+/// What [`consistency_levels`] returns: per pixel its level, its gathered value and variance at each lattice node it
+/// checked (`None` where it did not), and with [`Across::Lattice`] its direction n and isotropic level ([`Frame`]).
+struct Checked {
+    levels: Vec<f32>,
+    gathered: Vec<[Option<(Color, f64)>; NODES]>,
+    normals: Vec<[f64; 2]>,
+    along: Vec<f32>,
 }
 
 /// A Gaussian weight `exp(−dᵀ·quad·d)` and its narrowest primal variance (pixels²).
@@ -1210,16 +1462,16 @@ fn gather(
     region: Option<(&[u32], u32)>,
     sample_variance: Option<&[f64]>,
     kernel: &Kernel,
-    levels: Option<(&[f32], f32)>,
+    pairs: Pairs,
     fit: GatherFit,
     visit: &mut impl FnMut(usize, f64),
 ) -> Option<Fitted> {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2.
-        return unsafe { gather_avx2(store, c, r, own, region, sample_variance, kernel, levels, fit, visit) };
+        return unsafe { gather_avx2(store, c, r, own, region, sample_variance, kernel, pairs, fit, visit) };
     }
-    gather_sums(store, c, r, own, region, sample_variance, kernel, levels, fit, visit)
+    gather_sums(store, c, r, own, region, sample_variance, kernel, pairs, fit, visit)
 }
 
 /// [`gather_sums`] compiled for AVX2: wider vectors, and no fused multiply-add (the `fma` feature stays off),
@@ -1235,11 +1487,11 @@ unsafe fn gather_avx2(
     region: Option<(&[u32], u32)>,
     sample_variance: Option<&[f64]>,
     kernel: &Kernel,
-    levels: Option<(&[f32], f32)>,
+    pairs: Pairs,
     fit: GatherFit,
     visit: &mut impl FnMut(usize, f64),
 ) -> Option<Fitted> {
-    gather_sums(store, c, r, own, region, sample_variance, kernel, levels, fit, visit)
+    gather_sums(store, c, r, own, region, sample_variance, kernel, pairs, fit, visit)
 }
 
 /// The body of [`gather`].
@@ -1253,7 +1505,7 @@ fn gather_sums(
     region: Option<(&[u32], u32)>,
     sample_variance: Option<&[f64]>,
     kernel: &Kernel,
-    levels: Option<(&[f32], f32)>,
+    pairs: Pairs,
     fit: GatherFit,
     visit: &mut impl FnMut(usize, f64),
 ) -> Option<Fitted> {
@@ -1265,6 +1517,11 @@ fn gather_sums(
     let linear = fit == GatherFit::Linear;
     let q = kernel.quad;
     let r2 = r * r;
+    // On the lattice, the last pair node's kernel (own pixel's first).
+    let mut memo = match pairs {
+        Pairs::Lattice { mine, .. } => ((mine.0.min(MAX_NARROWING), mine.1), Kernel { quad: kernel.quad, min_var: kernel.min_var }),
+        _ => ((0.0, 0.0), Kernel { quad: q, min_var: kernel.min_var }),
+    };
     for py in y0..=y1 {
         // Rows whose nearest point lies beyond the radius add nothing.
         let gy = (py as f64 - c[1]).max(c[1] - (py + 1) as f64).max(0.0);
@@ -1283,14 +1540,22 @@ fn gather_sums(
                 continue;
             }
             // Kernel scale and weight factor at this pair's level.
-            let (scale, fade) = match levels {
-                Some((lv, mine)) => match pair_weight(mine, lv[i], i == own) {
-                    Some(sf) => sf,
+            let wt = match pairs {
+                Pairs::All => pixel_weight(px, py, c, 1.0, &q, r2, kernel.min_var),
+                Pairs::Levels(lv, mine) => match pair_weight(mine, lv[i], i == own) {
+                    Some((scale, fade)) => fade * pixel_weight(px, py, c, scale, &q, r2, kernel.min_var / scale),
                     None => continue,
                 },
-                None => (1.0, 1.0),
+                Pairs::Lattice { levels: lv, along, mine, filter, n } => match lattice_pair(mine, (lv[i], along[i]), i == own) {
+                    Some((fade, node)) => {
+                        if node != memo.0 {
+                            memo = (node, lattice_kernel(filter, n, node.0, node.1));
+                        }
+                        fade * pixel_weight(px, py, c, 1.0, &memo.1.quad, r2, memo.1.min_var)
+                    }
+                    None => continue,
+                },
             };
-            let wt = fade * pixel_weight(px, py, c, scale, &q, r2, kernel.min_var / scale);
             if wt == 0.0 {
                 continue;
             }
@@ -1807,12 +2072,12 @@ mod tests {
         let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 1.5 * 1.5);
         let f = GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0);
         let plans: Vec<PixelPlan> = regions.iter().map(|&region| PixelPlan { density: spp as f64, filter: f, region }).collect();
-        let settings = AdaptiveSettings { min_spp: spp, max_spp: spp, max_filter_radius: 8.0, fit: DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: spp, max_spp: spp, max_filter_radius: 8.0, fit: DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let opts = crate::integrators::RenderOptions::default();
         let inner = TwoColour { noise };
         let r = sample_radiance(&s, &inner, &plans, &SampleOptions { edges: Some(&edges), keep_samples: true, ..SampleOptions::new(settings, &opts, &s.sampler) }, None);
         let filters = vec![f; regions.len()];
-        let (out, _) = reconstruct_with_edges(&r.store, &filters, 8.0, Some(&regions), Some(&variances(&r.store)), Some(&edges), DEFAULT_FIT, LevelCost::Pixel);
+        let (out, _) = reconstruct_with_edges(&r.store, &filters, 8.0, Some(&regions), Some(&variances(&r.store)), Some(&edges), DEFAULT_FIT, LevelCost::Pixel, Across::Off);
         (out, r, edges, regions)
     }
 
@@ -1997,8 +2262,8 @@ mod tests {
         let reach = filters[0].radius(FILTER_REACH).ceil() as i64;
         let sv = variances(&st);
         for fit in [GatherFit::Constant, GatherFit::Linear] {
-            let (soft, sl) = blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel }, BLEND_WIDTH);
-            let (hard, hl) = blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel }, 0.0);
+            let (soft, sl) = blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel, across: Across::Off, frame: None }, BLEND_WIDTH);
+            let (hard, hl) = blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel, across: Across::Off, frame: None }, 0.0);
             let whole = |i: usize| sl[i].fract() == 0.0;
             let (mut settled, mut own) = (0usize, 0usize);
             for i in 0..sl.len() {
@@ -2066,15 +2331,24 @@ mod tests {
         let mut t = 21u64;
         let levels: Vec<f32> = (0..w * h).map(|_| [0.0, 1.0, 2.0, 2.5, 3.0, 0.7][(6.0 * lcg(&mut t)) as usize % 6]).collect();
         let bits = |g: &Option<Fitted>| g.map(|g| (g.value.r.to_bits(), g.value.g.to_bits(), g.value.b.to_bits(), g.var.to_bits(), g.own.to_bits(), g.u.map(f64::to_bits)));
+        // On the lattice: each pixel's isotropic level b ≤ min(level, 2) (whole or fractional).
+        let along: Vec<f32> = levels.iter().map(|&l| (l.min(2.0) * lcg(&mut t)).floor().max(l.min(2.0) - 1.0)).collect();
         let mut compared = 0;
         for k in 0..600 {
-            let f = narrowed(&random_filter(&mut t), (2.0 * lcg(&mut t)).floor());
+            let base_filter = random_filter(&mut t);
+            let base = std::f64::consts::PI * lcg(&mut t) as f64;
+            let own = ((w * h) as f32 * lcg(&mut t)) as usize % (w * h) as usize;
+            let f = if k % 3 == 1 { lattice_filter(&base_filter, [base.cos(), base.sin()], levels[own].min(2.0), along[own]) } else { narrowed(&base_filter, (2.0 * lcg(&mut t)).floor()) };
             let kernel = Kernel::of(&f);
             let r = f.radius(FILTER_REACH).min(8.0).max(0.5);
-            let own = ((w * h) as f32 * lcg(&mut t)) as usize % (w * h) as usize;
             let c = [(own % w as usize) as f64 + 0.5, (own / w as usize) as f64 + 0.5];
             let fit = if k % 2 == 0 { GatherFit::Linear } else { GatherFit::Constant };
-            let lv = (k % 3 == 0).then(|| (&levels[..], levels[own].min(2.0)));
+            let n = [base.cos(), base.sin()];
+            let lv = match k % 3 {
+                0 => Pairs::Levels(&levels, levels[own].min(2.0)),
+                1 => Pairs::Lattice { levels: &levels, along: &along, mine: (levels[own], along[own]), filter: &base_filter, n },
+                _ => Pairs::All,
+            };
             let (mut ta, mut tb) = (Vec::new(), Vec::new());
             let a = gather_sums(&st, c, r, own, None, Some(&sv), &kernel, lv, fit, &mut |q, wq| ta.push((q, wq.to_bits())));
             #[cfg(target_arch = "x86_64")]
@@ -2124,7 +2398,7 @@ mod tests {
             let mut t = 9u64;
             let filters: Vec<GaussianFilter> = (0..w * h).map(|_| random_filter(&mut t)).collect();
             let sv = variances(&st);
-            let gs = Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel };
+            let gs = Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel, across: Across::Off, frame: None };
             let (out, levels) = blended_levels(&gs, BLEND_WIDTH);
             let mut at = [0usize; 5];
             for i in 0..out.len() {
@@ -2165,7 +2439,7 @@ mod tests {
                 let sv = variances(&st);
                 for (m, width) in [BLEND_WIDTH, 0.0, -1.0].into_iter().enumerate() {
                     // Width −1: the own means.
-                    let (out, lv) = if width >= 0.0 { blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel }, width) } else { (st.sum.iter().map(|s| (Color::splat((s[0] / 64.0) as f32), 0.0)).collect(), Vec::new()) };
+                    let (out, lv) = if width >= 0.0 { blended_levels(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost: LevelCost::Pixel, across: Across::Off, frame: None }, width) } else { (st.sum.iter().map(|s| (Color::splat((s[0] / 64.0) as f32), 0.0)).collect(), Vec::new()) };
                     let v: Vec<f64> = out.iter().map(|(c, _)| c.r as f64).collect();
                     if m == 0 {
                         blended += lv.iter().filter(|l| l.fract() != 0.0).count();
@@ -2204,8 +2478,8 @@ mod tests {
             let own_err = 0.16f64 / 64.0;
             let mut best = (own_err, LEVELS);
             for l in 0..LEVELS {
-                let Some((_, (g, _))) = deviation(&Gather { store: &clean, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&true_var), fit, cost: LevelCost::Pixel }, i, l) else { continue };
-                let Some((_, (noisy, var))) = deviation(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&true_var), fit, cost: LevelCost::Pixel }, i, l) else { continue };
+                let Some((_, (g, _))) = deviation(&Gather { store: &clean, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&true_var), fit, cost: LevelCost::Pixel, across: Across::Off, frame: None }, i, &narrowed(&filters[i], l as f32)) else { continue };
+                let Some((_, (noisy, var))) = deviation(&Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&true_var), fit, cost: LevelCost::Pixel, across: Across::Off, frame: None }, i, &narrowed(&filters[i], l as f32)) else { continue };
                 fixed[l as usize] += (noisy.r as f64 - truth).powi(2);
                 let err = (g.r as f64 - truth).powi(2) + var;
                 if err < best.0 {
@@ -2235,7 +2509,7 @@ mod tests {
     /// `true_var`) and the own mean's.
     fn level_choice_errors(st: &SampleStore, clean: &SampleStore, true_var: &[f64], filters: &[GaussianFilter], fit: GatherFit, cost: LevelCost, median: bool) -> (f64, f64, f64) {
         let sv = if median { median_floored(st.width as usize, &variances(st)) } else { variances(st) };
-        let gs = Gather { store: st, filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost };
+        let gs = Gather { store: st, filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit, cost, across: Across::Off, frame: None };
         let (out, _) = blended_levels(&gs, BLEND_WIDTH);
         let (mut chosen, mut oracle, mut boxed) = (0.0f64, 0.0f64, 0.0f64);
         for i in 0..out.len() {
@@ -2245,7 +2519,7 @@ mod tests {
             let mut best = own_err;
             for l in 0..LEVELS {
                 let exact = Gather { sample_variance: Some(true_var), ..gs };
-                let (Some((_, (g, _))), Some((_, (_, var)))) = (deviation(&Gather { store: clean, ..exact }, i, l), deviation(&exact, i, l)) else { continue };
+                let (Some((_, (g, _))), Some((_, (_, var)))) = (deviation(&Gather { store: clean, ..exact }, i, &narrowed(&filters[i], l as f32)), deviation(&exact, i, &narrowed(&filters[i], l as f32))) else { continue };
                 best = best.min((g.r as f64 - truth).powi(2) + var);
             }
             oracle += best;
@@ -2331,7 +2605,7 @@ mod tests {
         let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
         let regions: Vec<u32> = (0..w * h).map(|i| (i % w >= 20) as u32).collect();
         for fit in [GatherFit::Constant, GatherFit::Linear] {
-            let run = |cost| reconstruct_with_edges(&st, &filters, 8.0, Some(&regions), Some(&sv), None, fit, cost);
+            let run = |cost| reconstruct_with_edges(&st, &filters, 8.0, Some(&regions), Some(&sv), None, fit, cost, Across::Off);
             let ((a, la), (b, lb)) = (run(LevelCost::Pixel), run(LevelCost::Rare));
             assert_eq!(la, lb, "{fit:?}: levels");
             assert!(a.iter().zip(&b).all(|(p, q)| p.0 == q.0 && p.1.to_bits() == q.1.to_bits()), "{fit:?}: gathered values");
@@ -2394,5 +2668,92 @@ mod tests {
         // Constant radiance is reconstructed exactly across regions.
         let (_, a, _, _) = isolated_column(1, 40.0, 0.0, true);
         assert!(a.iter().all(|(c, _)| (c.r - 0.2).abs() < 1e-6), "a constant image is not reconstructed exactly");
+    }
+
+    /// Pixel `i`'s effective weights under `f` (`Σ_q ℓ_q m_q` is its gathered value: [`Fitted::weight`]) over `st`.
+    fn effective_weights(st: &SampleStore, sv: &[f64], f: &GaussianFilter, i: usize, fit: GatherFit) -> Vec<(usize, f64)> {
+        let w = st.width as usize;
+        let c = [(i % w) as f64 + 0.5, (i / w) as f64 + 0.5];
+        let r = f.radius(FILTER_REACH).min(8.0).max(0.5);
+        let mut taps = Vec::new();
+        let g = gather(st, c, r, i, None, Some(sv), &Kernel::of(f), Pairs::All, fit, &mut |q, wq| taps.push((q, wq))).expect("samples in reach");
+        taps.into_iter().map(|(q, wq)| (q, wq * (g.u[0] + g.u[1] * (st.mean_pos[q][0] - c[0]) + g.u[2] * (st.mean_pos[q][1] - c[1])))).collect()
+    }
+
+    #[test]
+    fn the_step_variances_are_the_measured_ones() {
+        // Exact variances (Σ ℓ² v over the effective weights ℓ, every pixel mean of variance 1) of a gather at level 0 and
+        // of its step to level 1, isotropic (STEP_VARIANCE) and across n only (ACROSS_STEP_VARIANCE), for σ 2–4 px, n at
+        // 0° and 30°, both fits, at the centre of a 40×40 image. The constants are the continuous limits; the pixel grid
+        // and the reach's cut at 8 px (σ ≥ 3 px) lower both alike (constant fit: isotropic 0.422 / 0.444 / 0.408, across
+        // 0.212 / 0.229 / 0.207 at σ 2 / 3 / 4 px): the across step's ratio to the isotropic one within 10 % of the
+        // constants' (measured 0.50–0.52 against 0.522), each within 15 % of its constant.
+        let (w, h) = (40u32, 40u32);
+        let st = store_of(w, h, |_, _| 16, |_, _| 0.5);
+        let sv: Vec<f64> = vec![16.0; (w * h) as usize];
+        let i = (20 * w + 20) as usize;
+        let var_of = |a: &[(usize, f64)], b: &[(usize, f64)]| {
+            let mut m = std::collections::HashMap::new();
+            for &(q, l) in a {
+                *m.entry(q).or_insert(0.0) += l;
+            }
+            for &(q, l) in b {
+                *m.entry(q).or_insert(0.0) -= l;
+            }
+            m.values().map(|d| d * d).sum::<f64>()
+        };
+        for fit in [GatherFit::Constant, GatherFit::Linear] {
+            for sd in [2.0f64, 3.0, 4.0] {
+                for deg in [0.0f64, 30.0] {
+                    let n = [deg.to_radians().cos(), deg.to_radians().sin()];
+                    let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * sd * sd);
+                    let f0 = GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0);
+                    let l0 = effective_weights(&st, &sv, &f0, i, fit);
+                    let ratio = |f1: &GaussianFilter| {
+                        let l1 = effective_weights(&st, &sv, f1, i, fit);
+                        var_of(&l0, &l1) / var_of(&l1, &[])
+                    };
+                    let (iso, across) = (ratio(&narrowed(&f0, 1.0)), ratio(&lattice_filter(&f0, n, 1.0, 0.0)));
+                    println!("{fit:?} σ {sd} px, n at {deg}°: isotropic {iso:.3} (model {STEP_VARIANCE}), across {across:.3} (model {ACROSS_STEP_VARIANCE})");
+                    assert!(((across / iso) / (ACROSS_STEP_VARIANCE / STEP_VARIANCE) - 1.0).abs() < 0.1, "{fit:?} σ {sd}: across / isotropic {:.3}", across / iso);
+                    assert!((iso / STEP_VARIANCE - 1.0).abs() < 0.15, "{fit:?} σ {sd}: isotropic step {iso:.3}");
+                    assert!((across / ACROSS_STEP_VARIANCE - 1.0).abs() < 0.15, "{fit:?} σ {sd}: across step {across:.3}");
+                }
+            }
+        }
+    }
+
+    /// Over `seeds` noisy renders of a vertical edge (0.2 to 0.8 at x = 32, a logistic of 0.3 px ≈ a 0.5 px blur) with
+    /// σ 3 px level-0 filters, 16 samples a pixel of variance 0.16 (pixel means 0.01): the squared error of the
+    /// reconstruction (red channel, against the pixel integral) within 3 px of the edge, with `across`.
+    fn edge_error(across: Across, seeds: &[u64]) -> f64 {
+        let (w, h) = (64u32, 40u32);
+        let signal = |x: f32, _: f32| 0.2 + 0.6 / (1.0 + (-(x - 32.0) / 0.3).exp());
+        let clean = store_of(w, h, |_, _| 16, signal);
+        let k = 1.0 / (4.0 * std::f64::consts::PI.powi(2) * 3.0 * 3.0);
+        let filters = vec![GaussianFilter::new(&[[k, 0.0], [0.0, k]], 100.0); (w * h) as usize];
+        let mut err = 0.0;
+        for &seed in seeds {
+            let st = noisy_store(w, h, 16, seed, 0.4, signal);
+            let sv = variances(&st);
+            let gs = Gather { store: &st, filters: &filters, max_radius: 8.0, regions: None, sample_variance: Some(&sv), fit: DEFAULT_FIT, cost: LevelCost::Pixel, across, frame: None };
+            let (out, _) = blended_levels(&gs, BLEND_WIDTH);
+            for i in (0..out.len()).filter(|i| (29..35).contains(&(i % w as usize))) {
+                err += (out[i].0.r as f64 - clean.sum[i][0] / 16.0).powi(2);
+            }
+        }
+        err
+    }
+
+    #[test]
+    fn on_an_edge_the_lattice_narrows_across_it_and_beats_the_isotropic_levels() {
+        // narrow17's offline measure (bench/regions/test_across.py: 0.72–0.77, bound 0.85) in the renderer: the lattice's
+        // error is below 0.85× the isotropic levels'; with n turned 90° (narrowing along the edge) it is not below 0.95×.
+        // 4 seeds × 240 pixels.
+        let seeds = [7, 8, 9, 10];
+        let (iso, lattice, turned) = (edge_error(Across::Off, &seeds), edge_error(Across::Lattice, &seeds), edge_error(Across::Turned, &seeds));
+        println!("edge: isotropic {iso:.4e}, lattice {lattice:.4e} ({:.3}×), turned {turned:.4e} ({:.3}×)", lattice / iso, turned / iso);
+        assert!(lattice < 0.85 * iso, "lattice {lattice:.4e} against isotropic {iso:.4e}");
+        assert!(turned > 0.95 * iso, "turned {turned:.4e} against isotropic {iso:.4e}");
     }
 }

@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `gather_isolated` (false; see [`CovarianceAdaptive::gather_isolated`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`rare`, `pixel`, `pooled`, `pooled_floor` or `pooled_rare`; see [`CovarianceAdaptive::level_cost`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false), `share_camera_march` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), `gather_every` (10; see [`CovarianceAdaptive::gather_every`]), `spp_map` (none; see [`CovarianceAdaptive::spp_map`]), `factor_exponent` (unset; see [`CovarianceAdaptive::factor_exponent`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`rare`, `pixel`, `pooled`, `pooled_floor` or `pooled_rare`; see [`CovarianceAdaptive::level_cost`]), `across` (`off`, `lattice` or `turned`; see [`CovarianceAdaptive::across`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false), `share_camera_march` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), `gather_every` (10; see [`CovarianceAdaptive::gather_every`]), `spp_map` (none; see [`CovarianceAdaptive::spp_map`]), `factor_exponent` (unset; see [`CovarianceAdaptive::factor_exponent`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -96,6 +96,10 @@ pub struct CovarianceAdaptive {
     /// `gather::RARE_LIT`; bit-equal to them wherever a pixel has a non-zero sample).
     /// bench/regions/README.md, "Session 16 (level16)", "Session 17 (level17)".
     pub level_cost: gather::LevelCost,
+    /// The level check's candidate filters (`gather::Across`): `off` (the default: isotropic halving), `lattice` (also
+    /// the step across the pixel's edge, weighed against the isotropic one) or `turned` (a control: n turned 90°).
+    /// bench/regions/README.md, "Session 18 (narrow18)".
+    pub across: gather::Across,
     /// Reconstruct the radiance divided by the albedo at the camera vertex with a filter from the covariance
     /// without that vertex's texture (`TracerOptions::texture_free`), times the pixel's albedo
     /// (`sampling::reconstruct_image_demodulated`): the texture is not blurred, the lighting's noise is
@@ -231,6 +235,10 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "" => gather::LevelCost::Rare,
         s => gather::LevelCost::parse(s).ok_or_else(|| Error::at(&node.loc, format!("covariance_adaptive: level_cost must be 'pixel', 'pooled', 'pooled_floor', 'rare' or 'pooled_rare', got '{}'", s)))?,
     };
+    let across = match node.string("across", "")?.as_str() {
+        "" => gather::Across::Off,
+        s => gather::Across::parse(s).ok_or_else(|| Error::at(&node.loc, format!("covariance_adaptive: across must be 'off', 'lattice' or 'turned', got '{}'", s)))?,
+    };
     let spp_map = match node.string("spp_map", "")?.as_str() {
         "" => None,
         name => Some(allocation::FixedCounts::read(&node.resolve_path(name, "spp_map")?).map_err(|e| Error::at(&node.loc, format!("covariance_adaptive: {}", e)))?),
@@ -253,6 +261,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "texture_footprint",
         "gather_fit",
         "level_cost",
+        "across",
         "demodulate",
         "albedo_variance",
         "predict_factors",
@@ -265,7 +274,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
         "spp_map",
         "factor_exponent",
     ])?;
-    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, gather_isolated, texture_footprint, gather_fit, level_cost, demodulate, albedo_variance, predict_factors, narrowing_marginal, narrowed_error, connect_at_cap, diffuse_vertices, share_camera_march, gather_every, spp_map, factor_exponent })
+    Ok(CovarianceAdaptive { inner, covariance_paths, k, min_spp, max_spp, grid, grid_resolution, max_filter_radius, max_depth, same_paths, diagnostic_aovs, split_edges, gather_isolated, texture_footprint, gather_fit, level_cost, across, demodulate, albedo_variance, predict_factors, narrowing_marginal, narrowed_error, connect_at_cap, diffuse_vertices, share_camera_march, gather_every, spp_map, factor_exponent })
 }
 
 impl CovarianceAdaptive {
@@ -423,6 +432,7 @@ impl Integrator for CovarianceAdaptive {
             max_filter_radius: self.max_filter_radius,
             fit: self.gather_fit,
             level_cost: self.level_cost,
+            across: self.across,
         };
         let mut sampler = scene.sampler.clone();
         sampler.set_seed(scene.sampler.seed().wrapping_add(opts.seed));

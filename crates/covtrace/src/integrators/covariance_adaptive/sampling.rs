@@ -4,7 +4,7 @@
 //! high, §5.1.3): passes first fill the predicted counts, then add samples where the estimated variance
 //! of the pixel mean is highest, until the budget ends.
 use super::allocation::allocate;
-use super::gather::{reconstruct_with_edges, GatherFit, LevelCost, SampleStore};
+use super::gather::{reconstruct_with_edges, Across, GatherFit, LevelCost, SampleStore};
 use super::regions::EdgeClasses;
 use crate::frequency::image_space::GaussianFilter;
 use crate::integrators::{NoProgress, Progress, RayStats, RenderOptions, SamplingIntegrator};
@@ -61,6 +61,8 @@ pub struct AdaptiveSettings {
     pub fit: GatherFit,
     /// Where the gather's level check takes its variances from (`gather::LevelCost`).
     pub level_cost: LevelCost,
+    /// The level check's candidate filters (`gather::Across`).
+    pub across: Across,
 }
 
 #[derive(Clone, Debug)]
@@ -858,7 +860,7 @@ pub fn reconstruct_image_with_edges(samples: &RadianceSamples, plans: &[PixelPla
     let filters: Vec<GaussianFilter> = plans.iter().map(|p| p.filter).collect();
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let var = sample_variances(&samples.moments, samples.store.width, &regions);
-    let (out, levels) = reconstruct_with_edges(&samples.store, &filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit, settings.level_cost);
+    let (out, levels) = reconstruct_with_edges(&samples.store, &filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit, settings.level_cost, settings.across);
     (out.into_iter().map(|(c, _)| c).collect(), levels)
 }
 
@@ -881,7 +883,7 @@ pub fn reconstruct_image_demodulated(
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let (e, em) = demodulated(&samples.store, &samples.moments, &demodulation.mask);
     let var = sample_variances(&em, e.width, &regions);
-    let (out, levels) = reconstruct_with_edges(&e, &demodulation.filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit, settings.level_cost);
+    let (out, levels) = reconstruct_with_edges(&e, &demodulation.filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit, settings.level_cost, settings.across);
     let albedo = albedo_means(&samples.moments, &demodulation.mask);
     let image = out.into_iter().zip(&albedo).map(|((c, _), a)| crate::math::color::rgb(c.r * a[0], c.g * a[1], c.b * a[2])).collect();
     (image, levels)
@@ -1205,7 +1207,7 @@ pub fn gather_factors_and_levels(store: &SampleStore, moments: &[Moments], plans
 fn reconstruction_factors(store: &SampleStore, moments: &[Moments], filters: &[GaussianFilter], plans: &[PixelPlan], settings: &AdaptiveSettings, edges: Option<&EdgeClasses>) -> (Vec<f64>, Vec<f32>) {
     let regions: Vec<u32> = plans.iter().map(|p| p.region).collect();
     let var = sample_variances(moments, store.width, &regions);
-    let (gathered, levels) = reconstruct_with_edges(store, filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit, settings.level_cost);
+    let (gathered, levels) = reconstruct_with_edges(store, filters, settings.max_filter_radius, Some(&regions), Some(&var), edges, settings.fit, settings.level_cost, settings.across);
     let rho = gathered
         .into_iter()
         .zip(var.iter().zip(moments))
@@ -1253,7 +1255,7 @@ mod tests {
         let s = scene(r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#);
         let inner = s.integrator.sampling().unwrap();
         let p = plans(|i| 0.3 + (i % 7) as f64, 96);
-        let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let r = sample_radiance(&s, inner, &p, &SampleOptions { keep_samples: true, ..SampleOptions::new(settings, &RenderOptions::default(), &s.sampler) }, None);
         let density: Vec<f64> = p.iter().map(|q| q.density).collect();
         assert_eq!(r.spp, allocate(&density, 12, 1, 5, s.sampler.seed()));
@@ -1286,7 +1288,7 @@ mod tests {
         let s = scene("");
         let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
         let p: Vec<PixelPlan> = (0..96).map(|i| PixelPlan { density: 1.0 + (i % 5) as f64, filter: narrow, region: (i % 12 >= 6) as u32 }).collect();
-        let settings = AdaptiveSettings { min_spp: 2, max_spp: 6, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 2, max_spp: 6, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let opts = RenderOptions { time_budget: Some(0.3), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let all = pool.install(|| sample_radiance(&s, &BlueNoise, &p, &SampleOptions { keep_samples: true, ..SampleOptions::new(settings, &opts, &s.sampler) }, None));
@@ -1338,7 +1340,7 @@ mod tests {
         let s = scene(r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#);
         let p = plans(|i| 0.3 + (i % 7) as f64, 96);
         let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
-        let settings = AdaptiveSettings { min_spp, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp, max_spp: 5, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         (s, p, free, settings)
     }
 
@@ -1407,7 +1409,7 @@ mod tests {
         let wide = GaussianFilter::new(&[[0.005, 0.0], [0.0, 0.005]], 4.0);
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 16.0, filter: wide, region: 0 }).collect();
         let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
-        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 8.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 8.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let r = sample_radiance(&s, &TexturedLight { noise }, &p, &SampleOptions { demodulate: Some(&free), ..SampleOptions::new(settings, &RenderOptions::default(), &s.sampler) }, None);
         let target: Vec<f64> = r.moments.iter().map(|m| 2.0 * m.albedo[1] / m.k as f64).collect();
         let err = |img: &[Color]| img.iter().zip(&target).map(|(c, t)| (c.g as f64 - t) / t).collect::<Vec<f64>>();
@@ -1473,7 +1475,7 @@ mod tests {
         // The integrator's regions: the gather (and so the variance of the estimate) stays on each side.
         let regions = super::super::regions::primary_regions(&s);
         let p: Vec<PixelPlan> = plans(|_| 2.0, 96).into_iter().zip(&regions).map(|(q, &region)| PixelPlan { region, ..q }).collect();
-        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let opts = RenderOptions { time_budget: Some(1.5), ..RenderOptions::default() };
         let r = sample_radiance(&s, inner, &p, &SampleOptions::new(settings, &opts, &s.sampler), None);
         assert!(r.spp.iter().all(|&n| n >= 2), "the plan is filled first");
@@ -1531,7 +1533,7 @@ mod tests {
         let regions = super::super::regions::primary_regions(&s);
         assert!(regions.iter().all(|&r| r == 0), "no central ray hits the wire: {regions:?}");
         let p = plans(|_| 2.0, 96);
-        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
         let r = sample_radiance(&s, inner, &p, &SampleOptions::new(settings, &opts, &s.sampler), None);
         let cap = super::super::gather::CONSISTENCY_MIN_SAMPLES as u32;
@@ -1591,7 +1593,7 @@ mod tests {
         let s = scene("");
         let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 1.0, filter: narrow, region: 0 }).collect();
-        let settings = AdaptiveSettings { min_spp, max_spp: min_spp, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp, max_spp: min_spp, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let opts = RenderOptions { time_budget: Some(seconds), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &SampleOptions::new(settings, &opts, &s.sampler), None));
@@ -1718,7 +1720,7 @@ mod tests {
         // pixel measured across 40 seeds at 32 samples a pixel, per side. Demodulated, the lighting's noise is gathered
         // (wide filters: ρ ≈ 0.1) and the texture's is not (each pixel keeps its own mean albedo): on the left the
         // measured variance is ~1/ρ times the gathered part alone (the model before session 13).
-        let settings = AdaptiveSettings { min_spp: 32, max_spp: 32, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 32, max_spp: 32, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let mask = vec![true; 96];
         let seeds = 40;
         let (mut images, mut predicted, mut gathered_only) = (Vec::new(), vec![0.0f64; 96], vec![0.0f64; 96]);
@@ -1771,7 +1773,7 @@ mod tests {
         let s = scene("");
         let (left, p) = texture_or_light_plans(&s, 16.0);
         let free = Demodulation { filters: p.iter().map(|q| q.filter).collect(), mask: vec![true; 96] };
-        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
         let run = |albedo_variance| {
@@ -1835,7 +1837,7 @@ mod tests {
         assert_eq!(left.iter().filter(|&&c| c).count(), 48, "half the film is on the left");
         let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
         let p: Vec<PixelPlan> = left.iter().map(|&l| PixelPlan { density: 1.0, filter: narrow, region: l as u32 }).collect();
-        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let r = pool.install(|| sample_radiance(&s, &BlueNoise, &p, &SampleOptions::new(settings, &opts, &s.sampler), None));
@@ -1891,7 +1893,7 @@ mod tests {
         let costly: Vec<bool> = (0..96u32).map(|i| CostlyLeft::costly(&s.sensor.sample_ray(vec2((i % 12) as f32 + 0.5, (i / 12) as f32 + 0.5), vec2(0.5, 0.5), 0.0))).collect();
         assert_eq!(costly.iter().filter(|&&c| c).count(), 48, "half the film is costly");
         let p: Vec<PixelPlan> = plans(|_| 2.0, 96).into_iter().zip(&costly).map(|(q, &c)| PixelPlan { region: c as u32, ..q }).collect();
-        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 1, max_spp: 2, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let budget = 2.0;
         let opts = RenderOptions { time_budget: Some(budget), ..RenderOptions::default() };
         // Its own thread pool, as `render` gives every render: on the global pool, other tests' jobs queue
@@ -1995,7 +1997,7 @@ mod tests {
         assert_eq!(glint.iter().filter(|&&g| g).count(), 8, "one column of glints");
         let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 8.0, filter: narrow, region: 0 }).collect();
-        let settings = AdaptiveSettings { min_spp: 8, max_spp: 8, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 8, max_spp: 8, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let opts = RenderOptions { time_budget: Some(budget), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
         let o = SampleOptions { clock: Some(&clock), predict_factors: predict, narrowing_marginal: predict, ..SampleOptions::new(settings, &opts, &s.sampler) };
@@ -2021,7 +2023,7 @@ mod tests {
         let s = scene("");
         let narrow = GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0);
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 4.0, filter: narrow, region: 0 }).collect();
-        let settings = AdaptiveSettings { min_spp: 4, max_spp: 4, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 4, max_spp: 4, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let opts = RenderOptions { time_budget: Some(0.5), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let r = pool.install(|| sample_radiance(&s, &RareLight, &p, &SampleOptions::new(settings, &opts, &s.sampler), None));
@@ -2066,7 +2068,7 @@ mod tests {
         let wide = GaussianFilter::new(&[[0.005, 0.0], [0.0, 0.005]], 4.0);
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 1.0, filter: wide, region: 0 }).collect();
         let s = scene_with_seed("", seed);
-        let settings = AdaptiveSettings { min_spp: k, max_spp: k, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: k, max_spp: k, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let r = sample_radiance(&s, &inner, &p, &SampleOptions::new(settings, &RenderOptions::default(), &s.sampler), None);
         Factors { rho: gather_factors(&r.store, &r.moments, &p, &settings, None, None), k: r.moments.iter().map(|m| m.k).collect() }
     }
@@ -2155,7 +2157,7 @@ mod tests {
         };
         let wide = GaussianFilter::new(&[[0.005, 0.0], [0.0, 0.005]], 4.0);
         let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 16.0, filter: wide, region: 0 }).collect();
-        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel };
+        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
         let budget = 0.3;
         let opts = RenderOptions { time_budget: Some(budget), ..RenderOptions::default() };
         let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
