@@ -18,7 +18,7 @@ pub const USAGE: &str = "usage:
                       [--chains-per-path X (chains carried per path, sampled over the pixel by weight; 0: one per path)]
                       [--connect-at-cap (the cap's diffuse vertex gathers light by its emitter connection alone)]
                       [--share-camera-march (one occlusion march for a pixel's camera segments with the same end voxels)]
-                      [--fuse-operators (the diffuse vertex, area emission, segments and camera change of frame fused: one bound each)]
+                      [--no-fuse-operators (the operators one by one, as before session 18; fused by default: one bound per diffuse vertex, area emission, segment and camera change of frame)]
                       [--json STATS.json] [--quiet]
   covtrace help";
 
@@ -73,7 +73,7 @@ pub struct CovarianceArgs {
 fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<CovarianceArgs, String> {
     let (mut output, mut paths, mut grid, mut grid_res, mut png_prefix, mut png_spp) =
         (None, 10, GridChoice::Normal, 64, None, 16);
-    let (mut diffuse_vertices, mut chains, mut connect_at_cap, mut share_camera_march, mut fuse_operators) = (None, None, false, false, false);
+    let (mut diffuse_vertices, mut chains, mut connect_at_cap, mut share_camera_march, mut fuse_operators) = (None, None, false, false, true);
     let common = parse_options(it, "covariance", |arg, it| {
         match arg {
             "-o" | "--output" => output = Some(PathBuf::from(value(it, arg)?)),
@@ -85,6 +85,7 @@ fn parse_covariance<'a>(it: impl Iterator<Item = &'a String>) -> Result<Covarian
             "--connect-at-cap" => connect_at_cap = true,
             "--share-camera-march" => share_camera_march = true,
             "--fuse-operators" => fuse_operators = true,
+            "--no-fuse-operators" => fuse_operators = false,
             "--diffuse-vertices" => diffuse_vertices = Some(number(value(it, arg)?, arg, "a non-negative integer")?),
             "--chains-per-path" => {
                 let x: f64 = number(value(it, arg)?, arg, "a non-negative number")?;
@@ -355,9 +356,9 @@ mod tests {
         assert_eq!((f.diffuse_vertices, f.chains, f.connect_at_cap, f.share_camera_march), (Some(0), None, false, false));
         let Command::Covariance(f) = parse(&v("covariance s.xml -o c.exr --connect-at-cap --share-camera-march")).unwrap() else { panic!() };
         assert!(f.connect_at_cap && f.share_camera_march);
-        assert!(!f.fuse_operators);
-        let Command::Covariance(f) = parse(&v("covariance s.xml -o c.exr --fuse-operators")).unwrap() else { panic!() };
-        assert!(f.fuse_operators && !f.share_camera_march);
+        assert!(f.fuse_operators, "the operators are fused by default");
+        let Command::Covariance(f) = parse(&v("covariance s.xml -o c.exr --no-fuse-operators")).unwrap() else { panic!() };
+        assert!(!f.fuse_operators && !f.share_camera_march);
         let Command::Covariance(c) = parse(&v("covariance s.xml -o c.exr --chains-per-path 0.4")).unwrap() else { panic!() };
         assert_eq!(c.chains, Some(0.4));
         assert!(parse(&v("covariance s.xml -o c.exr --chains-per-path -1")).unwrap_err().contains("non-negative number"));

@@ -128,8 +128,8 @@ pub struct TracerOptions {
     /// The operators fused where that changes only the rounding and where an intermediate bound would clamp: the flat
     /// diffuse vertex, the area emission and each segment's occlusion and travel with one [`Covariance::bound`] each,
     /// the camera's projection in the probe's change of frame (`surface::scatter`, `emission::area_emission`,
-    /// [`Covariance::occlude_then_travel`], `camera::to_probe_fused`). Default false (bench/covariance/README.md,
-    /// session 18).
+    /// [`Covariance::occlude_then_travel`], `camera::to_probe_fused`). Default true since session 18 (tracing −3.3 %,
+    /// the buffer within 1e-7 of the unfused chain's; bench/covariance/README.md "Session 18 (fuse18)").
     pub fuse_operators: bool,
 }
 
@@ -148,7 +148,7 @@ impl Default for TracerOptions {
             texture_free: false,
             connect_at_cap: false,
             share_camera_march: false,
-            fuse_operators: false,
+            fuse_operators: true,
         }
     }
 }

@@ -17,7 +17,7 @@
 //! `cone`), `grid_resolution` (voxels on the longest axis, 64), `max_filter_radius` (pixels, 8),
 //! `reuse_covariance_paths` (false; see [`CovarianceAdaptive::same_paths`]: cheaper but biased),
 //! `diagnostic_aovs` (false; see [`DIAGNOSTIC_AOV_NAMES`]), `split_edges` (false; see [`CovarianceAdaptive::split_edges`]), `gather_isolated` (false; see [`CovarianceAdaptive::gather_isolated`]), `texture_footprint` (false; see
-//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`rare`, `pixel`, `pooled`, `pooled_floor` or `pooled_rare`; see [`CovarianceAdaptive::level_cost`]), `across` (`off`, `lattice` or `turned`; see [`CovarianceAdaptive::across`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false), `share_camera_march` (false), `fuse_operators` (false) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), `gather_every` (10; see [`CovarianceAdaptive::gather_every`]), `spp_map` (none; see [`CovarianceAdaptive::spp_map`]), `factor_exponent` (unset; see [`CovarianceAdaptive::factor_exponent`]), and a nested `<integrator>` for the radiance
+//! [`CovarianceAdaptive::texture_footprint`]), `gather_fit` (`constant` or `linear`; see [`CovarianceAdaptive::gather_fit`]), `level_cost` (`rare`, `pixel`, `pooled`, `pooled_floor` or `pooled_rare`; see [`CovarianceAdaptive::level_cost`]), `across` (`off`, `lattice` or `turned`; see [`CovarianceAdaptive::across`]), `demodulate` (see [`CovarianceAdaptive::demodulate`]), `albedo_variance` and `predict_factors` (true), `narrowing_marginal` (false), `narrowed_error` (1; see [`CovarianceAdaptive::narrowed_error`]; see [`CovarianceAdaptive::albedo_variance`], [`CovarianceAdaptive::predict_factors`]), `connect_at_cap` (false), `share_camera_march` (false), `fuse_operators` (true) and `diffuse_vertices` (2; see [`CovarianceAdaptive::connect_at_cap`]), `gather_every` (10; see [`CovarianceAdaptive::gather_every`]), `spp_map` (none; see [`CovarianceAdaptive::spp_map`]), `factor_exponent` (unset; see [`CovarianceAdaptive::factor_exponent`]), and a nested `<integrator>` for the radiance
 //! samples (default `path`). AOV channels: `spp` (samples taken), `density` (predicted by eq. 5.6),
 //! `filter.xx`, `filter.xy`, `filter.yy` (the filter's spectrum covariance, cycles² per pixel², x right,
 //! y down), with `demodulate` (see [`CovarianceAdaptive::demodulate`]) `filter_demod.*` the texture-free filter's.
@@ -128,7 +128,7 @@ pub struct CovarianceAdaptive {
     pub diffuse_vertices: u32,
     /// `TracerOptions::share_camera_march` for the covariance buffer (default false; bench/covariance/README.md, session 16).
     pub share_camera_march: bool,
-    /// `TracerOptions::fuse_operators` for the covariance buffer (default false; bench/covariance/README.md, session 18).
+    /// `TracerOptions::fuse_operators` for the covariance buffer (default true; bench/covariance/README.md, session 18).
     pub fuse_operators: bool,
     /// The variance-driven passes re-take their steering gather once the sampling since the last one took this many
     /// times its cost (`sampling::GATHER_EVERY`, 10, the default: the gathers take ~2 s of the helicopter's 32 s); larger
@@ -212,7 +212,7 @@ pub fn load(node: &Node, inner: Box<dyn SamplingIntegrator>, max_depth: u32, sam
     let narrowing_marginal = node.boolean("narrowing_marginal", false)?;
     let connect_at_cap = node.boolean("connect_at_cap", false)?;
     let share_camera_march = node.boolean("share_camera_march", false)?;
-    let fuse_operators = node.boolean("fuse_operators", false)?;
+    let fuse_operators = node.boolean("fuse_operators", true)?;
     let diffuse_vertices = int("diffuse_vertices", crate::frequency::tracing::DEFAULT_DIFFUSE_VERTICES as i64, 0, 64)?;
     let narrowed_error = node.float("narrowed_error", 1.0)?;
     let gather_every = node.float("gather_every", sampling::GATHER_EVERY)?;
