@@ -545,11 +545,7 @@ mod tests {
             }
             linalg::symmetrize(m);
         }
-        let mut state = 5u64;
-        let mut rnd = || {
-            state = crate::samplers::hash::mix64(state);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = linalg::test_rnd(5u64);
         let mut moved = 0;
         for case in 0..2000 {
             let m = linalg::random_psd(&mut rnd, case);

@@ -369,6 +369,16 @@ pub fn inverse<const N: usize>(m: &Mat<N>) -> Option<Mat<N>> {
     Some(inv)
 }
 
+/// Uniform numbers in [−0.5, 0.5) for tests, a fixed sequence per seed (the 53 high bits of a `mix64` chain).
+#[cfg(test)]
+pub(crate) fn test_rnd(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state = crate::samplers::hash::mix64(state);
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+}
+
 /// A random symmetric PSD matrix for tests: the Gram matrix of a 5×7 factor of `rnd()` entries scaled by
 /// `10^(case % 7 − 3)`, with one zero row (a Dirac dimension) when `case % 3 == 0`.
 #[cfg(test)]
@@ -401,11 +411,7 @@ mod tests {
     /// what is cut (all but ratios within 1 % of the cut, which are skipped and counted).
     #[test]
     fn closed_form_2x2_pinv_equals_jacobis() {
-        let mut state = 31u64;
-        let mut rnd = || {
-            state = crate::samplers::hash::mix64(state);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = test_rnd(31u64);
         let (mut skipped, mut cut) = (0, 0);
         for case in 0..5000 {
             let scale = 10f64.powi((case % 13) as i32 - 6);
@@ -439,11 +445,7 @@ mod tests {
 
     #[test]
     fn block_congruence_equals_the_generic_one_bit_for_bit() {
-        let mut state = 3u64;
-        let mut rnd = || {
-            state = crate::samplers::hash::mix64(state);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = test_rnd(3u64);
         for case in 0..200 {
             let mut b = [[0.0; 5]; 5];
             for row in b.iter_mut() {

@@ -110,11 +110,7 @@ mod tests {
     /// travel alone, bit for bit.
     #[test]
     fn occlusion_then_travel_with_one_bound_equals_the_two() {
-        let mut state = 23u64;
-        let mut rnd = || {
-            state = crate::samplers::hash::mix64(state);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = linalg::test_rnd(23u64);
         let mut moved = 0;
         for case in 0..2000 {
             let m = linalg::random_psd(&mut rnd, case);

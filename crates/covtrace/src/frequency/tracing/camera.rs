@@ -180,11 +180,7 @@ mod tests {
     /// error below 1e-12.
     #[test]
     fn fused_to_probe_equals_the_projection_then_the_change_of_frame() {
-        let mut state = 29u64;
-        let mut rnd = || {
-            state = crate::samplers::hash::mix64(state);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = linalg::test_rnd(29u64);
         let mut moved = 0;
         for case in 0..2000 {
             let z = normalize([rnd(), rnd(), rnd()]);

@@ -295,11 +295,7 @@ mod tests {
     /// bound does not clamp (asserted: its matrix is below the bound).
     #[test]
     fn fused_area_emission_equals_the_chain() {
-        let mut state = 19u64;
-        let mut rnd = || {
-            state = crate::samplers::hash::mix64(state);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = crate::frequency::linalg::test_rnd(19u64);
         let mut moved = 0;
         for case in 0..1000 {
             let scale = 10f64.powi((case % 5) as i32 - 3);

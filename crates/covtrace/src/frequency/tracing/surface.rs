@@ -324,11 +324,7 @@ mod tests {
     /// reflected directions (including normal incidence and exit) and texture spectra.
     #[test]
     fn fused_diffuse_reflection_equals_the_chain() {
-        let mut state = 11u64;
-        let mut rnd = || {
-            state = crate::samplers::hash::mix64(state);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = linalg::test_rnd(11u64);
         let mut fused = 0;
         for case in 0..400 {
             let mut b = [[0.0; 7]; 5];
@@ -389,11 +385,7 @@ mod tests {
     /// otherwise than Jacobi's); where one clamps, see `one_bound_diffuse_reflection_keeps_the_bound`.
     #[test]
     fn one_bound_diffuse_reflection_equals_the_chain() {
-        let mut state = 17u64;
-        let mut rnd = || {
-            state = crate::samplers::hash::mix64(state);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = linalg::test_rnd(17u64);
         let (mut moved, mut worst, mut clamped) = (0, 0.0f64, 0);
         for case in 0..2000 {
             let m = linalg::random_psd(&mut rnd, case);
@@ -488,11 +480,7 @@ mod tests {
             c.m = out;
             c.bound();
         }
-        let mut state = 13u64;
-        let mut rnd = || {
-            state = crate::samplers::hash::mix64(state);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = linalg::test_rnd(13u64);
         for case in 0..2000 {
             let m = linalg::random_psd(&mut rnd, case);
             let c0 = Covariance::from_matrix(m, LocalFrame::from_z([0.0, 0.0, 1.0]));
@@ -510,11 +498,7 @@ mod tests {
     #[test]
     fn diffuse_fast_path_equals_the_operator() {
         // Random PSD matrices (Gram matrices of a fixed pseudo-random 5×7 factor), some with a Dirac angle.
-        let mut state = 7u64;
-        let mut rnd = || {
-            state = crate::samplers::hash::mix64(state);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut rnd = linalg::test_rnd(7u64);
         for case in 0..50 {
             let mut b = [[0.0; 7]; 5];
             for row in b.iter_mut() {
