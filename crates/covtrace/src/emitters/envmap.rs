@@ -71,6 +71,8 @@ pub struct EnvMap {
     pub quantisation: Option<Quantisation>,
     /// Every texel has the same colour: no angular content.
     constant: bool,
+    /// The floor of `sin θ` in [`EnvMap::angular_spectrum`]'s scale along φ: `sin` of half a row.
+    min_sin_theta: f64,
 }
 
 impl EnvMap {
@@ -118,7 +120,8 @@ impl EnvMap {
         let distr = Distribution2D::new(&cells, w, h - 1);
         let constant = texels.iter().all(|c| *c == texels[0]);
         let spectra = std::sync::OnceLock::new();
-        EnvMap { res, data, scale, to_world, distr, flux_per_sr: flux as f32 * scale.abs(), spectra, quantisation: None, constant }
+        let min_sin_theta = (0.5 * std::f64::consts::PI / (h as f64 - 1.0)).sin();
+        EnvMap { res, data, scale, to_world, distr, flux_per_sr: flux as f32 * scale.abs(), spectra, quantisation: None, constant, min_sin_theta }
     }
 
     /// Marks the texels as decoded from integer storage (see [`Quantisation`]).
@@ -292,9 +295,8 @@ impl Emitter for EnvMap {
         // Grid sample i sits at integer coordinates: tile lookups take texel i as [i, i + 1).
         let local = self.tile_spectra().lookup(x + 0.5, y + 0.5);
         let (phi, theta) = (uv.x as f64 * 2.0 * std::f64::consts::PI, uv.y as f64 * std::f64::consts::PI);
-        let sin_t = theta.sin().max((0.5 * std::f64::consts::PI / (h - 1.0)).sin());
-        let a = [[w / (2.0 * std::f64::consts::PI * sin_t), 0.0], [0.0, (h - 1.0) / std::f64::consts::PI]];
-        let cov = crate::frequency::linalg::congruence(&local.cov, &a);
+        let sin_t = theta.sin().max(self.min_sin_theta);
+        let cov = diagonal_congruence(&local.cov, [w / (2.0 * std::f64::consts::PI * sin_t), (h - 1.0) / std::f64::consts::PI]);
         let (sp, cp) = (phi.sin() as f32, phi.cos() as f32);
         let (st, ct) = (theta.sin() as f32, theta.cos() as f32);
         let e_phi = Vec3 { x: cp, y: 0.0, z: sp };
@@ -305,10 +307,42 @@ impl Emitter for EnvMap {
     }
 }
 
+/// `Aᵀ Σ A` for `A = diag(a)`: [`crate::frequency::linalg::congruence`] of the diagonal matrix without its zero
+/// products, bit for bit for finite entries (its sums start at `+0`, a skipped or zero term adds a signed zero, and
+/// the off-diagonal is symmetrised as there; test `diagonal_congruence_is_the_generic_one_bit_for_bit`).
+#[inline]
+fn diagonal_congruence(s: &[[f64; 2]; 2], a: [f64; 2]) -> [[f64; 2]; 2] {
+    let c = |i: usize, j: usize| 0.0 + a[i] * (0.0 + s[i][j] * a[j]);
+    let off = 0.5 * (c(0, 1) + c(1, 0));
+    [[c(0, 0), off], [off, c(1, 1)]]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::math::warp::{square_to_uniform_sphere, UNIFORM_SPHERE_PDF};
+
+    /// Oracle: the generic congruence with the diagonal matrix, on 5000 random 2×2 matrices (symmetric and not, over
+    /// twelve decades, with ±0 entries) and positive scales: equal bit for bit.
+    #[test]
+    fn diagonal_congruence_is_the_generic_one_bit_for_bit() {
+        let mut rnd = crate::frequency::linalg::test_rnd(41u64);
+        for case in 0..5000 {
+            let mut entry = |k: usize| match (case + k) % 7 {
+                0 => 0.0,
+                1 => -0.0,
+                _ => rnd() * 10f64.powf(12.0 * (rnd() + 0.5) - 6.0),
+            };
+            let mut s = [[entry(0), entry(1)], [entry(2), entry(3)]];
+            if case % 2 == 0 {
+                s[1][0] = s[0][1];
+            }
+            let a = [10f64.powf(4.0 * (rnd() + 0.5) - 2.0), 10f64.powf(4.0 * (rnd() + 0.5) - 2.0)];
+            let generic = crate::frequency::linalg::congruence(&s, &[[a[0], 0.0], [0.0, a[1]]]);
+            let fast = diagonal_congruence(&s, a);
+            assert_eq!(fast.map(|r| r.map(f64::to_bits)), generic.map(|r| r.map(f64::to_bits)), "case {case}: {s:?} {a:?}");
+        }
+    }
 
     fn rnd(k: u64) -> f32 {
         crate::samplers::hash::to_unit(crate::samplers::hash::mix64(k ^ 0xe17) as u32)

@@ -154,14 +154,39 @@ impl Dda {
         if (0..3).any(|k| self.cell[k] < lo[k] as i64 || self.cell[k] > hi[k] as i64) {
             return;
         }
+        self.leave_box([0, 1, 2].map(|k| if self.step[k] > 0 { hi[k] as i64 } else { lo[k] as i64 }));
+    }
+
+    /// [`Dda::skip_box`] of the box of the voxels up to `r − 1` ahead of `voxel` along each axis, in the direction of
+    /// travel (the + side on an axis the segment does not move along), clipped to the grid, after the step out of
+    /// `voxel` (as [`Dda::march_ahead`] calls it): the same state after it, bit for bit, without forming the box. That
+    /// box holds the current cell (one step from `voxel`, `r ≥ 2`) unless the step left the grid, which ended the
+    /// traversal; `r < 2` skips nothing (the box is `voxel` alone).
+    pub fn skip_ahead(&mut self, voxel: [u32; 3], r: u32) {
+        if !(self.s < self.end) || r < 2 {
+            return;
+        }
+        let dims = self.geom.dims;
+        self.leave_box([0, 1, 2].map(|k| {
+            if self.step[k] > 0 {
+                (voxel[k] + (r - 1)).min(dims[k] - 1) as i64
+            } else {
+                voxel[k].saturating_sub(r - 1) as i64
+            }
+        }));
+    }
+
+    /// The rest of [`Dda::skip_box`] once the current cell is known to lie in the box: `last[k]`, the box's last cell
+    /// along the travel on each axis the segment moves along (ignored on the others).
+    #[inline(always)]
+    fn leave_box(&mut self, last: [i64; 3]) {
         // The exit face and the axis (and box cell) it belongs to, the first on ties.
         let (mut s_exit, mut exit_axis, mut exit_cell) = (f64::INFINITY, 3, 0);
         for k in 0..3 {
-            let last = match self.step[k] {
-                0 => continue,
-                1.. => hi[k] as i64,
-                _ => lo[k] as i64,
-            };
+            if self.step[k] == 0 {
+                continue;
+            }
+            let last = last[k];
             let b = self.boundary_of(k, last);
             if b < s_exit {
                 (s_exit, exit_axis, exit_cell) = (b, k, last);
@@ -285,7 +310,26 @@ impl Dda {
     /// `next_voxel` with those skips (the same face parameters, bit for bit); each axis' state is kept in its
     /// own variables so the step stays in registers, and the index follows the steps.
     #[inline]
-    pub fn march_boxes(&mut self, mut visit: impl FnMut([u32; 3], usize) -> Option<([u32; 3], [u32; 3])>) {
+    pub fn march_boxes(&mut self, visit: impl FnMut([u32; 3], usize) -> Option<([u32; 3], [u32; 3])>) {
+        self.march_skipping(visit, |dda, _, (lo, hi)| dda.skip_box(lo, hi));
+    }
+
+    /// [`Dda::march_boxes`] whose visitor returns `r` for the box of the voxels up to `r − 1` ahead of the visited one
+    /// ([`Dda::skip_ahead`]; 0: no skip): the same voxels and face parameters as returning that box.
+    #[inline]
+    pub fn march_ahead(&mut self, mut visit: impl FnMut([u32; 3], usize) -> u32) {
+        self.march_skipping(
+            |v, i| match visit(v, i) {
+                0 => None,
+                r => Some(r),
+            },
+            |dda, v, r| dda.skip_ahead(v, r),
+        );
+    }
+
+    /// The loop of [`Dda::march_boxes`]: `skip(self, voxel, what)` for each visited voxel whose `visit` returns `what`.
+    #[inline(always)]
+    fn march_skipping<W>(&mut self, mut visit: impl FnMut([u32; 3], usize) -> Option<W>, skip: impl Fn(&mut Dda, [u32; 3], W)) {
         let (o, d, h) = (self.o, self.d, self.geom.h);
         let origin = self.geom.origin;
         let dims = self.geom.dims.map(|x| x as i64);
@@ -330,9 +374,9 @@ impl Dda {
                 };
                 s = if exit > enter { exit } else { enter };
                 if exit > enter {
-                    if let Some((lo, hi)) = visit(voxel, here) {
+                    if let Some(what) = visit(voxel, here) {
                         (self.cell, self.t, self.s, self.end) = ([c0, c1, c2], [t0, t1, t2], s, end);
-                        self.skip_box(lo, hi);
+                        skip(self, voxel, what);
                         continue 'outer;
                     }
                 }
@@ -599,6 +643,36 @@ mod tests {
             kept += plain.len();
         }
         assert!(kept > 300 && leaps > 3000, "the segments must leap and meet occupied voxels ({kept}, {leaps})");
+    }
+
+    /// Oracle for [`Dda::skip_ahead`]: after each voxel of random awkward segments (inside, crossing, on grid planes,
+    /// along axes, through corners; a grid of odd dimensions), skipping ahead by a random `r` from 0 to 15 leaves the
+    /// traversal in the state (cell, face parameters, position, end) of [`Dda::skip_box`] of the box of the voxels up
+    /// to `r − 1` ahead, clipped to the grid, bit for bit; the march goes on from there.
+    #[test]
+    fn skipping_ahead_is_skipping_the_box_ahead() {
+        let geom = GridGeom { origin: [-1.0, 0.5, 2.0], h: 0.25, dims: [23, 17, 29] };
+        let mut k = 9191u64;
+        let (mut compared, mut moved) = (0usize, 0usize);
+        for case in 0..3000 {
+            let Some((p, d, len)) = awkward_segment(&geom, &mut k, case, 10.0, 4.0) else { continue };
+            let mut dda = Dda::new(&geom, p, d, 0.0, len);
+            while let Some(v) = dda.next_voxel() {
+                let r = (rnd(&mut k) * 16.0) as u32;
+                let back = d.map(|x| x < 0.0);
+                let lo = [0, 1, 2].map(|a| if back[a] { v[a].saturating_sub(r.max(1) - 1) } else { v[a] });
+                let hi = [0, 1, 2].map(|a| if back[a] { v[a] } else { (v[a] + r.max(1) - 1).min(geom.dims[a] - 1) });
+                let (mut a, mut b) = (dda.clone(), dda.clone());
+                a.skip_box(lo, hi);
+                b.skip_ahead(v, r);
+                let state = |x: &Dda| (x.cell, x.t.map(f64::to_bits), x.s.to_bits(), x.end.to_bits());
+                assert_eq!(state(&b), state(&a), "case {case}, voxel {v:?}, r {r}");
+                compared += 1;
+                moved += (state(&a) != state(&dda)) as usize;
+                dda = a;
+            }
+        }
+        assert!(compared > 6000 && moved > 5000, "the segments must skip ({compared}, {moved})");
     }
 
     /// A segment along a grid line through voxel corners: no zero-length steps, each voxel once.

@@ -511,7 +511,8 @@ impl<R: VoxelModel> VoxelGrid<R> {
             return None;
         }
         let (a, b) = self.shutter;
-        let k = ((time - a) / (b - a) * self.bins as f64).floor();
+        // The floor's bin: truncation after the clamp is the floor there (x < 0 clamps to 0 either way; no libm call).
+        let k = (time - a) / (b - a) * self.bins as f64;
         let k = if k.is_finite() { k.clamp(0.0, self.bins as f64 - 1.0) as usize } else { 0 };
         Some(1 + k)
     }
@@ -597,28 +598,25 @@ impl<R: VoxelModel> VoxelGrid<R> {
         if !self.dist.is_empty() {
             // Much of a segment crosses empty space: from a voxel whose forward distance (in the segment's
             // direction octant) is r ≥ LEAP_MIN the march leaves the empty box of the voxels up to r − 1 ahead
-            // in one leap (`Dda::skip_box`: the steps after it are unchanged, bit for bit), so exactly the
+            // in one leap (`Dda::skip_ahead`: the steps after it are unchanged, bit for bit), so exactly the
             // occupied voxels of the plain march are visited, in its order. An axis the segment does not
             // move along takes the + side (the march never leaves the voxel's slab there).
-            let dims = self.geom.dims;
             let back = d.map(|x| x < 0.0);
             let shift = 4 * (back[0] as u32 | (back[1] as u32) << 1 | (back[2] as u32) << 2);
-            Dda::new(&self.geom, o, d, 0.0, length).march_boxes(|voxel, index| {
+            Dda::new(&self.geom, o, d, 0.0, length).march_ahead(|voxel, index| {
                 let r = (self.dist[index] >> shift) & 15;
                 if r >= LEAP_MIN {
-                    let lo = [0, 1, 2].map(|k| if back[k] { voxel[k].saturating_sub(r - 1) } else { voxel[k] });
-                    let hi = [0, 1, 2].map(|k| if back[k] { voxel[k] } else { (voxel[k] + r - 1).min(dims[k] - 1) });
-                    return Some((lo, hi));
+                    return r;
                 }
                 if r > 0 || Some(voxel) == p0 || Some(voxel) == p1 {
-                    return None;
+                    return 0;
                 }
                 if let Some(sh) = keep.as_deref_mut() {
                     sh.voxels.push(voxel);
                 }
                 let slots = self.maps[0].slots(voxel);
                 self.add_records([record(0, slots), record(1, slots)], &seg, &mut win);
-                None
+                0
             });
             return win;
         }

@@ -42,11 +42,7 @@ impl Covariance {
     /// The product of half-planes `e·(δx + t δθ) > −d`, one per `(t, d)`, each modelled as in
     /// [`Covariance::occlude_wedge`] with its own distance (`OcclusionWindow::half_planes` gives them).
     pub fn occlude_half_planes(&mut self, e: [f64; 2], planes: &[(f64, f64)]) {
-        let mut s = linalg::zero::<5>();
-        for &(t, d) in planes {
-            add_half_plane(&mut s, e, HalfPlane { t, d, speed: 0.0 });
-        }
-        self.convolve(&s);
+        self.convolve(&half_planes_window(e, planes.iter().map(|&(t, d)| HalfPlane { t, d, speed: 0.0 })));
     }
 
     /// Moving occluders (§3.3.8: motion into the occluder's frame, the still window, motion back): the
@@ -55,11 +51,7 @@ impl Covariance {
     /// the shutter's integration blurs the edge along its motion; `s = 0` is
     /// [`Covariance::occlude_half_planes`]. Measured: `moving_half_plane_window_shears_time`.
     pub fn occlude_moving_half_planes(&mut self, e: [f64; 2], planes: &[HalfPlane]) {
-        let mut s = linalg::zero::<5>();
-        for &p in planes {
-            add_half_plane(&mut s, e, p);
-        }
-        self.convolve(&s);
+        self.convolve(&half_planes_window(e, planes.iter().copied()));
     }
 
     /// [`Covariance::occlude_moving_half_planes`] (eq. 4.16) then [`Covariance::travel`] (eq. 4.14–4.15) with one
@@ -67,11 +59,7 @@ impl Covariance {
     /// `occlusion_then_travel_with_one_bound_equals_the_two`). No planes: the travel alone.
     pub fn occlude_then_travel(&mut self, e: [f64; 2], planes: &[HalfPlane], d: f64) {
         if !planes.is_empty() {
-            let mut s = linalg::zero::<5>();
-            for &p in planes {
-                add_half_plane(&mut s, e, p);
-            }
-            self.m = linalg::add(&self.m, &s);
+            self.m = linalg::add(&self.m, &half_planes_window(e, planes.iter().copied()));
         }
         self.travel(d);
     }
@@ -84,6 +72,16 @@ pub struct HalfPlane {
     pub t: f64,
     pub d: f64,
     pub speed: f64,
+}
+
+/// The windows of the half-planes `planes` with edge normal `e` (eq. 4.16's `Σ_O`, summed as property 6's product of
+/// windows): [`add_half_plane`] of each, in order, from zero.
+fn half_planes_window(e: [f64; 2], planes: impl Iterator<Item = HalfPlane>) -> linalg::Mat<5> {
+    let mut s = linalg::zero::<5>();
+    for p in planes {
+        add_half_plane(&mut s, e, p);
+    }
+    s
 }
 
 /// Adds the window covariance `w(d) a aᵀ`, `a = (e, t e, −speed)` on `(x, y, θ, φ, t)`.
