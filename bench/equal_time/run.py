@@ -21,7 +21,8 @@ Metrics against the reference: relative MSE mean((a-r)^2/(r^2+1e-2)) over pixels
 minus the reference's noise floor), FLIP (LDR, on the tone-mapped images) and SSIM (tone-mapped). The
 time path tracing (and path + OIDN) needs to reach the adaptive render's relative MSE is interpolated on
 the log-log error/time curve of the path series (extrapolated with the fitted power law beyond it, and
-flagged so).
+flagged so); the same on every relMSE minus the reference's floor (the methods' own errors), with path's bootstrap
+interval of both ratios (the adaptive seeds' spread and the 8 path renders resampled through their Gram matrix).
 
 Writes bench/equal_time/results.json, report.html and the PNGs in bench/equal_time/img/ (with --quick:
 into /tmp/covtrace-equal-time-quick unless --out is given).
@@ -182,12 +183,15 @@ def tonemap(a, exposure):
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055).astype(np.float32)
 
 
-def metrics(img, ref, floor, exposure):
+def metrics(img, ref, floor, exposure, floor_map=None):
+    """relMSE (and minus the reference's noise `floor`; with its per-pixel `floor_map`, the standard error of that
+    difference too), FLIP, SSIM and the worst pixels' share of the relMSE of `img` against `ref`."""
     import flip_evaluator
     from skimage.metrics import structural_similarity
 
+    terms = (img - ref) ** 2 / (ref * ref + REL_EPS)
     r = rel_mse(img, ref)
-    per_px = np.sort(((img - ref) ** 2 / (ref * ref + REL_EPS)).mean(axis=2).ravel())
+    per_px = np.sort(terms.mean(axis=2).ravel())
     top = max(1, per_px.size // 1000)
     a, b = tonemap(img, exposure), tonemap(ref, exposure)
     _, flip, _ = flip_evaluator.evaluate(b, a, "LDR", applyMagma=False)
@@ -195,10 +199,18 @@ def metrics(img, ref, floor, exposure):
     return {"rel_mse": r, "rel_mse_minus_ref_noise": r - floor, "flip": float(flip), "ssim": float(ssim),
             "rel_mse_share_of_worst_0.1pct_pixels": float(per_px[-top:].sum() / max(per_px.sum(), 1e-30)),
             "rel_mse_without_worst_0.1pct_pixels": float(per_px[:-top].mean()),
-            "mean_ratio": float(img.mean() / max(ref.mean(), 1e-30))}
+            "mean_ratio": float(img.mean() / max(ref.mean(), 1e-30)),
+            **({} if floor_map is None else {"rel_mse_minus_ref_noise_se": minus_floor_se(terms, floor_map)})}
 
 
-SEED_MEAN_KEYS = ("rel_mse", "rel_mse_minus_ref_noise", "flip", "ssim", "rel_mse_share_of_worst_0.1pct_pixels",
+def minus_floor_se(terms, floor_map):
+    """Standard error of mean(terms - floor_map) as a mean of independent pixel-channels (their spread includes how the
+    expected error varies over the image, so it overstates the error's noise: a cautious bound for minus_floor)."""
+    d = (terms - floor_map).ravel()
+    return float(d.std(ddof=1) / math.sqrt(d.size))
+
+
+SEED_MEAN_KEYS = ("rel_mse", "rel_mse_minus_ref_noise", "rel_mse_minus_ref_noise_se", "flip", "ssim", "rel_mse_share_of_worst_0.1pct_pixels",
                   "rel_mse_without_worst_0.1pct_pixels", "mean_ratio", "seconds", "spp", "samples")
 
 
@@ -321,11 +333,17 @@ def reference(cfg, src, ct, width, height, ref_spp, chunk, tmp, log):
         seconds += s["wall_seconds"]
         shutil.move(part, exr)
     chunks = np.stack([read_exr(os.path.join(d, "chunk_%03d.exr" % i))["rgb"] for i in range(n_chunks)])
+    mean, floor_map = noise_floor(chunks)
+    return {"image": mean, "floor": float(np.mean(floor_map)), "floor_map": floor_map, "spp": n_chunks * chunk,
+            "chunks": n_chunks, "cache": os.path.relpath(d, REPO), "seconds_rendered_now": seconds}
+
+
+def noise_floor(chunks):
+    """The reference (the chunks' mean r) and its noise floor per pixel and channel: the variance of the mean over the
+    chunks (unbiased sample variance / their number) over r^2 + 0.01, the term E[(r - R)^2 / (r^2 + 0.01)] that a noisy
+    reference adds to every relMSE (its mean is `floor`)."""
     mean = chunks.mean(axis=0)
-    var_of_mean = chunks.var(axis=0, ddof=1) / n_chunks
-    floor = float(np.mean(var_of_mean / (mean * mean + REL_EPS)))
-    return {"image": mean, "floor": floor, "spp": n_chunks * chunk, "chunks": n_chunks, "cache": os.path.relpath(d, REPO),
-            "seconds_rendered_now": seconds}
+    return mean, chunks.var(axis=0, ddof=1) / len(chunks) / (mean * mean + REL_EPS)
 
 
 # ---------------------------------------------------------------- time to reach an error
@@ -348,6 +366,120 @@ def time_to_reach(times, errors, target):
         return {"seconds": None, "extrapolated": True, "where": where, "fit_slope": float(slope)}
     return {"seconds": float(math.exp((lg - icpt) / slope)), "extrapolated": True, "where": where,
             "fit_slope": float(slope)}
+
+
+# ---------------------------------------------------------------- the time ratio without the reference's noise
+
+FLOOR_SE_KEEP = 2.0  # an error minus the floor is used only above this many of its standard errors (one-sided 97.7 %)
+INTERVAL_LEVEL = 0.9
+
+
+def time_ratio(times, errors, target, T):
+    """time_to_reach of `target` on the curve (times, errors), and that time over the adaptive's wall time T."""
+    tr = time_to_reach(times, errors, target)
+    tr["ratio_to_adaptive"] = tr["seconds"] / T if tr["seconds"] is not None else None
+    return tr
+
+
+def minus_floor(values, floor, se=None):
+    """The relMSEs minus the reference's noise floor, and which are usable: above FLOOR_SE_KEEP standard errors `se`
+    (above 0 without se); a point within noise of the floor has no usable logarithm."""
+    c = [v - floor for v in values]
+    return c, [v > 0 and (se is None or s is None or v > FLOOR_SE_KEEP * s) for v, s in zip(c, se or [None] * len(c))]
+
+
+def time_ratio_minus_floor(times, errors, target, T, floor, errors_se=None, target_se=None):
+    """time_ratio on the floor-corrected errors (each relMSE minus the reference's noise floor: the methods' own
+    errors), the curve's points within noise of the floor left out (`points_kept` of `points`)."""
+    c, keep = minus_floor(errors, floor, errors_se)
+    (tc,), (tkeep,) = minus_floor([target], floor, None if target_se is None else [target_se])
+    base = {"floor": floor, "target": tc, "points": len(c), "points_kept": int(sum(keep))}
+    if not tkeep:
+        return dict(base, seconds=None, ratio_to_adaptive=None, where="floor",
+                    status="the adaptive relMSE is within noise of the reference's floor")
+    kept = [(t, v) for t, v, k in zip(times, c, keep) if k]
+    if not kept:
+        return dict(base, seconds=None, ratio_to_adaptive=None, where="floor",
+                    status="every point of the curve is within noise of the reference's floor")
+    return dict(base, **time_ratio([t for t, _ in kept], [v for _, v in kept], tc, T))
+
+
+def render_gram(images, ref):
+    """G[i, j] = mean over pixels and RGB of e_i e_j with e_i = (image_i - ref) / sqrt(ref^2 + 0.01): the relMSE of
+    the average of renders K is the sum of G over K x K / |K|^2 (curve_from_gram)."""
+    e = np.stack([((img - ref) / np.sqrt(ref * ref + REL_EPS)).ravel() for img in images])
+    return e @ e.T / e.shape[1]
+
+
+def curve_from_gram(G, order, sizes):
+    """relMSE of the average of the first k renders of `order` (distinct indices into G) for each k of `sizes`."""
+    order = np.asarray(order)
+    M = G[np.ix_(order, order)]
+    return [float(M[:k, :k].sum() / (k * k)) for k in sizes]
+
+
+def curve_draw(G, sizes, rng):
+    """One bootstrap draw of the curve of render averages (curve_from_gram's) from the run's renders' Gram matrix.
+    The relMSE of an average of k renders is (sum of k diagonal terms + k(k-1) cross terms) / k^2: a diagonal term
+    (one render's own error) is a render drawn with replacement; a cross term of two independent renders is the
+    cross terms' mean (the reference's error and path's bias, common to all pairs) plus the deviation of a pair of a
+    random order, times a random sign per render. (Drawing whole renders with replacement would pair a render with
+    itself, and even distinct pairs would carry each drawn render's chance row mean: the cross term's kernel is
+    degenerate, its bootstrap 40 % too wide at 8 renders.) Deviations are scaled by sqrt(n/(n-1)) (diagonal) and
+    sqrt(P/(P-1)) (the P pairs) for the variance of a sample of n / P."""
+    n = len(G)
+    diag = np.diag(G)
+    pairs = n * (n - 1) // 2
+    cross = (G.sum() - diag.sum()) / (n * (n - 1))
+    order, sign = rng.permutation(n), rng.choice([-1.0, 1.0], n)
+    M = cross + (G[np.ix_(order, order)] - cross) * np.outer(sign, sign) * math.sqrt(pairs / max(pairs - 1, 1))
+    np.fill_diagonal(M, diag.mean() + (diag[rng.integers(n, size=n)] - diag.mean()) * math.sqrt(n / max(n - 1, 1)))
+    return [float(M[:k, :k].sum() / (k * k)) for k in sizes]
+
+
+def prefix_sizes(n):
+    """The path curve's render counts: 1, 2, 4, ... up to n."""
+    return [k for k in range(1, n + 1) if k & (k - 1) == 0]
+
+
+def ratio_interval(seed_errors, T, floor, render_seconds=None, gram=None, curve=None, level=INTERVAL_LEVEL,
+                   n_boot=2000, seed=0, seed_draw="t"):
+    """Bootstrap interval of the time ratio path / adaptive, raw and minus the floor, at `level` (percentile).
+    Per replicate: the adaptive target is the seeds' mean plus their standard error times a Student t (n-1)
+    draw (`seed_draw="t"`; "resample": the mean of n seeds drawn with replacement, which with 3 seeds covers too
+    rarely, see test_run.py); the path curve is curve_draw's from the run's renders (`gram` = render_gram), at the
+    sums of their wall times drawn with replacement from `render_seconds`, or `curve` = (times, errors) kept fixed.
+    T (the adaptive's mean wall time) and the floor are fixed. A replicate that never reaches its target counts as
+    an infinite ratio (an upper end of None = unbounded)."""
+    rng = np.random.default_rng(seed)
+    errs = np.asarray(seed_errors, float)
+    n = len(errs)
+    sizes = prefix_sizes(len(gram)) if gram is not None else None
+    raw, cor = [], []
+    for _ in range(n_boot):
+        if n < 2:
+            target = errs.mean()
+        elif seed_draw == "t":
+            target = errs.mean() + errs.std(ddof=1) / math.sqrt(n) * rng.standard_t(n - 1)
+        else:
+            target = rng.choice(errs, n).mean()
+        if gram is not None:
+            times = np.cumsum(rng.choice(np.asarray(render_seconds, float), len(gram)))[np.asarray(sizes) - 1]
+            errors = curve_draw(gram, sizes, rng)
+        else:
+            times, errors = curve
+        r = time_ratio(times, errors, target, T)["ratio_to_adaptive"] if target > 0 else None
+        c = time_ratio_minus_floor(times, errors, target, T, floor)["ratio_to_adaptive"]
+        raw.append(math.inf if r is None else r)
+        cor.append(math.inf if c is None else c)
+    out = {"level": level, "replicates": n_boot, "seed_draw": seed_draw, "adaptive_seeds": n,
+           "path_curve": "resampled renders" if gram is not None else "fixed (no per-render data)"}
+    for key, vals in (("raw", raw), ("minus_ref_noise", cor)):
+        v = np.sort(vals)
+        lo, hi = v[int(math.floor(n_boot * (1 - level) / 2))], v[int(math.ceil(n_boot * (1 + level) / 2)) - 1]
+        out[key] = [float(lo) if math.isfinite(lo) else None, float(hi) if math.isfinite(hi) else None]
+        out[key + "_unbounded_share"] = float(np.mean(~np.isfinite(v)))
+    return out
 
 
 def phase_share(stats):
@@ -475,14 +607,14 @@ def run_scene(cfg, args, out_dir, log):
     with tempfile.TemporaryDirectory(prefix="covtrace-equal-time-") as tmp:
         log("%s: %dx%d" % (cfg["name"], width, height))
         ref = reference(cfg, src, ct, width, height, int(cfg["ref_spp"] * args.ref_factor), args.ref_chunk, tmp, log)
-        row["reference"] = {k: v for k, v in ref.items() if k != "image"}
+        row["reference"] = {k: v for k, v in ref.items() if k not in ("image", "floor_map")}
         if args.reference_only:
             return row
         r_img, floor = ref["image"], ref["floor"]
         exposure = 0.9 / max(float(np.quantile(luminance(r_img), 0.99)), 1e-6)
         row["exposure"] = exposure
         ldr = {"reference": tonemap(r_img, exposure)}
-        m = lambda img: metrics(img, r_img, floor, exposure)
+        m = lambda img: metrics(img, r_img, floor, exposure, ref["floor_map"])
 
         # covariance_adaptive at each budget; the main budget's wall time is T.
         ad_scene = write_variant(src, "adaptive", tmp)
@@ -518,12 +650,15 @@ def run_scene(cfg, args, out_dir, log):
         acc, n_done, path_series, path_img, spp_total, path_seconds = None, 0, [], None, 0, 0.0
         oidn_series = []
         oidn_seconds = []
+        path_images, render_seconds = [], []
         seeds = [dict(ad_main, seed=1)]
         for i in range(args.series):
             log("  path --time %.2f (seed %d)" % (T, i + 1))
             exr = os.path.join(tmp, "path_%d.exr" % i)
             s = ct.render(path_scene, exr, seed=i + 1, seconds=T)
             img = read_exr(exr)["rgb"]
+            path_images.append(img)
+            render_seconds.append(s["wall_seconds"])
             if i + 2 <= args.adaptive_seeds:  # the main budget's further seeds, between the path renders
                 log("  covariance_adaptive --time %.2f (seed %d)" % (budget, i + 2))
                 a_exr = os.path.join(tmp, "adaptive_seed%d.exr" % (i + 2))
@@ -550,6 +685,9 @@ def run_scene(cfg, args, out_dir, log):
         row["aov"] = {"spp": args.aov_spp, "seconds": aov_seconds, "oidn_seconds": oidn_time}
         row["path"] = dict(path_series[0], samples=path_stats["samples"])
         row["path_series"] = path_series
+        row["path_render_seconds"] = render_seconds
+        row["path_render_gram"] = render_gram(path_images, r_img).tolist()
+        del path_images
         row["path_oidn_series"] = oidn_series
         ldr["path"] = tonemap(path_img, exposure)
 
@@ -593,16 +731,9 @@ def run_scene(cfg, args, out_dir, log):
             except (RuntimeError, ValueError, StopIteration) as e:
                 row["mitsuba"] = {"status": "failed: %r" % e}
 
-        # Time to reach the adaptive relative MSE.
-        target = ad_main["rel_mse"]
-        match = {}
-        for name, pts in (("path", path_series), ("path_oidn", oidn_series), ("mitsuba", row.get("mitsuba_series"))):
-            if not pts:
-                continue
-            tr = time_to_reach([p["seconds"] for p in pts], [p["rel_mse"] for p in pts], target)
-            tr["ratio_to_adaptive"] = tr["seconds"] / T_adaptive if tr["seconds"] is not None else None
-            match[name] = tr
-        row["time_to_adaptive_rel_mse"] = match
+        # Time to reach the adaptive relative MSE: raw, minus the reference's floor, and path's interval.
+        (row["time_to_adaptive_rel_mse"], row["time_to_adaptive_rel_mse_minus_ref_noise"],
+         row["path_time_ratio_interval"]) = time_ratios(row)
 
         # Pictures.
         prefix = os.path.join(img_dir, cfg["name"])
@@ -639,6 +770,33 @@ def run_scene(cfg, args, out_dir, log):
 
 
 # ---------------------------------------------------------------- report
+
+def time_ratios(row):
+    """From a results row (run_scene's, or a committed results.json's): the time each curve (path, path + OIDN,
+    Mitsuba) needs to reach the adaptive's relMSE over its wall time, raw and minus the reference's noise floor, and
+    ratio_interval of path's (its renders resampled when the row has their Gram matrix, else its curve fixed)."""
+    ad = row["adaptive"][row["adaptive_main"]]
+    T = row.get("T_adaptive_mean", ad["seconds"])
+    floor = row["reference"]["floor"]
+    raw, cor = {}, {}
+    for name, key in (("path", "path_series"), ("path_oidn", "path_oidn_series"), ("mitsuba", "mitsuba_series")):
+        pts = row.get(key)
+        if not pts:
+            continue
+        t, e = [p["seconds"] for p in pts], [p["rel_mse"] for p in pts]
+        raw[name] = time_ratio(t, e, ad["rel_mse"], T)
+        cor[name] = time_ratio_minus_floor(t, e, ad["rel_mse"], T, floor, [p.get("rel_mse_minus_ref_noise_se") for p in pts],
+                                           ad.get("rel_mse_minus_ref_noise_se"))
+    interval = None
+    if row.get("path_series"):
+        seed_errors = [s["rel_mse"] for s in ad.get("per_seed") or [ad]]
+        if "path_render_gram" in row:
+            interval = ratio_interval(seed_errors, T, floor, row["path_render_seconds"], np.array(row["path_render_gram"]))
+        else:
+            pts = row["path_series"]
+            interval = ratio_interval(seed_errors, T, floor, curve=([p["seconds"] for p in pts], [p["rel_mse"] for p in pts]))
+    return raw, cor, interval
+
 
 def verdict(row):
     """Per metric: where covariance_adaptive stands against the other methods at equal time."""
@@ -731,6 +889,13 @@ def write_report(results, out_dir):
         h.append("<p><b>Time to reach the adaptive relative MSE</b> (%.3e): " % ad["rel_mse"])
         parts = [esc("%s: %s" % (k, match_text(v))) for k, v in row["time_to_adaptive_rel_mse"].items()]
         h.append("; ".join(parts) + ".</p>")
+        if "time_to_adaptive_rel_mse_minus_ref_noise" in row:
+            h.append("<p><b>The same without the reference's noise</b> (every relMSE minus the floor %.2e: the adaptive's "
+                     "%.3e): " % (ref["floor"], ad["rel_mse"] - ref["floor"]))
+            parts = [esc("%s: %s" % (k, match_text(v))) for k, v in row["time_to_adaptive_rel_mse_minus_ref_noise"].items()]
+            h.append("; ".join(parts) + ".</p>")
+        if row.get("path_time_ratio_interval"):
+            h.append("<p>%s.</p>" % esc(interval_text(row["path_time_ratio_interval"])))
         if ad.get("covariance_and_reconstruction_share") is not None:
             h.append("<p>Covariance tracing + reconstruction: %.1f %% of the adaptive render (phases: %s).</p>" % (
                 100 * ad["covariance_and_reconstruction_share"],
@@ -760,8 +925,23 @@ def write_report(results, out_dir):
         fh.write("\n".join(h))
 
 
+def interval_text(iv):
+    """How path's bootstrap interval of the time ratio reads."""
+    b = lambda x: "unbounded" if x is None else "%.2fx" % x
+    return ("path's %.0f %% bootstrap interval of the ratio: %s-%s raw, %s-%s minus the reference's noise (%d "
+            "replicates: the adaptive's %d seeds %s, the path curve %s; the reference's own noise is not resampled)" % (
+                100 * iv["level"], b(iv["raw"][0]), b(iv["raw"][1]), b(iv["minus_ref_noise"][0]), b(iv["minus_ref_noise"][1]),
+                iv["replicates"], iv["adaptive_seeds"], "by a Student t draw" if iv["seed_draw"] == "t" else "resampled",
+                iv["path_curve"]))
+
+
 def match_text(v):
     """How a method's time to reach the adaptive error reads."""
+    if "status" in v:
+        return v["status"]
+    if v.get("points_kept", 0) < v.get("points", 0):
+        return "%s; %d of its %d points above the floor's noise" % (
+            match_text({k: x for k, x in v.items() if k not in ("points", "points_kept")}), v["points_kept"], v["points"])
     if v.get("seconds") is None:
         return "never on its fitted curve (slope %.2f)" % v["fit_slope"]
     r = v.get("ratio_to_adaptive")
@@ -781,10 +961,19 @@ def summary(results):
             continue
         ad, _ = verdict(row)
         t = row["time_to_adaptive_rel_mse"].get("path", {})
+        tc = row.get("time_to_adaptive_rel_mse_minus_ref_noise", {}).get("path")
+        iv = row.get("path_time_ratio_interval")
+        extra = ""
+        if tc:
+            extra += "; minus the reference's noise: %s" % match_text(tc)
+        if iv:
+            b = lambda x: "unbounded" if x is None else "%.2fx" % x
+            extra += " (%.0f %% interval %s-%s raw, %s-%s minus the noise)" % (
+                100 * iv["level"], b(iv["raw"][0]), b(iv["raw"][1]), b(iv["minus_ref_noise"][0]), b(iv["minus_ref_noise"][1]))
         po = row.get("path_oidn", {})
-        parts.append("%s: time path needs to reach the adaptive relMSE: %s; vs path+OIDN at equal time relMSE %.3g vs "
+        parts.append("%s: time path needs to reach the adaptive relMSE: %s%s; vs path+OIDN at equal time relMSE %.3g vs "
                      "%.3g, FLIP %.3f vs %.3f, SSIM %.3f vs %.3f" % (
-                         row["scene"], match_text(t) if t else "n/a",
+                         row["scene"], match_text(t) if t else "n/a", extra,
                          ad["rel_mse"], po.get("rel_mse", float("nan")), ad["flip"], po.get("flip", float("nan")),
                          ad["ssim"], po.get("ssim", float("nan"))))
     return ". ".join(parts) + "."
@@ -840,6 +1029,10 @@ def main():
     os.makedirs(out_dir, exist_ok=True)
     if args.report_only:
         results = json.load(open(os.path.join(out_dir, "results.json")))
+        for row in results["scenes"]:  # the floor-corrected ratios and the interval, from the row's own numbers
+            if "error" not in row and "time_to_adaptive_rel_mse_minus_ref_noise" not in row:
+                _, row["time_to_adaptive_rel_mse_minus_ref_noise"], row["path_time_ratio_interval"] = time_ratios(row)
+                row["ratios_minus_ref_noise_added_by"] = "run.py --report-only, from this row's numbers"
         redo_insets(results, out_dir)
         results["meta"]["summary"] = summary(results["scenes"])
         write_report(results, out_dir)
