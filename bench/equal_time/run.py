@@ -448,13 +448,17 @@ def ratio_interval(seed_errors, T, floor, render_seconds=None, gram=None, curve=
     Per replicate: the adaptive target is the seeds' mean plus their standard error times a Student t (n-1)
     draw (`seed_draw="t"`; "resample": the mean of n seeds drawn with replacement, which with 3 seeds covers too
     rarely, see test_run.py); the path curve is curve_draw's from the run's renders (`gram` = render_gram), at the
-    sums of their wall times drawn with replacement from `render_seconds`, or `curve` = (times, errors) kept fixed.
+    sums of their wall times drawn with replacement from `render_seconds`, or `curve` = (times, errors) kept fixed,
+    or with both, `curve` times curve_draw's relative deviations (renders made apart from the run: path_gram.py).
     T (the adaptive's mean wall time) and the floor are fixed. A replicate that never reaches its target counts as
     an infinite ratio (an upper end of None = unbounded)."""
     rng = np.random.default_rng(seed)
     errs = np.asarray(seed_errors, float)
     n = len(errs)
     sizes = prefix_sizes(len(gram)) if gram is not None else None
+    gram_curve = curve_from_gram(gram, range(len(gram)), sizes) if gram is not None else None
+    if gram is not None and curve is not None and len(curve[1]) != len(sizes):
+        raise ValueError("a curve of %d points, renders for %d" % (len(curve[1]), len(sizes)))
     raw, cor = [], []
     for _ in range(n_boot):
         if n < 2:
@@ -463,17 +467,20 @@ def ratio_interval(seed_errors, T, floor, render_seconds=None, gram=None, curve=
             target = errs.mean() + errs.std(ddof=1) / math.sqrt(n) * rng.standard_t(n - 1)
         else:
             target = rng.choice(errs, n).mean()
-        if gram is not None:
+        if gram is None:
+            times, errors = curve
+        elif curve is None:
             times = np.cumsum(rng.choice(np.asarray(render_seconds, float), len(gram)))[np.asarray(sizes) - 1]
             errors = curve_draw(gram, sizes, rng)
         else:
-            times, errors = curve
+            times, errors = curve[0], [e * d / g for e, d, g in zip(curve[1], curve_draw(gram, sizes, rng), gram_curve)]
         r = time_ratio(times, errors, target, T)["ratio_to_adaptive"] if target > 0 else None
         c = time_ratio_minus_floor(times, errors, target, T, floor)["ratio_to_adaptive"]
         raw.append(math.inf if r is None else r)
         cor.append(math.inf if c is None else c)
     out = {"level": level, "replicates": n_boot, "seed_draw": seed_draw, "adaptive_seeds": n,
-           "path_curve": "resampled renders" if gram is not None else "fixed (no per-render data)"}
+           "path_curve": "fixed (no per-render data)" if gram is None else "resampled renders" if curve is None
+           else "the run's, with the relative noise of renders made apart"}
     for key, vals in (("raw", raw), ("minus_ref_noise", cor)):
         v = np.sort(vals)
         lo, hi = v[int(math.floor(n_boot * (1 - level) / 2))], v[int(math.ceil(n_boot * (1 + level) / 2)) - 1]
@@ -792,7 +799,7 @@ def time_ratios(row):
         seed_errors = [s["rel_mse"] for s in ad.get("per_seed") or [ad]]
         if "path_render_gram" in row:
             interval = ratio_interval(seed_errors, T, floor, row["path_render_seconds"], np.array(row["path_render_gram"]))
-        else:
+        elif len(seed_errors) > 1:  # one seed and no renders' data: nothing to draw from
             pts = row["path_series"]
             interval = ratio_interval(seed_errors, T, floor, curve=([p["seconds"] for p in pts], [p["rel_mse"] for p in pts]))
     return raw, cor, interval

@@ -70,9 +70,9 @@ def test_noise_floor_removes_the_reference_term_from_a_method_error():
     # expected relMSE against r is E[va / (r^2 + 0.01) + (r - R)^2 / (r^2 + 0.01)] (the cross term vanishes); its
     # true error is mean(va / (R^2 + 0.01)). The floor is 25 % of the true error (as the helicopter's in session 18);
     # the reference's per-pixel relative noise is ~1 % in Gaussian and in skewed (lognormal) pixels (the helicopter's
-    # reference from 14 chunks: 0.3 % median, 6 % at most). Over 200 references the corrected error must be within 1 % of the true one
-    # (its Monte Carlo standard error is 0.04 %; a floor with ddof=0, 1/16 low, misses by 1.6 %), while the raw one is
-    # 25 % off.
+    # session-18 reference, floor_check.py: 0.3 % median, 5.6 % at most). Over 200 references the corrected error
+    # must be within 1 % of the true one (its Monte Carlo standard error is 0.04 %; a floor with ddof=0, 1/16 low,
+    # misses by 1.6 %), while the raw one is 25 % off.
     rng = np.random.default_rng(3)
     R = np.concatenate([rng.uniform(0.0, 0.05, 1000), rng.uniform(0.2, 3.0, 3000)])
     scale = 0.04 * (R + 0.05)
