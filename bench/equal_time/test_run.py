@@ -153,6 +153,24 @@ def test_floor_corrected_ratio_recovers_the_true_one():
     assert cor["ratio_to_adaptive"] is None and "floor" in cor["status"], cor
 
 
+def test_time_ratios_of_the_committed_rows_keep_their_raw_ratios():
+    # Every row of the committed results.json (written by run_scene's inline loop before session 19, by time_ratios
+    # since): time_ratios recomputes its raw ratios from the row's curves exactly, and the floor-corrected ones lie
+    # within 10 % of them (floor-corrected curve points stay well above the floor in these runs).
+    import json
+
+    rows = json.load(open(os.path.join(os.path.dirname(os.path.abspath(__file__)), "results.json")))["scenes"]
+    for row in rows:
+        if "error" in row:
+            continue
+        raw, cor, interval = run.time_ratios(row)
+        assert raw == row["time_to_adaptive_rel_mse"], (row["scene"], raw)
+        for k, v in raw.items():
+            assert abs(cor[k]["ratio_to_adaptive"] / v["ratio_to_adaptive"] - 1) < 0.1, (row["scene"], k, cor[k])
+        lo, hi = interval["minus_ref_noise"]
+        assert lo < cor["path"]["ratio_to_adaptive"] < hi, (row["scene"], interval)
+
+
 def synthetic_run(rng, rho, n_px=1000, renders=8, seeds=3, S=1e-2, T=30.0, floor_share=0.25):
     """A run of known truth: per-pixel Gaussian noise of path renders (true relMSE S at T, S T / t at t), the
     adaptive's seeds (S / rho: the true ratio is rho) and a 16-chunk reference whose floor is floor_share of the
