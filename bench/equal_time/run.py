@@ -934,11 +934,12 @@ def write_report(results, out_dir):
 
 def interval_text(iv):
     """How path's bootstrap interval of the time ratio reads."""
-    b = lambda x: "unbounded" if x is None else "%.2fx" % x
+    b = lambda x: "unbounded" if x is None else "%.3gx" % x
     return ("path's %.0f %% bootstrap interval of the ratio: %s-%s raw, %s-%s minus the reference's noise (%d "
-            "replicates: the adaptive's %d seeds %s, the path curve %s; the reference's own noise is not resampled)" % (
+            "replicates: the adaptive's %s, the path curve %s; the reference's own noise is not resampled)" % (
                 100 * iv["level"], b(iv["raw"][0]), b(iv["raw"][1]), b(iv["minus_ref_noise"][0]), b(iv["minus_ref_noise"][1]),
-                iv["replicates"], iv["adaptive_seeds"], "by a Student t draw" if iv["seed_draw"] == "t" else "resampled",
+                iv["replicates"], "one seed, fixed" if iv["adaptive_seeds"] < 2 else "%d seeds %s" % (
+                    iv["adaptive_seeds"], "by a Student t draw" if iv["seed_draw"] == "t" else "resampled"),
                 iv["path_curve"]))
 
 
@@ -974,7 +975,7 @@ def summary(results):
         if tc:
             extra += "; minus the reference's noise: %s" % match_text(tc)
         if iv:
-            b = lambda x: "unbounded" if x is None else "%.2fx" % x
+            b = lambda x: "unbounded" if x is None else "%.3gx" % x
             extra += " (%.0f %% interval %s-%s raw, %s-%s minus the noise)" % (
                 100 * iv["level"], b(iv["raw"][0]), b(iv["raw"][1]), b(iv["minus_ref_noise"][0]), b(iv["minus_ref_noise"][1]))
         po = row.get("path_oidn", {})
