@@ -824,6 +824,9 @@ def verdict(row):
                 ratio = b / a if a > 0 else float("inf")
                 parts.append("%s %.3g vs %.3g (%s; other / adaptive = %.3g)" % ("relMSE" if metric == "rel_mse" else "FLIP", a, b,
                                                               "adaptive better" if win else "adaptive worse", ratio))
+                f = row.get("reference", {}).get("floor")
+                if metric == "rel_mse" and f is not None and a > f and b > f:  # the floor pulls this ratio toward 1
+                    parts[-1] = parts[-1][:-1] + ", minus the reference's noise %.3g)" % ((b - f) / (a - f))
         lines.append((label, "; ".join(parts)))
     return ad, lines
 
