@@ -497,9 +497,11 @@ pub fn sample_radiance(scene: &Scene, inner: &dyn SamplingIntegrator, plans: &[P
                     let (mut albedo, mut albedo2) = ([0.0f64; 3], [0.0f64; 3]);
                     // The albedo only where it is read (`albedo_means`, `albedo_variances`: the demodulated regions).
                     let demod_here = demodulate.is_some_and(|d| d.mask[i]);
-                    // The deadline is checked before the pixel and every DEADLINE_EVERY samples in it.
+                    // The deadline is checked before the pixel and every DEADLINE_EVERY samples in it; a pixel's first
+                    // sample is taken whatever the clock says (as `path` always renders one pass): a budget the
+                    // covariance phase already spent still gives an image, not a black one.
                     let mut take = 0u32;
-                    while take < add[i] && !(take % DEADLINE_EVERY == 0 && late()) {
+                    while take < add[i] && !(take % DEADLINE_EVERY == 0 && first + take > 0 && late()) {
                         let s = first + take;
                         take += 1;
                         sampler.start_pixel_sample(px, s);
@@ -1845,6 +1847,26 @@ mod tests {
         let spp: Vec<f64> = without.spp.iter().map(|&n| n as f64).collect();
         let ratio = mean(&spp, true) / mean(&spp, false);
         assert!(ratio > 0.7 && ratio < 1.4, "without the albedo's variance: ratio {ratio:.2}");
+    }
+
+    #[test]
+    fn a_budget_spent_before_the_first_pass_still_samples_every_pixel_once() {
+        // The covariance phase can take the whole of a short budget (a `--quick` run under load did): the first pass
+        // must still give every pixel its first sample, as `path` always renders one pass, not write a black image.
+        let s = scene("");
+        let p: Vec<PixelPlan> = (0..96).map(|_| PixelPlan { density: 1.0, filter: GaussianFilter::new(&[[10.0, 0.0], [0.0, 10.0]], 4.0), region: 0 }).collect();
+        let settings = AdaptiveSettings { min_spp: 16, max_spp: 16, max_filter_radius: 6.0, fit: super::super::gather::DEFAULT_FIT, level_cost: LevelCost::Pixel, across: Across::Off };
+        let opts = RenderOptions { time_budget: Some(1.0), ..RenderOptions::default() };
+        let clock = ModelClock::default();
+        clock.advance(2.0);
+        let inner = Clocked { clock: &clock, cost: 1e-5, inner: &BlueNoise };
+        let o = SampleOptions { clock: Some(&clock), ..SampleOptions::new(settings, &opts, &s.sampler) };
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let r = pool.install(|| sample_radiance(&s, &inner, &p, &o, None));
+        // The first pass asks one sample of every pixel (a sixteenth of each one's 16); the clock is past the budget,
+        // so each pixel takes exactly that one and the render ends.
+        assert!(r.spp.iter().all(|&n| n == 1), "spp per pixel: {:?}", r.spp);
+        assert_eq!(r.passes, 1);
     }
 
     /// `inner` with every sample costing `cost` seconds of `clock` (one thread).
