@@ -84,7 +84,14 @@ const MAX_SIZE: i64 = 1 << 16;
 
 impl Film {
     pub fn new(width: u32, height: u32, filter: RFilter) -> Film {
-        let mut f = Film {
+        let mut f = Film::unallocated(width, height, filter);
+        f.reallocate();
+        f
+    }
+
+    /// `new` before its storage is allocated.
+    fn unallocated(width: u32, height: u32, filter: RFilter) -> Film {
+        Film {
             width,
             height,
             crop_offset: [0, 0],
@@ -97,9 +104,7 @@ impl Film {
             extra: Vec::new(),
             storage: Mutex::new(Vec::new()),
             rejected: AtomicU64::new(0),
-        };
-        f.reallocate();
-        f
+        }
     }
 
     pub fn from_node(node: &Node) -> Result<Film> {
@@ -195,13 +200,18 @@ impl Film {
             "sample_border",
             "rfilter (nested)",
         ])?;
-        let mut f = Film::new(width as u32, height as u32, filter);
+        let mut f = Film::unallocated(width as u32, height as u32, filter);
         f.crop_offset = [ox as u32, oy as u32];
         f.crop_size = [cw as u32, ch as u32];
         f.pixel_format = pixel_format;
         f.component_format = component_format;
         f.file_format = file_format;
         f.sample_border = sample_border;
+        // An absurd size is an error here rather than an abort when the storage cannot be had.
+        if Vec::<f64>::new().try_reserve_exact(f.storage_len()).is_err() {
+            let gib = (f.storage_len() * std::mem::size_of::<f64>()) as f64 / (1u64 << 30) as f64;
+            return Err(bad("width", format!("a {}x{} film needs {:.1} GiB of pixel storage, more than can be allocated", cw, ch, gib)));
+        }
         f.reallocate();
         Ok(f)
     }
@@ -210,8 +220,12 @@ impl Film {
         5 + self.extra.len()
     }
 
+    fn storage_len(&self) -> usize {
+        self.crop_size[0] as usize * self.crop_size[1] as usize * self.stride()
+    }
+
     fn reallocate(&mut self) {
-        let n = self.crop_size[0] as usize * self.crop_size[1] as usize * self.stride();
+        let n = self.storage_len();
         *self.storage.get_mut().unwrap_or_else(|e| e.into_inner()) = vec![0.0; n];
         self.rejected.store(0, Ordering::Relaxed);
     }

@@ -374,6 +374,8 @@ fn film_from_node_defaults_and_validation() {
         (vec![("component_format", Value::String("uint32".into()))], "component_format", 11),
         (vec![("file_format", Value::String("rgbe".into()))], "file_format", 11),
         (vec![("width", Value::Float(3.0))], "integer", 11),
+        // 160 GiB of storage: more than any machine of this project has (overcommit refuses it), an error, not an abort.
+        (vec![("width", Value::Integer(65535)), ("height", Value::Integer(65535))], "65535x65535 film needs 160.0 GiB", 11),
     ];
     for (props, word, line) in bad {
         let e = Film::from_node(&node("film", "hdrfilm", props)).err().expect(word);

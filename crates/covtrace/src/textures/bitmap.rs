@@ -312,10 +312,11 @@ impl Bitmap {
                 let (x, y) = (x - 0.5, y - 0.5);
                 let (x0, y0) = (x.floor(), y.floor());
                 let (fx, fy) = (x - x0, y - y0);
+                // `as` saturates beyond ±2⁶³ texels (far coordinates): the neighbour saturates too.
                 let (x0, y0) = (x0 as i64, y0 as i64);
-                let (xa, xb) = (self.wrap_index(x0, self.width), self.wrap_index(x0 + 1, self.width));
+                let (xa, xb) = (self.wrap_index(x0, self.width), self.wrap_index(x0.saturating_add(1), self.width));
                 let w = self.width as usize;
-                let (ra, rb) = (self.wrap_index(y0, self.height) * w, self.wrap_index(y0 + 1, self.height) * w);
+                let (ra, rb) = (self.wrap_index(y0, self.height) * w, self.wrap_index(y0.saturating_add(1), self.height) * w);
                 let t = &self.texels;
                 let a = t.get(ra + xa) * (1.0 - fx) + t.get(ra + xb) * fx;
                 let b = t.get(rb + xa) * (1.0 - fx) + t.get(rb + xb) * fx;
@@ -337,7 +338,7 @@ impl Bitmap {
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
         let (x0, y0) = (x0 as i64, y0 as i64);
-        let l = |dx: i64, dy: i64| self.texel(x0 + dx, y0 + dy).luminance();
+        let l = |dx: i64, dy: i64| self.texel(x0.saturating_add(dx), y0.saturating_add(dy)).luminance();
         let (l00, l10, l01, l11) = (l(0, 0), l(1, 0), l(0, 1), l(1, 1));
         let dx = (1.0 - fy) * (l10 - l00) + fy * (l11 - l01);
         let dy = (1.0 - fx) * (l01 - l00) + fx * (l11 - l10);
@@ -525,6 +526,25 @@ mod tests {
                 let c = at(i, j + 1) * (1.0 - fx) + at(i + 1, j + 1) * fx;
                 let want = a * (1.0 - fy) + c * fy;
                 assert_eq!(bits(&[b.lookup(uv)]), bits(&[want]), "uv {uv:?}");
+            }
+        }
+    }
+    #[test]
+    fn far_coordinates_read_an_edge_texel_without_overflow() {
+        // x = ±1e30 texels saturates the integer cell (the neighbour used to overflow); in f32 the fraction is 0.
+        let texels = [Color::BLACK, Color::WHITE, rgb(1.0, 0.0, 0.0), rgb(0.0, 1.0, 0.0)];
+        let clamped = tex(FilterType::Bilinear, WrapMode::Clamp);
+        assert_eq!(clamped.lookup(Vec2 { x: 1e30, y: 0.25 }), Color::WHITE, "clamped to the right column of the top row");
+        assert_eq!(clamped.lookup(Vec2 { x: -1e30, y: 0.25 }), Color::BLACK, "clamped to the left column");
+        assert_eq!(clamped.lookup_luminance_grad(Vec2 { x: 1e30, y: 1e30 }), Vec2::default(), "flat beyond the corner");
+        for filter in [FilterType::Bilinear, FilterType::Nearest] {
+            for wrap in [WrapMode::Repeat, WrapMode::Mirror, WrapMode::Clamp] {
+                let b = tex(filter, wrap);
+                for uv in [Vec2 { x: 1e30, y: -1e30 }, Vec2 { x: -1e30, y: 1e30 }, Vec2 { x: f32::MAX, y: f32::MIN }] {
+                    assert!(texels.contains(&b.lookup(uv)), "{filter:?} {wrap:?} {uv:?}: one texel");
+                    let g = b.lookup_luminance_grad(uv);
+                    assert!(g.x.is_finite() && g.y.is_finite());
+                }
             }
         }
     }
