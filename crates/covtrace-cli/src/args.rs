@@ -2,7 +2,7 @@
 use std::path::PathBuf;
 
 pub const USAGE: &str = "usage:
-  covtrace render SCENE.xml [-o OUT.exr|OUT.png] [--spp N] [--time SECONDS] [--threads N]
+  covtrace render SCENE.xml [-o OUT.exr|OUT.png] [--spp N] [--time SECONDS] [--threads N (0: one per core; ≤ 1024)]
                   [--seed N] [-D name=value]... [--json STATS.json] [--quiet]
                   [--aov-png PREFIX (covariance_adaptive: PREFIX_spp.png, _density.png, _filters.png)]
                   [--wavefront (a top-level path integrator renders its paths in batches: same image)]
@@ -248,7 +248,7 @@ fn parse_options<'a, I: Iterator<Item = &'a String>>(
             continue;
         }
         match arg.as_str() {
-            "--threads" => c.threads = number(value(&mut it, arg)?, arg, "a thread count")?,
+            "--threads" => c.threads = thread_count(value(&mut it, arg)?, arg)?,
             "--seed" => c.seed = number(value(&mut it, arg)?, arg, "a non-negative integer")?,
             "-D" => c.defines.push(define(value(&mut it, arg)?)?),
             "--json" => c.json = Some(PathBuf::from(value(&mut it, arg)?)),
@@ -265,6 +265,17 @@ fn parse_options<'a, I: Iterator<Item = &'a String>>(
     }
     c.scene = scene.ok_or_else(|| format!("{} needs a scene file", command))?;
     Ok(c)
+}
+
+/// Most worker threads `--threads` takes (0: one per core): a pool of 100000 did not start in a minute.
+const MAX_THREADS: usize = 1024;
+
+fn thread_count(v: &str, flag: &str) -> Result<usize, String> {
+    let n: usize = number(v, flag, "a thread count (0: one per core)")?;
+    if n > MAX_THREADS {
+        return Err(format!("{} must be at most {} (0: one per core), got {}", flag, MAX_THREADS, n));
+    }
+    Ok(n)
 }
 
 fn at_least_one<T: std::str::FromStr + PartialEq + From<u8>>(v: &str, flag: &str) -> Result<T, String> {
@@ -317,6 +328,10 @@ mod tests {
         assert!(parse(&v("render")).unwrap_err().contains("scene"));
         assert!(parse(&v("render a.xml --bogus")).unwrap_err().contains("--bogus"));
         assert!(parse(&v("frobnicate")).unwrap_err().contains("frobnicate"));
+        assert!(parse(&v("render s.xml --threads 100000")).unwrap_err().contains("at most 1024"));
+        assert!(parse(&v("render s.xml --threads -1")).unwrap_err().contains("thread count"));
+        let Command::Render(a) = parse(&v("render s.xml --threads 0")).unwrap() else { panic!() };
+        assert_eq!(a.common.threads, 0, "0: one per core");
     }
     #[test]
     fn probe_arguments() {

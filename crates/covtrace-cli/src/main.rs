@@ -62,10 +62,14 @@ fn render(a: &RenderArgs) -> Result<(), String> {
         scene.integrator.render(&scene, &opts, &bar)
     }
     .map_err(|e| e.to_string())?;
+    // The pictures before any file, so that an image without their channels writes nothing.
+    let pictures = match &aov_pngs {
+        Some(paths) => Some((paths, covtrace::integrators::covariance_adaptive::pictures::aov_pictures(&res.image).map_err(|e| format!("--aov-png: {}", e))?)),
+        None => None,
+    };
     covtrace::film::image_io::write_image_as(&out, &res.image, scene.film.component_format).map_err(|e| e.to_string())?;
     let mut aov_scales = serde_json::Value::Null;
-    if let Some(paths) = &aov_pngs {
-        let pics = covtrace::integrators::covariance_adaptive::pictures::aov_pictures(&res.image).map_err(|e| format!("--aov-png: {}", e))?;
+    if let Some((paths, pics)) = pictures {
         for (p, img) in paths.iter().zip([&pics.spp, &pics.density, &pics.filters]) {
             covtrace::film::image_io::write_image(p, img).map_err(|e| e.to_string())?;
         }
@@ -133,6 +137,9 @@ fn probe(a: &args::ProbeArgs) -> Result<(), String> {
     if let Some(p) = &a.png {
         covtrace::film::image_io::check_output_path(p).map_err(|e| e.to_string())?;
     }
+    if let Some(j) = &a.common.json {
+        check_folder(j)?;
+    }
     use covtrace::frequency::grid::GridKind;
     let occlusion = match a.occlusion {
         args::GridChoice::None => None,
@@ -162,14 +169,9 @@ fn probe(a: &args::ProbeArgs) -> Result<(), String> {
     Ok(())
 }
 
-/// Fails early if `path`'s folder does not exist (for files written after a long computation).
+/// Fails early if `path` could not be written (for files written after a long computation).
 fn check_folder(path: &std::path::Path) -> Result<(), String> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
-    if dir.is_dir() {
-        Ok(())
-    } else {
-        Err(format!("{}: output folder {} does not exist", path.display(), dir.display()))
-    }
+    covtrace::film::image_io::check_writable(path).map_err(|e| e.to_string())
 }
 
 /// The occlusion estimate chosen by `--grid`, and the seconds it took to build.

@@ -151,6 +151,58 @@ fn bad_inputs_fail_cleanly() {
     assert!(!ok && err.contains("absent.xml"), "{}", err);
 }
 
+/// Absurd render parameters: a non-zero exit with a message saying what was expected, checked before
+/// rendering where they can be, and no output file (nor a temporary one) left behind.
+#[test]
+fn absurd_render_parameters_fail_cleanly() {
+    let d = tmpdir("absurd");
+    let scene = write(&d, "floor.xml", FLOOR);
+    let s = scene.to_str().unwrap();
+    std::fs::create_dir(d.join("folder.exr")).unwrap();
+    let out = d.join("out.exr");
+    let o = out.to_str().unwrap();
+    let json_in_proc = "/proc/covtrace-absurd.json";
+    let (folder, nowhere, aov) = (d.join("folder.exr"), d.join("no/such/dir.exr"), d.join("aov"));
+    let (folder, nowhere, aov) = (folder.to_str().unwrap(), nowhere.to_str().unwrap(), aov.to_str().unwrap());
+    let cases: Vec<(Vec<&str>, i32, &[&str])> = vec![
+        (vec!["--spp", "0"], 2, &["--spp must be at least 1"]),
+        (vec!["--spp", "99999999999"], 2, &["--spp expects a positive integer"]),
+        (vec!["--threads", "100000"], 2, &["--threads must be at most 1024"]),
+        (vec!["--threads", "-2"], 2, &["--threads expects a thread count"]),
+        (vec!["--time", "-1"], 2, &["--time must be a positive number of seconds"]),
+        (vec!["--time", "NaN"], 2, &["--time must be a positive number of seconds, got NaN"]),
+        (vec!["--time", "inf"], 2, &["--time must be a positive number of seconds, got inf"]),
+        (vec!["--seed", "-1"], 2, &["--seed expects a non-negative integer"]),
+        (vec!["-D", "w=0"], 1, &["floor.xml:8", "'width' must be in [1, 65536), got 0"]),
+        (vec!["-D", "w=100000"], 1, &["floor.xml:8", "got 100000"]),
+        (vec!["-D", "w=wide"], 1, &["floor.xml:8", "'wide'", "not an integer"]),
+        // Unwritable outputs fail before the render (the temporary file cannot be created).
+        (vec!["-o", "/proc/covtrace-absurd.exr"], 1, &["/proc/covtrace-absurd.exr: cannot write in /proc"]),
+        (vec!["-o", folder], 1, &["folder.exr: is a folder"]),
+        (vec!["-o", nowhere], 1, &["output folder", "does not exist"]),
+        (vec!["--json", json_in_proc], 1, &["covtrace-absurd.json: cannot write in /proc"]),
+        // Known only after rendering: the image lacks the adaptive integrator's channels; nothing is written.
+        (vec!["--aov-png", aov, "--spp", "1"], 1, &["--aov-png", "'spp' channel"]),
+    ];
+    for (extra, code, needles) in cases {
+        let mut args = vec!["render", s, "-o", o, "--quiet"];
+        args.extend(&extra);
+        let output = exe().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(code), "{:?}: exit {} expected: {}", extra, code, err);
+        for n in needles {
+            assert!(err.contains(n), "{:?}: message should say '{}': {}", extra, n, err);
+        }
+        assert!(!out.exists(), "{:?}: no image written", extra);
+        let left: Vec<_> = std::fs::read_dir(&d).unwrap().filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect();
+        assert_eq!(left.len(), 2, "{:?}: only the scene and the folder remain: {:?}", extra, left);
+    }
+    assert!(!Path::new(json_in_proc).exists());
+    // Valid extremes: one thread per core, the largest seed, a huge spp bounded by a time budget.
+    let (ok, err) = run(&["render", s, "-o", o, "--quiet", "--threads", "0", "--seed", "18446744073709551615", "--spp", "4294967295", "--time", "0.3"]);
+    assert!(ok && out.exists(), "{}", err);
+}
+
 #[test]
 fn info_reports_the_default_scene() {
     let out = exe().args(["info", repo().join("scenes/cornell-box.xml").to_str().unwrap()]).output().unwrap();

@@ -47,17 +47,29 @@ pub fn write_image_as(path: &Path, img: &Image, format: ComponentFormat) -> Resu
     Ok(())
 }
 
-/// Fail early (before rendering) if `path` cannot take an image: unknown extension or
-/// missing folder.
+/// Fail early (before rendering) if `path` cannot take an image: unknown extension, or not writable
+/// ([`check_writable`]).
 pub fn check_output_path(path: &Path) -> Result<()> {
     let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
     if !matches!(ext.as_str(), "exr" | "png") {
         return Err(Error::new(format!("{}: unsupported output image extension '{}'; supported: exr, png", path.display(), ext)));
     }
+    check_writable(path)
+}
+
+/// Fail early (before a long computation) if [`write_atomic`] could not write `path`: its folder is
+/// missing, it is a folder, or the folder takes no new file (the temporary file is created and removed).
+pub fn check_writable(path: &Path) -> Result<()> {
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     if !dir.is_dir() {
         return Err(Error::new(format!("{}: output folder {} does not exist", path.display(), dir.display())));
     }
+    if path.is_dir() {
+        return Err(Error::new(format!("{}: is a folder, not a file name", path.display())));
+    }
+    let tmp = temp_path(path);
+    File::create(&tmp).map_err(|e| Error::new(format!("{}: cannot write in {}: {}", path.display(), dir.display(), e)))?;
+    let _ = std::fs::remove_file(&tmp);
     Ok(())
 }
 
