@@ -277,7 +277,7 @@ fn broken_shared_scenes_fail_with_a_located_error() {
     let sample = [
         "scenes/mitsuba-data/scenes/cbox/cbox.xml",
         "scenes/mitsuba-data/tests/scenes/bsdf_spheres/test_envmap_path.xml",
-        "scenes/mitsuba-data/tests/scenes/various_shapes/test_various_shapes_path.xml",
+        "scenes/mitsuba-data/tests/scenes/projector/test_projector_textured_direct.xml",
         "scenes/mitsuba-data/tests/scenes/instancing/test_instancing_path.xml",
         "scenes/mitsuba-data/tests/scenes/texture_interp/test_texture_interp_direct.xml",
     ];
