@@ -26,15 +26,8 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
-
-
-def shared_dir():
-    if "COVTRACE_SHARED" in os.environ:
-        return os.environ["COVTRACE_SHARED"]
-    for c in (os.path.join(ROOT, "..", "shared"), os.path.join(ROOT, "..", "..", "shared"), "/work/shared"):
-        if os.path.isdir(os.path.join(c, "scenes")):
-            return os.path.abspath(c)
-    sys.exit("shared scenes not found; set COVTRACE_SHARED")
+sys.path.insert(0, os.path.join(ROOT, "bench"))
+from shared_data import shared_dir  # noqa: E402
 
 
 def covtrace_binary(explicit):
