@@ -13,11 +13,25 @@ use std::sync::Mutex;
 struct Variant {
     what: String,
     xml: String,
+    /// A file (besides the one located) that an error must name.
+    also_names: Option<String>,
 }
 
 /// Attribute values tried in place of each written one.
-const GARBAGE: [&str; 12] =
-    ["", "garbage", "-1", "0", "NaN", "inf", "-1e30", "1e30", "1e400", "99999999999999999999", "4294967296", "1, 2"];
+const GARBAGE: [&str; 12] = [
+    "",
+    "garbage",
+    "-1",
+    "0",
+    "NaN",
+    "inf",
+    "-1e30",
+    "1e30",
+    "1e400",
+    "99999999999999999999",
+    "4294967296",
+    "1, 2",
+];
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -39,7 +53,11 @@ fn wrong_files(tmp: &Path) -> Vec<String> {
     let empty = tmp.join("empty.bin");
     std::fs::write(&empty, b"").unwrap();
     out.push(empty.display().to_string());
-    for f in ["meshes/fig5_14_mirror.obj", "textures/gaussian_spot.png", "textures/sky.exr"] {
+    for f in [
+        "meshes/fig5_14_mirror.obj",
+        "textures/gaussian_spot.png",
+        "textures/sky.exr",
+    ] {
         let src = scenes.join(f);
         let bytes = std::fs::read(&src).unwrap();
         let name = src.file_name().unwrap().to_string_lossy().to_string();
@@ -64,13 +82,20 @@ fn variants(xml: &str, files: &[String], truncations: usize, budget: usize) -> V
         while !xml.is_char_boundary(at) {
             at += 1;
         }
-        out.push(Variant { what: format!("truncated at byte {}", at), xml: xml[..at].to_string() });
+        out.push(Variant {
+            what: format!("truncated at byte {}", at),
+            xml: xml[..at].to_string(),
+            also_names: None,
+        });
     }
     let mut rest = Vec::new();
     let root = doc.root_element();
     let scene_end = root.range().end - "</scene>".len();
     for n in root.descendants().filter(|n| n.is_element()) {
-        let label = n.attribute("name").map(|v| format!(" name=\"{}\"", v)).unwrap_or_default();
+        let label = n
+            .attribute("name")
+            .map(|v| format!(" name=\"{}\"", v))
+            .unwrap_or_default();
         for a in n.attributes() {
             let r = a.range_value();
             let tries: Vec<&str> = if a.name() == "filename" {
@@ -80,8 +105,16 @@ fn variants(xml: &str, files: &[String], truncations: usize, budget: usize) -> V
             };
             for g in tries {
                 rest.push(Variant {
-                    what: format!("<{}{}> {}=\"{}\" -> \"{}\"", n.tag_name().name(), label, a.name(), a.value(), g),
+                    what: format!(
+                        "<{}{}> {}=\"{}\" -> \"{}\"",
+                        n.tag_name().name(),
+                        label,
+                        a.name(),
+                        a.value(),
+                        g
+                    ),
                     xml: splice(xml, r.clone(), g),
+                    also_names: None,
                 });
             }
         }
@@ -91,33 +124,71 @@ fn variants(xml: &str, files: &[String], truncations: usize, budget: usize) -> V
         let r = n.range();
         let elem = &xml[r.clone()];
         let name = n.tag_name().name();
-        rest.push(Variant { what: format!("<{}> line {} removed", name, pos(&doc, r.start)), xml: splice(xml, r.clone(), "") });
+        rest.push(Variant {
+            what: format!("<{}> line {} removed", name, pos(&doc, r.start)),
+            xml: splice(xml, r.clone(), ""),
+            also_names: None,
+        });
         rest.push(Variant {
             what: format!("<{}> line {} duplicated", name, pos(&doc, r.start)),
             xml: splice(xml, r.clone(), &format!("{}{}", elem, elem)),
+            also_names: None,
         });
         // An unknown element name (the closing tag too).
         let renamed = if elem.ends_with("/>") {
             format!("<frobnicate{}", &elem[1 + name.len()..])
         } else {
-            format!("<frobnicate{}</frobnicate>", &elem[1 + name.len()..elem.len() - name.len() - 3])
+            format!(
+                "<frobnicate{}</frobnicate>",
+                &elem[1 + name.len()..elem.len() - name.len() - 3]
+            )
         };
-        rest.push(Variant { what: format!("<{}> line {} renamed", name, pos(&doc, r.start)), xml: splice(xml, r.clone(), &renamed) });
+        rest.push(Variant {
+            what: format!("<{}> line {} renamed", name, pos(&doc, r.start)),
+            xml: splice(xml, r.clone(), &renamed),
+            also_names: None,
+        });
         // Wrong nesting: inside a property, and moved to the top level.
         rest.push(Variant {
             what: format!("<{}> line {} inside a <float>", name, pos(&doc, r.start)),
-            xml: splice(xml, r.clone(), &format!("<float name=\"x\" value=\"1\">{}</float>", elem)),
+            xml: splice(
+                xml,
+                r.clone(),
+                &format!("<float name=\"x\" value=\"1\">{}</float>", elem),
+            ),
+            also_names: None,
         });
         if n.parent() != Some(root) {
-            let moved = format!("{}{}{}{}", &xml[..r.start], &xml[r.end..scene_end], elem, &xml[scene_end..]);
-            rest.push(Variant { what: format!("<{}> line {} moved to the top level", name, pos(&doc, r.start)), xml: moved });
+            let moved = format!(
+                "{}{}{}{}",
+                &xml[..r.start],
+                &xml[r.end..scene_end],
+                elem,
+                &xml[scene_end..]
+            );
+            rest.push(Variant {
+                what: format!(
+                    "<{}> line {} moved to the top level",
+                    name,
+                    pos(&doc, r.start)
+                ),
+                xml: moved,
+                also_names: None,
+            });
         }
     }
     // An even spread of at most `budget` of them (always including the first and last).
     let step = (rest.len() as f64 / budget.max(1) as f64).max(1.0);
     let mut i = 0.0;
     while (i as usize) < rest.len() {
-        out.push(std::mem::replace(&mut rest[i as usize], Variant { what: String::new(), xml: String::new() }));
+        out.push(std::mem::replace(
+            &mut rest[i as usize],
+            Variant {
+                what: String::new(),
+                xml: String::new(),
+                also_names: None,
+            },
+        ));
         i += step;
     }
     out
@@ -142,7 +213,10 @@ fn install_hook() {
         std::panic::set_hook(Box::new(move |info| {
             let sweeping = SWEEPING.with(|s| s.get());
             if sweeping || RENDERING.load(Ordering::SeqCst) {
-                let loc = info.location().map(|l| format!("{}:{}", l.file(), l.line())).unwrap_or_default();
+                let loc = info
+                    .location()
+                    .map(|l| format!("{}:{}", l.file(), l.line()))
+                    .unwrap_or_default();
                 let msg = info
                     .payload()
                     .downcast_ref::<&str>()
@@ -172,7 +246,9 @@ fn sweep(path: &Path, variants: &[Variant], tally: &mut Tally) {
     let name = path.display().to_string();
     for v in variants {
         SWEEPING.with(|s| s.set(true));
-        let r = catch_unwind(AssertUnwindSafe(|| covtrace::scene::load_str(&v.xml, path, &[])));
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            covtrace::scene::load_str(&v.xml, path, &[])
+        }));
         SWEEPING.with(|s| s.set(false));
         let fail = |why: String| format!("{} [{}]: {}", name, v.what, why);
         match r {
@@ -187,17 +263,33 @@ fn sweep(path: &Path, variants: &[Variant], tally: &mut Tally) {
                 let msg = e.to_string();
                 // The scene itself, or a file it includes.
                 let lines = |f: &Path| {
-                    let text = if f == path { Some(v.xml.clone()) } else { std::fs::read_to_string(f).ok() };
+                    let text = if f == path {
+                        Some(v.xml.clone())
+                    } else {
+                        std::fs::read_to_string(f).ok()
+                    };
                     text.map(|t| t.lines().count() as u32 + 1)
                 };
                 match &e.loc {
                     Some(l) if lines(&l.file).is_some_and(|n| (1..=n).contains(&l.line)) => {
                         if !msg.contains(&l.file.display().to_string()) {
-                            tally.failures.push(fail(format!("message does not name the file: {}", msg)));
+                            tally
+                                .failures
+                                .push(fail(format!("message does not name the file: {}", msg)));
                         }
                     }
-                    Some(l) => tally.failures.push(fail(format!("error located at {}, not a line of a scene file: {}", l, msg))),
-                    None => tally.failures.push(fail(format!("error without a file and line: {}", msg))),
+                    Some(l) => tally.failures.push(fail(format!(
+                        "error located at {}, not a line of a scene file: {}",
+                        l, msg
+                    ))),
+                    None => tally
+                        .failures
+                        .push(fail(format!("error without a file and line: {}", msg))),
+                }
+                if let Some(f) = v.also_names.as_ref().filter(|f| !msg.contains(f.as_str())) {
+                    tally
+                        .failures
+                        .push(fail(format!("message does not name {}: {}", f, msg)));
                 }
             }
             Err(_) => {
@@ -215,9 +307,18 @@ fn render_fails(mut scene: covtrace::scene::Scene) -> Option<String> {
     let size = [f.crop_size[0].min(8), f.crop_size[1].min(8)];
     let offset = [0, 1].map(|a| f.crop_offset[a] + (f.crop_size[a] - size[a]) / 2);
     scene.film.set_crop_window(offset, size).unwrap();
-    let opts = covtrace::integrators::RenderOptions { spp: Some(1), time_budget: None, threads: 1, seed: 0 };
+    let opts = covtrace::integrators::RenderOptions {
+        spp: Some(1),
+        time_budget: None,
+        threads: 1,
+        seed: 0,
+    };
     RENDERING.store(true, Ordering::SeqCst);
-    let r = catch_unwind(AssertUnwindSafe(|| scene.integrator.render(&scene, &opts, &covtrace::integrators::NoProgress)));
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        scene
+            .integrator
+            .render(&scene, &opts, &covtrace::integrators::NoProgress)
+    }));
     RENDERING.store(false, Ordering::SeqCst);
     match r {
         Ok(Ok(res)) => {
@@ -225,17 +326,35 @@ fn render_fails(mut scene: covtrace::scene::Scene) -> Option<String> {
             (bad > 0).then(|| format!("renders {} non-finite values", bad))
         }
         Ok(Err(_)) => None,
-        Err(_) => Some(format!("PANIC while rendering: {}", PANICS.lock().unwrap().pop().unwrap_or_default())),
+        Err(_) => Some(format!(
+            "PANIC while rendering: {}",
+            PANICS.lock().unwrap().pop().unwrap_or_default()
+        )),
     }
 }
 
 fn report(t: &Tally, count: usize) {
-    println!("{} variants: {} load, {} fail with a located error, {} defects", count, t.loaded, t.errors, t.failures.len());
-    assert!(t.failures.is_empty(), "{} defects:\n{}", t.failures.len(), t.failures.join("\n"));
+    println!(
+        "{} variants: {} load, {} fail with a located error, {} defects",
+        count,
+        t.loaded,
+        t.errors,
+        t.failures.len()
+    );
+    assert!(
+        t.failures.is_empty(),
+        "{} defects:\n{}",
+        t.failures.len(),
+        t.failures.join("\n")
+    );
 }
 
 fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("covtrace-malformed-{}-{}", name, std::process::id()));
+    let d = std::env::temp_dir().join(format!(
+        "covtrace-malformed-{}-{}",
+        name,
+        std::process::id()
+    ));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -260,7 +379,8 @@ fn broken_repository_scenes_fail_with_a_located_error() {
     for s in &scenes {
         let xml = std::fs::read_to_string(s).unwrap();
         let s = s.canonicalize().unwrap();
-        covtrace::scene::load_str(&xml, &s, &[]).unwrap_or_else(|e| panic!("the original {} loads: {}", s.display(), e));
+        covtrace::scene::load_str(&xml, &s, &[])
+            .unwrap_or_else(|e| panic!("the original {} loads: {}", s.display(), e));
         let v = variants(&xml, &files, 48, 260);
         count += v.len();
         sweep(&s, &v, &mut t);
@@ -270,7 +390,9 @@ fn broken_repository_scenes_fail_with_a_located_error() {
 
 #[test]
 fn broken_shared_scenes_fail_with_a_located_error() {
-    let Some(shared) = covtrace::testing::shared_dir("malformed shared scenes") else { return };
+    let Some(shared) = covtrace::testing::shared_dir("malformed shared scenes") else {
+        return;
+    };
     let tmp = tmpdir("shared");
     let files = wrong_files(&tmp);
     // A fixed sample of Mitsuba's test scenes that load (of several plugin kinds).
@@ -295,6 +417,67 @@ fn broken_shared_scenes_fail_with_a_located_error() {
         let v = variants(&xml, &files, 24, 120);
         count += v.len();
         sweep(&s, &v, &mut t);
+    }
+    report(&t, count);
+}
+
+/// Mesh files truncated at many offsets and with single bytes flipped: each scene using one loads (and
+/// renders) or fails with an error at the `filename` line that names the mesh.
+#[test]
+fn truncated_and_corrupt_meshes_fail_with_a_located_error() {
+    let tmp = tmpdir("meshes");
+    let mut meshes = vec![
+        ("obj", repo().join("scenes/meshes/fig5_14_mirror.obj")),
+        ("obj", repo().join("scenes/meshes/helicopter_rotor.obj")),
+    ];
+    if let Some(shared) = covtrace::testing::shared_dir("corrupt shared meshes") {
+        let common = shared.join("scenes/mitsuba-data/common/meshes");
+        meshes.extend([
+            ("ply", common.join("teapot.ply")),
+            ("ply", common.join("sphere.ply")),
+            ("serialized", common.join("matpreview.serialized")),
+        ]);
+    }
+    let (mut t, mut count) = (Tally::default(), 0);
+    for (kind, src) in meshes {
+        let Ok(bytes) = std::fs::read(&src) else {
+            println!("SKIPPED {}: absent", src.display());
+            continue;
+        };
+        let name = src.file_name().unwrap().to_string_lossy().to_string();
+        let mut broken: Vec<(String, Vec<u8>)> = Vec::new();
+        for k in 0..24 {
+            // Offsets denser near the start, where the headers are.
+            let at = (bytes.len() as f64 * (k as f64 / 24.0).powi(2)) as usize;
+            broken.push((
+                format!("{} truncated at byte {}", name, at),
+                bytes[..at].to_vec(),
+            ));
+            let mut flipped = bytes.clone();
+            let i = (at + 7).min(bytes.len() - 1);
+            flipped[i] ^= 0xff;
+            broken.push((format!("{} byte {} flipped", name, i), flipped));
+        }
+        let scene = tmp.join(format!("{}.xml", name));
+        for (i, (what, data)) in broken.into_iter().enumerate() {
+            let mesh = tmp.join(format!("{}_{}", i, name));
+            std::fs::write(&mesh, data).unwrap();
+            let xml = format!(
+                "<scene version=\"3.0.0\">\n    <shape type=\"{}\">\n        <string name=\"filename\" value=\"{}\"/>\n    </shape>\n    <emitter type=\"constant\"/>\n</scene>\n",
+                kind,
+                mesh.display()
+            );
+            count += 1;
+            sweep(
+                &scene,
+                &[Variant {
+                    what,
+                    xml,
+                    also_names: Some(mesh.display().to_string()),
+                }],
+                &mut t,
+            );
+        }
     }
     report(&t, count);
 }
