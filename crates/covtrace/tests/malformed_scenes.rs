@@ -377,15 +377,34 @@ fn broken_repository_scenes_fail_with_a_located_error() {
     assert!(scenes.len() >= 14, "found {} scenes", scenes.len());
     let (mut t, mut count) = (Tally::default(), 0);
     for s in &scenes {
-        let xml = std::fs::read_to_string(s).unwrap();
         let s = s.canonicalize().unwrap();
-        covtrace::scene::load_str(&xml, &s, &[])
-            .unwrap_or_else(|e| panic!("the original {} loads: {}", s.display(), e));
-        let v = variants(&xml, &files, 48, 260);
-        count += v.len();
-        sweep(&s, &v, &mut t);
+        assert!(
+            sweep_scene(&s, &files, (48, 260), &mut t, &mut count),
+            "the original {} loads",
+            s.display()
+        );
     }
     report(&t, count);
+}
+
+/// Sweeps `truncations` and at most `budget` other variants of the scene file `path`; false if the
+/// original does not load.
+fn sweep_scene(
+    path: &Path,
+    files: &[String],
+    (truncations, budget): (usize, usize),
+    t: &mut Tally,
+    count: &mut usize,
+) -> bool {
+    let xml = std::fs::read_to_string(path).unwrap();
+    if let Err(e) = covtrace::scene::load_str(&xml, path, &[]) {
+        println!("{}: the original does not load: {}", path.display(), e);
+        return false;
+    }
+    let v = variants(&xml, files, truncations, budget);
+    *count += v.len();
+    sweep(path, &v, t);
+    true
 }
 
 #[test]
@@ -406,17 +425,11 @@ fn broken_shared_scenes_fail_with_a_located_error() {
     let (mut t, mut count) = (Tally::default(), 0);
     for rel in sample {
         let s = shared.join(rel);
-        let Ok(xml) = std::fs::read_to_string(&s) else {
+        if !s.is_file() {
             println!("SKIPPED {}: not in the shared folder", rel);
-            continue;
-        };
-        if covtrace::scene::load_str(&xml, &s, &[]).is_err() {
-            println!("SKIPPED {}: the original does not load", rel);
-            continue;
+        } else if !sweep_scene(&s, &files, (24, 120), &mut t, &mut count) {
+            println!("SKIPPED {}", rel);
         }
-        let v = variants(&xml, &files, 24, 120);
-        count += v.len();
-        sweep(&s, &v, &mut t);
     }
     report(&t, count);
 }
