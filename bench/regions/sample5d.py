@@ -214,6 +214,26 @@ def shear_check(samples, sigma_s, sel, axes, log, name):
             "sigma_s_quartiles": np.percentile(np.array(preds), [25, 75], axis=0).tolist()}
 
 
+def moving_board_check(dumps, log):
+    """The time axis's units check on the moving checkerboard (scenes/fig5_7, travel 0.01: 1.5 px a shutter, pinhole),
+    whose light field is one sheared layer: moving_samples.npy / moving_sigma.npy in `dumps` (None without them).
+    Pixels: the central 116² (the moving board) with the 20 % strongest gradient of the samples' smoothed means."""
+    paths = [os.path.join(dumps, "moving_%s.npy" % n) for n in ("samples", "sigma")]
+    if not all(os.path.isfile(p) for p in paths):
+        return None
+    from scipy.ndimage import gaussian_filter
+
+    smp = np.asarray(np.load(paths[0]), dtype=np.float64)
+    sig = np.load(paths[1])
+    gy, gx = np.gradient(gaussian_filter(np.log(run.luminance(smp[..., 5:].mean(2)) + 1e-3), 1.0))
+    st = np.hypot(gx, gy)
+    h, w = st.shape
+    c = np.zeros(st.shape, bool)
+    c[h // 2 - 58:h // 2 + 58, w // 2 - 58:w // 2 + 58] = True
+    sel = list(zip(*np.nonzero(c & (st >= np.quantile(st[c], 0.8)))))
+    return shear_check(smp, sig, sel, (4,), log, "moving board")
+
+
 def summary(errs, ks, sel):
     """Per method the scan over k (bias², variance, relMSE: means over the pixels `sel`) and its oracle."""
     e = {}
@@ -229,7 +249,7 @@ def image_rows(res, names, fractions, ks):
     """The image's relMSE from the regions' pixel subsets (each region's mean × its share of the image): with the
     regions' own oracle k, and with one k for the whole image (per method)."""
     out = {}
-    for meth in ("own", "image", "5d"):
+    for meth in ("own", "image", "5d", "image_pp"):
         per_k = []
         for i in range(1 if meth == "own" else len(ks)):
             b = sum(fractions[n] * res[n][meth]["scan"][i]["bias2"] for n in names)
@@ -254,6 +274,9 @@ def main():
     ap.add_argument("--binary", default=None)
     ap.add_argument("--drop", default="", help="axes of Σ_s zeroed for (b) (row and column): 'lens' (u, v) and/or 't', "
                     "comma-separated: the 5D kernel without that coupling (the weight then ignores the axis)")
+    ap.add_argument("--kernel-from", default="sigma_s", choices=["sigma_s", "cov2"],
+                    help="cov2: (b)'s Σ is cov2 on the pixel axes (zero elsewhere), a control: today's image kernel "
+                    "applied to the samples at their positions, with the pixel window")
     args = ap.parse_args()
     log = lambda s: print(s, flush=True)
     t0 = time.time()
@@ -269,6 +292,9 @@ def main():
         sigma_s[..., :, idx] = 0.0
     cov = read_channels(os.path.join(args.dumps, "cov.exr"))
     cov2 = np.stack([cov["cov2.xx"], cov["cov2.xy"], cov["cov2.yy"]], -1)
+    if args.kernel_from == "cov2":
+        sigma_s = np.zeros_like(sigma_s)
+        sigma_s[..., 0, 0], sigma_s[..., 0, 1], sigma_s[..., 1, 0], sigma_s[..., 1, 1] = (cov2[..., 0], cov2[..., 1], cov2[..., 1], cov2[..., 2])
     ref, ref_var, ref_spp = reference(W, H, min(args.ref_chunks, MAX_REF_CHUNKS))
     log("reference: %d spp from the cache's chunks" % ref_spp)
     lab = region_masks(args.dumps, ref, args.binary, log)
@@ -283,8 +309,10 @@ def main():
     ys = np.concatenate([pix[n][0] for n in names])
     xs = np.concatenate([pix[n][1] for n in names])
     log("regions %s: %s px of %s" % (names, [len(pix[n][0]) for n in names], [int(round(fractions[n] * lab.size)) for n in names]))
-    own, img, five = [], [], []
+    own, img, five, img_pp = [], [], [], []
     units = {}
+    # Control of (a): the image gather with Σ_s's pixel block (no windows, no slice) in place of cov2.
+    pp = np.stack([sigma_full[..., 0, 0], sigma_full[..., 0, 1], sigma_full[..., 1, 1]], -1)
     for si, seed in enumerate(seeds):
         smp = np.asarray(np.load(os.path.join(args.dumps, "samples_%d_%d.npy" % (args.spp, seed)), mmap_mode="r"), dtype=np.float64)
         assert smp.shape[:3] == (H, W, args.spp), smp.shape
@@ -293,6 +321,7 @@ def main():
         means = np.where(fin[..., None], L, 0).sum(2) / np.maximum(fin.sum(2), 1)[..., None]
         own.append(means[ys, xs])
         img.append(np.stack([gather_image(means, cov2, k, fin.any(2))[ys, xs] for k in ks]))
+        img_pp.append(np.stack([gather_image(means, pp, k, fin.any(2))[ys, xs] for k in ks]))
         five.append(gather_5d(smp, sigma_s, ks, ys, xs))
         log("  seed %d done (%.0f s)" % (seed, time.time() - t0))
         if si == 0:
@@ -304,12 +333,14 @@ def main():
                 cand[:, :2] = cand[:, -2:] = False
                 sel = list(zip(*np.nonzero(cand & (strong >= np.quantile(strong[cand], 0.8)))))
                 units[reg] = shear_check(smp, sigma_full, sel, axes, log, reg)
+            units["moving_board"] = moving_board_check(args.dumps, log)
         del smp
-    own, img, five = np.stack(own), np.stack(img), np.stack(five)  # S×n×3, S×K×n×3, S×K×n×3
+    own, img, five, img_pp = np.stack(own), np.stack(img), np.stack(five), np.stack(img_pp)  # S×n×3, S×K×n×3 …
     r, rv = ref[ys, xs], ref_var[ys, xs]
     errs = {"own": [errors(own, r, rv)], "image": [errors(img[:, i], r, rv) for i in range(len(ks))],
-            "5d": [errors(five[:, i], r, rv) for i in range(len(ks))]}
-    res = {"ref_spp": ref_spp, "seeds": seeds, "spp": args.spp, "ks": ks, "per_region": args.per_region, "drop": args.drop,
+            "5d": [errors(five[:, i], r, rv) for i in range(len(ks))],
+            "image_pp": [errors(img_pp[:, i], r, rv) for i in range(len(ks))]}
+    res = {"ref_spp": ref_spp, "seeds": seeds, "spp": args.spp, "ks": ks, "per_region": args.per_region, "drop": args.drop, "kernel_from": args.kernel_from,
            "fractions": fractions, "units_check": units, "regions": {}}
     off = 0
     for n in names:
@@ -319,12 +350,13 @@ def main():
         e = dict(summary(errs, ks, sel), pixels=int(sel.sum()))
         res["regions"][n] = e
     res["image"] = image_rows(res["regions"], names, fractions, ks)
-    for n, e in list(res["regions"].items()) + [("image (one k)", {m: {"oracle": res["image"][m]["one_k"]} for m in ("own", "image", "5d")}),
-                                               ("image (regions' k)", {m: {"oracle": dict(res["image"][m]["region_oracle_k"], k=None)} for m in ("own", "image", "5d")})]:
-        log("%-18s | own %.3g | image k %-5s %.3g (b² %.2g v %.2g) | 5d k %-5s %.3g (b² %.2g v %.2g) | 5d/image %.3f" % (
+    for n, e in list(res["regions"].items()) + [("image (one k)", {m: {"oracle": res["image"][m]["one_k"]} for m in ("own", "image", "5d", "image_pp")}),
+                                               ("image (regions' k)", {m: {"oracle": dict(res["image"][m]["region_oracle_k"], k=None)} for m in ("own", "image", "5d", "image_pp")})]:
+        log("%-18s | own %.3g | image k %-5s %.3g (b² %.2g v %.2g) | 5d k %-5s %.3g (b² %.2g v %.2g) | 5d/image %.3f | image_pp %.3g" % (
             n, e["own"]["oracle"]["rel_mse"], e["image"]["oracle"]["k"], e["image"]["oracle"]["rel_mse"],
             e["image"]["oracle"]["bias2"], e["image"]["oracle"]["variance"], e["5d"]["oracle"]["k"], e["5d"]["oracle"]["rel_mse"],
-            e["5d"]["oracle"]["bias2"], e["5d"]["oracle"]["variance"], e["5d"]["oracle"]["rel_mse"] / e["image"]["oracle"]["rel_mse"]))
+            e["5d"]["oracle"]["bias2"], e["5d"]["oracle"]["variance"], e["5d"]["oracle"]["rel_mse"] / e["image"]["oracle"]["rel_mse"],
+            e["image_pp"]["oracle"]["rel_mse"]))
     res["seconds"] = time.time() - t0
     res["load_average"] = os.getloadavg()
     allr = json.load(open(args.json)) if os.path.isfile(args.json) else {}
