@@ -60,7 +60,7 @@ AOVS = "albedo:albedo,nn:sh_normal"
 SCENES = [
     dict(name="snooker", file="fig5_9_snooker.xml", defines={}, budget=8.0, ref_spp=16384,
          insets=[(0.5, 0.2, 0.32, 0.4), (0.0, 0.68, 0.25, 0.32)], required=True),
-    dict(name="helicopter", file="fig5_11_helicopter.xml", defines={}, budget=8.0, ref_spp=8192,
+    dict(name="helicopter", file="fig5_11_helicopter.xml", defines={}, budget=8.0, ref_spp=16384,
          insets=[(0.3, 0.55, 0.45, 0.3), (0.3, 0.28, 0.4, 0.2)], required=True),
     dict(name="dof_small", file="fig5_6_dof_checkerboard.xml", defines={}, budget=4.0, ref_spp=8192,
          insets=[(0.0, 0.5, 0.3, 0.4), (0.4, 0.4, 0.25, 0.3)], required=False),
