@@ -165,6 +165,20 @@ def region_masks(dumps, ref, binary, log):
     return lab
 
 
+def pick_pixels(lab, per_region):
+    """Per region of the masks `lab` a seeded random subset of `per_region` pixels (the same for every method and
+    script, so ratios are paired): region names, {name: (ys, xs)}, {name: share of the image}, all ys, all xs."""
+    names = [n for i, n in enumerate(decompose.REGIONS["helicopter"]) if (lab == i).any()]
+    rnd = np.random.default_rng(19)
+    pix, fractions = {}, {}
+    for n in names:
+        ys, xs = np.nonzero(lab == decompose.REGIONS["helicopter"].index(n))
+        fractions[n] = len(ys) / lab.size
+        pick = np.sort(rnd.permutation(len(ys))[:per_region])
+        pix[n] = (ys[pick], xs[pick])
+    return (names, pix, fractions, np.concatenate([pix[n][0] for n in names]), np.concatenate([pix[n][1] for n in names]))
+
+
 def errors(est, ref, ref_var):
     """Per pixel relative bias² and variance over the seeds' estimates (S×h×w×3), as decompose.decompose."""
     n = est.shape[0]
@@ -298,16 +312,7 @@ def main():
     ref, ref_var, ref_spp = reference(W, H, min(args.ref_chunks, MAX_REF_CHUNKS))
     log("reference: %d spp from the cache's chunks" % ref_spp)
     lab = region_masks(args.dumps, ref, args.binary, log)
-    names = [n for i, n in enumerate(decompose.REGIONS["helicopter"]) if (lab == i).any()]
-    rnd = np.random.default_rng(19)
-    pix, fractions = {}, {}
-    for n in names:
-        ys, xs = np.nonzero(lab == decompose.REGIONS["helicopter"].index(n))
-        fractions[n] = len(ys) / lab.size
-        pick = np.sort(rnd.permutation(len(ys))[:args.per_region])
-        pix[n] = (ys[pick], xs[pick])
-    ys = np.concatenate([pix[n][0] for n in names])
-    xs = np.concatenate([pix[n][1] for n in names])
+    names, pix, fractions, ys, xs = pick_pixels(lab, args.per_region)
     log("regions %s: %s px of %s" % (names, [len(pix[n][0]) for n in names], [int(round(fractions[n] * lab.size)) for n in names]))
     own, img, five, img_pp = [], [], [], []
     units = {}

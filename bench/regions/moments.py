@@ -1,0 +1,248 @@
+#!/usr/bin/env python3
+"""Does the per-sample image kernel's gain survive as per-pixel moments? (issue 6, session 19, offline)
+
+sample19 (sample5d.py, "cov2 at samples") found today's cov2 kernel applied to each SAMPLE at its film position
+0.78× (64 spp) / 0.84× (256 spp) the relMSE of the kernel applied to the pixel means. The renderer keeps no sample
+list; per pixel it could keep moments of the samples' offsets δ = x_s − x̄ from their mean position x̄:
+
+  n, x̄, S0 = Σ L, S1 = Σ δ L (2 × RGB), S2 = Σ δδᵀ L (3 × RGB), T2 = Σ δδᵀ (3)
+
+and expand the per-sample weight of the target pixel p about x̄ of the source pixel q, d = x̄ − m_p:
+
+  w(d + δ) ≈ w(d) + ∇w(d)·δ + ½ δᵀ H(d) δ,  ∇w = −w Q d,  H = w ((Qd)(Qd)ᵀ − Q)   (w = exp(−½ dᵀ Q d))
+
+so that Σ_s w L_s ≈ w S0 + ∇w·S1 + ½ ⟨H, S2⟩ and Σ_s w ≈ w n + ½ ⟨H, T2⟩ (Σ δ = 0). Orders 0, 1, 2.
+
+Kernels (per target pixel, F = cov2 + the 8/3 px floor, A = 4π² k F):
+  * "today": exp(−½ dᵀ A d) at the source's mean position x̄, weighted by its sample count (gather.rs's constant fit
+    at `Moments::pos`); "image": sample5d's (a), the same at the pixel centres, weighted per pixel;
+  * the per-sample kernel Q = A (I + D A)⁻¹, D = I/12 (sample5d's "cov2 at samples": the kernel integrated over the
+    target pixel's box): "samples" exact, sample by sample; "m0", "m1", "m2" its moment expansions.
+  Q's primal covariance is A⁻¹ + D: narrowed by the box's variance D it is A⁻¹, today's kernel at the same k
+  (the "narrowed" control of the brief is "today" at the per-sample oracle's k).
+
+Errors and protocol as sample5d.py (its loaders, regions, pixel subsets, reference, oracle constant k per method and
+region; bias² / variance over the seeds). k on a grid of factors √2 (sample5d's 2).
+
+Usage: .venv/bin/python bench/regions/moments.py --dumps /tmp/s19dump --spp 64 [--per-region 600] [--seeds 1,2,3]
+       [--json bench/regions/moments.json] [--label spp64]
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import sample5d  # noqa: E402
+from sample5d import decompose, run  # noqa: E402
+
+BOX = 1.0 / 12.0  # the pixel box's variance per axis
+ORDERS = (0, 1, 2)
+
+
+def cov2_matrix(cov2):
+    """cov2 (…×3: xx, xy, yy) as floored 2×2 matrices (GaussianFilter's floor)."""
+    m = np.stack([np.stack([cov2[..., 0], cov2[..., 1]], -1), np.stack([cov2[..., 1], cov2[..., 2]], -1)], -2)
+    return sample5d.floor(m)
+
+
+def precisions(f, k, per_sample):
+    """The weight's precision of the floored cov2 `f` (…×2×2) at k: A = 4π² k F (today's kernel, eq. 5.8's
+    "filter = inverse spectrum") or, per_sample, Q = A (I + D A)⁻¹ (A's kernel integrated over the target's box)."""
+    a = 4 * np.pi ** 2 * k * f
+    if not per_sample:
+        return a
+    q = a @ np.linalg.inv(np.eye(2) + BOX * a)
+    return 0.5 * (q + np.swapaxes(q, -1, -2))
+
+
+def mono(d):
+    """The quadratic monomials (xx, xy, yy) of offsets d (…×2)."""
+    return np.stack([d[..., 0] * d[..., 0], d[..., 0] * d[..., 1], d[..., 1] * d[..., 1]], -1)
+
+
+def quad(q3, m3):
+    """⟨M, S⟩ for a symmetric M given as (xx, xy, yy) and S's monomial sums (xx, xy, yy) (the xy term twice)."""
+    return q3[..., 0] * m3[..., 0] + 2 * q3[..., 1] * m3[..., 1] + q3[..., 2] * m3[..., 2]
+
+
+def pixel_moments(samples, rows=16):
+    """Per pixel n, x̄ (2), S0 (3), S1 (2×3), S2 (3×3, rows xx, xy, yy), T2 (3) of the finite samples (H×W×N×8);
+    a pixel without samples gets x̄ at its centre and zero sums."""
+    H, W = samples.shape[:2]
+    out = {"n": np.zeros((H, W)), "xbar": np.zeros((H, W, 2)), "s0": np.zeros((H, W, 3)), "s1": np.zeros((H, W, 2, 3)),
+           "s2": np.zeros((H, W, 3, 3)), "t2": np.zeros((H, W, 3))}
+    for r0 in range(0, H, rows):
+        s = np.asarray(samples[r0:r0 + rows], dtype=np.float64)
+        L = s[..., 5:8]
+        fin = np.isfinite(L).all(-1)
+        n = fin.sum(2)
+        L = np.where(fin[..., None], L, 0.0)
+        p = np.where(fin[..., None], s[..., :2], 0.0)
+        y, x = np.mgrid[r0:r0 + len(s), 0:W]
+        xbar = np.where(n[..., None] > 0, p.sum(2) / np.maximum(n, 1)[..., None], np.stack([x + 0.5, y + 0.5], -1))
+        d = np.where(fin[..., None], p - xbar[:, :, None], 0.0)
+        m = mono(d)
+        sl = slice(r0, r0 + len(s))
+        out["n"][sl], out["xbar"][sl], out["s0"][sl] = n, xbar, L.sum(2)
+        out["s1"][sl] = np.einsum("hwna,hwnc->hwac", d, L)
+        out["s2"][sl] = np.einsum("hwna,hwnc->hwac", m, L)
+        out["t2"][sl] = m.sum(2)
+    return out
+
+
+def gaussian_taylor(d, q):
+    """w = exp(−½ dᵀ Q d), ∇w = −w Q d, H = w ((Qd)(Qd)ᵀ − Q) as (xx, xy, yy), for d (…×2), Q (…×2×2)."""
+    g = np.einsum("...ab,...b->...a", q, d)
+    w = np.exp(-0.5 * (d * g).sum(-1))
+    hess = w[..., None] * (mono(g) - np.stack([q[..., 0, 0], q[..., 0, 1], q[..., 1, 1]], -1))
+    return w, -w[..., None] * g, hess
+
+
+def expanded_sums(w, grad, hess, mom, order):
+    """Σ_s w(x_s) L_s and Σ_s w(x_s) of one source pixel's moments `mom` (dict of the pixel_moments arrays at the
+    source, broadcast against w) from the kernel's value, gradient and Hessian at x̄, to `order`."""
+    num = w[..., None] * mom["s0"]
+    den = w * mom["n"]
+    if order >= 1:
+        num = num + np.einsum("...a,...ac->...c", grad, mom["s1"])
+    if order >= 2:
+        num = num + 0.5 * np.einsum("...a,...ac->...c", hess * np.array([1.0, 2.0, 1.0]), mom["s2"])
+        den = den + 0.5 * quad(hess, mom["t2"])
+    return num, den
+
+
+def gather_moments(mom, qs, ys, xs, orders=ORDERS, taylor=gaussian_taylor):
+    """The moment gathers at the targets (ys, xs) for the precisions qs (K×n×2×2): (len(orders), K, n, 3). The kernel
+    about the target's centre m_p evaluated at each source's x̄ (d = x̄_q − m_p) and expanded in the source's δ."""
+    H, W = mom["n"].shape
+    ys, xs = np.asarray(ys), np.asarray(xs)
+    m = np.stack([xs + 0.5, ys + 0.5], -1)
+    num = np.zeros((len(orders),) + qs.shape[:2] + (3,))
+    den = np.zeros((len(orders),) + qs.shape[:2])
+    for dy, dx in sample5d.offsets():
+        qy, qx = ys + dy, xs + dx
+        ok = (qx >= 0) & (qx < W) & (qy >= 0) & (qy < H)
+        if not ok.any():
+            continue
+        cy, cx = np.clip(qy, 0, H - 1), np.clip(qx, 0, W - 1)
+        src = {key: np.where(ok.reshape((-1,) + (1,) * (v.ndim - 2)), v[cy, cx], 0.0) for key, v in mom.items()}
+        w, grad, hess = taylor(src["xbar"] - m, qs)
+        for i, o in enumerate(orders):
+            a, b = expanded_sums(w, grad, hess, src, o)
+            num[i] += a
+            den[i] += b
+    return num / den[..., None]
+
+
+def gather_samples(samples, qs, ys, xs, batch=64):
+    """The per-sample gather Σ_s w(x_s − m_p) L_s / Σ_s w(x_s − m_p), w = exp(−½ dᵀ Q_p d), over the samples of the
+    pixels within RADIUS of each target: (K, n, 3). Non-finite samples get no weight."""
+    H, W = samples.shape[:2]
+    ys, xs = np.asarray(ys), np.asarray(xs)
+    c = -0.5 * np.stack([qs[..., 0, 0], 2 * qs[..., 0, 1], qs[..., 1, 1]], -1)  # K×n×3
+    out = np.zeros(qs.shape[:2] + (3,))
+    for b0 in range(0, len(ys), batch):
+        py, px = ys[b0:b0 + batch], xs[b0:b0 + batch]
+        cb = np.moveaxis(c[:, b0:b0 + batch], 0, -1)  # b×3×K
+        m = np.stack([px + 0.5, py + 0.5], -1)
+        num = np.zeros((len(py), qs.shape[0], 3))
+        den = np.zeros((len(py), qs.shape[0]))
+        for dy, dx in sample5d.offsets():
+            qy, qx = py + dy, px + dx
+            ok = (qx >= 0) & (qx < W) & (qy >= 0) & (qy < H)
+            if not ok.any():
+                continue
+            s = np.asarray(samples[np.clip(qy, 0, H - 1), np.clip(qx, 0, W - 1)], dtype=np.float64)  # b×N×8
+            L = s[..., 5:8]
+            fin = np.isfinite(L).all(-1) & ok[:, None]
+            L = np.where(fin[..., None], L, 0.0)
+            d = np.where(fin[..., None], s[..., :2] - m[:, None], 0.0)
+            wt = np.exp(np.matmul(mono(d), cb)) * fin[..., None]  # b×N×K
+            num += np.matmul(np.swapaxes(wt, 1, 2), L)
+            den += wt.sum(1)
+        out[:, b0:b0 + batch] = np.moveaxis(num / den[..., None], 1, 0)
+    return out
+
+
+def scan(errs, sel, ks):
+    rows = [{"k": ks[i] if len(errs) > 1 else None, "bias2": float(b[sel].mean()), "variance": float(v[sel].mean()),
+             "rel_mse": float(b[sel].mean() + v[sel].mean())} for i, (b, v) in enumerate(errs)]
+    return {"oracle": min(rows, key=lambda r: r["rel_mse"]), "scan": rows}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--dumps", required=True)
+    ap.add_argument("--seeds", default="1,2,3")
+    ap.add_argument("--spp", type=int, default=64)
+    ap.add_argument("--per-region", type=int, default=600)
+    ap.add_argument("--ks", default=",".join("%.6g" % 2 ** (i / 2) for i in range(15)))  # 1 … 128, factors √2
+    ap.add_argument("--json", default=os.path.join(HERE, "moments.json"))
+    ap.add_argument("--label", default=None)
+    args = ap.parse_args()
+    log = lambda s: print(s, flush=True)
+    t0 = time.time()
+    seeds = [int(s) for s in args.seeds.split(",")]
+    ks = [float(k) for k in args.ks.split(",")]
+    cov = sample5d.read_channels(os.path.join(args.dumps, "cov.exr"))
+    cov2 = np.stack([cov["cov2.xx"], cov["cov2.xy"], cov["cov2.yy"]], -1)
+    H, W = cov2.shape[:2]
+    ref, ref_var, ref_spp = sample5d.reference(W, H, sample5d.MAX_REF_CHUNKS)
+    lab = sample5d.region_masks(args.dumps, ref, None, log)
+    names, pix, fractions, ys, xs = sample5d.pick_pixels(lab, args.per_region)
+    log("reference %d spp; regions %s: %s px" % (ref_spp, names, [len(pix[n][0]) for n in names]))
+    f = cov2_matrix(cov2[ys, xs])
+    qa = np.stack([precisions(f, k, False) for k in ks])
+    qq = np.stack([precisions(f, k, True) for k in ks])
+    methods = ["own", "image", "today", "samples"] + ["m%d" % o for o in ORDERS]
+    est = {m: [] for m in methods}
+    for seed in seeds:
+        smp = np.load(os.path.join(args.dumps, "samples_%d_%d.npy" % (args.spp, seed)), mmap_mode="r")
+        assert smp.shape[:3] == (H, W, args.spp), smp.shape
+        mom = pixel_moments(smp)
+        means = mom["s0"] / np.maximum(mom["n"], 1)[..., None]
+        est["own"].append(means[ys, xs][None])
+        est["image"].append(np.stack([sample5d.gather_image(means, cov2, k, mom["n"] > 0)[ys, xs] for k in ks]))
+        est["today"].append(gather_moments(mom, qa, ys, xs, orders=(0,))[0])
+        for o, g in zip(ORDERS, gather_moments(mom, qq, ys, xs)):
+            est["m%d" % o].append(g)
+        est["samples"].append(gather_samples(smp, qq, ys, xs))
+        log("  seed %d done (%.0f s)" % (seed, time.time() - t0))
+        del smp, mom
+    r, rv = ref[ys, xs], ref_var[ys, xs]
+    errs = {m: [sample5d.errors(e[:, i], r, rv) for i in range(e.shape[1])] for m, e in ((m, np.stack(est[m])) for m in methods)}
+    res = {"ref_spp": ref_spp, "seeds": seeds, "spp": args.spp, "ks": ks, "per_region": args.per_region,
+           "fractions": fractions, "regions": {}, "image": {}}
+    off = 0
+    for n in names:
+        sel = np.zeros(len(ys), bool)
+        sel[off:off + len(pix[n][0])] = True
+        off += len(pix[n][0])
+        res["regions"][n] = {m: scan(errs[m], sel, ks) for m in methods}
+    for m in methods:  # the image from the regions' subsets, each weighted by its area: one k, and the regions' k
+        reg = [res["regions"][n][m] for n in names]
+        per_k = [{key: sum(fractions[n] * rr["scan"][i][key] for n, rr in zip(names, reg)) for key in ("bias2", "variance", "rel_mse")}
+                 for i in range(len(reg[0]["scan"]))]
+        for i, row in enumerate(per_k):
+            row["k"] = reg[0]["scan"][i]["k"]
+        res["image"][m] = {"one_k": min(per_k, key=lambda q: q["rel_mse"]), "scan": per_k,
+                           "region_oracle_k": {key: sum(fractions[n] * rr["oracle"][key] for n, rr in zip(names, reg)) for key in ("bias2", "variance", "rel_mse")}}
+    for n, e in list(res["regions"].items()) + [("image one k", {m: {"oracle": res["image"][m]["one_k"]} for m in methods}),
+                                               ("image regions' k", {m: {"oracle": dict(res["image"][m]["region_oracle_k"], k=None)} for m in methods})]:
+        base = e["image"]["oracle"]["rel_mse"]
+        log("%-16s " % n + " | ".join("%s %.3g k %s (%.2f)" % (m, e[m]["oracle"]["rel_mse"], e[m]["oracle"]["k"], e[m]["oracle"]["rel_mse"] / base) for m in methods))
+    res["seconds"] = time.time() - t0
+    res["load_average"] = os.getloadavg()
+    allr = json.load(open(args.json)) if os.path.isfile(args.json) else {}
+    allr[args.label or "spp%d" % args.spp] = res
+    json.dump(allr, open(args.json, "w"), indent=1)
+    log("wrote %s (%.0f s)" % (args.json, res["seconds"]))
+
+
+if __name__ == "__main__":
+    main()
