@@ -169,6 +169,135 @@ def gather_samples(samples, qs, ys, xs, batch=64):
     return out
 
 
+AGGREGATE_MIN_STD = 1.0  # gather.rs: a kernel narrower than this (primal std, px) is averaged over each pixel
+SUB = 4  # gather.rs's pixel_average: SUB × SUB midpoints
+MIN_SPREAD = 0.25  # gather.rs: the linear fit's least spread (px²) along a direction to fit its slope
+
+
+def sums_of(w, d, m):
+    """The fit's weighted sums of weights w (…), offsets d (…×2) and values m (…×3), summed over axis -1 of w."""
+    return {"w": w.sum(-1), "wd": np.einsum("...n,...na->...a", w, d), "wdd": np.einsum("...n,...na->...a", w, mono(d)),
+            "wm": np.einsum("...n,...nc->...c", w, m), "wmd": np.einsum("...n,...nc,...na->...ca", w, m, d)}
+
+
+def add_sums(acc, s):
+    for key, v in s.items():
+        acc[key] = acc[key] + v if key in acc else v
+    return acc
+
+
+def solve(s, linear):
+    """gather.rs's FitSums::solve without the glint guard: the weighted mean, or the plane through the values at
+    their offsets valued at d = 0, its slope over the directions whose weighted position variance is ≥ MIN_SPREAD
+    (constant where none is, or where the plane is negative or not finite)."""
+    const = s["wm"] / s["w"][..., None]
+    if not linear:
+        return const
+    db = s["wd"] / s["w"][..., None]
+    c3 = s["wdd"] / s["w"][..., None] - mono(db)
+    c = np.stack([np.stack([c3[..., 0], c3[..., 1]], -1), np.stack([c3[..., 1], c3[..., 2]], -1)], -2)
+    lam, e = np.linalg.eigh(c)
+    inv = np.where(lam >= MIN_SPREAD, 1.0 / np.where(lam >= MIN_SPREAD, lam, 1.0), 0.0)
+    g = np.einsum("...ak,...k,...bk,...b->...a", e, inv, e, db)  # C⁺ d̄
+    u0 = (1 + (g * db).sum(-1)) / s["w"]
+    u = -g / s["w"][..., None]
+    val = u0[..., None] * s["wm"] + np.einsum("...a,...ca->...c", u, s["wmd"])
+    bad = ~((val >= 0) & np.isfinite(val)).all(-1) | (lam < MIN_SPREAD).all(-1)
+    return np.where(bad[..., None], const, val)
+
+
+def renderer_weight(qa, o):
+    """gather.rs's pixel_weight for the source at centre offset o (2,) from the target's centre: exp(−½ oᵀ A o), or
+    where A's narrowest primal std is below AGGREGATE_MIN_STD its average over SUB × SUB midpoints of the source
+    pixel; points beyond RADIUS count 0. qa: K×n×2×2, returns K×n."""
+    min_var = 1.0 / np.linalg.eigvalsh(qa)[..., -1]
+    at = lambda p: np.exp(-0.5 * np.einsum("a,...ab,b->...", p, qa, p)) * (p @ p <= sample5d.RADIUS ** 2)
+    mid = (np.arange(SUB) + 0.5) / SUB - 0.5
+    avg = sum(at(o + np.array([a, b])) for a in mid for b in mid) / SUB ** 2
+    return np.where(min_var >= AGGREGATE_MIN_STD ** 2, at(np.asarray(o, float)), avg)
+
+
+def fit_sums_renderer(mom, qa, ys, xs):
+    """gather.rs's sums: each pixel's mean at its mean sample position x̄ weighted by renderer_weight (not by count)."""
+    H, W = mom["n"].shape
+    m = np.stack([xs + 0.5, ys + 0.5], -1)
+    acc = {}
+    for dy, dx in sample5d.offsets():
+        qy, qx = ys + dy, xs + dx
+        ok = (qx >= 0) & (qx < W) & (qy >= 0) & (qy < H)
+        cy, cx = np.clip(qy, 0, H - 1), np.clip(qx, 0, W - 1)
+        ok = ok & (mom["n"][cy, cx] > 0)
+        w = renderer_weight(qa, np.array([dx, dy], float)) * ok
+        mean = mom["s0"][cy, cx] / np.maximum(mom["n"][cy, cx], 1)[:, None]
+        acc = add_sums(acc, sums_of(w[..., None], (mom["xbar"][cy, cx] - m)[:, None], mean[:, None]))
+    return acc
+
+
+def fit_sums_samples(samples, qs, ys, xs, batch=64):
+    """The fit's sums over the samples themselves (weights exp(−½ dᵀ Q_p d), d = x_s − m_p): the per-sample gather
+    (constant) and the local linear regression through the samples (linear). Arrays K×n×…"""
+    H, W = samples.shape[:2]
+    out = None
+    for b0 in range(0, len(ys), batch):
+        py, px = ys[b0:b0 + batch], xs[b0:b0 + batch]
+        qb = qs[:, b0:b0 + batch]
+        m = np.stack([px + 0.5, py + 0.5], -1)
+        acc = {}
+        for dy, dx in sample5d.offsets():
+            qy, qx = py + dy, px + dx
+            ok = (qx >= 0) & (qx < W) & (qy >= 0) & (qy < H)
+            if not ok.any():
+                continue
+            s = np.asarray(samples[np.clip(qy, 0, H - 1), np.clip(qx, 0, W - 1)], dtype=np.float64)
+            L = s[..., 5:8]
+            fin = np.isfinite(L).all(-1) & ok[:, None]
+            L = np.where(fin[..., None], L, 0.0)
+            d = np.where(fin[..., None], s[..., :2] - m[:, None], 0.0)
+            w = np.exp(-0.5 * np.einsum("bna,kbac,bnc->kbn", d, qb, d)) * fin
+            acc = add_sums(acc, sums_of(w, d, L))
+        out = acc if out is None else {key: np.concatenate([out[key], v], 1) for key, v in acc.items()}
+    return out
+
+
+# The fit's position monomials p(d) and their gradients and Hessians (xx, xy, yy): 1, dx, dy, dx², dx dy, dy².
+def poly_taylor(d):
+    z, o = np.zeros(d.shape[:-1]), np.ones(d.shape[:-1])
+    x, y = d[..., 0], d[..., 1]
+    val = [o, x, y, x * x, x * y, y * y]
+    grad = [(z, z), (o, z), (z, o), (2 * x, z), (y, x), (z, 2 * y)]
+    hess = [(0, 0, 0), (0, 0, 0), (0, 0, 0), (2, 0, 0), (0, 1, 0), (0, 0, 2)]
+    return [(v, np.stack(g, -1), np.array(h, float)) for v, g, h in zip(val, grad, hess)]
+
+
+def fit_sums_moments(mom, qs, ys, xs, order, taylor=gaussian_taylor):
+    """The fit's sums Σ_s w(d_s) p(d_s) (and × L_s) from the moments: φ = w p expanded to `order` in δ about x̄
+    (product rule: ∇φ = p ∇w + w ∇p, H_φ = p H_w + ∇w ∇pᵀ + ∇p ∇wᵀ + w H_p), as expanded_sums."""
+    H, W = mom["n"].shape
+    m = np.stack([xs + 0.5, ys + 0.5], -1)
+    acc = {}
+    for dy, dx in sample5d.offsets():
+        qy, qx = ys + dy, xs + dx
+        ok = (qx >= 0) & (qx < W) & (qy >= 0) & (qy < H)
+        if not ok.any():
+            continue
+        cy, cx = np.clip(qy, 0, H - 1), np.clip(qx, 0, W - 1)
+        src = {key: np.where(ok.reshape((-1,) + (1,) * (v.ndim - 2)), v[cy, cx], 0.0) for key, v in mom.items()}
+        d = src["xbar"] - m
+        w, gw, hw = taylor(d, qs)
+        terms = []
+        for p, gp, hp in poly_taylor(d):
+            phi = w * p
+            gphi = p[..., None] * gw + w[..., None] * gp
+            cross = np.stack([2 * gw[..., 0] * gp[..., 0], gw[..., 0] * gp[..., 1] + gw[..., 1] * gp[..., 0], 2 * gw[..., 1] * gp[..., 1]], -1)
+            hphi = p[..., None] * hw + cross + w[..., None] * hp
+            terms.append(expanded_sums(phi, gphi, hphi, src, order))
+        (n0, d0), (n1, d1), (n2, d2) = terms[:3]
+        s = {"w": d0, "wd": np.stack([d1, d2], -1), "wdd": np.stack([t[1] for t in terms[3:]], -1), "wm": n0,
+             "wmd": np.stack([n1, n2], -1)}
+        acc = add_sums(acc, s)
+    return acc
+
+
 def scan(errs, sel, ks):
     rows = [{"k": ks[i] if len(errs) > 1 else None, "bias2": float(b[sel].mean()), "variance": float(v[sel].mean()),
              "rel_mse": float(b[sel].mean() + v[sel].mean())} for i, (b, v) in enumerate(errs)]
@@ -199,7 +328,8 @@ def main():
     f = cov2_matrix(cov2[ys, xs])
     qa = np.stack([precisions(f, k, False) for k in ks])
     qq = np.stack([precisions(f, k, True) for k in ks])
-    methods = ["own", "image", "today", "samples"] + ["m%d" % o for o in ORDERS]
+    methods = ["own", "image", "today", "renderer", "samples"] + ["m%d" % o for o in ORDERS]
+    methods += [m + "_lin" for m in methods[3:]]
     est = {m: [] for m in methods}
     for seed in seeds:
         smp = np.load(os.path.join(args.dumps, "samples_%d_%d.npy" % (args.spp, seed)), mmap_mode="r")
@@ -209,9 +339,12 @@ def main():
         est["own"].append(means[ys, xs][None])
         est["image"].append(np.stack([sample5d.gather_image(means, cov2, k, mom["n"] > 0)[ys, xs] for k in ks]))
         est["today"].append(gather_moments(mom, qa, ys, xs, orders=(0,))[0])
-        for o, g in zip(ORDERS, gather_moments(mom, qq, ys, xs)):
-            est["m%d" % o].append(g)
-        est["samples"].append(gather_samples(smp, qq, ys, xs))
+        sums = {"renderer": fit_sums_renderer(mom, qa, ys, xs), "samples": fit_sums_samples(smp, qq, ys, xs)}
+        for o in ORDERS:
+            sums["m%d" % o] = fit_sums_moments(mom, qq, ys, xs, o)
+        for m, sm in sums.items():
+            est[m].append(solve(sm, False))
+            est[m + "_lin"].append(solve(sm, True))
         log("  seed %d done (%.0f s)" % (seed, time.time() - t0))
         del smp, mom
     r, rv = ref[ys, xs], ref_var[ys, xs]
@@ -234,7 +367,7 @@ def main():
                            "region_oracle_k": {key: sum(fractions[n] * rr["oracle"][key] for n, rr in zip(names, reg)) for key in ("bias2", "variance", "rel_mse")}}
     for n, e in list(res["regions"].items()) + [("image one k", {m: {"oracle": res["image"][m]["one_k"]} for m in methods}),
                                                ("image regions' k", {m: {"oracle": dict(res["image"][m]["region_oracle_k"], k=None)} for m in methods})]:
-        base = e["image"]["oracle"]["rel_mse"]
+        base = e["renderer"]["oracle"]["rel_mse"]
         log("%-16s " % n + " | ".join("%s %.3g k %s (%.2f)" % (m, e[m]["oracle"]["rel_mse"], e[m]["oracle"]["k"], e[m]["oracle"]["rel_mse"] / base) for m in methods))
     res["seconds"] = time.time() - t0
     res["load_average"] = os.getloadavg()

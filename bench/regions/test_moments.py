@@ -117,6 +117,51 @@ def test_the_expansion_converges_to_the_per_sample_gather_as_the_kernel_widens()
     assert np.allclose(moments.gather_moments(moments.pixel_moments(smp), q, YS, XS), [0.3, 0.5, 0.7], rtol=0, atol=1e-12)
 
 
+def test_the_fit_sums_give_the_constant_gathers():
+    """The constant fit of fit_sums_samples / fit_sums_moments is gather_samples / gather_moments (1e-10)."""
+    smp = noisy()
+    mom = moments.pixel_moments(smp)
+    qs = np.stack([moments.precisions(np.broadcast_to(np.eye(2) * 0.03, (len(YS), 2, 2)), k, True) for k in (0.5, 4.0)])
+    assert np.allclose(moments.solve(moments.fit_sums_samples(smp, qs, YS, XS, batch=3), False), moments.gather_samples(smp, qs, YS, XS), rtol=1e-10, atol=0)
+    ref = moments.gather_moments(mom, qs, YS, XS)
+    for o in moments.ORDERS:
+        assert np.allclose(moments.solve(moments.fit_sums_moments(mom, qs, YS, XS, o), False), ref[o], rtol=1e-10, atol=0), o
+
+
+def test_the_moment_linear_fit_is_exact_for_a_flat_kernel_and_the_plane_is_recovered():
+    """With a constant kernel (Q = 0) every sum is a polynomial of degree ≤ 2 in δ: the order-2 moment sums equal the
+    sample sums (1e-10), order 1 does not. On a noise-free plane L = a + b·x the per-sample linear fit returns the
+    plane at the centre (1e-10) where the constant fit does not, and gather.rs's rule (means at x̄) does too."""
+    smp = noisy()
+    mom = moments.pixel_moments(smp)
+    flat = np.zeros((1, len(YS), 2, 2))
+    want = moments.fit_sums_samples(smp, flat, YS, XS)
+    got2, got1 = (moments.fit_sums_moments(mom, flat, YS, XS, o) for o in (2, 1))
+    for key in want:
+        assert np.allclose(got2[key], want[key], rtol=1e-10, atol=1e-12), key
+    assert not np.allclose(got1["wdd"], want["wdd"], rtol=1e-6, atol=0)
+    b = np.array([[0.02, -0.01], [0.01, 0.03], [-0.015, 0.005]])  # per channel, per px
+    smp[..., 5:] = 1.0 + smp[..., :2] @ b.T
+    mom = moments.pixel_moments(smp)
+    plane = 1.0 + np.stack([XS + 0.5, YS + 0.5], -1) @ b.T
+    q = np.broadcast_to(np.eye(2) / 4.0, (1, len(YS), 2, 2)).copy()
+    assert np.allclose(moments.solve(moments.fit_sums_samples(smp, q, YS, XS), True), plane, rtol=1e-10, atol=0)
+    assert not np.allclose(moments.solve(moments.fit_sums_samples(smp, q, YS, XS), False), plane, rtol=1e-4, atol=0)
+    assert np.allclose(moments.solve(moments.fit_sums_renderer(mom, q, YS, XS), True), plane, rtol=1e-10, atol=0)
+
+
+def test_the_renderer_weight_averages_a_narrow_kernel_over_the_pixel():
+    """renderer_weight: a kernel of primal std ≥ 1 px is taken at the source's centre; a narrower one is the mean of
+    the kernel over the 4×4 midpoints (gather.rs's pixel_average), checked against an explicit double loop."""
+    o = np.array([1.0, -2.0])
+    wide = np.broadcast_to(np.linalg.inv(np.diag([1.5, 1.1])), (1, 1, 2, 2))
+    assert np.allclose(moments.renderer_weight(wide, o), np.exp(-0.5 * o @ wide[0, 0] @ o), rtol=1e-14)
+    narrow = np.broadcast_to(np.linalg.inv(np.array([[0.6, 0.1], [0.1, 2.0]])), (1, 1, 2, 2))
+    pts = [o + [(a + 0.5) / 4 - 0.5, (c + 0.5) / 4 - 0.5] for a in range(4) for c in range(4)]
+    want = np.mean([np.exp(-0.5 * p @ narrow[0, 0] @ p) for p in pts])
+    assert np.allclose(moments.renderer_weight(narrow, o), want, rtol=1e-14)
+
+
 if __name__ == "__main__":
     for name, fn in sorted(globals().items()):
         if name.startswith("test_") and callable(fn):
