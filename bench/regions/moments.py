@@ -116,14 +116,11 @@ def expanded_sums(w, grad, hess, mom, order):
     return num, den
 
 
-def gather_moments(mom, qs, ys, xs, orders=ORDERS, taylor=gaussian_taylor):
-    """The moment gathers at the targets (ys, xs) for the precisions qs (K×n×2×2): (len(orders), K, n, 3). The kernel
-    about the target's centre m_p evaluated at each source's x̄ (d = x̄_q − m_p) and expanded in the source's δ."""
+def sources(mom, ys, xs):
+    """Per pixel offset (dy, dx) within RADIUS: the offsets d = x̄_q − m_p of the sources q = p + (dx, dy) from the
+    targets' centres m_p, and the sources' moments (zero where q is outside the image)."""
     H, W = mom["n"].shape
-    ys, xs = np.asarray(ys), np.asarray(xs)
     m = np.stack([xs + 0.5, ys + 0.5], -1)
-    num = np.zeros((len(orders),) + qs.shape[:2] + (3,))
-    den = np.zeros((len(orders),) + qs.shape[:2])
     for dy, dx in sample5d.offsets():
         qy, qx = ys + dy, xs + dx
         ok = (qx >= 0) & (qx < W) & (qy >= 0) & (qy < H)
@@ -131,7 +128,16 @@ def gather_moments(mom, qs, ys, xs, orders=ORDERS, taylor=gaussian_taylor):
             continue
         cy, cx = np.clip(qy, 0, H - 1), np.clip(qx, 0, W - 1)
         src = {key: np.where(ok.reshape((-1,) + (1,) * (v.ndim - 2)), v[cy, cx], 0.0) for key, v in mom.items()}
-        w, grad, hess = taylor(src["xbar"] - m, qs)
+        yield dy, dx, src["xbar"] - m, src
+
+
+def gather_moments(mom, qs, ys, xs, orders=ORDERS, taylor=gaussian_taylor):
+    """The moment gathers at the targets (ys, xs) for the precisions qs (K×n×2×2): (len(orders), K, n, 3). The kernel
+    about the target's centre m_p evaluated at each source's x̄ (d = x̄_q − m_p) and expanded in the source's δ."""
+    num = np.zeros((len(orders),) + qs.shape[:2] + (3,))
+    den = np.zeros((len(orders),) + qs.shape[:2])
+    for _, _, d, src in sources(mom, np.asarray(ys), np.asarray(xs)):
+        w, grad, hess = taylor(d, qs)
         for i, o in enumerate(orders):
             a, b = expanded_sums(w, grad, hess, src, o)
             num[i] += a
@@ -219,17 +225,11 @@ def renderer_weight(qa, o):
 
 def fit_sums_renderer(mom, qa, ys, xs):
     """gather.rs's sums: each pixel's mean at its mean sample position x̄ weighted by renderer_weight (not by count)."""
-    H, W = mom["n"].shape
-    m = np.stack([xs + 0.5, ys + 0.5], -1)
     acc = {}
-    for dy, dx in sample5d.offsets():
-        qy, qx = ys + dy, xs + dx
-        ok = (qx >= 0) & (qx < W) & (qy >= 0) & (qy < H)
-        cy, cx = np.clip(qy, 0, H - 1), np.clip(qx, 0, W - 1)
-        ok = ok & (mom["n"][cy, cx] > 0)
-        w = renderer_weight(qa, np.array([dx, dy], float)) * ok
-        mean = mom["s0"][cy, cx] / np.maximum(mom["n"][cy, cx], 1)[:, None]
-        acc = add_sums(acc, sums_of(w[..., None], (mom["xbar"][cy, cx] - m)[:, None], mean[:, None]))
+    for dy, dx, d, src in sources(mom, ys, xs):
+        w = renderer_weight(qa, np.array([dx, dy], float)) * (src["n"] > 0)
+        mean = src["s0"] / np.maximum(src["n"], 1)[:, None]
+        acc = add_sums(acc, sums_of(w[..., None], d[:, None], mean[:, None]))
     return acc
 
 
@@ -272,17 +272,8 @@ def poly_taylor(d):
 def fit_sums_moments(mom, qs, ys, xs, order, taylor=gaussian_taylor):
     """The fit's sums Σ_s w(d_s) p(d_s) (and × L_s) from the moments: φ = w p expanded to `order` in δ about x̄
     (product rule: ∇φ = p ∇w + w ∇p, H_φ = p H_w + ∇w ∇pᵀ + ∇p ∇wᵀ + w H_p), as expanded_sums."""
-    H, W = mom["n"].shape
-    m = np.stack([xs + 0.5, ys + 0.5], -1)
     acc = {}
-    for dy, dx in sample5d.offsets():
-        qy, qx = ys + dy, xs + dx
-        ok = (qx >= 0) & (qx < W) & (qy >= 0) & (qy < H)
-        if not ok.any():
-            continue
-        cy, cx = np.clip(qy, 0, H - 1), np.clip(qx, 0, W - 1)
-        src = {key: np.where(ok.reshape((-1,) + (1,) * (v.ndim - 2)), v[cy, cx], 0.0) for key, v in mom.items()}
-        d = src["xbar"] - m
+    for _, _, d, src in sources(mom, ys, xs):
         w, gw, hw = taylor(d, qs)
         terms = []
         for p, gp, hp in poly_taylor(d):
@@ -304,6 +295,32 @@ def scan(errs, sel, ks):
     return {"oracle": min(rows, key=lambda r: r["rel_mse"]), "scan": rows}
 
 
+TABLE = ["image", "renderer", "renderer_lin", "samples", "samples_lin", "m0", "m1", "m2", "m1_lin", "m2_lin"]
+
+
+def table(res, kernel_std):
+    """The README's tables from one JSON entry: per region each method's oracle relMSE ×1e-4 (k; bias² / variance)
+    and its ratio to the renderer's constant fit; then the image's scan over k (one k for the image)."""
+    f = lambda x: "%.3g" % (x * 1e4)
+    rows = ["| region | own | " + " | ".join(TABLE) + " |", "|---" * (len(TABLE) + 2) + "|"]
+    named = [(n, {m: e[m]["oracle"] for m in e}) for n, e in res["regions"].items()]
+    named += [("image, regions' k", {m: dict(res["image"][m]["region_oracle_k"], k=None) for m in res["image"]}),
+              ("image, one k", {m: res["image"][m]["one_k"] for m in res["image"]})]
+    for n, e in named:
+        base = e["renderer"]["rel_mse"]
+        cell = lambda o: "%s (%s%s / %s) %.2f" % (f(o["rel_mse"]), "" if o["k"] is None else "k %.3g; " % o["k"], f(o["bias2"]), f(o["variance"]), o["rel_mse"] / base)
+        label = n if n.startswith("image") else "%s (%d)" % (n, round(res["fractions"][n] * 76800))
+        rows.append("| %s | %s | " % (label, f(e["own"]["rel_mse"])) + " | ".join(cell(e[m]) for m in TABLE) + " |")
+    rows += ["", "| k | narrow / wide primal std of A (px, median) | renderer | samples / renderer | samples_lin / renderer_lin | m1 / renderer | image (a) / renderer | samples: bias² / variance vs renderer |", "|---" * 7 + "|"]
+    sc = {m: res["image"][m]["scan"] for m in res["image"]}
+    for i, k in enumerate(res["ks"]):
+        r, sm = sc["renderer"][i], sc["samples"][i]
+        rows.append("| %.3g | %.2f / %.2f | %s | %.3f | %.3f | %.3f | %.3f | %s / %s vs %s / %s |" % (
+            k, kernel_std[i][0], kernel_std[i][1], f(r["rel_mse"]), sm["rel_mse"] / r["rel_mse"], sc["samples_lin"][i]["rel_mse"] / sc["renderer_lin"][i]["rel_mse"],
+            sc["m1"][i]["rel_mse"] / r["rel_mse"], sc["image"][i]["rel_mse"] / r["rel_mse"], f(sm["bias2"]), f(sm["variance"]), f(r["bias2"]), f(r["variance"])))
+    return "\n".join(rows)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--dumps", required=True)
@@ -313,6 +330,7 @@ def main():
     ap.add_argument("--ks", default=",".join("%.6g" % 2 ** (i / 2) for i in range(15)))  # 1 … 128, factors √2
     ap.add_argument("--json", default=os.path.join(HERE, "moments.json"))
     ap.add_argument("--label", default=None)
+    ap.add_argument("--table", action="store_true", help="print the README's tables from --json's entry --label (no gathers)")
     args = ap.parse_args()
     log = lambda s: print(s, flush=True)
     t0 = time.time()
@@ -327,6 +345,10 @@ def main():
     log("reference %d spp; regions %s: %s px" % (ref_spp, names, [len(pix[n][0]) for n in names]))
     f = cov2_matrix(cov2[ys, xs])
     qa = np.stack([precisions(f, k, False) for k in ks])
+    if args.table:
+        std = [np.median(1 / np.sqrt(np.linalg.eigvalsh(q)[:, ::-1]), 0) for q in qa]  # A's primal std: narrow, wide
+        print(table(json.load(open(args.json))[args.label or "spp%d" % args.spp], std))
+        return
     qq = np.stack([precisions(f, k, True) for k in ks])
     methods = ["own", "image", "today", "renderer", "samples"] + ["m%d" % o for o in ORDERS]
     methods += [m + "_lin" for m in methods[3:]]
