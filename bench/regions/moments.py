@@ -295,7 +295,7 @@ def scan(errs, sel, ks):
     return {"oracle": min(rows, key=lambda r: r["rel_mse"]), "scan": rows}
 
 
-TABLE = ["image", "renderer", "renderer_lin", "samples", "samples_lin", "m0", "m1", "m2", "m1_lin", "m2_lin"]
+TABLE = ["image", "renderer", "samples", "m0", "m1", "m2", "renderer_lin", "samples_lin", "m1_lin"]
 
 
 def table(res, kernel_std):
@@ -319,6 +319,21 @@ def table(res, kernel_std):
             k, kernel_std[i][0], kernel_std[i][1], f(r["rel_mse"]), sm["rel_mse"] / r["rel_mse"], sc["samples_lin"][i]["rel_mse"] / sc["renderer_lin"][i]["rel_mse"],
             sc["m1"][i]["rel_mse"] / r["rel_mse"], sc["image"][i]["rel_mse"] / r["rel_mse"], f(sm["bias2"]), f(sm["variance"]), f(r["bias2"]), f(r["variance"])))
     return "\n".join(rows)
+
+
+def bootstrap(errs, groups, fractions, base, others, n_boot=1000, seed=7):
+    """95 % intervals (2.5 / 97.5 percentiles over `n_boot` resamples of each region's pixels, with replacement) of
+    the image's relMSE ratio method / `base` at the regions' oracle k (re-chosen in every resample), per method of
+    `others`. errs: method -> list over k of (bias², variance) per pixel; groups: region -> its pixels' indices."""
+    rnd = np.random.default_rng(seed)
+    tot = {m: np.stack([b + v for b, v in errs[m]]) for m in [base] + list(others)}  # K × pixels
+    ratios = {m: [] for m in others}
+    for _ in range(n_boot):
+        pick = {n: rnd.choice(g, len(g)) for n, g in groups.items()}
+        img = {m: sum(fractions[n] * t[:, pick[n]].mean(1).min() for n in groups) for m, t in tot.items()}
+        for m in others:
+            ratios[m].append(img[m] / img[base])
+    return {m: np.percentile(r, [2.5, 97.5]).tolist() for m, r in ratios.items()}
 
 
 def main():
@@ -391,6 +406,13 @@ def main():
                                                ("image regions' k", {m: {"oracle": dict(res["image"][m]["region_oracle_k"], k=None)} for m in methods})]:
         base = e["renderer"]["oracle"]["rel_mse"]
         log("%-16s " % n + " | ".join("%s %.3g k %s (%.2f)" % (m, e[m]["oracle"]["rel_mse"], e[m]["oracle"]["k"], e[m]["oracle"]["rel_mse"] / base) for m in methods))
+    groups, off = {}, 0
+    for n in names:
+        groups[n] = np.arange(off, off + len(pix[n][0]))
+        off += len(pix[n][0])
+    res["bootstrap_vs_renderer"] = bootstrap(errs, groups, fractions, "renderer", [m for m in methods if m not in ("own", "renderer")])
+    log("95 %% intervals of the image's ratio to the renderer (regions' k, pixels resampled): %s" % (
+        ", ".join("%s %.3f-%.3f" % (m, *iv) for m, iv in res["bootstrap_vs_renderer"].items())))
     res["seconds"] = time.time() - t0
     res["load_average"] = os.getloadavg()
     allr = json.load(open(args.json)) if os.path.isfile(args.json) else {}
