@@ -14,12 +14,15 @@ and expand the per-sample weight of the target pixel p about x̄ of the source p
 so that Σ_s w L_s ≈ w S0 + ∇w·S1 + ½ ⟨H, S2⟩ and Σ_s w ≈ w n + ½ ⟨H, T2⟩ (Σ δ = 0). Orders 0, 1, 2.
 
 Kernels (per target pixel, F = cov2 + the 8/3 px floor, A = 4π² k F):
-  * "today": exp(−½ dᵀ A d) at the source's mean position x̄, weighted by its sample count (gather.rs's constant fit
-    at `Moments::pos`); "image": sample5d's (a), the same at the pixel centres, weighted per pixel;
+  * "renderer": gather.rs's pixel_weight (exp(−½ dᵀ A d) at the source's centre, or its 4×4 midpoint average over
+    the source pixel for a kernel narrower than 1 px), each pixel's mean at its mean sample position x̄ (the linear
+    fit's offsets); "image": sample5d's (a), A at the centres; "today": A at x̄, weighted by the sample count;
   * the per-sample kernel Q = A (I + D A)⁻¹, D = I/12 (sample5d's "cov2 at samples": the kernel integrated over the
     target pixel's box): "samples" exact, sample by sample; "m0", "m1", "m2" its moment expansions.
-  Q's primal covariance is A⁻¹ + D: narrowed by the box's variance D it is A⁻¹, today's kernel at the same k
-  (the "narrowed" control of the brief is "today" at the per-sample oracle's k).
+  Q's primal covariance is A⁻¹ + D: narrowed by the box's variance D it is A⁻¹, (a)'s kernel at the same k (the
+  "narrowed" control of the brief is "image" at the per-sample oracle's k).
+  Each of renderer, samples and m0–m2 also with gather.rs's linear fit ("_lin": the plane through the values at their
+  offsets, valued at the centre; from the moments, the fit's sums Σ w p(d) (L) expanded by the product rule).
 
 Errors and protocol as sample5d.py (its loaders, regions, pixel subsets, reference, oracle constant k per method and
 region; bias² / variance over the seeds). k on a grid of factors √2 (sample5d's 2).
